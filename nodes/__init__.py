@@ -1,0 +1,38 @@
+"""rotograph's own node library, grouped by pipeline stage.
+
+`register(registry)` is the pack's entry point (group `rotograph.nodes`): it collects
+`PORT_TYPES` and `NODE_TYPES` from every module of the stage packages.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from typing import Any
+
+STAGES = ("nodes.rotoscope", "nodes.editing", "nodes.output")
+
+
+def _stage_modules() -> list[Any]:
+    mods = []
+    for stage in STAGES:
+        pkg = importlib.import_module(stage)
+        for info in sorted(pkgutil.iter_modules(pkg.__path__), key=lambda i: i.name):
+            if not info.name.startswith("_"):
+                mods.append(importlib.import_module(f"{stage}.{info.name}"))
+    return mods
+
+
+def register(registry: Any) -> None:
+    from . import hashers, ports
+
+    hashers.install()
+    for name, parent in ports.PORT_TYPES:
+        registry.add_port_type(name, parent)
+    mods = _stage_modules()
+    for mod in mods:
+        for name, parent in getattr(mod, "PORT_TYPES", ()):
+            registry.add_port_type(name, parent)
+    for mod in mods:
+        for node_type in getattr(mod, "NODE_TYPES", ()):
+            registry.add(node_type)

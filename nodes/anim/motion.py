@@ -1,0 +1,230 @@
+"""Poses and clips: the shared animation values every stage passes along.
+
+A `Pose` is one keyframe (root position + local joint rotations); a `PoseSet` is the
+keyed collection of them. A `Clip` is sampled motion at a frame rate whose editable
+curves are Euler channels in degrees, per joint, in that joint's channel order,
+unwrapped (no 359 -> 0 jumps).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .skeleton import Skeleton
+
+# How a joint's rotation at a keyframe was obtained.
+SOLVED, HAND_SET, CARRIED, REST = "solved", "hand-set", "carried", "rest"
+
+
+def _digest(*arrays: np.ndarray, extra: bytes = b"") -> bytes:
+    h = hashlib.blake2b(digest_size=16)
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    h.update(extra)
+    return h.digest()
+
+
+@dataclass(frozen=True, eq=False)
+class Pose:
+    skeleton: Skeleton
+    frame: int
+    root: np.ndarray  # (3,) world position of the root joint, metres
+    quats: np.ndarray  # (J, 4) local rotations, scipy (x, y, z, w)
+    provenance: Mapping[str, str] = field(default_factory=dict)  # joint -> SOLVED/…
+
+    @property
+    def rotations(self) -> Rotation:
+        return Rotation.from_quat(self.quats)
+
+    def euler(self) -> np.ndarray:
+        """(J, 3) degrees, each joint in its own channel order."""
+        return quats_to_euler(self.skeleton, self.quats[None])[0]
+
+    def content_key(self) -> bytes:
+        prov = repr(sorted(self.provenance.items())).encode()
+        return _digest(self.root, self.quats,
+                       extra=self.skeleton.content_key() + str(self.frame).encode() + prov)
+
+    @staticmethod
+    def rest(skeleton: Skeleton, frame: int = 0, root: np.ndarray | None = None) -> Pose:
+        quats = np.tile([0.0, 0.0, 0.0, 1.0], (len(skeleton), 1))
+        r = skeleton.rest_positions[0] if root is None else np.asarray(root, float)
+        return Pose(skeleton, frame, r.copy(), quats, {n: REST for n in skeleton.names})
+
+
+class PoseSet(Mapping[int, Pose]):
+    """Keyframes -> Pose, sorted by frame; wraps any mapping of poses (e.g. engine Keyed)."""
+
+    def __init__(self, poses: Mapping[int, Pose], skeleton: Skeleton | None = None):
+        self._poses = {int(k): poses[k] for k in sorted(poses)}
+        if skeleton is None:
+            if not self._poses:
+                raise ValueError("an empty PoseSet needs its skeleton")
+            skeleton = next(iter(self._poses.values())).skeleton
+        self.skeleton = skeleton
+
+    def __getitem__(self, k: int) -> Pose:
+        return self._poses[k]
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(self._poses)
+
+    def __len__(self) -> int:
+        return len(self._poses)
+
+    @property
+    def frames(self) -> np.ndarray:
+        return np.array(list(self._poses), dtype=np.int64)
+
+    def roots(self) -> np.ndarray:
+        return np.array([p.root for p in self._poses.values()]).reshape(-1, 3)
+
+    def quats(self) -> np.ndarray:
+        return np.array([p.quats for p in self._poses.values()]).reshape(-1, len(self.skeleton), 4)
+
+    def euler(self) -> np.ndarray:
+        """(K, J, 3) degrees per keyframe, unwrapped along the keyframes."""
+        return unwrap_degrees(quats_to_euler(self.skeleton, self.quats()))
+
+    def positions(self) -> np.ndarray:
+        """(K, J, 3) world joint positions at every keyframe."""
+        return forward_kinematics(self.skeleton, self.roots(), self.quats())
+
+    def content_key(self) -> bytes:
+        h = hashlib.blake2b(digest_size=16)
+        for p in self._poses.values():
+            h.update(p.content_key())
+        return h.digest()
+
+
+@dataclass(frozen=True, eq=False)
+class Clip:
+    skeleton: Skeleton
+    fps: float
+    root: np.ndarray  # (F, 3) world root position, metres
+    channels: np.ndarray  # (F, J, 3) Euler degrees in each joint's order, unwrapped
+
+    def __post_init__(self) -> None:
+        F = self.root.shape[0]
+        if self.root.shape != (F, 3) or self.channels.shape != (F, len(self.skeleton), 3):
+            raise ValueError(
+                f"clip shapes disagree: root {self.root.shape}, channels {self.channels.shape}, "
+                f"{len(self.skeleton)} joints")
+        if not self.fps > 0:
+            raise ValueError(f"clip frame rate must be positive, got {self.fps}")
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.root.shape[0])
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first frame to the last."""
+        return (self.n_frames - 1) / self.fps
+
+    @property
+    def times(self) -> np.ndarray:
+        return np.arange(self.n_frames) / self.fps
+
+    @cached_property
+    def quats(self) -> np.ndarray:
+        """(F, J, 4) local joint rotations, scipy (x, y, z, w)."""
+        return euler_to_quats(self.skeleton, self.channels)
+
+    def positions(self) -> np.ndarray:
+        """(F, J, 3) world joint positions."""
+        return forward_kinematics(self.skeleton, self.root, self.quats)
+
+    def replace(self, **changes) -> Clip:
+        kw = dict(skeleton=self.skeleton, fps=self.fps, root=self.root, channels=self.channels)
+        kw.update(changes)
+        return Clip(**kw)
+
+    def content_key(self) -> bytes:
+        return _digest(self.root, self.channels,
+                       extra=self.skeleton.content_key() + repr(float(self.fps)).encode())
+
+    @staticmethod
+    def from_quats(skeleton: Skeleton, fps: float, root: np.ndarray, quats: np.ndarray) -> Clip:
+        ch = unwrap_degrees(quats_to_euler(skeleton, quats))
+        return Clip(skeleton, float(fps), np.asarray(root, float), ch)
+
+
+def _order_groups(skeleton: Skeleton) -> dict[str, np.ndarray]:
+    groups: dict[str, list[int]] = {}
+    for i, j in enumerate(skeleton.joints):
+        groups.setdefault(j.order, []).append(i)
+    return {o: np.array(ix) for o, ix in groups.items()}
+
+
+def euler_to_quats(skeleton: Skeleton, channels: np.ndarray) -> np.ndarray:
+    """(..., J, 3) degrees in each joint's order -> (..., J, 4) quaternions."""
+    channels = np.asarray(channels, float)
+    out = np.empty(channels.shape[:-1] + (4,))
+    for order, ix in _order_groups(skeleton).items():
+        sub = channels[..., ix, :]
+        out[..., ix, :] = Rotation.from_euler(order, sub.reshape(-1, 3), degrees=True) \
+            .as_quat().reshape(sub.shape[:-1] + (4,))
+    return out
+
+
+def quats_to_euler(skeleton: Skeleton, quats: np.ndarray) -> np.ndarray:
+    """(..., J, 4) quaternions -> (..., J, 3) degrees in each joint's order (wrapped)."""
+    quats = np.asarray(quats, float)
+    out = np.empty(quats.shape[:-1] + (3,))
+    for order, ix in _order_groups(skeleton).items():
+        sub = quats[..., ix, :]
+        out[..., ix, :] = Rotation.from_quat(sub.reshape(-1, 4)) \
+            .as_euler(order, degrees=True).reshape(sub.shape[:-1] + (3,))
+    return out
+
+
+def unwrap_degrees(channels: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Remove 360° jumps along the time axis."""
+    return np.rad2deg(np.unwrap(np.deg2rad(channels), axis=axis))
+
+
+def world_rotations(skeleton: Skeleton, quats: np.ndarray) -> np.ndarray:
+    """(F, J, 4) local -> (F, J, 4) world rotations, vectorised over frames."""
+    quats = np.asarray(quats, float)
+    world = np.empty_like(quats)
+    for i, p in enumerate(skeleton.parents):
+        if p < 0:
+            world[:, i] = quats[:, i]
+        else:
+            world[:, i] = (Rotation.from_quat(world[:, p]) * Rotation.from_quat(quats[:, i])).as_quat()
+    return world
+
+
+def forward_kinematics(skeleton: Skeleton, root: np.ndarray, quats: np.ndarray,
+                       with_tips: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """World joint positions for every frame: root (F, 3), quats (F, J, 4) -> (F, J, 3).
+
+    With `with_tips`, also the (F, J, 3) tip of every joint's link (equal to the
+    joint for joints that are not links)."""
+    root = np.asarray(root, float).reshape(-1, 3)
+    quats = np.asarray(quats, float).reshape(root.shape[0], len(skeleton), 4)
+    world = world_rotations(skeleton, quats)
+    pos = np.empty(quats.shape[:-1] + (3,))
+    offsets = skeleton.offsets
+    for i, p in enumerate(skeleton.parents):
+        if p < 0:
+            pos[:, i] = root
+        else:
+            pos[:, i] = pos[:, p] + Rotation.from_quat(world[:, p]).apply(offsets[i])
+    if not with_tips:
+        return pos
+    tips = pos + np.einsum("fjab,jb->fja", _matrices(world), skeleton.tip_offsets)
+    return pos, tips
+
+
+def _matrices(quats: np.ndarray) -> np.ndarray:
+    return Rotation.from_quat(quats.reshape(-1, 4)).as_matrix().reshape(quats.shape[:-1] + (3, 3))

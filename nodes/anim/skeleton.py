@@ -1,0 +1,171 @@
+"""The articulated figure: joints, rest offsets, channel orders and traceable links.
+
+Conventions (DESIGN §3): +Y up, metres, rest pose faces +Z, the figure's left is +X.
+A joint's rotation orients the link that runs from the joint to its *tip* (one named
+child, or the joint's end site). Zero rotations everywhere is the rest pose.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+DEFAULT_ORDER = "ZXY"  # BVH "Zrotation Xrotation Yrotation": the vertical twist acts first
+
+
+@dataclass(frozen=True)
+class Joint:
+    name: str
+    parent: int  # index into Skeleton.joints, -1 for the root
+    offset: tuple[float, float, float]  # rest offset from the parent joint, metres
+    order: str = DEFAULT_ORDER  # Euler order, scipy intrinsic letters (BVH channel order)
+    tip: int | None = None  # index of the child whose joint is this link's tip
+    end_site: tuple[float, float, float] | None = None  # tip offset for leaves
+    twist_link: bool = False  # near-vertical link whose twist is entered by hand
+    default_twist: float = 0.0  # degrees about the link's own axis
+    traceable: bool = True
+
+
+@dataclass(frozen=True)
+class Skeleton:
+    name: str
+    joints: tuple[Joint, ...]
+    unit_scale: float = 1.0  # metres per file unit of the source it came from
+    _index: dict[str, int] = field(default=None, compare=False, repr=False)  # type: ignore
+
+    def __post_init__(self) -> None:
+        index = {j.name: i for i, j in enumerate(self.joints)}
+        if len(index) != len(self.joints):
+            raise ValueError(f"skeleton {self.name!r} has duplicate joint names")
+        for i, j in enumerate(self.joints):
+            if j.parent >= i:
+                raise ValueError(f"joint {j.name!r} must come after its parent")
+        object.__setattr__(self, "_index", index)
+
+    # --- lookup -----------------------------------------------------------
+    def __len__(self) -> int:
+        return len(self.joints)
+
+    def index(self, name: str) -> int:
+        try:
+            return self._index[name]
+        except KeyError:
+            raise KeyError(f"skeleton {self.name!r} has no joint {name!r}") from None
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._index
+
+    @property
+    def names(self) -> list[str]:
+        return [j.name for j in self.joints]
+
+    @cached_property
+    def parents(self) -> np.ndarray:
+        return np.array([j.parent for j in self.joints], dtype=np.int64)
+
+    @cached_property
+    def offsets(self) -> np.ndarray:
+        """(J, 3) rest offsets from each joint's parent."""
+        return np.array([j.offset for j in self.joints], dtype=np.float64)
+
+    def children(self, i: int) -> list[int]:
+        return [k for k, j in enumerate(self.joints) if j.parent == i]
+
+    @cached_property
+    def tip_offsets(self) -> np.ndarray:
+        """(J, 3) vector from each joint to its link's tip, in the joint's rest frame.
+
+        Zero where the joint has no tip (it is not a link)."""
+        out = np.zeros((len(self.joints), 3))
+        for i, j in enumerate(self.joints):
+            if j.tip is not None:
+                out[i] = self.joints[j.tip].offset
+            elif j.end_site is not None:
+                out[i] = j.end_site
+        return out
+
+    @cached_property
+    def links(self) -> list[str]:
+        """Joints that are traced: they have a tip at non-zero distance."""
+        lengths = np.linalg.norm(self.tip_offsets, axis=1)
+        return [j.name for i, j in enumerate(self.joints) if j.traceable and lengths[i] > 1e-9]
+
+    @cached_property
+    def link_indices(self) -> np.ndarray:
+        return np.array([self.index(n) for n in self.links], dtype=np.int64)
+
+    def tip_index(self, i: int) -> int | None:
+        """Child index of link i's tip, None for an end site."""
+        return self.joints[i].tip
+
+    @cached_property
+    def rest_positions(self) -> np.ndarray:
+        """(J, 3) world joint positions in the rest pose, root at its offset."""
+        pos = np.zeros((len(self.joints), 3))
+        for i, j in enumerate(self.joints):
+            pos[i] = j.offset if j.parent < 0 else pos[j.parent] + j.offset
+        return pos
+
+    @cached_property
+    def rest_tips(self) -> np.ndarray:
+        return self.rest_positions + self.tip_offsets
+
+    def height(self) -> float:
+        """Rest-pose vertical extent of joints and tips."""
+        ys = np.concatenate([self.rest_positions[:, 1], self.rest_tips[:, 1]])
+        return float(ys.max() - ys.min())
+
+    def content_key(self) -> bytes:
+        """Stable hash of the whole skeleton, for the engine's cache."""
+        return self._digest
+
+    @cached_property
+    def _digest(self) -> bytes:
+        h = hashlib.blake2b(digest_size=16)
+        h.update(repr((self.name, self.joints, self.unit_scale)).encode())
+        return h.digest()
+
+
+def _j(name: str, parent: str | None, offset, names: list[str], **kw) -> Joint:
+    p = names.index(parent) if parent else -1
+    names.append(name)
+    return Joint(name=name, parent=p, offset=tuple(float(v) for v in offset), **kw)
+
+
+def humanoid17() -> Skeleton:
+    """The default 17-link figure (thesis: seventeen links), 1.70 m tall, T-pose at rest."""
+    n: list[str] = []
+    spec = [
+        ("Hips", None, (0.0, 0.95, 0.0), dict(twist_link=True)),
+        ("Spine", "Hips", (0.0, 0.10, 0.0), dict(twist_link=True)),
+        ("Chest", "Spine", (0.0, 0.15, 0.0), dict(twist_link=True)),
+        ("Neck", "Chest", (0.0, 0.22, 0.0), dict(twist_link=True)),
+        ("Head", "Neck", (0.0, 0.10, 0.0), dict(twist_link=True, end_site=(0.0, 0.18, 0.0))),
+        ("LeftArm", "Chest", (0.17, 0.19, 0.0), {}),
+        ("LeftForeArm", "LeftArm", (0.28, 0.0, 0.0), {}),
+        ("LeftHand", "LeftForeArm", (0.26, 0.0, 0.0), dict(end_site=(0.18, 0.0, 0.0))),
+        ("RightArm", "Chest", (-0.17, 0.19, 0.0), {}),
+        ("RightForeArm", "RightArm", (-0.28, 0.0, 0.0), {}),
+        ("RightHand", "RightForeArm", (-0.26, 0.0, 0.0), dict(end_site=(-0.18, 0.0, 0.0))),
+        ("LeftUpLeg", "Hips", (0.09, -0.04, 0.0), {}),
+        ("LeftLeg", "LeftUpLeg", (0.0, -0.43, 0.0), {}),
+        ("LeftFoot", "LeftLeg", (0.0, -0.42, 0.0), dict(end_site=(0.0, -0.06, 0.15))),
+        ("RightUpLeg", "Hips", (-0.09, -0.04, 0.0), {}),
+        ("RightLeg", "RightUpLeg", (0.0, -0.43, 0.0), {}),
+        ("RightFoot", "RightLeg", (0.0, -0.42, 0.0), dict(end_site=(0.0, -0.06, 0.15))),
+    ]
+    tips = {"Hips": "Spine", "Spine": "Chest", "Chest": "Neck", "Neck": "Head",
+            "LeftArm": "LeftForeArm", "LeftForeArm": "LeftHand",
+            "RightArm": "RightForeArm", "RightForeArm": "RightHand",
+            "LeftUpLeg": "LeftLeg", "LeftLeg": "LeftFoot",
+            "RightUpLeg": "RightLeg", "RightLeg": "RightFoot"}
+    order = [s[0] for s in spec]
+    joints = [_j(name, parent, off, n, tip=(order.index(tips[name]) if name in tips else None),
+                 **kw) for name, parent, off, kw in spec]
+    return Skeleton(name="humanoid17", joints=tuple(joints))
+
+
+SKELETONS = {"humanoid17": humanoid17}
