@@ -1,0 +1,112 @@
+"""Pinhole cameras in OpenCV's convention, placed in the world of DESIGN §3.
+
+World: +Y up, metres. Camera frame (OpenCV): x right, y down, z forward. A camera maps a
+world point X to pixels by x_cam = R @ X + t, then K. `front`/`side` build the thesis's
+two cameras at right angles aimed at the focal point (the world origin by default).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class Camera:
+    name: str
+    K: np.ndarray  # (3, 3) intrinsics
+    R: np.ndarray  # (3, 3) world -> camera rotation
+    t: np.ndarray  # (3,) world -> camera translation
+    size: tuple[int, int]  # (width, height) pixels
+    dist: np.ndarray = field(default_factory=lambda: np.zeros(5))  # OpenCV distortion
+
+    @property
+    def P(self) -> np.ndarray:
+        """(3, 4) projection matrix K [R | t]."""
+        return self.K @ np.hstack([self.R, self.t[:, None]])
+
+    @property
+    def center(self) -> np.ndarray:
+        """Camera position in world coordinates."""
+        return -self.R.T @ self.t
+
+    @property
+    def fov_deg(self) -> float:
+        """Horizontal field of view."""
+        return float(np.rad2deg(2 * np.arctan2(self.size[0] / 2, self.K[0, 0])))
+
+    def to_camera(self, points: np.ndarray) -> np.ndarray:
+        return np.asarray(points, float) @ self.R.T + self.t
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """(..., 3) world points -> (..., 2) pixels (no distortion applied)."""
+        pts = np.asarray(points, float)
+        cam = self.to_camera(pts.reshape(-1, 3))
+        uvw = cam @ self.K.T
+        return (uvw[:, :2] / uvw[:, 2:3]).reshape(pts.shape[:-1] + (2,))
+
+    def ray(self, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Back-project (..., 2) pixels to world rays: (origin (3,), unit directions (..., 3))."""
+        px = np.asarray(pixels, float)
+        h = np.concatenate([px.reshape(-1, 2), np.ones((px.reshape(-1, 2).shape[0], 1))], axis=1)
+        d = np.linalg.solve(self.K, h.T).T @ self.R  # camera dir -> world dir (R^T d)
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        return self.center, d.reshape(px.shape[:-1] + (3,))
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "K": self.K.tolist(), "R": self.R.tolist(),
+                "t": self.t.tolist(), "size": list(self.size), "dist": self.dist.tolist()}
+
+    @staticmethod
+    def from_dict(d: dict) -> Camera:
+        return Camera(d["name"], np.array(d["K"], float), np.array(d["R"], float),
+                      np.array(d["t"], float), (int(d["size"][0]), int(d["size"][1])),
+                      np.array(d.get("dist", [0.0] * 5), float))
+
+    def content_key(self) -> bytes:
+        return repr(self.to_dict()).encode()
+
+
+def intrinsics(fov_deg: float, size: tuple[int, int]) -> np.ndarray:
+    """Square pixels, principal point at the image centre, horizontal field of view."""
+    w, h = size
+    f = (w / 2) / np.tan(np.deg2rad(fov_deg) / 2)
+    return np.array([[f, 0, w / 2], [0, f, h / 2], [0, 0, 1.0]])
+
+
+def look_at(name: str, position: np.ndarray, target: np.ndarray, K: np.ndarray,
+            size: tuple[int, int], up: np.ndarray = np.array([0.0, 1.0, 0.0])) -> Camera:
+    """A camera at `position` aimed at `target` with world +Y up in the picture."""
+    pos = np.asarray(position, float)
+    z = np.asarray(target, float) - pos
+    z /= np.linalg.norm(z)
+    x = np.cross(-np.asarray(up, float), z)  # image y points down (-up), x = y × z
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    R = np.stack([x, y, z])
+    return Camera(name, K, R, -R @ pos, size)
+
+
+def front_camera(distance: float = 4.0, fov_deg: float = 50.0, size: tuple[int, int] = (1280, 720),
+                 focal_point: np.ndarray = np.zeros(3)) -> Camera:
+    """On the +Z axis looking toward -Z: image u grows with +X."""
+    fp = np.asarray(focal_point, float)
+    return look_at("front", fp + [0, 0, distance], fp, intrinsics(fov_deg, size), size)
+
+
+def side_camera(distance: float = 4.0, fov_deg: float = 50.0, size: tuple[int, int] = (1280, 720),
+                focal_point: np.ndarray = np.zeros(3)) -> Camera:
+    """On the -X axis looking toward +X: image u grows with +Z."""
+    fp = np.asarray(focal_point, float)
+    return look_at("side", fp + [-distance, 0, 0], fp, intrinsics(fov_deg, size), size)
+
+
+def orbit_camera(name: str, angle_deg: float, distance: float = 4.0, height: float = 0.0,
+                 fov_deg: float = 50.0, size: tuple[int, int] = (1280, 720),
+                 focal_point: np.ndarray = np.zeros(3)) -> Camera:
+    """A camera on a circle about the vertical axis; 0° is the front camera, 90° the side."""
+    a = np.deg2rad(angle_deg)
+    fp = np.asarray(focal_point, float)
+    pos = fp + [-distance * np.sin(a), height, distance * np.cos(a)]
+    return look_at(name, pos, fp, intrinsics(fov_deg, size), size)
