@@ -1,0 +1,307 @@
+"""Stick traces: per keyframe, one 2D segment per link per view (DESIGN §4).
+
+A segment runs from the link's own joint to its tip, in image pixels (u right, v down).
+`Trace` is the whole document; `TraceKey` is one keyframe of it and is what the
+`rotoscope.stick_trace` node hands downstream, keyed by frame. Values are immutable:
+the editing API (nodes.rotoscope.stick_trace) returns new objects.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from nodegraph.fileio import atomic_write
+
+from .skeleton import Skeleton
+
+FORMAT = "rotograph.trace"
+VERSION = 1
+
+TRACED, INTERPOLATED, TRACKED = "traced", "interpolated", "tracked"
+PROVENANCES = (TRACED, INTERPOLATED, TRACKED)
+ZERO_LENGTH_PX = 1e-6  # a segment shorter than this carries no direction
+
+
+class TraceFormatError(ValueError):
+    """A trace file or dict that cannot be read (wrong format, newer version, bad shape)."""
+
+
+@dataclass(frozen=True)
+class ViewInfo:
+    name: str
+    source: str  # footage path as written (relative paths are kept relative)
+    size: tuple[int, int]  # (width, height) pixels
+
+
+def _segment(value: Any, where: str) -> np.ndarray:
+    try:
+        a = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TraceFormatError(f"{where}: segment is not numeric: {value!r}") from None
+    if a.shape != (2, 2):
+        raise TraceFormatError(f"{where}: a segment is [[u0, v0], [u1, v1]], got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise TraceFormatError(f"{where}: segment has a non-finite coordinate")
+    a.setflags(write=False)
+    return a
+
+
+def _point(value: Any, where: str) -> np.ndarray:
+    try:
+        a = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TraceFormatError(f"{where}: point is not numeric: {value!r}") from None
+    if a.shape != (2,) or not np.all(np.isfinite(a)):
+        raise TraceFormatError(f"{where}: a point is [u, v] of finite numbers, got {value!r}")
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class TraceKey:
+    """One keyframe: segments[view][link] is a read-only (2, 2) array [[u0, v0], [u1, v1]]."""
+
+    frame: int
+    segments: Mapping[str, Mapping[str, np.ndarray]]
+    twist: Mapping[str, float] = field(default_factory=dict)  # link -> degrees about its axis
+    root: Mapping[str, np.ndarray] = field(default_factory=dict)  # view -> (2,) root mark
+    provenance: Mapping[str, Mapping[str, str]] = field(default_factory=dict)  # absent = traced
+    # True when the figure was drawn as one connected stick figure (each link starts at its
+    # parent's tip); False when segments were drawn independently.
+    connected: bool = True
+
+    def __post_init__(self) -> None:
+        # Normalise to plain dicts of read-only float arrays so equality/hashing are stable.
+        f = int(self.frame)
+        segs = {str(v): {str(k): _segment(s, f"frame {f} view {v!r} link {k!r}")
+                         for k, s in links.items()} for v, links in self.segments.items()}
+        prov = {str(v): {str(k): str(p) for k, p in links.items() if p != TRACED}
+                for v, links in self.provenance.items()}
+        for v, links in prov.items():
+            for k, p in links.items():
+                if p not in PROVENANCES:
+                    raise TraceFormatError(
+                        f"frame {f} view {v!r} link {k!r}: provenance {p!r} is not one of "
+                        f"{', '.join(PROVENANCES)}")
+        object.__setattr__(self, "frame", f)
+        object.__setattr__(self, "segments", segs)
+        object.__setattr__(self, "twist", {str(k): float(t) for k, t in self.twist.items()})
+        object.__setattr__(self, "root", {str(v): _point(p, f"frame {f} root {v!r}")
+                                          for v, p in self.root.items()})
+        object.__setattr__(self, "provenance", {v: d for v, d in prov.items() if d})
+        object.__setattr__(self, "connected", bool(self.connected))
+
+    def provenance_of(self, view: str, link: str) -> str:
+        return self.provenance.get(view, {}).get(link, TRACED)
+
+    def segment(self, view: str, link: str) -> np.ndarray | None:
+        return self.segments.get(view, {}).get(link)
+
+    def to_dict(self) -> dict:
+        d: dict[str, Any] = {
+            "frame": self.frame,
+            "segments": {v: {k: s.tolist() for k, s in links.items()}
+                         for v, links in self.segments.items()},
+            "twist": dict(self.twist),
+            "root": {v: p.tolist() for v, p in self.root.items()},
+        }
+        if self.provenance:
+            d["provenance"] = {v: dict(links) for v, links in self.provenance.items()}
+        if not self.connected:
+            d["connected"] = False
+        return d
+
+    @staticmethod
+    def from_dict(d: Mapping[str, Any]) -> TraceKey:
+        if "frame" not in d:
+            raise TraceFormatError(f"a keyframe needs a 'frame': {sorted(d)}")
+        return TraceKey(frame=int(d["frame"]), segments=d.get("segments", {}),
+                        twist=d.get("twist", {}), root=d.get("root", {}),
+                        provenance=d.get("provenance", {}),
+                        connected=bool(d.get("connected", True)))
+
+    def content_key(self) -> bytes:
+        """Stable bytes of every field: the engine keys this keyframe's recompute on it."""
+        return self._digest
+
+    @property
+    def _digest(self) -> bytes:
+        cached = self.__dict__.get("_digest_cache")
+        if cached is None:
+            text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+            cached = hashlib.blake2b(text.encode(), digest_size=16).digest()
+            object.__setattr__(self, "_digest_cache", cached)
+        return cached
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, TraceKey):
+            return NotImplemented
+        return self.content_key() == other.content_key()
+
+    def __hash__(self) -> int:
+        return hash(self.content_key())
+
+
+@dataclass(frozen=True, eq=False)
+class Trace:
+    skeleton: str
+    views: Mapping[str, ViewInfo]
+    keyframes: Mapping[int, TraceKey]
+
+    def __post_init__(self) -> None:
+        for k, key in self.keyframes.items():
+            if int(k) != key.frame:
+                raise TraceFormatError(f"keyframe stored under {k} says frame {key.frame}")
+        object.__setattr__(self, "views", dict(self.views))
+        object.__setattr__(self, "keyframes",
+                           {int(k): self.keyframes[k] for k in sorted(self.keyframes)})
+
+    @property
+    def frames(self) -> list[int]:
+        return list(self.keyframes)
+
+    def content_key(self) -> bytes:
+        h = hashlib.blake2b(digest_size=16)
+        h.update(json.dumps(_header(self), sort_keys=True).encode())
+        for key in self.keyframes.values():
+            h.update(key.content_key())
+        return h.digest()
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Trace):
+            return NotImplemented
+        return self.content_key() == other.content_key()
+
+    def __hash__(self) -> int:
+        return hash(self.content_key())
+
+
+def _header(trace: Trace) -> dict:
+    return {"skeleton": trace.skeleton,
+            "views": {n: {"source": v.source, "size": list(v.size)}
+                      for n, v in trace.views.items()}}
+
+
+def trace_to_dict(trace: Trace) -> dict:
+    return {"format": FORMAT, "version": VERSION, **_header(trace),
+            "keyframes": [k.to_dict() for k in trace.keyframes.values()]}
+
+
+def _migrate(d: Mapping[str, Any]) -> Mapping[str, Any]:
+    """Check the header; older versions would be upgraded here (there are none yet)."""
+    if not isinstance(d, Mapping):
+        raise TraceFormatError(f"a trace is a JSON object, got {type(d).__name__}")
+    fmt = d.get("format")
+    if fmt != FORMAT:
+        raise TraceFormatError(f"not a stick trace: format is {fmt!r}, expected {FORMAT!r}")
+    version = d.get("version")
+    if not isinstance(version, int) or version < 1:
+        raise TraceFormatError(f"trace version must be a positive integer, got {version!r}")
+    if version > VERSION:
+        raise TraceFormatError(
+            f"trace version {version} is newer than this rotograph reads (up to {VERSION}); "
+            "upgrade rotograph to open it")
+    return d
+
+
+def trace_from_dict(d: Mapping[str, Any]) -> Trace:
+    d = _migrate(d)
+    views = {}
+    for name, v in d.get("views", {}).items():
+        size = v.get("size")
+        if not (isinstance(size, list | tuple) and len(size) == 2):
+            raise TraceFormatError(f"view {name!r}: size must be [width, height], got {size!r}")
+        views[str(name)] = ViewInfo(str(name), str(v.get("source", "")),
+                                    (int(size[0]), int(size[1])))
+    keys: dict[int, TraceKey] = {}
+    for kd in d.get("keyframes", []):
+        key = TraceKey.from_dict(kd)
+        if key.frame in keys:
+            raise TraceFormatError(f"keyframe {key.frame} appears twice")
+        keys[key.frame] = key
+    return Trace(skeleton=str(d.get("skeleton", "")), views=views, keyframes=keys)
+
+
+def read_trace(path: str | os.PathLike) -> Trace:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            d = json.load(fh)
+    except json.JSONDecodeError as e:
+        raise TraceFormatError(f"{path}: not valid JSON ({e})") from None
+    try:
+        return trace_from_dict(d)
+    except TraceFormatError as e:
+        raise TraceFormatError(f"{path}: {e}") from None
+
+
+def write_trace(trace: Trace, path: str | os.PathLike) -> None:
+    atomic_write(path, json.dumps(trace_to_dict(trace), indent=1) + "\n")
+
+
+def _outside(p: np.ndarray, size: tuple[int, int]) -> bool:
+    w, h = size
+    return not (0.0 <= p[0] <= w and 0.0 <= p[1] <= h)
+
+
+def validate_key(key: TraceKey, views: Mapping[str, ViewInfo], skeleton: Skeleton) -> list[str]:
+    """Human-readable problems of one keyframe (empty when it is complete and sane)."""
+    problems: list[str] = []
+    links = set(skeleton.links)
+    for view in views:
+        if view not in key.segments:
+            problems.append(f"view {view!r} has no segments")
+    for view, segs in key.segments.items():
+        info = views.get(view)
+        if info is None:
+            problems.append(f"view {view!r} is not one of the trace's views")
+        for link, s in segs.items():
+            if link not in links:
+                problems.append(f"view {view!r}: unknown link {link!r} "
+                                f"(skeleton {skeleton.name!r} has no such traceable link)")
+                continue
+            if float(np.linalg.norm(s[1] - s[0])) < ZERO_LENGTH_PX:
+                problems.append(f"view {view!r}: link {link!r} has a zero-length segment")
+            if info is not None:
+                for end, p in zip(("joint", "tip"), s, strict=True):
+                    if _outside(p, info.size):
+                        problems.append(f"view {view!r}: link {link!r} {end} ({p[0]:.1f}, "
+                                        f"{p[1]:.1f}) is outside the {info.size[0]}x"
+                                        f"{info.size[1]} image")
+        if info is not None:
+            missing = [n for n in skeleton.links if n not in segs]
+            if missing and segs:
+                problems.append(f"view {view!r}: missing links {', '.join(missing)}")
+    for link, t in key.twist.items():
+        if link not in skeleton:
+            problems.append(f"twist for unknown link {link!r}")
+        elif not math.isfinite(t):
+            problems.append(f"twist of {link!r} is not finite")
+    for view, p in key.root.items():
+        info = views.get(view)
+        if info is None:
+            problems.append(f"root mark in unknown view {view!r}")
+        elif _outside(p, info.size):
+            problems.append(f"view {view!r}: root mark ({p[0]:.1f}, {p[1]:.1f}) is outside "
+                            "the image")
+    return problems
+
+
+def validate_trace(trace: Trace, skeleton: Skeleton) -> dict[int, list[str]]:
+    """Problems per keyframe (only keyframes that have any); never raises on bad content."""
+    out = {}
+    for frame, key in trace.keyframes.items():
+        problems = validate_key(key, trace.views, skeleton)
+        if trace.skeleton and trace.skeleton != skeleton.name:
+            problems.insert(0, f"trace is for skeleton {trace.skeleton!r}, "
+                               f"checked against {skeleton.name!r}")
+        if problems:
+            out[frame] = problems
+    return out
