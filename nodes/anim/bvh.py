@@ -1,0 +1,500 @@
+"""BVH (Biovision Hierarchy) motion files: read any, write ours.
+
+Written by hand because no well-kept library does both directions: the PyPI readers
+(`bvhio`, `bvh`) only read, one hangs on truncated files and the other is very slow.
+
+Reading (`read_bvh`, `read_bvh_data`):
+- any rotation channel order per joint: `Joint.order` is the rotation channels' letters in
+  file order, as scipy intrinsic (uppercase) Euler letters ("Zrotation Xrotation
+  Yrotation" -> "ZXY" = Rotation.from_euler("ZXY")). A joint with fewer than three
+  rotation channels gets the missing axes appended to its order, with zero angles.
+- root position channels replace the root's OFFSET (as Blender and bvhio read them);
+  a root without position channels stays at its OFFSET.
+- translation channels on non-root joints: they also replace that joint's OFFSET. A
+  `Clip` has no place for per-joint translations, so: when a joint's translation is the
+  same on every frame it becomes the joint's offset in the skeleton (the figure then
+  moves exactly as the file says); when it varies the file's OFFSET is kept, a warning
+  is given, and the per-frame values are kept in `BvhData.translations` (metres).
+- `End Site` -> `Joint.end_site` (a zero-length end site reads as None). A link's tip is
+  its first child with a non-zero offset, else its end site.
+- names may contain spaces (kept as written; `write_bvh` sanitises them).
+- `#` and `//` comments, blank lines, tabs, braces on the same line as a keyword,
+  frames wrapped over several lines.
+- fewer frames than `Frames:` declares: the complete frames are kept, with a warning.
+- a broken file raises `BvhError` naming the line.
+- units: metres inside. `scale` = metres per file unit (CMU walk_05_01: 0.056444;
+  default 0.01, i.e. the file is in centimetres).
+
+Writing (`bvh_text`, `write_bvh`): root `CHANNELS 6 Xposition Yposition Zposition` + its
+rotation order, every other joint `CHANNELS 3` in its own order, an End Site on every
+leaf (zero offset when the joint has no end site), Y-up, OFFSETs = the rest pose, unit
+"cm" (default), "m" or metres per unit. Joints are written depth first, so a skeleton
+whose joints are not in depth-first order reads back reordered; an end site on a joint
+that has children is not written (BVH has no place for it).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .motion import Clip
+from .skeleton import DEFAULT_ORDER, Joint, Skeleton
+
+UNITS = {"cm": 0.01, "m": 1.0, "mm": 0.001}
+DEFAULT_SCALE = 0.01  # metres per file unit when the caller does not say: centimetres
+
+_AXES = "XYZ"
+_COMMENT = re.compile(r"(#|//).*$")
+
+
+class BvhError(ValueError):
+    """A BVH file that cannot be read; `line` is the 1-based line number (0 if unknown)."""
+
+    def __init__(self, message: str, line: int = 0, path: str | None = None):
+        where = f"{path or '<bvh>'}:{line}: " if line else (f"{path}: " if path else "")
+        super().__init__(where + message)
+        self.line = line
+        self.path = path
+
+
+class BvhWarning(UserWarning):
+    """Something in a BVH file that was read but not kept exactly."""
+
+
+@dataclass
+class BvhData:
+    """Everything `read_bvh_data` found in a file."""
+
+    skeleton: Skeleton
+    clip: Clip
+    frame_time: float  # seconds, as written in the file
+    frames_declared: int
+    scale: float  # metres per file unit used to read it
+    translations: dict[str, np.ndarray] = field(default_factory=dict)  # non-root, (F, 3) m
+    warnings: list[str] = field(default_factory=list)
+
+
+@dataclass
+class _Node:
+    name: str
+    parent: int
+    offset: np.ndarray
+    line: int
+    channels: list[str] = field(default_factory=list)  # e.g. ["Xposition", "Zrotation"]
+    end_site: np.ndarray | None = None
+
+
+# --- tokenising ------------------------------------------------------------------------
+
+def _lines(text: str) -> list[tuple[int, list[str]]]:
+    """(line number, tokens) of every non-empty line, comments stripped, braces split off."""
+    out = []
+    for n, raw in enumerate(text.splitlines(), start=1):
+        line = _COMMENT.sub("", raw).replace("{", " { ").replace("}", " } ")
+        toks = line.split()
+        if toks:
+            out.append((n, toks))
+    return out
+
+
+class _Cursor:
+    """Walks the tokens of the HIERARCHY section, keeping line numbers for errors."""
+
+    def __init__(self, lines: list[tuple[int, list[str]]], path: str | None):
+        self.toks = [(n, t) for n, ts in lines for t in ts]
+        self.pos = 0
+        self.path = path
+
+    def error(self, message: str, line: int | None = None) -> BvhError:
+        if line is None:
+            line = self.toks[min(self.pos, len(self.toks) - 1)][0] if self.toks else 0
+        return BvhError(message, line, self.path)
+
+    def peek(self) -> str | None:
+        return self.toks[self.pos][1] if self.pos < len(self.toks) else None
+
+    @property
+    def line(self) -> int:
+        return self.toks[min(self.pos, len(self.toks) - 1)][0] if self.toks else 0
+
+    def next(self, what: str) -> tuple[int, str]:
+        if self.pos >= len(self.toks):
+            raise self.error(f"unexpected end of file, expected {what}")
+        tok = self.toks[self.pos]
+        self.pos += 1
+        return tok
+
+    def expect(self, word: str) -> int:
+        n, t = self.next(repr(word))
+        if t.upper() != word.upper():
+            raise self.error(f"expected {word!r}, found {t!r}", n)
+        return n
+
+    def number(self, what: str) -> float:
+        n, t = self.next(what)
+        try:
+            v = float(t)
+        except ValueError:
+            raise self.error(f"expected a number ({what}), found {t!r}", n) from None
+        if not math.isfinite(v):
+            raise self.error(f"{what} is not finite: {t!r}", n)
+        return v
+
+    def rest_of_line(self) -> tuple[int, str]:
+        """The tokens left on the current token's line (a joint name may hold spaces)."""
+        if self.pos >= len(self.toks):
+            raise self.error("unexpected end of file, expected a joint name")
+        n = self.toks[self.pos][0]
+        words = []
+        while self.pos < len(self.toks) and self.toks[self.pos][0] == n \
+                and self.toks[self.pos][1] not in "{}":
+            words.append(self.toks[self.pos][1])
+            self.pos += 1
+        if not words:
+            raise self.error("missing joint name", n)
+        return n, " ".join(words)
+
+
+_CHANNEL = re.compile(r"^([XYZ])(position|rotation)$", re.IGNORECASE)
+
+
+def _parse_joint(cur: _Cursor, nodes: list[_Node], parent: int) -> None:
+    line, name = cur.rest_of_line()
+    if any(nd.name == name for nd in nodes):
+        raise cur.error(f"duplicate joint name {name!r}", line)
+    node = _Node(name, parent, np.zeros(3), line)
+    index = len(nodes)
+    nodes.append(node)
+    cur.expect("{")
+    seen_offset = False
+    while True:
+        n, tok = cur.next("'}'")
+        word = tok.upper()
+        if word == "}":
+            break
+        if word == "OFFSET":
+            node.offset = np.array([cur.number("OFFSET x"), cur.number("OFFSET y"),
+                                    cur.number("OFFSET z")])
+            seen_offset = True
+        elif word == "CHANNELS":
+            count = cur.number("channel count")
+            if count != int(count) or not 0 <= count <= 6:
+                raise cur.error(f"bad channel count {count:g}", n)
+            for _ in range(int(count)):
+                cn, ch = cur.next("a channel name")
+                m = _CHANNEL.match(ch)
+                if not m:
+                    raise cur.error(f"unknown channel {ch!r} in joint {name!r}", cn)
+                canon = m.group(1).upper() + m.group(2).lower()
+                if canon in node.channels:
+                    raise cur.error(f"channel {ch!r} repeated in joint {name!r}", cn)
+                node.channels.append(canon)
+        elif word == "JOINT":
+            _parse_joint(cur, nodes, index)
+        elif word == "END":
+            en, site = cur.next("'Site'")
+            if site.upper() != "SITE":
+                raise cur.error(f"expected 'End Site', found 'End {site}'", en)
+            cur.expect("{")
+            cur.expect("OFFSET")
+            end = np.array([cur.number("End Site x"), cur.number("End Site y"),
+                            cur.number("End Site z")])
+            cur.expect("}")
+            if node.end_site is not None:
+                raise cur.error(f"joint {name!r} has two End Sites", en)
+            node.end_site = end
+        else:
+            raise cur.error(f"unexpected {tok!r} in joint {name!r}", n)
+    if not seen_offset:
+        raise cur.error(f"joint {name!r} has no OFFSET", line)
+
+
+def _parse_hierarchy(cur: _Cursor) -> list[_Node]:
+    cur.expect("HIERARCHY")
+    cur.expect("ROOT")
+    nodes: list[_Node] = []
+    _parse_joint(cur, nodes, -1)
+    if cur.peek() is not None and cur.peek().upper() == "ROOT":
+        raise cur.error("more than one ROOT is not supported")
+    return nodes
+
+
+def _parse_motion(lines: list[tuple[int, list[str]]], start: int, n_channels: int,
+                  path: str | None) -> tuple[np.ndarray, int, float, list[str]]:
+    """(F, C) values, declared frame count, frame time, warnings."""
+    if start >= len(lines) or lines[start][1][0].upper() != "MOTION":
+        n = lines[start][0] if start < len(lines) else (lines[-1][0] if lines else 0)
+        raise BvhError("expected MOTION after the hierarchy", n, path)
+    notes: list[str] = []
+    i = start + 1
+
+    def header(label: str) -> tuple[int, str]:
+        nonlocal i
+        if i >= len(lines):
+            raise BvhError(f"missing '{label}' line", lines[-1][0], path)
+        n, toks = lines[i]
+        text = " ".join(toks)
+        if not text.upper().startswith(label.upper()):
+            raise BvhError(f"expected '{label}', found {text!r}", n, path)
+        i += 1
+        return n, text[len(label):].strip()
+
+    n, v = header("Frames:")
+    try:
+        declared = int(v)
+    except ValueError:
+        raise BvhError(f"bad frame count {v!r}", n, path) from None
+    if declared < 0:
+        raise BvhError(f"negative frame count {declared}", n, path)
+    n, v = header("Frame Time:")
+    try:
+        frame_time = float(v)
+    except ValueError:
+        raise BvhError(f"bad frame time {v!r}", n, path) from None
+    if not (math.isfinite(frame_time) and frame_time > 0):
+        raise BvhError(f"frame time must be positive, got {v!r}", n, path)
+
+    frames: list[np.ndarray] = []
+    buf: list[float] = []
+    buf_line = 0
+    for n, toks in lines[i:]:
+        if len(frames) >= declared:
+            notes.append(f"line {n}: more frame lines than 'Frames: {declared}'; extra ignored")
+            break
+        if not buf:
+            buf_line = n
+        try:
+            buf.extend(float(t) for t in toks)
+        except ValueError:
+            bad = next(t for t in toks if not _is_float(t))
+            raise BvhError(f"expected a number in frame {len(frames)}, found {bad!r}",
+                           n, path) from None
+        if len(buf) > n_channels:
+            raise BvhError(
+                f"frame {len(frames)} (from line {buf_line}) has {len(buf)} values, the "
+                f"hierarchy declares {n_channels} channels", n, path)
+        if len(buf) == n_channels:
+            frames.append(np.array(buf))
+            buf = []
+    if buf:
+        notes.append(f"line {buf_line}: last frame incomplete ({len(buf)} of {n_channels} "
+                     "values), dropped")
+    if len(frames) < declared:
+        notes.append(f"'Frames: {declared}' but only {len(frames)} complete frames; "
+                     "kept those")
+    values = np.array(frames).reshape(len(frames), n_channels)
+    if not np.all(np.isfinite(values)):
+        raise BvhError("motion data holds non-finite values", 0, path)
+    return values, declared, frame_time, notes
+
+
+def _is_float(t: str) -> bool:
+    try:
+        float(t)
+    except ValueError:
+        return False
+    return True
+
+
+# --- building the skeleton and clip ------------------------------------------------------
+
+def _rotation_order(channels: list[str]) -> str:
+    letters = "".join(c[0] for c in channels if c.endswith("rotation"))
+    return letters + "".join(a for a in _AXES if a not in letters) if letters else DEFAULT_ORDER
+
+
+def _tip(nodes: list[_Node], i: int, offsets: np.ndarray) -> int | None:
+    for k, nd in enumerate(nodes):
+        if nd.parent == i and np.linalg.norm(offsets[k]) > 1e-12:
+            return k
+    return None
+
+
+def read_bvh_data(path: str | Path, scale: float | None = None) -> BvhData:
+    """Read a BVH file with everything it holds; see the module doc for the rules."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace")
+    except OSError as e:
+        raise BvhError(f"cannot read: {e.strerror or e}", 0, str(path)) from None
+    return parse_bvh(text, scale=scale, name=path.stem, path=str(path))
+
+
+def parse_bvh(text: str, scale: float | None = None, name: str = "bvh",
+              path: str | None = None) -> BvhData:
+    """Read BVH text; `scale` = metres per file unit (default centimetres)."""
+    scale = DEFAULT_SCALE if scale is None else float(scale)
+    if not scale > 0:
+        raise ValueError(f"scale must be positive, got {scale}")
+    lines = _lines(text)
+    motion_at = next((k for k, (_, ts) in enumerate(lines) if ts[0].upper() == "MOTION"),
+                     len(lines))
+    cur = _Cursor(lines[:motion_at], path)
+    nodes = _parse_hierarchy(cur)
+    if cur.peek() is not None:
+        raise cur.error(f"unexpected {cur.peek()!r} after the hierarchy")
+    n_channels = sum(len(nd.channels) for nd in nodes)
+    values, declared, frame_time, notes = _parse_motion(lines, motion_at, n_channels, path)
+    F = values.shape[0]
+    if F == 0:
+        raise BvhError("the file has no complete frame of motion", 0, path)
+
+    offsets = np.array([nd.offset for nd in nodes]) * scale
+    channels = np.zeros((F, len(nodes), 3))
+    root = np.tile(offsets[0], (F, 1))
+    translations: dict[str, np.ndarray] = {}
+    col = 0
+    for j, nd in enumerate(nodes):
+        order = _rotation_order(nd.channels)
+        trans = np.tile(nd.offset, (F, 1)).astype(float)
+        has_pos = False
+        for ch in nd.channels:
+            axis = _AXES.index(ch[0])
+            if ch.endswith("rotation"):
+                channels[:, j, order.index(ch[0])] = values[:, col]
+            else:
+                trans[:, axis] = values[:, col]
+                has_pos = True
+            col += 1
+        if not has_pos:
+            continue
+        trans *= scale
+        if j == 0:
+            root = trans
+        elif np.allclose(trans, trans[0], atol=1e-9, rtol=0):
+            offsets[j] = trans[0]  # a constant translation channel is the joint's offset
+        else:
+            translations[nd.name] = trans
+            notes.append(f"joint {nd.name!r}: translation channels vary over the clip; the "
+                         "Clip keeps its rotations only (values in BvhData.translations)")
+
+    joints = []
+    for j, nd in enumerate(nodes):
+        end = None
+        if nd.end_site is not None and np.linalg.norm(nd.end_site) > 0:
+            end = tuple(float(v) for v in nd.end_site * scale)
+        joints.append(Joint(name=nd.name, parent=nd.parent,
+                            offset=tuple(float(v) for v in offsets[j]),
+                            order=_rotation_order(nd.channels), tip=_tip(nodes, j, offsets),
+                            end_site=end))
+    skeleton = Skeleton(name=name, joints=tuple(joints), unit_scale=scale)
+    clip = Clip(skeleton, 1.0 / frame_time, root, channels)
+    return BvhData(skeleton, clip, frame_time, declared, scale, translations, notes)
+
+
+def read_bvh(path: str | Path, scale: float | None = None) -> tuple[Skeleton, Clip]:
+    """Read any BVH file into (Skeleton, Clip) in metres; issues BvhWarning for oddities."""
+    data = read_bvh_data(path, scale)
+    for note in data.warnings:
+        warnings.warn(f"{path}: {note}", BvhWarning, stacklevel=2)
+    return data.skeleton, data.clip
+
+
+# --- writing ---------------------------------------------------------------------------
+
+def unit_scale(unit: str | float) -> float:
+    """Metres per file unit for "cm", "m", "mm" or a positive number."""
+    if isinstance(unit, str):
+        try:
+            return UNITS[unit.lower()]
+        except KeyError:
+            raise ValueError(f"unknown unit {unit!r}; use one of {sorted(UNITS)} "
+                             "or metres per unit") from None
+    s = float(unit)
+    if not s > 0:
+        raise ValueError(f"unit scale must be positive, got {unit}")
+    return s
+
+
+def sanitise_name(name: str) -> str:
+    """A BVH-safe joint name: whitespace and odd characters become '_'."""
+    out = re.sub(r"[^A-Za-z0-9_.:\-]+", "_", name.strip())
+    return out or "joint"
+
+
+def bvh_names(skeleton: Skeleton) -> list[str]:
+    """Sanitised, unique joint names in skeleton order (what `bvh_text` writes)."""
+    names: list[str] = []
+    for n in skeleton.names:
+        base = s = sanitise_name(n)
+        k = 2
+        while s in names:
+            s, k = f"{base}_{k}", k + 1
+        names.append(s)
+    return names
+
+
+def _fmt(values: np.ndarray) -> str:
+    # 7 decimals: angles kept to 5e-8 degrees, centimetres to 5e-10 m
+    return " ".join(f"{v:.7f}" for v in values)
+
+
+def _hierarchy(skeleton: Skeleton, units: float) -> list[str]:
+    names = bvh_names(skeleton)
+    children = {i: skeleton.children(i) for i in range(len(skeleton))}
+    out = ["HIERARCHY"]
+
+    def emit(i: int, depth: int) -> None:
+        j = skeleton.joints[i]
+        pad = "\t" * depth
+        if not re.fullmatch(r"[XYZ]{3}", j.order):
+            raise ValueError(f"joint {j.name!r}: order {j.order!r} is not three of X, Y, Z")
+        rot = " ".join(f"{a}rotation" for a in j.order)
+        out.append(f"{pad}{'ROOT' if j.parent < 0 else 'JOINT'} {names[i]}")
+        out.append(f"{pad}{{")
+        out.append(f"{pad}\tOFFSET {_fmt(np.asarray(j.offset) / units)}")
+        if j.parent < 0:
+            out.append(f"{pad}\tCHANNELS 6 Xposition Yposition Zposition {rot}")
+        else:
+            out.append(f"{pad}\tCHANNELS 3 {rot}")
+        for k in children[i]:
+            emit(k, depth + 1)
+        if not children[i]:  # BVH allows an End Site only in a leaf
+            end = np.zeros(3) if j.end_site is None else np.asarray(j.end_site) / units
+            out.extend([f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET {_fmt(end)}",
+                    f"{pad}\t}}"])
+        out.append(f"{pad}}}")
+
+    emit(0, 0)
+    return out
+
+
+def _file_order(skeleton: Skeleton) -> list[int]:
+    """Joints in the depth-first order the hierarchy is written (= motion column order)."""
+    order: list[int] = []
+
+    def walk(i: int) -> None:
+        order.append(i)
+        for k in skeleton.children(i):
+            walk(k)
+
+    walk(0)
+    return order
+
+
+def bvh_text(clip: Clip, unit: str | float = "cm") -> str:
+    """The BVH file for `clip`: rest pose = skeleton offsets, Y-up, in `unit`."""
+    skel = clip.skeleton
+    if sum(1 for j in skel.joints if j.parent < 0) != 1 or skel.joints[0].parent >= 0:
+        raise ValueError("BVH needs exactly one root, the first joint")
+    units = unit_scale(unit)
+    lines = _hierarchy(skel, units)
+    order = _file_order(skel)
+    table = np.concatenate([clip.root / units,
+                            clip.channels[:, order, :].reshape(clip.n_frames, -1)], axis=1)
+    lines += ["MOTION", f"Frames: {clip.n_frames}", f"Frame Time: {1.0 / clip.fps!r}"]
+    lines += [_fmt(row) for row in table]
+    return "\n".join(lines) + "\n"
+
+
+def write_bvh(clip: Clip, path: str | Path, unit: str | float = "cm") -> Path:
+    """Write `clip` as BVH atomically (a failed write leaves the old file)."""
+    from nodegraph.fileio import atomic_write
+
+    return atomic_write(path, bvh_text(clip, unit))
