@@ -1,0 +1,200 @@
+"""Camera rigs for triangulation: the `camera_rig` port value and node `rotoscope.camera_rig`.
+
+A rig names the triangulation method and holds one `Camera` per view:
+- `orthogonal`: the thesis's two views at right angles ("front" and "side"); the cameras
+  only fix each view's size and the pixel where the focal point appears.
+- `perspective`: the same two views, each camera given by its distance to the focal
+  point and its field of view (the thesis's inverse-perspective remedy).
+- `calibrated`: any cameras (intrinsics + pose), e.g. from a ChArUco calibration, read
+  from a rig file `{"format": "rotograph.rig", "version": 1, "cameras": [Camera.to_dict()]}`.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from nodes.anim.camera import Camera, front_camera, side_camera
+
+METHODS = ("orthogonal", "perspective", "calibrated")
+RIG_FORMAT, RIG_VERSION = "rotograph.rig", 1
+
+
+@dataclass(frozen=True, eq=False)
+class CameraRig:
+    method: str
+    cameras: tuple[Camera, ...]
+    focal_point: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"unknown triangulation method {self.method!r}; use one of {METHODS}")
+        names = [c.name for c in self.cameras]
+        if len(set(names)) != len(names):
+            raise ValueError(f"camera names must be unique, got {names}")
+        if self.method == "orthogonal" and not {"front", "side"} <= set(names):
+            raise ValueError("an orthogonal rig needs views named 'front' and 'side'")
+
+    @property
+    def names(self) -> list[str]:
+        return [c.name for c in self.cameras]
+
+    def camera(self, name: str) -> Camera:
+        for c in self.cameras:
+            if c.name == name:
+                return c
+        raise KeyError(f"rig has no camera {name!r} (has {self.names})")
+
+    @property
+    def metric(self) -> bool:
+        """Whether triangulated points come out in metres (else view-frame pixels)."""
+        return self.method != "orthogonal"
+
+    def content_key(self) -> bytes:
+        return repr((self.method, [c.to_dict() for c in self.cameras],
+                     self.focal_point.tolist())).encode()
+
+
+def two_view_rig(method: str = "perspective", distance: float = 4.0, fov_deg: float = 50.0,
+                 size: tuple[int, int] = (1280, 720),
+                 focal_point: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> CameraRig:
+    """The thesis's front/side pair, equidistant from and aimed at the focal point."""
+    fp = np.asarray(focal_point, float)
+    cams = (front_camera(distance, fov_deg, size, fp), side_camera(distance, fov_deg, size, fp))
+    return CameraRig(method, cams, fp)
+
+
+def rig_to_dict(rig: CameraRig) -> dict[str, Any]:
+    return {"format": RIG_FORMAT, "version": RIG_VERSION, "method": rig.method,
+            "focal_point": rig.focal_point.tolist(),
+            "cameras": [c.to_dict() for c in rig.cameras]}
+
+
+def rig_from_dict(d: dict[str, Any]) -> CameraRig:
+    if d.get("format") != RIG_FORMAT:
+        raise ValueError(f"not a rig file: format is {d.get('format')!r}, expected {RIG_FORMAT!r}")
+    if int(d.get("version", 0)) > RIG_VERSION:
+        raise ValueError(f"rig file version {d['version']} is newer than supported "
+                         f"({RIG_VERSION}); update rotograph")
+    cams = tuple(Camera.from_dict(c) for c in d.get("cameras", []))
+    if len(cams) < 2:
+        raise ValueError(f"a rig needs at least two cameras, the file has {len(cams)}")
+    return CameraRig(d.get("method", "calibrated"), cams,
+                     np.asarray(d.get("focal_point", [0.0, 0.0, 0.0]), float))
+
+
+def read_rig(path: str | Path) -> CameraRig:
+    with open(path, encoding="utf-8") as fh:
+        return rig_from_dict(json.load(fh))
+
+
+def write_rig(rig: CameraRig, path: str | Path) -> Path:
+    from nodegraph.fileio import atomic_write
+
+    return atomic_write(path, json.dumps(rig_to_dict(rig), indent=1))
+
+
+def project_segments(rig: CameraRig, joints: np.ndarray, tips: np.ndarray,
+                     links: list[int], names: list[str]) -> dict[str, dict[str, np.ndarray]]:
+    """The stick figure a perfect animator would draw: per view, link -> (2, 2) pixels.
+
+    `joints`/`tips` are (J, 3) world positions (forward_kinematics(with_tips=True)).
+    Orthogonal rigs project orthographically (1 px per `px_per_m` is the caller's business:
+    pass pre-scaled points); the others through the pinhole cameras."""
+    out: dict[str, dict[str, np.ndarray]] = {}
+    ends = np.stack([joints[links], tips[links]], axis=1)  # (L, 2, 3)
+    for cam in rig.cameras:
+        px = orthographic_project(rig, cam, ends) if rig.method == "orthogonal" \
+            else cam.project(ends)
+        out[cam.name] = {names[j]: px[k] for k, j in enumerate(links)}
+    return out
+
+
+def focal_pixel(rig: CameraRig, cam: Camera) -> np.ndarray:
+    """Where the focal point appears in this view: the origin of the thesis's window frame."""
+    return cam.project(rig.focal_point[None])[0]
+
+
+def orthographic_project(rig: CameraRig, cam: Camera, points: np.ndarray) -> np.ndarray:
+    """World (view-frame units) -> pixels, by the thesis's right-angle views (no perspective).
+
+    Image axes follow the camera's own x (right) and y (down) axes, centred on the focal
+    point; one world unit is one pixel."""
+    rel = np.asarray(points, float) - rig.focal_point
+    return focal_pixel(rig, cam) + rel @ cam.R[:2].T
+
+
+def ideal_trace_key(rig: CameraRig, skeleton: Any, frame: int, root: np.ndarray,
+                    quats: np.ndarray, px_per_m: float = 1.0, twist_for: str = "twist_links"
+                    ) -> Any:
+    """The `TraceKey` a perfect animator would draw for a pose: every link in every view,
+    the root mark, and the pose's own twist for the twist links (`twist_for="all"`: every
+    link). Orthogonal rigs project world * `px_per_m` through the right-angle views."""
+    from nodes.anim.motion import forward_kinematics
+    from nodes.anim.trace import TraceKey
+
+    from .solve import link_twists
+
+    joints, tips = forward_kinematics(skeleton, root, quats, with_tips=True)
+    joints, tips = joints[0], tips[0]
+    if rig.method == "orthogonal":
+        joints, tips = joints * px_per_m, tips * px_per_m
+    links = list(skeleton.link_indices)
+    segs = project_segments(rig, joints, tips, links, skeleton.names)
+    roots = {c.name: (orthographic_project(rig, c, joints[:1]) if rig.method == "orthogonal"
+                      else c.project(joints[:1]))[0] for c in rig.cameras}
+    tw = link_twists(skeleton, np.asarray(quats, float).reshape(1, -1, 4))[0]
+    chosen = {n: float(tw[i]) for i, n in zip(links, skeleton.links, strict=True)
+              if twist_for == "all" or skeleton.joints[i].twist_link}
+    return TraceKey(frame=int(frame), segments=segs, twist=chosen, root=roots)
+
+
+# --- node ------------------------------------------------------------------
+
+def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
+    from nodegraph import NodeError
+
+    method = params["method"]
+    if method == "calibrated":
+        if not params["file"]:
+            raise NodeError("a calibrated rig needs a rig file (rotograph.rig JSON)")
+        try:
+            rig = read_rig(params["file"])
+        except (OSError, ValueError, KeyError) as exc:
+            raise NodeError(f"cannot read rig file {params['file']}: {exc}") from exc
+        return {"rig": CameraRig("calibrated", rig.cameras, rig.focal_point)}
+    size = (int(params["width"]), int(params["height"]))
+    return {"rig": two_view_rig(method, float(params["distance"]), float(params["fov"]), size)}
+
+
+def _node_types() -> list:
+    try:
+        from nodegraph import NodeType, Output, Param, file_identity
+    except ImportError:  # engine not installed yet: the maths above still works
+        return []
+    return [NodeType(
+        name="rotoscope.camera_rig", category="rotoscope",
+        doc="Cameras for triangulation: orthogonal or perspective front/side pair from "
+            "distance and field of view, or a calibrated rig file (rotograph.rig JSON).",
+        inputs=(),
+        outputs=(Output("rig", "camera_rig"),),
+        params=(
+            Param("method", "choice", "perspective", choices=METHODS,
+                  doc="orthogonal: thesis view frame in pixels; perspective: distance + FOV; "
+                      "calibrated: rig file"),
+            Param("distance", "float", 4.0, min=0.1, max=100.0, doc="camera to focal point, m"),
+            Param("fov", "float", 50.0, min=1.0, max=170.0, doc="horizontal field of view, deg"),
+            Param("width", "int", 1280, min=1, max=16384, doc="image width, px"),
+            Param("height", "int", 720, min=1, max=16384, doc="image height, px"),
+            Param("file", "path", "", widget="file", doc="calibrated rig JSON"),
+        ),
+        compute=_compute,
+        fingerprint=lambda params: file_identity(params["file"]),
+    )]
+
+
+NODE_TYPES = _node_types()

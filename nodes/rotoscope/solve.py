@@ -1,0 +1,392 @@
+"""Solve joint rotations from triangulated segments (thesis §3.1, DESIGN §1 step 4).
+
+Analytic and exact, no search. Walk the tree from the root; every joint's local rotation
+(relative to its parent) is found from the traced segments attached to it:
+
+* A joint that is a traced link (it has a tip at non-zero distance) gets
+      Q = S · T(θ)
+  with S the shortest-arc rotation taking the link's rest direction r (the tip offset, in
+  the parent's frame at rest) onto the traced direction d expressed in the parent's frame,
+  and T(θ) the rotation by θ about r.
+
+  **Twist** θ is therefore the angle, right-handed about the link's own axis (joint -> tip),
+  between the solved pose and the swing-only pose S: rotating the swing-only limb about
+  its own axis by θ gives the solved limb (S T(θ) = R_d(θ) S). Conversely the twist of any
+  rotation Q is the angle of the twist factor of its swing-twist decomposition about r
+  (`twist_angles`), so a hand-entered value reads back exactly. θ is the hand-entered
+  value from the trace (`TraceKey.twist`, meant for the near-vertical links whose twist a
+  segment cannot show), else the link's `default_twist`.
+
+* A joint that has no traced link of its own (a zero-length bone, e.g. the CMU root whose
+  children all start at its origin) is oriented by the start points of the traced links
+  rigidly attached to it (children, and grandchildren through motionless joints): the
+  rotation that best maps their rest positions onto the traced ones (Kabsch, by SVD).
+
+* Anything else (motionless or untraced joints) stays at rest.
+
+A link missing from a keyframe keeps its rotation from the previous keyframe of the batch
+in which it was present (flagged CARRIED), or rest if there is none (flagged REST).
+Manual overrides (from the editor's limb tweaks) are then applied per keyframe and link
+as `Q <- O · Q` with O = Euler offsets [x, y, z] in degrees composed in the joint's own
+channel order: the limb is rotated about its parent's axes at the joint (flagged HAND_SET).
+
+The thesis's own check is kept: each rest segment is rotated by the solved world rotation
+and compared with the traced segment; the angle per link is reported (`check_angles`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from nodes.anim.motion import CARRIED, HAND_SET, REST, SOLVED, Pose
+from nodes.anim.skeleton import Skeleton
+
+from .triangulate import Segments3D
+
+LINK, RIGID, FIXED = "link", "rigid", "fixed"
+IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+# --- the plan: how each joint of a skeleton is solved ----------------------
+
+@dataclass(frozen=True)
+class JointPlan:
+    kind: str  # LINK, RIGID or FIXED
+    link: int = -1  # LINK: column of this joint's own traced link
+    attached: tuple[int, ...] = ()  # RIGID: columns of links whose start is rigid in this frame
+    local: np.ndarray | None = None  # RIGID: (n, 3) rest positions of those starts, joint frame
+
+
+@dataclass(frozen=True, eq=False)
+class SolvePlan:
+    skeleton: Skeleton
+    links: tuple[str, ...]  # columns of the arrays the solver reads
+    joints: tuple[JointPlan, ...]
+    root_attached: tuple[int, ...]  # columns whose start is rigid in the root frame
+    root_local: np.ndarray  # (n, 3) their rest positions relative to the root joint
+
+
+@lru_cache(maxsize=32)
+def plan_for(skeleton: Skeleton) -> SolvePlan:
+    links = tuple(skeleton.links)
+    col = {skeleton.index(n): c for c, n in enumerate(links)}
+    plans = []
+    for i in range(len(skeleton)):
+        if i in col:
+            plans.append(JointPlan(LINK, link=col[i]))
+            continue
+        cols, local = _attached_starts(skeleton, i, col)
+        if len(cols) >= 3 and _spans_plane(local):
+            plans.append(JointPlan(RIGID, attached=tuple(cols), local=local))
+        else:
+            plans.append(JointPlan(FIXED))
+    rcols, rlocal = _attached_starts(skeleton, 0, col)
+    if 0 in col:  # the root's own link starts at the root itself
+        rcols, rlocal = [col[0]] + rcols, np.vstack([np.zeros((1, 3)), rlocal])
+    return SolvePlan(skeleton, links, tuple(plans), tuple(rcols), rlocal.reshape(-1, 3))
+
+
+def _attached_starts(skeleton: Skeleton, i: int, col: Mapping[int, int]
+                     ) -> tuple[list[int], np.ndarray]:
+    """Traced links whose joint sits rigidly in joint i's frame: its children, and further
+    descendants reached only through joints that stay at rest (not traced, not rigid)."""
+    cols, local = [], []
+    stack = [(c, skeleton.offsets[c]) for c in skeleton.children(i)]
+    while stack:
+        j, pos = stack.pop()
+        if j in col:
+            cols.append(col[j])
+            local.append(pos)
+        elif not skeleton.joints[j].traceable or np.linalg.norm(skeleton.tip_offsets[j]) < 1e-9:
+            stack.extend((c, pos + skeleton.offsets[c]) for c in skeleton.children(j))
+    return cols, np.array(local, float).reshape(-1, 3)
+
+
+def _spans_plane(local: np.ndarray) -> bool:
+    c = local - local.mean(axis=0)
+    s = np.linalg.svd(c, compute_uv=False)
+    return len(s) >= 2 and s[1] > 1e-6 * max(s[0], 1e-12)
+
+
+# --- batched rotation helpers (scipy Rotation has no batched shortest arc) --
+
+def shortest_arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, 3) unit vectors a, b -> (N, 4) quaternions of the minimal rotation taking a to b."""
+    w = 1.0 + np.einsum("ni,ni->n", a, b)
+    xyz = np.cross(a, b)
+    flip = w < 1e-12  # antiparallel: half turn about any axis perpendicular to a
+    if flip.any():
+        other = np.where(np.abs(a[flip, 0:1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])
+        axis = np.cross(a[flip], other)
+        xyz[flip] = axis / np.linalg.norm(axis, axis=1, keepdims=True)
+        w[flip] = 0.0
+    q = np.concatenate([xyz, w[:, None]], axis=1)
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def twist_angles(quats: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """(N, 4) rotations, (3,) or (N, 3) axis -> (N,) twist about that axis, degrees in
+    (-180, 180]: the angle of T in the swing-twist decomposition Q = S · T."""
+    axis = np.broadcast_to(np.asarray(axis, float), quats[:, :3].shape)
+    axis = axis / np.linalg.norm(axis, axis=1, keepdims=True)
+    proj = np.einsum("ni,ni->n", quats[:, :3], axis)
+    ang = 2.0 * np.arctan2(proj, quats[:, 3])
+    return np.rad2deg((ang + np.pi) % (2 * np.pi) - np.pi)
+
+
+def link_twists(skeleton: Skeleton, quats: np.ndarray) -> np.ndarray:
+    """(K, J, 4) local rotations -> (K, J) twist of each joint about its rest link axis,
+    degrees (0 where the joint has no link). Reads back exactly what the solve applied."""
+    K, J = quats.shape[:2]
+    out = np.zeros((K, J))
+    for i in skeleton.link_indices:
+        out[:, i] = twist_angles(quats[:, i], skeleton.tip_offsets[i])
+    return out
+
+
+def kabsch(local: np.ndarray, world: np.ndarray, weight: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Best rotation R with R @ local_i ~ world_i (both centred by weight), batched.
+
+    local (n, 3), world (N, n, 3), weight (N, n) -> quats (N, 4), ok (N,) (enough spread)."""
+    wsum = weight.sum(axis=1, keepdims=True)
+    safe = np.maximum(wsum, 1e-12)
+    lc = local[None] - (weight[..., None] * local[None]).sum(1, keepdims=True) / safe[..., None]
+    wc = world - (weight[..., None] * world).sum(1, keepdims=True) / safe[..., None]
+    H = np.einsum("kn,kni,knj->kij", weight, lc, wc)
+    U, s, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(Vt.transpose(0, 2, 1) @ U.transpose(0, 2, 1)))
+    D = np.tile(np.eye(3), (len(H), 1, 1))
+    D[:, 2, 2] = d
+    R = Vt.transpose(0, 2, 1) @ D @ U.transpose(0, 2, 1)
+    ok = (s[:, 1] > 1e-9 * np.maximum(s[:, 0], 1e-300)) & (wsum[:, 0] >= 3)
+    R[~ok] = np.eye(3)
+    return Rotation.from_matrix(R).as_quat(), ok
+
+
+# --- the batched solve -----------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class Observations:
+    """Arrays the solver reads, one row per keyframe, one column per plan link."""
+
+    frames: np.ndarray  # (K,)
+    starts: np.ndarray  # (K, L, 3) traced joint positions
+    ends: np.ndarray  # (K, L, 3) traced tip positions
+    valid: np.ndarray  # (K, L) link traced at that keyframe
+    twist: np.ndarray  # (K, L) hand-entered twist, degrees; NaN = link default
+    root: np.ndarray  # (K, 3) traced root mark; NaN where none
+    metric: bool
+
+
+def observations(plan: SolvePlan, segs: Sequence[Segments3D]) -> Observations:
+    K, L = len(segs), len(plan.links)
+    starts = np.zeros((K, L, 3))
+    ends = np.zeros((K, L, 3))
+    valid = np.zeros((K, L), bool)
+    twist = np.full((K, L), np.nan)
+    root = np.full((K, 3), np.nan)
+    col = {n: c for c, n in enumerate(plan.links)}
+    for k, s in enumerate(segs):
+        for name, seg in s.segments.items():
+            c = col.get(name)
+            if c is not None:
+                starts[k, c], ends[k, c] = seg[0], seg[1]
+                valid[k, c] = True
+        for name, t in s.twist.items():
+            c = col.get(name)
+            if c is not None:
+                twist[k, c] = t
+        if s.root is not None:
+            root[k] = s.root
+    units = {s.units for s in segs}
+    if len(units) > 1:
+        raise ValueError(f"segments mix units {sorted(units)}")
+    frames = np.array([s.frame for s in segs], dtype=np.int64)
+    return Observations(frames, starts, ends, valid, twist, root, units != {"px"})
+
+
+Overrides = Mapping[int, Mapping[str, Sequence[float]]]
+
+
+@dataclass(frozen=True, eq=False)
+class Solution:
+    quats: np.ndarray  # (K, J, 4) local rotations
+    world: np.ndarray  # (K, J, 4) world rotations
+    root: np.ndarray  # (K, 3) metres (rest root height when the segments are in pixels)
+    provenance: np.ndarray  # (K, J) object array of SOLVED/CARRIED/REST/HAND_SET
+
+
+def solve_observations(plan: SolvePlan, obs: Observations,
+                       overrides: Overrides | None = None) -> Solution:
+    sk = plan.skeleton
+    K, J = len(obs.frames), len(sk)
+    quats = np.tile(IDENTITY, (K, J, 1))
+    world = np.tile(IDENTITY, (K, J, 1))
+    prov = np.full((K, J), REST, dtype=object)
+    dirs = obs.ends - obs.starts
+    offs = _override_rotations(sk, obs.frames, overrides or {})
+    for i, jp in enumerate(plan.joints):
+        p = sk.parents[i]
+        parent = Rotation.from_quat(world[:, p]) if p >= 0 else Rotation.identity(K)
+        if jp.kind == LINK:
+            q, ok = _solve_link(sk, i, parent, dirs[:, jp.link], obs.valid[:, jp.link],
+                                obs.twist[:, jp.link])
+        elif jp.kind == RIGID:
+            cols = list(jp.attached)
+            inv = Rotation.from_quat(np.repeat(world[:, p] if p >= 0 else quats[:, 0],
+                                               len(cols), axis=0)).inv()
+            pts = inv.apply(obs.starts[:, cols].reshape(-1, 3)).reshape(K, len(cols), 3)
+            q, ok = kabsch(jp.local, pts, obs.valid[:, cols].astype(float))
+        else:
+            q, ok = np.tile(IDENTITY, (K, 1)), np.zeros(K, bool)
+        q, prov[:, i] = _carry(q, ok, FIXED if jp.kind == FIXED else jp.kind)
+        if i in offs:
+            has, rot = offs[i]
+            q[has] = (rot[has] * Rotation.from_quat(q[has])).as_quat()
+            prov[has, i] = HAND_SET
+        quats[:, i] = q
+        world[:, i] = q if p < 0 else (parent * Rotation.from_quat(q)).as_quat()
+    return Solution(quats, world, _roots(plan, obs, world[:, 0]), prov)
+
+
+def _solve_link(sk: Skeleton, i: int, parent: Rotation, d: np.ndarray, valid: np.ndarray,
+                twist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    r = sk.tip_offsets[i] / np.linalg.norm(sk.tip_offsets[i])
+    local = parent.inv().apply(d) if len(d) else d.reshape(0, 3)
+    n = np.linalg.norm(local, axis=1)
+    ok = valid & (n > 1e-12)
+    local = np.where(ok[:, None], local / np.where(n > 1e-12, n, 1.0)[:, None], r)
+    swing = shortest_arc(np.broadcast_to(r, local.shape), local)
+    theta = np.deg2rad(np.where(np.isnan(twist), sk.joints[i].default_twist, twist))
+    if not np.any(theta):
+        return swing, ok
+    t = Rotation.from_rotvec(theta[:, None] * r)
+    return (Rotation.from_quat(swing) * t).as_quat(), ok
+
+
+def _carry(q: np.ndarray, ok: np.ndarray, kind: str) -> tuple[np.ndarray, np.ndarray]:
+    """Fill keyframes where the joint could not be solved from the last one where it was."""
+    K = len(q)
+    prov = np.where(ok, SOLVED, REST).astype(object)
+    if kind == FIXED or ok.all():
+        return q, prov
+    last = np.maximum.accumulate(np.where(ok, np.arange(K), -1)) if K else np.zeros(0, int)
+    carried = ~ok & (last >= 0)
+    q = q.copy()
+    q[carried] = q[last[carried]]
+    q[~ok & (last < 0)] = IDENTITY
+    prov[carried] = CARRIED
+    return q, prov
+
+
+def _override_rotations(sk: Skeleton, frames: np.ndarray, overrides: Overrides
+                        ) -> dict[int, tuple[np.ndarray, Rotation]]:
+    """joint -> (keyframes that have an override, their offset rotations (K,))."""
+    out: dict[int, tuple[np.ndarray, Rotation]] = {}
+    row = {int(f): k for k, f in enumerate(frames)}
+    for frame, per_link in overrides.items():
+        k = row.get(int(frame))
+        if k is None:
+            continue
+        for name, xyz in per_link.items():
+            i = sk.index(name)
+            has, eul = out.get(i, (np.zeros(len(frames), bool), np.zeros((len(frames), 3))))
+            order = sk.joints[i].order
+            xyz = np.asarray(xyz, float).reshape(3)
+            has[k], eul[k] = True, [xyz["XYZ".index(a.upper())] for a in order]
+            out[i] = (has, eul)
+    return {i: (has, Rotation.from_euler(sk.joints[i].order, eul, degrees=True))
+            for i, (has, eul) in out.items()}
+
+
+def _roots(plan: SolvePlan, obs: Observations, root_world: np.ndarray) -> np.ndarray:
+    """Metric data: the traced root mark, else the root's attached link starts mapped back.
+    Pixel data: the rest height (rotoscope.bounding_volume_scale places the root)."""
+    K = len(obs.frames)
+    rest = np.tile(plan.skeleton.rest_positions[0], (K, 1))
+    if not obs.metric:
+        return rest
+    root = obs.root.copy()
+    need = np.isnan(root).any(axis=1)
+    if need.any() and plan.root_attached:
+        cols = list(plan.root_attached)
+        w = obs.valid[:, cols].astype(float)
+        rot = Rotation.from_quat(np.repeat(root_world, len(cols), axis=0))
+        est = obs.starts[:, cols] - rot.apply(np.tile(plan.root_local, (K, 1))).reshape(K, -1, 3)
+        got = w.sum(axis=1) > 0
+        mean = (w[..., None] * est).sum(axis=1) / np.maximum(w.sum(axis=1), 1)[:, None]
+        fill = need & got
+        root[fill] = mean[fill]
+    still = np.isnan(root).any(axis=1)
+    root[still] = rest[still]
+    return root
+
+
+# --- the thesis's check ----------------------------------------------------
+
+def check_angles(plan: SolvePlan, obs: Observations, world: np.ndarray) -> np.ndarray:
+    """(K, L) degrees between each rest segment rotated by the solved world rotation and
+    the traced segment; NaN where the link was not traced."""
+    sk = plan.skeleton
+    idx = sk.link_indices
+    rest = sk.tip_offsets[idx]
+    K, L = obs.valid.shape
+    solved = Rotation.from_quat(world[:, idx].reshape(-1, 4)).apply(np.tile(rest, (K, 1)))
+    return np.where(obs.valid, _angle(solved.reshape(K, L, 3), obs.ends - obs.starts), np.nan)
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle between vectors, robust near 0 (atan2 of |a x b| and a . b)."""
+    cross = np.linalg.norm(np.cross(a, b), axis=-1)
+    return np.rad2deg(np.arctan2(cross, np.einsum("...i,...i->...", a, b)))
+
+
+# --- Segments3D -> Pose ----------------------------------------------------
+
+def solve_keys(skeleton: Skeleton, segs: Sequence[Segments3D],
+               overrides: Overrides | None = None) -> list[Pose]:
+    """Solve many keyframes in one batch (sorted by frame; carrying runs in that order)."""
+    plan = plan_for(skeleton)
+    segs = sorted(segs, key=lambda s: s.frame)
+    sol = solve_observations(plan, observations(plan, segs), overrides)
+    names = skeleton.names
+    return [Pose(skeleton, int(s.frame), sol.root[k], sol.quats[k],
+                 dict(zip(names, sol.provenance[k], strict=True))) for k, s in enumerate(segs)]
+
+
+METHODS: dict[str, Callable[..., list[Pose]]] = {"analytic": solve_keys}
+
+
+def check_report(skeleton: Skeleton, segs: Sequence[Segments3D], poses: Sequence[Pose]
+                 ) -> dict[str, Any]:
+    """Per keyframe and link, the thesis's check angle; plus provenance counts."""
+    plan = plan_for(skeleton)
+    by_frame = {p.frame: p for p in poses}
+    segs = [s for s in sorted(segs, key=lambda s: s.frame) if s.frame in by_frame]
+    obs = observations(plan, segs)
+    from nodes.anim.motion import world_rotations
+
+    quats = np.array([by_frame[s.frame].quats for s in segs]).reshape(-1, len(skeleton), 4)
+    ang = check_angles(plan, obs, world_rotations(skeleton, quats))
+    per_key: dict[int, Any] = {}
+    counts: dict[str, int] = {}
+    for k, s in enumerate(segs):
+        prov = dict(by_frame[s.frame].provenance)
+        for v in prov.values():
+            counts[v] = counts.get(v, 0) + 1
+        per_key[s.frame] = {
+            "check_deg": {n: float(ang[k, c]) for c, n in enumerate(plan.links)
+                          if not np.isnan(ang[k, c])},
+            "carried": [n for n, v in prov.items() if v == CARRIED],
+            "hand_set": [n for n, v in prov.items() if v == HAND_SET]}
+    fin = ang[np.isfinite(ang)]
+    return {"keyframes": len(segs), "provenance": counts,
+            "check_deg_mean": float(fin.mean()) if fin.size else None,
+            "check_deg_max": float(fin.max()) if fin.size else None, "per_key": per_key}

@@ -1,0 +1,266 @@
+"""Triangulate traced stick figures into 3D segments (thesis §3.1–3.2.2, DESIGN §1 step 3).
+
+Three methods, set by the rig (`rotoscope.rig.CameraRig.method`):
+- `orthogonal`: the thesis's view frame `(X_front, (Y_front + Y_side) / 2, X_side)` after
+  centring each window on the focal point and flipping image y. Pixel units.
+- `perspective`: each endpoint back-projected as a ray from every camera; the rays are
+  intersected in the least-squares sense (closest point to all rays). Metres.
+- `calibrated`: linear (DLT) triangulation from the cameras' projection matrices, with
+  OpenCV's `triangulatePoints` for points seen in two views; lens distortion is removed
+  first with `cv2.undistortPoints`. Metres.
+
+Per keyframe the output (`Segments3D`) holds the 3D segment (joint, tip) of every link
+seen in enough views, its reprojection error in pixels (RMS over endpoints and views)
+and, where metric, in millimetres (RMS distance of the 3D endpoints from the rays), and
+the links missing in each view.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from nodes.anim.camera import Camera
+
+from .rig import CameraRig, orthographic_project
+
+
+class TraceKeyLike(Protocol):
+    """What triangulation reads from a `nodes.anim.trace.TraceKey`."""
+
+    frame: int
+    segments: Mapping[str, Mapping[str, np.ndarray]]
+    twist: Mapping[str, float]
+    root: Mapping[str, np.ndarray]
+
+
+@dataclass(frozen=True, eq=False)
+class Segments3D:
+    frame: int
+    units: str  # "px" (orthogonal view frame, pixels) or "m"
+    segments: dict[str, np.ndarray]  # link -> (2, 3): [joint, tip]
+    reproj_px: dict[str, float]  # link -> RMS reprojection error, pixels
+    reproj_mm: dict[str, float] | None  # link -> RMS ray distance, mm (metric methods)
+    missing: dict[str, list[str]]  # view -> skeleton links not traced in that view
+    root: np.ndarray | None = None  # (3,) triangulated root mark, if traced in enough views
+    twist: dict[str, float] = field(default_factory=dict)  # hand-entered twist, degrees
+
+    def content_key(self) -> bytes:
+        h = hashlib.blake2b(digest_size=16)
+        h.update(repr((self.frame, self.units, sorted(self.twist.items()),
+                       sorted((v, tuple(ls)) for v, ls in self.missing.items()))).encode())
+        for name in sorted(self.segments):
+            h.update(name.encode())
+            h.update(np.ascontiguousarray(self.segments[name]).tobytes())
+        if self.root is not None:
+            h.update(np.ascontiguousarray(self.root).tobytes())
+        return h.digest()
+
+
+# --- point triangulation, vectorised over any number of points -------------
+
+def triangulate_points(rig: CameraRig, pixels: np.ndarray, seen: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
+    """pixels (V, N, 2) in rig camera order, seen (V, N) bool ->
+    points (N, 3), RMS reprojection px (N,), RMS ray distance mm (N,) or None, ok (N,)."""
+    pixels = np.asarray(pixels, float)
+    seen = np.asarray(seen, bool) & np.isfinite(pixels).all(axis=-1)
+    if rig.method == "orthogonal":
+        pts, ok = _orthogonal(rig, pixels, seen)
+    elif rig.method == "perspective":
+        pts, ok = _rays(rig.cameras, pixels, seen)
+    else:
+        pts, ok = _dlt(rig.cameras, _undistort(rig.cameras, pixels, seen), seen)
+    err_px = _reprojection_px(rig, pts, pixels, seen & ok[None])
+    err_mm = _ray_distance_mm(rig.cameras, pts, pixels, seen & ok[None]) if rig.metric else None
+    return pts, err_px, err_mm, ok
+
+
+def _orthogonal(rig: CameraRig, pixels: np.ndarray, seen: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The thesis's view frame: needs the point in both the front and the side window."""
+    names = rig.names
+    f, s = names.index("front"), names.index("side")
+    ok = seen[f] & seen[s]
+    front = _window_frame(rig, rig.cameras[f], pixels[f])
+    side = _window_frame(rig, rig.cameras[s], pixels[s])
+    pts = np.stack([front[:, 0], (front[:, 1] + side[:, 1]) / 2, side[:, 0]], axis=1)
+    return pts + rig.focal_point, ok
+
+
+def _window_frame(rig: CameraRig, cam: Camera, px: np.ndarray) -> np.ndarray:
+    """Pixels -> window frame: origin at the focal point's pixel, y up."""
+    from .rig import focal_pixel
+
+    d = px - focal_pixel(rig, cam)
+    return np.stack([d[:, 0], -d[:, 1]], axis=1)
+
+
+def _rays(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares intersection of back-projected rays (closed form, by hand: OpenCV has
+    no ray-intersection solver; this is the 3x3 normal equations sum (I - d d^T) X = ...)."""
+    N = pixels.shape[1]
+    A = np.zeros((N, 3, 3))
+    b = np.zeros((N, 3))
+    for v, cam in enumerate(cameras):
+        origin, d = cam.ray(np.where(seen[v][:, None], pixels[v], 0.0))
+        M = np.eye(3) - d[:, :, None] * d[:, None, :]
+        M *= seen[v][:, None, None]
+        A += M
+        b += M @ origin
+    ok = seen.sum(axis=0) >= 2
+    A[~ok] = np.eye(3)
+    return np.linalg.solve(A, b[..., None])[..., 0], ok
+
+
+def _undistort(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    out = pixels.copy()
+    for v, cam in enumerate(cameras):
+        if np.any(cam.dist) and seen[v].any():
+            import cv2
+
+            pts = pixels[v][seen[v]].reshape(-1, 1, 2)
+            out[v][seen[v]] = cv2.undistortPoints(pts, cam.K, cam.dist, P=cam.K).reshape(-1, 2)
+    return out
+
+
+def _dlt(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray
+         ) -> tuple[np.ndarray, np.ndarray]:
+    """Linear triangulation, grouped by which views see each point."""
+    N = pixels.shape[1]
+    pts = np.zeros((N, 3))
+    ok = seen.sum(axis=0) >= 2
+    patterns, inverse = np.unique(seen.T, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    for g, pattern in enumerate(patterns):
+        views = np.flatnonzero(pattern)
+        idx = np.flatnonzero((inverse == g) & ok)
+        if len(views) < 2 or not len(idx):
+            continue
+        if len(views) == 2:
+            pts[idx] = _cv2_pair(cameras[views[0]], cameras[views[1]],
+                                 pixels[views[0], idx], pixels[views[1], idx])
+        else:
+            pts[idx] = _dlt_many([cameras[v].P for v in views], pixels[views][:, idx])
+    return pts, ok
+
+
+def _cv2_pair(a: Camera, b: Camera, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
+    import cv2
+
+    X = cv2.triangulatePoints(a.P, b.P, np.ascontiguousarray(pa.T), np.ascontiguousarray(pb.T))
+    return (X[:3] / X[3]).T
+
+
+def _dlt_many(Ps: list[np.ndarray], px: np.ndarray) -> np.ndarray:
+    """Homogeneous DLT for points seen in 3+ views, batched SVD (cv2 handles only pairs)."""
+    rows = []
+    for P, uv in zip(Ps, px, strict=True):
+        rows.append(uv[:, 0:1] * P[2] - P[0])
+        rows.append(uv[:, 1:2] * P[2] - P[1])
+    A = np.stack(rows, axis=1)  # (N, 2V, 4)
+    X = np.linalg.svd(A)[2][:, -1]
+    return X[:, :3] / X[:, 3:4]
+
+
+def _project(rig: CameraRig, cam: Camera, pts: np.ndarray) -> np.ndarray:
+    return orthographic_project(rig, cam, pts) if rig.method == "orthogonal" else cam.project(pts)
+
+
+def _reprojection_px(rig: CameraRig, pts: np.ndarray, pixels: np.ndarray,
+                     seen: np.ndarray) -> np.ndarray:
+    sq = np.zeros(pts.shape[0])
+    for v, cam in enumerate(rig.cameras):
+        d = _project(rig, cam, pts) - pixels[v]
+        sq += np.where(seen[v], np.einsum("ni,ni->n", d, d), 0.0)
+    n = seen.sum(axis=0)
+    return np.sqrt(sq / np.maximum(n, 1))
+
+
+def _ray_distance_mm(cameras: Sequence[Camera], pts: np.ndarray, pixels: np.ndarray,
+                     seen: np.ndarray) -> np.ndarray:
+    sq = np.zeros(pts.shape[0])
+    for v, cam in enumerate(cameras):
+        origin, d = cam.ray(np.where(seen[v][:, None], pixels[v], 0.0))
+        w = pts - origin
+        perp = w - np.einsum("ni,ni->n", w, d)[:, None] * d
+        sq += np.where(seen[v], np.einsum("ni,ni->n", perp, perp), 0.0)
+    return 1000.0 * np.sqrt(sq / np.maximum(seen.sum(axis=0), 1))
+
+
+# --- keyframes -------------------------------------------------------------
+
+def triangulate_keys(rig: CameraRig, keys: Sequence[TraceKeyLike], links: Sequence[str]
+                     ) -> list[Segments3D]:
+    """Triangulate many keyframes at once (every endpoint of every key in one batch)."""
+    views = rig.names
+    links = list(links)
+    K, L, V = len(keys), len(links), len(views)
+    px = np.full((V, K, L + 1, 2, 2), np.nan)  # slot L holds the root mark (both ends)
+    for k, key in enumerate(keys):
+        for v, view in enumerate(views):
+            segs = key.segments.get(view, {})
+            for li, link in enumerate(links):
+                seg = segs.get(link)
+                if seg is not None:
+                    px[v, k, li] = np.asarray(seg, float).reshape(2, 2)
+            r = (key.root or {}).get(view)
+            if r is not None:
+                px[v, k, L] = np.asarray(r, float).reshape(2)
+    seen = np.isfinite(px).all(axis=-1)
+    pts, err_px, err_mm, ok = triangulate_points(
+        rig, px.reshape(V, -1, 2), seen.reshape(V, -1))
+    shape = (K, L + 1, 2)
+    pts, ok, err_px = pts.reshape(shape + (3,)), ok.reshape(shape), err_px.reshape(shape)
+    err_mm = None if err_mm is None else err_mm.reshape(shape)
+    seg_seen = seen.all(axis=-1)  # (V, K, L+1) both endpoints traced in that view
+    return [_key_result(rig, key, k, links, pts, ok, err_px, err_mm, seg_seen)
+            for k, key in enumerate(keys)]
+
+
+def _key_result(rig: CameraRig, key: TraceKeyLike, k: int, links: list[str], pts: np.ndarray,
+                ok: np.ndarray, err_px: np.ndarray, err_mm: np.ndarray | None,
+                seg_seen: np.ndarray) -> Segments3D:
+    L = len(links)
+    segments, rp, rm = {}, {}, ({} if err_mm is not None else None)
+    for li, link in enumerate(links):
+        if ok[k, li].all():
+            segments[link] = pts[k, li]
+            rp[link] = float(np.sqrt(np.mean(err_px[k, li] ** 2)))
+            if rm is not None:
+                rm[link] = float(np.sqrt(np.mean(err_mm[k, li] ** 2)))
+    missing = {view: [links[li] for li in range(L) if not seg_seen[v, k, li]]
+               for v, view in enumerate(rig.names)}
+    root = pts[k, L, 0].copy() if ok[k, L, 0] else None
+    return Segments3D(frame=int(key.frame), units="m" if rig.metric else "px",
+                      segments=segments, reproj_px=rp, reproj_mm=rm, missing=missing,
+                      root=root, twist={n: float(t) for n, t in (key.twist or {}).items()})
+
+
+def triangulate_key(rig: CameraRig, key: TraceKeyLike, links: Sequence[str]) -> Segments3D:
+    return triangulate_keys(rig, [key], links)[0]
+
+
+def summary(results: Sequence[Segments3D]) -> dict[str, Any]:
+    """Report: mean/max reprojection error and how many links were missing per view."""
+    px = [e for r in results for e in r.reproj_px.values()]
+    mm = [e for r in results if r.reproj_mm for e in r.reproj_mm.values()]
+    missing: dict[str, int] = {}
+    for r in results:
+        for view, ls in r.missing.items():
+            missing[view] = missing.get(view, 0) + len(ls)
+    out: dict[str, Any] = {"keyframes": len(results),
+                           "reproj_px_mean": float(np.mean(px)) if px else None,
+                           "reproj_px_max": float(np.max(px)) if px else None,
+                           "missing_per_view": missing,
+                           "per_key": {r.frame: {"reproj_px": r.reproj_px,
+                                                 "reproj_mm": r.reproj_mm,
+                                                 "missing": r.missing} for r in results}}
+    if mm:
+        out.update(reproj_mm_mean=float(np.mean(mm)), reproj_mm_max=float(np.max(mm)))
+    return out
