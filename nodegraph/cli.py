@@ -1,0 +1,196 @@
+"""The `rotograph` command: run, check, nodes, edit (and pack-provided commands)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from importlib.metadata import entry_points
+from pathlib import Path
+from typing import Any
+
+from .errors import NodeGraphError
+from .graph import Graph
+from .progress import CliProgress
+from .registry import default_registry
+
+COMMANDS_GROUP = "rotograph.commands"
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    extra = {ep.name: ep for ep in entry_points(group=COMMANDS_GROUP)}
+    if argv and argv[0] in extra:
+        return int(extra[argv[0]].load()(argv[1:]) or 0)
+    args = _parser(sorted(extra)).parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except NodeGraphError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _parser(extra: list[str]) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="rotograph", description="Evaluate and edit rotograph node graphs.",
+        epilog=("more commands: " + ", ".join(extra)) if extra else None)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="evaluate a graph headless")
+    run.add_argument("graph", type=Path)
+    run.add_argument("--set", dest="sets", action="append", default=[], metavar="NODE.PARAM=VALUE",
+                     help="override a parameter (repeatable)")
+    run.add_argument("--out", type=Path, default=None, help="folder for written files (./out)")
+    run.add_argument("--stats", action="store_true", help="print per-node stats as JSON")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=cmd_run)
+
+    check = sub.add_parser("check", help="load and validate a graph without evaluating it")
+    check.add_argument("graph", type=Path)
+    check.set_defaults(func=cmd_check)
+
+    nodes = sub.add_parser("nodes", help="list node types with ports and params")
+    fmt = nodes.add_mutually_exclusive_group()
+    fmt.add_argument("--json", action="store_true")
+    fmt.add_argument("--markdown", action="store_true")
+    nodes.set_defaults(func=cmd_nodes)
+
+    edit = sub.add_parser("edit", help="open the node editor")
+    edit.add_argument("graph", type=Path, nargs="?")
+    edit.add_argument("--screenshot", type=Path, help="render, save a PNG and exit")
+    edit.add_argument("--frames", type=int, default=10, help="frames to render before the shot")
+    edit.add_argument("--size", default="1600x900", help="window size WxH")
+    edit.set_defaults(func=cmd_edit)
+    return p
+
+
+def apply_sets(g: Graph, sets: list[str]) -> None:
+    for item in sets:
+        ref, eq, value = item.partition("=")
+        node, dot, param = ref.partition(".")
+        if not eq or not dot or not node or not param:
+            raise NodeGraphError(f"--set {item!r}: expected NODE.PARAM=VALUE")
+        g.set_param(node, param, value, from_text=True)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    g = Graph.load(args.graph)
+    apply_sets(g, args.sets)
+    if args.out is not None:
+        g.out_dir = args.out.resolve()
+    else:
+        g.out_dir = (Path.cwd() / "out").resolve()
+    bar = CliProgress(enabled=False if args.quiet else None)
+    t0 = time.perf_counter()
+    try:
+        g.evaluate(progress=bar, raise_errors=False)
+    finally:
+        bar.close()
+    elapsed = time.perf_counter() - t0
+    failures = g.errors
+    for nid in g.topological():
+        node = g.nodes[nid]
+        if node.type is None:
+            continue
+        for out in node.type.outputs:
+            if out.type == "files":
+                for path in g.value(f"{nid}.{out.name}") or []:
+                    print(f"{nid}: wrote {path}")
+        for w in g.warnings(nid):
+            print(f"warning: {nid}: {w}", file=sys.stderr)
+    for f in failures.values():
+        if f.upstream is None:
+            print(f"error: {f.node}: {f.message}", file=sys.stderr)
+    skipped = [f.node for f in failures.values() if f.upstream is not None]
+    if skipped:
+        print(f"not evaluated (upstream failed): {', '.join(skipped)}", file=sys.stderr)
+    if args.stats:
+        print(json.dumps({"seconds": round(elapsed, 6), "nodes": g.stats}, sort_keys=True))
+    elif not args.quiet:
+        print(f"evaluated {len(g.nodes)} nodes in {elapsed:.2f} s"
+              + (f", {len(failures)} failed" if failures else ""), file=sys.stderr)
+    return 1 if failures else 0
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    g = Graph.load(args.graph)
+    problems = []
+    for nid, node in g.nodes.items():
+        if node.type is None:
+            problems.append(f"{nid}: unknown node type {node.type_name!r} (kept as placeholder)")
+            continue
+        for p, v in node.extra.get("unknown_params", {}).items():
+            problems.append(f"{nid}: unknown parameter {p!r} = {v!r} (kept)")
+        linked = g.inputs_of(nid)
+        for inp in node.type.inputs:
+            if not inp.optional and inp.name not in linked:
+                problems.append(f"{nid}.{inp.name}: required input is not connected")
+    for line in problems:
+        print(line)
+    print(f"{args.graph}: {len(g.nodes)} nodes, {len(g.links())} links, "
+          f"{len(problems)} problem(s)")
+    return 1 if problems else 0
+
+
+def cmd_nodes(args: argparse.Namespace) -> int:
+    reg = default_registry()
+    if args.json:
+        print(json.dumps([t.describe() for t in reg.types()], indent=2, default=str))
+    elif args.markdown:
+        print(nodes_markdown(reg.types()), end="")
+    else:
+        for t in reg.types():
+            d = t.describe()
+            ins = ", ".join(f"{i['name']}:{i['type']}" for i in d["inputs"]) or "-"
+            outs = ", ".join(f"{o['name']}:{o['type']}" for o in d["outputs"]) or "-"
+            print(f"{t.name}  [{t.category}, {d['keying']}]  {t.doc.splitlines()[0] if t.doc else ''}")
+            print(f"    in: {ins}    out: {outs}")
+            for p in d["params"]:
+                print(f"    {p['name']} ({p['type']}, default {p['default']!r}): {p['doc']}")
+    return 0
+
+
+def nodes_markdown(types: list[Any]) -> str:
+    lines = ["# Node reference", "",
+             "Generated by `rotograph nodes --markdown` from the registry; do not edit by hand.", ""]
+    for t in types:
+        d = t.describe()
+        lines += [f"## `{t.name}`", "", f"*{t.category}*, keying `{d['keying']}`. {t.doc}", ""]
+        if d["inputs"]:
+            lines.append("Inputs: " + ", ".join(
+                f"`{i['name']}` ({i['type']}{', optional' if i['optional'] else ''})"
+                for i in d["inputs"]))
+            lines.append("")
+        if d["outputs"]:
+            lines.append("Outputs: " + ", ".join(f"`{o['name']}` ({o['type']})"
+                                                 for o in d["outputs"]))
+            lines.append("")
+        if d["params"]:
+            lines += ["| param | type | default | doc |", "|---|---|---|---|"]
+            for p in d["params"]:
+                rng = ""
+                if "min" in p or "max" in p:
+                    rng = f" [{p.get('min', '')}..{p.get('max', '')}]"
+                if "choices" in p:
+                    rng = " (" + " / ".join(p["choices"]) + ")"
+                default = json.dumps(p["default"], default=str)
+                if len(default) > 40:
+                    default = default[:37] + "..."
+                doc = str(p["doc"]).replace("|", "\\|")
+                lines.append(f"| `{p['name']}` | {p['type']}{rng} | `{default}` | {doc} |")
+            lines.append("")
+    return "\n".join(lines)
+
+
+def cmd_edit(args: argparse.Namespace) -> int:
+    try:
+        from .editor import app
+    except ImportError as exc:
+        print(f"error: the editor is not available ({exc})", file=sys.stderr)
+        return 2
+    return int(app.main(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

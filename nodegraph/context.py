@@ -1,0 +1,53 @@
+"""What a running node sees of the engine: progress, cancellation, folders, warnings."""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from pathlib import Path
+
+from .errors import Cancelled
+
+ProgressFn = Callable[[str, int, int, str], None]  # (node id, done, total, message)
+
+
+class CancelToken:
+    """Set from any thread (the editor's Cancel button); checked by nodes as they report."""
+
+    def __init__(self) -> None:
+        self._event = threading.Event()
+
+    def cancel(self) -> None:
+        self._event.set()
+
+    @property
+    def cancelled(self) -> bool:
+        return self._event.is_set()
+
+
+class Context:
+    def __init__(self, node_id: str, base_dir: Path, out_dir: Path,
+                 progress: ProgressFn | None = None, cancel: CancelToken | None = None):
+        self.node_id = node_id
+        self.base_dir = base_dir
+        self.out_dir = out_dir
+        self._progress = progress
+        self._cancel = cancel
+        self.warnings: list[str] = []
+
+    def resolve(self, path: str | Path) -> Path:
+        """A path from a param, relative to the graph file's folder."""
+        p = Path(path).expanduser()
+        return p if p.is_absolute() else (self.base_dir / p)
+
+    def check_cancelled(self) -> None:
+        if self._cancel is not None and self._cancel.cancelled:
+            raise Cancelled(f"cancelled while evaluating {self.node_id}")
+
+    def report(self, done: int, total: int, message: str = "") -> None:
+        self.check_cancelled()
+        if self._progress is not None:
+            self._progress(self.node_id, done, total, message)
+
+    def warn(self, message: str) -> None:
+        self.warnings.append(message)

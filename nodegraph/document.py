@@ -1,0 +1,226 @@
+"""Graph documents (`*.graph.json`): validate, migrate, load and save atomically.
+
+A document is data: loading never imports, unpickles or evaluates anything it names;
+node types come only from the registry. Unknown node types load as placeholders that
+keep their params and links and are written back unchanged."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from .errors import ConnectionRefused, GraphFormatError, NodeGraphError, ParamError
+from .fileio import atomic_write
+from .graph import _ID, Graph, NodeInstance, split_ref
+from .params import coerce
+from .registry import Registry
+
+FORMAT = "rotograph.graph"
+VERSION = 1
+MAX_BYTES = 64 * 1024 * 1024
+_NODE_KEYS = {"type", "params", "pos", "bypass", "mute"}
+
+
+def _v0_to_v1(doc: dict[str, Any]) -> dict[str, Any]:
+    """Draft documents (version 0) held links as {"from": …, "to": …} objects."""
+    links = []
+    for i, lk in enumerate(doc.get("links", [])):
+        if not isinstance(lk, dict) or "from" not in lk or "to" not in lk:
+            raise GraphFormatError(f"links[{i}]: a version 0 link is {{'from': …, 'to': …}}")
+        links.append([lk["from"], lk["to"]])
+    return {**doc, "version": 1, "links": links}
+
+
+MIGRATIONS: dict[int, Callable[[dict[str, Any]], dict[str, Any]]] = {0: _v0_to_v1}
+
+
+def migrate(doc: dict[str, Any]) -> dict[str, Any]:
+    version = doc.get("version")
+    if isinstance(version, bool) or not isinstance(version, int):
+        raise GraphFormatError(f"version: expected an integer, got {version!r}")
+    if version > VERSION:
+        raise GraphFormatError(f"this graph is format version {version}, newer than this "
+                               f"rotograph reads ({VERSION}): upgrade rotograph to open it")
+    if version < 0:
+        raise GraphFormatError(f"version: {version} is not a valid version")
+    while doc["version"] < VERSION:
+        doc = MIGRATIONS[doc["version"]](doc)
+    return doc
+
+
+def parse_document(text: str | bytes, source: str = "graph") -> dict[str, Any]:
+    if len(text) > MAX_BYTES:
+        raise GraphFormatError(f"{source}: larger than {MAX_BYTES // 2**20} MiB")
+    try:
+        doc = json.loads(text, parse_constant=_reject_constant)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise GraphFormatError(f"{source}: not valid JSON ({exc})") from None
+    except RecursionError:
+        raise GraphFormatError(f"{source}: nested too deeply") from None
+    if not isinstance(doc, dict):
+        raise GraphFormatError(f"{source}: a graph document is a JSON object")
+    if doc.get("format") != FORMAT:
+        raise GraphFormatError(f"{source}: format is {doc.get('format')!r}, expected {FORMAT!r}")
+    return migrate(doc)
+
+
+def _reject_constant(name: str) -> Any:
+    raise GraphFormatError(f"{name} is not allowed in a graph document")
+
+
+def graph_from_document(doc: Any, base_dir: str | Path | None = None,
+                        registry: Registry | None = None) -> Graph:
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise GraphFormatError(f"not a {FORMAT} document")
+    doc = migrate(dict(doc))
+    g = Graph(registry, base_dir)
+    nodes = doc.get("nodes", {})
+    if not isinstance(nodes, dict):
+        raise GraphFormatError("nodes: expected an object of node id -> node")
+    for nid, spec in nodes.items():
+        g._insert_node(_node_from_spec(g, nid, spec))
+    links = doc.get("links", [])
+    if not isinstance(links, list):
+        raise GraphFormatError("links: expected a list of [source, destination] pairs")
+    for i, lk in enumerate(links):
+        _load_link(g, i, lk)
+    meta = doc.get("meta", {})
+    if not isinstance(meta, dict):
+        raise GraphFormatError("meta: expected an object")
+    g.meta = meta
+    g.extra = {k: v for k, v in doc.items()  # type: ignore[attr-defined]
+               if k not in ("format", "version", "nodes", "links", "meta")}
+    return g
+
+
+def _node_from_spec(g: Graph, nid: Any, spec: Any) -> NodeInstance:
+    where = f"nodes.{nid}"
+    if not isinstance(nid, str) or not _ID.match(nid):
+        raise GraphFormatError(f"{where}: node ids use letters, digits, '_' or '-'")
+    if not isinstance(spec, dict):
+        raise GraphFormatError(f"{where}: expected an object")
+    type_name = spec.get("type")
+    if not isinstance(type_name, str) or not type_name:
+        raise GraphFormatError(f"{where}.type: expected a node type name")
+    params = spec.get("params", {})
+    if not isinstance(params, dict):
+        raise GraphFormatError(f"{where}.params: expected an object")
+    pos = spec.get("pos", [0, 0])
+    if (not isinstance(pos, list) or len(pos) != 2
+            or not all(_finite_number(c) for c in pos)):
+        raise GraphFormatError(f"{where}.pos: expected [x, y] numbers")
+    flags = {}
+    for flag in ("bypass", "mute"):
+        v = spec.get(flag, False)
+        if not isinstance(v, bool):
+            raise GraphFormatError(f"{where}.{flag}: expected true or false")
+        flags[flag] = v
+    extra = {k: v for k, v in spec.items() if k not in _NODE_KEYS}
+    nt = g.registry.get(type_name)
+    if nt is None:  # keep everything as read; it is written back unchanged
+        return NodeInstance(nid, type_name, None, dict(params), (float(pos[0]), float(pos[1])),
+                            extra=extra, **flags)
+    values = nt.defaults()
+    for name, value in params.items():
+        p = nt.param(name)
+        if p is None:
+            extra.setdefault("unknown_params", {})[name] = value
+            continue
+        try:
+            values[name] = coerce(p, value)
+        except ParamError as exc:
+            raise GraphFormatError(f"{where}.params.{exc}") from None
+    return NodeInstance(nid, type_name, nt, values, (float(pos[0]), float(pos[1])),
+                        extra=extra, **flags)
+
+
+def _load_link(g: Graph, i: int, lk: Any) -> None:
+    if (not isinstance(lk, list) or len(lk) != 2 or not all(isinstance(p, str) for p in lk)):
+        raise GraphFormatError(f"links[{i}]: expected [\"node.output\", \"node.input\"]")
+    src, dst = lk
+    try:
+        s_node, d_node = split_ref(src)[0], split_ref(dst)[0]
+        for n in (s_node, d_node):
+            if n not in g.nodes:
+                raise ConnectionRefused(f"no node {n!r}")
+        if g.nodes[s_node].is_placeholder or g.nodes[d_node].is_placeholder:
+            if dst in g._links:
+                raise ConnectionRefused(f"{dst} is already linked from {g._links[dst]}")
+            # Ports of an unknown type cannot be checked: keep the link as written.
+            if s_node == d_node or (d_node in g.dag and s_node in g.dag
+                                    and g.dag.has_node(d_node) and _reaches(g, d_node, s_node)):
+                raise ConnectionRefused("it would make a cycle")
+        else:
+            g._check_connect(src, dst)
+    except ConnectionRefused as exc:
+        raise GraphFormatError(f"links[{i}] ({src} -> {dst}): {exc}") from None
+    g._link(src, dst)
+
+
+def _reaches(g: Graph, a: str, b: str) -> bool:
+    import networkx as nx
+
+    return nx.has_path(g.dag, a, b)
+
+
+def _finite_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def graph_to_document(g: Graph) -> dict[str, Any]:
+    nodes: dict[str, Any] = {}
+    for nid, node in g.nodes.items():
+        spec: dict[str, Any] = {"type": node.type_name}
+        params = dict(node.params)
+        params.update(node.extra.get("unknown_params", {}))
+        spec["params"] = params
+        spec["pos"] = [_num(node.pos[0]), _num(node.pos[1])]
+        if node.bypass:
+            spec["bypass"] = True
+        if node.mute:
+            spec["mute"] = True
+        for k, v in node.extra.items():
+            if k != "unknown_params":
+                spec[k] = v
+        nodes[nid] = spec
+    doc: dict[str, Any] = {"format": FORMAT, "version": VERSION, "nodes": nodes,
+                           "links": [[s, d] for s, d in g.links()], "meta": g.meta}
+    doc.update(getattr(g, "extra", {}))
+    return doc
+
+
+def _num(x: float) -> float | int:
+    return int(x) if float(x).is_integer() else x
+
+
+def document_text(g: Graph) -> str:
+    return json.dumps(graph_to_document(g), indent=2, ensure_ascii=False) + "\n"
+
+
+def save_graph(g: Graph, path: Path | None) -> Path:
+    if path is None:
+        raise NodeGraphError("no file to save to: give a path")
+    text = document_text(g)  # serialise first: a failure here leaves the old file alone
+    atomic_write(path, text)
+    g.path = path
+    g.saved_version = g.version
+    return path
+
+
+def load_graph(path: Path, registry: Registry | None = None) -> Graph:
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise GraphFormatError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise GraphFormatError(f"{path}: cannot read ({exc.strerror})") from None
+    doc = parse_document(data, str(path))
+    try:
+        g = graph_from_document(doc, path.parent.resolve(), registry)
+    except GraphFormatError as exc:
+        raise GraphFormatError(f"{path}: {exc}") from None
+    g.path = path
+    return g

@@ -1,0 +1,388 @@
+"""Pull evaluation with per-node caches, early cutoff and key-by-key recompute.
+
+A node's cache key is built from its parameters and the hashes of its input *values*
+(not its ancestry), so an upstream node that re-runs and gives the same value stops the
+recompute there. Keyed nodes (LOCAL / window) keep one cache entry per key."""
+
+from __future__ import annotations
+
+import hashlib
+import time
+import traceback
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+from .context import CancelToken, Context, ProgressFn
+from .declare import NodeType
+from .errors import Cancelled, EvaluationError, NodeError, NodeFailure
+from .hashing import safe_hash, value_hash
+from .keyed import Keyed
+
+if TYPE_CHECKING:
+    from .graph import Graph, NodeInstance
+
+_NONE = b"\0none"
+
+
+@dataclass
+class NodeState:
+    dirty: bool = True
+    key: bytes | None = None
+    outputs: dict[str, Any] | None = None
+    out_hashes: dict[str, bytes] = field(default_factory=dict)
+    failure: NodeFailure | None = None
+    warnings: list[str] = field(default_factory=list)
+    fingerprint: Any = None
+    # keyed nodes
+    global_key: bytes | None = None
+    key_sigs: dict[int, bytes] = field(default_factory=dict)
+    key_outs: dict[int, dict[str, Any]] = field(default_factory=dict)
+    key_out_hashes: dict[int, dict[str, bytes]] = field(default_factory=dict)
+    changed_keys: list[int] | None = None
+    # stats
+    evals: int = 0
+    keys: int = 0
+    seconds: float = 0.0
+    last_seconds: float = 0.0
+    cutoffs: int = 0
+    hits: int = 0
+
+
+class _Failed(Exception):
+    def __init__(self, message: str, tb: str = ""):
+        self.message, self.tb = message, tb
+
+
+class Evaluator:
+    def __init__(self, graph: Graph):
+        self.g = graph
+        self._state: dict[str, NodeState] = {}
+
+    # --- bookkeeping ---------------------------------------------------------
+    def state(self, node_id: str) -> NodeState:
+        st = self._state.get(node_id)
+        if st is None:
+            st = self._state[node_id] = NodeState()
+        return st
+
+    def forget(self, node_id: str) -> None:
+        self._state.pop(node_id, None)
+        if node_id in self.g.dag:
+            self.mark_dirty(node_id)
+
+    def mark_dirty(self, node_id: str) -> None:
+        """An edit to node_id: it and everything downstream may be stale."""
+        self.state(node_id).dirty = True
+        for d in self.g.descendants(node_id):
+            self.state(d).dirty = True
+
+    def outputs(self, node_id: str) -> dict[str, Any]:
+        return dict(self.state(node_id).outputs or {})
+
+    def errors(self) -> dict[str, NodeFailure]:
+        return {n: s.failure for n, s in self._state.items() if s.failure and n in self.g.nodes}
+
+    def warnings(self, node_id: str) -> list[str]:
+        return list(self.state(node_id).warnings)
+
+    def changed_keys(self, node_id: str) -> list[int] | None:
+        return self.state(node_id).changed_keys
+
+    def status(self, node_id: str) -> str:
+        node, st = self.g.node(node_id), self.state(node_id)
+        if node.is_placeholder:
+            return "placeholder"
+        if node.mute:
+            return "muted"
+        if node.bypass:
+            return "bypassed"
+        if st.failure is not None:
+            return "error"
+        if st.dirty or st.outputs is None:
+            return "dirty"
+        return "cached"
+
+    def stats(self) -> dict[str, dict[str, Any]]:
+        return {n: {"evals": s.evals, "keys": s.keys, "seconds": round(s.seconds, 6),
+                    "last_seconds": round(s.last_seconds, 6), "cutoffs": s.cutoffs,
+                    "cache_hits": s.hits, "status": self.status(n)}
+                for n, s in self._state.items() if n in self.g.nodes}
+
+    def reset_stats(self) -> None:
+        for s in self._state.values():
+            s.evals = s.keys = s.cutoffs = s.hits = 0
+            s.seconds = s.last_seconds = 0.0
+
+    # --- evaluation ------------------------------------------------------------
+    def evaluate(self, targets: list[str], progress: ProgressFn | None,
+                 cancel: CancelToken | None, raise_errors: bool) -> Any:
+        target_nodes = [t.partition(".")[0] for t in targets]
+        for nid in target_nodes:
+            self.g.node(nid)
+        if target_nodes:
+            needed: set[str] = set(target_nodes)
+            for nid in target_nodes:
+                needed |= self.g.ancestors(nid)
+            order = self.g.topological(needed)
+        else:
+            order = self.g.topological()
+        total = len(order)
+        for i, nid in enumerate(order):
+            if cancel is not None and cancel.cancelled:
+                raise Cancelled(f"cancelled before {nid}")
+            if progress is not None:
+                progress("", i, total, nid)
+            self._run(nid, progress, cancel)
+        if progress is not None:
+            progress("", total, total, "")
+        if raise_errors:
+            failed = self._root_failures(target_nodes or order)
+            if failed:
+                raise EvaluationError(failed)
+        if not targets:
+            return {n: self.outputs(n) for n in order}
+        values = [self._lookup(t) for t in targets]
+        return values[0] if len(values) == 1 else dict(zip(targets, values, strict=True))
+
+    def _root_failures(self, nodes: list[str]) -> list[NodeFailure]:
+        """The failures behind `nodes`: the failing ancestor first, then who it stopped."""
+        out: dict[str, NodeFailure] = {}
+        for n in nodes:
+            f = self._state[n].failure
+            if f is None:
+                continue
+            if f.upstream is not None and self._state[f.upstream].failure is not None:
+                out.setdefault(f.upstream, self._state[f.upstream].failure)  # type: ignore
+            out.setdefault(n, f)
+        return list(out.values())
+
+    def _lookup(self, target: str) -> Any:
+        nid, _, port = target.partition(".")
+        outs = self.state(nid).outputs or {}
+        if not port:
+            return dict(outs)
+        node = self.g.node(nid)
+        if node.type is not None and node.type.output(port) is None:
+            raise NodeError(f"{nid} has no output {port!r}")
+        return outs.get(port)
+
+    def _run(self, nid: str, progress: ProgressFn | None, cancel: CancelToken | None) -> None:
+        node, st = self.g.nodes[nid], self.state(nid)
+        nt = node.type
+        if nt is None:
+            self._fail(st, nid, f"unknown node type {node.type_name!r}: this install has no such "
+                                "node (kept as a placeholder; saved back unchanged)")
+            return
+        params = self._resolved_params(node, nt)
+        if nt.fingerprint is not None:
+            try:
+                fp = nt.fingerprint(params)
+            except Exception as exc:  # a broken fingerprint must not hide the node's own error
+                fp = ("fingerprint-error", str(exc))
+            if fp != st.fingerprint:
+                st.fingerprint, st.dirty = fp, True
+        if not st.dirty and (st.outputs is not None or st.failure is not None):
+            st.hits += 1
+            return
+        try:
+            inputs, in_hashes = self._gather(node, nt)
+        except _Upstream as up:
+            self._fail(st, nid, f"upstream failed: {up.node}", upstream=up.node)
+            return
+        flags = (b"B" if node.bypass else b"") + (b"M" if node.mute else b"")
+        key = _combine(nt.name.encode(), flags, value_hash(params), safe_hash(st.fingerprint),
+                       *in_hashes.values())
+        if key == st.key and st.failure is None and st.outputs is not None:
+            st.dirty = False
+            st.cutoffs += 1
+            return
+        ctx = Context(nid, self.g.base_dir, self.g.out_dir, progress, cancel)
+        t0 = time.perf_counter()
+        try:
+            if node.mute:
+                outs, hashes = {o.name: None for o in nt.outputs}, {o.name: _NONE for o in nt.outputs}
+            elif node.bypass:
+                outs, hashes = self._bypass(nt, inputs, in_hashes)
+            elif nt.is_keyed:
+                outs, hashes = self._compute_keyed(ctx, st, nt, inputs, in_hashes, params)
+            else:
+                outs = self._compute_global(ctx, nt, inputs, params)
+                hashes = {name: safe_hash(v) for name, v in outs.items()}
+                st.changed_keys = None
+        except Cancelled:
+            raise
+        except _Failed as f:
+            self._fail(st, nid, f.message, tb=f.tb)
+            return
+        finally:
+            dt = time.perf_counter() - t0
+            st.seconds += dt
+            st.last_seconds = dt
+        st.evals += 1
+        changed = hashes != st.out_hashes
+        st.outputs, st.out_hashes, st.key = outs, hashes, key
+        st.failure, st.dirty, st.warnings = None, False, ctx.warnings
+        if changed:
+            for succ in self.g.dag.successors(nid):
+                self.state(succ).dirty = True
+
+    def _fail(self, st: NodeState, nid: str, message: str, tb: str = "",
+              upstream: str | None = None) -> None:
+        st.failure = NodeFailure(nid, message, tb, upstream)
+        st.outputs, st.out_hashes, st.key, st.dirty = None, {}, None, False
+        st.global_key, st.key_sigs, st.key_outs, st.key_out_hashes = None, {}, {}, {}
+        for succ in self.g.dag.successors(nid):
+            self.state(succ).dirty = True
+
+    def _resolved_params(self, node: NodeInstance, nt: NodeType) -> dict[str, Any]:
+        params = dict(node.params)
+        for p in nt.params:
+            if p.type == "path" and params.get(p.name):
+                params[p.name] = str((self.g.base_dir / params[p.name]).resolve()
+                                     if not _is_abs(params[p.name]) else params[p.name])
+        return params
+
+    def _gather(self, node: NodeInstance, nt: NodeType) -> tuple[dict[str, Any], dict[str, bytes]]:
+        inputs: dict[str, Any] = {}
+        hashes: dict[str, bytes] = {}
+        for inp in nt.inputs:
+            src = self.g.source_of(f"{node.id}.{inp.name}")
+            if src is None:
+                inputs[inp.name], hashes[inp.name] = None, _NONE
+                continue
+            s_id, _, s_port = src.partition(".")
+            sst = self.state(s_id)
+            if sst.failure is not None:
+                raise _Upstream(sst.failure.upstream or s_id)
+            outs = sst.outputs or {}
+            inputs[inp.name] = outs.get(s_port)
+            hashes[inp.name] = sst.out_hashes.get(s_port, _NONE)
+        return inputs, hashes
+
+    def _bypass(self, nt: NodeType, inputs: dict[str, Any],
+                in_hashes: dict[str, bytes]) -> tuple[dict[str, Any], dict[str, bytes]]:
+        outs = {o.name: inputs.get(nt.bypass[o.name]) if o.name in nt.bypass else None
+                for o in nt.outputs}
+        hashes = {o.name: in_hashes.get(nt.bypass[o.name], _NONE) if o.name in nt.bypass
+                  else _NONE for o in nt.outputs}
+        return outs, hashes
+
+    def _check_required(self, nt: NodeType, inputs: dict[str, Any]) -> None:
+        for inp in nt.inputs:
+            if not inp.optional and inputs.get(inp.name) is None:
+                raise _Failed(f"input {inp.name!r} ({inp.type}) is not connected or has no value")
+
+    def _compute_global(self, ctx: Context, nt: NodeType, inputs: dict[str, Any],
+                        params: dict[str, Any]) -> dict[str, Any]:
+        self._check_required(nt, inputs)
+        result = _call(nt.compute, ctx, inputs, params)
+        return _check_outputs(nt, result, [o.name for o in nt.outputs])
+
+    def _compute_keyed(self, ctx: Context, st: NodeState, nt: NodeType, inputs: dict[str, Any],
+                       in_hashes: dict[str, bytes], params: dict[str, Any]
+                       ) -> tuple[dict[str, Any], dict[str, bytes]]:
+        self._check_required(nt, inputs)
+        keyed_names = [i.name for i in nt.inputs if i.keyed]
+        keyed = {n: _as_keyed(n, inputs[n]) for n in keyed_names if inputs.get(n) is not None}
+        others = [n for n in in_hashes if n not in keyed_names]
+        metas = [safe_hash(k.meta) for k in keyed.values()]
+        gkey = _combine(value_hash(params), *(in_hashes[n] for n in others), *metas)
+        keys = sorted(set().union(*(k.keys() for k in keyed.values()))) if keyed else []
+        radius = nt.keying.radius
+        sigs = {}
+        for i, k in enumerate(keys):
+            win = keys[max(0, i - radius): i + radius + 1]
+            sigs[k] = _combine(*(str(w).encode() + b"".join(
+                kv.key_hash(w) if w in kv else _NONE for kv in keyed.values()) for w in win))
+        all_keys = gkey != st.global_key
+        todo = [k for k in keys if all_keys or sigs[k] != st.key_sigs.get(k)]
+        key_outs = {k: v for k, v in st.key_outs.items() if k in sigs}
+        key_hashes = {k: v for k, v in st.key_out_hashes.items() if k in sigs}
+        keyed_outs = [o.name for o in nt.outputs if o.keyed]
+        for n_done, k in enumerate(todo):
+            ctx.report(n_done, len(todo), f"key {k}")
+            i = keys.index(k) if radius else 0
+            kin: dict[str, Any] = {n: inputs[n] for n in others}
+            for n in keyed_names:
+                kv = keyed.get(n)
+                if radius:
+                    win = keys[max(0, i - radius): i + radius + 1]
+                    kin[n] = {w: kv[w] for w in win if kv is not None and w in kv}
+                else:
+                    kin[n] = kv.get(k) if kv is not None else None
+            try:
+                res = _call(nt.compute_key, ctx, k, kin, params)
+                res = _check_outputs(nt, res, keyed_outs)
+            except _Failed as f:
+                raise _Failed(f"key {k}: {f.message}", f.tb) from None
+            key_outs[k] = res
+            key_hashes[k] = {n: safe_hash(v) for n, v in res.items()}
+        if todo:
+            ctx.report(len(todo), len(todo), "")
+        default_meta = next(iter(keyed.values())).meta if keyed else None
+        metas_out = dict(_call(nt.meta, ctx, inputs, params)) if nt.meta else {}
+        outs: dict[str, Any] = {}
+        for n in keyed_outs:
+            outs[n] = Keyed({k: key_outs[k][n] for k in keys}, metas_out.get(n, default_meta),
+                            {k: key_hashes[k][n] for k in keys})
+        hashes = {n: value_hash(outs[n]) for n in keyed_outs}
+        rest = [o.name for o in nt.outputs if not o.keyed]
+        if rest:
+            extra = _check_outputs(nt, _call(nt.finish, ctx, dict(outs), inputs, params), rest)
+            outs.update(extra)
+            hashes.update({n: safe_hash(v) for n, v in extra.items()})
+        st.global_key, st.key_sigs = gkey, sigs
+        st.key_outs, st.key_out_hashes = key_outs, key_hashes
+        st.keys += len(todo)
+        st.changed_keys = None if all_keys else todo
+        return outs, hashes
+
+
+class _Upstream(Exception):
+    def __init__(self, node: str):
+        self.node = node
+
+
+def _call(fn: Any, *args: Any) -> Any:
+    try:
+        return fn(*args)
+    except (Cancelled, _Failed):
+        raise
+    except NodeError as exc:
+        raise _Failed(str(exc)) from None
+    except Exception as exc:
+        raise _Failed(f"{type(exc).__name__}: {exc}", traceback.format_exc()) from None
+
+
+def _check_outputs(nt: NodeType, result: Any, expected: list[str]) -> dict[str, Any]:
+    if not isinstance(result, Mapping):
+        raise _Failed(f"{nt.name} returned {type(result).__name__}, not a dict of outputs")
+    missing = [n for n in expected if n not in result]
+    extra = [n for n in result if n not in expected]
+    if missing or extra:
+        raise _Failed(f"{nt.name} returned outputs {sorted(result)}; expected {expected}")
+    return dict(result)
+
+
+def _as_keyed(name: str, value: Any) -> Keyed:
+    if isinstance(value, Keyed):
+        return value
+    if isinstance(value, Mapping) and all(isinstance(k, int) for k in value):
+        return Keyed(value, getattr(value, "meta", None))
+    raise _Failed(f"input {name!r} expects keyed values ({{frame: value}}), "
+                  f"got {type(value).__name__}")
+
+
+def _combine(*parts: bytes) -> bytes:
+    h = hashlib.blake2b(digest_size=16)
+    for p in parts:
+        h.update(len(p).to_bytes(4, "little"))
+        h.update(p)
+    return h.digest()
+
+
+def _is_abs(path: str) -> bool:
+    from pathlib import Path
+
+    return Path(path).expanduser().is_absolute()

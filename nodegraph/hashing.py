@@ -1,0 +1,117 @@
+"""Content hashes of values, for cache keys and early cutoff.
+
+Hand-written because no library hashes numpy arrays, dataclasses and identity-keyed
+objects together with stable, cross-process results (pickle-based hashing is neither
+stable nor allowed here)."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import hashlib
+import struct
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from .keyed import Keyed
+
+_HASHERS: dict[type, Callable[[Any], bytes | str]] = {}
+
+
+class Unhashable(TypeError):
+    """A value the engine cannot hash; its node is then always recomputed downstream."""
+
+
+def register_hasher(cls: type, fn: Callable[[Any], bytes | str]) -> None:
+    """Teach the hasher a type: `fn(value)` returns stable bytes or str."""
+    _HASHERS[cls] = fn
+
+
+
+def value_hash(value: Any) -> bytes:
+    """A 16-byte digest that is equal for equal values, across processes."""
+    h = hashlib.blake2b(digest_size=16)
+    _feed(h, value)
+    return h.digest()
+
+
+def _feed(h: Any, v: Any) -> None:
+    if v is None:
+        h.update(b"N")
+    elif v is True or v is False:
+        h.update(b"T" if v else b"F")
+    elif isinstance(v, int) and not isinstance(v, bool):
+        h.update(b"i" + str(v).encode() + b";")
+    elif isinstance(v, float):
+        h.update(b"f" + struct.pack("<d", v))
+    elif isinstance(v, str):
+        b = v.encode()
+        h.update(b"s" + str(len(b)).encode() + b":" + b)
+    elif isinstance(v, bytes):
+        h.update(b"b" + str(len(v)).encode() + b":" + v)
+    elif isinstance(v, np.ndarray):
+        a = np.ascontiguousarray(v)
+        h.update(b"a" + a.dtype.str.encode() + str(a.shape).encode())
+        if a.dtype == object:
+            for item in a.ravel():
+                _feed(h, item)
+        else:
+            h.update(a.tobytes())
+    elif isinstance(v, np.generic):
+        _feed(h, v.item())
+    elif isinstance(v, Keyed):
+        h.update(b"K")
+        _feed(h, v.meta)
+        for k in v:
+            h.update(str(k).encode() + b"=" + v.key_hash(k))
+    elif isinstance(v, (list, tuple)):
+        h.update(b"l" if isinstance(v, list) else b"t")
+        h.update(str(len(v)).encode() + b"[")
+        for item in v:
+            _feed(h, item)
+        h.update(b"]")
+    elif isinstance(v, (set, frozenset)):
+        h.update(b"S[")
+        for d in sorted(value_hash(item) for item in v):
+            h.update(d)
+        h.update(b"]")
+    elif isinstance(v, dict):
+        h.update(b"d" + str(len(v)).encode() + b"{")
+        for key in sorted(v, key=repr):
+            _feed(h, key)
+            _feed(h, v[key])
+        h.update(b"}")
+    else:
+        _feed_object(h, v)
+
+
+def _feed_object(h: Any, v: Any) -> None:
+    key_fn = getattr(v, "content_key", None)
+    if callable(key_fn):
+        k = key_fn()
+        h.update(b"c" + type(v).__qualname__.encode())
+        _feed(h, k)
+        return
+    for cls in type(v).__mro__:
+        fn = _HASHERS.get(cls)
+        if fn is not None:
+            h.update(b"r" + cls.__qualname__.encode())
+            _feed(h, fn(v))
+            return
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        h.update(b"D" + type(v).__qualname__.encode())
+        for f in dataclasses.fields(v):
+            h.update(f.name.encode())
+            _feed(h, getattr(v, f.name))
+        return
+    raise Unhashable(f"cannot hash a {type(v).__qualname__}: give it a content_key() method")
+
+
+def safe_hash(value: Any) -> bytes:
+    """value_hash, or a per-object identity digest for unhashable values (no cutoff for them)."""
+    try:
+        return value_hash(value)
+    except Unhashable:
+        return os.urandom(16)  # never equal to anything: no false cache hits

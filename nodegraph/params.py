@@ -1,0 +1,141 @@
+"""Validate and coerce parameter values against their declarations.
+
+Values arrive from graph files (JSON types), scripts (Python values) and the command line
+(`--set node.param=text`), so each type accepts its natural forms and nothing else."""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+from .declare import Param
+from .errors import ParamError
+
+_TRUE = {"1", "true", "yes", "on"}
+_FALSE = {"0", "false", "no", "off"}
+_VEC_LEN = {"vec2": 2, "vec3": 3, "color": 4}
+
+
+def coerce(param: Param, value: Any, *, from_text: bool = False) -> Any:
+    """The value `param` holds for `value`, or ParamError naming what is wrong."""
+    try:
+        out = _coerce(param, value, from_text)
+    except ParamError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise ParamError(f"{param.name}: {exc}") from None
+    _check_range(param, out)
+    return out
+
+
+def _coerce(p: Param, v: Any, from_text: bool) -> Any:
+    t = p.type
+    if t == "float":
+        if isinstance(v, bool) or not isinstance(v, (int, float, str)):
+            raise ParamError(f"{p.name}: expected a number, got {_kind(v)}")
+        if isinstance(v, str) and not from_text:
+            raise ParamError(f"{p.name}: expected a number, got text {v!r}")
+        x = float(v)
+        if not math.isfinite(x):
+            raise ParamError(f"{p.name}: {v!r} is not a finite number")
+        return x
+    if t == "int":
+        if isinstance(v, bool):
+            raise ParamError(f"{p.name}: expected an integer, got {_kind(v)}")
+        if isinstance(v, float) and v.is_integer():
+            return int(v)
+        if isinstance(v, str) and from_text:
+            return int(v.strip())
+        if not isinstance(v, int):
+            raise ParamError(f"{p.name}: expected an integer, got {_kind(v)}")
+        return v
+    if t == "bool":
+        if isinstance(v, bool):
+            return v
+        if isinstance(v, str) and from_text and v.strip().lower() in _TRUE | _FALSE:
+            return v.strip().lower() in _TRUE
+        raise ParamError(f"{p.name}: expected true or false, got {_kind(v)}")
+    if t in ("str", "path"):
+        if not isinstance(v, str):
+            raise ParamError(f"{p.name}: expected text, got {_kind(v)}")
+        return v
+    if t == "choice":
+        if v not in p.choices:  # type: ignore[operator]
+            raise ParamError(f"{p.name}: {v!r} is not one of {', '.join(p.choices or ())}")
+        return v
+    if t in _VEC_LEN:
+        return _vector(p, v, from_text)
+    if t in ("curve", "json"):
+        if isinstance(v, str) and from_text:
+            try:
+                v = json.loads(v)
+            except json.JSONDecodeError as exc:
+                raise ParamError(f"{p.name}: not valid JSON ({exc.msg})") from None
+        _check_json(p, v)
+        if t == "curve":
+            _check_curve(p, v)
+        return v
+    raise ParamError(f"{p.name}: unknown parameter type {t!r}")
+
+
+def _vector(p: Param, v: Any, from_text: bool) -> list[float]:
+    if isinstance(v, str) and from_text:
+        v = json.loads(v) if v.strip().startswith("[") else [s for s in v.split(",") if s.strip()]
+    if not isinstance(v, (list, tuple)):
+        raise ParamError(f"{p.name}: expected a list of numbers, got {_kind(v)}")
+    n = _VEC_LEN[p.type]
+    if len(v) != n and not (p.type == "color" and len(v) == 3):
+        raise ParamError(f"{p.name}: expected {n} numbers, got {len(v)}")
+    out = []
+    for x in v:
+        if isinstance(x, bool) or not isinstance(x, (int, float, str)):
+            raise ParamError(f"{p.name}: expected numbers, got {_kind(x)}")
+        f = float(x)
+        if not math.isfinite(f):
+            raise ParamError(f"{p.name}: {x!r} is not a finite number")
+        out.append(f)
+    return out
+
+
+def _check_curve(p: Param, v: Any) -> None:
+    if not isinstance(v, list) or not all(
+            isinstance(pt, list) and len(pt) == 2 and all(
+                isinstance(c, (int, float)) and not isinstance(c, bool) for c in pt) for pt in v):
+        raise ParamError(f"{p.name}: a curve is a list of [x, y] number pairs")
+
+
+def _check_json(p: Param, v: Any, depth: int = 0) -> None:
+    if depth > 64:
+        raise ParamError(f"{p.name}: nested too deeply")
+    if v is None or isinstance(v, (bool, int, str)):
+        return
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            raise ParamError(f"{p.name}: {v!r} is not a finite number")
+        return
+    if isinstance(v, (list, tuple)):
+        for x in v:
+            _check_json(p, x, depth + 1)
+        return
+    if isinstance(v, dict):
+        for k, x in v.items():
+            if not isinstance(k, str):
+                raise ParamError(f"{p.name}: object keys must be text, got {_kind(k)}")
+            _check_json(p, x, depth + 1)
+        return
+    raise ParamError(f"{p.name}: {_kind(v)} is not a JSON value")
+
+
+def _check_range(p: Param, v: Any) -> None:
+    if p.type not in ("float", "int"):
+        return
+    if p.min is not None and v < p.min:
+        raise ParamError(f"{p.name}: {v} is below the minimum {p.min}")
+    if p.max is not None and v > p.max:
+        raise ParamError(f"{p.name}: {v} is above the maximum {p.max}")
+
+
+def _kind(v: Any) -> str:
+    return {bool: "true/false", int: "an integer", float: "a number", str: "text",
+            list: "a list", dict: "an object", type(None): "null"}.get(type(v), type(v).__name__)

@@ -1,0 +1,50 @@
+"""The `rotograph` command: run with --set/--stats, check, nodes listings, exit codes."""
+
+import json
+import subprocess
+import sys
+
+from nodegraph.cli import main, nodes_markdown
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "nodegraph.cli", *args], capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_nodes_listing_formats():
+    r = run_cli("nodes", "--json")
+    assert r.returncode == 0, r.stderr
+    types = json.loads(r.stdout)
+    assert all({"name", "category", "inputs", "outputs", "params"} <= set(t) for t in types)
+    md = run_cli("nodes", "--markdown").stdout
+    assert md.startswith("# Node reference")
+
+
+def test_markdown_lists_params():
+    import engine_nodes
+
+    text = nodes_markdown(engine_nodes.registry().types())
+    assert "## `test.const`" in text and "| `value` | float [-1000000000.0..1000000000.0]" in text
+
+
+def test_check_reports_unknown_types(tmp_path, capsys):
+    doc = {"format": "rotograph.graph", "version": 1,
+           "nodes": {"x": {"type": "vendor.none", "params": {}}}, "links": []}
+    p = tmp_path / "g.graph.json"
+    p.write_text(json.dumps(doc))
+    assert main(["check", str(p)]) == 1
+    assert "unknown node type 'vendor.none'" in capsys.readouterr().out
+
+
+def test_run_missing_graph_is_a_clear_error(tmp_path, capsys):
+    assert main(["run", str(tmp_path / "none.graph.json")]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+def test_bad_set_syntax(tmp_path, capsys):
+    doc = {"format": "rotograph.graph", "version": 1, "nodes": {}, "links": []}
+    p = tmp_path / "g.graph.json"
+    p.write_text(json.dumps(doc))
+    assert main(["run", str(p), "--set", "oops"]) == 2
+    assert "expected NODE.PARAM=VALUE" in capsys.readouterr().err

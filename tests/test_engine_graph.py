@@ -1,0 +1,290 @@
+"""Engine: refusals, evaluation counts, cutoff, keyed recompute, bypass/mute, errors, undo."""
+
+import threading
+
+import pytest
+from engine_nodes import CALLS, KEY_CALLS, STOP
+
+from nodegraph import (
+    CancelToken,
+    Cancelled,
+    ConnectionRefused,
+    EvaluationError,
+    Graph,
+    NodeGraphError,
+    ParamError,
+)
+
+
+def chain(reg, n=4):
+    g = Graph(reg)
+    g.add_node("test.const", "c0", {"value": 1.0})
+    for i in range(1, n):
+        g.add_node("test.add", f"c{i}", {"offset": 1.0})
+        g.connect(f"c{i-1}.out", f"c{i}.a")
+    return g
+
+
+def test_type_mismatch_names_both_ends(engine_registry):
+    g = Graph(engine_registry)
+    g.add_node("test.const", "a")
+    g.add_node("test.text", "t")
+    with pytest.raises(ConnectionRefused, match=r"a.out \(float\) -> t.s \(str\)"):
+        g.connect("a.out", "t.s")
+
+
+def test_subtype_and_any_accepted(engine_registry):
+    engine_registry.add_port_type("posint", "float")
+    g = Graph(engine_registry)
+    g.add_node("test.const", "a")
+    g.add_node("test.view", "v")
+    g.connect("a.out", "v.x")  # any accepts everything
+    assert engine_registry.accepts("float", "posint")
+    assert not engine_registry.accepts("posint", "float")
+
+
+def test_unknown_port_and_second_input_and_cycle(engine_registry):
+    g = chain(engine_registry, 3)
+    with pytest.raises(ConnectionRefused, match="no output 'nope'"):
+        g.connect("c0.nope", "c1.b")
+    with pytest.raises(ConnectionRefused, match="no input 'zz'"):
+        g.connect("c0.out", "c1.zz")
+    with pytest.raises(ConnectionRefused, match="c1.a is already linked from c0.out"):
+        g.connect("c0.out", "c1.a")
+    with pytest.raises(ConnectionRefused, match=r"cycle \(c1 -> c2 -> c1\)"):
+        g.connect("c2.out", "c1.b")
+    assert g.check_connect("c2.out", "c1.b") is not None
+    assert g.check_connect("c0.out", "c2.b") is None
+
+
+def test_chain_counts_after_edits(engine_registry):
+    g = chain(engine_registry, 4)
+    assert g.evaluate("c3.out") == 4.0
+    assert [CALLS[f"c{i}"] for i in range(4)] == [1, 1, 1, 1]
+    g.evaluate("c3.out")
+    assert [CALLS[f"c{i}"] for i in range(4)] == [1, 1, 1, 1]
+    g.set_param("c2", "offset", 5.0)
+    assert g.evaluate("c3.out") == 8.0
+    assert [CALLS[f"c{i}"] for i in range(4)] == [1, 1, 2, 2]
+
+
+def test_diamond_and_side_branch(engine_registry):
+    g = Graph(engine_registry)
+    g.add_node("test.const", "src", {"value": 2.0})
+    g.add_node("test.add", "left", {"offset": 1.0})
+    g.add_node("test.add", "right", {"offset": 2.0})
+    g.add_node("test.add", "join")
+    g.add_node("test.const", "side", {"value": 7.0})
+    g.add_node("test.add", "side2")
+    g.connect("src.out", "left.a")
+    g.connect("src.out", "right.a")
+    g.connect("left.out", "join.a")
+    g.connect("right.out", "join.b")
+    g.connect("side.out", "side2.a")
+    g.evaluate()
+    assert g.value("join.out") == 7.0
+    g.set_param("right", "offset", 3.0)
+    g.evaluate()
+    assert g.value("join.out") == 8.0
+    assert dict(CALLS) == {"src": 1, "left": 1, "right": 2, "join": 2, "side": 1, "side2": 1}
+
+
+def test_pull_evaluates_only_what_is_needed(engine_registry):
+    g = chain(engine_registry, 3)
+    g.add_node("test.add", "other")
+    g.connect("c0.out", "other.a")
+    g.evaluate("c1.out")
+    assert CALLS["c2"] == 0 and CALLS["other"] == 0
+
+
+def test_early_cutoff(engine_registry):
+    g = Graph(engine_registry)
+    g.add_node("test.const", "a", {"value": 50.0})
+    g.add_node("test.clamp", "clamp", {"limit": 10.0})
+    g.add_node("test.add", "b", {"offset": 1.0})
+    g.add_node("test.add", "c", {"offset": 1.0})
+    g.connect("a.out", "clamp.x")
+    g.connect("clamp.out", "b.a")
+    g.connect("b.out", "c.a")
+    assert g.evaluate("c.out") == 12.0
+    g.set_param("a", "value", 60.0)  # clamp still gives 10: b and c must not re-run
+    assert g.evaluate("c.out") == 12.0
+    assert (CALLS["a"], CALLS["clamp"], CALLS["b"], CALLS["c"]) == (2, 2, 1, 1)
+    assert g.stats["b"]["cutoffs"] == 1
+
+
+def keyed_graph(reg, n=50, node="test.double"):
+    g = Graph(reg)
+    g.add_node("test.keys", "src", {"values": {str(k): float(k) for k in range(n)}})
+    g.add_node(node, "k1")
+    g.connect("src.out", "k1.k")
+    return g
+
+
+def test_local_recomputes_only_the_edited_key(engine_registry):
+    g = keyed_graph(engine_registry)
+    g.add_node("test.double", "k2")
+    g.connect("k1.out", "k2.k")
+    out = g.evaluate("k2.out")
+    assert out[7] == 28.0 and len(out) == 50
+    assert sum(v for (n, _), v in KEY_CALLS.items() if n == "k2") == 50
+    values = {str(k): float(k) for k in range(50)}
+    values["7"] = 100.0
+    g.set_param("src", "values", values)
+    out = g.evaluate("k2.out")
+    assert out[7] == 400.0
+    assert KEY_CALLS[("k1", 7)] == 2 and KEY_CALLS[("k2", 7)] == 2
+    assert sum(KEY_CALLS[("k2", k)] for k in range(50)) == 51
+    assert g.changed_keys("k2.out") == [7]
+    assert g.stats["k2"]["keys"] == 51
+    assert out.meta == "m"  # meta follows the keyed input
+
+
+def test_local_param_change_recomputes_all_keys(engine_registry):
+    g = keyed_graph(engine_registry, 10)
+    g.evaluate("k1.out")
+    g.set_param("k1", "factor", 3.0)
+    assert g.evaluate("k1.out")[4] == 12.0
+    assert all(KEY_CALLS[("k1", k)] == 2 for k in range(10))
+
+
+def test_finish_output_follows_keys(engine_registry):
+    g = keyed_graph(engine_registry, 4)
+    assert g.evaluate("k1.total") == 2.0 * (0 + 1 + 2 + 3)
+
+
+def test_window_recomputes_neighbours(engine_registry):
+    g = keyed_graph(engine_registry, 50, "test.smooth")
+    out = g.evaluate("k1.out")
+    assert out[0] == 0.5 and out[10] == 10.0
+    values = {str(k): float(k) for k in range(50)}
+    values["20"] = 23.0
+    g.set_param("src", "values", values)
+    out = g.evaluate("k1.out")
+    recomputed = sorted(k for (n, k), v in KEY_CALLS.items() if v == 2)
+    assert recomputed == [19, 20, 21]
+    assert out[19] == (18 + 19 + 23) / 3 and out[22] == 22.0
+
+
+def test_key_added_and_removed(engine_registry):
+    g = keyed_graph(engine_registry, 5)
+    g.evaluate("k1.out")
+    values = {str(k): float(k) for k in range(5) if k != 2}
+    values["9"] = 9.0
+    g.set_param("src", "values", values)
+    out = g.evaluate("k1.out")
+    assert list(out) == [0, 1, 3, 4, 9]
+    assert KEY_CALLS[("k1", 9)] == 1 and KEY_CALLS[("k1", 3)] == 1
+
+
+def test_bypass_and_mute(engine_registry):
+    g = chain(engine_registry, 3)
+    assert g.evaluate("c2.out") == 3.0
+    g.set_bypass("c1")
+    assert g.evaluate("c2.out") == 2.0
+    assert g.status("c1") == "bypassed"
+    g.set_bypass("c1", False)
+    g.set_mute("c1")
+    assert g.evaluate("c2.out") == 1.0  # c2.a gets None -> 0
+    assert g.status("c1") == "muted"
+
+
+def test_keyed_bypass_passes_input(engine_registry):
+    g = keyed_graph(engine_registry, 3)
+    g.set_bypass("k1")
+    assert dict(g.evaluate("k1.out")) == {0: 0.0, 1: 1.0, 2: 2.0}
+
+
+def test_error_isolated_and_reported(engine_registry):
+    g = Graph(engine_registry)
+    g.add_node("test.const", "a")
+    g.add_node("test.fail", "bad")
+    g.add_node("test.add", "after")
+    g.add_node("test.add", "indep", {"offset": 4.0})
+    g.connect("a.out", "bad.x")
+    g.connect("bad.out", "after.a")
+    g.connect("a.out", "indep.a")
+    g.evaluate(raise_errors=False)
+    errs = g.errors
+    assert errs["bad"].message == "asked to fail"
+    assert errs["after"].message == "upstream failed: bad"
+    assert g.value("indep.out") == 5.0
+    with pytest.raises(EvaluationError, match="bad: asked to fail"):
+        g.evaluate("after.out")
+    g.set_param("bad", "fail", False)
+    assert g.evaluate("after.out") == 1.0
+    assert g.errors == {}
+
+
+def test_unexpected_exception_keeps_traceback(engine_registry):
+    g = Graph(engine_registry)
+    g.add_node("test.clamp", "c")  # input not connected
+    g.evaluate(raise_errors=False)
+    assert "not connected" in g.errors["c"].message
+
+
+def test_cancellation_leaves_node_dirty(engine_registry):
+    g = Graph(engine_registry)
+    g.add_node("test.const", "a")
+    g.add_node("test.slow", "slow", {"steps": 1000})
+    g.connect("a.out", "slow.x")
+    token = CancelToken()
+    seen = threading.Event()
+
+    def progress(node, done, total, msg):
+        if node == "slow" and done >= 3:
+            seen.set()
+            token.cancel()
+
+    with pytest.raises(Cancelled):
+        g.evaluate("slow.out", progress=progress, cancel=token)
+    assert seen.is_set()
+    assert g.status("slow") == "dirty"
+    STOP.set()
+    try:
+        assert g.evaluate("slow.out") == 1.0
+    finally:
+        STOP.clear()
+
+
+def test_progress_reported(engine_registry):
+    g = keyed_graph(engine_registry, 5)
+    seen = []
+    g.evaluate("k1.out", progress=lambda n, d, t, m: seen.append((n, d, t)))
+    assert ("k1", 4, 5) in seen and ("", 2, 2) in seen
+
+
+def test_undo_redo_round_trip(engine_registry):
+    g = Graph.from_document(chain(engine_registry, 3).to_document(), registry=engine_registry)
+    assert not g.undo()  # a loaded graph starts with no history
+    before = g.to_document()
+    g.set_param("c1", "offset", 9.0)
+    g.move_node("c1", (100, 50))
+    g.disconnect("c2.a")
+    g.add_node("test.const", "extra")
+    g.connect("extra.out", "c2.a")
+    g.remove_node("c0")
+    g.set_bypass("c2")
+    after = g.to_document()
+    for _ in range(7):
+        assert g.undo()
+    assert not g.undo()
+    assert g.to_document() == before
+    assert g.evaluate("c2.out") == 3.0
+    for _ in range(7):
+        assert g.redo()
+    assert g.to_document() == after
+
+
+def test_param_validation(engine_registry):
+    g = chain(engine_registry, 2)
+    with pytest.raises(ParamError, match="c0.value: .* above the maximum"):
+        g.set_param("c0", "value", 1e12)
+    with pytest.raises(ParamError, match="no parameter 'nope'"):
+        g.set_param("c0", "nope", 1)
+    with pytest.raises(ParamError, match="expected a number"):
+        g.set_param("c0", "value", "abc")
+    g.set_param("c0", "value", "2.5", from_text=True)
+    assert g.node("c0").params["value"] == 2.5
+    with pytest.raises(NodeGraphError, match="unknown node type"):
+        g.add_node("test.nothing")
