@@ -307,12 +307,17 @@ def _override_rotations(sk: Skeleton, frames: np.ndarray, overrides: Overrides
 
 
 def _roots(plan: SolvePlan, obs: Observations, root_world: np.ndarray) -> np.ndarray:
-    """Metric data: the traced root mark, else the root's attached link starts mapped back.
-    Pixel data: the rest height (rotoscope.bounding_volume_scale places the root)."""
+    """Metric data: the traced root position. Pixel data: the rest root (the node
+    rotoscope.bounding_volume_scale places it)."""
+    rest = np.tile(plan.skeleton.rest_positions[0], (len(obs.frames), 1))
+    return root_positions(plan, obs, root_world, rest) if obs.metric else rest
+
+
+def root_positions(plan: SolvePlan, obs: Observations, root_world: np.ndarray,
+                   fallback: np.ndarray) -> np.ndarray:
+    """(K, 3) root in the units of the observations: the traced root mark, else the start
+    points of the links rigid in the root frame mapped back by the solved root rotation."""
     K = len(obs.frames)
-    rest = np.tile(plan.skeleton.rest_positions[0], (K, 1))
-    if not obs.metric:
-        return rest
     root = obs.root.copy()
     need = np.isnan(root).any(axis=1)
     if need.any() and plan.root_attached:
@@ -320,12 +325,11 @@ def _roots(plan: SolvePlan, obs: Observations, root_world: np.ndarray) -> np.nda
         w = obs.valid[:, cols].astype(float)
         rot = Rotation.from_quat(np.repeat(root_world, len(cols), axis=0))
         est = obs.starts[:, cols] - rot.apply(np.tile(plan.root_local, (K, 1))).reshape(K, -1, 3)
-        got = w.sum(axis=1) > 0
         mean = (w[..., None] * est).sum(axis=1) / np.maximum(w.sum(axis=1), 1)[:, None]
-        fill = need & got
+        fill = need & (w.sum(axis=1) > 0)
         root[fill] = mean[fill]
     still = np.isnan(root).any(axis=1)
-    root[still] = rest[still]
+    root[still] = fallback[still]
     return root
 
 

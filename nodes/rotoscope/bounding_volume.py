@@ -1,0 +1,132 @@
+"""Bounding-volume scale — node `rotoscope.bounding_volume_scale` (thesis §3.2.1–3.2.2).
+
+Per keyframe, the configured (solved) figure's bounding volume is compared with the
+actor's in the view frame; the ratio (view units per metre) scales view coordinates to
+world units and places the figure's root. Both volumes are axis-aligned boxes around the
+same points — the joint and tip of every link traced at that keyframe — so analogous
+volumes are compared, as the thesis asks. The ratio is that of the boxes' diagonals: a
+linear measure of the same box that stays defined when a pose is flat (a box volume of
+zero would make the cube-root ratio meaningless).
+
+Mode `fixed` uses one scale for the whole clip (`units_per_m`, e.g. the actor's known
+height in pixels over the figure's height). Metric segments (perspective / calibrated
+triangulation) already carry the root in metres: the pose passes through and the ratio is
+only reported (≈ 1 when the skeleton's proportions match the actor's).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from nodes.anim.motion import Pose, forward_kinematics
+
+from .solve import Observations, observations, plan_for, root_positions
+from .triangulate import Segments3D
+
+
+def _diagonal(points: np.ndarray) -> float:
+    if len(points) < 2:
+        return float("nan")
+    return float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
+
+
+def figure_points(pose: Pose, links: Sequence[str]) -> np.ndarray:
+    """(2n, 3) joints and tips of the named links in the solved pose (metres)."""
+    sk = pose.skeleton
+    joints, tips = forward_kinematics(sk, pose.root, pose.quats, with_tips=True)
+    idx = [sk.index(n) for n in links]
+    return np.concatenate([joints[0, idx], tips[0, idx]])
+
+
+def actor_points(seg: Segments3D, links: Sequence[str]) -> np.ndarray:
+    return np.concatenate([seg.segments[n] for n in links]) if links else np.zeros((0, 3))
+
+
+def volume_ratio(pose: Pose, seg: Segments3D) -> float:
+    """View units per metre at this keyframe (NaN when fewer than one link is traced)."""
+    links = [n for n in pose.skeleton.links if n in seg.segments]
+    return _diagonal(actor_points(seg, links)) / _diagonal(figure_points(pose, links))
+
+
+def _scaled(obs: Observations, scale: float) -> Observations:
+    return replace(obs, starts=obs.starts / scale, ends=obs.ends / scale,
+                   root=obs.root / scale, metric=True)
+
+
+def place_root(pose: Pose, seg: Segments3D, mode: str = "per_keyframe",
+               units_per_m: float = 0.0) -> tuple[Pose, dict[str, Any]]:
+    """Scale the view frame to world units and move the root there; returns the placed
+    pose and {scale, root, ratio}. Metric segments pass through."""
+    ratio = volume_ratio(pose, seg)
+    info: dict[str, Any] = {"ratio": ratio, "units": seg.units}
+    if seg.units != "px":
+        info.update(scale=1.0, root=pose.root.tolist())
+        return pose, info
+    scale = float(units_per_m) if mode == "fixed" else ratio
+    if not np.isfinite(scale) or scale <= 0:
+        info.update(scale=None, root=pose.root.tolist(), note="no scale: root left at rest")
+        return pose, info
+    plan = plan_for(pose.skeleton)
+    obs = _scaled(observations(plan, [seg]), scale)
+    root = root_positions(plan, obs, pose.quats[None, 0], pose.root[None])[0]
+    info.update(scale=scale, root=root.tolist())
+    return Pose(pose.skeleton, pose.frame, root, pose.quats, dict(pose.provenance)), info
+
+
+def fixed_scale_from_height(actor_height_units: float, figure_height_m: float) -> float:
+    """Units per metre from the actor's height in the view frame and the figure's height."""
+    return float(actor_height_units) / float(figure_height_m)
+
+
+# --- node ------------------------------------------------------------------
+
+def _key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
+    pose, seg = inputs["poses"], inputs["segments"]
+    if seg is None:
+        return {"poses": pose}
+    placed, _ = place_root(pose, seg, params["mode"], params["units_per_m"])
+    return {"poses": placed}
+
+
+def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
+    per_key = {}
+    segs = inputs["segments"]
+    for k, pose in inputs["poses"].items():
+        seg = segs.get(k) if segs is not None else None
+        if seg is not None:
+            per_key[int(k)] = place_root(pose, seg, params["mode"], params["units_per_m"])[1]
+    ratios = [v["ratio"] for v in per_key.values() if np.isfinite(v["ratio"])]
+    return {"report": {"mode": params["mode"], "per_key": per_key,
+                       "ratio_median": float(np.median(ratios)) if ratios else None,
+                       "ratio_min": float(np.min(ratios)) if ratios else None,
+                       "ratio_max": float(np.max(ratios)) if ratios else None}}
+
+
+def _node_types() -> list:
+    try:
+        from nodegraph import LOCAL, Input, NodeType, Output, Param
+    except ImportError:
+        return []
+    return [NodeType(
+        name="rotoscope.bounding_volume_scale", category="rotoscope",
+        doc="Scale the view frame to world units by comparing the solved figure's bounding "
+            "volume with the actor's at each keyframe, and place the root (thesis §3.2.1).",
+        inputs=(Input("poses", "poseset", keyed=True),
+                Input("segments", "segments3d", keyed=True)),
+        outputs=(Output("poses", "poseset"), Output("report", "report", keyed=False)),
+        params=(
+            Param("mode", "choice", "per_keyframe", choices=("per_keyframe", "fixed"),
+                  doc="per_keyframe: ratio at each key; fixed: one scale for the clip"),
+            Param("units_per_m", "float", 0.0, min=0.0, max=1e6,
+                  doc="fixed mode: view units (pixels) per metre"),
+        ),
+        keying=LOCAL, compute_key=_key, finish=_finish,
+        bypass={"poses": "poses"},
+    )]
+
+
+NODE_TYPES = _node_types()
