@@ -197,11 +197,20 @@ class Evaluator:
             st.dirty = False
             st.cutoffs += 1
             return
+        store = self.g.result_store
+        if store is not None and not (node.mute or node.bypass):
+            hit = store.get(nid, nt.name, key)
+            if hit is not None:
+                outs, hashes = hit
+                st.hits += 1
+                self._accept(st, nid, key, dict(outs), dict(hashes), [])
+                return
         ctx = Context(nid, self.g.base_dir, self.g.out_dir, progress, cancel)
         t0 = time.perf_counter()
         try:
             if node.mute:
-                outs, hashes = {o.name: None for o in nt.outputs}, {o.name: _NONE for o in nt.outputs}
+                outs = {o.name: None for o in nt.outputs}
+                hashes = {o.name: _NONE for o in nt.outputs}
             elif node.bypass:
                 outs, hashes = self._bypass(nt, inputs, in_hashes)
             elif nt.is_keyed:
@@ -220,9 +229,15 @@ class Evaluator:
             st.seconds += dt
             st.last_seconds = dt
         st.evals += 1
+        if store is not None and not (node.mute or node.bypass):
+            store.put(nid, nt.name, key, outs, hashes)
+        self._accept(st, nid, key, outs, hashes, ctx.warnings)
+
+    def _accept(self, st: NodeState, nid: str, key: bytes, outs: dict[str, Any],
+                hashes: dict[str, bytes], warnings: list[str]) -> None:
         changed = hashes != st.out_hashes
         st.outputs, st.out_hashes, st.key = outs, hashes, key
-        st.failure, st.dirty, st.warnings = None, False, ctx.warnings
+        st.failure, st.dirty, st.warnings = None, False, warnings
         if changed:
             for succ in self.g.dag.successors(nid):
                 self.state(succ).dirty = True

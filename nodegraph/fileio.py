@@ -11,7 +11,8 @@ from typing import IO
 
 
 @contextlib.contextmanager
-def atomic_open(path: str | os.PathLike, mode: str = "w", encoding: str | None = "utf-8") -> Iterator[IO]:
+def atomic_open(path: str | os.PathLike, mode: str = "w",
+                encoding: str | None = "utf-8") -> Iterator[IO]:
     """Write to a temp file beside `path`, fsync, then rename over it.
 
     If the body raises, the temp file is removed and the previous file is untouched."""

@@ -6,7 +6,7 @@ import re
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import networkx as nx
 
@@ -16,6 +16,15 @@ from .declare import NodeType
 from .errors import ConnectionRefused, NodeFailure, NodeGraphError, ParamError
 from .params import coerce
 from .registry import Registry, default_registry
+
+
+class ResultStore(Protocol):
+    def get(self, node: str, type_name: str, key: bytes
+            ) -> tuple[dict[str, Any], dict[str, bytes]] | None: ...
+
+    def put(self, node: str, type_name: str, key: bytes, outputs: dict[str, Any],
+            hashes: dict[str, bytes]) -> None: ...
+
 
 _ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 
@@ -57,6 +66,9 @@ class Graph:
         self.history = cmd.History()
         self.version = 0  # bumped by every edit; the editor and autosave watch it
         self.saved_version = 0
+        # Optional shared result cache (batch/farm): get(node, type, key) -> (outputs, hashes)
+        # or None; put(node, type, key, outputs, hashes). Keys are the in-memory cache keys.
+        self.result_store: ResultStore | None = None
         from .evaluate import Evaluator
 
         self._eval = Evaluator(self)
@@ -77,7 +89,8 @@ class Graph:
     def inputs_of(self, node_id: str) -> dict[str, str]:
         """{input port: 'src.port'} of one node."""
         prefix = node_id + "."
-        return {dst[len(prefix):]: src for dst, src in self._links.items() if dst.startswith(prefix)}
+        return {dst[len(prefix):]: src for dst, src in self._links.items()
+                if dst.startswith(prefix)}
 
     def descendants(self, node_id: str) -> set[str]:
         return nx.descendants(self._dag, node_id)

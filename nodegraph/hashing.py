@@ -7,8 +7,8 @@ stable nor allowed here)."""
 from __future__ import annotations
 
 import dataclasses
-import os
 import hashlib
+import os
 import struct
 from collections.abc import Callable
 from typing import Any

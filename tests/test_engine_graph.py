@@ -6,8 +6,8 @@ import pytest
 from engine_nodes import CALLS, KEY_CALLS, STOP
 
 from nodegraph import (
-    CancelToken,
     Cancelled,
+    CancelToken,
     ConnectionRefused,
     EvaluationError,
     Graph,
@@ -288,3 +288,31 @@ def test_param_validation(engine_registry):
     assert g.node("c0").params["value"] == 2.5
     with pytest.raises(NodeGraphError, match="unknown node type"):
         g.add_node("test.nothing")
+
+
+class DictStore:
+    def __init__(self):
+        self.data, self.gets, self.puts = {}, 0, 0
+
+    def get(self, node, type_name, key):
+        self.gets += 1
+        return self.data.get((type_name, key))
+
+    def put(self, node, type_name, key, outputs, hashes):
+        self.puts += 1
+        self.data[(type_name, key)] = (outputs, hashes)
+
+
+def test_result_store_shares_work_between_graphs(engine_registry):
+    store = DictStore()
+    g1 = chain(engine_registry, 3)
+    g1.result_store = store
+    assert g1.evaluate("c2.out") == 3.0
+    assert store.puts == 3
+    g2 = chain(engine_registry, 3)
+    g2.result_store = store
+    assert g2.evaluate("c2.out") == 3.0
+    assert [CALLS[f"c{i}"] for i in range(3)] == [1, 1, 1]  # nothing re-ran
+    g2.set_param("c2", "offset", 4.0)
+    assert g2.evaluate("c2.out") == 6.0
+    assert CALLS["c2"] == 2 and CALLS["c1"] == 1
