@@ -63,6 +63,7 @@ class Graph:
         self.nodes: dict[str, NodeInstance] = {}
         self._links: dict[str, str] = {}  # "dst.port" -> "src.port"
         self._dag = nx.DiGraph()
+        self._topo: list[str] | None = None
         self.history = cmd.History()
         self.version = 0  # bumped by every edit; the editor and autosave watch it
         self.saved_version = 0
@@ -246,16 +247,19 @@ class Graph:
 
     # --- primitives the commands call (no checks, no history) ---------------
     def _insert_node(self, node: NodeInstance) -> None:
+        self._topo = None
         self.nodes[node.id] = node
         self._dag.add_node(node.id)
         self._eval.forget(node.id)
 
     def _delete_node(self, node_id: str) -> None:
+        self._topo = None
         del self.nodes[node_id]
         self._dag.remove_node(node_id)
         self._eval.forget(node_id)
 
     def _link(self, src: str, dst: str) -> None:
+        self._topo = None
         s_node, d_node = split_ref(src)[0], split_ref(dst)[0]
         self._links[dst] = src
         n = self._dag.edges[s_node, d_node]["n"] + 1 if self._dag.has_edge(s_node, d_node) else 1
@@ -263,6 +267,7 @@ class Graph:
         self._eval.mark_dirty(d_node)
 
     def _unlink(self, dst: str) -> None:
+        self._topo = None
         src = self._links.pop(dst)
         s_node, d_node = split_ref(src)[0], split_ref(dst)[0]
         n = self._dag.edges[s_node, d_node]["n"] - 1
@@ -345,5 +350,10 @@ class Graph:
         return graph_from_document(doc, base_dir, registry)
 
     def topological(self, nodes: Iterable[str] | None = None) -> list[str]:
-        sub = self._dag if nodes is None else self._dag.subgraph(nodes)
-        return list(nx.lexicographical_topological_sort(sub))
+        """Dependency order (of the whole graph, or of `nodes`), cached until the next edit."""
+        if self._topo is None:
+            self._topo = list(nx.topological_sort(self._dag))
+        if nodes is None:
+            return list(self._topo)
+        wanted = set(nodes)
+        return [n for n in self._topo if n in wanted]

@@ -48,3 +48,26 @@ def test_bad_set_syntax(tmp_path, capsys):
     p.write_text(json.dumps(doc))
     assert main(["run", str(p), "--set", "oops"]) == 2
     assert "expected NODE.PARAM=VALUE" in capsys.readouterr().err
+
+
+def test_run_prints_failing_node_and_exits_nonzero(tmp_path, capsys, monkeypatch):
+    import engine_nodes
+
+    import nodegraph.registry as registry
+
+    monkeypatch.setattr(registry, "_default", engine_nodes.registry())
+    doc = {"format": "rotograph.graph", "version": 1,
+           "nodes": {"a": {"type": "test.const", "params": {"value": 2.0}},
+                     "bad": {"type": "test.fail", "params": {}},
+                     "ok": {"type": "test.add", "params": {"offset": 1.0}}},
+           "links": [["a.out", "bad.x"], ["a.out", "ok.a"]]}
+    p = tmp_path / "g.graph.json"
+    p.write_text(json.dumps(doc))
+    assert main(["run", str(p), "--quiet", "--stats", "--set", "ok.offset=5"]) == 1
+    out = capsys.readouterr()
+    assert "error: bad: asked to fail" in out.err
+    stats = json.loads(out.out.strip().splitlines()[-1])
+    assert stats["nodes"]["ok"]["evals"] == 1 and stats["nodes"]["bad"]["status"] == "error"
+    doc["nodes"]["bad"]["params"]["fail"] = False
+    p.write_text(json.dumps(doc))
+    assert main(["run", str(p), "--quiet"]) == 0
