@@ -107,10 +107,8 @@ def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
 
 
 def _node_types() -> list:
-    try:
-        from nodegraph import LOCAL, Input, NodeType, Output, Param
-    except ImportError:
-        return []
+    from nodegraph import LOCAL, Input, NodeType, Output, Param
+
     return [NodeType(
         name="rotoscope.bounding_volume_scale", category="rotoscope",
         doc="Scale the view frame to world units by comparing the solved figure's bounding "

@@ -125,10 +125,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
 
 
 def _node_types() -> list:
-    try:
-        from nodegraph import Input, NodeType, Output, Param
-    except ImportError:
-        return []
+    from nodegraph import Input, NodeType, Output, Param
+
     return [NodeType(
         name="rotoscope.footholds", category="rotoscope",
         doc="Find the support foot at each keyframe, measure its sliding and move the root "

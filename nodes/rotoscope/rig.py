@@ -172,10 +172,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
 
 
 def _node_types() -> list:
-    try:
-        from nodegraph import NodeType, Output, Param, file_identity
-    except ImportError:  # engine not installed yet: the maths above still works
-        return []
+    from nodegraph import NodeType, Output, Param, file_identity
+
     return [NodeType(
         name="rotoscope.camera_rig", category="rotoscope",
         doc="Cameras for triangulation: orthogonal or perspective front/side pair from "

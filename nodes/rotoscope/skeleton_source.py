@@ -99,10 +99,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
 
 
 def _node_types() -> list:
-    try:
-        from nodegraph import NodeType, Output, Param, file_identity
-    except ImportError:
-        return []
+    from nodegraph import NodeType, Output, Param, file_identity
+
     return [NodeType(
         name="rotoscope.skeleton", category="rotoscope",
         doc="The articulated figure: the default 17-link humanoid or any BVH hierarchy, "

@@ -394,3 +394,70 @@ def check_report(skeleton: Skeleton, segs: Sequence[Segments3D], poses: Sequence
     return {"keyframes": len(segs), "provenance": counts,
             "check_deg_mean": float(fin.mean()) if fin.size else None,
             "check_deg_max": float(fin.max()) if fin.size else None, "per_key": per_key}
+
+
+# --- node ------------------------------------------------------------------
+
+CARRY_WINDOW = 3  # keyframes back a missing link's rotation is carried from
+
+
+def _overrides(params: Mapping[str, Any]) -> dict[int, Mapping[str, Sequence[float]]]:
+    from nodegraph import NodeError
+
+    raw = params["overrides"] or {}
+    if not isinstance(raw, Mapping):
+        raise NodeError("overrides must be {frame: {link: [x, y, z] degrees}}")
+    try:
+        return {int(f): dict(v) for f, v in raw.items()}
+    except (TypeError, ValueError) as exc:
+        raise NodeError(f"overrides must be {{frame: {{link: [x, y, z]}}}}: {exc}") from exc
+
+
+def _solve_key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
+    from nodegraph import NodeError
+
+    sk = inputs["skeleton"]
+    window = {k: s for k, s in inputs["segments"].items() if k <= key and s is not None}
+    if key not in window:
+        raise NodeError(f"no segments at keyframe {key}")
+    overrides = _overrides(params)
+    unknown = sorted({n for per in overrides.values() for n in per if n not in sk})
+    if unknown:
+        raise NodeError(f"overrides name unknown joints {unknown}")
+    poses = METHODS[params["method"]](sk, list(window.values()), overrides)
+    return {"poses": next(p for p in poses if p.frame == key)}
+
+
+def _solve_finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
+    segs = [s for s in inputs["segments"].values() if s is not None]
+    report = check_report(inputs["skeleton"], segs, list(keyed["poses"].values()))
+    report["method"] = params["method"]
+    return {"report": report}
+
+
+def _node_types() -> list:
+    from nodegraph import Input, NodeType, Output, Param, window
+
+    return [NodeType(
+        name="rotoscope.solve", category="rotoscope",
+        doc="Joint rotations from 3D segments: exact shortest-arc swing onto each traced "
+            "link plus its twist (hand-entered, else the link's default); missing links "
+            f"keep the previous keyframe's rotation (up to {CARRY_WINDOW} keyframes back); "
+            "reports the thesis's check angle per link.",
+        inputs=(Input("segments", "segments3d", keyed=True),
+                Input("skeleton", "skeleton")),
+        outputs=(Output("poses", "poseset"), Output("report", "report", keyed=False)),
+        params=(
+            Param("method", "choice", "analytic", choices=tuple(METHODS),
+                  doc="analytic: swing + twist, no search"),
+            Param("overrides", "json", {}, widget="multiline",
+                  doc="{frame: {link: [x, y, z]}} Euler offsets (deg, the joint's order) "
+                      "rotating the solved limb about its parent's axes"),
+        ),
+        # window: a missing link's rotation comes from the keyframes before it
+        keying=window(CARRY_WINDOW), compute_key=_solve_key, finish=_solve_finish,
+        meta=lambda ctx, inputs, params: {"poses": inputs["skeleton"]},
+    )]
+
+
+NODE_TYPES = _node_types()

@@ -264,3 +264,53 @@ def summary(results: Sequence[Segments3D]) -> dict[str, Any]:
     if mm:
         out.update(reproj_mm_mean=float(np.mean(mm)), reproj_mm_max=float(np.max(mm)))
     return out
+
+
+# --- node ------------------------------------------------------------------
+
+def _links_for(key: TraceKeyLike, skeleton: Any) -> list[str]:
+    if skeleton is not None:
+        return list(skeleton.links)
+    return sorted({n for segs in key.segments.values() for n in segs})
+
+
+def _key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
+    tk = inputs["trace"]
+    return {"segments": triangulate_key(inputs["rig"], tk, _links_for(tk, inputs["skeleton"]))}
+
+
+def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
+    rig = inputs["rig"]
+    header = getattr(inputs["trace"], "meta", None) or {}
+    views = header.get("views", {}) if isinstance(header, Mapping) else {}
+    for name in rig.names:
+        info = views.get(name)
+        if views and info is None:
+            ctx.warn(f"rig camera {name!r} has no view in the trace (views: {sorted(views)})")
+        elif info is not None and tuple(info.size) != tuple(rig.camera(name).size):
+            ctx.warn(f"view {name!r} is {tuple(info.size)} px but the rig's camera is "
+                     f"{tuple(rig.camera(name).size)} px")
+    report = summary(list(keyed["segments"].values()))
+    report["method"] = rig.method
+    return {"report": report}
+
+
+def _node_types() -> list:
+    from nodegraph import LOCAL, Input, NodeType, Output
+
+    return [NodeType(
+        name="rotoscope.triangulate", category="rotoscope",
+        doc="Combine the traced views into 3D segments per link: orthogonal (thesis view "
+            "frame, pixels), perspective (rays from distance + FOV) or calibrated cameras "
+            "(DLT); reports reprojection error per segment and links missing per view.",
+        inputs=(Input("trace", "trace", keyed=True, doc="stick trace keyframes"),
+                Input("rig", "camera_rig", doc="cameras and method"),
+                Input("skeleton", "skeleton", optional=True,
+                      doc="links to expect (missing ones are reported); default: as traced")),
+        outputs=(Output("segments", "segments3d"),
+                 Output("report", "report", keyed=False)),
+        keying=LOCAL, compute_key=_key, finish=_finish,
+    )]
+
+
+NODE_TYPES = _node_types()
