@@ -223,3 +223,50 @@ def write_gltf(clip: Clip, path: str | Path, name: str | None = None,
     for p in sorted(files, key=lambda p: p.suffix != ".bin"):
         write(p, files[p])
     return list(files)
+
+
+# --- node ------------------------------------------------------------------------------
+
+def _node_types() -> list:
+    from nodegraph import Input, NodeError, NodeType, Output, Param
+
+    from .common import (
+        OVERWRITE_PARAM,
+        ctx_output_path,
+        filename_param,
+        remember_written,
+        write_files,
+        written_fingerprint,
+    )
+
+    name = "output.export_gltf"
+
+    def compute(ctx, inputs: dict, params: dict) -> dict:
+        clip = inputs["clip"]
+        if clip is None:
+            raise NodeError("no clip to export")
+        path = ctx_output_path(ctx, params["filename"], "." + params["format"])
+        if path.suffix.lower() not in (".gltf", ".glb"):
+            raise NodeError(f"a glTF file name must end in .gltf or .glb, got {path.name!r}")
+        ctx.report(0, 1, "building")
+        files = write_files(gltf_files(clip, path, params["name"] or None), ctx.node_id,
+                            params["overwrite"], ctx.report)
+        remember_written(name, params, files)
+        return {"files": files}
+
+    return [NodeType(
+        name=name, category="output",
+        doc="Write the clip as glTF 2.0: joint node hierarchy, skin with inverse bind "
+            "matrices, a skinned box per link, one LINEAR animation (root translation, "
+            "joint rotations). +Y up, metres. .glb, or .gltf with a .bin beside it.",
+        inputs=(Input("clip", "clip", doc="motion to write"),),
+        outputs=(Output("files", "files", doc="written paths (.glb, or .gltf and .bin)"),),
+        params=(filename_param(),
+                Param("format", "choice", "glb", choices=("glb", "gltf"),
+                      doc="used when the file name has no suffix"),
+                Param("name", "str", "", doc="animation / scene name; empty = skeleton name"),
+                OVERWRITE_PARAM),
+        compute=compute, fingerprint=written_fingerprint(name))]
+
+
+NODE_TYPES = _node_types()
