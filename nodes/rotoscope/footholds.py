@@ -3,10 +3,12 @@
 At each keyframe the support foot is the lowest one (its lowest point: the foot link's
 joint or tip); when the feet are within `tolerance` of the same height, the slower one
 (least moved since the previous keyframe) supports. Sliding is the horizontal (XZ)
-movement of the support foot's contact point between consecutive keyframes on which the
-same foot supports. The fix moves the root horizontally so the support foot stays planted
-until its transfer phase (the keyframe where the other foot takes over); the correction
-accumulates, so the figure never jumps at a transfer.
+movement of the support foot between consecutive keyframes on which the same foot
+supports, measured at its pivot — whichever of heel (joint) and toe (tip) moved least, so
+a foot rolling from heel to toe does not count as sliding. The fix moves the root
+horizontally so the support foot stays planted until its transfer phase (the keyframe
+where the other foot takes over); the correction accumulates, so the figure never jumps
+at a transfer.
 
 Needs the whole sequence, so the node is not keyed per keyframe (it is cheap).
 """
@@ -36,47 +38,58 @@ def default_feet(skeleton: Skeleton) -> list[str]:
     return feet
 
 
-def contact_points(skeleton: Skeleton, roots: np.ndarray, quats: np.ndarray,
-                   feet: Sequence[str]) -> np.ndarray:
-    """(K, F, 3) per keyframe and foot, the lower of the foot link's joint and tip."""
+def foot_points(skeleton: Skeleton, roots: np.ndarray, quats: np.ndarray,
+                feet: Sequence[str]) -> np.ndarray:
+    """(K, F, 2, 3) per keyframe and foot: the foot link's joint (heel/ankle) and tip (toe)."""
     joints, tips = forward_kinematics(skeleton, roots, quats, with_tips=True)
     idx = [skeleton.index(f) for f in feet]
-    cand = np.stack([joints[:, idx], tips[:, idx]], axis=2)  # (K, F, 2, 3)
-    low = np.argmin(cand[..., 1], axis=2)
-    return np.take_along_axis(cand, low[..., None, None], axis=2)[:, :, 0]
+    return np.stack([joints[:, idx], tips[:, idx]], axis=2)
 
 
 def support_feet(points: np.ndarray, tolerance: float) -> np.ndarray:
-    """(K, F, 3) contact points -> (K,) index of the support foot (lowest, then slowest)."""
+    """(K, F, 2, 3) foot points -> (K,) index of the support foot (lowest, then slowest)."""
     K = points.shape[0]
-    h = points[..., 1]
+    h = points[..., 1].min(axis=2)
     speed = np.zeros(h.shape)
-    speed[1:] = np.linalg.norm((points[1:] - points[:-1]) * HORIZONTAL, axis=-1)
+    speed[1:] = _steps(points)[1:].min(axis=2)
     near = h <= h.min(axis=1, keepdims=True) + tolerance
     return np.argmin(np.where(near, speed, np.inf), axis=1) if K else np.zeros(0, int)
+
+
+def _steps(points: np.ndarray) -> np.ndarray:
+    """(K, F, 2) horizontal movement of each foot point since the previous keyframe."""
+    out = np.zeros(points.shape[:3])
+    out[1:] = np.linalg.norm((points[1:] - points[:-1]) * HORIZONTAL, axis=-1)
+    return out
+
+
+def _pivots(points: np.ndarray, support: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per keyframe the support foot's pivot (the point of heel/toe that moved least: a
+    rolling foot pivots on one of them) and its slide; slide 0 at a transfer."""
+    K = points.shape[0]
+    steps = _steps(points)[np.arange(K), support]  # (K, 2)
+    pivot = np.argmin(steps, axis=1)
+    slide = steps[np.arange(K), pivot]
+    same = np.r_[False, support[1:] == support[:-1]] if K else np.zeros(0, bool)
+    return pivot, np.where(same, slide, 0.0)
 
 
 def slides(points: np.ndarray, support: np.ndarray) -> np.ndarray:
     """(K,) horizontal slide of the support foot since the previous keyframe (0 at a
     transfer or the first keyframe), world units."""
-    K = points.shape[0]
-    out = np.zeros(K)
-    for k in range(1, K):
-        f = support[k]
-        if support[k - 1] == f:
-            out[k] = np.linalg.norm((points[k, f] - points[k - 1, f]) * HORIZONTAL)
-    return out
+    return _pivots(points, support)[1]
 
 
 def plant_offsets(points: np.ndarray, support: np.ndarray) -> np.ndarray:
-    """(K, 3) horizontal root corrections that keep each support foot where it landed."""
+    """(K, 3) horizontal root corrections that keep each support foot's pivot where it was."""
     K = points.shape[0]
+    pivot, slide = _pivots(points, support)
     offset = np.zeros((K, 3))
     acc = np.zeros(3)
     for k in range(1, K):
-        f = support[k]
-        if support[k - 1] == f:  # same support: undo its horizontal motion
-            acc = acc - (points[k, f] - points[k - 1, f]) * HORIZONTAL
+        f, p = support[k], pivot[k]
+        if support[k - 1] == f:  # same support: undo its pivot's horizontal motion
+            acc = acc - (points[k, f, p] - points[k - 1, f, p]) * HORIZONTAL
         offset[k] = acc
     return offset
 
@@ -91,11 +104,11 @@ def fix_footholds(poses: Mapping[int, Pose], feet: Sequence[str] | None = None,
     feet = list(feet) if feet else default_feet(sk)
     roots = np.array([poses[f].root for f in frames])
     quats = np.array([poses[f].quats for f in frames])
-    pts = contact_points(sk, roots, quats, feet)
+    pts = foot_points(sk, roots, quats, feet)
     support = support_feet(pts, tolerance)
     before = slides(pts, support)
     new_roots = roots + plant_offsets(pts, support)
-    after = slides(contact_points(sk, new_roots, quats, feet), support)
+    after = slides(foot_points(sk, new_roots, quats, feet), support)
     fixed = {f: Pose(sk, f, new_roots[k], poses[f].quats, dict(poses[f].provenance))
              for k, f in enumerate(frames)}
     report = {"feet": feet, "keyframes": len(frames),
