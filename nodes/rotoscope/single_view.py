@@ -1,0 +1,338 @@
+"""Single-view solve (thesis ch. 4): a stick figure traced in one picture plane.
+
+The figure moves in the picture plane, so each link turns only about the view's normal
+n. A link's world rotation is R_n(Θ) · B: B is the fixed minimal rotation taking the
+link's rest direction into the picture plane (identity for links already in it, e.g.
+legs and spine seen from the side; arms of the T-pose hang down), and Θ is the signed
+angle in the plane from that base direction to the traced one. Angles about one axis add
+down the tree, so each joint's own angle is Θ_link − Θ_parent: incremental, exact, no
+iteration (the thesis's two-angle scheme, §4.0). An optional second window at right
+angles (front + side) adds the other in-plane axis: R_n2(Γ) · R_n1(Θ) · B, with Γ and Θ
+both solved analytically from the two views' directions.
+
+View planes follow DESIGN §3: front camera on +Z looking −Z (image u = +X, v = −Y);
+side camera on −X looking +X (image u = +Z, v = −Y).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from nodegraph import LOCAL, Input, NodeError, NodeType, Output, Param
+from nodes.anim import HAND_SET, REST, SKELETONS, SOLVED, Pose, Skeleton, world_rotations
+from nodes.anim.trace import TraceKey
+
+_Y = np.array([0.0, 1.0, 0.0])
+
+
+@dataclass(frozen=True)
+class ViewPlane:
+    """World directions of image u and v (pixels: u right, v down) and the view normal."""
+
+    name: str
+    e_u: np.ndarray
+    e_v: np.ndarray
+
+    @property
+    def normal(self) -> np.ndarray:
+        return np.cross(self.e_u, self.e_v)  # the camera's viewing direction
+
+    def to_world(self, d_px: np.ndarray) -> np.ndarray:
+        """(..., 2) pixel vectors -> (..., 3) world vectors in the plane."""
+        d = np.asarray(d_px, dtype=np.float64)
+        return d[..., :1] * self.e_u + d[..., 1:2] * self.e_v
+
+    def to_pixels(self, w: np.ndarray) -> np.ndarray:
+        """(..., 3) world vectors -> (..., 2) orthographic pixel vectors (unit scale)."""
+        w = np.asarray(w, dtype=np.float64)
+        return np.stack([w @ self.e_u, w @ self.e_v], axis=-1)
+
+
+PLANES = {
+    "front": ViewPlane("front", np.array([1.0, 0.0, 0.0]), np.array([0.0, -1.0, 0.0])),
+    "side": ViewPlane("side", np.array([0.0, 0.0, 1.0]), np.array([0.0, -1.0, 0.0])),
+}
+
+
+def view_plane(view: str, plane: str = "auto") -> ViewPlane:
+    """The picture plane of a view: named by `plane`, or by the view's own name."""
+    name = view if plane == "auto" else plane
+    for key, vp in PLANES.items():
+        if name == key or name.startswith(key):
+            return vp
+    raise ValueError(f"cannot tell the picture plane of view {view!r}: name it 'front' or "
+                     f"'side', or set the plane parameter")
+
+
+def signed_angle(a: np.ndarray, b: np.ndarray, axis: np.ndarray) -> float:
+    """Angle (radians) turning a onto b about axis (both taken in the plane normal to it)."""
+    return float(np.arctan2(axis @ np.cross(a, b), a @ b))
+
+
+def base_rotation(rest_dir: np.ndarray, plane: ViewPlane) -> Rotation:
+    """Minimal rotation taking a rest direction into the picture plane.
+
+    A direction along the view normal (T-pose arms seen from the side) has no in-plane
+    part: it is brought down to hang along −Y, the way a figure drawn side-on is read."""
+    d = rest_dir / np.linalg.norm(rest_dir)
+    n = plane.normal
+    inplane = d - (d @ n) * n
+    if np.linalg.norm(inplane) < 1e-6:
+        inplane = -_Y - (-_Y @ n) * n
+    inplane /= np.linalg.norm(inplane)
+    if np.linalg.norm(inplane - d) < 1e-12:
+        return Rotation.identity()
+    r, _ = Rotation.align_vectors(inplane[None], d[None])
+    return r
+
+
+def two_window_rotation(t: np.ndarray, b: np.ndarray, p1: ViewPlane,
+                        p2: ViewPlane) -> Rotation:
+    """R_n2(Γ) · R_n1(Θ) taking in-plane direction b onto the 3D direction t.
+
+    Γ turns t about n2 back into plane 1 (closed form: n1 · R_n2(−Γ) t = 0), then Θ is the
+    angle in plane 1. Γ is taken in (−90°, 90°] so the figure does not flip over."""
+    n1, n2 = p1.normal, p2.normal
+    g = np.arctan2(n1 @ t, n1 @ np.cross(n2, t))
+    if g > np.pi / 2:
+        g -= np.pi
+    elif g <= -np.pi / 2:
+        g += np.pi
+    back = Rotation.from_rotvec(-g * n2).apply(t)
+    theta = signed_angle(b, back, n1)
+    return Rotation.from_rotvec(g * n2) * Rotation.from_rotvec(theta * n1)
+
+
+def pixel_scale(key: TraceKey, view: str, skeleton: Skeleton) -> float:
+    """Metres per pixel: the figure's link lengths over their traced lengths.
+
+    For a figure in the picture plane the traced links are its true lengths scaled."""
+    segs = key.segments.get(view, {})
+    rest = px = 0.0
+    for link, s in segs.items():
+        if link in skeleton:
+            rest += float(np.linalg.norm(skeleton.tip_offsets[skeleton.index(link)]))
+            px += float(np.linalg.norm(s[1] - s[0]))
+    if px < 1e-9:
+        raise ValueError(f"frame {key.frame}: view {view!r} has no traced links to scale by")
+    return rest / px
+
+
+@dataclass(frozen=True)
+class SolvedKey:
+    pose: Pose
+    angles: dict[str, float]  # link -> its own (incremental) in-plane angle, degrees
+    residual_deg: dict[str, float]  # link -> angle between solved and traced, per window
+    missing: list[str]
+    scale: float  # metres per pixel used
+
+
+def solve_single_view(key: TraceKey, skeleton: Skeleton, view: str, *,
+                      plane: str = "auto", second_view: str = "",
+                      metres_per_pixel: float = 0.0, floor_v: float = -1.0,
+                      image_size: tuple[int, int] | None = None,
+                      place_root: bool = True) -> SolvedKey:
+    """Solve one keyframe of a single-view trace; see the module docstring."""
+    if view not in key.segments:
+        raise ValueError(f"frame {key.frame}: no segments in view {view!r} "
+                         f"(views: {', '.join(key.segments) or 'none'})")
+    p1 = view_plane(view, plane)
+    p2 = view_plane(second_view) if second_view else None
+    if p2 is not None and abs(p1.normal @ p2.normal) > 1e-9:
+        raise ValueError(f"the second window {second_view!r} must be at right angles to "
+                         f"{view!r}")
+    segs1 = key.segments[view]
+    segs2 = key.segments.get(second_view, {}) if second_view else {}
+    J = len(skeleton)
+    world: list[Rotation] = [Rotation.identity()] * J
+    local = np.tile([0.0, 0.0, 0.0, 1.0], (J, 1))
+    prov: dict[str, str] = {}
+    angles: dict[str, float] = {}
+    theta_world = np.zeros(J)
+    missing: list[str] = []
+    for i, joint in enumerate(skeleton.joints):
+        parent_world = world[joint.parent] if joint.parent >= 0 else Rotation.identity()
+        d0 = skeleton.tip_offsets[i]
+        seg = segs1.get(joint.name)
+        if seg is None or np.linalg.norm(d0) < 1e-12 or np.linalg.norm(seg[1] - seg[0]) < 1e-9:
+            if joint.name in skeleton.links:
+                missing.append(joint.name)
+            world[i] = parent_world  # untraced: keep the parent's frame (rest locally)
+            theta_world[i] = theta_world[joint.parent] if joint.parent >= 0 else 0.0
+            prov[joint.name] = REST
+            continue
+        base = base_rotation(d0, p1)
+        b = base.apply(d0 / np.linalg.norm(d0))
+        w1 = p1.to_world(seg[1] - seg[0])
+        seg2 = segs2.get(joint.name)
+        if p2 is not None and seg2 is not None:
+            w2 = p2.to_world(seg2[1] - seg2[0])
+            t = _combine(w1, w2, p1, p2)
+            swing = two_window_rotation(t, b, p1, p2)
+        else:
+            theta_world[i] = signed_angle(b, w1, p1.normal)
+            swing = Rotation.from_rotvec(theta_world[i] * p1.normal)
+        twist = key.twist.get(joint.name, joint.default_twist if joint.twist_link else 0.0)
+        spin = Rotation.from_rotvec(np.radians(twist) * d0 / np.linalg.norm(d0))
+        world[i] = swing * base * spin
+        local[i] = (parent_world.inv() * world[i]).as_quat()
+        prov[joint.name] = HAND_SET if joint.name in key.twist else SOLVED
+        parent_theta = theta_world[joint.parent] if joint.parent >= 0 else 0.0
+        angles[joint.name] = float(np.degrees(theta_world[i] - parent_theta))
+    scale = metres_per_pixel if metres_per_pixel > 0 else pixel_scale(key, view, skeleton)
+    root = _root_position(key, skeleton, view, p1, scale, floor_v, image_size, place_root)
+    residual = _residuals(key, skeleton, world, [(view, p1)] +
+                          ([(second_view, p2)] if p2 is not None else []))
+    pose = Pose(skeleton, key.frame, root, local, prov)
+    return SolvedKey(pose, angles, residual, missing, scale)
+
+
+def _combine(w1: np.ndarray, w2: np.ndarray, p1: ViewPlane, p2: ViewPlane) -> np.ndarray:
+    """The view-frame direction from two windows (thesis app. A: shared axis averaged)."""
+    shared = np.cross(p1.normal, p2.normal)
+    shared /= np.linalg.norm(shared)
+    return (w1 - (w1 @ shared) * shared) + (w2 - (w2 @ shared) * shared) \
+        + 0.5 * (w1 @ shared + w2 @ shared) * shared
+
+
+def _root_position(key: TraceKey, skeleton: Skeleton, view: str, plane: ViewPlane,
+                   scale: float, floor_v: float, image_size: tuple[int, int] | None,
+                   place_root: bool) -> np.ndarray:
+    rest = skeleton.rest_positions[0].copy()
+    mark = key.root.get(view)
+    if not place_root or mark is None:
+        return rest
+    cx, cy = (image_size[0] / 2.0, image_size[1] / 2.0) if image_size else (0.0, 0.0)
+    origin_v = floor_v if floor_v >= 0 else cy  # the floor line is height zero
+    return plane.to_world((mark - np.array([cx, origin_v])) * scale)
+
+
+def _residuals(key: TraceKey, skeleton: Skeleton, world: list[Rotation],
+               windows: list[tuple[str, ViewPlane]]) -> dict[str, float]:
+    """The thesis's check: rotate each rest segment by the solve, compare with the trace."""
+    out: dict[str, float] = {}
+    for view, plane in windows:
+        for link, seg in key.segments.get(view, {}).items():
+            if link not in skeleton:
+                continue
+            i = skeleton.index(link)
+            solved = plane.to_pixels(world[i].apply(skeleton.tip_offsets[i]))
+            traced = seg[1] - seg[0]
+            if np.linalg.norm(solved) < 1e-12 or np.linalg.norm(traced) < 1e-9:
+                continue
+            ang = abs(np.degrees(np.arctan2(np.cross(solved, traced), solved @ traced)))
+            out[link] = max(out.get(link, 0.0), float(ang))
+    return out
+
+
+# --------------------------------------------------------------------------- node
+def skeleton_named(name: str) -> Skeleton:
+    if name not in SKELETONS:
+        raise NodeError(f"unknown skeleton {name!r} (known: {', '.join(SKELETONS)})")
+    return SKELETONS[name]()
+
+
+def node_skeleton(inputs: dict, params: dict) -> Skeleton:
+    """The linked skeleton, else the named one.
+
+    A key-by-key compute does not see the trace's meta (its skeleton), so the node takes
+    the skeleton as its own input or parameter."""
+    skel = inputs.get("skeleton")
+    return skel if skel is not None else skeleton_named(params["skeleton"])
+
+
+def _image_size(params: dict) -> tuple[int, int] | None:
+    w, h = (float(v) for v in params["image_size"])
+    return (int(w), int(h)) if w > 0 and h > 0 else None
+
+
+def _solve_params(params: dict) -> dict:
+    return dict(plane=params["plane"], second_view=params["second_view"],
+                metres_per_pixel=float(params["metres_per_pixel"]),
+                floor_v=float(params["floor_v"]), image_size=_image_size(params),
+                place_root=bool(params["place_root"]))
+
+
+def _view_of(key: TraceKey, params: dict) -> str:
+    if params["view"]:
+        return params["view"]
+    if not key.segments:
+        raise NodeError(f"frame {key.frame}: the trace key has no views")
+    return next(iter(key.segments))
+
+
+def _solve_key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
+    tkey: TraceKey = inputs["trace"]
+    skel = node_skeleton(inputs, params)
+    try:
+        solved = solve_single_view(tkey, skel, _view_of(tkey, params), **_solve_params(params))
+    except ValueError as e:
+        raise NodeError(str(e)) from None
+    return {"poses": solved.pose}
+
+
+def _meta(ctx: Any, inputs: dict, params: dict) -> dict:
+    return {"poses": node_skeleton(inputs, params)}
+
+
+def _finish(ctx: Any, outs: dict, inputs: dict, params: dict) -> dict:
+    """Per-key check (the thesis's): worst angle between solved and traced segments."""
+    poses, trace = outs["poses"], inputs["trace"]
+    worst: dict[int, float] = {}
+    missing: dict[int, list[str]] = {}
+    for k, pose in poses.items():
+        tkey = trace[k]
+        view = _view_of(tkey, params)
+        windows = [(view, view_plane(view, params["plane"]))]
+        if params["second_view"]:
+            windows.append((params["second_view"], view_plane(params["second_view"])))
+        world = [Rotation.from_quat(q) for q in
+                 world_rotations(pose.skeleton, pose.quats[None])[0]]
+        res = _residuals(tkey, pose.skeleton, world, windows)
+        worst[k] = max(res.values(), default=0.0)
+        gone = [n for n in pose.skeleton.links if n not in tkey.segments.get(view, {})]
+        if gone:
+            missing[k] = gone
+    if missing:
+        ctx.warn(f"{len(missing)} keyframe(s) miss links (left at rest): "
+                 + "; ".join(f"{k}: {', '.join(v)}" for k, v in list(missing.items())[:5]))
+    return {"report": {"keys": len(poses), "max_residual_deg": worst,
+                       "missing": missing}}
+
+
+SINGLE_VIEW = NodeType(
+    name="rotoscope.single_view",
+    category="rotoscope",
+    doc="Solve a stick figure traced in one view (a clip or a page of keyframe drawings): "
+        "each link turns in the picture plane, angles incremental down the tree, exact and "
+        "real time (thesis ch. 4). An optional second window at right angles adds the "
+        "other in-plane axis.",
+    inputs=(Input("trace", "trace", keyed=True, doc="single-view stick trace"),
+            Input("skeleton", "skeleton", optional=True,
+                  doc="the figure; default: the skeleton parameter")),
+    outputs=(Output("poses", "poseset"),
+             Output("report", "report", keyed=False)),
+    params=(
+        Param("skeleton", "str", "humanoid17", doc="built-in figure when none is linked"),
+        Param("view", "str", "", doc="the traced view; empty = the key's first view"),
+        Param("plane", "choice", "auto", choices=("auto", "side", "front"),
+              doc="picture plane of the view (auto: from the view's name)"),
+        Param("second_view", "str", "", doc="optional second window at right angles"),
+        Param("metres_per_pixel", "float", 0.0, min=0.0,
+              doc="image scale; 0 = from the traced link lengths per keyframe"),
+        Param("floor_v", "float", -1.0, doc="image row of the floor line (-1 = image centre)"),
+        Param("image_size", "vec2", [0.0, 0.0], doc="width, height in pixels (0 = unknown)"),
+        Param("place_root", "bool", True,
+              doc="place the root from the trace's root mark (else at its rest position)"),
+    ),
+    keying=LOCAL,
+    compute_key=_solve_key,
+    meta=_meta,
+    finish=_finish,
+)
+
+NODE_TYPES = [SINGLE_VIEW]
