@@ -72,7 +72,11 @@ def place_root(pose: Pose, seg: Segments3D, mode: str = "per_keyframe",
         return pose, info
     plan = plan_for(pose.skeleton)
     obs = _scaled(observations(plan, [seg]), scale)
-    root = root_positions(plan, obs, pose.quats[None, 0], pose.root[None])[0]
+    rel = root_positions(plan, obs, pose.quats[None, 0], np.full((1, 3), np.nan))[0]
+    if np.isnan(rel).any():
+        info.update(scale=scale, root=pose.root.tolist(), note="no root mark or root link")
+        return pose, info
+    root = seg.origin + rel  # the view frame is centred on the focal point
     info.update(scale=scale, root=root.tolist())
     return Pose(pose.skeleton, pose.frame, root, pose.quats, dict(pose.provenance)), info
 

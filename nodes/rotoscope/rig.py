@@ -103,8 +103,8 @@ def project_segments(rig: CameraRig, joints: np.ndarray, tips: np.ndarray,
     """The stick figure a perfect animator would draw: per view, link -> (2, 2) pixels.
 
     `joints`/`tips` are (J, 3) world positions (forward_kinematics(with_tips=True)).
-    Orthogonal rigs project orthographically (1 px per `px_per_m` is the caller's business:
-    pass pre-scaled points); the others through the pinhole cameras."""
+    Orthogonal rigs take view-frame points (see `orthographic_project`); the others world
+    points, projected through the pinhole cameras."""
     out: dict[str, dict[str, np.ndarray]] = {}
     ends = np.stack([joints[links], tips[links]], axis=1)  # (L, 2, 3)
     for cam in rig.cameras:
@@ -120,12 +120,10 @@ def focal_pixel(rig: CameraRig, cam: Camera) -> np.ndarray:
 
 
 def orthographic_project(rig: CameraRig, cam: Camera, points: np.ndarray) -> np.ndarray:
-    """World (view-frame units) -> pixels, by the thesis's right-angle views (no perspective).
-
-    Image axes follow the camera's own x (right) and y (down) axes, centred on the focal
-    point; one world unit is one pixel."""
-    rel = np.asarray(points, float) - rig.focal_point
-    return focal_pixel(rig, cam) + rel @ cam.R[:2].T
+    """View-frame points (relative to the focal point, one unit per pixel) -> pixels, by
+    the thesis's right-angle views (no perspective): image axes follow the camera's own x
+    (right) and y (down) axes, centred on the focal point's pixel."""
+    return focal_pixel(rig, cam) + np.asarray(points, float) @ cam.R[:2].T
 
 
 def ideal_trace_key(rig: CameraRig, skeleton: Any, frame: int, root: np.ndarray,
@@ -141,8 +139,9 @@ def ideal_trace_key(rig: CameraRig, skeleton: Any, frame: int, root: np.ndarray,
 
     joints, tips = forward_kinematics(skeleton, root, quats, with_tips=True)
     joints, tips = joints[0], tips[0]
-    if rig.method == "orthogonal":
-        joints, tips = joints * px_per_m, tips * px_per_m
+    if rig.method == "orthogonal":  # the view frame: centred on the focal point, in pixels
+        joints = (joints - rig.focal_point) * px_per_m
+        tips = (tips - rig.focal_point) * px_per_m
     links = list(skeleton.link_indices)
     segs = project_segments(rig, joints, tips, links, skeleton.names)
     roots = {c.name: (orthographic_project(rig, c, joints[:1]) if rig.method == "orthogonal"

@@ -48,6 +48,7 @@ class Segments3D:
     missing: dict[str, list[str]]  # view -> skeleton links not traced in that view
     root: np.ndarray | None = None  # (3,) triangulated root mark, if traced in enough views
     twist: dict[str, float] = field(default_factory=dict)  # hand-entered twist, degrees
+    origin: np.ndarray = field(default_factory=lambda: np.zeros(3))  # world m of view (0,0,0)
 
     def content_key(self) -> bytes:
         h = hashlib.blake2b(digest_size=16)
@@ -58,6 +59,7 @@ class Segments3D:
             h.update(np.ascontiguousarray(self.segments[name]).tobytes())
         if self.root is not None:
             h.update(np.ascontiguousarray(self.root).tobytes())
+        h.update(np.ascontiguousarray(self.origin, float).tobytes())
         return h.digest()
 
 
@@ -89,7 +91,7 @@ def _orthogonal(rig: CameraRig, pixels: np.ndarray, seen: np.ndarray
     front = _window_frame(rig, rig.cameras[f], pixels[f])
     side = _window_frame(rig, rig.cameras[s], pixels[s])
     pts = np.stack([front[:, 0], (front[:, 1] + side[:, 1]) / 2, side[:, 0]], axis=1)
-    return pts + rig.focal_point, ok
+    return pts, ok
 
 
 def _window_frame(rig: CameraRig, cam: Camera, px: np.ndarray) -> np.ndarray:
@@ -239,7 +241,8 @@ def _key_result(rig: CameraRig, key: TraceKeyLike, k: int, links: list[str], pts
     root = pts[k, L, 0].copy() if ok[k, L, 0] else None
     return Segments3D(frame=int(key.frame), units="m" if rig.metric else "px",
                       segments=segments, reproj_px=rp, reproj_mm=rm, missing=missing,
-                      root=root, twist={n: float(t) for n, t in (key.twist or {}).items()})
+                      root=root, twist={n: float(t) for n, t in (key.twist or {}).items()},
+                      origin=np.asarray(rig.focal_point, float).copy())
 
 
 def triangulate_key(rig: CameraRig, key: TraceKeyLike, links: Sequence[str]) -> Segments3D:
