@@ -224,7 +224,8 @@ def _residuals(key: TraceKey, skeleton: Skeleton, world: list[Rotation],
             traced = seg[1] - seg[0]
             if np.linalg.norm(solved) < 1e-12 or np.linalg.norm(traced) < 1e-9:
                 continue
-            ang = abs(np.degrees(np.arctan2(np.cross(solved, traced), solved @ traced)))
+            cross = solved[0] * traced[1] - solved[1] * traced[0]
+            ang = abs(np.degrees(np.arctan2(cross, solved @ traced)))
             out[link] = max(out.get(link, 0.0), float(ang))
     return out
 
