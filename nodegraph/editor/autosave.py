@@ -1,0 +1,72 @@
+"""Autosave to a side file and crash recovery.
+
+The side file is a full graph document written atomically beside the graph
+(`name.graph.json` -> `.name.graph.json.autosave`), or in the config folder for an
+untitled graph. It is removed on a clean save or close; one left behind that is newer
+than the graph means the editor did not close cleanly, and recovery is offered."""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from pathlib import Path
+
+from ..document import document_text
+from ..fileio import atomic_write
+from ..graph import Graph
+from .recent import config_dir
+
+INTERVAL_S = 60.0
+
+
+def side_file(graph_path: Path | None) -> Path:
+    if graph_path is None:
+        return config_dir() / "untitled.graph.json.autosave"
+    graph_path = Path(graph_path)
+    return graph_path.with_name(f".{graph_path.name}.autosave")
+
+
+def recovery_for(graph_path: Path | None) -> Path | None:
+    """The side file to offer for recovery, if one is newer than the graph file."""
+    side = side_file(graph_path)
+    if not side.exists():
+        return None
+    if graph_path is not None and Path(graph_path).exists():
+        if side.stat().st_mtime_ns <= Path(graph_path).stat().st_mtime_ns:
+            return None
+    return side
+
+
+def discard(graph_path: Path | None) -> None:
+    with contextlib.suppress(FileNotFoundError):
+        side_file(graph_path).unlink()
+
+
+class Autosaver:
+    """Writes the side file every INTERVAL_S while there are unsaved edits, and on demand."""
+
+    def __init__(self, interval: float = INTERVAL_S, clock=time.monotonic):
+        self.interval = interval
+        self._clock = clock
+        self._last = clock()
+        self._saved_version = -1
+        self.last_path: Path | None = None
+
+    def due(self, g: Graph) -> bool:
+        return (g.modified and g.version != self._saved_version
+                and self._clock() - self._last >= self.interval)
+
+    def save(self, g: Graph) -> Path | None:
+        """Write the side file now (after an evaluation, or when due); None if nothing new."""
+        if not g.modified or g.version == self._saved_version:
+            return None
+        path = side_file(g.path)
+        try:
+            atomic_write(path, document_text(g))
+        except OSError:
+            return None  # a failed autosave must never disturb editing
+        self._saved_version, self._last, self.last_path = g.version, self._clock(), path
+        return path
+
+    def tick(self, g: Graph) -> Path | None:
+        return self.save(g) if self.due(g) else None

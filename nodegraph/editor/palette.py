@@ -1,0 +1,70 @@
+"""Searchable node palette (Tab menu): rank registered node types against a query."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..declare import NodeType
+
+CATEGORY_ORDER = ("rotoscope", "editing", "output")
+
+
+@dataclass(frozen=True)
+class PaletteEntry:
+    name: str  # full type name, e.g. "rotoscope.solve"
+    category: str
+    doc: str
+    score: int
+
+
+def _score(query: str, nt: NodeType) -> int | None:
+    """Higher is better; None = no match. Every query word must occur somewhere."""
+    q = query.lower().split()
+    if not q:
+        return 0
+    name = nt.name.lower()
+    short = name.rsplit(".", 1)[-1]
+    doc = nt.doc.lower()
+    total = 0
+    for word in q:
+        if short.startswith(word):
+            total += 100
+        elif word in short:
+            total += 60
+        elif word in name:
+            total += 40
+        elif _subsequence(word, short):
+            total += 20
+        elif word in doc:
+            total += 5
+        else:
+            return None
+    return total
+
+
+def _subsequence(word: str, text: str) -> bool:
+    """'tsk' matches 'timing_stick': letters in order (as fuzzy finders do)."""
+    it = iter(text)
+    return all(c in it for c in word)
+
+
+def search(types: list[NodeType], query: str, limit: int = 30) -> list[PaletteEntry]:
+    hits = []
+    for nt in types:
+        s = _score(query, nt)
+        if s is not None:
+            hits.append(PaletteEntry(nt.name, nt.category, nt.doc.split("\n", 1)[0], s))
+    hits.sort(key=lambda e: (-e.score, _cat_rank(e.category), e.name))
+    return hits[:limit]
+
+
+def _cat_rank(category: str) -> int:
+    return CATEGORY_ORDER.index(category) if category in CATEGORY_ORDER else len(CATEGORY_ORDER)
+
+
+def by_category(types: list[NodeType]) -> dict[str, list[str]]:
+    """{category: [type names]} in menu order (rotoscope / editing / output, then others)."""
+    out: dict[str, list[str]] = {}
+    for nt in sorted(types, key=lambda t: (_cat_rank(t.category), t.category, t.name)):
+        out.setdefault(nt.category, []).append(nt.name)
+    return out

@@ -1,0 +1,380 @@
+"""Display-free editor state: selection, clipboard, link requests, edits, files, status.
+
+Every change goes through the engine (Graph methods and commands), so undo, dirty
+propagation and saving stay the engine's. Edits made while the background evaluation
+runs are queued, the evaluation is cancelled, and they are applied once it has stopped
+(the Graph is not thread-safe); the GUI calls `pump()` once per frame."""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .. import commands as cmd
+from ..errors import NodeGraphError
+from ..graph import Graph
+from . import autosave, clipboard, palette, recent
+from .worker import EvalWorker
+
+Edit = Callable[[Graph], None]
+
+# Which viewer shows a node, by the type names of its outputs.
+VIEWER_FOR_PORT = {"trace": "trace", "video": "trace", "poseset": "3d", "clip": "3d",
+                   "segments3d": "3d", "timing": "curves", "path": "path",
+                   "footprints": "path"}
+VIEWERS = ("trace", "3d", "curves", "path")
+
+
+@dataclass
+class Status:
+    text: str = "ready"
+    level: str = "info"  # info | warning | error
+    at: float = 0.0
+
+
+@dataclass(frozen=True)
+class NodeView:
+    """What the node editor draws for one node."""
+
+    status: str  # cached | dirty | evaluating | error | bypassed | muted | placeholder
+    progress: float | None  # 0..1 while evaluating with progress reports
+    seconds: float  # last evaluation time
+    error: str  # failure message ('' if none)
+    warnings: tuple[str, ...]
+
+
+class EditorState:
+    def __init__(self, graph: Graph | None = None, *, background: bool = True,
+                 auto_evaluate: bool = True):
+        self.graph = graph if graph is not None else Graph()
+        self.background = background
+        self.auto_evaluate = auto_evaluate
+        self.selection: list[str] = []
+        self.clipboard: dict[str, Any] | None = None
+        self.status = Status()
+        self.pending: deque[tuple[str, Edit]] = deque()
+        self.worker = EvalWorker(self.graph)
+        self.autosaver = autosave.Autosaver()
+        self.viewer_nodes: dict[str, str] = {}  # viewer kind -> node it follows
+        self.frame = 0  # the scrubber's frame, shared by the viewers
+        self.recovery_offer: Path | None = None
+        self.eval_wanted = True
+        self.results_seen = 0
+        self.last_eval_result: Any = None
+        self.recent: list[Path] = recent.load_recent()
+
+    # --- status ------------------------------------------------------------
+    def say(self, text: str, level: str = "info") -> None:
+        self.status = Status(text, level, time.monotonic())
+
+    # --- applying edits --------------------------------------------------------
+    def submit(self, label: str, edit: Edit) -> bool:
+        """Apply an edit now, or queue it behind the running evaluation (cancelling it)."""
+        if self.worker.busy:
+            self.pending.append((label, edit))
+            self.worker.cancel()
+            return True
+        return self._apply(label, edit)
+
+    def _apply(self, label: str, edit: Edit) -> bool:
+        try:
+            edit(self.graph)
+        except (NodeGraphError, ValueError, KeyError) as exc:
+            self.say(f"{label}: {exc}", "error")
+            return False
+        self.selection = [n for n in self.selection if n in self.graph.nodes]
+        self.viewer_nodes = {k: n for k, n in self.viewer_nodes.items() if n in self.graph.nodes}
+        self.eval_wanted = True
+        return True
+
+    def pump(self) -> None:
+        """Once per frame: apply queued edits, collect results, start evaluation, autosave."""
+        if self.worker.busy:
+            return
+        self._collect()
+        while self.pending:
+            self._apply(*self.pending.popleft())
+        if self.eval_wanted and self.auto_evaluate:
+            self.evaluate()
+        self.autosaver.tick(self.graph)
+
+    def evaluate(self, wait: bool = False) -> None:
+        self.eval_wanted = False
+        if self.background:
+            self.worker.start()
+            if wait:
+                self.worker.wait()
+                self._collect()
+        else:
+            self.worker._run(_NeverCancel())  # the same bookkeeping, on this thread
+            self._collect()
+
+    def wait_idle(self, timeout: float = 60.0) -> None:
+        """Finish queued edits and evaluation (scripts, tests and screenshots)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.worker.wait(timeout=0.05)
+            self.pump()
+            if not self.worker.busy and not self.pending and not self.eval_wanted:
+                return
+
+    def _collect(self) -> None:
+        if self.worker.results == self.results_seen:
+            return
+        self.results_seen = self.worker.results
+        r = self.worker.last
+        self.last_eval_result = r
+        if r is None:
+            return
+        if r.cancelled:
+            self.eval_wanted = True  # the edit that cancelled it needs a fresh evaluation
+            return
+        if r.error:
+            self.say(f"evaluation failed: {r.error}", "error")
+            return
+        failed = [f for f in self.graph.errors.values() if f.upstream is None]
+        ran = ", ".join(r.evaluated) if r.evaluated else "nothing (all cached)"
+        msg = f"evaluated {ran} in {r.seconds:.2f} s"
+        if failed:
+            self.say(msg + f"; {len(failed)} failed: {failed[0]}", "error")
+        else:
+            self.say(msg)
+        self.autosaver.save(self.graph)  # autosave on evaluation, too
+
+    # --- what the node editor shows ----------------------------------------------
+    def node_view(self, nid: str) -> NodeView:
+        g = self.graph
+        status = g.status(nid)
+        prog = None
+        if self.worker.busy and self.worker.progress.running == nid:
+            status = "evaluating"
+            done, total, _ = self.worker.progress.node.get(nid, (0, 0, ""))
+            prog = done / total if total else None
+        st = g._eval.state(nid)
+        err = st.failure.message if st.failure is not None else ""
+        return NodeView(status, prog, st.last_seconds, err, tuple(st.warnings))
+
+    def viewers_for(self, nid: str) -> list[str]:
+        nt = self.graph.node(nid).type
+        if nt is None:
+            return []
+        kinds = [VIEWER_FOR_PORT[o.type] for o in nt.outputs if o.type in VIEWER_FOR_PORT]
+        return [k for k in VIEWERS if k in kinds]
+
+    def follow_selection(self) -> None:
+        """Each viewer follows the last selected node it can show."""
+        for nid in self.selection:
+            for kind in self.viewers_for(nid):
+                self.viewer_nodes[kind] = nid
+
+    # --- palette and node edits ------------------------------------------------------
+    def palette(self, query: str) -> list[palette.PaletteEntry]:
+        return palette.search(self.graph.registry.types(), query)
+
+    def categories(self) -> dict[str, list[str]]:
+        return palette.by_category(self.graph.registry.types())
+
+    def add_node(self, type_name: str, pos: tuple[float, float] = (0.0, 0.0)) -> str | None:
+        try:
+            node = self.graph.make_node(type_name, self._unqueued_id(type_name), pos=pos)
+        except NodeGraphError as exc:
+            self.say(str(exc), "error")
+            return None
+        edit = _AddEdit(node)
+        self.submit("add node", edit)
+        self.selection = [node.id]
+        self.say(f"added {node.id} ({type_name})")
+        return node.id
+
+    def _unqueued_id(self, type_name: str) -> str:
+        """A fresh id that no queued (not yet applied) AddNode has taken either."""
+        queued = {getattr(e, "node_id", None) for _, e in self.pending}
+        base = self.graph.new_id(type_name)
+        nid, n = base, 2
+        while nid in queued or nid in self.graph.nodes:
+            nid, n = f"{base.rstrip('0123456789')}{n}", n + 1
+        return nid
+
+    def request_link(self, src: str, dst: str) -> str | None:
+        """Link src -> dst if the engine allows it; else the refusal, also put in the status."""
+        why = self.graph.check_connect(src, dst)
+        if why is not None:
+            self.say(why, "error")
+            return why
+        self.submit("link", lambda g: g.connect(src, dst))
+        self.say(f"linked {src} -> {dst}")
+        return None
+
+    def unlink(self, dst: str) -> None:
+        self.submit("unlink", lambda g: g.disconnect(dst))
+        self.say(f"unlinked {dst}")
+
+    def set_param(self, nid: str, name: str, value: Any, from_text: bool = False) -> None:
+        node = self.graph.nodes.get(nid)
+        if node is not None and not from_text and node.params.get(name) == value:
+            return  # no command for an unchanged value (keeps the undo history clean)
+        self.submit(f"{nid}.{name}", lambda g: g.set_param(nid, name, value, from_text=from_text))
+
+    def move_node(self, nid: str, pos: tuple[float, float]) -> None:
+        node = self.graph.nodes.get(nid)
+        if node is not None and tuple(node.pos) != (float(pos[0]), float(pos[1])):
+            self.submit("move", lambda g: g.move_node(nid, pos))
+
+    def set_flag(self, nid: str, flag: str, on: bool) -> None:
+        fn = Graph.set_bypass if flag == "bypass" else Graph.set_mute
+        self.submit(flag, lambda g: fn(g, nid, on))
+
+    def delete_selection(self) -> None:
+        ids = [n for n in self.selection if n in self.graph.nodes]
+        if not ids:
+            return
+        self.submit("delete", lambda g: g.execute(
+            cmd.Batch([cmd.RemoveNode(n) for n in ids], label="delete")))
+        self.say(f"deleted {', '.join(ids)}")
+        self.selection = []
+
+    def copy_selection(self) -> None:
+        ids = [n for n in self.selection if n in self.graph.nodes]
+        if ids:
+            self.clipboard = clipboard.copy_fragment(self.graph, ids)
+            self.say(f"copied {len(ids)} node(s)")
+
+    def paste(self, offset: tuple[float, float] = (40.0, 40.0)) -> list[str]:
+        if self.clipboard is None:
+            self.say("nothing to paste", "warning")
+            return []
+        try:
+            batch, ids = clipboard.paste_command(self.graph, self.clipboard, offset)
+        except (NodeGraphError, ValueError, KeyError) as exc:
+            self.say(f"paste: {exc}", "error")
+            return []
+        self.submit("paste", lambda g: g.execute(batch))
+        self.selection = ids
+        self.say(f"pasted {', '.join(ids)}")
+        return ids
+
+    def duplicate_selection(self) -> list[str]:
+        saved = self.clipboard
+        self.copy_selection()
+        ids = self.paste() if self.clipboard is not saved else []
+        self.clipboard = saved
+        return ids
+
+    def select_all(self) -> None:
+        self.selection = list(self.graph.nodes)
+
+    def frame_all(self) -> tuple[float, float, float, float] | None:
+        """Bounds (x0, y0, x1, y1) of every node position, for the view to fit."""
+        if not self.graph.nodes:
+            return None
+        xs = [n.pos[0] for n in self.graph.nodes.values()]
+        ys = [n.pos[1] for n in self.graph.nodes.values()]
+        return min(xs), min(ys), max(xs), max(ys)
+
+    def undo(self) -> None:
+        self.submit("undo", lambda g: self.say("undo" if g.undo() else "nothing to undo"))
+
+    def redo(self) -> None:
+        self.submit("redo", lambda g: self.say("redo" if g.redo() else "nothing to redo"))
+
+    # --- files ---------------------------------------------------------------------
+    def _replace_graph(self, g: Graph) -> None:
+        self.worker.cancel()
+        self.worker.wait()
+        self.pending.clear()
+        self.graph = g
+        self.worker = EvalWorker(g)
+        self.results_seen = 0
+        self.selection, self.viewer_nodes = [], {}
+        self.autosaver = autosave.Autosaver()
+        self.eval_wanted = True
+
+    def new(self) -> None:
+        self._replace_graph(Graph(self.graph.registry))
+        self.say("new graph")
+
+    def open(self, path: Path) -> bool:
+        try:
+            g = Graph.load(path, self.graph.registry)
+        except NodeGraphError as exc:
+            self.say(str(exc), "error")
+            return False
+        self._replace_graph(g)
+        self.recent = recent.add_recent(path)
+        self.recovery_offer = autosave.recovery_for(path)
+        self.say(f"opened {path}" + (" (an autosave is newer: recover?)"
+                                     if self.recovery_offer else ""))
+        return True
+
+    def recover(self) -> bool:
+        """Load the newer autosave in place of the graph; it stays unsaved until Ctrl+S."""
+        side = self.recovery_offer
+        if side is None:
+            return False
+        path = self.graph.path
+        try:
+            g = Graph.load(side, self.graph.registry)
+        except NodeGraphError as exc:
+            self.say(f"recovery failed: {exc}", "error")
+            return False
+        g.path = path
+        if path is not None:
+            g.base_dir = Path(path).resolve().parent
+        g.version = g.saved_version + 1  # recovered edits are unsaved
+        self._replace_graph(g)
+        self.recovery_offer = None
+        self.say(f"recovered unsaved edits from {side}")
+        return True
+
+    def dismiss_recovery(self) -> None:
+        autosave.discard(self.graph.path)
+        self.recovery_offer = None
+
+    def save(self, path: Path | None = None) -> bool:
+        if self.worker.busy:
+            self.worker.cancel()
+            self.worker.wait()
+        path = Path(path) if path is not None else self.graph.path
+        if path is None:
+            self.say("save as: choose a file first", "warning")
+            return False
+        old = self.graph.path
+        try:
+            self.graph.save(path)
+        except (NodeGraphError, OSError) as exc:
+            self.say(f"save failed: {exc}", "error")
+            return False
+        autosave.discard(old)
+        autosave.discard(path)
+        self.recent = recent.add_recent(path)
+        self.say(f"saved {path}")
+        return True
+
+    def close(self) -> None:
+        """A clean close: the side file goes (the caller asked about unsaved edits first)."""
+        self.worker.cancel()
+        self.worker.wait(timeout=5)
+        autosave.discard(self.graph.path)
+
+    @property
+    def needs_save_prompt(self) -> bool:
+        return self.graph.modified
+
+
+class _AddEdit:
+    def __init__(self, node: Any):
+        self.node, self.node_id = node, node.id
+
+    def __call__(self, g: Graph) -> None:
+        g.execute(cmd.AddNode(self.node))
+
+
+class _NeverCancel:
+    cancelled = False
+
+    def cancel(self) -> None:
+        pass

@@ -1,0 +1,171 @@
+"""Drawable geometry from node output values, by duck typing only.
+
+The editor must never import the node library: these functions read the attributes the
+shared animation types expose (Pose: skeleton/root/quats; PoseSet and Clip: positions();
+TraceKey: segments[view][link]; TimingCurve: times/evaluate/knot_times; Path: points,
+evaluate(u); a frame source: frame(n)/n_frames/size)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+
+@dataclass
+class Figure:
+    """Joint positions per displayed frame and the bones joining them."""
+
+    frames: list[int]
+    positions: np.ndarray  # (K, J, 3) metres
+    parents: np.ndarray  # (J,) parent index, -1 for the root
+    names: list[str]
+
+
+def fk(skeleton: Any, root: np.ndarray, quats: np.ndarray) -> np.ndarray:
+    """(J, 3) world joint positions from local quaternions (scipy order)."""
+    parents = np.asarray(skeleton.parents)
+    offsets = np.asarray(skeleton.offsets, float)
+    world = [Rotation.identity()] * len(parents)
+    pos = np.zeros((len(parents), 3))
+    local = Rotation.from_quat(np.asarray(quats, float))
+    for i, p in enumerate(parents):
+        if p < 0:
+            world[i], pos[i] = local[i], np.asarray(root, float)
+        else:
+            world[i] = world[p] * local[i]
+            pos[i] = pos[p] + world[p].apply(offsets[i])
+    return pos
+
+
+def figure_of(value: Any) -> Figure | None:
+    """A Figure from a PoseSet, a Keyed/mapping of Poses, or a Clip; None otherwise."""
+    if value is None:
+        return None
+    skel = getattr(value, "skeleton", None)
+    if skel is None and isinstance(value, Mapping):
+        skel = getattr(value, "meta", None)
+        if not hasattr(skel, "parents"):
+            first = next(iter(value.values()), None)
+            skel = getattr(first, "skeleton", None)
+    if skel is None or not hasattr(skel, "parents"):
+        return None
+    names = list(getattr(skel, "names", []))
+    parents = np.asarray(skel.parents)
+    if hasattr(value, "channels") and hasattr(value, "positions"):  # a Clip
+        pos = np.asarray(value.positions(), float)
+        return Figure(list(range(pos.shape[0])), pos, parents, names)
+    if isinstance(value, Mapping):
+        frames = sorted(int(k) for k in value)
+        if not frames:
+            return None
+        if hasattr(value, "positions"):
+            pos = np.asarray(value.positions(), float)
+        else:
+            pos = np.array([fk(skel, value[k].root, value[k].quats) for k in frames])
+        return Figure(frames, pos, parents, names)
+    return None
+
+
+def trace_keys(value: Any) -> dict[int, Any]:
+    """{frame: key with .segments[view][link] -> (2, 2)} from a trace output."""
+    if not isinstance(value, Mapping):
+        return {}
+    return {int(k): v for k, v in value.items() if hasattr(v, "segments")}
+
+
+def trace_views(value: Any) -> list[str]:
+    names: list[str] = []
+    for key in trace_keys(value).values():
+        for v in key.segments:
+            if v not in names:
+                names.append(v)
+    meta = getattr(value, "meta", None)
+    views = getattr(meta, "views", None) or (meta.get("views") if isinstance(meta, dict) else None)
+    for v in views or ():
+        if v not in names:
+            names.append(str(v))
+    return names
+
+
+@dataclass
+class ChannelCurves:
+    times: np.ndarray  # (F,) seconds
+    channels: np.ndarray  # (F, J, 3) degrees
+    names: list[str]
+
+
+def clip_curves(value: Any) -> ChannelCurves | None:
+    ch = getattr(value, "channels", None)
+    if ch is None or getattr(value, "skeleton", None) is None:
+        return None
+    ch = np.asarray(ch, float)
+    fps = float(getattr(value, "fps", 30.0))
+    return ChannelCurves(np.arange(ch.shape[0]) / fps, ch, list(value.skeleton.names))
+
+
+@dataclass
+class TimingPlot:
+    t: np.ndarray  # output seconds
+    u: np.ndarray  # motion seconds
+    knot_t: np.ndarray  # output time of each keyframe knot (Fig. 5.2 boxes)
+    knot_u: np.ndarray
+    labels: list[str]
+    slopes: list[float]
+    ticks: np.ndarray  # motion time of each output frame (the spacing chart)
+
+
+def timing_plot(value: Any) -> TimingPlot | None:
+    if not (hasattr(value, "evaluate") and hasattr(value, "knot_times")):
+        return None
+    t = np.asarray(value.times, float)
+    u = np.asarray(value.evaluate(t), float)
+    dense = np.linspace(0.0, float(t[-1]) if len(t) else 0.0, max(200, len(t) * 4))
+    labels = [str(lb) if lb is not None else "" for lb in getattr(value, "labels", ())]
+    return TimingPlot(dense, np.asarray(value.evaluate(dense), float),
+                      np.asarray(value.knot_times, float),
+                      np.asarray(getattr(value, "knot_motion", value.evaluate(value.knot_times)),
+                                 float),
+                      labels, [float(s) for s in getattr(value, "slopes", ())], u)
+
+
+def path_polyline(value: Any, n: int = 200) -> tuple[np.ndarray, np.ndarray] | None:
+    """(curve (n, 2) [x, z], control points (N, 2)) of a path value."""
+    if not hasattr(value, "evaluate") or not hasattr(value, "points"):
+        return None
+    curve = np.asarray(value.evaluate(np.linspace(0.0, 1.0, n)), float).reshape(n, -1)[:, :2]
+    return curve, np.asarray(value.points, float).reshape(-1, 2)
+
+
+def footprint_points(value: Any) -> np.ndarray:
+    """(N, 2) ground [x, z] of footprints given as arrays or objects with .position."""
+    pts = []
+    for fp in value or ():
+        p = getattr(fp, "position", fp)
+        if isinstance(fp, Mapping):
+            p = fp.get("position", fp.get("pos"))
+        try:
+            a = np.asarray(p, float).ravel()
+        except (TypeError, ValueError):
+            continue
+        if a.size >= 3:
+            pts.append([a[0], a[2]])
+        elif a.size == 2:
+            pts.append(a)
+    return np.array(pts, float).reshape(-1, 2)
+
+
+def video_frame(value: Any, n: int) -> np.ndarray | None:
+    """One frame (H, W, 3) BGR uint8 from a frame source, clamped to its range."""
+    if value is None or not hasattr(value, "frame"):
+        return None
+    count = int(getattr(value, "n_frames", 0) or len(value))
+    if count <= 0:
+        return None
+    try:
+        return np.asarray(value.frame(min(max(int(n), 0), count - 1)))
+    except Exception:  # a broken source shows no image rather than stopping the viewer
+        return None

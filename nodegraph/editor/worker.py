@@ -1,0 +1,92 @@
+"""Evaluation off the render thread: one background thread, cancellable, with progress.
+
+The Graph is not thread-safe, so edits never run while an evaluation does: the editor
+queues them (EditorState.submit), cancels the running evaluation, and applies them once
+the worker is idle. The render thread only reads the snapshot fields below."""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+
+from ..context import CancelToken
+from ..errors import Cancelled
+from ..graph import Graph
+
+
+@dataclass
+class EvalResult:
+    seconds: float
+    evaluated: list[str]  # nodes that actually ran (not cache hits or cutoffs)
+    cancelled: bool = False
+    error: str = ""  # an unexpected engine error (node failures stay on their nodes)
+
+
+@dataclass
+class Progress:
+    running: str = ""  # node being evaluated
+    node: dict[str, tuple[int, int, str]] = field(default_factory=dict)  # node -> done, total
+
+
+class EvalWorker:
+    def __init__(self, graph: Graph):
+        self.graph = graph
+        self.progress = Progress()
+        self.last: EvalResult | None = None
+        self.results = 0  # bumped when an evaluation ends; the editor watches it
+        self._cancel: CancelToken | None = None
+        self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()
+
+    @property
+    def busy(self) -> bool:
+        t = self._thread
+        return t is not None and t.is_alive()
+
+    def start(self) -> bool:
+        """Start evaluating the whole graph; False if one is already running."""
+        with self._lock:
+            if self.busy:
+                return False
+            self._cancel = CancelToken()
+            self.progress = Progress()
+            self._thread = threading.Thread(target=self._run, args=(self._cancel,),
+                                            name="rotograph-eval", daemon=True)
+            self._thread.start()
+            return True
+
+    def cancel(self) -> None:
+        if self._cancel is not None:
+            self._cancel.cancel()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        t = self._thread
+        if t is not None:
+            t.join(timeout)
+        return not self.busy
+
+    def _on_progress(self, node: str, done: int, total: int, message: str) -> None:
+        if node == "":
+            self.progress.running = message  # graph level: the node about to run
+        else:
+            self.progress.node[node] = (done, total, message)
+
+    def _run(self, cancel: CancelToken) -> None:
+        g = self.graph
+        before = {n: s["evals"] for n, s in g.stats.items()}
+        t0 = time.perf_counter()
+        result = EvalResult(0.0, [])
+        try:
+            g.evaluate(progress=self._on_progress, cancel=cancel, raise_errors=False)
+        except Cancelled:
+            result.cancelled = True
+        except Exception as exc:  # an engine bug must not kill the editor's thread silently
+            result.error = f"{type(exc).__name__}: {exc}"
+        result.seconds = time.perf_counter() - t0
+        after = g.stats
+        result.evaluated = [n for n in g.topological() if n in after
+                            and after[n]["evals"] > before.get(n, 0)]
+        self.progress = Progress()
+        self.last = result
+        self.results += 1

@@ -1,0 +1,231 @@
+"""The editor's display-free logic: palette, selection, links, clipboard, specs, files."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import editor_nodes
+import numpy as np
+import pytest
+
+from nodegraph import Graph
+from nodegraph.editor import autosave, palette, widget_specs
+from nodegraph.editor.state import EditorState
+from nodegraph.editor.viewers import data, edits
+
+
+@pytest.fixture(autouse=True)
+def _config_home(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+
+
+@pytest.fixture
+def st() -> EditorState:
+    return EditorState(Graph(editor_nodes.registry()), background=False)
+
+
+def test_palette_ranks_prefix_first_and_needs_every_word(st):
+    names = [e.name for e in st.palette("tr")]
+    assert names[0] == "test.stick_trace" or names[0].rsplit(".", 1)[-1].startswith("tr")
+    assert [e.name for e in st.palette("path")][0] == "test.path"
+    assert [e.name for e in st.palette("stk trc")] == ["test.stick_trace"]  # fuzzy letters
+    assert st.palette("nosuchthing") == []
+    assert "test.add" in [e.name for e in st.palette("two numbers")]  # doc words match
+
+
+def test_categories_are_in_pipeline_order(st):
+    cats = list(st.categories())
+    assert cats == ["rotoscope", "editing", "output"]
+    assert "test.sink" in st.categories()["output"]
+
+
+def test_add_link_refusal_and_undo(st):
+    a = st.add_node("test.value", (10, 20))
+    b = st.add_node("test.add", (200, 20))
+    assert st.graph.node(a).pos == (10.0, 20.0)
+    assert st.request_link(f"{a}.x", f"{b}.a") is None
+    assert st.graph.source_of(f"{b}.a") == f"{a}.x"
+    why = st.request_link(f"{a}.x", f"{b}.a")  # second link into one input
+    assert why and "already linked" in why and st.status.level == "error"
+    why = st.request_link(f"{b}.x", f"{b}.b")
+    assert "cycle" in why
+    v = st.add_node("test.video")
+    why = st.request_link(f"{v}.video", f"{b}.b")
+    assert "type mismatch" in why and "type mismatch" in st.status.text
+    st.unlink(f"{b}.a")
+    assert st.graph.source_of(f"{b}.a") is None
+    st.undo()
+    assert st.graph.source_of(f"{b}.a") == f"{a}.x"
+    st.redo()
+    assert st.graph.source_of(f"{b}.a") is None
+
+
+def test_set_param_goes_through_the_engine_and_reports_errors(st):
+    a = st.add_node("test.value")
+    st.set_param(a, "value", 3.5)
+    assert st.graph.node(a).params["value"] == 3.5
+    n = len(st.graph.history.done)
+    st.set_param(a, "value", 3.5)  # unchanged: no command
+    assert len(st.graph.history.done) == n
+    st.set_param(a, "value", 99.0)  # out of range: refused with the engine's message
+    assert st.graph.node(a).params["value"] == 3.5
+    assert "above the maximum" in st.status.text
+    st.undo()
+    assert st.graph.node(a).params["value"] == 1.0
+
+
+def test_evaluation_reports_which_nodes_ran_and_failures(st):
+    a = st.add_node("test.value")
+    b = st.add_node("test.add")
+    st.request_link(f"{a}.x", f"{b}.a")
+    st.pump()
+    assert st.status.text.startswith(f"evaluated {a}, {b} in")
+    st.set_param(b, "offset", -1.0)
+    st.pump()
+    assert st.status.level == "error" and "offset must not be negative" in st.status.text
+    view = st.node_view(b)
+    assert view.status == "error" and "negative" in view.error
+    assert st.node_view(a).status == "cached"
+
+
+def test_delete_copy_paste_duplicate_are_single_undo_steps(st):
+    a = st.add_node("test.value", (0, 0))
+    b = st.add_node("test.add", (100, 0))
+    st.request_link(f"{a}.x", f"{b}.a")
+    st.selection = [a, b]
+    st.copy_selection()
+    assert st.clipboard["format"] == "rotograph.graph" and st.clipboard["links"] == [
+        [f"{a}.x", f"{b}.a"]]
+    ids = st.paste()
+    assert len(ids) == 2 and set(ids).isdisjoint({a, b})
+    assert st.graph.source_of(f"{ids[1]}.a") == f"{ids[0]}.x"
+    assert st.graph.node(ids[0]).pos == (40.0, 40.0)
+    st.undo()
+    assert set(st.graph.nodes) == {a, b}
+    st.selection = [a]
+    dup = st.duplicate_selection()
+    assert len(dup) == 1 and st.graph.node(dup[0]).type_name == "test.value"
+    st.select_all()
+    st.delete_selection()
+    assert st.graph.nodes == {}
+    st.undo()
+    assert len(st.graph.nodes) == 3 and st.graph.source_of(f"{b}.a") == f"{a}.x"
+    assert st.frame_all() == (0.0, 0.0, 100.0, 40.0)
+
+
+def test_edits_wait_for_a_running_evaluation(tmp_path):
+    g = Graph(editor_nodes.registry())
+    st = EditorState(g, background=True)
+    a = st.add_node("test.value")
+    st.worker.start()
+    st.set_param(a, "value", 4.0)  # queued while busy (or applied, if it already ended)
+    st.wait_idle()
+    assert g.node(a).params["value"] == 4.0
+    assert g.value(f"{a}.x") == 4.0 and not st.pending
+
+
+def test_widget_specs_follow_declarations():
+    nt = editor_nodes.registry().get("test.value")
+    specs = {s.param: s for s in widget_specs.specs_for(nt, nt.defaults())}
+    assert specs["value"].kind == "slider_float" and (specs["value"].min, specs["value"].max) == (
+        0.0, 10.0)
+    assert specs["mode"].kind == "combo" and specs["mode"].choices == ("a", "b")
+    assert specs["on"].kind == "checkbox"
+    assert specs["file"].kind == "file"
+    assert specs["where"].kind == "vec3" and specs["tint"].kind == "color"
+    reg = editor_nodes.registry()
+    assert widget_specs.widget_kind(reg.get("test.add").param("offset")) == "input_float"
+    assert widget_specs.widget_kind(reg.get("test.stick_trace").param("trace")) == "json"
+
+
+def test_viewers_are_picked_by_output_port_types(st):
+    ids = {t: st.add_node(t) for t in ("test.stick_trace", "test.figure", "test.timing",
+                                       "test.path", "test.value")}
+    assert st.viewers_for(ids["test.stick_trace"]) == ["trace"]
+    assert st.viewers_for(ids["test.figure"]) == ["3d"]
+    assert st.viewers_for(ids["test.timing"]) == ["curves"]
+    assert st.viewers_for(ids["test.path"]) == ["path"]
+    assert st.viewers_for(ids["test.value"]) == []
+    st.selection = [ids["test.figure"], ids["test.value"]]
+    st.follow_selection()
+    assert st.viewer_nodes == {"3d": ids["test.figure"]}
+
+
+def test_save_autosave_and_recovery(tmp_path):
+    path = tmp_path / "g.graph.json"
+    st = EditorState(Graph(editor_nodes.registry()), background=False)
+    a = st.add_node("test.value", (5, 6))
+    assert st.save(path)
+    doc = json.loads(path.read_text())
+    assert doc["format"] == "rotograph.graph" and doc["nodes"][a]["pos"] == [5, 6]
+    assert not st.graph.modified and st.recent[0] == path.resolve()
+    st.set_param(a, "value", 7.0)
+    st.pump()  # evaluation autosaves
+    side = autosave.side_file(path)
+    assert side.exists()
+    os.utime(side, ns=(time.time_ns() + 10**9,) * 2)  # a crash leaves it newer
+    st2 = EditorState(Graph(editor_nodes.registry()), background=False)
+    assert st2.open(path) and st2.recovery_offer == side
+    assert st2.graph.node(a).params["value"] == 1.0
+    assert st2.recover()
+    assert st2.graph.node(a).params["value"] == 7.0 and st2.graph.modified
+    assert st2.graph.path == path
+    assert st2.save()
+    assert not side.exists() and json.loads(path.read_text())["nodes"][a]["params"]["value"] == 7
+
+
+def test_autosaver_interval():
+    now = [0.0]
+    saver = autosave.Autosaver(interval=60, clock=lambda: now[0])
+    g = Graph(editor_nodes.registry())
+    g.path = None
+    assert not saver.due(g)
+    g.add_node("test.value")
+    now[0] = 30
+    assert not saver.due(g)
+    now[0] = 61
+    assert saver.due(g) and saver.tick(g) is not None and not saver.due(g)
+
+
+def test_open_refuses_bad_files_with_a_message(st, tmp_path):
+    bad = tmp_path / "bad.graph.json"
+    bad.write_text("{nope")
+    assert not st.open(bad) and "not valid JSON" in st.status.text
+
+
+def test_viewer_data_from_duck_typed_values():
+    g = editor_nodes.sample_graph()
+    g.evaluate(raise_errors=True)
+    fig = data.figure_of(g.value("solve.poses"))
+    assert fig.frames == [0, 12, 24] and fig.positions.shape == (3, 7, 3)
+    # head above spine above hips at rest height
+    assert fig.positions[0, 2, 1] > fig.positions[0, 1, 1] > fig.positions[0, 0, 1]
+    tp = data.timing_plot(g.value("timing.timing"))
+    assert tp.labels[:2] == ["0", "12"] and len(tp.slopes) == 3
+    curve, ctrl = data.path_polyline(g.value("path.path"))
+    assert ctrl.shape == (3, 2) and np.allclose(curve[-1], [1, 4])
+    assert data.trace_views(g.value("trace.trace")) == ["front", "side"]
+    img = data.video_frame(g.value("front_video.video"), 1000)  # clamped to the last frame
+    assert img.shape == (240, 320, 3)
+
+
+def test_viewer_edits_are_fresh_json_values():
+    doc = editor_nodes.sample_trace()
+    new = edits.set_segment(doc, 12, "front", "head", np.array([[1, 2], [3, 4]]))
+    assert new is not doc and doc["keyframes"][1]["segments"]["front"]["head"] != [[1, 2], [3, 4]]
+    assert new["keyframes"][1]["segments"]["front"]["head"] == [[1.0, 2.0], [3.0, 4.0]]
+    made = edits.set_segment({}, 5, "side", "spine", np.zeros((2, 2)), {"side": (64, 48)})
+    assert made["format"] == "rotograph.trace" and made["views"]["side"]["size"] == [64, 48]
+    over = edits.set_override({}, 12, "l_leg", np.array([0, 10, 0]))
+    assert over == {"12": {"l_leg": [0, 10, 0]}}
+    assert edits.set_list_item([1.0], 2, 0.5, 3) == [1.0, 1.0, 0.5]
+    pts = edits.add_point([[0, 0], [0, 4]], (0.1, 2))
+    assert pts[1] == [0.1, 2.0]  # inserted between, not appended
+    assert edits.delete_point(pts, 1) == [[0, 0], [0, 4]]
+    assert edits.delete_point([[0, 0], [0, 4]], 0) == [[0, 0], [0, 4]]  # a path keeps 2
+    assert edits.nearest(np.array(pts), np.array([0, 3.9]), 0.5) == 2
+    reg = editor_nodes.registry()
+    assert edits.trace_param(reg.get("test.stick_trace")) == "trace"
+    assert palette.search(reg.types(), "")[0].category == "rotoscope"
