@@ -260,3 +260,91 @@ def board_main(argv: list[str]) -> int:
     print(f"wrote {args.out}: {json.dumps(spec.to_dict())}, print it at "
           f"{args.square * 100:g} cm per square")
     return 0
+
+
+# --- node ---------------------------------------------------------------------
+
+def _detections(ctx, video, spec: BoardSpec, step: int) -> list[Detection]:
+    import cv2
+
+    det = cv2.aruco.CharucoDetector(spec.board())
+    frames = list(range(0, video.n_frames, max(1, step)))
+    if frames[-1] != video.n_frames - 1:
+        frames.append(video.n_frames - 1)  # the reference frame is usually the last
+    out = []
+    for i, f in enumerate(frames):
+        ctx.report(i, len(frames), "finding the board")
+        out.append(detect_board(video.frame(f), spec, f, det))
+    return out
+
+
+def _compute(ctx, inputs: dict, params: dict) -> dict:
+    from nodegraph import NodeError
+
+    spec = BoardSpec(int(params["squares_x"]), int(params["squares_y"]), float(params["square"]),
+                     float(params["marker"]), str(params["dictionary"]))
+    placement = BoardPlacement(params["placement"], float(params["facing_deg"]),
+                               float(params["lift"]))
+    cams, reports = [], []
+    for name in ("front", "side"):
+        video = inputs.get(name)
+        if video is None:
+            continue
+        dets = _detections(ctx, video, spec, int(params["step"]))
+        ref = int(params["reference_frame"])
+        ref = video.n_frames - 1 if ref < 0 else ref
+        try:
+            cal = calibrate_camera(name, dets, tuple(video.size), spec, placement, ref,
+                                   params["distortion"],
+                                   fix_principal_point=bool(params["fix_principal_point"]))
+        except CalibrationError as e:
+            raise NodeError(str(e)) from None
+        cams.append(cal.camera)
+        reports.append(cal.report())
+    if not cams:
+        raise NodeError("link at least one calibration clip (front and/or side)")
+    rig = rig_to_dict(cams)
+    files = []
+    if params["save"]:
+        from nodegraph.fileio import atomic_write
+
+        p = ctx.out_dir / f"{ctx.node_id}.rig.json"
+        atomic_write(p, json.dumps(rig, indent=1) + "\n")
+        files.append(str(p))
+    return {"rig": rig, "cameras": cams, "report": {"cameras": reports}, "files": files}
+
+
+def _node():
+    from nodegraph import Input, NodeType, Output, Param
+
+    d, p = BoardSpec(), BoardPlacement()
+    return NodeType(
+        name="rotoscope.calibrate",
+        category="rotoscope",
+        doc="Solve each camera's intrinsics and world pose from ChArUco board clips; the "
+            "board's place at the reference frame gives the ground plane and origin.",
+        inputs=(Input("front", "video", optional=True), Input("side", "video", optional=True)),
+        outputs=(Output("rig", "camera_rig", doc="rotograph.rig JSON"),
+                 Output("cameras", "any", doc="list of Camera"),
+                 Output("report", "report", doc="reprojection error px / mm per camera"),
+                 Output("files", "files")),
+        params=(Param("squares_x", "int", d.squares_x, min=3, max=40),
+                Param("squares_y", "int", d.squares_y, min=3, max=40),
+                Param("square", "float", d.square, min=0.001, max=2.0, doc="metres"),
+                Param("marker", "float", d.marker, min=0.001, max=2.0, doc="metres"),
+                Param("dictionary", "str", d.dictionary),
+                Param("placement", "choice", p.kind, choices=("upright", "floor")),
+                Param("facing_deg", "float", p.facing_deg, min=-180.0, max=180.0),
+                Param("lift", "float", p.lift, min=0.0, max=3.0, doc="metres above the floor"),
+                Param("reference_frame", "int", -1, min=-1, max=1_000_000,
+                      doc="frame with the board at its placement (-1 = last)"),
+                Param("step", "int", 1, min=1, max=1000, doc="use every n-th frame"),
+                Param("distortion", "choice", "k1k2", choices=("none", "k1k2", "full")),
+                Param("fix_principal_point", "bool", True,
+                      doc="keep the principal point at the image centre (few views)"),
+                Param("save", "bool", True, doc="write <node>.rig.json to the output folder")),
+        compute=_compute,
+    )
+
+
+NODE_TYPES = [_node()]

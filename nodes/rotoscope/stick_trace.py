@@ -1,0 +1,177 @@
+"""The stick-trace node and its editing API (DESIGN §4).
+
+Every edit is a pure function Trace -> Trace that replaces at most one keyframe's
+TraceKey, so the node's keyed output changes in exactly that key and only it re-solves.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+
+import numpy as np
+
+from nodegraph import Keyed, NodeError, NodeType, Output, Param, file_identity
+from nodes.anim.skeleton import SKELETONS
+from nodes.anim.trace import (
+    TRACED,
+    Trace,
+    TraceFormatError,
+    TraceKey,
+    read_trace,
+    trace_from_dict,
+    validate_trace,
+)
+
+
+def _with_key(trace: Trace, key: TraceKey) -> Trace:
+    return Trace(trace.skeleton, trace.views, {**trace.keyframes, key.frame: key})
+
+
+def _rebuild(key: TraceKey, **changes) -> TraceKey:
+    kw = dict(frame=key.frame, segments=key.segments, twist=key.twist, root=key.root,
+              provenance=key.provenance, connected=key.connected)
+    kw.update(changes)
+    return TraceKey(**kw)
+
+
+def _key(trace: Trace, frame: int) -> TraceKey:
+    try:
+        return trace.keyframes[int(frame)]
+    except KeyError:
+        raise KeyError(f"no keyframe {frame} (keyframes: {trace.frames})") from None
+
+
+def _check_view(trace: Trace, view: str) -> None:
+    if view not in trace.views:
+        raise KeyError(f"no view {view!r} (views: {', '.join(trace.views)})")
+
+
+def add_keyframe(trace: Trace, frame: int, key: TraceKey | None = None) -> Trace:
+    """A new (empty, or given) keyframe; refuses to overwrite an existing one."""
+    if int(frame) in trace.keyframes:
+        raise KeyError(f"keyframe {frame} exists; use replace_keyframe")
+    return _with_key(trace, key if key is not None else TraceKey(int(frame), {}))
+
+
+def replace_keyframe(trace: Trace, key: TraceKey) -> Trace:
+    return _with_key(trace, key)
+
+
+def delete_keyframe(trace: Trace, frame: int) -> Trace:
+    _key(trace, frame)
+    return Trace(trace.skeleton, trace.views,
+                 {k: v for k, v in trace.keyframes.items() if k != int(frame)})
+
+
+def set_segment(trace: Trace, frame: int, view: str, link: str, segment,
+                provenance: str = TRACED) -> Trace:
+    """Draw (or redraw) one link in one view; a hand edit makes it 'traced'."""
+    _check_view(trace, view)
+    key = _key(trace, frame)
+    segs = {v: dict(s) for v, s in key.segments.items()}
+    segs.setdefault(view, {})[link] = np.asarray(segment, float)
+    prov = {v: dict(p) for v, p in key.provenance.items()}
+    prov.setdefault(view, {})[link] = provenance
+    return _with_key(trace, _rebuild(key, segments=segs, provenance=prov))
+
+
+def move_segment(trace: Trace, frame: int, view: str, link: str, delta,
+                 end: str = "both") -> Trace:
+    """Shift one segment's joint end, tip end or both by delta (du, dv) pixels."""
+    key = _key(trace, frame)
+    seg = key.segment(view, link)
+    if seg is None:
+        raise KeyError(f"keyframe {frame} has no {link!r} in view {view!r}")
+    d = np.asarray(delta, float)
+    mask = {"both": [1, 1], "joint": [1, 0], "tip": [0, 1]}[end]
+    return set_segment(trace, frame, view, link, seg + np.outer(mask, d))
+
+
+def delete_segment(trace: Trace, frame: int, view: str, link: str) -> Trace:
+    key = _key(trace, frame)
+    if key.segment(view, link) is None:
+        raise KeyError(f"keyframe {frame} has no {link!r} in view {view!r}")
+    segs = {v: {k: s for k, s in ls.items() if not (v == view and k == link)}
+            for v, ls in key.segments.items()}
+    prov = {v: {k: p for k, p in ls.items() if not (v == view and k == link)}
+            for v, ls in key.provenance.items()}
+    return _with_key(trace, _rebuild(key, segments=segs, provenance=prov))
+
+
+def set_twist(trace: Trace, frame: int, link: str, degrees: float | None) -> Trace:
+    """Hand-entered twist about the link's axis; None removes it (link default applies)."""
+    key = _key(trace, frame)
+    tw = {k: v for k, v in key.twist.items() if k != link}
+    if degrees is not None:
+        tw[link] = float(degrees)
+    return _with_key(trace, _rebuild(key, twist=tw))
+
+
+def set_root(trace: Trace, frame: int, view: str, point) -> Trace:
+    _check_view(trace, view)
+    key = _key(trace, frame)
+    return _with_key(trace, _rebuild(key, root={**key.root, view: np.asarray(point, float)}))
+
+
+def accept_suggestions(trace: Trace, frame: int, view: str | None = None) -> Trace:
+    """Mark interpolated/tracked segments of a keyframe as traced (the animator accepted them)."""
+    key = _key(trace, frame)
+    prov = {} if view is None else {v: p for v, p in key.provenance.items() if v != view}
+    return _with_key(trace, _rebuild(key, provenance=prov))
+
+
+def trace_to_keyed(trace: Trace) -> Keyed:
+    return Keyed(dict(trace.keyframes), meta={"skeleton": trace.skeleton,
+                                              "views": dict(trace.views)})
+
+
+def keyed_to_trace(keyed: Mapping[int, TraceKey], meta: dict) -> Trace:
+    return Trace(meta["skeleton"], meta["views"], dict(keyed))
+
+
+# --- node ---------------------------------------------------------------------
+
+def load_trace(params: dict) -> Trace:
+    try:
+        if params["file"]:
+            return read_trace(params["file"])
+        if params["json"] in (None, "", {}):
+            raise NodeError("no trace: give a sidecar .trace.json `file` or inline `json`")
+        data = params["json"]
+        return trace_from_dict(json.loads(data) if isinstance(data, str) else data)
+    except FileNotFoundError:
+        raise NodeError(f"trace file not found: {params['file']}") from None
+    except (TraceFormatError, json.JSONDecodeError) as e:
+        raise NodeError(str(e)) from None
+
+
+def _compute(ctx, inputs: dict, params: dict) -> dict:
+    trace = load_trace(params)
+    problems = {}
+    make = SKELETONS.get(trace.skeleton)
+    if make is not None:
+        problems = validate_trace(trace, make())
+        for frame, msgs in problems.items():
+            ctx.warn(f"keyframe {frame}: {'; '.join(msgs[:3])}"
+                     + (f" (+{len(msgs) - 3} more)" if len(msgs) > 3 else ""))
+    report = {"keyframes": trace.frames, "views": list(trace.views), "skeleton": trace.skeleton,
+              "problems": {str(k): v for k, v in problems.items()}}
+    return {"trace": trace_to_keyed(trace), "report": report}
+
+
+STICK_TRACE = NodeType(
+    name="rotoscope.stick_trace",
+    category="rotoscope",
+    doc="Keyframe stick traces (one segment per link per view), from a sidecar .trace.json "
+        "or inline JSON; keyed by keyframe so editing one key re-solves only it.",
+    inputs=(),
+    outputs=(Output("trace", "trace", doc="Keyed[TraceKey], meta {skeleton, views}"),
+             Output("report", "report", doc="keyframes and validation problems")),
+    params=(Param("file", "path", "", widget="file", doc="sidecar .trace.json"),
+            Param("json", "json", None, widget="multiline", doc="inline trace document")),
+    compute=_compute,
+    fingerprint=lambda params: file_identity(params.get("file", "")),
+)
+
+NODE_TYPES = [STICK_TRACE]
