@@ -1,0 +1,305 @@
+"""Footprints (thesis §4.4): where the feet touch the floor, and where they go through it.
+
+Contact is looked for at every frame of the clip (keyframes are tagged) and, to catch
+interpolation that pushes a foot through the floor between frames, at finer time steps
+of the clip's channels interpolated by cubic splines. A footprint is one run of frames a
+foot stays on the floor: where it was put down, its heading (from the path's tangent
+when a path is given, else the foot's own toe direction) and left/right. The optional
+fix locks planted feet by moving the root over the floor: each planted foot keeps the
+spot it landed on; while both feet are down the correction is weighted toward the foot
+further from its lift-off or touch-down, so it blends smoothly from one foot to the next.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from nodegraph import Input, NodeError, NodeType, Output, Param
+from nodes.anim import Clip, euler_to_quats, forward_kinematics
+from nodes.rotoscope.velocity_curve import DEFAULT_FEET, foot_contact, foot_indices
+
+
+@dataclass(frozen=True)
+class Footprint:
+    foot: str  # joint name
+    side: str  # "left" | "right" | ""
+    start: int  # first planted frame
+    end: int  # last planted frame
+    position: tuple[float, float]  # [x, z] where the foot was put down (the ankle)
+    heading: float  # degrees of yaw about +Y, 0 = toes toward +Z
+    at_keyframe: bool  # contact seen at a keyframe (else only between keyframes)
+
+
+@dataclass(frozen=True)
+class Penetration:
+    foot: str
+    frame: float  # clip frame (fractional between frames) of the deepest point
+    time: float  # seconds
+    depth: float  # metres below the floor (positive)
+    between_frames: bool  # found only at the finer time steps
+
+
+@dataclass(frozen=True, eq=False)
+class Footprints:
+    prints: tuple[Footprint, ...]
+    penetrations: tuple[Penetration, ...]
+    fps: float
+    floor: float = 0.0
+
+    def of(self, foot: str) -> list[Footprint]:
+        return [p for p in self.prints if p.foot == foot]
+
+    def content_key(self) -> bytes:
+        return repr((self.prints, self.penetrations, self.fps, self.floor)).encode()
+
+    def to_json(self) -> dict:
+        return {"format": "rotograph.footprints", "version": 1, "fps": self.fps,
+                "floor": self.floor,
+                "prints": [p.__dict__ for p in self.prints],
+                "penetrations": [p.__dict__ for p in self.penetrations]}
+
+
+def side_of(name: str) -> str:
+    low = name.lower()
+    return "left" if low.startswith("left") else "right" if low.startswith("right") else ""
+
+
+def _contacts(clip: Clip, fi: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Ankles (F, nf, 3), contact heights (F, nf) and toe tips (F, nf, 3) per frame."""
+    pos, tips = forward_kinematics(clip.skeleton, clip.root, clip.quats, with_tips=True)
+    ankles, h = foot_contact(clip.skeleton, pos, tips, fi)
+    return ankles, h, tips[:, fi]
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Inclusive (start, end) of each run of True."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1, strict=True))
+
+
+def fine_contact_heights(clip: Clip, fi: list[int], substeps: int) -> tuple[np.ndarray,
+                                                                            np.ndarray]:
+    """(fractional frames (S,), contact heights (S, nf)) at `substeps` per frame interval,
+    the channels and root interpolated by cubic splines through the frames."""
+    f = np.arange(clip.n_frames, dtype=np.float64)
+    t = np.linspace(0.0, f[-1], (clip.n_frames - 1) * substeps + 1)
+    if clip.n_frames < 3:
+        return f, _contacts(clip, fi)[1]
+    ch = CubicSpline(f, clip.channels, axis=0)(t)
+    root = CubicSpline(f, clip.root, axis=0)(t)
+    quats = euler_to_quats(clip.skeleton, ch)
+    pos, tips = forward_kinematics(clip.skeleton, root, quats, with_tips=True)
+    return t, foot_contact(clip.skeleton, pos, tips, fi)[1]
+
+
+def find_penetrations(clip: Clip, feet: Sequence[str], fi: list[int], floor: float,
+                      tol: float, substeps: int) -> list[Penetration]:
+    t, h = fine_contact_heights(clip, fi, max(1, substeps))
+    out = []
+    for n, name in enumerate(feet):
+        below = h[:, n] < floor - tol
+        for a, b in _runs(below):
+            k = a + int(np.argmin(h[a:b + 1, n]))
+            on_frame = bool(np.any(np.abs(t[a:b + 1] - np.round(t[a:b + 1])) < 1e-9))
+            out.append(Penetration(name, float(t[k]), float(t[k] / clip.fps),
+                                   float(floor - h[k, n]), not on_frame))
+    return sorted(out, key=lambda p: p.frame)
+
+
+def _nearest_tangent_heading(path: Any, xz: np.ndarray) -> float:
+    u = np.linspace(0.0, 1.0, 2048)
+    q = path.evaluate(u)
+    j = int(np.argmin(np.linalg.norm(q - xz, axis=1)))
+    d = path.evaluate(u[j], derivative=1)
+    return float(np.degrees(np.arctan2(d[0], d[1])))
+
+
+def find_footprints(clip: Clip, *, feet: Sequence[str] = DEFAULT_FEET, floor: float = 0.0,
+                    contact_tol: float = 0.005, penetration_tol: float = 0.001,
+                    substeps: int = 4, keyframes: Sequence[int] | None = None,
+                    path: Any = None) -> Footprints:
+    """Footprints and penetration events of a clip; see the module docstring."""
+    fi = foot_indices(clip.skeleton, tuple(feet))
+    ankles, h, toes = _contacts(clip, fi)
+    keys = set(range(clip.n_frames)) if not keyframes else {int(k) for k in keyframes}
+    prints = []
+    for n, name in enumerate(feet):
+        for a, b in _runs(h[:, n] < floor + contact_tol):
+            xz = ankles[a, n, [0, 2]]
+            if path is not None:
+                heading = _nearest_tangent_heading(path, xz)
+            else:
+                d = toes[a, n] - ankles[a, n]
+                heading = float(np.degrees(np.arctan2(d[0], d[2])))
+            prints.append(Footprint(name, side_of(name), int(a), int(b),
+                                    (float(xz[0]), float(xz[1])), heading,
+                                    any(k in keys for k in range(a, b + 1))))
+    prints.sort(key=lambda p: (p.start, p.end, p.foot))  # put down first, lifted first
+    pens = find_penetrations(clip, feet, fi, floor, penetration_tol, substeps)
+    return Footprints(tuple(prints), tuple(pens), clip.fps, floor)
+
+
+def lock_feet(clip: Clip, prints: Footprints, feet: Sequence[str] = DEFAULT_FEET) -> Clip:
+    """Move the root over the floor so each planted foot stays where it landed."""
+    fi = foot_indices(clip.skeleton, tuple(feet))
+    ankles = _contacts(clip, fi)[0][:, :, [0, 2]]
+    F = clip.n_frames
+    runs = {name: [(p.start, p.end) for p in prints.of(name)] for name in feet}
+    corr = np.zeros((F, 2))
+    known = np.zeros(F, dtype=bool)
+    anchor: dict[str, np.ndarray] = {}
+    for f in range(F):
+        down = [(n, name, run) for n, name in enumerate(feet)
+                for run in runs[name] if run[0] <= f <= run[1]]
+        num, den = np.zeros(2), 0.0
+        for n, name, run in down:  # feet already planted set this frame's correction
+            if f > run[0]:
+                w = float(min(f - run[0], run[1] - f) + 1)  # fades in and out at the ends
+                num += w * (anchor[name] - ankles[f, n])
+                den += w
+        here = num / den if den > 0 else (corr[f - 1] if f > 0 and known[f - 1] else
+                                           np.zeros(2))
+        for n, name, run in down:  # a foot touching down lands where that puts it
+            if f == run[0]:
+                anchor[name] = ankles[f, n] + here
+        if down:
+            corr[f], known[f] = here, True
+    if not known.any():
+        return clip
+    idx = np.flatnonzero(known)
+    for c in range(2):  # frames with no foot down: blend between the neighbouring locks
+        corr[:, c] = np.interp(np.arange(F), idx, corr[idx, c])
+    root = clip.root.copy()
+    root[:, 0] += corr[:, 0]
+    root[:, 2] += corr[:, 1]
+    return clip.replace(root=root)
+
+
+def plant_drift(clip: Clip, prints: Footprints, feet: Sequence[str] = DEFAULT_FEET) -> float:
+    """Largest distance (m) a planted foot moves from where it landed, over the floor."""
+    fi = foot_indices(clip.skeleton, tuple(feet))
+    ankles = _contacts(clip, fi)[0][:, :, [0, 2]]
+    worst = 0.0
+    for n, name in enumerate(feet):
+        for p in prints.of(name):
+            seg = ankles[p.start:p.end + 1, n]
+            worst = max(worst, float(np.linalg.norm(seg - seg[0], axis=1).max()))
+    return worst
+
+
+def plot_footprints(prints: Footprints, filename: str | FsPath, path: Any = None,
+                    clip: Clip | None = None) -> FsPath:
+    """Top-down PNG (x right, z up) of the path, the root's track and the footprints."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Ellipse
+
+    fig, ax = plt.subplots(figsize=(7, 7), dpi=100)
+    if path is not None:
+        q = path.evaluate(np.linspace(0, 1, 512))
+        ax.plot(q[:, 0], q[:, 1], color="0.6", lw=1.0, label="path")
+        ax.plot(path.points[:, 0], path.points[:, 1], "+", color="0.6")
+    if clip is not None:
+        ax.plot(clip.root[:, 0], clip.root[:, 2], color="tab:green", lw=0.8, label="root")
+    colours = {"left": "tab:blue", "right": "tab:red", "": "tab:gray"}
+    for p in prints.prints:
+        ax.add_patch(Ellipse(p.position, 0.10, 0.26, angle=-p.heading,
+                             color=colours[p.side], alpha=0.7 if p.at_keyframe else 0.3))
+    n_pen = len(prints.penetrations)
+    ax.set_title(f"{len(prints.prints)} footprints, {n_pen} floor penetration(s)")
+    ax.set_aspect("equal")
+    ax.autoscale_view()
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("z (m)")
+    ax.grid(True, lw=0.3)
+    out = FsPath(filename)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp.png")
+    fig.savefig(tmp)  # written beside the target, then moved over it in one step
+    plt.close(fig)
+    tmp.replace(out)
+    return out
+
+
+# --------------------------------------------------------------------------- node
+def _keyframes(params: dict, n_frames: int) -> list[int] | None:
+    keys = params["keyframes"]
+    if keys:
+        if not isinstance(keys, list):
+            raise NodeError("keyframes must be a list of frame numbers")
+        return [int(k) for k in keys]
+    step = int(params["key_step"])
+    return list(range(0, n_frames, step)) if step > 0 else None
+
+
+def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
+    clip, path = inputs["clip"], inputs.get("path")
+    feet = tuple(f.strip() for f in params["feet"].split(",") if f.strip()) or DEFAULT_FEET
+    try:
+        prints = find_footprints(
+            clip, feet=feet, floor=float(params["floor"]),
+            contact_tol=float(params["contact_tol"]),
+            penetration_tol=float(params["penetration_tol"]), substeps=int(params["substeps"]),
+            keyframes=_keyframes(params, clip.n_frames), path=path)
+        out = clip
+        drift_before = plant_drift(clip, prints, feet)
+        if params["fix"]:
+            out = lock_feet(clip, prints, feet)
+            prints = find_footprints(out, feet=feet, floor=float(params["floor"]),
+                                     contact_tol=float(params["contact_tol"]),
+                                     penetration_tol=float(params["penetration_tol"]),
+                                     substeps=int(params["substeps"]),
+                                     keyframes=_keyframes(params, clip.n_frames), path=path)
+    except ValueError as e:
+        raise NodeError(str(e)) from None
+    files = []
+    if params["png"]:
+        name = params["png"] if params["png"].endswith(".png") else params["png"] + ".png"
+        files.append(str(plot_footprints(prints, ctx.out_dir / name, path, out)))
+    if prints.penetrations:
+        ctx.warn(f"{len(prints.penetrations)} floor penetration(s), first at "
+                 f"{prints.penetrations[0].time:.3f} s")
+    report = {"footprints": len(prints.prints), "penetrations": len(prints.penetrations),
+              "max_slide_before": drift_before, "max_slide_after": plant_drift(out, prints, feet),
+              "events": [p.__dict__ for p in prints.penetrations]}
+    return {"footprints": prints, "clip": out, "files": files, "report": report}
+
+
+FOOTPRINTS = NodeType(
+    name="editing.footprints",
+    category="editing",
+    doc="Find where the feet touch the floor (at keyframes and finer time steps, catching "
+        "interpolation through the floor), place footprints along the path, optionally "
+        "lock planted feet, and draw a top-down PNG (thesis §4.4).",
+    inputs=(Input("clip", "clip"),
+            Input("path", "path", optional=True, doc="orients the footprints by its tangent")),
+    outputs=(Output("footprints", "footprints"),
+             Output("clip", "clip", doc="the clip, with planted feet locked when fix is on"),
+             Output("files", "files", doc="the PNG written, if any"),
+             Output("report", "report")),
+    params=(
+        Param("floor", "float", 0.0, doc="floor height, metres"),
+        Param("contact_tol", "float", 0.005, min=0.0, max=0.2,
+              doc="a foot within this height of the floor is planted"),
+        Param("penetration_tol", "float", 0.001, min=0.0, max=0.2,
+              doc="deeper than this below the floor is a penetration"),
+        Param("substeps", "int", 4, min=1, max=64, doc="finer time steps per frame"),
+        Param("keyframes", "json", [], doc="keyframe numbers (empty: key_step)"),
+        Param("key_step", "int", 0, min=0, doc="every n-th frame is a keyframe (0 = all)"),
+        Param("feet", "str", "LeftFoot,RightFoot", doc="foot joints, comma-separated"),
+        Param("fix", "bool", False, doc="lock planted feet by moving the root"),
+        Param("png", "str", "", doc="file name of a top-down plot in the output folder"),
+    ),
+    compute=_compute,
+    bypass={"clip": "clip"},
+)
+
+NODE_TYPES = [FOOTPRINTS]

@@ -1,0 +1,85 @@
+"""Footprints: contacts, penetrations, foot locking and the top-down plot (thesis §4.4)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_path_map import circle
+from test_path_walk import STRIDE, walk_clip
+
+from nodes.editing.footprints import find_footprints, lock_feet, plant_drift, plot_footprints
+from nodes.editing.path_map import Path, map_to_path
+
+
+def test_straight_walk_footprints_alternate_at_the_stride_length():
+    clip = walk_clip(4.0)
+    prints = find_footprints(clip)
+    sides = [p.side for p in prints.prints]
+    assert len(prints.prints) >= 8
+    assert all(a != b for a, b in zip(sides, sides[1:], strict=False))
+    for foot in ("LeftFoot", "RightFoot"):
+        z = np.array([p.position[1] for p in prints.of(foot)])
+        np.testing.assert_allclose(np.diff(z), STRIDE, atol=1e-9)
+        x = np.array([p.position[0] for p in prints.of(foot)])
+        assert np.all(np.sign(x) == (1 if foot == "LeftFoot" else -1))
+    left, right = prints.of("LeftFoot"), prints.of("RightFoot")
+    assert abs(right[0].position[1] - left[0].position[1]) == pytest.approx(STRIDE / 2, abs=1e-9)
+    assert all(abs(p.heading) < 1e-9 for p in prints.prints)
+    # The swing foot lands and lifts with vertical speed, so the cubic in-betweens dip a
+    # little under the floor next to touch-down and lift-off: only finer steps see it.
+    assert prints.penetrations
+    for pen in prints.penetrations:
+        assert pen.between_frames and pen.depth < 0.005
+        assert any(min(abs(p.start - pen.frame), abs(p.end - pen.frame)) < 1.0
+                   for p in prints.of(pen.foot))
+
+
+def test_footprints_follow_the_path_tangent():
+    m = map_to_path(walk_clip(1.0), circle(), max_turn_rate=0)
+    prints = find_footprints(m.clip, path=circle())
+    for p in prints.prints:
+        x, z = p.position
+        # the heading is along the circle (centre (0, 3)): normal to the radius
+        radial = np.array([x, z - 3.0])
+        tangent = np.array([np.sin(np.radians(p.heading)), np.cos(np.radians(p.heading))])
+        assert abs(radial @ tangent) / np.linalg.norm(radial) < 0.03
+
+
+def test_penetration_between_frames_is_caught():
+    clip = walk_clip(1.0)
+    # Push the root down 2 cm for one frame: the feet go through the floor around it.
+    root = clip.root.copy()
+    root[10, 1] -= 0.02
+    prints = find_footprints(clip.replace(root=root), substeps=8)
+    assert prints.penetrations
+    worst = max(prints.penetrations, key=lambda p: p.depth)
+    assert abs(worst.frame - 10) < 1.0 and worst.depth == pytest.approx(0.02, abs=3e-3)
+    assert worst.time == pytest.approx(worst.frame / 30.0)
+
+
+@pytest.mark.parametrize("scale,path", [
+    (1.3, Path(np.array([[0.0, 0.0], [0.0, 8.0]]))),
+    (0.8, Path(np.array([[0.0, 0.0], [0.5, 3.0], [2.5, 5.5], [5.0, 6.5]]))),
+])
+def test_lock_feet_stops_sliding(scale, path):
+    m = map_to_path(walk_clip(1.0), path, stride_scale=scale)
+    prints = find_footprints(m.clip, path=path)
+    before = plant_drift(m.clip, prints)
+    assert before > 0.05  # the scaled stride makes the planted feet skate
+    fixed = lock_feet(m.clip, prints)
+    after = find_footprints(fixed, path=path)
+    assert len(after.prints) == len(prints.prints)
+    assert plant_drift(fixed, after) < 0.01
+    # the correction is gentle: the root never jumps between frames
+    step = np.linalg.norm(np.diff(fixed.root[:, [0, 2]], axis=0), axis=1)
+    assert step.max() < 2.0 * np.linalg.norm(np.diff(m.clip.root[:, [0, 2]], axis=0),
+                                             axis=1).max()
+
+
+def test_top_down_png(tmp_path):
+    path = circle()
+    m = map_to_path(walk_clip(1.0), path)
+    prints = find_footprints(m.clip, path=path)
+    out = plot_footprints(prints, tmp_path / "steps.png", path, m.clip)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob("*.tmp.png"))
