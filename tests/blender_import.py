@@ -1,7 +1,9 @@
 """Run inside Blender: import a BVH and a glTF, print world bone heads per frame as JSON.
 
 blender -b --factory-startup -noaudio --python-exit-code 6 --python tests/blender_import.py \
-    -- FILE.bvh FILE.gltf FPS OUT.json
+    -- OUT.json FPS A.bvh A.gltf [B.bvh B.gltf ...]
+
+OUT.json gets {"A.bvh": {bone: [[x, y, z] per frame]}, "A.gltf": {...}, "meshes": {...}}.
 
 BVH is imported with axis_forward='Y', axis_up='Z', global_scale=1 so file coordinates
 arrive 1:1 (file frame i lands on Blender frame 1 + i). glTF import always turns +Y up
@@ -42,30 +44,36 @@ def _heads(obj, frames):
     return out
 
 
-def main() -> None:
-    argv = sys.argv[sys.argv.index("--") + 1:]
-    bvh_path, gltf_path, fps, out_path = argv[0], argv[1], int(argv[2]), argv[3]
+def _import_pair(bvh_path: str, gltf_path: str, result: dict) -> None:
     scene = bpy.context.scene
     for obj in list(scene.objects):
         bpy.data.objects.remove(obj, do_unlink=True)
-    scene.render.fps = fps
-    scene.render.fps_base = 1.0
-    result = {}
-
-    _patch_bvh_open()
     bpy.ops.import_anim.bvh(filepath=bvh_path, axis_forward="Y", axis_up="Z", global_scale=1.0,
                             rotate_mode="NATIVE")
     bvh_obj = bpy.context.view_layer.objects.active
     n_frames = int(open(bvh_path).read().split("Frames:")[1].split()[0])
-    result["bvh"] = _heads(bvh_obj, [1 + i for i in range(n_frames)])
+    result[bvh_path] = _heads(bvh_obj, [1 + i for i in range(n_frames)])
 
     before = set(scene.objects)
     bpy.ops.import_scene.gltf(filepath=gltf_path)
     arm = [o for o in scene.objects if o not in before and o.type == "ARMATURE"]
     if len(arm) != 1:
-        raise RuntimeError(f"expected one armature from the glTF, got {len(arm)}")
-    result["gltf"] = _heads(arm[0], list(range(n_frames)))
-    result["gltf_meshes"] = sum(1 for o in scene.objects if o not in before and o.type == "MESH")
+        raise RuntimeError(f"expected one armature from {gltf_path}, got {len(arm)}")
+    result[gltf_path] = _heads(arm[0], list(range(n_frames)))
+    result.setdefault("meshes", {})[gltf_path] = sum(
+        1 for o in scene.objects if o not in before and o.type == "MESH")
+
+
+def main() -> None:
+    argv = sys.argv[sys.argv.index("--") + 1:]
+    out_path, fps, pairs = argv[0], int(argv[1]), argv[2:]
+    scene = bpy.context.scene
+    scene.render.fps = fps
+    scene.render.fps_base = 1.0
+    _patch_bvh_open()
+    result: dict = {}
+    for k in range(0, len(pairs), 2):
+        _import_pair(pairs[k], pairs[k + 1], result)
     with open(out_path, "w") as fh:
         json.dump(result, fh)
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from nodes.anim import Clip, humanoid17
-from nodes.anim.bvh import write_bvh
+from nodes.anim.bvh import read_bvh, write_bvh
 from nodes.output.export_gltf import write_gltf
 
 SCRIPT = Path(__file__).with_name("blender_import.py")
@@ -49,29 +49,51 @@ def _clip() -> Clip:
     return Clip(skel, 30.0, root, rng.uniform(-120, 120, (F, len(skel), 3)))
 
 
+def _cmu_clip() -> Clip | None:
+    """30 frames of CMU walk_02_01: 43 joints, ZYX on the root and ZXY elsewhere."""
+    src = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap" / "walk_02_01.bvh"
+    if not src.exists():
+        return None
+    _, clip = read_bvh(src)
+    # every 4th frame at 30 fps: whole Blender frames for glTF keys
+    return Clip(clip.skeleton, 30.0, clip.root[10:130:4], clip.channels[10:130:4])
+
+
+def _compare(heads: dict, clip: Clip, bvh: Path, gltf: Path) -> tuple[float, float]:
+    ours = clip.positions()
+    names = clip.skeleton.names
+    # BVH imported 1:1 in file units (cm)
+    b = np.array([heads[str(bvh)][n] for n in names]).transpose(1, 0, 2) * 0.01
+    assert b.shape == ours.shape
+    # glTF: Blender's Z-up (x, -z, y) back to our Y-up
+    g = np.array([heads[str(gltf)][n] for n in names]).transpose(1, 0, 2)
+    g = np.stack([g[..., 0], g[..., 2], -g[..., 1]], axis=-1)
+    assert g.shape == ours.shape
+    assert heads["meshes"][str(gltf)] == 1  # the skinned figure came in too
+    return float(np.abs(b - ours).max()), float(np.abs(g - ours).max())
+
+
 @pytest.mark.slow
 @pytest.mark.timeout(120)
 def test_blender_bone_heads_match_our_fk(tmp_path):
     exe = _blender()
-    clip = _clip()
-    bvh = write_bvh(clip, tmp_path / "walk.bvh", unit="cm")
-    gltf = write_gltf(clip, tmp_path / "walk.gltf")[0]
+    clips = {"humanoid": _clip()}
+    cmu = _cmu_clip()
+    if cmu is not None:
+        clips["cmu"] = cmu
+    args, files = [], {}
+    for name, clip in clips.items():
+        bvh = write_bvh(clip, tmp_path / f"{name}.bvh", unit="cm")
+        gltf = write_gltf(clip, tmp_path / f"{name}.gltf")[0]
+        files[name] = (bvh, gltf)
+        args += [str(bvh), str(gltf)]
     out = tmp_path / "heads.json"
     cmd = [exe, "-b", "--factory-startup", "-noaudio", "--python-exit-code", "6",
-           "--python", str(SCRIPT), "--", str(bvh), str(gltf), "30", str(out)]
+           "--python", str(SCRIPT), "--", str(out), "30", *args]
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=100, env=_blender_env())
     assert run.returncode == 0 and out.exists(), run.stdout[-2000:] + run.stderr[-2000:]
     heads = json.loads(out.read_text())
-    ours = clip.positions()
-    names = clip.skeleton.names
-
-    # BVH imported 1:1 in file units (cm)
-    bvh_heads = np.array([heads["bvh"][n] for n in names]).transpose(1, 0, 2) * 0.01
-    assert bvh_heads.shape == ours.shape
-    assert np.abs(bvh_heads - ours).max() < 1e-4
-
-    # glTF: Blender's Z-up (x, -z, y) back to our Y-up
-    g = np.array([heads["gltf"][n] for n in names]).transpose(1, 0, 2)
-    gltf_heads = np.stack([g[..., 0], g[..., 2], -g[..., 1]], axis=-1)
-    assert np.abs(gltf_heads - ours).max() < 1e-4
-    assert heads["gltf_meshes"] == 1  # the skinned figure came in too
+    for name, clip in clips.items():
+        bvh_err, gltf_err = _compare(heads, clip, *files[name])
+        assert bvh_err < 1e-4, (name, "bvh", bvh_err)
+        assert gltf_err < 1e-4, (name, "gltf", gltf_err)

@@ -19,7 +19,10 @@ from nodes.output.export_gltf import continuous_quats, figure_mesh, link_box, wr
 
 ROOT = Path(__file__).resolve().parents[1]
 VALIDATOR_JS = Path(__file__).with_name("gltf_validate.js")
-VALIDATOR_PKG = ROOT / ".cache" / "npm" / "node_modules" / "gltf-validator"
+# where `npm install --prefix .cache/npm gltf-validator@2.0.0-dev.3.10` puts it (run from the
+# repo root); GLTF_VALIDATOR_MODULES overrides (a node_modules folder holding it)
+VALIDATOR_MODULES = [Path(p) for p in (os.environ.get("GLTF_VALIDATOR_MODULES"),) if p] + [
+    ROOT / ".cache" / "npm" / "node_modules"]
 MOCAP = ROOT.parent / "shared" / "data" / "mocap"
 
 
@@ -32,14 +35,15 @@ def _clip(frames: int = 10, seed: int = 1) -> Clip:
 
 def _validate(path: Path) -> dict:
     node = shutil.which("node")
-    if node is None or not VALIDATOR_PKG.exists():
+    modules = next((m for m in VALIDATOR_MODULES if (m / "gltf-validator").exists()), None)
+    if node is None or modules is None:
         msg = ("glTF validator missing: npm install --prefix .cache/npm "
                "gltf-validator@2.0.0-dev.3.10")
         if os.environ.get("CI"):
             pytest.fail(msg)
         pytest.skip(msg)
-    run = subprocess.run([node, str(VALIDATOR_JS), str(path)], capture_output=True, text=True,
-                         timeout=60)
+    run = subprocess.run([node, str(VALIDATOR_JS), str(path), str(modules)], capture_output=True,
+                         text=True, timeout=60)
     assert run.returncode in (0, 1), run.stderr
     return json.loads(run.stdout)
 
