@@ -62,7 +62,44 @@ def _parser(extra: list[str]) -> argparse.ArgumentParser:
     edit.add_argument("--frames", type=int, default=10, help="frames to render before the shot")
     edit.add_argument("--size", default="1600x900", help="window size WxH")
     edit.set_defaults(func=cmd_edit)
+
+    batch = sub.add_parser("batch", help="evaluate a template over many shots on Dask")
+    batch.add_argument("template", type=Path)
+    batch.add_argument("--shots", type=Path, required=True, metavar="SHOTS.csv|DIR",
+                       help="CSV (columns shot, NODE.PARAM...) or a folder of shot .json files")
+    batch.add_argument("--set", dest="sets", action="append", default=[],
+                       metavar="NODE.PARAM=VALUE", help="override for every shot (repeatable)")
+    batch.add_argument("--out", type=Path, default=Path("out"), help="output folder (./out)")
+    batch.add_argument("--workers", type=int, default=2, help="local worker processes (2)")
+    batch.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="use a running cluster")
+    batch.add_argument("--force", action="store_true", help="re-run finished shots too")
+    batch.add_argument("--pack", dest="packs", action="append", default=[],
+                       metavar="MODULE:FUNCTION", help="extra node pack for the workers")
+    batch.add_argument("--cache", type=Path, default=None,
+                       help="shared result store folder (OUT/.rotograph-cache)")
+    batch.add_argument("--no-cache", action="store_true", help="no shared result store")
+    batch.add_argument("--no-chunks", action="store_true",
+                       help="never split a shot's keyed solve across workers")
+    batch.add_argument("--json", action="store_true", help="print the outcomes as JSON")
+    batch.add_argument("--quiet", action="store_true", help="no progress bar")
+    batch.set_defaults(func=cmd_batch)
     return p
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    from .batch.runner import BatchOptions, run_batch, summary_table
+
+    opts = BatchOptions(template=args.template, shots=args.shots, out=args.out, sets=args.sets,
+                        workers=args.workers, scheduler=args.scheduler, force=args.force,
+                        packs=args.packs, store=args.cache, use_store=not args.no_cache,
+                        chunking=not args.no_chunks, progress=False if args.quiet else None)
+    report = run_batch(opts)
+    if args.json:
+        print(json.dumps([{"shot": o.name, "status": o.status, "seconds": round(o.seconds, 4),
+                           "files": o.files, "errors": o.errors} for o in report.outcomes]))
+    else:
+        print(summary_table(report))
+    return 1 if report.failed else 0
 
 
 def apply_sets(g: Graph, sets: list[str]) -> None:

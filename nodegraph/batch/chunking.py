@@ -1,0 +1,201 @@
+"""Split a shot's keyed solve across workers.
+
+The *region* is the set of keyed nodes (LOCAL or window(n)) whose inputs all come from
+outside and upstream of the region or from region nodes' keyed outputs: it runs key by
+key up to the first GLOBAL node. A chunk task evaluates the region's upstream (shared
+store hits after the shot's first task) and the region on a slice of the keys (plus a
+halo of sum-of-radii neighbours for window nodes), and stores each owned key's outputs
+with the engine's own per-key signatures. The shot's final task primes the engine's
+per-key cache with them; the engine's own signature checks decide what it reuses, so a
+chunk that does not match (different params, inputs, meta) is simply recomputed."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from dataclasses import dataclass
+from typing import Any
+
+from ..declare import GLOBAL, Input, NodeType, Output, Param
+from ..graph import Graph
+from ..keyed import Keyed
+from ..registry import Registry
+
+SLICE_PREFIX = "batch.key_slice."
+SLICE_NODE = "__batch_slice_"
+
+
+@dataclass(frozen=True)
+class Region:
+    nodes: tuple[str, ...]  # in topological order
+    roots: tuple[tuple[str, str], ...]  # (source "node.port", region "node.input") links
+    halo: int  # neighbours a chunk needs on each side (sum of window radii)
+
+    @property
+    def sources(self) -> list[str]:
+        return sorted({src for src, _ in self.roots})
+
+
+def find_region(g: Graph) -> Region:
+    """The chunkable keyed nodes of a loaded graph (empty when there are none)."""
+    region: list[str] = []
+    tainted: set[str] = set()  # region nodes and everything downstream of one
+    roots: list[tuple[str, str]] = []
+    for nid in g.topological():
+        node_roots = _region_roots(g, nid, region, tainted)
+        if node_roots is not None:
+            region.append(nid)
+            roots += node_roots
+            tainted.add(nid)
+            tainted |= g.descendants(nid)
+    halo = sum(g.nodes[n].type.keying.radius for n in region)  # type: ignore[union-attr]
+    return Region(tuple(region), tuple(roots), halo)
+
+
+def _region_roots(g: Graph, nid: str, region: list[str], tainted: set[str]
+                  ) -> list[tuple[str, str]] | None:
+    """The root links of `nid` if it may join the region, else None."""
+    node = g.nodes[nid]
+    nt = node.type
+    if nt is None or not nt.is_keyed or node.bypass or node.mute:
+        return None
+    linked = g.inputs_of(nid)
+    roots, keyed_links = [], 0
+    for inp in nt.inputs:
+        src = linked.get(inp.name)
+        if src is None:
+            continue
+        s_node, _, s_port = src.partition(".")
+        s_type = g.nodes[s_node].type
+        s_out = s_type.output(s_port) if s_type is not None else None
+        if inp.keyed and s_node in region and s_out is not None and s_out.keyed:
+            keyed_links += 1
+        elif s_node in tainted:
+            return None  # needs a whole-clip value computed after part of the region
+        elif inp.keyed:
+            roots.append((src, f"{nid}.{inp.name}"))
+            keyed_links += 1
+    return roots if keyed_links else None
+
+
+def region_keys(g: Graph, region: Region) -> list[int]:
+    """Every key the region's evaluated sources carry."""
+    keys: set[int] = set()
+    for src in region.sources:
+        value = g.value(src)
+        if isinstance(value, Keyed) or isinstance(value, dict):
+            keys |= {int(k) for k in value}
+    return sorted(keys)
+
+
+def plan_chunks(keys: list[int], n_chunks: int, halo: int) -> list[dict[str, list[int]]]:
+    """Contiguous runs of keys: each chunk owns `keys` and evaluates `slice` (with halo)."""
+    n_chunks = max(1, min(n_chunks, len(keys)))
+    bounds = [round(i * len(keys) / n_chunks) for i in range(n_chunks + 1)]
+    out = []
+    for a, b in zip(bounds, bounds[1:], strict=False):
+        if a == b:
+            continue
+        out.append({"keys": keys[a:b], "slice": keys[max(0, a - halo): b + halo]})
+    return out
+
+
+# --- the chunk graph -----------------------------------------------------------------
+
+def _slice_compute(ctx: Any, inputs: dict[str, Any], params: dict[str, Any]) -> dict[str, Any]:
+    k = inputs["keyed"]
+    wanted = set(params["keys"])
+    # Keep meta and the known per-key hashes: the region's signatures must not change.
+    return {"keyed": Keyed({key: k[key] for key in k if key in wanted}, k.meta,
+                           {key: k.key_hash(key) for key in k if key in wanted})}
+
+
+def slice_type(port_type: str) -> NodeType:
+    return NodeType(SLICE_PREFIX + port_type, "batch", "Keep some keys of a keyed value.",
+                    inputs=(Input("keyed", port_type),), outputs=(Output("keyed", port_type),),
+                    params=(Param("keys", "json", []),), compute=_slice_compute, keying=GLOBAL)
+
+
+def _without_finish(nt: NodeType) -> NodeType:
+    """The chunk's view of a region type: keyed outputs only (finish needs every key)."""
+    keyed = tuple(o for o in nt.outputs if o.keyed)
+    if len(keyed) == len(nt.outputs):
+        return nt
+    return dataclasses.replace(nt, outputs=keyed, finish=None,
+                               bypass={o: i for o, i in nt.bypass.items()
+                                       if any(k.name == o for k in keyed)})
+
+
+def chunk_registry(base: Registry, strip: set[str], ports: set[str]) -> Registry:
+    reg = Registry(port_types=list(base.port_types().items()))
+    for t in base.types():
+        reg.add(_without_finish(t) if t.name in strip else t)
+    for port in sorted(ports):
+        reg.add(slice_type(port))
+    return reg
+
+
+def chunk_document(g: Graph, region: Region, slice_keys: list[int]) -> tuple[dict[str, Any],
+                                                                             set[str], set[str]]:
+    """(document of the region and its upstream with slice nodes on the root links,
+    region types whose finish is stripped, port types needing a slice type)."""
+    doc = g.to_document()
+    keep = set(region.nodes)
+    for n in region.nodes:
+        keep |= g.ancestors(n)
+    nodes = {n: spec for n, spec in doc["nodes"].items() if n in keep}
+    root_dsts = {dst: src for src, dst in region.roots}
+    links, ports = [], set()
+    for i, (src, dst) in enumerate(sorted(region.roots)):
+        s_node, _, s_port = src.partition(".")
+        port_type = g.nodes[s_node].type.output(s_port).type  # type: ignore[union-attr]
+        sid = f"{SLICE_NODE}{i}"
+        nodes[sid] = {"type": SLICE_PREFIX + port_type, "params": {"keys": slice_keys}}
+        links += [[src, f"{sid}.keyed"], [f"{sid}.keyed", dst]]
+        ports.add(port_type)
+    for src, dst in doc["links"]:
+        if dst in root_dsts or src.partition(".")[0] not in keep:
+            continue
+        if dst.partition(".")[0] in keep:
+            links.append([src, dst])
+    upstream_types = {g.nodes[n].type_name for n in keep - set(region.nodes)}
+    strip = {g.nodes[n].type_name for n in region.nodes} - upstream_types
+    return {**doc, "nodes": nodes, "links": links}, strip, ports
+
+
+def chunk_name(parts: dict[str, Any]) -> str:
+    h = hashlib.blake2b(digest_size=16)
+    for nid in sorted(parts):
+        p = parts[nid]
+        h.update(nid.encode() + b"|" + p["gkey"].encode())
+        for k in sorted(p["sigs"], key=int):
+            h.update(f"{k}:{p['sigs'][k]}".encode())
+    return h.hexdigest()
+
+
+# --- engine per-key state (relies on the evaluator's NodeState fields) -----------------
+
+def extract_keys(g: Graph, nid: str, owned: list[int]) -> tuple[dict[str, Any], dict[int, Any]]:
+    """(signatures and hashes as JSON, {key: outputs}) of the owned keys a node computed."""
+    st = g._eval.state(nid)
+    keys = [k for k in owned if k in st.key_outs and k in st.key_sigs]
+    info = {"gkey": (st.global_key or b"").hex(),
+            "sigs": {str(k): st.key_sigs[k].hex() for k in keys},
+            "hashes": {str(k): {p: h.hex() for p, h in st.key_out_hashes[k].items()}
+                       for k in keys}}
+    return info, {k: st.key_outs[k] for k in keys}
+
+
+def prime_keys(g: Graph, nid: str, info: dict[str, Any], outs: dict[int, Any]) -> int:
+    """Hand the engine per-key results computed elsewhere; returns how many keys."""
+    st = g._eval.state(nid)
+    gkey = bytes.fromhex(info["gkey"])
+    if st.global_key not in (None, gkey):
+        return 0
+    st.global_key = gkey
+    for k_text, sig in info["sigs"].items():
+        k = int(k_text)
+        st.key_sigs[k] = bytes.fromhex(sig)
+        st.key_outs[k] = outs[k]
+        st.key_out_hashes[k] = {p: bytes.fromhex(h) for p, h in info["hashes"][k_text].items()}
+    return len(info["sigs"])

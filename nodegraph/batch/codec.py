@@ -1,0 +1,147 @@
+"""A pickle-free codec for node output values: a JSON tree plus numpy arrays saved as .npy.
+
+Hand-written because the values are arbitrary node outputs and the store must never
+unpickle: decoding only ever builds JSON types, numpy arrays (`allow_pickle=False`),
+`Keyed` and the classes node packs registered explicitly with `register_codec`."""
+
+from __future__ import annotations
+
+import base64
+import dataclasses
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from ..keyed import Keyed
+
+Encode = Callable[[Any], Any]  # value -> a codable value (JSON types, arrays, registered types)
+Decode = Callable[[Any], Any]  # the decoded codable value -> value
+
+INLINE_BYTES = 4096
+_BY_CLASS: dict[type, tuple[str, Encode]] = {}
+_BY_TAG: dict[str, Decode] = {}
+
+
+class Uncodable(TypeError):
+    """A value the store cannot write safely: its node is simply not stored."""
+
+
+def register_codec(cls: type, encode: Encode, decode: Decode, tag: str | None = None) -> None:
+    """Teach the store a type. `encode(value)` returns something codable (numbers, text,
+    lists, dicts, arrays, other registered types); `decode(that)` rebuilds the value.
+    The tag names the type in files; it is looked up in this table, never imported."""
+    tag = tag or f"{cls.__module__}.{cls.__qualname__}"
+    old = _BY_TAG.get(tag)
+    if old is not None and _BY_CLASS.get(cls, (None,))[0] != tag:
+        raise ValueError(f"codec tag {tag!r} is already registered for another type")
+    _BY_CLASS[cls] = (tag, encode)
+    _BY_TAG[tag] = decode
+
+
+def register_dataclass(cls: type, tag: str | None = None) -> None:
+    """A codec for a dataclass whose init fields are all codable: fields by name."""
+    if not dataclasses.is_dataclass(cls):
+        raise TypeError(f"{cls.__qualname__} is not a dataclass")
+    names = [f.name for f in dataclasses.fields(cls) if f.init]
+    register_codec(cls, lambda v: {n: getattr(v, n) for n in names},
+                   lambda d: cls(**d), tag)
+
+
+def encode(value: Any) -> tuple[Any, list[np.ndarray]]:
+    """(JSON tree, arrays the tree refers to by index); Uncodable if anything is not codable."""
+    arrays: list[np.ndarray] = []
+    return _enc(value, arrays, 0), arrays
+
+
+def decode(tree: Any, arrays: list[np.ndarray]) -> Any:
+    return _dec(tree, arrays, 0)
+
+
+def _enc(v: Any, arrays: list[np.ndarray], depth: int) -> Any:
+    if depth > 200:
+        raise Uncodable("nested too deeply")
+    d = depth + 1
+    # Exact types only: a subclass (an enum, a str subclass) must go through its own codec.
+    if v is None or type(v) in (bool, int, str):
+        return v
+    if type(v) is float:
+        return v if math.isfinite(v) else {"$": "float", "v": repr(v)}
+    if isinstance(v, np.ndarray):
+        if v.dtype.hasobject:
+            raise Uncodable("numpy arrays of objects are not stored")
+        if v.nbytes <= INLINE_BYTES:  # small arrays inline: one file per key would be slow
+            a = np.ascontiguousarray(v)
+            return {"$": "ndi", "dtype": a.dtype.str, "shape": list(a.shape),
+                    "b": base64.b64encode(a.tobytes()).decode("ascii")}
+        arrays.append(v)
+        return {"$": "nd", "i": len(arrays) - 1}
+    if isinstance(v, np.generic):
+        if isinstance(v, np.object_):
+            raise Uncodable("numpy object scalar")
+        return {"$": "np", "dtype": v.dtype.str, "v": _enc(v.item(), arrays, d)}
+    if isinstance(v, bytes):
+        return {"$": "bytes", "v": base64.b64encode(v).decode("ascii")}
+    if isinstance(v, Keyed):
+        return {"$": "keyed", "k": list(v), "v": [_enc(v[k], arrays, d) for k in v],
+                "h": [v.key_hash(k).hex() for k in v], "meta": _enc(v.meta, arrays, d)}
+    if type(v) in (list, tuple):
+        items = [_enc(x, arrays, d) for x in v]
+        return items if type(v) is list else {"$": "tuple", "v": items}
+    if type(v) in (set, frozenset):
+        return {"$": type(v).__name__, "v": [_enc(x, arrays, d) for x in v]}
+    if type(v) is dict:
+        return {"$": "dict", "k": [_enc(k, arrays, d) for k in v],
+                "v": [_enc(x, arrays, d) for x in v.values()]}
+    entry = _BY_CLASS.get(type(v))
+    if entry is None:
+        raise Uncodable(f"no codec for {type(v).__qualname__} (register_codec)")
+    tag, fn = entry
+    return {"$": "obj", "t": tag, "v": _enc(fn(v), arrays, d)}
+
+
+def _dec(t: Any, arrays: list[np.ndarray], depth: int) -> Any:
+    if depth > 200:
+        raise ValueError("nested too deeply")
+    d = depth + 1
+    if t is None or isinstance(t, (bool, int, float, str)):
+        return t
+    if isinstance(t, list):
+        return [_dec(x, arrays, d) for x in t]
+    if not isinstance(t, dict):
+        raise ValueError(f"unexpected {type(t).__name__} in a stored value")
+    kind = t.get("$")
+    if kind == "float":
+        return float(t["v"])
+    if kind == "nd":
+        return arrays[int(t["i"])]
+    if kind == "ndi":
+        dtype = np.dtype(t["dtype"])
+        if dtype.hasobject:
+            raise ValueError("object arrays are never decoded")
+        raw = base64.b64decode(t["b"])
+        return np.frombuffer(raw, dtype=dtype).reshape(t["shape"]).copy()
+    if kind == "np":
+        return np.dtype(t["dtype"]).type(_dec(t["v"], arrays, d))
+    if kind == "bytes":
+        return base64.b64decode(t["v"])
+    if kind == "keyed":
+        keys = [int(k) for k in t["k"]]
+        values = [_dec(x, arrays, d) for x in t["v"]]
+        hashes = {k: bytes.fromhex(h) for k, h in zip(keys, t["h"], strict=True)}
+        return Keyed(dict(zip(keys, values, strict=True)), _dec(t["meta"], arrays, d), hashes)
+    if kind == "tuple":
+        return tuple(_dec(x, arrays, d) for x in t["v"])
+    if kind in ("set", "frozenset"):
+        items = [_dec(x, arrays, d) for x in t["v"]]
+        return set(items) if kind == "set" else frozenset(items)
+    if kind == "dict":
+        keys = [_dec(k, arrays, d) for k in t["k"]]
+        return dict(zip(keys, [_dec(x, arrays, d) for x in t["v"]], strict=True))
+    if kind == "obj":
+        fn = _BY_TAG.get(t["t"])
+        if fn is None:
+            raise ValueError(f"no codec registered for stored type {t['t']!r}")
+        return fn(_dec(t["v"], arrays, d))
+    raise ValueError(f"unknown stored value kind {kind!r}")

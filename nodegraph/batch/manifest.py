@@ -1,0 +1,71 @@
+"""The batch manifest: what each shot wrote, under which graph+overrides digest.
+
+`OUT/batch-manifest.json` = {"format": "rotograph.batch-manifest", "version": 1,
+"template": path, "shots": {name: {"status", "digest", "files", "seconds", "errors",
+"finished"}}}. A shot whose entry is done, has the same digest and whose files all still
+exist is skipped on the next run unless --force."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+from ..fileio import atomic_write, file_identity
+from ..graph import Graph
+
+FORMAT, VERSION = "rotograph.batch-manifest", 1
+NAME = "batch-manifest.json"
+
+
+def load_manifest(out_dir: Path) -> dict[str, Any]:
+    try:
+        doc = json.loads((out_dir / NAME).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {"format": FORMAT, "version": VERSION, "shots": {}}
+    if doc.get("format") != FORMAT or doc.get("version") != VERSION:
+        return {"format": FORMAT, "version": VERSION, "shots": {}}
+    doc.setdefault("shots", {})
+    return doc
+
+
+def save_manifest(out_dir: Path, manifest: dict[str, Any]) -> None:
+    atomic_write(out_dir / NAME, json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+
+
+def shot_digest(g: Graph, packs: list[str]) -> str:
+    """Digest of the graph with the shot's overrides applied, plus the identity (path,
+    size, mtime) of every input file a `path` param names: an edited trace re-runs."""
+    doc = g.to_document()
+    for spec in doc["nodes"].values():
+        spec.pop("pos", None)  # moving a node changes nothing evaluated
+    inputs = []
+    for nid in sorted(g.nodes):
+        nt = g.nodes[nid].type
+        for p in nt.params if nt is not None else ():
+            value = g.nodes[nid].params.get(p.name)
+            if p.type == "path" and value:
+                path = Path(value) if Path(value).is_absolute() else g.base_dir / value
+                inputs.append([nid, p.name, list(file_identity(path) or ())])
+    text = json.dumps({"graph": doc, "inputs": inputs, "packs": packs}, sort_keys=True,
+                      default=str)
+    return hashlib.blake2b(text.encode(), digest_size=16).hexdigest()
+
+
+def is_finished(entry: dict[str, Any] | None, digest: str, out_dir: Path) -> bool:
+    if not entry or entry.get("status") != "done" or entry.get("digest") != digest:
+        return False
+    return all((out_dir / f).exists() for f in entry.get("files", []))
+
+
+def relative_files(files: list[str], out_dir: Path) -> list[str]:
+    """Paths under the output folder as relative ones, so the folder can move."""
+    out = []
+    for f in files:
+        p = Path(f)
+        try:
+            out.append(str(p.resolve().relative_to(out_dir.resolve())))
+        except ValueError:
+            out.append(str(p))
+    return out

@@ -1,0 +1,246 @@
+"""Run a template over many shots on Dask: local worker processes or a running scheduler.
+
+Each shot is one task (plus chunk tasks when its keyed solve is worth splitting); a
+failed shot is reported with its node error and never stops the others; finished shots
+(same digest, files present) are skipped unless `force`."""
+
+from __future__ import annotations
+
+import logging
+import sys
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..document import graph_from_document, parse_document
+from ..errors import NodeGraphError
+from . import manifest as mf
+from . import tasks
+from .packs import worker_registry
+from .shots import Shot, parse_sets, read_shots, resolve_overrides
+
+
+@dataclass
+class BatchOptions:
+    template: Path
+    shots: Path
+    out: Path = Path("out")
+    sets: list[str] = field(default_factory=list)
+    workers: int = 2
+    scheduler: str | None = None
+    force: bool = False
+    packs: list[str] = field(default_factory=list)
+    store: Path | None = None  # shared result store; default OUT/.rotograph-cache
+    use_store: bool = True
+    chunking: bool = True
+    chunk_min_keys: int = 8  # fewer keys per chunk than this is not worth a task
+    progress: bool | None = None  # None: a tqdm bar when stderr is a terminal
+
+
+@dataclass
+class ShotOutcome:
+    name: str
+    status: str  # done | failed | skipped
+    seconds: float = 0.0
+    files: list[str] = field(default_factory=list)
+    errors: list[dict[str, str]] = field(default_factory=list)
+    result: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class BatchReport:
+    outcomes: list[ShotOutcome]
+    seconds: float
+    manifest: Path
+
+    @property
+    def failed(self) -> list[ShotOutcome]:
+        return [o for o in self.outcomes if o.status == "failed"]
+
+    def outcome(self, name: str) -> ShotOutcome:
+        return next(o for o in self.outcomes if o.name == name)
+
+
+def start_client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
+    """(client, cluster or None): connect to `scheduler`, or start N local worker processes."""
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        return Client(scheduler), None
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def _config(opts: BatchOptions, out: Path) -> dict[str, Any]:
+    store = (opts.store or out / ".rotograph-cache").resolve() if opts.use_store else None
+    # Pack modules are found where the runner found them (the current folder included).
+    sys_path = [str(Path.cwd())] + [p for p in sys.path if p and Path(p).is_dir()]
+    return {"packs": list(opts.packs), "sys_path": sys_path if opts.packs else [],
+            "store": str(store) if store else None}
+
+
+def prepare(opts: BatchOptions, out: Path, manifest: dict[str, Any]
+            ) -> tuple[list[dict[str, Any]], list[ShotOutcome], dict[str, str]]:
+    """(payloads to run, outcomes already known: skipped or bad overrides, digests)."""
+    cfg = _config(opts, out)
+    reg = worker_registry(cfg["packs"], cfg["sys_path"])
+    text = opts.template.read_text(encoding="utf-8")
+    doc = parse_document(text, str(opts.template))
+    base = opts.template.parent.resolve()
+    template = graph_from_document(doc, base, reg)
+    common = parse_sets(opts.sets)
+    payloads, known, digests = [], [], {}
+    for shot in read_shots(opts.shots):
+        try:
+            overrides = resolve_overrides(template, shot, common)
+            g = graph_from_document(doc, base, reg)
+            tasks.apply_overrides(g, overrides)
+        except NodeGraphError as exc:
+            known.append(ShotOutcome(shot.name, "failed",
+                                     errors=[{"node": "", "message": str(exc)}]))
+            continue
+        digest = digests[shot.name] = mf.shot_digest(g, cfg["packs"])
+        entry = manifest["shots"].get(shot.name)
+        if not opts.force and mf.is_finished(entry, digest, out):
+            known.append(ShotOutcome(shot.name, "skipped", files=list(entry["files"])))
+            continue
+        payloads.append(_payload(opts, shot, text, base, overrides, out, cfg))
+    return payloads, known, digests
+
+
+def _payload(opts: BatchOptions, shot: Shot, text: str, base: Path, overrides: dict[str, Any],
+             out: Path, cfg: dict[str, Any]) -> dict[str, Any]:
+    return {"shot": shot.name, "template": str(opts.template), "document": text,
+            "base_dir": str(base), "overrides": overrides, "out_dir": str(out / shot.name),
+            "config": cfg}
+
+
+def run_batch(opts: BatchOptions, client: Any = None) -> BatchReport:
+    t0 = time.perf_counter()
+    out = opts.out.resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    manifest = mf.load_manifest(out)
+    manifest["template"] = str(opts.template.resolve())
+    payloads, outcomes, digests = prepare(opts, out, manifest)
+    for o in outcomes:
+        if o.status == "failed":
+            _record(manifest, o, digests.get(o.name), out)
+    own_cluster = None
+    if payloads:
+        if client is None:
+            client, own_cluster = start_client(opts.workers, opts.scheduler)
+        try:
+            outcomes += _run(client, opts, payloads, manifest, digests, out)
+        finally:
+            if own_cluster is not None:
+                client.close()
+                own_cluster.close()
+    mf.save_manifest(out, manifest)
+    order = {n: i for i, n in enumerate(s.name for s in read_shots(opts.shots))}
+    outcomes.sort(key=lambda o: order.get(o.name, len(order)))
+    return BatchReport(outcomes, time.perf_counter() - t0, out / mf.NAME)
+
+
+def _run(client: Any, opts: BatchOptions, payloads: list[dict[str, Any]],
+         manifest: dict[str, Any], digests: dict[str, str], out: Path) -> list[ShotOutcome]:
+    from distributed import as_completed
+
+    n_threads = max(1, sum(client.nthreads().values()))
+    if opts.chunking and opts.use_store and n_threads > 1:
+        for p in payloads:
+            p["chunking"] = {"chunks": 2 * n_threads, "min_keys": opts.chunk_min_keys}
+    bar = _bar(opts, len(payloads))
+    by_future: dict[Any, dict[str, Any]] = {}
+    pending = as_completed()
+    for p in payloads:
+        fut = client.submit(tasks.run_shot, p, key=_key("shot", p), pure=False)
+        by_future[fut] = p
+        pending.add(fut)
+    outcomes, done, failed = [], 0, 0
+    for fut in pending:
+        p = by_future.pop(fut)
+        res = _result(fut, p)
+        if res["status"] == "split":
+            final = _submit_split(client, p, res)
+            by_future[final] = p
+            pending.add(final)
+            continue
+        o = ShotOutcome(p["shot"], res["status"], res.get("seconds", 0.0),
+                        mf.relative_files(res.get("files", []), out), res.get("errors", []), res)
+        outcomes.append(o)
+        _record(manifest, o, digests.get(o.name), out)
+        mf.save_manifest(out, manifest)  # resumable even if the batch is killed midway
+        done += o.status == "done"
+        failed += o.status == "failed"
+        if bar is not None:
+            bar.set_postfix_str(f"done {done}, failed {failed}")
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    return outcomes
+
+
+def _submit_split(client: Any, p: dict[str, Any], res: dict[str, Any]) -> Any:
+    """Chunk tasks for a split shot, then its final task depending on all of them."""
+    chunk_futs = []
+    for i, ch in enumerate(res["chunks"]):
+        cp = {**p, "keys": ch["keys"], "slice": ch["slice"], "index": i}
+        cp.pop("chunking", None)
+        chunk_futs.append(client.submit(tasks.run_chunk, cp, key=_key(f"chunk{i}", p),
+                                        pure=False))
+    fp = {k: v for k, v in p.items() if k != "chunking"}
+    return client.submit(tasks.run_final, fp, *chunk_futs, key=_key("final", p), pure=False)
+
+
+def _key(kind: str, p: dict[str, Any]) -> str:
+    return f"rotograph-{kind}-{p['shot']}-{uuid.uuid4().hex[:8]}"
+
+
+def _result(fut: Any, p: dict[str, Any]) -> dict[str, Any]:
+    """The task's result; a task that died (worker lost, import error) fails its shot only."""
+    try:
+        return fut.result()
+    except Exception as exc:
+        return {"shot": p["shot"], "status": "failed", "seconds": 0.0, "files": [],
+                "errors": [{"node": "", "message": f"task failed: {type(exc).__name__}: {exc}"}]}
+
+
+def _bar(opts: BatchOptions, total: int) -> Any:
+    enabled = sys.stderr.isatty() if opts.progress is None else opts.progress
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="shot", desc="shots", file=sys.stderr)
+
+
+def _record(manifest: dict[str, Any], o: ShotOutcome, digest: str | None, out: Path) -> None:
+    manifest["shots"][o.name] = {
+        "status": o.status, "digest": digest, "files": o.files, "seconds": round(o.seconds, 4),
+        "errors": [{"node": e.get("node", ""), "message": e.get("message", "")}
+                   for e in o.errors],
+        "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+
+
+def summary_table(report: BatchReport) -> str:
+    rows = [("shot", "status", "seconds", "computed", "cached", "chunks", "files / error")]
+    for o in report.outcomes:
+        stats = o.result.get("stats", {})
+        computed = sum(1 for s in stats.values() if s.get("evals"))
+        cached = sum(1 for s in stats.values() if s.get("store_hits"))
+        note = (f"{o.errors[0].get('node') or '-'}: {o.errors[0].get('message', '')}"
+                if o.errors else ", ".join(Path(f).name for f in o.files))
+        rows.append((o.name, o.status, f"{o.seconds:.2f}", str(computed) if stats else "",
+                     str(cached) if stats else "", str(o.result.get("chunks", "")),
+                     note[:70]))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=False)) + "  " + r[-1]
+             for r in rows]
+    n = {s: sum(o.status == s for o in report.outcomes) for s in ("done", "failed", "skipped")}
+    lines.append(f"{len(report.outcomes)} shots: {n['done']} done, {n['failed']} failed, "
+                 f"{n['skipped']} skipped in {report.seconds:.1f} s; manifest {report.manifest}")
+    return "\n".join(lines)

@@ -1,0 +1,127 @@
+"""Shots: one evaluation each, as per-shot overrides of the template's parameters.
+
+A shots CSV has a `shot` column (the shot's name and output folder; default `shot<row>`)
+and one column per overridden parameter, named `node.param`; an empty cell keeps the
+template's value. A shots folder holds one `*.json` file per shot:
+`{"format": "rotograph.shot", "version": 1, "shot": "name", "set": {"node.param": value}}`
+(`shot` defaults to the file name's stem). Relative `path` values are resolved against
+the CSV's or the shot file's folder, since that is where whoever wrote them was looking."""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..errors import NodeGraphError
+from ..graph import Graph
+
+SHOT_FORMAT, SHOT_VERSION = "rotograph.shot", 1
+RESERVED = ("shot",)
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")
+
+
+@dataclass
+class Shot:
+    name: str
+    overrides: dict[str, Any] = field(default_factory=dict)  # 'node.param' -> text or JSON
+    base_dir: Path = Path(".")  # folder relative path values were written against
+
+
+class ShotsError(NodeGraphError):
+    """A shots file or folder that cannot be read; the message names the row or file."""
+
+
+def read_shots(source: str | Path) -> list[Shot]:
+    source = Path(source)
+    if source.is_dir():
+        shots = [_read_shot_file(p) for p in sorted(source.glob("*.json"))]
+    elif source.is_file():
+        shots = _read_csv(source)
+    else:
+        raise ShotsError(f"{source}: no such shots file or folder")
+    if not shots:
+        raise ShotsError(f"{source}: no shots")
+    seen: set[str] = set()
+    for s in shots:
+        if s.name in seen:
+            raise ShotsError(f"{source}: shot {s.name!r} appears twice")
+        seen.add(s.name)
+    return shots
+
+
+def _check_name(name: str, where: str) -> str:
+    if not _NAME.match(name) or name in (".", ".."):
+        raise ShotsError(f"{where}: shot name {name!r} must be letters, digits, '_', '-', '.'")
+    return name
+
+
+def _read_csv(path: Path) -> list[Shot]:
+    with open(path, newline="", encoding="utf-8-sig") as fh:
+        rows = list(csv.reader(fh))
+    rows = [r for r in rows if any(c.strip() for c in r)]
+    if not rows:
+        raise ShotsError(f"{path}: empty")
+    header = [h.strip() for h in rows[0]]
+    for col in header:
+        if col not in RESERVED and not _is_ref(col):
+            raise ShotsError(f"{path}: column {col!r} is neither 'shot' nor NODE.PARAM")
+    shots = []
+    for i, row in enumerate(rows[1:], start=2):
+        if len(row) > len(header):
+            raise ShotsError(f"{path}:{i}: {len(row)} cells for {len(header)} columns")
+        cells = dict(zip(header, [c.strip() for c in row], strict=False))
+        name = _check_name(cells.get("shot") or f"shot{i - 1:03d}", f"{path}:{i}")
+        overrides = {c: v for c, v in cells.items() if c not in RESERVED and v != ""}
+        shots.append(Shot(name, overrides, path.parent.resolve()))
+    return shots
+
+
+def _read_shot_file(path: Path) -> Shot:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise ShotsError(f"{path}: cannot read ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != SHOT_FORMAT:
+        raise ShotsError(f"{path}: format is not {SHOT_FORMAT!r}")
+    if doc.get("version") != SHOT_VERSION:
+        raise ShotsError(f"{path}: version {doc.get('version')!r}, expected {SHOT_VERSION}")
+    sets = doc.get("set", {})
+    if not isinstance(sets, dict) or not all(isinstance(k, str) and _is_ref(k) for k in sets):
+        raise ShotsError(f"{path}: 'set' is an object of NODE.PARAM -> value")
+    name = _check_name(str(doc.get("shot") or path.stem), str(path))
+    return Shot(name, dict(sets), path.parent.resolve())
+
+
+def _is_ref(text: str) -> bool:
+    node, dot, param = text.partition(".")
+    return bool(dot and node and param)
+
+
+def parse_sets(sets: list[str]) -> dict[str, str]:
+    """`--set NODE.PARAM=VALUE` items as overrides for every shot."""
+    out = {}
+    for item in sets:
+        ref, eq, value = item.partition("=")
+        if not eq or not _is_ref(ref):
+            raise ShotsError(f"--set {item!r}: expected NODE.PARAM=VALUE")
+        out[ref] = value
+    return out
+
+
+def resolve_overrides(g: Graph, shot: Shot, common: dict[str, Any]) -> dict[str, Any]:
+    """The shot's overrides over the batch-wide ones, relative `path` values made absolute."""
+    merged = {**common, **shot.overrides}
+    out = {}
+    for ref, value in merged.items():
+        node, _, param = ref.partition(".")
+        inst = g.nodes.get(node)
+        p = inst.type.param(param) if inst is not None and inst.type is not None else None
+        if (p is not None and p.type == "path" and isinstance(value, str) and value
+                and not Path(value).expanduser().is_absolute() and ref in shot.overrides):
+            value = str((shot.base_dir / value).resolve())
+        out[ref] = value
+    return out

@@ -1,0 +1,142 @@
+"""The shared on-disk result store: node outputs keyed exactly like the engine's memory cache.
+
+Layout: `ROOT/objects/<key[:2]>/<key>/` holding `entry.json` and `a<i>.npy` files, where
+`key` is the hex of the engine's cache key (node type, params, input value hashes), so
+equal work in any process or on any machine finds the same entry. An entry is built in
+`ROOT/tmp/` and renamed into place in one step: readers see whole entries or none, and
+of two workers storing the same key the first rename wins (the content is the same).
+`ROOT/chunks/` holds per-key results of chunked keyed nodes the same way."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import tempfile
+import threading
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import codec
+
+FORMAT, VERSION = "rotograph.batch-result", 1
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
+def write_entry(final: Path, tmp_root: Path, body: dict[str, Any], value: Any) -> bool:
+    """Encode `value` and publish `body` + it at `final` atomically.
+
+    False (nothing written) when the value is not codable or another writer got there first."""
+    tree, arrays = codec.encode(value)  # raises codec.Uncodable before touching the disk
+    if final.exists():
+        return False
+    tmp_root.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix="entry-", dir=tmp_root))
+    tmp.chmod(0o777 & ~_UMASK)  # mkdtemp makes it private; other farm users read it too
+    try:
+        for i, a in enumerate(arrays):
+            with open(tmp / f"a{i}.npy", "wb") as fh:
+                np.save(fh, a, allow_pickle=False)
+                fh.flush()
+                os.fsync(fh.fileno())
+        doc = {"format": FORMAT, "version": VERSION, **body, "arrays": len(arrays),
+               "value": tree}
+        with open(tmp / "entry.json", "w", encoding="utf-8") as fh:
+            json.dump(doc, fh, allow_nan=False)
+            fh.flush()
+            os.fsync(fh.fileno())
+        final.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            os.rename(tmp, final)  # atomic for directories; fails if `final` appeared meanwhile
+        except OSError:
+            return False
+        return True
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def read_entry(folder: Path) -> tuple[dict[str, Any], Any] | None:
+    """(entry body, decoded value), or None when missing or unreadable."""
+    try:
+        doc = json.loads((folder / "entry.json").read_text(encoding="utf-8"))
+        if doc.get("format") != FORMAT or doc.get("version") != VERSION:
+            return None
+        arrays = [np.load(folder / f"a{i}.npy", allow_pickle=False)
+                  for i in range(int(doc["arrays"]))]
+        return doc, codec.decode(doc["value"], arrays)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+class ResultStore:
+    """The engine's `Graph.result_store` over a shared folder.
+
+    `skip_types`: node types never stored (nodes that write files have side effects a
+    cached value would skip; batch's own helper nodes). `skip_nodes`: node ids never stored
+    (chunk evaluations see only part of their keys)."""
+
+    def __init__(self, root: str | Path, skip_types: set[str] | None = None,
+                 skip_nodes: set[str] | None = None):
+        self.root = Path(root)
+        self.skip_types = set(skip_types or ())
+        self.skip_nodes = set(skip_nodes or ())
+        self.counts: dict[str, Counter[str]] = {}  # node -> hits / misses / puts / uncodable
+        self._lock = threading.Lock()
+
+    def _entry_dir(self, key: bytes) -> Path:
+        h = key.hex()
+        return self.root / "objects" / h[:2] / h
+
+    def _count(self, node: str, what: str) -> None:
+        with self._lock:
+            self.counts.setdefault(node, Counter())[what] += 1
+
+    def _skipped(self, node: str, type_name: str) -> bool:
+        return node in self.skip_nodes or type_name in self.skip_types
+
+    def get(self, node: str, type_name: str, key: bytes
+            ) -> tuple[dict[str, Any], dict[str, bytes]] | None:
+        if self._skipped(node, type_name):
+            return None
+        got = read_entry(self._entry_dir(key))
+        if got is None or got[0].get("type") != type_name:
+            self._count(node, "misses")
+            return None
+        doc, outputs = got
+        self._count(node, "hits")
+        return outputs, {n: bytes.fromhex(h) for n, h in doc["hashes"].items()}
+
+    def put(self, node: str, type_name: str, key: bytes, outputs: dict[str, Any],
+            hashes: dict[str, bytes]) -> None:
+        if self._skipped(node, type_name):
+            return
+        body = {"type": type_name, "node": node, "key": key.hex(),
+                "hashes": {n: h.hex() for n, h in hashes.items()}}
+        try:
+            wrote = write_entry(self._entry_dir(key), self.root / "tmp", body, dict(outputs))
+        except codec.Uncodable:
+            self._count(node, "uncodable")
+            return
+        if wrote:
+            self._count(node, "puts")
+
+    def keys(self) -> list[str]:
+        """Hex keys of every stored entry (for tests and `du`-style reports)."""
+        objects = self.root / "objects"
+        if not objects.is_dir():
+            return []
+        return sorted(p.name for sub in objects.iterdir() for p in sub.iterdir())
+
+    # --- chunk results (per-key values of chunked keyed nodes) --------------------------
+    def put_chunk(self, name: str, body: dict[str, Any], value: Any) -> bool:
+        with contextlib.suppress(FileExistsError):
+            return write_entry(self.root / "chunks" / name, self.root / "tmp", body, value)
+        return False
+
+    def get_chunk(self, name: str) -> tuple[dict[str, Any], Any] | None:
+        return read_entry(self.root / "chunks" / name)
