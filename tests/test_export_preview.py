@@ -84,16 +84,32 @@ def test_footprints_duck_typing():
     @dataclass
     class FP:
         position: tuple
-        heading: float
+        heading: float  # degrees, as nodes/editing/footprints.py has it
         side: str
-        frame: int
+        start: int
 
-    items = footprints_from(SimpleNamespace(footprints=[FP((1, 0, 2), 0.5, "right", 3)]))
-    assert np.allclose(items[0].position, [1, 0, 2]) and items[0].heading == 0.5
+    items = footprints_from(SimpleNamespace(prints=[FP((1, 2), 90.0, "right", 3)]))
+    assert np.allclose(items[0].position, [1, 0, 2])
+    assert items[0].heading == pytest.approx(np.pi / 2)
     assert items[0].side == "right" and items[0].frame == 3
+    assert footprints_from([{"position": (0, 0, 0), "heading_rad": 0.5}])[0].heading == 0.5
     assert np.allclose(footprints_from([{"pos": (1, 2)}])[0].position, [1, 0, 2])
     with pytest.raises(ValueError, match="no position"):
         footprints_from([{"heading": 1.0}])
+
+
+def test_real_footprints_type_is_drawn():
+    from nodes.editing.footprints import Footprint, Footprints
+
+    fps = Footprints(prints=(Footprint("LeftFoot", "left", 2, 9, (0.1, -1.0), 0.0, True),),
+                     penetrations=(), fps=24.0)
+    scene = PreviewScene(_walk(), footprints_from(fps))
+    opts = PreviewOptions(view="top", size=(320, 240))
+    img = scene.render(opts, 5)
+    uv = scene.camera(opts, 5).project(np.array([[0.1, 0.0, -1.0]]))
+    assert _near(img, uv, LEFT_FOOT, tol=30) == 1.0
+    before = scene.render(opts, 1)  # not yet put down at frame 1
+    assert _near(before, uv, LEFT_FOOT, tol=30) == 0.0
 
 
 def test_source_view_over_footage_with_trace():

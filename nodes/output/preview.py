@@ -8,11 +8,12 @@ per frame), `exposure` (the thesis's multiple-exposure view, Fig. 3.2: the figur
 each keyframe in one picture, older ones fainter). A floor grid, the root's ground path
 and footprints are drawn under the figure; the frame number and node name are burned in.
 
-Footprints input (duck-typed, the editing stage defines the type): an iterable — or an
-object with `.footprints` or `.items` — of entries (mappings or objects) with
-`position` (x, y, z) or (x, z) on the ground, metres; optional `heading` (radians about
-+Y, 0 faces +Z) or `heading_deg`; optional `side` ("left"/"right"); optional `frame`
-(drawn only from that frame on in an animation).
+Footprints input (duck-typed; nodes/editing/footprints.py's `Footprints` fits): an
+iterable — or an object with `.prints`, `.footprints` or `.items` — of entries (mappings
+or objects) with `position` (x, y, z) or (x, z) on the ground, metres; optional
+`heading` (degrees of yaw about +Y, 0 = toes toward +Z) or `heading_rad`; optional
+`side` ("left"/"right"); optional `start` or `frame` (drawn only from that frame on in
+an animation).
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ def footprints_from(value: Any) -> list[Footprint]:
     """Read any footprints value described in the module doc; unreadable entries raise."""
     if value is None:
         return []
-    for attr in ("footprints", "items"):
+    for attr in ("prints", "footprints", "items"):
         inner = getattr(value, attr, None)
         if inner is not None and not callable(inner):
             value = inner
@@ -72,12 +73,12 @@ def footprints_from(value: Any) -> list[Footprint]:
             raise ValueError(f"footprint {k} has no position")
         p = np.asarray(pos, float).ravel()
         p = np.array([p[0], 0.0, p[1]]) if p.size == 2 else p[:3]
-        heading = _get(item, "heading")
+        heading = _get(item, "heading_rad")
         if heading is None:
-            deg = _get(item, "heading_deg", "yaw_deg")
+            deg = _get(item, "heading", "heading_deg")
             heading = np.deg2rad(float(deg)) if deg is not None else 0.0
         side = str(_get(item, "side", "foot") or "")
-        frame = _get(item, "frame")
+        frame = _get(item, "start", "frame")
         out.append(Footprint(p, float(heading), side, None if frame is None else int(frame)))
     return out
 
