@@ -351,3 +351,33 @@ def test_rotation_semantics_against_a_hand_worked_pose():
     spine = p[1] - p[0]
     assert np.allclose(spine, [-0.10, 0, 0], atol=1e-9)
     assert np.allclose(Rotation.from_quat(pose.quats[0, 0]).apply([0, 1, 0]), [-1, 0, 0])
+
+
+def test_skeleton_not_in_depth_first_order_writes_correct_columns():
+    # breadth-first order: Hips, Spine, LeftUpLeg, RightUpLeg, ... (parents still first)
+    from nodes.anim import Joint, Skeleton
+
+    base = humanoid17()
+    order = sorted(range(len(base)), key=lambda i: (_depth(base, i), i))
+    new_index = {old: k for k, old in enumerate(order)}
+    joints = []
+    for old in order:
+        j = base.joints[old]
+        joints.append(Joint(**{**j.__dict__, "parent": new_index.get(j.parent, -1),
+                               "tip": None if j.tip is None else new_index[j.tip]}))
+    skel = Skeleton("bfs", tuple(joints))
+    rng = np.random.default_rng(8)
+    clip = Clip(skel, 30.0, rng.normal(size=(4, 3)), rng.uniform(-90, 90, (4, len(skel), 3)))
+    back = parse_bvh(bvh_text(clip)).clip
+    for name in skel.names:
+        a, b = skel.index(name), back.skeleton.index(name)
+        assert np.abs(back.channels[:, b] - clip.channels[:, a]).max() < 1e-6
+    assert np.abs(back.positions()[:, [back.skeleton.index(n) for n in skel.names]]
+                  - clip.positions()).max() < 1e-6
+
+
+def _depth(skel, i: int) -> int:
+    d = 0
+    while skel.joints[i].parent >= 0:
+        i, d = skel.joints[i].parent, d + 1
+    return d
