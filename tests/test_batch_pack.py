@@ -63,6 +63,12 @@ def _smooth_key(ctx, key, inputs, params):
     return {"out": sum(win.values()) / len(win)}
 
 
+def _whole(ctx, inputs, params):
+    k = inputs["k"]
+    mean = sum(k.values()) / len(k)  # needs every key: a GLOBAL step
+    return {"out": Keyed({i: k[i] - mean for i in k}, k.meta)}
+
+
 def _collect(ctx, inputs, params):
     k = inputs["k"]
     return {"series": Series(params["name"], np.stack([k[i] for i in k]))}
@@ -88,6 +94,8 @@ TYPES = [
              keying=LOCAL, compute_key=_solve_key, finish=_solve_finish),
     NodeType("bt.smooth", "test", "Window mean.", inputs=(Input("k", "bt_keys", keyed=True),),
              outputs=(Output("out", "bt_keys"),), keying=window(1), compute_key=_smooth_key),
+    NodeType("bt.whole", "test", "Subtract the clip mean.", inputs=(Input("k", "bt_keys"),),
+             outputs=(Output("out", "bt_keys"),), compute=_whole),
     NodeType("bt.collect", "test", "Keys to a series.", inputs=(Input("k", "bt_keys"),),
              outputs=(Output("series", "bt_series"),), params=(Param("name", "str", "s"),),
              compute=_collect, keying=GLOBAL),

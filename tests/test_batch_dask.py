@@ -1,0 +1,127 @@
+"""`rotograph batch` on a real local Dask cluster (2 worker processes, shared per module)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import test_batch_pack as pack
+
+from nodegraph import Graph, Registry
+from nodegraph.batch import tasks
+from nodegraph.batch.runner import BatchOptions, run_batch, summary_table
+from nodegraph.batch.store import ResultStore
+from nodegraph.cli import apply_sets
+
+TESTS = str(Path(__file__).parent)
+PACK = "test_batch_pack:register"
+
+
+@pytest.fixture(scope="module")
+def client():
+    distributed = pytest.importorskip("distributed")
+    import logging
+
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, silence_logs=logging.ERROR)
+    c = distributed.Client(cluster)
+    yield c
+    c.close()
+    cluster.close()
+
+
+def _template(tmp_path: Path, work: int = 0) -> Path:
+    path = tmp_path / "t.graph.json"
+    path.write_text(json.dumps(pack.template_document(work)))
+    return path
+
+
+def _sequential_run(template: Path, sets: list[str], out: Path) -> bytes:
+    """What `rotograph run TEMPLATE --set ... --out OUT` does, with the test pack loaded."""
+    reg = Registry()
+    pack.register(reg)
+    g = Graph.load(template, reg)
+    apply_sets(g, sets)
+    g.out_dir = out
+    g.evaluate()
+    return (out / "series.txt").read_bytes()
+
+
+def _opts(tmp_path: Path, template: Path, shots: Path, **kw) -> BatchOptions:
+    return BatchOptions(template=template, shots=shots, out=tmp_path / "out", packs=[PACK],
+                        progress=False, **kw)
+
+
+def test_six_shots_match_sequential_runs_fail_alone_and_resume(client, tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(TESTS)
+    template = _template(tmp_path)
+    rows = [f"s{i},{8 + i},{i * 0.5}," for i in range(5)] + ["broken,,,missing.json"]
+    shots = tmp_path / "shots.csv"
+    shots.write_text("shot,src.frames,src.seed,src.file\n" + "\n".join(rows) + "\n")
+    report = run_batch(_opts(tmp_path, template, shots), client=client)
+    assert [o.status for o in report.outcomes] == ["done"] * 5 + ["failed"]
+    broken = report.outcome("broken")
+    assert broken.errors[0]["node"] == "src" and "cannot read" in broken.errors[0]["message"]
+    assert "broken" in summary_table(report) and "src: cannot read" in summary_table(report)
+    workers = {o.result["worker"] for o in report.outcomes}
+    assert len(workers) == 2  # both worker processes took shots
+    for i in range(5):
+        ref = _sequential_run(template, [f"src.frames={8 + i}", f"src.seed={i * 0.5}"],
+                              tmp_path / f"ref{i}")
+        assert (tmp_path / f"out/s{i}/series.txt").read_bytes() == ref
+    manifest = json.loads(report.manifest.read_text())
+    assert manifest["format"] == "rotograph.batch-manifest" and manifest["version"] == 1
+    assert manifest["shots"]["s0"]["files"] == ["s0/series.txt"]
+    assert manifest["shots"]["broken"]["status"] == "failed"
+
+    # Resume: finished shots are skipped; change one shot and only it runs again.
+    rows[2] = "s2,20,0.25,"
+    shots.write_text("shot,src.frames,src.seed,src.file\n" + "\n".join(rows[:5]) + "\n")
+    again = run_batch(_opts(tmp_path, template, shots), client=client)
+    assert [o.status for o in again.outcomes] == ["skipped", "skipped", "done", "skipped",
+                                                  "skipped"]
+    assert (tmp_path / "out/s2/series.txt").read_bytes() == _sequential_run(
+        template, ["src.frames=20", "src.seed=0.25"], tmp_path / "ref2b")
+
+    # A template change re-runs every shot, but recomputes only from the changed node on.
+    changed = run_batch(_opts(tmp_path, template, shots, sets=["collect.name=renamed"]),
+                        client=client)
+    assert all(o.status == "done" for o in changed.outcomes)
+    for o in changed.outcomes:
+        st = o.result["stats"]
+        assert st["src"]["store_hits"] == st["solve"]["store_hits"] == 1
+        assert st["solve"]["evals"] == 0 and st["collect"]["evals"] == 1
+
+
+def test_long_clip_is_chunked_across_workers(client, tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(TESTS)
+    template = _template(tmp_path, work=2)
+    shots = tmp_path / "shots"
+    shots.mkdir()
+    (shots / "long.json").write_text(json.dumps(
+        {"format": "rotograph.shot", "version": 1, "set": {"src.frames": 64}}))
+    report = run_batch(_opts(tmp_path, template, shots), client=client)
+    res = report.outcome("long").result
+    assert res["status"] == "done" and res["chunks"] == 4  # 2 x the cluster's 2 threads
+    assert res["primed_keys"] == {"solve": 64, "smooth": 64}
+    assert res["stats"]["solve"]["keys"] == 0  # the final task solved no key itself
+    assert sum(res["chunk_keys_computed"].values()) >= 128
+    assert (tmp_path / "out/long/series.txt").read_bytes() == _sequential_run(
+        template, ["src.frames=64"], tmp_path / "ref")
+
+
+def test_cache_keys_equal_across_processes(client, tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(TESTS)
+    payload = {"shot": "k", "document": json.dumps(pack.template_document()),
+               "base_dir": str(tmp_path), "overrides": {"src.frames": "7"},
+               "config": {"packs": [PACK], "sys_path": [TESTS]}}
+    here = {**payload, "out_dir": str(tmp_path / "a"),
+            "config": {**payload["config"], "store": str(tmp_path / "sa")}}
+    there = {**payload, "out_dir": str(tmp_path / "b"),
+             "config": {**payload["config"], "store": str(tmp_path / "sb")}}
+    assert tasks.run_shot(here)["status"] == "done"
+    remote = client.submit(tasks.run_shot, there, pure=False).result()
+    assert remote["status"] == "done" and remote["worker"] != tasks.os.getpid()
+    keys = ResultStore(tmp_path / "sa").keys()
+    assert len(keys) == 4 and keys == ResultStore(tmp_path / "sb").keys()

@@ -1,0 +1,149 @@
+"""Batch pieces without Dask: codec, store, shots, region detection, in-process chunking."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import test_batch_pack as pack
+
+from nodegraph import Graph, Keyed, Registry
+from nodegraph.batch import chunking, codec, tasks
+from nodegraph.batch.manifest import shot_digest
+from nodegraph.batch.shots import ShotsError, read_shots, resolve_overrides
+from nodegraph.batch.store import ResultStore
+
+TESTS = str(Path(__file__).parent)
+
+
+def _registry() -> Registry:
+    reg = Registry()
+    pack.register(reg)
+    return reg
+
+
+def _payload(tmp_path: Path, overrides: dict, name: str = "a", **extra) -> dict:
+    cfg = {"packs": ["test_batch_pack:register"], "sys_path": [TESTS],
+           "store": str(tmp_path / "store")}
+    return {"shot": name, "document": json.dumps(pack.template_document()),
+            "base_dir": str(tmp_path), "overrides": overrides,
+            "out_dir": str(tmp_path / "out" / name), "config": cfg, **extra}
+
+
+def test_codec_round_trips_values_and_their_hashes():
+    from nodegraph.hashing import value_hash
+
+    pack.register(Registry())
+    value = {"f": 0.1, "nan": math.nan, "t": (1, "x", None), "b": b"\x00\xff", 3: [True],
+             "big": np.arange(3000.0).reshape(1000, 3), "small": np.eye(3, dtype=np.float32),
+             "k": Keyed({2: np.ones(2), 5: 1.5}, meta={"n": 2}),
+             "s": pack.Series("walk", np.zeros((2, 3))), "g": np.float32(2.5), "set": {1, 2}}
+    tree, arrays = codec.encode(value)
+    back = codec.decode(json.loads(json.dumps(tree)), arrays)
+    assert len(arrays) == 1  # only the big array goes to its own .npy
+    for key in value:
+        if key != "nan":
+            assert value_hash(back[key]) == value_hash(value[key]), key
+    assert math.isnan(back["nan"]) and isinstance(back["s"], pack.Series)
+    assert back["small"].dtype == np.float32 and back["t"] == (1, "x", None)
+
+
+def test_codec_refuses_what_it_cannot_store_safely():
+    class Opaque:
+        pass
+
+    for bad in (Opaque(), np.array([object()], dtype=object), [1, Opaque()]):
+        with pytest.raises(codec.Uncodable):
+            codec.encode(bad)
+    with pytest.raises(ValueError, match="no codec registered"):
+        codec.decode({"$": "obj", "t": "os.system", "v": "echo"}, [])
+
+
+def test_store_put_get_is_keyed_by_content_and_skips_uncodable(tmp_path):
+    store = ResultStore(tmp_path, skip_types={"bt.write"})
+    key = bytes(range(16))
+    store.put("n", "bt.collect", key, {"x": np.arange(5)}, {"x": b"h" * 16})
+    store.put("other", "bt.collect", key, {"x": np.arange(9)}, {"x": b"z" * 16})  # first wins
+    outs, hashes = store.get("m", "bt.collect", key)
+    assert list(outs["x"]) == [0, 1, 2, 3, 4] and hashes == {"x": b"h" * 16}
+    assert store.get("m", "bt.solve", key) is None  # same key, other type: not served
+    store.put("w", "bt.write", key[::-1], {"files": []}, {})
+    store.put("u", "bt.collect", key[::-1], {"x": object()}, {"x": b"0" * 16})
+    assert store.keys() == [key.hex()] and store.counts["u"]["uncodable"] == 1
+    assert not list((tmp_path / "tmp").iterdir())  # no half-written entries left behind
+
+
+def test_shots_csv_and_folder(tmp_path):
+    (tmp_path / "shots.csv").write_text("shot,src.frames,src.file\nwalk1,5,\nwalk2,,t.json\n")
+    shots = read_shots(tmp_path / "shots.csv")
+    assert [s.name for s in shots] == ["walk1", "walk2"]
+    assert shots[0].overrides == {"src.frames": "5"}
+    g = Graph.from_document(pack.template_document(), tmp_path, _registry())
+    resolved = resolve_overrides(g, shots[1], {"solve.gain": "2"})
+    assert resolved == {"solve.gain": "2", "src.file": str((tmp_path / "t.json").resolve())}
+    d = tmp_path / "dir"
+    d.mkdir()
+    (d / "s1.json").write_text(json.dumps({"format": "rotograph.shot", "version": 1,
+                                           "set": {"src.seed": 3.0}}))
+    assert [(s.name, s.overrides) for s in read_shots(d)] == [("s1", {"src.seed": 3.0})]
+    (tmp_path / "bad.csv").write_text("shot,frames\na,1\n")
+    with pytest.raises(ShotsError, match="neither"):
+        read_shots(tmp_path / "bad.csv")
+
+
+def test_region_stops_at_the_first_global_node():
+    g = Graph.from_document(pack.template_document(), None, _registry())
+    region = chunking.find_region(g)
+    assert region.nodes == ("solve", "smooth") and region.roots == (("src.out", "solve.k"),)
+    assert region.halo == 1
+    for nid, t in (("after", "bt.solve"), ("whole", "bt.whole"), ("late", "bt.solve")):
+        g.add_node(t, nid)
+    g.connect("smooth.out", "after.k")  # keyed from keyed: joins
+    g.connect("smooth.out", "whole.k")
+    g.connect("whole.out", "late.k")  # fed by a GLOBAL node after the region: does not
+    assert chunking.find_region(g).nodes == ("solve", "smooth", "after")
+    chunks = chunking.plan_chunks(list(range(10)), 3, 1)
+    assert [c["keys"] for c in chunks] == [[0, 1, 2], [3, 4, 5, 6], [7, 8, 9]]
+    assert chunks[1]["slice"] == [2, 3, 4, 5, 6, 7]
+
+
+def test_chunked_shot_equals_direct_evaluation(tmp_path):
+    p = _payload(tmp_path, {"src.frames": "30", "solve.gain": "1.5"},
+                 chunking={"chunks": 3, "min_keys": 5})
+    split = tasks.run_shot(p)
+    assert split["status"] == "split" and len(split["chunks"]) == 3
+    chunks = [tasks.run_chunk({**p, **c}) for c in split["chunks"]]
+    assert all(c["nodes"] == ["solve", "smooth"] for c in chunks)
+    final = tasks.run_final(p, *chunks)
+    assert final["status"] == "done" and final["primed_keys"] == {"solve": 30, "smooth": 30}
+    assert final["stats"]["solve"]["keys"] == 0 and final["stats"]["smooth"]["keys"] == 0
+    g = tasks.build_graph(p)
+    g.out_dir = tmp_path / "ref"
+    g.evaluate()
+    assert (tmp_path / "ref/series.txt").read_bytes() == Path(final["files"][0]).read_bytes()
+    again = tasks.run_shot(p)  # everything is in the store now: no split, no compute
+    assert again["status"] == "done"
+    assert {n: s["evals"] for n, s in again["stats"].items()} == {
+        "src": 0, "solve": 0, "smooth": 0, "collect": 0, "write": 1}
+
+
+def test_failed_shot_keeps_the_previous_outputs(tmp_path):
+    good = tasks.run_shot(_payload(tmp_path, {}))
+    before = Path(good["files"][0]).read_bytes()
+    bad = tasks.run_shot(_payload(tmp_path, {"src.file": str(tmp_path / "missing.json")}))
+    assert bad["status"] == "failed" and bad["errors"][0]["node"] == "src"
+    assert "cannot read" in bad["errors"][0]["message"]
+    assert Path(good["files"][0]).read_bytes() == before
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a"]  # no staging left
+
+
+def test_digest_follows_input_files(tmp_path):
+    f = tmp_path / "v.json"
+    f.write_text("[1, 2]")
+    g = tasks.build_graph(_payload(tmp_path, {"src.file": str(f)}), _registry())
+    d1 = shot_digest(g, [])
+    f.write_text("[1, 2, 3]")
+    assert shot_digest(g, []) != d1
