@@ -44,14 +44,11 @@ def test_positions_csv_is_fk_and_unit_scales():
 
 
 def test_node_writes_both_tables(tmp_path):
-    from test_export_nodes import CLIP_SOURCE
+    from test_export_nodes import export_registry
 
-    import nodes
-    from nodegraph import Graph, Registry
+    from nodegraph import Graph
 
-    reg = Registry()
-    nodes.register(reg)
-    reg.add(CLIP_SOURCE)
+    reg = export_registry()
     g = Graph(registry=reg, base_dir=tmp_path)
     g.out_dir = tmp_path
     g.add_node("test.clip", id="src")

@@ -28,13 +28,26 @@ CLIP_SOURCE = NodeType("test.clip", "test", "A random clip on humanoid17.",
                        compute=_make_clip)
 
 
-@pytest.fixture
-def graph(tmp_path) -> Graph:
-    import nodes
+def export_registry() -> Registry:
+    """The shared port types, our output nodes and a clip source; only these modules are
+    imported, so another stage's broken module cannot fail these tests."""
+    from nodes import hashers, ports
+    from nodes.output import export_bvh, export_csv, export_gltf, export_povray, preview
 
     reg = Registry()
-    nodes.register(reg)
+    hashers.install()
+    for name, parent in ports.PORT_TYPES:
+        reg.add_port_type(name, parent)
+    for mod in (export_bvh, export_csv, export_gltf, export_povray, preview):
+        for nt in mod.NODE_TYPES:
+            reg.add(nt)
     reg.add(CLIP_SOURCE)
+    return reg
+
+
+@pytest.fixture
+def graph(tmp_path) -> Graph:
+    reg = export_registry()
     g = Graph(registry=reg, base_dir=tmp_path)
     g.out_dir = tmp_path / "out"
     g.add_node("test.clip", id="src")

@@ -147,14 +147,11 @@ def test_parse_frames():
 
 
 def test_preview_node_mp4_png_and_exposure(tmp_path):
-    from test_export_nodes import CLIP_SOURCE
+    from test_export_nodes import export_registry
 
-    import nodes
-    from nodegraph import Graph, Registry
+    from nodegraph import Graph
 
-    reg = Registry()
-    nodes.register(reg)
-    reg.add(CLIP_SOURCE)
+    reg = export_registry()
     g = Graph(registry=reg, base_dir=tmp_path)
     g.out_dir = tmp_path
     g.add_node("test.clip", id="src", params={"frames": 9})
