@@ -224,6 +224,15 @@ class EditorState:
         if node is not None and tuple(node.pos) != (float(pos[0]), float(pos[1])):
             self.submit("move", lambda g: g.move_node(nid, pos))
 
+    def move_nodes(self, moves: dict[str, tuple[float, float]]) -> None:
+        """Nodes dragged together move back together on undo."""
+        moves = {n: p for n, p in moves.items() if n in self.graph.nodes}
+        if len(moves) == 1:
+            self.move_node(*next(iter(moves.items())))
+        elif moves:
+            self.submit("move", lambda g: g.execute(cmd.Batch(
+                [cmd.MoveNode(n, p) for n, p in moves.items()], label="move nodes")))
+
     def set_flag(self, nid: str, flag: str, on: bool) -> None:
         fn = Graph.set_bypass if flag == "bypass" else Graph.set_mute
         self.submit(flag, lambda g: fn(g, nid, on))

@@ -1,0 +1,432 @@
+"""`rotograph edit`: the viewport, menus, layout, shortcuts and the render loop."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable, Generator
+from pathlib import Path
+from typing import Any
+
+from ..errors import NodeGraphError
+from ..graph import Graph
+from .display import display_problem, parse_size
+from .state import EditorState
+
+Script = Callable[["Editor"], Generator[None, None, None]]
+
+
+def main(args: argparse.Namespace) -> int:
+    why = display_problem()
+    if why is not None:
+        print(f"error: {why}", file=sys.stderr)
+        return 3
+    try:
+        size = parse_size(args.size)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    state = EditorState(Graph())
+    if args.graph is not None:
+        if Path(args.graph).exists():
+            if not state.open(Path(args.graph)):
+                print(f"error: {state.status.text}", file=sys.stderr)
+                return 2
+        else:  # a new graph to be saved under that name
+            state.graph.path = Path(args.graph)
+    for msg in state.graph.registry.load_errors:
+        state.say(msg, "warning")
+    return run(state, size=size, screenshot=args.screenshot, frames=args.frames)
+
+
+def run(state: EditorState, size: tuple[int, int] = (1600, 900), screenshot: Path | None = None,
+        frames: int = 10, script: Script | None = None) -> int:
+    """Open the editor on `state`; with a screenshot or a script, exit when done."""
+    import dearpygui.dearpygui as dpg
+
+    dpg.create_context()
+    try:
+        editor = Editor(state, size)
+        return editor.loop(screenshot, frames, script)
+    finally:
+        dpg.destroy_context()
+
+
+class Editor:
+    def __init__(self, state: EditorState, size: tuple[int, int]):
+        import dearpygui.dearpygui as dpg
+
+        from .inspector import InspectorPanel
+        from .node_editor import NodeEditorPanel
+        from .viewers.cube_panel import CubePanel
+        from .viewers.curves_panel import CurvesPanel
+        from .viewers.path_panel import PathPanel
+        from .viewers.trace_panel import TracePanel
+        from .viewers.view3d_panel import View3DPanel
+
+        self.dpg = dpg
+        self.state = state
+        self.size = size
+        self.quit = False
+        dpg.configure_app(manual_callback_management=True)
+        dpg.create_viewport(title="rotograph", width=size[0], height=size[1], x_pos=0, y_pos=0,
+                            disable_close=True)
+        dpg.set_exit_callback(self._on_close)
+        w, h = size
+        top_h = int((h - 70) * 0.48)
+        bottom_h = h - 70 - top_h - 8
+        left_w = int(w * 0.62)
+        half = w // 2 - 12
+        with dpg.window(tag="main", no_scrollbar=True) as self.window:
+            self._menus()
+            with dpg.group(horizontal=True):
+                with dpg.child_window(width=left_w, height=top_h, no_scrollbar=True) as ne:
+                    self.nodes = NodeEditorPanel(state, ne)
+                with dpg.child_window(width=-1, height=top_h) as insp:
+                    self.inspector = InspectorPanel(state, insp)
+            with dpg.group(horizontal=True):
+                with dpg.child_window(width=half, height=bottom_h, no_scrollbar=True):
+                    with dpg.tab_bar():
+                        with dpg.tab(label="Trace") as t1:
+                            self.trace = TracePanel(state, t1, half - 16, bottom_h - 40)
+                        with dpg.tab(label="Path") as t2:
+                            self.path = PathPanel(state, t2, half - 16, bottom_h - 40)
+                with dpg.child_window(width=-1, height=bottom_h, no_scrollbar=True):
+                    with dpg.tab_bar():
+                        with dpg.tab(label="3D") as t3:
+                            self.view3d = View3DPanel(state, t3, w - half - 40, bottom_h - 40)
+                        with dpg.tab(label="Curves") as t4:
+                            self.curves = CurvesPanel(state, t4, w - half - 40, bottom_h - 40)
+                        with dpg.tab(label="Cube") as t5:
+                            self.cube = CubePanel(state, t5, w - half - 40, bottom_h - 40,
+                                                  self.trace)
+            self.status = dpg.add_text("ready")
+        self._palette_window()
+        self._dialogs()
+        dpg.set_primary_window(self.window, True)
+        dpg.setup_dearpygui()
+        dpg.show_viewport()
+
+    # --- menus and dialogs -------------------------------------------------------------------
+    def _menus(self) -> None:
+        dpg, s = self.dpg, self.state
+        with dpg.menu_bar():
+            with dpg.menu(label="File"):
+                dpg.add_menu_item(label="New", callback=lambda: s.new())
+                dpg.add_menu_item(label="Open...", callback=lambda: self._file_dialog("open"))
+                self.recent_menu = dpg.add_menu(label="Recent")
+                dpg.add_menu_item(label="Save", shortcut="Ctrl+S", callback=self.save)
+                dpg.add_menu_item(label="Save as...", callback=lambda: self._file_dialog("save"))
+                dpg.add_separator()
+                dpg.add_menu_item(label="Quit", callback=self._on_close)
+            with dpg.menu(label="Edit"):
+                dpg.add_menu_item(label="Undo", shortcut="Ctrl+Z", callback=lambda: s.undo())
+                dpg.add_menu_item(label="Redo", shortcut="Ctrl+Shift+Z", callback=lambda: s.redo())
+                dpg.add_separator()
+                dpg.add_menu_item(label="Copy", shortcut="Ctrl+C", callback=s.copy_selection)
+                dpg.add_menu_item(label="Paste", shortcut="Ctrl+V", callback=lambda: s.paste())
+                dpg.add_menu_item(label="Duplicate", shortcut="Ctrl+D",
+                                  callback=lambda: s.duplicate_selection())
+                dpg.add_menu_item(label="Delete", shortcut="Del", callback=s.delete_selection)
+                dpg.add_menu_item(label="Select all", shortcut="Ctrl+A", callback=s.select_all)
+                dpg.add_menu_item(label="Frame all", shortcut="F", callback=self.frame_all)
+            with dpg.menu(label="Add"):
+                dpg.add_menu_item(label="Search...", shortcut="Tab", callback=self.open_palette)
+                for cat, names in s.categories().items():
+                    with dpg.menu(label=cat):
+                        for name in names:
+                            dpg.add_menu_item(label=name.split(".", 1)[-1], user_data=name,
+                                              callback=lambda snd, a, u: self.add(u))
+            with dpg.menu(label="Evaluate"):
+                dpg.add_menu_item(label="Evaluate now", callback=lambda: s.evaluate())
+                dpg.add_menu_item(label="Cancel", callback=s.worker.cancel)
+                self.auto_eval = dpg.add_menu_item(label="Auto-evaluate", check=True,
+                                                   default_value=s.auto_evaluate,
+                                                   callback=self._toggle_auto)
+        self._recent_shown: list[Path] = []
+
+    def _toggle_auto(self, sender: Any, on: bool) -> None:
+        self.state.auto_evaluate = bool(on)
+
+    def _refresh_recent(self) -> None:
+        if self.state.recent == self._recent_shown:
+            return
+        self._recent_shown = list(self.state.recent)
+        self.dpg.delete_item(self.recent_menu, children_only=True)
+        for p in self._recent_shown:
+            self.dpg.add_menu_item(label=str(p), parent=self.recent_menu, user_data=p,
+                                   callback=lambda snd, a, u: self.state.open(u))
+
+    def _dialogs(self) -> None:
+        dpg = self.dpg
+        with dpg.window(label="Unsaved changes", modal=True, show=False, no_resize=True,
+                        width=380, height=110, pos=(self.size[0] // 2 - 190, 200)) as self.ask:
+            dpg.add_text("The graph has unsaved changes. Save before closing?")
+            with dpg.group(horizontal=True):
+                dpg.add_button(label="Save", callback=self._save_and_quit)
+                dpg.add_button(label="Discard", callback=self._discard_and_quit)
+                dpg.add_button(label="Cancel", callback=lambda: dpg.hide_item(self.ask))
+        with dpg.window(label="Recover?", modal=True, show=False, width=460, height=120,
+                        pos=(self.size[0] // 2 - 230, 200)) as self.recover_win:
+            self.recover_text = dpg.add_text("", wrap=440)
+            with dpg.group(horizontal=True):
+                dpg.add_button(label="Recover", callback=self._recover)
+                dpg.add_button(label="Discard autosave", callback=self._no_recover)
+        self._dialog_mode = "open"
+        self.file_dialog = dpg.add_file_dialog(directory_selector=False, show=False,
+                                               width=700, height=420, callback=self._file_chosen)
+        dpg.add_file_extension(".json", parent=self.file_dialog)
+        dpg.add_file_extension(".*", parent=self.file_dialog)
+
+    def _file_dialog(self, mode: str) -> None:
+        self._dialog_mode = mode
+        self.dpg.show_item(self.file_dialog)
+
+    def _file_chosen(self, sender: Any, app_data: dict[str, Any]) -> None:
+        path = app_data.get("file_path_name")
+        if not path:
+            return
+        if self._dialog_mode == "open":
+            self.state.open(Path(path))
+        else:
+            self.state.save(Path(path))
+
+    def save(self) -> None:
+        if self.state.graph.path is None:
+            self._file_dialog("save")
+        else:
+            self.state.save()
+
+    def _recover(self) -> None:
+        self.state.recover()
+        self.dpg.hide_item(self.recover_win)
+
+    def _no_recover(self) -> None:
+        self.state.dismiss_recovery()
+        self.dpg.hide_item(self.recover_win)
+
+    def _on_close(self) -> None:
+        if self.state.needs_save_prompt:
+            self.dpg.show_item(self.ask)
+        else:
+            self.quit = True
+
+    def _save_and_quit(self) -> None:
+        self.dpg.hide_item(self.ask)
+        if self.state.graph.path is None:
+            self._file_dialog("save")
+            return
+        if self.state.save():
+            self.quit = True
+
+    def _discard_and_quit(self) -> None:
+        self.quit = True
+
+    # --- palette (Tab) ----------------------------------------------------------------------
+    def _palette_window(self) -> None:
+        dpg = self.dpg
+        with dpg.window(label="Add node", show=False, width=340, height=300, no_collapse=True,
+                        pos=(200, 120)) as self.palette:
+            self.palette_input = dpg.add_input_text(hint="search node types", width=-1,
+                                                    callback=self._palette_search)
+            self.palette_list = dpg.add_listbox([], width=-1, num_items=10,
+                                                callback=self._palette_pick)
+        self._palette_hits: list[str] = []
+
+    def open_palette(self) -> None:
+        dpg = self.dpg
+        mx, my = dpg.get_mouse_pos(local=False)
+        dpg.configure_item(self.palette, show=True, pos=(int(mx), int(my)))
+        dpg.set_value(self.palette_input, "")
+        self._palette_search(None, "")
+        dpg.focus_item(self.palette_input)
+
+    def _palette_search(self, sender: Any, query: str) -> None:
+        hits = self.state.palette(query)
+        self._palette_hits = [e.name for e in hits]
+        self.dpg.configure_item(self.palette_list, items=[f"{e.name}   [{e.category}]"
+                                                          for e in hits])
+
+    def _palette_pick(self, sender: Any, label: str) -> None:
+        self.add(label.split()[0])
+
+    def palette_accept(self) -> None:
+        """Enter in the palette adds the best match."""
+        if self._palette_hits:
+            self.add(self._palette_hits[0])
+
+    def add(self, type_name: str) -> None:
+        dpg = self.dpg
+        dpg.hide_item(self.palette)
+        x, y = dpg.get_mouse_pos(local=False)
+        ex, ey = dpg.get_item_rect_min(self.nodes.editor)
+        pos = (max(10.0, x - ex), max(10.0, y - ey)) if dpg.is_item_hovered(
+            self.nodes.editor) else (40.0 + 30 * (len(self.state.graph.nodes) % 8), 40.0)
+        self.state.add_node(type_name, pos)
+
+    def frame_all(self) -> None:
+        """DPG's node editor has no pan API: move the nodes instead, as one undoable step."""
+        box = self.state.frame_all()
+        if box is None:
+            return
+        dx, dy = 20 - box[0], 20 - box[1]
+        self.state.move_nodes({n: (x.pos[0] + dx, x.pos[1] + dy)
+                               for n, x in self.state.graph.nodes.items()})
+
+    # --- keyboard ------------------------------------------------------------------------------
+    def typing(self) -> bool:
+        dpg = self.dpg
+        items = list(self.inspector.widgets.values()) + [self.palette_input,
+                                                          self.curves.joints]
+        return any(dpg.does_item_exist(i) and dpg.is_item_active(i) for i in items)
+
+    def _keys(self) -> None:
+        dpg, s = self.dpg, self.state
+        ctrl = dpg.is_key_down(dpg.mvKey_LControl) or dpg.is_key_down(dpg.mvKey_RControl)
+        shift = dpg.is_key_down(dpg.mvKey_LShift) or dpg.is_key_down(dpg.mvKey_RShift)
+        pressed = dpg.is_key_pressed
+        if ctrl and pressed(dpg.mvKey_S):
+            self.save()
+        if dpg.is_item_shown(self.palette):
+            if pressed(dpg.mvKey_Return):
+                self.palette_accept()
+            if pressed(dpg.mvKey_Escape):
+                dpg.hide_item(self.palette)
+            return
+        if self.typing():
+            return
+        if ctrl:
+            if pressed(dpg.mvKey_Z):
+                s.redo() if shift else s.undo()
+            elif pressed(dpg.mvKey_Y):
+                s.redo()
+            elif pressed(dpg.mvKey_C):
+                s.copy_selection()
+            elif pressed(dpg.mvKey_V):
+                s.paste()
+            elif pressed(dpg.mvKey_D):
+                s.duplicate_selection()
+            elif pressed(dpg.mvKey_A):
+                s.select_all()
+            return
+        if pressed(dpg.mvKey_Tab):
+            self.open_palette()
+        elif pressed(dpg.mvKey_Delete):
+            s.delete_selection()
+        elif pressed(dpg.mvKey_F):
+            self.frame_all()
+        elif pressed(dpg.mvKey_Return):
+            self.trace.accept()
+        elif pressed(dpg.mvKey_Open_Brace):
+            self.trace.step_link(-1)
+        elif pressed(dpg.mvKey_Close_Brace):
+            self.trace.step_link(1)
+        elif pressed(dpg.mvKey_Comma):
+            self.trace.step_key(-1)
+        elif pressed(dpg.mvKey_Period):
+            self.trace.step_key(1)
+
+    # --- the loop --------------------------------------------------------------------------------
+    def frame(self) -> None:
+        """One frame: engine bookkeeping, panels, input, then draw."""
+        dpg = self.dpg
+        self.state.pump()
+        self.nodes.sync()
+        self.inspector.sync()
+        for panel in (self.trace, self.path, self.view3d, self.curves, self.cube):
+            panel.update()
+        self._status()
+        self._refresh_recent()
+        if self.state.recovery_offer is not None and not dpg.is_item_shown(self.recover_win):
+            dpg.set_value(self.recover_text, f"An autosave newer than the graph was found "
+                          f"({self.state.recovery_offer}). Recover its unsaved edits?")
+            dpg.show_item(self.recover_win)
+        dpg.render_dearpygui_frame()
+        dpg.run_callbacks(dpg.get_callback_queue())
+        self.nodes.poll()
+        self._keys()
+
+    def _status(self) -> None:
+        from . import theme
+
+        s = self.state
+        busy = s.worker.busy
+        text = s.status.text
+        if busy:
+            text = f"evaluating {s.worker.progress.running}...   " + text
+        name = s.graph.path.name if s.graph.path else "untitled"
+        title = f"rotograph - {name}{' *' if s.graph.modified else ''}"
+        self.dpg.set_viewport_title(title)
+        self.dpg.set_value(self.status, f"{name}{' (modified)' if s.graph.modified else ''}  |  "
+                                        f"frame {s.frame}  |  {text}")
+        self.dpg.configure_item(self.status, color=theme.LEVEL.get(s.status.level))
+
+    def settle(self, frames: int = 2, timeout: float = 60.0) -> None:
+        """Finish edits and evaluation, then draw `frames` frames (scripts and shots)."""
+        deadline = time.monotonic() + timeout
+        while (self.state.worker.busy or self.state.pending or self.state.eval_wanted) \
+                and time.monotonic() < deadline:
+            self.frame()
+            time.sleep(0.005)
+        for _ in range(frames):
+            self.frame()
+
+    def screenshot(self, path: Path) -> Path:
+        """The viewport as a PNG (written after the next frame; see the DPG notes)."""
+        dpg = self.dpg
+        self.park_pointer()
+        self.settle(2)
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if path.exists():
+            path.unlink()
+        dpg.output_frame_buffer(file=str(path))
+        for _ in range(3):
+            self.frame()
+        return path
+
+    def park_pointer(self) -> None:
+        """Hover highlights leak into shots: move the pointer to a neutral place if we can."""
+        import shutil
+        import subprocess
+
+        if shutil.which("xdotool"):
+            subprocess.run(["xdotool", "mousemove", str(self.size[0] - 5), "2"],
+                           capture_output=True, check=False)
+
+    def loop(self, screenshot: Path | None, frames: int, script: Script | None) -> int:
+        dpg = self.dpg
+        steps = script(self) if script is not None else None
+        if screenshot is not None or steps is not None:
+            self.settle(2)
+        n = 0
+        while dpg.is_dearpygui_running() and not self.quit:
+            if steps is not None:
+                try:
+                    next(steps)
+                except StopIteration:
+                    steps = None
+                    if screenshot is None:
+                        break
+                self.frame()
+                continue
+            if screenshot is not None:
+                self.settle(max(0, frames))
+                out = self.screenshot(screenshot)
+                if not out.exists():
+                    print(f"error: the screenshot {out} was not written", file=sys.stderr)
+                    return 1
+                print(f"wrote {out}")
+                break
+            self.frame()
+            n += 1
+        self.state.close()
+        return 0
+
+
+def open_graph(path: Path) -> EditorState:
+    try:
+        return EditorState(Graph.load(path))
+    except NodeGraphError as exc:
+        raise SystemExit(f"error: {exc}") from None

@@ -1,0 +1,170 @@
+"""The inspector: the selected node's params as widgets generated from its declaration."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import dearpygui.dearpygui as dpg
+
+from . import theme
+from .state import EditorState
+from .widget_specs import WidgetSpec, json_text, specs_for
+
+
+class InspectorPanel:
+    def __init__(self, state: EditorState, parent: int | str):
+        self.state = state
+        self.group = dpg.add_group(parent=parent)
+        self._shown: Any = None
+        self.widgets: dict[str, int] = {}  # param -> widget
+        self._file_dialog: int | None = None
+        self._file_param: tuple[str, str] | None = None
+        self._deact = dpg.add_item_handler_registry()
+        dpg.add_item_deactivated_after_edit_handler(parent=self._deact, callback=self._committed)
+
+    def node(self) -> str | None:
+        sel = [n for n in self.state.selection if n in self.state.graph.nodes]
+        return sel[-1] if sel else None
+
+    def sync(self) -> None:
+        nid = self.node()
+        if any(dpg.is_item_active(w) for w in self.widgets.values()):
+            return  # never rebuild under the user's pointer
+        key = None
+        if nid is not None:
+            node = self.state.graph.nodes[nid]
+            v = self.state.node_view(nid)
+            key = (id(self.state.graph), nid, json.dumps(node.params, sort_keys=True, default=str),
+                   node.bypass, node.mute, v.status, v.error, round(v.seconds, 3))
+        if key != self._shown:
+            self._shown = key
+            self._rebuild(nid)
+
+    def _rebuild(self, nid: str | None) -> None:
+        dpg.delete_item(self.group, children_only=True)
+        self.widgets.clear()
+        if nid is None:
+            dpg.add_text("select a node to edit its parameters", parent=self.group,
+                         color=(150, 150, 150))
+            return
+        node = self.state.graph.nodes[nid]
+        v = self.state.node_view(nid)
+        p = self.group
+        dpg.add_text(f"{nid}  ({node.type_name})", parent=p, color=(230, 230, 120))
+        if node.type is not None and node.type.doc:
+            dpg.add_text(node.type.doc, parent=p, wrap=380, color=(170, 170, 170))
+        dpg.add_text(f"status: {v.status}   last run {v.seconds * 1000:.1f} ms", parent=p,
+                     color=theme.STATUS.get(v.status, (200, 200, 200)))
+        if v.error:
+            dpg.add_text(f"error: {v.error}", parent=p, wrap=380, color=theme.STATUS["error"])
+        for w in v.warnings:
+            dpg.add_text(f"warning: {w}", parent=p, wrap=380, color=theme.LEVEL["warning"])
+        with dpg.group(horizontal=True, parent=p):
+            dpg.add_checkbox(label="bypass", default_value=node.bypass,
+                             callback=lambda s, a: self.state.set_flag(nid, "bypass", a))
+            dpg.add_checkbox(label="mute", default_value=node.mute,
+                             callback=lambda s, a: self.state.set_flag(nid, "mute", a))
+        dpg.add_separator(parent=p)
+        if node.type is None:
+            dpg.add_text("unknown node type: its params are kept as read", parent=p)
+            return
+        for spec in specs_for(node.type, node.params):
+            self._widget(nid, spec)
+
+    def _widget(self, nid: str, s: WidgetSpec) -> None:
+        p, user = self.group, (nid, s.param)
+        lo = s.min if s.min is not None else 0.0
+        hi = s.max if s.max is not None else 1.0
+        kw: dict[str, Any] = {"label": s.label, "parent": p, "user_data": user, "width": 220}
+        commit_on_release = True
+        if s.kind == "slider_float":
+            w = dpg.add_slider_float(default_value=s.value, min_value=lo, max_value=hi, **kw)
+        elif s.kind == "drag_float":
+            w = dpg.add_drag_float(default_value=s.value, speed=0.01, min_value=lo,
+                                   max_value=hi if s.max is not None else 1e9, **kw)
+        elif s.kind == "dial":
+            w = dpg.add_knob_float(default_value=s.value, min_value=lo, max_value=hi,
+                                   label=s.label, parent=p, user_data=user)
+        elif s.kind == "input_float":
+            w = dpg.add_input_float(default_value=s.value, format="%.4f", **kw)
+        elif s.kind == "slider_int":
+            w = dpg.add_slider_int(default_value=s.value, min_value=int(lo), max_value=int(hi),
+                                   **kw)
+        elif s.kind == "input_int":
+            w = dpg.add_input_int(default_value=s.value, **kw)
+        elif s.kind == "checkbox":
+            w = dpg.add_checkbox(default_value=s.value, callback=self._changed, **kw)
+            commit_on_release = False
+        elif s.kind == "combo":
+            w = dpg.add_combo(list(s.choices), default_value=s.value, callback=self._changed, **kw)
+            commit_on_release = False
+        elif s.kind in ("text", "file"):
+            with dpg.group(horizontal=True, parent=p):
+                kw["parent"] = dpg.last_container()
+                w = dpg.add_input_text(default_value=s.value, **kw)
+                if s.kind == "file":
+                    dpg.add_button(label="...", user_data=user, callback=self._pick_file)
+        elif s.kind == "multiline" or s.kind in ("json", "curve"):
+            text = s.value if s.kind == "multiline" else json_text(s.value)
+            kw["width"] = 380
+            w = dpg.add_input_text(default_value=text, multiline=True, height=70, tab_input=False,
+                                   **kw)
+        elif s.kind == "vec2":
+            w = dpg.add_input_floatx(default_value=s.value, size=2, **kw)
+        elif s.kind == "vec3":
+            w = dpg.add_input_floatx(default_value=s.value, size=3, **kw)
+        elif s.kind == "color":
+            rgba = [c * 255 for c in (list(s.value) + [1.0])[:4]]
+            w = dpg.add_color_edit(default_value=rgba, callback=self._changed, **kw)
+            commit_on_release = False
+        else:
+            w = dpg.add_text(f"{s.label}: {s.value!r}", parent=p)
+            commit_on_release = False
+        if s.doc:
+            with dpg.tooltip(w):
+                dpg.add_text(s.doc, wrap=320)
+        if commit_on_release:
+            dpg.bind_item_handler_registry(w, self._deact)
+        self.widgets[s.param] = w
+
+    def _value_of(self, widget: int, nid: str, param: str) -> tuple[Any, bool]:
+        """(value, from_text) read back from a widget, in the param's terms."""
+        nt = self.state.graph.nodes[nid].type
+        p = nt.param(param) if nt else None
+        raw = dpg.get_value(widget)
+        if p is None:
+            return raw, False
+        if p.type in ("json", "curve"):
+            return raw, True
+        if p.type == "int":
+            return int(raw), False
+        if p.type == "float":
+            return float(raw), False
+        if p.type in ("vec2", "vec3"):
+            return [float(x) for x in list(raw)[: 2 if p.type == "vec2" else 3]], False
+        if p.type == "color":
+            return [float(x) / 255.0 for x in list(raw)[:4]], False
+        return raw, False
+
+    def _committed(self, sender: Any, widget: int) -> None:
+        nid, param = dpg.get_item_user_data(widget)
+        value, text = self._value_of(widget, nid, param)
+        self.state.set_param(nid, param, value, from_text=text)
+
+    def _changed(self, sender: int, app_data: Any, user: tuple[str, str]) -> None:
+        value, text = self._value_of(sender, *user)
+        self.state.set_param(*user, value, from_text=text)
+
+    def _pick_file(self, sender: Any, app_data: Any, user: tuple[str, str]) -> None:
+        self._file_param = user
+        if self._file_dialog is None:
+            self._file_dialog = dpg.add_file_dialog(
+                directory_selector=False, show=False, width=700, height=420,
+                callback=self._file_chosen)
+            dpg.add_file_extension(".*", parent=self._file_dialog)
+        dpg.show_item(self._file_dialog)
+
+    def _file_chosen(self, sender: Any, app_data: dict[str, Any]) -> None:
+        if self._file_param and app_data.get("file_path_name"):
+            self.state.set_param(*self._file_param, app_data["file_path_name"])

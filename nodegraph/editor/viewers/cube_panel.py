@@ -1,0 +1,78 @@
+"""Foreshortening cube: λ (foreshortening), β (turn) and α (tilt) sliders with the cube
+drawn over the current drawing, for judging how far a limb recedes. When the selected
+node declares params named lambda/beta/alpha the sliders write them (undoable)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import dearpygui.dearpygui as dpg
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..state import EditorState
+
+NAMES = ("lambda", "beta", "alpha")
+EDGES = [(0, 1), (1, 3), (3, 2), (2, 0), (4, 5), (5, 7), (7, 6), (6, 4),
+         (0, 4), (1, 5), (2, 6), (3, 7)]
+
+
+def cube_lines(lam: float, beta: float, alpha: float, centre: tuple[float, float],
+               size: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Screen segments of a unit cube turned by β, tilted by α, with perspective λ (0 = none)."""
+    corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
+    R = Rotation.from_euler("YX", [beta, alpha], degrees=True)
+    p = R.apply(corners)
+    w = 1.0 / (1.0 + lam * p[:, 2])  # nearer corners (+z) larger when λ > 0
+    uv = np.column_stack([p[:, 0] * w, -p[:, 1] * w]) * size + centre
+    return [(uv[a], uv[b]) for a, b in EDGES]
+
+
+class CubePanel:
+    def __init__(self, state: EditorState, parent: int | str, width: int, height: int,
+                 trace: Any):
+        self.state = state
+        self.trace = trace  # its texture is the drawing the cube is laid over
+        self.size = (width, height - 60)
+        with dpg.group(parent=parent):
+            with dpg.group(horizontal=True):
+                self.sliders = [
+                    dpg.add_slider_float(label="lambda", min_value=0.0, max_value=0.9,
+                                         default_value=0.3, width=110, callback=self._changed),
+                    dpg.add_slider_float(label="beta", min_value=-180, max_value=180,
+                                         default_value=30, width=110, callback=self._changed),
+                    dpg.add_slider_float(label="alpha", min_value=-90, max_value=90,
+                                         default_value=20, width=110, callback=self._changed)]
+            self.info = dpg.add_text("", color=(160, 160, 160))
+            self.drawlist = dpg.add_drawlist(width=self.size[0], height=self.size[1])
+
+    def _target(self) -> str | None:
+        g = self.state.graph
+        for nid in reversed(self.state.selection):
+            nt = g.nodes[nid].type if nid in g.nodes else None
+            if nt is not None and all(nt.param(n) is not None for n in NAMES):
+                return nid
+        return None
+
+    def _changed(self, sender: int, value: float) -> None:
+        nid = self._target()
+        if nid is not None:
+            self.state.set_param(nid, NAMES[self.sliders.index(sender)], float(value))
+
+    def update(self) -> None:
+        nid = self._target()
+        if nid is not None:
+            for s, name in zip(self.sliders, NAMES, strict=True):
+                if not dpg.is_item_active(s):
+                    dpg.set_value(s, self.state.graph.nodes[nid].params[name])
+        dpg.set_value(self.info, f"writes {nid}.lambda/beta/alpha" if nid else
+                      "viewing aid (select a node with lambda/beta/alpha params to write them)")
+        dl = self.drawlist
+        dpg.delete_item(dl, children_only=True)
+        w, h = self.size
+        tw, th = self.trace.tex_size
+        s = min(w / tw, h / th)
+        dpg.draw_image(self.trace.textures[0], (0, 0), (tw * s, th * s), parent=dl)
+        lam, beta, alpha = (dpg.get_value(x) for x in self.sliders)
+        for a, b in cube_lines(lam, beta, alpha, (tw * s / 2, th * s / 2), 0.35 * th * s):
+            dpg.draw_line(a, b, color=(90, 230, 255, 255), thickness=2, parent=dl)

@@ -1,0 +1,141 @@
+"""Curves viewer (implot): motion channels of the selected joints, or the timing curve.
+
+The timing curve shows a draggable slope handle per keyframe interval, the keyframe
+knots as labelled boxes (thesis Fig. 5.2) and the spacing-chart ticks (the motion time
+reached at each output frame). Releasing a handle writes the node's `slopes` param."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import dearpygui.dearpygui as dpg
+import numpy as np
+
+from ..state import EditorState
+from . import data, edits
+from .base import output_of_type
+
+SLOPES = "slopes"
+MAX_SERIES = 9
+
+
+class CurvesPanel:
+    def __init__(self, state: EditorState, parent: int | str, width: int, height: int):
+        self.state = state
+        self.node: str | None = None
+        self._shown: Any = None
+        self.handles: list[int] = []
+        self.handle_base: list[tuple[float, float, float]] = []  # (t0, u0, t_mid) per interval
+        self.dragged: dict[int, float] = {}  # interval -> slope being dragged
+        with dpg.group(parent=parent):
+            with dpg.group(horizontal=True):
+                self.title = dpg.add_text("curves: select a clip or timing node",
+                                          color=(230, 230, 120))
+                self.joints = dpg.add_input_text(label="joints", width=160, hint="comma list")
+            with dpg.plot(height=height - 40, width=width, anti_aliased=True) as self.plot:
+                dpg.add_plot_legend()
+                self.x_axis = dpg.add_plot_axis(dpg.mvXAxis, label="seconds")
+                self.y_axis = dpg.add_plot_axis(dpg.mvYAxis, label="")
+
+    def update(self) -> None:
+        g = self.state.graph
+        nid = self.state.viewer_nodes.get("curves") or self.state.viewer_nodes.get("3d")
+        self.node = nid if nid in g.nodes else None
+        found = output_of_type(g, self.node, "timing", "clip") if self.node else None
+        value = found[1] if found else None
+        key = (id(value), self.node, dpg.get_value(self.joints))
+        if key != self._shown:
+            self._shown = key
+            self._rebuild(value)
+        self._poll_handles()
+
+    def _clear(self) -> None:
+        dpg.delete_item(self.y_axis, children_only=True)
+        for item in self.handles:
+            if dpg.does_item_exist(item):
+                dpg.delete_item(item)
+        self.handles, self.handle_base, self.dragged = [], [], {}
+
+    def _rebuild(self, value: Any) -> None:
+        self._clear()
+        tp = data.timing_plot(value)
+        if tp is not None:
+            self._timing(tp)
+        else:
+            curves = data.clip_curves(value)
+            if curves is not None:
+                self._channels(curves)
+        dpg.fit_axis_data(self.x_axis)
+        dpg.fit_axis_data(self.y_axis)
+
+    def _channels(self, c: data.ChannelCurves) -> None:
+        dpg.set_value(self.title, f"curves: {self.node} channels")
+        dpg.configure_item(self.y_axis, label="degrees")
+        wanted = [s.strip() for s in dpg.get_value(self.joints).split(",") if s.strip()]
+        idx = [c.names.index(n) for n in wanted if n in c.names]
+        idx = idx or list(range(min(3, len(c.names))))
+        n = 0
+        for j in idx:
+            for axis in range(3):
+                if n >= MAX_SERIES:
+                    return
+                dpg.add_line_series(c.times.tolist(), c.channels[:, j, axis].tolist(),
+                                    label=f"{c.names[j]}[{axis}]", parent=self.y_axis)
+                n += 1
+
+    def _timing(self, tp: data.TimingPlot) -> None:
+        dpg.set_value(self.title, f"curves: {self.node} timing (drag the slope handles)")
+        dpg.configure_item(self.y_axis, label="motion seconds")
+        dpg.add_line_series(tp.t.tolist(), tp.u.tolist(), label="timing u(t)", parent=self.y_axis)
+        dpg.add_scatter_series(tp.knot_t.tolist(), tp.knot_u.tolist(), label="keyframe knots",
+                               parent=self.y_axis)
+        ticks_t = np.zeros_like(tp.ticks)
+        dpg.add_scatter_series(ticks_t.tolist(), tp.ticks.tolist(), label="spacing",
+                               parent=self.y_axis)
+        for t, u, lab in zip(tp.knot_t, tp.knot_u, tp.labels, strict=False):
+            self.handles.append(dpg.add_plot_annotation(
+                label=f"key {lab}", default_value=(float(t), float(u)), offset=(0, -14),
+                parent=self.plot))
+        for i in range(len(tp.knot_t) - 1):
+            t0, t1 = float(tp.knot_t[i]), float(tp.knot_t[i + 1])
+            u0 = float(tp.knot_u[i])
+            slope = tp.slopes[i] if i < len(tp.slopes) else 1.0
+            tm = 0.5 * (t0 + t1)
+            h = dpg.add_drag_point(label=f"slope {i}", default_value=(tm, u0 + slope * (tm - t0)),
+                                   color=(255, 140, 60, 255), parent=self.plot, user_data=i)
+            self.handles.append(h)
+            self.handle_base.append((t0, u0, tm))
+
+    def handle_items(self) -> list[int]:
+        return [h for h in self.handles if dpg.get_item_type(h).endswith("DragPoint")]
+
+    def _poll_handles(self) -> None:
+        for h in self.handle_items():
+            i = dpg.get_item_user_data(h)
+            t0, u0, tm = self.handle_base[i]
+            x, y = dpg.get_value(h)[:2]
+            slope = max(0.0, (y - u0) / max(tm - t0, 1e-6))
+            if abs(x - tm) > 1e-9:
+                dpg.set_value(h, (tm, y))  # a slope handle moves vertically only
+            current = self._slopes()[i] if i < len(self._slopes()) else 1.0
+            if abs(slope - current) > 1e-6:
+                self.dragged[i] = slope
+        if self.dragged and not dpg.is_mouse_button_down(dpg.mvMouseButton_Left):
+            for i, s in self.dragged.items():
+                self.set_slope(i, s)
+            self.dragged = {}
+
+    def _slopes(self) -> list[float]:
+        if self.node is None:
+            return []
+        v = self.state.graph.nodes[self.node].params.get(SLOPES)
+        return [float(s) for s in v] if isinstance(v, list) else []
+
+    def set_slope(self, i: int, slope: float) -> None:
+        if self.node is None or self.state.graph.nodes[self.node].type.param(SLOPES) is None:
+            self.state.say("this timing node has no slopes param", "warning")
+            return
+        n = len(self.handle_base)
+        new = edits.set_list_item(self._slopes(), i, round(slope, 4), n)
+        self.state.set_param(self.node, SLOPES, new)
+        self.state.say(f"slope {i} = {slope:.3f}")

@@ -1,0 +1,216 @@
+"""3D viewer: the solved figure through an orbiting perspective camera.
+
+Left-drag orbits, right-drag pans, the wheel zooms; click a limb to select it and
+Ctrl+drag to rotate it: the tweak is written into the nearest solve node's `overrides`
+param (thesis §3: "manually rotating them with the mouse"), so it is undoable."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import dearpygui.dearpygui as dpg
+import numpy as np
+
+from .. import theme
+from ..state import EditorState
+from . import data, edits
+from .base import Drag, inside, local_mouse, output_of_type, upstream_param
+from .orbit import Orbit, segment_distance
+
+OVERRIDES = "overrides"
+
+
+class View3DPanel:
+    def __init__(self, state: EditorState, parent: int | str, width: int, height: int):
+        self.state = state
+        self.orbit = Orbit()
+        self.size = (width, height - 34)
+        self.drag: Drag | None = None
+        self.limb: int | None = None  # selected bone: index of its child joint
+        self.playing = False
+        self._last_step = time.monotonic()
+        self.figure: data.Figure | None = None
+        self.node: str | None = None
+        self.drawn_version = -1  # graph version of the figure last drawn (bench latency)
+        with dpg.group(parent=parent):
+            with dpg.group(horizontal=True):
+                self.title = dpg.add_text("3D: select a pose node", color=(230, 230, 120))
+                dpg.add_button(label="play", callback=self._toggle_play)
+                dpg.add_button(label="<", callback=lambda: self.step(-1))
+                dpg.add_button(label=">", callback=lambda: self.step(1))
+                self.loop = dpg.add_checkbox(label="loop", default_value=True)
+                self.fps = dpg.add_input_int(label="fps", default_value=12, width=70)
+                self.exposure = dpg.add_checkbox(label="exposure", default_value=True)
+            self.drawlist = dpg.add_drawlist(width=self.size[0], height=self.size[1])
+        with dpg.handler_registry():
+            dpg.add_mouse_wheel_handler(callback=self._wheel)
+
+    # --- per frame -------------------------------------------------------------------------
+    def update(self) -> None:
+        g = self.state.graph
+        nid = self.state.viewer_nodes.get("3d")
+        self.node = nid if nid in g.nodes else None
+        found = output_of_type(g, nid, "poseset", "clip") if self.node else None
+        self.figure = data.figure_of(found[1]) if found else None
+        dpg.set_value(self.title, f"3D: {self.node}" if self.node else "3D: select a pose node")
+        if self.playing:
+            self._advance()
+        self._handle_pointer()
+        self._draw()
+        if self.figure is not None and not self.state.worker.busy and not self.state.pending:
+            self.drawn_version = g.version
+
+    def current_index(self) -> int:
+        fig = self.figure
+        if fig is None or not fig.frames:
+            return 0
+        frames = np.asarray(fig.frames)
+        earlier = np.nonzero(frames <= self.state.frame)[0]
+        return int(earlier[-1]) if len(earlier) else 0
+
+    def _advance(self) -> None:
+        fps = max(1, dpg.get_value(self.fps))
+        now = time.monotonic()
+        if now - self._last_step >= 1.0 / fps:
+            self._last_step = now
+            self.step(1)
+
+    def step(self, d: int) -> None:
+        fig = self.figure
+        if fig is None or not fig.frames:
+            return
+        i = self.current_index() + d
+        if i >= len(fig.frames) or i < 0:
+            if not dpg.get_value(self.loop):
+                self.playing = False
+                return
+            i %= len(fig.frames)
+        self.state.frame = int(fig.frames[i])
+
+    def _toggle_play(self) -> None:
+        self.playing = not self.playing
+
+    def _wheel(self, sender: Any, steps: float) -> None:
+        if inside(self.drawlist):
+            self.orbit.zoom(steps)
+
+    # --- drawing ---------------------------------------------------------------------------
+    def _draw(self) -> None:
+        dl = self.drawlist
+        dpg.delete_item(dl, children_only=True)
+        w, h = self.size
+        dpg.draw_rectangle((0, 0), (w, h), color=(30, 30, 36), fill=(30, 30, 36), parent=dl)
+        self._draw_grid()
+        self._draw_footprints()
+        fig = self.figure
+        if fig is None:
+            dpg.draw_text((10, 10), "no figure: select a node with a poseset or clip output",
+                          parent=dl, size=14)
+            return
+        cur = self.current_index()
+        if dpg.get_value(self.exposure):
+            step = max(1, len(fig.frames) // 12)
+            for k in range(0, len(fig.frames), step):
+                if k != cur:
+                    self._draw_figure(fig.positions[k], (150, 170, 220, 60), 1.5, False)
+        self._draw_figure(fig.positions[cur], (235, 235, 240, 255), 4.0, True)
+        label = f"frame {fig.frames[cur]}  ({cur + 1}/{len(fig.frames)})"
+        if self.limb is not None and fig.names:
+            label += f"   limb: {fig.names[fig.parents[self.limb]]} (Ctrl+drag to rotate)"
+        dpg.draw_text((10, h - 22), label, parent=dl, size=14)
+
+    def _draw_grid(self) -> None:
+        lines = []
+        for x in np.arange(-5, 5.01, 0.5):
+            lines.append(([x, 0, -5], [x, 0, 5]))
+            lines.append(([-5, 0, x], [5, 0, x]))
+        pts = np.array(lines, float).reshape(-1, 3)
+        uv, z = self.orbit.project(pts, self.size)
+        for i in range(0, len(uv), 2):
+            if z[i] > 0.05 and z[i + 1] > 0.05:
+                dpg.draw_line(uv[i], uv[i + 1], color=(70, 70, 80, 255), parent=self.drawlist)
+        axis = self.orbit.project(np.array([[0, 0, 0], [1, 0, 0], [0, 0, 1]], float), self.size)[0]
+        dpg.draw_line(axis[0], axis[1], color=(200, 70, 70), thickness=2, parent=self.drawlist)
+        dpg.draw_line(axis[0], axis[2], color=(70, 110, 220), thickness=2, parent=self.drawlist)
+
+    def _draw_footprints(self) -> None:
+        g = self.state.graph
+        for nid in g.nodes:
+            found = output_of_type(g, nid, "footprints")
+            if found and found[1] is not None:
+                pts = data.footprint_points(found[1])
+                if len(pts):
+                    world = np.column_stack([pts[:, 0], np.zeros(len(pts)), pts[:, 1]])
+                    for p in self.orbit.project(world, self.size)[0]:
+                        dpg.draw_circle(p, 4, color=(120, 220, 160), parent=self.drawlist)
+
+    def _draw_figure(self, pos: np.ndarray, colour: tuple, thick: float, joints: bool) -> None:
+        fig = self.figure
+        uv, z = self.orbit.project(pos, self.size)
+        for j, p in enumerate(fig.parents):
+            if p < 0 or z[j] <= 0.05 or z[p] <= 0.05:
+                continue
+            c = theme.SELECTED if joints and j == self.limb else colour
+            dpg.draw_line(uv[p], uv[j], color=c, thickness=thick * (1.0 if j != self.limb else 1.5),
+                          parent=self.drawlist)
+        if joints:
+            for q in uv:
+                dpg.draw_circle(q, 3, color=(255, 200, 80), fill=(255, 200, 80),
+                                parent=self.drawlist)
+
+    # --- pointer ---------------------------------------------------------------------------
+    def _handle_pointer(self) -> None:
+        left = dpg.is_mouse_button_down(dpg.mvMouseButton_Left)
+        right = dpg.is_mouse_button_down(dpg.mvMouseButton_Right)
+        xy = local_mouse(self.drawlist)
+        if self.drag is None:
+            if (left or right) and inside(self.drawlist) and dpg.is_item_hovered(self.drawlist):
+                ctrl = dpg.is_key_down(dpg.mvKey_LControl) or dpg.is_key_down(dpg.mvKey_RControl)
+                what = "pan" if right else ("rotate" if ctrl and self.limb is not None else "orbit")
+                self.drag = Drag(xy, what, xy)
+            return
+        dx, dy = xy[0] - self.drag.data[0], xy[1] - self.drag.data[1]
+        if self.drag.what == "orbit":
+            self.orbit.orbit(dx, dy)
+            self.drag.data = xy
+        elif self.drag.what == "pan":
+            self.orbit.pan(dx, dy)
+            self.drag.data = xy
+        if not (left or right):
+            moved = np.hypot(xy[0] - self.drag.start[0], xy[1] - self.drag.start[1])
+            if self.drag.what == "rotate":
+                self.rotate_limb(xy[0] - self.drag.start[0], xy[1] - self.drag.start[1])
+            elif moved < 3:
+                self.pick_limb(xy)
+            self.drag = None
+
+    def pick_limb(self, xy: tuple[float, float]) -> None:
+        fig = self.figure
+        if fig is None:
+            return
+        uv, _ = self.orbit.project(fig.positions[self.current_index()], self.size)
+        best, which = 12.0, None
+        for j, p in enumerate(fig.parents):
+            if p >= 0:
+                d = segment_distance(np.asarray(xy), uv[p], uv[j])
+                if d < best:
+                    best, which = d, j
+        self.limb = which
+
+    def rotate_limb(self, dx: float, dy: float) -> None:
+        """Write the drag as an Euler offset [a0, a1, a2] (joint order) on the limb's joint."""
+        fig = self.figure
+        if fig is None or self.limb is None or self.node is None:
+            return
+        owner = upstream_param(self.state.graph, self.node, OVERRIDES)
+        if owner is None:
+            self.state.say("no node upstream takes manual overrides", "warning")
+            return
+        joint = fig.names[fig.parents[self.limb]]
+        frame = fig.frames[self.current_index()]
+        old = self.state.graph.nodes[owner].params.get(OVERRIDES) or {}
+        prev = np.asarray(old.get(str(frame), {}).get(joint, [0.0, 0.0, 0.0]), float)
+        new = edits.set_override(old, frame, joint, prev + [0.5 * dx, 0.5 * dy, 0.0])
+        self.state.set_param(owner, OVERRIDES, new)
+        self.state.say(f"rotated {joint} at frame {frame} (override on {owner})")
