@@ -34,7 +34,8 @@ from nodes.anim import Clip
 SLOPE_RANGE = (0.05, 20.0)  # beyond these the clock stalls or skips whole intervals
 OFFSET_LIMIT = 0.95  # a knot may move at most this fraction of the half-interval
 EASE_LIMIT = 0.95
-EASE_REACH = 0.5  # the ease cushion covers this fraction of each half-interval
+EASE_REACH = 0.4  # the ease cushion covers this fraction of each half-interval; a key
+# keeps at least this fraction of its speed (the cell's time is fixed)
 SPANS_PER_PIECE = 8  # B-spline knot spans per linear piece; keeps smoothing < 3/8 piece
 
 
@@ -97,7 +98,7 @@ class TimingCurve:
 
     def evaluate_own(self, t_out: np.ndarray | float) -> np.ndarray:
         """This curve alone, t clamped to [0, duration]."""
-        t = np.clip(np.asarray(t_out, float), 0.0, self.duration)
+        t = np.clip(np.asarray(t_out, float), self.knots[0], self.knots[-1])
         return self._spline(t)
 
     def evaluate(self, t_out: np.ndarray | float) -> np.ndarray:
@@ -106,11 +107,11 @@ class TimingCurve:
         return self.inner.evaluate(u) if self.inner is not None else u
 
     def velocity(self, t_out: np.ndarray | float) -> np.ndarray:
-        t = np.clip(np.asarray(t_out, float), 0.0, self.duration)
+        t = np.clip(np.asarray(t_out, float), self.knots[0], self.knots[-1])
         return self._spline.derivative(1)(t)
 
     def acceleration(self, t_out: np.ndarray | float) -> np.ndarray:
-        t = np.clip(np.asarray(t_out, float), 0.0, self.duration)
+        t = np.clip(np.asarray(t_out, float), self.knots[0], self.knots[-1])
         return self._spline.derivative(2)(t)
 
     def source_frames(self, t_out: np.ndarray | float) -> np.ndarray:
@@ -167,6 +168,7 @@ class _Cell:
     knot_piece: int  # boundary index (into motion) of the keyframe knot
     key_piece: int  # boundary index of the keyframe itself
     hold_frames: int = 0  # frames to show the key pose for, 0 = no hold
+    label: object = None  # the keyframe's source frame, for messages
 
 
 def _cell_pieces(lo: float, hi: float, key: float, knot: float, s_in: float, s_out: float,
@@ -187,7 +189,8 @@ def _cell_pieces(lo: float, hi: float, key: float, knot: float, s_in: float, s_o
     return bounds, raw, bounds.index(knot), bounds.index(key)
 
 
-def _build_cells(keys: np.ndarray, scale: float, ctl: TimingControls) -> list[_Cell]:
+def _build_cells(keys: np.ndarray, scale: float, ctl: TimingControls,
+                 labels: Sequence[object]) -> list[_Cell]:
     n = len(keys) - 1
     s, off = np.asarray(ctl.slopes), np.asarray(ctl.offsets)
     ease, holds = np.asarray(ctl.eases), np.asarray(ctl.holds)
@@ -213,7 +216,8 @@ def _build_cells(keys: np.ndarray, scale: float, ctl: TimingControls) -> list[_C
                  ease[j])] + ([first] if j == 1 else []) + ([last] if j == n - 1 else [])
         bounds, raw, kp, keyp = _cell_pieces(lo, hi, key, knot, s[j - 1], s[j],
                                              [c for c in cush if c[2] > 0])
-        cells.append(_Cell(lo * scale, hi * scale, bounds, raw, j, kp, keyp, int(holds[j])))
+        cells.append(_Cell(lo * scale, hi * scale, bounds, raw, j, kp, keyp, int(holds[j]),
+                           labels[j]))
     return cells
 
 
@@ -232,8 +236,9 @@ def _cell_polyline(c: _Cell, fps: float) -> tuple[list[float], list[float], tupl
     first = int(np.floor(c.t0 * fps + 1e-9)) + 1
     last = int(np.ceil((c.t1 - hold) * fps - 1e-9)) - 1
     if last < first:
+        name = c.label if c.label is not None else f"#{c.key_index}"
         raise ValueError(f"a hold of {c.hold_frames} frames does not fit keyframe "
-                         f"{c.key_index}'s {width * fps:.1f}-frame share of the clock")
+                         f"{name}'s {width * fps:.1f}-frame share of the clock")
     start = c.t0 + (width - hold) * left.sum() / raw.sum()
     start = int(np.clip(round(start * fps), first, last)) / fps
     end = start + hold
@@ -287,7 +292,7 @@ def build_timing_curve(motion_keys: Sequence[float], motion_duration: float, fps
                          tuple(int(h) for h in _pad(controls.holds, n + 1, 0.0)))
     T = (n_frames - 1) / fps
     scale = T / motion_duration
-    cells = _build_cells(keys, scale, ctl)
+    cells = _build_cells(keys, scale, ctl, lab)
     tb, ub, holds = [0.0], [float(keys[0])], []
     knot_times, knot_motion = keys * scale, keys.copy()  # end keys stay at their place
     for c in cells:
@@ -301,6 +306,7 @@ def build_timing_curve(motion_keys: Sequence[float], motion_duration: float, fps
         if 0 < c.key_index < n:
             knot_times[c.key_index] = tb[base + c.knot_piece + shift]
             knot_motion[c.key_index] = ub[base + c.knot_piece + shift]
+    tb[-1], ub[-1] = T, float(keys[-1])  # exact ends, whatever the rounding of the cells
     tb_a, ub_a = np.asarray(tb), np.asarray(ub)
     knots, coeffs = _schoenberg(tb_a, ub_a, holds)
     key_times = _key_times(tb_a, ub_a, keys, holds)
@@ -370,18 +376,10 @@ PRESETS = ("none", "slow_in_out", "heavy", "floating")
 
 
 def weight_keys(curve_keys: np.ndarray, root_height: np.ndarray, phase: str) -> list[int]:
-    """Keyframe indices of the recoil (lowest root: 'heavy') or transfer (highest: 'floating')
-    phase, found as local extrema of the root height sampled at the keyframes."""
-    y = np.asarray(root_height, float)
-    sign = -1.0 if phase == "heavy" else 1.0
-    z = sign * y
-    out = []
-    for i in range(len(z)):
-        left = z[i - 1] if i > 0 else -np.inf
-        right = z[i + 1] if i + 1 < len(z) else -np.inf
-        if z[i] > left and z[i] >= right and len(z) > 1:
-            out.append(i)
-    return out
+    """Keyframe indices of the recoil (lowest root: 'heavy') or transfer (highest:
+    'floating') phase: interior local extrema of the root height sampled at the keys."""
+    z = np.asarray(root_height, float) * (-1.0 if phase == "heavy" else 1.0)
+    return [i for i in range(1, len(z) - 1) if z[i] > z[i - 1] and z[i] >= z[i + 1]]
 
 
 def preset_controls(preset: str, amount: float, n_keys: int,
