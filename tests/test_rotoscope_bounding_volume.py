@@ -40,9 +40,11 @@ def test_per_keyframe_scale_tracks_the_actor_size(drop_root: bool) -> None:
 def test_fixed_scale_for_the_whole_clip() -> None:
     rig = two_view_rig("orthogonal")
     root, seg, pose = pose_and_segments(rig, 200.0, 4)
-    placed, info = place_root(pose, seg, "fixed", 100.0)  # wrong on purpose: half the size
-    assert info["scale"] == 100.0
-    assert np.allclose(placed.root, 2 * root)
+    placed, info = place_root(pose, seg, "fixed", 200.0)
+    assert info["scale"] == 200.0 and np.allclose(placed.root, root, atol=1e-9)
+    wrong, info = place_root(pose, seg, "fixed", 100.0)  # the scale is used, not the ratio
+    assert info["scale"] == 100.0 and info["ratio"] == pytest.approx(200.0)
+    assert np.linalg.norm(wrong.root - root) > 0.1
     assert fixed_scale_from_height(340.0, SK.height()) == pytest.approx(200.0)
 
 

@@ -59,25 +59,26 @@ def direction_errors(sk, quats_a, quats_b) -> np.ndarray:
     return np.rad2deg(np.arctan2(cross, np.einsum("kli,kli->kl", a, b)))
 
 
-def solve_ideal(sk, roots, quats, method: str, twist_for: str = "all"):
+def solve_ideal(sk, roots, quats, method: str, twist_for: str = "all", aim: str = "segment"):
     rig = two_view_rig(method)
     keys = [ideal_trace_key(rig, sk, k, roots[k], quats[k], PX_PER_M, twist_for)
             for k in range(len(roots))]
     segs = triangulate_keys(rig, keys, sk.links)
-    poses = solve_keys(sk, segs)
+    poses = solve_keys(sk, segs, aim=aim)
     if method == "orthogonal":
         poses = [place_root(p, s)[0] for p, s in zip(poses, segs, strict=True)]
     return segs, poses
 
 
 @pytest.mark.parametrize("figure", ["humanoid17", "cmu"])
-@pytest.mark.parametrize("method", ["orthogonal", "perspective", "calibrated"])
-def test_random_poses_recovered_exactly(figure: str, method: str) -> None:
+@pytest.mark.parametrize("method,aim", [("orthogonal", "segment"), ("perspective", "segment"),
+                                        ("calibrated", "segment"), ("perspective", "tip")])
+def test_random_poses_recovered_exactly(figure: str, method: str, aim: str) -> None:
     sk = humanoid17() if figure == "humanoid17" else cmu_05()[0]
     roots, quats = random_pose(sk, 25, seed=3)
     if method != "orthogonal":  # keep the figure in front of both cameras
         roots = roots * 0.2 + [0, 0.8, 0]
-    segs, poses = solve_ideal(sk, roots, quats, method)
+    segs, poses = solve_ideal(sk, roots, quats, method, aim=aim)
     got = np.array([p.quats for p in poses])
     assert direction_errors(sk, got, quats).max() < 1e-6
     height = sk.height()
@@ -206,3 +207,26 @@ def test_shortest_arc_handles_parallel_and_antiparallel() -> None:
     q = shortest_arc(a, b)
     assert np.allclose(Rotation.from_quat(q).apply(a), b, atol=1e-12)
     assert np.allclose(twist_angles(q, a), 0.0, atol=1e-9)  # a pure swing has no twist
+
+
+def test_aim_at_tip_keeps_noise_from_piling_up_down_chains() -> None:
+    from nodes.anim.trace import TraceKey
+
+    sk, clip = cmu_05()
+    idx = np.arange(100, 400, 15)
+    rig = two_view_rig("perspective")
+    rng = np.random.default_rng(0)
+    keys = []
+    for f in idx:
+        k = ideal_trace_key(rig, sk, int(f), clip.root[f] - [0, 0, clip.root[f, 2]], clip.quats[f])
+        keys.append(TraceKey(k.frame, {v: {n: s + rng.normal(0, 1.0, s.shape) for n, s in d.items()}
+                                       for v, d in k.segments.items()}, k.twist, k.root))
+    segs = triangulate_keys(rig, keys, sk.links)
+    truth = forward_kinematics(sk, clip.root[idx] - clip.root[idx] * [0, 0, 1], clip.quats[idx])
+    err = {}
+    for aim in ("segment", "tip"):
+        poses = solve_keys(sk, segs, aim=aim)
+        pos = forward_kinematics(sk, np.array([p.root for p in poses]),
+                                 np.array([p.quats for p in poses]))
+        err[aim] = np.linalg.norm(pos - truth, axis=-1).mean()
+    assert err["tip"] < 0.7 * err["segment"]

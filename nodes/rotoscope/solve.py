@@ -70,6 +70,7 @@ class SolvePlan:
     joints: tuple[JointPlan, ...]
     root_attached: tuple[int, ...]  # columns whose start is rigid in the root frame
     root_local: np.ndarray  # (n, 3) their rest positions relative to the root joint
+    tip_peers: tuple[tuple[int, ...], ...] = ()  # per link column: child links starting at its tip
 
 
 @lru_cache(maxsize=32)
@@ -89,7 +90,10 @@ def plan_for(skeleton: Skeleton) -> SolvePlan:
     rcols, rlocal = _attached_starts(skeleton, 0, col)
     if 0 in col:  # the root's own link starts at the root itself
         rcols, rlocal = [col[0]] + rcols, np.vstack([np.zeros((1, 3)), rlocal])
-    return SolvePlan(skeleton, links, tuple(plans), tuple(rcols), rlocal.reshape(-1, 3))
+    peers = tuple(tuple(col[c] for c in skeleton.children(skeleton.index(n)) if c in col and
+                        np.allclose(skeleton.offsets[c], skeleton.tip_offsets[skeleton.index(n)]))
+                  for n in links)
+    return SolvePlan(skeleton, links, tuple(plans), tuple(rcols), rlocal.reshape(-1, 3), peers)
 
 
 def _attached_starts(skeleton: Skeleton, i: int, col: Mapping[int, int]
@@ -223,21 +227,45 @@ class Solution:
     provenance: np.ndarray  # (K, J) object array of SOLVED/CARRIED/REST/HAND_SET
 
 
+AIMS = ("segment", "tip")
+
+
 def solve_observations(plan: SolvePlan, obs: Observations,
-                       overrides: Overrides | None = None) -> Solution:
+                       overrides: Overrides | None = None, aim: str = "segment") -> Solution:
+    """Solve every keyframe at once, joint by joint down the tree.
+
+    `aim` "segment" (the thesis's): each link turns onto its own traced segment's
+    direction. "tip" (metric data only; pixel data falls back to "segment"): each link aims
+    from where the solved figure puts its joint at the traced tip, averaged with the traced
+    starts of the child links that begin there. Both are exact on noiseless data; with
+    noise "tip" keeps direction errors from piling up along a chain (the hand follows the
+    traced hand, not the sum of every arm segment's error)."""
+    if aim not in AIMS:
+        raise ValueError(f"aim must be one of {AIMS}, got {aim!r}")
     sk = plan.skeleton
     K, J = len(obs.frames), len(sk)
     quats = np.tile(IDENTITY, (K, J, 1))
     world = np.tile(IDENTITY, (K, J, 1))
     prov = np.full((K, J), REST, dtype=object)
-    dirs = obs.ends - obs.starts
     offs = _override_rotations(sk, obs.frames, overrides or {})
+    tip_mode = aim == "tip" and obs.metric
+    rest_root = np.tile(sk.rest_positions[0], (K, 1))
+    if tip_mode:
+        targets, tvalid = _tip_targets(plan, obs)
+        pos = np.zeros((K, J, 3))
+    else:
+        targets, tvalid = obs.ends - obs.starts, obs.valid
     for i, jp in enumerate(plan.joints):
         p = sk.parents[i]
         parent = Rotation.from_quat(world[:, p]) if p >= 0 else Rotation.identity(K)
+        if tip_mode and p >= 0:
+            pos[:, i] = pos[:, p] + parent.apply(sk.offsets[i])
+        elif tip_mode and jp.kind == LINK:  # a root link aims from the traced root
+            pos[:, i] = root_positions(plan, obs, None, rest_root)
         if jp.kind == LINK:
-            q, ok = _solve_link(sk, i, parent, dirs[:, jp.link], obs.valid[:, jp.link],
-                                obs.twist[:, jp.link])
+            c = jp.link
+            d = targets[:, c] - pos[:, i] if tip_mode else targets[:, c]
+            q, ok = _solve_link(sk, i, parent, d, tvalid[:, c], obs.twist[:, c])
         elif jp.kind == RIGID:
             cols = list(jp.attached)
             inv = Rotation.from_quat(np.repeat(world[:, p] if p >= 0 else quats[:, 0],
@@ -253,7 +281,21 @@ def solve_observations(plan: SolvePlan, obs: Observations,
             prov[has, i] = HAND_SET
         quats[:, i] = q
         world[:, i] = q if p < 0 else (parent * Rotation.from_quat(q)).as_quat()
-    return Solution(quats, world, _roots(plan, obs, world[:, 0]), prov)
+        if tip_mode and i == 0 and jp.kind != LINK:
+            pos[:, 0] = root_positions(plan, obs, world[:, 0], rest_root)
+    root = pos[:, 0] if tip_mode else _roots(plan, obs, world[:, 0])
+    return Solution(quats, world, root, prov)
+
+
+def _tip_targets(plan: SolvePlan, obs: Observations) -> tuple[np.ndarray, np.ndarray]:
+    """(K, L, 3) each link's traced tip averaged with its peers' traced starts; (K, L) ok."""
+    tot = obs.ends * obs.valid[..., None]
+    n = obs.valid.astype(float)
+    for c, peers in enumerate(plan.tip_peers):
+        for pc in peers:
+            tot[:, c] += obs.starts[:, pc] * obs.valid[:, pc, None]
+            n[:, c] += obs.valid[:, pc]
+    return tot / np.maximum(n, 1)[..., None], obs.valid
 
 
 def _solve_link(sk: Skeleton, i: int, parent: Rotation, d: np.ndarray, valid: np.ndarray,
@@ -313,24 +355,30 @@ def _roots(plan: SolvePlan, obs: Observations, root_world: np.ndarray) -> np.nda
     return root_positions(plan, obs, root_world, rest) if obs.metric else rest
 
 
-def root_positions(plan: SolvePlan, obs: Observations, root_world: np.ndarray,
+def root_positions(plan: SolvePlan, obs: Observations, root_world: np.ndarray | None,
                    fallback: np.ndarray) -> np.ndarray:
-    """(K, 3) root in the units of the observations: the traced root mark, else the start
-    points of the links rigid in the root frame mapped back by the solved root rotation."""
+    """(K, 3) root in the units of the observations: the mean of the traced root mark and
+    the start points of the links rigid in the root frame, mapped back by the solved root
+    rotation (without `root_world`, only those starting at the root itself)."""
     K = len(obs.frames)
-    root = obs.root.copy()
-    need = np.isnan(root).any(axis=1)
-    if need.any() and plan.root_attached:
-        cols = list(plan.root_attached)
-        w = obs.valid[:, cols].astype(float)
-        rot = Rotation.from_quat(np.repeat(root_world, len(cols), axis=0))
-        est = obs.starts[:, cols] - rot.apply(np.tile(plan.root_local, (K, 1))).reshape(K, -1, 3)
-        mean = (w[..., None] * est).sum(axis=1) / np.maximum(w.sum(axis=1), 1)[:, None]
-        fill = need & (w.sum(axis=1) > 0)
-        root[fill] = mean[fill]
-    still = np.isnan(root).any(axis=1)
-    root[still] = fallback[still]
-    return root
+    has = ~np.isnan(obs.root).any(axis=1)
+    tot = np.where(has[:, None], obs.root, 0.0)
+    n = has.astype(float)
+    if plan.root_attached:
+        cols = np.array(plan.root_attached)
+        local = plan.root_local
+        if root_world is None:
+            keep = np.linalg.norm(local, axis=1) < 1e-12
+            cols, local = cols[keep], local[keep]
+        if len(cols):
+            w = obs.valid[:, cols].astype(float)
+            est = obs.starts[:, cols]
+            if root_world is not None:
+                rot = Rotation.from_quat(np.repeat(root_world, len(cols), axis=0))
+                est = est - rot.apply(np.tile(local, (K, 1))).reshape(K, -1, 3)
+            tot = tot + (w[..., None] * est).sum(axis=1)
+            n = n + w.sum(axis=1)
+    return np.where((n > 0)[:, None], tot / np.maximum(n, 1)[:, None], fallback)
 
 
 # --- the thesis's check ----------------------------------------------------
@@ -355,11 +403,11 @@ def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 # --- Segments3D -> Pose ----------------------------------------------------
 
 def solve_keys(skeleton: Skeleton, segs: Sequence[Segments3D],
-               overrides: Overrides | None = None) -> list[Pose]:
+               overrides: Overrides | None = None, aim: str = "segment") -> list[Pose]:
     """Solve many keyframes in one batch (sorted by frame; carrying runs in that order)."""
     plan = plan_for(skeleton)
     segs = sorted(segs, key=lambda s: s.frame)
-    sol = solve_observations(plan, observations(plan, segs), overrides)
+    sol = solve_observations(plan, observations(plan, segs), overrides, aim)
     names = skeleton.names
     return [Pose(skeleton, int(s.frame), sol.root[k], sol.quats[k],
                  dict(zip(names, sol.provenance[k], strict=True))) for k, s in enumerate(segs)]
@@ -424,7 +472,7 @@ def _solve_key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
     unknown = sorted({n for per in overrides.values() for n in per if n not in sk})
     if unknown:
         raise NodeError(f"overrides name unknown joints {unknown}")
-    poses = METHODS[params["method"]](sk, list(window.values()), overrides)
+    poses = METHODS[params["method"]](sk, list(window.values()), overrides, params["aim"])
     return {"poses": next(p for p in poses if p.frame == key)}
 
 
@@ -450,6 +498,9 @@ def _node_types() -> list:
         params=(
             Param("method", "choice", "analytic", choices=tuple(METHODS),
                   doc="analytic: swing + twist, no search"),
+            Param("aim", "choice", "tip", choices=AIMS,
+                  doc="segment: onto each traced segment (thesis); tip: from the solved joint "
+                      "to the traced tip (metric data; errors do not pile up down chains)"),
             Param("overrides", "json", {}, widget="multiline",
                   doc="{frame: {link: [x, y, z]}} Euler offsets (deg, the joint's order) "
                       "rotating the solved limb about its parent's axes"),
