@@ -191,13 +191,17 @@ class Evaluator:
             self._fail(st, nid, f"upstream failed: {up.node}", upstream=up.node)
             return
         flags = (b"B" if node.bypass else b"") + (b"M" if node.mute else b"")
+        # A node that writes files is only up to date for the folder it wrote into, and
+        # its work is the writing: such nodes key on the output folder and skip the store.
+        writes = any(o.type == "files" for o in nt.outputs)
+        out_dir = str(self.g.out_dir.resolve()).encode() if writes else b""
         key = _combine(nt.name.encode(), flags, value_hash(params), safe_hash(st.fingerprint),
-                       *in_hashes.values())
+                       out_dir, *in_hashes.values())
         if key == st.key and st.failure is None and st.outputs is not None:
             st.dirty = False
             st.cutoffs += 1
             return
-        store = self.g.result_store
+        store = None if writes else self.g.result_store
         if store is not None and not (node.mute or node.bypass):
             hit = store.get(nid, nt.name, key)
             if hit is not None:

@@ -57,7 +57,7 @@ class Graph:
     def __init__(self, registry: Registry | None = None, base_dir: str | Path | None = None):
         self.registry = registry if registry is not None else default_registry()
         self.base_dir = Path(base_dir) if base_dir else Path.cwd()
-        self.out_dir = Path("out")
+        self._out_dir = Path("out")
         self.path: Path | None = None
         self.meta: dict[str, Any] = {}
         self.nodes: dict[str, NodeInstance] = {}
@@ -73,6 +73,21 @@ class Graph:
         from .evaluate import Evaluator
 
         self._eval = Evaluator(self)
+
+    @property
+    def out_dir(self) -> Path:
+        """Where nodes write files (`rotograph run --out`)."""
+        return self._out_dir
+
+    @out_dir.setter
+    def out_dir(self, path: str | Path) -> None:
+        path = Path(path)
+        if path == self._out_dir:
+            return
+        self._out_dir = path
+        for nid, node in self.nodes.items():  # writers are up to date only for their folder
+            if node.type is not None and any(o.type == "files" for o in node.type.outputs):
+                self._eval.mark_dirty(nid)
 
     # --- reading ----------------------------------------------------------
     def node(self, node_id: str) -> NodeInstance:

@@ -8,18 +8,24 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
+import sys
 from typing import Any
 
 STAGES = ("nodes.rotoscope", "nodes.editing", "nodes.output")
 
 
-def _stage_modules() -> list[Any]:
+def _stage_modules(errors: list[str]) -> list[Any]:
+    """Every stage module; one that fails to import is reported and skipped, not fatal."""
     mods = []
     for stage in STAGES:
         pkg = importlib.import_module(stage)
         for info in sorted(pkgutil.iter_modules(pkg.__path__), key=lambda i: i.name):
-            if not info.name.startswith("_"):
+            if info.name.startswith("_"):
+                continue
+            try:
                 mods.append(importlib.import_module(f"{stage}.{info.name}"))
+            except Exception as exc:
+                errors.append(f"{stage}.{info.name}: {type(exc).__name__}: {exc}")
     return mods
 
 
@@ -29,7 +35,11 @@ def register(registry: Any) -> None:
     hashers.install()
     for name, parent in ports.PORT_TYPES:
         registry.add_port_type(name, parent)
-    mods = _stage_modules()
+    errors: list[str] = []
+    mods = _stage_modules(errors)
+    for msg in errors:
+        registry.load_errors.append(msg)
+        print(f"warning: node module {msg}", file=sys.stderr)
     for mod in mods:
         for name, parent in getattr(mod, "PORT_TYPES", ()):
             registry.add_port_type(name, parent)

@@ -316,3 +316,22 @@ def test_result_store_shares_work_between_graphs(engine_registry):
     g2.set_param("c2", "offset", 4.0)
     assert g2.evaluate("c2.out") == 6.0
     assert CALLS["c2"] == 2 and CALLS["c1"] == 1
+
+
+def test_file_writing_nodes_rerun_for_a_new_output_folder(engine_registry, tmp_path):
+    from nodegraph import NodeType, Output
+
+    def write(ctx, inputs, params):
+        CALLS[ctx.node_id] += 1
+        return {"files": [str(ctx.out_dir / "x.txt")]}
+
+    engine_registry.add(NodeType("test.writer", "test", "writes",
+                                 outputs=(Output("files", "files"),), compute=write))
+    g = Graph(engine_registry)
+    g.add_node("test.writer", "w")
+    g.out_dir = tmp_path / "a"
+    g.evaluate()
+    g.evaluate()
+    g.out_dir = tmp_path / "b"
+    assert g.evaluate("w.files") == [str(tmp_path / "b" / "x.txt")]
+    assert CALLS["w"] == 2

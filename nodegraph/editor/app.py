@@ -78,6 +78,7 @@ class Editor:
         bottom_h = h - 70 - top_h - 8
         left_w = int(w * 0.62)
         half = w // 2 - 12
+        rw, ph = w - half - 40, bottom_h - 40  # right viewer width, viewer panel height
         with dpg.window(tag="main", no_scrollbar=True) as self.window:
             self._menus()
             with dpg.group(horizontal=True):
@@ -87,19 +88,19 @@ class Editor:
                     self.inspector = InspectorPanel(state, insp)
             with dpg.group(horizontal=True):
                 with dpg.child_window(width=half, height=bottom_h, no_scrollbar=True):
-                    with dpg.tab_bar():
-                        with dpg.tab(label="Trace") as t1:
-                            self.trace = TracePanel(state, t1, half - 16, bottom_h - 40)
-                        with dpg.tab(label="Path") as t2:
-                            self.path = PathPanel(state, t2, half - 16, bottom_h - 40)
+                    with dpg.tab_bar() as self.left_tabs:
+                        with dpg.tab(label="Trace") as self.trace_tab:
+                            self.trace = TracePanel(state, self.trace_tab, half - 16, ph)
+                        with dpg.tab(label="Path") as self.path_tab:
+                            self.path = PathPanel(state, self.path_tab, half - 16, ph)
                 with dpg.child_window(width=-1, height=bottom_h, no_scrollbar=True):
-                    with dpg.tab_bar():
-                        with dpg.tab(label="3D") as t3:
-                            self.view3d = View3DPanel(state, t3, w - half - 40, bottom_h - 40)
-                        with dpg.tab(label="Curves") as t4:
-                            self.curves = CurvesPanel(state, t4, w - half - 40, bottom_h - 40)
-                        with dpg.tab(label="Cube") as t5:
-                            self.cube = CubePanel(state, t5, w - half - 40, bottom_h - 40,
+                    with dpg.tab_bar() as self.right_tabs:
+                        with dpg.tab(label="3D") as self.view3d_tab:
+                            self.view3d = View3DPanel(state, self.view3d_tab, rw, ph)
+                        with dpg.tab(label="Curves") as self.curves_tab:
+                            self.curves = CurvesPanel(state, self.curves_tab, rw, ph)
+                        with dpg.tab(label="Cube") as self.cube_tab:
+                            self.cube = CubePanel(state, self.cube_tab, rw, ph,
                                                   self.trace)
             self.status = dpg.add_text("ready")
         self._palette_window()
