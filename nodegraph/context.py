@@ -34,6 +34,8 @@ class Context:
         self._progress = progress
         self._cancel = cancel
         self.warnings: list[str] = []
+        # Keyed nodes: the `meta` of each keyed input (skeleton, view sizes, ...), by input name.
+        self.meta: dict[str, object] = {}
 
     def resolve(self, path: str | Path) -> Path:
         """A path from a param, relative to the graph file's folder."""

@@ -319,6 +319,7 @@ class Evaluator:
         key_outs = {k: v for k, v in st.key_outs.items() if k in sigs}
         key_hashes = {k: v for k, v in st.key_out_hashes.items() if k in sigs}
         keyed_outs = [o.name for o in nt.outputs if o.keyed]
+        ctx.meta = {n: kv.meta for n, kv in keyed.items()}
         for n_done, k in enumerate(todo):
             ctx.report(n_done, len(todo), f"key {k}")
             i = keys.index(k) if radius else 0

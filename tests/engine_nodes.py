@@ -47,6 +47,7 @@ def _double_key(ctx, key, inputs, params):
         a = np.random.default_rng(key).random((120, 120))
         for _ in range(params["work"]):
             a = a @ a / 120.0
+    assert ctx.meta["k"] == "m"  # keyed inputs' meta is visible key by key
     return {"out": inputs["k"] * params["factor"]}
 
 
