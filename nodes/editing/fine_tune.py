@@ -22,7 +22,7 @@ import numpy as np
 from nodegraph import Context, Input, NodeError, NodeType, Output, Param
 from nodes.anim import Clip, PoseSet, Skeleton
 
-from .interpolate import bspline_design, pose_values
+from .interpolate import bspline_design, bspline_of_keys, pose_values
 from .timing_curve import TimingCurve
 
 MODES = ("peaks", "keyframes", "all")
@@ -102,7 +102,7 @@ def fine_tune_clip(clip: Clip, poses: PoseSet, timing: TimingCurve, mode: str = 
         ctrl[:, cs] = solve_controls(M, V[:, cs], np.array(group, dtype=int))
     delta = ctrl - V
     src = timing.source_frames(np.arange(clip.n_frames) / clip.fps) / timing.source_fps
-    D = bspline_design(times, src) @ delta
+    D = bspline_of_keys(times, delta)(np.clip(src, times[0], times[-1]))
     J = len(poses.skeleton)
     out = clip.replace(root=clip.root + D[:, :3],
                        channels=clip.channels + D[:, 3:].reshape(-1, J, 3))

@@ -80,8 +80,8 @@ def bspline_design(times: np.ndarray, at: np.ndarray) -> np.ndarray:
     """(len(at), K): the B-spline's values at `at` as a linear map of the keyed values."""
     knots = bspline_knots(times)
     at = np.clip(np.asarray(at, float), times[0], times[-1])
-    A = BSpline.design_matrix(at, knots, 3).toarray()
-    return A @ extension_matrix(len(times))
+    A = BSpline.design_matrix(at, knots, 3)  # sparse: four basis functions per row
+    return np.asarray(A @ extension_matrix(len(times)))
 
 
 def catmull_rom_of_keys(times: np.ndarray, values: np.ndarray) -> CubicHermiteSpline:

@@ -257,17 +257,24 @@ def _schoenberg(tb: np.ndarray, ub: np.ndarray, holds: list[tuple[float, float]]
 
     Why by hand: scipy fits or interpolates splines, but this variation-diminishing form is
     what keeps the clock monotone, local and exactly linear where the polyline is."""
-    inner: list[float] = []
-    hold_starts = {round(a, 12) for a, _ in holds}
-    hold_ends = {round(b, 12) for _, b in holds}
-    for a, b in zip(tb[:-1], tb[1:], strict=True):
-        if round(a, 12) in hold_starts and round(b, 12) in hold_ends:
-            inner.extend([b, b, b])  # a flat hold: one span, triple knots at both ends
-            continue
-        inner.extend(np.linspace(a, b, SPANS_PER_PIECE + 1)[1:].tolist())
-        if round(b, 12) in hold_starts:
-            inner.extend([b, b])
-    inner = inner[:-1]  # the last breakpoint is the clamped end
+    frac = np.arange(1, SPANS_PER_PIECE + 1) / SPANS_PER_PIECE
+    a, b = tb[:-1], tb[1:]
+    regular = a[:, None] + (b - a)[:, None] * frac[None, :]
+    if not holds:
+        inner = regular.ravel()[:-1]  # the last breakpoint is the clamped end
+    else:
+        starts = np.array([h[0] for h in holds])
+        ends = np.array([h[1] for h in holds])
+        parts: list[np.ndarray] = []
+        for i in range(len(a)):
+            is_start = np.isclose(starts, a[i], rtol=0, atol=1e-12)
+            if np.any(is_start & np.isclose(ends, b[i], rtol=0, atol=1e-12)):
+                parts.append(np.full(3, b[i]))  # a flat hold: one span, triple knots
+                continue
+            parts.append(regular[i])
+            if np.any(np.isclose(starts, b[i], rtol=0, atol=1e-12)):
+                parts.append(np.full(2, b[i]))
+        inner = np.concatenate(parts)[:-1]
     knots = np.concatenate([[tb[0]] * 4, inner, [tb[-1]] * 4])
     greville = (knots[1:-3] + knots[2:-2] + knots[3:-1]) / 3.0
     coeffs = np.interp(greville, tb, ub)
