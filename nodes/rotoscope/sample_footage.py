@@ -26,7 +26,7 @@ from nodes.anim.trace import Trace, TraceKey, ViewInfo, write_trace
 
 from .calibrate import BoardPlacement, BoardSpec, rig_to_dict
 from .mannequin_render import SceneRenderer, mannequin_capsules
-from .sample_motions import MOTIONS
+from .sample_motions import MOTIONS, WALK_PERIOD
 
 FPS = 24
 SIZE = (640, 360)
@@ -306,7 +306,11 @@ def generate(out: Path) -> dict:
         truth["calibration"]["clips"][name] = {"view": cam.name, "frames": len(frames),
                                                "reference_frame": len(frames) - 1}
     walk = clip_for("walk", 0, n, sk)
-    page, page_trace, page_truth = drawings_page(walk, keyframes[::2], np.random.default_rng(SEED))
+    # One whole stride on the page, its last drawing the first pose one stride on, so the
+    # walk-cycle template can cycle it (keys 4 frames apart keep V(t) from the poses monotone).
+    stride = int(round(WALK_PERIOD * FPS))
+    page_keys = list(range(0, stride + 1, stride // 6))
+    page, page_trace, page_truth = drawings_page(walk, page_keys, np.random.default_rng(SEED))
     ok, buf = cv2.imencode(".png", page)
     assert ok
     from nodegraph.fileio import atomic_write

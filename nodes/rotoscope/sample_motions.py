@@ -17,7 +17,7 @@ from nodes.anim.skeleton import Skeleton, humanoid17
 
 Z, X, Y = 0, 1, 2  # channel columns of the 'ZXY' order
 
-WALK_PERIOD = 1.2  # seconds per stride (two steps)
+WALK_PERIOD = 1.0  # seconds per stride (two steps): 24 frames at the sample rate
 WALK_SPEED = 0.72  # metres per second along +Z
 WALK_START_Z = -1.2  # root z at t = 0
 
