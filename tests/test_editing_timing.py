@@ -153,3 +153,25 @@ def test_clip_without_keys_uses_equal_intervals():
 def test_content_key_tracks_the_controls():
     assert curve().content_key() == curve().content_key()
     assert curve().content_key() != curve(slopes=[2]).content_key()
+
+
+def test_two_timing_curves_compose():
+    ps = walk(n_frames=61, step=6)
+    clip = interpolate_poses(ps)
+    tm = keys_timing(ps.frames, 30.0, 30.0, clip.n_frames)
+    first = timing_for_clip(clip, TimingControls((1, 2.0, 1, 1, 0.5)), tm)
+    once = retime_clip(clip, first)
+    second = timing_for_clip(once, TimingControls((1, 1, 1, 3.0)), first)
+    assert second.inner is first
+    # the second curve's keys sit where the first put them
+    assert np.allclose(second.motion_keys, first.key_times)
+    t = second.times
+    assert np.allclose(second.source_frames(t), first.source_frames(second.evaluate_own(t)))
+
+
+def test_keys_timing_maps_output_frames_to_source_frames():
+    ps = walk(n_frames=61, step=6)
+    clip = interpolate_poses(ps, fps=24.0)
+    tm = keys_timing(ps.frames, 30.0, 24.0, clip.n_frames)
+    assert tm.is_identity() and tm.labels[0] == 0 and tm.labels[-1] == 60
+    assert np.allclose(tm.source_frames(tm.times), np.arange(clip.n_frames) * 30.0 / 24.0)
