@@ -50,7 +50,7 @@ def _solve_key(ctx, key, inputs, params):
     if params["work"]:
         a = np.random.default_rng(key).random((150, 150))
         for _ in range(params["work"]):
-            a = a @ a / 150.0
+            a = np.tanh(a @ a / 150.0 + 0.5)  # stays in range: no denormal slowdown
     return {"out": np.sin(x * params["gain"]) + x}
 
 
