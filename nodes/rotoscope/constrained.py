@@ -1,0 +1,617 @@
+"""Skeleton-aware solve: fit the whole figure to the traced endpoints in every view.
+
+Per keyframe the unknowns are the root position and the rotation of every solvable
+joint; bone lengths are the skeleton's times the figure scale, so the figure stays
+connected and rigid. The cost is the reprojection error in pixels of every traced
+endpoint (and the root mark) in every view under a robust loss (Huber by default, so a
+mis-clicked endpoint cannot drag a whole limb). Hand-entered twists are held fixed and
+hand-set joints (editor overrides) are not moved.
+
+Why by hand rather than scipy.optimize.least_squares: that solves one keyframe per call
+(~10 ms each), far from the 1,000 keyframes/s interactive use needs. Here every keyframe
+is one row of a batch: Levenberg-Marquardt with the analytic Jacobian
+    dP/dω_a = ω_a × (P − x_a)   (world-frame rotation ω_a of joint a moves the points it carries)
+is built for all keyframes at once in numpy, and the small normal equations (~60 unknowns)
+are solved batched by LAPACK; a few iterations from the analytic start converge.
+
+A joint whose twist the traced points cannot show (all points it carries lie on its own
+axis) gets only its two swing axes; a hand-twisted link gets its two swing axes *with*
+the twist change a shortest-arc swing implies (d·Ω = −(r·a)/(1 + r·d)), so re-imposing
+the hand twist after a step stays consistent with the Jacobian.
+
+The `rotoscope.constrained_solve` node takes the trace, the rig, the skeleton and the
+analytic result (initialisation) and outputs a poseset (see `_node_types`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from nodes.anim.motion import HAND_SET, Pose
+from nodes.anim.skeleton import Skeleton
+from nodes.anim.trace import TraceKey
+
+from .joint_merge import PointMap, point_map
+from .rig import CameraRig, focal_pixel
+from .solve import FIXED, plan_for
+from .temporal import interior_targets, movement
+
+LOSSES = ("huber", "cauchy", "l2")
+
+
+@dataclass(frozen=True)
+class ConstrainedParams:
+    loss: str = "huber"
+    loss_px: float = 3.0  # robust scale: endpoints further off than this count less
+    iterations: int = 6
+    scale: float = 1.0  # metric rigs: actor/skeleton size; orthogonal: px per metre; 0 = estimate
+    temporal: float = 0.0  # weight of the acceleration penalty (0: off), see temporal.py
+    temporal_px: float = 2.0  # robust scale of that penalty, pixel-equivalent
+    temporal_sweeps: int = 3
+
+
+@dataclass(frozen=True, eq=False)
+class ConstrainedResult:
+    poses: list[Pose]
+    rms_px_start: np.ndarray  # (K,) RMS reprojection error of the initial poses
+    rms_px: np.ndarray  # (K,) after the fit
+    link_rms_px: np.ndarray  # (K, L) per link (NaN where untraced)
+    scale: float
+    moved_mm: np.ndarray | None = None  # (K, 2) temporal: mean, max point movement, mm
+
+    def report(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "keyframes": len(self.poses), "scale": self.scale,
+            "rms_px_start_mean": _mean(self.rms_px_start), "rms_px_mean": _mean(self.rms_px),
+            "per_key": {p.frame: {"rms_px_start": float(self.rms_px_start[k]),
+                                  "rms_px": float(self.rms_px[k])}
+                        for k, p in enumerate(self.poses)}}
+        if self.moved_mm is not None:
+            for k, p in enumerate(self.poses):
+                out["per_key"][p.frame].update(moved_mm_mean=float(self.moved_mm[k, 0]),
+                                               moved_mm_max=float(self.moved_mm[k, 1]))
+            out["moved_mm_max"] = float(np.max(self.moved_mm[:, 1])) if len(self.poses) else 0.0
+        return out
+
+
+def _mean(a: np.ndarray) -> float | None:
+    a = a[np.isfinite(a)]
+    return float(a.mean()) if a.size else None
+
+
+# --- the per-skeleton model ------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class _Model:
+    skeleton: Skeleton
+    pm: PointMap
+    order: np.ndarray  # joints forward kinematics must visit, parents first
+    dof: np.ndarray  # (nd,) joints with rotation unknowns
+    dof_rigid: np.ndarray  # (nd,) True: no own link (3 axes always)
+    dof_three: np.ndarray  # (nd,) twist observable: 3 axes when the twist is free
+    axis: np.ndarray  # (nd, 3) rest link axis in the parent frame (0 for rigid joints)
+    carries: np.ndarray  # (P, nd) point moved by the dof joint
+    slot_point: np.ndarray  # (O,) point observed by each observation slot (2L + 1)
+    col_joint: np.ndarray  # (ncol,) dof joint of each rotation unknown
+    col_axis: np.ndarray  # (ncol,) which of its (up to) three axes
+    col_carries: np.ndarray  # (P, ncol) float: the point moves with that unknown
+    col_onehot: np.ndarray  # (nd, ncol) float
+
+
+@lru_cache(maxsize=32)
+def _model(skeleton: Skeleton) -> _Model:
+    pm = point_map(skeleton)
+    plan = plan_for(skeleton)
+    parents = skeleton.parents
+
+    def chain(j: int) -> list[int]:  # j and its ancestors
+        out = []
+        while j >= 0:
+            out.append(j)
+            j = int(parents[j])
+        return out
+
+    need: set[int] = set()
+    for p in range(pm.n_points):
+        for j in (pm.joint[p], pm.end_of[p], pm.frame[p]):
+            if j >= 0:
+                need.update(chain(int(j)))
+    order = np.array(sorted(need), np.int64)
+    carries_all = np.zeros((pm.n_points, len(skeleton)), bool)
+    for p in range(pm.n_points):
+        if pm.frame[p] >= 0:
+            carries_all[p, chain(int(pm.frame[p]))] = True
+    dof = [j for j in order if plan.joints[j].kind != FIXED and carries_all[:, j].any()]
+    tips = skeleton.tip_offsets
+    rigid, three, axis = [], [], []
+    for a in dof:
+        own = plan.joints[a].kind == "link"
+        rigid.append(not own)
+        r = tips[a] / np.linalg.norm(tips[a]) if own else np.zeros(3)
+        axis.append(r)
+        three.append(not own or _twist_observable(skeleton, pm, carries_all, dof, a, r))
+    slot = np.concatenate([np.stack([pm.start, pm.tip], axis=1).reshape(-1), [pm.root]])
+    # two swing axes per joint, a third where the twist is observable (or no own link)
+    col_joint = np.array([d for d, t in enumerate(three) for _ in range(3 if t else 2)],
+                         np.int64)
+    col_axis = np.array([c for t in three for c in range(3 if t else 2)], np.int64)
+    carries = carries_all[:, dof]
+    onehot = np.zeros((len(dof), len(col_joint)))
+    onehot[col_joint, np.arange(len(col_joint))] = 1.0
+    return _Model(skeleton, pm, order, np.array(dof, np.int64), np.array(rigid, bool),
+                  np.array(three, bool), np.array(axis).reshape(-1, 3), carries,
+                  slot.astype(np.int64), col_joint, col_axis,
+                  carries[:, col_joint].astype(float), onehot)
+
+
+def _twist_observable(sk: Skeleton, pm: PointMap, carries: np.ndarray, dof: list[int],
+                      a: int, r: np.ndarray) -> bool:
+    """Whether some point a's twist moves lies off a's axis, counting only points not
+    re-oriented by a descendant with a free rotation of its own (conservatively: any
+    descendant link whose twist may be hand-held passes a's twist on)."""
+    rest = sk.rest_positions
+    tips = rest + sk.tip_offsets
+    for p in np.flatnonzero(carries[:, a]):
+        f = int(pm.frame[p])
+        between = []
+        while f != a and f >= 0:
+            between.append(f)
+            f = int(sk.parents[f])
+        if any(j in dof and not sk.joints[j].twist_link for j in between):
+            continue
+        pos = tips[pm.end_of[p]] if pm.end_of[p] >= 0 else rest[pm.joint[p]]
+        v = pos - rest[a]
+        if np.linalg.norm(np.cross(v, r)) > 1e-6 * max(np.linalg.norm(v), 1e-9):
+            return True
+    return False
+
+
+# --- projection ------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class _Views:
+    ortho: bool
+    M: np.ndarray  # (V, 3, 4) pinhole K[R|t]; orthographic: rows 0-1 are A | b
+    px_per_m: np.ndarray  # (V,) focal length in px (pinhole) or px per metre (ortho)
+
+
+def _views(rig: CameraRig, px_per_m: float) -> _Views:
+    if rig.method == "orthogonal":
+        M = []
+        for cam in rig.cameras:
+            A = px_per_m * cam.R[:2]
+            b = focal_pixel(rig, cam) - cam.R[:2] @ rig.focal_point
+            M.append(np.vstack([np.hstack([A, b[:, None]]), [0, 0, 0, 1.0]]))
+        return _Views(True, np.array(M), np.full(len(rig.cameras), px_per_m))
+    return _Views(False, np.array([c.P for c in rig.cameras]),
+                  np.array([c.K[0, 0] for c in rig.cameras]))
+
+
+def _project(views: _Views, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(K, N, 3) -> pixels (K, V, N, 2), d pixels / d P (K, V, N, 2, 3), in front (K, V, N)."""
+    M = views.M
+    h = np.einsum("vij,knj->kvni", M[:, :, :3], P) + M[None, :, None, :, 3]
+    if views.ortho:
+        D = np.broadcast_to(M[None, :, None, :2, :3], h.shape[:3] + (2, 3))
+        return h[..., :2], D, np.ones(h.shape[:3], bool)
+    z = h[..., 2]
+    front = z > 1e-9
+    zs = np.where(front, z, 1.0)
+    u = h[..., :2] / zs[..., None]
+    D = (M[None, :, None, :2, :3] - u[..., None] * M[None, :, None, 2:3, :3]) \
+        / zs[..., None, None]
+    return u, D, front
+
+
+# --- small batched rotation maths (matrices: Rodrigues is cheaper than scipy per step) ----
+
+def _rodrigues(w: np.ndarray) -> np.ndarray:
+    """(..., 3) rotation vectors -> (..., 3, 3)."""
+    th = np.linalg.norm(w, axis=-1)[..., None, None]
+    k = _skew(w)
+    small = th < 1e-8
+    ths = np.where(small, 1.0, th)
+    a = np.where(small, 1.0 - th ** 2 / 6, np.sin(ths) / ths)
+    b = np.where(small, 0.5 - th ** 2 / 24, (1 - np.cos(ths)) / ths ** 2)
+    return np.eye(3) + a * k + b * (k @ k)
+
+
+def _skew(w: np.ndarray) -> np.ndarray:
+    z = np.zeros(w.shape[:-1])
+    x, y, c = w[..., 0], w[..., 1], w[..., 2]
+    return np.stack([np.stack([z, -c, y], -1), np.stack([c, z, -x], -1),
+                     np.stack([-y, x, z], -1)], -2)
+
+
+def _perpendicular_basis(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(..., 3) unit vectors -> two unit vectors completing an orthonormal frame."""
+    other = np.where(np.abs(u[..., :1]) < 0.9, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    b1 = np.cross(u, other)
+    b1 /= np.linalg.norm(b1, axis=-1, keepdims=True)
+    return b1, np.cross(u, b1)
+
+
+# --- state: local rotations (K, J, 3, 3) and root (K, 3) --------------------
+
+def _fk(model: _Model, Q: np.ndarray, root: np.ndarray, scale: float
+        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World joint rotations (K, J, 3, 3), joint positions (K, J, 3) and points (K, P, 3)."""
+    sk, pm = model.skeleton, model.pm
+    W = np.zeros_like(Q)
+    x = np.zeros(Q.shape[:2] + (3,))
+    offs = sk.offsets * scale
+    for j in model.order:
+        p = sk.parents[j]
+        if p < 0:
+            W[:, j], x[:, j] = Q[:, j], root
+        else:
+            W[:, j] = W[:, p] @ Q[:, j]
+            x[:, j] = x[:, p] + W[:, p] @ offs[j]
+    P = np.zeros((Q.shape[0], pm.n_points, 3))
+    jp = pm.end_of < 0
+    P[:, jp] = x[:, pm.joint[jp]]
+    if (~jp).any():
+        e = pm.end_of[~jp]
+        P[:, ~jp] = x[:, e] + np.einsum("kjab,jb->kja", W[:, e], sk.tip_offsets[e] * scale)
+    return W, x, P
+
+
+def _impose_twist(model: _Model, Q: np.ndarray, twist: np.ndarray) -> None:
+    """Set the hand-entered twist (K, nd) degrees (NaN: free) about each link's rest axis,
+    keeping its direction: Q = swing(r -> Q r) · T(θ), as the analytic solve builds it."""
+    ks, ds = np.nonzero(np.isfinite(twist))
+    if not len(ks):
+        return
+    from .solve import shortest_arc
+
+    joints = model.dof[ds]
+    r = model.axis[ds]
+    d = np.einsum("nab,nb->na", Q[ks, joints], r)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    swing = Rotation.from_quat(shortest_arc(r, d))
+    t = Rotation.from_rotvec(np.deg2rad(twist[ks, ds])[:, None] * r)
+    Q[ks, joints] = (swing * t).as_matrix()
+
+
+def _bases(model: _Model, W: np.ndarray, twist: np.ndarray, frozen: np.ndarray
+           ) -> np.ndarray:
+    """(K, nd, 3, 3) world axes of each dof joint's unknowns (zero columns = not free)."""
+    sk = model.skeleton
+    K, nd = twist.shape
+    B = np.zeros((K, nd, 3, 3))
+    parents = sk.parents[model.dof]
+    Wp = np.where((parents >= 0)[None, :, None, None], W[:, np.maximum(parents, 0)], np.eye(3))
+    r_w = np.einsum("knab,nb->kna", Wp, model.axis)  # rest axis through the parent
+    u = np.einsum("knab,nb->kna", W[:, model.dof], model.axis)  # world link direction
+    b1, b2 = _perpendicular_basis(np.where(model.dof_rigid[None, :, None], [[0, 0, 1.0]], u))
+    held = np.isfinite(twist) & ~model.dof_rigid[None]
+    denom = 1.0 + np.einsum("kni,kni->kn", r_w, u)
+    ok = denom > 1e-6
+    for c, b in enumerate((b1, b2)):
+        coupling = np.where(held & ok, -np.einsum("kni,kni->kn", r_w, b) / np.where(ok, denom, 1),
+                            0.0)
+        B[..., c] = b + coupling[..., None] * u
+    B[..., 2] = u
+    three = (model.dof_three[None] & ~held) | model.dof_rigid[None]
+    B[model.dof_rigid[None].repeat(K, 0)] = np.eye(3)
+    B[..., 2] *= three[..., None]
+    B[frozen] = 0.0
+    return B
+
+
+def _gram(Dw: np.ndarray) -> np.ndarray:
+    """(K, V, P, 2, 3) -> (K, P, 3, 3): sum over views and rows of Dw^T Dw."""
+    return sum((Dw[..., a, :, None] * Dw[..., a, None, :]).sum(axis=1) for a in range(2))
+
+
+def _robust(e2: np.ndarray, loss: str, delta: float) -> tuple[np.ndarray, np.ndarray]:
+    """Squared residual lengths -> (cost, IRLS weight)."""
+    if loss == "l2" or delta <= 0:
+        return e2, np.ones_like(e2)
+    s = np.sqrt(e2)
+    if loss == "huber":
+        inside = s <= delta
+        return np.where(inside, e2, 2 * delta * s - delta ** 2), \
+            np.where(inside, 1.0, delta / np.maximum(s, 1e-300))
+    q = e2 / delta ** 2
+    return delta ** 2 * np.log1p(q), 1.0 / (1.0 + q)
+
+
+# --- observations ----------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class _Obs:
+    px: np.ndarray  # (K, V, O, 2) traced endpoints, slot 2l/2l+1 = link l start/tip, 2L = root
+    seen: np.ndarray  # (K, V, O)
+    twist: np.ndarray  # (K, nd) hand-entered twist of dof joints, degrees (NaN: none)
+    frozen: np.ndarray  # (K, nd) hand-set: do not move
+
+
+def _observations(model: _Model, rig: CameraRig, keys: Sequence[TraceKey],
+                  poses: Sequence[Pose]) -> _Obs:
+    links = model.pm.links
+    K, V, L = len(keys), len(rig.cameras), len(links)
+    px = np.zeros((K, V, 2 * L + 1, 2))
+    seen = np.zeros((K, V, 2 * L + 1), bool)
+    names = model.skeleton.names
+    dof_names = [names[j] for j in model.dof]
+    twist = np.full((K, len(model.dof)), np.nan)
+    frozen = np.zeros((K, len(model.dof)), bool)
+    for k, (key, pose) in enumerate(zip(keys, poses, strict=True)):
+        for v, view in enumerate(rig.names):
+            segs = key.segments.get(view, {})
+            for li, link in enumerate(links):
+                s = segs.get(link)
+                if s is not None:
+                    px[k, v, 2 * li: 2 * li + 2] = s
+                    seen[k, v, 2 * li: 2 * li + 2] = True
+            r = key.root.get(view)
+            if r is not None:
+                px[k, v, 2 * L], seen[k, v, 2 * L] = r, True
+        for d, name in enumerate(dof_names):
+            if name in key.twist and not model.dof_rigid[d]:
+                twist[k, d] = key.twist[name]
+            frozen[k, d] = pose.provenance.get(name) == HAND_SET
+    px = _undistort(rig, px, seen)
+    return _Obs(px, seen, np.where(frozen, np.nan, twist), frozen)
+
+
+def _undistort(rig: CameraRig, px: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """Calibrated cameras with lens distortion: fit to undistorted pixels (the model is
+    a pinhole)."""
+    out = px
+    for v, cam in enumerate(rig.cameras):
+        if rig.method == "calibrated" and np.any(cam.dist) and seen[:, v].any():
+            import cv2
+
+            out = px.copy() if out is px else out
+            pts = px[:, v][seen[:, v]].reshape(-1, 1, 2)
+            out[:, v][seen[:, v]] = cv2.undistortPoints(pts, cam.K, cam.dist, P=cam.K) \
+                .reshape(-1, 2)
+    return out
+
+
+# --- Levenberg-Marquardt, batched over keyframes -----------------------------
+
+@dataclass
+class _State:
+    Q: np.ndarray  # (K, J, 3, 3)
+    root: np.ndarray  # (K, 3)
+
+    def copy(self) -> _State:
+        return _State(self.Q.copy(), self.root.copy())
+
+    def take(self, mask: np.ndarray, other: _State) -> None:
+        self.Q[mask], self.root[mask] = other.Q[mask], other.root[mask]
+
+
+@dataclass(frozen=True, eq=False)
+class _Prior:
+    """Temporal pull: points towards `target` (K, P, 3) with strength (K,) px per metre."""
+
+    target: np.ndarray
+    strength: np.ndarray
+    delta: float
+
+
+class _Problem:
+    def __init__(self, model: _Model, views: _Views, obs: _Obs, params: ConstrainedParams,
+                 scale: float):
+        self.model, self.views, self.obs, self.params, self.scale = model, views, obs, params, scale
+        S = np.zeros((len(model.slot_point), model.pm.n_points))
+        S[np.arange(len(model.slot_point)), model.slot_point] = 1.0
+        self.scatter = S  # observation slot -> point
+
+    def evaluate(self, st: _State, prior: _Prior | None = None) -> dict[str, np.ndarray]:
+        W, x, P = _fk(self.model, st.Q, st.root, self.scale)
+        u, D, front = _project(self.views, P)
+        slot = self.model.slot_point
+        e = u[:, :, slot] - self.obs.px
+        seen = self.obs.seen & front[:, :, slot]
+        e2 = np.where(seen, np.einsum("kvoa,kvoa->kvo", e, e), 0.0)
+        rho, w = _robust(e2, self.params.loss, self.params.loss_px)
+        w = np.where(seen, w, 0.0)
+        cost = np.where(seen, rho, 0.0).sum(axis=(1, 2))
+        out = dict(W=W, x=x, P=P, D=D, e=e, e2=e2, w=w, seen=seen, cost=cost)
+        if prior is not None:
+            d = (P - prior.target) * prior.strength[:, None, None]
+            d2 = np.einsum("kpi,kpi->kp", d, d)
+            trho, tw = _robust(d2, "huber", prior.delta)
+            valid = np.isfinite(prior.target[..., 0])
+            out["cost"] = cost + np.where(valid, trho, 0.0).sum(axis=1)
+            out["prior_w"] = np.where(valid, tw * prior.strength[:, None] ** 2, 0.0)
+            out["prior_d"] = np.where(valid[..., None], P - prior.target, 0.0)
+        return out
+
+    def normal_equations(self, st: _State, ev: dict[str, np.ndarray]
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Gauss-Newton H (K, n, n), gradient g (K, n) and the column axes (K, ncol, 3).
+
+        Observations of one point in one view are first summed (weighted mean), so the
+        rows are 3 per point (its 3x3 information M_p), not 2 per endpoint and view."""
+        model = self.model
+        K, Np = st.root.shape[0], model.pm.n_points
+        w, e, D = ev["w"], ev["e"], ev["D"]
+        wsum = w @ self.scatter  # (K, V, P)
+        we = ((w[..., None] * e).transpose(0, 1, 3, 2) @ self.scatter).transpose(0, 1, 3, 2)
+        Dw = D * np.sqrt(wsum)[..., None, None]
+        M = _gram(Dw)
+        b = (D * we[..., None]).sum(axis=(1, 3))  # (K, P, 3)
+        if "prior_w" in ev:
+            M = M + ev["prior_w"][..., None, None] * np.eye(3)
+            b = b + ev["prior_w"][..., None] * ev["prior_d"]
+        B = _bases(model, ev["W"], self.obs.twist, self.obs.frozen)  # (K, nd, 3, 3)
+        axes = B.transpose(0, 1, 3, 2)[:, model.col_joint, model.col_axis]  # (K, ncol, 3)
+        # dP/dc = axis_c x (P - x_a) for the points joint a carries (doc string above)
+        arm = ev["P"][:, :, None, :] - ev["x"][:, None, model.dof[model.col_joint], :]
+        ax = axes[:, None]
+        cols = np.stack([ax[..., 1] * arm[..., 2] - ax[..., 2] * arm[..., 1],
+                         ax[..., 2] * arm[..., 0] - ax[..., 0] * arm[..., 2],
+                         ax[..., 0] * arm[..., 1] - ax[..., 1] * arm[..., 0]], axis=2)
+        cols *= model.col_carries[None, :, None, :]  # (K, P, 3, ncol)
+        n = 3 + cols.shape[-1]
+        JP = np.empty((K, Np, 3, n))
+        JP[..., :3] = np.eye(3)
+        JP[..., 3:] = cols
+        T = np.einsum("kpij,kpjn->kpin", M, JP, optimize=True).reshape(K, -1, n)
+        JPf = JP.reshape(K, -1, n)
+        H = JPf.transpose(0, 2, 1) @ T
+        g = (JPf.transpose(0, 2, 1) @ b.reshape(K, -1, 1))[..., 0]
+        return H, g, axes
+
+    def step(self, st: _State, ev: dict[str, np.ndarray], axes: np.ndarray, H: np.ndarray,
+             g: np.ndarray, lam: np.ndarray) -> _State:
+        model = self.model
+        n = g.shape[1]
+        diag = np.einsum("kii->ki", H)
+        floor = 1e-9 * diag.mean(axis=1, keepdims=True) + 1e-12
+        A = H.copy()
+        A[:, np.arange(n), np.arange(n)] += lam[:, None] * diag + floor
+        delta = -np.linalg.solve(A, g[..., None])[..., 0]
+        new = st.copy()
+        new.root += delta[:, :3]
+        # world rotation vector per dof joint: the sum of its columns' axis * coefficient
+        omega = np.einsum("nc,kci->kni", model.col_onehot, delta[:, 3:, None] * axes)
+        parents = model.skeleton.parents[model.dof]
+        Wp = np.where((parents >= 0)[None, :, None, None], ev["W"][:, np.maximum(parents, 0)],
+                      np.eye(3))
+        local = np.einsum("knba,knb->kna", Wp, omega)  # parent-frame rotation vector
+        new.Q[:, model.dof] = _rodrigues(local) @ st.Q[:, model.dof]
+        _impose_twist(model, new.Q, self.obs.twist)
+        return new
+
+    def solve(self, st: _State, iterations: int, prior: _Prior | None = None) -> _State:
+        K = st.root.shape[0]
+        lam = np.full(K, 1e-3)
+        ev = self.evaluate(st, prior)
+        for _ in range(iterations):
+            H, g, axes = self.normal_equations(st, ev)
+            trial = self.step(st, ev, axes, H, g, lam)
+            tev = self.evaluate(trial, prior)
+            better = tev["cost"] <= ev["cost"] * (1 + 1e-12) + 1e-18
+            # accept per keyframe; a rejected keyframe retries with more damping
+            st.take(better, trial)
+            ev = {name: np.where(better.reshape((-1,) + (1,) * (arr.ndim - 1)), arr, ev[name])
+                  for name, arr in tev.items()}
+            lam = np.where(better, np.maximum(lam / 3, 1e-7), lam * 10)
+        return st
+
+
+# --- public API ------------------------------------------------------------
+
+def estimate_scale(rig: CameraRig, skeleton: Skeleton, keys: Sequence[TraceKey]) -> float:
+    """Median ratio of triangulated link lengths to the skeleton's (links >= 10 cm):
+    px per metre for an orthogonal rig, actor/skeleton size for a metric one."""
+    from .triangulate import triangulate_keys
+
+    lengths = np.linalg.norm(skeleton.tip_offsets, axis=1)
+    ratios = []
+    for seg in triangulate_keys(rig, list(keys), skeleton.links):
+        for name, s in seg.segments.items():
+            ref = lengths[skeleton.index(name)]
+            if ref >= 0.10:
+                ratios.append(np.linalg.norm(s[1] - s[0]) / ref)
+    if not ratios:
+        raise ValueError("no traced link of 10 cm or more to estimate the figure scale from")
+    return float(np.median(ratios))
+
+
+def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKey],
+                      init: Sequence[Pose], params: ConstrainedParams = ConstrainedParams()
+                      ) -> ConstrainedResult:
+    """Fit every keyframe (sorted by frame) starting from `init` (the analytic solve,
+    one pose per key, same frames). Returns the poses and per-key residuals."""
+    if params.loss not in LOSSES:
+        raise ValueError(f"unknown loss {params.loss!r}; use one of {LOSSES}")
+    by_frame = {p.frame: p for p in init}
+    keys = sorted(keys, key=lambda k: k.frame)
+    missing = [k.frame for k in keys if k.frame not in by_frame]
+    if missing:
+        raise ValueError(f"no initial pose for keyframes {missing}")
+    poses0 = [by_frame[k.frame] for k in keys]
+    scale = params.scale if params.scale > 0 else estimate_scale(rig, skeleton, keys)
+    model = _model(skeleton)
+    ortho = rig.method == "orthogonal"
+    views = _views(rig, scale if ortho else 1.0)
+    fig_scale = 1.0 if ortho else scale
+    obs = _observations(model, rig, keys, poses0)
+    quats0 = np.array([p.quats for p in poses0]).reshape(-1, len(skeleton), 4)
+    root0 = np.array([p.root for p in poses0]).reshape(-1, 3)
+    Q0 = Rotation.from_quat(quats0.reshape(-1, 4)).as_matrix().reshape(quats0.shape[:2] + (3, 3))
+    if ortho:  # the analytic solve leaves pixel data at the rest root: start from the mark
+        root0 = _ortho_root_start(rig, obs, model, Q0, root0, views, fig_scale)
+    st = _State(Q0.copy(), root0.copy())
+    _impose_twist(model, st.Q, obs.twist)
+    prob = _Problem(model, views, obs, params, fig_scale)
+    start = prob.evaluate(_State(Q0, root0))
+    st = prob.solve(st, params.iterations)
+    moved = None
+    if params.temporal > 0 and len(keys) >= 3:
+        times = np.array([k.frame for k in keys], float)
+        before = prob.evaluate(st)["P"]
+        strength = params.temporal * _px_per_m(views, st.root)
+        for _ in range(params.temporal_sweeps):
+            target = interior_targets(prob.evaluate(st)["P"], times)
+            st = prob.solve(st, 2, _Prior(target, strength, params.temporal_px))
+        moved = movement(before, prob.evaluate(st)["P"]) * 1000.0 / fig_scale
+    end = prob.evaluate(st)
+    quats = Rotation.from_matrix(st.Q.reshape(-1, 3, 3)).as_quat().reshape(quats0.shape)
+    out = [Pose(skeleton, p.frame, st.root[k].copy(), _keep_sign(quats[k], p.quats),
+                dict(p.provenance)) for k, p in enumerate(poses0)]
+    return ConstrainedResult(out, _rms(start), _rms(end), _link_rms(end, len(model.pm.links)),
+                             float(scale), moved)
+
+
+def _keep_sign(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Same hemisphere as the initial quaternions (q and -q are one rotation)."""
+    flip = np.einsum("ji,ji->j", q, ref) < 0
+    return np.where(flip[:, None], -q, q)
+
+
+def _px_per_m(views: _Views, root: np.ndarray) -> np.ndarray:
+    """(K,) pixels per metre at the figure, averaged over views: turns 3D distances into
+    the pixel units of the reprojection cost."""
+    if views.ortho:
+        return np.full(len(root), views.px_per_m.mean())
+    depth = np.einsum("vj,kj->kv", views.M[:, 2, :3], root) + views.M[None, :, 2, 3]
+    f = views.px_per_m[None]
+    return np.mean(f / np.maximum(depth, 1e-6), axis=1)
+
+
+def _ortho_root_start(rig: CameraRig, obs: _Obs, model: _Model, Q: np.ndarray,
+                      root: np.ndarray, views: _Views, scale: float) -> np.ndarray:
+    """Root placement for orthographic views is linear: one least-squares step."""
+    prob = _Problem(model, views, obs, ConstrainedParams(loss="l2"), scale)
+    st = _State(Q.copy(), root.copy())
+    ev = prob.evaluate(st)
+    M = np.einsum("kvo,kvoai,kvoaj->kij", ev["seen"].astype(float),
+                  ev["D"][:, :, model.slot_point], ev["D"][:, :, model.slot_point])
+    b = np.einsum("kvoai,kvoa->ki", ev["D"][:, :, model.slot_point],
+                  np.where(ev["seen"][..., None], ev["e"], 0.0))
+    ok = np.linalg.matrix_rank(M) == 3
+    new = root.copy()
+    new[ok] -= np.linalg.solve(M[ok], b[ok][..., None])[..., 0]
+    return new
+
+
+def _rms(ev: dict[str, np.ndarray]) -> np.ndarray:
+    n = ev["seen"].sum(axis=(1, 2))
+    return np.sqrt(ev["e2"].sum(axis=(1, 2)) / np.maximum(n, 1))
+
+
+def _link_rms(ev: dict[str, np.ndarray], L: int) -> np.ndarray:
+    e2 = ev["e2"][:, :, :2 * L].reshape(ev["e2"].shape[0], -1, L, 2)
+    n = ev["seen"][:, :, :2 * L].reshape(e2.shape).sum(axis=(1, 3))
+    with np.errstate(invalid="ignore"):
+        return np.where(n > 0, np.sqrt(e2.sum(axis=(1, 3)) / np.maximum(n, 1)), np.nan)
+
+
+def params_from(values: Mapping[str, Any]) -> ConstrainedParams:
+    fields = ConstrainedParams.__dataclass_fields__
+    return ConstrainedParams(**{k: v for k, v in values.items() if k in fields})

@@ -1,0 +1,137 @@
+"""Connected stick figures: merge the traced endpoints that denote the same joint.
+
+An animator drawing a connected figure draws each joint once, but a trace stores every
+link as its own segment, so a joint appears as the tip of its parent's link and as the
+start of its own (and of siblings that start at the same place). Hand tracing puts these
+endpoints a pixel or three apart; averaging them per view before triangulation gives
+every link the same, better estimate of the shared joint. The weights are the segments'
+pixel lengths, so a short link (hand, neck) is pinned to the end of its long neighbour
+rather than dragging it. Figures traced as free segments (`TraceKey.connected` False,
+as in the thesis) are left untouched.
+
+`point_map` names, for a skeleton, the distinct skeleton points the segment endpoints
+denote; the constrained solve uses the same map.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from nodes.anim.skeleton import Skeleton
+from nodes.anim.trace import TraceKey
+
+ZERO = 1e-12
+
+
+@dataclass(frozen=True, eq=False)
+class PointMap:
+    """Distinct points of a skeleton that traced endpoints denote.
+
+    Point i is the position of joint `joint[i]` when `end_of[i] < 0`, else the end site of
+    joint `end_of[i]`. It moves with the rotation of joint `frame[i]` and its ancestors."""
+
+    links: tuple[str, ...]  # skeleton.links, the order of `start` and `tip`
+    start: np.ndarray  # (L,) point of each link's joint
+    tip: np.ndarray  # (L,) point of each link's tip
+    root: int  # point of the root joint (the root mark)
+    joint: np.ndarray  # (P,) representative joint of a joint point (-1 for end sites)
+    end_of: np.ndarray  # (P,) joint whose end site the point is (-1 for joint points)
+    frame: np.ndarray  # (P,) joint whose frame holds the point (-1: world, the root)
+
+    @property
+    def n_points(self) -> int:
+        return len(self.joint)
+
+
+@lru_cache(maxsize=32)
+def point_map(skeleton: Skeleton) -> PointMap:
+    keys: dict[tuple, int] = {}
+    joint: list[int] = []
+    end_of: list[int] = []
+    frame: list[int] = []
+
+    def add(key: tuple, j: int, e: int, f: int) -> int:
+        if key not in keys:
+            keys[key] = len(joint)
+            joint.append(j)
+            end_of.append(e)
+            frame.append(f)
+        return keys[key]
+
+    def joint_point(c: int) -> int:
+        p = int(skeleton.parents[c])
+        if p < 0:
+            return add(("root",), c, -1, -1)
+        off = skeleton.offsets[c]
+        if np.linalg.norm(off) < ZERO:  # a zero offset sits on its parent, whatever rotates
+            return joint_point(p)
+        # same parent and offset: the same point in every pose
+        return add(("off", p, tuple(np.round(off, 9))), c, -1, p)
+
+    starts, tips = [], []
+    for i in skeleton.link_indices:
+        starts.append(joint_point(int(i)))
+        t = skeleton.tip_index(int(i))
+        tips.append(joint_point(t) if t is not None else add(("end", int(i)), -1, int(i), int(i)))
+    root = joint_point(0)
+    return PointMap(tuple(skeleton.links), np.array(starts, np.int64), np.array(tips, np.int64),
+                    root, np.array(joint, np.int64), np.array(end_of, np.int64),
+                    np.array(frame, np.int64))
+
+
+def merged_view(pm: PointMap, segments: dict[str, np.ndarray], root: np.ndarray | None,
+                weighting: str = "length") -> tuple[dict[str, np.ndarray], np.ndarray | None]:
+    """One view: link -> (2, 2) segments and the root mark, with endpoints of the same
+    point replaced by their weighted mean. The root mark weighs as much as the mean
+    segment of its group (it has no length of its own)."""
+    col = {n: c for c, n in enumerate(pm.links)}
+    acc = np.zeros((pm.n_points, 2))
+    wsum = np.zeros(pm.n_points)
+    count = np.zeros(pm.n_points)
+    for name, seg in segments.items():
+        c = col.get(name)
+        if c is None:
+            continue
+        w = float(np.linalg.norm(seg[1] - seg[0])) if weighting == "length" else 1.0
+        w = max(w, 1e-6)  # a zero-length segment still counts, barely
+        for p, pt in ((pm.start[c], seg[0]), (pm.tip[c], seg[1])):
+            acc[p] += w * pt
+            wsum[p] += w
+            count[p] += 1
+    if root is not None:
+        p = pm.root
+        w = wsum[p] / count[p] if count[p] else 1.0
+        acc[p] += w * np.asarray(root, float)
+        wsum[p] += w
+    mean = acc / np.maximum(wsum, 1e-300)[:, None]
+    out = {}
+    for name, seg in segments.items():
+        c = col.get(name)
+        out[name] = np.array(seg, float) if c is None else \
+            np.stack([mean[pm.start[c]], mean[pm.tip[c]]])
+    return out, (None if root is None else mean[pm.root].copy())
+
+
+def merge_key(skeleton: Skeleton, key: TraceKey, weighting: str = "length") -> TraceKey:
+    """The keyframe with shared joints merged per view (unchanged if drawn unconnected)."""
+    if not key.connected:
+        return key
+    pm = point_map(skeleton)
+    segs, roots = {}, {}
+    for view, links in key.segments.items():
+        segs[view], r = merged_view(pm, dict(links), key.root.get(view), weighting)
+        if r is not None:
+            roots[view] = r
+    for view, r in key.root.items():  # a root mark in a view with no segments stays
+        roots.setdefault(view, r)
+    return TraceKey(frame=key.frame, segments=segs, twist=key.twist, root=roots,
+                    provenance=key.provenance, connected=key.connected)
+
+
+def merge_keys(skeleton: Skeleton, keys: Sequence[TraceKey], weighting: str = "length"
+               ) -> list[TraceKey]:
+    return [merge_key(skeleton, k, weighting) for k in keys]
