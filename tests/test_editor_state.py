@@ -229,3 +229,9 @@ def test_viewer_edits_are_fresh_json_values():
     reg = editor_nodes.registry()
     assert edits.trace_param(reg.get("test.stick_trace")) == "trace"
     assert palette.search(reg.types(), "")[0].category == "rotoscope"
+
+
+def test_free_position_avoids_nodes(st):
+    st.add_node("test.value", (40, 40))
+    x, y = st.free_position()
+    assert (x, y) != (40.0, 40.0) and (abs(x - 40) > 200 or abs(y - 40) > 130)

@@ -263,7 +263,7 @@ class Editor:
         x, y = dpg.get_mouse_pos(local=False)
         ex, ey = dpg.get_item_rect_min(self.nodes.editor)
         pos = (max(10.0, x - ex), max(10.0, y - ey)) if dpg.is_item_hovered(
-            self.nodes.editor) else (40.0 + 30 * (len(self.state.graph.nodes) % 8), 40.0)
+            self.nodes.editor) else self.state.free_position()
         self.state.add_node(type_name, pos)
 
     def frame_all(self) -> None:

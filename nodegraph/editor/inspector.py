@@ -70,7 +70,11 @@ class InspectorPanel:
             dpg.add_text("unknown node type: its params are kept as read", parent=p)
             return
         for spec in specs_for(node.type, node.params):
-            self._widget(nid, spec)
+            try:
+                self._widget(nid, spec)
+            except Exception as exc:  # one odd value must not take the inspector down
+                dpg.add_text(f"{spec.param}: cannot show ({exc})", parent=p,
+                             color=theme.STATUS["error"])
 
     def _widget(self, nid: str, s: WidgetSpec) -> None:
         p, user = self.group, (nid, s.param)
@@ -94,6 +98,7 @@ class InspectorPanel:
         elif s.kind == "input_int":
             w = dpg.add_input_int(default_value=s.value, **kw)
         elif s.kind == "checkbox":
+            kw.pop("width")
             w = dpg.add_checkbox(default_value=s.value, callback=self._changed, **kw)
             commit_on_release = False
         elif s.kind == "combo":

@@ -276,6 +276,16 @@ class EditorState:
     def select_all(self) -> None:
         self.selection = list(self.graph.nodes)
 
+    def free_position(self, near: tuple[float, float] = (40.0, 40.0)) -> tuple[float, float]:
+        """The first grid spot from `near` that no node covers (nodes are ~200 x 130)."""
+        taken = [n.pos for n in self.graph.nodes.values()]
+        for row in range(40):
+            for col in range(8):
+                x, y = near[0] + 230 * col, near[1] + 150 * row
+                if all(abs(x - px) > 200 or abs(y - py) > 130 for px, py in taken):
+                    return (x, y)
+        return near
+
     def frame_all(self) -> tuple[float, float, float, float] | None:
         """Bounds (x0, y0, x1, y1) of every node position, for the view to fit."""
         if not self.graph.nodes:

@@ -1,0 +1,73 @@
+"""Helpers for the GUI scripts (each runs in its own process under Xvfb: one viewport each)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/ (editor_nodes)
+
+import numpy as np  # noqa: E402
+
+
+def frames(ed, n: int = 3):
+    for _ in range(n):
+        yield
+
+
+def wait(ed, seconds: float):
+    """Render frames for a while (input events need a few frames to arrive)."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        yield
+
+
+def xdo(*args: object) -> None:
+    subprocess.run(["xdotool", *map(str, args)], check=True)
+
+
+def screen_xy(ed, item: int, fx: float = 0.5, fy: float = 0.5) -> tuple[int, int]:
+    """Screen pixel at a fraction of an item's rectangle (viewport sits at 0,0 under Xvfb)."""
+    dpg = ed.dpg
+    vx, vy = dpg.get_viewport_pos()
+    x0, y0 = dpg.get_item_rect_min(item)
+    x1, y1 = dpg.get_item_rect_max(item)
+    return int(vx + x0 + fx * (x1 - x0)), int(vy + y0 + fy * (y1 - y0))
+
+
+def drag(ed, a: tuple[float, float], b: tuple[float, float], steps: int = 6,
+         button: int = 1, keys: tuple[str, ...] = ()):
+    """A real pointer drag a -> b, ~100 ms between steps."""
+    xdo("mousemove", int(a[0]), int(a[1]))
+    yield from wait(ed, 0.15)
+    for k in keys:
+        xdo("keydown", k)
+    xdo("mousedown", button)
+    yield from wait(ed, 0.15)
+    for i in range(1, steps + 1):
+        t = i / steps
+        xdo("mousemove", int(a[0] + t * (b[0] - a[0])), int(a[1] + t * (b[1] - a[1])))
+        yield from wait(ed, 0.1)
+    xdo("mouseup", button)
+    for k in keys:
+        xdo("keyup", k)
+    yield from wait(ed, 0.2)
+
+
+def pixel(path: Path, xy: tuple[float, float]) -> np.ndarray:
+    import cv2
+
+    img = cv2.imread(str(path))
+    assert img is not None, f"{path} is not an image"
+    return img[int(xy[1]), int(xy[0])][::-1].astype(int)  # RGB
+
+
+def near(rgb: np.ndarray, want: tuple[int, int, int], tol: int = 40) -> bool:
+    return bool(np.all(np.abs(np.asarray(rgb) - want) <= tol))
+
+
+def check(cond: bool, what: str) -> None:
+    if not cond:
+        raise AssertionError(what)

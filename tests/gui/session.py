@@ -1,0 +1,120 @@
+"""Scripted session: palette add, link, param edit, trace segment, timing handle, undo/redo,
+save; then the saved document and key pixels of the screenshot are checked.
+
+usage: python session.py OUT_DIR"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import editor_nodes
+from common import check, frames, near, pixel
+
+from nodegraph.editor import app, theme
+from nodegraph.editor.state import EditorState
+
+OUT = Path(sys.argv[1])
+failures: list[str] = []
+
+
+def script(ed):
+    s, dpg = ed.state, ed.dpg
+    yield from frames(ed, 3)
+    # 1. add a node from the palette: Tab, type, Enter
+    ed.open_palette()
+    dpg.set_value(ed.palette_input, "add")
+    ed._palette_search(None, "add")
+    yield
+    check(ed._palette_hits[0] == "test.add", f"palette top hit {ed._palette_hits[:3]}")
+    ed.palette_accept()
+    ed.settle()
+    check("add" in s.graph.nodes, f"node not added: {list(s.graph.nodes)}")
+    check(not dpg.is_item_shown(ed.palette), "palette still open")
+    # 2. link through the editor's link callback (output attr, input attr), then a refusal
+    s.add_node("test.value", (40, 420))
+    ed.settle()
+    src, dst = ed.nodes.ref_attr["value.x"], ed.nodes.ref_attr["add.a"]
+    ed.nodes._on_link(None, (src, dst))
+    ed.settle()
+    check(s.graph.source_of("add.a") == "value.x", "link not made")
+    check(len(ed.nodes.link_items) == 4, f"links drawn: {len(ed.nodes.link_items)}")
+    ed.nodes._on_link(None, (ed.nodes.ref_attr["front_video.video"], ed.nodes.ref_attr["add.b"]))
+    yield
+    check("type mismatch" in s.status.text, f"refusal not explained: {s.status.text}")
+    # 3. edit a param in the inspector: select, set the slider, release
+    s.selection = ["value"]
+    ed.settle()
+    w = ed.inspector.widgets["value"]
+    dpg.set_value(w, 4.5)
+    ed.inspector._committed(None, w)
+    ed.settle()
+    check(s.graph.value("add.x") == 4.5, f"add.x = {s.graph.value('add.x')}")
+    check("evaluated value, add" in s.status.text, f"status: {s.status.text}")
+    # 4. draw a segment in the trace viewer (the panel's commit path; gestures.py drags)
+    s.selection = ["trace"]
+    s.follow_selection()
+    s.frame = 12
+    ed.settle()
+    ed.trace.link = "head"
+    ed.trace.commit_segment("front", "head", [[150.0, 60.0], [200.0, 20.0]])
+    ed.settle()
+    key = s.graph.value("trace.trace")[12]
+    check(key.segments["front"]["head"].tolist() == [[150, 60], [200, 20]], "segment not set")
+    # 5. the timing handle: a slope written by the curves viewer
+    s.selection = ["timing"]
+    s.follow_selection()
+    dpg.set_value(ed.right_tabs, ed.curves_tab)
+    ed.settle()
+    check(len(ed.curves.handle_items()) == 3, f"handles: {len(ed.curves.handle_items())}")
+    ed.curves.set_slope(1, 2.0)
+    ed.settle()
+    check(s.graph.value("timing.timing").slopes == (1.0, 2.0, 1.0), "slope not written")
+    # 6. undo the slope and the segment, redo both
+    s.undo()
+    s.undo()
+    ed.settle()
+    check(s.graph.value("timing.timing").slopes == (1.0, 1.0, 1.0), "undo slope")
+    check("head" not in s.graph.value("trace.trace")[12].segments["front"] or
+          s.graph.value("trace.trace")[12].segments["front"]["head"].tolist() != [[150, 60],
+                                                                                 [200, 20]],
+          "undo segment")
+    s.redo()
+    s.redo()
+    ed.settle()
+    check(s.graph.value("timing.timing").slopes == (1.0, 2.0, 1.0), "redo slope")
+    # 7. save, and a screenshot with the trace and 3D viewers showing
+    check(s.save(OUT / "session.graph.json"), f"save: {s.status.text}")
+    s.selection = ["trace", "solve"]
+    s.follow_selection()
+    dpg.set_value(ed.right_tabs, ed.view3d_tab)
+    shot = ed.screenshot(OUT / "session.png")
+    a, b = ed.trace.to_screen("front", [[150.0, 60.0], [200.0, 20.0]])
+    mid = (a + b) / 2 + ed.dpg.get_item_rect_min(ed.trace.drawlist)
+    check(near(pixel(shot, mid), theme.SELECTED[:3], 60), f"segment pixel {pixel(shot, mid)}")
+    title = ed.dpg.get_item_rect_min(ed.nodes.node_items["add"])
+    check(near(pixel(shot, (title[0] + 30, title[1] + 6)), theme.CATEGORY["editing"], 40),
+          f"editing title colour {pixel(shot, (title[0] + 30, title[1] + 6))}")
+
+
+def main() -> int:
+    OUT.mkdir(parents=True, exist_ok=True)
+    g = editor_nodes.sample_graph()
+    st = EditorState(g)
+    rc = app.run(st, size=(1280, 780), script=script)
+    doc = json.loads((OUT / "session.graph.json").read_text())
+    check(doc["format"] == "rotograph.graph", "saved format")
+    check(["value.x", "add.a"] in doc["links"], "saved link")
+    check(doc["nodes"]["value"]["params"]["value"] == 4.5, "saved param")
+    check(doc["nodes"]["timing"]["params"]["slopes"] == [1.0, 2.0, 1.0], "saved slopes")
+    key12 = next(k for k in doc["nodes"]["trace"]["params"]["trace"]["keyframes"]
+                 if k["frame"] == 12)
+    check(key12["segments"]["front"]["head"] == [[150.0, 60.0], [200.0, 20.0]], "saved segment")
+    check(doc["nodes"]["add"]["pos"] != [0, 0], "saved position")
+    print("session ok")
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())
