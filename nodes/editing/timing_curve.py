@@ -12,7 +12,9 @@ clock u (seconds of the clip it reads). It is built from simple, well-behaved co
 - an ease per keyframe (slow-in/slow-out: the motion cushions into and out of the key);
 - a hold per keyframe (freeze the key pose for exactly N output frames).
 
-Those give a strictly increasing piecewise-linear clock (flat only inside holds), which is
+Those give a strictly increasing piecewise-linear clock (flat only inside holds), whose
+speed changes at the keyframe knots and, where two neighbouring cells renormalise by
+different amounts, at the cell boundaries (the middles of the intervals). It is
 turned into a clamped cubic B-spline by Schoenberg's variation-diminishing form: control
 points sampled at the Greville abscissae. That form reproduces straight lines exactly
 (identity stays identity), keeps a monotone polygon monotone, is local, and lands its
@@ -316,7 +318,7 @@ def build_timing_curve(motion_keys: Sequence[float], motion_duration: float, fps
     tb[-1], ub[-1] = T, float(keys[-1])  # exact ends, whatever the rounding of the cells
     tb_a, ub_a = np.asarray(tb), np.asarray(ub)
     knots, coeffs = _schoenberg(tb_a, ub_a, holds)
-    key_times = _key_times(tb_a, ub_a, keys, holds)
+    key_times = _key_times(tb_a, ub_a, keys)
     return TimingCurve(fps=float(fps), n_frames=int(n_frames), knots=knots, coeffs=coeffs,
                        motion_keys=keys, labels=tuple(lab), controls=ctl, key_times=key_times,
                        knot_times=knot_times, knot_motion=knot_motion,
@@ -353,8 +355,7 @@ def _breakpoints(motion_keys: Sequence[float], duration: float,
     return np.asarray(pts), out_lab
 
 
-def _key_times(tb: np.ndarray, ub: np.ndarray, keys: np.ndarray,
-               holds: list[tuple[float, float]]) -> np.ndarray:
+def _key_times(tb: np.ndarray, ub: np.ndarray, keys: np.ndarray) -> np.ndarray:
     """Output time at which the polyline first reaches each keyframe."""
     out = np.empty(len(keys))
     for i, k in enumerate(keys):
