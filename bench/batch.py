@@ -64,7 +64,7 @@ def timed_batch(client, template: Path, shots: Path, out: Path, **kw) -> float:
     if report.failed:
         raise SystemExit(f"batch failed: {report.failed[0].errors}")
     LAST.clear()
-    LAST.extend(o.seconds for o in report.outcomes)
+    LAST.extend(o.result.get("seconds", o.seconds) for o in report.outcomes)
     return time.perf_counter() - t0
 
 

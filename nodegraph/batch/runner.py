@@ -155,6 +155,7 @@ def _run(client: Any, opts: BatchOptions, payloads: list[dict[str, Any]],
     bar = _bar(opts, len(payloads))
     by_future: dict[Any, dict[str, Any]] = {}
     pending = as_completed()
+    started = {p["shot"]: time.perf_counter() for p in payloads}  # wall time incl. chunks
     for p in payloads:
         fut = client.submit(tasks.run_shot, p, key=_key("shot", p), pure=False)
         by_future[fut] = p
@@ -168,7 +169,7 @@ def _run(client: Any, opts: BatchOptions, payloads: list[dict[str, Any]],
             by_future[final] = p
             pending.add(final)
             continue
-        o = ShotOutcome(p["shot"], res["status"], res.get("seconds", 0.0),
+        o = ShotOutcome(p["shot"], res["status"], time.perf_counter() - started[p["shot"]],
                         mf.relative_files(res.get("files", []), out), res.get("errors", []), res)
         outcomes.append(o)
         _record(manifest, o, digests.get(o.name), out)
