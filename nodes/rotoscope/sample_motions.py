@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
+from scipy.spatial.transform import Rotation
 
-from nodes.anim.motion import Clip
+from nodes.anim.motion import Clip, euler_to_quats, quats_to_euler, unwrap_degrees
 from nodes.anim.skeleton import Skeleton, humanoid17
 
 Z, X, Y = 0, 1, 2  # channel columns of the 'ZXY' order
@@ -26,21 +27,58 @@ def _channels(skeleton: Skeleton, n: int) -> np.ndarray:
     return np.zeros((n, len(skeleton), 3))
 
 
+STANCE = 0.6  # fraction of a stride each foot is planted
+ANKLE_H = 0.06  # ankle height of a flat foot whose toe touches the floor (humanoid17)
+
+
+def _root_forward(phase: np.ndarray) -> np.ndarray:
+    # Two speed peaks per stride: the body falls forward onto each foot.
+    stride = WALK_SPEED * WALK_PERIOD
+    return WALK_START_Z + stride * phase + 0.012 * np.sin(4 * np.pi * phase)
+
+
+def _foot_track(phase: np.ndarray, offset: float) -> tuple[np.ndarray, np.ndarray]:
+    """(forward z, ankle height) of a foot whose stance starts at stride phase `offset`:
+    planted exactly during stance, an eased arc in swing."""
+    stride = WALK_SPEED * WALK_PERIOD
+    local = phase - offset
+    cycle = np.floor(local)
+    tau = local - cycle
+    plant = _root_forward(offset + cycle + STANCE / 2)  # under the body at mid-stance
+    swing = np.clip((tau - STANCE) / (1 - STANCE), 0.0, 1.0)
+    z = plant + stride * (0.5 - 0.5 * np.cos(np.pi * swing))
+    lift = np.where(tau > STANCE, 0.07 * np.sin(np.pi * swing), 0.0)
+    return z, ANKLE_H + lift
+
+
+def _rx(angles: np.ndarray) -> Rotation:
+    return Rotation.from_rotvec(np.outer(angles, [1.0, 0.0, 0.0]))
+
+
+def _leg_ik(hip: np.ndarray, ankle: np.ndarray, thigh: float, shin: float
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """World X-rotations (thigh, shin) of a two-link leg reaching the ankle, knee forward."""
+    d = ankle - hip
+    dist = np.linalg.norm(d[:, 1:], axis=1)
+    toward = np.arctan2(-d[:, 2], -d[:, 1])
+    a = np.arccos(np.clip((thigh**2 + dist**2 - shin**2) / (2 * thigh * dist), -1, 1))
+    b = np.arccos(np.clip((shin**2 + dist**2 - thigh**2) / (2 * shin * dist), -1, 1))
+    return toward - a, toward + b
+
+
 def walk_motion(times: np.ndarray, skeleton: Skeleton | None = None
                 ) -> tuple[np.ndarray, np.ndarray]:
-    """Root (F, 3) and channels (F, J, 3) of a walk toward +Z at the given times (seconds)."""
+    """Root (F, 3) and channels (F, J, 3) of a walk toward +Z at the given times (seconds).
+
+    The upper body swings sinusoidally; the feet are planted exactly during stance and the
+    legs reach them by two-link IK, so support-foot methods (V(t), footholds) see real
+    contacts rather than sliding feet."""
     sk = skeleton or humanoid17()
     t = np.asarray(times, float)
-    p = 2 * np.pi * t / WALK_PERIOD
+    phase = t / WALK_PERIOD
+    p = 2 * np.pi * phase
     ch = _channels(sk, t.size)
     j = sk.index
-    for side, phase in (("Left", 0.0), ("Right", np.pi)):
-        q = p + phase
-        hip = -16.0 * np.sin(q)
-        knee = 6.0 + 38.0 * np.maximum(0.0, np.cos(q)) ** 2  # flexes during the swing
-        ch[:, j(f"{side}UpLeg"), X] = hip
-        ch[:, j(f"{side}Leg"), X] = knee
-        ch[:, j(f"{side}Foot"), X] = -0.7 * (hip + knee)  # keeps the sole near level
     ch[:, j("LeftArm"), Z] = -72.0
     ch[:, j("RightArm"), Z] = 72.0
     ch[:, j("LeftArm"), Y] = 18.0 * np.sin(p)  # arms swing against the legs
@@ -52,10 +90,21 @@ def walk_motion(times: np.ndarray, skeleton: Skeleton | None = None
     ch[:, j("Chest"), Y] = -9.0 * np.sin(p)  # counter-twist of the shoulders
     ch[:, j("Spine"), X] = 4.0  # slight forward lean
     ch[:, j("Neck"), X] = -4.0
-    root = np.stack([0.025 * np.cos(p),
-                     0.93 - 0.018 * np.cos(2 * p),
-                     WALK_START_Z + WALK_SPEED * t], axis=1)
-    return root, ch
+    root = np.stack([0.02 * np.cos(p), 0.90 + 0.012 * np.cos(4 * np.pi * (phase - 0.3)),
+                     _root_forward(phase)], axis=1)
+    quats = euler_to_quats(sk, ch)
+    hips = Rotation.from_quat(quats[:, j("Hips")])
+    for side, offset in (("Left", 0.0), ("Right", 0.5)):
+        up, low, foot = j(f"{side}UpLeg"), j(f"{side}Leg"), j(f"{side}Foot")
+        hip = root + hips.apply(sk.offsets[up])
+        z, h = _foot_track(phase, offset)
+        ankle = np.stack([hip[:, 0], h, z], axis=1)
+        thigh, shin = _leg_ik(hip, ankle, float(np.linalg.norm(sk.offsets[low])),
+                              float(np.linalg.norm(sk.offsets[foot])))
+        quats[:, up] = (hips.inv() * _rx(thigh)).as_quat()
+        quats[:, low] = (_rx(thigh).inv() * _rx(shin)).as_quat()
+        quats[:, foot] = _rx(shin).inv().as_quat()  # the foot stays flat
+    return root, unwrap_degrees(quats_to_euler(sk, quats))
 
 
 # Kick-and-punch key poses: time (s) -> {joint: (Z, X, Y)}; root height offset per key.
