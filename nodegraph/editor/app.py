@@ -335,7 +335,7 @@ class Editor:
         self.state.pump()
         self.nodes.sync()
         self.inspector.sync()
-        for panel in (self.trace, self.path, self.view3d, self.curves, self.cube):
+        for panel in self.visible_panels():
             panel.update()
         self._status()
         self._refresh_recent()
@@ -347,6 +347,16 @@ class Editor:
         dpg.run_callbacks(dpg.get_callback_queue())
         self.nodes.poll()
         self._keys()
+
+    def visible_panels(self) -> list[Any]:
+        """Only the panels on the shown tabs are updated and redrawn."""
+        dpg = self.dpg
+        left, right = dpg.get_value(self.left_tabs), dpg.get_value(self.right_tabs)
+        shown = {self.trace_tab: self.trace, self.path_tab: self.path,
+                 self.view3d_tab: self.view3d, self.curves_tab: self.curves,
+                 self.cube_tab: self.cube}
+        out = [p for tab, p in shown.items() if tab in (left, right)]
+        return out or [self.trace, self.view3d]
 
     def _status(self) -> None:
         from . import theme

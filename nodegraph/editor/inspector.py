@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 import dearpygui.dearpygui as dpg
@@ -35,8 +34,8 @@ class InspectorPanel:
         if nid is not None:
             node = self.state.graph.nodes[nid]
             v = self.state.node_view(nid)
-            key = (id(self.state.graph), nid, json.dumps(node.params, sort_keys=True, default=str),
-                   node.bypass, node.mute, v.status, v.error, round(v.seconds, 3))
+            key = (id(self.state.graph), nid, self.state.graph.version, node.bypass, node.mute,
+                   v.status, v.error, round(v.seconds, 3))
         if key != self._shown:
             self._shown = key
             self._rebuild(nid)

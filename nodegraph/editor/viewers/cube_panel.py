@@ -34,6 +34,7 @@ class CubePanel:
         self.state = state
         self.trace = trace  # its texture is the drawing the cube is laid over
         self.size = (width, height - 60)
+        self._drawn: Any = None
         with dpg.group(parent=parent):
             with dpg.group(horizontal=True):
                 self.sliders = [
@@ -67,12 +68,16 @@ class CubePanel:
                     dpg.set_value(s, self.state.graph.nodes[nid].params[name])
         dpg.set_value(self.info, f"writes {nid}.lambda/beta/alpha" if nid else
                       "viewing aid (select a node with lambda/beta/alpha params to write them)")
+        lam, beta, alpha = (dpg.get_value(x) for x in self.sliders)
+        key = (lam, beta, alpha, self.trace._img_key)
+        if key == self._drawn:
+            return
+        self._drawn = key
         dl = self.drawlist
         dpg.delete_item(dl, children_only=True)
         w, h = self.size
         tw, th = self.trace.tex_size
         s = min(w / tw, h / th)
         dpg.draw_image(self.trace.textures[0], (0, 0), (tw * s, th * s), parent=dl)
-        lam, beta, alpha = (dpg.get_value(x) for x in self.sliders)
         for a, b in cube_lines(lam, beta, alpha, (tw * s / 2, th * s / 2), 0.35 * th * s):
             dpg.draw_line(a, b, color=(90, 230, 255, 255), thickness=2, parent=dl)

@@ -26,6 +26,7 @@ class PathPanel:
         self.centre = np.array([0.0, 2.0])
         self.px_per_m = 40.0
         self._right_was = False
+        self._drawn: Any = None
         with dpg.group(parent=parent):
             self.title = dpg.add_text("path: select a path node", color=(230, 230, 120))
             self.drawlist = dpg.add_drawlist(width=self.size[0], height=self.size[1])
@@ -57,7 +58,11 @@ class PathPanel:
         poly = data.path_polyline(found[1]) if found and found[1] is not None else None
         dpg.set_value(self.title, f"path: {nid}" if self.node else "path: select a path node")
         self._handle_pointer()
-        self._draw(poly, nid)
+        key = (id(found[1]) if found else None, repr(self.points()),
+               local_mouse(self.drawlist) if self.drag is not None else None)
+        if key != self._drawn:
+            self._drawn = key
+            self._draw(poly, nid)
 
     def _draw(self, poly: Any, nid: str | None) -> None:
         dl = self.drawlist

@@ -6,6 +6,7 @@ dashed until accepted (Enter). Every edit writes the node's inline trace param."
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from typing import Any
 
 import cv2
@@ -19,6 +20,7 @@ from .base import Drag, inside, local_mouse, output_of_type
 
 TEX_W, TEX_H = 400, 300  # each view's texture (frames are downscaled into it)
 PICK_PX = 9.0
+FRAME_CACHE = 96  # downscaled frames kept for scrubbing (~0.5 MB each)
 
 
 class TracePanel:
@@ -52,6 +54,8 @@ class TracePanel:
         self.node: str | None = None
         self.value: Any = None
         self.tex_size = (TEX_W, TEX_H)
+        self._drawn: Any = None
+        self._frames: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()  # RGBA8 cache
 
     # --- geometry ------------------------------------------------------------------------
     def _view_origin(self, i: int) -> tuple[float, float]:
@@ -140,7 +144,11 @@ class TracePanel:
             dpg.set_value(self.keylist, str(self.state.frame))
         self._upload_images()
         self._handle_pointer()
-        self._draw()
+        key = (id(self.value), self.state.frame, self.link, tuple(self.views), self._img_key,
+               None if self.preview is None else self.preview.tobytes())
+        if key != self._drawn:
+            self._drawn = key
+            self._draw()
 
     def _frame_count(self) -> int:
         counts = [int(getattr(v, "n_frames", 0) or 0) for v in self._videos().values() if v]
@@ -154,19 +162,34 @@ class TracePanel:
             return
         self._img_key = key
         for i, view in enumerate(self.views[:2]):
-            img = data.video_frame(vids.get(view), self.state.frame)
             buf = self.tex_data[i].reshape(TEX_H, TEX_W, 4)
             buf[:] = (0.12, 0.12, 0.14, 1.0)
-            if img is None:
-                continue
-            h, w = img.shape[:2]
-            s = min(TEX_W / w, TEX_H / h)
-            small = cv2.resize(img, (max(1, int(w * s)), max(1, int(h * s))),
-                               interpolation=cv2.INTER_AREA)
-            if small.ndim == 2:
-                small = cv2.cvtColor(small, cv2.COLOR_GRAY2BGR)
-            rgba = cv2.cvtColor(small, cv2.COLOR_BGR2RGBA).astype(np.float32) * (1 / 255)
-            buf[: rgba.shape[0], : rgba.shape[1]] = rgba  # in place: no copy into DPG
+            rgba = self._small_frame(vids.get(view), self.state.frame)
+            if rgba is not None:  # in place: DPG reads this array, no copy
+                np.multiply(rgba, 1 / 255, out=buf[: rgba.shape[0], : rgba.shape[1]],
+                            casting="unsafe")
+
+    def _small_frame(self, video: Any, frame: int) -> np.ndarray | None:
+        """The frame downscaled into the texture, as RGBA8; recent frames are kept."""
+        key = (id(video), frame)
+        hit = self._frames.get(key)
+        if hit is not None:
+            self._frames.move_to_end(key)
+            return hit
+        img = data.video_frame(video, frame)
+        if img is None:
+            return None
+        h, w = img.shape[:2]
+        s = min(TEX_W / w, TEX_H / h)
+        small = cv2.resize(img, (max(1, int(w * s)), max(1, int(h * s))),
+                           interpolation=cv2.INTER_AREA)
+        if small.ndim == 2:
+            small = cv2.cvtColor(small, cv2.COLOR_GRAY2BGR)
+        rgba = cv2.cvtColor(small, cv2.COLOR_BGR2RGBA)
+        self._frames[key] = rgba
+        while len(self._frames) > FRAME_CACHE:
+            self._frames.popitem(last=False)
+        return rgba
 
     def _current_key(self) -> Any:
         return self.keys().get(self.state.frame)

@@ -32,6 +32,7 @@ class View3DPanel:
         self._last_step = time.monotonic()
         self.figure: data.Figure | None = None
         self.node: str | None = None
+        self._drawn: Any = None
         self.drawn_version = -1  # graph version of the figure last drawn (bench latency)
         with dpg.group(parent=parent):
             with dpg.group(horizontal=True):
@@ -57,7 +58,12 @@ class View3DPanel:
         if self.playing:
             self._advance()
         self._handle_pointer()
-        self._draw()
+        o = self.orbit
+        key = (id(found[1]) if found else None, self.state.frame, o.yaw, o.pitch, o.distance,
+               o.target.tobytes(), self.limb, dpg.get_value(self.exposure))
+        if key != self._drawn:
+            self._drawn = key
+            self._draw()
         if self.figure is not None and not self.state.worker.busy and not self.state.pending:
             self.drawn_version = g.version
 

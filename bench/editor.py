@@ -1,0 +1,130 @@
+"""Editor benchmark under X (starts its own Xvfb when there is no display).
+
+Figures: `fps` while scrubbing the trace viewer through the footage, and
+`edit_latency_ms`, from releasing a timing slope handle to every viewer showing the
+re-evaluated graph. Uses graphs/two_view*.graph.json when a template exists, else the
+toy two-view graph of the editor tests.
+
+    python bench/editor.py [--json] [--graph G] [--seconds S]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+
+def _with_display(argv: list[str]) -> int | None:
+    """Re-run this script under a private Xvfb when no display is reachable."""
+    from nodegraph.editor.display import display_problem
+
+    if display_problem() is None:
+        return None
+    if shutil.which("Xvfb") is None:
+        print("error: no display and no Xvfb", file=sys.stderr)
+        return 3
+    n = next(i for i in range(200, 300) if not Path(f"/tmp/.X{i}-lock").exists())
+    xvfb = subprocess.Popen(["Xvfb", f":{n}", "-screen", "0", "1600x900x24", "-nolisten", "tcp"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        for _ in range(100):
+            if Path(f"/tmp/.X11-unix/X{n}").exists():
+                break
+            time.sleep(0.05)
+        env = dict(os.environ, DISPLAY=f":{n}")
+        return subprocess.run([sys.executable, __file__, *argv], env=env).returncode
+    finally:
+        xvfb.terminate()
+        xvfb.wait(timeout=10)
+
+
+def _graph(path: str | None):
+    from nodegraph import Graph
+
+    candidates = [Path(path)] if path else sorted((ROOT / "graphs").glob("two_view*.graph.json"))
+    if candidates:
+        return Graph.load(candidates[0]), candidates[0].name
+    import editor_nodes
+
+    return editor_nodes.sample_graph(), "toy two-view graph (tests/editor_nodes.py)"
+
+
+def _pick(g, port_types: tuple[str, ...]) -> str | None:
+    for nid in g.topological():
+        nt = g.nodes[nid].type
+        if nt is not None and any(o.type in port_types for o in nt.outputs):
+            return nid
+    return None
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--graph")
+    ap.add_argument("--seconds", type=float, default=4.0)
+    args = ap.parse_args()
+    rc = _with_display(sys.argv[1:])
+    if rc is not None:
+        return rc
+    from nodegraph.editor import app
+    from nodegraph.editor.state import EditorState
+
+    g, name = _graph(args.graph)
+    state = EditorState(g)
+    results: dict[str, float | str] = {"graph": name}
+
+    def script(ed):
+        s = ed.state
+        ed.settle(5, timeout=600)
+        s.viewer_nodes["trace"] = _pick(g, ("trace",)) or ""
+        s.viewer_nodes["3d"] = _pick(g, ("poseset", "clip")) or ""
+        timing = next((n for n, x in g.nodes.items()
+                       if x.type is not None and x.type.param("slopes") is not None), None)
+        if timing:
+            s.viewer_nodes["curves"] = timing
+            ed.dpg.set_value(ed.right_tabs, ed.curves_tab)
+        ed.settle(5)
+        # scrubbing: one frame step per rendered frame
+        count = max(2, ed.trace._frame_count())
+        n, t0 = 0, time.perf_counter()
+        while time.perf_counter() - t0 < args.seconds:
+            s.frame = (s.frame + 1) % count
+            n += 1
+            yield
+        results["fps"] = round(n / (time.perf_counter() - t0), 1)
+        # edit latency: a slope handle released -> all viewers redrawn with the new result
+        if timing and ed.curves.handle_base:
+            lat = []
+            for k in range(5):
+                t0 = time.perf_counter()
+                ed.curves.set_slope(0, 1.0 + 0.1 * (k + 1))
+                version = s.graph.version
+                while (s.worker.busy or s.pending or s.eval_wanted
+                       or ed.curves._shown[0] == results.get("_last")):
+                    yield
+                results["_last"] = ed.curves._shown[0]
+                yield  # the frame that draws it
+                lat.append(time.perf_counter() - t0)
+                assert s.graph.version >= version
+            results["edit_latency_ms"] = round(1000 * sorted(lat)[len(lat) // 2], 1)
+        results.pop("_last", None)
+
+    app.run(state, size=(1600, 900), script=script)
+    for k, v in results.items():
+        print(f"{k}: {v}")
+    if args.json:
+        print(json.dumps(results))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
