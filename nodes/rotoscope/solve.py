@@ -59,6 +59,8 @@ IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 class JointPlan:
     kind: str  # LINK, RIGID or FIXED
     link: int = -1  # LINK: column of this joint's own traced link
+    extra: tuple[int, ...] = ()  # LINK: columns of off-axis link starts rigid in this frame
+    extra_local: np.ndarray | None = None  # LINK: (n, 3) their rest positions, joint frame
     attached: tuple[int, ...] = ()  # RIGID: columns of links whose start is rigid in this frame
     local: np.ndarray | None = None  # RIGID: (n, 3) rest positions of those starts, joint frame
 
@@ -79,10 +81,13 @@ def plan_for(skeleton: Skeleton) -> SolvePlan:
     col = {skeleton.index(n): c for c, n in enumerate(links)}
     plans = []
     for i in range(len(skeleton)):
-        if i in col:
-            plans.append(JointPlan(LINK, link=col[i]))
-            continue
         cols, local = _attached_starts(skeleton, i, col)
+        if i in col:
+            r = skeleton.tip_offsets[i] / np.linalg.norm(skeleton.tip_offsets[i])
+            off = np.linalg.norm(np.cross(local, r), axis=1) > 1e-6 * skeleton.height()
+            plans.append(JointPlan(LINK, link=col[i], extra=tuple(np.array(cols, int)[off]),
+                                   extra_local=local[off]))
+            continue
         if len(cols) >= 3 and _spans_plane(local):
             plans.append(JointPlan(RIGID, attached=tuple(cols), local=local))
         else:
@@ -163,13 +168,23 @@ def kabsch(local: np.ndarray, world: np.ndarray, weight: np.ndarray
     safe = np.maximum(wsum, 1e-12)
     lc = local[None] - (weight[..., None] * local[None]).sum(1, keepdims=True) / safe[..., None]
     wc = world - (weight[..., None] * world).sum(1, keepdims=True) / safe[..., None]
-    H = np.einsum("kn,kni,knj->kij", weight, lc, wc)
+    q, ok = wahba(lc, wc, weight)
+    return q, ok & (wsum[:, 0] >= 3)
+
+
+def wahba(local: np.ndarray, world: np.ndarray, weight: np.ndarray
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """Best rotation R with R @ local_i ~ world_i (no centring), batched SVD by hand: scipy's
+    align_vectors solves one problem per call. local (n, 3) or (N, n, 3), world (N, n, 3),
+    weight (N, n) -> quats (N, 4), ok (N,) where the vectors are not all parallel."""
+    local = np.broadcast_to(local, world.shape)
+    H = np.einsum("kn,kni,knj->kij", weight, local, world)
     U, s, Vt = np.linalg.svd(H)
     d = np.sign(np.linalg.det(Vt.transpose(0, 2, 1) @ U.transpose(0, 2, 1)))
     D = np.tile(np.eye(3), (len(H), 1, 1))
     D[:, 2, 2] = d
     R = Vt.transpose(0, 2, 1) @ D @ U.transpose(0, 2, 1)
-    ok = (s[:, 1] > 1e-9 * np.maximum(s[:, 0], 1e-300)) & (wsum[:, 0] >= 3)
+    ok = s[:, 1] > 1e-9 * np.maximum(s[:, 0], 1e-300)
     R[~ok] = np.eye(3)
     return Rotation.from_matrix(R).as_quat(), ok
 
@@ -239,7 +254,9 @@ def solve_observations(plan: SolvePlan, obs: Observations,
     from where the solved figure puts its joint at the traced tip, averaged with the traced
     starts of the child links that begin there. Both are exact on noiseless data; with
     noise "tip" keeps direction errors from piling up along a chain (the hand follows the
-    traced hand, not the sum of every arm segment's error)."""
+    traced hand, not the sum of every arm segment's error), and a joint with traced
+    off-axis points (chest and shoulders, pelvis and hips) is fitted to all of them, which
+    also reads its twist from the data unless a twist was entered by hand."""
     if aim not in AIMS:
         raise ValueError(f"aim must be one of {AIMS}, got {aim!r}")
     sk = plan.skeleton
@@ -266,6 +283,10 @@ def solve_observations(plan: SolvePlan, obs: Observations,
             c = jp.link
             d = targets[:, c] - pos[:, i] if tip_mode else targets[:, c]
             q, ok = _solve_link(sk, i, parent, d, tvalid[:, c], obs.twist[:, c])
+            if tip_mode and jp.extra and p < 0:
+                q, pos[:, 0] = _fit_root(sk, jp, obs, targets[:, c], q, ok, pos[:, 0])
+            elif tip_mode and jp.extra:
+                q = _fit_attached(sk, i, jp, parent, d, obs, pos[:, i], q, ok)
         elif jp.kind == RIGID:
             cols = list(jp.attached)
             inv = Rotation.from_quat(np.repeat(world[:, p] if p >= 0 else quats[:, 0],
@@ -285,6 +306,70 @@ def solve_observations(plan: SolvePlan, obs: Observations,
             pos[:, 0] = root_positions(plan, obs, world[:, 0], rest_root)
     root = pos[:, 0] if tip_mode else _roots(plan, obs, world[:, 0])
     return Solution(quats, world, root, prov)
+
+
+def _fit_attached(sk: Skeleton, i: int, jp: JointPlan, parent: Rotation, d: np.ndarray,
+                  obs: Observations, here: np.ndarray, q: np.ndarray, ok: np.ndarray
+                  ) -> np.ndarray:
+    """Aim mode "tip" on a joint with traced off-axis points (a chest with its shoulders,
+    a pelvis with its hips): the rotation that best fits the tip and those points from the
+    solved joint (Wahba). A hand-entered twist still wins: the fit's twist about the link
+    axis is replaced by it, so the value is honoured exactly."""
+    K = len(q)
+    cols = list(jp.extra)
+    local = np.vstack([sk.tip_offsets[i][None], jp.extra_local])
+    world = np.concatenate([d[:, None], obs.starts[:, cols] - here[:, None]], axis=1)
+    par = Rotation.from_quat(np.repeat(parent.as_quat().reshape(-1, 4), len(cols) + 1, axis=0))
+    world = par.inv().apply(world.reshape(-1, 3)).reshape(K, -1, 3)
+    weight = np.concatenate([ok[:, None], obs.valid[:, cols]], axis=1).astype(float)
+    fit, good = wahba(local, world, weight)
+    good &= ok
+    if not good.any():
+        return q
+    fit = _hand_twist(sk, i, fit, obs.twist[:, jp.link], good)
+    out = q.copy()
+    out[good] = fit[good]
+    return out
+
+
+def _fit_root(sk: Skeleton, jp: JointPlan, obs: Observations, target: np.ndarray,
+              q: np.ndarray, ok: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Aim mode "tip" on a root link with off-axis points: position and rotation together,
+    fitted (Kabsch) to the root mark, the link's start, its tip target and those points;
+    a hand-entered twist replaces the fit's twist as in `_fit_attached`."""
+    cols = list(jp.extra)
+    zero = np.zeros((2, 3))
+    local = np.vstack([zero, sk.tip_offsets[0][None], jp.extra_local])
+    world = np.concatenate([np.nan_to_num(obs.root)[:, None], obs.starts[:, jp.link, None],
+                            target[:, None], obs.starts[:, cols]], axis=1)
+    weight = np.concatenate([~np.isnan(obs.root).any(axis=1, keepdims=True),
+                             obs.valid[:, [jp.link, jp.link]], obs.valid[:, cols]],
+                            axis=1).astype(float)
+    fit, good = kabsch(local, world, weight)
+    good &= ok
+    if not good.any():
+        return q, pos
+    fit = _hand_twist(sk, 0, fit, obs.twist[:, jp.link], good)
+    wsum = weight.sum(axis=1, keepdims=True)
+    cw = (weight[..., None] * world).sum(axis=1) / wsum
+    cl = (weight[..., None] * local[None]).sum(axis=1) / wsum
+    here = cw - Rotation.from_quat(fit).apply(cl)
+    q, pos = q.copy(), pos.copy()
+    q[good], pos[good] = fit[good], here[good]
+    return q, pos
+
+
+def _hand_twist(sk: Skeleton, i: int, fit: np.ndarray, twist: np.ndarray, good: np.ndarray
+                ) -> np.ndarray:
+    """Replace the twist about link i's rest axis by the hand-entered one where given."""
+    r = sk.tip_offsets[i] / np.linalg.norm(sk.tip_offsets[i])
+    fix = good & ~np.isnan(twist)
+    if fix.any():
+        have = np.deg2rad(twist_angles(fit[fix], r) - twist[fix])
+        fit = fit.copy()
+        undo = Rotation.from_rotvec(-have[:, None] * r)
+        fit[fix] = (Rotation.from_quat(fit[fix]) * undo).as_quat()
+    return fit
 
 
 def _tip_targets(plan: SolvePlan, obs: Observations) -> tuple[np.ndarray, np.ndarray]:
