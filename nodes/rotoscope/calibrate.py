@@ -311,7 +311,13 @@ def _compute(ctx, inputs: dict, params: dict) -> dict:
         p = ctx.out_dir / f"{ctx.node_id}.rig.json"
         atomic_write(p, json.dumps(rig, indent=1) + "\n")
         files.append(str(p))
-    return {"rig": rig, "cameras": cams, "report": {"cameras": reports}, "files": files}
+    from .rig import CameraRig
+
+    # Triangulation takes the rig value itself; the JSON above is the same rig on disk.
+    rig_value = CameraRig("calibrated", tuple(cams)) if len(cams) >= 2 else None
+    if rig_value is None:
+        ctx.warn("only one camera calibrated: no rig for triangulation")
+    return {"rig": rig_value, "cameras": cams, "report": {"cameras": reports}, "files": files}
 
 
 def _node():
@@ -324,7 +330,7 @@ def _node():
         doc="Solve each camera's intrinsics and world pose from ChArUco board clips; the "
             "board's place at the reference frame gives the ground plane and origin.",
         inputs=(Input("front", "video", optional=True), Input("side", "video", optional=True)),
-        outputs=(Output("rig", "camera_rig", doc="rotograph.rig JSON"),
+        outputs=(Output("rig", "camera_rig", doc="the calibrated cameras (also saved as JSON)"),
                  Output("cameras", "any", doc="list of Camera"),
                  Output("report", "report", doc="reprojection error px / mm per camera"),
                  Output("files", "files")),

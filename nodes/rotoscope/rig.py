@@ -167,7 +167,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
             raise NodeError(f"cannot read rig file {params['file']}: {exc}") from exc
         return {"rig": CameraRig("calibrated", rig.cameras, rig.focal_point)}
     size = (int(params["width"]), int(params["height"]))
-    return {"rig": two_view_rig(method, float(params["distance"]), float(params["fov"]), size)}
+    return {"rig": two_view_rig(method, float(params["distance"]), float(params["fov"]), size,
+                                focal_point=tuple(params["focal_point"]))}
 
 
 def _node_types() -> list:
@@ -187,6 +188,8 @@ def _node_types() -> list:
             Param("fov", "float", 50.0, min=1.0, max=170.0, doc="horizontal field of view, deg"),
             Param("width", "int", 1280, min=1, max=16384, doc="image width, px"),
             Param("height", "int", 720, min=1, max=16384, doc="image height, px"),
+            Param("focal_point", "vec3", [0.0, 0.0, 0.0],
+                  doc="the point both cameras aim at (the taped cross), world metres"),
             Param("file", "path", "", widget="file", doc="calibrated rig JSON"),
         ),
         compute=_compute,
