@@ -42,7 +42,7 @@ from nodes.rotoscope.triangulate import triangulate_keys  # noqa: E402
 MOCAP = ROOT.parent / "shared" / "data" / "mocap"
 CLIPS = {"walk_05_01": 0.056444, "walk_02_01": 0.01}  # metres per file unit
 METHODS = ("analytic", "merged", "constrained", "temporal")
-TEMPORAL = 0.3
+TEMPORAL = 1.0
 
 
 def load(name: str, step: int = 12):

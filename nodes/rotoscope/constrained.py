@@ -40,7 +40,7 @@ from nodes.anim.trace import TraceKey
 from .joint_merge import PointMap, point_map
 from .rig import CameraRig, focal_pixel
 from .solve import FIXED, plan_for
-from .temporal import interior_targets, movement
+from .temporal import interior_rotation_targets, interior_targets, movement
 
 LOSSES = ("huber", "cauchy", "l2")
 
@@ -48,8 +48,8 @@ LOSSES = ("huber", "cauchy", "l2")
 @dataclass(frozen=True)
 class ConstrainedParams:
     loss: str = "huber"
-    loss_px: float = 3.0  # robust scale: endpoints further off than this count less
-    iterations: int = 6
+    loss_px: float = 5.0  # robust scale: endpoints further off than this count less
+    iterations: int = 3
     scale: float = 1.0  # metric rigs: actor/skeleton size; orthogonal: px per metre; 0 = estimate
     temporal: float = 0.0  # weight of the acceleration penalty (0: off), see temporal.py
     temporal_px: float = 2.0  # robust scale of that penalty, pixel-equivalent
@@ -393,10 +393,15 @@ class _State:
 
 @dataclass(frozen=True, eq=False)
 class _Prior:
-    """Temporal pull: points towards `target` (K, P, 3) with strength (K,) px per metre."""
+    """Temporal pull of local dof-joint rotations and the root towards their targets.
 
-    target: np.ndarray
-    strength: np.ndarray
+    Residuals are pixel-equivalent: angle x `length` (per dof joint, metres) or root
+    offset, times `strength` (K,) pixels per metre; NaN targets (end keys) pull nothing."""
+
+    rot: np.ndarray  # (K, nd, 3, 3) target local rotations
+    root: np.ndarray  # (K, 3) target root
+    strength: np.ndarray  # (K,)
+    length: np.ndarray  # (nd,)
     delta: float
 
 
@@ -420,14 +425,32 @@ class _Problem:
         cost = np.where(seen, rho, 0.0).sum(axis=(1, 2))
         out = dict(W=W, x=x, P=P, D=D, e=e, e2=e2, w=w, seen=seen, cost=cost)
         if prior is not None:
-            d = (P - prior.target) * prior.strength[:, None, None]
-            d2 = np.einsum("kpi,kpi->kp", d, d)
-            trho, tw = _robust(d2, "huber", prior.delta)
-            valid = np.isfinite(prior.target[..., 0])
-            out["cost"] = cost + np.where(valid, trho, 0.0).sum(axis=1)
-            out["prior_w"] = np.where(valid, tw * prior.strength[:, None] ** 2, 0.0)
-            out["prior_d"] = np.where(valid[..., None], P - prior.target, 0.0)
+            out.update(self._prior_terms(st, W, prior))
+            out["cost"] = cost + out.pop("prior_cost")
         return out
+
+    def _prior_terms(self, st: _State, W: np.ndarray, prior: _Prior) -> dict[str, np.ndarray]:
+        model = self.model
+        K, nd = st.root.shape[0], len(model.dof)
+        valid = np.isfinite(prior.root[:, 0])
+        Qt = np.where(valid[:, None, None, None], prior.rot, np.eye(3))
+        rel = st.Q[:, model.dof] @ Qt.transpose(0, 1, 3, 2)  # parent-frame offset from target
+        rv = Rotation.from_matrix(rel.reshape(-1, 3, 3)).as_rotvec().reshape(K, nd, 3)
+        parents = model.skeleton.parents[model.dof]
+        Wp = np.where((parents >= 0)[None, :, None, None], W[:, np.maximum(parents, 0)],
+                      np.eye(3))
+        s = prior.strength[:, None] * prior.length[None] * self.scale  # px per radian
+        d2 = s ** 2 * np.einsum("kni,kni->kn", rv, rv)
+        rho, w = _robust(d2, "huber", prior.delta)
+        dr = np.where(valid[:, None], st.root - np.nan_to_num(prior.root), 0.0)
+        rd2 = prior.strength ** 2 * np.einsum("ki,ki->k", dr, dr)
+        rrho, rw = _robust(rd2, "huber", prior.delta)
+        cost = np.where(valid, rho.sum(axis=1) + rrho, 0.0)
+        return {"prior_cost": cost,
+                "prior_w": np.where(valid[:, None], w * s ** 2, 0.0),  # (K, nd)
+                "prior_rv": np.einsum("knab,knb->kna", Wp, rv),  # world rotation vector
+                "prior_root_w": np.where(valid, rw * prior.strength ** 2, 0.0),
+                "prior_root_d": dr}
 
     def normal_equations(self, st: _State, ev: dict[str, np.ndarray]
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -443,27 +466,37 @@ class _Problem:
         Dw = D * np.sqrt(wsum)[..., None, None]
         M = _gram(Dw)
         b = (D * we[..., None]).sum(axis=(1, 3))  # (K, P, 3)
-        if "prior_w" in ev:
-            M = M + ev["prior_w"][..., None, None] * np.eye(3)
-            b = b + ev["prior_w"][..., None] * ev["prior_d"]
         B = _bases(model, ev["W"], self.obs.twist, self.obs.frozen)  # (K, nd, 3, 3)
         axes = B.transpose(0, 1, 3, 2)[:, model.col_joint, model.col_axis]  # (K, ncol, 3)
-        # dP/dc = axis_c x (P - x_a) for the points joint a carries (doc string above)
-        arm = ev["P"][:, :, None, :] - ev["x"][:, None, model.dof[model.col_joint], :]
-        ax = axes[:, None]
-        cols = np.stack([ax[..., 1] * arm[..., 2] - ax[..., 2] * arm[..., 1],
-                         ax[..., 2] * arm[..., 0] - ax[..., 0] * arm[..., 2],
-                         ax[..., 0] * arm[..., 1] - ax[..., 1] * arm[..., 0]], axis=2)
-        cols *= model.col_carries[None, :, None, :]  # (K, P, 3, ncol)
-        n = 3 + cols.shape[-1]
+        # dP/dc = axis_c x (P - x_a) for the points joint a carries (module doc), written
+        # as skew(axis_c) @ P - axis_c x x_a so the big product is one batched matmul
+        ncol = axes.shape[1]
+        rot = (_skew(axes).reshape(K, 3 * ncol, 3) @ ev["P"].transpose(0, 2, 1))
+        rot = rot.reshape(K, ncol, 3, Np).transpose(0, 3, 2, 1)  # (K, P, 3, ncol)
+        pivot = np.cross(axes, ev["x"][:, model.dof[model.col_joint]])  # (K, ncol, 3)
+        n = 3 + ncol
         JP = np.empty((K, Np, 3, n))
         JP[..., :3] = np.eye(3)
-        JP[..., 3:] = cols
+        JP[..., 3:] = (rot - pivot.transpose(0, 2, 1)[:, None]) * model.col_carries[None, :, None]
         T = np.einsum("kpij,kpjn->kpin", M, JP, optimize=True).reshape(K, -1, n)
         JPf = JP.reshape(K, -1, n)
         H = JPf.transpose(0, 2, 1) @ T
         g = (JPf.transpose(0, 2, 1) @ b.reshape(K, -1, 1))[..., 0]
+        if "prior_w" in ev:
+            self._add_prior(ev, axes, H, g)
         return H, g, axes
+
+    def _add_prior(self, ev: dict[str, np.ndarray], axes: np.ndarray, H: np.ndarray,
+                   g: np.ndarray) -> None:
+        """The rotation prior of joint a touches only a's own columns (a world-frame
+        unknown turns only a's local rotation), the root prior only the translation."""
+        cj = self.model.col_joint
+        w = ev["prior_w"][:, cj]  # (K, ncol)
+        same = (cj[:, None] == cj[None, :]).astype(float)
+        H[:, 3:, 3:] += np.einsum("kci,kdi->kcd", axes, axes) * same * w[:, :, None]
+        g[:, 3:] += w * np.einsum("kci,kci->kc", axes, ev["prior_rv"][:, cj])
+        H[:, :3, :3] += ev["prior_root_w"][:, None, None] * np.eye(3)
+        g[:, :3] += ev["prior_root_w"][:, None] * ev["prior_root_d"]
 
     def step(self, st: _State, ev: dict[str, np.ndarray], axes: np.ndarray, H: np.ndarray,
              g: np.ndarray, lam: np.ndarray) -> _State:
@@ -556,9 +589,12 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
         times = np.array([k.frame for k in keys], float)
         before = prob.evaluate(st)["P"]
         strength = params.temporal * _px_per_m(views, st.root)
+        length = _joint_lengths(model)
         for _ in range(params.temporal_sweeps):
-            target = interior_targets(prob.evaluate(st)["P"], times)
-            st = prob.solve(st, 2, _Prior(target, strength, params.temporal_px))
+            prior = _Prior(interior_rotation_targets(st.Q[:, model.dof], times),
+                           interior_targets(st.root[:, None], times)[:, 0], strength, length,
+                           params.temporal_px)
+            st = prob.solve(st, 2, prior)
         moved = movement(before, prob.evaluate(st)["P"]) * 1000.0 / fig_scale
     end = prob.evaluate(st)
     quats = Rotation.from_matrix(st.Q.reshape(-1, 3, 3)).as_quat().reshape(quats0.shape)
@@ -566,6 +602,20 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
                 dict(p.provenance)) for k, p in enumerate(poses0)]
     return ConstrainedResult(out, _rms(start), _rms(end), _link_rms(end, len(model.pm.links)),
                              float(scale), moved)
+
+
+def _joint_lengths(model: _Model) -> np.ndarray:
+    """(nd,) metres a unit rotation of each dof joint moves its farthest own point: the
+    lever that turns its angle into distance."""
+    sk, pm = model.skeleton, model.pm
+    rest = sk.rest_positions
+    out = np.zeros(len(model.dof))
+    for d, a in enumerate(model.dof):
+        for p in np.flatnonzero(pm.frame == a):
+            pos = rest[pm.end_of[p]] + sk.tip_offsets[pm.end_of[p]] if pm.end_of[p] >= 0 \
+                else rest[pm.joint[p]]
+            out[d] = max(out[d], float(np.linalg.norm(pos - rest[a])))
+    return np.maximum(out, 1e-3)
 
 
 def _keep_sign(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
@@ -615,3 +665,113 @@ def _link_rms(ev: dict[str, np.ndarray], L: int) -> np.ndarray:
 def params_from(values: Mapping[str, Any]) -> ConstrainedParams:
     fields = ConstrainedParams.__dataclass_fields__
     return ConstrainedParams(**{k: v for k, v in values.items() if k in fields})
+
+
+# --- node ------------------------------------------------------------------
+
+TEMPORAL_WINDOW = 2  # keyframes each side the temporal pull sees in the node
+
+
+def _key_inputs(inputs: dict) -> tuple[list[TraceKey], list[Pose]]:
+    from nodegraph import NodeError
+
+    trace, poses = inputs["trace"], inputs["poses"]
+    frames = sorted(f for f in trace if trace[f] is not None and poses.get(f) is not None)
+    if not frames:
+        raise NodeError("no keyframe has both a trace and an initial pose")
+    return [trace[f] for f in frames], [poses[f] for f in frames]
+
+
+def _solve_key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
+    from nodegraph import NodeError
+
+    p = params_from(params)
+    if p.temporal <= 0:  # no neighbour matters: solve this keyframe alone
+        inputs = dict(inputs, trace={key: inputs["trace"].get(key)},
+                      poses={key: inputs["poses"].get(key)})
+    keys, init = _key_inputs(inputs)
+    if key not in {k.frame for k in keys}:
+        raise NodeError(f"keyframe {key} needs both a trace and an initial pose")
+    try:
+        res = constrained_solve(inputs["skeleton"], inputs["rig"], keys, init, p)
+    except ValueError as exc:
+        raise NodeError(str(exc)) from exc
+    return {"poses": next(q for q in res.poses if q.frame == key)}
+
+
+def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
+    from .uncertainty import link_uncertainty
+
+    sk, rig = inputs["skeleton"], inputs["rig"]
+    solved = keyed["poses"]
+    frames = [f for f in sorted(solved) if inputs["trace"].get(f) is not None]
+    keys = [inputs["trace"][f] for f in frames]
+    poses = [solved[f] for f in frames]
+    p = params_from(params)
+    report: dict[str, Any] = {"method": "constrained", "loss": p.loss, "temporal": p.temporal,
+                              "keyframes": len(frames)}
+    if not frames:
+        return {"report": report}
+    init = [inputs["poses"][f] for f in frames]
+    # residuals of the initial and the solved poses, in one batch (no iterations)
+    start = constrained_solve(sk, rig, keys, init, ConstrainedParams(
+        iterations=0, scale=p.scale)).rms_px
+    end = constrained_solve(sk, rig, keys, poses, ConstrainedParams(
+        iterations=0, scale=p.scale)).rms_px
+    moved = movement(_points(sk, init), _points(sk, poses)) * 1000.0
+    report.update(rms_px_start_mean=float(start.mean()), rms_px_mean=float(end.mean()),
+                  moved_mm_max=float(moved[:, 1].max()))
+    report["per_key"] = {f: {"rms_px_start": float(start[k]), "rms_px": float(end[k]),
+                             "moved_mm_mean": float(moved[k, 0]),
+                             "moved_mm_max": float(moved[k, 1])} for k, f in enumerate(frames)}
+    if rig.metric:
+        report["uncertainty"] = link_uncertainty(rig, sk, keys, poses).report()
+    return {"report": report}
+
+
+def _points(sk: Skeleton, poses: Sequence[Pose]) -> np.ndarray:
+    from nodes.anim.motion import forward_kinematics
+
+    j, t = forward_kinematics(sk, np.array([p.root for p in poses]),
+                              np.array([p.quats for p in poses]), with_tips=True)
+    return np.concatenate([j[:, sk.link_indices], t[:, sk.link_indices]], axis=1)
+
+
+def _node_types() -> list:
+    from nodegraph import Input, NodeType, Output, Param, window
+
+    return [NodeType(
+        name="rotoscope.constrained_solve", category="rotoscope",
+        doc="Skeleton-aware solve: per keyframe, fit the root and every joint rotation to "
+            "the traced endpoints in all views (robust reprojection error in pixels, bone "
+            "lengths fixed, hand-entered twists and hand-set joints held), starting from the "
+            "analytic solve; optional light temporal pull on joint acceleration. Reports "
+            "residuals, how far each keyframe moved and each link's direction uncertainty.",
+        inputs=(Input("trace", "trace", keyed=True, doc="stick trace keyframes (pixels)"),
+                Input("rig", "camera_rig", doc="the cameras the trace was drawn in"),
+                Input("skeleton", "skeleton"),
+                Input("poses", "poseset", keyed=True,
+                      doc="initial poses: the analytic solve (after bounding-volume scale "
+                          "for orthogonal rigs)")),
+        outputs=(Output("poses", "poseset"), Output("report", "report", keyed=False)),
+        params=(
+            Param("loss", "choice", "huber", choices=LOSSES,
+                  doc="robust loss on each endpoint's pixel error"),
+            Param("loss_px", "float", 5.0, min=0.1, max=100.0,
+                  doc="robust scale: endpoints further off count less, px"),
+            Param("iterations", "int", 3, min=0, max=50),
+            Param("scale", "float", 1.0, min=0.0, max=10000.0,
+                  doc="metric rigs: actor size / skeleton size; orthogonal: px per metre; "
+                      "0 = estimate from the traced link lengths"),
+            Param("temporal", "float", 0.0, min=0.0, max=10.0, widget="slider",
+                  doc=f"weight of the joint-acceleration pull (0 = off; 1 is light); sees "
+                      f"{TEMPORAL_WINDOW} keyframes each side"),
+            Param("temporal_px", "float", 2.0, min=0.1, max=100.0,
+                  doc="robust scale of the pull: bigger accelerations count linearly, px"),
+        ),
+        keying=window(TEMPORAL_WINDOW), compute_key=_solve_key, finish=_finish,
+        meta=lambda ctx, inputs, params: {"poses": inputs["skeleton"]},
+    )]
+
+
+NODE_TYPES = _node_types()

@@ -1,0 +1,175 @@
+"""How far off each solved link direction may be: per link and keyframe, in degrees.
+
+First-order error propagation from the pixels to the link direction. Each endpoint X of
+a link seen in view v is pinned across that view's ray r_v with a stiffness of
+(f_v / Z_v)² per square pixel (focal length over depth: pixels per metre there), so
+
+    information(X) = Σ_v (f_v / Z_v)² (I − r_v r_vᵀ),   Cov(X) = σ² information(X)⁻¹
+
+(orthographic views: unit stiffness across the view axis). Two views whose rays nearly
+agree leave X loose along them; a short segment in pixels turns a given endpoint error
+into a big angle. The direction u = (T − X) / ℓ then has
+
+    Cov(u) = Π (Cov(X) + Cov(T)) Π / ℓ²,   Π = I − u uᵀ,   σ_dir = √trace Cov(u)
+
+(the RMS angle error, radians). σ (pixels) is estimated from the link's reprojection
+residual, pooled with a prior guess so that a lucky near-zero residual on two redundant
+coordinates does not claim perfection. Reported with the three causes it combines: the
+segment's pixel length, the angle between the views' rays, and the residual.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from nodes.anim.motion import Pose, forward_kinematics
+from nodes.anim.skeleton import Skeleton
+from nodes.anim.trace import TraceKey
+
+from .rig import CameraRig, orthographic_project
+
+PRIOR_SIGMA_PX = 1.0  # a careful tracer's click error
+PRIOR_DOF = 2.0  # how many residual coordinates that guess is worth
+
+
+@dataclass(frozen=True, eq=False)
+class LinkUncertainty:
+    frames: np.ndarray  # (K,)
+    links: tuple[str, ...]  # (L,)
+    deg: np.ndarray  # (K, L) RMS direction uncertainty, degrees (NaN: not traced twice)
+    length_px: np.ndarray  # (K, L) mean pixel length of the segment over the views
+    ray_angle_deg: np.ndarray  # (K, L) widest angle between two views' rays at the link
+    residual_px: np.ndarray  # (K, L) RMS reprojection residual of its endpoints
+    sigma_px: np.ndarray  # (K, L) pixel error used (residual pooled with the prior)
+
+    def worst(self, n: int = 5) -> list[tuple[int, str, float]]:
+        """The n (frame, link, degrees) most worth re-tracing."""
+        flat = np.where(np.isfinite(self.deg), self.deg, -1.0).ravel()
+        order = np.argsort(flat)[::-1][:n]
+        L = len(self.links)
+        return [(int(self.frames[i // L]), self.links[i % L], float(flat[i]))
+                for i in order if flat[i] >= 0]
+
+    def report(self) -> dict[str, Any]:
+        per_key = {}
+        for k, f in enumerate(self.frames):
+            per_key[int(f)] = {name: {"deg": _f(self.deg[k, c]),
+                                      "length_px": _f(self.length_px[k, c]),
+                                      "ray_angle_deg": _f(self.ray_angle_deg[k, c]),
+                                      "residual_px": _f(self.residual_px[k, c])}
+                               for c, name in enumerate(self.links)
+                               if np.isfinite(self.length_px[k, c])}
+        return {"uncertainty_deg_mean": _f(np.nanmean(self.deg)) if np.isfinite(self.deg).any()
+                else None, "worst": self.worst(), "per_key": per_key}
+
+
+def _f(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+def _observed(rig: CameraRig, keys: Sequence[TraceKey], links: Sequence[str]
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """pixels (K, V, L, 2, 2), seen (K, V, L)."""
+    K, V, L = len(keys), len(rig.cameras), len(links)
+    px = np.full((K, V, L, 2, 2), np.nan)
+    for k, key in enumerate(keys):
+        for v, view in enumerate(rig.names):
+            segs = key.segments.get(view, {})
+            for c, name in enumerate(links):
+                if name in segs:
+                    px[k, v, c] = segs[name]
+    return px, np.isfinite(px).all(axis=(-1, -2))
+
+
+def _endpoints(rig: CameraRig, skeleton: Skeleton, keys: Sequence[TraceKey],
+               poses: Sequence[Pose] | None, px: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """(K, L, 2, 3) link endpoints: the solved pose's, else triangulated link by link."""
+    idx = skeleton.link_indices
+    if poses is not None:
+        roots = np.array([p.root for p in poses]).reshape(-1, 3)
+        quats = np.array([p.quats for p in poses]).reshape(-1, len(skeleton), 4)
+        joints, tips = forward_kinematics(skeleton, roots, quats, with_tips=True)
+        return np.stack([joints[:, idx], tips[:, idx]], axis=2)
+    from .triangulate import triangulate_points
+
+    K, V, L = seen.shape
+    flat = np.nan_to_num(px).transpose(1, 0, 2, 3, 4).reshape(V, -1, 2)
+    vis = np.repeat(seen.transpose(1, 0, 2)[..., None], 2, axis=-1).reshape(V, -1)
+    pts = triangulate_points(rig, flat, vis)[0]
+    return pts.reshape(K, L, 2, 3)
+
+
+def _project(rig: CameraRig, v: int, pts: np.ndarray) -> np.ndarray:
+    cam = rig.cameras[v]
+    return orthographic_project(rig, cam, pts) if rig.method == "orthogonal" else cam.project(pts)
+
+
+def link_uncertainty(rig: CameraRig, skeleton: Skeleton, keys: Sequence[TraceKey],
+                     poses: Sequence[Pose] | None = None, prior_sigma_px: float = PRIOR_SIGMA_PX
+                     ) -> LinkUncertainty:
+    """Per link and keyframe direction uncertainty. `poses` (same order as `keys`): judge
+    the solved figure (its endpoints and residuals); else each link triangulated alone.
+    Orthogonal rigs work in view-frame pixels (pass no poses: they are in metres)."""
+    links = tuple(skeleton.links)
+    px, seen = _observed(rig, keys, links)
+    ends = _endpoints(rig, skeleton, keys, poses, px, seen)  # (K, L, 2, 3)
+    K, V, L = seen.shape
+    info = np.zeros((K, L, 2, 3, 3))
+    rays = np.zeros((K, V, L, 3))
+    sq = np.zeros((K, L))
+    length = np.zeros((K, L))
+    for v, cam in enumerate(rig.cameras):
+        if rig.method == "orthogonal":
+            r = np.broadcast_to(cam.R[2], ends.shape)
+            stiff = np.ones(ends.shape[:-1])
+        else:
+            d = ends - cam.center
+            depth = np.linalg.norm(d, axis=-1)
+            r = d / np.maximum(depth, 1e-12)[..., None]
+            z = (ends @ cam.R.T + cam.t)[..., 2]
+            stiff = (cam.K[0, 0] / np.maximum(z, 1e-9)) ** 2
+        w = seen[:, v, :, None] * stiff
+        info += w[..., None, None] * (np.eye(3) - r[..., :, None] * r[..., None, :])
+        rays[:, v] = r.mean(axis=2)
+        pred = _project(rig, v, ends)
+        e = np.where(seen[:, v, :, None, None], pred - np.nan_to_num(px[:, v]), 0.0)
+        sq += (e ** 2).sum(axis=(-1, -2))
+        seg = np.nan_to_num(px[:, v, :, 1] - px[:, v, :, 0])
+        length += np.where(seen[:, v], np.linalg.norm(seg, axis=-1), 0.0)
+    n_views = seen.sum(axis=1)
+    ncoord = 4 * n_views
+    redundancy = np.maximum(ncoord - 6, 0)
+    sigma2 = (PRIOR_DOF * prior_sigma_px ** 2 + sq) / (PRIOR_DOF + redundancy)
+    ok = n_views >= 2
+    safe = np.where(ok[..., None, None, None], info, np.eye(3))
+    cov = np.linalg.inv(safe).sum(axis=2) * sigma2[..., None, None]  # Cov(X) + Cov(T)
+    vec = ends[:, :, 1] - ends[:, :, 0]
+    ell = np.linalg.norm(vec, axis=-1)
+    u = vec / np.maximum(ell, 1e-12)[..., None]
+    proj = np.eye(3) - u[..., :, None] * u[..., None, :]
+    cov_u = proj @ cov @ proj / np.maximum(ell, 1e-12)[..., None, None] ** 2
+    deg = np.rad2deg(np.sqrt(np.einsum("klii->kl", cov_u)))
+    angle = _widest_angle(rays, seen)
+    with np.errstate(invalid="ignore"):
+        residual = np.sqrt(sq / np.maximum(ncoord / 2, 1))  # per endpoint and view
+        return LinkUncertainty(np.array([k.frame for k in keys], np.int64), links,
+                               np.where(ok, deg, np.nan),
+                               np.where(n_views > 0, length / np.maximum(n_views, 1), np.nan),
+                               np.where(ok, angle, np.nan), np.where(n_views > 0, residual, np.nan),
+                               np.sqrt(sigma2))
+
+
+def _widest_angle(rays: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """(K, V, L, 3) mean ray per view -> (K, L) widest pairwise angle, degrees."""
+    K, V, L = seen.shape
+    best = np.zeros((K, L))
+    for a in range(V):
+        for b in range(a + 1, V):
+            cross = np.linalg.norm(np.cross(rays[:, a], rays[:, b]), axis=-1)
+            ang = np.rad2deg(np.arctan2(cross, np.einsum("kli,kli->kl", rays[:, a], rays[:, b])))
+            best = np.where(seen[:, a] & seen[:, b], np.maximum(best, ang), best)
+    return best
