@@ -39,8 +39,10 @@ def test_sample_calibration_recovers_camera_poses():
         ang = (Rotation.from_matrix(got.R) * Rotation.from_matrix(want.R).inv()).magnitude()
         assert np.degrees(ang) < 0.5
         assert abs(got.K[0, 0] - want.K[0, 0]) / want.K[0, 0] < 0.01
-    rig = g.evaluate(f"{c}.rig")
-    assert rig["format"] == "rotograph.rig" and len(rig["cameras"]) == 2
+    rig = g.evaluate(f"{c}.rig")  # the value triangulate takes, and the same rig on disk
+    assert rig.method == "calibrated" and [cam.name for cam in rig.cameras] == ["front", "side"]
+    saved = json.loads(Path(g.evaluate(f"{c}.files")[0]).read_text())
+    assert saved["format"] == "rotograph.rig" and len(saved["cameras"]) == 2
     rep = g.evaluate(f"{c}.report")["cameras"]
     assert all(r["reference_rms_px"] < 0.5 and r["reference_rms_mm"] < 3 for r in rep)
 
