@@ -27,10 +27,11 @@ def _graph(front: str, side: str | None = None, **params):
     return g, c
 
 
-def test_sample_calibration_recovers_camera_poses():
+def test_sample_calibration_recovers_camera_poses(tmp_path):
     # The sample is rendered without lens distortion, so the distortion-free model fits it.
     g, c = _graph(str(DATA / "calib_front.mp4"), str(DATA / "calib_side.mp4"),
-                  distortion="none")
+                  distortion="none", save=True)
+    g.out_dir = tmp_path
     cams = g.evaluate(f"{c}.cameras")
     truth = [Camera.from_dict(d) for d in TRUTH["rig"]["cameras"]]
     for got, want in zip(cams, truth, strict=True):
