@@ -24,6 +24,12 @@ Analytic and exact, no search. Walk the tree from the root; every joint's local 
 
 * Anything else (motionless or untraced joints) stays at rest.
 
+"Traced direction" is set by `aim`: "segment" (the thesis's) takes each link's own traced
+segment; "tip" (metric data) aims from where the solved figure puts the joint at the traced
+tip (averaged with the starts of child links drawn there), and fits joints that carry
+traced off-axis points (chest and shoulders, pelvis and hips) to all of them, so noise does
+not pile up down a chain. Both are exact on noiseless data; see `solve_observations`.
+
 A link missing from a keyframe keeps its rotation from the previous keyframe of the batch
 in which it was present (flagged CARRIED), or rest if there is none (flagged REST).
 Manual overrides (from the editor's limb tweaks) are then applied per keyframe and link
