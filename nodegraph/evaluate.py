@@ -49,6 +49,13 @@ class NodeState:
     hits: int = 0
 
 
+@dataclass
+class KeyCache:
+    global_key: bytes | None  # params + non-keyed inputs + metas
+    sigs: dict[int, bytes]  # per key: hash of the keyed inputs in its window
+    entries: dict[int, tuple[dict[str, Any], dict[str, bytes]]]  # key -> (outputs, hashes)
+
+
 class _Failed(Exception):
     def __init__(self, message: str, tb: str = ""):
         self.message, self.tb = message, tb
@@ -102,6 +109,27 @@ class Evaluator:
         if st.dirty or st.outputs is None:
             return "dirty"
         return "cached"
+
+    def key_cache(self, node_id: str) -> KeyCache:
+        """A keyed node's per-key cache: what farm workers ship between processes."""
+        st = self.state(node_id)
+        return KeyCache(st.global_key, dict(st.key_sigs),
+                        {k: (st.key_outs[k], st.key_out_hashes[k]) for k in st.key_outs
+                         if k in st.key_out_hashes})
+
+    def prime_key_cache(self, node_id: str, cache: KeyCache) -> int:
+        """Adopt per-key results computed elsewhere (same global key only); the engine's own
+        signature check still decides, key by key, whether they are reused."""
+        st = self.state(node_id)
+        if cache.global_key is None or st.global_key not in (None, cache.global_key):
+            return 0
+        st.global_key = cache.global_key
+        n = 0
+        for k, (outs, hashes) in cache.entries.items():
+            if k in cache.sigs:
+                st.key_sigs[k], st.key_outs[k], st.key_out_hashes[k] = cache.sigs[k], outs, hashes
+                n += 1
+        return n
 
     def stats(self) -> dict[str, dict[str, Any]]:
         return {n: {"evals": s.evals, "keys": s.keys, "seconds": round(s.seconds, 6),

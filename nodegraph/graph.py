@@ -335,6 +335,14 @@ class Graph:
     def reset_stats(self) -> None:
         self._eval.reset_stats()
 
+    def key_cache(self, node_id: str) -> Any:
+        """A keyed node's per-key cache (global key, signatures, outputs and hashes)."""
+        return self._eval.key_cache(node_id)
+
+    def prime_key_cache(self, node_id: str, cache: Any) -> int:
+        """Adopt per-key results computed in another process; returns how many keys."""
+        return self._eval.prime_key_cache(node_id, cache)
+
     def changed_keys(self, ref: str) -> list[int] | None:
         """Keys of a keyed output recomputed by the last evaluation (None: all or not keyed)."""
         node_id, port = split_ref(ref)

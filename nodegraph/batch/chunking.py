@@ -173,29 +173,24 @@ def chunk_name(parts: dict[str, Any]) -> str:
     return h.hexdigest()
 
 
-# --- engine per-key state (relies on the evaluator's NodeState fields) -----------------
+# --- engine per-key state, through the engine's public key-cache API ----------------
 
 def extract_keys(g: Graph, nid: str, owned: list[int]) -> tuple[dict[str, Any], dict[int, Any]]:
     """(signatures and hashes as JSON, {key: outputs}) of the owned keys a node computed."""
-    st = g._eval.state(nid)
-    keys = [k for k in owned if k in st.key_outs and k in st.key_sigs]
-    info = {"gkey": (st.global_key or b"").hex(),
-            "sigs": {str(k): st.key_sigs[k].hex() for k in keys},
-            "hashes": {str(k): {p: h.hex() for p, h in st.key_out_hashes[k].items()}
+    cache = g.key_cache(nid)
+    keys = [k for k in owned if k in cache.entries and k in cache.sigs]
+    info = {"gkey": (cache.global_key or b"").hex(),
+            "sigs": {str(k): cache.sigs[k].hex() for k in keys},
+            "hashes": {str(k): {p: h.hex() for p, h in cache.entries[k][1].items()}
                        for k in keys}}
-    return info, {k: st.key_outs[k] for k in keys}
+    return info, {k: cache.entries[k][0] for k in keys}
 
 
 def prime_keys(g: Graph, nid: str, info: dict[str, Any], outs: dict[int, Any]) -> int:
     """Hand the engine per-key results computed elsewhere; returns how many keys."""
-    st = g._eval.state(nid)
-    gkey = bytes.fromhex(info["gkey"])
-    if st.global_key not in (None, gkey):
-        return 0
-    st.global_key = gkey
-    for k_text, sig in info["sigs"].items():
-        k = int(k_text)
-        st.key_sigs[k] = bytes.fromhex(sig)
-        st.key_outs[k] = outs[k]
-        st.key_out_hashes[k] = {p: bytes.fromhex(h) for p, h in info["hashes"][k_text].items()}
-    return len(info["sigs"])
+    from nodegraph.evaluate import KeyCache
+
+    sigs = {int(k): bytes.fromhex(v) for k, v in info["sigs"].items()}
+    entries = {int(k): (outs[int(k)], {p: bytes.fromhex(h) for p, h in hashes.items()})
+               for k, hashes in info["hashes"].items()}
+    return g.prime_key_cache(nid, KeyCache(bytes.fromhex(info["gkey"]), sigs, entries))
