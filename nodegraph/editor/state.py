@@ -17,6 +17,7 @@ from typing import Any
 from .. import commands as cmd
 from ..errors import NodeGraphError
 from ..graph import Graph
+from ..params import coerce
 from . import autosave, clipboard, palette, recent
 from .worker import EvalWorker
 
@@ -218,6 +219,21 @@ class EditorState:
         if node is not None and not from_text and node.params.get(name) == value:
             return  # no command for an unchanged value (keeps the undo history clean)
         self.submit(f"{nid}.{name}", lambda g: g.set_param(nid, name, value, from_text=from_text))
+
+    def set_params(self, nid: str, values: dict[str, Any], label: str = "edit") -> None:
+        """Several params of one node as one undoable step (e.g. inline trace + clear file)."""
+        node = self.graph.nodes.get(nid)
+        if node is None or node.type is None:
+            return
+        try:
+            coerced = {k: coerce(node.type.param(k), v) for k, v in values.items()
+                       if node.type.param(k) is not None and node.params.get(k) != v}
+        except NodeGraphError as exc:
+            self.say(f"{nid}: {exc}", "error")
+            return
+        if coerced:
+            self.submit(label, lambda g: g.execute(cmd.Batch(
+                [cmd.SetParam(nid, k, v) for k, v in coerced.items()], label=label)))
 
     def move_node(self, nid: str, pos: tuple[float, float]) -> None:
         node = self.graph.nodes.get(nid)

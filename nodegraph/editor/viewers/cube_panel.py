@@ -1,6 +1,7 @@
-"""Foreshortening cube: λ (foreshortening), β (turn) and α (tilt) sliders with the cube
-drawn over the current drawing, for judging how far a limb recedes. When the selected
-node declares params named lambda/beta/alpha the sliders write them (undoable)."""
+"""Foreshortening cube: λ (about u), β (about v) and α (about n) sliders with the cube
+drawn over the current drawing, to orient it to the character (thesis §4.2). When the
+selected node declares params named lam/beta/alpha (rotoscope.foreshortening) the
+sliders write them, undoably."""
 
 from __future__ import annotations
 
@@ -12,19 +13,18 @@ from scipy.spatial.transform import Rotation
 
 from ..state import EditorState
 
-NAMES = ("lambda", "beta", "alpha")
+NAMES = ("lam", "beta", "alpha")  # rotoscope.foreshortening's params
 EDGES = [(0, 1), (1, 3), (3, 2), (2, 0), (4, 5), (5, 7), (7, 6), (6, 4),
          (0, 4), (1, 5), (2, 6), (3, 7)]
 
 
 def cube_lines(lam: float, beta: float, alpha: float, centre: tuple[float, float],
                size: float) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Screen segments of a unit cube turned by β, tilted by α, with perspective λ (0 = none)."""
+    """Screen segments of a unit cube turned λ about u, then β about v, then α about n
+    (fixed camera axes, u right, v up), seen orthographically in the picture plane."""
     corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
-    R = Rotation.from_euler("YX", [beta, alpha], degrees=True)
-    p = R.apply(corners)
-    w = 1.0 / (1.0 + lam * p[:, 2])  # nearer corners (+z) larger when λ > 0
-    uv = np.column_stack([p[:, 0] * w, -p[:, 1] * w]) * size + centre
+    p = Rotation.from_euler("xyz", [lam, beta, alpha], degrees=True).apply(corners)
+    uv = np.column_stack([p[:, 0], -p[:, 1]]) * size + centre
     return [(uv[a], uv[b]) for a, b in EDGES]
 
 
@@ -38,12 +38,16 @@ class CubePanel:
         with dpg.group(parent=parent):
             with dpg.group(horizontal=True):
                 self.sliders = [
-                    dpg.add_slider_float(label="lambda", min_value=0.0, max_value=0.9,
-                                         default_value=0.3, width=110, callback=self._changed),
-                    dpg.add_slider_float(label="beta", min_value=-180, max_value=180,
-                                         default_value=30, width=110, callback=self._changed),
-                    dpg.add_slider_float(label="alpha", min_value=-90, max_value=90,
-                                         default_value=20, width=110, callback=self._changed)]
+                    dpg.add_slider_float(label="lambda", min_value=-89, max_value=89,
+                                         default_value=20, width=110),
+                    dpg.add_slider_float(label="beta", min_value=-89, max_value=89,
+                                         default_value=30, width=110),
+                    dpg.add_slider_float(label="alpha", min_value=-180, max_value=180,
+                                         default_value=0, width=110)]
+            released = dpg.add_item_handler_registry()
+            dpg.add_item_deactivated_after_edit_handler(parent=released, callback=self._changed)
+            for slider in self.sliders:  # one undoable edit per drag, written on release
+                dpg.bind_item_handler_registry(slider, released)
             self.info = dpg.add_text("", color=(160, 160, 160))
             self.drawlist = dpg.add_drawlist(width=self.size[0], height=self.size[1])
 
@@ -55,19 +59,20 @@ class CubePanel:
                 return nid
         return None
 
-    def _changed(self, sender: int, value: float) -> None:
+    def _changed(self, sender: Any, slider: int) -> None:
         nid = self._target()
         if nid is not None:
-            self.state.set_param(nid, NAMES[self.sliders.index(sender)], float(value))
+            self.state.set_param(nid, NAMES[self.sliders.index(slider)],
+                                 float(dpg.get_value(slider)))
 
     def update(self) -> None:
         nid = self._target()
         if nid is not None:
             for s, name in zip(self.sliders, NAMES, strict=True):
                 if not dpg.is_item_active(s):
-                    dpg.set_value(s, self.state.graph.nodes[nid].params[name])
-        dpg.set_value(self.info, f"writes {nid}.lambda/beta/alpha" if nid else
-                      "viewing aid (select a node with lambda/beta/alpha params to write them)")
+                    dpg.set_value(s, float(self.state.graph.nodes[nid].params[name]))
+        dpg.set_value(self.info, f"writes {nid}.lam/beta/alpha" if nid else
+                      "viewing aid (select a foreshortening node to write lam/beta/alpha)")
         lam, beta, alpha = (dpg.get_value(x) for x in self.sliders)
         key = (lam, beta, alpha, self.trace._img_key)
         if key == self._drawn:

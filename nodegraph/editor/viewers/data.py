@@ -23,6 +23,7 @@ class Figure:
     positions: np.ndarray  # (K, J, 3) metres
     parents: np.ndarray  # (J,) parent index, -1 for the root
     names: list[str]
+    keyed: bool = True  # keyframe poses (limb tweaks apply) rather than a dense clip
 
 
 def fk(skeleton: Any, root: np.ndarray, quats: np.ndarray) -> np.ndarray:
@@ -57,7 +58,7 @@ def figure_of(value: Any) -> Figure | None:
     parents = np.asarray(skel.parents)
     if hasattr(value, "channels") and hasattr(value, "positions"):  # a Clip
         pos = np.asarray(value.positions(), float)
-        return Figure(list(range(pos.shape[0])), pos, parents, names)
+        return Figure(list(range(pos.shape[0])), pos, parents, names, keyed=False)
     if isinstance(value, Mapping):
         frames = sorted(int(k) for k in value)
         if not frames:
@@ -89,6 +90,23 @@ def trace_views(value: Any) -> list[str]:
         if v not in names:
             names.append(str(v))
     return names
+
+
+def trace_document(value: Any) -> dict[str, Any] | None:
+    """A trace output (Keyed[TraceKey], meta {skeleton, views}) as an inline trace document,
+    so a trace read from a file can be edited inline."""
+    keys = trace_keys(value)
+    if not keys or not all(hasattr(k, "to_dict") for k in keys.values()):
+        return None
+    meta = getattr(value, "meta", None) or {}
+    views = {}
+    for name, v in (meta.get("views", {}) if isinstance(meta, dict) else {}).items():
+        size = getattr(v, "size", None) or (v.get("size") if isinstance(v, dict) else None)
+        source = getattr(v, "source", None) or (v.get("source", "") if isinstance(v, dict) else "")
+        views[str(name)] = {"source": str(source), "size": [int(x) for x in (size or (0, 0))]}
+    return {"format": "rotograph.trace", "version": 1,
+            "skeleton": str(meta.get("skeleton", "")) if isinstance(meta, dict) else "",
+            "views": views, "keyframes": [keys[f].to_dict() for f in sorted(keys)]}
 
 
 @dataclass

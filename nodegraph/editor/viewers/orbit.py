@@ -39,6 +39,17 @@ class Orbit:
         uv = np.stack([f * cam[:, 0] / z + w / 2, f * cam[:, 1] / z + h / 2], axis=1)
         return uv, cam[:, 2]
 
+    def fit(self, pts: np.ndarray) -> None:
+        """Aim at the points' bounding box and back off until it fills most of the view."""
+        pts = np.asarray(pts, float).reshape(-1, 3)
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        if not len(pts):
+            return
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        self.target = (lo + hi) / 2
+        radius = max(float(np.linalg.norm(hi - lo)) / 2, 0.1)
+        self.distance = radius / np.tan(np.radians(self.fov) / 2) * 1.3
+
     def orbit(self, dx: float, dy: float) -> None:
         self.yaw = (self.yaw - 0.4 * dx) % 360
         self.pitch = float(np.clip(self.pitch + 0.4 * dy, -85, 85))

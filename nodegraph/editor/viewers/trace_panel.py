@@ -88,16 +88,10 @@ class TracePanel:
 
     # --- data from the graph ---------------------------------------------------------------
     def _videos(self) -> dict[str, Any]:
-        g, out = self.state.graph, {}
-        if self.node is None or self.node not in g.nodes:
-            return out
-        nt = g.nodes[self.node].type
-        for inp in nt.inputs if nt else ():
-            if inp.type == "video":
-                src = g.source_of(f"{self.node}.{inp.name}")
-                if src is not None:
-                    out[inp.name] = g.value(src)
-        return out
+        """{view: frame source} for the followed trace node (see video_sources)."""
+        if self.node is None or self.node not in self.state.graph.nodes:
+            return {}
+        return video_sources(self.state.graph, self.node, self.views)
 
     def _param_name(self) -> str | None:
         nt = self.state.graph.nodes[self.node].type if self.node else None
@@ -106,6 +100,27 @@ class TracePanel:
     def _param_value(self) -> Any:
         name = self._param_name()
         return self.state.graph.nodes[self.node].params.get(name) if name else None
+
+    def _editable_doc(self) -> Any:
+        """The inline trace to edit: the param, else the trace read from the node's file."""
+        doc = self._param_value()
+        if isinstance(doc, str) and doc.strip():
+            import json
+
+            doc = json.loads(doc)
+        node = self.state.graph.nodes[self.node]
+        if isinstance(doc, dict) and doc and not node.params.get("file"):
+            return doc
+        return data.trace_document(self.value) or doc
+
+    def write_doc(self, new: dict) -> None:
+        """Write the edited trace inline; a trace read from a file moves inline (one step)."""
+        name = self._param_name()
+        values: dict[str, Any] = {name: new}
+        nt = self.state.graph.nodes[self.node].type
+        if nt.param("file") is not None and self.state.graph.nodes[self.node].params.get("file"):
+            values["file"] = ""
+        self.state.set_params(self.node, values, label="trace edit")
 
     def keys(self) -> dict[int, Any]:
         return data.trace_keys(self.value)
@@ -275,8 +290,8 @@ class TracePanel:
             self.state.say(f"{self.node}: no inline trace param to write", "error")
             return
         sizes = {v: self._view_size(v) for v in self.views[:2]}
-        new = edits.set_segment(self._param_value(), self.state.frame, view, link, seg, sizes)
-        self.state.set_param(self.node, name, new)
+        new = edits.set_segment(self._editable_doc(), self.state.frame, view, link, seg, sizes)
+        self.write_doc(new)
         self.state.say(f"traced {link} in {view} at frame {self.state.frame}")
 
     # --- controls --------------------------------------------------------------------------
@@ -289,8 +304,8 @@ class TracePanel:
     def _twist(self, sender: Any, degrees: float) -> None:
         name = self._param_name()
         if name and self.node and self.link and self._current_key() is not None:
-            new = edits.set_twist(self._param_value(), self.state.frame, self.link, degrees)
-            self.state.set_param(self.node, name, new)
+            new = edits.set_twist(self._editable_doc(), self.state.frame, self.link, degrees)
+            self.write_doc(new)
 
     def step_link(self, d: int) -> None:
         links = self.links()
@@ -309,10 +324,42 @@ class TracePanel:
 
     def accept(self) -> None:
         name = self._param_name()
-        if name and self.node and isinstance(self._param_value(), dict):
-            self.state.set_param(self.node, name,
-                                 edits.accept_suggestions(self._param_value(), self.state.frame))
+        doc = self._editable_doc() if name and self.node else None
+        if isinstance(doc, dict):
+            self.write_doc(edits.accept_suggestions(doc, self.state.frame))
             self.state.say(f"accepted the suggestions at frame {self.state.frame}")
+
+
+def video_sources(g: Any, nid: str, views: list[str]) -> dict[str, Any]:
+    """Frame sources per view: the node's own video inputs, else those of nodes downstream
+    (e.g. inbetween.front), else any video output named after the view (sync.front) or
+    on a node whose id names it (front_video)."""
+    out: dict[str, Any] = {}
+
+    def inputs_of(n: str) -> None:
+        nt = g.nodes[n].type
+        for inp in nt.inputs if nt else ():
+            src = g.source_of(f"{n}.{inp.name}")
+            if inp.type == "video" and src is not None and inp.name not in out:
+                out[inp.name] = g.value(src)
+
+    inputs_of(nid)
+    for d in sorted(g.descendants(nid)):
+        inputs_of(d)
+    for view in views:
+        if out.get(view) is not None:
+            continue
+        for n in g.topological():
+            nt = g.nodes[n].type
+            for o in nt.outputs if nt else ():
+                if o.type == "video" and (o.name == view or view in n):
+                    value = g.value(f"{n}.{o.name}")
+                    if value is not None:
+                        out[view] = value
+                        break
+            if out.get(view) is not None:
+                break
+    return {k: v for k, v in out.items() if v is not None}
 
 
 def _dashed(dl: int, a: np.ndarray, b: np.ndarray, colour: tuple, dash: float = 6.0) -> None:

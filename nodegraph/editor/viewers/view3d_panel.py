@@ -33,10 +33,12 @@ class View3DPanel:
         self.figure: data.Figure | None = None
         self.node: str | None = None
         self._drawn: Any = None
+        self._framed: str | None = None
         self.drawn_version = -1  # graph version of the figure last drawn (bench latency)
         with dpg.group(parent=parent):
             with dpg.group(horizontal=True):
                 self.title = dpg.add_text("3D: select a pose node", color=(230, 230, 120))
+                dpg.add_button(label="frame", callback=self._frame_figure)
                 dpg.add_button(label="play", callback=self._toggle_play)
                 dpg.add_button(label="<", callback=lambda: self.step(-1))
                 dpg.add_button(label=">", callback=lambda: self.step(1))
@@ -54,6 +56,9 @@ class View3DPanel:
         self.node = nid if nid in g.nodes else None
         found = output_of_type(g, nid, "poseset", "clip") if self.node else None
         self.figure = data.figure_of(found[1]) if found else None
+        if self.figure is not None and self.node != self._framed:
+            self._framed = self.node  # a newly followed node: frame its figure once
+            self.orbit.fit(self.figure.positions)
         dpg.set_value(self.title, f"3D: {self.node}" if self.node else "3D: select a pose node")
         if self.playing:
             self._advance()
@@ -93,6 +98,10 @@ class View3DPanel:
                 return
             i %= len(fig.frames)
         self.state.frame = int(fig.frames[i])
+
+    def _frame_figure(self) -> None:
+        if self.figure is not None:
+            self.orbit.fit(self.figure.positions)
 
     def _toggle_play(self) -> None:
         self.playing = not self.playing
@@ -208,6 +217,9 @@ class View3DPanel:
         """Write the drag as an Euler offset [a0, a1, a2] (joint order) on the limb's joint."""
         fig = self.figure
         if fig is None or self.limb is None or self.node is None:
+            return
+        if not fig.keyed:
+            self.state.say("limb tweaks apply to keyframe poses: view the solve node", "warning")
             return
         owner = upstream_param(self.state.graph, self.node, OVERRIDES)
         if owner is None:
