@@ -1,0 +1,92 @@
+"""The rotoscope.constrained_solve node: trace + rig + skeleton + analytic poses in,
+refined poses and a report (residuals, movement, uncertainty) out; one edited keyframe
+re-solves only its window."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from test_constrained_solve import analytic, direction_errors, noisy
+
+import nodes
+from nodegraph import Graph, Registry
+from nodes.anim.skeleton import humanoid17
+from nodes.anim.trace import Trace, ViewInfo, trace_to_dict
+from nodes.rotoscope.constrained import constrained_solve
+from nodes.rotoscope.rig import two_view_rig
+
+SK = humanoid17()
+N = 8
+
+
+def trace_doc(sigma: float, bend: int = -1) -> tuple[dict, np.ndarray]:
+    rng = np.random.default_rng(3)
+    quats = Rotation.from_euler("ZXY", rng.uniform(-35, 35, (N * 17, 3)), degrees=True) \
+        .as_quat().reshape(N, 17, 4)
+    if bend >= 0:
+        i = SK.index("LeftForeArm")
+        quats[bend, i] = (Rotation.from_euler("z", 40, degrees=True)
+                          * Rotation.from_quat(quats[bend, i])).as_quat()
+    roots = np.column_stack([rng.uniform(-.3, .3, N), np.full(N, 0.95), rng.uniform(-.3, .3, N)])
+    rig = two_view_rig("perspective")
+    keys = noisy(rig, SK, 10 * np.arange(N), roots, quats, sigma, seed=5)
+    views = {c.name: ViewInfo(c.name, f"{c.name}.mp4", c.size) for c in rig.cameras}
+    return trace_to_dict(Trace(SK.name, views, {k.frame: k for k in keys})), quats
+
+
+def build(g: Graph, doc: dict, temporal: float = 0.0) -> dict[str, str]:
+    ids = {"tr": g.add_node("rotoscope.stick_trace", params={"json": doc}),
+           "sk": g.add_node("rotoscope.skeleton"),
+           "rig": g.add_node("rotoscope.camera_rig"),
+           "tri": g.add_node("rotoscope.triangulate"),
+           "solve": g.add_node("rotoscope.solve"),
+           "fit": g.add_node("rotoscope.constrained_solve", params={"temporal": temporal})}
+    for a, b in [("tr.trace", "tri.trace"), ("rig.rig", "tri.rig"), ("sk.skeleton", "tri.skeleton"),
+                 ("tri.segments", "solve.segments"), ("sk.skeleton", "solve.skeleton"),
+                 ("tr.trace", "fit.trace"), ("rig.rig", "fit.rig"), ("sk.skeleton", "fit.skeleton"),
+                 ("solve.poses", "fit.poses")]:
+        (na, pa), (nb, pb) = a.split("."), b.split(".")
+        g.connect(f"{ids[na]}.{pa}", f"{ids[nb]}.{pb}")
+    return ids
+
+
+@pytest.fixture
+def graph() -> Graph:
+    reg = Registry()
+    nodes.register(reg)
+    return Graph(reg)
+
+
+def test_node_matches_the_function_and_reports(graph: Graph) -> None:
+    doc, quats = trace_doc(2.0)
+    ids = build(graph, doc)
+    graph.evaluate()
+    out = graph.value(f"{ids['fit']}.poses")
+    init = graph.value(f"{ids['solve']}.poses")
+    keys = list(graph.value(f"{ids['tr']}.trace").values())
+    rig = two_view_rig("perspective")
+    want = constrained_solve(SK, rig, keys, [init[k.frame] for k in keys]).poses
+    got = [out[f] for f in sorted(out)]
+    assert np.allclose([p.quats for p in got], [p.quats for p in want], atol=1e-9)
+    assert direction_errors(SK, got, quats).mean() < \
+        direction_errors(SK, analytic(rig, SK, keys), quats).mean()
+    report = graph.value(f"{ids['fit']}.report")
+    assert report["rms_px_mean"] < report["rms_px_start_mean"]
+    assert set(report["per_key"]) == set(out)
+    assert report["uncertainty"]["worst"]
+
+
+def test_editing_one_keyframe_refits_only_its_window(graph: Graph) -> None:
+    doc, _ = trace_doc(1.0)
+    ids = build(graph, doc, temporal=1.0)
+    graph.evaluate()
+    before = graph.value(f"{ids['fit']}.poses")
+    graph.reset_stats()
+    graph.set_param(ids["tr"], "json", trace_doc(1.0, bend=4)[0])
+    graph.evaluate()
+    assert graph.stats[ids["fit"]]["keys"] <= 1 + 2 * 2  # window(2) around the edit
+    after = graph.value(f"{ids['fit']}.poses")
+    i = SK.index("LeftForeArm")
+    assert not np.allclose(after[40].quats[i], before[40].quats[i])
+    assert np.allclose(after[0].quats, before[0].quats)

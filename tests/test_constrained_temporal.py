@@ -1,0 +1,79 @@
+"""Temporal pull: interpolation targets, a punch's peak kept, noisy walks improved, and
+the report of how far each keyframe moved."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+from test_constrained_solve import analytic, direction_errors, load, noisy
+
+from nodes.anim.motion import forward_kinematics
+from nodes.anim.skeleton import humanoid17
+from nodes.rotoscope.constrained import ConstrainedParams, constrained_solve
+from nodes.rotoscope.joint_merge import merge_keys
+from nodes.rotoscope.rig import ideal_trace_key, two_view_rig
+from nodes.rotoscope.temporal import interior_rotation_targets, interior_targets, movement
+
+SK = humanoid17()
+
+
+def test_targets_are_exact_for_uniform_motion() -> None:
+    times = np.array([0.0, 1.0, 3.0, 4.0, 8.0])
+    pts = times[:, None, None] * np.array([[[0.5, -1.0, 2.0]]]) + 1.0
+    t = interior_targets(pts, times)
+    assert np.isnan(t[0]).all() and np.isnan(t[-1]).all()
+    assert np.allclose(t[1:-1], pts[1:-1])
+    rot = Rotation.from_rotvec(times[:, None] * [0.1, 0.2, -0.05]).as_matrix()[:, None]
+    rt = interior_rotation_targets(rot, times)
+    assert np.allclose(rt[1:-1], rot[1:-1]) and np.isnan(rt[0]).all()
+
+
+def test_movement_reports_mean_and_max() -> None:
+    a = np.zeros((2, 3, 3))
+    b = a.copy()
+    b[1, 2] = [0, 0.3, 0.4]
+    assert np.allclose(movement(a, b), [[0, 0], [0.5 / 3, 0.5]])
+
+
+def punch(n: int = 9, peak: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """Right arm chambered at the side, then thrown straight forward at one keyframe."""
+    quats = np.tile([0, 0, 0, 1.0], (n, 17, 1))
+    arm, fore = SK.index("RightArm"), SK.index("RightForeArm")
+    chamber_arm = Rotation.from_euler("y", 80, degrees=True) * Rotation.from_euler("z", -60,
+                                                                                    degrees=True)
+    quats[:, arm] = chamber_arm.as_quat()
+    quats[:, fore] = Rotation.from_euler("y", 120, degrees=True).as_quat()
+    quats[peak, arm] = Rotation.from_euler("y", 90, degrees=True).as_quat()  # arm forward
+    quats[peak, fore] = [0, 0, 0, 1.0]  # straight
+    roots = np.tile([0.0, 0.95, 0.0], (n, 1))
+    return roots, quats
+
+
+def test_punch_peak_is_kept() -> None:
+    roots, quats = punch()
+    rig = two_view_rig("perspective")
+    keys = [ideal_trace_key(rig, SK, 5 * k, roots[k], quats[k]) for k in range(len(roots))]
+    init = analytic(rig, SK, keys)
+    res = constrained_solve(SK, rig, keys, init, ConstrainedParams(temporal=1.0))
+    hand = SK.index("RightHand")
+    want = forward_kinematics(SK, roots, quats)[4, hand]
+    got = forward_kinematics(SK, np.array([p.root for p in res.poses]),
+                             np.array([p.quats for p in res.poses]))[4, hand]
+    reach = np.linalg.norm(want - forward_kinematics(SK, roots, quats)[3, hand])
+    assert np.linalg.norm(got - want) <= 0.02 * reach
+    assert res.moved_mm is not None and res.moved_mm.shape == (len(keys), 2)
+
+
+def test_temporal_improves_noisy_walks_and_reports_movement() -> None:
+    for name in ("walk_05_01", "walk_02_01"):
+        sk, frames, roots, quats = load(name)
+        rig = two_view_rig("perspective")
+        keys = noisy(rig, sk, frames, roots, quats, 3.0, seed=31)
+        init = analytic(rig, sk, merge_keys(sk, keys))
+        plain = constrained_solve(sk, rig, keys, init)
+        smooth = constrained_solve(sk, rig, keys, init, ConstrainedParams(temporal=1.0))
+        assert direction_errors(sk, smooth.poses, quats).mean() < \
+            direction_errors(sk, plain.poses, quats).mean()
+        assert plain.moved_mm is None
+        assert (smooth.moved_mm[:, 1] > 0).any() and (smooth.moved_mm[:, 1] < 200).all()
+        assert "moved_mm_max" in smooth.report()
