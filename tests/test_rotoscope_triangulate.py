@@ -140,3 +140,14 @@ def test_rig_file_round_trip_and_errors(tmp_path) -> None:
         rig_from_dict({"format": "rotograph.rig", "version": 99, "cameras": []})
     with pytest.raises(ValueError, match="front"):
         CameraRig("orthogonal", (orbit_camera("a", 0.0), orbit_camera("b", 90.0)))
+
+
+def test_rig_file_accepts_projection_matrices() -> None:
+    cams = [orbit_camera("a", 0.0, 4.0, 1.0), orbit_camera("b", 75.0, 3.0, 1.5)]
+    d = {"format": "rotograph.rig", "version": 1,
+         "cameras": [{"name": c.name, "P": c.P.tolist(), "size": list(c.size)} for c in cams]}
+    rig = rig_from_dict(d)
+    pts = np.random.default_rng(1).uniform(-0.5, 0.5, (5, 3))
+    for cam, back in zip(cams, rig.cameras, strict=True):
+        assert np.allclose(back.project(pts), cam.project(pts), atol=1e-8)
+        assert np.allclose(back.center, cam.center, atol=1e-9)

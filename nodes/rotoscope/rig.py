@@ -80,11 +80,25 @@ def rig_from_dict(d: dict[str, Any]) -> CameraRig:
     if int(d.get("version", 0)) > RIG_VERSION:
         raise ValueError(f"rig file version {d['version']} is newer than supported "
                          f"({RIG_VERSION}); update rotograph")
-    cams = tuple(Camera.from_dict(c) for c in d.get("cameras", []))
+    cams = tuple(_camera_from_dict(c) for c in d.get("cameras", []))
     if len(cams) < 2:
         raise ValueError(f"a rig needs at least two cameras, the file has {len(cams)}")
     return CameraRig(d.get("method", "calibrated"), cams,
                      np.asarray(d.get("focal_point", [0.0, 0.0, 0.0]), float))
+
+
+def _camera_from_dict(c: dict[str, Any]) -> Camera:
+    """A camera as K, R, t (Camera.to_dict) or as a 3x4 projection matrix "P"."""
+    if "P" not in c:
+        return Camera.from_dict(c)
+    import cv2
+
+    P = np.asarray(c["P"], float).reshape(3, 4)
+    K, R, centre = cv2.decomposeProjectionMatrix(P)[:3]
+    K = K / K[2, 2]
+    centre = centre[:3, 0] / centre[3, 0]
+    return Camera(str(c["name"]), K, R, -R @ centre, (int(c["size"][0]), int(c["size"][1])),
+                  np.asarray(c.get("dist", [0.0] * 5), float))
 
 
 def read_rig(path: str | Path) -> CameraRig:
