@@ -67,8 +67,11 @@ class Editor:
 
         self.dpg = dpg
         self.state = state
+        if not state.viewer_nodes:
+            state.default_viewers()
         self.size = size
         self.quit = False
+        self.errors: list[str] = []  # viewer failures (scripts and tests check it is empty)
         dpg.configure_app(manual_callback_management=True)
         dpg.create_viewport(title="rotograph", width=size[0], height=size[1], x_pos=0, y_pos=0,
                             disable_close=True)
@@ -336,7 +339,10 @@ class Editor:
         self.nodes.sync()
         self.inspector.sync()
         for panel in self.visible_panels():
-            panel.update()
+            try:
+                panel.update()
+            except Exception as exc:  # a viewer meeting an odd value must not end the session
+                self._viewer_failed(panel, exc)
         self._status()
         self._refresh_recent()
         if self.state.recovery_offer is not None and not dpg.is_item_shown(self.recover_win):
@@ -347,6 +353,16 @@ class Editor:
         dpg.run_callbacks(dpg.get_callback_queue())
         self.nodes.poll()
         self._keys()
+
+    def _viewer_failed(self, panel: Any, exc: Exception) -> None:
+        import traceback
+
+        name = type(panel).__name__
+        msg = f"{name}: {type(exc).__name__}: {exc}"
+        if self.state.status.text != msg:
+            self.state.say(msg, "error")
+            traceback.print_exc(file=sys.stderr)
+        self.errors.append(msg)
 
     def visible_panels(self) -> list[Any]:
         """Only the panels on the shown tabs are updated and redrawn."""
@@ -429,6 +445,9 @@ class Editor:
                     print(f"error: the screenshot {out} was not written", file=sys.stderr)
                     return 1
                 print(f"wrote {out}")
+                if self.errors:
+                    print(f"error: a viewer failed: {self.errors[0]}", file=sys.stderr)
+                    return 1
                 break
             self.frame()
             n += 1

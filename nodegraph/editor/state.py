@@ -166,6 +166,22 @@ class EditorState:
         kinds = [VIEWER_FOR_PORT[o.type] for o in nt.outputs if o.type in VIEWER_FOR_PORT]
         return [k for k in VIEWERS if k in kinds]
 
+    def default_viewers(self) -> None:
+        """On opening a graph: each viewer follows the most downstream node it can show
+        (the curves viewer the first timing node), so a template opens ready to work in."""
+        order = self.graph.topological()
+        for kind in VIEWERS:
+            able = [n for n in order if kind in self.viewers_for(n)]
+            if kind == "curves":
+                timing = [n for n in able if self._has_output(n, "timing")]
+                able = timing[:1] or able
+            if able and kind not in self.viewer_nodes:
+                self.viewer_nodes[kind] = able[-1] if kind != "curves" else able[0]
+
+    def _has_output(self, nid: str, port_type: str) -> bool:
+        nt = self.graph.nodes[nid].type
+        return nt is not None and any(o.type == port_type for o in nt.outputs)
+
     def follow_selection(self) -> None:
         """Each viewer follows the last selected node it can show."""
         for nid in self.selection:
@@ -339,6 +355,7 @@ class EditorState:
             self.say(str(exc), "error")
             return False
         self._replace_graph(g)
+        self.default_viewers()
         self.recent = recent.add_recent(path)
         self.recovery_offer = autosave.recovery_for(path)
         self.say(f"opened {path}" + (" (an autosave is newer: recover?)"

@@ -96,6 +96,7 @@ def script(ed):
     over = s.graph.nodes["solve"].params["overrides"]
     check(list(over.get("12", {})) == ["l_leg"], f"overrides {over}")
     ed.screenshot(OUT / "gestures.png")
+    check(not ed.errors, f"viewer errors: {ed.errors}")
     print("gestures ok")
 
 

@@ -96,6 +96,7 @@ def script(ed):
     title = ed.dpg.get_item_rect_min(ed.nodes.node_items["add"])
     check(near(pixel(shot, (title[0] + 30, title[1] + 6)), theme.CATEGORY["editing"], 40),
           f"editing title colour {pixel(shot, (title[0] + 30, title[1] + 6))}")
+    check(not ed.errors, f"viewer errors: {ed.errors}")
 
 
 def main() -> int:

@@ -159,9 +159,15 @@ def path_polyline(value: Any, n: int = 200) -> tuple[np.ndarray, np.ndarray] | N
 
 
 def footprint_points(value: Any) -> np.ndarray:
-    """(N, 2) ground [x, z] of footprints given as arrays or objects with .position."""
+    """(N, 2) ground [x, z] of footprints: a list (or an object's .prints) of arrays or of
+    objects/dicts with a position ([x, z], or [x, y, z])."""
+    items = getattr(value, "prints", value)
+    try:
+        items = list(items or ())
+    except TypeError:
+        return np.zeros((0, 2))
     pts = []
-    for fp in value or ():
+    for fp in items:
         p = getattr(fp, "position", fp)
         if isinstance(fp, Mapping):
             p = fp.get("position", fp.get("pos"))

@@ -93,13 +93,26 @@ class TracePanel:
             return {}
         return video_sources(self.state.graph, self.node, self.views)
 
+    def edit_node(self) -> str | None:
+        """The node whose inline trace edits are written: the followed node, else the nearest
+        upstream one with a trace param (edits made over inbetween suggestions go there)."""
+        g = self.state.graph
+        if self.node is None or self.node not in g.nodes:
+            return None
+        order = [self.node] + sorted(g.ancestors(self.node), key=lambda a: -len(g.ancestors(a)))
+        for n in order:
+            nt = g.nodes[n].type
+            if nt is not None and edits.trace_param(nt) is not None:
+                return n
+        return None
+
     def _param_name(self) -> str | None:
-        nt = self.state.graph.nodes[self.node].type if self.node else None
-        return edits.trace_param(nt) if nt is not None else None
+        n = self.edit_node()
+        return edits.trace_param(self.state.graph.nodes[n].type) if n else None
 
     def _param_value(self) -> Any:
-        name = self._param_name()
-        return self.state.graph.nodes[self.node].params.get(name) if name else None
+        n, name = self.edit_node(), self._param_name()
+        return self.state.graph.nodes[n].params.get(name) if n and name else None
 
     def _editable_doc(self) -> Any:
         """The inline trace to edit: the param, else the trace read from the node's file."""
@@ -108,19 +121,21 @@ class TracePanel:
             import json
 
             doc = json.loads(doc)
-        node = self.state.graph.nodes[self.node]
+        n = self.edit_node()
+        node = self.state.graph.nodes[n]
         if isinstance(doc, dict) and doc and not node.params.get("file"):
             return doc
-        return data.trace_document(self.value) or doc
+        own = output_of_type(self.state.graph, n, "trace")
+        return data.trace_document(own[1] if own else None) or doc
 
     def write_doc(self, new: dict) -> None:
         """Write the edited trace inline; a trace read from a file moves inline (one step)."""
-        name = self._param_name()
+        n, name = self.edit_node(), self._param_name()
         values: dict[str, Any] = {name: new}
-        nt = self.state.graph.nodes[self.node].type
-        if nt.param("file") is not None and self.state.graph.nodes[self.node].params.get("file"):
+        node = self.state.graph.nodes[n]
+        if node.type.param("file") is not None and node.params.get("file"):
             values["file"] = ""
-        self.state.set_params(self.node, values, label="trace edit")
+        self.state.set_params(n, values, label="trace edit")
 
     def keys(self) -> dict[int, Any]:
         return data.trace_keys(self.value)
@@ -143,8 +158,8 @@ class TracePanel:
             return
         found = output_of_type(g, nid, "trace")
         self.value = found[1] if found else None
-        views = data.trace_views(self.value) or list(self._videos()) or ["front", "side"]
-        self.views = (views + ["side"])[:2] if len(views) < 2 else views[:2]
+        views = data.trace_views(self.value) or ["front", "side"]
+        self.views = views[:2]  # one view (a page of drawings) or the front/side pair
         links = self.links()
         if not self.link and links:
             self.link = links[0]
@@ -287,7 +302,7 @@ class TracePanel:
     def commit_segment(self, view: str, link: str, seg: np.ndarray) -> None:
         name = self._param_name()
         if name is None or self.node is None:
-            self.state.say(f"{self.node}: no inline trace param to write", "error")
+            self.state.say(f"{self.node}: no trace node upstream to write to", "error")
             return
         sizes = {v: self._view_size(v) for v in self.views[:2]}
         new = edits.set_segment(self._editable_doc(), self.state.frame, view, link, seg, sizes)
@@ -303,7 +318,7 @@ class TracePanel:
 
     def _twist(self, sender: Any, degrees: float) -> None:
         name = self._param_name()
-        if name and self.node and self.link and self._current_key() is not None:
+        if name and self.link and self._current_key() is not None:
             new = edits.set_twist(self._editable_doc(), self.state.frame, self.link, degrees)
             self.write_doc(new)
 
@@ -323,11 +338,22 @@ class TracePanel:
             self.state.frame = nxt[0] if d > 0 else nxt[-1]
 
     def accept(self) -> None:
+        """Enter: the shown suggestions (interpolated/tracked) become traced segments."""
         name = self._param_name()
-        doc = self._editable_doc() if name and self.node else None
-        if isinstance(doc, dict):
-            self.write_doc(edits.accept_suggestions(doc, self.state.frame))
-            self.state.say(f"accepted the suggestions at frame {self.state.frame}")
+        doc = self._editable_doc() if name else None
+        key = self._current_key()
+        if not isinstance(doc, dict) or key is None:
+            return
+        if self.edit_node() == self.node:
+            doc = edits.accept_suggestions(doc, self.state.frame)
+        else:  # copy what the downstream node suggests into the trace as drawn
+            sizes = {v: self._view_size(v) for v in self.views[:2]}
+            for view, links in key.segments.items():
+                for link, seg in links.items():
+                    if hasattr(key, "provenance_of") and key.provenance_of(view, link) != "traced":
+                        doc = edits.set_segment(doc, self.state.frame, view, link, seg, sizes)
+        self.write_doc(doc)
+        self.state.say(f"accepted the suggestions at frame {self.state.frame}")
 
 
 def video_sources(g: Any, nid: str, views: list[str]) -> dict[str, Any]:
@@ -359,6 +385,14 @@ def video_sources(g: Any, nid: str, views: list[str]) -> dict[str, Any]:
                         break
             if out.get(view) is not None:
                 break
+    # views still without footage take the graph's other video outputs in order
+    used = {id(v) for v in out.values()}
+    spare = [g.value(f"{n}.{o.name}") for n in g.topological() if g.nodes[n].type
+             for o in g.nodes[n].type.outputs if o.type == "video"]
+    spare = [v for v in spare if v is not None and id(v) not in used]
+    for view in views:
+        if out.get(view) is None and spare:
+            out[view] = spare.pop(0)
     return {k: v for k, v in out.items() if v is not None}
 
 
