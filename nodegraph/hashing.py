@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import json
 import os
 import struct
 from collections.abc import Callable
@@ -78,6 +79,15 @@ def _feed(h: Any, v: Any) -> None:
             h.update(d)
         h.update(b"]")
     elif isinstance(v, dict):
+        # Reports are big plain-JSON dicts: let the C encoder walk them (JSON spells int
+        # keys as text, so {1: x} and {'1': x} hash alike; no node tells those apart).
+        try:
+            text = json.dumps(v, sort_keys=True, allow_nan=True)
+        except (TypeError, ValueError):
+            text = None
+        if text is not None:
+            h.update(b"j" + str(len(text)).encode() + b":" + text.encode())
+            return
         h.update(b"d" + str(len(v)).encode() + b"{")
         for key in sorted(v, key=repr):
             _feed(h, key)
