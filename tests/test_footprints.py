@@ -4,11 +4,29 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 from test_path_map import circle
 from test_path_walk import STRIDE, walk_clip
 
-from nodes.editing.footprints import find_footprints, lock_feet, plant_drift, plot_footprints
+from nodes.anim import Clip
+from nodes.editing.footprints import (
+    find_footprints,
+    footprint_figure,
+    lock_feet,
+    planar_turn,
+    plant_drift,
+    planted_mask,
+    plot_footprints,
+)
 from nodes.editing.path_map import Path, map_to_path
+
+FEET = ("LeftFoot", "RightFoot")
+
+
+def body_yaw(clip: Clip) -> np.ndarray:
+    """Degrees the root joint's +Z is turned about +Y, unwrapped over the frames."""
+    fwd = Rotation.from_quat(clip.quats[:, 0]).apply([0.0, 0.0, 1.0])
+    return np.degrees(np.unwrap(np.arctan2(fwd[:, 0], fwd[:, 2])))
 
 
 def test_straight_walk_footprints_alternate_at_the_stride_length():
@@ -76,6 +94,56 @@ def test_lock_feet_stops_sliding(scale, path):
                                              axis=1).max()
 
 
+def test_straight_lock_is_a_pure_translation():
+    path = Path(np.array([[0.0, 0.0], [0.0, 8.0]]))
+    m = map_to_path(walk_clip(1.0), path, stride_scale=1.3)
+    prints = find_footprints(m.clip, path=path)
+    fixed = lock_feet(m.clip, prints)
+    np.testing.assert_allclose(fixed.channels, m.clip.channels, atol=1e-9)  # no yaw needed
+    np.testing.assert_allclose(fixed.root, lock_feet(m.clip, prints, turn=False).root,
+                               atol=1e-12)
+
+
+def test_planar_turn_recovers_a_rigid_yaw():
+    rng = np.random.default_rng(3)
+    for k in (2, 3, 5):
+        a = rng.normal(size=(k, 2))
+        psi = rng.uniform(-3.0, 3.0)
+        turned = Rotation.from_rotvec([0.0, psi, 0.0]).apply(np.insert(a, 1, 0.0, axis=1))
+        b = turned[:, [0, 2]] + rng.normal(size=2)
+        assert planar_turn(a, b) == pytest.approx(psi, abs=1e-12)
+
+
+@pytest.mark.parametrize("scale", [1.0, 1.3])
+def test_lock_feet_holds_both_feet_on_a_3m_circle(scale):
+    path = circle(3.0)
+    m = map_to_path(walk_clip(1.0), path, stride_scale=scale)
+    prints = find_footprints(m.clip, path=path)
+    assert plant_drift(m.clip, prints) > 0.02
+    # the heading turns the two planted feet apart: a root translation cannot hold both
+    assert plant_drift(lock_feet(m.clip, prints, turn=False), prints) > 0.015
+    fixed = lock_feet(m.clip, prints)
+    after = find_footprints(fixed, path=path)
+    assert [(p.foot, p.start, p.end) for p in after.prints] == \
+        [(p.foot, p.start, p.end) for p in prints.prints]
+    assert plant_drift(fixed, after) < 0.01
+    # only the root joint turns, by a couple of degrees, and smoothly
+    np.testing.assert_array_equal(fixed.channels[:, 1:], m.clip.channels[:, 1:])
+    turn = body_yaw(fixed) - body_yaw(m.clip)
+    assert 0.5 < np.abs(turn).max() < 3.0
+    assert np.abs(np.diff(turn)).max() < 1.2
+    # with both feet down the body holds its heading (the feet cannot turn under it)
+    both = planted_mask(after, FEET, fixed.n_frames).all(axis=1)
+    yaw_step = np.abs(np.diff(body_yaw(fixed)))
+    assert yaw_step[both[1:] & both[:-1]].max() < 1e-6
+    step = np.linalg.norm(np.diff(fixed.root[:, [0, 2]], axis=0), axis=1)
+    assert step.max() < 1.5 * np.linalg.norm(np.diff(m.clip.root[:, [0, 2]], axis=0),
+                                             axis=1).max()
+    if scale == 1.0:  # a scaled stride drifts off the path: the locked feet set the pace
+        radius = np.linalg.norm(fixed.root[:, [0, 2]] - [0.0, 3.0], axis=1)
+        assert np.abs(radius - 3.0).max() < 0.05
+
+
 def test_top_down_png(tmp_path):
     path = circle()
     m = map_to_path(walk_clip(1.0), path)
@@ -83,3 +151,24 @@ def test_top_down_png(tmp_path):
     out = plot_footprints(prints, tmp_path / "steps.png", path, m.clip)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not list(tmp_path.glob("*.tmp.png"))
+
+
+def test_plot_has_a_left_right_legend_and_is_seen_from_above():
+    import matplotlib.pyplot as plt
+
+    path = Path(np.array([[0.0, 0.0], [0.0, 4.0]]))
+    m = map_to_path(walk_clip(1.0), path)
+    prints = find_footprints(m.clip, path=path)
+    fig = footprint_figure(prints, path, m.clip)
+    try:
+        labels = [t.get_text() for t in fig.legends[0].get_texts()]
+        assert {"left foot", "right foot", "path", "root track"} <= set(labels)
+        ax = fig.axes[0]
+        assert ax.xaxis_inverted()  # from above, +x is to the walker's left
+        assert len(ax.patches) == len(prints.prints)
+        left = [p for p in ax.patches if p.get_facecolor()[:3] == (0.12156862745098039,
+                                                                    0.4666666666666667,
+                                                                    0.7058823529411765)]
+        assert len(left) == len(prints.of("LeftFoot"))
+    finally:
+        plt.close(fig)

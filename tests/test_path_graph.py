@@ -94,9 +94,11 @@ def test_drawings_walk_round_a_circle(tmp_path):
     sides = [p.side for p in prints.prints]
     assert len(sides) > 20 and all(a != b for a, b in zip(sides, sides[1:], strict=False))
     report = g.evaluate(f"{ids['steps']}.report")
-    # On a 3 m circle the heading turns while both feet are down; a root translation
-    # cannot hold two feet turning apart, so the lock only reduces the slide there.
-    assert report["max_slide_after"] < report["max_slide_before"]
+    # On a 3 m circle the heading turns while both feet are down; the lock yaws the root
+    # there too. What is left (~8 mm) is the in-betweens' own slide: the cubic through
+    # the drawings moves the two planted feet toward each other in double support.
+    assert report["max_slide_before"] > 0.02
+    assert report["max_slide_after"] < 0.01
     files = g.evaluate(f"{ids['steps']}.files")
     assert files and files[0].endswith("steps.png")
 

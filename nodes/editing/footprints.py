@@ -6,8 +6,11 @@ of the clip's channels interpolated by cubic splines. A footprint is one run of 
 foot stays on the floor: where it was put down, its heading (from the path's tangent
 when a path is given, else the foot's own toe direction) and left/right. The optional
 fix locks planted feet by moving the root over the floor: each planted foot keeps the
-spot it landed on; while both feet are down the correction is weighted toward the foot
-further from its lift-off or touch-down, so it blends smoothly from one foot to the next.
+spot it landed on. While two feet are down a translation alone cannot hold them if the
+motion turns them apart (a tight curve), so the root is also yawed there by the rigid
+turn that keeps them still, blended by a spline through single support; the remaining
+translation is weighted toward the foot further from its lift-off or touch-down, so it
+passes smoothly from one foot to the next.
 """
 
 from __future__ import annotations
@@ -19,9 +22,10 @@ from typing import Any
 
 import numpy as np
 from scipy.interpolate import CubicSpline
+from scipy.spatial.transform import Rotation
 
 from nodegraph import Input, NodeError, NodeType, Output, Param
-from nodes.anim import Clip, euler_to_quats, forward_kinematics
+from nodes.anim import Clip, euler_to_quats, forward_kinematics, unwrap_degrees
 from nodes.rotoscope.velocity_curve import DEFAULT_FEET, foot_contact, foot_indices
 
 
@@ -145,11 +149,85 @@ def find_footprints(clip: Clip, *, feet: Sequence[str] = DEFAULT_FEET, floor: fl
     return Footprints(tuple(prints), tuple(pens), clip.fps, floor)
 
 
-def lock_feet(clip: Clip, prints: Footprints, feet: Sequence[str] = DEFAULT_FEET) -> Clip:
-    """Move the root over the floor so each planted foot stays where it landed."""
-    fi = foot_indices(clip.skeleton, tuple(feet))
-    ankles = _contacts(clip, fi)[0][:, :, [0, 2]]
-    F = clip.n_frames
+def planted_mask(prints: Footprints, feet: Sequence[str], n_frames: int) -> np.ndarray:
+    """(F, nf) True where a foot is inside one of its footprints' runs."""
+    down = np.zeros((n_frames, len(feet)), dtype=bool)
+    for n, name in enumerate(feet):
+        for p in prints.of(name):
+            down[p.start:p.end + 1, n] = True
+    return down
+
+
+def planar_turn(a: np.ndarray, b: np.ndarray) -> float:
+    """Yaw (radians about +Y) of the best rigid fit taking points a onto b, both (k, 2) [x, z].
+
+    The 2D Kabsch solution in closed form, written by hand because scipy's align_vectors
+    is 3D and leaves the turn undetermined for two points (their centred vectors are
+    collinear)."""
+    a = a - a.mean(axis=0)
+    b = b - b.mean(axis=0)
+    # yaw measured as atan2(x, z): sin from (a_z b_x - a_x b_z), cos from the dot product
+    return float(np.arctan2(np.sum(a[:, 1] * b[:, 0] - a[:, 0] * b[:, 1]), np.sum(a * b)))
+
+
+def support_yaw(ankles: np.ndarray, down: np.ndarray) -> np.ndarray:
+    """Root yaw correction (F,) radians that holds every planted foot while two or more
+    are down; ankles (F, nf, 2) [x, z], down (F, nf).
+
+    In multiple support the planted feet can only all stay put if the body stops turning
+    relative to them, so the correction undoes, frame by frame, the rigid turn of the
+    feet that stay planted; it is centred on zero over each double-support interval (the
+    body faces its own heading midway). In single support one foot is held by a root
+    translation whatever the yaw, so there the correction is free: a cubic spline
+    through the double-support values blends it smoothly (C2) from one interval to the
+    next."""
+    F = len(down)
+    multi = down.sum(axis=1) >= 2
+    yaw = np.zeros(F)
+    for a, b in _runs(multi):
+        turn = np.zeros(b - a + 1)
+        for f in range(a + 1, b + 1):
+            both = down[f - 1] & down[f]
+            if both.sum() >= 2:
+                turn[f - a] = planar_turn(ankles[f - 1, both], ankles[f, both])
+        held = -np.cumsum(turn)
+        yaw[a:b + 1] = held - held.mean()
+    known = np.flatnonzero(multi)
+    if known.size < 2:
+        return yaw
+    inside = np.arange(known[0], known[-1] + 1)
+    yaw[inside] = CubicSpline(known, yaw[known])(inside)
+    yaw[:known[0]], yaw[known[-1] + 1:] = yaw[known[0]], yaw[known[-1]]  # hold at the ends
+    return yaw
+
+
+def _turn_about_root(points: np.ndarray, root: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """Points (F, n, 3) turned by yaw (F,) radians about the vertical through root (F, 3)."""
+    turn = Rotation.from_rotvec(np.outer(yaw, [0.0, 1.0, 0.0]))
+    rel = points - root[:, None, :]
+    out = np.stack([turn.apply(rel[:, k]) for k in range(rel.shape[1])], axis=1)
+    return out + root[:, None, :]
+
+
+def _turn_root_joint(clip: Clip, yaw: np.ndarray) -> np.ndarray:
+    """The clip's channels with the root joint turned by yaw (F,) radians about +Y,
+    kept on the same 360° branch as the original channels."""
+    q0 = Rotation.from_rotvec(np.outer(yaw, [0.0, 1.0, 0.0])) * Rotation.from_quat(
+        clip.quats[:, 0])
+    order = clip.skeleton.joints[0].order
+    ch = unwrap_degrees(q0.as_euler(order, degrees=True))
+    ch -= 360.0 * np.round((ch[0] - clip.channels[0, 0]) / 360.0)
+    channels = clip.channels.copy()
+    channels[:, 0] = ch
+    return channels
+
+
+def _lock_translation(ankles: np.ndarray, prints: Footprints,
+                      feet: Sequence[str]) -> np.ndarray:
+    """Root shift (F, 2) [x, z] that keeps each planted foot (ankles (F, nf, 2)) where it
+    landed; while several are down it is weighted toward the foot further from its
+    lift-off or touch-down, and frames with no foot down blend between neighbours."""
+    F = len(ankles)
     runs = {name: [(p.start, p.end) for p in prints.of(name)] for name in feet}
     corr = np.zeros((F, 2))
     known = np.zeros(F, dtype=bool)
@@ -170,15 +248,34 @@ def lock_feet(clip: Clip, prints: Footprints, feet: Sequence[str] = DEFAULT_FEET
                 anchor[name] = ankles[f, n] + here
         if down:
             corr[f], known[f] = here, True
-    if not known.any():
-        return clip
-    idx = np.flatnonzero(known)
-    for c in range(2):  # frames with no foot down: blend between the neighbouring locks
-        corr[:, c] = np.interp(np.arange(F), idx, corr[idx, c])
+    if known.any():
+        idx = np.flatnonzero(known)
+        for c in range(2):
+            corr[:, c] = np.interp(np.arange(F), idx, corr[idx, c])
+    return corr
+
+
+def lock_feet(clip: Clip, prints: Footprints, feet: Sequence[str] = DEFAULT_FEET,
+              turn: bool = True) -> Clip:
+    """Move the root over the floor so each planted foot stays where it landed.
+
+    `turn`: also yaw the root during multiple support (see support_yaw), so feet that
+    the motion turns apart while both are down (a tight curve) are held too; without it
+    only a translation is used, which can hold one foot but not two turning apart."""
+    fi = foot_indices(clip.skeleton, tuple(feet))
+    ankles = _contacts(clip, fi)[0]
+    yaw = np.zeros(clip.n_frames)
+    if turn:
+        yaw = support_yaw(ankles[:, :, [0, 2]], planted_mask(prints, feet, clip.n_frames))
+    channels = clip.channels
+    if np.any(yaw != 0.0):
+        ankles = _turn_about_root(ankles, clip.root, yaw)
+        channels = _turn_root_joint(clip, yaw)
+    corr = _lock_translation(ankles[:, :, [0, 2]], prints, feet)
     root = clip.root.copy()
     root[:, 0] += corr[:, 0]
     root[:, 2] += corr[:, 1]
-    return clip.replace(root=root)
+    return clip.replace(root=root, channels=channels)
 
 
 def plant_drift(clip: Clip, prints: Footprints, feet: Sequence[str] = DEFAULT_FEET) -> float:
@@ -193,33 +290,76 @@ def plant_drift(clip: Clip, prints: Footprints, feet: Sequence[str] = DEFAULT_FE
     return worst
 
 
-def plot_footprints(prints: Footprints, filename: str | FsPath, path: Any = None,
-                    clip: Clip | None = None) -> FsPath:
-    """Top-down PNG (x right, z up) of the path, the root's track and the footprints."""
+SIDE_COLOURS = {"left": "tab:blue", "right": "tab:red", "": "tab:gray"}
+
+
+def penetration_points(prints: Footprints, clip: Clip) -> np.ndarray:
+    """[x, z] (k, 2) of each penetrating foot at the frame nearest its deepest point."""
+    if not prints.penetrations:
+        return np.zeros((0, 2))
+    pos = clip.positions()
+    names = [j.name for j in clip.skeleton.joints]
+    frames = [min(clip.n_frames - 1, int(round(p.frame))) for p in prints.penetrations]
+    return np.array([pos[f, names.index(p.foot), [0, 2]]
+                     for f, p in zip(frames, prints.penetrations, strict=True)])
+
+
+def footprint_figure(prints: Footprints, path: Any = None, clip: Clip | None = None) -> Any:
+    """A matplotlib Figure, top down, of the path, the root's track and the footprints
+    (left blue, right red, with a legend). Seen from above (+Y): z runs up the page and x
+    to the LEFT, so a walker's left foot is drawn on its left. Close it when done."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Ellipse
+    from matplotlib.patches import Ellipse, Patch
 
-    fig, ax = plt.subplots(figsize=(7, 7), dpi=100)
+    fig, ax = plt.subplots(figsize=(7.5, 8), dpi=100, layout="constrained")
+    handles: list[Any] = []
     if path is not None:
         q = path.evaluate(np.linspace(0, 1, 512))
-        ax.plot(q[:, 0], q[:, 1], color="0.6", lw=1.0, label="path")
-        ax.plot(path.points[:, 0], path.points[:, 1], "+", color="0.6")
+        handles += ax.plot(q[:, 0], q[:, 1], color="0.55", lw=1.0, label="path")
+        handles += ax.plot(path.points[:, 0], path.points[:, 1], "+", color="0.55", ms=6,
+                           label="path control points")
+        handles += ax.plot(q[:1, 0], q[:1, 1], "^", color="0.3", ms=8, label="path start")
     if clip is not None:
-        ax.plot(clip.root[:, 0], clip.root[:, 2], color="tab:green", lw=0.8, label="root")
-    colours = {"left": "tab:blue", "right": "tab:red", "": "tab:gray"}
+        handles += ax.plot(clip.root[:, 0], clip.root[:, 2], color="tab:green", lw=0.8,
+                           label="root track")
     for p in prints.prints:
-        ax.add_patch(Ellipse(p.position, 0.10, 0.26, angle=-p.heading,
-                             color=colours[p.side], alpha=0.7 if p.at_keyframe else 0.3))
-    n_pen = len(prints.penetrations)
-    ax.set_title(f"{len(prints.prints)} footprints, {n_pen} floor penetration(s)")
+        ax.add_patch(Ellipse(p.position, 0.10, 0.26, angle=-p.heading, lw=0.6,
+                             facecolor=SIDE_COLOURS[p.side], edgecolor="black",
+                             alpha=0.75 if p.at_keyframe else 0.3))
+    sides = {p.side for p in prints.prints}
+    for side in ("left", "right", ""):
+        if side in sides:
+            handles.append(Patch(facecolor=SIDE_COLOURS[side], edgecolor="black", alpha=0.75,
+                                 label=f"{side or 'unsided'} foot"))
+    if any(not p.at_keyframe for p in prints.prints):
+        handles.append(Patch(facecolor="0.5", alpha=0.3, label="contact between keyframes"))
+    if clip is not None and prints.penetrations:
+        xz = penetration_points(prints, clip)
+        handles += ax.plot(xz[:, 0], xz[:, 1], "x", color="black", ms=5, mew=1.0,
+                           label="floor penetration")
+    ax.set_title(f"Footprints from above: {len(prints.prints)} prints, "
+                 f"{len(prints.penetrations)} floor penetration(s)")
     ax.set_aspect("equal")
     ax.autoscale_view()
-    ax.set_xlabel("x (m)")
+    ax.invert_xaxis()  # the view from above: +x is to the left when +z is up
+    ax.set_xlabel("x (m), growing to the left")
     ax.set_ylabel("z (m)")
     ax.grid(True, lw=0.3)
+    if handles:
+        fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize="small",
+                   frameon=False)
+    return fig
+
+
+def plot_footprints(prints: Footprints, filename: str | FsPath, path: Any = None,
+                    clip: Clip | None = None) -> FsPath:
+    """Write footprint_figure as a PNG, atomically."""
+    import matplotlib.pyplot as plt
+
+    fig = footprint_figure(prints, path, clip)
     out = FsPath(filename)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp.png")
