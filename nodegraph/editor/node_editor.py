@@ -13,11 +13,13 @@ from .state import EditorState
 class NodeEditorPanel:
     def __init__(self, state: EditorState, parent: int | str):
         self.state = state
+        self.parent = parent
         self.editor = dpg.add_node_editor(parent=parent, callback=self._on_link,
                                           delink_callback=self._on_delink,
                                           minimap=True,
                                           minimap_location=dpg.mvNodeMiniMap_Location_BottomRight)
         self._signature: Any = None
+        self._dpg_selection: list[str] = []
         self._pos_version = -1
         self.node_items: dict[str, int] = {}  # node id -> dpg node
         self.attr_ref: dict[int, str] = {}  # dpg attribute -> "node.port"
@@ -119,7 +121,8 @@ class NodeEditorPanel:
         """Selection and moved nodes, read from the editor each frame."""
         ids = {v: k for k, v in self.node_items.items()}
         sel = [ids[i] for i in dpg.get_selected_nodes(self.editor) if i in ids]
-        if sel != self.state.selection and (sel or dpg.is_item_hovered(self.editor)):
+        if sel != self._dpg_selection:  # the user clicked: a selection made by code stays
+            self._dpg_selection = sel
             self.state.selection = sel
             self.state.follow_selection()
         if not dpg.is_mouse_button_down(dpg.mvMouseButton_Left):
