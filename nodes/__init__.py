@@ -33,6 +33,7 @@ def register(registry: Any) -> None:
     from . import hashers, ports
 
     hashers.install()
+    importlib.import_module(f"{__name__}.codecs").install()  # batch result-store codecs
     for name, parent in ports.PORT_TYPES:
         registry.add_port_type(name, parent)
     errors: list[str] = []

@@ -63,17 +63,26 @@ def test_codec_refuses_what_it_cannot_store_safely():
 
 
 def test_store_put_get_is_keyed_by_content_and_skips_uncodable(tmp_path):
+    from nodegraph.hashing import value_hash
+
     store = ResultStore(tmp_path, skip_types={"bt.write"})
     key = bytes(range(16))
-    store.put("n", "bt.collect", key, {"x": np.arange(5)}, {"x": b"h" * 16})
-    store.put("other", "bt.collect", key, {"x": np.arange(9)}, {"x": b"z" * 16})  # first wins
+    first, second = np.arange(5), np.arange(9)
+    store.put("n", "bt.collect", key, {"x": first}, {"x": value_hash(first)})
+    store.put("other", "bt.collect", key, {"x": second}, {"x": value_hash(second)})  # first wins
     outs, hashes = store.get("m", "bt.collect", key)
-    assert list(outs["x"]) == [0, 1, 2, 3, 4] and hashes == {"x": b"h" * 16}
+    assert list(outs["x"]) == [0, 1, 2, 3, 4] and hashes == {"x": value_hash(first)}
     assert store.get("m", "bt.solve", key) is None  # same key, other type: not served
     store.put("w", "bt.write", key[::-1], {"files": []}, {})
     store.put("u", "bt.collect", key[::-1], {"x": object()}, {"x": b"0" * 16})
+    # A value that would not come back as the engine hashed it is refused, not stored.
+    store.put("v", "bt.collect", bytes(16), {"x": first}, {"x": b"not its hash...."})
     assert store.keys() == [key.hex()] and store.counts["u"]["uncodable"] == 1
+    assert store.counts["v"]["unfaithful"] == 1
     assert not list((tmp_path / "tmp").iterdir())  # no half-written entries left behind
+    entry = tmp_path / "objects" / key.hex()[:2] / key.hex() / "entry.json"
+    entry.write_text(entry.read_text()[:-5])  # a damaged entry is a miss, not a failure
+    assert store.get("m", "bt.collect", key) is None and store.counts["m"]["misses"] == 2
 
 
 def test_shots_csv_and_folder(tmp_path):

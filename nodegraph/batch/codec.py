@@ -2,7 +2,9 @@
 
 Hand-written because the values are arbitrary node outputs and the store must never
 unpickle: decoding only ever builds JSON types, numpy arrays (`allow_pickle=False`),
-`Keyed` and the classes node packs registered explicitly with `register_codec`."""
+`Keyed` and the classes node packs registered explicitly with `register_codec`.
+A registered object met twice in one value (the skeleton every pose of a pose set
+shares) is written once and referred to after, so it is also decoded as one object."""
 
 from __future__ import annotations
 
@@ -41,25 +43,37 @@ def register_codec(cls: type, encode: Encode, decode: Decode, tag: str | None = 
 
 
 def register_dataclass(cls: type, tag: str | None = None) -> None:
-    """A codec for a dataclass whose init fields are all codable: fields by name."""
+    """A codec for a dataclass whose init fields are all codable: fields by name.
+
+    Fields named `_...` are derived caches rebuilt by `__post_init__` (a spline, an index)
+    and are not written; the constructor is called with the others."""
     if not dataclasses.is_dataclass(cls):
         raise TypeError(f"{cls.__qualname__} is not a dataclass")
-    names = [f.name for f in dataclasses.fields(cls) if f.init]
+    names = [f.name for f in dataclasses.fields(cls) if f.init and not f.name.startswith("_")]
     register_codec(cls, lambda v: {n: getattr(v, n) for n in names},
                    lambda d: cls(**d), tag)
 
 
+class _Arrays(list):  # type: ignore[type-arg]
+    """The arrays of one encode/decode, plus its table of registered objects met so far."""
+
+    def __init__(self, items: Any = ()):
+        super().__init__(items)
+        self.seen: dict[int, tuple[Any, int]] = {}  # id -> (object kept alive, number)
+        self.made: dict[int, Any] = {}  # number -> decoded object
+
+
 def encode(value: Any) -> tuple[Any, list[np.ndarray]]:
     """(JSON tree, arrays the tree refers to by index); Uncodable if anything is not codable."""
-    arrays: list[np.ndarray] = []
-    return _enc(value, arrays, 0), arrays
+    arrays = _Arrays()
+    return _enc(value, arrays, 0), list(arrays)
 
 
 def decode(tree: Any, arrays: list[np.ndarray]) -> Any:
-    return _dec(tree, arrays, 0)
+    return _dec(tree, _Arrays(arrays), 0)
 
 
-def _enc(v: Any, arrays: list[np.ndarray], depth: int) -> Any:
+def _enc(v: Any, arrays: _Arrays, depth: int) -> Any:
     if depth > 200:
         raise Uncodable("nested too deeply")
     d = depth + 1
@@ -97,11 +111,22 @@ def _enc(v: Any, arrays: list[np.ndarray], depth: int) -> Any:
     entry = _BY_CLASS.get(type(v))
     if entry is None:
         raise Uncodable(f"no codec for {type(v).__qualname__} (register_codec)")
+    seen = arrays.seen.get(id(v))
+    if seen is not None:
+        return {"$": "ref", "n": seen[1]}
+    n = len(arrays.seen)
+    arrays.seen[id(v)] = (v, n)
     tag, fn = entry
-    return {"$": "obj", "t": tag, "v": _enc(fn(v), arrays, d)}
+    try:
+        plain = fn(v)
+    except Uncodable:
+        raise
+    except Exception as exc:  # a codec that cannot take this value: do not store it
+        raise Uncodable(f"{tag}: {type(exc).__name__}: {exc}") from None
+    return {"$": "obj", "t": tag, "n": n, "v": _enc(plain, arrays, d)}
 
 
-def _dec(t: Any, arrays: list[np.ndarray], depth: int) -> Any:
+def _dec(t: Any, arrays: _Arrays, depth: int) -> Any:
     if depth > 200:
         raise ValueError("nested too deeply")
     d = depth + 1
@@ -143,5 +168,13 @@ def _dec(t: Any, arrays: list[np.ndarray], depth: int) -> Any:
         fn = _BY_TAG.get(t["t"])
         if fn is None:
             raise ValueError(f"no codec registered for stored type {t['t']!r}")
-        return fn(_dec(t["v"], arrays, d))
+        obj = fn(_dec(t["v"], arrays, d))
+        if "n" in t:
+            arrays.made[int(t["n"])] = obj
+        return obj
+    if kind == "ref":
+        try:
+            return arrays.made[int(t["n"])]
+        except KeyError:
+            raise ValueError(f"stored value refers to object {t['n']!r} before it") from None
     raise ValueError(f"unknown stored value kind {kind!r}")

@@ -28,11 +28,13 @@ _UMASK = os.umask(0)
 os.umask(_UMASK)
 
 
-def write_entry(final: Path, tmp_root: Path, body: dict[str, Any], value: Any) -> bool:
-    """Encode `value` and publish `body` + it at `final` atomically.
+def write_entry(final: Path, tmp_root: Path, body: dict[str, Any], value: Any,
+                encoded: tuple[Any, list[np.ndarray]] | None = None) -> bool:
+    """Encode `value` (unless `encoded` is given) and publish `body` + it at `final` atomically.
 
-    False (nothing written) when the value is not codable or another writer got there first."""
-    tree, arrays = codec.encode(value)  # raises codec.Uncodable before touching the disk
+    False (nothing written) when another writer got there first; codec.Uncodable when the
+    value is not codable (raised before touching the disk)."""
+    tree, arrays = encoded if encoded is not None else codec.encode(value)
     if final.exists():
         return False
     tmp_root.mkdir(parents=True, exist_ok=True)
@@ -69,8 +71,19 @@ def read_entry(folder: Path) -> tuple[dict[str, Any], Any] | None:
         arrays = [np.load(folder / f"a{i}.npy", allow_pickle=False)
                   for i in range(int(doc["arrays"]))]
         return doc, codec.decode(doc["value"], arrays)
-    except (OSError, ValueError, KeyError, TypeError):
+    except Exception:  # a damaged or foreign entry is a miss, never a failed evaluation
         return None
+
+
+def _faithful(encoded: tuple[Any, list[np.ndarray]], hashes: dict[str, bytes]) -> bool:
+    """Whether the decoded outputs hash exactly as the engine hashed the computed ones."""
+    from ..hashing import Unhashable, value_hash
+
+    try:
+        back = codec.decode(*encoded)
+        return all(value_hash(back[n]) == h for n, h in hashes.items())
+    except (Unhashable, ValueError, KeyError, TypeError):
+        return False
 
 
 class ResultStore:
@@ -78,14 +91,17 @@ class ResultStore:
 
     `skip_types`: node types never stored (nodes that write files have side effects a
     cached value would skip; batch's own helper nodes). `skip_nodes`: node ids never stored
-    (chunk evaluations see only part of their keys)."""
+    (chunk evaluations see only part of their keys). `verify`: decode each value before
+    storing it and store it only if it hashes as the engine hashed the original, so a codec
+    that loses anything (or a value whose hash is per-object) never serves a wrong result."""
 
     def __init__(self, root: str | Path, skip_types: set[str] | None = None,
-                 skip_nodes: set[str] | None = None):
+                 skip_nodes: set[str] | None = None, verify: bool = True):
         self.root = Path(root)
+        self.verify = verify
         self.skip_types = set(skip_types or ())
         self.skip_nodes = set(skip_nodes or ())
-        self.counts: dict[str, Counter[str]] = {}  # node -> hits / misses / puts / uncodable
+        self.counts: dict[str, Counter[str]] = {}  # node -> hits/misses/puts/uncodable/unfaithful
         self._lock = threading.Lock()
 
     def _entry_dir(self, key: bytes) -> Path:
@@ -118,11 +134,14 @@ class ResultStore:
         body = {"type": type_name, "node": node, "key": key.hex(),
                 "hashes": {n: h.hex() for n, h in hashes.items()}}
         try:
-            wrote = write_entry(self._entry_dir(key), self.root / "tmp", body, dict(outputs))
+            encoded = codec.encode(dict(outputs))
         except codec.Uncodable:
             self._count(node, "uncodable")
             return
-        if wrote:
+        if self.verify and not _faithful(encoded, hashes):
+            self._count(node, "unfaithful")
+            return
+        if write_entry(self._entry_dir(key), self.root / "tmp", body, None, encoded):
             self._count(node, "puts")
 
     def keys(self) -> list[str]:

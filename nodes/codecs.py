@@ -1,0 +1,93 @@
+"""Teach the batch result store (nodegraph.batch.codec) the node library's values.
+
+Registered from `nodes.register`, so every process that loads the pack (a Dask worker,
+the CLI) can write and read them; the engine itself never imports this package.
+Dataclasses are stored field by field and rebuilt through their constructor (their
+`__post_init__` re-derives caches such as a timing curve's spline). Values holding live
+resources -- a video source with its open decoder, a synchronised view of one -- have no
+codec on purpose: the store counts them as uncodable and their nodes simply re-run.
+Tags are fixed names (not import paths) so a refactor that moves a class keeps old stores."""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+import numpy as np
+
+_DONE = False
+
+
+# (module under nodes/, class, tag): dataclasses stored field by field.
+DATACLASSES: tuple[tuple[str, str, str], ...] = (
+    ("anim.skeleton", "Joint", "rotograph.Joint"),
+    ("anim.skeleton", "Skeleton", "rotograph.Skeleton"),
+    ("anim.motion", "Pose", "rotograph.Pose"),
+    ("anim.motion", "Clip", "rotograph.Clip"),
+    ("anim.trace", "ViewInfo", "rotograph.ViewInfo"),
+    ("anim.trace", "TraceKey", "rotograph.TraceKey"),
+    ("anim.trace", "Trace", "rotograph.Trace"),
+    ("anim.camera", "Camera", "rotograph.Camera"),
+    ("rotoscope.rig", "CameraRig", "rotograph.CameraRig"),
+    ("rotoscope.triangulate", "Segments3D", "rotograph.Segments3D"),
+    ("rotoscope.sync", "Sync", "rotograph.Sync"),
+    ("rotoscope.velocity_curve", "Velocity", "rotograph.Velocity"),
+    ("editing.timing_curve", "TimingControls", "rotograph.TimingControls"),
+    ("editing.timing_curve", "TimingCurve", "rotograph.TimingCurve"),
+    ("editing.path_map", "Path", "rotograph.Path"),
+    ("editing.footprints", "Footprint", "rotograph.Footprint"),
+    ("editing.footprints", "Penetration", "rotograph.Penetration"),
+    ("editing.footprints", "Footprints", "rotograph.Footprints"),
+)
+
+
+def _class(module: str, name: str) -> type | None:
+    """The class, or None when its module does not import (nodes.register reports that)."""
+    try:
+        return getattr(importlib.import_module(f"nodes.{module}"), name)
+    except Exception:
+        return None
+
+
+def _poseset_codec() -> tuple[type, Any, Any]:
+    from .anim.motion import PoseSet  # anim is the shared types package: always importable
+
+    def enc(ps: PoseSet) -> dict[str, Any]:
+        return {"poses": {int(k): ps[k] for k in ps}, "skeleton": ps.skeleton}
+
+    def dec(d: dict[str, Any]) -> PoseSet:
+        return PoseSet(d["poses"], d["skeleton"])
+
+    return PoseSet, enc, dec
+
+
+def _rotation_codec() -> tuple[type, Any, Any]:
+    from scipy.spatial.transform import Rotation
+
+    from nodegraph.batch import Uncodable
+
+    def enc(r: Rotation) -> dict[str, Any]:
+        q = r.as_quat()
+        # from_quat renormalises: store only what comes back bit for bit.
+        if not np.array_equal(Rotation.from_quat(q).as_quat(), q):
+            raise Uncodable("rotation does not survive from_quat exactly")
+        return {"quat": q}
+
+    return Rotation, enc, lambda d: Rotation.from_quat(d["quat"])
+
+
+def install() -> None:
+    """Register the codecs once per process (idempotent: every registry load calls it)."""
+    global _DONE
+    if _DONE:
+        return
+    from nodegraph.batch import register_codec, register_dataclass
+
+    for module, name, tag in DATACLASSES:
+        cls = _class(module, name)
+        if cls is not None:
+            register_dataclass(cls, tag=tag)
+    for (cls, enc, dec), tag in ((_poseset_codec(), "rotograph.PoseSet"),
+                                 (_rotation_codec(), "scipy.Rotation")):
+        register_codec(cls, enc, dec, tag=tag)
+    _DONE = True
