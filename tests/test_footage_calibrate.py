@@ -11,7 +11,16 @@ from scipy.spatial.transform import Rotation
 
 from nodegraph import Graph
 from nodes.anim.camera import Camera
-from nodes.rotoscope.calibrate import board_main
+from nodes.rotoscope.calibrate import (
+    BoardPlacement,
+    BoardSpec,
+    _object_points,
+    board_main,
+    detect_board,
+    refine_corners,
+)
+from nodes.rotoscope.mannequin_render import SceneRenderer
+from nodes.rotoscope.sample_footage import render_board, sample_cameras
 
 DATA = Path(__file__).resolve().parents[1] / "graphs" / "data"
 TRUTH = json.loads((DATA / "sample_truth.json").read_text())
@@ -27,25 +36,49 @@ def _graph(front: str, side: str | None = None, **params):
     return g, c
 
 
-def test_sample_calibration_recovers_camera_poses(tmp_path):
-    # The sample is rendered without lens distortion, so the distortion-free model fits it.
+@pytest.mark.parametrize("distortion", ["none", "k1k2"])
+def test_sample_calibration_recovers_camera_poses(tmp_path, distortion):
+    # "none" fits the sample exactly (rendered without lens distortion); "k1k2" is the default
+    # and must find ~zero distortion. Both meet the issue's 1 cm / 0.5 deg with margin.
     g, c = _graph(str(DATA / "calib_front.mp4"), str(DATA / "calib_side.mp4"),
-                  distortion="none", save=True)
+                  distortion=distortion, save=True)
     g.out_dir = tmp_path
     cams = g.evaluate(f"{c}.cameras")
     truth = [Camera.from_dict(d) for d in TRUTH["rig"]["cameras"]]
     for got, want in zip(cams, truth, strict=True):
         assert got.name == want.name
-        assert np.linalg.norm(got.center - want.center) < 0.01
+        assert np.linalg.norm(got.center - want.center) < 0.003  # issue: < 1 cm
         ang = (Rotation.from_matrix(got.R) * Rotation.from_matrix(want.R).inv()).magnitude()
-        assert np.degrees(ang) < 0.5
-        assert abs(got.K[0, 0] - want.K[0, 0]) / want.K[0, 0] < 0.01
+        assert np.degrees(ang) < 0.05  # issue: < 0.5 deg
+        assert abs(got.K[0, 0] - want.K[0, 0]) / want.K[0, 0] < 0.001
+        assert np.all(np.abs(got.dist[:2]) < 0.01)
     rig = g.evaluate(f"{c}.rig")  # the value triangulate takes, and the same rig on disk
     assert rig.method == "calibrated" and [cam.name for cam in rig.cameras] == ["front", "side"]
     saved = json.loads(Path(g.evaluate(f"{c}.files")[0]).read_text())
     assert saved["format"] == "rotograph.rig" and len(saved["cameras"]) == 2
     rep = g.evaluate(f"{c}.report")["cameras"]
-    assert all(r["reference_rms_px"] < 0.5 and r["reference_rms_mm"] < 3 for r in rep)
+    assert all(r["reference_rms_px"] < 0.1 and r["reference_rms_mm"] < 1 for r in rep)
+
+
+def test_saddle_refinement_beats_detector_corners():
+    # Pixel locking of the detector's corners is what kept the camera poses ~1 cm off.
+    cam = sample_cameras()[0]
+    spec, placement = BoardSpec(), BoardPlacement()
+    R_wb, origin = placement.board_to_world(spec)
+    img = render_board(SceneRenderer(cam, supersample=4), spec, R_wb, origin)
+    raw, fine = detect_board(img, spec, refine=False), detect_board(img, spec)
+    assert np.array_equal(raw.ids, fine.ids) and len(raw.ids) == 24
+    true = cam.project(origin + _object_points(spec, raw.ids) @ R_wb.T)
+    err_raw = np.linalg.norm(raw.corners - true, axis=1)
+    err_fine = np.linalg.norm(fine.corners - true, axis=1)
+    assert np.sqrt(np.mean(err_fine ** 2)) < 0.5 * np.sqrt(np.mean(err_raw ** 2))
+    assert err_fine.max() < 0.1
+
+
+def test_refinement_leaves_non_corners_alone():
+    flat = np.full((40, 40), 128, np.uint8)  # no saddle anywhere: nothing may move
+    pts = np.array([[20.0, 20.0], [10.3, 25.7]])
+    np.testing.assert_array_equal(refine_corners(flat, pts), pts)
 
 
 def test_board_less_clip_is_refused_clearly():

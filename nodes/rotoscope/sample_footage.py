@@ -37,7 +37,7 @@ SIDE_LEAD = 3  # the side camera started this many frames before the front one
 FLASH_FRAME = 3  # sync clock frame of the flash
 KEY_STEP = 5  # the animator traces every fifth frame
 JITTER_PX = 0.8  # sigma of the hand jitter, clipped to 2 px
-CALIB_MOVING, CALIB_STILL = 18, 4  # board views for intrinsics, then at its reference place
+CALIB_MOVING, CALIB_STILL = 24, 4  # board views for intrinsics, then at its reference place
 SEED = 1998
 FOURCC = "mp4v"
 
@@ -157,19 +157,31 @@ def _rot(axis: str, deg: float) -> np.ndarray:
     return Rotation.from_euler(axis, deg, degrees=True).as_matrix()
 
 
+# Board views for the intrinsics: tilts up to ~40 deg both ways (they pin the focal length),
+# distances 1.7-3.6 m, and centres over a 3x3 grid of the picture (edges for distortion).
+_TILTS_X = (-38, 32, -20, 25, 0, -32, 38, 12)
+_TILTS_Y = (32, -38, 25, -20, -32, 5, 15, 38)
+_GRID = ((-1, -1), (0, 1), (1, 0), (-1, 1), (1, -1), (0, 0), (-1, 0), (1, 1), (0, -1))
+
+
 def moving_board_poses(cam: Camera, spec: BoardSpec, n: int, rng: np.random.Generator
                        ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(R_wb, origin) of a board held at varied tilts 2.2-3.4 m in front of the camera."""
+    """(R_wb, origin) of a board held at varied tilts, distances and places in the picture."""
+    w, h = cam.size
     poses = []
     for i in range(n):
-        d = 2.2 + 1.2 * (i % 4) / 3
-        tilt_x = [-35, 30, -20, 25, 0, -30, 35, 10][i % 8] + rng.uniform(-4, 4)
-        tilt_y = [30, -35, 25, -20, -30, 0, 15, 35][(i * 3) % 8] + rng.uniform(-4, 4)
-        roll = rng.uniform(-15, 15)
+        d = 1.7 + 1.9 * ((i * 5) % 8) / 7  # shuffled so near and far views alternate
+        tilt_x = _TILTS_X[i % 8] + rng.uniform(-5, 5)
+        tilt_y = _TILTS_Y[(i * 3) % 8] + rng.uniform(-5, 5)
+        roll = rng.uniform(-25, 25)
         R_cb = _rot("x", tilt_x) @ _rot("y", tilt_y) @ _rot("z", roll)  # board -> camera
-        centre_cam = np.array([rng.uniform(-0.25, 0.25) * d, rng.uniform(-0.12, 0.12) * d, d])
+        gx, gy = _GRID[i % len(_GRID)]
+        half_w = d * (w / 2) / cam.K[0, 0]  # half the picture's width at depth d, metres
+        half_h = d * (h / 2) / cam.K[1, 1]
+        cx = gx * max(0.0, half_w - 0.4 * spec.width) * rng.uniform(0.8, 1.0)
+        cy = gy * max(0.0, half_h - 0.4 * spec.height) * rng.uniform(0.8, 1.0)
         R_wb = cam.R.T @ R_cb
-        centre = cam.R.T @ (centre_cam - cam.t)
+        centre = cam.R.T @ (np.array([cx, cy, d]) - cam.t)
         origin = centre - R_wb @ np.array([spec.width / 2, spec.height / 2, 0.0])
         poses.append((R_wb, origin))
     return poses
