@@ -49,19 +49,39 @@ def punch(n: int = 9, peak: int = 4) -> tuple[np.ndarray, np.ndarray]:
     return roots, quats
 
 
+def hand_at_peak(poses) -> np.ndarray:
+    return forward_kinematics(SK, np.array([p.root for p in poses]),
+                              np.array([p.quats for p in poses]))[4, SK.index("RightHand")]
+
+
 def test_punch_peak_is_kept() -> None:
+    """With 3 px noise (the pull is on), the thrown fist stays within 2% of the reach; a
+    plain quadratic pull of the same kind flattens it."""
+    roots, quats = punch()
+    rig = two_view_rig("perspective")
+    truth = forward_kinematics(SK, roots, quats)[:, SK.index("RightHand")]
+    reach = np.linalg.norm(truth[4] - truth[3])
+    for seed in range(3):
+        keys = noisy(rig, SK, 5 * np.arange(len(roots)), roots, quats, 3.0, seed=seed)
+        init = analytic(rig, SK, keys)
+        res = constrained_solve(SK, rig, keys, init, ConstrainedParams(temporal=1.0))
+        assert np.linalg.norm(hand_at_peak(res.poses) - truth[4]) <= 0.02 * reach
+        assert res.moved_mm is not None and res.moved_mm.shape == (len(keys), 2)
+        assert res.moved_mm[:, 1].max() > 0.1  # it did act
+    flat = constrained_solve(SK, rig, keys, init,
+                             ConstrainedParams(temporal=10.0, temporal_px=100.0))
+    assert np.linalg.norm(hand_at_peak(flat.poses) - truth[4]) > 0.2 * reach
+
+
+def test_clean_traces_are_left_alone() -> None:
     roots, quats = punch()
     rig = two_view_rig("perspective")
     keys = [ideal_trace_key(rig, SK, 5 * k, roots[k], quats[k]) for k in range(len(roots))]
-    init = analytic(rig, SK, keys)
-    res = constrained_solve(SK, rig, keys, init, ConstrainedParams(temporal=1.0))
-    hand = SK.index("RightHand")
-    want = forward_kinematics(SK, roots, quats)[4, hand]
-    got = forward_kinematics(SK, np.array([p.root for p in res.poses]),
-                             np.array([p.quats for p in res.poses]))[4, hand]
-    reach = np.linalg.norm(want - forward_kinematics(SK, roots, quats)[3, hand])
-    assert np.linalg.norm(got - want) <= 0.02 * reach
-    assert res.moved_mm is not None and res.moved_mm.shape == (len(keys), 2)
+    res = constrained_solve(SK, rig, keys, analytic(rig, SK, keys),
+                            ConstrainedParams(temporal=1.0))
+    assert np.linalg.norm(hand_at_peak(res.poses) - forward_kinematics(SK, roots, quats)[
+        4, SK.index("RightHand")]) < 1e-6
+    assert res.moved_mm[:, 1].max() < 1e-3
 
 
 def test_temporal_improves_noisy_walks_and_reports_movement() -> None:

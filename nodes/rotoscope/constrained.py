@@ -43,6 +43,7 @@ from .solve import FIXED, plan_for
 from .temporal import interior_rotation_targets, interior_targets, movement
 
 LOSSES = ("huber", "cauchy", "l2")
+REFERENCE_NOISE_PX = 3.0  # tracing noise at which `temporal` is the pull's full weight
 
 
 @dataclass(frozen=True)
@@ -64,10 +65,11 @@ class ConstrainedResult:
     link_rms_px: np.ndarray  # (K, L) per link (NaN where untraced)
     scale: float
     moved_mm: np.ndarray | None = None  # (K, 2) temporal: mean, max point movement, mm
+    noise_px: float = 0.0  # tracing noise per pixel coordinate the residuals imply
 
     def report(self) -> dict[str, Any]:
         out: dict[str, Any] = {
-            "keyframes": len(self.poses), "scale": self.scale,
+            "keyframes": len(self.poses), "scale": self.scale, "noise_px": self.noise_px,
             "rms_px_start_mean": _mean(self.rms_px_start), "rms_px_mean": _mean(self.rms_px),
             "per_key": {p.frame: {"rms_px_start": float(self.rms_px_start[k]),
                                   "rms_px": float(self.rms_px[k])}
@@ -469,19 +471,21 @@ class _Problem:
         B = _bases(model, ev["W"], self.obs.twist, self.obs.frozen)  # (K, nd, 3, 3)
         axes = B.transpose(0, 1, 3, 2)[:, model.col_joint, model.col_axis]  # (K, ncol, 3)
         # dP/dc = axis_c x (P - x_a) for the points joint a carries (module doc), written
-        # as skew(axis_c) @ P - axis_c x x_a so the big product is one batched matmul
-        ncol = axes.shape[1]
-        rot = (_skew(axes).reshape(K, 3 * ncol, 3) @ ev["P"].transpose(0, 2, 1))
-        rot = rot.reshape(K, ncol, 3, Np).transpose(0, 3, 2, 1)  # (K, P, 3, ncol)
-        pivot = np.cross(axes, ev["x"][:, model.dof[model.col_joint]])  # (K, ncol, 3)
-        n = 3 + ncol
-        JP = np.empty((K, Np, 3, n))
-        JP[..., :3] = np.eye(3)
-        JP[..., 3:] = (rot - pivot.transpose(0, 2, 1)[:, None]) * model.col_carries[None, :, None]
-        T = np.einsum("kpij,kpjn->kpin", M, JP, optimize=True).reshape(K, -1, n)
-        JPf = JP.reshape(K, -1, n)
-        H = JPf.transpose(0, 2, 1) @ T
-        g = (JPf.transpose(0, 2, 1) @ b.reshape(K, -1, 1))[..., 0]
+        # as skew(axis_c) @ P - axis_c x x_a so the big product is one batched matmul.
+        ncol, n = axes.shape[1], 3 + axes.shape[1]
+        # Jacobian transposed, (K, n, 3, P): the layout the matmul below produces, so no
+        # copy reorders it. Single precision for the big products: a step needs ~6 digits
+        # (the LM acceptance test runs in double) and it halves the time of the batch.
+        rot = (_skew(axes).astype(np.float32).reshape(K, 3 * ncol, 3)
+               @ ev["P"].astype(np.float32).transpose(0, 2, 1)).reshape(K, ncol, 3, Np)
+        pivot = np.cross(axes, ev["x"][:, model.dof[model.col_joint]]).astype(np.float32)
+        Jt = np.empty((K, n, 3, Np), np.float32)
+        Jt[:, :3] = np.eye(3)[:, :, None]
+        Jt[:, 3:] = (rot - pivot[..., None]) * model.col_carries.T[None, :, None, :]
+        T = np.einsum("kcip,kpij->kcjp", Jt, M.astype(np.float32), optimize=True)
+        Jf = Jt.reshape(K, n, 3 * Np)
+        H = (Jf @ T.reshape(K, n, 3 * Np).transpose(0, 2, 1)).astype(np.float64)
+        g = (Jf.astype(np.float64) @ b.transpose(0, 2, 1).reshape(K, 3 * Np, 1))[..., 0]
         if "prior_w" in ev:
             self._add_prior(ev, axes, H, g)
         return H, g, axes
@@ -503,7 +507,7 @@ class _Problem:
         model = self.model
         n = g.shape[1]
         diag = np.einsum("kii->ki", H)
-        floor = 1e-9 * diag.mean(axis=1, keepdims=True) + 1e-12
+        floor = 1e-9 * diag.mean(axis=1, keepdims=True) + 1e-12  # unobserved unknowns stay
         A = H.copy()
         A[:, np.arange(n), np.arange(n)] += lam[:, None] * diag + floor
         delta = -np.linalg.solve(A, g[..., None])[..., 0]
@@ -588,7 +592,11 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
     if params.temporal > 0 and len(keys) >= 3:
         times = np.array([k.frame for k in keys], float)
         before = prob.evaluate(st)["P"]
-        strength = params.temporal * _px_per_m(views, st.root)
+        # the pull is worth as much as the traces are noisy (a MAP prior weighs by σ²):
+        # clean traces are left alone, `temporal` is the weight at 3 px
+        noise = _noise_px(prob.evaluate(st), 3 + len(model.col_joint))
+        strength = params.temporal * min(noise / REFERENCE_NOISE_PX, 3.0) \
+            * _px_per_m(views, st.root)
         length = _joint_lengths(model)
         for _ in range(params.temporal_sweeps):
             prior = _Prior(interior_rotation_targets(st.Q[:, model.dof], times),
@@ -601,7 +609,7 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
     out = [Pose(skeleton, p.frame, st.root[k].copy(), _keep_sign(quats[k], p.quats),
                 dict(p.provenance)) for k, p in enumerate(poses0)]
     return ConstrainedResult(out, _rms(start), _rms(end), _link_rms(end, len(model.pm.links)),
-                             float(scale), moved)
+                             float(scale), moved, _noise_px(end, 3 + len(model.col_joint)))
 
 
 def _joint_lengths(model: _Model) -> np.ndarray:
@@ -648,6 +656,17 @@ def _ortho_root_start(rig: CameraRig, obs: _Obs, model: _Model, Q: np.ndarray,
     new = root.copy()
     new[ok] -= np.linalg.solve(M[ok], b[ok][..., None])[..., 0]
     return new
+
+
+def _noise_px(ev: dict[str, np.ndarray], unknowns: int) -> float:
+    """Tracing noise per pixel coordinate estimated from the fitted residuals (median
+    over keyframes, corrected for the unknowns the fit absorbed)."""
+    coords = 2 * ev["seen"].sum(axis=(1, 2))
+    ok = coords > unknowns
+    if not ok.any():
+        return 0.0
+    per_key = np.sqrt(ev["e2"].sum(axis=(1, 2))[ok] / (coords[ok] - unknowns))
+    return float(np.median(per_key))
 
 
 def _rms(ev: dict[str, np.ndarray]) -> np.ndarray:
@@ -716,10 +735,12 @@ def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
     # residuals of the initial and the solved poses, in one batch (no iterations)
     start = constrained_solve(sk, rig, keys, init, ConstrainedParams(
         iterations=0, scale=p.scale)).rms_px
-    end = constrained_solve(sk, rig, keys, poses, ConstrainedParams(
-        iterations=0, scale=p.scale)).rms_px
+    fit = constrained_solve(sk, rig, keys, poses, ConstrainedParams(iterations=0, scale=p.scale))
+    end = fit.rms_px
+    # how far each keyframe's joints moved from the initial (analytic) pose, mm
     moved = movement(_points(sk, init), _points(sk, poses)) * 1000.0
     report.update(rms_px_start_mean=float(start.mean()), rms_px_mean=float(end.mean()),
+                  noise_px=fit.noise_px,
                   moved_mm_max=float(moved[:, 1].max()))
     report["per_key"] = {f: {"rms_px_start": float(start[k]), "rms_px": float(end[k]),
                              "moved_mm_mean": float(moved[k, 0]),
