@@ -8,7 +8,7 @@ import pytest
 
 from nodegraph import Graph
 from nodes.rotoscope.sample_footage import flash
-from nodes.rotoscope.sync import find_flash
+from nodes.rotoscope.sync import brightness_figure, find_flash, plot_brightness
 from nodes.rotoscope.video_source import open_source
 
 DATA = Path(__file__).resolve().parents[1] / "graphs" / "data"
@@ -57,3 +57,24 @@ def test_sync_node_offsets_plot_and_manual(tmp_path):
     g.set_param(n, "mode", "manual")
     g.set_param(n, "offset", 7)
     assert g.evaluate(f"{n}.sync").offsets["side"] == 7
+
+
+def test_plot_flash_labels_do_not_overlap(tmp_path):
+    import matplotlib.pyplot as plt
+
+    rng = np.random.default_rng(1)
+    curves = {v: 100 + rng.normal(0, 0.5, 60) for v in ("front", "side")}
+    curves["front"][3] += 60
+    curves["side"][5] += 55  # two frames apart: the labels used to print over each other
+    fig = brightness_figure(curves, {"front": 3, "side": 5})
+    fig.canvas.draw()
+    # the labels' boxes (the arrows to the peaks may cross, the text may not)
+    boxes = [t.get_bbox_patch().get_window_extent() for t in fig.axes[0].texts]
+    assert len(boxes) == 2 and not boxes[0].overlaps(boxes[1])
+    ax_box = fig.axes[0].get_window_extent()
+    assert all(ax_box.x0 <= b.x0 and b.x1 <= ax_box.x1 and b.y1 <= ax_box.y1 for b in boxes)
+    assert [t.get_text() for t in fig.axes[0].texts] == ["flash front: frame 3",
+                                                          "flash side: frame 5"]
+    plt.close(fig)
+    out = plot_brightness(str(tmp_path / "s.png"), curves, {"front": 3, "side": None})
+    assert Path(out).read_bytes()[:4] == b"\x89PNG"

@@ -76,28 +76,52 @@ def sync_offsets(flashes: dict[str, int | None], reference: str) -> dict[str, in
     return {v: int(f) - int(flashes[reference]) for v, f in flashes.items()}
 
 
-def plot_brightness(path: str, curves: dict[str, np.ndarray], flashes: dict[str, int | None]
-                    ) -> str:
-    """PNG of mean brightness per frame, flash marked."""
+def brightness_figure(curves: dict[str, np.ndarray], flashes: dict[str, int | None]):
+    """Matplotlib figure of mean brightness per frame, each detected flash marked.
+
+    The flash labels sit in rows of their own near the top (arrows point to the peaks), so
+    two flashes a few frames apart do not print over each other."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from nodegraph.fileio import atomic_open
-
     fig, ax = plt.subplots(figsize=(8, 3), dpi=100)
+    marks = []
     for name, c in curves.items():
-        ax.plot(c, label=name)
+        (line,) = ax.plot(c, label=name)
         f = flashes.get(name)
         if f is not None:
-            ax.axvline(f, ls="--", color=ax.lines[-1].get_color())
-            ax.annotate(f"flash {name}: {f}", (f, c[f]), textcoords="offset points",
-                        xytext=(5, -12))
+            ax.axvline(f, ls="--", color=line.get_color())
+            marks.append((f, name, float(c[f]), line.get_color()))
+    lo = min((float(np.min(c)) for c in curves.values()), default=0.0)
+    hi = max((float(np.max(c)) for c in curves.values()), default=1.0)
+    rows = max(1, len(marks))
+    ax.set_ylim(lo - 0.05 * (hi - lo + 1), hi + (0.2 + 0.16 * rows) * (hi - lo + 1))
+    n = max((len(c) for c in curves.values()), default=1)
+    for row, (f, name, y, colour) in enumerate(sorted(marks)):
+        right = f > 0.7 * n  # near the right edge: write the label leftward
+        ax.annotate(f"flash {name}: frame {f}", (f, y), xycoords="data",
+                    xytext=(f + (-1.5 if right else 1.5), 0.95 - 0.14 * row),
+                    textcoords=ax.get_xaxis_transform(), ha="right" if right else "left",
+                    va="top", color=colour, fontsize=9,
+                    arrowprops={"arrowstyle": "->", "color": colour, "lw": 0.8},
+                    bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": colour, "lw": 0.6})
     ax.set_xlabel("source frame")
     ax.set_ylabel("mean brightness")
-    ax.legend()
+    ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
+    return fig
+
+
+def plot_brightness(path: str, curves: dict[str, np.ndarray], flashes: dict[str, int | None]
+                    ) -> str:
+    """PNG of mean brightness per frame, flash marked."""
+    import matplotlib.pyplot as plt
+
+    from nodegraph.fileio import atomic_open
+
+    fig = brightness_figure(curves, flashes)
     with atomic_open(path, "wb") as fh:
         fig.savefig(fh, format="png")
     plt.close(fig)
