@@ -606,8 +606,9 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
         moved = movement(before, prob.evaluate(st)["P"]) * 1000.0 / fig_scale
     end = prob.evaluate(st)
     quats = Rotation.from_matrix(st.Q.reshape(-1, 3, 3)).as_quat().reshape(quats0.shape)
-    out = [Pose(skeleton, p.frame, st.root[k].copy(), _keep_sign(quats[k], p.quats),
-                dict(p.provenance)) for k, p in enumerate(poses0)]
+    quats = _keep_sign(quats, quats0)
+    out = [Pose(skeleton, p.frame, st.root[k].copy(), quats[k], dict(p.provenance))
+           for k, p in enumerate(poses0)]
     return ConstrainedResult(out, _rms(start), _rms(end), _link_rms(end, len(model.pm.links)),
                              float(scale), moved, _noise_px(end, 3 + len(model.col_joint)))
 
@@ -628,8 +629,8 @@ def _joint_lengths(model: _Model) -> np.ndarray:
 
 def _keep_sign(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """Same hemisphere as the initial quaternions (q and -q are one rotation)."""
-    flip = np.einsum("ji,ji->j", q, ref) < 0
-    return np.where(flip[:, None], -q, q)
+    flip = (q * ref).sum(axis=-1, keepdims=True) < 0
+    return np.where(flip, -q, q)
 
 
 def _px_per_m(views: _Views, root: np.ndarray) -> np.ndarray:
