@@ -17,6 +17,7 @@ from nodes.editing.footprints import (
     plant_drift,
     planted_mask,
     plot_footprints,
+    stance_twist,
 )
 from nodes.editing.path_map import Path, map_to_path
 
@@ -114,6 +115,18 @@ def test_planar_turn_recovers_a_rigid_yaw():
         assert planar_turn(a, b) == pytest.approx(psi, abs=1e-12)
 
 
+def test_stance_twist_holds_the_landing_heading_and_returns_in_swing():
+    heading = np.radians(np.arange(40) * 0.8)  # the body (and foot) turns steadily
+    down = np.zeros(40, dtype=bool)
+    down[0:18] = down[30:40] = True
+    twist = stance_twist(heading, down)
+    held = heading + twist
+    np.testing.assert_allclose(held[0:18], heading[0], atol=1e-12)
+    np.testing.assert_allclose(held[30:40], heading[30], atol=1e-12)
+    swing = held[17:31]  # the foot turns on to its next heading without overshoot
+    assert np.all(np.diff(swing) >= -1e-12) and swing.max() <= heading[30] + 1e-12
+
+
 @pytest.mark.parametrize("scale", [1.0, 1.3])
 def test_lock_feet_holds_both_feet_on_a_3m_circle(scale):
     path = circle(3.0)
@@ -127,8 +140,14 @@ def test_lock_feet_holds_both_feet_on_a_3m_circle(scale):
     assert [(p.foot, p.start, p.end) for p in after.prints] == \
         [(p.foot, p.start, p.end) for p in prints.prints]
     assert plant_drift(fixed, after) < 0.01
-    # only the root joint turns, by a couple of degrees, and smoothly
-    np.testing.assert_array_equal(fixed.channels[:, 1:], m.clip.channels[:, 1:])
+    # the toes do not pivot either: each planted foot keeps the heading it landed with
+    assert plant_drift(m.clip, prints, at="toe") > 0.04
+    assert plant_drift(lock_feet(m.clip, prints, hold_heading=False), prints, at="toe") > 0.02
+    assert plant_drift(fixed, after, at="toe") < 0.01
+    # only the root joint turns, by a couple of degrees, and smoothly; the feet twist
+    skel = fixed.skeleton
+    moved = np.flatnonzero(np.abs(fixed.channels - m.clip.channels).max(axis=(0, 2)) > 1e-9)
+    assert set(moved) == {0, skel.index("LeftFoot"), skel.index("RightFoot")}
     turn = body_yaw(fixed) - body_yaw(m.clip)
     assert 0.5 < np.abs(turn).max() < 3.0
     assert np.abs(np.diff(turn)).max() < 1.2

@@ -21,11 +21,17 @@ from pathlib import Path as FsPath
 from typing import Any
 
 import numpy as np
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import CubicSpline, PchipInterpolator
 from scipy.spatial.transform import Rotation
 
 from nodegraph import Input, NodeError, NodeType, Output, Param
-from nodes.anim import Clip, euler_to_quats, forward_kinematics, unwrap_degrees
+from nodes.anim import (
+    Clip,
+    euler_to_quats,
+    forward_kinematics,
+    unwrap_degrees,
+    world_rotations,
+)
 from nodes.rotoscope.velocity_curve import DEFAULT_FEET, foot_contact, foot_indices
 
 
@@ -209,17 +215,48 @@ def _turn_about_root(points: np.ndarray, root: np.ndarray, yaw: np.ndarray) -> n
     return out + root[:, None, :]
 
 
-def _turn_root_joint(clip: Clip, yaw: np.ndarray) -> np.ndarray:
-    """The clip's channels with the root joint turned by yaw (F,) radians about +Y,
-    kept on the same 360° branch as the original channels."""
-    q0 = Rotation.from_rotvec(np.outer(yaw, [0.0, 1.0, 0.0])) * Rotation.from_quat(
-        clip.quats[:, 0])
-    order = clip.skeleton.joints[0].order
-    ch = unwrap_degrees(q0.as_euler(order, degrees=True))
-    ch -= 360.0 * np.round((ch[0] - clip.channels[0, 0]) / 360.0)
+def _turn_in_world(clip: Clip, quats: np.ndarray, j: int, yaw: np.ndarray) -> np.ndarray:
+    """Channels of `clip` with joint j's local rotation (from quats (F, J, 4)) turned by
+    yaw (F,) radians about the world vertical through the joint, on the same 360° branch
+    as the clip's channels."""
+    turn = Rotation.from_rotvec(np.outer(yaw, [0.0, 1.0, 0.0]))
+    local = Rotation.from_quat(quats[:, j])
+    parent = clip.skeleton.parents[j]
+    if parent < 0:
+        new = turn * local
+    else:
+        up = Rotation.from_quat(world_rotations(clip.skeleton, quats)[:, parent])
+        new = up.inv() * turn * up * local  # the world turn expressed in the parent's frame
+    ch = unwrap_degrees(new.as_euler(clip.skeleton.joints[j].order, degrees=True))
+    ch -= 360.0 * np.round((ch[0] - clip.channels[0, j]) / 360.0)
     channels = clip.channels.copy()
-    channels[:, 0] = ch
+    channels[:, j] = ch
     return channels
+
+
+def stance_twist(heading: np.ndarray, down: np.ndarray) -> np.ndarray:
+    """Turn (F,) radians about the vertical that keeps a foot on the heading it landed with
+    through each stance; heading (F,) is its toe's unwrapped yaw, down (F,) its stance.
+
+    Between stances a monotone cubic (PCHIP: no overshoot, so the swinging foot does not
+    flick past) carries the turn back to zero by the next touch-down."""
+    twist = np.zeros(len(down))
+    for a, b in _runs(down):
+        twist[a:b + 1] = heading[a] - heading[a:b + 1]
+    known = np.flatnonzero(down)
+    if known.size < 2:
+        return twist
+    inside = np.arange(known[0], known[-1] + 1)
+    twist[inside] = PchipInterpolator(known, twist[known])(inside)
+    twist[known[-1] + 1:] = twist[known[-1]]
+    return twist
+
+
+def _toe_headings(clip: Clip, fi: list[int]) -> np.ndarray:
+    """(F, nf) unwrapped yaw (radians, 0 = +Z) of each foot's ankle-to-toe direction."""
+    ankles, _, toes = _contacts(clip, fi)
+    d = toes - ankles
+    return np.unwrap(np.arctan2(d[..., 0], d[..., 2]), axis=0)
 
 
 def _lock_translation(ankles: np.ndarray, prints: Footprints,
@@ -256,36 +293,48 @@ def _lock_translation(ankles: np.ndarray, prints: Footprints,
 
 
 def lock_feet(clip: Clip, prints: Footprints, feet: Sequence[str] = DEFAULT_FEET,
-              turn: bool = True) -> Clip:
+              turn: bool = True, hold_heading: bool = True) -> Clip:
     """Move the root over the floor so each planted foot stays where it landed.
 
     `turn`: also yaw the root during multiple support (see support_yaw), so feet that
     the motion turns apart while both are down (a tight curve) are held too; without it
-    only a translation is used, which can hold one foot but not two turning apart."""
+    only a translation is used, which can hold one foot but not two turning apart.
+    `hold_heading`: twist each planted foot at its ankle against the body's turn, so it
+    keeps the heading it landed with and its toes do not pivot (see stance_twist)."""
     fi = foot_indices(clip.skeleton, tuple(feet))
+    down = planted_mask(prints, feet, clip.n_frames)
     ankles = _contacts(clip, fi)[0]
-    yaw = np.zeros(clip.n_frames)
     if turn:
-        yaw = support_yaw(ankles[:, :, [0, 2]], planted_mask(prints, feet, clip.n_frames))
-    channels = clip.channels
-    if np.any(yaw != 0.0):
-        ankles = _turn_about_root(ankles, clip.root, yaw)
-        channels = _turn_root_joint(clip, yaw)
+        yaw = support_yaw(ankles[:, :, [0, 2]], down)
+        if np.any(yaw != 0.0):
+            ankles = _turn_about_root(ankles, clip.root, yaw)
+            clip = clip.replace(channels=_turn_in_world(clip, clip.quats, 0, yaw))
+    if hold_heading:
+        heading = _toe_headings(clip, fi)
+        for n, j in enumerate(fi):  # a turn at the ankle leaves the ankle where it is
+            twist = stance_twist(heading[:, n], down[:, n])
+            if np.any(twist != 0.0):
+                clip = clip.replace(channels=_turn_in_world(clip, clip.quats, j, twist))
     corr = _lock_translation(ankles[:, :, [0, 2]], prints, feet)
     root = clip.root.copy()
     root[:, 0] += corr[:, 0]
     root[:, 2] += corr[:, 1]
-    return clip.replace(root=root, channels=channels)
+    return clip.replace(root=root)
 
 
-def plant_drift(clip: Clip, prints: Footprints, feet: Sequence[str] = DEFAULT_FEET) -> float:
-    """Largest distance (m) a planted foot moves from where it landed, over the floor."""
+def plant_drift(clip: Clip, prints: Footprints, feet: Sequence[str] = DEFAULT_FEET,
+                at: str = "ankle") -> float:
+    """Largest distance (m) a planted foot's ankle (or, at="toe", its toe tip) moves over
+    the floor from where it landed."""
+    if at not in ("ankle", "toe"):
+        raise ValueError(f"at must be 'ankle' or 'toe', got {at!r}")
     fi = foot_indices(clip.skeleton, tuple(feet))
-    ankles = _contacts(clip, fi)[0][:, :, [0, 2]]
+    ankles, _, toes = _contacts(clip, fi)
+    points = (ankles if at == "ankle" else toes)[:, :, [0, 2]]
     worst = 0.0
     for n, name in enumerate(feet):
         for p in prints.of(name):
-            seg = ankles[p.start:p.end + 1, n]
+            seg = points[p.start:p.end + 1, n]
             worst = max(worst, float(np.linalg.norm(seg - seg[0], axis=1).max()))
     return worst
 
@@ -391,8 +440,9 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
             keyframes=_keyframes(params, clip.n_frames), path=path)
         out = clip
         drift_before = plant_drift(clip, prints, feet)
+        toe_before = plant_drift(clip, prints, feet, at="toe")
         if params["fix"]:
-            out = lock_feet(clip, prints, feet)
+            out = lock_feet(clip, prints, feet, hold_heading=bool(params["hold_heading"]))
             prints = find_footprints(out, feet=feet, floor=float(params["floor"]),
                                      contact_tol=float(params["contact_tol"]),
                                      penetration_tol=float(params["penetration_tol"]),
@@ -409,6 +459,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
                  f"{prints.penetrations[0].time:.3f} s")
     report = {"footprints": len(prints.prints), "penetrations": len(prints.penetrations),
               "max_slide_before": drift_before, "max_slide_after": plant_drift(out, prints, feet),
+              "max_toe_slide_before": toe_before,
+              "max_toe_slide_after": plant_drift(out, prints, feet, at="toe"),
               "events": [p.__dict__ for p in prints.penetrations]}
     return {"footprints": prints, "clip": out, "files": files, "report": report}
 
@@ -435,7 +487,10 @@ FOOTPRINTS = NodeType(
         Param("keyframes", "json", [], doc="keyframe numbers (empty: key_step)"),
         Param("key_step", "int", 0, min=0, doc="every n-th frame is a keyframe (0 = all)"),
         Param("feet", "str", "LeftFoot,RightFoot", doc="foot joints, comma-separated"),
-        Param("fix", "bool", False, doc="lock planted feet by moving the root"),
+        Param("fix", "bool", False,
+              doc="lock planted feet by moving the root (and yawing it while both are down)"),
+        Param("hold_heading", "bool", True,
+              doc="with fix: twist each planted foot at the ankle so its toes do not pivot"),
         Param("png", "str", "", doc="file name of a top-down plot in the output folder"),
     ),
     compute=_compute,
