@@ -134,7 +134,7 @@ def main() -> None:
             for ni, sigma in enumerate(noises):
                 case = f"{name}/{distance:g}m/{sigma:g}px"
                 r = run_case(sk, frames, roots, quats, distance, sigma, seed=100 * ci + ni,
-                             repeats=2)
+                             repeats=3)
                 results[case] = r
                 for m in METHODS:
                     speed[m].append(r[m]["keys_per_s"])
@@ -151,7 +151,8 @@ def main() -> None:
     rig = two_view_rig("perspective", distance=4.0)
     keys = noisy_keys(rig, sk, frames, roots, quats, 3.0, seed=7)
     merged = analytic(rig, sk, merge_keys(sk, keys))
-    _, t = timed(lambda: constrained_solve(sk, rig, keys, merged), 2)
+    # best of 5: the machine is shared, the best run is the least disturbed one
+    _, t = timed(lambda: constrained_solve(sk, rig, keys, merged), 5)
     batch_speed = len(keys) / t
     print(f"constrained, one batch of {len(keys)} keyframes (walk_05_01, every frame): "
           f"{batch_speed:.0f} keyframes/s")
