@@ -442,7 +442,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         drift_before = plant_drift(clip, prints, feet)
         toe_before = plant_drift(clip, prints, feet, at="toe")
         if params["fix"]:
-            out = lock_feet(clip, prints, feet, hold_heading=bool(params["hold_heading"]))
+            out = lock_feet(clip, prints, feet)  # root shift + yaw, feet hold their heading
             prints = find_footprints(out, feet=feet, floor=float(params["floor"]),
                                      contact_tol=float(params["contact_tol"]),
                                      penetration_tol=float(params["penetration_tol"]),
@@ -487,10 +487,7 @@ FOOTPRINTS = NodeType(
         Param("keyframes", "json", [], doc="keyframe numbers (empty: key_step)"),
         Param("key_step", "int", 0, min=0, doc="every n-th frame is a keyframe (0 = all)"),
         Param("feet", "str", "LeftFoot,RightFoot", doc="foot joints, comma-separated"),
-        Param("fix", "bool", False,
-              doc="lock planted feet by moving the root (and yawing it while both are down)"),
-        Param("hold_heading", "bool", True,
-              doc="with fix: twist each planted foot at the ankle so its toes do not pivot"),
+        Param("fix", "bool", False, doc="lock planted feet by moving the root"),
         Param("png", "str", "", doc="file name of a top-down plot in the output folder"),
     ),
     compute=_compute,
