@@ -108,9 +108,25 @@ class Editor:
             self.status = dpg.add_text("ready")
         self._palette_window()
         self._dialogs()
+        self._font()
         dpg.set_primary_window(self.window, True)
         dpg.setup_dearpygui()
         dpg.show_viewport()
+
+    def _font(self) -> None:
+        """DejaVu Sans Mono (shipped with matplotlib) for the Greek of the docs (λ, β, α)."""
+        import importlib.util
+
+        dpg = self.dpg
+        spec = importlib.util.find_spec("matplotlib")
+        if spec is None or spec.origin is None:
+            return
+        ttf = Path(spec.origin).parent / "mpl-data" / "fonts" / "ttf" / "DejaVuSansMono.ttf"
+        if not ttf.exists():
+            return
+        with dpg.font_registry():
+            font = dpg.add_font(str(ttf), 14)  # DPG 2 loads the glyph ranges it needs
+        dpg.bind_font(font)
 
     # --- menus and dialogs -------------------------------------------------------------------
     def _menus(self) -> None:

@@ -28,7 +28,9 @@ class InspectorPanel:
 
     def sync(self) -> None:
         nid = self.node()
-        if any(dpg.is_item_active(w) for w in self.widgets.values()):
+        self.poll()
+        if any(dpg.is_item_active(w) for w in self.widgets.values()) or \
+                getattr(self, "_knob", None) is not None:
             return  # never rebuild under the user's pointer
         key = None
         if nid is not None:
@@ -88,7 +90,9 @@ class InspectorPanel:
                                    max_value=hi if s.max is not None else 1e9, **kw)
         elif s.kind == "dial":
             w = dpg.add_knob_float(default_value=s.value, min_value=lo, max_value=hi,
-                                   label=s.label, parent=p, user_data=user)
+                                   label=s.label, parent=p, user_data=user,
+                                   callback=self._knob_turned)
+            commit_on_release = False  # knobs have no deactivation event: see _knob_turned
         elif s.kind == "input_float":
             w = dpg.add_input_float(default_value=s.value, format="%.4f", **kw)
         elif s.kind == "slider_int":
@@ -150,6 +154,16 @@ class InspectorPanel:
         if p.type == "color":
             return [float(x) / 255.0 for x in list(raw)[:4]], False
         return raw, False
+
+    def _knob_turned(self, sender: int, value: float) -> None:
+        self._knob = sender  # written once the mouse is released (one undo step per turn)
+
+    def poll(self) -> None:
+        knob = getattr(self, "_knob", None)
+        if knob is not None and not dpg.is_mouse_button_down(dpg.mvMouseButton_Left):
+            self._knob = None
+            if dpg.does_item_exist(knob):
+                self._committed(None, knob)
 
     def _committed(self, sender: Any, widget: int) -> None:
         nid, param = dpg.get_item_user_data(widget)

@@ -170,17 +170,17 @@ class EditorState:
         """On opening a graph: each viewer follows the most downstream node it can show
         (the curves viewer the first timing node), so a template opens ready to work in."""
         order = self.graph.topological()
+        editable = {"curves": "slopes", "path": "points"}  # prefer the node the viewer edits
         for kind in VIEWERS:
             able = [n for n in order if kind in self.viewers_for(n)]
-            if kind == "curves":
-                timing = [n for n in able if self._has_output(n, "timing")]
-                able = timing[:1] or able
+            own = [n for n in able if kind in editable and self._has_param(n, editable[kind])]
+            able = own[:1] or able
             if able and kind not in self.viewer_nodes:
-                self.viewer_nodes[kind] = able[-1] if kind != "curves" else able[0]
+                self.viewer_nodes[kind] = able[-1]
 
-    def _has_output(self, nid: str, port_type: str) -> bool:
+    def _has_param(self, nid: str, name: str) -> bool:
         nt = self.graph.nodes[nid].type
-        return nt is not None and any(o.type == port_type for o in nt.outputs)
+        return nt is not None and nt.param(name) is not None
 
     def follow_selection(self) -> None:
         """Each viewer follows the last selected node it can show."""

@@ -84,5 +84,6 @@ class CubePanel:
         tw, th = self.trace.tex_size
         s = min(w / tw, h / th)
         dpg.draw_image(self.trace.textures[0], (0, 0), (tw * s, th * s), parent=dl)
-        for a, b in cube_lines(lam, beta, alpha, (tw * s / 2, th * s / 2), 0.35 * th * s):
+        cw, ch = self.trace.content_size[0]  # centre the cube on the drawing, not the texture
+        for a, b in cube_lines(lam, beta, alpha, (cw * s / 2, ch * s / 2), 0.35 * ch * s):
             dpg.draw_line(a, b, color=(90, 230, 255, 255), thickness=2, parent=dl)

@@ -92,9 +92,10 @@ class CurvesPanel:
         ticks_t = np.zeros_like(tp.ticks)
         dpg.add_scatter_series(ticks_t.tolist(), tp.ticks.tolist(), label="spacing",
                                parent=self.y_axis)
-        for t, u, lab in zip(tp.knot_t, tp.knot_u, tp.labels, strict=False):
+        labels = list(tp.labels) + [""] * len(tp.knot_t)
+        for i, (t, u) in enumerate(zip(tp.knot_t, tp.knot_u, strict=True)):
             self.handles.append(dpg.add_plot_annotation(
-                label=f"key {lab}", default_value=(float(t), float(u)), offset=(0, -14),
+                label=f"key {labels[i] or i}", default_value=(float(t), float(u)), offset=(0, -14),
                 parent=self.plot))
         for i in range(len(tp.knot_t) - 1):
             t0, t1 = float(tp.knot_t[i]), float(tp.knot_t[i + 1])

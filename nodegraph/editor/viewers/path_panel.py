@@ -58,7 +58,9 @@ class PathPanel:
         poly = data.path_polyline(found[1]) if found and found[1] is not None else None
         dpg.set_value(self.title, f"path: {nid}" if self.node else "path: select a path node")
         self._handle_pointer()
-        key = (id(found[1]) if found else None, repr(self.points()),
+        prints = self._footprints(nid)
+        key = (id(found[1]) if found else None, id(prints[1]) if prints else None,
+               repr(self.points()),
                local_mouse(self.drawlist) if self.drag is not None else None)
         if key != self._drawn:
             self._drawn = key
@@ -86,11 +88,21 @@ class PathPanel:
             for i, p in enumerate(scr):
                 dpg.draw_rectangle(p - 4, p + 4, color=(255, 220, 60), parent=dl)
                 dpg.draw_text(p + [6, -6], str(i), size=12, parent=dl)
-        g = self.state.graph
-        found = output_of_type(g, nid, "footprints") if nid in g.nodes else None
+        found = self._footprints(nid)
         if found and found[1] is not None:
             for p in self.to_screen(data.footprint_points(found[1])):
                 dpg.draw_circle(p, 4, color=(120, 220, 160), fill=(120, 220, 160), parent=dl)
+
+    def _footprints(self, nid: str | None) -> tuple[str, Any] | None:
+        """Footprints of the followed node, else of a node downstream of it."""
+        g = self.state.graph
+        if nid not in g.nodes:
+            return None
+        for n in [nid] + g.topological(g.descendants(nid)):
+            found = output_of_type(g, n, "footprints")
+            if found and found[1] is not None:
+                return found
+        return None
 
     def _handle_pointer(self) -> None:
         if self.node is None:

@@ -54,6 +54,7 @@ class TracePanel:
         self.node: str | None = None
         self.value: Any = None
         self.tex_size = (TEX_W, TEX_H)
+        self.content_size = [(TEX_W, TEX_H), (TEX_W, TEX_H)]  # the frame's part of each texture
         self._drawn: Any = None
         self._frames: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()  # RGBA8 cache
 
@@ -195,6 +196,8 @@ class TracePanel:
             buf = self.tex_data[i].reshape(TEX_H, TEX_W, 4)
             buf[:] = (0.12, 0.12, 0.14, 1.0)
             rgba = self._small_frame(vids.get(view), self.state.frame)
+            self.content_size[i] = (rgba.shape[1], rgba.shape[0]) if rgba is not None else (
+                TEX_W, TEX_H)
             if rgba is not None:  # in place: DPG reads this array, no copy
                 np.multiply(rgba, 1 / 255, out=buf[: rgba.shape[0], : rgba.shape[1]],
                             casting="unsafe")
