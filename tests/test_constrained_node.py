@@ -14,6 +14,7 @@ from nodegraph import Graph, Registry
 from nodes.anim.skeleton import humanoid17
 from nodes.anim.trace import Trace, ViewInfo, trace_to_dict
 from nodes.rotoscope.constrained import constrained_solve
+from nodes.rotoscope.joint_merge import merge_key
 from nodes.rotoscope.rig import two_view_rig
 
 SK = humanoid17()
@@ -75,6 +76,26 @@ def test_node_matches_the_function_and_reports(graph: Graph) -> None:
     assert report["rms_px_mean"] < report["rms_px_start_mean"]
     assert set(report["per_key"]) == set(out)
     assert report["uncertainty"]["worst"]
+
+
+def test_joint_merge_node_feeds_triangulation(graph: Graph) -> None:
+    doc, _ = trace_doc(3.0)
+    ids = build(graph, doc)
+    graph.evaluate()
+    plain = graph.value(f"{ids['solve']}.poses")
+    merge = graph.add_node("rotoscope.joint_merge")
+    graph.connect(f"{ids['tr']}.trace", f"{merge}.trace")
+    graph.connect(f"{ids['sk']}.skeleton", f"{merge}.skeleton")
+    graph.disconnect(f"{ids['tri']}.trace")
+    graph.connect(f"{merge}.trace", f"{ids['tri']}.trace")
+    graph.evaluate()
+    merged = graph.value(f"{ids['solve']}.poses")
+    out = graph.value(f"{merge}.trace")
+    raw = graph.value(f"{ids['tr']}.trace")
+    assert all(out[f] == merge_key(SK, raw[f]) for f in raw)
+    assert not np.allclose(merged[30].quats, plain[30].quats)
+    meta = out.meta
+    assert meta["skeleton"] == SK.name and set(meta["views"]) == {"front", "side"}
 
 
 def test_editing_one_keyframe_refits_only_its_window(graph: Graph) -> None:

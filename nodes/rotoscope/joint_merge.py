@@ -135,3 +135,40 @@ def merge_key(skeleton: Skeleton, key: TraceKey, weighting: str = "length") -> T
 def merge_keys(skeleton: Skeleton, keys: Sequence[TraceKey], weighting: str = "length"
                ) -> list[TraceKey]:
     return [merge_key(skeleton, k, weighting) for k in keys]
+
+
+# --- node ------------------------------------------------------------------
+
+WEIGHTINGS = ("length", "equal")
+
+
+def _merge_key(ctx: object, key: int, inputs: dict, params: dict) -> dict:
+    from nodegraph import NodeError
+
+    sk = inputs["skeleton"]
+    tk = inputs["trace"]
+    if tk is None:
+        raise NodeError(f"no trace at keyframe {key}")
+    if params["weighting"] not in WEIGHTINGS:
+        raise NodeError(f"weighting must be one of {WEIGHTINGS}")
+    return {"trace": merge_key(sk, tk, params["weighting"])}
+
+
+def _node_types() -> list:
+    from nodegraph import LOCAL, Input, NodeType, Output, Param
+
+    return [NodeType(
+        name="rotoscope.joint_merge", category="rotoscope",
+        doc="Connected stick figures: per view, the traced endpoints that are one joint (a "
+            "link's start and its parent's tip, the root mark and the hips) are replaced by "
+            "their mean weighted by segment length, before triangulation. Keyframes drawn "
+            "as free segments (connected = false) pass unchanged.",
+        inputs=(Input("trace", "trace", keyed=True), Input("skeleton", "skeleton")),
+        outputs=(Output("trace", "trace"),),
+        params=(Param("weighting", "choice", "length", choices=WEIGHTINGS,
+                      doc="length: long segments pin short ones; equal: plain mean"),),
+        keying=LOCAL, compute_key=_merge_key, bypass={"trace": "trace"},
+    )]
+
+
+NODE_TYPES = _node_types()
