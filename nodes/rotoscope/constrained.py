@@ -196,19 +196,26 @@ def _views(rig: CameraRig, px_per_m: float) -> _Views:
 
 
 def _project(views: _Views, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(K, N, 3) -> pixels (K, V, N, 2), d pixels / d P (K, V, N, 2, 3), in front (K, V, N)."""
+    """(K, N, 3) -> pixels (K, V, N, 2), depth (K, V, N) (1 for orthographic views, 1
+    where behind the camera), in front (K, V, N)."""
     M = views.M
-    h = np.einsum("vij,knj->kvni", M[:, :, :3], P) + M[None, :, None, :, 3]
+    h = np.matmul(P[:, None], M[None, :, :, :3].transpose(0, 1, 3, 2)) + M[None, :, None, :, 3]
     if views.ortho:
-        D = np.broadcast_to(M[None, :, None, :2, :3], h.shape[:3] + (2, 3))
-        return h[..., :2], D, np.ones(h.shape[:3], bool)
+        ones = np.ones(h.shape[:3])
+        return h[..., :2], ones, ones.astype(bool)
     z = h[..., 2]
     front = z > 1e-9
     zs = np.where(front, z, 1.0)
-    u = h[..., :2] / zs[..., None]
-    D = (M[None, :, None, :2, :3] - u[..., None] * M[None, :, None, 2:3, :3]) \
-        / zs[..., None, None]
-    return u, D, front
+    return h[..., :2] / zs[..., None], zs, front
+
+
+def _pixel_jacobian(views: _Views, u: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """d pixels / d P, (K, V, N, 2, 3), at the projections `u` of depth `depth`."""
+    M = views.M
+    if views.ortho:
+        return np.broadcast_to(M[None, :, None, :2, :3], u.shape + (3,))
+    return (M[None, :, None, :2, :3] - u[..., None] * M[None, :, None, 2:3, :3]) \
+        / depth[..., None, None]
 
 
 # --- small batched rotation maths (matrices: Rodrigues is cheaper than scipy per step) ----
@@ -417,7 +424,7 @@ class _Problem:
 
     def evaluate(self, st: _State, prior: _Prior | None = None) -> dict[str, np.ndarray]:
         W, x, P = _fk(self.model, st.Q, st.root, self.scale)
-        u, D, front = _project(self.views, P)
+        u, depth, front = _project(self.views, P)
         slot = self.model.slot_point
         e = u[:, :, slot] - self.obs.px
         seen = self.obs.seen & front[:, :, slot]
@@ -425,7 +432,7 @@ class _Problem:
         rho, w = _robust(e2, self.params.loss, self.params.loss_px)
         w = np.where(seen, w, 0.0)
         cost = np.where(seen, rho, 0.0).sum(axis=(1, 2))
-        out = dict(W=W, x=x, P=P, D=D, e=e, e2=e2, w=w, seen=seen, cost=cost)
+        out = dict(W=W, x=x, P=P, u=u, depth=depth, e=e, e2=e2, w=w, seen=seen, cost=cost)
         if prior is not None:
             out.update(self._prior_terms(st, W, prior))
             out["cost"] = cost + out.pop("prior_cost")
@@ -462,7 +469,8 @@ class _Problem:
         rows are 3 per point (its 3x3 information M_p), not 2 per endpoint and view."""
         model = self.model
         K, Np = st.root.shape[0], model.pm.n_points
-        w, e, D = ev["w"], ev["e"], ev["D"]
+        w, e = ev["w"], ev["e"]
+        D = _pixel_jacobian(self.views, ev["u"], ev["depth"])
         wsum = w @ self.scatter  # (K, V, P)
         we = ((w[..., None] * e).transpose(0, 1, 3, 2) @ self.scatter).transpose(0, 1, 3, 2)
         Dw = D * np.sqrt(wsum)[..., None, None]
@@ -508,7 +516,7 @@ class _Problem:
         n = g.shape[1]
         diag = np.einsum("kii->ki", H)
         floor = 1e-9 * diag.mean(axis=1, keepdims=True) + 1e-12  # unobserved unknowns stay
-        A = H.copy()
+        A = H  # built afresh every iteration: damp it in place
         A[:, np.arange(n), np.arange(n)] += lam[:, None] * diag + floor
         delta = -np.linalg.solve(A, g[..., None])[..., 0]
         new = st.copy()
@@ -649,9 +657,9 @@ def _ortho_root_start(rig: CameraRig, obs: _Obs, model: _Model, Q: np.ndarray,
     prob = _Problem(model, views, obs, ConstrainedParams(loss="l2"), scale)
     st = _State(Q.copy(), root.copy())
     ev = prob.evaluate(st)
-    M = np.einsum("kvo,kvoai,kvoaj->kij", ev["seen"].astype(float),
-                  ev["D"][:, :, model.slot_point], ev["D"][:, :, model.slot_point])
-    b = np.einsum("kvoai,kvoa->ki", ev["D"][:, :, model.slot_point],
+    D = _pixel_jacobian(views, ev["u"], ev["depth"])[:, :, model.slot_point]
+    M = np.einsum("kvo,kvoai,kvoaj->kij", ev["seen"].astype(float), D, D)
+    b = np.einsum("kvoai,kvoa->ki", D,
                   np.where(ev["seen"][..., None], ev["e"], 0.0))
     ok = np.linalg.matrix_rank(M) == 3
     new = root.copy()
