@@ -210,3 +210,31 @@ def test_rejects_keys_without_initial_pose(walk05) -> None:
         constrained_solve(sk, rig, keys, analytic(rig, sk, keys[:2]))
     with pytest.raises(ValueError, match="unknown loss"):
         constrained_solve(sk, rig, keys, analytic(rig, sk, keys), ConstrainedParams(loss="x"))
+
+
+def test_three_calibrated_views_with_lens_distortion(walk05) -> None:
+    """Any calibrated rig: three cameras, one with barrel distortion (the fit runs on
+    undistorted pixels)."""
+    import cv2
+
+    from nodes.anim.camera import Camera, orbit_camera
+    from nodes.rotoscope.rig import CameraRig
+
+    sk, frames, roots, quats = walk05
+    bent = orbit_camera("side", 90.0)
+    bent = Camera(bent.name, bent.K, bent.R, bent.t, bent.size, np.array([-0.08, 0.01, 0, 0, 0]))
+    rig = CameraRig("calibrated", (orbit_camera("front", 0.0), bent, orbit_camera("back", 200.0)))
+    keys = []
+    for f, r, q in zip(frames[:8], roots[:8], quats[:8], strict=True):
+        k = ideal_trace_key(rig, sk, int(f), r, q)
+        j, t = forward_kinematics(sk, r, q, with_tips=True)
+        ends = np.stack([j[0, sk.link_indices], t[0, sk.link_indices]], axis=1).reshape(-1, 3)
+        rvec = cv2.Rodrigues(bent.R)[0]
+        px = cv2.projectPoints(ends, rvec, bent.t, bent.K, bent.dist)[0].reshape(-1, 2, 2)
+        root = cv2.projectPoints(j[0, :1], rvec, bent.t, bent.K, bent.dist)[0].reshape(2)
+        segs = {**k.segments, "side": dict(zip(sk.links, px, strict=True))}
+        keys.append(TraceKey(k.frame, segs, k.twist, {**k.root, "side": root}))
+    init = analytic(rig, sk, keys)
+    res = constrained_solve(sk, rig, keys, init)
+    assert direction_errors(sk, res.poses, quats[:8]).max() < 1e-4
+    assert res.rms_px.max() < 1e-3
