@@ -44,6 +44,10 @@ from .temporal import interior_rotation_targets, interior_targets, movement
 
 LOSSES = ("huber", "cauchy", "l2")
 REFERENCE_NOISE_PX = 3.0  # tracing noise at which `temporal` is the pull's full weight
+# The pull on a joint's angle counts as if it moved a point this far out (the same for
+# every joint, so short links, whose traced direction is least certain, are smoothed
+# more in angle than long ones: measured better on both walks than each link's length)
+ANGLE_LEVER_M = 0.2
 
 
 @dataclass(frozen=True)
@@ -404,8 +408,9 @@ class _State:
 class _Prior:
     """Temporal pull of local dof-joint rotations and the root towards their targets.
 
-    Residuals are pixel-equivalent: angle x `length` (per dof joint, metres) or root
-    offset, times `strength` (K,) pixels per metre; NaN targets (end keys) pull nothing."""
+    Residuals are pixel-equivalent: angle x `length` (per dof joint, metres: a lever) or
+    root offset, times `strength` (K,) pixels per metre; NaN targets (end keys) pull
+    nothing."""
 
     rot: np.ndarray  # (K, nd, 3, 3) target local rotations
     root: np.ndarray  # (K, 3) target root
@@ -605,7 +610,7 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
         noise = _noise_px(prob.evaluate(st), 3 + len(model.col_joint))
         strength = params.temporal * min(noise / REFERENCE_NOISE_PX, 3.0) \
             * _px_per_m(views, st.root)
-        length = _joint_lengths(model)
+        length = np.full(len(model.dof), ANGLE_LEVER_M)
         for _ in range(params.temporal_sweeps):
             prior = _Prior(interior_rotation_targets(st.Q[:, model.dof], times),
                            interior_targets(st.root[:, None], times)[:, 0], strength, length,
@@ -619,20 +624,6 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
            for k, p in enumerate(poses0)]
     return ConstrainedResult(out, _rms(start), _rms(end), _link_rms(end, len(model.pm.links)),
                              float(scale), moved, _noise_px(end, 3 + len(model.col_joint)))
-
-
-def _joint_lengths(model: _Model) -> np.ndarray:
-    """(nd,) metres a unit rotation of each dof joint moves its farthest own point: the
-    lever that turns its angle into distance."""
-    sk, pm = model.skeleton, model.pm
-    rest = sk.rest_positions
-    out = np.zeros(len(model.dof))
-    for d, a in enumerate(model.dof):
-        for p in np.flatnonzero(pm.frame == a):
-            pos = rest[pm.end_of[p]] + sk.tip_offsets[pm.end_of[p]] if pm.end_of[p] >= 0 \
-                else rest[pm.joint[p]]
-            out[d] = max(out[d], float(np.linalg.norm(pos - rest[a])))
-    return np.maximum(out, 1e-3)
 
 
 def _keep_sign(q: np.ndarray, ref: np.ndarray) -> np.ndarray:

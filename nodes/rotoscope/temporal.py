@@ -7,7 +7,10 @@ unevenly spaced keys). Joint space rather than positions, because what stays smo
 real motion is the angle at a joint: a hand barely turns on its forearm between keys
 although it swings fast through space, and short links are exactly the ones whose
 traced direction is the least certain. The pull is in pixel-equivalent units (angle
-times bone length times pixels per metre at the figure) and robust (Huber): a residual
+times a fixed 0.2 m lever times pixels per metre at the figure; a fixed lever rather than
+the bone length, so a short link, whose traced direction is the least certain, leans on
+its neighbours in time more), weighted by the tracing noise the residuals show (clean
+traces are left alone), and robust (Huber): a residual
 acceleration of a few pixels is smoothed like noise, a real fast move (a kick's peak)
 costs only linearly and the reprojection term, much stiffer, keeps it. The solve
 alternates: targets from the current estimates, a couple of batched iterations, new
