@@ -8,7 +8,7 @@ twist links carry their true twist as the hand-entered value. Methods:
   analytic     triangulate each link, analytic swing + twist (rotoscope.solve)
   merged       joint-merged endpoints (joint_merge), then analytic
   constrained  whole-figure robust reprojection fit (constrained), from `merged`
-  temporal     constrained + acceleration penalty (temporal)
+  temporal     constrained + joint-acceleration pull (temporal), weight 1.0
 Figures: mean / max link-direction error (deg) over links >= 10 cm and over all links,
 MPJPE (mm, every traced link's joint and tip), root error (mm), keyframes per second.
 
