@@ -55,7 +55,10 @@ class ConstrainedParams:
     loss: str = "huber"
     loss_px: float = 5.0  # robust scale: endpoints further off than this count less
     iterations: int = 3
-    scale: float = 1.0  # metric rigs: actor/skeleton size; orthogonal: px per metre; 0 = estimate
+    # figure scale. Metric rigs: actor size / skeleton size (0: 1, the skeleton as it is;
+    # `estimate_scale` measures it). Orthogonal rigs: px per metre (0: estimated from the
+    # traced link lengths)
+    scale: float = 0.0
     temporal: float = 0.0  # weight of the acceleration penalty (0: off), see temporal.py
     temporal_px: float = 2.0  # robust scale of that penalty, pixel-equivalent
     temporal_sweeps: int = 3
@@ -585,9 +588,10 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
     if missing:
         raise ValueError(f"no initial pose for keyframes {missing}")
     poses0 = [by_frame[k.frame] for k in keys]
-    scale = params.scale if params.scale > 0 else estimate_scale(rig, skeleton, keys)
-    model = _model(skeleton)
     ortho = rig.method == "orthogonal"
+    scale = params.scale if params.scale > 0 else \
+        (estimate_scale(rig, skeleton, keys) if ortho else 1.0)
+    model = _model(skeleton)
     views = _views(rig, scale if ortho else 1.0)
     fig_scale = 1.0 if ortho else scale
     obs = _observations(model, rig, keys, poses0)
@@ -781,9 +785,10 @@ def _node_types() -> list:
             Param("loss_px", "float", 5.0, min=0.1, max=100.0,
                   doc="robust scale: endpoints further off count less, px"),
             Param("iterations", "int", 3, min=0, max=50),
-            Param("scale", "float", 1.0, min=0.0, max=10000.0,
-                  doc="metric rigs: actor size / skeleton size; orthogonal: px per metre; "
-                      "0 = estimate from the traced link lengths"),
+            Param("scale", "float", 0.0, min=0.0, max=10000.0,
+                  doc="figure scale. Metric rigs: actor size / skeleton size (0 = 1). "
+                      "Orthogonal rigs: px per metre (0 = estimated from the traced link "
+                      "lengths of the keyframes solved together)"),
             Param("temporal", "float", 0.0, min=0.0, max=10.0, widget="slider",
                   doc=f"weight of the joint-acceleration pull (0 = off; 1 is light); sees "
                       f"{TEMPORAL_WINDOW} keyframes each side"),
