@@ -238,3 +238,30 @@ def test_three_calibrated_views_with_lens_distortion(walk05) -> None:
     res = constrained_solve(sk, rig, keys, init)
     assert direction_errors(sk, res.poses, quats[:8]).max() < 1e-4
     assert res.rms_px.max() < 1e-3
+
+
+def test_figure_scale_of_a_bigger_actor() -> None:
+    """The actor is 10% bigger than the skeleton: the scale is measured from the traced
+    lengths and the bones of the fit are the skeleton's times it."""
+    import dataclasses
+
+    from nodes.anim.skeleton import Skeleton
+    from nodes.rotoscope.constrained import estimate_scale
+
+    sk = humanoid17()
+    big = Skeleton("big", tuple(dataclasses.replace(
+        j, offset=tuple(1.1 * np.array(j.offset)),
+        end_site=None if j.end_site is None else tuple(1.1 * np.array(j.end_site)))
+        for j in sk.joints))
+    rng = np.random.default_rng(8)
+    quats = Rotation.from_euler("ZXY", rng.uniform(-30, 30, (5 * 17, 3)), degrees=True) \
+        .as_quat().reshape(5, 17, 4)
+    roots = np.tile([0.0, 1.0, 0.0], (5, 1))
+    rig = two_view_rig("perspective")
+    keys = noisy(rig, big, np.arange(5), roots, quats, 0.0)
+    scale = estimate_scale(rig, sk, keys)
+    assert scale == pytest.approx(1.1)
+    init = analytic(rig, sk, keys)  # a skeleton-size figure at the traced joints: off
+    res = constrained_solve(sk, rig, keys, init, ConstrainedParams(scale=scale))
+    assert direction_errors(sk, res.poses, quats).max() < 1e-3
+    assert res.rms_px.max() < 1e-3 < res.rms_px_start.min()
