@@ -1,4 +1,9 @@
-"""In-betweens and LK tracking against the sample's known poses; provenance kept on save/load."""
+"""In-betweens and LK tracking against the sample's known poses; provenance kept on save/load.
+
+What is claimed where: spline in-betweens are not checked against the footage (they are
+close on a slow stretch of the walk, not everywhere); tracks between two keys are checked,
+and every endpoint they offer is within 2 px of truth on the whole sample (the rest are
+flagged in the report); tracks past the last key are unchecked and capped in confidence."""
 
 import json
 from pathlib import Path
@@ -9,9 +14,15 @@ import pytest
 from nodegraph import Graph
 from nodes.anim.camera import Camera
 from nodes.anim.skeleton import humanoid17
-from nodes.anim.trace import INTERPOLATED, TRACED, TRACKED, read_trace, write_trace
-from nodes.rotoscope.sample_footage import clip_for, traced_key
-from nodes.rotoscope.tracing_aids import add_suggestions, inbetween_keys, track_key
+from nodes.anim.trace import INTERPOLATED, TRACED, TRACKED, Trace, read_trace, write_trace
+from nodes.rotoscope.sample_footage import SIDE_LEAD, clip_for, traced_key
+from nodes.rotoscope.tracing_aids import (
+    UNVERIFIED_SCALE,
+    add_suggestions,
+    inbetween_keys,
+    track_between,
+    track_key,
+)
 from nodes.rotoscope.video_source import open_source
 
 DATA = Path(__file__).resolve().parents[1] / "graphs" / "data"
@@ -20,12 +31,22 @@ SK = humanoid17()
 CAMS = [Camera.from_dict(d) for d in TRUTH["rig"]["cameras"]]
 
 
-@pytest.fixture(scope="module")
-def exact():
-    clip = clip_for("walk", 0, 60, SK)
+def _exact_keys(motion: str) -> dict:
+    clip = clip_for(motion, 0, 60, SK)
     rng = np.random.default_rng(0)
     return {f: traced_key(SK, f, clip.root[f], clip.quats[f], CAMS, rng, jitter=0.0)
             for f in range(60)}
+
+
+@pytest.fixture(scope="module")
+def exact():
+    return _exact_keys("walk")
+
+
+def _getters(motion: str) -> dict:
+    front = open_source(str(DATA / f"{motion}_front.mp4"), cache_frames=128)
+    side = open_source(str(DATA / f"{motion}_side.mp4"), cache_frames=128)
+    return {"front": front.frame, "side": lambda s: side.frame(s + SIDE_LEAD)}  # sync clock
 
 
 def _errors(keys, exact, view):
@@ -59,7 +80,8 @@ def test_lk_tracking_near_truth_over_five_frames(exact):
     err = _errors(res.keys, exact, "front")
     assert np.median(err) < 1.0 and np.mean(err < 2.0) > 0.85
     conf = [c for f in res.confidence.values() for ls in f.values() for c in ls.values()]
-    assert all(0 < c[0] <= 1 and 0 < c[1] <= 1 for c in conf)
+    # nothing checks a forward-only track against a later key: its confidence is capped
+    assert all(0 < c[0] <= UNVERIFIED_SCALE and 0 < c[1] <= UNVERIFIED_SCALE for c in conf)
     assert res.keys[21].provenance_of("front", "LeftUpLeg") == TRACKED
 
 
@@ -87,3 +109,99 @@ def test_inbetween_node_adds_keys():
     out = g.evaluate(f"{n}.trace")
     assert len(out) == 56 and out.meta["skeleton"] == "humanoid17"
     assert out[5] == g.evaluate(f"{t}.trace")[5]
+
+
+def _bridge_all(trace: Trace, getters: dict, view: str) -> tuple[list, int, list]:
+    """Checked tracks over every gap of `trace`: (offered (frame, link, seg)), segments asked,
+    flagged entries."""
+    ks = sorted(trace.keyframes)
+    spline = inbetween_keys(trace, list(range(ks[0], ks[-1] + 1)), "spline")
+    offered, asked, flagged = [], 0, []
+    for a, b in zip(ks, ks[1:], strict=False):
+        r = track_between(trace.keyframes[a], trace.keyframes[b], {view: getters[view]}, spline)
+        assert sorted(r.keys) == list(range(a + 1, b))
+        for f, k in r.keys.items():
+            for ln, seg in k.segments.get(view, {}).items():
+                assert k.provenance_of(view, ln) == TRACKED
+                assert min(r.confidence[f][view][ln]) > 0
+                offered.append((f, ln, seg))
+            flagged += list(r.flagged.get(f, {}).values())
+        asked += (b - a - 1) * len(trace.keyframes[a].segments[view])
+    return offered, asked, flagged
+
+
+# Shares of segments offered (the rest flagged) on the sample from exact keys, measured when
+# the checks were set: walk front 63 %, side 13 %; kick-punch front 37 %, side 24 %.
+MIN_OFFERED = {("walk", "front"): 0.5, ("walk", "side"): 0.08,
+               ("kick_punch", "front"): 0.3, ("kick_punch", "side"): 0.15}
+
+
+@pytest.mark.parametrize("motion", ["walk", "kick_punch"])
+def test_checked_tracks_every_offered_endpoint_within_2px(motion):
+    # Keys traced exactly every fifth frame over the whole clip, both views: every endpoint
+    # the tracker offers is within 2 px of truth; what fails a check is flagged, not offered.
+    exact = _exact_keys(motion)
+    shipped = read_trace(DATA / f"{motion}.trace.json")
+    trace = Trace(shipped.skeleton, shipped.views, {f: exact[f] for f in shipped.keyframes})
+    getters = _getters(motion)
+    for view in ("front", "side"):
+        offered, asked, flagged = _bridge_all(trace, getters, view)
+        err = np.array([np.linalg.norm(seg - exact[f].segments[view][ln], axis=1)
+                        for f, ln, seg in offered])
+        assert err.max() < 2.0, (view, err.max())
+        assert len(offered) + len(flagged) == asked
+        assert len(offered) / asked > MIN_OFFERED[motion, view]
+        assert all(min(d["confidence"]) == 0 and d["why"] for d in flagged)
+
+
+def test_checked_tracks_from_the_hand_jittered_trace():
+    # The shipped keys are themselves up to ~2.4 px off truth (hand jitter); a suggestion
+    # blends its two keys' errors as an in-between would, so the tracker's own error is what
+    # is left after taking that blend out: within 2 px for every offered endpoint.
+    exact = _exact_keys("walk")
+    trace = read_trace(DATA / "walk.trace.json")
+    ks = sorted(trace.keyframes)
+    offered, asked, _ = _bridge_all(trace, _getters("walk"), "front")
+    own, total = [], []
+    for f, ln, seg in offered:
+        a = max(k for k in ks if k < f)
+        b = min(k for k in ks if k > f)
+        t = (f - a) / (b - a)
+        blend = sum(w * (trace.keyframes[k].segments["front"][ln] - exact[k].segments["front"][ln])
+                    for k, w in ((a, 1 - t), (b, t)))
+        truth = exact[f].segments["front"][ln]
+        own.append(np.linalg.norm(seg - truth - blend, axis=1))
+        total.append(np.linalg.norm(seg - truth, axis=1))
+    assert np.max(own) < 2.0
+    assert np.median(total) < 1.0 and np.max(total) < 3.0 and len(offered) / asked > 0.4
+
+
+def test_track_node_offers_checked_tracks_and_flags_the_rest(tmp_path):
+    g = Graph()
+    g.out_dir = tmp_path
+    t = g.add_node("rotoscope.stick_trace", params={"file": str(DATA / "walk.trace.json")})
+    vf = g.add_node("rotoscope.video_source", params={"file": str(DATA / "walk_front.mp4")})
+    vs = g.add_node("rotoscope.video_source", params={"file": str(DATA / "walk_side.mp4")})
+    s = g.add_node("rotoscope.sync", params={"plot": False})
+    n = g.add_node("rotoscope.inbetween", params={"mode": "track"})
+    g.connect(f"{vf}.video", f"{s}.front")
+    g.connect(f"{vs}.video", f"{s}.side")
+    g.connect(f"{t}.trace", f"{n}.trace")
+    g.connect(f"{s}.front", f"{n}.front")
+    g.connect(f"{s}.side", f"{n}.side")
+    out, rep = g.evaluate(f"{n}.trace"), g.evaluate(f"{n}.report")
+    traced = g.evaluate(f"{t}.trace")
+    assert all(out[f] == traced[f] for f in traced)  # traced keys untouched
+    assert rep["checked"] and set(rep["added"]) <= set(range(1, 55))  # none past key 55
+    checked = {f: d for f, d in rep["flagged"].items() if int(f) < 55}
+    assert checked and all(min(d["confidence"]) == 0 for fr in checked.values()
+                           for d in fr.values())
+    for f in rep["added"]:
+        for v, links in out[f].segments.items():
+            assert all(out[f].provenance_of(v, ln) == TRACKED for ln in links)
+            assert not set(links) & {k.split("/")[1] for k in rep["flagged"].get(str(f), {})
+                                     if k.startswith(v + "/")}
+    past = [d for f in range(56, 60) for d in rep["flagged"].get(str(f), {}).values()]
+    assert past and all(d["why"] == "no later key to check the track against" for d in past)
+    g.set_param(n, "unchecked", True)
+    assert set(range(56, 60)) <= set(g.evaluate(f"{n}.report")["added"])

@@ -9,7 +9,7 @@ Suggestions carry provenance "interpolated" / "tracked" and never replace a trac
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import make_interp_spline
@@ -98,7 +98,19 @@ def add_suggestions(trace: Trace, keys: Mapping[int, TraceKey]) -> Trace:
 # --- Lucas-Kanade tracking ------------------------------------------------------
 
 LK_WINDOW, LK_LEVELS = 21, 3
-FB_MAX_PX = 1.0  # forward-backward disagreement beyond which a track is dropped
+LK_CRITERIA = (50, 0.001)  # iterations, epsilon (px): converge well below the 2 px target
+FB_MAX_PX = 1.0  # forward-backward disagreement of one step beyond which a track is dropped
+# Checks a bridged endpoint (tracked between two traced keys) must pass to be offered. The
+# forward-backward test alone cannot see a track sliding along a smooth limb or onto the
+# static background (it slides the same way both ways), so independent estimates must agree:
+# Hand-traced keys are off by a pixel or two, so the two chains differ by the keys' offset
+# o = (error of key a) - (error of key b); it is measured where each chain reaches the other
+# key, and the checks look at what is left once it is taken out (the tracks' own drift).
+AGREE_PX = 1.0  # the chain from the key before vs the chain from the key after, less o
+CLOSE_PX = 1.5  # drift there and back: the two chains' misses at the opposite keys, summed
+KEY_OFFSET_PX = 3.0  # |o| beyond hand jitter means a chain stuck or slid (e.g. on background)
+SPLINE_PX = 2.0  # the fused track and the spline in-between through the keys
+UNVERIFIED_SCALE = 0.5  # confidence cap of a track with no key after it to check against
 
 
 def _grey(img: np.ndarray) -> np.ndarray:
@@ -113,64 +125,175 @@ def track_points(prev_img: np.ndarray, next_img: np.ndarray, points: np.ndarray,
     """(N, 2) points in prev -> (N, 2) in next, confidence (N,) in [0, 1], ok (N,) bool.
 
     Confidence falls off with the forward-backward error: exp(-(fb / fb_max)^2)."""
+    p1, fb, ok = _lk_step(prev_img, next_img, points, window, levels)
+    ok &= fb <= fb_max
+    conf = np.where(ok, np.exp(-(fb / fb_max) ** 2), 0.0)
+    return p1, conf, ok
+
+
+def _lk_step(prev_img: np.ndarray, next_img: np.ndarray, points: np.ndarray, window: int,
+             levels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One LK step there and back: new points, forward-backward error (px), LK status."""
     import cv2
 
     a, b = _grey(prev_img), _grey(next_img)
     p0 = np.asarray(points, np.float32).reshape(-1, 1, 2)
-    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
+    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, *LK_CRITERIA)
     kw = dict(winSize=(window, window), maxLevel=levels, criteria=crit)
     p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, None, **kw)
     p0b, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, None, **kw)
     fb = np.linalg.norm((p0b - p0).reshape(-1, 2), axis=1)
-    ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb <= fb_max)
-    conf = np.where(ok, np.exp(-(fb / fb_max) ** 2), 0.0)
-    return p1.reshape(-1, 2).astype(np.float64), conf, ok
+    ok = (st1.ravel() == 1) & (st2.ravel() == 1) & np.all(np.isfinite(p1.reshape(-1, 2)), axis=1)
+    return p1.reshape(-1, 2).astype(np.float64), fb, ok
+
+
+def _chain(frame: Callable[[int], np.ndarray], start: int, points: np.ndarray,
+           frames: list[int], window: int, levels: int) -> dict[int, tuple[np.ndarray, ...]]:
+    """Follow points from frame `start` through `frames` in order: per frame the points,
+    the worst one-step forward-backward error so far and whether LK kept them all along."""
+    out = {}
+    p, worst, ok, prev = np.asarray(points, float), np.zeros(len(points)), \
+        np.ones(len(points), bool), start
+    for f in frames:
+        p, fb, st = _lk_step(frame(prev), frame(f), p, window, levels)
+        worst, ok = np.maximum(worst, fb), ok & st
+        out[f] = (p, worst.copy(), ok.copy())
+        prev = f
+    return out
 
 
 @dataclass(frozen=True)
 class TrackResult:
-    keys: dict[int, TraceKey]  # suggested keys, provenance "tracked"
-    confidence: dict[int, dict[str, dict[str, tuple[float, float]]]]  # per endpoint
+    keys: dict[int, TraceKey]  # suggested keys, provenance "tracked" (confident segments only)
+    confidence: dict[int, dict[str, dict[str, tuple[float, float]]]]  # per offered endpoint
     lost: dict[int, list[str]]  # "view/link" dropped by the forward-backward check
+    # Low-confidence suggestions, not put in the trace: frame -> "view/link" ->
+    # {"segment": [[u, v], [u, v]], "confidence": [c0, c1], "why": "..."}
+    flagged: dict[int, dict[str, dict]] = field(default_factory=dict)
+
+
+def _segment_points(key: TraceKey, views: set[str]) -> dict[str, tuple[list[str], np.ndarray]]:
+    return {v: (list(ls), np.array([ls[n] for n in ls]).reshape(-1, 2))
+            for v, ls in key.segments.items() if v in views and ls}
 
 
 def track_key(key: TraceKey, frames: Mapping[str, Callable[[int], np.ndarray]], n_frames: int,
-              step: int = 1, **lk) -> TrackResult:
+              step: int = 1, window: int = LK_WINDOW, levels: int = LK_LEVELS,
+              fb_max: float = FB_MAX_PX) -> TrackResult:
     """Follow every segment endpoint of `key` into the next `n_frames` frames (x step).
 
     `frames[view](f)` returns that view's image at (synchronised) frame f. A segment whose
-    either endpoint fails the check is dropped from that frame on, never guessed."""
+    either endpoint fails the forward-backward check is dropped from that frame on, never
+    guessed. Nothing checks these tracks against a later key, so their confidence is capped
+    at UNVERIFIED_SCALE; `track_between` gives checked suggestions between two keys."""
     keys: dict[int, TraceKey] = {}
     conf_out: dict[int, dict] = {}
     lost: dict[int, list[str]] = {}
-    state = {v: {ln: (s.copy(), (1.0, 1.0)) for ln, s in ls.items()}
-             for v, ls in key.segments.items() if v in frames}
-    prev = key.frame
-    for i in range(1, n_frames + 1):
-        f = key.frame + i * step
+    todo = [key.frame + i * step for i in range(1, n_frames + 1)]
+    alive: dict[str, set[str]] = {}
+    chains = {}
+    for view, (names, pts) in _segment_points(key, set(frames)).items():
+        chains[view] = (names, _chain(frames[view], key.frame, pts, todo, window, levels))
+        alive[view] = set(names)
+    for f in todo:
         segs, confs, prov = {}, {}, {}
-        for view, links in state.items():
-            names = list(links)
-            if not names:
-                continue
-            pts = np.array([links[n][0] for n in names]).reshape(-1, 2)
-            new, c, ok = track_points(frames[view](prev), frames[view](f), pts, **lk)
-            new, c, ok = new.reshape(-1, 2, 2), c.reshape(-1, 2), ok.reshape(-1, 2).all(axis=1)
-            kept = {}
+        for view, (names, ch) in chains.items():
+            p, worst, ok = ch[f]
+            p, worst = p.reshape(-1, 2, 2), worst.reshape(-1, 2)
+            good = ok.reshape(-1, 2).all(axis=1) & (worst <= fb_max).all(axis=1)
+            segs[view], confs[view] = {}, {}
             for j, n in enumerate(names):
-                if ok[j]:
-                    conf = (links[n][1][0] * c[j, 0], links[n][1][1] * c[j, 1])
-                    kept[n] = (new[j], conf)
-                else:
+                if n not in alive[view]:
+                    continue
+                if not good[j]:
+                    alive[view].discard(n)
                     lost.setdefault(f, []).append(f"{view}/{n}")
-            state[view] = kept
-            segs[view] = {n: s for n, (s, _) in kept.items()}
-            confs[view] = {n: cf for n, (_, cf) in kept.items()}
-            prov[view] = {n: TRACKED for n in kept}
+                    continue
+                c = UNVERIFIED_SCALE * np.exp(-(worst[j] / fb_max) ** 2)
+                segs[view][n] = p[j]
+                confs[view][n] = (float(c[0]), float(c[1]))
+            prov[view] = {n: TRACKED for n in segs[view]}
         keys[f] = TraceKey(f, segs, dict(key.twist), {}, prov, key.connected)
         conf_out[f] = confs
-        prev = f
     return TrackResult(keys, conf_out, lost)
+
+
+def _check_confidence(*ratios: np.ndarray) -> np.ndarray:
+    """1 when every measured disagreement is zero, 0 once any reaches its limit."""
+    return np.clip(1.0 - np.max(np.stack(ratios), axis=0), 0.0, 1.0)
+
+
+def track_between(a: TraceKey, b: TraceKey, frames: Mapping[str, Callable[[int], np.ndarray]],
+                  spline: Mapping[int, TraceKey] | None = None, step: int = 1,
+                  window: int = LK_WINDOW, levels: int = LK_LEVELS) -> TrackResult:
+    """Suggest the frames between traced keys `a` and `b` from the footage, checked.
+
+    Each endpoint is tracked forward from `a` and backward from `b` and the two are blended
+    by time (each is trusted most near its own key). It is offered only when the two agree
+    once the keys' own offset is taken out (AGREE_PX), the chains run on to the opposite keys
+    miss them consistently (CLOSE_PX, KEY_OFFSET_PX), every LK step passes its forward-
+    backward check (FB_MAX_PX) and, where `spline`
+    in-betweens are given, the blend agrees with them (SPLINE_PX). A segment with an
+    endpoint failing any check is flagged with its guess instead of entering the trace."""
+    inner = list(range(a.frame + step, b.frame, step))
+    keys: dict[int, TraceKey] = {}
+    conf_out: dict[int, dict] = {}
+    flagged: dict[int, dict[str, dict]] = {}
+    if not inner:
+        return TrackResult(keys, conf_out, {}, flagged)
+    pa, pb = _segment_points(a, set(frames)), _segment_points(b, set(frames))
+    segs: dict[int, dict] = {f: {} for f in inner}
+    confs: dict[int, dict] = {f: {} for f in inner}
+    for view in sorted(set(pa) & set(pb)):
+        names = [n for n in pa[view][0] if n in b.segments[view]]
+        if not names:
+            continue
+        A = np.array([a.segments[view][n] for n in names]).reshape(-1, 2)
+        B = np.array([b.segments[view][n] for n in names]).reshape(-1, 2)
+        fw = _chain(frames[view], a.frame, A, inner + [b.frame], window, levels)
+        bw = _chain(frames[view], b.frame, B, inner[::-1] + [a.frame], window, levels)
+        miss_f, miss_b = fw[b.frame][0] - B, bw[a.frame][0] - A
+        offset = (miss_f - miss_b) / 2  # key a's error less key b's, as the tracks see it
+        drift = np.linalg.norm(miss_f + miss_b, axis=1)  # zero for perfect tracks
+        ok_end = fw[b.frame][2] & bw[a.frame][2]
+        for f in inner:
+            (pf, wf, okf), (pbk, wb, okb) = fw[f], bw[f]
+            t = (f - a.frame) / (b.frame - a.frame)
+            fused = (1 - t) * pf + t * pbk
+            ratios = [np.linalg.norm(pf - pbk - offset, axis=1) / AGREE_PX, drift / CLOSE_PX,
+                      np.maximum(wf, wb) / FB_MAX_PX,
+                      np.linalg.norm(offset, axis=1) / KEY_OFFSET_PX]
+            sk = (spline or {}).get(f)
+            if sk is not None and all(n in sk.segments.get(view, {}) for n in names):
+                S = np.array([sk.segments[view][n] for n in names]).reshape(-1, 2)
+                ratios.append(np.linalg.norm(fused - S, axis=1) / SPLINE_PX)
+            conf = np.where(okf & okb & ok_end, _check_confidence(*ratios), 0.0).reshape(-1, 2)
+            fused = fused.reshape(-1, 2, 2)
+            for j, n in enumerate(names):
+                c = (float(conf[j, 0]), float(conf[j, 1]))
+                if min(c) > 0.0:
+                    segs[f].setdefault(view, {})[n] = fused[j]
+                    confs[f].setdefault(view, {})[n] = c
+                else:
+                    flagged.setdefault(f, {})[f"{view}/{n}"] = {
+                        "segment": np.round(fused[j], 3).tolist(), "confidence": list(c),
+                        "why": _why(ratios, 2 * j)}
+    for f in inner:
+        prov = {v: {n: TRACKED for n in ls} for v, ls in segs[f].items()}
+        keys[f] = TraceKey(f, segs[f], dict(a.twist), {}, prov, a.connected and b.connected)
+        conf_out[f] = confs[f]
+    return TrackResult(keys, conf_out, {}, flagged)
+
+
+_CHECK_NAMES = ("the tracks from the two keys disagree", "the tracks drift (they miss the keys)",
+                "the forward-backward check failed", "a track stuck or slid (keys' offset too big)",
+                "the track leaves the spline in-between")
+
+
+def _why(ratios: list[np.ndarray], i: int) -> str:
+    bad = [name for name, r in zip(_CHECK_NAMES, ratios, strict=False)
+           if max(r[i], r[i + 1]) >= 1.0]
+    return "; ".join(bad) or "optical flow lost the point"
 
 
 # --- node ---------------------------------------------------------------------
@@ -186,33 +309,68 @@ def _compute(ctx, inputs: dict, params: dict) -> dict:
             raise NodeError("the trace has no keyframes to in-between")
         frames = list(range(trace.frames[0], trace.frames[-1] + 1, step))
         sugg = inbetween_keys(trace, frames, params["method"])
+        report["checked"] = False  # interpolation alone is not compared with the footage
     else:
         videos = {v: inputs.get(v) for v in ("front", "side") if inputs.get(v) is not None}
         if not videos:
             raise NodeError("tracking needs the footage: link the front and/or side video")
-        sugg = {}
-        ctrl = _traced_keys(trace)
-        for n, (f, key) in enumerate(ctrl.items()):
-            ctx.report(n, len(ctrl), f"tracking from keyframe {f}")
-            nxt = [g for g in ctrl if g > f]
-            count = int(params["track_frames"])
-            if nxt:
-                count = min(count, (nxt[0] - f - 1) // step)
-            getters = {v: vid.frame for v, vid in videos.items()}
-            res = track_key(key, getters, count, step)
-            sugg.update({g: k for g, k in res.keys.items() if g not in sugg})
-            report.update({str(g): lst for g, lst in res.lost.items()})
+        sugg, lost, flagged, conf = _track_all(ctx, trace, videos, step,
+                                               int(params["track_frames"]),
+                                               bool(params["unchecked"]))
+        report.update({"lost": lost, "flagged": flagged, "confidence": conf, "checked": True})
     out = add_suggestions(trace, sugg)
     added = sorted(set(out.frames) - set(trace.frames))
-    return {"trace": Keyed(dict(out.keyframes), meta=meta),
-            "report": {"added": added, "lost": report}}
+    report = {"added": added, **report}
+    report.setdefault("lost", {})
+    return {"trace": Keyed(dict(out.keyframes), meta=meta), "report": report}
+
+
+def _track_all(ctx, trace: Trace, videos: dict, step: int, reach: int, unchecked: bool
+               ) -> tuple[dict[int, TraceKey], dict, dict, dict]:
+    """Bridge each gap between traced keys of at most `reach` frames with checked tracks;
+    follow `reach` frames past the last key (offered only if `unchecked`, else flagged)."""
+    getters = {v: vid.frame for v, vid in videos.items()}
+    ctrl = dict(sorted(_traced_keys(trace).items()))
+    order = list(ctrl)
+    span = range(order[0], order[-1] + 1, step) if order else range(0)
+    spline = inbetween_keys(trace, list(span), "spline")
+    sugg: dict[int, TraceKey] = {}
+    lost: dict[str, list[str]] = {}
+    flagged: dict[str, dict] = {}
+    conf: dict[str, dict] = {}
+    for n, f in enumerate(order):
+        ctx.report(n, len(order), f"tracking from keyframe {f}")
+        nxt = order[n + 1] if n + 1 < len(order) else None
+        if nxt is not None and nxt - f - 1 <= reach:
+            res = track_between(ctrl[f], ctrl[nxt], getters, spline, step)
+        elif nxt is None:
+            res = track_key(ctrl[f], getters, reach, step)
+            if not unchecked:  # no later key checks these: report them, do not offer them
+                res = _flag_all(res, "no later key to check the track against")
+        else:
+            continue  # a gap too long to follow: in-between it instead
+        sugg.update({g: k for g, k in res.keys.items() if g not in sugg and k.segments})
+        lost.update({str(g): ls for g, ls in res.lost.items()})
+        flagged.update({str(g): d for g, d in res.flagged.items()})
+        conf.update({str(g): c for g, c in res.confidence.items() if g in res.keys})
+    return sugg, lost, flagged, conf
+
+
+def _flag_all(res: TrackResult, why: str) -> TrackResult:
+    flagged = {f: {f"{v}/{n}": {"segment": np.round(s, 3).tolist(),
+                                "confidence": list(res.confidence[f][v][n]), "why": why}
+                   for v, ls in k.segments.items() for n, s in ls.items()}
+               for f, k in res.keys.items()}
+    return TrackResult({}, {}, res.lost, {f: d for f, d in flagged.items() if d})
 
 
 INBETWEEN = NodeType(
     name="rotoscope.inbetween",
     category="rotoscope",
     doc="Suggest keys between traced keyframes: interpolated (linear/spline) or tracked with "
-        "Lucas-Kanade; suggestions are marked and never replace traced keys.",
+        "Lucas-Kanade from the keys on both sides and checked against each other and the "
+        "spline; suggestions are marked and never replace traced keys, and tracked ones that "
+        "fail a check are listed in the report (flagged) instead of entering the trace.",
     inputs=(Input("trace", "trace"), Input("front", "video", optional=True),
             Input("side", "video", optional=True)),
     outputs=(Output("trace", "trace"), Output("report", "report")),
@@ -220,7 +378,11 @@ INBETWEEN = NodeType(
             Param("method", "choice", "spline", choices=("linear", "spline")),
             Param("step", "int", 1, min=1, max=100, doc="suggest every n-th frame"),
             Param("track_frames", "int", 4, min=1, max=100,
-                  doc="frames to follow from each traced keyframe")),
+                  doc="track: gaps of up to this many frames between traced keys are "
+                      "bridged; this many frames are followed past the last key"),
+            Param("unchecked", "bool", False,
+                  doc="track: also offer tracks past the last key, which no later key "
+                      "checks (otherwise they are only listed in the report)")),
     compute=_compute,
 )
 
