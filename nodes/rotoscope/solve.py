@@ -505,6 +505,7 @@ def solve_keys(skeleton: Skeleton, segs: Sequence[Segments3D],
 
 
 METHODS: dict[str, Callable[..., list[Pose]]] = {"analytic": solve_keys}
+CHOICES = ("analytic", "constrained")  # constrained: the analytic solve refined (constrained.py)
 
 
 def check_report(skeleton: Skeleton, segs: Sequence[Segments3D], poses: Sequence[Pose]
@@ -563,8 +564,31 @@ def _solve_key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
     unknown = sorted({n for per in overrides.values() for n in per if n not in sk})
     if unknown:
         raise NodeError(f"overrides name unknown joints {unknown}")
-    poses = METHODS[params["method"]](sk, list(window.values()), overrides, params["aim"])
+    poses = METHODS["analytic"](sk, list(window.values()), overrides, params["aim"])
+    if params["method"] == "constrained":
+        poses = _constrained(inputs, key, poses, params)
     return {"poses": next(p for p in poses if p.frame == key)}
+
+
+def _constrained(inputs: dict, key: int, analytic: list[Pose], params: dict) -> list[Pose]:
+    """Refine the analytic poses by the skeleton-aware fit to the 2D trace (issue 11)."""
+    from nodegraph import NodeError
+
+    from .constrained import constrained_solve, params_from
+
+    trace, rig = inputs.get("trace") or {}, inputs.get("rig")
+    if rig is None or trace.get(key) is None:
+        raise NodeError("method 'constrained' fits the 2D trace: link the trace and the rig")
+    p = params_from(params)
+    # without the temporal pull a keyframe is fitted alone; with it, its window's neighbours
+    frames = [key] if p.temporal <= 0 else [f.frame for f in analytic
+                                             if trace.get(f.frame) is not None]
+    init = [q for q in analytic if q.frame in frames]
+    try:
+        res = constrained_solve(inputs["skeleton"], rig, [trace[f] for f in frames], init, p)
+    except ValueError as exc:
+        raise NodeError(str(exc)) from exc
+    return list(res.poses)
 
 
 def _solve_finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
@@ -584,11 +608,20 @@ def _node_types() -> list:
             f"keep the previous keyframe's rotation (up to {CARRY_WINDOW} keyframes back); "
             "reports the thesis's check angle per link.",
         inputs=(Input("segments", "segments3d", keyed=True),
-                Input("skeleton", "skeleton")),
+                Input("skeleton", "skeleton"),
+                Input("trace", "trace", keyed=True, optional=True,
+                      doc="the 2D trace (method 'constrained' fits it)"),
+                Input("rig", "camera_rig", optional=True,
+                      doc="the cameras of the trace (method 'constrained')")),
         outputs=(Output("poses", "poseset"), Output("report", "report", keyed=False)),
         params=(
-            Param("method", "choice", "analytic", choices=tuple(METHODS),
-                  doc="analytic: swing + twist, no search"),
+            Param("method", "choice", "analytic", choices=CHOICES,
+                  doc="analytic: swing + twist, no search; constrained: then fit root and "
+                      "joints to the traced pixels with bone lengths fixed (needs trace, rig)"),
+            Param("temporal", "float", 0.0, min=0.0, max=10.0, widget="slider",
+                  doc="constrained: weight of the joint-acceleration pull (0 = off, 1 light)"),
+            Param("loss_px", "float", 5.0, min=0.1, max=100.0,
+                  doc="constrained: robust scale, px (endpoints further off count less)"),
             Param("aim", "choice", "tip", choices=AIMS,
                   doc="segment: onto each traced segment (thesis); tip: from the solved joint "
                       "to the traced tip (metric data; errors do not pile up down chains)"),
