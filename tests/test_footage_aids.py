@@ -205,3 +205,29 @@ def test_track_node_offers_checked_tracks_and_flags_the_rest(tmp_path):
     assert past and all(d["why"] == "no later key to check the track against" for d in past)
     g.set_param(n, "unchecked", True)
     assert set(range(56, 60)) <= set(g.evaluate(f"{n}.report")["added"])
+
+
+def test_refine_mode_confirms_inbetweens_with_checked_tracks(tmp_path):
+    g = Graph()
+    g.out_dir = tmp_path
+    t = g.add_node("rotoscope.stick_trace", params={"file": str(DATA / "walk.trace.json")})
+    vf = g.add_node("rotoscope.video_source", params={"file": str(DATA / "walk_front.mp4")})
+    n = g.add_node("rotoscope.inbetween", params={"mode": "refine"})
+    g.connect(f"{t}.trace", f"{n}.trace")
+    g.connect(f"{vf}.video", f"{n}.front")  # front only: the side stays interpolated
+    out, rep = g.evaluate(f"{n}.trace"), g.evaluate(f"{n}.report")
+    assert rep["added"] == [f for f in range(1, 55) if f % 5]
+    g.set_param(n, "mode", "track")
+    tracked = g.evaluate(f"{n}.trace")
+    n_tracked = 0
+    for f in rep["added"]:
+        left = set(rep["unchecked"].get(str(f), []))
+        for v, links in out[f].segments.items():
+            for ln, seg in links.items():
+                if out[f].provenance_of(v, ln) == TRACKED:
+                    n_tracked += 1
+                    assert v == "front" and f"{v}/{ln}" not in left
+                    np.testing.assert_array_equal(seg, tracked[f].segments[v][ln])
+                else:
+                    assert out[f].provenance_of(v, ln) == INTERPOLATED and f"{v}/{ln}" in left
+    assert n_tracked > 0.4 * 17 * len(rep["added"])
