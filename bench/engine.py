@@ -64,8 +64,7 @@ def _work_for_1ms() -> int:
     return max(1, round(0.001 / per))
 
 
-def keyed_speedup(keys: int = 50, depth: int = 5) -> dict[str, float]:
-    work = _work_for_1ms()
+def _keyed_chain(keys: int, depth: int, work: int) -> tuple[Graph, dict[str, float], str]:
     g = Graph(engine_nodes.registry())
     values = {str(k): float(k) for k in range(keys)}
     g.add_node("test.keys", "src", {"values": values})
@@ -74,15 +73,24 @@ def keyed_speedup(keys: int = 50, depth: int = 5) -> dict[str, float]:
         g.add_node("test.double", f"k{d}", {"factor": 1.0, "work": work})
         g.connect(f"{prev}.out", f"k{d}.k")
         prev = f"k{d}"
-    t0 = time.perf_counter()
-    g.evaluate(f"{prev}.out")
-    scratch = time.perf_counter() - t0
-    values["25"] = 99.0
-    g.set_param("src", "values", values)
-    t0 = time.perf_counter()
-    g.evaluate(f"{prev}.out")
-    one = time.perf_counter() - t0
-    recomputed = sum(g.stats[f"k{d}"]["keys"] for d in range(depth)) - keys * depth
+    return g, values, prev
+
+
+def keyed_speedup(keys: int = 50, depth: int = 5, repeats: int = 3) -> dict[str, float]:
+    # Best of a few runs each: the machine is shared, and the ratio is what matters.
+    work = _work_for_1ms()
+    scratch, one, recomputed = float("inf"), float("inf"), 0
+    for r in range(repeats):
+        g, values, last = _keyed_chain(keys, depth, work)
+        t0 = time.perf_counter()
+        g.evaluate(f"{last}.out")
+        scratch = min(scratch, time.perf_counter() - t0)
+        values["25"] = 99.0 + r
+        g.set_param("src", "values", values)
+        t0 = time.perf_counter()
+        g.evaluate(f"{last}.out")
+        one = min(one, time.perf_counter() - t0)
+        recomputed = sum(g.stats[f"k{d}"]["keys"] for d in range(depth)) - keys * depth
     return {"keyed_scratch_s": scratch, "keyed_one_key_s": one, "keyed_speedup": scratch / one,
             "keyed_keys_recomputed": recomputed}
 
