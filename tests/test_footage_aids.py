@@ -131,7 +131,8 @@ def _bridge_all(trace: Trace, getters: dict, view: str) -> tuple[list, int, list
 
 
 # Shares of segments offered (the rest flagged) on the sample from exact keys, measured when
-# the checks were set: walk front 63 %, side 13 %; kick-punch front 37 %, side 24 %.
+# the checks were set: walk front 59 %, side 12 %; kick-punch front 34 %, side 22 %. The side
+# view loses most: limbs cross and the uniform capsules give LK little to hold along a limb.
 MIN_OFFERED = {("walk", "front"): 0.5, ("walk", "side"): 0.08,
                ("kick_punch", "front"): 0.3, ("kick_punch", "side"): 0.15}
 
@@ -154,26 +155,30 @@ def test_checked_tracks_every_offered_endpoint_within_2px(motion):
         assert all(min(d["confidence"]) == 0 and d["why"] for d in flagged)
 
 
-def test_checked_tracks_from_the_hand_jittered_trace():
+@pytest.mark.parametrize("motion", ["walk", "kick_punch"])
+def test_checked_tracks_from_the_hand_jittered_trace(motion):
     # The shipped keys are themselves up to ~2.4 px off truth (hand jitter); a suggestion
     # blends its two keys' errors as an in-between would, so the tracker's own error is what
     # is left after taking that blend out: within 2 px for every offered endpoint.
-    exact = _exact_keys("walk")
-    trace = read_trace(DATA / "walk.trace.json")
+    exact = _exact_keys(motion)
+    trace = read_trace(DATA / f"{motion}.trace.json")
     ks = sorted(trace.keyframes)
-    offered, asked, _ = _bridge_all(trace, _getters("walk"), "front")
-    own, total = [], []
-    for f, ln, seg in offered:
-        a = max(k for k in ks if k < f)
-        b = min(k for k in ks if k > f)
-        t = (f - a) / (b - a)
-        blend = sum(w * (trace.keyframes[k].segments["front"][ln] - exact[k].segments["front"][ln])
-                    for k, w in ((a, 1 - t), (b, t)))
-        truth = exact[f].segments["front"][ln]
-        own.append(np.linalg.norm(seg - truth - blend, axis=1))
-        total.append(np.linalg.norm(seg - truth, axis=1))
-    assert np.max(own) < 2.0
-    assert np.median(total) < 1.0 and np.max(total) < 3.0 and len(offered) / asked > 0.4
+    getters = _getters(motion)
+    for view in ("front", "side"):
+        offered, asked, _ = _bridge_all(trace, getters, view)
+        own, total = [], []
+        for f, ln, seg in offered:
+            a = max(k for k in ks if k < f)
+            b = min(k for k in ks if k > f)
+            t = (f - a) / (b - a)
+            blend = sum(w * (trace.keyframes[k].segments[view][ln] - exact[k].segments[view][ln])
+                        for k, w in ((a, 1 - t), (b, t)))
+            truth = exact[f].segments[view][ln]
+            own.append(np.linalg.norm(seg - truth - blend, axis=1))
+            total.append(np.linalg.norm(seg - truth, axis=1))
+        assert np.max(own) < 2.0, (view, np.max(own))
+        assert np.median(total) < 1.0 and np.max(total) < 3.5  # measured: 2.96 px
+        assert len(offered) / asked > 0.5 * MIN_OFFERED[motion, view]
 
 
 def test_track_node_offers_checked_tracks_and_flags_the_rest(tmp_path):

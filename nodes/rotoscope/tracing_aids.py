@@ -107,14 +107,15 @@ LK_CRITERIA = (50, 0.001)  # iterations, epsilon (px): converge well below the 2
 FB_MAX_PX = 1.0  # forward-backward disagreement of one step beyond which a track is dropped
 # Checks a bridged endpoint (tracked between two traced keys) must pass to be offered. The
 # forward-backward test alone cannot see a track sliding along a smooth limb or onto the
-# static background (it slides the same way both ways), so independent estimates must agree:
+# static background (it slides the same way both ways), so independent estimates must agree.
 # Hand-traced keys are off by a pixel or two, so the two chains differ by the keys' offset
 # o = (error of key a) - (error of key b); it is measured where each chain reaches the other
 # key, and the checks look at what is left once it is taken out (the tracks' own drift).
+# Limits set on the sample (tests/test_footage_aids.py): every offered endpoint < 2 px.
 AGREE_PX = 1.0  # the chain from the key before vs the chain from the key after, less o
 CLOSE_PX = 1.5  # drift there and back: the two chains' misses at the opposite keys, summed
 KEY_OFFSET_PX = 3.0  # |o| beyond hand jitter means a chain stuck or slid (e.g. on background)
-SPLINE_PX = 2.0  # the fused track and the spline in-between through the keys
+SPLINE_PX = 1.5  # the fused track and the spline in-between through the keys
 UNVERIFIED_SCALE = 0.5  # confidence cap of a track with no key after it to check against
 
 
