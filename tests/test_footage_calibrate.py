@@ -19,8 +19,7 @@ from nodes.rotoscope.calibrate import (
     detect_board,
     refine_corners,
 )
-from nodes.rotoscope.mannequin_render import SceneRenderer
-from nodes.rotoscope.sample_footage import render_board, sample_cameras
+from nodes.rotoscope.video_source import open_source
 
 DATA = Path(__file__).resolve().parents[1] / "graphs" / "data"
 TRUTH = json.loads((DATA / "sample_truth.json").read_text())
@@ -62,10 +61,12 @@ def test_sample_calibration_recovers_camera_poses(tmp_path, distortion):
 
 def test_saddle_refinement_beats_detector_corners():
     # Pixel locking of the detector's corners is what kept the camera poses ~1 cm off.
-    cam = sample_cameras()[0]
+    # On the sample clip's reference frame (the board at its placement, codec and all).
+    cam = Camera.from_dict(TRUTH["rig"]["cameras"][0])
     spec, placement = BoardSpec(), BoardPlacement()
     R_wb, origin = placement.board_to_world(spec)
-    img = render_board(SceneRenderer(cam, supersample=4), spec, R_wb, origin)
+    clip = open_source(str(DATA / "calib_front.mp4"))
+    img = clip.frame(TRUTH["calibration"]["clips"]["calib_front.mp4"]["reference_frame"])
     raw, fine = detect_board(img, spec, refine=False), detect_board(img, spec)
     assert np.array_equal(raw.ids, fine.ids) and len(raw.ids) == 24
     true = cam.project(origin + _object_points(spec, raw.ids) @ R_wb.T)
