@@ -91,7 +91,7 @@ def graph_from_document(doc: Any, base_dir: str | Path | None = None,
     if not isinstance(meta, dict):
         raise GraphFormatError("meta: expected an object")
     g.meta = meta
-    g.extra = {k: v for k, v in doc.items()  # type: ignore[attr-defined]
+    g.extra = {k: v for k, v in doc.items()
                if k not in ("format", "version", "nodes", "links", "meta")}
     return g
 
@@ -188,7 +188,7 @@ def graph_to_document(g: Graph) -> dict[str, Any]:
         nodes[nid] = spec
     doc: dict[str, Any] = {"format": FORMAT, "version": VERSION, "nodes": nodes,
                            "links": [[s, d] for s, d in g.links()], "meta": g.meta}
-    doc.update(getattr(g, "extra", {}))
+    doc.update(g.extra)
     return doc
 
 

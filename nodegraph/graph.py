@@ -60,6 +60,7 @@ class Graph:
         self._out_dir = Path("out")
         self.path: Path | None = None
         self.meta: dict[str, Any] = {}
+        self.extra: dict[str, Any] = {}  # unknown top-level document fields, written back
         self.nodes: dict[str, NodeInstance] = {}
         self._links: dict[str, str] = {}  # "dst.port" -> "src.port"
         self._dag = nx.DiGraph()
