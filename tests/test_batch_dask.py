@@ -103,7 +103,8 @@ def test_long_clip_is_chunked_across_workers(client, tmp_path, monkeypatch):
         {"format": "rotograph.shot", "version": 1, "set": {"src.frames": 64}}))
     report = run_batch(_opts(tmp_path, template, shots), client=client)
     res = report.outcome("long").result
-    assert res["status"] == "done" and res["chunks"] == 4  # 2 x the cluster's 2 threads
+    assert res["status"] == "done" and res["chunks"] == 2  # one per idle thread
+    assert res["chunk_errors"] == [] and res["chunk_workers"]  # (which ones: the scheduler's)
     assert res["primed_keys"] == {"solve": 64, "smooth": 64}
     assert res["stats"]["solve"]["keys"] == 0  # the final task solved no key itself
     assert sum(res["chunk_keys_computed"].values()) >= 128

@@ -120,21 +120,21 @@ def test_region_stops_at_the_first_global_node():
 
 
 def test_chunked_shot_equals_direct_evaluation(tmp_path):
+    # Outside a Dask worker the chunk tasks run in turn in this process: same code path.
     p = _payload(tmp_path, {"src.frames": "30", "solve.gain": "1.5"},
                  chunking={"chunks": 3, "min_keys": 5})
-    split = tasks.run_shot(p)
-    assert split["status"] == "split" and len(split["chunks"]) == 3
-    chunks = [tasks.run_chunk({**p, **c}) for c in split["chunks"]]
-    assert all(c["nodes"] == ["solve", "smooth"] for c in chunks)
-    final = tasks.run_final(p, *chunks)
-    assert final["status"] == "done" and final["primed_keys"] == {"solve": 30, "smooth": 30}
+    final = tasks.run_shot(p)
+    assert final["status"] == "done" and final["chunks"] == 3 and not final["chunk_errors"]
+    assert final["primed_keys"] == {"solve": 30, "smooth": 30}
+    assert final["chunk_keys_computed"] == {"solve": 34, "smooth": 34}  # 30 + halos
     assert final["stats"]["solve"]["keys"] == 0 and final["stats"]["smooth"]["keys"] == 0
+    assert final["stats"]["src"]["evals"] == 1  # the upstream ran once, in the shot's task
     g = tasks.build_graph(p)
     g.out_dir = tmp_path / "ref"
     g.evaluate()
     assert (tmp_path / "ref/series.txt").read_bytes() == Path(final["files"][0]).read_bytes()
     again = tasks.run_shot(p)  # everything is in the store now: no split, no compute
-    assert again["status"] == "done"
+    assert again["status"] == "done" and "chunks" not in again
     assert {n: s["evals"] for n, s in again["stats"].items()} == {
         "src": 0, "solve": 0, "smooth": 0, "collect": 0, "write": 1}
 

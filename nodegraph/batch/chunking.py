@@ -2,12 +2,14 @@
 
 The *region* is the set of keyed nodes (LOCAL or window(n)) whose inputs all come from
 outside and upstream of the region or from region nodes' keyed outputs: it runs key by
-key up to the first GLOBAL node. A chunk task evaluates the region's upstream (shared
-store hits after the shot's first task) and the region on a slice of the keys (plus a
-halo of sum-of-radii neighbours for window nodes), and stores each owned key's outputs
-with the engine's own per-key signatures. The shot's final task primes the engine's
-per-key cache with them; the engine's own signature checks decide what it reuses, so a
-chunk that does not match (different params, inputs, meta) is simply recomputed."""
+key up to the first GLOBAL node. The shot's task evaluates the region's upstream once and
+stores, per chunk, the region's outside inputs (keyed ones cut to the chunk's slice of
+keys plus a halo of sum-of-radii neighbours for window nodes). A chunk task evaluates the
+region alone on that slice, its inputs given by loader nodes (never re-running the
+upstream: a video decoder, a sync scan), and stores each owned key's outputs with the
+engine's own per-key signatures. The shot's task primes the engine's per-key cache with
+them; the engine's own signature checks decide what it reuses, so a chunk that does not
+match (different params, inputs, meta) is simply recomputed."""
 
 from __future__ import annotations
 
@@ -16,13 +18,13 @@ import hashlib
 from dataclasses import dataclass
 from typing import Any
 
-from ..declare import GLOBAL, Input, NodeType, Output, Param
+from ..declare import GLOBAL, NodeType, Output, Param
 from ..graph import Graph
 from ..keyed import Keyed
 from ..registry import Registry
 
-SLICE_PREFIX = "batch.key_slice."
-SLICE_NODE = "__batch_slice_"
+LOADER_PREFIX = "batch.chunk_input."
+LOADER_NODE = "__batch_input_"
 
 
 @dataclass(frozen=True)
@@ -102,18 +104,48 @@ def plan_chunks(keys: list[int], n_chunks: int, halo: int) -> list[dict[str, lis
 
 # --- the chunk graph -----------------------------------------------------------------
 
-def _slice_compute(ctx: Any, inputs: dict[str, Any], params: dict[str, Any]) -> dict[str, Any]:
-    k = inputs["keyed"]
-    wanted = set(params["keys"])
-    # Keep meta and the known per-key hashes: the region's signatures must not change.
-    return {"keyed": Keyed({key: k[key] for key in k if key in wanted}, k.meta,
-                           {key: k.key_hash(key) for key in k if key in wanted})}
+def external_links(g: Graph, region: Region) -> list[tuple[str, str]]:
+    """Every (source "node.port", region "node.input") link that enters the region."""
+    inside = set(region.nodes)
+    out = []
+    for nid in region.nodes:
+        for inp, src in sorted(g.inputs_of(nid).items()):
+            if src.partition(".")[0] not in inside:
+                out.append((src, f"{nid}.{inp}"))
+    return out
 
 
-def slice_type(port_type: str) -> NodeType:
-    return NodeType(SLICE_PREFIX + port_type, "batch", "Keep some keys of a keyed value.",
-                    inputs=(Input("keyed", port_type),), outputs=(Output("keyed", port_type),),
-                    params=(Param("keys", "json", []),), compute=_slice_compute, keying=GLOBAL)
+def slice_keyed(value: Keyed, keys: list[int]) -> Keyed:
+    """The keys of `value` in `keys`, keeping meta and the per-key hashes, so the region's
+    key signatures (and its global key, built from metas) are those of the whole shot."""
+    wanted = set(keys)
+    return Keyed({k: value[k] for k in value if k in wanted}, value.meta,
+                 {k: value.key_hash(k) for k in value if k in wanted})
+
+
+def _loader_compute(ctx: Any, inputs: dict[str, Any], params: dict[str, Any]) -> dict[str, Any]:
+    from .store import ResultStore
+
+    store, spec = ResultStore(params["store"]), params["spec"]
+    if "node_key" in spec:  # the source node's own entry in the store
+        got = store.get_output(bytes.fromhex(spec["node_key"]), spec["port"], spec.get("keys"))
+    else:  # a value the shot's task stored for its chunks
+        got = store.get_input(spec["entry"], params["source"])
+    if got is None:
+        raise RuntimeError(f"chunk input {params['source']} is not in the store")
+    value = got[0]
+    if spec.get("keys") is not None and isinstance(value, Keyed):
+        value = slice_keyed(value, spec["keys"])
+    return {"value": value}
+
+
+def loader_type(port_type: str) -> NodeType:
+    """A node giving one stored input of the region: chunks never re-run the upstream."""
+    return NodeType(LOADER_PREFIX + port_type, "batch", "An input of a chunk, from the store.",
+                    outputs=(Output("value", port_type),),
+                    params=(Param("store", "str", ""), Param("source", "str", ""),
+                            Param("spec", "json", {})),
+                    compute=_loader_compute, keying=GLOBAL)
 
 
 def _without_finish(nt: NodeType) -> NodeType:
@@ -131,35 +163,32 @@ def chunk_registry(base: Registry, strip: set[str], ports: set[str]) -> Registry
     for t in base.types():
         reg.add(_without_finish(t) if t.name in strip else t)
     for port in sorted(ports):
-        reg.add(slice_type(port))
+        reg.add(loader_type(port))
     return reg
 
 
-def chunk_document(g: Graph, region: Region, slice_keys: list[int]) -> tuple[dict[str, Any],
-                                                                             set[str], set[str]]:
-    """(document of the region and its upstream with slice nodes on the root links,
-    region types whose finish is stripped, port types needing a slice type)."""
+def chunk_document(g: Graph, region: Region, store: str, specs: dict[str, Any]
+                   ) -> tuple[dict[str, Any], set[str], set[str]]:
+    """(document of the region alone, its outside inputs given by loader nodes reading the
+    store as `specs[source]` says; region types whose finish is stripped; port types)."""
     doc = g.to_document()
-    keep = set(region.nodes)
-    for n in region.nodes:
-        keep |= g.ancestors(n)
-    nodes = {n: spec for n, spec in doc["nodes"].items() if n in keep}
-    root_dsts = {dst: src for src, dst in region.roots}
-    links, ports = [], set()
-    for i, (src, dst) in enumerate(sorted(region.roots)):
-        s_node, _, s_port = src.partition(".")
-        port_type = g.nodes[s_node].type.output(s_port).type  # type: ignore[union-attr]
-        sid = f"{SLICE_NODE}{i}"
-        nodes[sid] = {"type": SLICE_PREFIX + port_type, "params": {"keys": slice_keys}}
-        links += [[src, f"{sid}.keyed"], [f"{sid}.keyed", dst]]
-        ports.add(port_type)
-    for src, dst in doc["links"]:
-        if dst in root_dsts or src.partition(".")[0] not in keep:
-            continue
-        if dst.partition(".")[0] in keep:
-            links.append([src, dst])
-    upstream_types = {g.nodes[n].type_name for n in keep - set(region.nodes)}
-    strip = {g.nodes[n].type_name for n in region.nodes} - upstream_types
+    inside = set(region.nodes)
+    nodes = {n: spec for n, spec in doc["nodes"].items() if n in inside}
+    links = [[src, dst] for src, dst in doc["links"]
+             if src.partition(".")[0] in inside and dst.partition(".")[0] in inside]
+    loaders: dict[str, str] = {}
+    ports: set[str] = set()
+    for src, dst in external_links(g, region):
+        if src not in loaders:
+            s_node, _, s_port = src.partition(".")
+            port_type = g.nodes[s_node].type.output(s_port).type  # type: ignore[union-attr]
+            loaders[src] = f"{LOADER_NODE}{len(loaders)}"
+            nodes[loaders[src]] = {"type": LOADER_PREFIX + port_type,
+                                   "params": {"store": store, "source": src,
+                                              "spec": specs[src]}}
+            ports.add(port_type)
+        links.append([f"{loaders[src]}.value", dst])
+    strip = {g.nodes[n].type_name for n in region.nodes}
     return {**doc, "nodes": nodes, "links": links}, strip, ports
 
 

@@ -73,6 +73,25 @@ def decode(tree: Any, arrays: list[np.ndarray]) -> Any:
     return _dec(tree, _Arrays(arrays), 0)
 
 
+def decode_part(tree: Any, arrays: list[np.ndarray], port: str,
+                keys: list[int] | None = None) -> Any:
+    """One entry of a stored dict of outputs, and of a keyed one only `keys` (a chunk's
+    slice): decoding a long clip's every key for a few would waste the chunk's time.
+    Falls back to decoding the whole value when the part refers to an object written in
+    a part left out (a skeleton first written with another key)."""
+    try:
+        if not (isinstance(tree, dict) and tree.get("$") == "dict"):
+            raise ValueError("not a dict of outputs")
+        part = tree["v"][tree["k"].index(port)]
+        if keys is not None and isinstance(part, dict) and part.get("$") == "keyed":
+            wanted = set(keys)
+            idx = [i for i, k in enumerate(part["k"]) if int(k) in wanted]
+            part = {**part, **{f: [part[f][i] for i in idx] for f in ("k", "v", "h")}}
+        return decode(part, arrays)
+    except ValueError:
+        return decode(tree, arrays)[port]
+
+
 def _enc(v: Any, arrays: _Arrays, depth: int) -> Any:
     if depth > 200:
         raise Uncodable("nested too deeply")

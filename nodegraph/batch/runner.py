@@ -82,7 +82,7 @@ def _config(opts: BatchOptions, out: Path) -> dict[str, Any]:
             "store": str(store) if store else None}
 
 
-def prepare(opts: BatchOptions, out: Path, manifest: dict[str, Any]
+def prepare(opts: BatchOptions, out: Path, manifest: dict[str, Any], shots: list[Shot]
             ) -> tuple[list[dict[str, Any]], list[ShotOutcome], dict[str, str]]:
     """(payloads to run, outcomes already known: skipped or bad overrides, digests)."""
     cfg = _config(opts, out)
@@ -93,7 +93,7 @@ def prepare(opts: BatchOptions, out: Path, manifest: dict[str, Any]
     template = graph_from_document(doc, base, reg)
     common = parse_sets(opts.sets)
     payloads, known, digests = [], [], {}
-    for shot in read_shots(opts.shots):
+    for shot in shots:
         try:
             overrides = resolve_overrides(template, shot, common)
             g = graph_from_document(doc, base, reg)
@@ -124,7 +124,8 @@ def run_batch(opts: BatchOptions, client: Any = None) -> BatchReport:
     out.mkdir(parents=True, exist_ok=True)
     manifest = mf.load_manifest(out)
     manifest["template"] = str(opts.template.resolve())
-    payloads, outcomes, digests = prepare(opts, out, manifest)
+    shots = read_shots(opts.shots)
+    payloads, outcomes, digests = prepare(opts, out, manifest, shots)
     for o in outcomes:
         if o.status == "failed":
             _record(manifest, o, digests.get(o.name), out)
@@ -139,7 +140,7 @@ def run_batch(opts: BatchOptions, client: Any = None) -> BatchReport:
                 client.close()
                 own_cluster.close()
     mf.save_manifest(out, manifest)
-    order = {n: i for i, n in enumerate(s.name for s in read_shots(opts.shots))}
+    order = {s.name: i for i, s in enumerate(shots)}
     outcomes.sort(key=lambda o: order.get(o.name, len(order)))
     return BatchReport(outcomes, time.perf_counter() - t0, out / mf.NAME)
 
@@ -150,8 +151,9 @@ def _run(client: Any, opts: BatchOptions, payloads: list[dict[str, Any]],
 
     n_threads = max(1, sum(client.nthreads().values()))
     if opts.chunking and opts.use_store and n_threads > 1:
+        # At most one chunk per thread; the shot's task splits only onto idle threads.
         for p in payloads:
-            p["chunking"] = {"chunks": 2 * n_threads, "min_keys": opts.chunk_min_keys}
+            p["chunking"] = {"chunks": n_threads, "min_keys": opts.chunk_min_keys}
     bar = _bar(opts, len(payloads))
     by_future: dict[Any, dict[str, Any]] = {}
     pending = as_completed()
@@ -164,11 +166,6 @@ def _run(client: Any, opts: BatchOptions, payloads: list[dict[str, Any]],
     for fut in pending:
         p = by_future.pop(fut)
         res = _result(fut, p)
-        if res["status"] == "split":
-            final = _submit_split(client, p, res)
-            by_future[final] = p
-            pending.add(final)
-            continue
         o = ShotOutcome(p["shot"], res["status"], time.perf_counter() - started[p["shot"]],
                         mf.relative_files(res.get("files", []), out), res.get("errors", []), res)
         outcomes.append(o)
@@ -182,18 +179,6 @@ def _run(client: Any, opts: BatchOptions, payloads: list[dict[str, Any]],
     if bar is not None:
         bar.close()
     return outcomes
-
-
-def _submit_split(client: Any, p: dict[str, Any], res: dict[str, Any]) -> Any:
-    """Chunk tasks for a split shot, then its final task depending on all of them."""
-    chunk_futs = []
-    for i, ch in enumerate(res["chunks"]):
-        cp = {**p, "keys": ch["keys"], "slice": ch["slice"], "index": i}
-        cp.pop("chunking", None)
-        chunk_futs.append(client.submit(tasks.run_chunk, cp, key=_key(f"chunk{i}", p),
-                                        pure=False))
-    fp = {k: v for k, v in p.items() if k != "chunking"}
-    return client.submit(tasks.run_final, fp, *chunk_futs, key=_key("final", p), pure=False)
 
 
 def _key(kind: str, p: dict[str, Any]) -> str:

@@ -38,7 +38,9 @@ class ShotsError(NodeGraphError):
 def read_shots(source: str | Path) -> list[Shot]:
     source = Path(source)
     if source.is_dir():
-        shots = [_read_shot_file(p) for p in sorted(source.glob("*.json"))]
+        # The folder may also be the batch's output folder: its manifest is not a shot.
+        shots = [_read_shot_file(p) for p in sorted(source.glob("*.json"))
+                 if p.name != "batch-manifest.json"]
     elif source.is_file():
         shots = _read_csv(source)
     else:

@@ -10,6 +10,7 @@ of two workers storing the same key the first rename wins (the content is the sa
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import shutil
@@ -48,8 +49,9 @@ def write_entry(final: Path, tmp_root: Path, body: dict[str, Any], value: Any,
                 os.fsync(fh.fileno())
         doc = {"format": FORMAT, "version": VERSION, **body, "arrays": len(arrays),
                "value": tree}
+        text = json.dumps(doc, allow_nan=False)  # dumps: the C encoder (dump streams in Python)
         with open(tmp / "entry.json", "w", encoding="utf-8") as fh:
-            json.dump(doc, fh, allow_nan=False)
+            fh.write(text)
             fh.flush()
             os.fsync(fh.fileno())
         final.parent.mkdir(parents=True, exist_ok=True)
@@ -75,12 +77,14 @@ def read_entry(folder: Path) -> tuple[dict[str, Any], Any] | None:
         return None
 
 
-def _faithful(encoded: tuple[Any, list[np.ndarray]], hashes: dict[str, bytes]) -> bool:
+def _faithful(encoded: tuple[Any, list[np.ndarray]], hashes: dict[str, bytes],
+              outputs: Any = None) -> bool:
     """Whether the decoded outputs hash exactly as the engine hashed the computed ones."""
     from ..hashing import Unhashable, value_hash
 
     try:
         back = codec.decode(*encoded)
+        back = outputs(back) if outputs is not None else back
         return all(value_hash(back[n]) == h for n, h in hashes.items())
     except (Unhashable, ValueError, KeyError, TypeError):
         return False
@@ -144,6 +148,24 @@ class ResultStore:
         if write_entry(self._entry_dir(key), self.root / "tmp", body, None, encoded):
             self._count(node, "puts")
 
+    def has(self, key: bytes) -> bool:
+        return (self._entry_dir(key) / "entry.json").is_file()
+
+    def get_output(self, key: bytes, port: str, keys: list[int] | None = None
+                   ) -> tuple[Any] | None:
+        """One output of a stored node entry (a chunk's input; of a keyed one, `keys`
+        only), without counting a hit."""
+        folder = self._entry_dir(key)
+        try:
+            doc = json.loads((folder / "entry.json").read_text(encoding="utf-8"))
+            if doc.get("format") != FORMAT or doc.get("version") != VERSION:
+                return None
+            arrays = [np.load(folder / f"a{i}.npy", allow_pickle=False)
+                      for i in range(int(doc["arrays"]))]
+            return (codec.decode_part(doc["value"], arrays, port, keys),)
+        except Exception:  # damaged or not there: the chunk fails, the shot recomputes
+            return None
+
     def keys(self) -> list[str]:
         """Hex keys of every stored entry (for tests and `du`-style reports)."""
         objects = self.root / "objects"
@@ -152,10 +174,39 @@ class ResultStore:
         return sorted(p.name for sub in objects.iterdir() for p in sub.iterdir())
 
     # --- chunk results (per-key values of chunked keyed nodes) --------------------------
-    def put_chunk(self, name: str, body: dict[str, Any], value: Any) -> bool:
+    def put_chunk(self, name: str, body: dict[str, Any], value: Any,
+                  encoded: tuple[Any, list[np.ndarray]] | None = None) -> bool:
         with contextlib.suppress(FileExistsError):
-            return write_entry(self.root / "chunks" / name, self.root / "tmp", body, value)
+            return write_entry(self.root / "chunks" / name, self.root / "tmp", body, value,
+                               encoded)
         return False
 
     def get_chunk(self, name: str) -> tuple[dict[str, Any], Any] | None:
         return read_entry(self.root / "chunks" / name)
+
+    # --- a chunk's inputs (what the region needs from outside it, one entry per source) -----
+    def _input_dir(self, entry: str, source: str) -> Path:
+        h = hashlib.blake2b(source.encode(), digest_size=8).hexdigest()
+        return self.root / "chunks" / f"{entry}.in" / h
+
+    def put_inputs(self, entry: str, values: dict[str, Any]) -> bool:
+        """Store every value faithfully (decoded, it hashes as the original), or nothing
+        usable: False when one cannot be (the shot is then not split)."""
+        from ..hashing import Unhashable, value_hash
+
+        for source, value in values.items():
+            try:
+                encoded = codec.encode(value)
+                faithful = _faithful(encoded, {"v": value_hash(value)}, lambda v: {"v": v})
+            except (codec.Uncodable, Unhashable):
+                return False
+            if not faithful:
+                return False
+            folder = self._input_dir(entry, source)
+            if not folder.exists():
+                write_entry(folder, self.root / "tmp", {"source": source}, None, encoded)
+        return True
+
+    def get_input(self, entry: str, source: str) -> tuple[Any] | None:
+        got = read_entry(self._input_dir(entry, source))
+        return None if got is None else (got[1],)

@@ -12,12 +12,14 @@ import shutil
 import tempfile
 import time
 import traceback
+import uuid
 from pathlib import Path
 from typing import Any
 
 from ..document import graph_from_document, parse_document
 from ..errors import NodeGraphError
 from ..graph import Graph
+from ..keyed import Keyed
 from ..registry import Registry
 from . import chunking
 from .packs import worker_registry
@@ -27,6 +29,23 @@ from .store import ResultStore
 
 class _NeedCompute(Exception):
     """A region node missed the shared store: the shot is worth splitting."""
+
+
+class _RecordingStore:
+    """Delegates to the shared store and remembers each node's key (chunks then read the
+    region's inputs from the entries the shot's task found or wrote)."""
+
+    def __init__(self, inner: ResultStore):
+        self.inner = inner
+        self.keys: dict[str, bytes] = {}
+
+    def get(self, node: str, type_name: str, key: bytes) -> Any:
+        self.keys[node] = key
+        return self.inner.get(node, type_name, key)
+
+    def put(self, node: str, type_name: str, key: bytes, *rest: Any) -> None:
+        self.keys[node] = key
+        self.inner.put(node, type_name, key, *rest)
 
 
 class _ProbeStore:
@@ -77,7 +96,7 @@ def make_store(payload: dict[str, Any], g: Graph, skip_nodes: set[str] = frozens
     if not root:
         return None
     skip = file_writing_types(g.registry) | {t for t in g.registry.names()
-                                              if t.startswith(chunking.SLICE_PREFIX)}
+                                              if t.startswith(chunking.LOADER_PREFIX)}
     return ResultStore(root, skip_types=skip, skip_nodes=set(skip_nodes))
 
 
@@ -145,80 +164,173 @@ def _relocate(files: list[str], staging: Path, final: Path) -> list[str]:
 
 # --- the tasks --------------------------------------------------------------------------
 
-def _evaluate_shot(payload: dict[str, Any], g: Graph, store: ResultStore | None,
-                   t0: float, extra: dict[str, Any]) -> dict[str, Any]:
-    final = Path(payload["out_dir"])
-    staging = _staging_dir(final)
-    try:
-        g.out_dir = staging
-        g.result_store = store
-        g.evaluate(raise_errors=False)
-        errors = _failures(g)
-        files = _written(g)
-        if not errors:
-            publish(staging, final)
-            files = _relocate(files, staging, final)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-    return {"shot": payload.get("shot"), "status": "failed" if errors else "done",
-            "seconds": time.perf_counter() - t0, "errors": errors,
-            "files": [] if errors else files, "stats": _stats(g, store),
-            "worker": os.getpid(), **extra}
-
-
 def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
-    """Evaluate one shot; with `payload['chunking']`, first decide whether to split it.
+    """Evaluate one shot into its staging folder and publish it when no node failed.
 
-    Returns {"status": "split", "chunks": [...]} when the region's keyed solve missed the
-    shared store and has enough keys; the runner then submits chunk tasks and run_final."""
+    With `payload['chunking']` and a shared store, a keyed solve that misses the store and
+    has enough keys is first split into chunk tasks (see `_split`)."""
     t0 = time.perf_counter()
     try:
         g = build_graph(payload)
         store = make_store(payload, g)
-        plan = payload.get("chunking")
-        if plan and store is not None:
-            chunks = _plan_split(g, store, plan)
-            if chunks:
-                return {"shot": payload.get("shot"), "status": "split", "chunks": chunks,
-                        "seconds": time.perf_counter() - t0, "worker": os.getpid()}
-        return _evaluate_shot(payload, g, store, t0, {})
+        final = Path(payload["out_dir"])
+        staging = _staging_dir(final)
+        try:
+            g.out_dir = staging  # before anything runs: upstream writers write here too
+            g.result_store = store
+            plan = payload.get("chunking")
+            extra = _split(payload, g, store, plan) if plan and store is not None else {}
+            g.evaluate(raise_errors=False)
+            errors = _failures(g)
+            files = _written(g)
+            if not errors:
+                publish(staging, final)
+                files = _relocate(files, staging, final)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+        return {"shot": payload.get("shot"), "status": "failed" if errors else "done",
+                "seconds": time.perf_counter() - t0, "errors": errors,
+                "files": [] if errors else files, "stats": _stats(g, store),
+                "worker": os.getpid(), **extra}
     except Exception as exc:  # a broken shot is reported, never raised into the batch
         return _error_result(payload, exc, t0)
 
 
-def _plan_split(g: Graph, store: ResultStore, plan: dict[str, Any]) -> list[dict[str, Any]]:
+def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str, Any]
+           ) -> dict[str, Any]:
+    """Evaluate the region's upstream here (once); when the region misses the store, run it
+    as chunk tasks on idle workers and prime this graph's per-key caches with their results.
+
+    Returns what to add to the shot's result ({} when the shot is not split)."""
     region = chunking.find_region(g)
     if not region.nodes:
-        return []
-    g.result_store = store
-    g.evaluate(*region.sources, raise_errors=False)
-    if any(s.partition(".")[0] in g.errors for s in region.sources):
-        return []
+        return {}
+    links = chunking.external_links(g, region)
+    recorder = _RecordingStore(store)
+    g.result_store = recorder
+    try:
+        g.evaluate(*sorted({src for src, _ in links}), raise_errors=False)
+    finally:
+        g.result_store = store
+    if any(src.partition(".")[0] in g.errors for src, _ in links):
+        return {}
     keys = chunking.region_keys(g, region)
-    n_chunks = min(int(plan.get("chunks", 2)), len(keys) // max(1, int(plan.get("min_keys", 1))))
-    if n_chunks < 2:
-        return []
+    client = _worker_client()
+    idle = _idle_threads(client) if client is not None else int(plan.get("chunks", 2)) - 1
+    n_chunks = min(int(plan.get("chunks", 2)), 1 + idle,
+                   len(keys) // max(1, int(plan.get("min_keys", 1))))
+    if n_chunks < 2 or not _misses(g, store, region):
+        return {}
+    chunks = chunking.plan_chunks(keys, n_chunks, region.halo)
+    t_split = time.perf_counter()
+    entry = f"{payload.get('shot')}-{uuid.uuid4().hex}"
+    roots = {src for src, _ in region.roots}
+    payloads = []
+    for i, ch in enumerate(chunks):
+        name = f"{entry}-{i}"
+        specs, own = {}, {}
+        for src in sorted({src for src, _ in links}):
+            s_node, _, s_port = src.partition(".")
+            cut = ch["slice"] if src in roots else None
+            key = recorder.keys.get(s_node)
+            if key is not None and store.has(key):  # already stored: chunks read it there
+                specs[src] = {"node_key": key.hex(), "port": s_port, "keys": cut}
+                continue
+            value = g.value(src)
+            cuttable = cut is not None and isinstance(value, Keyed)
+            own[src] = chunking.slice_keyed(value, cut) if cuttable else value
+            specs[src] = {"entry": name}
+        if own and not store.put_inputs(name, own):
+            return {}  # an input the store cannot hold faithfully: evaluate the shot whole
+        payloads.append({**payload, "keys": ch["keys"], "slice": ch["slice"], "inputs": specs,
+                         "name": name})
+    t_run = time.perf_counter()
+    results = _run_chunks(client, payloads)
+    t_prime = time.perf_counter()
+    primed: dict[str, int] = {}
+    computed: dict[str, int] = {}
+    for res in results:
+        got = store.get_chunk(res["chunk"]) if res.get("chunk") else None
+        for nid, info in (got[0]["nodes"].items() if got else ()):
+            if nid in g.nodes:
+                primed[nid] = primed.get(nid, 0) + chunking.prime_keys(g, nid, info,
+                                                                       got[1][nid])
+        for nid, n in res.get("keys_computed", {}).items():
+            computed[nid] = computed.get(nid, 0) + n
+    return {"chunks": len(results), "primed_keys": primed, "chunk_keys_computed": computed,
+            "chunk_workers": sorted({r["worker"] for r in results if r.get("worker")}),
+            "chunk_seconds": [round(r.get("seconds", 0.0), 4) for r in results],
+            # the shot's own costs of splitting: storing the inputs, waiting, priming
+            "split_seconds": {"store_inputs": round(t_run - t_split, 4),
+                              "wait_chunks": round(t_prime - t_run, 4),
+                              "prime": round(time.perf_counter() - t_prime, 4)},
+            "chunk_errors": [e for r in results for e in r.get("errors", [])]}
+
+
+def _misses(g: Graph, store: ResultStore, region: chunking.Region) -> bool:
+    """Whether some region node misses the shared store (stops at the first miss)."""
     g.result_store = _ProbeStore(store, set(region.nodes))
     try:
         g.evaluate(*region.nodes, raise_errors=False)
     except _NeedCompute:
-        return chunking.plan_chunks(keys, n_chunks, region.halo)
+        return True
     finally:
         g.result_store = store
-    return []  # every region node is already in the store
+    return False
+
+
+def _worker_client() -> Any:
+    """The Dask client of the worker running this task, or None outside a worker."""
+    try:
+        from distributed import get_client, get_worker
+
+        get_worker()
+        return get_client()
+    except (ImportError, ValueError):
+        return None
+
+
+def _idle_threads(client: Any) -> int:
+    """Worker threads with nothing to do now: only those make a split worth it (on a busy
+    cluster the other shots already use every core)."""
+    try:
+        busy = sum(len(keys) for keys in client.processing().values())
+        return max(0, sum(client.nthreads().values()) - busy)
+    except Exception:
+        return 0
+
+
+def _run_chunks(client: Any, payloads: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Chunk results; on a worker the chunks are Dask tasks and this task secedes while it
+    waits (its thread runs a chunk meanwhile); outside one they run here in turn."""
+    if client is None:
+        return [run_chunk(p) for p in payloads]
+    from distributed import rejoin, secede
+
+    futures = [client.submit(run_chunk, p, pure=False,
+                             key=f"rotograph-chunk{i}-{p['name']}")
+               for i, p in enumerate(payloads)]
+    secede()
+    try:
+        return client.gather(futures)
+    finally:
+        rejoin()
 
 
 def run_chunk(payload: dict[str, Any]) -> dict[str, Any]:
-    """Evaluate the region on one slice of keys; store the owned keys' per-key results."""
+    """Evaluate the region alone on one slice of keys, from its stored inputs; store the
+    owned keys' per-key results. Returns a small plain dict (the chunk's store name)."""
     t0 = time.perf_counter()
     try:
         full = build_graph(payload)
         region = chunking.find_region(full)
-        doc, strip, ports = chunking.chunk_document(full, region, payload["slice"])
+        store = make_store(payload, full, skip_nodes=set(region.nodes))
+        if store is None:
+            raise NodeGraphError("chunks need the shared result store")
+        doc, strip, ports = chunking.chunk_document(full, region, str(store.root),
+                                                    payload["inputs"])
         reg = chunking.chunk_registry(full.registry, strip, ports)
         g = graph_from_document(doc, payload["base_dir"], reg)
-        store = make_store(payload, g, skip_nodes=set(region.nodes))
-        g.result_store = store
         g.evaluate(*region.nodes, raise_errors=False)
         parts, values, keys = {}, {}, {}
         for nid in region.nodes:
@@ -228,56 +340,57 @@ def run_chunk(payload: dict[str, Any]) -> dict[str, Any]:
             parts[nid], values[nid] = info, outs
             keys[nid] = g.stats[nid]["keys"]
         name = chunking.chunk_name(parts)
-        ok = _put_chunk(store, name, parts, values) if store is not None else []
+        ok = _put_chunk(store, name, parts, values)
         return {"shot": payload.get("shot"), "status": "done", "chunk": name, "nodes": ok,
                 "keys_computed": keys, "seconds": time.perf_counter() - t0,
-                "worker": os.getpid()}
-    except Exception as exc:  # the final task recomputes whatever a chunk could not give
+                "worker": os.getpid(),
+                "errors": [{"node": f.node, "message": f.message} for f in g.errors.values()
+                           if f.upstream is None]}
+    except Exception as exc:  # the shot's task recomputes whatever a chunk could not give
         return _error_result(payload, exc, t0)
 
 
 def _put_chunk(store: ResultStore, name: str, parts: dict[str, Any],
                values: dict[str, Any]) -> list[str]:
-    """Store what can be encoded (node by node); returns the stored node ids."""
+    """Store the nodes whose per-key values come back faithfully; returns their ids."""
+    from .codec import Uncodable, decode, encode
+
+    good = dict(values)
+    while good:
+        try:
+            encoded = encode(good)
+        except Uncodable:  # find the node that cannot be stored and leave it out
+            good = {n: v for n, v in good.items() if _codable(v)}
+            continue
+        bad = _unfaithful(decode(*encoded), parts)
+        if not bad:
+            store.put_chunk(name, {"nodes": {n: parts[n] for n in good}}, None, encoded)
+            break
+        good = {n: v for n, v in good.items() if n not in bad}
+    return list(good)
+
+
+def _codable(value: Any) -> bool:
     from .codec import Uncodable, encode
 
-    good = []
-    for nid in parts:
-        try:
-            encode(values[nid])
-            good.append(nid)
-        except Uncodable:
-            continue
-    store.put_chunk(name, {"nodes": {n: parts[n] for n in good}},
-                    {n: values[n] for n in good})
-    return good
-
-
-def run_final(payload: dict[str, Any], *chunk_results: dict[str, Any]) -> dict[str, Any]:
-    """Evaluate the whole shot with the engine's per-key cache primed from the chunks."""
-    t0 = time.perf_counter()
     try:
-        g = build_graph(payload)
-        store = make_store(payload, g)
-        primed: dict[str, int] = {}
-        for res in chunk_results:
-            got = store.get_chunk(res["chunk"]) if store and res.get("chunk") else None
-            if got is None:
-                continue
-            body, values = got
-            for nid, info in body["nodes"].items():
-                if nid in g.nodes:
-                    n = chunking.prime_keys(g, nid, info, values[nid])
-                    primed[nid] = primed.get(nid, 0) + n
-        chunk_keys: dict[str, int] = {}
-        for res in chunk_results:
-            for nid, n in res.get("keys_computed", {}).items():
-                chunk_keys[nid] = chunk_keys.get(nid, 0) + n
-        extra = {"chunks": len(chunk_results), "primed_keys": primed,
-                 "chunk_keys_computed": chunk_keys,
-                 "chunk_workers": sorted({r.get("worker") for r in chunk_results
-                                          if r.get("worker")}),
-                 "chunk_errors": [e for r in chunk_results for e in r.get("errors", [])]}
-        return _evaluate_shot(payload, g, store, t0, extra)
-    except Exception as exc:
-        return _error_result(payload, exc, t0)
+        encode(value)
+        return True
+    except Uncodable:
+        return False
+
+
+def _unfaithful(back: dict[str, Any], parts: dict[str, Any]) -> set[str]:
+    """Nodes whose decoded per-key outputs do not hash as the engine hashed them."""
+    from ..hashing import Unhashable, value_hash
+
+    bad = set()
+    for nid, outs in back.items():
+        try:
+            if not all(value_hash(outs[int(k)][port]) == bytes.fromhex(h)
+                       for k, hashes in parts[nid]["hashes"].items()
+                       for port, h in hashes.items()):
+                bad.add(nid)
+        except (Unhashable, KeyError, TypeError, ValueError):
+            bad.add(nid)
+    return bad
