@@ -1,10 +1,13 @@
-"""Batch benchmark: shots per minute on 1 and 2 Dask workers, cache-hit re-run, per-task
-overhead against a plain in-process `rotograph run` loop, and a chunked long clip.
+"""Batch benchmark on the walk-cycle template: shots per minute on 1 and 2 Dask workers,
+the cache-hit re-run, per-task overhead against a plain in-process `rotograph run` loop;
+and splitting the two-view template's keyed solve of one long clip across 2 workers.
 
-    python bench/batch.py [--json] [--shots 8] [--frames 24] [--work 10]
+    python bench/batch.py [--json] [--shots 6] [--long-seconds 20] [--repeats 3]
 
-Uses the batch test pack (tests/test_batch_pack.py: source -> LOCAL solve -> window
-smooth -> GLOBAL collect -> write), each key doing `work` 150x150 matrix products."""
+Every walk shot gets the same small preview (`--set preview.width=96 ...`, as in
+tests/test_batch_templates.py) so the MP4 encoder does not dominate; shots differ in
+path.points, hip_sway.factor, timing.preset and output names. The long clip is the sample
+walk traced every 5th frame for `--long-seconds` and in-betweened to every frame."""
 
 from __future__ import annotations
 
@@ -14,64 +17,67 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")  # as Dask's workers do: one BLAS thread per process
 
 import argparse  # noqa: E402
+import csv  # noqa: E402
 import json  # noqa: E402
 import logging  # noqa: E402
-import sys  # noqa: E402
+import statistics  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
 
-TESTS = Path(__file__).resolve().parents[1] / "tests"
-sys.path.insert(0, str(TESTS))
-
-import test_batch_pack as pack  # noqa: E402
-
-from nodegraph import Graph, Registry  # noqa: E402
-from nodegraph.batch.runner import BatchOptions, run_batch  # noqa: E402
+from nodegraph import Graph  # noqa: E402
+from nodegraph.batch.runner import BatchOptions, BatchReport, run_batch  # noqa: E402
 from nodegraph.cli import apply_sets  # noqa: E402
 
-PACK = "test_batch_pack:register"
+GRAPHS = Path(__file__).resolve().parents[1] / "graphs"
+WALK = GRAPHS / "walk_cycle.graph.json"
+TWO_VIEW = GRAPHS / "two_view_capture.graph.json"
+COMMON = ["preview.width=96", "preview.height=72", "preview.every=4"]
+LONG_SETS = ["preview.view=orbit", "preview.width=96", "preview.height=72", "preview.every=24"]
+VARIANTS = [{}, {"path.points": "[[0, 0], [0, 3], [2, 5]]", "hip_sway.factor": "1.0"},
+            {"timing.preset": "floating", "bvh.filename": "float.bvh"},
+            {"hip_sway.factor": "2.2", "timing.preset": "slow_in_out"},
+            {"path.points": "[[0, 0], [1, 2], [0, 4]]", "bvh.filename": "curve.bvh"},
+            {"timing.amount": "0.8", "hip_sway.factor": "1.3"}]
 
 
-def write_inputs(root: Path, n_shots: int, frames: int, work: int) -> tuple[Path, Path]:
-    root.mkdir(parents=True, exist_ok=True)
-    template = root / "t.graph.json"
-    template.write_text(json.dumps(pack.template_document(work)))
-    shots = root / "shots.csv"
-    shots.write_text("shot,src.frames,src.seed\n" + "".join(
-        f"s{i},{frames},{i * 0.1}\n" for i in range(n_shots)))
-    return template, shots
+def walk_shots(n: int) -> dict[str, dict[str, str]]:
+    return {f"w{i}": VARIANTS[i % len(VARIANTS)] for i in range(n)}
 
 
-def in_process_loop(template: Path, n_shots: int, frames: int, out: Path) -> float:
-    """The baseline: `rotograph run --set ...` per shot, in one process, no store."""
-    reg = Registry()
-    pack.register(reg)
+def write_shots(path: Path, shots: dict[str, dict[str, str]]) -> Path:
+    cols = sorted({c for o in shots.values() for c in o})
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["shot", *cols])
+        for name, o in shots.items():
+            w.writerow([name, *(o.get(c, "") for c in cols)])
+    return path
+
+
+def in_process_loop(shots: dict[str, dict[str, str]], out: Path) -> float:
+    """The baseline: what `rotograph run --set ... --out` does per shot, in one process."""
+    Graph.load(WALK)  # the registry import is not per-shot work
     t0 = time.perf_counter()
-    for i in range(n_shots):
-        g = Graph.load(template, reg)
-        apply_sets(g, [f"src.frames={frames}", f"src.seed={i * 0.1}"])
-        g.out_dir = out / f"s{i}"
+    for name, o in shots.items():
+        g = Graph.load(WALK)
+        apply_sets(g, [*COMMON, *(f"{k}={v}" for k, v in o.items())])
+        g.out_dir = out / name
         g.evaluate()
     return time.perf_counter() - t0
 
 
-def timed_batch(client, template: Path, shots: Path, out: Path, **kw) -> float:
-    opts = BatchOptions(template=template, shots=shots, out=out, packs=[PACK], progress=False,
-                        **kw)
+def timed(client: Any, **kw: Any) -> tuple[float, BatchReport]:
+    opts = BatchOptions(progress=False, **kw)
     t0 = time.perf_counter()
     report = run_batch(opts, client=client)
     if report.failed:
         raise SystemExit(f"batch failed: {report.failed[0].errors}")
-    LAST.clear()
-    LAST.extend(o.result.get("seconds", o.seconds) for o in report.outcomes)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, report
 
 
-LAST: list[float] = []  # in-task seconds of the last batch's shots
-
-
-def cluster(n: int):
+def cluster(n: int) -> tuple[Any, Any]:
     from distributed import Client, LocalCluster
 
     c = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
@@ -79,53 +85,121 @@ def cluster(n: int):
     return c, Client(c)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--json", action="store_true")
-    ap.add_argument("--shots", type=int, default=8)
-    ap.add_argument("--frames", type=int, default=24)
-    ap.add_argument("--work", type=int, default=40)
-    ap.add_argument("--long-frames", type=int, default=96)
-    args = ap.parse_args()
-    os.chdir(TESTS)  # the pack module is found from here by the workers too
-    root = Path(tempfile.mkdtemp(prefix="bench-batch-"))
-    template, shots = write_inputs(root, args.shots, args.frames, args.work)
-    t_loop = in_process_loop(template, args.shots, args.frames, root / "loop")
-    fig: dict[str, float] = {"in_process_seconds": round(t_loop, 3),
-                             "in_process_shots_per_minute": round(60 * args.shots / t_loop, 1)}
+def long_trace(seconds: float, out: Path) -> Path:
+    from nodes.anim.skeleton import humanoid17
+    from nodes.anim.trace import write_trace
+    from nodes.rotoscope.sample_footage import KEY_STEP, clip_for, make_trace, sample_cameras
+
+    n = int(round(seconds * 24))
+    clip = clip_for("walk", 0, n, humanoid17())
+    data = GRAPHS / "data"
+    sources = {"front": str(data / "walk_front.mp4"), "side": str(data / "walk_side.mp4")}
+    write_trace(make_trace(clip, sample_cameras(), sources, list(range(0, n, KEY_STEP)), 7), out)
+    return out
+
+
+def walk_figures(root: Path, n_shots: int) -> dict[str, float]:
+    shots = walk_shots(n_shots)
+    csv_path = write_shots(root / "shots.csv", shots)
+    warm_csv = write_shots(root / "warm.csv", {"warm0": {}, "warm1": {}})
+    t_loop = in_process_loop(shots, root / "loop")
+    fig: dict[str, float] = {"shots": n_shots, "in_process_seconds": round(t_loop, 3),
+                             "in_process_shots_per_minute": round(60 * n_shots / t_loop, 1)}
     for n in (1, 2):
         c, client = cluster(n)
         try:
-            # Warm the driver and the workers (imports, registries), as a running farm is.
-            warm_t, warm_s = write_inputs(root / f"warm{n}", n, 2, 0)
-            timed_batch(client, warm_t, warm_s, root / f"warm{n}/out", chunking=False)
-            t = timed_batch(client, template, shots, root / f"w{n}", chunking=False)
-            fig[f"shots_per_minute_{n}_workers"] = round(60 * args.shots / t, 1)
+            # Warm the workers (imports, registries), as a running farm is.
+            timed(client, template=WALK, shots=warm_csv, out=root / f"warm{n}", sets=COMMON)
+            t, report = timed(client, template=WALK, shots=csv_path, out=root / f"w{n}",
+                              sets=COMMON)
+            fig[f"shots_per_minute_{n}_workers"] = round(60 * n_shots / t, 1)
             if n == 1:
-                fig["overhead_per_task_seconds"] = round((t - t_loop) / args.shots, 4)
-                # of which inside the task (graph load, store writes, atomic publish):
-                fig["in_task_overhead_per_shot_seconds"] = round(
-                    (sum(LAST) - t_loop) / args.shots, 4)
-            else:
-                fig["cache_hit_rerun_seconds"] = round(
-                    timed_batch(client, template, shots, root / "w2", force=True), 3)
-                fig["resume_all_skipped_seconds"] = round(
-                    timed_batch(client, template, shots, root / "w2"), 3)
-                long_t, long_s = write_inputs(root / "long", 1, args.long_frames, args.work)
-                fig["long_clip_frames"] = args.long_frames
-                fig["long_clip_unchunked_seconds"] = round(timed_batch(
-                    client, long_t, long_s, root / "long/a", chunking=False), 3)
-                fig["long_clip_chunked_seconds"] = round(timed_batch(
-                    client, long_t, long_s, root / "long/b", chunking=True), 3)
+                fig["overhead_per_task_seconds"] = round((t - t_loop) / n_shots, 4)
+                in_task = sum(o.result["seconds"] for o in report.outcomes)
+                fig["in_task_overhead_per_shot_seconds"] = round((in_task - t_loop) / n_shots, 4)
+                continue
+            t_hit, hit = timed(client, template=WALK, shots=csv_path, out=root / "w2",
+                               sets=COMMON, force=True)
+            fig["cache_hit_rerun_seconds"] = round(t_hit, 3)
+            fig["cache_hit_rerun_shots_per_minute"] = round(60 * n_shots / t_hit, 1)
+            fig["cache_hit_nodes_served_per_shot"] = round(statistics.mean(
+                sum(1 for s in o.result["stats"].values() if s.get("store_hits"))
+                for o in hit.outcomes), 1)
+            t_unit, _ = timed(client, template=WALK, shots=csv_path, out=root / "w2m",
+                              sets=[*COMMON, "bvh.unit=m"], store=root / "w2/.rotograph-cache")
+            fig["template_change_rerun_seconds"] = round(t_unit, 3)
+            t_skip, _ = timed(client, template=WALK, shots=csv_path, out=root / "w2",
+                              sets=COMMON)
+            fig["resume_all_skipped_seconds"] = round(t_skip, 3)
         finally:
             client.close()
             c.close()
     fig["speedup_2_over_1_workers"] = round(
         fig["shots_per_minute_2_workers"] / fig["shots_per_minute_1_workers"], 2)
-    fig["long_clip_chunk_speedup"] = round(
-        fig["long_clip_unchunked_seconds"] / fig["long_clip_chunked_seconds"], 2)
+    return fig
+
+
+def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
+    trace = long_trace(seconds, root / "long.trace.json")
+    c, client = cluster(2)
+    whole, split, region, parts = [], [], [], []
+    try:
+        for i in range(repeats + 1):  # the first round warms the workers
+            for chunked in (False, True):
+                d = root / f"long{i}{int(chunked)}"
+                (d / "shots").mkdir(parents=True)
+                (d / "shots/long.json").write_text(json.dumps(
+                    {"format": "rotograph.shot", "version": 1, "set": {"trace.file": str(trace)}}))
+                t, report = timed(client, template=TWO_VIEW, shots=d / "shots", out=d / "out",
+                                  sets=LONG_SETS, chunking=chunked)
+                res = report.outcomes[0].result
+                if i == 0:
+                    continue
+                if chunked:
+                    if res.get("chunks") != 2:
+                        raise SystemExit(f"the long clip was not split: {res.get('chunks')}")
+                    split.append(t)
+                    parts.append(res)
+                else:
+                    whole.append(t)
+                    region.append(sum(res["stats"][n]["seconds"]
+                                      for n in ("triangulate", "solve", "scale")))
+    finally:
+        client.close()
+        c.close()
+    keys = parts[0]["primed_keys"]["solve"]
+    med = statistics.median
+    return {
+        "long_clip_keys": keys,
+        "long_clip_unchunked_seconds": round(med(whole), 3),
+        "long_clip_chunked_seconds": round(med(split), 3),
+        "long_clip_chunk_speedup": round(med(whole) / med(split), 2),
+        "long_clip_region_seconds_unchunked": round(med(region), 3),
+        "long_clip_slowest_chunk_seconds": round(med(max(p["chunk_seconds"]) for p in parts), 3),
+        "long_clip_fastest_chunk_seconds": round(med(min(p["chunk_seconds"]) for p in parts), 3),
+        "long_clip_split_store_inputs_seconds": round(
+            med(p["split_seconds"]["store_inputs"] for p in parts), 3),
+        "long_clip_split_prime_seconds": round(med(p["split_seconds"]["prime"] for p in parts), 3),
+        "long_clip_repeats": repeats,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--shots", type=int, default=6)
+    ap.add_argument("--long-seconds", type=float, default=20.0)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--no-long", action="store_true", help="skip the chunked long clip")
+    args = ap.parse_args()
+    root = Path(tempfile.mkdtemp(prefix="bench-batch-"))
+    fig: dict[str, Any] = {"load_average_1min": round(os.getloadavg()[0], 2)}
+    fig.update(walk_figures(root, args.shots))
+    if not args.no_long:
+        fig.update(chunk_figures(root, args.long_seconds, args.repeats))
+    fig["load_average_1min_end"] = round(os.getloadavg()[0], 2)
     for k, v in fig.items():
-        print(f"{k:32s} {v}")
+        print(f"{k:40s} {v}")
     if args.json:
         print(json.dumps(fig))
 
