@@ -156,3 +156,19 @@ def test_digest_follows_input_files(tmp_path):
     d1 = shot_digest(g, [])
     f.write_text("[1, 2, 3]")
     assert shot_digest(g, []) != d1
+
+
+def test_codec_writes_a_shared_object_once_and_decodes_parts(tmp_path):
+    pack.register(Registry())
+    shared = pack.Series("s", np.zeros((2, 3)))
+    keyed = Keyed({k: pack.Series(f"k{k}", np.full((1, 3), k)) for k in range(6)}, {"n": 6})
+    value = {"a": [shared, shared], "keys": keyed, "refs": Keyed({0: shared, 1: shared})}
+    tree, arrays = codec.encode(value)
+    assert json.dumps(tree).count('"bt.Series"') == 1 + 6  # `shared` once, then refs
+    back = codec.decode(tree, arrays)
+    assert back["a"][0] is back["a"][1] is back["refs"][1]
+    part = codec.decode_part(tree, arrays, "keys", [2, 3])
+    assert list(part) == [2, 3] and part.key_hash(2) == keyed.key_hash(2)
+    assert part[3].name == "k3" and part.meta == {"n": 6}
+    # `refs` refers to `shared`, written in a part left out: the whole value is decoded.
+    assert list(codec.decode_part(tree, arrays, "refs", [1])) == [0, 1]

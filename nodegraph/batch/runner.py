@@ -36,7 +36,7 @@ class BatchOptions:
     use_store: bool = True
     chunking: bool = True
     chunk_min_keys: int = 8  # fewer keys per chunk than this is not worth a task
-    progress: bool | None = None  # None: a tqdm bar when stderr is a terminal
+    progress: bool | None = None  # False: quiet; else a bar on a terminal, lines elsewhere
 
 
 @dataclass
@@ -154,30 +154,28 @@ def _run(client: Any, opts: BatchOptions, payloads: list[dict[str, Any]],
         # At most one chunk per thread; the shot's task splits only onto idle threads.
         for p in payloads:
             p["chunking"] = {"chunks": n_threads, "min_keys": opts.chunk_min_keys}
-    bar = _bar(opts, len(payloads))
+    progress = _Progress(opts, len(payloads))
     by_future: dict[Any, dict[str, Any]] = {}
     pending = as_completed()
-    started = {p["shot"]: time.perf_counter() for p in payloads}  # wall time incl. chunks
     for p in payloads:
         fut = client.submit(tasks.run_shot, p, key=_key("shot", p), pure=False)
         by_future[fut] = p
         pending.add(fut)
-    outcomes, done, failed = [], 0, 0
-    for fut in pending:
-        p = by_future.pop(fut)
-        res = _result(fut, p)
-        o = ShotOutcome(p["shot"], res["status"], time.perf_counter() - started[p["shot"]],
-                        mf.relative_files(res.get("files", []), out), res.get("errors", []), res)
-        outcomes.append(o)
-        _record(manifest, o, digests.get(o.name), out)
-        mf.save_manifest(out, manifest)  # resumable even if the batch is killed midway
-        done += o.status == "done"
-        failed += o.status == "failed"
-        if bar is not None:
-            bar.set_postfix_str(f"done {done}, failed {failed}")
-            bar.update(1)
-    if bar is not None:
-        bar.close()
+    outcomes = []
+    try:
+        for fut in pending:
+            p = by_future.pop(fut)
+            res = _result(fut, p)
+            # The task's own time (its chunks included), not its wait in the queue.
+            o = ShotOutcome(p["shot"], res["status"], float(res.get("seconds", 0.0)),
+                            mf.relative_files(res.get("files", []), out),
+                            res.get("errors", []), res)
+            outcomes.append(o)
+            _record(manifest, o, digests.get(o.name), out)
+            mf.save_manifest(out, manifest)  # resumable even if the batch is killed midway
+            progress.update(o)
+    finally:
+        progress.close()
     return outcomes
 
 
@@ -194,13 +192,38 @@ def _result(fut: Any, p: dict[str, Any]) -> dict[str, Any]:
                 "errors": [{"node": "", "message": f"task failed: {type(exc).__name__}: {exc}"}]}
 
 
-def _bar(opts: BatchOptions, total: int) -> Any:
-    enabled = sys.stderr.isatty() if opts.progress is None else opts.progress
-    if not enabled:
-        return None
-    from tqdm import tqdm
+class _Progress:
+    """Batch progress on stderr: a tqdm bar on a terminal, else one line per finished shot
+    (farm logs); nothing with progress=False."""
 
-    return tqdm(total=total, unit="shot", desc="shots", file=sys.stderr)
+    def __init__(self, opts: BatchOptions, total: int):
+        self.total, self.done, self.failed = total, 0, 0
+        self.t0 = time.perf_counter()
+        tty = sys.stderr.isatty()
+        self.enabled = opts.progress is not False
+        self.bar = None
+        if self.enabled and tty:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="shot", desc="shots", file=sys.stderr)
+
+    def update(self, o: ShotOutcome) -> None:
+        self.done += o.status == "done"
+        self.failed += o.status == "failed"
+        if self.bar is not None:
+            self.bar.set_postfix_str(f"done {self.done}, failed {self.failed}")
+            self.bar.update(1)
+        elif self.enabled:
+            n = self.done + self.failed
+            elapsed = time.perf_counter() - self.t0
+            eta = elapsed / n * (self.total - n)
+            print(f"[{n}/{self.total}] {o.name} {o.status} in {o.seconds:.1f} s; "
+                  f"{self.done} done, {self.failed} failed; ETA {eta:.0f} s", file=sys.stderr,
+                  flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
 
 
 def _record(manifest: dict[str, Any], o: ShotOutcome, digest: str | None, out: Path) -> None:
