@@ -129,6 +129,7 @@ def test_chunked_shot_equals_direct_evaluation(tmp_path):
     assert final["chunk_keys_computed"] == {"solve": 34, "smooth": 34}  # 30 + halos
     assert final["stats"]["solve"]["keys"] == 0 and final["stats"]["smooth"]["keys"] == 0
     assert final["stats"]["src"]["evals"] == 1  # the upstream ran once, in the shot's task
+    assert not list((tmp_path / "store" / "chunks").iterdir())  # the split's files are gone
     g = tasks.build_graph(p)
     g.out_dir = tmp_path / "ref"
     g.evaluate()

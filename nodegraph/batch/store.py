@@ -184,6 +184,12 @@ class ResultStore:
     def get_chunk(self, name: str) -> tuple[dict[str, Any], Any] | None:
         return read_entry(self.root / "chunks" / name)
 
+    def drop_chunks(self, prefix: str) -> None:
+        """Delete the chunk inputs and results named `prefix...` (one shot's split)."""
+        folder = self.root / "chunks"
+        for p in folder.glob(f"{prefix}.*") if folder.is_dir() else ():
+            shutil.rmtree(p, ignore_errors=True)
+
     # --- a chunk's inputs (what the region needs from outside it, one entry per source) -----
     def _input_dir(self, entry: str, source: str) -> Path:
         h = hashlib.blake2b(source.encode(), digest_size=8).hexdigest()

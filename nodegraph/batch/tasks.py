@@ -257,6 +257,8 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
                                                                        got[1][nid])
         for nid, n in res.get("keys_computed", {}).items():
             computed[nid] = computed.get(nid, 0) + n
+    for p in payloads:  # chunk inputs and results served their one shot: keep the store lean
+        store.drop_chunks(p["name"])
     return {"chunks": len(results), "primed_keys": primed, "chunk_keys_computed": computed,
             "chunk_workers": sorted({r["worker"] for r in results if r.get("worker")}),
             "chunk_seconds": [round(r.get("seconds", 0.0), 4) for r in results],
@@ -339,7 +341,8 @@ def run_chunk(payload: dict[str, Any]) -> dict[str, Any]:
             info, outs = chunking.extract_keys(g, nid, payload["keys"])
             parts[nid], values[nid] = info, outs
             keys[nid] = g.stats[nid]["keys"]
-        name = chunking.chunk_name(parts)
+        # Per run (not by content): the shot's task deletes it once primed.
+        name = f"{payload['name']}.out-{chunking.chunk_name(parts)[:16]}"
         ok = _put_chunk(store, name, parts, values)
         return {"shot": payload.get("shot"), "status": "done", "chunk": name, "nodes": ok,
                 "keys_computed": keys, "seconds": time.perf_counter() - t0,
