@@ -142,7 +142,7 @@ def walk_figures(root: Path, n_shots: int) -> dict[str, float]:
 def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
     trace = long_trace(seconds, root / "long.trace.json")
     c, client = cluster(2)
-    whole, split, region, parts = [], [], [], []
+    whole, split, region, parts, whole_cpu = [], [], [], [], []
     try:
         for i in range(repeats + 1):  # the first round warms the workers
             for chunked in (False, True):
@@ -162,6 +162,7 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
                     parts.append(res)
                 else:
                     whole.append(t)
+                    whole_cpu.append(res["cpu_seconds"] / res["seconds"])
                     region.append(sum(res["stats"][n]["seconds"]
                                       for n in ("triangulate", "solve", "scale")))
     finally:
@@ -177,6 +178,10 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
         "long_clip_region_seconds_unchunked": round(med(region), 3),
         "long_clip_slowest_chunk_seconds": round(med(max(p["chunk_seconds"]) for p in parts), 3),
         "long_clip_fastest_chunk_seconds": round(med(min(p["chunk_seconds"]) for p in parts), 3),
+        # CPU time over wall time: under 1, the task waited for a core other work held.
+        "long_clip_unchunked_cpu_over_wall": round(med(whole_cpu), 2),
+        "long_clip_chunk_cpu_over_wall": round(med(
+            sum(p["chunk_cpu_seconds"]) / sum(p["chunk_seconds"]) for p in parts), 2),
         "long_clip_split_store_inputs_seconds": round(
             med(p["split_seconds"]["store_inputs"] for p in parts), 3),
         "long_clip_split_prime_seconds": round(med(p["split_seconds"]["prime"] for p in parts), 3),

@@ -169,7 +169,7 @@ def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
 
     With `payload['chunking']` and a shared store, a keyed solve that misses the store and
     has enough keys is first split into chunk tasks (see `_split`)."""
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     try:
         g = build_graph(payload)
         store = make_store(payload, g)
@@ -190,6 +190,7 @@ def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
             shutil.rmtree(staging, ignore_errors=True)
         return {"shot": payload.get("shot"), "status": "failed" if errors else "done",
                 "seconds": time.perf_counter() - t0, "errors": errors,
+                "cpu_seconds": time.process_time() - cpu0,
                 "files": [] if errors else files, "stats": _stats(g, store),
                 "worker": os.getpid(), **extra}
     except Exception as exc:  # a broken shot is reported, never raised into the batch
@@ -262,6 +263,7 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     return {"chunks": len(results), "primed_keys": primed, "chunk_keys_computed": computed,
             "chunk_workers": sorted({r["worker"] for r in results if r.get("worker")}),
             "chunk_seconds": [round(r.get("seconds", 0.0), 4) for r in results],
+            "chunk_cpu_seconds": [round(r.get("cpu_seconds", 0.0), 4) for r in results],
             # the shot's own costs of splitting: storing the inputs, waiting, priming
             "split_seconds": {"store_inputs": round(t_run - t_split, 4),
                               "wait_chunks": round(t_prime - t_run, 4),
@@ -322,7 +324,7 @@ def _run_chunks(client: Any, payloads: list[dict[str, Any]]) -> list[dict[str, A
 def run_chunk(payload: dict[str, Any]) -> dict[str, Any]:
     """Evaluate the region alone on one slice of keys, from its stored inputs; store the
     owned keys' per-key results. Returns a small plain dict (the chunk's store name)."""
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     try:
         full = build_graph(payload)
         region = chunking.find_region(full)
@@ -346,6 +348,7 @@ def run_chunk(payload: dict[str, Any]) -> dict[str, Any]:
         ok = _put_chunk(store, name, parts, values)
         return {"shot": payload.get("shot"), "status": "done", "chunk": name, "nodes": ok,
                 "keys_computed": keys, "seconds": time.perf_counter() - t0,
+                "cpu_seconds": time.process_time() - cpu0,  # < seconds: it waited for a core
                 "worker": os.getpid(),
                 "errors": [{"node": f.node, "message": f.message} for f in g.errors.values()
                            if f.upstream is None]}
