@@ -83,17 +83,14 @@ def main() -> int:
     results: dict[str, float | str] = {"graph": name}
 
     def script(ed):
-        s = ed.state
+        s, dpg = ed.state, ed.dpg
         ed.settle(5, timeout=600)
         s.viewer_nodes["trace"] = _pick(g, ("trace",)) or ""
         s.viewer_nodes["3d"] = _pick(g, ("poseset", "clip")) or ""
-        timing = next((n for n, x in g.nodes.items()
-                       if x.type is not None and x.type.param("slopes") is not None), None)
-        if timing:
-            s.viewer_nodes["curves"] = timing
-            ed.dpg.set_value(ed.right_tabs, ed.curves_tab)
+        dpg.set_value(ed.left_tabs, ed.trace_tab)
+        dpg.set_value(ed.right_tabs, ed.view3d_tab)
         ed.settle(5)
-        # scrubbing: one frame step per rendered frame
+        # scrubbing the trace viewer (footage + strokes) with the 3D view open
         count = max(2, ed.trace._frame_count())
         n, t0 = 0, time.perf_counter()
         while time.perf_counter() - t0 < args.seconds:
@@ -101,22 +98,33 @@ def main() -> int:
             n += 1
             yield
         results["fps"] = round(n / (time.perf_counter() - t0), 1)
-        # edit latency: a slope handle released -> all viewers redrawn with the new result
-        if timing and ed.curves.handle_base:
-            lat = []
-            for k in range(5):
-                t0 = time.perf_counter()
-                ed.curves.set_slope(0, 1.0 + 0.1 * (k + 1))
-                version = s.graph.version
-                while (s.worker.busy or s.pending or s.eval_wanted
-                       or ed.curves._shown[0] == results.get("_last")):
-                    yield
-                results["_last"] = ed.curves._shown[0]
-                yield  # the frame that draws it
-                lat.append(time.perf_counter() - t0)
-                assert s.graph.version >= version
-            results["edit_latency_ms"] = round(1000 * sorted(lat)[len(lat) // 2], 1)
-        results.pop("_last", None)
+        # edit latency: a slope handle released -> the curves and 3D viewers redrawn
+        timing = next((n for n, x in g.nodes.items()
+                       if x.type is not None and x.type.param("slopes") is not None), None)
+        if timing is None:
+            return
+        s.viewer_nodes["curves"] = timing
+        s.viewer_nodes["3d"] = timing  # its re-timed clip output
+        dpg.set_value(ed.left_tabs, ed.curves_tab)
+        ed.settle(5)
+        lat = []
+        for k in range(5):
+            before = (ed.curves._shown, ed.view3d._drawn)
+            t0 = time.perf_counter()
+            ed.curves.set_slope(0, 1.0 + 0.1 * (k + 1))
+            while s.worker.busy or s.pending or s.eval_wanted or \
+                    ed.curves._shown == before[0] or ed.view3d._drawn == before[1]:
+                if time.perf_counter() - t0 > 60:
+                    print(f"edit {k} never reached the viewers: busy={s.worker.busy} "
+                          f"pending={len(s.pending)} wanted={s.eval_wanted} "
+                          f"curves={ed.curves._shown == before[0]} "
+                          f"3d={ed.view3d._drawn == before[1]} status={s.status.text}",
+                          file=sys.stderr)
+                    return
+                yield
+            yield  # the frame that shows it
+            lat.append(time.perf_counter() - t0)
+        results["edit_latency_ms"] = round(1000 * sorted(lat)[len(lat) // 2], 1)
 
     app.run(state, size=(1600, 900), script=script)
     for k, v in results.items():

@@ -94,17 +94,16 @@ class Editor:
                     with dpg.tab_bar() as self.left_tabs:
                         with dpg.tab(label="Trace") as self.trace_tab:
                             self.trace = TracePanel(state, self.trace_tab, half - 16, ph)
+                        with dpg.tab(label="Curves") as self.curves_tab:
+                            self.curves = CurvesPanel(state, self.curves_tab, half - 16, ph)
                         with dpg.tab(label="Path") as self.path_tab:
                             self.path = PathPanel(state, self.path_tab, half - 16, ph)
                 with dpg.child_window(width=-1, height=bottom_h, no_scrollbar=True):
                     with dpg.tab_bar() as self.right_tabs:
                         with dpg.tab(label="3D") as self.view3d_tab:
                             self.view3d = View3DPanel(state, self.view3d_tab, rw, ph)
-                        with dpg.tab(label="Curves") as self.curves_tab:
-                            self.curves = CurvesPanel(state, self.curves_tab, rw, ph)
                         with dpg.tab(label="Cube") as self.cube_tab:
-                            self.cube = CubePanel(state, self.cube_tab, rw, ph,
-                                                  self.trace)
+                            self.cube = CubePanel(state, self.cube_tab, rw, ph, self.trace)
             self.status = dpg.add_text("ready")
         self._palette_window()
         self._dialogs()

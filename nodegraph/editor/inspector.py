@@ -8,6 +8,7 @@ import dearpygui.dearpygui as dpg
 
 from . import theme
 from .state import EditorState
+from .viewers.base import Same
 from .widget_specs import WidgetSpec, json_text, specs_for
 
 
@@ -36,7 +37,7 @@ class InspectorPanel:
         if nid is not None:
             node = self.state.graph.nodes[nid]
             v = self.state.node_view(nid)
-            key = (id(self.state.graph), nid, self.state.graph.version, node.bypass, node.mute,
+            key = (Same(self.state.graph), nid, self.state.graph.version, node.bypass, node.mute,
                    v.status, v.error, round(v.seconds, 3))
         if key != self._shown:
             self._shown = key

@@ -8,6 +8,7 @@ import dearpygui.dearpygui as dpg
 
 from . import theme
 from .state import EditorState
+from .viewers.base import Same
 
 
 class NodeEditorPanel:
@@ -32,7 +33,7 @@ class NodeEditorPanel:
     # --- mirror the graph ------------------------------------------------------------
     def _structure(self) -> Any:
         g = self.state.graph
-        return (id(g), tuple((n, x.type_name) for n, x in g.nodes.items()), tuple(g.links()))
+        return (Same(g), tuple((n, x.type_name) for n, x in g.nodes.items()), tuple(g.links()))
 
     def sync(self) -> None:
         sig = self._structure()

@@ -64,7 +64,7 @@ def script(ed):
     # 3. drag the middle slope handle of the timing curve upwards
     s.selection = ["timing"]
     s.follow_selection()
-    dpg.set_value(ed.right_tabs, ed.curves_tab)
+    dpg.set_value(ed.left_tabs, ed.curves_tab)
     ed.settle()
     yield from wait(ed, 0.3)
     h = ed.curves.handle_items()[1]

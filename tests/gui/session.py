@@ -65,7 +65,7 @@ def script(ed):
     # 5. the timing handle: a slope written by the curves viewer
     s.selection = ["timing"]
     s.follow_selection()
-    dpg.set_value(ed.right_tabs, ed.curves_tab)
+    dpg.set_value(ed.left_tabs, ed.curves_tab)
     ed.settle()
     check(len(ed.curves.handle_items()) == 3, f"handles: {len(ed.curves.handle_items())}")
     ed.curves.set_slope(1, 2.0)
@@ -89,6 +89,7 @@ def script(ed):
     s.selection = ["trace", "solve"]
     s.follow_selection()
     dpg.set_value(ed.right_tabs, ed.view3d_tab)
+    dpg.set_value(ed.left_tabs, ed.trace_tab)
     shot = ed.screenshot(OUT / "session.png")
     a, b = ed.trace.to_screen("front", [[150.0, 60.0], [200.0, 20.0]])
     mid = (a + b) / 2 + ed.dpg.get_item_rect_min(ed.trace.drawlist)

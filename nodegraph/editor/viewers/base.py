@@ -46,6 +46,22 @@ def upstream_param(g: Graph, nid: str, name: str) -> str | None:
     return None
 
 
+class Same:
+    """Compares by identity and keeps its object alive, so a change key holding it cannot
+    be fooled by a new value that reuses a freed object's id()."""
+
+    __slots__ = ("obj",)
+
+    def __init__(self, obj: Any):
+        self.obj = obj
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Same) and other.obj is self.obj
+
+    def __hash__(self) -> int:
+        return id(self.obj)
+
+
 @dataclass
 class Drag:
     """A pointer drag in progress: where it began and what it holds."""

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..state import EditorState
 from . import data, edits
-from .base import output_of_type
+from .base import Same, output_of_type
 
 SLOPES = "slopes"
 MAX_SERIES = 9
@@ -43,7 +43,7 @@ class CurvesPanel:
         self.node = nid if nid in g.nodes else None
         found = output_of_type(g, self.node, "timing", "clip") if self.node else None
         value = found[1] if found else None
-        key = (id(value), self.node, dpg.get_value(self.joints))
+        key = (Same(value), self.node, dpg.get_value(self.joints))
         if key != self._shown:
             self._shown = key
             self._rebuild(value)
@@ -103,27 +103,26 @@ class CurvesPanel:
             slope = tp.slopes[i] if i < len(tp.slopes) else 1.0
             tm = 0.5 * (t0 + t1)
             h = dpg.add_drag_point(label=f"slope {i}", default_value=(tm, u0 + slope * (tm - t0)),
-                                   color=(255, 140, 60, 255), parent=self.plot, user_data=i)
+                                   color=(255, 140, 60, 255), parent=self.plot, user_data=i,
+                                   callback=self._handle_moved)
             self.handles.append(h)
             self.handle_base.append((t0, u0, tm))
 
     def handle_items(self) -> list[int]:
         return [h for h in self.handles if dpg.get_item_type(h).endswith("DragPoint")]
 
+    def _handle_moved(self, sender: int, app_data: Any, i: int) -> None:
+        """Only handles the user drags are written (a rebuild pending is not an edit)."""
+        t0, u0, tm = self.handle_base[i]
+        x, y = dpg.get_value(sender)[:2]
+        if abs(x - tm) > 1e-9:
+            dpg.set_value(sender, (tm, y))  # a slope handle moves vertically only
+        self.dragged[i] = max(0.0, (y - u0) / max(tm - t0, 1e-6))
+
     def _poll_handles(self) -> None:
-        for h in self.handle_items():
-            i = dpg.get_item_user_data(h)
-            t0, u0, tm = self.handle_base[i]
-            x, y = dpg.get_value(h)[:2]
-            slope = max(0.0, (y - u0) / max(tm - t0, 1e-6))
-            if abs(x - tm) > 1e-9:
-                dpg.set_value(h, (tm, y))  # a slope handle moves vertically only
-            current = self._slopes()[i] if i < len(self._slopes()) else 1.0
-            if abs(slope - current) > 1e-6:
-                self.dragged[i] = slope
         if self.dragged and not dpg.is_mouse_button_down(dpg.mvMouseButton_Left):
-            for i, s in self.dragged.items():
-                self.set_slope(i, s)
+            for i, slope in self.dragged.items():
+                self.set_slope(i, slope)
             self.dragged = {}
 
     def _slopes(self) -> list[float]:

@@ -11,7 +11,7 @@ import numpy as np
 from .. import theme
 from ..state import EditorState
 from . import data, edits
-from .base import Drag, inside, local_mouse, output_of_type
+from .base import Drag, Same, inside, local_mouse, output_of_type
 
 POINTS = "points"
 PICK_PX = 8.0
@@ -59,7 +59,7 @@ class PathPanel:
         dpg.set_value(self.title, f"path: {nid}" if self.node else "path: select a path node")
         self._handle_pointer()
         prints = self._footprints(nid)
-        key = (id(found[1]) if found else None, id(prints[1]) if prints else None,
+        key = (Same(found[1]) if found else None, Same(prints[1]) if prints else None,
                repr(self.points()),
                local_mouse(self.drawlist) if self.drag is not None else None)
         if key != self._drawn:

@@ -16,7 +16,7 @@ import numpy as np
 from .. import theme
 from ..state import EditorState
 from . import data, edits
-from .base import Drag, inside, local_mouse, output_of_type
+from .base import Drag, Same, inside, local_mouse, output_of_type
 
 TEX_W, TEX_H = 400, 300  # each view's texture (frames are downscaled into it)
 PICK_PX = 9.0
@@ -56,7 +56,8 @@ class TracePanel:
         self.tex_size = (TEX_W, TEX_H)
         self.content_size = [(TEX_W, TEX_H), (TEX_W, TEX_H)]  # the frame's part of each texture
         self._drawn: Any = None
-        self._frames: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()  # RGBA8 cache
+        # RGBA8 frames by (source, frame); each entry keeps its source alive
+        self._frames: OrderedDict[tuple[int, int], tuple[Any, np.ndarray]] = OrderedDict()
 
     # --- geometry ------------------------------------------------------------------------
     def _view_origin(self, i: int) -> tuple[float, float]:
@@ -175,7 +176,7 @@ class TracePanel:
             dpg.set_value(self.keylist, str(self.state.frame))
         self._upload_images()
         self._handle_pointer()
-        key = (id(self.value), self.state.frame, self.link, tuple(self.views), self._img_key,
+        key = (Same(self.value), self.state.frame, self.link, tuple(self.views), self._img_key,
                None if self.preview is None else self.preview.tobytes())
         if key != self._drawn:
             self._drawn = key
@@ -188,7 +189,7 @@ class TracePanel:
 
     def _upload_images(self) -> None:
         vids = self._videos()
-        key = (tuple(id(vids.get(v)) for v in self.views), self.state.frame)
+        key = (tuple(Same(vids.get(v)) for v in self.views), self.state.frame)
         if key == self._img_key:
             return
         self._img_key = key
@@ -206,9 +207,9 @@ class TracePanel:
         """The frame downscaled into the texture, as RGBA8; recent frames are kept."""
         key = (id(video), frame)
         hit = self._frames.get(key)
-        if hit is not None:
+        if hit is not None and hit[0] is video:  # the entry keeps its source alive
             self._frames.move_to_end(key)
-            return hit
+            return hit[1]
         img = data.video_frame(video, frame)
         if img is None:
             return None
@@ -219,7 +220,7 @@ class TracePanel:
         if small.ndim == 2:
             small = cv2.cvtColor(small, cv2.COLOR_GRAY2BGR)
         rgba = cv2.cvtColor(small, cv2.COLOR_BGR2RGBA)
-        self._frames[key] = rgba
+        self._frames[key] = (video, rgba)
         while len(self._frames) > FRAME_CACHE:
             self._frames.popitem(last=False)
         return rgba

@@ -15,7 +15,7 @@ import numpy as np
 from .. import theme
 from ..state import EditorState
 from . import data, edits
-from .base import Drag, inside, local_mouse, output_of_type, upstream_param
+from .base import Drag, Same, inside, local_mouse, output_of_type, upstream_param
 from .orbit import Orbit, segment_distance
 
 OVERRIDES = "overrides"
@@ -64,7 +64,7 @@ class View3DPanel:
             self._advance()
         self._handle_pointer()
         o = self.orbit
-        key = (id(found[1]) if found else None, self.state.frame, o.yaw, o.pitch, o.distance,
+        key = (Same(found[1]) if found else None, self.state.frame, o.yaw, o.pitch, o.distance,
                o.target.tobytes(), self.limb, dpg.get_value(self.exposure))
         if key != self._drawn:
             self._drawn = key
