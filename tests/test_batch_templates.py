@@ -189,3 +189,22 @@ def test_every_walk_cycle_value_round_trips_through_the_codec(tmp_path):
     assert stored == len(g.nodes) - 1
     poses = codec.decode(*codec.encode(g.value("solve2d.poses")))
     assert len({id(poses[k].skeleton) for k in poses}) == 1  # one skeleton, written once
+
+
+def test_two_view_solve_split_in_chunks_gives_the_same_files(tmp_path):
+    """The two-view template's keyed solve (triangulate -> solve -> scale, 56 keys) in two
+    chunks (run in turn here: same code as on workers) equals `rotograph run`."""
+    two_view = TEMPLATE.parent / "two_view_capture.graph.json"
+    small = {"preview.width": "96", "preview.height": "54", "preview.every": "12"}
+    payload = {"shot": "tv", "document": two_view.read_text(encoding="utf-8"),
+               "base_dir": str(two_view.parent), "overrides": small,
+               "out_dir": str(tmp_path / "tv"), "chunking": {"chunks": 2, "min_keys": 8},
+               "config": {"packs": [], "sys_path": [], "store": str(tmp_path / "store")}}
+    res = tasks.run_shot(payload)
+    assert res["status"] == "done" and res["chunks"] == 2 and not res["chunk_errors"]
+    assert res["primed_keys"] == {"triangulate": 56, "solve": 56, "scale": 56}
+    assert res["stats"]["solve"]["keys"] == 0  # every key came from the chunks
+    assert res["stats"]["sync"]["evals"] == 1  # the upstream ran once, not once per chunk
+    args = ["run", str(two_view), "--out", str(tmp_path / "ref"), "--quiet"]
+    assert rotograph(args + [a for k, v in small.items() for a in ("--set", f"{k}={v}")]) == 0
+    assert files_of(tmp_path / "tv") == files_of(tmp_path / "ref")

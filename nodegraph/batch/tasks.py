@@ -242,6 +242,8 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
             own[src] = chunking.slice_keyed(value, cut) if cuttable else value
             specs[src] = {"entry": name}
         if own and not store.put_inputs(name, own):
+            for p in [*payloads, {"name": name}]:
+                store.drop_chunks(p["name"])
             return {}  # an input the store cannot hold faithfully: evaluate the shot whole
         payloads.append({**payload, "keys": ch["keys"], "slice": ch["slice"], "inputs": specs,
                          "name": name})
