@@ -96,6 +96,16 @@ def solve_traces(sk, rig: CameraRig, keys: list[TraceKey], aim: str = "segment")
     return np.array([p.root for p in poses]), np.array([p.quats for p in poses])
 
 
+def solve_constrained(sk, rig: CameraRig, keys: list[TraceKey]):
+    """rotoscope.solve method 'constrained': the analytic solve, then the skeleton-aware fit
+    of the traced pixels (the same objective the least-squares baseline minimises)."""
+    from nodes.rotoscope.constrained import ConstrainedParams, constrained_solve
+
+    init = solve_keys(sk, triangulate_keys(rig, keys, sk.links), aim="tip")
+    poses = constrained_solve(sk, rig, keys, init, ConstrainedParams()).poses
+    return np.array([p.root for p in poses]), np.array([p.quats for p in poses])
+
+
 def accuracy(step: int, seed: int) -> tuple[dict, dict]:
     out: dict = {}
     inputs: dict = {}
@@ -179,9 +189,10 @@ def _least_squares_fit(sk, rig: CameraRig, keys: list[TraceKey]) -> tuple[np.nda
 
 def baseline(inputs: dict, n_keys: int) -> dict:
     out: dict = {}
-    t_ls = t_ours = 0.0
+    t_ls = t_ours = t_con = 0.0
     count = 0
-    errs: dict[str, list] = {"ours_dir": [], "ls_dir": [], "ours_mm": [], "ls_mm": []}
+    errs: dict[str, list] = {f"{t}_{m}": [] for t in ("ours", "ls", "ours_constrained")
+                             for m in ("dir", "mm")}
     for sk, persp, keys, roots, quats in inputs.values():
         idx = np.linspace(0, len(keys) - 1, min(n_keys, len(keys))).astype(int)
         sub = [keys[i] for i in idx]
@@ -190,17 +201,23 @@ def baseline(inputs: dict, n_keys: int) -> dict:
         t1 = time.perf_counter()
         r_us, q_us = solve_traces(sk, rig_for("perspective", persp), sub, "tip")
         t2 = time.perf_counter()
+        r_c, q_c = solve_constrained(sk, rig_for("perspective", persp), sub)
+        t3 = time.perf_counter()
         t_ls += t1 - t0
         t_ours += t2 - t1
+        t_con += t3 - t2
         count += len(sub)
-        for tag, (r, q) in (("ls", (r_ls, q_ls)), ("ours", (r_us, q_us))):
+        for tag, (r, q) in (("ls", (r_ls, q_ls)), ("ours", (r_us, q_us)),
+                            ("ours_constrained", (r_c, q_c))):
             ang, mm = link_errors(sk, r, q, roots[idx], quats[idx])
             errs[f"{tag}_dir"].append(ang.ravel())
             errs[f"{tag}_mm"].append(mm.ravel())
     for k, v in errs.items():
         out[f"{k}_mean"] = float(np.concatenate(v).mean())
     out.update(keyframes=count, least_squares_keyframes_per_s=count / t_ls,
-               ours_keyframes_per_s=count / t_ours, speedup=t_ls / t_ours, noise_px=1.0)
+               ours_keyframes_per_s=count / t_ours, speedup=t_ls / t_ours, noise_px=1.0,
+               ours_constrained_keyframes_per_s=count / t_con,
+               speedup_constrained=t_ls / t_con)
     return out
 
 
@@ -233,6 +250,11 @@ def main(argv: list[str] | None = None) -> int:
           f"{base['ours_keyframes_per_s']:,.0f} keyframes/s, direction "
           f"{base['ours_dir_mean']:.3f} deg, MPJPE {base['ours_mm_mean']:.2f} mm; "
           f"speed-up {base['speedup']:,.0f}x")
+    print(f"ours, method constrained (same keyframes): "
+          f"{base['ours_constrained_keyframes_per_s']:,.0f} keyframes/s, direction "
+          f"{base['ours_constrained_dir_mean']:.3f} deg, MPJPE "
+          f"{base['ours_constrained_mm_mean']:.2f} mm; "
+          f"speed-up {base['speedup_constrained']:,.0f}x")
     if args.json:
         print(json.dumps({"keyframes_per_s": speed["keyframes_per_s"],
                           "triangulate_and_solve_keyframes_per_s":
