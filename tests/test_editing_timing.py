@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from test_editing_data import walk
 
@@ -43,6 +43,8 @@ def test_identity_timing_leaves_the_clip_unchanged():
        st.lists(st.floats(-0.95, 0.95), min_size=11, max_size=11),
        st.lists(st.floats(0.0, 0.95), min_size=11, max_size=11),
        st.integers(21, 300))
+# found by hypothesis: a knot a rounding error off its key made repeated spline knots
+@example([1.0] * 10, [0.0] * 6 + [-1.3125011946781222e-15] + [0.0] * 4, [0.0] * 11, 21)
 def test_strictly_monotone_and_length_kept_for_random_controls(slopes, offsets, eases, frames):
     c = curve(slopes, offsets, eases, n_frames=frames)
     t = np.linspace(0.0, c.duration, 4000)

@@ -178,8 +178,21 @@ def _cell_pieces(lo: float, hi: float, key: float, knot: float, s_in: float, s_o
                  ) -> tuple[list[float], list[float], int, int]:
     """Motion boundaries and raw durations inside one cell; `cushions` are (from, to, ease)
     spans where the motion slows into and out of a key."""
-    pts = {lo, hi, key, knot} | {p for a, b, _ in cushions for p in (a, b)}
-    bounds = sorted(p for p in pts if lo <= p <= hi)
+    # A knot a rounding error away from its key (or a cushion edge) would make a zero-length
+    # piece and repeated B-spline knots: snap points that close onto one another.
+    tol = 1e-9 * max(1.0, hi - lo)
+    pts = sorted({lo, hi, key, knot} | {p for a, b, _ in cushions for p in (a, b)})
+    merged: list[float] = []
+    for p in pts:
+        if not merged or p - merged[-1] > tol:
+            merged.append(p)
+
+    def snap(x: float) -> float:
+        return min(merged, key=lambda m: abs(m - x))
+
+    knot, key = snap(knot), snap(key)
+    cushions = [(snap(a), snap(b), e) for a, b, e in cushions]
+    bounds = [p for p in merged if lo <= p <= hi]
     raw = []
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):
         mid = 0.5 * (a + b)
