@@ -95,6 +95,9 @@ class NodeType:
     meta: Callable[..., Mapping[str, Any]] | None = None  # (ctx, inputs, params) -> {output: meta}
     bypass: Mapping[str, str] = field(default_factory=dict)  # output <- input when bypassed
     fingerprint: Callable[[Mapping[str, Any]], Any] | None = None  # external state (files)
+    # Whether these params make the node write files (default: it has a `files` output).
+    # Writers key on the output folder and skip the shared result store.
+    writes_files: Callable[[Mapping[str, Any]], bool] | None = None
 
     def __post_init__(self) -> None:
         if "." not in self.name:
@@ -117,6 +120,11 @@ class NodeType:
         for out, inp in self.bypass.items():
             if out not in outs or inp not in ins:
                 raise ValueError(f"node type {self.name!r}: bypass {out} <- {inp} names no port")
+
+    def writes(self, params: Mapping[str, Any]) -> bool:
+        if self.writes_files is not None:
+            return bool(self.writes_files(params))
+        return any(o.type == "files" for o in self.outputs)
 
     @property
     def is_keyed(self) -> bool:

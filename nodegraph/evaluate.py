@@ -221,7 +221,7 @@ class Evaluator:
         flags = (b"B" if node.bypass else b"") + (b"M" if node.mute else b"")
         # A node that writes files is only up to date for the folder it wrote into, and
         # its work is the writing: such nodes key on the output folder and skip the store.
-        writes = any(o.type == "files" for o in nt.outputs)
+        writes = nt.writes(params)
         out_dir = str(self.g.out_dir.resolve()).encode() if writes else b""
         key = _combine(nt.name.encode(), flags, value_hash(params), safe_hash(st.fingerprint),
                        out_dir, *in_hashes.values())

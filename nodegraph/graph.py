@@ -87,7 +87,7 @@ class Graph:
             return
         self._out_dir = path
         for nid, node in self.nodes.items():  # writers are up to date only for their folder
-            if node.type is not None and any(o.type == "files" for o in node.type.outputs):
+            if node.type is not None and node.type.writes(node.params):
                 self._eval.mark_dirty(nid)
 
     # --- reading ----------------------------------------------------------

@@ -335,3 +335,28 @@ def test_file_writing_nodes_rerun_for_a_new_output_folder(engine_registry, tmp_p
     g.out_dir = tmp_path / "b"
     assert g.evaluate("w.files") == [str(tmp_path / "b" / "x.txt")]
     assert CALLS["w"] == 2
+
+
+def test_writes_files_declared_by_params(engine_registry, tmp_path):
+    from nodegraph import NodeType, Output, Param
+
+    def compute(ctx, inputs, params):
+        CALLS[ctx.node_id] += 1
+        return {"files": [str(ctx.out_dir / "p.png")] if params["plot"] else []}
+
+    engine_registry.add(NodeType("test.maybe", "test", "plots on request",
+                                 outputs=(Output("files", "files"),),
+                                 params=(Param("plot", "bool", False),), compute=compute,
+                                 writes_files=lambda p: p["plot"]))
+    g = Graph(engine_registry)
+    g.add_node("test.maybe", "m")
+    g.out_dir = tmp_path / "a"
+    g.evaluate()
+    g.out_dir = tmp_path / "b"
+    g.evaluate()
+    assert CALLS["m"] == 1  # writes nothing: the output folder does not matter
+    g.set_param("m", "plot", True)
+    g.evaluate()
+    g.out_dir = tmp_path / "c"
+    assert g.evaluate("m.files") == [str(tmp_path / "c" / "p.png")]
+    assert CALLS["m"] == 3

@@ -76,7 +76,7 @@ def intrinsics(fov_deg: float, size: tuple[int, int]) -> np.ndarray:
 
 
 def look_at(name: str, position: np.ndarray, target: np.ndarray, K: np.ndarray,
-            size: tuple[int, int], up: np.ndarray = np.array([0.0, 1.0, 0.0])) -> Camera:
+            size: tuple[int, int], up: tuple[float, float, float] = (0.0, 1.0, 0.0)) -> Camera:
     """A camera at `position` aimed at `target` with world +Y up in the picture."""
     pos = np.asarray(position, float)
     z = np.asarray(target, float) - pos
@@ -89,14 +89,16 @@ def look_at(name: str, position: np.ndarray, target: np.ndarray, K: np.ndarray,
 
 
 def front_camera(distance: float = 4.0, fov_deg: float = 50.0, size: tuple[int, int] = (1280, 720),
-                 focal_point: np.ndarray = np.zeros(3)) -> Camera:
+                 focal_point: np.ndarray | tuple[float, float, float] = (0.0, 0.0, 0.0)
+                 ) -> Camera:
     """On the +Z axis looking toward -Z: image u grows with +X."""
     fp = np.asarray(focal_point, float)
     return look_at("front", fp + [0, 0, distance], fp, intrinsics(fov_deg, size), size)
 
 
 def side_camera(distance: float = 4.0, fov_deg: float = 50.0, size: tuple[int, int] = (1280, 720),
-                focal_point: np.ndarray = np.zeros(3)) -> Camera:
+                focal_point: np.ndarray | tuple[float, float, float] = (0.0, 0.0, 0.0)
+                 ) -> Camera:
     """On the -X axis looking toward +X: image u grows with +Z."""
     fp = np.asarray(focal_point, float)
     return look_at("side", fp + [-distance, 0, 0], fp, intrinsics(fov_deg, size), size)
@@ -104,7 +106,8 @@ def side_camera(distance: float = 4.0, fov_deg: float = 50.0, size: tuple[int, i
 
 def orbit_camera(name: str, angle_deg: float, distance: float = 4.0, height: float = 0.0,
                  fov_deg: float = 50.0, size: tuple[int, int] = (1280, 720),
-                 focal_point: np.ndarray = np.zeros(3)) -> Camera:
+                 focal_point: np.ndarray | tuple[float, float, float] = (0.0, 0.0, 0.0)
+                 ) -> Camera:
     """A camera on a circle about the vertical axis; 0° is the front camera, 90° the side."""
     a = np.deg2rad(angle_deg)
     fp = np.asarray(focal_point, float)

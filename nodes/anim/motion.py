@@ -200,7 +200,8 @@ def world_rotations(skeleton: Skeleton, quats: np.ndarray) -> np.ndarray:
         if p < 0:
             world[:, i] = quats[:, i]
         else:
-            world[:, i] = (Rotation.from_quat(world[:, p]) * Rotation.from_quat(quats[:, i])).as_quat()
+            parent = Rotation.from_quat(world[:, p])
+            world[:, i] = (parent * Rotation.from_quat(quats[:, i])).as_quat()
     return world
 
 

@@ -127,7 +127,7 @@ EXAGGERATE = NodeType(
         Param("include_root", "bool", False, doc="scale the root translation on that axis too"),
         Param("plot", "bool", False, doc="write a PNG of the channels before/after"),
     ),
-    compute=_compute,
+    compute=_compute, writes_files=lambda p: p["plot"],
     bypass={"clip": "clip"},
 )
 

@@ -228,7 +228,7 @@ FINE_TUNE = NodeType(
               doc="peaks only: ignore peaks the spline misses by less (degrees; root: cm)"),
         Param("plot", "bool", False, doc="write a PNG of the restored peaks"),
     ),
-    compute=_compute,
+    compute=_compute, writes_files=lambda p: p["plot"],
     bypass={"clip": "clip"},
 )
 

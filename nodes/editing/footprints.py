@@ -490,7 +490,7 @@ FOOTPRINTS = NodeType(
         Param("fix", "bool", False, doc="lock planted feet by moving the root"),
         Param("png", "str", "", doc="file name of a top-down plot in the output folder"),
     ),
-    compute=_compute,
+    compute=_compute, writes_files=lambda p: bool(p["png"]),
     bypass={"clip": "clip"},
 )
 

@@ -599,7 +599,7 @@ TIMING_CURVE = NodeType(
               doc="equal intervals when no timing input gives the keyframes"),
         Param("plot", "bool", False, doc="write the Fig. 5.2-style PNG"),
     ),
-    compute=_compute,
+    compute=_compute, writes_files=lambda p: p["plot"],
     bypass={"clip": "clip"},
 )
 

@@ -399,7 +399,7 @@ def _node():
                 Param("fix_principal_point", "bool", True,
                       doc="keep the principal point at the image centre (few views)"),
                 Param("save", "bool", True, doc="write <node>.rig.json to the output folder")),
-        compute=_compute,
+        compute=_compute, writes_files=lambda p: p["save"],
     )
 
 

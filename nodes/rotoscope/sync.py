@@ -186,7 +186,7 @@ SYNC = NodeType(
                   doc="frames searched for the flash (0 = all)"),
             Param("min_score", "float", MIN_SCORE, min=1.0, max=100.0),
             Param("plot", "bool", True, doc="write a brightness plot PNG")),
-    compute=_compute,
+    compute=_compute, writes_files=lambda p: p["plot"],
 )
 
 NODE_TYPES = [SYNC]
