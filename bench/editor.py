@@ -1,9 +1,13 @@
 """Editor benchmark under X (starts its own Xvfb when there is no display).
 
-Figures: `fps` while scrubbing the trace viewer through the footage, and
-`edit_latency_ms`, from releasing a timing slope handle to every viewer showing the
-re-evaluated graph. Uses graphs/two_view*.graph.json when a template exists, else the
-toy two-view graph of the editor tests.
+Figures: `fps` while scrubbing the trace viewer through the footage (3D view open),
+`edit_latency_ms`, from releasing a timing slope handle to the curves and 3D viewers
+showing the re-evaluated graph, and `fps_empty_viewport`, an empty viewport of the same
+size measured right after (the GL stack's ceiling on this machine at this moment), and
+`cpu_ms_per_frame` (process CPU time per frame, all threads) for both: the load-free
+figures on a shared machine.
+Uses graphs/two_view*.graph.json when a template exists, else the toy two-view graph of
+the editor tests.
 
     python bench/editor.py [--json] [--graph G] [--seconds S]
 """
@@ -45,6 +49,33 @@ def _with_display(argv: list[str]) -> int | None:
     finally:
         xvfb.terminate()
         xvfb.wait(timeout=10)
+
+
+BASELINE = """
+import time, dearpygui.dearpygui as dpg
+dpg.create_context(); dpg.create_viewport(width=1600, height=900, x_pos=0, y_pos=0)
+with dpg.window(tag="w"):
+    dpg.add_text("empty")
+dpg.set_primary_window("w", True); dpg.setup_dearpygui(); dpg.show_viewport()
+for _ in range(5):
+    dpg.render_dearpygui_frame()
+t, c, n = time.perf_counter(), time.process_time(), 0
+while time.perf_counter() - t < 2:
+    dpg.render_dearpygui_frame(); n += 1
+print(n / 2, 1000 * (time.process_time() - c) / n); dpg.destroy_context()
+"""
+
+
+def baseline_fps() -> tuple[float, float]:
+    """An empty 1600x900 viewport on this machine now: what the GL stack alone allows
+    (the machine is shared, so the editor's fps is read against this)."""
+    r = subprocess.run([sys.executable, "-c", BASELINE], capture_output=True, text=True,
+                       timeout=60)
+    try:
+        fps, cpu = r.stdout.strip().splitlines()[-1].split()
+        return round(float(fps), 1), round(float(cpu), 1)
+    except (ValueError, IndexError):
+        return float("nan"), float("nan")
 
 
 def _graph(path: str | None):
@@ -92,12 +123,15 @@ def main() -> int:
         ed.settle(5)
         # scrubbing the trace viewer (footage + strokes) with the 3D view open
         count = max(2, ed.trace._frame_count())
-        n, t0 = 0, time.perf_counter()
+        n, t0, c0 = 0, time.perf_counter(), time.process_time()
         while time.perf_counter() - t0 < args.seconds:
             s.frame = (s.frame + 1) % count
             n += 1
             yield
         results["fps"] = round(n / (time.perf_counter() - t0), 1)
+        # CPU time per frame (all threads, llvmpipe's too): the figure that does not
+        # depend on what else the shared machine is running
+        results["cpu_ms_per_frame"] = round(1000 * (time.process_time() - c0) / n, 1)
         # edit latency: a slope handle released -> the curves and 3D viewers redrawn
         timing = next((n for n, x in g.nodes.items()
                        if x.type is not None and x.type.param("slopes") is not None), None)
@@ -127,6 +161,7 @@ def main() -> int:
         results["edit_latency_ms"] = round(1000 * sorted(lat)[len(lat) // 2], 1)
 
     app.run(state, size=(1600, 900), script=script)
+    results["fps_empty_viewport"], results["cpu_ms_per_frame_empty"] = baseline_fps()
     for k, v in results.items():
         print(f"{k}: {v}")
     if args.json:

@@ -16,11 +16,11 @@ class NodeEditorPanel:
         self.state = state
         self.parent = parent
         self.editor = dpg.add_node_editor(parent=parent, callback=self._on_link,
-                                          delink_callback=self._on_delink,
-                                          minimap=True,
-                                          minimap_location=dpg.mvNodeMiniMap_Location_BottomRight)
+                                          delink_callback=self._on_delink)
+        # no minimap: it draws the whole graph a second time every frame (costly on Mesa)
         self._signature: Any = None
         self._dpg_selection: list[str] = []
+        self._shown_views: dict[str, Any] = {}
         self._pos_version = -1
         self.node_items: dict[str, int] = {}  # node id -> dpg node
         self.attr_ref: dict[int, str] = {}  # dpg attribute -> "node.port"
@@ -53,7 +53,7 @@ class NodeEditorPanel:
     def _rebuild(self) -> None:
         dpg.delete_item(self.editor, children_only=True)
         self.node_items.clear(), self.attr_ref.clear(), self.ref_attr.clear()
-        self.link_items.clear(), self.status_items.clear()
+        self.link_items.clear(), self.status_items.clear(), self._shown_views.clear()
         g = self.state.graph
         for nid, node in g.nodes.items():
             self._add_node(nid, node)
@@ -93,6 +93,9 @@ class NodeEditorPanel:
             if nid not in self.state.graph.nodes:
                 continue
             v = self.state.node_view(nid)
+            if self._shown_views.get(nid) == v:
+                continue  # unchanged: no widget calls this frame
+            self._shown_views[nid] = v
             badge = theme.STATUS_BADGE.get(v.status, v.status)
             label = f"[{badge}] {v.seconds * 1000:.0f} ms" if v.status == "cached" else f"[{badge}]"
             dpg.set_value(text, label)

@@ -56,6 +56,8 @@ class TracePanel:
         self.tex_size = (TEX_W, TEX_H)
         self.content_size = [(TEX_W, TEX_H), (TEX_W, TEX_H)]  # the frame's part of each texture
         self._drawn: Any = None
+        self._videos_for: Any = None
+        self.videos: dict[str, Any] = {}
         # RGBA8 frames by (source, frame); each entry keeps its source alive
         self._frames: OrderedDict[tuple[int, int], tuple[Any, np.ndarray]] = OrderedDict()
 
@@ -69,7 +71,7 @@ class TracePanel:
         return min(TEX_W / w, TEX_H / h) * self.scale
 
     def _view_size(self, view: str) -> tuple[int, int]:
-        vid = self._videos().get(view)
+        vid = self.videos.get(view)
         if vid is not None and getattr(vid, "size", None):
             return tuple(int(x) for x in vid.size)  # type: ignore[return-value]
         param = self._param_value() or {}
@@ -162,6 +164,9 @@ class TracePanel:
         self.value = found[1] if found else None
         views = data.trace_views(self.value) or ["front", "side"]
         self.views = views[:2]  # one view (a page of drawings) or the front/side pair
+        sig = (Same(g), g.version, self.state.results_seen, nid, tuple(self.views))
+        if sig != self._videos_for:  # looked up once per graph change, not per frame
+            self._videos_for, self.videos = sig, self._videos()
         links = self.links()
         if not self.link and links:
             self.link = links[0]
@@ -183,12 +188,12 @@ class TracePanel:
             self._draw()
 
     def _frame_count(self) -> int:
-        counts = [int(getattr(v, "n_frames", 0) or 0) for v in self._videos().values() if v]
+        counts = [int(getattr(v, "n_frames", 0) or 0) for v in self.videos.values() if v]
         keys = list(self.keys())
         return max(counts + [keys[-1] + 1 if keys else 1])
 
     def _upload_images(self) -> None:
-        vids = self._videos()
+        vids = self.videos
         key = (tuple(Same(vids.get(v)) for v in self.views), self.state.frame)
         if key == self._img_key:
             return

@@ -34,6 +34,7 @@ class View3DPanel:
         self.node: str | None = None
         self._drawn: Any = None
         self._framed: str | None = None
+        self._figure_of: Any = None
         self.drawn_version = -1  # graph version of the figure last drawn (bench latency)
         with dpg.group(parent=parent):
             with dpg.group(horizontal=True):
@@ -46,6 +47,9 @@ class View3DPanel:
                 self.fps = dpg.add_input_int(label="fps", default_value=12, width=70)
                 self.exposure = dpg.add_checkbox(label="exposure", default_value=True)
             self.drawlist = dpg.add_drawlist(width=self.size[0], height=self.size[1])
+            self.grid_layer = dpg.add_draw_layer(parent=self.drawlist)
+            self.fig_layer = dpg.add_draw_layer(parent=self.drawlist)
+            self._grid_view: Any = None
         with dpg.handler_registry():
             dpg.add_mouse_wheel_handler(callback=self._wheel)
 
@@ -55,7 +59,9 @@ class View3DPanel:
         nid = self.state.viewer_nodes.get("3d")
         self.node = nid if nid in g.nodes else None
         found = output_of_type(g, nid, "poseset", "clip") if self.node else None
-        self.figure = data.figure_of(found[1]) if found else None
+        value = found[1] if found else None
+        if Same(value) != self._figure_of:  # FK over every frame: once per new value
+            self._figure_of, self.figure = Same(value), data.figure_of(value)
         if self.figure is not None and self.node != self._framed:
             self._framed = self.node  # a newly followed node: frame its figure once
             self.orbit.fit(self.figure.positions)
@@ -112,11 +118,18 @@ class View3DPanel:
 
     # --- drawing ---------------------------------------------------------------------------
     def _draw(self) -> None:
-        dl = self.drawlist
+        o = self.orbit
+        view = (o.yaw, o.pitch, o.distance, o.target.tobytes())
+        if view != self._grid_view:  # the floor only changes with the camera
+            self._grid_view = view
+            dpg.delete_item(self.grid_layer, children_only=True)
+            w, h = self.size
+            dpg.draw_rectangle((0, 0), (w, h), color=(30, 30, 36), fill=(30, 30, 36),
+                               parent=self.grid_layer)
+            self._draw_grid()
+        dl = self.fig_layer
         dpg.delete_item(dl, children_only=True)
         w, h = self.size
-        dpg.draw_rectangle((0, 0), (w, h), color=(30, 30, 36), fill=(30, 30, 36), parent=dl)
-        self._draw_grid()
         self._draw_footprints()
         fig = self.figure
         if fig is None:
@@ -144,10 +157,10 @@ class View3DPanel:
         uv, z = self.orbit.project(pts, self.size)
         for i in range(0, len(uv), 2):
             if z[i] > 0.05 and z[i + 1] > 0.05:
-                dpg.draw_line(uv[i], uv[i + 1], color=(70, 70, 80, 255), parent=self.drawlist)
+                dpg.draw_line(uv[i], uv[i + 1], color=(70, 70, 80, 255), parent=self.grid_layer)
         axis = self.orbit.project(np.array([[0, 0, 0], [1, 0, 0], [0, 0, 1]], float), self.size)[0]
-        dpg.draw_line(axis[0], axis[1], color=(200, 70, 70), thickness=2, parent=self.drawlist)
-        dpg.draw_line(axis[0], axis[2], color=(70, 110, 220), thickness=2, parent=self.drawlist)
+        dpg.draw_line(axis[0], axis[1], color=(200, 70, 70), thickness=2, parent=self.grid_layer)
+        dpg.draw_line(axis[0], axis[2], color=(70, 110, 220), thickness=2, parent=self.grid_layer)
 
     def _draw_footprints(self) -> None:
         g = self.state.graph
@@ -158,7 +171,7 @@ class View3DPanel:
                 if len(pts):
                     world = np.column_stack([pts[:, 0], np.zeros(len(pts)), pts[:, 1]])
                     for p in self.orbit.project(world, self.size)[0]:
-                        dpg.draw_circle(p, 4, color=(120, 220, 160), parent=self.drawlist)
+                        dpg.draw_circle(p, 4, color=(120, 220, 160), parent=self.fig_layer)
 
     def _draw_figure(self, pos: np.ndarray, colour: tuple, thick: float, joints: bool) -> None:
         fig = self.figure
@@ -168,11 +181,11 @@ class View3DPanel:
                 continue
             c = theme.SELECTED if joints and j == self.limb else colour
             dpg.draw_line(uv[p], uv[j], color=c, thickness=thick * (1.0 if j != self.limb else 1.5),
-                          parent=self.drawlist)
+                          parent=self.fig_layer)
         if joints:
             for q in uv:
                 dpg.draw_circle(q, 3, color=(255, 200, 80), fill=(255, 200, 80),
-                                parent=self.drawlist)
+                                parent=self.fig_layer)
 
     # --- pointer ---------------------------------------------------------------------------
     def _handle_pointer(self) -> None:
