@@ -57,6 +57,7 @@ class TracePanel:
         self.content_size = [(TEX_W, TEX_H), (TEX_W, TEX_H)]  # the frame's part of each texture
         self._drawn: Any = None
         self._videos_for: Any = None
+        self._controls: Any = None
         self.videos: dict[str, Any] = {}
         # RGBA8 frames by (source, frame); each entry keeps its source alive
         self._frames: OrderedDict[tuple[int, int], tuple[Any, np.ndarray]] = OrderedDict()
@@ -170,15 +171,18 @@ class TracePanel:
         links = self.links()
         if not self.link and links:
             self.link = links[0]
-        dpg.configure_item(self.link_combo, items=links)
-        dpg.set_value(self.link_combo, self.link)
-        dpg.set_value(self.title, f"trace: {nid}")
-        frames = self._frame_count()
-        dpg.configure_item(self.frame_slider, max_value=max(0, frames - 1))
-        dpg.set_value(self.frame_slider, self.state.frame)
-        dpg.configure_item(self.keylist, items=[str(k) for k in self.keys()])
-        if self.state.frame in self.keys():
-            dpg.set_value(self.keylist, str(self.state.frame))
+        controls = (nid, tuple(links), self.link, tuple(self.keys()), self._frame_count(),
+                    self.state.frame)
+        if controls != self._controls:  # widget calls only when something changed
+            self._controls = controls
+            dpg.configure_item(self.link_combo, items=links)
+            dpg.set_value(self.link_combo, self.link)
+            dpg.set_value(self.title, f"trace: {nid}")
+            dpg.configure_item(self.frame_slider, max_value=max(0, controls[4] - 1))
+            dpg.set_value(self.frame_slider, self.state.frame)
+            dpg.configure_item(self.keylist, items=[str(k) for k in controls[3]])
+            if self.state.frame in self.keys():
+                dpg.set_value(self.keylist, str(self.state.frame))
         self._upload_images()
         self._handle_pointer()
         key = (Same(self.value), self.state.frame, self.link, tuple(self.views), self._img_key,
@@ -221,7 +225,7 @@ class TracePanel:
         h, w = img.shape[:2]
         s = min(TEX_W / w, TEX_H / h)
         small = cv2.resize(img, (max(1, int(w * s)), max(1, int(h * s))),
-                           interpolation=cv2.INTER_AREA)
+                           interpolation=cv2.INTER_LINEAR)  # fast; frames only shrink ~2x
         if small.ndim == 2:
             small = cv2.cvtColor(small, cv2.COLOR_GRAY2BGR)
         rgba = cv2.cvtColor(small, cv2.COLOR_BGR2RGBA)

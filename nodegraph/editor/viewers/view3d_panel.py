@@ -48,7 +48,9 @@ class View3DPanel:
                 self.exposure = dpg.add_checkbox(label="exposure", default_value=True)
             self.drawlist = dpg.add_drawlist(width=self.size[0], height=self.size[1])
             self.grid_layer = dpg.add_draw_layer(parent=self.drawlist)
+            self.ghost_layer = dpg.add_draw_layer(parent=self.drawlist)  # multiple exposure
             self.fig_layer = dpg.add_draw_layer(parent=self.drawlist)
+            self._ghosts: Any = None
             self._grid_view: Any = None
         with dpg.handler_registry():
             dpg.add_mouse_wheel_handler(callback=self._wheel)
@@ -133,16 +135,22 @@ class View3DPanel:
         self._draw_footprints()
         fig = self.figure
         if fig is None:
+            dpg.delete_item(self.ghost_layer, children_only=True)
+            self._ghosts = None
             dpg.draw_text((10, 10), "no figure: select a node with a poseset or clip output",
                           parent=dl, size=14)
             return
         cur = self.current_index()
-        if dpg.get_value(self.exposure):
-            step = max(1, len(fig.frames) // 12)
-            for k in range(0, len(fig.frames), step):
-                if k != cur:
-                    self._draw_figure(fig.positions[k], (150, 170, 220, 60), 1.5, False)
-        self._draw_figure(fig.positions[cur], (235, 235, 240, 255), 4.0, True)
+        ghosts = (view, Same(fig), dpg.get_value(self.exposure))
+        if ghosts != self._ghosts:  # the exposures change with the camera and the value only
+            self._ghosts = ghosts
+            dpg.delete_item(self.ghost_layer, children_only=True)
+            if ghosts[2]:
+                step = max(1, len(fig.frames) // 12)
+                for k in range(0, len(fig.frames), step):
+                    self._draw_figure(fig.positions[k], (150, 170, 220, 60), 1.5, False,
+                                      self.ghost_layer)
+        self._draw_figure(fig.positions[cur], (235, 235, 240, 255), 4.0, True, self.fig_layer)
         label = f"frame {fig.frames[cur]}  ({cur + 1}/{len(fig.frames)})"
         if self.limb is not None and fig.names:
             label += f"   limb: {fig.names[fig.parents[self.limb]]} (Ctrl+drag to rotate)"
@@ -173,7 +181,8 @@ class View3DPanel:
                     for p in self.orbit.project(world, self.size)[0]:
                         dpg.draw_circle(p, 4, color=(120, 220, 160), parent=self.fig_layer)
 
-    def _draw_figure(self, pos: np.ndarray, colour: tuple, thick: float, joints: bool) -> None:
+    def _draw_figure(self, pos: np.ndarray, colour: tuple, thick: float, joints: bool,
+                     layer: int) -> None:
         fig = self.figure
         uv, z = self.orbit.project(pos, self.size)
         for j, p in enumerate(fig.parents):
@@ -181,11 +190,10 @@ class View3DPanel:
                 continue
             c = theme.SELECTED if joints and j == self.limb else colour
             dpg.draw_line(uv[p], uv[j], color=c, thickness=thick * (1.0 if j != self.limb else 1.5),
-                          parent=self.fig_layer)
+                          parent=layer)
         if joints:
             for q in uv:
-                dpg.draw_circle(q, 3, color=(255, 200, 80), fill=(255, 200, 80),
-                                parent=self.fig_layer)
+                dpg.draw_circle(q, 3, color=(255, 200, 80), fill=(255, 200, 80), parent=layer)
 
     # --- pointer ---------------------------------------------------------------------------
     def _handle_pointer(self) -> None:
