@@ -235,3 +235,36 @@ def test_free_position_avoids_nodes(st):
     st.add_node("test.value", (40, 40))
     x, y = st.free_position()
     assert (x, y) != (40.0, 40.0) and (abs(x - 40) > 200 or abs(y - 40) > 130)
+
+
+def test_set_params_is_one_undo_step_and_default_viewers_pick_editable_nodes():
+    g = editor_nodes.sample_graph()
+    st = EditorState(g, background=False)
+    n = len(g.history.done)
+    st.set_params("trace", {"trace": editor_nodes.sample_trace((0, 4))}, label="trace edit")
+    assert len(g.history.done) == n + 1
+    assert [k["frame"] for k in g.nodes["trace"].params["trace"]["keyframes"]] == [0, 4]
+    st.undo()
+    assert [k["frame"] for k in g.nodes["trace"].params["trace"]["keyframes"]] == [0, 12, 24]
+    st.default_viewers()
+    assert st.viewer_nodes == {"trace": "trace", "3d": "solve", "curves": "timing",
+                               "path": "path"}
+
+
+def test_trace_document_seeds_an_inline_copy_of_a_traced_value():
+    class Key:
+        def __init__(self, f):
+            self.frame, self.segments = f, {"front": {"a": np.zeros((2, 2))}}
+
+        def to_dict(self):
+            return {"frame": self.frame, "segments": {"front": {"a": [[0, 0], [0, 0]]}}}
+
+    class View:
+        source, size = "f.mp4", (64, 48)
+
+    from nodegraph import Keyed
+
+    doc = data.trace_document(Keyed({3: Key(3), 1: Key(1)},
+                                    meta={"skeleton": "s", "views": {"front": View()}}))
+    assert doc["format"] == "rotograph.trace" and [k["frame"] for k in doc["keyframes"]] == [1, 3]
+    assert doc["views"] == {"front": {"source": "f.mp4", "size": [64, 48]}}

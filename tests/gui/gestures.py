@@ -95,6 +95,28 @@ def script(ed):
     ed.settle()
     over = s.graph.nodes["solve"].params["overrides"]
     check(list(over.get("12", {})) == ["l_leg"], f"overrides {over}")
+    # 5. path viewer: click on empty ground adds a control point, right-click deletes it
+    s.selection = ["path"]
+    s.follow_selection()
+    dpg.set_value(ed.left_tabs, ed.path_tab)
+    ed.settle()
+    yield from wait(ed, 0.2)
+    before = len(s.graph.nodes["path"].params["points"])
+    p = ed.path.to_screen([[2.0, 1.0]])[0]
+    vx, vy = dpg.get_item_rect_min(ed.path.drawlist)
+    xdo("mousemove", int(vx + p[0]), int(vy + p[1]))
+    yield from wait(ed, 0.15)
+    xdo("click", 1)
+    yield from wait(ed, 0.3)
+    ed.settle()
+    pts = s.graph.nodes["path"].params["points"]
+    check(len(pts) == before + 1 and any(abs(x - 2) < 0.1 and abs(z - 1) < 0.1 for x, z in pts),
+          f"path click {pts}")
+    xdo("click", 3)
+    yield from wait(ed, 0.3)
+    ed.settle()
+    check(len(s.graph.nodes["path"].params["points"]) == before, "path right-click delete")
+    dpg.set_value(ed.left_tabs, ed.trace_tab)
     ed.screenshot(OUT / "gestures.png")
     check(not ed.errors, f"viewer errors: {ed.errors}")
     print("gestures ok")

@@ -98,6 +98,13 @@ def script(ed):
     check(near(pixel(shot, (title[0] + 30, title[1] + 6)), theme.CATEGORY["editing"], 40),
           f"editing title colour {pixel(shot, (title[0] + 30, title[1] + 6))}")
     check(not ed.errors, f"viewer errors: {ed.errors}")
+    # 8. closing with unsaved changes asks first
+    s.set_param("value", "value", 2.0)
+    ed.settle()
+    ed._on_close()
+    yield
+    check(dpg.is_item_shown(ed.ask) and not ed.quit, "no prompt before closing unsaved work")
+    dpg.hide_item(ed.ask)
 
 
 def main() -> int:
