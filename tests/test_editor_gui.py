@@ -23,10 +23,17 @@ def _free_display() -> int:
     raise RuntimeError("no free X display number")
 
 
+def _missing(why: str) -> None:
+    """CI installs the display tools (.ci/run): there a missing one is a failure, not a skip."""
+    if os.environ.get("CI"):
+        pytest.fail(why)
+    pytest.skip(why)
+
+
 @pytest.fixture(scope="module")
 def xvfb():
     if shutil.which("Xvfb") is None:
-        pytest.skip("Xvfb is not installed (apt-get install xvfb xauth libgl1-mesa-dri ...)")
+        _missing("Xvfb is not installed (apt-get install xvfb xauth libgl1-mesa-dri ...)")
     n = _free_display()
     proc = subprocess.Popen(["Xvfb", f":{n}", "-screen", "0", "1280x800x24", "-nolisten", "tcp"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -70,7 +77,7 @@ def test_scripted_session(xvfb, tmp_path):
 @pytest.mark.gui
 def test_real_gestures(xvfb, tmp_path):
     if shutil.which("xdotool") is None:
-        pytest.skip("xdotool is not installed")
+        _missing("xdotool is not installed (apt-get install xdotool)")
     r = _run(xvfb, tmp_path, str(GUI / "gestures.py"), str(tmp_path))
     assert "gestures ok" in r.stdout
 
