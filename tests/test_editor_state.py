@@ -268,3 +268,43 @@ def test_trace_document_seeds_an_inline_copy_of_a_traced_value():
                                     meta={"skeleton": "s", "views": {"front": View()}}))
     assert doc["format"] == "rotograph.trace" and [k["frame"] for k in doc["keyframes"]] == [1, 3]
     assert doc["views"] == {"front": {"source": "f.mp4", "size": [64, 48]}}
+
+
+def test_timing_knot_edits_write_the_knots_param_as_one_undo_step():
+    """What the curves viewer's knot boxes do on release, against the real timing node."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent / "gui"))
+    from common import add_retime
+
+    g = editor_nodes.sample_graph()
+    add_retime(g)
+    st = EditorState(g, background=False)
+    st.evaluate()
+    tp = data.timing_plot(g.value("retime.timing"))
+    assert tp.keys.tolist() == [0.0, 0.5, 1.0, 1.5, 2.0] and len(tp.key_labels) == 5
+    # a box dragged to motion 0.625 s: half-way to the middle of the next interval
+    off = edits.knot_offset(tp.keys, 1, 0.625)
+    assert off == pytest.approx(0.5)
+    assert edits.knot_offset(tp.keys, 1, 0.3) == pytest.approx(-0.8)
+    assert edits.knot_offset(tp.keys, 1, 5.0) == 0.95  # clamped like the node's limit
+    assert edits.knot_offset(tp.keys, 0, 0.2) == 0.0  # the end keys have no knot
+    assert edits.knot_motion(tp.keys, 1, -0.8) == pytest.approx(0.3)
+    new = edits.set_per_key(g.nodes["retime"].params["knots"], tp.key_labels, 1, off, 5)
+    assert new == [0.0, 0.5, 0.0, 0.0, 0.0]
+    assert edits.set_per_key({"12": 0.2}, (0, 12, 24), 2, -0.5, 3) == {"12": 0.2, "24": -0.5}
+    assert edits.set_per_key({"12": 0.2}, (None, 12, None), 0, 0.1, 3) == [0.1, 0.2, 0.0]
+    u_before = g.value("retime.timing").evaluate(0.6)
+    steps = len(g.history.done)
+    st.set_param("retime", "knots", new)
+    st.evaluate()
+    curve = g.value("retime.timing")
+    assert curve.controls.offsets[1] == pytest.approx(0.5)
+    assert curve.knot_motion[1] == pytest.approx(0.625)
+    assert curve.evaluate(0.6) != pytest.approx(u_before)  # the clock (and the clip) changed
+    assert len(g.history.done) == steps + 1
+    st.undo()
+    st.evaluate()
+    assert g.nodes["retime"].params["knots"] == []
+    assert g.value("retime.timing").controls.offsets[1] == 0.0

@@ -71,3 +71,34 @@ def near(rgb: np.ndarray, want: tuple[int, int, int], tol: int = 40) -> bool:
 def check(cond: bool, what: str) -> None:
     if not cond:
         raise AssertionError(what)
+
+
+def add_retime(g, pos: tuple[float, float] = (240, 470)) -> str:
+    """A real editing.timing_curve (knots, slopes) on a moving toy clip: node 'retime'."""
+    from nodegraph import NodeType, Output
+    from nodes.anim import Clip
+    from nodes.anim.skeleton import humanoid17
+    from nodes.editing.timing_curve import TIMING_CURVE
+
+    def moving_clip(ctx, inputs, params):
+        sk, n = humanoid17(), 49
+        root = np.zeros((n, 3))
+        root[:, 0] = np.linspace(0.0, 2.0, n)  # walks +X, so a re-timing moves the figure
+        root[:, 1] = 0.9
+        return {"clip": Clip(sk, 24.0, root, np.zeros((n, len(sk), 3)))}
+
+    reg = g.registry
+    for port in ("report", "files"):
+        if port not in reg.port_types():
+            reg.add_port_type(port)
+    if reg.get("test.moving_clip") is None:
+        reg.add(NodeType("test.moving_clip", "rotoscope", "A clip walking along +X.",
+                         outputs=(Output("clip", "clip"),), compute=moving_clip))
+    if reg.get("editing.timing_curve") is None:
+        reg.add(TIMING_CURVE)
+    g.add_node("test.moving_clip", "walk", pos=pos)
+    # unequal slopes: a knot (where the speed changes) then changes the clock
+    g.add_node("editing.timing_curve", "retime",
+               params={"intervals": 4, "slopes": [1.0, 2.0, 1.0, 1.0]}, pos=(pos[0] + 200, pos[1]))
+    g.connect("walk.clip", "retime.clip")
+    return "retime"

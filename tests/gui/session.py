@@ -10,7 +10,8 @@ import sys
 from pathlib import Path
 
 import editor_nodes
-from common import check, frames, near, pixel
+import numpy as np
+from common import add_retime, check, frames, near, pixel
 
 from nodegraph.editor import app, theme
 from nodegraph.editor.state import EditorState
@@ -39,7 +40,7 @@ def script(ed):
     ed.nodes._on_link(None, (src, dst))
     ed.settle()
     check(s.graph.source_of("add.a") == "value.x", "link not made")
-    check(len(ed.nodes.link_items) == 4, f"links drawn: {len(ed.nodes.link_items)}")
+    check(len(ed.nodes.link_items) == 5, f"links drawn: {len(ed.nodes.link_items)}")
     ed.nodes._on_link(None, (ed.nodes.ref_attr["front_video.video"], ed.nodes.ref_attr["add.b"]))
     yield
     check("type mismatch" in s.status.text, f"refusal not explained: {s.status.text}")
@@ -71,7 +72,33 @@ def script(ed):
     ed.curves.set_slope(1, 2.0)
     ed.settle()
     check(s.graph.value("timing.timing").slopes == (1.0, 2.0, 1.0), "slope not written")
+    # 5b. a knot box of the real timing curve: dragged along the curve, written on release
+    s.selection = ["retime"]
+    s.follow_selection()
+    ed.settle()
+    check(len(ed.curves.knot_items()) == 3, f"knot boxes: {len(ed.curves.knot_items())}")
+    before_fig = ed.view3d.figure.positions.copy()
+    knot = ed.curves.knot_items()[0]  # keyframe 1 (motion 0.5 s), next key at 1.0 s
+    dpg.set_value(knot, (0.7, 0.625))  # half-way to the interval middle (0.75 s)
+    ed.curves._knot_moved(knot, None, 1)
+    check(s.graph.nodes["retime"].params["knots"] == [], "a knot written before release")
+    ed.settle()  # the mouse is up: the drag is written once
+    off = s.graph.value("retime.timing").controls.offsets
+    check(abs(off[1] - 0.5) < 1e-6 and off[2] == 0.0, f"knot offsets {off}")
+    check(s.graph.nodes["retime"].params["knots"] == [0.0, 0.5, 0.0, 0.0, 0.0],
+          f"knots param {s.graph.nodes['retime'].params['knots']}")
+    check(abs(s.graph.value("retime.timing").knot_motion[1] - 0.625) < 1e-6, "knot motion time")
+    check(ed.view3d.figure is not None and ed.view3d._figure_of.obj is
+          s.graph.value("retime.clip"), "3D viewer not on the re-timed clip")
+    check(not np.allclose(ed.view3d.figure.positions, before_fig), "3D figure unchanged")
+    s.undo()
+    ed.settle()
+    check(s.graph.value("retime.timing").controls.offsets[1] == 0.0, "undo knot")
+    s.redo()
+    ed.settle()
+    check(s.graph.value("retime.timing").controls.offsets[1] == 0.5, "redo knot")
     # 6. undo the slope and the segment, redo both
+    s.undo()  # the knot
     s.undo()
     s.undo()
     ed.settle()
@@ -80,6 +107,7 @@ def script(ed):
           s.graph.value("trace.trace")[12].segments["front"]["head"].tolist() != [[150, 60],
                                                                                  [200, 20]],
           "undo segment")
+    s.redo()
     s.redo()
     s.redo()
     ed.settle()
@@ -110,6 +138,7 @@ def script(ed):
 def main() -> int:
     OUT.mkdir(parents=True, exist_ok=True)
     g = editor_nodes.sample_graph()
+    add_retime(g)
     st = EditorState(g)
     rc = app.run(st, size=(1280, 780), script=script)
     doc = json.loads((OUT / "session.graph.json").read_text())
@@ -117,6 +146,7 @@ def main() -> int:
     check(["value.x", "add.a"] in doc["links"], "saved link")
     check(doc["nodes"]["value"]["params"]["value"] == 4.5, "saved param")
     check(doc["nodes"]["timing"]["params"]["slopes"] == [1.0, 2.0, 1.0], "saved slopes")
+    check(doc["nodes"]["retime"]["params"]["knots"] == [0.0, 0.5, 0.0, 0.0, 0.0], "saved knots")
     key12 = next(k for k in doc["nodes"]["trace"]["params"]["trace"]["keyframes"]
                  if k["frame"] == 12)
     check(key12["segments"]["front"]["head"] == [[150.0, 60.0], [200.0, 20.0]], "saved segment")

@@ -2,7 +2,9 @@
 
 The timing curve shows a draggable slope handle per keyframe interval, the keyframe
 knots as labelled boxes (thesis Fig. 5.2) and the spacing-chart ticks (the motion time
-reached at each output frame). Releasing a handle writes the node's `slopes` param."""
+reached at each output frame). Releasing a slope handle writes the node's `slopes` param;
+releasing a knot box (it slides along the curve, around its keyframe) writes `knots`, the
+knot's offset as a fraction of the half-interval (nodes/editing/timing_curve.py)."""
 
 from __future__ import annotations
 
@@ -16,6 +18,8 @@ from . import data, edits
 from .base import Same, output_of_type
 
 SLOPES = "slopes"
+KNOTS = "knots"
+KNOT_COLOUR = (120, 200, 255, 255)
 MAX_SERIES = 9
 
 
@@ -27,6 +31,9 @@ class CurvesPanel:
         self.handles: list[int] = []
         self.handle_base: list[tuple[float, float, float]] = []  # (t0, u0, t_mid) per interval
         self.dragged: dict[int, float] = {}  # interval -> slope being dragged
+        self.knots: list[int] = []  # knot drag points, one per inner keyframe
+        self.plot_data: data.TimingPlot | None = None
+        self.knot_dragged: dict[int, float] = {}  # keyframe -> knot offset being dragged
         with dpg.group(parent=parent):
             with dpg.group(horizontal=True):
                 self.title = dpg.add_text("curves: select a clip or timing node",
@@ -55,6 +62,7 @@ class CurvesPanel:
             if dpg.does_item_exist(item):
                 dpg.delete_item(item)
         self.handles, self.handle_base, self.dragged = [], [], {}
+        self.knots, self.knot_dragged, self.plot_data = [], {}, None
 
     def _rebuild(self, value: Any) -> None:
         self._clear()
@@ -93,9 +101,20 @@ class CurvesPanel:
         dpg.add_scatter_series(ticks_t.tolist(), tp.ticks.tolist(), label="spacing",
                                parent=self.y_axis)
         labels = list(tp.labels) + [""] * len(tp.knot_t)
+        self.plot_data = tp
+        movable = self._has_param(KNOTS) and tp.keys is not None and \
+            len(tp.keys) == len(tp.knot_t)
         for i, (t, u) in enumerate(zip(tp.knot_t, tp.knot_u, strict=True)):
+            name = f"key {labels[i] or i}"
+            if movable and 0 < i < len(tp.knot_t) - 1:
+                k = dpg.add_drag_point(label=name, default_value=(float(t), float(u)),
+                                       color=KNOT_COLOUR, thickness=4, offset=(6, -16),
+                                       parent=self.plot, user_data=i, callback=self._knot_moved)
+                self.knots.append(k)
+                self.handles.append(k)
+                continue
             self.handles.append(dpg.add_plot_annotation(
-                label=f"key {labels[i] or i}", default_value=(float(t), float(u)), offset=(0, -14),
+                label=name, default_value=(float(t), float(u)), offset=(0, -14),
                 parent=self.plot))
         for i in range(len(tp.knot_t) - 1):
             t0, t1 = float(tp.knot_t[i]), float(tp.knot_t[i + 1])
@@ -109,7 +128,24 @@ class CurvesPanel:
             self.handle_base.append((t0, u0, tm))
 
     def handle_items(self) -> list[int]:
-        return [h for h in self.handles if dpg.get_item_type(h).endswith("DragPoint")]
+        """The slope handles (the knot boxes are `knot_items`)."""
+        return [h for h in self.handles if dpg.get_item_type(h).endswith("DragPoint")
+                and h not in self.knots]
+
+    def knot_items(self) -> list[int]:
+        return list(self.knots)
+
+    def _knot_moved(self, sender: int, app_data: Any, i: int) -> None:
+        """A knot box slides along the curve: its motion time sets the offset; written on
+        release (one undo step per drag)."""
+        tp = self.plot_data
+        if tp is None or tp.keys is None:
+            return
+        u = float(dpg.get_value(sender)[1])
+        off = edits.knot_offset(tp.keys, i, u)
+        u = edits.knot_motion(tp.keys, i, off)
+        dpg.set_value(sender, (float(np.interp(u, tp.u, tp.t)), u))
+        self.knot_dragged[i] = off
 
     def _handle_moved(self, sender: int, app_data: Any, i: int) -> None:
         """Only handles the user drags are written (a rebuild pending is not an edit)."""
@@ -124,6 +160,10 @@ class CurvesPanel:
             for i, slope in self.dragged.items():
                 self.set_slope(i, slope)
             self.dragged = {}
+        if self.knot_dragged and not dpg.is_mouse_button_down(dpg.mvMouseButton_Left):
+            for i, off in self.knot_dragged.items():
+                self.set_knot(i, off)
+            self.knot_dragged = {}
 
     def _slopes(self) -> list[float]:
         if self.node is None:
@@ -131,8 +171,27 @@ class CurvesPanel:
         v = self.state.graph.nodes[self.node].params.get(SLOPES)
         return [float(s) for s in v] if isinstance(v, list) else []
 
+    def _has_param(self, name: str) -> bool:
+        if self.node is None:
+            return False
+        nt = self.state.graph.nodes[self.node].type
+        return nt is not None and nt.param(name) is not None
+
+    def set_knot(self, i: int, offset: float) -> None:
+        """Write keyframe i's knot offset into the node's `knots` param (list or object)."""
+        tp = self.plot_data
+        if not self._has_param(KNOTS) or tp is None:
+            self.state.say("this timing node has no knots param", "warning")
+            return
+        old = self.state.graph.nodes[self.node].params.get(KNOTS)
+        new = edits.set_per_key(old, tp.key_labels, i, round(offset, 4), len(tp.knot_t))
+        if new == old:
+            return
+        self.state.set_param(self.node, KNOTS, new)
+        self.state.say(f"knot {tp.labels[i] or i} offset = {offset:+.3f}")
+
     def set_slope(self, i: int, slope: float) -> None:
-        if self.node is None or self.state.graph.nodes[self.node].type.param(SLOPES) is None:
+        if not self._has_param(SLOPES):
             self.state.say("this timing node has no slopes param", "warning")
             return
         n = len(self.handle_base)

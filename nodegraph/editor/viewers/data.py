@@ -134,20 +134,27 @@ class TimingPlot:
     labels: list[str]
     slopes: list[float]
     ticks: np.ndarray  # motion time of each output frame (the spacing chart)
+    keys: np.ndarray | None = None  # motion time of each keyframe (knots move around them)
+    key_labels: tuple[Any, ...] = ()  # the curve's own labels (None for unlabelled keys)
 
 
 def timing_plot(value: Any) -> TimingPlot | None:
+    """Plot data of a timing value on its own clock (output -> this node's motion clock,
+    the clock its knots live on; an inner re-timing is not applied)."""
     if not (hasattr(value, "evaluate") and hasattr(value, "knot_times")):
         return None
+    ev = getattr(value, "evaluate_own", value.evaluate)
     t = np.asarray(value.times, float)
-    u = np.asarray(value.evaluate(t), float)
+    u = np.asarray(ev(t), float)
     dense = np.linspace(0.0, float(t[-1]) if len(t) else 0.0, max(200, len(t) * 4))
-    labels = [str(lb) if lb is not None else "" for lb in getattr(value, "labels", ())]
-    return TimingPlot(dense, np.asarray(value.evaluate(dense), float),
-                      np.asarray(value.knot_times, float),
-                      np.asarray(getattr(value, "knot_motion", value.evaluate(value.knot_times)),
-                                 float),
-                      labels, [float(s) for s in getattr(value, "slopes", ())], u)
+    raw_labels = tuple(getattr(value, "labels", ()))
+    labels = [str(lb) if lb is not None else "" for lb in raw_labels]
+    knot_t = np.asarray(value.knot_times, float)
+    keys = getattr(value, "motion_keys", None)
+    return TimingPlot(dense, np.asarray(ev(dense), float), knot_t,
+                      np.asarray(getattr(value, "knot_motion", ev(knot_t)), float),
+                      labels, [float(s) for s in getattr(value, "slopes", ())], u,
+                      None if keys is None else np.asarray(keys, float), raw_labels)
 
 
 def path_polyline(value: Any, n: int = 200) -> tuple[np.ndarray, np.ndarray] | None:

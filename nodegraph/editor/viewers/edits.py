@@ -121,3 +121,41 @@ def nearest(points: np.ndarray, p: np.ndarray, radius: float) -> int | None:
     d = np.linalg.norm(pts - np.asarray(p, float), axis=1)
     i = int(np.argmin(d))
     return i if d[i] <= radius else None
+
+
+KNOT_LIMIT = 0.95  # nodes/editing/timing_curve.py OFFSET_LIMIT: |offset| of the half-interval
+
+
+def knot_offset(keys: Any, i: int, u: float, limit: float = KNOT_LIMIT) -> float:
+    """The knot offset that puts keyframe i's knot at motion time u: a fraction of the
+    half-interval on the side it moved to (timing_curve: knot = key + offset * half)."""
+    k = np.asarray(keys, float)
+    if not 0 < i < len(k) - 1:
+        return 0.0  # the end keys have no knot to move
+    d = float(u) - k[i]
+    half = 0.5 * ((k[i + 1] - k[i]) if d > 0 else (k[i] - k[i - 1]))
+    return float(np.clip(d / half, -limit, limit)) if half > 0 else 0.0
+
+
+def knot_motion(keys: Any, i: int, offset: float) -> float:
+    """Motion time of keyframe i's knot at an offset (the inverse of knot_offset)."""
+    k = np.asarray(keys, float)
+    half = 0.5 * ((k[i + 1] - k[i]) if offset > 0 else (k[i] - k[i - 1]))
+    return float(k[i] + offset * half)
+
+
+def set_per_key(values: Any, labels: Any, index: int, value: float, n: int,
+                neutral: float = 0.0) -> list[float] | dict[str, float]:
+    """A per-keyframe control (timing knots/eases) with keyframe `index` set: a
+    {keyframe: value} object stays one (keyed by the keyframe's label), else a list of n."""
+    if isinstance(values, dict) and values:
+        label = list(labels)[index] if index < len(list(labels)) else None
+        if label is not None and str(label) != "":
+            out = {str(k): v for k, v in values.items()}
+            out[str(label)] = float(value)
+            return out
+        # an unlabelled key cannot be named in the object form: switch to the list form
+        names = [str(lb) if lb is not None else None for lb in labels]
+        values = [float(values.get(nm, neutral)) if nm is not None else neutral
+                  for nm in names[:n]]
+    return set_list_item(values, index, value, n, neutral)
