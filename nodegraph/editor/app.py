@@ -407,9 +407,11 @@ class Editor:
     def settle(self, frames: int = 2, timeout: float = 60.0) -> None:
         """Finish edits and evaluation, then draw `frames` frames (scripts and shots)."""
         deadline = time.monotonic() + timeout
-        while (self.state.worker.busy or self.state.pending or self.state.eval_wanted) \
-                and time.monotonic() < deadline:
-            self.frame()
+        s = self.state
+        while time.monotonic() < deadline:
+            self.frame()  # first: a frame may itself make an edit (a handle released)
+            if not (s.worker.busy or s.pending or s.eval_wanted):
+                break
             time.sleep(0.005)
         for _ in range(frames):
             self.frame()
