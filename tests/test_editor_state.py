@@ -308,3 +308,21 @@ def test_timing_knot_edits_write_the_knots_param_as_one_undo_step():
     st.evaluate()
     assert g.nodes["retime"].params["knots"] == []
     assert g.value("retime.timing").controls.offsets[1] == 0.0
+
+
+def test_curve_param_edits_keep_points_ordered():
+    assert edits.curve_points([[1, 2], [0, "3"], ["x"]]) == [[0.0, 3.0], [1.0, 2.0]]
+    assert edits.curve_add([]) == [[0.0, 1.0], [1.0, 1.0]]
+    assert edits.curve_add([[0, 1], [0.2, 1], [1, 3]]) == [[0, 1], [0.2, 1], [0.6, 2], [1, 3]]
+    assert edits.curve_add([[0.5, 2]]) == [[0.5, 2.0], [1.5, 2.0]]
+    moved = edits.curve_move([[0, 1], [0.5, 1], [1, 1]], 1, (7.0, 2.0))
+    assert moved == [[0.0, 1.0], [0.999, 2.0], [1.0, 1.0]]  # kept left of its neighbour
+    assert edits.curve_move([[0, 1], [1, 1]], 0, (-0.5, 0.0)) == [[-0.5, 0.0], [1.0, 1.0]]
+    assert edits.curve_remove([[0, 1], [1, 1]], 0) == [[1.0, 1.0]]
+    assert widget_specs.widget_kind(editor_nodes_curve_param()) == "curve"
+
+
+def editor_nodes_curve_param():
+    from nodes.editing.exaggerate import EXAGGERATE
+
+    return EXAGGERATE.param("curve")

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 import dearpygui.dearpygui as dpg
 
 from . import theme
 from .state import EditorState
+from .viewers import edits
 from .viewers.base import Same
 from .widget_specs import WidgetSpec, json_text, specs_for
 
@@ -20,6 +22,9 @@ class InspectorPanel:
         self.widgets: dict[str, int] = {}  # param -> widget
         self._file_dialog: int | None = None
         self._file_param: tuple[str, str] | None = None
+        self.curves: dict[str, CurveHandles] = {}  # curve param -> its plot widget
+        self._curve_drag: CurveHandles | None = None  # written when the mouse is released
+        self.curve_selected: dict[tuple[str, str], int] = {}  # last touched point (rebuilds)
         self._deact = dpg.add_item_handler_registry()
         dpg.add_item_deactivated_after_edit_handler(parent=self._deact, callback=self._committed)
 
@@ -31,7 +36,7 @@ class InspectorPanel:
         nid = self.node()
         self.poll()
         if any(dpg.is_item_active(w) for w in self.widgets.values()) or \
-                getattr(self, "_knob", None) is not None:
+                getattr(self, "_knob", None) is not None or self._curve_drag is not None:
             return  # never rebuild under the user's pointer
         key = None
         if nid is not None:
@@ -46,6 +51,7 @@ class InspectorPanel:
     def _rebuild(self, nid: str | None) -> None:
         dpg.delete_item(self.group, children_only=True)
         self.widgets.clear()
+        self.curves.clear()
         if nid is None:
             dpg.add_text("select a node to edit its parameters", parent=self.group,
                          color=(150, 150, 150))
@@ -114,7 +120,10 @@ class InspectorPanel:
                 w = dpg.add_input_text(default_value=s.value, **kw)
                 if s.kind == "file":
                     dpg.add_button(label="...", user_data=user, callback=self._pick_file)
-        elif s.kind == "multiline" or s.kind in ("json", "curve"):
+        elif s.kind == "curve":
+            self.curves[s.param] = CurveHandles(self, nid, s)
+            w = self.curves[s.param].text  # the points as text too (typed edits)
+        elif s.kind == "multiline" or s.kind == "json":
             text = s.value if s.kind == "multiline" else json_text(s.value)
             kw["width"] = 380
             w = dpg.add_input_text(default_value=text, multiline=True, height=70, tab_input=False,
@@ -160,6 +169,10 @@ class InspectorPanel:
         self._knob = sender  # written once the mouse is released (one undo step per turn)
 
     def poll(self) -> None:
+        drag = self._curve_drag
+        if drag is not None and not dpg.is_mouse_button_down(dpg.mvMouseButton_Left):
+            self._curve_drag = None
+            drag.commit()
         knob = getattr(self, "_knob", None)
         if knob is not None and not dpg.is_mouse_button_down(dpg.mvMouseButton_Left):
             self._knob = None
@@ -187,3 +200,66 @@ class InspectorPanel:
     def _file_chosen(self, sender: Any, app_data: dict[str, Any]) -> None:
         if self._file_param and app_data.get("file_path_name"):
             self.state.set_param(*self._file_param, app_data["file_path_name"])
+
+
+class CurveHandles:
+    """A curve param ([x, y] points) as an implot plot with a draggable point per point,
+    add/remove buttons and the points as text. A drag is written on release (one undo
+    step); every write goes through EditorState.set_param."""
+
+    def __init__(self, panel: InspectorPanel, nid: str, spec: WidgetSpec):
+        self.panel, self.nid, self.param = panel, nid, spec.param
+        self.points = edits.curve_points(spec.value)
+        # the point "remove" takes: the last touched (kept across rebuilds), else the last
+        self.selected = panel.curve_selected.get((nid, spec.param), len(self.points) - 1)
+        p = panel.group
+        dpg.add_text(spec.label, parent=p)
+        with dpg.plot(height=140, width=380, parent=p, no_menus=True,
+                      no_box_select=True) as self.plot:
+            self.x_axis = dpg.add_plot_axis(dpg.mvXAxis, label="t")
+            self.y_axis = dpg.add_plot_axis(dpg.mvYAxis, label="")
+            self.line = dpg.add_line_series([], [], parent=self.y_axis)
+        self.handles = [dpg.add_drag_point(default_value=(x, y), color=(255, 200, 80, 255),
+                                           thickness=3, parent=self.plot, user_data=i,
+                                           callback=self._moved)
+                        for i, (x, y) in enumerate(self.points)]
+        self._redraw()
+        if self.points:
+            xs = [q[0] for q in self.points]
+            ys = [q[1] for q in self.points]
+            pad_x = max(0.1, 0.1 * (max(xs) - min(xs)))
+            pad_y = max(0.25, 0.2 * (max(ys) - min(ys)))
+            dpg.set_axis_limits(self.x_axis, min(xs) - pad_x, max(xs) + pad_x)
+            dpg.set_axis_limits(self.y_axis, min(ys) - pad_y, max(ys) + pad_y)
+        with dpg.group(horizontal=True, parent=p):
+            self.add_button = dpg.add_button(label="add point", callback=self.add)
+            self.remove_button = dpg.add_button(label="remove point", callback=self.remove)
+        self.text = dpg.add_input_text(default_value=json.dumps(self.points), width=380,
+                                       label="", parent=p, user_data=(nid, spec.param),
+                                       hint="[[t, value], ...]")
+
+    def _redraw(self) -> None:
+        dpg.set_value(self.line, [[q[0] for q in self.points], [q[1] for q in self.points]])
+
+    def _moved(self, sender: int, app_data: Any, i: int) -> None:
+        x, y = dpg.get_value(sender)[:2]
+        self.points = edits.curve_move(self.points, i, (x, y))
+        dpg.set_value(sender, tuple(self.points[i]))  # kept between its neighbours
+        self.selected = self.panel.curve_selected[(self.nid, self.param)] = i
+        self._redraw()
+        self.panel._curve_drag = self
+
+    def add(self) -> None:
+        self.write(edits.curve_add(self.points))
+
+    def remove(self) -> None:
+        if self.points:
+            i = min(max(self.selected, 0), len(self.points) - 1)
+            self.panel.curve_selected.pop((self.nid, self.param), None)
+            self.write(edits.curve_remove(self.points, i))
+
+    def commit(self) -> None:
+        self.write(self.points)
+
+    def write(self, points: list[list[float]]) -> None:
+        self.panel.state.set_param(self.nid, self.param, points)

@@ -102,3 +102,14 @@ def add_retime(g, pos: tuple[float, float] = (240, 470)) -> str:
                params={"intervals": 4, "slopes": [1.0, 2.0, 1.0, 1.0]}, pos=(pos[0] + 200, pos[1]))
     g.connect("walk.clip", "retime.clip")
     return "retime"
+
+
+def add_exaggerate(g, pos: tuple[float, float] = (440, 560)) -> str:
+    """editing.exaggerate (a `curve` param) on the walking clip of add_retime: node 'exag'."""
+    from nodes.editing.exaggerate import EXAGGERATE
+
+    if g.registry.get("editing.exaggerate") is None:
+        g.registry.add(EXAGGERATE)
+    g.add_node("editing.exaggerate", "exag", pos=pos)
+    g.connect("walk.clip", "exag.clip")
+    return "exag"

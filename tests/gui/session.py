@@ -11,7 +11,7 @@ from pathlib import Path
 
 import editor_nodes
 import numpy as np
-from common import add_retime, check, frames, near, pixel
+from common import add_exaggerate, add_retime, check, frames, near, pixel
 
 from nodegraph.editor import app, theme
 from nodegraph.editor.state import EditorState
@@ -40,7 +40,7 @@ def script(ed):
     ed.nodes._on_link(None, (src, dst))
     ed.settle()
     check(s.graph.source_of("add.a") == "value.x", "link not made")
-    check(len(ed.nodes.link_items) == 5, f"links drawn: {len(ed.nodes.link_items)}")
+    check(len(ed.nodes.link_items) == 6, f"links drawn: {len(ed.nodes.link_items)}")
     ed.nodes._on_link(None, (ed.nodes.ref_attr["front_video.video"], ed.nodes.ref_attr["add.b"]))
     yield
     check("type mismatch" in s.status.text, f"refusal not explained: {s.status.text}")
@@ -53,6 +53,34 @@ def script(ed):
     ed.settle()
     check(s.graph.value("add.x") == 4.5, f"add.x = {s.graph.value('add.x')}")
     check("evaluated value, add" in s.status.text, f"status: {s.status.text}")
+    # 3b. a curve param's handles: add a point (button), drag it (written on release), remove
+    s.selection = ["exag"]
+    ed.settle()
+    ch = ed.inspector.curves["curve"]
+    check(ch.points == [], f"curve points {ch.points}")
+    dpg.get_item_callback(ch.add_button)()
+    ed.settle()
+    check(s.graph.nodes["exag"].params["curve"] == [[0.0, 1.0], [1.0, 1.0]], "curve add")
+    dpg.get_item_callback(ed.inspector.curves["curve"].add_button)()  # a third, in the middle
+    ed.settle()
+    ch = ed.inspector.curves["curve"]
+    check(len(ch.handles) == 3, f"curve handles {len(ch.handles)}")
+    steps = len(s.graph.history.done)
+    dpg.set_value(ch.handles[1], (2.0, 2.5))  # past its right neighbour: x is kept inside
+    ch._moved(ch.handles[1], None, 1)
+    check(s.graph.nodes["exag"].params["curve"][1] == [0.5, 1.0], "written before release")
+    ed.settle()
+    curve = s.graph.nodes["exag"].params["curve"]
+    check(curve == [[0.0, 1.0], [0.999, 2.5], [1.0, 1.0]], f"dragged curve {curve}")
+    check(len(s.graph.history.done) == steps + 1, "a drag is one undo step")
+    ch = ed.inspector.curves["curve"]
+    ch.remove()  # the point last dragged
+    ed.settle()
+    check(s.graph.nodes["exag"].params["curve"] == [[0.0, 1.0], [1.0, 1.0]], "curve remove")
+    s.undo()
+    ed.settle()
+    check(len(ed.inspector.curves["curve"].handles) == 3, "undo remove")
+    check(s.graph.value("exag.clip") is not None, f"exag: {s.node_view('exag').error}")
     # 4. draw a segment in the trace viewer (the panel's commit path; gestures.py drags)
     s.selection = ["trace"]
     s.follow_selection()
@@ -139,6 +167,7 @@ def main() -> int:
     OUT.mkdir(parents=True, exist_ok=True)
     g = editor_nodes.sample_graph()
     add_retime(g)
+    add_exaggerate(g)
     st = EditorState(g)
     rc = app.run(st, size=(1280, 780), script=script)
     doc = json.loads((OUT / "session.graph.json").read_text())
@@ -146,6 +175,7 @@ def main() -> int:
     check(["value.x", "add.a"] in doc["links"], "saved link")
     check(doc["nodes"]["value"]["params"]["value"] == 4.5, "saved param")
     check(doc["nodes"]["timing"]["params"]["slopes"] == [1.0, 2.0, 1.0], "saved slopes")
+    check(len(doc["nodes"]["exag"]["params"]["curve"]) == 3, "saved curve")
     check(doc["nodes"]["retime"]["params"]["knots"] == [0.0, 0.5, 0.0, 0.0, 0.0], "saved knots")
     key12 = next(k for k in doc["nodes"]["trace"]["params"]["trace"]["keyframes"]
                  if k["frame"] == 12)

@@ -34,6 +34,7 @@ class CurvesPanel:
         self.knots: list[int] = []  # knot drag points, one per inner keyframe
         self.plot_data: data.TimingPlot | None = None
         self.knot_dragged: dict[int, float] = {}  # keyframe -> knot offset being dragged
+        self.knot_labels: dict[int, int] = {}  # keyframe -> annotation following its box
         with dpg.group(parent=parent):
             with dpg.group(horizontal=True):
                 self.title = dpg.add_text("curves: select a clip or timing node",
@@ -63,6 +64,7 @@ class CurvesPanel:
                 dpg.delete_item(item)
         self.handles, self.handle_base, self.dragged = [], [], {}
         self.knots, self.knot_dragged, self.plot_data = [], {}, None
+        self.knot_labels = {}
 
     def _rebuild(self, value: Any) -> None:
         self._clear()
@@ -92,18 +94,21 @@ class CurvesPanel:
                 n += 1
 
     def _timing(self, tp: data.TimingPlot) -> None:
-        dpg.set_value(self.title, f"curves: {self.node} timing (drag the slope handles)")
+        movable = self._has_param(KNOTS) and tp.keys is not None and \
+            len(tp.keys) == len(tp.knot_t)
+        what = "slope handles and knot boxes" if movable else "slope handles"
+        dpg.set_value(self.title, f"curves: {self.node} timing (drag the {what})")
         dpg.configure_item(self.y_axis, label="motion seconds")
         dpg.add_line_series(tp.t.tolist(), tp.u.tolist(), label="timing u(t)", parent=self.y_axis)
-        dpg.add_scatter_series(tp.knot_t.tolist(), tp.knot_u.tolist(), label="keyframe knots",
-                               parent=self.y_axis)
+        fixed = [i for i in range(len(tp.knot_t)) if not movable or i in (0, len(tp.knot_t) - 1)]
+        # the movable knots are drawn by their drag points (a scatter would hide them)
+        dpg.add_scatter_series(tp.knot_t[fixed].tolist(), tp.knot_u[fixed].tolist(),
+                               label="keyframe knots", parent=self.y_axis)
         ticks_t = np.zeros_like(tp.ticks)
         dpg.add_scatter_series(ticks_t.tolist(), tp.ticks.tolist(), label="spacing",
                                parent=self.y_axis)
         labels = list(tp.labels) + [""] * len(tp.knot_t)
         self.plot_data = tp
-        movable = self._has_param(KNOTS) and tp.keys is not None and \
-            len(tp.keys) == len(tp.knot_t)
         for i, (t, u) in enumerate(zip(tp.knot_t, tp.knot_u, strict=True)):
             name = f"key {labels[i] or i}"
             if movable and 0 < i < len(tp.knot_t) - 1:
@@ -112,6 +117,10 @@ class CurvesPanel:
                                        parent=self.plot, user_data=i, callback=self._knot_moved)
                 self.knots.append(k)
                 self.handles.append(k)
+                self.knot_labels[i] = dpg.add_plot_annotation(
+                    label=name, default_value=(float(t), float(u)), offset=(0, -16),
+                    color=(60, 90, 120, 255), parent=self.plot)  # drag points show no label
+                self.handles.append(self.knot_labels[i])
                 continue
             self.handles.append(dpg.add_plot_annotation(
                 label=name, default_value=(float(t), float(u)), offset=(0, -14),
@@ -144,7 +153,10 @@ class CurvesPanel:
         u = float(dpg.get_value(sender)[1])
         off = edits.knot_offset(tp.keys, i, u)
         u = edits.knot_motion(tp.keys, i, off)
-        dpg.set_value(sender, (float(np.interp(u, tp.u, tp.t)), u))
+        pos = (float(np.interp(u, tp.u, tp.t)), u)
+        dpg.set_value(sender, pos)
+        if i in self.knot_labels:
+            dpg.set_value(self.knot_labels[i], pos)
         self.knot_dragged[i] = off
 
     def _handle_moved(self, sender: int, app_data: Any, i: int) -> None:
