@@ -108,9 +108,22 @@ class Editor:
         self._palette_window()
         self._dialogs()
         self._font()
+        self._fill_theme()
         dpg.set_primary_window(self.window, True)
         dpg.setup_dearpygui()
         dpg.show_viewport()
+
+    def _fill_theme(self) -> None:
+        """No opaque backgrounds drawn over the main window's: Mesa's llvmpipe spends ~80% of
+        the editor's CPU filling pixels (perf), and the child windows and the node editor's
+        canvas each filled their area again on every frame (~10 ms/frame at 1600x900)."""
+        dpg = self.dpg
+        with dpg.theme() as fill:
+            with dpg.theme_component(dpg.mvAll):
+                dpg.add_theme_color(dpg.mvThemeCol_ChildBg, (0, 0, 0, 0))
+                dpg.add_theme_color(dpg.mvNodeCol_GridBackground, (0, 0, 0, 0),
+                                    category=dpg.mvThemeCat_Nodes)
+        dpg.bind_theme(fill)
 
     def _font(self) -> None:
         """DejaVu Sans Mono (shipped with matplotlib) for the Greek of the docs (λ, β, α)."""

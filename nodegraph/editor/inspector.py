@@ -18,7 +18,7 @@ class InspectorPanel:
     def __init__(self, state: EditorState, parent: int | str):
         self.state = state
         self.group = dpg.add_group(parent=parent)
-        self._shown: Any = None
+        self._shown: Any = ()  # not None: "no node selected" must be drawn too
         self.widgets: dict[str, int] = {}  # param -> widget
         self._file_dialog: int | None = None
         self._file_param: tuple[str, str] | None = None

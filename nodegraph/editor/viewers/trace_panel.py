@@ -18,9 +18,11 @@ from ..state import EditorState
 from . import data, edits
 from .base import Drag, Same, inside, local_mouse, output_of_type
 
-TEX_W, TEX_H = 400, 300  # each view's texture (frames are downscaled into it)
+TEX_W, TEX_H = 320, 240  # each view's texture (frames are downscaled into it): about its
+# size on screen at 1600x900 (≈312x234), so no texel is uploaded that is not seen
 PICK_PX = 9.0
-FRAME_CACHE = 96  # downscaled frames kept for scrubbing (~0.5 MB each)
+BACKGROUND = (0.12, 0.12, 0.14)  # texture outside the frame
+FRAME_CACHE = 96  # downscaled frames kept for scrubbing (~0.23 MB each)
 
 
 class TracePanel:
@@ -32,8 +34,10 @@ class TracePanel:
         self.views: list[str] = ["front", "side"]
         self._img_key: Any = None
         with dpg.texture_registry():
-            self.tex_data = [np.zeros(TEX_W * TEX_H * 4, np.float32) for _ in range(2)]
-            self.textures = [dpg.add_raw_texture(TEX_W, TEX_H, d, format=dpg.mvFormat_Float_rgba)
+            # raw RGB: DPG uploads a raw texture on every frame, straight from this array (no
+            # copy on a new frame, which scrubbing makes every frame); RGB is 3/4 of RGBA
+            self.tex_data = [np.zeros(TEX_W * TEX_H * 3, np.float32) for _ in range(2)]
+            self.textures = [dpg.add_raw_texture(TEX_W, TEX_H, d, format=dpg.mvFormat_Float_rgb)
                              for d in self.tex_data]
         with dpg.group(parent=parent):
             with dpg.group(horizontal=True):
@@ -59,7 +63,7 @@ class TracePanel:
         self._videos_for: Any = None
         self._controls: Any = None
         self.videos: dict[str, Any] = {}
-        # RGBA8 frames by (source, frame); each entry keeps its source alive
+        # RGB8 frames by (source, frame); each entry keeps its source alive
         self._frames: OrderedDict[tuple[int, int], tuple[Any, np.ndarray]] = OrderedDict()
 
     # --- geometry ------------------------------------------------------------------------
@@ -203,17 +207,16 @@ class TracePanel:
             return
         self._img_key = key
         for i, view in enumerate(self.views[:2]):
-            buf = self.tex_data[i].reshape(TEX_H, TEX_W, 4)
-            buf[:] = (0.12, 0.12, 0.14, 1.0)
-            rgba = self._small_frame(vids.get(view), self.state.frame)
-            self.content_size[i] = (rgba.shape[1], rgba.shape[0]) if rgba is not None else (
-                TEX_W, TEX_H)
-            if rgba is not None:  # in place: DPG reads this array, no copy
-                np.multiply(rgba, 1 / 255, out=buf[: rgba.shape[0], : rgba.shape[1]],
-                            casting="unsafe")
+            buf = self.tex_data[i].reshape(TEX_H, TEX_W, 3)
+            rgb = self._small_frame(vids.get(view), self.state.frame)
+            h, w = rgb.shape[:2] if rgb is not None else (0, 0)
+            self.content_size[i] = (w, h) if rgb is not None else (TEX_W, TEX_H)
+            buf[h:], buf[:h, w:] = BACKGROUND, BACKGROUND  # only the part the frame leaves
+            if rgb is not None:  # in place: DPG reads this array, no copy
+                np.multiply(rgb, 1 / 255, out=buf[:h, :w], casting="unsafe")
 
     def _small_frame(self, video: Any, frame: int) -> np.ndarray | None:
-        """The frame downscaled into the texture, as RGBA8; recent frames are kept."""
+        """The frame downscaled into the texture, as RGB8; recent frames are kept."""
         key = (id(video), frame)
         hit = self._frames.get(key)
         if hit is not None and hit[0] is video:  # the entry keeps its source alive
@@ -228,11 +231,11 @@ class TracePanel:
                            interpolation=cv2.INTER_LINEAR)  # fast; frames only shrink ~2x
         if small.ndim == 2:
             small = cv2.cvtColor(small, cv2.COLOR_GRAY2BGR)
-        rgba = cv2.cvtColor(small, cv2.COLOR_BGR2RGBA)
-        self._frames[key] = (video, rgba)
+        rgb = cv2.cvtColor(small, cv2.COLOR_BGR2RGB)
+        self._frames[key] = (video, rgb)
         while len(self._frames) > FRAME_CACHE:
             self._frames.popitem(last=False)
-        return rgba
+        return rgb
 
     def _current_key(self) -> Any:
         return self.keys().get(self.state.frame)
@@ -246,8 +249,10 @@ class TracePanel:
         dpg.delete_item(dl, children_only=True)
         for i, view in enumerate(self.views[:2]):
             ox, oy = self._view_origin(i)
+            cw, ch = self.content_size[i]  # only the frame's part: no fill of the padding
             dpg.draw_image(self.textures[i], (ox, oy),
-                           (ox + TEX_W * self.scale, oy + TEX_H * self.scale), parent=dl)
+                           (ox + cw * self.scale, oy + ch * self.scale),
+                           uv_max=(cw / TEX_W, ch / TEX_H), parent=dl)
             dpg.draw_text((ox + 4, oy + 2), view, size=14, parent=dl)
             prev = self._previous_key()
             if prev is not None:

@@ -6,6 +6,7 @@ param (thesis §3: "manually rotating them with the mouse"), so it is undoable."
 
 from __future__ import annotations
 
+import functools
 import time
 from typing import Any
 
@@ -125,10 +126,7 @@ class View3DPanel:
         if view != self._grid_view:  # the floor only changes with the camera
             self._grid_view = view
             dpg.delete_item(self.grid_layer, children_only=True)
-            w, h = self.size
-            dpg.draw_rectangle((0, 0), (w, h), color=(30, 30, 36), fill=(30, 30, 36),
-                               parent=self.grid_layer)
-            self._draw_grid()
+            self._draw_grid()  # on the window's background: no fill of its own (llvmpipe)
         dl = self.fig_layer
         dpg.delete_item(dl, children_only=True)
         w, h = self.size
@@ -148,8 +146,7 @@ class View3DPanel:
             if ghosts[2]:
                 step = max(1, len(fig.frames) // 12)
                 for k in range(0, len(fig.frames), step):
-                    self._draw_figure(fig.positions[k], (150, 170, 220, 60), 1.5, False,
-                                      self.ghost_layer)
+                    self._draw_ghost(fig.positions[k])
         self._draw_figure(fig.positions[cur], (235, 235, 240, 255), 4.0, True, self.fig_layer)
         label = f"frame {fig.frames[cur]}  ({cur + 1}/{len(fig.frames)})"
         if self.limb is not None and fig.names:
@@ -180,6 +177,16 @@ class View3DPanel:
                     world = np.column_stack([pts[:, 0], np.zeros(len(pts)), pts[:, 1]])
                     for p in self.orbit.project(world, self.size)[0]:
                         dpg.draw_circle(p, 4, color=(120, 220, 160), parent=self.fig_layer)
+
+    def _draw_ghost(self, pos: np.ndarray) -> None:
+        """One exposure as a polyline per bone chain: a third of the draw items of one line
+        per bone, and DPG's cost per frame goes with the item count (measured)."""
+        fig = self.figure
+        uv, z = self.orbit.project(pos, self.size)
+        for chain in bone_chains(tuple(fig.parents)):
+            if np.all(z[chain] > 0.05):
+                dpg.draw_polyline(uv[chain].tolist(), color=(150, 170, 220, 60), thickness=1.5,
+                                  parent=self.ghost_layer)
 
     def _draw_figure(self, pos: np.ndarray, colour: tuple, thick: float, joints: bool,
                      layer: int) -> None:
@@ -253,3 +260,26 @@ class View3DPanel:
         new = edits.set_override(old, frame, joint, prev + [0.5 * dx, 0.5 * dy, 0.0])
         self.state.set_param(owner, OVERRIDES, new)
         self.state.say(f"rotated {joint} at frame {frame} (override on {owner})")
+
+
+@functools.lru_cache(maxsize=8)
+def bone_chains(parents: tuple[int, ...]) -> list[list[int]]:
+    """The skeleton's bones as chains of joints (each bone in exactly one chain): a chain
+    follows a joint's first child; every other child starts a chain at the joint."""
+    kids: dict[int, list[int]] = {i: [] for i in range(len(parents))}
+    for j, p in enumerate(parents):
+        if p >= 0:
+            kids[p].append(j)
+    out: list[list[int]] = []
+    stack = [[r] for r, p in enumerate(parents) if p < 0]
+    while stack:
+        chain = stack.pop()
+        j = chain[-1]
+        while kids[j]:
+            first, *rest = kids[j]
+            stack.extend([j, c] for c in rest)
+            chain.append(first)
+            j = first
+        if len(chain) > 1:
+            out.append(chain)
+    return out
