@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import editor_nodes
-from common import check, drag, frames, screen_xy, wait, xdo
+from common import add_retime, check, drag, frames, screen_xy, wait, xdo
 
 from nodegraph.editor import app
 from nodegraph.editor.state import EditorState
@@ -75,6 +75,21 @@ def script(ed):
     ed.settle()
     slopes = s.graph.value("timing.timing").slopes
     check(slopes[1] > 1.2 and slopes[0] == 1.0, f"slopes after handle drag {slopes}")
+    # 3b. drag a knot box of the real timing curve up the curve (towards its next key)
+    s.selection = ["retime"]
+    s.follow_selection()
+    ed.settle()
+    yield from wait(ed, 0.3)
+    k = ed.curves.knot_items()[0]  # keyframe 1 at motion 0.5 s; the next key is at 1.0 s
+    x, y = dpg.get_value(k)[:2]
+    yield from plot_point_on_screen(ed, ed.curves.plot, x, y)
+    sx, sy = ed.found
+    yield from plot_point_on_screen(ed, ed.curves.plot, x, y + 0.12)
+    yield from drag(ed, (sx, sy), (sx, ed.found[1]), steps=6)
+    ed.settle()
+    off = s.graph.value("retime.timing").controls.offsets
+    check(0.2 < off[1] <= 0.95 and off[2] == 0.0, f"knot offsets after drag {off}")
+    check(len(s.graph.nodes["retime"].params["knots"]) == 5, "knots param not written")
     # 4. click a limb in the 3D view
     s.selection = ["solve"]
     s.follow_selection()
@@ -141,6 +156,7 @@ def main() -> int:
     g = editor_nodes.sample_graph()
     g.add_node("test.value", "value", pos=(640, 10))
     g.add_node("test.add", "add", pos=(640, 130))
+    add_retime(g)
     return app.run(EditorState(g), size=(1280, 780), script=script)
 
 
