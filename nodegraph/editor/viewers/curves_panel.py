@@ -21,6 +21,7 @@ SLOPES = "slopes"
 KNOTS = "knots"
 KNOT_COLOUR = (120, 200, 255, 255)
 MAX_SERIES = 9
+MAX_LABELS = 12  # keyframe labels on the timing plot (a long clip has a key per few frames)
 
 
 class CurvesPanel:
@@ -109,6 +110,7 @@ class CurvesPanel:
                                parent=self.y_axis)
         labels = list(tp.labels) + [""] * len(tp.knot_t)
         self.plot_data = tp
+        every = -(-len(tp.knot_t) // MAX_LABELS)  # a label per `every` keys: no pile-up
         for i, (t, u) in enumerate(zip(tp.knot_t, tp.knot_u, strict=True)):
             name = f"key {labels[i] or i}"
             if movable and 0 < i < len(tp.knot_t) - 1:
@@ -117,10 +119,11 @@ class CurvesPanel:
                                        parent=self.plot, user_data=i, callback=self._knot_moved)
                 self.knots.append(k)
                 self.handles.append(k)
-                self.knot_labels[i] = dpg.add_plot_annotation(
-                    label=name, default_value=(float(t), float(u)), offset=(0, -16),
-                    color=(60, 90, 120, 255), parent=self.plot)  # drag points show no label
-                self.handles.append(self.knot_labels[i])
+                if i % every == 0:  # drag points show no label of their own
+                    self.knot_labels[i] = dpg.add_plot_annotation(
+                        label=name, default_value=(float(t), float(u)), offset=(0, -16),
+                        color=(60, 90, 120, 255), parent=self.plot)
+                    self.handles.append(self.knot_labels[i])
                 continue
             self.handles.append(dpg.add_plot_annotation(
                 label=name, default_value=(float(t), float(u)), offset=(0, -14),
