@@ -13,6 +13,7 @@ from scipy.spatial.transform import Rotation
 
 from nodes.anim import Clip, Pose, humanoid17, quats_to_euler, unwrap_degrees
 from nodes.anim.trace import TraceKey
+from nodes.rotoscope.sample_motions import leg_ik
 from nodes.rotoscope.single_view import PLANES
 
 STRIDE = 1.2  # metres per cycle (two steps)
@@ -49,12 +50,7 @@ def planted(phase: np.ndarray, offset: float) -> np.ndarray:
 
 def leg_angles(hip: np.ndarray, ankle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """World X-rotations (thigh, shin) reaching the ankle, knee forward."""
-    d = ankle - hip
-    dist = np.linalg.norm(d[:, 1:], axis=1)
-    theta_d = np.arctan2(-d[:, 2], -d[:, 1])
-    a = np.arccos(np.clip((THIGH**2 + dist**2 - SHIN**2) / (2 * THIGH * dist), -1, 1))
-    b = np.arccos(np.clip((SHIN**2 + dist**2 - THIGH**2) / (2 * SHIN * dist), -1, 1))
-    return theta_d - a, theta_d + b
+    return leg_ik(hip, ankle, THIGH, SHIN)
 
 
 def rx(angles: np.ndarray) -> Rotation:

@@ -55,7 +55,7 @@ def _rx(angles: np.ndarray) -> Rotation:
     return Rotation.from_rotvec(np.outer(angles, [1.0, 0.0, 0.0]))
 
 
-def _leg_ik(hip: np.ndarray, ankle: np.ndarray, thigh: float, shin: float
+def leg_ik(hip: np.ndarray, ankle: np.ndarray, thigh: float, shin: float
             ) -> tuple[np.ndarray, np.ndarray]:
     """World X-rotations (thigh, shin) of a two-link leg reaching the ankle, knee forward."""
     d = ankle - hip
@@ -99,7 +99,7 @@ def walk_motion(times: np.ndarray, skeleton: Skeleton | None = None
         hip = root + hips.apply(sk.offsets[up])
         z, h = _foot_track(phase, offset)
         ankle = np.stack([hip[:, 0], h, z], axis=1)
-        thigh, shin = _leg_ik(hip, ankle, float(np.linalg.norm(sk.offsets[low])),
+        thigh, shin = leg_ik(hip, ankle, float(np.linalg.norm(sk.offsets[low])),
                               float(np.linalg.norm(sk.offsets[foot])))
         quats[:, up] = (hips.inv() * _rx(thigh)).as_quat()
         quats[:, low] = (_rx(thigh).inv() * _rx(shin)).as_quat()
