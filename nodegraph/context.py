@@ -11,6 +11,12 @@ from .errors import Cancelled
 ProgressFn = Callable[[str, int, int, str], None]  # (node id, done, total, message)
 
 
+def resolve_path(base_dir: Path, path: str | Path) -> Path:
+    """`~` expanded; a relative path taken from `base_dir` (the graph file's folder)."""
+    p = Path(path).expanduser()
+    return p if p.is_absolute() else (base_dir / p).resolve()
+
+
 class CancelToken:
     """Set from any thread (the editor's Cancel button); checked by nodes as they report."""
 
@@ -39,8 +45,7 @@ class Context:
 
     def resolve(self, path: str | Path) -> Path:
         """A path from a param, relative to the graph file's folder."""
-        p = Path(path).expanduser()
-        return p if p.is_absolute() else (self.base_dir / p)
+        return resolve_path(self.base_dir, path)
 
     def check_cancelled(self) -> None:
         if self._cancel is not None and self._cancel.cancelled:

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from .context import CancelToken, Context, ProgressFn
+from .context import CancelToken, Context, ProgressFn, resolve_path
 from .declare import NodeType
 from .errors import Cancelled, EvaluationError, NodeError, NodeFailure
 from .hashing import safe_hash, value_hash
@@ -286,8 +286,7 @@ class Evaluator:
         params = dict(node.params)
         for p in nt.params:
             if p.type == "path" and params.get(p.name):
-                params[p.name] = str((self.g.base_dir / params[p.name]).resolve()
-                                     if not _is_abs(params[p.name]) else params[p.name])
+                params[p.name] = str(resolve_path(self.g.base_dir, params[p.name]))
         return params
 
     def _gather(self, node: NodeInstance, nt: NodeType) -> tuple[dict[str, Any], dict[str, bytes]]:
@@ -429,8 +428,3 @@ def _combine(*parts: bytes) -> bytes:
         h.update(p)
     return h.digest()
 
-
-def _is_abs(path: str) -> bool:
-    from pathlib import Path
-
-    return Path(path).expanduser().is_absolute()

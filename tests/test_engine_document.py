@@ -214,3 +214,15 @@ def test_fuzzed_bytes_raise_only_graph_format_error(data):
         parse_document(data)
     except GraphFormatError:
         pass
+
+
+def test_home_relative_paths_are_expanded(tmp_path, engine_registry, monkeypatch):
+    from nodegraph import NodeType, Output, Param
+
+    monkeypatch.setenv("HOME", str(tmp_path))
+    engine_registry.add(NodeType("test.home", "test", "path", outputs=(Output("out", "str"),),
+                                 params=(Param("file", "path", ""),),
+                                 compute=lambda c, i, p: {"out": p["file"]}))
+    g = Graph(engine_registry, base_dir=tmp_path / "graphs")
+    g.add_node("test.home", "h", {"file": "~/shots/a.json"})
+    assert g.evaluate("h.out") == str(tmp_path / "shots" / "a.json")
