@@ -21,40 +21,26 @@ import argparse
 import json
 import sys
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
 
-from nodes.anim.bvh import read_bvh  # noqa: E402
+from mocap_walks import CLIPS, load  # noqa: E402
+
 from nodes.anim.motion import forward_kinematics  # noqa: E402
 from nodes.anim.trace import TraceKey  # noqa: E402
 from nodes.rotoscope.constrained import ConstrainedParams, constrained_solve  # noqa: E402
 from nodes.rotoscope.joint_merge import merge_keys  # noqa: E402
 from nodes.rotoscope.rig import ideal_trace_key, two_view_rig  # noqa: E402
-from nodes.rotoscope.skeleton_source import traceable_mapping  # noqa: E402
 from nodes.rotoscope.solve import solve_keys  # noqa: E402
 from nodes.rotoscope.triangulate import triangulate_keys  # noqa: E402
 
-MOCAP = ROOT.parent / "shared" / "data" / "mocap"
-CLIPS = {"walk_05_01": 0.056444, "walk_02_01": 0.01}  # metres per file unit
 METHODS = ("analytic", "merged", "constrained", "temporal")
 TEMPORAL = 1.0
-
-
-def load(name: str, step: int = 12):
-    """Skeleton, roots (K, 3) and quats (K, J, 4) every `step` frames, path centred."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        sk, clip = read_bvh(MOCAP / f"{name}.bvh", scale=CLIPS[name])
-    sk, clip, _ = traceable_mapping(sk, clip)
-    idx = np.arange(0, clip.n_frames, step)
-    roots = clip.root[idx].copy()
-    roots[:, [0, 2]] -= (roots[:, [0, 2]].max(0) + roots[:, [0, 2]].min(0)) / 2
-    return sk, idx, roots, clip.quats[idx]
 
 
 def noisy_keys(rig, sk, frames, roots, quats, sigma: float, seed: int) -> list[TraceKey]:

@@ -17,14 +17,18 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")  # as Dask's workers do: one BLAS thread per process
 
 import argparse  # noqa: E402
-import csv  # noqa: E402
 import json  # noqa: E402
 import logging  # noqa: E402
 import statistics  # noqa: E402
+import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from shots_csv import write_shots  # noqa: E402
 
 from nodegraph import Graph  # noqa: E402
 from nodegraph.batch.runner import BatchOptions, BatchReport, run_batch  # noqa: E402
@@ -44,16 +48,6 @@ VARIANTS = [{}, {"path.points": "[[0, 0], [0, 3], [2, 5]]", "hip_sway.factor": "
 
 def walk_shots(n: int) -> dict[str, dict[str, str]]:
     return {f"w{i}": VARIANTS[i % len(VARIANTS)] for i in range(n)}
-
-
-def write_shots(path: Path, shots: dict[str, dict[str, str]]) -> Path:
-    cols = sorted({c for o in shots.values() for c in o})
-    with open(path, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(["shot", *cols])
-        for name, o in shots.items():
-            w.writerow([name, *(o.get(c, "") for c in cols)])
-    return path
 
 
 def in_process_loop(shots: dict[str, dict[str, str]], out: Path) -> float:

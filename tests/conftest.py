@@ -16,3 +16,17 @@ def engine_registry():
     engine_nodes.CALLS.clear()
     engine_nodes.KEY_CALLS.clear()
     return engine_nodes.registry()
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A local Dask cluster of 2 worker processes, one per test module that asks for it."""
+    distributed = pytest.importorskip("distributed")
+    import logging
+
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, silence_logs=logging.ERROR)
+    c = distributed.Client(cluster)
+    yield c
+    c.close()
+    cluster.close()

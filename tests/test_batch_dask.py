@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import pytest
 import test_batch_pack as pack
 
 from nodegraph import Graph, Registry
@@ -16,19 +15,6 @@ from nodegraph.cli import apply_sets
 
 TESTS = str(Path(__file__).parent)
 PACK = "test_batch_pack:register"
-
-
-@pytest.fixture(scope="module")
-def client():
-    distributed = pytest.importorskip("distributed")
-    import logging
-
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.ERROR)
-    c = distributed.Client(cluster)
-    yield c
-    c.close()
-    cluster.close()
 
 
 def _template(tmp_path: Path, work: int = 0) -> Path:

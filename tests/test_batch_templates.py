@@ -3,12 +3,11 @@ processes shared by the module), against sequential `rotograph run`s of the same
 
 from __future__ import annotations
 
-import csv
 import json
-import logging
 from pathlib import Path
 
 import pytest
+from shots_csv import write_shots
 
 from nodegraph import Graph
 from nodegraph.batch import codec, tasks
@@ -35,16 +34,6 @@ UPSTREAM = ("trace", "foreshorten", "solve2d", "velocity", "interpolate", "path"
 WRITERS = ("footprints", "timing", "hip_sway", "bvh", "gltf", "preview")
 
 
-def write_shots(path: Path, shots: dict[str, dict[str, str]]) -> Path:
-    cols = sorted({c for o in shots.values() for c in o})
-    with open(path, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(["shot", *cols])
-        for name, o in shots.items():
-            w.writerow([name, *(o.get(c, "") for c in cols)])
-    return path
-
-
 def sequential_run(out: Path, overrides: dict[str, str], extra: tuple[str, ...] = ()) -> Path:
     """`rotograph run walk_cycle.graph.json --set ... --out OUT`, in this process."""
     sets = [*COMMON, *extra, *(f"{k}={v}" for k, v in overrides.items())]
@@ -57,17 +46,6 @@ def files_of(folder: Path) -> dict[str, bytes]:
     # The export nodes' ownership record holds write times; everything else must match.
     return {p.name: p.read_bytes() for p in sorted(folder.iterdir())
             if p.is_file() and p.name != ".rotograph-outputs.json"}
-
-
-@pytest.fixture(scope="module")
-def client():
-    distributed = pytest.importorskip("distributed")
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.ERROR)
-    c = distributed.Client(cluster)
-    yield c
-    c.close()
-    cluster.close()
 
 
 @pytest.fixture(scope="module")

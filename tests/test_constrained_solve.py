@@ -3,11 +3,9 @@ noise on real mocap, bone lengths exact, hand-entered twists and hand-set joints
 
 from __future__ import annotations
 
-import warnings
-from pathlib import Path
-
 import numpy as np
 import pytest
+from mocap_walks import CLIPS, load  # noqa: F401  (the other constrained tests import load here)
 from scipy.spatial.transform import Rotation
 
 from nodes.anim.motion import HAND_SET, Pose, forward_kinematics
@@ -17,25 +15,8 @@ from nodes.rotoscope.bounding_volume import place_root
 from nodes.rotoscope.constrained import ConstrainedParams, constrained_solve
 from nodes.rotoscope.joint_merge import merge_keys
 from nodes.rotoscope.rig import ideal_trace_key, two_view_rig
-from nodes.rotoscope.skeleton_source import traceable_mapping
 from nodes.rotoscope.solve import link_twists, solve_keys
 from nodes.rotoscope.triangulate import triangulate_keys
-
-MOCAP = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
-CLIPS = {"walk_05_01": 0.056444, "walk_02_01": 0.01}
-
-
-def load(name: str, step: int = 12):
-    from nodes.anim.bvh import read_bvh
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        sk, clip = read_bvh(MOCAP / f"{name}.bvh", scale=CLIPS[name])
-    sk, clip, _ = traceable_mapping(sk, clip)
-    idx = np.arange(0, clip.n_frames, step)
-    roots = clip.root[idx].copy()
-    roots[:, [0, 2]] -= (roots[:, [0, 2]].max(0) + roots[:, [0, 2]].min(0)) / 2
-    return sk, idx, roots, clip.quats[idx]
 
 
 def noisy(rig, sk, frames, roots, quats, sigma: float, seed: int = 0, px_per_m: float = 1.0):
