@@ -80,7 +80,8 @@ def test_missing_link_stays_at_rest_and_twist_is_hand_set():
     ref_pos, ref_tips = pose_points(pose)
     arm = skel.index("LeftArm")
     d, ref = tips[arm] - pos[arm], ref_tips[arm] - ref_pos[arm]
-    assert np.degrees(np.arccos(d @ ref / np.linalg.norm(d) / np.linalg.norm(ref))) < 1e-6
+    # atan2 of |a×b| and a·b: exact near zero, where arccos of a rounded cosine (1 + 1 ulp) is NaN
+    assert np.degrees(np.arctan2(np.linalg.norm(np.cross(d, ref)), d @ ref)) < 1e-6
 
 
 def planar_pose(axis: np.ndarray, rng: np.random.Generator, second: np.ndarray | None = None,
