@@ -119,12 +119,12 @@ def plot_channels(before: Clip, after: Clip, mask: np.ndarray, path: str | os.Pa
 def plot_fine_tune(result: FineTuneResult, before: Clip, timing: TimingCurve,
                    path: str | os.PathLike, max_channels: int = 4) -> Path:
     """The channels with the largest peak loss: keys, plain B-spline, fine-tuned curve."""
-    from .fine_tune import _flat, channel_names
+    from nodes.anim.channels import channel_names, flat_channels
 
     rows = sorted(result.report["channels"], key=lambda r: -r["lost_before"])[:max_channels]
     fig = _figure(10, 2.6 * max(len(rows), 1))
     names = channel_names(before.skeleton)
-    fb, fa = _flat(before), _flat(result.clip)
+    fb, fa = flat_channels(before), flat_channels(result.clip)
     frames_out = timing.source_frames(before.times)
     key_frames = np.asarray(result.report["key_frames"])
     for i, row in enumerate(rows or [None]):

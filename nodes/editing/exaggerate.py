@@ -16,8 +16,7 @@ from scipy.interpolate import PchipInterpolator
 
 from nodegraph import Context, Input, NodeError, NodeType, Output, Param
 from nodes.anim import Clip
-
-from .fine_tune import select_joints
+from nodes.anim.channels import select_joints
 
 AXES = ("x", "y", "z", "all")
 CENTRES = ("mean", "zero", "rest")

@@ -15,39 +15,18 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from fnmatch import fnmatchcase
 
 import numpy as np
 
 from nodegraph import Context, Input, NodeError, NodeType, Output, Param
 from nodes.anim import Clip, PoseSet, Skeleton
+from nodes.anim.channels import channel_names, flat_channels, select_joints
 
 from .interpolate import bspline_design, bspline_of_keys, pose_values
 from .timing_curve import TimingCurve
 
 MODES = ("peaks", "keyframes", "all")
-ROOT_NAMES = ("Xposition", "Yposition", "Zposition")
 ROOT_SCALE = 0.01  # min_loss is in degrees; for root translation read it as centimetres
-
-
-def channel_names(skeleton: Skeleton) -> list[str]:
-    """Names of the 3 + 3J columns of pose_values: root then joint.axis in channel order."""
-    names = list(ROOT_NAMES)
-    for j in skeleton.joints:
-        names.extend(f"{j.name}.{a}" for a in j.order.upper())
-    return names
-
-
-def select_joints(skeleton: Skeleton, spec: str) -> list[int]:
-    """Joint indices named by a comma-separated list of names or glob patterns ("" = all)."""
-    pats = [p.strip() for p in spec.split(",") if p.strip()]
-    if not pats:
-        return list(range(len(skeleton)))
-    out = [i for i, n in enumerate(skeleton.names) if any(fnmatchcase(n, p) for p in pats)]
-    for p in pats:
-        if not any(fnmatchcase(n, p) for n in skeleton.names):
-            raise ValueError(f"no joint matches {p!r} (joints: {', '.join(skeleton.names)})")
-    return out
 
 
 def peak_keys(values: np.ndarray, miss: np.ndarray, min_loss: float) -> np.ndarray:
@@ -153,8 +132,8 @@ def _report(skeleton: Skeleton, frames: np.ndarray, V: np.ndarray, M: np.ndarray
     """Per channel: how far the curve passed from its chosen keys, before and after, and
     its sampled range against the keyed range."""
     names = channel_names(skeleton)
-    flat_b = _flat(before)
-    flat_a = _flat(after)
+    flat_b = flat_channels(before)
+    flat_a = flat_channels(after)
     rows = []
     tot_b = tot_a = 0.0
     for c, idx in sorted(chosen.items()):
@@ -172,10 +151,6 @@ def _report(skeleton: Skeleton, frames: np.ndarray, V: np.ndarray, M: np.ndarray
     restored = 1.0 - tot_a / tot_b if tot_b > 0 else 1.0
     return {"mode": mode, "key_frames": frames.tolist(), "channels": rows, "restored": restored,
             "lost_before": tot_b, "lost_after": tot_a}
-
-
-def _flat(clip: Clip) -> np.ndarray:
-    return np.concatenate([clip.root, clip.channels.reshape(clip.n_frames, -1)], axis=1)
 
 
 # --- node -----------------------------------------------------------------------------------

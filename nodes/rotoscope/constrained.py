@@ -284,7 +284,7 @@ def _impose_twist(model: _Model, Q: np.ndarray, twist: np.ndarray) -> None:
     ks, ds = np.nonzero(np.isfinite(twist))
     if not len(ks):
         return
-    from .solve import shortest_arc
+    from nodes.anim.rotations import shortest_arc
 
     joints = model.dof[ds]
     r = model.axis[ds]

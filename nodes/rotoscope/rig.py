@@ -147,9 +147,8 @@ def ideal_trace_key(rig: CameraRig, skeleton: Any, frame: int, root: np.ndarray,
     the root mark, and the pose's own twist for the twist links (`twist_for="all"`: every
     link). Orthogonal rigs project world * `px_per_m` through the right-angle views."""
     from nodes.anim.motion import forward_kinematics
+    from nodes.anim.rotations import link_twists
     from nodes.anim.trace import TraceKey
-
-    from .solve import link_twists
 
     joints, tips = forward_kinematics(skeleton, root, quats, with_tips=True)
     joints, tips = joints[0], tips[0]

@@ -115,7 +115,7 @@ def traced_key(sk: Skeleton, frame: int, root: np.ndarray, quats: np.ndarray,
                project=None) -> TraceKey:
     """What an animator's stick trace of this pose looks like: every link in every view,
     endpoints jittered by up to 2 px, twist of the twist links, a root mark."""
-    from .solve import link_twists
+    from nodes.anim.rotations import link_twists
 
     joints, tips = forward_kinematics(sk, root[None], quats[None], with_tips=True)
     joints, tips = joints[0], tips[0]

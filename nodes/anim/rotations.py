@@ -1,0 +1,78 @@
+"""Batched rotation maths shared by the solvers and the rig tools (scipy `Rotation` has no
+batched shortest arc, swing-twist split or weighted Wahba fit).
+
+Quaternions are scipy's scalar-last (x, y, z, w). See docs/design.md, "Conventions".
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .skeleton import Skeleton
+
+IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def shortest_arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, 3) unit vectors a, b -> (N, 4) quaternions of the minimal rotation taking a to b."""
+    w = 1.0 + np.einsum("ni,ni->n", a, b)
+    xyz = np.cross(a, b)
+    flip = w < 1e-12  # antiparallel: half turn about any axis perpendicular to a
+    if flip.any():
+        other = np.where(np.abs(a[flip, 0:1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])
+        axis = np.cross(a[flip], other)
+        xyz[flip] = axis / np.linalg.norm(axis, axis=1, keepdims=True)
+        w[flip] = 0.0
+    q = np.concatenate([xyz, w[:, None]], axis=1)
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def twist_angles(quats: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """(N, 4) rotations, (3,) or (N, 3) axis -> (N,) twist about that axis, degrees in
+    (-180, 180]: the angle of T in the swing-twist decomposition Q = S · T."""
+    axis = np.broadcast_to(np.asarray(axis, float), quats[:, :3].shape)
+    axis = axis / np.linalg.norm(axis, axis=1, keepdims=True)
+    proj = np.einsum("ni,ni->n", quats[:, :3], axis)
+    ang = 2.0 * np.arctan2(proj, quats[:, 3])
+    return np.rad2deg((ang + np.pi) % (2 * np.pi) - np.pi)
+
+
+def link_twists(skeleton: Skeleton, quats: np.ndarray) -> np.ndarray:
+    """(K, J, 4) local rotations -> (K, J) twist of each joint about its rest link axis,
+    degrees (0 where the joint has no link). Reads back exactly what the solve applied."""
+    K, J = quats.shape[:2]
+    out = np.zeros((K, J))
+    for i in skeleton.link_indices:
+        out[:, i] = twist_angles(quats[:, i], skeleton.tip_offsets[i])
+    return out
+
+
+def kabsch(local: np.ndarray, world: np.ndarray, weight: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Best rotation R with R @ local_i ~ world_i (both centred by weight), batched.
+
+    local (n, 3), world (N, n, 3), weight (N, n) -> quats (N, 4), ok (N,) (enough spread)."""
+    wsum = weight.sum(axis=1, keepdims=True)
+    safe = np.maximum(wsum, 1e-12)
+    lc = local[None] - (weight[..., None] * local[None]).sum(1, keepdims=True) / safe[..., None]
+    wc = world - (weight[..., None] * world).sum(1, keepdims=True) / safe[..., None]
+    q, ok = wahba(lc, wc, weight)
+    return q, ok & (wsum[:, 0] >= 3)
+
+
+def wahba(local: np.ndarray, world: np.ndarray, weight: np.ndarray
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """Best rotation R with R @ local_i ~ world_i (no centring), batched SVD by hand: scipy's
+    align_vectors solves one problem per call. local (n, 3) or (N, n, 3), world (N, n, 3),
+    weight (N, n) -> quats (N, 4), ok (N,) where the vectors are not all parallel."""
+    local = np.broadcast_to(local, world.shape)
+    H = np.einsum("kn,kni,knj->kij", weight, local, world)
+    U, s, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(Vt.transpose(0, 2, 1) @ U.transpose(0, 2, 1)))
+    D = np.tile(np.eye(3), (len(H), 1, 1))
+    D[:, 2, 2] = d
+    R = Vt.transpose(0, 2, 1) @ D @ U.transpose(0, 2, 1)
+    ok = s[:, 1] > 1e-9 * np.maximum(s[:, 0], 1e-300)
+    R[~ok] = np.eye(3)
+    return Rotation.from_matrix(R).as_quat(), ok
