@@ -42,6 +42,18 @@ class Context:
         self.warnings: list[str] = []
         # Keyed nodes: the `meta` of each keyed input (skeleton, view sizes, ...), by input name.
         self.meta: dict[str, object] = {}
+        # Keyed nodes: every key of the keyed inputs, sorted (windows count in this order),
+        # and the window radius; `window(key)` gives the keys a key's window holds.
+        self.keys: list[int] = []
+        self.radius = 0
+        self._pos: dict[int, int] | None = None
+
+    def window(self, key: int) -> list[int]:
+        """The keys of `key`'s window (itself for LOCAL nodes), as the engine counts them."""
+        if self._pos is None:
+            self._pos = {k: i for i, k in enumerate(self.keys)}
+        i = self._pos[key]
+        return self.keys[max(0, i - self.radius): i + self.radius + 1]
 
     def resolve(self, path: str | Path) -> Path:
         """A path from a param, relative to the graph file's folder."""

@@ -91,6 +91,9 @@ class NodeType:
     compute: Compute | None = None  # (ctx, inputs, params) -> {output: value}
     keying: Keying = GLOBAL
     compute_key: Compute | None = None  # (ctx, key, inputs, params) -> {keyed output: value}
+    # Batched form of compute_key: (ctx, keys, inputs, params) -> {key: {keyed output: value}}
+    # for every key asked; keyed inputs arrive whole (see docs/node-api.md).
+    compute_keys: Compute | None = None
     finish: Compute | None = None  # (ctx, keyed_outputs, inputs, params) -> {other output: value}
     meta: Callable[..., Mapping[str, Any]] | None = None  # (ctx, inputs, params) -> {output: meta}
     bypass: Mapping[str, str] = field(default_factory=dict)  # output <- input when bypassed
@@ -110,8 +113,8 @@ class NodeType:
             if self.compute is None:
                 raise ValueError(f"node type {self.name!r} needs a compute function")
         else:
-            if self.compute_key is None:
-                raise ValueError(f"keyed node type {self.name!r} needs compute_key")
+            if self.compute_key is None and self.compute_keys is None:
+                raise ValueError(f"keyed node type {self.name!r} needs compute_key(s)")
             if not any(i.keyed for i in self.inputs):
                 raise ValueError(f"keyed node type {self.name!r} declares no keyed input")
             if any(not o.keyed for o in self.outputs) and self.finish is None:

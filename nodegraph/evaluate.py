@@ -334,45 +334,38 @@ class Evaluator:
         others = [n for n in in_hashes if n not in keyed_names]
         metas = [safe_hash(k.meta) for k in keyed.values()]
         gkey = _combine(value_hash(params), *(in_hashes[n] for n in others), *metas)
-        keys = sorted(set().union(*(k.keys() for k in keyed.values()))) if keyed else []
+        kvs = list(keyed.values())
+        keys = _union_keys(kvs)
         radius = nt.keying.radius
-        sigs = {}
-        for i, k in enumerate(keys):
-            win = keys[max(0, i - radius): i + radius + 1]
-            sigs[k] = _combine(*(str(w).encode() + b"".join(
-                kv.key_hash(w) if w in kv else _NONE for kv in keyed.values()) for w in win))
+        sigs = _key_signatures(keys, kvs, radius)
         all_keys = gkey != st.global_key
-        todo = [k for k in keys if all_keys or sigs[k] != st.key_sigs.get(k)]
-        key_outs = {k: v for k, v in st.key_outs.items() if k in sigs}
-        key_hashes = {k: v for k, v in st.key_out_hashes.items() if k in sigs}
+        if all_keys:
+            todo, key_outs, key_hashes = keys, {}, {}
+        else:
+            old = st.key_sigs
+            todo = [k for k in keys if sigs[k] != old.get(k)]
+            key_outs = {k: v for k, v in st.key_outs.items() if k in sigs}
+            key_hashes = {k: v for k, v in st.key_out_hashes.items() if k in sigs}
         keyed_outs = [o.name for o in nt.outputs if o.keyed]
         ctx.meta = {n: kv.meta for n, kv in keyed.items()}
-        for n_done, k in enumerate(todo):
-            ctx.report(n_done, len(todo), f"key {k}")
-            i = keys.index(k) if radius else 0
-            kin: dict[str, Any] = {n: inputs[n] for n in others}
-            for n in keyed_names:
-                kv = keyed.get(n)
-                if radius:
-                    win = keys[max(0, i - radius): i + radius + 1]
-                    kin[n] = {w: kv[w] for w in win if kv is not None and w in kv}
-                else:
-                    kin[n] = kv.get(k) if kv is not None else None
-            try:
-                res = _call(nt.compute_key, ctx, k, kin, params)
-                res = _check_outputs(nt, res, keyed_outs)
-            except _Failed as f:
-                raise _Failed(f"key {k}: {f.message}", f.tb) from None
-            key_outs[k] = res
-            key_hashes[k] = {n: safe_hash(v) for n, v in res.items()}
+        ctx.keys, ctx.radius = keys, radius
         if todo:
+            if nt.compute_keys is not None:
+                results = self._run_batch(ctx, nt, todo, inputs, keyed, params, keyed_outs)
+            else:
+                results = self._run_per_key(ctx, nt, todo, inputs, keyed, others, params,
+                                            keyed_outs)
+            for k, res in results:
+                key_outs[k] = res
+                key_hashes[k] = {n: safe_hash(v) for n, v in res.items()}
             ctx.report(len(todo), len(todo), "")
-        default_meta = next(iter(keyed.values())).meta if keyed else None
+        default_meta = kvs[0].meta if kvs else None
         metas_out = dict(_call(nt.meta, ctx, inputs, params)) if nt.meta else {}
         outs: dict[str, Any] = {}
         for n in keyed_outs:
-            outs[n] = Keyed({k: key_outs[k][n] for k in keys}, metas_out.get(n, default_meta),
-                            {k: key_hashes[k][n] for k in keys})
+            outs[n] = Keyed._sorted({k: key_outs[k][n] for k in keys},
+                                    metas_out.get(n, default_meta),
+                                    {k: key_hashes[k][n] for k in keys})
         hashes = {n: value_hash(outs[n]) for n in keyed_outs}
         rest = [o.name for o in nt.outputs if not o.keyed]
         if rest:
@@ -384,6 +377,76 @@ class Evaluator:
         st.keys += len(todo)
         st.changed_keys = None if all_keys else todo
         return outs, hashes
+
+    def _run_batch(self, ctx: Context, nt: NodeType, todo: list[int], inputs: dict[str, Any],
+                   keyed: dict[str, Keyed], params: dict[str, Any], keyed_outs: list[str]
+                   ) -> list[tuple[int, dict[str, Any]]]:
+        """One call for every dirty key; keyed inputs are handed over whole."""
+        ctx.report(0, len(todo), f"{len(todo)} keys")
+        kin = dict(inputs)
+        kin.update(keyed)
+        res = _call(nt.compute_keys, ctx, todo, kin, params)
+        if not isinstance(res, Mapping):
+            raise _Failed(f"{nt.name} compute_keys returned {type(res).__name__}, "
+                          "not {key: outputs}")
+        missing = [k for k in todo if k not in res]
+        if missing:
+            raise _Failed(f"{nt.name} compute_keys gave no result for keys {missing[:10]}"
+                          + (" ..." if len(missing) > 10 else ""))
+        expected = set(keyed_outs)
+        out = []
+        for k in todo:
+            r = res[k]
+            if not isinstance(r, Mapping) or r.keys() != expected:
+                raise _Failed(f"key {k}: {nt.name} returned outputs "
+                              f"{sorted(r) if isinstance(r, Mapping) else type(r).__name__}; "
+                              f"expected {keyed_outs}")
+            out.append((k, r if type(r) is dict else dict(r)))
+        return out
+
+    def _run_per_key(self, ctx: Context, nt: NodeType, todo: list[int], inputs: dict[str, Any],
+                     keyed: dict[str, Keyed], others: list[str], params: dict[str, Any],
+                     keyed_outs: list[str]) -> list[tuple[int, dict[str, Any]]]:
+        radius = nt.keying.radius
+        out = []
+        for n_done, k in enumerate(todo):
+            ctx.report(n_done, len(todo), f"key {k}")
+            win = ctx.window(k) if radius else None
+            kin: dict[str, Any] = {n: inputs[n] for n in others}
+            for n in (i.name for i in nt.inputs if i.keyed):
+                kv = keyed.get(n)
+                if win is not None:
+                    kin[n] = {w: kv[w] for w in win if kv is not None and w in kv}
+                else:
+                    kin[n] = kv.get(k) if kv is not None else None
+            try:
+                res = _call(nt.compute_key, ctx, k, kin, params)
+                res = _check_outputs(nt, res, keyed_outs)
+            except _Failed as f:
+                raise _Failed(f"key {k}: {f.message}", f.tb) from None
+            out.append((k, res))
+        return out
+
+
+def _union_keys(kvs: list[Keyed]) -> list[int]:
+    if not kvs:
+        return []
+    first = kvs[0].keys_sorted
+    if all(len(kv) == len(first) for kv in kvs[1:]) and all(
+            kv.keys_sorted == first for kv in kvs[1:]):
+        return first
+    return sorted(set().union(*(kv.keys() for kv in kvs)))
+
+
+def _key_signatures(keys: list[int], kvs: list[Keyed], radius: int) -> dict[int, bytes]:
+    """Per key: its number and the hashes of every keyed input in its window."""
+    items = [str(k).encode() + b"".join(kv.key_hash(k) if k in kv else _NONE for kv in kvs)
+             for k in keys]
+    if not radius:
+        return dict(zip(keys, items, strict=True))
+    n = len(keys)
+    return {k: _combine(*items[max(0, i - radius): min(n, i + radius + 1)])
+            for i, k in enumerate(keys)}
 
 
 class _Upstream(Exception):

@@ -20,6 +20,13 @@ class Keyed(Mapping[int, Any]):
         self._key_hashes: dict[int, bytes] = dict(key_hashes or {})
         self._hash: bytes | None = None
 
+    @classmethod
+    def _sorted(cls, items: dict[int, Any], meta: Any, key_hashes: dict[int, bytes]) -> Keyed:
+        """The engine's constructor: int keys already in order, hashes known (no copies)."""
+        self = cls.__new__(cls)
+        self._items, self.meta, self._key_hashes, self._hash = items, meta, key_hashes, None
+        return self
+
     def __getitem__(self, key: int) -> Any:
         return self._items[key]
 

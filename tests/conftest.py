@@ -15,6 +15,8 @@ def engine_registry():
 
     engine_nodes.CALLS.clear()
     engine_nodes.KEY_CALLS.clear()
+    engine_nodes.BATCH_CALLS.clear()
+    engine_nodes.BATCH_SIZES.clear()
     return engine_nodes.registry()
 
 

@@ -11,6 +11,8 @@ from nodegraph import LOCAL, Input, Keyed, NodeError, NodeType, Output, Param, R
 
 CALLS: Counter[str] = Counter()
 KEY_CALLS: Counter[tuple[str, int]] = Counter()
+BATCH_CALLS: Counter[str] = Counter()  # compute_keys calls per node
+BATCH_SIZES: list[tuple[str, int]] = []
 
 
 def _const(ctx, inputs, params):
@@ -57,6 +59,32 @@ def _smooth_key(ctx, key, inputs, params):
     return {"out": sum(win.values()) / len(win)}
 
 
+def _double_keys(ctx, keys, inputs, params):
+    """Batched twin of _double_key: every dirty key in one call, keyed inputs whole."""
+    BATCH_CALLS[ctx.node_id] += 1
+    BATCH_SIZES.append((ctx.node_id, len(keys)))
+    assert ctx.meta["k"] == "m"
+    kv = inputs["k"]
+    out = {}
+    for i, key in enumerate(keys):
+        ctx.report(i, len(keys), "batch")  # a batched node may report (and be cancelled)
+        KEY_CALLS[(ctx.node_id, key)] += 1
+        out[key] = {"out": kv[key] * params["factor"]}
+    return out
+
+
+def _smooth_keys(ctx, keys, inputs, params):
+    BATCH_CALLS[ctx.node_id] += 1
+    BATCH_SIZES.append((ctx.node_id, len(keys)))
+    kv = inputs["k"]
+    out = {}
+    for key in keys:
+        KEY_CALLS[(ctx.node_id, key)] += 1
+        win = [kv[w] for w in ctx.window(key) if w in kv]
+        out[key] = {"out": sum(win) / len(win)}
+    return out
+
+
 def _sum_keys(ctx, keyed_outputs, inputs, params):
     return {"total": float(sum(keyed_outputs["out"].values()))}
 
@@ -93,6 +121,14 @@ TYPES = [
              keying=LOCAL, compute_key=_double_key, finish=_sum_keys, bypass={"out": "k"}),
     NodeType("test.smooth", "test", "Window mean.", inputs=(Input("k", "keys", keyed=True),),
              outputs=(Output("out", "keys"),), keying=window(1), compute_key=_smooth_key),
+    NodeType("test.double_batch", "test", "Key by key, batched.",
+             inputs=(Input("k", "keys", keyed=True),),
+             outputs=(Output("out", "keys"), Output("total", "float", keyed=False)),
+             params=(Param("factor", "float", 2.0), Param("work", "int", 0)),
+             keying=LOCAL, compute_keys=_double_keys, finish=_sum_keys, bypass={"out": "k"}),
+    NodeType("test.smooth_batch", "test", "Window mean, batched.",
+             inputs=(Input("k", "keys", keyed=True),),
+             outputs=(Output("out", "keys"),), keying=window(1), compute_keys=_smooth_keys),
     NodeType("test.slow", "test", "Reports progress.", inputs=(Input("x", "float"),),
              outputs=(Output("out", "float"),), params=(Param("steps", "int", 50),),
              compute=_slow),

@@ -3,7 +3,7 @@
 import threading
 
 import pytest
-from engine_nodes import CALLS, KEY_CALLS, STOP
+from engine_nodes import BATCH_CALLS, BATCH_SIZES, CALLS, KEY_CALLS, STOP
 
 from nodegraph import (
     Cancelled,
@@ -121,9 +121,14 @@ def keyed_graph(reg, n=50, node="test.double"):
     return g
 
 
-def test_local_recomputes_only_the_edited_key(engine_registry):
-    g = keyed_graph(engine_registry)
-    g.add_node("test.double", "k2")
+LOCAL_TYPES = pytest.mark.parametrize("local", ["test.double", "test.double_batch"])
+WINDOW_TYPES = pytest.mark.parametrize("win", ["test.smooth", "test.smooth_batch"])
+
+
+@LOCAL_TYPES
+def test_local_recomputes_only_the_edited_key(engine_registry, local):
+    g = keyed_graph(engine_registry, node=local)
+    g.add_node(local, "k2")
     g.connect("k1.out", "k2.k")
     out = g.evaluate("k2.out")
     assert out[7] == 28.0 and len(out) == 50
@@ -140,21 +145,24 @@ def test_local_recomputes_only_the_edited_key(engine_registry):
     assert out.meta == "m"  # meta follows the keyed input
 
 
-def test_local_param_change_recomputes_all_keys(engine_registry):
-    g = keyed_graph(engine_registry, 10)
+@LOCAL_TYPES
+def test_local_param_change_recomputes_all_keys(engine_registry, local):
+    g = keyed_graph(engine_registry, 10, local)
     g.evaluate("k1.out")
     g.set_param("k1", "factor", 3.0)
     assert g.evaluate("k1.out")[4] == 12.0
     assert all(KEY_CALLS[("k1", k)] == 2 for k in range(10))
 
 
-def test_finish_output_follows_keys(engine_registry):
-    g = keyed_graph(engine_registry, 4)
+@LOCAL_TYPES
+def test_finish_output_follows_keys(engine_registry, local):
+    g = keyed_graph(engine_registry, 4, local)
     assert g.evaluate("k1.total") == 2.0 * (0 + 1 + 2 + 3)
 
 
-def test_window_recomputes_neighbours(engine_registry):
-    g = keyed_graph(engine_registry, 50, "test.smooth")
+@WINDOW_TYPES
+def test_window_recomputes_neighbours(engine_registry, win):
+    g = keyed_graph(engine_registry, 50, win)
     out = g.evaluate("k1.out")
     assert out[0] == 0.5 and out[10] == 10.0
     values = {str(k): float(k) for k in range(50)}
@@ -166,8 +174,9 @@ def test_window_recomputes_neighbours(engine_registry):
     assert out[19] == (18 + 19 + 23) / 3 and out[22] == 22.0
 
 
-def test_key_added_and_removed(engine_registry):
-    g = keyed_graph(engine_registry, 5)
+@LOCAL_TYPES
+def test_key_added_and_removed(engine_registry, local):
+    g = keyed_graph(engine_registry, 5, local)
     g.evaluate("k1.out")
     values = {str(k): float(k) for k in range(5) if k != 2}
     values["9"] = 9.0
@@ -175,6 +184,66 @@ def test_key_added_and_removed(engine_registry):
     out = g.evaluate("k1.out")
     assert list(out) == [0, 1, 3, 4, 9]
     assert KEY_CALLS[("k1", 9)] == 1 and KEY_CALLS[("k1", 3)] == 1
+
+
+def test_batched_node_called_once_per_dirty_batch(engine_registry):
+    g = keyed_graph(engine_registry, 200, "test.double_batch")
+    g.add_node("test.smooth_batch", "k2")
+    g.connect("k1.out", "k2.k")
+    g.evaluate("k2.out")
+    assert BATCH_CALLS == {"k1": 1, "k2": 1}  # the whole clip in one call each
+    assert BATCH_SIZES == [("k1", 200), ("k2", 200)]
+    values = {str(k): float(k) for k in range(200)}
+    values["50"], values["120"] = -1.0, -2.0
+    g.set_param("src", "values", values)
+    out = g.evaluate("k2.out")
+    assert BATCH_CALLS == {"k1": 2, "k2": 2}
+    # the edit: the two edited keys upstream, their windows downstream, one call each
+    assert BATCH_SIZES[2:] == [("k1", 2), ("k2", 6)]
+    assert g.changed_keys("k2.out") == [49, 50, 51, 119, 120, 121]
+    assert out[50] == 2.0 * (49 - 1 + 51) / 3
+    g.evaluate("k2.out")  # nothing dirty: no call at all
+    assert BATCH_CALLS == {"k1": 2, "k2": 2}
+
+
+def test_batched_and_per_key_nodes_agree(engine_registry):
+    values = {str(k): float(k * k % 17) for k in range(0, 90, 3)}
+    outs = []
+    for local, win in (("test.double", "test.smooth"), ("test.double_batch", "test.smooth_batch")):
+        g = Graph(engine_registry)
+        g.add_node("test.keys", "src", {"values": values})
+        g.add_node(local, "a")
+        g.add_node(win, "b")
+        g.connect("src.out", "a.k")
+        g.connect("a.out", "b.k")
+        outs.append((g.evaluate("b.out"), g.evaluate("a.total")))
+    assert dict(outs[0][0]) == dict(outs[1][0]) and outs[0][1] == outs[1][1]
+
+
+def test_batched_node_cancelled_mid_batch(engine_registry):
+    g = keyed_graph(engine_registry, 100, "test.double_batch")
+    token = CancelToken()
+
+    def progress(node, done, total, msg):
+        if node == "k1" and msg == "batch" and done >= 10:
+            token.cancel()
+
+    with pytest.raises(Cancelled):
+        g.evaluate("k1.out", progress=progress, cancel=token)
+    assert g.status("k1") == "dirty"
+    assert len(g.evaluate("k1.out")) == 100
+
+
+def test_batched_node_missing_key_is_an_error(engine_registry):
+    reg = engine_registry
+    from nodegraph import LOCAL, Input, NodeType, Output
+
+    reg.add(NodeType("test.lossy", "test", "Drops a key.", inputs=(Input("k", "keys", keyed=True),),
+                     outputs=(Output("out", "keys"),), keying=LOCAL,
+                     compute_keys=lambda c, keys, i, p: {k: {"out": 1.0} for k in keys[1:]}))
+    g = keyed_graph(reg, 3, "test.lossy")
+    g.evaluate(raise_errors=False)
+    assert "no result for keys [0]" in g.errors["k1"].message
 
 
 def test_bypass_and_mute(engine_registry):
@@ -189,8 +258,9 @@ def test_bypass_and_mute(engine_registry):
     assert g.status("c1") == "muted"
 
 
-def test_keyed_bypass_passes_input(engine_registry):
-    g = keyed_graph(engine_registry, 3)
+@LOCAL_TYPES
+def test_keyed_bypass_passes_input(engine_registry, local):
+    g = keyed_graph(engine_registry, 3, local)
     g.set_bypass("k1")
     assert dict(g.evaluate("k1.out")) == {0: 0.0, 1: 1.0, 2: 2.0}
 
@@ -247,8 +317,9 @@ def test_cancellation_leaves_node_dirty(engine_registry):
         STOP.clear()
 
 
-def test_progress_reported(engine_registry):
-    g = keyed_graph(engine_registry, 5)
+@LOCAL_TYPES
+def test_progress_reported(engine_registry, local):
+    g = keyed_graph(engine_registry, 5, local)
     seen = []
     g.evaluate("k1.out", progress=lambda n, d, t, m: seen.append((n, d, t)))
     assert ("k1", 4, 5) in seen and ("", 2, 2) in seen
