@@ -36,10 +36,10 @@ sys.path.insert(0, str(ROOT))
 
 from nodes.anim.bvh import read_bvh  # noqa: E402
 from nodes.anim.motion import euler_to_quats, forward_kinematics  # noqa: E402
+from nodes.anim.rig import CameraRig, ideal_trace_key, two_view_rig  # noqa: E402
 from nodes.anim.skeleton import humanoid17  # noqa: E402
 from nodes.anim.trace import TraceKey  # noqa: E402
 from nodes.rotoscope.bounding_volume import place_root  # noqa: E402
-from nodes.rotoscope.rig import CameraRig, ideal_trace_key, two_view_rig  # noqa: E402
 from nodes.rotoscope.skeleton_source import traceable_mapping  # noqa: E402
 from nodes.rotoscope.solve import FIXED, plan_for, solve_keys  # noqa: E402
 from nodes.rotoscope.triangulate import triangulate_keys  # noqa: E402

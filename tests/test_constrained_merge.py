@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 from test_constrained_solve import analytic, direction_errors, load, noisy
 
+from nodes.anim.rig import ideal_trace_key, two_view_rig
 from nodes.anim.skeleton import humanoid17
 from nodes.anim.trace import TraceKey
 from nodes.rotoscope.joint_merge import merge_key, merge_keys, point_map
-from nodes.rotoscope.rig import ideal_trace_key, two_view_rig
 
 SK = humanoid17()
 

@@ -11,11 +11,11 @@ from test_constrained_solve import analytic, direction_errors, noisy
 
 import nodes
 from nodegraph import Graph, Registry
+from nodes.anim.rig import two_view_rig
 from nodes.anim.skeleton import humanoid17
 from nodes.anim.trace import Trace, ViewInfo, trace_to_dict
 from nodes.rotoscope.constrained import constrained_solve
 from nodes.rotoscope.joint_merge import merge_key
-from nodes.rotoscope.rig import two_view_rig
 
 SK = humanoid17()
 N = 8

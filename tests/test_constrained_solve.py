@@ -9,13 +9,13 @@ from mocap_walks import CLIPS, load  # noqa: F401  (the other constrained tests 
 from scipy.spatial.transform import Rotation
 
 from nodes.anim.motion import HAND_SET, Pose, forward_kinematics
+from nodes.anim.rig import ideal_trace_key, two_view_rig
 from nodes.anim.rotations import link_twists
 from nodes.anim.skeleton import humanoid17
 from nodes.anim.trace import TraceKey
 from nodes.rotoscope.bounding_volume import place_root
 from nodes.rotoscope.constrained import ConstrainedParams, constrained_solve
 from nodes.rotoscope.joint_merge import merge_keys
-from nodes.rotoscope.rig import ideal_trace_key, two_view_rig
 from nodes.rotoscope.solve import solve_keys
 from nodes.rotoscope.triangulate import triangulate_keys
 
@@ -200,7 +200,7 @@ def test_three_calibrated_views_with_lens_distortion(walk05) -> None:
     import cv2
 
     from nodes.anim.camera import Camera, orbit_camera
-    from nodes.rotoscope.rig import CameraRig
+    from nodes.anim.rig import CameraRig
 
     sk, frames, roots, quats = walk05
     bent = orbit_camera("side", 90.0)

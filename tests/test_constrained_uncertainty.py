@@ -8,9 +8,9 @@ from scipy.stats import spearmanr
 from test_constrained_solve import analytic, direction_errors, load, noisy
 
 from nodes.anim.camera import orbit_camera
+from nodes.anim.rig import CameraRig, ideal_trace_key, two_view_rig
 from nodes.anim.skeleton import humanoid17
 from nodes.anim.trace import TraceKey
-from nodes.rotoscope.rig import CameraRig, ideal_trace_key, two_view_rig
 from nodes.rotoscope.uncertainty import link_uncertainty
 
 SK = humanoid17()

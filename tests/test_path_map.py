@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from test_path_walk import STRIDE, walk_clip
 
+from nodes.anim.velocity import velocity_from_clip
 from nodes.editing.path_map import (
     BSPLINE,
     CATMULL_ROM,
@@ -16,7 +17,6 @@ from nodes.editing.path_map import (
     limit_turn_rate,
     map_to_path,
 )
-from nodes.rotoscope.velocity_curve import velocity_from_clip
 
 
 def circle(radius: float = 3.0, n: int = 64) -> Path:

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from nodes.anim.rig import ideal_trace_key, two_view_rig
 from nodes.anim.skeleton import humanoid17
 from nodes.rotoscope.bounding_volume import fixed_scale_from_height, place_root, volume_ratio
-from nodes.rotoscope.rig import ideal_trace_key, two_view_rig
 from nodes.rotoscope.solve import solve_keys
 from nodes.rotoscope.triangulate import triangulate_key
 

@@ -14,9 +14,9 @@ from scipy.spatial.transform import Rotation
 import nodes
 from nodegraph import EvaluationError, Graph, Keyed, NodeType, Output, Param, Registry
 from nodes.anim.motion import CARRIED, forward_kinematics
+from nodes.anim.rig import CameraRig, ideal_trace_key, two_view_rig, write_rig
 from nodes.anim.skeleton import humanoid17
 from nodes.anim.trace import TraceKey, ViewInfo
-from nodes.rotoscope.rig import CameraRig, ideal_trace_key, two_view_rig, write_rig
 
 SK = humanoid17()
 MOCAP = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"

@@ -8,9 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from nodes.anim.camera import Camera, orbit_camera
 from nodes.anim.motion import forward_kinematics
-from nodes.anim.skeleton import humanoid17
-from nodes.anim.trace import TraceKey
-from nodes.rotoscope.rig import (
+from nodes.anim.rig import (
     CameraRig,
     ideal_trace_key,
     read_rig,
@@ -18,6 +16,8 @@ from nodes.rotoscope.rig import (
     two_view_rig,
     write_rig,
 )
+from nodes.anim.skeleton import humanoid17
+from nodes.anim.trace import TraceKey
 from nodes.rotoscope.solve import solve_keys
 from nodes.rotoscope.triangulate import summary, triangulate_keys, triangulate_points
 

@@ -7,12 +7,11 @@ import pytest
 from test_path_walk import STANCE, planted, side_trace_key, walk_poses
 
 from nodes.anim import PoseSet
+from nodes.anim.velocity import Velocity, velocity_from_poses
 from nodes.rotoscope.velocity_curve import (
-    Velocity,
     floor_heights,
     place_roots,
     velocity_from_arrows,
-    velocity_from_poses,
     velocity_from_trajectory,
 )
 

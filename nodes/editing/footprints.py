@@ -32,7 +32,7 @@ from nodes.anim import (
     unwrap_degrees,
     world_rotations,
 )
-from nodes.rotoscope.velocity_curve import DEFAULT_FEET, foot_contact, foot_indices
+from nodes.anim.velocity import DEFAULT_FEET, foot_contact, foot_indices
 
 
 @dataclass(frozen=True)

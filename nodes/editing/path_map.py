@@ -23,7 +23,7 @@ from scipy.spatial.transform import Rotation
 
 from nodegraph import Input, NodeError, NodeType, Output, Param
 from nodes.anim import Clip, quats_to_euler, unwrap_degrees
-from nodes.rotoscope.velocity_curve import Velocity, velocity_from_clip
+from nodes.anim.velocity import Velocity, velocity_from_clip
 
 BSPLINE, CATMULL_ROM = "bspline", "catmull_rom"
 CHORD, FORWARD = "chord_length", "forward_difference"

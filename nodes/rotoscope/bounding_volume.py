@@ -23,9 +23,9 @@ from typing import Any
 import numpy as np
 
 from nodes.anim.motion import Pose, forward_kinematics
+from nodes.anim.segments import Segments3D
 
 from .solve import Observations, observations, plan_for, root_positions
-from .triangulate import Segments3D
 
 
 def _diagonal(points: np.ndarray) -> float:

@@ -361,7 +361,7 @@ def _compute(ctx, inputs: dict, params: dict) -> dict:
         p = ctx.out_dir / f"{ctx.node_id}.rig.json"
         atomic_write(p, json.dumps(rig, indent=1) + "\n")
         files.append(str(p))
-    from .rig import CameraRig
+    from nodes.anim.rig import CameraRig
 
     # Triangulation takes the rig value itself; the JSON above is the same rig on disk.
     rig_value = CameraRig("calibrated", tuple(cams)) if len(cams) >= 2 else None

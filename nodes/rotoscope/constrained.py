@@ -34,11 +34,11 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from nodes.anim.motion import HAND_SET, Pose
+from nodes.anim.rig import CameraRig, focal_pixel
 from nodes.anim.skeleton import Skeleton
 from nodes.anim.trace import TraceKey
 
 from .joint_merge import PointMap, point_map
-from .rig import CameraRig, focal_pixel
 from .solve import FIXED, plan_for
 from .temporal import interior_rotation_targets, interior_targets, movement
 

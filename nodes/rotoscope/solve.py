@@ -52,9 +52,8 @@ from scipy.spatial.transform import Rotation
 
 from nodes.anim.motion import CARRIED, HAND_SET, REST, SOLVED, Pose
 from nodes.anim.rotations import IDENTITY, kabsch, shortest_arc, twist_angles, wahba
+from nodes.anim.segments import Segments3D
 from nodes.anim.skeleton import Skeleton
-
-from .triangulate import Segments3D
 
 LINK, RIGID, FIXED = "link", "rigid", "fixed"
 

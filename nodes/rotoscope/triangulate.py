@@ -1,6 +1,6 @@
 """Triangulate traced stick figures into 3D segments (thesis §3.1–3.2.2, DESIGN §1 step 3).
 
-Three methods, set by the rig (`rotoscope.rig.CameraRig.method`):
+Three methods, set by the rig (`nodes.anim.rig.CameraRig.method`):
 - `orthogonal`: the thesis's view frame `(X_front, (Y_front + Y_side) / 2, X_side)` after
   centring each window on the focal point and flipping image y. Pixel units.
 - `perspective`: each endpoint back-projected as a ray from every camera; the rays are
@@ -17,16 +17,14 @@ the links missing in each view.
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 
 from nodes.anim.camera import Camera
-
-from .rig import CameraRig, orthographic_project
+from nodes.anim.rig import CameraRig, orthographic_project
+from nodes.anim.segments import Segments3D
 
 
 class TraceKeyLike(Protocol):
@@ -36,31 +34,6 @@ class TraceKeyLike(Protocol):
     segments: Mapping[str, Mapping[str, np.ndarray]]
     twist: Mapping[str, float]
     root: Mapping[str, np.ndarray]
-
-
-@dataclass(frozen=True, eq=False)
-class Segments3D:
-    frame: int
-    units: str  # "px" (orthogonal view frame, pixels) or "m"
-    segments: dict[str, np.ndarray]  # link -> (2, 3): [joint, tip]
-    reproj_px: dict[str, float]  # link -> RMS reprojection error, pixels
-    reproj_mm: dict[str, float] | None  # link -> RMS ray distance, mm (metric methods)
-    missing: dict[str, list[str]]  # view -> skeleton links not traced in that view
-    root: np.ndarray | None = None  # (3,) triangulated root mark, if traced in enough views
-    twist: dict[str, float] = field(default_factory=dict)  # hand-entered twist, degrees
-    origin: np.ndarray = field(default_factory=lambda: np.zeros(3))  # world m of view (0,0,0)
-
-    def content_key(self) -> bytes:
-        h = hashlib.blake2b(digest_size=16)
-        h.update(repr((self.frame, self.units, sorted(self.twist.items()),
-                       sorted((v, tuple(ls)) for v, ls in self.missing.items()))).encode())
-        for name in sorted(self.segments):
-            h.update(name.encode())
-            h.update(np.ascontiguousarray(self.segments[name]).tobytes())
-        if self.root is not None:
-            h.update(np.ascontiguousarray(self.root).tobytes())
-        h.update(np.ascontiguousarray(self.origin, float).tobytes())
-        return h.digest()
 
 
 # --- point triangulation, vectorised over any number of points -------------
@@ -96,7 +69,7 @@ def _orthogonal(rig: CameraRig, pixels: np.ndarray, seen: np.ndarray
 
 def _window_frame(rig: CameraRig, cam: Camera, px: np.ndarray) -> np.ndarray:
     """Pixels -> window frame: origin at the focal point's pixel, y up."""
-    from .rig import focal_pixel
+    from nodes.anim.rig import focal_pixel
 
     d = px - focal_pixel(rig, cam)
     return np.stack([d[:, 0], -d[:, 1]], axis=1)

@@ -27,10 +27,9 @@ from typing import Any
 import numpy as np
 
 from nodes.anim.motion import Pose, forward_kinematics
+from nodes.anim.rig import CameraRig, orthographic_project
 from nodes.anim.skeleton import Skeleton
 from nodes.anim.trace import TraceKey
-
-from .rig import CameraRig, orthographic_project
 
 PRIOR_SIGMA_PX = 1.0  # a careful tracer's click error
 PRIOR_DOF = 2.0  # how many residual coordinates that guess is worth

@@ -1,4 +1,4 @@
-"""Camera rigs for triangulation: the `camera_rig` port value and node `rotoscope.camera_rig`.
+"""Camera rigs for triangulation: the `camera_rig` port value and its file format.
 
 A rig names the triangulation method and holds one `Camera` per view:
 - `orthogonal`: the thesis's two views at right angles ("front" and "side"); the cameras
@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from nodes.anim.camera import Camera, front_camera, side_camera
+from .camera import Camera, front_camera, side_camera
 
 METHODS = ("orthogonal", "perspective", "calibrated")
 RIG_FORMAT, RIG_VERSION = "rotograph.rig", 1
@@ -146,9 +146,9 @@ def ideal_trace_key(rig: CameraRig, skeleton: Any, frame: int, root: np.ndarray,
     """The `TraceKey` a perfect animator would draw for a pose: every link in every view,
     the root mark, and the pose's own twist for the twist links (`twist_for="all"`: every
     link). Orthogonal rigs project world * `px_per_m` through the right-angle views."""
-    from nodes.anim.motion import forward_kinematics
-    from nodes.anim.rotations import link_twists
-    from nodes.anim.trace import TraceKey
+    from .motion import forward_kinematics
+    from .rotations import link_twists
+    from .trace import TraceKey
 
     joints, tips = forward_kinematics(skeleton, root, quats, with_tips=True)
     joints, tips = joints[0], tips[0]
@@ -163,51 +163,3 @@ def ideal_trace_key(rig: CameraRig, skeleton: Any, frame: int, root: np.ndarray,
     chosen = {n: float(tw[i]) for i, n in zip(links, skeleton.links, strict=True)
               if twist_for == "all" or skeleton.joints[i].twist_link}
     return TraceKey(frame=int(frame), segments=segs, twist=chosen, root=roots)
-
-
-# --- node ------------------------------------------------------------------
-
-def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
-    from nodegraph import NodeError
-
-    method = params["method"]
-    if method == "calibrated":
-        if not params["file"]:
-            raise NodeError("a calibrated rig needs a rig file (rotograph.rig JSON)")
-        try:
-            rig = read_rig(params["file"])
-        except (OSError, ValueError, KeyError) as exc:
-            raise NodeError(f"cannot read rig file {params['file']}: {exc}") from exc
-        return {"rig": CameraRig("calibrated", rig.cameras, rig.focal_point)}
-    size = (int(params["width"]), int(params["height"]))
-    return {"rig": two_view_rig(method, float(params["distance"]), float(params["fov"]), size,
-                                focal_point=tuple(params["focal_point"]))}
-
-
-def _node_types() -> list:
-    from nodegraph import NodeType, Output, Param, file_identity
-
-    return [NodeType(
-        name="rotoscope.camera_rig", category="rotoscope",
-        doc="Cameras for triangulation: orthogonal or perspective front/side pair from "
-            "distance and field of view, or a calibrated rig file (rotograph.rig JSON).",
-        inputs=(),
-        outputs=(Output("rig", "camera_rig"),),
-        params=(
-            Param("method", "choice", "perspective", choices=METHODS,
-                  doc="orthogonal: thesis view frame in pixels; perspective: distance + FOV; "
-                      "calibrated: rig file"),
-            Param("distance", "float", 4.0, min=0.1, max=100.0, doc="camera to focal point, m"),
-            Param("fov", "float", 50.0, min=1.0, max=170.0, doc="horizontal field of view, deg"),
-            Param("width", "int", 1280, min=1, max=16384, doc="image width, px"),
-            Param("height", "int", 720, min=1, max=16384, doc="image height, px"),
-            Param("focal_point", "vec3", [0.0, 0.0, 0.0],
-                  doc="the point both cameras aim at (the taped cross), world metres"),
-            Param("file", "path", "", widget="file", doc="calibrated rig JSON"),
-        ),
-        compute=_compute,
-        fingerprint=lambda params: file_identity(params["file"]),
-    )]
-
-
-NODE_TYPES = _node_types()
