@@ -173,3 +173,32 @@ def test_codec_writes_a_shared_object_once_and_decodes_parts(tmp_path):
     assert part[3].name == "k3" and part.meta == {"n": 6}
     # `refs` refers to `shared`, written in a part left out: the whole value is decoded.
     assert list(codec.decode_part(tree, arrays, "refs", [1])) == [0, 1]
+
+
+def test_second_batch_into_one_out_is_refused_and_the_lock_dies_with_its_holder(tmp_path):
+    import subprocess
+    import sys
+
+    from nodegraph.batch.outlock import OutputLocked, batch_lock
+    from nodegraph.batch.runner import BatchOptions, run_batch
+
+    out = tmp_path / "out"
+    holder = subprocess.Popen(  # another batch, in its own process, holding the folder
+        [sys.executable, "-c", "import sys, time; from pathlib import Path; "
+         "from nodegraph.batch.outlock import batch_lock\n"
+         f"with batch_lock(Path({str(out)!r})):\n print('held', flush=True); time.sleep(60)"],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        shots = tmp_path / "shots.csv"
+        shots.write_text("shot,src.frames\na,8\n")
+        opts = BatchOptions(template=tmp_path / "t.graph.json", shots=shots, out=out,
+                            progress=False)
+        with pytest.raises(OutputLocked, match=f"another batch.*pid {holder.pid}"):
+            run_batch(opts)
+        assert not (out / "batch-manifest.json").exists()  # refused before anything ran
+    finally:
+        holder.kill()
+        holder.wait()
+    with batch_lock(out):  # a killed holder leaves no stale lock
+        pass

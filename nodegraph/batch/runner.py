@@ -18,6 +18,7 @@ from ..document import graph_from_document, parse_document
 from ..errors import NodeGraphError
 from . import manifest as mf
 from . import tasks
+from .outlock import batch_lock
 from .packs import worker_registry
 from .shots import Shot, parse_sets, read_shots, resolve_overrides
 
@@ -119,9 +120,14 @@ def _payload(opts: BatchOptions, shot: Shot, text: str, base: Path, overrides: d
 
 
 def run_batch(opts: BatchOptions, client: Any = None) -> BatchReport:
-    t0 = time.perf_counter()
+    """Run the batch; OutputLocked when another batch is writing into `opts.out`."""
     out = opts.out.resolve()
-    out.mkdir(parents=True, exist_ok=True)
+    with batch_lock(out):
+        return _run_batch(opts, out, client)
+
+
+def _run_batch(opts: BatchOptions, out: Path, client: Any) -> BatchReport:
+    t0 = time.perf_counter()
     manifest = mf.load_manifest(out)
     manifest["template"] = str(opts.template.resolve())
     shots = read_shots(opts.shots)

@@ -207,6 +207,33 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     if not region.nodes:
         return {}
     links = chunking.external_links(g, region)
+    recorder = _evaluate_upstream(g, store, links)
+    if recorder is None:
+        return {}
+    client = _worker_client()
+    n_chunks = _chunk_count(client, plan, len(chunking.region_keys(g, region)))
+    if n_chunks < 2 or not _misses(g, store, region):
+        return {}
+    t_split = time.perf_counter()
+    entry = f"{payload.get('shot')}-{uuid.uuid4().hex}"
+    payloads = _chunk_payloads(payload, g, store, recorder, region, links, n_chunks, entry)
+    if payloads is None:
+        return {}  # an input the store cannot hold faithfully: evaluate the shot whole
+    t_run = time.perf_counter()
+    results = _run_chunks(client, payloads)
+    t_prime = time.perf_counter()
+    primed = _prime(g, store, results)
+    for p in payloads:  # chunk inputs and results served their one shot: keep the store lean
+        store.drop_chunks(p["name"])
+    return _split_report(results, primed, {"store_inputs": t_run - t_split,
+                                           "wait_chunks": t_prime - t_run,
+                                           "prime": time.perf_counter() - t_prime})
+
+
+def _evaluate_upstream(g: Graph, store: ResultStore, links: list[tuple[str, str]]
+                       ) -> _RecordingStore | None:
+    """Evaluate what enters the region, recording each node's store key; None when one of
+    those sources failed (the shot then runs whole and reports it)."""
     recorder = _RecordingStore(store)
     g.result_store = recorder
     try:
@@ -214,27 +241,37 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     finally:
         g.result_store = store
     if any(src.partition(".")[0] in g.errors for src, _ in links):
-        return {}
-    keys = chunking.region_keys(g, region)
-    client = _worker_client()
+        return None
+    return recorder
+
+
+def _chunk_count(client: Any, plan: dict[str, Any], n_keys: int) -> int:
+    """How many chunks: at most the plan's, one per idle thread (plus this task's own),
+    and never fewer than `min_keys` keys per chunk."""
     idle = _idle_threads(client) if client is not None else int(plan.get("chunks", 2)) - 1
-    n_chunks = min(int(plan.get("chunks", 2)), 1 + idle,
-                   len(keys) // max(1, int(plan.get("min_keys", 1))))
-    if n_chunks < 2 or not _misses(g, store, region):
-        return {}
-    chunks = chunking.plan_chunks(keys, n_chunks, region.halo)
-    t_split = time.perf_counter()
-    entry = f"{payload.get('shot')}-{uuid.uuid4().hex}"
+    return min(int(plan.get("chunks", 2)), 1 + idle,
+               n_keys // max(1, int(plan.get("min_keys", 1))))
+
+
+def _chunk_payloads(payload: dict[str, Any], g: Graph, store: ResultStore,
+                    recorder: _RecordingStore, region: chunking.Region,
+                    links: list[tuple[str, str]], n_chunks: int, entry: str
+                    ) -> list[dict[str, Any]] | None:
+    """One payload per chunk, its inputs named in the store: a source already stored is
+    read from its own entry, any other value is stored for the chunk (keyed ones cut to
+    its slice). None (and nothing left behind) when a value cannot be stored faithfully."""
+    keys = chunking.region_keys(g, region)
     roots = {src for src, _ in region.roots}
-    payloads = []
-    for i, ch in enumerate(chunks):
+    sources = sorted({src for src, _ in links})
+    payloads: list[dict[str, Any]] = []
+    for i, ch in enumerate(chunking.plan_chunks(keys, n_chunks, region.halo)):
         name = f"{entry}-{i}"
         specs, own = {}, {}
-        for src in sorted({src for src, _ in links}):
+        for src in sources:
             s_node, _, s_port = src.partition(".")
             cut = ch["slice"] if src in roots else None
             key = recorder.keys.get(s_node)
-            if key is not None and store.has(key):  # already stored: chunks read it there
+            if key is not None and store.has(key):
                 specs[src] = {"node_key": key.hex(), "port": s_port, "keys": cut}
                 continue
             value = g.value(src)
@@ -244,32 +281,36 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
         if own and not store.put_inputs(name, own):
             for p in [*payloads, {"name": name}]:
                 store.drop_chunks(p["name"])
-            return {}  # an input the store cannot hold faithfully: evaluate the shot whole
+            return None
         payloads.append({**payload, "keys": ch["keys"], "slice": ch["slice"], "inputs": specs,
                          "name": name})
-    t_run = time.perf_counter()
-    results = _run_chunks(client, payloads)
-    t_prime = time.perf_counter()
+    return payloads
+
+
+def _prime(g: Graph, store: ResultStore, results: list[dict[str, Any]]) -> dict[str, int]:
+    """Hand the chunks' stored per-key results to this graph; keys primed per node."""
     primed: dict[str, int] = {}
-    computed: dict[str, int] = {}
     for res in results:
         got = store.get_chunk(res["chunk"]) if res.get("chunk") else None
         for nid, info in (got[0]["nodes"].items() if got else ()):
             if nid in g.nodes:
                 primed[nid] = primed.get(nid, 0) + chunking.prime_keys(g, nid, info,
                                                                        got[1][nid])
+    return primed
+
+
+def _split_report(results: list[dict[str, Any]], primed: dict[str, int],
+                  seconds: dict[str, float]) -> dict[str, Any]:
+    """What the shot's result says about its split (the shot's own costs in `seconds`)."""
+    computed: dict[str, int] = {}
+    for res in results:
         for nid, n in res.get("keys_computed", {}).items():
             computed[nid] = computed.get(nid, 0) + n
-    for p in payloads:  # chunk inputs and results served their one shot: keep the store lean
-        store.drop_chunks(p["name"])
     return {"chunks": len(results), "primed_keys": primed, "chunk_keys_computed": computed,
             "chunk_workers": sorted({r["worker"] for r in results if r.get("worker")}),
             "chunk_seconds": [round(r.get("seconds", 0.0), 4) for r in results],
             "chunk_cpu_seconds": [round(r.get("cpu_seconds", 0.0), 4) for r in results],
-            # the shot's own costs of splitting: storing the inputs, waiting, priming
-            "split_seconds": {"store_inputs": round(t_run - t_split, 4),
-                              "wait_chunks": round(t_prime - t_run, 4),
-                              "prime": round(time.perf_counter() - t_prime, 4)},
+            "split_seconds": {k: round(v, 4) for k, v in seconds.items()},
             "chunk_errors": [e for r in results for e in r.get("errors", [])]}
 
 

@@ -144,9 +144,13 @@ def draw_polyline(img: np.ndarray, cam: Camera, points: np.ndarray, color, thick
         seg = [a + (b - a) * t[:, None] for a, b in zip(pts[:-1], pts[1:], strict=True)]
         pts = np.concatenate(seg + [pts[-1:]])
     uv, ok = project_visible(cam, pts)
-    for k in range(len(pts) - 1):
-        if ok[k] and ok[k + 1] and _clip_px(img, uv[k:k + 2]):
-            cv2.line(img, _pt(uv[k]), _pt(uv[k + 1]), color, thickness, cv2.LINE_AA)
+    # The per-segment tests at once (a Python test per segment was most of a preview's time).
+    h, w = img.shape[:2]
+    ok = ok & np.all(np.abs(uv) < 8 * max(w, h), axis=1)
+    px = np.where(ok[:, None], np.round(np.nan_to_num(uv)), 0).astype(int)
+    for k in np.flatnonzero(ok[:-1] & ok[1:]):
+        cv2.line(img, (int(px[k, 0]), int(px[k, 1])), (int(px[k + 1, 0]), int(px[k + 1, 1])),
+                 color, thickness, cv2.LINE_AA)
 
 
 def draw_floor_grid(img: np.ndarray, cam: Camera, lo: np.ndarray, hi: np.ndarray,
