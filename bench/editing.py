@@ -23,7 +23,8 @@ from nodegraph import Graph  # noqa: E402
 from nodes.editing.exaggerate import exaggerate_clip  # noqa: E402
 from nodes.editing.fine_tune import fine_tune_clip  # noqa: E402
 from nodes.editing.interpolate import interpolate_poses, keys_timing  # noqa: E402
-from nodes.editing.timing_curve import TimingControls, retime_clip, timing_for_clip  # noqa: E402
+from nodes.anim.timing import TimingControls, retime_clip  # noqa: E402
+from nodes.editing.timing_curve import timing_for_clip  # noqa: E402
 
 N_FRAMES, STEP = 1000, 9  # keys 0, 9, ..., 999: 112 keyframes, 1,000 output frames
 TARGET_MS = 20.0

@@ -22,7 +22,8 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from test_path_walk import STRIDE, walk_clip  # noqa: E402
 
-from nodes.editing.path_map import CHORD, FORWARD, ArclengthMap, Path, map_to_path  # noqa: E402
+from nodes.anim.path import CHORD, FORWARD, ArclengthMap, Path  # noqa: E402
+from nodes.editing.path_map import map_to_path  # noqa: E402
 
 
 def wavy_path(n: int = 500, cycles: int = 10) -> Path:

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from test_editing_data import PUNCH_JOINT, PUNCH_KEYS, PUNCH_VALUES, punch, walk
 
+from nodes.anim.timing import TimingControls, retime_clip
 from nodes.editing.fine_tune import fine_tune_clip, peak_keys
 from nodes.editing.interpolate import (
     bspline_design,
@@ -11,7 +12,7 @@ from nodes.editing.interpolate import (
     keys_timing,
     pose_values,
 )
-from nodes.editing.timing_curve import TimingControls, retime_clip, timing_for_clip
+from nodes.editing.timing_curve import timing_for_clip
 
 
 def _setup(poses, fps=30.0):

@@ -7,10 +7,11 @@ import pytest
 
 from nodes.anim import Pose, PoseSet
 from nodes.anim.bvh import read_bvh
+from nodes.anim.timing import TimingControls, retime_clip
 from nodes.editing.exaggerate import exaggerate_clip
 from nodes.editing.fine_tune import fine_tune_clip
 from nodes.editing.interpolate import interpolate_poses, keys_timing, pose_values
-from nodes.editing.timing_curve import TimingControls, retime_clip, timing_for_clip
+from nodes.editing.timing_curve import timing_for_clip
 
 BVH = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap" / "walk_02_01.bvh"
 pytestmark = pytest.mark.skipif(not BVH.exists(), reason="shared mocap not present")

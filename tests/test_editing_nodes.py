@@ -5,10 +5,11 @@ from test_editing_data import DATASETS, editing_registry, punch
 
 from nodegraph import Graph
 from nodes.anim import PoseSet
+from nodes.anim.timing import TimingControls, retime_clip
 from nodes.editing.exaggerate import exaggerate_clip
 from nodes.editing.fine_tune import fine_tune_clip
 from nodes.editing.interpolate import interpolate_poses, keys_timing
-from nodes.editing.timing_curve import TimingControls, retime_clip, timing_for_clip
+from nodes.editing.timing_curve import timing_for_clip
 
 
 def _chain(tmp_path=None):

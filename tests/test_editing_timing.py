@@ -6,15 +6,9 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from test_editing_data import walk
 
+from nodes.anim.timing import TimingControls, build_timing_curve, retime_clip
 from nodes.editing.interpolate import interpolate_poses, keys_timing
-from nodes.editing.timing_curve import (
-    TimingControls,
-    build_timing_curve,
-    preset_controls,
-    retime_clip,
-    timing_for_clip,
-    weight_keys,
-)
+from nodes.editing.timing_curve import preset_controls, timing_for_clip, weight_keys
 
 FPS = 30.0
 KEYS = np.arange(0, 101, 10) / FPS  # 11 keyframes, 10 intervals of 10 frames

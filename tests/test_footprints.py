@@ -9,6 +9,7 @@ from test_path_map import circle
 from test_path_walk import STRIDE, walk_clip
 
 from nodes.anim import Clip
+from nodes.anim.path import Path
 from nodes.editing.footprints import (
     find_footprints,
     footprint_figure,
@@ -19,7 +20,7 @@ from nodes.editing.footprints import (
     plot_footprints,
     stance_twist,
 )
-from nodes.editing.path_map import Path, map_to_path
+from nodes.editing.path_map import map_to_path
 
 FEET = ("LeftFoot", "RightFoot")
 

@@ -6,17 +6,9 @@ import numpy as np
 import pytest
 from test_path_walk import STRIDE, walk_clip
 
+from nodes.anim.path import BSPLINE, CATMULL_ROM, CHORD, FORWARD, ArclengthMap, Path
 from nodes.anim.velocity import velocity_from_clip
-from nodes.editing.path_map import (
-    BSPLINE,
-    CATMULL_ROM,
-    CHORD,
-    FORWARD,
-    ArclengthMap,
-    Path,
-    limit_turn_rate,
-    map_to_path,
-)
+from nodes.editing.path_map import limit_turn_rate, map_to_path
 
 
 def circle(radius: float = 3.0, n: int = 64) -> Path:

@@ -15,9 +15,9 @@ import numpy as np
 
 if TYPE_CHECKING:
     from nodes.anim import Clip
+    from nodes.anim.timing import TimingCurve
 
     from .fine_tune import FineTuneResult
-    from .timing_curve import TimingCurve
 
 
 def _figure(width: float, height: float) -> Any:

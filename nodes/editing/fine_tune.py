@@ -21,9 +21,9 @@ import numpy as np
 from nodegraph import Context, Input, NodeError, NodeType, Output, Param
 from nodes.anim import Clip, PoseSet, Skeleton
 from nodes.anim.channels import channel_names, flat_channels, select_joints
+from nodes.anim.timing import TimingCurve
 
 from .interpolate import bspline_design, bspline_of_keys, pose_values
-from .timing_curve import TimingCurve
 
 MODES = ("peaks", "keyframes", "all")
 ROOT_SCALE = 0.01  # min_loss is in degrees; for root translation read it as centimetres

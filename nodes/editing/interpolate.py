@@ -26,8 +26,7 @@ from scipy.spatial.transform import Rotation, RotationSpline, Slerp
 
 from nodegraph import Context, Input, NodeError, NodeType, Output, Param, window
 from nodes.anim import Clip, Pose, PoseSet, Skeleton, quats_to_euler, unwrap_degrees
-
-from .timing_curve import TimingCurve, identity_timing
+from nodes.anim.timing import TimingCurve, identity_timing
 
 METHODS = ("bspline", "catmull_rom", "linear")
 ROTATIONS = ("euler", "quaternion")
