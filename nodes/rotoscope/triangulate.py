@@ -176,46 +176,54 @@ def triangulate_keys(rig: CameraRig, keys: Sequence[TraceKeyLike], links: Sequen
     views = rig.names
     links = list(links)
     K, L, V = len(keys), len(links), len(views)
-    px = np.full((V, K, L + 1, 2, 2), np.nan)  # slot L holds the root mark (both ends)
-    for k, key in enumerate(keys):
-        for v, view in enumerate(views):
-            segs = key.segments.get(view, {})
-            for li, link in enumerate(links):
-                seg = segs.get(link)
-                if seg is not None:
-                    px[v, k, li] = np.asarray(seg, float).reshape(2, 2)
-            r = (key.root or {}).get(view)
-            if r is not None:
-                px[v, k, L] = np.asarray(r, float).reshape(2)
+    px = _trace_pixels(keys, views, links)
     seen = np.isfinite(px).all(axis=-1)
     pts, err_px, err_mm, ok = triangulate_points(
         rig, px.reshape(V, -1, 2), seen.reshape(V, -1))
     shape = (K, L + 1, 2)
     pts, ok, err_px = pts.reshape(shape + (3,)), ok.reshape(shape), err_px.reshape(shape)
-    err_mm = None if err_mm is None else err_mm.reshape(shape)
+    seg_ok = ok.all(axis=-1)  # (K, L+1) both endpoints triangulated
+    # per-link RMS over the two endpoints, for every key at once (tolist: Python floats)
+    rp = np.sqrt(np.mean(err_px ** 2, axis=-1)).tolist()
+    rm = None if err_mm is None else np.sqrt(np.mean(err_mm.reshape(shape) ** 2, axis=-1)).tolist()
     seg_seen = seen.all(axis=-1)  # (V, K, L+1) both endpoints traced in that view
-    return [_key_result(rig, key, k, links, pts, ok, err_px, err_mm, seg_seen)
-            for k, key in enumerate(keys)]
+    units = "m" if rig.metric else "px"
+    origin = np.asarray(rig.focal_point, float)
+    out = []
+    for k, key in enumerate(keys):
+        have = np.flatnonzero(seg_ok[k, :L]).tolist()
+        missing = {view: [links[li] for li in np.flatnonzero(~seg_seen[v, k, :L]).tolist()]
+                   for v, view in enumerate(views)}
+        out.append(Segments3D(
+            frame=int(key.frame), units=units,
+            segments={links[li]: pts[k, li] for li in have},
+            reproj_px={links[li]: rp[k][li] for li in have},
+            reproj_mm=None if rm is None else {links[li]: rm[k][li] for li in have},
+            missing=missing, root=pts[k, L, 0].copy() if ok[k, L, 0] else None,
+            twist={n: float(t) for n, t in (key.twist or {}).items()}, origin=origin.copy()))
+    return out
 
 
-def _key_result(rig: CameraRig, key: TraceKeyLike, k: int, links: list[str], pts: np.ndarray,
-                ok: np.ndarray, err_px: np.ndarray, err_mm: np.ndarray | None,
-                seg_seen: np.ndarray) -> Segments3D:
-    L = len(links)
-    segments, rp, rm = {}, {}, ({} if err_mm is not None else None)
-    for li, link in enumerate(links):
-        if ok[k, li].all():
-            segments[link] = pts[k, li]
-            rp[link] = float(np.sqrt(np.mean(err_px[k, li] ** 2)))
-            if rm is not None:
-                rm[link] = float(np.sqrt(np.mean(err_mm[k, li] ** 2)))
-    missing = {view: [links[li] for li in range(L) if not seg_seen[v, k, li]]
-               for v, view in enumerate(rig.names)}
-    root = pts[k, L, 0].copy() if ok[k, L, 0] else None
-    return Segments3D(frame=int(key.frame), units="m" if rig.metric else "px",
-                      segments=segments, reproj_px=rp, reproj_mm=rm, missing=missing,
-                      root=root, twist={n: float(t) for n, t in (key.twist or {}).items()},
-                      origin=np.asarray(rig.focal_point, float).copy())
+def _trace_pixels(keys: Sequence[TraceKeyLike], views: Sequence[str], links: list[str]
+                  ) -> np.ndarray:
+    """(V, K, L+1, 2, 2) traced endpoints, NaN where untraced; slot L is the root mark
+    (both ends). Filled per view and link with one fancy-indexed write each."""
+    K, L = len(keys), len(links)
+    px = np.full((len(views), K, L + 1, 2, 2), np.nan)
+    for v, view in enumerate(views):
+        per_key = [key.segments.get(view, {}) for key in keys]
+        for li, link in enumerate(links):
+            rows = [(k, seg) for k, segs in enumerate(per_key)
+                    if (seg := segs.get(link)) is not None]
+            if rows:
+                ks, segs = zip(*rows, strict=True)
+                px[v, list(ks), li] = np.asarray(segs, float).reshape(-1, 2, 2)
+        roots = [(k, r) for k, key in enumerate(keys)
+                 if (r := (key.root or {}).get(view)) is not None]
+        if roots:
+            ks, rs = zip(*roots, strict=True)
+            px[v, list(ks), L] = np.asarray(rs, float).reshape(-1, 1, 2)
+    return px
 
 
 def triangulate_key(rig: CameraRig, key: TraceKeyLike, links: Sequence[str]) -> Segments3D:
@@ -255,6 +263,20 @@ def _key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
     return {"segments": triangulate_key(inputs["rig"], tk, _links_for(tk, inputs["skeleton"]))}
 
 
+def _keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
+    """Batched: every dirty key in one triangulation (grouped by link set when the links
+    come from the trace itself)."""
+    trace, rig, sk = inputs["trace"], inputs["rig"], inputs["skeleton"]
+    groups: dict[tuple[str, ...], list[int]] = {}
+    for k in keys:
+        groups.setdefault(tuple(_links_for(trace[k], sk)), []).append(k)
+    out = {}
+    for links, ks in groups.items():
+        for k, seg in zip(ks, triangulate_keys(rig, [trace[k] for k in ks], links), strict=True):
+            out[k] = {"segments": seg}
+    return out
+
+
 def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
     rig = inputs["rig"]
     header = getattr(inputs["trace"], "meta", None) or {}
@@ -285,7 +307,7 @@ def _node_types() -> list:
                       doc="links to expect (missing ones are reported); default: as traced")),
         outputs=(Output("segments", "segments3d"),
                  Output("report", "report", keyed=False)),
-        keying=LOCAL, compute_key=_key, finish=_finish,
+        keying=LOCAL, compute_key=_key, compute_keys=_keys, finish=_finish,
     )]
 
 
