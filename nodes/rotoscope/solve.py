@@ -185,7 +185,8 @@ AIMS = ("segment", "tip")
 
 
 def solve_observations(plan: SolvePlan, obs: Observations,
-                       overrides: Overrides | None = None, aim: str = "segment") -> Solution:
+                       overrides: Overrides | None = None, aim: str = "segment",
+                       carry_start: np.ndarray | None = None) -> Solution:
     """Solve every keyframe at once, joint by joint down the tree.
 
     `aim` "segment" (the thesis's): each link turns onto its own traced segment's
@@ -195,7 +196,10 @@ def solve_observations(plan: SolvePlan, obs: Observations,
     noise "tip" keeps direction errors from piling up along a chain (the hand follows the
     traced hand, not the sum of every arm segment's error), and a joint with traced
     off-axis points (chest and shoulders, pelvis and hips) is fitted to all of them, which
-    also reads its twist from the data unless a twist was entered by hand."""
+    also reads its twist from the data unless a twist was entered by hand.
+
+    `carry_start` (K,): the first row each row may carry a missing link from (default: any
+    earlier row), so several independent windows can be solved in one batch."""
     if aim not in AIMS:
         raise ValueError(f"aim must be one of {AIMS}, got {aim!r}")
     sk = plan.skeleton
@@ -234,7 +238,7 @@ def solve_observations(plan: SolvePlan, obs: Observations,
             q, ok = kabsch(jp.local, pts, obs.valid[:, cols].astype(float))
         else:
             q, ok = np.tile(IDENTITY, (K, 1)), np.zeros(K, bool)
-        q, prov[:, i] = _carry(q, ok, FIXED if jp.kind == FIXED else jp.kind)
+        q, prov[:, i] = _carry(q, ok, FIXED if jp.kind == FIXED else jp.kind, carry_start)
         if i in offs:
             has, rot = offs[i]
             q[has] = (rot[has] * Rotation.from_quat(q[has])).as_quat()
@@ -337,13 +341,17 @@ def _solve_link(sk: Skeleton, i: int, parent: Rotation, d: np.ndarray, valid: np
     return (Rotation.from_quat(swing) * t).as_quat(), ok
 
 
-def _carry(q: np.ndarray, ok: np.ndarray, kind: str) -> tuple[np.ndarray, np.ndarray]:
-    """Fill keyframes where the joint could not be solved from the last one where it was."""
+def _carry(q: np.ndarray, ok: np.ndarray, kind: str, start: np.ndarray | None = None
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Fill keyframes where the joint could not be solved from the last one where it was
+    (not before row `start[k]`, when given)."""
     K = len(q)
     prov = np.where(ok, SOLVED, REST).astype(object)
     if kind == FIXED or ok.all():
         return q, prov
     last = np.maximum.accumulate(np.where(ok, np.arange(K), -1)) if K else np.zeros(0, int)
+    if start is not None:
+        last = np.where(last >= start, last, -1)
     carried = ~ok & (last >= 0)
     q = q.copy()
     q[carried] = q[last[carried]]
@@ -354,11 +362,14 @@ def _carry(q: np.ndarray, ok: np.ndarray, kind: str) -> tuple[np.ndarray, np.nda
 
 def _override_rotations(sk: Skeleton, frames: np.ndarray, overrides: Overrides
                         ) -> dict[int, tuple[np.ndarray, Rotation]]:
-    """joint -> (keyframes that have an override, their offset rotations (K,))."""
+    """joint -> (keyframes that have an override, their offset rotations (K,)). A frame
+    may appear in several rows (windows solved in one batch): each row gets it."""
     out: dict[int, tuple[np.ndarray, Rotation]] = {}
-    row = {int(f): k for k, f in enumerate(frames)}
+    rows: dict[int, list[int]] = {}
+    for k, f in enumerate(frames.tolist()):
+        rows.setdefault(int(f), []).append(k)
     for frame, per_link in overrides.items():
-        k = row.get(int(frame))
+        k = rows.get(int(frame))
         if k is None:
             continue
         for name, xyz in per_link.items():
@@ -503,6 +514,107 @@ def _solve_key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
     return {"poses": next(p for p in poses if p.frame == key)}
 
 
+def solve_windowed(skeleton: Skeleton, segs: Mapping[int, Segments3D | None],
+                   order: Sequence[int], keys: Sequence[int], overrides: Overrides | None,
+                   aim: str, back: int = CARRY_WINDOW) -> dict[int, Pose]:
+    """Each of `keys` (sorted, all with segments) exactly as `solve_keys` solves it in its
+    window: itself and the keys up to `back` places before it in `order` that have
+    segments (a missing link is carried from there). Two vectorised passes: every key in
+    one batch with no carrying, which is already each key's answer wherever every joint
+    solved from its own data; then the windows of the other keys, all in one batch with
+    each window's carrying kept inside it."""
+    plan = plan_for(skeleton)
+    names = skeleton.names
+    rows = [segs[k] for k in keys]
+    sol = solve_observations(plan, observations(plan, rows), overrides, aim,
+                             carry_start=np.arange(len(rows)))
+    moving = [i for i, jp in enumerate(plan.joints) if jp.kind != FIXED]
+    clean = (sol.provenance[:, moving] == SOLVED).all(axis=1) if moving else \
+        np.ones(len(rows), bool)
+    out = {k: _pose(skeleton, names, sol, r, k) for r, k in enumerate(keys) if clean[r]}
+    redo = [k for r, k in enumerate(keys) if not clean[r]]
+    if redo:
+        pos = {k: i for i, k in enumerate(order)}
+        win_segs, starts, last = [], [], []
+        for k in redo:
+            i = pos[k]
+            win = [w for w in order[max(0, i - back): i + 1] if segs.get(w) is not None]
+            starts += [len(win_segs)] * len(win)
+            win_segs += [segs[w] for w in win]
+            last.append(len(win_segs) - 1)
+        wsol = solve_observations(plan, observations(plan, win_segs), overrides, aim,
+                                  carry_start=np.array(starts))
+        out.update({k: _pose(skeleton, names, wsol, r, k) for k, r in zip(redo, last,
+                                                                           strict=True)})
+    return out
+
+
+def _pose(skeleton: Skeleton, names: Sequence[str], sol: Solution, row: int, frame: int
+          ) -> Pose:
+    return Pose(skeleton, int(frame), sol.root[row], sol.quats[row],
+                dict(zip(names, sol.provenance[row], strict=True)))
+
+
+def _checked_overrides(params: Mapping[str, Any], sk: Skeleton
+                       ) -> dict[int, Mapping[str, Sequence[float]]]:
+    from nodegraph import NodeError
+
+    overrides = _overrides(params)
+    unknown = sorted({n for per in overrides.values() for n in per if n not in sk})
+    if unknown:
+        raise NodeError(f"overrides name unknown joints {unknown}")
+    return overrides
+
+
+def _solve_keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
+    """Batched: every dirty key's analytic solve in two vectorised passes (see
+    `solve_windowed`); the constrained refinement in one batch where no key's fit depends
+    on its neighbours (temporal off, and a known scale for orthogonal rigs)."""
+    from nodegraph import NodeError
+
+    sk, segs = inputs["skeleton"], inputs["segments"]
+    missing = [k for k in keys if segs.get(k) is None]
+    if missing:
+        raise NodeError(f"no segments at keyframe {missing[0]}"
+                        + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
+    overrides = _checked_overrides(params, sk)
+    if params["method"] == "constrained" and not _constrained_alone(inputs, params):
+        # each key's fit depends on its window's analytic poses: solve window by window
+        return {k: _solve_key(ctx, k, dict(inputs, segments={
+            w: segs[w] for w in ctx.window(k) if w in segs}), params) for k in keys}
+    poses = solve_windowed(sk, segs, ctx.keys, keys, overrides, params["aim"], ctx.radius)
+    if params["method"] == "constrained":
+        poses = _constrained_batch(inputs, keys, poses, params)
+    return {k: {"poses": poses[k]} for k in keys}
+
+
+def _constrained_alone(inputs: dict, params: dict) -> bool:
+    """Whether the constrained fit of a key reads nothing but that key."""
+    from .constrained import params_from
+
+    p = params_from(params)
+    rig = inputs.get("rig")
+    return p.temporal <= 0 and not (rig is not None and rig.method == "orthogonal"
+                                    and p.scale <= 0)
+
+
+def _constrained_batch(inputs: dict, keys: list[int], analytic: dict[int, Pose],
+                       params: dict) -> dict[int, Pose]:
+    from nodegraph import NodeError
+
+    from .constrained import constrained_solve, params_from
+
+    trace, rig = inputs.get("trace") or {}, inputs.get("rig")
+    if rig is None or any(trace.get(k) is None for k in keys):
+        raise NodeError("method 'constrained' fits the 2D trace: link the trace and the rig")
+    try:
+        res = constrained_solve(inputs["skeleton"], rig, [trace[k] for k in keys],
+                                [analytic[k] for k in keys], params_from(params))
+    except ValueError as exc:
+        raise NodeError(str(exc)) from exc
+    return {p.frame: p for p in res.poses}
+
+
 def _constrained(inputs: dict, key: int, analytic: list[Pose], params: dict) -> list[Pose]:
     """Refine the analytic poses by the skeleton-aware fit to the 2D trace (issue 11)."""
     from nodegraph import NodeError
@@ -563,7 +675,8 @@ def _node_types() -> list:
                       "rotating the solved limb about its parent's axes"),
         ),
         # window: a missing link's rotation comes from the keyframes before it
-        keying=window(CARRY_WINDOW), compute_key=_solve_key, finish=_solve_finish,
+        keying=window(CARRY_WINDOW), compute_key=_solve_key, compute_keys=_solve_keys,
+        finish=_solve_finish,
         meta=lambda ctx, inputs, params: {"poses": inputs["skeleton"]},
     )]
 

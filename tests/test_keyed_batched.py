@@ -1,0 +1,170 @@
+"""Batched keyed nodes (`compute_keys`) give the per-key path's results, key for key, on
+the shared traces (sample walk, sample kick) and the CMU walks; one call per dirty batch."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mocap_walks import CLIPS, MOCAP, load
+
+from nodegraph import Graph, Registry
+from nodegraph.registry import default_registry
+from nodes.anim.trace import Trace, TraceKey, ViewInfo, trace_to_dict
+from nodes.rotoscope.rig import ideal_trace_key, two_view_rig
+
+DATA = Path(__file__).resolve().parents[1] / "graphs" / "data"
+TOL = 1e-12
+
+
+def per_key_registry() -> Registry:
+    """The installed nodes with their batched functions taken away: the per-key path."""
+    base = default_registry()
+    reg = Registry(port_types=list(base.port_types().items()))
+    for nt in base.types():
+        reg.add(dataclasses.replace(nt, compute_keys=None) if nt.compute_keys and nt.compute_key
+                else nt)
+    return reg
+
+
+def solve_graph(reg: Registry, trace: dict | str, rig: dict, solve: dict,
+                figure: dict | None = None) -> Graph:
+    g = Graph(reg, base_dir=DATA)
+    src = {"file": trace} if isinstance(trace, str) else {"json": trace}
+    g.add_node("rotoscope.stick_trace", "trace", src)
+    g.add_node("rotoscope.skeleton", "figure", figure or {"source": "humanoid17"})
+    g.add_node("rotoscope.camera_rig", "cameras", rig)
+    g.add_node("rotoscope.triangulate", "tri")
+    g.add_node("rotoscope.solve", "solve", solve)
+    for a, b in [("trace.trace", "tri.trace"), ("cameras.rig", "tri.rig"),
+                 ("figure.skeleton", "tri.skeleton"), ("tri.segments", "solve.segments"),
+                 ("figure.skeleton", "solve.skeleton"), ("trace.trace", "solve.trace"),
+                 ("cameras.rig", "solve.rig")]:
+        g.connect(a, b)
+    return g
+
+
+def assert_same_segments(a, b) -> None:
+    assert list(a) == list(b)
+    for k in a:
+        sa, sb = a[k], b[k]
+        assert sorted(sa.segments) == sorted(sb.segments) and sa.missing == sb.missing
+        for n in sa.segments:
+            assert np.max(np.abs(sa.segments[n] - sb.segments[n])) <= TOL
+            assert abs(sa.reproj_px[n] - sb.reproj_px[n]) <= TOL
+        assert (sa.root is None) == (sb.root is None)
+
+
+def assert_same_poses(a, b) -> None:
+    assert list(a) == list(b)
+    for k in a:
+        pa, pb = a[k], b[k]
+        assert pa.provenance == pb.provenance, k
+        assert np.max(np.abs(pa.quats - pb.quats)) <= TOL, k
+        assert np.max(np.abs(pa.root - pb.root)) <= TOL, k
+
+
+def both_ways(trace, rig, solve, figure=None) -> tuple[Graph, Graph]:
+    out = []
+    for reg in (default_registry(), per_key_registry()):
+        g = solve_graph(reg, trace, rig, solve, figure)
+        g.evaluate("solve.poses")
+        out.append(g)
+    return out[0], out[1]
+
+
+def compare(batched: Graph, per_key: Graph) -> None:
+    assert_same_segments(batched.value("tri.segments"), per_key.value("tri.segments"))
+    assert_same_poses(batched.value("solve.poses"), per_key.value("solve.poses"))
+    assert_close(batched.value("solve.report"), per_key.value("solve.report"))
+    assert_close(batched.value("tri.report"), per_key.value("tri.report"))
+
+
+def assert_close(a, b, where: str = "report") -> None:
+    """Equal structure, floats within TOL (reports are sums over the same numbers)."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and sorted(a, key=str) == sorted(b, key=str), where
+        for k in a:
+            assert_close(a[k], b[k], f"{where}.{k}")
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            assert_close(x, y, f"{where}[{i}]")
+    elif isinstance(a, float) and not isinstance(b, str):
+        assert abs(a - b) <= TOL * max(1.0, abs(a)), where
+    else:
+        assert a == b, where
+
+
+PERSPECTIVE = {"method": "perspective", "distance": 4.0, "fov": 50.0, "width": 640,
+               "height": 360, "focal_point": [0.0, 0.85, 0.0]}
+
+
+@pytest.mark.parametrize("trace", ["walk.trace.json", "kick_punch.trace.json"])
+@pytest.mark.parametrize("solve", [
+    {"method": "analytic", "aim": "tip"},
+    {"method": "analytic", "aim": "segment"},
+    {"method": "constrained", "aim": "tip"},
+    {"method": "constrained", "aim": "tip", "temporal": 1.0},
+])
+def test_shared_traces_batched_equals_per_key(trace, solve):
+    compare(*both_ways(trace, PERSPECTIVE, solve))
+
+
+def cmu_trace(holes: bool) -> dict:
+    """A CMU walk traced ideally in two views; with `holes`, links left out here and there
+    (so the solve carries rotations inside its window) and a run of untraced keys."""
+    sk, frames, roots, quats = load("walk_05_01", step=6)
+    rig = two_view_rig("perspective", 4.0, 50.0, (1280, 720), (0.0, 0.9, 0.0))
+    keys = {}
+    rng = np.random.default_rng(3)
+    for f, r, q in zip(frames, roots, quats, strict=True):
+        k = ideal_trace_key(rig, sk, int(f), r, q)
+        segs = {v: dict(ls) for v, ls in k.segments.items()}
+        if holes and rng.random() < 0.4:
+            for view in segs:
+                for name in rng.choice(sorted(segs[view]), 3, replace=False):
+                    segs[view].pop(str(name), None)
+        keys[int(f)] = TraceKey(k.frame, segs, k.twist, k.root)
+    views = {c.name: ViewInfo(c.name, "", c.size) for c in rig.cameras}
+    return trace_to_dict(Trace(sk.name, views, keys))
+
+
+CMU_FIGURE = {"source": "bvh", "file": str(MOCAP / "walk_05_01.bvh"), "scale": CLIPS["walk_05_01"]}
+CMU_RIG = dict(PERSPECTIVE, width=1280, height=720, focal_point=[0.0, 0.9, 0.0])
+
+
+@pytest.mark.parametrize("holes", [False, True])
+def test_cmu_walk_batched_equals_per_key(holes):
+    trace = cmu_trace(holes)
+    frames = [k["frame"] for k in trace["keyframes"]]
+    overrides = {str(frames[5]): {"LeftForeArm": [10.0, 0.0, 5.0]},
+                 str(frames[9]): {"Spine": [0.0, 4.0, 0.0]}}
+    batched, per_key = both_ways(trace, CMU_RIG, {"method": "analytic", "aim": "tip",
+                                                  "overrides": overrides}, CMU_FIGURE)
+    compare(batched, per_key)
+    provs = {v for p in batched.value("solve.poses").values() for v in p.provenance.values()}
+    if holes:
+        assert "carried" in provs  # the window re-solve path ran
+
+
+def test_edit_recomputes_one_window_in_one_call():
+    trace = cmu_trace(False)
+    g = solve_graph(default_registry(), trace, CMU_RIG, {"method": "analytic", "aim": "tip"},
+                    CMU_FIGURE)
+    g.evaluate("solve.poses")
+    n = len(trace["keyframes"])
+    assert g.stats["tri"]["keys"] == n and g.stats["solve"]["keys"] == n
+    edited = trace["keyframes"][10]
+    edited["segments"]["front"]["LeftForeArm"][1][0] += 7.0
+    g.set_param("trace", "json", trace)
+    g.evaluate("solve.poses")
+    assert g.stats["tri"]["keys"] == n + 1
+    assert g.stats["solve"]["keys"] == n + 7  # its window: the key and 3 each side
+    assert g.changed_keys("tri.segments") == [edited["frame"]]
+    fresh = solve_graph(per_key_registry(), trace, CMU_RIG, {"method": "analytic", "aim": "tip"},
+                        CMU_FIGURE)
+    fresh.evaluate("solve.poses")
+    assert_same_poses(g.value("solve.poses"), fresh.value("solve.poses"))
