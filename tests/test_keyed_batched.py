@@ -12,8 +12,8 @@ from mocap_walks import CLIPS, MOCAP, load
 
 from nodegraph import Graph, Registry
 from nodegraph.registry import default_registry
+from nodes.anim.rig import ideal_trace_key, two_view_rig
 from nodes.anim.trace import Trace, TraceKey, ViewInfo, trace_to_dict
-from nodes.rotoscope.rig import ideal_trace_key, two_view_rig
 
 DATA = Path(__file__).resolve().parents[1] / "graphs" / "data"
 TOL = 1e-12
