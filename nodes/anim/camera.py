@@ -1,8 +1,12 @@
 """Pinhole cameras in OpenCV's convention, placed in the world of DESIGN §3.
 
 World: +Y up, metres. Camera frame (OpenCV): x right, y down, z forward. A camera maps a
-world point X to pixels by x_cam = R @ X + t, then K. `front`/`side` build the thesis's
-two cameras at right angles aimed at the focal point (the world origin by default).
+world point X to pixels by x_cam = R @ X + t, then OpenCV's lens distortion `dist`
+(k1 k2 p1 p2 [k3 [k4 k5 k6 [s1 s2 s3 s4 [tx ty]]]], as `cv2.projectPoints`), then K.
+`undistort` is the inverse (`cv2.undistortPoints`): real image pixels -> the pixels an
+ideal pinhole camera with the same K would see, which is what the linear maths (DLT,
+rays, the constrained fit's Jacobian) works in. `front`/`side` build the thesis's two
+cameras at right angles aimed at the focal point (the world origin by default).
 """
 
 from __future__ import annotations
@@ -39,16 +43,52 @@ class Camera:
     def to_camera(self, points: np.ndarray) -> np.ndarray:
         return np.asarray(points, float) @ self.R.T + self.t
 
-    def project(self, points: np.ndarray) -> np.ndarray:
-        """(..., 3) world points -> (..., 2) pixels (no distortion applied)."""
+    @property
+    def distorted(self) -> bool:
+        return bool(np.any(self.dist))
+
+    def project(self, points: np.ndarray, distort: bool = True) -> np.ndarray:
+        """(..., 3) world points -> (..., 2) pixels, through the lens distortion unless
+        `distort` is False (the ideal pinhole image)."""
         pts = np.asarray(points, float)
         cam = self.to_camera(pts.reshape(-1, 3))
+        if distort and self.distorted and len(cam):
+            return self._distorted_pixels(cam).reshape(pts.shape[:-1] + (2,))
         uvw = cam @ self.K.T
         return (uvw[:, :2] / uvw[:, 2:3]).reshape(pts.shape[:-1] + (2,))
 
-    def ray(self, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Back-project (..., 2) pixels to world rays: (origin (3,), unit directions (..., 3))."""
+    def _distorted_pixels(self, cam: np.ndarray) -> np.ndarray:
+        import cv2
+
+        # points on or behind the image plane have no image; keep them finite but far
+        # off (the pinhole maths mirrors them too) so callers' depth tests decide
+        z = np.where(np.abs(cam[:, 2]) < 1e-12, 1e-12, cam[:, 2])
+        xy = cam[:, :2] / z[:, None]
+        obj = np.concatenate([xy, np.ones((len(xy), 1))], axis=1)
+        px, _ = cv2.projectPoints(obj.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), self.K,
+                                  self.dist)
+        return px.reshape(-1, 2)
+
+    def undistort(self, pixels: np.ndarray) -> np.ndarray:
+        """(..., 2) image pixels -> (..., 2) ideal pinhole pixels (same K); NaN stays NaN."""
         px = np.asarray(pixels, float)
+        if not self.distorted:
+            return px.copy()
+        flat = px.reshape(-1, 2)
+        out = np.full_like(flat, np.nan)
+        ok = np.isfinite(flat).all(axis=1)
+        if ok.any():
+            import cv2
+
+            crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
+            out[ok] = cv2.undistortPoints(flat[ok].reshape(-1, 1, 2), self.K, self.dist,
+                                          P=self.K, criteria=crit).reshape(-1, 2)
+        return out.reshape(px.shape)
+
+    def ray(self, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Back-project (..., 2) image pixels (lens distortion removed first) to world rays:
+        (origin (3,), unit directions (..., 3))."""
+        px = self.undistort(pixels)
         h = np.concatenate([px.reshape(-1, 2), np.ones((px.reshape(-1, 2).shape[0], 1))], axis=1)
         d = np.linalg.solve(self.K, h.T).T @ self.R  # camera dir -> world dir (R^T d)
         d /= np.linalg.norm(d, axis=1, keepdims=True)

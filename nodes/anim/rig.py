@@ -5,8 +5,13 @@ A rig names the triangulation method and holds one `Camera` per view:
   only fix each view's size and the pixel where the focal point appears.
 - `perspective`: the same two views, each camera given by its distance to the focal
   point and its field of view (the thesis's inverse-perspective remedy).
-- `calibrated`: any cameras (intrinsics + pose), e.g. from a ChArUco calibration, read
-  from a rig file `{"format": "rotograph.rig", "version": 1, "cameras": [Camera.to_dict()]}`.
+- `calibrated`: any number of cameras (intrinsics, lens distortion + pose), e.g. from a
+  ChArUco or chessboard calibration, read from a rig file
+  `{"format": "rotograph.rig", "version": 1, "cameras": [Camera.to_dict()]}` or from another
+  system's calibration (`rig_import.read_rig`: Pose2Sim/OpenCV TOML, Qualisys, EasyMocap).
+  `image_fit` says how a camera calibrated at one image size is used on footage of another
+  (`rig_import.SIZE_FITS`); `imported` records where an imported rig came from and the
+  world rotation applied to it.
 """
 
 from __future__ import annotations
@@ -29,6 +34,8 @@ class CameraRig:
     method: str
     cameras: tuple[Camera, ...]
     focal_point: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    image_fit: str = "centre"
+    imported: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -69,9 +76,12 @@ def two_view_rig(method: str = "perspective", distance: float = 4.0, fov_deg: fl
 
 
 def rig_to_dict(rig: CameraRig) -> dict[str, Any]:
-    return {"format": RIG_FORMAT, "version": RIG_VERSION, "method": rig.method,
-            "focal_point": rig.focal_point.tolist(),
-            "cameras": [c.to_dict() for c in rig.cameras]}
+    out = {"format": RIG_FORMAT, "version": RIG_VERSION, "method": rig.method,
+           "focal_point": rig.focal_point.tolist(), "image_fit": rig.image_fit,
+           "cameras": [c.to_dict() for c in rig.cameras]}
+    if rig.imported:
+        out["import"] = rig.imported
+    return out
 
 
 def rig_from_dict(d: dict[str, Any]) -> CameraRig:
@@ -84,7 +94,8 @@ def rig_from_dict(d: dict[str, Any]) -> CameraRig:
     if len(cams) < 2:
         raise ValueError(f"a rig needs at least two cameras, the file has {len(cams)}")
     return CameraRig(d.get("method", "calibrated"), cams,
-                     np.asarray(d.get("focal_point", [0.0, 0.0, 0.0]), float))
+                     np.asarray(d.get("focal_point", [0.0, 0.0, 0.0]), float),
+                     str(d.get("image_fit", "centre")), dict(d.get("import") or {}))
 
 
 def _camera_from_dict(c: dict[str, Any]) -> Camera:

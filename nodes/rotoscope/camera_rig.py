@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from nodes.anim.rig import METHODS, CameraRig, read_rig, two_view_rig
+from nodes.anim.rig import METHODS, CameraRig, two_view_rig
+
+from .rig_import import SIZE_FITS, UPS, read_rig
 
 
 def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
@@ -13,15 +15,30 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     method = params["method"]
     if method == "calibrated":
         if not params["file"]:
-            raise NodeError("a calibrated rig needs a rig file (rotograph.rig JSON)")
+            raise NodeError("a calibrated rig needs a rig file or calibration (rotograph.rig "
+                            "JSON, Pose2Sim/OpenCV TOML, Qualisys .qca.txt or EasyMocap "
+                            "intri.yml)")
         try:
-            rig = read_rig(params["file"])
+            rig = read_rig(params["file"], params.get("up", "auto"))
         except (OSError, ValueError, KeyError) as exc:
-            raise NodeError(f"cannot read rig file {params['file']}: {exc}") from exc
-        return {"rig": CameraRig("calibrated", rig.cameras, rig.focal_point)}
+            raise NodeError(f"cannot read calibration {params['file']}: {exc}") from None
+        rig = CameraRig("calibrated", rig.cameras, rig.focal_point,
+                        params.get("image_fit", "centre"), rig.imported)
+        return {"rig": rig, "report": rig_report(rig)}
     size = (int(params["width"]), int(params["height"]))
-    return {"rig": two_view_rig(method, float(params["distance"]), float(params["fov"]), size,
-                                focal_point=tuple(params["focal_point"]))}
+    rig = two_view_rig(method, float(params["distance"]), float(params["fov"]), size,
+                       focal_point=tuple(params["focal_point"]))
+    return {"rig": rig, "report": rig_report(rig)}
+
+
+def rig_report(rig: CameraRig) -> dict[str, Any]:
+    """Per camera: size, focal lengths, principal point, distortion, centre (world m)."""
+    cams = [{"camera": c.name, "size": list(c.size), "fx": float(c.K[0, 0]),
+             "fy": float(c.K[1, 1]), "cx": float(c.K[0, 2]), "cy": float(c.K[1, 2]),
+             "dist": c.dist.tolist(), "center": c.center.tolist(),
+             "fov_deg": c.fov_deg} for c in rig.cameras]
+    return {"method": rig.method, "image_fit": rig.image_fit, "cameras": cams,
+            "import": rig.imported}
 
 
 def _node_types() -> list:
@@ -30,9 +47,12 @@ def _node_types() -> list:
     return [NodeType(
         name="rotoscope.camera_rig", category="rotoscope",
         doc="Cameras for triangulation: orthogonal or perspective front/side pair from "
-            "distance and field of view, or a calibrated rig file (rotograph.rig JSON).",
+            "distance and field of view, or any number of calibrated cameras from a rig "
+            "file or another system's calibration (Pose2Sim/OpenCV TOML, Qualisys, "
+            "EasyMocap), turned into rotograph's Y-up world.",
         inputs=(),
-        outputs=(Output("rig", "camera_rig"),),
+        outputs=(Output("rig", "camera_rig"),
+                 Output("report", "report", doc="per camera: K, distortion, centre; import")),
         params=(
             Param("method", "choice", "perspective", choices=METHODS,
                   doc="orthogonal: thesis view frame in pixels; perspective: distance + FOV; "
@@ -43,7 +63,16 @@ def _node_types() -> list:
             Param("height", "int", 720, min=1, max=16384, doc="image height, px"),
             Param("focal_point", "vec3", [0.0, 0.0, 0.0],
                   doc="the point both cameras aim at (the taped cross), world metres"),
-            Param("file", "path", "", widget="file", doc="calibrated rig JSON"),
+            Param("file", "path", "", widget="file",
+                  doc="calibrated: rotograph.rig JSON, Pose2Sim/Sports2D/Anipose TOML, "
+                      "Qualisys .qca.txt or EasyMocap intri.yml (read by content)"),
+            Param("up", "choice", "auto", choices=UPS,
+                  doc="calibrated: the file's up axis; auto: Z for TOML/EasyMocap/Qualisys "
+                      "(turned to rotograph's +Y by (x, y, z) -> (x, z, -y)), Y for rig JSON"),
+            Param("image_fit", "choice", "centre", choices=SIZE_FITS,
+                  doc="calibrated: footage of another size than the calibration: centre = "
+                      "cropped equally each side (principal point shifts), origin = cropped "
+                      "right/bottom, scale = resampled, error = refuse"),
         ),
         compute=_compute,
         fingerprint=lambda params: file_identity(params["file"]),

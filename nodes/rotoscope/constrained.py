@@ -380,16 +380,12 @@ def _observations(model: _Model, rig: CameraRig, keys: Sequence[TraceKey],
 
 def _undistort(rig: CameraRig, px: np.ndarray, seen: np.ndarray) -> np.ndarray:
     """Calibrated cameras with lens distortion: fit to undistorted pixels (the model is
-    a pinhole)."""
+    a pinhole; `Camera.undistort` is the exact inverse of `Camera.project`'s distortion)."""
     out = px
     for v, cam in enumerate(rig.cameras):
-        if rig.method == "calibrated" and np.any(cam.dist) and seen[:, v].any():
-            import cv2
-
+        if rig.method == "calibrated" and cam.distorted and seen[:, v].any():
             out = px.copy() if out is px else out
-            pts = px[:, v][seen[:, v]].reshape(-1, 1, 2)
-            out[:, v][seen[:, v]] = cv2.undistortPoints(pts, cam.K, cam.dist, P=cam.K) \
-                .reshape(-1, 2)
+            out[:, v][seen[:, v]] = cam.undistort(px[:, v][seen[:, v]])
     return out
 
 

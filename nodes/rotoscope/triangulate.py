@@ -94,13 +94,11 @@ def _rays(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray
 
 
 def _undistort(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """Image pixels -> ideal pinhole pixels per camera (the DLT is linear in those)."""
     out = pixels.copy()
     for v, cam in enumerate(cameras):
-        if np.any(cam.dist) and seen[v].any():
-            import cv2
-
-            pts = pixels[v][seen[v]].reshape(-1, 1, 2)
-            out[v][seen[v]] = cv2.undistortPoints(pts, cam.K, cam.dist, P=cam.K).reshape(-1, 2)
+        if cam.distorted and seen[v].any():
+            out[v][seen[v]] = cam.undistort(pixels[v][seen[v]])
     return out
 
 
@@ -258,9 +256,33 @@ def _links_for(key: TraceKeyLike, skeleton: Any) -> list[str]:
     return sorted({n for segs in key.segments.values() for n in segs})
 
 
+def rig_for_trace(rig: CameraRig, trace_meta: Any) -> tuple[CameraRig, list[str]]:
+    """The rig checked against the trace's views (names must match: a ValueError says
+    which do not) and fitted to their footage sizes (`rig_import.fit_rig`)."""
+    from .rig_import import check_views, fit_rig, view_sizes
+
+    views = trace_meta.get("views", {}) if isinstance(trace_meta, Mapping) else {}
+    if views and rig.method == "calibrated":
+        check_views(rig, list(views))
+    return fit_rig(rig, view_sizes(trace_meta))
+
+
+def _fitted_rig(ctx: Any, inputs: dict) -> tuple[CameraRig, list[str]]:
+    from nodegraph import NodeError
+
+    meta = (getattr(ctx, "meta", None) or {}).get("trace")
+    if meta is None:
+        meta = getattr(inputs["trace"], "meta", None)
+    try:
+        return rig_for_trace(inputs["rig"], meta)
+    except ValueError as exc:
+        raise NodeError(str(exc)) from None
+
+
 def _key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
     tk = inputs["trace"]
-    return {"segments": triangulate_key(inputs["rig"], tk, _links_for(tk, inputs["skeleton"]))}
+    rig, _ = _fitted_rig(ctx, inputs)
+    return {"segments": triangulate_key(rig, tk, _links_for(tk, inputs["skeleton"]))}
 
 
 def _keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
@@ -278,7 +300,7 @@ def _keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
 
 
 def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
-    rig = inputs["rig"]
+    rig, notes = _fitted_rig(ctx, inputs)
     header = getattr(inputs["trace"], "meta", None) or {}
     views = header.get("views", {}) if isinstance(header, Mapping) else {}
     for name in rig.names:
@@ -288,8 +310,13 @@ def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
         elif info is not None and tuple(info.size) != tuple(rig.camera(name).size):
             ctx.warn(f"view {name!r} is {tuple(info.size)} px but the rig's camera is "
                      f"{tuple(rig.camera(name).size)} px")
+    for note in notes:
+        ctx.warn(note)
     report = summary(list(keyed["segments"].values()))
     report["method"] = rig.method
+    report["views"] = rig.names
+    if notes:
+        report["image_fit"] = notes
     return {"report": report}
 
 
@@ -299,8 +326,9 @@ def _node_types() -> list:
     return [NodeType(
         name="rotoscope.triangulate", category="rotoscope",
         doc="Combine the traced views into 3D segments per link: orthogonal (thesis view "
-            "frame, pixels), perspective (rays from distance + FOV) or calibrated cameras "
-            "(DLT); reports reprojection error per segment and links missing per view.",
+            "frame, pixels), perspective (rays from distance + FOV) or any number of "
+            "calibrated cameras (lens distortion removed, N-view DLT); reports "
+            "reprojection error per segment and links missing per view.",
         inputs=(Input("trace", "trace", keyed=True, doc="stick trace keyframes"),
                 Input("rig", "camera_rig", doc="cameras and method"),
                 Input("skeleton", "skeleton", optional=True,

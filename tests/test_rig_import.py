@@ -1,0 +1,199 @@
+"""Calibrations from other systems: Qualisys, Pose2Sim TOML, EasyMocap; world axes, image
+size fits, rig/trace name checks."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from nodes.anim.camera import Camera, orbit_camera
+from nodes.anim.rig import CameraRig, write_rig
+from nodes.anim.rig import read_rig as read_rig_json
+from nodes.anim.trace import TraceKey, ViewInfo
+from nodes.rotoscope.rig_import import (
+    Z_UP_TO_Y_UP,
+    RigImportError,
+    check_views,
+    fit_camera,
+    read_rig,
+)
+from nodes.rotoscope.triangulate import rig_for_trace, triangulate_points
+
+REAL = Path(__file__).resolve().parents[1] / "graphs" / "data" / "real"
+QCA, TOML = REAL / "Calib.qca.txt", REAL / "Calib_pose2sim.toml"
+
+
+def test_qualisys_agrees_with_pose2sim_on_k_and_centres_not_distortion() -> None:
+    q, t = read_rig(QCA), read_rig(TOML)
+    assert q.names == t.names == ["cam01", "cam02", "cam03", "cam04"]
+    for a, b in zip(q.cameras, t.cameras, strict=True):
+        assert a.size == b.size == (1088, 1920)
+        assert np.abs(a.K - b.K).max() <= 0.5
+        assert np.linalg.norm(a.center - b.center) <= 1e-3
+        assert np.abs(a.R - b.R).max() < 1e-6
+        # the converter divided the distortion by 64; the qca's values are undivided
+        assert np.allclose(a.dist[:4], 64 * b.dist[:4], atol=1e-6)
+        assert -0.05 < a.dist[0] < -0.04
+    assert q.imported["format"] == "qualisys-qca" and t.imported["format"] == "opencv-toml"
+    assert np.allclose(q.imported["world_rotation"], Z_UP_TO_Y_UP)
+
+
+def test_z_up_world_becomes_y_up() -> None:
+    q = read_rig(QCA)
+    raw = q.imported
+    # Qualisys cam01 stands at z = 1896.5 mm (height): in rotograph that is +Y
+    c = q.camera("cam01").center
+    assert np.allclose(c, [1.4602324, 1.8965059, 1.9091590], atol=1e-6)
+    # every camera looks down a little at the actor (optical axis has -Y)
+    for cam in q.cameras:
+        assert cam.R[2, 1] < 0
+    # the same file read as Y-up keeps the file's axes (TOML)
+    kept = read_rig(TOML, up="y")
+    assert np.allclose(kept.camera("cam01").center, Z_UP_TO_Y_UP.T @ c)
+    assert raw["world"] == "Z-up -> Y-up"
+
+
+def test_a_world_point_projects_the_same_through_both_readers() -> None:
+    q, t = read_rig(QCA), read_rig(TOML)
+    X = np.array([[0.3, 1.0, -0.2], [-0.5, 0.2, 0.4]])
+    for a, b in zip(q.cameras, t.cameras, strict=True):
+        assert np.abs(a.project(X, distort=False) - b.project(X, distort=False)).max() < 0.5
+
+
+def test_rig_file_round_trip_keeps_the_import_record(tmp_path) -> None:
+    q = read_rig(QCA)
+    p = write_rig(q, tmp_path / "demo.rig.json")
+    back = read_rig(p)
+    assert back.imported["source"].endswith("Calib.qca.txt")
+    assert back.imported["world_rotation"] == q.imported["world_rotation"]
+    assert np.allclose(back.camera("cam03").dist, q.camera("cam03").dist)
+    assert read_rig_json(p).names == q.names
+
+
+def _write_easymocap(folder: Path, cams: list[Camera], sizes: bool = True) -> None:
+    fi = cv2.FileStorage(str(folder / "intri.yml"), cv2.FILE_STORAGE_WRITE)
+    fe = cv2.FileStorage(str(folder / "extri.yml"), cv2.FILE_STORAGE_WRITE)
+    for fs in (fi, fe):
+        fs.startWriteStruct("names", cv2.FileNode_SEQ)
+        for c in cams:
+            fs.write("", c.name)
+        fs.endWriteStruct()
+    for c in cams:
+        fi.write(f"K_{c.name}", c.K)
+        fi.write(f"dist_{c.name}", c.dist.reshape(1, -1))
+        if sizes:
+            fi.write(f"H_{c.name}", c.size[1])
+            fi.write(f"W_{c.name}", c.size[0])
+        fe.write(f"R_{c.name}", cv2.Rodrigues(c.R)[0])
+        fe.write(f"Rot_{c.name}", c.R)
+        fe.write(f"T_{c.name}", c.t.reshape(3, 1))
+    fi.release()
+    fe.release()
+
+
+def test_easymocap_pair_reads_as_the_same_cameras(tmp_path) -> None:
+    q = read_rig(QCA)
+    # EasyMocap files are Z-up: write the qca's cameras in their Z-up world
+    zcams = [Camera(c.name, c.K, c.R @ Z_UP_TO_Y_UP, c.t, c.size, c.dist) for c in q.cameras]
+    _write_easymocap(tmp_path, zcams)
+    e = read_rig(tmp_path / "extri.yml")
+    assert e.names == q.names and e.imported["format"] == "easymocap-yml"
+    for a, b in zip(e.cameras, q.cameras, strict=True):
+        assert a.size == b.size
+        assert np.allclose(a.K, b.K) and np.allclose(a.dist, b.dist)
+        assert np.linalg.norm(a.center - b.center) < 1e-9
+    # without H_/W_ the size is guessed and said
+    (tmp_path / "old").mkdir()
+    _write_easymocap(tmp_path / "old", zcams, sizes=False)
+    old = read_rig(tmp_path / "old" / "intri.yml")
+    assert old.imported["size_guessed"] == q.names
+    (tmp_path / "lone").mkdir()
+    shutil.copy(tmp_path / "intri.yml", tmp_path / "lone" / "intri.yml")
+    with pytest.raises(RigImportError, match="extri.yml"):
+        read_rig(tmp_path / "lone" / "intri.yml")
+
+
+@pytest.mark.parametrize("text, match", [
+    ("not a calibration\n", "not a calibration"),
+    ("[cam01]\nmatrix = [[1, 0], [0, 1]]\nsize = [10, 10]\nrotation = [0, 0, 0]\n"
+     "translation = [0, 0, 0]\n", "matrix"),
+    ("[cam01]\nmatrix = [[1,0,0],[0,1,0],[0,0,1]]\nsize = [10, 10]\nrotation = [0, 0, 0]\n"
+     "translation = [0, 0, 0]\nfisheye = true\n", "fisheye"),
+    ("<calibration><cameras><camera serial='a'><transform/></camera></cameras>"
+     "</calibration>", "intrinsic"),
+])
+def test_bad_calibrations_say_what_and_where(tmp_path, text: str, match: str) -> None:
+    p = tmp_path / "c.txt"
+    p.write_text(text)
+    with pytest.raises(RigImportError, match=match) as info:
+        read_rig(p)
+    assert str(p) in str(info.value)
+
+
+def test_image_size_fit_moves_the_principal_point() -> None:
+    cam = read_rig(QCA).camera("cam01")
+    fitted, note = fit_camera(cam, (1080, 1920), "centre")
+    assert fitted.size == (1080, 1920) and np.isclose(fitted.K[0, 2], cam.K[0, 2] - 4)
+    assert "1088x1920" in note and "1080x1920" in note
+    same, note = fit_camera(cam, (1088, 1920), "centre")
+    assert same is cam and note == ""
+    scaled, _ = fit_camera(cam, (544, 960), "scale")
+    assert np.isclose(scaled.K[0, 0], cam.K[0, 0] / 2)
+    with pytest.raises(ValueError, match="image_fit"):
+        fit_camera(cam, (1080, 1920), "error")
+
+
+def test_rig_for_trace_fits_sizes_and_refuses_unknown_views() -> None:
+    rig = read_rig(QCA)
+    meta = {"views": {n: ViewInfo(n, "", (1080 if n in ("cam01", "cam02") else 1088, 1920))
+                      for n in rig.names}}
+    fitted, notes = rig_for_trace(rig, meta)
+    assert len(notes) == 2 and fitted.camera("cam01").size == (1080, 1920)
+    assert fitted.camera("cam03") is rig.camera("cam03")
+    with pytest.raises(ValueError, match=r"no camera for \['front'\]"):
+        rig_for_trace(rig, {"views": {"front": ViewInfo("front", "", (1088, 1920)),
+                                      "cam01": ViewInfo("cam01", "", (1088, 1920))}})
+    with pytest.raises(ValueError, match="two views"):
+        check_views(rig, ["cam01"])
+
+
+def test_triangulate_node_names_itself_on_a_mismatch(tmp_path) -> None:
+    import nodes
+    from nodegraph import EvaluationError, Graph, Registry
+
+    reg = Registry()
+    nodes.register(reg)
+
+    cams = (orbit_camera("a", 0), orbit_camera("b", 90))
+    rig_path = write_rig(CameraRig("calibrated", cams), tmp_path / "r.rig.json")
+    key = TraceKey(0, {"front": {"Hips": np.array([[1.0, 2], [3, 4]])},
+                       "side": {"Hips": np.array([[1.0, 2], [3, 4]])}})
+    trace = {"format": "rotograph.trace", "version": 1, "skeleton": "humanoid17",
+             "views": {"front": {"source": "", "size": [1280, 720]},
+                       "side": {"source": "", "size": [1280, 720]}},
+             "keyframes": [{"frame": 0, "segments": {
+                 v: {n: s.tolist() for n, s in segs.items()}
+                 for v, segs in key.segments.items()}}]}
+    g = Graph(reg)
+    t = g.add_node("rotoscope.stick_trace", params={"json": trace})
+    r = g.add_node("rotoscope.camera_rig", params={"method": "calibrated",
+                                                  "file": str(rig_path)})
+    tri = g.add_node("rotoscope.triangulate")
+    g.connect(f"{t}.trace", f"{tri}.trace")
+    g.connect(f"{r}.rig", f"{tri}.rig")
+    said = r"the rig's cameras \['a', 'b'\] do not match the trace's views \['front', 'side'\]"
+    with pytest.raises(EvaluationError, match=rf"{tri}: (key 0: )?{said}"):
+        g.evaluate()
+
+
+def test_distorted_views_triangulate_exactly() -> None:
+    rig = read_rig(QCA)
+    rng = np.random.default_rng(3)
+    X = rng.uniform([-1, 0, -1], [1, 1.8, 1], (40, 3))
+    px = np.stack([c.project(X) for c in rig.cameras])
+    pts, err, mm, ok = triangulate_points(rig, px, np.ones(px.shape[:2], bool))
+    assert ok.all() and np.abs(pts - X).max() < 1e-6 and err.max() < 1e-5
