@@ -66,6 +66,14 @@ def test_content_key_changes_only_with_content():
     assert _full_key(0, 0.5).content_key() != a.content_key()
     assert TraceKey(0, a.segments, a.twist, a.root, connected=False) != a
     assert TraceKey(0, a.segments, {"Chest": 11.0}, a.root) != a
+    moved = dict(a.root, side=[310.0, 202.0])
+    assert TraceKey(0, a.segments, a.twist, moved) != a
+    assert TraceKey(0, a.segments, a.twist, a.root,
+                    provenance={"front": {"Hips": TRACKED}}) != a
+    renamed = {v: {("Spine" if n == "Hips" else "Hips" if n == "Spine" else n): s
+                   for n, s in ls.items()} for v, ls in a.segments.items()}
+    assert TraceKey(0, renamed, a.twist, a.root) != a  # same arrays under other links
+    assert TraceKey(1, a.segments, a.twist, a.root) != a
 
 
 def test_segments_are_read_only_arrays():
@@ -92,6 +100,10 @@ def test_rejects_bad_segment_shape_and_duplicate_frames():
     d = trace_to_dict(_trace())
     d["keyframes"][0]["segments"]["front"]["Hips"] = [1, 2, 3]
     with pytest.raises(TraceFormatError, match="shape"):
+        trace_from_dict(d)
+    d = trace_to_dict(_trace())  # the bulk parse still names the bad segment
+    d["keyframes"][1]["segments"]["side"]["LeftLeg"] = [[1, 2], [3, float("nan")]]
+    with pytest.raises(TraceFormatError, match="frame 5 view 'side' link 'LeftLeg'"):
         trace_from_dict(d)
     d = trace_to_dict(_trace())
     d["keyframes"].append(d["keyframes"][0])

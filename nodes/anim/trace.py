@@ -54,6 +54,22 @@ def _segment(value: Any, where: str) -> np.ndarray:
     return a
 
 
+def _segments(links: Mapping[str, Any], where: str) -> dict[str, np.ndarray]:
+    """All of a view's segments parsed as one (n, 2, 2) array (read-only rows of it); the
+    one-by-one path only when something is wrong, to name the bad segment."""
+    vals = list(links.values())
+    if not vals:
+        return {}
+    try:
+        a = np.array(vals, dtype=np.float64)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a.shape != (len(vals), 2, 2) or not np.isfinite(a).all():
+        return {str(k): _segment(s, f"{where} link {k!r}") for k, s in links.items()}
+    a.setflags(write=False)
+    return dict(zip(map(str, links), a, strict=True))
+
+
 def _point(value: Any, where: str) -> np.ndarray:
     try:
         a = np.array(value, dtype=np.float64)
@@ -81,8 +97,8 @@ class TraceKey:
     def __post_init__(self) -> None:
         # Normalise to plain dicts of read-only float arrays so equality/hashing are stable.
         f = int(self.frame)
-        segs = {str(v): {str(k): _segment(s, f"frame {f} view {v!r} link {k!r}")
-                         for k, s in links.items()} for v, links in self.segments.items()}
+        segs = {str(v): _segments(links, f"frame {f} view {v!r}")
+                for v, links in self.segments.items()}
         prov = {str(v): {str(k): str(p) for k, p in links.items() if p != TRACED}
                 for v, links in self.provenance.items()}
         for v, links in prov.items():
@@ -136,8 +152,21 @@ class TraceKey:
     def _digest(self) -> bytes:
         cached = self.__dict__.get("_digest_cache")
         if cached is None:
-            text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
-            cached = hashlib.blake2b(text.encode(), digest_size=16).digest()
+            # the arrays by their bytes (a walk over Python floats cost ~1 ms a key)
+            h = hashlib.blake2b(digest_size=16)
+            _put(h, f"{self.frame}|{int(self.connected)}")
+            for v in sorted(self.segments):
+                links = self.segments[v]
+                _put(h, v)
+                for n in sorted(links):
+                    _put(h, n)
+                    h.update(np.ascontiguousarray(links[n]).tobytes())
+            _put(h, repr(sorted(self.twist.items())))
+            for v in sorted(self.root):
+                _put(h, v)
+                h.update(np.ascontiguousarray(self.root[v]).tobytes())
+            _put(h, json.dumps(self.provenance, sort_keys=True))
+            cached = h.digest()
             object.__setattr__(self, "_digest_cache", cached)
         return cached
 
@@ -148,6 +177,11 @@ class TraceKey:
 
     def __hash__(self) -> int:
         return hash(self.content_key())
+
+
+def _put(h: Any, text: str) -> None:
+    b = text.encode()
+    h.update(len(b).to_bytes(4, "little") + b)
 
 
 @dataclass(frozen=True, eq=False)
@@ -262,16 +296,24 @@ def validate_key(key: TraceKey, views: Mapping[str, ViewInfo], skeleton: Skeleto
         info = views.get(view)
         if info is None:
             problems.append(f"view {view!r} is not one of the trace's views")
-        for link, s in segs.items():
+        # lengths and image bounds of every segment of the view at once
+        arr = np.array(list(segs.values()), float).reshape(-1, 2, 2)
+        short = (np.linalg.norm(arr[:, 1] - arr[:, 0], axis=1) < ZERO_LENGTH_PX).tolist()
+        if info is not None:
+            w, h = info.size
+            out = ~((arr[..., 0] >= 0) & (arr[..., 0] <= w) & (arr[..., 1] >= 0)
+                    & (arr[..., 1] <= h))
+            outside = out.tolist()
+        for li, (link, s) in enumerate(segs.items()):
             if link not in links:
                 problems.append(f"view {view!r}: unknown link {link!r} "
                                 f"(skeleton {skeleton.name!r} has no such traceable link)")
                 continue
-            if float(np.linalg.norm(s[1] - s[0])) < ZERO_LENGTH_PX:
+            if short[li]:
                 problems.append(f"view {view!r}: link {link!r} has a zero-length segment")
-            if info is not None:
-                for end, p in zip(("joint", "tip"), s, strict=True):
-                    if _outside(p, info.size):
+            if info is not None and (outside[li][0] or outside[li][1]):
+                for end, p, off in zip(("joint", "tip"), s, outside[li], strict=True):
+                    if off:
                         problems.append(f"view {view!r}: link {link!r} {end} ({p[0]:.1f}, "
                                         f"{p[1]:.1f}) is outside the {info.size[0]}x"
                                         f"{info.size[1]} image")
