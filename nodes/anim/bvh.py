@@ -16,14 +16,18 @@ Reading (`read_bvh`, `read_bvh_data`):
   moves exactly as the file says); when it varies the file's OFFSET is kept, a warning
   is given, and the per-frame values are kept in `BvhData.translations` (metres).
 - `End Site` -> `Joint.end_site` (a zero-length end site reads as None). A link's tip is
-  its first child with a non-zero offset, else its end site.
+  the child continuing the limb (`skeleton.limb_tips`: hand -> middle finger, chest ->
+  neck, hips -> spine), else its end site.
+- the hierarchy is read with an explicit stack: any depth, time linear in joints.
+- frames: `up` names the file's up axis ("auto" reads it off the rest pose, see
+  `rig_axes`); the figure is rotated to Y-up exactly (offsets, root, Euler channels).
 - names may contain spaces (kept as written; `write_bvh` sanitises them).
 - `#` and `//` comments, blank lines, tabs, braces on the same line as a keyword,
   frames wrapped over several lines.
 - fewer frames than `Frames:` declares: the complete frames are kept, with a warning.
 - a broken file raises `BvhError` naming the line.
 - units: metres inside. `scale` = metres per file unit (CMU walk_05_01: 0.056444;
-  default 0.01, i.e. the file is in centimetres).
+  default 0.01, i.e. the file is in centimetres; "auto" reads it off the rest height).
 
 Writing (`bvh_text`, `write_bvh`): root `CHANNELS 6 Xposition Yposition Zposition` + its
 rotation order, every other joint `CHANNELS 3` in its own order, an End Site on every
@@ -43,8 +47,9 @@ from pathlib import Path
 
 import numpy as np
 
+from . import rig_axes
 from .motion import Clip
-from .skeleton import DEFAULT_ORDER, Joint, Skeleton
+from .skeleton import DEFAULT_ORDER, Joint, Skeleton, limb_tips
 
 UNITS = {"cm": 0.01, "m": 1.0, "mm": 0.001}
 DEFAULT_SCALE = 0.01  # metres per file unit when the caller does not say: centimetres
@@ -78,6 +83,8 @@ class BvhData:
     scale: float  # metres per file unit used to read it
     translations: dict[str, np.ndarray] = field(default_factory=dict)  # non-root, (F, 3) m
     warnings: list[str] = field(default_factory=list)
+    up: str = "Y"  # the file's up axis (the figure was rotated from it to Y-up)
+    unit: str | None = None  # the unit read off the rest pose (scale "auto"), else None
 
 
 @dataclass
@@ -164,24 +171,44 @@ class _Cursor:
 _CHANNEL = re.compile(r"^([XYZ])(position|rotation)$", re.IGNORECASE)
 
 
-def _parse_joint(cur: _Cursor, nodes: list[_Node], parent: int) -> None:
-    line, name = cur.rest_of_line()
-    if any(nd.name == name for nd in nodes):
-        raise cur.error(f"duplicate joint name {name!r}", line)
-    node = _Node(name, parent, np.zeros(3), line)
-    index = len(nodes)
-    nodes.append(node)
-    cur.expect("{")
-    seen_offset = False
-    while True:
+MAX_DEPTH = 100_000  # nesting deeper than any real rig (read without recursion anyway)
+
+
+def _parse_hierarchy(cur: _Cursor) -> list[_Node]:
+    """The joints in file order, read with an explicit stack (no recursion limit) and a
+    name set, so the time is linear in the number of joints."""
+    cur.expect("HIERARCHY")
+    cur.expect("ROOT")
+    nodes: list[_Node] = []
+    names: set[str] = set()
+    stack: list[tuple[int, bool]] = []  # (node index, seen OFFSET) of the open joints
+
+    def open_joint(parent: int) -> None:
+        line, name = cur.rest_of_line()
+        if name in names:
+            raise cur.error(f"duplicate joint name {name!r}", line)
+        if len(stack) >= MAX_DEPTH:
+            raise cur.error(f"joints nested more than {MAX_DEPTH} deep: not a rig", line)
+        names.add(name)
+        nodes.append(_Node(name, parent, np.zeros(3), line))
+        stack.append((len(nodes) - 1, False))
+        cur.expect("{")
+
+    open_joint(-1)
+    while stack:
+        index, seen_offset = stack[-1]
+        node = nodes[index]
+        name = node.name
         n, tok = cur.next("'}'")
         word = tok.upper()
         if word == "}":
-            break
-        if word == "OFFSET":
+            if not seen_offset:
+                raise cur.error(f"joint {name!r} has no OFFSET", node.line)
+            stack.pop()
+        elif word == "OFFSET":
             node.offset = np.array([cur.number("OFFSET x"), cur.number("OFFSET y"),
                                     cur.number("OFFSET z")])
-            seen_offset = True
+            stack[-1] = (index, True)
         elif word == "CHANNELS":
             count = cur.number("channel count")
             if count != int(count) or not 0 <= count <= 6:
@@ -196,7 +223,7 @@ def _parse_joint(cur: _Cursor, nodes: list[_Node], parent: int) -> None:
                     raise cur.error(f"channel {ch!r} repeated in joint {name!r}", cn)
                 node.channels.append(canon)
         elif word == "JOINT":
-            _parse_joint(cur, nodes, index)
+            open_joint(index)
         elif word == "END":
             en, site = cur.next("'Site'")
             if site.upper() != "SITE":
@@ -211,15 +238,6 @@ def _parse_joint(cur: _Cursor, nodes: list[_Node], parent: int) -> None:
             node.end_site = end
         else:
             raise cur.error(f"unexpected {tok!r} in joint {name!r}", n)
-    if not seen_offset:
-        raise cur.error(f"joint {name!r} has no OFFSET", line)
-
-
-def _parse_hierarchy(cur: _Cursor) -> list[_Node]:
-    cur.expect("HIERARCHY")
-    cur.expect("ROOT")
-    nodes: list[_Node] = []
-    _parse_joint(cur, nodes, -1)
     if cur.peek() is not None and cur.peek().upper() == "ROOT":
         raise cur.error("more than one ROOT is not supported")
     return nodes
@@ -309,29 +327,40 @@ def _rotation_order(channels: list[str]) -> str:
     return letters + "".join(a for a in _AXES if a not in letters) if letters else DEFAULT_ORDER
 
 
-def _tip(nodes: list[_Node], i: int, offsets: np.ndarray) -> int | None:
-    for k, nd in enumerate(nodes):
-        if nd.parent == i and np.linalg.norm(offsets[k]) > 1e-12:
-            return k
-    return None
-
-
-def read_bvh_data(path: str | Path, scale: float | None = None) -> BvhData:
+def read_bvh_data(path: str | Path, scale: float | str | None = None,
+                  up: str = "Y") -> BvhData:
     """Read a BVH file with everything it holds; see the module doc for the rules."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8", errors="replace")
     except OSError as e:
         raise BvhError(f"cannot read: {e.strerror or e}", 0, str(path)) from None
-    return parse_bvh(text, scale=scale, name=path.stem, path=str(path))
+    return parse_bvh(text, scale=scale, name=path.stem, path=str(path), up=up)
 
 
-def parse_bvh(text: str, scale: float | None = None, name: str = "bvh",
-              path: str | None = None) -> BvhData:
-    """Read BVH text; `scale` = metres per file unit (default centimetres)."""
-    scale = DEFAULT_SCALE if scale is None else float(scale)
-    if not scale > 0:
-        raise ValueError(f"scale must be positive, got {scale}")
+def _rest_points(nodes: list[_Node], offsets: np.ndarray) -> np.ndarray:
+    """Rest joint positions and end sites (file units), for reading the frame off."""
+    pos = np.zeros((len(nodes), 3))
+    ends = []
+    for j, nd in enumerate(nodes):
+        pos[j] = offsets[j] if nd.parent < 0 else pos[nd.parent] + offsets[j]
+        if nd.end_site is not None:
+            ends.append(pos[j] + nd.end_site)
+    return np.vstack([pos, np.array(ends).reshape(-1, 3)])
+
+
+def parse_bvh(text: str, scale: float | str | None = None, name: str = "bvh",
+              path: str | None = None, up: str = "Y") -> BvhData:
+    """Read BVH text into Y-up metres.
+
+    `scale` = metres per file unit (None: centimetres; "auto": read off the rest pose's
+    height, see `rig_axes`); `up` = the file's up axis ("Y", "Z", "-Y", "-Z", "X", "-X",
+    or "auto": Z when the rest pose stands along Z). The figure is rotated to Y-up."""
+    auto_scale = isinstance(scale, str) and scale.lower() == "auto"
+    if not auto_scale:
+        scale = DEFAULT_SCALE if scale is None else float(scale)
+        if not scale > 0:
+            raise ValueError(f"scale must be positive, got {scale}")
     lines = _lines(text)
     motion_at = next((k for k, (_, ts) in enumerate(lines) if ts[0].upper() == "MOTION"),
                      len(lines))
@@ -345,7 +374,15 @@ def parse_bvh(text: str, scale: float | None = None, name: str = "bvh",
     if F == 0:
         raise BvhError("the file has no complete frame of motion", 0, path)
 
-    offsets = np.array([nd.offset for nd in nodes]) * scale
+    file_offsets = np.array([nd.offset for nd in nodes])
+    points = _rest_points(nodes, file_offsets)
+    up_name = rig_axes.detect_up(points) if up.lower() == "auto" else up.upper()
+    M = rig_axes.up_matrix(up_name)
+    unit_name = None
+    if auto_scale:
+        height = float(np.ptp(points @ M.T, axis=0)[1]) if len(points) else 0.0
+        unit_name, scale = rig_axes.detect_unit(height)
+    offsets = file_offsets * scale
     channels = np.zeros((F, len(nodes), 3))
     root = np.tile(offsets[0], (F, 1))
     translations: dict[str, np.ndarray] = {}
@@ -370,27 +407,32 @@ def parse_bvh(text: str, scale: float | None = None, name: str = "bvh",
         elif np.allclose(trans, trans[0], atol=1e-9, rtol=0):
             offsets[j] = trans[0]  # a constant translation channel is the joint's offset
         else:
-            translations[nd.name] = trans
+            translations[nd.name] = trans @ M.T
             notes.append(f"joint {nd.name!r}: translation channels vary over the clip; the "
                          "Clip keeps its rotations only (values in BvhData.translations)")
 
-    joints = []
-    for j, nd in enumerate(nodes):
-        end = None
-        if nd.end_site is not None and np.linalg.norm(nd.end_site) > 0:
-            end = tuple(float(v) for v in nd.end_site * scale)
-        joints.append(Joint(name=nd.name, parent=nd.parent,
-                            offset=tuple(float(v) for v in offsets[j]),
-                            order=_rotation_order(nd.channels), tip=_tip(nodes, j, offsets),
-                            end_site=end))
-    skeleton = Skeleton(name=name, joints=tuple(joints), unit_scale=scale)
+    orders = [_rotation_order(nd.channels) for nd in nodes]
+    if up_name != "Y":  # rotate the whole figure: exact on offsets and Euler channels
+        offsets, root = offsets @ M.T, root @ M.T
+        for j in range(len(nodes)):
+            orders[j], signs = rig_axes.convert_order(orders[j], M)
+            channels[:, j] *= signs
+    ends = [None if nd.end_site is None or not np.linalg.norm(nd.end_site) > 0
+            else tuple(float(v) for v in M @ nd.end_site * scale) for nd in nodes]
+    tips = limb_tips(np.array([nd.parent for nd in nodes]), offsets)
+    joints = tuple(Joint(name=nd.name, parent=nd.parent,
+                         offset=tuple(float(v) for v in offsets[j]), order=orders[j],
+                         tip=tips[j], end_site=ends[j]) for j, nd in enumerate(nodes))
+    skeleton = Skeleton(name=name, joints=joints, unit_scale=scale)
     clip = Clip(skeleton, 1.0 / frame_time, root, channels)
-    return BvhData(skeleton, clip, frame_time, declared, scale, translations, notes)
+    return BvhData(skeleton, clip, frame_time, declared, scale, translations, notes,
+                   up=up_name, unit=unit_name)
 
 
-def read_bvh(path: str | Path, scale: float | None = None) -> tuple[Skeleton, Clip]:
+def read_bvh(path: str | Path, scale: float | str | None = None, up: str = "Y"
+             ) -> tuple[Skeleton, Clip]:
     """Read any BVH file into (Skeleton, Clip) in metres; issues BvhWarning for oddities."""
-    data = read_bvh_data(path, scale)
+    data = read_bvh_data(path, scale, up)
     for note in data.warnings:
         warnings.warn(f"{path}: {note}", BvhWarning, stacklevel=2)
     return data.skeleton, data.clip

@@ -72,7 +72,16 @@ class Skeleton:
         return np.array([j.offset for j in self.joints], dtype=np.float64)
 
     def children(self, i: int) -> list[int]:
-        return [k for k, j in enumerate(self.joints) if j.parent == i]
+        return list(self.child_lists[i])
+
+    @cached_property
+    def child_lists(self) -> tuple[tuple[int, ...], ...]:
+        """Children of every joint, built once (a scan per call is quadratic on big rigs)."""
+        out: list[list[int]] = [[] for _ in self.joints]
+        for k, j in enumerate(self.joints):
+            if j.parent >= 0:
+                out[j.parent].append(k)
+        return tuple(tuple(c) for c in out)
 
     @cached_property
     def tip_offsets(self) -> np.ndarray:
@@ -127,6 +136,55 @@ class Skeleton:
         h = hashlib.blake2b(digest_size=16)
         h.update(repr((self.name, self.joints, self.unit_scale)).encode())
         return h.digest()
+
+
+def limb_tips(parents: np.ndarray, offsets: np.ndarray, up=(0.0, 1.0, 0.0)) -> list[int | None]:
+    """The tip child of every joint: the child that continues the limb.
+
+    Candidates are the children at a non-zero offset. With one, it is the tip; with
+    several, the one whose subtree (the child and everything below it, by mean rest
+    position) lies most nearly straight on from the bone entering the joint: hand ->
+    middle finger, chest -> neck. The bone entering the root (or a joint reached only
+    through zero-length bones) is taken as straight up, so hips -> spine. None: no child
+    at a non-zero offset (the link's tip is then its end site, if any). Linear in joints;
+    parents must come before their children."""
+    parents = np.asarray(parents, dtype=np.int64)
+    offsets = np.asarray(offsets, dtype=np.float64).reshape(-1, 3)
+    J = len(parents)
+    pos = np.zeros((J, 3))
+    for i in range(J):
+        pos[i] = offsets[i] if parents[i] < 0 else pos[parents[i]] + offsets[i]
+    total, count = pos.copy(), np.ones(J)
+    for i in range(J - 1, 0, -1):  # children after parents: sums flow up in one pass
+        p = parents[i]
+        if p >= 0:
+            total[p] += total[i]
+            count[p] += count[i]
+    scale = max(float(np.abs(offsets).max()) if J else 0.0, 1e-300)
+    nonzero = np.linalg.norm(offsets, axis=1) > 1e-9 * scale
+    entering = np.zeros((J, 3))  # direction of the nearest non-zero bone above each joint
+    up = np.asarray(up, float)
+    for i in range(J):
+        p = parents[i]
+        if nonzero[i] and p >= 0:
+            entering[i] = offsets[i] / np.linalg.norm(offsets[i])
+        else:
+            entering[i] = entering[p] if p >= 0 else up
+    candidates: list[list[int]] = [[] for _ in range(J)]
+    for k in range(J):
+        if parents[k] >= 0 and nonzero[k]:
+            candidates[parents[k]].append(k)
+    tips: list[int | None] = []
+    for i in range(J):
+        c = candidates[i]
+        if len(c) <= 1:
+            tips.append(c[0] if c else None)
+            continue
+        d = total[c] / count[c][:, None] - pos[i]
+        n = np.linalg.norm(d, axis=1)
+        cos = d @ entering[i] / np.where(n > 0, n, 1.0)
+        tips.append(c[int(np.argmax(cos))])
+    return tips
 
 
 def _j(name: str, parent: str | None, offset, names: list[str], **kw) -> Joint:

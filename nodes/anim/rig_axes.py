@@ -1,0 +1,74 @@
+"""Up axis and length unit of a skeleton from another tool, and conversion to ours.
+
+rotograph works in Y-up metres with the figure facing +Z. Other tools write other frames:
+Blender's BVH exporter (it has no axis option) writes Z-up metres with the figure facing
+-Y; CMU's ASF-converted BVH files use 1/0.45 inch units. Both are read off the rest pose:
+
+- up: "Z" when the rest pose's extent along file Z is more than `Z_UP_RATIO` times its
+  extent along Y (a standing figure is far taller than deep), else "Y" (BVH's own
+  convention). Other frames ("-Y", "-Z", "X", "-X") are never guessed; give them.
+- unit: of metres, centimetres, millimetres and CMU units, the one that makes the rest
+  figure's height closest (by ratio) to `TYPICAL_HEIGHT_M`.
+
+The conversion is a proper rotation M taking the file's up to +Y (and, for Z-up, the
+file's -Y forward to +Z). Offsets and root positions are multiplied by M; a joint's local
+rotation R becomes M R Mᵀ, which for Euler channels is exact: M maps each rotation axis
+onto a signed world axis, so the channel letters are renamed and angles negated where
+the axis flips (Z-up "ZXY" -> "YXZ" with the Y angle negated, and so on).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "cmu": 0.056444}  # cmu: CMU ASF, 1/0.45 inch
+TYPICAL_HEIGHT_M = 1.7
+Z_UP_RATIO = 1.5
+
+# file axes -> rotograph axes (rows: rotograph x, y, z); each a rotation (det +1)
+UP_MATRICES = {
+    "Y": np.eye(3),
+    "Z": np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]]),  # (x, y, z) -> (x, z, -y)
+    "-Y": np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]]),
+    "-Z": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),
+    "X": np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]),
+    "-X": np.array([[0.0, 1, 0], [-1, 0, 0], [0, 0, 1]]),
+}
+UP_CHOICES = ("auto", *UP_MATRICES)
+
+
+def detect_up(points: np.ndarray) -> str:
+    """"Z" or "Y" for rest-pose points (N, 3) in file axes (see the module doc)."""
+    points = np.asarray(points, float).reshape(-1, 3)
+    if not len(points):
+        return "Y"
+    ext = np.ptp(points, axis=0)
+    return "Z" if ext[2] > Z_UP_RATIO * ext[1] else "Y"
+
+
+def detect_unit(height: float) -> tuple[str, float]:
+    """(name, metres per unit) whose figure height is closest to a person's."""
+    if not (math.isfinite(height) and height > 0):
+        return "cm", UNITS["cm"]
+    name = min(UNITS, key=lambda u: abs(math.log(height * UNITS[u] / TYPICAL_HEIGHT_M)))
+    return name, UNITS[name]
+
+
+def up_matrix(up: str) -> np.ndarray:
+    try:
+        return UP_MATRICES[up.upper()]
+    except KeyError:
+        raise ValueError(f"unknown up axis {up!r}; use one of {', '.join(UP_CHOICES)}") from None
+
+
+def convert_order(order: str, M: np.ndarray) -> tuple[str, np.ndarray]:
+    """Euler order letters and per-angle signs of M R Mᵀ for R = Rotation(order, angles)."""
+    letters, signs = [], []
+    for a in order.upper():
+        col = M[:, "XYZ".index(a)]
+        k = int(np.argmax(np.abs(col)))
+        letters.append("XYZ"[k])
+        signs.append(float(np.sign(col[k])))
+    return "".join(letters), np.array(signs)
