@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from nodes.anim import Clip, Pose, Skeleton, forward_kinematics
 from nodes.anim.bvh import bvh_text
-from nodes.rotoscope.triangulate import Segments3D
+from nodes.anim.segments import Segments3D
 
 
 def rest_bvh(skeleton: Skeleton, frames: int = 1, unit: str | float = "cm") -> str:

@@ -43,7 +43,8 @@ def solved_exactly(sk, roots, quats, aim: str) -> tuple[float, float]:
     segs = noiseless_segments(sk, roots, quats)
     poses = solve_keys(sk, segs, aim=aim)
     err = link_direction_errors(sk, poses, roots, quats)
-    a = forward_kinematics(sk, np.array([p.root for p in poses]), np.array([p.quats for p in poses]))
+    a = forward_kinematics(sk, np.array([p.root for p in poses]),
+                           np.array([p.quats for p in poses]))
     b = forward_kinematics(sk, roots, quats)
     assert check_report(sk, segs, poses)["check_deg_max"] <= 1e-6
     return float(err.max()), float(np.abs(a - b).max())

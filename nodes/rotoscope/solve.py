@@ -85,11 +85,12 @@ def plan_for(skeleton: Skeleton) -> SolvePlan:
     links = tuple(skeleton.links)
     col = {skeleton.index(n): c for c, n in enumerate(links)}
     plans = []
+    tol = 1e-6 * skeleton.height()  # once: height() is linear in joints
     for i in range(len(skeleton)):
         cols, local = _attached_starts(skeleton, i, col)
         if i in col:
             r = skeleton.tip_offsets[i] / np.linalg.norm(skeleton.tip_offsets[i])
-            off = np.linalg.norm(np.cross(local, r), axis=1) > 1e-6 * skeleton.height()
+            off = np.linalg.norm(np.cross(local, r), axis=1) > tol
             plans.append(JointPlan(LINK, link=col[i], extra=tuple(np.array(cols, int)[off]),
                                    extra_local=local[off]))
             continue
