@@ -9,7 +9,7 @@ import warnings
 import numpy as np
 import pytest
 from mocap_walks import CLIPS, MOCAP
-from rig_files import (
+from skeleton_files import (
     asf_style,
     daz_hand,
     link_direction_errors,
@@ -21,7 +21,7 @@ from rig_files import (
 
 from nodes.anim import forward_kinematics
 from nodes.anim.bvh import BvhError, parse_bvh, read_bvh
-from nodes.anim.rig_axes import detect_unit
+from nodes.anim.skeleton_frame import detect_unit
 from nodes.rotoscope.skeleton_source import load_skeleton, traceable_mapping
 from nodes.rotoscope.solve import check_report, solve_keys
 
@@ -110,7 +110,7 @@ def test_z_up_motion_converts_exactly() -> None:
 
     from nodes.anim import Clip, Skeleton
     from nodes.anim.bvh import bvh_text
-    from nodes.anim.rig_axes import UP_MATRICES, convert_order
+    from nodes.anim.skeleton_frame import UP_MATRICES, convert_order
 
     sk0, clip = walk("walk_05_01")
     M = UP_MATRICES["Z"].T  # rotograph -> Blender axes

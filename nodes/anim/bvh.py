@@ -20,7 +20,7 @@ Reading (`read_bvh`, `read_bvh_data`):
   neck, hips -> spine), else its end site.
 - the hierarchy is read with an explicit stack: any depth, time linear in joints.
 - frames: `up` names the file's up axis ("auto" reads it off the rest pose, see
-  `rig_axes`); the figure is rotated to Y-up exactly (offsets, root, Euler channels).
+  `skeleton_frame`); the figure is rotated to Y-up exactly (offsets, root, Euler channels).
 - names may contain spaces (kept as written; `write_bvh` sanitises them).
 - `#` and `//` comments, blank lines, tabs, braces on the same line as a keyword,
   frames wrapped over several lines.
@@ -47,7 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import rig_axes
+from . import skeleton_frame
 from .motion import Clip
 from .skeleton import DEFAULT_ORDER, Joint, Skeleton, limb_tips
 
@@ -354,7 +354,7 @@ def parse_bvh(text: str, scale: float | str | None = None, name: str = "bvh",
     """Read BVH text into Y-up metres.
 
     `scale` = metres per file unit (None: centimetres; "auto": read off the rest pose's
-    height, see `rig_axes`); `up` = the file's up axis ("Y", "Z", "-Y", "-Z", "X", "-X",
+    height, see `skeleton_frame`); `up` = the file's up axis ("Y", "Z", "-Y", "-Z", "X", "-X",
     or "auto": Z when the rest pose stands along Z). The figure is rotated to Y-up."""
     auto_scale = isinstance(scale, str) and scale.lower() == "auto"
     if not auto_scale:
@@ -376,12 +376,12 @@ def parse_bvh(text: str, scale: float | str | None = None, name: str = "bvh",
 
     file_offsets = np.array([nd.offset for nd in nodes])
     points = _rest_points(nodes, file_offsets)
-    up_name = rig_axes.detect_up(points) if up.lower() == "auto" else up.upper()
-    M = rig_axes.up_matrix(up_name)
+    up_name = skeleton_frame.detect_up(points) if up.lower() == "auto" else up.upper()
+    M = skeleton_frame.up_matrix(up_name)
     unit_name = None
     if auto_scale:
         height = float(np.ptp(points @ M.T, axis=0)[1]) if len(points) else 0.0
-        unit_name, scale = rig_axes.detect_unit(height)
+        unit_name, scale = skeleton_frame.detect_unit(height)
     offsets = file_offsets * scale
     channels = np.zeros((F, len(nodes), 3))
     root = np.tile(offsets[0], (F, 1))
@@ -415,7 +415,7 @@ def parse_bvh(text: str, scale: float | str | None = None, name: str = "bvh",
     if up_name != "Y":  # rotate the whole figure: exact on offsets and Euler channels
         offsets, root = offsets @ M.T, root @ M.T
         for j in range(len(nodes)):
-            orders[j], signs = rig_axes.convert_order(orders[j], M)
+            orders[j], signs = skeleton_frame.convert_order(orders[j], M)
             channels[:, j] *= signs
     ends = [None if nd.end_site is None or not np.linalg.norm(nd.end_site) > 0
             else tuple(float(v) for v in M @ nd.end_site * scale) for nd in nodes]

@@ -1,7 +1,7 @@
 """Skeleton sources — node `rotoscope.skeleton`: the default humanoid or a BVH hierarchy.
 
 An imported skeleton is first turned into rotograph's frame (Y-up metres, facing +Z; the
-file's up axis and unit are read off the rest pose unless given, see nodes.anim.rig_axes),
+file's up axis and unit are read off the rest pose unless given, see nodes.anim.skeleton_frame),
 then mapped onto what an animator can trace:
 - a link's tip is the child continuing the limb (`nodes.anim.skeleton.limb_tips`), or the
   one the `tips` param names;
@@ -192,7 +192,7 @@ def _why(reasons: Mapping[str, str]) -> str:
 
 def _node_types() -> list:
     from nodegraph import NodeType, Output, Param, file_identity
-    from nodes.anim.rig_axes import UP_CHOICES
+    from nodes.anim.skeleton_frame import UP_CHOICES
 
     return [NodeType(
         name="rotoscope.skeleton", category="rotoscope",
