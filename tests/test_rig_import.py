@@ -10,17 +10,11 @@ import cv2
 import numpy as np
 import pytest
 
-from nodes.anim.camera import Camera, orbit_camera
-from nodes.anim.rig import CameraRig, write_rig
+from nodes.anim.camera import Camera, fit_camera, orbit_camera
+from nodes.anim.rig import CameraRig, check_views, write_rig
 from nodes.anim.rig import read_rig as read_rig_json
 from nodes.anim.trace import TraceKey, ViewInfo
-from nodes.rotoscope.rig_import import (
-    Z_UP_TO_Y_UP,
-    RigImportError,
-    check_views,
-    fit_camera,
-    read_rig,
-)
+from nodes.rotoscope.rig_import import Z_UP_TO_Y_UP, RigImportError, read_rig
 from nodes.rotoscope.triangulate import rig_for_trace, triangulate_points
 
 REAL = Path(__file__).resolve().parents[1] / "graphs" / "data" / "real"

@@ -108,6 +108,42 @@ class Camera:
         return repr(self.to_dict()).encode()
 
 
+# How a calibration made at one image size is used on footage of another size:
+# centre: the footage is the calibrated image cropped (or padded) equally on both sides,
+#   so the principal point moves by half the difference; origin: cropped at the right and
+#   bottom only (principal point kept); scale: the footage is the whole calibrated image
+#   resampled (K scaled per axis); error: refuse.
+SIZE_FITS = ("centre", "origin", "scale", "error")
+
+
+def fit_camera(cam: Camera, size: tuple[int, int], how: str = "centre") -> tuple[Camera, str]:
+    """The camera as it sees footage of `size` (w, h) px; returns it and what was done
+    ('' when the sizes agree). See `SIZE_FITS`."""
+    w, h = int(size[0]), int(size[1])
+    W, H = cam.size
+    if (w, h) == (W, H):
+        return cam, ""
+    if how not in SIZE_FITS:
+        raise ValueError(f"image size fit must be one of {SIZE_FITS}, got {how!r}")
+    said = f"camera {cam.name!r} calibrated at {W}x{H} px, footage {w}x{h} px"
+    if how == "error":
+        raise ValueError(f"{said}; set the rig's image_fit to centre, origin or scale")
+    K = cam.K.copy()
+    if how == "centre":
+        K[0, 2] += (w - W) / 2
+        K[1, 2] += (h - H) / 2
+        did = f"{said}: centred crop, principal point moved by ({(w - W) / 2:+g}, " \
+              f"{(h - H) / 2:+g}) px"
+    elif how == "origin":
+        did = f"{said}: cropped at the right/bottom, principal point kept"
+    else:
+        sx, sy = w / W, h / H
+        K[0] *= sx
+        K[1] *= sy
+        did = f"{said}: image rescaled by ({sx:.4f}, {sy:.4f})"
+    return Camera(cam.name, K, cam.R, cam.t, (w, h), cam.dist), did
+
+
 def intrinsics(fov_deg: float, size: tuple[int, int]) -> np.ndarray:
     """Square pixels, principal point at the image centre, horizontal field of view."""
     w, h = size

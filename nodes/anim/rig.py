@@ -10,20 +10,21 @@ A rig names the triangulation method and holds one `Camera` per view:
   `{"format": "rotograph.rig", "version": 1, "cameras": [Camera.to_dict()]}` or from another
   system's calibration (`rig_import.read_rig`: Pose2Sim/OpenCV TOML, Qualisys, EasyMocap).
   `image_fit` says how a camera calibrated at one image size is used on footage of another
-  (`rig_import.SIZE_FITS`); `imported` records where an imported rig came from and the
+  (`camera.SIZE_FITS`); `imported` records where an imported rig came from and the
   world rotation applied to it.
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .camera import Camera, front_camera, side_camera
+from .camera import Camera, fit_camera, front_camera, side_camera
 
 METHODS = ("orthogonal", "perspective", "calibrated")
 RIG_FORMAT, RIG_VERSION = "rotograph.rig", 1
@@ -174,3 +175,51 @@ def ideal_trace_key(rig: CameraRig, skeleton: Any, frame: int, root: np.ndarray,
     chosen = {n: float(tw[i]) for i, n in zip(links, skeleton.links, strict=True)
               if twist_for == "all" or skeleton.joints[i].twist_link}
     return TraceKey(frame=int(frame), segments=segs, twist=chosen, root=roots)
+
+
+# --- the rig against the footage ------------------------------------------------------
+
+def check_views(rig: CameraRig, views: Sequence[str], what: str = "the trace") -> None:
+    """Every view of the trace must be a camera of the rig, and two of them at least."""
+    views = list(views)
+    unknown = [v for v in views if v not in rig.names]
+    if unknown or len(set(views) & set(rig.names)) < 2 and views:
+        common = sorted(set(views) & set(rig.names))
+        raise ValueError(f"the rig's cameras {rig.names} do not match {what}'s views {views}"
+                         + (f": no camera for {unknown}" if unknown else "")
+                         + ("" if len(common) >= 2 else
+                            f" (triangulation needs two views the rig films, has {common})")
+                         + "; rename the views or the rig's cameras so they agree")
+
+
+def fit_rig(rig: CameraRig, sizes: Mapping[str, tuple[int, int]]) -> tuple[CameraRig, list[str]]:
+    """The rig's cameras fitted to the footage sizes of the views (by name), by the rig's
+    `image_fit`; returns the rig and one line per camera changed."""
+    if rig.method != "calibrated" or not sizes:
+        return rig, []
+    cams, notes = [], []
+    for cam in rig.cameras:
+        size = sizes.get(cam.name)
+        if size is None:
+            cams.append(cam)
+            continue
+        c, note = fit_camera(cam, tuple(size), rig.image_fit)
+        cams.append(c)
+        if note:
+            notes.append(note)
+    if not notes:
+        return rig, []
+    return CameraRig(rig.method, tuple(cams), rig.focal_point, rig.image_fit, rig.imported), notes
+
+
+def view_sizes(trace_meta: Any) -> dict[str, tuple[int, int]]:
+    """{view: (w, h)} from a trace's meta (`{"views": {name: ViewInfo}}`), if it has sizes."""
+    views = trace_meta.get("views", {}) if isinstance(trace_meta, Mapping) else {}
+    out = {}
+    for name, info in views.items():
+        size = getattr(info, "size", None)
+        if size is None and isinstance(info, Mapping):
+            size = info.get("size")
+        if size is not None and len(size) == 2 and min(size) > 0:
+            out[str(name)] = (int(size[0]), int(size[1]))
+    return out

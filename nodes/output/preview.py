@@ -426,8 +426,19 @@ def _compute(ctx, inputs: dict, params: dict) -> dict:
             raise NodeError("view 'source' needs the camera_rig input")
         try:
             size = tuple(scene.rig.camera(params["source_view"]).size)
+            if scene.video is not None and tuple(scene.video.size) != size:
+                # footage of another size than the calibration: the rig's image_fit says how
+                from nodes.anim.rig import fit_rig
+
+                scene.rig, notes = fit_rig(scene.rig, {params["source_view"]:
+                                                       tuple(scene.video.size)})
+                size = tuple(scene.rig.camera(params["source_view"]).size)
+                for note in notes:
+                    ctx.warn(note)
         except KeyError as exc:
             raise NodeError(str(exc)) from exc
+        except ValueError as exc:
+            raise NodeError(str(exc)) from None
     opts = PreviewOptions(view=params["view"], size=size, fov_deg=float(params["fov"]),
                           orbit_start=float(params["orbit_start"]),
                           orbit_turns=float(params["orbit_turns"]), follow=params["follow"],

@@ -32,23 +32,19 @@ from __future__ import annotations
 
 import json
 import tomllib
-from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from nodes.anim.camera import Camera
+from nodes.anim.camera import (
+    SIZE_FITS,  # noqa: F401 (re-exported: the node's choices)
+    Camera,
+)
 from nodes.anim.rig import RIG_FORMAT, CameraRig, rig_from_dict
 
 Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 UPS = ("auto", "z", "y")
-# How a calibration made at one image size is used on footage of another size:
-# centre: the footage is the calibrated image cropped (or padded) equally on both sides,
-#   so the principal point moves by half the difference; origin: cropped at the right and
-#   bottom only (principal point kept); scale: the footage is the whole calibrated image
-#   resampled (K scaled per axis); error: refuse.
-SIZE_FITS = ("centre", "origin", "scale", "error")
 QUALISYS_SUBPIXELS = 64.0  # qca intrinsics are in 1/64 sensor pixels
 
 
@@ -289,79 +285,3 @@ def _fs_mat(fs: Any, key: str, where: str, optional: bool = False) -> np.ndarray
             return None
         raise RigImportError(f"{where}: no {key}")
     return np.asarray(m, float)
-
-
-# --- the rig against the footage ------------------------------------------------------
-
-def fit_camera(cam: Camera, size: tuple[int, int], how: str = "centre") -> tuple[Camera, str]:
-    """The camera as it sees footage of `size` (w, h) px; returns it and what was done
-    ('' when the sizes agree). See `SIZE_FITS`."""
-    w, h = int(size[0]), int(size[1])
-    W, H = cam.size
-    if (w, h) == (W, H):
-        return cam, ""
-    if how not in SIZE_FITS:
-        raise ValueError(f"image size fit must be one of {SIZE_FITS}, got {how!r}")
-    said = f"camera {cam.name!r} calibrated at {W}x{H} px, footage {w}x{h} px"
-    if how == "error":
-        raise ValueError(f"{said}; set the rig's image_fit to centre, origin or scale")
-    K = cam.K.copy()
-    if how == "centre":
-        K[0, 2] += (w - W) / 2
-        K[1, 2] += (h - H) / 2
-        did = f"{said}: centred crop, principal point moved by ({(w - W) / 2:+g}, " \
-              f"{(h - H) / 2:+g}) px"
-    elif how == "origin":
-        did = f"{said}: cropped at the right/bottom, principal point kept"
-    else:
-        sx, sy = w / W, h / H
-        K[0] *= sx
-        K[1] *= sy
-        did = f"{said}: image rescaled by ({sx:.4f}, {sy:.4f})"
-    return Camera(cam.name, K, cam.R, cam.t, (w, h), cam.dist), did
-
-
-def check_views(rig: CameraRig, views: Sequence[str], what: str = "the trace") -> None:
-    """Every view of the trace must be a camera of the rig, and two of them at least."""
-    views = list(views)
-    unknown = [v for v in views if v not in rig.names]
-    if unknown or len(set(views) & set(rig.names)) < 2 and views:
-        common = sorted(set(views) & set(rig.names))
-        raise ValueError(f"the rig's cameras {rig.names} do not match {what}'s views {views}"
-                         + (f": no camera for {unknown}" if unknown else "")
-                         + ("" if len(common) >= 2 else
-                            f" (triangulation needs two views the rig films, has {common})")
-                         + "; rename the views or the rig's cameras so they agree")
-
-
-def fit_rig(rig: CameraRig, sizes: Mapping[str, tuple[int, int]]) -> tuple[CameraRig, list[str]]:
-    """The rig's cameras fitted to the footage sizes of the views (by name), by the rig's
-    `image_fit`; returns the rig and one line per camera changed."""
-    if rig.method != "calibrated" or not sizes:
-        return rig, []
-    cams, notes = [], []
-    for cam in rig.cameras:
-        size = sizes.get(cam.name)
-        if size is None:
-            cams.append(cam)
-            continue
-        c, note = fit_camera(cam, tuple(size), rig.image_fit)
-        cams.append(c)
-        if note:
-            notes.append(note)
-    if not notes:
-        return rig, []
-    return CameraRig(rig.method, tuple(cams), rig.focal_point, rig.image_fit, rig.imported), notes
-
-
-def view_sizes(trace_meta: Any) -> dict[str, tuple[int, int]]:
-    """{view: (w, h)} from a trace's meta (`{"views": {name: ViewInfo}}`), if it has sizes."""
-    views = trace_meta.get("views", {}) if isinstance(trace_meta, Mapping) else {}
-    out = {}
-    for name, info in views.items():
-        size = getattr(info, "size", None)
-        if size is None and isinstance(info, Mapping):
-            size = info.get("size")
-        if size is not None and len(size) == 2 and min(size) > 0:
-            out[str(name)] = (int(size[0]), int(size[1]))
-    return out

@@ -599,13 +599,28 @@ def _constrained_alone(inputs: dict, params: dict) -> bool:
                                     and p.scale <= 0)
 
 
+def _trace_rig(inputs: dict) -> Any:
+    """The rig checked against the trace's views and fitted to their footage sizes."""
+    from nodegraph import NodeError
+
+    from .triangulate import rig_for_trace
+
+    rig = inputs.get("rig")
+    if rig is None:
+        return None
+    try:
+        return rig_for_trace(rig, getattr(inputs.get("trace"), "meta", None))[0]
+    except ValueError as exc:
+        raise NodeError(str(exc)) from None
+
+
 def _constrained_batch(inputs: dict, keys: list[int], analytic: dict[int, Pose],
                        params: dict) -> dict[int, Pose]:
     from nodegraph import NodeError
 
     from .constrained import constrained_solve, params_from
 
-    trace, rig = inputs.get("trace") or {}, inputs.get("rig")
+    trace, rig = inputs.get("trace") or {}, _trace_rig(inputs)
     if rig is None or any(trace.get(k) is None for k in keys):
         raise NodeError("method 'constrained' fits the 2D trace: link the trace and the rig")
     try:
@@ -622,7 +637,7 @@ def _constrained(inputs: dict, key: int, analytic: list[Pose], params: dict) -> 
 
     from .constrained import constrained_solve, params_from
 
-    trace, rig = inputs.get("trace") or {}, inputs.get("rig")
+    trace, rig = inputs.get("trace") or {}, _trace_rig(inputs)
     if rig is None or trace.get(key) is None:
         raise NodeError("method 'constrained' fits the 2D trace: link the trace and the rig")
     p = params_from(params)

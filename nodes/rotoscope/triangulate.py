@@ -38,18 +38,25 @@ class TraceKeyLike(Protocol):
 
 # --- point triangulation, vectorised over any number of points -------------
 
-def triangulate_points(rig: CameraRig, pixels: np.ndarray, seen: np.ndarray
+def triangulate_points(rig: CameraRig, pixels: np.ndarray, seen: np.ndarray,
+                       weights: np.ndarray | None = None
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
     """pixels (V, N, 2) in rig camera order, seen (V, N) bool ->
-    points (N, 3), RMS reprojection px (N,), RMS ray distance mm (N,) or None, ok (N,)."""
+    points (N, 3), RMS reprojection px (N,), RMS ray distance mm (N,) or None, ok (N,).
+
+    `weights` (V, N) >= 0 (e.g. detector confidences) scale each view's DLT rows, so an
+    unsure view pulls less (calibrated rigs; weight 0 = not seen)."""
     pixels = np.asarray(pixels, float)
     seen = np.asarray(seen, bool) & np.isfinite(pixels).all(axis=-1)
+    if weights is not None:
+        weights = np.nan_to_num(np.asarray(weights, float), nan=0.0)
+        seen &= weights > 0
     if rig.method == "orthogonal":
         pts, ok = _orthogonal(rig, pixels, seen)
     elif rig.method == "perspective":
         pts, ok = _rays(rig.cameras, pixels, seen)
     else:
-        pts, ok = _dlt(rig.cameras, _undistort(rig.cameras, pixels, seen), seen)
+        pts, ok = _dlt(rig.cameras, _undistort(rig.cameras, pixels, seen), seen, weights)
     err_px = _reprojection_px(rig, pts, pixels, seen & ok[None])
     err_mm = _ray_distance_mm(rig.cameras, pts, pixels, seen & ok[None]) if rig.metric else None
     return pts, err_px, err_mm, ok
@@ -102,9 +109,10 @@ def _undistort(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray) 
     return out
 
 
-def _dlt(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray
-         ) -> tuple[np.ndarray, np.ndarray]:
-    """Linear triangulation, grouped by which views see each point."""
+def _dlt(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray,
+         weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Linear triangulation of any number of views, grouped by which views see each
+    point; OpenCV's for unweighted pairs, a batched (weighted) SVD otherwise."""
     N = pixels.shape[1]
     pts = np.zeros((N, 3))
     ok = seen.sum(axis=0) >= 2
@@ -115,11 +123,12 @@ def _dlt(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray
         idx = np.flatnonzero((inverse == g) & ok)
         if len(views) < 2 or not len(idx):
             continue
-        if len(views) == 2:
+        if len(views) == 2 and weights is None:
             pts[idx] = _cv2_pair(cameras[views[0]], cameras[views[1]],
                                  pixels[views[0], idx], pixels[views[1], idx])
         else:
-            pts[idx] = _dlt_many([cameras[v].P for v in views], pixels[views][:, idx])
+            w = None if weights is None else weights[views][:, idx]
+            pts[idx] = _dlt_many([cameras[v].P for v in views], pixels[views][:, idx], w)
     return pts, ok
 
 
@@ -130,12 +139,15 @@ def _cv2_pair(a: Camera, b: Camera, pa: np.ndarray, pb: np.ndarray) -> np.ndarra
     return (X[:3] / X[3]).T
 
 
-def _dlt_many(Ps: list[np.ndarray], px: np.ndarray) -> np.ndarray:
-    """Homogeneous DLT for points seen in 3+ views, batched SVD (cv2 handles only pairs)."""
+def _dlt_many(Ps: list[np.ndarray], px: np.ndarray, w: np.ndarray | None = None
+              ) -> np.ndarray:
+    """Homogeneous DLT for points seen in several views, batched SVD (cv2 handles only
+    pairs); each view's two rows scaled by its weight `w` (V, N)."""
     rows = []
-    for P, uv in zip(Ps, px, strict=True):
-        rows.append(uv[:, 0:1] * P[2] - P[0])
-        rows.append(uv[:, 1:2] * P[2] - P[1])
+    for v, (P, uv) in enumerate(zip(Ps, px, strict=True)):
+        scale = 1.0 if w is None else w[v][:, None]
+        rows.append((uv[:, 0:1] * P[2] - P[0]) * scale)
+        rows.append((uv[:, 1:2] * P[2] - P[1]) * scale)
     A = np.stack(rows, axis=1)  # (N, 2V, 4)
     X = np.linalg.svd(A)[2][:, -1]
     return X[:, :3] / X[:, 3:4]
@@ -259,7 +271,7 @@ def _links_for(key: TraceKeyLike, skeleton: Any) -> list[str]:
 def rig_for_trace(rig: CameraRig, trace_meta: Any) -> tuple[CameraRig, list[str]]:
     """The rig checked against the trace's views (names must match: a ValueError says
     which do not) and fitted to their footage sizes (`rig_import.fit_rig`)."""
-    from .rig_import import check_views, fit_rig, view_sizes
+    from nodes.anim.rig import check_views, fit_rig, view_sizes
 
     views = trace_meta.get("views", {}) if isinstance(trace_meta, Mapping) else {}
     if views and rig.method == "calibrated":
