@@ -97,7 +97,7 @@ def solve_traces(sk, rig: CameraRig, keys: list[TraceKey], aim: str = "segment")
 
 
 def solve_constrained(sk, rig: CameraRig, keys: list[TraceKey]):
-    """rotoscope.solve method 'constrained': the analytic solve, then the skeleton-aware fit
+    """rotoscope.constrained_solve after rotoscope.solve: the skeleton-aware fit
     of the traced pixels (the same objective the least-squares baseline minimises)."""
     from nodes.rotoscope.constrained import ConstrainedParams, constrained_solve
 
@@ -250,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{base['ours_keyframes_per_s']:,.0f} keyframes/s, direction "
           f"{base['ours_dir_mean']:.3f} deg, MPJPE {base['ours_mm_mean']:.2f} mm; "
           f"speed-up {base['speedup']:,.0f}x")
-    print(f"ours, method constrained (same keyframes): "
+    print(f"ours, analytic + constrained solve (same keyframes): "
           f"{base['ours_constrained_keyframes_per_s']:,.0f} keyframes/s, direction "
           f"{base['ours_constrained_dir_mean']:.3f} deg, MPJPE "
           f"{base['ours_constrained_mm_mean']:.2f} mm; "

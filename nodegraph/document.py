@@ -77,6 +77,7 @@ def graph_from_document(doc: Any, base_dir: str | Path | None = None,
         raise GraphFormatError(f"not a {FORMAT} document")
     doc = migrate(dict(doc))
     g = Graph(registry, base_dir)
+    doc = g.registry.upgrade(doc)  # the packs' own renames and splits of node types
     nodes = doc.get("nodes", {})
     if not isinstance(nodes, dict):
         raise GraphFormatError("nodes: expected an object of node id -> node")

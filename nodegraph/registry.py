@@ -3,16 +3,20 @@
 from __future__ import annotations
 
 import sys
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from importlib.metadata import entry_points
+from typing import Any
 
 from .declare import NodeType
+from .errors import GraphFormatError
 
 ENTRY_POINT_GROUP = "rotograph.nodes"
 BUILTIN_PORT_TYPES: list[tuple[str, str | None]] = [
     ("any", None), ("float", None), ("int", "float"), ("bool", None), ("str", None),
     ("json", None), ("files", None), ("image", None), ("report", None),
 ]
+# A pack's rewrite of documents saved before it changed its node types: document -> document.
+DocumentUpgrade = Callable[[dict[str, Any]], dict[str, Any]]
 
 
 class Registry:
@@ -20,6 +24,7 @@ class Registry:
         self._types: dict[str, NodeType] = {}
         self._ports: dict[str, str | None] = {}
         self.load_errors: list[str] = []  # packs that failed to load: reported, not fatal
+        self._upgrades: list[tuple[str, DocumentUpgrade]] = []
         for name, parent in port_types:
             self.add_port_type(name, parent)
 
@@ -68,6 +73,25 @@ class Registry:
 
     def types(self) -> list[NodeType]:
         return [self._types[n] for n in self.names()]
+
+    # --- document upgrades (docs/design.md, "Changing a node type") ---------
+    def add_upgrade(self, name: str, upgrade: DocumentUpgrade) -> None:
+        """A pack's upgrade of documents saved before it renamed a param or split, merged
+        or removed a node type. `upgrade(doc)` returns the document as the pack reads it
+        now and must leave its argument unchanged, skip anything malformed (the loader
+        reports that) and change nothing in a document already upgraded: it runs on
+        every document loaded, in the order the upgrades were added."""
+        if any(n == name for n, _ in self._upgrades):
+            raise ValueError(f"document upgrade {name!r} is registered twice")
+        self._upgrades.append((name, upgrade))
+
+    def upgrade(self, doc: dict[str, Any]) -> dict[str, Any]:
+        for name, upgrade in self._upgrades:
+            try:
+                doc = upgrade(doc)
+            except (KeyError, TypeError, ValueError) as exc:
+                raise GraphFormatError(f"document upgrade {name!r} failed: {exc}") from None
+        return doc
 
     def load_entry_points(self, group: str = ENTRY_POINT_GROUP) -> None:
         """Call every installed pack's `register(registry)`; a broken pack is reported only."""

@@ -30,9 +30,10 @@ def _stage_modules(errors: list[str]) -> list[Any]:
 
 
 def register(registry: Any) -> None:
-    from . import hashers, ports
+    from . import hashers, ports, upgrades
 
     hashers.install()
+    upgrades.install(registry)  # documents saved before a node type changed still load
     importlib.import_module(f"{__name__}.codecs").install()  # batch result-store codecs
     for name, parent in ports.PORT_TYPES:
         registry.add_port_type(name, parent)

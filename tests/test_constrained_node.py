@@ -37,7 +37,7 @@ def trace_doc(sigma: float, bend: int = -1) -> tuple[dict, np.ndarray]:
 
 
 def build(g: Graph, doc: dict, temporal: float = 0.0) -> dict[str, str]:
-    ids = {"tr": g.add_node("rotoscope.stick_trace", params={"json": doc}),
+    ids = {"tr": g.add_node("rotoscope.stick_trace", params={"trace": doc}),
            "sk": g.add_node("rotoscope.skeleton"),
            "rig": g.add_node("rotoscope.camera_rig"),
            "tri": g.add_node("rotoscope.triangulate"),
@@ -104,7 +104,7 @@ def test_editing_one_keyframe_refits_only_its_window(graph: Graph) -> None:
     graph.evaluate()
     before = graph.value(f"{ids['fit']}.poses")
     graph.reset_stats()
-    graph.set_param(ids["tr"], "json", trace_doc(1.0, bend=4)[0])
+    graph.set_param(ids["tr"], "trace", trace_doc(1.0, bend=4)[0])
     graph.evaluate()
     assert graph.stats[ids["fit"]]["keys"] <= 1 + 2 * 2  # window(2) around the edit
     after = graph.value(f"{ids['fit']}.poses")

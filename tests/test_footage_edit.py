@@ -58,7 +58,7 @@ def test_edit_values(trace):
 
 def test_node_inline_and_file_and_errors(tmp_path, trace):
     g = Graph()
-    n = g.add_node("rotoscope.stick_trace", params={"json": trace_to_dict(trace)})
+    n = g.add_node("rotoscope.stick_trace", params={"trace": trace_to_dict(trace)})
     assert list(g.evaluate(f"{n}.trace")) == trace.frames
     p = tmp_path / "w.trace.json"
     write_trace(trace, p)

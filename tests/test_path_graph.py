@@ -62,7 +62,7 @@ def registry() -> object:
 def build(tmp_path) -> tuple[object, dict[str, str]]:
     g = nodegraph.Graph(registry(), base_dir=tmp_path)
     ids = {
-        "trace": g.add_node("rotoscope.stick_trace", params={"json": drawings_trace()}),
+        "trace": g.add_node("rotoscope.stick_trace", params={"trace": drawings_trace()}),
         "solve": g.add_node("rotoscope.single_view"),
         "vel": g.add_node("rotoscope.velocity_curve"),
         "interp": g.add_node("test.keys_to_clip"),
@@ -109,6 +109,6 @@ def test_editing_one_drawing_resolves_one_key(tmp_path):
     doc = drawings_trace()
     seg = doc["keyframes"][3]["segments"]["side"]["LeftForeArm"]
     seg[1] = [seg[1][0] + 5.0, seg[1][1]]
-    g.set_param(ids["trace"], "json", doc)
+    g.set_param(ids["trace"], "trace", doc)
     g.evaluate(f"{ids['solve']}.poses")
     assert g.stats[ids["solve"]]["keys"] == 11 + 1

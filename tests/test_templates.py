@@ -99,7 +99,7 @@ def test_editing_one_keyframe_reruns_only_downstream_keys(tmp_path):
     seg = key["segments"]["front"]["LeftForeArm"]
     seg[1] = [seg[1][0] + 6.0, seg[1][1] - 4.0]  # the animator drags one endpoint
     g.set_param("trace", "file", "")
-    g.set_param("trace", "json", doc)
+    g.set_param("trace", "trace", doc)
     g.evaluate()
     stats = g.stats
     for upstream in ("front", "side", "sync", "cameras", "figure"):

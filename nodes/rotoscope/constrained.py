@@ -704,7 +704,10 @@ def _key_inputs(inputs: dict) -> tuple[list[TraceKey], list[Pose]]:
 def _solve_key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
     from nodegraph import NodeError
 
+    from .triangulate import fitted_rig
+
     p = params_from(params)
+    rig, _ = fitted_rig(ctx, inputs)  # checked against the trace's views, fitted to sizes
     if p.temporal <= 0:  # no neighbour matters: solve this keyframe alone
         inputs = dict(inputs, trace={key: inputs["trace"].get(key)},
                       poses={key: inputs["poses"].get(key)})
@@ -712,16 +715,17 @@ def _solve_key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
     if key not in {k.frame for k in keys}:
         raise NodeError(f"keyframe {key} needs both a trace and an initial pose")
     try:
-        res = constrained_solve(inputs["skeleton"], inputs["rig"], keys, init, p)
+        res = constrained_solve(inputs["skeleton"], rig, keys, init, p)
     except ValueError as exc:
         raise NodeError(str(exc)) from exc
     return {"poses": next(q for q in res.poses if q.frame == key)}
 
 
 def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
+    from .triangulate import fitted_rig
     from .uncertainty import link_uncertainty
 
-    sk, rig = inputs["skeleton"], inputs["rig"]
+    sk, (rig, _) = inputs["skeleton"], fitted_rig(ctx, inputs)
     solved = keyed["poses"]
     frames = [f for f in sorted(solved) if inputs["trace"].get(f) is not None]
     keys = [inputs["trace"][f] for f in frames]

@@ -42,7 +42,7 @@ and compared with the traced segment; the angle per link is reported (`check_ang
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -449,8 +449,6 @@ def solve_keys(skeleton: Skeleton, segs: Sequence[Segments3D],
                  dict(zip(names, sol.provenance[k], strict=True))) for k, s in enumerate(segs)]
 
 
-METHODS: dict[str, Callable[..., list[Pose]]] = {"analytic": solve_keys}
-CHOICES = ("analytic", "constrained")  # constrained: the analytic solve refined (constrained.py)
 
 
 def check_report(skeleton: Skeleton, segs: Sequence[Segments3D], poses: Sequence[Pose]
@@ -505,13 +503,7 @@ def _solve_key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
     window = {k: s for k, s in inputs["segments"].items() if k <= key and s is not None}
     if key not in window:
         raise NodeError(f"no segments at keyframe {key}")
-    overrides = _overrides(params)
-    unknown = sorted({n for per in overrides.values() for n in per if n not in sk})
-    if unknown:
-        raise NodeError(f"overrides name unknown joints {unknown}")
-    poses = METHODS["analytic"](sk, list(window.values()), overrides, params["aim"])
-    if params["method"] == "constrained":
-        poses = _constrained(inputs, key, poses, params)
+    poses = solve_keys(sk, list(window.values()), _checked_overrides(params, sk), params["aim"])
     return {"poses": next(p for p in poses if p.frame == key)}
 
 
@@ -569,8 +561,7 @@ def _checked_overrides(params: Mapping[str, Any], sk: Skeleton
 
 def _solve_keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
     """Batched: every dirty key's analytic solve in two vectorised passes (see
-    `solve_windowed`); the constrained refinement in one batch where no key's fit depends
-    on its neighbours (temporal off, and a known scale for orthogonal rigs)."""
+    `solve_windowed`)."""
     from nodegraph import NodeError
 
     sk, segs = inputs["skeleton"], inputs["segments"]
@@ -579,83 +570,14 @@ def _solve_keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
         raise NodeError(f"no segments at keyframe {missing[0]}"
                         + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
     overrides = _checked_overrides(params, sk)
-    if params["method"] == "constrained" and not _constrained_alone(inputs, params):
-        # each key's fit depends on its window's analytic poses: solve window by window
-        return {k: _solve_key(ctx, k, dict(inputs, segments={
-            w: segs[w] for w in ctx.window(k) if w in segs}), params) for k in keys}
     poses = solve_windowed(sk, segs, ctx.keys, keys, overrides, params["aim"], ctx.radius)
-    if params["method"] == "constrained":
-        poses = _constrained_batch(inputs, keys, poses, params)
     return {k: {"poses": poses[k]} for k in keys}
-
-
-def _constrained_alone(inputs: dict, params: dict) -> bool:
-    """Whether the constrained fit of a key reads nothing but that key."""
-    from .constrained import params_from
-
-    p = params_from(params)
-    rig = inputs.get("rig")
-    return p.temporal <= 0 and not (rig is not None and rig.method == "orthogonal"
-                                    and p.scale <= 0)
-
-
-def _trace_rig(inputs: dict) -> Any:
-    """The rig checked against the trace's views and fitted to their footage sizes."""
-    from nodegraph import NodeError
-
-    from .triangulate import rig_for_trace
-
-    rig = inputs.get("rig")
-    if rig is None:
-        return None
-    try:
-        return rig_for_trace(rig, getattr(inputs.get("trace"), "meta", None))[0]
-    except ValueError as exc:
-        raise NodeError(str(exc)) from None
-
-
-def _constrained_batch(inputs: dict, keys: list[int], analytic: dict[int, Pose],
-                       params: dict) -> dict[int, Pose]:
-    from nodegraph import NodeError
-
-    from .constrained import constrained_solve, params_from
-
-    trace, rig = inputs.get("trace") or {}, _trace_rig(inputs)
-    if rig is None or any(trace.get(k) is None for k in keys):
-        raise NodeError("method 'constrained' fits the 2D trace: link the trace and the rig")
-    try:
-        res = constrained_solve(inputs["skeleton"], rig, [trace[k] for k in keys],
-                                [analytic[k] for k in keys], params_from(params))
-    except ValueError as exc:
-        raise NodeError(str(exc)) from exc
-    return {p.frame: p for p in res.poses}
-
-
-def _constrained(inputs: dict, key: int, analytic: list[Pose], params: dict) -> list[Pose]:
-    """Refine the analytic poses by the skeleton-aware fit to the 2D trace (issue 11)."""
-    from nodegraph import NodeError
-
-    from .constrained import constrained_solve, params_from
-
-    trace, rig = inputs.get("trace") or {}, _trace_rig(inputs)
-    if rig is None or trace.get(key) is None:
-        raise NodeError("method 'constrained' fits the 2D trace: link the trace and the rig")
-    p = params_from(params)
-    # without the temporal pull a keyframe is fitted alone; with it, its window's neighbours
-    frames = [key] if p.temporal <= 0 else [f.frame for f in analytic
-                                             if trace.get(f.frame) is not None]
-    init = [q for q in analytic if q.frame in frames]
-    try:
-        res = constrained_solve(inputs["skeleton"], rig, [trace[f] for f in frames], init, p)
-    except ValueError as exc:
-        raise NodeError(str(exc)) from exc
-    return list(res.poses)
 
 
 def _solve_finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
     segs = [s for s in inputs["segments"].values() if s is not None]
     report = check_report(inputs["skeleton"], segs, list(keyed["poses"].values()))
-    report["method"] = params["method"]
+    report["method"] = "analytic"
     return {"report": report}
 
 
@@ -667,22 +589,12 @@ def _node_types() -> list:
         doc="Joint rotations from 3D segments: exact shortest-arc swing onto each traced "
             "link plus its twist (hand-entered, else the link's default); missing links "
             f"keep the previous keyframe's rotation (up to {CARRY_WINDOW} keyframes back); "
-            "reports the thesis's check angle per link.",
+            "reports the thesis's check angle per link. To fit the traced pixels with bone "
+            "lengths fixed, feed these poses to rotoscope.constrained_solve.",
         inputs=(Input("segments", "segments3d", keyed=True),
-                Input("skeleton", "skeleton"),
-                Input("trace", "trace", keyed=True, optional=True,
-                      doc="the 2D trace (method 'constrained' fits it)"),
-                Input("rig", "camera_rig", optional=True,
-                      doc="the cameras of the trace (method 'constrained')")),
+                Input("skeleton", "skeleton")),
         outputs=(Output("poses", "poseset"), Output("report", "report", keyed=False)),
         params=(
-            Param("method", "choice", "analytic", choices=CHOICES,
-                  doc="analytic: swing + twist, no search; constrained: then fit root and "
-                      "joints to the traced pixels with bone lengths fixed (needs trace, rig)"),
-            Param("temporal", "float", 0.0, min=0.0, max=10.0, widget="slider",
-                  doc="constrained: weight of the joint-acceleration pull (0 = off, 1 light)"),
-            Param("loss_px", "float", 5.0, min=0.1, max=100.0,
-                  doc="constrained: robust scale, px (endpoints further off count less)"),
             Param("aim", "choice", "tip", choices=AIMS,
                   doc="segment: onto each traced segment (thesis); tip: from the solved joint "
                       "to the traced tip (metric data; errors do not pile up down chains)"),

@@ -136,9 +136,9 @@ def load_trace(params: dict) -> Trace:
     try:
         if params["file"]:
             return read_trace(params["file"])
-        if params["json"] in (None, "", {}):
-            raise NodeError("no trace: give a sidecar .trace.json `file` or inline `json`")
-        data = params["json"]
+        if params["trace"] in (None, "", {}):
+            raise NodeError("no trace: give a sidecar .trace.json `file` or an inline `trace`")
+        data = params["trace"]
         return trace_from_dict(json.loads(data) if isinstance(data, str) else data)
     except FileNotFoundError:
         raise NodeError(f"trace file not found: {params['file']}") from None
@@ -169,7 +169,8 @@ STICK_TRACE = NodeType(
     outputs=(Output("trace", "trace", doc="Keyed[TraceKey], meta {skeleton, views}"),
              Output("report", "report", doc="keyframes and validation problems")),
     params=(Param("file", "path", "", widget="file", doc="sidecar .trace.json"),
-            Param("json", "json", None, widget="multiline", doc="inline trace document")),
+            Param("trace", "json", None, widget="multiline",
+                  doc="inline trace document (documents before 0.1 named it `json`)")),
     compute=_compute,
     fingerprint=lambda params: file_identity(params.get("file", "")),
 )

@@ -279,7 +279,8 @@ def rig_for_trace(rig: CameraRig, trace_meta: Any) -> tuple[CameraRig, list[str]
     return fit_rig(rig, view_sizes(trace_meta))
 
 
-def _fitted_rig(ctx: Any, inputs: dict) -> tuple[CameraRig, list[str]]:
+def fitted_rig(ctx: Any, inputs: dict) -> tuple[CameraRig, list[str]]:
+    """A node's `rig` input fitted to its `trace` input's views (`rig_for_trace`)."""
     from nodegraph import NodeError
 
     meta = (getattr(ctx, "meta", None) or {}).get("trace")
@@ -293,7 +294,7 @@ def _fitted_rig(ctx: Any, inputs: dict) -> tuple[CameraRig, list[str]]:
 
 def _key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
     tk = inputs["trace"]
-    rig, _ = _fitted_rig(ctx, inputs)
+    rig, _ = fitted_rig(ctx, inputs)
     return {"segments": triangulate_key(rig, tk, _links_for(tk, inputs["skeleton"]))}
 
 
@@ -312,7 +313,7 @@ def _keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
 
 
 def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
-    rig, notes = _fitted_rig(ctx, inputs)
+    rig, notes = fitted_rig(ctx, inputs)
     header = getattr(inputs["trace"], "meta", None) or {}
     views = header.get("views", {}) if isinstance(header, Mapping) else {}
     for name in rig.names:
