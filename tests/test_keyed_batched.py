@@ -30,9 +30,11 @@ def per_key_registry() -> Registry:
 
 
 def solve_graph(reg: Registry, trace: dict | str, rig: dict, solve: dict,
-                figure: dict | None = None) -> Graph:
+                figure: dict | None = None, refine: dict | None = None) -> Graph:
+    """trace -> triangulate -> solve, and with `refine` (its params) a constrained solve
+    "fit" after it."""
     g = Graph(reg, base_dir=DATA)
-    src = {"file": trace} if isinstance(trace, str) else {"json": trace}
+    src = {"file": trace} if isinstance(trace, str) else {"trace": trace}
     g.add_node("rotoscope.stick_trace", "trace", src)
     g.add_node("rotoscope.skeleton", "figure", figure or {"source": "humanoid17"})
     g.add_node("rotoscope.camera_rig", "cameras", rig)
@@ -40,9 +42,13 @@ def solve_graph(reg: Registry, trace: dict | str, rig: dict, solve: dict,
     g.add_node("rotoscope.solve", "solve", solve)
     for a, b in [("trace.trace", "tri.trace"), ("cameras.rig", "tri.rig"),
                  ("figure.skeleton", "tri.skeleton"), ("tri.segments", "solve.segments"),
-                 ("figure.skeleton", "solve.skeleton"), ("trace.trace", "solve.trace"),
-                 ("cameras.rig", "solve.rig")]:
+                 ("figure.skeleton", "solve.skeleton")]:
         g.connect(a, b)
+    if refine is not None:
+        g.add_node("rotoscope.constrained_solve", "fit", refine)
+        for a, b in [("trace.trace", "fit.trace"), ("cameras.rig", "fit.rig"),
+                     ("figure.skeleton", "fit.skeleton"), ("solve.poses", "fit.poses")]:
+            g.connect(a, b)
     return g
 
 
@@ -66,11 +72,11 @@ def assert_same_poses(a, b) -> None:
         assert np.max(np.abs(pa.root - pb.root)) <= TOL, k
 
 
-def both_ways(trace, rig, solve, figure=None) -> tuple[Graph, Graph]:
+def both_ways(trace, rig, solve, figure=None, refine=None) -> tuple[Graph, Graph]:
     out = []
     for reg in (default_registry(), per_key_registry()):
-        g = solve_graph(reg, trace, rig, solve, figure)
-        g.evaluate("solve.poses")
+        g = solve_graph(reg, trace, rig, solve, figure, refine)
+        g.evaluate("fit.poses" if refine is not None else "solve.poses")
         out.append(g)
     return out[0], out[1]
 
@@ -78,6 +84,8 @@ def both_ways(trace, rig, solve, figure=None) -> tuple[Graph, Graph]:
 def compare(batched: Graph, per_key: Graph) -> None:
     assert_same_segments(batched.value("tri.segments"), per_key.value("tri.segments"))
     assert_same_poses(batched.value("solve.poses"), per_key.value("solve.poses"))
+    if "fit" in batched.nodes:
+        assert_same_poses(batched.value("fit.poses"), per_key.value("fit.poses"))
     assert_close(batched.value("solve.report"), per_key.value("solve.report"))
     assert_close(batched.value("tri.report"), per_key.value("tri.report"))
 
@@ -103,14 +111,14 @@ PERSPECTIVE = {"method": "perspective", "distance": 4.0, "fov": 50.0, "width": 6
 
 
 @pytest.mark.parametrize("trace", ["walk.trace.json", "kick_punch.trace.json"])
-@pytest.mark.parametrize("solve", [
-    {"method": "analytic", "aim": "tip"},
-    {"method": "analytic", "aim": "segment"},
-    {"method": "constrained", "aim": "tip"},
-    {"method": "constrained", "aim": "tip", "temporal": 1.0},
+@pytest.mark.parametrize("solve, refine", [
+    ({"aim": "tip"}, None),
+    ({"aim": "segment"}, None),
+    ({"aim": "tip"}, {}),
+    ({"aim": "tip"}, {"temporal": 1.0}),
 ])
-def test_shared_traces_batched_equals_per_key(trace, solve):
-    compare(*both_ways(trace, PERSPECTIVE, solve))
+def test_shared_traces_batched_equals_per_key(trace, solve, refine):
+    compare(*both_ways(trace, PERSPECTIVE, solve, refine=refine))
 
 
 def cmu_trace(holes: bool) -> dict:
@@ -142,7 +150,7 @@ def test_cmu_walk_batched_equals_per_key(holes):
     frames = [k["frame"] for k in trace["keyframes"]]
     overrides = {str(frames[5]): {"LeftForeArm": [10.0, 0.0, 5.0]},
                  str(frames[9]): {"Spine": [0.0, 4.0, 0.0]}}
-    batched, per_key = both_ways(trace, CMU_RIG, {"method": "analytic", "aim": "tip",
+    batched, per_key = both_ways(trace, CMU_RIG, {"aim": "tip",
                                                   "overrides": overrides}, CMU_FIGURE)
     compare(batched, per_key)
     provs = {v for p in batched.value("solve.poses").values() for v in p.provenance.values()}
@@ -152,19 +160,19 @@ def test_cmu_walk_batched_equals_per_key(holes):
 
 def test_edit_recomputes_one_window_in_one_call():
     trace = cmu_trace(False)
-    g = solve_graph(default_registry(), trace, CMU_RIG, {"method": "analytic", "aim": "tip"},
+    g = solve_graph(default_registry(), trace, CMU_RIG, {"aim": "tip"},
                     CMU_FIGURE)
     g.evaluate("solve.poses")
     n = len(trace["keyframes"])
     assert g.stats["tri"]["keys"] == n and g.stats["solve"]["keys"] == n
     edited = trace["keyframes"][10]
     edited["segments"]["front"]["LeftForeArm"][1][0] += 7.0
-    g.set_param("trace", "json", trace)
+    g.set_param("trace", "trace", trace)
     g.evaluate("solve.poses")
     assert g.stats["tri"]["keys"] == n + 1
     assert g.stats["solve"]["keys"] == n + 7  # its window: the key and 3 each side
     assert g.changed_keys("tri.segments") == [edited["frame"]]
-    fresh = solve_graph(per_key_registry(), trace, CMU_RIG, {"method": "analytic", "aim": "tip"},
+    fresh = solve_graph(per_key_registry(), trace, CMU_RIG, {"aim": "tip"},
                         CMU_FIGURE)
     fresh.evaluate("solve.poses")
     assert_same_poses(g.value("solve.poses"), fresh.value("solve.poses"))
