@@ -7,6 +7,8 @@ failed shot is reported with its node error and never stops the others; finished
 from __future__ import annotations
 
 import logging
+import os
+import shutil
 import sys
 import time
 import uuid
@@ -21,6 +23,8 @@ from . import tasks
 from .outlock import batch_lock
 from .packs import worker_registry
 from .shots import Shot, parse_sets, read_shots, resolve_overrides
+
+PRELOAD = "nodegraph.batch.preload"  # imports the node packs when a worker starts
 
 
 @dataclass
@@ -70,8 +74,10 @@ def start_client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
 
     if scheduler:
         return Client(scheduler), None
+    # Processes, one thread each: node code holds the GIL, threads would take turns.
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+                           dashboard_address=None, silence_logs=logging.ERROR,
+                           preload=[PRELOAD])
     return Client(cluster), cluster
 
 
@@ -145,6 +151,7 @@ def _run_batch(opts: BatchOptions, out: Path, client: Any) -> BatchReport:
             if own_cluster is not None:
                 client.close()
                 own_cluster.close()
+    tidy_staging(out, [s.name for s in shots])
     mf.save_manifest(out, manifest)
     order = {s.name: i for i, s in enumerate(shots)}
     outcomes.sort(key=lambda o: order.get(o.name, len(order)))
@@ -183,6 +190,20 @@ def _run(client: Any, opts: BatchOptions, payloads: list[dict[str, Any]],
     finally:
         progress.close()
     return outcomes
+
+
+def tidy_staging(out: Path, names: list[str]) -> None:
+    """Remove what tasks killed mid-write left (`.SHOT.partial-*` folders); a previous
+    output set aside by a publish that was cut off (`.SHOT.old-*/shot`) goes back in place
+    when the shot has none, so a lost worker never costs a shot its last good files.
+    Safe only while this batch holds the folder's lock and all its tasks are over."""
+    for name in names:
+        for old in sorted(out.glob(f".{name}.old-*")):
+            if not (out / name).exists() and (old / "shot").is_dir():
+                os.rename(old / "shot", out / name)
+            shutil.rmtree(old, ignore_errors=True)
+        for partial in out.glob(f".{name}.partial-*"):
+            shutil.rmtree(partial, ignore_errors=True)
 
 
 def _key(kind: str, p: dict[str, Any]) -> str:
