@@ -578,6 +578,16 @@ def _solve_finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
     segs = [s for s in inputs["segments"].values() if s is not None]
     report = check_report(inputs["skeleton"], segs, list(keyed["poses"].values()))
     report["method"] = "analytic"
+    from nodegraph import NodeError
+
+    from .solve_warnings import all_rest_message, pose_gaps
+
+    part, lines, all_rest = pose_gaps(inputs["skeleton"], keyed["poses"], CARRY_WINDOW)
+    if all_rest:
+        raise NodeError(all_rest_message(inputs["skeleton"], segs))
+    report.update(part)
+    for line in lines:
+        ctx.warn(line)
     return {"report": report}
 
 

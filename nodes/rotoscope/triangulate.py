@@ -328,6 +328,7 @@ def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
     report = summary(list(keyed["segments"].values()))
     report["method"] = rig.method
     report["views"] = rig.names
+    _never_silent(ctx, inputs, keyed, rig, report)
     if notes:
         report["image_fit"] = notes
     return {"report": report}
@@ -353,3 +354,19 @@ def _node_types() -> list:
 
 
 NODE_TYPES = _node_types()
+
+
+def _never_silent(ctx: Any, inputs: dict, keyed: dict, rig: CameraRig, report: dict) -> None:
+    """Refuse a trace nothing can be solved from; warn of untriangulable links."""
+    from nodegraph import NodeError
+
+    from .solve_warnings import trace_gaps
+
+    part, lines, error = trace_gaps(inputs["skeleton"], inputs["trace"], keyed["segments"],
+                                    rig.names, min_views=2)
+    if error:
+        raise NodeError(error)
+    report.update(part)
+    for line in lines:
+        ctx.warn(line)
+

@@ -1,0 +1,118 @@
+"""Never a silent rest pose: `rotograph run` warns (keyframe and link named) or fails
+(node named, exit status 1) where the output would have been the rest pose."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from nodes.anim.rig import ideal_trace_key, two_view_rig
+from nodes.anim.skeleton import humanoid17
+from nodes.anim.trace import FORMAT, VERSION
+
+
+def _trace(drop: dict[int, list[str]] | None = None, drop_view: dict[int, str] | None = None,
+           rename: bool = False) -> dict:
+    sk = humanoid17()
+    rig = two_view_rig("perspective", 4.0, 50.0, (640, 360), (0.0, 0.85, 0.0))
+    rng = np.random.default_rng(2)
+    keys = []
+    for f in range(0, 40, 8):
+        q = np.tile([0.0, 0, 0, 1], (len(sk), 1))
+        q[:, :3] = rng.normal(0, 0.1, (len(sk), 3))
+        q /= np.linalg.norm(q, axis=1, keepdims=True)
+        d = ideal_trace_key(rig, sk, f, sk.rest_positions[0], q).to_dict()
+        for view in d["segments"]:
+            for n in (drop or {}).get(f, []):
+                d["segments"][view].pop(n, None)
+        if drop_view and f in drop_view:
+            d["segments"][drop_view[f]] = {}
+        if rename:
+            d["segments"] = {v: {"bone_" + n: s for n, s in segs.items()}
+                             for v, segs in d["segments"].items()}
+            d["twist"] = {}
+        keys.append(d)
+    views = {c.name: {"source": "", "size": [640, 360]} for c in rig.cameras}
+    return {"format": FORMAT, "version": VERSION, "skeleton": "humanoid17", "views": views,
+            "keyframes": keys}
+
+
+def _graph(trace: dict) -> dict:
+    node = lambda t, **p: {"type": t, "params": p}  # noqa: E731
+    return {"format": "rotograph.graph", "version": 1, "nodes": {
+        "trace": node("rotoscope.stick_trace", json=trace),
+        "figure": node("rotoscope.skeleton"),
+        "cameras": node("rotoscope.camera_rig", method="perspective", distance=4.0, fov=50.0,
+                        width=640, height=360, focal_point=[0.0, 0.85, 0.0]),
+        "triangulate": node("rotoscope.triangulate"),
+        "solve": node("rotoscope.solve"),
+    }, "links": [["trace.trace", "triangulate.trace"], ["cameras.rig", "triangulate.rig"],
+                 ["figure.skeleton", "triangulate.skeleton"],
+                 ["triangulate.segments", "solve.segments"], ["figure.skeleton", "solve.skeleton"]]}
+
+
+def run(tmp_path, trace: dict) -> subprocess.CompletedProcess:
+    path = tmp_path / "g.graph.json"
+    path.write_text(json.dumps(_graph(trace)))
+    return subprocess.run([sys.executable, "-m", "nodegraph.cli", "run", str(path), "--out",
+                           str(tmp_path / "out"), "--quiet"], capture_output=True, text=True,
+                          timeout=300)
+
+
+@pytest.fixture(scope="module")
+def cli_ok():
+    import importlib.util
+
+    if importlib.util.find_spec("nodegraph.cli") is None:
+        pytest.skip("no CLI")
+
+
+def test_clean_trace_is_quiet(tmp_path, cli_ok) -> None:
+    r = run(tmp_path, _trace())
+    assert r.returncode == 0, r.stderr
+    assert "warning" not in r.stderr
+
+
+def test_missing_links_warn_with_keyframe_and_link(tmp_path, cli_ok) -> None:
+    r = run(tmp_path, _trace(drop={0: ["LeftHand"], 16: ["RightForeArm"]}))
+    assert r.returncode == 0, r.stderr
+    assert "warning: solve: keyframe 0: left at rest" in r.stderr and "LeftHand" in r.stderr
+    assert "warning: solve: keyframe 16: carried from an earlier keyframe" in r.stderr
+    assert "RightForeArm" in r.stderr
+
+
+def test_trace_sharing_no_link_is_an_error_naming_the_node(tmp_path, cli_ok) -> None:
+    r = run(tmp_path, _trace(rename=True))
+    assert r.returncode != 0
+    assert "error: triangulate: the trace shares no link with skeleton 'humanoid17'" in r.stderr
+
+
+def test_keyframe_with_one_view_is_an_error(tmp_path, cli_ok) -> None:
+    r = run(tmp_path, _trace(drop_view={16: "side"}))
+    assert r.returncode != 0
+    assert "error: triangulate:" in r.stderr and "keyframe 16" in r.stderr
+
+
+def test_untriangulable_link_warns(tmp_path, cli_ok) -> None:
+    t = _trace()
+    t["keyframes"][1]["segments"]["side"].pop("LeftArm")  # keyframe 8: front view only
+    r = run(tmp_path, t)
+    assert r.returncode == 0, r.stderr
+    assert "warning: triangulate: keyframe 8: traced but not in enough views" in r.stderr
+    assert "warning: solve: keyframe 8: carried" in r.stderr
+
+
+def test_all_rest_output_is_an_error() -> None:
+    from nodegraph import NodeError
+    from nodes.anim.motion import Pose
+    from nodes.rotoscope.solve_warnings import pose_gaps
+
+    sk = humanoid17()
+    poses = {f: Pose.rest(sk, f) for f in (0, 4)}
+    part, lines, all_rest = pose_gaps(sk, poses, 3)
+    assert all_rest and set(part["left_at_rest"][0]) == set(sk.links)
+    assert issubclass(NodeError, Exception)
