@@ -33,7 +33,7 @@ def main() -> int:
     args = ap.parse_args()
     from nodes.anim.trace import read_trace
     from nodes.rotoscope.calibrate import BoardPlacement, BoardSpec, calibrate_camera, detect_board
-    from nodes.rotoscope.tracing_aids import track_key
+    from nodes.rotoscope.inbetween import track_key
     from nodes.rotoscope.video_source import open_source
 
     res = {}

@@ -39,8 +39,8 @@ from nodes.anim.motion import euler_to_quats, forward_kinematics  # noqa: E402
 from nodes.anim.rig import CameraRig, ideal_trace_key, two_view_rig  # noqa: E402
 from nodes.anim.skeleton import humanoid17  # noqa: E402
 from nodes.anim.trace import TraceKey  # noqa: E402
-from nodes.rotoscope.bounding_volume import place_root  # noqa: E402
-from nodes.rotoscope.skeleton_source import traceable_mapping  # noqa: E402
+from nodes.rotoscope.bounding_volume_scale import place_root  # noqa: E402
+from nodes.rotoscope.skeleton import traceable_mapping  # noqa: E402
 from nodes.rotoscope.solve import FIXED, plan_for, solve_keys  # noqa: E402
 from nodes.rotoscope.triangulate import triangulate_keys  # noqa: E402
 
@@ -99,7 +99,7 @@ def solve_traces(sk, rig: CameraRig, keys: list[TraceKey], aim: str = "segment")
 def solve_constrained(sk, rig: CameraRig, keys: list[TraceKey]):
     """rotoscope.constrained_solve after rotoscope.solve: the skeleton-aware fit
     of the traced pixels (the same objective the least-squares baseline minimises)."""
-    from nodes.rotoscope.constrained import ConstrainedParams, constrained_solve
+    from nodes.rotoscope.constrained_solve import ConstrainedParams, constrained_solve
 
     init = solve_keys(sk, triangulate_keys(rig, keys, sk.links), aim="tip")
     poses = constrained_solve(sk, rig, keys, init, ConstrainedParams()).poses

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from nodes.anim.bvh import read_bvh
-from nodes.rotoscope.skeleton_source import traceable_mapping
+from nodes.rotoscope.skeleton import traceable_mapping
 
 MOCAP = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
 CLIPS = {"walk_05_01": 0.056444, "walk_02_01": 0.01}  # metres per file unit

@@ -15,14 +15,14 @@ from nodegraph import Graph
 from nodes.anim.camera import Camera
 from nodes.anim.skeleton import humanoid17
 from nodes.anim.trace import INTERPOLATED, TRACED, TRACKED, Trace, read_trace, write_trace
-from nodes.rotoscope.sample_footage import SIDE_LEAD, clip_for, traced_key
-from nodes.rotoscope.tracing_aids import (
+from nodes.rotoscope.inbetween import (
     UNVERIFIED_SCALE,
     add_suggestions,
     inbetween_keys,
     track_between,
     track_key,
 )
+from nodes.rotoscope.sample_footage import SIDE_LEAD, clip_for, traced_key
 from nodes.rotoscope.video_source import open_source
 
 DATA = Path(__file__).resolve().parents[1] / "graphs" / "data"

@@ -14,7 +14,7 @@ from nodes.anim.camera import Camera, orbit_camera
 from nodes.anim.motion import forward_kinematics
 from nodes.anim.rig import CameraRig, ideal_trace_key
 from nodes.anim.skeleton import humanoid17
-from nodes.rotoscope.constrained import ConstrainedParams, constrained_solve
+from nodes.rotoscope.constrained_solve import ConstrainedParams, constrained_solve
 from nodes.rotoscope.solve import solve_keys
 from nodes.rotoscope.triangulate import triangulate_keys, triangulate_points
 

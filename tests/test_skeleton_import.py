@@ -22,7 +22,7 @@ from skeleton_files import (
 from nodes.anim import forward_kinematics
 from nodes.anim.bvh import BvhError, parse_bvh, read_bvh
 from nodes.anim.skeleton_frame import detect_unit
-from nodes.rotoscope.skeleton_source import load_skeleton, traceable_mapping
+from nodes.rotoscope.skeleton import load_skeleton, traceable_mapping
 from nodes.rotoscope.solve import check_report, solve_keys
 
 
@@ -163,7 +163,7 @@ def test_tips_and_exclude_params(tmp_path) -> None:
 
 def test_node_refuses_a_skeleton_with_nothing_to_trace(tmp_path) -> None:
     from nodegraph import NodeError
-    from nodes.rotoscope.skeleton_source import NODE_TYPES
+    from nodes.rotoscope.skeleton import NODE_TYPES
 
     nt = NODE_TYPES[0]
     text = "HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n" \
