@@ -26,7 +26,8 @@ FORMAT = "rotograph.trace"
 VERSION = 1
 
 TRACED, INTERPOLATED, TRACKED = "traced", "interpolated", "tracked"
-PROVENANCES = (TRACED, INTERPOLATED, TRACKED)
+DETECTED = "detected"  # a pose detector's suggestion (rotoscope.detect_pose)
+PROVENANCES = (TRACED, INTERPOLATED, TRACKED, DETECTED)
 ZERO_LENGTH_PX = 1e-6  # a segment shorter than this carries no direction
 
 
@@ -81,6 +82,17 @@ def _point(value: Any, where: str) -> np.ndarray:
     return a
 
 
+def _confidence(value: Any, where: str) -> tuple[float, float]:
+    try:
+        a, b = (float(x) for x in value)
+    except (TypeError, ValueError):
+        raise TraceFormatError(f"{where}: confidence is [joint, tip] numbers, got {value!r}"
+                               ) from None
+    if not (0.0 <= a <= 1.0 and 0.0 <= b <= 1.0):
+        raise TraceFormatError(f"{where}: confidence must be in [0, 1], got {value!r}")
+    return (a, b)
+
+
 @dataclass(frozen=True, eq=False)
 class TraceKey:
     """One keyframe: segments[view][link] is a read-only (2, 2) array [[u0, v0], [u1, v1]]."""
@@ -93,6 +105,9 @@ class TraceKey:
     # True when the figure was drawn as one connected stick figure (each link starts at its
     # parent's tip); False when segments were drawn independently.
     connected: bool = True
+    # view -> link -> (joint end, tip end) confidence in [0, 1] of a suggested segment
+    # (detections); absent for traced segments
+    confidence: Mapping[str, Mapping[str, tuple[float, float]]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         # Normalise to plain dicts of read-only float arrays so equality/hashing are stable.
@@ -114,6 +129,10 @@ class TraceKey:
                                           for v, p in self.root.items()})
         object.__setattr__(self, "provenance", {v: d for v, d in prov.items() if d})
         object.__setattr__(self, "connected", bool(self.connected))
+        object.__setattr__(self, "confidence", {
+            str(v): {str(k): _confidence(c, f"frame {f} view {v!r} link {k!r}")
+                     for k, c in links.items()} for v, links in self.confidence.items()
+            if links})
 
     def provenance_of(self, view: str, link: str) -> str:
         return self.provenance.get(view, {}).get(link, TRACED)
@@ -133,6 +152,9 @@ class TraceKey:
             d["provenance"] = {v: dict(links) for v, links in self.provenance.items()}
         if not self.connected:
             d["connected"] = False
+        if self.confidence:
+            d["confidence"] = {v: {k: list(c) for k, c in links.items()}
+                               for v, links in self.confidence.items()}
         return d
 
     @staticmethod
@@ -142,7 +164,8 @@ class TraceKey:
         return TraceKey(frame=int(d["frame"]), segments=d.get("segments", {}),
                         twist=d.get("twist", {}), root=d.get("root", {}),
                         provenance=d.get("provenance", {}),
-                        connected=bool(d.get("connected", True)))
+                        connected=bool(d.get("connected", True)),
+                        confidence=d.get("confidence", {}))
 
     def content_key(self) -> bytes:
         """Stable bytes of every field: the engine keys this keyframe's recompute on it."""

@@ -30,7 +30,7 @@ def _with_key(trace: Trace, key: TraceKey) -> Trace:
 
 def _rebuild(key: TraceKey, **changes) -> TraceKey:
     kw = dict(frame=key.frame, segments=key.segments, twist=key.twist, root=key.root,
-              provenance=key.provenance, connected=key.connected)
+              provenance=key.provenance, connected=key.connected, confidence=key.confidence)
     kw.update(changes)
     return TraceKey(**kw)
 
@@ -73,7 +73,14 @@ def set_segment(trace: Trace, frame: int, view: str, link: str, segment,
     segs.setdefault(view, {})[link] = np.asarray(segment, float)
     prov = {v: dict(p) for v, p in key.provenance.items()}
     prov.setdefault(view, {})[link] = provenance
-    return _with_key(trace, _rebuild(key, segments=segs, provenance=prov))
+    return _with_key(trace, _rebuild(key, segments=segs, provenance=prov,
+                                     confidence=_without(key.confidence, view, link)))
+
+
+def _without(conf: Mapping, view: str, link: str) -> dict:
+    """A suggestion's confidence goes once the segment is drawn (or deleted) by hand."""
+    return {v: {k: c for k, c in ls.items() if not (v == view and k == link)}
+            for v, ls in conf.items()}
 
 
 def move_segment(trace: Trace, frame: int, view: str, link: str, delta,
@@ -96,7 +103,8 @@ def delete_segment(trace: Trace, frame: int, view: str, link: str) -> Trace:
             for v, ls in key.segments.items()}
     prov = {v: {k: p for k, p in ls.items() if not (v == view and k == link)}
             for v, ls in key.provenance.items()}
-    return _with_key(trace, _rebuild(key, segments=segs, provenance=prov))
+    return _with_key(trace, _rebuild(key, segments=segs, provenance=prov,
+                                     confidence=_without(key.confidence, view, link)))
 
 
 def set_twist(trace: Trace, frame: int, link: str, degrees: float | None) -> Trace:
@@ -115,10 +123,12 @@ def set_root(trace: Trace, frame: int, view: str, point) -> Trace:
 
 
 def accept_suggestions(trace: Trace, frame: int, view: str | None = None) -> Trace:
-    """Mark interpolated/tracked segments of a keyframe as traced (the animator accepted them)."""
+    """Mark interpolated/tracked/detected segments of a keyframe as traced (the animator
+    accepted them)."""
     key = _key(trace, frame)
     prov = {} if view is None else {v: p for v, p in key.provenance.items() if v != view}
-    return _with_key(trace, _rebuild(key, provenance=prov))
+    conf = {} if view is None else {v: c for v, c in key.confidence.items() if v != view}
+    return _with_key(trace, _rebuild(key, provenance=prov, confidence=conf))
 
 
 def trace_to_keyed(trace: Trace) -> Keyed:

@@ -1,0 +1,333 @@
+"""Node `rotoscope.detect_pose`: detected 2-D keypoints as stick-trace suggestions.
+
+Runs BlazePose (pose_detector) on each view's frames — a stride (default), every frame, or
+the linked trace's keyframes — with every frame's detection cached on disk by video
+content, frame and model, so a re-run costs only the reading. Then, in order:
+1. sync: the views' offsets from the keypoints' motion (keypoint_sync; `sync_frames`
+   frames of each view are detected densely for it), or given by hand, or none;
+2. left/right swaps resolved across views (with a rig) and over time (lr_swaps);
+3. a suggested segment per mapped link per view (landmark_map), provenance "detected",
+   per-endpoint confidence, merged into the linked trace without replacing any segment.
+No person, low confidence and jumps (a detection leaping to someone else) are reported per
+view and frame; no suggestion is made there.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from nodegraph import Input, Keyed, NodeError, NodeType, Output, Param, file_identity
+from nodes.anim.skeleton import humanoid17
+from nodes.anim.trace import Trace, ViewInfo
+
+from .detections import Detections, ViewDetections, merge_suggestions, suggest_keys
+from .landmark_map import link_map
+from .lr_swaps import _body_size, resolve_swaps
+from .pose_detector import (
+    MODEL_ID,
+    N_LANDMARKS,
+    DetectionCache,
+    default_cache_dir,
+    detect_frames,
+    file_digest,
+    load_detector,
+)
+from .sync import Sync
+from .video_source import FootageError, open_source
+
+JUMP_BODY = 1.0  # a hips jump of this many body sizes between detections is flagged
+
+
+VIDEO_EXTS = (".mp4", ".mov", ".avi", ".mkv", ".m4v", ".webm")
+
+
+def video_paths(spec: str) -> dict[str, Path]:
+    """View name (file stem) -> path, from a glob, a folder of videos or one file."""
+    if not spec:
+        raise NodeError("no videos: give `videos` as a glob (videos/*.mp4) or a folder")
+    p = Path(spec)
+    if p.is_dir():
+        paths = sorted(q for q in p.iterdir() if q.suffix.lower() in VIDEO_EXTS)
+        if not paths:
+            raise NodeError(f"videos: no video files ({', '.join(VIDEO_EXTS)}) in {p}")
+    elif any(c in spec for c in "*?["):
+        paths = sorted(Path(h) for h in glob.glob(spec))
+        if not paths:
+            raise NodeError(f"videos: no file matches {spec}")
+    elif not p.exists():
+        raise NodeError(f"videos: file not found: {spec}")
+    else:
+        paths = [p]
+    names: dict[str, Path] = {}
+    for q in paths:
+        if q.stem in names:
+            raise NodeError(f"videos: two views named {q.stem!r} ({names[q.stem]}, {q}); "
+                            "view names are file stems and must differ")
+        names[q.stem] = q
+    return names
+
+
+def _fingerprint(params: dict) -> Any:
+    try:
+        return repr([file_identity(p) for p in video_paths(params.get("videos", "")).values()])
+    except NodeError as exc:
+        return str(exc)
+
+
+def _detect_view(ctx: Any, name: str, path: Path, frames: list[int], cache_dir: Path,
+                 detector, done: list[int], total: int) -> tuple[ViewDetections, int]:
+    try:
+        src = open_source(str(path))
+    except FootageError as exc:
+        raise NodeError(f"view {name!r}: {exc}") from None
+    frames = [f for f in frames if 0 <= f < src.n_frames]
+    cache = DetectionCache(cache_dir, file_digest(path))
+
+    def progress(i: int, n: int) -> None:
+        ctx.report(done[0] + i, total, f"detecting {name}: frame {i}/{n}")
+
+    dets, run = detect_frames(src.frame, frames, cache, detector, progress)
+    done[0] += len(frames)
+    fr = np.array(sorted(dets), int)
+    pts = np.full((len(fr), N_LANDMARKS, 2), np.nan)
+    conf = np.zeros((len(fr), N_LANDMARKS))
+    for i, f in enumerate(fr):
+        d = dets[int(f)]
+        if d.found:
+            pts[i], conf[i] = d.points, d.confidence
+    src.close()
+    return ViewDetections(name, str(path), tuple(src.size), float(src.fps), fr, pts, conf), run
+
+
+def detection_jumps(v: ViewDetections, offset: int = 0) -> list[int]:
+    """Sync frames where the hips leap more than JUMP_BODY body sizes from the last
+    detection (another person, or a false detection)."""
+    found = np.flatnonzero(v.found)
+    if len(found) < 2:
+        return []
+    hips = v.points[found][:, [23, 24]].mean(axis=1)
+    size = _body_size(v.points[found])
+    step = np.linalg.norm(np.diff(hips, axis=0), axis=1) / max(size, 1e-9)
+    gap = np.diff(v.frames[found])
+    bad = step > JUMP_BODY * np.maximum(1.0, 0.35 * gap)
+    return [int(v.frames[found[i + 1]]) - offset for i in np.flatnonzero(bad)]
+
+
+def _wanted_frames(params: dict, trace_frames: list[int], n_frames: int) -> list[int]:
+    first = int(params["first"])
+    last = int(params["last"]) if int(params["last"]) >= 0 else n_frames - 1
+    if params["frames"] == "keyframes":
+        if not trace_frames:
+            raise NodeError("frames = keyframes needs a linked trace with keyframes")
+        return [f for f in trace_frames if first <= f <= last]
+    step = 1 if params["frames"] == "all" else int(params["stride"])
+    return list(range(first, last + 1, step))
+
+
+def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
+    paths = video_paths(params["videos"])
+    skeleton = inputs.get("skeleton") or humanoid17()
+    try:
+        override = params["map"]
+        override = json.loads(override) if isinstance(override, str) and override else override
+        links, untraced = link_map(skeleton, override or {})
+    except (ValueError, json.JSONDecodeError) as exc:
+        raise NodeError(str(exc)) from None
+    existing = inputs.get("trace")
+    trace_frames = sorted(existing) if existing is not None else []
+    cache_dir = ctx.resolve(params["cache_dir"]) if params["cache_dir"] else default_cache_dir()
+    rig = inputs.get("rig")
+    if rig is not None:
+        missing = [n for n in paths if n not in rig.names]
+        if missing:
+            raise NodeError(f"the rig has no camera for view(s) {', '.join(missing)} (rig "
+                            f"cameras: {', '.join(rig.names)}); view names are the video "
+                            "file stems")
+    sizes = {}
+    for n, p in paths.items():
+        try:
+            src = open_source(str(p))
+        except FootageError as exc:
+            raise NodeError(f"view {n!r}: {exc}") from None
+        sizes[n] = src.n_frames
+        src.close()
+    n_ref = min(sizes.values())
+    want = _wanted_frames(params, trace_frames, n_ref)
+    mode = params["sync"]
+    dense = int(params["sync_frames"]) if mode == "keypoints" else 0
+    dense_frames = list(range(0, dense))
+    lag = int(params["max_lag"])
+    # every view: the dense sync window plus the wanted frames (in its own clock until the
+    # sync is known; the shifted frames are detected after it)
+    plan = {n: sorted(set(dense_frames) | set(want)) for n in paths}
+    total = sum(len(v) for v in plan.values())
+    done = [0]
+    model_box: list = []
+
+    def detector():
+        if not model_box:
+            model_box.append(load_detector())
+        return model_box[0]
+
+    views, ran = {}, {}
+    for n, p in paths.items():
+        views[n], ran[n] = _detect_view(ctx, n, p, plan[n], cache_dir, detector, done, total)
+    dets = Detections(views)
+    sync_report: dict[str, Any] = {"mode": mode}
+    offsets = {n: 0 for n in paths}
+    if mode == "keypoints":
+        from .keypoint_sync import keypoint_offsets
+
+        window = Detections({n: _window(v, dense) for n, v in views.items()})
+        try:
+            sub, rep = keypoint_offsets(window, params["reference"] or None, lag)
+        except ValueError as exc:
+            raise NodeError(f"keypoint sync: {exc}") from None
+        offsets = {n: int(round(o)) for n, o in sub.items()}
+        sync_report.update(offsets_subframe={n: round(o, 2) for n, o in sub.items()}, **rep)
+        # detect the wanted frames in each view's own clock
+        shifted = {n: sorted({f + offsets[n] for f in want} - set(views[n].frames.tolist()))
+                   for n in paths}
+        total += sum(len(s) for s in shifted.values())
+        for n, p in paths.items():
+            if shifted[n]:
+                extra, r = _detect_view(ctx, n, p, sorted(set(shifted[n]) |
+                                                          set(views[n].frames.tolist())),
+                                        cache_dir, detector, done, total)
+                views[n], ran[n] = extra, ran[n] + r
+    elif mode == "manual":
+        given = params["offsets"] or {}
+        bad = [k for k in given if k not in paths]
+        if bad:
+            raise NodeError(f"offsets: no view {', '.join(bad)} (views: {', '.join(paths)})")
+        offsets = {n: int(given.get(n, 0)) for n in paths}
+    sync_report["offsets"] = offsets
+    dets = Detections(views, offsets)
+    swap_mode = params["swaps"]
+    if swap_mode == "views_and_time" and rig is None:
+        ctx.warn("swaps: no rig linked, so left/right swaps are resolved over time only")
+    swaps = {"swaps_fixed": 0, "method": "off"}
+    if swap_mode != "off":
+        dets, swaps = resolve_swaps(dets, rig if swap_mode == "views_and_time" else None)
+    # report people problems per view and frame; withhold suggestions at jumps
+    jumps = {n: detection_jumps(v, offsets[n]) for n, v in dets.views.items()}
+    no_person = {n: [int(f) - offsets[n] for f in v.frames[~v.found]]
+                 for n, v in dets.views.items()}
+    keys, notes = suggest_keys(dets, links, want, float(params["min_confidence"]))
+    for n, fs in jumps.items():
+        for f in fs:
+            k = keys.get(f)
+            notes.setdefault(f, {})[n] = "jump: the detection leapt (another person?)"
+            if k is not None and n in k.segments:
+                from nodes.anim.trace import TraceKey
+                rest = {v: s for v, s in k.segments.items() if v != n}
+                keys[f] = TraceKey(f, rest, provenance={v: p for v, p in k.provenance.items()
+                                                        if v != n},
+                                   confidence={v: c for v, c in k.confidence.items()
+                                               if v != n}) if rest else None
+    keys = {f: k for f, k in keys.items() if k is not None}
+    merged, held = merge_suggestions(dict(existing or {}), keys)
+    view_info = {n: ViewInfo(n, params_source(params, n, paths), v.size)
+                 for n, v in dets.views.items()}
+    meta = {"skeleton": skeleton.name, "views": view_info}
+    trace = Trace(skeleton.name, view_info, merged)
+    sync = Sync(params["reference"] or next(iter(paths)), offsets, {}, mode != "keypoints")
+    report = {
+        "views": list(paths), "frames": len(want), "model": MODEL_ID,
+        "detected_now": ran, "from_cache": {n: len(views[n].frames) - ran[n] for n in paths},
+        "cache": str(cache_dir), "sync": sync_report, "swaps": swaps,
+        "no_person": {n: fs for n, fs in no_person.items() if fs},
+        "jumps": {n: fs for n, fs in jumps.items() if fs},
+        "per_frame": {str(f): v for f, v in sorted(notes.items())},
+        "links": {k: [_spec_text(a), _spec_text(b)] for k, (a, b) in links.items()},
+        "untraced_links": untraced, "suggested_keys": len(keys),
+        "kept_traced_segments": held,
+    }
+    if not any(v.found.any() for v in dets.views.values()):
+        raise NodeError("no person detected in any view "
+                        f"({', '.join(f'{n}: {len(v.frames)} frames' for n, v in views.items())})")
+    for n, v in dets.views.items():
+        if not v.found.any():
+            ctx.warn(f"view {n!r}: no person detected in any of its {len(v.frames)} frames")
+    return {"trace": Keyed(dict(trace.keyframes), meta=meta), "detections": dets,
+            "sync": sync, "report": report}
+
+
+def params_source(params: dict, name: str, paths: dict[str, Path]) -> str:
+    return str(paths[name])
+
+
+def _spec_text(spec: Any) -> str:
+    if isinstance(spec, dict):
+        return f"torso {spec['torso']:.3f}"
+    return spec if isinstance(spec, str) else "mean(" + ", ".join(spec) + ")"
+
+
+def _window(v: ViewDetections, n: int) -> ViewDetections:
+    sel = v.frames < n
+    return ViewDetections(v.name, v.source, v.size, v.fps, v.frames[sel], v.points[sel],
+                          v.conf[sel])
+
+
+DETECT_POSE = NodeType(
+    name="rotoscope.detect_pose",
+    category="rotoscope",
+    doc="Detect the actor's 2-D pose in every view (MediaPipe BlazePose, optional extra "
+        "'.[detect]'), cached per video frame on disk; sync the views from the keypoints' "
+        "motion, resolve left/right swaps across views and over time, and suggest a "
+        "stick-trace segment per link (provenance 'detected', per-endpoint confidence) "
+        "without replacing traced segments. No person, low confidence and jumps are "
+        "reported per frame.",
+    inputs=(Input("skeleton", "skeleton", optional=True,
+                  doc="links to suggest (default humanoid17)"),
+            Input("rig", "camera_rig", optional=True,
+                  doc="calibrated cameras named like the videos: swaps resolved across views"),
+            Input("trace", "trace", optional=True,
+                  doc="hand-traced keys: kept; suggestions fill what they lack")),
+    outputs=(Output("trace", "trace", doc="Keyed[TraceKey] with the detected suggestions"),
+             Output("detections", "detections", doc="landmarks per view and frame, synced"),
+             Output("sync", "sync", doc="the offsets applied"),
+             Output("report", "report", doc="per-frame problems, sync, swaps, cache")),
+    params=(
+        Param("videos", "path", "", widget="file",
+              doc="the views' footage: a glob (videos/*.mp4), a folder of videos or one "
+                  "file; each view is named by its file stem (cam01.mp4 -> cam01)"),
+        Param("frames", "choice", "stride", choices=("stride", "all", "keyframes"),
+              doc="which sync frames get suggestions: every `stride`-th, all, or the "
+                  "linked trace's keyframes"),
+        Param("stride", "int", 5, min=1, max=1000, doc="frames between suggested keys"),
+        Param("first", "int", 0, min=0, max=10_000_000, doc="first sync frame"),
+        Param("last", "int", -1, min=-1, max=10_000_000, doc="last sync frame (-1 = end)"),
+        Param("min_confidence", "float", 0.5, min=0.0, max=1.0,
+              doc="endpoints less confident than this are not suggested (reported)"),
+        Param("sync", "choice", "keypoints", choices=("keypoints", "manual", "none"),
+              doc="keypoints: offsets from the detected motion; manual: `offsets`; none"),
+        Param("offsets", "json", {}, doc="manual: {view: source frame of sync frame 0}"),
+        Param("reference", "str", "", doc="the view whose frames are the sync clock "
+                                          "(default: the first)"),
+        Param("sync_frames", "int", 300, min=20, max=100_000,
+              doc="keypoints: frames of each view detected densely for the sync"),
+        Param("max_lag", "int", 60, min=1, max=10_000,
+              doc="keypoints: largest offset searched, frames"),
+        Param("swaps", "choice", "views_and_time", choices=("views_and_time", "time", "off"),
+              doc="left/right swap resolution: across views (needs the rig) and time, "
+                  "time only, or off"),
+        Param("map", "json", {}, widget="multiline",
+              doc="override the landmark map: {link: [joint end, tip end]}; an end is a "
+                  "BlazePose landmark name, a list of them (mean) or {\"torso\": t}; "
+                  "null drops a link"),
+        Param("cache_dir", "path", "", widget="file",
+              doc="detection cache folder (default ~/.cache/rotograph/detections)"),
+    ),
+    compute=_compute,
+    fingerprint=_fingerprint,
+)
+
+PORT_TYPES = [("detections", None)]  # detections.Detections: landmarks per view and frame
+
+NODE_TYPES = [DETECT_POSE]

@@ -1,0 +1,229 @@
+"""rotoscope.detect_pose on the real Pose2Sim demo: BlazePose on a frame checked by eye, the
+per-frame disk cache, keypoint sync recovering known offsets, clear errors (no detector,
+no person), suggestions that never replace a traced segment, the landmark map."""
+
+from __future__ import annotations
+
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nodegraph import EvaluationError, Graph
+from nodes.anim.skeleton import humanoid17
+from nodes.anim.trace import DETECTED, TRACED, TraceKey
+from nodes.rotoscope.detections import LIMB_INDEX, LIMB_JOINTS, Detections, merge_suggestions
+from nodes.rotoscope.keypoint_sync import keypoint_offsets
+from nodes.rotoscope.landmark_map import landmark_for_joint, link_map
+from nodes.rotoscope.pose_detector import (
+    DetectionCache,
+    DetectorMissing,
+    FrameDetection,
+    detect_frames,
+    file_digest,
+    load_detector,
+)
+from nodes.rotoscope.video_source import open_source
+
+ROOT = Path(__file__).resolve().parents[1]
+DEMO = ROOT.parent / "shared" / "data" / "real" / "pose2sim_single" / "videos"
+MIN_CONF = 0.5
+
+# cam01 frame 50, checked by eye (the actor faces the camera, right arm raised, right leg
+# stretched out to image left): BlazePose's 12 limb joints, pixels in the 1080x1920 frame.
+CAM01_F50 = {
+    "left_shoulder": (674.5, 661.1), "right_shoulder": (608.7, 548.3),
+    "left_elbow": (655.2, 796.8), "right_elbow": (507.3, 478.2),
+    "left_wrist": (660.8, 914.8), "right_wrist": (629.9, 422.1),
+    "left_hip": (486.4, 815.2), "right_hip": (413.3, 766.7),
+    "left_knee": (468.2, 986.4), "right_knee": (284.8, 915.9),
+    "left_ankle": (406.5, 1104.1), "right_ankle": (126.4, 1051.2),
+}
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    """The node run once over every frame of the four demo views (cache in a temp dir)."""
+    cache = tmp_path_factory.mktemp("detections")
+    g = _graph(str(DEMO / "*.mp4"), frames="all", cache_dir=str(cache), max_lag=15)
+    g.evaluate("detect.report")
+    return g, cache
+
+
+def _graph(videos: str, **params) -> Graph:
+    from nodegraph.document import graph_from_document
+
+    doc = {"format": "rotograph.graph", "version": 1,
+           "nodes": {"detect": {"type": "rotoscope.detect_pose",
+                                "params": {"videos": videos, **params}}}, "links": []}
+    return graph_from_document(doc, ROOT)
+
+
+def test_detects_every_limb_joint_on_a_real_frame():
+    src = open_source(str(DEMO / "cam01.mp4"))
+    det = load_detector()(src.frame(50))
+    assert det.found
+    for name, i in zip(LIMB_JOINTS, LIMB_INDEX, strict=True):
+        assert det.confidence[i] > MIN_CONF, name
+        assert np.linalg.norm(det.points[i] - CAM01_F50[name]) < 15.0, name
+
+
+def test_cache_by_content_a_rerun_detects_nothing(tmp_path):
+    calls = []
+
+    def fake():
+        def run(img):
+            calls.append(1)
+            return FrameDetection(np.full((33, 2), float(img.mean())), np.ones(33))
+        return run
+
+    video = tmp_path / "a.mp4"
+    shutil.copy(DEMO / "cam02.mp4", video)
+    src = open_source(str(video))
+    got, ran = detect_frames(src.frame, [0, 5, 10], DetectionCache(tmp_path, file_digest(video)),
+                             fake)
+    assert ran == 3 and len(calls) == 3
+    copy = tmp_path / "renamed.mp4"  # same content under another name: still cached
+    shutil.copy(video, copy)
+    again, ran = detect_frames(open_source(str(copy)).frame, [0, 5, 10, 15],
+                               DetectionCache(tmp_path, file_digest(copy)), fake)
+    assert ran == 1 and len(calls) == 4
+    assert np.array_equal(again[5].points, got[5].points)
+
+
+def test_node_suggests_detected_segments_with_confidence(demo):
+    g, _ = demo
+    out = g.outputs("detect")
+    rep = out["report"]
+    assert rep["views"] == ["cam01", "cam02", "cam03", "cam04"]
+    assert not rep["no_person"]
+    assert rep["untraced_links"] == {"Head": "no landmark marks its tip (left untraced)"}
+    key = out["trace"][50]
+    for view in rep["views"]:
+        assert key.provenance_of(view, "LeftForeArm") == DETECTED
+        c = key.confidence[view]["LeftForeArm"]
+        assert min(c) >= MIN_CONF
+    # every suggestion is the mapped landmarks (after the sync/swaps the node applied)
+    dets: Detections = out["detections"]
+    ends = {"LeftLeg": [25, 27], "RightLeg": [26, 28], "LeftArm": [11, 13],
+            "RightArm": [12, 14], "LeftForeArm": [13, 15], "RightForeArm": [14, 16]}
+    for view in rep["views"]:
+        pts, conf = dets.at(view, 50)
+        for link, idx in ends.items():
+            seg = key.segment(view, link)
+            if conf[idx].min() >= MIN_CONF:
+                assert np.allclose(seg, pts[idx], atol=1e-6), (view, link)
+            else:  # not offered, and said so
+                assert seg is None
+                assert link in rep["per_frame"]["50"][view]["low_confidence"]
+
+
+def test_rerun_is_served_from_the_cache(demo):
+    _, cache = demo
+    g = _graph(str(DEMO / "*.mp4"), frames="stride", stride=10, cache_dir=str(cache), max_lag=15)
+    g.evaluate("detect.report")
+    rep = g.outputs("detect")["report"]
+    assert rep["detected_now"] == {v: 0 for v in rep["views"]}
+
+
+def test_keypoint_sync_recovers_frames_dropped_from_one_view(demo):
+    g, _ = demo
+    dets: Detections = g.outputs("detect")["detections"]
+    base, _ = keypoint_offsets(Detections(dets.views), "cam01", 15)
+    for view, drop in (("cam03", 7), ("cam04", 4)):
+        v = dets.views[view]
+        keep = v.frames >= drop  # the clip starts `drop` frames later: renumber from 0
+        cut = type(v)(v.name, v.source, v.size, v.fps, v.frames[keep] - drop, v.points[keep],
+                      v.conf[keep])
+        views = {**dets.views, view: cut}
+        got, rep = keypoint_offsets(Detections(views), "cam01", 15)
+        assert got[view] == pytest.approx(base[view] - drop, abs=0.5), rep
+        for other in ("cam03", "cam04"):
+            if other != view:
+                assert got[other] == pytest.approx(base[other], abs=0.5)
+
+
+def test_missing_detector_names_the_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "mediapipe", None)
+    monkeypatch.setitem(sys.modules, "mediapipe.python", None)
+    monkeypatch.setitem(sys.modules, "mediapipe.python.solutions", None)
+    with pytest.raises(DetectorMissing, match=r"pip install -e '\.\[detect\]'"):
+        load_detector()
+
+
+def test_missing_detector_in_the_node(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "mediapipe.python.solutions", None)
+    g = _graph(str(DEMO / "cam01.mp4"), sync="none", stride=50, cache_dir=str(tmp_path))
+    with pytest.raises(EvaluationError, match=r"\.\[detect\]"):
+        g.evaluate("detect.report")
+
+
+def test_a_view_with_no_person_is_an_error_naming_it(tmp_path):
+    board = ROOT / "graphs" / "data" / "calib_front.mp4"  # a ChArUco board, nobody
+    g = _graph(str(board), sync="none", stride=20, cache_dir=str(tmp_path))
+    with pytest.raises(EvaluationError, match="no person detected"):
+        g.evaluate("detect.report")
+
+
+def test_no_person_is_reported_per_frame(tmp_path):
+    folder = tmp_path / "views"
+    folder.mkdir()
+    shutil.copy(DEMO / "cam01.mp4", folder / "actor.mp4")
+    shutil.copy(ROOT / "graphs" / "data" / "calib_front.mp4", folder / "board.mp4")
+    g = _graph(str(folder), sync="none", stride=10, last=20, cache_dir=str(tmp_path))
+    g.evaluate("detect.report")
+    rep = g.outputs("detect")["report"]
+    assert rep["no_person"]["board"] == [0, 10, 20]
+    assert rep["per_frame"]["20"]["board"] == "no person"
+    assert any("board" in w and "no person" in w for w in g.warnings("detect"))
+
+
+def test_suggestions_never_replace_a_traced_segment():
+    traced = TraceKey(5, {"cam01": {"LeftArm": [[1, 2], [3, 4]]}})
+    sugg = TraceKey(5, {"cam01": {"LeftArm": [[9, 9], [8, 8]], "LeftLeg": [[5, 5], [6, 6]]}},
+                    provenance={"cam01": {"LeftArm": DETECTED, "LeftLeg": DETECTED}},
+                    confidence={"cam01": {"LeftArm": (0.9, 0.8), "LeftLeg": (0.7, 0.6)}})
+    out, held = merge_suggestions({5: traced}, {5: sugg, 10: sugg})
+    k = out[5]
+    assert held == 1
+    assert np.array_equal(k.segment("cam01", "LeftArm"), [[1, 2], [3, 4]])
+    assert k.provenance_of("cam01", "LeftArm") == TRACED
+    assert k.provenance_of("cam01", "LeftLeg") == DETECTED
+    assert k.confidence["cam01"] == {"LeftLeg": (0.7, 0.6)}
+    assert out[10].frame == 10 or out[10] is sugg
+    # the confidence survives the trace file round trip
+    assert TraceKey.from_dict(k.to_dict()) == k
+
+
+def test_landmark_map_by_joint_names():
+    assert landmark_for_joint("LeftForeArm") == "left_elbow"
+    assert landmark_for_joint("lShldr") == "left_shoulder"
+    assert landmark_for_joint("rThigh") == "right_hip"
+    assert landmark_for_joint("RightUpLeg") == "right_hip"
+    assert landmark_for_joint("RightLeg") == "right_knee"
+    assert landmark_for_joint("upperarm.L") == "left_shoulder"
+    assert landmark_for_joint("calf_r") == "right_knee"
+    assert landmark_for_joint("Spine1") is None
+    links, why = link_map(humanoid17())
+    assert links["LeftLeg"] == ("left_knee", "left_ankle")
+    assert "Head" in why and "Head" not in links
+    links, _ = link_map(humanoid17(), {"LeftLeg": ["left_knee", "left_heel"], "Hips": None})
+    assert links["LeftLeg"] == ("left_knee", "left_heel") and "Hips" not in links
+    with pytest.raises(ValueError, match="unknown landmark"):
+        link_map(humanoid17(), {"LeftLeg": ["left_knee", "left_toe"]})
+
+
+def test_landmark_map_of_an_imported_cmu_skeleton():
+    from nodes.rotoscope.skeleton_source import load_skeleton
+
+    bvh = ROOT.parent / "shared" / "data" / "mocap" / "walk_05_01.bvh"
+    sk, _ = load_skeleton("bvh", str(bvh), 0.056444)
+    links, why = link_map(sk)
+    assert links["LeftArm"] == ("left_shoulder", "left_elbow")
+    assert links["LeftForeArm"] == ("left_elbow", "left_wrist")
+    assert links["LeftUpLeg"] == ("left_hip", "left_knee")
+    assert links["RightLeg"] == ("right_knee", "right_ankle")
+    assert links["RightFoot"] == ("right_ankle", "right_foot_index")
+    assert "Spine" in why
