@@ -9,6 +9,7 @@ from scipy.spatial.transform import Rotation
 
 from nodes.anim.camera import orbit_camera
 from nodes.anim.motion import forward_kinematics
+from nodes.anim.rig import CameraRig
 from nodes.anim.skeleton import humanoid17
 from nodes.rotoscope.detections import (
     ARM_GROUP,
@@ -19,7 +20,6 @@ from nodes.rotoscope.detections import (
 )
 from nodes.rotoscope.lr_swaps import resolve_swaps
 from nodes.rotoscope.pose_detector import INDEX
-from nodes.rotoscope.rig import CameraRig
 
 F = 30
 

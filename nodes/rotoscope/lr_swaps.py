@@ -21,9 +21,10 @@ from itertools import product
 
 import numpy as np
 
+from nodes.anim.rig import CameraRig
+
 from .detections import GROUPS, Detections, apply_swaps, mirror_conf, mirror_group
 from .pose_detector import INDEX
-from .rig import CameraRig
 from .triangulate import triangulate_points
 
 MIN_CONF = 0.3  # landmarks below this take no part in the vote
