@@ -77,6 +77,9 @@ def _parser(extra: list[str]) -> argparse.ArgumentParser:
                        metavar="MODULE:FUNCTION", help="extra node pack for the workers")
     batch.add_argument("--cache", type=Path, default=None,
                        help="shared result store folder (OUT/.rotograph-cache)")
+    batch.add_argument("--cache-limit", default="20G", metavar="SIZE",
+                       help="size cap of the result store; least recently used entries are "
+                            "evicted beyond it (500M, 20G, 'none'; default 20G)")
     batch.add_argument("--no-cache", action="store_true", help="no shared result store")
     batch.add_argument("--no-chunks", action="store_true",
                        help="never split a shot's keyed solve across workers")
@@ -87,11 +90,13 @@ def _parser(extra: list[str]) -> argparse.ArgumentParser:
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
+    from .batch.eviction import parse_size
     from .batch.runner import BatchOptions, run_batch, summary_table
 
     opts = BatchOptions(template=args.template, shots=args.shots, out=args.out, sets=args.sets,
                         workers=args.workers, scheduler=args.scheduler, force=args.force,
                         packs=args.packs, store=args.cache, use_store=not args.no_cache,
+                        store_limit=parse_size(args.cache_limit),
                         chunking=not args.no_chunks, progress=False if args.quiet else None)
     report = run_batch(opts)
     if args.json:

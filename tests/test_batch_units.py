@@ -202,3 +202,39 @@ def test_second_batch_into_one_out_is_refused_and_the_lock_dies_with_its_holder(
         holder.wait()
     with batch_lock(out):  # a killed holder leaves no stale lock
         pass
+
+
+def test_store_cap_evicts_least_recently_used_first(tmp_path):
+    import os
+
+    from nodegraph.batch.eviction import entries, parse_size
+    from nodegraph.errors import NodeGraphError
+    from nodegraph.hashing import value_hash
+
+    assert parse_size("500M") == 500 * 1024**2 and parse_size("1.5k") == 1536
+    assert parse_size("none") is None and parse_size("20GiB") == 20 * 1024**3
+    with pytest.raises(NodeGraphError, match="expected a size"):
+        parse_size("lots")
+    values = {bytes([i]) * 16: np.full(2000, float(i)) for i in range(6)}  # ~16 kB each
+    store = ResultStore(tmp_path, max_bytes=None)
+    for i, (key, v) in enumerate(values.items()):
+        store.put("n", "bt.collect", key, {"x": v}, {"x": value_hash(v)})
+        entry = tmp_path / "objects" / key.hex()[:2] / key.hex() / "entry.json"
+        os.utime(entry, (1000.0 + i, 1000.0 + i))  # put in this order, long ago
+    first = next(iter(values))
+    assert store.get("n", "bt.collect", first) is not None  # used now: the newest
+    size = sum(e.size for e in entries(tmp_path))
+    capped = ResultStore(tmp_path, max_bytes=size // 2)
+    done = capped.evict()
+    assert done["evicted"] >= 3 and done["bytes"] <= 0.9 * size // 2
+    kept = set(capped.keys())
+    assert first.hex() in kept  # the oldest put, but the latest used
+    order = [k.hex() for k in values][1:]
+    assert kept - {first.hex()} == set(order[len(order) - len(kept) + 1:])  # newest survive
+    assert not list((tmp_path / "tmp").iterdir())
+    # Puts past a tenth of the cap check it themselves (a farm never grows without bound).
+    small = ResultStore(tmp_path / "small", max_bytes=40_000)
+    for i in range(12):
+        v = np.full(2000, 100.0 + i)
+        small.put("n", "bt.collect", bytes([100 + i]) * 16, {"x": v}, {"x": value_hash(v)})
+    assert sum(e.size for e in entries(tmp_path / "small")) <= 40_000 + 20_000

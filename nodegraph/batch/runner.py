@@ -20,9 +20,11 @@ from ..document import graph_from_document, parse_document
 from ..errors import NodeGraphError
 from . import manifest as mf
 from . import tasks
+from .eviction import DEFAULT_LIMIT
 from .outlock import batch_lock
 from .packs import worker_registry
 from .shots import Shot, parse_sets, read_shots, resolve_overrides
+from .store import ResultStore
 
 PRELOAD = "nodegraph.batch.preload"  # imports the node packs when a worker starts
 
@@ -39,6 +41,7 @@ class BatchOptions:
     packs: list[str] = field(default_factory=list)
     store: Path | None = None  # shared result store; default OUT/.rotograph-cache
     use_store: bool = True
+    store_limit: int | None = DEFAULT_LIMIT  # size cap of the store, LRU eviction; None: none
     chunking: bool = True
     chunk_min_keys: int = 8  # fewer keys per chunk than this is not worth a task
     progress: bool | None = None  # False: quiet; else a bar on a terminal, lines elsewhere
@@ -59,6 +62,7 @@ class BatchReport:
     outcomes: list[ShotOutcome]
     seconds: float
     manifest: Path
+    store: dict[str, int] = field(default_factory=dict)  # entries, bytes, evicted after it
 
     @property
     def failed(self) -> list[ShotOutcome]:
@@ -86,7 +90,7 @@ def _config(opts: BatchOptions, out: Path) -> dict[str, Any]:
     # Pack modules are found where the runner found them (the current folder included).
     sys_path = [str(Path.cwd())] + [p for p in sys.path if p and Path(p).is_dir()]
     return {"packs": list(opts.packs), "sys_path": sys_path if opts.packs else [],
-            "store": str(store) if store else None}
+            "store": str(store) if store else None, "store_max_bytes": opts.store_limit}
 
 
 def prepare(opts: BatchOptions, out: Path, manifest: dict[str, Any], shots: list[Shot]
@@ -155,7 +159,9 @@ def _run_batch(opts: BatchOptions, out: Path, client: Any) -> BatchReport:
     mf.save_manifest(out, manifest)
     order = {s.name: i for i, s in enumerate(shots)}
     outcomes.sort(key=lambda o: order.get(o.name, len(order)))
-    return BatchReport(outcomes, time.perf_counter() - t0, out / mf.NAME)
+    store = _config(opts, out)["store"]
+    usage = ResultStore(store, max_bytes=opts.store_limit).evict() if store else {}
+    return BatchReport(outcomes, time.perf_counter() - t0, out / mf.NAME, usage)
 
 
 def _run(client: Any, opts: BatchOptions, payloads: list[dict[str, Any]],
@@ -279,4 +285,9 @@ def summary_table(report: BatchReport) -> str:
     n = {s: sum(o.status == s for o in report.outcomes) for s in ("done", "failed", "skipped")}
     lines.append(f"{len(report.outcomes)} shots: {n['done']} done, {n['failed']} failed, "
                  f"{n['skipped']} skipped in {report.seconds:.1f} s; manifest {report.manifest}")
+    if report.store:
+        st = report.store
+        lines.append(f"result store: {st['entries']} entries, {st['bytes'] / 1e6:.1f} MB"
+                     + (f" ({st['evicted']} least recently used evicted, "
+                        f"{st['freed_bytes'] / 1e6:.1f} MB)" if st["evicted"] else ""))
     return "\n".join(lines)

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from . import codec
+from . import codec, eviction
 
 FORMAT, VERSION = "rotograph.batch-result", 1
 _UMASK = os.umask(0)
@@ -100,9 +100,12 @@ class ResultStore:
     that loses anything (or a value whose hash is per-object) never serves a wrong result."""
 
     def __init__(self, root: str | Path, skip_types: set[str] | None = None,
-                 skip_nodes: set[str] | None = None, verify: bool = True):
+                 skip_nodes: set[str] | None = None, verify: bool = True,
+                 max_bytes: int | None = None):
         self.root = Path(root)
         self.verify = verify
+        self.max_bytes = max_bytes  # the size cap (None: none); see eviction.py
+        self._written = 0  # bytes this object put since it last checked the cap
         self.skip_types = set(skip_types or ())
         self.skip_nodes = set(skip_nodes or ())
         self.counts: dict[str, Counter[str]] = {}  # node -> hits/misses/puts/uncodable/unfaithful
@@ -128,6 +131,7 @@ class ResultStore:
             self._count(node, "misses")
             return None
         doc, outputs = got
+        eviction.touch(self._entry_dir(key))
         self._count(node, "hits")
         return outputs, {n: bytes.fromhex(h) for n, h in doc["hashes"].items()}
 
@@ -147,6 +151,23 @@ class ResultStore:
             return
         if write_entry(self._entry_dir(key), self.root / "tmp", body, None, encoded):
             self._count(node, "puts")
+            self._grew(sum(a.nbytes for a in encoded[1]) + 1024)
+
+    def _grew(self, n_bytes: int) -> None:
+        """Check the cap once this process has added a tenth of it since the last check
+        (a scan per put would cost more than the puts on a large store)."""
+        with self._lock:
+            self._written += n_bytes
+            due = self.max_bytes is not None and \
+                self._written > self.max_bytes * (1 - eviction.LOW_WATER)
+            if due:
+                self._written = 0
+        if due:
+            self.evict()
+
+    def evict(self) -> dict[str, int]:
+        """Least-recently-used entries out until the store is under its cap."""
+        return eviction.evict(self.root, self.max_bytes)
 
     def has(self, key: bytes) -> bool:
         return (self._entry_dir(key) / "entry.json").is_file()
@@ -162,6 +183,7 @@ class ResultStore:
                 return None
             arrays = [np.load(folder / f"a{i}.npy", allow_pickle=False)
                       for i in range(int(doc["arrays"]))]
+            eviction.touch(folder)
             return (codec.decode_part(doc["value"], arrays, port, keys),)
         except Exception:  # damaged or not there: the chunk fails, the shot recomputes
             return None

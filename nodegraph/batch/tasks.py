@@ -92,12 +92,13 @@ def file_writing_types(reg: Registry) -> set[str]:
 
 def make_store(payload: dict[str, Any], g: Graph, skip_nodes: set[str] = frozenset()
                ) -> ResultStore | None:
-    root = payload.get("config", {}).get("store")
-    if not root:
+    cfg = payload.get("config", {})
+    if not cfg.get("store"):
         return None
     skip = file_writing_types(g.registry) | {t for t in g.registry.names()
                                               if t.startswith(chunking.LOADER_PREFIX)}
-    return ResultStore(root, skip_types=skip, skip_nodes=set(skip_nodes))
+    return ResultStore(cfg["store"], skip_types=skip, skip_nodes=set(skip_nodes),
+                       max_bytes=cfg.get("store_max_bytes"))
 
 
 # --- results ------------------------------------------------------------------------
