@@ -114,15 +114,15 @@ def main() -> int:
     results: dict[str, float | str] = {"graph": name}
 
     def script(ed):
-        s, dpg = ed.state, ed.dpg
+        s = ed.state
         ed.settle(5, timeout=600)
         s.viewer_nodes["trace"] = _pick(g, ("trace",)) or ""
         s.viewer_nodes["3d"] = _pick(g, ("poseset", "clip")) or ""
-        dpg.set_value(ed.left_tabs, ed.trace_tab)
-        dpg.set_value(ed.right_tabs, ed.view3d_tab)
+        ed.show("trace")
+        ed.show("3d")
         ed.settle(5)
         # scrubbing the trace viewer (footage + strokes) with the 3D view open
-        count = max(2, ed.trace._frame_count())
+        count = max(2, ed.panels['trace']._frame_count())
         n, t0, c0 = 0, time.perf_counter(), time.process_time()
         while time.perf_counter() - t0 < args.seconds:
             s.frame = (s.frame + 1) % count
@@ -139,20 +139,20 @@ def main() -> int:
             return
         s.viewer_nodes["curves"] = timing
         s.viewer_nodes["3d"] = timing  # its re-timed clip output
-        dpg.set_value(ed.left_tabs, ed.curves_tab)
+        ed.show("curves")
         ed.settle(5)
         lat = []
         for k in range(5):
-            before = (ed.curves._shown, ed.view3d._drawn)
+            before = (ed.panels['curves']._shown, ed.panels['3d']._drawn)
             t0 = time.perf_counter()
-            ed.curves.set_slope(0, 1.0 + 0.1 * (k + 1))
+            ed.panels['curves'].set_slope(0, 1.0 + 0.1 * (k + 1))
             while s.worker.busy or s.pending or s.eval_wanted or \
-                    ed.curves._shown == before[0] or ed.view3d._drawn == before[1]:
+                    ed.panels['curves']._shown == before[0] or ed.panels['3d']._drawn == before[1]:
                 if time.perf_counter() - t0 > 60:
                     print(f"edit {k} never reached the viewers: busy={s.worker.busy} "
                           f"pending={len(s.pending)} wanted={s.eval_wanted} "
-                          f"curves={ed.curves._shown == before[0]} "
-                          f"3d={ed.view3d._drawn == before[1]} status={s.status.text}",
+                          f"curves={ed.panels['curves']._shown == before[0]} "
+                          f"3d={ed.panels['3d']._drawn == before[1]} status={s.status.text}",
                           file=sys.stderr)
                     return
                 yield

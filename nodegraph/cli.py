@@ -82,7 +82,7 @@ def _parser(extra: list[str]) -> argparse.ArgumentParser:
                             "evicted beyond it (500M, 20G, 'none'; default 20G)")
     batch.add_argument("--no-cache", action="store_true", help="no shared result store")
     batch.add_argument("--no-chunks", action="store_true",
-                       help="never split a shot's keyed solve across workers")
+                       help="never split a shot's keyed nodes across workers")
     batch.add_argument("--json", action="store_true", help="print the outcomes as JSON")
     batch.add_argument("--quiet", action="store_true", help="no progress bar")
     batch.set_defaults(func=cmd_batch)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 if TYPE_CHECKING:
     from .graph import Graph, NodeInstance
@@ -94,6 +94,34 @@ class SetParam(Command):
 
     def undo(self, g: Graph) -> None:
         g._set_param(self.node_id, self.name, self._old)
+
+
+class ParamEdit(Protocol):
+    """A change to one param's value described by what it does, not by the values it
+    leaves behind: a pack's typed edit (e.g. one segment of one keyframe). `apply` returns
+    the new value and the edit that undoes it, so an undo step holds two small edits."""
+
+    label: str
+
+    def apply(self, value: Any) -> tuple[Any, ParamEdit]: ...
+
+
+@dataclass
+class EditParam(Command):
+    node_id: str
+    name: str
+    edit: ParamEdit
+    _inverse: ParamEdit | None = None
+    label = "edit parameter"
+
+    def do(self, g: Graph) -> None:
+        new, self._inverse = self.edit.apply(g.node(self.node_id).params.get(self.name))
+        g._set_param(self.node_id, self.name, new)
+
+    def undo(self, g: Graph) -> None:
+        assert self._inverse is not None, "undo before do"
+        old, _ = self._inverse.apply(g.node(self.node_id).params.get(self.name))
+        g._set_param(self.node_id, self.name, old)
 
 
 @dataclass

@@ -40,7 +40,7 @@ class Context:
         self._progress = progress
         self._cancel = cancel
         self.warnings: list[str] = []
-        # Keyed nodes: the `meta` of each keyed input (skeleton, view sizes, ...), by input name.
+        # Keyed nodes: the `meta` of each keyed input (shared per-value facts), by input name.
         self.meta: dict[str, object] = {}
         # Keyed nodes: every key of the keyed inputs, sorted (windows count in this order),
         # and the window radius; `window(key)` gives the keys a key's window holds.

@@ -82,7 +82,7 @@ Compute = Callable[..., Mapping[str, Any]]
 
 @dataclass(frozen=True)
 class NodeType:
-    name: str  # namespaced, e.g. "rotoscope.solve"
+    name: str  # namespaced, e.g. "pack.node"
     category: str
     doc: str
     inputs: tuple[Input, ...] = ()

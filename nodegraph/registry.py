@@ -23,6 +23,7 @@ class Registry:
     def __init__(self, port_types: Iterable[tuple[str, str | None]] = BUILTIN_PORT_TYPES):
         self._types: dict[str, NodeType] = {}
         self._ports: dict[str, str | None] = {}
+        self._categories: dict[str, tuple[int, int, int] | None] = {}  # in menu order
         self.load_errors: list[str] = []  # packs that failed to load: reported, not fatal
         self._upgrades: list[tuple[str, DocumentUpgrade]] = []
         for name, parent in port_types:
@@ -50,6 +51,15 @@ class Registry:
                 return True
             t = self._ports.get(t)
         return False
+
+    # --- categories (menu order and title colour, declared by the packs) ---
+    def add_category(self, name: str, colour: tuple[int, int, int] | None = None) -> None:
+        """A node category in menu order (first declared first), with its title colour."""
+        if name not in self._categories or colour is not None:
+            self._categories[name] = colour
+
+    def categories(self) -> dict[str, tuple[int, int, int] | None]:
+        return dict(self._categories)
 
     # --- node types -------------------------------------------------------
     def add(self, node_type: NodeType) -> None:

@@ -2,6 +2,7 @@
 
 `register(registry)` is the pack's entry point (group `rotograph.nodes`): it collects
 `PORT_TYPES` and `NODE_TYPES` from every module of the stage packages.
+`register_viewers(viewers)` (group `rotograph.viewers`) adds the stages' editor viewers.
 """
 
 from __future__ import annotations
@@ -12,6 +13,9 @@ import sys
 from typing import Any
 
 STAGES = ("nodes.rotoscope", "nodes.editing", "nodes.output")
+# the stages' node categories in pipeline order, with their title colours in the editor
+CATEGORIES = (("rotoscope", (52, 101, 164)), ("editing", (78, 140, 60)),
+              ("output", (170, 96, 40)))
 
 
 def _stage_modules(errors: list[str]) -> list[Any]:
@@ -34,6 +38,8 @@ def register(registry: Any) -> None:
 
     hashers.install()
     upgrades.install(registry)  # documents saved before a node type changed still load
+    for name, colour in CATEGORIES:
+        registry.add_category(name, colour)
     importlib.import_module(f"{__name__}.codecs").install()  # batch result-store codecs
     for name, parent in ports.PORT_TYPES:
         registry.add_port_type(name, parent)
@@ -48,3 +54,14 @@ def register(registry: Any) -> None:
     for mod in mods:
         for node_type in getattr(mod, "NODE_TYPES", ()):
             registry.add(node_type)
+
+
+def register_viewers(viewers: Any) -> None:
+    """The editor viewers of each stage (its `viewers` package's VIEWER_TYPES)."""
+    for stage in STAGES:
+        try:
+            mod = importlib.import_module(f"{stage}.viewers")
+        except ModuleNotFoundError:
+            continue
+        for vt in getattr(mod, "VIEWER_TYPES", ()):
+            viewers.add(vt)

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from nodegraph import LOCAL, Input, Keyed, NodeError, NodeType, Output, Param, Registry
+from nodegraph import LOCAL, Input, NodeError, NodeType, Output, Param, Registry
 
 VIEWS = {"front": (320, 240), "side": (320, 240)}
 
@@ -21,6 +21,9 @@ class Skel:
     parents: np.ndarray
     offsets: np.ndarray
     links: list[str] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.names)
 
     def content_key(self) -> bytes:
         return repr(self.names).encode()
@@ -43,16 +46,6 @@ class PoseV:
 
     def content_key(self) -> bytes:
         return self.root.tobytes() + self.quats.tobytes()
-
-
-@dataclass(frozen=True, eq=False)
-class KeyV:
-    frame: int
-    segments: dict
-
-    def content_key(self) -> bytes:
-        return repr(sorted((v, k, s.tobytes()) for v, d in self.segments.items()
-                           for k, s in d.items())).encode()
 
 
 class VideoV:
@@ -134,13 +127,11 @@ def _video(ctx, inputs, params):
 
 
 def _trace(ctx, inputs, params):
-    doc = params["trace"] or {}
-    keys = {}
-    for kd in doc.get("keyframes", []):
-        segs = {v: {k: np.array(s, float) for k, s in d.items()}
-                for v, d in kd.get("segments", {}).items()}
-        keys[int(kd["frame"])] = KeyV(int(kd["frame"]), segs)
-    return {"trace": Keyed(keys, meta={"views": list(VIEWS)})}
+    """The pack's own trace value (the viewers edit it with the pack's typed edits)."""
+    from nodes.anim.trace import trace_from_dict
+    from nodes.rotoscope.stick_trace import trace_to_keyed
+
+    return {"trace": trace_to_keyed(trace_from_dict(params["trace"] or sample_trace(())))}
 
 
 def _figure_key(ctx, key, inputs, params):
@@ -206,6 +197,8 @@ NODE_TYPES = [
 
 def registry() -> Registry:
     reg = Registry()
+    for cat in ("rotoscope", "editing", "output"):  # the packs' pipeline order
+        reg.add_category(cat)
     for name in ("trace", "video", "poseset", "timing", "path", "footprints", "clip"):
         reg.add_port_type(name)
     for nt in NODE_TYPES:

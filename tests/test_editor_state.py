@@ -13,7 +13,10 @@ import pytest
 from nodegraph import Graph
 from nodegraph.editor import autosave, palette, widget_specs
 from nodegraph.editor.state import EditorState
-from nodegraph.editor.viewers import data, edits
+from nodegraph.editor.viewers import edits
+from nodes.editing.viewers import data
+from nodes.editing.viewers import edits as anim_edits
+from nodes.rotoscope.viewers import footage
 
 
 @pytest.fixture(autouse=True)
@@ -144,13 +147,31 @@ def test_viewers_are_picked_by_output_port_types(st):
     ids = {t: st.add_node(t) for t in ("test.stick_trace", "test.figure", "test.timing",
                                        "test.path", "test.value")}
     assert st.viewers_for(ids["test.stick_trace"]) == ["trace"]
+    assert st.viewers_for(ids["test.stick_trace"], following=False) == ["trace", "cube"]
     assert st.viewers_for(ids["test.figure"]) == ["3d"]
     assert st.viewers_for(ids["test.timing"]) == ["curves"]
     assert st.viewers_for(ids["test.path"]) == ["path"]
-    assert st.viewers_for(ids["test.value"]) == []
+    assert st.viewers_for(ids["test.value"]) == ["report"]  # the generic viewer
     st.selection = [ids["test.figure"], ids["test.value"]]
     st.follow_selection()
-    assert st.viewer_nodes == {"3d": ids["test.figure"]}
+    assert st.viewer_nodes == {"3d": ids["test.figure"], "report": ids["test.value"]}
+
+
+def test_viewer_registry_comes_from_the_packs_entry_points():
+    from nodegraph.editor.viewers.registry import ViewerRegistry, ViewerType, default_viewers
+
+    reg = default_viewers()
+    assert reg.load_errors == []
+    assert {"trace", "3d", "curves", "path", "cube", "report", "image", "table"} <= set(
+        reg.names())
+    assert reg.get("trace").make.__module__ == "nodes.rotoscope.viewers"
+    assert reg.for_ports(["timing"]) == ["curves"]
+    own = ViewerRegistry()
+    own.add(ViewerType("x", "X", ("float",), lambda ctx: None))
+    with pytest.raises(ValueError, match="twice"):
+        own.add(ViewerType("x", "X", ("float",), lambda ctx: None))
+    with pytest.raises(ValueError, match="side"):
+        ViewerType("y", "Y", ("float",), lambda ctx: None, side="top")
 
 
 def test_save_autosave_and_recovery(tmp_path):
@@ -206,29 +227,26 @@ def test_viewer_data_from_duck_typed_values():
     assert tp.labels[:2] == ["0", "12"] and len(tp.slopes) == 3
     curve, ctrl = data.path_polyline(g.value("path.path"))
     assert ctrl.shape == (3, 2) and np.allclose(curve[-1], [1, 4])
-    assert data.trace_views(g.value("trace.trace")) == ["front", "side"]
-    img = data.video_frame(g.value("front_video.video"), 1000)  # clamped to the last frame
+    assert list(footage.trace_views(g.value("trace.trace"))) == ["front", "side"]
+    img = footage.video_frame(g.value("front_video.video"), 1000)  # clamped to the last frame
     assert img.shape == (240, 320, 3)
 
 
 def test_viewer_edits_are_fresh_json_values():
-    doc = editor_nodes.sample_trace()
-    new = edits.set_segment(doc, 12, "front", "head", np.array([[1, 2], [3, 4]]))
-    assert new is not doc and doc["keyframes"][1]["segments"]["front"]["head"] != [[1, 2], [3, 4]]
-    assert new["keyframes"][1]["segments"]["front"]["head"] == [[1.0, 2.0], [3.0, 4.0]]
-    made = edits.set_segment({}, 5, "side", "spine", np.zeros((2, 2)), {"side": (64, 48)})
-    assert made["format"] == "rotograph.trace" and made["views"]["side"]["size"] == [64, 48]
-    over = edits.set_override({}, 12, "l_leg", np.array([0, 10, 0]))
+    over = anim_edits.set_override({}, 12, "l_leg", np.array([0, 10, 0]))
     assert over == {"12": {"l_leg": [0, 10, 0]}}
     assert edits.set_list_item([1.0], 2, 0.5, 3) == [1.0, 1.0, 0.5]
-    pts = edits.add_point([[0, 0], [0, 4]], (0.1, 2))
+    pts = anim_edits.add_point([[0, 0], [0, 4]], (0.1, 2))
     assert pts[1] == [0.1, 2.0]  # inserted between, not appended
-    assert edits.delete_point(pts, 1) == [[0, 0], [0, 4]]
-    assert edits.delete_point([[0, 0], [0, 4]], 0) == [[0, 0], [0, 4]]  # a path keeps 2
+    assert anim_edits.delete_point(pts, 1) == [[0, 0], [0, 4]]
+    assert anim_edits.delete_point([[0, 0], [0, 4]], 0) == [[0, 0], [0, 4]]  # a path keeps 2
     assert edits.nearest(np.array(pts), np.array([0, 3.9]), 0.5) == 2
     reg = editor_nodes.registry()
-    assert edits.trace_param(reg.get("test.stick_trace")) == "trace"
-    assert palette.search(reg.types(), "")[0].category == "rotoscope"
+    from nodes.rotoscope.viewers.trace import trace_param
+
+    assert trace_param(reg.get("test.stick_trace")) == "trace"
+    order = tuple(reg.categories())
+    assert palette.search(reg.types(), "", order=order)[0].category == "rotoscope"
 
 
 def test_free_position_avoids_nodes(st):
@@ -251,25 +269,6 @@ def test_set_params_is_one_undo_step_and_default_viewers_pick_editable_nodes():
                                "path": "path"}
 
 
-def test_trace_document_seeds_an_inline_copy_of_a_traced_value():
-    class Key:
-        def __init__(self, f):
-            self.frame, self.segments = f, {"front": {"a": np.zeros((2, 2))}}
-
-        def to_dict(self):
-            return {"frame": self.frame, "segments": {"front": {"a": [[0, 0], [0, 0]]}}}
-
-    class View:
-        source, size = "f.mp4", (64, 48)
-
-    from nodegraph import Keyed
-
-    doc = data.trace_document(Keyed({3: Key(3), 1: Key(1)},
-                                    meta={"skeleton": "s", "views": {"front": View()}}))
-    assert doc["format"] == "rotograph.trace" and [k["frame"] for k in doc["keyframes"]] == [1, 3]
-    assert doc["views"] == {"front": {"source": "f.mp4", "size": [64, 48]}}
-
-
 def test_timing_knot_edits_write_the_knots_param_as_one_undo_step():
     """What the curves viewer's knot boxes do on release, against the real timing node."""
     import sys
@@ -285,16 +284,16 @@ def test_timing_knot_edits_write_the_knots_param_as_one_undo_step():
     tp = data.timing_plot(g.value("retime.timing"))
     assert tp.keys.tolist() == [0.0, 0.5, 1.0, 1.5, 2.0] and len(tp.key_labels) == 5
     # a box dragged to motion 0.625 s: half-way to the middle of the next interval
-    off = edits.knot_offset(tp.keys, 1, 0.625)
+    off = anim_edits.knot_offset(tp.keys, 1, 0.625)
     assert off == pytest.approx(0.5)
-    assert edits.knot_offset(tp.keys, 1, 0.3) == pytest.approx(-0.8)
-    assert edits.knot_offset(tp.keys, 1, 5.0) == 0.95  # clamped like the node's limit
-    assert edits.knot_offset(tp.keys, 0, 0.2) == 0.0  # the end keys have no knot
-    assert edits.knot_motion(tp.keys, 1, -0.8) == pytest.approx(0.3)
-    new = edits.set_per_key(g.nodes["retime"].params["knots"], tp.key_labels, 1, off, 5)
+    assert anim_edits.knot_offset(tp.keys, 1, 0.3) == pytest.approx(-0.8)
+    assert anim_edits.knot_offset(tp.keys, 1, 5.0) == 0.95  # clamped like the node's limit
+    assert anim_edits.knot_offset(tp.keys, 0, 0.2) == 0.0  # the end keys have no knot
+    assert anim_edits.knot_motion(tp.keys, 1, -0.8) == pytest.approx(0.3)
+    new = anim_edits.set_per_key(g.nodes["retime"].params["knots"], tp.key_labels, 1, off, 5)
     assert new == [0.0, 0.5, 0.0, 0.0, 0.0]
-    assert edits.set_per_key({"12": 0.2}, (0, 12, 24), 2, -0.5, 3) == {"12": 0.2, "24": -0.5}
-    assert edits.set_per_key({"12": 0.2}, (None, 12, None), 0, 0.1, 3) == [0.1, 0.2, 0.0]
+    assert anim_edits.set_per_key({"12": 0.2}, (0, 12, 24), 2, -0.5, 3) == {"12": 0.2, "24": -0.5}
+    assert anim_edits.set_per_key({"12": 0.2}, (None, 12, None), 0, 0.1, 3) == [0.1, 0.2, 0.0]
     u_before = g.value("retime.timing").evaluate(0.6)
     steps = len(g.history.done)
     st.set_param("retime", "knots", new)

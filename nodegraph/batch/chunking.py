@@ -1,4 +1,4 @@
-"""Split a shot's keyed solve across workers.
+"""Split a shot's keyed nodes across workers.
 
 The *region* is the set of keyed nodes (LOCAL or window(n)) whose inputs all come from
 outside and upstream of the region or from region nodes' keyed outputs: it runs key by
@@ -6,7 +6,7 @@ key up to the first GLOBAL node. The shot's task evaluates the region's upstream
 stores, per chunk, the region's outside inputs (keyed ones cut to the chunk's slice of
 keys plus a halo of sum-of-radii neighbours for window nodes). A chunk task evaluates the
 region alone on that slice, its inputs given by loader nodes (never re-running the
-upstream: a video decoder, a sync scan), and stores each owned key's outputs with the
+upstream: a decoder, a scan of a whole input), and stores each owned key's outputs with the
 engine's own per-key signatures. The shot's task primes the engine's per-key cache with
 them; the engine's own signature checks decide what it reuses, so a chunk that does not
 match (different params, inputs, meta) is simply recomputed."""
@@ -73,7 +73,7 @@ def _region_roots(g: Graph, nid: str, region: list[str], tainted: set[str]
         if inp.keyed and s_node in region and s_out is not None and s_out.keyed:
             keyed_links += 1
         elif s_node in tainted:
-            return None  # needs a whole-clip value computed after part of the region
+            return None  # needs a whole-sequence value computed after part of the region
         elif inp.keyed:
             roots.append((src, f"{nid}.{inp.name}"))
             keyed_links += 1

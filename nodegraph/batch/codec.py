@@ -3,8 +3,8 @@
 Hand-written because the values are arbitrary node outputs and the store must never
 unpickle: decoding only ever builds JSON types, numpy arrays (`allow_pickle=False`),
 `Keyed` and the classes node packs registered explicitly with `register_codec`.
-A registered object met twice in one value (the skeleton every pose of a pose set
-shares) is written once and referred to after, so it is also decoded as one object."""
+A registered object met twice in one value (e.g. one every key of a keyed value shares)
+is written once and referred to after, so it is also decoded as one object."""
 
 from __future__ import annotations
 
@@ -76,9 +76,9 @@ def decode(tree: Any, arrays: list[np.ndarray]) -> Any:
 def decode_part(tree: Any, arrays: list[np.ndarray], port: str,
                 keys: list[int] | None = None) -> Any:
     """One entry of a stored dict of outputs, and of a keyed one only `keys` (a chunk's
-    slice): decoding a long clip's every key for a few would waste the chunk's time.
+    slice): decoding a long sequence's every key for a few would waste the chunk's time.
     Falls back to decoding the whole value when the part refers to an object written in
-    a part left out (a skeleton first written with another key)."""
+    a part left out (a shared object first written with another key)."""
     try:
         if not (isinstance(tree, dict) and tree.get("$") == "dict"):
             raise ValueError("not a dict of outputs")

@@ -36,7 +36,7 @@ def save_manifest(out_dir: Path, manifest: dict[str, Any]) -> None:
 
 def shot_digest(g: Graph, packs: list[str]) -> str:
     """Digest of the graph with the shot's overrides applied, plus the identity (path,
-    size, mtime) of every input file a `path` param names: an edited trace re-runs."""
+    size, mtime) of every input file a `path` param names: an edited input file re-runs."""
     doc = g.to_document()
     for spec in doc["nodes"].values():
         spec.pop("pos", None)  # moving a node changes nothing evaluated

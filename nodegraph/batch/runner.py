@@ -1,6 +1,6 @@
 """Run a template over many shots on Dask: local worker processes or a running scheduler.
 
-Each shot is one task (plus chunk tasks when its keyed solve is worth splitting); a
+Each shot is one task (plus chunk tasks when its keyed nodes are worth splitting); a
 failed shot is reported with its node error and never stops the others; finished shots
 (same digest, files present) are skipped unless `force`."""
 

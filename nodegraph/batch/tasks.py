@@ -168,7 +168,7 @@ def _relocate(files: list[str], staging: Path, final: Path) -> list[str]:
 def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
     """Evaluate one shot into its staging folder and publish it when no node failed.
 
-    With `payload['chunking']` and a shared store, a keyed solve that misses the store and
+    With `payload['chunking']` and a shared store, a keyed region that misses the store and
     has enough keys is first split into chunk tasks (see `_split`)."""
     t0, cpu0 = time.perf_counter(), time.process_time()
     try:

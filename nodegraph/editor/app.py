@@ -59,11 +59,6 @@ class Editor:
 
         from .inspector import InspectorPanel
         from .node_editor import NodeEditorPanel
-        from .viewers.cube_panel import CubePanel
-        from .viewers.curves_panel import CurvesPanel
-        from .viewers.path_panel import PathPanel
-        from .viewers.trace_panel import TracePanel
-        from .viewers.view3d_panel import View3DPanel
 
         self.dpg = dpg
         self.state = state
@@ -81,7 +76,10 @@ class Editor:
         bottom_h = h - 70 - top_h - 8
         left_w = int(w * 0.62)
         half = w // 2 - 12
-        rw, ph = w - half - 40, bottom_h - 40  # right viewer width, viewer panel height
+        sizes = {"left": (half - 16, bottom_h - 40), "right": (w - half - 40, bottom_h - 40)}
+        self.panels: dict[str, Any] = {}  # viewer name -> built panel
+        self.tabs: dict[str, int] = {}  # viewer name -> its tab
+        self.tab_bars: dict[str, int] = {}
         with dpg.window(tag="main", no_scrollbar=True) as self.window:
             self._menus()
             with dpg.group(horizontal=True):
@@ -90,20 +88,13 @@ class Editor:
                 with dpg.child_window(width=-1, height=top_h) as insp:
                     self.inspector = InspectorPanel(state, insp)
             with dpg.group(horizontal=True):
-                with dpg.child_window(width=half, height=bottom_h, no_scrollbar=True):
-                    with dpg.tab_bar() as self.left_tabs:
-                        with dpg.tab(label="Trace") as self.trace_tab:
-                            self.trace = TracePanel(state, self.trace_tab, half - 16, ph)
-                        with dpg.tab(label="Curves") as self.curves_tab:
-                            self.curves = CurvesPanel(state, self.curves_tab, half - 16, ph)
-                        with dpg.tab(label="Path") as self.path_tab:
-                            self.path = PathPanel(state, self.path_tab, half - 16, ph)
-                with dpg.child_window(width=-1, height=bottom_h, no_scrollbar=True):
-                    with dpg.tab_bar() as self.right_tabs:
-                        with dpg.tab(label="3D") as self.view3d_tab:
-                            self.view3d = View3DPanel(state, self.view3d_tab, rw, ph)
-                        with dpg.tab(label="Cube") as self.cube_tab:
-                            self.cube = CubePanel(state, self.cube_tab, rw, ph, self.trace)
+                for side, width in (("left", half), ("right", -1)):
+                    with dpg.child_window(width=width, height=bottom_h, no_scrollbar=True):
+                        with dpg.tab_bar() as bar:
+                            self.tab_bars[side] = bar
+                            for vt in state.viewers.types():
+                                if vt.side == side:
+                                    self._build_viewer(vt, *sizes[side])
             self.status = dpg.add_text("ready")
         self._palette_window()
         self._dialogs()
@@ -112,6 +103,28 @@ class Editor:
         dpg.set_primary_window(self.window, True)
         dpg.setup_dearpygui()
         dpg.show_viewport()
+
+    def _build_viewer(self, vt: Any, width: int, height: int) -> None:
+        """One tab of a registered viewer; a viewer that fails to build is reported only."""
+        from .viewers.registry import ViewerContext
+
+        dpg = self.dpg
+        with dpg.tab(label=vt.title) as tab:
+            try:
+                self.panels[vt.name] = vt.make(ViewerContext(self.state, tab, width, height,
+                                                             self.panels))
+                self.tabs[vt.name] = tab
+            except Exception as exc:  # a pack's broken viewer must not take the editor down
+                msg = f"viewer {vt.name!r} failed to build: {type(exc).__name__}: {exc}"
+                dpg.add_text(msg, wrap=max(200, width), color=(250, 110, 100))
+                self.state.say(msg, "error")
+                self.errors.append(msg)
+
+    def show(self, viewer: str) -> None:
+        """Bring a viewer's tab to the front."""
+        vt = self.state.viewers.get(viewer)
+        if vt is not None and viewer in self.tabs:
+            self.dpg.set_value(self.tab_bars[vt.side], self.tabs[viewer])
 
     def _fill_theme(self) -> None:
         """No opaque backgrounds drawn over the main window's: Mesa's llvmpipe spends ~80% of
@@ -309,8 +322,9 @@ class Editor:
     # --- keyboard ------------------------------------------------------------------------------
     def typing(self) -> bool:
         dpg = self.dpg
-        items = list(self.inspector.widgets.values()) + [self.palette_input,
-                                                          self.curves.joints]
+        items = list(self.inspector.widgets.values()) + [self.palette_input]
+        for panel in self.panels.values():
+            items += list(getattr(panel, "text_inputs", list)())
         return any(dpg.does_item_exist(i) and dpg.is_item_active(i) for i in items)
 
     def _keys(self) -> None:
@@ -348,24 +362,18 @@ class Editor:
             s.delete_selection()
         elif pressed(dpg.mvKey_F):
             self.frame_all()
-        elif pressed(dpg.mvKey_Return):
-            self.trace.accept()
-        elif pressed(dpg.mvKey_Open_Brace):
-            self.trace.step_link(-1)
-        elif pressed(dpg.mvKey_Close_Brace):
-            self.trace.step_link(1)
-        elif pressed(dpg.mvKey_Comma):
-            self.trace.step_key(-1)
-        elif pressed(dpg.mvKey_Period):
-            self.trace.step_key(1)
+        for panel in self.visible_panels():  # the viewers' own shortcuts
+            hook = getattr(panel, "keys_pressed", None)
+            if hook is not None:
+                hook(ctrl, shift)
 
     # --- the loop --------------------------------------------------------------------------------
     def frame(self) -> None:
         """One frame: engine bookkeeping, panels, input, then draw."""
         dpg = self.dpg
         self.state.pump()
-        self.nodes.sync()
-        self.inspector.sync()
+        self.nodes.refresh()
+        self.inspector.refresh()
         for panel in self.visible_panels():
             try:
                 panel.update()
@@ -395,12 +403,8 @@ class Editor:
     def visible_panels(self) -> list[Any]:
         """Only the panels on the shown tabs are updated and redrawn."""
         dpg = self.dpg
-        left, right = dpg.get_value(self.left_tabs), dpg.get_value(self.right_tabs)
-        shown = {self.trace_tab: self.trace, self.path_tab: self.path,
-                 self.view3d_tab: self.view3d, self.curves_tab: self.curves,
-                 self.cube_tab: self.cube}
-        out = [p for tab, p in shown.items() if tab in (left, right)]
-        return out or [self.trace, self.view3d]
+        front = {dpg.get_value(bar) for bar in self.tab_bars.values()}
+        return [self.panels[n] for n, tab in self.tabs.items() if tab in front]
 
     def _status(self) -> None:
         from . import theme

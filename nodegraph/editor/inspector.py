@@ -32,7 +32,7 @@ class InspectorPanel:
         sel = [n for n in self.state.selection if n in self.state.graph.nodes]
         return sel[-1] if sel else None
 
-    def sync(self) -> None:
+    def refresh(self) -> None:
         nid = self.node()
         self.poll()
         if any(dpg.is_item_active(w) for w in self.widgets.values()) or \

@@ -27,7 +27,8 @@ class NodeEditorPanel:
         self.ref_attr: dict[str, int] = {}
         self.link_items: dict[int, str] = {}  # dpg link -> destination "node.port"
         self.status_items: dict[str, tuple[int, int, int]] = {}  # node -> text, bar, tooltip
-        self._title_themes = {c: _title_theme(rgb) for c, rgb in theme.CATEGORY.items()}
+        self._title_themes = {c: _title_theme(rgb) for c, rgb in
+                              state.graph.registry.categories().items() if rgb is not None}
         self._title_themes[""] = _title_theme(theme.OTHER_CATEGORY)
 
     # --- mirror the graph ------------------------------------------------------------
@@ -35,7 +36,7 @@ class NodeEditorPanel:
         g = self.state.graph
         return (Same(g), tuple((n, x.type_name) for n, x in g.nodes.items()), tuple(g.links()))
 
-    def sync(self) -> None:
+    def refresh(self) -> None:
         sig = self._structure()
         if sig != self._signature:
             self._rebuild()
@@ -114,7 +115,7 @@ class NodeEditorPanel:
         out_attr = app_data[0]
         src, dst = (a, b) if dpg.get_item_configuration(out_attr)["attribute_type"] == \
             dpg.mvNode_Attr_Output else (b, a)
-        self.state.request_link(src, dst)  # drawn by the next sync if the engine accepted it
+        self.state.request_link(src, dst)  # drawn by the next refresh if the engine accepted it
 
     def _on_delink(self, sender: Any, link: int) -> None:
         dst = self.link_items.get(link)

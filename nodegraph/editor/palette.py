@@ -6,12 +6,10 @@ from dataclasses import dataclass
 
 from ..declare import NodeType
 
-CATEGORY_ORDER = ("rotoscope", "editing", "output")
-
 
 @dataclass(frozen=True)
 class PaletteEntry:
-    name: str  # full type name, e.g. "rotoscope.solve"
+    name: str  # full type name, e.g. "pack.node"
     category: str
     doc: str
     score: int
@@ -48,23 +46,24 @@ def _subsequence(word: str, text: str) -> bool:
     return all(c in it for c in word)
 
 
-def search(types: list[NodeType], query: str, limit: int = 30) -> list[PaletteEntry]:
+def search(types: list[NodeType], query: str, limit: int = 30,
+           order: tuple[str, ...] = ()) -> list[PaletteEntry]:
     hits = []
     for nt in types:
         s = _score(query, nt)
         if s is not None:
             hits.append(PaletteEntry(nt.name, nt.category, nt.doc.split("\n", 1)[0], s))
-    hits.sort(key=lambda e: (-e.score, _cat_rank(e.category), e.name))
+    hits.sort(key=lambda e: (-e.score, _cat_rank(e.category, order), e.name))
     return hits[:limit]
 
 
-def _cat_rank(category: str) -> int:
-    return CATEGORY_ORDER.index(category) if category in CATEGORY_ORDER else len(CATEGORY_ORDER)
+def _cat_rank(category: str, order: tuple[str, ...]) -> int:
+    return order.index(category) if category in order else len(order)
 
 
-def by_category(types: list[NodeType]) -> dict[str, list[str]]:
-    """{category: [type names]} in menu order (rotoscope / editing / output, then others)."""
+def by_category(types: list[NodeType], order: tuple[str, ...] = ()) -> dict[str, list[str]]:
+    """{category: [type names]} in menu order (the packs' declared order, then others)."""
     out: dict[str, list[str]] = {}
-    for nt in sorted(types, key=lambda t: (_cat_rank(t.category), t.category, t.name)):
+    for nt in sorted(types, key=lambda t: (_cat_rank(t.category, order), t.category, t.name)):
         out.setdefault(nt.category, []).append(nt.name)
     return out

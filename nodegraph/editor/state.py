@@ -19,15 +19,10 @@ from ..errors import NodeGraphError
 from ..graph import Graph
 from ..params import coerce
 from . import autosave, clipboard, palette, recent
+from .viewers.registry import ViewerRegistry, default_viewers
 from .worker import EvalWorker
 
 Edit = Callable[[Graph], None]
-
-# Which viewer shows a node, by the type names of its outputs.
-VIEWER_FOR_PORT = {"trace": "trace", "video": "trace", "poseset": "3d", "clip": "3d",
-                   "segments3d": "3d", "timing": "curves", "path": "path",
-                   "footprints": "path"}
-VIEWERS = ("trace", "3d", "curves", "path")
 
 
 @dataclass
@@ -50,8 +45,9 @@ class NodeView:
 
 class EditorState:
     def __init__(self, graph: Graph | None = None, *, background: bool = True,
-                 auto_evaluate: bool = True):
+                 auto_evaluate: bool = True, viewers: ViewerRegistry | None = None):
         self.graph = graph if graph is not None else Graph()
+        self.viewers = viewers if viewers is not None else default_viewers()
         self.background = background
         self.auto_evaluate = auto_evaluate
         self.selection: list[str] = []
@@ -159,28 +155,28 @@ class EditorState:
         err = st.failure.message if st.failure is not None else ""
         return NodeView(status, prog, st.last_seconds, err, tuple(st.warnings))
 
-    def viewers_for(self, nid: str) -> list[str]:
+    def viewers_for(self, nid: str, following: bool = True) -> list[str]:
+        """The viewers that can show this node's outputs (by their port types)."""
         nt = self.graph.node(nid).type
         if nt is None:
             return []
-        kinds = [VIEWER_FOR_PORT[o.type] for o in nt.outputs if o.type in VIEWER_FOR_PORT]
-        return [k for k in VIEWERS if k in kinds]
+        names = self.viewers.for_ports(o.type for o in nt.outputs)
+        return [v for v in names if not following or self.viewers.get(v).follows]
 
     def default_viewers(self) -> None:
-        """On opening a graph: each viewer follows the most downstream node it can show
-        (the curves viewer the first timing node), so a template opens ready to work in."""
+        """On opening a graph: each viewer follows the most downstream node it can show, or
+        the first node it prefers (e.g. the one whose params it edits), so a template opens
+        ready to work in."""
         order = self.graph.topological()
-        editable = {"curves": "slopes", "path": "points"}  # prefer the node the viewer edits
-        for kind in VIEWERS:
-            able = [n for n in order if kind in self.viewers_for(n)]
-            own = [n for n in able if kind in editable and self._has_param(n, editable[kind])]
+        for vt in self.viewers.types():
+            if not vt.follows or vt.name in self.viewer_nodes:
+                continue
+            able = [n for n in order if vt.name in self.viewers_for(n)]
+            own = [n for n in able if vt.prefer is not None and self.graph.nodes[n].type
+                   is not None and vt.prefer(self.graph.nodes[n].type)]
             able = own[:1] or able
-            if able and kind not in self.viewer_nodes:
-                self.viewer_nodes[kind] = able[-1]
-
-    def _has_param(self, nid: str, name: str) -> bool:
-        nt = self.graph.nodes[nid].type
-        return nt is not None and nt.param(name) is not None
+            if able:
+                self.viewer_nodes[vt.name] = able[-1]
 
     def follow_selection(self) -> None:
         """Each viewer follows the last selected node it can show."""
@@ -190,10 +186,12 @@ class EditorState:
 
     # --- palette and node edits ------------------------------------------------------
     def palette(self, query: str) -> list[palette.PaletteEntry]:
-        return palette.search(self.graph.registry.types(), query)
+        reg = self.graph.registry
+        return palette.search(reg.types(), query, order=tuple(reg.categories()))
 
     def categories(self) -> dict[str, list[str]]:
-        return palette.by_category(self.graph.registry.types())
+        reg = self.graph.registry
+        return palette.by_category(reg.types(), tuple(reg.categories()))
 
     def add_node(self, type_name: str, pos: tuple[float, float] = (0.0, 0.0)) -> str | None:
         try:
@@ -236,8 +234,15 @@ class EditorState:
             return  # no command for an unchanged value (keeps the undo history clean)
         self.submit(f"{nid}.{name}", lambda g: g.set_param(nid, name, value, from_text=from_text))
 
+    def edit_param(self, nid: str, name: str, edit: cmd.ParamEdit, label: str = "edit") -> bool:
+        """A pack's typed edit of one param (e.g. one segment of one key) as one undo step that
+        holds the edit and its inverse, not copies of the value."""
+        if nid not in self.graph.nodes:
+            return False
+        return self.submit(label, lambda g: g.execute(cmd.EditParam(nid, name, edit)))
+
     def set_params(self, nid: str, values: dict[str, Any], label: str = "edit") -> None:
-        """Several params of one node as one undoable step (e.g. inline trace + clear file)."""
+        """Several params of one node as one undoable step (e.g. inline value + clear file)."""
         node = self.graph.nodes.get(nid)
         if node is None or node.type is None:
             return

@@ -1,8 +1,8 @@
-"""Colours: node titles by category, node states, viewer strokes (RGBA 0-255)."""
+"""Colours: node states, viewer strokes (RGBA 0-255); node title colours come from the
+categories the packs declare (Registry.add_category), else OTHER_CATEGORY."""
 
 from __future__ import annotations
 
-CATEGORY = {"rotoscope": (52, 101, 164), "editing": (78, 140, 60), "output": (170, 96, 40)}
 OTHER_CATEGORY = (100, 100, 110)
 STATUS = {
     "cached": (120, 200, 120), "dirty": (220, 190, 80), "evaluating": (90, 170, 250),

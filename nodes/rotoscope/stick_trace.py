@@ -7,7 +7,9 @@ TraceKey, so the node's keyed output changes in exactly that key and only it re-
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -20,7 +22,9 @@ from nodes.anim.trace import (
     TraceKey,
     read_trace,
     trace_from_dict,
+    trace_to_dict,
     validate_trace,
+    write_trace,
 )
 
 
@@ -129,6 +133,87 @@ def accept_suggestions(trace: Trace, frame: int, view: str | None = None) -> Tra
     prov = {} if view is None else {v: p for v, p in key.provenance.items() if v != view}
     conf = {} if view is None else {v: c for v, c in key.confidence.items() if v != view}
     return _with_key(trace, _rebuild(key, provenance=prov, confidence=conf))
+
+
+def accept_link(trace: Trace, frame: int, view: str, link: str) -> Trace:
+    """One suggested segment (interpolated/tracked/detected) accepted as traced."""
+    key = _key(trace, frame)
+    prov = {v: {k: p for k, p in ls.items() if not (v == view and k == link)}
+            for v, ls in key.provenance.items()}
+    return _with_key(trace, _rebuild(key, provenance=prov, **_conf_without(key, view, link)))
+
+
+def accept_confident(trace: Trace, threshold: float, view: str | None = None) -> Trace:
+    """Every suggestion whose two ends are both at least `threshold` confident, accepted
+    (all keyframes; suggestions without a confidence are left as they are)."""
+    out = trace
+    for frame, key in trace.keyframes.items():
+        conf = getattr(key, "confidence", {}) or {}
+        for v, links in conf.items():
+            if view is not None and v != view:
+                continue
+            for link, (a, b) in links.items():
+                if min(a, b) >= threshold and key.provenance_of(v, link) != TRACED:
+                    out = accept_link(out, frame, v, link)
+    return out
+
+
+def _conf_without(key: TraceKey, view: str, link: str) -> dict:
+    """The confidence field without one link's entry (when the key type carries one)."""
+    conf = getattr(key, "confidence", None)
+    if conf is None:
+        return {}
+    return {"confidence": {v: {k: c for k, c in ls.items() if not (v == view and k == link)}
+                           for v, ls in conf.items()}}
+
+
+def draw_segment(trace: Trace, frame: int, view: str, link: str, segment) -> Trace:
+    """A hand-drawn segment at any frame: the keyframe is made if it is not one yet."""
+    if int(frame) not in trace.keyframes:
+        trace = add_keyframe(trace, frame)
+    return set_segment(trace, frame, view, link, segment)
+
+
+def restore_keys(trace: Trace, keys: Mapping[int, TraceKey | None]) -> Trace:
+    """Keyframes put back as they were (None: the keyframe did not exist): undo of an edit."""
+    out = {k: v for k, v in trace.keyframes.items() if k not in keys}
+    out.update({int(f): k for f, k in keys.items() if k is not None})
+    return Trace(trace.skeleton, trace.views, out)
+
+
+@dataclass(frozen=True, eq=False)
+class TraceEdit:
+    """One of the edits above, as the engine's ParamEdit (nodegraph.commands.EditParam):
+    applied to a stick-trace node's inline `json` param, or, when `file` is set, to its
+    sidecar file (read, edited, written back atomically; the param keeps its path). The
+    inverse holds only the keyframes the edit replaced, never a copy of the trace."""
+
+    label: str
+    fn: Callable[..., Trace]
+    args: tuple = ()
+    file: str = ""  # resolved sidecar path; '' edits the inline document
+
+    def apply(self, value: Any) -> tuple[Any, TraceEdit]:
+        trace = self._read(value)
+        new = self.fn(trace, *self.args)
+        changed = {f: trace.keyframes.get(f) for f in set(trace.keyframes) | set(new.keyframes)
+                   if trace.keyframes.get(f) is not new.keyframes.get(f)}
+        inverse = TraceEdit(f"undo {self.label}", restore_keys, (changed,), self.file)
+        if self.file:
+            write_trace(new, self.file)
+            return value, inverse
+        return trace_to_dict(new), inverse
+
+    def _read(self, value: Any) -> Trace:
+        try:
+            if self.file:
+                return read_trace(self.file)
+            data = json.loads(value) if isinstance(value, str) else value
+            return trace_from_dict(data)
+        except FileNotFoundError:
+            raise NodeError(f"trace file not found: {self.file}") from None
+        except (TraceFormatError, json.JSONDecodeError) as e:
+            raise NodeError(str(e)) from None
 
 
 def trace_to_keyed(trace: Trace) -> Keyed:

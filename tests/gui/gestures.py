@@ -45,9 +45,9 @@ def script(ed):
     s.follow_selection()
     s.frame = 12
     ed.settle()
-    ed.trace.link = "head"
-    dl = ed.trace.drawlist
-    a, b = ed.trace.to_screen("front", [[120.0, 150.0], [220.0, 60.0]])
+    ed.panels['trace'].link = "head"
+    dl = ed.panels['trace'].drawlist
+    a, b = ed.panels['trace'].to_screen("front", [[120.0, 150.0], [220.0, 60.0]])
     vx, vy = dpg.get_item_rect_min(dl)
     yield from drag(ed, (vx + a[0], vy + a[1]), (vx + b[0], vy + b[1]), steps=8)
     ed.settle()
@@ -55,7 +55,7 @@ def script(ed):
     check(abs(seg[0] - [120, 150]).max() < 4 and abs(seg[1] - [220, 60]).max() < 4,
           f"drawn segment {seg.tolist()}")
     # drag its tip endpoint to a new place
-    c = ed.trace.to_screen("front", [[200.0, 100.0]])[0]
+    c = ed.panels['trace'].to_screen("front", [[200.0, 100.0]])[0]
     yield from drag(ed, (vx + b[0], vy + b[1]), (vx + c[0], vy + c[1]), steps=6)
     ed.settle()
     seg = s.graph.value("trace.trace")[12].segments["front"]["head"]
@@ -64,12 +64,12 @@ def script(ed):
     # 3. drag the middle slope handle of the timing curve upwards
     s.selection = ["timing"]
     s.follow_selection()
-    dpg.set_value(ed.left_tabs, ed.curves_tab)
+    ed.show("curves")
     ed.settle()
     yield from wait(ed, 0.3)
-    h = ed.curves.handle_items()[1]
+    h = ed.panels['curves'].handle_items()[1]
     x, y = dpg.get_value(h)[:2]
-    yield from plot_point_on_screen(ed, ed.curves.plot, x, y)
+    yield from plot_point_on_screen(ed, ed.panels['curves'].plot, x, y)
     sx, sy = ed.found
     yield from drag(ed, (sx, sy), (sx, sy - 60), steps=6)
     ed.settle()
@@ -80,11 +80,11 @@ def script(ed):
     s.follow_selection()
     ed.settle()
     yield from wait(ed, 0.3)
-    k = ed.curves.knot_items()[0]  # keyframe 1 at motion 0.5 s; the next key is at 1.0 s
+    k = ed.panels['curves'].knot_items()[0]  # keyframe 1 at motion 0.5 s; the next key is at 1.0 s
     x, y = dpg.get_value(k)[:2]
-    yield from plot_point_on_screen(ed, ed.curves.plot, x, y)
+    yield from plot_point_on_screen(ed, ed.panels['curves'].plot, x, y)
     sx, sy = ed.found
-    yield from plot_point_on_screen(ed, ed.curves.plot, x, y + 0.12)
+    yield from plot_point_on_screen(ed, ed.panels['curves'].plot, x, y + 0.12)
     yield from drag(ed, (sx, sy), (sx, ed.found[1]), steps=6)
     ed.settle()
     off = s.graph.value("retime.timing").controls.offsets
@@ -93,18 +93,19 @@ def script(ed):
     # 4. click a limb in the 3D view
     s.selection = ["solve"]
     s.follow_selection()
-    dpg.set_value(ed.right_tabs, ed.view3d_tab)
+    ed.show("3d")
     ed.settle()
     yield from wait(ed, 0.2)
-    fig = ed.view3d.figure
-    uv, _ = ed.view3d.orbit.project(fig.positions[ed.view3d.current_index()], ed.view3d.size)
+    v3d = ed.panels['3d']
+    fig = v3d.figure
+    uv, _ = v3d.orbit.project(fig.positions[v3d.current_index()], v3d.size)
     mid = (uv[3] + uv[4]) / 2  # the left shin: joint 4's bone
-    vx, vy = dpg.get_item_rect_min(ed.view3d.drawlist)
+    vx, vy = dpg.get_item_rect_min(ed.panels['3d'].drawlist)
     xdo("mousemove", int(vx + mid[0]), int(vy + mid[1]))
     yield from wait(ed, 0.15)
     xdo("click", 1)
     yield from wait(ed, 0.3)
-    check(ed.view3d.limb == 4, f"picked limb {ed.view3d.limb}")
+    check(ed.panels['3d'].limb == 4, f"picked limb {ed.panels['3d'].limb}")
     yield from drag(ed, (vx + mid[0], vy + mid[1]), (vx + mid[0] + 40, vy + mid[1]), steps=5,
                     keys=("ctrl",))
     ed.settle()
@@ -113,12 +114,12 @@ def script(ed):
     # 5. path viewer: click on empty ground adds a control point, right-click deletes it
     s.selection = ["path"]
     s.follow_selection()
-    dpg.set_value(ed.left_tabs, ed.path_tab)
+    ed.show("path")
     ed.settle()
     yield from wait(ed, 0.2)
     before = len(s.graph.nodes["path"].params["points"])
-    p = ed.path.to_screen([[2.0, 1.0]])[0]
-    vx, vy = dpg.get_item_rect_min(ed.path.drawlist)
+    p = ed.panels['path'].to_screen([[2.0, 1.0]])[0]
+    vx, vy = dpg.get_item_rect_min(ed.panels['path'].drawlist)
     xdo("mousemove", int(vx + p[0]), int(vy + p[1]))
     yield from wait(ed, 0.15)
     xdo("click", 1)
@@ -131,7 +132,7 @@ def script(ed):
     yield from wait(ed, 0.3)
     ed.settle()
     check(len(s.graph.nodes["path"].params["points"]) == before, "path right-click delete")
-    dpg.set_value(ed.left_tabs, ed.trace_tab)
+    ed.show("trace")
     ed.screenshot(OUT / "gestures.png")
     check(not ed.errors, f"viewer errors: {ed.errors}")
     print("gestures ok")

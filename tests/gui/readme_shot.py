@@ -25,10 +25,11 @@ def script(ed):
         px, py = ed.dpg.get_item_pos(ed.nodes.parent)
         yield from drag(ed, (px + 446, py + 273), (px + 16, py + 63), steps=8, button=2)
     s.selection = ["solve"]
-    keys = sorted(ed.trace.keys())
+    keys = sorted(ed.panels['trace'].keys())
     s.frame = keys[len(keys) // 3] if keys else 0
-    ed.trace.link = "RightForeArm" if "RightForeArm" in ed.trace.links() else ed.trace.link
-    ed.view3d.orbit.yaw, ed.view3d.orbit.pitch = 30.0, 12.0
+    trace = ed.panels['trace']
+    trace.link = "RightForeArm" if "RightForeArm" in trace.links() else trace.link
+    ed.panels['3d'].orbit.yaw, ed.panels['3d'].orbit.pitch = 30.0, 12.0
     ed.settle(5)
 
 

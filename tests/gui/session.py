@@ -86,29 +86,31 @@ def script(ed):
     s.follow_selection()
     s.frame = 12
     ed.settle()
-    ed.trace.link = "head"
-    ed.trace.commit_segment("front", "head", [[150.0, 60.0], [200.0, 20.0]])
+    ed.panels['trace'].link = "head"
+    ed.panels['trace'].commit_segment("front", "head", [[150.0, 60.0], [200.0, 20.0]])
     ed.settle()
     key = s.graph.value("trace.trace")[12]
     check(key.segments["front"]["head"].tolist() == [[150, 60], [200, 20]], "segment not set")
     # 5. the timing handle: a slope written by the curves viewer
     s.selection = ["timing"]
     s.follow_selection()
-    dpg.set_value(ed.left_tabs, ed.curves_tab)
+    ed.show("curves")
     ed.settle()
-    check(len(ed.curves.handle_items()) == 3, f"handles: {len(ed.curves.handle_items())}")
-    ed.curves.set_slope(1, 2.0)
+    handles = ed.panels['curves'].handle_items()
+    check(len(handles) == 3, f"handles: {len(handles)}")
+    ed.panels['curves'].set_slope(1, 2.0)
     ed.settle()
     check(s.graph.value("timing.timing").slopes == (1.0, 2.0, 1.0), "slope not written")
     # 5b. a knot box of the real timing curve: dragged along the curve, written on release
     s.selection = ["retime"]
     s.follow_selection()
     ed.settle()
-    check(len(ed.curves.knot_items()) == 3, f"knot boxes: {len(ed.curves.knot_items())}")
-    before_fig = ed.view3d.figure.positions.copy()
-    knot = ed.curves.knot_items()[0]  # keyframe 1 (motion 0.5 s), next key at 1.0 s
+    knots = ed.panels['curves'].knot_items()
+    check(len(knots) == 3, f"knot boxes: {len(knots)}")
+    before_fig = ed.panels['3d'].figure.positions.copy()
+    knot = ed.panels['curves'].knot_items()[0]  # keyframe 1 (motion 0.5 s), next key at 1.0 s
     dpg.set_value(knot, (0.7, 0.625))  # half-way to the interval middle (0.75 s)
-    ed.curves._knot_moved(knot, None, 1)
+    ed.panels['curves']._knot_moved(knot, None, 1)
     check(s.graph.nodes["retime"].params["knots"] == [], "a knot written before release")
     ed.settle()  # the mouse is up: the drag is written once
     off = s.graph.value("retime.timing").controls.offsets
@@ -116,9 +118,9 @@ def script(ed):
     check(s.graph.nodes["retime"].params["knots"] == [0.0, 0.5, 0.0, 0.0, 0.0],
           f"knots param {s.graph.nodes['retime'].params['knots']}")
     check(abs(s.graph.value("retime.timing").knot_motion[1] - 0.625) < 1e-6, "knot motion time")
-    check(ed.view3d.figure is not None and ed.view3d._figure_of.obj is
+    check(ed.panels['3d'].figure is not None and ed.panels['3d']._figure_of.obj is
           s.graph.value("retime.clip"), "3D viewer not on the re-timed clip")
-    check(not np.allclose(ed.view3d.figure.positions, before_fig), "3D figure unchanged")
+    check(not np.allclose(ed.panels['3d'].figure.positions, before_fig), "3D figure unchanged")
     s.undo()
     ed.settle()
     check(s.graph.value("retime.timing").controls.offsets[1] == 0.0, "undo knot")
@@ -144,11 +146,11 @@ def script(ed):
     check(s.save(OUT / "session.graph.json"), f"save: {s.status.text}")
     s.selection = ["trace", "solve"]
     s.follow_selection()
-    dpg.set_value(ed.right_tabs, ed.view3d_tab)
-    dpg.set_value(ed.left_tabs, ed.trace_tab)
+    ed.show("3d")
+    ed.show("trace")
     shot = ed.screenshot(OUT / "session.png")
-    a, b = ed.trace.to_screen("front", [[150.0, 60.0], [200.0, 20.0]])
-    mid = (a + b) / 2 + ed.dpg.get_item_rect_min(ed.trace.drawlist)
+    a, b = ed.panels['trace'].to_screen("front", [[150.0, 60.0], [200.0, 20.0]])
+    mid = (a + b) / 2 + ed.dpg.get_item_rect_min(ed.panels['trace'].drawlist)
     check(near(pixel(shot, mid), theme.SELECTED[:3], 60), f"segment pixel {pixel(shot, mid)}")
     title = ed.dpg.get_item_rect_min(ed.nodes.node_items["add"])
     check(near(pixel(shot, (title[0] + 30, title[1] + 6)), theme.CATEGORY["editing"], 40),

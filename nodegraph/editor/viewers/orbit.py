@@ -1,7 +1,4 @@
-"""An orbiting pinhole camera for the 3D viewer (display-free).
-
-Written here rather than using nodes.anim.camera because the editor must not import the
-node library; it is the same +Y-up pinhole model (u right, v down)."""
+"""An orbiting pinhole camera for 3D viewers (display-free): +Y up, u right, v down."""
 
 from __future__ import annotations
 

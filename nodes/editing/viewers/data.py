@@ -1,9 +1,7 @@
-"""Drawable geometry from node output values, by duck typing only.
+"""Drawable geometry of the editing stage's values, for its viewers (display-free).
 
-The editor must never import the node library: these functions read the attributes the
-shared animation types expose (Pose: skeleton/root/quats; PoseSet and Clip: positions();
-TraceKey: segments[view][link]; TimingCurve: times/evaluate/knot_times; Path: points,
-evaluate(u); a frame source: frame(n)/n_frames/size)."""
+Figures come from the packs' own forward kinematics (nodes.anim.motion); timing curves,
+paths and footprints are read through the attributes their types expose."""
 
 from __future__ import annotations
 
@@ -12,7 +10,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+
+from nodes.anim.motion import forward_kinematics
 
 
 @dataclass
@@ -24,22 +23,6 @@ class Figure:
     parents: np.ndarray  # (J,) parent index, -1 for the root
     names: list[str]
     keyed: bool = True  # keyframe poses (limb tweaks apply) rather than a dense clip
-
-
-def fk(skeleton: Any, root: np.ndarray, quats: np.ndarray) -> np.ndarray:
-    """(J, 3) world joint positions from local quaternions (scipy order)."""
-    parents = np.asarray(skeleton.parents)
-    offsets = np.asarray(skeleton.offsets, float)
-    world = [Rotation.identity()] * len(parents)
-    pos = np.zeros((len(parents), 3))
-    local = Rotation.from_quat(np.asarray(quats, float))
-    for i, p in enumerate(parents):
-        if p < 0:
-            world[i], pos[i] = local[i], np.asarray(root, float)
-        else:
-            world[i] = world[p] * local[i]
-            pos[i] = pos[p] + world[p].apply(offsets[i])
-    return pos
 
 
 def figure_of(value: Any) -> Figure | None:
@@ -66,47 +49,11 @@ def figure_of(value: Any) -> Figure | None:
         if hasattr(value, "positions"):
             pos = np.asarray(value.positions(), float)
         else:
-            pos = np.array([fk(skel, value[k].root, value[k].quats) for k in frames])
+            roots = np.array([value[k].root for k in frames], float).reshape(-1, 3)
+            quats = np.array([value[k].quats for k in frames], float)
+            pos = np.asarray(forward_kinematics(skel, roots, quats), float)
         return Figure(frames, pos, parents, names)
     return None
-
-
-def trace_keys(value: Any) -> dict[int, Any]:
-    """{frame: key with .segments[view][link] -> (2, 2)} from a trace output."""
-    if not isinstance(value, Mapping):
-        return {}
-    return {int(k): v for k, v in value.items() if hasattr(v, "segments")}
-
-
-def trace_views(value: Any) -> list[str]:
-    names: list[str] = []
-    for key in trace_keys(value).values():
-        for v in key.segments:
-            if v not in names:
-                names.append(v)
-    meta = getattr(value, "meta", None)
-    views = getattr(meta, "views", None) or (meta.get("views") if isinstance(meta, dict) else None)
-    for v in views or ():
-        if v not in names:
-            names.append(str(v))
-    return names
-
-
-def trace_document(value: Any) -> dict[str, Any] | None:
-    """A trace output (Keyed[TraceKey], meta {skeleton, views}) as an inline trace document,
-    so a trace read from a file can be edited inline."""
-    keys = trace_keys(value)
-    if not keys or not all(hasattr(k, "to_dict") for k in keys.values()):
-        return None
-    meta = getattr(value, "meta", None) or {}
-    views = {}
-    for name, v in (meta.get("views", {}) if isinstance(meta, dict) else {}).items():
-        size = getattr(v, "size", None) or (v.get("size") if isinstance(v, dict) else None)
-        source = getattr(v, "source", None) or (v.get("source", "") if isinstance(v, dict) else "")
-        views[str(name)] = {"source": str(source), "size": [int(x) for x in (size or (0, 0))]}
-    return {"format": "rotograph.trace", "version": 1,
-            "skeleton": str(meta.get("skeleton", "")) if isinstance(meta, dict) else "",
-            "views": views, "keyframes": [keys[f].to_dict() for f in sorted(keys)]}
 
 
 @dataclass
@@ -189,14 +136,10 @@ def footprint_points(value: Any) -> np.ndarray:
     return np.array(pts, float).reshape(-1, 2)
 
 
-def video_frame(value: Any, n: int) -> np.ndarray | None:
-    """One frame (H, W, 3) BGR uint8 from a frame source, clamped to its range."""
-    if value is None or not hasattr(value, "frame"):
-        return None
-    count = int(getattr(value, "n_frames", 0) or len(value))
-    if count <= 0:
-        return None
+def frame_rate(value: Any) -> float | None:
+    """A value's own frames per second (a clip, footage), if it has one."""
+    fps = getattr(value, "fps", None)
     try:
-        return np.asarray(value.frame(min(max(int(n), 0), count - 1)))
-    except Exception:  # a broken source shows no image rather than stopping the viewer
+        return float(fps) if fps and float(fps) > 0 else None
+    except (TypeError, ValueError):
         return None

@@ -13,9 +13,11 @@ from typing import Any
 import dearpygui.dearpygui as dpg
 import numpy as np
 
-from ..state import EditorState
+from nodegraph.editor.viewers.base import Same, output_of_type
+from nodegraph.editor.viewers.edits import set_list_item
+from nodegraph.editor.viewers.registry import ViewerContext
+
 from . import data, edits
-from .base import Same, output_of_type
 
 SLOPES = "slopes"
 KNOTS = "knots"
@@ -25,8 +27,9 @@ MAX_LABELS = 12  # keyframe labels on the timing plot (a long clip has a key per
 
 
 class CurvesPanel:
-    def __init__(self, state: EditorState, parent: int | str, width: int, height: int):
-        self.state = state
+    def __init__(self, ctx: ViewerContext):
+        self.state = ctx.state
+        width, height, parent = ctx.width, ctx.height, ctx.parent
         self.node: str | None = None
         self._shown: Any = None
         self.handles: list[int] = []
@@ -45,6 +48,12 @@ class CurvesPanel:
                 dpg.add_plot_legend()
                 self.x_axis = dpg.add_plot_axis(dpg.mvXAxis, label="seconds")
                 self.y_axis = dpg.add_plot_axis(dpg.mvYAxis, label="")
+
+    def resize(self, width: int, height: int) -> None:
+        dpg.configure_item(self.plot, width=width, height=max(60, height - 40))
+
+    def text_inputs(self) -> list[int]:
+        return [self.joints]
 
     def update(self) -> None:
         g = self.state.graph
@@ -210,6 +219,6 @@ class CurvesPanel:
             self.state.say("this timing node has no slopes param", "warning")
             return
         n = len(self.handle_base)
-        new = edits.set_list_item(self._slopes(), i, round(slope, 4), n)
+        new = set_list_item(self._slopes(), i, round(slope, 4), n)
         self.state.set_param(self.node, SLOPES, new)
         self.state.say(f"slope {i} = {slope:.3f}")

@@ -13,31 +13,43 @@ from typing import Any
 import dearpygui.dearpygui as dpg
 import numpy as np
 
-from .. import theme
-from ..state import EditorState
-from . import data, edits
-from .base import Drag, Same, inside, local_mouse, output_of_type, upstream_param
-from .orbit import Orbit, segment_distance
+from nodegraph.editor import theme
+from nodegraph.editor.viewers.base import (
+    Drag,
+    Same,
+    inside,
+    local_mouse,
+    output_of_type,
+    upstream_param,
+)
+from nodegraph.editor.viewers.orbit import Orbit, segment_distance
+from nodegraph.editor.viewers.registry import ViewerContext
 
-OVERRIDES = "overrides"
+from . import data, edits
+
+OVERRIDES = "overrides"  # rotoscope.solve's manual rotations
+MODES = ("real time", "every frame")  # drop frames to keep time / show each frame
 
 
 class View3DPanel:
-    def __init__(self, state: EditorState, parent: int | str, width: int, height: int):
-        self.state = state
+    def __init__(self, ctx: ViewerContext, clock: Any = time.monotonic):
+        self.state = ctx.state
         self.orbit = Orbit()
-        self.size = (width, height - 34)
+        self.size = (ctx.width, ctx.height - 34)
         self.drag: Drag | None = None
         self.limb: int | None = None  # selected bone: index of its child joint
         self.playing = False
-        self._last_step = time.monotonic()
+        self.clock = clock  # the player's time source (a test drives a fake one)
+        self._play_from: tuple[float, int] = (0.0, 0)  # (clock, frame) when play started
+        self._last_step = 0.0
+        self._fps_auto = True  # follows the clip's own rate until the user types one
         self.figure: data.Figure | None = None
         self.node: str | None = None
         self._drawn: Any = None
         self._framed: str | None = None
         self._figure_of: Any = None
         self.drawn_version = -1  # graph version of the figure last drawn (bench latency)
-        with dpg.group(parent=parent):
+        with dpg.group(parent=ctx.parent):
             with dpg.group(horizontal=True):
                 self.title = dpg.add_text("3D: select a pose node", color=(230, 230, 120))
                 dpg.add_button(label="frame", callback=self._frame_figure)
@@ -45,7 +57,10 @@ class View3DPanel:
                 dpg.add_button(label="<", callback=lambda: self.step(-1))
                 dpg.add_button(label=">", callback=lambda: self.step(1))
                 self.loop = dpg.add_checkbox(label="loop", default_value=True)
-                self.fps = dpg.add_input_int(label="fps", default_value=12, width=70)
+                self.fps = dpg.add_input_float(label="fps", default_value=24.0, width=80,
+                                               format="%.3g", step=0,
+                                               callback=self._fps_typed)
+                self.mode = dpg.add_combo(MODES, default_value=MODES[0], width=100)
                 self.exposure = dpg.add_checkbox(label="exposure", default_value=True)
             self.drawlist = dpg.add_drawlist(width=self.size[0], height=self.size[1])
             self.grid_layer = dpg.add_draw_layer(parent=self.drawlist)
@@ -56,6 +71,14 @@ class View3DPanel:
         with dpg.handler_registry():
             dpg.add_mouse_wheel_handler(callback=self._wheel)
 
+    def resize(self, width: int, height: int) -> None:
+        self.size = (width, max(40, height - 34))
+        dpg.configure_item(self.drawlist, width=self.size[0], height=self.size[1])
+        self._drawn = self._grid_view = self._ghosts = None
+
+    def _fps_typed(self, *_: Any) -> None:
+        self._fps_auto = False
+
     # --- per frame -------------------------------------------------------------------------
     def update(self) -> None:
         g = self.state.graph
@@ -65,6 +88,9 @@ class View3DPanel:
         value = found[1] if found else None
         if Same(value) != self._figure_of:  # FK over every frame: once per new value
             self._figure_of, self.figure = Same(value), data.figure_of(value)
+            rate = data.frame_rate(value) or data.frame_rate(self._footage_rate())
+            if self._fps_auto and rate:
+                dpg.set_value(self.fps, float(rate))  # the clip's own rate by default
         if self.figure is not None and self.node != self._framed:
             self._framed = self.node  # a newly followed node: frame its figure once
             self.orbit.fit(self.figure.positions)
@@ -89,12 +115,41 @@ class View3DPanel:
         earlier = np.nonzero(frames <= self.state.frame)[0]
         return int(earlier[-1]) if len(earlier) else 0
 
+    def _footage_rate(self) -> Any:
+        """Something with the footage's fps upstream of the followed node (keyframe poses
+        carry none): the first video output of the graph."""
+        g = self.state.graph
+        for n in g.topological():
+            found = output_of_type(g, n, "video")
+            if found and found[1] is not None:
+                return found[1]
+        return None
+
+    def play_fps(self) -> float:
+        return max(0.1, float(dpg.get_value(self.fps)))
+
     def _advance(self) -> None:
-        fps = max(1, dpg.get_value(self.fps))
-        now = time.monotonic()
-        if now - self._last_step >= 1.0 / fps:
-            self._last_step = now
-            self.step(1)
+        """Real time: the frame the clock has reached (frames are dropped if drawing is
+        slow). Every frame: the next frame once 1/fps has passed (never skips)."""
+        fig = self.figure
+        if fig is None or not fig.frames:
+            return
+        now, fps = self.clock(), self.play_fps()
+        if dpg.get_value(self.mode) == MODES[1]:
+            if now - self._last_step >= 1.0 / fps:
+                self._last_step = now
+                self.step(1)
+            return
+        t0, f0 = self._play_from
+        target = f0 + int(np.floor((now - t0) * fps + 1e-9))
+        first, last = int(fig.frames[0]), int(fig.frames[-1])
+        if target > last:
+            if not dpg.get_value(self.loop):
+                self.state.frame, self.playing = last, False
+                return
+            span = last - first + 1
+            target = first + (target - first) % span
+        self.state.frame = int(target)
 
     def step(self, d: int) -> None:
         fig = self.figure
@@ -114,6 +169,9 @@ class View3DPanel:
 
     def _toggle_play(self) -> None:
         self.playing = not self.playing
+        if self.playing:
+            self._play_from = (self.clock(), int(self.state.frame))
+            self._last_step = self.clock()
 
     def _wheel(self, sender: Any, steps: float) -> None:
         if inside(self.drawlist):

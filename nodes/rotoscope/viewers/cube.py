@@ -11,7 +11,7 @@ import dearpygui.dearpygui as dpg
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..state import EditorState
+from nodegraph.editor.viewers.registry import ViewerContext
 
 NAMES = ("lam", "beta", "alpha")  # rotoscope.foreshortening's params
 EDGES = [(0, 1), (1, 3), (3, 2), (2, 0), (4, 5), (5, 7), (7, 6), (6, 4),
@@ -29,13 +29,12 @@ def cube_lines(lam: float, beta: float, alpha: float, centre: tuple[float, float
 
 
 class CubePanel:
-    def __init__(self, state: EditorState, parent: int | str, width: int, height: int,
-                 trace: Any):
-        self.state = state
-        self.trace = trace  # its texture is the drawing the cube is laid over
-        self.size = (width, height - 60)
+    def __init__(self, ctx: ViewerContext):
+        self.state = ctx.state
+        self.trace = ctx.panels.get("trace")  # its texture is the drawing under the cube
+        self.size = (ctx.width, ctx.height - 60)
         self._drawn: Any = None
-        with dpg.group(parent=parent):
+        with dpg.group(parent=ctx.parent):
             with dpg.group(horizontal=True):
                 self.sliders = [
                     dpg.add_slider_float(label="lambda", min_value=-89, max_value=89,
@@ -50,6 +49,10 @@ class CubePanel:
                 dpg.bind_item_handler_registry(slider, released)
             self.info = dpg.add_text("", color=(160, 160, 160))
             self.drawlist = dpg.add_drawlist(width=self.size[0], height=self.size[1])
+
+    def resize(self, width: int, height: int) -> None:
+        self.size = (width, max(40, height - 60))
+        dpg.configure_item(self.drawlist, width=self.size[0], height=self.size[1])
 
     def _target(self) -> str | None:
         g = self.state.graph
@@ -74,16 +77,23 @@ class CubePanel:
         dpg.set_value(self.info, f"writes {nid}.lam/beta/alpha" if nid else
                       "viewing aid (select a foreshortening node to write lam/beta/alpha)")
         lam, beta, alpha = (dpg.get_value(x) for x in self.sliders)
-        key = (lam, beta, alpha, self.trace._img_key)
+        tr = self.trace
+        has_image = tr is not None and bool(tr.textures)
+        key = (lam, beta, alpha, tr._img_key if has_image else None, self.size)
         if key == self._drawn:
             return
         self._drawn = key
         dl = self.drawlist
         dpg.delete_item(dl, children_only=True)
         w, h = self.size
-        tw, th = self.trace.tex_size
+        if not has_image:
+            for a, b in cube_lines(lam, beta, alpha, (w / 2, h / 2), 0.35 * h):
+                dpg.draw_line(a, b, color=(90, 230, 255, 255), thickness=2, parent=dl)
+            return
+        tw, th = tr.tex_sizes[0]
         s = min(w / tw, h / th)
-        dpg.draw_image(self.trace.textures[0], (0, 0), (tw * s, th * s), parent=dl)
-        cw, ch = self.trace.content_size[0]  # centre the cube on the drawing, not the texture
+        cw, ch = tr.content_size[0]  # the drawing's part of the texture
+        dpg.draw_image(tr.textures[0], (0, 0), (cw * s, ch * s), uv_max=(cw / tw, ch / th),
+                       parent=dl)
         for a, b in cube_lines(lam, beta, alpha, (cw * s / 2, ch * s / 2), 0.35 * ch * s):
             dpg.draw_line(a, b, color=(90, 230, 255, 255), thickness=2, parent=dl)

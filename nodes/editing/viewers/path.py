@@ -8,19 +8,22 @@ from typing import Any
 import dearpygui.dearpygui as dpg
 import numpy as np
 
-from .. import theme
-from ..state import EditorState
+from nodegraph.editor import theme
+from nodegraph.editor.viewers.base import Drag, Same, inside, local_mouse, output_of_type
+from nodegraph.editor.viewers.edits import nearest
+from nodegraph.editor.viewers.registry import ViewerContext
+
 from . import data, edits
-from .base import Drag, Same, inside, local_mouse, output_of_type
 
 POINTS = "points"
 PICK_PX = 8.0
 
 
 class PathPanel:
-    def __init__(self, state: EditorState, parent: int | str, width: int, height: int):
-        self.state = state
-        self.size = (width, height - 28)
+    def __init__(self, ctx: ViewerContext):
+        self.state = ctx.state
+        self.size = (ctx.width, ctx.height - 28)
+        parent = ctx.parent
         self.node: str | None = None
         self.drag: Drag | None = None
         self.centre = np.array([0.0, 2.0])
@@ -30,6 +33,11 @@ class PathPanel:
         with dpg.group(parent=parent):
             self.title = dpg.add_text("path: select a path node", color=(230, 230, 120))
             self.drawlist = dpg.add_drawlist(width=self.size[0], height=self.size[1])
+
+    def resize(self, width: int, height: int) -> None:
+        self.size = (width, max(40, height - 28))
+        dpg.configure_item(self.drawlist, width=self.size[0], height=self.size[1])
+        self._drawn = None
 
     def to_screen(self, xz: np.ndarray) -> np.ndarray:
         xz = np.asarray(xz, float).reshape(-1, 2)
@@ -114,13 +122,13 @@ class PathPanel:
         scr = self.to_screen(np.array(self.points(), float)) if self.points() else np.zeros((0, 2))
         over = inside(dl) and dpg.is_item_hovered(dl)
         if right and not self._right_was and over:
-            i = edits.nearest(scr, np.asarray(xy), PICK_PX)
+            i = nearest(scr, np.asarray(xy), PICK_PX)
             if i is not None:
                 self.state.set_param(self.node, POINTS, edits.delete_point(self.points(), i))
         self._right_was = right
         if self.drag is None:
             if left and over:
-                i = edits.nearest(scr, np.asarray(xy), PICK_PX)
+                i = nearest(scr, np.asarray(xy), PICK_PX)
                 self.drag = Drag(xy, "point" if i is not None else "add", i)
             return
         if not left:
