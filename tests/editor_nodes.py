@@ -197,8 +197,10 @@ NODE_TYPES = [
 
 def registry() -> Registry:
     reg = Registry()
-    for cat in ("rotoscope", "editing", "output"):  # the packs' pipeline order
-        reg.add_category(cat)
+    from nodes import CATEGORIES
+
+    for cat, colour in CATEGORIES:  # the packs' pipeline order and title colours
+        reg.add_category(cat, colour)
     for name in ("trace", "video", "poseset", "timing", "path", "footprints", "clip"):
         reg.add_port_type(name)
     for nt in NODE_TYPES:

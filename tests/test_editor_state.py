@@ -325,3 +325,46 @@ def editor_nodes_curve_param():
     from nodes.editing.exaggerate import EXAGGERATE
 
     return EXAGGERATE.param("curve")
+
+
+def test_trace_edits_are_typed_edits_written_back_to_the_trace_file(tmp_path):
+    """The trace viewer's one editing API: stick_trace's edits as one EditParam undo step
+    that holds the edit and the replaced keyframes (never a copy of the trace); a trace
+    read from a file is written back to that file, atomically."""
+    from nodegraph import commands as cmd
+    from nodegraph.registry import default_registry
+    from nodes.anim.trace import read_trace, trace_from_dict, write_trace
+    from nodes.rotoscope import stick_trace as stk
+
+    path = tmp_path / "t.trace.json"
+    write_trace(trace_from_dict(editor_nodes.sample_trace()), path)
+    g = Graph(default_registry(), base_dir=tmp_path)
+    g.add_node("rotoscope.stick_trace", "trace", params={"file": "t.trace.json"})
+    st = EditorState(g, background=False)
+    st.evaluate()
+    seg = np.array([[1.0, 2.0], [3.0, 4.0]])
+    edit = stk.TraceEdit("trace head", stk.draw_segment, (30, "front", "head", seg), str(path))
+    st.edit_param("trace", "file", edit, "trace head")
+    assert g.nodes["trace"].params["file"] == "t.trace.json"  # the param keeps its path
+    assert np.allclose(read_trace(path).keyframes[30].segment("front", "head"), seg)
+    st.evaluate()
+    assert np.allclose(g.value("trace.trace")[30].segment("front", "head"), seg)
+    step = g.history.done[-1]
+    assert isinstance(step, cmd.EditParam) and step.edit is edit
+    assert set(step._inverse.args[0]) == {30} and step._inverse.args[0][30] is None
+    st.undo()
+    assert 30 not in read_trace(path).keyframes and list(tmp_path.glob("t.*")) == [path]
+    st.redo()
+    assert 30 in read_trace(path).keyframes
+    # inline: the param holds the document; accepting one suggestion is one step
+    doc = editor_nodes.sample_trace()
+    doc["keyframes"][1]["provenance"] = {"front": {"head": "interpolated"}}
+    g.add_node("rotoscope.stick_trace", "inline", params={"json": doc})
+    n = len(g.history.done)
+    st.edit_param("inline", "json", stk.TraceEdit("accept", stk.accept_link,
+                                                  (12, "front", "head")))
+    assert len(g.history.done) == n + 1
+    assert trace_from_dict(g.nodes["inline"].params["json"]).keyframes[12].provenance == {}
+    st.undo()
+    assert trace_from_dict(g.nodes["inline"].params["json"]).keyframes[12].provenance_of(
+        "front", "head") == "interpolated"

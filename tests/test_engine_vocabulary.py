@@ -9,35 +9,44 @@ import re
 import tokenize
 from pathlib import Path
 
+from nodegraph.declare import PARAM_TYPES
 from nodegraph.registry import BUILTIN_PORT_TYPES, Registry
 
 ROOT = Path(__file__).resolve().parents[1]
 ENGINE = ROOT / "nodegraph"
 
-# Param names of the packs that are also plain engine/programming words (a file, a frame
-# of the render loop, a mode, a name...): these say nothing about animation.
-GENERIC = {
-    "at", "amount", "axis", "centre", "closed", "curve", "distance", "every", "factor", "file",
-    "filename", "fix", "floor", "format", "fps", "frame", "frames", "grid", "height", "keys",
-    "kind", "method", "mode", "name", "offset", "overwrite", "plot", "png", "points", "preset",
-    "samples", "save", "scale", "source", "step", "table", "tolerance", "unit", "view",
-    "views", "width", "iterations", "alpha", "dictionary", "loss", "marker", "placement",
-    "follow", "square", "stack", "unchecked", "rotation", "plane", "path", "json",
-    "output", "editing", "overrides", "fov", "holds", "marks", "lift", "feet", "aim", "accent",
-}
+# Pack words that are also plain English/engine words (an output, a path param...).
+GENERIC = {"output", "editing", "path", "json", "files", "report", "image"}
+# Param names that engine code may quote for its own reasons (a node's file, a format).
+GENERIC_PARAMS = {"file", "filename", "format", "name", "mode", "kind", "method", "frame",
+                  "frames", "fps", "overwrite", "save", "plot", "png", "table", "width",
+                  "height", "source", "scale", "step", "offset", "size", "unit", "overrides",
+                  "keys"}  # a Keyed value's keys
 
 
 def pack_words() -> set[str]:
-    import nodes
-
-    reg = Registry()
-    nodes.register(reg)
+    """Port types, node types (full and short names) and categories of the packs: named
+    nowhere in the engine, not even in a comment."""
+    reg = _pack_registry()
     builtin = {n for n, _ in BUILTIN_PORT_TYPES}
     words = set(reg.port_types()) - builtin
     for nt in reg.types():
         words |= {nt.name, nt.category, nt.name.rsplit(".", 1)[-1]}
-        words |= {p.name for p in nt.params}
-    return {w for w in words if w not in GENERIC and w not in builtin}
+    return words - GENERIC - builtin
+
+
+def pack_params() -> set[str]:
+    """The packs' param names: never quoted by the engine (that is looking one up by name)."""
+    engine = GENERIC_PARAMS | set(PARAM_TYPES) | {n for n, _ in BUILTIN_PORT_TYPES}
+    return {p.name for nt in _pack_registry().types() for p in nt.params} - engine
+
+
+def _pack_registry() -> Registry:
+    import nodes
+
+    reg = Registry()
+    nodes.register(reg)
+    return reg
 
 
 def texts(path: Path) -> list[tuple[int, str, str]]:
@@ -50,19 +59,22 @@ def texts(path: Path) -> list[tuple[int, str, str]]:
 
 
 def test_the_pack_vocabulary_is_known():
-    words = pack_words()
-    # the words the editor used to know, as a check that the list is the real one
-    assert {"trace", "video", "poseset", "clip", "timing", "slopes", "knots", "lam",
-            "rotoscope", "rotoscope.stick_trace", "stick_trace", "solve"} <= words
+    # the words the editor used to know, as a check that the lists are the real ones
+    assert {"trace", "video", "poseset", "clip", "timing", "rotoscope",
+            "rotoscope.stick_trace", "stick_trace", "solve"} <= pack_words()
+    assert {"slopes", "knots", "lam", "points"} <= pack_params()
 
 
 def test_nodegraph_names_no_animation_word():
     words = pack_words()
     pattern = re.compile(r"(?<![\w.])(" + "|".join(sorted(map(re.escape, words), key=len,
                                                             reverse=True)) + r")(?![\w])")
+    params = pack_params()
     found = []
     for path in sorted(ENGINE.rglob("*.py")):
         for line, kind, text in texts(path):
+            if kind == "STRING" and _literal(text) in params:
+                found.append(f"{path.relative_to(ROOT)}:{line}: param name {text}")
             if kind == "NAME":
                 if text in words and not _attribute_of_a_library(path, line, text):
                     found.append(f"{path.relative_to(ROOT)}:{line}: name {text!r}")
@@ -76,3 +88,9 @@ def _attribute_of_a_library(path: Path, line: int, name: str) -> bool:
     """`np.clip` and the like are the library's word, not the packs'."""
     text = path.read_text().splitlines()[line - 1]
     return re.search(rf"\b(np|numpy|math|cv2)\.{re.escape(name)}\b", text) is not None
+
+
+def _literal(token: str) -> str:
+    """The text of a plain string literal token ('' for f-strings and the like)."""
+    m = re.fullmatch(r"[rRbB]?(['\"])(.*)\1", token, re.S)
+    return m.group(2) if m else ""

@@ -15,6 +15,7 @@ from common import add_exaggerate, add_retime, check, frames, near, pixel
 
 from nodegraph.editor import app, theme
 from nodegraph.editor.state import EditorState
+from nodes import CATEGORIES
 
 OUT = Path(sys.argv[1])
 failures: list[str] = []
@@ -153,7 +154,7 @@ def script(ed):
     mid = (a + b) / 2 + ed.dpg.get_item_rect_min(ed.panels['trace'].drawlist)
     check(near(pixel(shot, mid), theme.SELECTED[:3], 60), f"segment pixel {pixel(shot, mid)}")
     title = ed.dpg.get_item_rect_min(ed.nodes.node_items["add"])
-    check(near(pixel(shot, (title[0] + 30, title[1] + 6)), theme.CATEGORY["editing"], 40),
+    check(near(pixel(shot, (title[0] + 30, title[1] + 6)), dict(CATEGORIES)["editing"], 40),
           f"editing title colour {pixel(shot, (title[0] + 30, title[1] + 6))}")
     check(not ed.errors, f"viewer errors: {ed.errors}")
     # 8. closing with unsaved changes asks first

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from nodegraph.editor.viewers.edits import set_list_item
-from nodes.editing.timing_curve import OFFSET_LIMIT
+from nodes.anim.timing import OFFSET_LIMIT
 
 
 def set_override(overrides: Any, frame: int, link: str, euler_deg: np.ndarray) -> dict[str, Any]:
