@@ -359,12 +359,12 @@ def test_trace_edits_are_typed_edits_written_back_to_the_trace_file(tmp_path):
     # inline: the param holds the document; accepting one suggestion is one step
     doc = editor_nodes.sample_trace()
     doc["keyframes"][1]["provenance"] = {"front": {"head": "interpolated"}}
-    g.add_node("rotoscope.stick_trace", "inline", params={"json": doc})
+    g.add_node("rotoscope.stick_trace", "inline", params={"trace": doc})
     n = len(g.history.done)
-    st.edit_param("inline", "json", stk.TraceEdit("accept", stk.accept_link,
+    st.edit_param("inline", "trace", stk.TraceEdit("accept", stk.accept_link,
                                                   (12, "front", "head")))
     assert len(g.history.done) == n + 1
-    assert trace_from_dict(g.nodes["inline"].params["json"]).keyframes[12].provenance == {}
+    assert trace_from_dict(g.nodes["inline"].params["trace"]).keyframes[12].provenance == {}
     st.undo()
-    assert trace_from_dict(g.nodes["inline"].params["json"]).keyframes[12].provenance_of(
+    assert trace_from_dict(g.nodes["inline"].params["trace"]).keyframes[12].provenance_of(
         "front", "head") == "interpolated"
