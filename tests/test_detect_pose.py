@@ -216,7 +216,7 @@ def test_landmark_map_by_joint_names():
 
 
 def test_landmark_map_of_an_imported_cmu_skeleton():
-    from nodes.rotoscope.skeleton_source import load_skeleton
+    from nodes.rotoscope.skeleton import load_skeleton
 
     bvh = ROOT.parent / "shared" / "data" / "mocap" / "walk_05_01.bvh"
     sk, _ = load_skeleton("bvh", str(bvh), 0.056444)
