@@ -19,10 +19,12 @@ class Segments3D:
     root: np.ndarray | None = None  # (3,) triangulated root mark, if traced in enough views
     twist: dict[str, float] = field(default_factory=dict)  # hand-entered twist, degrees
     origin: np.ndarray = field(default_factory=lambda: np.zeros(3))  # world m of view (0,0,0)
+    heading: dict[str, float] = field(default_factory=dict)  # hand-entered world heading, deg
 
     def content_key(self) -> bytes:
         h = hashlib.blake2b(digest_size=16)
         h.update(repr((self.frame, self.units, sorted(self.twist.items()),
+                       sorted(self.heading.items()),
                        sorted((v, tuple(ls)) for v, ls in self.missing.items()))).encode())
         for name in sorted(self.segments):
             h.update(name.encode())

@@ -108,6 +108,9 @@ class TraceKey:
     # view -> link -> (joint end, tip end) confidence in [0, 1] of a suggested segment
     # (detections); absent for traced segments
     confidence: Mapping[str, Mapping[str, tuple[float, float]]] = field(default_factory=dict)
+    # link -> world heading of the link's front about +Y, degrees (0 = facing +Z, the
+    # front camera; +90 = facing +X); the solver turns it into the local twist exactly
+    heading: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         # Normalise to plain dicts of read-only float arrays so equality/hashing are stable.
@@ -125,6 +128,8 @@ class TraceKey:
         object.__setattr__(self, "frame", f)
         object.__setattr__(self, "segments", segs)
         object.__setattr__(self, "twist", {str(k): float(t) for k, t in self.twist.items()})
+        object.__setattr__(self, "heading", {str(k): float(t)
+                                             for k, t in self.heading.items()})
         object.__setattr__(self, "root", {str(v): _point(p, f"frame {f} root {v!r}")
                                           for v, p in self.root.items()})
         object.__setattr__(self, "provenance", {v: d for v, d in prov.items() if d})
@@ -155,6 +160,8 @@ class TraceKey:
         if self.confidence:
             d["confidence"] = {v: {k: list(c) for k, c in links.items()}
                                for v, links in self.confidence.items()}
+        if self.heading:
+            d["heading"] = dict(self.heading)
         return d
 
     @staticmethod
@@ -165,7 +172,8 @@ class TraceKey:
                         twist=d.get("twist", {}), root=d.get("root", {}),
                         provenance=d.get("provenance", {}),
                         connected=bool(d.get("connected", True)),
-                        confidence=d.get("confidence", {}))
+                        confidence=d.get("confidence", {}),
+                        heading=d.get("heading", {}))
 
     def content_key(self) -> bytes:
         """Stable bytes of every field: the engine keys this keyframe's recompute on it."""
@@ -185,6 +193,8 @@ class TraceKey:
                     _put(h, n)
                     h.update(np.ascontiguousarray(links[n]).tobytes())
             _put(h, repr(sorted(self.twist.items())))
+            if self.heading:
+                _put(h, "heading" + repr(sorted(self.heading.items())))
             for v in sorted(self.root):
                 _put(h, v)
                 h.update(np.ascontiguousarray(self.root[v]).tobytes())
@@ -349,6 +359,13 @@ def validate_key(key: TraceKey, views: Mapping[str, ViewInfo], skeleton: Skeleto
             problems.append(f"twist for unknown link {link!r}")
         elif not math.isfinite(t):
             problems.append(f"twist of {link!r} is not finite")
+    for link, t in key.heading.items():
+        if link not in skeleton:
+            problems.append(f"heading for unknown link {link!r}")
+        elif not math.isfinite(t):
+            problems.append(f"heading of {link!r} is not finite")
+        elif link in key.twist:
+            problems.append(f"{link!r} has both a twist and a heading; the heading wins")
     for view, p in key.root.items():
         info = views.get(view)
         if info is None:

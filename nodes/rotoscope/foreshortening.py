@@ -113,7 +113,8 @@ def correct_key(key: TraceKey, m: Rotation, views: Sequence[str] | None = None) 
             centre = next(iter(links.values()))[0] if links else np.zeros(2)
         segs[view] = {k: (s - centre) @ a_px.T + centre for k, s in links.items()}
     return TraceKey(frame=key.frame, segments=segs, twist=key.twist, root=key.root,
-                    provenance=key.provenance, connected=key.connected)
+                    provenance=key.provenance, connected=key.connected,
+                    heading=key.heading)
 
 
 def _key_rotation(key: int, params: dict) -> Rotation:

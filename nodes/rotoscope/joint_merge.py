@@ -129,7 +129,8 @@ def merge_key(skeleton: Skeleton, key: TraceKey, weighting: str = "length") -> T
     for view, r in key.root.items():  # a root mark in a view with no segments stays
         roots.setdefault(view, r)
     return TraceKey(frame=key.frame, segments=segs, twist=key.twist, root=roots,
-                    provenance=key.provenance, connected=key.connected)
+                    provenance=key.provenance, connected=key.connected,
+                    heading=key.heading)
 
 
 def merge_keys(skeleton: Skeleton, keys: Sequence[TraceKey], weighting: str = "length"

@@ -142,6 +142,7 @@ class Observations:
     twist: np.ndarray  # (K, L) hand-entered twist, degrees; NaN = link default
     root: np.ndarray  # (K, 3) traced root mark; NaN where none
     metric: bool
+    heading: np.ndarray | None = None  # (K, L) hand-entered world heading, deg; NaN = none
 
 
 def observations(plan: SolvePlan, segs: Sequence[Segments3D]) -> Observations:
@@ -168,7 +169,13 @@ def observations(plan: SolvePlan, segs: Sequence[Segments3D]) -> Observations:
     if len(units) > 1:
         raise ValueError(f"segments mix units {sorted(units)}")
     frames = np.array([s.frame for s in segs], dtype=np.int64)
-    return Observations(frames, starts, ends, valid, twist, root, units != {"px"})
+    heading = np.full((K, L), np.nan)
+    for k, s in enumerate(segs):
+        for name, h in getattr(s, "heading", {}).items():
+            c = col.get(name)
+            if c is not None:
+                heading[k, c] = h
+    return Observations(frames, starts, ends, valid, twist, root, units != {"px"}, heading)
 
 
 Overrides = Mapping[int, Mapping[str, Sequence[float]]]
@@ -231,6 +238,8 @@ def solve_observations(plan: SolvePlan, obs: Observations,
                 q, pos[:, 0] = _fit_root(sk, jp, obs, targets[:, c], q, ok, pos[:, 0])
             elif tip_mode and jp.extra:
                 q = _fit_attached(sk, i, jp, parent, d, obs, pos[:, i], q, ok)
+            if obs.heading is not None:
+                q = _apply_heading(sk, i, parent, q, ok, obs.heading[:, c])
         elif jp.kind == RIGID:
             cols = list(jp.attached)
             inv = Rotation.from_quat(np.repeat(world[:, p] if p >= 0 else quats[:, 0],
@@ -250,6 +259,23 @@ def solve_observations(plan: SolvePlan, obs: Observations,
             pos[:, 0] = root_positions(plan, obs, world[:, 0], rest_root)
     root = pos[:, 0] if tip_mode else _roots(plan, obs, world[:, 0])
     return Solution(quats, world, root, prov)
+
+
+def _apply_heading(sk: Skeleton, i: int, parent: Rotation, q: np.ndarray, ok: np.ndarray,
+                   heading: np.ndarray) -> np.ndarray:
+    """Turn link i about its own axis where a world heading was entered, so its front
+    faces that way (`nodes.anim.heading`); the link's direction is unchanged."""
+    rows = np.flatnonzero(ok & ~np.isnan(heading))
+    if not len(rows):
+        return q
+    from nodes.anim.heading import twist_for_heading
+
+    r = sk.tip_offsets[i] / np.linalg.norm(sk.tip_offsets[i])
+    delta, _ = twist_for_heading(parent[rows], q[rows], r, heading[rows])
+    q = q.copy()
+    q[rows] = (Rotation.from_quat(q[rows]) * Rotation.from_rotvec(
+        np.deg2rad(delta)[:, None] * r)).as_quat()
+    return q
 
 
 def _fit_attached(sk: Skeleton, i: int, jp: JointPlan, parent: Rotation, d: np.ndarray,

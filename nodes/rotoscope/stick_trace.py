@@ -34,7 +34,8 @@ def _with_key(trace: Trace, key: TraceKey) -> Trace:
 
 def _rebuild(key: TraceKey, **changes) -> TraceKey:
     kw = dict(frame=key.frame, segments=key.segments, twist=key.twist, root=key.root,
-              provenance=key.provenance, connected=key.connected, confidence=key.confidence)
+              provenance=key.provenance, connected=key.connected, confidence=key.confidence,
+              heading=key.heading)
     kw.update(changes)
     return TraceKey(**kw)
 

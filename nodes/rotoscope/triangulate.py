@@ -210,7 +210,8 @@ def triangulate_keys(rig: CameraRig, keys: Sequence[TraceKeyLike], links: Sequen
             reproj_px={links[li]: rp[k][li] for li in have},
             reproj_mm=None if rm is None else {links[li]: rm[k][li] for li in have},
             missing=missing, root=pts[k, L, 0].copy() if ok[k, L, 0] else None,
-            twist={n: float(t) for n, t in (key.twist or {}).items()}, origin=origin.copy()))
+            twist={n: float(t) for n, t in (key.twist or {}).items()}, origin=origin.copy(),
+            heading={n: float(t) for n, t in (getattr(key, "heading", None) or {}).items()}))
     return out
 
 
