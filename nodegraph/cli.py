@@ -12,6 +12,7 @@ from typing import Any
 
 from .errors import NodeGraphError
 from .graph import Graph
+from .outputs import check_out_dir
 from .progress import CliProgress
 from .registry import default_registry
 
@@ -42,6 +43,9 @@ def _parser(extra: list[str]) -> argparse.ArgumentParser:
     run.add_argument("--set", dest="sets", action="append", default=[], metavar="NODE.PARAM=VALUE",
                      help="override a parameter (repeatable)")
     run.add_argument("--out", type=Path, default=None, help="folder for written files (./out)")
+    run.add_argument("--allow-outside", action="store_true",
+                     help="let nodes write outside --out (absolute or '..' file names in the "
+                          "graph); off by default so a graph file cannot write anywhere")
     run.add_argument("--stats", action="store_true", help="print per-node stats as JSON")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=cmd_run)
@@ -119,10 +123,8 @@ def apply_sets(g: Graph, sets: list[str]) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     g = Graph.load(args.graph)
     apply_sets(g, args.sets)
-    if args.out is not None:
-        g.out_dir = args.out.resolve()
-    else:
-        g.out_dir = (Path.cwd() / "out").resolve()
+    g.out_dir = check_out_dir(args.out if args.out is not None else Path.cwd() / "out")
+    g.allow_outside = bool(args.allow_outside)
     bar = CliProgress(enabled=False if args.quiet else None)
     t0 = time.perf_counter()
     try:

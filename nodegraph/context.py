@@ -7,6 +7,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from .errors import Cancelled
+from .outputs import Outputs, Recognise, output_path
 
 ProgressFn = Callable[[str, int, int, str], None]  # (node id, done, total, message)
 
@@ -33,10 +34,12 @@ class CancelToken:
 
 class Context:
     def __init__(self, node_id: str, base_dir: Path, out_dir: Path,
-                 progress: ProgressFn | None = None, cancel: CancelToken | None = None):
+                 progress: ProgressFn | None = None, cancel: CancelToken | None = None,
+                 allow_outside: bool = False):
         self.node_id = node_id
         self.base_dir = base_dir
         self.out_dir = out_dir
+        self.allow_outside = allow_outside
         self._progress = progress
         self._cancel = cancel
         self.warnings: list[str] = []
@@ -58,6 +61,16 @@ class Context:
     def resolve(self, path: str | Path) -> Path:
         """A path from a param, relative to the graph file's folder."""
         return resolve_path(self.base_dir, path)
+
+    def outputs(self, overwrite: bool = False, recognise: Recognise | None = None) -> Outputs:
+        """This node's files for this evaluation (the one write path: see `outputs.py`)."""
+        return Outputs(self.out_dir, self.node_id, overwrite, self.allow_outside, recognise,
+                       self.report)
+
+    def output_path(self, filename: str, ext: str,
+                    suffixes: tuple[str, ...] | None = None) -> Path:
+        return output_path(self.out_dir, self.node_id, filename, ext, suffixes,
+                           self.allow_outside)
 
     def check_cancelled(self) -> None:
         if self._cancel is not None and self._cancel.cancelled:

@@ -55,11 +55,16 @@ def parse_document(text: str | bytes, source: str = "graph") -> dict[str, Any]:
     if len(text) > MAX_BYTES:
         raise GraphFormatError(f"{source}: larger than {MAX_BYTES // 2**20} MiB")
     try:
-        doc = json.loads(text, parse_constant=_reject_constant)
+        doc = json.loads(text, parse_constant=_reject_constant, parse_float=_float,
+                         parse_int=_int, object_pairs_hook=_object)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise GraphFormatError(f"{source}: not valid JSON ({exc})") from None
     except RecursionError:
         raise GraphFormatError(f"{source}: nested too deeply") from None
+    try:
+        check_values(doc)
+    except GraphFormatError as exc:
+        raise GraphFormatError(f"{source}: {exc}{_line_hint(text, exc)}") from None
     if not isinstance(doc, dict):
         raise GraphFormatError(f"{source}: a graph document is a JSON object")
     if doc.get("format") != FORMAT:
@@ -71,10 +76,111 @@ def _reject_constant(name: str) -> Any:
     raise GraphFormatError(f"{name} is not allowed in a graph document")
 
 
+# --- values that cannot round-trip -----------------------------------------------------
+# The JSON parser hands these back as markers; `check_values` then names where they are
+# (the parser's hooks cannot know). A document that loads must save and load again equal.
+
+MAX_INT_DIGITS = 64  # beyond any machine integer or hash; Python refuses 4,300 anyway
+
+
+class _Bad(str):
+    """A number token that cannot be kept: non-finite float, giant integer."""
+
+    why = ""
+
+
+class _Object(dict):
+    duplicates: tuple[str, ...] = ()
+
+
+def _float(token: str) -> Any:
+    x = float(token)
+    if math.isfinite(x):
+        return x
+    bad = _Bad(token)
+    bad.why = "is not a finite number (it would be saved as Infinity, which JSON has not)"
+    return bad
+
+
+def _int(token: str) -> Any:
+    if len(token.lstrip("-")) <= MAX_INT_DIGITS:
+        return int(token)
+    bad = _Bad(token[:20] + "…")
+    bad.why = f"is an integer of {len(token.lstrip('-'))} digits (at most {MAX_INT_DIGITS})"
+    return bad
+
+
+def _object(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    d = _Object(pairs)
+    if len(d) != len(pairs):
+        seen: set[str] = set()
+        d.duplicates = tuple(k for k, _ in pairs if k in seen or seen.add(k))  # type: ignore
+    return d
+
+
+def check_values(v: Any, where: str = "") -> None:
+    """GraphFormatError naming the place of anything a save could not write back the same:
+    non-finite numbers, giant integers, a key given twice (a node id twice), lone
+    surrogates in text, values that are not JSON."""
+    at = where or "document"
+    if isinstance(v, _Bad):
+        raise GraphFormatError(f"{at}: {str(v)!r} {v.why}")
+    if isinstance(v, str):
+        _check_text(v, at)
+    elif isinstance(v, float):
+        if not math.isfinite(v):
+            raise GraphFormatError(f"{at}: {v!r} is not a finite number")
+    elif isinstance(v, int) and not isinstance(v, bool):
+        if abs(v) >= 10 ** MAX_INT_DIGITS:
+            raise GraphFormatError(f"{at}: an integer of more than {MAX_INT_DIGITS} digits")
+    elif isinstance(v, dict):
+        dups = getattr(v, "duplicates", ())
+        if dups:
+            what = "node id" if where == "nodes" else "key"
+            raise GraphFormatError(f"{at}: {what} {dups[0]!r} appears more than once (a "
+                                   "save would silently keep only the last)")
+        for k, x in v.items():
+            if not isinstance(k, str):
+                raise GraphFormatError(f"{at}: key {k!r} is not text")
+            _check_text(k, at)
+            check_values(x, f"{where}.{k}" if where else k)
+    elif isinstance(v, (list, tuple)):
+        for i, x in enumerate(v):
+            check_values(x, f"{at}[{i}]")
+    elif v is not None and not isinstance(v, bool):
+        raise GraphFormatError(f"{at}: {type(v).__name__} is not a JSON value")
+
+
+def _check_text(s: str, at: str) -> None:
+    try:
+        s.encode("utf-8")
+    except UnicodeEncodeError:
+        raise GraphFormatError(f"{at}: text holds a lone UTF-16 surrogate (\\ud800-"
+                               "\\udfff), which a UTF-8 file cannot hold") from None
+
+
+def _line_hint(text: str | bytes, exc: GraphFormatError) -> str:
+    """', line N' where the offending token first appears (best effort)."""
+    import re
+
+    m = re.search(r"'(.+?)'", str(exc))
+    if m is None:
+        return ""
+    raw = text.decode("utf-8", "replace") if isinstance(text, bytes) else text
+    token = m.group(1).rstrip("…")
+    if "appears more than once" in str(exc):
+        hits = [h.start() for h in re.finditer(re.escape(json.dumps(token)) + r"\s*:", raw)]
+        at = hits[1] if len(hits) > 1 else -1
+    else:
+        at = raw.find(token)
+    return f" (line {raw.count(chr(10), 0, at) + 1})" if at >= 0 else ""
+
+
 def graph_from_document(doc: Any, base_dir: str | Path | None = None,
                         registry: Registry | None = None) -> Graph:
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise GraphFormatError(f"not a {FORMAT} document")
+    check_values(doc)
     doc = migrate(dict(doc))
     g = Graph(registry, base_dir)
     doc = g.registry.upgrade(doc)  # the packs' own renames and splits of node types
@@ -194,11 +300,16 @@ def graph_to_document(g: Graph) -> dict[str, Any]:
 
 
 def _num(x: float) -> float | int:
-    return int(x) if float(x).is_integer() else x
+    # integral positions are written as integers, but only where a float holds them exactly
+    return int(x) if float(x).is_integer() and abs(x) < 2**53 else x
 
 
 def document_text(g: Graph) -> str:
-    return json.dumps(graph_to_document(g), indent=2, ensure_ascii=False) + "\n"
+    """The document as JSON text; GraphFormatError naming the place of a value JSON
+    cannot hold (NaN, infinity…), before anything is written."""
+    doc = graph_to_document(g)
+    check_values(doc)
+    return json.dumps(doc, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 
 def save_graph(g: Graph, path: Path | None) -> Path:

@@ -6,6 +6,7 @@ recompute there. Keyed nodes (LOCAL / window) keep one cache entry per key."""
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import time
 import traceback
@@ -16,8 +17,10 @@ from typing import TYPE_CHECKING, Any
 from .context import CancelToken, Context, ProgressFn, resolve_path
 from .declare import NodeType
 from .errors import Cancelled, EvaluationError, NodeError, NodeFailure
+from .fileio import file_identity
 from .hashing import safe_hash, value_hash
 from .keyed import Keyed
+from .outputs import run_lock
 
 if TYPE_CHECKING:
     from .graph import Graph, NodeInstance
@@ -34,6 +37,7 @@ class NodeState:
     failure: NodeFailure | None = None
     warnings: list[str] = field(default_factory=list)
     fingerprint: Any = None
+    written: tuple = ()  # identities of the files a writer's `files` outputs list
     # keyed nodes
     global_key: bytes | None = None
     key_sigs: dict[int, bytes] = field(default_factory=dict)
@@ -156,12 +160,14 @@ class Evaluator:
         else:
             order = self.g.topological()
         total = len(order)
-        for i, nid in enumerate(order):
-            if cancel is not None and cancel.cancelled:
-                raise Cancelled(f"cancelled before {nid}")
-            if progress is not None:
-                progress("", i, total, nid)
-            self._run(nid, progress, cancel)
+        lock = run_lock(self.g.out_dir) if self._writers(order) else contextlib.nullcontext()
+        with lock:
+            for i, nid in enumerate(order):
+                if cancel is not None and cancel.cancelled:
+                    raise Cancelled(f"cancelled before {nid}")
+                if progress is not None:
+                    progress("", i, total, nid)
+                self._run(nid, progress, cancel)
         if progress is not None:
             progress("", total, total, "")
         if raise_errors:
@@ -172,6 +178,14 @@ class Evaluator:
             return {n: self.outputs(n) for n in order}
         values = [self._lookup(t) for t in targets]
         return values[0] if len(values) == 1 else dict(zip(targets, values, strict=True))
+
+    def _writers(self, order: list[str]) -> bool:
+        """Whether any of these nodes writes files (then the run holds the output folder)."""
+        for nid in order:
+            node = self.g.nodes[nid]
+            if node.type is not None and not node.mute and node.type.writes(node.params):
+                return True
+        return False
 
     def _root_failures(self, nodes: list[str]) -> list[NodeFailure]:
         """The failures behind `nodes`: the failing ancestor first, then who it stopped."""
@@ -210,6 +224,10 @@ class Evaluator:
                 fp = ("fingerprint-error", str(exc))
             if fp != st.fingerprint:
                 st.fingerprint, st.dirty = fp, True
+        if st.written and _identities(st.written) != st.written:
+            st.dirty, st.key = True, None  # a file it wrote was deleted or changed: write again
+        elif st.failure is not None and st.failure.upstream is None and nt.writes(params):
+            st.dirty = True  # a refused write is retried: the user may have moved the file
         if not st.dirty and (st.outputs is not None or st.failure is not None):
             st.hits += 1
             return
@@ -237,7 +255,8 @@ class Evaluator:
                 st.hits += 1
                 self._accept(st, nid, key, dict(outs), dict(hashes), [])
                 return
-        ctx = Context(nid, self.g.base_dir, self.g.out_dir, progress, cancel)
+        ctx = Context(nid, self.g.base_dir, self.g.out_dir, progress, cancel,
+                      self.g.allow_outside)
         t0 = time.perf_counter()
         try:
             if node.mute:
@@ -264,6 +283,8 @@ class Evaluator:
         if store is not None and not (node.mute or node.bypass):
             store.put(nid, nt.name, key, outs, hashes)
         self._accept(st, nid, key, outs, hashes, ctx.warnings)
+        if writes:
+            st.written = _identities(_written_paths(nt, outs))
 
     def _accept(self, st: NodeState, nid: str, key: bytes, outs: dict[str, Any],
                 hashes: dict[str, bytes], warnings: list[str]) -> None:
@@ -277,6 +298,7 @@ class Evaluator:
     def _fail(self, st: NodeState, nid: str, message: str, tb: str = "",
               upstream: str | None = None) -> None:
         st.failure = NodeFailure(nid, message, tb, upstream)
+        st.written = ()
         st.outputs, st.out_hashes, st.key, st.dirty = None, {}, None, False
         st.global_key, st.key_sigs, st.key_outs, st.key_out_hashes = None, {}, {}, {}
         for succ in self.g.dag.successors(nid):
@@ -491,3 +513,17 @@ def _combine(*parts: bytes) -> bytes:
         h.update(p)
     return h.digest()
 
+
+
+def _written_paths(nt: NodeType, outs: Mapping[str, Any]) -> tuple:
+    paths: list[str] = []
+    for o in nt.outputs:
+        if o.type == "files" and isinstance(outs.get(o.name), (list, tuple)):
+            paths += [str(p) for p in outs[o.name]]
+    return tuple(paths)
+
+
+def _identities(paths: tuple) -> tuple:
+    """(path, size, mtime) of each file; compared with what was written to notice a file
+    deleted or edited since, per node (two nodes with the same params are two writers)."""
+    return tuple(file_identity(p[0] if isinstance(p, tuple) else p) for p in paths)

@@ -1,13 +1,44 @@
-"""Atomic file writes and file identity: the engine's only contact with the disk."""
+"""Atomic file writes, orphan temp files and file identity: the engine's contact with disk.
+
+Every temp file is named `.<target name>.rg<pid>-<host>-<random><suffix>` beside its
+target, so a later run can tell a temp file left by a killed process (same host, process
+gone) from one another process is still writing, and remove only the first kind."""
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
+import re
+import socket
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
+
+_HOST = hashlib.blake2b(socket.gethostname().encode(), digest_size=4).hexdigest()
+_TEMP = re.compile(r"^\..+\.rg(\d+)-([0-9a-f]{8})-[A-Za-z0-9_]+(\.[A-Za-z0-9]+)?$")
+STALE_SECONDS = 24 * 3600  # another host's temp file this old is an orphan too
+
+
+def _temp_prefix(path: Path) -> str:
+    return f".{path.name}.rg{os.getpid()}-{_HOST}-"
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _usual_mode(fd_or_path: int | str) -> None:
+    """mkstemp makes 0600; a written file gets the mode the umask gives (render farms)."""
+    mode = 0o666 & ~_umask()
+    if isinstance(fd_or_path, int):
+        os.fchmod(fd_or_path, mode)
+    else:
+        os.chmod(fd_or_path, mode)
 
 
 @contextlib.contextmanager
@@ -19,14 +50,14 @@ def atomic_open(path: str | os.PathLike, mode: str = "w",
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     binary = "b" in mode
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(path), suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb" if binary else "w", encoding=None if binary else encoding,
                        newline=None if binary else "\n") as fh:
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a saved file gets the usual mode
+            _usual_mode(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
@@ -34,17 +65,88 @@ def atomic_open(path: str | os.PathLike, mode: str = "w",
         raise
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def atomic_write(path: str | os.PathLike, data: str | bytes) -> Path:
     """Write all of `data` atomically; returns the path."""
     with atomic_open(path, "wb" if isinstance(data, bytes) else "w") as fh:
         fh.write(data)
     return Path(path)
+
+
+def temp_beside(path: Path) -> Path:
+    """An empty temp file beside `path` with the same suffix (OpenCV and matplotlib pick
+    the format from it), mode from the umask. The caller renames or removes it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(path), suffix=path.suffix or ".tmp",
+                               dir=path.parent)
+    try:
+        _usual_mode(fd)
+    finally:
+        os.close(fd)
+    return Path(tmp)
+
+
+def fsync_file(path: Path) -> None:
+    with open(path, "rb+") as fh:
+        os.fsync(fh.fileno())
+
+
+@contextlib.contextmanager
+def atomic_target(path: str | os.PathLike) -> Iterator[Path]:
+    """A temp path beside `path` for writers that want a file name; renamed over `path`
+    when the body succeeds, removed when it fails."""
+    path = Path(path)
+    tmp = temp_beside(path)
+    try:
+        yield tmp
+        fsync_file(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def is_orphan_temp(path: Path, now: float | None = None) -> bool:
+    """A temp file of ours whose writer is gone (this host) or that is stale (any host)."""
+    m = _TEMP.match(path.name)
+    if m is None:
+        return False
+    pid, host = int(m.group(1)), m.group(2)
+    if host == _HOST and pid != os.getpid():
+        return not _alive(pid)
+    try:
+        age = (now or time.time()) - path.stat().st_mtime
+    except OSError:
+        return False
+    return host != _HOST and age > STALE_SECONDS
+
+
+def clean_orphan_temps(folder: str | os.PathLike, recursive: bool = True) -> list[Path]:
+    """Remove the temp files killed writers left in `folder`; returns what was removed."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    removed = []
+    walk = os.walk(folder) if recursive else [(str(folder), [], os.listdir(folder))]
+    now = time.time()
+    for root, _dirs, names in walk:
+        for name in names:
+            p = Path(root) / name
+            if name.startswith(".") and is_orphan_temp(p, now):
+                with contextlib.suppress(OSError):
+                    p.unlink()
+                    removed.append(p)
+    return removed
 
 
 def file_identity(path: str | os.PathLike) -> tuple[str, int, int] | None:

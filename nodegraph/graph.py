@@ -26,7 +26,8 @@ class ResultStore(Protocol):
             hashes: dict[str, bytes]) -> None: ...
 
 
-_ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
+# \Z, not $: "$" also matches before a trailing newline, and ids become file names.
+_ID = re.compile(r"[A-Za-z_][A-Za-z0-9_\-]{0,127}\Z")
 
 
 @dataclass
@@ -58,6 +59,9 @@ class Graph:
         self.registry = registry if registry is not None else default_registry()
         self.base_dir = Path(base_dir) if base_dir else Path.cwd()
         self._out_dir = Path("out")
+        # Whether nodes may write outside out_dir (absolute / `..` names): only the person
+        # running the graph can say so (`rotograph run --allow-outside`), never the file.
+        self.allow_outside = False
         self.path: Path | None = None
         self.meta: dict[str, Any] = {}
         self.extra: dict[str, Any] = {}  # unknown top-level document fields, written back

@@ -103,12 +103,13 @@ def test_refuses_a_file_it_never_wrote(graph, tmp_path):
 def test_deleted_output_is_written_again(graph, tmp_path):
     nid = _export(graph, "output.export_gltf", format="gltf")
     files = graph.evaluate(f"{nid}.files")
-    assert [Path(f).suffix for f in files] == [".gltf", ".bin"]
+    assert sorted(Path(f).suffix for f in files) == [".bin", ".gltf"]  # the .bin lands first
     graph.evaluate()
     assert graph.stats[nid]["evals"] == 1  # nothing changed: not written again
-    Path(files[1]).unlink()
+    bin_file = next(f for f in files if f.endswith(".bin"))
+    Path(bin_file).unlink()
     graph.evaluate()
-    assert Path(files[1]).exists() and graph.stats[nid]["evals"] == 2
+    assert Path(bin_file).exists() and graph.stats[nid]["evals"] == 2
     graph.evaluate()
     assert graph.stats[nid]["evals"] == 2
 
@@ -116,7 +117,10 @@ def test_deleted_output_is_written_again(graph, tmp_path):
 def test_output_path_rules(tmp_path):
     assert common.output_path(tmp_path, "n1", "", ".bvh") == (tmp_path / "n1.bvh").resolve()
     assert common.output_path(tmp_path, "n1", "sub/a", ".csv") == (tmp_path / "sub/a.csv").resolve()
-    assert common.output_path(tmp_path, "n1", "/abs/x.bvh", ".bvh") == Path("/abs/x.bvh")
+    with pytest.raises(NodeError, match="--allow-outside"):
+        common.output_path(tmp_path, "n1", "/abs/x.bvh", ".bvh")
+    assert common.output_path(tmp_path, "n1", "/abs/x.bvh", ".bvh",
+                              allow_outside=True) == Path("/abs/x.bvh")
     with pytest.raises(NodeError, match="leaves the output folder"):
         common.output_path(tmp_path, "n1", "../escape.bvh", ".bvh")
 

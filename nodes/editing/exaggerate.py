@@ -92,15 +92,16 @@ def _compute(ctx: Context, inputs: dict, params: dict) -> dict:
                               params["include_root"])
     except (ValueError, TypeError) as exc:
         raise NodeError(str(exc)) from None
-    files = []
+    files: list[str] = []
     if params["plot"]:
         from .curve_plots import plot_channels
 
         mask = channel_mask(clip, params["axis"], params["joints"])
-        files.append(str(plot_channels(clip, out, mask,
-                                       ctx.out_dir / f"{ctx.node_id}_exaggerate.png",
-                                       title=f"exaggerate x{params['factor']:g} "
-                                             f"about {params['centre']}")))
+        with ctx.outputs() as written:
+            plot_channels(clip, out, mask,
+                          written.temp(written.path(f"{ctx.node_id}_exaggerate", ".png")),
+                          title=f"exaggerate x{params['factor']:g} about {params['centre']}")
+        files = written.files
     return {"clip": out, "files": files}
 
 

@@ -169,12 +169,14 @@ def _compute(ctx: Context, inputs: dict, params: dict) -> dict:
                              params["include_root"], params["min_loss"])
     except ValueError as exc:
         raise NodeError(str(exc)) from None
-    files = []
+    files: list[str] = []
     if params["plot"]:
         from .curve_plots import plot_fine_tune
 
-        files.append(str(plot_fine_tune(res, inputs["clip"], inputs["timing"],
-                                        ctx.out_dir / f"{ctx.node_id}_fine_tune.png")))
+        with ctx.outputs() as written:
+            plot_fine_tune(res, inputs["clip"], inputs["timing"],
+                           written.temp(written.path(f"{ctx.node_id}_fine_tune", ".png")))
+        files = written.files
     return {"clip": res.clip, "report": res.report, "files": files}
 
 

@@ -409,12 +409,14 @@ def plot_footprints(prints: Footprints, filename: str | FsPath, path: Any = None
     import matplotlib.pyplot as plt
 
     fig = footprint_figure(prints, path, clip)
+    from nodegraph.fileio import atomic_open
+
     out = FsPath(filename)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp.png")
-    fig.savefig(tmp)  # written beside the target, then moved over it in one step
-    plt.close(fig)
-    tmp.replace(out)
+    try:
+        with atomic_open(out, "wb") as fh:  # a failed render leaves the old picture
+            fig.savefig(fh, format="png")
+    finally:
+        plt.close(fig)
     return out
 
 
@@ -450,10 +452,12 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
                                      keyframes=_keyframes(params, clip.n_frames), path=path)
     except ValueError as e:
         raise NodeError(str(e)) from None
-    files = []
+    files: list[str] = []
     if params["png"]:
-        name = params["png"] if params["png"].endswith(".png") else params["png"] + ".png"
-        files.append(str(plot_footprints(prints, ctx.out_dir / name, path, out)))
+        with ctx.outputs(params["overwrite"]) as written:
+            target = written.path(params["png"], ".png", (".png",))
+            plot_footprints(prints, written.temp(target), path, out)
+        files = written.files
     if prints.penetrations:
         ctx.warn(f"{len(prints.penetrations)} floor penetration(s), first at "
                  f"{prints.penetrations[0].time:.3f} s")
@@ -489,6 +493,8 @@ FOOTPRINTS = NodeType(
         Param("feet", "str", "LeftFoot,RightFoot", doc="foot joints, comma-separated"),
         Param("fix", "bool", False, doc="lock planted feet by moving the root"),
         Param("png", "str", "", doc="file name of a top-down plot in the output folder"),
+        Param("overwrite", "bool", False,
+              doc="replace a PNG that rotograph did not write (or that was edited)"),
     ),
     compute=_compute, writes_files=lambda p: bool(p["png"]),
     bypass={"clip": "clip"},

@@ -138,11 +138,13 @@ def _compute(ctx: Context, inputs: dict, params: dict) -> dict:
     except ValueError as exc:
         raise NodeError(str(exc)) from None
     out = retime_clip(clip, curve)
-    files = []
+    files: list[str] = []
     if params["plot"]:
         from .curve_plots import plot_timing_curve
 
-        files.append(str(plot_timing_curve(curve, ctx.out_dir / f"{ctx.node_id}_timing.png")))
+        with ctx.outputs() as written:
+            plot_timing_curve(curve, written.temp(written.path(f"{ctx.node_id}_timing", ".png")))
+        files = written.files
     return {"clip": out, "timing": curve, "report": curve.describe(), "files": files}
 
 

@@ -1,32 +1,25 @@
-"""What every export node shares: where files go, whose files may be overwritten, atomic
-writes with a record of what was written.
+"""What every export node shares: its declaration (clip in, files out, filename and
+overwrite params) and how rotograph recognises its own files without a manifest.
 
-Ownership: each folder we write into holds a manifest `.rotograph-outputs.json`
-(`{"format": "rotograph.outputs", "version": 1, "files": {name: {"size", "blake2b",
-"node", "written"}}}`). An existing file may be replaced only when the manifest says we
-wrote exactly these bytes (or the file carries our signature: a glTF whose
-asset.generator is "rotograph", a POV-Ray file whose first line is our header comment);
-anything else needs the node's `overwrite` param. A file we wrote and the user then
-edited counts as theirs.
-"""
+Where files go, whose files may be replaced and how they land is the engine's one write
+path (`nodegraph/outputs.py`, reached as `ctx.outputs(...)`); the engine also notices a
+written file deleted or edited since and runs the writer again (per node)."""
 
 from __future__ import annotations
 
-import contextlib
-import hashlib
 import json
-import os
-import tempfile
-import time
-from collections.abc import Callable, Iterator, Mapping
+import struct
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from nodegraph import NodeError, Param, file_identity
-from nodegraph.fileio import atomic_write
+from nodegraph import Context, Input, NodeError, NodeType, Output, Param
+from nodegraph.outputs import MANIFEST, output_path, read_manifest, write_files
+from nodegraph.outputs import written_by_us as _written_by_us
 
-MANIFEST = ".rotograph-outputs.json"
-MANIFEST_FORMAT, MANIFEST_VERSION = "rotograph.outputs", 1
+__all__ = ["MANIFEST", "OVERWRITE_PARAM", "SIGNATURE", "export_node", "filename_param",
+           "has_signature", "output_path", "read_manifest", "write_files", "written_by_us"]
+
 SIGNATURE = "rotograph"  # appears in the first line / generator field of our own files
 
 OVERWRITE_PARAM = Param("overwrite", "bool", False,
@@ -36,60 +29,16 @@ OVERWRITE_PARAM = Param("overwrite", "bool", False,
 def filename_param(default: str = "", doc: str = "") -> Param:
     return Param("filename", "str", default, widget="file",
                  doc=doc or "file name under the output folder (--out); empty = <node id>; "
-                            "an absolute path is used as it is")
+                            "a name outside it needs `rotograph run --allow-outside`")
 
 
-# --- where ---------------------------------------------------------------------------
-
-def output_path(out_dir: str | Path, node_id: str, filename: str, ext: str) -> Path:
-    """The file a node writes: `filename` under `out_dir` (default `<node id><ext>`).
-
-    A relative name may not climb out of `out_dir`; an absolute one is the user's choice.
-    A name without a suffix gets `ext`."""
-    name = (filename or "").strip() or f"{node_id}{ext}"
-    p = Path(name).expanduser()
-    if not p.suffix:
-        p = p.with_name(p.name + ext)
-    if p.is_absolute():
-        return p
-    base = Path(out_dir).resolve()
-    full = (base / p).resolve()
-    if base != full and base not in full.parents:
-        raise NodeError(f"output {name!r} leaves the output folder {base}")
-    return full
-
-
-def ctx_output_path(ctx: Any, filename: str, ext: str) -> Path:
-    return output_path(ctx.out_dir, ctx.node_id, filename, ext)
-
-
-# --- whose ---------------------------------------------------------------------------
-
-def _digest(path: Path) -> str:
-    h = hashlib.blake2b(digest_size=16)
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def read_manifest(folder: Path) -> dict[str, dict[str, Any]]:
-    try:
-        doc = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return {}
-    if not isinstance(doc, dict) or doc.get("format") != MANIFEST_FORMAT \
-            or not isinstance(doc.get("version"), int) or doc["version"] > MANIFEST_VERSION:
-        return {}  # unknown or newer: trust nothing in it
-    files = doc.get("files")
-    return files if isinstance(files, dict) else {}
-
+# --- our own files -------------------------------------------------------------------
 
 def _gltf_generator(path: Path) -> str | None:
     """asset.generator of a .gltf or .glb file, None when it cannot be read."""
-    import struct
-
     try:
+        if path.stat().st_size > 256 * 2**20:
+            return None
         raw = path.read_bytes()
         if path.suffix.lower() == ".glb":
             if raw[:4] != b"glTF" or len(raw) < 20:
@@ -102,7 +51,9 @@ def _gltf_generator(path: Path) -> str | None:
         return None
 
 
-def _has_signature(path: Path) -> bool:
+def has_signature(path: Path) -> bool:
+    """A glTF whose asset.generator is "rotograph", a POV-Ray file whose first line is our
+    header comment: ours even where no manifest says so."""
     suffix = path.suffix.lower()
     if suffix in (".glb", ".gltf"):
         return _gltf_generator(path) == SIGNATURE
@@ -119,125 +70,33 @@ def _has_signature(path: Path) -> bool:
 
 def written_by_us(path: str | Path) -> bool:
     """True when `path` does not exist or holds bytes rotograph wrote."""
-    path = Path(path)
-    if not path.exists():
-        return True
-    entry = read_manifest(path.parent).get(path.name)
-    if isinstance(entry, dict):
-        try:
-            if entry.get("size") == path.stat().st_size and entry.get("blake2b") == _digest(path):
-                return True
-        except OSError:
-            return False
-        return False  # we wrote it once, the user changed it since: theirs now
-    return _has_signature(path)
+    return _written_by_us(path, has_signature)
 
 
-def guard_overwrite(paths: list[Path], overwrite: bool) -> None:
-    """Refuse (NodeError) before anything is written if any path is someone else's."""
-    if overwrite:
-        return
-    foreign = [str(p) for p in paths if not written_by_us(p)]
-    if foreign:
-        raise NodeError("refusing to overwrite file(s) rotograph did not write: "
-                        + ", ".join(foreign) + " (set overwrite to replace them)")
+# --- the export node -----------------------------------------------------------------
+
+Render = Callable[[Any, Path, Mapping[str, Any]], Mapping[Path, bytes | str]]
 
 
-@contextlib.contextmanager
-def _locked(folder: Path) -> Iterator[None]:
-    try:
-        import fcntl
-    except ImportError:  # no flock (Windows): writers in one folder are rare there
-        yield
-        return
-    with open(folder / (MANIFEST + ".lock"), "a+") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
+def export_node(name: str, doc: str, render: Render, ext: str | Callable[[Mapping], str],
+                suffixes: tuple[str, ...], files_doc: str,
+                params: tuple[Param, ...] = ()) -> NodeType:
+    """An `output.*` node: clip in, `files` out; `render(clip, path, params)` gives
+    {path: bytes or text} for the chosen file (nothing touches the disk there), and the
+    files land through the one write path, all or none."""
 
+    def compute(ctx: Context, inputs: dict[str, Any], p: dict[str, Any]) -> dict[str, Any]:
+        clip = inputs["clip"]
+        if clip is None:
+            raise NodeError("no clip to export")
+        with ctx.outputs(p["overwrite"], has_signature) as out:
+            path = out.path(p["filename"], ext(p) if callable(ext) else ext, suffixes)
+            ctx.report(0, 1, "formatting")
+            out.put_many(render(clip, path, p))
+        return {"files": out.files}
 
-def record_written(paths: list[Path], node_id: str) -> None:
-    """Add the files to their folders' manifests (after they were written)."""
-    by_folder: dict[Path, list[Path]] = {}
-    for p in paths:
-        by_folder.setdefault(p.parent, []).append(p)
-    stamp = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-    for folder, ps in by_folder.items():
-        with _locked(folder):
-            files = read_manifest(folder)
-            for p in ps:
-                files[p.name] = {"size": p.stat().st_size, "blake2b": _digest(p),
-                                 "node": node_id, "written": stamp}
-            doc = {"format": MANIFEST_FORMAT, "version": MANIFEST_VERSION, "files": files}
-            atomic_write(folder / MANIFEST, json.dumps(doc, indent=1, sort_keys=True) + "\n")
-
-
-# --- writing -------------------------------------------------------------------------
-
-def write_files(files: Mapping[Path, bytes | str], node_id: str, overwrite: bool = False,
-                report: Callable[[int, int, str], None] | None = None) -> list[str]:
-    """Check ownership of every target, then write each atomically and record it.
-
-    Returns the written paths as strings (a node's `files` output)."""
-    paths = [Path(p) for p in files]
-    guard_overwrite(paths, overwrite)
-    for k, p in enumerate(paths):
-        if report:
-            report(k, len(paths), f"writing {p.name}")
-        atomic_write(p, files[p])
-    record_written(paths, node_id)
-    if report:
-        report(len(paths), len(paths), "written")
-    return [str(p) for p in paths]
-
-
-@contextlib.contextmanager
-def atomic_target(path: Path) -> Iterator[Path]:
-    """A temp path beside `path` (same suffix, so tools like OpenCV pick the format) for
-    writers that want a file name; renamed over `path` when the body succeeds."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
-# --- caching -------------------------------------------------------------------------
-
-# The engine re-checks a node's fingerprint on every evaluation, but the fingerprint sees
-# only params, not ctx.out_dir. So each export remembers the identities of the files it
-# last wrote for a param set; its fingerprint is a generation number that goes up when
-# those files were deleted or changed since, so the node writes them again (once).
-_LAST_WRITTEN: dict[str, tuple[int, tuple]] = {}
-
-
-def _params_key(type_name: str, params: Mapping[str, Any]) -> str:
-    return type_name + json.dumps(dict(params), sort_keys=True, default=str)
-
-
-def remember_written(type_name: str, params: Mapping[str, Any], paths: list[str]) -> None:
-    key = _params_key(type_name, params)
-    gen = _LAST_WRITTEN.get(key, (0, ()))[0]
-    _LAST_WRITTEN[key] = (gen, tuple(file_identity(p) for p in paths))
-
-
-def written_fingerprint(type_name: str) -> Callable[[Mapping[str, Any]], Any]:
-    def fingerprint(params: Mapping[str, Any]) -> Any:
-        key = _params_key(type_name, params)
-        gen, idents = _LAST_WRITTEN.get(key, (0, ()))
-        now = tuple(file_identity(i[0]) for i in idents if i)
-        if now != idents:
-            gen += 1
-            _LAST_WRITTEN[key] = (gen, now)
-        return gen
-
-    return fingerprint
+    return NodeType(
+        name=name, category="output", doc=doc,
+        inputs=(Input("clip", "clip", doc="motion to write"),),
+        outputs=(Output("files", "files", doc=files_doc),),
+        params=(filename_param(), *params, OVERWRITE_PARAM), compute=compute)

@@ -12,24 +12,17 @@ from __future__ import annotations
 
 import csv
 import io
+from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from nodegraph import Context, Input, NodeError, NodeType, Output, Param
+from nodegraph import Param
 from nodes.anim import Clip
 from nodes.anim.bvh import unit_scale
 
-from .common import (
-    OVERWRITE_PARAM,
-    ctx_output_path,
-    filename_param,
-    remember_written,
-    write_files,
-    written_fingerprint,
-)
-
-NAME = "output.export_csv"
+from .common import export_node
 
 
 def channel_header(clip: Clip) -> list[str]:
@@ -69,11 +62,7 @@ def csv_text(header: list[str], values: np.ndarray) -> str:
     return buf.getvalue()
 
 
-def _compute(ctx: Context, inputs: dict[str, Any], params: dict[str, Any]) -> dict[str, Any]:
-    clip = inputs["clip"]
-    if clip is None:
-        raise NodeError("no clip to export")
-    path = ctx_output_path(ctx, params["filename"], ".csv")
+def _tables(clip: Clip, path: Path, params: Mapping[str, Any]) -> dict[Path, str]:
     files = {}
     if params["table"] in ("channels", "both"):
         files[path] = csv_text(*channels_table(clip, params["unit"]))
@@ -81,21 +70,16 @@ def _compute(ctx: Context, inputs: dict[str, Any], params: dict[str, Any]) -> di
         target = path if params["table"] == "positions" else \
             path.with_name(f"{path.stem}_positions{path.suffix}")
         files[target] = csv_text(*positions_table(clip, params["unit"]))
-    written = write_files(files, ctx.node_id, params["overwrite"], ctx.report)
-    remember_written(NAME, params, written)
-    return {"files": written}
+    return files
 
 
-EXPORT_CSV = NodeType(
-    name=NAME, category="output",
+EXPORT_CSV = export_node(
+    "output.export_csv",
     doc="Write motion as CSV with a header row: the channels per frame (root position and "
         "each joint's Euler channels) and/or world joint positions.",
-    inputs=(Input("clip", "clip", doc="motion to write"),),
-    outputs=(Output("files", "files", doc="written .csv paths"),),
-    params=(filename_param(),
-            Param("table", "choice", "channels", choices=("channels", "positions", "both"),
+    render=_tables, ext=".csv", suffixes=(".csv",), files_doc="written .csv paths",
+    params=(Param("table", "choice", "channels", choices=("channels", "positions", "both"),
                   doc="both: <name>.csv and <name>_positions.csv"),
-            Param("unit", "choice", "m", choices=("m", "cm")), OVERWRITE_PARAM),
-    compute=_compute, fingerprint=written_fingerprint(NAME))
+            Param("unit", "choice", "m", choices=("m", "cm"))))
 
 NODE_TYPES = [EXPORT_CSV]

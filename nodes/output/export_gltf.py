@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -227,46 +228,27 @@ def write_gltf(clip: Clip, path: str | Path, name: str | None = None,
 
 # --- node ------------------------------------------------------------------------------
 
+def _gltf_render(clip: Clip, path: Path, params: Any) -> dict[Path, bytes]:
+    files = gltf_files(clip, path, params["name"] or None)
+    # the .bin lands first: a .gltf never points at a buffer that is not there yet
+    return dict(sorted(files.items(), key=lambda kv: kv[0].suffix != ".bin"))
+
+
 def _node_types() -> list:
-    from nodegraph import Input, NodeError, NodeType, Output, Param
+    from nodegraph import Param
 
-    from .common import (
-        OVERWRITE_PARAM,
-        ctx_output_path,
-        filename_param,
-        remember_written,
-        write_files,
-        written_fingerprint,
-    )
+    from .common import export_node
 
-    name = "output.export_gltf"
-
-    def compute(ctx, inputs: dict, params: dict) -> dict:
-        clip = inputs["clip"]
-        if clip is None:
-            raise NodeError("no clip to export")
-        path = ctx_output_path(ctx, params["filename"], "." + params["format"])
-        if path.suffix.lower() not in (".gltf", ".glb"):
-            raise NodeError(f"a glTF file name must end in .gltf or .glb, got {path.name!r}")
-        ctx.report(0, 1, "building")
-        files = write_files(gltf_files(clip, path, params["name"] or None), ctx.node_id,
-                            params["overwrite"], ctx.report)
-        remember_written(name, params, files)
-        return {"files": files}
-
-    return [NodeType(
-        name=name, category="output",
+    return [export_node(
+        "output.export_gltf",
         doc="Write the clip as glTF 2.0: joint node hierarchy, skin with inverse bind "
             "matrices, a skinned box per link, one LINEAR animation (root translation, "
             "joint rotations). +Y up, metres. .glb, or .gltf with a .bin beside it.",
-        inputs=(Input("clip", "clip", doc="motion to write"),),
-        outputs=(Output("files", "files", doc="written paths (.glb, or .gltf and .bin)"),),
-        params=(filename_param(),
-                Param("format", "choice", "glb", choices=("glb", "gltf"),
+        render=_gltf_render, ext=lambda p: "." + p["format"], suffixes=(".glb", ".gltf"),
+        files_doc="written paths (.glb, or .gltf and .bin)",
+        params=(Param("format", "choice", "glb", choices=("glb", "gltf"),
                       doc="used when the file name has no suffix"),
-                Param("name", "str", "", doc="animation / scene name; empty = skeleton name"),
-                OVERWRITE_PARAM),
-        compute=compute, fingerprint=written_fingerprint(name))]
+                Param("name", "str", "", doc="animation / scene name; empty = skeleton name")))]
 
 
 NODE_TYPES = _node_types()

@@ -17,23 +17,14 @@ as (x, y, z) -> <x, y, -z>, which keeps the picture the same (front camera: +X r
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from nodegraph import Context, Input, NodeError, NodeType, Output, Param
+from nodegraph import Param
 from nodes.anim import Clip
 from nodes.anim.motion import forward_kinematics
 
-from .common import (
-    OVERWRITE_PARAM,
-    SIGNATURE,
-    ctx_output_path,
-    filename_param,
-    remember_written,
-    write_files,
-    written_fingerprint,
-)
+from .common import SIGNATURE, export_node
 from .preview import VIEWS, framing_camera
 
 NAME = "output.export_povray"
@@ -172,34 +163,19 @@ def _frame_objects(clip: Clip, joints: np.ndarray, tips: np.ndarray, radius: flo
     return parts
 
 
-def _compute(ctx: Context, inputs: dict[str, Any], params: dict[str, Any]) -> dict[str, Any]:
-    clip = inputs["clip"]
-    if clip is None:
-        raise NodeError("no clip to export")
-    path = ctx_output_path(ctx, params["filename"], ".pov")
-    if path.suffix.lower() != ".pov":
-        raise NodeError(f"a POV-Ray scene name must end in .pov, got {path.name!r}")
-    files = povray_files(clip, path, params["mode"], params["view"],
-                         (int(params["width"]), int(params["height"])), float(params["fov"]))
-    written = write_files(files, ctx.node_id, params["overwrite"], ctx.report)
-    remember_written(NAME, params, written)
-    return {"files": written}
-
-
-EXPORT_POVRAY = NodeType(
-    name=NAME, category="output",
+EXPORT_POVRAY = export_node(
+    NAME,
     doc="Write a POV-Ray scene: the figure as spheres and cylinders, camera, lights and "
         "floor; one include whose data the clock indexes (with an .ini for the animation), "
         "or one .pov per frame.",
-    inputs=(Input("clip", "clip", doc="motion to write"),),
-    outputs=(Output("files", "files", doc="written .pov/.inc/.ini paths"),),
-    params=(filename_param(),
-            Param("mode", "choice", "include", choices=("include", "frames")),
+    render=lambda clip, path, p: povray_files(clip, path, p["mode"], p["view"],
+                                              (int(p["width"]), int(p["height"])),
+                                              float(p["fov"])),
+    ext=".pov", suffixes=(".pov",), files_doc="written .pov/.inc/.ini paths",
+    params=(Param("mode", "choice", "include", choices=("include", "frames")),
             Param("view", "choice", "front", choices=tuple(v for v in VIEWS if v != "source")),
             Param("width", "int", 640, min=16, max=7680),
             Param("height", "int", 480, min=16, max=4320),
-            Param("fov", "float", 40.0, min=5.0, max=150.0, doc="horizontal field of view"),
-            OVERWRITE_PARAM),
-    compute=_compute, fingerprint=written_fingerprint(NAME))
+            Param("fov", "float", 40.0, min=5.0, max=150.0, doc="horizontal field of view")))
 
 NODE_TYPES = [EXPORT_POVRAY]

@@ -18,8 +18,9 @@ an animation).
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -344,35 +345,39 @@ class PreviewScene:
 
 # --- files ---------------------------------------------------------------------------
 
-def write_png(path, img: np.ndarray) -> None:
+def png_bytes(img: np.ndarray) -> bytes:
     import cv2
 
     ok, data = cv2.imencode(".png", img)
     if not ok:
-        raise OSError(f"OpenCV could not encode {path}")
-    from nodegraph.fileio import atomic_write
+        raise OSError("OpenCV could not encode a PNG")
+    return data.tobytes()
 
-    atomic_write(path, data.tobytes())
+
+def encode_mp4(tmp: Path, frames: Iterable[np.ndarray], fps: float, size: tuple[int, int]
+               ) -> int:
+    """Encode BGR frames as MP4 (mp4v) into the file `tmp` (a temp name ending in .mp4)."""
+    import cv2
+
+    n = 0
+    writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), size)
+    if not writer.isOpened():
+        raise OSError(f"OpenCV cannot open an MP4 writer for {tmp}")
+    try:
+        for img in frames:
+            writer.write(img)
+            n += 1
+    finally:
+        writer.release()
+    return n
 
 
 def write_mp4(path, frames: Iterable[np.ndarray], fps: float, size: tuple[int, int]) -> int:
-    """Encode BGR frames as MP4 (mp4v) into a temp file beside `path`, then rename."""
-    import cv2
+    """Encode BGR frames as MP4 into a temp file beside `path`, then rename."""
+    from nodegraph.fileio import atomic_target
 
-    from .common import atomic_target
-
-    n = 0
     with atomic_target(path) as tmp:
-        writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), size)
-        if not writer.isOpened():
-            raise OSError(f"OpenCV cannot open an MP4 writer for {path}")
-        try:
-            for img in frames:
-                writer.write(img)
-                n += 1
-        finally:
-            writer.release()
-    return n
+        return encode_mp4(tmp, frames, fps, size)
 
 
 def parse_frames(text: str, n_frames: int) -> list[int]:
@@ -409,8 +414,6 @@ def _keys_of(trace: Any) -> Mapping[int, Any] | None:
 def _compute(ctx, inputs: dict, params: dict) -> dict:
     from nodegraph import NodeError
 
-    from .common import ctx_output_path, guard_overwrite, record_written, remember_written
-
     clip = inputs["clip"]
     if clip is None:
         raise NodeError("no clip to preview")
@@ -445,56 +448,53 @@ def _compute(ctx, inputs: dict, params: dict) -> dict:
                           grid=float(params["grid"]), show_path=params["show_path"],
                           source_view=params["source_view"],
                           source_offset=int(params["source_offset"]), label=ctx.node_id)
-    mode, fmt = params["mode"], params["format"]
-    F = clip.n_frames
     try:
-        chosen = parse_frames(params["frames"], F) if params["frames"].strip() else []
+        chosen = parse_frames(params["frames"], clip.n_frames) if params["frames"].strip() else []
     except ValueError as exc:
         raise NodeError(str(exc)) from exc
 
-    if mode == "still":
-        frame = chosen[0] if chosen else min(max(int(params["frame"]), 0), F - 1)
-        path = ctx_output_path(ctx, params["filename"], ".png")
-        guard_overwrite([path], params["overwrite"])
-        img = scene.render(opts, frame)
-        write_png(path, img)
-        written = [path]
-    elif mode == "exposure":
-        keys = chosen or (sorted(k for k in (scene.trace or {}) if 0 <= k < F)
-                          or list(range(0, F, max(1, int(params["every"])))))
-        path = ctx_output_path(ctx, params["filename"], ".png")
-        guard_overwrite([path], params["overwrite"])
-        img = scene.render(opts, keys[-1], exposure=keys)
-        write_png(path, img)
-        written = [path]
-    else:
-        frames = chosen or list(range(0, F, max(1, int(params["every"]))))
-        fps = float(params["fps"]) or clip.fps / max(1, int(params["every"]))
-        img = None
-
-        def rendered():
-            nonlocal img
-            for k, f in enumerate(frames):
-                ctx.report(k, len(frames), f"frame {f}")
-                img = scene.render(opts, f)
-                yield img
-
-        if fmt == "mp4":
-            path = ctx_output_path(ctx, params["filename"], ".mp4")
-            guard_overwrite([path], params["overwrite"])
-            write_mp4(path, rendered(), fps, size)
-            written = [path]
-        else:
-            base = ctx_output_path(ctx, params["filename"], ".png")
-            written = [base.with_name(f"{base.stem}_{f:05d}.png") for f in frames]
-            guard_overwrite(written, params["overwrite"])
-            for p, im in zip(written, rendered(), strict=True):
-                write_png(p, im)
-    record_written(written, ctx.node_id)
-    files = [str(p) for p in written]
-    remember_written(NAME, params, files)
+    with ctx.outputs(params["overwrite"]) as out:
+        img = _render_files(ctx, out, scene, opts, params, chosen, fps_of(clip, params))
     ctx.report(1, 1, "done")
-    return {"files": files, "image": img[:, :, ::-1].copy()}
+    return {"files": out.files, "image": img[:, :, ::-1].copy()}
+
+
+def fps_of(clip: Any, params: dict) -> float:
+    return float(params["fps"]) or clip.fps / max(1, int(params["every"]))
+
+
+def _render_files(ctx, out, scene: PreviewScene, opts: PreviewOptions, params: dict,
+                  chosen: list[int], fps: float) -> np.ndarray:
+    """Render what `mode`/`format` ask for into `out`; returns the last picture."""
+    mode, F = params["mode"], scene.clip.n_frames
+    if mode in ("still", "exposure"):  # one picture: a PNG, whatever `format` says
+        path = out.path(params["filename"], ".png", (".png",))
+        if mode == "still":
+            img = scene.render(opts, chosen[0] if chosen else
+                               min(max(int(params["frame"]), 0), F - 1))
+        else:
+            keys = chosen or (sorted(k for k in (scene.trace or {}) if 0 <= k < F)
+                              or list(range(0, F, max(1, int(params["every"])))))
+            img = scene.render(opts, keys[-1], exposure=keys)
+        out.put(path, png_bytes(img))
+        return img
+    frames = chosen or list(range(0, F, max(1, int(params["every"]))))
+    last: list[np.ndarray] = []
+
+    def rendered() -> Iterator[np.ndarray]:
+        for k, f in enumerate(frames):
+            ctx.report(k, len(frames), f"frame {f}")
+            last[:] = [scene.render(opts, f)]
+            yield last[0]
+
+    if params["format"] == "mp4":
+        path = out.path(params["filename"], ".mp4", (".mp4",))
+        encode_mp4(out.temp(path), rendered(), fps, opts.size)
+    else:
+        base = out.path(params["filename"], ".png", (".png",))
+        for f, im in zip(frames, rendered(), strict=True):
+            out.put(base.with_name(f"{base.stem}_{f:05d}.png"), png_bytes(im))
+    return last[0]
 
 
 NAME = "output.preview"
@@ -503,7 +503,7 @@ NAME = "output.preview"
 def _node_types() -> list:
     from nodegraph import Input, NodeType, Output, Param
 
-    from .common import OVERWRITE_PARAM, filename_param, written_fingerprint
+    from .common import OVERWRITE_PARAM, filename_param
 
     return [NodeType(
         name=NAME, category="output",
@@ -544,7 +544,7 @@ def _node_types() -> list:
             Param("source_offset", "int", 0, doc="footage frame = clip frame + offset"),
             Param("fps", "float", 0.0, min=0.0, max=1000.0, doc="MP4 rate; 0 = the clip's"),
             OVERWRITE_PARAM),
-        compute=_compute, fingerprint=written_fingerprint(NAME))]
+        compute=_compute)]
 
 
 NODE_TYPES = _node_types()

@@ -354,13 +354,12 @@ def _compute(ctx, inputs: dict, params: dict) -> dict:
     if not cams:
         raise NodeError("link at least one calibration clip (front and/or side)")
     rig = rig_to_dict(cams)
-    files = []
+    files: list[str] = []
     if params["save"]:
-        from nodegraph.fileio import atomic_write
-
-        p = ctx.out_dir / f"{ctx.node_id}.rig.json"
-        atomic_write(p, json.dumps(rig, indent=1) + "\n")
-        files.append(str(p))
+        with ctx.outputs() as written:
+            written.put(written.path(f"{ctx.node_id}.rig.json", ".json"),
+                        json.dumps(rig, indent=1) + "\n")
+        files = written.files
     from nodes.anim.rig import CameraRig
 
     # Triangulation takes the rig value itself; the JSON above is the same rig on disk.

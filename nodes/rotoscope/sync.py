@@ -161,10 +161,12 @@ def _compute(ctx, inputs: dict, params: dict) -> dict:
     else:
         offsets = sync_offsets(flashes, "front")
     sync = Sync("front", offsets, flashes, manual)
-    files = []
+    files: list[str] = []
     if params["plot"]:
-        files.append(plot_brightness(str(ctx.out_dir / f"{ctx.node_id}_sync.png"), curves,
-                                     flashes))
+        with ctx.outputs() as written:
+            plot_brightness(str(written.temp(written.path(f"{ctx.node_id}_sync", ".png"))),
+                            curves, flashes)
+        files = written.files
     report = {"offsets": offsets, "flash": flashes, "manual": manual, "plot": files}
     return {"sync": sync, "front": SyncedVideo(views["front"], 0),
             "side": SyncedVideo(views["side"], offsets["side"]), "report": report,

@@ -1,0 +1,276 @@
+"""The one write path, tried as a hostile user would: nothing written outside --out,
+user files intact (hash before and after), exit status != 0 with the reason named,
+modes from the umask, orphan temp files cleaned, one run per folder, per-node rewrites."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import stat
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from nodegraph import Graph, GraphFormatError, NodeGraphError
+from nodegraph.cli import main
+from nodegraph.fileio import _HOST, clean_orphan_temps
+from nodegraph.outputs import MANIFEST, Outputs, run_lock
+
+ROOT = Path(__file__).resolve().parents[1]
+WALK = ROOT / "graphs" / "walk_cycle.graph.json"
+# The sample walk, small and quick: a 32x24 preview, a few frames.
+QUICK = ["--set", "preview.width=32", "--set", "preview.height=24",
+         "--set", "preview.frames=0-4", "--quiet"]
+
+
+def _digest(p: Path) -> str:
+    return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+def _tree(folder: Path) -> dict[str, str]:
+    return {str(p.relative_to(folder)): _digest(p) for p in sorted(folder.rglob("*"))
+            if p.is_file()}
+
+
+@pytest.fixture
+def shot(tmp_path) -> Path:
+    """A copy of the sample walk graph and its data in a folder of its own."""
+    d = tmp_path / "shot"
+    d.mkdir()
+    shutil.copy(WALK, d / WALK.name)
+    shutil.copytree(ROOT / "graphs" / "data", d / "data")
+    return d
+
+
+def _run(shot: Path, out: Path, *args: str, capsys=None) -> int:
+    return main(["run", str(shot / WALK.name), "--out", str(out), *QUICK, *args])
+
+
+# --- nothing outside --out; user files intact ------------------------------------------
+
+ESCAPES = [
+    ("footprints.png=../../fp_escape.png", "leaves the output folder"),
+    ("footprints.png=/tmp/fp_escape_abs.png", "--allow-outside"),
+    ("bvh.filename=../walk.bvh", "leaves the output folder"),
+    ("gltf.filename=~/walk_escape.glb", "--allow-outside"),
+    ("preview.filename=sub/../../x.mp4", "leaves the output folder"),
+]
+
+
+@pytest.mark.parametrize("setting,reason", ESCAPES)
+def test_nothing_is_written_outside_out(shot, tmp_path, capsys, setting, reason):
+    out = tmp_path / "a" / "out"
+    before = _tree(tmp_path)
+    assert _run(shot, out, "--set", setting) != 0
+    err = capsys.readouterr().err
+    assert reason in err
+    after = {k: v for k, v in _tree(tmp_path).items() if not k.startswith("a/out/")}
+    assert after == before
+    assert not Path("/tmp/fp_escape_abs.png").exists()
+    assert not (Path.home() / "walk_escape.glb").exists()
+
+
+def test_absolute_path_with_overwrite_in_a_graph_file_cannot_replace_a_user_file(
+        shot, tmp_path, capsys):
+    victim = tmp_path / "notes.txt"
+    victim.write_text("my notes\n")
+    digest = _digest(victim)
+    doc = json.loads((shot / WALK.name).read_text())
+    doc["nodes"]["bvh"]["params"].update(filename=str(victim.with_suffix(".bvh")),
+                                         overwrite=True)
+    doc["nodes"]["gltf"]["params"].update(filename=str(victim), overwrite=True)
+    (shot / WALK.name).write_text(json.dumps(doc))
+    assert _run(shot, tmp_path / "out") != 0
+    assert "--allow-outside" in capsys.readouterr().err
+    assert _digest(victim) == digest and not victim.with_suffix(".bvh").exists()
+
+
+def test_allow_outside_is_the_users_choice(shot, tmp_path):
+    target = tmp_path / "elsewhere" / "walk.bvh"
+    assert _run(shot, tmp_path / "out", "--allow-outside", "--set",
+                f"bvh.filename={target}") == 0
+    assert target.read_text().startswith("HIERARCHY")
+
+
+USER_FILES = ["footprints.png", "walk_cycle.bvh", "walk_cycle.glb", "walk_cycle.mp4"]
+
+
+@pytest.mark.parametrize("name", USER_FILES)
+def test_a_users_file_in_out_is_refused_not_replaced(shot, tmp_path, capsys, name):
+    out = tmp_path / "out"
+    out.mkdir()
+    mine = out / name
+    mine.write_bytes(b"the user's own " + name.encode())
+    digest = _digest(mine)
+    assert _run(shot, out) != 0
+    assert "refusing to overwrite" in capsys.readouterr().err
+    assert _digest(mine) == digest
+
+
+def test_plot_nodes_refuse_a_users_picture(tmp_path):
+    """timing_curve's plot (and every node writing through ctx.outputs) guards too."""
+    g = Graph.load(WALK)
+    g.out_dir = tmp_path / "out"
+    g.out_dir.mkdir()
+    mine = g.out_dir / "timing_timing.png"
+    mine.write_bytes(b"mine")
+    g.set_param("timing", "plot", True)
+    g.evaluate("timing", raise_errors=False)
+    assert "refusing to overwrite" in g.errors["timing"].message
+    assert mine.read_bytes() == b"mine"
+    mine.unlink()
+    g.evaluate("timing")
+    assert mine.read_bytes().startswith(b"\x89PNG")
+
+
+def test_still_preview_never_writes_png_bytes_into_an_mp4(shot, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert _run(shot, out, "--set", "preview.mode=still") != 0
+    assert "must end in .png" in capsys.readouterr().err
+    assert not (out / "walk_cycle.mp4").exists()
+    assert _run(shot, out, "--set", "preview.mode=still",
+                "--set", "preview.filename=still.png") == 0
+    assert (out / "still.png").read_bytes().startswith(b"\x89PNG")
+
+
+def test_out_naming_a_file_is_a_clear_error(shot, tmp_path, capsys):
+    f = tmp_path / "out.txt"
+    f.write_text("not a folder")
+    assert _run(shot, f) == 2
+    err = capsys.readouterr().err
+    assert "is a file, not a folder" in err and "Traceback" not in err
+    assert f.read_text() == "not a folder"
+
+
+@pytest.mark.parametrize("nid", ["a\nb", "a/b", "..", "a\\b", "x" * 200, "a\r", "a b"])
+def test_node_ids_that_are_not_file_names_are_refused(tmp_path, nid):
+    doc = {"format": "rotograph.graph", "version": 1,
+           "nodes": {nid: {"type": "output.export_bvh"}}, "links": []}
+    p = tmp_path / "g.graph.json"
+    p.write_text(json.dumps(doc))
+    with pytest.raises(GraphFormatError, match="node ids"):
+        Graph.load(p)
+    with pytest.raises(NodeGraphError):
+        Graph().add_node("output.export_bvh", id=nid)
+
+
+# --- how files land --------------------------------------------------------------------
+
+def test_every_output_follows_the_umask(shot, tmp_path):
+    old = os.umask(0o022)
+    try:
+        out = tmp_path / "out"
+        assert _run(shot, out) == 0
+    finally:
+        os.umask(old)
+    files = [p for p in out.rglob("*") if p.is_file() and p.name != ".rotograph.lock"]
+    assert {p.suffix for p in files} >= {".bvh", ".glb", ".mp4", ".png", ".json"}
+    modes = {p.name: stat.S_IMODE(p.stat().st_mode) for p in files}
+    assert set(modes.values()) == {0o644}, modes
+
+
+def test_orphan_temp_files_of_killed_runs_are_removed_on_the_next_run(shot, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()
+    orphan = out / f".walk_cycle.mp4.rg{dead}-{_HOST}-abc123.mp4"
+    orphan.write_bytes(b"\0" * 1000)
+    live = out / f".walk_cycle.mp4.rg{os.getppid()}-{_HOST}-abc124.mp4"  # a live process
+    live.write_bytes(b"\0")
+    user = out / ".walk_cycle.mp4.rgnotes.mp4"  # not our pattern: left alone
+    user.write_bytes(b"x")
+    assert _run(shot, out) == 0
+    assert not orphan.exists() and live.exists() and user.exists()
+    assert clean_orphan_temps(out) == []
+
+
+def test_a_failed_node_leaves_no_temp_files_and_the_old_files(tmp_path):
+    out = tmp_path / "out"
+    with Outputs(out, "n") as o:
+        o.put(o.path("a.txt", ".txt"), "old\n")
+    with pytest.raises(RuntimeError), Outputs(out, "n") as o:
+        o.put(o.path("a.txt", ".txt"), "new\n")
+        o.put(o.path("b.txt", ".txt"), "new\n")
+        raise RuntimeError("render failed")
+    assert (out / "a.txt").read_text() == "old\n" and not (out / "b.txt").exists()
+    assert sorted(p.name for p in out.iterdir()) == sorted(["a.txt", MANIFEST,
+                                                            MANIFEST + ".lock"])
+
+
+def test_a_crash_between_writing_and_recording_does_not_make_the_rerun_refuse(tmp_path,
+                                                                               monkeypatch):
+    import nodegraph.outputs as outputs
+
+    out = tmp_path / "out"
+    real = outputs._update_manifest
+    calls = []
+
+    def crash_after_rename(folder, update):
+        calls.append(folder)
+        if len(calls) == 2:  # the final record, after the files were renamed into place
+            raise KeyboardInterrupt("killed")
+        real(folder, update)
+
+    monkeypatch.setattr(outputs, "_update_manifest", crash_after_rename)
+    with pytest.raises(KeyboardInterrupt), Outputs(out, "n") as o:
+        o.put(o.path("a.bvh", ".bvh"), "HIERARCHY 1\n")
+    assert (out / "a.bvh").read_text() == "HIERARCHY 1\n"
+    monkeypatch.setattr(outputs, "_update_manifest", real)
+    with Outputs(out, "n") as o:  # its own file: replaced without overwrite
+        o.put(o.path("a.bvh", ".bvh"), "HIERARCHY 2\n")
+    assert (out / "a.bvh").read_text() == "HIERARCHY 2\n"
+
+
+HOLD = textwrap.dedent("""
+    import sys
+    from nodegraph.outputs import run_lock
+    with run_lock(sys.argv[1]):
+        print("held", flush=True)
+        sys.stdin.read()
+""")
+
+
+def test_two_runs_into_one_out_the_second_is_refused_before_writing(shot, tmp_path, capsys):
+    out = tmp_path / "out"
+    holder = subprocess.Popen([sys.executable, "-c", HOLD, str(out)], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        assert _run(shot, out) != 0
+        err = capsys.readouterr().err
+        assert "another rotograph run" in err and f"pid {holder.pid}" in err
+        assert [p.name for p in out.iterdir() if not p.name.startswith(".")] == []
+    finally:
+        holder.communicate("", timeout=30)
+    assert _run(shot, out) == 0  # released (a kill -9 releases it too: it is a flock)
+    with run_lock(out), run_lock(out):  # re-entrant within one process
+        pass
+
+
+# --- the engine notices a written file gone, per node ------------------------------------
+
+def test_two_writers_with_the_same_params_each_rewrite_their_own_deleted_file(tmp_path):
+    g = Graph.load(WALK)
+    g.out_dir = tmp_path / "out"
+    for nid in ("bvh", "gltf", "preview"):
+        g.remove_node(nid)
+    for nid in ("a", "b"):
+        g.add_node("output.export_bvh", id=nid)
+        g.connect("hip_sway.clip", f"{nid}.clip")
+    g.evaluate()
+    fa, fb = g.out_dir / "a.bvh", g.out_dir / "b.bvh"
+    assert fa.exists() and fb.exists()
+    fa.unlink()
+    g.evaluate()
+    assert fa.exists(), "the first of two same-param writers must write its file again"
+    assert g.stats["a"]["evals"] == 2 and g.stats["b"]["evals"] == 1
+    fb.write_text("edited\n")
+    g.evaluate(raise_errors=False)
+    assert "refusing to overwrite" in g.errors["b"].message
+    assert fb.read_text() == "edited\n"
