@@ -55,15 +55,16 @@ def clip_for(motion: str, start: int, frames: int, skeleton: Skeleton) -> Clip:
 def _write_video(path: Path, frames: list[np.ndarray], fps: float = FPS) -> None:
     import cv2
 
-    tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
+    from nodegraph.fileio import atomic_target
+
     h, w = frames[0].shape[:2]
-    out = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*FOURCC), fps, (w, h))
-    if not out.isOpened():
-        raise RuntimeError(f"OpenCV cannot write {FOURCC} video to {tmp}")
-    for f in frames:
-        out.write(f)
-    out.release()
-    tmp.replace(path)  # atomic: a failed render never leaves half a video
+    with atomic_target(path) as tmp:  # a failed render never leaves half a video
+        out = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*FOURCC), fps, (w, h))
+        if not out.isOpened():
+            raise RuntimeError(f"OpenCV cannot write {FOURCC} video to {tmp}")
+        for f in frames:
+            out.write(f)
+        out.release()
 
 
 def flash(image: np.ndarray, strength: float, region: tuple[slice, slice] | None = None
