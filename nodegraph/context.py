@@ -50,6 +50,10 @@ class Context:
         self.keys: list[int] = []
         self.radius = 0
         self._pos: dict[int, int] | None = None
+        # Keyed nodes: a dict the engine keeps for this node between evaluations, for
+        # reusing per-key parts of `finish` reports. Entries must be checked against the
+        # per-key hashes they were made from: the memo must never change a result.
+        self.memo: dict[str, object] = {}
 
     def window(self, key: int) -> list[int]:
         """The keys of `key`'s window (itself for LOCAL nodes), as the engine counts them."""

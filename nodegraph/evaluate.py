@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     from .graph import Graph, NodeInstance
 
 _NONE = b"\0none"
+_NONE16 = _NONE.ljust(16, b"\0")  # a missing key in a fixed-width signature item
 
 
 @dataclass
@@ -44,6 +45,7 @@ class NodeState:
     key_outs: dict[int, dict[str, Any]] = field(default_factory=dict)
     key_out_hashes: dict[int, dict[str, bytes]] = field(default_factory=dict)
     changed_keys: list[int] | None = None
+    memo: dict[str, Any] = field(default_factory=dict)  # the node's own scratch (ctx.memo)
     # stats
     evals: int = 0
     keys: int = 0
@@ -370,7 +372,7 @@ class Evaluator:
             key_hashes = {k: v for k, v in st.key_out_hashes.items() if k in sigs}
         keyed_outs = [o.name for o in nt.outputs if o.keyed]
         ctx.meta = {n: kv.meta for n, kv in keyed.items()}
-        ctx.keys, ctx.radius = keys, radius
+        ctx.keys, ctx.radius, ctx.memo = keys, radius, st.memo
         if todo:
             if nt.compute_keys is not None:
                 results = self._run_batch(ctx, nt, todo, inputs, keyed, params, keyed_outs)
@@ -393,7 +395,17 @@ class Evaluator:
         if rest:
             extra = _check_outputs(nt, _call(nt.finish, ctx, dict(outs), inputs, params), rest)
             outs.update(extra)
-            hashes.update({n: safe_hash(v) for n, v in extra.items()})
+            if self.g.result_store is None:
+                # `finish` is a pure function of the node's inputs and keyed outputs: its
+                # outputs are named by those hashes (hashing a clip-long report on every
+                # edit costs more than making it). A result store re-hashes the values it
+                # decodes against the engine's hashes, so with one they hash by value.
+                base = _combine(gkey, safe_hash(st.fingerprint),
+                                *(in_hashes.get(n, _NONE) for n in keyed_names),
+                                *hashes.values())
+                hashes.update({n: _combine(base, b"finish", n.encode()) for n in extra})
+            else:
+                hashes.update({n: safe_hash(v) for n, v in extra.items()})
         st.global_key, st.key_sigs = gkey, sigs
         st.key_outs, st.key_out_hashes = key_outs, key_hashes
         st.keys += len(todo)
@@ -461,13 +473,18 @@ def _union_keys(kvs: list[Keyed]) -> list[int]:
 
 
 def _key_signatures(keys: list[int], kvs: list[Keyed], radius: int) -> dict[int, bytes]:
-    """Per key: its number and the hashes of every keyed input in its window."""
-    items = [str(k).encode() + b"".join(kv.key_hash(k) if k in kv else _NONE for kv in kvs)
-             for k in keys]
+    """Per key: its number and the hashes of every keyed input in its window, as plain
+    bytes (fixed-width items, so the concatenation is unambiguous and needs no hashing)."""
+    if len(kvs) == 1:
+        kv = kvs[0]
+        items = [k.to_bytes(8, "little", signed=True) + kv.key_hash(k) for k in keys]
+    else:
+        items = [k.to_bytes(8, "little", signed=True)
+                 + b"".join(kv.key_hash(k) if k in kv else _NONE16 for kv in kvs) for k in keys]
     if not radius:
         return dict(zip(keys, items, strict=True))
     n = len(keys)
-    return {k: _combine(*items[max(0, i - radius): min(n, i + radius + 1)])
+    return {k: b"".join(items[max(0, i - radius): min(n, i + radius + 1)])
             for i, k in enumerate(keys)}
 
 

@@ -65,8 +65,8 @@ def _feed(h: Any, v: Any) -> None:
     elif isinstance(v, Keyed):
         h.update(b"K")
         _feed(h, v.meta)
-        for k in v:
-            h.update(str(k).encode() + b"=" + v.key_hash(k))
+        kh = v.key_hash
+        h.update(b"".join([str(k).encode() + b"=" + kh(k) for k in v]))
     elif isinstance(v, (list, tuple)):
         h.update(b"l" if isinstance(v, list) else b"t")
         h.update(str(len(v)).encode() + b"[")

@@ -49,7 +49,7 @@ class Pose:
         return quats_to_euler(self.skeleton, self.quats[None])[0]
 
     def content_key(self) -> bytes:
-        prov = repr(sorted(self.provenance.items())).encode()
+        prov = "\0".join([f"{k}={v}" for k, v in sorted(self.provenance.items())]).encode()
         return _digest(self.root, self.quats,
                        extra=self.skeleton.content_key() + str(self.frame).encode() + prov)
 

@@ -26,9 +26,9 @@ class Segments3D:
         h.update(repr((self.frame, self.units, sorted(self.twist.items()),
                        sorted(self.heading.items()),
                        sorted((v, tuple(ls)) for v, ls in self.missing.items()))).encode())
-        for name in sorted(self.segments):
-            h.update(name.encode())
-            h.update(np.ascontiguousarray(self.segments[name]).tobytes())
+        names = sorted(self.segments)
+        h.update("\0".join(names).encode() + b"\1")
+        h.update(b"".join([np.ascontiguousarray(self.segments[n]).tobytes() for n in names]))
         if self.root is not None:
             h.update(np.ascontiguousarray(self.root).tobytes())
         h.update(np.ascontiguousarray(self.origin, float).tobytes())

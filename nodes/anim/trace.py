@@ -14,6 +14,7 @@ import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -61,11 +62,14 @@ def _segments(links: Mapping[str, Any], where: str) -> dict[str, np.ndarray]:
     vals = list(links.values())
     if not vals:
         return {}
-    try:
-        a = np.array(vals, dtype=np.float64)
+    try:  # [[u0, v0], [u1, v1]] each: flattened by itertools (np.array on nested lists is slow)
+        if not all(len(a) == 2 and len(b) == 2 for a, b in vals):
+            raise ValueError
+        a = np.fromiter(chain.from_iterable(chain.from_iterable(vals)), np.float64,
+                        4 * len(vals)).reshape(-1, 2, 2)
     except (TypeError, ValueError):
         a = None
-    if a is None or a.shape != (len(vals), 2, 2) or not np.isfinite(a).all():
+    if a is None or not np.isfinite(a).all():
         return {str(k): _segment(s, f"{where} link {k!r}") for k, s in links.items()}
     a.setflags(write=False)
     return dict(zip(map(str, links), a, strict=True))
@@ -188,10 +192,9 @@ class TraceKey:
             _put(h, f"{self.frame}|{int(self.connected)}")
             for v in sorted(self.segments):
                 links = self.segments[v]
-                _put(h, v)
-                for n in sorted(links):
-                    _put(h, n)
-                    h.update(np.ascontiguousarray(links[n]).tobytes())
+                names = sorted(links)
+                _put(h, "\0".join([v, *names]))
+                h.update(b"".join([links[n].tobytes() for n in names]))
             _put(h, repr(sorted(self.twist.items())))
             if self.heading:
                 _put(h, "heading" + repr(sorted(self.heading.items())))

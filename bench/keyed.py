@@ -1,0 +1,271 @@
+"""Keyed nodes at array speed: the graph against the same functions on one batch.
+
+    python bench/keyed.py [--json] [--sizes 500,2000,10000] [--edit-keys 2000]
+
+The sample two-view walk trace (graphs/data/walk.trace.json, 12 keyframes) repeated to N
+keyframes, written as a trace file; graph: stick_trace -> skeleton / camera_rig (the
+two-view template's perspective cameras) -> triangulate -> solve (analytic, aim "tip";
+and constrained, temporal off). Per N:
+
+- graph_keyframes_per_s: N / (triangulate + solve seconds as the engine counts them: the
+  batched node functions, per-key hashing and bookkeeping, the nodes' reports);
+  `parse_s` is the stick_trace node (read + validate the document) on its own.
+- raw_keyframes_per_s: `triangulate_keys` + `solve_keys` (+ `constrained_solve`) on all N
+  parsed keyframes in one call each, same process.
+- graph_vs_raw: their ratio (target >= 0.5).
+- engine_us_per_key: node seconds minus the time inside compute_keys and finish, per key
+  and node (hashing, signatures, cache bookkeeping; target <= 20 us).
+- edit: one keyframe in the middle of a --edit-keys clip moved by 3 px; the triangulate +
+  solve seconds of the re-evaluation (target <= 10 ms analytic) and the keys recomputed.
+- dlt: calibrated DLT (undistort + linear triangulation) in points/s on every endpoint of
+  the N-key trace, against aniposelib's `CameraGroup.triangulate` on the same points when
+  aniposelib is installed (optional: `pip install aniposelib`; not a dependency).
+
+Timings are the best of --repeats runs (the machine is shared: read the ratios); the
+machine's load average is printed with the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from nodegraph import Graph, Registry  # noqa: E402
+from nodegraph.registry import default_registry  # noqa: E402
+from nodes.anim.camera import Camera  # noqa: E402
+from nodes.anim.rig import CameraRig, two_view_rig  # noqa: E402
+from nodes.anim.trace import read_trace  # noqa: E402
+from nodes.rotoscope.constrained import ConstrainedParams, constrained_solve  # noqa: E402
+from nodes.rotoscope.skeleton_source import load_skeleton  # noqa: E402
+from nodes.rotoscope.solve import solve_keys  # noqa: E402
+from nodes.rotoscope.triangulate import _dlt, _undistort, triangulate_keys  # noqa: E402
+
+WALK = ROOT / "graphs" / "data" / "walk.trace.json"
+RIG = {"method": "perspective", "distance": 4.0, "fov": 50.0, "width": 640, "height": 360,
+       "focal_point": [0.0, 0.85, 0.0]}
+BATCHED = ("rotoscope.triangulate", "rotoscope.solve")
+
+
+def repeated_trace(n: int, folder: Path) -> Path:
+    """The walk's keyframes repeated (frames shifted by the walk's span) to n keys."""
+    d = json.loads(WALK.read_text())
+    base = d["keyframes"]
+    span = max(k["frame"] for k in base) + 1
+    keys = [dict(k, frame=k["frame"] + r * span)
+            for r in range(-(-n // len(base))) for k in base][:n]
+    d["keyframes"] = keys
+    path = folder / f"walk_{n}.trace.json"
+    path.write_text(json.dumps(d))
+    return path
+
+
+class Timers:
+    """Registry whose batched nodes time their compute_keys and finish calls."""
+
+    def __init__(self) -> None:
+        self.inside: dict[str, float] = {}
+        base = default_registry()
+        self.registry = Registry(port_types=list(base.port_types().items()))
+        for nt in base.types():
+            if nt.name in BATCHED:
+                nt = dataclasses.replace(nt, compute_keys=self._timed(nt.compute_keys),
+                                         finish=self._timed(nt.finish))
+            self.registry.add(nt)
+
+    def _timed(self, fn):
+        def run(ctx, *args):
+            t0 = time.perf_counter()
+            try:
+                return fn(ctx, *args)
+            finally:
+                self.inside[ctx.node_id] = self.inside.get(ctx.node_id, 0.0) + \
+                    time.perf_counter() - t0
+        return run
+
+
+def build(reg: Registry, trace: Path, method: str) -> Graph:
+    g = Graph(reg, base_dir=trace.parent)
+    g.add_node("rotoscope.stick_trace", "trace", {"file": str(trace)})
+    g.add_node("rotoscope.skeleton", "figure", {"source": "humanoid17"})
+    g.add_node("rotoscope.camera_rig", "cameras", RIG)
+    g.add_node("rotoscope.triangulate", "tri")
+    g.add_node("rotoscope.solve", "solve", {"method": method, "aim": "tip"})
+    for a, b in [("trace.trace", "tri.trace"), ("cameras.rig", "tri.rig"),
+                 ("figure.skeleton", "tri.skeleton"), ("tri.segments", "solve.segments"),
+                 ("figure.skeleton", "solve.skeleton"), ("trace.trace", "solve.trace"),
+                 ("cameras.rig", "solve.rig")]:
+        g.connect(a, b)
+    return g
+
+
+def graph_run(trace: Path, method: str, repeats: int) -> dict[str, float]:
+    best: dict[str, float] | None = None
+    n = len(read_trace(trace).keyframes)
+    for _ in range(repeats):
+        timers = Timers()
+        g = build(timers.registry, trace, method)
+        g.evaluate("solve.poses", "tri.report", "solve.report")
+        st = g.stats
+        node_s = st["tri"]["seconds"] + st["solve"]["seconds"]
+        inside = timers.inside.get("tri", 0.0) + timers.inside.get("solve", 0.0)
+        res = {"graph_s": node_s, "parse_s": st["trace"]["seconds"],
+               "engine_us_per_key": (node_s - inside) / (2 * n) * 1e6,
+               "triangulate_s": st["tri"]["seconds"], "solve_s": st["solve"]["seconds"]}
+        if best is None or res["graph_s"] < best["graph_s"]:
+            best = res
+    assert best is not None
+    return best
+
+
+def raw_run(trace: Path, method: str, repeats: int) -> float:
+    t = read_trace(trace)
+    keys = list(t.keyframes.values())
+    sk, _ = load_skeleton("humanoid17")
+    rig = _rig()
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        poses = solve_keys(sk, triangulate_keys(rig, keys, sk.links), None, "tip")
+        if method == "constrained":
+            constrained_solve(sk, rig, keys, poses, ConstrainedParams())
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _rig() -> CameraRig:
+    return two_view_rig("perspective", RIG["distance"], RIG["fov"],
+                        (RIG["width"], RIG["height"]), tuple(RIG["focal_point"]))
+
+
+def edit_latency(n: int, method: str, folder: Path, repeats: int) -> dict[str, float]:
+    trace = repeated_trace(n, folder)
+    g = build(default_registry(), trace, method)
+    g.evaluate("solve.poses", "tri.report", "solve.report")
+    d = json.loads(trace.read_text())
+    mid = d["keyframes"][n // 2]
+    best = float("inf")
+    recomputed = 0
+    for r in range(repeats):
+        mid["segments"]["front"]["LeftForeArm"][1][0] += 3.0 * (1 if r % 2 == 0 else -1)
+        trace.write_text(json.dumps(d))
+        before = {k: g.stats[k]["keys"] for k in ("tri", "solve")}
+        g.evaluate("solve.poses", "tri.report", "solve.report")
+        st = g.stats
+        best = min(best, st["tri"]["last_seconds"] + st["solve"]["last_seconds"])
+        recomputed = sum(st[k]["keys"] - before[k] for k in ("tri", "solve"))
+    return {"edit_s": best, "edit_keys_recomputed": recomputed,
+            "edit_parse_s": g.stats["trace"]["last_seconds"]}
+
+
+def dlt_points_per_s(trace: Path, repeats: int) -> dict[str, float]:
+    t = read_trace(trace)
+    sk, _ = load_skeleton("humanoid17")
+    rig = _rig()
+    cams = tuple(Camera(c.name, c.K, c.R, c.t, c.size, np.array([-0.12, 0.05, 0.001, -0.001, 0.0]))
+                 for c in rig.cameras)
+    calib = CameraRig("calibrated", cams, rig.focal_point)
+    px = np.array([[key.segments[c.name][link] for key in t.keyframes.values()
+                    for link in sk.links] for c in cams]).reshape(len(cams), -1, 2)
+    seen = np.ones(px.shape[:2], bool)
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        ours, _ = _dlt(calib.cameras, _undistort(calib.cameras, px, seen), seen)
+        best = min(best, time.perf_counter() - t0)
+    out = {"dlt_points": float(px.shape[1]), "dlt_points_per_s": px.shape[1] / best}
+    try:
+        from aniposelib.cameras import Camera as ACamera
+        from aniposelib.cameras import CameraGroup
+    except ImportError:
+        return out
+    import cv2
+
+    group = CameraGroup([ACamera(name=c.name, size=c.size, matrix=c.K, dist=c.dist,
+                                 rvec=cv2.Rodrigues(c.R)[0].ravel(), tvec=c.t) for c in cams])
+    group.triangulate(px[:, :50], progress=False)  # numba compiles on the first call
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        theirs = group.triangulate(px, undistort=True, progress=False)
+        best = min(best, time.perf_counter() - t0)
+    out.update(aniposelib_points_per_s=px.shape[1] / best,
+               dlt_vs_aniposelib=out["dlt_points_per_s"] * best / px.shape[1],
+               dlt_max_diff_mm=float(np.nanmax(np.abs(ours - theirs))) * 1000.0)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--sizes", default="500,2000,10000")
+    ap.add_argument("--edit-keys", type=int, default=2000)
+    ap.add_argument("--repeats", type=int, default=2)
+    args = ap.parse_args(argv)
+    sizes = [int(s) for s in args.sizes.split(",")]
+    res: dict[str, object] = {"loadavg_start": os.getloadavg()[0]}
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        for n in sizes:
+            trace = repeated_trace(n, folder)
+            for method in ("analytic", "constrained"):
+                reps = args.repeats if n <= 2000 else 1
+                gr = graph_run(trace, method, reps)
+                raw = raw_run(trace, method, reps)
+                tag = f"{method}_{n}"
+                res[f"graph_keyframes_per_s_{tag}"] = n / gr["graph_s"]
+                res[f"raw_keyframes_per_s_{tag}"] = n / raw
+                res[f"graph_vs_raw_{tag}"] = raw / gr["graph_s"]
+                res[f"engine_us_per_key_{tag}"] = gr["engine_us_per_key"]
+                res[f"triangulate_s_{tag}"] = gr["triangulate_s"]
+                res[f"solve_s_{tag}"] = gr["solve_s"]
+                res[f"parse_s_{n}"] = gr["parse_s"]
+            print(f"N={n}: analytic graph {res[f'graph_keyframes_per_s_analytic_{n}']:,.0f} "
+                  f"kf/s, raw {res[f'raw_keyframes_per_s_analytic_{n}']:,.0f} kf/s "
+                  f"(ratio {res[f'graph_vs_raw_analytic_{n}']:.2f}); constrained graph "
+                  f"{res[f'graph_keyframes_per_s_constrained_{n}']:,.0f}, raw "
+                  f"{res[f'raw_keyframes_per_s_constrained_{n}']:,.0f} (ratio "
+                  f"{res[f'graph_vs_raw_constrained_{n}']:.2f}); engine "
+                  f"{res[f'engine_us_per_key_analytic_{n}']:.1f} us/key/node; "
+                  f"parse {res[f'parse_s_{n}']:.3f} s", flush=True)
+        for method in ("analytic", "constrained"):
+            ed = edit_latency(args.edit_keys, method, folder, 3)
+            res[f"edit_ms_{method}"] = ed["edit_s"] * 1000.0
+            res[f"edit_keys_recomputed_{method}"] = ed["edit_keys_recomputed"]
+            res["edit_parse_ms"] = ed["edit_parse_s"] * 1000.0
+            print(f"one-key edit in {args.edit_keys} keys ({method}): triangulate + solve "
+                  f"{res[f'edit_ms_{method}']:.1f} ms, {ed['edit_keys_recomputed']} keys "
+                  f"recomputed (trace re-read {res['edit_parse_ms']:.0f} ms)", flush=True)
+        dl = dlt_points_per_s(repeated_trace(max(sizes), folder), args.repeats)
+        res.update(dl)
+        print(f"calibrated DLT: {dl['dlt_points_per_s']:,.0f} points/s"
+              + (f", aniposelib {dl['aniposelib_points_per_s']:,.0f} points/s (ours "
+                 f"{dl['dlt_vs_aniposelib']:.2f}x, max diff {dl['dlt_max_diff_mm']:.2g} mm)"
+                 if "aniposelib_points_per_s" in dl else " (aniposelib not installed)"))
+    big = max(sizes)
+    res["graph_keyframes_per_s"] = res[f"graph_keyframes_per_s_analytic_{big}"]
+    res["raw_keyframes_per_s"] = res[f"raw_keyframes_per_s_analytic_{big}"]
+    res["graph_vs_raw"] = res[f"graph_vs_raw_analytic_{big}"]
+    res["engine_us_per_key"] = res[f"engine_us_per_key_analytic_{big}"]
+    res["loadavg_end"] = os.getloadavg()[0]
+    print(f"targets: graph >= 0.5 x raw, analytic >= 2,000 kf/s at 10,000 keys, engine <= 20 "
+          f"us/key, one-key edit <= 10 ms, DLT >= aniposelib; load "
+          f"{res['loadavg_start']:.2f} -> {res['loadavg_end']:.2f}")
+    if args.json:
+        print(json.dumps({k: (round(v, 6) if isinstance(v, float) else v)
+                          for k, v in res.items()}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
