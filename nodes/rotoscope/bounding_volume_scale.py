@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from nodegraph import LOCAL, Input, NodeType, Output, Param
 from nodes.anim.motion import Pose, forward_kinematics
 from nodes.anim.segments import Segments3D
 
@@ -110,25 +111,22 @@ def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
                        "ratio_max": float(np.max(ratios)) if ratios else None}}
 
 
-def _node_types() -> list:
-    from nodegraph import LOCAL, Input, NodeType, Output, Param
-
-    return [NodeType(
-        name="rotoscope.bounding_volume_scale", category="rotoscope",
-        doc="Scale the view frame to world units by comparing the solved figure's bounding "
-            "volume with the actor's at each keyframe, and place the root (thesis §3.2.1).",
-        inputs=(Input("poses", "poseset", keyed=True),
-                Input("segments", "segments3d", keyed=True)),
-        outputs=(Output("poses", "poseset"), Output("report", "report", keyed=False)),
-        params=(
-            Param("mode", "choice", "per_keyframe", choices=("per_keyframe", "fixed"),
-                  doc="per_keyframe: ratio at each key; fixed: one scale for the clip"),
-            Param("units_per_m", "float", 0.0, min=0.0, max=1e6,
-                  doc="fixed mode: view units (pixels) per metre"),
-        ),
-        keying=LOCAL, compute_key=_key, finish=_finish,
-        bypass={"poses": "poses"},
-    )]
+BOUNDING_VOLUME_SCALE = NodeType(
+    name="rotoscope.bounding_volume_scale", category="rotoscope",
+    doc="Scale the view frame to world units by comparing the solved figure's bounding "
+        "volume with the actor's at each keyframe, and place the root (thesis §3.2.1).",
+    inputs=(Input("poses", "poseset", keyed=True),
+            Input("segments", "segments3d", keyed=True)),
+    outputs=(Output("poses", "poseset"), Output("report", "report", keyed=False)),
+    params=(
+        Param("mode", "choice", "per_keyframe", choices=("per_keyframe", "fixed"),
+              doc="per_keyframe: ratio at each key; fixed: one scale for the clip"),
+        Param("units_per_m", "float", 0.0, min=0.0, max=1e6,
+              doc="fixed mode: view units (pixels) per metre"),
+    ),
+    keying=LOCAL, compute_key=_key, finish=_finish,
+    bypass={"poses": "poses"},
+)
 
 
-NODE_TYPES = _node_types()
+NODE_TYPES = [BOUNDING_VOLUME_SCALE]

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from nodegraph import Input, NodeError, NodeType, Output, Param
 from nodes.anim.camera import Camera
 
 RIG_FORMAT, RIG_VERSION = "rotograph.rig", 1
@@ -329,8 +330,6 @@ def _detections(ctx, video, spec: BoardSpec, step: int) -> list[Detection]:
 
 
 def _compute(ctx, inputs: dict, params: dict) -> dict:
-    from nodegraph import NodeError
-
     spec = BoardSpec(int(params["squares_x"]), int(params["squares_y"]), float(params["square"]),
                      float(params["marker"]), str(params["dictionary"]))
     placement = BoardPlacement(params["placement"], float(params["facing_deg"]),
@@ -369,37 +368,35 @@ def _compute(ctx, inputs: dict, params: dict) -> dict:
     return {"rig": rig_value, "cameras": cams, "report": {"cameras": reports}, "files": files}
 
 
-def _node():
-    from nodegraph import Input, NodeType, Output, Param
+BOARD, PLACEMENT = BoardSpec(), BoardPlacement()  # the params' defaults
 
-    d, p = BoardSpec(), BoardPlacement()
-    return NodeType(
-        name="rotoscope.calibrate",
-        category="rotoscope",
-        doc="Solve each camera's intrinsics and world pose from ChArUco board clips; the "
-            "board's place at the reference frame gives the ground plane and origin.",
-        inputs=(Input("front", "video", optional=True), Input("side", "video", optional=True)),
-        outputs=(Output("rig", "camera_rig", doc="the calibrated cameras (also saved as JSON)"),
-                 Output("cameras", "any", doc="list of Camera"),
-                 Output("report", "report", doc="reprojection error px / mm per camera"),
-                 Output("files", "files")),
-        params=(Param("squares_x", "int", d.squares_x, min=3, max=40),
-                Param("squares_y", "int", d.squares_y, min=3, max=40),
-                Param("square", "float", d.square, min=0.001, max=2.0, doc="metres"),
-                Param("marker", "float", d.marker, min=0.001, max=2.0, doc="metres"),
-                Param("dictionary", "str", d.dictionary),
-                Param("placement", "choice", p.kind, choices=("upright", "floor")),
-                Param("facing_deg", "float", p.facing_deg, min=-180.0, max=180.0),
-                Param("lift", "float", p.lift, min=0.0, max=3.0, doc="metres above the floor"),
-                Param("reference_frame", "int", -1, min=-1, max=1_000_000,
-                      doc="frame with the board at its placement (-1 = last)"),
-                Param("step", "int", 1, min=1, max=1000, doc="use every n-th frame"),
-                Param("distortion", "choice", "k1k2", choices=("none", "k1k2", "full")),
-                Param("fix_principal_point", "bool", True,
-                      doc="keep the principal point at the image centre (few views)"),
-                Param("save", "bool", True, doc="write <node>.rig.json to the output folder")),
-        compute=_compute, writes_files=lambda p: p["save"],
-    )
+CALIBRATE = NodeType(
+    name="rotoscope.calibrate",
+    category="rotoscope",
+    doc="Solve each camera's intrinsics and world pose from ChArUco board clips; the "
+        "board's place at the reference frame gives the ground plane and origin.",
+    inputs=(Input("front", "video", optional=True), Input("side", "video", optional=True)),
+    outputs=(Output("rig", "camera_rig", doc="the calibrated cameras (also saved as JSON)"),
+             Output("cameras", "any", doc="list of Camera"),
+             Output("report", "report", doc="reprojection error px / mm per camera"),
+             Output("files", "files")),
+    params=(Param("squares_x", "int", BOARD.squares_x, min=3, max=40),
+            Param("squares_y", "int", BOARD.squares_y, min=3, max=40),
+            Param("square", "float", BOARD.square, min=0.001, max=2.0, doc="metres"),
+            Param("marker", "float", BOARD.marker, min=0.001, max=2.0, doc="metres"),
+            Param("dictionary", "str", BOARD.dictionary),
+            Param("placement", "choice", PLACEMENT.kind, choices=("upright", "floor")),
+            Param("facing_deg", "float", PLACEMENT.facing_deg, min=-180.0, max=180.0),
+            Param("lift", "float", PLACEMENT.lift, min=0.0, max=3.0, doc="metres above the floor"),
+            Param("reference_frame", "int", -1, min=-1, max=1_000_000,
+                  doc="frame with the board at its placement (-1 = last)"),
+            Param("step", "int", 1, min=1, max=1000, doc="use every n-th frame"),
+            Param("distortion", "choice", "k1k2", choices=("none", "k1k2", "full")),
+            Param("fix_principal_point", "bool", True,
+                  doc="keep the principal point at the image centre (few views)"),
+            Param("save", "bool", True, doc="write <node>.rig.json to the output folder")),
+    compute=_compute, writes_files=lambda params: params["save"],
+)
 
 
-NODE_TYPES = [_node()]
+NODE_TYPES = [CALIBRATE]

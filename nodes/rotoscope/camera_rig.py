@@ -4,14 +4,13 @@ from __future__ import annotations
 
 from typing import Any
 
+from nodegraph import NodeError, NodeType, Output, Param, file_identity
 from nodes.anim.rig import METHODS, CameraRig, two_view_rig
 
 from .rig_import import SIZE_FITS, UPS, read_rig
 
 
 def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
-    from nodegraph import NodeError
-
     method = params["method"]
     if method == "calibrated":
         if not params["file"]:
@@ -41,42 +40,39 @@ def rig_report(rig: CameraRig) -> dict[str, Any]:
             "import": rig.imported}
 
 
-def _node_types() -> list:
-    from nodegraph import NodeType, Output, Param, file_identity
-
-    return [NodeType(
-        name="rotoscope.camera_rig", category="rotoscope",
-        doc="Cameras for triangulation: orthogonal or perspective front/side pair from "
-            "distance and field of view, or any number of calibrated cameras from a rig "
-            "file or another system's calibration (Pose2Sim/OpenCV TOML, Qualisys, "
-            "EasyMocap), turned into rotograph's Y-up world.",
-        inputs=(),
-        outputs=(Output("rig", "camera_rig"),
-                 Output("report", "report", doc="per camera: K, distortion, centre; import")),
-        params=(
-            Param("method", "choice", "perspective", choices=METHODS,
-                  doc="orthogonal: thesis view frame in pixels; perspective: distance + FOV; "
-                      "calibrated: rig file"),
-            Param("distance", "float", 4.0, min=0.1, max=100.0, doc="camera to focal point, m"),
-            Param("fov", "float", 50.0, min=1.0, max=170.0, doc="horizontal field of view, deg"),
-            Param("width", "int", 1280, min=1, max=16384, doc="image width, px"),
-            Param("height", "int", 720, min=1, max=16384, doc="image height, px"),
-            Param("focal_point", "vec3", [0.0, 0.0, 0.0],
-                  doc="the point both cameras aim at (the taped cross), world metres"),
-            Param("file", "path", "", widget="file",
-                  doc="calibrated: rotograph.rig JSON, Pose2Sim/Sports2D/Anipose TOML, "
-                      "Qualisys .qca.txt or EasyMocap intri.yml (read by content)"),
-            Param("up", "choice", "auto", choices=UPS,
-                  doc="calibrated: the file's up axis; auto: Z for TOML/EasyMocap/Qualisys "
-                      "(turned to rotograph's +Y by (x, y, z) -> (x, z, -y)), Y for rig JSON"),
-            Param("image_fit", "choice", "centre", choices=SIZE_FITS,
-                  doc="calibrated: footage of another size than the calibration: centre = "
-                      "cropped equally each side (principal point shifts), origin = cropped "
-                      "right/bottom, scale = resampled, error = refuse"),
-        ),
-        compute=_compute,
-        fingerprint=lambda params: file_identity(params["file"]),
-    )]
+CAMERA_RIG = NodeType(
+    name="rotoscope.camera_rig", category="rotoscope",
+    doc="Cameras for triangulation: orthogonal or perspective front/side pair from "
+        "distance and field of view, or any number of calibrated cameras from a rig "
+        "file or another system's calibration (Pose2Sim/OpenCV TOML, Qualisys, "
+        "EasyMocap), turned into rotograph's Y-up world.",
+    inputs=(),
+    outputs=(Output("rig", "camera_rig"),
+             Output("report", "report", doc="per camera: K, distortion, centre; import")),
+    params=(
+        Param("method", "choice", "perspective", choices=METHODS,
+              doc="orthogonal: thesis view frame in pixels; perspective: distance + FOV; "
+                  "calibrated: rig file"),
+        Param("distance", "float", 4.0, min=0.1, max=100.0, doc="camera to focal point, m"),
+        Param("fov", "float", 50.0, min=1.0, max=170.0, doc="horizontal field of view, deg"),
+        Param("width", "int", 1280, min=1, max=16384, doc="image width, px"),
+        Param("height", "int", 720, min=1, max=16384, doc="image height, px"),
+        Param("focal_point", "vec3", [0.0, 0.0, 0.0],
+              doc="the point both cameras aim at (the taped cross), world metres"),
+        Param("file", "path", "", widget="file",
+              doc="calibrated: rotograph.rig JSON, Pose2Sim/Sports2D/Anipose TOML, "
+                  "Qualisys .qca.txt or EasyMocap intri.yml (read by content)"),
+        Param("up", "choice", "auto", choices=UPS,
+              doc="calibrated: the file's up axis; auto: Z for TOML/EasyMocap/Qualisys "
+                  "(turned to rotograph's +Y by (x, y, z) -> (x, z, -y)), Y for rig JSON"),
+        Param("image_fit", "choice", "centre", choices=SIZE_FITS,
+              doc="calibrated: footage of another size than the calibration: centre = "
+                  "cropped equally each side (principal point shifts), origin = cropped "
+                  "right/bottom, scale = resampled, error = refuse"),
+    ),
+    compute=_compute,
+    fingerprint=lambda params: file_identity(params["file"]),
+)
 
 
-NODE_TYPES = _node_types()
+NODE_TYPES = [CAMERA_RIG]

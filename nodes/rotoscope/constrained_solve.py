@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from nodegraph import Input, NodeError, NodeType, Output, Param, window
 from nodes.anim.motion import HAND_SET, Pose
 from nodes.anim.rig import CameraRig, focal_pixel
 from nodes.anim.skeleton import Skeleton
@@ -692,8 +693,6 @@ TEMPORAL_WINDOW = 2  # keyframes each side the temporal pull sees in the node
 
 
 def _key_inputs(inputs: dict) -> tuple[list[TraceKey], list[Pose]]:
-    from nodegraph import NodeError
-
     trace, poses = inputs["trace"], inputs["poses"]
     frames = sorted(f for f in trace if trace[f] is not None and poses.get(f) is not None)
     if not frames:
@@ -702,8 +701,6 @@ def _key_inputs(inputs: dict) -> tuple[list[TraceKey], list[Pose]]:
 
 
 def _solve_key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
-    from nodegraph import NodeError
-
     from .triangulate import fitted_rig
 
     p = params_from(params)
@@ -762,42 +759,39 @@ def _points(sk: Skeleton, poses: Sequence[Pose]) -> np.ndarray:
     return np.concatenate([j[:, sk.link_indices], t[:, sk.link_indices]], axis=1)
 
 
-def _node_types() -> list:
-    from nodegraph import Input, NodeType, Output, Param, window
-
-    return [NodeType(
-        name="rotoscope.constrained_solve", category="rotoscope",
-        doc="Skeleton-aware solve: per keyframe, fit the root and every joint rotation to "
-            "the traced endpoints in all views (robust reprojection error in pixels, bone "
-            "lengths fixed, hand-entered twists and hand-set joints held), starting from the "
-            "analytic solve; optional light temporal pull on joint acceleration. Reports "
-            "residuals, how far each keyframe moved and each link's direction uncertainty.",
-        inputs=(Input("trace", "trace", keyed=True, doc="stick trace keyframes (pixels)"),
-                Input("rig", "camera_rig", doc="the cameras the trace was drawn in"),
-                Input("skeleton", "skeleton"),
-                Input("poses", "poseset", keyed=True,
-                      doc="initial poses: the analytic solve (after bounding-volume scale "
-                          "for orthogonal rigs)")),
-        outputs=(Output("poses", "poseset"), Output("report", "report", keyed=False)),
-        params=(
-            Param("loss", "choice", "huber", choices=LOSSES,
-                  doc="robust loss on each endpoint's pixel error"),
-            Param("loss_px", "float", 5.0, min=0.1, max=100.0,
-                  doc="robust scale: endpoints further off count less, px"),
-            Param("iterations", "int", 3, min=0, max=50),
-            Param("scale", "float", 0.0, min=0.0, max=10000.0,
-                  doc="figure scale. Metric rigs: actor size / skeleton size (0 = 1). "
-                      "Orthogonal rigs: px per metre (0 = estimated from the traced link "
-                      "lengths of the keyframes solved together)"),
-            Param("temporal", "float", 0.0, min=0.0, max=10.0, widget="slider",
-                  doc=f"weight of the joint-acceleration pull (0 = off; 1 is light); sees "
-                      f"{TEMPORAL_WINDOW} keyframes each side"),
-            Param("temporal_px", "float", 2.0, min=0.1, max=100.0,
-                  doc="robust scale of the pull: bigger accelerations count linearly, px"),
-        ),
-        keying=window(TEMPORAL_WINDOW), compute_key=_solve_key, finish=_finish,
-        meta=lambda ctx, inputs, params: {"poses": inputs["skeleton"]},
-    )]
+CONSTRAINED_SOLVE = NodeType(
+    name="rotoscope.constrained_solve", category="rotoscope",
+    doc="Skeleton-aware solve: per keyframe, fit the root and every joint rotation to "
+        "the traced endpoints in all views (robust reprojection error in pixels, bone "
+        "lengths fixed, hand-entered twists and hand-set joints held), starting from the "
+        "analytic solve; optional light temporal pull on joint acceleration. Reports "
+        "residuals, how far each keyframe moved and each link's direction uncertainty.",
+    inputs=(Input("trace", "trace", keyed=True, doc="stick trace keyframes (pixels)"),
+            Input("rig", "camera_rig", doc="the cameras the trace was drawn in"),
+            Input("skeleton", "skeleton"),
+            Input("poses", "poseset", keyed=True,
+                  doc="initial poses: the analytic solve (after bounding-volume scale "
+                      "for orthogonal rigs)")),
+    outputs=(Output("poses", "poseset"), Output("report", "report", keyed=False)),
+    params=(
+        Param("loss", "choice", "huber", choices=LOSSES,
+              doc="robust loss on each endpoint's pixel error"),
+        Param("loss_px", "float", 5.0, min=0.1, max=100.0,
+              doc="robust scale: endpoints further off count less, px"),
+        Param("iterations", "int", 3, min=0, max=50),
+        Param("scale", "float", 0.0, min=0.0, max=10000.0,
+              doc="figure scale. Metric rigs: actor size / skeleton size (0 = 1). "
+                  "Orthogonal rigs: px per metre (0 = estimated from the traced link "
+                  "lengths of the keyframes solved together)"),
+        Param("temporal", "float", 0.0, min=0.0, max=10.0, widget="slider",
+              doc=f"weight of the joint-acceleration pull (0 = off; 1 is light); sees "
+                  f"{TEMPORAL_WINDOW} keyframes each side"),
+        Param("temporal_px", "float", 2.0, min=0.1, max=100.0,
+              doc="robust scale of the pull: bigger accelerations count linearly, px"),
+    ),
+    keying=window(TEMPORAL_WINDOW), compute_key=_solve_key, finish=_finish,
+    meta=lambda ctx, inputs, params: {"poses": inputs["skeleton"]},
+)
 
 
-NODE_TYPES = _node_types()
+NODE_TYPES = [CONSTRAINED_SOLVE]

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from nodegraph import Input, Keyed, NodeError, NodeType, Output, Param
 from nodes.anim.motion import Pose, forward_kinematics
 from nodes.anim.skeleton import Skeleton
 
@@ -122,8 +123,6 @@ def fix_footholds(poses: Mapping[int, Pose], feet: Sequence[str] | None = None,
 # --- node ------------------------------------------------------------------
 
 def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
-    from nodegraph import Keyed, NodeError
-
     poses = inputs["poses"]
     feet = [f.strip() for f in params["feet"].split(",") if f.strip()]
     if poses:
@@ -137,25 +136,22 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     return {"poses": Keyed(fixed, meta=getattr(poses, "meta", None)), "report": report}
 
 
-def _node_types() -> list:
-    from nodegraph import Input, NodeType, Output, Param
-
-    return [NodeType(
-        name="rotoscope.footholds", category="rotoscope",
-        doc="Find the support foot at each keyframe, measure its sliding and move the root "
-            "so it stays planted until the transfer.",
-        inputs=(Input("poses", "poseset", keyed=True),),
-        outputs=(Output("poses", "poseset"), Output("report", "report")),
-        params=(
-            Param("feet", "str", "", doc="comma-separated foot links; empty = lowest end "
-                                         "sites, one per side"),
-            Param("tolerance", "float", 0.02, min=0.0, max=1.0,
-                  doc="feet within this height (m) count as equally low; the slower supports"),
-            Param("fix", "bool", True, doc="move the root to remove the sliding"),
-        ),
-        compute=_compute,
-        bypass={"poses": "poses"},
-    )]
+FOOTHOLDS = NodeType(
+    name="rotoscope.footholds", category="rotoscope",
+    doc="Find the support foot at each keyframe, measure its sliding and move the root "
+        "so it stays planted until the transfer.",
+    inputs=(Input("poses", "poseset", keyed=True),),
+    outputs=(Output("poses", "poseset"), Output("report", "report")),
+    params=(
+        Param("feet", "str", "", doc="comma-separated foot links; empty = lowest end "
+                                     "sites, one per side"),
+        Param("tolerance", "float", 0.02, min=0.0, max=1.0,
+              doc="feet within this height (m) count as equally low; the slower supports"),
+        Param("fix", "bool", True, doc="move the root to remove the sliding"),
+    ),
+    compute=_compute,
+    bypass={"poses": "poses"},
+)
 
 
-NODE_TYPES = _node_types()
+NODE_TYPES = [FOOTHOLDS]

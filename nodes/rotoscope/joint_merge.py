@@ -21,6 +21,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from nodegraph import LOCAL, Input, NodeError, NodeType, Output, Param
 from nodes.anim.skeleton import Skeleton
 from nodes.anim.trace import TraceKey
 
@@ -144,8 +145,6 @@ WEIGHTINGS = ("length", "equal")
 
 
 def _merge_key(ctx: object, key: int, inputs: dict, params: dict) -> dict:
-    from nodegraph import NodeError
-
     sk = inputs["skeleton"]
     tk = inputs["trace"]
     if tk is None:
@@ -155,21 +154,18 @@ def _merge_key(ctx: object, key: int, inputs: dict, params: dict) -> dict:
     return {"trace": merge_key(sk, tk, params["weighting"])}
 
 
-def _node_types() -> list:
-    from nodegraph import LOCAL, Input, NodeType, Output, Param
-
-    return [NodeType(
-        name="rotoscope.joint_merge", category="rotoscope",
-        doc="Connected stick figures: per view, the traced endpoints that are one joint (a "
-            "link's start and its parent's tip, the root mark and the hips) are replaced by "
-            "their mean weighted by segment length, before triangulation. Keyframes drawn "
-            "as free segments (connected = false) pass unchanged.",
-        inputs=(Input("trace", "trace", keyed=True), Input("skeleton", "skeleton")),
-        outputs=(Output("trace", "trace"),),
-        params=(Param("weighting", "choice", "length", choices=WEIGHTINGS,
-                      doc="length: long segments pin short ones; equal: plain mean"),),
-        keying=LOCAL, compute_key=_merge_key, bypass={"trace": "trace"},
-    )]
+JOINT_MERGE = NodeType(
+    name="rotoscope.joint_merge", category="rotoscope",
+    doc="Connected stick figures: per view, the traced endpoints that are one joint (a "
+        "link's start and its parent's tip, the root mark and the hips) are replaced by "
+        "their mean weighted by segment length, before triangulation. Keyframes drawn "
+        "as free segments (connected = false) pass unchanged.",
+    inputs=(Input("trace", "trace", keyed=True), Input("skeleton", "skeleton")),
+    outputs=(Output("trace", "trace"),),
+    params=(Param("weighting", "choice", "length", choices=WEIGHTINGS,
+                  doc="length: long segments pin short ones; equal: plain mean"),),
+    keying=LOCAL, compute_key=_merge_key, bypass={"trace": "trace"},
+)
 
 
-NODE_TYPES = _node_types()
+NODE_TYPES = [JOINT_MERGE]

@@ -26,8 +26,10 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from nodegraph import NodeError, NodeType, Output, Param, file_identity
 from nodes.anim.motion import Clip
 from nodes.anim.skeleton import Skeleton, humanoid17
+from nodes.anim.skeleton_frame import UP_CHOICES
 
 MOTION_TOL_DEG = 1e-3  # peak-to-peak below this is "no motion"
 TWIST_CONE_DEG = 30.0  # links this close to straight up take a hand-entered twist
@@ -163,8 +165,6 @@ def load_skeleton(source: str, file: str = "", scale: float = 0.0, up: str = "au
 # --- node ------------------------------------------------------------------
 
 def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
-    from nodegraph import NodeError
-
     if params["source"] != "humanoid17" and not params["file"]:
         raise NodeError(f"source {params['source']!r} needs a file")
     tips = params["tips"] or {}
@@ -190,38 +190,34 @@ def _why(reasons: Mapping[str, str]) -> str:
     return "; ".join(f"{n} joint(s) {r}" for r, n in counts.items()) or "no joints"
 
 
-def _node_types() -> list:
-    from nodegraph import NodeType, Output, Param, file_identity
-    from nodes.anim.skeleton_frame import UP_CHOICES
-
-    return [NodeType(
-        name="rotoscope.skeleton", category="rotoscope",
-        doc="The articulated figure: the default 17-link humanoid or any BVH hierarchy, "
-            "turned to Y-up metres (up axis and unit read off the rest pose unless given) "
-            "and mapped to traceable links: zero-length bones, excluded joints and, in a "
-            "file that carries motion, motionless joints are not traced; a rest skeleton "
-            "traces every bone. Reports the link map (each link's tip).",
-        inputs=(),
-        outputs=(Output("skeleton", "skeleton"), Output("report", "report")),
-        params=(
-            Param("source", "choice", "humanoid17", choices=("humanoid17", "bvh")),
-            Param("file", "path", "", widget="file", doc="BVH file (source 'bvh')"),
-            Param("scale", "float", 0.0, min=0.0, max=100.0,
-                  doc="metres per file unit; 0 = read off the rest height (m, cm, mm or "
-                      "CMU's 0.056444)"),
-            Param("up", "choice", "auto", choices=UP_CHOICES,
-                  doc="the file's up axis; auto: Z when the rest pose stands along Z "
-                      "(Blender's BVH export), else Y"),
-            Param("exclude", "str", "",
-                  doc="joints not to trace: names or patterns (LeftHand*, *Eye), "
-                      "comma or space separated"),
-            Param("tips", "json", {}, widget="multiline",
-                  doc="{joint: child} tip overrides; default tip: the child continuing the "
-                      "limb (hand -> middle finger, chest -> neck, hips -> spine)"),
-        ),
-        compute=_compute,
-        fingerprint=lambda params: file_identity(params["file"]),
-    )]
+SKELETON = NodeType(
+    name="rotoscope.skeleton", category="rotoscope",
+    doc="The articulated figure: the default 17-link humanoid or any BVH hierarchy, "
+        "turned to Y-up metres (up axis and unit read off the rest pose unless given) "
+        "and mapped to traceable links: zero-length bones, excluded joints and, in a "
+        "file that carries motion, motionless joints are not traced; a rest skeleton "
+        "traces every bone. Reports the link map (each link's tip).",
+    inputs=(),
+    outputs=(Output("skeleton", "skeleton"), Output("report", "report")),
+    params=(
+        Param("source", "choice", "humanoid17", choices=("humanoid17", "bvh")),
+        Param("file", "path", "", widget="file", doc="BVH file (source 'bvh')"),
+        Param("scale", "float", 0.0, min=0.0, max=100.0,
+              doc="metres per file unit; 0 = read off the rest height (m, cm, mm or "
+                  "CMU's 0.056444)"),
+        Param("up", "choice", "auto", choices=UP_CHOICES,
+              doc="the file's up axis; auto: Z when the rest pose stands along Z "
+                  "(Blender's BVH export), else Y"),
+        Param("exclude", "str", "",
+              doc="joints not to trace: names or patterns (LeftHand*, *Eye), "
+                  "comma or space separated"),
+        Param("tips", "json", {}, widget="multiline",
+              doc="{joint: child} tip overrides; default tip: the child continuing the "
+                  "limb (hand -> middle finger, chest -> neck, hips -> spine)"),
+    ),
+    compute=_compute,
+    fingerprint=lambda params: file_identity(params["file"]),
+)
 
 
-NODE_TYPES = _node_types()
+NODE_TYPES = [SKELETON]

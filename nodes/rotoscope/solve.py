@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from nodegraph import Input, NodeError, NodeType, Output, Param, window
 from nodes.anim.motion import CARRIED, HAND_SET, REST, SOLVED, Pose
 from nodes.anim.rotations import IDENTITY, kabsch, shortest_arc, twist_angles, wahba
 from nodes.anim.segments import Segments3D
@@ -511,8 +512,6 @@ CARRY_WINDOW = 3  # keyframes back a missing link's rotation is carried from
 
 
 def _overrides(params: Mapping[str, Any]) -> dict[int, Mapping[str, Sequence[float]]]:
-    from nodegraph import NodeError
-
     raw = params["overrides"] or {}
     if not isinstance(raw, Mapping):
         raise NodeError("overrides must be {frame: {link: [x, y, z] degrees}}")
@@ -523,8 +522,6 @@ def _overrides(params: Mapping[str, Any]) -> dict[int, Mapping[str, Sequence[flo
 
 
 def _solve_key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
-    from nodegraph import NodeError
-
     sk = inputs["skeleton"]
     window = {k: s for k, s in inputs["segments"].items() if k <= key and s is not None}
     if key not in window:
@@ -576,8 +573,6 @@ def _pose(skeleton: Skeleton, names: Sequence[str], sol: Solution, row: int, fra
 
 def _checked_overrides(params: Mapping[str, Any], sk: Skeleton
                        ) -> dict[int, Mapping[str, Sequence[float]]]:
-    from nodegraph import NodeError
-
     overrides = _overrides(params)
     unknown = sorted({n for per in overrides.values() for n in per if n not in sk})
     if unknown:
@@ -588,8 +583,6 @@ def _checked_overrides(params: Mapping[str, Any], sk: Skeleton
 def _solve_keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
     """Batched: every dirty key's analytic solve in two vectorised passes (see
     `solve_windowed`)."""
-    from nodegraph import NodeError
-
     sk, segs = inputs["skeleton"], inputs["segments"]
     missing = [k for k in keys if segs.get(k) is None]
     if missing:
@@ -604,8 +597,6 @@ def _solve_finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
     segs = [s for s in inputs["segments"].values() if s is not None]
     report = check_report(inputs["skeleton"], segs, list(keyed["poses"].values()))
     report["method"] = "analytic"
-    from nodegraph import NodeError
-
     from .solve_warnings import all_rest_message, pose_gaps
 
     part, lines, all_rest = pose_gaps(inputs["skeleton"], keyed["poses"], CARRY_WINDOW)
@@ -617,32 +608,29 @@ def _solve_finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
     return {"report": report}
 
 
-def _node_types() -> list:
-    from nodegraph import Input, NodeType, Output, Param, window
-
-    return [NodeType(
-        name="rotoscope.solve", category="rotoscope",
-        doc="Joint rotations from 3D segments: exact shortest-arc swing onto each traced "
-            "link plus its twist (hand-entered, else the link's default); missing links "
-            f"keep the previous keyframe's rotation (up to {CARRY_WINDOW} keyframes back); "
-            "reports the thesis's check angle per link. To fit the traced pixels with bone "
-            "lengths fixed, feed these poses to rotoscope.constrained_solve.",
-        inputs=(Input("segments", "segments3d", keyed=True),
-                Input("skeleton", "skeleton")),
-        outputs=(Output("poses", "poseset"), Output("report", "report", keyed=False)),
-        params=(
-            Param("aim", "choice", "tip", choices=AIMS,
-                  doc="segment: onto each traced segment (thesis); tip: from the solved joint "
-                      "to the traced tip (metric data; errors do not pile up down chains)"),
-            Param("overrides", "json", {}, widget="multiline",
-                  doc="{frame: {link: [x, y, z]}} Euler offsets (deg, the joint's order) "
-                      "rotating the solved limb about its parent's axes"),
-        ),
-        # window: a missing link's rotation comes from the keyframes before it
-        keying=window(CARRY_WINDOW), compute_key=_solve_key, compute_keys=_solve_keys,
-        finish=_solve_finish,
-        meta=lambda ctx, inputs, params: {"poses": inputs["skeleton"]},
-    )]
+SOLVE = NodeType(
+    name="rotoscope.solve", category="rotoscope",
+    doc="Joint rotations from 3D segments: exact shortest-arc swing onto each traced "
+        "link plus its twist (hand-entered, else the link's default); missing links "
+        f"keep the previous keyframe's rotation (up to {CARRY_WINDOW} keyframes back); "
+        "reports the thesis's check angle per link. To fit the traced pixels with bone "
+        "lengths fixed, feed these poses to rotoscope.constrained_solve.",
+    inputs=(Input("segments", "segments3d", keyed=True),
+            Input("skeleton", "skeleton")),
+    outputs=(Output("poses", "poseset"), Output("report", "report", keyed=False)),
+    params=(
+        Param("aim", "choice", "tip", choices=AIMS,
+              doc="segment: onto each traced segment (thesis); tip: from the solved joint "
+                  "to the traced tip (metric data; errors do not pile up down chains)"),
+        Param("overrides", "json", {}, widget="multiline",
+              doc="{frame: {link: [x, y, z]}} Euler offsets (deg, the joint's order) "
+                  "rotating the solved limb about its parent's axes"),
+    ),
+    # window: a missing link's rotation comes from the keyframes before it
+    keying=window(CARRY_WINDOW), compute_key=_solve_key, compute_keys=_solve_keys,
+    finish=_solve_finish,
+    meta=lambda ctx, inputs, params: {"poses": inputs["skeleton"]},
+)
 
 
-NODE_TYPES = _node_types()
+NODE_TYPES = [SOLVE]

@@ -22,6 +22,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from nodegraph import LOCAL, Input, NodeError, NodeType, Output
 from nodes.anim.camera import Camera
 from nodes.anim.rig import CameraRig, orthographic_project
 from nodes.anim.segments import Segments3D
@@ -282,8 +283,6 @@ def rig_for_trace(rig: CameraRig, trace_meta: Any) -> tuple[CameraRig, list[str]
 
 def fitted_rig(ctx: Any, inputs: dict) -> tuple[CameraRig, list[str]]:
     """A node's `rig` input fitted to its `trace` input's views (`rig_for_trace`)."""
-    from nodegraph import NodeError
-
     meta = (getattr(ctx, "meta", None) or {}).get("trace")
     if meta is None:
         meta = getattr(inputs["trace"], "meta", None)
@@ -335,32 +334,27 @@ def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
     return {"report": report}
 
 
-def _node_types() -> list:
-    from nodegraph import LOCAL, Input, NodeType, Output
-
-    return [NodeType(
-        name="rotoscope.triangulate", category="rotoscope",
-        doc="Combine the traced views into 3D segments per link: orthogonal (thesis view "
-            "frame, pixels), perspective (rays from distance + FOV) or any number of "
-            "calibrated cameras (lens distortion removed, N-view DLT); reports "
-            "reprojection error per segment and links missing per view.",
-        inputs=(Input("trace", "trace", keyed=True, doc="stick trace keyframes"),
-                Input("rig", "camera_rig", doc="cameras and method"),
-                Input("skeleton", "skeleton", optional=True,
-                      doc="links to expect (missing ones are reported); default: as traced")),
-        outputs=(Output("segments", "segments3d"),
-                 Output("report", "report", keyed=False)),
-        keying=LOCAL, compute_key=_key, compute_keys=_keys, finish=_finish,
-    )]
+TRIANGULATE = NodeType(
+    name="rotoscope.triangulate", category="rotoscope",
+    doc="Combine the traced views into 3D segments per link: orthogonal (thesis view "
+        "frame, pixels), perspective (rays from distance + FOV) or any number of "
+        "calibrated cameras (lens distortion removed, N-view DLT); reports "
+        "reprojection error per segment and links missing per view.",
+    inputs=(Input("trace", "trace", keyed=True, doc="stick trace keyframes"),
+            Input("rig", "camera_rig", doc="cameras and method"),
+            Input("skeleton", "skeleton", optional=True,
+                  doc="links to expect (missing ones are reported); default: as traced")),
+    outputs=(Output("segments", "segments3d"),
+             Output("report", "report", keyed=False)),
+    keying=LOCAL, compute_key=_key, compute_keys=_keys, finish=_finish,
+)
 
 
-NODE_TYPES = _node_types()
+NODE_TYPES = [TRIANGULATE]
 
 
 def _never_silent(ctx: Any, inputs: dict, keyed: dict, rig: CameraRig, report: dict) -> None:
     """Refuse a trace nothing can be solved from; warn of untriangulable links."""
-    from nodegraph import NodeError
-
     from .solve_warnings import trace_gaps
 
     part, lines, error = trace_gaps(inputs["skeleton"], inputs["trace"], keyed["segments"],
