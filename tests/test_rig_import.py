@@ -173,7 +173,7 @@ def test_triangulate_node_names_itself_on_a_mismatch(tmp_path) -> None:
                  v: {n: s.tolist() for n, s in segs.items()}
                  for v, segs in key.segments.items()}}]}
     g = Graph(reg)
-    t = g.add_node("rotoscope.stick_trace", params={"json": trace})
+    t = g.add_node("rotoscope.stick_trace", params={"trace": trace})
     r = g.add_node("rotoscope.camera_rig", params={"method": "calibrated",
                                                   "file": str(rig_path)})
     tri = g.add_node("rotoscope.triangulate")
