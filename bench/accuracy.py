@@ -34,9 +34,9 @@ from mocap_walks import CLIPS, load  # noqa: E402
 from nodes.anim.motion import forward_kinematics  # noqa: E402
 from nodes.anim.rig import ideal_trace_key, two_view_rig  # noqa: E402
 from nodes.anim.trace import TraceKey  # noqa: E402
+from nodes.rotoscope.analytic_solve import solve_keys  # noqa: E402
 from nodes.rotoscope.constrained_solve import ConstrainedParams, constrained_solve  # noqa: E402
 from nodes.rotoscope.joint_merge import merge_keys  # noqa: E402
-from nodes.rotoscope.solve import solve_keys  # noqa: E402
 from nodes.rotoscope.triangulate import triangulate_keys  # noqa: E402
 
 METHODS = ("analytic", "merged", "constrained", "temporal")

@@ -13,10 +13,10 @@ from nodes.anim.rig import ideal_trace_key, two_view_rig
 from nodes.anim.rotations import link_twists
 from nodes.anim.skeleton import humanoid17
 from nodes.anim.trace import TraceKey
+from nodes.rotoscope.analytic_solve import solve_keys
 from nodes.rotoscope.bounding_volume_scale import place_root
 from nodes.rotoscope.constrained_solve import ConstrainedParams, constrained_solve
 from nodes.rotoscope.joint_merge import merge_keys
-from nodes.rotoscope.solve import solve_keys
 from nodes.rotoscope.triangulate import triangulate_keys
 
 

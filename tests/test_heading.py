@@ -11,7 +11,7 @@ from nodes.anim.heading import heading_of, twist_for_heading
 from nodes.anim.rotations import link_twists
 from nodes.anim.skeleton import humanoid17
 from nodes.anim.trace import TraceKey
-from nodes.rotoscope.solve import solve_keys
+from nodes.rotoscope.analytic_solve import solve_keys
 
 TWIST_LINKS = ("Hips", "Spine", "Chest", "Neck", "Head")
 

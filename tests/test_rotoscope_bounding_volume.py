@@ -8,8 +8,8 @@ from scipy.spatial.transform import Rotation
 
 from nodes.anim.rig import ideal_trace_key, two_view_rig
 from nodes.anim.skeleton import humanoid17
+from nodes.rotoscope.analytic_solve import solve_keys
 from nodes.rotoscope.bounding_volume_scale import fixed_scale_from_height, place_root, volume_ratio
-from nodes.rotoscope.solve import solve_keys
 from nodes.rotoscope.triangulate import triangulate_key
 
 SK = humanoid17()

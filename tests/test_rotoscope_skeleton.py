@@ -11,8 +11,8 @@ import pytest
 from nodes.anim.bvh import read_bvh
 from nodes.anim.motion import forward_kinematics
 from nodes.anim.skeleton import humanoid17
+from nodes.rotoscope.analytic_solve import plan_for
 from nodes.rotoscope.skeleton import load_skeleton, traceable_mapping
-from nodes.rotoscope.solve import plan_for
 
 MOCAP = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
 

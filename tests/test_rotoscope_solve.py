@@ -13,9 +13,9 @@ from nodes.anim.motion import CARRIED, HAND_SET, REST, SOLVED, forward_kinematic
 from nodes.anim.rig import ideal_trace_key, two_view_rig
 from nodes.anim.rotations import link_twists, shortest_arc, twist_angles
 from nodes.anim.skeleton import humanoid17
+from nodes.rotoscope.analytic_solve import check_report, plan_for, solve_keys
 from nodes.rotoscope.bounding_volume_scale import place_root
 from nodes.rotoscope.skeleton import traceable_mapping
-from nodes.rotoscope.solve import check_report, plan_for, solve_keys
 from nodes.rotoscope.triangulate import triangulate_keys
 
 MOCAP = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mocap"

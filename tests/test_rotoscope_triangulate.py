@@ -18,7 +18,7 @@ from nodes.anim.rig import (
 )
 from nodes.anim.skeleton import humanoid17
 from nodes.anim.trace import TraceKey
-from nodes.rotoscope.solve import solve_keys
+from nodes.rotoscope.analytic_solve import solve_keys
 from nodes.rotoscope.triangulate import summary, triangulate_keys, triangulate_points
 
 

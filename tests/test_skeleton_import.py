@@ -22,8 +22,8 @@ from skeleton_files import (
 from nodes.anim import forward_kinematics
 from nodes.anim.bvh import BvhError, parse_bvh, read_bvh
 from nodes.anim.skeleton_frame import detect_unit
+from nodes.rotoscope.analytic_solve import check_report, solve_keys
 from nodes.rotoscope.skeleton import load_skeleton, traceable_mapping
-from nodes.rotoscope.solve import check_report, solve_keys
 
 
 def walk(name: str):

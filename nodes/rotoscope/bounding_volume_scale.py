@@ -26,7 +26,7 @@ from nodegraph import LOCAL, Input, NodeType, Output, Param
 from nodes.anim.motion import Pose, forward_kinematics
 from nodes.anim.segments import Segments3D
 
-from .solve import Observations, observations, plan_for, root_positions
+from .analytic_solve import Observations, observations, plan_for, root_positions
 
 
 def _diagonal(points: np.ndarray) -> float:

@@ -39,8 +39,8 @@ from nodes.anim.rig import CameraRig, focal_pixel
 from nodes.anim.skeleton import Skeleton
 from nodes.anim.trace import TraceKey
 
+from .analytic_solve import FIXED, plan_for
 from .joint_merge import PointMap, point_map
-from .solve import FIXED, plan_for
 from .temporal import interior_rotation_targets, interior_targets, movement
 
 LOSSES = ("huber", "cauchy", "l2")
