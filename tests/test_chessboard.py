@@ -84,8 +84,8 @@ def test_clicked_scene_points_pose_the_cameras(calibrated) -> None:
     for c in calibrated["report"]["cameras"]:
         assert c["pose"]["rms_px"] < 3.0
         # chessboard intrinsics (focal 0.1-0.6 % and principal point 30-50 px off the
-        # Qualisys ones) and 0.5 px clicks: the centres land within 15 cm of Qualisys'
-        assert c["pose"]["center_diff_mm"] < 150, c["camera"]
+        # Qualisys ones) and 0.5 px clicks: the centres land within 5 cm of Qualisys' (10-23 mm)
+        assert c["pose"]["center_diff_mm"] < 50, c["camera"]
 
 
 @needs_photos

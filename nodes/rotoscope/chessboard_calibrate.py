@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from nodegraph import Input, NodeError, NodeType, Output, Param, file_identity
 from nodes.anim.rig import CameraRig, rig_to_dict
 
 from .chessboard import (
@@ -23,8 +24,6 @@ from .rig_import import Z_UP_TO_Y_UP
 
 
 def _extrinsics(params: dict) -> dict[str, Any]:
-    from nodegraph import NodeError
-
     raw = params["extrinsics"]
     if raw in (None, "", {}):
         return {}
@@ -39,8 +38,6 @@ def _extrinsics(params: dict) -> dict[str, Any]:
 
 
 def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
-    from nodegraph import NodeError
-
     if not params["photos"]:
         raise NodeError("give `photos`: a folder with one subfolder (or clip) of chessboard "
                         "pictures per camera")
@@ -107,53 +104,8 @@ def _ref_camera(ref: Any, name: str) -> Any:
         return None
 
 
-def _node_types() -> list:
-    from nodegraph import Input, NodeType, Output, Param
-
-    d = Chessboard()
-    return [NodeType(
-        name="rotoscope.chessboard_calibrate", category="rotoscope",
-        doc="Intrinsics of each camera from photos or clips of a plain chessboard "
-            "(findChessboardCornersSB); with extrinsics (clicked scene points of known "
-            "world coordinates, or a board at a known place) a calibrated rig. Reports "
-            "focal length, principal point, distortion and reprojection error, against a "
-            "reference rig when linked.",
-        inputs=(Input("reference", "camera_rig", optional=True,
-                      doc="a calibration to compare with (e.g. an imported Qualisys rig)"),),
-        outputs=(Output("rig", "camera_rig", doc="the posed cameras (>= 2 with extrinsics)"),
-                 Output("report", "report", doc="per camera: K, distortion, RMS px, rejected "
-                                                "photos and why, the reference's figures"),
-                 Output("files", "files")),
-        params=(
-            Param("photos", "path", "", widget="file",
-                  doc="folder: one subfolder of photos (or one clip) per camera"),
-            Param("camera_pattern", "str", r"(cam\d+)",
-                  doc="regex whose first group names the camera in a subfolder/clip name "
-                      "(no match: the name itself)"),
-            Param("cols", "int", d.cols, min=2, max=50, doc="inner corners along a row"),
-            Param("rows", "int", d.rows, min=2, max=50, doc="inner corners down a column"),
-            Param("square", "float", d.square, min=0.001, max=2.0, doc="square side, m"),
-            Param("step", "int", 10, min=1, max=10000, doc="clips: every n-th frame"),
-            Param("distortion", "choice", "k1k2", choices=("none", "k1k2", "full")),
-            Param("fix_principal_point", "bool", False,
-                  doc="keep the principal point at the image centre (very few views)"),
-            Param("extrinsics", "json", {}, widget="multiline",
-                  doc="{camera: {pixels: [[u, v]...], points: [[x, y, z]...]}} clicked scene "
-                      "points, or {camera: {board_image, origin, x_axis, y_axis}}"),
-            Param("points_up", "choice", "z", choices=("z", "y"),
-                  doc="the extrinsics' world up axis (Pose2Sim's object_coords_3d: z); z is "
-                      "turned to rotograph's +Y by (x, y, z) -> (x, z, -y)"),
-            Param("save", "bool", True, doc="write <node>.rig.json to the output folder"),
-        ),
-        compute=_compute, writes_files=lambda p: p["save"],
-        fingerprint=lambda params: _tree_identity(params["photos"]),
-    )]
-
-
 def _tree_identity(folder: str) -> Any:
     """Changes when any photo or clip under the folder does (names, sizes, times)."""
-    from nodegraph import file_identity
-
     p = Path(folder) if folder else None
     if p is None or not p.is_dir():
         return file_identity(folder)
@@ -161,4 +113,43 @@ def _tree_identity(folder: str) -> Any:
                  for f in sorted(p.rglob("*")) if f.is_file())
 
 
-NODE_TYPES = _node_types()
+_D = Chessboard()
+CHESSBOARD_CALIBRATE = NodeType(
+    name="rotoscope.chessboard_calibrate", category="rotoscope",
+    doc="Intrinsics of each camera from photos or clips of a plain chessboard "
+        "(findChessboardCornersSB); with extrinsics (clicked scene points of known "
+        "world coordinates, or a board at a known place) a calibrated rig. Reports "
+        "focal length, principal point, distortion and reprojection error, against a "
+        "reference rig when linked.",
+    inputs=(Input("reference", "camera_rig", optional=True,
+                  doc="a calibration to compare with (e.g. an imported Qualisys rig)"),),
+    outputs=(Output("rig", "camera_rig", doc="the posed cameras (>= 2 with extrinsics)"),
+             Output("report", "report", doc="per camera: K, distortion, RMS px, rejected "
+                                            "photos and why, the reference's figures"),
+             Output("files", "files")),
+    params=(
+        Param("photos", "path", "", widget="file",
+              doc="folder: one subfolder of photos (or one clip) per camera"),
+        Param("camera_pattern", "str", r"(cam\d+)",
+              doc="regex whose first group names the camera in a subfolder/clip name "
+                  "(no match: the name itself)"),
+        Param("cols", "int", _D.cols, min=2, max=50, doc="inner corners along a row"),
+        Param("rows", "int", _D.rows, min=2, max=50, doc="inner corners down a column"),
+        Param("square", "float", _D.square, min=0.001, max=2.0, doc="square side, m"),
+        Param("step", "int", 10, min=1, max=10000, doc="clips: every n-th frame"),
+        Param("distortion", "choice", "k1k2", choices=("none", "k1k2", "full")),
+        Param("fix_principal_point", "bool", False,
+              doc="keep the principal point at the image centre (very few views)"),
+        Param("extrinsics", "json", {}, widget="multiline",
+              doc="{camera: {pixels: [[u, v]...], points: [[x, y, z]...]}} clicked scene "
+                  "points, or {camera: {board_image, origin, x_axis, y_axis}}"),
+        Param("points_up", "choice", "z", choices=("z", "y"),
+              doc="the extrinsics' world up axis (Pose2Sim's object_coords_3d: z); z is "
+                  "turned to rotograph's +Y by (x, y, z) -> (x, z, -y)"),
+        Param("save", "bool", True, doc="write <node>.rig.json to the output folder"),
+    ),
+    compute=_compute, writes_files=lambda p: p["save"],
+    fingerprint=lambda params: _tree_identity(params["photos"]),
+)
+
+NODE_TYPES = [CHESSBOARD_CALIBRATE]
