@@ -25,7 +25,7 @@ from nodes.anim.bvh import parse_bvh, read_bvh, write_bvh  # noqa: E402
 from nodes.output.export_csv import channels_table, csv_text  # noqa: E402
 from nodes.output.export_gltf import gltf_document, write_gltf  # noqa: E402
 from nodes.output.export_povray import povray_files  # noqa: E402
-from nodes.output.preview import PreviewOptions, PreviewScene, write_mp4  # noqa: E402
+from nodes.output.render import PreviewOptions, PreviewScene, write_mp4  # noqa: E402
 
 SRC = ROOT.parent / "shared" / "data" / "mocap" / "walk_05_01.bvh"
 

@@ -11,7 +11,7 @@ import pytest
 
 from nodes.anim import Clip, humanoid17
 from nodes.output.export_povray import povray_files
-from nodes.output.preview import framing_camera
+from nodes.output.render import framing_camera
 
 VEC = re.compile(r"<(-?[\d.]+), (-?[\d.]+), (-?[\d.]+)>")
 

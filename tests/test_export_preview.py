@@ -11,7 +11,7 @@ import pytest
 
 from nodes.anim import Clip, humanoid17
 from nodes.anim.camera import front_camera
-from nodes.output.preview import (
+from nodes.output.render import (
     LEFT_FOOT,
     SOLVED,
     TRACED,

@@ -25,7 +25,7 @@ from nodes.anim import Clip
 from nodes.anim.motion import forward_kinematics
 
 from .common import SIGNATURE, export_node
-from .preview import VIEWS, framing_camera
+from .render import VIEWS, framing_camera
 
 NAME = "output.export_povray"
 FIGURE_RGB = (0.85, 0.5, 0.25)

@@ -1,0 +1,402 @@
+"""The preview renderer: the figure drawn with OpenCV (no GL) from a framing camera or over
+the footage of one rig camera, and the PNG / MP4 files (node `output.preview`: preview.py).
+
+Views: front, side, top (plan: +X right, +Z down the picture), orbit (turns about the
+motion's centre over the animation), or `source`: over the footage of one rig camera
+with the traced stick figure (green) and the solved figure (orange) drawn on it, so the
+animator sees the match. Pictures: one frame, or the thesis's multiple-exposure view
+(Fig. 3.2: the figure at each keyframe in one picture, older ones fainter). A floor grid,
+the root's ground path and footprints are drawn under the figure; the frame number and
+node name are burned in.
+
+Footprints (duck-typed; nodes/editing/footprints.py's `Footprints` fits): an
+iterable — or an object with `.prints`, `.footprints` or `.items` — of entries (mappings
+or objects) with `position` (x, y, z) or (x, z) on the ground, metres; optional
+`heading` (degrees of yaw about +Y, 0 = toes toward +Z) or `heading_rad`; optional
+`side` ("left"/"right"); optional `start` or `frame` (drawn only from that frame on in
+an animation).
+"""
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from nodes.anim import Clip
+from nodes.anim.camera import Camera, intrinsics, look_at
+
+VIEWS = ("front", "side", "top", "orbit", "source")
+MODES = ("still", "animation", "exposure")
+
+# BGR colours (OpenCV)
+BACKGROUND = (236, 232, 228)
+GRID = (190, 184, 178)
+PATH = (200, 120, 40)
+SOLVED = (40, 120, 230)  # orange
+TRACED = (60, 190, 60)  # green
+LEFT_FOOT, RIGHT_FOOT = (180, 90, 170), (70, 150, 200)
+TEXT = (30, 30, 30)
+
+
+@dataclass(frozen=True)
+class Footprint:
+    position: np.ndarray  # (3,) on the floor
+    heading: float = 0.0  # radians about +Y; 0 faces +Z
+    side: str = ""
+    frame: int | None = None
+
+
+def _get(item: Any, *names: str) -> Any:
+    for n in names:
+        if isinstance(item, Mapping) and n in item:
+            return item[n]
+        if hasattr(item, n):
+            return getattr(item, n)
+    return None
+
+
+def footprints_from(value: Any) -> list[Footprint]:
+    """Read any footprints value described in the module doc; unreadable entries raise."""
+    if value is None:
+        return []
+    for attr in ("prints", "footprints", "items"):
+        inner = getattr(value, attr, None)
+        if inner is not None and not callable(inner):
+            value = inner
+            break
+    out = []
+    for k, item in enumerate(value if isinstance(value, Iterable) else []):
+        pos = _get(item, "position", "pos", "point")
+        if pos is None:
+            raise ValueError(f"footprint {k} has no position")
+        p = np.asarray(pos, float).ravel()
+        p = np.array([p[0], 0.0, p[1]]) if p.size == 2 else p[:3]
+        heading = _get(item, "heading_rad")
+        if heading is None:
+            deg = _get(item, "heading", "heading_deg")
+            heading = np.deg2rad(float(deg)) if deg is not None else 0.0
+        side = str(_get(item, "side", "foot") or "")
+        frame = _get(item, "start", "frame")
+        out.append(Footprint(p, float(heading), side, None if frame is None else int(frame)))
+    return out
+
+
+# --- cameras -------------------------------------------------------------------------
+
+def framing_camera(view: str, points: np.ndarray, size: tuple[int, int] = (640, 480),
+                   fov_deg: float = 40.0, angle_deg: float = 0.0, margin: float = 1.1,
+                   centre: np.ndarray | None = None, radius: float | None = None) -> Camera:
+    """A camera of `view` (front/side/top/orbit) that shows all of `points`.
+
+    Front, side and orbit follow DESIGN §3 (front on +Z looking -Z; side on -X looking +X;
+    orbit angle 0 = front, 90 = side)."""
+    pts = np.asarray(points, float).reshape(-1, 3)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    c = (lo + hi) / 2 if centre is None else np.asarray(centre, float)
+    r = max(float(np.linalg.norm(pts - c, axis=1).max()) if radius is None else radius, 0.1)
+    w, h = size
+    half = np.arctan(np.tan(np.deg2rad(fov_deg) / 2) * min(w, h) / w)  # narrower half-angle
+    d = r * margin / np.sin(half)
+    K = intrinsics(fov_deg, size)
+    if view == "front":
+        return look_at("front", c + [0, 0, d], c, K, size)
+    if view == "side":
+        return look_at("side", c + [-d, 0, 0], c, K, size)
+    if view == "top":
+        return look_at("top", c + [0, d, 0], c, K, size, up=np.array([0.0, 0.0, -1.0]))
+    if view == "orbit":
+        a = np.deg2rad(angle_deg)
+        pos = c + [-d * np.sin(a) * np.cos(0.3), d * np.sin(0.3), d * np.cos(a) * np.cos(0.3)]
+        return look_at(f"orbit{angle_deg:g}", pos, c, K, size)
+    raise ValueError(f"unknown view {view!r}; use one of {VIEWS[:-1]}")
+
+
+def project_visible(cam: Camera, points: np.ndarray, near: float = 0.05
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 2) pixels and (N,) bool: in front of the camera."""
+    pts = np.asarray(points, float).reshape(-1, 3)
+    depth = cam.to_camera(pts)[:, 2]
+    return cam.project(pts).reshape(-1, 2), depth > near
+
+
+# --- drawing -------------------------------------------------------------------------
+
+def _pt(p: np.ndarray) -> tuple[int, int]:
+    return int(round(float(p[0]))), int(round(float(p[1])))
+
+
+def _clip_px(img: np.ndarray, uv: np.ndarray) -> bool:
+    h, w = img.shape[:2]
+    return bool(np.all(np.abs(uv) < 8 * max(w, h)))  # keep cv2 away from huge coordinates
+
+
+def draw_polyline(img: np.ndarray, cam: Camera, points: np.ndarray, color, thickness: int = 1,
+                  samples: int = 1) -> None:
+    """A 3D polyline, each segment split into `samples` pieces so perspective stays right
+    and pieces behind the camera are dropped."""
+    import cv2
+
+    pts = np.asarray(points, float)
+    if samples > 1:
+        t = np.linspace(0, 1, samples + 1)[:-1]
+        seg = [a + (b - a) * t[:, None] for a, b in zip(pts[:-1], pts[1:], strict=True)]
+        pts = np.concatenate(seg + [pts[-1:]])
+    uv, ok = project_visible(cam, pts)
+    # The per-segment tests at once (a Python test per segment was most of a preview's time).
+    h, w = img.shape[:2]
+    ok = ok & np.all(np.abs(uv) < 8 * max(w, h), axis=1)
+    px = np.where(ok[:, None], np.round(np.nan_to_num(uv)), 0).astype(int)
+    for k in np.flatnonzero(ok[:-1] & ok[1:]):
+        cv2.line(img, (int(px[k, 0]), int(px[k, 1])), (int(px[k + 1, 0]), int(px[k + 1, 1])),
+                 color, thickness, cv2.LINE_AA)
+
+
+def draw_floor_grid(img: np.ndarray, cam: Camera, lo: np.ndarray, hi: np.ndarray,
+                    step: float = 0.5) -> None:
+    """Grid lines on y = 0 covering [lo, hi] in x and z (rounded out to the step)."""
+    if step <= 0:
+        return
+    x0, x1 = np.floor(lo[0] / step) * step, np.ceil(hi[0] / step) * step
+    z0, z1 = np.floor(lo[2] / step) * step, np.ceil(hi[2] / step) * step
+    for x in np.arange(x0, x1 + step / 2, step):
+        draw_polyline(img, cam, np.array([[x, 0, z0], [x, 0, z1]]), GRID, 1, samples=16)
+    for z in np.arange(z0, z1 + step / 2, step):
+        draw_polyline(img, cam, np.array([[x0, 0, z], [x1, 0, z]]), GRID, 1, samples=16)
+
+
+def draw_footprint(img: np.ndarray, cam: Camera, fp: Footprint, length: float = 0.24,
+                   width: float = 0.09) -> None:
+    import cv2
+
+    fwd = np.array([np.sin(fp.heading), 0.0, np.cos(fp.heading)])
+    right = np.array([fwd[2], 0.0, -fwd[0]])
+    c = np.array([fp.position[0], 0.0, fp.position[2]])
+    corners = np.array([c + fwd * length / 2 + right * width / 2,
+                        c + fwd * length / 2 - right * width / 2,
+                        c - fwd * length / 2 - right * width / 2,
+                        c - fwd * length / 2 + right * width / 2])
+    uv, ok = project_visible(cam, corners)
+    if ok.all() and _clip_px(img, uv):
+        colour = LEFT_FOOT if fp.side.lower().startswith("l") else RIGHT_FOOT
+        cv2.fillConvexPoly(img, np.round(uv).astype(np.int32), colour, cv2.LINE_AA)
+
+
+def bones(clip: Clip) -> list[tuple[int, int, bool]]:
+    """(a, b, to_tip): parent->joint segments (non-zero length), and joint->end-site tips."""
+    skel = clip.skeleton
+    lengths = np.linalg.norm(skel.offsets, axis=1)
+    out = [(j.parent, i, False) for i, j in enumerate(skel.joints)
+           if j.parent >= 0 and lengths[i] > 1e-9]
+    out += [(i, i, True) for i, j in enumerate(skel.joints) if j.end_site is not None]
+    return out
+
+
+def draw_figure(img: np.ndarray, cam: Camera, joints: np.ndarray, tips: np.ndarray,
+                segments: list[tuple[int, int, bool]], color, thickness: int = 3) -> None:
+    """Stick figure: bones as lines, joints as dots."""
+    import cv2
+
+    uv, ok = project_visible(cam, joints)
+    tuv, tok = project_visible(cam, tips)
+    for a, b, to_tip in segments:
+        pa, pb = uv[a], (tuv[b] if to_tip else uv[b])
+        if ok[a] and (tok[b] if to_tip else ok[b]) and _clip_px(img, np.array([pa, pb])):
+            cv2.line(img, _pt(pa), _pt(pb), color, thickness, cv2.LINE_AA)
+    r = max(2, thickness)
+    for k in np.flatnonzero(ok):
+        if _clip_px(img, uv[k:k + 1]):
+            cv2.circle(img, _pt(uv[k]), r, color, -1, cv2.LINE_AA)
+
+
+def draw_trace_key(img: np.ndarray, key: Any, view: str, thickness: int = 2) -> None:
+    """The animator's traced segments of one keyframe in one view (pixels)."""
+    import cv2
+
+    segs = getattr(key, "segments", {}).get(view, {})
+    for seg in segs.values():
+        a, b = np.asarray(seg, float)
+        cv2.line(img, _pt(a), _pt(b), TRACED, thickness, cv2.LINE_AA)
+        cv2.circle(img, _pt(a), thickness + 1, TRACED, -1, cv2.LINE_AA)
+
+
+def burn_label(img: np.ndarray, text: str, corner: str = "top") -> None:
+    import cv2
+
+    h = img.shape[0]
+    scale = max(0.4, h / 720)
+    y = int(28 * scale) if corner == "top" else h - int(12 * scale)
+    cv2.putText(img, text, (int(10 * scale), y), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255),
+                int(3 * scale) + 1, cv2.LINE_AA)
+    cv2.putText(img, text, (int(10 * scale), y), cv2.FONT_HERSHEY_SIMPLEX, scale, TEXT,
+                max(1, int(scale)), cv2.LINE_AA)
+
+
+# --- the scene -----------------------------------------------------------------------
+
+@dataclass
+class PreviewOptions:
+    view: str = "front"
+    size: tuple[int, int] = (640, 480)
+    fov_deg: float = 40.0
+    orbit_start: float = 30.0
+    orbit_turns: float = 1.0
+    follow: bool = False
+    grid: float = 0.5
+    show_path: bool = True
+    source_view: str = "front"
+    source_offset: int = 0
+    label: str = ""  # node name burned in
+
+
+@dataclass
+class PreviewScene:
+    clip: Clip
+    footprints: list[Footprint] = field(default_factory=list)
+    trace: Mapping[int, Any] | None = None  # frame -> TraceKey
+    video: Any = None  # frame source: frame(n) -> BGR image, n_frames, size
+    rig: Any = None  # camera rig: camera(name) -> Camera
+    joints: np.ndarray = field(init=False)  # (F, J, 3) world joint positions
+    tips: np.ndarray = field(init=False)  # (F, J, 3) link tips
+    segments: list = field(init=False)
+
+    def __post_init__(self) -> None:
+        from nodes.anim.motion import forward_kinematics
+
+        self.joints, self.tips = forward_kinematics(self.clip.skeleton, self.clip.root,
+                                                    self.clip.quats, with_tips=True)
+        self.segments = bones(self.clip)
+
+    def extent(self) -> tuple[np.ndarray, np.ndarray]:
+        pts = np.concatenate([self.joints.reshape(-1, 3), self.tips.reshape(-1, 3)])
+        if self.footprints:
+            pts = np.concatenate([pts, np.array([f.position for f in self.footprints])])
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        lo[1] = min(lo[1], 0.0)
+        return lo, hi
+
+    def camera(self, opts: PreviewOptions, frame: int) -> Camera:
+        if opts.view == "source":
+            if self.rig is None:
+                raise ValueError("view 'source' needs a camera rig")
+            return self.rig.camera(opts.source_view)
+        lo, hi = self.extent()
+        pts = np.array([lo, hi, [lo[0], 0, hi[2]], [hi[0], 0, lo[2]]])
+        centre = radius = None
+        if opts.follow:
+            height = self.clip.skeleton.height()
+            r = self.clip.root[frame]
+            centre = np.array([r[0], height / 2, r[2]])
+            radius = height * 0.75
+        angle = opts.orbit_start
+        if opts.view == "orbit" and self.clip.n_frames > 1:
+            angle += 360.0 * opts.orbit_turns * frame / self.clip.n_frames
+        return framing_camera(opts.view, pts, opts.size, opts.fov_deg, angle, centre=centre,
+                              radius=radius)
+
+    def background(self, opts: PreviewOptions, frame: int) -> np.ndarray:
+        w, h = opts.size
+        if opts.view == "source" and self.video is not None:
+            n = frame + opts.source_offset
+            if 0 <= n < int(getattr(self.video, "n_frames", 0)):
+                img = np.array(self.video.frame(n), dtype=np.uint8, copy=True)
+                if img.ndim == 2:
+                    img = np.repeat(img[:, :, None], 3, axis=2)
+                return img
+        return np.full((h, w, 3), BACKGROUND, np.uint8)
+
+    def render(self, opts: PreviewOptions, frame: int,
+               exposure: list[int] | None = None) -> np.ndarray:
+        """One BGR picture: the figure at `frame`, or at every frame of `exposure`."""
+        import cv2
+
+        cam = self.camera(opts, frame)
+        img = self.background(opts, frame)
+        if opts.view == "source":
+            img = cv2.resize(img, tuple(cam.size)) if img.shape[1::-1] != tuple(cam.size) else img
+        else:
+            lo, hi = self.extent()
+            draw_floor_grid(img, cam, lo - 0.5, hi + 0.5, opts.grid)
+        if opts.show_path and self.clip.n_frames > 1:
+            ground = self.clip.root.copy()
+            ground[:, 1] = 0.0
+            draw_polyline(img, cam, ground, PATH, 2)
+        last = max(exposure) if exposure else frame
+        for fp in self.footprints:
+            if fp.frame is None or fp.frame <= last:
+                draw_footprint(img, cam, fp)
+        frames = sorted(exposure) if exposure else [frame]
+        for k, f in enumerate(frames):
+            fade = 0.25 + 0.75 * (k + 1) / len(frames)  # older exposures fainter
+            layer = img.copy()
+            draw_figure(layer, cam, self.joints[f], self.tips[f], self.segments, SOLVED,
+                        max(2, opts.size[1] // 160))
+            img = cv2.addWeighted(layer, fade, img, 1 - fade, 0) if fade < 1 else layer
+            if self.trace is not None and opts.view == "source" and f in self.trace:
+                draw_trace_key(img, self.trace[f], opts.source_view)
+        name = f"{opts.label}  " if opts.label else ""
+        what = (f"keys {','.join(map(str, frames))}" if exposure
+                else f"frame {frame}/{self.clip.n_frames - 1}")
+        burn_label(img, f"{name}{what}  [{opts.view}]")
+        return img
+
+
+# --- files ---------------------------------------------------------------------------
+
+def png_bytes(img: np.ndarray) -> bytes:
+    import cv2
+
+    ok, data = cv2.imencode(".png", img)
+    if not ok:
+        raise OSError("OpenCV could not encode a PNG")
+    return data.tobytes()
+
+
+def encode_mp4(tmp: Path, frames: Iterable[np.ndarray], fps: float, size: tuple[int, int]
+               ) -> int:
+    """Encode BGR frames as MP4 (mp4v) into the file `tmp` (a temp name ending in .mp4)."""
+    import cv2
+
+    n = 0
+    writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), size)
+    if not writer.isOpened():
+        raise OSError(f"OpenCV cannot open an MP4 writer for {tmp}")
+    try:
+        for img in frames:
+            writer.write(img)
+            n += 1
+    finally:
+        writer.release()
+    return n
+
+
+def write_mp4(path, frames: Iterable[np.ndarray], fps: float, size: tuple[int, int]) -> int:
+    """Encode BGR frames as MP4 into a temp file beside `path`, then rename."""
+    from nodegraph.fileio import atomic_target
+
+    with atomic_target(path) as tmp:
+        return encode_mp4(tmp, frames, fps, size)
+
+
+def parse_frames(text: str, n_frames: int) -> list[int]:
+    """'0, 12, 24' or '0-48:12' (start-end:step) -> frame indices inside the clip."""
+    out: list[int] = []
+    for part in str(text).replace(";", ",").split(","):
+        part = part.strip()
+        if not part:
+            continue
+        step = 1
+        if ":" in part:
+            part, s = part.split(":", 1)
+            step = max(1, int(s))
+        if "-" in part.lstrip("-"):
+            a, b = part.split("-", 1)
+            out += list(range(int(a), int(b) + 1, step))
+        else:
+            out.append(int(part))
+    bad = [f for f in out if not 0 <= f < n_frames]
+    if bad:
+        raise ValueError(f"frames {bad} are outside the clip (0..{n_frames - 1})")
+    return sorted(set(out))
