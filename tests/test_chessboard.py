@@ -43,20 +43,22 @@ def _clicks(cam: Camera, noise_px: float, seed: int) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def calibrated() -> dict:
+def calibrated(tmp_path_factory) -> dict:
     """The node run once over all four cameras' photos, posed by clicked scene points."""
     reg = Registry()
     nodes.register(reg)
     g = Graph(reg)
+    g.out_dir = tmp_path_factory.mktemp("out")
     ref = read_rig(QCA)
     extr = {c.name: {"pixels": _clicks(c, 0.5, i).tolist(), "points": SCENE.tolist()}
             for i, c in enumerate(ref.cameras)}
     r = g.add_node("rotoscope.camera_rig", params={"method": "calibrated", "file": str(QCA)})
     cb = g.add_node("rotoscope.chessboard_calibrate", params={
-        "photos": str(PHOTOS), "extrinsics": extr, "save": False})
+        "photos": str(PHOTOS), "extrinsics": extr})
     g.connect(f"{r}.rig", f"{cb}.reference")
     g.evaluate()
-    return {"report": g.value(f"{cb}.report"), "rig": g.value(f"{cb}.rig"), "ref": ref}
+    return {"report": g.value(f"{cb}.report"), "rig": g.value(f"{cb}.rig"), "ref": ref,
+            "files": g.value(f"{cb}.files")}
 
 
 @needs_photos
@@ -81,6 +83,9 @@ def test_chessboard_focal_length_within_2pct_of_qualisys_on_every_camera(calibra
 def test_clicked_scene_points_pose_the_cameras(calibrated) -> None:
     rig, ref = calibrated["rig"], calibrated["ref"]
     assert rig is not None and rig.names == ref.names
+    saved = read_rig(calibrated["files"][0])  # the rig file written beside the run
+    assert saved.names == rig.names and np.allclose(saved.camera("cam02").K,
+                                                    rig.camera("cam02").K)
     for c in calibrated["report"]["cameras"]:
         assert c["pose"]["rms_px"] < 3.0
         # chessboard intrinsics (focal 0.1-0.6 % and principal point 30-50 px off the

@@ -84,13 +84,12 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     rig = CameraRig("calibrated", tuple(cams)) if len(cams) >= 2 else None
     if extr and rig is None:
         ctx.warn("fewer than two cameras posed: no rig for triangulation")
-    files = []
+    files: list[str] = []
     if rig is not None and params["save"]:
-        from nodegraph.fileio import atomic_write
-
-        p = ctx.out_dir / f"{ctx.node_id}.rig.json"
-        atomic_write(p, json.dumps(rig_to_dict(rig), indent=1) + "\n")
-        files.append(str(p))
+        with ctx.outputs() as written:
+            written.put(written.path(f"{ctx.node_id}.rig.json", ".json"),
+                        json.dumps(rig_to_dict(rig), indent=1) + "\n")
+        files = written.files
     return {"rig": rig, "report": {"cameras": reports, "board": board.__dict__},
             "files": files}
 
