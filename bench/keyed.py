@@ -54,7 +54,7 @@ from nodes.rotoscope.triangulate import _dlt, _undistort, triangulate_keys  # no
 WALK = ROOT / "graphs" / "data" / "walk.trace.json"
 RIG = {"method": "perspective", "distance": 4.0, "fov": 50.0, "width": 640, "height": 360,
        "focal_point": [0.0, 0.85, 0.0]}
-BATCHED = ("rotoscope.triangulate", "rotoscope.solve")
+BATCHED = ("rotoscope.triangulate", "rotoscope.solve", "rotoscope.constrained_solve")
 
 
 def repeated_trace(n: int, folder: Path) -> Path:
@@ -100,13 +100,26 @@ def build(reg: Registry, trace: Path, method: str) -> Graph:
     g.add_node("rotoscope.skeleton", "figure", {"source": "humanoid17"})
     g.add_node("rotoscope.camera_rig", "cameras", RIG)
     g.add_node("rotoscope.triangulate", "tri")
-    g.add_node("rotoscope.solve", "solve", {"method": method, "aim": "tip"})
-    for a, b in [("trace.trace", "tri.trace"), ("cameras.rig", "tri.rig"),
-                 ("figure.skeleton", "tri.skeleton"), ("tri.segments", "solve.segments"),
-                 ("figure.skeleton", "solve.skeleton"), ("trace.trace", "solve.trace"),
-                 ("cameras.rig", "solve.rig")]:
+    g.add_node("rotoscope.solve", "solve", {"aim": "tip"})
+    links = [("trace.trace", "tri.trace"), ("cameras.rig", "tri.rig"),
+             ("figure.skeleton", "tri.skeleton"), ("tri.segments", "solve.segments"),
+             ("figure.skeleton", "solve.skeleton")]
+    if method == "constrained":
+        g.add_node("rotoscope.constrained_solve", "fit", {})
+        links += [("trace.trace", "fit.trace"), ("cameras.rig", "fit.rig"),
+                  ("figure.skeleton", "fit.skeleton"), ("solve.poses", "fit.poses")]
+    for a, b in links:
         g.connect(a, b)
     return g
+
+
+def _nodes(method: str) -> tuple[str, ...]:
+    return ("tri", "solve", "fit") if method == "constrained" else ("tri", "solve")
+
+
+def _targets(method: str) -> list[str]:
+    return [f"{n}.{p}" for n in _nodes(method) for p in
+            (("segments",) if n == "tri" else ("poses",)) + ("report",)]
 
 
 def graph_run(trace: Path, method: str, repeats: int) -> dict[str, float]:
@@ -115,12 +128,13 @@ def graph_run(trace: Path, method: str, repeats: int) -> dict[str, float]:
     for _ in range(repeats):
         timers = Timers()
         g = build(timers.registry, trace, method)
-        g.evaluate("solve.poses", "tri.report", "solve.report")
+        g.evaluate(*_targets(method))
         st = g.stats
-        node_s = st["tri"]["seconds"] + st["solve"]["seconds"]
-        inside = timers.inside.get("tri", 0.0) + timers.inside.get("solve", 0.0)
+        nodes = _nodes(method)
+        node_s = sum(st[x]["seconds"] for x in nodes)
+        inside = sum(timers.inside.get(x, 0.0) for x in nodes)
         res = {"graph_s": node_s, "parse_s": st["trace"]["seconds"],
-               "engine_us_per_key": (node_s - inside) / (2 * n) * 1e6,
+               "engine_us_per_key": (node_s - inside) / (len(nodes) * n) * 1e6,
                "triangulate_s": st["tri"]["seconds"], "solve_s": st["solve"]["seconds"]}
         if best is None or res["graph_s"] < best["graph_s"]:
             best = res
@@ -151,7 +165,7 @@ def _rig() -> CameraRig:
 def edit_latency(n: int, method: str, folder: Path, repeats: int) -> dict[str, float]:
     trace = repeated_trace(n, folder)
     g = build(default_registry(), trace, method)
-    g.evaluate("solve.poses", "tri.report", "solve.report")
+    g.evaluate(*_targets(method))
     d = json.loads(trace.read_text())
     mid = d["keyframes"][n // 2]
     best = float("inf")
@@ -159,11 +173,11 @@ def edit_latency(n: int, method: str, folder: Path, repeats: int) -> dict[str, f
     for r in range(repeats):
         mid["segments"]["front"]["LeftForeArm"][1][0] += 3.0 * (1 if r % 2 == 0 else -1)
         trace.write_text(json.dumps(d))
-        before = {k: g.stats[k]["keys"] for k in ("tri", "solve")}
-        g.evaluate("solve.poses", "tri.report", "solve.report")
+        before = {k: g.stats[k]["keys"] for k in _nodes(method)}
+        g.evaluate(*_targets(method))
         st = g.stats
-        best = min(best, st["tri"]["last_seconds"] + st["solve"]["last_seconds"])
-        recomputed = sum(st[k]["keys"] - before[k] for k in ("tri", "solve"))
+        best = min(best, sum(st[k]["last_seconds"] for k in _nodes(method)))
+        recomputed = sum(st[k]["keys"] - before[k] for k in _nodes(method))
     return {"edit_s": best, "edit_keys_recomputed": recomputed,
             "edit_parse_s": g.stats["trace"]["last_seconds"]}
 

@@ -86,6 +86,7 @@ def compare(batched: Graph, per_key: Graph) -> None:
     assert_same_poses(batched.value("solve.poses"), per_key.value("solve.poses"))
     if "fit" in batched.nodes:
         assert_same_poses(batched.value("fit.poses"), per_key.value("fit.poses"))
+        assert_close(batched.value("fit.report"), per_key.value("fit.report"))
     assert_close(batched.value("solve.report"), per_key.value("solve.report"))
     assert_close(batched.value("tri.report"), per_key.value("tri.report"))
 

@@ -718,6 +718,34 @@ def _solve_key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
     return {"poses": next(q for q in res.poses if q.frame == key)}
 
 
+def _solve_keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
+    """Batched: with the temporal pull off, and a scale that does not come from the keys
+    solved together (given, or a metric rig), no keyframe's fit reads another's, so every
+    dirty key is one row of one batch; otherwise each key is fitted in its window."""
+    from nodegraph import NodeError
+
+    from .triangulate import fitted_rig
+
+    p = params_from(params)
+    rig, _ = fitted_rig(ctx, inputs)
+    if p.temporal > 0 or (rig.method == "orthogonal" and p.scale <= 0):
+        return {k: _solve_key(ctx, k, dict(inputs, trace={w: inputs["trace"][w] for w in
+                                                          ctx.window(k) if w in inputs["trace"]},
+                                           poses={w: inputs["poses"][w] for w in ctx.window(k)
+                                                  if w in inputs["poses"]}), params)
+                for k in keys}
+    trace, poses = inputs["trace"], inputs["poses"]
+    bad = [k for k in keys if trace.get(k) is None or poses.get(k) is None]
+    if bad:
+        raise NodeError(f"keyframe {bad[0]} needs both a trace and an initial pose")
+    try:
+        res = constrained_solve(inputs["skeleton"], rig, [trace[k] for k in keys],
+                                [poses[k] for k in keys], p)
+    except ValueError as exc:
+        raise NodeError(str(exc)) from exc
+    return {q.frame: {"poses": q} for q in res.poses}
+
+
 def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
     from .triangulate import fitted_rig
     from .uncertainty import link_uncertainty
@@ -789,7 +817,8 @@ CONSTRAINED_SOLVE = NodeType(
         Param("temporal_px", "float", 2.0, min=0.1, max=100.0,
               doc="robust scale of the pull: bigger accelerations count linearly, px"),
     ),
-    keying=window(TEMPORAL_WINDOW), compute_key=_solve_key, finish=_finish,
+    keying=window(TEMPORAL_WINDOW), compute_key=_solve_key, compute_keys=_solve_keys,
+    finish=_finish,
     meta=lambda ctx, inputs, params: {"poses": inputs["skeleton"]},
 )
 
