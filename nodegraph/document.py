@@ -194,6 +194,7 @@ def graph_from_document(doc: Any, base_dir: str | Path | None = None,
         raise GraphFormatError("links: expected a list of [source, destination] pairs")
     for i, lk in enumerate(links):
         _load_link(g, i, lk)
+    _check_acyclic(g, links)
     meta = doc.get("meta", {})
     if not isinstance(meta, dict):
         raise GraphFormatError("meta: expected an object")
@@ -257,20 +258,30 @@ def _load_link(g: Graph, i: int, lk: Any) -> None:
             if dst in g._links:
                 raise ConnectionRefused(f"{dst} is already linked from {g._links[dst]}")
             # Ports of an unknown type cannot be checked: keep the link as written.
-            if s_node == d_node or (d_node in g.dag and s_node in g.dag
-                                    and g.dag.has_node(d_node) and _reaches(g, d_node, s_node)):
+            if s_node == d_node:
                 raise ConnectionRefused("it would make a cycle")
         else:
-            g._check_connect(src, dst)
+            g._check_connect(src, dst, cycles=False)  # loops: once for the whole graph
     except ConnectionRefused as exc:
         raise GraphFormatError(f"links[{i}] ({src} -> {dst}): {exc}") from None
-    g._link(src, dst)
+    g._link(src, dst, mark=False)
 
 
-def _reaches(g: Graph, a: str, b: str) -> bool:
+def _check_acyclic(g: Graph, links: list[Any]) -> None:
+    """One pass over the whole graph (a per-link reachability walk is quadratic): a loop
+    names the first listed link on it."""
     import networkx as nx
 
-    return nx.has_path(g.dag, a, b)
+    if nx.is_directed_acyclic_graph(g.dag):
+        return
+    cycle = nx.find_cycle(g.dag)
+    on_loop = {(a, b) for a, b, *_ in cycle}
+    path = " -> ".join([cycle[0][0]] + [b for _, b, *_ in cycle])
+    for i, (src, dst) in enumerate(links):
+        if (split_ref(src)[0], split_ref(dst)[0]) in on_loop:
+            raise GraphFormatError(f"links[{i}] ({src} -> {dst}): it would make a cycle "
+                                   f"({path})")
+    raise GraphFormatError(f"the links make a cycle ({path})")
 
 
 def _finite_number(v: Any) -> bool:

@@ -67,6 +67,7 @@ class Graph:
         self.extra: dict[str, Any] = {}  # unknown top-level document fields, written back
         self.nodes: dict[str, NodeInstance] = {}
         self._links: dict[str, str] = {}  # "dst.port" -> "src.port"
+        self._inputs: dict[str, dict[str, str]] = {}  # node -> {input port: "src.port"}
         self._dag = nx.DiGraph()
         self._topo: list[str] | None = None
         self.history = cmd.History()
@@ -109,9 +110,7 @@ class Graph:
 
     def inputs_of(self, node_id: str) -> dict[str, str]:
         """{input port: 'src.port'} of one node."""
-        prefix = node_id + "."
-        return {dst[len(prefix):]: src for dst, src in self._links.items()
-                if dst.startswith(prefix)}
+        return dict(self._inputs.get(node_id, {}))
 
     def descendants(self, node_id: str) -> set[str]:
         return nx.descendants(self._dag, node_id)
@@ -145,7 +144,9 @@ class Graph:
             return str(exc)
         return None
 
-    def _check_connect(self, src: str, dst: str) -> None:
+    def _check_connect(self, src: str, dst: str, cycles: bool = True) -> None:
+        """Ports, types and a free input; with `cycles`, that the link makes no loop (a
+        walk downstream of the destination: loaders check the whole graph once instead)."""
         s_node, s_port = split_ref(src)
         d_node, d_port = split_ref(dst)
         for nid, ref in ((s_node, src), (d_node, dst)):
@@ -168,7 +169,7 @@ class Graph:
         if dst in self._links:
             raise ConnectionRefused(f"cannot link {src} -> {dst}: {dst} is already linked from "
                                     f"{self._links[dst]} (unlink it first)")
-        if s_node == d_node or nx.has_path(self._dag, d_node, s_node):
+        if s_node == d_node or (cycles and nx.has_path(self._dag, d_node, s_node)):
             loop = [d_node] if s_node == d_node else nx.shortest_path(self._dag, d_node, s_node)
             raise ConnectionRefused(f"cannot link {src} -> {dst}: it would make a cycle "
                                     f"({' -> '.join(loop + [d_node])})")
@@ -275,21 +276,26 @@ class Graph:
     def _delete_node(self, node_id: str) -> None:
         self._topo = None
         del self.nodes[node_id]
+        self._inputs.pop(node_id, None)
         self._dag.remove_node(node_id)
         self._eval.forget(node_id)
 
-    def _link(self, src: str, dst: str) -> None:
+    def _link(self, src: str, dst: str, mark: bool = True) -> None:
+        """`mark=False`: a loader's link into nodes never evaluated (nothing to mark)."""
         self._topo = None
         s_node, d_node = split_ref(src)[0], split_ref(dst)[0]
         self._links[dst] = src
+        self._inputs.setdefault(d_node, {})[split_ref(dst)[1]] = src
         n = self._dag.edges[s_node, d_node]["n"] + 1 if self._dag.has_edge(s_node, d_node) else 1
         self._dag.add_edge(s_node, d_node, n=n)
-        self._eval.mark_dirty(d_node)
+        if mark:
+            self._eval.mark_dirty(d_node)
 
     def _unlink(self, dst: str) -> None:
         self._topo = None
         src = self._links.pop(dst)
         s_node, d_node = split_ref(src)[0], split_ref(dst)[0]
+        self._inputs[d_node].pop(split_ref(dst)[1], None)
         n = self._dag.edges[s_node, d_node]["n"] - 1
         if n:
             self._dag.edges[s_node, d_node]["n"] = n
