@@ -35,9 +35,9 @@ DATACLASSES: tuple[tuple[str, str, str], ...] = (
     ("anim.timing", "TimingControls", "rotograph.TimingControls"),
     ("anim.timing", "TimingCurve", "rotograph.TimingCurve"),
     ("anim.path", "Path", "rotograph.Path"),
-    ("editing.footprints", "Footprint", "rotograph.Footprint"),
-    ("editing.footprints", "Penetration", "rotograph.Penetration"),
-    ("editing.footprints", "Footprints", "rotograph.Footprints"),
+    ("anim.footprints", "Footprint", "rotograph.Footprint"),
+    ("anim.footprints", "Penetration", "rotograph.Penetration"),
+    ("anim.footprints", "Footprints", "rotograph.Footprints"),
 )
 
 

@@ -99,7 +99,7 @@ def test_footprints_duck_typing():
 
 
 def test_real_footprints_type_is_drawn():
-    from nodes.editing.footprints import Footprint, Footprints
+    from nodes.anim.footprints import Footprint, Footprints
 
     fps = Footprints(prints=(Footprint("LeftFoot", "left", 2, 9, (0.1, -1.0), 0.0, True),),
                      penetrations=(), fps=24.0)

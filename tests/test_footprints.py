@@ -10,14 +10,13 @@ from test_path_walk import STRIDE, walk_clip
 
 from nodes.anim import Clip
 from nodes.anim.path import Path
+from nodes.editing.footprint_plots import footprint_figure, plot_footprints
 from nodes.editing.footprints import (
     find_footprints,
-    footprint_figure,
     lock_feet,
     planar_turn,
     plant_drift,
     planted_mask,
-    plot_footprints,
     stance_twist,
 )
 from nodes.editing.path_map import map_to_path
