@@ -117,3 +117,49 @@ def test_solves_recover_the_pose_from_n_distorted_views(n: int) -> None:
     fitted = forward_kinematics(sk, np.stack([p.root for p in res.poses]),
                                 np.stack([p.quats for p in res.poses]))
     assert np.abs(fitted - truth).max() < 1e-3 and res.rms_px.max() < 0.05
+
+
+def test_detection_confidences_weight_the_triangulation() -> None:
+    from nodes.anim.trace import TraceKey
+
+    sk = humanoid17()
+    rig = _rig(4)
+    roots, quats = _poses(1, 5)
+    key = ideal_trace_key(rig, sk, 0, roots[0], quats[0])
+    segs = {v: dict(s) for v, s in key.segments.items()}
+    segs["cam04"]["LeftForeArm"] = segs["cam04"]["LeftForeArm"] + 30.0  # a bad detection
+    plain = TraceKey(0, segs, key.twist, key.root)
+    conf = {v: {n: (0.9, 0.9) for n in s} for v, s in segs.items()}
+    conf["cam04"]["LeftForeArm"] = (0.05, 0.05)
+    weighted = TraceKey(0, segs, key.twist, key.root, confidence=conf)
+    truth = triangulate_keys(rig, [key], sk.links)[0].segments["LeftForeArm"]
+    off = [np.abs(triangulate_keys(rig, [k], sk.links)[0].segments["LeftForeArm"] - truth).max()
+           for k in (plain, weighted)]
+    assert off[1] < 0.3 * off[0]
+    # every other link is still exact (weights do not move consistent points)
+    other = triangulate_keys(rig, [weighted], sk.links)[0]
+    assert other.reproj_px["RightUpLeg"] < 1e-4
+
+
+def test_constrained_fit_counts_detections_by_confidence() -> None:
+    from nodes.anim.trace import TraceKey
+
+    sk = humanoid17()
+    rig = _rig(3)
+    roots, quats = _poses(1, 6)
+    key = ideal_trace_key(rig, sk, 0, roots[0], quats[0], twist_for="all")
+    segs = {v: dict(s) for v, s in key.segments.items()}
+    segs["cam02"]["LeftLeg"] = segs["cam02"]["LeftLeg"] + [[0.0, 0.0], [40.0, -25.0]]
+    conf = {v: {n: (0.9, 0.9) for n in s} for v, s in segs.items()}
+    low = {v: dict(c) for v, c in conf.items()}
+    low["cam02"]["LeftLeg"] = (0.9, 0.02)
+    truth = forward_kinematics(sk, roots, quats)
+    errs = []
+    for c in (conf, low):
+        k = TraceKey(0, segs, key.twist, key.root, confidence=c)
+        start = solve_keys(sk, triangulate_keys(rig, [k], sk.links))
+        res = constrained_solve(sk, rig, [k], start,
+                                ConstrainedParams(iterations=8, scale=1.0, loss="l2"))
+        got = forward_kinematics(sk, res.poses[0].root[None], res.poses[0].quats[None])
+        errs.append(np.abs(got - truth).max())
+    assert errs[1] < 0.3 * errs[0]

@@ -348,6 +348,7 @@ class _Obs:
     seen: np.ndarray  # (K, V, O)
     twist: np.ndarray  # (K, nd) hand-entered twist of dof joints, degrees (NaN: none)
     frozen: np.ndarray  # (K, nd) hand-set: do not move
+    conf: np.ndarray | None = None  # (K, V, O) a detected end's confidence (else 1): weight
 
 
 def _observations(model: _Model, rig: CameraRig, keys: Sequence[TraceKey],
@@ -356,6 +357,7 @@ def _observations(model: _Model, rig: CameraRig, keys: Sequence[TraceKey],
     K, V, L = len(keys), len(rig.cameras), len(links)
     px = np.zeros((K, V, 2 * L + 1, 2))
     seen = np.zeros((K, V, 2 * L + 1), bool)
+    conf = np.ones((K, V, 2 * L + 1))
     names = model.skeleton.names
     dof_names = [names[j] for j in model.dof]
     twist = np.full((K, len(model.dof)), np.nan)
@@ -368,6 +370,9 @@ def _observations(model: _Model, rig: CameraRig, keys: Sequence[TraceKey],
                 if s is not None:
                     px[k, v, 2 * li: 2 * li + 2] = s
                     seen[k, v, 2 * li: 2 * li + 2] = True
+                    c = (getattr(key, "confidence", None) or {}).get(view, {}).get(link)
+                    if c is not None:
+                        conf[k, v, 2 * li: 2 * li + 2] = c
             r = key.root.get(view)
             if r is not None:
                 px[k, v, 2 * L], seen[k, v, 2 * L] = r, True
@@ -376,7 +381,8 @@ def _observations(model: _Model, rig: CameraRig, keys: Sequence[TraceKey],
                 twist[k, d] = key.twist[name]
             frozen[k, d] = pose.provenance.get(name) == HAND_SET
     px = _undistort(rig, px, seen)
-    return _Obs(px, seen, np.where(frozen, np.nan, twist), frozen)
+    return _Obs(px, seen, np.where(frozen, np.nan, twist), frozen,
+                None if (conf == 1).all() else conf)
 
 
 def _undistort(rig: CameraRig, px: np.ndarray, seen: np.ndarray) -> np.ndarray:
@@ -435,6 +441,8 @@ class _Problem:
         seen = self.obs.seen & front[:, :, slot]
         e2 = np.where(seen, np.einsum("kvoa,kvoa->kvo", e, e), 0.0)
         rho, w = _robust(e2, self.params.loss, self.params.loss_px)
+        if self.obs.conf is not None:  # detections count by their confidence
+            rho, w = rho * self.obs.conf, w * self.obs.conf
         w = np.where(seen, w, 0.0)
         cost = np.where(seen, rho, 0.0).sum(axis=(1, 2))
         out = dict(W=W, x=x, P=P, u=u, depth=depth, e=e, e2=e2, w=w, seen=seen, cost=cost)

@@ -181,6 +181,22 @@ def _ray_distance_mm(cameras: Sequence[Camera], pts: np.ndarray, pixels: np.ndar
 
 # --- keyframes -------------------------------------------------------------
 
+def _trace_weights(keys: Sequence[TraceKeyLike], views: list[str], links: list[str],
+                   seen: np.ndarray) -> np.ndarray | None:
+    """(V, K, L+1, 2) DLT weights: a detected end's confidence, 1 for traced ends (and the
+    root mark); None when no key carries confidences (plain, unweighted DLT)."""
+    if not any(getattr(k, "confidence", None) for k in keys):
+        return None
+    w = seen.astype(float)
+    li = {n: i for i, n in enumerate(links)}
+    for k, key in enumerate(keys):
+        for v, view in enumerate(views):
+            for link, c in (getattr(key, "confidence", None) or {}).get(view, {}).items():
+                if link in li:
+                    w[v, k, li[link]] = np.where(seen[v, k, li[link]], c, 0.0)
+    return w
+
+
 def triangulate_keys(rig: CameraRig, keys: Sequence[TraceKeyLike], links: Sequence[str]
                      ) -> list[Segments3D]:
     """Triangulate many keyframes at once (every endpoint of every key in one batch)."""
@@ -189,8 +205,10 @@ def triangulate_keys(rig: CameraRig, keys: Sequence[TraceKeyLike], links: Sequen
     K, L, V = len(keys), len(links), len(views)
     px = _trace_pixels(keys, views, links)
     seen = np.isfinite(px).all(axis=-1)
+    w = _trace_weights(keys, views, links, seen)
     pts, err_px, err_mm, ok = triangulate_points(
-        rig, px.reshape(V, -1, 2), seen.reshape(V, -1))
+        rig, px.reshape(V, -1, 2), seen.reshape(V, -1),
+        None if w is None else w.reshape(V, -1))
     shape = (K, L + 1, 2)
     pts, ok, err_px = pts.reshape(shape + (3,)), ok.reshape(shape), err_px.reshape(shape)
     seg_ok = ok.all(axis=-1)  # (K, L+1) both endpoints triangulated
