@@ -55,7 +55,6 @@ class RemoveNode(Command):
 class Connect(Command):
     src: str
     dst: str
-    _replaced: str | None = None
     label = "link"
 
     def do(self, g: Graph) -> None:

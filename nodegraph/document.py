@@ -14,7 +14,7 @@ from typing import Any
 
 from .errors import ConnectionRefused, GraphFormatError, NodeGraphError, ParamError
 from .fileio import atomic_write
-from .graph import _ID, Graph, NodeInstance, split_ref
+from .graph import NODE_ID, Graph, NodeInstance, split_ref
 from .params import coerce
 from .registry import Registry
 
@@ -206,7 +206,7 @@ def graph_from_document(doc: Any, base_dir: str | Path | None = None,
 
 def _node_from_spec(g: Graph, nid: Any, spec: Any) -> NodeInstance:
     where = f"nodes.{nid}"
-    if not isinstance(nid, str) or not _ID.match(nid):
+    if not isinstance(nid, str) or not NODE_ID.match(nid):
         raise GraphFormatError(f"{where}: node ids use letters, digits, '_' or '-'")
     if not isinstance(spec, dict):
         raise GraphFormatError(f"{where}: expected an object")

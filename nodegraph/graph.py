@@ -6,7 +6,7 @@ import re
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import networkx as nx
 
@@ -16,6 +16,9 @@ from .declare import NodeType
 from .errors import ConnectionRefused, NodeFailure, NodeGraphError, ParamError
 from .params import coerce
 from .registry import Registry, default_registry
+
+if TYPE_CHECKING:
+    from .evaluate import NodeState
 
 
 class ResultStore(Protocol):
@@ -27,7 +30,7 @@ class ResultStore(Protocol):
 
 
 # \Z, not $: "$" also matches before a trailing newline, and ids become file names.
-_ID = re.compile(r"[A-Za-z_][A-Za-z0-9_\-]{0,127}\Z")
+NODE_ID = re.compile(r"[A-Za-z_][A-Za-z0-9_\-]{0,127}\Z")
 
 
 @dataclass
@@ -213,7 +216,7 @@ class Graph:
         if nt is None:
             raise NodeGraphError(f"unknown node type {type_name!r} (see `rotograph nodes`)")
         node_id = id or self.new_id(type_name)
-        if not _ID.match(node_id):
+        if not NODE_ID.match(node_id):
             raise NodeGraphError(f"node id {node_id!r}: use letters, digits, '_' or '-'")
         if node_id in self.nodes:
             raise NodeGraphError(f"a node {node_id!r} already exists")
@@ -338,6 +341,10 @@ class Graph:
 
     def warnings(self, node_id: str) -> list[str]:
         return self._eval.warnings(node_id)
+
+    def node_state(self, node_id: str) -> NodeState:
+        """The evaluator's record of a node: last failure, warnings, timing (read only)."""
+        return self._eval.state(node_id)
 
     @property
     def stats(self) -> dict[str, dict[str, Any]]:

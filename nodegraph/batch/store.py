@@ -25,8 +25,8 @@ import numpy as np
 from . import codec, eviction
 
 FORMAT, VERSION = "rotograph.batch-result", 1
-_UMASK = os.umask(0)
-os.umask(_UMASK)
+UMASK = os.umask(0)
+os.umask(UMASK)
 
 
 def write_entry(final: Path, tmp_root: Path, body: dict[str, Any], value: Any,
@@ -40,7 +40,7 @@ def write_entry(final: Path, tmp_root: Path, body: dict[str, Any], value: Any,
         return False
     tmp_root.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix="entry-", dir=tmp_root))
-    tmp.chmod(0o777 & ~_UMASK)  # mkdtemp makes it private; other farm users read it too
+    tmp.chmod(0o777 & ~UMASK)  # mkdtemp makes it private; other farm users read it too
     try:
         for i, a in enumerate(arrays):
             with open(tmp / f"a{i}.npy", "wb") as fh:

@@ -23,8 +23,7 @@ from ..keyed import Keyed
 from ..registry import Registry
 from . import chunking
 from .packs import worker_registry
-from .store import _UMASK as UMASK
-from .store import ResultStore
+from .store import UMASK, ResultStore
 
 
 class _NeedCompute(Exception):

@@ -107,7 +107,7 @@ class EditorState:
                 self.worker.wait()
                 self._collect()
         else:
-            self.worker._run(_NeverCancel())  # the same bookkeeping, on this thread
+            self.worker.run(_NeverCancel())  # the same bookkeeping, on this thread
             self._collect()
 
     def wait_idle(self, timeout: float = 60.0) -> None:
@@ -151,7 +151,7 @@ class EditorState:
             status = "evaluating"
             done, total, _ = self.worker.progress.node.get(nid, (0, 0, ""))
             prog = done / total if total else None
-        st = g._eval.state(nid)
+        st = g.node_state(nid)
         err = st.failure.message if st.failure is not None else ""
         return NodeView(status, prog, st.last_seconds, err, tuple(st.warnings))
 

@@ -51,7 +51,7 @@ class EvalWorker:
                 return False
             self._cancel = CancelToken()
             self.progress = Progress()
-            self._thread = threading.Thread(target=self._run, args=(self._cancel,),
+            self._thread = threading.Thread(target=self.run, args=(self._cancel,),
                                             name="rotograph-eval", daemon=True)
             self._thread.start()
             return True
@@ -72,7 +72,8 @@ class EvalWorker:
         else:
             self.progress.node[node] = (done, total, message)
 
-    def _run(self, cancel: CancelToken) -> None:
+    def run(self, cancel: CancelToken) -> None:
+        """Evaluate the whole graph on the calling thread, with the worker's bookkeeping."""
         g = self.graph
         before = {n: s["evals"] for n, s in g.stats.items()}
         t0 = time.perf_counter()
