@@ -40,7 +40,7 @@ def register(registry: Any) -> None:
     upgrades.install(registry)  # documents saved before a node type changed still load
     for name, colour in CATEGORIES:
         registry.add_category(name, colour)
-    importlib.import_module(f"{__name__}.codecs").install()  # batch result-store codecs
+    importlib.import_module(f"{__name__}.store_types").install()  # what the batch store holds
     for name, parent in ports.PORT_TYPES:
         registry.add_port_type(name, parent)
     errors: list[str] = []

@@ -10,7 +10,8 @@ import pytest
 from shots_csv import write_shots
 
 from nodegraph import Graph
-from nodegraph.batch import codec, tasks
+from nodegraph.batch import tasks
+from nodegraph.batch import value_codec as codec
 from nodegraph.batch.runner import BatchOptions, run_batch, summary_table
 from nodegraph.batch.store import ResultStore
 from nodegraph.cli import main as rotograph

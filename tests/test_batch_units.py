@@ -11,7 +11,8 @@ import pytest
 import test_batch_pack as pack
 
 from nodegraph import Graph, Keyed, Registry
-from nodegraph.batch import chunking, codec, tasks
+from nodegraph.batch import chunking, tasks
+from nodegraph.batch import value_codec as codec
 from nodegraph.batch.manifest import shot_digest
 from nodegraph.batch.shots import ShotsError, read_shots, resolve_overrides
 from nodegraph.batch.store import ResultStore

@@ -402,7 +402,7 @@ def run_chunk(payload: dict[str, Any]) -> dict[str, Any]:
 def _put_chunk(store: ResultStore, name: str, parts: dict[str, Any],
                values: dict[str, Any]) -> list[str]:
     """Store the nodes whose per-key values come back faithfully; returns their ids."""
-    from .codec import Uncodable, decode, encode
+    from .value_codec import Uncodable, decode, encode
 
     good = dict(values)
     while good:
@@ -420,7 +420,7 @@ def _put_chunk(store: ResultStore, name: str, parts: dict[str, Any],
 
 
 def _codable(value: Any) -> bool:
-    from .codec import Uncodable, encode
+    from .value_codec import Uncodable, encode
 
     try:
         encode(value)

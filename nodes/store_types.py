@@ -1,4 +1,4 @@
-"""Teach the batch result store (nodegraph.batch.codec) the node library's values.
+"""Teach the batch result store (nodegraph.batch.value_codec) the node library's values.
 
 Registered from `nodes.register`, so every process that loads the pack (a Dask worker,
 the CLI) can write and read them; the engine itself never imports this package.
