@@ -177,3 +177,6 @@ def test_edit_recomputes_one_window_in_one_call():
                         CMU_FIGURE)
     fresh.evaluate("solve.poses")
     assert_same_poses(g.value("solve.poses"), fresh.value("solve.poses"))
+    # the reports re-made only for the edited keys equal the whole clip's made afresh
+    assert_close(g.value("solve.report"), fresh.value("solve.report"))
+    assert_close(g.value("tri.report"), fresh.value("tri.report"))

@@ -3,10 +3,13 @@
 
 from __future__ import annotations
 
+import math
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from nodegraph import Input, NodeError, NodeType, Output, Param, window
+from nodegraph import Input, Keyed, NodeError, NodeType, Output, Param, window
+from nodegraph.hashing import value_hash
 from nodes.anim.skeleton import Skeleton
 
 from .analytic_solve import AIMS, CARRY_WINDOW, check_report, solve_keys, solve_windowed
@@ -56,7 +59,7 @@ def _solve_keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
 
 def _solve_finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
     segs = [s for s in inputs["segments"].values() if s is not None]
-    report = check_report(inputs["skeleton"], segs, list(keyed["poses"].values()))
+    report = _check_part(ctx, inputs["skeleton"], inputs["segments"], keyed["poses"])
     report["method"] = "analytic"
     part, lines, all_rest = pose_gaps(inputs["skeleton"], keyed["poses"], CARRY_WINDOW)
     if all_rest:
@@ -65,6 +68,39 @@ def _solve_finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
     for line in lines:
         ctx.warn(line)
     return {"report": report}
+
+
+def _check_part(ctx: Any, sk: Skeleton, segs: Mapping[int, Any], poses: Mapping[int, Any]
+                ) -> dict[str, Any]:
+    """`check_report` over every key, computed only for the keys whose segments or pose
+    changed since the node's last evaluation (the rest from ctx.memo, checked by hash),
+    so a one-key edit does not redo the whole clip's report."""
+    frames = [f for f in poses if segs.get(f) is not None]
+    sig = {f: _key_hash(segs, f) + _key_hash(poses, f) for f in frames}
+    old = ctx.memo.get("check", {})
+    todo = [f for f in frames if old.get(f, (b"",))[0] != sig[f]]
+    memo = {}
+    if todo:
+        part = check_report(sk, [segs[f] for f in todo], [poses[f] for f in todo])["per_key"]
+        for f in todo:
+            vals = list(part[f]["check_deg"].values())
+            memo[f] = (sig[f], part[f], math.fsum(vals), len(vals), max(vals, default=None),
+                       Counter(poses[f].provenance.values()))
+    memo = {f: memo.get(f) or old[f] for f in frames}
+    ctx.memo["check"] = memo
+    counts: Counter[str] = Counter()
+    total, n, top = 0.0, 0, None
+    for _, _, s, c, m, prov in memo.values():
+        total, n = total + s, n + c
+        top = m if top is None or (m is not None and m > top) else top
+        counts.update(prov)
+    return {"keyframes": len(frames), "provenance": dict(counts),
+            "check_deg_mean": total / n if n else None, "check_deg_max": top,
+            "per_key": {f: e[1] for f, e in memo.items()}}
+
+
+def _key_hash(values: Mapping[int, Any], key: int) -> bytes:
+    return values.key_hash(key) if isinstance(values, Keyed) else value_hash(values[key])
 
 
 SOLVE = NodeType(

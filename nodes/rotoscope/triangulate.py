@@ -17,12 +17,13 @@ the links missing in each view.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any, Protocol
 
 import numpy as np
 
-from nodegraph import LOCAL, Input, NodeError, NodeType, Output
+from nodegraph import LOCAL, Input, Keyed, NodeError, NodeType, Output
 from nodes.anim.camera import Camera
 from nodes.anim.rig import CameraRig, orthographic_project
 from nodes.anim.segments import Segments3D
@@ -282,6 +283,41 @@ def summary(results: Sequence[Segments3D]) -> dict[str, Any]:
 
 # --- node ------------------------------------------------------------------
 
+def _summary(ctx: Any, segs: Mapping[int, Segments3D]) -> dict[str, Any]:
+    """`summary` of every key, each key's sums taken once per change of its segments
+    (ctx.memo, checked by the key's hash): a one-key edit re-adds, it does not re-walk."""
+    old = ctx.memo.get("summary", {})
+    memo = {}
+    for f, r in segs.items():
+        h = segs.key_hash(f) if isinstance(segs, Keyed) else None
+        e = old.get(f)
+        if e is None or h is None or e[0] != h:
+            px, mm = list(r.reproj_px.values()), list((r.reproj_mm or {}).values())
+            e = (h, math.fsum(px), len(px), max(px, default=None), math.fsum(mm), len(mm),
+                 max(mm, default=None), {v: len(ls) for v, ls in r.missing.items()})
+        memo[f] = e
+    ctx.memo["summary"] = memo
+    sums = [0.0, 0, None, 0.0, 0, None]
+    missing: dict[str, int] = {}
+    for e in memo.values():
+        for i in (0, 3):
+            sums[i] += e[i + 1]
+            sums[i + 1] += e[i + 2]
+            if e[i + 3] is not None and (sums[i + 2] is None or e[i + 3] > sums[i + 2]):
+                sums[i + 2] = e[i + 3]
+        for v, n in e[7].items():
+            missing[v] = missing.get(v, 0) + n
+    out: dict[str, Any] = {"keyframes": len(segs),
+                           "reproj_px_mean": sums[0] / sums[1] if sums[1] else None,
+                           "reproj_px_max": sums[2], "missing_per_view": missing,
+                           "per_key": {r.frame: {"reproj_px": r.reproj_px,
+                                                 "reproj_mm": r.reproj_mm,
+                                                 "missing": r.missing} for r in segs.values()}}
+    if sums[4]:
+        out.update(reproj_mm_mean=sums[3] / sums[4], reproj_mm_max=sums[5])
+    return out
+
+
 def _links_for(key: TraceKeyLike, skeleton: Any) -> list[str]:
     if skeleton is not None:
         return list(skeleton.links)
@@ -343,7 +379,7 @@ def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
                      f"{tuple(rig.camera(name).size)} px")
     for note in notes:
         ctx.warn(note)
-    report = summary(list(keyed["segments"].values()))
+    report = _summary(ctx, keyed["segments"])
     report["method"] = rig.method
     report["views"] = rig.names
     _never_silent(ctx, inputs, keyed, rig, report)
