@@ -163,3 +163,37 @@ def test_constrained_fit_counts_detections_by_confidence() -> None:
         got = forward_kinematics(sk, res.poses[0].root[None], res.poses[0].quats[None])
         errs.append(np.abs(got - truth).max())
     assert errs[1] < 0.3 * errs[0]
+
+
+def test_preview_over_real_footage_fits_the_calibration_and_draws_through_the_lens() -> None:
+    from pathlib import Path
+    from types import SimpleNamespace
+
+    from nodes.anim import Clip
+    from nodes.output.preview import _source_size
+    from nodes.output.render import SOLVED, PreviewOptions, PreviewScene
+    from nodes.rotoscope.rig_import import read_rig
+    from nodes.rotoscope.sample_motions import walk_motion
+
+    rig = read_rig(Path(__file__).resolve().parents[1] / "graphs/data/real/Calib.qca.txt")
+    sk = humanoid17()
+    root, ch = walk_motion(np.arange(4) / 24, sk)
+    c1 = rig.camera("cam01")
+    ahead = c1.center + 4.0 * c1.R[2]  # 4 m down cam01's optical axis
+    clip = Clip(sk, 24.0, root + [ahead[0] - root[0, 0], 0.0, ahead[2] - root[0, 2]], ch)
+    footage = np.full((1920, 1080, 3), 40, np.uint8)  # cam01's video is 1080 wide
+    video = SimpleNamespace(n_frames=4, size=(1080, 1920), frame=lambda n: footage)
+    scene = PreviewScene(clip, video=video, rig=rig)
+    warned: list[str] = []
+    size = _source_size(SimpleNamespace(warn=warned.append), scene, "cam01")
+    assert size == (1080, 1920) and "1088x1920" in warned[0]
+    cam = scene.rig.camera("cam01")
+    assert np.isclose(cam.K[0, 2], rig.camera("cam01").K[0, 2] - 4.0)
+    img = scene.render(PreviewOptions(view="source", size=size, source_view="cam01", grid=0), 2)
+    assert img.shape == (1920, 1080, 3)
+    uv = cam.project(scene.joints[2])  # through the lens
+    h, w = img.shape[:2]
+    hits = sum(bool((np.abs(img[max(v - 2, 0):v + 3, max(u - 2, 0):u + 3].astype(float)
+                            - SOLVED).max(axis=-1) < 60).any())
+               for u, v in np.round(uv).astype(int) if 0 <= u < w and 0 <= v < h)
+    assert hits == len(uv)
