@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ConnectionRefused, GraphFormatError, NodeGraphError, ParamError
-from .fileio import atomic_write
+from .fileio import UnreadableFile, atomic_write, read_bounded
 from .graph import NODE_ID, Graph, NodeInstance, split_ref
 from .params import coerce
 from .registry import Registry
@@ -335,9 +335,11 @@ def save_graph(g: Graph, path: Path | None) -> Path:
 
 def load_graph(path: Path, registry: Registry | None = None) -> Graph:
     try:
-        data = path.read_bytes()
+        data = read_bounded(path, MAX_BYTES, "graph document")
     except FileNotFoundError:
         raise GraphFormatError(f"{path}: no such file") from None
+    except UnreadableFile as exc:
+        raise GraphFormatError(str(exc)) from None
     except OSError as exc:
         raise GraphFormatError(f"{path}: cannot read ({exc.strerror})") from None
     doc = parse_document(data, str(path))

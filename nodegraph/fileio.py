@@ -149,6 +149,48 @@ def clean_orphan_temps(folder: str | os.PathLike, recursive: bool = True) -> lis
     return removed
 
 
+class UnreadableFile(ValueError):
+    """A file that must not be read whole: a device or pipe, or larger than its kind
+    can be. The message names the file."""
+
+
+MiB = 2**20
+
+
+def check_regular(path: str | os.PathLike, what: str = "file") -> os.stat_result:
+    """stat of `path`, refusing devices, pipes and folders (`/dev/zero` never ends)."""
+    import stat as stat_mod
+
+    st = os.stat(path)
+    if not stat_mod.S_ISREG(st.st_mode):
+        kind = "a folder" if stat_mod.S_ISDIR(st.st_mode) else "not a regular file"
+        raise UnreadableFile(f"{path}: {kind}; a {what} must be a file")
+    return st
+
+
+def read_bounded(path: str | os.PathLike, limit: int, what: str = "file") -> bytes:
+    """All bytes of a regular file of at most `limit` bytes (UnreadableFile otherwise);
+    OSError (not found, no permission) passes through for the caller to word."""
+    st = check_regular(path, what)
+    if st.st_size > limit:
+        raise UnreadableFile(f"{path}: {st.st_size / MiB:.1f} MiB is larger than a {what} "
+                             f"may be ({limit / MiB:.0f} MiB)")
+    with open(path, "rb") as fh:
+        data = fh.read(limit + 1)  # the size may have grown since the stat
+    if len(data) > limit:
+        raise UnreadableFile(f"{path}: larger than a {what} may be ({limit / MiB:.0f} MiB)")
+    return data
+
+
+def read_bounded_text(path: str | os.PathLike, limit: int, what: str = "file",
+                      errors: str = "strict") -> str:
+    try:
+        return read_bounded(path, limit, what).decode("utf-8", errors)
+    except UnicodeDecodeError as exc:
+        raise UnreadableFile(f"{path}: not UTF-8 text (byte {exc.start}); is it a "
+                             f"{what}?") from None
+
+
 def file_identity(path: str | os.PathLike) -> tuple[str, int, int] | None:
     """(absolute path, size, mtime_ns) — how big files are keyed, never by content."""
     if not path:

@@ -15,6 +15,7 @@ from .errors import ParamError
 _TRUE = {"1", "true", "yes", "on"}
 _FALSE = {"0", "false", "no", "off"}
 _VEC_LEN = {"vec2": 2, "vec3": 3, "color": 4}
+INT_LIMIT = 2**63  # int params end up in numpy int64 arrays
 
 
 def coerce(param: Param, value: Any, *, from_text: bool = False) -> Any:
@@ -23,7 +24,7 @@ def coerce(param: Param, value: Any, *, from_text: bool = False) -> Any:
         out = _coerce(param, value, from_text)
     except ParamError:
         raise
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ParamError(f"{param.name}: {exc}") from None
     _check_range(param, out)
     return out
@@ -46,9 +47,15 @@ def _coerce(p: Param, v: Any, from_text: bool) -> Any:
         if isinstance(v, float) and v.is_integer():
             return int(v)
         if isinstance(v, str) and from_text:
-            return int(v.strip())
+            text = v.strip()
+            if len(text.lstrip("+-")) > 19:
+                raise ParamError(f"{p.name}: an integer of {len(text.lstrip('+-'))} digits "
+                                 "is out of range")
+            v = int(text)
         if not isinstance(v, int):
             raise ParamError(f"{p.name}: expected an integer, got {_kind(v)}")
+        if not -INT_LIMIT <= v < INT_LIMIT:
+            raise ParamError(f"{p.name}: {str(v)[:20]}… is out of range (a 64-bit integer)")
         return v
     if t == "bool":
         if isinstance(v, bool):

@@ -324,7 +324,7 @@ def test_bad_number_in_motion_and_missing_brace_and_empty():
         parse_bvh(no_close + "\nMOTION\nFrames: 0\nFrame Time: 0.1\n")
     with pytest.raises(BvhError, match="no complete frame"):
         parse_bvh(GOOD.split("MOTION")[0] + "MOTION\nFrames: 0\nFrame Time: 0.1\n")
-    with pytest.raises(BvhError, match="expected 'HIERARCHY'"):
+    with pytest.raises(BvhError, match="not a BVH file"):
         parse_bvh("hello")
 
 

@@ -110,6 +110,12 @@ def _lines(text: str) -> list[tuple[int, list[str]]]:
     return out
 
 
+def _shown(token: str, most: int = 24) -> str:
+    """A token of the file as an error may quote it: short, so an error never carries
+    a line of whatever file was given."""
+    return repr(token if len(token) <= most else token[:most] + "…")
+
+
 class _Cursor:
     """Walks the tokens of the HIERARCHY section, keeping line numbers for errors."""
 
@@ -140,7 +146,9 @@ class _Cursor:
     def expect(self, word: str) -> int:
         n, t = self.next(repr(word))
         if t.upper() != word.upper():
-            raise self.error(f"expected {word!r}, found {t!r}", n)
+            if self.pos == 1:  # not a BVH file at all: say so, never quote what it holds
+                raise self.error(f"not a BVH file (it does not start with {word!r})", n)
+            raise self.error(f"expected {word!r}, found {_shown(t)}", n)
         return n
 
     def number(self, what: str) -> float:
@@ -148,7 +156,7 @@ class _Cursor:
         try:
             v = float(t)
         except ValueError:
-            raise self.error(f"expected a number ({what}), found {t!r}", n) from None
+            raise self.error(f"expected a number ({what}), found {_shown(t)}", n) from None
         if not math.isfinite(v):
             raise self.error(f"{what} is not finite: {t!r}", n)
         return v
@@ -237,7 +245,7 @@ def _parse_hierarchy(cur: _Cursor) -> list[_Node]:
                 raise cur.error(f"joint {name!r} has two End Sites", en)
             node.end_site = end
         else:
-            raise cur.error(f"unexpected {tok!r} in joint {name!r}", n)
+            raise cur.error(f"unexpected {_shown(tok)} in joint {name!r}", n)
     if cur.peek() is not None and cur.peek().upper() == "ROOT":
         raise cur.error("more than one ROOT is not supported")
     return nodes
@@ -259,7 +267,7 @@ def _parse_motion(lines: list[tuple[int, list[str]]], start: int, n_channels: in
         n, toks = lines[i]
         text = " ".join(toks)
         if not text.upper().startswith(label.upper()):
-            raise BvhError(f"expected '{label}', found {text!r}", n, path)
+            raise BvhError(f"expected '{label}', found {_shown(text)}", n, path)
         i += 1
         return n, text[len(label):].strip()
 
@@ -291,7 +299,7 @@ def _parse_motion(lines: list[tuple[int, list[str]]], start: int, n_channels: in
             buf.extend(float(t) for t in toks)
         except ValueError:
             bad = next(t for t in toks if not _is_float(t))
-            raise BvhError(f"expected a number in frame {len(frames)}, found {bad!r}",
+            raise BvhError(f"expected a number in frame {len(frames)}, found {_shown(bad)}",
                            n, path) from None
         if len(buf) > n_channels:
             raise BvhError(
@@ -327,12 +335,19 @@ def _rotation_order(channels: list[str]) -> str:
     return letters + "".join(a for a in _AXES if a not in letters) if letters else DEFAULT_ORDER
 
 
+MAX_BVH_BYTES = 1024 * 2**20  # hours of dense mocap; /dev/zero and the like are refused
+
+
 def read_bvh_data(path: str | Path, scale: float | str | None = None,
                   up: str = "Y") -> BvhData:
     """Read a BVH file with everything it holds; see the module doc for the rules."""
+    from nodegraph.fileio import UnreadableFile, read_bounded_text
+
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8", errors="replace")
+        text = read_bounded_text(path, MAX_BVH_BYTES, "BVH file", errors="replace")
+    except UnreadableFile as e:
+        raise BvhError(str(e).removeprefix(f"{path}: "), 0, str(path)) from None
     except OSError as e:
         raise BvhError(f"cannot read: {e.strerror or e}", 0, str(path)) from None
     return parse_bvh(text, scale=scale, name=path.stem, path=str(path), up=up)
@@ -367,7 +382,7 @@ def parse_bvh(text: str, scale: float | str | None = None, name: str = "bvh",
     cur = _Cursor(lines[:motion_at], path)
     nodes = _parse_hierarchy(cur)
     if cur.peek() is not None:
-        raise cur.error(f"unexpected {cur.peek()!r} after the hierarchy")
+        raise cur.error(f"unexpected {_shown(cur.peek() or '')} after the hierarchy")
     n_channels = sum(len(nd.channels) for nd in nodes)
     values, declared, frame_time, notes = _parse_motion(lines, motion_at, n_channels, path)
     F = values.shape[0]

@@ -113,9 +113,13 @@ def _camera_from_dict(c: dict[str, Any]) -> Camera:
                   np.asarray(c.get("dist", [0.0] * 5), float))
 
 
+MAX_RIG_BYTES = 16 * 2**20
+
+
 def read_rig(path: str | Path) -> CameraRig:
-    with open(path, encoding="utf-8") as fh:
-        return rig_from_dict(json.load(fh))
+    from nodegraph.fileio import read_bounded_text
+
+    return rig_from_dict(json.loads(read_bounded_text(path, MAX_RIG_BYTES, "rig file")))
 
 
 def write_rig(rig: CameraRig, path: str | Path) -> Path:

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from nodegraph.fileio import atomic_write
+from nodegraph.fileio import UnreadableFile, atomic_write, read_bounded_text
 
 from .skeleton import Skeleton
 
@@ -41,6 +41,41 @@ class ViewInfo:
     name: str
     source: str  # footage path as written (relative paths are kept relative)
     size: tuple[int, int]  # (width, height) pixels
+
+
+MAX_TRACE_BYTES = 256 * 2**20  # a long shot traced in many views is a few MiB
+MAX_FRAME = 10**9  # a keyframe number beyond this is a typo, not a shot
+
+
+def frame_number(value: Any, where: str = "keyframe") -> int:
+    """A keyframe number: a whole number >= 0 (5.0 is 5; 5.7, -10, true, "3" are errors,
+    never silently 5 or a longer clip)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TraceFormatError(f"{where}: a frame number is a whole number >= 0, got {value!r}")
+    f = float(value)
+    if not (np.isfinite(f) and f.is_integer() and 0 <= f <= MAX_FRAME):
+        raise TraceFormatError(f"{where}: a frame number is a whole number in 0..{MAX_FRAME}, "
+                               f"got {value!r}")
+    return int(f)
+
+
+def frame_numbers(values: Any, where: str = "keyframes") -> list[int]:
+    if not isinstance(values, (list, tuple)):
+        raise TraceFormatError(f"{where}: expected a list of frame numbers, got {values!r}")
+    return [frame_number(v, f"{where}[{i}]") for i, v in enumerate(values)]
+
+
+def _finite_angles(values: Mapping[str, Any], where: str) -> dict[str, float]:
+    out = {}
+    for k, t in values.items():
+        try:
+            x = float(t)
+        except (TypeError, ValueError):
+            raise TraceFormatError(f"{where} {k!r}: {t!r} is not a number") from None
+        if not np.isfinite(x):
+            raise TraceFormatError(f"{where} {k!r}: {t!r} is not a finite angle")
+        out[str(k)] = x
+    return out
 
 
 def _segment(value: Any, where: str) -> np.ndarray:
@@ -118,7 +153,7 @@ class TraceKey:
 
     def __post_init__(self) -> None:
         # Normalise to plain dicts of read-only float arrays so equality/hashing are stable.
-        f = int(self.frame)
+        f = frame_number(self.frame)
         segs = {str(v): _segments(links, f"frame {f} view {v!r}")
                 for v, links in self.segments.items()}
         prov = {str(v): {str(k): str(p) for k, p in links.items() if p != TRACED}
@@ -131,9 +166,8 @@ class TraceKey:
                         f"{', '.join(PROVENANCES)}")
         object.__setattr__(self, "frame", f)
         object.__setattr__(self, "segments", segs)
-        object.__setattr__(self, "twist", {str(k): float(t) for k, t in self.twist.items()})
-        object.__setattr__(self, "heading", {str(k): float(t)
-                                             for k, t in self.heading.items()})
+        object.__setattr__(self, "twist", _finite_angles(self.twist, f"frame {f} twist"))
+        object.__setattr__(self, "heading", _finite_angles(self.heading, f"frame {f} heading"))
         object.__setattr__(self, "root", {str(v): _point(p, f"frame {f} root {v!r}")
                                           for v, p in self.root.items()})
         object.__setattr__(self, "provenance", {v: d for v, d in prov.items() if d})
@@ -172,7 +206,8 @@ class TraceKey:
     def from_dict(d: Mapping[str, Any]) -> TraceKey:
         if "frame" not in d:
             raise TraceFormatError(f"a keyframe needs a 'frame': {sorted(d)}")
-        return TraceKey(frame=int(d["frame"]), segments=d.get("segments", {}),
+        return TraceKey(frame=frame_number(d["frame"], "keyframe frame"),
+                        segments=d.get("segments", {}),
                         twist=d.get("twist", {}), root=d.get("root", {}),
                         provenance=d.get("provenance", {}),
                         connected=bool(d.get("connected", True)),
@@ -296,16 +331,30 @@ def trace_from_dict(d: Mapping[str, Any]) -> Trace:
         key = TraceKey.from_dict(kd)
         if key.frame in keys:
             raise TraceFormatError(f"keyframe {key.frame} appears twice")
+        _check_not_degenerate(key)
         keys[key.frame] = key
     return Trace(skeleton=str(d.get("skeleton", "")), views=views, keyframes=keys)
 
 
+def _check_not_degenerate(key: TraceKey) -> None:
+    """A keyframe whose every segment has zero length in every view holds no direction
+    at all (clicks without a drag): solving it gives arbitrary rotations."""
+    segs = [s for links in key.segments.values() for s in links.values()]
+    if segs and all(float(np.abs(s[1] - s[0]).max()) < 1e-9 for s in segs):
+        raise TraceFormatError(f"frame {key.frame}: every segment has zero length (start = "
+                               "end in every view): nothing to solve; trace the links or "
+                               "delete the keyframe")
+
+
 def read_trace(path: str | os.PathLike) -> Trace:
     try:
-        with open(path, encoding="utf-8") as fh:
-            d = json.load(fh)
+        d = json.loads(read_bounded_text(path, MAX_TRACE_BYTES, "stick trace"))
+    except UnreadableFile as e:
+        raise TraceFormatError(str(e)) from None
     except json.JSONDecodeError as e:
         raise TraceFormatError(f"{path}: not valid JSON ({e})") from None
+    except RecursionError:
+        raise TraceFormatError(f"{path}: nested too deeply") from None
     try:
         return trace_from_dict(d)
     except TraceFormatError as e:

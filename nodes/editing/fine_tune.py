@@ -22,6 +22,7 @@ from nodegraph import Context, Input, NodeError, NodeType, Output, Param
 from nodes.anim import Clip, PoseSet, Skeleton
 from nodes.anim.channels import channel_names, flat_channels, select_joints
 from nodes.anim.timing import TimingCurve
+from nodes.anim.trace import frame_numbers
 
 from .interpolate import bspline_design, bspline_of_keys, pose_values
 
@@ -160,12 +161,10 @@ def _compute(ctx: Context, inputs: dict, params: dict) -> dict:
     poses = PoseSet(poses_in, getattr(poses_in, "meta", None))
     if len(poses) == 0:
         raise NodeError("no keyframes")
-    keys = params["keys"] or []
-    if not isinstance(keys, list):
-        raise NodeError("keys must be a list of keyframe numbers")
     try:
+        keys = frame_numbers(params["keys"] or [], "keys")
         res = fine_tune_clip(inputs["clip"], poses, inputs["timing"], params["at"],
-                             [int(k) for k in keys], params["joints"],
+                             keys, params["joints"],
                              params["include_root"], params["min_loss"])
     except ValueError as exc:
         raise NodeError(str(exc)) from None

@@ -31,6 +31,7 @@ from nodes.anim import (
     world_rotations,
 )
 from nodes.anim.footprints import Footprint, Footprints, Penetration
+from nodes.anim.trace import frame_numbers
 from nodes.anim.velocity import DEFAULT_FEET, foot_contact, foot_indices
 
 
@@ -301,9 +302,10 @@ def plant_drift(clip: Clip, prints: Footprints, feet: Sequence[str] = DEFAULT_FE
 def _keyframes(params: dict, n_frames: int) -> list[int] | None:
     keys = params["keyframes"]
     if keys:
-        if not isinstance(keys, list):
-            raise NodeError("keyframes must be a list of frame numbers")
-        return [int(k) for k in keys]
+        try:
+            return frame_numbers(keys, "keyframes")
+        except ValueError as exc:
+            raise NodeError(str(exc)) from None
     step = int(params["key_step"])
     return list(range(0, n_frames, step)) if step > 0 else None
 

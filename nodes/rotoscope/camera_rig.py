@@ -7,6 +7,7 @@ from typing import Any
 from nodegraph import NodeError, NodeType, Output, Param, file_identity
 from nodes.anim.rig import METHODS, CameraRig, two_view_rig
 
+from .rig_checks import check_rig
 from .rig_import import SIZE_FITS, UPS, read_rig
 
 
@@ -19,8 +20,9 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
                             "intri.yml)")
         try:
             rig = read_rig(params["file"], params.get("up", "auto"))
-        except (OSError, ValueError, KeyError) as exc:
-            raise NodeError(f"cannot read calibration {params['file']}: {exc}") from None
+            check_rig(rig)
+        except (OSError, ValueError, KeyError, TypeError, IndexError, ZeroDivisionError) as exc:
+            raise NodeError(f"cannot use calibration {params['file']}: {exc}") from None
         rig = CameraRig("calibrated", rig.cameras, rig.focal_point,
                         params.get("image_fit", "centre"), rig.imported)
         return {"rig": rig, "report": rig_report(rig)}

@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from nodegraph.fileio import UnreadableFile, read_bounded_text
 from nodes.anim.camera import (
     SIZE_FITS,  # noqa: F401 (re-exported: the node's choices)
     Camera,
@@ -46,6 +47,9 @@ from nodes.anim.rig import RIG_FORMAT, CameraRig, rig_from_dict
 Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 UPS = ("auto", "z", "y")
 QUALISYS_SUBPIXELS = 64.0  # qca intrinsics are in 1/64 sensor pixels
+
+
+MAX_CALIBRATION_BYTES = 64 * 2**20
 
 
 class RigImportError(ValueError):
@@ -58,7 +62,9 @@ def read_rig(path: str | Path, up: str = "auto") -> CameraRig:
         raise RigImportError(f"up must be one of {UPS}, got {up!r}")
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8", errors="replace")
+        text = read_bounded_text(p, MAX_CALIBRATION_BYTES, "calibration", errors="replace")
+    except UnreadableFile as exc:
+        raise RigImportError(str(exc)) from None
     except OSError as exc:
         raise RigImportError(f"cannot read calibration {p}: {exc.strerror or exc}") from None
     head = text.lstrip()[:4096]

@@ -213,6 +213,8 @@ def triangulate_keys(rig: CameraRig, keys: Sequence[TraceKeyLike], links: Sequen
     shape = (K, L + 1, 2)
     pts, ok, err_px = pts.reshape(shape + (3,)), ok.reshape(shape), err_px.reshape(shape)
     seg_ok = ok.all(axis=-1)  # (K, L+1) both endpoints triangulated
+    # a zero-length 3D segment has no direction (start = end in every view): not a link
+    seg_ok[:, :L] &= np.linalg.norm(pts[:, :L, 1] - pts[:, :L, 0], axis=-1) > 1e-9
     # per-link RMS over the two endpoints, for every key at once (tolist: Python floats)
     rp = np.sqrt(np.mean(err_px ** 2, axis=-1)).tolist()
     rm = None if err_mm is None else np.sqrt(np.mean(err_mm.reshape(shape) ** 2, axis=-1)).tolist()
@@ -329,6 +331,9 @@ def rig_for_trace(rig: CameraRig, trace_meta: Any) -> tuple[CameraRig, list[str]
     which do not) and fitted to their footage sizes (`rig_import.fit_rig`)."""
     from nodes.anim.rig import check_views, fit_rig, view_sizes
 
+    from .rig_checks import check_rig
+
+    check_rig(rig)  # an impossible rig is an error, not garbage points
     views = trace_meta.get("views", {}) if isinstance(trace_meta, Mapping) else {}
     if views and rig.method == "calibrated":
         check_views(rig, list(views))
@@ -379,6 +384,7 @@ def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
                      f"{tuple(rig.camera(name).size)} px")
     for note in notes:
         ctx.warn(note)
+    _check_result(ctx, rig, keyed["segments"])
     report = _summary(ctx, keyed["segments"])
     report["method"] = rig.method
     report["views"] = rig.names
@@ -386,6 +392,36 @@ def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
     if notes:
         report["image_fit"] = notes
     return {"report": report}
+
+
+def _check_result(ctx: Any, rig: CameraRig, segs: Mapping[int, Segments3D]) -> None:
+    """The scene behind a camera or seen along one line: error; far reprojection: a
+    warning naming keyframes and links (`rig_checks`). Per key, the far links are kept in
+    ctx.memo by the key's hash, so a one-key edit does not re-walk every key."""
+    from .rig_checks import (
+        far_links,
+        reprojection_threshold_px,
+        reprojection_warning,
+        scene_problems,
+    )
+
+    frames = sorted(segs)
+    step = max(1, len(frames) // 64)  # the scene's geometry from a bounded sample of keys
+    problems = scene_problems(rig, [segs[f] for f in frames[::step]])
+    if problems:
+        raise NodeError("impossible camera rig for this trace: " + "; ".join(problems))
+    old, memo = ctx.memo.get("far_links", {}), {}
+    limit = reprojection_threshold_px(rig)
+    for f in frames:
+        h = segs.key_hash(f) if isinstance(segs, Keyed) else None
+        e = old.get(f)
+        if e is None or h is None or e[0] != (h, limit):
+            e = ((h, limit), far_links(segs[f], limit))
+        memo[f] = e
+    ctx.memo["far_links"] = memo
+    warning = reprojection_warning(limit, {f: e[1] for f, e in memo.items() if e[1][0]})
+    if warning:
+        ctx.warn(warning)
 
 
 TRIANGULATE = NodeType(

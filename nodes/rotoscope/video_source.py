@@ -118,6 +118,12 @@ class VideoFileSource(FrameSource):
 def _imread(path: str) -> np.ndarray:
     import cv2
 
+    from nodegraph.fileio import UnreadableFile, check_regular
+
+    try:
+        check_regular(path, "picture")  # a device or pipe would be read forever
+    except (UnreadableFile, OSError) as exc:
+        raise FootageError(str(exc)) from None
     img = cv2.imread(path, cv2.IMREAD_COLOR)
     if img is None:
         raise FootageError(f"{path}: OpenCV cannot decode this image")

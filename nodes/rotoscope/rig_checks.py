@@ -1,0 +1,160 @@
+"""Sanity checks on camera rigs and on what was triangulated through them.
+
+An impossible rig (NaN or singular K, a focal length <= 0, an R that is not a rotation,
+two cameras in one place, every pair of cameras seeing the scene from one direction, the
+scene behind a camera) is an error before or right after triangulation: it gives garbage
+points with small-looking numbers, never a usable result. A plausible rig whose result
+reprojects far from the trace is a warning naming the keyframes and links.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from itertools import combinations
+from typing import Any
+
+import numpy as np
+
+ORTHONORMAL_TOL = 1e-3  # |R^T R - I| max: files with 4+ decimals pass
+MIN_BASELINE_DEG = 2.0  # the angle the scene sees between two cameras
+MIN_SEPARATION_M = 1e-3  # camera centres closer than this are one place
+REPROJ_WARN_FRACTION = 0.015  # of the image diagonal ...
+REPROJ_WARN_MIN_PX = 10.0  # ... but never below this
+MAX_NAMED = 8  # keyframes / links listed in one warning
+
+
+def camera_problems(cam: Any) -> list[str]:
+    """What makes one camera unusable: non-finite or singular K, focal lengths <= 0, an R
+    that is not a rotation, non-finite t or distortion, an empty image size."""
+    name = getattr(cam, "name", "?")
+    out: list[str] = []
+    K, R, t = (np.asarray(getattr(cam, a), float) for a in ("K", "R", "t"))
+    dist = np.asarray(getattr(cam, "dist", np.zeros(5)), float)
+    if K.shape != (3, 3) or not np.isfinite(K).all():
+        out.append(f"camera {name!r}: K is not a finite 3x3 matrix")
+    else:
+        if not (K[0, 0] > 0 and K[1, 1] > 0):
+            out.append(f"camera {name!r}: focal lengths fx={K[0, 0]:g}, fy={K[1, 1]:g} "
+                       "must be positive")
+        if not np.allclose(K[2], [0.0, 0.0, 1.0], atol=1e-6):
+            out.append(f"camera {name!r}: K's last row is {K[2].tolist()}, not [0, 0, 1]")
+    if R.shape != (3, 3) or not np.isfinite(R).all():
+        out.append(f"camera {name!r}: R is not a finite 3x3 matrix")
+    else:
+        err = float(np.abs(R.T @ R - np.eye(3)).max())
+        if err > ORTHONORMAL_TOL:
+            out.append(f"camera {name!r}: R is not orthonormal (|RᵀR - I| = {err:.3g}); "
+                       "it must be a rotation matrix")
+        elif np.linalg.det(R) < 0:
+            out.append(f"camera {name!r}: R is a reflection (det R = -1), not a rotation")
+    if t.shape != (3,) or not np.isfinite(t).all():
+        out.append(f"camera {name!r}: t is not three finite numbers")
+    if not np.isfinite(dist).all():
+        out.append(f"camera {name!r}: distortion coefficients are not finite")
+    size = tuple(getattr(cam, "size", (0, 0)))
+    if len(size) != 2 or min(size) <= 0:
+        out.append(f"camera {name!r}: image size {size} is empty")
+    return out
+
+
+def rig_problems(rig: Any) -> list[str]:
+    """Every camera's problems, then (for metric rigs) cameras in one place."""
+    out = [p for cam in rig.cameras for p in camera_problems(cam)]
+    if out or not getattr(rig, "metric", True):
+        return out
+    for a, b in combinations(rig.cameras, 2):
+        d = float(np.linalg.norm(a.center - b.center))
+        if d < MIN_SEPARATION_M:
+            out.append(f"cameras {a.name!r} and {b.name!r} are in one place "
+                       f"({d * 1000:.3g} mm apart): nothing can be triangulated")
+        elif _along(a, b.center - a.center) and _along(b, b.center - a.center):
+            out.append(f"cameras {a.name!r} and {b.name!r} are on one axis, each looking "
+                       "along the line between them: their rays to the scene coincide")
+    return out
+
+
+def _along(cam: Any, direction: np.ndarray) -> bool:
+    """Whether the camera's optical axis lies along `direction` (either way)."""
+    axis = np.asarray(cam.R, float)[2]
+    cos = abs(float(axis @ direction)) / max(float(np.linalg.norm(direction)), 1e-300)
+    return cos > np.cos(np.radians(MIN_BASELINE_DEG))
+
+
+def check_rig(rig: Any) -> None:
+    """ValueError listing every problem of an impossible rig."""
+    problems = rig_problems(rig)
+    if problems:
+        raise ValueError("impossible camera rig: " + "; ".join(problems))
+
+
+# --- after triangulation -----------------------------------------------------------
+
+def _points(results: Sequence[Any]) -> np.ndarray:
+    pts = [np.asarray(s, float).reshape(-1, 3) for r in results for s in r.segments.values()]
+    if not pts:
+        return np.zeros((0, 3))
+    p = np.concatenate(pts)
+    return p[np.isfinite(p).all(axis=1)]
+
+
+def scene_problems(rig: Any, results: Sequence[Any]) -> list[str]:
+    """A metric rig's geometry against the triangulated scene: a camera the scene is
+    behind, and no pair of cameras seeing it from two directions (baseline angle)."""
+    if not getattr(rig, "metric", True):
+        return []
+    pts = _points(results)
+    if not len(pts):
+        return []
+    centre = np.median(pts, axis=0)
+    out = []
+    for cam in rig.cameras:
+        depth = pts @ np.asarray(cam.R, float)[2] + float(np.asarray(cam.t, float)[2])
+        behind = float(np.mean(depth <= 0))
+        if behind > 0.5:
+            out.append(f"the scene is behind camera {cam.name!r} ({behind:.0%} of the "
+                       "triangulated points): is it facing away, or is R/t inverted?")
+    angles = {}
+    for a, b in combinations(rig.cameras, 2):
+        u, v = a.center - centre, b.center - centre
+        cos = float(u @ v / max(np.linalg.norm(u) * np.linalg.norm(v), 1e-300))
+        angles[(a.name, b.name)] = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+    usable = [p for p, ang in angles.items()
+              if MIN_BASELINE_DEG <= ang <= 180.0 - MIN_BASELINE_DEG]
+    if angles and not usable:
+        (a, b), ang = min(angles.items(), key=lambda kv: min(kv[1], 180 - kv[1]))
+        out.append(f"every pair of cameras sees the scene along one line (cameras {a!r} and "
+                   f"{b!r}: {ang:.2f}° apart at the scene, at least {MIN_BASELINE_DEG:g}° "
+                   "needed): depth cannot be triangulated")
+    return out
+
+
+def reprojection_threshold_px(rig: Any) -> float:
+    diag = min(float(np.hypot(*c.size)) for c in rig.cameras)
+    return max(REPROJ_WARN_MIN_PX, REPROJ_WARN_FRACTION * diag)
+
+
+def far_links(result: Any, limit: float) -> tuple[list[str], float]:
+    """(links of one keyframe whose reprojection error is beyond `limit` px, the worst)."""
+    errs: Mapping[str, float] = result.reproj_px or {}
+    bad = [ln for ln, e in errs.items() if not np.isfinite(e) or e > limit]
+    worst = max((float(errs[ln]) if np.isfinite(errs[ln]) else np.inf for ln in bad),
+                default=0.0)
+    return bad, worst
+
+
+def reprojection_warning(limit: float, far: Mapping[int, tuple[list[str], float]]
+                         ) -> str | None:
+    """One warning naming the keyframes and links beyond the threshold (`far_links` per
+    keyframe), or None."""
+    bad = {int(f): ls for f, (ls, _) in far.items() if ls}
+    if not bad:
+        return None
+    worst = max(w for _, w in far.values())
+    keys = sorted(bad)
+    links = sorted({ln for ls in bad.values() for ln in ls})
+    more_k = f" and {len(keys) - MAX_NAMED} more" if len(keys) > MAX_NAMED else ""
+    more_l = f" and {len(links) - MAX_NAMED} more" if len(links) > MAX_NAMED else ""
+    return (f"reprojection error beyond {limit:.0f} px (worst {worst:.0f} px) at keyframes "
+            f"{', '.join(map(str, keys[:MAX_NAMED]))}{more_k}, links "
+            f"{', '.join(links[:MAX_NAMED])}{more_l}: check the rig against the footage and "
+            "the traced segments there")
