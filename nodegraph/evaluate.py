@@ -397,7 +397,7 @@ class Evaluator:
             outs.update(extra)
             if self.g.result_store is None:
                 # `finish` is a pure function of the node's inputs and keyed outputs: its
-                # outputs are named by those hashes (hashing a clip-long report on every
+                # outputs are named by those hashes (hashing a long report on every
                 # edit costs more than making it). A result store re-hashes the values it
                 # decodes against the engine's hashes, so with one they hash by value.
                 base = _combine(gkey, safe_hash(st.fingerprint),

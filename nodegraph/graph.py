@@ -343,7 +343,7 @@ class Graph:
         return self._eval.warnings(node_id)
 
     def node_state(self, node_id: str) -> NodeState:
-        """The evaluator's record of a node: last failure, warnings, timing (read only)."""
+        """The evaluator's record of a node: last failure, warnings, seconds taken (read only)."""
         return self._eval.state(node_id)
 
     @property
