@@ -43,6 +43,10 @@ def pose_gaps(skeleton: Skeleton, poses: Mapping[int, Any], window: int
     solved_any = False
     for frame in sorted(poses):
         prov = poses[frame].provenance
+        kinds = set(prov.values())
+        if REST not in kinds and CARRIED not in kinds:  # the usual key: nothing to name
+            solved_any |= bool(links)
+            continue
         r = [n for n in links if prov.get(n) == REST]
         c = [n for n in links if prov.get(n) == CARRIED]
         solved_any |= len(r) < len(links)
@@ -76,16 +80,22 @@ def trace_gaps(skeleton: Skeleton | None, trace: Mapping[int, Any], segments: Ma
     traced = set()
     few_views: dict[int, list[str]] = {}
     lost: dict[int, list[str]] = {}
+    n_links = len(skeleton.links) if skeleton is not None else -1
     for frame in sorted(trace):
         key = trace[frame]
         if key is None:
             continue
         in_views = [v for v in views if key.segments.get(v)]
+        seg = segments.get(frame)
+        if (n_links > 0 and seg is not None and len(seg.segments) == n_links
+                and len(in_views) >= min_views):
+            # the usual key: every skeleton link triangulated, nothing lost or missing
+            traced.update(seg.segments)
+            continue
         names = {n for v in in_views for n in key.segments[v]}
         traced |= names
         if len(in_views) < min_views:
             few_views[int(frame)] = in_views
-        seg = segments.get(frame)
         links = skeleton.links if skeleton is not None else sorted(names)
         got = set(seg.segments) if seg is not None else set()
         miss = [n for n in links if n in names and n not in got]
