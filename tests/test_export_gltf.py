@@ -15,7 +15,14 @@ from scipy.spatial.transform import Rotation
 
 from nodes.anim import Clip, humanoid17
 from nodes.anim.bvh import read_bvh
-from nodes.output.export_gltf import continuous_quats, figure_mesh, link_box, write_gltf
+from nodes.anim.mannequin import capsules, guess_feet
+from nodes.output.export_gltf import (
+    continuous_quats,
+    figure_mesh,
+    link_box,
+    skinned_figure,
+    write_gltf,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 VALIDATOR_JS = Path(__file__).with_name("gltf_validate.js")
@@ -108,7 +115,8 @@ def test_validator_reports_no_errors_or_warnings(tmp_path, suffix):
     assert report["issues"]["numErrors"] == 0, report["issues"]["messages"]
     assert report["issues"]["numWarnings"] == 0, report["issues"]["messages"]
     assert report["info"]["animationCount"] == 1 and report["info"]["hasSkins"]
-    assert report["info"]["totalTriangleCount"] == 12 * len(humanoid17().links)
+    tris = len(skinned_figure(humanoid17())[4]) // 3
+    assert report["info"]["totalTriangleCount"] == tris > 12 * len(humanoid17().links)
 
 
 def test_validator_catches_a_broken_file(tmp_path):
@@ -163,14 +171,21 @@ def test_skin_binds_the_mesh_at_rest(tmp_path):
     weights = _accessor(gltf, blob, prim.attributes.WEIGHTS_0)
     assert np.allclose(weights.sum(axis=1), 1)
     pos = _accessor(gltf, blob, prim.attributes.POSITION)
-    # every vertex lies near the link it is bound to (within the box's half-diagonal)
-    for i in np.unique(joints[:, 0]):
-        a, b = skel.rest_positions[i], skel.rest_tips[i]
-        v = pos[joints[:, 0] == i] - a
-        d = (b - a) / np.linalg.norm(b - a)
-        along = v @ d
-        assert along.min() > -1e-6 and along.max() < np.linalg.norm(b - a) + 1e-6
-        assert np.linalg.norm(v - np.outer(along, d), axis=1).max() < 0.05
+    # every vertex lies on a capsule of the joint it is bound to most
+    caps = capsules(skel, guess_feet(skel))
+    main = joints[np.arange(len(joints)), np.argmax(weights, axis=1)]
+    for i in np.unique(main):
+        v = pos[main == i].astype(float)
+        gap = np.full(len(v), np.inf)
+        for c in caps:
+            if c.joint != i:
+                continue
+            a, b = skel.rest_positions[i] + c.a, skel.rest_positions[i] + c.b
+            ab = b - a
+            t = np.clip((v - a) @ ab / max(ab @ ab, 1e-12), 0, 1)
+            d = np.linalg.norm(v - a - t[:, None] * ab, axis=1)
+            gap = np.minimum(gap, np.abs(d - c.radius))
+        assert gap.max() < 1e-5
 
 
 def test_box_normals_point_outward_and_winding_agrees():

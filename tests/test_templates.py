@@ -56,6 +56,34 @@ def test_template_outputs_are_valid(runs, name):
         assert img is not None and img.std() > 5  # not blank
 
 
+@pytest.mark.parametrize("name", TEMPLATES)
+def test_template_feet_stay_on_the_floor(runs, name):
+    """No foot below the floor by more than 2 mm in any frame, in the BVH (joints and link
+    tips) or the glTF (the skinned mesh, from the file alone); a foot down is on it."""
+    from gltf_skinning import skinned_vertices
+
+    from nodes.anim import forward_kinematics
+
+    d = runs[name]
+    stem = "two_view" if name == "two_view_capture" else name
+    skel, clip = read_bvh(d / f"{stem}.bvh")
+    pos, tips = forward_kinematics(skel, clip.root, clip.quats, with_tips=True)
+    assert min(pos[..., 1].min(), tips[..., 1].min()) > -0.002
+    verts = skinned_vertices(d / f"{stem}.glb")
+    assert len(verts) == clip.n_frames and verts[..., 1].min() > -0.002
+    # a planted foot (the lower ankle, hardly moving over the floor) is on the floor: the
+    # lowest vertex of the mesh round it within 2 mm
+    feet = [skel.index(n) for n in ("LeftFoot", "RightFoot")]
+    ankles = pos[:, feet]
+    speed = np.linalg.norm(np.gradient(ankles[..., [0, 2]], axis=0), axis=-1) * clip.fps
+    stance = np.argmin(ankles[..., 1], axis=1)
+    F = np.arange(clip.n_frames)
+    planted = speed[F, stance] < 0.1
+    near = np.linalg.norm(verts - ankles[F, stance][:, None, :], axis=-1) < 0.25
+    low = np.where(near, verts[..., 1], np.inf).min(axis=1)
+    assert planted.mean() > 0.2 and np.abs(low[planted]).max() <= 0.002
+
+
 def test_template_meta_says_what_to_change_first():
     for name in TEMPLATES:
         doc = json.loads((GRAPHS / f"{name}.graph.json").read_text())

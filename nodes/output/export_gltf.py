@@ -1,10 +1,11 @@
-"""glTF 2.0 export: skeleton as a node hierarchy, a skinned box per link, one animation.
+"""glTF 2.0 export: skeleton as a node hierarchy, a skinned mannequin, one animation.
 
 Layout of the file (built with pygltflib):
 - one node per joint, named as the joint, translation = its rest offset, rotation at
   rest = identity (zero channels are the rest pose), children as in the skeleton;
-- a mesh node (no transform) holding a box per link, from the joint to the link's tip,
-  every vertex bound with weight 1 to its link's joint, so the figure shows in any viewer;
+- a mesh node (no transform) holding the default mannequin (`nodes.anim.mannequin`): one
+  capsule per link, torso, pelvis and head volumes, feet with their sole on the heel-toe
+  line; vertices near a joint skinned half to each side, so the body bends as one;
 - a skin over all joint nodes, skeleton = the root, inverse bind matrices = the inverse
   of each joint's rest world transform (a pure translation: rest rotations are identity);
 - one animation: a rotation channel per joint (unit quaternions, sign kept continuous so
@@ -124,6 +125,45 @@ def figure_mesh(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray, np.ndarray,
     return np.concatenate(pos), np.concatenate(nrm), np.concatenate(jnt), np.concatenate(idx)
 
 
+def skinned_figure(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                np.ndarray, np.ndarray]:
+    """The default mannequin (`nodes.anim.mannequin`): float32 positions and normals,
+    JOINTS_0 / WEIGHTS_0 (N, 4) with up to three joints per vertex blended at the joints,
+    triangle indices. A figure with no link gets one small box at the root."""
+    from nodes.anim.mannequin import guess_feet, mannequin_mesh
+
+    J = len(skeleton)
+    jtype = np.uint8 if J <= 255 else np.uint16
+    if not skeleton.links:
+        pos, nrm, jnt, idx = figure_mesh(skeleton)
+        joints4 = np.zeros((len(pos), 4), jtype)
+        joints4[:, 0] = jnt
+        weights = np.zeros((len(pos), 4), np.float32)
+        weights[:, 0] = 1.0
+        return pos, nrm, joints4, weights, idx
+    try:
+        feet = guess_feet(skeleton)
+    except (ValueError, IndexError):
+        feet = []
+    pos, nrm, jnt, w, idx = mannequin_mesh(skeleton, feet)
+    joints4 = np.zeros((len(pos), 4), jtype)
+    weights = np.zeros((len(pos), 4), np.float32)
+    # one slot per distinct joint; a repeated joint adds its weight to the first slot
+    for k in range(3):
+        same = np.zeros(len(pos), bool)
+        for m in range(k):
+            hit = (jnt[:, k] == jnt[:, m]) & ~same
+            weights[hit, m] += w[hit, k]
+            same |= hit
+        joints4[~same, k] = jnt[~same, k]
+        weights[~same, k] += w[~same, k]
+    weights[np.abs(weights) < 1e-7] = 0.0
+    weights /= weights.sum(axis=1, keepdims=True)
+    joints4[weights == 0] = 0
+    return (pos.astype(np.float32), nrm.astype(np.float32), joints4, weights,
+            idx.astype(np.uint32))
+
+
 def continuous_quats(quats: np.ndarray) -> np.ndarray:
     """(F, J, 4) unit quaternions with each flipped to the hemisphere of the frame before."""
     q = quats / np.linalg.norm(quats, axis=-1, keepdims=True)
@@ -154,11 +194,7 @@ def gltf_document(clip: Clip, name: str | None = None):
     gltf.skins.append(g.Skin(name=skel.name, joints=list(range(J)), skeleton=0,
                              inverseBindMatrices=ibm_acc))
 
-    pos, nrm, jnt, idx = figure_mesh(skel)
-    joints4 = np.zeros((len(pos), 4), np.uint8 if J <= 255 else np.uint16)
-    joints4[:, 0] = jnt
-    weights = np.zeros((len(pos), 4), np.float32)
-    weights[:, 0] = 1.0
+    pos, nrm, joints4, weights, idx = skinned_figure(skel)
     attrs = g.Attributes(
         POSITION=pack.add(pos, FLOAT, "VEC3", ARRAY_BUFFER, with_bounds=True),
         NORMAL=pack.add(nrm, FLOAT, "VEC3", ARRAY_BUFFER),
@@ -242,8 +278,9 @@ def _node_types() -> list:
     return [export_node(
         "output.export_gltf",
         doc="Write the clip as glTF 2.0: joint node hierarchy, skin with inverse bind "
-            "matrices, a skinned box per link, one LINEAR animation (root translation, "
-            "joint rotations). +Y up, metres. .glb, or .gltf with a .bin beside it.",
+            "matrices, the skinned mannequin (capsules blended at the joints), one LINEAR "
+            "animation (root translation, joint rotations). +Y up, metres. .glb, or .gltf "
+            "with a .bin beside it.",
         render=_gltf_render, ext=lambda p: "." + p["format"], suffixes=(".glb", ".gltf"),
         files_doc="written paths (.glb, or .gltf and .bin)",
         params=(Param("format", "choice", "glb", choices=("glb", "gltf"),
