@@ -9,12 +9,15 @@ from collections.abc import Callable, Generator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..errors import NodeGraphError
 from ..graph import Graph
 from .display import display_problem, parse_size
 from .state import EditorState
 
 Script = Callable[["Editor"], Generator[None, None, None]]
+ZOOM_FONTS = (5, 6, 7, 8, 9, 10, 11, 12, 14, 16, 18, 21, 24, 28)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -71,31 +74,46 @@ class Editor:
         dpg.create_viewport(title="rotograph", width=size[0], height=size[1], x_pos=0, y_pos=0,
                             disable_close=True)
         dpg.set_exit_callback(self._on_close)
-        w, h = size
-        top_h = int((h - 70) * 0.48)
-        bottom_h = h - 70 - top_h - 8
-        left_w = int(w * 0.62)
-        half = w // 2 - 12
-        sizes = {"left": (half - 16, bottom_h - 40), "right": (w - half - 40, bottom_h - 40)}
+        from .layout import BAR, load_layout
+
+        self.layout = load_layout()
+        self._laid_out: Any = None
+        self._splitting: str | None = None
+        self._framed_graph: Any = None
+        sz = self.layout.sizes(*size)
         self.panels: dict[str, Any] = {}  # viewer name -> built panel
         self.tabs: dict[str, int] = {}  # viewer name -> its tab
         self.tab_bars: dict[str, int] = {}
+        self.areas: dict[str, int] = {}  # panel area -> its child window
         with dpg.window(tag="main", no_scrollbar=True) as self.window:
             self._menus()
-            with dpg.group(horizontal=True):
-                with dpg.child_window(width=left_w, height=top_h, no_scrollbar=True) as ne:
+            with dpg.group(horizontal=True) as self.top_row:
+                with dpg.child_window(width=sz["nodes"][0], height=max(1, sz["nodes"][1]),
+                                      no_scrollbar=True) as ne:
                     self.nodes = NodeEditorPanel(state, ne)
-                with dpg.child_window(width=-1, height=top_h) as insp:
+                self.areas["nodes"] = ne
+                self.split_nodes = dpg.add_button(label="", width=BAR, height=sz["nodes"][1])
+                with dpg.child_window(width=-1, height=max(1, sz["nodes"][1])) as insp:
                     self.inspector = InspectorPanel(state, insp)
+                self.areas["inspector"] = insp
+            self.split_top = dpg.add_button(label="", width=-1, height=BAR)
             with dpg.group(horizontal=True):
-                for side, width in (("left", half), ("right", -1)):
-                    with dpg.child_window(width=width, height=bottom_h, no_scrollbar=True):
+                for side in ("left", "right"):
+                    pw, ph = sz[side]
+                    with dpg.child_window(width=pw if side == "left" else -1, height=ph,
+                                          no_scrollbar=True) as area:
                         with dpg.tab_bar() as bar:
                             self.tab_bars[side] = bar
                             for vt in state.viewers.types():
                                 if vt.side == side:
-                                    self._build_viewer(vt, *sizes[side])
-            self.status = dpg.add_text("ready")
+                                    self._build_viewer(vt, pw - 16, ph - 40)
+                    self.areas[side] = area
+                    if side == "left":
+                        self.split_viewers = dpg.add_button(label="", width=BAR, height=ph)
+            with dpg.group(horizontal=True):
+                dpg.add_button(label="Export", callback=lambda: self.state.export())
+                dpg.add_button(label="Maximise", callback=lambda: self.toggle_maximise())
+                self.status = dpg.add_text("ready")
         self._palette_window()
         self._dialogs()
         self._font()
@@ -119,6 +137,72 @@ class Editor:
                 dpg.add_text(msg, wrap=max(200, width), color=(250, 110, 100))
                 self.state.say(msg, "error")
                 self.errors.append(msg)
+
+    # --- layout: splitters, maximise, remembered per user ----------------------------
+    def apply_layout(self, force: bool = False) -> None:
+        """Size the panels from the layout fractions and the viewport (on change only)."""
+        dpg = self.dpg
+        vw, vh = dpg.get_viewport_client_width(), dpg.get_viewport_client_height()
+        if vw <= 0 or vh <= 0:
+            vw, vh = self.size
+        key = (vw, vh, self.layout.top, self.layout.nodes, self.layout.viewers,
+               self.layout.maximised)
+        if key == self._laid_out and not force:
+            return
+        self._laid_out = key
+        sz = self.layout.sizes(vw, vh)
+        top = not self.layout.maximised
+        for item in (self.top_row, self.split_top):
+            dpg.configure_item(item, show=top)
+        if top:
+            dpg.configure_item(self.areas["nodes"], width=sz["nodes"][0], height=sz["nodes"][1])
+            dpg.configure_item(self.split_nodes, height=sz["nodes"][1])
+            dpg.configure_item(self.areas["inspector"], height=sz["nodes"][1])
+        dpg.configure_item(self.areas["left"], width=sz["left"][0], height=sz["left"][1])
+        dpg.configure_item(self.areas["right"], height=sz["right"][1])
+        dpg.configure_item(self.split_viewers, height=sz["left"][1])
+        for name, panel in self.panels.items():
+            resize = getattr(panel, "resize", None)
+            side = self.state.viewers.get(name).side
+            if resize is not None:
+                resize(sz[side][0] - 16, sz[side][1] - 40)
+
+    def _drag_splitters(self) -> None:
+        """A splitter held and dragged moves the panel edge; the layout is saved on release."""
+        from .layout import MENU_H, STATUS_H, save_layout
+
+        dpg = self.dpg
+        held = next((name for name, item in (("top", self.split_top), ("nodes", self.split_nodes),
+                                             ("viewers", self.split_viewers))
+                     if dpg.is_item_active(item)), None)
+        if held is None:
+            if self._splitting is not None:
+                self._splitting = None
+                save_layout(self.layout)
+            return
+        self._splitting = held
+        mx, my = dpg.get_mouse_pos(local=False)
+        vw, vh = dpg.get_viewport_client_width(), dpg.get_viewport_client_height()
+        if held == "top":
+            self.layout.top = (my - MENU_H) / max(1, vh - MENU_H - STATUS_H)
+        elif held == "nodes":
+            self.layout.nodes = mx / max(1, vw)
+        else:
+            self.layout.viewers = mx / max(1, vw)
+        self.layout.clamp()
+        self.apply_layout()
+
+    def toggle_maximise(self) -> None:
+        """The viewers fill the window (again: back to the node editor and inspector)."""
+        from .layout import save_layout
+
+        self.layout.maximised = not self.layout.maximised
+        self.apply_layout()
+        save_layout(self.layout)
+
+    def _zoom_centre(self, factor: float) -> None:
+        c0, c1 = self.nodes.canvas_rect()
+        self.nodes.zoom_at((c0 + c1) / 2, factor)
 
     def show(self, viewer: str) -> None:
         """Bring a viewer's tab to the front."""
@@ -151,6 +235,8 @@ class Editor:
             return
         with dpg.font_registry():
             font = dpg.add_font(str(ttf), 14)  # DPG 2 loads the glyph ranges it needs
+            # the node editor's zoom swaps between sizes (DPG scales no font of one item)
+            self.nodes.fonts = {px: dpg.add_font(str(ttf), px) for px in ZOOM_FONTS}
         dpg.bind_font(font)
 
     # --- menus and dialogs -------------------------------------------------------------------
@@ -175,7 +261,16 @@ class Editor:
                                   callback=lambda: s.duplicate_selection())
                 dpg.add_menu_item(label="Delete", shortcut="Del", callback=s.delete_selection)
                 dpg.add_menu_item(label="Select all", shortcut="Ctrl+A", callback=s.select_all)
-                dpg.add_menu_item(label="Frame all", shortcut="F", callback=self.frame_all)
+            with dpg.menu(label="View"):
+                dpg.add_menu_item(label="Frame all", shortcut="Home / A", callback=self.frame_all)
+                dpg.add_menu_item(label="Frame selected", shortcut="F",
+                                  callback=self.frame_selected)
+                dpg.add_menu_item(label="Zoom in", shortcut="wheel / =",
+                                  callback=lambda: self._zoom_centre(1.25))
+                dpg.add_menu_item(label="Zoom out", shortcut="wheel / -",
+                                  callback=lambda: self._zoom_centre(0.8))
+                dpg.add_menu_item(label="Maximise viewers", shortcut="Ctrl+M",
+                                  callback=self.toggle_maximise)
             with dpg.menu(label="Add"):
                 dpg.add_menu_item(label="Search...", shortcut="Tab", callback=self.open_palette)
                 for cat, names in s.categories().items():
@@ -185,10 +280,18 @@ class Editor:
                                               callback=lambda snd, a, u: self.add(u))
             with dpg.menu(label="Evaluate"):
                 dpg.add_menu_item(label="Evaluate now", callback=lambda: s.evaluate())
-                dpg.add_menu_item(label="Cancel", callback=s.worker.cancel)
+                dpg.add_menu_item(label="Export / Render", shortcut="Ctrl+E",
+                                  callback=lambda: s.export())
+                dpg.add_menu_item(label="Cancel", callback=lambda: s.worker.cancel())
                 self.auto_eval = dpg.add_menu_item(label="Auto-evaluate", check=True,
                                                    default_value=s.auto_evaluate,
                                                    callback=self._toggle_auto)
+                self.auto_export = dpg.add_menu_item(
+                    label="Auto-export (outputs run on every change)", check=True,
+                    default_value=s.auto_export,
+                    callback=lambda snd, on: setattr(s, "auto_export", bool(on)))
+                dpg.add_menu_item(label="Output folder...",
+                                  callback=lambda: self._file_dialog("outputs"))
         self._recent_shown: list[Path] = []
 
     def _toggle_auto(self, sender: Any, on: bool) -> None:
@@ -223,16 +326,21 @@ class Editor:
                                                width=700, height=420, callback=self._file_chosen)
         dpg.add_file_extension(".json", parent=self.file_dialog)
         dpg.add_file_extension(".*", parent=self.file_dialog)
+        self.folder_dialog = dpg.add_file_dialog(directory_selector=True, show=False,
+                                                 width=700, height=420,
+                                                 callback=self._file_chosen)
 
     def _file_dialog(self, mode: str) -> None:
         self._dialog_mode = mode
-        self.dpg.show_item(self.file_dialog)
+        self.dpg.show_item(self.folder_dialog if mode == "outputs" else self.file_dialog)
 
     def _file_chosen(self, sender: Any, app_data: dict[str, Any]) -> None:
         path = app_data.get("file_path_name")
         if not path:
             return
-        if self._dialog_mode == "open":
+        if self._dialog_mode == "outputs":
+            self.state.set_output_folder(Path(path))
+        elif self._dialog_mode == "open":
             self.state.open(Path(path))
         else:
             self.state.save(Path(path))
@@ -302,22 +410,35 @@ class Editor:
             self.add(self._palette_hits[0])
 
     def add(self, type_name: str) -> None:
+        """A new node in free space: right of the selection, else under the pointer, else
+        the first free spot (never on top of another node's rectangle)."""
         dpg = self.dpg
         dpg.hide_item(self.palette)
-        x, y = dpg.get_mouse_pos(local=False)
-        ex, ey = dpg.get_item_rect_min(self.nodes.editor)
-        pos = (max(10.0, x - ex), max(10.0, y - ey)) if dpg.is_item_hovered(
-            self.nodes.editor) else self.state.free_position()
+        rects = self.nodes.node_rects()
+        sel = [n for n in self.state.selection if n in rects]
+        if sel:
+            lo, hi = rects[sel[-1]]
+            near = (float(hi[0]) + 40.0, float(lo[1]))
+        else:
+            origin = self.nodes.grid_origin()
+            mouse = dpg.get_mouse_pos(local=False)
+            if origin is not None and dpg.is_item_hovered(self.nodes.editor):
+                doc = self.nodes.to_doc(np.asarray(mouse, float) - origin)
+                near = (float(doc[0]), float(doc[1]))
+            else:
+                near = (40.0, 40.0)
+        pos = self.state.free_position(near, {n: (tuple(a), tuple(b))
+                                              for n, (a, b) in rects.items()})
         self.state.add_node(type_name, pos)
 
     def frame_all(self) -> None:
-        """DPG's node editor has no pan API: move the nodes instead, as one undoable step."""
-        box = self.state.frame_all()
-        if box is None:
-            return
-        dx, dy = 20 - box[0], 20 - box[1]
-        self.state.move_nodes({n: (x.pos[0] + dx, x.pos[1] + dy)
-                               for n, x in self.state.graph.nodes.items()})
+        """Fit the whole graph in the canvas: a view change (no edit, no undo step)."""
+        self.nodes.frame()
+
+    def frame_selected(self) -> None:
+        """Fit the selected nodes (all when none is selected): a view change."""
+        self.nodes.frame([n for n in self.state.selection if n in self.state.graph.nodes]
+                         or None)
 
     # --- keyboard ------------------------------------------------------------------------------
     def typing(self) -> bool:
@@ -334,6 +455,10 @@ class Editor:
         pressed = dpg.is_key_pressed
         if ctrl and pressed(dpg.mvKey_S):
             self.save()
+        if ctrl and pressed(dpg.mvKey_E):
+            s.export()
+        if ctrl and pressed(dpg.mvKey_M):
+            self.toggle_maximise()
         if dpg.is_item_shown(self.palette):
             if pressed(dpg.mvKey_Return):
                 self.palette_accept()
@@ -361,7 +486,13 @@ class Editor:
         elif pressed(dpg.mvKey_Delete):
             s.delete_selection()
         elif pressed(dpg.mvKey_F):
+            self.frame_selected()
+        elif pressed(dpg.mvKey_Home) or pressed(dpg.mvKey_A):
             self.frame_all()
+        elif pressed(dpg.mvKey_Plus):
+            self._zoom_centre(1.25)
+        elif pressed(dpg.mvKey_Minus):
+            self._zoom_centre(0.8)
         for panel in self.visible_panels():  # the viewers' own shortcuts
             hook = getattr(panel, "keys_pressed", None)
             if hook is not None:
@@ -372,6 +503,8 @@ class Editor:
         """One frame: engine bookkeeping, panels, input, then draw."""
         dpg = self.dpg
         self.state.pump()
+        self.apply_layout()
+        self._drag_splitters()
         self.nodes.refresh()
         self.inspector.refresh()
         for panel in self.visible_panels():
@@ -387,6 +520,8 @@ class Editor:
             dpg.show_item(self.recover_win)
         dpg.render_dearpygui_frame()
         dpg.run_callbacks(dpg.get_callback_queue())
+        if self._framed_graph is not self.state.graph and self.nodes.frame():
+            self._framed_graph = self.state.graph  # a graph opens seen whole (a view change)
         self.nodes.poll()
         self._keys()
 
@@ -417,8 +552,11 @@ class Editor:
         name = s.graph.path.name if s.graph.path else "untitled"
         title = f"rotograph - {name}{' *' if s.graph.modified else ''}"
         self.dpg.set_viewport_title(title)
+        folder = s.output_folder()
+        outs = "exports: save the graph first" if folder is None else (
+            f"exports -> {folder}" + (" (auto)" if s.auto_export else ""))
         self.dpg.set_value(self.status, f"{name}{' (modified)' if s.graph.modified else ''}  |  "
-                                        f"frame {s.frame}  |  {text}")
+                                        f"frame {s.frame}  |  {outs}  |  {text}")
         self.dpg.configure_item(self.status, color=theme.LEVEL.get(s.status.level))
 
     def settle(self, frames: int = 2, timeout: float = 60.0) -> None:

@@ -5,10 +5,16 @@ from __future__ import annotations
 from typing import Any
 
 import dearpygui.dearpygui as dpg
+import numpy as np
 
 from . import theme
 from .state import EditorState
 from .viewers.base import Same
+
+ZOOM_MIN, ZOOM_MAX, ZOOM_STEP = 0.25, 2.0, 1.15
+BASE_FONT = 14  # the editor's font size at zoom 1
+FRAME_MARGIN = 30.0
+DEFAULT_NODE_SIZE = (200.0, 130.0)  # a node not drawn yet
 
 
 class NodeEditorPanel:
@@ -16,8 +22,19 @@ class NodeEditorPanel:
         self.state = state
         self.parent = parent
         self.editor = dpg.add_node_editor(parent=parent, callback=self._on_link,
-                                          delink_callback=self._on_delink)
-        # no minimap: it draws the whole graph a second time every frame (costly on Mesa)
+                                          delink_callback=self._on_delink,
+                                          minimap_location=dpg.mvNodeMiniMap_Location_BottomRight)
+        # The view (never the document): grid position = document position * zoom + offset.
+        # DPG's node editor has no zoom and no pan API; zooming moves the nodes on the grid
+        # and swaps the font, and the document's positions are read back through the view.
+        self.zoom = 1.0
+        self.offset = np.zeros(2)
+        self.fonts: dict[int, int] = {}  # pixel size -> font (set by the editor)
+        self._zoom_themes: dict[float, int] = {}
+        self._minimap = False
+        self._frames = 0
+        with dpg.handler_registry():
+            dpg.add_mouse_wheel_handler(callback=self._wheel)
         self._signature: Any = None
         self._dpg_selection: list[str] = []
         self._shown_views: dict[str, Any] = {}
@@ -27,9 +44,7 @@ class NodeEditorPanel:
         self.ref_attr: dict[str, int] = {}
         self.link_items: dict[int, str] = {}  # dpg link -> destination "node.port"
         self.status_items: dict[str, tuple[int, int, int]] = {}  # node -> text, bar, tooltip
-        self._title_themes = {c: _title_theme(rgb) for c, rgb in
-                              state.graph.registry.categories().items() if rgb is not None}
-        self._title_themes[""] = _title_theme(theme.OTHER_CATEGORY)
+        self._node_themes: dict[tuple[str, float], int] = {}  # (category, zoom) -> theme
 
     # --- mirror the graph ------------------------------------------------------------
     def _structure(self) -> Any:
@@ -43,13 +58,145 @@ class NodeEditorPanel:
             self._signature = sig
         g = self.state.graph
         if g.version != self._pos_version and not dpg.is_mouse_button_down(dpg.mvMouseButton_Left):
-            for nid, item in self.node_items.items():  # undo of a move, or a paste
-                pos = g.nodes[nid].pos
-                x, y = dpg.get_item_pos(item)
-                if max(abs(x - pos[0]), abs(y - pos[1])) > 0.5:
-                    dpg.set_item_pos(item, [pos[0], pos[1]])
+            self._place_all()  # undo of a move, or a paste
             self._pos_version = g.version
         self._update_states()
+        self._frames += 1
+        if self._frames % 15 == 1:  # the node sizes settle a frame after a change
+            self._update_minimap()
+
+    # --- the view: zoom and offset over the document's positions ----------------------
+    def to_grid(self, pos: Any) -> np.ndarray:
+        return np.asarray(pos, float) * self.zoom + self.offset
+
+    def to_doc(self, grid: Any) -> np.ndarray:
+        return (np.asarray(grid, float) - self.offset) / self.zoom
+
+    def _place_all(self) -> None:
+        g = self.state.graph
+        for nid, item in self.node_items.items():
+            want = self.to_grid(g.nodes[nid].pos)
+            x, y = dpg.get_item_pos(item)
+            if max(abs(x - want[0]), abs(y - want[1])) > 0.5:
+                dpg.set_item_pos(item, [float(want[0]), float(want[1])])
+
+    def grid_origin(self) -> np.ndarray | None:
+        """The screen point of grid (0, 0) (it moves with DPG's own pan), from any drawn node."""
+        for item in self.node_items.values():
+            w, h = dpg.get_item_rect_size(item)
+            if w > 0 and h > 0:
+                return np.asarray(dpg.get_item_rect_min(item), float) - dpg.get_item_pos(item)
+        return None
+
+    def canvas_rect(self) -> tuple[np.ndarray, np.ndarray]:
+        """The canvas on screen: the node editor reports no position, so its child window's
+        (placed in the primary window, which sits at the viewport's corner)."""
+        lo = np.asarray(dpg.get_item_pos(self.parent), float) + 8
+        return lo, lo + np.asarray(dpg.get_item_rect_size(self.editor), float)
+
+    def set_view(self, zoom: float, offset: Any) -> None:
+        """A view change: nodes re-placed and the font swapped, the document untouched."""
+        self.zoom = float(np.clip(zoom, ZOOM_MIN, ZOOM_MAX))
+        self.offset = np.asarray(offset, float)
+        self._place_all()
+        self._apply_zoom_style()
+
+    def zoom_at(self, screen_xy: Any, factor: float) -> None:
+        """Zoom about a screen point: the document point under it stays under it."""
+        origin = self.grid_origin()
+        if origin is None:
+            return
+        g_c = np.asarray(screen_xy, float) - origin
+        doc_c = self.to_doc(g_c)
+        z = float(np.clip(self.zoom * factor, ZOOM_MIN, ZOOM_MAX))
+        self.set_view(z, g_c - doc_c * z)
+
+    def node_rects(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Each node's rectangle in document units (size measured on screen / zoom)."""
+        out = {}
+        g = self.state.graph
+        for nid, item in self.node_items.items():
+            size = np.asarray(dpg.get_item_rect_size(item), float) / self.zoom
+            if not size.any():
+                size = np.array(DEFAULT_NODE_SIZE)
+            p = np.asarray(g.nodes[nid].pos, float)
+            out[nid] = (p, p + size)
+        return out
+
+    def frame(self, ids: list[str] | None = None) -> bool:
+        """Fit these nodes (default: all) in the canvas: a view change, never an edit."""
+        rects = self.node_rects()
+        ids = [n for n in (ids or list(rects)) if n in rects]
+        origin = self.grid_origin()
+        if not ids or origin is None:
+            return False
+        lo = np.min([rects[n][0] for n in ids], axis=0)
+        hi = np.max([rects[n][1] for n in ids], axis=0)
+        c0, c1 = self.canvas_rect()
+        if np.any(c1 - c0 < 50):
+            return False  # not laid out yet
+        span = np.maximum(hi - lo, 1.0)
+        room = np.maximum(c1 - c0 - 2 * FRAME_MARGIN, 50.0)
+        z = float(np.clip(min(room / span), ZOOM_MIN, 1.0 if len(ids) > 1 else ZOOM_MAX))
+        centre_screen = (c0 + c1) / 2
+        g_c = centre_screen - origin
+        self.set_view(z, g_c - (lo + hi) / 2 * z)
+        return True
+
+    def hovered(self) -> bool:
+        c0, c1 = self.canvas_rect()
+        p = np.asarray(dpg.get_mouse_pos(local=False), float)
+        return bool(np.all(p >= c0) and np.all(p < c1))
+
+    def _wheel(self, sender: Any, steps: float) -> None:
+        if steps and self.hovered():
+            self.zoom_at(dpg.get_mouse_pos(local=False), ZOOM_STEP ** float(steps))
+
+    def _apply_zoom_style(self) -> None:
+        """Fonts and node styles follow the zoom (bound per node: a node's own theme and
+        font win over its editor's, measured)."""
+        g = self.state.graph
+        for nid, item in self.node_items.items():
+            nt = g.nodes[nid].type
+            self._style_node(item, nt.category if nt is not None else "")
+        key = round(self.zoom, 2)
+        style = self._zoom_themes.get(key)
+        if style is None:
+            with dpg.theme() as style:
+                with dpg.theme_component(dpg.mvAll):
+                    dpg.add_theme_style(dpg.mvNodeStyleVar_GridSpacing, max(4.0, 24.0 * key),
+                                        category=dpg.mvThemeCat_Nodes)
+                    dpg.add_theme_style(dpg.mvNodeStyleVar_LinkThickness, max(1.0, 3.0 * key),
+                                        category=dpg.mvThemeCat_Nodes)
+            self._zoom_themes[key] = style
+        dpg.bind_item_theme(self.editor, style)
+
+    def _style_node(self, item: int, category: str) -> None:
+        """A node's title colour (its category's) and its zoomed font and spacing."""
+        key = (category, round(self.zoom, 2))
+        style = self._node_themes.get(key)
+        if style is None:
+            rgb = self.state.graph.registry.categories().get(category) or theme.OTHER_CATEGORY
+            style = _node_theme(rgb, key[1])
+            self._node_themes[key] = style
+        dpg.bind_item_theme(item, style)
+        if self.fonts:
+            want = BASE_FONT * self.zoom
+            dpg.bind_item_font(item, self.fonts[min(self.fonts, key=lambda s: abs(s - want))])
+
+    def _update_minimap(self) -> None:
+        """The built-in minimap, only while the graph is larger than the canvas."""
+        rects = self.node_rects()
+        if not rects:
+            want = False
+        else:
+            lo = np.min([r[0] for r in rects.values()], axis=0) * self.zoom
+            hi = np.max([r[1] for r in rects.values()], axis=0) * self.zoom
+            c0, c1 = self.canvas_rect()
+            want = bool(np.any(hi - lo > (c1 - c0)))
+        if want != self._minimap:
+            self._minimap = want
+            dpg.configure_item(self.editor, minimap=want)
 
     def _rebuild(self) -> None:
         dpg.delete_item(self.editor, children_only=True)
@@ -67,10 +214,11 @@ class NodeEditorPanel:
 
     def _add_node(self, nid: str, node: Any) -> None:
         nt = node.type
-        with dpg.node(label=nid, parent=self.editor, pos=[node.pos[0], node.pos[1]]) as item:
+        grid = self.to_grid(node.pos)
+        with dpg.node(label=nid, parent=self.editor, pos=[float(grid[0]), float(grid[1])]) as item:
             self.node_items[nid] = item
             category = nt.category if nt is not None else ""
-            dpg.bind_item_theme(item, self._title_themes.get(category, self._title_themes[""]))
+            self._style_node(item, category)
             with dpg.node_attribute(attribute_type=dpg.mvNode_Attr_Static):
                 kind = node.type_name.rsplit(".", 1)[-1] if nid != node.type_name else ""
                 dpg.add_text(kind, color=(170, 170, 180))
@@ -134,9 +282,12 @@ class NodeEditorPanel:
             moved = {}
             for nid, item in self.node_items.items():
                 node = self.state.graph.nodes.get(nid)
-                x, y = dpg.get_item_pos(item)
-                if node is not None and max(abs(x - node.pos[0]), abs(y - node.pos[1])) > 0.5:
-                    moved[nid] = (float(x), float(y))
+                if node is None:
+                    continue
+                grid = np.asarray(dpg.get_item_pos(item), float)
+                if np.abs(grid - self.to_grid(node.pos)).max() > 0.5:  # dragged by the user
+                    doc = np.round(self.to_doc(grid), 1)
+                    moved[nid] = (float(doc[0]), float(doc[1]))
             if moved:
                 self.state.move_nodes(moved)
 
@@ -151,12 +302,18 @@ class NodeEditorPanel:
         return dpg.get_item_rect_min(item), dpg.get_item_rect_max(item)
 
 
-def _title_theme(rgb: tuple[int, int, int]) -> int:
+def _node_theme(rgb: tuple[int, int, int], zoom: float) -> int:
+    lift = [tuple(min(255, c + d) for c in rgb) for d in (30, 50)]
     with dpg.theme() as t:
-        with dpg.theme_component(dpg.mvNode):
+        with dpg.theme_component(dpg.mvAll):
             dpg.add_theme_color(dpg.mvNodeCol_TitleBar, rgb, category=dpg.mvThemeCat_Nodes)
-            dpg.add_theme_color(dpg.mvNodeCol_TitleBarHovered, tuple(min(255, c + 30) for c in rgb),
+            dpg.add_theme_color(dpg.mvNodeCol_TitleBarHovered, lift[0],
                                 category=dpg.mvThemeCat_Nodes)
-            dpg.add_theme_color(dpg.mvNodeCol_TitleBarSelected,
-                                tuple(min(255, c + 50) for c in rgb), category=dpg.mvThemeCat_Nodes)
+            dpg.add_theme_color(dpg.mvNodeCol_TitleBarSelected, lift[1],
+                                category=dpg.mvThemeCat_Nodes)
+            dpg.add_theme_style(dpg.mvNodeStyleVar_NodePadding, 8.0 * zoom, 8.0 * zoom,
+                                category=dpg.mvThemeCat_Nodes)
+            dpg.add_theme_style(dpg.mvNodeStyleVar_PinCircleRadius, max(1.5, 4.0 * zoom),
+                                category=dpg.mvThemeCat_Nodes)
+            dpg.add_theme_style(dpg.mvStyleVar_ItemSpacing, 8.0 * zoom, 4.0 * zoom)
     return t

@@ -18,6 +18,12 @@ def config_dir() -> Path:
     return Path(base) / "rotograph"
 
 
+def cache_dir() -> Path:
+    """The user's cache folder for rotograph (scratch files of interactive evaluation)."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "rotograph"
+
+
 def recent_file() -> Path:
     return config_dir() / "recent.json"
 

@@ -19,10 +19,13 @@ from ..errors import NodeGraphError
 from ..graph import Graph
 from ..params import coerce
 from . import autosave, clipboard, palette, recent
+from .recent import cache_dir
 from .viewers.registry import ViewerRegistry, default_viewers
 from .worker import EvalWorker
 
 Edit = Callable[[Graph], None]
+NEW_NODE_SIZE = (230.0, 150.0)  # room kept for a node not drawn yet
+DEFAULT_NODE_SIZE = (200.0, 130.0)  # a drawn node's usual size, when it is not measured
 
 
 @dataclass
@@ -36,7 +39,7 @@ class Status:
 class NodeView:
     """What the node editor draws for one node."""
 
-    status: str  # cached | dirty | evaluating | error | bypassed | muted | placeholder
+    status: str  # cached | dirty | idle | evaluating | error | bypassed | muted | placeholder
     progress: float | None  # 0..1 while evaluating with progress reports
     seconds: float  # last evaluation time
     error: str  # failure message ('' if none)
@@ -50,6 +53,12 @@ class EditorState:
         self.viewers = viewers if viewers is not None else default_viewers()
         self.background = background
         self.auto_evaluate = auto_evaluate
+        # Output nodes (exports, previews, plots: nodes that write files) idle while editing
+        # and run on export(); with auto_export they run on every change.
+        self.auto_export = False
+        self.export_dir: Path | None = None  # None: out/<graph name>/ beside the graph file
+        self.exported_version = -1  # graph version of the last export
+        self.exporting = False  # the running evaluation is an export
         self.selection: list[str] = []
         self.clipboard: dict[str, Any] | None = None
         self.status = Status()
@@ -99,16 +108,71 @@ class EditorState:
             self.evaluate()
         self.autosaver.tick(self.graph)
 
-    def evaluate(self, wait: bool = False) -> None:
+    # --- evaluation: viewers live, output nodes on export ---------------------------
+    def writers(self) -> list[str]:
+        """Nodes that write files with their current params (exports, previews, plots)."""
+        return [n for n, x in self.graph.nodes.items()
+                if x.type is not None and x.type.writes(x.params)]
+
+    def output_folder(self) -> Path | None:
+        """Where exports go: the folder chosen, else out/<graph name>/ beside the graph file
+        (None for a graph never saved: it has no folder yet)."""
+        if self.export_dir is not None:
+            return Path(self.export_dir)
+        path = self.graph.path
+        if path is None:
+            return None
+        name = Path(path).name.removesuffix(".json").removesuffix(".graph")
+        return Path(path).resolve().parent / "out" / name
+
+    def scratch_folder(self) -> Path:
+        """Where a writer that feeds the viewers (a diagnostic plot, a saved fit) writes
+        while outputs idle: the user's cache, never the current or the graph's folder."""
+        name = Path(self.graph.path).name if self.graph.path else "untitled"
+        return cache_dir() / "scratch" / name
+
+    def set_output_folder(self, path: Path | None) -> None:
+        self.export_dir = Path(path).expanduser().resolve() if path else None
+        self.say(f"exports go to {self.output_folder()}")
+
+    def evaluate(self, wait: bool = False, export: bool | None = None) -> None:
+        """Evaluate what the viewers show; with `export` (default: auto-export) the output
+        nodes too, into the output folder."""
         self.eval_wanted = False
+        export = self.auto_export if export is None else export
+        targets: tuple[str, ...] = ()
+        if export:
+            folder = self.output_folder()
+            if folder is None:
+                self.say("export: save the graph first (its output folder is beside it)",
+                         "warning")
+                export = False
+            else:
+                self.graph.out_dir = folder
+                self.exporting = True
+        if not export:
+            self.exporting = False
+            writers = set(self.writers())
+            targets = tuple(n for n in self.graph.topological() if n not in writers)
+            if not targets:
+                return
+            self.graph.out_dir = self.scratch_folder()
         if self.background:
-            self.worker.start()
+            self.worker.start(targets)
             if wait:
                 self.worker.wait()
                 self._collect()
         else:
-            self.worker.run(_NeverCancel())  # the same bookkeeping, on this thread
+            self.worker.run(None, targets)  # the same bookkeeping, on this thread
             self._collect()
+
+    def export(self, wait: bool = False) -> None:
+        """Run the output nodes (Export / Render) into the output folder."""
+        if self.worker.busy:
+            self.worker.cancel()
+            self.worker.wait()
+            self._collect()
+        self.evaluate(wait=wait, export=True)
 
     def wait_idle(self, timeout: float = 60.0) -> None:
         """Finish queued edits and evaluation (scripts, tests and screenshots)."""
@@ -136,6 +200,9 @@ class EditorState:
         failed = [f for f in self.graph.errors.values() if f.upstream is None]
         ran = ", ".join(r.evaluated) if r.evaluated else "nothing (all cached)"
         msg = f"evaluated {ran} in {r.seconds:.2f} s"
+        if self.exporting:
+            self.exported_version = self.graph.version
+            msg = f"exported to {self.output_folder()}: " + msg
         if failed:
             self.say(msg + f"; {len(failed)} failed: {failed[0]}", "error")
         else:
@@ -153,6 +220,8 @@ class EditorState:
             prog = done / total if total else None
         st = g.node_state(nid)
         err = st.failure.message if st.failure is not None else ""
+        if status == "dirty" and not self.auto_export and nid in self.writers():
+            status = "idle"  # an output node waiting for Export
         return NodeView(status, prog, st.last_seconds, err, tuple(st.warnings))
 
     def viewers_for(self, nid: str, following: bool = True) -> list[str]:
@@ -313,15 +382,26 @@ class EditorState:
     def select_all(self) -> None:
         self.selection = list(self.graph.nodes)
 
-    def free_position(self, near: tuple[float, float] = (40.0, 40.0)) -> tuple[float, float]:
-        """The first grid spot from `near` that no node covers (nodes are ~200 x 130)."""
-        taken = [n.pos for n in self.graph.nodes.values()]
-        for row in range(40):
-            for col in range(8):
-                x, y = near[0] + 230 * col, near[1] + 150 * row
-                if all(abs(x - px) > 200 or abs(y - py) > 130 for px, py in taken):
-                    return (x, y)
-        return near
+    def free_position(self, near: tuple[float, float] = (40.0, 40.0),
+                      rects: dict[str, tuple[tuple[float, float], tuple[float, float]]]
+                      | None = None, size: tuple[float, float] = NEW_NODE_SIZE,
+                      gap: float = 20.0) -> tuple[float, float]:
+        """The first spot from `near` (scanning right, then down) where a node of `size`
+        overlaps no node's rectangle (`rects`: id -> (min, max) corners in document units,
+        as drawn; a node without one counts as DEFAULT_NODE_SIZE at its position)."""
+        boxes = []
+        for nid, node in self.graph.nodes.items():
+            lo, hi = (rects or {}).get(nid) or (node.pos, (node.pos[0] + DEFAULT_NODE_SIZE[0],
+                                                           node.pos[1] + DEFAULT_NODE_SIZE[1]))
+            boxes.append((lo[0] - gap, lo[1] - gap, hi[0] + gap, hi[1] + gap))
+        w, h = size
+        for row in range(60):
+            for col in range(12):
+                x, y = near[0] + (w + gap) * col, near[1] + (h + gap) * row
+                if all(x + w <= x0 or x >= x1 or y + h <= y0 or y >= y1
+                       for x0, y0, x1, y1 in boxes):
+                    return (float(x), float(y))
+        return (float(near[0]), float(near[1]))
 
     def frame_all(self) -> tuple[float, float, float, float] | None:
         """Bounds (x0, y0, x1, y1) of every node position, for the view to fit."""
@@ -428,10 +508,3 @@ class _AddEdit:
 
     def __call__(self, g: Graph) -> None:
         g.execute(cmd.AddNode(self.node))
-
-
-class _NeverCancel:
-    cancelled = False
-
-    def cancel(self) -> None:
-        pass

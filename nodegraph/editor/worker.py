@@ -44,14 +44,15 @@ class EvalWorker:
         t = self._thread
         return t is not None and t.is_alive()
 
-    def start(self) -> bool:
-        """Start evaluating the whole graph; False if one is already running."""
+    def start(self, targets: tuple[str, ...] = ()) -> bool:
+        """Start evaluating `targets` (node ids; none: the whole graph) and what they need;
+        False if an evaluation is already running."""
         with self._lock:
             if self.busy:
                 return False
             self._cancel = CancelToken()
             self.progress = Progress()
-            self._thread = threading.Thread(target=self.run, args=(self._cancel,),
+            self._thread = threading.Thread(target=self.run, args=(self._cancel, targets),
                                             name="rotograph-eval", daemon=True)
             self._thread.start()
             return True
@@ -72,14 +73,14 @@ class EvalWorker:
         else:
             self.progress.node[node] = (done, total, message)
 
-    def run(self, cancel: CancelToken) -> None:
-        """Evaluate the whole graph on the calling thread, with the worker's bookkeeping."""
+    def run(self, cancel: CancelToken | None, targets: tuple[str, ...] = ()) -> None:
+        """One evaluation on the calling thread (start() runs it on the worker thread)."""
         g = self.graph
         before = {n: s["evals"] for n, s in g.stats.items()}
         t0 = time.perf_counter()
         result = EvalResult(0.0, [])
         try:
-            g.evaluate(progress=self._on_progress, cancel=cancel, raise_errors=False)
+            g.evaluate(*targets, progress=self._on_progress, cancel=cancel, raise_errors=False)
         except Cancelled:
             result.cancelled = True
         except Exception as exc:  # an engine bug must not kill the editor's thread silently

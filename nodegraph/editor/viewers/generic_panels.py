@@ -80,6 +80,9 @@ class ReportPanel(_Followed):
             self.text = dpg.add_input_text(multiline=True, readonly=True, width=ctx.width,
                                            height=ctx.height - 40)
 
+    def resize(self, width: int, height: int) -> None:
+        dpg.configure_item(self.text, width=width, height=max(40, height - 40))
+
     def update(self) -> None:
         nid, value = self.value()
         key = (nid, Same(value))
@@ -98,6 +101,9 @@ class TablePanel(_Followed):
         with dpg.group(parent=ctx.parent):
             self.title = dpg.add_text("table: select a node", color=(230, 230, 120))
             self.holder = dpg.add_child_window(width=ctx.width, height=ctx.height - 40)
+
+    def resize(self, width: int, height: int) -> None:
+        dpg.configure_item(self.holder, width=width, height=max(40, height - 40))
 
     def update(self) -> None:
         nid, value = self.value()
