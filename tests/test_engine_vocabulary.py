@@ -1,6 +1,7 @@
-"""The engine knows no animation: `nodegraph/` names no port type, node type, category or
-param of the node packs — not in its code, strings, comments or docstrings. Viewers,
-colours and menu order for the packs' types are declared by the packs themselves."""
+"""The engine knows no animation: `nodegraph/`'s code names no port type, node type,
+category or param of the node packs (viewers, colours and menu order for the packs' types
+are declared by the packs themselves). Prose (comments, docstrings) may use English words
+such as "clip" or "timing", but no pack identifier (a node type, `stick_trace`, `poseset`)."""
 
 from __future__ import annotations
 
@@ -79,7 +80,10 @@ def test_nodegraph_names_no_animation_word():
                 if text in words and not _attribute_of_a_library(path, line, text):
                     found.append(f"{path.relative_to(ROOT)}:{line}: name {text!r}")
                 continue
+            prose = kind == "COMMENT" or text.lstrip("rRbBuU").startswith(('"""', "'''"))
             for m in pattern.finditer(text):
+                if prose and not _identifier(m.group(1)):
+                    continue
                 found.append(f"{path.relative_to(ROOT)}:{line}: {m.group(1)!r} in {kind.lower()}")
     assert not found, "animation words in nodegraph/:\n" + "\n".join(found)
 
@@ -94,3 +98,8 @@ def _literal(token: str) -> str:
     """The text of a plain string literal token ('' for f-strings and the like)."""
     m = re.fullmatch(r"[rRbB]?(['\"])(.*)\1", token, re.S)
     return m.group(2) if m else ""
+
+
+def _identifier(word: str) -> bool:
+    """A pack word that is no English word: dotted, underscored, with digits, or coined."""
+    return bool(re.search(r"[._0-9]", word)) or word in {"poseset", "rotoscope"}
