@@ -191,3 +191,26 @@ def test_distorted_views_triangulate_exactly() -> None:
     px = np.stack([c.project(X) for c in rig.cameras])
     pts, err, mm, ok = triangulate_points(rig, px, np.ones(px.shape[:2], bool))
     assert ok.all() and np.abs(pts - X).max() < 1e-6 and err.max() < 1e-5
+
+
+def test_camera_rig_node_renames_cameras_to_the_views() -> None:
+    import nodes
+    from nodegraph import EvaluationError, Graph, Registry
+
+    reg = Registry()
+    nodes.register(reg)
+    g = Graph(reg)
+    r = g.add_node("rotoscope.camera_rig", params={
+        "method": "calibrated", "file": str(TOML),
+        "rename": {"cam01": "left", "cam02": "right"}})
+    g.evaluate()
+    rig = g.value(f"{r}.rig")
+    assert rig.names == ["left", "right", "cam03", "cam04"]
+    rep = g.value(f"{r}.report")
+    assert rep["cameras"][0]["camera"] == "left" and rep["import"]["format"] == "opencv-toml"
+    g.set_param(r, "rename", {"cam09": "x"})
+    with pytest.raises(EvaluationError, match=r"cam09.*it has \['cam01'"):
+        g.evaluate()
+    g.set_param(r, "rename", {"cam01": "cam02"})
+    with pytest.raises(EvaluationError, match="unique"):
+        g.evaluate()

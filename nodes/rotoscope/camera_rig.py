@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 from nodegraph import NodeError, NodeType, Output, Param, file_identity
+from nodes.anim.camera import Camera
 from nodes.anim.rig import METHODS, CameraRig, two_view_rig
 
 from .rig_checks import check_rig
@@ -23,13 +25,35 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
             check_rig(rig)
         except (OSError, ValueError, KeyError, TypeError, IndexError, ZeroDivisionError) as exc:
             raise NodeError(f"cannot use calibration {params['file']}: {exc}") from None
-        rig = CameraRig("calibrated", rig.cameras, rig.focal_point,
-                        params.get("image_fit", "centre"), rig.imported)
+        cams = _renamed(rig.cameras, params.get("rename") or {})
+        try:
+            rig = CameraRig("calibrated", cams, rig.focal_point,
+                            params.get("image_fit", "centre"), rig.imported)
+        except ValueError as exc:
+            raise NodeError(f"{params['file']}: {exc}") from None
         return {"rig": rig, "report": rig_report(rig)}
     size = (int(params["width"]), int(params["height"]))
     rig = two_view_rig(method, float(params["distance"]), float(params["fov"]), size,
                        focal_point=tuple(params["focal_point"]))
     return {"rig": rig, "report": rig_report(rig)}
+
+
+def _renamed(cams: tuple[Camera, ...], rename: Any) -> tuple[Camera, ...]:
+    """The cameras with the `rename` param's names ({name in the file: view name})."""
+    if isinstance(rename, str):
+        try:
+            rename = json.loads(rename) if rename.strip() else {}
+        except json.JSONDecodeError as exc:
+            raise NodeError(f"rename: not JSON ({exc})") from None
+    if not isinstance(rename, dict):
+        raise NodeError("rename: expected {name in the file: view name}")
+    names = [c.name for c in cams]
+    unknown = sorted(set(rename) - set(names))
+    if unknown:
+        raise NodeError(f"rename names cameras the file does not have: {unknown} "
+                        f"(it has {names})")
+    return tuple(Camera(str(rename.get(c.name, c.name)), c.K, c.R, c.t, c.size, c.dist)
+                 for c in cams)
 
 
 def rig_report(rig: CameraRig) -> dict[str, Any]:
@@ -67,6 +91,9 @@ CAMERA_RIG = NodeType(
         Param("up", "choice", "auto", choices=UPS,
               doc="calibrated: the file's up axis; auto: Z for TOML/EasyMocap/Qualisys "
                   "(turned to rotograph's +Y by (x, y, z) -> (x, z, -y)), Y for rig JSON"),
+        Param("rename", "json", {}, widget="multiline",
+              doc="calibrated: {camera name in the file: view name}, so the cameras "
+                  "match the footage's views (e.g. {\"cam_01\": \"cam01\"})"),
         Param("image_fit", "choice", "centre", choices=SIZE_FITS,
               doc="calibrated: footage of another size than the calibration: centre = "
                   "cropped equally each side (principal point shifts), origin = cropped "
