@@ -274,3 +274,15 @@ def test_two_writers_with_the_same_params_each_rewrite_their_own_deleted_file(tm
     g.evaluate(raise_errors=False)
     assert "refusing to overwrite" in g.errors["b"].message
     assert fb.read_text() == "edited\n"
+
+
+def test_the_sync_plot_refuses_a_users_picture(tmp_path):
+    g = Graph.load(ROOT / "graphs" / "two_view_capture.graph.json")
+    g.out_dir = tmp_path / "out"
+    g.out_dir.mkdir()
+    g.set_param("sync", "scan_frames", 40)
+    mine = g.out_dir / "sync_sync.png"
+    mine.write_bytes(b"mine")
+    g.evaluate("sync", raise_errors=False)
+    assert "refusing to overwrite" in g.errors["sync"].message
+    assert mine.read_bytes() == b"mine"
