@@ -30,6 +30,10 @@ def main(argv: list[str] | None = None) -> int:
     except NodeGraphError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a folder that cannot be made, a disk that is full
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"error: cannot read or write{where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
 
 
 def _parser(extra: list[str]) -> argparse.ArgumentParser:

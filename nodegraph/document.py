@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ConnectionRefused, GraphFormatError, NodeGraphError, ParamError
-from .fileio import UnreadableFile, atomic_write, read_bounded
+from .fileio import UnreadableFile, atomic_write, clean_orphan_temps, read_bounded
 from .graph import NODE_ID, Graph, NodeInstance, split_ref
 from .params import coerce
 from .registry import Registry
@@ -328,6 +328,7 @@ def save_graph(g: Graph, path: Path | None) -> Path:
         raise NodeGraphError("no file to save to: give a path")
     text = document_text(g)  # serialise first: a failure here leaves the old file alone
     atomic_write(path, text)
+    clean_orphan_temps(Path(path).parent, recursive=False)  # a killed save's temp files
     g.path = path
     g.saved_version = g.version
     return path

@@ -370,6 +370,11 @@ def run_lock(out_dir: str | os.PathLike) -> Iterator[Path]:
         raise NodeGraphError(f"another rotograph run ({holder or 'unknown process'}) is "
                              f"writing into {root}: wait for it to finish or use another "
                              "--out") from None
+    except OSError as exc:
+        with _held_guard:
+            del _held[root]
+        raise NodeGraphError(f"cannot read or write the output folder {root}: "
+                             f"{exc.strerror or exc}") from None
     except BaseException:
         with _held_guard:
             del _held[root]

@@ -286,3 +286,25 @@ def test_the_sync_plot_refuses_a_users_picture(tmp_path):
     g.evaluate("sync", raise_errors=False)
     assert "refusing to overwrite" in g.errors["sync"].message
     assert mine.read_bytes() == b"mine"
+
+
+def test_an_out_folder_that_cannot_be_made_is_a_clear_error(shot, capsys):
+    assert _run(shot, Path("/proc/rotograph-cannot-be-here/out")) == 2
+    err = capsys.readouterr().err
+    assert "cannot read or write" in err and "Traceback" not in err
+
+
+def test_a_graph_save_removes_the_temp_files_of_a_killed_save(tmp_path):
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()
+    orphan = tmp_path / f".g.graph.json.rg{dead}-{_HOST}-x1y2z3.tmp"
+    orphan.write_text("{half a graph")
+    g = Graph()
+    g.add_node("output.export_bvh", id="bvh")
+    old = os.umask(0o027)
+    try:
+        g.save(tmp_path / "g.graph.json")
+    finally:
+        os.umask(old)
+    assert not orphan.exists()
+    assert stat.S_IMODE((tmp_path / "g.graph.json").stat().st_mode) == 0o640
