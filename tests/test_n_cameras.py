@@ -197,3 +197,17 @@ def test_preview_over_real_footage_fits_the_calibration_and_draws_through_the_le
                             - SOLVED).max(axis=-1) < 60).any())
                for u, v in np.round(uv).astype(int) if 0 <= u < w and 0 <= v < h)
     assert hits == len(uv)
+
+
+def test_far_off_screen_points_never_fold_back_into_the_picture() -> None:
+    c = orbit_camera("a", 0, size=(1088, 1920), focal_point=(0, 0.9, 0))
+    # a lens whose polynomial turns back beyond the picture (k2 < 0)
+    cam = Camera("a", c.K, c.R, c.t, c.size, np.array([0.05, -0.2, 0.0, 0.0, 0.0]))
+    angles = np.linspace(0.0, 1.45, 400)  # off-axis angle up to 83 degrees, along +x
+    X = cam.center + np.stack([np.sin(angles), np.zeros_like(angles), np.cos(angles)],
+                              axis=1) @ cam.R
+    u = cam.project(X)[:, 0]
+    assert np.all(np.diff(u) > 0)  # marches steadily off the right edge, never back
+    inside = u < cam.size[0]
+    ref, _ = cv2.projectPoints(X[inside], cv2.Rodrigues(cam.R)[0], cam.t, cam.K, cam.dist)
+    assert np.allclose(cam.project(X[inside]), ref.reshape(-1, 2), atol=1e-6)

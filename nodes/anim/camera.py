@@ -64,10 +64,43 @@ class Camera:
         # off (the pinhole maths mirrors them too) so callers' depth tests decide
         z = np.where(np.abs(cam[:, 2]) < 1e-12, 1e-12, cam[:, 2])
         xy = cam[:, :2] / z[:, None]
-        obj = np.concatenate([xy, np.ones((len(xy), 1))], axis=1)
+        # The lens polynomial holds only over the calibrated picture; far outside it, it
+        # can fold back and put an off-screen point on screen. Past `_corner_radius` the
+        # image continues radially (linear in the radius) from that circle.
+        r = np.linalg.norm(xy, axis=1)
+        r_lim = self._corner_radius()
+        far = r > r_lim
+        xy_used = np.where(far[:, None], xy * (r_lim / np.maximum(r, 1e-300))[:, None], xy)
+        obj = np.concatenate([xy_used, np.ones((len(xy), 1))], axis=1)
         px, _ = cv2.projectPoints(obj.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), self.K,
                                   self.dist)
-        return px.reshape(-1, 2)
+        px = px.reshape(-1, 2)
+        if far.any():
+            c = self.K[:2, 2]
+            px[far] = c + (px[far] - c) * (r[far] / r_lim)[:, None]
+        return px
+
+    def _corner_radius(self) -> float:
+        """Normalised radius up to which the lens model is used as it is: 1.25x the
+        picture's corners, but never past the radius where the radial polynomial stops
+        growing (a fold)."""
+        k = np.concatenate([np.asarray(self.dist, float).reshape(-1), np.zeros(8)])
+        r = np.linspace(0.0, 10.0, 4001)[1:]
+        r2 = r * r
+        radial = (1 + k[0] * r2 + k[1] * r2 ** 2 + k[4] * r2 ** 3) \
+            / (1 + k[5] * r2 + k[6] * r2 ** 2 + k[7] * r2 ** 3)
+        g = r * radial
+        turns = np.flatnonzero((np.diff(g) <= 0) | (radial[1:] <= 0))
+        fold = float(r[turns[0]]) if len(turns) else np.inf
+        w, h = self.size
+        corners = (np.array([[0, 0], [w, 0], [0, h], [w, h]], float) - self.K[:2, 2]) \
+            / np.diag(self.K)[:2]
+        pinhole = float(np.linalg.norm(corners, axis=1).max())
+        # the corners' true (undistorted) radius: g(r) = pinhole radius, on the rising part
+        rising = r < fold
+        reach = r[rising][g[rising] >= pinhole]
+        corner = float(reach[0]) if len(reach) else pinhole
+        return min(1.25 * corner, 0.98 * fold)
 
     def undistort(self, pixels: np.ndarray) -> np.ndarray:
         """(..., 2) image pixels -> (..., 2) ideal pinhole pixels (same K); NaN stays NaN."""
