@@ -101,3 +101,16 @@ def test_board_command_via_module_entry(tmp_path):
     code = ("import sys; from nodes.rotoscope.calibrate import board_main; "
             f"sys.exit(board_main(['--out', {str(tmp_path / 'b.png')!r}]))")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_any_number_of_cameras_from_a_folder_of_clips(tmp_path):
+    # the sample's two clips as two of N cameras named by their file stems
+    for name in ("calib_front.mp4", "calib_side.mp4"):
+        (tmp_path / name).symlink_to(DATA / name)
+    g, c = _graph(None, None, videos=str(tmp_path / "calib_*.mp4"), step=4)
+    cams = g.evaluate(f"{c}.cameras")
+    assert [cam.name for cam in cams] == ["calib_front", "calib_side"]
+    truth = [Camera.from_dict(d) for d in TRUTH["rig"]["cameras"]]
+    for got, want in zip(cams, truth, strict=True):
+        assert np.linalg.norm(got.center - want.center) < 0.01
+    assert g.evaluate(f"{c}.rig").names == ["calib_front", "calib_side"]

@@ -12,6 +12,7 @@ import argparse
 import json
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -329,16 +330,42 @@ def _detections(ctx, video, spec: BoardSpec, step: int) -> list[Detection]:
     return out
 
 
+def _clips(ctx: Any, inputs: dict, params: dict) -> dict[str, Any]:
+    """Camera name -> clip: the linked front/side inputs, then every clip `videos` names
+    (a glob or a folder; each camera named by its file stem), for any number of cameras."""
+    clips = {n: inputs[n] for n in ("front", "side") if inputs.get(n) is not None}
+    if params.get("videos"):
+        from .detect_pose import video_paths
+        from .video_source import open_source
+
+        spec = str(params["videos"])
+        if not Path(spec).expanduser().is_absolute():
+            spec = str(ctx.base_dir / spec)
+        for name, path in video_paths(spec).items():
+            if name in clips:
+                raise NodeError(f"videos: camera {name!r} is also a linked input")
+            clips[name] = open_source(str(path))
+    return clips
+
+
+def _videos_identity(spec: str) -> Any:
+    """Changes when a clip `videos` names changes (names, sizes, times)."""
+    import glob
+
+    if not spec:
+        return None
+    p = Path(spec).expanduser()
+    paths = sorted(p.iterdir()) if p.is_dir() else sorted(Path(h) for h in glob.glob(str(p)))
+    return tuple((str(q), q.stat().st_size, q.stat().st_mtime_ns) for q in paths if q.is_file())
+
+
 def _compute(ctx, inputs: dict, params: dict) -> dict:
     spec = BoardSpec(int(params["squares_x"]), int(params["squares_y"]), float(params["square"]),
                      float(params["marker"]), str(params["dictionary"]))
     placement = BoardPlacement(params["placement"], float(params["facing_deg"]),
                                float(params["lift"]))
     cams, reports = [], []
-    for name in ("front", "side"):
-        video = inputs.get(name)
-        if video is None:
-            continue
+    for name, video in _clips(ctx, inputs, params).items():
         dets = _detections(ctx, video, spec, int(params["step"]))
         ref = int(params["reference_frame"])
         ref = video.n_frames - 1 if ref < 0 else ref
@@ -351,7 +378,8 @@ def _compute(ctx, inputs: dict, params: dict) -> dict:
         cams.append(cal.camera)
         reports.append(cal.report())
     if not cams:
-        raise NodeError("link at least one calibration clip (front and/or side)")
+        raise NodeError("link at least one calibration clip (front and/or side), or give "
+                        "`videos` (a glob or folder of clips, one per camera)")
     rig = rig_to_dict(cams)
     files: list[str] = []
     if params["save"]:
@@ -394,8 +422,12 @@ CALIBRATE = NodeType(
             Param("distortion", "choice", "k1k2", choices=("none", "k1k2", "full")),
             Param("fix_principal_point", "bool", True,
                   doc="keep the principal point at the image centre (few views)"),
+            Param("videos", "str", "",
+                  doc="more cameras: a glob or folder of board clips, one per camera, each "
+                      "named by its file stem (beside or instead of front/side)"),
             Param("save", "bool", True, doc="write <node>.rig.json to the output folder")),
     compute=_compute, writes_files=lambda params: params["save"],
+    fingerprint=lambda params: _videos_identity(params.get("videos", "")),
 )
 
 
