@@ -206,6 +206,15 @@ class TraceKey:
     def from_dict(d: Mapping[str, Any]) -> TraceKey:
         if "frame" not in d:
             raise TraceFormatError(f"a keyframe needs a 'frame': {sorted(d)}")
+        where = f"keyframe {d['frame']!r}"
+        for part in ("segments", "twist", "root", "provenance", "confidence", "heading"):
+            if not isinstance(d.get(part, {}), Mapping):
+                raise TraceFormatError(f"{where}: {part} must be an object")
+        for part in ("segments", "provenance", "confidence"):
+            for view, links in d.get(part, {}).items():
+                if not isinstance(links, Mapping):
+                    raise TraceFormatError(f"{where}: {part} of view {view!r} must be an "
+                                           "object of link -> value")
         return TraceKey(frame=frame_number(d["frame"], "keyframe frame"),
                         segments=d.get("segments", {}),
                         twist=d.get("twist", {}), root=d.get("root", {}),
@@ -320,14 +329,23 @@ def _migrate(d: Mapping[str, Any]) -> Mapping[str, Any]:
 def trace_from_dict(d: Mapping[str, Any]) -> Trace:
     d = _migrate(d)
     views = {}
+    if not isinstance(d.get("views", {}), Mapping):
+        raise TraceFormatError("views: expected an object of view name -> {source, size}")
+    if not isinstance(d.get("keyframes", []), list):
+        raise TraceFormatError("keyframes: expected a list of keyframe objects")
     for name, v in d.get("views", {}).items():
-        size = v.get("size")
-        if not (isinstance(size, list | tuple) and len(size) == 2):
-            raise TraceFormatError(f"view {name!r}: size must be [width, height], got {size!r}")
+        size = v.get("size") if isinstance(v, Mapping) else None
+        if not (isinstance(size, list | tuple) and len(size) == 2 and all(
+                isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+                and 0 < x <= 1e6 and float(x).is_integer() for x in size)):
+            raise TraceFormatError(f"view {name!r}: size must be [width, height] in whole "
+                                   f"pixels, got {size!r}")
         views[str(name)] = ViewInfo(str(name), str(v.get("source", "")),
                                     (int(size[0]), int(size[1])))
     keys: dict[int, TraceKey] = {}
-    for kd in d.get("keyframes", []):
+    for i, kd in enumerate(d.get("keyframes", [])):
+        if not isinstance(kd, Mapping):
+            raise TraceFormatError(f"keyframes[{i}]: expected an object, got {type(kd).__name__}")
         key = TraceKey.from_dict(kd)
         if key.frame in keys:
             raise TraceFormatError(f"keyframe {key.frame} appears twice")

@@ -23,7 +23,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         try:
             rig = read_rig(params["file"], params.get("up", "auto"))
             check_rig(rig)
-        except (OSError, ValueError, KeyError, TypeError, IndexError, ZeroDivisionError) as exc:
+        except (OSError, ValueError, KeyError, TypeError, IndexError, ArithmeticError,
+                RecursionError) as exc:
             raise NodeError(f"cannot use calibration {params['file']}: {exc}") from None
         cams = _renamed(rig.cameras, params.get("rename") or {})
         try:
