@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from . import codec, eviction
+from . import eviction
+from . import value_codec as codec
 
 FORMAT, VERSION = "rotograph.batch-result", 1
 UMASK = os.umask(0)
