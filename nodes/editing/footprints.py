@@ -30,9 +30,12 @@ from nodes.anim import (
     unwrap_degrees,
     world_rotations,
 )
+from nodes.anim.contacts import contact_runs
 from nodes.anim.footprints import Footprint, Footprints, Penetration
 from nodes.anim.trace import frame_numbers
 from nodes.anim.velocity import DEFAULT_FEET, foot_contact, foot_indices
+
+CONTACTS = ("height", "motion")
 
 
 def side_of(name: str) -> str:
@@ -93,14 +96,22 @@ def _nearest_tangent_heading(path: Any, xz: np.ndarray) -> float:
 def find_footprints(clip: Clip, *, feet: Sequence[str] = DEFAULT_FEET, floor: float = 0.0,
                     contact_tol: float = 0.005, penetration_tol: float = 0.001,
                     substeps: int = 4, keyframes: Sequence[int] | None = None,
-                    path: Any = None) -> Footprints:
-    """Footprints and penetration events of a clip; see the module docstring."""
+                    path: Any = None, contact: str = "height") -> Footprints:
+    """Footprints and penetration events of a clip; see the module docstring.
+
+    `contact` "height": a foot within `contact_tol` of the floor is down (animation);
+    "motion": heel strike to toe-off from how the foot moves (captured motion, whose feet
+    never sit at one height; `nodes.anim.contacts`)."""
+    if contact not in CONTACTS:
+        raise ValueError(f"contact must be one of {CONTACTS}, got {contact!r}")
     fi = foot_indices(clip.skeleton, tuple(feet))
     ankles, h, toes = _contacts(clip, fi)
     keys = set(range(clip.n_frames)) if not keyframes else {int(k) for k in keyframes}
     prints = []
+    moving = contact_runs(clip, feet) if contact == "motion" else None
     for n, name in enumerate(feet):
-        for a, b in _runs(h[:, n] < floor + contact_tol):
+        runs = moving[name] if moving is not None else _runs(h[:, n] < floor + contact_tol)
+        for a, b in runs:
             xz = ankles[a, n, [0, 2]]
             if path is not None:
                 heading = _nearest_tangent_heading(path, xz)
@@ -318,7 +329,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
             clip, feet=feet, floor=float(params["floor"]),
             contact_tol=float(params["contact_tol"]),
             penetration_tol=float(params["penetration_tol"]), substeps=int(params["substeps"]),
-            keyframes=_keyframes(params, clip.n_frames), path=path)
+            keyframes=_keyframes(params, clip.n_frames), path=path,
+            contact=params["contact"])
         out = clip
         drift_before = plant_drift(clip, prints, feet)
         toe_before = plant_drift(clip, prints, feet, at="toe")
@@ -328,7 +340,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
                                      contact_tol=float(params["contact_tol"]),
                                      penetration_tol=float(params["penetration_tol"]),
                                      substeps=int(params["substeps"]),
-                                     keyframes=_keyframes(params, clip.n_frames), path=path)
+                                     keyframes=_keyframes(params, clip.n_frames), path=path,
+                                     contact=params["contact"])
     except ValueError as e:
         raise NodeError(str(e)) from None
     files: list[str] = []
@@ -373,6 +386,9 @@ FOOTPRINTS = NodeType(
         Param("key_step", "int", 0, min=0, doc="every n-th frame is a keyframe (0 = all)"),
         Param("feet", "str", "LeftFoot,RightFoot", doc="foot joints, comma-separated"),
         Param("fix", "bool", False, doc="lock planted feet by moving the root"),
+        Param("contact", "choice", "height", choices=CONTACTS,
+              doc="height: a foot near the floor is down (animation); motion: heel strike "
+                  "to toe-off from the foot's speed (captured motion)"),
         Param("png", "str", "", doc="file name of a top-down plot in the output folder"),
         Param("overwrite", "bool", False,
               doc="replace a PNG that rotograph did not write (or that was edited)"),
