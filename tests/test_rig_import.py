@@ -214,3 +214,15 @@ def test_camera_rig_node_renames_cameras_to_the_views() -> None:
     g.set_param(r, "rename", {"cam01": "cam02"})
     with pytest.raises(EvaluationError, match="unique"):
         g.evaluate()
+
+
+def test_qualisys_video_resolution_scales_the_camera(tmp_path) -> None:
+    text = QCA.read_text().replace('serial="cam02"', 'serial="cam02" video_resolution="540p"')
+    p = tmp_path / "half.qca.txt"
+    p.write_text(text)
+    half, full = read_rig(p).camera("cam02"), read_rig(QCA).camera("cam02")
+    assert half.size == (544, 960) and np.isclose(half.K[0, 0], full.K[0, 0] / 2)
+    assert np.isclose(half.K[0, 2], (full.K[0, 2] + 0.5) / 2 - 0.5)
+    X = np.array([[0.2, 1.1, 0.3]])
+    assert np.allclose(half.project(X), (full.project(X) + 0.5) / 2 - 0.5, atol=1e-6)
+    assert read_rig(p).imported["video_resolution"] == {"cam02": "540p"}

@@ -173,6 +173,10 @@ def fit_camera(cam: Camera, size: tuple[int, int], how: str = "centre") -> tuple
         sx, sy = w / W, h / H
         K[0] *= sx
         K[1] *= sy
+        # pixel centres sit at integers: a pixel x of the calibrated image is at
+        # (x + 0.5) * s - 0.5 in the resampled one
+        K[0, 2] += (sx - 1) * 0.5
+        K[1, 2] += (sy - 1) * 0.5
         did = f"{said}: image rescaled by ({sx:.4f}, {sy:.4f})"
     return Camera(cam.name, K, cam.R, cam.t, (w, h), cam.dist), did
 

@@ -8,7 +8,7 @@
 - Qualisys `.qca.txt` (XML): per camera `transform` (position in mm and a rotation
   whose rows are the camera's axes in Qualisys' camera frame: x right, y up, z back),
   `intrinsic` in 1/64 sub-pixels of the sensor, `fov_video` (the image's window on the
-  sensor);
+  sensor), scaled from 1080p when a video camera's `video_resolution` is lower ("540p");
 - EasyMocap `intri.yml` / `extri.yml` (OpenCV FileStorage YAML; either file, the other
   one beside it): `names`, `K_<cam>`, `dist_<cam>`, `R_<cam>` (Rodrigues) or
   `Rot_<cam>`, `T_<cam>` (metres), world -> camera.
@@ -189,6 +189,7 @@ def _qualisys(p: Path, text: str) -> CameraRig:
     # Qualisys' camera frame is x right, y up, z backward; OpenCV's x right, y down, z on
     flip = np.diag([1.0, -1.0, -1.0])
     cams = []
+    scaled: dict[str, str] = {}
     for i, cam in enumerate(root.iter("camera")):
         name = cam.get("serial") or f"cam{i + 1:02d}"
         where = f"{p} camera {name!r}"
@@ -211,6 +212,15 @@ def _qualisys(p: Path, text: str) -> CameraRig:
             cu = float(intr.get("centerPointU")) / s - left
             cv = float(intr.get("centerPointV")) / s - top
             skew = float(intr.get("skew", "0") or 0) / s
+            # a video camera recording below its 1080p sensor mode (e.g. "540p"): the
+            # calibration is in 1080p pixels, the footage is scaled down from them
+            res = cam.get("video_resolution")
+            if res not in (None, "", "N/A"):
+                k = float(str(res).rstrip("pP")) / 1080.0
+                fu, fv, cu, cv, skew = fu * k, fv * k, (cu + 0.5) * k - 0.5, \
+                    (cv + 0.5) * k - 0.5, skew * k
+                w, h = int(round(w * k)), int(round(h * k))
+                scaled[name] = str(res)
             dist = np.array([float(intr.get(k, "0") or 0) for k in
                              ("radialDistortion1", "radialDistortion2", "tangentalDistortion1",
                               "tangentalDistortion2", "radialDistortion3")])
@@ -223,7 +233,8 @@ def _qualisys(p: Path, text: str) -> CameraRig:
         cams.append(Camera(name, K, R, -R @ centre, (w, h), dist))
     if not cams:
         raise RigImportError(f"{p}: no active <camera> elements")
-    return _rig(cams, p, _meta(p, "qualisys-qca", True, units="mm -> m"))
+    extra = {"video_resolution": scaled} if scaled else {}
+    return _rig(cams, p, _meta(p, "qualisys-qca", True, units="mm -> m", **extra))
 
 
 # --- EasyMocap intri.yml / extri.yml ----------------------------------------------------
