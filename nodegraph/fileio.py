@@ -176,7 +176,10 @@ def read_bounded(path: str | os.PathLike, limit: int, what: str = "file") -> byt
         raise UnreadableFile(f"{path}: {st.st_size / MiB:.1f} MiB is larger than a {what} "
                              f"may be ({limit / MiB:.0f} MiB)")
     with open(path, "rb") as fh:
-        data = fh.read(limit + 1)  # the size may have grown since the stat
+        # read(n) allocates n bytes up front: size the read by the stat, not the limit
+        data = fh.read(min(limit, st.st_size) + 1)
+        if len(data) > st.st_size:  # it grew since the stat
+            data += fh.read(limit + 1 - len(data))
     if len(data) > limit:
         raise UnreadableFile(f"{path}: larger than a {what} may be ({limit / MiB:.0f} MiB)")
     return data
