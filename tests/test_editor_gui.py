@@ -47,11 +47,13 @@ def xvfb():
     proc.wait(timeout=10)
 
 
-def _run(display: str, tmp: Path, *args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+def _run(display: str, tmp: Path, *args: str, timeout: float = 120,
+         cwd: Path = ROOT) -> subprocess.CompletedProcess:
     env = dict(os.environ, DISPLAY=display, XDG_CONFIG_HOME=str(tmp / "config"),
+               XDG_CACHE_HOME=str(tmp / "cache"),
                PYTHONPATH=os.pathsep.join([str(ROOT / "tests"), str(ROOT)]))
     r = subprocess.run([sys.executable, *args], capture_output=True, text=True, timeout=timeout,
-                       env=env, cwd=ROOT)
+                       env=env, cwd=cwd)
     assert r.returncode == 0, f"{args[0]} failed ({r.returncode}):\n{r.stdout}\n{r.stderr[-4000:]}"
     return r
 
@@ -93,9 +95,31 @@ def test_cli_screenshot_of_a_saved_graph(xvfb, tmp_path):
     assert "smoke ok" in r.stdout
 
 
+def _listing(folder: Path) -> dict[str, tuple[int, int]]:
+    """Every file under a folder with its size and mtime (what a write would change)."""
+    return {str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns)
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
 @pytest.mark.gui
 @pytest.mark.parametrize("template", TEMPLATES, ids=[t.name for t in TEMPLATES])
-def test_template_smoke(xvfb, tmp_path, template):
-    r = _run(xvfb, tmp_path, str(GUI / "smoke.py"), str(template), str(tmp_path / "shot.png"),
-             timeout=300)
-    assert "smoke ok" in r.stdout
+def test_template_opens_truthfully_and_writes_nothing(xvfb, tmp_path, template):
+    """The trace viewer shows the footage the trace names, the 3D viewer plays at the
+    footage's rate, and opening and closing the template writes no file: not in the
+    current folder, not in the graph's folder (outputs idle until Export)."""
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    before = (_listing(cwd), _listing(template.parent))
+    r = _run(xvfb, tmp_path, str(GUI / "templates.py"), str(template),
+             str(tmp_path / "shot.png"), timeout=600, cwd=cwd)
+    assert "template ok" in r.stdout
+    assert (_listing(cwd), _listing(template.parent)) == before
+    assert (tmp_path / "shot.png").stat().st_size > 10_000
+
+
+@pytest.mark.gui
+def test_navigation_gestures(xvfb, tmp_path):
+    if shutil.which("xdotool") is None:
+        _missing("xdotool is not installed (apt-get install xdotool)")
+    r = _run(xvfb, tmp_path, str(GUI / "navigation.py"), str(tmp_path))
+    assert "navigation ok" in r.stdout

@@ -368,3 +368,25 @@ def test_trace_edits_are_typed_edits_written_back_to_the_trace_file(tmp_path):
     st.undo()
     assert trace_from_dict(g.nodes["inline"].params["trace"]).keyframes[12].provenance_of(
         "front", "head") == "interpolated"
+
+
+def test_list_params_as_tables():
+    from nodegraph.editor import tables
+
+    t = tables.table_of([1.0, 2.0, 0.5])
+    assert t.kind == "numbers" and t.rows == ((1.0,), (2.0,), (0.5,))
+    assert tables.set_cell(t, 1, 0, "3") == [1.0, 3.0, 0.5]
+    assert tables.set_cell(t, 1, 0, "oops") == [1.0, 2.0, 0.5]  # bad text keeps the number
+    assert tables.add_row(t) == [1.0, 2.0, 0.5, 0.5]
+    assert tables.add_row(t, after=0) == [1.0, 1.0, 2.0, 0.5]
+    assert tables.remove_row(t, 0) == [2.0, 0.5]
+    assert tables.move_row(t, 2, -1) == [1.0, 0.5, 2.0] and tables.move_row(t, 0, -1) == [
+        1.0, 2.0, 0.5]
+    pts = tables.table_of([[0, 0], [0, 2], [1, 4]])
+    assert pts.columns == ("x", "y") and tables.set_cell(pts, 2, 0, "1.5") == [
+        [0, 0], [0, 2], [1.5, 4]]
+    holds = tables.table_of({"20": 3, "35": 3})
+    assert holds.kind == "object" and tables.add_row(holds) == {"20": 3, "35": 3, "3": 3}
+    assert tables.set_cell(holds, 0, 0, "21") == {"21": 3, "35": 3}
+    assert tables.table_of([], default=[1.0]).kind == "numbers"
+    assert tables.table_of({"format": "x", "keyframes": []}) is None  # not tabular: JSON

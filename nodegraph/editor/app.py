@@ -444,6 +444,7 @@ class Editor:
     def typing(self) -> bool:
         dpg = self.dpg
         items = list(self.inspector.widgets.values()) + [self.palette_input]
+        items += [c for t in self.inspector.tables.values() for c in t.cells.values()]
         for panel in self.panels.values():
             items += list(getattr(panel, "text_inputs", list)())
         return any(dpg.does_item_exist(i) and dpg.is_item_active(i) for i in items)

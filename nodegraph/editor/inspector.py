@@ -7,7 +7,7 @@ from typing import Any
 
 import dearpygui.dearpygui as dpg
 
-from . import theme
+from . import tables, theme
 from .state import EditorState
 from .viewers import edits
 from .viewers.base import Same
@@ -23,10 +23,14 @@ class InspectorPanel:
         self._file_dialog: int | None = None
         self._file_param: tuple[str, str] | None = None
         self.curves: dict[str, CurveHandles] = {}  # curve param -> its plot widget
+        self.tables: dict[str, TableEdit] = {}  # list/object param -> its table
         self._curve_drag: CurveHandles | None = None  # written when the mouse is released
         self.curve_selected: dict[tuple[str, str], int] = {}  # last touched point (rebuilds)
         self._deact = dpg.add_item_handler_registry()
         dpg.add_item_deactivated_after_edit_handler(parent=self._deact, callback=self._committed)
+        self._cell_handlers = dpg.add_item_handler_registry()
+        dpg.add_item_deactivated_after_edit_handler(parent=self._cell_handlers,
+                                                    callback=self._cell_done)
 
     def node(self) -> str | None:
         sel = [n for n in self.state.selection if n in self.state.graph.nodes]
@@ -35,7 +39,8 @@ class InspectorPanel:
     def refresh(self) -> None:
         nid = self.node()
         self.poll()
-        if any(dpg.is_item_active(w) for w in self.widgets.values()) or \
+        cells = [c for t in self.tables.values() for c in t.cells.values()]
+        if any(dpg.is_item_active(w) for w in list(self.widgets.values()) + cells) or \
                 getattr(self, "_knob", None) is not None or self._curve_drag is not None:
             return  # never rebuild under the user's pointer
         key = None
@@ -52,6 +57,7 @@ class InspectorPanel:
         dpg.delete_item(self.group, children_only=True)
         self.widgets.clear()
         self.curves.clear()
+        self.tables.clear()
         if nid is None:
             dpg.add_text("select a node to edit its parameters", parent=self.group,
                          color=(150, 150, 150))
@@ -123,6 +129,10 @@ class InspectorPanel:
         elif s.kind == "curve":
             self.curves[s.param] = CurveHandles(self, nid, s)
             w = self.curves[s.param].text  # the points as text too (typed edits)
+        elif s.kind == "json" and tables.table_of(s.value, self._default(nid, s.param)):
+            self.tables[s.param] = TableEdit(self, nid, s)
+            w = self.tables[s.param].group
+            commit_on_release = False
         elif s.kind == "multiline" or s.kind == "json":
             text = s.value if s.kind == "multiline" else json_text(s.value)
             kw["width"] = 380
@@ -145,6 +155,18 @@ class InspectorPanel:
         if commit_on_release:
             dpg.bind_item_handler_registry(w, self._deact)
         self.widgets[s.param] = w
+
+    def _cell_done(self, sender: Any, cell: int) -> None:
+        """A table cell lost focus after an edit: its table writes the param."""
+        for table in self.tables.values():
+            if cell in table.cells.values():
+                table.cell_written(cell)
+                return
+
+    def _default(self, nid: str, param: str) -> Any:
+        nt = self.state.graph.nodes[nid].type
+        p = nt.param(param) if nt is not None else None
+        return p.default if p is not None else None
 
     def _value_of(self, widget: int, nid: str, param: str) -> tuple[Any, bool]:
         """(value, from_text) read back from a widget, in the param's terms."""
@@ -263,3 +285,57 @@ class CurveHandles:
 
     def write(self, points: list[list[float]]) -> None:
         self.panel.state.set_param(self.nid, self.param, points)
+
+
+class TableEdit:
+    """A list or object param as a table: typed cells, add / remove / move-up / move-down
+    rows. Every change is one set_param (one undo step); a cell is written when it loses
+    focus after an edit."""
+
+    def __init__(self, panel: InspectorPanel, nid: str, spec: WidgetSpec):
+        self.panel, self.nid, self.param = panel, nid, spec.param
+        self.table = tables.table_of(spec.value, panel._default(nid, spec.param))
+        t = self.table
+        with dpg.group(parent=panel.group) as self.group:
+            dpg.add_text(f"{spec.label} ({len(t.rows)} rows)")
+            self.cells: dict[tuple[int, int], int] = {}
+            self.remove_buttons: list[int] = []
+            cell_w = max(50, min(110, 240 // max(1, len(t.columns))))
+            with dpg.table(header_row=True, borders_innerH=True, borders_outerV=True,
+                           policy=dpg.mvTable_SizingFixedFit):
+                for c in t.columns:
+                    dpg.add_table_column(label=c)
+                dpg.add_table_column(label="")
+                for i, row in enumerate(t.rows):
+                    with dpg.table_row():
+                        for j, x in enumerate(row):
+                            cell = dpg.add_input_text(default_value=_cell(x), width=cell_w,
+                                                      user_data=(i, j))
+                            dpg.bind_item_handler_registry(cell, self._released())
+                            self.cells[(i, j)] = cell
+                        with dpg.group(horizontal=True):
+                            dpg.add_button(label="^", user_data=(i, -1), callback=self._move)
+                            dpg.add_button(label="v", user_data=(i, 1), callback=self._move)
+                            self.remove_buttons.append(
+                                dpg.add_button(label="x", user_data=i, callback=self._remove))
+            dpg.add_button(label="add row", callback=lambda: self.write(tables.add_row(t)))
+
+    def _released(self) -> int:
+        return self.panel._cell_handlers
+
+    def cell_written(self, cell: int) -> None:
+        i, j = dpg.get_item_user_data(cell)
+        self.write(tables.set_cell(self.table, i, j, dpg.get_value(cell)))
+
+    def _move(self, sender: Any, app_data: Any, user: tuple[int, int]) -> None:
+        self.write(tables.move_row(self.table, *user))
+
+    def _remove(self, sender: Any, app_data: Any, row: int) -> None:
+        self.write(tables.remove_row(self.table, row))
+
+    def write(self, value: Any) -> None:
+        self.panel.state.set_param(self.nid, self.param, value)
+
+
+def _cell(x: Any) -> str:
+    return f"{x:g}" if isinstance(x, float) else str(x)

@@ -15,6 +15,7 @@ ZOOM_MIN, ZOOM_MAX, ZOOM_STEP = 0.25, 2.0, 1.15
 BASE_FONT = 14  # the editor's font size at zoom 1
 FRAME_MARGIN = 30.0
 DEFAULT_NODE_SIZE = (200.0, 130.0)  # a node not drawn yet
+MOVE_PX = 1.5  # a node this far (grid px) from where the view put it was dragged
 
 
 class NodeEditorPanel:
@@ -285,7 +286,8 @@ class NodeEditorPanel:
                 if node is None:
                     continue
                 grid = np.asarray(dpg.get_item_pos(item), float)
-                if np.abs(grid - self.to_grid(node.pos)).max() > 0.5:  # dragged by the user
+                # dragged by the user (DPG keeps whole pixels: a re-placed node is <1 px off)
+                if np.abs(grid - self.to_grid(node.pos)).max() > MOVE_PX:
                     doc = np.round(self.to_doc(grid), 1)
                     moved[nid] = (float(doc[0]), float(doc[1]))
             if moved:
