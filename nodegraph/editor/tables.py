@@ -14,7 +14,7 @@ Scalar = (int, float, str, bool)
 
 @dataclass(frozen=True)
 class Table:
-    kind: str  # "numbers" | "rows" | "object"
+    kind: str  # "numbers" | "lists" | "object"
     columns: tuple[str, ...]
     rows: tuple[tuple[Any, ...], ...]
 
@@ -28,7 +28,7 @@ def table_of(value: Any, default: Any = None) -> Table | None:
         if all(isinstance(x, list) and all(isinstance(y, Scalar) for y in x) for x in v):
             n = max((len(x) for x in v), default=2)
             names = ("x", "y", "z", "w")[:n] if n <= 4 else tuple(str(i) for i in range(n))
-            return Table("rows", names, tuple(tuple(x) + (0.0,) * (n - len(x)) for x in v))
+            return Table("lists", names, tuple(tuple(x) + (0.0,) * (n - len(x)) for x in v))
         return None
     if isinstance(v, dict) and all(isinstance(x, Scalar) for x in v.values()):
         return Table("object", ("key", "value"), tuple((str(k), x) for k, x in v.items()))
@@ -38,7 +38,7 @@ def table_of(value: Any, default: Any = None) -> Table | None:
 def value_of(t: Table) -> Any:
     if t.kind == "numbers":
         return [r[0] for r in t.rows]
-    if t.kind == "rows":
+    if t.kind == "lists":
         return [list(r) for r in t.rows]
     return {str(r[0]): r[1] for r in t.rows}
 
