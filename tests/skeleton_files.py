@@ -127,3 +127,136 @@ def link_direction_errors(skeleton: Skeleton, poses: list[Pose], roots: np.ndarr
     cross = np.linalg.norm(np.cross(a, b), axis=-1)
     assert a.shape[0] == K
     return np.rad2deg(np.arctan2(cross, np.einsum("kli,kli->kl", a, b)))
+
+
+def rig_glb(path, scale: float = 1.0) -> None:
+    """A small rigged character as Blender exports one: an `Armature` node (not a joint)
+    holding a hips -> spine -> chest -> neck -> head chain, two arms and two legs with
+    feet and toes, every joint's rest rotation turning its local +Y along its bone; a
+    skinned mesh (a box per bone, each blended with its parent at the joint end), two
+    materials, one texture-free primitive each. Y-up metres."""
+    import pygltflib as g
+
+    bones = {  # name: (parent, head position in the world, rest)
+        "hips": (None, (0.0, 1.0, 0.0)), "spine": ("hips", (0.0, 1.12, 0.01)),
+        "chest": ("spine", (0.0, 1.3, 0.0)), "neck": ("chest", (0.0, 1.5, -0.01)),
+        "head": ("neck", (0.0, 1.6, 0.0)),
+        "upperarm.L": ("chest", (0.18, 1.45, 0.0)),
+        "forearm.L": ("upperarm.L", (0.45, 1.44, -0.02)),
+        "hand.L": ("forearm.L", (0.7, 1.44, 0.0)),
+        "upperarm.R": ("chest", (-0.18, 1.45, 0.0)),
+        "forearm.R": ("upperarm.R", (-0.45, 1.44, -0.02)),
+        "hand.R": ("forearm.R", (-0.7, 1.44, 0.0)),
+        "thigh.L": ("hips", (0.1, 0.95, 0.0)), "shin.L": ("thigh.L", (0.1, 0.52, 0.02)),
+        "foot.L": ("shin.L", (0.1, 0.09, 0.0)), "toe.L": ("foot.L", (0.1, 0.02, 0.12)),
+        "thigh.R": ("hips", (-0.1, 0.95, 0.0)), "shin.R": ("thigh.R", (-0.1, 0.52, 0.02)),
+        "foot.R": ("shin.R", (-0.1, 0.09, 0.0)), "toe.R": ("foot.R", (-0.1, 0.02, 0.12)),
+    }
+    names = list(bones)
+    heads = {n: np.array(bones[n][1]) for n in names}
+    kids = {n: [k for k in names if bones[k][0] == n] for n in names}
+    tails = {}
+    for n in names:
+        if kids[n]:
+            tails[n] = np.mean([heads[k] for k in kids[n][:1]], axis=0)
+        else:
+            par = bones[n][0]
+            d = heads[n] - heads[par]
+            tails[n] = heads[n] + 0.5 * d if n != "head" else heads[n] + [0, 0.2, 0]
+    # rest world rotation: +Y along the bone, roll from the world Z
+    rot = {}
+    for n in names:
+        y = tails[n] - heads[n]
+        y /= np.linalg.norm(y)
+        z = np.array([0.0, 0.0, 1.0]) if abs(y[2]) < 0.9 else np.array([1.0, 0, 0])
+        x = np.cross(y, z)
+        x /= np.linalg.norm(x)
+        z = np.cross(x, y)
+        rot[n] = Rotation.from_matrix(np.stack([x, y, z], axis=1))
+    arm_rot = Rotation.from_euler("y", 20, degrees=True)  # the armature turned and moved
+    arm_t = np.array([0.3, 0.0, -0.2])
+    gltf = g.GLTF2(asset=g.Asset(version="2.0", generator="rotograph test rig"))
+    gltf.nodes.append(g.Node(name="Armature", rotation=list(arm_rot.as_quat()),
+                             translation=list(arm_t), scale=[scale] * 3, children=[]))
+    arm_inv = arm_rot.inv()
+    world_r, world_t = {}, {}
+    for n in names:
+        # the file's world = armature * local; choose locals so the world rest is as built
+        wr = arm_rot * rot[n]
+        wt = arm_rot.apply(heads[n] * scale) + arm_t
+        world_r[n], world_t[n] = wr, wt
+    node_of = {n: i + 1 for i, n in enumerate(names)}
+    for n in names:
+        par = bones[n][0]
+        if par is None:
+            lr = arm_inv * world_r[n]
+            lt = arm_inv.apply(world_t[n] - arm_t) / scale
+        else:
+            lr = world_r[par].inv() * world_r[n]
+            lt = world_r[par].inv().apply(world_t[n] - world_t[par]) / scale
+        gltf.nodes.append(g.Node(name=n, rotation=[float(v) for v in lr.as_quat()],
+                                 translation=[float(v) for v in lt],
+                                 children=[node_of[k] for k in kids[n]] or None))
+    gltf.nodes[0].children = [node_of["hips"]]
+    # mesh: a box per bone in world rest space, skinned to it (and its parent at the head)
+    P, J, W, I = [], [], [], []
+    for b, n in enumerate(names):
+        a, t = world_t[n], world_r[n].apply([0, np.linalg.norm(tails[n] - heads[n]) * scale, 0]) \
+            + world_t[n]
+        u = world_r[n].apply([0.03, 0, 0])
+        w = world_r[n].apply([0, 0, 0.03])
+        base = len(P)
+        for s_ in (a, t):
+            for du, dw in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+                P.append(s_ + du * u + dw * w)
+                par = bones[n][0]
+                at_head = s_ is a and par is not None
+                J.append([b, names.index(par) if at_head else 0, 0, 0])
+                W.append([0.5, 0.5, 0, 0] if at_head else [1, 0, 0, 0])
+        for q in ((0, 1, 2, 3), (7, 6, 5, 4), (0, 4, 5, 1), (1, 5, 6, 2), (2, 6, 7, 3),
+                  (3, 7, 4, 0)):
+            I += [base + q[0], base + q[1], base + q[2], base + q[0], base + q[2], base + q[3]]
+    P = np.array(P, np.float32)
+    blob = bytearray()
+
+    def add(arr, comp, kind, target=None, bounds=False):
+        arr = np.ascontiguousarray(arr)
+        blob.extend(b"\0" * (-len(blob) % 4))
+        gltf.bufferViews.append(g.BufferView(buffer=0, byteOffset=len(blob),
+                                             byteLength=arr.nbytes, target=target))
+        blob.extend(arr.tobytes())
+        acc = g.Accessor(bufferView=len(gltf.bufferViews) - 1, componentType=comp,
+                         count=len(arr), type=kind)
+        if bounds:
+            acc.min = [float(v) for v in arr.min(0)]
+            acc.max = [float(v) for v in arr.max(0)]
+        gltf.accessors.append(acc)
+        return len(gltf.accessors) - 1
+
+    ibm = []
+    for n in names:
+        M = np.eye(4)
+        M[:3, :3] = world_r[n].as_matrix()
+        M[:3, 3] = world_t[n]
+        ibm.append(np.linalg.inv(M).T.reshape(16))
+    attrs = g.Attributes(POSITION=add(P, 5126, "VEC3", 34962, True),
+                         JOINTS_0=add(np.array(J, np.uint8), 5121, "VEC4", 34962),
+                         WEIGHTS_0=add(np.array(W, np.float32), 5126, "VEC4", 34962))
+    idx = np.array(I, np.uint16)
+    half = len(idx) // 2 // 3 * 3
+    prims = [g.Primitive(attributes=attrs, indices=add(idx[:half], 5123, "SCALAR", 34963),
+                         material=0),
+             g.Primitive(attributes=attrs, indices=add(idx[half:], 5123, "SCALAR", 34963),
+                         material=1)]
+    gltf.materials = [g.Material(name="skin", pbrMetallicRoughness=g.PbrMetallicRoughness(
+        baseColorFactor=[0.9, 0.7, 0.6, 1.0])), g.Material(name="cloth",
+        pbrMetallicRoughness=g.PbrMetallicRoughness(baseColorFactor=[0.2, 0.3, 0.8, 1.0]))]
+    gltf.meshes.append(g.Mesh(name="body", primitives=prims))
+    gltf.skins.append(g.Skin(name="Armature", joints=[node_of[n] for n in names],
+                             inverseBindMatrices=add(np.array(ibm, np.float32), 5126, "MAT4")))
+    gltf.nodes.append(g.Node(name="body", mesh=0, skin=0))
+    gltf.scenes.append(g.Scene(nodes=[0, len(gltf.nodes) - 1]))
+    gltf.scene = 0
+    gltf.buffers.append(g.Buffer(byteLength=len(blob)))
+    gltf.set_binary_blob(bytes(blob))
+    gltf.save_binary(str(path))

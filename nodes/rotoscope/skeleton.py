@@ -139,6 +139,9 @@ def traceable_mapping(skeleton: Skeleton, clip: Clip | None = None,
     return mapped, new_clip, report
 
 
+SOURCES = ("humanoid17", "bvh", "gltf")
+
+
 def load_skeleton(source: str, file: str = "", scale: float = 0.0, up: str = "auto",
                   exclude: str | Sequence[str] = (), tips: Mapping[str, str] | None = None
                   ) -> tuple[Skeleton, dict[str, Any]]:
@@ -147,6 +150,15 @@ def load_skeleton(source: str, file: str = "", scale: float = 0.0, up: str = "au
     if source == "humanoid17":
         sk, _, report = traceable_mapping(with_tips(humanoid17(), tips or {}),
                                           exclude=exclude)
+        return sk, report
+    if source == "gltf":
+        from nodes.anim.gltf_rig import read_gltf_rig
+
+        rig = read_gltf_rig(file)
+        sk, _, report = traceable_mapping(with_tips(rig.skeleton, tips or {}), exclude=exclude)
+        report["gltf"] = rig.report
+        report["unit"] = {"metres_per_unit": 1.0, "name": "m (glTF)", "detected": False,
+                          "height_m": round(sk.height(), 4)}
         return sk, report
     from nodes.anim.bvh import read_bvh_data
 
@@ -192,16 +204,19 @@ def _why(reasons: Mapping[str, str]) -> str:
 
 SKELETON = NodeType(
     name="rotoscope.skeleton", category="rotoscope",
-    doc="The articulated figure: the default 17-link humanoid or any BVH hierarchy, "
-        "turned to Y-up metres (up axis and unit read off the rest pose unless given) "
+    doc="The articulated figure: the default 17-link humanoid, any BVH hierarchy or a "
+        "glTF character's skin, turned to Y-up metres (up axis and unit read off the "
+        "rest pose unless given) "
         "and mapped to traceable links: zero-length bones, excluded joints and, in a "
         "file that carries motion, motionless joints are not traced; a rest skeleton "
         "traces every bone. Reports the link map (each link's tip).",
     inputs=(),
     outputs=(Output("skeleton", "skeleton"), Output("report", "report")),
     params=(
-        Param("source", "choice", "humanoid17", choices=("humanoid17", "bvh")),
-        Param("file", "path", "", widget="file", doc="BVH file (source 'bvh')"),
+        Param("source", "choice", "humanoid17", choices=SOURCES,
+              doc="gltf: the joints of a .glb/.gltf character's skin (e.g. from Blender); "
+                  "output.export_gltf_rig puts the motion back onto that file"),
+        Param("file", "path", "", widget="file", doc="BVH or glTF file"),
         Param("scale", "float", 0.0, min=0.0, max=100.0,
               doc="metres per file unit; 0 = read off the rest height (m, cm, mm or "
                   "CMU's 0.056444)"),

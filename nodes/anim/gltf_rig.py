@@ -1,0 +1,331 @@
+"""The user's own glTF 2.0 character: its skin's joints in as a Skeleton, our motion out
+onto that same file (mesh, skin weights and materials kept, an animation added).
+
+Reading (`read_gltf_skeleton`): the joints of one skin (the first, or the one named) form
+the skeleton; a joint's parent is its nearest ancestor node that is also a joint. Rest
+pose = the file's node transforms (any non-joint ancestors, e.g. Blender's armature
+node, included), in world space: a joint's offset is its rest world position less its
+parent joint's, so rotograph's zero rotations are the file's rest pose and the figure
+stands as it does in the file. glTF is Y-up metres, as rotograph is. glTF has no bone
+tails: a leaf joint gets an end site when the file's bones point along their joints'
+local +Y (Blender's convention, detected from the joints that have one child), half its
+parent bone's length long; otherwise it is no link.
+
+Writing (`animate_rig_files`): for each joint the motion's world rotation Q(t) (a turn
+away from the rest pose) is applied to the joint node's rest world rotation, R(t) = Q(t)
+· R_rest, and written as the node's local rotation under its (animated) parent; the root
+joint's translation follows the motion's root. Other nodes keep their transforms, so
+world joint positions are exactly the motion's FK. Everything else in the file (meshes,
+skins, materials, textures, other animations) is kept; the binary buffer is extended.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .motion import Clip, world_rotations
+from .skeleton import Joint, Skeleton, limb_tips
+
+FLOAT = 5126
+BONE_AXIS_COS = 0.99
+
+
+class GltfRigError(ValueError):
+    """A glTF file whose skin cannot be read as a skeleton."""
+
+
+@dataclass(frozen=True, eq=False)
+class GltfRig:
+    skeleton: Skeleton
+    joint_nodes: tuple[int, ...]  # file node index of each skeleton joint
+    rest_world: np.ndarray  # (nodes, 4, 4) rest world matrix of every node
+    parents: dict[int, int]  # node -> parent node
+    report: dict
+
+
+def load_gltf(path: str | Path):
+    import pygltflib
+
+    path = Path(path)
+    try:
+        gltf = pygltflib.GLTF2().load(str(path))
+    except Exception as exc:  # pygltflib raises many kinds on a broken file
+        raise GltfRigError(f"{path}: not a readable glTF file ({type(exc).__name__}: {exc})"
+                           ) from None
+    if gltf is None:
+        raise GltfRigError(f"{path}: not a readable glTF file")
+    return gltf
+
+
+def _blob(gltf, path: Path) -> bytes:
+    if not gltf.buffers:
+        return b""
+    uri = gltf.buffers[0].uri
+    if uri is None:
+        return gltf.binary_blob() or b""
+    if uri.startswith("data:"):
+        import base64
+
+        return base64.b64decode(uri.split(",", 1)[1])
+    return (path.parent / uri).read_bytes()
+
+
+def _local_matrix(node) -> np.ndarray:
+    M = np.eye(4)
+    if node.matrix is not None:
+        return np.array(node.matrix, float).reshape(4, 4).T  # column-major
+    R = Rotation.from_quat(node.rotation or [0, 0, 0, 1]).as_matrix()
+    M[:3, :3] = R * np.asarray(node.scale or [1, 1, 1], float)
+    M[:3, 3] = node.translation or [0, 0, 0]
+    return M
+
+
+def _parents(gltf) -> dict[int, int]:
+    out: dict[int, int] = {}
+    for i, n in enumerate(gltf.nodes):
+        for c in n.children or []:
+            if c in out or not 0 <= c < len(gltf.nodes):
+                raise GltfRigError(f"node {c} has two parents or is out of range")
+            out[c] = i
+    return out
+
+
+def _world(gltf, parents: dict[int, int]) -> np.ndarray:
+    """(nodes, 4, 4) rest world matrices, without recursion."""
+    N = len(gltf.nodes)
+    out = np.zeros((N, 4, 4))
+    done = np.zeros(N, bool)
+    for i in range(N):
+        chain = []
+        j = i
+        while not done[j]:
+            chain.append(j)
+            if j not in parents:
+                break
+            j = parents[j]
+            if len(chain) > N:
+                raise GltfRigError("the node hierarchy has a cycle")
+        for k in reversed(chain):
+            local = _local_matrix(gltf.nodes[k])
+            out[k] = out[parents[k]] @ local if k in parents else local
+            done[k] = True
+    return out
+
+
+def _rotation_of(M: np.ndarray) -> np.ndarray:
+    """Rotation part of an affine matrix (scale removed by polar decomposition)."""
+    U, _, Vt = np.linalg.svd(M[:3, :3])
+    R = U @ Vt
+    if np.linalg.det(R) < 0:
+        U[:, -1] *= -1
+        R = U @ Vt
+    return R
+
+
+def read_gltf_rig(path: str | Path, skin: str = "") -> GltfRig:
+    """The skeleton of a glTF file's skin (see the module doc)."""
+    path = Path(path)
+    gltf = load_gltf(path)
+    if not gltf.skins:
+        raise GltfRigError(f"{path}: the file has no skin (no rigged character)")
+    if skin:
+        named = [s for s in gltf.skins if s.name == skin]
+        if not named:
+            raise GltfRigError(f"{path}: no skin named {skin!r} (skins: "
+                               f"{', '.join(str(s.name) for s in gltf.skins)})")
+        sk_def = named[0]
+    else:
+        sk_def = gltf.skins[0]
+    parents = _parents(gltf)
+    world = _world(gltf, parents)
+    joints = list(sk_def.joints)
+    jset = set(joints)
+
+    def joint_parent(n: int) -> int:
+        p = parents.get(n)
+        while p is not None and p not in jset:
+            p = parents.get(p)
+        return -1 if p is None else p
+
+    # order: parents before children (depth first from the roots, iteratively)
+    jp = {n: joint_parent(n) for n in joints}
+    kids: dict[int, list[int]] = {n: [] for n in joints}
+    roots = []
+    for n in joints:
+        (kids[jp[n]] if jp[n] >= 0 else roots).append(n)
+    if len(roots) != 1:
+        raise GltfRigError(f"{path}: the skin's joints form {len(roots)} trees; rotograph "
+                           "needs one root joint")
+    order, stack = [], [roots[0]]
+    while stack:
+        n = stack.pop()
+        order.append(n)
+        stack.extend(reversed(kids[n]))
+    index = {n: i for i, n in enumerate(order)}
+    pos = world[order, :3, 3]
+    offsets = np.array([pos[i] - (pos[index[jp[n]]] if jp[n] >= 0 else 0)
+                        for i, n in enumerate(order)])
+    offsets[0] = pos[0]
+    names, seen = [], set()
+    for n in order:
+        base = gltf.nodes[n].name or f"joint{n}"
+        name, k = base, 2
+        while name in seen:
+            name, k = f"{base}_{k}", k + 1
+        seen.add(name)
+        names.append(name)
+    parent_idx = np.array([index[jp[n]] if jp[n] >= 0 else -1 for n in order])
+    tips = limb_tips(parent_idx, offsets)
+    # Blender-style bones along their joint's +Y: leaves get an end site that way
+    along, total = 0, 0
+    for n in order:
+        if len(kids[n]) == 1:
+            total += 1
+            d = offsets[index[kids[n][0]]]
+            y = _rotation_of(world[n]) @ [0.0, 1.0, 0.0]
+            along += float(d @ y) > BONE_AXIS_COS * np.linalg.norm(d)
+    bones_y = total > 0 and along >= 0.8 * total
+    ends: list[tuple[float, float, float] | None] = [None] * len(order)
+    if bones_y:
+        for i, n in enumerate(order):
+            if not kids[n] and parent_idx[i] >= 0:
+                length = 0.5 * float(np.linalg.norm(offsets[i]))
+                y = _rotation_of(world[n]) @ [0.0, 1.0, 0.0]
+                ends[i] = tuple(float(v) for v in y * length)
+    jl = tuple(Joint(names[i], int(parent_idx[i]), tuple(float(v) for v in offsets[i]),
+                     tip=tips[i], end_site=ends[i]) for i in range(len(order)))
+    skel = Skeleton(name=path.stem, joints=jl, unit_scale=1.0)
+    report = {"file": str(path), "skin": sk_def.name, "joints": len(order),
+              "root": names[0], "bones_along_y": bool(bones_y),
+              "leaf_end_sites": "along the joint's +Y, half the parent bone" if bones_y
+              else "none (leaf joints are no links)"}
+    return GltfRig(skel, tuple(order), world, parents, report)
+
+
+# --- writing the motion onto the file ------------------------------------------------
+
+def _pad(blob: bytearray) -> None:
+    blob.extend(b"\0" * (-len(blob) % 4))
+
+
+def _add(gltf, blob: bytearray, data: np.ndarray, kind: str, bounds: bool = False) -> int:
+    import pygltflib as g
+
+    data = np.ascontiguousarray(data, np.float32)
+    _pad(blob)
+    gltf.bufferViews.append(g.BufferView(buffer=0, byteOffset=len(blob), byteLength=data.nbytes))
+    blob.extend(data.tobytes())
+    acc = g.Accessor(bufferView=len(gltf.bufferViews) - 1, componentType=FLOAT,
+                     count=int(data.shape[0]), type=kind)
+    if bounds:
+        flat = data.reshape(data.shape[0], -1)
+        acc.min = [float(v) for v in flat.min(axis=0)]
+        acc.max = [float(v) for v in flat.max(axis=0)]
+    gltf.accessors.append(acc)
+    return len(gltf.accessors) - 1
+
+
+def node_tracks(rig: GltfRig, clip: Clip) -> tuple[dict[int, np.ndarray], np.ndarray]:
+    """({joint node: (F, 4) local rotations}, (F, 3) root joint local translation)."""
+    sk = rig.skeleton
+    names = clip.skeleton.names
+    if names != sk.names:
+        missing = [n for n in sk.names if n not in clip.skeleton]
+        raise GltfRigError(f"the motion's skeleton is not this file's rig (joints missing: "
+                           f"{', '.join(missing[:8]) or 'none'}; read the skeleton from the "
+                           "same file)")
+    F = clip.n_frames
+    Q = world_rotations(sk, clip.quats)  # (F, J, 4) turns away from rest, world
+    joint_of = {n: i for i, n in enumerate(rig.joint_nodes)}
+    N = len(rig.rest_world)
+    Rrest = np.array([_rotation_of(m) for m in rig.rest_world])
+    # world rotation of every node per frame: joints turned, others ride on their parent
+    Rw = np.zeros((F, N, 3, 3))
+    done = np.zeros(N, bool)
+    order: list[int] = []
+    for i in range(N):
+        chain, j = [], i
+        while not done[j]:
+            chain.append(j)
+            done[j] = True
+            if j not in rig.parents:
+                break
+            j = rig.parents[j]
+        order.extend(reversed(chain))
+    local_rest = {n: _rotation_of(np.linalg.inv(rig.rest_world[rig.parents[n]]) @
+                                  rig.rest_world[n]) if n in rig.parents else Rrest[n]
+                  for n in range(N)}
+    Qm = Rotation.from_quat(Q.reshape(-1, 4)).as_matrix().reshape(F, -1, 3, 3)
+    for n in order:
+        if n in joint_of:
+            Rw[:, n] = Qm[:, joint_of[n]] @ Rrest[n]
+        elif n in rig.parents:
+            Rw[:, n] = Rw[:, rig.parents[n]] @ local_rest[n]
+        else:
+            Rw[:, n] = Rrest[n]
+    tracks = {}
+    for n in rig.joint_nodes:
+        p = rig.parents.get(n)
+        parent = Rw[:, p] if p is not None else np.eye(3)
+        local = np.swapaxes(parent, -1, -2) @ Rw[:, n]
+        tracks[n] = Rotation.from_matrix(local).as_quat()
+    # the root joint's translation: its world position = the motion's root
+    root = rig.joint_nodes[0]
+    p = rig.parents.get(root)
+    if p is None:
+        trans = clip.root.copy()
+    else:
+        # parent world at frame f: its rest matrix with rotation replaced by Rw (a non-joint
+        # ancestor above the root joint does not move, so Rw[:, p] is its rest rotation)
+        inv = np.linalg.inv(rig.rest_world[p])
+        trans = (np.c_[clip.root, np.ones(F)] @ inv.T)[:, :3]
+    return tracks, trans
+
+
+def animate_rig_files(rig_path: str | Path, clip: Clip, out_path: str | Path,
+                      name: str = "rotograph", skin: str = "") -> dict[Path, bytes]:
+    """{path: bytes} of the rig's file with `clip` added as an animation (.glb, or .gltf
+    + a .bin beside it). Nothing touches the disk."""
+    import pygltflib as g
+
+    rig_path, out_path = Path(rig_path), Path(out_path)
+    rig = read_gltf_rig(rig_path, skin)
+    gltf = load_gltf(rig_path)
+    blob = bytearray(_blob(gltf, rig_path))
+    tracks, trans = node_tracks(rig, clip)
+    if not gltf.buffers:
+        gltf.buffers.append(g.Buffer(byteLength=0))
+    times = _add(gltf, blob, clip.times.reshape(-1, 1), "SCALAR", bounds=True)
+    samplers, channels = [], []
+    for n, q in tracks.items():
+        q = q / np.linalg.norm(q, axis=1, keepdims=True)
+        for f in range(1, len(q)):  # the short way between keys
+            if q[f] @ q[f - 1] < 0:
+                q[f] = -q[f]
+        samplers.append(g.AnimationSampler(input=times, output=_add(gltf, blob, q, "VEC4"),
+                                           interpolation="LINEAR"))
+        target = g.AnimationChannelTarget(node=n, path="rotation")
+        channels.append(g.AnimationChannel(sampler=len(samplers) - 1, target=target))
+    samplers.append(g.AnimationSampler(input=times, output=_add(gltf, blob, trans, "VEC3"),
+                                       interpolation="LINEAR"))
+    target = g.AnimationChannelTarget(node=rig.joint_nodes[0], path="translation")
+    channels.append(g.AnimationChannel(sampler=len(samplers) - 1, target=target))
+    gltf.animations.append(g.Animation(name=name, samplers=samplers, channels=channels))
+    _pad(blob)
+    gltf.buffers[0].byteLength = len(blob)
+    suffix = out_path.suffix.lower()
+    if suffix == ".glb":
+        gltf.buffers[0].uri = None
+        gltf.set_binary_blob(bytes(blob))
+        return {out_path: b"".join(gltf.save_to_bytes())}
+    if suffix != ".gltf":
+        raise GltfRigError(f"glTF file must end in .gltf or .glb, got {out_path.name!r}")
+    bin_path = out_path.with_suffix(".bin")
+    gltf.buffers[0].uri = bin_path.name
+    text = json.dumps(json.loads(gltf.gltf_to_json()), indent=1)
+    return {bin_path: bytes(blob), out_path: text.encode("utf-8")}
