@@ -210,3 +210,35 @@ def test_truncated_hierarchy_names_the_place() -> None:
     text = _chain(10).split("MOTION")[0].rsplit("}", 3)[0]
     with pytest.raises(BvhError, match="expected MOTION|unexpected end"):
         parse_bvh(text + "\nMOTION\nFrames: 1\nFrame Time: 0.04\n" + "0 " * 33)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_a_bvh_exported_by_blender_reads_upright_in_metres(tmp_path) -> None:
+    """Blender's own BVH exporter (Z-up, metres, position channels on every joint): read
+    with everything detected, the figure's FK is the source clip's."""
+    import subprocess
+    from pathlib import Path
+
+    from test_blender_import import _blender, _blender_env
+
+    from nodes.anim import Clip
+    from nodes.anim.bvh import read_bvh_data, write_bvh
+
+    exe = _blender()
+    sk0, clip = walk("walk_02_01")
+    src = write_bvh(Clip(sk0, 30.0, clip.root[20:80:6], clip.channels[20:80:6]),
+                    tmp_path / "src.bvh", unit="cm")
+    out = tmp_path / "from_blender.bvh"
+    script = Path(__file__).with_name("blender_bvh_export.py")
+    run = subprocess.run([exe, "-b", "--factory-startup", "-noaudio", "--python-exit-code",
+                          "6", "--python", str(script), "--", str(src), str(out)],
+                         capture_output=True, text=True, timeout=100, env=_blender_env())
+    assert run.returncode == 0 and out.exists(), run.stdout[-2000:] + run.stderr[-2000:]
+    assert "Zrotation" in out.read_text()
+    d = read_bvh_data(out, scale="auto", up="auto")
+    assert d.up == "Z" and d.unit == "m" and not d.warnings
+    _, want = read_bvh(src)
+    assert np.abs(d.clip.positions() - want.positions()).max() < 1e-5
+    sk, report = load_skeleton("bvh", str(out))
+    assert report["up"]["detected"] and abs(sk.height() - sk0.height()) < 1e-4

@@ -13,7 +13,9 @@ Reading (`read_bvh`, `read_bvh_data`):
 - translation channels on non-root joints: they also replace that joint's OFFSET. A
   `Clip` has no place for per-joint translations, so: when a joint's translation is the
   same on every frame it becomes the joint's offset in the skeleton (the figure then
-  moves exactly as the file says); when it varies the file's OFFSET is kept, a warning
+  moves as the file says; "the same" = within 10 µm, the rounding of files such as
+  Blender's, which writes position channels on every joint); when it varies the file's
+  OFFSET is kept, a warning
   is given, and the per-frame values are kept in `BvhData.translations` (metres).
 - `End Site` -> `Joint.end_site` (a zero-length end site reads as None). A link's tip is
   the child continuing the limb (`skeleton.limb_tips`: hand -> middle finger, chest ->
@@ -53,6 +55,7 @@ from .skeleton import DEFAULT_ORDER, Joint, Skeleton, limb_tips
 
 UNITS = {"cm": 0.01, "m": 1.0, "mm": 0.001}
 DEFAULT_SCALE = 0.01  # metres per file unit when the caller does not say: centimetres
+CONSTANT_M = 1e-5  # translation channels varying less than this (metres) are constant
 
 _AXES = "XYZ"
 _COMMENT = re.compile(r"(#|//).*$")
@@ -419,8 +422,10 @@ def parse_bvh(text: str, scale: float | str | None = None, name: str = "bvh",
         trans *= scale
         if j == 0:
             root = trans
-        elif np.allclose(trans, trans[0], atol=1e-9, rtol=0):
-            offsets[j] = trans[0]  # a constant translation channel is the joint's offset
+        elif np.allclose(trans, trans[0], atol=CONSTANT_M, rtol=0):
+            # a constant translation channel is the joint's offset (Blender writes one on
+            # every joint, varying in the last printed digit)
+            offsets[j] = trans.mean(axis=0)
         else:
             translations[nd.name] = trans @ M.T
             notes.append(f"joint {nd.name!r}: translation channels vary over the clip; the "
