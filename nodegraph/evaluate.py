@@ -240,18 +240,24 @@ class Evaluator:
             return
         flags = (b"B" if node.bypass else b"") + (b"M" if node.mute else b"")
         # A node that writes files is only up to date for the folder it wrote into, and
-        # its work is the writing: such nodes key on the output folder and skip the store.
+        # its work is the writing: such nodes key on the output folder, and only a store
+        # that can put their files into this folder serves them (`get_written`), under a
+        # key without the folder (the same files, written into another folder before).
         writes = nt.writes(params)
+        parts = (nt.name.encode(), flags, value_hash(params), safe_hash(st.fingerprint))
         out_dir = str(self.g.out_dir.resolve()).encode() if writes else b""
-        key = _combine(nt.name.encode(), flags, value_hash(params), safe_hash(st.fingerprint),
-                       out_dir, *in_hashes.values())
+        key = _combine(*parts, out_dir, *in_hashes.values())
         if key == st.key and st.failure is None and st.outputs is not None:
             st.dirty = False
             st.cutoffs += 1
             return
-        store = None if writes else self.g.result_store
+        store = self.g.result_store
+        if writes and not hasattr(store, "get_written"):
+            store = None
+        store_key = _combine(*parts, b"", *in_hashes.values()) if writes else key
         if store is not None and not (node.mute or node.bypass):
-            hit = store.get(nid, nt.name, key)
+            hit = (store.get_written(nid, nt.name, store_key, self.g.out_dir) if writes
+                   else store.get(nid, nt.name, key))
             if hit is not None:
                 outs, hashes = hit
                 st.hits += 1
@@ -283,7 +289,10 @@ class Evaluator:
             st.last_seconds = dt
         st.evals += 1
         if store is not None and not (node.mute or node.bypass):
-            store.put(nid, nt.name, key, outs, hashes)
+            if writes:
+                store.put_written(nid, nt.name, store_key, outs, hashes, self.g.out_dir)
+            else:
+                store.put(nid, nt.name, key, outs, hashes)
         self._accept(st, nid, key, outs, hashes, ctx.warnings)
         if writes:
             st.written = _identities(_written_paths(nt, outs))

@@ -28,6 +28,10 @@ class ResultStore(Protocol):
     def put(self, node: str, type_name: str, key: bytes, outputs: dict[str, Any],
             hashes: dict[str, bytes]) -> None: ...
 
+    # Optional: a store with `get_written(node, type_name, key, out_dir)` and
+    # `put_written(node, type_name, key, outputs, hashes, out_dir)` also serves nodes that
+    # write files, by writing the stored files into `out_dir` (nodegraph/batch/written.py).
+
 
 # \Z, not $: "$" also matches before a trailing newline, and ids become file names.
 NODE_ID = re.compile(r"[A-Za-z_][A-Za-z0-9_\-]{0,127}\Z")

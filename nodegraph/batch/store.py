@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from . import eviction
+from . import eviction, written
 from . import value_codec as codec
 
 FORMAT, VERSION = "rotograph.batch-result", 1
@@ -102,8 +102,9 @@ class ResultStore:
 
     def __init__(self, root: str | Path, skip_types: set[str] | None = None,
                  skip_nodes: set[str] | None = None, verify: bool = True,
-                 max_bytes: int | None = None):
+                 max_bytes: int | None = None, files_ports: dict[str, list[str]] | None = None):
         self.root = Path(root)
+        self.files_ports = dict(files_ports or {})  # writer type -> its `files` outputs
         self.verify = verify
         self.max_bytes = max_bytes  # the size cap (None: none); see eviction.py
         self._written = 0  # bytes this object put since it last checked the cap
@@ -169,6 +170,54 @@ class ResultStore:
     def evict(self) -> dict[str, int]:
         """Least-recently-used entries out until the store is under its cap."""
         return eviction.evict(self.root, self.max_bytes)
+
+    # --- writers: their files kept with their outputs, written again into a new folder ---
+    def put_written(self, node: str, type_name: str, key: bytes, outputs: dict[str, Any],
+                    hashes: dict[str, bytes], out_dir: str | Path) -> None:
+        ports = self.files_ports.get(type_name)
+        if not ports or node in self.skip_nodes:
+            return
+        got = written.collect(dict(outputs), ports, Path(out_dir))
+        if got is None:
+            self._count(node, "unplaceable")
+            return
+        plain, records, blobs = got
+        kept = {n: h for n, h in hashes.items() if n not in ports}  # paths differ per folder
+        try:
+            encoded = codec.encode({"outputs": plain, "files": blobs})
+        except codec.Uncodable:
+            self._count(node, "uncodable")
+            return
+        if self.verify and not _faithful(encoded, kept, lambda v: v["outputs"]):
+            self._count(node, "unfaithful")
+            return
+        body = {"type": type_name, "node": node, "key": key.hex(), "written": records,
+                "hashes": {n: h.hex() for n, h in kept.items()}}
+        if write_entry(self._entry_dir(key), self.root / "tmp", body, None, encoded):
+            self._count(node, "puts")
+            self._grew(sum(b.nbytes for b in blobs) + 1024)
+
+    def get_written(self, node: str, type_name: str, key: bytes, out_dir: str | Path
+                    ) -> tuple[dict[str, Any], dict[str, bytes]] | None:
+        from ..hashing import safe_hash
+
+        ports = self.files_ports.get(type_name)
+        if not ports or node in self.skip_nodes:
+            return None
+        got = read_entry(self._entry_dir(key))
+        if got is None or got[0].get("type") != type_name or "written" not in got[0]:
+            self._count(node, "misses")
+            return None
+        doc, value = got
+        outs = written.place(value["outputs"], ports, doc["written"], value["files"],
+                             Path(out_dir))
+        if outs is None:
+            self._count(node, "misses")
+            return None
+        eviction.touch(self._entry_dir(key))
+        self._count(node, "hits")
+        hashes = {n: bytes.fromhex(h) for n, h in doc["hashes"].items()}
+        return outs, {**hashes, **{p: safe_hash(outs[p]) for p in ports}}
 
     def has(self, key: bytes) -> bool:
         return (self._entry_dir(key) / "entry.json").is_file()

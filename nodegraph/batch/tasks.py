@@ -97,7 +97,13 @@ def make_store(payload: dict[str, Any], g: Graph, skip_nodes: set[str] = frozens
     skip = file_writing_types(g.registry) | {t for t in g.registry.names()
                                               if t.startswith(chunking.LOADER_PREFIX)}
     return ResultStore(cfg["store"], skip_types=skip, skip_nodes=set(skip_nodes),
-                       max_bytes=cfg.get("store_max_bytes"))
+                       max_bytes=cfg.get("store_max_bytes"), files_ports=files_ports(g.registry))
+
+
+def files_ports(reg: Registry) -> dict[str, list[str]]:
+    """Each writer type's `files` outputs: the store keeps and places those files."""
+    out = {t.name: [o.name for o in t.outputs if o.type == "files"] for t in reg.types()}
+    return {name: ports for name, ports in out.items() if ports}
 
 
 # --- results ------------------------------------------------------------------------
