@@ -262,6 +262,8 @@ class Evaluator:
                 outs, hashes = hit
                 st.hits += 1
                 self._accept(st, nid, key, dict(outs), dict(hashes), [])
+                if writes:
+                    st.written = _identities(_written_paths(nt, outs))
                 return
         ctx = Context(nid, self.g.base_dir, self.g.out_dir, progress, cancel,
                       self.g.allow_outside)

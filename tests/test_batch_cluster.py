@@ -148,7 +148,8 @@ def test_batch_on_a_real_scheduler_survives_a_killed_worker(farm, tmp_path):
             os.killpg(batch.pid, signal.SIGKILL)
             batch.wait()
     assert batch.returncode == 0, "".join(lines)
-    assert len(lines) == N_SHOTS and all(" done in " in line for line in lines), lines
+    progress = [line for line in lines if line.startswith("[")]  # (Dask logs its retries)
+    assert len(progress) == N_SHOTS and all(" done in " in p for p in progress), lines
     assert victim in ("farm-a", "farm-b")
     outcomes = {o["shot"]: o for o in json.loads(stdout.splitlines()[-1])}
     assert {s: o["status"] for s, o in outcomes.items()} == dict.fromkeys(frames, "done")

@@ -111,4 +111,5 @@ def test_cache_keys_equal_across_processes(client, tmp_path, monkeypatch):
     remote = client.submit(tasks.run_shot, there, pure=False).result()
     assert remote["status"] == "done" and remote["worker"] != tasks.os.getpid()
     keys = ResultStore(tmp_path / "sa").keys()
-    assert len(keys) == 4 and keys == ResultStore(tmp_path / "sb").keys()
+    # src, solve, smooth, collect and the writer's file: the same keys in both processes
+    assert len(keys) == 5 and keys == ResultStore(tmp_path / "sb").keys()

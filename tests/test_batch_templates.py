@@ -112,16 +112,24 @@ def test_template_change_recomputes_only_what_changed(client, first, tmp_path):
         st = o.result["stats"]
         for nid in (*UPSTREAM, "figure"):
             assert st[nid]["evals"] == 0 and st[nid]["store_hits"] == 1, (o.name, nid)
-        # Nodes with a `files` output (footprints, timing, hip_sway can plot) key on their
-        # output folder and skip the store by the engine's design: they re-run here.
+        # Writers whose inputs and params did not change put their stored files into the
+        # new folder instead of rendering again; only the changed exporter runs.
         for nid in WRITERS:
-            assert st[nid]["evals"] == 1 and "store_hits" not in st[nid], (o.name, nid)
+            want = (1, 0) if nid == "bvh" else (0, 1)
+            assert (st[nid]["evals"], st[nid].get("store_hits", 0)) == want, (o.name, nid)
         # The still-image source holds an open decoder: never stored, simply re-run.
         assert st["drawings"]["evals"] == 1 and st["drawings"]["store_uncodable"] == 1
     # Values decoded from the store give exactly the files a fresh run gives.
     ref = files_of(sequential_run(tmp_path / "w4", SHOTS["w4"], ("bvh.unit=m",)))
     got = files_of(root / "out_m" / "w4")
     assert got == ref and got["curve.bvh"] != files_of(root / "out" / "w4")["curve.bvh"]
+    # Files placed from the store are recorded as their nodes' own: a later `rotograph run`
+    # into this folder may replace them.
+    from nodegraph.outputs import read_manifest, written_by_us
+
+    owners = read_manifest(root / "out_m" / "w4")
+    for name in (n for n in got if not n.startswith(".rotograph")):
+        assert owners[name]["node"] in WRITERS and written_by_us(root / "out_m/w4" / name), name
 
 
 def test_cache_keys_and_values_equal_across_processes(client, tmp_path):
@@ -143,7 +151,8 @@ def test_cache_keys_and_values_equal_across_processes(client, tmp_path):
         return {d["node"]: d["key"] for d in docs}
 
     keys = entries("here")
-    assert set(keys) == {*UPSTREAM, "figure"} and keys == entries("there")
+    # Every node but the image source (an open decoder): writers store their files too.
+    assert set(keys) == {*UPSTREAM, *WRITERS, "figure"} and keys == entries("there")
     assert ResultStore(tmp_path / "here" / "s").keys() == ResultStore(tmp_path / "there" /
                                                                       "s").keys()
 

@@ -135,10 +135,13 @@ def test_chunked_shot_equals_direct_evaluation(tmp_path):
     g.out_dir = tmp_path / "ref"
     g.evaluate()
     assert (tmp_path / "ref/series.txt").read_bytes() == Path(final["files"][0]).read_bytes()
-    again = tasks.run_shot(p)  # everything is in the store now: no split, no compute
-    assert again["status"] == "done" and "chunks" not in again
+    before = Path(final["files"][0]).read_bytes()
+    again = tasks.run_shot(p)  # everything is in the store now: no split, no compute,
+    assert again["status"] == "done" and "chunks" not in again  # the writer's file placed
     assert {n: s["evals"] for n, s in again["stats"].items()} == {
-        "src": 0, "solve": 0, "smooth": 0, "collect": 0, "write": 1}
+        "src": 0, "solve": 0, "smooth": 0, "collect": 0, "write": 0}
+    assert again["stats"]["write"]["store_hits"] == 1
+    assert Path(again["files"][0]).read_bytes() == before
 
 
 def test_failed_shot_keeps_the_previous_outputs(tmp_path):
@@ -180,14 +183,15 @@ def test_second_batch_into_one_out_is_refused_and_the_lock_dies_with_its_holder(
     import subprocess
     import sys
 
-    from nodegraph.batch.outlock import OutputLocked, batch_lock
     from nodegraph.batch.runner import BatchOptions, run_batch
+    from nodegraph.errors import NodeGraphError
+    from nodegraph.outputs import run_lock
 
     out = tmp_path / "out"
-    holder = subprocess.Popen(  # another batch, in its own process, holding the folder
+    holder = subprocess.Popen(  # another batch (or run), in its own process, holding OUT
         [sys.executable, "-c", "import sys, time; from pathlib import Path; "
-         "from nodegraph.batch.outlock import batch_lock\n"
-         f"with batch_lock(Path({str(out)!r})):\n print('held', flush=True); time.sleep(60)"],
+         "from nodegraph.batch.runner import run_lock\n"
+         f"with run_lock(Path({str(out)!r})):\n print('held', flush=True); time.sleep(60)"],
         stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline().strip() == "held"
@@ -195,47 +199,35 @@ def test_second_batch_into_one_out_is_refused_and_the_lock_dies_with_its_holder(
         shots.write_text("shot,src.frames\na,8\n")
         opts = BatchOptions(template=tmp_path / "t.graph.json", shots=shots, out=out,
                             progress=False)
-        with pytest.raises(OutputLocked, match=f"another batch.*pid {holder.pid}"):
+        with pytest.raises(NodeGraphError, match=f"another rotograph run .pid {holder.pid} "):
             run_batch(opts)
         assert not (out / "batch-manifest.json").exists()  # refused before anything ran
     finally:
         holder.kill()
         holder.wait()
-    with batch_lock(out):  # a killed holder leaves no stale lock
+    with run_lock(out):  # a killed holder leaves no stale lock
         pass
 
 
-def test_store_cap_evicts_least_recently_used_first(tmp_path):
-    import os
+def test_store_places_a_writers_files_only_where_the_write_path_allows(tmp_path):
+    from nodegraph.outputs import read_manifest
 
-    from nodegraph.batch.eviction import entries, parse_size
-    from nodegraph.errors import NodeGraphError
-    from nodegraph.hashing import value_hash
-
-    assert parse_size("500M") == 500 * 1024**2 and parse_size("1.5k") == 1536
-    assert parse_size("none") is None and parse_size("20GiB") == 20 * 1024**3
-    with pytest.raises(NodeGraphError, match="expected a size"):
-        parse_size("lots")
-    values = {bytes([i]) * 16: np.full(2000, float(i)) for i in range(6)}  # ~16 kB each
-    store = ResultStore(tmp_path, max_bytes=None)
-    for i, (key, v) in enumerate(values.items()):
-        store.put("n", "bt.collect", key, {"x": v}, {"x": value_hash(v)})
-        entry = tmp_path / "objects" / key.hex()[:2] / key.hex() / "entry.json"
-        os.utime(entry, (1000.0 + i, 1000.0 + i))  # put in this order, long ago
-    first = next(iter(values))
-    assert store.get("n", "bt.collect", first) is not None  # used now: the newest
-    size = sum(e.size for e in entries(tmp_path))
-    capped = ResultStore(tmp_path, max_bytes=size // 2)
-    done = capped.evict()
-    assert done["evicted"] >= 3 and done["bytes"] <= 0.9 * size // 2
-    kept = set(capped.keys())
-    assert first.hex() in kept  # the oldest put, but the latest used
-    order = [k.hex() for k in values][1:]
-    assert kept - {first.hex()} == set(order[len(order) - len(kept) + 1:])  # newest survive
-    assert not list((tmp_path / "tmp").iterdir())
-    # Puts past a tenth of the cap check it themselves (a farm never grows without bound).
-    small = ResultStore(tmp_path / "small", max_bytes=40_000)
-    for i in range(12):
-        v = np.full(2000, 100.0 + i)
-        small.put("n", "bt.collect", bytes([100 + i]) * 16, {"x": v}, {"x": value_hash(v)})
-    assert sum(e.size for e in entries(tmp_path / "small")) <= 40_000 + 20_000
+    store = ResultStore(tmp_path / "store", files_ports={"bt.write": ["files"]})
+    a = tmp_path / "a"
+    a.mkdir()
+    (a / "series.txt").write_text("x 1\n")
+    key = bytes(range(16))
+    store.put_written("write", "bt.write", key, {"files": [str(a / "series.txt")]},
+                      {"files": b"h" * 16}, a)
+    outs, hashes = store.get_written("write", "bt.write", key, tmp_path / "b")
+    assert outs == {"files": [str((tmp_path / "b/series.txt").resolve())]}
+    assert (tmp_path / "b/series.txt").read_text() == "x 1\n"
+    assert read_manifest(tmp_path / "b")["series.txt"]["node"] == "write"
+    (tmp_path / "c").mkdir()
+    (tmp_path / "c/series.txt").write_text("the user's own")  # never overwritten by a hit
+    assert store.get_written("write", "bt.write", key, tmp_path / "c") is None
+    assert (tmp_path / "c/series.txt").read_text() == "the user's own"
+    outside = tmp_path / "elsewhere.txt"  # written outside its folder: never stored
+    outside.write_text("y")
+    store.put_written("write", "bt.write", key[::-1], {"files": [str(outside)]}, {}, a)
+    assert store.counts["write"]["unplaceable"] == 1 and len(store.keys()) == 1

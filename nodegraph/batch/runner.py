@@ -18,10 +18,10 @@ from typing import Any
 
 from ..document import graph_from_document, parse_document
 from ..errors import NodeGraphError
+from ..outputs import run_lock
 from . import manifest as mf
 from . import tasks
 from .eviction import DEFAULT_LIMIT
-from .outlock import batch_lock
 from .packs import worker_registry
 from .shots import Shot, parse_sets, read_shots, resolve_overrides
 from .store import ResultStore
@@ -130,9 +130,10 @@ def _payload(opts: BatchOptions, shot: Shot, text: str, base: Path, overrides: d
 
 
 def run_batch(opts: BatchOptions, client: Any = None) -> BatchReport:
-    """Run the batch; OutputLocked when another batch is writing into `opts.out`."""
+    """Run the batch, holding `opts.out` as `rotograph run` does (nodegraph.outputs'
+    run lock): a second batch or run into the same folder is refused, naming this one."""
     out = opts.out.resolve()
-    with batch_lock(out):
+    with run_lock(out):
         return _run_batch(opts, out, client)
 
 

@@ -181,7 +181,7 @@ class ResultStore:
         if got is None:
             self._count(node, "unplaceable")
             return
-        plain, records, blobs = got
+        plain, rels, blobs = got
         kept = {n: h for n, h in hashes.items() if n not in ports}  # paths differ per folder
         try:
             encoded = codec.encode({"outputs": plain, "files": blobs})
@@ -191,7 +191,7 @@ class ResultStore:
         if self.verify and not _faithful(encoded, kept, lambda v: v["outputs"]):
             self._count(node, "unfaithful")
             return
-        body = {"type": type_name, "node": node, "key": key.hex(), "written": records,
+        body = {"type": type_name, "node": node, "key": key.hex(), "written": rels,
                 "hashes": {n: h.hex() for n, h in kept.items()}}
         if write_entry(self._entry_dir(key), self.root / "tmp", body, None, encoded):
             self._count(node, "puts")
@@ -209,7 +209,7 @@ class ResultStore:
             self._count(node, "misses")
             return None
         doc, value = got
-        outs = written.place(value["outputs"], ports, doc["written"], value["files"],
+        outs = written.place(node, value["outputs"], ports, doc["written"], value["files"],
                              Path(out_dir))
         if outs is None:
             self._count(node, "misses")

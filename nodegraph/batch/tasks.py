@@ -84,18 +84,14 @@ def build_graph(payload: dict[str, Any], registry: Registry | None = None) -> Gr
     return g
 
 
-def file_writing_types(reg: Registry) -> set[str]:
-    """Types with a `files` output: their job is a side effect, so never served from cache."""
-    return {t.name for t in reg.types() if any(o.type == "files" for o in t.outputs)}
-
-
 def make_store(payload: dict[str, Any], g: Graph, skip_nodes: set[str] = frozenset()
                ) -> ResultStore | None:
     cfg = payload.get("config", {})
     if not cfg.get("store"):
         return None
-    skip = file_writing_types(g.registry) | {t for t in g.registry.names()
-                                              if t.startswith(chunking.LOADER_PREFIX)}
+    # Writers never reach get/put (the engine asks get_written/put_written for them, and
+    # a node that writes only on request is stored like any other when it does not).
+    skip = {t for t in g.registry.names() if t.startswith(chunking.LOADER_PREFIX)}
     return ResultStore(cfg["store"], skip_types=skip, skip_nodes=set(skip_nodes),
                        max_bytes=cfg.get("store_max_bytes"), files_ports=files_ports(g.registry))
 
