@@ -152,7 +152,8 @@ def test_cache_keys_and_values_equal_across_processes(client, tmp_path):
 
     keys = entries("here")
     # Every node but the image source (an open decoder): writers store their files too.
-    assert set(keys) == {*UPSTREAM, *WRITERS, "figure"} and keys == entries("there")
+    assert set(keys) == set(Graph.load(TEMPLATE).nodes) - {"drawings"}
+    assert keys == entries("there")
     assert ResultStore(tmp_path / "here" / "s").keys() == ResultStore(tmp_path / "there" /
                                                                       "s").keys()
 
