@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy.interpolate import make_interp_spline
@@ -60,37 +61,39 @@ def inbetween_keys(trace: Trace, frames: list[int], method: str = "linear") -> d
         vals = _interp(xs, ys, inside.astype(float), method).reshape(-1, 2, 2)
         for f, s in zip(inside, vals, strict=True):
             segs[int(f)].setdefault(view, {})[link] = s
+    # twists and root marks: one spline each over the control keys, evaluated at every
+    # wanted frame at once (was one spline fit per in-between frame: quadratic in the clip)
+    twists = _interp_at({g: k.twist for g, k in ctrl.items()}, want, method)
+    roots = _interp_at({g: k.root for g, k in ctrl.items()}, want, method)
+    connected = all(k.connected for k in ctrl.values())
     out = {}
     for f in want:
         f = int(f)
         if not segs[f]:
             continue
-        twist = _interp_scalars({g: k.twist for g, k in ctrl.items()}, f, method)
-        roots = _interp_points({g: k.root for g, k in ctrl.items()}, f, method)
         prov = {v: {ln: INTERPOLATED for ln in ls} for v, ls in segs[f].items()}
-        connected = all(k.connected for k in ctrl.values())
-        out[f] = TraceKey(f, segs[f], twist, roots, prov, connected)
+        out[f] = TraceKey(f, segs[f], twists[f], roots[f], prov, connected)
     return out
 
 
-def _interp_scalars(per_key: dict[int, Mapping[str, float]], f: int, method: str) -> dict:
-    out = {}
+def _interp_at(per_key: dict[int, Mapping[str, Any]], want: np.ndarray, method: str
+               ) -> dict[int, dict[str, Any]]:
+    """{frame: {name: value}} for every wanted frame strictly inside the keys that have
+    that name (twist degrees as floats, root marks as (2,) arrays)."""
+    out: dict[int, dict[str, Any]] = {int(f): {} for f in want}
     for name in sorted({n for d in per_key.values() for n in d}):
-        have = sorted((g, d[name]) for g, d in per_key.items() if name in d)
-        if len(have) >= 2 and have[0][0] < f < have[-1][0]:
-            xs, ys = np.array(have, float).T
-            out[name] = float(_interp(xs, ys, np.array([f], float), method)[0])
-    return out
-
-
-def _interp_points(per_key: dict[int, Mapping[str, np.ndarray]], f: int, method: str) -> dict:
-    out = {}
-    for view in sorted({v for d in per_key.values() for v in d}):
-        have = sorted((g, d[view]) for g, d in per_key.items() if view in d)
-        if len(have) >= 2 and have[0][0] < f < have[-1][0]:
-            xs = np.array([g for g, _ in have], float)
-            out[view] = _interp(xs, np.array([p for _, p in have]), np.array([f], float),
-                                method)[0]
+        have = sorted(((g, d[name]) for g, d in per_key.items() if name in d),
+                      key=lambda gv: gv[0])
+        if len(have) < 2:
+            continue
+        xs = np.array([g for g, _ in have], float)
+        inside = want[(want > xs[0]) & (want < xs[-1])]
+        if inside.size == 0:
+            continue
+        ys = np.array([v for _, v in have], float)
+        vals = _interp(xs, ys, inside.astype(float), method)
+        for f, v in zip(inside.tolist(), vals, strict=True):
+            out[int(f)][name] = float(v) if ys.ndim == 1 else v
     return out
 
 
