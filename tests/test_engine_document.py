@@ -66,6 +66,32 @@ def test_loader_refusals_name_the_field(tmp_path, engine_registry, mutate, messa
         Graph.load(write(tmp_path, doc), engine_registry)
 
 
+def _chain_doc(n: int, reverse: bool) -> dict:
+    nodes = {"n0": {"type": "test.const", "params": {"value": 1.0}}}
+    nodes.update({f"n{i}": {"type": "test.add", "params": {"offset": 1.0}} for i in range(1, n)})
+    links = [[f"n{i - 1}.out", f"n{i}.a"] for i in range(1, n)]
+    return {"format": "rotograph.graph", "version": 1, "nodes": nodes,
+            "links": links[::-1] if reverse else links}
+
+
+@pytest.mark.parametrize("reverse", [False, True])
+def test_long_chain_loads_in_any_link_order(tmp_path, engine_registry, reverse):
+    # links listed downstream-first once cost a reachability walk each (quadratic)
+    g = Graph.load(write(tmp_path, _chain_doc(300, reverse)), engine_registry)
+    assert g.inputs_of("n150") == {"a": "n149.out"} and g.inputs_of("n0") == {}
+    assert g.evaluate("n299.out") == 300.0
+    g.disconnect("n150.a")
+    assert g.inputs_of("n150") == {}
+
+
+def test_cycle_found_once_for_the_whole_graph(tmp_path, engine_registry):
+    doc = _chain_doc(50, True)
+    doc["nodes"]["n0"] = {"type": "test.add", "params": {"offset": 1.0}}
+    doc["links"].append(["n49.out", "n0.a"])
+    with pytest.raises(GraphFormatError, match=r"links\[\d+\].*cycle \(n"):
+        Graph.load(write(tmp_path, doc), engine_registry)
+
+
 def test_not_json_and_missing_file(tmp_path, engine_registry):
     with pytest.raises(GraphFormatError, match="not valid JSON"):
         Graph.load(write(tmp_path, "{nope"), engine_registry)
