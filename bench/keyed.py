@@ -49,7 +49,7 @@ from nodes.anim.trace import read_trace  # noqa: E402
 from nodes.rotoscope.analytic_solve import solve_keys  # noqa: E402
 from nodes.rotoscope.constrained_solve import ConstrainedParams, constrained_solve  # noqa: E402
 from nodes.rotoscope.skeleton import load_skeleton  # noqa: E402
-from nodes.rotoscope.triangulate import _dlt, _undistort, triangulate_keys  # noqa: E402
+from nodes.rotoscope.triangulate import dlt, triangulate_keys, undistort_pixels  # noqa: E402
 
 WALK = ROOT / "graphs" / "data" / "walk.trace.json"
 RIG = {"method": "perspective", "distance": 4.0, "fov": 50.0, "width": 640, "height": 360,
@@ -195,7 +195,7 @@ def dlt_points_per_s(trace: Path, repeats: int) -> dict[str, float]:
     best = float("inf")
     for _ in range(repeats):
         t0 = time.perf_counter()
-        ours, _ = _dlt(calib.cameras, _undistort(calib.cameras, px, seen), seen)
+        ours, _ = dlt(calib.cameras, undistort_pixels(calib.cameras, px, seen), seen)
         best = min(best, time.perf_counter() - t0)
     out = {"dlt_points": float(px.shape[1]), "dlt_points_per_s": px.shape[1] / best}
     try:

@@ -17,13 +17,13 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
-_HOST = hashlib.blake2b(socket.gethostname().encode(), digest_size=4).hexdigest()
+HOST = hashlib.blake2b(socket.gethostname().encode(), digest_size=4).hexdigest()
 _TEMP = re.compile(r"^\..+\.rg(\d+)-([0-9a-f]{8})-[A-Za-z0-9_]+(\.[A-Za-z0-9]+)?$")
 STALE_SECONDS = 24 * 3600  # another host's temp file this old is an orphan too
 
 
 def _temp_prefix(path: Path) -> str:
-    return f".{path.name}.rg{os.getpid()}-{_HOST}-"
+    return f".{path.name}.rg{os.getpid()}-{HOST}-"
 
 
 def _umask() -> int:
@@ -122,13 +122,13 @@ def is_orphan_temp(path: Path, now: float | None = None) -> bool:
     if m is None:
         return False
     pid, host = int(m.group(1)), m.group(2)
-    if host == _HOST and pid != os.getpid():
+    if host == HOST and pid != os.getpid():
         return not _alive(pid)
     try:
         age = (now or time.time()) - path.stat().st_mtime
     except OSError:
         return False
-    return host != _HOST and age > STALE_SECONDS
+    return host != HOST and age > STALE_SECONDS
 
 
 def clean_orphan_temps(folder: str | os.PathLike, recursive: bool = True) -> list[Path]:

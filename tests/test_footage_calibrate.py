@@ -14,9 +14,9 @@ from nodes.anim.camera import Camera
 from nodes.rotoscope.calibrate import (
     BoardPlacement,
     BoardSpec,
-    _object_points,
     board_main,
     detect_board,
+    object_points,
     refine_corners,
 )
 from nodes.rotoscope.video_source import open_source
@@ -69,7 +69,7 @@ def test_saddle_refinement_beats_detector_corners():
     img = clip.frame(TRUTH["calibration"]["clips"]["calib_front.mp4"]["reference_frame"])
     raw, fine = detect_board(img, spec, refine=False), detect_board(img, spec)
     assert np.array_equal(raw.ids, fine.ids) and len(raw.ids) == 24
-    true = cam.project(origin + _object_points(spec, raw.ids) @ R_wb.T)
+    true = cam.project(origin + object_points(spec, raw.ids) @ R_wb.T)
     err_raw = np.linalg.norm(raw.corners - true, axis=1)
     err_fine = np.linalg.norm(fine.corners - true, axis=1)
     assert np.sqrt(np.mean(err_fine ** 2)) < 0.5 * np.sqrt(np.mean(err_raw ** 2))

@@ -170,7 +170,7 @@ def test_preview_over_real_footage_fits_the_calibration_and_draws_through_the_le
     from types import SimpleNamespace
 
     from nodes.anim import Clip
-    from nodes.output.preview import _source_size
+    from nodes.output.preview import source_size
     from nodes.output.render import SOLVED, PreviewOptions, PreviewScene
     from nodes.rotoscope.rig_import import read_rig
     from nodes.rotoscope.sample_motions import walk_motion
@@ -185,7 +185,7 @@ def test_preview_over_real_footage_fits_the_calibration_and_draws_through_the_le
     video = SimpleNamespace(n_frames=4, size=(1080, 1920), frame=lambda n: footage)
     scene = PreviewScene(clip, video=video, rig=rig)
     warned: list[str] = []
-    size = _source_size(SimpleNamespace(warn=warned.append), scene, "cam01")
+    size = source_size(SimpleNamespace(warn=warned.append), scene, "cam01")
     assert size == (1080, 1920) and "1088x1920" in warned[0]
     cam = scene.rig.camera("cam01")
     assert np.isclose(cam.K[0, 2], rig.camera("cam01").K[0, 2] - 4.0)

@@ -18,7 +18,7 @@ import pytest
 
 from nodegraph import Graph, GraphFormatError, NodeGraphError
 from nodegraph.cli import main
-from nodegraph.fileio import _HOST, clean_orphan_temps
+from nodegraph.fileio import HOST, clean_orphan_temps
 from nodegraph.outputs import MANIFEST, Outputs, run_lock
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -179,9 +179,9 @@ def test_orphan_temp_files_of_killed_runs_are_removed_on_the_next_run(shot, tmp_
     out.mkdir()
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
                           capture_output=True, text=True).stdout.strip()
-    orphan = out / f".walk_cycle.mp4.rg{dead}-{_HOST}-abc123.mp4"
+    orphan = out / f".walk_cycle.mp4.rg{dead}-{HOST}-abc123.mp4"
     orphan.write_bytes(b"\0" * 1000)
-    live = out / f".walk_cycle.mp4.rg{os.getppid()}-{_HOST}-abc124.mp4"  # a live process
+    live = out / f".walk_cycle.mp4.rg{os.getppid()}-{HOST}-abc124.mp4"  # a live process
     live.write_bytes(b"\0")
     user = out / ".walk_cycle.mp4.rgnotes.mp4"  # not our pattern: left alone
     user.write_bytes(b"x")
@@ -297,7 +297,7 @@ def test_an_out_folder_that_cannot_be_made_is_a_clear_error(shot, capsys):
 def test_a_graph_save_removes_the_temp_files_of_a_killed_save(tmp_path):
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
                           capture_output=True, text=True).stdout.strip()
-    orphan = tmp_path / f".g.graph.json.rg{dead}-{_HOST}-x1y2z3.tmp"
+    orphan = tmp_path / f".g.graph.json.rg{dead}-{HOST}-x1y2z3.tmp"
     orphan.write_text("{half a graph")
     g = Graph()
     g.add_node("output.export_bvh", id="bvh")

@@ -44,7 +44,7 @@ def _scene(inputs: dict) -> PreviewScene:
         raise NodeError(f"cannot read an input: {exc}") from exc
 
 
-def _source_size(ctx: Any, scene: PreviewScene, view: str) -> tuple[int, int]:
+def source_size(ctx: Any, scene: PreviewScene, view: str) -> tuple[int, int]:
     """The picture size of view 'source': the rig camera's, its rig fitted to the footage."""
     if scene.rig is None:
         raise NodeError("view 'source' needs the camera_rig input")
@@ -68,7 +68,7 @@ def _source_size(ctx: Any, scene: PreviewScene, view: str) -> tuple[int, int]:
 def _options(ctx: Any, scene: PreviewScene, params: dict) -> PreviewOptions:
     size = (int(params["width"]), int(params["height"]))
     if params["view"] == "source":
-        size = _source_size(ctx, scene, params["source_view"])
+        size = source_size(ctx, scene, params["source_view"])
     return PreviewOptions(view=params["view"], size=size, fov_deg=float(params["fov"]),
                           orbit_start=float(params["orbit_start"]),
                           orbit_turns=float(params["orbit_turns"]), follow=params["follow"],

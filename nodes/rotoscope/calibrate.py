@@ -211,7 +211,7 @@ def _calib_flags(distortion: str, fix_principal_point: bool) -> int:
     raise CalibrationError(f"distortion model must be none, k1k2 or full, got {distortion!r}")
 
 
-def _object_points(spec: BoardSpec, ids: np.ndarray) -> np.ndarray:
+def object_points(spec: BoardSpec, ids: np.ndarray) -> np.ndarray:
     return np.asarray(spec.board().getChessboardCorners(), np.float64)[ids]
 
 
@@ -239,14 +239,14 @@ def calibrate_camera(name: str, detections: list[Detection], size: tuple[int, in
         raise CalibrationError(
             f"camera {name!r}: reference frame {reference_frame} shows {n} ChArUco corners; "
             f"at least {MIN_CORNERS} are needed to place the camera")
-    obj = [_object_points(spec, d.ids).astype(np.float32) for d in good]
+    obj = [object_points(spec, d.ids).astype(np.float32) for d in good]
     img = [d.corners.astype(np.float32) for d in good]
     w, h = size
     f0 = 0.9 * w  # rough start; FIX_ASPECT_RATIO keeps fx/fy = 1
     K0 = np.array([[f0, 0, w / 2], [0, f0, h / 2], [0, 0, 1]])
     flags = _calib_flags(distortion, fix_principal_point) | cv2.CALIB_USE_INTRINSIC_GUESS
     rms, K, dist, _, _ = cv2.calibrateCamera(obj, img, (w, h), K0, np.zeros(5), flags=flags)
-    ref_obj = _object_points(spec, ref.ids)
+    ref_obj = object_points(spec, ref.ids)
     ok, rvec, tvec = cv2.solvePnP(ref_obj, ref.corners, K, dist, flags=cv2.SOLVEPNP_ITERATIVE)
     if not ok:
         raise CalibrationError(f"camera {name!r}: pose solve failed on frame {reference_frame}")

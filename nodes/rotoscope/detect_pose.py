@@ -27,7 +27,7 @@ from nodes.anim.trace import Trace, ViewInfo
 
 from .detections import Detections, ViewDetections, merge_suggestions, suggest_keys
 from .landmark_map import link_map
-from .lr_swaps import _body_size, resolve_swaps
+from .lr_swaps import body_size, resolve_swaps
 from .pose_detector import (
     MODEL_ID,
     N_LANDMARKS,
@@ -111,7 +111,7 @@ def detection_jumps(v: ViewDetections, offset: int = 0) -> list[int]:
     if len(found) < 2:
         return []
     hips = v.points[found][:, [23, 24]].mean(axis=1)
-    size = _body_size(v.points[found])
+    size = body_size(v.points[found])
     step = np.linalg.norm(np.diff(hips, axis=0), axis=1) / max(size, 1e-9)
     gap = np.diff(v.frames[found])
     bad = step > JUMP_BODY * np.maximum(1.0, 0.35 * gap)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from .detections import GROUPS, LIMB_INDEX, Detections, ViewDetections, mirror_group
-from .lr_swaps import _body_size, temporal_flips
+from .lr_swaps import body_size, temporal_flips
 
 SMOOTH = 2.0  # Gaussian sigma of the landmark tracks, frames (measured best of 0, 1, 2)
 MIN_PEAK = 0.3  # a pair correlating less than this does not place its views
@@ -32,7 +32,7 @@ def motion_signal(v: ViewDetections) -> tuple[int, np.ndarray]:
     for g, group in enumerate(GROUPS):
         pts[flips[:, g]] = mirror_group(pts[flips[:, g]], group)
     found = np.isfinite(pts[:, 0, 0])
-    scale = _body_size(pts[found]) if found.any() else 1.0
+    scale = body_size(pts[found]) if found.any() else 1.0
     p = pts[:, list(LIMB_INDEX) + [0]] / max(scale, 1e-9)  # (F, 13, 2)
     p = _smooth(p.reshape(len(p), -1), SMOOTH).reshape(p.shape)
     vel = np.diff(p, axis=0)

@@ -54,7 +54,7 @@ def _jump(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.where(ok, d * w, 0.0).sum(-1) / np.maximum(np.where(ok, w, 0).sum(-1), 1e-9)
 
 
-def _body_size(points: np.ndarray) -> float:
+def body_size(points: np.ndarray) -> float:
     """Median hips-to-shoulders distance: the unit the 2-D jumps are measured in."""
     hips = points[:, [INDEX["left_hip"], INDEX["right_hip"]]].mean(1)
     sh = points[:, [INDEX["left_shoulder"], INDEX["right_shoulder"]]].mean(1)
@@ -71,7 +71,7 @@ def temporal_flips(points: np.ndarray, conf: np.ndarray) -> np.ndarray:
     rows = np.flatnonzero(np.isfinite(points[:, 0, 0]))
     if len(rows) < 2:
         return out
-    scale = _body_size(points[rows])
+    scale = body_size(points[rows])
     for g, group in enumerate(GROUPS):
         p, c = points[rows][:, group], conf[rows][:, group]
         m = mirror_group(points[rows], group)[:, group]

@@ -58,7 +58,7 @@ def triangulate_points(rig: CameraRig, pixels: np.ndarray, seen: np.ndarray,
     elif rig.method == "perspective":
         pts, ok = _rays(rig.cameras, pixels, seen)
     else:
-        pts, ok = _dlt(rig.cameras, _undistort(rig.cameras, pixels, seen), seen, weights)
+        pts, ok = dlt(rig.cameras, undistort_pixels(rig.cameras, pixels, seen), seen, weights)
     err_px = _reprojection_px(rig, pts, pixels, seen & ok[None])
     err_mm = _ray_distance_mm(rig.cameras, pts, pixels, seen & ok[None]) if rig.metric else None
     return pts, err_px, err_mm, ok
@@ -102,7 +102,7 @@ def _rays(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray
     return np.linalg.solve(A, b[..., None])[..., 0], ok
 
 
-def _undistort(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray) -> np.ndarray:
+def undistort_pixels(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray) -> np.ndarray:
     """Image pixels -> ideal pinhole pixels per camera (the DLT is linear in those)."""
     out = pixels.copy()
     for v, cam in enumerate(cameras):
@@ -111,7 +111,7 @@ def _undistort(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray) 
     return out
 
 
-def _dlt(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray,
+def dlt(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray,
          weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Linear triangulation of any number of views, grouped by which views see each
     point; OpenCV's for unweighted pairs, a batched (weighted) SVD otherwise."""
