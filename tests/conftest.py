@@ -32,3 +32,10 @@ def client():
     yield c
     c.close()
     cluster.close()
+
+
+@pytest.fixture(scope="session")
+def detection_cache(tmp_path_factory):
+    """One pose-detection cache for the session: the demo's frames are detected once
+    (keyed by video content, so the shipped copies and ../shared's share entries)."""
+    return tmp_path_factory.mktemp("detection_cache")

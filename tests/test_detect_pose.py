@@ -44,9 +44,9 @@ CAM01_F50 = {
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory):
+def demo(detection_cache):
     """The node run once over every frame of the four demo views (cache in a temp dir)."""
-    cache = tmp_path_factory.mktemp("detections")
+    cache = detection_cache
     g = _graph(str(DEMO / "*.mp4"), frames="all", cache_dir=str(cache), max_lag=15)
     g.evaluate("detect.report")
     return g, cache

@@ -180,16 +180,29 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     dets = Detections(views)
     sync_report: dict[str, Any] = {"mode": mode}
     offsets = {n: 0 for n in paths}
+    rig_notes: list[str] = []
+    if rig is not None:  # cameras calibrated at another image size than the footage's
+        from nodes.anim.rig import fit_rig
+
+        try:
+            rig, rig_notes = fit_rig(rig, {n: v.size for n, v in views.items()})
+        except ValueError as exc:
+            raise NodeError(str(exc)) from None
     if mode == "keypoints":
-        from .keypoint_sync import keypoint_offsets
+        from .keypoint_sync import epipolar_offsets, keypoint_offsets
 
         window = Detections({n: _window(v, dense) for n, v in views.items()})
         try:
             sub, rep = keypoint_offsets(window, params["reference"] or None, lag)
         except ValueError as exc:
             raise NodeError(f"keypoint sync: {exc}") from None
+        sync_report.update(motion=rep, offsets_motion={n: round(o, 2) for n, o in sub.items()})
+        if rig is not None and params["sync_refine"]:
+            ref = params["reference"] or next(iter(paths))
+            sub, rep = epipolar_offsets(window, rig, sub, ref)
+            sync_report["epipolar"] = rep
         offsets = {n: int(round(o)) for n, o in sub.items()}
-        sync_report.update(offsets_subframe={n: round(o, 2) for n, o in sub.items()}, **rep)
+        sync_report["offsets_subframe"] = {n: round(o, 2) for n, o in sub.items()}
         # detect the wanted frames in each view's own clock
         shifted = {n: sorted({f + offsets[n] for f in want} - set(views[n].frames.tolist()))
                    for n in paths}
@@ -240,7 +253,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     report = {
         "views": list(paths), "frames": len(want), "model": MODEL_ID,
         "detected_now": ran, "from_cache": {n: len(views[n].frames) - ran[n] for n in paths},
-        "cache": str(cache_dir), "sync": sync_report, "swaps": swaps,
+        "cache": str(cache_dir), "sync": sync_report, "swaps": swaps, "rig_fit": rig_notes,
         "no_person": {n: fs for n, fs in no_person.items() if fs},
         "jumps": {n: fs for n, fs in jumps.items() if fs},
         "per_frame": {str(f): v for f, v in sorted(notes.items())},
@@ -314,6 +327,9 @@ DETECT_POSE = NodeType(
               doc="keypoints: frames of each view detected densely for the sync"),
         Param("max_lag", "int", 60, min=1, max=10_000,
               doc="keypoints: largest offset searched, frames"),
+        Param("sync_refine", "bool", True,
+              doc="keypoints, with a rig: refine the motion sync to the offsets under which "
+                  "the views' joints agree best with the epipolar geometry"),
         Param("swaps", "choice", "views_and_time", choices=("views_and_time", "time", "off"),
               doc="left/right swap resolution: across views (needs the rig) and time, "
                   "time only, or off"),

@@ -155,3 +155,121 @@ def keypoint_offsets(dets: Detections, reference: str | None = None, max_lag: in
                                      f"{MIN_PEAK}, or at the search's edge); offset left "
                                      "at 0: set it by hand"
                                   for n in lost}}
+
+
+# --- refinement with a calibrated rig: epipolar consistency -------------------------
+
+def _fundamental(a, b) -> np.ndarray:
+    """F with x_b^T F x_a = 0 for undistorted pixels of cameras a, b."""
+    R = b.R @ a.R.T
+    t = b.t - R @ a.t
+    tx = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])
+    return np.linalg.inv(b.K).T @ tx @ R @ np.linalg.inv(a.K)
+
+
+def _undistorted(cam, pts: np.ndarray) -> np.ndarray:
+    if not np.any(cam.dist):
+        return pts
+    import cv2
+
+    flat = pts.reshape(-1, 1, 2).astype(np.float64)
+    ok = np.isfinite(flat).all(axis=-1).ravel()
+    out = np.full_like(flat, np.nan)
+    if ok.any():
+        out[ok] = cv2.undistortPoints(flat[ok], cam.K, cam.dist, P=cam.K)
+    return out.reshape(pts.shape)
+
+
+def _epipolar_px(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
+    """Symmetric epipolar distance, pixels, of matched points (..., 2)."""
+    ha = np.concatenate([pa, np.ones(pa.shape[:-1] + (1,))], axis=-1)
+    hb = np.concatenate([pb, np.ones(pb.shape[:-1] + (1,))], axis=-1)
+    la = ha @ F.T  # lines in b
+    lb = hb @ F  # lines in a
+    num = np.abs(np.einsum("...i,...i->...", hb, la))
+    return 0.5 * (num / np.hypot(la[..., 0], la[..., 1]) + num / np.hypot(lb[..., 0], lb[..., 1]))
+
+
+def epipolar_lag(dets: Detections, rig, a: str, b: str, centre: float, search: int
+                 ) -> tuple[float, float, np.ndarray]:
+    """Lag of view b against a (as `correlate`) minimising the median epipolar distance of
+    their limb joints (each frame under the better left/right labelling of b), searched
+    within `search` frames of `centre`; the minimum (px) and the curve."""
+    from .detections import LIMB_INDEX as LIMBS
+    from .pose_detector import MIRROR
+
+    ca, cb = rig.camera(a), rig.camera(b)
+    F = _fundamental(ca, cb)
+    va, vb = dets.views[a], dets.views[b]
+    ua = _undistorted(ca, va.points[:, LIMBS])
+    ub = _undistorted(cb, vb.points[:, LIMBS])
+    ubm = _undistorted(cb, vb.points[:, MIRROR[LIMBS]])
+    oka, okb = va.conf[:, LIMBS] >= 0.5, vb.conf[:, LIMBS] >= 0.5
+    okbm = vb.conf[:, MIRROR[LIMBS]] >= 0.5
+    lags = np.arange(int(np.floor(centre)) - search, int(np.ceil(centre)) + search + 1)
+    curve = np.full(len(lags), np.nan)
+    for k, d in enumerate(lags):
+        ib = np.searchsorted(vb.frames, va.frames + d)
+        ib = np.minimum(ib, len(vb.frames) - 1)
+        hit = vb.frames[ib] == va.frames + d
+        if hit.sum() < 10:
+            continue
+        ia, ib = np.flatnonzero(hit), ib[hit]
+        e = _epipolar_px(F, ua[ia], ub[ib])
+        em = _epipolar_px(F, ua[ia], ubm[ib])
+        m1 = oka[ia] & okb[ib]
+        m2 = oka[ia] & okbm[ib]
+        s1 = np.where(m1, e, np.nan)
+        s2 = np.where(m2, em, np.nan)
+        with np.errstate(all="ignore"):
+            better = np.where(np.nanmean(s2, axis=1) < np.nanmean(s1, axis=1), 1, 0)
+        per = np.where(better[:, None] == 1, s2, s1)
+        if np.isfinite(per).sum() >= 20:
+            curve[k] = float(np.nanmedian(per))
+    if not np.isfinite(curve).any():
+        return np.nan, np.nan, curve
+    k = int(np.nanargmin(curve))
+    frac = 0.0
+    if 0 < k < len(lags) - 1 and np.isfinite(curve[k - 1]) and np.isfinite(curve[k + 1]):
+        c0, c1, c2 = curve[k - 1], curve[k], curve[k + 1]
+        den = c0 - 2 * c1 + c2
+        frac = float(np.clip(0.5 * (c0 - c2) / den, -0.5, 0.5)) if den > 0 else 0.0
+    return float(lags[k] + frac), float(curve[k]), curve
+
+
+def epipolar_offsets(dets: Detections, rig, start: dict[str, float], reference: str,
+                     search: int = 6) -> tuple[dict[str, float], dict]:
+    """Offsets refined from `start` (the motion sync) by epipolar consistency between
+    every pair of views the rig films; least squares over the pairs as in
+    `keypoint_offsets` (weighted by 1 / the pair's median epipolar distance)."""
+    names = [n for n in dets.names if n in rig.names]
+    idx = {n: i for i, n in enumerate(names)}
+    rows, rhs, wts, pairs = [], [], [], {}
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            lag, cost, _ = epipolar_lag(dets, rig, a, b, start[b] - start[a], search)
+            pairs[f"{a}-{b}"] = {"lag": None if np.isnan(lag) else round(lag, 3),
+                                 "epipolar_px": None if np.isnan(cost) else round(cost, 2)}
+            if np.isfinite(lag):
+                r = np.zeros(len(names))
+                r[idx[b]], r[idx[a]] = 1.0, -1.0
+                rows.append(r)
+                rhs.append(lag)
+                wts.append(1.0 / max(cost, 0.5))
+    r = np.zeros(len(names))
+    r[idx[reference]] = 1.0
+    rows.append(r)
+    rhs.append(0.0)
+    wts.append(100.0)
+    A, y, w = np.array(rows), np.array(rhs), np.sqrt(np.array(wts))
+    placed = {int(j) for row in A[:-1] for j in np.flatnonzero(row)}
+    for n in names:
+        if idx[n] not in placed and n != reference:  # keep the motion estimate
+            r = np.zeros(len(names))
+            r[idx[n]] = 1.0
+            A, y, w = np.vstack([A, r]), np.append(y, start[n] - start[reference]), \
+                np.append(w, 1.0)
+    off = np.linalg.lstsq(A * w[:, None], y * w, rcond=None)[0]
+    out = dict(start)
+    out.update({n: float(off[idx[n]] - off[idx[reference]]) for n in names})
+    return out, {"pairs": pairs, "search": search}

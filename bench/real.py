@@ -1,0 +1,241 @@
+"""Benchmark: real footage end to end on the shipped Pose2Sim demo (graphs/data/real/).
+
+    python bench/real.py [--json]
+
+- detect_ms_per_frame: BlazePose on 30 decoded 1080x1920 frames of cam01 (model loaded
+  beforehand; the load is reported as detect_load_s).
+- template_s: `rotograph run graphs/real_capture.graph.json` from an empty detection cache
+  (the detection runs for real), wall clock.
+- leave-one-camera-out, per fold (one camera left out): the other three views' raw
+  detections are synced from their keypoints, their left/right swaps resolved with their
+  three cameras, the figure fitted to their triangulation, then solved (analytic start,
+  constrained solve with temporal pull) — nothing of the left-out camera enters. The
+  solved 12 limb joints (shoulders, elbows, wrists, hips, knees, ankles) are projected into
+  the left-out camera (with its distortion) and compared with its own detections of them
+  where their visibility is >= 0.5, per frame under the better of its two left/right
+  labellings. To line the left-out camera's frames up with the solve (evaluation only), its
+  offset comes from the same keypoint sync over all four views. `loo_px`: the four fold
+  medians; `loo_mean_px` their mean. `loo_plain_px` / `loo_plain_mean_px`: the same with
+  plain DLT triangulation of the same (synced, swap-resolved) detections of the 12 joints.
+- from the template's own run (four views): `swaps_fixed`, `sync_offsets` (sub-frame,
+  source frame of cam01's frame 0), `bone_spread_pct` (median over links of the robust
+  spread of each link's triangulated length over the clip, before the fit) and
+  `fitted_lengths_m`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from nodegraph import Graph  # noqa: E402
+from nodegraph.document import graph_from_document  # noqa: E402
+from nodes.anim.motion import forward_kinematics  # noqa: E402
+from nodes.anim.rig import fit_rig  # noqa: E402
+from nodes.anim.skeleton import humanoid17  # noqa: E402
+from nodes.rotoscope.constrained_solve import ConstrainedParams, constrained_solve  # noqa: E402
+from nodes.rotoscope.detections import LIMB_INDEX, Detections, suggest_keys  # noqa: E402
+from nodes.rotoscope.fit_figure import fit_lengths, scaled_skeleton  # noqa: E402
+from nodes.rotoscope.keypoint_sync import epipolar_offsets, keypoint_offsets  # noqa: E402
+from nodes.rotoscope.landmark_map import link_map  # noqa: E402
+from nodes.rotoscope.lr_swaps import resolve_swaps  # noqa: E402
+from nodes.rotoscope.pose_detector import INDEX, MIRROR, load_detector  # noqa: E402
+from nodes.rotoscope.rig_import import read_rig  # noqa: E402
+from nodes.rotoscope.solve import solve_keys  # noqa: E402
+from nodes.rotoscope.triangulate import triangulate_keys, triangulate_points  # noqa: E402
+from nodes.rotoscope.video_source import open_source  # noqa: E402
+
+DATA = ROOT / "graphs" / "data" / "real"
+TEMPLATE = ROOT / "graphs" / "real_capture.graph.json"
+MIN_VIS = 0.5
+MAX_LAG = 15
+SOLVE = ConstrainedParams(loss="huber", loss_px=10.0, iterations=5, temporal=1.0)
+
+
+def detect_speed() -> tuple[float, float]:
+    src = open_source(str(DATA / "cam01.mp4"))
+    frames = [src.frame(i).copy() for i in range(30)]
+    t = time.perf_counter()
+    det = load_detector()
+    load = time.perf_counter() - t
+    det(frames[0])  # first call initialises the graph
+    t = time.perf_counter()
+    for img in frames:
+        det(img)
+    return 1000.0 * (time.perf_counter() - t) / len(frames), load
+
+
+def run_template(cache: Path, out: Path) -> float:
+    t = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "nodegraph.cli", "run", str(TEMPLATE), "--out",
+                    str(out), "--quiet", "--set", f"detect.cache_dir={cache}"], check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - t
+
+
+def template_reports(cache: Path, out: Path) -> dict:
+    g = Graph.load(TEMPLATE)
+    g.out_dir = out
+    g.set_param("detect", "cache_dir", str(cache))
+    g.evaluate("detect.report", "fit.report")
+    det, fit = g.outputs("detect")["report"], g.outputs("fit")["report"]
+    return {"swaps_fixed": det["swaps"]["swaps_fixed"],
+            "sync_offsets": det["sync"].get("offsets_subframe", det["sync"]["offsets"]),
+            "bone_spread_pct": fit["bone_spread_pct"], "fitted_lengths_m": fit["fitted_m"],
+            "fitted_widths_m": fit["widths_m"], "spread_pct": fit["spread_pct"]}
+
+
+def raw_detections(cache: Path) -> Detections:
+    """Every frame of the four views, unsynced and unswapped (served by the cache)."""
+    doc = {"format": "rotograph.graph", "version": 1, "links": [], "nodes": {"d": {
+        "type": "rotoscope.detect_pose", "params": {
+            "videos": str(DATA / "cam*.mp4"), "frames": "all", "sync": "none", "swaps": "off",
+            "cache_dir": str(cache)}}}}
+    g = graph_from_document(doc, ROOT)
+    g.evaluate("d.report")
+    return g.outputs("d")["detections"]
+
+
+def _joint_of_landmark(sk) -> dict[int, int]:
+    """BlazePose limb landmark -> skeleton joint (the links' joint ends)."""
+    links, _ = link_map(sk)
+    out = {}
+    for link, (a, _b) in links.items():
+        if isinstance(a, str):
+            out[INDEX[a]] = sk.index(link)
+    return out
+
+
+def _errors(pred: np.ndarray, pts: np.ndarray, conf: np.ndarray) -> np.ndarray:
+    """Per visible limb joint the pixel error, under the better of the two labellings."""
+    vis = conf[LIMB_INDEX] >= MIN_VIS
+    ok = vis & np.isfinite(pred).all(axis=1)
+    if not ok.any():
+        return np.zeros(0)
+    e_same = np.linalg.norm(pred - pts[LIMB_INDEX], axis=1)
+    mirrored = pts[MIRROR[LIMB_INDEX]]
+    okm = (conf[MIRROR[LIMB_INDEX]] >= MIN_VIS) & np.isfinite(pred).all(axis=1)
+    e_mir = np.linalg.norm(pred - mirrored, axis=1)
+    if okm.any() and np.mean(e_mir[okm]) < np.mean(e_same[ok]):
+        return e_mir[okm]
+    return e_same[ok]
+
+
+def fold(raw: Detections, rig, left: str, full_offsets: dict[str, float]) -> dict:
+    views = [n for n in raw.names if n != left]
+    sub = raw.subset(views)
+    rig3 = dataclasses.replace(rig, cameras=tuple(rig.camera(n) for n in views))
+    off, _ = keypoint_offsets(sub, views[0], MAX_LAG)
+    off, _ = epipolar_offsets(sub, rig3, off, views[0])
+    offsets = {n: int(round(o)) for n, o in off.items()}
+    dets, swaps = resolve_swaps(Detections(sub.views, offsets), rig3)
+    frames = [f for f in dets.sync_frames()
+              if sum(dets.at(v, f) is not None for v in views) >= 2]
+    # plain DLT of the 12 limb joints
+    px = np.full((len(views), len(frames), 12, 2), np.nan)
+    seen = np.zeros((len(views), len(frames), 12), bool)
+    for vi, v in enumerate(views):
+        for k, f in enumerate(frames):
+            got = dets.at(v, f)
+            if got is not None:
+                px[vi, k], seen[vi, k] = got[0][LIMB_INDEX], got[1][LIMB_INDEX] >= MIN_VIS
+    P, _, _, ok = triangulate_points(rig3, px.reshape(len(views), -1, 2),
+                                     seen.reshape(len(views), -1))
+    plain = np.where(ok[:, None], P, np.nan).reshape(len(frames), 12, 3)
+    # the figure: detections -> trace -> triangulate -> fit -> analytic + constrained
+    sk = humanoid17()
+    links, _ = link_map(sk)
+    keys, _ = suggest_keys(dets, links, frames, MIN_VIS)
+    klist = [keys[f] for f in sorted(keys)]
+    segs = triangulate_keys(rig3, klist, sk.links)
+    lengths, widths, fit = fit_lengths(sk, segs)
+    skf = scaled_skeleton(sk, lengths, widths)
+    init = solve_keys(skf, segs, aim="tip")
+    res = constrained_solve(skf, rig3, klist, init, SOLVE)
+    J = forward_kinematics(skf, np.array([p.root for p in res.poses]),
+                           np.array([p.quats for p in res.poses]))
+    jmap = _joint_of_landmark(skf)
+    solved = {p.frame: J[k][[jmap[i] for i in LIMB_INDEX]] for k, p in enumerate(res.poses)}
+    # evaluation in the left-out camera
+    cam = rig.camera(left)
+    shift = int(round(full_offsets[left] - full_offsets[views[0]]))
+    eval_dets = Detections({left: raw.views[left]}, {left: shift})
+    e_plain, e_fit = [], []
+    for k, f in enumerate(frames):
+        got = eval_dets.at(left, f)
+        if got is None:
+            continue
+        e_plain.append(_errors(cam.project(plain[k]), *got))
+        if f in solved:
+            e_fit.append(_errors(cam.project(solved[f]), *got))
+    e_plain, e_fit = np.concatenate(e_plain), np.concatenate(e_fit)
+    return {"left_out": left, "offsets": offsets, "eval_shift": shift,
+            "swaps_fixed": swaps["swaps_fixed"], "frames": len(frames),
+            "plain_px": float(np.median(e_plain)), "fit_px": float(np.median(e_fit)),
+            "points": [len(e_plain), len(e_fit)], "bone_spread_pct": fit["bone_spread_pct"],
+            "rms_px_fit": float(np.mean(res.rms_px))}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="last line: one JSON object")
+    ap.add_argument("--cache", default="", help="reuse this detection cache (template_s is "
+                                                "then not a cold run)")
+    args = ap.parse_args()
+    ms, load = detect_speed()
+    print(f"detect: {ms:.1f} ms/frame at 1080x1920 (model load {load:.2f} s)")
+    with tempfile.TemporaryDirectory() as tmp:
+        cache = Path(args.cache) if args.cache else Path(tmp) / "cache"
+        out = Path(tmp) / "out"
+        t_tpl = run_template(cache, out)
+        print(f"template: {t_tpl:.1f} s from an empty detection cache")
+        tpl = template_reports(cache, out)
+        raw = raw_detections(cache)
+    rig = read_rig(DATA / "Calib.qca.txt")
+    rig, _ = fit_rig(rig, {n: v.size for n, v in raw.views.items()})
+    full, _ = keypoint_offsets(raw, raw.names[0], MAX_LAG)
+    full, _ = epipolar_offsets(raw, rig, full, raw.names[0])
+    folds = []
+    for left in raw.names:
+        r = fold(raw, rig, left, full)
+        folds.append(r)
+        print(f"leave out {left}: plain {r['plain_px']:.1f} px, fitted+constrained "
+              f"{r['fit_px']:.1f} px (offsets {r['offsets']}, eval shift {r['eval_shift']}, "
+              f"swaps fixed {r['swaps_fixed']}, {r['points'][1]} joint-frames)")
+    loo = [round(r["fit_px"], 2) for r in folds]
+    plain = [round(r["plain_px"], 2) for r in folds]
+    result = {
+        "detect_ms_per_frame": round(ms, 1), "detect_load_s": round(load, 2),
+        "template_s": round(t_tpl, 1),
+        "loo_px": loo, "loo_mean_px": round(float(np.mean(loo)), 2),
+        "loo_plain_px": plain, "loo_plain_mean_px": round(float(np.mean(plain)), 2),
+        "bone_spread_pct": tpl["bone_spread_pct"], "fitted_lengths_m": tpl["fitted_lengths_m"],
+        "fitted_widths_m": tpl["fitted_widths_m"], "swaps_fixed": tpl["swaps_fixed"],
+        "sync_offsets": tpl["sync_offsets"],
+        "folds": [{k: r[k] for k in ("left_out", "offsets", "eval_shift", "swaps_fixed",
+                                     "bone_spread_pct")} for r in folds],
+    }
+    gain = 100.0 * (1 - result["loo_mean_px"] / result["loo_plain_mean_px"])
+    print(f"leave-one-out mean {result['loo_mean_px']} px against plain "
+          f"{result['loo_plain_mean_px']} px ({gain:.0f}% lower; target 25%)")
+    print(f"bones: spread {tpl['bone_spread_pct']}% (median over links), fitted "
+          f"{tpl['fitted_lengths_m']}")
+    print(f"swaps fixed {tpl['swaps_fixed']}, sync offsets {tpl['sync_offsets']}")
+    if args.json:
+        print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
