@@ -36,6 +36,19 @@ def client():
 
 @pytest.fixture(scope="session")
 def detection_cache(tmp_path_factory):
-    """One pose-detection cache for the session: the demo's frames are detected once
-    (keyed by video content, so the shipped copies and ../shared's share entries)."""
-    return tmp_path_factory.mktemp("detection_cache")
+    """One pose-detection cache for the session, filled with every frame of the four demo
+    views once (keyed by video content: the shipped copies and ../shared's share it). It
+    becomes the default cache (ROTOGRAPH_DETECTIONS) of everything run after, processes
+    started by tests included, so no test writes the user's ~/.cache."""
+    import os
+
+    from nodegraph.document import graph_from_document
+
+    cache = tmp_path_factory.mktemp("detections")
+    os.environ["ROTOGRAPH_DETECTIONS"] = str(cache)
+    doc = {"format": "rotograph.graph", "version": 1, "links": [], "nodes": {"d": {
+        "type": "rotoscope.detect_pose", "params": {
+            "videos": str(ROOT / "graphs" / "data" / "real" / "cam*.mp4"), "frames": "all",
+            "sync": "none", "swaps": "off", "cache_dir": str(cache)}}}}
+    graph_from_document(doc, ROOT).evaluate("d.report")
+    return cache

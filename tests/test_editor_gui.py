@@ -103,10 +103,12 @@ def _listing(folder: Path) -> dict[str, tuple[int, int]]:
 
 @pytest.mark.gui
 @pytest.mark.parametrize("template", TEMPLATES, ids=[t.name for t in TEMPLATES])
-def test_template_opens_truthfully_and_writes_nothing(xvfb, tmp_path, template):
+def test_template_opens_truthfully_and_writes_nothing(xvfb, tmp_path, template, request):
     """The trace viewer shows the footage the trace names, the 3D viewer plays at the
     footage's rate, and opening and closing the template writes no file: not in the
     current folder, not in the graph's folder (outputs idle until Export)."""
+    if template.name == "real_capture.graph.json":  # detections from the session's cache
+        request.getfixturevalue("detection_cache")  # (ROTOGRAPH_DETECTIONS, inherited)
     cwd = tmp_path / "cwd"
     cwd.mkdir()
     before = (_listing(cwd), _listing(template.parent))

@@ -338,7 +338,8 @@ DETECT_POSE = NodeType(
                   "BlazePose landmark name, a list of them (mean) or {\"torso\": t}; "
                   "null drops a link"),
         Param("cache_dir", "path", "", widget="file",
-              doc="detection cache folder (default ~/.cache/rotograph/detections)"),
+              doc="detection cache folder (default $ROTOGRAPH_DETECTIONS, else "
+                  "~/.cache/rotograph/detections)"),
     ),
     compute=_compute,
     fingerprint=_fingerprint,

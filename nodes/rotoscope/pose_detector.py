@@ -96,6 +96,9 @@ def file_digest(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
 
 
 def default_cache_dir() -> Path:
+    """$ROTOGRAPH_DETECTIONS (e.g. a studio-wide cache), else the user's cache folder."""
+    if os.environ.get("ROTOGRAPH_DETECTIONS"):
+        return Path(os.environ["ROTOGRAPH_DETECTIONS"]).expanduser()
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return Path(base) / "rotograph" / "detections"
 
