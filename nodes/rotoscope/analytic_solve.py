@@ -223,42 +223,131 @@ def solve_observations(plan: SolvePlan, obs: Observations,
         pos = np.zeros((K, J, 3))
     else:
         targets, tvalid = obs.ends - obs.starts, obs.valid
-    for i, jp in enumerate(plan.joints):
-        p = sk.parents[i]
-        parent = Rotation.from_quat(world[:, p]) if p >= 0 else Rotation.identity(K)
-        if tip_mode and p >= 0:
-            pos[:, i] = pos[:, p] + parent.apply(sk.offsets[i])
-        elif tip_mode and jp.kind == LINK:  # a root link aims from the traced root
-            pos[:, i] = root_positions(plan, obs, None, rest_root)
-        if jp.kind == LINK:
-            c = jp.link
-            d = targets[:, c] - pos[:, i] if tip_mode else targets[:, c]
-            q, ok = _solve_link(sk, i, parent, d, tvalid[:, c], obs.twist[:, c])
-            if tip_mode and jp.extra and p < 0:
-                q, pos[:, 0] = _fit_root(sk, jp, obs, targets[:, c], q, ok, pos[:, 0])
-            elif tip_mode and jp.extra:
-                q = _fit_attached(sk, i, jp, parent, d, obs, pos[:, i], q, ok)
-            if obs.heading is not None:
-                q = _apply_heading(sk, i, parent, q, ok, obs.heading[:, c])
-        elif jp.kind == RIGID:
-            cols = list(jp.attached)
-            inv = Rotation.from_quat(np.repeat(world[:, p] if p >= 0 else quats[:, 0],
-                                               len(cols), axis=0)).inv()
-            pts = inv.apply(obs.starts[:, cols].reshape(-1, 3)).reshape(K, len(cols), 3)
-            q, ok = kabsch(jp.local, pts, obs.valid[:, cols].astype(float))
-        else:
-            q, ok = np.tile(IDENTITY, (K, 1)), np.zeros(K, bool)
-        q, prov[:, i] = _carry(q, ok, FIXED if jp.kind == FIXED else jp.kind, carry_start)
-        if i in offs:
-            has, rot = offs[i]
-            q[has] = (rot[has] * Rotation.from_quat(q[has])).as_quat()
-            prov[has, i] = HAND_SET
-        quats[:, i] = q
-        world[:, i] = q if p < 0 else (parent * Rotation.from_quat(q)).as_quat()
-        if tip_mode and i == 0 and jp.kind != LINK:
-            pos[:, 0] = root_positions(plan, obs, world[:, 0], rest_root)
+    simple = _simple_links(plan, obs, offs, tip_mode)
+    for level in _levels(sk):
+        batch = [i for i in level if simple[i]]
+        if batch:  # most joints: one vectorised step for the whole level
+            _solve_level(sk, plan, batch, obs, targets, tvalid, tip_mode, carry_start,
+                         quats, world, prov, pos if tip_mode else None)
+        for i in level:
+            if not simple[i]:
+                _solve_joint(sk, plan, i, obs, targets, tvalid, tip_mode, carry_start, offs,
+                             rest_root, quats, world, prov, pos if tip_mode else None)
     root = pos[:, 0] if tip_mode else _roots(plan, obs, world[:, 0])
     return Solution(quats, world, root, prov)
+
+
+def _levels(sk: Skeleton) -> list[list[int]]:
+    """Joints grouped by depth in the tree (parents before children)."""
+    depth = np.zeros(len(sk), np.int64)
+    for i, p in enumerate(sk.parents):
+        depth[i] = depth[p] + 1 if p >= 0 else 0
+    order = np.argsort(depth, kind="stable")
+    bounds = np.flatnonzero(np.diff(depth[order])) + 1
+    return [list(map(int, g)) for g in np.split(order, bounds)] if len(sk) else []
+
+
+def _simple_links(plan: SolvePlan, obs: Observations, offs: dict, tip_mode: bool
+                  ) -> np.ndarray:
+    """(J,) joints solved by the plain swing + twist of `_solve_level`: traced links below
+    the root with no off-axis fit, no override and no heading."""
+    sk = plan.skeleton
+    out = np.zeros(len(sk), bool)
+    for i, jp in enumerate(plan.joints):
+        if jp.kind != LINK or sk.parents[i] < 0 or i in offs or (tip_mode and jp.extra):
+            continue
+        if obs.heading is not None and not np.isnan(obs.heading[:, jp.link]).all():
+            continue
+        out[i] = True
+    return out
+
+
+def _solve_level(sk: Skeleton, plan: SolvePlan, idx: list[int], obs: Observations,
+                 targets: np.ndarray, tvalid: np.ndarray, tip_mode: bool,
+                 carry_start: np.ndarray | None, quats: np.ndarray, world: np.ndarray,
+                 prov: np.ndarray, pos: np.ndarray | None) -> None:
+    """`_solve_link` and `_carry` for many joints of one depth at once (in place)."""
+    K, n = len(obs.frames), len(idx)
+    ix = np.array(idx)
+    par = sk.parents[ix]
+    cols = np.array([plan.joints[i].link for i in idx])
+    parent = Rotation.from_quat(world[:, par].reshape(-1, 4))
+    if pos is not None:
+        pos[:, ix] = pos[:, par] + parent.apply(np.tile(sk.offsets[ix], (K, 1))).reshape(K, n, 3)
+        d = targets[:, cols] - pos[:, ix]
+    else:
+        d = targets[:, cols]
+    r = sk.tip_offsets[ix] / np.linalg.norm(sk.tip_offsets[ix], axis=1, keepdims=True)
+    local = parent.inv().apply(d.reshape(-1, 3)).reshape(K, n, 3)
+    norm = np.linalg.norm(local, axis=-1)
+    ok = tvalid[:, cols] & (norm > 1e-12)
+    rr = np.broadcast_to(r, local.shape)
+    local = np.where(ok[..., None], local / np.where(norm > 1e-12, norm, 1.0)[..., None], rr)
+    q = shortest_arc(rr.reshape(-1, 3), local.reshape(-1, 3)).reshape(K, n, 4)
+    default = np.array([sk.joints[i].default_twist for i in idx])
+    twist = obs.twist[:, cols]
+    theta = np.deg2rad(np.where(np.isnan(twist), default, twist))
+    if np.any(theta):
+        t = Rotation.from_rotvec((theta[..., None] * rr).reshape(-1, 3))
+        q = (Rotation.from_quat(q.reshape(-1, 4)) * t).as_quat().reshape(K, n, 4)
+    # carrying, every column at once (as `_carry`)
+    p = np.where(ok, SOLVED, REST).astype(object)
+    if not ok.all():
+        rows = np.arange(K)[:, None]
+        last = np.maximum.accumulate(np.where(ok, rows, -1), axis=0)
+        if carry_start is not None:
+            last = np.where(last >= np.asarray(carry_start)[:, None], last, -1)
+        carried = ~ok & (last >= 0)
+        kk, cc = np.nonzero(carried)
+        q[kk, cc] = q[last[kk, cc], cc]
+        q[~ok & (last < 0)] = IDENTITY
+        p[carried] = CARRIED
+    prov[:, ix] = p
+    quats[:, ix] = q
+    world[:, ix] = (parent * Rotation.from_quat(q.reshape(-1, 4))).as_quat().reshape(K, n, 4)
+
+
+def _solve_joint(sk: Skeleton, plan: SolvePlan, i: int, obs: Observations,
+                 targets: np.ndarray, tvalid: np.ndarray, tip_mode: bool,
+                 carry_start: np.ndarray | None, offs: dict, rest_root: np.ndarray,
+                 quats: np.ndarray, world: np.ndarray, prov: np.ndarray,
+                 pos: np.ndarray | None) -> None:
+    """One joint of any kind (in place): link, rigid, fixed, root, fitted, overridden."""
+    K = len(obs.frames)
+    jp = plan.joints[i]
+    p = sk.parents[i]
+    parent = Rotation.from_quat(world[:, p]) if p >= 0 else Rotation.identity(K)
+    if tip_mode and p >= 0:
+        pos[:, i] = pos[:, p] + parent.apply(sk.offsets[i])
+    elif tip_mode and jp.kind == LINK:  # a root link aims from the traced root
+        pos[:, i] = root_positions(plan, obs, None, rest_root)
+    if jp.kind == LINK:
+        c = jp.link
+        d = targets[:, c] - pos[:, i] if tip_mode else targets[:, c]
+        q, ok = _solve_link(sk, i, parent, d, tvalid[:, c], obs.twist[:, c])
+        if tip_mode and jp.extra and p < 0:
+            q, pos[:, 0] = _fit_root(sk, jp, obs, targets[:, c], q, ok, pos[:, 0])
+        elif tip_mode and jp.extra:
+            q = _fit_attached(sk, i, jp, parent, d, obs, pos[:, i], q, ok)
+        if obs.heading is not None:
+            q = _apply_heading(sk, i, parent, q, ok, obs.heading[:, c])
+    elif jp.kind == RIGID:
+        cols = list(jp.attached)
+        inv = Rotation.from_quat(np.repeat(world[:, p] if p >= 0 else quats[:, 0],
+                                           len(cols), axis=0)).inv()
+        pts = inv.apply(obs.starts[:, cols].reshape(-1, 3)).reshape(K, len(cols), 3)
+        q, ok = kabsch(jp.local, pts, obs.valid[:, cols].astype(float))
+    else:
+        q, ok = np.tile(IDENTITY, (K, 1)), np.zeros(K, bool)
+    q, prov[:, i] = _carry(q, ok, FIXED if jp.kind == FIXED else jp.kind, carry_start)
+    if i in offs:
+        has, rot = offs[i]
+        q[has] = (rot[has] * Rotation.from_quat(q[has])).as_quat()
+        prov[has, i] = HAND_SET
+    quats[:, i] = q
+    world[:, i] = q if p < 0 else (parent * Rotation.from_quat(q)).as_quat()
+    if tip_mode and i == 0 and jp.kind != LINK:
+        pos[:, 0] = root_positions(plan, obs, world[:, 0], rest_root)
 
 
 def _apply_heading(sk: Skeleton, i: int, parent: Rotation, q: np.ndarray, ok: np.ndarray,
