@@ -153,12 +153,21 @@ def observations(plan: SolvePlan, segs: Sequence[Segments3D]) -> Observations:
     twist = np.full((K, L), np.nan)
     root = np.full((K, 3), np.nan)
     col = {n: c for c, n in enumerate(plan.links)}
+    # every traced segment gathered first, then written with one fancy-indexed assignment
+    # (an element write per link and key dominated the batched solve)
+    rows, cols, arrays = [], [], []
     for k, s in enumerate(segs):
         for name, seg in s.segments.items():
             c = col.get(name)
             if c is not None:
-                starts[k, c], ends[k, c] = seg[0], seg[1]
-                valid[k, c] = True
+                rows.append(k)
+                cols.append(c)
+                arrays.append(seg)
+    if arrays:
+        both = np.concatenate(arrays, axis=0).reshape(-1, 2, 3)
+        starts[rows, cols], ends[rows, cols] = both[:, 0], both[:, 1]
+        valid[rows, cols] = True
+    for k, s in enumerate(segs):
         for name, t in s.twist.items():
             c = col.get(name)
             if c is not None:

@@ -250,7 +250,7 @@ def _trace_pixels(keys: Sequence[TraceKeyLike], views: Sequence[str], links: lis
                     if (seg := segs.get(link)) is not None]
             if rows:
                 ks, segs = zip(*rows, strict=True)
-                px[v, list(ks), li] = np.asarray(segs, float).reshape(-1, 2, 2)
+                px[v, list(ks), li] = np.concatenate(segs, axis=0).reshape(-1, 2, 2)
         roots = [(k, r) for k, key in enumerate(keys)
                  if (r := (key.root or {}).get(view)) is not None]
         if roots:
