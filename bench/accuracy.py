@@ -1,4 +1,4 @@
-"""Accuracy of the solve methods under tracing noise (issue 11).
+"""Accuracy of the solve methods under tracing noise (analytic and constrained solve).
 
 Real mocap (both CMU walks, a keyframe every 12th frame, the path centred on the focal
 point) is projected through the design's front/side cameras (50° FOV, 1280x720) at 4 m

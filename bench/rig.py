@@ -1,4 +1,4 @@
-"""Benchmark: bringing your own rig (issue 15).
+"""Benchmark: bringing your own rig (importing skeletons, plan and solve at scale, footfalls).
 
 Figures (with --json the last line is one JSON object with these names):
 - import_10k_s: read a flat 10,000-joint BVH (one root, 9,999 children with end sites)

@@ -1,4 +1,4 @@
-"""Pinhole cameras in OpenCV's convention, placed in the world of DESIGN §3.
+"""Pinhole cameras in OpenCV's convention, placed in the world of docs/design.md §5 "World frame".
 
 World: +Y up, metres. Camera frame (OpenCV): x right, y down, z forward. A camera maps a
 world point X to pixels by x_cam = R @ X + t, then OpenCV's lens distortion `dist`

@@ -1,6 +1,6 @@
 """The articulated figure: joints, rest offsets, channel orders and traceable links.
 
-Conventions (DESIGN §3): +Y up, metres, rest pose faces +Z, the figure's left is +X.
+Conventions (docs/design.md §5): +Y up, metres, rest pose faces +Z, the figure's left is +X.
 A joint's rotation orients the link that runs from the joint to its *tip* (one named
 child, or the joint's end site). Zero rotations everywhere is the rest pose.
 """

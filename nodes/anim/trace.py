@@ -1,4 +1,5 @@
-"""Stick traces: per keyframe, one 2D segment per link per view (DESIGN §4).
+"""Stick traces: per keyframe, one 2D segment per link per view (the `rotograph.trace`
+format; rules for every format: docs/design.md §5 "File formats").
 
 A segment runs from the link's own joint to its tip, in image pixels (u right, v down).
 `Trace` is the whole document; `TraceKey` is one keyframe of it and is what the

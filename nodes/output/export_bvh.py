@@ -1,4 +1,4 @@
-"""Node `output.export_bvh`: the clip as a BVH file (DESIGN §4 "Motion out")."""
+"""Node `output.export_bvh`: the clip as a BVH file (docs/design.md §5 "File formats")."""
 
 from __future__ import annotations
 

@@ -91,8 +91,8 @@ def framing_camera(view: str, points: np.ndarray, size: tuple[int, int] = (640, 
                    centre: np.ndarray | None = None, radius: float | None = None) -> Camera:
     """A camera of `view` (front/side/top/orbit) that shows all of `points`.
 
-    Front, side and orbit follow DESIGN §3 (front on +Z looking -Z; side on -X looking +X;
-    orbit angle 0 = front, 90 = side)."""
+    Front, side and orbit follow docs/design.md §5 "Cameras" (front on +Z looking -Z;
+    side on -X looking +X; orbit angle 0 = front, 90 = side)."""
     pts = np.asarray(points, float).reshape(-1, 3)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     c = (lo + hi) / 2 if centre is None else np.asarray(centre, float)

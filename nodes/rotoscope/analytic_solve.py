@@ -1,4 +1,4 @@
-"""The analytic solve: joint rotations from triangulated segments (thesis §3.1, DESIGN §1 step 4).
+"""The analytic solve: joint rotations from triangulated segments (thesis §3.1).
 
 Analytic and exact, no search. Walk the tree from the root; every joint's local rotation
 (relative to its parent) is found from the traced segments attached to it:

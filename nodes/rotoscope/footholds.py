@@ -1,4 +1,4 @@
-"""Footholds — node `rotoscope.footholds` (thesis ch. 3, DESIGN §1 step 6).
+"""Footholds — node `rotoscope.footholds` (thesis ch. 3).
 
 At each keyframe the support foot is the lowest one (its lowest point: the foot link's
 joint or tip); when the feet are within `tolerance` of the same height, the slower one

@@ -1,10 +1,10 @@
 """The sample actor's motions on humanoid17: a procedural walk and a kick-and-punch routine.
 
 Both are functions of time so the footage generator can render a camera that started
-recording before the sync clock's frame 0. Channels follow DESIGN §3 (degrees, each joint's
-'ZXY' order: columns are Z, X, Y). On humanoid17: a leg's negative X swings it forward; an
-arm's Z lowers it from the T-pose (negative for the left arm) and its Y swings it forward
-(negative for the left arm, positive for the right).
+recording before the sync clock's frame 0. Channels follow docs/design.md §5
+"Rotations" (degrees, each joint's 'ZXY' order: columns are Z, X, Y). On humanoid17: a
+leg's negative X swings it forward; an arm's Z lowers it from the T-pose (negative for the
+left arm) and its Y swings it forward (negative for the left arm, positive for the right).
 """
 
 from __future__ import annotations

@@ -10,8 +10,8 @@ iteration (the thesis's two-angle scheme, §4.0). An optional second window at r
 angles (front + side) adds the other in-plane axis: R_n2(Γ) · R_n1(Θ) · B, with Γ and Θ
 both solved analytically from the two views' directions.
 
-View planes follow DESIGN §3: front camera on +Z looking −Z (image u = +X, v = −Y);
-side camera on −X looking +X (image u = +Z, v = −Y).
+View planes follow docs/design.md §5 "Cameras": front camera on +Z looking −Z (image
+u = +X, v = −Y); side camera on −X looking +X (image u = +Z, v = −Y).
 """
 
 from __future__ import annotations

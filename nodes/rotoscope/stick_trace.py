@@ -1,4 +1,4 @@
-"""The stick-trace node and its editing API (DESIGN §4).
+"""The stick-trace node and its editing API (format: docs/design.md §5 "File formats").
 
 Every edit is a pure function Trace -> Trace that replaces at most one keyframe's
 TraceKey, so the node's keyed output changes in exactly that key and only it re-solves.
@@ -185,7 +185,7 @@ def restore_keys(trace: Trace, keys: Mapping[int, TraceKey | None]) -> Trace:
 @dataclass(frozen=True, eq=False)
 class TraceEdit:
     """One of the edits above, as the engine's ParamEdit (nodegraph.commands.EditParam):
-    applied to a stick-trace node's inline `json` param, or, when `file` is set, to its
+    applied to a stick-trace node's inline `trace` param, or, when `file` is set, to its
     sidecar file (read, edited, written back atomically; the param keeps its path). The
     inverse holds only the keyframes the edit replaced, never a copy of the trace."""
 

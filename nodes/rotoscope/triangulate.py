@@ -1,4 +1,4 @@
-"""Triangulate traced stick figures into 3D segments (thesis §3.1–3.2.2, DESIGN §1 step 3).
+"""Triangulate traced stick figures into 3D segments (thesis §3.1–3.2.2).
 
 Three methods, set by the rig (`nodes.anim.rig.CameraRig.method`):
 - `orthogonal`: the thesis's view frame `(X_front, (Y_front + Y_side) / 2, X_side)` after
