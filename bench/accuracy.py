@@ -30,8 +30,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
 from mocap_walks import CLIPS, load  # noqa: E402
+from pose_errors import link_errors  # noqa: E402
 
-from nodes.anim.motion import forward_kinematics  # noqa: E402
 from nodes.anim.rig import ideal_trace_key, two_view_rig  # noqa: E402
 from nodes.anim.trace import TraceKey  # noqa: E402
 from nodes.rotoscope.analytic_solve import solve_keys  # noqa: E402
@@ -62,17 +62,11 @@ def analytic(rig, sk, keys):
 def errors(sk, poses, roots, quats) -> dict[str, float]:
     got_r = np.array([p.root for p in poses])
     got_q = np.array([p.quats for p in poses])
-    ja, ta = forward_kinematics(sk, got_r, got_q, with_tips=True)
-    jb, tb = forward_kinematics(sk, roots, quats, with_tips=True)
-    li = sk.link_indices
-    a, b = (ta - ja)[:, li], (tb - jb)[:, li]
-    ang = np.rad2deg(np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1),
-                                np.einsum("kli,kli->kl", a, b)))
-    long = np.linalg.norm(sk.tip_offsets[li], axis=1) >= 0.10
-    pos = np.concatenate([ja[:, li] - jb[:, li], ta[:, li] - tb[:, li]], axis=1)
+    ang, mm = link_errors(sk, got_r, got_q, roots, quats)
+    long = np.linalg.norm(sk.tip_offsets[sk.link_indices], axis=1) >= 0.10
     return {"long_mean_deg": float(ang[:, long].mean()), "long_max_deg": float(ang[:, long].max()),
             "all_mean_deg": float(ang.mean()), "all_max_deg": float(ang.max()),
-            "mpjpe_mm": float(1000 * np.linalg.norm(pos, axis=-1).mean()),
+            "mpjpe_mm": float(mm.mean()),
             "root_mm": float(1000 * np.linalg.norm(got_r - roots, axis=-1).mean())}
 
 

@@ -33,6 +33,9 @@ from scipy.spatial.transform import Rotation
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))  # shared helpers of the tests and benchmarks
+
+from pose_errors import link_errors  # noqa: E402
 
 from nodes.anim.bvh import read_bvh  # noqa: E402
 from nodes.anim.motion import euler_to_quats, forward_kinematics  # noqa: E402
@@ -68,18 +71,6 @@ def noisy(key: TraceKey, sigma: float, rng: np.random.Generator) -> TraceKey:
             for v, d in key.segments.items()}
     root = {v: r + rng.normal(0, sigma, 2) for v, r in key.root.items()}
     return TraceKey(frame=key.frame, segments=segs, twist=key.twist, root=root)
-
-
-def link_errors(sk, roots, quats, true_roots, true_quats) -> tuple[np.ndarray, np.ndarray]:
-    """(K, L) direction error in degrees, (K, 2L) joint/tip position error in mm."""
-    ja, ta = forward_kinematics(sk, roots, quats, with_tips=True)
-    jb, tb = forward_kinematics(sk, true_roots, true_quats, with_tips=True)
-    li = sk.link_indices
-    a, b = (ta - ja)[:, li], (tb - jb)[:, li]
-    ang = np.rad2deg(np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1),
-                                np.einsum("kli,kli->kl", a, b)))
-    pos = np.concatenate([ja[:, li] - jb[:, li], ta[:, li] - tb[:, li]], axis=1)
-    return ang, 1000.0 * np.linalg.norm(pos, axis=-1)
 
 
 def rig_for(method: str, persp: CameraRig) -> CameraRig:
