@@ -226,3 +226,11 @@ def test_qualisys_video_resolution_scales_the_camera(tmp_path) -> None:
     X = np.array([[0.2, 1.1, 0.3]])
     assert np.allclose(half.project(X), (full.project(X) + 0.5) / 2 - 0.5, atol=1e-6)
     assert read_rig(p).imported["video_resolution"] == {"cam02": "540p"}
+
+
+def test_a_calibration_with_impossible_numbers_is_refused_naming_the_camera(tmp_path) -> None:
+    text = QCA.read_text().replace('focalLengthU="107118.695313"', 'focalLengthU="nan"')
+    p = tmp_path / "nan.qca.txt"
+    p.write_text(text)
+    with pytest.raises(RigImportError, match=r"nan.qca.txt.*'cam02'"):
+        read_rig(p)

@@ -94,6 +94,11 @@ def _meta(p: Path, fmt: str, z_up: bool, **extra: Any) -> dict[str, Any]:
 def _rig(cams: list[Camera], p: Path, meta: dict[str, Any]) -> CameraRig:
     if len(cams) < 2:
         raise RigImportError(f"{p}: a rig needs at least two cameras, the file has {len(cams)}")
+    from .rig_checks import camera_problems
+
+    problems = [msg for c in cams for msg in camera_problems(c)]
+    if problems:
+        raise RigImportError(f"{p}: " + "; ".join(problems))
     try:
         return CameraRig("calibrated", tuple(cams), imported=meta)
     except ValueError as exc:
