@@ -1,11 +1,13 @@
 """Editor benchmark under X (starts its own Xvfb when there is no display).
 
 Figures: `fps` while scrubbing the trace viewer through the footage (3D view open),
-`edit_latency_ms`, from releasing a timing slope handle to the curves and 3D viewers
-showing the re-evaluated graph, and `fps_empty_viewport`, an empty viewport of the same
-size measured right after (the GL stack's ceiling on this machine at this moment), and
-`cpu_ms_per_frame` (process CPU time per frame, all threads) for both: the load-free
-figures on a shared machine.
+`edit_latency_ms_median` (and `_max`) over 20 releases of a timing slope handle, from the
+release to the curves and 3D viewers showing the re-evaluated graph, with the output nodes
+idle as while editing (`output_node_runs_during_edits` says they stayed idle), and
+`fps_empty_viewport`, an empty viewport of the same size measured right after (the GL
+stack's ceiling on this machine at this moment), and `cpu_ms_per_frame` (process CPU
+time per frame, all threads) for both: the load-free figures on a shared machine.
+`edit_eval_ms_median` is the engine's share of the latency (the evaluation alone).
 Uses graphs/two_view*.graph.json when a template exists, else the toy two-view graph of
 the editor tests.
 
@@ -97,6 +99,21 @@ def _pick(g, port_types: tuple[str, ...]) -> str | None:
     return None
 
 
+EDITS = 20
+
+
+def _shows_new(ed, nid: str, before: tuple) -> bool:
+    """Both viewers redrawn with the node's re-evaluated value (not a stale one)."""
+    s = ed.state
+    curves, view3d = ed.panels["curves"], ed.panels["3d"]
+    if curves.dragged or s.pending or s.graph.status(nid) != "cached":
+        return False
+    if curves._shown == before[0] or view3d._drawn == before[1]:
+        return False
+    out = next(o.name for o in s.graph.nodes[nid].type.outputs if o.type == "timing")
+    return curves._shown[0].obj is s.graph.value(f"{nid}.{out}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--json", action="store_true")
@@ -141,24 +158,43 @@ def main() -> int:
         s.viewer_nodes["3d"] = timing  # its re-timed clip output
         ed.show("curves")
         ed.settle(5)
-        lat = []
-        for k in range(5):
-            before = (ed.panels['curves']._shown, ed.panels['3d']._drawn)
+        curves, view3d = ed.panels["curves"], ed.panels["3d"]
+        t0 = time.perf_counter()
+        while not curves.handle_items() and time.perf_counter() - t0 < 60:
+            yield  # the timing curve drawn with its handles
+        print(f"timing node {timing}: {len(curves.handle_items())} slope handles",
+              file=sys.stderr)
+        writers = s.writers()
+        runs = {n: g.stats.get(n, {}).get("evals", 0) for n in writers}
+        lat: list[float] = []
+        evals: list[float] = []
+        for k in range(EDITS):
+            before = (curves._shown, view3d._drawn)
             t0 = time.perf_counter()
-            ed.panels['curves'].set_slope(0, 1.0 + 0.1 * (k + 1))
-            while s.worker.busy or s.pending or s.eval_wanted or \
-                    ed.panels['curves']._shown == before[0] or ed.panels['3d']._drawn == before[1]:
+            # a handle released: the value the drag left, written by the release path
+            curves.dragged = {0: 1.0 + 0.05 * (k % 10 + 1)}
+            while not _shows_new(ed, timing, before):
                 if time.perf_counter() - t0 > 60:
                     print(f"edit {k} never reached the viewers: busy={s.worker.busy} "
                           f"pending={len(s.pending)} wanted={s.eval_wanted} "
-                          f"curves={ed.panels['curves']._shown == before[0]} "
-                          f"3d={ed.panels['3d']._drawn == before[1]} status={s.status.text}",
+                          f"curves={curves._shown == before[0]} "
+                          f"3d={view3d._drawn == before[1]} status={s.status.text}",
                           file=sys.stderr)
                     return
                 yield
-            yield  # the frame that shows it
-            lat.append(time.perf_counter() - t0)
-        results["edit_latency_ms"] = round(1000 * sorted(lat)[len(lat) // 2], 1)
+            lat.append(time.perf_counter() - t0)  # the frame that drew it has rendered
+            r = s.first_result
+            evals.append(r.seconds if r is not None else float("nan"))
+            while s.worker.busy or s.eval_wanted:  # the rest of the graph catches up
+                yield
+        lat.sort()
+        evals.sort()
+        results["edit_eval_ms_median"] = round(1000 * evals[len(evals) // 2], 1)
+        results["edit_latency_ms_median"] = round(1000 * lat[len(lat) // 2], 1)
+        results["edit_latency_ms_max"] = round(1000 * lat[-1], 1)
+        results["edits"] = len(lat)
+        results["output_node_runs_during_edits"] = sum(
+            g.stats.get(n, {}).get("evals", 0) - runs[n] for n in writers)
 
     app.run(state, size=(1600, 900), script=script)
     results["fps_empty_viewport"], results["cpu_ms_per_frame_empty"] = baseline_fps()

@@ -17,6 +17,7 @@ from .display import display_problem, parse_size
 from .state import EditorState
 
 Script = Callable[["Editor"], Generator[None, None, None]]
+QUICK_EVAL_S = 0.06  # a frame waits this long for an evaluation to finish (then moves on)
 ZOOM_FONTS = (5, 6, 7, 8, 9, 10, 11, 12, 14, 16, 18, 21, 24, 28)
 
 
@@ -503,16 +504,20 @@ class Editor:
     def frame(self) -> None:
         """One frame: engine bookkeeping, panels, input, then draw."""
         dpg = self.dpg
-        self.state.pump()
+        self.state.visible_viewers = {n for n, p in self.panels.items()
+                                      if p in self.visible_panels()}
+        self.state.pump(wait=QUICK_EVAL_S)
         self.apply_layout()
         self._drag_splitters()
         self.nodes.refresh()
         self.inspector.refresh()
-        for panel in self.visible_panels():
-            try:
-                panel.update()
-            except Exception as exc:  # a viewer meeting an odd value must not end the session
-                self._viewer_failed(panel, exc)
+        self._update_panels()
+        s = self.state
+        if (s.pending or s.eval_wanted) and not s.worker.busy:
+            # a viewer just made an edit (a handle released): answer in this frame if the
+            # evaluation is quick, rather than a frame or two later
+            s.pump(wait=QUICK_EVAL_S)
+            self._update_panels()
         self._status()
         self._refresh_recent()
         if self.state.recovery_offer is not None and not dpg.is_item_shown(self.recover_win):
@@ -525,6 +530,13 @@ class Editor:
             self._framed_graph = self.state.graph  # a graph opens seen whole (a view change)
         self.nodes.poll()
         self._keys()
+
+    def _update_panels(self) -> None:
+        for panel in self.visible_panels():
+            try:
+                panel.update()
+            except Exception as exc:  # a viewer meeting an odd value must not end the session
+                self._viewer_failed(panel, exc)
 
     def _viewer_failed(self, panel: Any, exc: Exception) -> None:
         import traceback

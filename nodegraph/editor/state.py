@@ -59,6 +59,12 @@ class EditorState:
         self.export_dir: Path | None = None  # None: out/<graph name>/ beside the graph file
         self.exported_version = -1  # graph version of the last export
         self.exporting = False  # the running evaluation is an export
+        self._scratch: Path | None = None
+        # After an edit the shown viewers' nodes evaluate first (the answer in a frame),
+        # then the rest of the graph (its badges); output nodes wait for Export.
+        self.visible_viewers: set[str] | None = None  # set by the editor each frame
+        self._rest_pending = False
+        self.first_result: Any = None  # the fast evaluation after the last edit
         self.selection: list[str] = []
         self.clipboard: dict[str, Any] | None = None
         self.status = Status()
@@ -95,10 +101,13 @@ class EditorState:
         self.selection = [n for n in self.selection if n in self.graph.nodes]
         self.viewer_nodes = {k: n for k, n in self.viewer_nodes.items() if n in self.graph.nodes}
         self.eval_wanted = True
+        self._rest_pending = False
         return True
 
-    def pump(self) -> None:
-        """Once per frame: apply queued edits, collect results, start evaluation, autosave."""
+    def pump(self, wait: float = 0.0) -> None:
+        """Once per frame: apply queued edits, collect results, start evaluation, autosave.
+        With `wait`, give a started evaluation that long to finish and collect it, so a
+        quick edit is shown in the frame that made it."""
         if self.worker.busy:
             return
         self._collect()
@@ -106,6 +115,8 @@ class EditorState:
             self._apply(*self.pending.popleft())
         if self.eval_wanted and self.auto_evaluate:
             self.evaluate()
+            if wait > 0 and self.background and self.worker.wait(timeout=wait):
+                self._collect()
         self.autosaver.tick(self.graph)
 
     # --- evaluation: viewers live, output nodes on export ---------------------------
@@ -127,9 +138,16 @@ class EditorState:
 
     def scratch_folder(self) -> Path:
         """Where a writer that feeds the viewers (a diagnostic plot, a saved fit) writes
-        while outputs idle: the user's cache, never the current or the graph's folder."""
-        name = Path(self.graph.path).name if self.graph.path else "untitled"
-        return cache_dir() / "scratch" / name
+        while outputs idle: a folder of this session in the user's cache (removed on
+        close), never the current or the graph's folder."""
+        if self._scratch is None:
+            import tempfile
+
+            root = cache_dir() / "scratch"
+            root.mkdir(parents=True, exist_ok=True)
+            name = Path(self.graph.path).name if self.graph.path else "untitled"
+            self._scratch = Path(tempfile.mkdtemp(prefix=f"{name}-", dir=root))
+        return self._scratch
 
     def set_output_folder(self, path: Path | None) -> None:
         self.export_dir = Path(path).expanduser().resolve() if path else None
@@ -153,7 +171,15 @@ class EditorState:
         if not export:
             self.exporting = False
             writers = set(self.writers())
-            targets = tuple(n for n in self.graph.topological() if n not in writers)
+            rest = tuple(n for n in self.graph.topological() if n not in writers)
+            shown = tuple(dict.fromkeys(
+                n for k, n in self.viewer_nodes.items()
+                if (self.visible_viewers is None or k in self.visible_viewers)
+                and n in self.graph.nodes and n not in writers))
+            if shown and not self._rest_pending and set(shown) != set(rest):
+                targets, self._rest_pending = shown, True  # first what is on screen
+            else:
+                targets, self._rest_pending = rest, False
             if not targets:
                 return
             self.graph.out_dir = self.scratch_folder()
@@ -194,6 +220,9 @@ class EditorState:
         if r.cancelled:
             self.eval_wanted = True  # the edit that cancelled it needs a fresh evaluation
             return
+        if self._rest_pending:
+            self.first_result = r
+            self.eval_wanted = True  # then the rest of the graph
         if r.error:
             self.say(f"evaluation failed: {r.error}", "error")
             return
@@ -496,6 +525,11 @@ class EditorState:
         self.worker.cancel()
         self.worker.wait(timeout=5)
         autosave.discard(self.graph.path)
+        if self._scratch is not None:
+            import shutil
+
+            shutil.rmtree(self._scratch, ignore_errors=True)
+            self._scratch = None
 
     @property
     def needs_save_prompt(self) -> bool:

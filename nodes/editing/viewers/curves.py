@@ -219,6 +219,8 @@ class CurvesPanel:
             self.state.say("this timing node has no slopes param", "warning")
             return
         n = len(self.handle_base)
+        if not 0 <= i < n:
+            return  # the curve was rebuilt under the drag: that handle is gone
         new = set_list_item(self._slopes(), i, round(slope, 4), n)
         self.state.set_param(self.node, SLOPES, new)
         self.state.say(f"slope {i} = {slope:.3f}")
