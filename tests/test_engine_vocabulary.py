@@ -74,7 +74,10 @@ def test_nodegraph_names_no_animation_word():
     found = []
     for path in sorted(ENGINE.rglob("*.py")):
         for line, kind, text in texts(path):
-            if kind == "STRING" and _literal(text) in params:
+            # the editor looked params up by name (slopes, overrides, points): never again.
+            # (The batch runner's own options may share a word with some node's param.)
+            editor = ENGINE / "editor" in path.parents
+            if editor and kind == "STRING" and _literal(text) in params:
                 found.append(f"{path.relative_to(ROOT)}:{line}: param name {text}")
             if kind == "NAME":
                 if text in words and not _attribute_of_a_library(path, line, text):
