@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
@@ -132,3 +133,64 @@ def test_any_document_check_accepts_saves_and_loads_back_equal(doc):
     g2 = Graph.from_document(parse_document(saved), registry=REG)
     assert graph_to_document(g2) == graph_to_document(g)
     assert document_text(g2) == saved
+
+
+# --- traces and rigs: what write_trace / write_rig save reads back equal ------------------
+
+coord = st.floats(-1e4, 1e4, allow_nan=False)
+segment = st.tuples(st.tuples(coord, coord), st.tuples(coord, coord)).map(
+    lambda s: [list(s[0]), list(s[1])])
+links = st.sampled_from(["Hips", "Spine", "Chest", "Neck", "Head", "LeftArm", "RightUpLeg"])
+
+
+@st.composite
+def trace_docs(draw) -> dict:
+    views = draw(st.lists(st.sampled_from(["front", "side", "cam3"]), min_size=1, max_size=3,
+                          unique=True))
+    frames = draw(st.lists(st.integers(0, 10**6), min_size=1, max_size=4, unique=True))
+    keys = []
+    for f in frames:
+        segs = {v: draw(st.dictionaries(links, segment, max_size=4)) for v in views}
+        keys.append({"frame": f, "segments": segs,
+                     "twist": draw(st.dictionaries(links, st.floats(-720, 720), max_size=2)),
+                     "root": {v: list(draw(st.tuples(coord, coord))) for v in views[:1]}})
+    return {"format": "rotograph.trace", "version": 1, "skeleton": "humanoid17",
+            "views": {v: {"source": f"{v}.mp4", "size": [draw(st.integers(1, 8192)),
+                                                       draw(st.integers(1, 8192))]}
+                      for v in views},
+            "keyframes": keys}
+
+
+@settings(max_examples=60, deadline=None)
+@given(trace_docs())
+def test_a_trace_that_loads_saves_and_loads_back_equal(tmp_path_factory, doc):
+    from nodes.anim.trace import TraceFormatError, read_trace, trace_from_dict, write_trace
+
+    try:
+        trace = trace_from_dict(json.loads(json.dumps(doc)))
+    except TraceFormatError:
+        assume(False)
+    p = tmp_path_factory.mktemp("t") / "t.trace.json"
+    write_trace(trace, p)
+    again = read_trace(p)
+    assert again == trace and again.views == trace.views
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(0.5, 50), st.floats(5, 150), st.integers(16, 8192), st.integers(16, 8192),
+       st.lists(st.floats(-0.5, 0.5), min_size=5, max_size=5))
+def test_a_rig_that_passes_the_checks_saves_and_loads_back_equal(tmp_path_factory, dist, fov,
+                                                                 w, h, k):
+    from nodes.anim.camera import Camera
+    from nodes.anim.rig import CameraRig, read_rig, two_view_rig, write_rig
+    from nodes.rotoscope.rig_checks import rig_problems
+
+    base = two_view_rig("perspective", dist, fov, (w, h))
+    cams = tuple(Camera(c.name, c.K, c.R, c.t, c.size, np.asarray(k)) for c in base.cameras)
+    rig = CameraRig("calibrated", cams, base.focal_point)
+    assert rig_problems(rig) == []
+    p = tmp_path_factory.mktemp("r") / "r.rig.json"
+    write_rig(rig, p)
+    again = read_rig(p)
+    for a, b in zip(rig.cameras, again.cameras, strict=True):
+        assert a.to_dict() == b.to_dict()
