@@ -62,6 +62,10 @@ def main() -> int:
             "pp_diff_px": round(float(np.linalg.norm(intr.K[:2, 2] - ref.K[:2, 2])), 1),
             "k1": round(float(intr.dist[0]), 4), "k1_qualisys": round(float(ref.dist[0]), 4),
             "rms_px": round(intr.rms_px, 3), "photos_used": len(intr.per_view_px),
+            "sigma_f_px": round(intr.std.get("fx", float("nan")), 1),
+            "sigma_pp_px": [round(intr.std.get("cx", float("nan")), 1),
+                            round(intr.std.get("cy", float("nan")), 1)],
+            "rms_with_qualisys_px": round(intr.rms_with(ref) or float("nan"), 3),
             "rejected": intr.rejected,
             "scene_pose_rms_px": round(pose.rms_px, 2),
             "center_diff_mm": round(float(1000 * np.linalg.norm(pose.camera.center
@@ -70,7 +74,9 @@ def main() -> int:
     for name, r in res["chessboard"].items():
         print(f"{name}: f {r['f_px']} vs {r['f_qualisys_px']} ({r['f_diff_pct']:+.2f}%), "
               f"pp {r['pp_px']} vs {r['pp_qualisys_px']} ({r['pp_diff_px']} px), k1 {r['k1']} "
-              f"vs {r['k1_qualisys']}, RMS {r['rms_px']} px on {r['photos_used']} photos, "
+              f"vs {r['k1_qualisys']}, RMS {r['rms_px']} px on {r['photos_used']} photos "
+              f"({r['rms_with_qualisys_px']} px through Qualisys' K; sigma f "
+              f"{r['sigma_f_px']}, pp {r['sigma_pp_px']} px), "
               f"centre {r['center_diff_mm']} mm off")
     print(f"import: K {res['import_K_max_diff_px']:.3g} px, centres "
           f"{res['import_center_max_diff_mm']:.3g} mm apart; "

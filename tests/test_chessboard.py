@@ -70,6 +70,9 @@ def test_chessboard_focal_length_within_2pct_of_qualisys_on_every_camera(calibra
         assert abs(c["fx"] / ref.K[0, 0] - 1) < 0.02, name
         assert abs(c["reference"]["focal_diff_pct"]) < 2.0
         assert c["views_used"] >= 5 and c["rms_px"] < 0.5, name
+        # the same photos through Qualisys' intrinsics: explained, but worse than the fit
+        assert c["rms_px"] < c["reference"]["rms_px"] < 1.0, name
+        assert 0 < c["std"]["fx"] < 5 and 0 < c["std"]["cx"] < 5, name
         # the lens: k1 near Qualisys' undivided value, nowhere near the TOML's /64 one
         assert abs(c["dist"][0] - ref.dist[0]) < 0.01 and c["dist"][0] < -0.03, name
         for source, why in c["rejected"].items():

@@ -195,17 +195,43 @@ class Intrinsics:
     rms_px: float
     per_view_px: dict[str, float]
     rejected: dict[str, str] = field(default_factory=dict)
+    std: dict[str, float] = field(default_factory=dict)  # 1-sigma of fx, cx, cy, k1, k2
+    corners: tuple[np.ndarray, ...] = ()  # the views used, for checks against a reference
+    board: Chessboard | None = None
 
     def report(self, reference: Camera | None = None) -> dict[str, Any]:
         out: dict[str, Any] = {
             "camera": self.name, "size": list(self.size), "fx": float(self.K[0, 0]),
             "fy": float(self.K[1, 1]), "cx": float(self.K[0, 2]), "cy": float(self.K[1, 2]),
-            "dist": self.dist.tolist(), "rms_px": self.rms_px,
+            "dist": self.dist.tolist(), "rms_px": self.rms_px, "std": self.std,
             "views_used": len(self.per_view_px), "per_view_px": self.per_view_px,
             "rejected": self.rejected}
         if reference is not None:
             out["reference"] = compare_intrinsics(self.K, self.dist, reference)
+            rms = self.rms_with(reference)
+            if rms is not None:
+                out["reference"]["rms_px"] = rms
         return out
+
+    def rms_with(self, cam: Camera) -> float | None:
+        """RMS reprojection of these board views through another calibration's K and
+        distortion (each view's pose solved for it): how well that calibration explains
+        the photos (None when its image size differs)."""
+        import cv2
+
+        if tuple(cam.size) != tuple(self.size) or not self.corners or self.board is None:
+            return None
+        obj = self.board.object_points()
+        sq, n = 0.0, 0
+        for c in self.corners:
+            ok, rvec, tvec = cv2.solvePnP(obj, c, cam.K, cam.dist)
+            if not ok:
+                continue
+            rvec, tvec = cv2.solvePnPRefineLM(obj, c, cam.K, cam.dist, rvec, tvec)
+            px, _ = cv2.projectPoints(obj, rvec, tvec, cam.K, cam.dist)
+            sq += float(((px.reshape(-1, 2) - c) ** 2).sum())
+            n += len(c)
+        return float(np.sqrt(sq / n)) if n else None
 
 
 def compare_intrinsics(K: np.ndarray, dist: np.ndarray, ref: Camera) -> dict[str, Any]:
@@ -251,7 +277,7 @@ def calibrate_intrinsics(name: str, views: Sequence[BoardView], board: Chessboar
         w, h = good[0].size
         K0 = np.array([[0.9 * max(w, h), 0, w / 2], [0, 0.9 * max(w, h), h / 2], [0, 0, 1.0]])
         obj = board.object_points().astype(np.float32)
-        rms, K, dist, _, _, _, _, per_view = cv2.calibrateCameraExtended(
+        rms, K, dist, _, _, std, _, per_view = cv2.calibrateCameraExtended(
             [obj] * len(good), [v.corners.astype(np.float32) for v in good], (w, h), K0,
             np.zeros(5), flags=_flags(distortion, fix_principal_point))
         per_view = per_view.reshape(-1)
@@ -262,10 +288,15 @@ def calibrate_intrinsics(name: str, views: Sequence[BoardView], board: Chessboar
         rejected[good[worst].source] = (f"reprojection {per_view[worst]:.2f} px, over "
                                         f"{limit:.2f} px ({OUTLIER_FACTOR:g}x the median)")
         good = good[:worst] + good[worst + 1:]
+    sd = np.asarray(std, float).reshape(-1)
+    # with the aspect ratio fixed OpenCV reports f's deviation under fy (fx's is 0)
+    sigma = {k: float(sd[i]) for k, i in (("cx", 2), ("cy", 3), ("k1", 4), ("k2", 5))
+             if i < len(sd)}
+    sigma["fx"] = float(max(sd[0], sd[1])) if len(sd) > 1 else float("nan")
     return Intrinsics(name, K, np.asarray(dist, float).reshape(-1)[:5], (int(w), int(h)),
                       float(rms), {v.source: float(e) for v, e in zip(good, per_view,
                                                                       strict=True)},
-                      rejected)
+                      rejected, sigma, tuple(v.corners for v in good), board)
 
 
 @dataclass(frozen=True, eq=False)
