@@ -1,13 +1,22 @@
-"""Batch benchmark on the walk-cycle template: shots per minute on 1 and 2 Dask workers,
-the cache-hit re-run, per-task overhead against a plain in-process `rotograph run` loop;
-and splitting the two-view template's keyed solve of one long clip across 2 workers.
+"""Batch benchmark on the walk-cycle template: shots per minute on 1 and 2 Dask workers
+with their parallel efficiency, the store-served re-runs against computing fresh, per-task
+overhead against a plain in-process `rotograph run` loop; and splitting the two-view
+template's keyed solve of one long clip across 2 workers.
 
-    python bench/batch.py [--json] [--shots 6] [--long-seconds 20] [--repeats 3]
+    python bench/batch.py [--json] [--shots 12] [--long-seconds 20] [--repeats 3]
+
+Every figure comes with the machine's load (`/proc/loadavg`, 1-minute) read just before
+it: on a shared machine wall-time speed-ups say more about the neighbours than about the
+batch. So each also has a CPU-time form that is much less load-sensitive: parallel
+efficiency = summed task CPU seconds / (wall seconds x workers) — 1.0 when every worker
+computed all the time, lower when workers waited (for a core, the scheduler, serial work).
 
 Every walk shot gets the same small preview (`--set preview.width=96 ...`, as in
 tests/test_batch_templates.py) so the MP4 encoder does not dominate; shots differ in
-path.points, hip_sway.factor, timing.preset and output names. The long clip is the sample
-walk traced every 5th frame for `--long-seconds` and in-betweened to every frame."""
+path.points, timing.preset and output names, and each has its own hip_sway.factor, so no
+two shots are the same work (shots with the same path share their upstream through the
+store, as a farm's would). The long clip is the sample walk traced every 5th frame for
+`--long-seconds` and in-betweened to every frame."""
 
 from __future__ import annotations
 
@@ -47,7 +56,19 @@ VARIANTS = [{}, {"path.points": "[[0, 0], [0, 3], [2, 5]]", "hip_sway.factor": "
 
 
 def walk_shots(n: int) -> dict[str, dict[str, str]]:
-    return {f"w{i}": VARIANTS[i % len(VARIANTS)] for i in range(n)}
+    return {f"w{i}": {**VARIANTS[i % len(VARIANTS)], "hip_sway.factor": f"{0.8 + 0.1 * i:.2f}"}
+            for i in range(n)}
+
+
+def load() -> float:
+    """The 1-minute load average, from /proc/loadavg."""
+    return round(os.getloadavg()[0], 2)
+
+
+def task_cpu(report: BatchReport) -> float:
+    """CPU seconds the batch's tasks spent (shots and their chunks)."""
+    return sum(o.result.get("cpu_seconds", 0.0) + sum(o.result.get("chunk_cpu_seconds", []))
+               for o in report.outcomes)
 
 
 def in_process_loop(shots: dict[str, dict[str, str]], out: Path) -> float:
@@ -95,48 +116,70 @@ def long_trace(seconds: float, out: Path) -> Path:
 def walk_figures(root: Path, n_shots: int) -> dict[str, float]:
     shots = walk_shots(n_shots)
     csv_path = write_shots(root / "shots.csv", shots)
-    warm_csv = write_shots(root / "warm.csv", {"warm0": {}, "warm1": {}})
+    warm_csv = write_shots(root / "warm.csv", {"warm0": {}, "warm1": {"hip_sway.factor": "3"}})
+    fig: dict[str, float] = {"shots": n_shots, "in_process_load": load()}
     t_loop = in_process_loop(shots, root / "loop")
-    fig: dict[str, float] = {"shots": n_shots, "in_process_seconds": round(t_loop, 3),
-                             "in_process_shots_per_minute": round(60 * n_shots / t_loop, 1)}
+    fig.update(in_process_seconds=round(t_loop, 3),
+               in_process_shots_per_minute=round(60 * n_shots / t_loop, 1))
     for n in (1, 2):
         c, client = cluster(n)
         try:
             # Warm the workers (imports, registries), as a running farm is.
             timed(client, template=WALK, shots=warm_csv, out=root / f"warm{n}", sets=COMMON)
+            fig[f"load_{n}_workers"] = load()
             t, report = timed(client, template=WALK, shots=csv_path, out=root / f"w{n}",
                               sets=COMMON)
             fig[f"shots_per_minute_{n}_workers"] = round(60 * n_shots / t, 1)
+            fig[f"parallel_efficiency_{n}_workers"] = round(task_cpu(report) / (t * n), 2)
+            fig[f"task_cpu_seconds_{n}_workers"] = round(task_cpu(report), 2)
             if n == 1:
                 fig["overhead_per_task_seconds"] = round((t - t_loop) / n_shots, 4)
-                in_task = sum(o.result["seconds"] for o in report.outcomes)
-                fig["in_task_overhead_per_shot_seconds"] = round((in_task - t_loop) / n_shots, 4)
                 continue
-            t_hit, hit = timed(client, template=WALK, shots=csv_path, out=root / "w2",
-                               sets=COMMON, force=True)
-            fig["cache_hit_rerun_seconds"] = round(t_hit, 3)
-            fig["cache_hit_rerun_shots_per_minute"] = round(60 * n_shots / t_hit, 1)
-            fig["cache_hit_nodes_served_per_shot"] = round(statistics.mean(
-                sum(1 for s in o.result["stats"].values() if s.get("store_hits"))
-                for o in hit.outcomes), 1)
-            t_unit, _ = timed(client, template=WALK, shots=csv_path, out=root / "w2m",
-                              sets=[*COMMON, "bvh.unit=m"], store=root / "w2/.rotograph-cache")
-            fig["template_change_rerun_seconds"] = round(t_unit, 3)
-            t_skip, _ = timed(client, template=WALK, shots=csv_path, out=root / "w2",
-                              sets=COMMON)
-            fig["resume_all_skipped_seconds"] = round(t_skip, 3)
+            fig["fresh_seconds_2_workers"] = round(t, 3)
+            fig.update(rerun_figures(client, root, csv_path, t))
         finally:
             client.close()
             c.close()
     fig["speedup_2_over_1_workers"] = round(
         fig["shots_per_minute_2_workers"] / fig["shots_per_minute_1_workers"], 2)
+    # Wall-time efficiency of 2 workers against 1 (speed-up / 2), beside the CPU-time one.
+    fig["wall_efficiency_2_workers"] = round(fig["speedup_2_over_1_workers"] / 2, 2)
+    return fig
+
+
+def rerun_figures(client: Any, root: Path, csv_path: Path, t_fresh: float
+                  ) -> dict[str, float]:
+    """Re-runs served by the store of the fresh 2-worker batch, against its time."""
+    fig: dict[str, float] = {}
+    store = root / "w2/.rotograph-cache"
+    reruns = {  # name: (sets, out, force)
+        "cache_hit": (COMMON, root / "w2", True),  # the same shots again, --force
+        # a changed exporter param for every shot, into a new folder (the issue's
+        # "changed-downstream re-run"): everything up to the exporters is served
+        "changed_downstream": ([*COMMON, "bvh.unit=m"], root / "w2m", False),
+        # a re-timing change: the timing node and everything after it (the preview
+        # render included) compute again, only the solve and path are served
+        "changed_timing": ([*COMMON, "timing.amount=0.7"], root / "w2t", False),
+    }
+    for name, (sets, out, force) in reruns.items():
+        fig[f"{name}_rerun_load"] = load()
+        t, report = timed(client, template=WALK, shots=csv_path, out=out, sets=sets,
+                          store=store, force=force)
+        fig[f"{name}_rerun_seconds"] = round(t, 3)
+        fig[f"{name}_rerun_speedup"] = round(t_fresh / t, 2)
+        fig[f"{name}_rerun_nodes_computed_per_shot"] = round(statistics.mean(
+            sum(1 for s in o.result["stats"].values() if s.get("evals"))
+            for o in report.outcomes), 1)
+    fig["cache_served_rerun_speedup"] = fig["changed_downstream_rerun_speedup"]
+    t_skip, _ = timed(client, template=WALK, shots=csv_path, out=root / "w2", sets=COMMON)
+    fig["resume_all_skipped_seconds"] = round(t_skip, 3)
     return fig
 
 
 def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
     trace = long_trace(seconds, root / "long.trace.json")
     c, client = cluster(2)
-    whole, split, region, parts, whole_cpu = [], [], [], [], []
+    whole, split, region, parts, whole_cpu, loads, split_cpu = [], [], [], [], [], [], []
     try:
         for i in range(repeats + 1):  # the first round warms the workers
             for chunked in (False, True):
@@ -144,6 +187,7 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
                 (d / "shots").mkdir(parents=True)
                 (d / "shots/long.json").write_text(json.dumps(
                     {"format": "rotograph.shot", "version": 1, "set": {"trace.file": str(trace)}}))
+                loads.append(load())
                 t, report = timed(client, template=TWO_VIEW, shots=d / "shots", out=d / "out",
                                   sets=LONG_SETS, chunking=chunked)
                 res = report.outcomes[0].result
@@ -154,6 +198,7 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
                         raise SystemExit(f"the long clip was not split: {res.get('chunks')}")
                     split.append(t)
                     parts.append(res)
+                    split_cpu.append(task_cpu(report) / (t * 2))
                 else:
                     whole.append(t)
                     whole_cpu.append(res["cpu_seconds"] / res["seconds"])
@@ -180,23 +225,27 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
             med(p["split_seconds"]["store_inputs"] for p in parts), 3),
         "long_clip_split_prime_seconds": round(med(p["split_seconds"]["prime"] for p in parts), 3),
         "long_clip_repeats": repeats,
+        "chunk_speedup": round(med(whole) / med(split), 2),
+        # summed CPU of the shot's task and its chunks / (wall x 2 workers)
+        "chunk_parallel_efficiency": round(med(split_cpu), 2),
+        "chunk_load": round(med(loads[2:]), 2),  # during the measured rounds
     }
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--json", action="store_true")
-    ap.add_argument("--shots", type=int, default=6)
+    ap.add_argument("--shots", type=int, default=12)
     ap.add_argument("--long-seconds", type=float, default=20.0)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-long", action="store_true", help="skip the chunked long clip")
     args = ap.parse_args()
     root = Path(tempfile.mkdtemp(prefix="bench-batch-"))
-    fig: dict[str, Any] = {"load_average_1min": round(os.getloadavg()[0], 2)}
+    fig: dict[str, Any] = {"load_average_1min": load(), "cpus": os.cpu_count()}
     fig.update(walk_figures(root, args.shots))
     if not args.no_long:
         fig.update(chunk_figures(root, args.long_seconds, args.repeats))
-    fig["load_average_1min_end"] = round(os.getloadavg()[0], 2)
+    fig["load_average_1min_end"] = load()
     for k, v in fig.items():
         print(f"{k:40s} {v}")
     if args.json:

@@ -231,3 +231,6 @@ def test_store_places_a_writers_files_only_where_the_write_path_allows(tmp_path)
     outside.write_text("y")
     store.put_written("write", "bt.write", key[::-1], {"files": [str(outside)]}, {}, a)
     assert store.counts["write"]["unplaceable"] == 1 and len(store.keys()) == 1
+    (a / "scene.txt").write_text(f"include {a.resolve()}/series.txt\n")  # names its folder
+    store.put_written("write", "bt.write", bytes(16), {"files": [str(a / "scene.txt")]}, {}, a)
+    assert store.counts["write"]["unplaceable"] == 2 and len(store.keys()) == 1

@@ -6,7 +6,8 @@ inputs and params were the same. The store keeps such a node's files (their byte
 relative to the output folder) with its other outputs; a later shot with the same key
 gets them written into its own folder through the one write path (`nodegraph.outputs`:
 atomic, ownership-checked, recorded in the folder's manifest as the node's) instead of
-rendering again. A node that wrote outside its output folder is never stored, and one
+rendering again. A node that wrote outside its output folder, or whose files name that
+folder (an absolute path in them would point back to the old one), is never stored; one
 whose target files are someone else's is not served (it runs and reports it)."""
 
 from __future__ import annotations
@@ -23,8 +24,10 @@ from ..outputs import write_files
 def collect(outputs: dict[str, Any], ports: list[str], out_dir: Path
             ) -> tuple[dict[str, Any], list[str], list[np.ndarray]] | None:
     """(outputs with each files port as paths relative to `out_dir`, every file's relative
-    path, the files' bytes); None when a file is outside `out_dir` or unreadable."""
+    path, the files' bytes); None when a file is outside `out_dir`, unreadable, or names
+    the folder itself (its bytes would be wrong anywhere else)."""
     base = out_dir.resolve()
+    here = str(base).encode()
     plain, rels, blobs = dict(outputs), [], []
     for port in ports:
         names = []
@@ -34,6 +37,8 @@ def collect(outputs: dict[str, Any], ports: list[str], out_dir: Path
                 rel = p.relative_to(base).as_posix()
                 data = p.read_bytes()
             except (ValueError, OSError):
+                return None
+            if here in data:
                 return None
             names.append(rel)
             rels.append(rel)
