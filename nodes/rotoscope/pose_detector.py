@@ -88,6 +88,9 @@ def load_detector() -> Callable[[np.ndarray], FrameDetection]:
 
 def file_digest(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
     """Content hash of a file (not its name or date: a copied or touched video still hits)."""
+    from nodegraph.fileio import check_regular
+
+    check_regular(path, "video")  # a device or pipe (/dev/zero) would be hashed forever
     h = hashlib.blake2b(digest_size=16)
     with open(path, "rb") as fh:
         while block := fh.read(chunk):
@@ -114,7 +117,9 @@ class DetectionCache:
         self.dirty = False
         if self.path.exists():
             try:
-                data = json.loads(self.path.read_text(encoding="utf-8"))
+                from nodegraph.fileio import read_bounded_text
+
+                data = json.loads(read_bounded_text(self.path, 256 * 2**20, "detection cache"))
                 if data.get("model") == model:
                     self._frames = {int(f): _from_json(v) for f, v in data["frames"].items()}
             except (OSError, ValueError, KeyError, TypeError):
