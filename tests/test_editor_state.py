@@ -390,3 +390,33 @@ def test_list_params_as_tables():
     assert tables.set_cell(holds, 0, 0, "21") == {"21": 3, "35": 3}
     assert tables.table_of([], default=[1.0]).kind == "numbers"
     assert tables.table_of({"format": "x", "keyframes": []}) is None  # not tabular: JSON
+
+
+def test_trace_footage_comes_from_the_views_the_trace_names(tmp_path):
+    """N views of a rig, each shown over the file its view names (relative to the trace's
+    folder), through the graph's own video node when one reads that file, never a clip
+    whose name merely contains the view's (calib_front for front)."""
+    import cv2
+
+    from nodegraph.registry import default_registry
+    from nodes.anim.trace import trace_from_dict, write_trace
+
+    (tmp_path / "shots").mkdir()
+    for name in ("a", "b", "c", "calib_front"):
+        cv2.imwrite(str(tmp_path / "shots" / f"{name}.png"), np.full((48, 64, 3), 80, np.uint8))
+    doc = editor_nodes.sample_trace(())
+    doc["views"] = {v: {"source": f"{f}.png", "size": [64, 48]}
+                    for v, f in (("front", "a"), ("side", "b"), ("top", "c"))}
+    write_trace(trace_from_dict(doc), tmp_path / "shots" / "t.trace.json")
+    g = Graph(default_registry(), base_dir=tmp_path)
+    g.add_node("rotoscope.video_source", "calib_front", params={"file": "shots/calib_front.png"})
+    g.add_node("rotoscope.video_source", "side_clip", params={"file": "shots/b.png"})
+    g.add_node("rotoscope.stick_trace", "trace", params={"file": "shots/t.trace.json"})
+    g.evaluate(raise_errors=True)
+    value = g.value("trace.trace")
+    shown = footage.footage_for(g, "trace", value)
+    assert list(shown) == ["front", "side", "top"]
+    for view, name in (("front", "a"), ("side", "b"), ("top", "c")):
+        assert footage._files(shown[view]) == [str((tmp_path / "shots" / f"{name}.png").resolve())]
+    assert shown["side"] is g.value("side_clip.video")  # the graph's own reader of that file
+    assert footage.footage_paths(g, "trace", value)["top"].endswith("shots/c.png")

@@ -175,3 +175,21 @@ def test_preview_node_mp4_png_and_exposure(tmp_path):
     assert [p.rsplit("/", 1)[1] for p in out["seq"]["files"]] == ["seq_00000.png",
                                                                  "seq_00008.png"]
     assert cv2.imread(out["exp"]["files"][0]).shape == (120, 160, 3)
+
+
+def test_burned_label_is_one_clean_pass():
+    """The label is light text on a darkened box, drawn once: no second, misaligned pass
+    (a thicker outline under the text drifted along the line: every glyph had a ghost)."""
+    import numpy as np
+
+    from nodes.output.render import LABEL, burn_label
+
+    img = np.full((360, 640, 3), 120, np.uint8)
+    burn_label(img, "preview  frame 12/48  [source]")
+    changed = np.any(img != 120, axis=2)
+    ys, xs = np.nonzero(changed)
+    box = img[ys.min():ys.max() + 1, xs.min():xs.max() + 1].astype(int)
+    dark = int(0.35 * 120)
+    assert box.min() >= dark  # nothing drawn darker than the box: no dark ghost strokes
+    assert (box.max(axis=2) > 200).sum() > 200 and box.max() <= max(LABEL)  # the text itself
+    assert not np.any(changed[ys.max() + 2:]) and xs.max() < 640 // 2  # only the label box

@@ -38,7 +38,7 @@ PATH = (200, 120, 40)
 SOLVED = (40, 120, 230)  # orange
 TRACED = (60, 190, 60)  # green
 LEFT_FOOT, RIGHT_FOOT = (180, 90, 170), (70, 150, 200)
-TEXT = (30, 30, 30)
+LABEL = (235, 235, 235)  # burned-in label text (on its darkened box)
 
 
 @dataclass(frozen=True)
@@ -223,15 +223,24 @@ def draw_trace_key(img: np.ndarray, key: Any, view: str, thickness: int = 2) -> 
 
 
 def burn_label(img: np.ndarray, text: str, corner: str = "top") -> None:
+    """The label in one pass of light text on a dark box. (An outline drawn as a second,
+    thicker pass does not line up: a Hershey glyph's advance grows with its thickness, so
+    the two passes drift apart along the line and every glyph shows a ghost.)"""
     import cv2
 
     h = img.shape[0]
     scale = max(0.4, h / 720)
-    y = int(28 * scale) if corner == "top" else h - int(12 * scale)
-    cv2.putText(img, text, (int(10 * scale), y), cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255),
-                int(3 * scale) + 1, cv2.LINE_AA)
-    cv2.putText(img, text, (int(10 * scale), y), cv2.FONT_HERSHEY_SIMPLEX, scale, TEXT,
-                max(1, int(scale)), cv2.LINE_AA)
+    thick = max(1, int(round(scale)))
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    (tw, th), base = cv2.getTextSize(text, font, scale, thick)
+    pad = max(3, int(5 * scale))
+    x = int(10 * scale)
+    y = int(10 * scale) + th + pad if corner == "top" else h - int(10 * scale) - base - pad
+    x0, y0 = x - pad, y - th - pad
+    x1, y1 = min(img.shape[1] - 1, x + tw + pad), min(h - 1, y + base + pad)
+    box = img[max(0, y0):y1, max(0, x0):x1]
+    box[:] = (0.35 * box).astype(img.dtype)  # darkened, the footage still shows through
+    cv2.putText(img, text, (x, y), font, scale, LABEL, thick, cv2.LINE_AA)
 
 
 # --- the scene -----------------------------------------------------------------------
