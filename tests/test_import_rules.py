@@ -142,3 +142,18 @@ def test_the_checks_see_the_tree():
     found = {(i.module, i.target) for p in _files("nodes") for i in _imports_of(p)}
     assert ("nodes.rotoscope.solve", "nodes.rotoscope.analytic_solve") in found
     assert ("nodes.rotoscope.constrained_solve", "nodes.anim.rig") in found
+
+
+def test_node_modules_declare_at_module_level():
+    """One declaration style (docs/design.md §2): `NAME = NodeType(...)` at module level and
+    `NODE_TYPES = [NAME, ...]`, not a list built by a function."""
+    bad = []
+    for path in _files(*(s.replace(".", "/") for s in STAGES)):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in tree.body:
+            if (isinstance(node, ast.Assign) and len(node.targets) == 1
+                    and getattr(node.targets[0], "id", "") == "NODE_TYPES"
+                    and not (isinstance(node.value, ast.List)
+                             and all(isinstance(e, ast.Name) for e in node.value.elts))):
+                bad.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert not bad, "declare each node at module level and list the names"

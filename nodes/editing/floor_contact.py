@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from nodegraph import Input, NodeError, NodeType, Output, Param
 from nodes.anim import Clip, forward_kinematics, world_rotations
 from nodes.anim.mannequin import ankle_capsules, guess_feet, lowest_point
 
@@ -71,8 +72,6 @@ def ground_clip(clip: Clip, feet: Sequence[str], floor: float = 0.0,
 # --- node ------------------------------------------------------------------
 
 def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
-    from nodegraph import NodeError
-
     clip = inputs["clip"]
     sk = clip.skeleton
     feet = [f.strip() for f in params["feet"].split(",") if f.strip()] or guess_feet(sk)
@@ -89,29 +88,26 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     return {"clip": out if params["fix"] else clip, "report": report}
 
 
-def _node_types() -> list:
-    from nodegraph import Input, NodeType, Output, Param
-
-    return [NodeType(
-        name="editing.floor_contact", category="editing",
-        doc="Feet on the floor: the lowest sole point (heel, toes) put on the floor wherever "
-            "a foot is down or below it, by moving the root vertically (fading out as the "
-            "foot lifts); reports the deepest penetration before and after.",
-        inputs=(Input("clip", "clip"),),
-        outputs=(Output("clip", "clip"), Output("report", "report")),
-        params=(
-            Param("floor", "float", 0.0, doc="floor height, metres"),
-            Param("contact_tol", "float", 0.01, min=0.0, max=0.2,
-                  doc="a foot this close to the floor is down and is put on it, metres"),
-            Param("sole", "float", 0.0, min=0.0, max=0.2,
-                  doc="mesh thickness below the sole points, metres (mannequin: 0)"),
-            Param("feet", "str", "", doc="foot joints, comma-separated; empty = by name"),
-            Param("fix", "bool", True, doc="off: only measure and report"),
-            Param("warn_shift", "float", 0.05, min=0.0, max=10.0,
-                  doc="warn when the root is moved more than this, metres"),
-        ),
-        compute=_compute, bypass={"clip": "clip"},
-    )]
+FLOOR_CONTACT = NodeType(
+    name="editing.floor_contact", category="editing",
+    doc="Feet on the floor: the lowest sole point (heel, toes) put on the floor wherever "
+        "a foot is down or below it, by moving the root vertically (fading out as the "
+        "foot lifts); reports the deepest penetration before and after.",
+    inputs=(Input("clip", "clip"),),
+    outputs=(Output("clip", "clip"), Output("report", "report")),
+    params=(
+        Param("floor", "float", 0.0, doc="floor height, metres"),
+        Param("contact_tol", "float", 0.01, min=0.0, max=0.2,
+              doc="a foot this close to the floor is down and is put on it, metres"),
+        Param("sole", "float", 0.0, min=0.0, max=0.2,
+              doc="mesh thickness below the sole points, metres (mannequin: 0)"),
+        Param("feet", "str", "", doc="foot joints, comma-separated; empty = by name"),
+        Param("fix", "bool", True, doc="off: only measure and report"),
+        Param("warn_shift", "float", 0.05, min=0.0, max=10.0,
+              doc="warn when the root is moved more than this, metres"),
+    ),
+    compute=_compute, bypass={"clip": "clip"},
+)
 
 
-NODE_TYPES = _node_types()
+NODE_TYPES = [FLOOR_CONTACT]

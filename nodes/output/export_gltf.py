@@ -24,7 +24,10 @@ from typing import Any
 
 import numpy as np
 
+from nodegraph import Param
 from nodes.anim import Clip, Skeleton
+
+from .common import export_node
 
 GENERATOR = "rotograph"  # asset.generator: how common.py recognises our own files
 
@@ -270,22 +273,17 @@ def _gltf_render(clip: Clip, path: Path, params: Any) -> dict[Path, bytes]:
     return dict(sorted(files.items(), key=lambda kv: kv[0].suffix != ".bin"))
 
 
-def _node_types() -> list:
-    from nodegraph import Param
-
-    from .common import export_node
-
-    return [export_node(
-        "output.export_gltf",
-        doc="Write the clip as glTF 2.0: joint node hierarchy, skin with inverse bind "
-            "matrices, the skinned mannequin (capsules blended at the joints), one LINEAR "
-            "animation (root translation, joint rotations). +Y up, metres. .glb, or .gltf "
-            "with a .bin beside it.",
-        render=_gltf_render, ext=lambda p: "." + p["format"], suffixes=(".glb", ".gltf"),
-        files_doc="written paths (.glb, or .gltf and .bin)",
-        params=(Param("format", "choice", "glb", choices=("glb", "gltf"),
-                      doc="used when the file name has no suffix"),
-                Param("name", "str", "", doc="animation / scene name; empty = skeleton name")))]
+EXPORT_GLTF = export_node(
+    "output.export_gltf",
+    doc="Write the clip as glTF 2.0: joint node hierarchy, skin with inverse bind "
+        "matrices, the skinned mannequin (capsules blended at the joints), one LINEAR "
+        "animation (root translation, joint rotations). +Y up, metres. .glb, or .gltf "
+        "with a .bin beside it.",
+    render=_gltf_render, ext=lambda p: "." + p["format"], suffixes=(".glb", ".gltf"),
+    files_doc="written paths (.glb, or .gltf and .bin)",
+    params=(Param("format", "choice", "glb", choices=("glb", "gltf"),
+                  doc="used when the file name has no suffix"),
+            Param("name", "str", "", doc="animation / scene name; empty = skeleton name")))
 
 
-NODE_TYPES = _node_types()
+NODE_TYPES = [EXPORT_GLTF]

@@ -20,7 +20,7 @@ the twist change a shortest-arc swing implies (d·Ω = −(r·a)/(1 + r·d)), so
 the hand twist after a step stays consistent with the Jacobian.
 
 The `rotoscope.constrained_solve` node takes the trace, the rig, the skeleton and the
-analytic result (initialisation) and outputs a poseset (see `_node_types`).
+analytic result (initialisation) and outputs a poseset (see `CONSTRAINED_SOLVE`).
 """
 
 from __future__ import annotations

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from nodegraph import Input, NodeError, NodeType, Output, Param
 from nodes.anim.skeleton import Joint, Skeleton
 
 MAD_TO_SIGMA = 1.4826
@@ -144,8 +145,6 @@ def scaled_skeleton(skeleton: Skeleton, lengths: Mapping[str, float],
 # --- node ------------------------------------------------------------------
 
 def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
-    from nodegraph import NodeError
-
     sk = inputs["skeleton"]
     keyed = inputs["segments"]
     segs = [keyed[f] for f in sorted(keyed) if keyed[f] is not None]
@@ -162,24 +161,21 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     return {"skeleton": scaled_skeleton(sk, lengths, widths), "report": report}
 
 
-def _node_types() -> list:
-    from nodegraph import Input, NodeType, Output, Param
-
-    return [NodeType(
-        name="rotoscope.fit_figure", category="rotoscope",
-        doc="Scale the skeleton bone by bone to the actor: each link's length is the median "
-            "of its triangulated lengths over the clip (left and right pooled: symmetric), "
-            "shoulder and hip widths likewise; reports fitted lengths and their spread. The "
-            "fitted skeleton is held fixed by the solve downstream.",
-        inputs=(Input("segments", "segments3d", doc="triangulated keyframes (metres)"),
-                Input("skeleton", "skeleton")),
-        outputs=(Output("skeleton", "skeleton", doc="the figure with the actor's bones"),
-                 Output("report", "report", doc="fitted lengths, spread, what was kept")),
-        params=(Param("min_keys", "int", 5, min=1, max=100000,
-                      doc="a link seen in fewer keyframes keeps its length"),
-                Param("widths", "bool", True, doc="fit shoulder and hip widths too")),
-        compute=_compute,
-    )]
+FIT_FIGURE = NodeType(
+    name="rotoscope.fit_figure", category="rotoscope",
+    doc="Scale the skeleton bone by bone to the actor: each link's length is the median "
+        "of its triangulated lengths over the clip (left and right pooled: symmetric), "
+        "shoulder and hip widths likewise; reports fitted lengths and their spread. The "
+        "fitted skeleton is held fixed by the solve downstream.",
+    inputs=(Input("segments", "segments3d", doc="triangulated keyframes (metres)"),
+            Input("skeleton", "skeleton")),
+    outputs=(Output("skeleton", "skeleton", doc="the figure with the actor's bones"),
+             Output("report", "report", doc="fitted lengths, spread, what was kept")),
+    params=(Param("min_keys", "int", 5, min=1, max=100000,
+                  doc="a link seen in fewer keyframes keeps its length"),
+            Param("widths", "bool", True, doc="fit shoulder and hip widths too")),
+    compute=_compute,
+)
 
 
-NODE_TYPES = _node_types()
+NODE_TYPES = [FIT_FIGURE]
