@@ -18,6 +18,7 @@ from nodes.rotoscope.chessboard import (
     ChessboardError,
     board_world_points,
     calibrate_intrinsics,
+    canonical_order,
     extrinsic_pose,
     find_chessboard,
     order_problem,
@@ -77,6 +78,8 @@ def test_chessboard_focal_length_within_2pct_of_qualisys_on_every_camera(calibra
         assert abs(c["dist"][0] - ref.dist[0]) < 0.01 and c["dist"][0] < -0.03, name
         for source, why in c["rejected"].items():
             assert why, source
+    # every board came numbered from its white corner, as OpenCV numbers it
+    assert all(c["renumbered"] == [] for c in cams.values())
     # the two photos whose board is cut off / edge-on are found unusable and said so
     assert "cam04_04_int.jpg" in cams["cam04"]["rejected"]
     assert "cam02_06_int.jpg" in cams["cam02"]["rejected"]
@@ -106,6 +109,9 @@ def test_wrong_corner_orders_are_detected_and_rejected() -> None:
     scrambled = grid[[0, 1, 3, 2, 4, 5, 6]].reshape(-1, 2)  # two rows swapped
     mirrored = grid[:, ::-1].reshape(-1, 2)  # each row read right to left
     assert "out of order" in order_problem(scrambled, board)
+    # numbered from the black corner (the other end): turned round to the board's own
+    back = canonical_order(img, corners[::-1].copy(), board)
+    assert np.array_equal(back, corners) and canonical_order(img, corners, board) is corners
     assert "mirrored" in order_problem(mirrored, board)
     assert "corners" in order_problem(corners[:-1], board)
 
@@ -157,14 +163,14 @@ def test_board_at_a_known_place_poses_the_camera(tmp_path) -> None:
     cam0 = look_at("cam", np.array([0.4, 1.5, 2.0]), np.array([0.0, 1.0, 0.0]),
                    np.array([[1400.0, 0, 540], [0, 1400, 960], [0, 0, 1]]), (1088, 1920))
     cam = Camera("cam", cam0.K, cam0.R, cam0.t, cam0.size, np.array([-0.04, 0.1, 0, 0, 0]))
-    # the board standing upright: first corner at (-0.09, 1.18, 0), rows along +X, columns
-    # down (-Y); draw its squares (one square of margin) through the camera
+    # the board standing upright: first corner (beside the white corner square) at
+    # (-0.09, 1.18, 0), rows along +X, columns down (-Y); its squares drawn through the camera
     origin, xa, ya = np.array([-0.09, 1.18, 0.0]), [1.0, 0, 0], [0, -1.0, 0]
     img = np.full((1920, 1088), 255, np.uint8)
     s = board.square
     for r in range(-1, board.rows):
         for c in range(-1, board.cols):
-            if (r + c) % 2 == 0:
+            if (r + c) % 2 == 1:  # the corner square at the origin white
                 quad = np.array([[c, r], [c + 1, r], [c + 1, r + 1], [c, r + 1]], float) * s
                 world = origin + quad[:, :1] * xa + quad[:, 1:] * ya
                 cv2.fillConvexPoly(img, np.round(cam.project(world) * 16).astype(np.int32),

@@ -15,10 +15,12 @@ and one seen edge-on. The corners are taken from the detector's own sub-pixel fi
 back to full size; `cv2.cornerSubPix` on top measured worse (calibration RMS 0.12-0.22 px
 -> 0.29-0.40 px).
 
-Numbering. The detector may number a board from either end; `canonical_order` starts it
-at the end next to a black corner square when the board can tell (cols + rows odd), so a
-board's world pose needs its first corner there: the inner corner beside the black corner
-square.
+Numbering. A board with cols + rows odd (4 x 7) is not symmetric under a half turn, and
+`findChessboardCornersSB` numbers it from the end whose corner square is white (all 26
+demo detections do). A detection numbered from the other end (the black corner) is in
+the wrong order for a board's pose: `canonical_order` turns its numbering round, and the
+report lists it under `renumbered`. A board's world pose therefore puts its first inner
+corner beside a white corner square.
 
 Checking a detection. A corner list in the wrong order (scrambled rows, a mirrored or
 transposed grid) would feed calibrateCamera a board that does not exist. Each detection
@@ -76,14 +78,24 @@ class BoardView:
     corners: np.ndarray | None  # (N, 2) pixels, None when not found or rejected
     size: tuple[int, int]
     problem: str = ""  # why it is not used ('' = usable)
+    renumbered: bool = False  # the detector numbered it from the wrong end (turned round)
 
 
 def find_chessboard(image: np.ndarray, board: Chessboard,
                     scales: Sequence[float] = SEARCH_SCALES) -> np.ndarray | None:
-    """(N, 2) full-size corner pixels in the detector's order, or None."""
+    """(N, 2) full-size corner pixels numbered from the board's white corner, or None."""
     import cv2
 
     grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
+    found = detect_corners(grey, board, scales)
+    return None if found is None else canonical_order(grey, found, board)
+
+
+def detect_corners(grey: np.ndarray, board: Chessboard,
+                   scales: Sequence[float] = SEARCH_SCALES) -> np.ndarray | None:
+    """(N, 2) full-size corner pixels in the detector's own numbering, or None."""
+    import cv2
+
     for s in scales:
         small = grey if s == 1 else cv2.resize(grey, None, fx=s, fy=s,
                                                 interpolation=cv2.INTER_AREA)
@@ -91,18 +103,17 @@ def find_chessboard(image: np.ndarray, board: Chessboard,
                                                   flags=cv2.CALIB_CB_EXHAUSTIVE)
         if ok:
             # pixel centres: a small-image pixel x covers full-size (x + 0.5) / s - 0.5
-            full = (corners.reshape(-1, 2).astype(np.float64) + 0.5) / s - 0.5
-            return canonical_order(grey, full, board)
+            return (corners.reshape(-1, 2).astype(np.float64) + 0.5) / s - 0.5
     return None
 
 
 def canonical_order(grey: np.ndarray, corners: np.ndarray, board: Chessboard) -> np.ndarray:
-    """Number the corners from the end next to a black corner square.
+    """Number the corners from the end next to a white corner square (OpenCV's own).
 
     A board with an odd number of inner corners in all (cols + rows odd, e.g. 4 x 7) is
     not symmetric under a half turn: its square just inside the first corner and the one
     just inside the last differ in colour. The detector may number it from either end;
-    reversing the list (a half turn of the numbering) when the first is the lighter makes
+    reversing the list (a half turn of the numbering) when the first is the darker makes
     the numbering the board's own, so a board's pose (extrinsics) is not turned by 180
     degrees. A symmetric board cannot be told apart and is left as found."""
     if (board.cols + board.rows) % 2 == 0:
@@ -110,7 +121,7 @@ def canonical_order(grey: np.ndarray, corners: np.ndarray, board: Chessboard) ->
     g = corners.reshape(board.rows, board.cols, 2)
     first = _square_grey(grey, g[:2, :2].reshape(-1, 2))
     last = _square_grey(grey, g[-2:, -2:].reshape(-1, 2))
-    return corners[::-1].copy() if first > last else corners
+    return corners[::-1].copy() if first < last else corners
 
 
 def _square_grey(grey: np.ndarray, quad: np.ndarray) -> float:
@@ -177,12 +188,14 @@ def read_views(path: str | Path, board: Chessboard, step: int = 10,
         if progress is not None:
             progress(i, len(frames), f"finding the board: {name}")
         size = (int(img.shape[1]), int(img.shape[0]))
-        corners = find_chessboard(img, board)
-        if corners is None:
+        found = detect_corners(img, board)
+        if found is None:
             views.append(BoardView(name, None, size, "board not found"))
             continue
+        corners = canonical_order(img, found, board)
         problem = order_problem(corners, board)
-        views.append(BoardView(name, None if problem else corners, size, problem))
+        views.append(BoardView(name, None if problem else corners, size, problem,
+                               corners is not found))
     return views
 
 
@@ -195,6 +208,7 @@ class Intrinsics:
     rms_px: float
     per_view_px: dict[str, float]
     rejected: dict[str, str] = field(default_factory=dict)
+    renumbered: tuple[str, ...] = ()  # views the detector numbered from the wrong end
     std: dict[str, float] = field(default_factory=dict)  # 1-sigma of fx, cx, cy, k1, k2
     corners: tuple[np.ndarray, ...] = ()  # the views used, for checks against a reference
     board: Chessboard | None = None
@@ -205,7 +219,7 @@ class Intrinsics:
             "fy": float(self.K[1, 1]), "cx": float(self.K[0, 2]), "cy": float(self.K[1, 2]),
             "dist": self.dist.tolist(), "rms_px": self.rms_px, "std": self.std,
             "views_used": len(self.per_view_px), "per_view_px": self.per_view_px,
-            "rejected": self.rejected}
+            "rejected": self.rejected, "renumbered": list(self.renumbered)}
         if reference is not None:
             out["reference"] = compare_intrinsics(self.K, self.dist, reference)
             rms = self.rms_with(reference)
@@ -296,7 +310,8 @@ def calibrate_intrinsics(name: str, views: Sequence[BoardView], board: Chessboar
     return Intrinsics(name, K, np.asarray(dist, float).reshape(-1)[:5], (int(w), int(h)),
                       float(rms), {v.source: float(e) for v, e in zip(good, per_view,
                                                                       strict=True)},
-                      rejected, sigma, tuple(v.corners for v in good), board)
+                      rejected, tuple(v.source for v in good if v.renumbered), sigma,
+                      tuple(v.corners for v in good), board)
 
 
 @dataclass(frozen=True, eq=False)
