@@ -420,3 +420,28 @@ def test_trace_footage_comes_from_the_views_the_trace_names(tmp_path):
         assert footage._files(shown[view]) == [str((tmp_path / "shots" / f"{name}.png").resolve())]
     assert shown["side"] is g.value("side_clip.video")  # the graph's own reader of that file
     assert footage.footage_paths(g, "trace", value)["top"].endswith("shots/c.png")
+
+
+def test_detections_accepted_per_link_and_above_a_threshold():
+    """Detected suggestions carry a confidence per end; the trace viewer accepts one link,
+    or every one whose both ends are confident enough, each as one typed edit."""
+    from nodes.anim.trace import trace_from_dict, trace_to_dict
+    from nodes.rotoscope import stick_trace as stk
+
+    doc = editor_nodes.sample_trace((0, 12))
+    for key, conf in zip(doc["keyframes"], ((0.9, 0.95), (0.4, 0.99)), strict=True):
+        key["provenance"] = {"front": {"head": "detected", "spine": "detected"}}
+        key["confidence"] = {"front": {"head": list(conf), "spine": [0.85, 0.81]}}
+    t = trace_from_dict(doc)
+    one = stk.accept_link(t, 12, "front", "head")
+    assert one.keyframes[12].provenance_of("front", "head") == "traced"
+    assert one.keyframes[12].provenance_of("front", "spine") == "detected"
+    assert "head" not in one.keyframes[12].confidence.get("front", {})
+    above = stk.accept_confident(t, 0.8)
+    assert above.keyframes[0].provenance == {}  # head 0.9/0.95 and spine 0.85/0.81
+    assert above.keyframes[12].provenance == {"front": {"head": "detected"}}  # 0.4 < 0.8
+    new, inverse = stk.TraceEdit("accept", stk.accept_confident, (0.8,)).apply(
+        trace_to_dict(t))
+    assert set(inverse.args[0]) == {0, 12}  # the undo holds just the two keys it replaced
+    back, _ = inverse.apply(new)
+    assert trace_from_dict(back) == t
