@@ -140,8 +140,8 @@ def fold(raw: Detections, rig, left: str, full_offsets: dict[str, float]) -> dic
     off, _ = epipolar_offsets(sub, rig3, off, views[0])
     offsets = {n: int(round(o)) for n, o in off.items()}
     dets, swaps = resolve_swaps(Detections(sub.views, offsets), rig3)
-    frames = [f for f in dets.sync_frames()
-              if sum(dets.at(v, f) is not None for v in views) >= 2]
+    frames = [f for f in dets.sync_frames()  # trace frames are >= 0 (the reference's clock)
+              if f >= 0 and sum(dets.at(v, f) is not None for v in views) >= 2]
     # plain DLT of the 12 limb joints
     px = np.full((len(views), len(frames), 12, 2), np.nan)
     seen = np.zeros((len(views), len(frames), 12), bool)

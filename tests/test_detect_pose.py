@@ -227,3 +227,23 @@ def test_landmark_map_of_an_imported_cmu_skeleton():
     assert links["RightLeg"] == ("right_knee", "right_ankle")
     assert links["RightFoot"] == ("right_ankle", "right_foot_index")
     assert "Spine" in why
+
+
+def test_a_rig_without_the_views_cameras_is_an_error_naming_them(tmp_path):
+    folder = tmp_path / "views"
+    folder.mkdir()
+    shutil.copy(DEMO / "cam01.mp4", folder / "front.mp4")
+    shutil.copy(DEMO / "cam02.mp4", folder / "cam02.mp4")
+    from nodegraph.document import graph_from_document
+
+    real = ROOT / "graphs" / "data" / "real"
+    doc = {"format": "rotograph.graph", "version": 1,
+           "nodes": {"rig": {"type": "rotoscope.camera_rig",
+                             "params": {"method": "calibrated",
+                                        "file": str(real / "Calib.qca.txt")}},
+                     "detect": {"type": "rotoscope.detect_pose",
+                                "params": {"videos": str(folder), "cache_dir": str(tmp_path)}}},
+           "links": [["rig.rig", "detect.rig"]]}
+    g = graph_from_document(doc, ROOT)
+    with pytest.raises(EvaluationError, match=r"no camera for view\(s\) front .*cam01"):
+        g.evaluate("detect.report")

@@ -38,7 +38,9 @@ def test_template_runs_headless_on_the_shipped_demo(tmp_path, detection_cache):
     det, fit = g.outputs("detect")["report"], g.outputs("fit")["report"]
     assert det["detected_now"] == {f"cam0{i}": 0 for i in range(1, 5)}  # all cached now
     assert det["swaps"]["swaps_fixed"] > 0
-    assert set(det["sync"]["offsets"]) == {"cam01", "cam02", "cam03", "cam04"}
+    # the phones' offsets: cam03 runs 3 frames behind (the issue's leave-one-out error
+    # drops most with cam03 shifted +3); refined from the motion sync by the epipolar test
+    assert det["sync"]["offsets"] == {"cam01": 0, "cam02": 1, "cam03": 3, "cam04": 0}
     assert fit["fitted_m"]["LeftUpLeg"] == fit["fitted_m"]["RightUpLeg"]  # symmetric
     assert 0.3 < fit["fitted_m"]["LeftUpLeg"] < 0.5  # a real thigh, metres
     assert fit["bone_spread_pct"] < 10.0
