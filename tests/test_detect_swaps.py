@@ -126,3 +126,16 @@ def test_a_clean_detection_is_left_alone():
     clean = _detections(rig, _landmarks_3d())
     fixed, rep = resolve_swaps(clean, rig)
     assert rep["swaps_fixed"] == 0
+
+
+def test_a_detection_that_leaps_to_someone_else_is_flagged():
+    from nodes.rotoscope.detect_pose import detection_jumps
+
+    rig = _rig()
+    v = _detections(rig, _landmarks_3d()).views["cam0"]
+    pts = v.points.copy()
+    pts[12:15] += [300.0, 0.0]  # three frames on a person 300 px to the right
+    jumped = ViewDetections(v.name, v.source, v.size, v.fps, v.frames, pts, v.conf)
+    assert detection_jumps(jumped) == [12, 15]  # leaving the actor, and coming back
+    assert detection_jumps(v) == []
+    assert detection_jumps(jumped, offset=2) == [10, 13]  # reported in sync frames
