@@ -390,6 +390,7 @@ def test_list_params_as_tables():
     assert tables.set_cell(holds, 0, 0, "21") == {"21": 3, "35": 3}
     assert tables.table_of([], default=[1.0]).kind == "numbers"
     assert tables.table_of({"format": "x", "keyframes": []}) is None  # not tabular: JSON
+    assert tables.table_of({}) is None  # e.g. solve overrides: {frame: {joint: [x, y, z]}}
 
 
 def test_trace_footage_comes_from_the_views_the_trace_names(tmp_path):

@@ -30,7 +30,8 @@ def table_of(value: Any, default: Any = None) -> Table | None:
             names = ("x", "y", "z", "w")[:n] if n <= 4 else tuple(str(i) for i in range(n))
             return Table("lists", names, tuple(tuple(x) + (0.0,) * (n - len(x)) for x in v))
         return None
-    if isinstance(v, dict) and all(isinstance(x, Scalar) for x in v.values()):
+    if isinstance(v, dict) and v and all(isinstance(x, Scalar) for x in v.values()):
+        # (an empty object says nothing of its rows' shape: it stays JSON text)
         return Table("object", ("key", "value"), tuple((str(k), x) for k, x in v.items()))
     return None
 

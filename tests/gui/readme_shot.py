@@ -4,11 +4,10 @@ usage: python tests/gui/readme_shot.py [OUT.png]   (under X; docs/editor.png by 
 
 from __future__ import annotations
 
-import shutil
 import sys
 from pathlib import Path
 
-from common import drag, frames
+from common import frames
 
 from nodegraph.editor import app
 from nodegraph.editor.state import EditorState
@@ -21,9 +20,8 @@ def script(ed):
     s = ed.state
     yield from frames(ed, 3)
     ed.settle(3, timeout=600)
-    if shutil.which("xdotool"):  # pan the node editor (middle-drag) to the solve stage
-        px, py = ed.dpg.get_item_pos(ed.nodes.parent)
-        yield from drag(ed, (px + 446, py + 273), (px + 16, py + 63), steps=8, button=2)
+    ed.frame_all()  # the whole graph in view (a view change)
+    yield from frames(ed, 3)
     s.selection = ["solve"]
     keys = sorted(ed.panels['trace'].keys())
     s.frame = keys[len(keys) // 3] if keys else 0
