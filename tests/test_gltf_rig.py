@@ -117,3 +117,43 @@ def test_blender_imports_the_animated_character(rig, tmp_path) -> None:
     verts = np.array(got["verts"])
     assert np.abs(verts[1] - verts[0]).max() > 0.05  # Blender's mesh deforms with it
     assert {"skin", "cloth"} <= set(got["materials"])
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(180)
+def test_a_character_made_in_blender_round_trips(tmp_path) -> None:
+    """A character built and exported by Blender itself: its skin read, noiseless traces
+    solved on it, the motion written onto its file, and Blender's import of that file
+    puts every bone head where our FK does; the file gains no validator issue."""
+    from pathlib import Path
+
+    exe = _blender()
+    here = Path(__file__).parent
+    char = tmp_path / "character.glb"
+    run = subprocess.run([exe, "-b", "--factory-startup", "-noaudio", "--python-exit-code",
+                          "6", "--python", str(here / "blender_make_character.py"), "--",
+                          str(char)], capture_output=True, text=True, timeout=100,
+                         env=_blender_env())
+    assert run.returncode == 0 and char.exists(), run.stdout[-2000:] + run.stderr[-2000:]
+    sk, report = load_skeleton("gltf", str(char))
+    assert len(sk) == 14 and report["gltf"]["bones_along_y"] and sk.names[0] == "pelvis"
+    assert abs(sk.rest_positions[sk.index("head"), 1] - 1.5) < 1e-5  # Z-up became Y-up
+    truth = _motion(sk, K=5, seed=8)
+    poses = solve_keys(sk, noiseless_segments(sk, truth.root, truth.quats), aim="tip")
+    clip = Clip.from_quats(sk, FPS, np.array([p.root for p in poses]),
+                           np.array([p.quats for p in poses]))
+    out = _write(char, clip, tmp_path / "animated.glb")
+    codes = lambda r: sorted(m["code"] for m in r["issues"]["messages"])  # noqa: E731
+    assert codes(_validate(out)) == codes(_validate(char))
+    res = tmp_path / "blender.json"
+    run = subprocess.run([exe, "-b", "--factory-startup", "-noaudio", "--python-exit-code",
+                          "6", "--python", str(here / "blender_rig.py"), "--", str(res),
+                          str(int(FPS)), str(clip.n_frames), str(out)], capture_output=True,
+                         text=True, timeout=100, env=_blender_env())
+    assert run.returncode == 0 and res.exists(), run.stdout[-2000:] + run.stderr[-2000:]
+    got = json.loads(res.read_text())
+    heads = np.array([got["heads"][n] for n in sk.names]).transpose(1, 0, 2)
+    heads = np.stack([heads[..., 0], heads[..., 2], -heads[..., 1]], axis=-1)
+    assert np.abs(heads - truth.positions()).max() < 1e-4
+    verts = np.array(got["verts"])
+    assert np.abs(verts[1] - verts[0]).max() > 0.05 and "Skin" in got["materials"]
