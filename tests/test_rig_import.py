@@ -234,3 +234,35 @@ def test_a_calibration_with_impossible_numbers_is_refused_naming_the_camera(tmp_
     p.write_text(text)
     with pytest.raises(RigImportError, match=r"nan.qca.txt.*'cam02'"):
         read_rig(p)
+
+
+def test_triangulate_node_fits_the_calibration_to_the_footage_in_every_key() -> None:
+    import nodes
+    from nodegraph import Graph, Registry
+    from nodes.anim.rig import fit_rig
+
+    reg = Registry()
+    nodes.register(reg)
+    rig = read_rig(QCA)
+    sizes = {"cam01": (1080, 1920), "cam02": (1080, 1920), "cam03": (1088, 1920),
+             "cam04": (1088, 1920)}
+    fitted, _ = fit_rig(rig, sizes)
+    ends = np.array([[0.1, 1.4, 0.0], [0.15, 1.1, 0.05]])  # a forearm-like segment
+    keys = [{"frame": f, "segments": {c.name: {"LeftForeArm": c.project(ends + 0.01 * f)
+                                               .tolist()} for c in fitted.cameras}}
+            for f in range(3)]
+    trace = {"format": "rotograph.trace", "version": 1, "skeleton": "humanoid17",
+             "views": {n: {"source": "", "size": list(s)} for n, s in sizes.items()},
+             "keyframes": keys}
+    g = Graph(reg)
+    t = g.add_node("rotoscope.stick_trace", params={"trace": trace})
+    r = g.add_node("rotoscope.camera_rig", params={"method": "calibrated", "file": str(QCA)})
+    tri = g.add_node("rotoscope.triangulate")
+    g.connect(f"{t}.trace", f"{tri}.trace")
+    g.connect(f"{r}.rig", f"{tri}.rig")
+    g.evaluate()
+    segs = g.value(f"{tri}.segments")
+    for f in range(3):  # the 1080 px views seen through the fitted (-4 px) cameras: exact
+        assert np.abs(segs[f].segments["LeftForeArm"] - (ends + 0.01 * f)).max() < 1e-6
+        assert segs[f].reproj_px["LeftForeArm"] < 1e-4
+    assert len(g.value(f"{tri}.report")["image_fit"]) == 2

@@ -360,7 +360,8 @@ def _key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
 def _keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
     """Batched: every dirty key in one triangulation (grouped by link set when the links
     come from the trace itself)."""
-    trace, rig, sk = inputs["trace"], inputs["rig"], inputs["skeleton"]
+    trace, sk = inputs["trace"], inputs["skeleton"]
+    rig, _ = fitted_rig(ctx, inputs)  # names checked, calibration fitted to the footage
     groups: dict[tuple[str, ...], list[int]] = {}
     for k in keys:
         groups.setdefault(tuple(_links_for(trace[k], sk)), []).append(k)
