@@ -35,7 +35,7 @@ from pose_errors import link_errors  # noqa: E402
 from nodes.anim.rig import ideal_trace_key, two_view_rig  # noqa: E402
 from nodes.anim.trace import TraceKey  # noqa: E402
 from nodes.rotoscope.analytic_solve import solve_keys  # noqa: E402
-from nodes.rotoscope.constrained_solve import ConstrainedParams, constrained_solve  # noqa: E402
+from nodes.rotoscope.constrained_fit import ConstrainedParams, constrained_solve  # noqa: E402
 from nodes.rotoscope.joint_merge import merge_keys  # noqa: E402
 from nodes.rotoscope.triangulate import triangulate_keys  # noqa: E402
 

@@ -47,7 +47,7 @@ from nodes.anim.camera import Camera  # noqa: E402
 from nodes.anim.rig import CameraRig, two_view_rig  # noqa: E402
 from nodes.anim.trace import read_trace  # noqa: E402
 from nodes.rotoscope.analytic_solve import solve_keys  # noqa: E402
-from nodes.rotoscope.constrained_solve import ConstrainedParams, constrained_solve  # noqa: E402
+from nodes.rotoscope.constrained_fit import ConstrainedParams, constrained_solve  # noqa: E402
 from nodes.rotoscope.skeleton import load_skeleton  # noqa: E402
 from nodes.rotoscope.triangulate import dlt, triangulate_keys, undistort_pixels  # noqa: E402
 

@@ -44,7 +44,7 @@ from nodegraph.document import graph_from_document  # noqa: E402
 from nodes.anim.motion import forward_kinematics  # noqa: E402
 from nodes.anim.rig import fit_rig  # noqa: E402
 from nodes.anim.skeleton import humanoid17  # noqa: E402
-from nodes.rotoscope.constrained_solve import ConstrainedParams, constrained_solve  # noqa: E402
+from nodes.rotoscope.constrained_fit import ConstrainedParams, constrained_solve  # noqa: E402
 from nodes.rotoscope.detections import LIMB_INDEX, Detections, suggest_keys  # noqa: E402
 from nodes.rotoscope.fit_figure import fit_lengths, scaled_skeleton  # noqa: E402
 from nodes.rotoscope.keypoint_sync import epipolar_offsets, keypoint_offsets  # noqa: E402

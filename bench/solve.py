@@ -90,7 +90,7 @@ def solve_traces(sk, rig: CameraRig, keys: list[TraceKey], aim: str = "segment")
 def solve_constrained(sk, rig: CameraRig, keys: list[TraceKey]):
     """rotoscope.constrained_solve after rotoscope.solve: the skeleton-aware fit
     of the traced pixels (the same objective the least-squares baseline minimises)."""
-    from nodes.rotoscope.constrained_solve import ConstrainedParams, constrained_solve
+    from nodes.rotoscope.constrained_fit import ConstrainedParams, constrained_solve
 
     init = solve_keys(sk, triangulate_keys(rig, keys, sk.links), aim="tip")
     poses = constrained_solve(sk, rig, keys, init, ConstrainedParams()).poses

@@ -14,7 +14,7 @@ from nodegraph import Graph, Registry
 from nodes.anim.rig import two_view_rig
 from nodes.anim.skeleton import humanoid17
 from nodes.anim.trace import Trace, ViewInfo, trace_to_dict
-from nodes.rotoscope.constrained_solve import constrained_solve
+from nodes.rotoscope.constrained_fit import constrained_solve
 from nodes.rotoscope.joint_merge import merge_key
 
 SK = humanoid17()

@@ -15,7 +15,7 @@ from nodes.anim.skeleton import humanoid17
 from nodes.anim.trace import TraceKey
 from nodes.rotoscope.analytic_solve import solve_keys
 from nodes.rotoscope.bounding_volume_scale import place_root
-from nodes.rotoscope.constrained_solve import ConstrainedParams, constrained_solve
+from nodes.rotoscope.constrained_fit import ConstrainedParams, constrained_solve
 from nodes.rotoscope.joint_merge import merge_keys
 from nodes.rotoscope.triangulate import triangulate_keys
 
@@ -228,7 +228,7 @@ def test_figure_scale_of_a_bigger_actor() -> None:
     import dataclasses
 
     from nodes.anim.skeleton import Skeleton
-    from nodes.rotoscope.constrained_solve import estimate_scale
+    from nodes.rotoscope.constrained_fit import estimate_scale
 
     sk = humanoid17()
     big = Skeleton("big", tuple(dataclasses.replace(

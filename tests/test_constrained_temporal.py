@@ -10,7 +10,7 @@ from test_constrained_solve import analytic, direction_errors, load, noisy
 from nodes.anim.motion import forward_kinematics
 from nodes.anim.rig import ideal_trace_key, two_view_rig
 from nodes.anim.skeleton import humanoid17
-from nodes.rotoscope.constrained_solve import ConstrainedParams, constrained_solve
+from nodes.rotoscope.constrained_fit import ConstrainedParams, constrained_solve
 from nodes.rotoscope.joint_merge import merge_keys
 from nodes.rotoscope.temporal import interior_rotation_targets, interior_targets, movement
 

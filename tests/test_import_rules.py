@@ -141,7 +141,7 @@ def test_the_checks_see_the_tree():
     """The rules above read real imports (a parser that found nothing would pass them all)."""
     found = {(i.module, i.target) for p in _files("nodes") for i in _imports_of(p)}
     assert ("nodes.rotoscope.solve", "nodes.rotoscope.analytic_solve") in found
-    assert ("nodes.rotoscope.constrained_solve", "nodes.anim.rig") in found
+    assert ("nodes.rotoscope.constrained_fit", "nodes.anim.rig") in found
 
 
 def test_node_modules_declare_at_module_level():

@@ -15,7 +15,7 @@ from nodes.anim.motion import forward_kinematics
 from nodes.anim.rig import CameraRig, ideal_trace_key
 from nodes.anim.skeleton import humanoid17
 from nodes.rotoscope.analytic_solve import solve_keys
-from nodes.rotoscope.constrained_solve import ConstrainedParams, constrained_solve
+from nodes.rotoscope.constrained_fit import ConstrainedParams, constrained_solve
 from nodes.rotoscope.triangulate import triangulate_keys, triangulate_points
 
 PHONE_DIST = np.array([-0.047, 0.137, 0.0006, 0.0004, 0.0])  # like the demo's phones

@@ -1,0 +1,693 @@
+"""Skeleton-aware solve: fit the whole figure to the traced endpoints in every view.
+
+Per keyframe the unknowns are the root position and the rotation of every solvable
+joint; bone lengths are the skeleton's times the figure scale, so the figure stays
+connected and rigid. The cost is the reprojection error in pixels of every traced
+endpoint (and the root mark) in every view under a robust loss (Huber by default, so a
+mis-clicked endpoint cannot drag a whole limb). Hand-entered twists are held fixed and
+hand-set joints (editor overrides) are not moved.
+
+Why by hand rather than scipy.optimize.least_squares: that solves one keyframe per call
+(~10 ms each), far from the 1,000 keyframes/s interactive use needs. Here every keyframe
+is one row of a batch: Levenberg-Marquardt with the analytic Jacobian
+    dP/dω_a = ω_a × (P − x_a)   (world-frame rotation ω_a of joint a moves the points it carries)
+is built for all keyframes at once in numpy, and the small normal equations (~60 unknowns)
+are solved batched by LAPACK; a few iterations from the analytic start converge.
+
+A joint whose twist the traced points cannot show (all points it carries lie on its own
+axis) gets only its two swing axes; a hand-twisted link gets its two swing axes *with*
+the twist change a shortest-arc swing implies (d·Ω = −(r·a)/(1 + r·d)), so re-imposing
+the hand twist after a step stays consistent with the Jacobian.
+
+The node `rotoscope.constrained_solve` (constrained_solve.py) runs it on a graph's trace.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from nodes.anim.motion import HAND_SET, Pose
+from nodes.anim.rig import CameraRig, focal_pixel
+from nodes.anim.skeleton import Skeleton
+from nodes.anim.trace import TraceKey
+
+from .analytic_solve import FIXED, plan_for
+from .joint_merge import PointMap, point_map
+from .temporal import interior_rotation_targets, interior_targets, movement
+
+LOSSES = ("huber", "cauchy", "l2")
+REFERENCE_NOISE_PX = 3.0  # tracing noise at which `temporal` is the pull's full weight
+# The pull on a joint's angle counts as if it moved a point this far out (the same for
+# every joint, so short links, whose traced direction is least certain, are smoothed
+# more in angle than long ones: measured better on both walks than each link's length)
+ANGLE_LEVER_M = 0.2
+
+
+@dataclass(frozen=True)
+class ConstrainedParams:
+    loss: str = "huber"
+    loss_px: float = 5.0  # robust scale: endpoints further off than this count less
+    iterations: int = 3
+    # figure scale. Metric rigs: actor size / skeleton size (0: 1, the skeleton as it is;
+    # `estimate_scale` measures it). Orthogonal rigs: px per metre (0: estimated from the
+    # traced link lengths)
+    scale: float = 0.0
+    temporal: float = 0.0  # weight of the acceleration penalty (0: off), see temporal.py
+    temporal_px: float = 2.0  # robust scale of that penalty, pixel-equivalent
+    temporal_sweeps: int = 3
+
+
+@dataclass(frozen=True, eq=False)
+class ConstrainedResult:
+    poses: list[Pose]
+    rms_px_start: np.ndarray  # (K,) RMS reprojection error of the initial poses
+    rms_px: np.ndarray  # (K,) after the fit
+    link_rms_px: np.ndarray  # (K, L) per link (NaN where untraced)
+    scale: float
+    moved_mm: np.ndarray | None = None  # (K, 2) temporal: mean, max point movement, mm
+    noise_px: float = 0.0  # tracing noise per pixel coordinate the residuals imply
+
+    def report(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "keyframes": len(self.poses), "scale": self.scale, "noise_px": self.noise_px,
+            "rms_px_start_mean": _mean(self.rms_px_start), "rms_px_mean": _mean(self.rms_px),
+            "per_key": {p.frame: {"rms_px_start": float(self.rms_px_start[k]),
+                                  "rms_px": float(self.rms_px[k])}
+                        for k, p in enumerate(self.poses)}}
+        if self.moved_mm is not None:
+            for k, p in enumerate(self.poses):
+                out["per_key"][p.frame].update(moved_mm_mean=float(self.moved_mm[k, 0]),
+                                               moved_mm_max=float(self.moved_mm[k, 1]))
+            out["moved_mm_max"] = float(np.max(self.moved_mm[:, 1])) if len(self.poses) else 0.0
+        return out
+
+
+def _mean(a: np.ndarray) -> float | None:
+    a = a[np.isfinite(a)]
+    return float(a.mean()) if a.size else None
+
+
+# --- the per-skeleton model ------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class _Model:
+    skeleton: Skeleton
+    pm: PointMap
+    order: np.ndarray  # joints forward kinematics must visit, parents first
+    dof: np.ndarray  # (nd,) joints with rotation unknowns
+    dof_rigid: np.ndarray  # (nd,) True: no own link (3 axes always)
+    dof_three: np.ndarray  # (nd,) twist observable: 3 axes when the twist is free
+    axis: np.ndarray  # (nd, 3) rest link axis in the parent frame (0 for rigid joints)
+    carries: np.ndarray  # (P, nd) point moved by the dof joint
+    slot_point: np.ndarray  # (O,) point observed by each observation slot (2L + 1)
+    col_joint: np.ndarray  # (ncol,) dof joint of each rotation unknown
+    col_axis: np.ndarray  # (ncol,) which of its (up to) three axes
+    col_carries: np.ndarray  # (P, ncol) float: the point moves with that unknown
+    col_onehot: np.ndarray  # (nd, ncol) float
+
+
+@lru_cache(maxsize=32)
+def _model(skeleton: Skeleton) -> _Model:
+    pm = point_map(skeleton)
+    plan = plan_for(skeleton)
+    parents = skeleton.parents
+
+    def chain(j: int) -> list[int]:  # j and its ancestors
+        out = []
+        while j >= 0:
+            out.append(j)
+            j = int(parents[j])
+        return out
+
+    need: set[int] = set()
+    for p in range(pm.n_points):
+        for j in (pm.joint[p], pm.end_of[p], pm.frame[p]):
+            if j >= 0:
+                need.update(chain(int(j)))
+    order = np.array(sorted(need), np.int64)
+    carries_all = np.zeros((pm.n_points, len(skeleton)), bool)
+    for p in range(pm.n_points):
+        if pm.frame[p] >= 0:
+            carries_all[p, chain(int(pm.frame[p]))] = True
+    dof = [j for j in order if plan.joints[j].kind != FIXED and carries_all[:, j].any()]
+    tips = skeleton.tip_offsets
+    rigid, three, axis = [], [], []
+    for a in dof:
+        own = plan.joints[a].kind == "link"
+        rigid.append(not own)
+        r = tips[a] / np.linalg.norm(tips[a]) if own else np.zeros(3)
+        axis.append(r)
+        three.append(not own or _twist_observable(skeleton, pm, carries_all, dof, a, r))
+    slot = np.concatenate([np.stack([pm.start, pm.tip], axis=1).reshape(-1), [pm.root]])
+    # two swing axes per joint, a third where the twist is observable (or no own link)
+    col_joint = np.array([d for d, t in enumerate(three) for _ in range(3 if t else 2)],
+                         np.int64)
+    col_axis = np.array([c for t in three for c in range(3 if t else 2)], np.int64)
+    carries = carries_all[:, dof]
+    onehot = np.zeros((len(dof), len(col_joint)))
+    onehot[col_joint, np.arange(len(col_joint))] = 1.0
+    return _Model(skeleton, pm, order, np.array(dof, np.int64), np.array(rigid, bool),
+                  np.array(three, bool), np.array(axis).reshape(-1, 3), carries,
+                  slot.astype(np.int64), col_joint, col_axis,
+                  carries[:, col_joint].astype(float), onehot)
+
+
+def _twist_observable(sk: Skeleton, pm: PointMap, carries: np.ndarray, dof: list[int],
+                      a: int, r: np.ndarray) -> bool:
+    """Whether some point a's twist moves lies off a's axis, counting only points not
+    re-oriented by a descendant with a free rotation of its own (conservatively: any
+    descendant link whose twist may be hand-held passes a's twist on)."""
+    rest = sk.rest_positions
+    tips = rest + sk.tip_offsets
+    for p in np.flatnonzero(carries[:, a]):
+        f = int(pm.frame[p])
+        between = []
+        while f != a and f >= 0:
+            between.append(f)
+            f = int(sk.parents[f])
+        if any(j in dof and not sk.joints[j].twist_link for j in between):
+            continue
+        pos = tips[pm.end_of[p]] if pm.end_of[p] >= 0 else rest[pm.joint[p]]
+        v = pos - rest[a]
+        if np.linalg.norm(np.cross(v, r)) > 1e-6 * max(np.linalg.norm(v), 1e-9):
+            return True
+    return False
+
+
+# --- projection ------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class _Views:
+    ortho: bool
+    M: np.ndarray  # (V, 3, 4) pinhole K[R|t]; orthographic: rows 0-1 are A | b
+    px_per_m: np.ndarray  # (V,) focal length in px (pinhole) or px per metre (ortho)
+
+
+def _views(rig: CameraRig, px_per_m: float) -> _Views:
+    if rig.method == "orthogonal":
+        M = []
+        for cam in rig.cameras:
+            A = px_per_m * cam.R[:2]
+            b = focal_pixel(rig, cam) - cam.R[:2] @ rig.focal_point
+            M.append(np.vstack([np.hstack([A, b[:, None]]), [0, 0, 0, 1.0]]))
+        return _Views(True, np.array(M), np.full(len(rig.cameras), px_per_m))
+    return _Views(False, np.array([c.P for c in rig.cameras]),
+                  np.array([c.K[0, 0] for c in rig.cameras]))
+
+
+def _project(views: _Views, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(K, N, 3) -> pixels (K, V, N, 2), depth (K, V, N) (1 for orthographic views, 1
+    where behind the camera), in front (K, V, N)."""
+    M = views.M
+    h = np.matmul(P[:, None], M[None, :, :, :3].transpose(0, 1, 3, 2)) + M[None, :, None, :, 3]
+    if views.ortho:
+        ones = np.ones(h.shape[:3])
+        return h[..., :2], ones, ones.astype(bool)
+    z = h[..., 2]
+    front = z > 1e-9
+    zs = np.where(front, z, 1.0)
+    return h[..., :2] / zs[..., None], zs, front
+
+
+def _pixel_jacobian(views: _Views, u: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """d pixels / d P, (K, V, N, 2, 3), at the projections `u` of depth `depth`."""
+    M = views.M
+    if views.ortho:
+        return np.broadcast_to(M[None, :, None, :2, :3], u.shape + (3,))
+    return (M[None, :, None, :2, :3] - u[..., None] * M[None, :, None, 2:3, :3]) \
+        / depth[..., None, None]
+
+
+# --- small batched rotation maths (matrices: Rodrigues is cheaper than scipy per step) ----
+
+def _rodrigues(w: np.ndarray) -> np.ndarray:
+    """(..., 3) rotation vectors -> (..., 3, 3)."""
+    th = np.linalg.norm(w, axis=-1)[..., None, None]
+    k = _skew(w)
+    small = th < 1e-8
+    ths = np.where(small, 1.0, th)
+    a = np.where(small, 1.0 - th ** 2 / 6, np.sin(ths) / ths)
+    b = np.where(small, 0.5 - th ** 2 / 24, (1 - np.cos(ths)) / ths ** 2)
+    return np.eye(3) + a * k + b * (k @ k)
+
+
+def _skew(w: np.ndarray) -> np.ndarray:
+    z = np.zeros(w.shape[:-1])
+    x, y, c = w[..., 0], w[..., 1], w[..., 2]
+    return np.stack([np.stack([z, -c, y], -1), np.stack([c, z, -x], -1),
+                     np.stack([-y, x, z], -1)], -2)
+
+
+def _perpendicular_basis(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(..., 3) unit vectors -> two unit vectors completing an orthonormal frame."""
+    other = np.where(np.abs(u[..., :1]) < 0.9, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    b1 = np.cross(u, other)
+    b1 /= np.linalg.norm(b1, axis=-1, keepdims=True)
+    return b1, np.cross(u, b1)
+
+
+# --- state: local rotations (K, J, 3, 3) and root (K, 3) --------------------
+
+def _fk(model: _Model, Q: np.ndarray, root: np.ndarray, scale: float
+        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World joint rotations (K, J, 3, 3), joint positions (K, J, 3) and points (K, P, 3)."""
+    sk, pm = model.skeleton, model.pm
+    W = np.zeros_like(Q)
+    x = np.zeros(Q.shape[:2] + (3,))
+    offs = sk.offsets * scale
+    for j in model.order:
+        p = sk.parents[j]
+        if p < 0:
+            W[:, j], x[:, j] = Q[:, j], root
+        else:
+            W[:, j] = W[:, p] @ Q[:, j]
+            x[:, j] = x[:, p] + W[:, p] @ offs[j]
+    P = np.zeros((Q.shape[0], pm.n_points, 3))
+    jp = pm.end_of < 0
+    P[:, jp] = x[:, pm.joint[jp]]
+    if (~jp).any():
+        e = pm.end_of[~jp]
+        P[:, ~jp] = x[:, e] + np.einsum("kjab,jb->kja", W[:, e], sk.tip_offsets[e] * scale)
+    return W, x, P
+
+
+def _impose_twist(model: _Model, Q: np.ndarray, twist: np.ndarray) -> None:
+    """Set the hand-entered twist (K, nd) degrees (NaN: free) about each link's rest axis,
+    keeping its direction: Q = swing(r -> Q r) · T(θ), as the analytic solve builds it."""
+    ks, ds = np.nonzero(np.isfinite(twist))
+    if not len(ks):
+        return
+    from nodes.anim.rotations import shortest_arc
+
+    joints = model.dof[ds]
+    r = model.axis[ds]
+    d = np.einsum("nab,nb->na", Q[ks, joints], r)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    swing = Rotation.from_quat(shortest_arc(r, d))
+    t = Rotation.from_rotvec(np.deg2rad(twist[ks, ds])[:, None] * r)
+    Q[ks, joints] = (swing * t).as_matrix()
+
+
+def _bases(model: _Model, W: np.ndarray, twist: np.ndarray, frozen: np.ndarray
+           ) -> np.ndarray:
+    """(K, nd, 3, 3) world axes of each dof joint's unknowns (zero columns = not free)."""
+    sk = model.skeleton
+    K, nd = twist.shape
+    B = np.zeros((K, nd, 3, 3))
+    parents = sk.parents[model.dof]
+    Wp = np.where((parents >= 0)[None, :, None, None], W[:, np.maximum(parents, 0)], np.eye(3))
+    r_w = np.einsum("knab,nb->kna", Wp, model.axis)  # rest axis through the parent
+    u = np.einsum("knab,nb->kna", W[:, model.dof], model.axis)  # world link direction
+    b1, b2 = _perpendicular_basis(np.where(model.dof_rigid[None, :, None], [[0, 0, 1.0]], u))
+    held = np.isfinite(twist) & ~model.dof_rigid[None]
+    denom = 1.0 + np.einsum("kni,kni->kn", r_w, u)
+    ok = denom > 1e-6
+    for c, b in enumerate((b1, b2)):
+        coupling = np.where(held & ok, -np.einsum("kni,kni->kn", r_w, b) / np.where(ok, denom, 1),
+                            0.0)
+        B[..., c] = b + coupling[..., None] * u
+    B[..., 2] = u
+    three = (model.dof_three[None] & ~held) | model.dof_rigid[None]
+    B[model.dof_rigid[None].repeat(K, 0)] = np.eye(3)
+    B[..., 2] *= three[..., None]
+    B[frozen] = 0.0
+    return B
+
+
+def _gram(Dw: np.ndarray) -> np.ndarray:
+    """(K, V, P, 2, 3) -> (K, P, 3, 3): sum over views and rows of Dw^T Dw."""
+    return sum((Dw[..., a, :, None] * Dw[..., a, None, :]).sum(axis=1) for a in range(2))
+
+
+def _robust(e2: np.ndarray, loss: str, delta: float) -> tuple[np.ndarray, np.ndarray]:
+    """Squared residual lengths -> (cost, IRLS weight)."""
+    if loss == "l2" or delta <= 0:
+        return e2, np.ones_like(e2)
+    s = np.sqrt(e2)
+    if loss == "huber":
+        inside = s <= delta
+        return np.where(inside, e2, 2 * delta * s - delta ** 2), \
+            np.where(inside, 1.0, delta / np.maximum(s, 1e-300))
+    q = e2 / delta ** 2
+    return delta ** 2 * np.log1p(q), 1.0 / (1.0 + q)
+
+
+# --- observations ----------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class _Obs:
+    px: np.ndarray  # (K, V, O, 2) traced endpoints, slot 2l/2l+1 = link l start/tip, 2L = root
+    seen: np.ndarray  # (K, V, O)
+    twist: np.ndarray  # (K, nd) hand-entered twist of dof joints, degrees (NaN: none)
+    frozen: np.ndarray  # (K, nd) hand-set: do not move
+    conf: np.ndarray | None = None  # (K, V, O) a detected end's confidence (else 1): weight
+
+
+def _observations(model: _Model, rig: CameraRig, keys: Sequence[TraceKey],
+                  poses: Sequence[Pose]) -> _Obs:
+    links = model.pm.links
+    K, V, L = len(keys), len(rig.cameras), len(links)
+    px = np.zeros((K, V, 2 * L + 1, 2))
+    seen = np.zeros((K, V, 2 * L + 1), bool)
+    conf = np.ones((K, V, 2 * L + 1))
+    names = model.skeleton.names
+    dof_names = [names[j] for j in model.dof]
+    twist = np.full((K, len(model.dof)), np.nan)
+    frozen = np.zeros((K, len(model.dof)), bool)
+    for k, (key, pose) in enumerate(zip(keys, poses, strict=True)):
+        for v, view in enumerate(rig.names):
+            segs = key.segments.get(view, {})
+            for li, link in enumerate(links):
+                s = segs.get(link)
+                if s is not None:
+                    px[k, v, 2 * li: 2 * li + 2] = s
+                    seen[k, v, 2 * li: 2 * li + 2] = True
+                    c = (getattr(key, "confidence", None) or {}).get(view, {}).get(link)
+                    if c is not None:
+                        conf[k, v, 2 * li: 2 * li + 2] = c
+            r = key.root.get(view)
+            if r is not None:
+                px[k, v, 2 * L], seen[k, v, 2 * L] = r, True
+        for d, name in enumerate(dof_names):
+            if name in key.twist and not model.dof_rigid[d]:
+                twist[k, d] = key.twist[name]
+            frozen[k, d] = pose.provenance.get(name) == HAND_SET
+    px = _undistort(rig, px, seen)
+    return _Obs(px, seen, np.where(frozen, np.nan, twist), frozen,
+                None if (conf == 1).all() else conf)
+
+
+def _undistort(rig: CameraRig, px: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """Calibrated cameras with lens distortion: fit to undistorted pixels (the model is
+    a pinhole; `Camera.undistort` is the exact inverse of `Camera.project`'s distortion)."""
+    out = px
+    for v, cam in enumerate(rig.cameras):
+        if rig.method == "calibrated" and cam.distorted and seen[:, v].any():
+            out = px.copy() if out is px else out
+            out[:, v][seen[:, v]] = cam.undistort(px[:, v][seen[:, v]])
+    return out
+
+
+# --- Levenberg-Marquardt, batched over keyframes -----------------------------
+
+@dataclass
+class _State:
+    Q: np.ndarray  # (K, J, 3, 3)
+    root: np.ndarray  # (K, 3)
+
+    def copy(self) -> _State:
+        return _State(self.Q.copy(), self.root.copy())
+
+    def take(self, mask: np.ndarray, other: _State) -> None:
+        self.Q[mask], self.root[mask] = other.Q[mask], other.root[mask]
+
+
+@dataclass(frozen=True, eq=False)
+class _Prior:
+    """Temporal pull of local dof-joint rotations and the root towards their targets.
+
+    Residuals are pixel-equivalent: angle x `length` (per dof joint, metres: a lever) or
+    root offset, times `strength` (K,) pixels per metre; NaN targets (end keys) pull
+    nothing."""
+
+    rot: np.ndarray  # (K, nd, 3, 3) target local rotations
+    root: np.ndarray  # (K, 3) target root
+    strength: np.ndarray  # (K,)
+    length: np.ndarray  # (nd,)
+    delta: float
+
+
+class _Problem:
+    def __init__(self, model: _Model, views: _Views, obs: _Obs, params: ConstrainedParams,
+                 scale: float):
+        self.model, self.views, self.obs, self.params, self.scale = model, views, obs, params, scale
+        S = np.zeros((len(model.slot_point), model.pm.n_points))
+        S[np.arange(len(model.slot_point)), model.slot_point] = 1.0
+        self.scatter = S  # observation slot -> point
+
+    def evaluate(self, st: _State, prior: _Prior | None = None) -> dict[str, np.ndarray]:
+        W, x, P = _fk(self.model, st.Q, st.root, self.scale)
+        u, depth, front = _project(self.views, P)
+        slot = self.model.slot_point
+        e = u[:, :, slot] - self.obs.px
+        seen = self.obs.seen & front[:, :, slot]
+        e2 = np.where(seen, np.einsum("kvoa,kvoa->kvo", e, e), 0.0)
+        rho, w = _robust(e2, self.params.loss, self.params.loss_px)
+        if self.obs.conf is not None:  # detections count by their confidence
+            rho, w = rho * self.obs.conf, w * self.obs.conf
+        w = np.where(seen, w, 0.0)
+        cost = np.where(seen, rho, 0.0).sum(axis=(1, 2))
+        out = dict(W=W, x=x, P=P, u=u, depth=depth, e=e, e2=e2, w=w, seen=seen, cost=cost)
+        if prior is not None:
+            out.update(self._prior_terms(st, W, prior))
+            out["cost"] = cost + out.pop("prior_cost")
+        return out
+
+    def _prior_terms(self, st: _State, W: np.ndarray, prior: _Prior) -> dict[str, np.ndarray]:
+        model = self.model
+        K, nd = st.root.shape[0], len(model.dof)
+        valid = np.isfinite(prior.root[:, 0])
+        Qt = np.where(valid[:, None, None, None], prior.rot, np.eye(3))
+        rel = st.Q[:, model.dof] @ Qt.transpose(0, 1, 3, 2)  # parent-frame offset from target
+        rv = Rotation.from_matrix(rel.reshape(-1, 3, 3)).as_rotvec().reshape(K, nd, 3)
+        parents = model.skeleton.parents[model.dof]
+        Wp = np.where((parents >= 0)[None, :, None, None], W[:, np.maximum(parents, 0)],
+                      np.eye(3))
+        s = prior.strength[:, None] * prior.length[None] * self.scale  # px per radian
+        d2 = s ** 2 * np.einsum("kni,kni->kn", rv, rv)
+        rho, w = _robust(d2, "huber", prior.delta)
+        dr = np.where(valid[:, None], st.root - np.nan_to_num(prior.root), 0.0)
+        rd2 = prior.strength ** 2 * np.einsum("ki,ki->k", dr, dr)
+        rrho, rw = _robust(rd2, "huber", prior.delta)
+        cost = np.where(valid, rho.sum(axis=1) + rrho, 0.0)
+        return {"prior_cost": cost,
+                "prior_w": np.where(valid[:, None], w * s ** 2, 0.0),  # (K, nd)
+                "prior_rv": np.einsum("knab,knb->kna", Wp, rv),  # world rotation vector
+                "prior_root_w": np.where(valid, rw * prior.strength ** 2, 0.0),
+                "prior_root_d": dr}
+
+    def normal_equations(self, st: _State, ev: dict[str, np.ndarray]
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Gauss-Newton H (K, n, n), gradient g (K, n) and the column axes (K, ncol, 3).
+
+        Observations of one point in one view are first summed (weighted mean), so the
+        rows are 3 per point (its 3x3 information M_p), not 2 per endpoint and view."""
+        model = self.model
+        K, Np = st.root.shape[0], model.pm.n_points
+        w, e = ev["w"], ev["e"]
+        D = _pixel_jacobian(self.views, ev["u"], ev["depth"])
+        wsum = w @ self.scatter  # (K, V, P)
+        we = ((w[..., None] * e).transpose(0, 1, 3, 2) @ self.scatter).transpose(0, 1, 3, 2)
+        Dw = D * np.sqrt(wsum)[..., None, None]
+        M = _gram(Dw)
+        b = (D * we[..., None]).sum(axis=(1, 3))  # (K, P, 3)
+        B = _bases(model, ev["W"], self.obs.twist, self.obs.frozen)  # (K, nd, 3, 3)
+        axes = B.transpose(0, 1, 3, 2)[:, model.col_joint, model.col_axis]  # (K, ncol, 3)
+        # dP/dc = axis_c x (P - x_a) for the points joint a carries (module doc), written
+        # as skew(axis_c) @ P - axis_c x x_a so the big product is one batched matmul.
+        ncol, n = axes.shape[1], 3 + axes.shape[1]
+        # Jacobian transposed, (K, n, 3, P): the layout the matmul below produces, so no
+        # copy reorders it. Single precision for the big products: a step needs ~6 digits
+        # (the LM acceptance test runs in double) and it halves the time of the batch.
+        rot = (_skew(axes).astype(np.float32).reshape(K, 3 * ncol, 3)
+               @ ev["P"].astype(np.float32).transpose(0, 2, 1)).reshape(K, ncol, 3, Np)
+        pivot = np.cross(axes, ev["x"][:, model.dof[model.col_joint]]).astype(np.float32)
+        Jt = np.empty((K, n, 3, Np), np.float32)
+        Jt[:, :3] = np.eye(3)[:, :, None]
+        Jt[:, 3:] = (rot - pivot[..., None]) * model.col_carries.T[None, :, None, :]
+        T = np.einsum("kcip,kpij->kcjp", Jt, M.astype(np.float32), optimize=True)
+        Jf = Jt.reshape(K, n, 3 * Np)
+        H = (Jf @ T.reshape(K, n, 3 * Np).transpose(0, 2, 1)).astype(np.float64)
+        g = (Jf.astype(np.float64) @ b.transpose(0, 2, 1).reshape(K, 3 * Np, 1))[..., 0]
+        if "prior_w" in ev:
+            self._add_prior(ev, axes, H, g)
+        return H, g, axes
+
+    def _add_prior(self, ev: dict[str, np.ndarray], axes: np.ndarray, H: np.ndarray,
+                   g: np.ndarray) -> None:
+        """The rotation prior of joint a touches only a's own columns (a world-frame
+        unknown turns only a's local rotation), the root prior only the translation."""
+        cj = self.model.col_joint
+        w = ev["prior_w"][:, cj]  # (K, ncol)
+        same = (cj[:, None] == cj[None, :]).astype(float)
+        H[:, 3:, 3:] += np.einsum("kci,kdi->kcd", axes, axes) * same * w[:, :, None]
+        g[:, 3:] += w * np.einsum("kci,kci->kc", axes, ev["prior_rv"][:, cj])
+        H[:, :3, :3] += ev["prior_root_w"][:, None, None] * np.eye(3)
+        g[:, :3] += ev["prior_root_w"][:, None] * ev["prior_root_d"]
+
+    def step(self, st: _State, ev: dict[str, np.ndarray], axes: np.ndarray, H: np.ndarray,
+             g: np.ndarray, lam: np.ndarray) -> _State:
+        model = self.model
+        n = g.shape[1]
+        diag = np.einsum("kii->ki", H)
+        floor = 1e-9 * diag.mean(axis=1, keepdims=True) + 1e-12  # unobserved unknowns stay
+        A = H  # built afresh every iteration: damp it in place
+        A[:, np.arange(n), np.arange(n)] += lam[:, None] * diag + floor
+        delta = -np.linalg.solve(A, g[..., None])[..., 0]
+        new = st.copy()
+        new.root += delta[:, :3]
+        # world rotation vector per dof joint: the sum of its columns' axis * coefficient
+        omega = np.einsum("nc,kci->kni", model.col_onehot, delta[:, 3:, None] * axes)
+        parents = model.skeleton.parents[model.dof]
+        Wp = np.where((parents >= 0)[None, :, None, None], ev["W"][:, np.maximum(parents, 0)],
+                      np.eye(3))
+        local = np.einsum("knba,knb->kna", Wp, omega)  # parent-frame rotation vector
+        new.Q[:, model.dof] = _rodrigues(local) @ st.Q[:, model.dof]
+        _impose_twist(model, new.Q, self.obs.twist)
+        return new
+
+    def solve(self, st: _State, iterations: int, prior: _Prior | None = None) -> _State:
+        K = st.root.shape[0]
+        lam = np.full(K, 1e-3)
+        ev = self.evaluate(st, prior)
+        for _ in range(iterations):
+            H, g, axes = self.normal_equations(st, ev)
+            trial = self.step(st, ev, axes, H, g, lam)
+            tev = self.evaluate(trial, prior)
+            better = tev["cost"] <= ev["cost"] * (1 + 1e-12) + 1e-18
+            # accept per keyframe; a rejected keyframe retries with more damping
+            st.take(better, trial)
+            ev = {name: np.where(better.reshape((-1,) + (1,) * (arr.ndim - 1)), arr, ev[name])
+                  for name, arr in tev.items()}
+            lam = np.where(better, np.maximum(lam / 3, 1e-7), lam * 10)
+        return st
+
+
+# --- public API ------------------------------------------------------------
+
+def estimate_scale(rig: CameraRig, skeleton: Skeleton, keys: Sequence[TraceKey]) -> float:
+    """Median ratio of triangulated link lengths to the skeleton's (links >= 10 cm):
+    px per metre for an orthogonal rig, actor/skeleton size for a metric one."""
+    from .triangulate import triangulate_keys
+
+    lengths = np.linalg.norm(skeleton.tip_offsets, axis=1)
+    ratios = []
+    for seg in triangulate_keys(rig, list(keys), skeleton.links):
+        for name, s in seg.segments.items():
+            ref = lengths[skeleton.index(name)]
+            if ref >= 0.10:
+                ratios.append(np.linalg.norm(s[1] - s[0]) / ref)
+    if not ratios:
+        raise ValueError("no traced link of 10 cm or more to estimate the figure scale from")
+    return float(np.median(ratios))
+
+
+def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKey],
+                      init: Sequence[Pose], params: ConstrainedParams = ConstrainedParams()
+                      ) -> ConstrainedResult:
+    """Fit every keyframe (sorted by frame) starting from `init` (the analytic solve,
+    one pose per key, same frames). Returns the poses and per-key residuals."""
+    if params.loss not in LOSSES:
+        raise ValueError(f"unknown loss {params.loss!r}; use one of {LOSSES}")
+    by_frame = {p.frame: p for p in init}
+    keys = sorted(keys, key=lambda k: k.frame)
+    missing = [k.frame for k in keys if k.frame not in by_frame]
+    if missing:
+        raise ValueError(f"no initial pose for keyframes {missing}")
+    poses0 = [by_frame[k.frame] for k in keys]
+    ortho = rig.method == "orthogonal"
+    scale = params.scale if params.scale > 0 else \
+        (estimate_scale(rig, skeleton, keys) if ortho else 1.0)
+    model = _model(skeleton)
+    views = _views(rig, scale if ortho else 1.0)
+    fig_scale = 1.0 if ortho else scale
+    obs = _observations(model, rig, keys, poses0)
+    quats0 = np.array([p.quats for p in poses0]).reshape(-1, len(skeleton), 4)
+    root0 = np.array([p.root for p in poses0]).reshape(-1, 3)
+    Q0 = Rotation.from_quat(quats0.reshape(-1, 4)).as_matrix().reshape(quats0.shape[:2] + (3, 3))
+    if ortho:  # the analytic solve leaves pixel data at the rest root: start from the mark
+        root0 = _ortho_root_start(rig, obs, model, Q0, root0, views, fig_scale)
+    st = _State(Q0.copy(), root0.copy())
+    _impose_twist(model, st.Q, obs.twist)
+    prob = _Problem(model, views, obs, params, fig_scale)
+    start = prob.evaluate(_State(Q0, root0))
+    st = prob.solve(st, params.iterations)
+    moved = None
+    if params.temporal > 0 and len(keys) >= 3:
+        times = np.array([k.frame for k in keys], float)
+        before = prob.evaluate(st)["P"]
+        # the pull is worth as much as the traces are noisy (a MAP prior weighs by σ²):
+        # clean traces are left alone, `temporal` is the weight at 3 px
+        noise = _noise_px(prob.evaluate(st), 3 + len(model.col_joint))
+        strength = params.temporal * min(noise / REFERENCE_NOISE_PX, 3.0) \
+            * _px_per_m(views, st.root)
+        length = np.full(len(model.dof), ANGLE_LEVER_M)
+        for _ in range(params.temporal_sweeps):
+            prior = _Prior(interior_rotation_targets(st.Q[:, model.dof], times),
+                           interior_targets(st.root[:, None], times)[:, 0], strength, length,
+                           params.temporal_px)
+            st = prob.solve(st, 2, prior)
+        moved = movement(before, prob.evaluate(st)["P"]) * 1000.0 / fig_scale
+    end = prob.evaluate(st)
+    quats = Rotation.from_matrix(st.Q.reshape(-1, 3, 3)).as_quat().reshape(quats0.shape)
+    quats = _keep_sign(quats, quats0)
+    out = [Pose(skeleton, p.frame, st.root[k].copy(), quats[k], dict(p.provenance))
+           for k, p in enumerate(poses0)]
+    return ConstrainedResult(out, _rms(start), _rms(end), _link_rms(end, len(model.pm.links)),
+                             float(scale), moved, _noise_px(end, 3 + len(model.col_joint)))
+
+
+def _keep_sign(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Same hemisphere as the initial quaternions (q and -q are one rotation)."""
+    flip = (q * ref).sum(axis=-1, keepdims=True) < 0
+    return np.where(flip, -q, q)
+
+
+def _px_per_m(views: _Views, root: np.ndarray) -> np.ndarray:
+    """(K,) pixels per metre at the figure, averaged over views: turns 3D distances into
+    the pixel units of the reprojection cost."""
+    if views.ortho:
+        return np.full(len(root), views.px_per_m.mean())
+    depth = np.einsum("vj,kj->kv", views.M[:, 2, :3], root) + views.M[None, :, 2, 3]
+    f = views.px_per_m[None]
+    return np.mean(f / np.maximum(depth, 1e-6), axis=1)
+
+
+def _ortho_root_start(rig: CameraRig, obs: _Obs, model: _Model, Q: np.ndarray,
+                      root: np.ndarray, views: _Views, scale: float) -> np.ndarray:
+    """Root placement for orthographic views is linear: one least-squares step."""
+    prob = _Problem(model, views, obs, ConstrainedParams(loss="l2"), scale)
+    st = _State(Q.copy(), root.copy())
+    ev = prob.evaluate(st)
+    D = _pixel_jacobian(views, ev["u"], ev["depth"])[:, :, model.slot_point]
+    M = np.einsum("kvo,kvoai,kvoaj->kij", ev["seen"].astype(float), D, D)
+    b = np.einsum("kvoai,kvoa->ki", D,
+                  np.where(ev["seen"][..., None], ev["e"], 0.0))
+    ok = np.linalg.matrix_rank(M) == 3
+    new = root.copy()
+    new[ok] -= np.linalg.solve(M[ok], b[ok][..., None])[..., 0]
+    return new
+
+
+def _noise_px(ev: dict[str, np.ndarray], unknowns: int) -> float:
+    """Tracing noise per pixel coordinate estimated from the fitted residuals (median
+    over keyframes, corrected for the unknowns the fit absorbed)."""
+    coords = 2 * ev["seen"].sum(axis=(1, 2))
+    ok = coords > unknowns
+    if not ok.any():
+        return 0.0
+    per_key = np.sqrt(ev["e2"].sum(axis=(1, 2))[ok] / (coords[ok] - unknowns))
+    return float(np.median(per_key))
+
+
+def _rms(ev: dict[str, np.ndarray]) -> np.ndarray:
+    n = ev["seen"].sum(axis=(1, 2))
+    return np.sqrt(ev["e2"].sum(axis=(1, 2)) / np.maximum(n, 1))
+
+
+def _link_rms(ev: dict[str, np.ndarray], L: int) -> np.ndarray:
+    e2 = ev["e2"][:, :, :2 * L].reshape(ev["e2"].shape[0], -1, L, 2)
+    n = ev["seen"][:, :, :2 * L].reshape(e2.shape).sum(axis=(1, 3))
+    with np.errstate(invalid="ignore"):
+        return np.where(n > 0, np.sqrt(e2.sum(axis=(1, 3)) / np.maximum(n, 1)), np.nan)
+
+
+def params_from(values: Mapping[str, Any]) -> ConstrainedParams:
+    fields = ConstrainedParams.__dataclass_fields__
+    return ConstrainedParams(**{k: v for k, v in values.items() if k in fields})
