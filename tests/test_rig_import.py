@@ -266,3 +266,11 @@ def test_triangulate_node_fits_the_calibration_to_the_footage_in_every_key() -> 
         assert np.abs(segs[f].segments["LeftForeArm"] - (ends + 0.01 * f)).max() < 1e-6
         assert segs[f].reproj_px["LeftForeArm"] < 1e-4
     assert len(g.value(f"{tri}.report")["image_fit"]) == 2
+
+
+def test_changing_image_fit_changes_the_rig_hash() -> None:
+    from nodes.anim.rig import CameraRig
+
+    rig = read_rig(QCA)
+    other = CameraRig(rig.method, rig.cameras, rig.focal_point, "origin", rig.imported)
+    assert rig.content_key() != other.content_key()

@@ -63,8 +63,9 @@ class CameraRig:
         return self.method != "orthogonal"
 
     def content_key(self) -> bytes:
+        # image_fit changes what the cameras see of other-sized footage: part of the key
         return repr((self.method, [c.to_dict() for c in self.cameras],
-                     self.focal_point.tolist())).encode()
+                     self.focal_point.tolist(), self.image_fit)).encode()
 
 
 def two_view_rig(method: str = "perspective", distance: float = 4.0, fov_deg: float = 50.0,
