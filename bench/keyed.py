@@ -61,6 +61,10 @@ def repeated_trace(n: int, folder: Path) -> Path:
     """The walk's keyframes repeated (frames shifted by the walk's span) to n keys."""
     d = json.loads(WALK.read_text())
     base = d["keyframes"]
+    for k in base:  # hundredths of a pixel, as a tracing tool would write them
+        k["segments"] = {v: {n: np.round(np.asarray(s, float), 2).tolist() for n, s in ls.items()}
+                         for v, ls in k["segments"].items()}
+        k["root"] = {v: np.round(np.asarray(r, float), 2).tolist() for v, r in k["root"].items()}
     span = max(k["frame"] for k in base) + 1
     keys = [dict(k, frame=k["frame"] + r * span)
             for r in range(-(-n // len(base))) for k in base][:n]

@@ -133,6 +133,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--clip-child", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--folder", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--memory", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--memory-max", type=int, default=10**9,
+                    help="tracemalloc runs only up to this many keyframes (they double the time)")
     args = ap.parse_args(argv)
     if args.clip_child:
         print(json.dumps(clip_child(args.clip_child, args.folder, args.memory)))
@@ -158,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
         clip: dict[int, dict] = {}
         for k in keys:
             runs = []
-            for memory in (False, True):
+            for memory in (False, True) if k <= args.memory_max else (False,):
                 proc = subprocess.run([sys.executable, __file__, "--clip-child", str(k),
                                        "--folder", str(folder)] + ["--memory"] * memory,
                                       capture_output=True, text=True, check=False)
@@ -166,27 +168,35 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"{k} keyframes: failed\n{proc.stderr[-2000:]}")
                     break
                 runs.append(json.loads(proc.stdout.strip().splitlines()[-1]))
-            if len(runs) < 2:
+            if not runs or (len(runs) < 2 and k <= args.memory_max):
                 break
-            c = clip[k] = dict(runs[0], peak_mb=runs[1]["peak_mb"])
+            c = clip[k] = dict(runs[0], peak_mb=runs[-1]["peak_mb"] if k <= args.memory_max
+                               else None)
             for name in ("seconds", "peak_mb", "rss_peak_mb"):
                 res[f"solve_chain_{name}_{k}"] = c[name]
             nodes_s = ", ".join(f"{n} {c[f'{n}_s']:.2f}" for n in
                                 ("trace", "tri", "solve", "interp", "bvh"))
             print(f"{k:7d} keyframes: {c['seconds']:.1f} s ({nodes_s}), peak allocated "
-                  f"{c['peak_mb']:.0f} MB (tracemalloc), process peak RSS "
+                  + (f"{c['peak_mb']:.0f} MB" if c["peak_mb"] is not None else "(not run)")
+                  + " (tracemalloc), process peak RSS "
                   f"{c['rss_peak_mb']:.0f} MB of which {c['base_mb']:.0f} MB imports (trace "
                   f"file {c['trace_mb']:.0f} MB, BVH {c['bvh_mb']:.0f} MB)"
                   + (f" errors {c['errors']}" if c.get("errors") else ""), flush=True)
         if len(clip) >= 2:
             ks = sorted(clip)
             res["solve_chain_exponent"] = exponent(ks, [clip[k]["seconds"] for k in ks])
-            res["memory_exponent"] = exponent(ks, [clip[k]["peak_mb"] for k in ks])
+            mk = [k for k in ks if clip[k]["peak_mb"] is not None]
+            if len(mk) >= 2:
+                res["memory_exponent"] = exponent(mk, [clip[k]["peak_mb"] for k in mk])
+            rk = [k for k in ks if clip[k]["rss_peak_mb"] > clip[k]["base_mb"] + 1]
+            if len(rk) >= 2:  # resident growth over the imports, where it shows at all
+                res["rss_exponent"] = exponent(rk, [clip[k]["rss_peak_mb"] - clip[k]["base_mb"]
+                                                    for k in rk])
     res["loadavg_end"] = os.getloadavg()[0]
     print("targets: check <= 3 s at 20,000 nodes; every exponent <= 1.1; load "
           f"{res['loadavg_start']:.2f} -> {res['loadavg_end']:.2f}")
     for name in ("check_exponent", "load_exponent", "save_exponent", "evaluate_exponent",
-                 "solve_chain_exponent", "memory_exponent"):
+                 "solve_chain_exponent", "memory_exponent", "rss_exponent"):
         if name in res:
             print(f"{name:22s} {res[name]:.2f}")
     if args.json:

@@ -7,10 +7,12 @@ recompute there. Keyed nodes (LOCAL / window) keep one cache entry per key."""
 from __future__ import annotations
 
 import contextlib
+import gc
 import hashlib
+import threading
 import time
 import traceback
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -163,7 +165,7 @@ class Evaluator:
             order = self.g.topological()
         total = len(order)
         lock = run_lock(self.g.out_dir) if self._writers(order) else contextlib.nullcontext()
-        with lock:
+        with lock, fewer_collections():
             for i, nid in enumerate(order):
                 if cancel is not None and cancel.cancelled:
                     raise Cancelled(f"cancelled before {nid}")
@@ -497,6 +499,34 @@ def _key_signatures(keys: list[int], kvs: list[Keyed], radius: int) -> dict[int,
     n = len(keys)
     return {k: b"".join(items[max(0, i - radius): min(n, i + radius + 1)])
             for i, k in enumerate(keys)}
+
+
+_GC_LOCK = threading.Lock()
+_GC_STATE = {"depth": 0, "saved": (700, 10, 10)}
+GC_YOUNG_THRESHOLD = 50_000  # allocations between young collections while evaluating
+
+
+@contextlib.contextmanager
+def fewer_collections() -> Iterator[None]:
+    """Evaluations allocate many objects that live on (every keyframe's values). CPython's
+    cyclic collector, run every 700 allocations by default, then keeps re-scanning the
+    growing heap: ~40% of reading a 10,000-key trace. While evaluating, collect young
+    objects far less often (reference counting still frees everything acyclic at once;
+    cycles wait a little longer). Nested and threaded evaluations share one setting."""
+    with _GC_LOCK:
+        if _GC_STATE["depth"] == 0:
+            _GC_STATE["saved"] = gc.get_threshold()
+            t0, *rest = _GC_STATE["saved"]
+            if t0:  # 0: the collector is off; leave it so
+                gc.set_threshold(max(t0, GC_YOUNG_THRESHOLD), *rest)
+        _GC_STATE["depth"] += 1
+    try:
+        yield
+    finally:
+        with _GC_LOCK:
+            _GC_STATE["depth"] -= 1
+            if _GC_STATE["depth"] == 0:
+                gc.set_threshold(*_GC_STATE["saved"])
 
 
 class _Upstream(Exception):

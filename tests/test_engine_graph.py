@@ -431,3 +431,22 @@ def test_writes_files_declared_by_params(engine_registry, tmp_path):
     g.out_dir = tmp_path / "c"
     assert g.evaluate("m.files") == [str(tmp_path / "c" / "p.png")]
     assert CALLS["m"] == 3
+
+
+def test_collector_quieter_while_evaluating(engine_registry):
+    import gc
+
+    from nodegraph.evaluate import GC_YOUNG_THRESHOLD
+
+    before = gc.get_threshold()
+    seen = []
+    g = keyed_graph(engine_registry, 5)
+    g.evaluate("k1.out", progress=lambda n, d, t, m: n and seen.append(gc.get_threshold()[0]))
+    assert seen and min(seen) >= GC_YOUNG_THRESHOLD  # every report from inside a node
+    assert gc.get_threshold() == before
+    g.set_param("k1", "factor", -1.0)
+    with pytest.raises(Cancelled):
+        token = CancelToken()
+        token.cancel()
+        g.evaluate("k1.out", cancel=token)
+    assert gc.get_threshold() == before  # restored when an evaluation stops early too
