@@ -188,7 +188,7 @@ def test_preview_over_real_footage_fits_the_calibration_and_draws_through_the_le
     size = source_size(SimpleNamespace(warn=warned.append), scene, "cam01")
     assert size == (1080, 1920) and "1088x1920" in warned[0]
     cam = scene.rig.camera("cam01")
-    assert np.isclose(cam.K[0, 2], rig.camera("cam01").K[0, 2] - 4.0)
+    assert np.isclose(cam.K[0, 2], rig.camera("cam01").K[0, 2])  # origin: cropped at right
     img = scene.render(PreviewOptions(view="source", size=size, source_view="cam01", grid=0), 2)
     assert img.shape == (1920, 1080, 3)
     uv = cam.project(scene.joints[2])  # through the lens

@@ -272,5 +272,5 @@ def test_changing_image_fit_changes_the_rig_hash() -> None:
     from nodes.anim.rig import CameraRig
 
     rig = read_rig(QCA)
-    other = CameraRig(rig.method, rig.cameras, rig.focal_point, "origin", rig.imported)
+    other = CameraRig(rig.method, rig.cameras, rig.focal_point, "centre", rig.imported)
     assert rig.content_key() != other.content_key()

@@ -146,10 +146,10 @@ class Camera:
 #   so the principal point moves by half the difference; origin: cropped at the right and
 #   bottom only (principal point kept); scale: the footage is the whole calibrated image
 #   resampled (K scaled per axis); error: refuse.
-SIZE_FITS = ("centre", "origin", "scale", "error")
+SIZE_FITS = ("centre", "origin", "scale", "error")  # default origin: see docs/calibration.md
 
 
-def fit_camera(cam: Camera, size: tuple[int, int], how: str = "centre") -> tuple[Camera, str]:
+def fit_camera(cam: Camera, size: tuple[int, int], how: str = "origin") -> tuple[Camera, str]:
     """The camera as it sees footage of `size` (w, h) px; returns it and what was done
     ('' when the sizes agree). See `SIZE_FITS`."""
     w, h = int(size[0]), int(size[1])

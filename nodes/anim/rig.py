@@ -35,7 +35,7 @@ class CameraRig:
     method: str
     cameras: tuple[Camera, ...]
     focal_point: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    image_fit: str = "centre"
+    image_fit: str = "origin"
     imported: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -97,7 +97,7 @@ def rig_from_dict(d: dict[str, Any]) -> CameraRig:
         raise ValueError(f"a rig needs at least two cameras, the file has {len(cams)}")
     return CameraRig(d.get("method", "calibrated"), cams,
                      np.asarray(d.get("focal_point", [0.0, 0.0, 0.0]), float),
-                     str(d.get("image_fit", "centre")), dict(d.get("import") or {}))
+                     str(d.get("image_fit", "origin")), dict(d.get("import") or {}))
 
 
 def _camera_from_dict(c: dict[str, Any]) -> Camera:

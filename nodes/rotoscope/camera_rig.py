@@ -29,7 +29,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         cams = _renamed(rig.cameras, params.get("rename") or {})
         try:
             rig = CameraRig("calibrated", cams, rig.focal_point,
-                            params.get("image_fit", "centre"), rig.imported)
+                            params.get("image_fit", "origin"), rig.imported)
         except ValueError as exc:
             raise NodeError(f"{params['file']}: {exc}") from None
         return {"rig": rig, "report": rig_report(rig)}
@@ -95,7 +95,7 @@ CAMERA_RIG = NodeType(
         Param("rename", "json", {}, widget="multiline",
               doc="calibrated: {camera name in the file: view name}, so the cameras "
                   "match the footage's views (e.g. {\"cam_01\": \"cam01\"})"),
-        Param("image_fit", "choice", "centre", choices=SIZE_FITS,
+        Param("image_fit", "choice", "origin", choices=SIZE_FITS,
               doc="calibrated: footage of another size than the calibration: centre = "
                   "cropped equally each side (principal point shifts), origin = cropped "
                   "right/bottom, scale = resampled, error = refuse"),
