@@ -230,6 +230,11 @@ class Outputs:
         path = Path(path)
         if path in self._temps:
             raise NodeError(f"{self.node_id} writes {path} twice")
+        other = _claim_in_run(path, self.node_id)
+        if other is not None:
+            raise NodeError(f"{path.name} is also written by node {other!r} in this run: give "
+                            "each writer its own file name (one would silently replace the "
+                            "other)")
         guard_overwrite([path], self.overwrite, self.recognise)
         tmp = temp_beside(path)
         self._temps[path] = tmp
@@ -321,6 +326,18 @@ def write_files(files: Mapping[Path, bytes | str], node_id: str, overwrite: bool
 _held: dict[Path, int] = {}
 _held_guard = threading.Lock()
 _cleaned: set[Path] = set()
+_claims: dict[Path, dict[Path, str]] = {}  # per held folder: file -> the node writing it
+
+
+def _claim_in_run(path: Path, node_id: str) -> str | None:
+    """The other node that already wrote `path` during this run (None: free, or no run
+    holds a folder above it)."""
+    with _held_guard:
+        for root, claims in _claims.items():
+            if root == path.parent or root in path.parents:
+                owner = claims.setdefault(path, node_id)
+                return None if owner == node_id else owner
+    return None
 
 
 def _try_lock(path: Path) -> Any:
@@ -358,12 +375,15 @@ def run_lock(out_dir: str | os.PathLike) -> Iterator[Path]:
             with _held_guard:
                 _held[root] -= 1
         return
+    with _held_guard:
+        _claims[root] = {}
     try:
         root.mkdir(parents=True, exist_ok=True)
         fh = _try_lock(root / LOCK)
     except BlockingIOError:
         with _held_guard:
             del _held[root]
+            _claims.pop(root, None)
         holder = ""
         with contextlib.suppress(OSError):
             holder = (root / LOCK).read_text(encoding="utf-8", errors="replace")[:200].strip()
@@ -373,11 +393,13 @@ def run_lock(out_dir: str | os.PathLike) -> Iterator[Path]:
     except OSError as exc:
         with _held_guard:
             del _held[root]
+            _claims.pop(root, None)
         raise NodeGraphError(f"cannot read or write the output folder {root}: "
                              f"{exc.strerror or exc}") from None
     except BaseException:
         with _held_guard:
             del _held[root]
+            _claims.pop(root, None)
         raise
     try:
         if root not in _cleaned:
@@ -387,6 +409,7 @@ def run_lock(out_dir: str | os.PathLike) -> Iterator[Path]:
     finally:
         with _held_guard:
             del _held[root]
+            _claims.pop(root, None)
         if fh is not None:
             with contextlib.suppress(OSError):
                 fh.truncate(0)  # the holder line is for a refused run to quote; empty at rest

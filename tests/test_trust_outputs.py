@@ -308,3 +308,16 @@ def test_a_graph_save_removes_the_temp_files_of_a_killed_save(tmp_path):
         os.umask(old)
     assert not orphan.exists()
     assert stat.S_IMODE((tmp_path / "g.graph.json").stat().st_mode) == 0o640
+
+
+def test_two_nodes_writing_one_file_in_a_run_is_an_error_not_a_silent_replace(tmp_path):
+    g = Graph.load(WALK)
+    g.out_dir = tmp_path / "out"
+    for nid in ("gltf", "preview"):
+        g.remove_node(nid)
+    g.add_node("output.export_bvh", id="bvh_m", params={"filename": "walk_cycle.bvh",
+                                                        "unit": "m"})
+    g.connect("hip_sway.clip", "bvh_m.clip")
+    g.evaluate(raise_errors=False)
+    failed = [n for n in ("bvh", "bvh_m") if n in g.errors]
+    assert len(failed) == 1 and "also written by node" in g.errors[failed[0]].message
