@@ -44,7 +44,7 @@ def _trace(drop: dict[int, list[str]] | None = None, drop_view: dict[int, str] |
 def _graph(trace: dict) -> dict:
     node = lambda t, **p: {"type": t, "params": p}  # noqa: E731
     return {"format": "rotograph.graph", "version": 1, "nodes": {
-        "trace": node("rotoscope.stick_trace", json=trace),
+        "trace": node("rotoscope.stick_trace", trace=trace),
         "figure": node("rotoscope.skeleton"),
         "cameras": node("rotoscope.camera_rig", method="perspective", distance=4.0, fov=50.0,
                         width=640, height=360, focal_point=[0.0, 0.85, 0.0]),
@@ -116,3 +116,26 @@ def test_all_rest_output_is_an_error() -> None:
     part, lines, all_rest = pose_gaps(sk, poses, 3)
     assert all_rest and set(part["left_at_rest"][0]) == set(sk.links)
     assert issubclass(NodeError, Exception)
+
+
+def test_single_view_trace_sharing_no_link_is_an_error() -> None:
+    """The walk cycle's single-view solve fed a trace whose links the figure lacks."""
+    from pathlib import Path
+
+    from nodegraph import Graph
+
+    graph = Path(__file__).resolve().parents[1] / "graphs" / "walk_cycle.graph.json"
+    g = Graph.load(graph)
+    trace = json.loads((graph.parent / g.nodes["trace"].params["file"]).read_text())
+    for key in trace["keyframes"]:
+        key["segments"] = {v: {"bone_" + n: s for n, s in segs.items()}
+                           for v, segs in key["segments"].items()}
+        key["twist"] = {}
+    g.set_param("trace", "file", "")
+    g.set_param("trace", "trace", trace)
+    g.evaluate("solve2d.poses", raise_errors=False)
+    assert "no traced links" in g.errors["solve2d"].message  # nothing to scale the figure by
+    g.set_param("solve2d", "metres_per_pixel", 0.004)  # a scale given: it solves nothing
+    g.evaluate("solve2d.report", raise_errors=False)
+    msg = g.errors["solve2d"].message
+    assert "no link of skeleton 'humanoid17' was solved" in msg and "bone_Hips" in msg

@@ -298,6 +298,14 @@ def _finish(ctx: Any, outs: dict, inputs: dict, params: dict) -> dict:
         gone = [n for n in pose.skeleton.links if n not in tkey.segments.get(view, {})]
         if gone:
             missing[k] = gone
+    links = next(iter(poses.values())).skeleton.links if poses else []
+    if poses and links and all(len(missing.get(k, ())) == len(links) for k in poses):
+        from nodegraph import NodeError
+
+        from .solve_warnings import all_rest_message
+
+        seen = [{n for v in trace[k].segments.values() for n in v} for k in poses]
+        raise NodeError(all_rest_message(next(iter(poses.values())).skeleton, seen))
     if missing:
         ctx.warn(f"{len(missing)} keyframe(s) miss links (left at rest): "
                  + "; ".join(f"{k}: {', '.join(v)}" for k, v in list(missing.items())[:5]))

@@ -65,7 +65,8 @@ def pose_gaps(skeleton: Skeleton, poses: Mapping[int, Any], window: int
 
 
 def all_rest_message(skeleton: Skeleton, segs: Sequence[Any]) -> str:
-    seen = sorted({n for s in segs for n in getattr(s, "segments", {})})
+    """Why nothing was solved; segs: Segments3D (or anything with `segments` by link)."""
+    seen = sorted({n for s in segs for n in getattr(s, "segments", s)})
     return (f"no link of skeleton {skeleton.name!r} was solved at any keyframe: the output "
             f"would be the rest pose throughout. Segments name {_names(seen) or 'nothing'}; "
             f"the skeleton's links are {_names(list(skeleton.links))}")
