@@ -446,3 +446,67 @@ def test_detections_accepted_per_link_and_above_a_threshold():
     assert set(inverse.args[0]) == {0, 12}  # the undo holds just the two keys it replaced
     back, _ = inverse.apply(new)
     assert trace_from_dict(back) == t
+
+
+def test_outputs_idle_while_editing_and_export_writes_beside_the_graph(tmp_path, monkeypatch):
+    """While editing, output nodes (writers) do not run; Export runs them into
+    out/<graph name>/ beside the graph file, never into the current folder; the output
+    folder can be changed."""
+    from nodegraph import NodeType, Output, Param
+
+    def _write(ctx, inputs, params):
+        with ctx.outputs(True) as out:
+            out.put(out.path(params["filename"], ".txt", (".txt",)), f"{inputs['x']}\n")
+        return {"files": out.files}
+
+    reg = editor_nodes.registry()
+    from nodegraph import Input
+
+    reg.add(NodeType("test.writer", "output", "Writes its input to a text file.",
+                     inputs=(Input("x", "float"),), outputs=(Output("files", "files"),),
+                     params=(Param("filename", "str", "x.txt"),), compute=_write))
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    g = Graph(reg)
+    g.add_node("test.value", "value")
+    g.add_node("test.writer", "writer")
+    g.connect("value.x", "writer.x")
+    g.save(tmp_path / "shots" / "take1.graph.json")
+    st = EditorState(Graph.load(tmp_path / "shots" / "take1.graph.json", reg), background=False)
+    assert st.writers() == ["writer"]
+    st.evaluate()
+    assert st.graph.status("value") == "cached" and st.node_view("writer").status == "idle"
+    st.set_param("value", "value", 3.0)
+    st.pump()
+    assert st.graph.stats.get("writer", {}).get("evals", 0) == 0  # idle while editing
+    folder = tmp_path / "shots" / "out" / "take1"
+    assert st.output_folder() == folder
+    st.export()
+    assert (folder / "x.txt").read_text() == "3.0\n" and "exported to" in st.status.text
+    assert list(cwd.iterdir()) == []  # nothing in the current folder, ever
+    st.set_output_folder(tmp_path / "elsewhere")
+    st.export()
+    assert (tmp_path / "elsewhere" / "x.txt").exists()
+    st.auto_export = True
+    st.set_param("value", "value", 4.0)
+    st.pump()
+    assert (tmp_path / "elsewhere" / "x.txt").read_text() == "4.0\n"  # auto-export
+    st.close()
+
+
+def test_layout_is_remembered_in_the_users_config_folder(tmp_path):
+    from nodegraph.editor import layout
+
+    lay = layout.load_layout()
+    assert lay == layout.Layout()  # nothing saved yet: the default, canvas the largest
+    sz = lay.sizes(1600, 900)
+    assert sz["nodes"][0] * sz["nodes"][1] > max(sz[k][0] * sz[k][1]
+                                                 for k in ("inspector", "left", "right"))
+    lay.top, lay.maximised = 0.3, True
+    layout.save_layout(lay.clamp())
+    assert layout.layout_file() == tmp_path / "config" / "rotograph" / "layout.json"
+    assert layout.load_layout() == lay
+    assert layout.Layout(top=0.3, maximised=True).sizes(1600, 900)["nodes"][1] == 0
+    layout.layout_file().write_text("{nope")
+    assert layout.load_layout() == layout.Layout()  # a broken file: the default, no error
