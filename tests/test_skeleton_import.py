@@ -95,7 +95,8 @@ def test_blender_z_up_metres_is_detected_and_turned_upright(tmp_path) -> None:
     assert report["up"] == {"file_axis": "Z", "detected": True, "converted_to": "Y-up, facing +Z"}
     assert report["unit"]["name"] == "m" and report["unit"]["detected"]
     assert np.abs(sk.offsets - sk0.offsets).max() < 1e-8  # upright, same figure
-    assert abs(sk.height() - 1.527) < 0.01 and len(sk.links) == 43
+    assert abs(sk.height() - sk0.height()) < 1e-8 and 1.5 < sk.height() < 1.6
+    assert len(sk.links) == 43
     # given explicitly it is the same; a wrong unit given is obeyed
     same, rep2 = load_skeleton("bvh", str(path), up="Z", scale=1.0)
     assert np.abs(same.offsets - sk.offsets).max() < 1e-12 and not rep2["up"]["detected"]
@@ -242,3 +243,14 @@ def test_a_bvh_exported_by_blender_reads_upright_in_metres(tmp_path) -> None:
     assert np.abs(d.clip.positions() - want.positions()).max() < 1e-5
     sk, report = load_skeleton("bvh", str(out))
     assert report["up"]["detected"] and abs(sk.height() - sk0.height()) < 1e-4
+
+
+def test_a_head_with_only_eyes_points_straight_on() -> None:
+    """walk_02_01's head has two eyes as its only children: its link does not aim at one
+    eye but runs straight on from the neck, as an animator draws it."""
+    sk, _ = walk("walk_02_01")
+    h = sk.index("head")
+    assert sk.joints[h].tip is None and sk.joints[h].end_site is not None
+    up = np.array(sk.joints[h].offset) / np.linalg.norm(sk.joints[h].offset)
+    tip = np.array(sk.joints[h].end_site)
+    assert tip @ up / np.linalg.norm(tip) > 0.999 and 0.1 < np.linalg.norm(tip) < 0.15

@@ -19,7 +19,8 @@ Reading (`read_bvh`, `read_bvh_data`):
   is given, and the per-frame values are kept in `BvhData.translations` (metres).
 - `End Site` -> `Joint.end_site` (a zero-length end site reads as None). A link's tip is
   the child continuing the limb (`skeleton.limb_tips`: hand -> middle finger, chest ->
-  neck, hips -> spine), else its end site.
+  neck, hips -> spine), else its end site; a joint whose children are all leaves off its
+  line (a head with only eyes) gets an end site straight on (`straight_on_ends`).
 - the hierarchy is read with an explicit stack: any depth, time linear in joints.
 - frames: `up` names the file's up axis ("auto" reads it off the rest pose, see
   `skeleton_frame`); the figure is rotated to Y-up exactly (offsets, root, Euler channels).
@@ -51,7 +52,7 @@ import numpy as np
 
 from . import skeleton_frame
 from .motion import Clip
-from .skeleton import DEFAULT_ORDER, Joint, Skeleton, limb_tips
+from .skeleton import DEFAULT_ORDER, Joint, Skeleton, limb_tips, straight_on_ends
 
 UNITS = {"cm": 0.01, "m": 1.0, "mm": 0.001}
 DEFAULT_SCALE = 0.01  # metres per file unit when the caller does not say: centimetres
@@ -439,7 +440,10 @@ def parse_bvh(text: str, scale: float | str | None = None, name: str = "bvh",
             channels[:, j] *= signs
     ends = [None if nd.end_site is None or not np.linalg.norm(nd.end_site) > 0
             else tuple(float(v) for v in M @ nd.end_site * scale) for nd in nodes]
-    tips = limb_tips(np.array([nd.parent for nd in nodes]), offsets)
+    parents = np.array([nd.parent for nd in nodes])
+    tips = limb_tips(parents, offsets)
+    for j, end in straight_on_ends(parents, offsets, tips, ends).items():
+        tips[j], ends[j] = None, end  # e.g. a head whose children are only the eyes
     joints = tuple(Joint(name=nd.name, parent=nd.parent,
                          offset=tuple(float(v) for v in offsets[j]), order=orders[j],
                          tip=tips[j], end_site=ends[j]) for j, nd in enumerate(nodes))

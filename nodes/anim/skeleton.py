@@ -187,6 +187,39 @@ def limb_tips(parents: np.ndarray, offsets: np.ndarray, up=(0.0, 1.0, 0.0)) -> l
     return tips
 
 
+def straight_on_ends(parents: np.ndarray, offsets: np.ndarray, tips: list[int | None],
+                     ends: list, up=(0.0, 1.0, 0.0), cone_deg: float = 30.0) -> dict[int, tuple]:
+    """End sites for joints whose children are all leaves none of which continues the
+    limb (a head whose only children are the eyes): {joint: end site}, straight on from
+    the bone entering the joint, as far as its farthest leaf reaches. Such a joint's
+    link then runs where an animator draws it, not to one eye."""
+    parents = np.asarray(parents, dtype=np.int64)
+    offsets = np.asarray(offsets, dtype=np.float64).reshape(-1, 3)
+    J = len(parents)
+    kids: list[list[int]] = [[] for _ in range(J)]
+    for k in range(J):
+        if parents[k] >= 0:
+            kids[parents[k]].append(k)
+    out: dict[int, tuple] = {}
+    for i in range(J):
+        c = [k for k in kids[i] if np.linalg.norm(offsets[k]) > 0]
+        if len(c) < 2 or any(kids[k] for k in c) or tips[i] is None:
+            continue
+        p, u = i, None
+        while p >= 0 and u is None:  # the nearest non-zero bone above
+            if parents[p] >= 0 and np.linalg.norm(offsets[p]) > 0:
+                u = offsets[p] / np.linalg.norm(offsets[p])
+            p = parents[p]
+        u = np.asarray(up, float) if u is None else u
+        t = offsets[tips[i]]
+        if t @ u >= np.cos(np.deg2rad(cone_deg)) * np.linalg.norm(t):
+            continue
+        reach = max(float(np.linalg.norm(offsets[k] + (np.asarray(ends[k]) if ends[k] is not None
+                                                        else 0.0))) for k in c)
+        out[i] = tuple(float(v) for v in u * reach)
+    return out
+
+
 def _j(name: str, parent: str | None, offset, names: list[str], **kw) -> Joint:
     p = names.index(parent) if parent else -1
     names.append(name)
