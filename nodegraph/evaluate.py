@@ -73,6 +73,7 @@ class Evaluator:
     def __init__(self, graph: Graph):
         self.g = graph
         self._state: dict[str, NodeState] = {}
+        self._never_writes: set[str] = set()  # node types that cannot write files
 
     # --- bookkeeping ---------------------------------------------------------
     def state(self, node_id: str) -> NodeState:
@@ -184,10 +185,17 @@ class Evaluator:
         return values[0] if len(values) == 1 else dict(zip(targets, values, strict=True))
 
     def _writers(self, order: list[str]) -> bool:
-        """Whether any of these nodes writes files (then the run holds the output folder)."""
+        """Whether any of these nodes writes files (then the run holds the output folder).
+        Per type, 'never' is remembered: the scan costs well under a microsecond a node."""
+        nodes, never = self.g.nodes, self._never_writes
         for nid in order:
-            node = self.g.nodes[nid]
-            if node.type is not None and not node.mute and node.type.writes(node.params):
+            node = nodes[nid]
+            nt = node.type
+            if nt is None or node.mute or nt.name in never:
+                continue
+            if nt.writes_files is None and not any(o.type == "files" for o in nt.outputs):
+                never.add(nt.name)
+            elif nt.writes(node.params):
                 return True
         return False
 
