@@ -68,14 +68,21 @@ def write_entry(final: Path, tmp_root: Path, body: dict[str, Any], value: Any,
 def read_entry(folder: Path) -> tuple[dict[str, Any], Any] | None:
     """(entry body, decoded value), or None when missing or unreadable."""
     try:
-        doc = json.loads((folder / "entry.json").read_text(encoding="utf-8"))
-        if doc.get("format") != FORMAT or doc.get("version") != VERSION:
-            return None
-        arrays = [np.load(folder / f"a{i}.npy", allow_pickle=False)
-                  for i in range(int(doc["arrays"]))]
-        return doc, codec.decode(doc["value"], arrays)
+        raw = _read_raw_entry(folder)
+        return None if raw is None else (raw[0], codec.decode(raw[0]["value"], raw[1]))
     except Exception:  # a damaged or foreign entry is a miss, never a failed evaluation
         return None
+
+
+def _read_raw_entry(folder: Path) -> tuple[dict[str, Any], list[np.ndarray]] | None:
+    """An entry's body and arrays, undecoded; None when it is not this store's format.
+    Raises on a damaged entry (callers treat that as a miss)."""
+    doc = json.loads((folder / "entry.json").read_text(encoding="utf-8"))
+    if doc.get("format") != FORMAT or doc.get("version") != VERSION:
+        return None
+    arrays = [np.load(folder / f"a{i}.npy", allow_pickle=False)
+              for i in range(int(doc["arrays"]))]
+    return doc, arrays
 
 
 def _faithful(encoded: tuple[Any, list[np.ndarray]], hashes: dict[str, bytes],
@@ -228,13 +235,11 @@ class ResultStore:
         only), without counting a hit."""
         folder = self._entry_dir(key)
         try:
-            doc = json.loads((folder / "entry.json").read_text(encoding="utf-8"))
-            if doc.get("format") != FORMAT or doc.get("version") != VERSION:
+            raw = _read_raw_entry(folder)
+            if raw is None:
                 return None
-            arrays = [np.load(folder / f"a{i}.npy", allow_pickle=False)
-                      for i in range(int(doc["arrays"]))]
             eviction.touch(folder)
-            return (codec.decode_part(doc["value"], arrays, port, keys),)
+            return (codec.decode_part(raw[0]["value"], raw[1], port, keys),)
         except Exception:  # damaged or not there: the chunk fails, the shot recomputes
             return None
 

@@ -195,10 +195,11 @@ class CameraCalibration:
 DISTORTION_FLAGS = {"none": "none", "k1k2": "k1k2", "full": "full"}
 
 
-def _calib_flags(distortion: str, fix_principal_point: bool) -> int:
+def calibration_flags(distortion: str, fix_principal_point: bool) -> int:
+    """cv2.calibrateCamera flags for a distortion model, starting from a given K guess."""
     import cv2
 
-    base = cv2.CALIB_FIX_ASPECT_RATIO
+    base = cv2.CALIB_FIX_ASPECT_RATIO | cv2.CALIB_USE_INTRINSIC_GUESS
     if fix_principal_point:  # few views: keep the principal point at the image centre
         base |= cv2.CALIB_FIX_PRINCIPAL_POINT
     if distortion == "none":
@@ -244,7 +245,7 @@ def calibrate_camera(name: str, detections: list[Detection], size: tuple[int, in
     w, h = size
     f0 = 0.9 * w  # rough start; FIX_ASPECT_RATIO keeps fx/fy = 1
     K0 = np.array([[f0, 0, w / 2], [0, f0, h / 2], [0, 0, 1]])
-    flags = _calib_flags(distortion, fix_principal_point) | cv2.CALIB_USE_INTRINSIC_GUESS
+    flags = calibration_flags(distortion, fix_principal_point)
     rms, K, dist, _, _ = cv2.calibrateCamera(obj, img, (w, h), K0, np.zeros(5), flags=flags)
     ref_obj = object_points(spec, ref.ids)
     ok, rvec, tvec = cv2.solvePnP(ref_obj, ref.corners, K, dist, flags=cv2.SOLVEPNP_ITERATIVE)

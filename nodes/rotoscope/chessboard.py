@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from nodes.anim.camera import Camera
+from nodes.rotoscope.calibrate import CalibrationError, calibration_flags
 
 IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")
 VIDEO_EXTS = (".mp4", ".mov", ".avi", ".mkv", ".m4v")
@@ -257,19 +258,10 @@ def compare_intrinsics(K: np.ndarray, dist: np.ndarray, ref: Camera) -> dict[str
 
 
 def _flags(distortion: str, fix_principal_point: bool) -> int:
-    import cv2
-
-    f = cv2.CALIB_FIX_ASPECT_RATIO | cv2.CALIB_USE_INTRINSIC_GUESS
-    if fix_principal_point:
-        f |= cv2.CALIB_FIX_PRINCIPAL_POINT
-    if distortion == "none":
-        return f | cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_K2 \
-            | cv2.CALIB_FIX_K3
-    if distortion == "k1k2":
-        return f | cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3
-    if distortion == "full":
-        return f
-    raise ChessboardError(f"distortion must be none, k1k2 or full, got {distortion!r}")
+    try:
+        return calibration_flags(distortion, fix_principal_point)
+    except CalibrationError as e:
+        raise ChessboardError(str(e)) from None
 
 
 def calibrate_intrinsics(name: str, views: Sequence[BoardView], board: Chessboard,
