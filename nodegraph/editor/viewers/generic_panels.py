@@ -68,6 +68,17 @@ class _Followed:
         found = output_of_type(g, nid, *self.ports)
         return nid, (found[1] if found else None)
 
+    def changed(self) -> tuple[str | None, Any] | None:
+        """(node, value) when either differs from what is shown, else None; marks it shown."""
+        nid, value = self.value()
+        key = (nid, Same(value))
+        if key == self._shown:
+            return None
+        self._shown = key
+        dpg.set_value(self.title, f"{self.kind}: {nid}" if nid else
+                      f"{self.kind}: select a node")
+        return nid, value
+
 
 class ReportPanel(_Followed):
     kind = "report"
@@ -84,11 +95,9 @@ class ReportPanel(_Followed):
         dpg.configure_item(self.text, width=width, height=max(40, height - 40))
 
     def update(self) -> None:
-        nid, value = self.value()
-        key = (nid, Same(value))
-        if key != self._shown:
-            self._shown = key
-            dpg.set_value(self.title, f"report: {nid}" if nid else "report: select a node")
+        shown = self.changed()
+        if shown is not None:
+            nid, value = shown
             dpg.set_value(self.text, as_text(value) if nid else "")
 
 
@@ -106,14 +115,12 @@ class TablePanel(_Followed):
         dpg.configure_item(self.holder, width=width, height=max(40, height - 40))
 
     def update(self) -> None:
-        nid, value = self.value()
-        key = (nid, Same(value))
-        if key == self._shown:
+        shown = self.changed()
+        if shown is None:
             return
-        self._shown = key
+        value = shown[1]
         dpg.delete_item(self.holder, children_only=True)
         table = rows_of(value)
-        dpg.set_value(self.title, f"table: {nid}" if nid else "table: select a node")
         if table is None:
             dpg.add_text("no rows to show", parent=self.holder, color=(150, 150, 150))
             return
@@ -147,12 +154,10 @@ class ImagePanel(_Followed):
     def update(self) -> None:
         import cv2
 
-        nid, value = self.value()
-        key = (nid, Same(value))
-        if key == self._shown:
+        shown = self.changed()
+        if shown is None:
             return
-        self._shown = key
-        dpg.set_value(self.title, f"image: {nid}" if nid else "image: select a node")
+        value = shown[1]
         dpg.delete_item(self.drawlist, children_only=True)
         img = value
         if isinstance(value, str):
