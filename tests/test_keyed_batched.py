@@ -180,3 +180,25 @@ def test_edit_recomputes_one_window_in_one_call():
     # the reports re-made only for the edited keys equal the whole clip's made afresh
     assert_close(g.value("solve.report"), fresh.value("solve.report"))
     assert_close(g.value("tri.report"), fresh.value("tri.report"))
+
+
+def test_edit_making_a_link_untriangulable_reports_as_fresh():
+    """The memoised per-key warning parts (trace_gaps, pose_gaps, far links) follow an
+    edit both ways: a link dropped from one view at one key, then traced again."""
+    trace = cmu_trace(False)
+    g = solve_graph(default_registry(), trace, CMU_RIG, {"aim": "tip"}, CMU_FIGURE)
+    g.evaluate("solve.poses", "solve.report", "tri.report")
+    edited = trace["keyframes"][10]
+    kept = edited["segments"]["front"].pop("LeftForeArm")
+    for step in ("dropped", "restored"):
+        g.set_param("trace", "trace", trace)
+        g.evaluate("solve.poses", "solve.report", "tri.report")
+        fresh = solve_graph(per_key_registry(), trace, CMU_RIG, {"aim": "tip"}, CMU_FIGURE)
+        fresh.evaluate("solve.poses", "solve.report", "tri.report")
+        lost = g.value("tri.report")["untriangulable"]
+        assert (edited["frame"] in lost) == (step == "dropped")
+        assert_close(g.value("tri.report"), fresh.value("tri.report"))
+        assert_close(g.value("solve.report"), fresh.value("solve.report"))
+        for node in ("tri", "solve"):
+            assert g.warnings(node) == fresh.warnings(node), (step, node)
+        edited["segments"]["front"]["LeftForeArm"] = kept

@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from nodegraph.keyed import Keyed
 from nodes.anim.motion import CARRIED, REST
 from nodes.anim.skeleton import Skeleton
 
@@ -72,36 +73,64 @@ def all_rest_message(skeleton: Skeleton, segs: Sequence[Any]) -> str:
             f"the skeleton's links are {_names(list(skeleton.links))}")
 
 
+def _trace_gap(skeleton: Skeleton | None, key: Any, seg: Any, views: Sequence[str],
+               min_views: int) -> tuple[frozenset[str], list[str] | None, list[str] | None] | None:
+    """One keyframe's part of `trace_gaps`: None for the usual key (every skeleton link
+    triangulated in enough views), else (names traced, views if too few, links lost)."""
+    n_links = len(skeleton.links) if skeleton is not None else -1
+    in_views = [v for v in views if key.segments.get(v)]
+    if (n_links > 0 and seg is not None and len(seg.segments) == n_links
+            and len(in_views) >= min_views):
+        return None
+    names = {n for v in in_views for n in key.segments[v]}
+    links = skeleton.links if skeleton is not None else sorted(names)
+    got = set(seg.segments) if seg is not None else set()
+    miss = [n for n in links if n in names and n not in got]
+    return (frozenset(names), in_views if len(in_views) < min_views else None, miss or None)
+
+
 def trace_gaps(skeleton: Skeleton | None, trace: Mapping[int, Any], segments: Mapping[int, Any],
-               views: Sequence[str], min_views: int) -> tuple[dict[str, Any], list[str],
-                                                             str | None]:
+               views: Sequence[str], min_views: int, memo: dict | None = None
+               ) -> tuple[dict[str, Any], list[str], str | None]:
     """(report part, warning lines, error or None) of a triangulation.
 
-    trace: frame -> TraceKey; segments: frame -> Segments3D; views: the rig's cameras."""
-    traced = set()
-    few_views: dict[int, list[str]] = {}
-    lost: dict[int, list[str]] = {}
-    n_links = len(skeleton.links) if skeleton is not None else -1
+    trace: frame -> TraceKey; segments: frame -> Segments3D; views: the rig's cameras.
+    memo: a dict kept between calls (a node's ctx.memo part): with Keyed trace and
+    segments, a keyframe's part is re-made only when its hashes (or the skeleton, views
+    or min_views) changed, so an edit costs a dict walk, not a re-check of every key."""
+    hashed = memo is not None and isinstance(trace, Keyed) and isinstance(segments, Keyed)
+    ctx_key = (skeleton.name if skeleton is not None else None,
+               tuple(skeleton.links) if skeleton is not None else None, tuple(views), min_views)
+    old = memo.get("frames", {}) if hashed and memo.get("ctx") == ctx_key else {}
+    parts: dict[int, Any] = {}
+    skel_hit = False  # a usual key traced every skeleton link
     for frame in sorted(trace):
         key = trace[frame]
         if key is None:
             continue
-        in_views = [v for v in views if key.segments.get(v)]
         seg = segments.get(frame)
-        if (n_links > 0 and seg is not None and len(seg.segments) == n_links
-                and len(in_views) >= min_views):
-            # the usual key: every skeleton link triangulated, nothing lost or missing
-            traced.update(seg.segments)
+        h = (trace.key_hash(frame), segments.key_hash(frame) if seg is not None else None
+             ) if hashed else None
+        e = old.get(frame)
+        if e is None or e[0] != h or h is None:
+            e = (h, _trace_gap(skeleton, key, seg, views, min_views))
+        parts[frame] = e
+    if hashed:
+        memo["ctx"], memo["frames"] = ctx_key, parts
+    traced: set[str] = set()
+    few_views: dict[int, list[str]] = {}
+    lost: dict[int, list[str]] = {}
+    for frame, (_, g) in parts.items():
+        if g is None:
+            skel_hit = True
             continue
-        names = {n for v in in_views for n in key.segments[v]}
-        traced |= names
-        if len(in_views) < min_views:
-            few_views[int(frame)] = in_views
-        links = skeleton.links if skeleton is not None else sorted(names)
-        got = set(seg.segments) if seg is not None else set()
-        miss = [n for n in links if n in names and n not in got]
-        if miss:
-            lost[int(frame)] = miss
+        traced |= g[0]
+        if g[1] is not None:
+            few_views[int(frame)] = g[1]
+        if g[2] is not None:
+            lost[int(frame)] = g[2]
+    if skel_hit and skeleton is not None:
+        traced |= set(skeleton.links)
     part = {"untriangulable": lost, "keyframes_with_too_few_views": few_views}
     error = None
     if skeleton is not None and traced and not traced & set(skeleton.links):

@@ -449,7 +449,8 @@ def _never_silent(ctx: Any, inputs: dict, keyed: dict, rig: CameraRig, report: d
     from .solve_warnings import trace_gaps
 
     part, lines, error = trace_gaps(inputs["skeleton"], inputs["trace"], keyed["segments"],
-                                    rig.names, min_views=2)
+                                    rig.names, min_views=2,
+                                    memo=ctx.memo.setdefault("trace_gaps", {}))
     if error:
         raise NodeError(error)
     report.update(part)
