@@ -61,7 +61,8 @@ def _solve_finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
     segs = [s for s in inputs["segments"].values() if s is not None]
     report = _check_part(ctx, inputs["skeleton"], inputs["segments"], keyed["poses"])
     report["method"] = "analytic"
-    part, lines, all_rest = pose_gaps(inputs["skeleton"], keyed["poses"], CARRY_WINDOW)
+    part, lines, all_rest = pose_gaps(inputs["skeleton"], keyed["poses"], CARRY_WINDOW,
+                                      ctx.memo.setdefault("pose_gaps", {}))
     if all_rest:
         raise NodeError(all_rest_message(inputs["skeleton"], segs))
     report.update(part)
@@ -85,15 +86,18 @@ def _check_part(ctx: Any, sk: Skeleton, segs: Mapping[int, Any], poses: Mapping[
         for f in todo:
             vals = list(part[f]["check_deg"].values())
             memo[f] = (sig[f], part[f], math.fsum(vals), len(vals), max(vals, default=None),
-                       Counter(poses[f].provenance.values()))
+                       tuple(Counter(poses[f].provenance.values()).items()))
     memo = {f: memo.get(f) or old[f] for f in frames}
     ctx.memo["check"] = memo
+    # whole-clip sums in C-level passes over the kept parts (same order as a fresh run);
+    # keys share a few provenance mixes, so those are counted once each, then expanded
+    entries = memo.values()
+    total, n = sum(e[2] for e in entries), sum(e[3] for e in entries)
+    top = max((e[4] for e in entries if e[4] is not None), default=None)
     counts: Counter[str] = Counter()
-    total, n, top = 0.0, 0, None
-    for _, _, s, c, m, prov in memo.values():
-        total, n = total + s, n + c
-        top = m if top is None or (m is not None and m > top) else top
-        counts.update(prov)
+    for mix, times in Counter(e[5] for e in entries).items():
+        for kind, c in mix:
+            counts[kind] += c * times
     return {"keyframes": len(frames), "provenance": dict(counts),
             "check_deg_mean": total / n if n else None, "check_deg_max": top,
             "per_key": {f: e[1] for f, e in memo.items()}}

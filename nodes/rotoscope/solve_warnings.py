@@ -35,22 +35,45 @@ def _cap(lines: list[str], what: str) -> list[str]:
                                 "(all listed in the report)"]
 
 
-def pose_gaps(skeleton: Skeleton, poses: Mapping[int, Any], window: int
-              ) -> tuple[dict[str, Any], list[str], bool]:
-    """(report part, warning lines, nothing solved at all) for solved poses by frame."""
+def _pose_gap(links: Sequence[str], prov: Mapping[str, str]
+              ) -> tuple[list[str], list[str], bool] | None:
+    """One pose's part of `pose_gaps`: None for the usual key (nothing at rest or carried),
+    else (links at rest, links carried, some link solved)."""
+    kinds = set(prov.values())
+    if REST not in kinds and CARRIED not in kinds:
+        return None
+    r = [n for n in links if prov.get(n) == REST]
+    c = [n for n in links if prov.get(n) == CARRIED]
+    return r, c, len(r) < len(links)
+
+
+def pose_gaps(skeleton: Skeleton, poses: Mapping[int, Any], window: int,
+              memo: dict | None = None) -> tuple[dict[str, Any], list[str], bool]:
+    """(report part, warning lines, nothing solved at all) for solved poses by frame.
+
+    memo: a dict kept between calls (a node's ctx.memo part): with Keyed poses, a pose's
+    part is re-made only when its hash (or the skeleton's links) changed."""
     links = skeleton.links
+    hashed = memo is not None and isinstance(poses, Keyed)
+    old = memo.get("frames", {}) if hashed and memo.get("links") == tuple(links) else {}
+    parts: dict[int, Any] = {}
+    for frame in sorted(poses):
+        h = poses.key_hash(frame) if hashed else None
+        e = old.get(frame)
+        if e is None or h is None or e[0] != h:
+            e = (h, _pose_gap(links, poses[frame].provenance))
+        parts[frame] = e
+    if hashed:
+        memo["links"], memo["frames"] = tuple(links), parts
     at_rest: dict[int, list[str]] = {}
     carried: dict[int, list[str]] = {}
     solved_any = False
-    for frame in sorted(poses):
-        prov = poses[frame].provenance
-        kinds = set(prov.values())
-        if REST not in kinds and CARRIED not in kinds:  # the usual key: nothing to name
+    for frame, (_, g) in parts.items():
+        if g is None:  # the usual key: nothing to name
             solved_any |= bool(links)
             continue
-        r = [n for n in links if prov.get(n) == REST]
-        c = [n for n in links if prov.get(n) == CARRIED]
-        solved_any |= len(r) < len(links)
+        r, c, some = g
+        solved_any |= some
         if r:
             at_rest[int(frame)] = r
         if c:
