@@ -18,6 +18,7 @@ the links missing in each view.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from typing import Any, Protocol
 
@@ -286,8 +287,9 @@ def summary(results: Sequence[Segments3D]) -> dict[str, Any]:
 # --- node ------------------------------------------------------------------
 
 def _summary(ctx: Any, segs: Mapping[int, Segments3D]) -> dict[str, Any]:
-    """`summary` of every key, each key's sums taken once per change of its segments
-    (ctx.memo, checked by the key's hash): a one-key edit re-adds, it does not re-walk."""
+    """`summary` of every key, each key's sums and report entry made once per change of
+    its segments (ctx.memo, checked by the key's hash): a one-key edit re-adds the kept
+    parts in C-level passes, it does not re-walk every key's values."""
     old = ctx.memo.get("summary", {})
     memo = {}
     for f, r in segs.items():
@@ -296,25 +298,24 @@ def _summary(ctx: Any, segs: Mapping[int, Segments3D]) -> dict[str, Any]:
         if e is None or h is None or e[0] != h:
             px, mm = list(r.reproj_px.values()), list((r.reproj_mm or {}).values())
             e = (h, math.fsum(px), len(px), max(px, default=None), math.fsum(mm), len(mm),
-                 max(mm, default=None), {v: len(ls) for v, ls in r.missing.items()})
+                 max(mm, default=None), tuple((v, len(ls)) for v, ls in r.missing.items()),
+                 r.frame, {"reproj_px": r.reproj_px, "reproj_mm": r.reproj_mm,
+                           "missing": r.missing})
         memo[f] = e
     ctx.memo["summary"] = memo
-    sums = [0.0, 0, None, 0.0, 0, None]
+    entries = memo.values()
+    sums: list[Any] = []
+    for i in (1, 4):  # (sum, count, max) of the px, then the mm errors
+        sums += [sum(e[i] for e in entries), sum(e[i + 1] for e in entries),
+                 max((e[i + 2] for e in entries if e[i + 2] is not None), default=None)]
     missing: dict[str, int] = {}
-    for e in memo.values():
-        for i in (0, 3):
-            sums[i] += e[i + 1]
-            sums[i + 1] += e[i + 2]
-            if e[i + 3] is not None and (sums[i + 2] is None or e[i + 3] > sums[i + 2]):
-                sums[i + 2] = e[i + 3]
-        for v, n in e[7].items():
-            missing[v] = missing.get(v, 0) + n
+    for mix, times in Counter(e[7] for e in entries).items():  # keys share a few mixes
+        for v, n in mix:
+            missing[v] = missing.get(v, 0) + n * times
     out: dict[str, Any] = {"keyframes": len(segs),
                            "reproj_px_mean": sums[0] / sums[1] if sums[1] else None,
                            "reproj_px_max": sums[2], "missing_per_view": missing,
-                           "per_key": {r.frame: {"reproj_px": r.reproj_px,
-                                                 "reproj_mm": r.reproj_mm,
-                                                 "missing": r.missing} for r in segs.values()}}
+                           "per_key": {e[8]: e[9] for e in entries}}
     if sums[4]:
         out.update(reproj_mm_mean=sums[3] / sums[4], reproj_mm_max=sums[5])
     return out
