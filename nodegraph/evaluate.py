@@ -20,7 +20,7 @@ from .context import CancelToken, Context, ProgressFn, resolve_path
 from .declare import NodeType
 from .errors import Cancelled, EvaluationError, NodeError, NodeFailure
 from .fileio import file_identity
-from .hashing import safe_hash, value_hash
+from .hashing import keyed_hash, safe_hash, value_hash
 from .keyed import Keyed
 from .outputs import run_lock
 
@@ -48,6 +48,9 @@ class NodeState:
     key_out_hashes: dict[int, dict[str, bytes]] = field(default_factory=dict)
     changed_keys: list[int] | None = None
     memo: dict[str, Any] = field(default_factory=dict)  # the node's own scratch (ctx.memo)
+    # per keyed output: the keys hashed last time and each key's part of the output's hash,
+    # so an edit re-makes only the changed keys' parts (cleared with the per-key cache)
+    hash_parts: dict[str, tuple[list[int], dict[int, bytes]]] = field(default_factory=dict)
     # stats
     evals: int = 0
     keys: int = 0
@@ -133,6 +136,7 @@ class Evaluator:
         if cache.global_key is None or st.global_key not in (None, cache.global_key):
             return 0
         st.global_key = cache.global_key
+        st.hash_parts = {}
         n = 0
         for k, (outs, hashes) in cache.entries.items():
             if k in cache.sigs:
@@ -324,6 +328,7 @@ class Evaluator:
         st.written = ()
         st.outputs, st.out_hashes, st.key, st.dirty = None, {}, None, False
         st.global_key, st.key_sigs, st.key_outs, st.key_out_hashes = None, {}, {}, {}
+        st.hash_parts = {}
         for succ in self.g.dag.successors(nid):
             self.state(succ).dirty = True
 
@@ -411,7 +416,8 @@ class Evaluator:
             outs[n] = Keyed._sorted({k: key_outs[k][n] for k in keys},
                                     metas_out.get(n, default_meta),
                                     {k: key_hashes[k][n] for k in keys})
-        hashes = {n: value_hash(outs[n]) for n in keyed_outs}
+        hashes = {n: _keyed_output_hash(st, n, outs[n], keys, None if all_keys else todo)
+                  for n in keyed_outs}
         rest = [o.name for o in nt.outputs if not o.keyed]
         if rest:
             extra = _check_outputs(nt, _call(nt.finish, ctx, dict(outs), inputs, params), rest)
@@ -491,6 +497,21 @@ def _union_keys(kvs: list[Keyed]) -> list[int]:
             kv.keys_sorted == first for kv in kvs[1:]):
         return first
     return sorted(set().union(*(kv.keys() for kv in kvs)))
+
+
+def _keyed_output_hash(st: NodeState, name: str, kv: Keyed, keys: list[int],
+                       todo: list[int] | None) -> bytes:
+    """`value_hash(kv)`, its per-key parts kept in `st.hash_parts`: when the keys are those
+    of last time, only the re-made keys' parts (todo) are redone (None: all of them)."""
+    last = st.hash_parts.get(name)
+    if todo is None or last is None or last[0] != keys:
+        parts = {k: b"%d=" % k + kv.key_hash(k) for k in keys}
+    else:
+        parts = last[1]
+        for k in todo:
+            parts[k] = b"%d=" % k + kv.key_hash(k)
+    st.hash_parts[name] = (keys, parts)
+    return keyed_hash(kv.meta, b"".join(parts.values()))
 
 
 def _key_signatures(keys: list[int], kvs: list[Keyed], radius: int) -> dict[int, bytes]:

@@ -38,6 +38,16 @@ def value_hash(value: Any) -> bytes:
     return h.digest()
 
 
+def keyed_hash(meta: Any, parts: bytes) -> bytes:
+    """`value_hash` of a Keyed from its meta and its joined per-key parts (b"<key>=<hash>"
+    in key order): lets the engine keep the parts between evaluations."""
+    h = hashlib.blake2b(digest_size=16)
+    h.update(b"K")
+    _feed(h, meta)
+    h.update(parts)
+    return h.digest()
+
+
 def _feed(h: Any, v: Any) -> None:
     if v is None:
         h.update(b"N")
@@ -66,7 +76,7 @@ def _feed(h: Any, v: Any) -> None:
         h.update(b"K")
         _feed(h, v.meta)
         kh = v.key_hash
-        h.update(b"".join([str(k).encode() + b"=" + kh(k) for k in v]))
+        h.update(b"".join([b"%d=" % k + kh(k) for k in v]))
     elif isinstance(v, (list, tuple)):
         h.update(b"l" if isinstance(v, list) else b"t")
         h.update(str(len(v)).encode() + b"[")

@@ -11,6 +11,7 @@ import pytest
 from mocap_walks import CLIPS, MOCAP, load
 
 from nodegraph import Graph, Registry
+from nodegraph.hashing import value_hash
 from nodegraph.registry import default_registry
 from nodes.anim.rig import ideal_trace_key, two_view_rig
 from nodes.anim.trace import Trace, TraceKey, ViewInfo, trace_to_dict
@@ -201,4 +202,7 @@ def test_edit_making_a_link_untriangulable_reports_as_fresh():
         assert_close(g.value("solve.report"), fresh.value("solve.report"))
         for node in ("tri", "solve"):
             assert g.warnings(node) == fresh.warnings(node), (step, node)
+        # the engine's output hashes, kept per key between edits, are the values' hashes
+        for node, port in (("tri", "segments"), ("solve", "poses")):
+            assert g.node_state(node).out_hashes[port] == value_hash(g.value(f"{node}.{port}"))
         edited["segments"]["front"]["LeftForeArm"] = kept
