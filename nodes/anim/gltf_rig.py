@@ -21,13 +21,13 @@ skins, materials, textures, other animations) is kept; the binary buffer is exte
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from .gltf_container import gltf_container_files
 from .motion import Clip, world_rotations
 from .skeleton import Joint, Skeleton, limb_tips
 
@@ -318,14 +318,7 @@ def animate_rig_files(rig_path: str | Path, clip: Clip, out_path: str | Path,
     gltf.animations.append(g.Animation(name=name, samplers=samplers, channels=channels))
     _pad(blob)
     gltf.buffers[0].byteLength = len(blob)
-    suffix = out_path.suffix.lower()
-    if suffix == ".glb":
-        gltf.buffers[0].uri = None
-        gltf.set_binary_blob(bytes(blob))
-        return {out_path: b"".join(gltf.save_to_bytes())}
-    if suffix != ".gltf":
-        raise GltfRigError(f"glTF file must end in .gltf or .glb, got {out_path.name!r}")
-    bin_path = out_path.with_suffix(".bin")
-    gltf.buffers[0].uri = bin_path.name
-    text = json.dumps(json.loads(gltf.gltf_to_json()), indent=1)
-    return {bin_path: bytes(blob), out_path: text.encode("utf-8")}
+    try:
+        return gltf_container_files(gltf, blob, out_path)
+    except ValueError as e:
+        raise GltfRigError(str(e)) from None

@@ -17,7 +17,6 @@ Layout of the file (built with pygltflib):
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -26,6 +25,7 @@ import numpy as np
 
 from nodegraph import Param
 from nodes.anim import Clip, Skeleton
+from nodes.anim.gltf_container import gltf_container_files
 
 from .common import export_node
 
@@ -240,16 +240,7 @@ def gltf_files(clip: Clip, path: str | Path, name: str | None = None) -> dict[Pa
     for .gltf. Nothing touches the disk."""
     path = Path(path)
     gltf, blob = gltf_document(clip, name)
-    suffix = path.suffix.lower()
-    if suffix == ".glb":
-        gltf.set_binary_blob(blob)
-        return {path: b"".join(gltf.save_to_bytes())}
-    if suffix != ".gltf":
-        raise ValueError(f"glTF file must end in .gltf or .glb, got {path.name!r}")
-    bin_path = path.with_suffix(".bin")
-    gltf.buffers[0].uri = bin_path.name
-    text = json.dumps(json.loads(gltf.gltf_to_json()), indent=1)
-    return {path: text.encode("utf-8"), bin_path: blob}
+    return gltf_container_files(gltf, blob, path)
 
 
 def write_gltf(clip: Clip, path: str | Path, name: str | None = None,
