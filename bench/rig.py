@@ -30,6 +30,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
+from skeleton_files import chain_bvh  # noqa: E402
+
 from nodes.anim.bvh import parse_bvh, read_bvh  # noqa: E402
 from nodes.anim.motion import forward_kinematics  # noqa: E402
 from nodes.rotoscope.analytic_solve import plan_for, solve_keys  # noqa: E402
@@ -52,16 +54,6 @@ def flat_bvh(n: int, seed: int = 0) -> str:
     return "\n".join(lines) + "\n"
 
 
-def deep_bvh(n: int) -> str:
-    lines = ["HIERARCHY", "ROOT j0", "{", "OFFSET 0 0 0",
-             "CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"]
-    for k in range(1, n):
-        lines += [f"JOINT j{k}", "{", "OFFSET 0 1 0", "CHANNELS 3 Zrotation Xrotation Yrotation"]
-    lines += ["End Site", "{", "OFFSET 0 1 0", "}"] + ["}"] * n
-    lines += ["MOTION", "Frames: 1", "Frame Time: 0.04", " ".join(["0"] * (3 + 3 * n))]
-    return "\n".join(lines) + "\n"
-
-
 def big_rig(figures: dict, n: int) -> None:
     from skeleton_files import noiseless_segments, random_quats
 
@@ -79,7 +71,7 @@ def big_rig(figures: dict, n: int) -> None:
     t = time.perf_counter()
     solve_keys(sk, segs, aim="tip")
     figures["solve_10k_per_key_s"] = round((time.perf_counter() - t) / K, 3)
-    text = deep_bvh(n)
+    text = chain_bvh(n)
     t = time.perf_counter()
     try:
         deep = parse_bvh(text)

@@ -19,6 +19,17 @@ def rest_bvh(skeleton: Skeleton, frames: int = 1, unit: str | float = "cm") -> s
     return bvh_text(clip, unit)
 
 
+def chain_bvh(depth: int) -> str:
+    """A straight chain of `depth` joints, 1 unit apart along +Y, with one frame of zeros."""
+    lines = ["HIERARCHY", "ROOT j0", "{", "OFFSET 0 0 0",
+             "CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"]
+    for k in range(1, depth):
+        lines += [f"JOINT j{k}", "{", "OFFSET 0 1 0", "CHANNELS 3 Zrotation Xrotation Yrotation"]
+    lines += ["End Site", "{", "OFFSET 0 1 0", "}"] + ["}"] * depth
+    lines += ["MOTION", "Frames: 1", "Frame Time: 0.04", " ".join(["0"] * (3 + 3 * depth))]
+    return "\n".join(lines) + "\n"
+
+
 def z_up(text: str) -> str:
     """A Y-up BVH's HIERARCHY rewritten as Blender writes it: Z up, figure facing -Y, in
     metres (OFFSETs only; the motion lines are left as they are, so pass a rest file)."""

@@ -11,6 +11,7 @@ import pytest
 from mocap_walks import CLIPS, MOCAP
 from skeleton_files import (
     asf_style,
+    chain_bvh,
     daz_hand,
     link_direction_errors,
     noiseless_segments,
@@ -190,25 +191,15 @@ def test_unit_detection() -> None:
     assert np.abs(d.skeleton.offsets - sk.offsets).max() < 1e-12
 
 
-def _chain(depth: int) -> str:
-    lines = ["HIERARCHY", "ROOT j0", "{", "OFFSET 0 0 0",
-             "CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"]
-    for k in range(1, depth):
-        lines += [f"JOINT j{k}", "{", "OFFSET 0 1 0", "CHANNELS 3 Zrotation Xrotation Yrotation"]
-    lines += ["End Site", "{", "OFFSET 0 1 0", "}"] + ["}"] * depth
-    vals = " ".join(["0"] * (3 + 3 * depth))
-    return "\n".join(lines + ["MOTION", "Frames: 1", "Frame Time: 0.04", vals]) + "\n"
-
-
 def test_deep_hierarchy_reads_without_recursion_limits() -> None:
     t = time.perf_counter()
-    d = parse_bvh(_chain(5000))
+    d = parse_bvh(chain_bvh(5000))
     assert len(d.skeleton) == 5000 and d.skeleton.joints[-1].parent == 4998
     assert time.perf_counter() - t < 60  # not a timing target: only that it finishes
 
 
 def test_truncated_hierarchy_names_the_place() -> None:
-    text = _chain(10).split("MOTION")[0].rsplit("}", 3)[0]
+    text = chain_bvh(10).split("MOTION")[0].rsplit("}", 3)[0]
     with pytest.raises(BvhError, match="expected MOTION|unexpected end"):
         parse_bvh(text + "\nMOTION\nFrames: 1\nFrame Time: 0.04\n" + "0 " * 33)
 
