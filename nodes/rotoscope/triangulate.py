@@ -329,7 +329,7 @@ def _links_for(key: TraceKeyLike, skeleton: Any) -> list[str]:
 
 def rig_for_trace(rig: CameraRig, trace_meta: Any) -> tuple[CameraRig, list[str]]:
     """The rig checked against the trace's views (names must match: a ValueError says
-    which do not) and fitted to their footage sizes (`rig_import.fit_rig`)."""
+    which do not) and fitted to their footage sizes (`nodes.anim.rig.fit_rig`)."""
     from nodes.anim.rig import check_views, fit_rig, view_sizes
 
     from .rig_checks import check_rig
