@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import difflib
 import json
 import sys
 import time
@@ -124,8 +125,29 @@ def apply_sets(g: Graph, sets: list[str]) -> None:
         g.set_param(node, param, value, from_text=True)
 
 
+def loaded_problems(g: Graph) -> list[str]:
+    """What loading kept but cannot use: unknown node types and unknown params.
+
+    A typo in a param name (`bvh.file` for `filename`) leaves the default in force, so
+    `run` says so as loudly as `check` does, with the nearest real name.
+    """
+    problems = []
+    for nid, node in g.nodes.items():
+        if node.type is None:
+            problems.append(f"{nid}: unknown node type {node.type_name!r} (kept as placeholder)")
+            continue
+        known = [q.name for q in node.type.params]
+        for p, v in node.extra.get("unknown_params", {}).items():
+            near = difflib.get_close_matches(p, known, n=1)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            problems.append(f"{nid}: unknown parameter {p!r} = {v!r} (kept, not used{hint})")
+    return problems
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     g = Graph.load(args.graph)
+    for line in loaded_problems(g):
+        print(f"warning: {line}", file=sys.stderr)
     apply_sets(g, args.sets)
     g.out_dir = check_out_dir(args.out if args.out is not None else Path.cwd() / "out")
     g.allow_outside = bool(args.allow_outside)
@@ -163,13 +185,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_check(args: argparse.Namespace) -> int:
     g = Graph.load(args.graph)
-    problems = []
+    problems = loaded_problems(g)
     for nid, node in g.nodes.items():
         if node.type is None:
-            problems.append(f"{nid}: unknown node type {node.type_name!r} (kept as placeholder)")
             continue
-        for p, v in node.extra.get("unknown_params", {}).items():
-            problems.append(f"{nid}: unknown parameter {p!r} = {v!r} (kept)")
         linked = g.inputs_of(nid)
         for inp in node.type.inputs:
             if not inp.optional and inp.name not in linked:

@@ -71,3 +71,24 @@ def test_run_prints_failing_node_and_exits_nonzero(tmp_path, capsys, monkeypatch
     doc["nodes"]["bad"]["params"]["fail"] = False
     p.write_text(json.dumps(doc))
     assert main(["run", str(p), "--quiet"]) == 0
+
+
+def test_run_warns_on_a_misspelt_param_and_check_names_it(tmp_path, capsys, monkeypatch):
+    # a typo in a param name leaves the default in force: run must say so, not stay silent
+    import engine_nodes
+
+    import nodegraph.registry as registry
+
+    monkeypatch.setattr(registry, "_default", engine_nodes.registry())
+    doc = {"format": "rotograph.graph", "version": 1,
+           "nodes": {"a": {"type": "test.const", "params": {"value": 2.0}},
+                     "ok": {"type": "test.add", "params": {"ofset": 1.0}}},
+           "links": [["a.out", "ok.a"]]}
+    p = tmp_path / "g.graph.json"
+    p.write_text(json.dumps(doc))
+    assert main(["run", str(p), "--quiet", "--out", str(tmp_path / "out")]) == 0
+    err = capsys.readouterr().err
+    assert "warning: ok: unknown parameter 'ofset' = 1.0" in err
+    assert "did you mean 'offset'?" in err
+    assert main(["check", str(p)]) == 1
+    assert "ok: unknown parameter 'ofset'" in capsys.readouterr().out
