@@ -1,16 +1,38 @@
-"""Accuracy of the solve methods under tracing noise (analytic and constrained solve).
+"""Solve accuracy on motion it was not tuned on, with no twist entered (issue 19).
 
-Real mocap (both CMU walks, a keyframe every 12th frame, the path centred on the focal
-point) is projected through the design's front/side cameras (50° FOV, 1280x720) at 4 m
-and 6 m; every traced endpoint and root mark gets seeded Gaussian noise of 0, 1 or 3 px
-per coordinate (free clicks: the two endpoints of a joint are off independently); the
-twist links carry their true twist as the hand-entered value. Methods:
-  analytic     triangulate each link, analytic swing + twist (rotoscope.solve)
-  merged       joint-merged endpoints (joint_merge), then analytic
-  constrained  whole-figure robust reprojection fit (constrained), from `merged`
-  temporal     constrained + joint-acceleration pull (temporal), weight 1.0
-Figures: mean / max link-direction error (deg) over links >= 10 cm and over all links,
-MPJPE (mm, every traced link's joint and tip), root error (mm), keyframes per second.
+Cases (tests/motion_cases.py, generated from the shared clips, never tuned on): the two CMU
+walks, the sample kick-and-punch (humanoid17), each walk mirrored left/right, re-timed
+(x1.75; 1 -> 2.5x), a kick exaggerated from each walk's leg swing and a synthetic jump on
+each skeleton family (CMU 31 joints, Daz/Poser 43, humanoid17); a keyframe every 12 frames
+at 120 fps. Traces: the design's front/side cameras (50° FOV, 1280x720) at 4 m, 3 px
+Gaussian noise per coordinate on every endpoint and root mark (free clicks), and
+
+  no_twist    nothing entered in the twist field (TraceKey.twist empty): the default
+  true_twist  the twist links carry their true twist, as if hand-entered
+  outliers    no_twist plus 5% of endpoints moved 30 px and, in 10% of the keyframes,
+              one view's left/right segments of one limb pair swapped
+
+Methods (tests/solve_runs.py): analytic (triangulate + rotoscope.solve, aim=tip),
+constrained (rotoscope.constrained_solve from it), constrained+temporal (temporal=1).
+Figures per case, method and trace kind:
+  long_mean_deg / all_mean_deg  mean link direction error, links >= 10 cm / all links
+  mpjpe_mm                      mean position error of every traced joint and tip
+  twist_shown_mean_deg          world orientation error of the twist links whose twist
+                                the traces show (pelvis by the hips, chest by the shoulders)
+  twist_hidden_mean_deg         ... of those no traced point shows (head, mid-spine)
+  peak_flattening_pct           largest drop of a channel's extreme at a keyframe, % of its
+                                keyed amplitude (solve_runs.peak_flattening: world x/y/z of
+                                the root and of every traced joint and tip, channels moving
+                                >= 20 cm, extremes at interior keyframes); it includes the
+                                noise at that key, so read it against `constrained`
+  limit_breaks                  keyframe x link x axis where the solved swing leaves the
+                                true clip's range by more than 5° (solve_runs.limit_breaks)
+  keys_per_s / keys_per_cpu_s   keyframes per wall / CPU second of the method's own step
+                                (the constrained fit alone: its analytic start not counted)
+  outlier_extra_long_deg        long_mean_deg with outliers minus without (same noise)
+Overall: the mean over cases of each figure, the worst case, and which cases miss the
+issue's targets (<= 2.5° links >= 10 cm, <= 4° all links, MPJPE <= 15 mm, >= 300
+keyframes/s with temporal on; no twist entered).
 
     python bench/accuracy.py [--json] [--quick]
 """
@@ -20,7 +42,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -29,122 +50,122 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
-from mocap_walks import CLIPS, load  # noqa: E402
-from pose_errors import link_errors  # noqa: E402
+import motion_cases  # noqa: E402
+import solve_runs as sr  # noqa: E402
 
-from nodes.anim.rig import ideal_trace_key, two_view_rig  # noqa: E402
-from nodes.anim.trace import TraceKey  # noqa: E402
-from nodes.rotoscope.analytic_solve import solve_keys  # noqa: E402
-from nodes.rotoscope.constrained_fit import ConstrainedParams, constrained_solve  # noqa: E402
-from nodes.rotoscope.joint_merge import merge_keys  # noqa: E402
-from nodes.rotoscope.triangulate import triangulate_keys  # noqa: E402
-
-METHODS = ("analytic", "merged", "constrained", "temporal")
-TEMPORAL = 1.0
-
-
-def noisy_keys(rig, sk, frames, roots, quats, sigma: float, seed: int) -> list[TraceKey]:
-    rng = np.random.default_rng(seed)
-    keys = []
-    for f, r, q in zip(frames, roots, quats, strict=True):
-        k = ideal_trace_key(rig, sk, int(f), r, q)
-        segs = {v: {n: s + rng.normal(0, sigma, (2, 2)) for n, s in links.items()}
-                for v, links in k.segments.items()}
-        root = {v: p + rng.normal(0, sigma, 2) for v, p in k.root.items()}
-        keys.append(TraceKey(frame=k.frame, segments=segs, twist=k.twist, root=root))
-    return keys
+SIGMA_PX = 3.0
+DISTANCE_M = 4.0
+LIMIT_MARGIN_DEG = 5.0
+TARGETS = {"long_mean_deg": 2.5, "all_mean_deg": 4.0, "mpjpe_mm": 15.0}
+TARGET_KEYS_PER_S = 300.0
+FIGURES = ("long_mean_deg", "long_max_deg", "all_mean_deg", "all_max_deg", "mpjpe_mm",
+           "twist_shown_mean_deg", "twist_hidden_mean_deg", "peak_flattening_pct",
+           "limit_breaks", "keys_per_s", "keys_per_cpu_s")
 
 
-def analytic(rig, sk, keys):
-    return solve_keys(sk, triangulate_keys(rig, keys, sk.links))
+def _figures(case, run: sr.Run) -> dict[str, float]:
+    K = len(case.frames)
+    return sr.errors(case, run.poses) | {
+        "peak_flattening_pct": sr.peak_flattening(case, run.poses),
+        "limit_breaks": len(sr.limit_breaks(case, run.poses, LIMIT_MARGIN_DEG)),
+        "keys_per_s": K / max(run.seconds, 1e-9), "keys_per_cpu_s": K / max(run.cpu_seconds, 1e-9)}
 
 
-def errors(sk, poses, roots, quats) -> dict[str, float]:
-    got_r = np.array([p.root for p in poses])
-    got_q = np.array([p.quats for p in poses])
-    ang, mm = link_errors(sk, got_r, got_q, roots, quats)
-    long = np.linalg.norm(sk.tip_offsets[sk.link_indices], axis=1) >= 0.10
-    return {"long_mean_deg": float(ang[:, long].mean()), "long_max_deg": float(ang[:, long].max()),
-            "all_mean_deg": float(ang.mean()), "all_max_deg": float(ang.max()),
-            "mpjpe_mm": float(mm.mean()),
-            "root_mm": float(1000 * np.linalg.norm(got_r - roots, axis=-1).mean())}
-
-
-def timed(fn, repeats: int = 1):
-    best, out = float("inf"), None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return out, best
-
-
-def run_case(sk, frames, roots, quats, distance: float, sigma: float, seed: int,
-             repeats: int = 1) -> dict[str, dict[str, float]]:
-    rig = two_view_rig("perspective", distance=distance)
-    keys = noisy_keys(rig, sk, frames, roots, quats, sigma, seed)
-    K = len(keys)
-    out = {}
-    poses, t = timed(lambda: analytic(rig, sk, keys), repeats)
-    out["analytic"] = errors(sk, poses, roots, quats) | {"keys_per_s": K / t}
-    merged, t = timed(lambda: analytic(rig, sk, merge_keys(sk, keys)), repeats)
-    out["merged"] = errors(sk, merged, roots, quats) | {"keys_per_s": K / t}
-    res, t = timed(lambda: constrained_solve(sk, rig, keys, merged), repeats)
-    out["constrained"] = errors(sk, res.poses, roots, quats) | {"keys_per_s": K / t}
-    params = ConstrainedParams(temporal=TEMPORAL)
-    res, t = timed(lambda: constrained_solve(sk, rig, keys, merged, params), repeats)
-    out["temporal"] = errors(sk, res.poses, roots, quats) | {
-        "keys_per_s": K / t, "moved_mm_max": float(res.moved_mm[:, 1].max())}
+def run_case(case, seed: int, repeats: int) -> dict:
+    cams = sr.rig(DISTANCE_M)
+    sk = case.skeleton
+    out: dict = {"family": case.family, "kind": case.kind, "keyframes": len(case.frames),
+                 "links": len(sk.links)}
+    for mode, twist in (("no_twist", False), ("true_twist", True)):
+        keys = sr.trace_keys(case, cams, SIGMA_PX, seed, twist=twist)
+        runs = sr.run_methods(sk, cams, keys, repeats=repeats)
+        out[mode] = {m: _figures(case, r) for m, r in runs.items()}
+    keys = sr.trace_keys(case, cams, SIGMA_PX, seed, twist=False)
+    bad, what = sr.with_outliers(keys, sk, seed + 1, fraction=0.05, px=30.0, swap_keys=0.10)
+    runs = sr.run_methods(sk, cams, bad)
+    out["outliers"] = {m: sr.errors(case, r.poses) | {
+        "outlier_extra_long_deg": sr.errors(case, r.poses)["long_mean_deg"]
+        - out["no_twist"][m]["long_mean_deg"],
+        "moved_endpoints": len(what.moved), "swapped_links": len(what.swapped)}
+        for m, r in runs.items()}
     return out
+
+
+def overall(results: dict) -> dict:
+    out: dict = {}
+    for mode in ("no_twist", "true_twist", "outliers"):
+        out[mode] = {}
+        for m in sr.METHODS:
+            rows = [r[mode][m] for r in results.values()]
+            names = [n for n in rows[0] if isinstance(rows[0][n], (int, float))]
+            means = {n: float(np.mean([row[n] for row in rows])) for n in names}
+            worst = {n: max(results, key=lambda c, n=n: results[c][mode][m][n])
+                     for n in names if not n.startswith("keys_per")}
+            if "keys_per_s" in names:  # keyframes over seconds, whole run: big cases weigh more
+                K = sum(r["keyframes"] for r in results.values())
+                means["keys_per_s"] = K / sum(r["keyframes"] / r[mode][m]["keys_per_s"]
+                                             for r in results.values())
+            out[mode][m] = {"mean": means, "worst_case": worst}
+    return out
+
+
+def misses(results: dict, method: str = "constrained+temporal") -> dict[str, list[str]]:
+    """Per case, the targets it misses (no twist entered)."""
+    out = {}
+    for name, r in results.items():
+        e = r["no_twist"][method]
+        bad = [f"{k} {e[k]:.2f} > {v:g}" for k, v in TARGETS.items() if e[k] > v]
+        if e["keys_per_s"] < TARGET_KEYS_PER_S:
+            bad.append(f"keys_per_s {e['keys_per_s']:.0f} < {TARGET_KEYS_PER_S:g}")
+        out[name] = bad
+    return out
+
+
+def print_case(name: str, r: dict) -> None:
+    print(f"\n{name}  ({r['family']}, {r['kind']}, {r['keyframes']} keyframes, "
+          f"{r['links']} links)")
+    print(f"  {'':11s}{'method':22s}{'>=10cm':>8s}{'all':>8s}{'MPJPE':>8s}{'tw.shown':>9s}"
+          f"{'tw.hid':>8s}{'flat%':>7s}{'breaks':>7s}{'keys/s':>8s}{'outl+':>7s}")
+    for mode in ("no_twist", "true_twist"):
+        for m, e in r[mode].items():
+            extra = f"{r['outliers'][m]['outlier_extra_long_deg']:+7.2f}" \
+                if mode == "no_twist" else ""
+            print(f"  {mode:11s}{m:22s}{e['long_mean_deg']:7.2f}°{e['all_mean_deg']:7.2f}°"
+                  f"{e['mpjpe_mm']:6.1f}mm{e['twist_shown_mean_deg']:8.2f}°"
+                  f"{e['twist_hidden_mean_deg']:7.2f}°{e['peak_flattening_pct']:7.2f}"
+                  f"{e['limit_breaks']:7d}{e['keys_per_s']:8.0f}{extra}", flush=True)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="last line: one JSON object")
-    ap.add_argument("--quick", action="store_true", help="one clip, 4 m, 3 px only")
+    ap.add_argument("--quick", action="store_true",
+                    help="four cases (kick-punch, a mirrored walk, a kick, a jump), ~1 min")
     args = ap.parse_args()
-    clips = ["walk_05_01"] if args.quick else list(CLIPS)
-    distances = [4.0] if args.quick else [4.0, 6.0]
-    noises = [3.0] if args.quick else [0.0, 1.0, 3.0]
-    results: dict[str, dict] = {}
-    speed: dict[str, list[float]] = {m: [] for m in METHODS}
-    for ci, name in enumerate(clips):
-        sk, frames, roots, quats = load(name)
-        for distance in distances:
-            for ni, sigma in enumerate(noises):
-                case = f"{name}/{distance:g}m/{sigma:g}px"
-                r = run_case(sk, frames, roots, quats, distance, sigma, seed=100 * ci + ni,
-                             repeats=3)
-                results[case] = r
-                for m in METHODS:
-                    speed[m].append(r[m]["keys_per_s"])
-                print(f"{case}  ({len(frames)} keyframes, {len(sk.links)} links)")
-                for m in METHODS:
-                    e = r[m]
-                    print(f"  {m:12s} >=10cm {e['long_mean_deg']:6.2f}° mean "
-                          f"{e['long_max_deg']:6.1f}° max | all {e['all_mean_deg']:6.2f}° mean "
-                          f"{e['all_max_deg']:6.1f}° max"
-                          f" | MPJPE {e['mpjpe_mm']:6.1f} mm | root {e['root_mm']:6.1f} mm"
-                          f" | {e['keys_per_s']:8.0f} keys/s", flush=True)
-    # big batch for the constrained speed figure (the clips are only 30-50 keys long)
-    sk, frames, roots, quats = load("walk_05_01", step=1)
-    rig = two_view_rig("perspective", distance=4.0)
-    keys = noisy_keys(rig, sk, frames, roots, quats, 3.0, seed=7)
-    merged = analytic(rig, sk, merge_keys(sk, keys))
-    # best of 5: the machine is shared, the best run is the least disturbed one
-    _, t = timed(lambda: constrained_solve(sk, rig, keys, merged), 5)
-    batch_speed = len(keys) / t
-    print(f"constrained, one batch of {len(keys)} keyframes (walk_05_01, every frame): "
-          f"{batch_speed:.0f} keyframes/s")
-    target = results.get("walk_05_01/4m/3px")
-    figures = {"cases": results,
-               "keys_per_s": {m: float(np.median(v)) for m, v in speed.items()},
-               "constrained_batch_keys_per_s": batch_speed,
-               "targets_3px_4m": {
-                   name: {m: {k: results[f"{name}/4m/3px"][m][k]
-                              for k in ("long_mean_deg", "all_mean_deg", "mpjpe_mm")}
-                          for m in METHODS}
-                   for name in clips if f"{name}/4m/3px" in results} if target else {}}
+    cases = motion_cases.all_cases(quick=args.quick)
+    results = {}
+    for i, case in enumerate(cases):
+        results[case.name] = run_case(case, seed=100 + i, repeats=1 if args.quick else 3)
+        print_case(case.name, results[case.name])
+    summary = overall(results)
+    missed = misses(results)
+    print("\noverall, mean over cases (no twist entered):")
+    for m in sr.METHODS:
+        e = summary["no_twist"][m]["mean"]
+        o = summary["outliers"][m]["mean"]
+        print(f"  {m:22s} >=10cm {e['long_mean_deg']:5.2f}°  all {e['all_mean_deg']:5.2f}°  "
+              f"MPJPE {e['mpjpe_mm']:5.1f} mm  flat {e['peak_flattening_pct']:5.2f}%  "
+              f"{e['keys_per_s']:6.0f} keys/s  outliers +{o['outlier_extra_long_deg']:.2f}°")
+    print("targets missed by constrained+temporal, no twist entered:")
+    for name, bad in missed.items():
+        print(f"  {name:24s} {'; '.join(bad) or 'none'}")
+    load = Path("/proc/loadavg").read_text().split()[:3] if Path("/proc/loadavg").exists() else []
+    print(f"load average: {' '.join(load)}")
+    figures = {"conditions": {"noise_px": SIGMA_PX, "distance_m": DISTANCE_M,
+                              "temporal": sr.TEMPORAL, "aim": sr.AIM,
+                              "limit_margin_deg": LIMIT_MARGIN_DEG, "quick": args.quick},
+               "cases": results, "overall": summary, "missed_targets": missed,
+               "loadavg": [float(x) for x in load]}
     if args.json:
         print(json.dumps(figures))
 

@@ -1,0 +1,200 @@
+"""Issue 19: the solve on motion beyond the walks it was tuned on, with and without a
+hand-entered twist, and against injected detector outliers (cases: tests/motion_cases.py,
+traces and measures: tests/solve_runs.py). Small clips, so the file stays fast."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import solve_runs as sr
+from motion_cases import (
+    MotionCase,
+    all_cases,
+    exaggerated_kick,
+    kick_punch,
+    mirror_partners,
+    mirrored,
+    retimed,
+    walk,
+)
+from scipy.spatial.transform import Rotation
+
+from nodes.anim.motion import forward_kinematics
+
+KEYS = 10  # keyframes per case in the noiseless tests: enough for the temporal pull
+
+
+@pytest.fixture(scope="module")
+def cases() -> dict[str, MotionCase]:
+    return {c.name: c for c in all_cases()}
+
+
+CASE_NAMES = [c.name for c in all_cases()]
+CAMS = sr.rig(4.0)
+
+
+def _solve(case: MotionCase, twist: bool, methods=sr.METHODS, sigma: float = 0.0,
+           seed: int = 0) -> dict[str, sr.Run]:
+    keys = sr.trace_keys(case, CAMS, sigma, seed, twist=twist)
+    return sr.run_methods(case.skeleton, CAMS, keys, methods)
+
+
+# --- the cases are what they say ---------------------------------------------------------
+
+def test_cases_cover_every_family_and_kind(cases):
+    assert {c.family for c in cases.values()} == {"cmu31", "daz43", "humanoid17"}
+    kinds = {c.kind for c in cases.values()}
+    assert {"kick_punch", "mirrored", "retimed", "kick", "jump"} <= kinds
+    assert sum(c.kind != "walk" for c in cases.values()) >= 6
+
+
+@pytest.mark.parametrize("name", ["walk_05_01", "walk_02_01"])
+def test_mirroring_twice_is_the_original_and_swaps_the_legs(name):
+    w = walk(name).head(8)
+    back = mirrored(mirrored(w))
+    assert np.allclose(np.abs((back.quats * w.quats).sum(-1)), 1.0, atol=1e-12)
+    assert np.allclose(back.roots, w.roots)
+    sk = w.skeleton
+    part = mirror_partners(sk)
+    assert (part != np.arange(len(sk))).sum() >= 8  # both legs and arms are paired
+    # the mirrored left foot goes where the right foot went, reflected (skeletons are
+    # nearly symmetric: CMU's feet differ by a few mm, so only roughly)
+    m = mirrored(w)
+    a, b = forward_kinematics(sk, w.roots, w.quats), forward_kinematics(sk, m.roots, m.quats)
+    assert np.abs(b[:, part] * [-1, 1, 1] - a).max() < 0.03
+
+
+def test_retiming_plays_the_whole_walk_faster():
+    src, fast = walk("walk_02_01", step=1), retimed("walk_02_01", (1.75, 1.75), step=1)
+    assert len(fast.frames) == pytest.approx(len(src.frames) / 1.75, abs=2)
+    assert np.allclose(fast.roots[[0, -1]], src.roots[[0, -1]], atol=1e-3)
+    # between source frames: slerped, so unit quaternions off the source's samples
+    assert np.allclose(np.linalg.norm(fast.quats, axis=-1), 1.0)
+    assert not np.isin(np.round(fast.roots[:, 2], 9), np.round(src.roots[:, 2], 9)).all()
+
+
+def test_the_kick_lifts_the_foot_far_above_the_walk():
+    w, k = walk("walk_05_01", step=1), exaggerated_kick("walk_05_01", side=-1.0, step=1)
+    foot = w.skeleton.index("RightFoot")
+    hw = forward_kinematics(w.skeleton, w.roots, w.quats)[:, foot, 1]
+    hk = forward_kinematics(k.skeleton, k.roots, k.quats)[:, foot, 1]
+    assert hk.max() > hw.max() + 0.2
+    assert k.roots[:, 1].max() > w.roots[:, 1].max() + 0.05
+
+
+def test_the_jump_leaves_the_ground(cases):
+    for name in ("walk_05_01_jump", "walk_02_01_jump"):
+        c = cases[name]
+        assert np.ptp(c.roots[:, 1]) > 0.5
+        bend = Rotation.from_quat(c.quats.reshape(-1, 4)).magnitude().max()
+        assert np.rad2deg(bend) > 60  # knees really flex
+
+
+# --- noiseless: exact ----------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", CASE_NAMES)
+def test_noiseless_exact_with_twist_entered(cases, name):
+    case = cases[name].head(KEYS)
+    for m, run in _solve(case, twist=True).items():
+        ang, mm = sr.direction_errors(case, run.poses)
+        assert ang.max() <= 1e-6, (m, ang.max())
+        assert mm.max() <= 1e-6, (m, mm.max())
+        shown, hidden = sr.twist_links(case.skeleton)
+        tw = sr.orientation_errors(case, run.poses, shown + hidden)
+        assert tw.max() <= 1e-6, (m, tw.max())
+        assert np.abs(sr.bone_length_errors(case, run.poses)).max() <= 1e-9
+
+
+@pytest.mark.parametrize("name", CASE_NAMES)
+def test_noiseless_without_twist_long_links_exact_and_shown_twist_exact(cases, name):
+    case = cases[name].head(KEYS)
+    long = sr.long_links(case.skeleton)
+    shown, _ = sr.twist_links(case.skeleton)
+    assert shown, "every family has a pelvis or chest the traces show the twist of"
+    for m, run in _solve(case, twist=False).items():
+        ang, _ = sr.direction_errors(case, run.poses)
+        assert ang[:, long].max() <= 1e-6, (m, ang[:, long].max())
+        assert sr.orientation_errors(case, run.poses, shown).max() <= 1.0, m
+        assert np.abs(sr.bone_length_errors(case, run.poses)).max() <= 1e-9
+
+
+@pytest.mark.xfail(strict=True, reason="issue 19 §1: the twist of a twist link no traced "
+                   "point shows (head over untraced eyes, mid-spine segments) is the link's "
+                   "default (0), not inferred from neighbours or priors; 2-6° off on the walks")
+@pytest.mark.parametrize("name", ["walk_05_01", "walk_02_01_jump", "walk_02_01"])
+def test_noiseless_without_twist_every_twist_link_within_1deg(cases, name):
+    case = cases[name].head(KEYS)
+    shown, hidden = sr.twist_links(case.skeleton)
+    run = _solve(case, twist=False, methods=("constrained+temporal",))["constrained+temporal"]
+    assert sr.orientation_errors(case, run.poses, shown + hidden).max() <= 1.0
+
+
+@pytest.mark.xfail(strict=True, reason="issue 19 §2: links that are not twist links get "
+                   "zero twist about their own axis, so the joint below absorbs it: a knee "
+                   "or elbow that is a hinge in the truth turns sideways (up to 50° past "
+                   "the true clip's range); needs hinge/joint-limit priors")
+@pytest.mark.parametrize("name", ["walk_05_01", "walk_02_01", "kick_punch"])
+def test_noiseless_result_keeps_the_true_joint_limits(cases, name):
+    case = cases[name].head(KEYS)
+    run = _solve(case, twist=True, methods=("constrained+temporal",))["constrained+temporal"]
+    breaks = sr.limit_breaks(case, run.poses, margin_deg=1.0)
+    assert not breaks, breaks[:5]
+
+
+# --- peaks -----------------------------------------------------------------------------------
+
+def _foot_height_drop(case: MotionCase, poses, foot: str) -> float:
+    """% of its keyed amplitude the solved foot falls short of its highest keyed point."""
+    sk = case.skeleton
+    true = forward_kinematics(sk, case.roots, case.quats)[:, sk.index(foot), 1]
+    got = forward_kinematics(sk, np.array([p.root for p in poses]),
+                             np.array([p.quats for p in poses]))[:, sk.index(foot), 1]
+    k = int(np.argmax(true))
+    assert 0 < k < len(true) - 1  # the peak is inside the clip
+    return 100.0 * (true[k] - got[k]) / np.ptp(true)
+
+
+@pytest.mark.parametrize("sigma", [0.0, 3.0])
+def test_the_kicks_peak_stays_within_2pct_after_temporal(sigma):
+    case = kick_punch()
+    case = case.head(int(np.searchsorted(case.frames, 150)))  # guard, kick, recover: 1.25 s
+    run = _solve(case, twist=False, methods=("constrained+temporal",), sigma=sigma,
+                 seed=11)["constrained+temporal"]
+    assert _foot_height_drop(case, run.poses, "RightLeg") <= 2.0  # RightLeg ends at the ankle
+    assert sr.peak_flattening(case, run.poses) <= (1e-6 if sigma == 0 else 5.0)
+
+
+# --- outliers --------------------------------------------------------------------------------
+
+@pytest.mark.xfail(strict=True, reason="issue 19 §5: with 5% of endpoints 30 px off, the "
+                   "Huber fit (5 px) still leans on them: +0.9-1.4° on links >= 10 cm "
+                   "(+1.2-2.0° with the temporal pull, which spreads them to neighbours)")
+@pytest.mark.parametrize("name", ["walk_05_01", "kick_punch"])
+def test_injected_outliers_cost_under_half_a_degree_on_long_links(cases, name):
+    case = cases[name].head(2 * KEYS)
+    keys = sr.trace_keys(case, CAMS, 0.0, twist=False)
+    bad, what = sr.with_outliers(keys, case.skeleton, seed=3, fraction=0.05, px=30.0)
+    assert len(what.moved) > 10
+    long = sr.long_links(case.skeleton)
+    for m, run in sr.run_methods(case.skeleton, CAMS, bad, ("constrained",
+                                                             "constrained+temporal")).items():
+        ang, _ = sr.direction_errors(case, run.poses)
+        assert ang[:, long].mean() < 0.5, (m, ang[:, long].mean())
+
+
+def test_injected_outliers_are_what_they_claim():
+    case = walk("walk_02_01").head(20)
+    keys = sr.trace_keys(case, CAMS, 0.0, twist=False)
+    bad, what = sr.with_outliers(keys, case.skeleton, seed=1, fraction=0.05, px=30.0,
+                                 swap_keys=0.2)
+    n_ends = sum(2 * len(links) for k in keys for links in k.segments.values())
+    assert len(what.moved) == round(0.05 * n_ends)
+    for k, v, link, e in what.moved:
+        if not any(s[0] == k and s[1] == v and link in s[2:] for s in what.swapped):
+            d = np.linalg.norm(bad[k].segments[v][link][e] - keys[k].segments[v][link][e])
+            assert d == pytest.approx(30.0)
+    assert what.swapped and all(np.array_equal(bad[k].segments[v][left],
+                                               keys[k].segments[v][right])
+                                for k, v, left, right in what.swapped
+                                if not any(m[:3] in ((k, v, left), (k, v, right))
+                                           for m in what.moved))
