@@ -19,6 +19,12 @@ axis) gets only its two swing axes; a hand-twisted link gets its two swing axes 
 the twist change a shortest-arc swing implies (d·Ω = −(r·a)/(1 + r·d)), so re-imposing
 the hand twist after a step stays consistent with the Jacobian.
 
+With the temporal pull on, two priors join the reprojection cost, both in pixel units
+and scaled by the tracing noise the residuals show (so clean traces stay exact): the
+joint-acceleration pull (temporal.py) and the clip prior on every joint's rotation
+relative to its parent, learned from the clip (joint_prior.py), which makes short links
+(hands, fingers, feet) follow their parent where their own few pixels say little.
+
 The node `rotoscope.constrained_solve` (constrained_solve.py) runs it on a graph's trace.
 """
 
@@ -39,6 +45,8 @@ from nodes.anim.trace import TraceKey
 
 from .analytic_solve import FIXED, plan_for
 from .joint_merge import PointMap, point_map
+from .joint_prior import estimate as estimate_prior
+from .joint_prior import information, local_offsets
 from .temporal import interior_rotation_targets, interior_targets, movement
 
 LOSSES = ("huber", "cauchy", "l2")
@@ -47,6 +55,7 @@ REFERENCE_NOISE_PX = 3.0  # tracing noise at which `temporal` is the pull's full
 # every joint, so short links, whose traced direction is least certain, are smoothed
 # more in angle than long ones: measured better on both walks than each link's length)
 ANGLE_LEVER_M = 0.2
+JOINT_PRIOR_SIGMAS = 3.0  # the clip prior is quadratic out to this Mahalanobis distance
 
 
 @dataclass(frozen=True)
@@ -61,6 +70,9 @@ class ConstrainedParams:
     temporal: float = 0.0  # weight of the acceleration penalty (0: off), see temporal.py
     temporal_px: float = 2.0  # robust scale of that penalty, pixel-equivalent
     temporal_sweeps: int = 3
+    # weight of the clip prior on each joint's local rotation (joint_prior.py; with the
+    # temporal pull, 0: off)
+    joint_prior: float = 1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,6 +122,7 @@ class _Model:
     col_axis: np.ndarray  # (ncol,) which of its (up to) three axes
     col_carries: np.ndarray  # (P, ncol) float: the point moves with that unknown
     col_onehot: np.ndarray  # (nd, ncol) float
+    col_pairs: tuple[np.ndarray, np.ndarray]  # (c, d) column pairs of the same dof joint
 
 
 @lru_cache(maxsize=32)
@@ -155,7 +168,8 @@ def _model(skeleton: Skeleton) -> _Model:
     return _Model(skeleton, pm, order, np.array(dof, np.int64), np.array(rigid, bool),
                   np.array(three, bool), np.array(axis).reshape(-1, 3), carries,
                   slot.astype(np.int64), col_joint, col_axis,
-                  carries[:, col_joint].astype(float), onehot)
+                  carries[:, col_joint].astype(float), onehot,
+                  np.nonzero(col_joint[:, None] == col_joint[None, :]))
 
 
 def _twist_observable(sk: Skeleton, pm: PointMap, carries: np.ndarray, dof: list[int],
@@ -421,6 +435,11 @@ class _Prior:
     strength: np.ndarray  # (K,)
     length: np.ndarray  # (nd,)
     delta: float
+    # clip prior (joint_prior.py): each joint's clip-mean local rotation and the prior's
+    # information in pixel units (parent frame), Huber scale in px; None: off
+    clip_mean: np.ndarray | None = None  # (nd, 3, 3)
+    clip_info: np.ndarray | None = None  # (nd, 3, 3)
+    clip_delta: float = 0.0
 
 
 class _Problem:
@@ -466,11 +485,21 @@ class _Problem:
         rd2 = prior.strength ** 2 * np.einsum("ki,ki->k", dr, dr)
         rrho, rw = _robust(rd2, "huber", prior.delta)
         cost = np.where(valid, rho.sum(axis=1) + rrho, 0.0)
-        return {"prior_cost": cost,
-                "prior_w": np.where(valid[:, None], w * s ** 2, 0.0),  # (K, nd)
-                "prior_rv": np.einsum("knab,knb->kna", Wp, rv),  # world rotation vector
-                "prior_root_w": np.where(valid, rw * prior.strength ** 2, 0.0),
-                "prior_root_d": dr}
+        out = {"prior_w": np.where(valid[:, None], w * s ** 2, 0.0),  # (K, nd)
+               "prior_rv": np.einsum("knab,knb->kna", Wp, rv),  # world rotation vector
+               "prior_root_w": np.where(valid, rw * prior.strength ** 2, 0.0),
+               "prior_root_d": dr}
+        if prior.clip_info is not None and prior.clip_mean is not None:
+            cv = local_offsets(st.Q[:, model.dof], prior.clip_mean)  # parent frame
+            c2 = np.einsum("kni,nij,knj->kn", cv, prior.clip_info, cv)
+            crho, cw = _robust(c2, "huber", prior.clip_delta)
+            cost = cost + crho.sum(axis=1)
+            # world-frame information Wp Λ Wpᵀ, robust weight folded in
+            out["clip_info_w"] = cw[..., None, None] * (Wp @ prior.clip_info[None]
+                                                        @ Wp.transpose(0, 1, 3, 2))
+            out["clip_rv"] = np.einsum("knab,knb->kna", Wp, cv)
+        out["prior_cost"] = cost
+        return out
 
     def normal_equations(self, st: _State, ev: dict[str, np.ndarray]
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -514,12 +543,16 @@ class _Problem:
         """The rotation prior of joint a touches only a's own columns (a world-frame
         unknown turns only a's local rotation), the root prior only the translation."""
         cj = self.model.col_joint
+        pc, pd = self.model.col_pairs  # column pairs of one joint: the only ones touched
         w = ev["prior_w"][:, cj]  # (K, ncol)
-        same = (cj[:, None] == cj[None, :]).astype(float)
-        H[:, 3:, 3:] += np.einsum("kci,kdi->kcd", axes, axes) * same * w[:, :, None]
+        H[:, 3 + pc, 3 + pd] += np.einsum("kpi,kpi->kp", axes[:, pc], axes[:, pd]) * w[:, pc]
         g[:, 3:] += w * np.einsum("kci,kci->kc", axes, ev["prior_rv"][:, cj])
         H[:, :3, :3] += ev["prior_root_w"][:, None, None] * np.eye(3)
         g[:, :3] += ev["prior_root_w"][:, None] * ev["prior_root_d"]
+        if "clip_info_w" in ev:  # H_cd = axis_c · Λ axis_d within a joint
+            t = np.einsum("kcij,kcj->kci", ev["clip_info_w"][:, cj], axes)
+            H[:, 3 + pc, 3 + pd] += np.einsum("kpi,kpi->kp", axes[:, pc], t[:, pd])
+            g[:, 3:] += np.einsum("kci,kci->kc", t, ev["clip_rv"][:, cj])
 
     def step(self, st: _State, ev: dict[str, np.ndarray], axes: np.ndarray, H: np.ndarray,
              g: np.ndarray, lam: np.ndarray) -> _State:
@@ -618,10 +651,16 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
         strength = params.temporal * min(noise / REFERENCE_NOISE_PX, 3.0) \
             * _px_per_m(views, st.root)
         length = np.full(len(model.dof), ANGLE_LEVER_M)
+        clip = None
+        if params.joint_prior > 0 and noise > 0:
+            cov, seen = _fit_covariance(prob, st)
+            clip = estimate_prior(st.Q[:, model.dof], noise ** 2 * cov, seen)
+        cmean = clip.mean if clip is not None else None
+        cinfo = information(clip, noise, params.joint_prior) if clip is not None else None
         for _ in range(params.temporal_sweeps):
             prior = _Prior(interior_rotation_targets(st.Q[:, model.dof], times),
                            interior_targets(st.root[:, None], times)[:, 0], strength, length,
-                           params.temporal_px)
+                           params.temporal_px, cmean, cinfo, JOINT_PRIOR_SIGMAS * noise)
             st = prob.solve(st, 2, prior)
         moved = movement(before, prob.evaluate(st)["P"]) * 1000.0 / fig_scale
     end = prob.evaluate(st)
@@ -631,6 +670,29 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
            for k, p in enumerate(poses0)]
     return ConstrainedResult(out, _rms(start), _rms(end), _link_rms(end, len(model.pm.links)),
                              float(scale), moved, _noise_px(end, 3 + len(model.col_joint)))
+
+
+def _fit_covariance(prob: _Problem, st: _State) -> tuple[np.ndarray, np.ndarray]:
+    """Each dof joint's local-rotation covariance per keyframe from the Gauss-Newton
+    normal equations, H⁻¹ mapped to the parent frame (K, nd, 3, 3), in rad² per px² of
+    tracing noise; and (K, nd) whether the joint's unknowns were observed at all."""
+    model = prob.model
+    ev = prob.evaluate(st)
+    H, _, axes = prob.normal_equations(st, ev)
+    diag = np.einsum("kii->ki", H)
+    n = H.shape[1]
+    H[:, np.arange(n), np.arange(n)] += 1e-9 * diag.mean(axis=1, keepdims=True) + 1e-12
+    C = np.linalg.inv(H)[:, 3:, 3:]
+    cj = model.col_joint
+    same = (cj[:, None] == cj[None, :])
+    Ca = np.einsum("kcd,kdj->kcj", np.where(same, C, 0.0), axes)
+    Cw = np.einsum("nc,kci,kcj->knij", model.col_onehot, axes, Ca)
+    parents = model.skeleton.parents[model.dof]
+    Wp = np.where((parents >= 0)[None, :, None, None], ev["W"][:, np.maximum(parents, 0)],
+                  np.eye(3))
+    local = Wp.transpose(0, 1, 3, 2) @ Cw @ Wp
+    seen = np.einsum("kc,nc->kn", (diag[:, 3:] > 0).astype(float), model.col_onehot) > 0
+    return local, seen
 
 
 def _keep_sign(q: np.ndarray, ref: np.ndarray) -> np.ndarray:

@@ -144,6 +144,10 @@ CONSTRAINED_SOLVE = NodeType(
                   f"{TEMPORAL_WINDOW} keyframes each side"),
         Param("temporal_px", "float", 2.0, min=0.1, max=100.0,
               doc="robust scale of the pull: bigger accelerations count linearly, px"),
+        Param("joint_prior", "float", 1.0, min=0.0, max=10.0,
+              doc="with the temporal pull: weight of the prior on each joint's rotation "
+                  "relative to its parent, learned from the keyframes solved together "
+                  "(short links follow their parent where their traces are weak; 0 = off)"),
     ),
     keying=window(TEMPORAL_WINDOW), compute_key=_solve_key, compute_keys=_solve_keys,
     finish=_finish,
