@@ -274,3 +274,103 @@ def test_changing_image_fit_changes_the_rig_hash() -> None:
     rig = read_rig(QCA)
     other = CameraRig(rig.method, rig.cameras, rig.focal_point, "centre", rig.imported)
     assert rig.content_key() != other.content_key()
+
+
+# --- Vicon .xcp ------------------------------------------------------------------------
+
+def _xcp_camera(device: str, R_z: np.ndarray, centre_mm: np.ndarray, f: float,
+                pp: tuple[float, float], size: tuple[int, int], radial: str = "",
+                system: str = "DV", keyframes: int = 1) -> str:
+    """One <Camera> as Vicon documents the layout (quaternion x y z w, centre in mm)."""
+    from scipy.spatial.transform import Rotation
+
+    q = Rotation.from_matrix(R_z).as_quat()
+    kf = (f'<KeyFrame FRAME="0" FOCAL_LENGTH="{f}" IMAGE_ERROR="0.2" WORLD_ERROR="0.3" '
+          f'ORIENTATION="{" ".join(str(float(x)) for x in q)}" '
+          f'POSITION="{" ".join(str(float(x)) for x in centre_mm)}" '
+          f'PRINCIPAL_POINT="{pp[0]} {pp[1]}"'
+          + (f' VICON_RADIAL2="{radial}"' if radial else "") + "/>")
+    kind = "VideoInputDevice:Test" if system == "DV" else "Vantage V5"
+    return (f'<Camera DEVICEID="{device}" USERID="{device[-1]}" SYSTEM="{system}" '
+            f'DISPLAY_TYPE="{kind}" SENSOR_SIZE="{size[0]} {size[1]}" '
+            f'PIXEL_ASPECT_RATIO="1" SKEW="0"><KeyFrames>{kf * keyframes}</KeyFrames></Camera>')
+
+
+def _write_xcp(path: Path, cams: list[str]) -> Path:
+    path.write_text('<?xml version="1.0" encoding="UTF-8"?>\n<Cameras VERSION="1.0">'
+                    + "".join(cams) + "</Cameras>")
+    return path
+
+
+def test_vicon_xcp_by_hand_geometry(tmp_path) -> None:
+    # camera 1 at (0, -3 m, 1 m) in Vicon's Z-up world looking along +Y, image down = -Z:
+    # world -> camera rows are the camera's x (right), y (down), z (forward) axes
+    R1 = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
+    # camera 2 at (3 m, 0, 1 m) looking along -X
+    R2 = np.array([[0.0, 1, 0], [0, 0, -1], [-1, 0, 0]])
+    p = _write_xcp(tmp_path / "cal.xcp", [
+        _xcp_camera("2108001", R1, np.array([0.0, -3000, 1000]), 1500, (960, 540), (1920, 1080)),
+        _xcp_camera("2108002", R2, np.array([3000.0, 0, 1000]), 1400, (955, 545), (1920, 1080)),
+        _xcp_camera("61", np.eye(3), np.zeros(3), 1000, (512, 512), (1024, 1024), system="MX"),
+    ])
+    rig = read_rig(p)
+    assert rig.names == ["2108001", "2108002"]  # the marker camera has no footage
+    assert rig.imported["format"] == "vicon-xcp"
+    assert rig.imported["skipped_marker_cameras"] == ["61"]
+    c1, c2 = rig.cameras
+    assert c1.size == (1920, 1080) and c1.K[0, 0] == 1500 and tuple(c1.K[:2, 2]) == (960, 540)
+    # Z-up (0, -3, 1) m is Y-up (0, 1, 3) m
+    assert np.allclose(c1.center, [0.0, 1.0, 3.0]) and np.allclose(c2.center, [3.0, 1.0, 0.0])
+    # the world origin's point 1 m up (Z-up (0, 0, 1), Y-up (0, 1, 0)) is straight ahead of
+    # both; a point 0.5 m higher images above the centre, one at +X right of camera 1's
+    assert np.allclose(c1.project(np.array([0.0, 1.0, 0.0])), [960, 540])
+    assert np.allclose(c2.project(np.array([0.0, 1.0, 0.0])), [955, 545])
+    up = c1.project(np.array([0.0, 1.5, 0.0]))
+    assert np.isclose(up[0], 960) and np.isclose(up[1], 540 - 1500 * 0.5 / 3)
+    assert c1.project(np.array([0.5, 1.0, 0.0]))[0] > 960
+
+
+def test_vicon_radial_model_is_fitted_in_its_own_direction(tmp_path) -> None:
+    from nodes.rotoscope.vicon_xcp import vicon_undistort
+
+    cam = orbit_camera("x", 30.0, distance=4.0, size=(1920, 1080))
+    R_z = cam.R @ Z_UP_TO_Y_UP  # the same camera in a Z-up world
+    centre_mm = Z_UP_TO_Y_UP.T @ cam.center * 1000
+    w = np.array([-4e-8, 1.5e-14, 0.0])  # in pixels: the correction is -4% at r = 1000 px
+    radial = "ViconRadial2 960 540 " + " ".join(str(float(x)) for x in w)
+    p = _write_xcp(tmp_path / "cal.xcp", [
+        _xcp_camera("a", R_z, centre_mm, cam.K[0, 0], (960, 540), (1920, 1080), radial),
+        _xcp_camera("b", R_z @ np.diag([1.0, 1, 1]), centre_mm + 500, cam.K[0, 0],
+                    (960, 540), (1920, 1080), radial, keyframes=2)])
+    rig = read_rig(p)
+    a = rig.camera("a")
+    assert np.allclose(a.R, cam.R, atol=1e-9) and np.allclose(a.center, cam.center)
+    assert rig.imported["cameras"]["a"]["distortion_fit_px"] < 0.1
+    assert "moving camera" in rig.imported["cameras"]["b"]["keyframes"]
+    # an image point undistorts (OpenCV model, fitted) to where Vicon's correction puts it
+    rng = np.random.default_rng(3)
+    pix = rng.uniform([0, 0], [1919, 1079], (200, 2))
+    want = vicon_undistort(pix, np.array([960.0, 540.0]), w, 1.0)
+    assert np.abs(a.undistort(pix) - want).max() < 0.1
+    # Vicon's correction pulls points in, so the lens pushed them out: OpenCV's k1 (which
+    # distorts) is positive; copying w0 as k1 would get the sign (and the units) wrong
+    assert a.dist[0] > 0
+
+
+@pytest.mark.parametrize(("body", "match"), [
+    ('<Camera DEVICEID="1" SENSOR_SIZE="10 10"></Camera>', "no <KeyFrames>"),
+    ('<Camera DEVICEID="1" SENSOR_SIZE="10 10"><KeyFrames><KeyFrame FOCAL_LENGTH="9" '
+     'PRINCIPAL_POINT="5 5" ORIENTATION="0 0 0 3" POSITION="0 0 0"/></KeyFrames></Camera>',
+     "not a unit quaternion"),
+    ('<Camera DEVICEID="1" SENSOR_SIZE="10 10"><KeyFrames><KeyFrame FOCAL_LENGTH="x" '
+     '/></KeyFrames></Camera>', "FOCAL_LENGTH"),
+    ('<Camera DEVICEID="1" SENSOR_SIZE="10 10"><KeyFrames><KeyFrame FOCAL_LENGTH="9" '
+     'PRINCIPAL_POINT="5 5" ORIENTATION="0 0 0 1" POSITION="0 0 0" VICON_RADIAL="1 2"/>'
+     '</KeyFrames></Camera>', "VICON_RADIAL2"),
+])
+def test_bad_vicon_files_say_what_and_where(tmp_path, body: str, match: str) -> None:
+    p = tmp_path / "bad.xcp"
+    p.write_text(f"<Cameras>{body}</Cameras>")
+    with pytest.raises(RigImportError, match=match) as err:
+        read_rig(p)
+    assert "bad.xcp" in str(err.value)

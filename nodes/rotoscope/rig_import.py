@@ -11,7 +11,11 @@
   sensor), scaled from 1080p when a video camera's `video_resolution` is lower ("540p");
 - EasyMocap `intri.yml` / `extri.yml` (OpenCV FileStorage YAML; either file, the other
   one beside it): `names`, `K_<cam>`, `dist_<cam>`, `R_<cam>` (Rodrigues) or
-  `Rot_<cam>`, `T_<cam>` (metres), world -> camera.
+  `Rot_<cam>`, `T_<cam>` (metres), world -> camera;
+- Vicon `.xcp` (XML, `vicon_xcp.py`): per `<Camera>` its first `<KeyFrame>`: `POSITION`
+  (camera centre, mm), `ORIENTATION` (quaternion x y z w), `FOCAL_LENGTH`,
+  `PRINCIPAL_POINT` (sensor pixels), `VICON_RADIAL2` (Vicon's own radial model, turned
+  into OpenCV coefficients by a fit, its residual reported).
 
 World axes. rotograph's world is +Y up. Qualisys and Pose2Sim worlds are +Z up; they are
 turned into Y-up by the fixed rotation (x, y, z) -> (x, z, -y) (`Z_UP_TO_Y_UP`): the
@@ -72,12 +76,17 @@ def read_rig(path: str | Path, up: str = "auto") -> CameraRig:
         return _rotograph_json(p, text)
     if head.startswith("<") and "<calibration" in head:
         return _qualisys(p, text)
+    if head.startswith("<") and ("<Cameras" in head or "<Camera " in head):
+        from .vicon_xcp import read_xcp
+
+        return read_xcp(p, text)
     if head.startswith("%YAML") or "K_" in head or "R_" in head or "names" in head[:200]:
         return _easymocap(p, up)
     if head.startswith("[") or "matrix" in text:
         return _opencv_toml(p, text, up)
     raise RigImportError(f"{p}: not a calibration rotograph reads (rotograph.rig JSON, "
-                         "OpenCV/Pose2Sim TOML, Qualisys .qca.txt, EasyMocap intri/extri.yml)")
+                         "OpenCV/Pose2Sim TOML, Qualisys .qca.txt, EasyMocap intri/extri.yml, "
+                         "Vicon .xcp)")
 
 
 def _world(R: np.ndarray, t: np.ndarray, z_up: bool) -> tuple[np.ndarray, np.ndarray]:
