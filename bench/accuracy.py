@@ -29,7 +29,12 @@ Figures per case, method and trace kind:
                                 true clip's range by more than 5° (solve_runs.limit_breaks)
   keys_per_s / keys_per_cpu_s   keyframes per wall / CPU second of the method's own step
                                 (the constrained fit alone: its analytic start not counted)
-  outlier_extra_long_deg        long_mean_deg with outliers minus without (same noise)
+  peak_drop_mean_pct            the mean signed drop over all those peaks (a bias: noise
+                                averages out, a pull that flattens peaks does not)
+  outlier_extra_long_deg        long_mean_deg with outliers minus without (same noise);
+                                variants misses15 / misses30 (5% of endpoints 15 / 30 px),
+                                swaps (10% of keys), misses30+swaps (the headline)
+Batch: keyframes/s of each method on one ~300-key batch (fixed costs amortised).
 Overall: the mean over cases of each figure, the worst case, and which cases miss the
 issue's targets (<= 2.5° links >= 10 cm, <= 4° all links, MPJPE <= 15 mm, >= 300
 keyframes/s with temporal on; no twist entered).
@@ -58,6 +63,10 @@ DISTANCE_M = 4.0
 LIMIT_MARGIN_DEG = 5.0
 TARGETS = {"long_mean_deg": 2.5, "all_mean_deg": 4.0, "mpjpe_mm": 15.0}
 TARGET_KEYS_PER_S = 300.0
+# outlier variants: (fraction of endpoints moved, by px, fraction of keys with a L/R swap)
+OUTLIERS = {"misses15": (0.05, 15.0, 0.0), "misses30": (0.05, 30.0, 0.0),
+            "swaps": (0.0, 0.0, 0.10), "misses30+swaps": (0.05, 30.0, 0.10)}
+HEADLINE_OUTLIERS = "misses30+swaps"
 FIGURES = ("long_mean_deg", "long_max_deg", "all_mean_deg", "all_max_deg", "mpjpe_mm",
            "twist_shown_mean_deg", "twist_hidden_mean_deg", "peak_flattening_pct",
            "limit_breaks", "keys_per_s", "keys_per_cpu_s")
@@ -67,6 +76,8 @@ def _figures(case, run: sr.Run) -> dict[str, float]:
     K = len(case.frames)
     return sr.errors(case, run.poses) | {
         "peak_flattening_pct": sr.peak_flattening(case, run.poses),
+        "peak_drop_mean_pct": float(np.mean(d)) if (d := sr.peak_drops(case, run.poses)).size
+        else 0.0,
         "limit_breaks": len(sr.limit_breaks(case, run.poses, LIMIT_MARGIN_DEG)),
         "keys_per_s": K / max(run.seconds, 1e-9), "keys_per_cpu_s": K / max(run.cpu_seconds, 1e-9)}
 
@@ -81,14 +92,35 @@ def run_case(case, seed: int, repeats: int) -> dict:
         runs = sr.run_methods(sk, cams, keys, repeats=repeats)
         out[mode] = {m: _figures(case, r) for m, r in runs.items()}
     keys = sr.trace_keys(case, cams, SIGMA_PX, seed, twist=False)
-    bad, what = sr.with_outliers(keys, sk, seed + 1, fraction=0.05, px=30.0, swap_keys=0.10)
-    runs = sr.run_methods(sk, cams, bad)
-    out["outliers"] = {m: sr.errors(case, r.poses) | {
-        "outlier_extra_long_deg": sr.errors(case, r.poses)["long_mean_deg"]
-        - out["no_twist"][m]["long_mean_deg"],
-        "moved_endpoints": len(what.moved), "swapped_links": len(what.swapped)}
-        for m, r in runs.items()}
+    clean = out["no_twist"]
+    out["outlier_variants"] = {}
+    for variant, (fraction, px, swaps) in OUTLIERS.items():
+        bad, what = sr.with_outliers(keys, sk, seed + 1, fraction=fraction, px=px,
+                                     swap_keys=swaps)
+        runs = sr.run_methods(sk, cams, bad)
+        figs = {m: sr.errors(case, r.poses) for m, r in runs.items()}
+        for m, e in figs.items():
+            e["outlier_extra_long_deg"] = e["long_mean_deg"] - clean[m]["long_mean_deg"]
+            e["outlier_extra_all_deg"] = e["all_mean_deg"] - clean[m]["all_mean_deg"]
+            e["moved_endpoints"], e["swapped_links"] = len(what.moved), len(what.swapped)
+        if variant == HEADLINE_OUTLIERS:
+            out["outliers"] = figs
+        out["outlier_variants"][variant] = {
+            m: {"outlier_extra_long_deg": e["outlier_extra_long_deg"],
+                "outlier_extra_all_deg": e["outlier_extra_all_deg"]} for m, e in figs.items()}
     return out
+
+
+def batch_speed(repeats: int) -> dict[str, float]:
+    """Keyframes per second of the constrained fit on one long batch (walk_05_01 at every
+    2nd frame, ~300 keys): the per-case figures are small clips, where fixed costs weigh."""
+    case = motion_cases.walk("walk_05_01", step=2)
+    cams = sr.rig(DISTANCE_M)
+    keys = sr.trace_keys(case, cams, SIGMA_PX, seed=7, twist=False)
+    runs = sr.run_methods(case.skeleton, cams, keys, repeats=repeats)
+    K = len(keys)
+    return {"keyframes": K} | {f"{m}_keys_per_s": K / r.seconds for m, r in runs.items()} | {
+        f"{m}_keys_per_cpu_s": K / r.cpu_seconds for m, r in runs.items()}
 
 
 def overall(results: dict) -> dict:
@@ -148,6 +180,11 @@ def main() -> None:
         results[case.name] = run_case(case, seed=100 + i, repeats=1 if args.quick else 3)
         print_case(case.name, results[case.name])
     summary = overall(results)
+    summary["outlier_variants"] = {
+        v: {m: float(np.mean([r["outlier_variants"][v][m]["outlier_extra_long_deg"]
+                              for r in results.values()])) for m in sr.METHODS}
+        for v in OUTLIERS}
+    speed = batch_speed(1 if args.quick else 3)
     missed = misses(results)
     print("\noverall, mean over cases (no twist entered):")
     for m in sr.METHODS:
@@ -156,6 +193,12 @@ def main() -> None:
         print(f"  {m:22s} >=10cm {e['long_mean_deg']:5.2f}°  all {e['all_mean_deg']:5.2f}°  "
               f"MPJPE {e['mpjpe_mm']:5.1f} mm  flat {e['peak_flattening_pct']:5.2f}%  "
               f"{e['keys_per_s']:6.0f} keys/s  outliers +{o['outlier_extra_long_deg']:.2f}°")
+    print("outliers, extra mean error on links >= 10 cm (mean over cases):")
+    for v, per in summary["outlier_variants"].items():
+        print(f"  {v:16s} " + "  ".join(f"{m} {x:+.2f}°" for m, x in per.items()))
+    print(f"one batch of {speed['keyframes']} keyframes (walk_05_01, every 2nd frame): "
+          + ", ".join(f"{m} {speed[m + '_keys_per_s']:.0f}" for m in sr.METHODS)
+          + " keyframes/s")
     print("targets missed by constrained+temporal, no twist entered:")
     for name, bad in missed.items():
         print(f"  {name:24s} {'; '.join(bad) or 'none'}")
@@ -164,7 +207,7 @@ def main() -> None:
     figures = {"conditions": {"noise_px": SIGMA_PX, "distance_m": DISTANCE_M,
                               "temporal": sr.TEMPORAL, "aim": sr.AIM,
                               "limit_margin_deg": LIMIT_MARGIN_DEG, "quick": args.quick},
-               "cases": results, "overall": summary, "missed_targets": missed,
+               "cases": results, "overall": summary, "batch": speed, "missed_targets": missed,
                "loadavg": [float(x) for x in load]}
     if args.json:
         print(json.dumps(figures))

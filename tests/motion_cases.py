@@ -1,7 +1,8 @@
 """Motion cases beyond walks, generated from the shared clips (never tuned on): the sample
 kick-and-punch, mirrored and re-timed walks, a kick exaggerated from a walk's leg swing
 and a synthetic jump, on every skeleton family the shared files give (CMU 31 joints with
-MotionBuilder names: walk_05_01; Daz/Poser 43 joints: walk_02_01; rotograph's humanoid17).
+MotionBuilder names: walk_05_01, and the same skeleton under CMU's ASF names; Daz/Poser 43
+joints: walk_02_01; rotograph's humanoid17).
 
 Every case is ground truth at keyframes: root positions (K, 3) and local joint rotations
 (K, J, 4) on a traceable skeleton, keyframe numbers on a 120 fps timeline (the files'
@@ -77,10 +78,12 @@ def _keyed(name: str, family: str, kind: str, d: _Dense, step: int) -> MotionCas
 # --- left/right ------------------------------------------------------------------
 
 # (pattern, replacement) both ways: Left/Right anywhere, a leading L/R or l/r before a
-# capital (CMU's LHipJoint, Daz's lShldr)
+# capital (CMU's LHipJoint, Daz's lShldr) or, ASF style, before anything (lfemur); a
+# candidate counts only if the skeleton has it on the other side (no "rowerback")
 _SIDE_SWAPS = ((r"Left", "Right"), (r"Right", "Left"), (r"left", "right"), (r"right", "left"),
                (r"^L(?=[A-Z])", "R"), (r"^R(?=[A-Z])", "L"),
-               (r"^l(?=[A-Z])", "r"), (r"^r(?=[A-Z])", "l"))
+               (r"^l(?=[A-Z])", "r"), (r"^r(?=[A-Z])", "l"),
+               (r"^l(?=[a-z])", "r"), (r"^r(?=[a-z])", "l"))  # ASF: lfemur/rfemur
 
 
 def _partner_names(name: str) -> list[str]:
@@ -91,9 +94,12 @@ def _partner_names(name: str) -> list[str]:
 def mirror_partners(sk: Skeleton) -> np.ndarray:
     """(J,) index of each joint's left/right partner (itself on the midline), by name:
     Left/Right, left/right, a leading L/R or l/r before a capital (LHipJoint, lShldr).
-    A named partner must sit on the other side at rest (x of opposite sign)."""
+    A named partner must sit on the other side at rest (the middles of the two links at x
+    of opposite sign)."""
     out = np.arange(len(sk))
-    x = sk.rest_positions[:, 0]
+    # side at rest: the x of the link's middle (CMU's shoulders start together just off
+    # the midline; its LHipJoint starts at the root and ends at the left hip)
+    x = (sk.rest_positions[:, 0] + sk.rest_tips[:, 0]) / 2
     for i, n in enumerate(sk.names):
         for other in _partner_names(n):
             if other in sk and x[i] * x[sk.index(other)] < 0:
@@ -147,7 +153,7 @@ def retimed(name: str, speed: tuple[float, float], step: int = STEP) -> MotionCa
 
 # --- limbs by rest geometry ---------------------------------------------------------
 
-def _leg_joints(sk: Skeleton, side: float) -> tuple[int, int, int]:
+def leg_joints(sk: Skeleton, side: float) -> tuple[int, int, int]:
     """(hip, knee, ankle) traced joints of the leg on one side (+1 left, -1 right): the
     longest downward link chain below the root whose start is on that side."""
     down = sk.tip_offsets[:, 1] < -0.5 * np.linalg.norm(sk.tip_offsets, axis=1)
@@ -190,7 +196,7 @@ def exaggerated_kick(name: str, side: float = -1.0, factor: float = 2.5, rise: f
     fading in and out over 0.6 s) and the root rises by `rise` metres (a hop)."""
     d = _source(name)
     sk = d.skeleton
-    hip, knee, _ = _leg_joints(sk, side)
+    hip, knee, _ = leg_joints(sk, side)
     # forward swing of the foot: the thigh's tip in front of its joint, in the hip frame
     fwd = Rotation.from_quat(d.quats[:, hip]).apply(sk.tip_offsets[hip])[:, 2]
     F = len(d.roots)
@@ -237,7 +243,7 @@ def jump(name: str, step: int = STEP) -> MotionCase:
     quats = np.repeat(base[None], F, axis=0)
     x_axis = np.array([1.0, 0.0, 0.0])
     for side in (1.0, -1.0):
-        hip, knee, ankle = _leg_joints(sk, side)
+        hip, knee, ankle = leg_joints(sk, side)
         # local rest frames are the identity: -X swings a hanging limb forward
         _pre_rotate(quats, hip, np.outer(-np.deg2rad(curves[:, 0]), x_axis))
         _pre_rotate(quats, knee, np.outer(np.deg2rad(curves[:, 1]), x_axis))
@@ -252,28 +258,57 @@ def jump(name: str, step: int = STEP) -> MotionCase:
 
 # --- the sample kick-and-punch -------------------------------------------------------------
 
-def kick_punch(step: int = STEP // 2) -> MotionCase:
+def kick_punch(step: int = STEP // 2, speed: float = 1.0) -> MotionCase:
     """rotograph's sample guard / front kick / jab / cross (nodes.rotoscope.sample_motions)
-    on humanoid17; a keyframe every 6 frames by default, so the snap of the kick (0.75 s)
-    is a keyframe."""
+    on humanoid17, played `speed` times as fast; a keyframe every 6 frames by default, so
+    the snap of the kick (0.75 s) is a keyframe at speed 1."""
     sk = humanoid17()
-    t = np.arange(int(2.6 * FPS) + 1) / FPS
-    root, ch = kick_punch_motion(t, sk)
+    t = np.arange(int(2.6 / speed * FPS) + 1) / FPS
+    root, ch = kick_punch_motion(t * speed, sk)
     d = _Dense(sk, root, euler_to_quats(sk, ch))
-    return _keyed("kick_punch", "humanoid17", "kick_punch", d, step)
+    name = "kick_punch" if speed == 1 else f"kick_punch_x{speed:g}"
+    return _keyed(name, "humanoid17", "kick_punch", d, step)
+
+
+# CMU's MotionBuilder-style names -> its ASF names (the same 31-joint skeleton as the
+# CMU .asf/.amc files name it): a third naming family for anything that goes by names
+ASF_NAMES = {
+    "Hips": "root", "LowerBack": "lowerback", "Spine": "upperback", "Spine1": "thorax",
+    "Neck": "lowerneck", "Neck1": "upperneck", "Head": "head",
+    **{f"{S}{a}": f"{s}{b}" for S, s in (("Left", "l"), ("Right", "r")) for a, b in (
+        ("UpLeg", "femur"), ("Leg", "tibia"), ("Foot", "foot"), ("ToeBase", "toes"),
+        ("Shoulder", "clavicle"), ("Arm", "humerus"), ("ForeArm", "radius"),
+        ("Hand", "wrist"), ("FingerBase", "hand"), ("HandIndex1", "fingers"))},
+    "LHipJoint": "lhipjoint", "RHipJoint": "rhipjoint", "LThumb": "lthumb",
+    "RThumb": "rthumb",
+}
+
+
+def renamed(case: MotionCase, names: dict[str, str], family: str) -> MotionCase:
+    """The case on its skeleton with joints renamed (geometry and motion unchanged)."""
+    sk = case.skeleton
+    missing = [n for n in sk.names if n not in names]
+    if missing:
+        raise ValueError(f"{sk.name}: no new name for {missing}")
+    joints = tuple(replace(j, name=names[j.name]) for j in sk.joints)
+    new = Skeleton(f"{sk.name}_{family}", joints, sk.unit_scale)
+    return replace(case, name=f"{case.name}_{family}", family=family, skeleton=new)
 
 
 def walk(name: str, step: int = STEP) -> MotionCase:
     return _keyed(name, FAMILIES[name], "walk", _source(name), step)
 
 
-def all_cases(quick: bool = False) -> list[MotionCase]:
-    """Every case (quick: one per kind of motion, short)."""
+@lru_cache(maxsize=2)
+def all_cases(quick: bool = False) -> tuple[MotionCase, ...]:
+    """Every case (quick: one per kind of motion and family); built once per process."""
     if quick:
-        return [kick_punch(), mirrored(walk("walk_02_01")),
-                exaggerated_kick("walk_05_01"), jump("walk_02_01")]
-    return [walk("walk_05_01"), walk("walk_02_01"), kick_punch(),
+        return (kick_punch(), mirrored(walk("walk_02_01")),
+                exaggerated_kick("walk_05_01"), jump("walk_02_01"))
+    return (walk("walk_05_01"), walk("walk_02_01"),
+            kick_punch(), kick_punch(speed=2.0), mirrored(kick_punch()),
             mirrored(walk("walk_05_01")), mirrored(walk("walk_02_01")),
             retimed("walk_05_01", (1.75, 1.75)), retimed("walk_02_01", (1.0, 2.5)),
             exaggerated_kick("walk_05_01", side=-1.0), exaggerated_kick("walk_02_01", side=1.0),
-            jump("walk_05_01"), jump("walk_02_01")]
+            renamed(exaggerated_kick("walk_05_01", side=1.0), ASF_NAMES, "cmu31_asf"),
+            jump("walk_05_01"), jump("walk_02_01"))

@@ -76,7 +76,8 @@ def limb_pairs(sk: Skeleton) -> list[list[tuple[str, str]]]:
     limbs = []
     for n in sorted(paired):
         i = sk.index(n)
-        if sk.rest_positions[i, 0] <= 0 or sk.names[sk.parents[i]] in paired:
+        mid_x = sk.rest_positions[i, 0] + sk.rest_tips[i, 0]
+        if mid_x <= 0 or sk.names[sk.parents[i]] in paired:
             continue  # one entry per pair, from the left side's limb root
         chain, stack = [], [i]
         while stack:

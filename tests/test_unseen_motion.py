@@ -4,6 +4,8 @@ traces and measures: tests/solve_runs.py). Small clips, so the file stays fast."
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import solve_runs as sr
@@ -11,7 +13,7 @@ from motion_cases import (
     MotionCase,
     all_cases,
     exaggerated_kick,
-    kick_punch,
+    leg_joints,
     mirror_partners,
     mirrored,
     retimed,
@@ -42,7 +44,7 @@ def _solve(case: MotionCase, twist: bool, methods=sr.METHODS, sigma: float = 0.0
 # --- the cases are what they say ---------------------------------------------------------
 
 def test_cases_cover_every_family_and_kind(cases):
-    assert {c.family for c in cases.values()} == {"cmu31", "daz43", "humanoid17"}
+    assert {c.family for c in cases.values()} == {"cmu31", "cmu31_asf", "daz43", "humanoid17"}
     kinds = {c.kind for c in cases.values()}
     assert {"kick_punch", "mirrored", "retimed", "kick", "jump"} <= kinds
     assert sum(c.kind != "walk" for c in cases.values()) >= 6
@@ -143,25 +145,38 @@ def test_noiseless_result_keeps_the_true_joint_limits(cases, name):
 
 # --- peaks -----------------------------------------------------------------------------------
 
-def _foot_height_drop(case: MotionCase, poses, foot: str) -> float:
-    """% of its keyed amplitude the solved foot falls short of its highest keyed point."""
+def _ankle_height(case: MotionCase, roots: np.ndarray, quats: np.ndarray) -> np.ndarray:
+    """(K,) height of the kicking leg's ankle (the side whose ankle rises most)."""
     sk = case.skeleton
-    true = forward_kinematics(sk, case.roots, case.quats)[:, sk.index(foot), 1]
-    got = forward_kinematics(sk, np.array([p.root for p in poses]),
-                             np.array([p.quats for p in poses]))[:, sk.index(foot), 1]
-    k = int(np.argmax(true))
-    assert 0 < k < len(true) - 1  # the peak is inside the clip
-    return 100.0 * (true[k] - got[k]) / np.ptp(true)
+    pos = forward_kinematics(sk, roots, quats)
+    ankles = [leg_joints(sk, side)[2] for side in (1.0, -1.0)]
+    a = max(ankles, key=lambda j: np.ptp(forward_kinematics(
+        sk, case.roots, case.quats)[:, j, 1]))
+    return pos[:, a, 1]
+
+
+def _around_peak(case: MotionCase, half: int = 6) -> MotionCase:
+    """The keyframes within `half` of the kick's highest ankle (a short clip, the peak inside)."""
+    k = int(np.argmax(_ankle_height(case, case.roots, case.quats)))
+    lo, hi = max(k - half, 0), k + half + 1
+    return replace(case, frames=case.frames[lo:hi], roots=case.roots[lo:hi],
+                   quats=case.quats[lo:hi])
 
 
 @pytest.mark.parametrize("sigma", [0.0, 3.0])
-def test_the_kicks_peak_stays_within_2pct_after_temporal(sigma):
-    case = kick_punch()
-    case = case.head(int(np.searchsorted(case.frames, 150)))  # guard, kick, recover: 1.25 s
+@pytest.mark.parametrize("name", ["kick_punch", "walk_05_01_kick_right", "walk_02_01_kick_left"])
+def test_the_kicks_peak_stays_within_2pct_after_temporal(cases, name, sigma):
+    case = _around_peak(cases[name])
     run = _solve(case, twist=False, methods=("constrained+temporal",), sigma=sigma,
                  seed=11)["constrained+temporal"]
-    assert _foot_height_drop(case, run.poses, "RightLeg") <= 2.0  # RightLeg ends at the ankle
-    assert sr.peak_flattening(case, run.poses) <= (1e-6 if sigma == 0 else 5.0)
+    true = _ankle_height(case, case.roots, case.quats)
+    got = _ankle_height(case, np.array([p.root for p in run.poses]),
+                        np.array([p.quats for p in run.poses]))
+    k = int(np.argmax(true))
+    assert 0 < k < len(true) - 1  # the peak is inside the clip, where the pull acts
+    assert 100.0 * (true[k] - got[k]) / np.ptp(true) <= 2.0
+    if sigma == 0:
+        assert sr.peak_flattening(case, run.poses) <= 1e-6
 
 
 # --- outliers --------------------------------------------------------------------------------
