@@ -17,7 +17,7 @@ from .errors import (
 )
 from .fileio import atomic_open, atomic_write, file_identity
 from .graph import Graph, NodeInstance
-from .keyed import Keyed
+from .keyed import Keyed, KeyParts
 from .registry import Registry, default_registry
 
 __all__ = [
@@ -25,5 +25,6 @@ __all__ = [
     "Output", "Param", "window", "Cancelled", "ConnectionRefused", "EvaluationError",
     "GraphFormatError", "NodeError", "NodeFailure", "NodeGraphError", "ParamError",
     "atomic_open", "atomic_write", "file_identity", "Graph", "NodeInstance", "Keyed",
+    "KeyParts",
     "Registry", "default_registry",
 ]

@@ -46,10 +46,17 @@ class Context:
         # Keyed nodes: the `meta` of each keyed input (shared per-value facts), by input name.
         self.meta: dict[str, object] = {}
         # Keyed nodes: every key of the keyed inputs, sorted (windows count in this order),
-        # and the window radius; `window(key)` gives the keys a key's window holds.
+        # and the window's reach before and after a key; `window(key)` gives the keys a
+        # key's window holds.
         self.keys: list[int] = []
         self.radius = 0
+        self.ahead = 0
         self._pos: dict[int, int] | None = None
+        # Keyed nodes, for `finish`: the keys whose inputs or outputs may differ from when
+        # `finish` last ran on this node (keys the same, params and other inputs too), so
+        # per-key report parts kept in `memo` need re-making only there (`KeyParts`).
+        # None: anything may have changed (a first run, a param, keys added or removed).
+        self.changed: list[int] | None = None
         # Keyed nodes: a dict the engine keeps for this node between evaluations, for
         # reusing per-key parts of `finish` reports. Entries must be checked against the
         # per-key hashes they were made from: the memo must never change a result.
@@ -60,7 +67,13 @@ class Context:
         if self._pos is None:
             self._pos = {k: i for i, k in enumerate(self.keys)}
         i = self._pos[key]
-        return self.keys[max(0, i - self.radius): i + self.radius + 1]
+        return self.keys[max(0, i - self.radius): i + self.ahead + 1]
+
+    def position(self, key: int) -> int:
+        """Where `key` is in `keys` (the engine keeps this map between evaluations)."""
+        if self._pos is None:
+            self._pos = {k: i for i, k in enumerate(self.keys)}
+        return self._pos[key]
 
     def resolve(self, path: str | Path) -> Path:
         """A path from a param, relative to the graph file's folder."""

@@ -15,21 +15,33 @@ class Keying:
     """How a node's output keys depend on its input keys."""
 
     kind: str  # "global" | "local" | "window"
-    radius: int = 0  # neighbours on each side, for "window"
+    radius: int = 0  # neighbours before each key (and after it, unless `ahead` says)
+    ahead: int | None = None  # neighbours after each key; None: `radius`
+
+    @property
+    def after(self) -> int:
+        return self.radius if self.ahead is None else self.ahead
 
     def __str__(self) -> str:
-        return f"window({self.radius})" if self.kind == "window" else self.kind
+        if self.kind != "window":
+            return self.kind
+        return f"window({self.radius})" if self.ahead is None else \
+            f"window({self.radius}, ahead={self.ahead})"
 
 
 GLOBAL = Keying("global")
 LOCAL = Keying("local")
 
 
-def window(n: int) -> Keying:
-    """Key k of the output depends on the input keys within n neighbours of k."""
+def window(n: int, ahead: int | None = None) -> Keying:
+    """Key k of the output depends on the input keys within n neighbours of k; with
+    `ahead`, on the n keys before k and `ahead` keys after it (a carry from earlier keys
+    is `window(n, ahead=0)`: an edit then re-makes only the keys after it)."""
     if n < 1:
         raise ValueError("window(n) needs n >= 1; use LOCAL for n = 0")
-    return Keying("window", n)
+    if ahead is not None and not 0 <= ahead:
+        raise ValueError("window(n, ahead) needs ahead >= 0")
+    return Keying("window", n, ahead)
 
 
 @dataclass(frozen=True)

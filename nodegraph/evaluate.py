@@ -43,9 +43,18 @@ class NodeState:
     written: tuple = ()  # identities of the files a writer's `files` outputs list
     # keyed nodes
     global_key: bytes | None = None
-    key_sigs: dict[int, bytes] = field(default_factory=dict)
-    key_outs: dict[int, dict[str, Any]] = field(default_factory=dict)
-    key_out_hashes: dict[int, dict[str, bytes]] = field(default_factory=dict)
+    key_sigs: dict[int, bytes] = field(default_factory=dict)  # a key's window, as bytes
+    # per keyed output: {key: value} and {key: hash}, shared with the Keyed last handed on
+    # (so never modified: an edit copies them, in C, and sets the re-made keys)
+    out_items: dict[str, dict[int, Any]] = field(default_factory=dict)
+    out_key_hashes: dict[str, dict[int, bytes]] = field(default_factory=dict)
+    # what the last evaluation was made from, for finding an edit's keys without a pass
+    # over the clip: the keys (None: no such evaluation), their positions, the keyed
+    # inputs' names and per-key hash tables
+    key_list: list[int] | None = None
+    key_pos: dict[int, int] = field(default_factory=dict)
+    in_names: tuple[str, ...] = ()
+    in_tables: tuple[dict[int, bytes], ...] = ()
     changed_keys: list[int] | None = None
     memo: dict[str, Any] = field(default_factory=dict)  # the node's own scratch (ctx.memo)
     # per keyed output: the keys hashed last time and each key's part of the output's hash,
@@ -125,9 +134,10 @@ class Evaluator:
     def key_cache(self, node_id: str) -> KeyCache:
         """A keyed node's per-key cache: what farm workers ship between processes."""
         st = self.state(node_id)
+        items, hashes = st.out_items, st.out_key_hashes
         return KeyCache(st.global_key, dict(st.key_sigs),
-                        {k: (st.key_outs[k], st.key_out_hashes[k]) for k in st.key_outs
-                         if k in st.key_out_hashes})
+                        {k: ({n: d[k] for n, d in items.items()},
+                             {n: d[k] for n, d in hashes.items()}) for k in st.key_sigs})
 
     def prime_key_cache(self, node_id: str, cache: KeyCache) -> int:
         """Adopt per-key results computed elsewhere (same global key only); the engine's own
@@ -135,13 +145,20 @@ class Evaluator:
         st = self.state(node_id)
         if cache.global_key is None or st.global_key not in (None, cache.global_key):
             return 0
-        st.global_key = cache.global_key
+        st.global_key, st.key_list = cache.global_key, None
         st.hash_parts = {}
+        # the tables may be shared with a Keyed handed on: set keys in copies
+        items = {n: dict(d) for n, d in st.out_items.items()}
+        key_hashes = {n: dict(d) for n, d in st.out_key_hashes.items()}
         n = 0
         for k, (outs, hashes) in cache.entries.items():
-            if k in cache.sigs:
-                st.key_sigs[k], st.key_outs[k], st.key_out_hashes[k] = cache.sigs[k], outs, hashes
+            if k in cache.sigs and outs.keys() == hashes.keys():
+                st.key_sigs[k] = cache.sigs[k]
+                for name, v in outs.items():
+                    items.setdefault(name, {})[k] = v
+                    key_hashes.setdefault(name, {})[k] = hashes[name]
                 n += 1
+        st.out_items, st.out_key_hashes = items, key_hashes
         return n
 
     def stats(self) -> dict[str, dict[str, Any]]:
@@ -327,8 +344,8 @@ class Evaluator:
         st.failure = NodeFailure(nid, message, tb, upstream)
         st.written = ()
         st.outputs, st.out_hashes, st.key, st.dirty = None, {}, None, False
-        st.global_key, st.key_sigs, st.key_outs, st.key_out_hashes = None, {}, {}, {}
-        st.hash_parts = {}
+        st.global_key, st.key_sigs, st.out_items, st.out_key_hashes = None, {}, {}, {}
+        st.hash_parts, st.key_list, st.in_tables = {}, None, ()
         for succ in self.g.dag.successors(nid):
             self.state(succ).dirty = True
 
@@ -386,37 +403,49 @@ class Evaluator:
         gkey = _combine(value_hash(params), *(in_hashes[n] for n in others), *metas)
         kvs = list(keyed.values())
         keys = _union_keys(kvs)
-        radius = nt.keying.radius
-        sigs = _key_signatures(keys, kvs, radius)
-        all_keys = gkey != st.global_key
-        if all_keys:
-            todo, key_outs, key_hashes = keys, {}, {}
+        before, after = nt.keying.radius, nt.keying.after
+        names = tuple(keyed)
+        tables = tuple(kv.hash_table() for kv in kvs)
+        same_global = gkey == st.global_key
+        # An edit of the same keys (the usual case) is found by comparing the inputs' hash
+        # tables with last time's in C, and the node's tables are updated in place: no
+        # Python pass over the whole clip. Otherwise every key's signature is re-made.
+        incremental = (same_global and st.key_list is not None and names == st.in_names
+                       and keys == st.key_list)
+        new_sigs: dict[int, bytes]
+        if incremental:
+            keys, pos = st.key_list, st.key_pos  # type: ignore[assignment]
+            todo = _edited(keys, pos, st.in_tables, tables, before, after)
+            new_sigs = {k: _window_sig(keys, pos[k], tables, before, after) for k in todo}
         else:
-            old = st.key_sigs
-            todo = [k for k in keys if sigs[k] != old.get(k)]
-            key_outs = {k: v for k, v in st.key_outs.items() if k in sigs}
-            key_hashes = {k: v for k, v in st.key_out_hashes.items() if k in sigs}
+            pos = {k: i for i, k in enumerate(keys)}
+            new_sigs = _key_signatures(keys, tables, before, after)
+            old_sigs = st.key_sigs if same_global else {}
+            todo = [k for k in keys if new_sigs[k] != old_sigs.get(k)]
+        # Until this evaluation commits, the tables and ctx.memo may disagree (a cancel
+        # inside `finish` leaves the memo half-updated): no edit may start from them.
+        st.key_list = None
         keyed_outs = [o.name for o in nt.outputs if o.keyed]
         ctx.meta = {n: kv.meta for n, kv in keyed.items()}
-        ctx.keys, ctx.radius, ctx.memo = keys, radius, st.memo
+        ctx.keys, ctx.radius, ctx.ahead, ctx.memo = keys, before, after, st.memo
+        ctx._pos = pos
+        ctx.changed = todo if incremental else None
+        made: dict[int, dict[str, Any]] = {}
         if todo:
             if nt.compute_keys is not None:
                 results = self._run_batch(ctx, nt, todo, inputs, keyed, params, keyed_outs)
             else:
                 results = self._run_per_key(ctx, nt, todo, inputs, keyed, others, params,
                                             keyed_outs)
-            for k, res in results:
-                key_outs[k] = res
-                key_hashes[k] = {n: safe_hash(v) for n, v in res.items()}
+            made = dict(results)
             ctx.report(len(todo), len(todo), "")
+        items, key_hashes = _key_tables(st, keyed_outs, keys, made, incremental)
         default_meta = kvs[0].meta if kvs else None
         metas_out = dict(_call(nt.meta, ctx, inputs, params)) if nt.meta else {}
         outs: dict[str, Any] = {}
         for n in keyed_outs:
-            outs[n] = Keyed._sorted({k: key_outs[k][n] for k in keys},
-                                    metas_out.get(n, default_meta),
-                                    {k: key_hashes[k][n] for k in keys})
-        hashes = {n: _keyed_output_hash(st, n, outs[n], keys, None if all_keys else todo)
+            outs[n] = Keyed._sorted(items[n], metas_out.get(n, default_meta), key_hashes[n])
+        hashes = {n: _keyed_output_hash(st, n, outs[n], keys, todo if same_global else None)
                   for n in keyed_outs}
         rest = [o.name for o in nt.outputs if not o.keyed]
         if rest:
@@ -433,10 +462,15 @@ class Evaluator:
                 hashes.update({n: _combine(base, b"finish", n.encode()) for n in extra})
             else:
                 hashes.update({n: safe_hash(v) for n, v in extra.items()})
-        st.global_key, st.key_sigs = gkey, sigs
-        st.key_outs, st.key_out_hashes = key_outs, key_hashes
+        # commit everything together, only now that the node succeeded
+        if incremental:
+            st.key_sigs.update(new_sigs)
+        else:
+            st.key_sigs = new_sigs
+        st.global_key, st.out_items, st.out_key_hashes = gkey, items, key_hashes
+        st.key_list, st.key_pos, st.in_names, st.in_tables = keys, pos, names, tables
         st.keys += len(todo)
-        st.changed_keys = None if all_keys else todo
+        st.changed_keys = todo if same_global else None
         return outs, hashes
 
     def _run_batch(self, ctx: Context, nt: NodeType, todo: list[int], inputs: dict[str, Any],
@@ -468,11 +502,11 @@ class Evaluator:
     def _run_per_key(self, ctx: Context, nt: NodeType, todo: list[int], inputs: dict[str, Any],
                      keyed: dict[str, Keyed], others: list[str], params: dict[str, Any],
                      keyed_outs: list[str]) -> list[tuple[int, dict[str, Any]]]:
-        radius = nt.keying.radius
+        windowed = nt.keying.radius or nt.keying.after
         out = []
         for n_done, k in enumerate(todo):
             ctx.report(n_done, len(todo), f"key {k}")
-            win = ctx.window(k) if radius else None
+            win = ctx.window(k) if windowed else None
             kin: dict[str, Any] = {n: inputs[n] for n in others}
             for n in (i.name for i in nt.inputs if i.keyed):
                 kv = keyed.get(n)
@@ -487,6 +521,46 @@ class Evaluator:
                 raise _Failed(f"key {k}: {f.message}", f.tb) from None
             out.append((k, res))
         return out
+
+
+def _key_tables(st: NodeState, names: list[str], keys: list[int],
+                made: dict[int, dict[str, Any]], incremental: bool
+                ) -> tuple[dict[str, dict[int, Any]], dict[str, dict[int, bytes]]]:
+    """Per keyed output, {key: value} and {key: hash} for `keys`: the re-made keys from
+    `made`, the rest kept. An edit copies last time's tables (C-level) and sets its keys;
+    otherwise they are rebuilt in key order."""
+    hashed = {k: {n: safe_hash(v) for n, v in res.items()} for k, res in made.items()}
+    items: dict[str, dict[int, Any]] = {}
+    key_hashes: dict[str, dict[int, bytes]] = {}
+    for n in names:
+        old_items, old_hashes = st.out_items.get(n, {}), st.out_key_hashes.get(n, {})
+        if incremental:
+            it, kh = dict(old_items), dict(old_hashes)
+            for k, res in made.items():
+                it[k], kh[k] = res[n], hashed[k][n]
+        else:
+            it = {k: made[k][n] if k in made else old_items[k] for k in keys}
+            kh = {k: hashed[k][n] if k in made else old_hashes[k] for k in keys}
+        items[n], key_hashes[n] = it, kh
+    return items, key_hashes
+
+
+def _edited(keys: list[int], pos: dict[int, int], old: tuple[dict[int, bytes], ...],
+            new: tuple[dict[int, bytes], ...], before: int, after: int) -> list[int]:
+    """The keys to re-make after an edit of the same keys: those whose window holds a key
+    whose hash differs in any keyed input (a symmetric difference of the hash tables' items,
+    done in C), sorted."""
+    changed: set[int] = set()
+    for o, t in zip(old, new, strict=True):
+        if o is not t:
+            changed.update(k for k, _ in o.items() ^ t.items())
+    if not changed or not (before or after):
+        return sorted(changed)
+    out: set[int] = set()
+    for k in changed:  # key j reads keys j-before .. j+after: k is read by k-after .. k+before
+        i = pos[k]
+        out.update(keys[max(0, i - after): i + before + 1])
+    return sorted(out)
 
 
 def _union_keys(kvs: list[Keyed]) -> list[int]:
@@ -514,20 +588,27 @@ def _keyed_output_hash(st: NodeState, name: str, kv: Keyed, keys: list[int],
     return keyed_hash(kv.meta, b"".join(parts.values()))
 
 
-def _key_signatures(keys: list[int], kvs: list[Keyed], radius: int) -> dict[int, bytes]:
+def _sig_item(k: int, tables: tuple[dict[int, bytes], ...]) -> bytes:
+    return k.to_bytes(8, "little", signed=True) + b"".join(t.get(k, _NONE16) for t in tables)
+
+
+def _window_sig(keys: list[int], i: int, tables: tuple[dict[int, bytes], ...], before: int,
+                after: int) -> bytes:
+    return b"".join(_sig_item(k, tables) for k in keys[max(0, i - before): i + after + 1])
+
+
+def _key_signatures(keys: list[int], tables: tuple[dict[int, bytes], ...], before: int,
+                    after: int) -> dict[int, bytes]:
     """Per key: its number and the hashes of every keyed input in its window, as plain
     bytes (fixed-width items, so the concatenation is unambiguous and needs no hashing)."""
-    if len(kvs) == 1:
-        kv = kvs[0]
-        items = [k.to_bytes(8, "little", signed=True) + kv.key_hash(k) for k in keys]
+    if len(tables) == 1:
+        t = tables[0]
+        items = [k.to_bytes(8, "little", signed=True) + t[k] for k in keys]
     else:
-        items = [k.to_bytes(8, "little", signed=True)
-                 + b"".join(kv.key_hash(k) if k in kv else _NONE16 for kv in kvs) for k in keys]
-    if not radius:
+        items = [_sig_item(k, tables) for k in keys]
+    if not (before or after):
         return dict(zip(keys, items, strict=True))
-    n = len(keys)
-    return {k: b"".join(items[max(0, i - radius): min(n, i + radius + 1)])
-            for i, k in enumerate(keys)}
+    return {k: b"".join(items[max(0, i - before): i + after + 1]) for i, k in enumerate(keys)}
 
 
 _GC_LOCK = threading.Lock()

@@ -172,7 +172,8 @@ def test_edit_recomputes_one_window_in_one_call():
     g.set_param("trace", "trace", trace)
     g.evaluate("solve.poses")
     assert g.stats["tri"]["keys"] == n + 1
-    assert g.stats["solve"]["keys"] == n + 7  # its window: the key and 3 each side
+    # the keys whose window holds it: itself and the 3 after it (which may carry from it)
+    assert g.stats["solve"]["keys"] == n + 4
     assert g.changed_keys("tri.segments") == [edited["frame"]]
     fresh = solve_graph(per_key_registry(), trace, CMU_RIG, {"aim": "tip"},
                         CMU_FIGURE)

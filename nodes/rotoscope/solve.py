@@ -8,8 +8,7 @@ from collections import Counter
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from nodegraph import Input, Keyed, NodeError, NodeType, Output, Param, window
-from nodegraph.hashing import value_hash
+from nodegraph import Input, Keyed, KeyParts, NodeError, NodeType, Output, Param, window
 from nodes.anim.skeleton import Skeleton
 
 from .analytic_solve import AIMS, CARRY_WINDOW, check_report, solve_keys, solve_windowed
@@ -58,12 +57,13 @@ def _solve_keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
 
 
 def _solve_finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
-    segs = [s for s in inputs["segments"].values() if s is not None]
-    report = _check_part(ctx, inputs["skeleton"], inputs["segments"], keyed["poses"])
+    changed = getattr(ctx, "changed", None)  # keys re-made since the last finish (None: all)
+    report = _check_part(ctx, inputs["skeleton"], inputs["segments"], keyed["poses"], changed)
     report["method"] = "analytic"
     part, lines, all_rest = pose_gaps(inputs["skeleton"], keyed["poses"], CARRY_WINDOW,
-                                      ctx.memo.setdefault("pose_gaps", {}))
+                                      KeyParts.kept(ctx, "pose_gaps"), changed)
     if all_rest:
+        segs = [s for s in inputs["segments"].values() if s is not None]
         raise NodeError(all_rest_message(inputs["skeleton"], segs))
     report.update(part)
     for line in lines:
@@ -71,40 +71,35 @@ def _solve_finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
     return {"report": report}
 
 
-def _check_part(ctx: Any, sk: Skeleton, segs: Mapping[int, Any], poses: Mapping[int, Any]
-                ) -> dict[str, Any]:
-    """`check_report` over every key, computed only for the keys whose segments or pose
-    changed since the node's last evaluation (the rest from ctx.memo, checked by hash),
-    so a one-key edit does not redo the whole clip's report."""
-    frames = [f for f in poses if segs.get(f) is not None]
-    sig = {f: _key_hash(segs, f) + _key_hash(poses, f) for f in frames}
-    old = ctx.memo.get("check", {})
-    todo = [f for f in frames if old.get(f, (b"",))[0] != sig[f]]
-    memo = {}
-    if todo:
-        part = check_report(sk, [segs[f] for f in todo], [poses[f] for f in todo])["per_key"]
-        for f in todo:
-            vals = list(part[f]["check_deg"].values())
-            memo[f] = (sig[f], part[f], math.fsum(vals), len(vals), max(vals, default=None),
-                       tuple(Counter(poses[f].provenance.values()).items()))
-    memo = {f: memo.get(f) or old[f] for f in frames}
-    ctx.memo["check"] = memo
-    # whole-clip sums in C-level passes over the kept parts (same order as a fresh run);
-    # keys share a few provenance mixes, so those are counted once each, then expanded
-    entries = memo.values()
-    total, n = sum(e[2] for e in entries), sum(e[3] for e in entries)
-    top = max((e[4] for e in entries if e[4] is not None), default=None)
+def _check_part(ctx: Any, sk: Skeleton, segs: Mapping[int, Any], poses: Mapping[int, Any],
+                changed: list[int] | None) -> dict[str, Any]:
+    """`check_report` over every key from per-key parts kept between evaluations
+    (`KeyParts`): an edit re-checks only the keys whose segments or pose changed."""
+    def make(frames: list[int]) -> list[Any]:
+        have = [f for f in frames if segs.get(f) is not None]
+        per_key = check_report(sk, [segs[f] for f in have],
+                               [poses[f] for f in have])["per_key"] if have else {}
+        out = []
+        for f in frames:
+            e = per_key.get(f)
+            if e is None:
+                out.append(None)
+                continue
+            vals = list(e["check_deg"].values())
+            out.append((e, (math.fsum(vals), len(vals), max(vals, default=math.nan)),
+                        tuple(Counter(poses[f].provenance.values()).items()), None))
+        return out
+
+    frames = poses.keys_sorted if isinstance(poses, Keyed) else sorted(poses)
+    parts = KeyParts.kept(ctx, "check", 3).update(frames, changed, make)
+    n = parts.total(1)
     counts: Counter[str] = Counter()
-    for mix, times in Counter(e[5] for e in entries).items():
+    for mix, times in parts.tallies().items():  # keys share a few provenance mixes
         for kind, c in mix:
             counts[kind] += c * times
-    return {"keyframes": len(frames), "provenance": dict(counts),
-            "check_deg_mean": total / n if n else None, "check_deg_max": top,
-            "per_key": {f: e[1] for f, e in memo.items()}}
-
-
-def _key_hash(values: Mapping[int, Any], key: int) -> bytes:
-    return values.key_hash(key) if isinstance(values, Keyed) else value_hash(values[key])
+    return {"keyframes": len(parts), "provenance": dict(counts),
+            "check_deg_mean": parts.total(0) / n if n else None, "check_deg_max": parts.top(2),
+            "per_key": parts.entries()}
 
 
 SOLVE = NodeType(
@@ -125,8 +120,8 @@ SOLVE = NodeType(
               doc="{frame: {link: [x, y, z]}} Euler offsets (deg, the joint's order) "
                   "rotating the solved limb about its parent's axes"),
     ),
-    # window: a missing link's rotation comes from the keyframes before it
-    keying=window(CARRY_WINDOW), compute_key=_solve_key, compute_keys=_solve_keys,
+    # window: a missing link's rotation comes from the keyframes before it (only those)
+    keying=window(CARRY_WINDOW, ahead=0), compute_key=_solve_key, compute_keys=_solve_keys,
     finish=_solve_finish,
     meta=lambda ctx, inputs, params: {"poses": inputs["skeleton"]},
 )

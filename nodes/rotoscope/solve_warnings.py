@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from nodegraph.keyed import Keyed
+from nodegraph.keyed import Keyed, KeyParts
 from nodes.anim.motion import CARRIED, REST
 from nodes.anim.skeleton import Skeleton
 
@@ -48,32 +48,25 @@ def _pose_gap(links: Sequence[str], prov: Mapping[str, str]
 
 
 def pose_gaps(skeleton: Skeleton, poses: Mapping[int, Any], window: int,
-              memo: dict | None = None) -> tuple[dict[str, Any], list[str], bool]:
+              parts: KeyParts | None = None, changed: Sequence[int] | None = None
+              ) -> tuple[dict[str, Any], list[str], bool]:
     """(report part, warning lines, nothing solved at all) for solved poses by frame.
 
-    memo: a dict kept between calls (a node's ctx.memo part): with Keyed poses, a pose's
-    part is re-made only when its hash (or the skeleton's links) changed."""
+    parts: kept between calls (the node's `KeyParts`), with `changed` the keys whose pose
+    may differ since (None: all): only those keys' parts are re-made."""
     links = skeleton.links
-    hashed = memo is not None and isinstance(poses, Keyed)
-    old = memo.get("frames", {}) if hashed and memo.get("links") == tuple(links) else {}
-    parts: dict[int, Any] = {}
-    for frame in sorted(poses):
-        h = poses.key_hash(frame) if hashed else None
-        e = old.get(frame)
-        if e is None or h is None or e[0] != h:
-            e = (h, _pose_gap(links, poses[frame].provenance))
-        parts[frame] = e
-    if hashed:
-        memo["links"], memo["frames"] = tuple(links), parts
+
+    def make(frames: list[int]) -> list[Any]:
+        out = []
+        for f in frames:
+            g = _pose_gap(links, poses[f].provenance)
+            out.append((None, (), bool(links) if g is None else g[2], g))
+        return out
+
+    parts = (parts if parts is not None else KeyParts()).update(_sorted_keys(poses), changed, make)
     at_rest: dict[int, list[str]] = {}
     carried: dict[int, list[str]] = {}
-    solved_any = False
-    for frame, (_, g) in parts.items():
-        if g is None:  # the usual key: nothing to name
-            solved_any |= bool(links)
-            continue
-        r, c, some = g
-        solved_any |= some
+    for frame, (r, c, _) in parts.notes().items():
         if r:
             at_rest[int(frame)] = r
         if c:
@@ -85,7 +78,11 @@ def pose_gaps(skeleton: Skeleton, poses: Mapping[int, Any], window: int,
             for f, n in carried.items()]
     lines += _cap(more, "with carried links")
     part = {"left_at_rest": at_rest, "carried_links": carried}
-    return part, lines, bool(poses) and not solved_any
+    return part, lines, bool(poses) and not parts.tallies()[True]
+
+
+def _sorted_keys(values: Mapping[int, Any]) -> list[int]:
+    return values.keys_sorted if isinstance(values, Keyed) else sorted(values)
 
 
 def all_rest_message(skeleton: Skeleton, segs: Sequence[Any]) -> str:
@@ -113,40 +110,32 @@ def _trace_gap(skeleton: Skeleton | None, key: Any, seg: Any, views: Sequence[st
 
 
 def trace_gaps(skeleton: Skeleton | None, trace: Mapping[int, Any], segments: Mapping[int, Any],
-               views: Sequence[str], min_views: int, memo: dict | None = None
+               views: Sequence[str], min_views: int, parts: KeyParts | None = None,
+               changed: Sequence[int] | None = None
                ) -> tuple[dict[str, Any], list[str], str | None]:
     """(report part, warning lines, error or None) of a triangulation.
 
     trace: frame -> TraceKey; segments: frame -> Segments3D; views: the rig's cameras.
-    memo: a dict kept between calls (a node's ctx.memo part): with Keyed trace and
-    segments, a keyframe's part is re-made only when its hashes (or the skeleton, views
-    or min_views) changed, so an edit costs a dict walk, not a re-check of every key."""
-    hashed = memo is not None and isinstance(trace, Keyed) and isinstance(segments, Keyed)
-    ctx_key = (skeleton.name if skeleton is not None else None,
-               tuple(skeleton.links) if skeleton is not None else None, tuple(views), min_views)
-    old = memo.get("frames", {}) if hashed and memo.get("ctx") == ctx_key else {}
-    parts: dict[int, Any] = {}
-    skel_hit = False  # a usual key traced every skeleton link
-    for frame in sorted(trace):
-        key = trace[frame]
-        if key is None:
-            continue
-        seg = segments.get(frame)
-        h = (trace.key_hash(frame), segments.key_hash(frame) if seg is not None else None
-             ) if hashed else None
-        e = old.get(frame)
-        if e is None or e[0] != h or h is None:
-            e = (h, _trace_gap(skeleton, key, seg, views, min_views))
-        parts[frame] = e
-    if hashed:
-        memo["ctx"], memo["frames"] = ctx_key, parts
+    parts: kept between calls (the node's `KeyParts`), with `changed` the keyframes whose
+    trace or segments may differ since (None: all; the skeleton, views and min_views the
+    same): only those keyframes are re-checked, so an edit costs its keys."""
+    def make(frames: list[int]) -> list[Any]:
+        out = []
+        for f in frames:
+            key = trace[f]
+            if key is None:
+                out.append(None)
+                continue
+            g = _trace_gap(skeleton, key, segments.get(f), views, min_views)
+            out.append((None, (), g is None, g))  # tally: a usual key traced every link
+        return out
+
+    parts = (parts if parts is not None else KeyParts()).update(_sorted_keys(trace), changed, make)
+    skel_hit = bool(parts.tallies()[True])
     traced: set[str] = set()
     few_views: dict[int, list[str]] = {}
     lost: dict[int, list[str]] = {}
-    for frame, (_, g) in parts.items():
-        if g is None:
-            skel_hit = True
-            continue
+    for frame, g in parts.notes().items():
         traced |= g[0]
         if g[1] is not None:
             few_views[int(frame)] = g[1]

@@ -18,13 +18,12 @@ the links missing in each view.
 from __future__ import annotations
 
 import math
-from collections import Counter
 from collections.abc import Mapping, Sequence
 from typing import Any, Protocol
 
 import numpy as np
 
-from nodegraph import LOCAL, Input, Keyed, NodeError, NodeType, Output
+from nodegraph import LOCAL, Input, Keyed, KeyParts, NodeError, NodeType, Output
 from nodes.anim.camera import Camera
 from nodes.anim.rig import CameraRig, orthographic_project
 from nodes.anim.segments import Segments3D
@@ -287,38 +286,42 @@ def summary(results: Sequence[Segments3D]) -> dict[str, Any]:
 # --- node ------------------------------------------------------------------
 
 def _summary(ctx: Any, segs: Mapping[int, Segments3D]) -> dict[str, Any]:
-    """`summary` of every key, each key's sums and report entry made once per change of
-    its segments (ctx.memo, checked by the key's hash): a one-key edit re-adds the kept
-    parts in C-level passes, it does not re-walk every key's values."""
-    old = ctx.memo.get("summary", {})
-    memo = {}
-    for f, r in segs.items():
-        h = segs.key_hash(f) if isinstance(segs, Keyed) else None
-        e = old.get(f)
-        if e is None or h is None or e[0] != h:
+    """`summary` of every key from per-key parts kept between evaluations (`KeyParts`):
+    a one-key edit re-makes that key's part and re-adds the totals in numpy."""
+    def make(frames: list[int]) -> list[Any]:
+        out = []
+        for f in frames:
+            r = segs[f]
             px, mm = list(r.reproj_px.values()), list((r.reproj_mm or {}).values())
-            e = (h, math.fsum(px), len(px), max(px, default=None), math.fsum(mm), len(mm),
-                 max(mm, default=None), tuple((v, len(ls)) for v, ls in r.missing.items()),
-                 r.frame, {"reproj_px": r.reproj_px, "reproj_mm": r.reproj_mm,
-                           "missing": r.missing})
-        memo[f] = e
-    ctx.memo["summary"] = memo
-    entries = memo.values()
-    sums: list[Any] = []
-    for i in (1, 4):  # (sum, count, max) of the px, then the mm errors
-        sums += [sum(e[i] for e in entries), sum(e[i + 1] for e in entries),
-                 max((e[i + 2] for e in entries if e[i + 2] is not None), default=None)]
+            nums = (math.fsum(px), len(px), max(px, default=math.nan), math.fsum(mm),
+                    len(mm), max(mm, default=math.nan))
+            mix = tuple((v, len(ls)) for v, ls in r.missing.items())
+            out.append(({"reproj_px": r.reproj_px, "reproj_mm": r.reproj_mm,
+                         "missing": r.missing}, nums, mix, None))
+        return out
+
+    parts = KeyParts.kept(ctx, "summary", 6).update(_frames(segs), _changed(ctx), make)
+    n_px, n_mm = parts.total(1), parts.total(4)
     missing: dict[str, int] = {}
-    for mix, times in Counter(e[7] for e in entries).items():  # keys share a few mixes
+    for mix, times in parts.tallies().items():  # keys share a few mixes
         for v, n in mix:
             missing[v] = missing.get(v, 0) + n * times
-    out: dict[str, Any] = {"keyframes": len(segs),
-                           "reproj_px_mean": sums[0] / sums[1] if sums[1] else None,
-                           "reproj_px_max": sums[2], "missing_per_view": missing,
-                           "per_key": {e[8]: e[9] for e in entries}}
-    if sums[4]:
-        out.update(reproj_mm_mean=sums[3] / sums[4], reproj_mm_max=sums[5])
+    out: dict[str, Any] = {"keyframes": len(parts),
+                           "reproj_px_mean": parts.total(0) / n_px if n_px else None,
+                           "reproj_px_max": parts.top(2), "missing_per_view": missing,
+                           "per_key": parts.entries()}
+    if n_mm:
+        out.update(reproj_mm_mean=parts.total(3) / n_mm, reproj_mm_max=parts.top(5))
     return out
+
+
+def _frames(values: Mapping[int, Any]) -> list[int]:
+    return values.keys_sorted if isinstance(values, Keyed) else sorted(values)
+
+
+def _changed(ctx: Any) -> list[int] | None:
+    """The keys the engine says changed since this node's last `finish` (None: all)."""
+    return getattr(ctx, "changed", None)
 
 
 def _links_for(key: TraceKeyLike, skeleton: Any) -> list[str]:
@@ -346,10 +349,21 @@ def fitted_rig(ctx: Any, inputs: dict) -> tuple[CameraRig, list[str]]:
     meta = (getattr(ctx, "meta", None) or {}).get("trace")
     if meta is None:
         meta = getattr(inputs["trace"], "meta", None)
+    # The checks and the fit cost ~1 ms; a node asks several times per evaluation (and
+    # per key on the per-key path). Kept while the rig and trace header are the same
+    # objects, or the engine says neither changed since the node's last evaluation.
+    memo = getattr(ctx, "memo", None)
+    kept = memo.get("fitted_rig") if isinstance(memo, dict) else None
+    if kept is not None and kept[0] is inputs["rig"] and (
+            kept[1] is meta or getattr(ctx, "changed", None) is not None):
+        return kept[2]
     try:
-        return rig_for_trace(inputs["rig"], meta)
+        fitted = rig_for_trace(inputs["rig"], meta)
     except ValueError as exc:
         raise NodeError(str(exc)) from None
+    if isinstance(memo, dict):
+        memo["fitted_rig"] = (inputs["rig"], meta, fitted)
+    return fitted
 
 
 def _key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
@@ -399,7 +413,7 @@ def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
 def _check_result(ctx: Any, rig: CameraRig, segs: Mapping[int, Segments3D]) -> None:
     """The scene behind a camera or seen along one line: error; far reprojection: a
     warning naming keyframes and links (`rig_checks`). Per key, the far links are kept in
-    ctx.memo by the key's hash, so a one-key edit does not re-walk every key."""
+    per-key parts kept between evaluations (`KeyParts`), so an edit re-checks its keys."""
     from .rig_checks import (
         far_links,
         reprojection_threshold_px,
@@ -407,21 +421,27 @@ def _check_result(ctx: Any, rig: CameraRig, segs: Mapping[int, Segments3D]) -> N
         scene_problems,
     )
 
-    frames = sorted(segs)
+    frames = _frames(segs)
     step = max(1, len(frames) // 64)  # the scene's geometry from a bounded sample of keys
-    problems = scene_problems(rig, [segs[f] for f in frames[::step]])
+    sample = frames[::step]
+    kept = ctx.memo.get("scene")
+    changed = _changed(ctx)
+    if kept is not None and changed is not None and kept[0] == sample and not (
+            set(changed) & set(sample)):
+        problems = kept[1]  # an edit away from the sampled keys: the same answer
+    else:
+        problems = scene_problems(rig, [segs[f] for f in sample])
+        ctx.memo["scene"] = (sample, problems)
     if problems:
         raise NodeError("impossible camera rig for this trace: " + "; ".join(problems))
-    old, memo = ctx.memo.get("far_links", {}), {}
-    limit = reprojection_threshold_px(rig)
-    for f in frames:
-        h = segs.key_hash(f) if isinstance(segs, Keyed) else None
-        e = old.get(f)
-        if e is None or h is None or e[0] != (h, limit):
-            e = ((h, limit), far_links(segs[f], limit))
-        memo[f] = e
-    ctx.memo["far_links"] = memo
-    warning = reprojection_warning(limit, {f: e[1] for f, e in memo.items() if e[1][0]})
+    limit = reprojection_threshold_px(rig)  # the rig's: a change of it re-makes every key
+
+    def make(frames: list[int]) -> list[Any]:
+        far = [far_links(segs[f], limit) for f in frames]
+        return [(None, (), None, e if e[0] else None) for e in far]
+
+    parts = KeyParts.kept(ctx, "far_links").update(frames, _changed(ctx), make)
+    warning = reprojection_warning(limit, parts.notes())
     if warning:
         ctx.warn(warning)
 
@@ -451,7 +471,8 @@ def _never_silent(ctx: Any, inputs: dict, keyed: dict, rig: CameraRig, report: d
 
     part, lines, error = trace_gaps(inputs["skeleton"], inputs["trace"], keyed["segments"],
                                     rig.names, min_views=2,
-                                    memo=ctx.memo.setdefault("trace_gaps", {}))
+                                    parts=KeyParts.kept(ctx, "trace_gaps"),
+                                    changed=_changed(ctx))
     if error:
         raise NodeError(error)
     report.update(part)
