@@ -129,7 +129,7 @@ def test_random_edits_equal_fresh_evaluations(reg):
     other = {k: float(rng.randint(-2, 2)) for k in range(0, 120, 3)}
     g = build(reg, values, other)
     g.evaluate(*TARGETS)
-    for step in range(40):
+    for _ in range(40):
         kind = rng.choice(["value", "value", "value", "add", "remove", "other", "factor"])
         if kind == "value":
             values[rng.choice(sorted(values))] = float(rng.randint(-3, 3))
