@@ -172,6 +172,18 @@ class KeyParts:
     def __len__(self) -> int:
         return len(self._entries)
 
+    @property
+    def keys(self) -> list[int]:
+        """Every key the parts were brought up to (with a part or not), in order."""
+        return list(self._keys or ())
+
+    def part(self, key: int) -> Part:
+        return self._parts.get(key)
+
+    def column(self, column: int) -> np.ndarray:
+        """The column's values by position in `keys` (NaN for a key without a part)."""
+        return self._nums[:, column].copy()
+
     def entries(self) -> dict[int, Any]:
         """{key: entry} of the keys with a part, in key order (a copy)."""
         return dict(self._entries)

@@ -84,6 +84,9 @@ class ConstrainedResult:
     scale: float
     moved_mm: np.ndarray | None = None  # (K, 2) temporal: mean, max point movement, mm
     noise_px: float = 0.0  # tracing noise per pixel coordinate the residuals imply
+    # (K,) that estimate per keyframe, NaN where too few coordinates; noise_px is the
+    # median of the finite ones (the node's report keeps it per key across edits)
+    noise_per_key_px: np.ndarray | None = None
 
     def report(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -668,8 +671,10 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
     quats = _keep_sign(quats, quats0)
     out = [Pose(skeleton, p.frame, st.root[k].copy(), quats[k], dict(p.provenance))
            for k, p in enumerate(poses0)]
+    unknowns = 3 + len(model.col_joint)
     return ConstrainedResult(out, _rms(start), _rms(end), _link_rms(end, len(model.pm.links)),
-                             float(scale), moved, _noise_px(end, 3 + len(model.col_joint)))
+                             float(scale), moved, _noise_px(end, unknowns),
+                             _noise_per_key(end, unknowns))
 
 
 def _fit_covariance(prob: _Problem, st: _State) -> tuple[np.ndarray, np.ndarray]:
@@ -736,6 +741,15 @@ def _noise_px(ev: dict[str, np.ndarray], unknowns: int) -> float:
         return 0.0
     per_key = np.sqrt(ev["e2"].sum(axis=(1, 2))[ok] / (coords[ok] - unknowns))
     return float(np.median(per_key))
+
+
+def _noise_per_key(ev: dict[str, np.ndarray], unknowns: int) -> np.ndarray:
+    """`_noise_px`'s per-keyframe values, NaN where a keyframe has too few coordinates."""
+    coords = 2 * ev["seen"].sum(axis=(1, 2))
+    ok = coords > unknowns
+    out = np.full(len(coords), np.nan)
+    out[ok] = np.sqrt(ev["e2"].sum(axis=(1, 2))[ok] / (coords[ok] - unknowns))
+    return out
 
 
 def _rms(ev: dict[str, np.ndarray]) -> np.ndarray:

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from nodegraph import Input, NodeError, NodeType, Output, Param, window
+from nodegraph import Input, Keyed, KeyParts, NodeError, NodeType, Output, Param, window
 from nodes.anim.motion import Pose
 from nodes.anim.skeleton import Skeleton
 from nodes.anim.trace import TraceKey
@@ -75,36 +75,88 @@ def _solve_keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
 
 
 def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
+    """Residuals before and after, movement and link uncertainty per key, from parts kept
+    between evaluations (`KeyParts`): an edit re-fits only its keys' residuals."""
     from .triangulate import fitted_rig
-    from .uncertainty import link_uncertainty
 
     sk, (rig, _) = inputs["skeleton"], fitted_rig(ctx, inputs)
-    solved = keyed["poses"]
-    frames = [f for f in sorted(solved) if inputs["trace"].get(f) is not None]
-    keys = [inputs["trace"][f] for f in frames]
-    poses = [solved[f] for f in frames]
+    solved, trace = keyed["poses"], inputs["trace"]
     p = params_from(params)
+    changed = getattr(ctx, "changed", None)
+    if rig.method == "orthogonal" and p.scale <= 0:
+        changed = None  # the figure scale is estimated from every key: one edit moves all
+    frames = solved.keys_sorted if isinstance(solved, Keyed) else sorted(solved)
+    parts = KeyParts.kept(ctx, "report", 7).update(
+        frames, changed, lambda fs: _report_parts(sk, rig, p, fs, trace, inputs["poses"], solved))
     report: dict[str, Any] = {"method": "constrained", "loss": p.loss, "temporal": p.temporal,
-                              "keyframes": len(frames)}
-    if not frames:
+                              "keyframes": len(parts)}
+    if not len(parts):
         return {"report": report}
-    init = [inputs["poses"][f] for f in frames]
-    # residuals of the initial and the solved poses, in one batch (no iterations)
-    start = constrained_solve(sk, rig, keys, init, ConstrainedParams(
+    n = len(parts)
+    noise = parts.column(3)
+    noise = noise[np.isfinite(noise)]
+    entries = parts.entries()
+    report.update(rms_px_start_mean=parts.total(0) / n, rms_px_mean=parts.total(1) / n,
+                  noise_px=float(np.median(noise)) if len(noise) else 0.0,
+                  moved_mm_max=parts.top(2))
+    report["per_key"] = {f: e[0] for f, e in entries.items()}
+    if rig.metric:
+        n_deg = parts.total(5)
+        report["uncertainty"] = {
+            "uncertainty_deg_mean": parts.total(4) / n_deg if n_deg else None,
+            "worst": _worst(parts, tuple(sk.links)),
+            "per_key": {f: e[1] for f, e in entries.items()}}
+    return {"report": report}
+
+
+def _report_parts(sk: Skeleton, rig: Any, p: Any, frames: list[int], trace: Any, init: Any,
+                  solved: Any) -> list[Any]:
+    """Each keyframe's report part, the keys' residuals fitted in one batch (no
+    iterations): (per_key entries, (rms start, rms, moved max, noise, uncertainty sum,
+    count, max), no tally, the key's uncertainty row)."""
+    from .uncertainty import link_uncertainty
+
+    have = [f for f in frames if trace.get(f) is not None]
+    out: dict[int, Any] = dict.fromkeys(frames)
+    if not have:
+        return [None] * len(frames)
+    keys = [trace[f] for f in have]
+    poses = [solved[f] for f in have]
+    start_poses = [init[f] for f in have]
+    start = constrained_solve(sk, rig, keys, start_poses, ConstrainedParams(
         iterations=0, scale=p.scale)).rms_px
     fit = constrained_solve(sk, rig, keys, poses, ConstrainedParams(iterations=0, scale=p.scale))
-    end = fit.rms_px
+    noise = fit.noise_per_key_px if fit.noise_per_key_px is not None else \
+        np.full(len(have), np.nan)
     # how far each keyframe's joints moved from the initial (analytic) pose, mm
-    moved = movement(_points(sk, init), _points(sk, poses)) * 1000.0
-    report.update(rms_px_start_mean=float(start.mean()), rms_px_mean=float(end.mean()),
-                  noise_px=fit.noise_px,
-                  moved_mm_max=float(moved[:, 1].max()))
-    report["per_key"] = {f: {"rms_px_start": float(start[k]), "rms_px": float(end[k]),
-                             "moved_mm_mean": float(moved[k, 0]),
-                             "moved_mm_max": float(moved[k, 1])} for k, f in enumerate(frames)}
-    if rig.metric:
-        report["uncertainty"] = link_uncertainty(rig, sk, keys, poses).report()
-    return {"report": report}
+    moved = movement(_points(sk, start_poses), _points(sk, poses)) * 1000.0
+    unc = link_uncertainty(rig, sk, keys, poses) if rig.metric else None
+    unc_keys = unc.report()["per_key"] if unc is not None else {}
+    for i, f in enumerate(have):
+        entry = {"rms_px_start": float(start[i]), "rms_px": float(fit.rms_px[i]),
+                 "moved_mm_mean": float(moved[i, 0]), "moved_mm_max": float(moved[i, 1])}
+        row = unc.deg[i] if unc is not None else np.zeros(0)
+        fin = row[np.isfinite(row)]
+        out[f] = ((entry, unc_keys.get(f)),
+                  (float(start[i]), float(fit.rms_px[i]), float(moved[i, 1]), float(noise[i]),
+                   float(fin.sum()), float(len(fin)), float(fin.max()) if len(fin) else np.nan),
+                  None, row if len(fin) else None)
+    return [out[f] for f in frames]
+
+
+def _worst(parts: KeyParts, links: tuple[str, ...], n: int = 5) -> list[tuple[int, str, float]]:
+    """The n (frame, link, degrees) most worth re-tracing: from the n keys with the worst
+    link (the only ones the n worst can be in), not a pass over every key's links."""
+    top = np.where(np.isfinite(col := parts.column(6)), col, -1.0)
+    keys = parts.keys
+    cand = sorted(keys[i] for i in np.argsort(top)[::-1][:n] if top[i] >= 0)
+    if not cand:
+        return []
+    flat = np.concatenate([parts.part(f)[3] for f in cand])  # type: ignore[index]
+    flat = np.where(np.isfinite(flat), flat, -1.0)
+    L = len(links)
+    return [(int(cand[i // L]), links[i % L], float(flat[i]))
+            for i in np.argsort(flat)[::-1][:n] if flat[i] >= 0]
 
 
 def _points(sk: Skeleton, poses: Sequence[Pose]) -> np.ndarray:
