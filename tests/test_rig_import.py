@@ -331,7 +331,7 @@ def test_vicon_xcp_by_hand_geometry(tmp_path) -> None:
 
 
 def test_vicon_radial_model_is_fitted_in_its_own_direction(tmp_path) -> None:
-    from nodes.rotoscope.vicon_xcp import vicon_undistort
+    from nodes.rotoscope.rig_import import vicon_undistort
 
     cam = orbit_camera("x", 30.0, distance=4.0, size=(1920, 1080))
     R_z = cam.R @ Z_UP_TO_Y_UP  # the same camera in a Z-up world

@@ -14,7 +14,6 @@ view and frame; no suggestion is made there.
 
 from __future__ import annotations
 
-import glob
 import json
 from pathlib import Path
 from typing import Any
@@ -39,37 +38,11 @@ from .pose_detector import (
 )
 from .sync import Sync
 from .video_source import FootageError, open_source
+from .view_files import video_paths
 
 JUMP_BODY = 1.0  # a hips jump of this many body sizes between detections is flagged
 
 
-VIDEO_EXTS = (".mp4", ".mov", ".avi", ".mkv", ".m4v", ".webm")
-
-
-def video_paths(spec: str) -> dict[str, Path]:
-    """View name (file stem) -> path, from a glob, a folder of videos or one file."""
-    if not spec:
-        raise NodeError("no videos: give `videos` as a glob (videos/*.mp4) or a folder")
-    p = Path(spec)
-    if p.is_dir():
-        paths = sorted(q for q in p.iterdir() if q.suffix.lower() in VIDEO_EXTS)
-        if not paths:
-            raise NodeError(f"videos: no video files ({', '.join(VIDEO_EXTS)}) in {p}")
-    elif any(c in spec for c in "*?["):
-        paths = sorted(Path(h) for h in glob.glob(spec))
-        if not paths:
-            raise NodeError(f"videos: no file matches {spec}")
-    elif not p.exists():
-        raise NodeError(f"videos: file not found: {spec}")
-    else:
-        paths = [p]
-    names: dict[str, Path] = {}
-    for q in paths:
-        if q.stem in names:
-            raise NodeError(f"videos: two views named {q.stem!r} ({names[q.stem]}, {q}); "
-                            "view names are file stems and must differ")
-        names[q.stem] = q
-    return names
 
 
 def _fingerprint(params: dict) -> Any:

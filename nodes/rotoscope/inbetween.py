@@ -1,5 +1,7 @@
 """Tracing aids the thesis's conclusion asks for: in-betweens, point tracking, provenance.
 
+Any number of views: the footage comes from the front/side inputs, a sync node's named
+`views`, or the `videos` param (file stems = view names) lined up by a linked sync.
 In-betweens interpolate each segment endpoint over the traced keyframes (linear, or a cubic
 spline through them); they use the keys alone, so nothing checks them. Tracking follows each
 endpoint with pyramidal Lucas-Kanade (cv2.calcOpticalFlowPyrLK) from the traced keys on both
@@ -19,6 +21,8 @@ from scipy.interpolate import make_interp_spline
 
 from nodegraph import Input, Keyed, NodeError, NodeType, Output, Param
 from nodes.anim.trace import INTERPOLATED, TRACED, TRACKED, Trace, TraceKey
+
+from .sync import open_views, videos_fingerprint, views_in_sync
 
 
 def _traced_keys(trace: Trace) -> dict[int, TraceKey]:
@@ -320,10 +324,14 @@ def _compute(ctx, inputs: dict, params: dict) -> dict:
         sugg = inbetween_keys(trace, frames, params["method"])
         report["checked"] = False  # interpolation alone is not compared with the footage
     else:
-        videos = {v: inputs.get(v) for v in ("front", "side") if inputs.get(v) is not None}
+        videos = footage(inputs, params)
         if not videos:
             raise NodeError(f"{params['mode']} needs the footage: link the front and/or side "
-                            "video")
+                            "video, a sync node's views, or name the videos (with the sync "
+                            "that lines them up)")
+        unseen = sorted(set(trace.views) - set(videos))
+        if unseen:  # reported, not an error: those views keep their in-betweens / gaps
+            report["views_without_footage"] = unseen
         sugg, lost, flagged, conf = _track_all(ctx, trace, videos, step,
                                                int(params["track_frames"]),
                                                bool(params["unchecked"]))
@@ -337,6 +345,18 @@ def _compute(ctx, inputs: dict, params: dict) -> dict:
     report = {"added": added, **report}
     report.setdefault("lost", {})
     return {"trace": Keyed(dict(out.keyframes), meta=meta), "report": report}
+
+
+def footage(inputs: dict, params: dict) -> dict[str, Any]:
+    """View name -> footage in the trace's (synchronised) clock: the front/side inputs,
+    a sync node's `views`, and the `videos` param's files addressed by the linked sync."""
+    out = {v: inputs[v] for v in ("front", "side") if inputs.get(v) is not None}
+    for name, vid in (inputs.get("views") or {}).items():
+        out.setdefault(name, vid)
+    if params.get("videos"):
+        for name, vid in views_in_sync(open_views(params["videos"]), inputs.get("sync")).items():
+            out.setdefault(name, vid)
+    return out
 
 
 def refine_inbetweens(inbetweens: Mapping[int, TraceKey], tracked: Mapping[int, TraceKey]
@@ -410,7 +430,13 @@ INBETWEEN = NodeType(
         "spline; suggestions are marked and never replace traced keys, and tracked ones that "
         "fail a check are listed in the report (flagged) instead of entering the trace.",
     inputs=(Input("trace", "trace"), Input("front", "video", optional=True),
-            Input("side", "video", optional=True)),
+            Input("side", "video", optional=True),
+            Input("views", "views", optional=True,
+                  doc="any number of named views (a sync node's views), named like the "
+                      "trace's"),
+            Input("sync", "sync", optional=True,
+                  doc="the offsets that line `videos` up with the trace (detect_pose's or "
+                      "a sync node's)")),
     outputs=(Output("trace", "trace"), Output("report", "report")),
     params=(Param("mode", "choice", "interpolate", choices=("interpolate", "track", "refine"),
                   doc="interpolate: in-betweens from the keys alone (not checked); track: "
@@ -423,8 +449,12 @@ INBETWEEN = NodeType(
                       "bridged; this many frames are followed past the last key"),
             Param("unchecked", "bool", False,
                   doc="track: also offer tracks past the last key, which no later key "
-                      "checks (otherwise they are only listed in the report)")),
-    compute=_compute,
+                      "checks (otherwise they are only listed in the report)"),
+            Param("videos", "path", "", widget="file",
+                  doc="track/refine: footage of any number of views, a glob (videos/*.mp4) "
+                      "or folder; each view named by its file stem, put in the trace's "
+                      "clock by the linked sync")),
+    compute=_compute, fingerprint=videos_fingerprint,
 )
 
 NODE_TYPES = [INBETWEEN]

@@ -1,19 +1,27 @@
-"""Two-camera synchronisation by the sync flash (a brightness spike), or a manual offset.
+"""Synchronisation of any number of views by the sync flash (a brightness spike), or
+manual offsets.
 
-The synchronised clock is the reference (first) view's frame index: view v's source frame
-for sync frame s is s + offsets[v]. The flash may be short, dimmed and cover only part of
-the picture (the thesis lost its flash to the codec), so the detector looks at the
-brightness *rise* of each frame over its recent past, per image tile, rather than at the
-whole-frame mean alone.
+The views are the linked `front` / `side` videos and/or the files the `videos` param names
+(a glob, a folder or one file; each view named by its file stem, as `detect_pose` names
+them). The synchronised clock is the reference view's frame index (`reference`, else
+front, else the first): view v's source frame for sync frame s is s + offsets[v].
+
+The flash may be short, dimmed and cover only part of the picture (the thesis lost its
+flash to the codec), so the detector looks at the brightness *rise* of each frame over its
+recent past, per image tile, rather than at the whole-frame mean alone.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from nodegraph import Input, NodeError, NodeType, Output, Param
+from nodegraph import Input, NodeError, NodeType, Output, Param, file_identity
+
+from .view_files import video_paths
 
 TILES = (4, 4)  # a partial flash lights some tiles strongly
 MIN_SCORE = 6.0  # robust z-score a flash must reach
@@ -144,51 +152,135 @@ class SyncedVideo:
         return self.source.content_key() + repr(self.offset).encode()
 
 
+class Views(Mapping[str, SyncedVideo]):
+    """Named views, each addressed in the synchronised clock (the `views` port)."""
+
+    def __init__(self, views: Mapping[str, SyncedVideo]):
+        self._views = dict(views)
+
+    def __getitem__(self, name: str) -> SyncedVideo:
+        return self._views[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._views)
+
+    def __len__(self) -> int:
+        return len(self._views)
+
+    def content_key(self) -> bytes:
+        return b"|".join(n.encode() + b"=" + v.content_key() for n, v in self._views.items())
+
+
+def open_views(spec: str) -> dict[str, Any]:
+    """View name (file stem) -> opened footage, for a `videos` param."""
+    from .video_source import FootageError, open_source
+
+    out = {}
+    for name, path in video_paths(spec).items():
+        try:
+            out[name] = open_source(str(path))
+        except FootageError as exc:
+            raise NodeError(f"view {name!r}: {exc}") from None
+    return out
+
+
+def views_in_sync(sources: Mapping[str, Any], sync: Sync | None) -> Views:
+    """Footage addressed by a sync's offsets (a view it does not name: offset 0)."""
+    offsets = sync.offsets if sync is not None else {}
+    return Views({n: SyncedVideo(v, int(offsets.get(n, 0))) for n, v in sources.items()})
+
+
+def videos_fingerprint(params: dict) -> Any:
+    if not params.get("videos"):
+        return None
+    try:
+        return repr([file_identity(p) for p in video_paths(params["videos"]).values()])
+    except NodeError as exc:
+        return str(exc)
+
+
+def _views(inputs: dict, params: dict) -> dict[str, Any]:
+    views = {n: inputs[n] for n in ("front", "side") if inputs.get(n) is not None}
+    if params.get("videos"):
+        for n, v in open_views(params["videos"]).items():
+            if n in views:
+                raise NodeError(f"videos: a view named {n!r} is also linked as an input")
+            views[n] = v
+    if len(views) < 2:
+        raise NodeError("sync needs at least two views: link front and side, or name the "
+                        f"footage in `videos` (have: {', '.join(views) or 'none'})")
+    return views
+
+
 def _compute(ctx, inputs: dict, params: dict) -> dict:
-    views = {"front": inputs["front"], "side": inputs["side"]}
+    views = _views(inputs, params)
+    ref = params.get("reference") or ("front" if "front" in views else next(iter(views)))
+    if ref not in views:
+        raise NodeError(f"reference: no view {ref!r} (views: {', '.join(views)})")
     scan = int(params["scan_frames"])
     flashes: dict[str, int | None] = {}
     curves = {}
-    for name, v in views.items():
+    for k, (name, v) in enumerate(views.items()):
         n = v.n_frames if scan <= 0 else min(scan, v.n_frames)
+        ctx.report(k, len(views), f"scanning {name} for the flash")
         frames = [v.frame(i) for i in range(n)]
-        ctx.report(0, 1, f"scanning {name} for the flash")
         flashes[name], _ = find_flash(frames, float(params["min_score"]))
         curves[name] = brightness_tiles(frames).mean(axis=1)
     manual = params["mode"] == "manual"
     if manual:
-        offsets = {"front": 0, "side": int(params["offset"])}
+        given = params.get("offsets") or {}
+        bad = [k for k in given if k not in views]
+        if bad:
+            raise NodeError(f"offsets: no view {', '.join(bad)} (views: {', '.join(views)})")
+        offsets = {n: int(given.get(n, 0)) for n in views}
+        if "side" in views and "side" not in given:  # the two-view param
+            offsets["side"] = int(params["offset"])
+        offsets = {n: o - offsets[ref] for n, o in offsets.items()}
     else:
-        offsets = sync_offsets(flashes, "front")
-    sync = Sync("front", offsets, flashes, manual)
+        offsets = sync_offsets(flashes, ref)
+    sync = Sync(ref, offsets, flashes, manual)
     files: list[str] = []
     if params["plot"]:
         with ctx.outputs() as written:
             plot_brightness(str(written.temp(written.path(f"{ctx.node_id}_sync", ".png"))),
                             curves, flashes)
         files = written.files
-    report = {"offsets": offsets, "flash": flashes, "manual": manual, "plot": files}
-    return {"sync": sync, "front": SyncedVideo(views["front"], 0),
-            "side": SyncedVideo(views["side"], offsets["side"]), "report": report,
-            "files": files}
+    report = {"views": list(views), "reference": ref, "offsets": offsets, "flash": flashes,
+              "manual": manual, "plot": files}
+    synced = views_in_sync(views, sync)
+    return {"sync": sync, "front": synced.get("front"), "side": synced.get("side"),
+            "views": synced, "report": report, "files": files}
 
 
 SYNC = NodeType(
     name="rotoscope.sync",
     category="rotoscope",
-    doc="Synchronise two views by their sync flash (or a manual offset); the outputs address "
-        "frames in the front view's clock.",
-    inputs=(Input("front", "video"), Input("side", "video")),
-    outputs=(Output("sync", "sync"), Output("front", "video"), Output("side", "video"),
+    doc="Synchronise any number of views by their sync flash (or manual offsets): the "
+        "linked front/side videos and/or the footage `videos` names; the outputs address "
+        "frames in the reference view's clock.",
+    inputs=(Input("front", "video", optional=True), Input("side", "video", optional=True)),
+    outputs=(Output("sync", "sync"), Output("front", "video", doc="None if not linked"),
+             Output("side", "video", doc="None if not linked"),
+             Output("views", "views", doc="every view, named, in the sync clock"),
              Output("report", "report"), Output("files", "files")),
     params=(Param("mode", "choice", "flash", choices=("flash", "manual")),
             Param("offset", "int", 0, min=-10000, max=10000,
                   doc="manual: side source frame of front frame 0"),
+            Param("offsets", "json", {},
+                  doc="manual, any views: {view: source frame of the reference's frame 0}"),
+            Param("videos", "path", "", widget="file",
+                  doc="more views: a glob (videos/*.mp4), a folder or one file; each view "
+                      "named by its file stem"),
+            Param("reference", "str", "",
+                  doc="the view whose frames are the sync clock (default front, else the "
+                      "first)"),
             Param("scan_frames", "int", 120, min=0, max=100000,
                   doc="frames searched for the flash (0 = all)"),
             Param("min_score", "float", MIN_SCORE, min=1.0, max=100.0),
             Param("plot", "bool", True, doc="write a brightness plot PNG")),
-    compute=_compute, writes_files=lambda p: p["plot"],
+    compute=_compute, writes_files=lambda p: p["plot"], fingerprint=videos_fingerprint,
 )
+
+PORT_TYPES = [("views", None)]  # sync.Views: named footage in the synchronised clock
 
 NODE_TYPES = [SYNC]
