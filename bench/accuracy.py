@@ -133,10 +133,10 @@ def overall(results: dict) -> dict:
             means = {n: float(np.mean([row[n] for row in rows])) for n in names}
             worst = {n: max(results, key=lambda c, n=n: results[c][mode][m][n])
                      for n in names if not n.startswith("keys_per")}
-            if "keys_per_s" in names:  # keyframes over seconds, whole run: big cases weigh more
-                K = sum(r["keyframes"] for r in results.values())
-                means["keys_per_s"] = K / sum(r["keyframes"] / r[mode][m]["keys_per_s"]
-                                             for r in results.values())
+            K = sum(r["keyframes"] for r in results.values())
+            for n in ("keys_per_s", "keys_per_cpu_s"):  # all keys over all seconds
+                if n in names:
+                    means[n] = K / sum(r["keyframes"] / r[mode][m][n] for r in results.values())
             out[mode][m] = {"mean": means, "worst_case": worst}
     return out
 
@@ -157,7 +157,7 @@ def print_case(name: str, r: dict) -> None:
     print(f"\n{name}  ({r['family']}, {r['kind']}, {r['keyframes']} keyframes, "
           f"{r['links']} links)")
     print(f"  {'':11s}{'method':22s}{'>=10cm':>8s}{'all':>8s}{'MPJPE':>8s}{'tw.shown':>9s}"
-          f"{'tw.hid':>8s}{'flat%':>7s}{'breaks':>7s}{'keys/s':>8s}{'outl+':>7s}")
+          f"{'tw.hid':>8s}{'flat%':>7s}{'breaks':>7s}{'keys/s':>8s}{'cpu':>7s}{'outl+':>7s}")
     for mode in ("no_twist", "true_twist"):
         for m, e in r[mode].items():
             extra = f"{r['outliers'][m]['outlier_extra_long_deg']:+7.2f}" \
@@ -165,7 +165,8 @@ def print_case(name: str, r: dict) -> None:
             print(f"  {mode:11s}{m:22s}{e['long_mean_deg']:7.2f}°{e['all_mean_deg']:7.2f}°"
                   f"{e['mpjpe_mm']:6.1f}mm{e['twist_shown_mean_deg']:8.2f}°"
                   f"{e['twist_hidden_mean_deg']:7.2f}°{e['peak_flattening_pct']:7.2f}"
-                  f"{e['limit_breaks']:7d}{e['keys_per_s']:8.0f}{extra}", flush=True)
+                  f"{e['limit_breaks']:7d}{e['keys_per_s']:8.0f}{e['keys_per_cpu_s']:7.0f}"
+                  f"{extra}", flush=True)
 
 
 def main() -> None:
@@ -197,8 +198,8 @@ def main() -> None:
     for v, per in summary["outlier_variants"].items():
         print(f"  {v:16s} " + "  ".join(f"{m} {x:+.2f}°" for m, x in per.items()))
     print(f"one batch of {speed['keyframes']} keyframes (walk_05_01, every 2nd frame): "
-          + ", ".join(f"{m} {speed[m + '_keys_per_s']:.0f}" for m in sr.METHODS)
-          + " keyframes/s")
+          + ", ".join(f"{m} {speed[m + '_keys_per_s']:.0f} ({speed[m + '_keys_per_cpu_s']:.0f}"
+                      " per CPU s)" for m in sr.METHODS) + " keyframes/s")
     print("targets missed by constrained+temporal, no twist entered:")
     for name, bad in missed.items():
         print(f"  {name:24s} {'; '.join(bad) or 'none'}")
