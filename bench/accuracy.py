@@ -13,7 +13,10 @@ Gaussian noise per coordinate on every endpoint and root mark (free clicks), and
               one view's left/right segments of one limb pair swapped
 
 Methods (tests/solve_runs.py): analytic (triangulate + rotoscope.solve, aim=tip),
-constrained (rotoscope.constrained_solve from it), constrained+temporal (temporal=1).
+constrained (the constrained fit from it, the whole clip as one batch), constrained+temporal
+(temporal=1), and `graph constrained+temporal`: the same nodes evaluated by the engine
+(stick_trace -> triangulate -> solve -> constrained_solve, temporal=1), which fits each
+keyframe in its window of 2 keyframes each side: what a user gets (no twist entered only).
 Figures per case, method and trace kind:
   long_mean_deg / all_mean_deg  mean link direction error, links >= 10 cm / all links
   mpjpe_mm                      mean position error of every traced joint and tip
@@ -47,6 +50,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -92,6 +96,9 @@ def run_case(case, seed: int, repeats: int) -> dict:
         runs = sr.run_methods(sk, cams, keys, repeats=repeats)
         out[mode] = {m: _figures(case, r) for m, r in runs.items()}
     keys = sr.trace_keys(case, cams, SIGMA_PX, seed, twist=False)
+    with tempfile.TemporaryDirectory() as tmp:  # renamed skeletons go through a BVH file
+        poses, wall, cpu = sr.graph_run(case, DISTANCE_M, keys, Path(tmp))
+    out["no_twist"][sr.NODE_METHOD] = _figures(case, sr.Run(poses, wall, cpu))
     clean = out["no_twist"]
     out["outlier_variants"] = {}
     for variant, (fraction, px, swaps) in OUTLIERS.items():
@@ -127,7 +134,7 @@ def overall(results: dict) -> dict:
     out: dict = {}
     for mode in ("no_twist", "true_twist", "outliers"):
         out[mode] = {}
-        for m in sr.METHODS:
+        for m in next(iter(results.values()))[mode]:
             rows = [r[mode][m] for r in results.values()]
             names = [n for n in rows[0] if isinstance(rows[0][n], (int, float))]
             means = {n: float(np.mean([row[n] for row in rows])) for n in names}
@@ -141,8 +148,8 @@ def overall(results: dict) -> dict:
     return out
 
 
-def misses(results: dict, method: str = "constrained+temporal") -> dict[str, list[str]]:
-    """Per case, the targets it misses (no twist entered)."""
+def misses(results: dict, method: str) -> dict[str, list[str]]:
+    """Per case, the targets `method` misses (no twist entered)."""
     out = {}
     for name, r in results.items():
         e = r["no_twist"][method]
@@ -156,13 +163,13 @@ def misses(results: dict, method: str = "constrained+temporal") -> dict[str, lis
 def print_case(name: str, r: dict) -> None:
     print(f"\n{name}  ({r['family']}, {r['kind']}, {r['keyframes']} keyframes, "
           f"{r['links']} links)")
-    print(f"  {'':11s}{'method':22s}{'>=10cm':>8s}{'all':>8s}{'MPJPE':>8s}{'tw.shown':>9s}"
+    print(f"  {'':11s}{'method':27s}{'>=10cm':>8s}{'all':>8s}{'MPJPE':>8s}{'tw.shown':>9s}"
           f"{'tw.hid':>8s}{'flat%':>7s}{'breaks':>7s}{'keys/s':>8s}{'cpu':>7s}{'outl+':>7s}")
     for mode in ("no_twist", "true_twist"):
         for m, e in r[mode].items():
             extra = f"{r['outliers'][m]['outlier_extra_long_deg']:+7.2f}" \
-                if mode == "no_twist" else ""
-            print(f"  {mode:11s}{m:22s}{e['long_mean_deg']:7.2f}°{e['all_mean_deg']:7.2f}°"
+                if mode == "no_twist" and m in r["outliers"] else ""
+            print(f"  {mode:11s}{m[:27]:27s}{e['long_mean_deg']:7.2f}°{e['all_mean_deg']:7.2f}°"
                   f"{e['mpjpe_mm']:6.1f}mm{e['twist_shown_mean_deg']:8.2f}°"
                   f"{e['twist_hidden_mean_deg']:7.2f}°{e['peak_flattening_pct']:7.2f}"
                   f"{e['limit_breaks']:7d}{e['keys_per_s']:8.0f}{e['keys_per_cpu_s']:7.0f}"
@@ -186,23 +193,25 @@ def main() -> None:
                               for r in results.values()])) for m in sr.METHODS}
         for v in OUTLIERS}
     speed = batch_speed(1 if args.quick else 3)
-    missed = misses(results)
+    missed = {m: misses(results, m) for m in ("constrained+temporal", sr.NODE_METHOD)}
     print("\noverall, mean over cases (no twist entered):")
-    for m in sr.METHODS:
+    for m in (*sr.METHODS, sr.NODE_METHOD):
         e = summary["no_twist"][m]["mean"]
-        o = summary["outliers"][m]["mean"]
-        print(f"  {m:22s} >=10cm {e['long_mean_deg']:5.2f}°  all {e['all_mean_deg']:5.2f}°  "
+        o = summary["outliers"].get(m)
+        print(f"  {m:27s} >=10cm {e['long_mean_deg']:5.2f}°  all {e['all_mean_deg']:5.2f}°  "
               f"MPJPE {e['mpjpe_mm']:5.1f} mm  flat {e['peak_flattening_pct']:5.2f}%  "
-              f"{e['keys_per_s']:6.0f} keys/s  outliers +{o['outlier_extra_long_deg']:.2f}°")
+              f"{e['keys_per_s']:6.0f} keys/s ({e['keys_per_cpu_s']:.0f} per CPU s)"
+              + (f"  outliers +{o['mean']['outlier_extra_long_deg']:.2f}°" if o else ""))
     print("outliers, extra mean error on links >= 10 cm (mean over cases):")
     for v, per in summary["outlier_variants"].items():
         print(f"  {v:16s} " + "  ".join(f"{m} {x:+.2f}°" for m, x in per.items()))
     print(f"one batch of {speed['keyframes']} keyframes (walk_05_01, every 2nd frame): "
           + ", ".join(f"{m} {speed[m + '_keys_per_s']:.0f} ({speed[m + '_keys_per_cpu_s']:.0f}"
                       " per CPU s)" for m in sr.METHODS) + " keyframes/s")
-    print("targets missed by constrained+temporal, no twist entered:")
-    for name, bad in missed.items():
-        print(f"  {name:24s} {'; '.join(bad) or 'none'}")
+    for m, per in missed.items():
+        print(f"targets missed by {m}, no twist entered:")
+        for name, bad in per.items():
+            print(f"  {name:32s} {'; '.join(bad) or 'none'}")
     load = Path("/proc/loadavg").read_text().split()[:3] if Path("/proc/loadavg").exists() else []
     print(f"load average: {' '.join(load)}")
     figures = {"conditions": {"noise_px": SIGMA_PX, "distance_m": DISTANCE_M,

@@ -43,6 +43,7 @@ class MotionCase:
     frames: np.ndarray  # (K,) keyframe numbers at FPS
     roots: np.ndarray  # (K, 3) metres
     quats: np.ndarray  # (K, J, 4) local rotations, scipy (x, y, z, w)
+    source: str = ""  # the shared clip it was made from ("" for humanoid17's own motion)
 
     def head(self, n: int) -> MotionCase:
         """The first n keyframes (small clips for fast tests)."""
@@ -70,9 +71,10 @@ def _source(name: str) -> _Dense:
     return _Dense(sk, roots, clip.quats.copy())
 
 
-def _keyed(name: str, family: str, kind: str, d: _Dense, step: int) -> MotionCase:
+def _keyed(name: str, family: str, kind: str, d: _Dense, step: int, source: str = ""
+           ) -> MotionCase:
     idx = np.arange(0, len(d.roots), step)
-    return MotionCase(name, family, kind, d.skeleton, idx, d.roots[idx], d.quats[idx])
+    return MotionCase(name, family, kind, d.skeleton, idx, d.roots[idx], d.quats[idx], source)
 
 
 # --- left/right ------------------------------------------------------------------
@@ -148,7 +150,7 @@ def retimed(name: str, speed: tuple[float, float], step: int = STEP) -> MotionCa
     roots = CubicSpline(t_src, d.roots, axis=0)(s)
     label = f"x{s0:g}" if s0 == s1 else f"x{s0:g}-{s1:g}"
     return _keyed(f"{name}_{label}", FAMILIES[name], "retimed",
-                  _Dense(d.skeleton, roots, quats), step)
+                  _Dense(d.skeleton, roots, quats), step, name)
 
 
 # --- limbs by rest geometry ---------------------------------------------------------
@@ -211,7 +213,7 @@ def exaggerated_kick(name: str, side: float = -1.0, factor: float = 2.5, rise: f
     roots = d.roots + np.outer(rise * bump, [0.0, 1.0, 0.0])
     label = "right" if side < 0 else "left"
     return _keyed(f"{name}_kick_{label}", FAMILIES[name], "kick",
-                  _Dense(sk, roots, quats), step)
+                  _Dense(sk, roots, quats), step, name)
 
 
 # --- synthetic jump --------------------------------------------------------------------
@@ -253,7 +255,7 @@ def jump(name: str, step: int = STEP) -> MotionCase:
     roots = np.repeat(d.roots.mean(axis=0)[None], F, axis=0)
     roots[:, 1] += curves[:, 4]
     roots[:, 2] += np.linspace(-0.3, 0.3, F)  # a little forward travel
-    return _keyed(f"{name}_jump", FAMILIES[name], "jump", _Dense(sk, roots, quats), step)
+    return _keyed(f"{name}_jump", FAMILIES[name], "jump", _Dense(sk, roots, quats), step, name)
 
 
 # --- the sample kick-and-punch -------------------------------------------------------------
@@ -296,7 +298,7 @@ def renamed(case: MotionCase, names: dict[str, str], family: str) -> MotionCase:
 
 
 def walk(name: str, step: int = STEP) -> MotionCase:
-    return _keyed(name, FAMILIES[name], "walk", _source(name), step)
+    return _keyed(name, FAMILIES[name], "walk", _source(name), step, name)
 
 
 @lru_cache(maxsize=2)

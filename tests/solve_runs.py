@@ -15,12 +15,16 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
 
 import numpy as np
-from motion_cases import MotionCase, mirror_partners
+from mocap_walks import CLIPS, MOCAP
+from motion_cases import FPS, STEP, MotionCase, mirror_partners
 from scipy.spatial.transform import Rotation
 
-from nodes.anim.motion import Pose, forward_kinematics, world_rotations
+from nodes.anim.bvh import write_bvh
+from nodes.anim.motion import Clip, Pose, forward_kinematics, world_rotations
 from nodes.anim.rig import CameraRig, ideal_trace_key, two_view_rig
 from nodes.anim.skeleton import Skeleton
 from nodes.anim.trace import TraceKey
@@ -154,6 +158,78 @@ def run_methods(sk: Skeleton, cams: CameraRig, keys: Sequence[TraceKey],
         res, t, c = _timed(lambda p=p: constrained_solve(sk, cams, keys, init, p), repeats)
         out[m] = Run(res.poses, t, c)
     return {m: out[m] for m in methods}
+
+
+# --- the same through the node graph ---------------------------------------------------
+
+NODE_METHOD = "graph constrained+temporal"
+
+
+def skeleton_params(case: MotionCase, tmp: Path) -> dict[str, Any]:
+    """rotoscope.skeleton params giving the case's skeleton: humanoid17, the shared file it
+    came from, or (renamed skeletons) a BVH of the case's keyframes written to `tmp`."""
+    if case.family == "humanoid17":
+        return {"source": "humanoid17"}
+    if case.source in CLIPS and case.skeleton.name == case.source:
+        return {"source": "bvh", "file": str(MOCAP / f"{case.source}.bvh"),
+                "scale": CLIPS[case.source]}
+    path = write_bvh(Clip.from_quats(case.skeleton, FPS / STEP, case.roots, case.quats),
+                     tmp / f"{case.name}.bvh", unit="m")
+    return {"source": "bvh", "file": str(path), "scale": 1.0}
+
+
+def graph_run(case: MotionCase, cams_distance: float, keys: Sequence[TraceKey], tmp: Path,
+              temporal: float = TEMPORAL) -> tuple[list[Pose], float, float]:
+    """What a user gets: stick_trace -> triangulate -> rotoscope.solve (aim tip) ->
+    rotoscope.constrained_solve (temporal) evaluated by the engine, which fits each
+    keyframe in its window of keyframes (TEMPORAL_WINDOW each side). Returns the poses
+    (on the case's skeleton) and the wall and CPU seconds of the evaluation."""
+    import nodes
+    from nodegraph import Graph, Registry
+    from nodes.anim.trace import Trace, ViewInfo, trace_to_dict
+
+    reg = Registry()
+    nodes.register(reg)
+    g = Graph(reg)
+    cams = rig(cams_distance)
+    views = {c.name: ViewInfo(c.name, f"{c.name}.mp4", c.size) for c in cams.cameras}
+    sk_params = skeleton_params(case, tmp)
+    doc = trace_to_dict(Trace(case.skeleton.name, views, {k.frame: k for k in keys}))
+    ids = {"tr": g.add_node("rotoscope.stick_trace", params={"trace": doc}),
+           "sk": g.add_node("rotoscope.skeleton", params=sk_params),
+           "rig": g.add_node("rotoscope.camera_rig", params={"distance": cams_distance}),
+           "tri": g.add_node("rotoscope.triangulate"),
+           "solve": g.add_node("rotoscope.solve", params={"aim": AIM}),
+           "fit": g.add_node("rotoscope.constrained_solve", params={"temporal": temporal})}
+    for a, b in [("tr.trace", "tri.trace"), ("rig.rig", "tri.rig"),
+                 ("sk.skeleton", "tri.skeleton"), ("tri.segments", "solve.segments"),
+                 ("sk.skeleton", "solve.skeleton"), ("tr.trace", "fit.trace"),
+                 ("rig.rig", "fit.rig"), ("sk.skeleton", "fit.skeleton"),
+                 ("solve.poses", "fit.poses")]:
+        (na, pa), (nb, pb) = a.split("."), b.split(".")
+        g.connect(f"{ids[na]}.{pa}", f"{ids[nb]}.{pb}")
+    g.evaluate(f"{ids['sk']}.skeleton")  # loading the file is not the solve's time
+    t0, c0 = time.perf_counter(), time.process_time()
+    g.evaluate(f"{ids['fit']}.poses")
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    if g.errors:
+        raise RuntimeError(f"{case.name}: the graph failed: {g.errors}")
+    got = g.value(f"{ids['fit']}.poses")
+    return _on_case_skeleton(case, [got[f] for f in sorted(got)],
+                             g.value(f"{ids['sk']}.skeleton")), wall, cpu
+
+
+def _on_case_skeleton(case: MotionCase, poses: list[Pose], sk: Skeleton) -> list[Pose]:
+    """The graph's poses on the case's skeleton object (a skeleton read back from a
+    written BVH may list its joints in another order): joints matched by name."""
+    mine = case.skeleton
+    if sk.content_key() == mine.content_key():
+        return poses
+    if sorted(sk.links) != sorted(mine.links):
+        raise RuntimeError(f"{case.name}: the graph's skeleton traces other links: "
+                           f"{sorted(set(sk.links) ^ set(mine.links))}")
+    idx = [sk.index(n) for n in mine.names]
+    return [Pose(mine, p.frame, p.root, p.quats[idx], dict(p.provenance)) for p in poses]
 
 
 # --- errors ------------------------------------------------------------------------------
