@@ -207,3 +207,93 @@ def test_edit_making_a_link_untriangulable_reports_as_fresh():
         for node, port in (("tri", "segments"), ("solve", "poses")):
             assert g.node_state(node).out_hashes[port] == value_hash(g.value(f"{node}.{port}"))
         edited["segments"]["front"]["LeftForeArm"] = kept
+
+
+# --- joint_merge, foreshortening, single_view, interpolate: batched == per key ----------
+
+def trace_keys(name: str) -> dict:
+    """The shared trace `name` as its Keyed (parsed by the stick_trace node)."""
+    g = Graph(default_registry(), base_dir=DATA)
+    g.add_node("rotoscope.stick_trace", "trace", {"file": name})
+    return g.evaluate("trace.trace")
+
+
+def assert_same_trace(a, b) -> None:
+    assert list(a) == list(b)
+    for k in a:
+        ka, kb = a[k], b[k]
+        assert sorted(ka.segments) == sorted(kb.segments) and sorted(ka.root) == sorted(kb.root)
+        for v in ka.segments:
+            assert list(ka.segments[v]) == list(kb.segments[v])
+            for n in ka.segments[v]:
+                assert np.max(np.abs(ka.segments[v][n] - kb.segments[v][n])) <= TOL, (k, v, n)
+        for v in ka.root:
+            assert np.max(np.abs(ka.root[v] - kb.root[v])) <= TOL
+        assert ka.twist == kb.twist and ka.confidence == kb.confidence
+
+
+@pytest.mark.parametrize("trace", ["walk.trace.json", "kick_punch.trace.json"])
+def test_joint_merge_batched_equals_per_key_and_the_per_view_merge(trace):
+    from nodes.anim.skeleton import humanoid17
+    from nodes.rotoscope.joint_merge import merged_view, point_map
+
+    outs = []
+    for reg in (default_registry(), per_key_registry()):
+        g = solve_graph(reg, trace, PERSPECTIVE, {"aim": "tip"})
+        g.add_node("rotoscope.joint_merge", "merge")
+        g.disconnect("tri.trace")
+        for a, b in [("trace.trace", "merge.trace"), ("figure.skeleton", "merge.skeleton"),
+                     ("merge.trace", "tri.trace")]:
+            g.connect(a, b)
+        g.evaluate("solve.poses")
+        outs.append(g)
+    assert_same_trace(outs[0].value("merge.trace"), outs[1].value("merge.trace"))
+    compare(*outs)
+    pm, raw = point_map(humanoid17()), outs[0].value("trace.trace")
+    merged = outs[0].value("merge.trace")
+    for k in list(raw)[::3]:  # the vectorised merge against the per-view loop
+        for v, links in raw[k].segments.items():
+            want, root = merged_view(pm, dict(links), raw[k].root.get(v))
+            for n, seg in want.items():
+                assert np.max(np.abs(merged[k].segments[v][n] - seg)) <= TOL
+            if root is not None:
+                assert np.max(np.abs(merged[k].root[v] - root)) <= TOL
+
+
+def test_joint_merge_keeps_detection_confidences():
+    from nodes.anim.skeleton import humanoid17
+    from nodes.rotoscope.joint_merge import merge_key
+
+    key = next(iter(trace_keys("walk.trace.json").values()))
+    conf = {v: {n: (0.5, 0.9) for n in links} for v, links in key.segments.items()}
+    key = TraceKey(key.frame, key.segments, key.twist, key.root, confidence=conf)
+    merged = merge_key(humanoid17(), key)
+    assert merged.confidence == key.confidence
+    assert merged.content_key() != key.content_key()  # the points moved: a new hash
+
+
+FORESHORTEN = {"stack": [["v", 35.0], ["u", 12.0]],
+               "per_key": {"4": [["v", -20.0]], "7": [["n", 30.0], ["u", 25.0]]}}
+
+
+@pytest.mark.parametrize("views", ["", "side"])
+def test_foreshortening_batched_equals_per_key_and_the_closed_form(views):
+    from nodes.rotoscope.foreshortening import _key_rotation, correction_matrix
+
+    outs = []
+    for reg in (default_registry(), per_key_registry()):
+        g = Graph(reg, base_dir=DATA)
+        g.add_node("rotoscope.stick_trace", "trace", {"file": "walk.trace.json"})
+        g.add_node("rotoscope.foreshortening", "fs", dict(FORESHORTEN, views=views))
+        g.connect("trace.trace", "fs.trace")
+        outs.append(g.evaluate("fs.trace"))
+    assert_same_trace(*outs)
+    raw = trace_keys("walk.trace.json")
+    flip = np.diag([1.0, -1.0])
+    for k, key in raw.items():
+        a = flip @ correction_matrix(_key_rotation(k, dict(FORESHORTEN))) @ flip
+        for v, links in key.segments.items():
+            c = key.root.get(v, next(iter(links.values()))[0])
+            for n, s in links.items():
+                want = (s - c) @ a.T + c if views in ("", v) else s
+                assert np.max(np.abs(outs[0][k].segments[v][n] - want)) <= TOL

@@ -181,6 +181,19 @@ class TraceKey:
     def provenance_of(self, view: str, link: str) -> str:
         return self.provenance.get(view, {}).get(link, TRACED)
 
+    def with_points(self, segments: dict[str, dict[str, np.ndarray]],
+                    root: dict[str, np.ndarray]) -> TraceKey:
+        """A copy with these segments and root marks and everything else kept, taken as
+        they are: read-only float (2, 2) and (2,) arrays a node computed from this key's
+        own (a joint merge), so the parse and checks of a new key are skipped."""
+        import copy
+
+        new = copy.copy(self)  # no __init__: the fields are set as given
+        new.__dict__.pop("_digest_cache", None)  # the content changed: hash it anew
+        object.__setattr__(new, "segments", segments)
+        object.__setattr__(new, "root", root)
+        return new
+
     def segment(self, view: str, link: str) -> np.ndarray | None:
         return self.segments.get(view, {}).get(link)
 

@@ -100,21 +100,56 @@ def correct_key(key: TraceKey, m: Rotation, views: Sequence[str] | None = None) 
 
     Points move about the view's root mark (else the first segment's joint); pixel v is
     down, so it flips into the cube's v-up frame and back."""
-    a = correction_matrix(m)
+    return correct_keys([key], [m], views)[0]
+
+
+def correct_keys(keys: Sequence[TraceKey], rotations: Sequence[Rotation],
+                 views: Sequence[str] | None = None) -> list[TraceKey]:
+    """`correct_key` of each key with its cube rotation, every segment of every key in one
+    vectorised pass (the keys usually share one rotation: its matrix is made once)."""
     flip = np.diag([1.0, -1.0])
-    a_px = flip @ a @ flip
-    segs: dict[str, dict[str, np.ndarray]] = {}
-    for view, links in key.segments.items():
-        if views and view not in views:
-            segs[view] = dict(links)
-            continue
-        centre = key.root.get(view)
-        if centre is None:
-            centre = next(iter(links.values()))[0] if links else np.zeros(2)
-        segs[view] = {k: (s - centre) @ a_px.T + centre for k, s in links.items()}
-    return TraceKey(frame=key.frame, segments=segs, twist=key.twist, root=key.root,
-                    provenance=key.provenance, connected=key.connected,
-                    heading=key.heading)
+    mats: dict[bytes, np.ndarray] = {}  # one 2x2 pixel map per distinct rotation
+    slots: dict[bytes, int] = {}
+    pts: list[np.ndarray] = []  # per (key, view): (n, 2, 2) segments
+    centres: list[np.ndarray] = []
+    which: list[np.ndarray] = []
+    rows: list[tuple[int, str, list[str]]] = []
+    for i, (key, m) in enumerate(zip(keys, rotations, strict=True)):
+        q = m.as_quat().tobytes()
+        if q not in mats:
+            slots[q] = len(mats)
+            mats[q] = flip @ correction_matrix(m) @ flip
+        slot = slots[q]
+        for view, links in key.segments.items():
+            if (views and view not in views) or not links:
+                continue
+            names = list(links)
+            arr = np.stack([links[n] for n in names])
+            centre = key.root.get(view)
+            pts.append(arr)
+            centres.append(np.broadcast_to(arr[0, 0] if centre is None else centre, (2,)))
+            which.append(np.full(len(names), slot))
+            rows.append((i, view, names))
+    out = list(keys)
+    if not rows:
+        return out
+    a_px = np.stack(list(mats.values()))  # (M, 2, 2)
+    counts = [len(r[2]) for r in rows]
+    c = np.repeat(np.stack(centres), counts, axis=0)[:, None, :]  # (N, 1, 2)
+    seg = np.concatenate(pts)
+    moved = np.einsum("nij,npj->npi", a_px[np.concatenate(which)], seg - c) + c
+    moved.setflags(write=False)
+    new: dict[int, dict[str, dict[str, np.ndarray]]] = {}
+    start = 0
+    for (i, view, names), n in zip(rows, counts, strict=True):
+        new.setdefault(i, {})[view] = dict(zip(names, moved[start:start + n], strict=True))
+        start += n
+    for i, segs in new.items():
+        key = keys[i]
+        kept = {v: dict(ls) for v, ls in key.segments.items() if v not in segs}
+        out[i] = key.with_points({v: segs.get(v, kept.get(v, {})) for v in key.segments},
+                                 dict(key.root))
+    return out
 
 
 def _key_rotation(key: int, params: dict) -> Rotation:
@@ -134,6 +169,26 @@ def _compute_key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
         return {"trace": correct_key(inputs["trace"], m, views)}
     except ValueError as e:
         raise NodeError(f"key {key}: {e}") from None
+
+
+def _compute_keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
+    """Batched: every dirty key's segments corrected in one pass."""
+    trace = inputs["trace"]
+    rots = []
+    for k in keys:
+        try:
+            rots.append(_key_rotation(k, params))
+            if abs(rots[-1].inv().as_matrix()[2, 2]) < EDGE_ON:
+                raise ValueError("the character's plane is seen edge-on: its depth is lost "
+                                 "entirely")
+        except ValueError as e:
+            raise NodeError(f"key {k}: {e}") from None
+    views = [v.strip() for v in params["views"].split(",") if v.strip()]
+    try:
+        fixed = correct_keys([trace[k] for k in keys], rots, views)
+    except np.linalg.LinAlgError as e:
+        raise NodeError(f"the cube turns make the correction singular: {e}") from None
+    return {k: {"trace": t} for k, t in zip(keys, fixed, strict=True)}
 
 
 FORESHORTENING = NodeType(
@@ -159,6 +214,7 @@ FORESHORTENING = NodeType(
     ),
     keying=LOCAL,
     compute_key=_compute_key,
+    compute_keys=_compute_keys,
     bypass={"trace": "trace"},
 )
 

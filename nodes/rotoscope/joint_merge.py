@@ -119,24 +119,76 @@ def merged_view(pm: PointMap, segments: dict[str, np.ndarray], root: np.ndarray 
 
 def merge_key(skeleton: Skeleton, key: TraceKey, weighting: str = "length") -> TraceKey:
     """The keyframe with shared joints merged per view (unchanged if drawn unconnected)."""
-    if not key.connected:
-        return key
-    pm = point_map(skeleton)
-    segs, roots = {}, {}
-    for view, links in key.segments.items():
-        segs[view], r = merged_view(pm, dict(links), key.root.get(view), weighting)
-        if r is not None:
-            roots[view] = r
-    for view, r in key.root.items():  # a root mark in a view with no segments stays
-        roots.setdefault(view, r)
-    return TraceKey(frame=key.frame, segments=segs, twist=key.twist, root=roots,
-                    provenance=key.provenance, connected=key.connected,
-                    heading=key.heading)
+    return merge_keys(skeleton, [key], weighting)[0]
 
 
 def merge_keys(skeleton: Skeleton, keys: Sequence[TraceKey], weighting: str = "length"
                ) -> list[TraceKey]:
-    return [merge_key(skeleton, k, weighting) for k in keys]
+    """`merged_view` for every view of every connected keyframe in one vectorised pass:
+    one row per (keyframe, view), the endpoints summed into their points by incidence
+    matrices. Unconnected keyframes are returned as they are."""
+    pm = point_map(skeleton)
+    col = {n: c for c, n in enumerate(pm.links)}
+    L, P = len(pm.links), pm.n_points
+    rows: list[tuple[int, str]] = []  # (index in keys, view)
+    for i, key in enumerate(keys):
+        if key.connected:
+            rows += [(i, v) for v in key.segments]
+    if not rows:
+        return list(keys)
+    R = len(rows)
+    seg = np.zeros((R, L, 2, 2))
+    has = np.zeros((R, L), bool)
+    root = np.zeros((R, 2))
+    has_root = np.zeros(R, bool)
+    for r, (i, v) in enumerate(rows):
+        links = keys[i].segments[v]
+        idx = [col[n] for n in links if n in col]
+        if idx:
+            seg[r, idx] = [links[n] for n in links if n in col]
+            has[r, idx] = True
+        mark = keys[i].root.get(v)
+        if mark is not None:
+            root[r], has_root[r] = mark, True
+    if weighting == "length":
+        w = np.maximum(np.linalg.norm(seg[:, :, 1] - seg[:, :, 0], axis=-1), 1e-6)
+    else:
+        w = np.ones((R, L))
+    w = np.where(has, w, 0.0)  # a zero-length segment still counts, barely
+    S = np.zeros((P, L))  # S[p, c]: link c starts at point p; T: ends there
+    T = np.zeros((P, L))
+    S[pm.start, np.arange(L)] = 1.0
+    T[pm.tip, np.arange(L)] = 1.0
+    acc = np.einsum("pc,rc,rcd->rpd", S, w, seg[:, :, 0]) + \
+        np.einsum("pc,rc,rcd->rpd", T, w, seg[:, :, 1])
+    wsum = w @ (S + T).T
+    count = has.astype(float) @ (S + T).T
+    p = pm.root  # the root mark weighs as much as the mean segment of its group
+    wr = np.where(count[:, p] > 0, wsum[:, p] / np.maximum(count[:, p], 1.0), 1.0)
+    wr = np.where(has_root, wr, 0.0)
+    acc[:, p] += wr[:, None] * root
+    wsum[:, p] += wr
+    mean = acc / np.maximum(wsum, 1e-300)[..., None]
+    merged = np.stack([mean[:, pm.start], mean[:, pm.tip]], axis=2)  # (R, L, 2, 2)
+    merged.setflags(write=False)
+    roots = mean[:, p].copy()
+    roots.setflags(write=False)
+    out = list(keys)
+    segs: dict[int, dict[str, dict[str, np.ndarray]]] = {}
+    marks: dict[int, dict[str, np.ndarray]] = {}
+    for r, (i, v) in enumerate(rows):
+        links = keys[i].segments[v]
+        segs.setdefault(i, {})[v] = {n: merged[r, col[n]] if n in col else links[n]
+                                     for n in links}
+        if has_root[r]:
+            marks.setdefault(i, {})[v] = roots[r]
+    for i, views in segs.items():
+        key = keys[i]
+        mk = marks.get(i, {})
+        for view, r in key.root.items():  # a root mark in a view with no segments stays
+            mk.setdefault(view, r)
+        out[i] = key.with_points(views, mk)
+    return out
 
 
 # --- node ------------------------------------------------------------------
@@ -154,6 +206,18 @@ def _merge_key(ctx: object, key: int, inputs: dict, params: dict) -> dict:
     return {"trace": merge_key(sk, tk, params["weighting"])}
 
 
+def _merge_keys(ctx: object, keys: list[int], inputs: dict, params: dict) -> dict:
+    """Batched: every dirty keyframe in one vectorised merge."""
+    trace = inputs["trace"]
+    missing = [k for k in keys if trace.get(k) is None]
+    if missing:
+        raise NodeError(f"no trace at keyframe {missing[0]}")
+    if params["weighting"] not in WEIGHTINGS:
+        raise NodeError(f"weighting must be one of {WEIGHTINGS}")
+    merged = merge_keys(inputs["skeleton"], [trace[k] for k in keys], params["weighting"])
+    return {k: {"trace": m} for k, m in zip(keys, merged, strict=True)}
+
+
 JOINT_MERGE = NodeType(
     name="rotoscope.joint_merge", category="rotoscope",
     doc="Connected stick figures: per view, the traced endpoints that are one joint (a "
@@ -164,7 +228,7 @@ JOINT_MERGE = NodeType(
     outputs=(Output("trace", "trace"),),
     params=(Param("weighting", "choice", "length", choices=WEIGHTINGS,
                   doc="length: long segments pin short ones; equal: plain mean"),),
-    keying=LOCAL, compute_key=_merge_key, bypass={"trace": "trace"},
+    keying=LOCAL, compute_key=_merge_key, compute_keys=_merge_keys, bypass={"trace": "trace"},
 )
 
 
