@@ -1,8 +1,8 @@
 """Motion cases beyond walks, generated from the shared clips (never tuned on): the sample
-kick-and-punch, mirrored and re-timed walks, a kick exaggerated from a walk's leg swing
-and a synthetic jump, on every skeleton family the shared files give (CMU 31 joints with
-MotionBuilder names: walk_05_01, and the same skeleton under CMU's ASF names; Daz/Poser 43
-joints: walk_02_01; rotograph's humanoid17).
+kick-and-punch, mirrored, re-timed and turning walks, a kick exaggerated from a walk's
+leg swing, a synthetic jump and a spin, on every skeleton family the shared files give
+(CMU 31 joints with MotionBuilder names: walk_05_01, and the same skeleton under CMU's ASF
+names; Daz/Poser 43 joints: walk_02_01; rotograph's humanoid17).
 
 Every case is ground truth at keyframes: root positions (K, 3) and local joint rotations
 (K, J, 4) on a traceable skeleton, keyframe numbers on a 120 fps timeline (the files'
@@ -38,7 +38,7 @@ FAMILIES = {"walk_05_01": "cmu31", "walk_02_01": "daz43"}
 class MotionCase:
     name: str
     family: str  # skeleton family: cmu31, daz43, humanoid17
-    kind: str  # walk, mirrored, retimed, kick, jump, kick_punch
+    kind: str  # walk, mirrored, retimed, turn, kick, jump, spin, kick_punch
     skeleton: Skeleton
     frames: np.ndarray  # (K,) keyframe numbers at FPS
     roots: np.ndarray  # (K, 3) metres
@@ -258,6 +258,65 @@ def jump(name: str, step: int = STEP) -> MotionCase:
     return _keyed(f"{name}_jump", FAMILIES[name], "jump", _Dense(sk, roots, quats), step, name)
 
 
+# --- turning walk and spin ------------------------------------------------------------
+
+def _yawed(quats: np.ndarray, yaw_deg: np.ndarray) -> np.ndarray:
+    """Root rotations turned by `yaw_deg` (F,) about the world vertical."""
+    out = quats.copy()
+    out[:, 0] = (Rotation.from_euler("y", np.asarray(yaw_deg)[:, None], degrees=True)
+                 * Rotation.from_quat(quats[:, 0])).as_quat()
+    return out
+
+
+def turning(name: str, degrees: float = 180.0, step: int = STEP) -> MotionCase:
+    """The walk bent into an arc: heading and direction of travel turn steadily by
+    `degrees` over the clip (each frame's horizontal step rotated by the heading so far,
+    the feet planted as in the source, only turned)."""
+    d = _source(name)
+    F = len(d.roots)
+    yaw = np.linspace(0.0, degrees, F)
+    steps = np.diff(d.roots, axis=0)
+    steps = Rotation.from_euler("y", yaw[1:, None], degrees=True).apply(steps)
+    roots = np.vstack([d.roots[:1], d.roots[:1] + np.cumsum(steps, axis=0)])
+    roots[:, [0, 2]] -= (roots[:, [0, 2]].max(0) + roots[:, [0, 2]].min(0)) / 2
+    return _keyed(f"{name}_turn{degrees:g}", FAMILIES[name], "turn",
+                  _Dense(d.skeleton, roots, _yawed(d.quats, yaw)), step, name)
+
+
+# time (s): turn (deg), hip flex, knee flex of the lifted leg, arm swing (deg)
+_SPIN_KEYS = np.array([
+    [0.0, 0.0, 0.0, 0.0, 0.0],
+    [0.4, -30.0, 10.0, 20.0, 60.0],  # wind up the other way, arms forward
+    [0.7, 60.0, 45.0, 100.0, 80.0],  # push off: the leg lifts (passé)
+    [1.3, 400.0, 45.0, 100.0, 80.0],  # a full turn and more
+    [1.7, 420.0, 0.0, 0.0, 10.0],  # the leg comes down
+    [2.0, 420.0, 0.0, 0.0, 0.0],
+])
+
+
+def spin(name: str, step: int = STEP) -> MotionCase:
+    """A pirouette on the source's skeleton: its mean standing pose turning about the
+    vertical by more than a full turn in under a second (36° or more between keyframes),
+    one leg lifted, arms forward (PCHIP through the key poses)."""
+    d = _source(name)
+    sk = d.skeleton
+    F = int(_SPIN_KEYS[-1, 0] * FPS) + 1
+    t = np.arange(F) / FPS
+    curves = PchipInterpolator(_SPIN_KEYS[:, 0], _SPIN_KEYS[:, 1:], axis=0)(t)
+    base = np.array([Rotation.from_quat(d.quats[:, j]).mean().as_quat()
+                     for j in range(len(sk))])
+    quats = np.repeat(base[None], F, axis=0)
+    x_axis = np.array([1.0, 0.0, 0.0])
+    hip, knee, _ = leg_joints(sk, -1.0)
+    _pre_rotate(quats, hip, np.outer(-np.deg2rad(curves[:, 1]), x_axis))
+    _pre_rotate(quats, knee, np.outer(np.deg2rad(curves[:, 2]), x_axis))
+    for side in (1.0, -1.0):
+        _pre_rotate(quats, _arm_joints(sk, side), np.outer(-np.deg2rad(curves[:, 3]), x_axis))
+    roots = np.repeat(d.roots.mean(axis=0)[None], F, axis=0)
+    return _keyed(f"{name}_spin", FAMILIES[name], "spin",
+                  _Dense(sk, roots, _yawed(quats, curves[:, 0])), step, name)
+
+
 # --- the sample kick-and-punch -------------------------------------------------------------
 
 def kick_punch(step: int = STEP // 2, speed: float = 1.0) -> MotionCase:
@@ -313,4 +372,5 @@ def all_cases(quick: bool = False) -> tuple[MotionCase, ...]:
             retimed("walk_05_01", (1.75, 1.75)), retimed("walk_02_01", (1.0, 2.5)),
             exaggerated_kick("walk_05_01", side=-1.0), exaggerated_kick("walk_02_01", side=1.0),
             renamed(exaggerated_kick("walk_05_01", side=1.0), ASF_NAMES, "cmu31_asf"),
-            jump("walk_05_01"), jump("walk_02_01"))
+            jump("walk_05_01"), jump("walk_02_01"),
+            turning("walk_02_01", 180.0), spin("walk_05_01"))

@@ -46,7 +46,7 @@ def _solve(case: MotionCase, twist: bool, methods=sr.METHODS, sigma: float = 0.0
 def test_cases_cover_every_family_and_kind(cases):
     assert {c.family for c in cases.values()} == {"cmu31", "cmu31_asf", "daz43", "humanoid17"}
     kinds = {c.kind for c in cases.values()}
-    assert {"kick_punch", "mirrored", "retimed", "kick", "jump"} <= kinds
+    assert {"kick_punch", "mirrored", "retimed", "turn", "kick", "jump", "spin"} <= kinds
     assert sum(c.kind != "walk" for c in cases.values()) >= 6
 
 
@@ -133,13 +133,14 @@ def test_noiseless_without_twist_every_twist_link_within_1deg(cases, name):
 
 @pytest.mark.xfail(strict=True, reason="issue 19 §2: links that are not twist links get "
                    "zero twist about their own axis, so the joint below absorbs it: a knee "
-                   "or elbow that is a hinge in the truth turns sideways (up to 50° past "
-                   "the true clip's range); needs hinge/joint-limit priors")
+                   "or elbow that is a hinge in the truth turns sideways (10-45° past "
+                   "the true clip's range + 5°); needs hinge/joint-limit priors")
 @pytest.mark.parametrize("name", ["walk_05_01", "walk_02_01", "kick_punch"])
 def test_noiseless_result_keeps_the_true_joint_limits(cases, name):
     case = cases[name].head(KEYS)
     run = _solve(case, twist=True, methods=("constrained+temporal",))["constrained+temporal"]
-    breaks = sr.limit_breaks(case, run.poses, margin_deg=1.0)
+    # 5° of slack: a hinge prior may straighten the few degrees of side-play real knees have
+    breaks = sr.limit_breaks(case, run.poses, margin_deg=5.0)
     assert not breaks, breaks[:5]
 
 
