@@ -43,7 +43,7 @@ issue's targets (<= 2.5° links >= 10 cm, <= 4° all links, MPJPE <= 15 mm, >= 3
 keyframes/s with temporal on, judged on the better of wall and CPU seconds; no twist
 entered).
 
-    python bench/accuracy.py [--json] [--quick]
+    python bench/accuracy.py [--json] [--quick] [--case NAME ...]
 """
 
 from __future__ import annotations
@@ -185,8 +185,16 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="last line: one JSON object")
     ap.add_argument("--quick", action="store_true",
                     help="four cases (kick-punch, a mirrored walk, a kick, a jump), ~1 min")
+    ap.add_argument("--case", action="append", default=[], metavar="NAME",
+                    help="only this case (repeatable; names as the table prints them)")
     args = ap.parse_args()
     cases = motion_cases.all_cases(quick=args.quick)
+    if args.case:
+        known = {c.name: c for c in motion_cases.all_cases()} | {c.name: c for c in cases}
+        unknown = [n for n in args.case if n not in known]
+        if unknown:
+            ap.error(f"unknown case {', '.join(unknown)}; cases: {', '.join(known)}")
+        cases = tuple(known[n] for n in args.case)
     results = {}
     for i, case in enumerate(cases):
         results[case.name] = run_case(case, seed=100 + i, repeats=1 if args.quick else 3)
