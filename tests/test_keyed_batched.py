@@ -297,3 +297,36 @@ def test_foreshortening_batched_equals_per_key_and_the_closed_form(views):
             for n, s in links.items():
                 want = (s - c) @ a.T + c if views in ("", v) else s
                 assert np.max(np.abs(outs[0][k].segments[v][n] - want)) <= TOL
+
+
+@pytest.mark.parametrize("trace, params", [
+    ("walk.trace.json", {"view": "side", "plane": "side"}),
+    ("walk.trace.json", {"view": "side", "plane": "side", "second_view": "front",
+                         "metres_per_pixel": 0.004}),
+    ("walk_drawings.trace.json", {"plane": "side", "floor_v": 370.0,
+                                  "image_size": [1200.0, 420.0]}),
+])
+def test_single_view_batched_equals_per_key_and_its_check(trace, params):
+    from nodes.anim.skeleton import humanoid17
+    from nodes.rotoscope.single_view import solve_single_view
+
+    outs = []
+    for reg in (default_registry(), per_key_registry()):
+        g = Graph(reg, base_dir=DATA)
+        g.add_node("rotoscope.stick_trace", "trace", {"file": trace})
+        g.add_node("rotoscope.single_view", "sv", params)
+        g.connect("trace.trace", "sv.trace")
+        g.evaluate("sv.poses", "sv.report")
+        outs.append(g)
+    assert_same_poses(outs[0].value("sv.poses"), outs[1].value("sv.poses"))
+    report = outs[0].value("sv.report")
+    assert_close(report, outs[1].value("sv.report"))
+    raw = outs[0].value("trace.trace")
+    opts = {k: v for k, v in params.items() if k not in ("view",)}
+    opts["image_size"] = tuple(int(x) for x in opts["image_size"]) if "image_size" in opts \
+        else None
+    for k, key in raw.items():  # the vectorised check against the per-key solve's own
+        view = params.get("view") or next(iter(key.segments))
+        ref = solve_single_view(key, humanoid17(), view, **opts)
+        want = max(ref.residual_deg.values(), default=0.0)
+        assert abs(report["max_residual_deg"][k] - want) <= 1e-9

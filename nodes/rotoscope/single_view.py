@@ -16,6 +16,7 @@ u = +X, v = −Y); side camera on −X looking +X (image u = +Z, v = −Y).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -191,6 +192,109 @@ def solve_single_view(key: TraceKey, skeleton: Skeleton, view: str, *,
     return SolvedKey(pose, angles, residual, missing, scale)
 
 
+def solve_single_view_poses(keys: Sequence[TraceKey], skeleton: Skeleton,
+                            views: Sequence[str], *, plane: str = "auto",
+                            second_view: str = "", metres_per_pixel: float = 0.0,
+                            floor_v: float = -1.0, image_size: tuple[int, int] | None = None,
+                            place_root: bool = True) -> list[Pose]:
+    """`solve_single_view(...).pose` of every key (traced in views[k]) at once: the same
+    steps down the tree, each joint's for all keys in one vectorised pass."""
+    K, J = len(keys), len(skeleton)
+    if not K:
+        return []
+    for key, view in zip(keys, views, strict=True):
+        if view not in key.segments:
+            raise ValueError(f"frame {key.frame}: no segments in view {view!r} "
+                             f"(views: {', '.join(key.segments) or 'none'})")
+    planes = {v: view_plane(v, plane) for v in dict.fromkeys(views)}
+    p2 = view_plane(second_view) if second_view else None
+    for p1 in planes.values():
+        if p2 is not None and abs(p1.normal @ p2.normal) > 1e-9:
+            raise ValueError(f"the second window {second_view!r} must be at right angles to "
+                             f"{views[0]!r}")
+    # per key: the plane's axes (keys may be traced in different views)
+    e_u = np.array([planes[v].e_u for v in views])
+    e_v = np.array([planes[v].e_v for v in views])
+    normal = np.cross(e_u, e_v)
+    world = np.zeros((K, J, 4))
+    local = np.tile([0.0, 0.0, 0.0, 1.0], (K, J, 1))
+    theta_world = np.zeros((K, J))
+    prov = [dict.fromkeys(skeleton.names, REST) for _ in range(K)]
+    rest_px = np.zeros(K)
+    traced_px = np.zeros(K)
+    for i, joint in enumerate(skeleton.joints):
+        parent_world = world[:, joint.parent] if joint.parent >= 0 else \
+            np.tile([0.0, 0.0, 0.0, 1.0], (K, 1))
+        d0 = skeleton.tip_offsets[i]
+        seg = np.zeros((K, 2, 2))
+        ok = np.zeros(K, bool)
+        for k, (key, view) in enumerate(zip(keys, views, strict=True)):
+            s = key.segments[view].get(joint.name)
+            if s is not None:
+                seg[k], ok[k] = s, True
+        px_len = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1)
+        rest_px += np.where(ok, float(np.linalg.norm(d0)), 0.0)  # `pixel_scale`'s sums
+        traced_px += np.where(ok, px_len, 0.0)
+        ok &= (px_len >= 1e-9) & (np.linalg.norm(d0) >= 1e-12)
+        world[:, i] = parent_world  # untraced: keep the parent's frame (rest locally)
+        theta_world[:, i] = theta_world[:, joint.parent] if joint.parent >= 0 else 0.0
+        idx = np.flatnonzero(ok)
+        if not len(idx):
+            continue
+        unit = d0 / np.linalg.norm(d0)
+        d_px = seg[idx, 1] - seg[idx, 0]
+        w1 = d_px[:, :1] * e_u[idx] + d_px[:, 1:2] * e_v[idx]
+        n1 = normal[idx]
+        theta_world[idx, i] = 0.0  # the two-window branch leaves it 0, as per key
+        swing = np.zeros((len(idx), 4))
+        base_b: dict[str, tuple[Rotation, np.ndarray]] = {}
+        bases = []
+        for k in idx:  # the base rotation depends on the plane only
+            pk = planes[views[k]]
+            got = base_b.get(pk.name)
+            if got is None:
+                br = base_rotation(d0, pk)
+                got = base_b[pk.name] = (br, br.apply(unit))
+            bases.append(got)
+        b = np.array([g[1] for g in bases])
+        two = np.zeros(len(idx), bool)
+        if p2 is not None:
+            for r, k in enumerate(idx):
+                s2 = keys[k].segments.get(second_view, {}).get(joint.name)
+                if s2 is not None:
+                    two[r] = True
+                    w2 = p2.to_world(s2[1] - s2[0])
+                    t = _combine(w1[r], w2, planes[views[k]], p2)
+                    swing[r] = two_window_rotation(t, b[r], planes[views[k]], p2).as_quat()
+        one = ~two
+        th = np.arctan2(np.einsum("kj,kj->k", n1, np.cross(b, w1)), np.einsum("kj,kj->k", b, w1))
+        theta_world[idx[one], i] = th[one]
+        if one.any():
+            swing[one] = Rotation.from_rotvec(th[one, None] * n1[one]).as_quat()
+        default = joint.default_twist if joint.twist_link else 0.0
+        twist = np.array([keys[k].twist.get(joint.name, default) for k in idx], float)
+        spin = Rotation.from_rotvec(np.radians(twist)[:, None] * unit)
+        base = Rotation.from_quat([g[0].as_quat() for g in bases])
+        w = Rotation.from_quat(swing) * base * spin
+        world[idx, i] = w.as_quat()
+        local[idx, i] = (Rotation.from_quat(parent_world[idx]).inv() * w).as_quat()
+        for k in idx:
+            prov[k][joint.name] = HAND_SET if joint.name in keys[k].twist else SOLVED
+    out = []
+    rest0 = skeleton.rest_positions[0]
+    for k, (key, view) in enumerate(zip(keys, views, strict=True)):
+        if metres_per_pixel > 0:
+            scale = metres_per_pixel
+        elif traced_px[k] < 1e-9:
+            raise ValueError(f"frame {key.frame}: view {view!r} has no traced links to scale by")
+        else:
+            scale = rest_px[k] / traced_px[k]
+        root = _root_position(key, skeleton, view, planes[view], scale, floor_v, image_size,
+                              place_root) if place_root else rest0.copy()
+        out.append(Pose(skeleton, key.frame, root, local[k], prov[k]))
+    return out
+
+
 def _combine(w1: np.ndarray, w2: np.ndarray, p1: ViewPlane, p2: ViewPlane) -> np.ndarray:
     """The view-frame direction from two windows (thesis app. A: shared axis averaged)."""
     shared = np.cross(p1.normal, p2.normal)
@@ -280,37 +384,83 @@ def _meta(ctx: Any, inputs: dict, params: dict) -> dict:
     return {"poses": node_skeleton(inputs, params)}
 
 
-def _finish(ctx: Any, outs: dict, inputs: dict, params: dict) -> dict:
-    """Per-key check (the thesis's): worst angle between solved and traced segments."""
-    poses, trace = outs["poses"], inputs["trace"]
-    worst: dict[int, float] = {}
-    missing: dict[int, list[str]] = {}
-    for k, pose in poses.items():
-        tkey = trace[k]
-        view = _view_of(tkey, params)
-        windows = [(view, view_plane(view, params["plane"]))]
-        if params["second_view"]:
-            windows.append((params["second_view"], view_plane(params["second_view"])))
-        world = [Rotation.from_quat(q) for q in
-                 world_rotations(pose.skeleton, pose.quats[None])[0]]
-        res = _residuals(tkey, pose.skeleton, world, windows)
-        worst[k] = max(res.values(), default=0.0)
-        gone = [n for n in pose.skeleton.links if n not in tkey.segments.get(view, {})]
-        if gone:
-            missing[k] = gone
-    links = next(iter(poses.values())).skeleton.links if poses else []
-    if poses and links and all(len(missing.get(k, ())) == len(links) for k in poses):
-        from nodegraph import NodeError
+def _solve_keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
+    """Batched: every dirty key solved down the tree in one vectorised pass."""
+    trace = inputs["trace"]
+    skel = node_skeleton(inputs, params)
+    tkeys = [trace[k] for k in keys]
+    try:
+        poses = solve_single_view_poses(tkeys, skel, [_view_of(t, params) for t in tkeys],
+                                        **_solve_params(params))
+    except ValueError as e:
+        raise NodeError(str(e)) from None
+    return {k: {"poses": p} for k, p in zip(keys, poses, strict=True)}
 
+
+def _finish(ctx: Any, outs: dict, inputs: dict, params: dict) -> dict:
+    """Per-key check (the thesis's): worst angle between solved and traced segments, from
+    parts kept between evaluations (`KeyParts`): an edit re-checks its keys only."""
+    from nodegraph import KeyParts
+
+    poses, trace = outs["poses"], inputs["trace"]
+    skel = node_skeleton(inputs, params)
+    links = skel.links
+    parts = KeyParts.kept(ctx, "check").update(
+        poses.keys_sorted if hasattr(poses, "keys_sorted") else sorted(poses),
+        getattr(ctx, "changed", None), lambda ks: _check_parts(ks, poses, trace, params))
+    if len(parts) and links and parts.tallies()[True] == len(parts):
         from .solve_warnings import all_rest_message
 
         seen = [{n for v in trace[k].segments.values() for n in v} for k in poses]
-        raise NodeError(all_rest_message(next(iter(poses.values())).skeleton, seen))
+        raise NodeError(all_rest_message(skel, seen))
+    missing = parts.notes()
     if missing:
         ctx.warn(f"{len(missing)} keyframe(s) miss links (left at rest): "
                  + "; ".join(f"{k}: {', '.join(v)}" for k, v in list(missing.items())[:5]))
-    return {"report": {"keys": len(poses), "max_residual_deg": worst,
+    return {"report": {"keys": len(poses), "max_residual_deg": parts.entries(),
                        "missing": missing}}
+
+
+def _check_parts(keys: list[int], poses: Any, trace: Any, params: dict) -> list[Any]:
+    """Each key's (worst residual, (), every link missing, links missing or None): the
+    solved segments of all `keys` rotated and compared with the traced ones at once."""
+    if not keys:
+        return []
+    sk = poses[keys[0]].skeleton
+    links = sk.links
+    world = world_rotations(sk, np.array([poses[k].quats for k in keys]))  # (n, J, 4)
+    tips = Rotation.from_quat(world.reshape(-1, 4)).apply(
+        np.tile(sk.tip_offsets, (len(keys), 1))).reshape(len(keys), len(sk), 3)
+    worst = np.zeros(len(keys))
+    views = [_view_of(trace[k], params) for k in keys]
+    windows = [[(v, view_plane(v, params["plane"]))] for v in views]
+    if params["second_view"]:
+        extra = (params["second_view"], view_plane(params["second_view"]))
+        windows = [w + [extra] for w in windows]
+    for n_win in range(max(len(w) for w in windows)):
+        traced = np.zeros((len(keys), len(sk), 2))
+        has = np.zeros((len(keys), len(sk)), bool)
+        e_u = np.zeros((len(keys), 3))
+        e_v = np.zeros((len(keys), 3))
+        for r, k in enumerate(keys):
+            view, plane = windows[r][n_win]
+            e_u[r], e_v[r] = plane.e_u, plane.e_v
+            for link, seg in trace[k].segments.get(view, {}).items():
+                if link in sk:
+                    i = sk.index(link)
+                    traced[r, i], has[r, i] = seg[1] - seg[0], True
+        solved = np.stack([np.einsum("kjc,kc->kj", tips, e_u),
+                           np.einsum("kjc,kc->kj", tips, e_v)], axis=-1)
+        ok = has & (np.linalg.norm(solved, axis=-1) >= 1e-12) & \
+            (np.linalg.norm(traced, axis=-1) >= 1e-9)
+        cross = solved[..., 0] * traced[..., 1] - solved[..., 1] * traced[..., 0]
+        ang = np.abs(np.degrees(np.arctan2(cross, np.einsum("kjc,kjc->kj", solved, traced))))
+        worst = np.maximum(worst, np.where(ok, ang, 0.0).max(axis=1))
+    out = []
+    for r, k in enumerate(keys):
+        gone = [n for n in links if n not in trace[k].segments.get(views[r], {})]
+        out.append((float(worst[r]), (), bool(links) and len(gone) == len(links), gone or None))
+    return out
 
 
 SINGLE_VIEW = NodeType(
@@ -340,6 +490,7 @@ SINGLE_VIEW = NodeType(
     ),
     keying=LOCAL,
     compute_key=_solve_key,
+    compute_keys=_solve_keys,
     meta=_meta,
     finish=_finish,
 )
