@@ -166,3 +166,18 @@ def test_calibrated_rig_file_and_bvh_skeleton(graph: Graph, tmp_path) -> None:
     graph.add_node("rotoscope.camera_rig", params={"method": "calibrated"})
     with pytest.raises(EvaluationError, match="rig file"):
         graph.evaluate()
+
+
+def test_scale_report_holds_each_keys_placement(graph: Graph) -> None:
+    """The report is assembled from the per-key entries (not placed again in finish): each
+    key's entry is what `place_root` gives for that key's pose and segments."""
+    from nodes.rotoscope.bounding_volume_scale import place_root
+
+    ids = build(graph, "orthogonal")
+    graph.evaluate()
+    poses, segs = graph.value(f"{ids['solve']}.poses"), graph.value(f"{ids['tri']}.segments")
+    rep = graph.value(f"{ids['bv']}.report")
+    assert list(rep["per_key"]) == sorted(poses)
+    for k in poses:
+        assert rep["per_key"][k] == place_root(poses[k], segs[k])[1]
+    assert graph.value(f"{ids['bv']}.entries")[k] == rep["per_key"][k]

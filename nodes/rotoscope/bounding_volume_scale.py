@@ -92,18 +92,16 @@ def fixed_scale_from_height(actor_height_units: float, figure_height_m: float) -
 def _key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
     pose, seg = inputs["poses"], inputs["segments"]
     if seg is None:
-        return {"poses": pose}
-    placed, _ = place_root(pose, seg, params["mode"], params["units_per_m"])
-    return {"poses": placed}
+        return {"poses": pose, "entries": None}
+    placed, info = place_root(pose, seg, params["mode"], params["units_per_m"])
+    return {"poses": placed, "entries": info}
 
 
 def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
-    per_key = {}
-    segs = inputs["segments"]
-    for k, pose in inputs["poses"].items():
-        seg = segs.get(k) if segs is not None else None
-        if seg is not None:
-            per_key[int(k)] = place_root(pose, seg, params["mode"], params["units_per_m"])[1]
+    # The report is made of each key's entry as computed with its pose (placing a root
+    # again here was half the node's time, and serial when the keys run in chunks).
+    entries = keyed["entries"]
+    per_key = {int(k): entries[k] for k in inputs["poses"] if entries.get(k) is not None}
     ratios = [v["ratio"] for v in per_key.values() if np.isfinite(v["ratio"])]
     return {"report": {"mode": params["mode"], "per_key": per_key,
                        "ratio_median": float(np.median(ratios)) if ratios else None,
@@ -117,7 +115,9 @@ BOUNDING_VOLUME_SCALE = NodeType(
         "volume with the actor's at each keyframe, and place the root (thesis §3.2.1).",
     inputs=(Input("poses", "poseset", keyed=True),
             Input("segments", "segments3d", keyed=True)),
-    outputs=(Output("poses", "poseset"), Output("report", "report", keyed=False)),
+    outputs=(Output("poses", "poseset"),
+             Output("entries", "scale_entries", doc="each keyframe's report entry (internal)"),
+             Output("report", "report", keyed=False)),
     params=(
         Param("mode", "choice", "per_keyframe", choices=("per_keyframe", "fixed"),
               doc="per_keyframe: ratio at each key; fixed: one scale for the clip"),
@@ -130,3 +130,4 @@ BOUNDING_VOLUME_SCALE = NodeType(
 
 
 NODE_TYPES = [BOUNDING_VOLUME_SCALE]
+PORT_TYPES = [("scale_entries", None)]
