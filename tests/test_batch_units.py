@@ -76,10 +76,15 @@ def test_store_put_get_is_keyed_by_content_and_skips_uncodable(tmp_path):
     assert store.get("m", "bt.solve", key) is None  # same key, other type: not served
     store.put("w", "bt.write", key[::-1], {"files": []}, {})
     store.put("u", "bt.collect", key[::-1], {"x": object()}, {"x": b"0" * 16})
-    # A value that would not come back as the engine hashed it is refused, not stored.
+    # A value that does not come back as the engine hashed it is never served: the check
+    # is made on reading (once; the entry is marked and is a miss from then on).
     store.put("v", "bt.collect", bytes(16), {"x": first}, {"x": b"not its hash...."})
-    assert store.keys() == [key.hex()] and store.counts["u"]["uncodable"] == 1
-    assert store.counts["v"]["unfaithful"] == 1
+    assert store.keys() == [bytes(16).hex(), key.hex()] and store.counts["u"]["uncodable"] == 1
+    assert store.get("v", "bt.collect", bytes(16)) is None
+    assert store.get("v", "bt.collect", bytes(16)) is None
+    assert store.counts["v"]["unfaithful"] == 1 and store.counts["v"]["misses"] == 2
+    assert store.get_output(bytes(16), "x") is None  # nor handed to a chunk
+    assert list(store.get_output(key, "x")[0]) == [0, 1, 2, 3, 4]
     assert not list((tmp_path / "tmp").iterdir())  # no half-written entries left behind
     entry = tmp_path / "objects" / key.hex()[:2] / key.hex() / "entry.json"
     entry.write_text(entry.read_text()[:-5])  # a damaged entry is a miss, not a failure

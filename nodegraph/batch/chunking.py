@@ -90,10 +90,13 @@ def region_keys(g: Graph, region: Region) -> list[int]:
     return sorted(keys)
 
 
-def plan_chunks(keys: list[int], n_chunks: int, halo: int) -> list[dict[str, list[int]]]:
-    """Contiguous runs of keys: each chunk owns `keys` and evaluates `slice` (with halo)."""
+def plan_chunks(keys: list[int], n_chunks: int, halo: int, first_weight: float = 1.0
+                ) -> list[dict[str, list[int]]]:
+    """Contiguous runs of keys: each chunk owns `keys` and evaluates `slice` (with halo).
+    The first chunk gets `first_weight` times the others' share of the keys."""
     n_chunks = max(1, min(n_chunks, len(keys)))
-    bounds = [round(i * len(keys) / n_chunks) for i in range(n_chunks + 1)]
+    total = first_weight + n_chunks - 1
+    bounds = [0] + [round((first_weight + i) / total * len(keys)) for i in range(n_chunks)]
     out = []
     for a, b in zip(bounds, bounds[1:], strict=False):
         if a == b:
@@ -148,6 +151,15 @@ def loader_type(port_type: str) -> NodeType:
                     compute=_loader_compute, keying=GLOBAL)
 
 
+def memory_loader_type(port_type: str, values: dict[str, Any]) -> NodeType:
+    """A loader giving the value this process already holds (`values[source]`): the shot's
+    own chunk reads nothing from the store."""
+    def compute(ctx: Any, inputs: dict[str, Any], params: dict[str, Any]) -> dict[str, Any]:
+        return {"value": values[params["source"]]}
+
+    return dataclasses.replace(loader_type(port_type), compute=compute)
+
+
 def _without_finish(nt: NodeType) -> NodeType:
     """The chunk's view of a region type: keyed outputs only (finish needs every key)."""
     keyed = tuple(o for o in nt.outputs if o.keyed)
@@ -158,12 +170,14 @@ def _without_finish(nt: NodeType) -> NodeType:
                                        if any(k.name == o for k in keyed)})
 
 
-def chunk_registry(base: Registry, strip: set[str], ports: set[str]) -> Registry:
+def chunk_registry(base: Registry, strip: set[str], ports: set[str],
+                   values: dict[str, Any] | None = None) -> Registry:
+    """The chunk graph's types; its loaders read the store, or `values` when given."""
     reg = Registry(port_types=list(base.port_types().items()))
     for t in base.types():
         reg.add(_without_finish(t) if t.name in strip else t)
     for port in sorted(ports):
-        reg.add(loader_type(port))
+        reg.add(loader_type(port) if values is None else memory_loader_type(port, values))
     return reg
 
 

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from ..keyed import Keyed
 from . import eviction, written
 from . import value_codec as codec
 
@@ -88,14 +89,39 @@ def _read_raw_entry(folder: Path) -> tuple[dict[str, Any], list[np.ndarray]] | N
 def _faithful(encoded: tuple[Any, list[np.ndarray]], hashes: dict[str, bytes],
               outputs: Any = None) -> bool:
     """Whether the decoded outputs hash exactly as the engine hashed the computed ones."""
+    try:
+        back = codec.decode(*encoded)
+    except (ValueError, KeyError, TypeError):
+        return False
+    return _hashes_match(outputs(back) if outputs is not None else back, hashes)
+
+
+def _hashes_match(outputs: Any, hashes: dict[str, bytes]) -> bool:
+    """Whether decoded outputs hash as the engine hashed the values it stored."""
     from ..hashing import Unhashable, value_hash
 
     try:
-        back = codec.decode(*encoded)
-        back = outputs(back) if outputs is not None else back
-        return all(value_hash(back[n]) == h for n, h in hashes.items())
+        return all(value_hash(outputs[n]) == h for n, h in hashes.items())
     except (Unhashable, ValueError, KeyError, TypeError):
         return False
+
+
+def _part_faithful(value: Any, stored: bytes, whole: bool) -> bool:
+    """A chunk's input read back: every key of a keyed value hashes as the engine hashed
+    it (the chunk's key signatures are built from those hashes), and the whole value as
+    stored unless only some keys were read."""
+    from ..hashing import Unhashable, value_hash
+
+    try:
+        if isinstance(value, Keyed) and not all(
+                value_hash(value[k]) == value.key_hash(k) for k in value):
+            return False
+        return not whole or value_hash(value) == stored
+    except (Unhashable, ValueError, KeyError, TypeError):
+        return False
+
+
+UNFAITHFUL = "unfaithful"  # marker file: this entry's value does not come back as stored
 
 
 class ResultStore:
@@ -103,9 +129,12 @@ class ResultStore:
 
     `skip_types`: node types never stored (nodes that write files have side effects a
     cached value would skip; batch's own helper nodes). `skip_nodes`: node ids never stored
-    (chunk evaluations see only part of their keys). `verify`: decode each value before
-    storing it and store it only if it hashes as the engine hashed the original, so a codec
-    that loses anything (or a value whose hash is per-object) never serves a wrong result."""
+    (chunk evaluations see only part of their keys). `verify`: a value read back is served
+    only if it hashes as the engine hashed the original, so a codec that loses anything
+    (or a value whose hash is per-object) never serves a wrong result. The check is made
+    on reading, where the value is decoded anyway: checking every put by decoding it
+    again was a third of a fresh shot's store cost, for entries mostly never read. An
+    entry that fails it is marked and is a miss from then on, without decoding."""
 
     def __init__(self, root: str | Path, skip_types: set[str] | None = None,
                  skip_nodes: set[str] | None = None, verify: bool = True,
@@ -135,18 +164,29 @@ class ResultStore:
             ) -> tuple[dict[str, Any], dict[str, bytes]] | None:
         if self._skipped(node, type_name):
             return None
-        got = read_entry(self._entry_dir(key))
+        folder = self._entry_dir(key)
+        got = None if (folder / UNFAITHFUL).exists() else read_entry(folder)
         if got is None or got[0].get("type") != type_name:
             self._count(node, "misses")
             return None
         doc, outputs = got
-        eviction.touch(self._entry_dir(key))
+        hashes = {n: bytes.fromhex(h) for n, h in doc["hashes"].items()}
+        if self.verify and not _hashes_match(outputs, hashes):
+            self._unfaithful(node, folder)
+            return None
+        eviction.touch(folder)
         self._count(node, "hits")
-        return outputs, {n: bytes.fromhex(h) for n, h in doc["hashes"].items()}
+        return outputs, hashes
+
+    def _unfaithful(self, node: str, folder: Path) -> None:
+        self._count(node, "unfaithful")
+        self._count(node, "misses")
+        with contextlib.suppress(OSError):
+            (folder / UNFAITHFUL).touch()
 
     def put(self, node: str, type_name: str, key: bytes, outputs: dict[str, Any],
             hashes: dict[str, bytes]) -> None:
-        if self._skipped(node, type_name):
+        if self._skipped(node, type_name) or self.has(key):
             return
         body = {"type": type_name, "node": node, "key": key.hex(),
                 "hashes": {n: h.hex() for n, h in hashes.items()}}
@@ -154,9 +194,6 @@ class ResultStore:
             encoded = codec.encode(dict(outputs))
         except codec.Uncodable:
             self._count(node, "uncodable")
-            return
-        if self.verify and not _faithful(encoded, hashes):
-            self._count(node, "unfaithful")
             return
         if write_entry(self._entry_dir(key), self.root / "tmp", body, None, encoded):
             self._count(node, "puts")
@@ -182,7 +219,7 @@ class ResultStore:
     def put_written(self, node: str, type_name: str, key: bytes, outputs: dict[str, Any],
                     hashes: dict[str, bytes], out_dir: str | Path) -> None:
         ports = self.files_ports.get(type_name)
-        if not ports or node in self.skip_nodes:
+        if not ports or node in self.skip_nodes or self.has(key):
             return
         got = written.collect(dict(outputs), ports, Path(out_dir))
         if got is None:
@@ -194,9 +231,6 @@ class ResultStore:
             encoded = codec.encode({"outputs": plain, "files": blobs})
         except codec.Uncodable:
             self._count(node, "uncodable")
-            return
-        if self.verify and not _faithful(encoded, kept, lambda v: v["outputs"]):
-            self._count(node, "unfaithful")
             return
         body = {"type": type_name, "node": node, "key": key.hex(), "written": rels,
                 "hashes": {n: h.hex() for n, h in kept.items()}}
@@ -211,19 +245,23 @@ class ResultStore:
         ports = self.files_ports.get(type_name)
         if not ports or node in self.skip_nodes:
             return None
-        got = read_entry(self._entry_dir(key))
+        folder = self._entry_dir(key)
+        got = None if (folder / UNFAITHFUL).exists() else read_entry(folder)
         if got is None or got[0].get("type") != type_name or "written" not in got[0]:
             self._count(node, "misses")
             return None
         doc, value = got
+        hashes = {n: bytes.fromhex(h) for n, h in doc["hashes"].items()}
+        if self.verify and not _hashes_match(value["outputs"], hashes):
+            self._unfaithful(node, folder)
+            return None
         outs = written.place(node, value["outputs"], ports, doc["written"], value["files"],
                              Path(out_dir))
         if outs is None:
             self._count(node, "misses")
             return None
-        eviction.touch(self._entry_dir(key))
+        eviction.touch(folder)
         self._count(node, "hits")
-        hashes = {n: bytes.fromhex(h) for n, h in doc["hashes"].items()}
         return outs, {**hashes, **{p: safe_hash(outs[p]) for p in ports}}
 
     def has(self, key: bytes) -> bool:
@@ -238,8 +276,12 @@ class ResultStore:
             raw = _read_raw_entry(folder)
             if raw is None:
                 return None
+            value = codec.decode_part(raw[0]["value"], raw[1], port, keys)
+            if self.verify and not _part_faithful(value, bytes.fromhex(raw[0]["hashes"][port]),
+                                                  whole=keys is None):
+                return None
             eviction.touch(folder)
-            return (codec.decode_part(raw[0]["value"], raw[1], port, keys),)
+            return (value,)
         except Exception:  # damaged or not there: the chunk fails, the shot recomputes
             return None
 

@@ -25,6 +25,11 @@ from . import chunking
 from .packs import worker_registry
 from .store import UMASK, ResultStore
 
+# The shot's own chunk gets this many times a chunk task's keys: a task's keys also pay
+# for their inputs read from the store and their results stored and read back (measured
+# on the two-view template: ~1.8x a key computed in place; less where keys cost more).
+OWN_CHUNK_WEIGHT = 1.5
+
 
 class _NeedCompute(Exception):
     """A region node missed the shared store: the shot is worth splitting."""
@@ -218,18 +223,60 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
         return {}
     t_split = time.perf_counter()
     entry = f"{payload.get('shot')}-{uuid.uuid4().hex}"
-    payloads = _chunk_payloads(payload, g, store, recorder, region, links, n_chunks, entry)
+    plans = chunking.plan_chunks(chunking.region_keys(g, region), n_chunks, region.halo,
+                                 OWN_CHUNK_WEIGHT)
+    # This task computes the first chunk itself, from the values it holds, while the
+    # others run as tasks: its share needs no store round trip and its thread no wait.
+    payloads = _chunk_payloads(payload, g, store, recorder, region, links, plans[1:], entry)
     if payloads is None:
         return {}  # an input the store cannot hold faithfully: evaluate the shot whole
-    t_run = time.perf_counter()
-    results = _run_chunks(client, payloads)
+    t_submit = time.perf_counter()
+    futures = _submit_chunks(client, payloads)
+    own = _own_chunk(g, region, links, plans[0])
+    t_wait = time.perf_counter()
+    results = [own["result"], *_gather_chunks(client, futures, payloads)]
     t_prime = time.perf_counter()
-    primed = _prime(g, store, results)
+    primed = _prime(g, store, results[1:], own["primed"])
     for p in payloads:  # chunk inputs and results served their one shot: keep the store lean
         store.drop_chunks(p["name"])
-    return _split_report(results, primed, {"store_inputs": t_run - t_split,
-                                           "wait_chunks": t_prime - t_run,
+    return _split_report(results, primed, {"store_inputs": t_submit - t_split,
+                                           "own_chunk": t_wait - t_submit,
+                                           "wait_chunks": t_prime - t_wait,
                                            "prime": time.perf_counter() - t_prime})
+
+
+def _own_chunk(g: Graph, region: chunking.Region, links: list[tuple[str, str]],
+               plan: dict[str, list[int]]) -> dict[str, Any]:
+    """Evaluate the region on `plan`'s slice in this process, its inputs this graph's own
+    values (no store), and prime this graph with the owned keys' results."""
+    from ..evaluate import KeyCache
+
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    roots = {src for src, _ in region.roots}
+    values = {}
+    for src in {src for src, _ in links}:
+        v = g.value(src)
+        values[src] = chunking.slice_keyed(v, plan["slice"]) if src in roots and \
+            isinstance(v, Keyed) else v
+    doc, strip, ports = chunking.chunk_document(g, region, "", {src: {} for src in values})
+    cg = graph_from_document(doc, str(g.base_dir),
+                             chunking.chunk_registry(g.registry, strip, ports, values))
+    cg.evaluate(*region.nodes, raise_errors=False)
+    primed, computed = {}, {}
+    for nid in region.nodes:
+        if nid in cg.errors:
+            continue
+        cache = cg.key_cache(nid)
+        owned = [k for k in plan["keys"] if k in cache.entries and k in cache.sigs]
+        primed[nid] = g.prime_key_cache(nid, KeyCache(
+            cache.global_key, {k: cache.sigs[k] for k in owned},
+            {k: cache.entries[k] for k in owned}))
+        computed[nid] = cg.stats[nid]["keys"]
+    result = {"status": "done", "keys_computed": computed, "worker": os.getpid(),
+              "seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - cpu0,
+              "errors": [{"node": f.node, "message": f.message} for f in cg.errors.values()
+                         if f.upstream is None]}
+    return {"result": result, "primed": primed}
 
 
 def _evaluate_upstream(g: Graph, store: ResultStore, links: list[tuple[str, str]]
@@ -257,16 +304,15 @@ def _chunk_count(client: Any, plan: dict[str, Any], n_keys: int) -> int:
 
 def _chunk_payloads(payload: dict[str, Any], g: Graph, store: ResultStore,
                     recorder: _RecordingStore, region: chunking.Region,
-                    links: list[tuple[str, str]], n_chunks: int, entry: str
-                    ) -> list[dict[str, Any]] | None:
-    """One payload per chunk, its inputs named in the store: a source already stored is
+                    links: list[tuple[str, str]], plans: list[dict[str, list[int]]],
+                    entry: str) -> list[dict[str, Any]] | None:
+    """One payload per chunk plan, its inputs named in the store: a source already stored is
     read from its own entry, any other value is stored for the chunk (keyed ones cut to
     its slice). None (and nothing left behind) when a value cannot be stored faithfully."""
-    keys = chunking.region_keys(g, region)
     roots = {src for src, _ in region.roots}
     sources = sorted({src for src, _ in links})
     payloads: list[dict[str, Any]] = []
-    for i, ch in enumerate(chunking.plan_chunks(keys, n_chunks, region.halo)):
+    for i, ch in enumerate(plans, start=1):
         name = f"{entry}-{i}"
         specs, own = {}, {}
         for src in sources:
@@ -289,9 +335,11 @@ def _chunk_payloads(payload: dict[str, Any], g: Graph, store: ResultStore,
     return payloads
 
 
-def _prime(g: Graph, store: ResultStore, results: list[dict[str, Any]]) -> dict[str, int]:
-    """Hand the chunks' stored per-key results to this graph; keys primed per node."""
-    primed: dict[str, int] = {}
+def _prime(g: Graph, store: ResultStore, results: list[dict[str, Any]],
+           primed: dict[str, int]) -> dict[str, int]:
+    """Hand the chunks' stored per-key results to this graph; keys primed per node (added
+    to `primed`, those already primed)."""
+    primed = dict(primed)
     for res in results:
         got = store.get_chunk(res["chunk"]) if res.get("chunk") else None
         for nid, info in (got[0]["nodes"].items() if got else ()):
@@ -303,7 +351,9 @@ def _prime(g: Graph, store: ResultStore, results: list[dict[str, Any]]) -> dict[
 
 def _split_report(results: list[dict[str, Any]], primed: dict[str, int],
                   seconds: dict[str, float]) -> dict[str, Any]:
-    """What the shot's result says about its split (the shot's own costs in `seconds`)."""
+    """What the shot's result says about its split (the shot's own costs in `seconds`).
+    `results[0]` is the chunk this task computed: its CPU time is within the shot's
+    `cpu_seconds`; the other chunks' is in `chunk_task_cpu_seconds`."""
     computed: dict[str, int] = {}
     for res in results:
         for nid, n in res.get("keys_computed", {}).items():
@@ -312,6 +362,8 @@ def _split_report(results: list[dict[str, Any]], primed: dict[str, int],
             "chunk_workers": sorted({r["worker"] for r in results if r.get("worker")}),
             "chunk_seconds": [round(r.get("seconds", 0.0), 4) for r in results],
             "chunk_cpu_seconds": [round(r.get("cpu_seconds", 0.0), 4) for r in results],
+            "chunk_task_cpu_seconds": round(sum(r.get("cpu_seconds", 0.0)
+                                                for r in results[1:]), 4),
             "split_seconds": {k: round(v, 4) for k, v in seconds.items()},
             "chunk_errors": [e for r in results for e in r.get("errors", [])]}
 
@@ -349,16 +401,22 @@ def _idle_threads(client: Any) -> int:
         return 0
 
 
-def _run_chunks(client: Any, payloads: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Chunk results; on a worker the chunks are Dask tasks and this task secedes while it
-    waits (its thread runs a chunk meanwhile); outside one they run here in turn."""
+def _submit_chunks(client: Any, payloads: list[dict[str, Any]]) -> list[Any] | None:
+    """The chunks as Dask tasks (None outside a worker: `_gather_chunks` runs them)."""
     if client is None:
+        return None
+    return [client.submit(run_chunk, p, pure=False, key=f"rotograph-chunk{i}-{p['name']}")
+            for i, p in enumerate(payloads)]
+
+
+def _gather_chunks(client: Any, futures: list[Any] | None, payloads: list[dict[str, Any]]
+                   ) -> list[dict[str, Any]]:
+    """Chunk results; on a worker this task secedes while it waits (a chunk the scheduler
+    gave its own worker then runs on its thread); outside one they run here in turn."""
+    if futures is None:
         return [run_chunk(p) for p in payloads]
     from distributed import rejoin, secede
 
-    futures = [client.submit(run_chunk, p, pure=False,
-                             key=f"rotograph-chunk{i}-{p['name']}")
-               for i, p in enumerate(payloads)]
     secede()
     try:
         return client.gather(futures)
