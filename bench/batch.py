@@ -66,9 +66,27 @@ def load() -> float:
 
 
 def task_cpu(report: BatchReport) -> float:
-    """CPU seconds the batch's tasks spent (shots and their chunks)."""
-    return sum(o.result.get("cpu_seconds", 0.0) + sum(o.result.get("chunk_cpu_seconds", []))
+    """CPU seconds the batch's tasks spent (shots and their chunk tasks; the chunk a shot's
+    task computes itself is within its own cpu_seconds)."""
+    return sum(o.result.get("cpu_seconds", 0.0) + o.result.get("chunk_task_cpu_seconds", 0.0)
                for o in report.outcomes)
+
+
+def store_cpu(report: BatchReport) -> float:
+    """CPU seconds the tasks spent in the result store (encode, write, read, decode, check)."""
+    return sum(sum(o.result.get("store_cpu_seconds", {}).values())
+               + sum(o.result.get("chunk_store_cpu_seconds", [])[1:]) for o in report.outcomes)
+
+
+def worker_busy(report: BatchReport, wall: float, n: int) -> tuple[float, float]:
+    """(summed task wall seconds / (wall x workers), the busiest worker's share of the wall):
+    the first below the CPU efficiency's partner says tasks waited for a core; the gap
+    between the busiest worker and the wall is scheduling, the client and stragglers."""
+    per: dict[int, float] = {}
+    for o in report.outcomes:
+        w = o.result.get("worker", 0)
+        per[w] = per.get(w, 0.0) + o.result.get("seconds", 0.0)
+    return sum(per.values()) / (wall * n), max(per.values(), default=0.0) / wall
 
 
 def in_process_loop(shots: dict[str, dict[str, str]], out: Path) -> float:
@@ -85,10 +103,13 @@ def in_process_loop(shots: dict[str, dict[str, str]], out: Path) -> float:
 
 def timed(client: Any, **kw: Any) -> tuple[float, BatchReport]:
     opts = BatchOptions(progress=False, **kw)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     report = run_batch(opts, client=client)
     if report.failed:
         raise SystemExit(f"batch failed: {report.failed[0].errors}")
+    # This process is the client and (LocalCluster) the scheduler: on a 2-core machine its
+    # CPU time is taken from the workers'.
+    report.client_cpu = time.process_time() - c0  # type: ignore[attr-defined]
     return time.perf_counter() - t0, report
 
 
@@ -146,6 +167,13 @@ def walk_figures(root: Path, n_shots: int) -> dict[str, float]:
             fig[f"shots_per_minute_{n}_workers"] = round(60 * n_shots / t, 1)
             fig[f"parallel_efficiency_{n}_workers"] = round(task_cpu(report) / (t * n), 2)
             fig[f"task_cpu_seconds_{n}_workers"] = round(task_cpu(report), 2)
+            fig[f"store_cpu_share_{n}_workers"] = round(store_cpu(report) / task_cpu(report), 2)
+            fig[f"client_scheduler_cpu_seconds_{n}_workers"] = round(report.client_cpu, 2)
+            fig[f"task_cpu_seconds_per_shot_{n}_workers"] = round(task_cpu(report) / n_shots, 3)
+            busy, busiest = worker_busy(report, t, n)
+            fig[f"task_wall_share_{n}_workers"] = round(busy, 2)
+            fig[f"busiest_worker_share_{n}_workers"] = round(busiest, 2)
+            fig[f"load_{n}_workers_end"] = load()
             if n == 1:
                 fig["overhead_per_task_seconds"] = round((t - t_loop) / n_shots, 4)
                 continue
@@ -191,9 +219,18 @@ def rerun_figures(client: Any, root: Path, csv_path: Path, t_fresh: float
 
 
 def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
+    """The long two-view clip whole and split in 2 chunks on 2 workers, alternately.
+
+    Where the split shot's time goes (its task's wall seconds): `upstream` (evaluating
+    what enters the keyed region and probing the store), `own_chunk` (the chunk the task
+    computes itself), `wait` (for the chunk task on the other worker), `prime` (reading
+    that chunk's results back), `after` (the rest of the graph: the region's reports, the
+    downstream nodes, the writers, storing it all). Serial = everything but own_chunk and
+    wait. For the whole shot: the region's node seconds against the rest, and the bound
+    that puts on a 2-way split (the rest serial, the region halved, nothing else)."""
     trace = long_trace(seconds, root / "long.trace.json")
     c, client = cluster(2)
-    whole, split, region, parts, whole_cpu, loads, split_cpu = [], [], [], [], [], [], []
+    rounds: dict[bool, list[dict[str, Any]]] = {False: [], True: []}
     try:
         for i in range(repeats + 1):  # the first round warms the workers
             for chunked in (False, True):
@@ -201,49 +238,74 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
                 (d / "shots").mkdir(parents=True)
                 (d / "shots/long.json").write_text(json.dumps(
                     {"format": "rotograph.shot", "version": 1, "set": {"trace.file": str(trace)}}))
-                loads.append(load())
+                before = load()
                 t, report = timed(client, template=TWO_VIEW, shots=d / "shots", out=d / "out",
                                   sets=LONG_SETS, chunking=chunked)
                 res = report.outcomes[0].result
-                if i == 0:
-                    continue
-                if chunked:
-                    if res.get("chunks") != 2:
-                        raise SystemExit(f"the long clip was not split: {res.get('chunks')}")
-                    split.append(t)
-                    parts.append(res)
-                    split_cpu.append(task_cpu(report) / (t * 2))
-                else:
-                    whole.append(t)
-                    whole_cpu.append(res["cpu_seconds"] / res["seconds"])
-                    region.append(sum(res["stats"][n]["seconds"]
-                                      for n in ("triangulate", "solve", "scale")))
+                if chunked and res.get("chunks") != 2:
+                    raise SystemExit(f"the long clip was not split: {res.get('chunks')}")
+                if i:
+                    rounds[chunked].append({"wall": t, "res": res, "load": before,
+                                            "cpu": task_cpu(report),
+                                            "store_cpu": store_cpu(report)})
     finally:
         client.close()
         c.close()
-    keys = parts[0]["primed_keys"]["solve"]
     med = statistics.median
-    return {
-        "long_clip_keys": keys,
-        "long_clip_unchunked_seconds": round(med(whole), 3),
-        "long_clip_chunked_seconds": round(med(split), 3),
-        "long_clip_chunk_speedup": round(med(whole) / med(split), 2),
-        "long_clip_region_seconds_unchunked": round(med(region), 3),
-        "long_clip_slowest_chunk_seconds": round(med(max(p["chunk_seconds"]) for p in parts), 3),
-        "long_clip_fastest_chunk_seconds": round(med(min(p["chunk_seconds"]) for p in parts), 3),
-        # CPU time over wall time: under 1, the task waited for a core other work held.
-        "long_clip_unchunked_cpu_over_wall": round(med(whole_cpu), 2),
-        "long_clip_chunk_cpu_over_wall": round(med(
-            sum(p["chunk_cpu_seconds"]) / sum(p["chunk_seconds"]) for p in parts), 2),
-        "long_clip_split_store_inputs_seconds": round(
-            med(p["split_seconds"]["store_inputs"] for p in parts), 3),
-        "long_clip_split_prime_seconds": round(med(p["split_seconds"]["prime"] for p in parts), 3),
+    whole, split = rounds[False], rounds[True]
+    region = med(sum(r["res"]["stats"][n]["seconds"] for n in ("triangulate", "solve", "scale"))
+                 for r in whole)
+    task_whole = med(r["res"]["seconds"] for r in whole)
+    phases = {name: med(r["res"]["split_seconds"][name] for r in split)
+              for name in ("upstream", "store_inputs", "own_chunk", "wait_chunks", "prime")}
+    phases["after"] = med(r["res"]["evaluate_seconds"] for r in split)
+    task_split = med(r["res"]["seconds"] for r in split)
+    serial = task_split - phases["own_chunk"] - phases["wait_chunks"]
+    # The same in CPU seconds, which the neighbours' load hardly moves: a model of the
+    # split's wall time on an idle machine is its serial CPU plus the longer of the two
+    # chunks' (the task's own, the chunk task's), against the whole shot's CPU.
+    cpu_whole = med(r["res"]["cpu_seconds"] for r in whole)
+    cpu_phases = {name: med(r["res"]["split_cpu_seconds"][name] for r in split)
+                  for name in ("upstream", "own_chunk", "prime")}
+    cpu_phases["after"] = med(r["res"]["evaluate_cpu_seconds"] for r in split)
+    cpu_task = med(r["res"]["cpu_seconds"] for r in split)
+    cpu_own = med(r["res"]["chunk_cpu_seconds"][0] for r in split)
+    cpu_other = med(r["res"]["chunk_task_cpu_seconds"] for r in split)
+    cpu_model = (cpu_task - cpu_own) + max(cpu_own, cpu_other)
+    fig: dict[str, Any] = {
+        "long_clip_keys": split[0]["res"]["primed_keys"]["solve"],
+        "long_clip_unchunked_seconds": round(med(r["wall"] for r in whole), 3),
+        "long_clip_unchunked_load": round(med(r["load"] for r in whole), 2),
+        "long_clip_unchunked_cpu_over_wall": round(med(r["res"]["cpu_seconds"] / r["res"]["seconds"]
+                                                       for r in whole), 2),
+        "long_clip_unchunked_store_cpu_seconds": round(med(r["store_cpu"] for r in whole), 3),
+        "long_clip_region_seconds_unchunked": round(region, 3),
+        "long_clip_rest_seconds_unchunked": round(task_whole - region, 3),
+        # Amdahl: the rest serial, the region halved, no overhead at all
+        "long_clip_split_bound": round(task_whole / (task_whole - region / 2), 2),
+        "long_clip_chunked_seconds": round(med(r["wall"] for r in split), 3),
+        "long_clip_chunked_load": round(med(r["load"] for r in split), 2),
+        "long_clip_split_serial_seconds": round(serial, 3),
+        "long_clip_split_parallel_seconds": round(phases["own_chunk"] + phases["wait_chunks"], 3),
+        **{f"long_clip_split_{k}_seconds": round(v, 3) for k, v in phases.items()},
+        "long_clip_own_chunk_cpu_seconds": round(med(r["res"]["chunk_cpu_seconds"][0]
+                                                     for r in split), 3),
+        "long_clip_chunk_task_seconds": round(med(r["res"]["chunk_seconds"][1] for r in split), 3),
+        "long_clip_chunk_task_cpu_seconds": round(med(r["res"]["chunk_task_cpu_seconds"]
+                                                      for r in split), 3),
+        "long_clip_chunked_store_cpu_seconds": round(med(r["store_cpu"] for r in split), 3),
+        "long_clip_unchunked_cpu_seconds": round(cpu_whole, 3),
+        "long_clip_split_serial_cpu_seconds": round(cpu_task - cpu_own, 3),
+        **{f"long_clip_split_{k}_cpu_seconds": round(v, 3) for k, v in cpu_phases.items()},
+        "chunk_speedup_cpu_model": round(cpu_whole / cpu_model, 2),
         "long_clip_repeats": repeats,
-        "chunk_speedup": round(med(whole) / med(split), 2),
-        # summed CPU of the shot's task and its chunks / (wall x 2 workers)
-        "chunk_parallel_efficiency": round(med(split_cpu), 2),
-        "chunk_load": round(med(loads[2:]), 2),  # during the measured rounds
     }
+    fig["chunk_speedup"] = fig["long_clip_chunk_speedup"] = round(
+        fig["long_clip_unchunked_seconds"] / fig["long_clip_chunked_seconds"], 2)
+    # summed CPU of the shot's task and its chunk task / (wall x 2 workers)
+    fig["chunk_parallel_efficiency"] = round(med(r["cpu"] / (r["wall"] * 2) for r in split), 2)
+    fig["chunk_load"] = round(med(r["load"] for r in whole + split), 2)
+    return fig
 
 
 def main() -> None:
@@ -253,10 +315,12 @@ def main() -> None:
     ap.add_argument("--long-seconds", type=float, default=20.0)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-long", action="store_true", help="skip the chunked long clip")
+    ap.add_argument("--no-walk", action="store_true", help="skip the walk shots")
     args = ap.parse_args()
     root = Path(tempfile.mkdtemp(prefix="bench-batch-"))
     fig: dict[str, Any] = {"load_average_1min": load(), "cpus": os.cpu_count()}
-    fig.update(walk_figures(root, args.shots))
+    if not args.no_walk:
+        fig.update(walk_figures(root, args.shots))
     if not args.no_long:
         fig.update(chunk_figures(root, args.long_seconds, args.repeats))
     fig["load_average_1min_end"] = load()

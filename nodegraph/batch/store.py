@@ -10,13 +10,16 @@ of two workers storing the same key the first rename wins (the content is the sa
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import json
 import os
 import shutil
 import tempfile
 import threading
+import time
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -124,6 +127,20 @@ def _part_faithful(value: Any, stored: bytes, whole: bool) -> bool:
 UNFAITHFUL = "unfaithful"  # marker file: this entry's value does not come back as stored
 
 
+def _timed(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Adds the call's CPU time to the store's `cpu[method name]` (the farm's store cost)."""
+    @functools.wraps(fn)
+    def run(self: ResultStore, *args: Any, **kw: Any) -> Any:
+        t0 = time.process_time()
+        try:
+            return fn(self, *args, **kw)
+        finally:
+            dt = time.process_time() - t0
+            with self._lock:
+                self.cpu[fn.__name__] += dt
+    return run
+
+
 class ResultStore:
     """The engine's `Graph.result_store` over a shared folder.
 
@@ -147,6 +164,7 @@ class ResultStore:
         self.skip_types = set(skip_types or ())
         self.skip_nodes = set(skip_nodes or ())
         self.counts: dict[str, Counter[str]] = {}  # node -> hits/misses/puts/uncodable/unfaithful
+        self.cpu: Counter[str] = Counter()  # method -> CPU seconds spent in it
         self._lock = threading.Lock()
 
     def _entry_dir(self, key: bytes) -> Path:
@@ -160,6 +178,7 @@ class ResultStore:
     def _skipped(self, node: str, type_name: str) -> bool:
         return node in self.skip_nodes or type_name in self.skip_types
 
+    @_timed
     def get(self, node: str, type_name: str, key: bytes
             ) -> tuple[dict[str, Any], dict[str, bytes]] | None:
         if self._skipped(node, type_name):
@@ -184,6 +203,7 @@ class ResultStore:
         with contextlib.suppress(OSError):
             (folder / UNFAITHFUL).touch()
 
+    @_timed
     def put(self, node: str, type_name: str, key: bytes, outputs: dict[str, Any],
             hashes: dict[str, bytes]) -> None:
         if self._skipped(node, type_name) or self.has(key):
@@ -216,6 +236,7 @@ class ResultStore:
         return eviction.evict(self.root, self.max_bytes)
 
     # --- writers: their files kept with their outputs, written again into a new folder ---
+    @_timed
     def put_written(self, node: str, type_name: str, key: bytes, outputs: dict[str, Any],
                     hashes: dict[str, bytes], out_dir: str | Path) -> None:
         ports = self.files_ports.get(type_name)
@@ -238,6 +259,7 @@ class ResultStore:
             self._count(node, "puts")
             self._grew(sum(b.nbytes for b in blobs) + 1024)
 
+    @_timed
     def get_written(self, node: str, type_name: str, key: bytes, out_dir: str | Path
                     ) -> tuple[dict[str, Any], dict[str, bytes]] | None:
         from ..hashing import safe_hash
@@ -267,6 +289,7 @@ class ResultStore:
     def has(self, key: bytes) -> bool:
         return (self._entry_dir(key) / "entry.json").is_file()
 
+    @_timed
     def get_output(self, key: bytes, port: str, keys: list[int] | None = None
                    ) -> tuple[Any] | None:
         """One output of a stored node entry (a chunk's input; of a keyed one, `keys`
@@ -293,6 +316,7 @@ class ResultStore:
         return sorted(p.name for sub in objects.iterdir() for p in sub.iterdir())
 
     # --- chunk results (per-key values of chunked keyed nodes) --------------------------
+    @_timed
     def put_chunk(self, name: str, body: dict[str, Any], value: Any,
                   encoded: tuple[Any, list[np.ndarray]] | None = None) -> bool:
         with contextlib.suppress(FileExistsError):
@@ -300,6 +324,7 @@ class ResultStore:
                                encoded)
         return False
 
+    @_timed
     def get_chunk(self, name: str) -> tuple[dict[str, Any], Any] | None:
         return read_entry(self.root / "chunks" / name)
 
@@ -314,6 +339,7 @@ class ResultStore:
         h = hashlib.blake2b(source.encode(), digest_size=8).hexdigest()
         return self.root / "chunks" / f"{entry}.in" / h
 
+    @_timed
     def put_inputs(self, entry: str, values: dict[str, Any]) -> bool:
         """Store every value faithfully (decoded, it hashes as the original), or nothing
         usable: False when one cannot be (the shot is then not split)."""
@@ -332,6 +358,7 @@ class ResultStore:
                 write_entry(folder, self.root / "tmp", {"source": source}, None, encoded)
         return True
 
+    @_timed
     def get_input(self, entry: str, source: str) -> tuple[Any] | None:
         got = read_entry(self._input_dir(entry, source))
         return None if got is None else (got[1],)

@@ -187,7 +187,9 @@ def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
             g.result_store = store
             plan = payload.get("chunking")
             extra = _split(payload, g, store, plan) if plan and store is not None else {}
+            t_eval, c_eval = time.perf_counter(), time.process_time()
             g.evaluate(raise_errors=False)
+            t_eval, c_eval = time.perf_counter() - t_eval, time.process_time() - c_eval
             errors = _failures(g)
             files = _written(g)
             if not errors:
@@ -199,9 +201,15 @@ def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
                 "seconds": time.perf_counter() - t0, "errors": errors,
                 "cpu_seconds": time.process_time() - cpu0,
                 "files": [] if errors else files, "stats": _stats(g, store),
-                "worker": os.getpid(), **extra}
+                # after a split, what follows the chunks
+                "evaluate_seconds": t_eval, "evaluate_cpu_seconds": c_eval,
+                "store_cpu_seconds": _store_cpu(store), "worker": os.getpid(), **extra}
     except Exception as exc:  # a broken shot is reported, never raised into the batch
         return _error_result(payload, exc, t0)
+
+
+def _store_cpu(store: ResultStore | None) -> dict[str, float]:
+    return {k: round(v, 4) for k, v in sorted(store.cpu.items())} if store else {}
 
 
 def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str, Any]
@@ -210,6 +218,7 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     as chunk tasks on idle workers and prime this graph's per-key caches with their results.
 
     Returns what to add to the shot's result ({} when the shot is not split)."""
+    t_start, c_start = time.perf_counter(), time.process_time()
     region = chunking.find_region(g)
     if not region.nodes:
         return {}
@@ -221,7 +230,7 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     n_chunks = _chunk_count(client, plan, len(chunking.region_keys(g, region)))
     if n_chunks < 2 or not _misses(g, store, region):
         return {}
-    t_split = time.perf_counter()
+    t_split, c_split = time.perf_counter(), time.process_time()
     entry = f"{payload.get('shot')}-{uuid.uuid4().hex}"
     plans = chunking.plan_chunks(chunking.region_keys(g, region), n_chunks, region.halo,
                                  OWN_CHUNK_WEIGHT)
@@ -230,19 +239,24 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     payloads = _chunk_payloads(payload, g, store, recorder, region, links, plans[1:], entry)
     if payloads is None:
         return {}  # an input the store cannot hold faithfully: evaluate the shot whole
-    t_submit = time.perf_counter()
+    t_submit, c_submit = time.perf_counter(), time.process_time()
     futures = _submit_chunks(client, payloads)
     own = _own_chunk(g, region, links, plans[0])
-    t_wait = time.perf_counter()
+    t_wait, c_wait = time.perf_counter(), time.process_time()
     results = [own["result"], *_gather_chunks(client, futures, payloads)]
-    t_prime = time.perf_counter()
+    t_prime, c_prime = time.perf_counter(), time.process_time()
     primed = _prime(g, store, results[1:], own["primed"])
     for p in payloads:  # chunk inputs and results served their one shot: keep the store lean
         store.drop_chunks(p["name"])
-    return _split_report(results, primed, {"store_inputs": t_submit - t_split,
+    t_end, c_end = time.perf_counter(), time.process_time()
+    return _split_report(results, primed, {"upstream": t_split - t_start,
+                                           "store_inputs": t_submit - t_split,
                                            "own_chunk": t_wait - t_submit,
                                            "wait_chunks": t_prime - t_wait,
-                                           "prime": time.perf_counter() - t_prime})
+                                           "prime": t_end - t_prime},
+                         {"upstream": c_split - c_start, "store_inputs": c_submit - c_split,
+                          "own_chunk": c_wait - c_submit, "wait_chunks": c_prime - c_wait,
+                          "prime": c_end - c_prime})
 
 
 def _own_chunk(g: Graph, region: chunking.Region, links: list[tuple[str, str]],
@@ -350,7 +364,7 @@ def _prime(g: Graph, store: ResultStore, results: list[dict[str, Any]],
 
 
 def _split_report(results: list[dict[str, Any]], primed: dict[str, int],
-                  seconds: dict[str, float]) -> dict[str, Any]:
+                  seconds: dict[str, float], cpu: dict[str, float]) -> dict[str, Any]:
     """What the shot's result says about its split (the shot's own costs in `seconds`).
     `results[0]` is the chunk this task computed: its CPU time is within the shot's
     `cpu_seconds`; the other chunks' is in `chunk_task_cpu_seconds`."""
@@ -365,6 +379,9 @@ def _split_report(results: list[dict[str, Any]], primed: dict[str, int],
             "chunk_task_cpu_seconds": round(sum(r.get("cpu_seconds", 0.0)
                                                 for r in results[1:]), 4),
             "split_seconds": {k: round(v, 4) for k, v in seconds.items()},
+            "split_cpu_seconds": {k: round(v, 4) for k, v in cpu.items()},
+            "chunk_store_cpu_seconds": [round(sum(r.get("store_cpu_seconds", {}).values()), 4)
+                                        for r in results],
             "chunk_errors": [e for r in results for e in r.get("errors", [])]}
 
 
@@ -450,6 +467,7 @@ def run_chunk(payload: dict[str, Any]) -> dict[str, Any]:
         name = f"{payload['name']}.out-{chunking.chunk_name(parts)[:16]}"
         ok = _put_chunk(store, name, parts, values)
         return {"shot": payload.get("shot"), "status": "done", "chunk": name, "nodes": ok,
+                "store_cpu_seconds": _store_cpu(store),
                 "keys_computed": keys, "seconds": time.perf_counter() - t0,
                 "cpu_seconds": time.process_time() - cpu0,  # < seconds: it waited for a core
                 "worker": os.getpid(),
