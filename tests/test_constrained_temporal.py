@@ -97,3 +97,45 @@ def test_temporal_improves_noisy_walks_and_reports_movement() -> None:
         assert plain.moved_mm is None
         assert (smooth.moved_mm[:, 1] > 0).any() and (smooth.moved_mm[:, 1] < 200).all()
         assert "moved_mm_max" in smooth.report()
+
+
+def test_second_difference_maps_are_transposes() -> None:
+    from nodes.rotoscope.temporal import (
+        second_difference,
+        second_difference_diag,
+        second_difference_t,
+        time_fractions,
+    )
+
+    rng = np.random.default_rng(1)
+    times = np.cumsum(rng.uniform(1, 4, 9))
+    a = time_fractions(times)
+    x, y = rng.normal(size=(9, 2, 3)), rng.normal(size=(7, 2, 3))
+    assert np.isclose((second_difference(x, a) * y).sum(), (x * second_difference_t(y, a)).sum())
+    assert np.allclose(second_difference(np.outer(times, [1.0, -2.0]), a), 0.0)  # linear: none
+    w = rng.uniform(0.5, 2, 7)
+    D = np.stack([second_difference(e, a) for e in np.eye(9)], axis=1)  # (7, 9)
+    assert np.allclose(second_difference_diag(w, a), np.diag(D.T @ np.diag(w) @ D))
+
+
+def test_temporal_reaches_the_whole_clip() -> None:
+    """The acceleration term is solved over the whole clip at once: moving one endpoint
+    at the first keyframe moves keyframes beyond a two-key window (slightly)."""
+    sk, frames, roots, quats = load("walk_02_01")
+    rig = two_view_rig("perspective")
+    keys = noisy(rig, sk, frames[:12], roots[:12], quats[:12], 3.0, seed=5)
+    init = analytic(rig, sk, keys)
+    params = ConstrainedParams(temporal=1.0, joint_prior=0.0)
+    a = constrained_solve(sk, rig, keys, init, params)
+    k0 = keys[0]
+    view = next(iter(k0.segments))
+    link = "lHand"
+    segs = {v: dict(s) for v, s in k0.segments.items()}
+    segs[view][link] = segs[view][link] + np.array([[0.0, 0.0], [4.0, -3.0]])
+    keys[0] = k0.__class__(frame=k0.frame, segments=segs, twist=k0.twist, root=k0.root)
+    b = constrained_solve(sk, rig, keys, init, params)
+    hand = sk.index(link)
+    change = [Rotation.from_quat(a.poses[k].quats[hand]).inv() * Rotation.from_quat(
+        b.poses[k].quats[hand]) for k in range(12)]
+    assert change[0].magnitude() > 1e-3
+    assert change[4].magnitude() > 1e-7  # beyond two keys each side

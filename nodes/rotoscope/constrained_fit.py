@@ -30,7 +30,7 @@ The node `rotoscope.constrained_solve` (constrained_solve.py) runs it on a graph
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -47,7 +47,14 @@ from .analytic_solve import FIXED, plan_for
 from .joint_merge import PointMap, point_map
 from .joint_prior import estimate as estimate_prior
 from .joint_prior import information, local_offsets
-from .temporal import interior_rotation_targets, interior_targets, movement
+from .temporal import (
+    movement,
+    rotation_residuals,
+    second_difference,
+    second_difference_diag,
+    second_difference_t,
+    time_fractions,
+)
 
 LOSSES = ("huber", "cauchy", "l2")
 REFERENCE_NOISE_PX = 3.0  # tracing noise at which `temporal` is the pull's full weight
@@ -55,6 +62,7 @@ REFERENCE_NOISE_PX = 3.0  # tracing noise at which `temporal` is the pull's full
 # every joint, so short links, whose traced direction is least certain, are smoothed
 # more in angle than long ones: measured better on both walks than each link's length)
 ANGLE_LEVER_M = 0.2
+CG_RTOL, CG_MAXITER = 1e-2, 8  # the whole-clip step: an inexact Newton step is enough
 JOINT_PRIOR_SIGMAS = 3.0  # the clip prior is quadratic out to this Mahalanobis distance
 
 
@@ -69,7 +77,7 @@ class ConstrainedParams:
     scale: float = 0.0
     temporal: float = 0.0  # weight of the acceleration penalty (0: off), see temporal.py
     temporal_px: float = 2.0  # robust scale of that penalty, pixel-equivalent
-    temporal_sweeps: int = 3
+    temporal_iterations: int = 3  # Levenberg-Marquardt steps of the whole-clip stage
     # weight of the clip prior on each joint's local rotation (joint_prior.py; with the
     # temporal pull, 0: off)
     joint_prior: float = 1.0
@@ -126,6 +134,7 @@ class _Model:
     col_carries: np.ndarray  # (P, ncol) float: the point moves with that unknown
     col_onehot: np.ndarray  # (nd, ncol) float
     col_pairs: tuple[np.ndarray, np.ndarray]  # (c, d) column pairs of the same dof joint
+    col_first: np.ndarray  # (nd,) each dof joint's first column (a joint's are adjacent)
 
 
 @lru_cache(maxsize=32)
@@ -172,7 +181,8 @@ def _model(skeleton: Skeleton) -> _Model:
                   np.array(three, bool), np.array(axis).reshape(-1, 3), carries,
                   slot.astype(np.int64), col_joint, col_axis,
                   carries[:, col_joint].astype(float), onehot,
-                  np.nonzero(col_joint[:, None] == col_joint[None, :]))
+                  np.nonzero(col_joint[:, None] == col_joint[None, :]),
+                  np.searchsorted(col_joint, np.arange(len(dof))))
 
 
 def _twist_observable(sk: Skeleton, pm: PointMap, carries: np.ndarray, dof: list[int],
@@ -427,19 +437,19 @@ class _State:
 
 @dataclass(frozen=True, eq=False)
 class _Prior:
-    """Temporal pull of local dof-joint rotations and the root towards their targets.
+    """The whole-clip stage's priors, pixel-equivalent (so they add to the reprojection
+    cost in px²).
 
-    Residuals are pixel-equivalent: angle x `length` (per dof joint, metres: a lever) or
-    root offset, times `strength` (K,) pixels per metre; NaN targets (end keys) pull
-    nothing."""
+    Acceleration (temporal.py): at each interior keyframe, every dof joint's local rotation
+    relative to its neighbours' slerp times `s_rot` (px per radian) and the root's offset
+    from their lerp times `s_root` (px per metre), robust (Huber) at `delta` px; None:
+    off. Clip prior (joint_prior.py): each joint's offset from its clip mean under the
+    information `clip_info` (px² per rad², parent frame), Huber at `clip_delta` px."""
 
-    rot: np.ndarray  # (K, nd, 3, 3) target local rotations
-    root: np.ndarray  # (K, 3) target root
-    strength: np.ndarray  # (K,)
-    length: np.ndarray  # (nd,)
-    delta: float
-    # clip prior (joint_prior.py): each joint's clip-mean local rotation and the prior's
-    # information in pixel units (parent frame), Huber scale in px; None: off
+    times: np.ndarray | None = None  # (K,) keyframe times; None: no acceleration term
+    s_rot: np.ndarray | None = None  # (K - 2,)
+    s_root: np.ndarray | None = None  # (K - 2,)
+    delta: float = 0.0
     clip_mean: np.ndarray | None = None  # (nd, 3, 3)
     clip_info: np.ndarray | None = None  # (nd, 3, 3)
     clip_delta: float = 0.0
@@ -472,26 +482,27 @@ class _Problem:
         return out
 
     def _prior_terms(self, st: _State, W: np.ndarray, prior: _Prior) -> dict[str, np.ndarray]:
+        """Per-key prior cost (the acceleration term counted at its centre key) and what
+        the normal equations need: robust weights times scale², residuals, parent frames."""
         model = self.model
-        K, nd = st.root.shape[0], len(model.dof)
-        valid = np.isfinite(prior.root[:, 0])
-        Qt = np.where(valid[:, None, None, None], prior.rot, np.eye(3))
-        rel = st.Q[:, model.dof] @ Qt.transpose(0, 1, 3, 2)  # parent-frame offset from target
-        rv = Rotation.from_matrix(rel.reshape(-1, 3, 3)).as_rotvec().reshape(K, nd, 3)
+        K = st.root.shape[0]
         parents = model.skeleton.parents[model.dof]
         Wp = np.where((parents >= 0)[None, :, None, None], W[:, np.maximum(parents, 0)],
                       np.eye(3))
-        s = prior.strength[:, None] * prior.length[None] * self.scale  # px per radian
-        d2 = s ** 2 * np.einsum("kni,kni->kn", rv, rv)
-        rho, w = _robust(d2, "huber", prior.delta)
-        dr = np.where(valid[:, None], st.root - np.nan_to_num(prior.root), 0.0)
-        rd2 = prior.strength ** 2 * np.einsum("ki,ki->k", dr, dr)
-        rrho, rw = _robust(rd2, "huber", prior.delta)
-        cost = np.where(valid, rho.sum(axis=1) + rrho, 0.0)
-        out = {"prior_w": np.where(valid[:, None], w * s ** 2, 0.0),  # (K, nd)
-               "prior_rv": np.einsum("knab,knb->kna", Wp, rv),  # world rotation vector
-               "prior_root_w": np.where(valid, rw * prior.strength ** 2, 0.0),
-               "prior_root_d": dr}
+        cost = np.zeros(K)
+        out: dict[str, np.ndarray] = {"Wp": Wp}
+        if prior.times is not None and K >= 3 and prior.s_rot is not None \
+                and prior.s_root is not None:
+            a = time_fractions(prior.times)
+            r = rotation_residuals(st.Q[:, model.dof], prior.times)  # (K-2, nd, 3) local
+            s2 = prior.s_rot[:, None] ** 2
+            rho, w = _robust(s2 * np.einsum("kni,kni->kn", r, r), "huber", prior.delta)
+            rr = second_difference(st.root, a)
+            rrho, rw = _robust(prior.s_root ** 2 * np.einsum("ki,ki->k", rr, rr), "huber",
+                               prior.delta)
+            cost[1:-1] += rho.sum(axis=1) + rrho
+            out.update(acc_a=a, acc_w=w * s2, acc_r=r, acc_root_w=rw * prior.s_root ** 2,
+                       acc_root_r=rr)
         if prior.clip_info is not None and prior.clip_mean is not None:
             cv = local_offsets(st.Q[:, model.dof], prior.clip_mean)  # parent frame
             c2 = np.einsum("kni,nij,knj->kn", cv, prior.clip_info, cv)
@@ -537,35 +548,77 @@ class _Problem:
         Jf = Jt.reshape(K, n, 3 * Np)
         H = (Jf @ T.reshape(K, n, 3 * Np).transpose(0, 2, 1)).astype(np.float64)
         g = (Jf.astype(np.float64) @ b.transpose(0, 2, 1).reshape(K, 3 * Np, 1))[..., 0]
-        if "prior_w" in ev:
+        if "Wp" in ev:  # evaluated with priors
             self._add_prior(ev, axes, H, g)
         return H, g, axes
 
     def _add_prior(self, ev: dict[str, np.ndarray], axes: np.ndarray, H: np.ndarray,
                    g: np.ndarray) -> None:
-        """The rotation prior of joint a touches only a's own columns (a world-frame
-        unknown turns only a's local rotation), the root prior only the translation."""
+        """Per key: the priors' gradient, the clip prior's Hessian and the acceleration
+        term's diagonal blocks (its coupling between keys is `_coupling`). A rotation prior
+        on joint a touches only a's own columns (a world-frame unknown turns only a's local
+        rotation), the root's only the translation."""
         cj = self.model.col_joint
         pc, pd = self.model.col_pairs  # column pairs of one joint: the only ones touched
-        w = ev["prior_w"][:, cj]  # (K, ncol)
-        H[:, 3 + pc, 3 + pd] += np.einsum("kpi,kpi->kp", axes[:, pc], axes[:, pd]) * w[:, pc]
-        g[:, 3:] += w * np.einsum("kci,kci->kc", axes, ev["prior_rv"][:, cj])
-        H[:, :3, :3] += ev["prior_root_w"][:, None, None] * np.eye(3)
-        g[:, :3] += ev["prior_root_w"][:, None] * ev["prior_root_d"]
+        Wp = ev["Wp"]
+        if "acc_w" in ev:
+            a, w = ev["acc_a"], ev["acc_w"]
+            gl = second_difference_t(w[..., None] * ev["acc_r"], a)  # local, (K, nd, 3)
+            g[:, 3:] += np.einsum("kci,kci->kc", axes,
+                                  np.einsum("knab,knb->kna", Wp, gl)[:, cj])
+            dg = second_difference_diag(w, a)[:, cj]  # (K, ncol)
+            H[:, 3 + pc, 3 + pd] += np.einsum("kpi,kpi->kp", axes[:, pc], axes[:, pd]) \
+                * dg[:, pc]
+            rw = ev["acc_root_w"]
+            g[:, :3] += second_difference_t(rw[:, None] * ev["acc_root_r"], a)
+            H[:, :3, :3] += second_difference_diag(rw, a)[:, None, None] * np.eye(3)
         if "clip_info_w" in ev:  # H_cd = axis_c · Λ axis_d within a joint
             t = np.einsum("kcij,kcj->kci", ev["clip_info_w"][:, cj], axes)
             H[:, 3 + pc, 3 + pd] += np.einsum("kpi,kpi->kp", axes[:, pc], t[:, pd])
             g[:, 3:] += np.einsum("kci,kci->kc", t, ev["clip_rv"][:, cj])
 
+    def _coupling(self, ev: dict[str, np.ndarray], axes: np.ndarray
+                  ) -> Callable[[np.ndarray], np.ndarray]:
+        """x (K, n) -> the acceleration term's Hessian times x, less its diagonal blocks
+        (already in each key's H): what ties the keys of the clip together."""
+        model = self.model
+        cj = model.col_joint
+        a, w, rw, Wp = ev["acc_a"], ev["acc_w"], ev["acc_root_w"], ev["Wp"]
+        dw, drw = second_difference_diag(w, a), second_difference_diag(rw, a)
+
+        first = model.col_first
+        # each column's axis in its joint's parent frame: x -> local rotation change is
+        # then one reduceat (a joint's columns are adjacent), and back one product
+        local_axes = np.einsum("kcba,kcb->kca", Wp[:, cj], axes)
+
+        def apply(x: np.ndarray) -> np.ndarray:
+            u = np.add.reduceat(x[:, 3:, None] * local_axes, first, axis=1)
+            y = second_difference_t(w[..., None] * second_difference(u, a), a) \
+                - dw[..., None] * u
+            out = np.empty_like(x)
+            out[:, 3:] = (local_axes * y[:, cj]).sum(axis=2)
+            r = x[:, :3]
+            out[:, :3] = second_difference_t(rw[:, None] * second_difference(r, a), a) \
+                - drw[:, None] * r
+            return out
+
+        return apply
+
     def step(self, st: _State, ev: dict[str, np.ndarray], axes: np.ndarray, H: np.ndarray,
              g: np.ndarray, lam: np.ndarray) -> _State:
-        model = self.model
         n = g.shape[1]
         diag = np.einsum("kii->ki", H)
         floor = 1e-9 * diag.mean(axis=1, keepdims=True) + 1e-12  # unobserved unknowns stay
         A = H  # built afresh every iteration: damp it in place
         A[:, np.arange(n), np.arange(n)] += lam[:, None] * diag + floor
         delta = -np.linalg.solve(A, g[..., None])[..., 0]
+        return self.apply_step(st, ev, axes, delta)
+
+    def apply_step(self, st: _State, ev: dict[str, np.ndarray], axes: np.ndarray,
+                   delta: np.ndarray) -> _State:
+        """The state moved by `delta` (K, n): root offsets, then world-frame rotation
+        unknowns turned into each joint's parent-frame rotation."""
+        model = self.model
         new = st.copy()
         new.root += delta[:, :3]
         # world rotation vector per dof joint: the sum of its columns' axis * coefficient
@@ -593,6 +646,67 @@ class _Problem:
                   for name, arr in tev.items()}
             lam = np.where(better, np.maximum(lam / 3, 1e-7), lam * 10)
         return st
+
+    def solve_clip(self, st: _State, iterations: int, prior: _Prior) -> _State:
+        """Levenberg-Marquardt over the whole clip at once: each key's normal equations
+        (data and clip prior) joined by the acceleration term into one symmetric system,
+        solved by conjugate gradients preconditioned with each key's own block (damped H
+        inverted once per step), so a step costs about one per-key solve. One damping for
+        the clip; a step is kept if the clip's total cost falls."""
+        lam = 1e-3
+        ev = self.evaluate(st, prior)
+        for _ in range(iterations):
+            H, g, axes = self.normal_equations(st, ev)
+            n = g.shape[1]
+            diag = np.einsum("kii->ki", H)
+            floor = 1e-9 * diag.mean(axis=1, keepdims=True) + 1e-12
+            couple = self._coupling(ev, axes) if "acc_w" in ev else None
+            for _attempt in range(4):
+                A = H.copy()
+                A[:, np.arange(n), np.arange(n)] += lam * diag + floor
+                delta = -np.linalg.solve(A, g[..., None])[..., 0] if couple is None \
+                    else _clip_step(A, couple, g)
+                trial = self.apply_step(st, ev, axes, delta)
+                tev = self.evaluate(trial, prior)
+                if tev["cost"].sum() <= ev["cost"].sum() * (1 + 1e-12) + 1e-18:
+                    st, ev = trial, tev
+                    lam = max(lam / 3, 1e-7)
+                    break
+                lam *= 10
+            else:
+                break  # no step lowers the cost: converged as far as it goes
+        return st
+
+
+def _clip_step(A: np.ndarray, couple: Callable[[np.ndarray], np.ndarray], g: np.ndarray
+               ) -> np.ndarray:
+    """Solve (blockdiag(A) + coupling) delta = -g for the whole clip, (K, n): conjugate
+    gradients preconditioned by the inverted per-key blocks, a few iterations from the
+    block solution (an inexact Newton step is enough). By hand: scipy's `cg` costs more
+    per iteration in its own bookkeeping than this matrix-vector product."""
+    inv = np.linalg.inv(A)
+
+    def pre(v: np.ndarray) -> np.ndarray:
+        return (inv @ v[..., None])[..., 0]
+
+    b = -g
+    x = pre(b)
+    r = b - (A @ x[..., None])[..., 0] - couple(x)
+    z = pre(r)
+    p = z
+    rz = float((r * z).sum())
+    stop = CG_RTOL ** 2 * float((b * pre(b)).sum())
+    for _ in range(CG_MAXITER):
+        if rz <= stop:
+            break
+        Ap = (A @ p[..., None])[..., 0] + couple(p)
+        alpha = rz / float((p * Ap).sum())
+        x = x + alpha * p
+        r = r - alpha * Ap
+        z = pre(r)
+        rz, old = float((r * z).sum()), rz
+        p = z + (rz / old) * p
+    return x
 
 
 # --- public API ------------------------------------------------------------
@@ -653,18 +767,16 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
         noise = _noise_px(prob.evaluate(st), 3 + len(model.col_joint))
         strength = params.temporal * min(noise / REFERENCE_NOISE_PX, 3.0) \
             * _px_per_m(views, st.root)
-        length = np.full(len(model.dof), ANGLE_LEVER_M)
         clip = None
         if params.joint_prior > 0 and noise > 0:
             cov, seen = _fit_covariance(prob, st)
             clip = estimate_prior(st.Q[:, model.dof], noise ** 2 * cov, seen)
-        cmean = clip.mean if clip is not None else None
-        cinfo = information(clip, noise, params.joint_prior) if clip is not None else None
-        for _ in range(params.temporal_sweeps):
-            prior = _Prior(interior_rotation_targets(st.Q[:, model.dof], times),
-                           interior_targets(st.root[:, None], times)[:, 0], strength, length,
-                           params.temporal_px, cmean, cinfo, JOINT_PRIOR_SIGMAS * noise)
-            st = prob.solve(st, 2, prior)
+        prior = _Prior(times, strength[1:-1] * ANGLE_LEVER_M * fig_scale, strength[1:-1],
+                       params.temporal_px,
+                       clip.mean if clip is not None else None,
+                       information(clip, noise, params.joint_prior) if clip is not None
+                       else None, JOINT_PRIOR_SIGMAS * noise)
+        st = prob.solve_clip(st, params.temporal_iterations, prior)
         moved = movement(before, prob.evaluate(st)["P"]) * 1000.0 / fig_scale
     end = prob.evaluate(st)
     quats = Rotation.from_matrix(st.Q.reshape(-1, 3, 3)).as_quat().reshape(quats0.shape)

@@ -1,7 +1,8 @@
-"""Temporal coherence for the constrained solve: a light pull on joint acceleration.
+"""Temporal coherence for the constrained solve: a robust pull on joint acceleration
+over the whole clip.
 
 Each interior keyframe's joint rotations (local, relative to the parent) and root
-position are pulled towards what its two neighbours predict by interpolation in time
+position are compared with what its two neighbours predict by interpolation in time
 (slerp / lerp at its own time: the second divided difference, i.e. the acceleration, of
 unevenly spaced keys). Joint space rather than positions, because what stays smooth in
 real motion is the angle at a joint: a hand barely turns on its forearm between keys
@@ -10,11 +11,16 @@ traced direction is the least certain. The pull is in pixel-equivalent units (an
 times a fixed 0.2 m lever times pixels per metre at the figure; a fixed lever rather than
 the bone length, so a short link, whose traced direction is the least certain, leans on
 its neighbours in time more), weighted by the tracing noise the residuals show (clean
-traces are left alone), and robust (Huber): a residual
-acceleration of a few pixels is smoothed like noise, a real fast move (a kick's peak)
-costs only linearly and the reprojection term, much stiffer, keeps it. The solve
-alternates: targets from the current estimates, a couple of batched iterations, new
-targets (Jacobi sweeps), so every keyframe stays one row of the batch.
+traces are left alone), and robust (Huber): a residual acceleration of a few pixels is
+smoothed like noise, a real fast move (a kick's peak) costs only linearly and the
+reprojection term, much stiffer, keeps it.
+
+The term is minimised jointly with the reprojection error over the whole clip
+(`constrained_fit._Problem.solve_clip`): one Gauss-Newton system for all keys, whose
+per-key blocks are coupled only through this term, solved by preconditioned conjugate
+gradients. So a keyframe's data reaches the whole clip, not just a window of
+neighbours held fixed. The linear maps below (`second_difference` and its transpose)
+are that coupling.
 """
 
 from __future__ import annotations
@@ -59,3 +65,53 @@ def movement(before: np.ndarray, after: np.ndarray) -> np.ndarray:
     """(K, P, 3) twice -> (K, 2): mean and max distance each keyframe's points moved."""
     d = np.linalg.norm(np.asarray(after) - np.asarray(before), axis=-1)
     return np.stack([d.mean(axis=1), d.max(axis=1)], axis=1) if d.size else np.zeros((0, 2))
+
+
+# --- the whole-clip acceleration term -------------------------------------------------
+# Residual at each interior key k: x_k - ((1 - a_k) x_{k-1} + a_k x_{k+1}) with a_k its
+# time fraction between its neighbours (the second divided difference up to a factor).
+# The constrained solve minimises it jointly over the clip with the reprojection error,
+# one Gauss-Newton step for all keys at once, so every key's data reaches the whole clip
+# (not a window of neighbours held fixed).
+
+def time_fractions(times: np.ndarray) -> np.ndarray:
+    """(K,) sorted times -> (K - 2,) each interior key's fraction between its neighbours."""
+    t = np.asarray(times, float)
+    return (t[1:-1] - t[:-2]) / np.maximum(t[2:] - t[:-2], 1e-12)
+
+
+def second_difference(x: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """(K, ...) values -> (K - 2, ...) interior residuals x_k - lerp(x_{k-1}, x_{k+1}, a_k)."""
+    a = a.reshape((-1,) + (1,) * (x.ndim - 1))
+    return x[1:-1] - (1 - a) * x[:-2] - a * x[2:]
+
+
+def second_difference_t(b: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """The transpose of `second_difference`: (K - 2, ...) -> (K, ...)."""
+    a = a.reshape((-1,) + (1,) * (b.ndim - 1))
+    out = np.zeros((b.shape[0] + 2,) + b.shape[1:])
+    out[1:-1] += b
+    out[:-2] -= (1 - a) * b
+    out[2:] -= a * b
+    return out
+
+
+def second_difference_diag(w: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """(K - 2, ...) residual weights -> (K, ...) the diagonal of Dᵀ diag(w) D."""
+    a = a.reshape((-1,) + (1,) * (w.ndim - 1))
+    out = np.zeros((w.shape[0] + 2,) + w.shape[1:])
+    out[1:-1] += w
+    out[:-2] += (1 - a) ** 2 * w
+    out[2:] += a ** 2 * w
+    return out
+
+
+def rotation_residuals(R: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """(K, N, 3, 3) rotations at sorted times -> (K - 2, N, 3) rotation vectors of each
+    interior key's rotation relative to its neighbours' slerp (left, parent frame): the
+    rotational counterpart of `second_difference`."""
+    from scipy.spatial.transform import Rotation
+
+    T = interior_rotation_targets(R, times)[1:-1]
+    rel = R[1:-1] @ T.transpose(0, 1, 3, 2)
+    return Rotation.from_matrix(rel.reshape(-1, 3, 3)).as_rotvec().reshape(rel.shape[:2] + (3,))
