@@ -17,6 +17,10 @@ and constrained, temporal off). Per N:
   and node (hashing, signatures, cache bookkeeping; target <= 20 us).
 - edit: one keyframe in the middle of a --edit-keys clip moved by 3 px; the triangulate +
   solve seconds of the re-evaluation (target <= 10 ms analytic) and the keys recomputed.
+- every figure also as CPU time (`*_cpu`: `time.process_time`, the engine's per-node
+  `cpu_seconds`): on a loaded machine the wall clock mostly measures the other jobs.
+- batch_calls: compute_keys calls per batched node in a full evaluation (1 each: one
+  batch, not one call per key) and in the edit.
 - dlt: calibrated DLT (undistort + linear triangulation) in points/s on every endpoint of
   the N-key trace, against aniposelib's `CameraGroup.triangulate` on the same points when
   aniposelib is installed (optional: `pip install aniposelib`; not a dependency).
@@ -75,26 +79,32 @@ def repeated_trace(n: int, folder: Path) -> Path:
 
 
 class Timers:
-    """Registry whose batched nodes time their compute_keys and finish calls."""
+    """Registry whose batched nodes time (wall and CPU) and count their compute_keys and
+    finish calls."""
 
     def __init__(self) -> None:
         self.inside: dict[str, float] = {}
+        self.inside_cpu: dict[str, float] = {}
+        self.calls: dict[str, int] = {}
         base = default_registry()
         self.registry = Registry(port_types=list(base.port_types().items()))
         for nt in base.types():
             if nt.name in BATCHED:
-                nt = dataclasses.replace(nt, compute_keys=self._timed(nt.compute_keys),
+                nt = dataclasses.replace(nt, compute_keys=self._timed(nt.compute_keys, True),
                                          finish=self._timed(nt.finish))
             self.registry.add(nt)
 
-    def _timed(self, fn):
+    def _timed(self, fn, count: bool = False):
         def run(ctx, *args):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
+            if count:
+                self.calls[ctx.node_id] = self.calls.get(ctx.node_id, 0) + 1
             try:
                 return fn(ctx, *args)
             finally:
-                self.inside[ctx.node_id] = self.inside.get(ctx.node_id, 0.0) + \
-                    time.perf_counter() - t0
+                n = ctx.node_id
+                self.inside[n] = self.inside.get(n, 0.0) + time.perf_counter() - t0
+                self.inside_cpu[n] = self.inside_cpu.get(n, 0.0) + time.process_time() - c0
         return run
 
 
@@ -136,29 +146,34 @@ def graph_run(trace: Path, method: str, repeats: int) -> dict[str, float]:
         st = g.stats
         nodes = _nodes(method)
         node_s = sum(st[x]["seconds"] for x in nodes)
+        node_cpu = sum(st[x]["cpu_seconds"] for x in nodes)
         inside = sum(timers.inside.get(x, 0.0) for x in nodes)
-        res = {"graph_s": node_s, "parse_s": st["trace"]["seconds"],
+        inside_cpu = sum(timers.inside_cpu.get(x, 0.0) for x in nodes)
+        res = {"graph_s": node_s, "graph_cpu_s": node_cpu, "parse_s": st["trace"]["seconds"],
                "engine_us_per_key": (node_s - inside) / (len(nodes) * n) * 1e6,
-               "triangulate_s": st["tri"]["seconds"], "solve_s": st["solve"]["seconds"]}
+               "engine_us_per_key_cpu": (node_cpu - inside_cpu) / (len(nodes) * n) * 1e6,
+               "triangulate_s": st["tri"]["seconds"], "solve_s": st["solve"]["seconds"],
+               "batch_calls": sum(timers.calls.get(x, 0) for x in nodes) / len(nodes)}
         if best is None or res["graph_s"] < best["graph_s"]:
             best = res
     assert best is not None
     return best
 
 
-def raw_run(trace: Path, method: str, repeats: int) -> float:
+def raw_run(trace: Path, method: str, repeats: int) -> tuple[float, float]:
     t = read_trace(trace)
     keys = list(t.keyframes.values())
     sk, _ = load_skeleton("humanoid17")
     rig = _rig()
-    best = float("inf")
+    best = best_cpu = float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         poses = solve_keys(sk, triangulate_keys(rig, keys, sk.links), None, "tip")
         if method == "constrained":
             constrained_solve(sk, rig, keys, poses, ConstrainedParams())
         best = min(best, time.perf_counter() - t0)
-    return best
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    return best, best_cpu
 
 
 def _rig() -> CameraRig:
@@ -172,7 +187,7 @@ def edit_latency(n: int, method: str, folder: Path, repeats: int) -> dict[str, f
     g.evaluate(*_targets(method))
     d = json.loads(trace.read_text())
     mid = d["keyframes"][n // 2]
-    best = float("inf")
+    best = best_cpu = float("inf")
     recomputed = 0
     for r in range(repeats):
         mid["segments"]["front"]["LeftForeArm"][1][0] += 3.0 * (1 if r % 2 == 0 else -1)
@@ -181,8 +196,9 @@ def edit_latency(n: int, method: str, folder: Path, repeats: int) -> dict[str, f
         g.evaluate(*_targets(method))
         st = g.stats
         best = min(best, sum(st[k]["last_seconds"] for k in _nodes(method)))
+        best_cpu = min(best_cpu, sum(st[k]["last_cpu_seconds"] for k in _nodes(method)))
         recomputed = sum(st[k]["keys"] - before[k] for k in _nodes(method))
-    return {"edit_s": best, "edit_keys_recomputed": recomputed,
+    return {"edit_s": best, "edit_cpu_s": best_cpu, "edit_keys_recomputed": recomputed,
             "edit_parse_s": g.stats["trace"]["last_seconds"]}
 
 
@@ -223,6 +239,20 @@ def dlt_points_per_s(trace: Path, repeats: int) -> dict[str, float]:
     return out
 
 
+def _growth(res: dict, sizes: list[int]) -> dict[str, float]:
+    """Growth exponent of graph seconds in keys (1 = linear), smallest to largest size."""
+    if len(sizes) < 2:
+        return {}
+    lo, hi = min(sizes), max(sizes)
+    out = {}
+    for method in ("analytic", "constrained"):
+        for cpu in ("", "cpu_"):
+            a = lo / res[f"graph_keyframes_per_s_{cpu}{method}_{lo}"]
+            b = hi / res[f"graph_keyframes_per_s_{cpu}{method}_{hi}"]
+            out[f"growth_exponent_{cpu}{method}"] = float(np.log(b / a) / np.log(hi / lo))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--json", action="store_true")
@@ -239,12 +269,17 @@ def main(argv: list[str] | None = None) -> int:
             for method in ("analytic", "constrained"):
                 reps = args.repeats if n <= 2000 else 1
                 gr = graph_run(trace, method, reps)
-                raw = raw_run(trace, method, reps)
+                raw, raw_cpu = raw_run(trace, method, reps)
                 tag = f"{method}_{n}"
                 res[f"graph_keyframes_per_s_{tag}"] = n / gr["graph_s"]
                 res[f"raw_keyframes_per_s_{tag}"] = n / raw
                 res[f"graph_vs_raw_{tag}"] = raw / gr["graph_s"]
                 res[f"engine_us_per_key_{tag}"] = gr["engine_us_per_key"]
+                res[f"graph_keyframes_per_s_cpu_{tag}"] = n / gr["graph_cpu_s"]
+                res[f"raw_keyframes_per_s_cpu_{tag}"] = n / raw_cpu
+                res[f"graph_vs_raw_cpu_{tag}"] = raw_cpu / gr["graph_cpu_s"]
+                res[f"engine_us_per_key_cpu_{tag}"] = gr["engine_us_per_key_cpu"]
+                res[f"batch_calls_{tag}"] = gr["batch_calls"]
                 res[f"triangulate_s_{tag}"] = gr["triangulate_s"]
                 res[f"solve_s_{tag}"] = gr["solve_s"]
                 res[f"parse_s_{n}"] = gr["parse_s"]
@@ -256,13 +291,22 @@ def main(argv: list[str] | None = None) -> int:
                   f"{res[f'graph_vs_raw_constrained_{n}']:.2f}); engine "
                   f"{res[f'engine_us_per_key_analytic_{n}']:.1f} us/key/node; "
                   f"parse {res[f'parse_s_{n}']:.3f} s", flush=True)
+            print(f"  CPU: analytic graph {res[f'graph_keyframes_per_s_cpu_analytic_{n}']:,.0f}"
+                  f" kf/s, raw {res[f'raw_keyframes_per_s_cpu_analytic_{n}']:,.0f} (ratio "
+                  f"{res[f'graph_vs_raw_cpu_analytic_{n}']:.2f}); constrained ratio "
+                  f"{res[f'graph_vs_raw_cpu_constrained_{n}']:.2f}; engine "
+                  f"{res[f'engine_us_per_key_cpu_analytic_{n}']:.1f} us/key/node; "
+                  f"compute_keys calls per node {res[f'batch_calls_analytic_{n}']:.0f}",
+                  flush=True)
         for method in ("analytic", "constrained"):
             ed = edit_latency(args.edit_keys, method, folder, 3)
             res[f"edit_ms_{method}"] = ed["edit_s"] * 1000.0
+            res[f"edit_ms_cpu_{method}"] = ed["edit_cpu_s"] * 1000.0
             res[f"edit_keys_recomputed_{method}"] = ed["edit_keys_recomputed"]
             res["edit_parse_ms"] = ed["edit_parse_s"] * 1000.0
             print(f"one-key edit in {args.edit_keys} keys ({method}): triangulate + solve "
-                  f"{res[f'edit_ms_{method}']:.1f} ms, {ed['edit_keys_recomputed']} keys "
+                  f"{res[f'edit_ms_{method}']:.1f} ms (CPU {res[f'edit_ms_cpu_{method}']:.1f} ms)"
+                  f", {ed['edit_keys_recomputed']} keys "
                   f"recomputed (trace re-read {res['edit_parse_ms']:.0f} ms)", flush=True)
         dl = dlt_points_per_s(repeated_trace(max(sizes), folder), args.repeats)
         res.update(dl)
@@ -275,6 +319,11 @@ def main(argv: list[str] | None = None) -> int:
     res["raw_keyframes_per_s"] = res[f"raw_keyframes_per_s_analytic_{big}"]
     res["graph_vs_raw"] = res[f"graph_vs_raw_analytic_{big}"]
     res["engine_us_per_key"] = res[f"engine_us_per_key_analytic_{big}"]
+    for name in ("graph_keyframes_per_s", "raw_keyframes_per_s", "graph_vs_raw",
+                 "engine_us_per_key"):
+        res[f"{name}_cpu"] = res[f"{name}_cpu_analytic_{big}"]
+    exps = _growth(res, sizes)
+    res.update(exps)
     res["loadavg_end"] = os.getloadavg()[0]
     print(f"targets: graph >= 0.5 x raw, analytic >= 2,000 kf/s at 10,000 keys, engine <= 20 "
           f"us/key, one-key edit <= 10 ms, DLT >= aniposelib; load "

@@ -65,6 +65,9 @@ class NodeState:
     keys: int = 0
     seconds: float = 0.0
     last_seconds: float = 0.0
+    # this process's CPU time in the node (a loaded machine's wall clock says little)
+    cpu_seconds: float = 0.0
+    last_cpu_seconds: float = 0.0
     cutoffs: int = 0
     hits: int = 0
 
@@ -163,14 +166,16 @@ class Evaluator:
 
     def stats(self) -> dict[str, dict[str, Any]]:
         return {n: {"evals": s.evals, "keys": s.keys, "seconds": round(s.seconds, 6),
-                    "last_seconds": round(s.last_seconds, 6), "cutoffs": s.cutoffs,
+                    "last_seconds": round(s.last_seconds, 6),
+                    "cpu_seconds": round(s.cpu_seconds, 6),
+                    "last_cpu_seconds": round(s.last_cpu_seconds, 6), "cutoffs": s.cutoffs,
                     "cache_hits": s.hits, "status": self.status(n)}
                 for n, s in self._state.items() if n in self.g.nodes}
 
     def reset_stats(self) -> None:
         for s in self._state.values():
             s.evals = s.keys = s.cutoffs = s.hits = 0
-            s.seconds = s.last_seconds = 0.0
+            s.seconds = s.last_seconds = s.cpu_seconds = s.last_cpu_seconds = 0.0
 
     # --- evaluation ------------------------------------------------------------
     def evaluate(self, targets: list[str], progress: ProgressFn | None,
@@ -298,7 +303,7 @@ class Evaluator:
                 return
         ctx = Context(nid, self.g.base_dir, self.g.out_dir, progress, cancel,
                       self.g.allow_outside)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         try:
             if node.mute:
                 outs = {o.name: None for o in nt.outputs}
@@ -317,9 +322,11 @@ class Evaluator:
             self._fail(st, nid, f.message, tb=f.tb)
             return
         finally:
-            dt = time.perf_counter() - t0
+            dt, dc = time.perf_counter() - t0, time.process_time() - c0
             st.seconds += dt
             st.last_seconds = dt
+            st.cpu_seconds += dc
+            st.last_cpu_seconds = dc
         st.evals += 1
         if store is not None and not (node.mute or node.bypass):
             if writes:

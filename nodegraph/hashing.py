@@ -63,13 +63,12 @@ def _feed(h: Any, v: Any) -> None:
     elif isinstance(v, bytes):
         h.update(b"b" + str(len(v)).encode() + b":" + v)
     elif isinstance(v, np.ndarray):
-        a = np.ascontiguousarray(v)
-        h.update(b"a" + a.dtype.str.encode() + str(a.shape).encode())
-        if a.dtype == object:
-            for item in a.ravel():
+        h.update(b"a" + v.dtype.str.encode() + str(v.shape).encode())
+        if v.dtype == object:
+            for item in v.ravel():
                 _feed(h, item)
         else:
-            h.update(a.tobytes())
+            h.update(v.tobytes())  # C-order bytes whatever the layout: no copy first
     elif isinstance(v, np.generic):
         _feed(h, v.item())
     elif isinstance(v, Keyed):

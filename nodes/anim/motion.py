@@ -25,9 +25,9 @@ SOLVED, HAND_SET, CARRIED, REST = "solved", "hand-set", "carried", "rest"
 def _digest(*arrays: np.ndarray, extra: bytes = b"") -> bytes:
     h = hashlib.blake2b(digest_size=16)
     for a in arrays:
-        a = np.ascontiguousarray(a)
+        a = np.asarray(a)
         h.update(str(a.shape).encode())
-        h.update(a.tobytes())
+        h.update(a.tobytes())  # C-order bytes of any layout
     h.update(extra)
     return h.digest()
 
@@ -49,7 +49,7 @@ class Pose:
         return quats_to_euler(self.skeleton, self.quats[None])[0]
 
     def content_key(self) -> bytes:
-        prov = "\0".join([f"{k}={v}" for k, v in sorted(self.provenance.items())]).encode()
+        prov = "\0".join(map("=".join, sorted(self.provenance.items()))).encode()
         return _digest(self.root, self.quats,
                        extra=self.skeleton.content_key() + str(self.frame).encode() + prov)
 

@@ -23,13 +23,20 @@ class Segments3D:
 
     def content_key(self) -> bytes:
         h = hashlib.blake2b(digest_size=16)
-        h.update(repr((self.frame, self.units, sorted(self.twist.items()),
-                       sorted(self.heading.items()),
-                       sorted((v, tuple(ls)) for v, ls in self.missing.items()))).encode())
-        names = sorted(self.segments)
+        # NUL-separated text, floats by repr (exact): a tenth of repr() of the tuples
+        h.update("\0".join([
+            str(self.frame), self.units,
+            "\1".join([f"{k}={v!r}" for k, v in sorted(self.twist.items())]),
+            "\1".join([f"{k}={v!r}" for k, v in sorted(self.heading.items())]),
+            "\1".join([v + "\2" + "\3".join(ls) for v, ls in sorted(self.missing.items())]),
+        ]).encode())
+        segs = self.segments
+        names = sorted(segs)
         h.update("\0".join(names).encode() + b"\1")
-        h.update(b"".join([np.ascontiguousarray(self.segments[n]).tobytes() for n in names]))
+        # tobytes() gives C-order bytes of any layout: no contiguous copy needed (the
+        # engine hashes every key's segments; this is most of its per-key cost)
+        h.update(b"".join([segs[n].tobytes() for n in names]))
         if self.root is not None:
-            h.update(np.ascontiguousarray(self.root).tobytes())
-        h.update(np.ascontiguousarray(self.origin, float).tobytes())
+            h.update(np.asarray(self.root).tobytes())
+        h.update(np.asarray(self.origin, float).tobytes())
         return h.digest()

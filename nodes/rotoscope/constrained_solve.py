@@ -71,6 +71,14 @@ def _solve_keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
                                 [poses[k] for k in keys], p)
     except ValueError as exc:
         raise NodeError(str(exc)) from exc
+    # the fit's own residuals before and after are the report's: kept for `finish` (by
+    # the pose object, so only this evaluation's poses match) instead of re-evaluated.
+    # Not for orthogonal rigs, whose re-evaluation re-places the root first.
+    noise = res.noise_per_key_px if res.noise_per_key_px is not None else \
+        np.full(len(res.poses), np.nan)
+    ctx.memo["fit_residuals"] = {} if rig.method == "orthogonal" else {
+        q.frame: (q, float(res.rms_px_start[i]), float(res.rms_px[i]), float(noise[i]))
+        for i, q in enumerate(res.poses)}
     return {q.frame: {"poses": q} for q in res.poses}
 
 
@@ -86,8 +94,10 @@ def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
     if rig.method == "orthogonal" and p.scale <= 0:
         changed = None  # the figure scale is estimated from every key: one edit moves all
     frames = solved.keys_sorted if isinstance(solved, Keyed) else sorted(solved)
+    fitted = ctx.memo.pop("fit_residuals", {})
     parts = KeyParts.kept(ctx, "report", 7).update(
-        frames, changed, lambda fs: _report_parts(sk, rig, p, fs, trace, inputs["poses"], solved))
+        frames, changed,
+        lambda fs: _report_parts(sk, rig, p, fs, trace, inputs["poses"], solved, fitted))
     report: dict[str, Any] = {"method": "constrained", "loss": p.loss, "temporal": p.temporal,
                               "keyframes": len(parts)}
     if not len(parts):
@@ -110,10 +120,11 @@ def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
 
 
 def _report_parts(sk: Skeleton, rig: Any, p: Any, frames: list[int], trace: Any, init: Any,
-                  solved: Any) -> list[Any]:
-    """Each keyframe's report part, the keys' residuals fitted in one batch (no
-    iterations): (per_key entries, (rms start, rms, moved max, noise, uncertainty sum,
-    count, max), no tally, the key's uncertainty row)."""
+                  solved: Any, fitted: dict[int, Any]) -> list[Any]:
+    """Each keyframe's report part: (per_key entries, (rms start, rms, moved max, noise,
+    uncertainty sum, count, max), no tally, the key's uncertainty row). Residuals come
+    from this evaluation's fit (`fitted`) where it made the pose, else from evaluating
+    the initial and solved poses in one batch (no iterations)."""
     from .uncertainty import link_uncertainty
 
     have = [f for f in frames if trace.get(f) is not None]
@@ -123,22 +134,30 @@ def _report_parts(sk: Skeleton, rig: Any, p: Any, frames: list[int], trace: Any,
     keys = [trace[f] for f in have]
     poses = [solved[f] for f in have]
     start_poses = [init[f] for f in have]
-    start = constrained_solve(sk, rig, keys, start_poses, ConstrainedParams(
-        iterations=0, scale=p.scale)).rms_px
-    fit = constrained_solve(sk, rig, keys, poses, ConstrainedParams(iterations=0, scale=p.scale))
-    noise = fit.noise_per_key_px if fit.noise_per_key_px is not None else \
-        np.full(len(have), np.nan)
+    res = {f: fitted[f][1:] for f in have if f in fitted and fitted[f][0] is solved[f]}
+    redo = [i for i, f in enumerate(have) if f not in res]
+    if redo:
+        ks, zero = [keys[i] for i in redo], ConstrainedParams(iterations=0, scale=p.scale)
+        r0 = constrained_solve(sk, rig, ks, [start_poses[i] for i in redo], zero).rms_px
+        fit = constrained_solve(sk, rig, ks, [poses[i] for i in redo], zero)
+        nz = fit.noise_per_key_px if fit.noise_per_key_px is not None else \
+            np.full(len(redo), np.nan)
+        for j, i in enumerate(redo):
+            res[have[i]] = (float(r0[j]), float(fit.rms_px[j]), float(nz[j]))
+    start = np.array([res[f][0] for f in have])
+    end = np.array([res[f][1] for f in have])
+    noise = np.array([res[f][2] for f in have])
     # how far each keyframe's joints moved from the initial (analytic) pose, mm
     moved = movement(_points(sk, start_poses), _points(sk, poses)) * 1000.0
     unc = link_uncertainty(rig, sk, keys, poses) if rig.metric else None
     unc_keys = unc.report()["per_key"] if unc is not None else {}
     for i, f in enumerate(have):
-        entry = {"rms_px_start": float(start[i]), "rms_px": float(fit.rms_px[i]),
+        entry = {"rms_px_start": float(start[i]), "rms_px": float(end[i]),
                  "moved_mm_mean": float(moved[i, 0]), "moved_mm_max": float(moved[i, 1])}
         row = unc.deg[i] if unc is not None else np.zeros(0)
         fin = row[np.isfinite(row)]
         out[f] = ((entry, unc_keys.get(f)),
-                  (float(start[i]), float(fit.rms_px[i]), float(moved[i, 1]), float(noise[i]),
+                  (float(start[i]), float(end[i]), float(moved[i, 1]), float(noise[i]),
                    float(fin.sum()), float(len(fin)), float(fin.max()) if len(fin) else np.nan),
                   None, row if len(fin) else None)
     return [out[f] for f in frames]
