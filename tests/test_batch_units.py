@@ -52,6 +52,28 @@ def test_codec_round_trips_values_and_their_hashes():
     assert back["small"].dtype == np.float32 and back["t"] == (1, "x", None)
 
 
+def test_codec_tree_format_and_registered_subclasses_of_builtins():
+    """The tree the store writes (exact types first is only faster, never another format);
+    a registered subclass of dict goes through its codec, one of Keyed stays a Keyed."""
+    tree, _ = codec.encode({"a": [1.5, math.inf, None], 2: ("x", True)})
+    assert tree == {"$": "dict", "k": ["a", 2],
+                    "v": [[1.5, {"$": "float", "v": "inf"}, None],
+                          {"$": "tuple", "v": ["x", True]}]}
+
+    class Tagged(dict):
+        pass
+
+    codec.register_codec(Tagged, lambda v: {"never": "used"}, lambda d: Tagged(), "test.Tagged")
+    assert codec.encode(Tagged(a=1))[0] == {"$": "obj", "t": "test.Tagged", "n": 0,
+                                              "v": {"$": "dict", "k": ["never"], "v": ["used"]}}
+
+    class TaggedKeys(Keyed):
+        pass
+
+    codec.register_codec(TaggedKeys, lambda v: None, lambda d: None, "test.TaggedKeys")
+    assert codec.encode(TaggedKeys({1: 2.0}))[0]["$"] == "keyed"
+
+
 def test_codec_refuses_what_it_cannot_store_safely():
     class Opaque:
         pass

@@ -22,6 +22,10 @@ Encode = Callable[[Any], Any]  # value -> a codable value (JSON types, arrays, r
 Decode = Callable[[Any], Any]  # the decoded codable value -> value
 
 INLINE_BYTES = 4096
+# A registered subclass of these is encoded as the base type (their isinstance checks
+# come before the registered types'; list, dict, ... are matched by exact type only).
+_BUILTIN_ROUTES = (np.ndarray, np.generic, bytes, Keyed)
+_SHADOWED: set[type] = set()
 _BY_CLASS: dict[type, tuple[str, Encode]] = {}
 _BY_TAG: dict[str, Decode] = {}
 
@@ -40,6 +44,8 @@ def register_codec(cls: type, encode: Encode, decode: Decode, tag: str | None = 
         raise ValueError(f"codec tag {tag!r} is already registered for another type")
     _BY_CLASS[cls] = (tag, encode)
     _BY_TAG[tag] = decode
+    if issubclass(cls, _BUILTIN_ROUTES):  # encoded as that base type, as it always was
+        _SHADOWED.add(cls)
 
 
 def register_dataclass(cls: type, tag: str | None = None) -> None:
@@ -92,15 +98,29 @@ def decode_part(tree: Any, arrays: list[np.ndarray], port: str,
         return decode(tree, arrays)[port]
 
 
+_PLAIN = frozenset((bool, int, str, type(None)))
+
+
 def _enc(v: Any, arrays: _Arrays, depth: int) -> Any:
     if depth > 200:
         raise Uncodable("nested too deeply")
     d = depth + 1
     # Exact types only: a subclass (an enum, a str subclass) must go through its own codec.
-    if v is None or type(v) in (bool, int, str):
+    # The common exact types first, by identity: `isinstance(v, Keyed)` (an ABC) on every
+    # number and dict was half of encoding a long clip's per-key values.
+    t = type(v)
+    if t in _PLAIN:
         return v
-    if type(v) is float:
+    if t is float:
         return v if math.isfinite(v) else {"$": "float", "v": repr(v)}
+    if t is dict:
+        return {"$": "dict", "k": [_enc(k, arrays, d) for k in v],
+                "v": [_enc(x, arrays, d) for x in v.values()]}
+    if t is list:
+        return [_enc(x, arrays, d) for x in v]
+    entry = _BY_CLASS.get(t)
+    if entry is not None and t not in _SHADOWED:
+        return _enc_object(v, entry, arrays, d)
     if isinstance(v, np.ndarray):
         if v.dtype.hasobject:
             raise Uncodable("numpy arrays of objects are not stored")
@@ -127,9 +147,13 @@ def _enc(v: Any, arrays: _Arrays, depth: int) -> Any:
     if type(v) is dict:
         return {"$": "dict", "k": [_enc(k, arrays, d) for k in v],
                 "v": [_enc(x, arrays, d) for x in v.values()]}
-    entry = _BY_CLASS.get(type(v))
     if entry is None:
         raise Uncodable(f"no codec for {type(v).__qualname__} (register_codec)")
+    return _enc_object(v, entry, arrays, d)
+
+
+def _enc_object(v: Any, entry: tuple[str, Encode], arrays: _Arrays, d: int) -> Any:
+    """A registered type's value: written once, referred to after."""
     seen = arrays.seen.get(id(v))
     if seen is not None:
         return {"$": "ref", "n": seen[1]}
@@ -145,17 +169,29 @@ def _enc(v: Any, arrays: _Arrays, depth: int) -> Any:
     return {"$": "obj", "t": tag, "n": n, "v": _enc(plain, arrays, d)}
 
 
+_JSON_SCALARS = frozenset((bool, int, float, str, type(None)))
+
+
 def _dec(t: Any, arrays: _Arrays, depth: int) -> Any:
     if depth > 200:
         raise ValueError("nested too deeply")
     d = depth + 1
-    if t is None or isinstance(t, (bool, int, float, str)):
+    tt = type(t)  # what json.loads makes: exact types
+    if tt in _JSON_SCALARS:
         return t
-    if isinstance(t, list):
+    if tt is list:
         return [_dec(x, arrays, d) for x in t]
-    if not isinstance(t, dict):
-        raise ValueError(f"unexpected {type(t).__name__} in a stored value")
+    if tt is not dict:
+        if isinstance(t, (bool, int, float, str)):
+            return t
+        if isinstance(t, list):
+            return [_dec(x, arrays, d) for x in t]
+        if not isinstance(t, dict):
+            raise ValueError(f"unexpected {type(t).__name__} in a stored value")
     kind = t.get("$")
+    if kind == "dict":
+        keys = [_dec(k, arrays, d) for k in t["k"]]
+        return dict(zip(keys, [_dec(x, arrays, d) for x in t["v"]], strict=True))
     if kind == "float":
         return float(t["v"])
     if kind == "nd":
