@@ -247,3 +247,52 @@ def test_a_rig_without_the_views_cameras_is_an_error_naming_them(tmp_path):
     g = graph_from_document(doc, ROOT)
     with pytest.raises(EvaluationError, match=r"no camera for view\(s\) front .*cam01"):
         g.evaluate("detect.report")
+
+
+def test_subframe_views_interpolates_to_the_fractional_offset() -> None:
+    from nodes.rotoscope.detections import ViewDetections
+    from nodes.rotoscope.keypoint_sync import subframe_views
+
+    frames = np.arange(20)
+    pts = np.zeros((20, 33, 2))
+    pts[..., 0] = 10.0 * frames[:, None]  # x moves 10 px a frame
+    pts[7] = np.nan  # no person at source frame 7
+    conf = np.where(np.isfinite(pts[..., 0]), 0.9, 0.0)
+    conf[5, 0] = 0.3
+    v = ViewDetections("a", "a.mp4", (100, 100), 60.0, frames, pts, conf)
+    got, rep = subframe_views(Detections({"a": v, "b": v}), {"a": 2.4, "b": -1.25})
+    assert got.offsets == {"a": 2, "b": -1}
+    pa, ca = got.at("a", 3)  # source time 5.4: between frames 5 and 6
+    assert np.allclose(pa[:, 0], 54.0) and ca[0] == pytest.approx(0.3)  # the lesser conf
+    pb, _ = got.at("b", 4)  # source time 2.75: 3 back a quarter toward 2
+    assert np.allclose(pb[:, 0], 27.5)
+    # frame 6 needs 7 (no person): kept as it was, and counted
+    assert np.allclose(got.at("a", 4)[0][:, 0], 60.0)
+    assert rep["a"]["fraction"] == 0.4 and rep["a"]["kept"] >= 2
+    assert rep["b"]["fraction"] == -0.25
+
+
+def test_subframe_sync_in_the_node_samples_between_frames(demo):
+    _, cache = demo
+    runs = {}
+    for on in (False, True):
+        g = _graph(str(DEMO / "*.mp4"), frames="stride", stride=10, cache_dir=str(cache),
+                   max_lag=15, subframe=on)
+        g.evaluate("detect.report")
+        runs[on] = g.outputs("detect")
+    sub = runs[True]["report"]["sync"]["subframe"]
+    fracs = runs[True]["report"]["sync"]["offsets_subframe"]
+    assert runs[True]["report"]["detected_now"] == {v: 0 for v in sub}  # all cached
+    off, on = runs[False]["detections"], runs[True]["detections"]
+    assert off.offsets == on.offsets
+    for view, r in sub.items():
+        a = fracs[view] - off.offsets[view]
+        assert r["fraction"] == pytest.approx(a, abs=0.01)  # the report rounds to 0.01
+        if abs(a) < 1e-3:
+            continue
+        assert r["interpolated"] > 0
+        a = r["fraction"]  # (rounded to 0.001: the comparison allows for it)
+        step = 1 if a > 0 else -1
+        f = 40
+        p0, p1 = off.at(view, f)[0], off.at(view, f + step)[0]
+        assert np.allclose(on.at(view, f)[0], (1 - abs(a)) * p0 + abs(a) * p1, atol=0.05)

@@ -153,6 +153,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     dets = Detections(views)
     sync_report: dict[str, Any] = {"mode": mode}
     offsets = {n: 0 for n in paths}
+    subframe: dict[str, float] | None = None
     rig_notes: list[str] = []
     if rig is not None:  # cameras calibrated at another image size than the footage's
         from nodes.anim.rig import fit_rig
@@ -175,10 +176,16 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
             sub, rep = epipolar_offsets(window, rig, sub, ref)
             sync_report["epipolar"] = rep
         offsets = {n: int(round(o)) for n, o in sub.items()}
+        subframe = sub if params["subframe"] else None
         sync_report["offsets_subframe"] = {n: round(o, 2) for n, o in sub.items()}
-        # detect the wanted frames in each view's own clock
-        shifted = {n: sorted({f + offsets[n] for f in want} - set(views[n].frames.tolist()))
-                   for n in paths}
+        # detect the wanted frames in each view's own clock (and, to interpolate to the
+        # sub-frame offset, the neighbouring frame on the side the fraction points to)
+        need = {n: {f + offsets[n] for f in want} for n in paths}
+        if subframe is not None:
+            for n in paths:
+                step = 1 if sub[n] > offsets[n] else -1
+                need[n] |= {f + step for f in need[n] if f + step >= 0}
+        shifted = {n: sorted(need[n] - set(views[n].frames.tolist())) for n in paths}
         total += sum(len(s) for s in shifted.values())
         for n, p in paths.items():
             if shifted[n]:
@@ -200,6 +207,10 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     swaps = {"swaps_fixed": 0, "method": "off"}
     if swap_mode != "off":
         dets, swaps = resolve_swaps(dets, rig if swap_mode == "views_and_time" else None)
+    if subframe is not None:  # after the swaps: interpolating across a relabelling mixes sides
+        from .keypoint_sync import subframe_views
+
+        dets, sync_report["subframe"] = subframe_views(dets, subframe)
     # report people problems per view and frame; withhold suggestions at jumps
     jumps = {n: detection_jumps(v, offsets[n]) for n, v in dets.views.items()}
     no_person = {n: [int(f) - offsets[n] for f in v.frames[~v.found]]
@@ -300,6 +311,11 @@ DETECT_POSE = NodeType(
               doc="keypoints: frames of each view detected densely for the sync"),
         Param("max_lag", "int", 60, min=1, max=10_000,
               doc="keypoints: largest offset searched, frames"),
+        Param("subframe", "bool", False,
+              doc="keypoints: sample each view at its sub-frame offset (landmarks "
+                  "interpolated between its two nearest frames) instead of the nearest "
+                  "frame; detects one neighbouring frame more per key. Off by default: on "
+                  "the Pose2Sim demo it changes the leave-one-out error by < 0.05 px"),
         Param("sync_refine", "bool", True,
               doc="keypoints, with a rig: refine the motion sync to the offsets under which "
                   "the views' joints agree best with the epipolar geometry"),

@@ -273,3 +273,37 @@ def epipolar_offsets(dets: Detections, rig, start: dict[str, float], reference: 
     out = dict(start)
     out.update({n: float(off[idx[n]] - off[idx[reference]]) for n in names})
     return out, {"pairs": pairs, "search": search}
+
+
+# --- applying a sub-frame offset ------------------------------------------------------
+
+def subframe_views(dets: Detections, offsets: dict[str, float]) -> tuple[Detections, dict]:
+    """Detections whose points at each sync frame s are the view's landmarks at the
+    fractional source time s + offsets[v], linearly interpolated between the two detected
+    source frames around it (a view lagging 0.4 frames is sampled 0.4 of the way to its
+    next frame), so the views agree in time to the sub-frame estimate rather than to the
+    nearest frame. The result keeps whole-frame offsets (round(offset)) and stores each
+    sample under that source frame. Where the neighbour needed is not detected (or shows no
+    person) the nearest frame is kept as it was; the report counts both. Run it after the
+    left/right swaps are resolved: interpolating across a relabelling would mix sides."""
+    views, report = {}, {}
+    whole = {n: int(round(offsets.get(n, 0.0))) for n in dets.names}
+    for name, v in dets.views.items():
+        frac = float(offsets.get(name, 0.0)) - whole[name]
+        if abs(frac) < 1e-3:
+            views[name] = v
+            report[name] = {"fraction": 0.0, "interpolated": 0, "kept": len(v.frames)}
+            continue
+        step = 1 if frac > 0 else -1
+        a = abs(frac)
+        pts, conf = v.points.copy(), v.conf.copy()
+        nb = np.searchsorted(v.frames, v.frames + step)
+        nb = np.clip(nb, 0, len(v.frames) - 1)
+        ok = (v.frames[nb] == v.frames + step) & v.found & v.found[nb]
+        pts[ok] = (1 - a) * v.points[ok] + a * v.points[nb[ok]]
+        conf[ok] = np.minimum(v.conf[ok], v.conf[nb[ok]])
+        views[name] = ViewDetections(v.name, v.source, v.size, v.fps, v.frames, pts, conf,
+                                     v.swapped)
+        report[name] = {"fraction": round(frac, 3), "interpolated": int(ok.sum()),
+                        "kept": int((~ok).sum())}
+    return Detections(views, whole), report
