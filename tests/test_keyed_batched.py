@@ -330,3 +330,70 @@ def test_single_view_batched_equals_per_key_and_its_check(trace, params):
         ref = solve_single_view(key, humanoid17(), view, **opts)
         want = max(ref.residual_deg.values(), default=0.0)
         assert abs(report["max_residual_deg"][k] - want) <= 1e-9
+
+
+@pytest.mark.parametrize("method, rotation", [("bspline", "euler"), ("catmull_rom", "euler"),
+                                              ("linear", "quaternion"),
+                                              ("bspline", "quaternion")])
+def test_interpolate_batched_equals_per_key(method, rotation):
+    outs = []
+    for reg in (default_registry(), per_key_registry()):
+        g = solve_graph(reg, "kick_punch.trace.json", PERSPECTIVE, {"aim": "tip"})
+        g.add_node("editing.interpolate", "interp", {"method": method, "rotation": rotation,
+                                                     "source_fps": 30.0, "fps": 24.0})
+        g.connect("solve.poses", "interp.poses")
+        outs.append(g.evaluate("interp.samples", "interp.clip"))
+    a, b = outs
+    assert list(a["interp.samples"]) == list(b["interp.samples"])
+    for k in a["interp.samples"]:
+        assert np.array_equal(a["interp.samples"][k], b["interp.samples"][k]), k
+    assert np.array_equal(a["interp.clip"].channels, b["interp.clip"].channels)
+
+
+def counting_registry(calls: dict[str, list[int]]) -> Registry:
+    """The installed nodes, each compute_keys call recorded (node id -> batch sizes)."""
+    base = default_registry()
+    reg = Registry(port_types=list(base.port_types().items()))
+    for nt in base.types():
+        if nt.compute_keys is not None:
+            def counted(ctx, keys, inputs, params, _fn=nt.compute_keys):
+                calls.setdefault(ctx.node_id, []).append(len(keys))
+                return _fn(ctx, keys, inputs, params)
+            nt = dataclasses.replace(nt, compute_keys=counted)
+        reg.add(nt)
+    return reg
+
+
+def test_full_evaluation_calls_each_batched_node_once_per_dirty_batch():
+    """Every batched keyed node (joint_merge, triangulate, solve, constrained_solve,
+    foreshortening, single_view, interpolate) gets the whole clip in one call, and an edit
+    of one keyframe in one more call holding only the dirty keys."""
+    calls: dict[str, list[int]] = {}
+    trace = cmu_trace(False)
+    g = solve_graph(counting_registry(calls), trace, CMU_RIG, {"aim": "tip"}, CMU_FIGURE,
+                    refine={})
+    g.add_node("rotoscope.joint_merge", "merge")
+    g.disconnect("tri.trace")
+    for a, b in [("trace.trace", "merge.trace"), ("figure.skeleton", "merge.skeleton"),
+                 ("merge.trace", "tri.trace")]:
+        g.connect(a, b)
+    g.add_node("rotoscope.foreshortening", "fs", {"stack": [["v", 20.0]], "views": "side"})
+    g.add_node("rotoscope.single_view", "sv", {"view": "side", "plane": "side"})
+    g.add_node("editing.interpolate", "interp")
+    for a, b in [("trace.trace", "fs.trace"), ("fs.trace", "sv.trace"),
+                 ("figure.skeleton", "sv.skeleton"), ("fit.poses", "interp.poses")]:
+        g.connect(a, b)
+    targets = ("fit.poses", "fit.report", "sv.poses", "sv.report", "interp.clip")
+    g.evaluate(*targets)
+    n = len(trace["keyframes"])
+    batched = ("merge", "tri", "solve", "fit", "fs", "sv", "interp")
+    assert calls == {b: [n] for b in batched}
+    trace["keyframes"][10]["segments"]["side"]["LeftForeArm"][1][0] += 5.0
+    g.set_param("trace", "trace", trace)
+    g.evaluate(*targets)
+    sizes = {b: calls[b][1:] for b in batched}
+    # one call each, with the edited key's window only: LOCAL 1, solve 1 + 3 after it,
+    # constrained 2 each side of the keys solve changed, interpolate 3 each side of those
+    assert sizes["merge"] == sizes["tri"] == sizes["fs"] == sizes["sv"] == [1]
+    assert sizes["solve"] == [4] and len(sizes["fit"]) == len(sizes["interp"]) == 1
+    assert sizes["fit"][0] <= 8 and sizes["interp"][0] <= 14

@@ -18,7 +18,7 @@ f / source_fps); the clip starts at the first output instant at or after the fir
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 from scipy.interpolate import BSpline, CubicHermiteSpline
@@ -154,15 +154,36 @@ def sample_poses(poses: PoseSet, at: np.ndarray, method: str, rotation: str,
                  source_fps: float) -> np.ndarray:
     """(len(at), 3 + 3J) samples at source seconds `at`; Euler channels may be wrapped
     (quaternion mode) or offset by whole turns: assemble_clip unwraps them."""
-    times = poses.frames / source_fps
+    quats = poses.quats()
+    return sample_arrays(poses.skeleton, poses.frames, poses.roots(), quats,
+                         quats_to_euler(poses.skeleton, quats), at, method, rotation,
+                         source_fps)
+
+
+def sample_arrays(skeleton: Skeleton, frames: np.ndarray, roots: np.ndarray,
+                  quats: np.ndarray, euler: np.ndarray, at: np.ndarray, method: str,
+                  rotation: str, source_fps: float) -> np.ndarray:
+    """`sample_poses` from the keys' arrays: frames (K,), roots (K, 3), quats (K, J, 4)
+    and their wrapped Euler degrees (K, J, 3), so a batch converts every key once."""
+    times = frames / source_fps
     if rotation == "euler":
-        return interpolate_values(times, pose_values(poses), at, method)
+        values = np.concatenate([roots, unwrap_degrees(euler).reshape(len(frames), -1)],
+                                axis=1)
+        return interpolate_values(times, values, at, method)
     if rotation != "quaternion":
         raise ValueError(f"unknown rotation mode {rotation!r} (one of {', '.join(ROTATIONS)})")
-    root = interpolate_values(times, poses.roots(), at, method)
-    q = interpolate_rotations(times, poses.quats(), at, method)
-    eul = quats_to_euler(poses.skeleton, q).reshape(len(at), -1)
+    root = interpolate_values(times, roots, at, method)
+    q = interpolate_rotations(times, quats, at, method)
+    eul = quats_to_euler(skeleton, q).reshape(len(at), -1)
     return np.concatenate([root, eul], axis=1)
+
+
+def interval_grid(frames: np.ndarray, i: int, source_fps: float, fps: float) -> np.ndarray:
+    """Source seconds of the output frames in keyframe frames[i]'s interval."""
+    last = i == len(frames) - 1
+    t_lo = frames[i] / source_fps
+    t_hi = t_lo if last else frames[i + 1] / source_fps
+    return grid(t_lo, t_hi, fps, closed=last)
 
 
 def interval_samples(window_poses: Mapping[int, Pose], key: int, method: str, rotation: str,
@@ -172,11 +193,33 @@ def interval_samples(window_poses: Mapping[int, Pose], key: int, method: str, ro
     ps = PoseSet(window_poses, skeleton)
     frames = ps.frames
     i = int(np.searchsorted(frames, key))
-    last = i == len(frames) - 1
-    t_lo = frames[i] / source_fps
-    t_hi = t_lo if last else frames[i + 1] / source_fps
-    at = grid(t_lo, t_hi, fps, closed=last)
-    return sample_poses(ps, at, method, rotation, source_fps)
+    return sample_poses(ps, interval_grid(frames, i, source_fps, fps), method, rotation,
+                        source_fps)
+
+
+def window_samples(skeleton: Skeleton, poses: Mapping[int, Pose], order: Sequence[int],
+                   keys: Sequence[int], position: Callable[[int], int], radius: int,
+                   method: str, rotation: str, source_fps: float, fps: float
+                   ) -> dict[int, np.ndarray]:
+    """`interval_samples` of each of `keys` from its window (`radius` keys each side in
+    `order`), every needed key's Euler angles converted once for the whole batch; each
+    window's spline is the per-key one, on the same numbers."""
+    spans = {k: (max(0, position(k) - radius), min(len(order), position(k) + radius + 1))
+             for k in keys}
+    need = sorted({j for lo, hi in spans.values() for j in range(lo, hi)})
+    row = {j: r for r, j in enumerate(need)}
+    frames = np.array([order[j] for j in need], dtype=np.int64)
+    roots = np.array([poses[order[j]].root for j in need]).reshape(-1, 3)
+    quats = np.array([poses[order[j]].quats for j in need]).reshape(-1, len(skeleton), 4)
+    euler = quats_to_euler(skeleton, quats)
+    out = {}
+    for k in keys:
+        lo, hi = spans[k]
+        a, b = row[lo], row[hi - 1] + 1  # a window is a run of consecutive keys
+        at = interval_grid(frames[a:b], position(k) - lo, source_fps, fps)
+        out[k] = sample_arrays(skeleton, frames[a:b], roots[a:b], quats[a:b], euler[a:b], at,
+                               method, rotation, source_fps)
+    return out
 
 
 def assemble_clip(chunks: Sequence[np.ndarray], skeleton: Skeleton, fps: float) -> Clip:
@@ -221,6 +264,18 @@ def _compute_key(ctx: Context, key: int, inputs: dict, params: dict) -> dict:
                                         params["source_fps"], params["fps"], skel)}
 
 
+def _compute_keys(ctx: Context, keys: list[int], inputs: dict, params: dict) -> dict:
+    """Batched: every dirty key's interval from its window, the keys' Euler angles
+    converted once for the batch."""
+    _check(params)
+    poses = inputs["poses"]
+    skel = poses[keys[0]].skeleton
+    samples = window_samples(skel, poses, ctx.keys, keys, ctx.position, ctx.radius,
+                             params["method"], params["rotation"], params["source_fps"],
+                             params["fps"])
+    return {k: {"samples": v} for k, v in samples.items()}
+
+
 def _finish(ctx: Context, keyed: dict, inputs: dict, params: dict) -> dict:
     poses = inputs["poses"]
     if len(poses) == 0:
@@ -259,6 +314,7 @@ INTERPOLATE = NodeType(
     ),
     keying=window(3),
     compute_key=_compute_key,
+    compute_keys=_compute_keys,
     finish=_finish,
 )
 
