@@ -17,6 +17,16 @@
   offset comes from the same keypoint sync over all four views. `loo_px`: the four fold
   medians; `loo_mean_px` their mean. `loo_plain_px` / `loo_plain_mean_px`: the same with
   plain DLT triangulation of the same (synced, swap-resolved) detections of the 12 joints.
+- `loo_subframe_px` / `loo_subframe_mean_px`: the same fitted + constrained solve with
+  the in-solve views sampled at their sub-frame offsets (`keypoint_sync.subframe_views`).
+- diagnostics (evaluation only; they use the left-out camera's detections and never feed a
+  solve): `loo_offset_px`, per fold the median residual vector (solved - detected) in the
+  left-out camera; `loo_after_offset_px`, the fold median once that one constant per
+  camera is taken out (how much of the error is a per-camera constant, which nothing seen
+  by the three solving cameras can predict); `in_sample_px`, each camera's median
+  reprojection when all four views are triangulated together (DLT); `epipolar_px`, each
+  pair's median epipolar distance at the synced lag, and `pair_lags` (their lags: a
+  consistent sync would make lag(a,c) = lag(a,b) + lag(b,c)).
 - from the template's own run (four views): `swaps_fixed`, `sync_offsets` (sub-frame,
   source frame of cam01's frame 0), `bone_spread_pct` (median over links of the robust
   spread of each link's triangulated length over the clip, before the fit) and
@@ -47,7 +57,11 @@ from nodes.anim.skeleton import humanoid17  # noqa: E402
 from nodes.rotoscope.constrained_fit import ConstrainedParams, constrained_solve  # noqa: E402
 from nodes.rotoscope.detections import LIMB_INDEX, Detections, suggest_keys  # noqa: E402
 from nodes.rotoscope.fit_figure import fit_lengths, scaled_skeleton  # noqa: E402
-from nodes.rotoscope.keypoint_sync import epipolar_offsets, keypoint_offsets  # noqa: E402
+from nodes.rotoscope.keypoint_sync import (  # noqa: E402
+    epipolar_offsets,
+    keypoint_offsets,
+    subframe_views,
+)
 from nodes.rotoscope.landmark_map import link_map  # noqa: E402
 from nodes.rotoscope.lr_swaps import resolve_swaps  # noqa: E402
 from nodes.rotoscope.pose_detector import INDEX, MIRROR, load_detector  # noqa: E402
@@ -117,29 +131,41 @@ def _joint_of_landmark(sk) -> dict[int, int]:
     return out
 
 
-def _errors(pred: np.ndarray, pts: np.ndarray, conf: np.ndarray) -> np.ndarray:
-    """Per visible limb joint the pixel error, under the better of the two labellings."""
-    vis = conf[LIMB_INDEX] >= MIN_VIS
-    ok = vis & np.isfinite(pred).all(axis=1)
-    if not ok.any():
-        return np.zeros(0)
-    e_same = np.linalg.norm(pred - pts[LIMB_INDEX], axis=1)
-    mirrored = pts[MIRROR[LIMB_INDEX]]
-    okm = (conf[MIRROR[LIMB_INDEX]] >= MIN_VIS) & np.isfinite(pred).all(axis=1)
-    e_mir = np.linalg.norm(pred - mirrored, axis=1)
-    if okm.any() and np.mean(e_mir[okm]) < np.mean(e_same[ok]):
-        return e_mir[okm]
-    return e_same[ok]
+def _residuals(pred: np.ndarray, pts: np.ndarray, conf: np.ndarray) -> np.ndarray:
+    """(n, 2) residual vectors (solved - detected) of the visible limb joints, under the
+    better of the two left/right labellings (that labelling's own visible joints)."""
+    fin = np.isfinite(pred).all(axis=1)
+    ok = (conf[LIMB_INDEX] >= MIN_VIS) & fin
+    okm = (conf[MIRROR[LIMB_INDEX]] >= MIN_VIS) & fin
+    d_same = pred - pts[LIMB_INDEX]
+    d_mir = pred - pts[MIRROR[LIMB_INDEX]]
+    if okm.any() and (not ok.any() or np.mean(np.linalg.norm(d_mir[okm], axis=1))
+                      < np.mean(np.linalg.norm(d_same[ok], axis=1))):
+        return d_mir[okm]
+    return d_same[ok]
 
 
-def fold(raw: Detections, rig, left: str, full_offsets: dict[str, float]) -> dict:
-    views = [n for n in raw.names if n != left]
+def _in_solve(raw: Detections, rig, views: list[str], subframe: bool
+              ) -> tuple[Detections, dict, dict]:
+    """The solving views' detections: synced from their own keypoints (motion, then
+    epipolar refinement with their cameras), their swaps resolved with their cameras,
+    optionally sampled at the sub-frame offsets. Nothing of any other view enters."""
     sub = raw.subset(views)
-    rig3 = dataclasses.replace(rig, cameras=tuple(rig.camera(n) for n in views))
+    rig_n = dataclasses.replace(rig, cameras=tuple(rig.camera(n) for n in views))
     off, _ = keypoint_offsets(sub, views[0], MAX_LAG)
-    off, _ = epipolar_offsets(sub, rig3, off, views[0])
+    off, _ = epipolar_offsets(sub, rig_n, off, views[0])
     offsets = {n: int(round(o)) for n, o in off.items()}
-    dets, swaps = resolve_swaps(Detections(sub.views, offsets), rig3)
+    dets, swaps = resolve_swaps(Detections(sub.views, offsets), rig_n)
+    if subframe:
+        dets, _ = subframe_views(dets, off)
+    return dets, swaps, {"rig": rig_n, "offsets": offsets, "subframe": off}
+
+
+def fold(raw: Detections, rig, left: str, full_offsets: dict[str, float],
+         subframe: bool = False) -> dict:
+    views = [n for n in raw.names if n != left]
+    dets, swaps, info = _in_solve(raw, rig, views, subframe)
+    rig3, offsets = info["rig"], info["offsets"]
     frames = [f for f in dets.sync_frames()  # trace frames are >= 0 (the reference's clock)
               if f >= 0 and sum(dets.at(v, f) is not None for v in views) >= 2]
     # plain DLT of the 12 limb joints
@@ -171,20 +197,47 @@ def fold(raw: Detections, rig, left: str, full_offsets: dict[str, float]) -> dic
     cam = rig.camera(left)
     shift = int(round(full_offsets[left] - full_offsets[views[0]]))
     eval_dets = Detections({left: raw.views[left]}, {left: shift})
-    e_plain, e_fit = [], []
+    r_plain, r_fit = [], []
     for k, f in enumerate(frames):
         got = eval_dets.at(left, f)
         if got is None:
             continue
-        e_plain.append(_errors(cam.project(plain[k]), *got))
+        r_plain.append(_residuals(cam.project(plain[k]), *got))
         if f in solved:
-            e_fit.append(_errors(cam.project(solved[f]), *got))
-    e_plain, e_fit = np.concatenate(e_plain), np.concatenate(e_fit)
+            r_fit.append(_residuals(cam.project(solved[f]), *got))
+    rp, rf = np.concatenate(r_plain), np.concatenate(r_fit)
+    e_plain, e_fit = np.linalg.norm(rp, axis=1), np.linalg.norm(rf, axis=1)
+    const = np.median(rf, axis=0)
     return {"left_out": left, "offsets": offsets, "eval_shift": shift,
             "swaps_fixed": swaps["swaps_fixed"], "frames": len(frames),
             "plain_px": float(np.median(e_plain)), "fit_px": float(np.median(e_fit)),
+            "offset_px": [round(float(c), 1) for c in const],
+            "after_offset_px": float(np.median(np.linalg.norm(rf - const, axis=1))),
             "points": [len(e_plain), len(e_fit)], "bone_spread_pct": fit["bone_spread_pct"],
             "rms_px_fit": float(np.mean(res.rms_px))}
+
+
+def in_sample(raw: Detections, rig, offsets: dict[str, float]) -> dict[str, float]:
+    """Each camera's median reprojection of the four views triangulated together."""
+    names = raw.names
+    dets, _ = resolve_swaps(Detections(raw.views, {n: int(round(o)) for n, o in
+                                                   offsets.items()}), rig)
+    frames = [f for f in dets.sync_frames() if f >= 0]
+    px = np.full((len(names), len(frames), 12, 2), np.nan)
+    seen = np.zeros((len(names), len(frames), 12), bool)
+    for vi, v in enumerate(names):
+        for k, f in enumerate(frames):
+            got = dets.at(v, f)
+            if got is not None:
+                px[vi, k], seen[vi, k] = got[0][LIMB_INDEX], got[1][LIMB_INDEX] >= MIN_VIS
+    P, _, _, ok = triangulate_points(rig, px.reshape(len(names), -1, 2),
+                                     seen.reshape(len(names), -1))
+    out = {}
+    for vi, v in enumerate(names):
+        pr = rig.camera(v).project(P).reshape(len(frames), 12, 2)
+        use = seen[vi] & ok.reshape(len(frames), 12)
+        out[v] = round(float(np.median(np.linalg.norm(pr[use] - px[vi][use], axis=1))), 2)
+    return out
 
 
 def main() -> int:
@@ -199,33 +252,46 @@ def main() -> int:
         cache = Path(args.cache) if args.cache else Path(tmp) / "cache"
         out = Path(tmp) / "out"
         t_tpl = run_template(cache, out)
-        print(f"template: {t_tpl:.1f} s from an empty detection cache")
+        print(f"template: {t_tpl:.1f} s " + ("with the given detection cache" if args.cache
+                                         else "from an empty detection cache"))
         tpl = template_reports(cache, out)
         raw = raw_detections(cache)
     rig = read_rig(DATA / "Calib.qca.txt")
     rig, _ = fit_rig(rig, {n: v.size for n, v in raw.views.items()})
     full, _ = keypoint_offsets(raw, raw.names[0], MAX_LAG)
-    full, _ = epipolar_offsets(raw, rig, full, raw.names[0])
-    folds = []
+    full, epi = epipolar_offsets(raw, rig, full, raw.names[0])
+    folds, sub_folds = [], []
     for left in raw.names:
         r = fold(raw, rig, left, full)
         folds.append(r)
         print(f"leave out {left}: plain {r['plain_px']:.1f} px, fitted+constrained "
               f"{r['fit_px']:.1f} px (offsets {r['offsets']}, eval shift {r['eval_shift']}, "
-              f"swaps fixed {r['swaps_fixed']}, {r['points'][1]} joint-frames)")
+              f"swaps fixed {r['swaps_fixed']}, {r['points'][1]} joint-frames); median "
+              f"residual {r['offset_px']} px, {r['after_offset_px']:.1f} px without it")
+        sub_folds.append(fold(raw, rig, left, full, subframe=True))
     loo = [round(r["fit_px"], 2) for r in folds]
     plain = [round(r["plain_px"], 2) for r in folds]
+    loo_sub = [round(r["fit_px"], 2) for r in sub_folds]
+    inside = in_sample(raw, rig, full)
     result = {
         "detect_ms_per_frame": round(ms, 1), "detect_load_s": round(load, 2),
         "template_s": round(t_tpl, 1),
         "loo_px": loo, "loo_mean_px": round(float(np.mean(loo)), 2),
         "loo_plain_px": plain, "loo_plain_mean_px": round(float(np.mean(plain)), 2),
+        "loo_subframe_px": loo_sub, "loo_subframe_mean_px": round(float(np.mean(loo_sub)), 2),
+        "loo_offset_px": [r["offset_px"] for r in folds],
+        "loo_after_offset_px": [round(r["after_offset_px"], 2) for r in folds],
+        "in_sample_px": inside,
+        "epipolar_px": {k: v["epipolar_px"] for k, v in epi["pairs"].items()},
+        "pair_lags": {k: v["lag"] for k, v in epi["pairs"].items()},
         "bone_spread_pct": tpl["bone_spread_pct"], "fitted_lengths_m": tpl["fitted_lengths_m"],
         "fitted_widths_m": tpl["fitted_widths_m"], "swaps_fixed": tpl["swaps_fixed"],
         "sync_offsets": tpl["sync_offsets"],
         "folds": [{k: r[k] for k in ("left_out", "offsets", "eval_shift", "swaps_fixed",
                                      "bone_spread_pct")} for r in folds],
     }
+    print(f"in-sample (all four views): {inside}; sub-frame solve {result['loo_subframe_mean_px']}"
+          f" px; epipolar px per pair {result['epipolar_px']}; pair lags {result['pair_lags']}")
     gain = 100.0 * (1 - result["loo_mean_px"] / result["loo_plain_mean_px"])
     print(f"leave-one-out mean {result['loo_mean_px']} px against plain "
           f"{result['loo_plain_mean_px']} px ({gain:.0f}% lower; target 25%)")
