@@ -37,6 +37,9 @@ Figures per case, method and trace kind:
   outlier_extra_long_deg        long_mean_deg with outliers minus without (same noise);
                                 variants misses15 / misses30 (5% of endpoints 15 / 30 px),
                                 swaps (10% of keys), misses30+swaps (the headline)
+  outlier_extra_untouched_long_deg  the same over only the long links at keys where none
+                                of their own segments was moved or swapped: how far the
+                                outliers pull the rest of the figure
 Batch: keyframes/s of each method on one ~300-key batch (fixed costs amortised).
 Overall: the mean over cases of each figure, the worst case, and which cases miss the
 issue's targets (<= 2.5° links >= 10 cm, <= 4° all links, MPJPE <= 15 mm, >= 300
@@ -92,10 +95,12 @@ def run_case(case, seed: int, repeats: int) -> dict:
     sk = case.skeleton
     out: dict = {"family": case.family, "kind": case.kind, "keyframes": len(case.frames),
                  "links": len(sk.links)}
+    clean_runs = {}
     for mode, twist in (("no_twist", False), ("true_twist", True)):
         keys = sr.trace_keys(case, cams, SIGMA_PX, seed, twist=twist)
         runs = sr.run_methods(sk, cams, keys, repeats=repeats)
         out[mode] = {m: _figures(case, r) for m, r in runs.items()}
+        clean_runs[mode] = runs
     keys = sr.trace_keys(case, cams, SIGMA_PX, seed, twist=False)
     with tempfile.TemporaryDirectory() as tmp:  # renamed skeletons go through a BVH file
         poses, wall, cpu = sr.graph_run(case, DISTANCE_M, keys, Path(tmp))
@@ -107,15 +112,22 @@ def run_case(case, seed: int, repeats: int) -> dict:
                                      swap_keys=swaps)
         runs = sr.run_methods(sk, cams, bad)
         figs = {m: sr.errors(case, r.poses) for m, r in runs.items()}
+        # the rest of the figure: long links at keys where none of their own segments
+        # was touched (issue 19 §5: outliers must not pull them)
+        rest = ~sr.touched(what, case.frames, sk) & sr.long_links(sk)[None]
         for m, e in figs.items():
+            before = sr.direction_errors(case, clean_runs["no_twist"][m].poses)[0]
+            after = sr.direction_errors(case, runs[m].poses)[0]
+            e["outlier_extra_untouched_long_deg"] = float(after[rest].mean() - before[rest].mean())
             e["outlier_extra_long_deg"] = e["long_mean_deg"] - clean[m]["long_mean_deg"]
             e["outlier_extra_all_deg"] = e["all_mean_deg"] - clean[m]["all_mean_deg"]
             e["moved_endpoints"], e["swapped_links"] = len(what.moved), len(what.swapped)
         if variant == HEADLINE_OUTLIERS:
             out["outliers"] = figs
         out["outlier_variants"][variant] = {
-            m: {"outlier_extra_long_deg": e["outlier_extra_long_deg"],
-                "outlier_extra_all_deg": e["outlier_extra_all_deg"]} for m, e in figs.items()}
+            m: {n: e[n] for n in ("outlier_extra_long_deg", "outlier_extra_all_deg",
+                                  "outlier_extra_untouched_long_deg")}
+            for m, e in figs.items()}
     return out
 
 
@@ -201,8 +213,9 @@ def main() -> None:
         print_case(case.name, results[case.name])
     summary = overall(results)
     summary["outlier_variants"] = {
-        v: {m: float(np.mean([r["outlier_variants"][v][m]["outlier_extra_long_deg"]
-                              for r in results.values()])) for m in sr.METHODS}
+        v: {m: {n: float(np.mean([r["outlier_variants"][v][m][n] for r in results.values()]))
+                for n in ("outlier_extra_long_deg", "outlier_extra_untouched_long_deg")}
+            for m in sr.METHODS}
         for v in OUTLIERS}
     speed = batch_speed(1 if args.quick else 3)
     missed = {m: misses(results, m) for m in ("constrained+temporal", sr.NODE_METHOD)}
@@ -214,9 +227,12 @@ def main() -> None:
               f"MPJPE {e['mpjpe_mm']:5.1f} mm  flat {e['peak_flattening_pct']:5.2f}%  "
               f"{e['keys_per_s']:6.0f} keys/s ({e['keys_per_cpu_s']:.0f} per CPU s)"
               + (f"  outliers +{o['mean']['outlier_extra_long_deg']:.2f}°" if o else ""))
-    print("outliers, extra mean error on links >= 10 cm (mean over cases):")
+    print("outliers, extra mean error on links >= 10 cm, all / untouched ones (mean over "
+          "cases):")
     for v, per in summary["outlier_variants"].items():
-        print(f"  {v:16s} " + "  ".join(f"{m} {x:+.2f}°" for m, x in per.items()))
+        print(f"  {v:16s} " + "  ".join(
+            f"{m} {x['outlier_extra_long_deg']:+.2f}° / "
+            f"{x['outlier_extra_untouched_long_deg']:+.2f}°" for m, x in per.items()))
     print(f"one batch of {speed['keyframes']} keyframes (walk_05_01, every 2nd frame): "
           + ", ".join(f"{m} {speed[m + '_keys_per_s']:.0f} ({speed[m + '_keys_per_cpu_s']:.0f}"
                       " per CPU s)" for m in sr.METHODS) + " keyframes/s")

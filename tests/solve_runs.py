@@ -122,6 +122,17 @@ def with_outliers(keys: Sequence[TraceKey], sk: Skeleton, seed: int, fraction: f
     return out, Outliers(moved, tuple(swapped))
 
 
+def touched(what: Outliers, frames: Sequence[int], sk: Skeleton) -> np.ndarray:
+    """(K, L) True where a link's segment was moved or swapped in some view at that key."""
+    col = {n: i for i, n in enumerate(sk.links)}
+    out = np.zeros((len(frames), len(col)), bool)
+    for k, _, link, _ in what.moved:
+        out[k, col[link]] = True
+    for k, _, left, right in what.swapped:
+        out[k, col[left]] = out[k, col[right]] = True
+    return out
+
+
 # --- the methods -----------------------------------------------------------------------
 
 @dataclass(frozen=True, eq=False)
