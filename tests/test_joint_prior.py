@@ -29,7 +29,7 @@ def test_spread_minus_noise_is_the_motion() -> None:
     assert prior is not None
     sd = np.rad2deg(np.sqrt(np.diag(prior.cov[0])))
     assert 17 < sd[0] < 24 and sd[1] < 4 and sd[2] < 4
-    assert Rotation.from_matrix(prior.mean[0] @ base.inv().as_matrix()).magnitude() < 0.05
+    assert (Rotation.from_quat(prior.mean[0]) * base.inv()).magnitude() < 0.05
     assert np.allclose(information(prior, 0.0), 0.0)  # no noise, no prior
 
 

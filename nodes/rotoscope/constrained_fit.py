@@ -31,7 +31,7 @@ The node `rotoscope.constrained_solve` (constrained_solve.py) runs it on a graph
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Any
 
@@ -56,13 +56,16 @@ from .temporal import (
     time_fractions,
 )
 
-LOSSES = ("huber", "cauchy", "l2")
+LOSSES = ("huber", "cauchy", "l2")  # the user's; "gm" (Geman-McClure) is the outlier refit's
 REFERENCE_NOISE_PX = 3.0  # tracing noise at which `temporal` is the pull's full weight
 # The pull on a joint's angle counts as if it moved a point this far out (the same for
 # every joint, so short links, whose traced direction is least certain, are smoothed
 # more in angle than long ones: measured better on both walks than each link's length)
 ANGLE_LEVER_M = 0.2
 CG_RTOL, CG_MAXITER = 1e-2, 8  # the whole-clip step: an inexact Newton step is enough
+OUTLIER_ITERATIONS = 3  # of the redescending refit
+OUTLIER_FLOOR_PX = 1.0  # its scale on clean traces (σ ~ 0): sub-pixel errors all count
+OUTLIER_REJECT_SIGMAS = 4.0  # then dropped: 3 in 10,000 inliers of Gaussian noise
 JOINT_PRIOR_SIGMAS = 3.0  # the clip prior is quadratic out to this Mahalanobis distance
 
 
@@ -81,6 +84,9 @@ class ConstrainedParams:
     # weight of the clip prior on each joint's local rotation (joint_prior.py; with the
     # temporal pull, 0: off)
     joint_prior: float = 1.0
+    # after the robust fit, refit with a redescending loss (Geman-McClure) at this many
+    # times the residuals' robust noise (0: off): outlying endpoints stop pulling
+    outlier_sigmas: float = 6.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -95,6 +101,7 @@ class ConstrainedResult:
     # (K,) that estimate per keyframe, NaN where too few coordinates; noise_px is the
     # median of the finite ones (the node's report keeps it per key across edits)
     noise_per_key_px: np.ndarray | None = None
+    outliers: np.ndarray | None = None  # (K,) endpoint observations dropped as outliers
 
     def report(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -103,6 +110,10 @@ class ConstrainedResult:
             "per_key": {p.frame: {"rms_px_start": float(self.rms_px_start[k]),
                                   "rms_px": float(self.rms_px[k])}
                         for k, p in enumerate(self.poses)}}
+        if self.outliers is not None:
+            for k, p in enumerate(self.poses):
+                out["per_key"][p.frame]["outliers"] = int(self.outliers[k])
+            out["outliers"] = int(self.outliers.sum())
         if self.moved_mm is not None:
             for k, p in enumerate(self.poses):
                 out["per_key"][p.frame].update(moved_mm_mean=float(self.moved_mm[k, 0]),
@@ -352,9 +363,11 @@ def _gram(Dw: np.ndarray) -> np.ndarray:
     return sum((Dw[..., a, :, None] * Dw[..., a, None, :]).sum(axis=1) for a in range(2))
 
 
-def _robust(e2: np.ndarray, loss: str, delta: float) -> tuple[np.ndarray, np.ndarray]:
-    """Squared residual lengths -> (cost, IRLS weight)."""
-    if loss == "l2" or delta <= 0:
+def _robust(e2: np.ndarray, loss: str, delta: float | np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Squared residual lengths -> (cost, IRLS weight); `delta` a scale or an array that
+    broadcasts against e2."""
+    if loss == "l2" or np.all(np.asarray(delta) <= 0):
         return e2, np.ones_like(e2)
     s = np.sqrt(e2)
     if loss == "huber":
@@ -362,6 +375,8 @@ def _robust(e2: np.ndarray, loss: str, delta: float) -> tuple[np.ndarray, np.nda
         return np.where(inside, e2, 2 * delta * s - delta ** 2), \
             np.where(inside, 1.0, delta / np.maximum(s, 1e-300))
     q = e2 / delta ** 2
+    if loss == "gm":  # Geman-McClure, redescending: a far-off endpoint's pull fades out
+        return delta ** 2 * q / (1.0 + q), 1.0 / (1.0 + q) ** 2
     return delta ** 2 * np.log1p(q), 1.0 / (1.0 + q)
 
 
@@ -450,15 +465,17 @@ class _Prior:
     s_rot: np.ndarray | None = None  # (K - 2,)
     s_root: np.ndarray | None = None  # (K - 2,)
     delta: float = 0.0
-    clip_mean: np.ndarray | None = None  # (nd, 3, 3)
+    clip_mean: np.ndarray | None = None  # (nd, 4) unit quaternions
     clip_info: np.ndarray | None = None  # (nd, 3, 3)
     clip_delta: float = 0.0
 
 
 class _Problem:
     def __init__(self, model: _Model, views: _Views, obs: _Obs, params: ConstrainedParams,
-                 scale: float):
+                 scale: float, loss_px: np.ndarray | None = None):
         self.model, self.views, self.obs, self.params, self.scale = model, views, obs, params, scale
+        # robust scale: params.loss_px, or one per keyframe (K, 1, 1)
+        self.loss_px = params.loss_px if loss_px is None else loss_px
         S = np.zeros((len(model.slot_point), model.pm.n_points))
         S[np.arange(len(model.slot_point)), model.slot_point] = 1.0
         self.scatter = S  # observation slot -> point
@@ -470,7 +487,7 @@ class _Problem:
         e = u[:, :, slot] - self.obs.px
         seen = self.obs.seen & front[:, :, slot]
         e2 = np.where(seen, np.einsum("kvoa,kvoa->kvo", e, e), 0.0)
-        rho, w = _robust(e2, self.params.loss, self.params.loss_px)
+        rho, w = _robust(e2, self.params.loss, self.loss_px)
         if self.obs.conf is not None:  # detections count by their confidence
             rho, w = rho * self.obs.conf, w * self.obs.conf
         w = np.where(seen, w, 0.0)
@@ -491,10 +508,12 @@ class _Problem:
                       np.eye(3))
         cost = np.zeros(K)
         out: dict[str, np.ndarray] = {"Wp": Wp}
+        q = Rotation.from_matrix(st.Q[:, model.dof].reshape(-1, 3, 3)).as_quat() \
+            .reshape(K, len(model.dof), 4)
         if prior.times is not None and K >= 3 and prior.s_rot is not None \
                 and prior.s_root is not None:
             a = time_fractions(prior.times)
-            r = rotation_residuals(st.Q[:, model.dof], prior.times)  # (K-2, nd, 3) local
+            r = rotation_residuals(q, prior.times)  # (K-2, nd, 3) local
             s2 = prior.s_rot[:, None] ** 2
             rho, w = _robust(s2 * np.einsum("kni,kni->kn", r, r), "huber", prior.delta)
             rr = second_difference(st.root, a)
@@ -504,7 +523,7 @@ class _Problem:
             out.update(acc_a=a, acc_w=w * s2, acc_r=r, acc_root_w=rw * prior.s_root ** 2,
                        acc_root_r=rr)
         if prior.clip_info is not None and prior.clip_mean is not None:
-            cv = local_offsets(st.Q[:, model.dof], prior.clip_mean)  # parent frame
+            cv = local_offsets(q, prior.clip_mean)  # parent frame
             c2 = np.einsum("kni,nij,knj->kn", cv, prior.clip_info, cv)
             crho, cw = _robust(c2, "huber", prior.clip_delta)
             cost = cost + crho.sum(axis=1)
@@ -642,8 +661,11 @@ class _Problem:
             better = tev["cost"] <= ev["cost"] * (1 + 1e-12) + 1e-18
             # accept per keyframe; a rejected keyframe retries with more damping
             st.take(better, trial)
-            ev = {name: np.where(better.reshape((-1,) + (1,) * (arr.ndim - 1)), arr, ev[name])
-                  for name, arr in tev.items()}
+            # with priors some terms are not per key (the acceleration's centre keys):
+            # evaluate the mix afresh (block-Jacobi steps, neighbours as they are)
+            ev = self.evaluate(st, prior) if prior is not None else \
+                {name: np.where(better.reshape((-1,) + (1,) * (arr.ndim - 1)), arr, ev[name])
+                 for name, arr in tev.items()}
             lam = np.where(better, np.maximum(lam / 3, 1e-7), lam * 10)
         return st
 
@@ -758,13 +780,18 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
     prob = _Problem(model, views, obs, params, fig_scale)
     start = prob.evaluate(_State(Q0, root0))
     st = prob.solve(st, params.iterations)
+    full = prob  # every endpoint, the user's loss: what the residual report measures
+    rejected = np.zeros(len(keys), np.int64)
+    if params.outlier_sigmas > 0 and params.loss != "l2" and params.iterations > 0:
+        prob, st, rejected = _reject_outliers(prob, st, params)
+    moved = None
     moved = None
     if params.temporal > 0 and len(keys) >= 3:
         times = np.array([k.frame for k in keys], float)
         before = prob.evaluate(st)["P"]
         # the pull is worth as much as the traces are noisy (a MAP prior weighs by σ²):
         # clean traces are left alone, `temporal` is the weight at 3 px
-        noise = _noise_px(prob.evaluate(st), 3 + len(model.col_joint))
+        noise = _robust_noise_px(prob.evaluate(st), 3 + len(model.col_joint))
         strength = params.temporal * min(noise / REFERENCE_NOISE_PX, 3.0) \
             * _px_per_m(views, st.root)
         clip = None
@@ -778,15 +805,42 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
                        else None, JOINT_PRIOR_SIGMAS * noise)
         st = prob.solve_clip(st, params.temporal_iterations, prior)
         moved = movement(before, prob.evaluate(st)["P"]) * 1000.0 / fig_scale
-    end = prob.evaluate(st)
+    end, inl = full.evaluate(st), prob.evaluate(st)
     quats = Rotation.from_matrix(st.Q.reshape(-1, 3, 3)).as_quat().reshape(quats0.shape)
     quats = _keep_sign(quats, quats0)
     out = [Pose(skeleton, p.frame, st.root[k].copy(), quats[k], dict(p.provenance))
            for k, p in enumerate(poses0)]
     unknowns = 3 + len(model.col_joint)
     return ConstrainedResult(out, _rms(start), _rms(end), _link_rms(end, len(model.pm.links)),
-                             float(scale), moved, _noise_px(end, unknowns),
-                             _noise_per_key(end, unknowns))
+                             float(scale), moved, _noise_px(inl, unknowns),
+                             _noise_per_key(inl, unknowns), rejected)
+
+
+def _reject_outliers(prob: _Problem, st: _State, params: ConstrainedParams
+                     ) -> tuple[_Problem, _State, np.ndarray]:
+    """From the robust fit, a redescending loss (Geman-McClure) at `outlier_sigmas` times
+    the residuals' robust noise finds the fit that outlying endpoints (a detector's
+    10-30 px misses, a left/right swap in one view) no longer pull; endpoints still
+    further off than OUTLIER_REJECT_SIGMAS σ there are dropped, and the rest is fitted
+    again with the user's loss. Returns the problem without them, the state and how
+    many endpoint observations each keyframe lost."""
+    model = prob.model
+    # each keyframe's own noise, so a keyframe's result does not depend on which others
+    # are solved with it
+    sig = np.nan_to_num(_robust_noise_per_key(prob.evaluate(st), 3 + len(model.col_joint)))
+    scale = np.maximum(params.outlier_sigmas * sig, OUTLIER_FLOOR_PX)[:, None, None]
+    gm = _Problem(model, prob.views, prob.obs, replace(params, loss="gm"), prob.scale, scale)
+    st = gm.solve(st, OUTLIER_ITERATIONS)
+    ev = gm.evaluate(st)
+    cut = np.maximum(OUTLIER_REJECT_SIGMAS * sig, OUTLIER_FLOOR_PX)[:, None, None]
+    far = ev["seen"] & (ev["e2"] > cut ** 2)
+    kept = _Problem(model, prob.views, replace(prob.obs, seen=prob.obs.seen & ~far), params,
+                    prob.scale)
+    if params.temporal <= 0:  # every keyframe alike (the temporal stage refits anyway)
+        st = kept.solve(st, OUTLIER_ITERATIONS)
+    return kept, st, far.sum(axis=(1, 2))
+
+
 
 
 def _fit_covariance(prob: _Problem, st: _State) -> tuple[np.ndarray, np.ndarray]:
@@ -842,6 +896,29 @@ def _ortho_root_start(rig: CameraRig, obs: _Obs, model: _Model, Q: np.ndarray,
     new = root.copy()
     new[ok] -= np.linalg.solve(M[ok], b[ok][..., None])[..., 0]
     return new
+
+
+def _robust_noise_per_key(ev: dict[str, np.ndarray], unknowns: int) -> np.ndarray:
+    """(K,) tracing noise per pixel coordinate from each keyframe's median residual
+    length (a 2D Gaussian's is 1.1774 σ), corrected for the unknowns the fit absorbed,
+    so a few outliers do not inflate it; NaN where too few coordinates."""
+    seen = ev["seen"]
+    K = seen.shape[0]
+    coords = 2 * seen.sum(axis=(1, 2))
+    ok = coords > unknowns
+    out = np.full(K, np.nan)
+    if ok.any():
+        s = np.sqrt(np.where(seen, ev["e2"], np.nan)[ok].reshape(int(ok.sum()), -1))
+        med = np.nanmedian(s, axis=1) / np.sqrt(2 * np.log(2))
+        out[ok] = med * np.sqrt(coords[ok] / (coords[ok] - unknowns))
+    return out
+
+
+def _robust_noise_px(ev: dict[str, np.ndarray], unknowns: int) -> float:
+    """The median of `_robust_noise_per_key` (0 when no keyframe has enough)."""
+    per = _robust_noise_per_key(ev, unknowns)
+    per = per[np.isfinite(per)]
+    return float(np.median(per)) if per.size else 0.0
 
 
 def _noise_px(ev: dict[str, np.ndarray], unknowns: int) -> float:

@@ -215,6 +215,10 @@ CONSTRAINED_SOLVE = NodeType(
                   f"{TEMPORAL_WINDOW} keyframes each side"),
         Param("temporal_px", "float", 2.0, min=0.1, max=100.0,
               doc="robust scale of the pull: bigger accelerations count linearly, px"),
+        Param("outlier_sigmas", "float", 6.0, min=0.0, max=100.0,
+              doc="after the robust fit, refit with a redescending loss at this many times "
+                  "the residuals' noise: outlying endpoints (a detector's misses and "
+                  "left/right swaps) stop pulling the figure (0 = off)"),
         Param("joint_prior", "float", 1.0, min=0.0, max=10.0,
               doc="with the temporal pull: weight of the prior on each joint's rotation "
                   "relative to its parent, learned from the keyframes solved together "

@@ -25,6 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from .temporal import quat_conj, quat_log, quat_mul
+
 MIN_KEYS = 8  # fewer keyframes cannot tell motion spread from noise
 FLOOR_DEG = 2.0  # smallest motion spread per axis believed: keeps the prior finite and modest
 MAX_MEAS_DEG = 30.0  # a fit this uncertain (an untraced link) says nothing about spread
@@ -32,17 +34,16 @@ MAX_MEAS_DEG = 30.0  # a fit this uncertain (an untraced link) says nothing abou
 
 @dataclass(frozen=True, eq=False)
 class JointPrior:
-    mean: np.ndarray  # (N, 3, 3) clip-mean local rotation of each joint
+    mean: np.ndarray  # (N, 4) clip-mean local rotation of each joint (unit quaternion)
     cov: np.ndarray  # (N, 3, 3) motion covariance of the parent-frame rotation vector, rad²
     used: np.ndarray  # (N,) keyframes that informed each joint
 
 
-def local_offsets(R: np.ndarray, mean: np.ndarray) -> np.ndarray:
-    """(K, N, 3, 3) rotations, (N, 3, 3) means -> (K, N, 3) rotation vectors of R·meanᵀ
-    (the offset from the mean in the parent's frame, the fit's left perturbation)."""
-    K, N = R.shape[:2]
-    rel = R @ mean.transpose(0, 2, 1)[None]
-    return Rotation.from_matrix(rel.reshape(-1, 3, 3)).as_rotvec().reshape(K, N, 3)
+def local_offsets(q: np.ndarray, mean: np.ndarray) -> np.ndarray:
+    """(K, N, 4) rotations, (N, 4) means (unit quaternions) -> (K, N, 3) rotation vectors
+    of q·mean⁻¹ (the offset from the mean in the parent's frame, the fit's left
+    perturbation)."""
+    return quat_log(quat_mul(q, quat_conj(mean)[None]))
 
 
 def estimate(R: np.ndarray, meas_cov: np.ndarray, usable: np.ndarray,
@@ -55,11 +56,12 @@ def estimate(R: np.ndarray, meas_cov: np.ndarray, usable: np.ndarray,
         return None
     meas_tr = np.einsum("knii->kn", meas_cov)
     use = usable & np.isfinite(meas_tr) & (meas_tr < 3 * np.deg2rad(MAX_MEAS_DEG) ** 2)
-    mean = np.tile(np.eye(3), (N, 1, 1))
+    mean = np.tile([0.0, 0.0, 0.0, 1.0], (N, 1))
     for n in range(N):  # one scipy mean per joint: N is a few dozen
         if use[:, n].sum() >= MIN_KEYS:
-            mean[n] = Rotation.from_matrix(R[use[:, n], n]).mean().as_matrix()
-    rv = local_offsets(R, mean)
+            mean[n] = Rotation.from_matrix(R[use[:, n], n]).mean().as_quat()
+    rv = local_offsets(Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat().reshape(K, N, 4),
+                       mean)
     w = use.astype(float)
     cnt = np.maximum(w.sum(axis=0), 1.0)
     spread = np.einsum("kn,kni,knj->nij", w, rv, rv) / cnt[:, None, None]

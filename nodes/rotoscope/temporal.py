@@ -106,12 +106,50 @@ def second_difference_diag(w: np.ndarray, a: np.ndarray) -> np.ndarray:
     return out
 
 
-def rotation_residuals(R: np.ndarray, times: np.ndarray) -> np.ndarray:
-    """(K, N, 3, 3) rotations at sorted times -> (K - 2, N, 3) rotation vectors of each
-    interior key's rotation relative to its neighbours' slerp (left, parent frame): the
-    rotational counterpart of `second_difference`."""
-    from scipy.spatial.transform import Rotation
+def rotation_residuals(q: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """(K, N, 4) unit quaternions (scipy's x, y, z, w) at sorted times -> (K - 2, N, 3)
+    rotation vectors of each interior key's rotation relative to its neighbours' slerp
+    at its time (left, parent frame): the rotational counterpart of `second_difference`,
+    as `interior_rotation_targets` predicts."""
+    a = time_fractions(times)[:, None, None]
+    q0, q1, q2 = q[:-2], q[1:-1], q[2:]
+    target = quat_mul(q0, quat_exp(a * quat_log(quat_mul(quat_conj(q0), q2))))
+    return quat_log(quat_mul(q1, quat_conj(target)))
 
-    T = interior_rotation_targets(R, times)[1:-1]
-    rel = R[1:-1] @ T.transpose(0, 1, 3, 2)
-    return Rotation.from_matrix(rel.reshape(-1, 3, 3)).as_rotvec().reshape(rel.shape[:2] + (3,))
+
+# Quaternion arithmetic by hand, batched over any leading shape: the solve evaluates these
+# on every joint of every keyframe at every trial step, where building scipy Rotation
+# objects (validity checks, copies) costs several times the arithmetic itself.
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of (..., 4) scalar-last quaternions: the rotation a·b."""
+    ax, ay, az, aw = np.moveaxis(a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw,
+                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)
+
+
+def quat_conj(q: np.ndarray) -> np.ndarray:
+    """The inverse rotation of a unit quaternion."""
+    return q * np.array([-1.0, -1.0, -1.0, 1.0])
+
+
+def quat_log(q: np.ndarray) -> np.ndarray:
+    """(..., 4) unit quaternions -> (..., 3) rotation vectors, angle in [0, π]."""
+    q = np.where(q[..., 3:] < 0, -q, q)  # the shorter way round
+    v, w = q[..., :3], q[..., 3]
+    n = np.linalg.norm(v, axis=-1)
+    small = n < 1e-9
+    scale = np.where(small, 2.0 / np.maximum(w, 1e-300), 2.0 * np.arctan2(n, w)
+                     / np.where(small, 1.0, n))
+    return v * scale[..., None]
+
+
+def quat_exp(r: np.ndarray) -> np.ndarray:
+    """(..., 3) rotation vectors -> (..., 4) unit quaternions."""
+    th = np.linalg.norm(r, axis=-1)
+    small = th < 1e-9
+    s = np.where(small, 0.5 - th ** 2 / 48, np.sin(th / 2) / np.where(small, 1.0, th))
+    return np.concatenate([r * s[..., None], np.cos(th / 2)[..., None]], axis=-1)
