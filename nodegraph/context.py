@@ -57,9 +57,10 @@ class Context:
         # per-key report parts kept in `memo` need re-making only there (`KeyParts`).
         # None: anything may have changed (a first run, a param, keys added or removed).
         self.changed: list[int] | None = None
-        # Keyed nodes: a dict the engine keeps for this node between evaluations, for
-        # reusing per-key parts of `finish` reports. Entries must be checked against the
-        # per-key hashes they were made from: the memo must never change a result.
+        # A dict the engine keeps for this node between evaluations, for reusing parts
+        # of the work (per-key parts of `finish` reports, a document's parsed keys).
+        # Entries must be checked against what they were made from (per-key hashes, the
+        # same source text): the memo must never change a result.
         self.memo: dict[str, object] = {}
 
     def window(self, key: int) -> list[int]:

@@ -303,6 +303,7 @@ class Evaluator:
                 return
         ctx = Context(nid, self.g.base_dir, self.g.out_dir, progress, cancel,
                       self.g.allow_outside)
+        ctx.memo = st.memo  # every node's own scratch between evaluations
         t0, c0 = time.perf_counter(), time.process_time()
         try:
             if node.mute:

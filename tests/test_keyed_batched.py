@@ -397,3 +397,24 @@ def test_full_evaluation_calls_each_batched_node_once_per_dirty_batch():
     assert sizes["merge"] == sizes["tri"] == sizes["fs"] == sizes["sv"] == [1]
     assert sizes["solve"] == [4] and len(sizes["fit"]) == len(sizes["interp"]) == 1
     assert sizes["fit"][0] <= 8 and sizes["interp"][0] <= 14
+
+
+def test_stick_trace_edit_parses_only_the_edited_key():
+    """The trace node keeps last time's parsed keys (by a digest of each keyframe object):
+    an edit hands on the same key objects for the untouched keyframes, so they hash as
+    before for free; an edit made in place in the caller's dict is seen."""
+    trace = cmu_trace(False)
+    g = Graph(default_registry(), base_dir=DATA)
+    g.add_node("rotoscope.stick_trace", "trace", {"trace": trace})
+    first = g.evaluate("trace.trace")
+    trace["keyframes"][10]["segments"]["front"]["LeftForeArm"][1][0] += 7.0  # in place
+    g.set_param("trace", "trace", trace)
+    second = g.evaluate("trace.trace")
+    edited = trace["keyframes"][10]["frame"]
+    assert [k for k in first if first[k] is not second[k]] == [edited]
+    assert second[edited].segments["front"]["LeftForeArm"][1][0] == \
+        first[edited].segments["front"]["LeftForeArm"][1][0] + 7.0
+    fresh = Graph(default_registry(), base_dir=DATA)
+    fresh.add_node("rotoscope.stick_trace", "trace", {"trace": trace})
+    assert value_hash(fresh.evaluate("trace.trace")) == value_hash(second)
+    assert fresh.evaluate("trace.report") == g.evaluate("trace.report")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import marshal
 import math
 import os
 from collections.abc import Mapping
@@ -340,7 +341,12 @@ def _migrate(d: Mapping[str, Any]) -> Mapping[str, Any]:
     return d
 
 
-def trace_from_dict(d: Mapping[str, Any]) -> Trace:
+def trace_from_dict(d: Mapping[str, Any], kept: Mapping[bytes, TraceKey] | None = None,
+                    made: dict[bytes, TraceKey] | None = None) -> Trace:
+    """The trace of a document. With `made`, each keyframe's parsed key is recorded under
+    a digest of its object as given; with `kept` (last time's `made`), a keyframe whose
+    digest is there is that key again (the same object, its hash already known), not parsed anew:
+    a one-key edit of a long trace then parses one key."""
     d = _migrate(d)
     views = {}
     if not isinstance(d.get("views", {}), Mapping):
@@ -360,12 +366,29 @@ def trace_from_dict(d: Mapping[str, Any]) -> Trace:
     for i, kd in enumerate(d.get("keyframes", [])):
         if not isinstance(kd, Mapping):
             raise TraceFormatError(f"keyframes[{i}]: expected an object, got {type(kd).__name__}")
-        key = TraceKey.from_dict(kd)
+        text = _key_text(kd) if made is not None else None
+        key = kept.get(text) if kept is not None and text is not None else None
+        if key is None:
+            key = TraceKey.from_dict(kd)
+            _check_not_degenerate(key)
         if key.frame in keys:
             raise TraceFormatError(f"keyframe {key.frame} appears twice")
-        _check_not_degenerate(key)
+        if made is not None and text is not None:
+            made[text] = key
         keys[key.frame] = key
     return Trace(skeleton=str(d.get("skeleton", "")), views=views, keyframes=keys)
+
+
+def _key_text(kd: Mapping[str, Any]) -> bytes | None:
+    """A digest of a keyframe object exactly as given (types, order and float bits: the
+    C `marshal` encoder, ~50x cheaper than JSON text; only ever written, never read
+    back), or None when it holds something else than plain data."""
+    try:
+        # version 2: binary floats and no back-references, so equal objects give equal
+        # bytes whatever objects they share (version 3+ encodes shared objects as refs)
+        return hashlib.blake2b(marshal.dumps(kd, 2), digest_size=16).digest()
+    except (TypeError, ValueError):
+        return None
 
 
 def _check_not_degenerate(key: TraceKey) -> None:
@@ -378,7 +401,8 @@ def _check_not_degenerate(key: TraceKey) -> None:
                                "delete the keyframe")
 
 
-def read_trace(path: str | os.PathLike) -> Trace:
+def read_trace(path: str | os.PathLike, kept: Mapping[bytes, TraceKey] | None = None,
+               made: dict[bytes, TraceKey] | None = None) -> Trace:
     try:
         d = json.loads(read_bounded_text(path, MAX_TRACE_BYTES, "stick trace"))
     except UnreadableFile as e:
@@ -388,7 +412,7 @@ def read_trace(path: str | os.PathLike) -> Trace:
     except RecursionError:
         raise TraceFormatError(f"{path}: nested too deeply") from None
     try:
-        return trace_from_dict(d)
+        return trace_from_dict(d, kept, made)
     except TraceFormatError as e:
         raise TraceFormatError(f"{path}: {e}") from None
 
@@ -460,14 +484,28 @@ def validate_key(key: TraceKey, views: Mapping[str, ViewInfo], skeleton: Skeleto
     return problems
 
 
-def validate_trace(trace: Trace, skeleton: Skeleton) -> dict[int, list[str]]:
-    """Problems per keyframe (only keyframes that have any); never raises on bad content."""
+def validate_trace(trace: Trace, skeleton: Skeleton, memo: dict | None = None
+                   ) -> dict[int, list[str]]:
+    """Problems per keyframe (only keyframes that have any); never raises on bad content.
+
+    memo: kept between calls (a node's ctx.memo part): a key object checked last time
+    against the same views and skeleton is not checked again."""
     out = {}
+    header = (skeleton.name, tuple(skeleton.links),
+              tuple((v.name, tuple(v.size)) for v in trace.views.values()))
+    old = memo.get("keys", {}) if memo is not None and memo.get("header") == header else {}
+    checked: dict[int, tuple[TraceKey, list[str]]] = {}
     for frame, key in trace.keyframes.items():
-        problems = validate_key(key, trace.views, skeleton)
+        e = old.get(frame)
+        if e is None or e[0] is not key:
+            e = (key, validate_key(key, trace.views, skeleton))
+        checked[frame] = e
+        problems = list(e[1])
         if trace.skeleton and trace.skeleton != skeleton.name:
             problems.insert(0, f"trace is for skeleton {trace.skeleton!r}, "
                                f"checked against {skeleton.name!r}")
         if problems:
             out[frame] = problems
+    if memo is not None:
+        memo["header"], memo["keys"] = header, checked
     return out

@@ -228,14 +228,16 @@ def keyed_to_trace(keyed: Mapping[int, TraceKey], meta: dict) -> Trace:
 
 # --- node ---------------------------------------------------------------------
 
-def load_trace(params: dict) -> Trace:
+def load_trace(params: dict, kept: Mapping[bytes, TraceKey] | None = None,
+               made: dict[bytes, TraceKey] | None = None) -> Trace:
+    """The node's trace (file or inline); `kept` / `made`: see `trace_from_dict`."""
     try:
         if params["file"]:
-            return read_trace(params["file"])
+            return read_trace(params["file"], kept, made)
         if params["trace"] in (None, "", {}):
             raise NodeError("no trace: give a sidecar .trace.json `file` or an inline `trace`")
         data = params["trace"]
-        return trace_from_dict(json.loads(data) if isinstance(data, str) else data)
+        return trace_from_dict(json.loads(data) if isinstance(data, str) else data, kept, made)
     except FileNotFoundError:
         raise NodeError(f"trace file not found: {params['file']}") from None
     except (TraceFormatError, json.JSONDecodeError) as e:
@@ -243,11 +245,17 @@ def load_trace(params: dict) -> Trace:
 
 
 def _compute(ctx, inputs: dict, params: dict) -> dict:
-    trace = load_trace(params)
+    # keys parsed and checked last time are reused when their object is the same (ctx.memo
+    # holds only the current document's keys): an edit parses and checks its keys only
+    memo = getattr(ctx, "memo", None)
+    memo = memo if isinstance(memo, dict) else {}
+    made: dict[bytes, TraceKey] = {}
+    trace = load_trace(params, memo.get("keys"), made)
+    memo["keys"] = made
     problems = {}
     make = SKELETONS.get(trace.skeleton)
     if make is not None:
-        problems = validate_trace(trace, make())
+        problems = validate_trace(trace, make(), memo.setdefault("checked", {}))
         for frame, msgs in problems.items():
             ctx.warn(f"keyframe {frame}: {'; '.join(msgs[:3])}"
                      + (f" (+{len(msgs) - 3} more)" if len(msgs) > 3 else ""))
