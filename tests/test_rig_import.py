@@ -374,3 +374,84 @@ def test_bad_vicon_files_say_what_and_where(tmp_path, body: str, match: str) -> 
     with pytest.raises(RigImportError, match=match) as err:
         read_rig(p)
     assert "bad.xcp" in str(err.value)
+
+
+# --- OptiTrack Motive .mcal ------------------------------------------------------------
+
+def _mcal_camera(serial: str, M: np.ndarray, centre: np.ndarray, size=(1920, 1080),
+                 k=(0.1, -0.12, 0.0003, 0.0002, 0.001)) -> str:
+    om = " ".join(f'OrientMatrix{i}="{float(v)}"' for i, v in enumerate(M.ravel()))
+    return (f'<Camera Serial="{serial}"><Properties CameraID="1"/>'
+            f'<Attributes ImagerPixelWidth="{size[0]}" ImagerPixelHeight="{size[1]}"/>'
+            '<Intrinsic LensCenterX="1" LensCenterY="1" HorizontalFocalLength="1" '
+            'VerticalFocalLength="1"/>'
+            f'<IntrinsicStandardCameraModel LensCenterX="961.5" LensCenterY="538.5" '
+            f'HorizontalFocalLength="1250.0" VerticalFocalLength="1249.0" k1="{k[0]}" '
+            f'k2="{k[1]}" k3="{k[4]}" TangentialX="{k[2]}" TangentialY="{k[3]}"/>'
+            f'<Extrinsic X="{centre[0]}" Y="{centre[1]}" Z="{centre[2]}" {om}/></Camera>')
+
+
+def _write_mcal(path: Path, cams: list[str]) -> Path:
+    text = ('<?xml version="1.0" encoding="UTF-16"?>\n<calibrationProfile><Calibration>'
+            f'<Cameras Count="{len(cams)}">' + "".join(cams) +
+            "</Cameras></Calibration></calibrationProfile>")
+    path.write_bytes(text.encode("utf-16"))  # Motive's encoding, with a byte-order mark
+    return path
+
+
+def test_optitrack_mcal_by_hand_geometry(tmp_path) -> None:
+    # camera 1 at (0, 2, -4) m in Motive's Y-up world looking along +Z, image up = +Y;
+    # OrientMatrix is camera -> world for axes x right, y up, z back: its columns are the
+    # camera's right (-X here), up (+Y) and back (-Z) directions in the world
+    M1 = np.array([[-1.0, 0, 0], [0, 1, 0], [0, 0, -1]])
+    # camera 2 at (4, 2, 0) looking along -X: right = -Z, back = +X
+    M2 = np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])
+    p = _write_mcal(tmp_path / "cal.mcal", [
+        _mcal_camera("C1", M1, np.array([0.0, 2.0, -4.0])),
+        _mcal_camera("C2", M2, np.array([4.0, 2.0, 0.0])),
+        '<Camera Serial="M9"><Properties CameraID="9"/></Camera>'])
+    rig = read_rig(p)
+    assert rig.names == ["C1", "C2"] and rig.imported["format"] == "optitrack-mcal"
+    assert rig.imported["skipped_cameras"] == ["M9"]
+    assert rig.imported["world"] == "as in file"  # Motive's world is already Y-up
+    c1, c2 = rig.cameras
+    assert c1.size == (1920, 1080) and np.allclose(c1.K[:2, :], [[1250, 0, 961.5],
+                                                                 [0, 1249, 538.5]])
+    assert np.allclose(c1.dist, [0.1, -0.12, 0.0003, 0.0002, 0.001])  # k1 k2 p1 p2 k3
+    assert np.allclose(c1.center, [0, 2, -4]) and np.allclose(c2.center, [4, 2, 0])
+    ahead = np.array([0.0, 2.0, 0.0])  # in front of both, at their height
+    assert np.allclose(c1.project(ahead), [961.5, 538.5])
+    assert np.allclose(c2.project(ahead), [961.5, 538.5])
+    assert c1.project(ahead + [0, 0.5, 0])[1] < 538.5  # higher in the world: up the image
+    assert c1.project(ahead + [-0.5, 0, 0])[0] > 961.5  # camera 1's right is world -X
+    assert c2.project(ahead + [0, 0, -0.5])[0] > 961.5  # camera 2's right is world -Z
+
+
+def test_optitrack_reading_puts_a_real_camera_facing_the_volume(tmp_path) -> None:
+    # a PrimeColor camera's Extrinsic as quoted in public notes on projecting Motive
+    # markers into its video ("OptiTrack Marker 3D-to-2D Projection Guide"): mounted 2.7 m
+    # up at the edge of the volume. Read our way, it looks at the volume's middle and sees
+    # the world upright; the notes found this reading (their "negative fx" method, the same
+    # maths) the only one that lined the markers up with the footage
+    M = np.array([[-0.995356, -0.046982, 0.084021], [0.000355, 0.871016, 0.491255],
+                  [-0.096264, 0.489003, -0.866954]])
+    centre = np.array([-0.268640, 2.655145, -3.509723])
+    other = _mcal_camera("C2", np.eye(3), np.ones(3))  # a rig has two cameras at least
+    p = _write_mcal(tmp_path / "c.mcal", [_mcal_camera("C11764", M, centre), other])
+    cam = read_rig(p).camera("C11764")
+    forward = cam.R[2]  # OpenCV's optical axis in the world
+    to_middle = np.array([0.0, 1.0, 0.0]) - centre
+    angle = np.degrees(np.arccos(forward @ to_middle / np.linalg.norm(to_middle)))
+    assert angle < 15.0
+    assert cam.R[1] @ [0, 1, 0] < -0.8  # image down is world down: upright
+    assert np.linalg.det(cam.R) == pytest.approx(1.0)
+
+
+def test_bad_optitrack_file_names_the_camera(tmp_path) -> None:
+    bad = _mcal_camera("C1", np.eye(3), np.zeros(3)).replace('VerticalFocalLength="1249.0" ',
+                                                             "")
+    with pytest.raises(RigImportError, match="C1.*VerticalFocalLength"):
+        read_rig(_write_mcal(tmp_path / "b.mcal", [bad, bad.replace("C1", "C2")]))
+    skew = _mcal_camera("C1", np.diag([1.0, 1.0, 2.0]), np.zeros(3))
+    with pytest.raises(RigImportError, match="not a rotation"):
+        read_rig(_write_mcal(tmp_path / "c.mcal", [skew, skew.replace("C1", "C2")]))

@@ -8,7 +8,8 @@ A rig names the triangulation method and holds one `Camera` per view:
 - `calibrated`: any number of cameras (intrinsics, lens distortion + pose), e.g. from a
   ChArUco or chessboard calibration, read from a rig file
   `{"format": "rotograph.rig", "version": 1, "cameras": [Camera.to_dict()]}` or from another
-  system's calibration (`rig_import.read_rig`: Pose2Sim/OpenCV TOML, Qualisys, EasyMocap, Vicon).
+  system's calibration (`rig_import.read_rig`: Pose2Sim/OpenCV TOML, Qualisys, EasyMocap,
+  Vicon, OptiTrack).
   `image_fit` says how a camera calibrated at one image size is used on footage of another
   (`camera.SIZE_FITS`); `imported` records where an imported rig came from and the
   world rotation applied to it.

@@ -19,7 +19,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         if not params["file"]:
             raise NodeError("a calibrated rig needs a rig file or calibration (rotograph.rig "
                             "JSON, Pose2Sim/OpenCV TOML, Qualisys .qca.txt, EasyMocap "
-                            "intri.yml or Vicon .xcp)")
+                            "intri.yml, Vicon .xcp or OptiTrack .mcal)")
         try:
             rig = read_rig(params["file"], params.get("up", "auto"))
             check_rig(rig)
@@ -72,7 +72,7 @@ CAMERA_RIG = NodeType(
     doc="Cameras for triangulation: orthogonal or perspective front/side pair from "
         "distance and field of view, or any number of calibrated cameras from a rig "
         "file or another system's calibration (Pose2Sim/OpenCV TOML, Qualisys, "
-        "EasyMocap, Vicon), turned into rotograph's Y-up world.",
+        "EasyMocap, Vicon, OptiTrack), turned into rotograph's Y-up world.",
     inputs=(),
     outputs=(Output("rig", "camera_rig"),
              Output("report", "report", doc="per camera: K, distortion, centre; import")),
@@ -88,7 +88,8 @@ CAMERA_RIG = NodeType(
               doc="the point both cameras aim at (the taped cross), world metres"),
         Param("file", "path", "", widget="file",
               doc="calibrated: rotograph.rig JSON, Pose2Sim/Sports2D/Anipose TOML, "
-                  "Qualisys .qca.txt, EasyMocap intri.yml or Vicon .xcp (read by content)"),
+                  "Qualisys .qca.txt, EasyMocap intri.yml, Vicon .xcp or OptiTrack .mcal "
+                  "(read by content)"),
         Param("up", "choice", "auto", choices=UPS,
               doc="calibrated: the file's up axis; auto: Z for TOML/EasyMocap/Qualisys/Vicon "
                   "(turned to rotograph's +Y by (x, y, z) -> (x, z, -y)), Y for rig JSON"),

@@ -12,6 +12,9 @@
 - EasyMocap `intri.yml` / `extri.yml` (OpenCV FileStorage YAML; either file, the other
   one beside it): `names`, `K_<cam>`, `dist_<cam>`, `R_<cam>` (Rodrigues) or
   `Rot_<cam>`, `T_<cam>` (metres), world -> camera;
+- OptiTrack Motive `.mcal` (UTF-16 XML, below): per `<Camera>` the
+  `IntrinsicStandardCameraModel` (OpenCV's model) and `Extrinsic` (centre in metres,
+  `OrientMatrix0..8`);
 - Vicon `.xcp` (XML, below): per `<Camera>` its first `<KeyFrame>`: `POSITION`
   (camera centre, mm), `ORIENTATION` (quaternion x y z w), `FOCAL_LENGTH`,
   `PRINCIPAL_POINT` (sensor pixels), `VICON_RADIAL2` (Vicon's own radial model, turned
@@ -35,6 +38,7 @@ docs/calibration.md.)
 from __future__ import annotations
 
 import json
+import re
 import tomllib
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -43,7 +47,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from nodegraph.fileio import UnreadableFile, read_bounded_text
+from nodegraph.fileio import UnreadableFile, read_bounded
 from nodes.anim.camera import (
     SIZE_FITS,  # noqa: F401 (re-exported: the node's choices)
     Camera,
@@ -68,12 +72,17 @@ def read_rig(path: str | Path, up: str = "auto") -> CameraRig:
         raise RigImportError(f"up must be one of {UPS}, got {up!r}")
     p = Path(path)
     try:
-        text = read_bounded_text(p, MAX_CALIBRATION_BYTES, "calibration", errors="replace")
+        raw = read_bounded(p, MAX_CALIBRATION_BYTES, "calibration")
     except UnreadableFile as exc:
         raise RigImportError(str(exc)) from None
     except OSError as exc:
         raise RigImportError(f"cannot read calibration {p}: {exc.strerror or exc}") from None
+    # Motive writes its .mcal XML as UTF-16 (with a byte-order mark)
+    utf16 = raw[:2] in (b"\xff\xfe", b"\xfe\xff")
+    text = raw.decode("utf-16" if utf16 else "utf-8", errors="replace").lstrip("\ufeff")
     head = text.lstrip()[:4096]
+    if head.startswith("<") and ("<calibrationProfile" in head or "OrientMatrix0" in text):
+        return _optitrack_mcal(p, text)
     if head.startswith("{"):
         return _rotograph_json(p, text)
     if head.startswith("<") and "<calibration" in head:
@@ -86,7 +95,7 @@ def read_rig(path: str | Path, up: str = "auto") -> CameraRig:
         return _opencv_toml(p, text, up)
     raise RigImportError(f"{p}: not a calibration rotograph reads (rotograph.rig JSON, "
                          "OpenCV/Pose2Sim TOML, Qualisys .qca.txt, EasyMocap intri/extri.yml, "
-                         "Vicon .xcp)")
+                         "Vicon .xcp, OptiTrack .mcal)")
 
 
 def _world(R: np.ndarray, t: np.ndarray, z_up: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -465,3 +474,62 @@ def read_xcp(p: Path, text: str) -> CameraRig:
     if skipped:
         extra["skipped_marker_cameras"] = skipped
     return _rig(cams, p, _meta(p, "vicon-xcp", True, **extra))
+
+
+# --- OptiTrack Motive .mcal ---------------------------------------------------------
+# The layout (public readers of Motive 3 files; no OptiTrack document could be read):
+# `<Camera Serial=...>` holding `<Attributes ImagerPixelWidth ImagerPixelHeight>`,
+# `<IntrinsicStandardCameraModel HorizontalFocalLength VerticalFocalLength LensCenterX
+# LensCenterY k1 k2 k3 TangentialX TangentialY>` (OpenCV's pinhole + radial/tangential
+# model; the plain `<Intrinsic>` is Motive's own model and is not used) and `<Extrinsic X Y
+# Z OrientMatrix0..8>`. Convention: X Y Z = the camera centre in metres; OrientMatrix (row
+# major) = the camera -> world rotation of a camera whose axes are x right, y up, z back
+# (OpenGL's), so OpenCV's world -> camera is diag(1, -1, -1) M^T. What that rests on is in
+# docs/calibration.md. The world is Motive's default, Y-up, and kept.
+
+GL_TO_CV = np.diag([1.0, -1.0, -1.0])
+
+
+def _attr_floats(el: ET.Element, keys: tuple[str, ...], where: str) -> np.ndarray:
+    try:
+        vals = np.array([float(el.get(k, "nan")) for k in keys])
+    except ValueError:
+        raise RigImportError(f"{where}: {el.tag} has a value that is not a number") from None
+    missing = [k for k, v in zip(keys, vals, strict=True) if not np.isfinite(v)]
+    if missing:
+        raise RigImportError(f"{where}: {el.tag} lacks {', '.join(missing)}")
+    return vals
+
+
+def _optitrack_mcal(p: Path, text: str) -> CameraRig:
+    # the declaration names UTF-16, which the text no longer is once decoded
+    text = re.sub(r"^\s*<\?xml[^>]*\?>", "", text)
+    try:
+        root = ET.fromstring(text.encode("utf-8"))
+    except ET.ParseError as exc:
+        raise RigImportError(f"{p}: not valid XML: {exc}") from None
+    cams, skipped = [], []
+    for i, cam in enumerate(root.iter("Camera")):
+        name = cam.get("Serial") or f"cam{i + 1:02d}"
+        where = f"{p} Camera {name!r}"
+        intr, ext = cam.find("IntrinsicStandardCameraModel"), cam.find("Extrinsic")
+        attrs = cam.find("Attributes")
+        if intr is None or ext is None or attrs is None:
+            skipped.append(name)  # e.g. a camera Motive kept but did not calibrate
+            continue
+        fx, fy, cx, cy = _attr_floats(intr, ("HorizontalFocalLength", "VerticalFocalLength",
+                                             "LensCenterX", "LensCenterY"), where)
+        k1, k2, k3, p1, p2 = _attr_floats(intr, ("k1", "k2", "k3", "TangentialX",
+                                                 "TangentialY"), where)
+        w, h = _attr_floats(attrs, ("ImagerPixelWidth", "ImagerPixelHeight"), where)
+        centre = _attr_floats(ext, ("X", "Y", "Z"), where)
+        M = _attr_floats(ext, tuple(f"OrientMatrix{k}" for k in range(9)), where).reshape(3, 3)
+        R = GL_TO_CV @ _rotation(M, f"{where} OrientMatrix").T
+        K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+        cams.append(Camera(name, K, R, -R @ centre, (int(round(w)), int(round(h))),
+                           np.array([k1, k2, p1, p2, k3])))
+    if not cams:
+        raise RigImportError(f"{p}: no <Camera> with IntrinsicStandardCameraModel, "
+                             "Extrinsic and Attributes")
+    extra = {"skipped_cameras": skipped} if skipped else {}
+    return _rig(cams, p, _meta(p, "optitrack-mcal", False, **extra))
