@@ -805,15 +805,15 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
                        else None, JOINT_PRIOR_SIGMAS * noise)
         st = prob.solve_clip(st, params.temporal_iterations, prior)
         moved = movement(before, prob.evaluate(st)["P"]) * 1000.0 / fig_scale
-    end, inl = full.evaluate(st), prob.evaluate(st)
+    end = full.evaluate(st)  # every endpoint: the residual report re-evaluates the same
     quats = Rotation.from_matrix(st.Q.reshape(-1, 3, 3)).as_quat().reshape(quats0.shape)
     quats = _keep_sign(quats, quats0)
     out = [Pose(skeleton, p.frame, st.root[k].copy(), quats[k], dict(p.provenance))
            for k, p in enumerate(poses0)]
     unknowns = 3 + len(model.col_joint)
     return ConstrainedResult(out, _rms(start), _rms(end), _link_rms(end, len(model.pm.links)),
-                             float(scale), moved, _noise_px(inl, unknowns),
-                             _noise_per_key(inl, unknowns), rejected)
+                             float(scale), moved, _noise_px(end, unknowns),
+                             _noise_per_key(end, unknowns), rejected)
 
 
 def _reject_outliers(prob: _Problem, st: _State, params: ConstrainedParams
