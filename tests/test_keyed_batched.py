@@ -278,7 +278,7 @@ FORESHORTEN = {"stack": [["v", 35.0], ["u", 12.0]],
 
 @pytest.mark.parametrize("views", ["", "side"])
 def test_foreshortening_batched_equals_per_key_and_the_closed_form(views):
-    from nodes.rotoscope.foreshortening import _key_rotation, correction_matrix
+    from nodes.rotoscope.foreshortening import key_rotation, correction_matrix
 
     outs = []
     for reg in (default_registry(), per_key_registry()):
@@ -291,7 +291,7 @@ def test_foreshortening_batched_equals_per_key_and_the_closed_form(views):
     raw = trace_keys("walk.trace.json")
     flip = np.diag([1.0, -1.0])
     for k, key in raw.items():
-        a = flip @ correction_matrix(_key_rotation(k, dict(FORESHORTEN))) @ flip
+        a = flip @ correction_matrix(key_rotation(k, dict(FORESHORTEN))) @ flip
         for v, links in key.segments.items():
             c = key.root.get(v, next(iter(links.values()))[0])
             for n, s in links.items():

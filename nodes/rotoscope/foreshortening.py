@@ -152,7 +152,7 @@ def correct_keys(keys: Sequence[TraceKey], rotations: Sequence[Rotation],
     return out
 
 
-def _key_rotation(key: int, params: dict) -> Rotation:
+def key_rotation(key: int, params: dict) -> Rotation:
     per_key = params.get("per_key") or {}
     stack = per_key.get(str(key), per_key.get(key)) if isinstance(per_key, dict) else None
     if stack is None:
@@ -164,7 +164,7 @@ def _key_rotation(key: int, params: dict) -> Rotation:
 
 def _compute_key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
     try:
-        m = _key_rotation(key, params)
+        m = key_rotation(key, params)
         views = [v.strip() for v in params["views"].split(",") if v.strip()]
         return {"trace": correct_key(inputs["trace"], m, views)}
     except ValueError as e:
@@ -177,7 +177,7 @@ def _compute_keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict
     rots = []
     for k in keys:
         try:
-            rots.append(_key_rotation(k, params))
+            rots.append(key_rotation(k, params))
             if abs(rots[-1].inv().as_matrix()[2, 2]) < EDGE_ON:
                 raise ValueError("the character's plane is seen edge-on: its depth is lost "
                                  "entirely")
