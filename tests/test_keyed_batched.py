@@ -278,7 +278,7 @@ FORESHORTEN = {"stack": [["v", 35.0], ["u", 12.0]],
 
 @pytest.mark.parametrize("views", ["", "side"])
 def test_foreshortening_batched_equals_per_key_and_the_closed_form(views):
-    from nodes.rotoscope.foreshortening import key_rotation, correction_matrix
+    from nodes.rotoscope.foreshortening import correction_matrix, key_rotation
 
     outs = []
     for reg in (default_registry(), per_key_registry()):
