@@ -11,9 +11,13 @@ Clip: the sample two-view walk trace repeated to K keyframes (a trace file), the
 stick_trace -> triangulate -> solve -> interpolate (one output frame per keyframe) ->
 export_bvh, each size in two fresh processes: the seconds of the whole evaluation, and
 (second run, under tracemalloc) the peak of memory allocated during it; the process's
-peak resident memory (`resource` ru_maxrss) is printed too. `*_exponent`: the slope
-of log(cost) against log(size) (1 = linear).
+peak resident memory (`resource` ru_maxrss) is printed too, and the evaluation's CPU
+seconds and the cyclic collector's seconds (gc callbacks). `*_exponent`: the slope of
+log(cost) against log(size) (1 = linear); `solve_chain_cpu_exponent` is that of the CPU
+seconds, which the machine's other users move far less than the wall clock.
 The machine is shared: its load average is printed with the figures.
+
+    nice -n 10 python bench/scale.py --json --memory-max 10000   # ~5 min quiet, ~4.5 GB
 """
 
 from __future__ import annotations
@@ -108,17 +112,38 @@ def clip_child(k: int, folder: Path, memory: bool) -> dict[str, float]:
                  ("figure.skeleton", "solve.skeleton"), ("solve.poses", "interp.poses"),
                  ("interp.clip", "bvh.clip")]:
         g.connect(a, b)
-    t0 = time.perf_counter()
+    gc_time = _gc_timer()
+    t0, c0 = time.perf_counter(), time.process_time()
     g.evaluate()
-    seconds = time.perf_counter() - t0
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     traced = tracemalloc.get_traced_memory()[1] / 2**20 if memory else 0.0
-    out = {"seconds": seconds, "peak_mb": traced, "rss_peak_mb": _rss_mb(), "base_mb": base_rss,
+    out = {"seconds": seconds, "cpu_seconds": cpu, "gc_seconds": gc_time["seconds"],
+           "gc_full_collections": gc_time["full"],
+           "peak_mb": traced, "rss_peak_mb": _rss_mb(), "base_mb": base_rss,
            "trace_mb": trace.stat().st_size / 2**20,
            "bvh_mb": (g.out_dir / "clip.bvh").stat().st_size / 2**20}
     out.update({f"{n}_s": s["seconds"] for n, s in g.stats.items()})
     if g.errors:
         out["errors"] = {n: f.message for n, f in g.errors.items()}
     return out
+
+
+def _gc_timer() -> dict[str, float]:
+    """Seconds the cyclic collector runs from now on (a suspect for superlinear time on a
+    big heap: each full collection walks every live object)."""
+    import gc
+
+    acc = {"seconds": 0.0, "full": 0, "t0": 0.0}
+
+    def cb(phase: str, info: dict) -> None:
+        if phase == "start":
+            acc["t0"] = time.perf_counter()
+        else:
+            acc["seconds"] += time.perf_counter() - acc["t0"]
+            acc["full"] += info["generation"] == 2
+
+    gc.callbacks.append(cb)
+    return acc
 
 
 def _rss_mb() -> float:
@@ -172,11 +197,14 @@ def main(argv: list[str] | None = None) -> int:
                 break
             c = clip[k] = dict(runs[0], peak_mb=runs[-1]["peak_mb"] if k <= args.memory_max
                                else None)
-            for name in ("seconds", "peak_mb", "rss_peak_mb"):
+            for name in ("seconds", "cpu_seconds", "gc_seconds", "peak_mb", "rss_peak_mb"):
                 res[f"solve_chain_{name}_{k}"] = c[name]
+            res[f"solve_chain_load_{k}"] = os.getloadavg()[0]
             nodes_s = ", ".join(f"{n} {c[f'{n}_s']:.2f}" for n in
                                 ("trace", "tri", "solve", "interp", "bvh"))
-            print(f"{k:7d} keyframes: {c['seconds']:.1f} s ({nodes_s}), peak allocated "
+            print(f"{k:7d} keyframes: {c['seconds']:.1f} s, {c['cpu_seconds']:.1f} CPU s, GC "
+                  f"{c['gc_seconds']:.2f} s ({c['gc_full_collections']} full), load "
+                  f"{res[f'solve_chain_load_{k}']:.2f}; per node s: {nodes_s}; peak allocated "
                   + (f"{c['peak_mb']:.0f} MB" if c["peak_mb"] is not None else "(not run)")
                   + " (tracemalloc), process peak RSS "
                   f"{c['rss_peak_mb']:.0f} MB of which {c['base_mb']:.0f} MB imports (trace "
@@ -185,6 +213,8 @@ def main(argv: list[str] | None = None) -> int:
         if len(clip) >= 2:
             ks = sorted(clip)
             res["solve_chain_exponent"] = exponent(ks, [clip[k]["seconds"] for k in ks])
+            # the same on CPU seconds, which the machine's other users hardly move
+            res["solve_chain_cpu_exponent"] = exponent(ks, [clip[k]["cpu_seconds"] for k in ks])
             mk = [k for k in ks if clip[k]["peak_mb"] is not None]
             if len(mk) >= 2:
                 res["memory_exponent"] = exponent(mk, [clip[k]["peak_mb"] for k in mk])
@@ -196,7 +226,8 @@ def main(argv: list[str] | None = None) -> int:
     print("targets: check <= 3 s at 20,000 nodes; every exponent <= 1.1; load "
           f"{res['loadavg_start']:.2f} -> {res['loadavg_end']:.2f}")
     for name in ("check_exponent", "load_exponent", "save_exponent", "evaluate_exponent",
-                 "solve_chain_exponent", "memory_exponent", "rss_exponent"):
+                 "solve_chain_exponent", "solve_chain_cpu_exponent", "memory_exponent",
+                 "rss_exponent"):
         if name in res:
             print(f"{name:22s} {res[name]:.2f}")
     if args.json:
