@@ -1,15 +1,22 @@
 """Batch benchmark on the walk-cycle template: shots per minute on 1 and 2 Dask workers
 with their parallel efficiency, the store-served re-runs against computing fresh, per-task
 overhead against a plain in-process `rotograph run` loop; and splitting the two-view
-template's keyed solve of one long clip across 2 workers.
+template's keyed region (triangulate -> solve -> bounding-volume scale) of one long clip
+across 2 workers.
 
-    python bench/batch.py [--json] [--shots 12] [--long-seconds 20] [--repeats 3]
+    nice -n 10 python bench/batch.py --json        # ~3-4 min; --no-walk / --no-long
 
 Every figure comes with the machine's load (`/proc/loadavg`, 1-minute) read just before
-it: on a shared machine wall-time speed-ups say more about the neighbours than about the
-batch. So each also has a CPU-time form that is much less load-sensitive: parallel
-efficiency = summed task CPU seconds / (wall seconds x workers) — 1.0 when every worker
-computed all the time, lower when workers waited (for a core, the scheduler, serial work).
+it (and `*_end` after): on a shared machine wall-time speed-ups say more about the
+neighbours than about the batch. So each also has a CPU-time form that is much less
+load-sensitive: parallel efficiency = summed task CPU seconds / (wall seconds x workers)
+— 1.0 when every worker computed all the time, lower when workers waited (for a core, the
+scheduler, serial work); `speedup_2_over_1_cpu_model` (one worker's CPU seconds over the
+busiest of two workers'); `chunk_speedup_cpu_model` (the whole shot's CPU over the split
+shot's serial CPU plus its longer chunk's). Where the time goes: task CPU per shot, the
+store's share of it (encode, write, read, decode, check), this process's CPU (client and
+LocalCluster scheduler: on 2 cores it is taken from the workers), and for the split shot
+its serial phases (upstream, prime, after) against the parallel ones (own chunk, wait).
 
 Every walk shot gets the same small preview (`--set preview.width=96 ...`, as in
 tests/test_batch_templates.py) so the MP4 encoder does not dominate; shots differ in
@@ -76,6 +83,16 @@ def store_cpu(report: BatchReport) -> float:
     """CPU seconds the tasks spent in the result store (encode, write, read, decode, check)."""
     return sum(sum(o.result.get("store_cpu_seconds", {}).values())
                + sum(o.result.get("chunk_store_cpu_seconds", [])[1:]) for o in report.outcomes)
+
+
+def busiest_worker_cpu(report: BatchReport) -> float:
+    """CPU seconds of the worker that computed most: on an idle machine (a core per worker)
+    the batch's wall time is about this plus scheduling."""
+    per: dict[int, float] = {}
+    for o in report.outcomes:
+        w = o.result.get("worker", 0)
+        per[w] = per.get(w, 0.0) + o.result.get("cpu_seconds", 0.0)
+    return max(per.values(), default=0.0)
 
 
 def worker_busy(report: BatchReport, wall: float, n: int) -> tuple[float, float]:
@@ -174,6 +191,7 @@ def walk_figures(root: Path, n_shots: int) -> dict[str, float]:
             fig[f"task_wall_share_{n}_workers"] = round(busy, 2)
             fig[f"busiest_worker_share_{n}_workers"] = round(busiest, 2)
             fig[f"load_{n}_workers_end"] = load()
+            fig[f"busiest_worker_cpu_seconds_{n}_workers"] = round(busiest_worker_cpu(report), 2)
             if n == 1:
                 fig["overhead_per_task_seconds"] = round((t - t_loop) / n_shots, 4)
                 continue
@@ -184,6 +202,10 @@ def walk_figures(root: Path, n_shots: int) -> dict[str, float]:
             c.close()
     fig["speedup_2_over_1_workers"] = round(
         fig["shots_per_minute_2_workers"] / fig["shots_per_minute_1_workers"], 2)
+    # The same from CPU seconds (load-insensitive): one worker's CPU against the busiest of
+    # two workers' (what the 2-worker wall time would be with a core each and no waiting).
+    fig["speedup_2_over_1_cpu_model"] = round(fig["busiest_worker_cpu_seconds_1_workers"]
+                                              / fig["busiest_worker_cpu_seconds_2_workers"], 2)
     # Wall-time efficiency of 2 workers against 1 (speed-up / 2), beside the CPU-time one.
     fig["wall_efficiency_2_workers"] = round(fig["speedup_2_over_1_workers"] / 2, 2)
     return fig
