@@ -63,7 +63,7 @@ REFERENCE_NOISE_PX = 3.0  # tracing noise at which `temporal` is the pull's full
 # more in angle than long ones: measured better on both walks than each link's length)
 ANGLE_LEVER_M = 0.2
 CG_RTOL, CG_MAXITER = 1e-2, 8  # the whole-clip step: an inexact Newton step is enough
-OUTLIER_ITERATIONS = 3  # of the redescending refit
+OUTLIER_ITERATIONS = 2  # of the redescending refit
 OUTLIER_FLOOR_PX = 1.0  # its scale on clean traces (σ ~ 0): sub-pixel errors all count
 OUTLIER_REJECT_SIGMAS = 4.0  # then dropped: 3 in 10,000 inliers of Gaussian noise
 JOINT_PRIOR_SIGMAS = 3.0  # the clip prior is quadratic out to this Mahalanobis distance
