@@ -181,3 +181,28 @@ def test_scale_report_holds_each_keys_placement(graph: Graph) -> None:
     for k in poses:
         assert rep["per_key"][k] == place_root(poses[k], segs[k])[1]
     assert graph.value(f"{ids['bv']}.entries")[k] == rep["per_key"][k]
+
+
+@pytest.mark.parametrize("method", ["orthogonal", "perspective"])
+def test_scale_batched_equals_per_key_bit_for_bit(graph: Graph, method: str) -> None:
+    """compute_keys (world rotations of every key in one pass) gives exactly the per-key
+    path's poses and report: a chunked or edited evaluation must not move a bit."""
+    import dataclasses
+
+    from nodes.rotoscope.bounding_volume_scale import BOUNDING_VOLUME_SCALE
+
+    ids = build(graph, method)
+    graph.evaluate()
+    per_key = Registry(port_types=list(graph.registry.port_types().items()))
+    for t in graph.registry.types():
+        per_key.add(dataclasses.replace(t, compute_keys=None)
+                    if t.name == BOUNDING_VOLUME_SCALE.name else t)
+    other = Graph.from_document(graph.to_document(), None, per_key)
+    other.evaluate()
+    a, b = graph.value(f"{ids['bv']}.poses"), other.value(f"{ids['bv']}.poses")
+    assert list(a) == list(b)
+    for k in a:
+        assert a[k].root.tobytes() == b[k].root.tobytes()
+        assert a[k].quats.tobytes() == b[k].quats.tobytes()
+    assert json.dumps(graph.value(f"{ids['bv']}.report")) == \
+        json.dumps(other.value(f"{ids['bv']}.report"))

@@ -206,14 +206,17 @@ def world_rotations(skeleton: Skeleton, quats: np.ndarray) -> np.ndarray:
 
 
 def forward_kinematics(skeleton: Skeleton, root: np.ndarray, quats: np.ndarray,
-                       with_tips: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+                       with_tips: bool = False, world: np.ndarray | None = None
+                       ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """World joint positions for every frame: root (F, 3), quats (F, J, 4) -> (F, J, 3).
 
     With `with_tips`, also the (F, J, 3) tip of every joint's link (equal to the
-    joint for joints that are not links)."""
+    joint for joints that are not links). `world`: `world_rotations(skeleton, quats)` when
+    already made (they are the same, bit for bit, made for one frame or many)."""
     root = np.asarray(root, float).reshape(-1, 3)
     quats = np.asarray(quats, float).reshape(root.shape[0], len(skeleton), 4)
-    world = world_rotations(skeleton, quats)
+    if world is None:
+        world = world_rotations(skeleton, quats)
     pos = np.empty(quats.shape[:-1] + (3,))
     offsets = skeleton.offsets
     for i, p in enumerate(skeleton.parents):

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from nodegraph import LOCAL, Input, NodeType, Output, Param
-from nodes.anim.motion import Pose, forward_kinematics
+from nodes.anim.motion import Pose, forward_kinematics, world_rotations
 from nodes.anim.segments import Segments3D
 
 from .analytic_solve import Observations, observations, plan_for, root_positions
@@ -35,22 +35,51 @@ def _diagonal(points: np.ndarray) -> float:
     return float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
 
 
-def figure_points(pose: Pose, links: Sequence[str]) -> np.ndarray:
-    """(2n, 3) joints and tips of the named links in the solved pose (metres)."""
+Figure = tuple[np.ndarray, np.ndarray]  # (J, 3) joints and (J, 3) tips of one pose
+
+
+def pose_figure(pose: Pose) -> Figure:
+    joints, tips = forward_kinematics(pose.skeleton, pose.root, pose.quats, with_tips=True)
+    return joints[0], tips[0]
+
+
+def pose_figures(poses: Sequence[Pose]) -> list[Figure]:
+    """`pose_figure` of each pose, bit for bit: the world rotations of all poses of one
+    skeleton in one vectorised pass (they were two thirds of the node's time), the
+    positions pose by pose as before (scipy's `apply` rounds differently for one rotation
+    and for many)."""
+    out: list[Figure | None] = [None] * len(poses)
+    groups: dict[int, list[int]] = {}
+    for i, pose in enumerate(poses):
+        groups.setdefault(id(pose.skeleton), []).append(i)
+    for idx in groups.values():
+        sk = poses[idx[0]].skeleton
+        world = world_rotations(sk, np.array([poses[i].quats for i in idx]))
+        for n, i in enumerate(idx):
+            joints, tips = forward_kinematics(sk, poses[i].root, poses[i].quats,
+                                              with_tips=True, world=world[n:n + 1])
+            out[i] = (joints[0], tips[0])
+    return out  # type: ignore[return-value]
+
+
+def figure_points(pose: Pose, links: Sequence[str], figure: Figure | None = None
+                  ) -> np.ndarray:
+    """(2n, 3) joints and tips of the named links in the solved pose (metres); `figure`:
+    the pose's forward kinematics when already made."""
     sk = pose.skeleton
-    joints, tips = forward_kinematics(sk, pose.root, pose.quats, with_tips=True)
+    joints, tips = figure if figure is not None else pose_figure(pose)
     idx = [sk.index(n) for n in links]
-    return np.concatenate([joints[0, idx], tips[0, idx]])
+    return np.concatenate([joints[idx], tips[idx]])
 
 
 def actor_points(seg: Segments3D, links: Sequence[str]) -> np.ndarray:
     return np.concatenate([seg.segments[n] for n in links]) if links else np.zeros((0, 3))
 
 
-def volume_ratio(pose: Pose, seg: Segments3D) -> float:
+def volume_ratio(pose: Pose, seg: Segments3D, figure: Figure | None = None) -> float:
     """View units per metre at this keyframe (NaN when fewer than one link is traced)."""
     links = [n for n in pose.skeleton.links if n in seg.segments]
-    return _diagonal(actor_points(seg, links)) / _diagonal(figure_points(pose, links))
+    return _diagonal(actor_points(seg, links)) / _diagonal(figure_points(pose, links, figure))
 
 
 def _scaled(obs: Observations, scale: float) -> Observations:
@@ -59,10 +88,12 @@ def _scaled(obs: Observations, scale: float) -> Observations:
 
 
 def place_root(pose: Pose, seg: Segments3D, mode: str = "per_keyframe",
-               units_per_m: float = 0.0) -> tuple[Pose, dict[str, Any]]:
+               units_per_m: float = 0.0, figure: Figure | None = None
+               ) -> tuple[Pose, dict[str, Any]]:
     """Scale the view frame to world units and move the root there; returns the placed
-    pose and {scale, root, ratio}. Metric segments pass through."""
-    ratio = volume_ratio(pose, seg)
+    pose and {scale, root, ratio}. Metric segments pass through. `figure`: the pose's
+    forward kinematics when already made (`pose_figures`)."""
+    ratio = volume_ratio(pose, seg, figure)
     info: dict[str, Any] = {"ratio": ratio, "units": seg.units}
     if seg.units != "px":
         info.update(scale=1.0, root=pose.root.tolist())
@@ -97,6 +128,22 @@ def _key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
     return {"poses": placed, "entries": info}
 
 
+def _keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
+    """Batched: the same per key, the poses' forward kinematics made in one pass."""
+    poses, segs = inputs["poses"], inputs["segments"]
+    placed = [k for k in keys if segs is not None and segs.get(k) is not None]
+    figures = dict(zip(placed, pose_figures([poses[k] for k in placed]), strict=True))
+    out = {}
+    for k in keys:
+        if k not in figures:
+            out[k] = {"poses": poses[k], "entries": None}
+            continue
+        pose, info = place_root(poses[k], segs[k], params["mode"], params["units_per_m"],
+                                figures[k])
+        out[k] = {"poses": pose, "entries": info}
+    return out
+
+
 def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
     # The report is made of each key's entry as computed with its pose (placing a root
     # again here was half the node's time, and serial when the keys run in chunks).
@@ -124,7 +171,7 @@ BOUNDING_VOLUME_SCALE = NodeType(
         Param("units_per_m", "float", 0.0, min=0.0, max=1e6,
               doc="fixed mode: view units (pixels) per metre"),
     ),
-    keying=LOCAL, compute_key=_key, finish=_finish,
+    keying=LOCAL, compute_key=_key, compute_keys=_keys, finish=_finish,
     bypass={"poses": "poses"},
 )
 
