@@ -182,10 +182,17 @@ def test_the_kicks_peak_stays_within_2pct_after_temporal(cases, name, sigma):
 
 # --- outliers --------------------------------------------------------------------------------
 
-@pytest.mark.xfail(strict=True, reason="issue 19 §5: with 5% of endpoints 30 px off, the "
-                   "Huber fit (5 px) still leans on them: +0.9-1.4° on links >= 10 cm "
-                   "(+1.2-2.0° with the temporal pull, which spreads them to neighbours)")
-@pytest.mark.parametrize("name", ["walk_05_01", "kick_punch"])
+_OUTLIERS_XFAIL = pytest.mark.xfail(strict=True, reason=(
+    "issue 19 §5: measured after the redescending refit (ae5b755): on the Daz walk 1.25° "
+    "(constrained) / 1.02° (temporal), the turning walk 0.63° / 0.63°, the kick-punch "
+    "0.57° / 0.40° on links >= 10 cm with 5% of endpoints 30 px off"))
+
+
+@pytest.mark.parametrize("name", [
+    "walk_05_01", "walk_05_01_jump",
+    pytest.param("walk_02_01", marks=_OUTLIERS_XFAIL),
+    pytest.param("kick_punch", marks=_OUTLIERS_XFAIL),
+    pytest.param("walk_02_01_turn180", marks=_OUTLIERS_XFAIL)])
 def test_injected_outliers_cost_under_half_a_degree_on_long_links(cases, name):
     case = cases[name].head(2 * KEYS)
     keys = sr.trace_keys(case, CAMS, 0.0, twist=False)
