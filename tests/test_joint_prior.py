@@ -68,3 +68,22 @@ def test_prior_helps_short_links_and_keeps_clean_traces_exact() -> None:
     ang, _ = link_errors(sk, np.array([p.root for p in res.poses]),
                          np.array([p.quats for p in res.poses]), roots, quats)
     assert ang.max() < 1e-5
+
+
+def test_twist_uncertainty_is_reported_shown_or_hidden() -> None:
+    """No twist entered: the pelvis's and chest's world twist show through the hips and
+    shoulders (a few degrees), the head's and neck's do not (no traced point off their
+    axes, and no twist unknown of their own)."""
+    sk, frames, roots, quats = load("walk_02_01")
+    rig = two_view_rig("perspective")
+    keys = noisy(rig, sk, frames, roots, quats, 3.0, seed=6)
+    keys = [k.__class__(frame=k.frame, segments=k.segments, twist={}, root=k.root)
+            for k in keys]
+    res = constrained_solve(sk, rig, keys, analytic(rig, sk, merge_keys(sk, keys)),
+                            ConstrainedParams(temporal=1.0))
+    rep = res.report()
+    assert {"head", "neck"} <= set(rep["twist_hidden"])
+    assert 0.3 < rep["twist_sd_deg_median"]["hip"] < 10
+    assert 0.3 < rep["twist_sd_deg_median"]["chest"] < 10
+    first = rep["per_key"][int(frames[0])]["twist_sd_deg"]
+    assert first["head"] is None and first["hip"] > 0

@@ -102,6 +102,10 @@ class ConstrainedResult:
     # median of the finite ones (the node's report keeps it per key across edits)
     noise_per_key_px: np.ndarray | None = None
     outliers: np.ndarray | None = None  # (K,) endpoint observations dropped as outliers
+    # twist links: how well each keyframe's traces alone show its twist, degrees (1 σ of
+    # the unregularised fit; inf where no traced point shows it: it then follows the
+    # priors, its parent and its neighbours in time). Temporal stage only
+    twist_sd_deg: dict[str, np.ndarray] | None = None
 
     def report(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -114,12 +118,25 @@ class ConstrainedResult:
             for k, p in enumerate(self.poses):
                 out["per_key"][p.frame]["outliers"] = int(self.outliers[k])
             out["outliers"] = int(self.outliers.sum())
+        if self.twist_sd_deg:
+            for k, p in enumerate(self.poses):
+                out["per_key"][p.frame]["twist_sd_deg"] = {
+                    n: _finite(sd[k]) for n, sd in self.twist_sd_deg.items()}
+            out["twist_hidden"] = sorted(n for n, sd in self.twist_sd_deg.items()
+                                         if not np.isfinite(sd).any())
+            out["twist_sd_deg_median"] = {n: float(np.median(sd[np.isfinite(sd)]))
+                                          for n, sd in self.twist_sd_deg.items()
+                                          if np.isfinite(sd).any()}
         if self.moved_mm is not None:
             for k, p in enumerate(self.poses):
                 out["per_key"][p.frame].update(moved_mm_mean=float(self.moved_mm[k, 0]),
                                                moved_mm_max=float(self.moved_mm[k, 1]))
             out["moved_mm_max"] = float(np.max(self.moved_mm[:, 1])) if len(self.poses) else 0.0
         return out
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
 
 
 def _mean(a: np.ndarray) -> float | None:
@@ -782,6 +799,7 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
     st = prob.solve(st, params.iterations)
     full = prob  # every endpoint, the user's loss: what the residual report measures
     rejected = np.zeros(len(keys), np.int64)
+    twist_sd = None
     if params.outlier_sigmas > 0 and params.loss != "l2" and params.iterations > 0:
         prob, st, rejected = _reject_outliers(prob, st, params)
     moved = None
@@ -796,8 +814,10 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
             * _px_per_m(views, st.root)
         clip = None
         if params.joint_prior > 0 and noise > 0:
-            cov, seen = _fit_covariance(prob, st)
-            clip = estimate_prior(st.Q[:, model.dof], noise ** 2 * cov, seen)
+            cov, seen, joint_cov = _fit_covariance(prob, st)
+            cov = _cap_covariance(noise ** 2 * cov, np.deg2rad(MEAS_CAP_DEG) ** 2)
+            clip = estimate_prior(st.Q[:, model.dof], cov, seen)
+            twist_sd = _twist_sd(model, joint_cov, noise)
         prior = _Prior(times, strength[1:-1] * ANGLE_LEVER_M * fig_scale, strength[1:-1],
                        params.temporal_px,
                        clip.mean if clip is not None else None,
@@ -813,7 +833,7 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
     unknowns = 3 + len(model.col_joint)
     return ConstrainedResult(out, _rms(start), _rms(end), _link_rms(end, len(model.pm.links)),
                              float(scale), moved, _noise_px(end, unknowns),
-                             _noise_per_key(end, unknowns), rejected)
+                             _noise_per_key(end, unknowns), rejected, twist_sd)
 
 
 def _reject_outliers(prob: _Problem, st: _State, params: ConstrainedParams
@@ -843,10 +863,57 @@ def _reject_outliers(prob: _Problem, st: _State, params: ConstrainedParams
 
 
 
-def _fit_covariance(prob: _Problem, st: _State) -> tuple[np.ndarray, np.ndarray]:
+# the fit's variance in a direction the traces barely constrain is meaningless (huge, or
+# numerically negative): counted as this much, about a typical motion spread, so the clip
+# prior neither trusts nor doubts such a direction
+MEAS_CAP_DEG = 10.0
+TWIST_HIDDEN_DEG = 30.0  # a twist the traces pin down no better than this is not shown
+
+
+def _cap_covariance(C: np.ndarray, cap: float) -> np.ndarray:
+    """(..., 3, 3) covariances with every direction's variance at most `cap`. Directions
+    the traces do not constrain (a chain's twist split, a hidden twist) come out of the
+    inverted normal equations huge or, numerically, negative: both mean 'unknown'."""
+    C = 0.5 * (C + np.swapaxes(C, -1, -2))
+    ev, V = np.linalg.eigh(C)
+    ev = np.where((ev < 0) | (ev > cap), cap, ev)
+    return (V * ev[..., None, :]) @ np.swapaxes(V, -1, -2)
+
+
+def _twist_sd(model: _Model, full: tuple[np.ndarray, np.ndarray, np.ndarray], noise: float
+              ) -> dict[str, np.ndarray]:
+    """Per twist link, (K,) the standard deviation (degrees) of its world twist, its turn
+    about its own axis in the world (a pelvis's heading by its hips, a chest's by its
+    shoulders): the sum of its own and its ancestors' rotation unknowns along that axis,
+    from the fit's full covariance σ² H⁻¹; inf where the traces do not show it."""
+    sk = model.skeleton
+    C, axes, W = full
+    out = {}
+    for d, j in enumerate(model.dof):
+        if model.dof_rigid[d] or not sk.joints[j].twist_link:
+            continue
+        chain, a = set(), int(j)
+        while a >= 0:
+            chain.add(a)
+            a = int(sk.parents[a])
+        cols = np.isin(model.dof[model.col_joint], list(chain))
+        u = W[:, j] @ model.axis[d]  # world link direction
+        g = np.einsum("kci,ki->kc", axes, u) * cols
+        var = noise ** 2 * np.einsum("kc,kcd,kd->k", g, C, g)
+        sd = np.rad2deg(np.sqrt(np.abs(var)))
+        # a joint without its own twist unknown keeps a twist by convention, not data
+        shown = model.dof_three[d] & (var > 0) & (sd < TWIST_HIDDEN_DEG)
+        out[sk.names[j]] = np.where(shown, sd, np.inf)
+    return out
+
+
+def _fit_covariance(prob: _Problem, st: _State
+                    ) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Each dof joint's local-rotation covariance per keyframe from the Gauss-Newton
     normal equations, H⁻¹ mapped to the parent frame (K, nd, 3, 3), in rad² per px² of
-    tracing noise; and (K, nd) whether the joint's unknowns were observed at all."""
+    tracing noise; (K, nd) whether the joint's unknowns were observed at all; and the
+    rotation unknowns' full covariance (K, ncol, ncol) with their world axes and the
+    world joint rotations (for `_twist_sd`)."""
     model = prob.model
     ev = prob.evaluate(st)
     H, _, axes = prob.normal_equations(st, ev)
@@ -863,7 +930,7 @@ def _fit_covariance(prob: _Problem, st: _State) -> tuple[np.ndarray, np.ndarray]
                   np.eye(3))
     local = Wp.transpose(0, 1, 3, 2) @ Cw @ Wp
     seen = np.einsum("kc,nc->kn", (diag[:, 3:] > 0).astype(float), model.col_onehot) > 0
-    return local, seen
+    return local, seen, (C, axes, ev["W"])
 
 
 def _keep_sign(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
