@@ -205,6 +205,21 @@ def test_injected_outliers_cost_under_half_a_degree_on_long_links(cases, name):
         assert ang[:, long].mean() < 0.5, (m, ang[:, long].mean())
 
 
+@pytest.mark.parametrize("name", ["walk_05_01", "walk_02_01", "kick_punch"])
+def test_left_right_swaps_do_not_pull_the_rest_of_the_figure(cases, name):
+    """A detector's L/R swap of a limb pair in one view (10% of the keys): the long links
+    none of whose own segments were swapped stay within 0.5° of the truth (noiseless)."""
+    case = cases[name].head(2 * KEYS)
+    keys = sr.trace_keys(case, CAMS, 0.0, twist=False)
+    bad, what = sr.with_outliers(keys, case.skeleton, seed=3, fraction=0.0, swap_keys=0.1)
+    assert what.swapped
+    rest = ~sr.touched(what, case.frames, case.skeleton) & sr.long_links(case.skeleton)[None]
+    for m, run in sr.run_methods(case.skeleton, CAMS, bad, ("constrained",
+                                                             "constrained+temporal")).items():
+        ang, _ = sr.direction_errors(case, run.poses)
+        assert ang[rest].mean() < 0.5, (m, ang[rest].mean())
+
+
 def test_injected_outliers_are_what_they_claim():
     case = walk("walk_02_01").head(20)
     keys = sr.trace_keys(case, CAMS, 0.0, twist=False)
