@@ -275,8 +275,10 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
         c.close()
     med = statistics.median
     whole, split = rounds[False], rounds[True]
-    region = med(sum(r["res"]["stats"][n]["seconds"] for n in ("triangulate", "solve", "scale"))
-                 for r in whole)
+    region_nodes = ("triangulate", "solve", "scale")
+    region = med(sum(r["res"]["stats"][n]["seconds"] for n in region_nodes) for r in whole)
+    region_cpu = med(sum(r["res"]["stats"][n].get("cpu_seconds", 0.0) for n in region_nodes)
+                     for r in whole)
     task_whole = med(r["res"]["seconds"] for r in whole)
     phases = {name: med(r["res"]["split_seconds"][name] for r in split)
               for name in ("upstream", "store_inputs", "own_chunk", "wait_chunks", "prime")}
@@ -317,6 +319,9 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
                                                       for r in split), 3),
         "long_clip_chunked_store_cpu_seconds": round(med(r["store_cpu"] for r in split), 3),
         "long_clip_unchunked_cpu_seconds": round(cpu_whole, 3),
+        "long_clip_region_cpu_seconds_unchunked": round(region_cpu, 3),
+        # the 2-way bound again, from CPU seconds (the task's CPU, the region's nodes')
+        "long_clip_split_bound_cpu": round(cpu_whole / (cpu_whole - region_cpu / 2), 2),
         "long_clip_split_serial_cpu_seconds": round(cpu_task - cpu_own, 3),
         **{f"long_clip_split_{k}_cpu_seconds": round(v, 3) for k, v in cpu_phases.items()},
         "chunk_speedup_cpu_model": round(cpu_whole / cpu_model, 2),

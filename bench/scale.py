@@ -123,6 +123,7 @@ def clip_child(k: int, folder: Path, memory: bool) -> dict[str, float]:
            "trace_mb": trace.stat().st_size / 2**20,
            "bvh_mb": (g.out_dir / "clip.bvh").stat().st_size / 2**20}
     out.update({f"{n}_s": s["seconds"] for n, s in g.stats.items()})
+    out.update({f"{n}_cpu_s": s.get("cpu_seconds", 0.0) for n, s in g.stats.items()})
     if g.errors:
         out["errors"] = {n: f.message for n, f in g.errors.items()}
     return out
@@ -200,8 +201,10 @@ def main(argv: list[str] | None = None) -> int:
             for name in ("seconds", "cpu_seconds", "gc_seconds", "peak_mb", "rss_peak_mb"):
                 res[f"solve_chain_{name}_{k}"] = c[name]
             res[f"solve_chain_load_{k}"] = os.getloadavg()[0]
-            nodes_s = ", ".join(f"{n} {c[f'{n}_s']:.2f}" for n in
-                                ("trace", "tri", "solve", "interp", "bvh"))
+            nodes_s = ", ".join(f"{n} {c[f'{n}_s']:.2f} ({c.get(f'{n}_cpu_s', 0.0):.2f} CPU)"
+                                for n in ("trace", "tri", "solve", "interp", "bvh"))
+            for n in ("trace", "tri", "solve", "interp", "bvh"):
+                res[f"solve_chain_{n}_cpu_seconds_{k}"] = c.get(f"{n}_cpu_s", 0.0)
             print(f"{k:7d} keyframes: {c['seconds']:.1f} s, {c['cpu_seconds']:.1f} CPU s, GC "
                   f"{c['gc_seconds']:.2f} s ({c['gc_full_collections']} full), load "
                   f"{res[f'solve_chain_load_{k}']:.2f}; per node s: {nodes_s}; peak allocated "
