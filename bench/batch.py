@@ -261,8 +261,10 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
                 (d / "shots/long.json").write_text(json.dumps(
                     {"format": "rotograph.shot", "version": 1, "set": {"trace.file": str(trace)}}))
                 before = load()
+                # chunk_min_gain=0: split even where the runner would judge it not worth it
+                # (it learns the region's cost per key in the first round), to measure it
                 t, report = timed(client, template=TWO_VIEW, shots=d / "shots", out=d / "out",
-                                  sets=LONG_SETS, chunking=chunked)
+                                  sets=LONG_SETS, chunking=chunked, chunk_min_gain=0.0)
                 res = report.outcomes[0].result
                 if chunked and res.get("chunks") != 2:
                     raise SystemExit(f"the long clip was not split: {res.get('chunks')}")
@@ -270,6 +272,14 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
                     rounds[chunked].append({"wall": t, "res": res, "load": before,
                                             "cpu": task_cpu(report),
                                             "store_cpu": store_cpu(report)})
+        # What the runner decides by itself, now that its workers measured the region.
+        d = root / "long-default"
+        (d / "shots").mkdir(parents=True)
+        (d / "shots/long.json").write_text(json.dumps(
+            {"format": "rotograph.shot", "version": 1, "set": {"trace.file": str(trace)}}))
+        _, report = timed(client, template=TWO_VIEW, shots=d / "shots", out=d / "out",
+                          sets=LONG_SETS)
+        default = report.outcomes[0].result
     finally:
         client.close()
         c.close()
@@ -326,6 +336,9 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
         **{f"long_clip_split_{k}_cpu_seconds": round(v, 3) for k, v in cpu_phases.items()},
         "chunk_speedup_cpu_model": round(cpu_whole / cpu_model, 2),
         "long_clip_repeats": repeats,
+        "long_clip_default_chunks": default.get("chunks", 1),
+        "long_clip_default_split": default.get("split", "split" if default.get("chunks")
+                                               else "not split"),
     }
     fig["chunk_speedup"] = fig["long_clip_chunk_speedup"] = round(
         fig["long_clip_unchunked_seconds"] / fig["long_clip_chunked_seconds"], 2)

@@ -171,6 +171,27 @@ def test_chunked_shot_equals_direct_evaluation(tmp_path):
     assert Path(again["files"][0]).read_bytes() == before
 
 
+def test_a_split_is_made_only_while_it_moves_enough_work(tmp_path):
+    """The first shot splits (its region's cost is not known yet) and measures it; a shot
+    of the same region whose split would move less CPU time than `min_gain` runs whole,
+    saying why; other params are another region."""
+    plan = {"chunks": 2, "min_keys": 5, "min_gain": 1e6}
+    first = tasks.run_shot(_payload(tmp_path, {"src.frames": "30", "solve.gain": "1.25"},
+                                    name="a", chunking=plan))
+    assert first["status"] == "done" and first["chunks"] == 2
+    second = tasks.run_shot(_payload(tmp_path, {"src.frames": "31", "solve.gain": "1.25"},
+                                     name="b", chunking=plan))
+    assert second["status"] == "done" and "chunks" not in second
+    assert second["split"].startswith("not worth it")
+    assert second["stats"]["solve"]["keys"] == 31  # computed here, whole
+    other = tasks.run_shot(_payload(tmp_path, {"src.frames": "30", "solve.gain": "1.75"},
+                                    name="c", chunking=plan))
+    assert other["chunks"] == 2
+    eager = tasks.run_shot(_payload(tmp_path, {"src.frames": "32", "solve.gain": "1.25"},
+                                    name="d", chunking={**plan, "min_gain": 0.0}))
+    assert eager["chunks"] == 2
+
+
 def test_failed_shot_keeps_the_previous_outputs(tmp_path):
     good = tasks.run_shot(_payload(tmp_path, {}))
     before = Path(good["files"][0]).read_bytes()

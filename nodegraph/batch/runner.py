@@ -44,6 +44,8 @@ class BatchOptions:
     store_limit: int | None = DEFAULT_LIMIT  # size cap of the store, LRU eviction; None: none
     chunking: bool = True
     chunk_min_keys: int = 8  # fewer keys per chunk than this is not worth a task
+    # split only when more CPU seconds than this would move to other workers (tasks.py)
+    chunk_min_gain: float = tasks.MIN_SPLIT_GAIN_S
     progress: bool | None = None  # False: quiet; else a bar on a terminal, lines elsewhere
 
 
@@ -173,7 +175,8 @@ def _run(client: Any, opts: BatchOptions, payloads: list[dict[str, Any]],
     if opts.chunking and opts.use_store and n_threads > 1:
         # At most one chunk per thread; the shot's task splits only onto idle threads.
         for p in payloads:
-            p["chunking"] = {"chunks": n_threads, "min_keys": opts.chunk_min_keys}
+            p["chunking"] = {"chunks": n_threads, "min_keys": opts.chunk_min_keys,
+                             "min_gain": opts.chunk_min_gain}
     progress = _Progress(opts, len(payloads))
     by_future: dict[Any, dict[str, Any]] = {}
     pending = as_completed()

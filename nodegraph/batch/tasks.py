@@ -7,6 +7,8 @@ pickled but these plain dicts (Dask's own transport of them)."""
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import json
 import os
 import shutil
 import tempfile
@@ -29,6 +31,13 @@ from .store import UMASK, ResultStore
 # for their inputs read from the store and their results stored and read back (measured
 # on the two-view template: ~1.8x a key computed in place; less where keys cost more).
 OWN_CHUNK_WEIGHT = 1.5
+# A split moves work off this task only when it is worth more than this many CPU seconds
+# (the plan's `min_gain`): a split costs ~0.1-0.2 s (probe, chunk graphs, reading the
+# results back) and every moved key a store round trip. The work is estimated from the
+# region's CPU seconds per key measured in this worker process (by node types and
+# params); with no measurement yet the shot is split.
+MIN_SPLIT_GAIN_S = 0.5
+_REGION_RATE: dict[str, float] = {}
 
 
 class _NeedCompute(Exception):
@@ -190,6 +199,8 @@ def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
             t_eval, c_eval = time.perf_counter(), time.process_time()
             g.evaluate(raise_errors=False)
             t_eval, c_eval = time.perf_counter() - t_eval, time.process_time() - c_eval
+            if plan and not extra.get("chunks"):  # the shot computed its region itself
+                record_region_rate(g, chunking.find_region(g))
             errors = _failures(g)
             files = _written(g)
             if not errors:
@@ -227,8 +238,14 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     if recorder is None:
         return {}
     client = _worker_client()
-    n_chunks = _chunk_count(client, plan, len(chunking.region_keys(g, region)))
-    if n_chunks < 2 or not _misses(g, store, region):
+    n_keys = len(chunking.region_keys(g, region))
+    n_chunks = _chunk_count(client, plan, n_keys)
+    if n_chunks < 2:
+        return {}
+    moved = _moved_work(g, region, n_keys, n_chunks)
+    if moved is not None and moved < float(plan.get("min_gain", 0.0)):
+        return {"split": f"not worth it: ~{moved:.2f} CPU s would move to other workers"}
+    if not _misses(g, store, region):
         return {}
     t_split, c_split = time.perf_counter(), time.process_time()
     entry = f"{payload.get('shot')}-{uuid.uuid4().hex}"
@@ -259,6 +276,32 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
                           "prime": c_end - c_prime})
 
 
+def _region_id(g: Graph, region: chunking.Region) -> str:
+    spec = [[g.nodes[n].type_name, g.nodes[n].params] for n in region.nodes]
+    return hashlib.blake2b(json.dumps(spec, sort_keys=True, default=str).encode(),
+                           digest_size=16).hexdigest()
+
+
+def _moved_work(g: Graph, region: chunking.Region, n_keys: int, n_chunks: int
+                ) -> float | None:
+    """CPU seconds a split would move to the chunk tasks (None: not measured yet here)."""
+    rate = _REGION_RATE.get(_region_id(g, region))
+    if rate is None:
+        return None
+    return rate * n_keys * (n_chunks - 1) / (OWN_CHUNK_WEIGHT + n_chunks - 1)
+
+
+def record_region_rate(g: Graph, region: chunking.Region, rid: str | None = None) -> None:
+    """Remember the region's CPU seconds per key from `g`'s stats (a graph that computed
+    the region's keys itself: a whole shot, or the task's own chunk)."""
+    stats = g.stats
+    per = [stats[n] for n in region.nodes if n in stats]
+    keys = max((s.get("keys", 0) for s in per), default=0)
+    if keys:
+        _REGION_RATE[rid or _region_id(g, region)] = \
+            sum(s.get("cpu_seconds", 0.0) for s in per) / keys
+
+
 def _own_chunk(g: Graph, region: chunking.Region, links: list[tuple[str, str]],
                plan: dict[str, list[int]]) -> dict[str, Any]:
     """Evaluate the region on `plan`'s slice in this process, its inputs this graph's own
@@ -276,6 +319,7 @@ def _own_chunk(g: Graph, region: chunking.Region, links: list[tuple[str, str]],
     cg = graph_from_document(doc, str(g.base_dir),
                              chunking.chunk_registry(g.registry, strip, ports, values))
     cg.evaluate(*region.nodes, raise_errors=False)
+    record_region_rate(cg, region, _region_id(g, region))
     primed, computed = {}, {}
     for nid in region.nodes:
         if nid in cg.errors:
