@@ -102,6 +102,9 @@ class NodeType:
     params: tuple[Param, ...] = ()
     compute: Compute | None = None  # (ctx, inputs, params) -> {output: value}
     keying: Keying = GLOBAL
+    # Keyed nodes whose window depends on their params: (params) -> the Keying they need,
+    # LOCAL or a window no wider than `keying` (which stays the declared, widest one)
+    keying_for: Callable[[Mapping[str, Any]], Keying] | None = None
     compute_key: Compute | None = None  # (ctx, key, inputs, params) -> {keyed output: value}
     # Batched form of compute_key: (ctx, keys, inputs, params) -> {key: {keyed output: value}}
     # for every key asked; keyed inputs arrive whole (see docs/node-api.md).

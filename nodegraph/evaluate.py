@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from .context import CancelToken, Context, ProgressFn, resolve_path
-from .declare import NodeType
+from .declare import Keying, NodeType
 from .errors import Cancelled, EvaluationError, NodeError, NodeFailure
 from .fileio import file_identity
 from .hashing import keyed_hash, safe_hash, value_hash
@@ -411,7 +411,8 @@ class Evaluator:
         gkey = _combine(value_hash(params), *(in_hashes[n] for n in others), *metas)
         kvs = list(keyed.values())
         keys = _union_keys(kvs)
-        before, after = nt.keying.radius, nt.keying.after
+        keying = _keying(nt, params)
+        before, after = keying.radius, keying.after
         names = tuple(keyed)
         tables = tuple(kv.hash_table() for kv in kvs)
         same_global = gkey == st.global_key
@@ -510,7 +511,7 @@ class Evaluator:
     def _run_per_key(self, ctx: Context, nt: NodeType, todo: list[int], inputs: dict[str, Any],
                      keyed: dict[str, Keyed], others: list[str], params: dict[str, Any],
                      keyed_outs: list[str]) -> list[tuple[int, dict[str, Any]]]:
-        windowed = nt.keying.radius or nt.keying.after
+        windowed = ctx.radius or ctx.ahead
         out = []
         for n_done, k in enumerate(todo):
             ctx.report(n_done, len(todo), f"key {k}")
@@ -529,6 +530,19 @@ class Evaluator:
                 raise _Failed(f"key {k}: {f.message}", f.tb) from None
             out.append((k, res))
         return out
+
+
+def _keying(nt: NodeType, params: dict[str, Any]) -> Keying:
+    """The keying these params need (`keying_for`), checked to be no wider than declared
+    (the farm's chunk halos are sized by the declared one)."""
+    if nt.keying_for is None:
+        return nt.keying
+    k = _call(nt.keying_for, params)
+    if not isinstance(k, Keying) or k.kind == "global" or k.radius > nt.keying.radius \
+            or k.after > nt.keying.after:
+        raise _Failed(f"{nt.name} keying_for gave {k}, not LOCAL or a window within "
+                      f"{nt.keying}")
+    return k
 
 
 def _key_tables(st: NodeState, names: list[str], keys: list[int],

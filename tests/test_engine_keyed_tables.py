@@ -223,3 +223,45 @@ def test_key_parts_in_place_equals_rebuilt():
     assert calls == [[1000]]
     assert list(kept.entries()) == keys2 and kept.total(0) == \
         KeyParts(2).update(keys2, None, make).total(0)
+
+
+def _narrow(params):
+    return LOCAL if params["narrow"] else window(2, ahead=0)
+
+
+def test_keying_for_params_narrows_the_window(reg):
+    calls: list[list[int]] = []
+
+    def keys_fn(ctx, keys, inputs, params):
+        calls.append(list(keys))
+        kv = inputs["k"]
+        return {k: {"out": sum(kv[w] for w in ctx.window(k))} for k in keys}
+
+    reg.add(NodeType("test.narrow", "test", "Window by param.",
+                     inputs=(Input("k", "keys", keyed=True),), outputs=(Output("out", "keys"),),
+                     params=(Param("narrow", "bool", True),), keying=window(2, ahead=0),
+                     keying_for=_narrow, compute_keys=keys_fn))
+    reg.add(NodeType("test.wide", "test", "Asks for more than declared.",
+                     inputs=(Input("k", "keys", keyed=True),), outputs=(Output("out", "keys"),),
+                     keying=LOCAL.__class__("window", 1), keying_for=lambda p: window(3),
+                     compute_keys=keys_fn))
+    values = {k: float(k) for k in range(20)}
+    g = build(reg, values)
+    g.add_node("test.narrow", "n")
+    g.connect("src.out", "n.k")
+    assert g.evaluate("n.out")[5] == 5.0  # LOCAL: the key alone
+    values[5] = 50.0
+    g.set_param("src", "values", {str(k): v for k, v in values.items()})
+    g.evaluate("n.out")
+    assert calls[-1] == [5]
+    g.set_param("n", "narrow", False)
+    out = g.evaluate("n.out")
+    assert out[7] == 50.0 + 6 + 7 and len(calls[-1]) == 20
+    values[9] = 0.0
+    g.set_param("src", "values", {str(k): v for k, v in values.items()})
+    g.evaluate("n.out")
+    assert calls[-1] == [9, 10, 11]
+    g.add_node("test.wide", "w")
+    g.connect("src.out", "w.k")
+    g.evaluate(raise_errors=False)
+    assert "keying_for gave window(3)" in g.errors["w"].message

@@ -418,3 +418,22 @@ def test_stick_trace_edit_parses_only_the_edited_key():
     fresh.add_node("rotoscope.stick_trace", "trace", {"trace": trace})
     assert value_hash(fresh.evaluate("trace.trace")) == value_hash(second)
     assert fresh.evaluate("trace.report") == g.evaluate("trace.report")
+
+
+@pytest.mark.parametrize("refine, refit", [({}, 1), ({"temporal": 1.0}, 5)])
+def test_constrained_edit_refits_the_keys_its_params_need(refine, refit):
+    """Temporal pull off: each key is fitted alone (keying_for gives LOCAL), so an edit
+    re-fits only the edited key (the solve's other re-made keys come out the same: cut
+    off); on, its window (2 each side)."""
+    trace = cmu_trace(False)
+    g = solve_graph(default_registry(), trace, CMU_RIG, {"aim": "tip"}, CMU_FIGURE, refine)
+    g.evaluate("fit.poses", "fit.report")
+    before = g.stats["fit"]["keys"]
+    trace["keyframes"][10]["segments"]["front"]["LeftForeArm"][1][0] += 7.0
+    g.set_param("trace", "trace", trace)
+    g.evaluate("fit.poses", "fit.report")
+    assert g.stats["fit"]["keys"] - before == refit
+    fresh = solve_graph(per_key_registry(), trace, CMU_RIG, {"aim": "tip"}, CMU_FIGURE, refine)
+    fresh.evaluate("fit.poses", "fit.report")
+    assert_same_poses(g.value("fit.poses"), fresh.value("fit.poses"))
+    assert_close(g.value("fit.report"), fresh.value("fit.report"))

@@ -4,12 +4,12 @@ report out (the fit itself: constrained_fit.py)."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from nodegraph import Input, Keyed, KeyParts, NodeError, NodeType, Output, Param, window
+from nodegraph import LOCAL, Input, Keyed, KeyParts, NodeError, NodeType, Output, Param, window
 from nodes.anim.motion import Pose
 from nodes.anim.skeleton import Skeleton
 from nodes.anim.trace import TraceKey
@@ -33,9 +33,13 @@ def _solve_key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
 
     p = params_from(params)
     rig, _ = fitted_rig(ctx, inputs)  # checked against the trace's views, fitted to sizes
-    if p.temporal <= 0:  # no neighbour matters: solve this keyframe alone
-        inputs = dict(inputs, trace={key: inputs["trace"].get(key)},
-                      poses={key: inputs["poses"].get(key)})
+    if p.temporal <= 0:  # no neighbour matters: solve this keyframe alone (the node is
+        # then LOCAL: the engine hands the key's own values, not a window of them)
+        def own(v: Any) -> Any:
+            return v.get(key) if isinstance(v, Mapping) else v
+
+        inputs = dict(inputs, trace={key: own(inputs["trace"])},
+                      poses={key: own(inputs["poses"])})
     keys, init = _key_inputs(inputs)
     if key not in {k.frame for k in keys}:
         raise NodeError(f"keyframe {key} needs both a trace and an initial pose")
@@ -224,7 +228,11 @@ CONSTRAINED_SOLVE = NodeType(
                   "relative to its parent, learned from the keyframes solved together "
                   "(short links follow their parent where their traces are weak; 0 = off)"),
     ),
-    keying=window(TEMPORAL_WINDOW), compute_key=_solve_key, compute_keys=_solve_keys,
+    # with the temporal pull off each keyframe is fitted alone: an edit re-fits only it
+    keying=window(TEMPORAL_WINDOW),
+    keying_for=lambda params: window(TEMPORAL_WINDOW) if float(params.get("temporal") or 0) > 0
+    else LOCAL,
+    compute_key=_solve_key, compute_keys=_solve_keys,
     finish=_finish,
     meta=lambda ctx, inputs, params: {"poses": inputs["skeleton"]},
 )
