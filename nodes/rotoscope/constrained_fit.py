@@ -73,14 +73,14 @@ JOINT_PRIOR_SIGMAS = 3.0  # the clip prior is quadratic out to this Mahalanobis 
 class ConstrainedParams:
     loss: str = "huber"
     loss_px: float = 5.0  # robust scale: endpoints further off than this count less
-    iterations: int = 3
+    iterations: int = 2
     # figure scale. Metric rigs: actor size / skeleton size (0: 1, the skeleton as it is;
     # `estimate_scale` measures it). Orthogonal rigs: px per metre (0: estimated from the
     # traced link lengths)
     scale: float = 0.0
     temporal: float = 0.0  # weight of the acceleration penalty (0: off), see temporal.py
     temporal_px: float = 2.0  # robust scale of that penalty, pixel-equivalent
-    temporal_iterations: int = 3  # Levenberg-Marquardt steps of the whole-clip stage
+    temporal_iterations: int = 2  # Levenberg-Marquardt steps of the whole-clip stage
     # weight of the clip prior on each joint's local rotation (joint_prior.py; with the
     # temporal pull, 0: off)
     joint_prior: float = 1.0
