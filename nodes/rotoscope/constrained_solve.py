@@ -209,7 +209,7 @@ CONSTRAINED_SOLVE = NodeType(
               doc="robust loss on each endpoint's pixel error"),
         Param("loss_px", "float", 5.0, min=0.1, max=100.0,
               doc="robust scale: endpoints further off count less, px"),
-        Param("iterations", "int", 3, min=0, max=50),
+        Param("iterations", "int", 2, min=0, max=50),
         Param("scale", "float", 0.0, min=0.0, max=10000.0,
               doc="figure scale. Metric rigs: actor size / skeleton size (0 = 1). "
                   "Orthogonal rigs: px per metre (0 = estimated from the traced link "
