@@ -493,6 +493,7 @@ class _Problem:
         self.model, self.views, self.obs, self.params, self.scale = model, views, obs, params, scale
         # robust scale: params.loss_px, or one per keyframe (K, 1, 1)
         self.loss_px = params.loss_px if loss_px is None else loss_px
+        self.last_normal: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         S = np.zeros((len(model.slot_point), model.pm.n_points))
         S[np.arange(len(model.slot_point)), model.slot_point] = 1.0
         self.scatter = S  # observation slot -> point
@@ -648,6 +649,8 @@ class _Problem:
         A = H  # built afresh every iteration: damp it in place
         A[:, np.arange(n), np.arange(n)] += lam[:, None] * diag + floor
         delta = -np.linalg.solve(A, g[..., None])[..., 0]
+        # kept for `_fit_covariance`: the last normal equations, lightly damped
+        self.last_normal = (A, axes, ev["W"])
         return self.apply_step(st, ev, axes, delta)
 
     def apply_step(self, st: _State, ev: dict[str, np.ndarray], axes: np.ndarray,
@@ -856,6 +859,7 @@ def _reject_outliers(prob: _Problem, st: _State, params: ConstrainedParams
     far = ev["seen"] & (ev["e2"] > cut ** 2)
     kept = _Problem(model, prob.views, replace(prob.obs, seen=prob.obs.seen & ~far), params,
                     prob.scale)
+    kept.last_normal = gm.last_normal
     if params.temporal <= 0:  # every keyframe alike (the temporal stage refits anyway)
         st = kept.solve(st, OUTLIER_ITERATIONS)
     return kept, st, far.sum(axis=(1, 2))
@@ -915,22 +919,27 @@ def _fit_covariance(prob: _Problem, st: _State
     rotation unknowns' full covariance (K, ncol, ncol) with their world axes and the
     world joint rotations (for `_twist_sd`)."""
     model = prob.model
-    ev = prob.evaluate(st)
-    H, _, axes = prob.normal_equations(st, ev)
+    if prob.last_normal is not None:  # the fit's last step (its state one step back)
+        H, axes, W = prob.last_normal
+    else:
+        ev = prob.evaluate(st)
+        H, _, axes = prob.normal_equations(st, ev)
+        W = ev["W"]
+        n = H.shape[1]
+        H[:, np.arange(n), np.arange(n)] += 1e-9 * np.einsum("kii->ki", H).mean(
+            axis=1, keepdims=True) + 1e-12
     diag = np.einsum("kii->ki", H)
-    n = H.shape[1]
-    H[:, np.arange(n), np.arange(n)] += 1e-9 * diag.mean(axis=1, keepdims=True) + 1e-12
     C = np.linalg.inv(H)[:, 3:, 3:]
     cj = model.col_joint
     same = (cj[:, None] == cj[None, :])
     Ca = np.einsum("kcd,kdj->kcj", np.where(same, C, 0.0), axes)
     Cw = np.einsum("nc,kci,kcj->knij", model.col_onehot, axes, Ca)
     parents = model.skeleton.parents[model.dof]
-    Wp = np.where((parents >= 0)[None, :, None, None], ev["W"][:, np.maximum(parents, 0)],
+    Wp = np.where((parents >= 0)[None, :, None, None], W[:, np.maximum(parents, 0)],
                   np.eye(3))
     local = Wp.transpose(0, 1, 3, 2) @ Cw @ Wp
     seen = np.einsum("kc,nc->kn", (diag[:, 3:] > 0).astype(float), model.col_onehot) > 0
-    return local, seen, (C, axes, ev["W"])
+    return local, seen, (C, axes, W)
 
 
 def _keep_sign(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
