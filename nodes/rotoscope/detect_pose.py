@@ -207,6 +207,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     swaps = {"swaps_fixed": 0, "method": "off"}
     if swap_mode != "off":
         dets, swaps = resolve_swaps(dets, rig if swap_mode == "views_and_time" else None)
+    if rig is not None:
+        swaps["actor_up"] = _check_up(ctx, dets, rig)
     if subframe is not None:  # after the swaps: interpolating across a relabelling mixes sides
         from .keypoint_sync import subframe_views
 
@@ -253,6 +255,24 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
             ctx.warn(f"view {n!r}: no person detected in any of its {len(v.frames)} frames")
     return {"trace": Keyed(dict(trace.keyframes), meta=meta), "detections": dets,
             "sync": sync, "report": report}
+
+
+def _check_up(ctx: Any, dets: Detections, rig: Any) -> dict[str, Any] | None:
+    """Where the actor's spine points in the rig's world; a warning when it is not up.
+    A Y-up calibration read as Z-up (or the reverse) gives a figure lying on its back
+    that still triangulates and solves cleanly: only its direction gives it away."""
+    from .lr_swaps import actor_up
+
+    up = actor_up(dets, rig)
+    if up is None:
+        return None
+    tilt = float(np.degrees(np.arccos(np.clip(up[1], -1.0, 1.0))))
+    if tilt > 45.0:
+        src = rig.imported.get("source", "the calibration") if rig.imported else "the rig"
+        ctx.warn(f"the actor's spine points along ({up[0]:.2f}, {up[1]:.2f}, {up[2]:.2f}) in "
+                 f"the rig's world, {tilt:.0f} deg from +Y (up): {src} is probably read with "
+                 "the wrong up axis; set the camera_rig's `up` (y or z) to the file's up")
+    return {"direction": np.round(up, 3).tolist(), "tilt_deg": round(tilt, 1)}
 
 
 def params_source(params: dict, name: str, paths: dict[str, Path]) -> str:

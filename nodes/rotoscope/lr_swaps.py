@@ -94,11 +94,31 @@ def _pair_points(group: np.ndarray) -> np.ndarray:
     return group[MIRROR[group] != group]
 
 
+def filmed(rig: CameraRig, dets: Detections) -> tuple[CameraRig, list[str]]:
+    """The rig's cameras that have a view, in the rig's order, and their names. The
+    triangulation takes one pixel row per rig camera: a rig that lists more cameras than
+    there are videos (2 of a 4-phone rig filmed) keeps only the filmed ones."""
+    views = [v for v in rig.names if v in dets.views]
+    return CameraRig(rig.method, tuple(rig.camera(v) for v in views), rig.focal_point,
+                     rig.image_fit, rig.imported), views
+
+
+def actor_up(dets: Detections, rig: CameraRig) -> np.ndarray | None:
+    """The actor's hips -> shoulders direction in the rig's world (unit), None if no frame
+    shows them in two views. A calibration read with the wrong up axis shows here first:
+    the actor stands along its world's Z (or lies along -Z) instead of +Y."""
+    rig, views = filmed(rig, dets)
+    frames = dets.sync_frames()
+    got = {f: {v: x for v in views if (x := dets.at(v, f)) is not None} for f in frames}
+    frames = [f for f in frames if len(got[f]) >= 2]
+    return _up_vector(rig, views, got, frames) if frames else None
+
+
 def cross_view_flips(dets: Detections, rig: CameraRig, frames: Sequence[int]
                      ) -> dict[str, dict[int, np.ndarray]]:
     """Per view, sync frame -> (2,) flips per group, for the frames at least two views of
     the rig see; the labelling that triangulates consistently, handedness from the nose."""
-    views = [v for v in rig.names if v in dets.views]
+    rig, views = filmed(rig, dets)
     out: dict[str, dict[int, np.ndarray]] = {v: {} for v in views}
     got = {f: {v: dets.at(v, f) for v in views} for f in frames}
     got = {f: {v: x for v, x in g.items() if x is not None} for f, g in got.items()}
