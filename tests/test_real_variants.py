@@ -5,14 +5,20 @@ demo's on-disk detection cache (or a few frames) where it is."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
+import pytest
 from test_detect_swaps import ARM_GROUP, _detections, _landmarks_3d, _rig, _swap
 
 from nodes.anim.rig import CameraRig
-from nodes.rotoscope.detect_pose import _check_up
+from nodes.rotoscope.detect_pose import _check_up, frame_ranges
 from nodes.rotoscope.detections import Detections
 from nodes.rotoscope.lr_swaps import actor_up, resolve_swaps
 from nodes.rotoscope.rig_import import Z_UP_TO_Y_UP
+
+ROOT = Path(__file__).resolve().parents[1]
+DEMO = ROOT / "graphs" / "data" / "real"
 
 
 class _Ctx:
@@ -57,3 +63,47 @@ def test_the_actor_stands_up_in_a_right_rig_and_not_in_a_turned_one():
     assert _check_up(ctx, dets, turned)["tilt_deg"] > 80
     assert len(ctx.warnings) == 1 and "calib.toml" in ctx.warnings[0]
     assert "up" in ctx.warnings[0]
+
+
+def _clip(path, frames: list[int], blank: set[int], scale: float = 0.5) -> None:
+    """Some frames of the demo's cam01, downscaled (fast to detect), some blacked out."""
+    import cv2
+
+    src = cv2.VideoCapture(str(DEMO / "cam01.mp4"))
+    out = None
+    for i in range(max(frames) + 1):
+        ok, img = src.read()
+        assert ok
+        if i not in frames:
+            continue
+        img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+        if i in blank:
+            img[:] = 0
+        if out is None:
+            h, w = img.shape[:2]
+            out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 60.0, (w, h))
+        out.write(img)
+    out.release()
+
+
+def test_frames_without_a_person_are_warned_with_their_ranges(tmp_path):
+    pytest.importorskip("mediapipe")
+    from nodegraph.document import graph_from_document
+
+    folder = tmp_path / "views"
+    folder.mkdir()
+    _clip(folder / "cam01.mp4", list(range(10)), blank={3, 4, 5, 8})
+    doc = {"format": "rotograph.graph", "version": 1, "links": [], "nodes": {"detect": {
+        "type": "rotoscope.detect_pose", "params": {
+            "videos": str(folder / "*.mp4"), "frames": "all", "sync": "none",
+            "swaps": "time", "cache_dir": str(tmp_path / "cache")}}}}
+    g = graph_from_document(doc, ROOT)
+    g.evaluate("detect.report")
+    assert g.outputs("detect")["report"]["no_person"]["cam01"] == [3, 4, 5, 8]
+    said = [w for w in g.warnings("detect") if "no person" in w]
+    assert len(said) == 1 and "4 of its 10 frames" in said[0] and "3-5, 8" in said[0]
+
+
+def test_frame_ranges_reads_as_runs():
+    assert frame_ranges([9, 3, 4, 5, 11, 12]) == "3-5, 9, 11-12"
+    assert frame_ranges(list(range(0, 40, 2)), most=3) == "0, 2, 4 and 17 more runs"

@@ -253,8 +253,24 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     for n, v in dets.views.items():
         if not v.found.any():
             ctx.warn(f"view {n!r}: no person detected in any of its {len(v.frames)} frames")
+        elif no_person[n]:  # headless, the report alone would leave the gaps unseen
+            ctx.warn(f"view {n!r}: no person detected in {len(no_person[n])} of its "
+                     f"{len(v.frames)} frames (sync frames {frame_ranges(no_person[n])}): no "
+                     "suggestions there (report.no_person)")
     return {"trace": Keyed(dict(trace.keyframes), meta=meta), "detections": dets,
             "sync": sync, "report": report}
+
+
+def frame_ranges(frames: list[int], most: int = 6) -> str:
+    """[3, 4, 5, 9] -> "3-5, 9" (the first `most` runs, then how many more)."""
+    runs: list[list[int]] = []
+    for f in sorted(frames):
+        if runs and f == runs[-1][1] + 1:
+            runs[-1][1] = f
+        else:
+            runs.append([f, f])
+    text = ", ".join(f"{a}-{b}" if b > a else str(a) for a, b in runs[:most])
+    return text + (f" and {len(runs) - most} more runs" if len(runs) > most else "")
 
 
 def _check_up(ctx: Any, dets: Detections, rig: Any) -> dict[str, Any] | None:

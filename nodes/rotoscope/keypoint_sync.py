@@ -12,6 +12,8 @@ correlates poorly with one view is still placed by the others.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from .detections import GROUPS, LIMB_INDEX, Detections, ViewDetections, mirror_group
@@ -221,7 +223,10 @@ def epipolar_lag(dets: Detections, rig, a: str, b: str, centre: float, search: i
         m2 = oka[ia] & okbm[ib]
         s1 = np.where(m1, e, np.nan)
         s2 = np.where(m2, em, np.nan)
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            # a frame where neither labelling has a joint both views see: no vote (numpy
+            # warns "mean of empty slice", which would reach the user's console)
+            warnings.simplefilter("ignore", RuntimeWarning)
             better = np.where(np.nanmean(s2, axis=1) < np.nanmean(s1, axis=1), 1, 0)
         per = np.where(better[:, None] == 1, s2, s1)
         if np.isfinite(per).sum() >= 20:

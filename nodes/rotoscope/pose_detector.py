@@ -11,10 +11,12 @@ and hand back the same answer whatever order or stride the frames are asked in.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
-from collections.abc import Callable, Iterable
+import sys
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -58,6 +60,38 @@ class FrameDetection:
         return self.points is not None
 
 
+def _flush_c_stdio() -> None:
+    import ctypes
+
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):  # no C library to reach: nothing buffered there
+        pass
+
+
+@contextlib.contextmanager
+def _quiet_native_stderr() -> Iterator[None]:
+    """MediaPipe's C++ side (absl, TFLite) writes start-up chatter straight to the
+    process's stderr ("Created TensorFlow Lite XNNPACK delegate", "W0000 ... feedback
+    tensors"), which reads like an error on a TD's console: silence fd 2 while the model
+    starts. Python exceptions still propagate."""
+    try:
+        saved = os.dup(2)
+    except OSError:  # no stderr to silence
+        yield
+        return
+    null = os.open(os.devnull, os.O_WRONLY)
+    sys.stderr.flush()
+    os.dup2(null, 2)
+    try:
+        yield
+    finally:
+        _flush_c_stdio()  # what the C side buffered goes to the silenced stream
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(null)
+
+
 def load_detector() -> Callable[[np.ndarray], FrameDetection]:
     """A BGR-frame -> FrameDetection function; DetectorMissing (naming the install) if
     MediaPipe is not there."""
@@ -68,12 +102,21 @@ def load_detector() -> Callable[[np.ndarray], FrameDetection]:
         raise DetectorMissing(
             f"pose detection needs MediaPipe, which is not installed ({exc}). Install the "
             f"detector extra: {INSTALL_HINT}") from None
-    model = mp_pose.Pose(static_image_mode=True, model_complexity=1, smooth_landmarks=False,
-                         enable_segmentation=False, min_detection_confidence=0.5)
+    with _quiet_native_stderr():
+        model = mp_pose.Pose(static_image_mode=True, model_complexity=1,
+                             smooth_landmarks=False, enable_segmentation=False,
+                             min_detection_confidence=0.5)
+    started = [False]
 
     def detect(bgr: np.ndarray) -> FrameDetection:
         h, w = bgr.shape[:2]
-        res = model.process(cv2.cvtColor(np.ascontiguousarray(bgr), cv2.COLOR_BGR2RGB))
+        rgb = cv2.cvtColor(np.ascontiguousarray(bgr), cv2.COLOR_BGR2RGB)
+        if started[0]:
+            res = model.process(rgb)
+        else:  # the graph's start-up logs come with the first frame
+            with _quiet_native_stderr():
+                res = model.process(rgb)
+            started[0] = True
         if res.pose_landmarks is None:
             return FrameDetection(None, None)
         lm = res.pose_landmarks.landmark
