@@ -35,6 +35,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import json  # noqa: E402
 import logging  # noqa: E402
+import shutil  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
@@ -356,13 +357,18 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-long", action="store_true", help="skip the chunked long clip")
     ap.add_argument("--no-walk", action="store_true", help="skip the walk shots")
+    ap.add_argument("--keep", action="store_true", help="keep the shots' folders and store")
     args = ap.parse_args()
     root = Path(tempfile.mkdtemp(prefix="bench-batch-"))
     fig: dict[str, Any] = {"load_average_1min": load(), "cpus": os.cpu_count()}
-    if not args.no_walk:
-        fig.update(walk_figures(root, args.shots))
-    if not args.no_long:
-        fig.update(chunk_figures(root, args.long_seconds, args.repeats))
+    try:
+        if not args.no_walk:
+            fig.update(walk_figures(root, args.shots))
+        if not args.no_long:
+            fig.update(chunk_figures(root, args.long_seconds, args.repeats))
+    finally:
+        if not args.keep:  # a full run leaves a few hundred MB of shots and store behind
+            shutil.rmtree(root, ignore_errors=True)
     fig["load_average_1min_end"] = load()
     for k, v in fig.items():
         print(f"{k:40s} {v}")
