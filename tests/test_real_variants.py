@@ -107,3 +107,153 @@ def test_frames_without_a_person_are_warned_with_their_ranges(tmp_path):
 def test_frame_ranges_reads_as_runs():
     assert frame_ranges([9, 3, 4, 5, 11, 12]) == "3-5, 9, 11-12"
     assert frame_ranges(list(range(0, 40, 2)), most=3) == "0, 2, 4 and 17 more runs"
+
+
+def test_videos_at_different_frame_rates_are_refused_before_detecting(tmp_path):
+    import cv2
+
+    from nodegraph import EvaluationError
+    from nodegraph.document import graph_from_document
+
+    folder = tmp_path / "views"
+    folder.mkdir()
+    for name, fps in (("cam01", 60.0), ("cam02", 30.0)):
+        out = cv2.VideoWriter(str(folder / f"{name}.mp4"), cv2.VideoWriter_fourcc(*"mp4v"),
+                              fps, (64, 64))
+        for _ in range(4):
+            out.write(np.zeros((64, 64, 3), np.uint8))
+        out.release()
+    doc = {"format": "rotograph.graph", "version": 1, "links": [], "nodes": {"detect": {
+        "type": "rotoscope.detect_pose", "params": {
+            "videos": str(folder / "*.mp4"), "cache_dir": str(tmp_path / "cache")}}}}
+    g = graph_from_document(doc, ROOT)
+    with pytest.raises(EvaluationError, match=r"different frame rates \(cam01 60, cam02 30"):
+        g.evaluate("detect.report")
+    assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").iterdir())
+
+
+# --- the demo's calibration written by other systems' layouts ---------------------------
+# Writers by hand from each format's documented layout (docs/calibration.md); a reader that
+# mixed up an axis, a transpose or a unit would move the projections by metres/pixels.
+
+def _toml(path, cams, z_up: bool) -> None:
+    import cv2
+
+    M = Z_UP_TO_Y_UP if z_up else np.eye(3)
+    rows = []
+    for c in cams:
+        def nums(a):
+            return ", ".join(repr(float(x)) for x in np.ravel(a))
+        rows += [f"[{c.name}]", f'name = "{c.name}"', f"size = [{nums(c.size)}]",
+                 "matrix = [" + ", ".join(f"[{nums(r)}]" for r in c.K) + "]",
+                 f"distortions = [{nums(np.ravel(c.dist)[:4])}]",
+                 f"rotation = [{nums(cv2.Rodrigues(c.R @ M)[0])}]",
+                 f"translation = [{nums(c.t)}]", "fisheye = false", ""]
+    path.write_text("\n".join(rows))
+
+
+def _easymocap(folder, cams) -> None:
+    import cv2
+
+    fi = cv2.FileStorage(str(folder / "intri.yml"), cv2.FILE_STORAGE_WRITE)
+    fe = cv2.FileStorage(str(folder / "extri.yml"), cv2.FILE_STORAGE_WRITE)
+    for fs in (fi, fe):
+        fs.startWriteStruct("names", cv2.FileNode_SEQ)
+        for c in cams:
+            fs.write("", c.name)
+        fs.endWriteStruct()
+    for c in cams:
+        fi.write(f"K_{c.name}", c.K)
+        fi.write(f"dist_{c.name}", np.ravel(c.dist)[None])
+        fi.write(f"H_{c.name}", int(c.size[1]))
+        fi.write(f"W_{c.name}", int(c.size[0]))
+        fe.write(f"R_{c.name}", cv2.Rodrigues(c.R @ Z_UP_TO_Y_UP)[0])
+        fe.write(f"T_{c.name}", np.ravel(c.t).reshape(3, 1))
+    fi.release()
+    fe.release()
+
+
+def _vicon_radial(c) -> str:
+    """Vicon's correcting radial model (p_u = c + (1 + w0 r^2 + w1 r^4 + w2 r^6)(p_d - c),
+    pixels) least-squares fitted to the camera's OpenCV distortion."""
+    import cv2
+
+    u, v = np.meshgrid(np.linspace(0, c.size[0] - 1, 30), np.linspace(0, c.size[1] - 1, 50))
+    pd = np.column_stack([u.ravel(), v.ravel()])
+    pu = cv2.undistortPoints(pd[:, None], c.K, np.ravel(c.dist), P=c.K)[:, 0]
+    cen = c.K[:2, 2]
+    d = pd - cen
+    s = float(c.K[0, 0])  # fit in focal lengths: r^6 in pixels swamps the least squares
+    r2 = (d**2).sum(1) / s**2
+    A = np.column_stack([(d * (r2**k)[:, None]).ravel() for k in (1, 2, 3)])
+    w = np.linalg.lstsq(A, (pu - pd).ravel(), rcond=None)[0] / s ** np.array([2, 4, 6])
+    return " ".join(["ViconRadial2", *(repr(float(x)) for x in (*cen, *w))])
+
+
+def _xcp(path, cams) -> None:
+    from scipy.spatial.transform import Rotation
+
+    out = []
+    for c in cams:
+        R = c.R @ Z_UP_TO_Y_UP
+        centre = Z_UP_TO_Y_UP.T @ (-c.R.T @ np.ravel(c.t)) * 1000.0
+        q = " ".join(repr(float(x)) for x in Rotation.from_matrix(R).as_quat())
+        kf = (f'<KeyFrame FRAME="0" FOCAL_LENGTH="{float(c.K[0, 0])!r}" ORIENTATION="{q}" '
+              f'POSITION="{" ".join(repr(float(x)) for x in centre)}" '
+              f'PRINCIPAL_POINT="{float(c.K[0, 2])!r} {float(c.K[1, 2])!r}" '
+              f'VICON_RADIAL2="{_vicon_radial(c)}"/>')
+        out.append(f'<Camera DEVICEID="{c.name}" SYSTEM="DV" DISPLAY_TYPE="VideoInputDevice:x" '
+                   f'SENSOR_SIZE="{c.size[0]} {c.size[1]}" SKEW="0" PIXEL_ASPECT_RATIO='
+                   f'"{float(c.K[0, 0] / c.K[1, 1])!r}"><KeyFrames>{kf}</KeyFrames></Camera>')
+    path.write_text('<?xml version="1.0"?>\n<Cameras VERSION="1.0">' + "".join(out) + "</Cameras>")
+
+
+def _mcal(path, cams) -> None:
+    out = []
+    for c in cams:
+        Mo = c.R.T @ np.diag([1.0, -1.0, -1.0])  # camera (x right, y up, z back) -> world
+        x, y, z = -c.R.T @ np.ravel(c.t)
+        k = [float(v) for v in np.ravel(c.dist)]
+        om = " ".join(f'OrientMatrix{i}="{float(v)!r}"' for i, v in enumerate(Mo.ravel()))
+        out.append(
+            f'<Camera Serial="{c.name}"><Attributes ImagerPixelWidth="{c.size[0]}" '
+            f'ImagerPixelHeight="{c.size[1]}"/><IntrinsicStandardCameraModel '
+            f'LensCenterX="{float(c.K[0, 2])!r}" LensCenterY="{float(c.K[1, 2])!r}" '
+            f'HorizontalFocalLength="{float(c.K[0, 0])!r}" VerticalFocalLength='
+            f'"{float(c.K[1, 1])!r}" k1="{k[0]!r}" k2="{k[1]!r}" k3="{k[4]!r}" '
+            f'TangentialX="{k[2]!r}" TangentialY="{k[3]!r}"/><Extrinsic X="{float(x)!r}" '
+            f'Y="{float(y)!r}" Z="{float(z)!r}" {om}/></Camera>')
+    text = ('<?xml version="1.0" encoding="UTF-16"?>\n<calibrationProfile><Calibration>'
+            f'<Cameras Count="{len(cams)}">' + "".join(out) + "</Cameras></Calibration>"
+            "</calibrationProfile>")
+    path.write_bytes(text.encode("utf-16"))
+
+
+# Vicon's radial model has no tangential terms: the phones' p1, p2 (~1e-3) cost ~2 px there
+@pytest.mark.parametrize("fmt, px", [("toml_z", 1e-6), ("toml_y", 1e-6), ("easymocap", 1e-6),
+                                     ("xcp", 2.5), ("mcal", 1e-6)])
+def test_the_demo_calibration_in_every_layout_projects_the_same(tmp_path, fmt, px):
+    from nodes.rotoscope.rig_import import read_rig
+
+    ref = read_rig(DEMO / "Calib.qca.txt")
+    cams = ref.cameras
+    if fmt.startswith("toml"):
+        f, up = tmp_path / "calib.toml", "z" if fmt == "toml_z" else "y"
+        _toml(f, cams, z_up=up == "z")
+    elif fmt == "easymocap":
+        f, up = tmp_path / "intri.yml", "auto"
+        _easymocap(tmp_path, cams)
+    else:
+        f, up = tmp_path / f"calib.{fmt}", "auto"
+        (_xcp if fmt == "xcp" else _mcal)(f, cams)
+    got = read_rig(f, up)
+    assert got.names == ref.names
+    # points around the actor's volume and over the whole image (distortion included)
+    rng = np.random.default_rng(1)
+    P = rng.uniform([-1.5, 0.0, -1.5], [1.5, 2.0, 1.5], (200, 3))
+    for a, b in zip(ref.cameras, got.cameras, strict=True):
+        assert np.allclose(a.K, b.K, atol=1e-6) and a.size == b.size
+        assert np.allclose(a.R.T @ a.t, b.R.T @ b.t, atol=1e-6)  # the same centre, metres
+        pa, pb = a.project(P), b.project(P)
+        inside = np.all((pa > 0) & (pa < a.size), axis=1)
+        assert np.abs(pa - pb)[inside].max() < px, (fmt, a.name)

@@ -121,14 +121,16 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
             raise NodeError(f"the rig has no camera for view(s) {', '.join(missing)} (rig "
                             f"cameras: {', '.join(rig.names)}); view names are the video "
                             "file stems")
-    sizes = {}
+    sizes, rates = {}, {}
     for n, p in paths.items():
         try:
             src = open_source(str(p))
         except FootageError as exc:
             raise NodeError(f"view {n!r}: {exc}") from None
         sizes[n] = src.n_frames
+        rates[n] = float(src.fps)
         src.close()
+    _check_rates(rates)  # before any detection is paid for
     n_ref = min(sizes.values())
     want = _wanted_frames(params, trace_frames, n_ref)
     mode = params["sync"]
@@ -238,6 +240,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     sync = Sync(params["reference"] or next(iter(paths)), offsets, {}, mode != "keypoints")
     report = {
         "views": list(paths), "frames": len(want), "model": MODEL_ID,
+        "fps": {n: round(v.fps, 3) for n, v in views.items()},
         "detected_now": ran, "from_cache": {n: len(views[n].frames) - ran[n] for n in paths},
         "cache": str(cache_dir), "sync": sync_report, "swaps": swaps, "rig_fit": rig_notes,
         "no_person": {n: fs for n, fs in no_person.items() if fs},
@@ -259,6 +262,17 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
                      "suggestions there (report.no_person)")
     return {"trace": Keyed(dict(trace.keyframes), meta=meta), "detections": dets,
             "sync": sync, "report": report}
+
+
+def _check_rates(rates: dict[str, float]) -> None:
+    """Views are paired frame by frame: at different rates (a 60 and a 30 fps phone) every
+    pair would be two instants, a wrong solve that looks fine. 2 % allows 59.94 vs 60."""
+    rates = {n: r for n, r in rates.items() if r > 0}
+    if rates and max(rates.values()) > 1.02 * min(rates.values()):
+        said = ", ".join(f"{n} {r:g}" for n, r in rates.items())
+        raise NodeError(f"the videos run at different frame rates ({said} fps): views are "
+                        "paired frame by frame, so convert them to one rate first (or "
+                        "leave the odd one out of `videos`)")
 
 
 def frame_ranges(frames: list[int], most: int = 6) -> str:
