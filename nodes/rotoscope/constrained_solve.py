@@ -226,7 +226,9 @@ CONSTRAINED_SOLVE = NodeType(
         Param("joint_prior", "float", 1.0, min=0.0, max=10.0,
               doc="with the temporal pull: weight of the prior on each joint's rotation "
                   "relative to its parent, learned from the keyframes solved together "
-                  "(short links follow their parent where their traces are weak; 0 = off)"),
+                  "(short links follow their parent where their traces are weak; 0 = off). "
+                  "Needs 8 keyframes solved together: this node's window has 5, so it acts "
+                  "in constrained_fit.constrained_solve on a whole clip, not yet here"),
     ),
     # with the temporal pull off each keyframe is fitted alone: an edit re-fits only it
     keying=window(TEMPORAL_WINDOW),
