@@ -270,6 +270,9 @@ class PreviewScene:
     joints: np.ndarray = field(init=False)  # (F, J, 3) world joint positions
     tips: np.ndarray = field(init=False)  # (F, J, 3) link tips
     segments: list = field(init=False)
+    # (footprints count, lo, hi): the whole clip's box, asked twice per rendered frame
+    _extent: tuple[int, np.ndarray, np.ndarray] | None = field(default=None, init=False,
+                                                               repr=False)
 
     def __post_init__(self) -> None:
         from nodes.anim.motion import forward_kinematics
@@ -279,12 +282,16 @@ class PreviewScene:
         self.segments = bones(self.clip)
 
     def extent(self) -> tuple[np.ndarray, np.ndarray]:
-        pts = np.concatenate([self.joints.reshape(-1, 3), self.tips.reshape(-1, 3)])
-        if self.footprints:
-            pts = np.concatenate([pts, np.array([f.position for f in self.footprints])])
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
-        lo[1] = min(lo[1], 0.0)
-        return lo, hi
+        """The box around every frame's joints, tips and footprints. Computed once: a scan
+        of the whole clip per rendered frame made a long clip's preview quadratic."""
+        if self._extent is None or self._extent[0] != len(self.footprints):
+            pts = np.concatenate([self.joints.reshape(-1, 3), self.tips.reshape(-1, 3)])
+            if self.footprints:
+                pts = np.concatenate([pts, np.array([f.position for f in self.footprints])])
+            lo, hi = pts.min(axis=0), pts.max(axis=0)
+            lo[1] = min(lo[1], 0.0)
+            self._extent = (len(self.footprints), lo, hi)
+        return self._extent[1].copy(), self._extent[2].copy()  # callers may shift them
 
     def camera(self, opts: PreviewOptions, frame: int) -> Camera:
         if opts.view == "source":
