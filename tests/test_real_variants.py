@@ -109,27 +109,14 @@ def test_frame_ranges_reads_as_runs():
     assert frame_ranges(list(range(0, 40, 2)), most=3) == "0, 2, 4 and 17 more runs"
 
 
-def test_videos_at_different_frame_rates_are_refused_before_detecting(tmp_path):
-    import cv2
+def test_videos_at_different_frame_rates_are_warned(tmp_path):
+    from nodes.rotoscope.detect_pose import _check_rates
 
-    from nodegraph import EvaluationError
-    from nodegraph.document import graph_from_document
-
-    folder = tmp_path / "views"
-    folder.mkdir()
-    for name, fps in (("cam01", 60.0), ("cam02", 30.0)):
-        out = cv2.VideoWriter(str(folder / f"{name}.mp4"), cv2.VideoWriter_fourcc(*"mp4v"),
-                              fps, (64, 64))
-        for _ in range(4):
-            out.write(np.zeros((64, 64, 3), np.uint8))
-        out.release()
-    doc = {"format": "rotograph.graph", "version": 1, "links": [], "nodes": {"detect": {
-        "type": "rotoscope.detect_pose", "params": {
-            "videos": str(folder / "*.mp4"), "cache_dir": str(tmp_path / "cache")}}}}
-    g = graph_from_document(doc, ROOT)
-    with pytest.raises(EvaluationError, match=r"different frame rates \(cam01 60, cam02 30"):
-        g.evaluate("detect.report")
-    assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").iterdir())
+    ctx = _Ctx()
+    _check_rates(ctx, {"cam01": 59.94, "cam02": 60.0})
+    assert not ctx.warnings
+    _check_rates(ctx, {"cam01": 60.0, "cam02": 30.0})
+    assert len(ctx.warnings) == 1 and "different frame rates (cam01 60, cam02 30" in ctx.warnings[0]
 
 
 # --- the demo's calibration written by other systems' layouts ---------------------------
@@ -257,3 +244,25 @@ def test_the_demo_calibration_in_every_layout_projects_the_same(tmp_path, fmt, p
         pa, pb = a.project(P), b.project(P)
         inside = np.all((pa > 0) & (pa < a.size), axis=1)
         assert np.abs(pa - pb)[inside].max() < px, (fmt, a.name)
+
+
+def test_manual_offsets_detect_each_view_at_its_own_shifted_frames(tmp_path):
+    # a flash sync's offsets typed in by hand: cam03 runs 3 frames behind, keys every 2nd
+    # frame; cam03's own frames 3, 5, 7 ... must be detected, not its 0, 2, 4 ...
+    pytest.importorskip("mediapipe")
+    from nodegraph.document import graph_from_document
+
+    doc = {"format": "rotograph.graph", "version": 1, "links": [], "nodes": {"detect": {
+        "type": "rotoscope.detect_pose", "params": {
+            "videos": str(DEMO / "cam0[13].mp4"), "frames": "stride", "stride": 2,
+            "last": 6, "sync": "manual", "offsets": {"cam03": 3}, "swaps": "time",
+            "cache_dir": str(tmp_path / "cache")}}}}
+    g = graph_from_document(doc, ROOT)
+    g.evaluate("detect.trace")
+    out = g.outputs("detect")
+    assert {3, 5, 7, 9} <= set(out["detections"].views["cam03"].frames.tolist())
+    keys = out["trace"]
+    assert sorted(keys) == [0, 2, 4, 6]
+    for f in keys:
+        assert "cam03" in keys[f].segments and "cam01" in keys[f].segments
+

@@ -130,7 +130,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         sizes[n] = src.n_frames
         rates[n] = float(src.fps)
         src.close()
-    _check_rates(rates)  # before any detection is paid for
+    _check_rates(ctx, rates)
     n_ref = min(sizes.values())
     want = _wanted_frames(params, trace_frames, n_ref)
     mode = params["sync"]
@@ -180,27 +180,35 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         offsets = {n: int(round(o)) for n, o in sub.items()}
         subframe = sub if params["subframe"] else None
         sync_report["offsets_subframe"] = {n: round(o, 2) for n, o in sub.items()}
-        # detect the wanted frames in each view's own clock (and, to interpolate to the
-        # sub-frame offset, the neighbouring frame on the side the fraction points to)
-        need = {n: {f + offsets[n] for f in want} for n in paths}
-        if subframe is not None:
-            for n in paths:
-                step = 1 if sub[n] > offsets[n] else -1
-                need[n] |= {f + step for f in need[n] if f + step >= 0}
-        shifted = {n: sorted(need[n] - set(views[n].frames.tolist())) for n in paths}
-        total += sum(len(s) for s in shifted.values())
-        for n, p in paths.items():
-            if shifted[n]:
-                extra, r = _detect_view(ctx, n, p, sorted(set(shifted[n]) |
-                                                          set(views[n].frames.tolist())),
-                                        cache_dir, detector, done, total)
-                views[n], ran[n] = extra, ran[n] + r
     elif mode == "manual":
         given = params["offsets"] or {}
         bad = [k for k in given if k not in paths]
         if bad:
             raise NodeError(f"offsets: no view {', '.join(bad)} (views: {', '.join(paths)})")
         offsets = {n: int(given.get(n, 0)) for n in paths}
+    if params["frames"] != "keyframes" and int(params["last"]) < 0:
+        # to the last sync frame two views still film once shifted: a camera started late
+        # (its clip shorter) must not cut the others' end
+        ends = sorted((sizes[n] - offsets[n] for n in paths), reverse=True)
+        cover = ends[1] if len(ends) > 1 else ends[0]
+        if cover > n_ref:
+            want = _wanted_frames(params, trace_frames, cover)
+    # detect the wanted frames in each view's own clock, whatever set the offsets (manual
+    # ones too: an odd offset at stride 2 would otherwise miss every key), and, to
+    # interpolate to the sub-frame offset, the neighbouring frame the fraction points to
+    need = {n: {f + offsets[n] for f in want} for n in paths}
+    if subframe is not None:
+        for n in paths:
+            step = 1 if subframe[n] > offsets[n] else -1
+            need[n] |= {f + step for f in need[n] if f + step >= 0}
+    shifted = {n: sorted(need[n] - set(views[n].frames.tolist())) for n in paths}
+    total += sum(len(s) for s in shifted.values())
+    for n, p in paths.items():
+        if shifted[n]:
+            extra, r = _detect_view(ctx, n, p, sorted(set(shifted[n]) |
+                                                      set(views[n].frames.tolist())),
+                                    cache_dir, detector, done, total)
+            views[n], ran[n] = extra, ran[n] + r
     sync_report["offsets"] = offsets
     dets = Detections(views, offsets)
     swap_mode = params["swaps"]
@@ -264,15 +272,16 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
             "sync": sync, "report": report}
 
 
-def _check_rates(rates: dict[str, float]) -> None:
+def _check_rates(ctx: Any, rates: dict[str, float]) -> None:
     """Views are paired frame by frame: at different rates (a 60 and a 30 fps phone) every
-    pair would be two instants, a wrong solve that looks fine. 2 % allows 59.94 vs 60."""
+    pair is two instants, a wrong solve that looks fine. 2 % allows 59.94 vs 60. A
+    warning, not a refusal: a still or a board clip beside the actor is fine."""
     rates = {n: r for n, r in rates.items() if r > 0}
     if rates and max(rates.values()) > 1.02 * min(rates.values()):
         said = ", ".join(f"{n} {r:g}" for n, r in rates.items())
-        raise NodeError(f"the videos run at different frame rates ({said} fps): views are "
-                        "paired frame by frame, so convert them to one rate first (or "
-                        "leave the odd one out of `videos`)")
+        ctx.warn(f"the videos run at different frame rates ({said} fps): views are paired "
+                 "frame by frame, so their keys are different instants; convert them to "
+                 "one rate first (or leave the odd one out of `videos`)")
 
 
 def frame_ranges(frames: list[int], most: int = 6) -> str:
