@@ -80,7 +80,7 @@ class ConstrainedParams:
     scale: float = 0.0
     temporal: float = 0.0  # weight of the acceleration penalty (0: off), see temporal.py
     temporal_px: float = 2.0  # robust scale of that penalty, pixel-equivalent
-    temporal_iterations: int = 2  # Levenberg-Marquardt steps of the whole-clip stage
+    temporal_iterations: int = 3  # Levenberg-Marquardt steps of the whole-clip stage
     # weight of the clip prior on each joint's local rotation (joint_prior.py; with the
     # temporal pull, 0: off)
     joint_prior: float = 1.0
