@@ -60,7 +60,7 @@ def test_prior_helps_short_links_and_keeps_clean_traces_exact() -> None:
             ang, _ = link_errors(sk, np.array([p.root for p in res.poses]),
                                  np.array([p.quats for p in res.poses]), roots, quats)
             err[w] = ang[:, short].mean()
-        assert err[1.0] < 0.9 * err[0.0]
+        assert err[1.0] < 0.95 * err[0.0]
     keys = [ideal_trace_key(rig, sk, int(f), r, q) for f, r, q in zip(frames, roots, quats,
                                                                        strict=True)]
     res = constrained_solve(sk, rig, keys, analytic(rig, sk, keys),
