@@ -266,3 +266,22 @@ def test_manual_offsets_detect_each_view_at_its_own_shifted_frames(tmp_path):
     for f in keys:
         assert "cam03" in keys[f].segments and "cam01" in keys[f].segments
 
+
+
+def test_a_video_that_cannot_be_decoded_is_named_with_what_to_do(tmp_path):
+    import shutil
+
+    from nodegraph import EvaluationError
+    from nodegraph.document import graph_from_document
+
+    folder = tmp_path / "views"
+    folder.mkdir()
+    shutil.copy(DEMO / "cam01.mp4", folder / "cam01.mp4")
+    (folder / "cam02.mp4").write_bytes(b"\x00\x00\x00\x18ftypmp42" + bytes(range(256)) * 8)
+    doc = {"format": "rotograph.graph", "version": 1, "links": [], "nodes": {"detect": {
+        "type": "rotoscope.detect_pose", "params": {
+            "videos": str(folder / "*.mp4"), "cache_dir": str(tmp_path / "cache")}}}}
+    g = graph_from_document(doc, ROOT)
+    with pytest.raises(EvaluationError, match=r"detect: view 'cam02': .*cam02\.mp4: OpenCV "
+                       r"cannot decode this file as video: re-encode it"):
+        g.evaluate("detect.report")

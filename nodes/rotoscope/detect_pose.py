@@ -44,6 +44,9 @@ JUMP_BODY = 1.0  # a hips jump of this many body sizes between detections is fla
 
 
 
+UNREADABLE_HINT = ("re-encode it (an H.264 .mp4 or an image sequence) or leave it out of "
+                   "`videos`")
+
 
 def _fingerprint(params: dict) -> Any:
     try:
@@ -57,7 +60,7 @@ def _detect_view(ctx: Any, name: str, path: Path, frames: list[int], cache_dir: 
     try:
         src = open_source(str(path))
     except FootageError as exc:
-        raise NodeError(f"view {name!r}: {exc}") from None
+        raise NodeError(f"view {name!r}: {exc}: {UNREADABLE_HINT}") from None
     frames = [f for f in frames if 0 <= f < src.n_frames]
     cache = DetectionCache(cache_dir, file_digest(path))
 
@@ -126,7 +129,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         try:
             src = open_source(str(p))
         except FootageError as exc:
-            raise NodeError(f"view {n!r}: {exc}") from None
+            raise NodeError(f"view {n!r}: {exc}: {UNREADABLE_HINT}") from None
         sizes[n] = src.n_frames
         rates[n] = float(src.fps)
         src.close()
