@@ -23,7 +23,10 @@ tests/test_batch_templates.py) so the MP4 encoder does not dominate; shots diffe
 path.points, timing.preset and output names, and each has its own hip_sway.factor, so no
 two shots are the same work (shots with the same path share their upstream through the
 store, as a farm's would). The long clip is the sample walk traced every 5th frame for
-`--long-seconds` and in-betweened to every frame."""
+`--long-seconds` (one or more lengths: 20 s = 476 keys, 84 s = 2,016 keys by default) and
+in-betweened to every frame; the first length's figures have the issue's names, and
+`long_clips` lists every length's summary (keys, wall and CPU-model speed-ups, bound,
+the whole shot's CPU by node)."""
 
 from __future__ import annotations
 
@@ -251,6 +254,7 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
     downstream nodes, the writers, storing it all). Serial = everything but own_chunk and
     wait. For the whole shot: the region's node seconds against the rest, and the bound
     that puts on a 2-way split (the rest serial, the region halved, nothing else)."""
+    root.mkdir(parents=True, exist_ok=True)
     trace = long_trace(seconds, root / "long.trace.json")
     c, client = cluster(2)
     rounds: dict[bool, list[dict[str, Any]]] = {False: [], True: []}
@@ -337,6 +341,10 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
         **{f"long_clip_split_{k}_cpu_seconds": round(v, 3) for k, v in cpu_phases.items()},
         "chunk_speedup_cpu_model": round(cpu_whole / cpu_model, 2),
         "long_clip_repeats": repeats,
+        # the whole shot's CPU by node: which serial parts a longer clip makes grow
+        "long_clip_node_cpu_seconds": {n: round(med(r["res"]["stats"][n].get("cpu_seconds", 0.0)
+                                                    for r in whole), 3)
+                                       for n in whole[0]["res"]["stats"]},
         "long_clip_default_chunks": default.get("chunks", 1),
         "long_clip_default_split": default.get("split", "split" if default.get("chunks")
                                                else "not split"),
@@ -349,11 +357,21 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
     return fig
 
 
+# The figures `long_clips` gives for every clip length.
+LONG_CLIP_SUMMARY = (
+    "long_clip_keys", "chunk_load", "long_clip_unchunked_seconds", "long_clip_chunked_seconds",
+    "chunk_speedup", "long_clip_unchunked_cpu_seconds", "long_clip_region_cpu_seconds_unchunked",
+    "long_clip_split_bound_cpu", "chunk_speedup_cpu_model", "chunk_parallel_efficiency",
+    "long_clip_default_chunks", "long_clip_default_split", "long_clip_node_cpu_seconds")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--shots", type=int, default=12)
-    ap.add_argument("--long-seconds", type=float, default=20.0)
+    # 20 s = 476 keys (the issue's "long two-view clip"), 84 s = 2,016 keys: the region's
+    # share of the shot grows with the keys, so the split is measured (and reported) at both
+    ap.add_argument("--long-seconds", type=float, nargs="+", default=[20.0, 84.0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-long", action="store_true", help="skip the chunked long clip")
     ap.add_argument("--no-walk", action="store_true", help="skip the walk shots")
@@ -365,7 +383,12 @@ def main() -> None:
         if not args.no_walk:
             fig.update(walk_figures(root, args.shots))
         if not args.no_long:
-            fig.update(chunk_figures(root, args.long_seconds, args.repeats))
+            # the first length under the issue's names, every length in `long_clips`
+            clips = [chunk_figures(root / f"len{i}", s, args.repeats)
+                     for i, s in enumerate(args.long_seconds)]
+            fig.update(clips[0])
+            fig["long_clips"] = [{"seconds": s, **{k: c[k] for k in LONG_CLIP_SUMMARY}}
+                                 for s, c in zip(args.long_seconds, clips, strict=True)]
     finally:
         if not args.keep:  # a full run leaves a few hundred MB of shots and store behind
             shutil.rmtree(root, ignore_errors=True)
