@@ -285,3 +285,19 @@ def test_a_video_that_cannot_be_decoded_is_named_with_what_to_do(tmp_path):
     with pytest.raises(EvaluationError, match=r"detect: view 'cam02': .*cam02\.mp4: OpenCV "
                        r"cannot decode this file as video: re-encode it"):
         g.evaluate("detect.report")
+
+
+def test_footage_resampled_or_turned_from_the_calibration_is_not_taken_as_a_crop():
+    from nodes.anim.camera import fit_camera
+    from nodes.rotoscope.rig_import import read_rig
+
+    cam = read_rig(DEMO / "Calib.qca.txt").camera("cam01")  # 1088 x 1920
+    assert fit_camera(cam, (1080, 1920), "origin")[1].endswith("principal point kept")
+    with pytest.raises(ValueError, match="resampled by 0.5.*set the rig's image_fit to scale"):
+        fit_camera(cam, (544, 960), "origin")  # the video downscaled by 2, K not
+    half, note = fit_camera(cam, (544, 960), "scale")
+    assert half.K[0, 0] == pytest.approx(cam.K[0, 0] / 2) and "rescaled" in note
+    with pytest.raises(ValueError, match="turned by 90 degrees"):
+        fit_camera(cam, (1920, 1088), "scale")  # a landscape copy of the portrait phone
+    # a real crop (a 4:3 sensor's calibration on its 16:9 video) still fits as one
+    assert "cropped" in fit_camera(cam, (1088, 612), "origin")[1]

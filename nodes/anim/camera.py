@@ -161,6 +161,19 @@ def fit_camera(cam: Camera, size: tuple[int, int], how: str = "origin") -> tuple
     said = f"camera {cam.name!r} calibrated at {W}x{H} px, footage {w}x{h} px"
     if how == "error":
         raise ValueError(f"{said}; set the rig's image_fit to centre, origin or scale")
+    if W != H and abs(w / H - 1) < 0.01 and abs(h / W - 1) < 0.01:
+        # no crop or resample turns portrait into landscape: the footage (or the
+        # calibration) was turned by 90 degrees, and any fit would solve wrongly
+        raise ValueError(f"{said}: the footage is the calibrated picture turned by 90 "
+                         "degrees; turn the footage back, or use a calibration of the "
+                         "turned camera")
+    sx, sy = w / W, h / H
+    if how != "scale" and abs(sx - sy) < 0.02 and abs(sx - 1) > 0.1:
+        # a crop that keeps the aspect and loses (or pads) a tenth of both sides is a
+        # resampled copy: kept as a crop, every ray is off by the scale (metres)
+        raise ValueError(f"{said}: that is the calibrated picture resampled by {sx:.3g}, "
+                         f"not a crop of it (image_fit {how}); set the rig's image_fit to "
+                         "scale (or use a calibration made at the footage's size)")
     K = cam.K.copy()
     if how == "centre":
         K[0, 2] += (w - W) / 2
@@ -170,7 +183,6 @@ def fit_camera(cam: Camera, size: tuple[int, int], how: str = "origin") -> tuple
     elif how == "origin":
         did = f"{said}: cropped at the right/bottom, principal point kept"
     else:
-        sx, sy = w / W, h / H
         K[0] *= sx
         K[1] *= sy
         # pixel centres sit at integers: a pixel x of the calibrated image is at
