@@ -148,10 +148,12 @@ def draw_polyline(img: np.ndarray, cam: Camera, points: np.ndarray, color, thick
     # The per-segment tests at once (a Python test per segment was most of a preview's time).
     h, w = img.shape[:2]
     ok = ok & np.all(np.abs(uv) < 8 * max(w, h), axis=1)
-    px = np.where(ok[:, None], np.round(np.nan_to_num(uv)), 0).astype(int)
-    for k in np.flatnonzero(ok[:-1] & ok[1:]):
-        cv2.line(img, (int(px[k, 0]), int(px[k, 1])), (int(px[k + 1, 0]), int(px[k + 1, 1])),
-                 color, thickness, cv2.LINE_AA)
+    # Python ints once for the whole line (indexing numpy per segment was most of a long
+    # clip's path drawing: its every frame is drawn on every rendered frame).
+    px = [tuple(p) for p in np.where(ok[:, None], np.round(np.nan_to_num(uv)), 0)
+          .astype(int).tolist()]
+    for k in np.flatnonzero(ok[:-1] & ok[1:]).tolist():
+        cv2.line(img, px[k], px[k + 1], color, thickness, cv2.LINE_AA)
 
 
 def draw_floor_grid(img: np.ndarray, cam: Camera, lo: np.ndarray, hi: np.ndarray,
