@@ -123,7 +123,9 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         if missing:
             raise NodeError(f"the rig has no camera for view(s) {', '.join(missing)} (rig "
                             f"cameras: {', '.join(rig.names)}); view names are the video "
-                            "file stems")
+                            "file stems: rename the videos, or map the calibration's names "
+                            "onto them with the camera_rig's `rename` ({\"cam01\": "
+                            f"\"{missing[0]}\"}})")
     sizes, rates = {}, {}
     for n, p in paths.items():
         try:
