@@ -137,36 +137,56 @@ def draw_polyline(img: np.ndarray, cam: Camera, points: np.ndarray, color, thick
                   samples: int = 1) -> None:
     """A 3D polyline, each segment split into `samples` pieces so perspective stays right
     and pieces behind the camera are dropped."""
-    import cv2
-
     pts = np.asarray(points, float)
     if samples > 1:
         t = np.linspace(0, 1, samples + 1)[:-1]
         seg = [a + (b - a) * t[:, None] for a, b in zip(pts[:-1], pts[1:], strict=True)]
         pts = np.concatenate(seg + [pts[-1:]])
+    px, ok = _pixels(img, cam, pts)
+    _draw_segments(img, px, ok, color, thickness)
+
+
+def _pixels(img: np.ndarray, cam: Camera, pts: np.ndarray) -> tuple[list[tuple[int, int]],
+                                                                      np.ndarray]:
+    """(pixel of each point as Python ints, (N,) bool: drawable) for (N, 3) world points."""
     uv, ok = project_visible(cam, pts)
-    # The per-segment tests at once (a Python test per segment was most of a preview's time).
+    # The per-point tests at once (a Python test per segment was most of a preview's time).
     h, w = img.shape[:2]
     ok = ok & np.all(np.abs(uv) < 8 * max(w, h), axis=1)
     # Python ints once for the whole line (indexing numpy per segment was most of a long
     # clip's path drawing: its every frame is drawn on every rendered frame).
     px = [tuple(p) for p in np.where(ok[:, None], np.round(np.nan_to_num(uv)), 0)
           .astype(int).tolist()]
+    return px, ok
+
+
+def _draw_segments(img: np.ndarray, px: list[tuple[int, int]], ok: np.ndarray, color,
+                   thickness: int) -> None:
+    import cv2
+
     for k in np.flatnonzero(ok[:-1] & ok[1:]).tolist():
         cv2.line(img, px[k], px[k + 1], color, thickness, cv2.LINE_AA)
 
 
 def draw_floor_grid(img: np.ndarray, cam: Camera, lo: np.ndarray, hi: np.ndarray,
-                    step: float = 0.5) -> None:
-    """Grid lines on y = 0 covering [lo, hi] in x and z (rounded out to the step)."""
+                    step: float = 0.5, samples: int = 16) -> None:
+    """Grid lines on y = 0 covering [lo, hi] in x and z (rounded out to the step), each
+    drawn as `draw_polyline` would with `samples` pieces; all projected in one go (a call
+    per grid line was most of a small preview's time)."""
     if step <= 0:
         return
     x0, x1 = np.floor(lo[0] / step) * step, np.ceil(hi[0] / step) * step
     z0, z1 = np.floor(lo[2] / step) * step, np.ceil(hi[2] / step) * step
-    for x in np.arange(x0, x1 + step / 2, step):
-        draw_polyline(img, cam, np.array([[x, 0, z0], [x, 0, z1]]), GRID, 1, samples=16)
-    for z in np.arange(z0, z1 + step / 2, step):
-        draw_polyline(img, cam, np.array([[x0, 0, z], [x1, 0, z]]), GRID, 1, samples=16)
+    xs, zs = np.arange(x0, x1 + step / 2, step), np.arange(z0, z1 + step / 2, step)
+    ends = np.array([[[x, 0, z0], [x, 0, z1]] for x in xs]
+                    + [[[x0, 0, z], [x1, 0, z]] for z in zs], float).reshape(-1, 2, 3)
+    a, b = ends[:, :1], ends[:, 1:]
+    t = np.linspace(0, 1, samples + 1)[:-1]
+    lines = np.concatenate([a + (b - a) * t[None, :, None], b], axis=1)  # (L, samples+1, 3)
+    px, ok = _pixels(img, cam, lines.reshape(-1, 3))
+    n = samples + 1
+    for i in range(len(lines)):
+        _draw_segments(img, px[i * n:(i + 1) * n], ok[i * n:(i + 1) * n], GRID, 1)
 
 
 def draw_footprint(img: np.ndarray, cam: Camera, fp: Footprint, length: float = 0.24,
