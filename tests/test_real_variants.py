@@ -301,3 +301,20 @@ def test_footage_resampled_or_turned_from_the_calibration_is_not_taken_as_a_crop
         fit_camera(cam, (1920, 1088), "scale")  # a landscape copy of the portrait phone
     # a real crop (a 4:3 sensor's calibration on its 16:9 video) still fits as one
     assert "cropped" in fit_camera(cam, (1088, 612), "origin")[1]
+
+
+def test_a_preview_over_footage_at_another_rate_than_the_clip_warns():
+    # 30 fps footage with the template's interpolate left at 60: the BVH plays twice as
+    # fast and nothing upstream can tell; the preview over the footage sees both rates
+    from types import SimpleNamespace
+
+    from nodes.output.preview import _check_rate
+
+    ctx = _Ctx()
+    _check_rate(ctx, SimpleNamespace(video=SimpleNamespace(fps=30.0),
+                                     clip=SimpleNamespace(fps=60.0)))
+    assert len(ctx.warnings) == 1 and "source_fps" in ctx.warnings[0]
+    ctx = _Ctx()
+    _check_rate(ctx, SimpleNamespace(video=SimpleNamespace(fps=29.97),
+                                     clip=SimpleNamespace(fps=30.0)))
+    assert not ctx.warnings

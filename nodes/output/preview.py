@@ -62,7 +62,19 @@ def source_size(ctx: Any, scene: PreviewScene, view: str) -> tuple[int, int]:
         raise NodeError(str(exc)) from exc
     except ValueError as exc:
         raise NodeError(str(exc)) from None
+    _check_rate(ctx, scene)
     return size  # type: ignore[return-value]
+
+
+def _check_rate(ctx: Any, scene: PreviewScene) -> None:
+    """Clip frame n is drawn over footage frame n + offset: at different rates (30 fps
+    footage, a clip left at the template's 60) the figure drifts off the actor, and the
+    clip itself plays at the wrong speed everywhere it is exported."""
+    fps = float(getattr(scene.video, "fps", 0.0) or 0.0)
+    if fps > 0 and abs(scene.clip.fps / fps - 1) > 0.02:
+        ctx.warn(f"the clip runs at {scene.clip.fps:g} fps, the footage at {fps:g}: clip "
+                 "frame n is drawn over footage frame n, so they drift apart; give the clip "
+                 "the footage's rate (the interpolate node's source_fps and fps)")
 
 
 def _options(ctx: Any, scene: PreviewScene, params: dict) -> PreviewOptions:
