@@ -23,7 +23,8 @@ from scipy.spatial.transform import Rotation
 
 from nodes.anim.motion import forward_kinematics
 
-KEYS = 10  # keyframes per case in the noiseless tests: enough for the temporal pull
+KEYS = 8  # keyframes per case in the noiseless tests: enough for the clip prior (8)
+OUTLIER_KEYS = 20  # the outlier clips: 5% of their endpoints is a dozen or more
 
 
 @pytest.fixture(scope="module")
@@ -194,7 +195,7 @@ _OUTLIERS_XFAIL = pytest.mark.xfail(strict=True, reason=(
     pytest.param("kick_punch", marks=_OUTLIERS_XFAIL),
     pytest.param("walk_02_01_turn180", marks=_OUTLIERS_XFAIL)])
 def test_injected_outliers_cost_under_half_a_degree_on_long_links(cases, name):
-    case = cases[name].head(2 * KEYS)
+    case = cases[name].head(OUTLIER_KEYS)
     keys = sr.trace_keys(case, CAMS, 0.0, twist=False)
     bad, what = sr.with_outliers(keys, case.skeleton, seed=3, fraction=0.05, px=30.0)
     assert len(what.moved) > 10
@@ -209,7 +210,7 @@ def test_injected_outliers_cost_under_half_a_degree_on_long_links(cases, name):
 def test_left_right_swaps_do_not_pull_the_rest_of_the_figure(cases, name):
     """A detector's L/R swap of a limb pair in one view (10% of the keys): the long links
     none of whose own segments were swapped stay within 0.5° of the truth (noiseless)."""
-    case = cases[name].head(2 * KEYS)
+    case = cases[name].head(OUTLIER_KEYS)
     keys = sr.trace_keys(case, CAMS, 0.0, twist=False)
     bad, what = sr.with_outliers(keys, case.skeleton, seed=3, fraction=0.0, swap_keys=0.1)
     assert what.swapped
