@@ -318,3 +318,15 @@ def test_a_preview_over_footage_at_another_rate_than_the_clip_warns():
     _check_rate(ctx, SimpleNamespace(video=SimpleNamespace(fps=29.97),
                                      clip=SimpleNamespace(fps=30.0)))
     assert not ctx.warnings
+
+
+def test_a_clip_too_short_to_sync_says_how_to_sync_by_hand():
+    from nodes.rotoscope.detections import ViewDetections
+    from nodes.rotoscope.keypoint_sync import keypoint_offsets
+
+    full = _detections(_rig(), _landmarks_3d())
+    short = Detections({n: ViewDetections(v.name, v.source, v.size, v.fps, v.frames[:8],
+                                          v.points[:8], v.conf[:8])
+                        for n, v in full.views.items()})
+    with pytest.raises(ValueError, match=r"only 8 frames.*sync = manual with `offsets`"):
+        keypoint_offsets(short, None, 15)

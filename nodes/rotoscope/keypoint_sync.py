@@ -108,7 +108,8 @@ def keypoint_offsets(dets: Detections, reference: str | None = None, max_lag: in
         v = dets.views[n]
         if v.found.sum() < 10:
             raise ValueError(f"view {n!r}: the person is detected in only {int(v.found.sum())}"
-                             " frames; keypoint sync needs more (or sync by hand)")
+                             " frames; keypoint sync needs more: sync by hand (sync = manual "
+                             "with `offsets` {view: frame}, or none)")
         if len(v.frames) > 1 and np.any(np.diff(v.frames) != 1):
             raise ValueError(f"view {n!r}: keypoint sync needs every frame detected over its "
                              "window (detect with stride 1 there)")
