@@ -330,3 +330,15 @@ def test_a_clip_too_short_to_sync_says_how_to_sync_by_hand():
                         for n, v in full.views.items()})
     with pytest.raises(ValueError, match=r"only 8 frames.*sync = manual with `offsets`"):
         keypoint_offsets(short, None, 15)
+
+
+def test_a_name_mismatch_suggests_the_rename_to_paste():
+    from nodes.rotoscope.detect_pose import rename_hint
+
+    assert rename_hint(["cam01", "cam02"], ["int_cam01_img", "int_cam02_img"]) == \
+        'e.g. {"int_cam01_img": "cam01", "int_cam02_img": "cam02"}'  # Pose2Sim's names
+    assert rename_hint(["cam01", "cam02"], ["camera_2", "camera_1"]) == \
+        'e.g. {"camera_1": "cam01", "camera_2": "cam02"}'
+    # nothing pairs plainly (or two views would take one camera): the format only
+    assert "e.g." not in rename_hint(["take1_A", "take1_B"], ["cam01", "cam02"])
+    assert "e.g." not in rename_hint(["cam1", "cam01"], ["cam01", "cam02"])

@@ -124,8 +124,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
             raise NodeError(f"the rig has no camera for view(s) {', '.join(missing)} (rig "
                             f"cameras: {', '.join(rig.names)}); view names are the video "
                             "file stems: rename the videos, or map the calibration's names "
-                            "onto them with the camera_rig's `rename` ({\"cam01\": "
-                            f"\"{missing[0]}\"}})")
+                            "onto them with the camera_rig's `rename`, "
+                            + rename_hint(list(paths), rig.names))
     sizes, rates = {}, {}
     for n, p in paths.items():
         try:
@@ -275,6 +275,25 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
                      "suggestions there (report.no_person)")
     return {"trace": Keyed(dict(trace.keyframes), meta=meta), "detections": dets,
             "sync": sync, "report": report}
+
+
+def rename_hint(views: list[str], cameras: list[str]) -> str:
+    """A `rename` to paste when the names plainly pair up (Pose2Sim's `int_cam01_img` for
+    `cam01.mp4`; `camera_1` for `cam01`: by the name inside the other, else by number),
+    else the format with an example. Never applied unasked: a wrong pair solves wrongly."""
+    import re
+
+    def number(name: str) -> int | None:
+        found = re.findall(r"\d+", name)
+        return int(found[-1]) if found else None
+
+    for match in (lambda v, c: v.lower() in c.lower() or c.lower() in v.lower(),
+                  lambda v, c: number(v) is not None and number(v) == number(c)):
+        pairs = {v: [c for c in cameras if match(v, c)] for v in views}
+        if all(len(h) == 1 for h in pairs.values()) and \
+                len({h[0] for h in pairs.values()}) == len(views):
+            return "e.g. " + json.dumps({h[0]: v for v, h in pairs.items()})
+    return "{\"name in the calibration\": \"video stem\"}"
 
 
 def _check_rates(ctx: Any, rates: dict[str, float]) -> None:
