@@ -342,3 +342,16 @@ def test_a_name_mismatch_suggests_the_rename_to_paste():
     # nothing pairs plainly (or two views would take one camera): the format only
     assert "e.g." not in rename_hint(["take1_A", "take1_B"], ["cam01", "cam02"])
     assert "e.g." not in rename_hint(["cam1", "cam01"], ["cam01", "cam02"])
+
+
+def test_a_preview_over_a_view_the_rig_lacks_says_which_it_has():
+    from types import SimpleNamespace
+
+    from nodegraph import NodeError
+    from nodes.output.preview import source_size
+
+    rig = _rig()
+    scene = SimpleNamespace(rig=rig, video=None, clip=SimpleNamespace(fps=60.0))
+    with pytest.raises(NodeError, match=r"source_view 'cam01': the rig has no such camera "
+                       r"\(cameras: cam0, cam1, cam2, cam3\); set source_view"):
+        source_size(_Ctx(), scene, "cam01")

@@ -58,8 +58,10 @@ def source_size(ctx: Any, scene: PreviewScene, view: str) -> tuple[int, int]:
             size = tuple(scene.rig.camera(view).size)
             for note in notes:
                 ctx.warn(note)
-    except KeyError as exc:
-        raise NodeError(str(exc)) from exc
+    except KeyError:
+        raise NodeError(f"source_view {view!r}: the rig has no such camera (cameras: "
+                        f"{', '.join(scene.rig.names)}); set source_view to one of them "
+                        "and the video input to that camera's footage") from None
     except ValueError as exc:
         raise NodeError(str(exc)) from None
     _check_rate(ctx, scene)
