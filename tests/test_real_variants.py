@@ -355,3 +355,20 @@ def test_a_preview_over_a_view_the_rig_lacks_says_which_it_has():
     with pytest.raises(NodeError, match=r"source_view 'cam01': the rig has no such camera "
                        r"\(cameras: cam0, cam1, cam2, cam3\); set source_view"):
         source_size(_Ctx(), scene, "cam01")
+
+
+@pytest.mark.parametrize("attr, value, said", [
+    ("r11", "nan", "rotation has values that are not finite"),
+    ("focalLengthU", "nan", "K is not a finite"),
+    ("radialDistortion1", "inf", "distortion coefficients are not finite"),
+])
+def test_a_qualisys_file_with_nan_names_the_camera(tmp_path, attr, value, said):
+    import re
+
+    from nodes.rotoscope.rig_import import RigImportError, read_rig
+
+    text = (DEMO / "Calib.qca.txt").read_text()
+    f = tmp_path / "Calib.qca.txt"
+    f.write_text(re.sub(rf' {attr}="[^"]+"', f' {attr}="{value}"', text, count=1))
+    with pytest.raises(RigImportError, match=rf"Calib\.qca\.txt.*camera 'cam01'.*{said}"):
+        read_rig(f)

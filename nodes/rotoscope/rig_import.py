@@ -135,6 +135,9 @@ def _matrix(value: Any, shape: tuple[int, ...], where: str) -> np.ndarray:
 
 
 def _rotation(R: np.ndarray, where: str) -> np.ndarray:
+    if not np.isfinite(R).all():  # NaN reaches the SVD below as a raw LinAlgError
+        raise RigImportError(f"{where}: the rotation has values that are not finite numbers "
+                             f"({np.array2string(np.asarray(R), precision=4)})")
     if abs(np.linalg.det(R) - 1.0) > 1e-3 or np.abs(R @ R.T - np.eye(3)).max() > 1e-3:
         raise RigImportError(f"{where}: not a rotation matrix (det {np.linalg.det(R):.4f})")
     u, _, vt = np.linalg.svd(R)  # re-orthonormalise the printed digits
