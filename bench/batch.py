@@ -362,6 +362,9 @@ LONG_CLIP_SUMMARY = (
     "long_clip_keys", "chunk_load", "long_clip_unchunked_seconds", "long_clip_chunked_seconds",
     "chunk_speedup", "long_clip_unchunked_cpu_seconds", "long_clip_region_cpu_seconds_unchunked",
     "long_clip_split_bound_cpu", "chunk_speedup_cpu_model", "chunk_parallel_efficiency",
+    "long_clip_split_serial_cpu_seconds", "long_clip_own_chunk_cpu_seconds",
+    "long_clip_chunk_task_cpu_seconds", "long_clip_split_upstream_cpu_seconds",
+    "long_clip_split_prime_cpu_seconds", "long_clip_split_after_cpu_seconds",
     "long_clip_default_chunks", "long_clip_default_split", "long_clip_node_cpu_seconds")
 
 

@@ -29,8 +29,11 @@ from .store import UMASK, ResultStore
 
 # The shot's own chunk gets this many times a chunk task's keys: a task's keys also pay
 # for their inputs read from the store and their results stored and read back (measured
-# on the two-view template: ~1.8x a key computed in place; less where keys cost more).
-OWN_CHUNK_WEIGHT = 1.5
+# on the two-view template at 476 and 2,016 keys: a chunk task's key ~2.5 ms of CPU plus
+# ~0.16 s per task, a key computed in place ~1.2-1.3 ms; at 1.5 and 2.0 the chunk task
+# was still the longer of the two at 2,016 keys, by ~0.75 s and ~0.35 s; less where keys
+# cost more).
+OWN_CHUNK_WEIGHT = 2.5
 # A split moves work off this task only when it is worth more than this many CPU seconds
 # (the plan's `min_gain`): a split costs ~0.1-0.2 s (probe, chunk graphs, reading the
 # results back) and every moved key a store round trip. The work is estimated from the
