@@ -12,7 +12,7 @@ import pytest
 from test_detect_swaps import ARM_GROUP, _detections, _landmarks_3d, _rig, _swap
 
 from nodes.anim.rig import CameraRig
-from nodes.rotoscope.detect_pose import _check_up, frame_ranges
+from nodes.rotoscope.detect_pose import check_actor_up, frame_ranges
 from nodes.rotoscope.detections import Detections
 from nodes.rotoscope.lr_swaps import actor_up, resolve_swaps
 from nodes.rotoscope.rig_import import Z_UP_TO_Y_UP
@@ -51,7 +51,7 @@ def test_the_actor_stands_up_in_a_right_rig_and_not_in_a_turned_one():
     up = actor_up(dets, rig)
     assert up is not None and up[1] > 0.95
     ctx = _Ctx()
-    assert _check_up(ctx, dets, rig)["tilt_deg"] < 20 and not ctx.warnings
+    assert check_actor_up(ctx, dets, rig)["tilt_deg"] < 20 and not ctx.warnings
     # the same cameras read with the wrong up axis (a Y-up file taken as Z-up): the world
     # turns by (x, y, z) -> (x, z, -y) and the actor lies along -Z
     turned = CameraRig("calibrated", tuple(
@@ -60,7 +60,7 @@ def test_the_actor_stands_up_in_a_right_rig_and_not_in_a_turned_one():
     up = actor_up(dets, turned)
     assert up is not None and up[2] < -0.95
     ctx = _Ctx()
-    assert _check_up(ctx, dets, turned)["tilt_deg"] > 80
+    assert check_actor_up(ctx, dets, turned)["tilt_deg"] > 80
     assert len(ctx.warnings) == 1 and "calib.toml" in ctx.warnings[0]
     assert "up" in ctx.warnings[0]
 
@@ -110,12 +110,12 @@ def test_frame_ranges_reads_as_runs():
 
 
 def test_videos_at_different_frame_rates_are_warned(tmp_path):
-    from nodes.rotoscope.detect_pose import _check_rates
+    from nodes.rotoscope.detect_pose import check_rates
 
     ctx = _Ctx()
-    _check_rates(ctx, {"cam01": 59.94, "cam02": 60.0})
+    check_rates(ctx, {"cam01": 59.94, "cam02": 60.0})
     assert not ctx.warnings
-    _check_rates(ctx, {"cam01": 60.0, "cam02": 30.0})
+    check_rates(ctx, {"cam01": 60.0, "cam02": 30.0})
     assert len(ctx.warnings) == 1 and "different frame rates (cam01 60, cam02 30" in ctx.warnings[0]
 
 
@@ -308,14 +308,14 @@ def test_a_preview_over_footage_at_another_rate_than_the_clip_warns():
     # fast and nothing upstream can tell; the preview over the footage sees both rates
     from types import SimpleNamespace
 
-    from nodes.output.preview import _check_rate
+    from nodes.output.preview import check_footage_rate
 
     ctx = _Ctx()
-    _check_rate(ctx, SimpleNamespace(video=SimpleNamespace(fps=30.0),
+    check_footage_rate(ctx, SimpleNamespace(video=SimpleNamespace(fps=30.0),
                                      clip=SimpleNamespace(fps=60.0)))
     assert len(ctx.warnings) == 1 and "source_fps" in ctx.warnings[0]
     ctx = _Ctx()
-    _check_rate(ctx, SimpleNamespace(video=SimpleNamespace(fps=29.97),
+    check_footage_rate(ctx, SimpleNamespace(video=SimpleNamespace(fps=29.97),
                                      clip=SimpleNamespace(fps=30.0)))
     assert not ctx.warnings
 

@@ -64,11 +64,11 @@ def source_size(ctx: Any, scene: PreviewScene, view: str) -> tuple[int, int]:
                         "and the video input to that camera's footage") from None
     except ValueError as exc:
         raise NodeError(str(exc)) from None
-    _check_rate(ctx, scene)
+    check_footage_rate(ctx, scene)
     return size  # type: ignore[return-value]
 
 
-def _check_rate(ctx: Any, scene: PreviewScene) -> None:
+def check_footage_rate(ctx: Any, scene: PreviewScene) -> None:
     """Clip frame n is drawn over footage frame n + offset: at different rates (30 fps
     footage, a clip left at the template's 60) the figure drifts off the actor, and the
     clip itself plays at the wrong speed everywhere it is exported."""

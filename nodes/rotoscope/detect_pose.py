@@ -135,7 +135,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         sizes[n] = src.n_frames
         rates[n] = float(src.fps)
         src.close()
-    _check_rates(ctx, rates)
+    check_rates(ctx, rates)
     n_ref = min(sizes.values())
     want = _wanted_frames(params, trace_frames, n_ref)
     mode = params["sync"]
@@ -223,7 +223,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     if swap_mode != "off":
         dets, swaps = resolve_swaps(dets, rig if swap_mode == "views_and_time" else None)
     if rig is not None:
-        swaps["actor_up"] = _check_up(ctx, dets, rig)
+        swaps["actor_up"] = check_actor_up(ctx, dets, rig)
     if subframe is not None:  # after the swaps: interpolating across a relabelling mixes sides
         from .keypoint_sync import subframe_views
 
@@ -296,7 +296,7 @@ def rename_hint(views: list[str], cameras: list[str]) -> str:
     return "{\"name in the calibration\": \"video stem\"}"
 
 
-def _check_rates(ctx: Any, rates: dict[str, float]) -> None:
+def check_rates(ctx: Any, rates: dict[str, float]) -> None:
     """Views are paired frame by frame: at different rates (a 60 and a 30 fps phone) every
     pair is two instants, a wrong solve that looks fine. 2 % allows 59.94 vs 60. A
     warning, not a refusal: a still or a board clip beside the actor is fine."""
@@ -320,7 +320,7 @@ def frame_ranges(frames: list[int], most: int = 6) -> str:
     return text + (f" and {len(runs) - most} more runs" if len(runs) > most else "")
 
 
-def _check_up(ctx: Any, dets: Detections, rig: Any) -> dict[str, Any] | None:
+def check_actor_up(ctx: Any, dets: Detections, rig: Any) -> dict[str, Any] | None:
     """Where the actor's spine points in the rig's world; a warning when it is not up.
     A Y-up calibration read as Z-up (or the reverse) gives a figure lying on its back
     that still triangulates and solves cleanly: only its direction gives it away."""
