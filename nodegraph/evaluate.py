@@ -412,7 +412,11 @@ class Evaluator:
         kvs = list(keyed.values())
         keys = _union_keys(kvs)
         keying = _keying(nt, params)
-        before, after = keying.radius, keying.after
+        # GLOBAL from keying_for: every key reads every key (a whole-clip solve). Its keys
+        # are signed as LOCAL ones behind one digest of the whole clip, so any change
+        # re-makes all keys (in one batch) without an O(keys^2) window signature.
+        whole = keying.kind == "global"
+        before, after = (0, 0) if whole else (keying.radius, keying.after)
         names = tuple(keyed)
         tables = tuple(kv.hash_table() for kv in kvs)
         same_global = gkey == st.global_key
@@ -425,10 +429,16 @@ class Evaluator:
         if incremental:
             keys, pos = st.key_list, st.key_pos  # type: ignore[assignment]
             todo = _edited(keys, pos, st.in_tables, tables, before, after)
-            new_sigs = {k: _window_sig(keys, pos[k], tables, before, after) for k in todo}
+            if whole and todo:
+                todo = list(keys)
+                new_sigs = _clip_signatures(_key_signatures(keys, tables, 0, 0))
+            else:
+                new_sigs = {k: _window_sig(keys, pos[k], tables, before, after) for k in todo}
         else:
             pos = {k: i for i, k in enumerate(keys)}
             new_sigs = _key_signatures(keys, tables, before, after)
+            if whole:
+                new_sigs = _clip_signatures(new_sigs)
             old_sigs = st.key_sigs if same_global else {}
             todo = [k for k in keys if new_sigs[k] != old_sigs.get(k)]
         # Until this evaluation commits, the tables and ctx.memo may disagree (a cancel
@@ -437,6 +447,8 @@ class Evaluator:
         keyed_outs = [o.name for o in nt.outputs if o.keyed]
         ctx.meta = {n: kv.meta for n, kv in keyed.items()}
         ctx.keys, ctx.radius, ctx.ahead, ctx.memo = keys, before, after, st.memo
+        if whole:  # ctx.window(k) is the whole clip
+            ctx.radius = ctx.ahead = len(keys)
         ctx._pos = pos
         ctx.changed = todo if incremental else None
         made: dict[int, dict[str, Any]] = {}
@@ -538,11 +550,22 @@ def _keying(nt: NodeType, params: dict[str, Any]) -> Keying:
     if nt.keying_for is None:
         return nt.keying
     k = _call(nt.keying_for, params)
-    if not isinstance(k, Keying) or k.kind == "global" or k.radius > nt.keying.radius \
-            or k.after > nt.keying.after:
-        raise _Failed(f"{nt.name} keying_for gave {k}, not LOCAL or a window within "
-                      f"{nt.keying}")
+    if not isinstance(k, Keying):
+        raise _Failed(f"{nt.name} keying_for gave {k!r}, not a Keying")
+    if k.kind == "global":  # the whole clip: never chunked by the farm (batch/chunking.py)
+        return k
+    if k.radius > nt.keying.radius or k.after > nt.keying.after:
+        raise _Failed(f"{nt.name} keying_for gave {k}, not GLOBAL, LOCAL or a window "
+                      f"within {nt.keying}")
     return k
+
+
+def _clip_signatures(items: dict[int, bytes]) -> dict[int, bytes]:
+    """A whole-clip node's per-key signatures: one digest of every key's item (key
+    number and input hashes, so an added or dropped key changes it too) before each
+    key's own item."""
+    digest = hashlib.blake2b(b"".join(items.values()), digest_size=16).digest()
+    return {k: digest + v for k, v in items.items()}
 
 
 def _key_tables(st: NodeState, names: list[str], keys: list[int],

@@ -36,13 +36,14 @@ def trace_doc(sigma: float, bend: int = -1) -> tuple[dict, np.ndarray]:
     return trace_to_dict(Trace(SK.name, views, {k.frame: k for k in keys})), quats
 
 
-def build(g: Graph, doc: dict, temporal: float = 0.0) -> dict[str, str]:
+def build(g: Graph, doc: dict, temporal: float = 0.0, scope: str = "clip") -> dict[str, str]:
     ids = {"tr": g.add_node("rotoscope.stick_trace", params={"trace": doc}),
            "sk": g.add_node("rotoscope.skeleton"),
            "rig": g.add_node("rotoscope.camera_rig"),
            "tri": g.add_node("rotoscope.triangulate"),
            "solve": g.add_node("rotoscope.solve"),
-           "fit": g.add_node("rotoscope.constrained_solve", params={"temporal": temporal})}
+           "fit": g.add_node("rotoscope.constrained_solve", params={"temporal": temporal,
+                                                                  "scope": scope})}
     for a, b in [("tr.trace", "tri.trace"), ("rig.rig", "tri.rig"), ("sk.skeleton", "tri.skeleton"),
                  ("tri.segments", "solve.segments"), ("sk.skeleton", "solve.skeleton"),
                  ("tr.trace", "fit.trace"), ("rig.rig", "fit.rig"), ("sk.skeleton", "fit.skeleton"),
@@ -100,7 +101,7 @@ def test_joint_merge_node_feeds_triangulation(graph: Graph) -> None:
 
 def test_editing_one_keyframe_refits_only_its_window(graph: Graph) -> None:
     doc, _ = trace_doc(1.0)
-    ids = build(graph, doc, temporal=1.0)
+    ids = build(graph, doc, temporal=1.0, scope="window")
     graph.evaluate()
     before = graph.value(f"{ids['fit']}.poses")
     graph.reset_stats()
@@ -111,3 +112,31 @@ def test_editing_one_keyframe_refits_only_its_window(graph: Graph) -> None:
     i = SK.index("LeftForeArm")
     assert not np.allclose(after[40].quats[i], before[40].quats[i])
     assert np.allclose(after[0].quats, before[0].quats)
+
+
+def test_scope_clip_edit_refits_every_key_as_a_fresh_evaluation(graph: Graph) -> None:
+    """scope=clip is one problem over the clip: an edit of one key re-fits all of them,
+    in one call, to what a fresh evaluation of the edited trace gives."""
+    doc, _ = trace_doc(1.0)
+    ids = build(graph, doc, temporal=1.0)
+    graph.evaluate()
+    before = graph.value(f"{ids['fit']}.poses")
+    graph.reset_stats()
+    edited = trace_doc(1.0, bend=4)[0]
+    graph.set_param(ids["tr"], "trace", edited)
+    graph.evaluate()
+    assert graph.stats[ids["fit"]]["keys"] == N
+    after = graph.value(f"{ids['fit']}.poses")
+    i = SK.index("LeftForeArm")
+    assert not np.allclose(after[40].quats[i], before[40].quats[i])
+    reg = Registry()
+    nodes.register(reg)
+    fresh = Graph(reg)
+    fid = build(fresh, edited, temporal=1.0)
+    fresh.evaluate()
+    want = fresh.value(f"{fid['fit']}.poses")
+    assert sorted(after) == sorted(want)
+    for f in want:
+        assert np.array_equal(after[f].quats, want[f].quats)
+        assert np.array_equal(after[f].root, want[f].root)
+    assert graph.value(f"{ids['fit']}.report") == fresh.value(f"{fid['fit']}.report")

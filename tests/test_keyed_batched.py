@@ -118,6 +118,7 @@ PERSPECTIVE = {"method": "perspective", "distance": 4.0, "fov": 50.0, "width": 6
     ({"aim": "segment"}, None),
     ({"aim": "tip"}, {}),
     ({"aim": "tip"}, {"temporal": 1.0}),
+    ({"aim": "tip"}, {"temporal": 1.0, "scope": "window"}),
 ])
 def test_shared_traces_batched_equals_per_key(trace, solve, refine):
     compare(*both_ways(trace, PERSPECTIVE, solve, refine=refine))
@@ -420,11 +421,12 @@ def test_stick_trace_edit_parses_only_the_edited_key():
     assert fresh.evaluate("trace.report") == g.evaluate("trace.report")
 
 
-@pytest.mark.parametrize("refine, refit", [({}, 1), ({"temporal": 1.0}, 5)])
+@pytest.mark.parametrize("refine, refit", [({}, 1), ({"temporal": 1.0, "scope": "window"}, 5),
+                                           ({"temporal": 1.0}, None)])
 def test_constrained_edit_refits_the_keys_its_params_need(refine, refit):
     """Temporal pull off: each key is fitted alone (keying_for gives LOCAL), so an edit
     re-fits only the edited key (the solve's other re-made keys come out the same: cut
-    off); on, its window (2 each side)."""
+    off); on with scope=window, its window (2 each side); scope=clip, every key."""
     trace = cmu_trace(False)
     g = solve_graph(default_registry(), trace, CMU_RIG, {"aim": "tip"}, CMU_FIGURE, refine)
     g.evaluate("fit.poses", "fit.report")
@@ -432,8 +434,46 @@ def test_constrained_edit_refits_the_keys_its_params_need(refine, refit):
     trace["keyframes"][10]["segments"]["front"]["LeftForeArm"][1][0] += 7.0
     g.set_param("trace", "trace", trace)
     g.evaluate("fit.poses", "fit.report")
-    assert g.stats["fit"]["keys"] - before == refit
+    assert g.stats["fit"]["keys"] - before == (refit or len(trace["keyframes"]))
     fresh = solve_graph(per_key_registry(), trace, CMU_RIG, {"aim": "tip"}, CMU_FIGURE, refine)
     fresh.evaluate("fit.poses", "fit.report")
     assert_same_poses(g.value("fit.poses"), fresh.value("fit.poses"))
     assert_close(g.value("fit.report"), fresh.value("fit.report"))
+
+
+@pytest.mark.parametrize("trace", ["walk.trace.json", "kick_punch.trace.json"])
+def test_constrained_scope_clip_is_the_library_whole_clip_solve(trace):
+    """temporal on, scope=clip (the default): the node gives per key what the library's
+    whole-clip solve gives on the same clip (the clip prior and the clip-long acceleration
+    term included), and a window-scoped node does not."""
+    from nodes.rotoscope.constrained_fit import ConstrainedParams, constrained_solve
+    from nodes.rotoscope.triangulate import rig_for_trace
+
+    g = solve_graph(default_registry(), trace, PERSPECTIVE, {"aim": "tip"},
+                    refine={"temporal": 1.0})
+    got = g.evaluate("fit.poses")
+    keys, init = g.value("trace.trace"), g.value("solve.poses")
+    rig, _ = rig_for_trace(g.value("cameras.rig"), keys.meta)
+    frames = sorted(keys)
+    want = constrained_solve(g.value("figure.skeleton"), rig, [keys[f] for f in frames],
+                             [init[f] for f in frames], ConstrainedParams(temporal=1.0)).poses
+    assert sorted(got) == [p.frame for p in want]
+    for p in want:
+        assert np.max(np.abs(got[p.frame].quats - p.quats)) <= 1e-9
+        assert np.max(np.abs(got[p.frame].root - p.root)) <= 1e-9
+    win = solve_graph(default_registry(), trace, PERSPECTIVE, {"aim": "tip"},
+                      refine={"temporal": 1.0, "scope": "window"}).evaluate("fit.poses")
+    assert max(np.max(np.abs(win[p.frame].quats - p.quats)) for p in want) > 1e-6
+
+
+def test_farm_never_chunks_a_clip_scoped_constrained_solve():
+    """A chunk of keys solved as its own clip would be another problem: scope=clip keeps
+    the node out of the farm's chunked region; scope=window may join it."""
+    from nodegraph.batch.chunking import find_region
+
+    clip = solve_graph(default_registry(), "walk.trace.json", PERSPECTIVE, {"aim": "tip"},
+                       refine={"temporal": 1.0})
+    win = solve_graph(default_registry(), "walk.trace.json", PERSPECTIVE, {"aim": "tip"},
+                      refine={"temporal": 1.0, "scope": "window"})
+    assert "fit" not in find_region(clip).nodes and "solve" in find_region(clip).nodes
+    assert "fit" in find_region(win).nodes

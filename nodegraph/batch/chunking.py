@@ -1,6 +1,7 @@
 """Split a shot's keyed nodes across workers.
 
-The *region* is the set of keyed nodes (LOCAL or window(n)) whose inputs all come from
+The *region* is the set of keyed nodes (LOCAL or window(n); not those whose params key
+them over the whole clip) whose inputs all come from
 outside and upstream of the region or from region nodes' keyed outputs: it runs key by
 key up to the first GLOBAL node. The shot's task evaluates the region's upstream once and
 stores, per chunk, the region's outside inputs (keyed ones cut to the chunk's slice of
@@ -61,6 +62,9 @@ def _region_roots(g: Graph, nid: str, region: list[str], tainted: set[str]
     nt = node.type
     if nt is None or not nt.is_keyed or node.bypass or node.mute:
         return None
+    if nt.keying_for is not None and \
+            nt.keying_for({**nt.defaults(), **node.params}).kind == "global":
+        return None  # a whole-clip solve: a chunk of keys would solve another problem
     linked = g.inputs_of(nid)
     roots, keyed_links = [], 0
     for inp in nt.inputs:

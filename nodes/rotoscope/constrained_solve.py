@@ -9,7 +9,19 @@ from typing import Any
 
 import numpy as np
 
-from nodegraph import LOCAL, Input, Keyed, KeyParts, NodeError, NodeType, Output, Param, window
+from nodegraph import (
+    GLOBAL,
+    LOCAL,
+    Input,
+    Keyed,
+    Keying,
+    KeyParts,
+    NodeError,
+    NodeType,
+    Output,
+    Param,
+    window,
+)
 from nodes.anim.motion import Pose
 from nodes.anim.skeleton import Skeleton
 from nodes.anim.trace import TraceKey
@@ -17,7 +29,17 @@ from nodes.anim.trace import TraceKey
 from .constrained_fit import LOSSES, ConstrainedParams, constrained_solve, params_from
 from .temporal import movement
 
-TEMPORAL_WINDOW = 2  # keyframes each side the temporal pull sees in the node
+TEMPORAL_WINDOW = 2  # keyframes each side the temporal pull sees with scope=window
+SCOPES = ("clip", "window")
+
+
+def _keying(params: Mapping[str, Any]) -> Keying:
+    """Temporal off: each key alone (LOCAL). On: the whole clip in one solve (GLOBAL:
+    what the library's whole-clip path and its clip prior need), or each key in its own
+    window, so an edit re-fits only that window."""
+    if float(params.get("temporal") or 0) <= 0:
+        return LOCAL
+    return window(TEMPORAL_WINDOW) if params.get("scope") == "window" else GLOBAL
 
 
 def _key_inputs(inputs: dict) -> tuple[list[TraceKey], list[Pose]]:
@@ -51,21 +73,38 @@ def _solve_key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
 
 
 def _solve_keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
-    """Batched: with the temporal pull off, and a scale that does not come from the keys
-    solved together (given, or a metric rig), no keyframe's fit reads another's, so every
-    dirty key is one row of one batch; otherwise each key is fitted in its window."""
-    from nodegraph import NodeError
+    """Batched: with the temporal pull on and scope=clip, the whole clip in one solve;
+    with it off, and a scale that does not come from the keys solved together (given,
+    or a metric rig), no keyframe's fit reads another's, so every dirty key is one row of
+    one batch; otherwise each key is fitted in its window."""
 
     from .triangulate import fitted_rig
 
     p = params_from(params)
     rig, _ = fitted_rig(ctx, inputs)
+    if p.temporal > 0 and params.get("scope") != "window":
+        return _solve_clip(ctx, keys, inputs, params, rig)
     if p.temporal > 0 or (rig.method == "orthogonal" and p.scale <= 0):
         return {k: _solve_key(ctx, k, dict(inputs, trace={w: inputs["trace"][w] for w in
                                                           ctx.window(k) if w in inputs["trace"]},
                                            poses={w: inputs["poses"][w] for w in ctx.window(k)
                                                   if w in inputs["poses"]}), params)
                 for k in keys}
+    return _solve_batch(ctx, keys, inputs, p, rig)
+
+
+def _solve_clip(ctx: Any, keys: list[int], inputs: dict, params: dict, rig: Any) -> dict:
+    """scope=clip: every key of the clip in one call of the library's whole-clip path
+    (the engine asks for all of them: the node is GLOBAL-keyed), so each key is exactly
+    what `constrained_solve` gives on the clip."""
+    every = ctx.keys if ctx.keys else keys
+    res = _solve_batch(ctx, list(every), inputs, params_from(params), rig)
+    return {k: res[k] for k in keys}
+
+
+def _solve_batch(ctx: Any, keys: list[int], inputs: dict, p: ConstrainedParams,
+                 rig: Any) -> dict:
+    """`keys` solved together in one call; the fit's residuals kept for the report."""
     trace, poses = inputs["trace"], inputs["poses"]
     bad = [k for k in keys if trace.get(k) is None or poses.get(k) is None]
     if bad:
@@ -215,8 +254,15 @@ CONSTRAINED_SOLVE = NodeType(
                   "Orthogonal rigs: px per metre (0 = estimated from the traced link "
                   "lengths of the keyframes solved together)"),
         Param("temporal", "float", 0.0, min=0.0, max=10.0, widget="slider",
-              doc=f"weight of the joint-acceleration pull (0 = off; 1 is light); sees "
-                  f"{TEMPORAL_WINDOW} keyframes each side"),
+              doc="weight of the joint-acceleration pull (0 = off; 1 is light); how far "
+                  "it sees: `scope`"),
+        Param("scope", "choice", "clip", choices=SCOPES,
+              doc=f"with the temporal pull: `clip` solves the whole clip as one problem "
+                  f"(acceleration term over the clip, the joint prior on; the library's "
+                  f"accuracy and speed), but an edit of one keyframe re-fits every key; "
+                  f"`window` fits each keyframe in its own {2 * TEMPORAL_WINDOW + 1}-key "
+                  f"window (an edit re-fits only that window; no joint prior, less "
+                  f"accurate, one solve per key)"),
         Param("temporal_px", "float", 2.0, min=0.1, max=100.0,
               doc="robust scale of the pull: bigger accelerations count linearly, px"),
         Param("outlier_sigmas", "float", 6.0, min=0.0, max=100.0,
@@ -227,13 +273,13 @@ CONSTRAINED_SOLVE = NodeType(
               doc="with the temporal pull: weight of the prior on each joint's rotation "
                   "relative to its parent, learned from the keyframes solved together "
                   "(short links follow their parent where their traces are weak; 0 = off). "
-                  "Needs 8 keyframes solved together: this node's window has 5, so it acts "
-                  "in constrained_fit.constrained_solve on a whole clip, not yet here"),
+                  "Needs 8 keyframes solved together: acts with scope=clip, not in a "
+                  "5-key window"),
     ),
-    # with the temporal pull off each keyframe is fitted alone: an edit re-fits only it
+    # with the temporal pull off each keyframe is fitted alone: an edit re-fits only it;
+    # on, the whole clip (scope=clip) or the declared window (scope=window)
     keying=window(TEMPORAL_WINDOW),
-    keying_for=lambda params: window(TEMPORAL_WINDOW) if float(params.get("temporal") or 0) > 0
-    else LOCAL,
+    keying_for=_keying,
     compute_key=_solve_key, compute_keys=_solve_keys,
     finish=_finish,
     meta=lambda ctx, inputs, params: {"poses": inputs["skeleton"]},
