@@ -15,8 +15,8 @@ Gaussian noise per coordinate on every endpoint and root mark (free clicks), and
 Methods (tests/solve_runs.py): analytic (triangulate + rotoscope.solve, aim=tip),
 constrained (the constrained fit from it, the whole clip as one batch), constrained+temporal
 (temporal=1), and `graph constrained+temporal`: the same nodes evaluated by the engine
-(stick_trace -> triangulate -> solve -> constrained_solve, temporal=1), which fits each
-keyframe in its window of 2 keyframes each side: what a user gets (no twist entered only).
+(stick_trace -> triangulate -> solve -> constrained_solve, temporal=1, its default
+scope=clip: the whole clip in one fit): what a user gets (no twist entered only).
 Figures per case, method and trace kind:
   long_mean_deg / all_mean_deg  mean link direction error, links >= 10 cm / all links
   mpjpe_mm                      mean position error of every traced joint and tip

@@ -192,8 +192,8 @@ def skeleton_params(case: MotionCase, tmp: Path) -> dict[str, Any]:
 def graph_run(case: MotionCase, cams_distance: float, keys: Sequence[TraceKey], tmp: Path,
               temporal: float = TEMPORAL) -> tuple[list[Pose], float, float]:
     """What a user gets: stick_trace -> triangulate -> rotoscope.solve (aim tip) ->
-    rotoscope.constrained_solve (temporal) evaluated by the engine, which fits each
-    keyframe in its window of keyframes (TEMPORAL_WINDOW each side). Returns the poses
+    rotoscope.constrained_solve (temporal) evaluated by the engine with the node's default
+    scope (`clip`: the whole clip in one fit, as the library). Returns the poses
     (on the case's skeleton) and the wall and CPU seconds of the evaluation."""
     import nodes
     from nodegraph import Graph, Registry
