@@ -11,7 +11,7 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -192,16 +192,34 @@ def unwrap_degrees(channels: np.ndarray, axis: int = 0) -> np.ndarray:
     return np.rad2deg(np.unwrap(np.deg2rad(channels), axis=axis))
 
 
+@lru_cache(maxsize=64)
+def _depth_levels(parents: tuple[int, ...]) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """The non-root joints grouped by depth, with their parents: (joints, parents) per level."""
+    depth = [0] * len(parents)
+    for i, p in enumerate(parents):  # parents come before their children
+        depth[i] = 0 if p < 0 else depth[p] + 1
+    levels = []
+    for d in range(1, max(depth, default=0) + 1):
+        joints = [i for i in range(len(parents)) if depth[i] == d]
+        levels.append((np.array(joints), np.array([parents[i] for i in joints])))
+    return tuple(levels)
+
+
 def world_rotations(skeleton: Skeleton, quats: np.ndarray) -> np.ndarray:
-    """(F, J, 4) local -> (F, J, 4) world rotations, vectorised over frames."""
+    """(F, J, 4) local -> (F, J, 4) world rotations, vectorised over frames.
+
+    One Rotation product per tree depth, not per joint: scipy's fixed cost per call is
+    most of the time on a few frames (an edited keyframe's window); each element goes
+    through the same operations either way, so the result is the same bit for bit."""
     quats = np.asarray(quats, float)
     world = np.empty_like(quats)
-    for i, p in enumerate(skeleton.parents):
-        if p < 0:
-            world[:, i] = quats[:, i]
-        else:
-            parent = Rotation.from_quat(world[:, p])
-            world[:, i] = (parent * Rotation.from_quat(quats[:, i])).as_quat()
+    roots = [i for i, p in enumerate(skeleton.parents) if p < 0]
+    world[:, roots] = quats[:, roots]
+    n = quats.shape[0]
+    for joints, parents in _depth_levels(tuple(skeleton.parents)):
+        parent = Rotation.from_quat(world[:, parents].reshape(-1, 4))
+        local = Rotation.from_quat(quats[:, joints].reshape(-1, 4))
+        world[:, joints] = (parent * local).as_quat().reshape(n, len(joints), 4)
     return world
 
 
