@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 from mocap_walks import CLIPS, MOCAP
 from motion_cases import FPS, STEP, MotionCase, mirror_partners
+from pose_errors import link_errors
 from scipy.spatial.transform import Rotation
 
 from nodes.anim.bvh import write_bvh
@@ -256,15 +257,7 @@ def long_links(sk: Skeleton) -> np.ndarray:
 
 def direction_errors(case: MotionCase, poses: Sequence[Pose]) -> tuple[np.ndarray, np.ndarray]:
     """(K, L) link direction error, degrees; (K, 2L) joint and tip position error, mm."""
-    sk = case.skeleton
-    ja, ta = forward_kinematics(sk, *_arrays(poses), with_tips=True)
-    jb, tb = forward_kinematics(sk, case.roots, case.quats, with_tips=True)
-    li = sk.link_indices
-    a, b = (ta - ja)[:, li], (tb - jb)[:, li]
-    ang = np.rad2deg(np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1),
-                                np.einsum("kli,kli->kl", a, b)))
-    pos = np.concatenate([ja[:, li] - jb[:, li], ta[:, li] - tb[:, li]], axis=1)
-    return ang, 1000.0 * np.linalg.norm(pos, axis=-1)
+    return link_errors(case.skeleton, *_arrays(poses), case.roots, case.quats)
 
 
 def twist_links(sk: Skeleton) -> tuple[list[int], list[int]]:

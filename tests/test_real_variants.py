@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from calibration_files import write_easymocap
 from test_detect_swaps import ARM_GROUP, _detections, _landmarks_3d, _rig, _swap
 
 from nodes.anim.rig import CameraRig
@@ -139,27 +140,6 @@ def _toml(path, cams, z_up: bool) -> None:
     path.write_text("\n".join(rows))
 
 
-def _easymocap(folder, cams) -> None:
-    import cv2
-
-    fi = cv2.FileStorage(str(folder / "intri.yml"), cv2.FILE_STORAGE_WRITE)
-    fe = cv2.FileStorage(str(folder / "extri.yml"), cv2.FILE_STORAGE_WRITE)
-    for fs in (fi, fe):
-        fs.startWriteStruct("names", cv2.FileNode_SEQ)
-        for c in cams:
-            fs.write("", c.name)
-        fs.endWriteStruct()
-    for c in cams:
-        fi.write(f"K_{c.name}", c.K)
-        fi.write(f"dist_{c.name}", np.ravel(c.dist)[None])
-        fi.write(f"H_{c.name}", int(c.size[1]))
-        fi.write(f"W_{c.name}", int(c.size[0]))
-        fe.write(f"R_{c.name}", cv2.Rodrigues(c.R @ Z_UP_TO_Y_UP)[0])
-        fe.write(f"T_{c.name}", np.ravel(c.t).reshape(3, 1))
-    fi.release()
-    fe.release()
-
-
 def _vicon_radial(c) -> str:
     """Vicon's correcting radial model (p_u = c + (1 + w0 r^2 + w1 r^4 + w2 r^6)(p_d - c),
     pixels) least-squares fitted to the camera's OpenCV distortion."""
@@ -229,7 +209,9 @@ def test_the_demo_calibration_in_every_layout_projects_the_same(tmp_path, fmt, p
         _toml(f, cams, z_up=up == "z")
     elif fmt == "easymocap":
         f, up = tmp_path / "intri.yml", "auto"
-        _easymocap(tmp_path, cams)
+        # EasyMocap files are Z-up: the cameras in that world
+        write_easymocap(tmp_path, [type(c)(c.name, c.K, c.R @ Z_UP_TO_Y_UP, c.t, c.size, c.dist)
+                                   for c in cams])
     else:
         f, up = tmp_path / f"calib.{fmt}", "auto"
         (_xcp if fmt == "xcp" else _mcal)(f, cams)

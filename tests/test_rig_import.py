@@ -6,9 +6,9 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
+from calibration_files import write_easymocap
 
 from nodes.anim.camera import Camera, fit_camera, orbit_camera
 from nodes.anim.rig import CameraRig, check_views, write_rig
@@ -68,32 +68,11 @@ def test_rig_file_round_trip_keeps_the_import_record(tmp_path) -> None:
     assert read_rig_json(p).names == q.names
 
 
-def _write_easymocap(folder: Path, cams: list[Camera], sizes: bool = True) -> None:
-    fi = cv2.FileStorage(str(folder / "intri.yml"), cv2.FILE_STORAGE_WRITE)
-    fe = cv2.FileStorage(str(folder / "extri.yml"), cv2.FILE_STORAGE_WRITE)
-    for fs in (fi, fe):
-        fs.startWriteStruct("names", cv2.FileNode_SEQ)
-        for c in cams:
-            fs.write("", c.name)
-        fs.endWriteStruct()
-    for c in cams:
-        fi.write(f"K_{c.name}", c.K)
-        fi.write(f"dist_{c.name}", c.dist.reshape(1, -1))
-        if sizes:
-            fi.write(f"H_{c.name}", c.size[1])
-            fi.write(f"W_{c.name}", c.size[0])
-        fe.write(f"R_{c.name}", cv2.Rodrigues(c.R)[0])
-        fe.write(f"Rot_{c.name}", c.R)
-        fe.write(f"T_{c.name}", c.t.reshape(3, 1))
-    fi.release()
-    fe.release()
-
-
 def test_easymocap_pair_reads_as_the_same_cameras(tmp_path) -> None:
     q = read_rig(QCA)
     # EasyMocap files are Z-up: write the qca's cameras in their Z-up world
     zcams = [Camera(c.name, c.K, c.R @ Z_UP_TO_Y_UP, c.t, c.size, c.dist) for c in q.cameras]
-    _write_easymocap(tmp_path, zcams)
+    write_easymocap(tmp_path, zcams)
     e = read_rig(tmp_path / "extri.yml")
     assert e.names == q.names and e.imported["format"] == "easymocap-yml"
     for a, b in zip(e.cameras, q.cameras, strict=True):
@@ -102,7 +81,7 @@ def test_easymocap_pair_reads_as_the_same_cameras(tmp_path) -> None:
         assert np.linalg.norm(a.center - b.center) < 1e-9
     # without H_/W_ the size is guessed and said
     (tmp_path / "old").mkdir()
-    _write_easymocap(tmp_path / "old", zcams, sizes=False)
+    write_easymocap(tmp_path / "old", zcams, sizes=False)
     old = read_rig(tmp_path / "old" / "intri.yml")
     assert old.imported["size_guessed"] == q.names
     (tmp_path / "lone").mkdir()
