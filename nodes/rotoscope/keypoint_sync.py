@@ -13,6 +13,7 @@ correlates poorly with one view is still placed by the others.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 
 import numpy as np
 
@@ -119,9 +120,7 @@ def keypoint_offsets(dets: Detections, reference: str | None = None, max_lag: in
     shortest = min(len(sg[1]) for sg in sigs.values())
     overlap = max(20, int(0.6 * shortest))
     max_lag = max(1, min(max_lag, shortest - overlap))
-    pairs = {}
-    rows, rhs, wts, row_keys = [], [], [], []
-    idx = {n: i for i, n in enumerate(names)}
+    pairs, lags = {}, []
     for i, a in enumerate(names):
         for b in names[i + 1:]:
             lag, peak, _ = correlate(sigs[a][1], sigs[a][0], sigs[b][1], sigs[b][0], max_lag,
@@ -129,35 +128,47 @@ def keypoint_offsets(dets: Detections, reference: str | None = None, max_lag: in
             pairs[f"{a}-{b}"] = {"lag": None if np.isnan(lag) else round(lag, 3),
                                  "peak": None if np.isnan(peak) else round(peak, 3)}
             if np.isfinite(lag) and peak >= MIN_PEAK:
-                r = np.zeros(len(names))
-                r[idx[b]], r[idx[a]] = 1.0, -1.0
-                rows.append(r)
-                rhs.append(lag)
-                wts.append(peak ** 2)
-                row_keys.append(f"{a}-{b}")
-    r = np.zeros(len(names))
-    r[idx[ref]] = 1.0
-    rows.append(r)
-    rhs.append(0.0)
-    wts.append(10.0)
-    A, y, w = np.array(rows), np.array(rhs), np.sqrt(np.array(wts))
-    placed = set()
-    for row in A[:-1]:
-        placed.update(np.flatnonzero(row).tolist())
+                lags.append((a, b, lag, peak ** 2))
     # a view no pair places keeps offset 0 and is reported (never a silent guess)
-    lost = [n for n in names if idx[n] not in placed and n != ref]
-    for n in lost:
-        r = np.zeros(len(names))
-        r[idx[n]] = 1.0
-        A, y, w = np.vstack([A, r]), np.append(y, 0.0), np.append(w, 1.0)
-    off = np.linalg.lstsq(A * w[:, None], y * w, rcond=None)[0]
-    offsets = {n: float(off[idx[n]] - off[idx[ref]]) for n in names}
-    resid = {k: round(float(A[j] @ off - y[j]), 3) for j, k in enumerate(row_keys)}
+    offsets, resid, lost = _offsets_from_lags(names, ref, lags, 10.0, lambda n: 0.0)
+    resid = {f"{a}-{b}": round(r, 3) for (a, b, _, _), r in zip(lags, resid, strict=True)}
     return offsets, {"reference": ref, "pairs": pairs, "pair_residual": resid,
                      "unsynced": {n: "no clear motion-correlation peak with any view (below "
                                      f"{MIN_PEAK}, or at the search's edge); offset left "
                                      "at 0: set it by hand"
                                   for n in lost}}
+
+
+def _offsets_from_lags(names: list[str], reference: str,
+                       lags: list[tuple[str, str, float, float]], reference_weight: float,
+                       unplaced: Callable[[str], float]
+                       ) -> tuple[dict[str, float], list[float], list[str]]:
+    """Per-view offsets (the reference's 0) by weighted least squares over pairwise lags
+    (a, b, offset_b - offset_a, weight); a view no pair places is held at `unplaced(view)`.
+    Returns the offsets, each lag's residual and the views no pair placed."""
+    idx = {n: i for i, n in enumerate(names)}
+    rows, rhs, wts = [], [], []
+    for a, b, lag, weight in lags:
+        r = np.zeros(len(names))
+        r[idx[b]], r[idx[a]] = 1.0, -1.0
+        rows.append(r)
+        rhs.append(lag)
+        wts.append(weight)
+    r = np.zeros(len(names))
+    r[idx[reference]] = 1.0
+    rows.append(r)
+    rhs.append(0.0)
+    wts.append(reference_weight)
+    A, y, w = np.array(rows), np.array(rhs), np.sqrt(np.array(wts))
+    placed = {int(j) for row in A[:-1] for j in np.flatnonzero(row)}
+    lost = [n for n in names if idx[n] not in placed and n != reference]
+    for n in lost:
+        r = np.zeros(len(names))
+        r[idx[n]] = 1.0
+        A, y, w = np.vstack([A, r]), np.append(y, unplaced(n)), np.append(w, 1.0)
+    off = np.linalg.lstsq(A * w[:, None], y * w, rcond=None)[0]
+    resid = [float(A[j] @ off - y[j]) for j in range(len(lags))]
+    return {n: float(off[idx[n]] - off[idx[reference]]) for n in names}, resid, lost
 
 
 # --- refinement with a calibrated rig: epipolar consistency -------------------------
@@ -249,35 +260,19 @@ def epipolar_offsets(dets: Detections, rig, start: dict[str, float], reference: 
     every pair of views the rig films; least squares over the pairs as in
     `keypoint_offsets` (weighted by 1 / the pair's median epipolar distance)."""
     names = [n for n in dets.names if n in rig.names]
-    idx = {n: i for i, n in enumerate(names)}
-    rows, rhs, wts, pairs = [], [], [], {}
+    pairs, lags = {}, []
     for i, a in enumerate(names):
         for b in names[i + 1:]:
             lag, cost, _ = epipolar_lag(dets, rig, a, b, start[b] - start[a], search)
             pairs[f"{a}-{b}"] = {"lag": None if np.isnan(lag) else round(lag, 3),
                                  "epipolar_px": None if np.isnan(cost) else round(cost, 2)}
             if np.isfinite(lag):
-                r = np.zeros(len(names))
-                r[idx[b]], r[idx[a]] = 1.0, -1.0
-                rows.append(r)
-                rhs.append(lag)
-                wts.append(1.0 / max(cost, 0.5))
-    r = np.zeros(len(names))
-    r[idx[reference]] = 1.0
-    rows.append(r)
-    rhs.append(0.0)
-    wts.append(100.0)
-    A, y, w = np.array(rows), np.array(rhs), np.sqrt(np.array(wts))
-    placed = {int(j) for row in A[:-1] for j in np.flatnonzero(row)}
-    for n in names:
-        if idx[n] not in placed and n != reference:  # keep the motion estimate
-            r = np.zeros(len(names))
-            r[idx[n]] = 1.0
-            A, y, w = np.vstack([A, r]), np.append(y, start[n] - start[reference]), \
-                np.append(w, 1.0)
-    off = np.linalg.lstsq(A * w[:, None], y * w, rcond=None)[0]
+                lags.append((a, b, lag, 1.0 / max(cost, 0.5)))
+    # a view no pair places keeps the motion estimate
+    refined, _, _ = _offsets_from_lags(names, reference, lags, 100.0,
+                                       lambda n: start[n] - start[reference])
     out = dict(start)
-    out.update({n: float(off[idx[n]] - off[idx[reference]]) for n in names})
+    out.update(refined)
     return out, {"pairs": pairs, "search": search}
 
 
