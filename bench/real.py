@@ -161,6 +161,20 @@ def _in_solve(raw: Detections, rig, views: list[str], subframe: bool
     return dets, swaps, {"rig": rig_n, "offsets": offsets, "subframe": off}
 
 
+def limb_pixels(dets: Detections, views: list[str], frames: list[int]
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """(V, F, 12, 2) pixels of the 12 limb joints per view and sync frame, and (V, F, 12)
+    whether each is seen (visibility >= MIN_VIS); NaN / False where a view has none."""
+    px = np.full((len(views), len(frames), 12, 2), np.nan)
+    seen = np.zeros((len(views), len(frames), 12), bool)
+    for vi, v in enumerate(views):
+        for k, f in enumerate(frames):
+            got = dets.at(v, f)
+            if got is not None:
+                px[vi, k], seen[vi, k] = got[0][LIMB_INDEX], got[1][LIMB_INDEX] >= MIN_VIS
+    return px, seen
+
+
 def fold(raw: Detections, rig, left: str, full_offsets: dict[str, float],
          subframe: bool = False) -> dict:
     views = [n for n in raw.names if n != left]
@@ -169,13 +183,7 @@ def fold(raw: Detections, rig, left: str, full_offsets: dict[str, float],
     frames = [f for f in dets.sync_frames()  # trace frames are >= 0 (the reference's clock)
               if f >= 0 and sum(dets.at(v, f) is not None for v in views) >= 2]
     # plain DLT of the 12 limb joints
-    px = np.full((len(views), len(frames), 12, 2), np.nan)
-    seen = np.zeros((len(views), len(frames), 12), bool)
-    for vi, v in enumerate(views):
-        for k, f in enumerate(frames):
-            got = dets.at(v, f)
-            if got is not None:
-                px[vi, k], seen[vi, k] = got[0][LIMB_INDEX], got[1][LIMB_INDEX] >= MIN_VIS
+    px, seen = limb_pixels(dets, views, frames)
     P, _, _, ok = triangulate_points(rig3, px.reshape(len(views), -1, 2),
                                      seen.reshape(len(views), -1))
     plain = np.where(ok[:, None], P, np.nan).reshape(len(frames), 12, 3)
@@ -223,13 +231,7 @@ def in_sample(raw: Detections, rig, offsets: dict[str, float]) -> dict[str, floa
     dets, _ = resolve_swaps(Detections(raw.views, {n: int(round(o)) for n, o in
                                                    offsets.items()}), rig)
     frames = [f for f in dets.sync_frames() if f >= 0]
-    px = np.full((len(names), len(frames), 12, 2), np.nan)
-    seen = np.zeros((len(names), len(frames), 12), bool)
-    for vi, v in enumerate(names):
-        for k, f in enumerate(frames):
-            got = dets.at(v, f)
-            if got is not None:
-                px[vi, k], seen[vi, k] = got[0][LIMB_INDEX], got[1][LIMB_INDEX] >= MIN_VIS
+    px, seen = limb_pixels(dets, names, frames)
     P, _, _, ok = triangulate_points(rig, px.reshape(len(names), -1, 2),
                                      seen.reshape(len(names), -1))
     out = {}
