@@ -103,3 +103,57 @@ def test_node_recomputes_only_the_window_of_an_edited_key():
     clip2 = g.value(f"{it}.clip")
     diff = np.nonzero(np.abs(clip2.root[:, 1] - clip.root[:, 1]) > 0)[0]
     assert diff.min() > 52 and diff.max() < 68  # a control point reaches two keys each way
+
+
+def _video(path, fps: float, n: int = 4) -> str:
+    import cv2
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (64, 48))
+    for _ in range(n):
+        w.write(np.zeros((48, 64, 3), np.uint8))
+    w.release()
+    return str(path)
+
+
+def _footage_graph(tmp_path, footage_fps: float, source_fps: float, fps: float):
+    DATASETS["walk_keyed"] = walk(n_frames=61, step=4, keyed=True)
+    g = Graph(editing_registry())
+    src = g.add_node("test.poses", params={"name": "walk_keyed"})
+    vid = g.add_node("rotoscope.video_source",
+                     params={"file": _video(tmp_path / "take.mp4", footage_fps)})
+    it = g.add_node("editing.interpolate", params={"source_fps": source_fps, "fps": fps})
+    g.connect(f"{src}.poses", f"{it}.poses")
+    g.connect(f"{vid}.video", f"{it}.video")
+    return g, it
+
+
+@pytest.mark.parametrize("footage_fps", [30.0, 60.0])
+def test_source_fps_0_takes_the_footages_rate_so_the_take_plays_at_its_own_speed(
+        tmp_path, footage_fps):
+    # the same 61 source frames last 2 s at 30 fps and 1 s at 60: the clip must too
+    g, it = _footage_graph(tmp_path, footage_fps, 0.0, 0.0)
+    g.evaluate(f"{it}.clip")
+    clip = g.value(f"{it}.clip")
+    assert clip.fps == footage_fps
+    assert (clip.n_frames - 1) / clip.fps == pytest.approx(60 / footage_fps)
+    assert g.value(f"{it}.timing").source_fps == footage_fps
+    assert not g.warnings(it)
+
+
+def test_an_explicit_rate_other_than_the_footages_is_kept_and_warned(tmp_path):
+    g, it = _footage_graph(tmp_path, 30.0, 60.0, 60.0)
+    g.evaluate(f"{it}.clip")
+    assert g.value(f"{it}.clip").fps == 60.0  # the user's rate is not overridden
+    said = " ".join(g.warnings(it))
+    assert "runs at 30" in said and "2x its real speed" in said
+
+
+def test_source_fps_0_without_footage_says_what_to_link():
+    from nodegraph import EvaluationError
+
+    DATASETS["walk_keyed"] = walk(n_frames=61, step=4, keyed=True)
+    g = Graph(editing_registry())
+    src = g.add_node("test.poses", params={"name": "walk_keyed"})
+    it = g.add_node("editing.interpolate", params={"source_fps": 0.0})
+    g.connect(f"{src}.poses", f"{it}.poses")
+    with pytest.raises(EvaluationError, match="link the footage or set source_fps"):
+        g.evaluate(f"{it}.clip")

@@ -14,6 +14,8 @@ fifty re-samples a handful of intervals.
 
 Time: output frame i is the instant i / fps on the source clock (source frame f is at
 f / source_fps); the clip starts at the first output instant at or after the first key.
+With `source_fps` 0 the keys' rate is the linked footage's (`video`), so a take shot at
+30 fps in a template made for 60 still plays at its own speed; `fps` 0 keeps that rate.
 """
 
 from __future__ import annotations
@@ -251,28 +253,64 @@ def keys_timing(frames: np.ndarray, source_fps: float, fps: float, n_frames: int
 
 # --- node -----------------------------------------------------------------------------------
 
-def _check(params: Mapping) -> None:
-    if params["source_fps"] <= 0 or params["fps"] <= 0:
-        raise NodeError("frame rates must be positive")
+RATE_TOLERANCE = 0.02  # 59.94 and 60 are one rate; 30 and 60 are not
+
+
+def footage_rate(video: object | None) -> float:
+    """The linked footage's frame rate, 0 when there is none or it does not say."""
+    fps = float(getattr(video, "fps", 0.0) or 0.0) if video is not None else 0.0
+    return fps if np.isfinite(fps) and fps > 0 else 0.0
+
+
+def resolve_rates(source_fps: float, fps: float, footage_fps: float) -> tuple[float, float]:
+    """(keys' rate, output rate): 0 means the footage's rate for the keys and the keys'
+    rate for the output. ValueError when a rate is left to footage that gives none."""
+    src = float(source_fps) or float(footage_fps)
+    if src <= 0:
+        raise ValueError("source_fps is 0 (the footage's rate) but no footage with a frame "
+                         "rate is linked to the video input: link the footage or set "
+                         "source_fps")
+    out = float(fps) or src
+    return src, out
+
+
+def rate_mismatch(source_fps: float, footage_fps: float) -> str | None:
+    """A warning when an explicit keys' rate disagrees with the linked footage's."""
+    if source_fps <= 0 or footage_fps <= 0:
+        return None
+    if abs(source_fps / footage_fps - 1.0) <= RATE_TOLERANCE:
+        return None
+    return (f"source_fps is {source_fps:g} but the linked footage runs at {footage_fps:g} "
+            f"fps: the clip plays {source_fps / footage_fps:.3g}x its real speed (set "
+            "source_fps to 0 to take the footage's rate)")
+
+
+def _rates(inputs: Mapping, params: Mapping) -> tuple[float, float]:
+    if params["source_fps"] < 0 or params["fps"] < 0:
+        raise NodeError("frame rates must be positive (or 0: from the footage)")
+    try:
+        return resolve_rates(params["source_fps"], params["fps"],
+                             footage_rate(inputs.get("video")))
+    except ValueError as exc:
+        raise NodeError(str(exc)) from None
 
 
 def _compute_key(ctx: Context, key: int, inputs: dict, params: dict) -> dict:
-    _check(params)
+    src, out = _rates(inputs, params)
     win = inputs["poses"]
     skel = next(iter(win.values())).skeleton
     return {"samples": interval_samples(win, key, params["method"], params["rotation"],
-                                        params["source_fps"], params["fps"], skel)}
+                                        src, out, skel)}
 
 
 def _compute_keys(ctx: Context, keys: list[int], inputs: dict, params: dict) -> dict:
     """Batched: every dirty key's interval from its window, the keys' Euler angles
     converted once for the batch."""
-    _check(params)
+    src, out = _rates(inputs, params)
     poses = inputs["poses"]
     skel = poses[keys[0]].skeleton
     samples = window_samples(skel, poses, ctx.keys, keys, ctx.position, ctx.radius,
-                             params["method"], params["rotation"], params["source_fps"],
-                             params["fps"])
+                             params["method"], params["rotation"], src, out)
     return {k: {"samples": v} for k, v in samples.items()}
 
 
@@ -280,14 +318,18 @@ def _finish(ctx: Context, keyed: dict, inputs: dict, params: dict) -> dict:
     poses = inputs["poses"]
     if len(poses) == 0:
         raise NodeError("no keyframes to interpolate")
+    src, out = _rates(inputs, params)
+    said = rate_mismatch(params["source_fps"], footage_rate(inputs.get("video")))
+    if said:
+        ctx.warn(said)
     skel = getattr(poses, "meta", None) or next(iter(poses.values())).skeleton
     samples = keyed["samples"]
     try:
-        clip = assemble_clip([samples[k] for k in sorted(samples)], skel, params["fps"])
+        clip = assemble_clip([samples[k] for k in sorted(samples)], skel, out)
     except ValueError as exc:
         raise NodeError(str(exc)) from None
     frames = np.array(sorted(poses), dtype=np.int64)
-    timing = keys_timing(frames, params["source_fps"], params["fps"], clip.n_frames)
+    timing = keys_timing(frames, src, out, clip.n_frames)
     return {"clip": clip, "timing": timing}
 
 
@@ -297,7 +339,9 @@ INTERPOLATE = NodeType(
     doc="Keyed poses -> clip: cubic B-spline (default, C², approximates), Catmull-Rom "
         "(through the keys) or linear, per unwrapped Euler channel and root translation; "
         "optionally on the quaternion manifold (thesis §4.0).",
-    inputs=(Input("poses", "poseset", doc="keyframes (source-frame indices)", keyed=True),),
+    inputs=(Input("poses", "poseset", doc="keyframes (source-frame indices)", keyed=True),
+            Input("video", "video", optional=True,
+                  doc="the footage the keyframes index: its rate when source_fps is 0")),
     outputs=(
         Output("samples", "clip_samples", doc="each keyframe interval's samples (internal)"),
         Output("clip", "clip", doc="the interpolated clip", keyed=False),
@@ -309,8 +353,10 @@ INTERPOLATE = NodeType(
               doc="bspline: smooth, misses its keys; catmull_rom: through the keys; linear"),
         Param("rotation", "choice", "euler", choices=ROTATIONS,
               doc="interpolate Euler channels, or rotations as quaternions (no flips)"),
-        Param("source_fps", "float", 30.0, min=1.0, max=240.0, doc="frame rate of the keys"),
-        Param("fps", "float", 30.0, min=1.0, max=240.0, doc="output frame rate"),
+        Param("source_fps", "float", 30.0, min=0.0, max=240.0,
+              doc="frame rate of the keys; 0 = the linked footage's"),
+        Param("fps", "float", 30.0, min=0.0, max=240.0,
+              doc="output frame rate; 0 = the keys' rate"),
     ),
     keying=window(3),
     compute_key=_compute_key,
