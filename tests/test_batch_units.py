@@ -74,6 +74,28 @@ def test_codec_tree_format_and_registered_subclasses_of_builtins():
     assert codec.encode(TaggedKeys({1: 2.0}))[0]["$"] == "keyed"
 
 
+def test_codec_packs_a_dict_of_small_arrays_of_one_shape_into_one_block():
+    """A key's segments per link are one base64 block, decoded to equal, separate,
+    writable arrays (hashes equal); mixed shapes, dtypes or an odd value stay per entry."""
+    from nodegraph.hashing import value_hash
+
+    segs = {"Hips": np.arange(4.0).reshape(2, 2), "Spine": np.eye(2)[:, ::-1],
+            "Head": np.full((2, 2), -0.5)}
+    tree, arrays = codec.encode(segs)
+    assert tree["$"] == "ndd" and tree["k"] == ["Hips", "Spine", "Head"] and not arrays
+    back = codec.decode(json.loads(json.dumps(tree)), arrays)
+    assert list(back) == list(segs) and value_hash(back) == value_hash(segs)
+    back["Hips"][0, 0] = 9.0  # its own memory, not a view of a neighbour's
+    assert back["Spine"][0, 1] == 1.0 and back["Hips"].flags.c_contiguous
+    for mixed in ({"a": np.zeros(2), "b": np.zeros(3)}, {"a": np.zeros(2), "b": 1.0},
+                  {"a": np.zeros(2), "b": np.zeros(2, np.float32)}, {"a": np.zeros(2)},
+                  {"a": np.zeros(0), "b": np.zeros(0)}):
+        tree, arrays = codec.encode(mixed)
+        assert tree["$"] == "dict"
+        assert value_hash(codec.decode(json.loads(json.dumps(tree)), arrays)) == \
+            value_hash(mixed)
+
+
 def test_codec_refuses_what_it_cannot_store_safely():
     class Opaque:
         pass

@@ -35,8 +35,11 @@ os.umask(UMASK)
 
 
 def write_entry(final: Path, tmp_root: Path, body: dict[str, Any], value: Any,
-                encoded: tuple[Any, list[np.ndarray]] | None = None) -> bool:
+                encoded: tuple[Any, list[np.ndarray]] | None = None,
+                durable: bool = True) -> bool:
     """Encode `value` (unless `encoded` is given) and publish `body` + it at `final` atomically.
+    `durable=False` skips the fsyncs, for a split's chunk entries: they live for one shot,
+    which reads them back (and checks what it reads) a moment later.
 
     False (nothing written) when another writer got there first; codec.Uncodable when the
     value is not codable (raised before touching the disk)."""
@@ -50,15 +53,17 @@ def write_entry(final: Path, tmp_root: Path, body: dict[str, Any], value: Any,
         for i, a in enumerate(arrays):
             with open(tmp / f"a{i}.npy", "wb") as fh:
                 np.save(fh, a, allow_pickle=False)
-                fh.flush()
-                os.fsync(fh.fileno())
+                if durable:
+                    fh.flush()
+                    os.fsync(fh.fileno())
         doc = {"format": FORMAT, "version": VERSION, **body, "arrays": len(arrays),
                "value": tree}
         text = json.dumps(doc, allow_nan=False)  # dumps: the C encoder (dump streams in Python)
         with open(tmp / "entry.json", "w", encoding="utf-8") as fh:
             fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
+            if durable:
+                fh.flush()
+                os.fsync(fh.fileno())
         final.parent.mkdir(parents=True, exist_ok=True)
         try:
             os.rename(tmp, final)  # atomic for directories; fails if `final` appeared meanwhile
@@ -321,7 +326,7 @@ class ResultStore:
                   encoded: tuple[Any, list[np.ndarray]] | None = None) -> bool:
         with contextlib.suppress(FileExistsError):
             return write_entry(self.root / "chunks" / name, self.root / "tmp", body, value,
-                               encoded)
+                               encoded, durable=False)
         return False
 
     @_timed
@@ -355,7 +360,8 @@ class ResultStore:
                 return False
             folder = self._input_dir(entry, source)
             if not folder.exists():
-                write_entry(folder, self.root / "tmp", {"source": source}, None, encoded)
+                write_entry(folder, self.root / "tmp", {"source": source}, None, encoded,
+                            durable=False)
         return True
 
     @_timed

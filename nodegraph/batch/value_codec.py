@@ -114,6 +114,9 @@ def _enc(v: Any, arrays: _Arrays, depth: int) -> Any:
     if t is float:
         return v if math.isfinite(v) else {"$": "float", "v": repr(v)}
     if t is dict:
+        packed = _enc_array_dict(v, arrays, d)
+        if packed is not None:
+            return packed
         return {"$": "dict", "k": [_enc(k, arrays, d) for k in v],
                 "v": [_enc(x, arrays, d) for x in v.values()]}
     if t is list:
@@ -150,6 +153,27 @@ def _enc(v: Any, arrays: _Arrays, depth: int) -> Any:
     if entry is None:
         raise Uncodable(f"no codec for {type(v).__qualname__} (register_codec)")
     return _enc_object(v, entry, arrays, d)
+
+
+def _enc_array_dict(v: dict[Any, Any], arrays: _Arrays, d: int) -> dict[str, Any] | None:
+    """A dict of small arrays of one dtype and shape (a key's segments per link, points
+    per joint) as one block of bytes, or None for any other dict. Per-array inline entries
+    made a long clip's trace and segments most of a shot's store CPU (a base64 call, a
+    JSON object and a decoder call per 2x2 array)."""
+    if len(v) < 2:
+        return None
+    it = iter(v.values())
+    first = next(it)
+    if type(first) is not np.ndarray or first.dtype.kind not in "biufc" or \
+            not 0 < first.nbytes * len(v) <= INLINE_BYTES * 4:
+        return None
+    dtype, shape = first.dtype, first.shape
+    for a in it:
+        if type(a) is not np.ndarray or a.dtype != dtype or a.shape != shape:
+            return None
+    raw = b"".join([a.tobytes() for a in v.values()])  # C order whatever the layout
+    return {"$": "ndd", "k": [_enc(k, arrays, d) for k in v], "dtype": dtype.str,
+            "shape": list(shape), "b": base64.b64encode(raw).decode("ascii")}
 
 
 def _enc_object(v: Any, entry: tuple[str, Encode], arrays: _Arrays, d: int) -> Any:
@@ -192,6 +216,14 @@ def _dec(t: Any, arrays: _Arrays, depth: int) -> Any:
     if kind == "dict":
         keys = [_dec(k, arrays, d) for k in t["k"]]
         return dict(zip(keys, [_dec(x, arrays, d) for x in t["v"]], strict=True))
+    if kind == "ndd":
+        dtype = np.dtype(t["dtype"])
+        if dtype.hasobject:
+            raise ValueError("object arrays are never decoded")
+        keys = [_dec(k, arrays, d) for k in t["k"]]
+        block = np.frombuffer(base64.b64decode(t["b"]), dtype=dtype)
+        block = block.reshape((len(keys), *t["shape"]))
+        return dict(zip(keys, [a.copy() for a in block], strict=True))
     if kind == "float":
         return float(t["v"])
     if kind == "nd":
