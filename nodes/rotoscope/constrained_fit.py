@@ -159,10 +159,13 @@ class _Model:
     slot_point: np.ndarray  # (O,) point observed by each observation slot (2L + 1)
     col_joint: np.ndarray  # (ncol,) dof joint of each rotation unknown
     col_axis: np.ndarray  # (ncol,) which of its (up to) three axes
-    col_carries: np.ndarray  # (P, ncol) float: the point moves with that unknown
+    col_carries: np.ndarray  # (P, ncol) float32: the point moves with that unknown
     col_onehot: np.ndarray  # (nd, ncol) float
     col_pairs: tuple[np.ndarray, np.ndarray]  # (c, d) column pairs of the same dof joint
     col_first: np.ndarray  # (nd,) each dof joint's first column (a joint's are adjacent)
+    # `order` grouped by tree depth: the roots, then (joints, their parents) per depth
+    roots: np.ndarray
+    levels: tuple[tuple[np.ndarray, np.ndarray], ...]
 
 
 @lru_cache(maxsize=32)
@@ -208,9 +211,24 @@ def _model(skeleton: Skeleton) -> _Model:
     return _Model(skeleton, pm, order, np.array(dof, np.int64), np.array(rigid, bool),
                   np.array(three, bool), np.array(axis).reshape(-1, 3), carries,
                   slot.astype(np.int64), col_joint, col_axis,
-                  carries[:, col_joint].astype(float), onehot,
+                  carries[:, col_joint].astype(np.float32), onehot,
                   np.nonzero(col_joint[:, None] == col_joint[None, :]),
-                  np.searchsorted(col_joint, np.arange(len(dof))))
+                  np.searchsorted(col_joint, np.arange(len(dof))), *_levels(parents, order))
+
+
+def _levels(parents: np.ndarray, order: np.ndarray
+            ) -> tuple[np.ndarray, tuple[tuple[np.ndarray, np.ndarray], ...]]:
+    """`order`'s roots, and its other joints by tree depth with their parents."""
+    depth: dict[int, int] = {}
+    for j in order:  # parents first
+        p = int(parents[j])
+        depth[int(j)] = 0 if p < 0 else depth[p] + 1
+    roots = np.array([j for j, d in depth.items() if d == 0], np.int64)
+    levels = []
+    for d in range(1, max(depth.values(), default=0) + 1):
+        js = np.array([j for j, dj in depth.items() if dj == d], np.int64)
+        levels.append((js, parents[js].astype(np.int64)))
+    return roots, tuple(levels)
 
 
 def _twist_observable(sk: Skeleton, pm: PointMap, carries: np.ndarray, dof: list[int],
@@ -316,13 +334,11 @@ def _fk(model: _Model, Q: np.ndarray, root: np.ndarray, scale: float
     W = np.zeros_like(Q)
     x = np.zeros(Q.shape[:2] + (3,))
     offs = sk.offsets * scale
-    for j in model.order:
-        p = sk.parents[j]
-        if p < 0:
-            W[:, j], x[:, j] = Q[:, j], root
-        else:
-            W[:, j] = W[:, p] @ Q[:, j]
-            x[:, j] = x[:, p] + W[:, p] @ offs[j]
+    W[:, model.roots], x[:, model.roots] = Q[:, model.roots], root[:, None]
+    for js, ps in model.levels:  # one product per tree depth, not per joint
+        Wp = W[:, ps]
+        W[:, js] = Wp @ Q[:, js]
+        x[:, js] = x[:, ps] + (Wp @ offs[js][..., None])[..., 0]
     P = np.zeros((Q.shape[0], pm.n_points, 3))
     jp = pm.end_of < 0
     P[:, jp] = x[:, pm.joint[jp]]
@@ -349,24 +365,33 @@ def _impose_twist(model: _Model, Q: np.ndarray, twist: np.ndarray) -> None:
     Q[ks, joints] = (swing * t).as_matrix()
 
 
-def _bases(model: _Model, W: np.ndarray, twist: np.ndarray, frozen: np.ndarray
-           ) -> np.ndarray:
-    """(K, nd, 3, 3) world axes of each dof joint's unknowns (zero columns = not free)."""
-    sk = model.skeleton
+def _parent_frames(model: _Model, W: np.ndarray) -> np.ndarray:
+    """(K, J, 3, 3) world rotations -> (K, nd, 3, 3) each dof joint's parent's (identity
+    for a root)."""
+    parents = model.skeleton.parents[model.dof]
+    Wp = W[:, np.maximum(parents, 0)]
+    Wp[:, parents < 0] = np.eye(3)
+    return Wp
+
+
+def _bases(model: _Model, W: np.ndarray, Wp: np.ndarray, twist: np.ndarray,
+           frozen: np.ndarray) -> np.ndarray:
+    """(K, nd, 3, 3) world axes of each dof joint's unknowns (zero columns = not free);
+    Wp: `_parent_frames(model, W)`."""
     K, nd = twist.shape
     B = np.zeros((K, nd, 3, 3))
-    parents = sk.parents[model.dof]
-    Wp = np.where((parents >= 0)[None, :, None, None], W[:, np.maximum(parents, 0)], np.eye(3))
-    r_w = np.einsum("knab,nb->kna", Wp, model.axis)  # rest axis through the parent
     u = np.einsum("knab,nb->kna", W[:, model.dof], model.axis)  # world link direction
     b1, b2 = _perpendicular_basis(np.where(model.dof_rigid[None, :, None], [[0, 0, 1.0]], u))
     held = np.isfinite(twist) & ~model.dof_rigid[None]
-    denom = 1.0 + np.einsum("kni,kni->kn", r_w, u)
-    ok = denom > 1e-6
-    for c, b in enumerate((b1, b2)):
-        coupling = np.where(held & ok, -np.einsum("kni,kni->kn", r_w, b) / np.where(ok, denom, 1),
-                            0.0)
-        B[..., c] = b + coupling[..., None] * u
+    B[..., 0], B[..., 1] = b1, b2
+    if held.any():  # a hand-held twist: the swing axes carry the twist change they imply
+        r_w = np.einsum("knab,nb->kna", Wp, model.axis)  # rest axis through the parent
+        denom = 1.0 + np.einsum("kni,kni->kn", r_w, u)
+        ok = denom > 1e-6
+        for c, b in enumerate((b1, b2)):
+            coupling = np.where(held & ok, -np.einsum("kni,kni->kn", r_w, b)
+                                / np.where(ok, denom, 1), 0.0)
+            B[..., c] = b + coupling[..., None] * u
     B[..., 2] = u
     three = (model.dof_three[None] & ~held) | model.dof_rigid[None]
     B[model.dof_rigid[None].repeat(K, 0)] = np.eye(3)
@@ -494,9 +519,24 @@ class _Problem:
         # robust scale: params.loss_px, or one per keyframe (K, 1, 1)
         self.loss_px = params.loss_px if loss_px is None else loss_px
         self.last_normal: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._last_eval: tuple[_State, _Prior | None, dict[str, np.ndarray]] | None = None
         S = np.zeros((len(model.slot_point), model.pm.n_points))
         S[np.arange(len(model.slot_point)), model.slot_point] = 1.0
         self.scatter = S  # observation slot -> point
+
+    def evaluated(self, st: _State, prior: _Prior | None = None) -> dict[str, np.ndarray]:
+        """`evaluate`, or this problem's last evaluation when it was of the same state
+        (compared by value: a state may be changed in place after it was evaluated)."""
+        last = self._last_eval
+        if last is not None and last[1] is prior and np.array_equal(last[0].root, st.root) \
+                and np.array_equal(last[0].Q, st.Q):
+            return last[2]
+        return self._remember(st, prior, self.evaluate(st, prior))
+
+    def _remember(self, st: _State, prior: _Prior | None, ev: dict[str, np.ndarray]
+                  ) -> dict[str, np.ndarray]:
+        self._last_eval = (st.copy(), prior, ev)
+        return ev
 
     def evaluate(self, st: _State, prior: _Prior | None = None) -> dict[str, np.ndarray]:
         W, x, P = _fk(self.model, st.Q, st.root, self.scale)
@@ -510,23 +550,26 @@ class _Problem:
             rho, w = rho * self.obs.conf, w * self.obs.conf
         w = np.where(seen, w, 0.0)
         cost = np.where(seen, rho, 0.0).sum(axis=(1, 2))
-        out = dict(W=W, x=x, P=P, u=u, depth=depth, e=e, e2=e2, w=w, seen=seen, cost=cost)
+        Wpar = _parent_frames(self.model, W)
+        out = dict(W=W, Wpar=Wpar, x=x, P=P, u=u, depth=depth, e=e, e2=e2, w=w, seen=seen,
+                   cost=cost)
         if prior is not None:
-            out.update(self._prior_terms(st, W, prior))
+            out.update(self._prior_terms(st, Wpar, prior))
             out["cost"] = cost + out.pop("prior_cost")
         return out
 
-    def _prior_terms(self, st: _State, W: np.ndarray, prior: _Prior) -> dict[str, np.ndarray]:
+    def _prior_terms(self, st: _State, Wp: np.ndarray, prior: _Prior) -> dict[str, np.ndarray]:
         """Per-key prior cost (the acceleration term counted at its centre key) and what
-        the normal equations need: robust weights times scale², residuals, parent frames."""
+        the normal equations need: robust weights times scale², residuals, parent frames
+        (Wp: the dof joints' parents' world rotations)."""
         model = self.model
         K = st.root.shape[0]
-        parents = model.skeleton.parents[model.dof]
-        Wp = np.where((parents >= 0)[None, :, None, None], W[:, np.maximum(parents, 0)],
-                      np.eye(3))
         cost = np.zeros(K)
         out: dict[str, np.ndarray] = {"Wp": Wp}
-        q = Rotation.from_matrix(st.Q[:, model.dof].reshape(-1, 3, 3)).as_quat() \
+        # the state's rotations are orthonormal by construction (scipy's matrices turned
+        # by Rodrigues steps): scipy's check and re-orthogonalisation would change nothing
+        q = Rotation.from_matrix(st.Q[:, model.dof].reshape(-1, 3, 3), assume_valid=True) \
+            .as_quat() \
             .reshape(K, len(model.dof), 4)
         if prior.times is not None and K >= 3 and prior.s_rot is not None \
                 and prior.s_root is not None:
@@ -567,7 +610,7 @@ class _Problem:
         Dw = D * np.sqrt(wsum)[..., None, None]
         M = _gram(Dw)
         b = (D * we[..., None]).sum(axis=(1, 3))  # (K, P, 3)
-        B = _bases(model, ev["W"], self.obs.twist, self.obs.frozen)  # (K, nd, 3, 3)
+        B = _bases(model, ev["W"], ev["Wpar"], self.obs.twist, self.obs.frozen)  # (K, nd, 3, 3)
         axes = B.transpose(0, 1, 3, 2)[:, model.col_joint, model.col_axis]  # (K, ncol, 3)
         # dP/dc = axis_c x (P - x_a) for the points joint a carries (module doc), written
         # as skew(axis_c) @ P - axis_c x x_a so the big product is one batched matmul.
@@ -662,10 +705,7 @@ class _Problem:
         new.root += delta[:, :3]
         # world rotation vector per dof joint: the sum of its columns' axis * coefficient
         omega = np.einsum("nc,kci->kni", model.col_onehot, delta[:, 3:, None] * axes)
-        parents = model.skeleton.parents[model.dof]
-        Wp = np.where((parents >= 0)[None, :, None, None], ev["W"][:, np.maximum(parents, 0)],
-                      np.eye(3))
-        local = np.einsum("knba,knb->kna", Wp, omega)  # parent-frame rotation vector
+        local = np.einsum("knba,knb->kna", ev["Wpar"], omega)  # parent-frame rotation vector
         new.Q[:, model.dof] = _rodrigues(local) @ st.Q[:, model.dof]
         _impose_twist(model, new.Q, self.obs.twist)
         return new
@@ -673,7 +713,7 @@ class _Problem:
     def solve(self, st: _State, iterations: int, prior: _Prior | None = None) -> _State:
         K = st.root.shape[0]
         lam = np.full(K, 1e-3)
-        ev = self.evaluate(st, prior)
+        ev = self.evaluated(st, prior)
         for _ in range(iterations):
             H, g, axes = self.normal_equations(st, ev)
             trial = self.step(st, ev, axes, H, g, lam)
@@ -687,6 +727,7 @@ class _Problem:
                 {name: np.where(better.reshape((-1,) + (1,) * (arr.ndim - 1)), arr, ev[name])
                  for name, arr in tev.items()}
             lam = np.where(better, np.maximum(lam / 3, 1e-7), lam * 10)
+        self._remember(st, prior, ev)
         return st
 
     def solve_clip(self, st: _State, iterations: int, prior: _Prior) -> _State:
@@ -696,7 +737,7 @@ class _Problem:
         inverted once per step), so a step costs about one per-key solve. One damping for
         the clip; a step is kept if the clip's total cost falls."""
         lam = 1e-3
-        ev = self.evaluate(st, prior)
+        ev = self.evaluated(st, prior)
         for _ in range(iterations):
             H, g, axes = self.normal_equations(st, ev)
             n = g.shape[1]
@@ -717,6 +758,7 @@ class _Problem:
                 lam *= 10
             else:
                 break  # no step lowers the cost: converged as far as it goes
+        self._remember(st, prior, ev)
         return st
 
 
@@ -798,7 +840,7 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
     st = _State(Q0.copy(), root0.copy())
     _impose_twist(model, st.Q, obs.twist)
     prob = _Problem(model, views, obs, params, fig_scale)
-    start = prob.evaluate(_State(Q0, root0))
+    start = prob.evaluated(_State(Q0, root0))  # the fit's own start when no twist is held
     st = prob.solve(st, params.iterations)
     full = prob  # every endpoint, the user's loss: what the residual report measures
     rejected = np.zeros(len(keys), np.int64)
@@ -809,10 +851,11 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
     moved = None
     if params.temporal > 0 and len(keys) >= 3:
         times = np.array([k.frame for k in keys], float)
-        before = prob.evaluate(st)["P"]
+        ev0 = prob.evaluated(st)
+        before = ev0["P"]
         # the pull is worth as much as the traces are noisy (a MAP prior weighs by σ²):
         # clean traces are left alone, `temporal` is the weight at 3 px
-        noise = _robust_noise_px(prob.evaluate(st), 3 + len(model.col_joint))
+        noise = _robust_noise_px(ev0, 3 + len(model.col_joint))
         strength = params.temporal * min(noise / REFERENCE_NOISE_PX, 3.0) \
             * _px_per_m(views, st.root)
         clip = None
@@ -827,9 +870,11 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
                        information(clip, noise, params.joint_prior) if clip is not None
                        else None, JOINT_PRIOR_SIGMAS * noise)
         st = prob.solve_clip(st, params.temporal_iterations, prior)
-        moved = movement(before, prob.evaluate(st)["P"]) * 1000.0 / fig_scale
-    end = full.evaluate(st)  # every endpoint: the residual report re-evaluates the same
-    quats = Rotation.from_matrix(st.Q.reshape(-1, 3, 3)).as_quat().reshape(quats0.shape)
+    end = full.evaluated(st)  # every endpoint: the residual report re-evaluates the same
+    if params.temporal > 0 and len(keys) >= 3:  # the points do not depend on what is seen
+        moved = movement(before, end["P"]) * 1000.0 / fig_scale
+    quats = Rotation.from_matrix(st.Q.reshape(-1, 3, 3), assume_valid=True).as_quat() \
+        .reshape(quats0.shape)  # orthonormal by construction (see `_prior_terms`)
     quats = _keep_sign(quats, quats0)
     out = [Pose(skeleton, p.frame, st.root[k].copy(), quats[k], dict(p.provenance))
            for k, p in enumerate(poses0)]
@@ -850,11 +895,11 @@ def _reject_outliers(prob: _Problem, st: _State, params: ConstrainedParams
     model = prob.model
     # each keyframe's own noise, so a keyframe's result does not depend on which others
     # are solved with it
-    sig = np.nan_to_num(_robust_noise_per_key(prob.evaluate(st), 3 + len(model.col_joint)))
+    sig = np.nan_to_num(_robust_noise_per_key(prob.evaluated(st), 3 + len(model.col_joint)))
     scale = np.maximum(params.outlier_sigmas * sig, OUTLIER_FLOOR_PX)[:, None, None]
     gm = _Problem(model, prob.views, prob.obs, replace(params, loss="gm"), prob.scale, scale)
     st = gm.solve(st, OUTLIER_ITERATIONS)
-    ev = gm.evaluate(st)
+    ev = gm.evaluated(st)
     cut = np.maximum(OUTLIER_REJECT_SIGMAS * sig, OUTLIER_FLOOR_PX)[:, None, None]
     far = ev["seen"] & (ev["e2"] > cut ** 2)
     kept = _Problem(model, prob.views, replace(prob.obs, seen=prob.obs.seen & ~far), params,
@@ -934,9 +979,7 @@ def _fit_covariance(prob: _Problem, st: _State
     same = (cj[:, None] == cj[None, :])
     Ca = np.einsum("kcd,kdj->kcj", np.where(same, C, 0.0), axes)
     Cw = np.einsum("nc,kci,kcj->knij", model.col_onehot, axes, Ca)
-    parents = model.skeleton.parents[model.dof]
-    Wp = np.where((parents >= 0)[None, :, None, None], W[:, np.maximum(parents, 0)],
-                  np.eye(3))
+    Wp = _parent_frames(model, W)
     local = Wp.transpose(0, 1, 3, 2) @ Cw @ Wp
     seen = np.einsum("kc,nc->kn", (diag[:, 3:] > 0).astype(float), model.col_onehot) > 0
     return local, seen, (C, axes, W)

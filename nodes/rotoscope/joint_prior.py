@@ -56,12 +56,13 @@ def estimate(R: np.ndarray, meas_cov: np.ndarray, usable: np.ndarray,
         return None
     meas_tr = np.einsum("knii->kn", meas_cov)
     use = usable & np.isfinite(meas_tr) & (meas_tr < 3 * np.deg2rad(MAX_MEAS_DEG) ** 2)
+    q = Rotation.from_matrix(R).as_quat()  # (K, N, 4)
     mean = np.tile([0.0, 0.0, 0.0, 1.0], (N, 1))
-    for n in range(N):  # one scipy mean per joint: N is a few dozen
-        if use[:, n].sum() >= MIN_KEYS:
-            mean[n] = Rotation.from_matrix(R[use[:, n], n]).mean().as_quat()
-    rv = local_offsets(Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat().reshape(K, N, 4),
-                       mean)
+    enough = use.sum(axis=0) >= MIN_KEYS
+    if enough.any():  # every joint's mean over its usable keyframes in one scipy call
+        mean[enough] = Rotation.from_quat(q[:, enough]).mean(
+            weights=use[:, enough].astype(float), axis=0).as_quat()
+    rv = local_offsets(q, mean)
     w = use.astype(float)
     cnt = np.maximum(w.sum(axis=0), 1.0)
     spread = np.einsum("kn,kni,knj->nij", w, rv, rv) / cnt[:, None, None]
