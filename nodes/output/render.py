@@ -149,15 +149,20 @@ def draw_polyline(img: np.ndarray, cam: Camera, points: np.ndarray, color, thick
 def _pixels(img: np.ndarray, cam: Camera, pts: np.ndarray) -> tuple[list[tuple[int, int]],
                                                                       np.ndarray]:
     """(pixel of each point as Python ints, (N,) bool: drawable) for (N, 3) world points."""
+    px, ok = _pixel_array(img, cam, pts)
+    # Python ints once for the whole line (indexing numpy per segment was most of a long
+    # clip's path drawing: its every frame is drawn on every rendered frame).
+    return [tuple(p) for p in px.tolist()], ok
+
+
+def _pixel_array(img: np.ndarray, cam: Camera, pts: np.ndarray) -> tuple[np.ndarray,
+                                                                          np.ndarray]:
+    """(N, 2) int pixels (0 where not drawable), (N,) bool: drawable."""
     uv, ok = project_visible(cam, pts)
     # The per-point tests at once (a Python test per segment was most of a preview's time).
     h, w = img.shape[:2]
     ok = ok & np.all(np.abs(uv) < 8 * max(w, h), axis=1)
-    # Python ints once for the whole line (indexing numpy per segment was most of a long
-    # clip's path drawing: its every frame is drawn on every rendered frame).
-    px = [tuple(p) for p in np.where(ok[:, None], np.round(np.nan_to_num(uv)), 0)
-          .astype(int).tolist()]
-    return px, ok
+    return np.where(ok[:, None], np.round(np.nan_to_num(uv)), 0).astype(int), ok
 
 
 def _draw_segments(img: np.ndarray, px: list[tuple[int, int]], ok: np.ndarray, color,
@@ -166,6 +171,21 @@ def _draw_segments(img: np.ndarray, px: list[tuple[int, int]], ok: np.ndarray, c
 
     for k in np.flatnonzero(ok[:-1] & ok[1:]).tolist():
         cv2.line(img, px[k], px[k + 1], color, thickness, cv2.LINE_AA)
+
+
+def _draw_thin_runs(img: np.ndarray, px: np.ndarray, drawn: np.ndarray, color) -> None:
+    """cv2.line(px[k], px[k + 1], thickness 1, anti-aliased) for every k where `drawn`,
+    in order, as one polylines call over the runs of drawn pieces: at thickness 1 OpenCV
+    draws each piece of a polyline exactly as cv2.line draws it (the end caps that make
+    thick polylines differ are not drawn), without a Python call per piece."""
+    import cv2
+
+    edges = np.diff(np.concatenate([[0], drawn.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    if len(starts):
+        pts = px.astype(np.int32)
+        cv2.polylines(img, [pts[a:b + 1] for a, b in zip(starts, ends, strict=True)], False,
+                      color, 1, cv2.LINE_AA)
 
 
 def draw_floor_grid(img: np.ndarray, cam: Camera, lo: np.ndarray, hi: np.ndarray,
@@ -183,10 +203,14 @@ def draw_floor_grid(img: np.ndarray, cam: Camera, lo: np.ndarray, hi: np.ndarray
     a, b = ends[:, :1], ends[:, 1:]
     t = np.linspace(0, 1, samples + 1)[:-1]
     lines = np.concatenate([a + (b - a) * t[None, :, None], b], axis=1)  # (L, samples+1, 3)
-    px, ok = _pixels(img, cam, lines.reshape(-1, 3))
+    px, ok = _pixel_array(img, cam, lines.reshape(-1, 3))
+    # piece j of line i joins points i*n+j and i*n+j+1; the last slot of each line stays
+    # False, so no run crosses from one grid line into the next
     n = samples + 1
-    for i in range(len(lines)):
-        _draw_segments(img, px[i * n:(i + 1) * n], ok[i * n:(i + 1) * n], GRID, 1)
+    ok = ok.reshape(-1, n)
+    drawn = np.zeros(ok.shape, bool)
+    drawn[:, :-1] = ok[:, :-1] & ok[:, 1:]
+    _draw_thin_runs(img, px, drawn.ravel(), GRID)
 
 
 def draw_footprint(img: np.ndarray, cam: Camera, fp: Footprint, length: float = 0.24,
