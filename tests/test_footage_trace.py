@@ -140,3 +140,44 @@ def test_validation_reports_each_problem_per_keyframe():
 def test_validation_names_skeleton_mismatch():
     t = Trace("other_figure", VIEWS, {0: _full_key(0)})
     assert "skeleton 'other_figure'" in validate_trace(t, SK)[0][0]
+
+
+def test_the_file_has_one_line_per_keyframe_so_a_one_key_edit_is_a_one_line_diff(tmp_path):
+    t = _trace()
+    a, b = tmp_path / "a.trace.json", tmp_path / "b.trace.json"
+    write_trace(t, a)
+    assert json.loads(a.read_text()) == json.loads(json.dumps(trace_to_dict(t)))
+    edited = Trace(t.skeleton, t.views, {**t.keyframes, 5: _full_key(5, 7.0)})
+    write_trace(edited, b)
+    old, new = a.read_text().splitlines(), b.read_text().splitlines()
+    assert len(old) == len(new)
+    changed = [i for i, (x, y) in enumerate(zip(old, new, strict=True)) if x != y]
+    assert len(changed) == 1 and '"frame": 5' in new[changed[0]]
+    empty = tmp_path / "empty.trace.json"
+    write_trace(Trace("humanoid17", VIEWS, {}), empty)
+    assert json.loads(empty.read_text())["keyframes"] == []
+
+
+def test_a_trace_file_changed_by_another_program_is_read_anew(tmp_path):
+    """The process keeps the trace it last wrote or read per file (an editor stroke on a
+    long trace then parses nothing), but only while the file is exactly that one."""
+    from nodegraph import Graph
+    from nodegraph.registry import default_registry
+    from nodes.anim.trace import known_trace
+
+    p = tmp_path / "t.trace.json"
+    t = _trace()
+    write_trace(t, p)
+    assert known_trace(p) is t
+    g = Graph(default_registry(), base_dir=tmp_path)
+    g.add_node("rotoscope.stick_trace", "trace", params={"file": p.name})
+    g.evaluate("trace.trace")
+    assert g.value("trace.trace")[0] is t.keyframes[0]  # served, not parsed again
+    # another program rewrites the file: same path, other content
+    d = trace_to_dict(t)
+    d["keyframes"][0]["twist"] = {"Chest": -33.0}
+    p.write_text(json.dumps(d))
+    assert known_trace(p) is None
+    g.evaluate("trace.trace")
+    assert g.value("trace.trace")[0].twist == {"Chest": -33.0}
+    assert known_trace(p) is not None and known_trace(p).keyframes[0].twist == {"Chest": -33.0}

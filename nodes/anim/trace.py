@@ -14,6 +14,7 @@ import json
 import marshal
 import math
 import os
+from collections import OrderedDict
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from itertools import chain
@@ -21,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from nodegraph.fileio import UnreadableFile, atomic_write, read_bounded_text
+from nodegraph.fileio import UnreadableFile, atomic_write, file_identity, read_bounded_text
 
 from .skeleton import Skeleton
 
@@ -191,12 +192,22 @@ class TraceKey:
 
         new = copy.copy(self)  # no __init__: the fields are set as given
         new.__dict__.pop("_digest_cache", None)  # the content changed: hash it anew
+        new.__dict__.pop("_json_cache", None)  # and write it anew
         object.__setattr__(new, "segments", segments)
         object.__setattr__(new, "root", root)
         return new
 
     def segment(self, view: str, link: str) -> np.ndarray | None:
         return self.segments.get(view, {}).get(link)
+
+    def json_line(self) -> str:
+        """The key as one line of JSON, made once per key (keys are immutable): saving a
+        long trace after a one-key edit writes only that key anew."""
+        text = self.__dict__.get("_json_cache")
+        if text is None:
+            text = json.dumps(self.to_dict())
+            object.__setattr__(self, "_json_cache", text)
+        return text
 
     def to_dict(self) -> dict:
         d: dict[str, Any] = {
@@ -401,8 +412,40 @@ def _check_not_degenerate(key: TraceKey) -> None:
                                "delete the keyframe")
 
 
+# The traces of the files last read or written in this process, by file identity (size,
+# mtime): an editor stroke on a long file-backed trace would otherwise re-parse the whole
+# file twice (the edit, then the node), about a second at 2,000 keys.
+_KNOWN: OrderedDict[str, tuple[tuple, Trace]] = OrderedDict()
+_KNOWN_FILES = 8
+
+
+def _remember(path: str | os.PathLike, identity: tuple | None, trace: Trace) -> None:
+    if identity is None or identity[1] < 0 or file_identity(path) != identity:
+        return  # unreadable, or changed while it was read
+    _KNOWN[identity[0]] = (identity, trace)
+    _KNOWN.move_to_end(identity[0])
+    while len(_KNOWN) > _KNOWN_FILES:
+        _KNOWN.popitem(last=False)
+
+
+def known_trace(path: str | os.PathLike) -> Trace | None:
+    """The trace this process last read from or wrote to `path`, if the file is still
+    exactly that one (same size and modification time); else None."""
+    identity = file_identity(path)
+    hit = _KNOWN.get(identity[0]) if identity else None
+    return hit[1] if hit is not None and hit[0] == identity else None
+
+
 def read_trace(path: str | os.PathLike, kept: Mapping[bytes, TraceKey] | None = None,
                made: dict[bytes, TraceKey] | None = None) -> Trace:
+    identity = file_identity(path)
+    trace = _parse_trace_file(path, kept, made)
+    _remember(path, identity, trace)
+    return trace
+
+
+def _parse_trace_file(path: str | os.PathLike, kept: Mapping[bytes, TraceKey] | None,
+                      made: dict[bytes, TraceKey] | None) -> Trace:
     try:
         d = json.loads(read_bounded_text(path, MAX_TRACE_BYTES, "stick trace"))
     except UnreadableFile as e:
@@ -417,8 +460,17 @@ def read_trace(path: str | os.PathLike, kept: Mapping[bytes, TraceKey] | None = 
         raise TraceFormatError(f"{path}: {e}") from None
 
 
+def trace_text(trace: Trace) -> str:
+    """The trace file's text: the header indented, then one keyframe per line (diffs show
+    the keys that changed; json's C encoder, which `indent` would switch off, writes them)."""
+    head = json.dumps({"format": FORMAT, "version": VERSION, **_header(trace)}, indent=1)
+    body = ",\n".join("  " + k.json_line() for k in trace.keyframes.values())
+    return head[:-2] + ',\n "keyframes": [' + (f"\n{body}\n " if body else "") + "]\n}\n"
+
+
 def write_trace(trace: Trace, path: str | os.PathLike) -> None:
-    atomic_write(path, json.dumps(trace_to_dict(trace), indent=1) + "\n")
+    atomic_write(path, trace_text(trace))
+    _remember(path, file_identity(path), trace)
 
 
 def _outside(p: np.ndarray, size: tuple[int, int]) -> bool:

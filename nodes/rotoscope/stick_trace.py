@@ -20,6 +20,7 @@ from nodes.anim.trace import (
     Trace,
     TraceFormatError,
     TraceKey,
+    known_trace,
     read_trace,
     trace_from_dict,
     trace_to_dict,
@@ -208,7 +209,7 @@ class TraceEdit:
     def _read(self, value: Any) -> Trace:
         try:
             if self.file:
-                return read_trace(self.file)
+                return known_trace(self.file) or read_trace(self.file)
             data = json.loads(value) if isinstance(value, str) else value
             return trace_from_dict(data)
         except FileNotFoundError:
@@ -233,7 +234,7 @@ def load_trace(params: dict, kept: Mapping[bytes, TraceKey] | None = None,
     """The node's trace (file or inline); `kept` / `made`: see `trace_from_dict`."""
     try:
         if params["file"]:
-            return read_trace(params["file"], kept, made)
+            return known_trace(params["file"]) or read_trace(params["file"], kept, made)
         if params["trace"] in (None, "", {}):
             raise NodeError("no trace: give a sidecar .trace.json `file` or an inline `trace`")
         data = params["trace"]
@@ -251,7 +252,8 @@ def _compute(ctx, inputs: dict, params: dict) -> dict:
     memo = memo if isinstance(memo, dict) else {}
     made: dict[bytes, TraceKey] = {}
     trace = load_trace(params, memo.get("keys"), made)
-    memo["keys"] = made
+    if made:  # else the trace came unparsed from the file this process last wrote or read
+        memo["keys"] = made
     problems = {}
     make = SKELETONS.get(trace.skeleton)
     if make is not None:
