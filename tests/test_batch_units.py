@@ -59,6 +59,13 @@ def test_codec_tree_format_and_registered_subclasses_of_builtins():
     assert tree == {"$": "dict", "k": ["a", 2],
                     "v": [[1.5, {"$": "float", "v": "inf"}, None],
                           {"$": "tuple", "v": ["x", True]}]}
+    # flat dicts, lists and tuples (no call per item) give the same tree as item by item
+    assert codec.encode({"a": 1.0, "b": "x", 3: None, "t": True})[0] == \
+        {"$": "dict", "k": ["a", "b", 3, "t"], "v": [1.0, "x", None, True]}
+    assert codec.encode([1, 2.5, "z"])[0] == [1, 2.5, "z"]
+    assert codec.encode({"n": math.nan})[0] == {"$": "dict", "k": ["n"],
+                                                "v": [{"$": "float", "v": "nan"}]}
+    assert codec.encode({"i": np.int64(3)})[0]["v"] == [{"$": "np", "dtype": "<i8", "v": 3}]
 
     class Tagged(dict):
         pass

@@ -114,13 +114,18 @@ def _enc(v: Any, arrays: _Arrays, depth: int) -> Any:
     if t is float:
         return v if math.isfinite(v) else {"$": "float", "v": repr(v)}
     if t is dict:
-        packed = _enc_array_dict(v, arrays, d)
-        if packed is not None:
-            return packed
+        if v and type(next(iter(v.values()))) is np.ndarray:
+            packed = _enc_array_dict(v, arrays, d)
+            if packed is not None:
+                return packed
+        elif _flat(v) and _flat(v.values()):  # what the per-item calls would give
+            return {"$": "dict", "k": list(v), "v": list(v.values())}
         return {"$": "dict", "k": [_enc(k, arrays, d) for k in v],
                 "v": [_enc(x, arrays, d) for x in v.values()]}
     if t is list:
-        return [_enc(x, arrays, d) for x in v]
+        return list(v) if _flat(v) else [_enc(x, arrays, d) for x in v]
+    if t is tuple and _flat(v):
+        return {"$": "tuple", "v": list(v)}
     entry = _BY_CLASS.get(t)
     if entry is not None and t not in _SHADOWED:
         return _enc_object(v, entry, arrays, d)
@@ -155,12 +160,26 @@ def _enc(v: Any, arrays: _Arrays, depth: int) -> Any:
     return _enc_object(v, entry, arrays, d)
 
 
+def _flat(items: Any) -> bool:
+    """Whether every item is one `_enc` returns as it is (text, ints, bools, None, finite
+    floats): a report's or a key's dict of numbers then needs no call per item."""
+    plain, isfinite = _PLAIN, math.isfinite
+    for x in items:
+        tx = type(x)
+        if tx is float:
+            if not isfinite(x):
+                return False
+        elif tx not in plain:
+            return False
+    return True
+
+
 def _enc_array_dict(v: dict[Any, Any], arrays: _Arrays, d: int) -> dict[str, Any] | None:
     """A dict of small arrays of one dtype and shape (a key's segments per link, points
     per joint) as one block of bytes, or None for any other dict. Per-array inline entries
     made a long clip's trace and segments most of a shot's store CPU (a base64 call, a
     JSON object and a decoder call per 2x2 array)."""
-    if len(v) < 2:
+    if len(v) < 2 or not _flat(v):
         return None
     it = iter(v.values())
     first = next(it)
@@ -172,7 +191,7 @@ def _enc_array_dict(v: dict[Any, Any], arrays: _Arrays, d: int) -> dict[str, Any
         if type(a) is not np.ndarray or a.dtype != dtype or a.shape != shape:
             return None
     raw = b"".join([a.tobytes() for a in v.values()])  # C order whatever the layout
-    return {"$": "ndd", "k": [_enc(k, arrays, d) for k in v], "dtype": dtype.str,
+    return {"$": "ndd", "k": list(v), "dtype": dtype.str,
             "shape": list(shape), "b": base64.b64encode(raw).decode("ascii")}
 
 
