@@ -3,6 +3,8 @@ noise on real mocap, bone lengths exact, hand-entered twists and hand-set joints
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from mocap_walks import CLIPS, load  # noqa: F401  (the other constrained tests import load here)
@@ -16,6 +18,7 @@ from nodes.anim.trace import TraceKey
 from nodes.rotoscope.analytic_solve import solve_keys
 from nodes.rotoscope.bounding_volume_scale import place_root
 from nodes.rotoscope.constrained_fit import ConstrainedParams, constrained_solve
+from nodes.rotoscope.hinge_twist import apply_hinges
 from nodes.rotoscope.joint_merge import merge_keys
 from nodes.rotoscope.triangulate import triangulate_keys
 
@@ -65,7 +68,14 @@ def test_noiseless_constrained_equals_analytic(name: str) -> None:
     keys = noisy(rig, sk, frames, roots, quats, 0.0)
     init = analytic(rig, sk, keys)
     res = constrained_solve(sk, rig, keys, init)
-    assert rotation_change_deg(init, res.poses) <= 1e-6
+    # the analytic solve's pose, its knees and elbows re-expressed as hinges (the same
+    # world pose: hinge_twist.py), is the constrained solve's
+    q0 = np.array([p.quats for p in init])
+    hinged = apply_hinges(sk, q0, frames.astype(float), np.zeros(q0.shape[:2], bool),
+                          carry=False).quats  # a per-key fit: no carry between keys
+    assert rotation_change_deg([replace(p, quats=q) for p, q in zip(init, hinged, strict=True)],
+                               res.poses) <= 1e-6
+    assert direction_errors(sk, res.poses, q0).max() <= 1e-6
     assert np.abs(np.array([p.root for p in res.poses]) - roots).max() < 1e-9
     assert res.rms_px.max() < 1e-6
 

@@ -132,16 +132,38 @@ def test_noiseless_without_twist_every_twist_link_within_1deg(cases, name):
     assert sr.orientation_errors(case, run.poses, shown + hidden).max() <= 1.0
 
 
-@pytest.mark.xfail(strict=True, reason="issue 19 §2: links that are not twist links get "
-                   "zero twist about their own axis, so the joint below absorbs it: a knee "
-                   "or elbow that is a hinge in the truth turns sideways (10-45° past "
-                   "the true clip's range + 5°); needs hinge/joint-limit priors")
-@pytest.mark.parametrize("name", ["walk_05_01", "walk_02_01", "kick_punch"])
+_ELBOW_AXIS_XFAIL = pytest.mark.xfail(strict=True, reason=(
+    "issue 19 §2: the knees hinge (hinge_twist.py), but CMU's mocap (and the Daz walk "
+    "retargeted from it) flexes the elbow about an axis tilted ~30° from the one the rest "
+    "pose implies (humanoid17's), a convention no trace shows (only the upper arm's twist "
+    "plus that offset is seen): elbows 1-6° past the true range + 5°"))
+
+
+@pytest.mark.parametrize("name", [pytest.param("walk_05_01", marks=_ELBOW_AXIS_XFAIL),
+                                  pytest.param("walk_02_01", marks=_ELBOW_AXIS_XFAIL),
+                                  "kick_punch"])
 def test_noiseless_result_keeps_the_true_joint_limits(cases, name):
     case = cases[name].head(KEYS)
     run = _solve(case, twist=True, methods=("constrained+temporal",))["constrained+temporal"]
     # 5° of slack: a hinge prior may straighten the few degrees of side-play real knees have
     breaks = sr.limit_breaks(case, run.poses, margin_deg=5.0)
+    assert not breaks, breaks[:5]
+
+
+LEG_CASES = ["walk_05_01", "walk_02_01", "kick_punch", "walk_05_01_kick_left_cmu31_asf"]
+
+
+@pytest.mark.parametrize("twist", [True, False])
+@pytest.mark.parametrize("name", LEG_CASES)
+def test_noiseless_knees_hinge_within_the_true_limits_on_every_family(cases, name, twist):
+    """The knee flexes about the axis the rest pose implies on every family (CMU, its ASF
+    names, Daz, humanoid17): the thigh, shin and foot keep the true clip's range (they
+    broke it by up to 4° with the thigh at zero twist), entered twist or not."""
+    case = cases[name].head(KEYS)
+    run = _solve(case, twist=twist, methods=("constrained+temporal",))["constrained+temporal"]
+    legs = {case.skeleton.names[j] for side in (1.0, -1.0) for j in leg_joints(case.skeleton,
+                                                                              side)}
+    breaks = [b for b in sr.limit_breaks(case, run.poses, margin_deg=5.0) if b[1] in legs]
     assert not breaks, breaks[:5]
 
 

@@ -44,6 +44,7 @@ from nodes.anim.skeleton import Skeleton
 from nodes.anim.trace import TraceKey
 
 from .analytic_solve import FIXED, plan_for
+from .hinge_twist import apply_hinges
 from .joint_merge import PointMap, point_map
 from .joint_prior import estimate as estimate_prior
 from .joint_prior import information, local_offsets
@@ -106,6 +107,11 @@ class ConstrainedResult:
     # the unregularised fit; inf where no traced point shows it: it then follows the
     # priors, its parent and its neighbours in time). Temporal stage only
     twist_sd_deg: dict[str, np.ndarray] | None = None
+    # knees and elbows (hinge_twist.py): per hinge (child link), (K,) the twist of its
+    # parent link about its own axis that makes it hinge, degrees (NaN: held by hand), and
+    # (K,) True where the key's own bend showed it (else carried from bent keyframes)
+    hinge_twist_deg: dict[str, np.ndarray] | None = None
+    hinge_bent: dict[str, np.ndarray] | None = None
 
     def report(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -127,6 +133,11 @@ class ConstrainedResult:
             out["twist_sd_deg_median"] = {n: float(np.median(sd[np.isfinite(sd)]))
                                           for n, sd in self.twist_sd_deg.items()
                                           if np.isfinite(sd).any()}
+        if self.hinge_twist_deg:
+            for k, p in enumerate(self.poses):
+                out["per_key"][p.frame]["hinge_twist_deg"] = {
+                    n: _finite(t[k]) for n, t in self.hinge_twist_deg.items()}
+            out["hinge_carried"] = {n: int((~b).sum()) for n, b in self.hinge_bent.items()}
         if self.moved_mm is not None:
             for k, p in enumerate(self.poses):
                 out["per_key"][p.frame].update(moved_mm_mean=float(self.moved_mm[k, 0]),
@@ -875,13 +886,30 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
         moved = movement(before, end["P"]) * 1000.0 / fig_scale
     quats = Rotation.from_matrix(st.Q.reshape(-1, 3, 3), assume_valid=True).as_quat() \
         .reshape(quats0.shape)  # orthonormal by construction (see `_prior_terms`)
-    quats = _keep_sign(quats, quats0)
+    # knees and elbows hinge: the parent's twist from the bend (world pose unchanged);
+    # straight keys carry it from bent ones only where the clip is solved as a whole
+    hinged = apply_hinges(skeleton, quats, np.array([k.frame for k in keys], float),
+                          _held(skeleton, keys, poses0),
+                          carry=params.temporal > 0 and len(keys) >= 3)
+    quats = _keep_sign(hinged.quats, quats0)
     out = [Pose(skeleton, p.frame, st.root[k].copy(), quats[k], dict(p.provenance))
            for k, p in enumerate(poses0)]
     unknowns = 3 + len(model.col_joint)
     return ConstrainedResult(out, _rms(start), _rms(end), _link_rms(end, len(model.pm.links)),
                              float(scale), moved, _noise_px(end, unknowns),
-                             _noise_per_key(end, unknowns), rejected, twist_sd)
+                             _noise_per_key(end, unknowns), rejected, twist_sd,
+                             hinged.twist_deg, hinged.bent)
+
+
+def _held(skeleton: Skeleton, keys: Sequence[TraceKey], poses: Sequence[Pose]) -> np.ndarray:
+    """(K, J) joints the hinge twist must not change: hand-set or hand-twisted."""
+    held = np.zeros((len(keys), len(skeleton)), bool)
+    for k, (key, p) in enumerate(zip(keys, poses, strict=True)):
+        for n in {*key.twist, *key.heading,
+                  *(n for n, v in p.provenance.items() if v == HAND_SET)}:
+            if n in skeleton.names:
+                held[k, skeleton.index(n)] = True
+    return held
 
 
 def _reject_outliers(prob: _Problem, st: _State, params: ConstrainedParams
