@@ -190,10 +190,13 @@ def _report_parts(sk: Skeleton, rig: Any, p: Any, frames: list[int], trace: Any,
     start = np.array([res[f][0] for f in have])
     end = np.array([res[f][1] for f in have])
     noise = np.array([res[f][2] for f in have])
-    # how far each keyframe's joints moved from the initial (analytic) pose, mm
-    moved = movement(_points(sk, start_poses), _points(sk, poses)) * 1000.0
-    unc = link_uncertainty(rig, sk, keys, poses) if rig.metric else None
-    unc_keys = unc.report()["per_key"] if unc is not None else {}
+    # how far each keyframe's joints moved from the initial (analytic) pose, mm: both
+    # pose sets through one forward kinematics, whose solved half the uncertainty reuses
+    ends = _link_ends(sk, [*start_poses, *poses])
+    moved = movement(ends[:len(have)].reshape(len(have), -1, 3),
+                     ends[len(have):].reshape(len(have), -1, 3)) * 1000.0
+    unc = link_uncertainty(rig, sk, keys, poses, ends=ends[len(have):]) if rig.metric else None
+    unc_keys = unc.per_key() if unc is not None else {}
     for i, f in enumerate(have):
         entry = {"rms_px_start": float(start[i]), "rms_px": float(end[i]),
                  "moved_mm_mean": float(moved[i, 0]), "moved_mm_max": float(moved[i, 1])}
@@ -221,12 +224,13 @@ def _worst(parts: KeyParts, links: tuple[str, ...], n: int = 5) -> list[tuple[in
             for i in np.argsort(flat)[::-1][:n] if flat[i] >= 0]
 
 
-def _points(sk: Skeleton, poses: Sequence[Pose]) -> np.ndarray:
+def _link_ends(sk: Skeleton, poses: Sequence[Pose]) -> np.ndarray:
+    """(K, L, 2, 3) each traced link's joint and tip."""
     from nodes.anim.motion import forward_kinematics
 
     j, t = forward_kinematics(sk, np.array([p.root for p in poses]),
                               np.array([p.quats for p in poses]), with_tips=True)
-    return np.concatenate([j[:, sk.link_indices], t[:, sk.link_indices]], axis=1)
+    return np.stack([j[:, sk.link_indices], t[:, sk.link_indices]], axis=2)
 
 
 CONSTRAINED_SOLVE = NodeType(

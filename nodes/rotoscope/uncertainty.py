@@ -54,20 +54,32 @@ class LinkUncertainty:
                 for i in order if flat[i] >= 0]
 
     def report(self) -> dict[str, Any]:
-        per_key = {}
-        for k, f in enumerate(self.frames):
-            per_key[int(f)] = {name: {"deg": _f(self.deg[k, c]),
-                                      "length_px": _f(self.length_px[k, c]),
-                                      "ray_angle_deg": _f(self.ray_angle_deg[k, c]),
-                                      "residual_px": _f(self.residual_px[k, c])}
-                               for c, name in enumerate(self.links)
-                               if np.isfinite(self.length_px[k, c])}
         return {"uncertainty_deg_mean": _f(np.nanmean(self.deg)) if np.isfinite(self.deg).any()
-                else None, "worst": self.worst(), "per_key": per_key}
+                else None, "worst": self.worst(), "per_key": self.per_key()}
+
+    def per_key(self) -> dict[int, dict[str, dict[str, float | None]]]:
+        """{frame: {link: deg, length_px, ray_angle_deg, residual_px}} for traced links.
+        Built from Python lists (one conversion per array, not per value: K x L entries)."""
+        cols = [_finite_or_none(a) for a in (self.deg, self.length_px, self.ray_angle_deg,
+                                             self.residual_px)]
+        traced = np.isfinite(self.length_px).tolist()
+        out = {}
+        for k, f in enumerate(self.frames.tolist()):
+            deg, length, ray, res = (c[k] for c in cols)
+            out[int(f)] = {name: {"deg": deg[c], "length_px": length[c],
+                                  "ray_angle_deg": ray[c], "residual_px": res[c]}
+                           for c, name in enumerate(self.links) if traced[k][c]}
+        return out
 
 
 def _f(x: float) -> float | None:
     return float(x) if np.isfinite(x) else None
+
+
+def _finite_or_none(a: np.ndarray) -> list[list[float | None]]:
+    """(K, L) -> nested lists of floats, None where not finite."""
+    # x - x is 0 for a finite float, NaN for NaN and ±inf
+    return [[x if x - x == 0 else None for x in row] for row in np.asarray(a, float).tolist()]
 
 
 def _observed(rig: CameraRig, keys: Sequence[TraceKey], links: Sequence[str]
@@ -85,9 +97,13 @@ def _observed(rig: CameraRig, keys: Sequence[TraceKey], links: Sequence[str]
 
 
 def _endpoints(rig: CameraRig, skeleton: Skeleton, keys: Sequence[TraceKey],
-               poses: Sequence[Pose] | None, px: np.ndarray, seen: np.ndarray) -> np.ndarray:
-    """(K, L, 2, 3) link endpoints: the solved pose's, else triangulated link by link."""
+               poses: Sequence[Pose] | None, px: np.ndarray, seen: np.ndarray,
+               ends: np.ndarray | None = None) -> np.ndarray:
+    """(K, L, 2, 3) link endpoints: `ends` (the poses' when already made), the solved
+    pose's, else triangulated link by link."""
     idx = skeleton.link_indices
+    if poses is not None and ends is not None:
+        return np.asarray(ends, float).reshape(len(poses), len(idx), 2, 3)
     if poses is not None:
         roots = np.array([p.root for p in poses]).reshape(-1, 3)
         quats = np.array([p.quats for p in poses]).reshape(-1, len(skeleton), 4)
@@ -108,14 +124,15 @@ def _project(rig: CameraRig, v: int, pts: np.ndarray) -> np.ndarray:
 
 
 def link_uncertainty(rig: CameraRig, skeleton: Skeleton, keys: Sequence[TraceKey],
-                     poses: Sequence[Pose] | None = None, prior_sigma_px: float = PRIOR_SIGMA_PX
-                     ) -> LinkUncertainty:
+                     poses: Sequence[Pose] | None = None, prior_sigma_px: float = PRIOR_SIGMA_PX,
+                     ends: np.ndarray | None = None) -> LinkUncertainty:
     """Per link and keyframe direction uncertainty. `poses` (same order as `keys`): judge
     the solved figure (its endpoints and residuals); else each link triangulated alone.
-    Orthogonal rigs work in view-frame pixels (pass no poses: they are in metres)."""
+    Orthogonal rigs work in view-frame pixels (pass no poses: they are in metres).
+    `ends`: the poses' (K, L, 2, 3) link joints and tips when the caller already has them."""
     links = tuple(skeleton.links)
     px, seen = _observed(rig, keys, links)
-    ends = _endpoints(rig, skeleton, keys, poses, px, seen)  # (K, L, 2, 3)
+    ends = _endpoints(rig, skeleton, keys, poses, px, seen, ends)  # (K, L, 2, 3)
     K, V, L = seen.shape
     info = np.zeros((K, L, 2, 3, 3))
     rays = np.zeros((K, V, L, 3))
