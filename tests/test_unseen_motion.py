@@ -206,16 +206,15 @@ def test_the_kicks_peak_stays_within_2pct_after_temporal(cases, name, sigma):
 # --- outliers --------------------------------------------------------------------------------
 
 _OUTLIERS_XFAIL = pytest.mark.xfail(strict=True, reason=(
-    "issue 19 §5: measured after the redescending refit (ae5b755): on the Daz walk 1.25° "
-    "(constrained) / 1.02° (temporal), the turning walk 0.63° / 0.63°, the kick-punch "
-    "0.57° / 0.40° on links >= 10 cm with 5% of endpoints 30 px off"))
+    "issue 19 §5: with the per-view hypotheses told apart by time (outlier_refit.py) "
+    "0.58° (constrained) / 0.58° (temporal) on the Daz walk (1.25° / 1.02° before): its "
+    "right foot has a 30 px miss at three keyframes in a row, so the slerp of the clean "
+    "neighbours predicts it 20° off and cannot tell which view missed"))
 
 
 @pytest.mark.parametrize("name", [
-    "walk_05_01", "walk_05_01_jump",
-    pytest.param("walk_02_01", marks=_OUTLIERS_XFAIL),
-    pytest.param("kick_punch", marks=_OUTLIERS_XFAIL),
-    pytest.param("walk_02_01_turn180", marks=_OUTLIERS_XFAIL)])
+    "walk_05_01", "walk_05_01_jump", "kick_punch", "walk_02_01_turn180",
+    pytest.param("walk_02_01", marks=_OUTLIERS_XFAIL)])
 def test_injected_outliers_cost_under_half_a_degree_on_long_links(cases, name):
     case = cases[name].head(OUTLIER_KEYS)
     keys = sr.trace_keys(case, CAMS, 0.0, twist=False)

@@ -48,6 +48,7 @@ from .hinge_twist import apply_hinges
 from .joint_merge import PointMap, point_map
 from .joint_prior import estimate as estimate_prior
 from .joint_prior import information, local_offsets
+from .outlier_refit import REFIT_ITERATIONS, second_hypothesis
 from .temporal import (
     movement,
     rotation_residuals,
@@ -857,8 +858,8 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
     rejected = np.zeros(len(keys), np.int64)
     twist_sd = None
     if params.outlier_sigmas > 0 and params.loss != "l2" and params.iterations > 0:
-        prob, st, rejected = _reject_outliers(prob, st, params)
-    moved = None
+        prob, st, rejected = _reject_outliers(prob, st, params,
+                                              np.array([k.frame for k in keys], float))
     moved = None
     if params.temporal > 0 and len(keys) >= 3:
         times = np.array([k.frame for k in keys], float)
@@ -912,8 +913,8 @@ def _held(skeleton: Skeleton, keys: Sequence[TraceKey], poses: Sequence[Pose]) -
     return held
 
 
-def _reject_outliers(prob: _Problem, st: _State, params: ConstrainedParams
-                     ) -> tuple[_Problem, _State, np.ndarray]:
+def _reject_outliers(prob: _Problem, st: _State, params: ConstrainedParams,
+                     times: np.ndarray) -> tuple[_Problem, _State, np.ndarray]:
     """From the robust fit, a redescending loss (Geman-McClure) at `outlier_sigmas` times
     the residuals' robust noise finds the fit that outlying endpoints (a detector's
     10-30 px misses, a left/right swap in one view) no longer pull; endpoints still
@@ -927,8 +928,11 @@ def _reject_outliers(prob: _Problem, st: _State, params: ConstrainedParams
     scale = np.maximum(params.outlier_sigmas * sig, OUTLIER_FLOOR_PX)[:, None, None]
     gm = _Problem(model, prob.views, prob.obs, replace(params, loss="gm"), prob.scale, scale)
     st = gm.solve(st, OUTLIER_ITERATIONS)
-    ev = gm.evaluated(st)
     cut = np.maximum(OUTLIER_REJECT_SIGMAS * sig, OUTLIER_FLOOR_PX)[:, None, None]
+    # a short link can hide a miss by turning: its neighbours in time tell (outlier_refit)
+    st, _ = second_hypothesis(gm, st, scale, cut, times, _px_per_m(prob.views, st.root),
+                              REFIT_ITERATIONS)
+    ev = gm.evaluated(st)
     far = ev["seen"] & (ev["e2"] > cut ** 2)
     kept = _Problem(model, prob.views, replace(prob.obs, seen=prob.obs.seen & ~far), params,
                     prob.scale)

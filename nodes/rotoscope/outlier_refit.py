@@ -1,0 +1,247 @@
+"""Outliers on short links, told apart by time: the constrained solve's second hypothesis.
+
+A short link's tip (a foot, a hand, a head: 10-15 cm, 30-50 px) that a detector missed
+by 30 px in one view is not an outlier the fit can see in that keyframe alone. The link
+turns until the two views agree again: a 2-view end link has four pixel coordinates for
+two unknowns, and a miss in either view can be explained by turning it (the ray of the
+missed view meets the sphere of the bone's length somewhere else). The robust fit then
+finds a wrong pose with small residuals, or drops both views' tips and keeps a
+compromise. Neighbouring keyframes tell the two apart: the link's local rotation
+slerped from the nearest keyframes where it is clean predicts where it should be.
+
+So after the redescending refit (`constrained_fit._reject_outliers`), every joint that
+carries an endpoint found far off (a *weak* joint) and whose fit disagrees with that
+prediction gets one hypothesis per view: that view's endpoints of the joint are the
+misses; the joint restarts at the prediction and the keyframe is refitted without them
+(same redescending loss), so the view that agrees with its neighbours in time fits and
+the missed one is left out. A hypothesis is scored on every endpoint (Geman-McClure in
+units of the keyframe's own scale, the left-out ones included: each pays for what it
+rejects) plus, for each questioned joint, its distance from the prediction (its link's
+pixel length times the angle, redescending too, in units of how well slerp predicts the
+clean joints of this clip, grown with the neighbours' distance in time). Data decide
+first; time breaks what the data leave open. A keyframe takes its best hypothesis whole
+when it beats its current fit; settled joints then predict the next pass. Clean traces
+have no weak joint and are left untouched; a joint with fewer than two clean keyframes
+to predict it keeps its own fit. A keyframe's result now depends on its neighbours
+where, and only where, it has far-off endpoints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .temporal import interior_rotation_targets
+
+if TYPE_CHECKING:
+    from .constrained_fit import _Problem, _State
+
+REFIT_ITERATIONS = 4  # a hypothesis starts further from its optimum than the first refit
+PREDICTION_SIGMAS = 3.0  # the prediction's term has its scale at this many of its errors
+PASSES = 3  # of hypotheses: joints settled in one predict the next
+RIGID_LEVER_M = 0.2  # a joint without its own link (a pelvis): angle counted at this lever
+
+
+def weak_joints(prob: _Problem, far: np.ndarray) -> np.ndarray:
+    """(K, V, O) far-off observations -> (K, nd) the dof joints that carry them (the deepest
+    joint whose rotation moves the observed point: a tip's own link, a start's parent)."""
+    owner = _slot_owner(prob)
+    hit = far.any(axis=1)  # (K, O)
+    out = np.zeros((far.shape[0], len(prob.model.dof)), bool)
+    ks, os_ = np.nonzero(hit & (owner >= 0)[None])
+    out[ks, owner[os_]] = True
+    return out
+
+
+def _slot_owner(prob: _Problem) -> np.ndarray:
+    """(O,) for each observation slot the deepest dof joint carrying its point (-1: none)."""
+    model = prob.model
+    carries = model.carries[model.slot_point]  # (O, nd)
+    size = model.carries.sum(axis=0)  # points each joint carries: the deepest carries fewest
+    cost = np.where(carries, size[None], np.iinfo(np.int64).max)
+    return np.where(carries.any(axis=1), np.argmin(cost, axis=1), -1)
+
+
+def predict(Q: np.ndarray, times: np.ndarray, clean: np.ndarray, which: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Local rotations Q (K, N, 3, 3) at sorted times, `clean` (K, N) -> for each (k, n)
+    in `which`, Q slerped (or extrapolated) from the two nearest other keyframes where
+    the joint is clean, preferring one on each side; and (K, N) |(t - ta)(t - tb)| of
+    those two keyframes' times (a linear interpolant's error grows with it: half the
+    acceleration times it), NaN where no two exist."""
+    K, N = clean.shape
+    out = np.tile(np.eye(3), (K, N, 1, 1))
+    spread = np.full((K, N), np.nan)
+    for n in range(N):
+        good = np.flatnonzero(clean[:, n])
+        if len(good) < 2:
+            continue
+        for k in np.flatnonzero(which[:, n]):
+            pair = _neighbours(good[good != k], k)
+            if pair is None:
+                continue
+            a, b = pair
+            frac = (times[k] - times[a]) / (times[b] - times[a])
+            ra, rb = Rotation.from_matrix(Q[a, n]), Rotation.from_matrix(Q[b, n])
+            out[k, n] = (ra * Rotation.from_rotvec((ra.inv() * rb).as_rotvec() * frac)
+                         ).as_matrix()
+            spread[k, n] = abs((times[k] - times[a]) * (times[k] - times[b]))
+    return out, spread
+
+
+def _neighbours(good: np.ndarray, k: int) -> tuple[int, int] | None:
+    before, after = good[good < k], good[good > k]
+    if len(before) and len(after):
+        return int(before[-1]), int(after[0])
+    side = before[-2:] if len(before) >= 2 else after[:2] if len(after) >= 2 else None
+    return None if side is None else (int(side[0]), int(side[1]))
+
+
+def _levers(prob: _Problem) -> np.ndarray:
+    """(nd,) metres a unit turn of each dof joint moves its own link's tip."""
+    model = prob.model
+    tips = np.linalg.norm(model.skeleton.tip_offsets[model.dof], axis=1) * prob.scale
+    return np.where(model.dof_rigid, RIGID_LEVER_M * prob.scale, tips)
+
+
+def _angles(model, Q: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """(K, nd) angle between local rotations Q and P (K, nd, 3, 3): the swing of the link's
+    direction for a joint with its own link (its twist moves no tip), the whole turn else."""
+    r = np.where(model.dof_rigid[:, None], 0.0, model.axis)
+    a, b = np.einsum("knij,nj->kni", Q, r), np.einsum("knij,nj->kni", P, r)
+    swing = np.arccos(np.clip(np.einsum("kni,kni->kn", a, b), -1.0, 1.0))
+    rel = np.einsum("knji,knjl->knil", Q, P)
+    whole = np.arccos(np.clip((np.einsum("knii->kn", rel) - 1) / 2, -1.0, 1.0))
+    return np.where(model.dof_rigid[None], whole, swing)
+
+
+def _gm_cost(ev: dict[str, np.ndarray], scale: np.ndarray) -> np.ndarray:
+    """(K,) Geman-McClure cost of every seen endpoint in units of its keyframe's scale."""
+    q = ev["e2"] / scale ** 2
+    return np.where(ev["seen"], q / (1 + q), 0.0).sum(axis=(1, 2))
+
+
+def second_hypothesis(gm: _Problem, st: _State, scale: np.ndarray, cut: np.ndarray,
+                      times: np.ndarray, px_per_m: np.ndarray, iterations: int
+                      ) -> tuple[_State, np.ndarray]:
+    """From the redescending fit `st` of problem `gm` (robust scale `scale`, (K, 1, 1)):
+    for each weak joint (carrying an endpoint beyond `cut`) whose fit disagrees with its
+    neighbours' prediction, one hypothesis per view: that view's endpoints of the joint
+    are the misses, the joint restarts at the prediction and the keyframe is refitted
+    without them. Each is scored on every endpoint (the dropped ones included, so every
+    hypothesis pays for what it rejects) plus the joint's distance from the prediction;
+    a keyframe takes its best hypothesis whole where it beats the fit as it was. PASSES
+    times: joints settled in one pass predict the next. Returns the state and (K,) how
+    many hypotheses each keyframe took."""
+    model = gm.model
+    K = st.root.shape[0]
+    taken = np.zeros(K, np.int64)
+    if K < 3:
+        return st, taken
+    ev = gm.evaluate(st)
+    weak = weak_joints(gm, ev["seen"] & (ev["e2"] > cut ** 2))
+    if not weak.any():
+        return st, taken
+    lever_px = _levers(gm)[None] * px_per_m[:, None]  # (K, nd)
+    per_time2 = _prediction_error(model, st.Q[:, model.dof], times, ~weak, lever_px)
+    clean = ~weak
+    for _ in range(PASSES):
+        Qd = st.Q[:, model.dof]
+        pred, spread = predict(Qd, times, clean, weak)
+        # (K, nd) px: the prediction's error grows with its keyframes' distance in time
+        s_t = np.maximum(PREDICTION_SIGMAS * per_time2 * np.where(np.isfinite(spread), spread,
+                                                                   0.0), scale[:, 0])
+        t_a = (lever_px * _angles(model, Qd, pred) / s_t) ** 2
+        # only where this keyframe's fit disagrees with its neighbours is there a question
+        ask = weak & np.isfinite(spread) & (t_a > 1.0)
+        ks, ds = np.nonzero(ask)
+        if not len(ks):
+            break
+        st, won = _try_views(gm, st, scale, ask, pred, lever_px, s_t, iterations)
+        np.add.at(taken, ks[won], 1)
+        # what agrees with its neighbours, or was just settled, predicts the next pass
+        clean = clean | (weak & ~ask)
+        clean[ks[won], ds[won]] = True
+    return st, taken
+
+
+def _try_views(gm: _Problem, st: _State, scale: np.ndarray, ask: np.ndarray,
+               pred: np.ndarray, lever_px: np.ndarray, s_t: np.ndarray, iterations: int
+               ) -> tuple[_State, np.ndarray]:
+    """The per-view hypotheses of `second_hypothesis` for the joints `ask` (K, nd); returns
+    the state with the winners taken and which of nonzero(ask) gave its keyframe's."""
+    model = gm.model
+    ks, ds = np.nonzero(ask)
+    V = gm.obs.seen.shape[1]
+    owner = _slot_owner(gm)
+    # rows: (key, joint, dropped view)
+    rk, rd, rv = np.repeat(ks, V), np.repeat(ds, V), np.tile(np.arange(V), len(ks))
+    sub = _subset(gm, rk, scale)
+    seen = sub.obs.seen.copy()
+    drop = owner[None, :] == rd[:, None]  # (R, O) the joint's own slots
+    seen[np.arange(len(rk)), rv] &= ~drop
+    hyp = _with_obs(sub, replace(sub.obs, seen=seen))
+    start = _slice(st, rk)
+    Qs = start.Q[:, model.dof]
+    Qs[np.arange(len(rk)), rd] = pred[rk, rd]
+    start.Q[:, model.dof] = Qs
+    got = hyp.solve(start, iterations)
+
+    def score(s: _State, rows: np.ndarray) -> np.ndarray:
+        # every endpoint, and every questioned joint of the keyframe against its prediction
+        t = (lever_px[rows] * _angles(model, s.Q[:, model.dof], pred[rows]) / s_t[rows]) ** 2
+        return _gm_cost(_subset(gm, rows, scale).evaluate(s), scale[rows]) \
+            + np.where(ask[rows], t / (1 + t), 0.0).sum(axis=1)
+
+    s_hyp = score(got, rk).reshape(len(ks), V)
+    s_now = score(_slice(st, ks), ks)
+    best = np.argmin(s_hyp, axis=1)
+    win = s_hyp[np.arange(len(ks)), best] < s_now
+    # per keyframe the one hypothesis that gains most, whole (root and every joint: a
+    # joint's rotation means something only with its parents as that fit left them);
+    # another of its joints gets its turn in the next pass, from there
+    gain = np.where(win, s_now - s_hyp[np.arange(len(ks)), best], -np.inf)
+    out = st.copy()
+    chosen = np.zeros(len(ks), bool)
+    for k in np.unique(ks[win]):
+        i = np.flatnonzero(ks == k)[np.argmax(gain[ks == k])]
+        r = i * V + best[i]
+        out.Q[k], out.root[k] = got.Q[r], got.root[r]
+        chosen[i] = True
+    return out, chosen
+
+
+def _prediction_error(model, Qd: np.ndarray, times: np.ndarray, clean: np.ndarray,
+                      lever_px: np.ndarray) -> float:
+    """How far, in pixels per unit of |(t - ta)(t - tb)|, the slerp of a joint's clean
+    neighbours misses its clean fit on this clip: the median over interior keys and
+    joints (0 when there are none)."""
+    target = interior_rotation_targets(Qd, times)[1:-1]
+    both = clean[1:-1] & clean[:-2] & clean[2:] & (lever_px[1:-1] > 0)
+    gap = ((times[1:-1] - times[:-2]) * (times[2:] - times[1:-1]))[:, None]
+    err = lever_px[1:-1] * _angles(model, Qd[1:-1], target) / np.maximum(gap, 1e-12)
+    err = err[both]
+    return float(np.median(err)) if err.size else 0.0
+
+
+def _subset(prob: _Problem, rows: np.ndarray, scale: np.ndarray) -> _Problem:
+    """The problem restricted to keyframes `rows`."""
+    from .constrained_fit import _Problem
+
+    o = prob.obs
+    obs = replace(o, px=o.px[rows], seen=o.seen[rows], twist=o.twist[rows],
+                  frozen=o.frozen[rows], conf=None if o.conf is None else o.conf[rows])
+    return _Problem(prob.model, prob.views, obs, prob.params, prob.scale, scale[rows])
+
+
+def _with_obs(prob: _Problem, obs) -> _Problem:
+    from .constrained_fit import _Problem
+
+    return _Problem(prob.model, prob.views, obs, prob.params, prob.scale, prob.loss_px)
+
+
+def _slice(st: _State, rows: np.ndarray) -> _State:
+    return type(st)(st.Q[rows].copy(), st.root[rows].copy())
