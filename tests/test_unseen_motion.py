@@ -22,6 +22,8 @@ from motion_cases import (
 from scipy.spatial.transform import Rotation
 
 from nodes.anim.motion import forward_kinematics
+from nodes.rotoscope.constrained_fit import ConstrainedParams, constrained_solve
+from nodes.rotoscope.limb_swaps import limbs
 
 KEYS = 8  # keyframes per case in the noiseless tests: enough for the clip prior (8)
 OUTLIER_KEYS = 20  # the outlier clips: 5% of their endpoints is a dozen or more
@@ -205,16 +207,8 @@ def test_the_kicks_peak_stays_within_2pct_after_temporal(cases, name, sigma):
 
 # --- outliers --------------------------------------------------------------------------------
 
-_OUTLIERS_XFAIL = pytest.mark.xfail(strict=True, reason=(
-    "issue 19 §5: with the per-view hypotheses told apart by time (outlier_refit.py) "
-    "0.58° (constrained) / 0.58° (temporal) on the Daz walk (1.25° / 1.02° before): its "
-    "right foot has a 30 px miss at three keyframes in a row, so the slerp of the clean "
-    "neighbours predicts it 20° off and cannot tell which view missed"))
-
-
-@pytest.mark.parametrize("name", [
-    "walk_05_01", "walk_05_01_jump", "kick_punch", "walk_02_01_turn180",
-    pytest.param("walk_02_01", marks=_OUTLIERS_XFAIL)])
+@pytest.mark.parametrize("name", ["walk_05_01", "walk_05_01_jump", "kick_punch",
+                                  "walk_02_01_turn180", "walk_02_01"])
 def test_injected_outliers_cost_under_half_a_degree_on_long_links(cases, name):
     case = cases[name].head(OUTLIER_KEYS)
     keys = sr.trace_keys(case, CAMS, 0.0, twist=False)
@@ -240,6 +234,53 @@ def test_left_right_swaps_do_not_pull_the_rest_of_the_figure(cases, name):
                                                              "constrained+temporal")).items():
         ang, _ = sr.direction_errors(case, run.poses)
         assert ang[rest].mean() < 0.5, (m, ang[rest].mean())
+
+
+@pytest.mark.parametrize("name", ["walk_05_01", "walk_02_01", "kick_punch",
+                                  "walk_02_01_turn180"])
+def test_one_view_left_right_swaps_are_undone_and_the_limb_recovered(cases, name):
+    """A detector's L/R swap of a limb in one view (10% of the keys), noiseless: the solve
+    finds each swap (key and view), lists it in its report, and the swapped limb itself
+    comes back within 1° (limb_swaps.py), with and without the temporal stage."""
+    case = cases[name].head(OUTLIER_KEYS)
+    keys = sr.trace_keys(case, CAMS, 0.0, twist=False)
+    bad, what = sr.with_outliers(keys, case.skeleton, seed=3, fraction=0.0, swap_keys=0.1)
+    injected = {(int(case.frames[k]), v) for k, v, _, _ in what.swapped}
+    assert len(injected) == 2
+    swapped = sr.touched(what, case.frames, case.skeleton)
+    init = sr.analytic(case.skeleton, CAMS, bad)
+    for temporal in (0.0, sr.TEMPORAL):
+        res = constrained_solve(case.skeleton, CAMS, bad, init,
+                                ConstrainedParams(temporal=temporal))
+        assert {(f, v) for f, v, _ in res.swaps} == injected
+        report = res.report()
+        assert report["swaps_fixed"] == len(injected)
+        for f, v in injected:
+            assert [s["view"] for s in report["per_key"][f]["swaps_fixed"]] == [v]
+        ang, _ = sr.direction_errors(case, res.poses)
+        assert ang[swapped].max() <= 1.0, (temporal, ang[swapped].max())
+
+
+@pytest.mark.parametrize("name", ["walk_05_01", "walk_02_01_jump", "kick_punch_mirrored",
+                                  "walk_05_01_kick_left_cmu31_asf"])
+def test_clean_traces_have_no_swap_found(cases, name):
+    case = cases[name].head(OUTLIER_KEYS)
+    keys = sr.trace_keys(case, CAMS, 3.0, seed=7, twist=False)
+    res = constrained_solve(case.skeleton, CAMS, keys, sr.analytic(case.skeleton, CAMS, keys),
+                            ConstrainedParams(temporal=sr.TEMPORAL))
+    assert res.swaps == () and res.report()["swaps_fixed"] == 0
+
+
+def test_every_family_has_two_limbs_of_left_right_pairs(cases):
+    for family in ("cmu31", "cmu31_asf", "daz43", "humanoid17"):
+        sk = next(c for c in cases.values() if c.family == family).skeleton
+        found = limbs(sk)
+        assert len(found) == 2, (family, found)
+        for _, pairs in found:
+            assert len(pairs) >= 3
+            for left, right in pairs:  # the left link on the skeleton's +x side at rest
+                i, j = sk.index(sk.links[left]), sk.index(sk.links[right])
+                assert sk.rest_tips[i, 0] > 0 > sk.rest_tips[j, 0]
 
 
 def test_injected_outliers_are_what_they_claim():

@@ -48,6 +48,7 @@ from .hinge_twist import apply_hinges
 from .joint_merge import PointMap, point_map
 from .joint_prior import estimate as estimate_prior
 from .joint_prior import information, local_offsets
+from .limb_swaps import fix_swaps, relabel
 from .outlier_refit import REFIT_ITERATIONS, second_hypothesis
 from .temporal import (
     movement,
@@ -113,6 +114,8 @@ class ConstrainedResult:
     # (K,) True where the key's own bend showed it (else carried from bent keyframes)
     hinge_twist_deg: dict[str, np.ndarray] | None = None
     hinge_bent: dict[str, np.ndarray] | None = None
+    # one view's left/right limb swaps undone (limb_swaps): (frame, view, limb)
+    swaps: tuple[tuple[int, str, str], ...] = ()
 
     def report(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -125,6 +128,10 @@ class ConstrainedResult:
             for k, p in enumerate(self.poses):
                 out["per_key"][p.frame]["outliers"] = int(self.outliers[k])
             out["outliers"] = int(self.outliers.sum())
+            for p in self.poses:
+                out["per_key"][p.frame]["swaps_fixed"] = [
+                    {"view": v, "limb": limb} for f, v, limb in self.swaps if f == p.frame]
+            out["swaps_fixed"] = len(self.swaps)
         if self.twist_sd_deg:
             for k, p in enumerate(self.poses):
                 out["per_key"][p.frame]["twist_sd_deg"] = {
@@ -856,10 +863,14 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
     st = prob.solve(st, params.iterations)
     full = prob  # every endpoint, the user's loss: what the residual report measures
     rejected = np.zeros(len(keys), np.int64)
+    swaps: tuple[tuple[int, str, str], ...] = ()
     twist_sd = None
     if params.outlier_sigmas > 0 and params.loss != "l2" and params.iterations > 0:
-        prob, st, rejected = _reject_outliers(prob, st, params,
-                                              np.array([k.frame for k in keys], float))
+        prob, st, rejected, perm, swap_list = _reject_outliers(
+            prob, st, params, np.array([k.frame for k in keys], float))
+        if swap_list:  # the report's residuals are those of the labels the fit used
+            full = _Problem(model, views, relabel(full.obs, perm), params, fig_scale)
+            swaps = tuple((keys[k].frame, rig.names[v], limb) for k, v, limb in swap_list)
     moved = None
     if params.temporal > 0 and len(keys) >= 3:
         times = np.array([k.frame for k in keys], float)
@@ -899,7 +910,7 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
     return ConstrainedResult(out, _rms(start), _rms(end), _link_rms(end, len(model.pm.links)),
                              float(scale), moved, _noise_px(end, unknowns),
                              _noise_per_key(end, unknowns), rejected, twist_sd,
-                             hinged.twist_deg, hinged.bent)
+                             hinged.twist_deg, hinged.bent, swaps)
 
 
 def _held(skeleton: Skeleton, keys: Sequence[TraceKey], poses: Sequence[Pose]) -> np.ndarray:
@@ -914,13 +925,16 @@ def _held(skeleton: Skeleton, keys: Sequence[TraceKey], poses: Sequence[Pose]) -
 
 
 def _reject_outliers(prob: _Problem, st: _State, params: ConstrainedParams,
-                     times: np.ndarray) -> tuple[_Problem, _State, np.ndarray]:
+                     times: np.ndarray
+                     ) -> tuple[_Problem, _State, np.ndarray, np.ndarray, list]:
     """From the robust fit, a redescending loss (Geman-McClure) at `outlier_sigmas` times
     the residuals' robust noise finds the fit that outlying endpoints (a detector's
     10-30 px misses, a left/right swap in one view) no longer pull; endpoints still
     further off than OUTLIER_REJECT_SIGMAS σ there are dropped, and the rest is fitted
-    again with the user's loss. Returns the problem without them, the state and how
-    many endpoint observations each keyframe lost."""
+    again with the user's loss. Before that, one view's left/right limb swaps are undone
+    (limb_swaps) and short links' misses told apart by time (outlier_refit). Returns the
+    problem without them, the state, how many endpoint observations each keyframe lost,
+    the slot permutation that undid the swaps (K, V, O) and the swaps (key, view, limb)."""
     model = prob.model
     # each keyframe's own noise, so a keyframe's result does not depend on which others
     # are solved with it
@@ -929,17 +943,23 @@ def _reject_outliers(prob: _Problem, st: _State, params: ConstrainedParams,
     gm = _Problem(model, prob.views, prob.obs, replace(params, loss="gm"), prob.scale, scale)
     st = gm.solve(st, OUTLIER_ITERATIONS)
     cut = np.maximum(OUTLIER_REJECT_SIGMAS * sig, OUTLIER_FLOOR_PX)[:, None, None]
-    # a short link can hide a miss by turning: its neighbours in time tell (outlier_refit)
+    # bone lengths and time see what triangulation cannot: a swapped limb (limb_swaps), a
+    # short link hiding a miss by turning (outlier_refit)
+    st, perm, swaps = fix_swaps(gm, st, scale, cut, times, _px_per_m(prob.views, st.root),
+                                REFIT_ITERATIONS)
+    obs = relabel(prob.obs, perm) if swaps else prob.obs
+    if swaps:
+        gm = _Problem(model, prob.views, obs, gm.params, prob.scale, scale)
     st, _ = second_hypothesis(gm, st, scale, cut, times, _px_per_m(prob.views, st.root),
                               REFIT_ITERATIONS)
     ev = gm.evaluated(st)
     far = ev["seen"] & (ev["e2"] > cut ** 2)
-    kept = _Problem(model, prob.views, replace(prob.obs, seen=prob.obs.seen & ~far), params,
+    kept = _Problem(model, prob.views, replace(obs, seen=obs.seen & ~far), params,
                     prob.scale)
     kept.last_normal = gm.last_normal
     if params.temporal <= 0:  # every keyframe alike (the temporal stage refits anyway)
         st = kept.solve(st, OUTLIER_ITERATIONS)
-    return kept, st, far.sum(axis=(1, 2))
+    return kept, st, far.sum(axis=(1, 2)), perm, swaps
 
 
 

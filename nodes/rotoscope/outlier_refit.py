@@ -28,6 +28,7 @@ where, and only where, it has far-off endpoints.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
@@ -75,29 +76,42 @@ def predict(Q: np.ndarray, times: np.ndarray, clean: np.ndarray, which: np.ndarr
     K, N = clean.shape
     out = np.tile(np.eye(3), (K, N, 1, 1))
     spread = np.full((K, N), np.nan)
-    for n in range(N):
+    ks, ns, As, Bs = [], [], [], []
+    for n in np.flatnonzero(which.any(axis=0)):
         good = np.flatnonzero(clean[:, n])
-        if len(good) < 2:
+        k = np.flatnonzero(which[:, n])
+        if len(good) < 2 or not len(k):
             continue
-        for k in np.flatnonzero(which[:, n]):
-            pair = _neighbours(good[good != k], k)
-            if pair is None:
-                continue
-            a, b = pair
-            frac = (times[k] - times[a]) / (times[b] - times[a])
-            ra, rb = Rotation.from_matrix(Q[a, n]), Rotation.from_matrix(Q[b, n])
-            out[k, n] = (ra * Rotation.from_rotvec((ra.inv() * rb).as_rotvec() * frac)
-                         ).as_matrix()
-            spread[k, n] = abs((times[k] - times[a]) * (times[k] - times[b]))
+        a, b = _neighbours(good, k)
+        ok = a >= 0
+        ks.append(k[ok])
+        ns.append(np.full(int(ok.sum()), n))
+        As.append(a[ok])
+        Bs.append(b[ok])
+    if not ks:
+        return out, spread
+    k, n, a, b = (np.concatenate(x) for x in (ks, ns, As, Bs))
+    frac = (times[k] - times[a]) / (times[b] - times[a])
+    ra, rb = Rotation.from_matrix(Q[a, n]), Rotation.from_matrix(Q[b, n])
+    out[k, n] = (ra * Rotation.from_rotvec((ra.inv() * rb).as_rotvec() * frac[:, None])
+                 ).as_matrix()
+    spread[k, n] = np.abs((times[k] - times[a]) * (times[k] - times[b]))
     return out, spread
 
 
-def _neighbours(good: np.ndarray, k: int) -> tuple[int, int] | None:
-    before, after = good[good < k], good[good > k]
-    if len(before) and len(after):
-        return int(before[-1]), int(after[0])
-    side = before[-2:] if len(before) >= 2 else after[:2] if len(after) >= 2 else None
-    return None if side is None else (int(side[0]), int(side[1]))
+def _neighbours(good: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For keyframes k, two of the sorted clean keyframes `good` other than k itself: the
+    nearest one each side, else the two nearest on the one side there is; -1 where none."""
+    i = np.searchsorted(good, k)  # good[i - 1] < k <= good[i]
+    j = i + (good[np.minimum(i, len(good) - 1)] == k)  # first clean after k
+    before, after = i - 1, j
+    n = len(good)
+    a = np.where((before >= 0) & (after < n), before, np.where(before >= 1, before - 1,
+                                                                np.where(after + 1 < n, after, -1)))
+    b = np.where((before >= 0) & (after < n), after, np.where(before >= 1, before,
+                                                               np.where(after + 1 < n, after + 1, -1)))
+    ok = a >= 0
+    return np.where(ok, good[np.maximum(a, 0)], -1), np.where(ok, good[np.maximum(b, 0)], -1)
 
 
 def _levers(prob: _Problem) -> np.ndarray:
@@ -188,13 +202,14 @@ def _try_views(gm: _Problem, st: _State, scale: np.ndarray, ask: np.ndarray,
     Qs = start.Q[:, model.dof]
     Qs[np.arange(len(rk)), rd] = pred[rk, rd]
     start.Q[:, model.dof] = Qs
-    got = hyp.solve(start, iterations)
 
     def score(s: _State, rows: np.ndarray) -> np.ndarray:
         # every endpoint, and every questioned joint of the keyframe against its prediction
         t = (lever_px[rows] * _angles(model, s.Q[:, model.dof], pred[rows]) / s_t[rows]) ** 2
         return _gm_cost(_subset(gm, rows, scale).evaluate(s), scale[rows]) \
             + np.where(ask[rows], t / (1 + t), 0.0).sum(axis=1)
+
+    got = refit(hyp, start, iterations, lambda s: score(s, rk))
 
     s_hyp = score(got, rk).reshape(len(ks), V)
     s_now = score(_slice(st, ks), ks)
@@ -212,6 +227,24 @@ def _try_views(gm: _Problem, st: _State, scale: np.ndarray, ask: np.ndarray,
         out.Q[k], out.root[k] = got.Q[r], got.root[r]
         chosen[i] = True
     return out, chosen
+
+
+def refit(prob: _Problem, start: _State, iterations: int,
+          score: Callable[[_State], np.ndarray]) -> _State:
+    """A hypothesis's fit from its restart, two ways, the lower `score` per keyframe: with
+    `prob`'s redescending loss alone, and first with Huber at the user's scale (convex
+    enough to come in from a start some pixels off, where the redescending loss at a
+    clean trace's 1 px scale hardly sees the way, but pulled by the other misses)."""
+    from .constrained_fit import _Problem
+
+    direct = prob.solve(start.copy(), iterations)
+    first = iterations // 2
+    huber = _Problem(prob.model, prob.views, prob.obs, replace(prob.params, loss="huber"),
+                     prob.scale)
+    eased = prob.solve(huber.solve(start.copy(), first), iterations - first)
+    take = score(eased) < score(direct)
+    direct.take(take, eased)
+    return direct
 
 
 def _prediction_error(model, Qd: np.ndarray, times: np.ndarray, clean: np.ndarray,
