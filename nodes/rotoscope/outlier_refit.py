@@ -106,10 +106,12 @@ def _neighbours(good: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray
     j = i + (good[np.minimum(i, len(good) - 1)] == k)  # first clean after k
     before, after = i - 1, j
     n = len(good)
-    a = np.where((before >= 0) & (after < n), before, np.where(before >= 1, before - 1,
-                                                                np.where(after + 1 < n, after, -1)))
-    b = np.where((before >= 0) & (after < n), after, np.where(before >= 1, before,
-                                                               np.where(after + 1 < n, after + 1, -1)))
+    both = (before >= 0) & (after < n)
+    # both sides; else the two before; else the two after; else none (-1)
+    a = np.where(both, before, np.where(before >= 1, before - 1,
+                                        np.where(after + 1 < n, after, -1)))
+    b = np.where(both, after, np.where(before >= 1, before,
+                                       np.where(after + 1 < n, after + 1, -1)))
     ok = a >= 0
     return np.where(ok, good[np.maximum(a, 0)], -1), np.where(ok, good[np.maximum(b, 0)], -1)
 
