@@ -311,3 +311,21 @@ def test_store_places_a_writers_files_only_where_the_write_path_allows(tmp_path)
     (a / "scene.txt").write_text(f"include {a.resolve()}/series.txt\n")  # names its folder
     store.put_written("write", "bt.write", bytes(16), {"files": [str(a / "scene.txt")]}, {}, a)
     assert store.counts["write"]["unplaceable"] == 2 and len(store.keys()) == 1
+
+
+def test_split_estimate_counts_the_splits_own_costs_and_balances_the_chunks(monkeypatch):
+    """The saving is the keyed work less the longer chunk, reading the moved keys back and
+    a fixed cost: a short region's split costs more than it saves; the task's own share
+    is chosen so its chunk takes as long as a chunk task with its dearer keys."""
+    monkeypatch.setitem(tasks._REGION_RATE, "r", 1e-3)
+    monkeypatch.setitem(tasks._SPLIT_COST, "r", {"chunk_key": 2e-3, "prime_key": 1e-4})
+    w = tasks._own_weight("r", 2000, 2)
+    task_keys = 2000 / (w + 1)
+    assert 1e-3 * w * task_keys == pytest.approx(2e-3 * task_keys + tasks.CHUNK_TASK_S)
+    saving = tasks._split_saving("r", 2000, 2)
+    assert saving == pytest.approx(2.0 - 1e-3 * w * task_keys - 1e-4 * task_keys
+                                   - tasks.SPLIT_FIXED_S)
+    assert 0.5 < saving < 1.0  # far from the 2 s of keyed work: a chunk is not free
+    assert tasks._split_saving("r", 150, 2) < 0  # the fixed costs eat a short region
+    assert tasks._split_saving("unmeasured", 2000, 2) is None
+    assert tasks._own_weight("unmeasured", 2000, 2) == tasks.OWN_CHUNK_WEIGHT

@@ -33,14 +33,27 @@ from .store import UMASK, ResultStore
 # ~0.16 s per task, a key computed in place ~1.2-1.3 ms; at 1.5 and 2.0 the chunk task
 # was still the longer of the two at 2,016 keys, by ~0.75 s and ~0.35 s; less where keys
 # cost more).
-OWN_CHUNK_WEIGHT = 2.5
-# A split moves work off this task only when it is worth more than this many CPU seconds
-# (the plan's `min_gain`): a split costs ~0.1-0.2 s (probe, chunk graphs, reading the
-# results back) and every moved key a store round trip. The work is estimated from the
-# region's CPU seconds per key measured in this worker process (by node types and
-# params); with no measurement yet the shot is split.
-MIN_SPLIT_GAIN_S = 0.5
+OWN_CHUNK_WEIGHT = 2.5  # until this worker has split the region (then `_own_weight`)
+MAX_OWN_WEIGHT = 8.0
+# A shot is split only when the split is estimated to shorten it by more than this many
+# CPU seconds (the plan's `min_gain`; 0 or less: split whenever workers are idle). The
+# estimate (`_split_saving`) is the region's keyed work less what the split still leaves
+# on this task's critical path: the longer of its own chunk and a chunk task (whose keys
+# cost more than keys computed in place, plus a fixed cost per task), reading the moved
+# keys' results back and a fixed cost per split. The region's reports (its nodes'
+# `finish`) stay here either way and are not counted as moved. Rates are measured in
+# this worker process by region (node types and params): the keyed work per key from a
+# chunk computed in place (or, before any split, from a whole shot's node seconds), the
+# rest from this worker's previous splits of the region; until then the defaults below
+# (measured on the two-view template at 476 and 2,016 keys). With no rate at all the shot
+# is split (and so measured).
+MIN_SPLIT_GAIN_S = 0.2
+CHUNK_KEY_COST = 2.2  # a chunk task's key against a key computed in place (CPU)
+CHUNK_TASK_S = 0.12  # a chunk task's fixed CPU: its graphs, reading its inputs' entries
+PRIME_KEY_COST = 0.12  # reading a moved key's results back, against computing it here
+SPLIT_FIXED_S = 0.05  # the probe of the store, the chunk graphs, submitting
 _REGION_RATE: dict[str, float] = {}
+_SPLIT_COST: dict[str, dict[str, float]] = {}  # region -> chunk_key, prime_key (CPU s/key)
 
 
 class _NeedCompute(Exception):
@@ -203,7 +216,7 @@ def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
             g.evaluate(raise_errors=False)
             t_eval, c_eval = time.perf_counter() - t_eval, time.process_time() - c_eval
             if plan and not extra.get("chunks"):  # the shot computed its region itself
-                record_region_rate(g, chunking.find_region(g))
+                record_region_rate(g, chunking.find_region(g), whole=True)
             errors = _failures(g)
             files = _written(g)
             if not errors:
@@ -245,15 +258,18 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     n_chunks = _chunk_count(client, plan, n_keys)
     if n_chunks < 2:
         return {}
-    moved = _moved_work(g, region, n_keys, n_chunks)
-    if moved is not None and moved < float(plan.get("min_gain", 0.0)):
-        return {"split": f"not worth it: ~{moved:.2f} CPU s would move to other workers"}
+    rid = _region_id(g, region)
+    saving = _split_saving(rid, n_keys, n_chunks)
+    min_gain = float(plan.get("min_gain", 0.0))
+    if saving is not None and min_gain > 0 and saving < min_gain:
+        return {"split": f"not worth it: a split would save ~{saving:.2f} CPU s "
+                         f"(less than {min_gain:g})"}
     if not _misses(g, store, region):
         return {}
     t_split, c_split = time.perf_counter(), time.process_time()
     entry = f"{payload.get('shot')}-{uuid.uuid4().hex}"
     plans = chunking.plan_chunks(chunking.region_keys(g, region), n_chunks, region.halo,
-                                 OWN_CHUNK_WEIGHT)
+                                 _own_weight(rid, n_keys, n_chunks))
     # This task computes the first chunk itself, from the values it holds, while the
     # others run as tasks: its share needs no store round trip and its thread no wait.
     payloads = _chunk_payloads(payload, g, store, recorder, region, links, plans[1:], entry)
@@ -269,6 +285,7 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     for p in payloads:  # chunk inputs and results served their one shot: keep the store lean
         store.drop_chunks(p["name"])
     t_end, c_end = time.perf_counter(), time.process_time()
+    record_split_cost(rid, results[1:], c_end - c_prime)
     return _split_report(results, primed, {"upstream": t_split - t_start,
                                            "store_inputs": t_submit - t_split,
                                            "own_chunk": t_wait - t_submit,
@@ -285,24 +302,63 @@ def _region_id(g: Graph, region: chunking.Region) -> str:
                            digest_size=16).hexdigest()
 
 
-def _moved_work(g: Graph, region: chunking.Region, n_keys: int, n_chunks: int
-                ) -> float | None:
-    """CPU seconds a split would move to the chunk tasks (None: not measured yet here)."""
-    rate = _REGION_RATE.get(_region_id(g, region))
+def _own_weight(rid: str, n_keys: int, n_chunks: int) -> float:
+    """How many times a chunk task's keys this task computes itself: so that its chunk
+    and each chunk task take about as long, from this worker's measured rates (the
+    default weight until it has split this region)."""
+    rate, cost = _REGION_RATE.get(rid), _SPLIT_COST.get(rid)
+    if rate is None or cost is None or rate <= 0:
+        return OWN_CHUNK_WEIGHT
+    # rate * own_keys == chunk_key * task_keys + CHUNK_TASK_S, own + (n - 1) tasks = keys
+    task_keys = (rate * n_keys - CHUNK_TASK_S) / (cost["chunk_key"] + rate * (n_chunks - 1))
+    if task_keys <= 0:
+        return MAX_OWN_WEIGHT
+    return min(MAX_OWN_WEIGHT, max(1.0, (n_keys - (n_chunks - 1) * task_keys) / task_keys))
+
+
+def _split_saving(rid: str, n_keys: int, n_chunks: int) -> float | None:
+    """CPU seconds a split into `n_chunks` would take off this shot's critical path
+    (negative: it would lengthen it); None when the region was not measured here yet."""
+    rate = _REGION_RATE.get(rid)
     if rate is None:
         return None
-    return rate * n_keys * (n_chunks - 1) / (OWN_CHUNK_WEIGHT + n_chunks - 1)
+    cost = _SPLIT_COST.get(rid, {})
+    chunk_key = cost.get("chunk_key", CHUNK_KEY_COST * rate)
+    prime_key = cost.get("prime_key", PRIME_KEY_COST * rate)
+    weight = _own_weight(rid, n_keys, n_chunks)
+    share = n_keys / (weight + n_chunks - 1)  # a chunk task's keys
+    own = rate * weight * share
+    task = chunk_key * share + CHUNK_TASK_S
+    return rate * n_keys - max(own, task) - prime_key * share * (n_chunks - 1) \
+        - SPLIT_FIXED_S
 
 
-def record_region_rate(g: Graph, region: chunking.Region, rid: str | None = None) -> None:
+def record_split_cost(rid: str, chunk_results: list[dict[str, Any]], prime_cpu: float
+                      ) -> None:
+    """Remember what the moved keys cost: a chunk task's CPU per key (less its fixed
+    cost) and reading the results back, per moved key."""
+    done = [r for r in chunk_results if r.get("status") == "done" and r.get("keys_computed")]
+    keys = sum(max(r["keys_computed"].values()) for r in done)
+    if not keys:
+        return
+    cpu = sum(r.get("cpu_seconds", 0.0) - CHUNK_TASK_S for r in done)
+    _SPLIT_COST[rid] = {"chunk_key": max(cpu / keys, 0.0), "prime_key": prime_cpu / keys}
+
+
+def record_region_rate(g: Graph, region: chunking.Region, rid: str | None = None,
+                       whole: bool = False) -> None:
     """Remember the region's CPU seconds per key from `g`'s stats (a graph that computed
-    the region's keys itself: a whole shot, or the task's own chunk)."""
+    the region's keys itself: the task's own chunk, or a whole shot: its node seconds
+    also hold the region's reports, which a split does not move, so a chunk's rate is
+    kept when there is one)."""
+    rid = rid or _region_id(g, region)
+    if whole and rid in _REGION_RATE:
+        return
     stats = g.stats
     per = [stats[n] for n in region.nodes if n in stats]
     keys = max((s.get("keys", 0) for s in per), default=0)
     if keys:
-        _REGION_RATE[rid or _region_id(g, region)] = \
-            sum(s.get("cpu_seconds", 0.0) for s in per) / keys
+        _REGION_RATE[rid] = sum(s.get("cpu_seconds", 0.0) for s in per) / keys
 
 
 def _own_chunk(g: Graph, region: chunking.Region, links: list[tuple[str, str]],
