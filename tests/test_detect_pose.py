@@ -226,7 +226,63 @@ def test_landmark_map_of_an_imported_cmu_skeleton():
     assert links["LeftUpLeg"] == ("left_hip", "left_knee")
     assert links["RightLeg"] == ("right_knee", "right_ankle")
     assert links["RightFoot"] == ("right_ankle", "right_foot_index")
-    assert "Spine" in why
+    assert links["LeftHand"] == ("left_wrist", ["left_index", "left_pinky"])  # finger base
+    # the spine and neck from the rig's rest pose, up the chain to the ears
+    chain = ["LowerBack", "Spine", "Spine1", "Neck", "Neck1"]
+    for a, b in zip(chain, chain[1:], strict=False):
+        assert links[a][1] == links[b][0]  # one chain: each link starts at the last's tip
+    assert links["Neck1"][1] == ["left_ear", "right_ear"]
+    ts = [links[k][0]["torso"] for k in chain[:4]]
+    assert ts == sorted(ts) and 0.0 < ts[0] < 0.5 and 0.8 < ts[3] <= 1.0
+    assert 0 < links["Neck"][1]["neck"] < 1
+    assert why["Head"] == "no landmark marks its tip (left untraced)"
+    assert {"LeftToeBase", "LThumb"} <= set(why) and "Spine" not in why
+
+
+def _load(name: str, unit: float):
+    from nodes.rotoscope.skeleton import load_skeleton
+
+    return load_skeleton("bvh", str(ROOT.parent / "shared" / "data" / "mocap" / name),
+                         unit)[0]
+
+
+@pytest.mark.parametrize("name, unit", [("walk_05_01.bvh", 0.056444), ("walk_02_01.bvh", 0.01)])
+def test_torso_points_land_on_the_rigs_own_spine_joints(name, unit):
+    """Landmarks placed on the rig's rest joints, seen from the front (orthographic): each
+    spine and neck end the map gives falls on the joint it stands for."""
+    from nodes.rotoscope.landmark_map import evaluate_spec
+    from nodes.rotoscope.pose_detector import INDEX
+
+    sk = _load(name, unit)
+    links, _ = link_map(sk)
+    rest = sk.rest_positions
+    pts = np.zeros((33, 2))
+    at = {}
+    for link, (a, _) in links.items():
+        if isinstance(a, str):
+            at[a] = sk.index(link)
+    for lm in ("left_hip", "right_hip", "left_shoulder", "right_shoulder"):
+        pts[INDEX[lm]] = rest[at[lm], :2]
+    spine = [k for k, (a, _) in links.items() if not isinstance(a, str)]
+    ear_tip = next(k for k in spine if links[k][1] == ["left_ear", "right_ear"])
+    head = sk.tip_index(sk.index(ear_tip))
+    for side, lm in ((1, "left_ear"), (-1, "right_ear")):
+        pts[INDEX[lm]] = rest[head, :2] + [side * 0.07, 0.0]
+    conf = np.ones(33)
+    assert len(spine) >= 4
+    for link in spine:
+        for spec, j in zip(links[link], (sk.index(link), sk.tip_index(sk.index(link))),
+                           strict=True):
+            p, _ = evaluate_spec(spec, pts, conf)
+            assert np.linalg.norm(p - rest[j, :2]) < 0.015, (link, spec)
+
+
+def test_a_neck_point_in_the_map_param_is_checked():
+    links, _ = link_map(humanoid17(), {"Neck": [{"torso": 1.0}, {"neck": 0.5}]})
+    assert links["Neck"] == ({"torso": 1.0}, {"neck": 0.5})
+    for bad in ({"neck": "x"}, {"torso": 1.0, "neck": 1.0}, {"chin": 0.5}, {"neck": True}):
+        with pytest.raises(ValueError, match="neck point"):
+            link_map(humanoid17(), {"Neck": [{"torso": 1.0}, bad]})
 
 
 def test_a_rig_without_the_views_cameras_is_an_error_naming_them(tmp_path):

@@ -94,3 +94,23 @@ def test_mirror_names():
     assert mirror_name("rShldr") == "lShldr"
     assert mirror_name("upperarm.L") == "upperarm.R"
     assert mirror_name("Spine") is None
+
+
+def test_the_template_on_the_users_cmu_rig_traces_the_spine(tmp_path, detection_cache):
+    """Real footage on an imported skeleton: the spine and neck come from the rig's rest
+    pose (torso and neck points), so they bend with the actor instead of staying at rest."""
+    g = Graph.load(TEMPLATE)
+    g.set_param("detect", "cache_dir", str(detection_cache))
+    g.set_param("figure", "source", "bvh")
+    g.set_param("figure", "file", str(ROOT.parent / "shared" / "data" / "mocap" /
+                                      "walk_05_01.bvh"))
+    g.evaluate("detect.report", "refine.poses")
+    untraced = g.outputs("detect")["report"]["untraced_links"]
+    assert not {"LowerBack", "Spine", "Spine1", "Neck", "Neck1"} & set(untraced)
+    assert "Head" in untraced
+    poses = g.outputs("refine")["poses"]
+    sk = next(iter(poses.values())).skeleton
+    spine = [sk.index(n) for n in ("LowerBack", "Spine", "Spine1")]
+    bend = [np.rad2deg(Rotation.from_quat(p.quats[spine]).magnitude()).max()
+            for p in poses.values()]
+    assert max(bend) > 5.0  # the actor leans over: the spine is not left at rest

@@ -344,7 +344,8 @@ def params_source(params: dict, name: str, paths: dict[str, Path]) -> str:
 
 def _spec_text(spec: Any) -> str:
     if isinstance(spec, dict):
-        return f"torso {spec['torso']:.3f}"
+        (kind, t), = spec.items()
+        return f"{kind} {t:.3f}"
     return spec if isinstance(spec, str) else "mean(" + ", ".join(spec) + ")"
 
 
@@ -407,8 +408,8 @@ DETECT_POSE = NodeType(
                   "time only, or off"),
         Param("map", "json", {}, widget="multiline",
               doc="override the landmark map: {link: [joint end, tip end]}; an end is a "
-                  "BlazePose landmark name, a list of them (mean) or {\"torso\": t}; "
-                  "null drops a link"),
+                  "BlazePose landmark name, a list of them (mean), {\"torso\": t} or "
+                  "{\"neck\": t}; null drops a link"),
         Param("cache_dir", "path", "", widget="file",
               doc="detection cache folder (default $ROTOGRAPH_DETECTIONS, else "
                   "~/.cache/rotograph/detections)"),

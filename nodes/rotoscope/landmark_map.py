@@ -8,10 +8,14 @@ shoulders). No landmark marks the spine, so humanoid17's Hips / Spine / Chest / 
 are such torso points, placed where the figure's own rest proportions put its joints; they
 are suggestions from geometry, and carry the lower confidence of the four landmarks.
 
-For an imported skeleton the map is built from joint names (CMU's LeftArm / LeftForeArm,
-DAZ's lShldr / lForeArm, Mixamo's LeftUpLeg, Blender's upperarm.L ...); links whose ends
-cannot be named stay untraced and are listed in the report. A `map` param overrides or adds
-links: {"LeftArm": ["left_shoulder", "left_elbow"], ...}.
+For an imported skeleton the limbs are mapped from joint names (CMU's LeftArm / LeftForeArm,
+DAZ's lShldr / lForeArm, Mixamo's LeftUpLeg, Blender's upperarm.L ...), and the spine and
+neck from the rig's own rest geometry (`torso_map`): each joint on the chain from the root
+up to the shoulders' common parent is the torso point at its rest height between the hips
+and the shoulders, each joint above it up to the head joint a neck point `{"neck": s}`, a
+fraction s of the way from the shoulders' midpoint to the ears' midpoint (the head joint
+itself). Links whose ends cannot be placed stay untraced and are listed in the report. A
+`map` param overrides or adds links: {"LeftArm": ["left_shoulder", "left_elbow"], ...}.
 """
 
 from __future__ import annotations
@@ -96,21 +100,96 @@ def _end_site_point(joint_lm: str) -> Any:
     return None
 
 
+MIN_TORSO_LINK = 0.05  # a spine link shorter than this fraction of the torso is not traced
+
+
+def _limb_map(skeleton: Skeleton) -> dict[str, tuple[Any, Any]]:
+    out = {}
+    for link in skeleton.links:
+        i = skeleton.index(link)
+        a = landmark_for_joint(link)
+        tip = skeleton.tip_index(i)
+        b = landmark_for_joint(skeleton.joints[tip].name) if tip is not None else None
+        if a and b in (None, a):  # a hand's finger base, an end site: the limb's end point
+            b = _end_site_point(a)
+        if a and b and a != b:
+            out[link] = (a, b)
+    return out
+
+
+def _path_up(skeleton: Skeleton, j: int) -> list[int]:
+    """j and its ancestors up to the root, j first."""
+    out = [j]
+    while skeleton.parents[out[-1]] >= 0:
+        out.append(int(skeleton.parents[out[-1]]))
+    return out
+
+
+def _joint_of(limbs: Mapping[str, tuple[Any, Any]], skeleton: Skeleton, landmark: str
+              ) -> int | None:
+    found = [skeleton.index(k) for k, (a, _) in limbs.items() if a == landmark]
+    return found[0] if len(found) == 1 else None
+
+
+def torso_map(skeleton: Skeleton, limbs: Mapping[str, tuple[Any, Any]]
+              ) -> dict[str, tuple[Any, Any]]:
+    """Spine and neck links of an imported skeleton as torso and neck points, placed by
+    the rig's rest pose between its hip, shoulder and head joints (see the module doc);
+    empty when the limbs do not name both hips and both shoulders."""
+    ends = [_joint_of(limbs, skeleton, f"{s}_{j}") for j in ("hip", "shoulder")
+            for s in ("left", "right")]
+    if any(e is None for e in ends):
+        return {}
+    rest = skeleton.rest_positions
+    hip_l, hip_r, sh_l, sh_r = ends
+    h, sh = (rest[hip_l] + rest[hip_r]) / 2, (rest[sh_l] + rest[sh_r]) / 2
+    axis = sh - h
+    if float(axis @ axis) < 1e-12:
+        return {}
+    up_l, up_r = _path_up(skeleton, sh_l), _path_up(skeleton, sh_r)
+    top = next(j for j in up_l if j in up_r)  # the shoulders' common parent
+    spine = _path_up(skeleton, top)
+    heads = [j for j in range(len(skeleton)) if re.search(r"head", skeleton.names[j].lower())
+             and _side_and_base(skeleton.names[j])[0] is None
+             and top in _path_up(skeleton, j)[1:]]
+    neck: list[int] = []
+    if heads:
+        head = min(heads, key=lambda j: len(_path_up(skeleton, j)))
+        neck = _path_up(skeleton, head)
+        neck = neck[:neck.index(top)]  # above the shoulders' parent, the head joint first
+    ears = rest[neck[0]] if neck else None
+    spec: dict[int, Any] = {}
+    for j in spine:
+        spec[j] = {"torso": round(float((rest[j] - h) @ axis / (axis @ axis)), 4)}
+    for j in neck:
+        up = ears - sh
+        s = float((rest[j] - sh) @ up / (up @ up)) if float(up @ up) > 1e-12 else 1.0
+        if j == neck[0]:
+            spec[j] = ["left_ear", "right_ear"]
+        elif s > 0:
+            spec[j] = {"neck": round(s, 4)}
+        else:  # a neck joint below the shoulders' line: still on the torso
+            spec[j] = {"torso": round(float((rest[j] - h) @ axis / (axis @ axis)), 4)}
+    out = {}
+    for link in skeleton.links:
+        i = skeleton.index(link)
+        tip = skeleton.tip_index(i)
+        if link in limbs or i not in spec or tip not in spec:
+            continue
+        span = np.linalg.norm(rest[tip] - rest[i]) / np.sqrt(axis @ axis)
+        if span >= MIN_TORSO_LINK:
+            out[link] = (spec[i], spec[tip])
+    return out
+
+
 def link_map(skeleton: Skeleton, override: Mapping[str, Any] | None = None
              ) -> tuple[dict[str, tuple[Any, Any]], dict[str, str]]:
     """(link -> (joint spec, tip spec), untraced link -> why) for a skeleton."""
     if skeleton.name == "humanoid17":
         out = {k: v for k, v in HUMANOID17_MAP.items() if k in skeleton.links}
     else:
-        out = {}
-        for link in skeleton.links:
-            i = skeleton.index(link)
-            a = landmark_for_joint(link)
-            tip = skeleton.tip_index(i)
-            b = landmark_for_joint(skeleton.joints[tip].name) if tip is not None \
-                else (_end_site_point(a) if a else None)
-            if a and b and a != b:
-                out[link] = (a, b)
+        out = _limb_map(skeleton)
+        out.update(torso_map(skeleton, out))
     for link, spec in (override or {}).items():
         if link not in skeleton.links:
             raise ValueError(f"map: {link!r} is not a traceable link of {skeleton.name!r} "
@@ -124,20 +203,33 @@ def link_map(skeleton: Skeleton, override: Mapping[str, Any] | None = None
             check_spec(end, link)
         out[link] = (spec[0], spec[1])
     why = {}
+    heads = _heads(skeleton, out)
     for link in skeleton.links:
         if link not in out:
-            why[link] = ("no landmark marks its tip (left untraced)" if link == "Head"
-                         and skeleton.name == "humanoid17"
+            why[link] = ("no landmark marks its tip (left untraced)" if link in heads
                          else "no landmark matches its joint names (left untraced; "
                               "give it in the map param)")
     return out, why
 
 
+def _heads(skeleton: Skeleton, links: Mapping[str, tuple[Any, Any]]) -> set[str]:
+    """The links that start at the ears (the head: no landmark marks its crown)."""
+    ears = ["left_ear", "right_ear"]
+    out = set()
+    for link, (_, tip) in links.items():
+        t = skeleton.tip_index(skeleton.index(link))
+        if tip == ears and t is not None and skeleton.names[t] in skeleton.links:
+            out.add(skeleton.names[t])
+    return out
+
+
 def check_spec(spec: Any, link: str = "?") -> None:
     if isinstance(spec, Mapping):
-        if set(spec) != {"torso"} or not isinstance(spec["torso"], int | float):
-            raise ValueError(f"map: {link!r}: a torso point is {{\"torso\": fraction}}, "
-                             f"got {spec!r}")
+        if not (len(spec) == 1 and set(spec) <= {"torso", "neck"}
+                and all(isinstance(v, int | float) and not isinstance(v, bool)
+                        and np.isfinite(v) for v in spec.values())):
+            raise ValueError(f"map: {link!r}: a torso point is {{\"torso\": fraction}} "
+                             f"and a neck point {{\"neck\": fraction}}, got {spec!r}")
         return
     names = [spec] if isinstance(spec, str) else list(spec)
     bad = [n for n in names if n not in INDEX]
@@ -146,20 +238,26 @@ def check_spec(spec: Any, link: str = "?") -> None:
                          f"names: {', '.join(INDEX)}")
 
 
+# torso: hips' midpoint (0) -> shoulders' midpoint (1); neck: shoulders' -> ears' midpoint
+_SPANS = {"torso": (("left_hip", "right_hip"), ("left_shoulder", "right_shoulder")),
+          "neck": (("left_shoulder", "right_shoulder"), ("left_ear", "right_ear"))}
+
+
 def evaluate_spec(spec: Any, points: np.ndarray, conf: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Spec at (..., 33, 2) points / (..., 33) confidences -> (..., 2) pixels, (...) conf."""
     if isinstance(spec, Mapping):
-        t = float(spec["torso"])
-        hips = [INDEX["left_hip"], INDEX["right_hip"]]
-        sh = [INDEX["left_shoulder"], INDEX["right_shoulder"]]
-        h, s = points[..., hips, :].mean(axis=-2), points[..., sh, :].mean(axis=-2)
-        return h + t * (s - h), conf[..., hips + sh].min(axis=-1)
+        (kind, t), = spec.items()
+        a, b = _SPANS[kind]
+        ia, ib = [INDEX[n] for n in a], [INDEX[n] for n in b]
+        pa, pb = points[..., ia, :].mean(axis=-2), points[..., ib, :].mean(axis=-2)
+        return pa + float(t) * (pb - pa), conf[..., ia + ib].min(axis=-1)
     idx = [INDEX[spec]] if isinstance(spec, str) else [INDEX[n] for n in spec]
     return points[..., idx, :].mean(axis=-2), conf[..., idx].min(axis=-1)
 
 
 def spec_landmarks(spec: Any) -> list[str]:
     if isinstance(spec, Mapping):
-        return ["left_hip", "right_hip", "left_shoulder", "right_shoulder"]
+        a, b = _SPANS[next(iter(spec))]
+        return [*a, *b]
     return [spec] if isinstance(spec, str) else list(spec)
