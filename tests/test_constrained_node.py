@@ -140,3 +140,24 @@ def test_scope_clip_edit_refits_every_key_as_a_fresh_evaluation(graph: Graph) ->
         assert np.array_equal(after[f].quats, want[f].quats)
         assert np.array_equal(after[f].root, want[f].root)
     assert graph.value(f"{ids['fit']}.report") == fresh.value(f"{fid['fit']}.report")
+
+
+def test_report_lists_the_left_right_swaps_undone(graph: Graph) -> None:
+    """One view's L/R limb swap (a detector's) at two keys of the kick-punch: the node's
+    report says which view and limb at which key, and how many endpoints it dropped."""
+    import solve_runs as sr
+    from motion_cases import all_cases
+
+    case = next(c for c in all_cases() if c.name == "kick_punch").head(20)
+    rig = sr.rig(4.0)
+    keys = sr.trace_keys(case, rig, 0.0, twist=False)
+    bad, what = sr.with_outliers(keys, case.skeleton, seed=3, fraction=0.0, swap_keys=0.1)
+    views = {c.name: ViewInfo(c.name, f"{c.name}.mp4", c.size) for c in rig.cameras}
+    doc = trace_to_dict(Trace(case.skeleton.name, views, {k.frame: k for k in bad}))
+    ids = build(graph, doc, temporal=1.0)
+    graph.evaluate()
+    report = graph.value(f"{ids['fit']}.report")
+    injected = {(int(case.frames[k]), v) for k, v, _, _ in what.swapped}
+    listed = {(f, s["view"]) for f, e in report["per_key"].items() for s in e["swaps_fixed"]}
+    assert listed == injected and report["swaps_fixed"] == len(injected)
+    assert all(isinstance(e["outliers"], int) for e in report["per_key"].values())

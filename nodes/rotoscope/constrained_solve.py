@@ -122,6 +122,11 @@ def _solve_batch(ctx: Any, keys: list[int], inputs: dict, p: ConstrainedParams,
     ctx.memo["fit_residuals"] = {} if rig.method == "orthogonal" else {
         q.frame: (q, float(res.rms_px_start[i]), float(res.rms_px[i]), float(noise[i]))
         for i, q in enumerate(res.poses)}
+    # what the outlier stage did per key (endpoints dropped, one view's L/R swaps undone)
+    ctx.memo["fit_flags"] = {q.frame: (q, int(res.outliers[i]) if res.outliers is not None
+                                       else 0, [{"view": v, "limb": limb}
+                                                for f, v, limb in res.swaps if f == q.frame])
+                             for i, q in enumerate(res.poses)}
     return {q.frame: {"poses": q} for q in res.poses}
 
 
@@ -138,9 +143,11 @@ def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
         changed = None  # the figure scale is estimated from every key: one edit moves all
     frames = solved.keys_sorted if isinstance(solved, Keyed) else sorted(solved)
     fitted = ctx.memo.pop("fit_residuals", {})
+    flags = ctx.memo.pop("fit_flags", {})
     parts = KeyParts.kept(ctx, "report", 7).update(
         frames, changed,
-        lambda fs: _report_parts(sk, rig, p, fs, trace, inputs["poses"], solved, fitted))
+        lambda fs: _report_parts(sk, rig, p, fs, trace, inputs["poses"], solved, fitted,
+                                 flags))
     report: dict[str, Any] = {"method": "constrained", "loss": p.loss, "temporal": p.temporal,
                               "keyframes": len(parts)}
     if not len(parts):
@@ -153,6 +160,7 @@ def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
                   noise_px=float(np.median(noise)) if len(noise) else 0.0,
                   moved_mm_max=parts.top(2))
     report["per_key"] = {f: e[0] for f, e in entries.items()}
+    report["swaps_fixed"] = sum(len(e[0].get("swaps_fixed", ())) for e in entries.values())
     if rig.metric:
         n_deg = parts.total(5)
         report["uncertainty"] = {
@@ -163,7 +171,7 @@ def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
 
 
 def _report_parts(sk: Skeleton, rig: Any, p: Any, frames: list[int], trace: Any, init: Any,
-                  solved: Any, fitted: dict[int, Any]) -> list[Any]:
+                  solved: Any, fitted: dict[int, Any], flags: dict[int, Any]) -> list[Any]:
     """Each keyframe's report part: (per_key entries, (rms start, rms, moved max, noise,
     uncertainty sum, count, max), no tally, the key's uncertainty row). Residuals come
     from this evaluation's fit (`fitted`) where it made the pose, else from evaluating
@@ -200,6 +208,8 @@ def _report_parts(sk: Skeleton, rig: Any, p: Any, frames: list[int], trace: Any,
     for i, f in enumerate(have):
         entry = {"rms_px_start": float(start[i]), "rms_px": float(end[i]),
                  "moved_mm_mean": float(moved[i, 0]), "moved_mm_max": float(moved[i, 1])}
+        if f in flags and flags[f][0] is solved[f]:  # this evaluation's fit made the pose
+            entry.update(outliers=flags[f][1], swaps_fixed=flags[f][2])
         row = unc.deg[i] if unc is not None else np.zeros(0)
         fin = row[np.isfinite(row)]
         out[f] = ((entry, unc_keys.get(f)),
@@ -239,7 +249,9 @@ CONSTRAINED_SOLVE = NodeType(
         "the traced endpoints in all views (robust reprojection error in pixels, bone "
         "lengths fixed, hand-entered twists and hand-set joints held), starting from the "
         "analytic solve; optional light temporal pull on joint acceleration. Reports "
-        "residuals, how far each keyframe moved and each link's direction uncertainty.",
+        "residuals, how far each keyframe moved, each link's direction uncertainty, and "
+        "per key the endpoints dropped as outliers and one view's left/right limb swaps "
+        "undone (told apart by bone lengths and neighbouring keyframes).",
     inputs=(Input("trace", "trace", keyed=True, doc="stick trace keyframes (pixels)"),
             Input("rig", "camera_rig", doc="the cameras the trace was drawn in"),
             Input("skeleton", "skeleton"),
@@ -272,7 +284,9 @@ CONSTRAINED_SOLVE = NodeType(
         Param("outlier_sigmas", "float", 6.0, min=0.0, max=100.0,
               doc="after the robust fit, refit with a redescending loss at this many times "
                   "the residuals' noise: outlying endpoints (a detector's misses and "
-                  "left/right swaps) stop pulling the figure (0 = off)"),
+                  "left/right swaps) stop pulling the figure; where they leave a doubt, "
+                  "hypotheses (this view missed, this view swapped the limb) are refitted "
+                  "and judged with the neighbouring keyframes (0 = off)"),
         Param("joint_prior", "float", 1.0, min=0.0, max=10.0,
               doc="with the temporal pull: weight of the prior on each joint's rotation "
                   "relative to its parent, learned from the keyframes solved together "
