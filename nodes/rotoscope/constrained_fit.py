@@ -330,18 +330,32 @@ def _rodrigues(w: np.ndarray) -> np.ndarray:
 
 
 def _skew(w: np.ndarray) -> np.ndarray:
-    z = np.zeros(w.shape[:-1])
+    out = np.zeros(w.shape + (3,), w.dtype)
     x, y, c = w[..., 0], w[..., 1], w[..., 2]
-    return np.stack([np.stack([z, -c, y], -1), np.stack([c, z, -x], -1),
-                     np.stack([-y, x, z], -1)], -2)
+    out[..., 0, 1], out[..., 0, 2] = -c, y
+    out[..., 1, 0], out[..., 1, 2] = c, -x
+    out[..., 2, 0], out[..., 2, 1] = -y, x
+    return out
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """np.cross of (..., 3) arrays, the same arithmetic without its axis handling (which
+    costs more than the products on the solve's small arrays)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape), np.result_type(a, b))
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
 
 
 def _perpendicular_basis(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(..., 3) unit vectors -> two unit vectors completing an orthonormal frame."""
     other = np.where(np.abs(u[..., :1]) < 0.9, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
-    b1 = np.cross(u, other)
+    b1 = _cross(u, other)
     b1 /= np.linalg.norm(b1, axis=-1, keepdims=True)
-    return b1, np.cross(u, b1)
+    return b1, _cross(u, b1)
 
 
 # --- state: local rotations (K, J, 3, 3) and root (K, 3) --------------------
@@ -459,28 +473,44 @@ def _observations(model: _Model, rig: CameraRig, keys: Sequence[TraceKey],
     px = np.zeros((K, V, 2 * L + 1, 2))
     seen = np.zeros((K, V, 2 * L + 1), bool)
     conf = np.ones((K, V, 2 * L + 1))
+    col = {link: li for li, link in enumerate(links)}
     names = model.skeleton.names
-    dof_names = [names[j] for j in model.dof]
+    dof_col = {names[j]: d for d, j in enumerate(model.dof)}
     twist = np.full((K, len(model.dof)), np.nan)
     frozen = np.zeros((K, len(model.dof)), bool)
+    # (key, view, link) of every traced segment and its two ends, gathered in Python and
+    # placed with one indexed assignment (a slice assignment per segment costs more)
+    at: list[tuple[int, int, int]] = []
+    ends: list[Any] = []
     for k, (key, pose) in enumerate(zip(keys, poses, strict=True)):
+        confidence = getattr(key, "confidence", None) or {}
         for v, view in enumerate(rig.names):
             segs = key.segments.get(view, {})
-            for li, link in enumerate(links):
-                s = segs.get(link)
-                if s is not None:
-                    px[k, v, 2 * li: 2 * li + 2] = s
-                    seen[k, v, 2 * li: 2 * li + 2] = True
-                    c = (getattr(key, "confidence", None) or {}).get(view, {}).get(link)
-                    if c is not None:
-                        conf[k, v, 2 * li: 2 * li + 2] = c
+            for link, s in segs.items():
+                li = col.get(link)
+                if li is not None and s is not None:
+                    at.append((k, v, li))
+                    ends.append(s)
+            for link, c in confidence.get(view, {}).items():
+                li = col.get(link)
+                if li is not None and c is not None and segs.get(link) is not None:
+                    conf[k, v, 2 * li: 2 * li + 2] = c
             r = key.root.get(view)
             if r is not None:
                 px[k, v, 2 * L], seen[k, v, 2 * L] = r, True
-        for d, name in enumerate(dof_names):
-            if name in key.twist and not model.dof_rigid[d]:
-                twist[k, d] = key.twist[name]
-            frozen[k, d] = pose.provenance.get(name) == HAND_SET
+        for name, value in key.twist.items():
+            d = dof_col.get(name)
+            if d is not None and not model.dof_rigid[d]:
+                twist[k, d] = value
+        for name, how in pose.provenance.items():
+            d = dof_col.get(name)
+            if d is not None and how == HAND_SET:
+                frozen[k, d] = True
+    if at:
+        ks, vs, ls = np.array(at).T
+        slots = np.stack([2 * ls, 2 * ls + 1])  # each segment's start and tip slot
+        px[ks, vs, slots] = np.moveaxis(np.asarray(ends, float).reshape(-1, 2, 2), 1, 0)
+        seen[ks, vs, slots] = True
     px = _undistort(rig, px, seen)
     return _Obs(px, seen, np.where(frozen, np.nan, twist), frozen,
                 None if (conf == 1).all() else conf)
@@ -637,9 +667,9 @@ class _Problem:
         # Jacobian transposed, (K, n, 3, P): the layout the matmul below produces, so no
         # copy reorders it. Single precision for the big products: a step needs ~6 digits
         # (the LM acceptance test runs in double) and it halves the time of the batch.
-        rot = (_skew(axes).astype(np.float32).reshape(K, 3 * ncol, 3)
+        rot = (_skew(axes.astype(np.float32)).reshape(K, 3 * ncol, 3)
                @ ev["P"].astype(np.float32).transpose(0, 2, 1)).reshape(K, ncol, 3, Np)
-        pivot = np.cross(axes, ev["x"][:, model.dof[model.col_joint]]).astype(np.float32)
+        pivot = _cross(axes, ev["x"][:, model.dof[model.col_joint]]).astype(np.float32)
         Jt = np.empty((K, n, 3, Np), np.float32)
         Jt[:, :3] = np.eye(3)[:, :, None]
         Jt[:, 3:] = (rot - pivot[..., None]) * model.col_carries.T[None, :, None, :]
@@ -686,19 +716,23 @@ class _Problem:
         dw, drw = second_difference_diag(w, a), second_difference_diag(rw, a)
 
         first = model.col_first
+        nd = len(first)
         # each column's axis in its joint's parent frame: x -> local rotation change is
         # then one reduceat (a joint's columns are adjacent), and back one product
         local_axes = np.einsum("kcba,kcb->kca", Wp[:, cj], axes)
+        # the root's offset rides as one more "joint" (its own three axes), so one pass
+        # of the second difference serves both
+        w_all = np.concatenate([w, rw[:, None]], axis=1)[..., None]
+        dw_all = np.concatenate([dw, drw[:, None]], axis=1)[..., None]
 
         def apply(x: np.ndarray) -> np.ndarray:
-            u = np.add.reduceat(x[:, 3:, None] * local_axes, first, axis=1)
-            y = second_difference_t(w[..., None] * second_difference(u, a), a) \
-                - dw[..., None] * u
+            u = np.empty((x.shape[0], nd + 1, 3))
+            u[:, :nd] = np.add.reduceat(x[:, 3:, None] * local_axes, first, axis=1)
+            u[:, nd] = x[:, :3]
+            y = second_difference_t(w_all * second_difference(u, a), a) - dw_all * u
             out = np.empty_like(x)
             out[:, 3:] = (local_axes * y[:, cj]).sum(axis=2)
-            r = x[:, :3]
-            out[:, :3] = second_difference_t(rw[:, None] * second_difference(r, a), a) \
-                - drw[:, None] * r
+            out[:, :3] = y[:, nd]
             return out
 
         return apply
@@ -798,7 +832,7 @@ def _clip_step(A: np.ndarray, couple: Callable[[np.ndarray], np.ndarray], g: np.
     z = pre(r)
     p = z
     rz = float((r * z).sum())
-    stop = CG_RTOL ** 2 * float((b * pre(b)).sum())
+    stop = CG_RTOL ** 2 * float((b * x).sum())  # x = pre(b)
     for _ in range(CG_MAXITER):
         if rz <= stop:
             break
