@@ -215,6 +215,36 @@ def test_landmark_map_by_joint_names():
         link_map(humanoid17(), {"LeftLeg": ["left_knee", "left_toe"]})
 
 
+@pytest.mark.parametrize("name, landmark", [
+    ("mixamorig:LeftArm", "left_shoulder"), ("mixamorig:RightUpLeg", "right_hip"),
+    ("mixamorig:LeftForeArm", "left_elbow"), ("Bip01 L UpperArm", "left_shoulder"),
+    ("Bip01 R Calf", "right_knee"), ("J_Bip_R_LowerLeg", "right_knee"),
+    ("L_Elbow", "left_elbow"), ("DEF-upper_arm.L", "left_shoulder"), ("lShin", "left_knee"),
+    ("LHipJoint", None), ("Spine1", None), ("rCollar", None), ("RootNode", None)])
+def test_joint_names_of_other_rigs_find_their_landmark(name, landmark):
+    assert landmark_for_joint(name) == landmark
+
+
+def test_a_namespaced_rig_maps_as_its_plain_names_do():
+    """Mixamo's `mixamorig:` prefix (and a mirror that names sides by a lone letter)."""
+    from dataclasses import replace
+
+    from nodes.anim.skeleton import Skeleton
+    from nodes.rotoscope.fit_figure import mirror_name
+
+    sk = _load("walk_05_01.bvh", 0.056444)
+    ns = Skeleton("mixamo", tuple(replace(j, name="mixamorig:" + j.name) for j in sk.joints),
+                  sk.unit_scale)
+    plain, _ = link_map(sk)
+    named, why = link_map(ns)
+    assert named == {"mixamorig:" + k: v for k, v in plain.items()}
+    assert why["mixamorig:Head"] == "no landmark marks its tip (left untraced)"
+    assert mirror_name("mixamorig:LeftArm") == "mixamorig:RightArm"
+    assert mirror_name("Bip01 L UpperArm") == "Bip01 R UpperArm"
+    assert mirror_name("J_Bip_R_LowerLeg") == "J_Bip_L_LowerLeg"
+    assert mirror_name("Spine1") is None
+
+
 def test_landmark_map_of_an_imported_cmu_skeleton():
     from nodes.rotoscope.skeleton import load_skeleton
 

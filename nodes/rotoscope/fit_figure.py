@@ -15,6 +15,7 @@ Links seen in fewer than `min_keys` keyframes keep their length and are reported
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -37,6 +38,11 @@ def mirror_name(name: str) -> str | None:
                  ("_R", "_L")):
         if name.endswith(a):
             return name[: -len(a)] + b
+    # a side letter between separators: Bip01 L UpperArm, J_Bip_L_UpperArm, L_Elbow
+    m = re.search(r"(?:^|[ _:.|\-])([LlRr])[ _:.|\-]", name)
+    if m:
+        i = m.start(1)
+        return name[:i] + {"L": "R", "R": "L", "l": "r", "r": "l"}[name[i]] + name[i + 1:]
     return None
 
 

@@ -64,20 +64,34 @@ _NAME_PATTERNS: list[tuple[str, str]] = [
     (r"toe", "{s}_foot_index"),
 ]
 _END_OF = {"{s}_wrist": ["{s}_index", "{s}_pinky"], "{s}_ankle": "{s}_foot_index"}
+_SIDES = {"left": "left", "l": "left", "right": "right", "r": "right"}
+
+
+def name_tokens(name: str) -> list[str]:
+    """A joint name's words: split at separators (`_ . - : |` and spaces, so namespaces
+    such as Mixamo's `mixamorig:` fall away) and camel-case humps (LeftUpLeg, lShldr,
+    LHipJoint)."""
+    parts = re.split(r"[_.\-:| ]+", name)
+    words = []
+    for part in parts:
+        words += re.findall(r"[A-Z]+(?=[A-Z][a-z])|[A-Z]?[a-z]+|[A-Z]+|\d+", part)
+    return [w for w in words if w]
+
+
 def _side_and_base(name: str) -> tuple[str | None, str]:
-    """("left" / "right" / None, the rest of the name lower-cased)."""
-    low = name.lower()
-    for side in ("left", "right"):
-        if low.startswith(side):
-            return side, low[len(side):].strip("_.- ")
-        for sep in "_.-":
-            for tag in (side, side[0]):
-                if low.endswith(sep + tag):
-                    return side, low[:-len(tag) - 1].strip("_.- ")
-    m = re.match(r"^([lr])(?:[A-Z]|[_.\-])", name)  # lShldr, r_knee
-    if m:
-        return ("left" if m.group(1) == "l" else "right"), name[1:].lower().strip("_.- ")
-    return None, low
+    """("left" / "right" / None, the name's other words lower-cased and joined): the words
+    after the side word (LeftUpLeg, Bip01 L UpperArm, J_Bip_L_UpperArm, mixamorig:LeftArm),
+    or, when it ends the name, the words before it (upper_arm.L, thigh_r)."""
+    words = name_tokens(name)
+    for i, w in enumerate(words):
+        side = _SIDES.get(w.lower())
+        if side is None:
+            continue
+        after, before = words[i + 1:], words[:i]
+        rest = after if after else before
+        if rest:
+            return side, "".join(rest).lower()
+    return None, name.lower()
 
 
 def landmark_for_joint(name: str) -> str | None:
