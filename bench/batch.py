@@ -311,6 +311,10 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
     cpu_own = med(r["res"]["chunk_cpu_seconds"][0] for r in split)
     cpu_other = med(r["res"]["chunk_task_cpu_seconds"] for r in split)
     cpu_model = (cpu_task - cpu_own) + max(cpu_own, cpu_other)
+    # What a split can move: the region's keyed work, not its reports (the nodes' finish,
+    # which the split shot's task still computes over every key: its region node seconds)
+    region_left = med(sum(r["res"]["stats"][n].get("cpu_seconds", 0.0) for n in region_nodes)
+                      for r in split)
     fig: dict[str, Any] = {
         "long_clip_keys": split[0]["res"]["primed_keys"]["solve"],
         "long_clip_unchunked_seconds": round(med(r["wall"] for r in whole), 3),
@@ -337,6 +341,10 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
         "long_clip_region_cpu_seconds_unchunked": round(region_cpu, 3),
         # the 2-way bound again, from CPU seconds (the task's CPU, the region's nodes')
         "long_clip_split_bound_cpu": round(cpu_whole / (cpu_whole - region_cpu / 2), 2),
+        # the region's reports stay serial: the bound on its keyed work alone
+        "long_clip_region_keyed_cpu_seconds": round(region_cpu - region_left, 3),
+        "long_clip_split_bound_keyed_cpu": round(
+            cpu_whole / (cpu_whole - (region_cpu - region_left) / 2), 2),
         "long_clip_split_serial_cpu_seconds": round(cpu_task - cpu_own, 3),
         **{f"long_clip_split_{k}_cpu_seconds": round(v, 3) for k, v in cpu_phases.items()},
         "chunk_speedup_cpu_model": round(cpu_whole / cpu_model, 2),
@@ -361,7 +369,8 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
 LONG_CLIP_SUMMARY = (
     "long_clip_keys", "chunk_load", "long_clip_unchunked_seconds", "long_clip_chunked_seconds",
     "chunk_speedup", "long_clip_unchunked_cpu_seconds", "long_clip_region_cpu_seconds_unchunked",
-    "long_clip_split_bound_cpu", "chunk_speedup_cpu_model", "chunk_parallel_efficiency",
+    "long_clip_split_bound_cpu", "long_clip_region_keyed_cpu_seconds",
+    "long_clip_split_bound_keyed_cpu", "chunk_speedup_cpu_model", "chunk_parallel_efficiency",
     "long_clip_split_serial_cpu_seconds", "long_clip_own_chunk_cpu_seconds",
     "long_clip_chunk_task_cpu_seconds", "long_clip_split_upstream_cpu_seconds",
     "long_clip_split_prime_cpu_seconds", "long_clip_split_after_cpu_seconds",

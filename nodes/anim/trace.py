@@ -100,11 +100,17 @@ def _segments(links: Mapping[str, Any], where: str) -> dict[str, np.ndarray]:
     vals = list(links.values())
     if not vals:
         return {}
-    try:  # [[u0, v0], [u1, v1]] each: flattened by itertools (np.array on nested lists is slow)
-        if not all(len(a) == 2 and len(b) == 2 for a, b in vals):
-            raise ValueError
-        a = np.fromiter(chain.from_iterable(chain.from_iterable(vals)), np.float64,
-                        4 * len(vals)).reshape(-1, 2, 2)
+    try:
+        if all(type(s) is np.ndarray and s.shape == (2, 2) for s in vals):
+            # (2, 2) arrays (a node's in-betweens, a decoded key): stacked in one copy;
+            # iterating their rows from Python was most of making an in-between key
+            a = np.array(vals, dtype=np.float64)
+        else:  # [[u0, v0], [u1, v1]] each: flattened by itertools (np.array on nested
+            # lists is slow)
+            if not all(len(a) == 2 and len(b) == 2 for a, b in vals):
+                raise ValueError
+            a = np.fromiter(chain.from_iterable(chain.from_iterable(vals)), np.float64,
+                            4 * len(vals)).reshape(-1, 2, 2)
     except (TypeError, ValueError):
         a = None
     if a is None or not np.isfinite(a).all():
