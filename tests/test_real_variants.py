@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from calibration_files import write_easymocap
+from scipy.spatial.transform import Rotation
 from test_detect_swaps import ARM_GROUP, _detections, _landmarks_3d, _rig, _swap
 
 from nodes.anim.rig import CameraRig
@@ -63,7 +64,25 @@ def test_the_actor_stands_up_in_a_right_rig_and_not_in_a_turned_one():
     ctx = _Ctx()
     assert check_actor_up(ctx, dets, turned)["tilt_deg"] > 80
     assert len(ctx.warnings) == 1 and "calib.toml" in ctx.warnings[0]
-    assert "up" in ctx.warnings[0]
+    assert "up" in ctx.warnings[0] and "cameras' up" in ctx.warnings[0]
+
+
+def test_an_actor_lying_under_upright_cameras_is_a_take_not_a_wrong_axis():
+    # floor work: the spine lies along the floor, the phones stand upright on tripods
+    rig = _rig()
+    P = _landmarks_3d()
+    centre = np.array([0.0, 0.3, 1.2])
+    lying = (P - centre) @ Rotation.from_euler("x", 90, degrees=True).as_matrix().T + centre
+    ctx = _Ctx()
+    rep = check_actor_up(ctx, _detections(rig, lying), rig)
+    assert rep["tilt_deg"] > 80 and rep["cameras_tilt_deg"] < 30
+    assert rep["actor_lying"] and not ctx.warnings
+    # the same lying actor under cameras read with the wrong up axis is still warned
+    turned = CameraRig("calibrated", tuple(
+        type(c)(c.name, c.K, c.R @ Z_UP_TO_Y_UP.T, c.t, c.size, c.dist) for c in rig.cameras))
+    ctx = _Ctx()
+    rep = check_actor_up(ctx, _detections(rig, P), turned)
+    assert not rep["actor_lying"] and len(ctx.warnings) == 1
 
 
 def _clip(path, frames: list[int], blank: set[int], scale: float = 0.5) -> None:

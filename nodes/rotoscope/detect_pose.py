@@ -320,22 +320,48 @@ def frame_ranges(frames: list[int], most: int = 6) -> str:
     return text + (f" and {len(runs) - most} more runs" if len(runs) > most else "")
 
 
+UPRIGHT_DEG = 45.0  # beyond this from +Y a direction is not "up"
+
+
+def _tilt_deg(v: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip(v[1] / np.linalg.norm(v), -1.0, 1.0))))
+
+
+def cameras_up(rig: Any) -> np.ndarray | None:
+    """The mean of the cameras' image-up directions in the rig's world (unit), None when
+    they do not agree on one (cameras looking straight down, or rolled every way)."""
+    ups = np.array([-np.asarray(c.R, float)[1] for c in rig.cameras])  # image -y in world
+    mean = ups.mean(axis=0)
+    n = float(np.linalg.norm(mean))
+    return mean / n if n > 0.5 else None
+
+
 def check_actor_up(ctx: Any, dets: Detections, rig: Any) -> dict[str, Any] | None:
     """Where the actor's spine points in the rig's world; a warning when it is not up.
     A Y-up calibration read as Z-up (or the reverse) gives a figure lying on its back
-    that still triangulates and solves cleanly: only its direction gives it away."""
+    that still triangulates and solves cleanly: only its direction gives it away, and
+    the cameras' own up: read with the wrong axis, they are turned too. An actor lying
+    on the floor under upright cameras is a take, not a wrong axis: reported, not warned."""
     from .lr_swaps import actor_up
 
     up = actor_up(dets, rig)
     if up is None:
         return None
-    tilt = float(np.degrees(np.arccos(np.clip(up[1], -1.0, 1.0))))
-    if tilt > 45.0:
+    tilt = _tilt_deg(up)
+    cams = cameras_up(rig)
+    cams_tilt = _tilt_deg(cams) if cams is not None else None
+    upright_cameras = cams_tilt is not None and cams_tilt <= UPRIGHT_DEG
+    if tilt > UPRIGHT_DEG and not upright_cameras:
         src = rig.imported.get("source", "the calibration") if rig.imported else "the rig"
+        seen = (f"; the cameras' up is {cams_tilt:.0f} deg from it too" if cams_tilt
+                is not None else "")
         ctx.warn(f"the actor's spine points along ({up[0]:.2f}, {up[1]:.2f}, {up[2]:.2f}) in "
-                 f"the rig's world, {tilt:.0f} deg from +Y (up): {src} is probably read with "
-                 "the wrong up axis; set the camera_rig's `up` (y or z) to the file's up")
-    return {"direction": np.round(up, 3).tolist(), "tilt_deg": round(tilt, 1)}
+                 f"the rig's world, {tilt:.0f} deg from +Y (up){seen}: {src} is probably "
+                 "read with the wrong up axis; set the camera_rig's `up` (y or z) to the "
+                 "file's up")
+    return {"direction": np.round(up, 3).tolist(), "tilt_deg": round(tilt, 1),
+            "cameras_tilt_deg": None if cams_tilt is None else round(cams_tilt, 1),
+            "actor_lying": bool(tilt > UPRIGHT_DEG and upright_cameras)}
 
 
 def params_source(params: dict, name: str, paths: dict[str, Path]) -> str:
