@@ -129,7 +129,7 @@ def fix_swaps(gm: _Problem, st: _State, scale: np.ndarray, cut: np.ndarray,
     found: list[tuple[int, int, str]] = []
     if K < 3:
         return st, perm, found
-    ev = gm.evaluate(st)
+    ev = gm.evaluated(st)  # the fit just made it
     weak = weak_joints(gm, ev["seen"] & (ev["e2"] > cut ** 2))
     if not weak.any():
         return st, perm, found

@@ -157,7 +157,7 @@ def second_hypothesis(gm: _Problem, st: _State, scale: np.ndarray, cut: np.ndarr
     taken = np.zeros(K, np.int64)
     if K < 3:
         return st, taken
-    ev = gm.evaluate(st)
+    ev = gm.evaluated(st)  # the fit just made it
     weak = weak_joints(gm, ev["seen"] & (ev["e2"] > cut ** 2))
     if not weak.any():
         return st, taken
