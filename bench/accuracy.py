@@ -16,7 +16,8 @@ Methods (tests/solve_runs.py): analytic (triangulate + rotoscope.solve, aim=tip)
 constrained (the constrained fit from it, the whole clip as one batch), constrained+temporal
 (temporal=1), and `graph constrained+temporal`: the same nodes evaluated by the engine
 (stick_trace -> triangulate -> solve -> constrained_solve, temporal=1, its default
-scope=clip: the whole clip in one fit): what a user gets (no twist entered only).
+scope=clip: the whole clip in one fit): what a user gets (no twist entered only), timed
+over the whole evaluation after the skeleton is loaded, each run a fresh graph.
 Figures per case, method and trace kind:
   long_mean_deg / all_mean_deg  mean link direction error, links >= 10 cm / all links
   mpjpe_mm                      mean position error of every traced joint and tip
@@ -31,7 +32,9 @@ Figures per case, method and trace kind:
   limit_breaks                  keyframe x link x axis where the solved swing leaves the
                                 true clip's range by more than 5° (solve_runs.limit_breaks)
   keys_per_s / keys_per_cpu_s   keyframes per wall / CPU second of the method's own step
-                                (the constrained fit alone: its analytic start not counted)
+                                (the constrained fit alone: its analytic start not counted;
+                                the graph: every node), the best of the repeats (3; 1 with
+                                --quick)
   peak_drop_mean_pct            the mean signed drop over all those peaks (a bias: noise
                                 averages out, a pull that flattens peaks does not)
   outlier_extra_long_deg        long_mean_deg with outliers minus without (same noise);
@@ -103,7 +106,11 @@ def run_case(case, seed: int, repeats: int) -> dict:
         clean_runs[mode] = runs
     keys = sr.trace_keys(case, cams, SIGMA_PX, seed, twist=False)
     with tempfile.TemporaryDirectory() as tmp:  # renamed skeletons go through a BVH file
-        poses, wall, cpu = sr.graph_run(case, DISTANCE_M, keys, Path(tmp))
+        # the best of `repeats` runs, each a fresh graph, as the library's figure is the
+        # best of its repeats (one run alone also carried the first run's imports)
+        runs = [sr.graph_run(case, DISTANCE_M, keys, Path(tmp)) for _ in range(repeats)]
+    poses = runs[0][0]
+    wall, cpu = min(r[1] for r in runs), min(r[2] for r in runs)
     out["no_twist"][sr.NODE_METHOD] = _figures(case, sr.Run(poses, wall, cpu))
     clean = out["no_twist"]
     out["outlier_variants"] = {}

@@ -1114,9 +1114,20 @@ def _robust_noise_per_key(ev: dict[str, np.ndarray], unknowns: int) -> np.ndarra
     out = np.full(K, np.nan)
     if ok.any():
         s = np.sqrt(np.where(seen, ev["e2"], np.nan)[ok].reshape(int(ok.sum()), -1))
-        med = np.nanmedian(s, axis=1) / np.sqrt(2 * np.log(2))
+        med = _row_nanmedian(s) / np.sqrt(2 * np.log(2))
         out[ok] = med * np.sqrt(coords[ok] / (coords[ok] - unknowns))
     return out
+
+
+def _row_nanmedian(s: np.ndarray) -> np.ndarray:
+    """np.nanmedian(s, axis=1) of a (K, N) array with a finite value in every row, the
+    same numbers: one sort (NaN last) and the middle of each row's finite values, without
+    nanmedian's per-row Python work."""
+    srt = np.sort(s, axis=1)
+    n = np.isfinite(s).sum(axis=1)
+    rows = np.arange(len(s))
+    lo, hi = srt[rows, (n - 1) // 2], srt[rows, n // 2]
+    return np.where(n % 2 == 1, lo, (lo + hi) / 2)
 
 
 def _robust_noise_px(ev: dict[str, np.ndarray], unknowns: int) -> float:
