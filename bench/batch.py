@@ -26,7 +26,9 @@ store, as a farm's would). The long clip is the sample walk traced every 5th fra
 `--long-seconds` (one or more lengths: 20 s = 476 keys, 84 s = 2,016 keys by default) and
 in-betweened to every frame; the first length's figures have the issue's names, and
 `long_clips` lists every length's summary (keys, wall and CPU-model speed-ups, bound,
-the whole shot's CPU by node)."""
+the whole shot's CPU by node). `refine_clips` gives the same for the clip with a
+constrained refine per keyframe window added to the region (`--refine-seconds`, once):
+a region that is most of the shot, where a split pays."""
 
 from __future__ import annotations
 
@@ -244,7 +246,30 @@ def rerun_figures(client: Any, root: Path, csv_path: Path, t_fresh: float
     return fig
 
 
-def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
+def refine_template(out: Path) -> Path:
+    """The two-view template with a constrained refine of the solve, fitted per keyframe
+    window (`scope=window`, the temporal pull on), before the bounding-volume scale: a
+    heavier keyed region, as in real_capture's solve -> refine (whose default whole-clip
+    scope is not split). Input files made absolute: the copy lives elsewhere."""
+    doc = json.loads(TWO_VIEW.read_text())
+    for spec in doc["nodes"].values():
+        f = spec.get("params", {}).get("file")
+        if f and not Path(f).is_absolute():
+            spec["params"]["file"] = str(GRAPHS / f)
+    doc["nodes"]["refine"] = {"type": "rotoscope.constrained_solve",
+                              "params": {"scope": "window", "temporal": 1.0}}
+    doc["links"] = [lk for lk in doc["links"] if lk != ["solve.poses", "scale.poses"]]
+    doc["links"] += [["inbetween.trace", "refine.trace"], ["cameras.rig", "refine.rig"],
+                     ["figure.skeleton", "refine.skeleton"], ["solve.poses", "refine.poses"],
+                     ["refine.poses", "scale.poses"]]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(doc, indent=1))
+    return out
+
+
+def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO_VIEW,
+                  region_nodes: tuple[str, ...] = ("triangulate", "solve", "scale")
+                  ) -> dict[str, Any]:
     """The long two-view clip whole and split in 2 chunks on 2 workers, alternately.
 
     Where the split shot's time goes (its task's wall seconds): `upstream` (evaluating
@@ -268,7 +293,7 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
                 before = load()
                 # chunk_min_gain=0: split even where the runner would judge it not worth it
                 # (it learns the region's cost per key in the first round), to measure it
-                t, report = timed(client, template=TWO_VIEW, shots=d / "shots", out=d / "out",
+                t, report = timed(client, template=template, shots=d / "shots", out=d / "out",
                                   sets=LONG_SETS, chunking=chunked, chunk_min_gain=0.0)
                 res = report.outcomes[0].result
                 if chunked and res.get("chunks") != 2:
@@ -282,7 +307,7 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
         (d / "shots").mkdir(parents=True)
         (d / "shots/long.json").write_text(json.dumps(
             {"format": "rotograph.shot", "version": 1, "set": {"trace.file": str(trace)}}))
-        _, report = timed(client, template=TWO_VIEW, shots=d / "shots", out=d / "out",
+        _, report = timed(client, template=template, shots=d / "shots", out=d / "out",
                           sets=LONG_SETS)
         default = report.outcomes[0].result
     finally:
@@ -290,7 +315,6 @@ def chunk_figures(root: Path, seconds: float, repeats: int) -> dict[str, Any]:
         c.close()
     med = statistics.median
     whole, split = rounds[False], rounds[True]
-    region_nodes = ("triangulate", "solve", "scale")
     region = med(sum(r["res"]["stats"][n]["seconds"] for n in region_nodes) for r in whole)
     region_cpu = med(sum(r["res"]["stats"][n].get("cpu_seconds", 0.0) for n in region_nodes)
                      for r in whole)
@@ -385,6 +409,9 @@ def main() -> None:
     # share of the shot grows with the keys, so the split is measured (and reported) at both
     ap.add_argument("--long-seconds", type=float, nargs="+", default=[20.0, 84.0])
     ap.add_argument("--repeats", type=int, default=3)
+    # the same clip with a constrained refine per keyframe window in the region (heavy:
+    # ~35 ms of CPU a key), once: where a split pays
+    ap.add_argument("--refine-seconds", type=float, nargs="*", default=[20.0])
     ap.add_argument("--no-long", action="store_true", help="skip the chunked long clip")
     ap.add_argument("--no-walk", action="store_true", help="skip the walk shots")
     ap.add_argument("--keep", action="store_true", help="keep the shots' folders and store")
@@ -401,6 +428,12 @@ def main() -> None:
             fig.update(clips[0])
             fig["long_clips"] = [{"seconds": s, **{k: c[k] for k in LONG_CLIP_SUMMARY}}
                                  for s, c in zip(args.long_seconds, clips, strict=True)]
+            template = refine_template(root / "refine" / "two_view_refine.graph.json")
+            fig["refine_clips"] = [
+                {"seconds": s, **{k: c[k] for k in LONG_CLIP_SUMMARY}}
+                for s, c in ((s, chunk_figures(root / f"refine{i}", s, 1, template,
+                                               ("triangulate", "solve", "refine", "scale")))
+                             for i, s in enumerate(args.refine_seconds))]
     finally:
         if not args.keep:  # a full run leaves a few hundred MB of shots and store behind
             shutil.rmtree(root, ignore_errors=True)

@@ -329,3 +329,6 @@ def test_split_estimate_counts_the_splits_own_costs_and_balances_the_chunks(monk
     assert tasks._split_saving("r", 150, 2) < 0  # the fixed costs eat a short region
     assert tasks._split_saving("unmeasured", 2000, 2) is None
     assert tasks._own_weight("unmeasured", 2000, 2) == tasks.OWN_CHUNK_WEIGHT
+    # a heavy region's keys hardly cost more in a chunk task: about an even split
+    monkeypatch.setitem(tasks._REGION_RATE, "heavy", 35e-3)
+    assert 1.0 <= tasks._own_weight("heavy", 476, 2) < 1.2

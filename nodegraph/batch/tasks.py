@@ -27,12 +27,11 @@ from . import chunking
 from .packs import worker_registry
 from .store import UMASK, ResultStore
 
-# The shot's own chunk gets this many times a chunk task's keys: a task's keys also pay
-# for their inputs read from the store and their results stored and read back (measured
-# on the two-view template at 476 and 2,016 keys: a chunk task's key ~2.5 ms of CPU plus
-# ~0.16 s per task, a key computed in place ~1.2-1.3 ms; at 1.5 and 2.0 the chunk task
-# was still the longer of the two at 2,016 keys, by ~0.75 s and ~0.35 s; less where keys
-# cost more).
+# The shot's own chunk gets this many times a chunk task's keys before this worker has
+# measured the region: a chunk task's keys also pay for their inputs read from the store
+# and their results stored and read back (two-view template, 476 and 2,016 keys: a chunk
+# task's key ~1.8-2.0 ms of CPU plus ~0.1 s per task, a key computed in place ~0.85 ms).
+# Once the region's rate is known, `_own_weight` balances the two from the rates.
 OWN_CHUNK_WEIGHT = 2.5  # until this worker has split the region (then `_own_weight`)
 MAX_OWN_WEIGHT = 8.0
 # A shot is split only when the split is estimated to shorten it by more than this many
@@ -48,7 +47,7 @@ MAX_OWN_WEIGHT = 8.0
 # (measured on the two-view template at 476 and 2,016 keys). With no rate at all the shot
 # is split (and so measured).
 MIN_SPLIT_GAIN_S = 0.2
-CHUNK_KEY_COST = 2.2  # a chunk task's key against a key computed in place (CPU)
+CHUNK_KEY_EXTRA_S = 1.0e-3  # a chunk task's key's store round trip on top of its work
 CHUNK_TASK_S = 0.12  # a chunk task's fixed CPU: its graphs, reading its inputs' entries
 PRIME_KEY_COST = 0.12  # reading a moved key's results back, against computing it here
 SPLIT_FIXED_S = 0.05  # the probe of the store, the chunk graphs, submitting
@@ -305,12 +304,13 @@ def _region_id(g: Graph, region: chunking.Region) -> str:
 def _own_weight(rid: str, n_keys: int, n_chunks: int) -> float:
     """How many times a chunk task's keys this task computes itself: so that its chunk
     and each chunk task take about as long, from this worker's measured rates (the
-    default weight until it has split this region)."""
-    rate, cost = _REGION_RATE.get(rid), _SPLIT_COST.get(rid)
-    if rate is None or cost is None or rate <= 0:
+    default weight until it has measured this region)."""
+    rate = _REGION_RATE.get(rid)
+    if rate is None or rate <= 0:
         return OWN_CHUNK_WEIGHT
+    chunk_key = _SPLIT_COST.get(rid, {}).get("chunk_key", rate + CHUNK_KEY_EXTRA_S)
     # rate * own_keys == chunk_key * task_keys + CHUNK_TASK_S, own + (n - 1) tasks = keys
-    task_keys = (rate * n_keys - CHUNK_TASK_S) / (cost["chunk_key"] + rate * (n_chunks - 1))
+    task_keys = (rate * n_keys - CHUNK_TASK_S) / (chunk_key + rate * (n_chunks - 1))
     if task_keys <= 0:
         return MAX_OWN_WEIGHT
     return min(MAX_OWN_WEIGHT, max(1.0, (n_keys - (n_chunks - 1) * task_keys) / task_keys))
@@ -323,7 +323,7 @@ def _split_saving(rid: str, n_keys: int, n_chunks: int) -> float | None:
     if rate is None:
         return None
     cost = _SPLIT_COST.get(rid, {})
-    chunk_key = cost.get("chunk_key", CHUNK_KEY_COST * rate)
+    chunk_key = cost.get("chunk_key", rate + CHUNK_KEY_EXTRA_S)
     prime_key = cost.get("prime_key", PRIME_KEY_COST * rate)
     weight = _own_weight(rid, n_keys, n_chunks)
     share = n_keys / (weight + n_chunks - 1)  # a chunk task's keys
