@@ -20,6 +20,7 @@ from nodes.rotoscope.bounding_volume_scale import place_root
 from nodes.rotoscope.constrained_fit import ConstrainedParams, constrained_solve
 from nodes.rotoscope.hinge_twist import apply_hinges
 from nodes.rotoscope.joint_merge import merge_keys
+from nodes.rotoscope.spine_twist import split_spine_twist
 from nodes.rotoscope.triangulate import triangulate_keys
 
 
@@ -68,11 +69,16 @@ def test_noiseless_constrained_equals_analytic(name: str) -> None:
     keys = noisy(rig, sk, frames, roots, quats, 0.0)
     init = analytic(rig, sk, keys)
     res = constrained_solve(sk, rig, keys, init)
-    # the analytic solve's pose, its knees and elbows re-expressed as hinges (the same
-    # world pose: hinge_twist.py), is the constrained solve's
+    # the analytic solve's pose, its knees and elbows re-expressed as hinges and its
+    # spine's twist shared (the same world pose: hinge_twist.py, spine_twist.py), is the
+    # constrained solve's
     q0 = np.array([p.quats for p in init])
-    hinged = apply_hinges(sk, q0, frames.astype(float), np.zeros(q0.shape[:2], bool),
+    held = np.zeros(q0.shape[:2], bool)
+    for k, key in enumerate(keys):  # the twist links carry their twist: left alone
+        held[k, [sk.index(n) for n in key.twist]] = True
+    hinged = apply_hinges(sk, q0, frames.astype(float), held,
                           carry=False).quats  # a per-key fit: no carry between keys
+    hinged = split_spine_twist(sk, hinged, held)
     assert rotation_change_deg([replace(p, quats=q) for p, q in zip(init, hinged, strict=True)],
                                res.poses) <= 1e-6
     assert direction_errors(sk, res.poses, q0).max() <= 1e-6

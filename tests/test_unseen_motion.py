@@ -123,9 +123,12 @@ def test_noiseless_without_twist_long_links_exact_and_shown_twist_exact(cases, n
         assert np.abs(sr.bone_length_errors(case, run.poses)).max() <= 1e-9
 
 
-@pytest.mark.xfail(strict=True, reason="issue 19 §1: the twist of a twist link no traced "
-                   "point shows (head over untraced eyes, mid-spine segments) is the link's "
-                   "default (0), not inferred from neighbours or priors; 2-6° off on the walks")
+@pytest.mark.xfail(strict=True, reason="issue 19 §1: unobservable, not unbuilt. A neck and "
+                   "head over untraced eyes carry no traced point off their axes in any "
+                   "keyframe, and nothing above them sums their twist: they follow the chest "
+                   "(2-14° off on the walks). The spine between pelvis and chest shows only "
+                   "its sum, shared evenly (spine_twist.py): 0.4° on CMU, 1.2° on Daz, whose "
+                   "true split is 3:1. Needs a landmark off the head's axis (nose, ears)")
 @pytest.mark.parametrize("name", ["walk_05_01", "walk_02_01_jump", "walk_02_01"])
 def test_noiseless_without_twist_every_twist_link_within_1deg(cases, name):
     case = cases[name].head(KEYS)

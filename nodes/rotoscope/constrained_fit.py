@@ -50,6 +50,7 @@ from .joint_prior import estimate as estimate_prior
 from .joint_prior import information, local_offsets
 from .limb_swaps import fix_swaps, relabel
 from .outlier_refit import REFIT_ITERATIONS, second_hypothesis
+from .spine_twist import split_spine_twist
 from .temporal import (
     movement,
     rotation_residuals,
@@ -934,10 +935,11 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
         .reshape(quats0.shape)  # orthonormal by construction (see `_prior_terms`)
     # knees and elbows hinge: the parent's twist from the bend (world pose unchanged);
     # straight keys carry it from bent ones only where the clip is solved as a whole
-    hinged = apply_hinges(skeleton, quats, np.array([k.frame for k in keys], float),
-                          _held(skeleton, keys, poses0),
+    # and a spine's twist, of which the traces show only the sum, is shared evenly
+    held = _held(skeleton, keys, poses0)
+    hinged = apply_hinges(skeleton, quats, np.array([k.frame for k in keys], float), held,
                           carry=params.temporal > 0 and len(keys) >= 3)
-    quats = _keep_sign(hinged.quats, quats0)
+    quats = _keep_sign(split_spine_twist(skeleton, hinged.quats, held), quats0)
     out = [Pose(skeleton, p.frame, st.root[k].copy(), quats[k], dict(p.provenance))
            for k, p in enumerate(poses0)]
     unknowns = 3 + len(model.col_joint)
@@ -948,7 +950,7 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
 
 
 def _held(skeleton: Skeleton, keys: Sequence[TraceKey], poses: Sequence[Pose]) -> np.ndarray:
-    """(K, J) joints the hinge twist must not change: hand-set or hand-twisted."""
+    """(K, J) joints the hinge and spine twists must not change: hand-set or hand-twisted."""
     held = np.zeros((len(keys), len(skeleton)), bool)
     for k, (key, p) in enumerate(zip(keys, poses, strict=True)):
         for n in {*key.twist, *key.heading,

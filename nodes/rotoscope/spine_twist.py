@@ -1,0 +1,103 @@
+"""The twist of a spine between the two frames the traces show: split evenly.
+
+The pelvis's world twist is shown by the hips and the chest's by the shoulders, but the
+segments between them (CMU's LowerBack and Spine, Daz's abdomen, humanoid17's Spine)
+carry no traced point off their axes: the traces show only the sum of their twists
+(one rotation of the chest relative to the pelvis), never how it is split. The fits
+leave each of those segments at zero twist, so the chest takes all of it. A real spine
+turns along its length, so the split is a prior, the least-squares one: every segment
+of the chain takes an equal share of the twist (minimum Σ θᵢ²). The world pose does not
+move: the chest keeps its world rotation exactly, every link keeps its direction, and
+any other child of a middle segment keeps its world rotation.
+
+What this cannot give: the true split (measured on the shared mocap, CMU's walk turns
+its three segments about 1 : 1.4 : 0.6 and the Daz walk its two about 3 : 1, so an even
+split is off by up to ~1.5° there), and the twist of a neck and head above the chest,
+which nothing traced shows at all (no sum either): they keep following the chest.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from nodes.anim.motion import world_rotations
+from nodes.anim.rotations import shortest_arc, twist_angles
+from nodes.anim.skeleton import Skeleton
+
+
+@dataclass(frozen=True)
+class Chain:
+    links: tuple[int, ...]  # hidden twist links from the base up, then the shown one
+
+
+def twist_shown(sk: Skeleton, i: int) -> bool:
+    """Whether a traced point held rigidly in link i's frame (through untraced joints)
+    lies off its axis, so that its twist moves it."""
+    traced = set(int(j) for j in sk.link_indices)
+    axis = sk.tip_offsets[i] / np.linalg.norm(sk.tip_offsets[i])
+    tol = 1e-6 * sk.height()
+    stack = [(c, sk.offsets[c]) for c in sk.child_lists[i]]
+    while stack:
+        j, pos = stack.pop()
+        if j in traced:
+            if np.linalg.norm(np.cross(pos, axis)) > tol:
+                return True
+        else:  # untraced: stays at rest, its children ride on i's frame
+            stack.extend((c, pos + sk.offsets[c]) for c in sk.child_lists[j])
+    return False
+
+
+@lru_cache(maxsize=32)
+def chains(sk: Skeleton) -> tuple[Chain, ...]:
+    """Each shown twist link with the unbroken run of hidden twist links below it (at
+    least one): the pelvis-to-chest segments whose twist only the sum of shows."""
+    traced = set(int(j) for j in sk.link_indices)
+    twisty = {j for j in traced if sk.joints[j].twist_link}
+    shown = {j for j in twisty if twist_shown(sk, j)}
+    out = []
+    for top in sorted(shown):
+        run, j = [], int(sk.parents[top])
+        while j in twisty and j not in shown:
+            run.append(j)
+            j = int(sk.parents[j])
+        if run:
+            out.append(Chain(tuple(reversed(run)) + (top,)))
+    return tuple(out)
+
+
+def split_spine_twist(sk: Skeleton, quats: np.ndarray, held: np.ndarray) -> np.ndarray:
+    """Local rotations (K, J, 4) -> the same world pose with each chain's twist shared
+    evenly by its segments (see the module doc). `held` (K, J): hand-set or hand-twisted
+    joints; a chain with any of them held at a key is left as it is there."""
+    q = np.array(quats, float, copy=True)
+    cs = chains(sk)
+    if not cs or not len(q):
+        return q
+    W = world_rotations(sk, q)
+    for ch in cs:
+        others = [c for i in ch.links[:-1] for c in sk.child_lists[i]
+                  if c not in ch.links]
+        free = ~held[:, list(ch.links) + others].any(axis=1)
+        k = np.flatnonzero(free)
+        if not len(k):
+            continue
+        rest = [sk.tip_offsets[i] / np.linalg.norm(sk.tip_offsets[i]) for i in ch.links]
+        total = sum(twist_angles(q[k, i], r) for i, r in zip(ch.links, rest, strict=True))
+        share = np.deg2rad(total / len(ch.links))
+        base = Rotation.from_quat(W[k, sk.parents[ch.links[0]]])
+        for i, r in zip(ch.links[:-1], rest[:-1], strict=True):
+            d = base.inv().apply(Rotation.from_quat(W[k, i]).apply(r))  # parent frame
+            S = Rotation.from_quat(shortest_arc(np.tile(r, (len(k), 1)), d))
+            Q = S * Rotation.from_rotvec(share[:, None] * r)
+            q[k, i] = Q.as_quat()
+            base = base * Q  # this segment's new world frame
+        top = ch.links[-1]
+        q[k, top] = (base.inv() * Rotation.from_quat(W[k, top])).as_quat()
+        for c in others:  # other children of a middle segment keep their world rotation
+            wp = world_rotations(sk, q[k])[:, sk.parents[c]]
+            q[k, c] = (Rotation.from_quat(wp).inv() * Rotation.from_quat(W[k, c])).as_quat()
+    return q
