@@ -71,6 +71,11 @@ OUTLIER_ITERATIONS = 2  # of the redescending refit
 OUTLIER_FLOOR_PX = 1.0  # its scale on clean traces (σ ~ 0): sub-pixel errors all count
 OUTLIER_REJECT_SIGMAS = 4.0  # then dropped: 3 in 10,000 inliers of Gaussian noise
 JOINT_PRIOR_SIGMAS = 3.0  # the clip prior is quadratic out to this Mahalanobis distance
+_EYE3 = np.eye(3)  # read only: the small per-call allocations add up over many LM steps
+_EYE3.flags.writeable = False
+# the contraction path of the normal equations' one einsum (two operands: contract them),
+# fixed so numpy does not search for it on every call
+_PAIR_PATH = ["einsum_path", (0, 1)]
 
 
 @dataclass(frozen=True)
@@ -327,7 +332,7 @@ def _rodrigues(w: np.ndarray) -> np.ndarray:
     ths = np.where(small, 1.0, th)
     a = np.where(small, 1.0 - th ** 2 / 6, np.sin(ths) / ths)
     b = np.where(small, 0.5 - th ** 2 / 24, (1 - np.cos(ths)) / ths ** 2)
-    return np.eye(3) + a * k + b * (k @ k)
+    return _EYE3 + a * k + b * (k @ k)
 
 
 def _skew(w: np.ndarray) -> np.ndarray:
@@ -404,7 +409,7 @@ def _parent_frames(model: _Model, W: np.ndarray) -> np.ndarray:
     for a root)."""
     parents = model.skeleton.parents[model.dof]
     Wp = W[:, np.maximum(parents, 0)]
-    Wp[:, parents < 0] = np.eye(3)
+    Wp[:, parents < 0] = _EYE3
     return Wp
 
 
@@ -428,7 +433,7 @@ def _bases(model: _Model, W: np.ndarray, Wp: np.ndarray, twist: np.ndarray,
             B[..., c] = b + coupling[..., None] * u
     B[..., 2] = u
     three = (model.dof_three[None] & ~held) | model.dof_rigid[None]
-    B[model.dof_rigid[None].repeat(K, 0)] = np.eye(3)
+    B[model.dof_rigid[None].repeat(K, 0)] = _EYE3
     B[..., 2] *= three[..., None]
     B[frozen] = 0.0
     return B
@@ -672,9 +677,9 @@ class _Problem:
                @ ev["P"].astype(np.float32).transpose(0, 2, 1)).reshape(K, ncol, 3, Np)
         pivot = _cross(axes, ev["x"][:, model.dof[model.col_joint]]).astype(np.float32)
         Jt = np.empty((K, n, 3, Np), np.float32)
-        Jt[:, :3] = np.eye(3)[:, :, None]
+        Jt[:, :3] = _EYE3[:, :, None]
         Jt[:, 3:] = (rot - pivot[..., None]) * model.col_carries.T[None, :, None, :]
-        T = np.einsum("kcip,kpij->kcjp", Jt, M.astype(np.float32), optimize=True)
+        T = np.einsum("kcip,kpij->kcjp", Jt, M.astype(np.float32), optimize=_PAIR_PATH)
         Jf = Jt.reshape(K, n, 3 * Np)
         H = (Jf @ T.reshape(K, n, 3 * Np).transpose(0, 2, 1)).astype(np.float64)
         g = (Jf.astype(np.float64) @ b.transpose(0, 2, 1).reshape(K, 3 * Np, 1))[..., 0]
