@@ -245,6 +245,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
                                    confidence={v: c for v, c in k.confidence.items()
                                                if v != n}) if rest else None
     keys = {f: k for f, k in keys.items() if k is not None}
+    face = _face_report(keys, links, dets, rig, params)
     merged, held = merge_suggestions(dict(existing or {}), keys)
     view_info = {n: ViewInfo(n, params_source(params, n, paths), v.size)
                  for n, v in dets.views.items()}
@@ -260,7 +261,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         "jumps": {n: fs for n, fs in jumps.items() if fs},
         "per_frame": {str(f): v for f, v in sorted(notes.items())},
         "links": {k: [_spec_text(a), _spec_text(b)] for k, (a, b) in links.items()},
-        "untraced_links": untraced, "suggested_keys": len(keys),
+        "untraced_links": untraced, "suggested_keys": len(keys), "face_heading": face,
         "kept_traced_segments": held,
     }
     if not any(v.found.any() for v in dets.views.values()):
@@ -275,6 +276,28 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
                      "suggestions there (report.no_person)")
     return {"trace": Keyed(dict(trace.keyframes), meta=meta), "detections": dets,
             "sync": sync, "report": report}
+
+
+def _face_report(keys: dict[int, Any], links: dict[str, tuple[Any, Any]], dets: Detections,
+                 rig: Any, params: dict) -> dict[str, Any]:
+    """Give the link that ends at the ears the face's world heading in the keys two views
+    see it in (keys changed in place); what was done, for the report."""
+    ears = ["left_ear", "right_ear"]
+    link = next((k for k, (_, b) in links.items() if b == ears), None)
+    if not params["face_heading"] or rig is None or link is None:
+        why = ("off" if not params["face_heading"] else "no rig linked" if rig is None
+               else "no link ends at the ears")
+        return {"link": link, "keys": 0, "why_none": why}
+    from dataclasses import replace
+
+    from .face_heading import face_headings, fill_gaps
+
+    seen = face_headings(dets, rig, sorted(keys), float(params["min_confidence"]))
+    got = fill_gaps(sorted(keys), seen)
+    for f, h in got.items():
+        keys[f] = replace(keys[f], heading={**keys[f].heading, link: h})
+    return {"link": link, "keys": len(got), "seen": len(seen), "interpolated":
+            len(got) - len(seen), "of": len(keys)}
 
 
 def rename_hint(views: list[str], cameras: list[str]) -> str:
@@ -432,6 +455,10 @@ DETECT_POSE = NodeType(
         Param("swaps", "choice", "views_and_time", choices=("views_and_time", "time", "off"),
               doc="left/right swap resolution: across views (needs the rig) and time, "
                   "time only, or off"),
+        Param("face_heading", "bool", False,
+              doc="turn the link that ends at the ears (the neck: the head follows it) to "
+                  "the face's heading from the triangulated ears, eyes, mouth and nose "
+                  "(needs a rig and faces the detector sees clearly)"),
         Param("map", "json", {}, widget="multiline",
               doc="override the landmark map: {link: [joint end, tip end]}; an end is a "
                   "BlazePose landmark name, a list of them (mean), {\"torso\": t} or "

@@ -208,5 +208,7 @@ def merge_suggestions(existing: Mapping[int, TraceKey], suggested: Mapping[int, 
                 segs.setdefault(v, {})[link] = seg
                 prov.setdefault(v, {})[link] = DETECTED
                 conf.setdefault(v, {})[link] = sk.confidence[v][link]
-        out[f] = TraceKey(f, segs, ek.twist, ek.root, prov, ek.connected, conf)
+        # the trace's own headings win; a suggested one fills a link the trace left open
+        heading = {**sk.heading, **ek.heading}
+        out[f] = TraceKey(f, segs, ek.twist, ek.root, prov, ek.connected, conf, heading)
     return dict(sorted(out.items())), kept
