@@ -11,9 +11,11 @@ bends it into a compromise with residuals along the whole limb, and the limb jum
 against its neighbouring keyframes.
 
 So after the redescending refit (`constrained_fit._reject_outliers`), every keyframe
-where a limb carries far-off endpoints gets one hypothesis per view: that view's
-left/right segments of the limb exchanged. The limb's joints restart at their clean
-neighbours' prediction (outlier_refit.predict) and the keyframe is refitted. Scored as
+where a limb carries far-off endpoints is screened per view: at the pose its clean
+neighbours predict (outlier_refit.predict), do that view's left/right segments of the
+limb, exchanged, fit better than as traced? (An ordinary miss: no.) Where they do, the
+exchange is a hypothesis, refitted from three restarts at the prediction (the limb's
+links, with the joint its roots hang on, every joint: a turning trunk carries the rest). Scored as
 `outlier_refit` scores its hypotheses (every endpoint's Geman-McClure cost plus the
 limb's distance from the prediction), a keyframe takes the best hypothesis where it beats
 its labels as traced; the exchanged observations then stand for the rest of the solve
@@ -141,25 +143,49 @@ def fix_swaps(gm: _Problem, st: _State, scale: np.ndarray, cut: np.ndarray,
     # rows: (key, view, limb, restart) for every limb with far-off endpoints; three
     # restarts at the neighbours' prediction, the best counts: the limb's links alone,
     # with the joint its roots hang on, or every joint (a turning trunk carries the rest)
-    rows = [(k, v, li, r) for li, (_, mask) in enumerate(joints)
-            for k in np.flatnonzero((weak & mask[None]).any(axis=1))
-            for v in range(V) for r in (0, 1, 2)]
-    if not rows:
+    cand = [(k, v, li) for li, (_, mask) in enumerate(joints)
+            for k in np.flatnonzero((weak & mask[None]).any(axis=1)) for v in range(V)]
+    if not cand:
         return st, perm, found
-    rk, rv, rl, rr = (np.array(c) for c in zip(*rows, strict=True))
-    limb_joint = np.array([m for _, m in joints])[rl]  # (R, nd)
-    restart = np.where(rr[:, None] == 1, limb_joint, np.array([o for o, _ in joints])[rl])
-    restart[rr == 2] = True
-    # every limb joint predicted from its neighbours where its own fit is not in doubt
+    ck, cv, cl = (np.array(c) for c in zip(*cand, strict=True))
+    # every joint of the keyframes in question predicted from its neighbours where its
+    # own fit is not in doubt
     which = np.zeros_like(weak)
-    which[rk] = True  # every joint of the keyframes in question (the third restart)
+    which[ck] = True
     pred, spread = predict(Qd, times, ~weak, which)
     ok = np.isfinite(spread)
     s_t = np.maximum(PREDICTION_SIGMAS * per_time2 * np.where(ok, spread, 0.0), scale[:, 0])
+    # a cheap screen first: at the neighbours' prediction, do the exchanged labels of
+    # that view fit the limb better than the labels as traced? (an ordinary miss: no)
+    cand_perm = np.broadcast_to(np.arange(O), (len(ck), V, O)).copy()
+    for r in range(len(ck)):
+        cand_perm[r, cv[r]] = swap_permutation(O, limb_list[cl[r]][1])
+    at_pred = _slice(st, ck)
+    Qs = at_pred.Q[:, model.dof]
+    Qs[ok[ck]] = pred[ck][ok[ck]]
+    at_pred.Q[:, model.dof] = Qs
+    traced = _subset(gm, ck, scale)
+    limb_slots = np.zeros((len(ck), V, O), bool)
+    for r in range(len(ck)):
+        pairs = limb_list[cl[r]][1]
+        limb_slots[r, cv[r], [2 * i + e for p in pairs for i in p for e in (0, 1)]] = True
+    e_traced = traced.evaluate(at_pred)
+    e_swapped = _with_obs(traced, _permuted(traced.obs, cand_perm)).evaluate(at_pred)
+    keep = _slot_cost(e_swapped, scale[ck], limb_slots) < _slot_cost(e_traced, scale[ck],
+                                                                      limb_slots)
+    if not keep.any():
+        return st, perm, found
+    # rows: (candidate, restart): three restarts at the neighbours' prediction, the best
+    # counts: the limb's links alone, with the joint its roots hang on, or every joint (a
+    # turning trunk carries the rest)
+    kept = np.flatnonzero(keep)
+    rc, rr = np.repeat(kept, 3), np.tile(np.arange(3), len(kept))
+    rk, rv, rl = ck[rc], cv[rc], cl[rc]
+    limb_joint = np.array([m for _, m in joints])[rl]  # (R, nd)
+    restart = np.where(rr[:, None] == 1, limb_joint, np.array([o for o, _ in joints])[rl])
+    restart[rr == 2] = True
     sub = _subset(gm, rk, scale)
-    hyp_perm = np.broadcast_to(np.arange(O), (len(rk), V, O)).copy()
-    for r in range(len(rk)):
-        hyp_perm[r, rv[r]] = swap_permutation(O, limb_list[rl[r]][1])
+    hyp_perm = cand_perm[rc]
     hyp = _with_obs(sub, _permuted(sub.obs, hyp_perm))
     start = _slice(st, rk)
     Qs = start.Q[:, model.dof]
@@ -187,6 +213,13 @@ def fix_swaps(gm: _Problem, st: _State, scale: np.ndarray, cut: np.ndarray,
         perm[k] = hyp_perm[best]
         found.append((int(k), int(rv[best]), limb_list[rl[best]][0]))
     return out, perm, found
+
+
+def _slot_cost(ev: dict[str, np.ndarray], scale: np.ndarray, slots: np.ndarray
+               ) -> np.ndarray:
+    """(R,) Geman-McClure cost of the seen endpoints in `slots` (R, V, O)."""
+    q = ev["e2"] / scale ** 2
+    return np.where(ev["seen"] & slots, q / (1 + q), 0.0).sum(axis=(1, 2))
 
 
 def _permuted(obs, perm: np.ndarray):

@@ -11,7 +11,8 @@ slerped from the nearest keyframes where it is clean predicts where it should be
 
 So after the redescending refit (`constrained_fit._reject_outliers`), every joint that
 carries an endpoint found far off (a *weak* joint) and whose fit disagrees with that
-prediction gets one hypothesis per view: that view's endpoints of the joint are the
+prediction, or lost its endpoints in more than one view (so the fit could not tell
+which view missed), gets one hypothesis per view: that view's endpoints of the joint are the
 misses; the joint restarts at the prediction and the keyframe is refitted without them
 (same redescending loss), so the view that agrees with its neighbours in time fits and
 the missed one is left out. A hypothesis is scored on every endpoint (Geman-McClure in
@@ -20,7 +21,8 @@ rejects) plus, for each questioned joint, its distance from the prediction (its 
 pixel length times the angle, redescending too, in units of how well slerp predicts the
 clean joints of this clip, grown with the neighbours' distance in time). Data decide
 first; time breaks what the data leave open. A keyframe takes its best hypothesis whole
-when it beats its current fit; settled joints then predict the next pass. Clean traces
+when it beats its current fit; settled joints then predict the next pass, which asks
+again only near the keyframes that changed. Clean traces
 have no weak joint and are left untouched; a joint with fewer than two clean keyframes
 to predict it keeps its own fit. A keyframe's result now depends on its neighbours
 where, and only where, it has far-off endpoints.
@@ -43,18 +45,25 @@ if TYPE_CHECKING:
 REFIT_ITERATIONS = 4  # a hypothesis starts further from its optimum than the first refit
 PREDICTION_SIGMAS = 3.0  # the prediction's term has its scale at this many of its errors
 PASSES = 3  # of hypotheses: joints settled in one predict the next
+NEAR_KEYS = 2  # a pass re-asks the joints within this many keyframes of a change
 RIGID_LEVER_M = 0.2  # a joint without its own link (a pelvis): angle counted at this lever
 
 
 def weak_joints(prob: _Problem, far: np.ndarray) -> np.ndarray:
     """(K, V, O) far-off observations -> (K, nd) the dof joints that carry them (the deepest
     joint whose rotation moves the observed point: a tip's own link, a start's parent)."""
+    return far_views(prob, far) > 0
+
+
+def far_views(prob: _Problem, far: np.ndarray) -> np.ndarray:
+    """(K, V, O) far-off observations -> (K, nd) in how many views each dof joint carries
+    one (`weak_joints`)."""
     owner = _slot_owner(prob)
-    hit = far.any(axis=1)  # (K, O)
-    out = np.zeros((far.shape[0], len(prob.model.dof)), bool)
-    ks, os_ = np.nonzero(hit & (owner >= 0)[None])
-    out[ks, owner[os_]] = True
-    return out
+    K, V, _ = far.shape
+    out = np.zeros((K, V, len(prob.model.dof)), bool)
+    ks, vs, os_ = np.nonzero(far & (owner >= 0)[None, None])
+    out[ks, vs, owner[os_]] = True
+    return out.sum(axis=1)
 
 
 def _slot_owner(prob: _Problem) -> np.ndarray:
@@ -158,12 +167,14 @@ def second_hypothesis(gm: _Problem, st: _State, scale: np.ndarray, cut: np.ndarr
     if K < 3:
         return st, taken
     ev = gm.evaluated(st)  # the fit just made it
-    weak = weak_joints(gm, ev["seen"] & (ev["e2"] > cut ** 2))
+    views = far_views(gm, ev["seen"] & (ev["e2"] > cut ** 2))
+    weak = views > 0
     if not weak.any():
         return st, taken
     lever_px = _levers(gm)[None] * px_per_m[:, None]  # (K, nd)
     per_time2 = _prediction_error(model, st.Q[:, model.dof], times, ~weak, lever_px)
     clean = ~weak
+    near = np.ones(K, bool)  # keyframes whose neighbourhood changed in the last pass
     for _ in range(PASSES):
         Qd = st.Q[:, model.dof]
         pred, spread = predict(Qd, times, clean, weak)
@@ -171,8 +182,9 @@ def second_hypothesis(gm: _Problem, st: _State, scale: np.ndarray, cut: np.ndarr
         s_t = np.maximum(PREDICTION_SIGMAS * per_time2 * np.where(np.isfinite(spread), spread,
                                                                    0.0), scale[:, 0])
         t_a = (lever_px * _angles(model, Qd, pred) / s_t) ** 2
-        # only where this keyframe's fit disagrees with its neighbours is there a question
-        ask = weak & np.isfinite(spread) & (t_a > 1.0)
+        # a question where the fit disagrees with its neighbours, or where it rejected the
+        # joint's endpoints in more than one view (it cannot tell which view missed)
+        ask = weak & np.isfinite(spread) & ((t_a > 1.0) | (views > 1)) & near[:, None]
         ks, ds = np.nonzero(ask)
         if not len(ks):
             break
@@ -181,6 +193,11 @@ def second_hypothesis(gm: _Problem, st: _State, scale: np.ndarray, cut: np.ndarr
         # what agrees with its neighbours, or was just settled, predicts the next pass
         clean = clean | (weak & ~ask)
         clean[ks[won], ds[won]] = True
+        # asked again only where a keyframe within two took a hypothesis (its prediction
+        # or its own state moved); the rest would be asked the same question
+        moved = np.zeros(K, bool)
+        moved[ks[won]] = True
+        near = np.convolve(moved, np.ones(2 * NEAR_KEYS + 1), mode="same") > 0
     return st, taken
 
 
