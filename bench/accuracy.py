@@ -43,6 +43,9 @@ Figures per case, method and trace kind:
   outlier_extra_untouched_long_deg  the same over only the long links at keys where none
                                 of their own segments was moved or swapped: how far the
                                 outliers pull the rest of the figure
+  swaps_injected / swaps_found / swaps_false  one-view left/right limb swaps as (key,
+                                view): injected, undone by the solve (its report's
+                                swaps_fixed) at the right key and view, undone where none was
 Batch: keyframes/s of each method on one ~300-key batch (fixed costs amortised).
 Overall: the mean over cases of each figure, the worst case, and which cases miss the
 issue's targets (<= 2.5° links >= 10 cm, <= 4° all links, MPJPE <= 15 mm, >= 300
@@ -129,11 +132,14 @@ def run_case(case, seed: int, repeats: int) -> dict:
             e["outlier_extra_long_deg"] = e["long_mean_deg"] - clean[m]["long_mean_deg"]
             e["outlier_extra_all_deg"] = e["all_mean_deg"] - clean[m]["all_mean_deg"]
             e["moved_endpoints"], e["swapped_links"] = len(what.moved), len(what.swapped)
+            e["swaps_injected"], e["swaps_found"], e["swaps_false"] = sr.swaps_found(
+                what, case.frames, runs[m].swaps)
         if variant == HEADLINE_OUTLIERS:
             out["outliers"] = figs
         out["outlier_variants"][variant] = {
             m: {n: e[n] for n in ("outlier_extra_long_deg", "outlier_extra_all_deg",
-                                  "outlier_extra_untouched_long_deg")}
+                                  "outlier_extra_untouched_long_deg", "swaps_injected",
+                                  "swaps_found", "swaps_false")}
             for m, e in figs.items()}
     return out
 
@@ -222,6 +228,8 @@ def main() -> None:
     summary["outlier_variants"] = {
         v: {m: {n: float(np.mean([r["outlier_variants"][v][m][n] for r in results.values()]))
                 for n in ("outlier_extra_long_deg", "outlier_extra_untouched_long_deg")}
+            | {n: int(sum(r["outlier_variants"][v][m][n] for r in results.values()))
+               for n in ("swaps_injected", "swaps_found", "swaps_false")}
             for m in sr.METHODS}
         for v in OUTLIERS}
     speed = batch_speed(1 if args.quick else 3)
@@ -240,6 +248,13 @@ def main() -> None:
         print(f"  {v:16s} " + "  ".join(
             f"{m} {x['outlier_extra_long_deg']:+.2f}° / "
             f"{x['outlier_extra_untouched_long_deg']:+.2f}°" for m, x in per.items()))
+    print("one-view left/right swaps undone, found right / injected (found where none was), "
+          "summed over cases:")
+    for v, per in summary["outlier_variants"].items():
+        if any(x["swaps_injected"] for x in per.values()):
+            print(f"  {v:16s} " + "  ".join(
+                f"{m} {x['swaps_found']}/{x['swaps_injected']} ({x['swaps_false']})"
+                for m, x in per.items() if m != "analytic"))
     print(f"one batch of {speed['keyframes']} keyframes (walk_05_01, every 2nd frame): "
           + ", ".join(f"{m} {speed[m + '_keys_per_s']:.0f} ({speed[m + '_keys_per_cpu_s']:.0f}"
                       " per CPU s)" for m in sr.METHODS) + " keyframes/s")

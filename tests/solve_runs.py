@@ -123,6 +123,14 @@ def with_outliers(keys: Sequence[TraceKey], sk: Skeleton, seed: int, fraction: f
     return out, Outliers(moved, tuple(swapped))
 
 
+def swaps_found(what: Outliers, frames: Sequence[int], found: Sequence[tuple[int, str, str]]
+                ) -> tuple[int, int, int]:
+    """(injected, found right, found wrongly) one-view swaps, as (keyframe, view) pairs."""
+    injected = {(int(frames[k]), v) for k, v, _, _ in what.swapped}
+    got = {(int(f), v) for f, v, _ in found}
+    return len(injected), len(injected & got), len(got - injected)
+
+
 def touched(what: Outliers, frames: Sequence[int], sk: Skeleton) -> np.ndarray:
     """(K, L) True where a link's segment was moved or swapped in some view at that key."""
     col = {n: i for i, n in enumerate(sk.links)}
@@ -141,6 +149,7 @@ class Run:
     poses: list[Pose]
     seconds: float  # wall time of this method's own step (the constrained fit alone)
     cpu_seconds: float
+    swaps: tuple[tuple[int, str, str], ...] = ()  # L/R swaps the solve undid: (frame, view, limb)
 
 
 def _timed(fn, repeats: int = 1):
@@ -168,7 +177,7 @@ def run_methods(sk: Skeleton, cams: CameraRig, keys: Sequence[TraceKey],
             continue
         p = ConstrainedParams(temporal=TEMPORAL if m == "constrained+temporal" else 0.0)
         res, t, c = _timed(lambda p=p: constrained_solve(sk, cams, keys, init, p), repeats)
-        out[m] = Run(res.poses, t, c)
+        out[m] = Run(res.poses, t, c, res.swaps)
     return {m: out[m] for m in methods}
 
 
