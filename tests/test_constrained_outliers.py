@@ -51,3 +51,20 @@ def test_five_percent_of_endpoints_30px_off_cost_under_half_a_degree() -> None:
         assert 0.7 * moved <= report["outliers"] <= 1.3 * moved
     plain = constrained_solve(sk, rig, keys, init, ConstrainedParams(outlier_sigmas=0.0))
     assert long_link_error(sk, plain.poses, roots, quats) > 0.8  # what the refit saves
+
+
+def test_without_neighbours_a_key_does_not_depend_on_the_others() -> None:
+    """`neighbours=False` (the node's LOCAL path: an edit re-fits its key alone): a
+    keyframe solved with the clip or on its own gives the same pose, outliers and all;
+    with neighbours (the default) the time hypotheses may use the others."""
+    sk, frames, roots, quats = load("walk_02_01")
+    rig = two_view_rig("perspective")
+    clean = [ideal_trace_key(rig, sk, int(f), r, q)
+             for f, r, q in zip(frames[:12], roots[:12], quats[:12], strict=True)]
+    keys, _ = with_outliers(clean, 0.05, 30.0, seed=4)
+    init = analytic(rig, sk, merge_keys(sk, keys))
+    p = ConstrainedParams(neighbours=False)
+    together = constrained_solve(sk, rig, keys, init, p).poses
+    for k in (3, 7):
+        alone = constrained_solve(sk, rig, [keys[k]], [init[k]], p).poses[0]
+        assert np.allclose(alone.quats, together[k].quats, atol=1e-9)

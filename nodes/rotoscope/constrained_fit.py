@@ -96,6 +96,10 @@ class ConstrainedParams:
     # after the robust fit, refit with a redescending loss (Geman-McClure) at this many
     # times the residuals' robust noise (0: off): outlying endpoints stop pulling
     outlier_sigmas: float = 6.0
+    # where that leaves a doubt (one view's left/right limb swap, a short link turned to
+    # hide a miss), hypotheses judged by the neighbouring keyframes (limb_swaps.py,
+    # outlier_refit.py): a keyframe's result then reads the others solved with it
+    neighbours: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -984,15 +988,19 @@ def _reject_outliers(prob: _Problem, st: _State, params: ConstrainedParams,
     gm = _Problem(model, prob.views, prob.obs, replace(params, loss="gm"), prob.scale, scale)
     st = gm.solve(st, OUTLIER_ITERATIONS)
     cut = np.maximum(OUTLIER_REJECT_SIGMAS * sig, OUTLIER_FLOOR_PX)[:, None, None]
-    # bone lengths and time see what triangulation cannot: a swapped limb (limb_swaps), a
-    # short link hiding a miss by turning (outlier_refit)
-    st, perm, swaps = fix_swaps(gm, st, scale, cut, times, _px_per_m(prob.views, st.root),
-                                REFIT_ITERATIONS)
-    obs = relabel(prob.obs, perm) if swaps else prob.obs
-    if swaps:
-        gm = _Problem(model, prob.views, obs, gm.params, prob.scale, scale)
-    st, _ = second_hypothesis(gm, st, scale, cut, times, _px_per_m(prob.views, st.root),
-                              REFIT_ITERATIONS)
+    perm = np.broadcast_to(np.arange(prob.obs.seen.shape[2]), prob.obs.seen.shape)
+    swaps: list = []
+    obs = prob.obs
+    if params.neighbours:
+        # bone lengths and time see what triangulation cannot: a swapped limb (limb_swaps),
+        # a short link hiding a miss by turning (outlier_refit)
+        st, perm, swaps = fix_swaps(gm, st, scale, cut, times,
+                                    _px_per_m(prob.views, st.root), REFIT_ITERATIONS)
+        if swaps:
+            obs = relabel(prob.obs, perm)
+            gm = _Problem(model, prob.views, obs, gm.params, prob.scale, scale)
+        st, _ = second_hypothesis(gm, st, scale, cut, times, _px_per_m(prob.views, st.root),
+                                  REFIT_ITERATIONS)
     ev = gm.evaluated(st)
     far = ev["seen"] & (ev["e2"] > cut ** 2)
     kept = _Problem(model, prob.views, replace(obs, seen=obs.seen & ~far), params,

@@ -5,6 +5,7 @@ report out (the fit itself: constrained_fit.py)."""
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -90,7 +91,9 @@ def _solve_keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
                                            poses={w: inputs["poses"][w] for w in ctx.window(k)
                                                   if w in inputs["poses"]}), params)
                 for k in keys}
-    return _solve_batch(ctx, keys, inputs, p, rig)
+    # each dirty key alone (an edit re-fits only its key): nothing may read a neighbour,
+    # so no hypotheses judged by time (limb swaps, turned short links; docs/solve.md)
+    return _solve_batch(ctx, keys, inputs, replace(p, neighbours=False), rig)
 
 
 def _solve_clip(ctx: Any, keys: list[int], inputs: dict, params: dict, rig: Any) -> dict:
