@@ -332,3 +332,24 @@ def test_split_estimate_counts_the_splits_own_costs_and_balances_the_chunks(monk
     # a heavy region's keys hardly cost more in a chunk task: about an even split
     monkeypatch.setitem(tasks._REGION_RATE, "heavy", 35e-3)
     assert 1.0 <= tasks._own_weight("heavy", 476, 2) < 1.2
+
+
+def test_a_regions_rates_are_kept_with_the_store_for_other_workers(tmp_path, monkeypatch):
+    """A worker that measured a region leaves its rates in the store; another process
+    (empty tables) takes them instead of splitting blind; a damaged file is ignored."""
+    from nodegraph.batch.store import ResultStore
+
+    store = ResultStore(tmp_path / "store")
+    monkeypatch.setattr(tasks, "_REGION_RATE", {"r": 2e-3})
+    monkeypatch.setattr(tasks, "_SPLIT_COST", {"r": {"chunk_key": 3e-3, "prime_key": 2e-4}})
+    tasks.save_rates(store, "r")
+    monkeypatch.setattr(tasks, "_REGION_RATE", {})
+    monkeypatch.setattr(tasks, "_SPLIT_COST", {})
+    tasks.load_rates(store, "r")
+    assert tasks._REGION_RATE == {"r": 2e-3}
+    assert tasks._SPLIT_COST == {"r": {"chunk_key": 3e-3, "prime_key": 2e-4}}
+    (tmp_path / "store/rates/bad.json").write_text('{"rate": "NaN"}')
+    tasks.load_rates(store, "bad")
+    (tmp_path / "store/rates/worse.json").write_text("[1, 2")
+    tasks.load_rates(store, "worse")
+    assert "bad" not in tasks._REGION_RATE and "worse" not in tasks._REGION_RATE

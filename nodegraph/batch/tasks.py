@@ -215,7 +215,10 @@ def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
             g.evaluate(raise_errors=False)
             t_eval, c_eval = time.perf_counter() - t_eval, time.process_time() - c_eval
             if plan and not extra.get("chunks"):  # the shot computed its region itself
-                record_region_rate(g, chunking.find_region(g), whole=True)
+                region = chunking.find_region(g)
+                if region.nodes:
+                    record_region_rate(g, region, whole=True)
+                    save_rates(store, _region_id(g, region))
             errors = _failures(g)
             files = _written(g)
             if not errors:
@@ -258,6 +261,7 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     if n_chunks < 2:
         return {}
     rid = _region_id(g, region)
+    load_rates(store, rid)
     saving = _split_saving(rid, n_keys, n_chunks)
     min_gain = float(plan.get("min_gain", 0.0))
     if saving is not None and min_gain > 0 and saving < min_gain:
@@ -285,6 +289,7 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
         store.drop_chunks(p["name"])
     t_end, c_end = time.perf_counter(), time.process_time()
     record_split_cost(rid, results[1:], c_end - c_prime)
+    save_rates(store, rid)
     return _split_report(results, primed, {"upstream": t_split - t_start,
                                            "store_inputs": t_submit - t_split,
                                            "own_chunk": t_wait - t_submit,
@@ -331,6 +336,40 @@ def _split_saving(rid: str, n_keys: int, n_chunks: int) -> float | None:
     task = chunk_key * share + CHUNK_TASK_S
     return rate * n_keys - max(own, task) - prime_key * share * (n_chunks - 1) \
         - SPLIT_FIXED_S
+
+
+def _rates_file(store: ResultStore, rid: str) -> Path:
+    return store.root / "rates" / f"{rid}.json"
+
+
+def load_rates(store: ResultStore | None, rid: str) -> None:
+    """Take a region's rates another worker (or an earlier batch) measured and kept with
+    the store, when this process has none: the farm learns a region once."""
+    if store is None or rid in _REGION_RATE:
+        return
+    try:
+        got = json.loads(_rates_file(store, rid).read_text(encoding="utf-8"))
+        rates = {k: float(got[k]) for k in ("rate", "chunk_key", "prime_key") if k in got}
+    except (OSError, ValueError, TypeError, AttributeError):
+        return
+    if not all(0.0 <= v < 1e3 for v in rates.values()) or "rate" not in rates:
+        return  # not finite or not sensible: measure again
+    _REGION_RATE[rid] = rates.pop("rate")
+    if len(rates) == 2:
+        _SPLIT_COST.setdefault(rid, rates)
+
+
+def save_rates(store: ResultStore | None, rid: str) -> None:
+    """Keep this process's rates of a region with the store (atomic; best effort)."""
+    if store is None or rid not in _REGION_RATE:
+        return
+    path = _rates_file(store, rid)
+    with contextlib.suppress(OSError):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}")
+        tmp.write_text(json.dumps({"rate": _REGION_RATE[rid], **_SPLIT_COST.get(rid, {})}),
+                       encoding="utf-8")
+        os.replace(tmp, path)
 
 
 def record_split_cost(rid: str, chunk_results: list[dict[str, Any]], prime_cpu: float
