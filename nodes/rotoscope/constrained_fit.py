@@ -126,6 +126,12 @@ class ConstrainedResult:
     hinge_bent: dict[str, np.ndarray] | None = None
     # one view's left/right limb swaps undone (limb_swaps): (frame, view, limb)
     swaps: tuple[tuple[int, str, str], ...] = ()
+    # (K, L, 2, 3) each traced link's joint and tip, metres, in the initial and the
+    # solved poses: the fit's own forward kinematics (the hinge and spine twists leave
+    # them as they are), for callers that would otherwise redo it; None with a figure
+    # scale other than 1 or an orthogonal rig (the fit's points are then not the poses')
+    link_ends_start: np.ndarray | None = None
+    link_ends: np.ndarray | None = None
 
     def report(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -952,10 +958,14 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
     out = [Pose(skeleton, p.frame, st.root[k].copy(), quats[k], dict(p.provenance))
            for k, p in enumerate(poses0)]
     unknowns = 3 + len(model.col_joint)
+    pm = model.pm
+    ends = (lambda P: np.stack([P[:, pm.start], P[:, pm.tip]], axis=2)) \
+        if fig_scale == 1.0 and not ortho else (lambda P: None)
     return ConstrainedResult(out, _rms(start), _rms(end), _link_rms(end, len(model.pm.links)),
                              float(scale), moved, _noise_px(end, unknowns),
                              _noise_per_key(end, unknowns), rejected, twist_sd,
-                             hinged.twist_deg, hinged.bent, swaps)
+                             hinged.twist_deg, hinged.bent, swaps, ends(start["P"]),
+                             ends(end["P"]))
 
 
 def _held(skeleton: Skeleton, keys: Sequence[TraceKey], poses: Sequence[Pose]) -> np.ndarray:

@@ -70,7 +70,10 @@ def _solve_key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
         res = constrained_solve(inputs["skeleton"], rig, keys, init, p)
     except ValueError as exc:
         raise NodeError(str(exc)) from exc
-    return {"poses": next(q for q in res.poses if q.frame == key)}
+    i = next(i for i, q in enumerate(res.poses) if q.frame == key)
+    # the report's per-key flags, as the batched path keeps them (`_fit_flags`)
+    ctx.memo.setdefault("fit_flags", {})[key] = _fit_flags(res)[key]
+    return {"poses": res.poses[i]}
 
 
 def _solve_keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
@@ -119,18 +122,25 @@ def _solve_batch(ctx: Any, keys: list[int], inputs: dict, p: ConstrainedParams,
         raise NodeError(str(exc)) from exc
     # the fit's own residuals before and after are the report's: kept for `finish` (by
     # the pose object, so only this evaluation's poses match) instead of re-evaluated.
-    # Not for orthogonal rigs, whose re-evaluation re-places the root first.
+    # Not for orthogonal rigs, whose re-evaluation re-places the root first. With them the
+    # fit's link joints and tips of the initial and solved poses (None: to be made)
     noise = res.noise_per_key_px if res.noise_per_key_px is not None else \
         np.full(len(res.poses), np.nan)
+    ends0, ends = res.link_ends_start, res.link_ends
     ctx.memo["fit_residuals"] = {} if rig.method == "orthogonal" else {
-        q.frame: (q, float(res.rms_px_start[i]), float(res.rms_px[i]), float(noise[i]))
+        q.frame: (q, float(res.rms_px_start[i]), float(res.rms_px[i]), float(noise[i]),
+                  None if ends0 is None else ends0[i], None if ends is None else ends[i])
         for i, q in enumerate(res.poses)}
-    # what the outlier stage did per key (endpoints dropped, one view's L/R swaps undone)
-    ctx.memo["fit_flags"] = {q.frame: (q, int(res.outliers[i]) if res.outliers is not None
-                                       else 0, [{"view": v, "limb": limb}
-                                                for f, v, limb in res.swaps if f == q.frame])
-                             for i, q in enumerate(res.poses)}
+    ctx.memo["fit_flags"] = _fit_flags(res)
     return {q.frame: {"poses": q} for q in res.poses}
+
+
+def _fit_flags(res: Any) -> dict[int, tuple[Pose, int, list[dict[str, str]]]]:
+    """What the outlier stage did per key (endpoints dropped, one view's L/R swaps
+    undone), by frame, with the pose it made (only this evaluation's poses match)."""
+    return {q.frame: (q, int(res.outliers[i]) if res.outliers is not None else 0,
+                      [{"view": v, "limb": limb} for f, v, limb in res.swaps if f == q.frame])
+            for i, q in enumerate(res.poses)}
 
 
 def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
@@ -188,7 +198,7 @@ def _report_parts(sk: Skeleton, rig: Any, p: Any, frames: list[int], trace: Any,
     keys = [trace[f] for f in have]
     poses = [solved[f] for f in have]
     start_poses = [init[f] for f in have]
-    res = {f: fitted[f][1:] for f in have if f in fitted and fitted[f][0] is solved[f]}
+    res = {f: fitted[f][1:4] for f in have if f in fitted and fitted[f][0] is solved[f]}
     redo = [i for i, f in enumerate(have) if f not in res]
     if redo:
         ks, zero = [keys[i] for i in redo], ConstrainedParams(iterations=0, scale=p.scale)
@@ -201,9 +211,14 @@ def _report_parts(sk: Skeleton, rig: Any, p: Any, frames: list[int], trace: Any,
     start = np.array([res[f][0] for f in have])
     end = np.array([res[f][1] for f in have])
     noise = np.array([res[f][2] for f in have])
-    # how far each keyframe's joints moved from the initial (analytic) pose, mm: both
-    # pose sets through one forward kinematics, whose solved half the uncertainty reuses
-    ends = _link_ends(sk, [*start_poses, *poses])
+    # how far each keyframe's joints moved from the initial (analytic) pose, mm: the
+    # fit's own link ends where it made every pose, else both pose sets through one
+    # forward kinematics; the uncertainty reuses the solved half
+    kept = [fitted[f][4:6] if f in res and f in fitted else (None, None) for f in have]
+    if all(a is not None and b is not None for a, b in kept):
+        ends = np.concatenate([np.stack([a for a, _ in kept]), np.stack([b for _, b in kept])])
+    else:
+        ends = _link_ends(sk, [*start_poses, *poses])
     moved = movement(ends[:len(have)].reshape(len(have), -1, 3),
                      ends[len(have):].reshape(len(have), -1, 3)) * 1000.0
     unc = link_uncertainty(rig, sk, keys, poses, ends=ends[len(have):]) if rig.metric else None
