@@ -139,3 +139,19 @@ def test_without_carry_each_key_is_its_own(cases):
         assert np.array_equal(whole.quats[straight][:, [h.parent, h.child]],
                               flat[straight][:, [h.parent, h.child]])
     assert not all(b.all() for b in whole.bent.values())  # some limb is straight somewhere
+
+
+def test_the_solve_reports_each_hinges_twist_and_bend(cases):
+    import solve_runs as sr
+    case = cases["kick_punch"].head(12)
+    keys = sr.trace_keys(case, sr.rig(4.0), 0.0, twist=False)
+    init = sr.analytic(case.skeleton, sr.rig(4.0), keys)
+    from nodes.rotoscope.constrained_fit import ConstrainedParams, constrained_solve
+    rep = constrained_solve(case.skeleton, sr.rig(4.0), keys, init,
+                            ConstrainedParams(temporal=1.0)).report()
+    names = {h.name for h in hinges(case.skeleton)}
+    assert set(rep["hinge_straight"]) == names
+    for entry in rep["per_key"].values():
+        assert set(entry["hinge_twist_deg"]) == names == set(entry["hinge_bend_deg"])
+    bends = [e["hinge_bend_deg"]["LeftForeArm"] for e in rep["per_key"].values()]
+    assert max(bends) > 60  # the guard's elbows are well bent

@@ -120,10 +120,13 @@ class ConstrainedResult:
     # priors, its parent and its neighbours in time). Temporal stage only
     twist_sd_deg: dict[str, np.ndarray] | None = None
     # knees and elbows (hinge_twist.py): per hinge (child link), (K,) the twist of its
-    # parent link about its own axis that makes it hinge, degrees (NaN: held by hand), and
-    # (K,) True where the key's own bend showed it (else carried from bent keyframes)
+    # parent link about its own axis that makes it hinge, degrees (NaN: held by hand),
+    # (K,) True where the key's own bend showed it (else, bent less than 15°: carried
+    # from bent keyframes in a whole-clip fit, left at zero in a per-key one), and (K,)
+    # the bend, degrees (the twist's error is about the child's direction error / sin)
     hinge_twist_deg: dict[str, np.ndarray] | None = None
     hinge_bent: dict[str, np.ndarray] | None = None
+    hinge_bend_deg: dict[str, np.ndarray] | None = None
     # one view's left/right limb swaps undone (limb_swaps): (frame, view, limb)
     swaps: tuple[tuple[int, str, str], ...] = ()
     # (K, L, 2, 3) each traced link's joint and tip, metres, in the initial and the
@@ -161,7 +164,10 @@ class ConstrainedResult:
             for k, p in enumerate(self.poses):
                 out["per_key"][p.frame]["hinge_twist_deg"] = {
                     n: _finite(t[k]) for n, t in self.hinge_twist_deg.items()}
-            out["hinge_carried"] = {n: int((~b).sum()) for n, b in self.hinge_bent.items()}
+                if self.hinge_bend_deg:
+                    out["per_key"][p.frame]["hinge_bend_deg"] = {
+                        n: _finite(b[k]) for n, b in self.hinge_bend_deg.items()}
+            out["hinge_straight"] = {n: int((~b).sum()) for n, b in self.hinge_bent.items()}
         if self.moved_mm is not None:
             for k, p in enumerate(self.poses):
                 out["per_key"][p.frame].update(moved_mm_mean=float(self.moved_mm[k, 0]),
@@ -964,8 +970,9 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
     return ConstrainedResult(out, _rms(start), _rms(end), _link_rms(end, len(model.pm.links)),
                              float(scale), moved, _noise_px(end, unknowns),
                              _noise_per_key(end, unknowns), rejected, twist_sd,
-                             hinged.twist_deg, hinged.bent, swaps, ends(start["P"]),
-                             ends(end["P"]))
+                             hinge_twist_deg=hinged.twist_deg, hinge_bent=hinged.bent,
+                             hinge_bend_deg=hinged.bend_deg, swaps=swaps,
+                             link_ends_start=ends(start["P"]), link_ends=ends(end["P"]))
 
 
 def _held(skeleton: Skeleton, keys: Sequence[TraceKey], poses: Sequence[Pose]) -> np.ndarray:

@@ -121,6 +121,9 @@ class HingeTwist:
     quats: np.ndarray  # (K, J, 4) local rotations with the hinges' twist applied
     twist_deg: dict[str, np.ndarray]  # per hinge (child name): (K,) parent twist, NaN: held
     bent: dict[str, np.ndarray]  # per hinge: (K,) True where the key's own bend set it
+    # per hinge: (K,) the flexion, degrees (NaN: no twist puts the child on the hinge's
+    # cone). The twist is known to about σ / sin(bend), σ the child's direction error
+    bend_deg: dict[str, np.ndarray] | None = None
 
 
 def _axis_angle(axes: np.ndarray, ang: np.ndarray) -> Rotation:
@@ -178,7 +181,7 @@ def apply_hinges(sk: Skeleton, quats: np.ndarray, times: np.ndarray, held: np.nd
     hs = hinges(sk)
     K, H = len(q), len(hs)
     if not K or not H:
-        return HingeTwist(q, {}, {})
+        return HingeTwist(q, {}, {}, {})
     par = np.array([h.parent for h in hs])
     chi = np.array([h.child for h in hs])
     a = np.tile(np.array([h.axis for h in hs]), (K, 1))  # (K*H, 3), key-major
@@ -212,7 +215,7 @@ def apply_hinges(sk: Skeleton, quats: np.ndarray, times: np.ndarray, held: np.nd
     turn = ((Qp_new * Qc_new).inv() * M_old).as_quat().reshape(K, H, 4)
     new_p = Qp_new.as_quat().reshape(K, H, 4)
     new_c = Qc_new.as_quat().reshape(K, H, 4)
-    twist, bent = {}, {}
+    twist, bent, bend = {}, {}, {}
     for i, h in enumerate(hs):
         k = np.flatnonzero(change[:, i])
         q[k, h.parent], q[k, h.child] = new_p[k, i], new_c[k, i]
@@ -220,4 +223,5 @@ def apply_hinges(sk: Skeleton, quats: np.ndarray, times: np.ndarray, held: np.nd
             q[k, g] = (Rotation.from_quat(turn[k, i]) * Rotation.from_quat(q[k, g])).as_quat()
         twist[h.name] = np.where(free[:, i], twist_angles(q[:, h.parent], h.r_parent), np.nan)
         bent[h.name] = ok[:, i]
-    return HingeTwist(q, twist, bent)
+        bend[h.name] = np.rad2deg(phi[:, i])
+    return HingeTwist(q, twist, bent, bend)
