@@ -15,6 +15,8 @@ import nodes
 from nodegraph import Registry
 from nodegraph.document import graph_from_document, graph_to_document
 from nodes.anim import PoseSet
+from nodes.rotoscope.hinge_twist import hinges
+from nodes.rotoscope.spine_twist import chains
 from nodes.upgrades import rename_trace_param, split_constrained_solve
 
 
@@ -69,7 +71,12 @@ def test_the_upgraded_constrained_solve_refines_as_the_old_method_did(reg):
     a, _ = solved(0.0, "analytic")
     c, _ = solved(0.0, "constrained")
     diff = np.abs(np.abs(np.einsum("kjq,kjq->kj", a.quats(), c.quats())) - 1.0)
-    assert diff.max() < 1e-9  # clean traces: nothing to refine
+    # clean traces: nothing to refine. The figure is the same; only the knees' and elbows'
+    # twist is re-expressed as hinges and the spine's shared (hinge_twist, spine_twist)
+    assert direction_errors(SK, list(c.values()), a.quats()).max() < 1e-6
+    moved = {j for h in hinges(SK) for j in (h.parent, h.child, *SK.child_lists[h.child])}
+    moved |= {j for ch in chains(SK) for j in ch.links}
+    assert diff[:, [j for j in range(len(SK)) if j not in moved]].max() < 1e-9
     a, quats = solved(3.0, "analytic")
     c, _ = solved(3.0, "constrained")
     assert direction_errors(SK, list(c.values()), quats).mean() < \

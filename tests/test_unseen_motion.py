@@ -128,7 +128,8 @@ def test_noiseless_without_twist_long_links_exact_and_shown_twist_exact(cases, n
                    "keyframe, and nothing above them sums their twist: they follow the chest "
                    "(2-14° off on the walks). The spine between pelvis and chest shows only "
                    "its sum, shared evenly (spine_twist.py): 0.4° on CMU, 1.2° on Daz, whose "
-                   "true split is 3:1. Needs a landmark off the head's axis (nose, ears)")
+                   "true split is 3:1. Only face landmarks show a head turn (detect_pose's "
+                   "face_heading); these stick traces carry none")
 @pytest.mark.parametrize("name", ["walk_05_01", "walk_02_01_jump", "walk_02_01"])
 def test_noiseless_without_twist_every_twist_link_within_1deg(cases, name):
     case = cases[name].head(KEYS)
