@@ -1204,3 +1204,9 @@ def _link_rms(ev: dict[str, np.ndarray], L: int) -> np.ndarray:
 def params_from(values: Mapping[str, Any]) -> ConstrainedParams:
     fields = ConstrainedParams.__dataclass_fields__
     return ConstrainedParams(**{k: v for k, v in values.items() if k in fields})
+
+
+# The names the refit modules (limb_swaps, outlier_refit) type their arguments by; they
+# receive the instances and never import the classes at run time (no import cycle).
+Problem = _Problem
+FitState = _State

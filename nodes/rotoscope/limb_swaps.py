@@ -35,21 +35,21 @@ from nodes.anim.skeleton import Skeleton
 from .fit_figure import mirror_name
 from .outlier_refit import (
     PREDICTION_SIGMAS,
-    _angles,
-    _gm_cost,
-    _levers,
-    _prediction_error,
-    _slice,
-    _slot_owner,
-    _subset,
-    _with_obs,
+    gm_cost,
+    levers,
     predict,
+    prediction_error,
     refit,
+    rotation_angles,
+    slice_state,
+    slot_owner,
+    subset_problem,
     weak_joints,
+    with_observations,
 )
 
 if TYPE_CHECKING:
-    from .constrained_fit import _Problem, _State
+    from .constrained_fit import FitState, Problem
 
 
 @lru_cache(maxsize=32)
@@ -103,7 +103,7 @@ def swap_permutation(n_slots: int, pairs: tuple[tuple[int, int], ...]) -> np.nda
     return perm
 
 
-def _limb_joints(prob: _Problem, pairs: tuple[tuple[int, int], ...]
+def _limb_joints(prob: Problem, pairs: tuple[tuple[int, int], ...]
                  ) -> tuple[np.ndarray, np.ndarray]:
     """(nd,) the dof joints of a limb's links, both sides; and (nd,) those and the joint
     carrying the limb's roots (a chest, a pelvis: a swap twists it towards the other
@@ -111,16 +111,16 @@ def _limb_joints(prob: _Problem, pairs: tuple[tuple[int, int], ...]
     model = prob.model
     names = {model.skeleton.links[i] for p in pairs for i in p}
     own = np.array([model.skeleton.names[j] in names for j in model.dof])
-    owner = _slot_owner(prob)
+    owner = slot_owner(prob)
     slots = np.array([2 * i + e for p in pairs for i in p for e in (0, 1)])
     carried = own.copy()
     carried[owner[slots][owner[slots] >= 0]] = True
     return own, carried
 
 
-def fix_swaps(gm: _Problem, st: _State, scale: np.ndarray, cut: np.ndarray,
+def fix_swaps(gm: Problem, st: FitState, scale: np.ndarray, cut: np.ndarray,
               times: np.ndarray, px_per_m: np.ndarray, iterations: int
-              ) -> tuple[_State, np.ndarray, list[tuple[int, int, str]]]:
+              ) -> tuple[FitState, np.ndarray, list[tuple[int, int, str]]]:
     """From the redescending fit `st` of problem `gm` (robust scale `scale` (K, 1, 1),
     endpoints beyond `cut` far off): the state, the observations (K, V, O, 2) / seen /
     confidences with the swaps undone (as one (K, V, O) slot permutation array, identity
@@ -136,8 +136,8 @@ def fix_swaps(gm: _Problem, st: _State, scale: np.ndarray, cut: np.ndarray,
     if not weak.any():
         return st, perm, found
     Qd = st.Q[:, model.dof]
-    lever_px = _levers(gm)[None] * px_per_m[:, None]
-    per_time2 = _prediction_error(model, Qd, times, ~weak, lever_px)
+    lever_px = levers(gm)[None] * px_per_m[:, None]
+    per_time2 = prediction_error(model, Qd, times, ~weak, lever_px)
     limb_list = limbs(model.skeleton)
     joints = [_limb_joints(gm, pairs) for _, pairs in limb_list]
     # rows: (key, view, limb, restart) for every limb with far-off endpoints; three
@@ -160,17 +160,17 @@ def fix_swaps(gm: _Problem, st: _State, scale: np.ndarray, cut: np.ndarray,
     cand_perm = np.broadcast_to(np.arange(O), (len(ck), V, O)).copy()
     for r in range(len(ck)):
         cand_perm[r, cv[r]] = swap_permutation(O, limb_list[cl[r]][1])
-    at_pred = _slice(st, ck)
+    at_pred = slice_state(st, ck)
     Qs = at_pred.Q[:, model.dof]
     Qs[ok[ck]] = pred[ck][ok[ck]]
     at_pred.Q[:, model.dof] = Qs
-    traced = _subset(gm, ck, scale)
+    traced = subset_problem(gm, ck, scale)
     limb_slots = np.zeros((len(ck), V, O), bool)
     for r in range(len(ck)):
         pairs = limb_list[cl[r]][1]
         limb_slots[r, cv[r], [2 * i + e for p in pairs for i in p for e in (0, 1)]] = True
     e_traced = traced.evaluate(at_pred)
-    e_swapped = _with_obs(traced, _permuted(traced.obs, cand_perm)).evaluate(at_pred)
+    e_swapped = with_observations(traced, _permuted(traced.obs, cand_perm)).evaluate(at_pred)
     keep = _slot_cost(e_swapped, scale[ck], limb_slots) < _slot_cost(e_traced, scale[ck],
                                                                       limb_slots)
     if not keep.any():
@@ -184,24 +184,24 @@ def fix_swaps(gm: _Problem, st: _State, scale: np.ndarray, cut: np.ndarray,
     limb_joint = np.array([m for _, m in joints])[rl]  # (R, nd)
     restart = np.where(rr[:, None] == 1, limb_joint, np.array([o for o, _ in joints])[rl])
     restart[rr == 2] = True
-    sub = _subset(gm, rk, scale)
+    sub = subset_problem(gm, rk, scale)
     hyp_perm = cand_perm[rc]
-    hyp = _with_obs(sub, _permuted(sub.obs, hyp_perm))
-    start = _slice(st, rk)
+    hyp = with_observations(sub, _permuted(sub.obs, hyp_perm))
+    start = slice_state(st, rk)
     Qs = start.Q[:, model.dof]
     use = restart & ok[rk]
     Qs[use] = pred[rk][use]
     start.Q[:, model.dof] = Qs
 
-    def score(p: _Problem, s: _State) -> np.ndarray:
-        t = (lever_px[rk] * _angles(model, s.Q[:, model.dof], pred[rk]) / s_t[rk]) ** 2
-        return _gm_cost(p.evaluate(s), scale[rk]) \
+    def score(p: Problem, s: FitState) -> np.ndarray:
+        t = (lever_px[rk] * rotation_angles(model, s.Q[:, model.dof], pred[rk]) / s_t[rk]) ** 2
+        return gm_cost(p.evaluate(s), scale[rk]) \
             + np.where(limb_joint & ok[rk], t / (1 + t), 0.0).sum(axis=1)
 
     got = refit(hyp, start, iterations, lambda s: score(hyp, s))
 
     s_hyp = score(hyp, got)
-    s_now = score(sub, _slice(st, rk))
+    s_now = score(sub, slice_state(st, rk))
     gain = s_now - s_hyp
     out = st.copy()
     for k in np.unique(rk):

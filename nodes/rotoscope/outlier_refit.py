@@ -40,7 +40,7 @@ from scipy.spatial.transform import Rotation
 from .temporal import interior_rotation_targets
 
 if TYPE_CHECKING:
-    from .constrained_fit import _Problem, _State
+    from .constrained_fit import FitState, Problem
 
 REFIT_ITERATIONS = 4  # a hypothesis starts further from its optimum than the first refit
 PREDICTION_SIGMAS = 3.0  # the prediction's term has its scale at this many of its errors
@@ -49,16 +49,16 @@ NEAR_KEYS = 2  # a pass re-asks the joints within this many keyframes of a chang
 RIGID_LEVER_M = 0.2  # a joint without its own link (a pelvis): angle counted at this lever
 
 
-def weak_joints(prob: _Problem, far: np.ndarray) -> np.ndarray:
+def weak_joints(prob: Problem, far: np.ndarray) -> np.ndarray:
     """(K, V, O) far-off observations -> (K, nd) the dof joints that carry them (the deepest
     joint whose rotation moves the observed point: a tip's own link, a start's parent)."""
     return far_views(prob, far) > 0
 
 
-def far_views(prob: _Problem, far: np.ndarray) -> np.ndarray:
+def far_views(prob: Problem, far: np.ndarray) -> np.ndarray:
     """(K, V, O) far-off observations -> (K, nd) in how many views each dof joint carries
     one (`weak_joints`)."""
-    owner = _slot_owner(prob)
+    owner = slot_owner(prob)
     K, V, _ = far.shape
     out = np.zeros((K, V, len(prob.model.dof)), bool)
     ks, vs, os_ = np.nonzero(far & (owner >= 0)[None, None])
@@ -66,7 +66,7 @@ def far_views(prob: _Problem, far: np.ndarray) -> np.ndarray:
     return out.sum(axis=1)
 
 
-def _slot_owner(prob: _Problem) -> np.ndarray:
+def slot_owner(prob: Problem) -> np.ndarray:
     """(O,) for each observation slot the deepest dof joint carrying its point (-1: none)."""
     model = prob.model
     carries = model.carries[model.slot_point]  # (O, nd)
@@ -125,14 +125,14 @@ def _neighbours(good: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return np.where(ok, good[np.maximum(a, 0)], -1), np.where(ok, good[np.maximum(b, 0)], -1)
 
 
-def _levers(prob: _Problem) -> np.ndarray:
+def levers(prob: Problem) -> np.ndarray:
     """(nd,) metres a unit turn of each dof joint moves its own link's tip."""
     model = prob.model
     tips = np.linalg.norm(model.skeleton.tip_offsets[model.dof], axis=1) * prob.scale
     return np.where(model.dof_rigid, RIGID_LEVER_M * prob.scale, tips)
 
 
-def _angles(model, Q: np.ndarray, P: np.ndarray) -> np.ndarray:
+def rotation_angles(model, Q: np.ndarray, P: np.ndarray) -> np.ndarray:
     """(K, nd) angle between local rotations Q and P (K, nd, 3, 3): the swing of the link's
     direction for a joint with its own link (its twist moves no tip), the whole turn else."""
     r = np.where(model.dof_rigid[:, None], 0.0, model.axis)
@@ -143,15 +143,15 @@ def _angles(model, Q: np.ndarray, P: np.ndarray) -> np.ndarray:
     return np.where(model.dof_rigid[None], whole, swing)
 
 
-def _gm_cost(ev: dict[str, np.ndarray], scale: np.ndarray) -> np.ndarray:
+def gm_cost(ev: dict[str, np.ndarray], scale: np.ndarray) -> np.ndarray:
     """(K,) Geman-McClure cost of every seen endpoint in units of its keyframe's scale."""
     q = ev["e2"] / scale ** 2
     return np.where(ev["seen"], q / (1 + q), 0.0).sum(axis=(1, 2))
 
 
-def second_hypothesis(gm: _Problem, st: _State, scale: np.ndarray, cut: np.ndarray,
+def second_hypothesis(gm: Problem, st: FitState, scale: np.ndarray, cut: np.ndarray,
                       times: np.ndarray, px_per_m: np.ndarray, iterations: int
-                      ) -> tuple[_State, np.ndarray]:
+                      ) -> tuple[FitState, np.ndarray]:
     """From the redescending fit `st` of problem `gm` (robust scale `scale`, (K, 1, 1)):
     for each weak joint (carrying an endpoint beyond `cut`) whose fit disagrees with its
     neighbours' prediction, one hypothesis per view: that view's endpoints of the joint
@@ -171,8 +171,8 @@ def second_hypothesis(gm: _Problem, st: _State, scale: np.ndarray, cut: np.ndarr
     weak = views > 0
     if not weak.any():
         return st, taken
-    lever_px = _levers(gm)[None] * px_per_m[:, None]  # (K, nd)
-    per_time2 = _prediction_error(model, st.Q[:, model.dof], times, ~weak, lever_px)
+    lever_px = levers(gm)[None] * px_per_m[:, None]  # (K, nd)
+    per_time2 = prediction_error(model, st.Q[:, model.dof], times, ~weak, lever_px)
     clean = ~weak
     near = np.ones(K, bool)  # keyframes whose neighbourhood changed in the last pass
     for _ in range(PASSES):
@@ -181,7 +181,7 @@ def second_hypothesis(gm: _Problem, st: _State, scale: np.ndarray, cut: np.ndarr
         # (K, nd) px: the prediction's error grows with its keyframes' distance in time
         s_t = np.maximum(PREDICTION_SIGMAS * per_time2 * np.where(np.isfinite(spread), spread,
                                                                    0.0), scale[:, 0])
-        t_a = (lever_px * _angles(model, Qd, pred) / s_t) ** 2
+        t_a = (lever_px * rotation_angles(model, Qd, pred) / s_t) ** 2
         # a question where the fit disagrees with its neighbours, or where it rejected the
         # joint's endpoints in more than one view (it cannot tell which view missed)
         ask = weak & np.isfinite(spread) & ((t_a > 1.0) | (views > 1)) & near[:, None]
@@ -201,37 +201,38 @@ def second_hypothesis(gm: _Problem, st: _State, scale: np.ndarray, cut: np.ndarr
     return st, taken
 
 
-def _try_views(gm: _Problem, st: _State, scale: np.ndarray, ask: np.ndarray,
+def _try_views(gm: Problem, st: FitState, scale: np.ndarray, ask: np.ndarray,
                pred: np.ndarray, lever_px: np.ndarray, s_t: np.ndarray, iterations: int
-               ) -> tuple[_State, np.ndarray]:
+               ) -> tuple[FitState, np.ndarray]:
     """The per-view hypotheses of `second_hypothesis` for the joints `ask` (K, nd); returns
     the state with the winners taken and which of nonzero(ask) gave its keyframe's."""
     model = gm.model
     ks, ds = np.nonzero(ask)
     V = gm.obs.seen.shape[1]
-    owner = _slot_owner(gm)
+    owner = slot_owner(gm)
     # rows: (key, joint, dropped view)
     rk, rd, rv = np.repeat(ks, V), np.repeat(ds, V), np.tile(np.arange(V), len(ks))
-    sub = _subset(gm, rk, scale)
+    sub = subset_problem(gm, rk, scale)
     seen = sub.obs.seen.copy()
     drop = owner[None, :] == rd[:, None]  # (R, O) the joint's own slots
     seen[np.arange(len(rk)), rv] &= ~drop
-    hyp = _with_obs(sub, replace(sub.obs, seen=seen))
-    start = _slice(st, rk)
+    hyp = with_observations(sub, replace(sub.obs, seen=seen))
+    start = slice_state(st, rk)
     Qs = start.Q[:, model.dof]
     Qs[np.arange(len(rk)), rd] = pred[rk, rd]
     start.Q[:, model.dof] = Qs
 
-    def score(s: _State, rows: np.ndarray) -> np.ndarray:
+    def score(s: FitState, rows: np.ndarray) -> np.ndarray:
         # every endpoint, and every questioned joint of the keyframe against its prediction
-        t = (lever_px[rows] * _angles(model, s.Q[:, model.dof], pred[rows]) / s_t[rows]) ** 2
-        return _gm_cost(_subset(gm, rows, scale).evaluate(s), scale[rows]) \
+        t = (lever_px[rows] * rotation_angles(model, s.Q[:, model.dof], pred[rows])
+             / s_t[rows]) ** 2
+        return gm_cost(subset_problem(gm, rows, scale).evaluate(s), scale[rows]) \
             + np.where(ask[rows], t / (1 + t), 0.0).sum(axis=1)
 
     got = refit(hyp, start, iterations, lambda s: score(s, rk))
 
     s_hyp = score(got, rk).reshape(len(ks), V)
-    s_now = score(_slice(st, ks), ks)
+    s_now = score(slice_state(st, ks), ks)
     best = np.argmin(s_hyp, axis=1)
     win = s_hyp[np.arange(len(ks)), best] < s_now
     # per keyframe the one hypothesis that gains most, whole (root and every joint: a
@@ -248,17 +249,15 @@ def _try_views(gm: _Problem, st: _State, scale: np.ndarray, ask: np.ndarray,
     return out, chosen
 
 
-def refit(prob: _Problem, start: _State, iterations: int,
-          score: Callable[[_State], np.ndarray]) -> _State:
+def refit(prob: Problem, start: FitState, iterations: int,
+          score: Callable[[FitState], np.ndarray]) -> FitState:
     """A hypothesis's fit from its restart, two ways, the lower `score` per keyframe: with
     `prob`'s redescending loss alone, and first with Huber at the user's scale (convex
     enough to come in from a start some pixels off, where the redescending loss at a
     clean trace's 1 px scale hardly sees the way, but pulled by the other misses)."""
-    from .constrained_fit import _Problem
-
     direct = prob.solve(start.copy(), iterations)
     first = iterations // 2
-    huber = _Problem(prob.model, prob.views, prob.obs, replace(prob.params, loss="huber"),
+    huber = type(prob)(prob.model, prob.views, prob.obs, replace(prob.params, loss="huber"),
                      prob.scale)
     eased = prob.solve(huber.solve(start.copy(), first), iterations - first)
     take = score(eased) < score(direct)
@@ -266,7 +265,7 @@ def refit(prob: _Problem, start: _State, iterations: int,
     return direct
 
 
-def _prediction_error(model, Qd: np.ndarray, times: np.ndarray, clean: np.ndarray,
+def prediction_error(model, Qd: np.ndarray, times: np.ndarray, clean: np.ndarray,
                       lever_px: np.ndarray) -> float:
     """How far, in pixels per unit of |(t - ta)(t - tb)|, the slerp of a joint's clean
     neighbours misses its clean fit on this clip: the median over interior keys and
@@ -274,26 +273,22 @@ def _prediction_error(model, Qd: np.ndarray, times: np.ndarray, clean: np.ndarra
     target = interior_rotation_targets(Qd, times)[1:-1]
     both = clean[1:-1] & clean[:-2] & clean[2:] & (lever_px[1:-1] > 0)
     gap = ((times[1:-1] - times[:-2]) * (times[2:] - times[1:-1]))[:, None]
-    err = lever_px[1:-1] * _angles(model, Qd[1:-1], target) / np.maximum(gap, 1e-12)
+    err = lever_px[1:-1] * rotation_angles(model, Qd[1:-1], target) / np.maximum(gap, 1e-12)
     err = err[both]
     return float(np.median(err)) if err.size else 0.0
 
 
-def _subset(prob: _Problem, rows: np.ndarray, scale: np.ndarray) -> _Problem:
+def subset_problem(prob: Problem, rows: np.ndarray, scale: np.ndarray) -> Problem:
     """The problem restricted to keyframes `rows`."""
-    from .constrained_fit import _Problem
-
     o = prob.obs
     obs = replace(o, px=o.px[rows], seen=o.seen[rows], twist=o.twist[rows],
                   frozen=o.frozen[rows], conf=None if o.conf is None else o.conf[rows])
-    return _Problem(prob.model, prob.views, obs, prob.params, prob.scale, scale[rows])
+    return type(prob)(prob.model, prob.views, obs, prob.params, prob.scale, scale[rows])
 
 
-def _with_obs(prob: _Problem, obs) -> _Problem:
-    from .constrained_fit import _Problem
-
-    return _Problem(prob.model, prob.views, obs, prob.params, prob.scale, prob.loss_px)
+def with_observations(prob: Problem, obs) -> Problem:
+    return type(prob)(prob.model, prob.views, obs, prob.params, prob.scale, prob.loss_px)
 
 
-def _slice(st: _State, rows: np.ndarray) -> _State:
+def slice_state(st: FitState, rows: np.ndarray) -> FitState:
     return type(st)(st.Q[rows].copy(), st.root[rows].copy())
