@@ -267,6 +267,17 @@ def refine_template(out: Path) -> Path:
     return out
 
 
+def _keep_rates(root: Path, store: Path) -> None:
+    """Keep the region rates a round's store holds (CACHE/rates: see tasks.save_rates)."""
+    if (store / "rates").is_dir():
+        shutil.copytree(store / "rates", root / "rates", dirs_exist_ok=True)
+
+
+def _carry_rates(root: Path, store: Path) -> None:
+    if (root / "rates").is_dir():
+        shutil.copytree(root / "rates", store / "rates", dirs_exist_ok=True)
+
+
 def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO_VIEW,
                   region_nodes: tuple[str, ...] = ("triangulate", "solve", "scale")
                   ) -> dict[str, Any]:
@@ -290,11 +301,16 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
                 (d / "shots").mkdir(parents=True)
                 (d / "shots/long.json").write_text(json.dumps(
                     {"format": "rotograph.shot", "version": 1, "set": {"trace.file": str(trace)}}))
+                # Every round has its own store (nothing of the shot is served), but the
+                # region's rates a split measured are carried on, as one show-wide store
+                # keeps them: whichever worker gets the next split shares the keys by them.
+                _carry_rates(root, d / "out/.rotograph-cache")
                 before = load()
                 # chunk_min_gain=0: split even where the runner would judge it not worth it
                 # (it learns the region's cost per key in the first round), to measure it
                 t, report = timed(client, template=template, shots=d / "shots", out=d / "out",
                                   sets=LONG_SETS, chunking=chunked, chunk_min_gain=0.0)
+                _keep_rates(root, d / "out/.rotograph-cache")
                 res = report.outcomes[0].result
                 if chunked and res.get("chunks") != 2:
                     raise SystemExit(f"the long clip was not split: {res.get('chunks')}")
@@ -307,6 +323,7 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
         (d / "shots").mkdir(parents=True)
         (d / "shots/long.json").write_text(json.dumps(
             {"format": "rotograph.shot", "version": 1, "set": {"trace.file": str(trace)}}))
+        _carry_rates(root, d / "out/.rotograph-cache")
         _, report = timed(client, template=template, shots=d / "shots", out=d / "out",
                           sets=LONG_SETS)
         default = report.outcomes[0].result
