@@ -139,3 +139,15 @@ def test_single_view_trace_sharing_no_link_is_an_error() -> None:
     g.evaluate("solve2d.report", raise_errors=False)
     msg = g.errors["solve2d"].message
     assert "no link of skeleton 'humanoid17' was solved" in msg and "bone_Hips" in msg
+
+
+def test_a_link_never_traced_is_one_warning_not_one_per_keyframe(tmp_path, cli_ok) -> None:
+    # keys are 0, 4, 8, ...: LeftHand traced nowhere, RightForeArm missing at one key only
+    frames = json.loads(json.dumps(_trace()))["keyframes"]
+    drop = {k["frame"]: ["LeftHand"] for k in frames}
+    drop[16] = ["LeftHand", "RightForeArm"]
+    r = run(tmp_path, _trace(drop=drop))
+    assert r.returncode == 0, r.stderr
+    said = [ln for ln in r.stderr.splitlines() if ln.startswith("warning: solve:")]
+    assert "warning: solve: left at rest at every keyframe (never traced): LeftHand" in said
+    assert not any("keyframe" in ln and "LeftHand" in ln for ln in said[1:]), said

@@ -71,14 +71,32 @@ def pose_gaps(skeleton: Skeleton, poses: Mapping[int, Any], window: int,
             at_rest[int(frame)] = r
         if c:
             carried[int(frame)] = c
-    lines = [f"keyframe {f}: left at rest (no segment here or in the {window} keyframes "
-             f"before): {_names(n)}" for f, n in at_rest.items()]
-    lines = _cap(lines, "with links at rest")
+    # a link at rest at every keyframe (never traced: humanoid17's Head under detections)
+    # is one line, not one per keyframe that buries the keyframes where a link went missing
+    everywhere = _at_rest_everywhere(at_rest, len(poses))
+    lines = [f"left at rest at every keyframe (never traced): {_names(everywhere)}"] \
+        if everywhere else []
+    per_key = {f: [x for x in n if x not in everywhere] for f, n in at_rest.items()}
+    lines += _cap([f"keyframe {f}: left at rest (no segment here or in the {window} "
+                   f"keyframes before): {_names(n)}" for f, n in per_key.items() if n],
+                  "with links at rest")
     more = [f"keyframe {f}: carried from an earlier keyframe (no segment here): {_names(n)}"
             for f, n in carried.items()]
     lines += _cap(more, "with carried links")
     part = {"left_at_rest": at_rest, "carried_links": carried}
     return part, lines, bool(poses) and not parts.tallies()[True]
+
+
+def _at_rest_everywhere(at_rest: Mapping[int, list[str]], n_keys: int) -> list[str]:
+    """The links at rest at all `n_keys` keyframes (more than one), in link order."""
+    if n_keys < 2 or len(at_rest) < n_keys:
+        return []
+    rows = iter(at_rest.values())
+    common = list(next(rows))
+    for names in rows:
+        keep = set(names)
+        common = [x for x in common if x in keep]
+    return common
 
 
 def _sorted_keys(values: Mapping[int, Any]) -> list[int]:
