@@ -16,6 +16,7 @@ from functools import cached_property, lru_cache
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from .rotations import compose
 from .skeleton import Skeleton
 
 # How a joint's rotation at a keyframe was obtained.
@@ -219,7 +220,7 @@ def world_rotations(skeleton: Skeleton, quats: np.ndarray) -> np.ndarray:
     for joints, parents in _depth_levels(tuple(skeleton.parents)):
         parent = Rotation.from_quat(world[:, parents].reshape(-1, 4))
         local = Rotation.from_quat(quats[:, joints].reshape(-1, 4))
-        world[:, joints] = (parent * local).as_quat().reshape(n, len(joints), 4)
+        world[:, joints] = compose(parent, local).as_quat().reshape(n, len(joints), 4)
     return world
 
 

@@ -14,6 +14,31 @@ from .skeleton import Skeleton
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 
 
+# Below this many rotations scipy's own product is cheaper than the numpy one's fixed cost.
+_COMPOSE_MIN = 32
+
+
+def compose(p: Rotation, q: Rotation) -> Rotation:
+    """`p * q`, the same bit for bit, faster on many rotations.
+
+    scipy 1.17's product allocates per element (~0.7 us a rotation: most of a batched
+    solve's rotation time at a clip's keys x joints). This does the same arithmetic
+    (the Hamilton product in scipy's operation order, then `Rotation`'s own
+    normalisation) on whole arrays; tests/test_rotations_compose.py checks it equals
+    `p * q` exactly."""
+    if p.single or q.single or max(len(p), len(q)) < _COMPOSE_MIN:
+        return p * q
+    a, b = p.as_quat(), q.as_quat()
+    a0, a1, a2, a3 = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    b0, b1, b2, b3 = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a3 * b0 + b3 * a0 + (a1 * b2 - a2 * b1)
+    out[..., 1] = a3 * b1 + b3 * a1 + (a2 * b0 - a0 * b2)
+    out[..., 2] = a3 * b2 + b3 * a2 + (a0 * b1 - a1 * b0)
+    out[..., 3] = a3 * b3 - a0 * b0 - a1 * b1 - a2 * b2
+    return Rotation.from_quat(out)
+
+
 def shortest_arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(N, 3) unit vectors a, b -> (N, 4) quaternions of the minimal rotation taking a to b."""
     w = 1.0 + np.einsum("ni,ni->n", a, b)

@@ -51,7 +51,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from nodes.anim.motion import CARRIED, HAND_SET, REST, SOLVED, Pose
-from nodes.anim.rotations import IDENTITY, kabsch, shortest_arc, twist_angles, wahba
+from nodes.anim.rotations import IDENTITY, compose, kabsch, shortest_arc, twist_angles, wahba
 from nodes.anim.segments import Segments3D
 from nodes.anim.skeleton import Skeleton
 
@@ -298,7 +298,7 @@ def _solve_level(sk: Skeleton, plan: SolvePlan, idx: list[int], obs: Observation
     theta = np.deg2rad(np.where(np.isnan(twist), default, twist))
     if np.any(theta):
         t = Rotation.from_rotvec((theta[..., None] * rr).reshape(-1, 3))
-        q = (Rotation.from_quat(q.reshape(-1, 4)) * t).as_quat().reshape(K, n, 4)
+        q = compose(Rotation.from_quat(q.reshape(-1, 4)), t).as_quat().reshape(K, n, 4)
     # carrying, every column at once (as `_carry`)
     p = np.where(ok, SOLVED, REST).astype(object)
     if not ok.all():
@@ -313,7 +313,8 @@ def _solve_level(sk: Skeleton, plan: SolvePlan, idx: list[int], obs: Observation
         p[carried] = CARRIED
     prov[:, ix] = p
     quats[:, ix] = q
-    world[:, ix] = (parent * Rotation.from_quat(q.reshape(-1, 4))).as_quat().reshape(K, n, 4)
+    world[:, ix] = compose(parent, Rotation.from_quat(q.reshape(-1, 4))).as_quat().reshape(
+        K, n, 4)
 
 
 def _solve_joint(sk: Skeleton, plan: SolvePlan, i: int, obs: Observations,
@@ -354,7 +355,7 @@ def _solve_joint(sk: Skeleton, plan: SolvePlan, i: int, obs: Observations,
         q[has] = (rot[has] * Rotation.from_quat(q[has])).as_quat()
         prov[has, i] = HAND_SET
     quats[:, i] = q
-    world[:, i] = q if p < 0 else (parent * Rotation.from_quat(q)).as_quat()
+    world[:, i] = q if p < 0 else compose(parent, Rotation.from_quat(q)).as_quat()
     if tip_mode and i == 0 and jp.kind != LINK:
         pos[:, 0] = root_positions(plan, obs, world[:, 0], rest_root)
 
@@ -463,7 +464,7 @@ def _solve_link(sk: Skeleton, i: int, parent: Rotation, d: np.ndarray, valid: np
     if not np.any(theta):
         return swing, ok
     t = Rotation.from_rotvec(theta[:, None] * r)
-    return (Rotation.from_quat(swing) * t).as_quat(), ok
+    return compose(Rotation.from_quat(swing), t).as_quat(), ok
 
 
 def _carry(q: np.ndarray, ok: np.ndarray, kind: str, start: np.ndarray | None = None

@@ -47,6 +47,8 @@ def interior_rotation_targets(R: np.ndarray, times: np.ndarray) -> np.ndarray:
     neighbours slerped to its time; NaN for the first and last keys."""
     from scipy.spatial.transform import Rotation
 
+    from nodes.anim.rotations import compose
+
     R = np.asarray(R, float)
     times = np.asarray(times, float)
     out = np.full_like(R, np.nan)
@@ -56,8 +58,8 @@ def interior_rotation_targets(R: np.ndarray, times: np.ndarray) -> np.ndarray:
     n = R.shape[1]
     r0 = Rotation.from_matrix(R[:-2].reshape(-1, 3, 3))
     r2 = Rotation.from_matrix(R[2:].reshape(-1, 3, 3))
-    step = Rotation.from_rotvec((r0.inv() * r2).as_rotvec() * np.repeat(a, n)[:, None])
-    out[1:-1] = (r0 * step).as_matrix().reshape(-1, n, 3, 3)
+    step = Rotation.from_rotvec(compose(r0.inv(), r2).as_rotvec() * np.repeat(a, n)[:, None])
+    out[1:-1] = compose(r0, step).as_matrix().reshape(-1, n, 3, 3)
     return out
 
 
