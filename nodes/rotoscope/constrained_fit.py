@@ -1040,10 +1040,14 @@ TWIST_HIDDEN_DEG = 30.0  # a twist the traces pin down no better than this is no
 def _cap_covariance(C: np.ndarray, cap: float) -> np.ndarray:
     """(..., 3, 3) covariances with every direction's variance at most `cap`. Directions
     the traces do not constrain (a chain's twist split, a hidden twist) come out of the
-    inverted normal equations huge or, numerically, negative: both mean 'unknown'."""
+    inverted normal equations huge or, numerically, negative: both mean 'unknown'. A
+    direction the joint has no unknown for (a hinge's, a rigid link's) is an exact zero
+    that rounding puts either side of 0: |ev| keeps it ~0 both ways, where sending the
+    negatives to `cap` flipped it between 0 and cap on a 1e-13 px change of the traces
+    (and with it the clip prior, moving joints by degrees)."""
     C = 0.5 * (C + np.swapaxes(C, -1, -2))
     ev, V = np.linalg.eigh(C)
-    ev = np.where((ev < 0) | (ev > cap), cap, ev)
+    ev = np.minimum(np.abs(ev), cap)
     return (V * ev[..., None, :]) @ np.swapaxes(V, -1, -2)
 
 
