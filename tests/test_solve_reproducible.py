@@ -8,7 +8,7 @@ import solve_runs as sr
 from motion_cases import retimed
 
 from nodes.anim.trace import TraceKey
-from nodes.rotoscope.constrained_fit import ConstrainedParams, _cap_covariance, constrained_solve
+from nodes.rotoscope.constrained_fit import ConstrainedParams, cap_covariance, constrained_solve
 
 
 def _nudged(keys: list[TraceKey], eps: float, seed: int) -> list[TraceKey]:
@@ -54,7 +54,7 @@ def test_cap_keeps_a_numerical_zero_at_zero() -> None:
     V = np.linalg.qr(np.random.default_rng(0).normal(size=(3, 3)))[0]
     for zero in (1e-19, -1e-19):
         C = (V * [zero, zero, 0.01]) @ V.T
-        assert np.allclose(_cap_covariance(C, cap), (V * [0, 0, 0.01]) @ V.T, atol=1e-15)
+        assert np.allclose(cap_covariance(C, cap), (V * [0, 0, 0.01]) @ V.T, atol=1e-15)
     # huge (unconstrained) or large negative (an ill-conditioned inverse): unknown, the cap
     C = (V * [1e9, -1e6, 0.01]) @ V.T
-    assert np.allclose(np.linalg.eigvalsh(_cap_covariance(C, cap)), [0.01, cap, cap], atol=1e-6)
+    assert np.allclose(np.linalg.eigvalsh(cap_covariance(C, cap)), [0.01, cap, cap], atol=1e-6)

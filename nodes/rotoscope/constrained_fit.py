@@ -940,7 +940,7 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
         clip = None
         if params.joint_prior > 0 and noise > 0:
             cov, seen, joint_cov = _fit_covariance(prob, st)
-            cov = _cap_covariance(noise ** 2 * cov, np.deg2rad(MEAS_CAP_DEG) ** 2)
+            cov = cap_covariance(noise ** 2 * cov, np.deg2rad(MEAS_CAP_DEG) ** 2)
             clip = estimate_prior(st.Q[:, model.dof], cov, seen)
             twist_sd = _twist_sd(model, joint_cov, noise)
         prior = _Prior(times, strength[1:-1] * ANGLE_LEVER_M * fig_scale, strength[1:-1],
@@ -1037,7 +1037,7 @@ MEAS_CAP_DEG = 10.0
 TWIST_HIDDEN_DEG = 30.0  # a twist the traces pin down no better than this is not shown
 
 
-def _cap_covariance(C: np.ndarray, cap: float) -> np.ndarray:
+def cap_covariance(C: np.ndarray, cap: float) -> np.ndarray:
     """(..., 3, 3) covariances with every direction's variance at most `cap`. Directions
     the traces do not constrain (a chain's twist split, a hidden twist) come out of the
     inverted normal equations huge or, numerically, negative: both mean 'unknown'. A
