@@ -90,8 +90,8 @@ def _feed(h: Any, v: Any) -> None:
     elif isinstance(v, dict):
         # Reports are big plain-JSON dicts: let the C encoder walk them (JSON spells int
         # keys as text, so {1: x} and {'1': x} hash alike; no node tells those apart).
-        try:
-            text = json.dumps(v, sort_keys=True, allow_nan=True)
+        try:  # no circular check: a cycle recurses either way (the walk below too)
+            text = json.dumps(v, sort_keys=True, allow_nan=True, check_circular=False)
         except (TypeError, ValueError):
             text = None
         if text is not None:

@@ -15,7 +15,7 @@ IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 
 
 # Below this many rotations scipy's own product is cheaper than the numpy one's fixed cost.
-_COMPOSE_MIN = 32
+_COMPOSE_MIN = 40
 
 
 def compose(p: Rotation, q: Rotation) -> Rotation:
