@@ -34,7 +34,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from nodes.anim.rotations import shortest_arc, twist_angles
+from nodes.anim.rotations import compose, shortest_arc, twist_angles
 from nodes.anim.skeleton import Skeleton
 
 from .landmark_map import landmark_for_joint
@@ -192,7 +192,7 @@ def apply_hinges(sk: Skeleton, quats: np.ndarray, times: np.ndarray, held: np.nd
                      for h, g in zip(hs, kids, strict=True)], axis=1)  # (K, H)
     Qp = Rotation.from_quat(q[:, par].reshape(-1, 4))
     Qc = Rotation.from_quat(q[:, chi].reshape(-1, 4))
-    M_old = Qp * Qc
+    M_old = compose(Qp, Qc)
     u, d = Qp.apply(r_p), M_old.apply(r_c)  # the two links in the grandparent's frame
     S = Rotation.from_quat(shortest_arc(r_p, u))
     d_s = S.inv().apply(d)
@@ -205,14 +205,14 @@ def apply_hinges(sk: Skeleton, quats: np.ndarray, times: np.ndarray, held: np.nd
             psi[:, i] = _carry(np.asarray(times, float), psi[:, i], ok[:, i])
             change[:, i] = free[:, i]
     psi = psi.reshape(-1)
-    Qp_new = S * _axis_angle(r_p, psi)
+    Qp_new = compose(S, _axis_angle(r_p, psi))
     x = _axis_angle(r_p, -psi).apply(d_s)
     # on the cone (bent keys): the hinge itself; else the shortest swing to the child
     hinge = _axis_angle(a, np.nan_to_num(phi.reshape(-1))).as_quat()
     swing = shortest_arc(r_c, x)
     Qc_new = Rotation.from_quat(np.where(ok.reshape(-1, 1), hinge, swing))
     # the child's children keep their world rotations: M_new⁻¹ M_old Q_g
-    turn = ((Qp_new * Qc_new).inv() * M_old).as_quat().reshape(K, H, 4)
+    turn = compose(compose(Qp_new, Qc_new).inv(), M_old).as_quat().reshape(K, H, 4)
     new_p = Qp_new.as_quat().reshape(K, H, 4)
     new_c = Qc_new.as_quat().reshape(K, H, 4)
     twist, bent, bend = {}, {}, {}
