@@ -160,22 +160,13 @@ def guess_feet(sk: Skeleton) -> list[str]:
         return ["LeftFoot", "RightFoot"]
     named = {i for i, j in enumerate(sk.joints)
              if any(w in j.name.lower() for w in ("foot", "ankle"))}
-    top = [i for i in sorted(named) if not _ancestors(sk, i) & named]
+    top = [i for i in sorted(named) if not set(sk.path_to_root(i)[1:]) & named]
     if top:
         return [sk.joints[i].name for i in top]
     y = sk.rest_tips[:, 1]
     leaves = [i for i in range(len(sk)) if not sk.child_lists[i]]
     low = sorted(leaves, key=lambda i: y[i])[:2]
     return [sk.joints[max(int(sk.parents[i]), 0)].name for i in low]
-
-
-def _ancestors(sk: Skeleton, i: int) -> set[int]:
-    out = set()
-    p = int(sk.parents[i])
-    while p >= 0:
-        out.add(p)
-        p = int(sk.parents[p])
-    return out
 
 
 # --- the mesh ------------------------------------------------------------------------

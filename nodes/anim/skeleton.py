@@ -106,6 +106,13 @@ class Skeleton:
     def link_indices(self) -> np.ndarray:
         return np.array([self.index(n) for n in self.links], dtype=np.int64)
 
+    def path_to_root(self, i: int) -> list[int]:
+        """Joint i and its ancestors up to the root, i first."""
+        out = [int(i)]
+        while self.parents[out[-1]] >= 0:
+            out.append(int(self.parents[out[-1]]))
+        return out
+
     def tip_index(self, i: int) -> int | None:
         """Child index of link i's tip, None for an end site."""
         return self.joints[i].tip

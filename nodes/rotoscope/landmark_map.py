@@ -131,14 +131,6 @@ def _limb_map(skeleton: Skeleton) -> dict[str, tuple[Any, Any]]:
     return out
 
 
-def _path_up(skeleton: Skeleton, j: int) -> list[int]:
-    """j and its ancestors up to the root, j first."""
-    out = [j]
-    while skeleton.parents[out[-1]] >= 0:
-        out.append(int(skeleton.parents[out[-1]]))
-    return out
-
-
 def _joint_of(limbs: Mapping[str, tuple[Any, Any]], skeleton: Skeleton, landmark: str
               ) -> int | None:
     found = [skeleton.index(k) for k, (a, _) in limbs.items() if a == landmark]
@@ -160,21 +152,22 @@ def torso_map(skeleton: Skeleton, limbs: Mapping[str, tuple[Any, Any]]
     axis = sh - h
     if float(axis @ axis) < 1e-12:
         return {}
-    up_l, up_r = _path_up(skeleton, sh_l), _path_up(skeleton, sh_r)
+    up_l, up_r = skeleton.path_to_root(sh_l), skeleton.path_to_root(sh_r)
     top = next(j for j in up_l if j in up_r)  # the shoulders' common parent
-    spine = _path_up(skeleton, top)
+    spine = skeleton.path_to_root(top)
     heads = [j for j in range(len(skeleton)) if re.search(r"head", skeleton.names[j].lower())
              and _side_and_base(skeleton.names[j])[0] is None
-             and top in _path_up(skeleton, j)[1:]]
+             and top in skeleton.path_to_root(j)[1:]]
     neck: list[int] = []
     if heads:
-        head = min(heads, key=lambda j: len(_path_up(skeleton, j)))
-        neck = _path_up(skeleton, head)
+        head = min(heads, key=lambda j: len(skeleton.path_to_root(j)))
+        neck = skeleton.path_to_root(head)
         neck = neck[:neck.index(top)]  # above the shoulders' parent, the head joint first
     ears = rest[neck[0]] if neck else None
-    spec: dict[int, Any] = {}
-    for j in spine:
-        spec[j] = {"torso": round(float((rest[j] - h) @ axis / (axis @ axis)), 4)}
+    def torso(j: int) -> dict[str, float]:
+        return {"torso": round(float((rest[j] - h) @ axis / (axis @ axis)), 4)}
+
+    spec: dict[int, Any] = {j: torso(j) for j in spine}
     for j in neck:
         up = ears - sh
         s = float((rest[j] - sh) @ up / (up @ up)) if float(up @ up) > 1e-12 else 1.0
@@ -183,7 +176,7 @@ def torso_map(skeleton: Skeleton, limbs: Mapping[str, tuple[Any, Any]]
         elif s > 0:
             spec[j] = {"neck": round(s, 4)}
         else:  # a neck joint below the shoulders' line: still on the torso
-            spec[j] = {"torso": round(float((rest[j] - h) @ axis / (axis @ axis)), 4)}
+            spec[j] = torso(j)
     out = {}
     for link in skeleton.links:
         i = skeleton.index(link)
