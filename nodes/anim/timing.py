@@ -32,6 +32,19 @@ from scipy.interpolate import BSpline, make_interp_spline
 
 from .motion import Clip
 
+RATE_TOLERANCE = 0.02  # 59.94 and 60 are one rate; 30 and 60 are not
+
+
+def footage_rate(video: object | None) -> float:
+    """Footage's frame rate (its `fps`), 0 when there is none or it does not say."""
+    fps = float(getattr(video, "fps", 0.0) or 0.0) if video is not None else 0.0
+    return fps if np.isfinite(fps) and fps > 0 else 0.0
+
+
+def same_rate(a: float, b: float) -> bool:
+    """Two positive frame rates one clock: a / b within RATE_TOLERANCE of 1."""
+    return abs(a / b - 1.0) <= RATE_TOLERANCE
+
 SLOPE_RANGE = (0.05, 20.0)  # beyond these the clock stalls or skips whole intervals
 OFFSET_LIMIT = 0.95  # a knot may move at most this fraction of the half-interval
 EASE_LIMIT = 0.95

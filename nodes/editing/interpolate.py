@@ -28,7 +28,7 @@ from scipy.spatial.transform import Rotation, RotationSpline, Slerp
 
 from nodegraph import Context, Input, NodeError, NodeType, Output, Param, window
 from nodes.anim import Clip, Pose, PoseSet, Skeleton, quats_to_euler, unwrap_degrees
-from nodes.anim.timing import TimingCurve, identity_timing
+from nodes.anim.timing import TimingCurve, footage_rate, identity_timing, same_rate
 
 METHODS = ("bspline", "catmull_rom", "linear")
 ROTATIONS = ("euler", "quaternion")
@@ -253,15 +253,6 @@ def keys_timing(frames: np.ndarray, source_fps: float, fps: float, n_frames: int
 
 # --- node -----------------------------------------------------------------------------------
 
-RATE_TOLERANCE = 0.02  # 59.94 and 60 are one rate; 30 and 60 are not
-
-
-def footage_rate(video: object | None) -> float:
-    """The linked footage's frame rate, 0 when there is none or it does not say."""
-    fps = float(getattr(video, "fps", 0.0) or 0.0) if video is not None else 0.0
-    return fps if np.isfinite(fps) and fps > 0 else 0.0
-
-
 def resolve_rates(source_fps: float, fps: float, footage_fps: float) -> tuple[float, float]:
     """(keys' rate, output rate): 0 means the footage's rate for the keys and the keys'
     rate for the output. ValueError when a rate is left to footage that gives none."""
@@ -278,7 +269,7 @@ def rate_mismatch(source_fps: float, footage_fps: float) -> str | None:
     """A warning when an explicit keys' rate disagrees with the linked footage's."""
     if source_fps <= 0 or footage_fps <= 0:
         return None
-    if abs(source_fps / footage_fps - 1.0) <= RATE_TOLERANCE:
+    if same_rate(source_fps, footage_fps):
         return None
     return (f"source_fps is {source_fps:g} but the linked footage runs at {footage_fps:g} "
             f"fps: the clip plays {source_fps / footage_fps:.3g}x its real speed (set "

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from nodegraph import Input, NodeError, NodeType, Output, Param
+from nodes.anim.timing import footage_rate, same_rate
 
 from .common import OVERWRITE_PARAM, filename_param
 from .render import (
@@ -72,8 +73,8 @@ def check_footage_rate(ctx: Any, scene: PreviewScene) -> None:
     """Clip frame n is drawn over footage frame n + offset: at different rates (30 fps
     footage, a clip left at the template's 60) the figure drifts off the actor, and the
     clip itself plays at the wrong speed everywhere it is exported."""
-    fps = float(getattr(scene.video, "fps", 0.0) or 0.0)
-    if fps > 0 and abs(scene.clip.fps / fps - 1) > 0.02:
+    fps = footage_rate(scene.video)
+    if fps > 0 and not same_rate(scene.clip.fps, fps):
         ctx.warn(f"the clip runs at {scene.clip.fps:g} fps, the footage at {fps:g}: clip "
                  "frame n is drawn over footage frame n, so they drift apart; give the clip "
                  "the footage's rate (the interpolate node's source_fps and fps)")

@@ -22,6 +22,7 @@ import numpy as np
 
 from nodegraph import Input, Keyed, NodeError, NodeType, Output, Param, file_identity
 from nodes.anim.skeleton import humanoid17
+from nodes.anim.timing import same_rate
 from nodes.anim.trace import Trace, ViewInfo
 
 from .detections import Detections, ViewDetections, merge_suggestions, suggest_keys
@@ -324,7 +325,7 @@ def check_rates(ctx: Any, rates: dict[str, float]) -> None:
     pair is two instants, a wrong solve that looks fine. 2 % allows 59.94 vs 60. A
     warning, not a refusal: a still or a board clip beside the actor is fine."""
     rates = {n: r for n, r in rates.items() if r > 0}
-    if rates and max(rates.values()) > 1.02 * min(rates.values()):
+    if rates and not same_rate(max(rates.values()), min(rates.values())):
         said = ", ".join(f"{n} {r:g}" for n, r in rates.items())
         ctx.warn(f"the videos run at different frame rates ({said} fps): views are paired "
                  "frame by frame, so their keys are different instants; convert them to "
