@@ -10,12 +10,13 @@ import cv2
 from nodes.anim.camera import Camera
 
 
-def write_easymocap(folder: Path, cams: Sequence[Camera], sizes: bool = True) -> None:
+def write_easymocap(folder: Path, cams: Sequence[Camera], sizes: bool = True,
+                    suffix: str = ".yml") -> None:
     """EasyMocap's intri.yml / extri.yml pair (OpenCV FileStorage) for these cameras, in
     their own world (EasyMocap's is Z-up: convert before calling). `sizes=False` leaves
-    out H/W, as older EasyMocap files do."""
-    fi = cv2.FileStorage(str(folder / "intri.yml"), cv2.FILE_STORAGE_WRITE)
-    fe = cv2.FileStorage(str(folder / "extri.yml"), cv2.FILE_STORAGE_WRITE)
+    out H/W, as older EasyMocap files do; `suffix` ".xml" writes FileStorage's XML."""
+    fi = cv2.FileStorage(str(folder / f"intri{suffix}"), cv2.FILE_STORAGE_WRITE)
+    fe = cv2.FileStorage(str(folder / f"extri{suffix}"), cv2.FILE_STORAGE_WRITE)
     for fs in (fi, fe):
         fs.startWriteStruct("names", cv2.FileNode_SEQ)
         for c in cams:

@@ -10,7 +10,7 @@ from nodes.anim.camera import Camera
 from nodes.anim.rig import METHODS, CameraRig, two_view_rig
 
 from .rig_checks import check_rig
-from .rig_import import SIZE_FITS, UPS, read_rig
+from .rig_import import SIZE_FITS, UNITS, UPS, read_rig
 
 
 def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
@@ -21,11 +21,15 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
                             "JSON, Pose2Sim/OpenCV TOML, Qualisys .qca.txt, EasyMocap "
                             "intri.yml, Vicon .xcp or OptiTrack .mcal)")
         try:
-            rig = read_rig(params["file"], params.get("up", "auto"))
+            rig = read_rig(params["file"], params.get("up", "auto"),
+                           params.get("unit", "auto"))
             check_rig(rig)
         except (OSError, ValueError, KeyError, TypeError, IndexError, ArithmeticError,
                 RecursionError) as exc:
             raise NodeError(f"cannot use calibration {params['file']}: {exc}") from None
+        if rig.imported.get("unit_read", "").startswith("auto: "):
+            ctx.warn(f"{params['file']}: lengths read as millimetres ("
+                     f"{rig.imported['unit_read'].removeprefix('auto: ')}); set unit if not")
         cams = _renamed(rig.cameras, params.get("rename") or {})
         try:
             rig = CameraRig("calibrated", cams, rig.focal_point,
@@ -93,6 +97,10 @@ CAMERA_RIG = NodeType(
         Param("up", "choice", "auto", choices=UPS,
               doc="calibrated: the file's up axis; auto: Z for TOML/EasyMocap/Qualisys/Vicon "
                   "(turned to rotograph's +Y by (x, y, z) -> (x, z, -y)), Y for rig JSON"),
+        Param("unit", "choice", "auto", choices=tuple(UNITS),
+              doc="calibrated TOML / EasyMocap: the file's length unit (Pose2Sim writes m, "
+                  "Anipose its board's unit, usually mm); auto: m, or mm when the cameras "
+                  "are over 100 units apart. Other formats say their own"),
         Param("rename", "json", {}, widget="multiline",
               doc="calibrated: {camera name in the file: view name}, so the cameras "
                   "match the footage's views (e.g. {\"cam_01\": \"cam01\"})"),

@@ -21,6 +21,8 @@ MIN_SEPARATION_M = 1e-3  # camera centres closer than this are one place
 REPROJ_WARN_FRACTION = 0.015  # of the image diagonal ...
 REPROJ_WARN_MIN_PX = 10.0  # ... but never below this
 MAX_NAMED = 8  # keyframes / links listed in one warning
+SCALE_ERROR_RATIO = 20.0  # triangulated links this many times the skeleton's: wrong unit
+SCALE_WARN_RATIO = 4.0  # ... this many times larger or smaller: warned
 
 
 def camera_problems(cam: Any) -> list[str]:
@@ -126,6 +128,40 @@ def scene_problems(rig: Any, results: Sequence[Any]) -> list[str]:
                    f"{b!r}: {ang:.2f}° apart at the scene, at least {MIN_BASELINE_DEG:g}° "
                    "needed): depth cannot be triangulated")
     return out
+
+
+def scale_problems(rig: Any, results: Sequence[Any], skeleton: Any
+                   ) -> tuple[str | None, str | None]:
+    """(error, warning) when a metric rig's triangulated links are out of all proportion
+    to the skeleton's: the median over keys and links of length / rest length beyond
+    SCALE_ERROR_RATIO (a calibration in millimetres or centimetres read as metres, or a
+    skeleton read in the wrong unit) is an error, beyond SCALE_WARN_RATIO either way (a
+    centimetre file read as millimetres) a warning."""
+    if skeleton is None or not getattr(rig, "metric", True):
+        return None, None
+    rest = dict(zip(skeleton.names, np.linalg.norm(skeleton.tip_offsets, axis=1),
+                    strict=True))
+    ratios = []
+    for r in results:
+        if getattr(r, "units", "m") != "m":
+            continue
+        for link, seg in r.segments.items():
+            length = float(np.linalg.norm(np.asarray(seg[1]) - np.asarray(seg[0])))
+            if rest.get(link, 0.0) > 1e-6 and np.isfinite(length) and length > 0:
+                ratios.append(length / rest[link])
+    if len(ratios) < 3:
+        return None, None
+    k = float(np.median(ratios))
+    said = (f"the triangulated links are {k:.3g} times the skeleton's ({skeleton.name!r}, "
+            f"{skeleton.height():.3g} m tall; median over {len(ratios)} segments)")
+    if k > SCALE_ERROR_RATIO:
+        unit = "millimetres" if k > 300 else "centimetres"
+        return (f"{said}: the calibration's lengths are probably in {unit}, read as metres — "
+                "set the camera_rig's `unit` (or the skeleton's `scale`)"), None
+    if not 1.0 / SCALE_WARN_RATIO < k < SCALE_WARN_RATIO:
+        return None, (f"{said}: is the calibration in another unit than read (the "
+                      "camera_rig's `unit`) or the skeleton's `scale` wrong?")
+    return None, None
 
 
 def reprojection_threshold_px(rig: Any) -> float:

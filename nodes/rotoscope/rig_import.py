@@ -56,6 +56,8 @@ from nodes.anim.rig import RIG_FORMAT, CameraRig, rig_from_dict
 
 Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 UPS = ("auto", "z", "y")
+UNITS = {"auto": 0.0, "m": 1.0, "cm": 0.01, "mm": 0.001}  # metres per file unit
+MM_SPREAD = 100.0  # cameras further apart than this (file units) are read in millimetres
 QUALISYS_SUBPIXELS = 64.0  # qca intrinsics are in 1/64 sensor pixels
 
 
@@ -66,11 +68,51 @@ class RigImportError(ValueError):
     """A calibration file that cannot be read; the message names the file and place."""
 
 
-def read_rig(path: str | Path, up: str = "auto") -> CameraRig:
-    """Any supported calibration file -> a calibrated rig in rotograph's world (+Y up, m)."""
+def read_rig(path: str | Path, up: str = "auto", unit: str = "auto") -> CameraRig:
+    """Any supported calibration file -> a calibrated rig in rotograph's world (+Y up, m).
+    `unit`: the length unit of a TOML or EasyMocap file (see the module doc)."""
     if up not in UPS:
         raise RigImportError(f"up must be one of {UPS}, got {up!r}")
-    p = Path(path)
+    if unit not in UNITS:
+        raise RigImportError(f"unit must be one of {tuple(UNITS)}, got {unit!r}")
+    rig, unit_free = _read_any(Path(path), up)
+    if unit_free:
+        return _in_metres(rig, unit)
+    if unit != "auto":
+        raise RigImportError(f"{path}: unit {unit!r} is for TOML and EasyMocap calibrations, "
+                             f"whose files do not say; a {rig.imported.get('format')} file's "
+                             f"lengths are {rig.imported.get('units', 'm')} by its format "
+                             "(leave unit at auto)")
+    return rig
+
+
+def camera_spread(cams: tuple[Camera, ...] | list[Camera]) -> float:
+    """The largest distance between two cameras' centres (file units)."""
+    c = np.array([cam.center for cam in cams])
+    return float(np.max(np.linalg.norm(c[:, None] - c[None], axis=-1))) if len(c) else 0.0
+
+
+def _in_metres(rig: CameraRig, unit: str) -> CameraRig:
+    """A TOML / EasyMocap rig with its translations turned from the file's unit into
+    metres (`unit` auto: millimetres when the cameras are more than MM_SPREAD apart)."""
+    spread = camera_spread(rig.cameras)
+    if unit == "auto":
+        unit, how = ("mm", f"auto: cameras up to {spread:.4g} units apart, more than "
+                     f"{MM_SPREAD:g} m is no stage") if spread > MM_SPREAD else ("m", "auto")
+    else:
+        how = "given"
+    k = UNITS[unit]
+    meta = {**rig.imported, "units": f"{unit} -> m" if unit != "m" else "m",
+            "unit_read": how}
+    if k == 1.0:
+        return CameraRig(rig.method, rig.cameras, rig.focal_point, rig.image_fit, meta)
+    cams = tuple(Camera(c.name, c.K, c.R, c.t * k, c.size, c.dist) for c in rig.cameras)
+    return CameraRig(rig.method, cams, rig.focal_point * k, rig.image_fit, meta)
+
+
+def _read_any(p: Path, up: str) -> tuple[CameraRig, bool]:
+    """The rig as the file has it, and whether its lengths are in no stated unit (TOML,
+    EasyMocap)."""
     try:
         raw = read_bounded(p, MAX_CALIBRATION_BYTES, "calibration")
     except UnreadableFile as exc:
@@ -82,17 +124,18 @@ def read_rig(path: str | Path, up: str = "auto") -> CameraRig:
     text = raw.decode("utf-16" if utf16 else "utf-8", errors="replace").lstrip("\ufeff")
     head = text.lstrip()[:4096]
     if head.startswith("<") and ("<calibrationProfile" in head or "OrientMatrix0" in text):
-        return _optitrack_mcal(p, text)
+        return _optitrack_mcal(p, text), False
     if head.startswith("{"):
-        return _rotograph_json(p, text)
+        return _rotograph_json(p, text), False
     if head.startswith("<") and "<calibration" in head:
-        return _qualisys(p, text)
+        return _qualisys(p, text), False
     if head.startswith("<") and ("<Cameras" in head or "<Camera " in head):
-        return read_xcp(p, text)
-    if head.startswith("%YAML") or "K_" in head or "R_" in head or "names" in head[:200]:
-        return _easymocap(p, up)
+        return read_xcp(p, text), False
+    if head.startswith("%YAML") or "<opencv_storage" in head[:512] or "K_" in head \
+            or "R_" in head or "names" in head[:200]:
+        return _easymocap(p, up), True
     if head.startswith("[") or "matrix" in text:
-        return _opencv_toml(p, text, up)
+        return _opencv_toml(p, text, up), True
     raise RigImportError(f"{p}: not a calibration rotograph reads (rotograph.rig JSON, "
                          "OpenCV/Pose2Sim TOML, Qualisys .qca.txt, EasyMocap intri/extri.yml, "
                          "Vicon .xcp, OptiTrack .mcal)")
@@ -126,12 +169,15 @@ def _rig(cams: list[Camera], p: Path, meta: dict[str, Any]) -> CameraRig:
 def _matrix(value: Any, shape: tuple[int, ...], where: str) -> np.ndarray:
     try:
         a = np.asarray(value, float)
-        if a.size != int(np.prod(shape)) or not np.isfinite(a).all():
+        if (a.size != int(np.prod(shape)) and -1 not in shape) or a.size == 0 \
+                or not np.isfinite(a).all():
             raise ValueError
         return a.reshape(shape)
     except (TypeError, ValueError):
-        raise RigImportError(f"{where}: expected {'x'.join(map(str, shape))} finite numbers, "
-                             f"got {value!r}") from None
+        want = "" if -1 in shape else f"{'x'.join(map(str, shape))} "
+        shown = repr(value)
+        shown = shown if len(shown) <= 80 else shown[:80] + "…"
+        raise RigImportError(f"{where}: expected {want}finite numbers, got {shown}") from None
 
 
 def _rotation(R: np.ndarray, where: str) -> np.ndarray:
@@ -182,7 +228,7 @@ def _opencv_toml(p: Path, text: str, up: str) -> CameraRig:
             raise RigImportError(f"{where}: fisheye lenses are not supported (OpenCV's "
                                  "pinhole + radial/tangential model only)")
         K = _matrix(c["matrix"], (3, 3), f"{where} matrix")
-        dist = np.asarray(c.get("distortions", [0.0] * 4), float).reshape(-1)
+        dist = _matrix(c.get("distortions", [0.0] * 4), (-1,), f"{where} distortions")
         R = _rodrigues(c.get("rotation"), f"{where} rotation")
         t = _matrix(c.get("translation"), (3,), f"{where} translation")
         if "size" not in c:
@@ -267,8 +313,9 @@ def _easymocap(p: Path, up: str) -> CameraRig:
     import cv2
 
     folder = p.parent
-    intri, extri = folder / "intri.yml", folder / "extri.yml"
-    if p.name not in ("intri.yml", "extri.yml"):  # a renamed pair: take the one given as both
+    # intri.yml + extri.yml (or .yaml / .xml, OpenCV FileStorage's other spellings)
+    intri, extri = folder / f"intri{p.suffix}", folder / f"extri{p.suffix}"
+    if p.stem not in ("intri", "extri"):  # a renamed pair: take the one given as both
         intri = extri = p
     missing = [str(f) for f in (intri, extri) if not f.exists()]
     if missing:
@@ -279,7 +326,13 @@ def _easymocap(p: Path, up: str) -> CameraRig:
     try:
         names = _fs_names(fi) or _fs_names(fe)
         if not names:
-            raise RigImportError(f"{intri}: no `names` list of cameras")
+            keys = fi.root().keys() if fi.isOpened() else []
+            shown = ", ".join(keys[:12]) + (" …" if len(keys) > 12 else "")
+            raise RigImportError(
+                f"{intri}: an OpenCV FileStorage file without the `names` list of "
+                f"EasyMocap's layout (it holds: {shown or 'nothing readable'}); rotograph "
+                "reads EasyMocap's intri/extri files (names, K_<cam>, dist_<cam>, R_<cam> or "
+                "Rot_<cam>, T_<cam>) — write the cameras in that layout or as Pose2Sim TOML")
         z_up = up in ("auto", "z")
         cams, guessed = [], []
         for n in names:

@@ -400,7 +400,7 @@ def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
                      f"{tuple(rig.camera(name).size)} px")
     for note in notes:
         ctx.warn(note)
-    _check_result(ctx, rig, keyed["segments"])
+    _check_result(ctx, rig, keyed["segments"], inputs.get("skeleton"))
     report = _summary(ctx, keyed["segments"])
     report["method"] = rig.method
     report["views"] = rig.names
@@ -410,7 +410,8 @@ def _finish(ctx: Any, keyed: dict, inputs: dict, params: dict) -> dict:
     return {"report": report}
 
 
-def _check_result(ctx: Any, rig: CameraRig, segs: Mapping[int, Segments3D]) -> None:
+def _check_result(ctx: Any, rig: CameraRig, segs: Mapping[int, Segments3D],
+                  skeleton: Any = None) -> None:
     """The scene behind a camera or seen along one line: error; far reprojection: a
     warning naming keyframes and links (`rig_checks`). Per key, the far links are kept in
     per-key parts kept between evaluations (`KeyParts`), so an edit re-checks its keys."""
@@ -418,6 +419,7 @@ def _check_result(ctx: Any, rig: CameraRig, segs: Mapping[int, Segments3D]) -> N
         far_links,
         reprojection_threshold_px,
         reprojection_warning,
+        scale_problems,
         scene_problems,
     )
 
@@ -434,6 +436,11 @@ def _check_result(ctx: Any, rig: CameraRig, segs: Mapping[int, Segments3D]) -> N
         ctx.memo["scene"] = (sample, problems)
     if problems:
         raise NodeError("impossible camera rig for this trace: " + "; ".join(problems))
+    error, warning = scale_problems(rig, [segs[f] for f in sample], skeleton)
+    if error:
+        raise NodeError(error)
+    if warning:
+        ctx.warn(warning)
     limit = reprojection_threshold_px(rig)  # the rig's: a change of it re-makes every key
 
     def make(frames: list[int]) -> list[Any]:
