@@ -30,16 +30,26 @@ def coerce(param: Param, value: Any, *, from_text: bool = False) -> Any:
     return out
 
 
+def _shown(v: Any, most: int = 60) -> str:
+    """A value as an error quotes it: a long text is cut, so a pasted file never floods
+    the terminal."""
+    r = repr(v)
+    return r if len(r) <= most else f"{r[:most]}… ({len(str(v))} characters)"
+
+
 def _coerce(p: Param, v: Any, from_text: bool) -> Any:
     t = p.type
     if t == "float":
         if isinstance(v, bool) or not isinstance(v, (int, float, str)):
             raise ParamError(f"{p.name}: expected a number, got {_kind(v)}")
         if isinstance(v, str) and not from_text:
-            raise ParamError(f"{p.name}: expected a number, got text {v!r}")
-        x = float(v)
+            raise ParamError(f"{p.name}: expected a number, got text {_shown(v)}")
+        try:
+            x = float(v)
+        except ValueError:
+            raise ParamError(f"{p.name}: expected a number, got {_shown(v)}") from None
         if not math.isfinite(x):
-            raise ParamError(f"{p.name}: {v!r} is not a finite number")
+            raise ParamError(f"{p.name}: {_shown(v)} is not a finite number")
         return x
     if t == "int":
         if isinstance(v, bool):
@@ -51,7 +61,17 @@ def _coerce(p: Param, v: Any, from_text: bool) -> Any:
             if len(text.lstrip("+-")) > 19:
                 raise ParamError(f"{p.name}: an integer of {len(text.lstrip('+-'))} digits "
                                  "is out of range")
-            v = int(text)
+            try:
+                v = int(text)
+            except ValueError:
+                try:  # "1e3", "24.0": a whole number written as a float
+                    x = float(text)
+                except ValueError:
+                    x = math.nan
+                if not (math.isfinite(x) and x.is_integer()):
+                    raise ParamError(f"{p.name}: expected a whole number, got "
+                                     f"{_shown(v)}") from None
+                v = int(x)
         if not isinstance(v, int):
             raise ParamError(f"{p.name}: expected an integer, got {_kind(v)}")
         if not -INT_LIMIT <= v < INT_LIMIT:
@@ -69,7 +89,8 @@ def _coerce(p: Param, v: Any, from_text: bool) -> Any:
         return v
     if t == "choice":
         if v not in p.choices:  # type: ignore[operator]
-            raise ParamError(f"{p.name}: {v!r} is not one of {', '.join(p.choices or ())}")
+            raise ParamError(f"{p.name}: {_shown(v)} is not one of "
+                             f"{', '.join(p.choices or ())}")
         return v
     if t in _VEC_LEN:
         return _vector(p, v, from_text)

@@ -28,6 +28,11 @@ Reading (`read_bvh`, `read_bvh_data`):
 - `#` and `//` comments, blank lines, tabs, braces on the same line as a keyword,
   frames wrapped over several lines.
 - fewer frames than `Frames:` declares: the complete frames are kept, with a warning.
+- a UTF-8 byte-order mark (Windows tools write one) is skipped.
+- `need_motion=False` (a skeleton read for its hierarchy): a file with no MOTION section,
+  `Frames: 0`, or a missing, zero or negative `Frame Time` reads as its rest pose (one
+  frame of zero channels at `REST_FRAME_TIME` when there is no frame), with a note;
+  rig tools write such hierarchy-only files.
 - a broken file raises `BvhError` naming the line.
 - units: metres inside. `scale` = metres per file unit (CMU walk_05_01: 0.056444;
   default 0.01, i.e. the file is in centimetres; "auto" reads it off the rest height).
@@ -57,6 +62,7 @@ from .skeleton import DEFAULT_ORDER, Joint, Skeleton, limb_tips, straight_on_end
 UNITS = {"cm": 0.01, "m": 1.0, "mm": 0.001}
 DEFAULT_SCALE = 0.01  # metres per file unit when the caller does not say: centimetres
 CONSTANT_M = 1e-5  # translation channels varying less than this (metres) are constant
+REST_FRAME_TIME = 1.0 / 30.0  # a hierarchy-only file's one rest frame (need_motion=False)
 
 _AXES = "XYZ"
 _COMMENT = re.compile(r"(#|//).*$")
@@ -256,11 +262,16 @@ def _parse_hierarchy(cur: _Cursor) -> list[_Node]:
 
 
 def _parse_motion(lines: list[tuple[int, list[str]]], start: int, n_channels: int,
-                  path: str | None) -> tuple[np.ndarray, int, float, list[str]]:
-    """(F, C) values, declared frame count, frame time, warnings."""
+                  path: str | None, need_motion: bool = True
+                  ) -> tuple[np.ndarray, int, float, list[str]]:
+    """(F, C) values, declared frame count, frame time, warnings. `need_motion` False: no
+    MOTION, no frame or no usable frame time are notes, not errors (see the module doc)."""
     if start >= len(lines) or lines[start][1][0].upper() != "MOTION":
         n = lines[start][0] if start < len(lines) else (lines[-1][0] if lines else 0)
-        raise BvhError("expected MOTION after the hierarchy", n, path)
+        if need_motion or start < len(lines):  # (something else after the hierarchy)
+            raise BvhError("expected MOTION after the hierarchy", n, path)
+        return (np.zeros((0, n_channels)), 0, REST_FRAME_TIME,
+                ["no MOTION section: read as the rest pose"])
     notes: list[str] = []
     i = start + 1
 
@@ -282,13 +293,25 @@ def _parse_motion(lines: list[tuple[int, list[str]]], start: int, n_channels: in
         raise BvhError(f"bad frame count {v!r}", n, path) from None
     if declared < 0:
         raise BvhError(f"negative frame count {declared}", n, path)
-    n, v = header("Frame Time:")
-    try:
-        frame_time = float(v)
-    except ValueError:
-        raise BvhError(f"bad frame time {v!r}", n, path) from None
+    if not need_motion and (i >= len(lines) or not " ".join(lines[i][1]).upper()
+                            .startswith("FRAME TIME:")):
+        frame_time, v = 0.0, None  # no Frame Time line: the frames follow at once
+        notes.append("no 'Frame Time:' line; the rate is not known (skeleton only)")
+    else:
+        n, v = header("Frame Time:")
+        try:
+            frame_time = float(v)
+        except ValueError:
+            if need_motion:
+                raise BvhError(f"bad frame time {v!r}", n, path) from None
+            frame_time = 0.0
     if not (math.isfinite(frame_time) and frame_time > 0):
-        raise BvhError(f"frame time must be positive, got {v!r}", n, path)
+        if need_motion:
+            raise BvhError(f"frame time must be positive, got {v!r}", n, path)
+        if v is not None:
+            notes.append(f"line {n}: frame time {_shown(v)} is not a positive number; the "
+                         "rate is not known (skeleton only)")
+        frame_time = REST_FRAME_TIME
 
     frames: list[np.ndarray] = []
     buf: list[float] = []
@@ -343,7 +366,7 @@ MAX_BVH_BYTES = 1024 * 2**20  # hours of dense mocap; /dev/zero and the like are
 
 
 def read_bvh_data(path: str | Path, scale: float | str | None = None,
-                  up: str = "Y") -> BvhData:
+                  up: str = "Y", need_motion: bool = True) -> BvhData:
     """Read a BVH file with everything it holds; see the module doc for the rules."""
     from nodegraph.fileio import UnreadableFile, read_bounded_text
 
@@ -354,7 +377,8 @@ def read_bvh_data(path: str | Path, scale: float | str | None = None,
         raise BvhError(str(e).removeprefix(f"{path}: "), 0, str(path)) from None
     except OSError as e:
         raise BvhError(f"cannot read: {e.strerror or e}", 0, str(path)) from None
-    return parse_bvh(text, scale=scale, name=path.stem, path=str(path), up=up)
+    return parse_bvh(text, scale=scale, name=path.stem, path=str(path), up=up,
+                     need_motion=need_motion)
 
 
 def _rest_points(nodes: list[_Node], offsets: np.ndarray) -> np.ndarray:
@@ -369,7 +393,7 @@ def _rest_points(nodes: list[_Node], offsets: np.ndarray) -> np.ndarray:
 
 
 def parse_bvh(text: str, scale: float | str | None = None, name: str = "bvh",
-              path: str | None = None, up: str = "Y") -> BvhData:
+              path: str | None = None, up: str = "Y", need_motion: bool = True) -> BvhData:
     """Read BVH text into Y-up metres.
 
     `scale` = metres per file unit (None: centimetres; "auto": read off the rest pose's
@@ -380,7 +404,7 @@ def parse_bvh(text: str, scale: float | str | None = None, name: str = "bvh",
         scale = DEFAULT_SCALE if scale is None else float(scale)
         if not scale > 0:
             raise ValueError(f"scale must be positive, got {scale}")
-    lines = _lines(text)
+    lines = _lines(text.removeprefix("\ufeff"))  # a UTF-8 byte-order mark
     motion_at = next((k for k, (_, ts) in enumerate(lines) if ts[0].upper() == "MOTION"),
                      len(lines))
     cur = _Cursor(lines[:motion_at], path)
@@ -388,10 +412,21 @@ def parse_bvh(text: str, scale: float | str | None = None, name: str = "bvh",
     if cur.peek() is not None:
         raise cur.error(f"unexpected {_shown(cur.peek() or '')} after the hierarchy")
     n_channels = sum(len(nd.channels) for nd in nodes)
-    values, declared, frame_time, notes = _parse_motion(lines, motion_at, n_channels, path)
+    values, declared, frame_time, notes = _parse_motion(lines, motion_at, n_channels, path,
+                                                        need_motion)
+    if values.shape[0] == 0:
+        if need_motion:
+            raise BvhError("the file has no complete frame of motion", 0, path)
+        if declared or motion_at < len(lines):
+            notes.append("no frame of motion: read as the rest pose")
+        values = np.zeros((1, n_channels))  # the rest pose: every channel zero
+        c = 0
+        for nd in nodes:
+            for ch in nd.channels:  # position channels hold the joint's offset
+                if ch.endswith("position"):
+                    values[0, c] = nd.offset[_AXES.index(ch[0])]
+                c += 1
     F = values.shape[0]
-    if F == 0:
-        raise BvhError("the file has no complete frame of motion", 0, path)
 
     file_offsets = np.array([nd.offset for nd in nodes])
     points = _rest_points(nodes, file_offsets)

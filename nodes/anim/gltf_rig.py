@@ -75,13 +75,30 @@ def _blob(gltf, path: Path) -> bytes:
     return (path.parent / uri).read_bytes()
 
 
-def _local_matrix(node) -> np.ndarray:
+def _local_matrix(node, index: int = -1) -> np.ndarray:
+    """The node's local transform; a value the spec does not allow (a zero quaternion,
+    numbers that are not finite) is a GltfRigError naming the node."""
+    where = f"node {index} ({node.name!r})" if node.name else f"node {index}"
+
+    def numbers(value, n: int, what: str) -> np.ndarray:
+        try:
+            a = np.asarray(value, float).reshape(-1)
+        except (TypeError, ValueError):
+            a = np.zeros(0)
+        if a.size != n or not np.isfinite(a).all():
+            raise GltfRigError(f"{where}: its {what} is not {n} finite numbers")
+        return a
+
     M = np.eye(4)
     if node.matrix is not None:
-        return np.array(node.matrix, float).reshape(4, 4).T  # column-major
-    R = Rotation.from_quat(node.rotation or [0, 0, 0, 1]).as_matrix()
-    M[:3, :3] = R * np.asarray(node.scale or [1, 1, 1], float)
-    M[:3, 3] = node.translation or [0, 0, 0]
+        return numbers(node.matrix, 16, "matrix").reshape(4, 4).T  # column-major
+    q = numbers(node.rotation if node.rotation is not None else [0, 0, 0, 1], 4, "rotation")
+    if not np.linalg.norm(q) > 1e-6:
+        raise GltfRigError(f"{where}: its rotation {q.tolist()} is not a unit quaternion")
+    scale = numbers(node.scale if node.scale is not None else [1, 1, 1], 3, "scale")
+    M[:3, :3] = Rotation.from_quat(q).as_matrix() * scale
+    M[:3, 3] = numbers(node.translation if node.translation is not None else [0, 0, 0], 3,
+                       "translation")
     return M
 
 
@@ -95,8 +112,10 @@ def _parents(gltf) -> dict[int, int]:
     return out
 
 
-def _world(gltf, parents: dict[int, int]) -> np.ndarray:
-    """(nodes, 4, 4) rest world matrices, without recursion."""
+def _world(gltf, parents: dict[int, int], bad: dict[int, str] | None = None) -> np.ndarray:
+    """(nodes, 4, 4) rest world matrices, without recursion. A node whose transform cannot
+    be read gets NaN (so does everything below it) and its reason in `bad`, so a broken
+    node outside the skin (a prop, a camera) costs nothing."""
     N = len(gltf.nodes)
     out = np.zeros((N, 4, 4))
     done = np.zeros(N, bool)
@@ -111,7 +130,12 @@ def _world(gltf, parents: dict[int, int]) -> np.ndarray:
             if len(chain) > N:
                 raise GltfRigError("the node hierarchy has a cycle")
         for k in reversed(chain):
-            local = _local_matrix(gltf.nodes[k])
+            try:
+                local = _local_matrix(gltf.nodes[k], k)
+            except GltfRigError as exc:
+                local = np.full((4, 4), np.nan)
+                if bad is not None:
+                    bad[k] = str(exc)
             out[k] = out[parents[k]] @ local if k in parents else local
             done[k] = True
     return out
@@ -142,8 +166,23 @@ def read_gltf_rig(path: str | Path, skin: str = "") -> GltfRig:
     else:
         sk_def = gltf.skins[0]
     parents = _parents(gltf)
-    world = _world(gltf, parents)
+    bad: dict[int, str] = {}
+    world = _world(gltf, parents, bad)
     joints = list(sk_def.joints)
+    if not joints or not all(isinstance(n, int) and 0 <= n < len(gltf.nodes)
+                             for n in joints):
+        raise GltfRigError(f"{path}: skin {sk_def.name!r} lists no joints or a node the "
+                           f"file does not have (it has {len(gltf.nodes)} nodes)")
+    for n in joints:
+        if not np.isfinite(world[n]).all():  # the reason is at n or an ancestor
+            k = n
+            while k not in bad and k in parents:
+                k = parents[k]
+            raise GltfRigError(f"{path}: joint {gltf.nodes[n].name or n!r}: "
+                               + bad.get(k, "its transform is not finite"))
+        if abs(np.linalg.det(world[n][:3, :3])) < 1e-12:
+            raise GltfRigError(f"{path}: joint {gltf.nodes[n].name or n!r} has a zero scale "
+                               "(itself or above it): every joint below it sits on one point")
     jset = set(joints)
 
     def joint_parent(n: int) -> int:

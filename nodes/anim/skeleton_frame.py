@@ -2,12 +2,13 @@
 
 rotograph works in Y-up metres with the figure facing +Z. Other tools write other frames:
 Blender's BVH exporter (it has no axis option) writes Z-up metres with the figure facing
--Y; CMU's ASF-converted BVH files use 1/0.45 inch units. Both are read off the rest pose:
+-Y; CMU's ASF-converted BVH files use 1/0.45 inch units, 3ds Max's inches. Both are read
+off the rest pose:
 
 - up: "Z" when the rest pose's extent along file Z is more than `Z_UP_RATIO` times its
   extent along Y (a standing figure is far taller than deep), else "Y" (BVH's own
   convention). Other frames ("-Y", "-Z", "X", "-X") are never guessed; give them.
-- unit: of metres, centimetres, millimetres and CMU units, the one that makes the rest
+- unit: of metres, centimetres, millimetres, inches and CMU units, the one that makes the rest
   figure's height closest (by ratio) to `TYPICAL_HEIGHT_M`.
 
 The conversion is a proper rotation M taking the file's up to +Y (and, for Z-up, the
@@ -23,7 +24,8 @@ import math
 
 import numpy as np
 
-UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "cmu": 0.056444}  # cmu: CMU ASF, 1/0.45 inch
+# cmu: CMU ASF, 1/0.45 inch; in: 3ds Max and Maya scenes set in inches
+UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "cmu": 0.056444}
 TYPICAL_HEIGHT_M = 1.7
 Z_UP_RATIO = 1.5
 

@@ -115,6 +115,14 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         links, untraced = link_map(skeleton, override or {})
     except (ValueError, json.JSONDecodeError) as exc:
         raise NodeError(str(exc)) from None
+    if not links:  # say it before the detector runs, not as an empty fit downstream
+        names = [j.name for j in skeleton.joints]
+        raise NodeError(
+            f"no link of the skeleton {skeleton.name!r} maps to a detected landmark (joints "
+            f"{', '.join(names[:6])}{' …' if len(names) > 6 else ''}): the map reads joint "
+            "names such as LeftArm / upper_arm.L / lShldr (docs/detection.md); rename the "
+            "joints or give the `map` param, e.g. {\"" + names[min(1, len(names) - 1)]
+            + "\": [\"left_shoulder\", \"left_elbow\"]}")
     existing = inputs.get("trace")
     trace_frames = sorted(existing) if existing is not None else []
     cache_dir = ctx.resolve(params["cache_dir"]) if params["cache_dir"] else default_cache_dir()

@@ -32,16 +32,31 @@ from nodes.anim.skeleton import Skeleton, humanoid17
 from nodes.anim.skeleton_frame import UP_CHOICES
 
 MOTION_TOL_DEG = 1e-3  # peak-to-peak below this is "no motion"
+# a file "carries motion" when at least this many of its bones move, and this share of
+# them: mocap moves the whole body (CMU 24 of 30, Daz 17 of 43); a rig exported with a
+# test pose or a few keys (Blender: one bone of 158) is a rest skeleton with every bone
+MIN_MOVING_BONES = 8
+MIN_MOVING_SHARE = 0.1
 TWIST_CONE_DEG = 30.0  # links this close to straight up take a hand-entered twist
 
 
-def carries_motion(clip: Clip | None) -> bool:
-    """Whether a file's clip really moves: more than one frame and some joint below the
-    root whose rotation channels vary. A rest skeleton (no motion, one frame, or all
-    channels constant) does not, and then every joint with a bone is traced."""
+def moving_bones(clip: Clip | None) -> tuple[list[str], int]:
+    """(names of the joints with a bone whose rotation channels vary, joints with a bone)."""
     if clip is None or clip.n_frames < 2 or len(clip.skeleton) < 2:
-        return False
-    return bool(np.ptp(clip.channels[:, 1:], axis=0).max() >= MOTION_TOL_DEG)
+        return [], 0
+    sk = clip.skeleton
+    bone = np.linalg.norm(sk.tip_offsets, axis=1) > 1e-9
+    moves = np.ptp(clip.channels, axis=0).max(axis=1) >= MOTION_TOL_DEG
+    return [sk.names[i] for i in np.flatnonzero(bone & moves)], int(bone.sum())
+
+
+def carries_motion(clip: Clip | None) -> bool:
+    """Whether a file's clip is motion to take joints' stillness from: more than one frame
+    and at least MIN_MOVING_BONES bones moving, MIN_MOVING_SHARE of them. A rest skeleton
+    (no motion, one frame, all channels constant, or a few bones keyed) does not, and then
+    every joint with a bone is traced."""
+    moving, bones = moving_bones(clip)
+    return len(moving) >= max(MIN_MOVING_BONES, MIN_MOVING_SHARE * bones)
 
 
 def _patterns(exclude: str | Sequence[str]) -> list[str]:
@@ -131,8 +146,11 @@ def traceable_mapping(skeleton: Skeleton, clip: Clip | None = None,
         motion = (f"carries motion ({clip.n_frames} frames): joints whose channels never "
                   "change are not traced")
     else:
+        few, bones = moving_bones(clip)
         motion = (f"rest skeleton ({clip.n_frames} frame(s), no joint moves): every joint "
-                  "with a bone is traced")
+                  "with a bone is traced") if not few else (
+            f"rest skeleton: only {len(few)} of {bones} bones move ({_listed(few)}), too few "
+            "for motion capture: every joint with a bone is traced")
     report = {"skeleton": mapped.name, "joints": len(mapped), "traced": mapped.links,
               "not_traced": reasons, "motion": motion, "link_map": link_map(mapped),
               "twist_links": [j.name for j in mapped.joints if j.twist_link and j.traceable]}
@@ -162,7 +180,7 @@ def load_skeleton(source: str, file: str = "", scale: float = 0.0, up: str = "au
         return sk, report
     from nodes.anim.bvh import read_bvh_data
 
-    data = read_bvh_data(file, scale=scale or "auto", up=up)
+    data = read_bvh_data(file, scale=scale or "auto", up=up, need_motion=False)
     sk = with_tips(data.skeleton, tips or {})
     mapped, _, report = traceable_mapping(sk, data.clip.replace(skeleton=sk), exclude)
     report["up"] = {"file_axis": data.up, "detected": up.lower() == "auto",
@@ -171,6 +189,8 @@ def load_skeleton(source: str, file: str = "", scale: float = 0.0, up: str = "au
                       "name": data.unit or "given by the 'scale' param",
                       "detected": not scale, "height_m": round(mapped.height(), 4)}
     report["file_notes"] = list(data.warnings)
+    if report["motion"].startswith("rest skeleton: only"):
+        report["file_notes"].append(report["motion"])
     return mapped, report
 
 
@@ -193,6 +213,11 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     for note in report.get("file_notes", []):
         ctx.warn(note)
     return {"skeleton": sk, "report": report}
+
+
+def _listed(names: Sequence[str], most: int = 4) -> str:
+    return ", ".join(names[:most]) + (f" and {len(names) - most} more" if len(names) > most
+                                      else "")
 
 
 def _why(reasons: Mapping[str, str]) -> str:

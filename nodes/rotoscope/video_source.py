@@ -3,6 +3,8 @@
 `open_source(path)` returns a `FrameSource` with random access `frame(n)` through a bounded
 LRU cache. Frames are BGR uint8 arrays handed out by reference (read-only); the source's
 `content_key()` is the file identity (path, size, mtime), never a hash of pixels.
+A video whose header gives no usable frame count (a raw MJPEG or H.264 stream says none,
+or nonsense) is counted by grabbing its frames once, not taken as one frame.
 """
 
 from __future__ import annotations
@@ -90,13 +92,24 @@ class VideoFileSource(FrameSource):
         ok, first = self._cap.read()
         if not ok or first is None:
             raise FootageError(f"{path}: the video has no decodable frames")
-        n = int(self._cap.get(cv2.CAP_PROP_FRAME_COUNT))
+        count = float(self._cap.get(cv2.CAP_PROP_FRAME_COUNT))
         fps = float(self._cap.get(cv2.CAP_PROP_FPS)) or 24.0
         h, w = first.shape[:2]
+        self.counted = not (np.isfinite(count) and 0 < count <= MAX_FRAMES)
+        if self.counted:  # a raw stream says no count (or nonsense): count by decoding
+            n = _count_frames(path)
+        else:
+            n = int(count)
         super().__init__(path, max(n, 1), fps, (w, h), cache_frames)
         self._next = 1  # position of the decoder
         first.setflags(write=False)
         self._cache[0] = first
+
+    def info(self) -> dict:
+        out = super().info()
+        if self.counted:
+            out["frames_counted"] = "the file gives no frame count: counted by decoding"
+        return out
 
     def _read(self, n: int) -> np.ndarray:
         import cv2
@@ -106,13 +119,33 @@ class VideoFileSource(FrameSource):
         ok, img = self._cap.read()
         if not ok or img is None:
             raise FootageError(f"{self.path}: frame {n} could not be decoded "
-                               f"(the header claims {self.n_frames} frames)")
+                               f"(the header claims {self.n_frames} frames): the file is "
+                               "probably truncated or damaged; re-export it, or cut the "
+                               "shot to the frames before this one")
         self._next = n + 1
         return img
 
     def close(self) -> None:
         super().close()
         self._cap.release()
+
+
+MAX_FRAMES = 10_000_000  # a frame count above this (days at 60 fps) is not a count
+
+
+def _count_frames(path: str) -> int:
+    """Frames of a video whose header gives no usable count, by grabbing (no decode to
+    pixels) every one."""
+    import cv2
+
+    cap = cv2.VideoCapture(path)
+    n = 0
+    try:
+        while n < MAX_FRAMES and cap.grab():
+            n += 1
+    finally:
+        cap.release()
+    return n
 
 
 def _imread(path: str) -> np.ndarray:

@@ -1,0 +1,159 @@
+"""Skeletons and footage other tools make, as a user brings them: a byte-order mark,
+hierarchy-only BVH files, no or zero frame time, inches, a rig exported with a few keyed
+bones, joint names no landmark rule knows, a raw video stream without a frame count."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nodes.anim.bvh import BvhError, parse_bvh, read_bvh_data
+from nodes.rotoscope.skeleton import load_skeleton
+
+WALK = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap" / "walk_05_01.bvh"
+needs_walk = pytest.mark.skipif(not WALK.exists(), reason="shared CMU data not present")
+
+
+def _split() -> tuple[str, list[str]]:
+    hier, motion = WALK.read_text().split("MOTION")
+    return hier, motion.strip().splitlines()
+
+
+@needs_walk
+def test_a_byte_order_mark_is_skipped() -> None:
+    a = parse_bvh("\ufeff" + WALK.read_text(), scale="auto")
+    b = parse_bvh(WALK.read_text(), scale="auto")
+    assert a.skeleton.names == b.skeleton.names and np.array_equal(a.clip.channels,
+                                                                   b.clip.channels)
+
+
+@needs_walk
+@pytest.mark.parametrize("motion", [
+    "",  # hierarchy only
+    "MOTION\nFrames: 0\nFrame Time: 0.0083333\n",
+    "MOTION\nFrames: 1\nFrame Time: 0\n{frame}\n",
+    "MOTION\nFrames: 1\n{frame}\n",  # no Frame Time line
+    "MOTION\nFrames: 1\nFrame Time: -1\n{frame}\n",
+])
+def test_a_rest_skeleton_without_usable_motion_reads_as_a_skeleton(tmp_path, motion) -> None:
+    hier, lines = _split()
+    p = tmp_path / "rig.bvh"
+    p.write_text(hier + motion.format(frame=lines[2]))
+    with pytest.raises(BvhError):  # as motion it is refused ...
+        read_bvh_data(p, scale="auto")
+    sk, report = load_skeleton("bvh", str(p))  # ... as a skeleton it is the rest pose
+    full, _ = load_skeleton("bvh", str(WALK))
+    assert sk.names == full.names and report["motion"].startswith("rest skeleton")
+    assert np.allclose(sk.offsets, full.offsets)
+    # every bone is traced, as for any rest skeleton (CMU's still hip joints too)
+    assert {"LHipJoint", "LeftUpLeg", "Head"} <= set(sk.links)
+
+
+@needs_walk
+def test_a_skeleton_in_inches_reads_at_the_same_height() -> None:
+    hier, lines = _split()
+    k = 0.056444 / 0.0254  # CMU units -> inches
+    hier = re.sub(r"OFFSET\s+(\S+)\s+(\S+)\s+(\S+)", lambda m: "OFFSET " + " ".join(
+        f"{float(v) * k:.6f}" for v in m.groups()), hier)
+    text = hier + "MOTION\nFrames: 1\nFrame Time: 0.0083333\n" + lines[2] + "\n"
+    inch = parse_bvh(text, scale="auto")
+    cmu = parse_bvh(WALK.read_text(), scale="auto")
+    assert inch.unit == "in" and cmu.unit == "cmu"
+    assert inch.skeleton.height() == pytest.approx(cmu.skeleton.height(), rel=1e-5)
+
+
+@needs_walk
+def test_a_rig_with_one_bone_keyed_is_a_rest_skeleton_every_bone_traced(tmp_path) -> None:
+    """Blender's BVH export of a rig with a test key on one bone: that bone moves, the
+    other 157 are still; taking their stillness for mocap's left one link traced."""
+    hier, lines = _split()
+    rows = [np.array(lines[2].split(), float) for _ in range(10)]
+    for i, row in enumerate(rows):
+        row[6 + 3 * 2] += 4.0 * i  # one joint's first rotation channel keyed
+    p = tmp_path / "rig.bvh"
+    p.write_text(hier + "MOTION\nFrames: 10\nFrame Time: 0.0416667\n"
+                 + "\n".join(" ".join(f"{v:.6f}" for v in r) for r in rows) + "\n")
+    sk, report = load_skeleton("bvh", str(p))
+    assert report["motion"].startswith("rest skeleton: only 1 of 30 bones move")
+    assert any("only 1 of 30 bones move" in n for n in report["file_notes"])
+    assert {"LHipJoint", "LeftShoulder", "Head", "LeftUpLeg"} <= set(sk.links)
+    walk, rep = load_skeleton("bvh", str(WALK))  # real mocap still drops its still joints
+    assert "LHipJoint" not in walk.links and rep["motion"].startswith("carries motion")
+
+
+def test_a_skeleton_no_landmark_rule_knows_is_refused_before_detecting(tmp_path) -> None:
+    import nodes
+    from nodegraph import EvaluationError, Graph, Registry
+
+    p = tmp_path / "bones.bvh"
+    p.write_text("HIERARCHY\nROOT Bone\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition "
+                 "Zposition Xrotation Yrotation Zrotation\n JOINT Bone.001\n {\n  OFFSET 0 "
+                 "100 0\n  CHANNELS 3 Xrotation Yrotation Zrotation\n  End Site\n  {\n   "
+                 "OFFSET 0 70 0\n  }\n }\n}\nMOTION\nFrames: 1\nFrame Time: 0.04\n"
+                 + "0 " * 9 + "\n")
+    reg = Registry()
+    nodes.register(reg)
+    g = Graph(reg)
+    s = g.add_node("rotoscope.skeleton", params={"source": "bvh", "file": str(p)})
+    videos = Path(__file__).resolve().parents[1] / "graphs" / "data" / "real" / "cam*.mp4"
+    d = g.add_node("rotoscope.detect_pose", params={"videos": str(videos)})
+    g.connect(f"{s}.skeleton", f"{d}.skeleton")
+    with pytest.raises(EvaluationError, match=r"no link of the skeleton 'bones' maps to a "
+                                              r"detected landmark.*Bone, Bone\.001.*`map`"):
+        g.evaluate(f"{d}.report")
+
+
+def test_a_raw_stream_without_a_frame_count_is_counted(tmp_path) -> None:
+    import cv2
+
+    from nodes.rotoscope.video_source import open_source
+
+    p = tmp_path / "take.mjpeg"
+    vw = cv2.VideoWriter(str(p), cv2.VideoWriter_fourcc(*"MJPG"), 24, (64, 48))
+    if not vw.isOpened():
+        pytest.skip("this OpenCV writes no raw MJPEG")
+    for i in range(17):
+        vw.write(np.full((48, 64, 3), 10 * i, np.uint8))
+    vw.release()
+    src = open_source(str(p))
+    assert src.n_frames == 17 and "frames_counted" in src.info()
+    assert src.frame(16).shape == (48, 64, 3)
+
+
+def _character(tmp_path: Path) -> Path:
+    from nodes.anim.motion import Clip
+    from nodes.anim.skeleton import humanoid17
+    from nodes.output.export_gltf import write_gltf
+
+    sk = humanoid17()
+    clip = Clip(sk, 24.0, np.zeros((1, 3)) + [0, 0.95, 0], np.zeros((1, len(sk), 3)))
+    write_gltf(clip, tmp_path / "figure.glb")
+    return tmp_path / "figure.glb"
+
+
+def test_a_joint_the_spec_forbids_is_named_and_a_broken_prop_costs_nothing(tmp_path) -> None:
+    import pygltflib
+
+    from nodes.anim.gltf_rig import GltfRigError, read_gltf_rig
+
+    src = _character(tmp_path)
+    good = read_gltf_rig(src)
+    g = pygltflib.GLTF2().load(str(src))
+    g.nodes.append(pygltflib.Node(name="hidden prop", rotation=[0, 0, 0, 0]))
+    g.scenes[0].nodes.append(len(g.nodes) - 1)
+    g.save(str(tmp_path / "prop.glb"))
+    assert read_gltf_rig(tmp_path / "prop.glb").skeleton.names == good.skeleton.names
+    joint = g.skins[0].joints[3]
+    g.nodes[joint].rotation = [0.0, 0.0, 0.0, 0.0]
+    g.save(str(tmp_path / "zero.glb"))
+    name = g.nodes[joint].name
+    with pytest.raises(GltfRigError, match=rf"joint '{name}'.*not a unit quaternion"):
+        read_gltf_rig(tmp_path / "zero.glb")
+    g.nodes[joint].rotation = None
+    g.nodes[g.skins[0].joints[0]].scale = [0.0, 0.0, 0.0]
+    g.save(str(tmp_path / "flat.glb"))
+    with pytest.raises(GltfRigError, match="zero scale"):
+        read_gltf_rig(tmp_path / "flat.glb")
