@@ -142,17 +142,8 @@ def draw_polyline(img: np.ndarray, cam: Camera, points: np.ndarray, color, thick
         t = np.linspace(0, 1, samples + 1)[:-1]
         seg = [a + (b - a) * t[:, None] for a, b in zip(pts[:-1], pts[1:], strict=True)]
         pts = np.concatenate(seg + [pts[-1:]])
-    px, ok = _pixels(img, cam, pts)
-    _draw_segments(img, px, ok, color, thickness)
-
-
-def _pixels(img: np.ndarray, cam: Camera, pts: np.ndarray) -> tuple[list[tuple[int, int]],
-                                                                      np.ndarray]:
-    """(pixel of each point as Python ints, (N,) bool: drawable) for (N, 3) world points."""
     px, ok = _pixel_array(img, cam, pts)
-    # Python ints once for the whole line (indexing numpy per segment was most of a long
-    # clip's path drawing: its every frame is drawn on every rendered frame).
-    return [tuple(p) for p in px.tolist()], ok
+    _draw_segments(img, px, ok, color, thickness)
 
 
 def _pixel_array(img: np.ndarray, cam: Camera, pts: np.ndarray) -> tuple[np.ndarray,
@@ -165,12 +156,19 @@ def _pixel_array(img: np.ndarray, cam: Camera, pts: np.ndarray) -> tuple[np.ndar
     return np.where(ok[:, None], np.round(np.nan_to_num(uv)), 0).astype(int), ok
 
 
-def _draw_segments(img: np.ndarray, px: list[tuple[int, int]], ok: np.ndarray, color,
+def _draw_segments(img: np.ndarray, px: np.ndarray, ok: np.ndarray, color,
                    thickness: int) -> None:
+    """cv2.line(px[k], px[k + 1], anti-aliased) for every k whose two ends are drawable,
+    in order, as one polylines call whose polylines are those two-point pieces: OpenCV
+    draws a two-point polyline exactly as cv2.line (both end caps, at any thickness), so
+    the pixels are the same, without a Python call per piece (a long clip's path is
+    drawn whole on every rendered frame of its preview)."""
     import cv2
 
-    for k in np.flatnonzero(ok[:-1] & ok[1:]).tolist():
-        cv2.line(img, px[k], px[k + 1], color, thickness, cv2.LINE_AA)
+    k = np.flatnonzero(ok[:-1] & ok[1:])
+    if len(k):
+        pieces = np.stack([px[k], px[k + 1]], axis=1).astype(np.int32)  # (n, 2, 2)
+        cv2.polylines(img, pieces, False, color, thickness, cv2.LINE_AA)
 
 
 def _draw_thin_runs(img: np.ndarray, px: np.ndarray, drawn: np.ndarray, color) -> None:
