@@ -69,7 +69,12 @@ def flash_scores(tiles: np.ndarray) -> np.ndarray:
 
 def find_flash(frames, min_score: float = MIN_SCORE) -> tuple[int | None, np.ndarray]:
     """Frame index of the flash (None if no frame stands out) and the per-frame scores."""
-    tiles = brightness_tiles(frames)
+    return flash_in_tiles(brightness_tiles(frames), min_score)
+
+
+def flash_in_tiles(tiles: np.ndarray, min_score: float = MIN_SCORE
+                   ) -> tuple[int | None, np.ndarray]:
+    """`find_flash` from the frames' `brightness_tiles` (the node plots them too)."""
     if len(tiles) < 2:
         return None, np.zeros(len(tiles))
     s = flash_scores(tiles)
@@ -223,9 +228,9 @@ def _compute(ctx, inputs: dict, params: dict) -> dict:
     for k, (name, v) in enumerate(views.items()):
         n = v.n_frames if scan <= 0 else min(scan, v.n_frames)
         ctx.report(k, len(views), f"scanning {name} for the flash")
-        frames = [v.frame(i) for i in range(n)]
-        flashes[name], _ = find_flash(frames, float(params["min_score"]))
-        curves[name] = brightness_tiles(frames).mean(axis=1)
+        tiles = brightness_tiles(v.frame(i) for i in range(n))  # once: flash and plot
+        flashes[name], _ = flash_in_tiles(tiles, float(params["min_score"]))
+        curves[name] = tiles.mean(axis=1)
     manual = params["mode"] == "manual"
     if manual:
         given = params.get("offsets") or {}
