@@ -20,6 +20,7 @@ With `source_fps` 0 the keys' rate is the linked footage's (`video`), so a take 
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
@@ -60,6 +61,13 @@ def bspline_knots(times: np.ndarray) -> np.ndarray:
 def extension_matrix(K: int) -> np.ndarray:
     """(K + 2, K): control points = E @ keyed values, with the phantoms 2 P0 - P1 and
     2 P_last - P_last-1 (mirror images: the curve starts and ends on its end keys)."""
+    return _extension(K).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _extension(K: int) -> np.ndarray:
+    """`extension_matrix`, made once per size and read-only: the node's windows are a few
+    keys long, so a long clip asks for the same handful of sizes once per key."""
     E = np.zeros((K + 2, K))
     E[1:-1] = np.eye(K)
     if K == 1:
@@ -67,14 +75,21 @@ def extension_matrix(K: int) -> np.ndarray:
     else:
         E[0, 0], E[0, 1] = 2.0, -1.0
         E[-1, -1], E[-1, -2] = 2.0, -1.0
+    E.setflags(write=False)
     return E
 
 
 def bspline_of_keys(times: np.ndarray, values: np.ndarray) -> BSpline:
     """The approximating cubic B-spline with the keyed values as control points."""
     values = np.asarray(values, float)
-    ctrl = np.tensordot(extension_matrix(len(times)), values, axes=(1, 0))
-    return BSpline(bspline_knots(times), ctrl, 3, extrapolate=False)
+    ctrl = np.ascontiguousarray(np.tensordot(_extension(len(times)), values, axes=(1, 0)))
+    knots = bspline_knots(times)
+    if len(knots) < 8 or not (np.diff(knots) > 0).all():
+        return BSpline(knots, ctrl, 3, extrapolate=False)  # its checks name what is wrong
+    # Rising knots and float64 C-order coefficients, K + 2 of them for K + 6 knots: what
+    # the constructor's checks and conversions would accept as they are (it is a third
+    # of a long clip's interpolation, one spline per key's window).
+    return BSpline.construct_fast(knots, ctrl, 3, extrapolate=False)
 
 
 def bspline_design(times: np.ndarray, at: np.ndarray) -> np.ndarray:
