@@ -352,6 +352,16 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
     cpu_own = med(r["res"]["chunk_cpu_seconds"][0] for r in split)
     cpu_other = med(r["res"]["chunk_task_cpu_seconds"] for r in split)
     cpu_model = (cpu_task - cpu_own) + max(cpu_own, cpu_other)
+    # What a key costs where: in the task's own chunk (computed in place) and in a chunk
+    # task (its inputs read from the store, its results stored, checked and read back; its
+    # fixed cost spread over its keys). With those costs the best a 2-way split can do is
+    # both chunks ending together: a region of K keys then takes K / (1/own + 1/task).
+    n_keys = split[0]["res"]["primed_keys"]["solve"]
+    own_key = med(r["res"]["chunk_cpu_seconds"][0] / r["res"]["chunk_owned_keys"][0]
+                  for r in split)
+    task_key = med(r["res"]["chunk_task_cpu_seconds"] / r["res"]["chunk_owned_keys"][1]
+                   for r in split)
+    balanced = n_keys / (1 / own_key + 1 / task_key)
     # What a split can move: the region's keyed work, not its reports (the nodes' finish,
     # which the split shot's task still computes over every key: its region node seconds)
     region_left = med(sum(r["res"]["stats"][n].get("cpu_seconds", 0.0) for n in region_nodes)
@@ -389,6 +399,12 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
         "long_clip_split_serial_cpu_seconds": round(cpu_task - cpu_own, 3),
         **{f"long_clip_split_{k}_cpu_seconds": round(v, 3) for k, v in cpu_phases.items()},
         "chunk_speedup_cpu_model": round(cpu_whole / cpu_model, 2),
+        "long_clip_own_chunk_key_ms": round(1e3 * own_key, 3),
+        "long_clip_chunk_task_key_ms": round(1e3 * task_key, 3),
+        # the CPU model again with the split's measured serial part and key costs, the
+        # keys shared so both chunks end together (what the best balance would give)
+        "long_clip_split_bound_balanced_cpu": round(
+            cpu_whole / (cpu_task - cpu_own + balanced), 2),
         "long_clip_repeats": repeats,
         # the whole shot's CPU by node: which serial parts a longer clip makes grow
         "long_clip_node_cpu_seconds": {n: round(med(r["res"]["stats"][n].get("cpu_seconds", 0.0)
@@ -412,6 +428,8 @@ LONG_CLIP_SUMMARY = (
     "chunk_speedup", "long_clip_unchunked_cpu_seconds", "long_clip_region_cpu_seconds_unchunked",
     "long_clip_split_bound_cpu", "long_clip_region_keyed_cpu_seconds",
     "long_clip_split_bound_keyed_cpu", "chunk_speedup_cpu_model", "chunk_parallel_efficiency",
+    "long_clip_own_chunk_key_ms", "long_clip_chunk_task_key_ms",
+    "long_clip_split_bound_balanced_cpu",
     "long_clip_split_serial_cpu_seconds", "long_clip_own_chunk_cpu_seconds",
     "long_clip_chunk_task_cpu_seconds", "long_clip_split_upstream_cpu_seconds",
     "long_clip_split_prime_cpu_seconds", "long_clip_split_after_cpu_seconds",

@@ -290,6 +290,8 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     t_end, c_end = time.perf_counter(), time.process_time()
     record_split_cost(rid, results[1:], c_end - c_prime)
     save_rates(store, rid)
+    for res, ch in zip(results, plans, strict=True):  # each chunk's own keys
+        res["owned_keys"] = len(ch["keys"])
     return _split_report(results, primed, {"upstream": t_split - t_start,
                                            "store_inputs": t_submit - t_split,
                                            "own_chunk": t_wait - t_submit,
@@ -518,6 +520,7 @@ def _split_report(results: list[dict[str, Any]], primed: dict[str, int],
             "chunk_workers": sorted({r["worker"] for r in results if r.get("worker")}),
             "chunk_seconds": [round(r.get("seconds", 0.0), 4) for r in results],
             "chunk_cpu_seconds": [round(r.get("cpu_seconds", 0.0), 4) for r in results],
+            "chunk_owned_keys": [r.get("owned_keys", 0) for r in results],
             "chunk_task_cpu_seconds": round(sum(r.get("cpu_seconds", 0.0)
                                                 for r in results[1:]), 4),
             "split_seconds": {k: round(v, 4) for k, v in seconds.items()},
