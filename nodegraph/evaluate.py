@@ -280,7 +280,9 @@ class Evaluator:
         # that can put their files into this folder serves them (`get_written`), under a
         # key without the folder (the same files, written into another folder before).
         writes = nt.writes(params)
-        parts = (nt.name.encode(), flags, value_hash(params), safe_hash(st.fingerprint))
+        # hashed once per run: a trace's params are most of a small graph's hashing
+        params_hash = value_hash(params)
+        parts = (nt.name.encode(), flags, params_hash, safe_hash(st.fingerprint))
         out_dir = str(self.g.out_dir.resolve()).encode() if writes else b""
         key = _combine(*parts, out_dir, *in_hashes.values())
         if key == st.key and st.failure is None and st.outputs is not None:
@@ -312,7 +314,8 @@ class Evaluator:
             elif node.bypass:
                 outs, hashes = self._bypass(nt, inputs, in_hashes)
             elif nt.is_keyed:
-                outs, hashes = self._compute_keyed(ctx, st, nt, inputs, in_hashes, params)
+                outs, hashes = self._compute_keyed(ctx, st, nt, inputs, in_hashes, params,
+                                                   params_hash)
             else:
                 outs = self._compute_global(ctx, nt, inputs, params)
                 hashes = {name: safe_hash(v) for name, v in outs.items()}
@@ -401,14 +404,14 @@ class Evaluator:
         return _check_outputs(nt, result, [o.name for o in nt.outputs])
 
     def _compute_keyed(self, ctx: Context, st: NodeState, nt: NodeType, inputs: dict[str, Any],
-                       in_hashes: dict[str, bytes], params: dict[str, Any]
-                       ) -> tuple[dict[str, Any], dict[str, bytes]]:
+                       in_hashes: dict[str, bytes], params: dict[str, Any],
+                       params_hash: bytes) -> tuple[dict[str, Any], dict[str, bytes]]:
         self._check_required(nt, inputs)
         keyed_names = [i.name for i in nt.inputs if i.keyed]
         keyed = {n: _as_keyed(n, inputs[n]) for n in keyed_names if inputs.get(n) is not None}
         others = [n for n in in_hashes if n not in keyed_names]
         metas = [safe_hash(k.meta) for k in keyed.values()]
-        gkey = _combine(value_hash(params), *(in_hashes[n] for n in others), *metas)
+        gkey = _combine(params_hash, *(in_hashes[n] for n in others), *metas)
         kvs = list(keyed.values())
         keys = _union_keys(kvs)
         keying = _keying(nt, params)
