@@ -9,7 +9,7 @@ unwrapped (no 359 -> 0 jumps).
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 
@@ -206,18 +206,42 @@ def _depth_levels(parents: tuple[int, ...]) -> tuple[tuple[np.ndarray, np.ndarra
     return tuple(levels)
 
 
-def world_rotations(skeleton: Skeleton, quats: np.ndarray) -> np.ndarray:
+@lru_cache(maxsize=64)
+def _levels_of(parents: tuple[int, ...], only: tuple[int, ...]
+               ) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """`_depth_levels` kept to `only` and their ancestors (levels left empty dropped)."""
+    need: set[int] = set()
+    for j in only:
+        while j >= 0 and j not in need:
+            need.add(j)
+            j = parents[j]
+    out = []
+    for joints, pars in _depth_levels(parents):
+        keep = np.array([int(j) in need for j in joints], bool)
+        if keep.any():
+            out.append((joints[keep], pars[keep]))
+    return tuple(out)
+
+
+def world_rotations(skeleton: Skeleton, quats: np.ndarray,
+                    only: Sequence[int] | None = None) -> np.ndarray:
     """(F, J, 4) local -> (F, J, 4) world rotations, vectorised over frames.
 
     One Rotation product per tree depth, not per joint: scipy's fixed cost per call is
     most of the time on a few frames (an edited keyframe's window); each element goes
-    through the same operations either way, so the result is the same bit for bit."""
+    through the same operations either way, so the result is the same bit for bit.
+    `only`: just these joints and their ancestors are made (the others are NaN): the
+    same bits for them, for a caller that reads a few joints of a long skeleton."""
     quats = np.asarray(quats, float)
     world = np.empty_like(quats)
+    levels = _depth_levels(tuple(skeleton.parents))
+    if only is not None:
+        world[:] = np.nan
+        levels = _levels_of(tuple(skeleton.parents), tuple(sorted(set(only))))
     roots = [i for i, p in enumerate(skeleton.parents) if p < 0]
     world[:, roots] = quats[:, roots]
     n = quats.shape[0]
-    for joints, parents in _depth_levels(tuple(skeleton.parents)):
+    for joints, parents in levels:
         parent = Rotation.from_quat(world[:, parents].reshape(-1, 4))
         local = Rotation.from_quat(quats[:, joints].reshape(-1, 4))
         world[:, joints] = compose(parent, local).as_quat().reshape(n, len(joints), 4)

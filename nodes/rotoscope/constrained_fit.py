@@ -204,6 +204,7 @@ class _Model:
     col_onehot: np.ndarray  # (nd, ncol) float
     col_pairs: tuple[np.ndarray, np.ndarray]  # (c, d) column pairs of the same dof joint
     col_first: np.ndarray  # (nd,) each dof joint's first column (a joint's are adjacent)
+    col_three: np.ndarray  # dof joints with a third column (indices into dof)
     # `order` grouped by tree depth: the roots, then (joints, their parents) per depth
     roots: np.ndarray
     levels: tuple[tuple[np.ndarray, np.ndarray], ...]
@@ -254,7 +255,9 @@ def _model(skeleton: Skeleton) -> _Model:
                   slot.astype(np.int64), col_joint, col_axis,
                   carries[:, col_joint].astype(np.float32), onehot,
                   np.nonzero(col_joint[:, None] == col_joint[None, :]),
-                  np.searchsorted(col_joint, np.arange(len(dof))), *_levels(parents, order))
+                  np.searchsorted(col_joint, np.arange(len(dof))),
+                  np.flatnonzero(np.bincount(col_joint, minlength=len(dof)) == 3),
+                  *_levels(parents, order))
 
 
 def _levels(parents: np.ndarray, order: np.ndarray
@@ -778,8 +781,15 @@ class _Problem:
         model = self.model
         new = st.copy()
         new.root += delta[:, :3]
-        # world rotation vector per dof joint: the sum of its columns' axis * coefficient
-        omega = np.einsum("nc,kci->kni", model.col_onehot, delta[:, 3:, None] * axes)
+        # world rotation vector per dof joint: the sum of its columns' axis * coefficient,
+        # added as the one-hot product adds them ((first + second) + third: the same
+        # bits) without its multiplications by zero
+        x = delta[:, 3:, None] * axes
+        first = model.col_first
+        omega = x[:, first] + x[:, first + 1]
+        three = model.col_three
+        if len(three):
+            omega[:, three] += x[:, first[three] + 2]
         local = np.einsum("knba,knb->kna", ev["Wpar"], omega)  # parent-frame rotation vector
         new.Q[:, model.dof] = _rodrigues(local) @ st.Q[:, model.dof]
         _impose_twist(model, new.Q, self.obs.twist)
@@ -941,7 +951,7 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
         if params.joint_prior > 0 and noise > 0:
             cov, seen, joint_cov = _fit_covariance(prob, st)
             cov = cap_covariance(noise ** 2 * cov, np.deg2rad(MEAS_CAP_DEG) ** 2)
-            clip = estimate_prior(st.Q[:, model.dof], cov, seen)
+            clip = estimate_prior(st.Q[:, model.dof], cov, seen, orthonormal=True)
             twist_sd = _twist_sd(model, joint_cov, noise)
         prior = _Prior(times, strength[1:-1] * ANGLE_LEVER_M * fig_scale, strength[1:-1],
                        params.temporal_px,
@@ -1060,14 +1070,7 @@ def _twist_sd(model: _Model, full: tuple[np.ndarray, np.ndarray, np.ndarray], no
     sk = model.skeleton
     C, axes, W = full
     out = {}
-    for d, j in enumerate(model.dof):
-        if model.dof_rigid[d] or not sk.joints[j].twist_link:
-            continue
-        chain, a = set(), int(j)
-        while a >= 0:
-            chain.add(a)
-            a = int(sk.parents[a])
-        cols = np.isin(model.dof[model.col_joint], list(chain))
+    for d, j, cols in _twist_columns(model):
         u = W[:, j] @ model.axis[d]  # world link direction
         g = np.einsum("kci,ki->kc", axes, u) * cols
         var = noise ** 2 * np.einsum("kc,kcd,kd->k", g, C, g)
@@ -1076,6 +1079,23 @@ def _twist_sd(model: _Model, full: tuple[np.ndarray, np.ndarray, np.ndarray], no
         shown = model.dof_three[d] & (var > 0) & (sd < TWIST_HIDDEN_DEG)
         out[sk.names[j]] = np.where(shown, sd, np.inf)
     return out
+
+
+@lru_cache(maxsize=32)
+def _twist_columns(model: _Model) -> tuple[tuple[int, int, np.ndarray], ...]:
+    """Per twist link with its own link: (dof index, joint, (ncol,) True for the rotation
+    unknowns of it and its ancestors), made once per model."""
+    sk = model.skeleton
+    out = []
+    for d, j in enumerate(model.dof):
+        if model.dof_rigid[d] or not sk.joints[j].twist_link:
+            continue
+        chain, a = set(), int(j)
+        while a >= 0:
+            chain.add(a)
+            a = int(sk.parents[a])
+        out.append((d, int(j), np.isin(model.dof[model.col_joint], list(chain))))
+    return tuple(out)
 
 
 def _fit_covariance(prob: _Problem, st: _State

@@ -47,16 +47,17 @@ def local_offsets(q: np.ndarray, mean: np.ndarray) -> np.ndarray:
 
 
 def estimate(R: np.ndarray, meas_cov: np.ndarray, usable: np.ndarray,
-             floor_deg: float = FLOOR_DEG) -> JointPrior | None:
+             floor_deg: float = FLOOR_DEG, orthonormal: bool = False) -> JointPrior | None:
     """Prior from per-keyframe fits R (K, N, 3, 3) with their covariances (K, N, 3, 3)
     (parent frame, rad²); `usable` (K, N) marks the fits that saw the joint. None when the
-    clip is too short to tell motion from noise."""
+    clip is too short to tell motion from noise. `orthonormal`: R are rotations to the
+    last bit (the constrained fit's): scipy's check and re-orthogonalisation skipped."""
     K, N = R.shape[:2]
     if K < MIN_KEYS:
         return None
     meas_tr = np.einsum("knii->kn", meas_cov)
     use = usable & np.isfinite(meas_tr) & (meas_tr < 3 * np.deg2rad(MAX_MEAS_DEG) ** 2)
-    q = Rotation.from_matrix(R).as_quat()  # (K, N, 4)
+    q = Rotation.from_matrix(R, assume_valid=orthonormal).as_quat()  # (K, N, 4)
     mean = np.tile([0.0, 0.0, 0.0, 1.0], (N, 1))
     enough = use.sum(axis=0) >= MIN_KEYS
     if enough.any():  # every joint's mean over its usable keyframes in one scipy call

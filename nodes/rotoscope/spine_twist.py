@@ -77,7 +77,9 @@ def split_spine_twist(sk: Skeleton, quats: np.ndarray, held: np.ndarray) -> np.n
     cs = chains(sk)
     if not cs or not len(q):
         return q
-    W = world_rotations(sk, q)
+    # only the chains' joints, their other children and their ancestors are read
+    W = world_rotations(sk, q, only=[j for ch in cs for i in ch.links
+                                     for j in (i, *sk.child_lists[i])])
     for ch in cs:
         others = [c for i in ch.links[:-1] for c in sk.child_lists[i]
                   if c not in ch.links]
