@@ -586,37 +586,68 @@ class _Prior:
     clip_delta: float = 0.0
 
 
+def _same_state(a: _State, b: _State) -> bool:
+    return np.array_equal(a.root, b.root) and np.array_equal(a.Q, b.Q)
+
+
 class _Problem:
     def __init__(self, model: _Model, views: _Views, obs: _Obs, params: ConstrainedParams,
-                 scale: float, loss_px: np.ndarray | None = None):
+                 scale: float, loss_px: np.ndarray | None = None,
+                 shared: list | None = None):
         self.model, self.views, self.obs, self.params, self.scale = model, views, obs, params, scale
         # robust scale: params.loss_px, or one per keyframe (K, 1, 1)
         self.loss_px = params.loss_px if loss_px is None else loss_px
         self.last_normal: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._last_eval: tuple[_State, _Prior | None, dict[str, np.ndarray]] | None = None
+        # the last remembered evaluation of the problems of one fit (`shared`, handed on
+        # by the fit to the problems it derives): another loss, another set of endpoints
+        # seen or priors need not redo its kinematics and projection
+        self._shared = shared if shared is not None else [None]
         S = np.zeros((len(model.slot_point), model.pm.n_points))
         S[np.arange(len(model.slot_point)), model.slot_point] = 1.0
         self.scatter = S  # observation slot -> point
 
+    def derived(self, obs: _Obs, params: ConstrainedParams,
+                loss_px: np.ndarray | None = None) -> _Problem:
+        """A problem of the same fit (model, views, scale) sharing its evaluations."""
+        return _Problem(self.model, self.views, obs, params, self.scale, loss_px, self._shared)
+
     def evaluated(self, st: _State, prior: _Prior | None = None) -> dict[str, np.ndarray]:
         """`evaluate`, or this problem's last evaluation when it was of the same state
-        (compared by value: a state may be changed in place after it was evaluated)."""
+        (compared by value: a state may be changed in place after it was evaluated); the
+        kinematics and projection from the fit's last one when that was of this state."""
         last = self._last_eval
-        if last is not None and last[1] is prior and np.array_equal(last[0].root, st.root) \
-                and np.array_equal(last[0].Q, st.Q):
+        if last is not None and last[1] is prior and _same_state(last[0], st):
             return last[2]
-        return self._remember(st, prior, self.evaluate(st, prior))
+        other = self._shared[0]
+        geo = None
+        if other is not None and other[1] is not self and _same_state(other[0], st):
+            o = other[1]
+            if o.model is self.model and o.views is self.views and o.scale == self.scale \
+                    and (o.obs.px is self.obs.px or np.array_equal(o.obs.px, self.obs.px)):
+                geo = other[2]
+        return self._remember(st, prior, self.evaluate(st, prior, geo))
 
     def _remember(self, st: _State, prior: _Prior | None, ev: dict[str, np.ndarray]
                   ) -> dict[str, np.ndarray]:
-        self._last_eval = (st.copy(), prior, ev)
+        kept = st.copy()
+        self._last_eval = (kept, prior, ev)
+        self._shared[0] = (kept, self, ev)
         return ev
 
-    def evaluate(self, st: _State, prior: _Prior | None = None) -> dict[str, np.ndarray]:
-        W, x, P = _fk(self.model, st.Q, st.root, self.scale)
-        u, depth, front = _project(self.views, P)
+    def evaluate(self, st: _State, prior: _Prior | None = None,
+                 geo: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+        """Costs, residuals and robust weights of state `st`; `geo`: an evaluation of the
+        same state on the same traced pixels (its kinematics and projection are these)."""
         slot = self.model.slot_point
-        e = u[:, :, slot] - self.obs.px
+        if geo is None:
+            W, x, P = _fk(self.model, st.Q, st.root, self.scale)
+            u, depth, front = _project(self.views, P)
+            e = u[:, :, slot] - self.obs.px
+            Wpar = _parent_frames(self.model, W)
+        else:
+            W, x, P, u, depth, front, e, Wpar = (geo[n] for n in (
+                "W", "x", "P", "u", "depth", "front", "e", "Wpar"))
         seen = self.obs.seen & front[:, :, slot]
         e2 = np.where(seen, np.einsum("kvoa,kvoa->kvo", e, e), 0.0)
         rho, w = _robust(e2, self.params.loss, self.loss_px)
@@ -624,9 +655,8 @@ class _Problem:
             rho, w = rho * self.obs.conf, w * self.obs.conf
         w = np.where(seen, w, 0.0)
         cost = np.where(seen, rho, 0.0).sum(axis=(1, 2))
-        Wpar = _parent_frames(self.model, W)
-        out = dict(W=W, Wpar=Wpar, x=x, P=P, u=u, depth=depth, e=e, e2=e2, w=w, seen=seen,
-                   cost=cost)
+        out = dict(W=W, Wpar=Wpar, x=x, P=P, u=u, depth=depth, front=front, e=e, e2=e2, w=w,
+                   seen=seen, cost=cost)
         if prior is not None:
             out.update(self._prior_terms(st, Wpar, prior))
             out["cost"] = cost + out.pop("prior_cost")
@@ -935,7 +965,7 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
         prob, st, rejected, perm, swap_list = _reject_outliers(
             prob, st, params, np.array([k.frame for k in keys], float))
         if swap_list:  # the report's residuals are those of the labels the fit used
-            full = _Problem(model, views, relabel(full.obs, perm), params, fig_scale)
+            full = full.derived(relabel(full.obs, perm), params)
             swaps = tuple((keys[k].frame, rig.names[v], limb) for k, v, limb in swap_list)
     moved = None
     if params.temporal > 0 and len(keys) >= 3:
@@ -1012,7 +1042,7 @@ def _reject_outliers(prob: _Problem, st: _State, params: ConstrainedParams,
     # are solved with it
     sig = np.nan_to_num(_robust_noise_per_key(prob.evaluated(st), 3 + len(model.col_joint)))
     scale = np.maximum(params.outlier_sigmas * sig, OUTLIER_FLOOR_PX)[:, None, None]
-    gm = _Problem(model, prob.views, prob.obs, replace(params, loss="gm"), prob.scale, scale)
+    gm = prob.derived(prob.obs, replace(params, loss="gm"), scale)
     st = gm.solve(st, OUTLIER_ITERATIONS)
     cut = np.maximum(OUTLIER_REJECT_SIGMAS * sig, OUTLIER_FLOOR_PX)[:, None, None]
     perm = np.broadcast_to(np.arange(prob.obs.seen.shape[2]), prob.obs.seen.shape)
@@ -1025,13 +1055,12 @@ def _reject_outliers(prob: _Problem, st: _State, params: ConstrainedParams,
                                     _px_per_m(prob.views, st.root), REFIT_ITERATIONS)
         if swaps:
             obs = relabel(prob.obs, perm)
-            gm = _Problem(model, prob.views, obs, gm.params, prob.scale, scale)
+            gm = prob.derived(obs, gm.params, scale)
         st, _ = second_hypothesis(gm, st, scale, cut, times, _px_per_m(prob.views, st.root),
                                   REFIT_ITERATIONS)
     ev = gm.evaluated(st)
     far = ev["seen"] & (ev["e2"] > cut ** 2)
-    kept = _Problem(model, prob.views, replace(obs, seen=obs.seen & ~far), params,
-                    prob.scale)
+    kept = prob.derived(replace(obs, seen=obs.seen & ~far), params)
     kept.last_normal = gm.last_normal
     if params.temporal <= 0:  # every keyframe alike (the temporal stage refits anyway)
         st = kept.solve(st, OUTLIER_ITERATIONS)

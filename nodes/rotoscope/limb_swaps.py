@@ -198,9 +198,8 @@ def fix_swaps(gm: Problem, st: FitState, scale: np.ndarray, cut: np.ndarray,
         return gm_cost(p.evaluate(s), scale[rk]) \
             + np.where(limb_joint & ok[rk], t / (1 + t), 0.0).sum(axis=1)
 
-    got = refit(hyp, start, iterations, lambda s: score(hyp, s))
+    got, s_hyp = refit(hyp, start, iterations, lambda s: score(hyp, s))
 
-    s_hyp = score(hyp, got)
     s_now = score(sub, slice_state(st, rk))
     gain = s_now - s_hyp
     out = st.copy()

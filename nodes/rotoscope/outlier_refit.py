@@ -229,9 +229,9 @@ def _try_views(gm: Problem, st: FitState, scale: np.ndarray, ask: np.ndarray,
         return gm_cost(subset_problem(gm, rows, scale).evaluate(s), scale[rows]) \
             + np.where(ask[rows], t / (1 + t), 0.0).sum(axis=1)
 
-    got = refit(hyp, start, iterations, lambda s: score(s, rk))
+    got, s_got = refit(hyp, start, iterations, lambda s: score(s, rk))
 
-    s_hyp = score(got, rk).reshape(len(ks), V)
+    s_hyp = s_got.reshape(len(ks), V)
     s_now = score(slice_state(st, ks), ks)
     best = np.argmin(s_hyp, axis=1)
     win = s_hyp[np.arange(len(ks)), best] < s_now
@@ -250,26 +250,46 @@ def _try_views(gm: Problem, st: FitState, scale: np.ndarray, ask: np.ndarray,
 
 
 def refit(prob: Problem, start: FitState, iterations: int,
-          score: Callable[[FitState], np.ndarray]) -> FitState:
+          score: Callable[[FitState], np.ndarray]) -> tuple[FitState, np.ndarray]:
     """A hypothesis's fit from its restart, two ways, the lower `score` per keyframe: with
     `prob`'s redescending loss alone, and first with Huber at the user's scale (convex
     enough to come in from a start some pixels off, where the redescending loss at a
-    clean trace's 1 px scale hardly sees the way, but pulled by the other misses)."""
+    clean trace's 1 px scale hardly sees the way, but pulled by the other misses).
+    Returns the fit and its score (a row's score reads only its own row: the score of
+    the way it took, not scored again)."""
     direct = prob.solve(start.copy(), iterations)
     first = iterations // 2
     huber = type(prob)(prob.model, prob.views, prob.obs, replace(prob.params, loss="huber"),
                      prob.scale)
     eased = prob.solve(huber.solve(start.copy(), first), iterations - first)
-    take = score(eased) < score(direct)
+    s_eased, s_direct = score(eased), score(direct)
+    take = s_eased < s_direct
     direct.take(take, eased)
-    return direct
+    return direct, np.where(take, s_eased, s_direct)
 
 
 def prediction_error(model, Qd: np.ndarray, times: np.ndarray, clean: np.ndarray,
                       lever_px: np.ndarray) -> float:
     """How far, in pixels per unit of |(t - ta)(t - tb)|, the slerp of a joint's clean
     neighbours misses its clean fit on this clip: the median over interior keys and
-    joints (0 when there are none)."""
+    joints (0 when there are none). The last answer is kept: the swap stage and the
+    second hypothesis ask it of the same fit (compared by value)."""
+    last = _LAST_PREDICTION_ERROR[0]
+    if last is not None and last[0] is model and all(
+            a.shape == b.shape and np.array_equal(a, b)
+            for a, b in zip(last[1], (Qd, times, clean, lever_px), strict=True)):
+        return last[2]
+    out = _prediction_error(model, Qd, times, clean, lever_px)
+    _LAST_PREDICTION_ERROR[0] = (model, tuple(np.array(a, copy=True) for a in
+                                              (Qd, times, clean, lever_px)), out)
+    return out
+
+
+_LAST_PREDICTION_ERROR: list = [None]  # (model, inputs, answer) of the last call
+
+
+def _prediction_error(model, Qd: np.ndarray, times: np.ndarray, clean: np.ndarray,
+                      lever_px: np.ndarray) -> float:
     target = interior_rotation_targets(Qd, times)[1:-1]
     both = clean[1:-1] & clean[:-2] & clean[2:] & (lever_px[1:-1] > 0)
     gap = ((times[1:-1] - times[:-2]) * (times[2:] - times[1:-1]))[:, None]

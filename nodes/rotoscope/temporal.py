@@ -56,8 +56,10 @@ def interior_rotation_targets(R: np.ndarray, times: np.ndarray) -> np.ndarray:
         return out
     a = (times[1:-1] - times[:-2]) / np.maximum(times[2:] - times[:-2], 1e-12)
     n = R.shape[1]
-    r0 = Rotation.from_matrix(R[:-2].reshape(-1, 3, 3))
-    r2 = Rotation.from_matrix(R[2:].reshape(-1, 3, 3))
+    # every key's matrix converted once (scipy converts each on its own: the same bits
+    # as converting the two overlapping runs apart)
+    every = Rotation.from_matrix(R.reshape(-1, 3, 3))
+    r0, r2 = every[:(len(R) - 2) * n], every[2 * n:]
     step = Rotation.from_rotvec(compose(r0.inv(), r2).as_rotvec() * np.repeat(a, n)[:, None])
     out[1:-1] = compose(r0, step).as_matrix().reshape(-1, n, 3, 3)
     return out
