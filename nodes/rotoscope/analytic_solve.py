@@ -547,12 +547,22 @@ def root_positions(plan: SolvePlan, obs: Observations, root_world: np.ndarray | 
 def check_angles(plan: SolvePlan, obs: Observations, world: np.ndarray) -> np.ndarray:
     """(K, L) degrees between each rest segment rotated by the solved world rotation and
     the traced segment; NaN where the link was not traced."""
+    return _check(plan, obs.valid, obs.ends - obs.starts, world)
+
+
+def _check(plan: SolvePlan, valid: np.ndarray, traced: np.ndarray, world: np.ndarray
+           ) -> np.ndarray:
+    """`check_angles` from the traced mask (K, L) and segments (K, L, 3)."""
     sk = plan.skeleton
     idx = sk.link_indices
     rest = sk.tip_offsets[idx]
-    K, L = obs.valid.shape
+    K, L = valid.shape
     solved = Rotation.from_quat(world[:, idx].reshape(-1, 4)).apply(np.tile(rest, (K, 1)))
-    return np.where(obs.valid, _angle(solved.reshape(K, L, 3), obs.ends - obs.starts), np.nan)
+    return np.where(valid, _angle(solved.reshape(K, L, 3), traced), np.nan)
+
+
+# a solved key's check inputs: world rotations (J, 4), traced mask (L,), segments (L, 3)
+CheckRows = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
 def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -574,17 +584,24 @@ def solve_keys(skeleton: Skeleton, segs: Sequence[Segments3D],
                  dict(zip(names, sol.provenance[k], strict=True))) for k, s in enumerate(segs)]
 
 
-def check_report(skeleton: Skeleton, segs: Sequence[Segments3D], poses: Sequence[Pose]
-                 ) -> dict[str, Any]:
-    """Per keyframe and link, the thesis's check angle; plus provenance counts."""
+def check_report(skeleton: Skeleton, segs: Sequence[Segments3D], poses: Sequence[Pose],
+                 made: Mapping[int, CheckRows] | None = None) -> dict[str, Any]:
+    """Per keyframe and link, the thesis's check angle; plus provenance counts. `made`:
+    by frame, the solve's own rows for these poses (`solve_windowed`'s `kept`: the same
+    world rotations and traced segments, not made again)."""
     plan = plan_for(skeleton)
     by_frame = {p.frame: p for p in poses}
     segs = [s for s in sorted(segs, key=lambda s: s.frame) if s.frame in by_frame]
-    obs = observations(plan, segs)
-    from nodes.anim.motion import world_rotations
+    if made is not None and segs and all(s.frame in made for s in segs):
+        rows = [made[s.frame] for s in segs]
+        world, valid, vec = (np.stack([r[i] for r in rows]) for i in range(3))
+        ang = _check(plan, valid, vec, world)
+    else:
+        obs = observations(plan, segs)
+        from nodes.anim.motion import world_rotations
 
-    quats = np.array([by_frame[s.frame].quats for s in segs]).reshape(-1, len(skeleton), 4)
-    ang = check_angles(plan, obs, world_rotations(skeleton, quats))
+        quats = np.array([by_frame[s.frame].quats for s in segs]).reshape(-1, len(skeleton), 4)
+        ang = check_angles(plan, obs, world_rotations(skeleton, quats))
     per_key: dict[int, Any] = {}
     counts: dict[str, int] = {}
     for k, s in enumerate(segs):
@@ -607,22 +624,28 @@ CARRY_WINDOW = 3  # keyframes back a missing link's rotation is carried from
 
 def solve_windowed(skeleton: Skeleton, segs: Mapping[int, Segments3D | None],
                    order: Sequence[int], keys: Sequence[int], overrides: Overrides | None,
-                   aim: str, back: int = CARRY_WINDOW) -> dict[int, Pose]:
+                   aim: str, back: int = CARRY_WINDOW,
+                   kept: dict[int, CheckRows] | None = None) -> dict[int, Pose]:
     """Each of `keys` (sorted, all with segments) exactly as `solve_keys` solves it in its
     window: itself and the keys up to `back` places before it in `order` that have
     segments (a missing link is carried from there). Two vectorised passes: every key in
     one batch with no carrying, which is already each key's answer wherever every joint
     solved from its own data; then the windows of the other keys, all in one batch with
-    each window's carrying kept inside it."""
+    each window's carrying kept inside it. `kept`: filled with each key's `CheckRows`
+    (for `check_report` on these poses)."""
     plan = plan_for(skeleton)
     names = skeleton.names
     rows = [segs[k] for k in keys]
-    sol = solve_observations(plan, observations(plan, rows), overrides, aim,
-                             carry_start=np.arange(len(rows)))
+    obs = observations(plan, rows)
+    sol = solve_observations(plan, obs, overrides, aim, carry_start=np.arange(len(rows)))
     moving = [i for i, jp in enumerate(plan.joints) if jp.kind != FIXED]
     clean = (sol.provenance[:, moving] == SOLVED).all(axis=1) if moving else \
         np.ones(len(rows), bool)
     out = {k: _pose(skeleton, names, sol, r, k) for r, k in enumerate(keys) if clean[r]}
+    if kept is not None:
+        vec = obs.ends - obs.starts
+        kept.update({k: (sol.world[r], obs.valid[r], vec[r]) for r, k in enumerate(keys)
+                     if clean[r]})
     redo = [k for r, k in enumerate(keys) if not clean[r]]
     if redo:
         pos = {k: i for i, k in enumerate(order)}
@@ -633,10 +656,14 @@ def solve_windowed(skeleton: Skeleton, segs: Mapping[int, Segments3D | None],
             starts += [len(win_segs)] * len(win)
             win_segs += [segs[w] for w in win]
             last.append(len(win_segs) - 1)
-        wsol = solve_observations(plan, observations(plan, win_segs), overrides, aim,
-                                  carry_start=np.array(starts))
+        wobs = observations(plan, win_segs)
+        wsol = solve_observations(plan, wobs, overrides, aim, carry_start=np.array(starts))
         out.update({k: _pose(skeleton, names, wsol, r, k) for k, r in zip(redo, last,
                                                                            strict=True)})
+        if kept is not None:
+            vec = wobs.ends - wobs.starts
+            kept.update({k: (wsol.world[r], wobs.valid[r], vec[r])
+                         for k, r in zip(redo, last, strict=True)})
     return out
 
 

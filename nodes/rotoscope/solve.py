@@ -52,7 +52,12 @@ def _solve_keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
         raise NodeError(f"no segments at keyframe {missing[0]}"
                         + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
     overrides = _checked_overrides(params, sk)
-    poses = solve_windowed(sk, segs, ctx.keys, keys, overrides, params["aim"], ctx.radius)
+    kept: dict = {}
+    poses = solve_windowed(sk, segs, ctx.keys, keys, overrides, params["aim"], ctx.radius,
+                           kept)
+    # the check's inputs, by the pose object (only this evaluation's poses match): the
+    # finish's check report takes them instead of making them again
+    ctx.memo["check_rows"] = {k: (poses[k], *kept[k]) for k in keys if k in kept}
     return {k: {"poses": poses[k]} for k in keys}
 
 
@@ -75,10 +80,15 @@ def _check_part(ctx: Any, sk: Skeleton, segs: Mapping[int, Any], poses: Mapping[
                 changed: list[int] | None) -> dict[str, Any]:
     """`check_report` over every key from per-key parts kept between evaluations
     (`KeyParts`): an edit re-checks only the keys whose segments or pose changed."""
+    made = ctx.memo.pop("check_rows", {}) if isinstance(getattr(ctx, "memo", None), dict) \
+        else {}
+
     def make(frames: list[int]) -> list[Any]:
         have = [f for f in frames if segs.get(f) is not None]
-        per_key = check_report(sk, [segs[f] for f in have],
-                               [poses[f] for f in have])["per_key"] if have else {}
+        rows = {f: made[f][1:] for f in have if f in made and made[f][0] is poses[f]}
+        per_key = check_report(sk, [segs[f] for f in have], [poses[f] for f in have],
+                               rows if len(rows) == len(have) else None)["per_key"] \
+            if have else {}
         out = []
         for f in frames:
             e = per_key.get(f)

@@ -87,12 +87,19 @@ def _observed(rig: CameraRig, keys: Sequence[TraceKey], links: Sequence[str]
     """pixels (K, V, L, 2, 2), seen (K, V, L)."""
     K, V, L = len(keys), len(rig.cameras), len(links)
     px = np.full((K, V, L, 2, 2), np.nan)
+    col = {name: c for c, name in enumerate(links)}
+    # gathered in Python, placed with one indexed write (one per segment cost more)
+    at, vals = [], []
     for k, key in enumerate(keys):
         for v, view in enumerate(rig.names):
-            segs = key.segments.get(view, {})
-            for c, name in enumerate(links):
-                if name in segs:
-                    px[k, v, c] = segs[name]
+            for name, seg in key.segments.get(view, {}).items():
+                c = col.get(name)
+                if c is not None:
+                    at.append((k, v, c))
+                    vals.append(seg)
+    if at:
+        ks, vs, cs = np.array(at).T
+        px[ks, vs, cs] = np.asarray(vals, float).reshape(-1, 2, 2)
     return px, np.isfinite(px).all(axis=(-1, -2))
 
 
