@@ -77,7 +77,7 @@ def slot_owner(prob: Problem) -> np.ndarray:
 
 def predict(Q: np.ndarray, times: np.ndarray, clean: np.ndarray, which: np.ndarray
             ) -> tuple[np.ndarray, np.ndarray]:
-    """Local rotations Q (K, N, 3, 3) at sorted times, `clean` (K, N) -> for each (k, n)
+    """A fit's local rotations Q (K, N, 3, 3) at sorted times, `clean` (K, N) -> for each (k, n)
     in `which`, Q slerped (or extrapolated) from the two nearest other keyframes where
     the joint is clean, preferring one on each side; and (K, N) |(t - ta)(t - tb)| of
     those two keyframes' times (a linear interpolant's error grows with it: half the
@@ -101,7 +101,10 @@ def predict(Q: np.ndarray, times: np.ndarray, clean: np.ndarray, which: np.ndarr
         return out, spread
     k, n, a, b = (np.concatenate(x) for x in (ks, ns, As, Bs))
     frac = (times[k] - times[a]) / (times[b] - times[a])
-    ra, rb = Rotation.from_matrix(Q[a, n]), Rotation.from_matrix(Q[b, n])
+    # the fit's own rotations, orthonormal by construction: scipy's check would change
+    # nothing (as in the fit's clip prior)
+    ra = Rotation.from_matrix(Q[a, n], assume_valid=True)
+    rb = Rotation.from_matrix(Q[b, n], assume_valid=True)
     out[k, n] = (ra * Rotation.from_rotvec((ra.inv() * rb).as_rotvec() * frac[:, None])
                  ).as_matrix()
     spread[k, n] = np.abs((times[k] - times[a]) * (times[k] - times[b]))
@@ -290,7 +293,7 @@ _LAST_PREDICTION_ERROR: list = [None]  # (model, inputs, answer) of the last cal
 
 def _prediction_error(model, Qd: np.ndarray, times: np.ndarray, clean: np.ndarray,
                       lever_px: np.ndarray) -> float:
-    target = interior_rotation_targets(Qd, times)[1:-1]
+    target = interior_rotation_targets(Qd, times, orthonormal=True)[1:-1]
     both = clean[1:-1] & clean[:-2] & clean[2:] & (lever_px[1:-1] > 0)
     gap = ((times[1:-1] - times[:-2]) * (times[2:] - times[1:-1]))[:, None]
     err = lever_px[1:-1] * rotation_angles(model, Qd[1:-1], target) / np.maximum(gap, 1e-12)

@@ -42,9 +42,11 @@ def interior_targets(points: np.ndarray, times: np.ndarray) -> np.ndarray:
     return out
 
 
-def interior_rotation_targets(R: np.ndarray, times: np.ndarray) -> np.ndarray:
+def interior_rotation_targets(R: np.ndarray, times: np.ndarray, orthonormal: bool = False
+                              ) -> np.ndarray:
     """(K, N, 3, 3) rotations at sorted times (K,) -> (K, N, 3, 3) each interior key's
-    neighbours slerped to its time; NaN for the first and last keys."""
+    neighbours slerped to its time; NaN for the first and last keys. `orthonormal`: R are
+    rotations to the last bit (a fit's state): scipy's check skipped."""
     from scipy.spatial.transform import Rotation
 
     from nodes.anim.rotations import compose
@@ -58,7 +60,7 @@ def interior_rotation_targets(R: np.ndarray, times: np.ndarray) -> np.ndarray:
     n = R.shape[1]
     # every key's matrix converted once (scipy converts each on its own: the same bits
     # as converting the two overlapping runs apart)
-    every = Rotation.from_matrix(R.reshape(-1, 3, 3))
+    every = Rotation.from_matrix(R.reshape(-1, 3, 3), assume_valid=orthonormal)
     r0, r2 = every[:(len(R) - 2) * n], every[2 * n:]
     step = Rotation.from_rotvec(compose(r0.inv(), r2).as_rotvec() * np.repeat(a, n)[:, None])
     out[1:-1] = compose(r0, step).as_matrix().reshape(-1, n, 3, 3)
