@@ -233,13 +233,19 @@ def solve_observations(plan: SolvePlan, obs: Observations,
     else:
         targets, tvalid = obs.ends - obs.starts, obs.valid
     simple = _simple_links(plan, obs, offs, tip_mode)
+    # joints that stay at rest below a parent (no override): one step per level too
+    rest = [plan.joints[i].kind == FIXED and sk.parents[i] >= 0 and i not in offs
+            for i in range(J)]
     for level in _levels(sk):
         batch = [i for i in level if simple[i]]
         if batch:  # most joints: one vectorised step for the whole level
             _solve_level(sk, plan, batch, obs, targets, tvalid, tip_mode, carry_start,
                          quats, world, prov, pos if tip_mode else None)
+        still = [i for i in level if rest[i]]
+        if still:
+            _rest_level(sk, still, quats, world, prov, pos if tip_mode else None)
         for i in level:
-            if not simple[i]:
+            if not simple[i] and not rest[i]:
                 _solve_joint(sk, plan, i, obs, targets, tvalid, tip_mode, carry_start, offs,
                              rest_root, quats, world, prov, pos if tip_mode else None)
     root = pos[:, 0] if tip_mode else _roots(plan, obs, world[:, 0])
@@ -315,6 +321,22 @@ def _solve_level(sk: Skeleton, plan: SolvePlan, idx: list[int], obs: Observation
     quats[:, ix] = q
     world[:, ix] = compose(parent, Rotation.from_quat(q.reshape(-1, 4))).as_quat().reshape(
         K, n, 4)
+
+
+def _rest_level(sk: Skeleton, idx: list[int], quats: np.ndarray, world: np.ndarray,
+                prov: np.ndarray, pos: np.ndarray | None) -> None:
+    """Fixed joints of one depth below their parents (in place), as `_solve_joint` makes
+    each: at rest, carried by the parent's world rotation (the same products, batched)."""
+    K, n = quats.shape[0], len(idx)
+    ix = np.array(idx)
+    par = sk.parents[ix]
+    parent = Rotation.from_quat(world[:, par].reshape(-1, 4))
+    if pos is not None:
+        pos[:, ix] = pos[:, par] + parent.apply(np.tile(sk.offsets[ix], (K, 1))).reshape(K, n, 3)
+    quats[:, ix] = IDENTITY
+    prov[:, ix] = REST
+    world[:, ix] = compose(parent, Rotation.from_quat(np.tile(IDENTITY, (K * n, 1)))) \
+        .as_quat().reshape(K, n, 4)
 
 
 def _solve_joint(sk: Skeleton, plan: SolvePlan, i: int, obs: Observations,
