@@ -9,9 +9,11 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import marshal
 import os
 import struct
 from collections.abc import Callable
+from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -88,8 +90,17 @@ def _feed(h: Any, v: Any) -> None:
             h.update(d)
         h.update(b"]")
     elif isinstance(v, dict):
-        # Reports are big plain-JSON dicts: let the C encoder walk them (JSON spells int
-        # keys as text, so {1: x} and {'1': x} hash alike; no node tells those apart).
+        # Plain-JSON dicts (reports, inline traces) as JSON sees them (keys as text, so
+        # {1: x} and {'1': x} hash alike, tuples as lists, keys sorted), encoded by the C
+        # `marshal` writer: binary floats, ~10x cheaper than the JSON text on a trace
+        try:
+            data = marshal.dumps(_plain(v), 2)
+        except (_NotPlain, TypeError, ValueError):
+            data = None
+        if data is not None:
+            h.update(b"m" + str(len(data)).encode() + b":" + data)
+            return
+        # else the C JSON encoder
         try:  # no circular check: a cycle recurses either way (the walk below too)
             text = json.dumps(v, sort_keys=True, allow_nan=True, check_circular=False)
         except (TypeError, ValueError):
@@ -104,6 +115,69 @@ def _feed(h: Any, v: Any) -> None:
         h.update(b"}")
     else:
         _feed_object(h, v)
+
+
+class _NotPlain(TypeError):
+    """A value JSON would not take as it is (the JSON text path decides)."""
+
+
+_LEAF = {float, int, str, bool, type(None)}
+_LIST = {list}
+_STR = {str}
+_KEY_TEXT = {True: "true", False: "false", None: "null"}
+
+
+def _plain(v: Any) -> Any:
+    """`v` as a structure that JSON text tells apart exactly when this does: every
+    sequence a list, every dict a tuple of (key as JSON spells it, value) pairs in
+    sorted key order (no sequence becomes a tuple, so a dict is told from a list);
+    _NotPlain for anything else (then the JSON text path)."""
+    t = type(v)
+    if t is list or t is tuple:
+        types = set(map(type, v))
+        if types <= _LEAF:  # a leaf list (coordinates): no walk in Python
+            return v if t is list else list(v)
+        if t is list and types == _LIST and all(set(map(type, x)) <= _LEAF for x in v):
+            return v  # lists of leaf lists (a segment's two points) as they are
+        return [_plain(x) for x in v]
+    if t is dict:
+        try:
+            items = sorted(v.items())  # as the JSON encoder's sort_keys (mixed: TypeError)
+        except TypeError:
+            raise _NotPlain from None
+        if set(map(type, v)) <= _STR and _leafy(v.values()):
+            return tuple(items)  # text keys, values already plain (a view's segments)
+        return tuple((k if type(k) is str else _json_key(k), _plain(x)) for k, x in items)
+    if t in _LEAF:
+        return v
+    raise _NotPlain(t.__qualname__)
+
+
+def _leafy(values: Any) -> bool:
+    """Whether every value is a leaf or lists of lists down to leaves, all at one depth
+    (already plain as they are): checked a level at a time in C, not value by value."""
+    level = list(values)
+    while level:
+        types = set(map(type, level))
+        if types <= _LEAF:
+            return True
+        if types != _LIST:
+            return False
+        level = list(chain.from_iterable(level))
+    return True
+
+
+def _json_key(k: Any) -> str:
+    t = type(k)
+    if t is str:
+        return k
+    if t is bool or k is None:
+        return _KEY_TEXT[k]
+    if t is int:
+        return int.__repr__(k)
+    if t is float:
+        return json.dumps(k)  # as JSON spells a float key (NaN, Infinity included)
+    raise _NotPlain(t.__qualname__)
 
 
 def _feed_object(h: Any, v: Any) -> None:
