@@ -598,6 +598,7 @@ class _Problem:
         # robust scale: params.loss_px, or one per keyframe (K, 1, 1)
         self.loss_px = params.loss_px if loss_px is None else loss_px
         self.last_normal: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.last_damping: np.ndarray | None = None  # per key, where `solve` left it
         self._last_eval: tuple[_State, _Prior | None, dict[str, np.ndarray]] | None = None
         # the last remembered evaluation of the problems of one fit (`shared`, handed on
         # by the fit to the problems it derives): another loss, another set of endpoints
@@ -825,10 +826,16 @@ class _Problem:
         _impose_twist(model, new.Q, self.obs.twist)
         return new
 
-    def solve(self, st: _State, iterations: int, prior: _Prior | None = None) -> _State:
+    def solve(self, st: _State, iterations: int, prior: _Prior | None = None,
+              resume: tuple[np.ndarray, dict[str, np.ndarray]] | None = None) -> _State:
+        """Levenberg-Marquardt per keyframe, `iterations` steps. `resume`: (damping,
+        evaluation) of `st` as an earlier call left them (`last_damping`), to go on with
+        it as if that call had made more steps (the same steps: each key's fit reads only
+        its own row)."""
         K = st.root.shape[0]
-        lam = np.full(K, 1e-3)
-        ev = self.evaluated(st, prior)
+        lam, ev = resume if resume is not None else (np.full(K, 1e-3), None)
+        if ev is None:
+            ev = self.evaluated(st, prior)
         for _ in range(iterations):
             H, g, axes = self.normal_equations(st, ev)
             trial = self.step(st, ev, axes, H, g, lam)
@@ -843,6 +850,7 @@ class _Problem:
                  for name, arr in tev.items()}
             lam = np.where(better, np.maximum(lam / 3, 1e-7), lam * 10)
         self._remember(st, prior, ev)
+        self.last_damping = lam
         return st
 
     def solve_clip(self, st: _State, iterations: int, prior: _Prior) -> _State:

@@ -260,11 +260,23 @@ def refit(prob: Problem, start: FitState, iterations: int,
     clean trace's 1 px scale hardly sees the way, but pulled by the other misses).
     Returns the fit and its score (a row's score reads only its own row: the score of
     the way it took, not scored again)."""
-    direct = prob.solve(start.copy(), iterations)
     first = iterations // 2
+    rest = iterations - first
     huber = type(prob)(prob.model, prob.views, prob.obs, replace(prob.params, loss="huber"),
                      prob.scale)
-    eased = prob.solve(huber.solve(start.copy(), first), iterations - first)
+    eased = huber.solve(start.copy(), first)
+    # the direct fit's first `rest` steps and the eased one's last, in one batch (each
+    # key's fit reads only its own row: the same steps as two calls, half the calls on
+    # the few keys a hypothesis has); then the direct fit goes on from where it was
+    R = len(start.root)
+    both = stacked(prob)
+    two = both.solve(type(start)(np.concatenate([start.Q, eased.Q]),
+                                 np.concatenate([start.root, eased.root])), rest)
+    mine = np.arange(R)
+    ev = both.evaluated(two)  # the batch's own last evaluation
+    direct = prob.solve(slice_state(two, mine), iterations - rest,
+                        resume=(both.last_damping[:R], {n: a[:R] for n, a in ev.items()}))
+    eased = slice_state(two, mine + R)
     s_eased, s_direct = score(eased), score(direct)
     take = s_eased < s_direct
     direct.take(take, eased)
@@ -307,6 +319,16 @@ def subset_problem(prob: Problem, rows: np.ndarray, scale: np.ndarray) -> Proble
     obs = replace(o, px=o.px[rows], seen=o.seen[rows], twist=o.twist[rows],
                   frozen=o.frozen[rows], conf=None if o.conf is None else o.conf[rows])
     return type(prob)(prob.model, prob.views, obs, prob.params, prob.scale, scale[rows])
+
+
+def stacked(prob: Problem) -> Problem:
+    """The problem twice over: its keyframes, then the same again (two starts each)."""
+    o = prob.obs
+    two = (lambda a: None if a is None else np.concatenate([a, a]))  # noqa: E731
+    obs = replace(o, px=two(o.px), seen=two(o.seen), twist=two(o.twist), frozen=two(o.frozen),
+                  conf=two(o.conf))
+    loss = prob.loss_px if np.ndim(prob.loss_px) == 0 else two(prob.loss_px)
+    return type(prob)(prob.model, prob.views, obs, prob.params, prob.scale, loss)
 
 
 def with_observations(prob: Problem, obs) -> Problem:
