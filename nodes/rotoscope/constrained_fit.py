@@ -375,9 +375,14 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+_UNIT_X, _UNIT_Y, _UNIT_Z = (np.eye(3)[i] for i in range(3))
+for _a in (_UNIT_X, _UNIT_Y, _UNIT_Z):
+    _a.flags.writeable = False
+
+
 def _perpendicular_basis(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(..., 3) unit vectors -> two unit vectors completing an orthonormal frame."""
-    other = np.where(np.abs(u[..., :1]) < 0.9, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    other = np.where(np.abs(u[..., :1]) < 0.9, _UNIT_X, _UNIT_Y)
     b1 = _cross(u, other)
     b1 /= np.linalg.norm(b1, axis=-1, keepdims=True)
     return b1, _cross(u, b1)
@@ -388,22 +393,33 @@ def _perpendicular_basis(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _fk(model: _Model, Q: np.ndarray, root: np.ndarray, scale: float
         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World joint rotations (K, J, 3, 3), joint positions (K, J, 3) and points (K, P, 3)."""
-    sk, pm = model.skeleton, model.pm
+    pm = model.pm
+    levels, jp, joint_of, tip, end_of, tip_off = _fk_plan(model, scale)
     W = np.zeros_like(Q)
     x = np.zeros(Q.shape[:2] + (3,))
-    offs = sk.offsets * scale
     W[:, model.roots], x[:, model.roots] = Q[:, model.roots], root[:, None]
-    for js, ps in model.levels:  # one product per tree depth, not per joint
+    for js, ps, off in levels:  # one product per tree depth, not per joint
         Wp = W[:, ps]
         W[:, js] = Wp @ Q[:, js]
-        x[:, js] = x[:, ps] + (Wp @ offs[js][..., None])[..., 0]
+        x[:, js] = x[:, ps] + (Wp @ off)[..., 0]
     P = np.zeros((Q.shape[0], pm.n_points, 3))
-    jp = pm.end_of < 0
-    P[:, jp] = x[:, pm.joint[jp]]
-    if (~jp).any():
-        e = pm.end_of[~jp]
-        P[:, ~jp] = x[:, e] + np.einsum("kjab,jb->kja", W[:, e], sk.tip_offsets[e] * scale)
+    P[:, jp] = x[:, joint_of]
+    if len(end_of):
+        P[:, tip] = x[:, end_of] + np.einsum("kjab,jb->kja", W[:, end_of], tip_off)
     return W, x, P
+
+
+@lru_cache(maxsize=64)
+def _fk_plan(model: _Model, scale: float) -> tuple:
+    """`_fk`'s constants: per tree depth (joints, parents, offsets (n, 3, 1) at this
+    scale), the points at joints and their joints, the points at tips, their links and
+    the tip offsets at this scale."""
+    sk, pm = model.skeleton, model.pm
+    offs = sk.offsets * scale
+    levels = tuple((js, ps, offs[js][..., None]) for js, ps in model.levels)
+    jp = pm.end_of < 0
+    e = pm.end_of[~jp]
+    return levels, jp, pm.joint[jp], ~jp, e, sk.tip_offsets[e] * scale
 
 
 def _impose_twist(model: _Model, Q: np.ndarray, twist: np.ndarray) -> None:
@@ -432,17 +448,26 @@ def _parent_frames(model: _Model, W: np.ndarray) -> np.ndarray:
     return Wp
 
 
+def _basis_masks(model: _Model, twist: np.ndarray
+                 ) -> tuple[np.ndarray, bool, np.ndarray, np.ndarray]:
+    """What `_bases` reads of the hand-entered twists (K, nd): the held ones, whether
+    any is, where a third axis is free, the rigid joints' rows (fixed for a problem)."""
+    held = np.isfinite(twist) & ~model.dof_rigid[None]
+    three = (model.dof_three[None] & ~held) | model.dof_rigid[None]
+    return held, bool(held.any()), three, model.dof_rigid[None].repeat(len(twist), 0)
+
+
 def _bases(model: _Model, W: np.ndarray, Wp: np.ndarray, twist: np.ndarray,
-           frozen: np.ndarray) -> np.ndarray:
+           frozen: np.ndarray, masks: tuple | None = None) -> np.ndarray:
     """(K, nd, 3, 3) world axes of each dof joint's unknowns (zero columns = not free);
-    Wp: `_parent_frames(model, W)`."""
+    Wp: `_parent_frames(model, W)`; masks: `_basis_masks(model, twist)`."""
     K, nd = twist.shape
+    held, any_held, three, rigid = masks if masks is not None else _basis_masks(model, twist)
     B = np.zeros((K, nd, 3, 3))
     u = np.einsum("knab,nb->kna", W[:, model.dof], model.axis)  # world link direction
-    b1, b2 = _perpendicular_basis(np.where(model.dof_rigid[None, :, None], [[0, 0, 1.0]], u))
-    held = np.isfinite(twist) & ~model.dof_rigid[None]
+    b1, b2 = _perpendicular_basis(np.where(model.dof_rigid[None, :, None], _UNIT_Z, u))
     B[..., 0], B[..., 1] = b1, b2
-    if held.any():  # a hand-held twist: the swing axes carry the twist change they imply
+    if any_held:  # a hand-held twist: the swing axes carry the twist change they imply
         r_w = np.einsum("knab,nb->kna", Wp, model.axis)  # rest axis through the parent
         denom = 1.0 + np.einsum("kni,kni->kn", r_w, u)
         ok = denom > 1e-6
@@ -451,8 +476,7 @@ def _bases(model: _Model, W: np.ndarray, Wp: np.ndarray, twist: np.ndarray,
                                 / np.where(ok, denom, 1), 0.0)
             B[..., c] = b + coupling[..., None] * u
     B[..., 2] = u
-    three = (model.dof_three[None] & ~held) | model.dof_rigid[None]
-    B[model.dof_rigid[None].repeat(K, 0)] = _EYE3
+    B[rigid] = _EYE3
     B[..., 2] *= three[..., None]
     B[frozen] = 0.0
     return B
@@ -599,6 +623,7 @@ class _Problem:
         self.loss_px = params.loss_px if loss_px is None else loss_px
         self.last_normal: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.last_damping: np.ndarray | None = None  # per key, where `solve` left it
+        self._masks: tuple | None = None  # `_basis_masks` of its twists, made once
         self._last_eval: tuple[_State, _Prior | None, dict[str, np.ndarray]] | None = None
         # the last remembered evaluation of the problems of one fit (`shared`, handed on
         # by the fit to the problems it derives): another loss, another set of endpoints
@@ -715,7 +740,10 @@ class _Problem:
         Dw = D * np.sqrt(wsum)[..., None, None]
         M = _gram(Dw)
         b = (D * we[..., None]).sum(axis=(1, 3))  # (K, P, 3)
-        B = _bases(model, ev["W"], ev["Wpar"], self.obs.twist, self.obs.frozen)  # (K, nd, 3, 3)
+        if self._masks is None:
+            self._masks = _basis_masks(model, self.obs.twist)
+        B = _bases(model, ev["W"], ev["Wpar"], self.obs.twist, self.obs.frozen,
+                   self._masks)  # (K, nd, 3, 3)
         axes = B.transpose(0, 1, 3, 2)[:, model.col_joint, model.col_axis]  # (K, ncol, 3)
         # dP/dc = axis_c x (P - x_a) for the points joint a carries (module doc), written
         # as skew(axis_c) @ P - axis_c x x_a so the big product is one batched matmul.
