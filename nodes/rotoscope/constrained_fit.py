@@ -617,7 +617,7 @@ def _same_state(a: _State, b: _State) -> bool:
 class _Problem:
     def __init__(self, model: _Model, views: _Views, obs: _Obs, params: ConstrainedParams,
                  scale: float, loss_px: np.ndarray | None = None,
-                 shared: list | None = None):
+                 shared: list | None = None, scratch: dict | None = None):
         self.model, self.views, self.obs, self.params, self.scale = model, views, obs, params, scale
         # robust scale: params.loss_px, or one per keyframe (K, 1, 1)
         self.loss_px = params.loss_px if loss_px is None else loss_px
@@ -629,6 +629,9 @@ class _Problem:
         # by the fit to the problems it derives): another loss, another set of endpoints
         # seen or priors need not redo its kinematics and projection
         self._shared = shared if shared is not None else [None]
+        # the fit's scratch, shared the same way (limb_swaps / outlier_refit keep what
+        # both ask of the same fit there)
+        self.scratch = scratch if scratch is not None else {}
         S = np.zeros((len(model.slot_point), model.pm.n_points))
         S[np.arange(len(model.slot_point)), model.slot_point] = 1.0
         self.scatter = S  # observation slot -> point
@@ -636,7 +639,8 @@ class _Problem:
     def derived(self, obs: _Obs, params: ConstrainedParams,
                 loss_px: np.ndarray | None = None) -> _Problem:
         """A problem of the same fit (model, views, scale) sharing its evaluations."""
-        return _Problem(self.model, self.views, obs, params, self.scale, loss_px, self._shared)
+        return _Problem(self.model, self.views, obs, params, self.scale, loss_px, self._shared,
+                        self.scratch)
 
     def evaluated(self, st: _State, prior: _Prior | None = None) -> dict[str, np.ndarray]:
         """`evaluate`, or this problem's last evaluation when it was of the same state

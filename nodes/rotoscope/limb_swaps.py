@@ -137,7 +137,7 @@ def fix_swaps(gm: Problem, st: FitState, scale: np.ndarray, cut: np.ndarray,
         return st, perm, found
     Qd = st.Q[:, model.dof]
     lever_px = levers(gm)[None] * px_per_m[:, None]
-    per_time2 = prediction_error(model, Qd, times, ~weak, lever_px)
+    per_time2 = prediction_error(model, Qd, times, ~weak, lever_px, gm.scratch)
     limb_list = limbs(model.skeleton)
     joints = [_limb_joints(gm, pairs) for _, pairs in limb_list]
     # rows: (key, view, limb, restart) for every limb with far-off endpoints; three

@@ -175,7 +175,8 @@ def second_hypothesis(gm: Problem, st: FitState, scale: np.ndarray, cut: np.ndar
     if not weak.any():
         return st, taken
     lever_px = levers(gm)[None] * px_per_m[:, None]  # (K, nd)
-    per_time2 = prediction_error(model, st.Q[:, model.dof], times, ~weak, lever_px)
+    per_time2 = prediction_error(model, st.Q[:, model.dof], times, ~weak, lever_px,
+                                 gm.scratch)
     clean = ~weak
     near = np.ones(K, bool)  # keyframes whose neighbourhood changed in the last pass
     for _ in range(PASSES):
@@ -284,23 +285,22 @@ def refit(prob: Problem, start: FitState, iterations: int,
 
 
 def prediction_error(model, Qd: np.ndarray, times: np.ndarray, clean: np.ndarray,
-                      lever_px: np.ndarray) -> float:
+                      lever_px: np.ndarray, memo: dict | None = None) -> float:
     """How far, in pixels per unit of |(t - ta)(t - tb)|, the slerp of a joint's clean
     neighbours misses its clean fit on this clip: the median over interior keys and
-    joints (0 when there are none). The last answer is kept: the swap stage and the
-    second hypothesis ask it of the same fit (compared by value)."""
-    last = _LAST_PREDICTION_ERROR[0]
+    joints (0 when there are none). `memo`: one fit's scratch (its problems' `scratch`),
+    where the last answer is kept: the swap stage and the second hypothesis ask it of
+    the same fit (compared by value)."""
+    args = (Qd, times, clean, lever_px)
+    last = memo.get("prediction_error") if memo is not None else None
     if last is not None and last[0] is model and all(
             a.shape == b.shape and np.array_equal(a, b)
-            for a, b in zip(last[1], (Qd, times, clean, lever_px), strict=True)):
+            for a, b in zip(last[1], args, strict=True)):
         return last[2]
     out = _prediction_error(model, Qd, times, clean, lever_px)
-    _LAST_PREDICTION_ERROR[0] = (model, tuple(np.array(a, copy=True) for a in
-                                              (Qd, times, clean, lever_px)), out)
+    if memo is not None:
+        memo["prediction_error"] = (model, tuple(np.array(a, copy=True) for a in args), out)
     return out
-
-
-_LAST_PREDICTION_ERROR: list = [None]  # (model, inputs, answer) of the last call
 
 
 def _prediction_error(model, Qd: np.ndarray, times: np.ndarray, clean: np.ndarray,
