@@ -34,7 +34,10 @@ Figures per case, method and trace kind:
   keys_per_s / keys_per_cpu_s   keyframes per wall / CPU second of the method's own step
                                 (the constrained fit alone: its analytic start not counted;
                                 the graph: every node), the best of the repeats (3; 1 with
-                                --quick)
+                                --quick; the graph, ~0.1 s a run, GRAPH_REPEATS: on a shared
+                                machine 3 runs often catch none quiet); the graph's best of
+                                its first 3 runs is kept too (keys_per_s_best3 /
+                                keys_per_cpu_s_best3, the figure before GRAPH_REPEATS)
   peak_drop_mean_pct            the mean signed drop over all those peaks (a bias: noise
                                 averages out, a pull that flattens peaks does not)
   outlier_extra_long_deg        long_mean_deg with outliers minus without (same noise);
@@ -77,6 +80,7 @@ DISTANCE_M = 4.0
 LIMIT_MARGIN_DEG = 5.0
 TARGETS = {"long_mean_deg": 2.5, "all_mean_deg": 4.0, "mpjpe_mm": 15.0}
 TARGET_KEYS_PER_S = 300.0
+GRAPH_REPEATS = 9  # runs of the graph per case (each a fresh graph), the best counts
 # outlier variants: (fraction of endpoints moved, by px, fraction of keys with a L/R swap)
 OUTLIERS = {"misses15": (0.05, 15.0, 0.0), "misses30": (0.05, 30.0, 0.0),
             "swaps": (0.0, 0.0, 0.10), "misses30+swaps": (0.05, 30.0, 0.10)}
@@ -109,12 +113,19 @@ def run_case(case, seed: int, repeats: int) -> dict:
         clean_runs[mode] = runs
     keys = sr.trace_keys(case, cams, SIGMA_PX, seed, twist=False)
     with tempfile.TemporaryDirectory() as tmp:  # renamed skeletons go through a BVH file
-        # the best of `repeats` runs, each a fresh graph, as the library's figure is the
-        # best of its repeats (one run alone also carried the first run's imports)
-        runs = [sr.graph_run(case, DISTANCE_M, keys, Path(tmp)) for _ in range(repeats)]
+        # the best of the runs, each a fresh graph, as the library's figure is the best
+        # of its repeats (one run alone also carried the first run's imports); more of
+        # them than the library's: a run is short, and the machine is shared
+        n = 1 if repeats == 1 else max(repeats, GRAPH_REPEATS)
+        runs = [sr.graph_run(case, DISTANCE_M, keys, Path(tmp)) for _ in range(n)]
     poses = runs[0][0]
     wall, cpu = min(r[1] for r in runs), min(r[2] for r in runs)
     out["no_twist"][sr.NODE_METHOD] = _figures(case, sr.Run(poses, wall, cpu))
+    first = runs[:repeats]  # the figure as it was measured before GRAPH_REPEATS
+    K = len(case.frames)
+    out["no_twist"][sr.NODE_METHOD].update(
+        keys_per_s_best3=K / max(min(r[1] for r in first), 1e-9),
+        keys_per_cpu_s_best3=K / max(min(r[2] for r in first), 1e-9))
     clean = out["no_twist"]
     out["outlier_variants"] = {}
     for variant, (fraction, px, swaps) in OUTLIERS.items():
@@ -167,7 +178,8 @@ def overall(results: dict) -> dict:
             worst = {n: max(results, key=lambda c, n=n: results[c][mode][m][n])
                      for n in names if not n.startswith("keys_per")}
             K = sum(r["keyframes"] for r in results.values())
-            for n in ("keys_per_s", "keys_per_cpu_s"):  # all keys over all seconds
+            for n in ("keys_per_s", "keys_per_cpu_s", "keys_per_s_best3",
+                      "keys_per_cpu_s_best3"):  # all keys over all seconds
                 if n in names:
                     means[n] = K / sum(r["keyframes"] / r[mode][m][n] for r in results.values())
             out[mode][m] = {"mean": means, "worst_case": worst}
@@ -184,7 +196,9 @@ def misses(results: dict, method: str) -> dict[str, list[str]]:
         # solve; CPU time understates a multi-threaded one: the better of the two
         rate = max(e["keys_per_s"], e["keys_per_cpu_s"])
         if rate < TARGET_KEYS_PER_S:
-            bad.append(f"keys/s {rate:.0f} < {TARGET_KEYS_PER_S:g}")
+            bad.append(f"keys/s {rate:.0f} < {TARGET_KEYS_PER_S:g}" + (
+                f" (best of 3 runs: {max(e['keys_per_s_best3'], e['keys_per_cpu_s_best3']):.0f})"
+                if "keys_per_s_best3" in e else ""))
         out[name] = bad
     return out
 
@@ -241,6 +255,8 @@ def main() -> None:
         print(f"  {m:27s} >=10cm {e['long_mean_deg']:5.2f}°  all {e['all_mean_deg']:5.2f}°  "
               f"MPJPE {e['mpjpe_mm']:5.1f} mm  flat {e['peak_flattening_pct']:5.2f}%  "
               f"{e['keys_per_s']:6.0f} keys/s ({e['keys_per_cpu_s']:.0f} per CPU s)"
+              + (f" [best of 3 runs {e['keys_per_s_best3']:.0f} ({e['keys_per_cpu_s_best3']:.0f})]"
+                 if "keys_per_s_best3" in e else "")
               + (f"  outliers +{o['mean']['outlier_extra_long_deg']:.2f}°" if o else ""))
     print("outliers, extra mean error on links >= 10 cm, all / untouched ones (mean over "
           "cases):")
