@@ -168,7 +168,8 @@ def _draw_segments(img: np.ndarray, px: np.ndarray, ok: np.ndarray, color,
     k = np.flatnonzero(ok[:-1] & ok[1:])
     if len(k):
         pieces = np.stack([px[k], px[k + 1]], axis=1).astype(np.int32)  # (n, 2, 2)
-        cv2.polylines(img, pieces, False, color, thickness, cv2.LINE_AA)
+        # a list of (2, 2) arrays: polylines' documented form in every OpenCV 4 and 5
+        cv2.polylines(img, list(pieces), False, color, thickness, cv2.LINE_AA)
 
 
 def _draw_thin_runs(img: np.ndarray, px: np.ndarray, drawn: np.ndarray, color) -> None:
