@@ -157,3 +157,25 @@ def test_a_joint_the_spec_forbids_is_named_and_a_broken_prop_costs_nothing(tmp_p
     g.save(str(tmp_path / "flat.glb"))
     with pytest.raises(GltfRigError, match="zero scale"):
         read_gltf_rig(tmp_path / "flat.glb")
+
+
+def test_a_device_or_a_device_buffer_as_a_gltf_is_refused_not_read(tmp_path) -> None:
+    import pygltflib
+
+    from nodes.anim.gltf_rig import GltfRigError, animate_rig_files, read_gltf_rig
+
+    with pytest.raises(GltfRigError, match="not a regular file"):
+        read_gltf_rig("/dev/zero")  # pygltflib would read it for ever
+    src = _character(tmp_path)
+    g = pygltflib.GLTF2().load(str(src))
+    g.convert_buffers(pygltflib.BufferFormat.BINFILE)
+    g.save(str(tmp_path / "ext.gltf"))
+    g = pygltflib.GLTF2().load(str(tmp_path / "ext.gltf"))
+    g.buffers[0].uri = "/dev/zero"
+    g.save(str(tmp_path / "hostile.gltf"))
+    rig = read_gltf_rig(tmp_path / "hostile.gltf")  # the skeleton needs no buffer
+    from nodes.anim.motion import Clip
+
+    clip = Clip(rig.skeleton, 24.0, np.zeros((2, 3)), np.zeros((2, len(rig.skeleton), 3)))
+    with pytest.raises(GltfRigError, match="not a regular file"):
+        animate_rig_files(tmp_path / "hostile.gltf", clip, tmp_path / "out.glb")

@@ -48,10 +48,24 @@ class GltfRig:
     report: dict
 
 
+MAX_GLTF_BYTES = 1024 * 2**20  # a character file and its buffers; /dev/zero is refused
+
+
 def load_gltf(path: str | Path):
     import pygltflib
 
+    from nodegraph.fileio import UnreadableFile, check_regular
+
     path = Path(path)
+    try:  # pygltflib reads whatever it is given: a device or a pipe would never end
+        st = check_regular(path, "glTF file")
+    except UnreadableFile as exc:
+        raise GltfRigError(str(exc)) from None
+    except OSError as exc:
+        raise GltfRigError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if st.st_size > MAX_GLTF_BYTES:
+        raise GltfRigError(f"{path}: {st.st_size / 2**20:.0f} MiB is larger than a glTF "
+                           f"character may be ({MAX_GLTF_BYTES / 2**20:.0f} MiB)")
     try:
         gltf = pygltflib.GLTF2().load(str(path))
     except Exception as exc:  # pygltflib raises many kinds on a broken file
@@ -72,7 +86,17 @@ def _blob(gltf, path: Path) -> bytes:
         import base64
 
         return base64.b64decode(uri.split(",", 1)[1])
-    return (path.parent / uri).read_bytes()
+    from urllib.parse import unquote
+
+    from nodegraph.fileio import UnreadableFile, read_bounded
+
+    try:  # the file names its buffer: a device or a huge file is refused, not read
+        return read_bounded(path.parent / unquote(uri), MAX_GLTF_BYTES, "glTF buffer")
+    except UnreadableFile as exc:
+        raise GltfRigError(str(exc)) from None
+    except OSError as exc:
+        raise GltfRigError(f"{path}: its buffer {uri!r} cannot be read: "
+                           f"{exc.strerror or exc}") from None
 
 
 def _local_matrix(node, index: int = -1) -> np.ndarray:
