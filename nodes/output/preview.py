@@ -92,14 +92,42 @@ def _options(ctx: Any, scene: PreviewScene, params: dict) -> PreviewOptions:
                           source_offset=int(params["source_offset"]), label=ctx.node_id)
 
 
+def check_footage_is_traced(ctx: Any, trace: Any, video: Any, view: str) -> None:
+    """Warn when the footage drawn over is not the file the trace's view was traced or
+    detected on (a new shoot's detect.videos with the template's footage.file left on the
+    demo): the figure lands on another picture, and the interpolate node linked to that
+    footage takes the clip's rate from the wrong file."""
+    import os
+
+    meta = getattr(trace, "meta", None)
+    views = meta.get("views", {}) if isinstance(meta, Mapping) else {}
+    source = getattr(views.get(view), "source", "")
+    path = getattr(video, "path", "")
+    if not (source and path and isinstance(source, str) and isinstance(path, str)):
+        return
+    traced = ctx.resolve(source) if hasattr(ctx, "resolve") else source
+    try:
+        if not (os.path.isfile(traced) and os.path.isfile(path)) or os.path.samefile(traced,
+                                                                                     path):
+            return
+    except OSError:
+        return
+    ctx.warn(f"the footage drawn over is {path}, but view {view!r} was traced on {traced}: "
+             "point the video input (the template's footage.file) at that file; an "
+             "interpolate node linked to the same footage takes the clip's rate from it")
+
+
 def _compute(ctx, inputs: dict, params: dict) -> dict:
     scene = _scene(inputs)
     opts = _options(ctx, scene, params)
+    if params["view"] == "source":
+        check_footage_is_traced(ctx, inputs.get("trace"), inputs.get("video"),
+                                params["source_view"])
     clip = scene.clip
     try:
         chosen = parse_frames(params["frames"], clip.n_frames) if params["frames"].strip() else []
     except ValueError as exc:
-        raise NodeError(str(exc)) from exc
+        raise NodeError(f"frames: {exc}") from exc
     with ctx.outputs(params["overwrite"]) as out:
         img = _render_files(ctx, out, scene, opts, params, chosen, fps_of(clip, params))
     ctx.report(1, 1, "done")

@@ -207,6 +207,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         cover = ends[1] if len(ends) > 1 else ends[0]
         if cover > n_ref:
             want = _wanted_frames(params, trace_frames, cover)
+    check_coverage(ctx, params, want, offsets, sizes)
     # detect the wanted frames in each view's own clock, whatever set the offsets (manual
     # ones too: an odd offset at stride 2 would otherwise miss every key), and, to
     # interpolate to the sub-frame offset, the neighbouring frame the fraction points to
@@ -394,6 +395,27 @@ def check_actor_up(ctx: Any, dets: Detections, rig: Any) -> dict[str, Any] | Non
     return {"direction": np.round(up, 3).tolist(), "tilt_deg": round(tilt, 1),
             "cameras_tilt_deg": None if cams_tilt is None else round(cams_tilt, 1),
             "actor_lying": bool(tilt > UPRIGHT_DEG and upright_cameras)}
+
+
+def check_coverage(ctx: Any, params: dict, want: list[int], offsets: dict[str, int],
+                    sizes: dict[str, int]) -> None:
+    """No frame wanted, or a view whose offset puts every wanted frame outside its footage,
+    is an error (else the view silently drops out of the solve); a view that films fewer
+    than half of them is warned."""
+    if not want:
+        raise NodeError(f"no frame to detect: first {params['first']}, last {params['last']} "
+                        f"and the footage's frames 0..{min(sizes.values()) - 1} leave none "
+                        "(set first/last inside the shot)")
+    for n, off in offsets.items():
+        inside = sum(0 <= f + off < sizes[n] for f in want)
+        where = (f"at offset {off} (its source frame for sync frame 0), view {n!r} films "
+                 f"{inside} of the {len(want)} wanted sync frames {want[0]}..{want[-1]} (its "
+                 f"footage has frames 0..{sizes[n] - 1})")
+        if inside == 0:
+            raise NodeError(f"{where}: check the offsets"
+                            if params["sync"] == "manual" else where)
+        if inside < len(want) / 2:
+            ctx.warn(where)
 
 
 def params_source(params: dict, name: str, paths: dict[str, Path]) -> str:
