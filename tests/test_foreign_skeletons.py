@@ -179,3 +179,33 @@ def test_a_device_or_a_device_buffer_as_a_gltf_is_refused_not_read(tmp_path) -> 
     clip = Clip(rig.skeleton, 24.0, np.zeros((2, 3)), np.zeros((2, len(rig.skeleton), 3)))
     with pytest.raises(GltfRigError, match="not a regular file"):
         animate_rig_files(tmp_path / "hostile.gltf", clip, tmp_path / "out.glb")
+
+
+def test_joints_beside_the_body_are_left_out_and_the_export_keeps_them(tmp_path) -> None:
+    """IK targets and poles exported with the skin form trees of their own: the largest
+    tree is the figure, the others are named and kept at rest; a broken prop node does not
+    stop the export."""
+    import pygltflib
+
+    from nodes.anim.gltf_rig import animate_rig_files, read_gltf_rig
+    from nodes.anim.motion import Clip
+
+    src = _character(tmp_path)
+    good = read_gltf_rig(src)
+    g = pygltflib.GLTF2().load(str(src))
+    for name in ("hand_ik.L", "hand_ik.R"):
+        g.nodes.append(pygltflib.Node(name=name, translation=[0.5, 1.0, 0.0]))
+        g.skins[0].joints.append(len(g.nodes) - 1)
+        g.scenes[0].nodes.append(len(g.nodes) - 1)
+    g.nodes.append(pygltflib.Node(name="prop", rotation=[0, 0, 0, 0]))
+    g.scenes[0].nodes.append(len(g.nodes) - 1)
+    g.save(str(tmp_path / "ik.glb"))
+    rig = read_gltf_rig(tmp_path / "ik.glb")
+    assert rig.skeleton.names == good.skeleton.names
+    assert "3 trees" in rig.report["notes"][0] and "hand_ik.L, hand_ik.R" in rig.report["notes"][0]
+    sk, report = load_skeleton("gltf", str(tmp_path / "ik.glb"))
+    assert any("left out" in n for n in report["file_notes"])
+    clip = Clip(rig.skeleton, 24.0, np.zeros((2, 3)) + [0, 0.95, 0],
+                np.zeros((2, len(rig.skeleton), 3)))
+    files = animate_rig_files(tmp_path / "ik.glb", clip, tmp_path / "out.glb")
+    assert list(files) == [tmp_path / "out.glb"]

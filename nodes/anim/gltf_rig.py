@@ -166,7 +166,10 @@ def _world(gltf, parents: dict[int, int], bad: dict[int, str] | None = None) -> 
 
 
 def _rotation_of(M: np.ndarray) -> np.ndarray:
-    """Rotation part of an affine matrix (scale removed by polar decomposition)."""
+    """Rotation part of an affine matrix (scale removed by polar decomposition); NaN for a
+    node whose transform could not be read (a broken prop: it moves nothing we write)."""
+    if not np.isfinite(M[:3, :3]).all():
+        return np.full((3, 3), np.nan)
     U, _, Vt = np.linalg.svd(M[:3, :3])
     R = U @ Vt
     if np.linalg.det(R) < 0:
@@ -221,9 +224,28 @@ def read_gltf_rig(path: str | Path, skin: str = "") -> GltfRig:
     roots = []
     for n in joints:
         (kids[jp[n]] if jp[n] >= 0 else roots).append(n)
-    if len(roots) != 1:
-        raise GltfRigError(f"{path}: the skin's joints form {len(roots)} trees; rotograph "
-                           "needs one root joint")
+    if not roots:
+        raise GltfRigError(f"{path}: the skin's joints have no root joint")
+    notes = []
+    if len(roots) > 1:  # e.g. IK targets and poles beside the body, exported with the skin
+        def tree(r: int) -> list[int]:
+            out, todo = [], [r]
+            while todo:
+                n = todo.pop()
+                out.append(n)
+                todo.extend(kids[n])
+            return out
+
+        trees = sorted((tree(r) for r in roots), key=len, reverse=True)
+        if len(trees[0]) == len(trees[1]):
+            raise GltfRigError(f"{path}: the skin's joints form {len(roots)} trees of "
+                               f"{len(trees[0])} joints each; rotograph needs one root joint")
+        rest = [gltf.nodes[n].name or f"joint{n}" for t in trees[1:] for n in t]
+        roots = [trees[0][0]]
+        notes.append(f"the skin's joints form {len(trees)} trees: the largest "
+                     f"({len(trees[0])} joints, root {gltf.nodes[roots[0]].name!r}) is the "
+                     f"figure; {len(rest)} joint(s) beside it left out and kept at rest "
+                     f"({', '.join(rest[:6])}{' …' if len(rest) > 6 else ''})")
     order, stack = [], [roots[0]]
     while stack:
         n = stack.pop()
@@ -266,7 +288,7 @@ def read_gltf_rig(path: str | Path, skin: str = "") -> GltfRig:
     report = {"file": str(path), "skin": sk_def.name, "joints": len(order),
               "root": names[0], "bones_along_y": bool(bones_y),
               "leaf_end_sites": "along the joint's +Y, half the parent bone" if bones_y
-              else "none (leaf joints are no links)"}
+              else "none (leaf joints are no links)", "notes": notes}
     return GltfRig(skel, tuple(order), world, parents, report)
 
 

@@ -175,6 +175,7 @@ def load_skeleton(source: str, file: str = "", scale: float = 0.0, up: str = "au
         rig = read_gltf_rig(file)
         sk, _, report = traceable_mapping(with_tips(rig.skeleton, tips or {}), exclude=exclude)
         report["gltf"] = rig.report
+        report["file_notes"] = list(rig.report.get("notes", []))
         report["unit"] = {"metres_per_unit": 1.0, "name": "m (glTF)", "detected": False,
                           "height_m": round(sk.height(), 4)}
         return sk, report
