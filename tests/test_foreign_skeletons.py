@@ -209,3 +209,20 @@ def test_joints_beside_the_body_are_left_out_and_the_export_keeps_them(tmp_path)
                 np.zeros((2, len(rig.skeleton), 3)))
     files = animate_rig_files(tmp_path / "ik.glb", clip, tmp_path / "out.glb")
     assert list(files) == [tmp_path / "out.glb"]
+
+
+@needs_walk
+def test_a_file_under_the_other_source_is_named_for_what_it_is(tmp_path) -> None:
+    import nodes
+    from nodegraph import EvaluationError, Graph, Registry
+
+    reg = Registry()
+    nodes.register(reg)
+    g = Graph(reg)
+    s = g.add_node("rotoscope.skeleton", params={"source": "gltf", "file": str(WALK)})
+    with pytest.raises(EvaluationError, match="the file is BVH: set source to bvh"):
+        g.evaluate()
+    g.set_param(s, "source", "bvh")
+    g.set_param(s, "file", str(_character(tmp_path)))
+    with pytest.raises(EvaluationError, match="the file is glTF: set source to gltf"):
+        g.evaluate()

@@ -207,7 +207,10 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         sk, report = load_skeleton(params["source"], params["file"], float(params["scale"]),
                                    params["up"], params["exclude"], dict(tips))
     except (OSError, ValueError) as exc:
-        raise NodeError(f"cannot import skeleton: {exc}") from exc
+        kind = sniff_kind(params["file"])
+        hint = (f" — the file is {kind.upper() if kind == 'bvh' else 'glTF'}: set source "
+                f"to {kind}" if kind and kind != params["source"] else "")
+        raise NodeError(f"cannot import skeleton: {exc}{hint}") from exc
     if not sk.links:
         raise NodeError(f"skeleton {sk.name!r} has no traceable link: "
                         f"{_why(report['not_traced'])}")
@@ -219,6 +222,24 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
 def _listed(names: Sequence[str], most: int = 4) -> str:
     return ", ".join(names[:most]) + (f" and {len(names) - most} more" if len(names) > most
                                       else "")
+
+
+def sniff_kind(path: str) -> str | None:
+    """"bvh" or "gltf" by a file's first bytes (None: neither, or unreadable), so a file
+    given under the other `source` is named for what it is."""
+    from nodegraph.fileio import UnreadableFile, check_regular
+
+    try:
+        check_regular(path, "skeleton file")
+        with open(path, "rb") as fh:
+            head = fh.read(256).lstrip(b"\xef\xbb\xbf \t\r\n")
+    except (OSError, UnreadableFile):
+        return None
+    if head[:9].upper() == b"HIERARCHY":
+        return "bvh"
+    if head[:4] == b"glTF" or (head[:1] == b"{" and b'"asset"' in head):
+        return "gltf"
+    return None
 
 
 def _why(reasons: Mapping[str, str]) -> str:
