@@ -59,3 +59,7 @@ def test_the_preview_says_when_its_footage_is_not_the_detected_file(tmp_path) ->
     check_footage_is_traced(ctx, trace, SimpleNamespace(path=str(demo)), "cam02")  # untraced
     check_footage_is_traced(ctx, None, SimpleNamespace(path=str(demo)), "cam01")
     assert ctx.warnings == []
+    # a trace drawn on other pictures (the template's sample trace over a new shoot)
+    check_footage_is_traced(ctx, trace, SimpleNamespace(path=str(shot), size=(1080, 1920)),
+                            "cam01")
+    assert len(ctx.warnings) == 1 and "traced on 8x8 px pictures" in ctx.warnings[0]

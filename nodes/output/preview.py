@@ -102,7 +102,15 @@ def check_footage_is_traced(ctx: Any, trace: Any, video: Any, view: str) -> None
     meta = getattr(trace, "meta", None)
     views = meta.get("views", {}) if isinstance(meta, Mapping) else {}
     source = getattr(views.get(view), "source", "")
-    path = getattr(video, "path", "")
+    path = getattr(video, "path", "") or getattr(getattr(video, "source", None), "path", "")
+    traced_size = tuple(getattr(views.get(view), "size", ()) or ())
+    size = tuple(getattr(video, "size", ()) or ())
+    if len(traced_size) == 2 and len(size) == 2 and traced_size != size:
+        ctx.warn(f"view {view!r} was traced on {traced_size[0]}x{traced_size[1]} px pictures "
+                 f"({source or 'no file named'}), the footage drawn over is {size[0]}x"
+                 f"{size[1]} px ({path or 'unnamed'}): is it the same shot? (a new shoot "
+                 "needs its own trace or detections)")
+        return
     if not (source and path and isinstance(source, str) and isinstance(path, str)):
         return
     traced = ctx.resolve(source) if hasattr(ctx, "resolve") else source
