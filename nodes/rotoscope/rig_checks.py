@@ -141,14 +141,21 @@ def scale_problems(rig: Any, results: Sequence[Any], skeleton: Any
         return None, None
     rest = dict(zip(skeleton.names, np.linalg.norm(skeleton.tip_offsets, axis=1),
                     strict=True))
-    ratios = []
+    # every segment at once (one norm over all of them, not one call per segment)
+    segs, refs = [], []
     for r in results:
         if getattr(r, "units", "m") != "m":
             continue
         for link, seg in r.segments.items():
-            length = float(np.linalg.norm(np.asarray(seg[1]) - np.asarray(seg[0])))
-            if rest.get(link, 0.0) > 1e-6 and np.isfinite(length) and length > 0:
-                ratios.append(length / rest[link])
+            if rest.get(link, 0.0) > 1e-6:
+                segs.append(seg)
+                refs.append(rest[link])
+    if not segs:
+        return None, None
+    pts = np.asarray(segs, float).reshape(-1, 2, 3)
+    length = np.linalg.norm(pts[:, 1] - pts[:, 0], axis=1)
+    good = np.isfinite(length) & (length > 0)
+    ratios = length[good] / np.asarray(refs)[good]
     if len(ratios) < 3:
         return None, None
     k = float(np.median(ratios))
