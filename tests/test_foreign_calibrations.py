@@ -83,7 +83,18 @@ def test_a_calibration_read_in_the_wrong_unit_is_refused_naming_the_param(tmp_pa
         good, _scaled(sk, 0.1), 0, np.array([0.0, 0.095, 0]),
         np.tile([0.0, 0.0, 0.0, 1.0], (len(sk), 1))), sk.links)]
     error, warning = scale_problems(good, small, sk)
-    assert error is None and "0.1 times" in warning
+    assert error is None and "0.1 times" in warning and "fits" not in warning
+
+
+def test_a_centimetre_calibration_read_as_millimetres_names_the_unit(tmp_path) -> None:
+    sk = humanoid17()
+    cm_as_mm = read_rig(anipose_toml(tmp_path / "cm.toml", 0.01))  # auto: 669 units apart
+    assert cm_as_mm.imported["units"] == "mm -> m"
+    seen = [triangulate_key(cm_as_mm, ideal_trace_key(
+        cm_as_mm, _scaled(sk, 0.1), 0, np.array([0.0, 0.095, 0]),
+        np.tile([0.0, 0.0, 0.0, 1.0], (len(sk), 1))), sk.links)]
+    error, warning = scale_problems(cm_as_mm, seen, sk)
+    assert error is None and "it was read in mm, cm fits" in warning
 
 
 def _scaled(sk, k: float):

@@ -167,8 +167,24 @@ def scale_problems(rig: Any, results: Sequence[Any], skeleton: Any
                 "set the camera_rig's `unit` (or the skeleton's `scale`)"), None
     if not 1.0 / SCALE_WARN_RATIO < k < SCALE_WARN_RATIO:
         return None, (f"{said}: is the calibration in another unit than read (the "
-                      "camera_rig's `unit`) or the skeleton's `scale` wrong?")
+                      f"camera_rig's `unit`{_unit_hint(rig, k)}) or the skeleton's `scale` "
+                      "wrong?")
     return None, None
+
+
+def _unit_hint(rig: Any, k: float) -> str:
+    """For a TOML / EasyMocap rig (whose unit the camera_rig's `unit` sets): the unit that
+    would make the links the skeleton's size, if it is one of those and not the one read."""
+    imported = getattr(rig, "imported", {}) or {}
+    if "unit_read" not in imported:
+        return ""
+    scales = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+    read = str(imported.get("units", "m")).split()[0]
+    if read not in scales:
+        return ""
+    best = min(scales, key=lambda u: abs(np.log(scales[u] * k / scales[read])))
+    fits = abs(np.log(scales[best] * k / scales[read])) < np.log(2.0)
+    return f": it was read in {read}, {best} fits" if fits and best != read else ""
 
 
 def reprojection_threshold_px(rig: Any) -> float:
