@@ -125,3 +125,11 @@ def test_navigation_gestures(xvfb, tmp_path):
         _missing("xdotool is not installed (apt-get install xdotool)")
     r = _run(xvfb, tmp_path, str(GUI / "navigation.py"), str(tmp_path))
     assert "navigation ok" in r.stdout
+
+
+@pytest.mark.gui
+def test_viewers_meet_odd_values_and_failures(xvfb, tmp_path):
+    """A 1-frame clip, a 150-joint skeleton, a trace naming views it lacks: no viewer fails;
+    a failed node is said by its viewer; an unknown type's node keeps its links drawn."""
+    r = _run(xvfb, tmp_path, str(GUI / "odd_values.py"), str(tmp_path))
+    assert "odd values ok" in r.stdout

@@ -229,7 +229,8 @@ class NodeEditorPanel:
                     tip_text = dpg.add_text("", wrap=360)
                 self.status_items[nid] = (text, bar, tip_text)
             ports = ([(i.name, i.type, True) for i in nt.inputs] +
-                     [(o.name, o.type, False) for o in nt.outputs]) if nt else []
+                     [(o.name, o.type, False) for o in nt.outputs]) if nt else \
+                self._kept_ports(nid)
             for name, ptype, is_input in ports:
                 kind = dpg.mvNode_Attr_Input if is_input else dpg.mvNode_Attr_Output
                 with dpg.node_attribute(attribute_type=kind) as attr:
@@ -237,6 +238,17 @@ class NodeEditorPanel:
                     dpg.add_text(label, indent=0 if is_input else 20)
                 ref = f"{nid}.{name}"
                 self.attr_ref[attr], self.ref_attr[ref] = ref, attr
+
+    def _kept_ports(self, nid: str) -> list[tuple[str, str, bool]]:
+        """A node of a type this install lacks: pins for the ports its kept links name, so
+        those links are drawn (and can be cut) like any other; their types are unknown."""
+        ports: dict[tuple[str, bool], None] = {}
+        for src, dst in self.state.graph.links():
+            for ref, is_input in ((dst, True), (src, False)):
+                node, _, port = ref.partition(".")
+                if node == nid:
+                    ports[(port, is_input)] = None
+        return [(name, "?", is_input) for name, is_input in sorted(ports, key=lambda k: not k[1])]
 
     def _update_states(self) -> None:
         for nid, (text, bar, tip) in self.status_items.items():

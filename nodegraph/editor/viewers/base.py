@@ -23,6 +23,20 @@ def inside(item: int | str) -> bool:
     return 0 <= x < w and 0 <= y < h
 
 
+def failure_note(g: Graph, nid: str | None) -> str:
+    """Why a followed node has no value to show ('' if it has not failed): its own error,
+    or the failed node upstream of it, so a viewer never says just 'select a node'."""
+    if nid is None or nid not in g.nodes:
+        return ""
+    f = g.node_state(nid).failure
+    if f is None:
+        return ""
+    if f.upstream is not None and f.upstream in g.nodes:
+        root = g.node_state(f.upstream).failure
+        return f"not run: {f.upstream} failed" + (f": {root.message}" if root else "")
+    return f"failed: {f.message}"
+
+
 def output_of_type(g: Graph, nid: str, *types: str) -> tuple[str, Any] | None:
     """(port ref, cached value) of the node's first output of one of `types`."""
     node = g.nodes.get(nid)

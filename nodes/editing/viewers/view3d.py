@@ -7,6 +7,7 @@ param (thesis §3: "manually rotating them with the mouse"), so it is undoable."
 from __future__ import annotations
 
 import functools
+import textwrap
 import time
 from typing import Any
 
@@ -17,6 +18,7 @@ from nodegraph.editor import theme
 from nodegraph.editor.viewers.base import (
     Drag,
     Same,
+    failure_note,
     inside,
     local_mouse,
     output_of_type,
@@ -44,6 +46,7 @@ class View3DPanel:
         self._last_step = 0.0
         self._fps_auto = True  # follows the clip's own rate until the user types one
         self.figure: data.Figure | None = None
+        self.note = ""  # why the followed node has no figure (its failure), if it failed
         self.node: str | None = None
         self._drawn: Any = None
         self._framed: str | None = None
@@ -95,12 +98,13 @@ class View3DPanel:
             self._framed = self.node  # a newly followed node: frame its figure once
             self.orbit.fit(self.figure.positions)
         dpg.set_value(self.title, f"3D: {self.node}" if self.node else "3D: select a pose node")
+        self.note = failure_note(g, self.node) if self.figure is None else ""
         if self.playing:
             self._advance()
         self._handle_pointer()
         o = self.orbit
         key = (Same(found[1]) if found else None, self.state.frame, o.yaw, o.pitch, o.distance,
-               o.target.tobytes(), self.limb, dpg.get_value(self.exposure))
+               o.target.tobytes(), self.limb, dpg.get_value(self.exposure), self.note)
         if key != self._drawn:
             self._drawn = key
             self._draw()
@@ -193,8 +197,12 @@ class View3DPanel:
         if fig is None:
             dpg.delete_item(self.ghost_layer, children_only=True)
             self._ghosts = None
-            dpg.draw_text((10, 10), "no figure: select a node with a poseset or clip output",
-                          parent=dl, size=14)
+            lines = (textwrap.wrap(f"{self.node} {self.note}",
+                                   max(20, int(self.size[0] / 8.5)))[:8] if self.note else
+                     ["no figure: select a node with a poseset or clip output"])
+            for i, line in enumerate(lines):
+                dpg.draw_text((10, 10 + 18 * i), line, parent=dl, size=14,
+                              color=theme.LEVEL["error"] if self.note else (255, 255, 255))
             return
         cur = self.current_index()
         ghosts = (view, Same(fig), dpg.get_value(self.exposure))

@@ -10,6 +10,7 @@ unless "keep edits inline" is ticked."""
 
 from __future__ import annotations
 
+import textwrap
 from collections import OrderedDict
 from typing import Any
 
@@ -20,7 +21,14 @@ import numpy as np
 from nodegraph import commands as cmd
 from nodegraph.context import resolve_path
 from nodegraph.editor import theme
-from nodegraph.editor.viewers.base import Drag, Same, inside, local_mouse, output_of_type
+from nodegraph.editor.viewers.base import (
+    Drag,
+    Same,
+    failure_note,
+    inside,
+    local_mouse,
+    output_of_type,
+)
 from nodegraph.editor.viewers.edits import nearest
 from nodegraph.editor.viewers.registry import ViewerContext
 from nodes.anim.trace import TRACED, trace_to_dict
@@ -61,6 +69,8 @@ class TracePanel:
         self.drag: Drag | None = None
         self.preview: np.ndarray | None = None  # (2, 2) image px of the stroke being drawn
         self.views: list[str] = []
+        self.hidden_views: list[str] = []  # past MAX_VIEWS
+        self.note = ""  # the followed node's failure
         self.node: str | None = None
         self.value: Any = None
         self.videos: dict[str, Any] = {}
@@ -221,7 +231,10 @@ class TracePanel:
             return
         found = output_of_type(g, nid, "trace")
         self.value = found[1] if found else None
-        views = list(footage.trace_views(self.value))[:MAX_VIEWS]
+        named = list(footage.trace_views(self.value))
+        views = named[:MAX_VIEWS]
+        self.hidden_views = named[MAX_VIEWS:]  # said in the title, never dropped silently
+        self.note = failure_note(g, nid)  # why there is nothing to show, if it failed
         if not views:  # a video node followed on its own
             views = ["video"] if output_of_type(g, nid, "video") else []
         self.views = views
@@ -239,12 +252,14 @@ class TracePanel:
         path = self.trace_file()
         inline = bool(dpg.get_value(self.inline))
         controls = (nid, tuple(links), self.link, tuple(self.keys()), self._frame_count(),
-                    self.state.frame, path, inline)
+                    self.state.frame, path, inline, tuple(self.hidden_views))
         if controls != self._controls:  # widget calls only when something changed
             self._controls = controls
             dpg.configure_item(self.link_combo, items=links)
             dpg.set_value(self.link_combo, self.link)
-            dpg.set_value(self.title, f"trace: {nid}")
+            more = (f" ({len(self.views)} of {len(self.views) + len(self.hidden_views)} views "
+                    f"shown)") if self.hidden_views else ""
+            dpg.set_value(self.title, f"trace: {nid}{more}")
             dpg.configure_item(self.frame_slider, max_value=max(0, controls[4] - 1))
             dpg.set_value(self.frame_slider, self.state.frame)
             dpg.configure_item(self.keylist, items=[str(k) for k in controls[3]])
@@ -258,7 +273,8 @@ class TracePanel:
         if self._twist_value is not None and not dpg.is_mouse_button_down(dpg.mvMouseButton_Left):
             self._twist_released()  # knobs send no deactivation event
         key = (Same(self.value), self.state.frame, self.link, tuple(self.views), self._img_key,
-               self._layout, None if self.preview is None else self.preview.tobytes())
+               self._layout, None if self.preview is None else self.preview.tobytes(),
+               self.note)
         if key != self._drawn:
             self._drawn = key
             self._draw()
@@ -316,6 +332,11 @@ class TracePanel:
     def _draw(self) -> None:
         dl = self.drawlist
         dpg.delete_item(dl, children_only=True)
+        if self.note and not self.views:
+            for i, line in enumerate(textwrap.wrap(f"{self.node} {self.note}",
+                                                   max(20, int(self.size[0] / 8.5)))[:8]):
+                dpg.draw_text((6, 6 + 18 * i), line, size=14, color=theme.LEVEL["error"],
+                              parent=dl)
         for i, view in enumerate(self.views):
             x, y, _, _ = self.cells[i]
             tw, th = self.tex_sizes[i]
