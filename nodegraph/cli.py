@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import difflib
 import json
 import sys
 import time
@@ -11,6 +10,7 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
+from .document import loaded_problems
 from .errors import NodeGraphError
 from .graph import Graph
 from .outputs import check_out_dir
@@ -123,25 +123,6 @@ def apply_sets(g: Graph, sets: list[str]) -> None:
         if not eq or not dot or not node or not param:
             raise NodeGraphError(f"--set {item!r}: expected NODE.PARAM=VALUE")
         g.set_param(node, param, value, from_text=True)
-
-
-def loaded_problems(g: Graph) -> list[str]:
-    """What loading kept but cannot use: unknown node types and unknown params.
-
-    A typo in a param name (`bvh.file` for `filename`) leaves the default in force, so
-    `run` says so as loudly as `check` does, with the nearest real name.
-    """
-    problems = []
-    for nid, node in g.nodes.items():
-        if node.type is None:
-            problems.append(f"{nid}: unknown node type {node.type_name!r} (kept as placeholder)")
-            continue
-        known = [q.name for q in node.type.params]
-        for p, v in node.extra.get("unknown_params", {}).items():
-            near = difflib.get_close_matches(p, known, n=1)
-            hint = f"; did you mean {near[0]!r}?" if near else ""
-            problems.append(f"{nid}: unknown parameter {p!r} = {v!r} (kept, not used{hint})")
-    return problems
 
 
 def cmd_run(args: argparse.Namespace) -> int:

@@ -6,6 +6,7 @@ keep their params and links and are written back unchanged."""
 
 from __future__ import annotations
 
+import difflib
 import json
 import math
 from collections.abc import Callable
@@ -174,6 +175,29 @@ def _line_hint(text: str | bytes, exc: GraphFormatError) -> str:
     else:
         at = raw.find(token)
     return f" (line {raw.count(chr(10), 0, at) + 1})" if at >= 0 else ""
+
+
+def node_problems(g: Graph, nid: str) -> list[str]:
+    """What loading kept of one node but cannot use: an unknown node type, unknown params.
+
+    A typo in a param name (`bvh.file` for `filename`) leaves the default in force, so it is
+    said (by `run`, `check` and the editor) with the nearest real name.
+    """
+    node = g.nodes[nid]
+    if node.type is None:
+        return [f"{nid}: unknown node type {node.type_name!r} (kept as placeholder)"]
+    known = [q.name for q in node.type.params]
+    problems = []
+    for p, v in node.extra.get("unknown_params", {}).items():
+        near = difflib.get_close_matches(p, known, n=1)
+        hint = f"; did you mean {near[0]!r}?" if near else ""
+        problems.append(f"{nid}: unknown parameter {p!r} = {v!r} (kept, not used{hint})")
+    return problems
+
+
+def loaded_problems(g: Graph) -> list[str]:
+    """What loading kept but cannot use, node by node (see node_problems)."""
+    return [line for nid in g.nodes for line in node_problems(g, nid)]
 
 
 def graph_from_document(doc: Any, base_dir: str | Path | None = None,

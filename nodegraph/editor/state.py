@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import commands as cmd
+from ..document import loaded_problems, node_problems
 from ..errors import NodeGraphError
 from ..graph import Graph
 from ..params import coerce
@@ -251,7 +252,10 @@ class EditorState:
         err = st.failure.message if st.failure is not None else ""
         if status == "dirty" and not self.auto_export and nid in self.writers():
             status = "idle"  # an output node waiting for Export
-        return NodeView(status, prog, st.last_seconds, err, tuple(st.warnings))
+        kept = g.nodes[nid].type is not None and g.nodes[nid].extra.get("unknown_params")
+        # a param the file names but the type lacks (a typo): said on the node and inspector
+        extra = [w.split(": ", 1)[1] for w in node_problems(g, nid)] if kept else []
+        return NodeView(status, prog, st.last_seconds, err, tuple(st.warnings) + tuple(extra))
 
     def viewers_for(self, nid: str, following: bool = True) -> list[str]:
         """The viewers that can show this node's outputs (by their port types)."""
@@ -474,6 +478,10 @@ class EditorState:
         self.recovery_offer = autosave.recovery_for(path)
         self.say(f"opened {path}" + (" (an autosave is newer: recover?)"
                                      if self.recovery_offer else ""))
+        problems = loaded_problems(g)  # a typo'd param leaves its default in force: say so
+        if problems:
+            more = f" (+{len(problems) - 1} more, see the nodes)" if len(problems) > 1 else ""
+            self.say(f"opened {path}; {problems[0]}{more}", "warning")
         return True
 
     def recover(self) -> bool:

@@ -1,13 +1,15 @@
 """Viewers fed values they have never seen: a 1-frame clip, a 150-joint skeleton, a trace
 whose keyframes name views the trace lacks (and more views than a panel shows). No viewer
 may fail (ed.errors) and each stays usable: every viewer is shown on each value in turn.
-A node that failed (or whose upstream failed) is said by the viewer following it, and a
-node of a type this install lacks keeps its links drawn.
+A node that failed (or whose upstream failed) is said by the viewer following it, a
+node of a type this install lacks keeps its links drawn, and a param name the file
+misspells is said on opening and on its node (its default is in force).
 
 usage: python odd_values.py OUT_DIR"""
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -15,7 +17,6 @@ import numpy as np
 from common import check, frames
 
 from nodegraph import NodeType, Output, Param
-from nodegraph.document import graph_from_document
 from nodegraph.editor import app
 from nodegraph.editor.state import EditorState
 from nodegraph.graph import Graph
@@ -24,6 +25,7 @@ from nodes.anim.skeleton import Joint, Skeleton
 
 OUT = Path(sys.argv[1])
 SHOTS = "--shots" in sys.argv
+OPENED = ""  # the status on opening the graph file
 
 
 def odd_clip(ctx, inputs, params):
@@ -51,28 +53,31 @@ def odd_trace() -> dict:
                           {"frame": 3, "segments": {"nowhere": seg}}]}
 
 
-def graph() -> Graph:
+def registry():
     reg = Graph().registry
     reg.add(NodeType("test.odd_clip", "rotoscope", "A clip of an odd shape.",
                      outputs=(Output("clip", "clip"),), compute=odd_clip,
                      params=(Param("kind", "choice", "one_frame",
                                    choices=("one_frame", "many_joints", "broken")),)))
+    return reg
+
+
+def document() -> dict:
     nodes = {
         "one": ("test.odd_clip", {"kind": "one_frame"}, (40, 40)),
         "rope": ("test.odd_clip", {"kind": "many_joints"}, (40, 220)),
         "bad": ("test.odd_clip", {"kind": "broken"}, (40, 400)),
-        "floor": ("editing.floor_contact", {}, (260, 400)),
+        "floor": ("editing.floor_contact", {"contact_tl": 0.02}, (260, 400)),  # a typo
         "vendor": ("vendor.retarget", {"rig": "x"}, (480, 400)),  # not installed here
         "bvh": ("output.export_bvh", {}, (700, 400)),
         "trace": ("rotoscope.stick_trace", {"trace": odd_trace()}, (300, 40)),
         "lost": ("rotoscope.stick_trace", {"file": "no_such.trace.json"}, (300, 220)),
     }
-    doc = {"format": "rotograph.graph", "version": 1,
-           "nodes": {n: {"type": t, "params": p, "pos": list(xy)}
-                     for n, (t, p, xy) in nodes.items()},
-           "links": [["bad.clip", "floor.clip"], ["floor.clip", "vendor.clip"],
-                     ["vendor.out", "bvh.clip"]]}
-    return graph_from_document(doc, OUT, reg)
+    return {"format": "rotograph.graph", "version": 1,
+            "nodes": {n: {"type": t, "params": p, "pos": list(xy)}
+                      for n, (t, p, xy) in nodes.items()},
+            "links": [["bad.clip", "floor.clip"], ["floor.clip", "vendor.clip"],
+                      ["vendor.out", "bvh.clip"]]}
 
 
 def script(ed):
@@ -107,6 +112,15 @@ def script(ed):
         check(want in note, f"{viewer} following {nid} says {note!r}")
         if SHOTS:
             ed.screenshot(OUT / f"failed_{nid}_{viewer}.png")
+    # the misspelt param: on opening, on its node and in the inspector
+    check("unknown parameter 'contact_tl'" in OPENED and "'contact_tol'" in OPENED,
+          f"status on opening: {OPENED!r}")
+    check(any("contact_tl" in w for w in s.node_view("floor").warnings), "not on the node")
+    s.selection = ["floor"]
+    ed.settle(3)
+    said = [ed.dpg.get_value(t) for t in ed.dpg.get_item_children(ed.inspector.group, 1)
+            if ed.dpg.get_item_type(t) == "mvAppItemType::mvText"]
+    check(any("contact_tl" in str(t) for t in said), f"inspector: {said}")
     s.frame = 3  # scrub past the one-frame clip's end
     for name in list(ed.tabs):
         ed.show(name)
@@ -116,7 +130,14 @@ def script(ed):
 
 
 def main() -> int:
-    st = EditorState(graph())
+    global OPENED
+    path = OUT / "odd.graph.json"
+    path.write_text(json.dumps(document()))
+    st = EditorState(Graph(registry()))
+    if not st.open(path):
+        print(st.status.text, file=sys.stderr)
+        return 1
+    OPENED = st.status.text
     return app.run(st, size=(1280, 780), screenshot=OUT / "odd.png", frames=3, script=script)
 
 
