@@ -214,7 +214,9 @@ class TraceEdit:
             return trace_from_dict(data)
         except FileNotFoundError:
             raise NodeError(f"trace file not found: {self.file}") from None
-        except (TraceFormatError, json.JSONDecodeError) as e:
+        except json.JSONDecodeError as e:
+            raise NodeError(f"the inline trace is not JSON text ({e})") from None
+        except TraceFormatError as e:
             raise NodeError(str(e)) from None
 
 
@@ -241,7 +243,9 @@ def load_trace(params: dict, kept: Mapping[bytes, TraceKey] | None = None,
         return trace_from_dict(json.loads(data) if isinstance(data, str) else data, kept, made)
     except FileNotFoundError:
         raise NodeError(f"trace file not found: {params['file']}") from None
-    except (TraceFormatError, json.JSONDecodeError) as e:
+    except json.JSONDecodeError as e:  # a string `trace` is read as JSON text
+        raise NodeError(f"the inline trace is not JSON text ({e})") from None
+    except TraceFormatError as e:
         raise NodeError(str(e)) from None
 
 

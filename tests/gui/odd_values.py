@@ -72,6 +72,7 @@ def document() -> dict:
         "bvh": ("output.export_bvh", {}, (700, 400)),
         "trace": ("rotoscope.stick_trace", {"trace": odd_trace()}, (300, 40)),
         "lost": ("rotoscope.stick_trace", {"file": "no_such.trace.json"}, (300, 220)),
+        "text": ("rotoscope.stick_trace", {"trace": "hello"}, (520, 220)),  # not JSON
     }
     return {"format": "rotograph.graph", "version": 1,
             "nodes": {n: {"type": t, "params": p, "pos": list(xy)}
@@ -103,7 +104,8 @@ def script(ed):
     check("6 of 10 views" in title, f"trace title: {title!r}")
     # a failed node, and a node whose upstream failed, are said where they are followed
     for nid, viewer, want in (("floor", "3d", "not run: bad failed: ValueError: this clip cannot"),
-                              ("lost", "trace", "failed: ")):
+                              ("lost", "trace", "failed: trace file not found"),
+                              ("text", "trace", "failed: the inline trace is not JSON text")):
         s.selection = [nid]
         s.follow_selection()
         ed.show(viewer)
