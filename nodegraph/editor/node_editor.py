@@ -260,8 +260,12 @@ class NodeEditorPanel:
             self._shown_views[nid] = v
             badge = theme.STATUS_BADGE.get(v.status, v.status)
             label = f"[{badge}] {v.seconds * 1000:.0f} ms" if v.status == "cached" else f"[{badge}]"
+            colour = theme.STATUS.get(v.status, (200, 200, 200))
+            if v.warnings and v.status == "cached":  # on the node's face, not only its tooltip
+                label += f", {len(v.warnings)} warning{'s' if len(v.warnings) > 1 else ''}"
+                colour = theme.LEVEL["warning"]
             dpg.set_value(text, label)
-            dpg.configure_item(text, color=theme.STATUS.get(v.status, (200, 200, 200)))
+            dpg.configure_item(text, color=colour)
             dpg.configure_item(bar, show=v.progress is not None)
             if v.progress is not None:
                 dpg.set_value(bar, v.progress)

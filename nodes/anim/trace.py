@@ -486,15 +486,16 @@ def _outside(p: np.ndarray, size: tuple[int, int]) -> bool:
 
 def validate_key(key: TraceKey, views: Mapping[str, ViewInfo], skeleton: Skeleton) -> list[str]:
     """Human-readable problems of one keyframe (empty when it is complete and sane)."""
-    problems: list[str] = []
+    # a view the trace lacks first: a summary that keeps only the first few problems must
+    # not hide it behind the views with no segments (a renamed camera)
+    problems = [f"view {view!r} is not one of the trace's views" for view in key.segments
+                if view not in views]
     links = set(skeleton.links)
     for view in views:
         if view not in key.segments:
             problems.append(f"view {view!r} has no segments")
     for view, segs in key.segments.items():
         info = views.get(view)
-        if info is None:
-            problems.append(f"view {view!r} is not one of the trace's views")
         # lengths and image bounds of every segment of the view at once
         arr = np.array(list(segs.values()), float).reshape(-1, 2, 2)
         short = (np.linalg.norm(arr[:, 1] - arr[:, 0], axis=1) < ZERO_LENGTH_PX).tolist()

@@ -118,6 +118,10 @@ def script(ed):
     check("unknown parameter 'contact_tl'" in OPENED and "'contact_tol'" in OPENED,
           f"status on opening: {OPENED!r}")
     check(any("contact_tl" in w for w in s.node_view("floor").warnings), "not on the node")
+    badge = ed.dpg.get_value(ed.nodes.status_items["trace"][0])
+    check(badge.endswith("2 warnings"), f"trace's badge: {badge!r}")  # its two keyframes'
+    said = s.graph.node_state("trace").warnings
+    check(all("'ghost'" in w or "'nowhere'" in w for w in said), f"trace warns {said}")
     s.selection = ["floor"]
     ed.settle(3)
     said = [ed.dpg.get_value(t) for t in ed.dpg.get_item_children(ed.inspector.group, 1)
