@@ -527,18 +527,20 @@ def _observations(model: _Model, rig: CameraRig, keys: Sequence[TraceKey],
     dof_col = {names[j]: d for d, j in enumerate(model.dof)}
     twist = np.full((K, len(model.dof)), np.nan)
     frozen = np.zeros((K, len(model.dof)), bool)
-    # (key, view, link) of every traced segment and its two ends, gathered in Python and
-    # placed with one indexed assignment (a slice assignment per segment costs more)
-    at: list[tuple[int, int, int]] = []
+    # the start slot (flat: (k * V + v) * (2L + 1) + 2 link) of every traced segment and
+    # its two ends, gathered in Python and placed with one indexed assignment (a slice
+    # assignment per segment costs more), the ends joined in C
+    at: list[int] = []
     ends: list[Any] = []
     for k, (key, pose) in enumerate(zip(keys, poses, strict=True)):
         confidence = getattr(key, "confidence", None) or {}
         for v, view in enumerate(rig.names):
             segs = key.segments.get(view, {})
+            row = (k * V + v) * (2 * L + 1)
             for link, s in segs.items():
                 li = col.get(link)
                 if li is not None and s is not None:
-                    at.append((k, v, li))
+                    at.append(row + 2 * li)
                     ends.append(s)
             for link, c in confidence.get(view, {}).items():
                 li = col.get(link)
@@ -556,10 +558,9 @@ def _observations(model: _Model, rig: CameraRig, keys: Sequence[TraceKey],
             if d is not None and how == HAND_SET:
                 frozen[k, d] = True
     if at:
-        ks, vs, ls = np.array(at).T
-        slots = np.stack([2 * ls, 2 * ls + 1])  # each segment's start and tip slot
-        px[ks, vs, slots] = np.moveaxis(np.asarray(ends, float).reshape(-1, 2, 2), 1, 0)
-        seen[ks, vs, slots] = True
+        slots = (np.array(at)[:, None] + (0, 1)).ravel()  # each segment's start and tip
+        px.reshape(-1, 2)[slots] = np.concatenate(ends, axis=0).reshape(-1, 2)
+        seen.reshape(-1)[slots] = True
     px = _undistort(rig, px, seen)
     return _Obs(px, seen, np.where(frozen, np.nan, twist), frozen,
                 None if (conf == 1).all() else conf)

@@ -240,22 +240,32 @@ def triangulate_keys(rig: CameraRig, keys: Sequence[TraceKeyLike], links: Sequen
 def _trace_pixels(keys: Sequence[TraceKeyLike], views: Sequence[str], links: list[str]
                   ) -> np.ndarray:
     """(V, K, L+1, 2, 2) traced endpoints, NaN where untraced; slot L is the root mark
-    (both ends). Filled per view and link with one fancy-indexed write each."""
+    (both ends). Gathered in one pass over the traced segments and placed with one
+    indexed write per kind (a write per view and link cost more than the copying)."""
     K, L = len(keys), len(links)
     px = np.full((len(views), K, L + 1, 2, 2), np.nan)
+    flat = px.reshape(-1, 2, 2)  # row (v * K + k) * (L + 1) + link
+    col = {name: c for c, name in enumerate(links)}
+    at: list[int] = []
+    vals: list[Any] = []
+    roots: list[int] = []
+    marks: list[Any] = []
     for v, view in enumerate(views):
-        per_key = [key.segments.get(view, {}) for key in keys]
-        for li, link in enumerate(links):
-            rows = [(k, seg) for k, segs in enumerate(per_key)
-                    if (seg := segs.get(link)) is not None]
-            if rows:
-                ks, segs = zip(*rows, strict=True)
-                px[v, list(ks), li] = np.concatenate(segs, axis=0).reshape(-1, 2, 2)
-        roots = [(k, r) for k, key in enumerate(keys)
-                 if (r := (key.root or {}).get(view)) is not None]
-        if roots:
-            ks, rs = zip(*roots, strict=True)
-            px[v, list(ks), L] = np.asarray(rs, float).reshape(-1, 1, 2)
+        for k, key in enumerate(keys):
+            row = (v * K + k) * (L + 1)
+            for name, seg in key.segments.get(view, {}).items():
+                c = col.get(name)
+                if c is not None:
+                    at.append(row + c)
+                    vals.append(seg)
+            r = (key.root or {}).get(view)
+            if r is not None:
+                roots.append(row + L)
+                marks.append(r)
+    if at:
+        flat[at] = np.concatenate(vals, axis=0).reshape(-1, 2, 2)
+    if roots:  # the root mark at both ends
+        flat[roots] = np.asarray(marks, float).reshape(-1, 1, 2)
     return px
 
 
@@ -357,13 +367,24 @@ def fitted_rig(ctx: Any, inputs: dict) -> tuple[CameraRig, list[str]]:
     if kept is not None and kept[0] is inputs["rig"] and (
             kept[1] is meta or getattr(ctx, "changed", None) is not None):
         return kept[2]
-    try:
-        fitted = rig_for_trace(inputs["rig"], meta)
-    except ValueError as exc:
-        raise NodeError(str(exc)) from None
+    last = _LAST_FIT[0] if _LAST_FIT else None
+    if last is not None and last[0] is inputs["rig"] and last[1] is meta:
+        fitted = last[2]  # the node upstream fitted these same objects
+    else:
+        try:
+            fitted = rig_for_trace(inputs["rig"], meta)
+        except ValueError as exc:
+            raise NodeError(str(exc)) from None
+        _LAST_FIT[:] = [(inputs["rig"], meta, fitted)]
     if isinstance(memo, dict):
         memo["fitted_rig"] = (inputs["rig"], meta, fitted)
     return fitted
+
+
+# The last fit made in this process, by the identity of its rig and trace header (both
+# held, so neither id can be reused): the triangulation and the solve downstream of it
+# fit the same rig objects to the same header in one evaluation.
+_LAST_FIT: list[tuple[Any, Any, tuple[CameraRig, list[str]]]] = []
 
 
 def _key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:

@@ -87,19 +87,21 @@ def _observed(rig: CameraRig, keys: Sequence[TraceKey], links: Sequence[str]
     """pixels (K, V, L, 2, 2), seen (K, V, L)."""
     K, V, L = len(keys), len(rig.cameras), len(links)
     px = np.full((K, V, L, 2, 2), np.nan)
+    flat = px.reshape(-1, 2, 2)  # row (k * V + v) * L + link
     col = {name: c for c, name in enumerate(links)}
-    # gathered in Python, placed with one indexed write (one per segment cost more)
+    # gathered in Python, placed with one indexed write (one per segment cost more), by
+    # flat row: a list of ints, not of index tuples, and the segments joined in C
     at, vals = [], []
     for k, key in enumerate(keys):
         for v, view in enumerate(rig.names):
+            row = (k * V + v) * L
             for name, seg in key.segments.get(view, {}).items():
                 c = col.get(name)
                 if c is not None:
-                    at.append((k, v, c))
+                    at.append(row + c)
                     vals.append(seg)
     if at:
-        ks, vs, cs = np.array(at).T
-        px[ks, vs, cs] = np.asarray(vals, float).reshape(-1, 2, 2)
+        flat[at] = np.concatenate(vals, axis=0).reshape(-1, 2, 2)
     return px, np.isfinite(px).all(axis=(-1, -2))
 
 
