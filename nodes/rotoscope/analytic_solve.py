@@ -626,13 +626,14 @@ def check_report(skeleton: Skeleton, segs: Sequence[Segments3D], poses: Sequence
         ang = check_angles(plan, obs, world_rotations(skeleton, quats))
     per_key: dict[int, Any] = {}
     counts: dict[str, int] = {}
+    ang_rows = ang.tolist()  # Python floats in one call, not one numpy scalar per link
     for k, s in enumerate(segs):
         prov = dict(by_frame[s.frame].provenance)
         for v in prov.values():
             counts[v] = counts.get(v, 0) + 1
         per_key[s.frame] = {
-            "check_deg": {n: float(ang[k, c]) for c, n in enumerate(plan.links)
-                          if not np.isnan(ang[k, c])},
+            "check_deg": {n: x for n, x in zip(plan.links, ang_rows[k], strict=True)
+                          if x == x},  # x == x: not NaN
             "carried": [n for n, v in prov.items() if v == CARRIED],
             "hand_set": [n for n, v in prov.items() if v == HAND_SET]}
     fin = ang[np.isfinite(ang)]

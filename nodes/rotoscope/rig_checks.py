@@ -9,6 +9,7 @@ reprojects far from the trace is a warning naming the keyframes and links.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from itertools import combinations
 from typing import Any
@@ -92,10 +93,13 @@ def check_rig(rig: Any) -> None:
 # --- after triangulation -----------------------------------------------------------
 
 def _points(results: Sequence[Any]) -> np.ndarray:
-    pts = [np.asarray(s, float).reshape(-1, 3) for r in results for s in r.segments.values()]
-    if not pts:
+    segs = [s for r in results for s in r.segments.values()]
+    if not segs:
         return np.zeros((0, 3))
-    p = np.concatenate(pts)
+    try:  # (2, 3) arrays each: joined in C (the same rows: each one's values in order)
+        p = np.concatenate(segs, axis=0).astype(float, copy=False).reshape(-1, 3)
+    except ValueError:
+        p = np.concatenate([np.asarray(s, float).reshape(-1, 3) for s in segs])
     return p[np.isfinite(p).all(axis=1)]
 
 
@@ -195,8 +199,9 @@ def reprojection_threshold_px(rig: Any) -> float:
 def far_links(result: Any, limit: float) -> tuple[list[str], float]:
     """(links of one keyframe whose reprojection error is beyond `limit` px, the worst)."""
     errs: Mapping[str, float] = result.reproj_px or {}
-    bad = [ln for ln, e in errs.items() if not np.isfinite(e) or e > limit]
-    worst = max((float(errs[ln]) if np.isfinite(errs[ln]) else np.inf for ln in bad),
+    # math.isfinite: the same answer on a float as np.isfinite, without a numpy call per link
+    bad = [ln for ln, e in errs.items() if not math.isfinite(e) or e > limit]
+    worst = max((float(errs[ln]) if math.isfinite(errs[ln]) else math.inf for ln in bad),
                 default=0.0)
     return bad, worst
 
