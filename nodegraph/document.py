@@ -186,13 +186,23 @@ def node_problems(g: Graph, nid: str) -> list[str]:
     node = g.nodes[nid]
     if node.type is None:
         return [f"{nid}: unknown node type {node.type_name!r} (kept as placeholder)"]
+    return [f"{nid}: {line}" for line in unknown_param_notes(g, nid)]
+
+
+def unknown_param_notes(g: Graph, nid: str) -> list[str]:
+    """A known node's params the file names but its type lacks, each with the nearest real
+    name (without the node id: the editor shows them on the node itself)."""
+    node = g.nodes[nid]
+    unknown = node.extra.get("unknown_params", {})
+    if node.type is None or not unknown:
+        return []
     known = [q.name for q in node.type.params]
-    problems = []
-    for p, v in node.extra.get("unknown_params", {}).items():
+    notes = []
+    for p, v in unknown.items():
         near = difflib.get_close_matches(p, known, n=1)
         hint = f"; did you mean {near[0]!r}?" if near else ""
-        problems.append(f"{nid}: unknown parameter {p!r} = {v!r} (kept, not used{hint})")
-    return problems
+        notes.append(f"unknown parameter {p!r} = {v!r} (kept, not used{hint})")
+    return notes
 
 
 def loaded_problems(g: Graph) -> list[str]:

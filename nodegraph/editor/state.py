@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import commands as cmd
-from ..document import loaded_problems, node_problems
+from ..document import loaded_problems, unknown_param_notes
 from ..errors import NodeGraphError
 from ..graph import Graph
 from ..params import coerce
@@ -252,9 +252,8 @@ class EditorState:
         err = st.failure.message if st.failure is not None else ""
         if status == "dirty" and not self.auto_export and nid in self.writers():
             status = "idle"  # an output node waiting for Export
-        kept = g.nodes[nid].type is not None and g.nodes[nid].extra.get("unknown_params")
         # a param the file names but the type lacks (a typo): said on the node and inspector
-        extra = [w.split(": ", 1)[1] for w in node_problems(g, nid)] if kept else []
+        extra = unknown_param_notes(g, nid)
         return NodeView(status, prog, st.last_seconds, err, tuple(st.warnings) + tuple(extra))
 
     def viewers_for(self, nid: str, following: bool = True) -> list[str]:
