@@ -58,8 +58,8 @@ import numpy as np
 from . import skeleton_frame
 from .motion import Clip
 from .skeleton import DEFAULT_ORDER, Joint, Skeleton, limb_tips, straight_on_ends
+from .units import METRIC as UNITS
 
-UNITS = {"cm": 0.01, "m": 1.0, "mm": 0.001}
 DEFAULT_SCALE = 0.01  # metres per file unit when the caller does not say: centimetres
 CONSTANT_M = 1e-5  # translation channels varying less than this (metres) are constant
 REST_FRAME_TIME = 1.0 / 30.0  # a hierarchy-only file's one rest frame (need_motion=False)

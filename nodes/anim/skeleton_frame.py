@@ -24,8 +24,8 @@ import math
 
 import numpy as np
 
-# cmu: CMU ASF, 1/0.45 inch; in: 3ds Max and Maya scenes set in inches
-UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "cmu": 0.056444}
+from .units import FIGURE_UNITS as UNITS
+
 TYPICAL_HEIGHT_M = 1.7
 Z_UP_RATIO = 1.5
 

@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from nodes.anim.units import METRIC
+
 ORTHONORMAL_TOL = 1e-3  # |R^T R - I| max: files with 4+ decimals pass
 MIN_BASELINE_DEG = 2.0  # the angle the scene sees between two cameras
 MIN_SEPARATION_M = 1e-3  # camera centres closer than this are one place
@@ -182,7 +184,7 @@ def _unit_hint(rig: Any, k: float) -> str:
     imported = getattr(rig, "imported", {}) or {}
     if "unit_read" not in imported:
         return ""
-    scales = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+    scales = METRIC
     read = str(imported.get("units", "m")).split()[0]
     if read not in scales:
         return ""

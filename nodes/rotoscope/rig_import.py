@@ -53,10 +53,11 @@ from nodes.anim.camera import (
     Camera,
 )
 from nodes.anim.rig import RIG_FORMAT, CameraRig, rig_from_dict
+from nodes.anim.units import METRIC
 
 Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 UPS = ("auto", "z", "y")
-UNITS = {"auto": 0.0, "m": 1.0, "cm": 0.01, "mm": 0.001}  # metres per file unit
+UNITS = {"auto": 0.0, **METRIC}  # metres per file unit; auto: decided from the file
 MM_SPREAD = 100.0  # cameras further apart than this (file units) are read in millimetres
 QUALISYS_SUBPIXELS = 64.0  # qca intrinsics are in 1/64 sensor pixels
 
