@@ -130,17 +130,204 @@ def test_easymocap_in_filestorage_xml_reads_like_yml(tmp_path) -> None:
         assert np.linalg.norm(a.center - b.center) < 1e-9 and a.size == b.size
 
 
-@pytest.mark.parametrize("suffix", [".yml", ".xml"])
-def test_an_opencv_filestorage_of_another_layout_names_what_it_holds(tmp_path, suffix) -> None:
-    p = tmp_path / f"stereo{suffix}"
+def _write_fs(p: Path, items: dict) -> Path:
     fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_WRITE)
-    for k, v in (("M1", np.eye(3)), ("D1", np.zeros((1, 5))), ("R", np.eye(3)),
-                 ("T", np.zeros((3, 1)))):
+    for k, v in items.items():
         fs.write(k, v)
     fs.release()
-    with pytest.raises(RigImportError, match=r"stereo\..*FileStorage.*holds: M1, D1, R, T.*"
-                                             r"EasyMocap"):
+    return p
+
+
+@pytest.mark.parametrize("suffix", [".yml", ".xml"])
+def test_an_opencv_filestorage_of_another_layout_names_what_it_holds(tmp_path, suffix) -> None:
+    # OpenCV's calibration sample: one camera, which is no rig
+    p = _write_fs(tmp_path / f"camera{suffix}", {
+        "image_width": 1088, "image_height": 1920, "camera_matrix": np.eye(3),
+        "distortion_coefficients": np.zeros((5, 1))})
+    with pytest.raises(RigImportError, match=r"camera\..*FileStorage.*holds: .*camera_matrix"
+                                             r".*EasyMocap.*stereo layout"):
         read_rig(p)
+    # half a stereo file: the key it lacks is named
+    p = _write_fs(tmp_path / f"stereo{suffix}", {
+        "M1": np.eye(3), "D1": np.zeros((1, 5)), "R": np.eye(3), "T": np.zeros((3, 1))})
+    with pytest.raises(RigImportError, match=r"stereo\..*stereo layout needs M2"):
+        read_rig(p)
+
+
+def _stereo_files(folder: Path, a, b, k: float = 1.0, suffix: str = ".yml",
+                  split: bool = True, keys: str = "M", **extra) -> Path:
+    """cv2.stereoCalibrate's results for cameras a, b as OpenCV's stereo_calib sample
+    writes them (intrinsics + extrinsics, `keys` M) or in one file with K1/K2; lengths
+    in file units of `k` metres."""
+    R = b.R @ a.R.T
+    T = (b.t - R @ a.t) / k
+    intr = {f"{keys}1": a.K, "D1": a.dist.reshape(1, -1), f"{keys}2": b.K,
+            "D2": b.dist.reshape(1, -1)}
+    extr = {"R": R, "T": T.reshape(3, 1), "R1": np.eye(3), "P1": np.eye(3, 4), **extra}
+    if not split:
+        return _write_fs(folder / f"stereo{suffix}", {**intr, **extr})
+    _write_fs(folder / f"extrinsics{suffix}", extr)
+    return _write_fs(folder / f"intrinsics{suffix}", intr)
+
+
+def _same_pictures(got: CameraRig, ref: CameraRig, to_ref=None) -> float:
+    """Worst pixel distance between the two rigs' pictures of points in front of the
+    cameras (`to_ref`: got's world -> ref's world)."""
+    rng = np.random.default_rng(3)
+    X = rng.uniform([-1, 0, -1], [1, 1.8, 1], (50, 3))
+    Xg = X if to_ref is None else to_ref(X)
+    return max(float(np.abs(g.project(Xg) - r.project(X)).max())
+               for g, r in zip(got.cameras, ref.cameras, strict=True))
+
+
+@pytest.mark.parametrize("suffix", [".yml", ".xml"])
+def test_opencv_stereo_files_read_as_a_two_camera_rig(tmp_path, suffix) -> None:
+    ref = read_rig(TOML)
+    a, b = ref.cameras[0], ref.cameras[2]
+    mm = read_rig(_stereo_files(tmp_path, a, b, 0.001, suffix))  # the board in mm
+    assert mm.names == ["left", "right"] and mm.imported["format"] == "opencv-stereo"
+    assert mm.imported["units"] == "mm -> m" and len(mm.imported["files"]) == 2
+    assert mm.imported["size_guessed"] == ["left", "right"]
+    assert mm.cameras[0].size == (int(round(2 * a.K[0, 2])), int(round(2 * a.K[1, 2])))
+    # the world is the left camera's, picture up = +Y: the same pictures as the demo's
+    M = np.diag([1.0, -1.0, -1.0])
+    assert _same_pictures(mm, CameraRig("calibrated", (a, b)),
+                          lambda X: X @ a.R.T @ M.T + M @ a.t) < 1e-6
+    assert np.allclose(mm.cameras[0].center, 0) and abs(np.linalg.norm(
+        mm.cameras[1].center) - np.linalg.norm(a.center - b.center)) < 1e-9
+    one = read_rig(_stereo_files(tmp_path, a, b, 1.0, suffix, split=False, keys="K",
+                                 image_size=np.array([[1088, 1920]], float)))
+    assert one.imported["units"] == "m" and "size_guessed" not in one.imported
+    assert one.cameras[1].size == (1088, 1920)
+    with pytest.raises(RigImportError, match="not a Z-up floor"):
+        read_rig(tmp_path / f"stereo{suffix}", up="z")
+
+
+FISHEYE_K = np.array([0.08, -0.02, 0.004, -0.0005])
+
+
+def _fisheye_rig(ref: CameraRig) -> CameraRig:
+    from dataclasses import replace
+
+    return CameraRig("calibrated", tuple(replace(c, dist=FISHEYE_K.copy(), model="fisheye")
+                                         for c in ref.cameras))
+
+
+def test_fisheye_cameras_project_and_undistort_through_cv2_fisheye() -> None:
+    from nodes.anim.rig import rig_from_dict, rig_to_dict
+
+    fish = _fisheye_rig(read_rig(TOML, up="y"))
+    cam = fish.cameras[1]
+    rng = np.random.default_rng(0)
+    X = rng.uniform([-1, 0, -1], [1, 1.8, 1], (40, 3))
+    x_cam = cam.to_camera(X)
+    want, _ = cv2.fisheye.projectPoints(x_cam.reshape(-1, 1, 3), np.zeros(3), np.zeros(3),
+                                        cam.K, FISHEYE_K.reshape(4, 1))
+    assert np.abs(cam.project(X) - want.reshape(-1, 2)).max() < 1e-9
+    # a pinhole reading of the same numbers would put the points elsewhere
+    from dataclasses import replace
+
+    pin = replace(cam, dist=np.r_[FISHEYE_K, 0.0], model="pinhole")
+    assert np.abs(pin.project(X) - cam.project(X)).max() > 5
+    assert np.abs(cam.undistort(cam.project(X)) - cam.project(X, distort=False)).max() < 1e-6
+    back = rig_from_dict(rig_to_dict(fish))
+    assert [c.model for c in back.cameras] == ["fisheye"] * 4
+    assert "model" not in read_rig(TOML).cameras[0].to_dict()  # pinhole files as before
+
+
+def test_a_fisheye_rig_triangulates_its_own_pictures_exactly() -> None:
+    sk = humanoid17()
+    fish = _fisheye_rig(read_rig(TOML))
+    quats = np.tile([0.0, 0.0, 0.0, 1.0], (len(sk), 1))
+    key = ideal_trace_key(fish, sk, 0, np.array([0.1, 0.95, 0]), quats)
+    got = triangulate_key(fish, key, sk.links)
+    assert max(got.reproj_px.values()) < 1e-4
+    # the same pictures read as pinhole: the rays miss each other
+    from dataclasses import replace
+
+    pin = CameraRig("calibrated", tuple(replace(c, dist=np.r_[c.dist, 0.0], model="pinhole")
+                                        for c in fish.cameras))
+    assert max(triangulate_key(pin, key, sk.links).reproj_px.values()) > 1
+
+
+def _fisheye_toml(path: Path, ref: CameraRig, dist: list, layout: str = "anipose") -> Path:
+    tables = {}
+    for i, c in enumerate(ref.cameras):
+        table = {"name": c.name, "size": list(c.size), "matrix": c.K.tolist(),
+                 "distortions": dist, "rotation": cv2.Rodrigues(c.R)[0].ravel().tolist(),
+                 "translation": c.t.tolist(), "fisheye": True}
+        if layout == "caliscope":
+            table = {"port": i + 1, "rotation_count": 0, "error": 0.4, "exposure": -7,
+                     "grid_count": 40, "ignore": False, **table}
+            del table["name"]
+        tables[f"cameras.{i + 1}" if layout == "caliscope" else f"cam_{i}"] = table
+    if layout == "caliscope":  # a camera caliscope saw but did not calibrate, and one ignored
+        tables = {"cameras.0": {"port": 0, "rotation_count": 0, "ignore": True,
+                                "size": [1280, 720]}, **tables,
+                  "cameras.9": {"port": 9, "size": [640, 480], "ignore": False}}
+    else:
+        tables["metadata"] = {"adjusted": False, "error": 0.5}
+    return _write_toml(path, tables)
+
+
+def test_anipose_and_caliscope_fisheye_tomls_read_as_fisheye(tmp_path) -> None:
+    ref = read_rig(TOML, up="y")
+    an = read_rig(_fisheye_toml(tmp_path / "calibration.toml", ref, FISHEYE_K.tolist()),
+                  up="y")
+    assert an.names == ref.names and all(c.fisheye for c in an.cameras)
+    assert _same_pictures(an, _fisheye_rig(ref)) < 1e-6
+    cs = read_rig(_fisheye_toml(tmp_path / "camera_array.toml", ref, FISHEYE_K.tolist(),
+                                "caliscope"), up="y")
+    assert cs.names == ["cam_1", "cam_2", "cam_3", "cam_4"]
+    assert cs.imported["skipped_cameras"] == ["cam_0", "cam_9"]
+    assert _same_pictures(cs, _fisheye_rig(ref)) < 1e-6
+    # five numbers under fisheye = true is no cv2.fisheye lens: named, not read as pinhole
+    with pytest.raises(RigImportError, match=r"\[cam_0\]: a fisheye lens.*4 distortion "
+                                             r"coefficients k1\.\.k4, got 5"):
+        read_rig(_fisheye_toml(tmp_path / "five.toml", ref, FISHEYE_K.tolist() + [0.0]))
+    with pytest.raises(RigImportError, match=r"\[cam_0\]: the file says the lens is fisheye"):
+        read_rig(tmp_path / "calibration.toml", lens="pinhole")
+
+
+def test_four_filestorage_coefficients_are_refused_until_the_lens_is_said(tmp_path) -> None:
+    from dataclasses import replace
+
+    ref = read_rig(TOML)
+    a, b = (replace(c, dist=FISHEYE_K.copy(), model="fisheye") for c in ref.cameras[:2])
+    p = _stereo_files(tmp_path, a, b)
+    with pytest.raises(RigImportError, match=r"camera 'left'.*4 distortion coefficients.*"
+                                             r"set the camera_rig's lens to fisheye or pinhole"):
+        read_rig(p)
+    fish = read_rig(p, lens="fisheye")
+    assert all(c.fisheye for c in fish.cameras)
+    M = np.diag([1.0, -1.0, -1.0])
+    assert _same_pictures(fish, CameraRig("calibrated", (a, b)),
+                          lambda X: X @ a.R.T @ M.T + M @ a.t) < 1e-6
+    assert not any(c.fisheye for c in read_rig(p, lens="pinhole").cameras)
+
+
+def test_the_camera_rig_node_reads_a_fisheye_stereo_pair(tmp_path) -> None:
+    from dataclasses import replace
+
+    import nodes
+    from nodegraph import EvaluationError, Graph, Registry
+
+    ref = read_rig(TOML)
+    a, b = (replace(c, dist=FISHEYE_K.copy(), model="fisheye") for c in ref.cameras[:2])
+    p = _stereo_files(tmp_path, a, b)
+    reg = Registry()
+    nodes.register(reg)
+    g = Graph(reg)
+    r = g.add_node("rotoscope.camera_rig", params={"method": "calibrated", "file": str(p)})
+    with pytest.raises(EvaluationError, match=r"camera 'left'.*lens to fisheye"):
+        g.evaluate()
+    g.set_param(r, "lens", "fisheye")
+    g.set_param(r, "rename", {"left": "cam01", "right": "cam02"})
+    g.evaluate()
+    report = g.value(f"{r}.report")
+    assert [c["lens"] for c in report["cameras"]] == ["fisheye", "fisheye"]
+    assert [c["camera"] for c in report["cameras"]] == ["cam01", "cam02"]
+    assert g.value(f"{r}.rig").cameras[0].fisheye
 
 
 def test_words_where_numbers_belong_name_the_camera_and_key(tmp_path) -> None:

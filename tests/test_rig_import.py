@@ -95,7 +95,8 @@ def test_easymocap_pair_reads_as_the_same_cameras(tmp_path) -> None:
     ("[cam01]\nmatrix = [[1, 0], [0, 1]]\nsize = [10, 10]\nrotation = [0, 0, 0]\n"
      "translation = [0, 0, 0]\n", "matrix"),
     ("[cam01]\nmatrix = [[1,0,0],[0,1,0],[0,0,1]]\nsize = [10, 10]\nrotation = [0, 0, 0]\n"
-     "translation = [0, 0, 0]\nfisheye = true\n", "fisheye"),
+     "translation = [0, 0, 0]\ndistortions = [0, 0, 0, 0, 0]\nfisheye = true\n",
+     r"\[cam01\]: a fisheye lens.*needs 4"),
     ("<calibration><cameras><camera serial='a'><transform/></camera></cameras>"
      "</calibration>", "intrinsic"),
 ])

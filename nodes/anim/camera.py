@@ -5,15 +5,22 @@ world point X to pixels by x_cam = R @ X + t, then OpenCV's lens distortion `dis
 (k1 k2 p1 p2 [k3 [k4 k5 k6 [s1 s2 s3 s4 [tx ty]]]], as `cv2.projectPoints`), then K.
 `undistort` is the inverse (`cv2.undistortPoints`): real image pixels -> the pixels an
 ideal pinhole camera with the same K would see, which is what the linear maths (DLT,
-rays, the constrained fit's Jacobian) works in. `front`/`side` build the thesis's two
-cameras at right angles aimed at the focal point (the world origin by default).
+rays, the constrained fit's Jacobian) works in. A camera whose `model` is "fisheye" has
+OpenCV's fisheye lens instead (`cv2.fisheye`: the angle off the axis, not the pinhole
+radius, is what the four coefficients k1..k4 bend; Anipose, Caliscope and
+`cv2.fisheye.calibrate` write it): `project` and `undistort` use `cv2.fisheye`'s, and
+every other step works on the undistorted pinhole pixels as for any lens. `front`/`side`
+build the thesis's two cameras at right angles aimed at the focal point (the world origin
+by default).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+
+LENS_MODELS = ("pinhole", "fisheye")
 
 
 @dataclass(frozen=True, eq=False)
@@ -24,6 +31,19 @@ class Camera:
     t: np.ndarray  # (3,) world -> camera translation
     size: tuple[int, int]  # (width, height) pixels
     dist: np.ndarray = field(default_factory=lambda: np.zeros(5))  # OpenCV distortion
+    model: str = "pinhole"  # or "fisheye": cv2.fisheye's k1..k4 (LENS_MODELS)
+
+    def __post_init__(self) -> None:
+        if self.model not in LENS_MODELS:
+            raise ValueError(f"camera {self.name!r}: lens model {self.model!r} is not one of "
+                             f"{LENS_MODELS}")
+        if self.model == "fisheye" and np.asarray(self.dist).size != 4:
+            raise ValueError(f"camera {self.name!r}: a fisheye lens has 4 coefficients "
+                             f"(k1..k4), got {np.asarray(self.dist).size}")
+
+    @property
+    def fisheye(self) -> bool:
+        return self.model == "fisheye"
 
     @property
     def P(self) -> np.ndarray:
@@ -45,7 +65,8 @@ class Camera:
 
     @property
     def distorted(self) -> bool:
-        return bool(np.any(self.dist))
+        # a fisheye with k = 0 still bends: its image radius is the angle, not tan(angle)
+        return self.fisheye or bool(np.any(self.dist))
 
     def project(self, points: np.ndarray, distort: bool = True) -> np.ndarray:
         """(..., 3) world points -> (..., 2) pixels, through the lens distortion unless
@@ -64,6 +85,8 @@ class Camera:
         # off (the pinhole maths mirrors them too) so callers' depth tests decide
         z = np.where(np.abs(cam[:, 2]) < 1e-12, 1e-12, cam[:, 2])
         xy = cam[:, :2] / z[:, None]
+        if self.fisheye:
+            return self._fisheye_pixels(xy)
         # The lens polynomial holds only over the calibrated picture; far outside it, it
         # can fold back and put an off-screen point on screen. Past `_corner_radius` the
         # image continues radially (linear in the radius) from that circle.
@@ -79,6 +102,20 @@ class Camera:
             c = self.K[:2, 2]
             px[far] = c + (px[far] - c) * (r[far] / r_lim)[:, None]
         return px
+
+    def _fisheye_pixels(self, xy: np.ndarray) -> np.ndarray:
+        """Normalised pinhole points (N, 2) -> fisheye pixels. The angle off the axis is
+        below 90 degrees for any point in front, so the lens polynomial (in the angle) needs
+        no limit as the pinhole one does far outside the picture."""
+        import cv2
+
+        obj = np.concatenate([xy, np.ones((len(xy), 1))], axis=1).reshape(-1, 1, 3)
+        px, _ = cv2.fisheye.projectPoints(obj, np.zeros(3), np.zeros(3), self.K,
+                                          self._fisheye_k())
+        return px.reshape(-1, 2)
+
+    def _fisheye_k(self) -> np.ndarray:
+        return np.asarray(self.dist, float).reshape(4, 1)
 
     def _corner_radius(self) -> float:
         """Normalised radius up to which the lens model is used as it is: 1.25x the
@@ -114,6 +151,11 @@ class Camera:
             import cv2
 
             crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
+            if self.fisheye:
+                out[ok] = cv2.fisheye.undistortPoints(
+                    flat[ok].reshape(-1, 1, 2), self.K, self._fisheye_k(), P=self.K,
+                    criteria=crit).reshape(-1, 2)
+                return out.reshape(px.shape)
             out[ok] = cv2.undistortPoints(flat[ok].reshape(-1, 1, 2), self.K, self.dist,
                                           P=self.K, criteria=crit).reshape(-1, 2)
         return out.reshape(px.shape)
@@ -128,14 +170,18 @@ class Camera:
         return self.center, d.reshape(px.shape[:-1] + (3,))
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "K": self.K.tolist(), "R": self.R.tolist(),
-                "t": self.t.tolist(), "size": list(self.size), "dist": self.dist.tolist()}
+        d = {"name": self.name, "K": self.K.tolist(), "R": self.R.tolist(),
+             "t": self.t.tolist(), "size": list(self.size), "dist": self.dist.tolist()}
+        if self.fisheye:  # a pinhole camera's dict (and rig files, cache keys) as before
+            d["model"] = self.model
+        return d
 
     @staticmethod
     def from_dict(d: dict) -> Camera:
         return Camera(d["name"], np.array(d["K"], float), np.array(d["R"], float),
                       np.array(d["t"], float), (int(d["size"][0]), int(d["size"][1])),
-                      np.array(d.get("dist", [0.0] * 5), float))
+                      np.array(d.get("dist", [0.0] * 5), float),
+                      str(d.get("model", "pinhole")))
 
     def content_key(self) -> bytes:
         return repr(self.to_dict()).encode()
@@ -190,7 +236,7 @@ def fit_camera(cam: Camera, size: tuple[int, int], how: str = "origin") -> tuple
         K[0, 2] += (sx - 1) * 0.5
         K[1, 2] += (sy - 1) * 0.5
         did = f"{said}: image rescaled by ({sx:.4f}, {sy:.4f})"
-    return Camera(cam.name, K, cam.R, cam.t, (w, h), cam.dist), did
+    return replace(cam, K=K, size=(w, h)), did
 
 
 def intrinsics(fov_deg: float, size: tuple[int, int]) -> np.ndarray:

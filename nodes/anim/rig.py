@@ -112,7 +112,7 @@ def _camera_from_dict(c: dict[str, Any]) -> Camera:
     K = K / K[2, 2]
     centre = centre[:3, 0] / centre[3, 0]
     return Camera(str(c["name"]), K, R, -R @ centre, (int(c["size"][0]), int(c["size"][1])),
-                  np.asarray(c.get("dist", [0.0] * 5), float))
+                  np.asarray(c.get("dist", [0.0] * 5), float), str(c.get("model", "pinhole")))
 
 
 MAX_RIG_BYTES = 16 * 2**20

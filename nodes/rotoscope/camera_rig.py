@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from typing import Any
 
 from nodegraph import NodeError, NodeType, Output, Param, file_identity
@@ -10,7 +11,7 @@ from nodes.anim.camera import Camera
 from nodes.anim.rig import METHODS, CameraRig, two_view_rig
 
 from .rig_checks import check_rig
-from .rig_import import SIZE_FITS, UNITS, UPS, read_rig
+from .rig_import import LENSES, SIZE_FITS, UNITS, UPS, read_rig
 
 
 def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
@@ -22,7 +23,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
                             "intri.yml, Vicon .xcp or OptiTrack .mcal)")
         try:
             rig = read_rig(params["file"], params.get("up", "auto"),
-                           params.get("unit", "auto"))
+                           params.get("unit", "auto"), params.get("lens", "auto"))
             check_rig(rig)
         except (OSError, ValueError, KeyError, TypeError, IndexError, ArithmeticError,
                 RecursionError) as exc:
@@ -57,8 +58,7 @@ def _renamed(cams: tuple[Camera, ...], rename: Any) -> tuple[Camera, ...]:
     if unknown:
         raise NodeError(f"rename names cameras the file does not have: {unknown} "
                         f"(it has {names})")
-    return tuple(Camera(str(rename.get(c.name, c.name)), c.K, c.R, c.t, c.size, c.dist)
-                 for c in cams)
+    return tuple(replace(c, name=str(rename.get(c.name, c.name))) for c in cams)
 
 
 def rig_report(rig: CameraRig) -> dict[str, Any]:
@@ -66,7 +66,8 @@ def rig_report(rig: CameraRig) -> dict[str, Any]:
     cams = [{"camera": c.name, "size": list(c.size), "fx": float(c.K[0, 0]),
              "fy": float(c.K[1, 1]), "cx": float(c.K[0, 2]), "cy": float(c.K[1, 2]),
              "dist": c.dist.tolist(), "center": c.center.tolist(),
-             "fov_deg": c.fov_deg} for c in rig.cameras]
+             "fov_deg": c.fov_deg, **({"lens": c.model} if c.fisheye else {})}
+            for c in rig.cameras]
     return {"method": rig.method, "image_fit": rig.image_fit, "cameras": cams,
             "import": rig.imported}
 
@@ -92,8 +93,8 @@ CAMERA_RIG = NodeType(
               doc="the point both cameras aim at (the taped cross), world metres"),
         Param("file", "path", "", widget="file",
               doc="calibrated: rotograph.rig JSON, Pose2Sim/Sports2D/Anipose TOML, "
-                  "Qualisys .qca.txt, EasyMocap intri.yml, Vicon .xcp or OptiTrack .mcal "
-                  "(read by content)"),
+                  "Qualisys .qca.txt, EasyMocap intri.yml, OpenCV stereo .yml, Vicon .xcp or "
+                  "OptiTrack .mcal (read by content)"),
         Param("up", "choice", "auto", choices=UPS,
               doc="calibrated: the file's up axis; auto: Z for TOML/EasyMocap/Qualisys/Vicon "
                   "(turned to rotograph's +Y by (x, y, z) -> (x, z, -y)), Y for rig JSON"),
@@ -101,6 +102,11 @@ CAMERA_RIG = NodeType(
               doc="calibrated TOML / EasyMocap: the file's length unit (Pose2Sim writes m, "
                   "Anipose its board's unit, usually mm); auto: m, or mm when the cameras "
                   "are over 100 units apart. Other formats say their own"),
+        Param("lens", "choice", "auto", choices=LENSES,
+              doc="calibrated: the lens model of cameras whose file does not say it (an "
+                  "OpenCV FileStorage file with 4 distortion coefficients: cv2.fisheye's "
+                  "k1..k4 or the pinhole's k1 k2 p1 p2); auto: what the file says, else "
+                  "pinhole for TOML and 5+ coefficients, else refused"),
         Param("rename", "json", {}, widget="multiline",
               doc="calibrated: {camera name in the file: view name}, so the cameras "
                   "match the footage's views (e.g. {\"cam_01\": \"cam01\"})"),

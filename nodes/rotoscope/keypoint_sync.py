@@ -182,6 +182,8 @@ def _fundamental(a, b) -> np.ndarray:
 
 
 def _undistorted(cam, pts: np.ndarray) -> np.ndarray:
+    if cam.fisheye:
+        return cam.undistort(pts)
     if not np.any(cam.dist):
         return pts
     import cv2

@@ -4,7 +4,12 @@
 - rotograph's own rig JSON (`{"format": "rotograph.rig", ...}`, see `rig.py`);
 - the OpenCV TOML that Pose2Sim, Sports2D and Anipose write: one table per camera with
   `name`, `size` [w, h], `matrix` K, `distortions` (k1 k2 p1 p2 [k3]), `rotation`
-  (Rodrigues vector) and `translation` (metres), world -> camera;
+  (Rodrigues vector) and `translation` (metres), world -> camera; `fisheye = true` is a
+  `cv2.fisheye` lens (k1..k4); Caliscope's `[cameras.<id>]` tables the same, its
+  `ignore = true` and uncalibrated cameras skipped;
+- OpenCV's stereo layout (`cv2.stereoCalibrate`'s results in FileStorage YAML/XML, as
+  OpenCV's stereo_calib sample writes intrinsics.yml + extrinsics.yml): `M1`/`K1`,
+  `D1`, `M2`/`K2`, `D2`, `R`, `T` = the right camera's pose in the left camera's frame;
 - Qualisys `.qca.txt` (XML): per camera `transform` (position in mm and a rotation
   whose rows are the camera's axes in Qualisys' camera frame: x right, y up, z back),
   `intrinsic` in 1/64 sub-pixels of the sensor, `fov_video` (the image's window on the
@@ -41,6 +46,7 @@ import json
 import re
 import tomllib
 import xml.etree.ElementTree as ET
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -59,6 +65,12 @@ Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 UPS = ("auto", "z", "y")
 UNITS = {"auto": 0.0, **METRIC}  # metres per file unit; auto: decided from the file
 MM_SPREAD = 100.0  # cameras further apart than this (file units) are read in millimetres
+# a stereo pair's baseline: over 20 m is no stereo rig filming one actor, and two cameras
+# under 20 mm apart see no depth at a few metres
+STEREO_MM_SPREAD = 20.0
+# the lens model where the file does not say it (a 4-coefficient FileStorage distortion is
+# cv2.fisheye's k1..k4 or the pinhole's k1 k2 p1 p2: only the user knows)
+LENSES = ("auto", "pinhole", "fisheye")
 QUALISYS_SUBPIXELS = 64.0  # qca intrinsics are in 1/64 sensor pixels
 
 
@@ -69,16 +81,20 @@ class RigImportError(ValueError):
     """A calibration file that cannot be read; the message names the file and place."""
 
 
-def read_rig(path: str | Path, up: str = "auto", unit: str = "auto") -> CameraRig:
+def read_rig(path: str | Path, up: str = "auto", unit: str = "auto",
+             lens: str = "auto") -> CameraRig:
     """Any supported calibration file -> a calibrated rig in rotograph's world (+Y up, m).
-    `unit`: the length unit of a TOML or EasyMocap file (see the module doc)."""
+    `unit`: the length unit of a TOML or EasyMocap file (see the module doc); `lens`: the
+    lens model of cameras whose file does not say it (`LENSES`)."""
     if up not in UPS:
         raise RigImportError(f"up must be one of {UPS}, got {up!r}")
     if unit not in UNITS:
         raise RigImportError(f"unit must be one of {tuple(UNITS)}, got {unit!r}")
-    rig, unit_free = _read_any(Path(path), up)
-    if unit_free:
-        return _in_metres(rig, unit)
+    if lens not in LENSES:
+        raise RigImportError(f"lens must be one of {LENSES}, got {lens!r}")
+    rig, mm_spread = _read_any(Path(path), up, lens)
+    if mm_spread:
+        return _in_metres(rig, unit, mm_spread)
     if unit != "auto":
         raise RigImportError(f"{path}: unit {unit!r} is for TOML and EasyMocap calibrations, "
                              f"whose files do not say; a {rig.imported.get('format')} file's "
@@ -93,13 +109,14 @@ def camera_spread(cams: tuple[Camera, ...] | list[Camera]) -> float:
     return float(np.max(np.linalg.norm(c[:, None] - c[None], axis=-1))) if len(c) else 0.0
 
 
-def _in_metres(rig: CameraRig, unit: str) -> CameraRig:
+def _in_metres(rig: CameraRig, unit: str, mm_spread: float = MM_SPREAD) -> CameraRig:
     """A TOML / EasyMocap rig with its translations turned from the file's unit into
-    metres (`unit` auto: millimetres when the cameras are more than MM_SPREAD apart)."""
+    metres (`unit` auto: millimetres when the cameras are more than `mm_spread` apart)."""
     spread = camera_spread(rig.cameras)
     if unit == "auto":
+        what = "stereo rig" if mm_spread == STEREO_MM_SPREAD else "stage"
         unit, how = ("mm", f"auto: cameras up to {spread:.4g} units apart, more than "
-                     f"{MM_SPREAD:g} m is no stage") if spread > MM_SPREAD else ("m", "auto")
+                     f"{mm_spread:g} m is no {what}") if spread > mm_spread else ("m", "auto")
     else:
         how = "given"
     k = UNITS[unit]
@@ -107,13 +124,14 @@ def _in_metres(rig: CameraRig, unit: str) -> CameraRig:
             "unit_read": how}
     if k == 1.0:
         return CameraRig(rig.method, rig.cameras, rig.focal_point, rig.image_fit, meta)
-    cams = tuple(Camera(c.name, c.K, c.R, c.t * k, c.size, c.dist) for c in rig.cameras)
+    cams = tuple(replace(c, t=c.t * k) for c in rig.cameras)
     return CameraRig(rig.method, cams, rig.focal_point * k, rig.image_fit, meta)
 
 
-def _read_any(p: Path, up: str) -> tuple[CameraRig, bool]:
-    """The rig as the file has it, and whether its lengths are in no stated unit (TOML,
-    EasyMocap)."""
+def _read_any(p: Path, up: str, lens: str = "auto") -> tuple[CameraRig, float]:
+    """The rig as the file has it, and for a file whose lengths are in no stated unit
+    (TOML, FileStorage) the camera spread beyond which auto takes millimetres (0: the
+    format states its unit)."""
     try:
         raw = read_bounded(p, MAX_CALIBRATION_BYTES, "calibration")
     except UnreadableFile as exc:
@@ -125,18 +143,18 @@ def _read_any(p: Path, up: str) -> tuple[CameraRig, bool]:
     text = raw.decode("utf-16" if utf16 else "utf-8", errors="replace").lstrip("\ufeff")
     head = text.lstrip()[:4096]
     if head.startswith("<") and ("<calibrationProfile" in head or "OrientMatrix0" in text):
-        return _optitrack_mcal(p, text), False
+        return _optitrack_mcal(p, text), 0.0
     if head.startswith("{"):
-        return _rotograph_json(p, text), False
+        return _rotograph_json(p, text), 0.0
     if head.startswith("<") and "<calibration" in head:
-        return _qualisys(p, text), False
+        return _qualisys(p, text), 0.0
     if head.startswith("<") and ("<Cameras" in head or "<Camera " in head):
-        return read_xcp(p, text), False
+        return read_xcp(p, text), 0.0
     if head.startswith("%YAML") or "<opencv_storage" in head[:512] or "K_" in head \
             or "R_" in head or "names" in head[:200]:
-        return _easymocap(p, up), True
+        return _filestorage(p, up, lens)
     if head.startswith("[") or "matrix" in text:
-        return _opencv_toml(p, text, up), True
+        return _opencv_toml(p, text, up, lens), MM_SPREAD
     raise RigImportError(f"{p}: not a calibration rotograph reads (rotograph.rig JSON, "
                          "OpenCV/Pose2Sim TOML, Qualisys .qca.txt, EasyMocap intri/extri.yml, "
                          "Vicon .xcp, OptiTrack .mcal)")
@@ -214,20 +232,35 @@ def _rotograph_json(p: Path, text: str) -> CameraRig:
 
 # --- OpenCV / Pose2Sim / Sports2D / Anipose TOML -------------------------------------
 
-def _opencv_toml(p: Path, text: str, up: str) -> CameraRig:
+def _toml_cameras(doc: dict[str, Any]) -> tuple[list[tuple[str, str, dict]], list[str]]:
+    """(table shown in messages, default camera name, table) per camera table, and the
+    cameras left out: Anipose / Pose2Sim put one table per camera at the top, Caliscope
+    under `[cameras.<id>]` (with `ignore = true` and not yet calibrated cameras in it)."""
+    tables, skipped = [], []
+    nested = doc.get("cameras")
+    if isinstance(nested, dict) and all(isinstance(v, dict) for v in nested.values()):
+        for key, c in nested.items():
+            name = f"cam_{key}"
+            if c.get("ignore") is True or "matrix" not in c or "rotation" not in c:
+                skipped.append(name)
+            else:
+                tables.append((f"cameras.{key}", name, c))
+    for section, c in doc.items():
+        if isinstance(c, dict) and "matrix" in c:  # not [metadata] and the like
+            tables.append((section, section, c))
+    return tables, skipped
+
+
+def _opencv_toml(p: Path, text: str, up: str, lens: str = "auto") -> CameraRig:
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise RigImportError(f"{p}: not valid TOML: {exc}") from None
     z_up = up in ("auto", "z")
     cams = []
-    for section, c in doc.items():
-        if not isinstance(c, dict) or "matrix" not in c:
-            continue  # [metadata] and the like
+    tables, skipped = _toml_cameras(doc)
+    for section, default_name, c in tables:
         where = f"{p} [{section}]"
-        if c.get("fisheye"):
-            raise RigImportError(f"{where}: fisheye lenses are not supported (OpenCV's "
-                                 "pinhole + radial/tangential model only)")
         K = _matrix(c["matrix"], (3, 3), f"{where} matrix")
         dist = _matrix(c.get("distortions", [0.0] * 4), (-1,), f"{where} distortions")
         R = _rodrigues(c.get("rotation"), f"{where} rotation")
@@ -236,11 +269,49 @@ def _opencv_toml(p: Path, text: str, up: str) -> CameraRig:
             raise RigImportError(f"{where}: no image size")
         w, h = _matrix(c["size"], (2,), f"{where} size")
         R, t = _world(R, t, z_up)
-        cams.append(Camera(str(c.get("name", section)), K, R, t, (int(round(w)), int(round(h))),
-                           _dist5(dist, where)))
+        flag = c.get("fisheye")
+        if flag is not None and not isinstance(flag, bool):
+            raise RigImportError(f"{where}: fisheye = {flag!r}: expected true or false")
+        # the file's word decides; a TOML without one is Pose2Sim's pinhole k1 k2 p1 p2
+        model = _lens_model(flag, lens, dist, where, default="pinhole")
+        cams.append(Camera(str(c.get("name", default_name)), K, R, t,
+                           (int(round(w)), int(round(h))), _lens_dist(dist, model, where),
+                           model))
     if not cams:
-        raise RigImportError(f"{p}: no camera tables (with `matrix`) in this TOML")
-    return _rig(cams, p, _meta(p, "opencv-toml", z_up))
+        raise RigImportError(f"{p}: no camera tables (with `matrix`) in this TOML"
+                             + (f" (left out, ignored or not calibrated: {skipped})"
+                                if skipped else ""))
+    extra = {"skipped_cameras": skipped} if skipped else {}
+    return _rig(cams, p, _meta(p, "opencv-toml", z_up, **extra))
+
+
+def _lens_model(flag: bool | None, lens: str, dist: np.ndarray, where: str,
+                default: str | None) -> str:
+    """The camera's lens model: the file's flag if it has one (a `lens` param that says
+    otherwise is refused), else the `lens` param, else `default`; None as the default
+    refuses 4 coefficients, which are either model's."""
+    said = None if flag is None else ("fisheye" if flag else "pinhole")
+    if said and lens != "auto" and lens != said:
+        raise RigImportError(f"{where}: the file says the lens is {said}, the camera_rig's "
+                             f"lens says {lens}; set lens to auto")
+    model = said or (lens if lens != "auto" else default)
+    if model is None:
+        if dist.size != 4:
+            return "pinhole"  # cv2.calibrateCamera / stereoCalibrate write 5 or more
+        raise RigImportError(
+            f"{where}: 4 distortion coefficients, which are cv2.fisheye's k1..k4 (what "
+            "cv2.fisheye.calibrate / stereoCalibrate write) or the pinhole's k1 k2 p1 p2; the "
+            "file does not say which: set the camera_rig's lens to fisheye or pinhole")
+    return model
+
+
+def _lens_dist(dist: np.ndarray, model: str, where: str) -> np.ndarray:
+    if model == "fisheye":
+        if dist.size != 4 or not np.isfinite(dist).all():
+            raise RigImportError(f"{where}: a fisheye lens (cv2.fisheye) needs 4 distortion "
+                                 f"coefficients k1..k4, got {dist.size}")
+        return dist
+    return _dist5(dist, where)
 
 
 def _dist5(dist: np.ndarray, where: str) -> np.ndarray:
@@ -310,7 +381,21 @@ def _qualisys(p: Path, text: str) -> CameraRig:
 
 # --- EasyMocap intri.yml / extri.yml ----------------------------------------------------
 
-def _easymocap(p: Path, up: str) -> CameraRig:
+def _filestorage(p: Path, up: str, lens: str) -> tuple[CameraRig, float]:
+    """An OpenCV FileStorage calibration: OpenCV's stereo layout or EasyMocap's."""
+    import cv2
+
+    fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
+    try:
+        keys = set(fs.root().keys()) if fs.isOpened() else set()
+    finally:
+        fs.release()
+    if "names" not in keys and keys & STEREO_KEYS:
+        return _opencv_stereo(p, up, lens), STEREO_MM_SPREAD
+    return _easymocap(p, up, lens), MM_SPREAD
+
+
+def _easymocap(p: Path, up: str, lens: str = "auto") -> CameraRig:
     import cv2
 
     folder = p.parent
@@ -333,7 +418,8 @@ def _easymocap(p: Path, up: str) -> CameraRig:
                 f"{intri}: an OpenCV FileStorage file without the `names` list of "
                 f"EasyMocap's layout (it holds: {shown or 'nothing readable'}); rotograph "
                 "reads EasyMocap's intri/extri files (names, K_<cam>, dist_<cam>, R_<cam> or "
-                "Rot_<cam>, T_<cam>) — write the cameras in that layout or as Pose2Sim TOML")
+                "Rot_<cam>, T_<cam>) and OpenCV's stereo layout (M1 D1 M2 D2 R T) — write "
+                "the cameras in one of those layouts or as Pose2Sim TOML")
         z_up = up in ("auto", "z")
         cams, guessed = [], []
         for n in names:
@@ -352,13 +438,108 @@ def _easymocap(p: Path, up: str) -> CameraRig:
             else:
                 size = (int(W.reshape(-1)[0]), int(H.reshape(-1)[0]))
             R, t = _world(R, t, z_up)
-            cams.append(Camera(str(n), K, R, t, size, _dist5(dist, where)))
+            model = _lens_model(None, lens, dist, where, default=None)
+            cams.append(Camera(str(n), K, R, t, size, _lens_dist(dist, model, where), model))
     finally:
         fi.release()
         if fe is not fi:
             fe.release()
     extra = {"size_guessed": guessed} if guessed else {}
     return _rig(cams, p, _meta(p, "easymocap-yml", z_up, **extra))
+
+
+# --- OpenCV stereo (cv2.stereoCalibrate's results in FileStorage) ----------------------
+# OpenCV's stereo_calib sample writes intrinsics.yml (M1 D1 M2 D2) and extrinsics.yml (R T
+# R1 R2 P1 P2 Q); other tools write K1/K2 and put all in one file. R, T take a point from
+# the first camera's frame to the second's. No image size is stored unless a tool adds one
+# (`image_size`/`imageSize`/`size`, or `image_width` + `image_height`); else it is taken
+# as twice the principal point and listed. The world is the first camera's, turned so its
+# picture's up is +Y (x, y, z) -> (x, -y, -z): a level first camera gives an upright world.
+
+STEREO_KEYS = {"M1", "M2", "K1", "K2", "D1", "D2"}
+STEREO_NAMES = ("left", "right")
+CAMERA_TO_Y_UP = np.diag([1.0, -1.0, -1.0])
+_STEREO_FILES = {"intrinsics": "extrinsics", "extrinsics": "intrinsics"}
+
+
+def _opencv_stereo(p: Path, up: str, lens: str) -> CameraRig:
+    import cv2
+
+    if up == "z":
+        raise RigImportError(f"{p}: a stereo calibration's world is its first camera's, not "
+                             "a Z-up floor; leave up at auto (the first camera's picture up "
+                             "is +Y) or y (its axes as they are)")
+    files = [p]
+    other = _STEREO_FILES.get(p.stem)
+    if other and (p.parent / f"{other}{p.suffix}").exists():
+        files.append(p.parent / f"{other}{p.suffix}")
+    stores = [cv2.FileStorage(str(f), cv2.FILE_STORAGE_READ) for f in files]
+
+    def get(key: str, optional: bool = False) -> np.ndarray | None:
+        for fs in stores:
+            m = _fs_mat(fs, key, str(p), optional=True)
+            if m is not None:
+                return m
+        if optional:
+            return None
+        shown = ", ".join(str(f) for f in files)
+        raise RigImportError(f"{shown}: OpenCV's stereo layout needs {key} (the cameras' "
+                             "M1/K1 D1 M2/K2 D2 and the pair's R T)")
+
+    try:
+        Ks = [_first(get(f"M{i}", True), get(f"K{i}", True)) for i in (1, 2)]
+        for i, K in enumerate(Ks):
+            if K is None:
+                get(f"M{i + 1} (or K{i + 1})")  # refused, naming the key
+        dists = [get(f"D{i}").reshape(-1) for i in (1, 2)]
+        R12 = get("R")
+        R12 = _rotation(R12, f"{p} R") if R12.size == 9 \
+            else _rodrigues(R12.reshape(-1), f"{p} R")
+        T12 = get("T").reshape(-1)
+        if T12.size != 3:
+            raise RigImportError(f"{p}: T has {T12.size} values, a translation has 3")
+        sizes, guessed = [], []
+        for i, K in enumerate(Ks):
+            size = _stereo_size(get, i + 1)
+            if size is None:
+                size = (int(round(2 * K[0, 2])), int(round(2 * K[1, 2])))
+                guessed.append(STEREO_NAMES[i])
+            sizes.append(size)
+        flag = get("fisheye", True)
+        flag = None if flag is None else bool(flag.reshape(-1)[0])
+    finally:
+        for fs in stores:
+            fs.release()
+    turn = CAMERA_TO_Y_UP if up == "auto" else np.eye(3)
+    poses = [(np.eye(3) @ turn.T, np.zeros(3)), (R12 @ turn.T, T12)]
+    cams = []
+    for i, (K, dist, size, (R, t)) in enumerate(zip(Ks, dists, sizes, poses, strict=True)):
+        where = f"{p} camera {STEREO_NAMES[i]!r} (M{i + 1}/K{i + 1}, D{i + 1})"
+        K = _matrix(K, (3, 3), f"{where} M{i + 1}")
+        model = _lens_model(flag, lens, dist, where, default=None)
+        cams.append(Camera(STEREO_NAMES[i], K, R, t, size, _lens_dist(dist, model, where),
+                           model))
+    meta = _meta(p, "opencv-stereo", False, files=[str(f) for f in files])
+    meta.update(world="the first camera's, its picture up as +Y" if up == "auto"
+                else "the first camera's axes (+Y down)", world_rotation=turn.tolist())
+    if guessed:
+        meta["size_guessed"] = guessed
+    return _rig(cams, p, meta)
+
+
+def _first(*values: np.ndarray | None) -> np.ndarray | None:
+    return next((v for v in values if v is not None), None)
+
+
+def _stereo_size(get: Any, i: int) -> tuple[int, int] | None:
+    for key in (f"image_size{i}", f"imageSize{i}", "image_size", "imageSize", "size"):
+        m = get(key, True)
+        if m is not None and m.size == 2:
+            return int(m.reshape(-1)[0]), int(m.reshape(-1)[1])
+    w, h = get("image_width", True), get("image_height", True)
+    if w is not None and h is not None:
+        return int(w.reshape(-1)[0]), int(h.reshape(-1)[0])
+    return None
 
 
 def _fs_names(fs: Any) -> list[str]:
@@ -375,6 +556,9 @@ def _fs_mat(fs: Any, key: str, where: str, optional: bool = False) -> np.ndarray
         m = np.array([[node.real()]])
     elif node.isMap():
         m = node.mat()
+    elif node.isSeq() and node.size() and all(node.at(i).isReal() or node.at(i).isInt()
+                                              for i in range(node.size())):
+        m = np.array([[node.at(i).real() for i in range(node.size())]])
     if m is None:
         if optional:
             return None
