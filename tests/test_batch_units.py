@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -78,7 +79,7 @@ def test_codec_tree_format_and_registered_subclasses_of_builtins():
         pass
 
     codec.register_codec(TaggedKeys, lambda v: None, lambda d: None, "test.TaggedKeys")
-    assert codec.encode(TaggedKeys({1: 2.0}))[0]["$"] == "keyed"
+    assert codec.encode(TaggedKeys({1: 2.0}))[0]["$"] == "keyedc"  # as a Keyed, by column
 
 
 def test_codec_packs_a_dict_of_small_arrays_of_one_shape_into_one_block():
@@ -137,7 +138,7 @@ def test_store_put_get_is_keyed_by_content_and_skips_uncodable(tmp_path):
     assert store.get_output(bytes(16), "x") is None  # nor handed to a chunk
     assert list(store.get_output(key, "x")[0]) == [0, 1, 2, 3, 4]
     assert not list((tmp_path / "tmp").iterdir())  # no half-written entries left behind
-    entry = tmp_path / "objects" / key.hex()[:2] / key.hex() / "entry.json"
+    entry = tmp_path / "objects" / key.hex()[:2] / f"{key.hex()}-v2" / "entry.json"
     entry.write_text(entry.read_text()[:-5])  # a damaged entry is a miss, not a failure
     assert store.get("m", "bt.collect", key) is None and store.counts["m"]["misses"] == 2
 
@@ -240,13 +241,91 @@ def test_digest_follows_input_files(tmp_path):
     assert shot_digest(g, []) != d1
 
 
+def test_codec_writes_a_keyed_value_by_column_and_reads_any_slice_back():
+    """A Keyed is one array per field for all its keys (keys of another structure are
+    another group), decoded to values of the same types that hash alike; a slice of the
+    keys reads only those; a value it cannot take is written per key, as before."""
+    from nodegraph.hashing import value_hash
+
+    def key(k: int) -> dict:
+        v = {"seg": {"a": np.full((2, 2), k, float), "b": np.eye(2) * k},
+             "err": {"a": k / 3, "b": math.nan if k == 4 else -0.0}, "name": f"k{k}",
+             "n": k, "big": 2**70 + k, "ok": k % 2 == 0, "pair": (0.5 * k, 1.5),
+             "f32": np.float32(k), "zero_d": np.array(k * 1.0), "none": None,
+             "ids": np.arange(3, dtype=np.int16) + k, "words": ["x", "y"]}
+        if k >= 5:  # a second structure: a link more
+            v["seg"]["c"] = np.zeros((2, 2))
+        return v
+
+    value = Keyed({k: key(k) for k in range(8)}, {"views": ["front"]})
+    tree, arrays = codec.encode(value)
+    assert tree["$"] == "keyedc" and len(tree["g"]) == 2
+    back = codec.decode(json.loads(json.dumps(tree)), arrays)
+    assert list(back) == list(value) and back.meta == value.meta
+    assert value_hash(back) == value_hash(value)
+    for k in value:
+        assert value_hash(back[k]) == value.key_hash(k) == back.key_hash(k)
+        b, v = back[k], value[k]
+        assert {n: type(x) for n, x in b.items()} == {n: type(x) for n, x in v.items()}
+        assert type(b["f32"]) is np.float32 and b["zero_d"].shape == () and b["big"] == 2**70 + k
+        assert b["ids"].dtype == np.int16 and b["seg"]["a"].flags.writeable
+    back[1]["seg"]["a"][0, 0] = 9.0  # each key's array its own rows: no neighbour changes
+    assert back[2]["seg"]["a"][0, 0] == 2.0 and back[1]["seg"]["b"][0, 0] == 1.0
+    part = codec.decode_part({"$": "dict", "k": ["v"], "v": [tree]}, arrays, "v", [3, 6])
+    assert list(part) == [3, 6] and part.key_hash(6) == value.key_hash(6)
+    assert value_hash(part[6]) == value.key_hash(6) and part.meta == value.meta
+    for odd in ({0: {1, 2}}, {0: b"raw"}, {0: {(1, 2): 0.0}}, {0: Keyed({1: 1.0})}):
+        tree, arrays = codec.encode(Keyed(odd))
+        assert tree["$"] == "keyed"  # per key
+        assert value_hash(codec.decode(tree, arrays)) == value_hash(Keyed(odd))
+
+
+def test_a_damaged_columnar_value_is_an_error_never_a_wrong_value():
+    value = Keyed({k: {"p": np.full(600, float(k))} for k in range(4)})
+    tree, arrays = codec.encode(value)
+    assert tree["b"].keys() == {"i"} and arrays[0].dtype == np.uint8  # the block: raw bytes
+    for damage in (lambda t: t["g"][0][2][0].__setitem__(3, 10**9),  # outside the block
+                   lambda t: t["g"][0][2][0].__setitem__(1, "|O"),  # objects
+                   lambda t: t["g"][0][2][0].__setitem__(1, "<f4"),  # not the shape's dtype
+                   lambda t: t["g"][0].__setitem__(0, ["o", "os.system", "f"]),
+                   lambda t: t.__setitem__("n", 9)):
+        bad = json.loads(json.dumps(tree))
+        damage(bad)
+        with pytest.raises(ValueError):
+            codec.decode(bad, arrays)
+
+
+def test_store_entries_of_another_format_version_are_misses_and_evicted_first(tmp_path):
+    from nodegraph.batch import store as store_mod
+    from nodegraph.hashing import value_hash
+
+    store = ResultStore(tmp_path)
+    key, x = bytes(range(16)), np.arange(5)
+    old = tmp_path / "objects" / key.hex()[:2] / key.hex()  # version 1's folder: no suffix
+    old.mkdir(parents=True)
+    (old / "entry.json").write_text(json.dumps(
+        {"format": store_mod.FORMAT, "version": 1, "type": "bt.collect", "arrays": 0,
+         "hashes": {"x": value_hash(x).hex()},
+         "value": {"$": "dict", "k": ["x"], "v": [[0, 1, 2, 3, 4]]}, "pad": "x" * 20000}))
+    assert store.get("n", "bt.collect", key) is None and store.keys() == []
+    store.put("n", "bt.collect", key, {"x": x}, {"x": value_hash(x)})  # not in the way
+    assert list(store.get("n", "bt.collect", key)[0]["x"]) == [0, 1, 2, 3, 4]
+    assert store.keys() == [key.hex()]
+    os.utime(old / "entry.json", (1.0, 1.0))  # never used since the upgrade
+    new_size = sum(f.stat().st_size for f in (old.parent / f"{key.hex()}-v2").iterdir())
+    assert new_size < 10000
+    assert store_mod.eviction.evict(tmp_path, 2 * new_size)["evicted"] == 1
+    assert not old.exists() and store.keys() == [key.hex()]
+
+
 def test_codec_writes_a_shared_object_once_and_decodes_parts(tmp_path):
     pack.register(Registry())
     shared = pack.Series("s", np.zeros((2, 3)))
     keyed = Keyed({k: pack.Series(f"k{k}", np.full((1, 3), k)) for k in range(6)}, {"n": 6})
     value = {"a": [shared, shared], "keys": keyed, "refs": Keyed({0: shared, 1: shared})}
     tree, arrays = codec.encode(value)
-    assert json.dumps(tree).count('"bt.Series"') == 1 + 6  # `shared` once, then refs
+    # `shared` once, then refs; the keyed Series by column: their tag once, in its shape
+    assert json.dumps(tree).count('"bt.Series"') == 1 + 1
     back = codec.decode(tree, arrays)
     assert back["a"][0] is back["a"][1] is back["refs"][1]
     part = codec.decode_part(tree, arrays, "keys", [2, 3])

@@ -1,11 +1,17 @@
 """The shared on-disk result store: node outputs keyed exactly like the engine's memory cache.
 
-Layout: `ROOT/objects/<key[:2]>/<key>/` holding `entry.json` and `a<i>.npy` files, where
-`key` is the hex of the engine's cache key (node type, params, input value hashes), so
-equal work in any process or on any machine finds the same entry. An entry is built in
-`ROOT/tmp/` and renamed into place in one step: readers see whole entries or none, and
-of two workers storing the same key the first rename wins (the content is the same).
-`ROOT/chunks/` holds per-key results of chunked keyed nodes the same way."""
+Layout: `ROOT/objects/<key[:2]>/<key>-v<VERSION>/` holding `entry.json` and `a<i>.npy`
+files, where `key` is the hex of the engine's cache key (node type, params, input value
+hashes), so equal work in any process or on any machine finds the same entry. An entry is
+built in `ROOT/tmp/` and renamed into place in one step: readers see whole entries or
+none, and of two workers storing the same key the first rename wins (the content is the
+same). `ROOT/chunks/` holds per-key results of chunked keyed nodes the same way.
+
+The format version is in the folder's name, so an entry of another version (an older
+rotograph's, a newer one's during a farm's upgrade) is never read, nor in the way of this
+version's entry for the same key: it is a miss, never used for a use (so its last use
+stays old) and the size cap's eviction deletes it first. Version 1 wrote keyed values a
+JSON node per key; version 2 writes them by column (value_codec)."""
 
 from __future__ import annotations
 
@@ -29,7 +35,8 @@ from ..keyed import Keyed
 from . import eviction, written
 from . import value_codec as codec
 
-FORMAT, VERSION = "rotograph.batch-result", 1
+FORMAT, VERSION = "rotograph.batch-result", 2
+ENTRY_SUFFIX = f"-v{VERSION}"  # an entry folder's name: its key's hex, then this
 UMASK = os.umask(0)
 os.umask(UMASK)
 
@@ -174,7 +181,7 @@ class ResultStore:
 
     def _entry_dir(self, key: bytes) -> Path:
         h = key.hex()
-        return self.root / "objects" / h[:2] / h
+        return self.root / "objects" / h[:2] / f"{h}{ENTRY_SUFFIX}"
 
     def _count(self, node: str, what: str) -> None:
         with self._lock:
@@ -314,11 +321,14 @@ class ResultStore:
             return None
 
     def keys(self) -> list[str]:
-        """Hex keys of every stored entry (for tests and `du`-style reports)."""
+        """Hex keys of every stored entry of this format version (for tests and
+        `du`-style reports; eviction counts every version's)."""
         objects = self.root / "objects"
         if not objects.is_dir():
             return []
-        return sorted(p.name for sub in objects.iterdir() for p in sub.iterdir())
+        n = len(ENTRY_SUFFIX)
+        return sorted(p.name[:-n] for sub in objects.iterdir() for p in sub.iterdir()
+                      if p.name.endswith(ENTRY_SUFFIX))
 
     # --- chunk results (per-key values of chunked keyed nodes) --------------------------
     @_timed

@@ -93,6 +93,8 @@ def decode_part(tree: Any, arrays: list[np.ndarray], port: str,
             wanted = set(keys)
             idx = [i for i, k in enumerate(part["k"]) if int(k) in wanted]
             part = {**part, **{f: [part[f][i] for i in idx] for f in ("k", "v", "h")}}
+        if keys is not None and isinstance(part, dict) and part.get("$") == "keyedc":
+            return _dec_keyed_columns(part, _Arrays(arrays), 0, set(keys))
         return decode(part, arrays)
     except ValueError:
         return decode(tree, arrays)[port]
@@ -145,6 +147,9 @@ def _enc(v: Any, arrays: _Arrays, depth: int) -> Any:
     if isinstance(v, bytes):
         return {"$": "bytes", "v": base64.b64encode(v).decode("ascii")}
     if isinstance(v, Keyed):
+        columns = _enc_keyed_columns(v, arrays, d)
+        if columns is not None:
+            return columns
         return {"$": "keyed", "k": list(v), "v": [_enc(v[k], arrays, d) for k in v],
                 "h": [v.key_hash(k).hex() for k in v], "meta": _enc(v.meta, arrays, d)}
     if type(v) in (list, tuple):
@@ -262,6 +267,8 @@ def _dec(t: Any, arrays: _Arrays, depth: int) -> Any:
         values = [_dec(x, arrays, d) for x in t["v"]]
         hashes = {k: bytes.fromhex(h) for k, h in zip(keys, t["h"], strict=True)}
         return Keyed(dict(zip(keys, values, strict=True)), _dec(t["meta"], arrays, d), hashes)
+    if kind == "keyedc":
+        return _dec_keyed_columns(t, arrays, d)
     if kind == "tuple":
         return tuple(_dec(x, arrays, d) for x in t["v"])
     if kind in ("set", "frozenset"):
@@ -284,3 +291,382 @@ def _dec(t: Any, arrays: _Arrays, depth: int) -> Any:
         except KeyError:
             raise ValueError(f"stored value refers to object {t['n']!r} before it") from None
     raise ValueError(f"unknown stored value kind {kind!r}")
+
+
+# --- keyed values by column --------------------------------------------------------------
+# A long clip's keyed values are thousands of values of one structure (a trace key, a
+# key's 3D segments, a pose). Written per key, every array was a base64 string in a JSON
+# object and every key a walk of the codec in Python, on encoding and on decoding: most of
+# a shot's store cost and of the price of a key a chunk task moves. By column, each key's
+# value is walked once into its *shape* (the structure: dict keys, types, array dtypes and
+# shapes) and its leaves; keys of one shape are a group and each leaf of a group is one
+# column (numbers and arrays stacked into one array, text a JSON list). Every numeric
+# column of the value lies in one block of raw bytes (dtype, shape, offset in the JSON).
+# Decoding rebuilds each key from its group's columns with a builder made once per shape.
+# A registered object inside a key's value (a pose's skeleton) is written once in the
+# value's shared list and referred to by number (one skeleton every key shares is one
+# object again). What this form cannot take (a set, bytes, a Keyed in a key, a dict key
+# that is not text or an int, too many shapes) is written per key, as before.
+
+class _NotColumnar(Exception):
+    """A key's value the columnar form does not take: the Keyed is written per key."""
+
+
+_LEAF_KIND = {bool: "b", int: "i", float: "f", str: "s"}  # exact types (bool before int)
+_NUMERIC = frozenset("biufc")
+_KIND_DTYPE = {"b": np.dtype(np.bool_).str, "i": np.dtype(np.int64).str,
+               "f": np.dtype(np.float64).str}
+BLOCK_ALIGN = 16  # each column starts on a 16-byte boundary of the block
+MAX_SHAPES = 16  # more shapes than this (and than a quarter of the keys): per key
+
+
+def _enc_keyed_columns(v: Keyed, arrays: _Arrays, d: int) -> dict[str, Any] | None:
+    """The columnar form of `v`, or None (nothing written) when it does not take it."""
+    keys = list(v)
+    if not keys:
+        return None
+    n_arrays, seen = len(arrays), dict(arrays.seen)
+    shared: list[Any] = []
+    groups: dict[Any, tuple[list[int], list[list[Any]]]] = {}
+    try:
+        for i, k in enumerate(keys):
+            leaves: list[Any] = []
+            shape = _shape(v[k], leaves, arrays, shared, d, True)
+            group = groups.get(shape)
+            if group is None:
+                if len(groups) >= MAX_SHAPES and 4 * len(groups) >= len(keys):
+                    raise _NotColumnar
+                group = groups[shape] = ([], [])
+            group[0].append(i)
+            group[1].append(leaves)
+        block = _Block()
+        hashes = [v.key_hash(k) for k in keys]
+        if len({len(h) for h in hashes}) != 1:
+            raise _NotColumnar
+        head = {"$": "keyedc", "n": len(keys), "k": block.add(np.array(keys, np.int64)),
+                "h": block.add(np.frombuffer(b"".join(hashes), np.uint8)
+                               .reshape(len(keys), -1)),
+                "sh": shared}
+        out = [[shape, None if len(groups) == 1 else block.add(np.array(pos, np.int64)),
+                _columns(shape, rows, block)] for shape, (pos, rows) in groups.items()]
+    except (_NotColumnar, OverflowError):
+        del arrays[n_arrays:]  # as if never tried: the per-key form numbers objects anew
+        arrays.seen.clear()
+        arrays.seen.update(seen)
+        return None
+    return {**head, "g": out, "b": block.encoded(arrays), "meta": _enc(v.meta, arrays, d)}
+
+
+def _shape(x: Any, leaves: list[Any], arrays: _Arrays, shared: list[Any], d: int,
+           top: bool = False) -> Any:
+    """`x`'s shape (a leaf kind, or a tuple naming its structure); its leaves appended."""
+    if d > 200:
+        raise Uncodable("nested too deeply")
+    t = type(x)
+    kind = _LEAF_KIND.get(t)
+    if kind is not None:
+        leaves.append(x)
+        return kind
+    if x is None:
+        return "n"
+    if t is dict:
+        if not set(map(type, x)) <= _KEY_TYPES:
+            raise _NotColumnar
+        values = list(x.values())
+        run = _uniform(values)
+        if run is not None:  # one leaf for all its values (a key's segments per link)
+            leaves.append(values)
+            return ("D", tuple(x), run)
+        return ("d", tuple(x), tuple([_shape(c, leaves, arrays, shared, d + 1)
+                                      for c in values]))
+    if t is list or t is tuple:
+        run = _uniform(x, arrays_too=False)
+        if run is not None:  # numbers or text of one type (a confidence pair)
+            leaves.append(x)
+            return ("L" if t is list else "T", len(x), run)
+        return ("l" if t is list else "t",
+                tuple([_shape(c, leaves, arrays, shared, d + 1) for c in x]))
+    if t is np.ndarray or (isinstance(x, np.generic) and t not in _BY_CLASS):
+        if x.dtype.kind not in _NUMERIC:
+            raise _NotColumnar  # text, dates, objects: per key
+        leaves.append(x)
+        return ("a", x.dtype.str, x.shape) if t is np.ndarray else ("g", x.dtype.str)
+    entry = _BY_CLASS.get(t)
+    if entry is None or t in _SHADOWED:
+        raise _NotColumnar
+    got = arrays.seen.get(id(x))
+    if got is not None:  # written before in this value: referred to, one object again
+        return ("r", got[1])
+    if not top:  # inside a key's value: written once (a skeleton every pose shares)
+        shared.append(_enc_object(x, entry, arrays, d + 1))
+        return ("r", arrays.seen[id(x)][1])
+    tag, fn = entry
+    try:
+        plain = fn(x)
+    except Uncodable:
+        raise
+    except Exception as exc:  # a codec that cannot take this value: do not store it
+        raise Uncodable(f"{tag}: {type(exc).__name__}: {exc}") from None
+    return ("o", tag, _shape(plain, leaves, arrays, shared, d + 1))
+
+
+_KEY_TYPES = frozenset((str, int))
+
+
+def _uniform(values: Any, arrays_too: bool = True) -> Any:
+    """The one leaf kind of 2+ values (exact numbers or text of one type; numeric arrays
+    of one dtype and shape), or None: then they are one leaf, a run, not one each."""
+    if len(values) < 2:
+        return None
+    first = values[0]
+    t = type(first)
+    kind = _LEAF_KIND.get(t)
+    if kind is not None:
+        return kind if set(map(type, values)) == {t} else None
+    if not arrays_too or t is not np.ndarray or first.dtype.kind not in _NUMERIC:
+        return None
+    dt, sh = first.dtype, first.shape
+    for a in values:
+        if type(a) is not np.ndarray or a.dtype != dt or a.shape != sh:
+            return None
+    return ("a", dt.str, sh)
+
+
+def _leaf_kinds(shape: Any, out: list[Any]) -> list[Any]:
+    if type(shape) is str:
+        if shape != "n":
+            out.append(shape)
+    elif shape[0] in ("a", "g", "D", "L", "T"):
+        out.append(shape)
+    elif shape[0] == "d":
+        for c in shape[2]:
+            _leaf_kinds(c, out)
+    elif shape[0] in ("l", "t"):
+        for c in shape[1]:
+            _leaf_kinds(c, out)
+    elif shape[0] == "o":
+        _leaf_kinds(shape[2], out)
+    return out
+
+
+class _Block:
+    """The numeric columns of one value as one block of bytes."""
+
+    def __init__(self) -> None:
+        self.parts: list[np.ndarray] = []
+        self.size = 0
+
+    def add(self, a: np.ndarray) -> list[Any]:
+        a = np.ascontiguousarray(a)
+        pad = -self.size % BLOCK_ALIGN
+        if pad:
+            self.parts.append(np.zeros(pad, np.uint8))
+        offset = self.size + pad
+        self.parts.append(a.reshape(-1).view(np.uint8))
+        self.size = offset + a.nbytes
+        return ["c", a.dtype.str, list(a.shape), offset]
+
+    def encoded(self, arrays: _Arrays) -> dict[str, Any]:
+        raw = np.concatenate(self.parts) if self.parts else np.zeros(0, np.uint8)
+        if raw.nbytes <= INLINE_BYTES:
+            return {"b64": base64.b64encode(raw.tobytes()).decode("ascii")}
+        arrays.append(raw)
+        return {"i": len(arrays) - 1}
+
+
+def _columns(shape: Any, rows: list[list[Any]], block: _Block) -> list[Any]:
+    """One column per leaf of `shape` over `rows` (each key's leaves in order)."""
+    kinds = _leaf_kinds(shape, [])
+    cols = list(zip(*rows, strict=True)) if kinds else []
+    out: list[Any] = []
+    for kind, col in zip(kinds, cols, strict=True):
+        if kind == "s":
+            out.append(["j", list(col)])
+        elif kind == "i":
+            try:
+                out.append(block.add(np.array(col, np.int64)))
+            except OverflowError:  # an int past 64 bits: as JSON
+                out.append(["j", list(col)])
+        elif kind in ("f", "b"):
+            out.append(block.add(np.array(col, np.float64 if kind == "f" else np.bool_)))
+        elif kind[0] == "a":
+            out.append(block.add(np.stack(col)))
+        elif kind[0] in ("D", "L", "T"):  # runs: one row of n values per key
+            out.append(_run_column(kind[2], col, block))
+        else:  # "g": numpy scalars of one dtype
+            out.append(block.add(np.array(col, np.dtype(kind[1]))))
+    return out
+
+
+def _run_column(inner: Any, col: tuple[Any, ...], block: _Block) -> list[Any]:
+    if inner == "s":
+        return ["j", [list(v) for v in col]]
+    if type(inner) is str:
+        try:
+            return block.add(np.array(col, {"i": np.int64, "f": np.float64,
+                                             "b": np.bool_}[inner]))
+        except OverflowError:  # an int past 64 bits: as JSON
+            return ["j", [list(v) for v in col]]
+    return block.add(np.stack([np.stack(v) for v in col]))
+
+
+def _dec_keyed_columns(t: dict[str, Any], arrays: _Arrays, d: int,
+                       wanted: set[int] | None = None) -> Keyed:
+    """A columnar Keyed; of only the keys in `wanted` when given (a chunk's slice)."""
+    block = _dec_block(t["b"], arrays)
+    n = int(t["n"])
+    keys = _column(block, t["k"], (n,))
+    hashes = _column(block, t["h"], (n, None)).tobytes()
+    width = len(hashes) // n if n else 0
+    for item in t["sh"]:  # the registered objects keys refer to, decoded once
+        _dec(item, arrays, d + 1)
+    meta = _dec(t["meta"], arrays, d + 1)
+    keep = np.ones(n, bool) if wanted is None else np.isin(keys, list(wanted))
+    values: dict[int, Any] = {}
+    for shape, pos_desc, col_descs in t["g"]:
+        pos = np.arange(n) if pos_desc is None else _column(block, pos_desc, (None,))
+        if len(pos) and (pos.min() < 0 or pos.max() >= n):
+            raise ValueError("stored keyed value: a group's keys are out of range")
+        sel = np.flatnonzero(keep[pos])
+        if not len(sel):
+            continue
+        build = _builder(shape, arrays, [0])
+        kinds = _leaf_kinds(shape, [])
+        if len(col_descs) != len(kinds):
+            raise ValueError("stored keyed value: columns do not match the shape")
+        cols = [_leaf_values(block, desc, kind, len(pos), sel)
+                for kind, desc in zip(kinds, col_descs, strict=True)]
+        rows = zip(*cols, strict=True) if cols else [()] * len(sel)
+        for p, row in zip(pos[sel].tolist(), rows, strict=True):
+            values[p] = build(row)
+    key_list = keys.tolist()
+    return Keyed({key_list[p]: values[p] for p in sorted(values)}, meta,
+                 {key_list[p]: hashes[p * width:(p + 1) * width] for p in values})
+
+
+def _dec_block(t: dict[str, Any], arrays: _Arrays) -> np.ndarray:
+    if "b64" in t:  # a bytearray: the columns' arrays are writable, as decoded ones were
+        return np.frombuffer(bytearray(base64.b64decode(t["b64"])), np.uint8)
+    block = arrays[int(t["i"])]
+    if block.dtype != np.uint8 or block.ndim != 1:
+        raise ValueError("stored keyed value: its block is not bytes")
+    return block
+
+
+def _column(block: np.ndarray, desc: list[Any], expect: tuple[int | None, ...] = ()
+            ) -> np.ndarray:
+    """A numeric column: a view of the block (dtype, shape, offset checked)."""
+    tag, dtype, shape, offset = desc
+    dt = np.dtype(dtype)
+    if tag != "c" or dt.hasobject or dt.kind not in _NUMERIC:
+        raise ValueError("stored keyed value: a column that is not numbers")
+    shape = tuple(int(s) for s in shape)
+    if expect and (len(shape) != len(expect) or any(
+            e is not None and s != e for s, e in zip(shape, expect, strict=True))):
+        raise ValueError("stored keyed value: a column of the wrong length")
+    nbytes = dt.itemsize * math.prod(shape)
+    offset = int(offset)
+    if offset < 0 or offset + nbytes > block.nbytes:
+        raise ValueError("stored keyed value: a column outside its block")
+    return block[offset:offset + nbytes].view(dt).reshape(shape)
+
+
+def _leaf_values(block: np.ndarray, desc: list[Any], kind: Any, n: int, sel: np.ndarray
+                 ) -> list[Any]:
+    """One leaf's values for the group rows `sel`, as the encoder met them."""
+    whole = len(sel) == n
+    if desc[0] == "j":
+        col = desc[1]
+        if len(col) != n:
+            raise ValueError("stored keyed value: a column of the wrong length")
+        return list(col) if whole else [col[i] for i in sel.tolist()]
+    arr = _column(block, desc)
+    if len(arr) != n or arr.dtype.str != _column_dtype(kind) or \
+            list(arr.shape[1:]) != _row_shape(kind):
+        raise ValueError("stored keyed value: a column does not match its shape")
+    arr = arr if whole else arr[sel]
+    if type(kind) is str or (kind[0] in ("D", "L", "T") and type(kind[2]) is str):
+        return arr.tolist()  # Python numbers (bool, int, float), a run of them per key
+    if kind[0] in ("D", "L", "T"):
+        return list(arr)  # a run of arrays per key: iterated, its own rows
+    if kind[0] == "g":
+        return list(arr)  # numpy scalars of the column's dtype
+    if arr.ndim == 1:  # 0-d arrays, one per key
+        return [np.array(x) for x in arr]
+    return list(arr)  # each key's array: its own rows of the column
+
+
+def _column_dtype(kind: Any) -> str:
+    if type(kind) is str:
+        return _KIND_DTYPE[kind]
+    if kind[0] in ("D", "L", "T"):
+        return _column_dtype(kind[2])
+    return np.dtype(kind[1]).str
+
+
+def _row_shape(kind: Any) -> list[int]:
+    """The shape of one key's part of a column of `kind`."""
+    if type(kind) is str or kind[0] == "g":
+        return []
+    if kind[0] == "a":
+        return [int(s) for s in kind[2]]
+    n = len(kind[1]) if kind[0] == "D" else int(kind[1])
+    return [n, *_row_shape(kind[2])]
+
+
+def _builder(shape: Any, arrays: _Arrays, at: list[int]) -> Callable[[tuple[Any, ...]], Any]:
+    """A function of one key's leaves (a row) rebuilding its value; `at` counts leaves."""
+    if type(shape) is str:
+        if shape == "n":
+            return lambda r: None
+        if shape not in ("b", "i", "f", "s"):
+            raise ValueError(f"unknown stored leaf kind {shape!r}")
+        return _leaf(at)
+    tag = shape[0]
+    if tag in ("a", "g"):
+        return _leaf(at)
+    if tag in ("D", "L", "T"):  # a run: one leaf holding every value
+        j = at[0]
+        at[0] += 1
+        if tag == "D":
+            names = list(shape[1])
+            return lambda r: dict(zip(names, r[j], strict=True))
+        return (lambda r: list(r[j])) if tag == "L" else (lambda r: tuple(r[j]))
+    if tag == "d":
+        names = list(shape[1])
+        if len(names) != len(shape[2]):
+            raise ValueError("stored keyed value: a dict's keys do not match its values")
+        if all(_is_leaf(c) for c in shape[2]):  # a dict of leaves: a slice of the row
+            a = at[0]
+            at[0] += len(names)
+            return lambda r: dict(zip(names, r[a:a + len(names)], strict=True))
+        fs = [_builder(c, arrays, at) for c in shape[2]]
+        return lambda r: dict(zip(names, [f(r) for f in fs], strict=True))
+    if tag in ("l", "t"):
+        fs = [_builder(c, arrays, at) for c in shape[1]]
+        if tag == "l":
+            return lambda r: [f(r) for f in fs]
+        return lambda r: tuple([f(r) for f in fs])
+    if tag == "o":
+        fn = _BY_TAG.get(shape[1])
+        if fn is None:
+            raise ValueError(f"no codec registered for stored type {shape[1]!r}")
+        inner = _builder(shape[2], arrays, at)
+        return lambda r: fn(inner(r))
+    if tag == "r":
+        try:
+            obj = arrays.made[int(shape[1])]
+        except KeyError:
+            raise ValueError(f"stored value refers to object {shape[1]!r} before it") from None
+        return lambda r: obj
+    raise ValueError(f"unknown stored shape {tag!r}")
+
+
+def _is_leaf(shape: Any) -> bool:
+    return (type(shape) is str and shape != "n") or shape[0] in ("a", "g")
+
+
+def _leaf(at: list[int]) -> Callable[[tuple[Any, ...]], Any]:
+    j = at[0]
+    at[0] += 1
+    return lambda r: r[j]
