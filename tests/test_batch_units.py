@@ -274,6 +274,14 @@ def test_codec_writes_a_keyed_value_by_column_and_reads_any_slice_back():
     part = codec.decode_part({"$": "dict", "k": ["v"], "v": [tree]}, arrays, "v", [3, 6])
     assert list(part) == [3, 6] and part.key_hash(6) == value.key_hash(6)
     assert value_hash(part[6]) == value.key_hash(6) and part.meta == value.meta
+    # a long plain dict of structured values (a report's entry per keyframe) too
+    report = {"per_key": {k: {"px": {"a": k / 7, "b": 1.0}, "missing": ["x"] * (k % 2)}
+                          for k in range(40)},
+              "by_name": {f"n{k}": [k, "t"] for k in range(40)}}
+    tree, arrays = codec.encode(report)
+    assert [v["$"] for v in tree["v"]] == ["dictc", "dictc"]
+    back = codec.decode(json.loads(json.dumps(tree)), arrays)
+    assert back == report and value_hash(back) == value_hash(report)
     for odd in ({0: {1, 2}}, {0: b"raw"}, {0: {(1, 2): 0.0}}, {0: Keyed({1: 1.0})}):
         tree, arrays = codec.encode(Keyed(odd))
         assert tree["$"] == "keyed"  # per key

@@ -101,6 +101,7 @@ def decode_part(tree: Any, arrays: list[np.ndarray], port: str,
 
 
 _PLAIN = frozenset((bool, int, str, type(None)))
+_STRUCTURED = frozenset((dict, list, tuple))
 
 
 def _enc(v: Any, arrays: _Arrays, depth: int) -> Any:
@@ -116,8 +117,13 @@ def _enc(v: Any, arrays: _Arrays, depth: int) -> Any:
     if t is float:
         return v if math.isfinite(v) else {"$": "float", "v": repr(v)}
     if t is dict:
-        if v and type(next(iter(v.values()))) is np.ndarray:
+        first = type(next(iter(v.values()))) if v else None
+        if first is np.ndarray:
             packed = _enc_array_dict(v, arrays, d)
+            if packed is not None:
+                return packed
+        elif len(v) >= COLUMN_MIN_ITEMS and (first in _STRUCTURED or first in _BY_CLASS):
+            packed = _enc_dict_columns(v, arrays, d)
             if packed is not None:
                 return packed
         elif _flat(v) and _flat(v.values()):  # what the per-item calls would give
@@ -269,6 +275,8 @@ def _dec(t: Any, arrays: _Arrays, depth: int) -> Any:
         return Keyed(dict(zip(keys, values, strict=True)), _dec(t["meta"], arrays, d), hashes)
     if kind == "keyedc":
         return _dec_keyed_columns(t, arrays, d)
+    if kind == "dictc":
+        return _dec_dict_columns(t, arrays, d)
     if kind == "tuple":
         return tuple(_dec(x, arrays, d) for x in t["v"])
     if kind in ("set", "frozenset"):
@@ -325,36 +333,65 @@ def _enc_keyed_columns(v: Keyed, arrays: _Arrays, d: int) -> dict[str, Any] | No
     keys = list(v)
     if not keys:
         return None
+
+    def head(block: _Block) -> dict[str, Any]:
+        hashes = [v.key_hash(k) for k in keys]
+        if len({len(h) for h in hashes}) != 1:
+            raise _NotColumnar
+        return {"$": "keyedc", "k": block.add(np.array(keys, np.int64)),
+                "h": block.add(np.frombuffer(b"".join(hashes), np.uint8)
+                               .reshape(len(keys), -1))}
+
+    out = _enc_columns([v[k] for k in keys], arrays, d, head)
+    return None if out is None else {**out, "meta": _enc(v.meta, arrays, d)}
+
+
+COLUMN_MIN_ITEMS = 32  # a plain dict of this many structured values is written by column
+
+
+def _enc_dict_columns(v: dict[Any, Any], arrays: _Arrays, d: int) -> dict[str, Any] | None:
+    """A long dict of structured values (a report's entry per keyframe) by column."""
+    key_types = set(map(type, v))
+    if key_types != {int} and key_types != {str}:
+        return None
+
+    def head(block: _Block) -> dict[str, Any]:
+        keys = list(v)
+        return {"$": "dictc", "k": block.add(np.array(keys, np.int64)) if key_types == {int}
+                else ["j", keys]}
+
+    return _enc_columns(list(v.values()), arrays, d, head)
+
+
+def _enc_columns(values: list[Any], arrays: _Arrays, d: int,
+                 head: Callable[[_Block], dict[str, Any]]) -> dict[str, Any] | None:
+    """`values` grouped by shape, a column per leaf; None (nothing written) when the
+    columnar form does not take one of them."""
     n_arrays, seen = len(arrays), dict(arrays.seen)
     shared: list[Any] = []
     groups: dict[Any, tuple[list[int], list[list[Any]]]] = {}
     try:
-        for i, k in enumerate(keys):
+        for i, x in enumerate(values):
             leaves: list[Any] = []
-            shape = _shape(v[k], leaves, arrays, shared, d, True)
+            shape = _shape(x, leaves, arrays, shared, d, True)
             group = groups.get(shape)
             if group is None:
-                if len(groups) >= MAX_SHAPES and 4 * len(groups) >= len(keys):
+                if len(groups) >= MAX_SHAPES and 4 * len(groups) >= len(values):
                     raise _NotColumnar
                 group = groups[shape] = ([], [])
             group[0].append(i)
             group[1].append(leaves)
         block = _Block()
-        hashes = [v.key_hash(k) for k in keys]
-        if len({len(h) for h in hashes}) != 1:
-            raise _NotColumnar
-        head = {"$": "keyedc", "n": len(keys), "k": block.add(np.array(keys, np.int64)),
-                "h": block.add(np.frombuffer(b"".join(hashes), np.uint8)
-                               .reshape(len(keys), -1)),
-                "sh": shared}
-        out = [[shape, None if len(groups) == 1 else block.add(np.array(pos, np.int64)),
-                _columns(shape, rows, block)] for shape, (pos, rows) in groups.items()]
+        out = {**head(block), "n": len(values), "sh": shared}
+        out["g"] = [[shape, None if len(groups) == 1 else block.add(np.array(pos, np.int64)),
+                     _columns(shape, rows, block)] for shape, (pos, rows) in groups.items()]
     except (_NotColumnar, OverflowError):
-        del arrays[n_arrays:]  # as if never tried: the per-key form numbers objects anew
+        del arrays[n_arrays:]  # as if never tried: the per-item form numbers objects anew
         arrays.seen.clear()
         arrays.seen.update(seen)
         return None
-    return {**head, "g": out, "b": block.encoded(arrays), "meta": _enc(v.meta, arrays, d)}
+    out["b"] = block.encoded(arrays)
+    return out
 
 
 def _shape(x: Any, leaves: list[Any], arrays: _Arrays, shared: list[Any], d: int,
@@ -518,30 +555,53 @@ def _dec_keyed_columns(t: dict[str, Any], arrays: _Arrays, d: int,
     keys = _column(block, t["k"], (n,))
     hashes = _column(block, t["h"], (n, None)).tobytes()
     width = len(hashes) // n if n else 0
-    for item in t["sh"]:  # the registered objects keys refer to, decoded once
-        _dec(item, arrays, d + 1)
+    keep = None if wanted is None else np.isin(keys, list(wanted))
+    values = _dec_columns(t, block, arrays, d, keep)
     meta = _dec(t["meta"], arrays, d + 1)
-    keep = np.ones(n, bool) if wanted is None else np.isin(keys, list(wanted))
+    key_list = keys.tolist()
+    return Keyed({key_list[p]: values[p] for p in sorted(values)}, meta,
+                 {key_list[p]: hashes[p * width:(p + 1) * width] for p in values})
+
+
+def _dec_dict_columns(t: dict[str, Any], arrays: _Arrays, d: int) -> dict[Any, Any]:
+    block = _dec_block(t["b"], arrays)
+    n = int(t["n"])
+    if t["k"][0] == "j":
+        keys = list(t["k"][1])
+        if len(keys) != n or not all(type(k) is str for k in keys):
+            raise ValueError("stored dict: its keys do not match its values")
+    else:
+        keys = _column(block, t["k"], (n,)).tolist()
+    values = _dec_columns(t, block, arrays, d, None)
+    if len(values) != n:
+        raise ValueError("stored dict: its keys do not match its values")
+    return dict(zip(keys, [values[p] for p in range(n)], strict=True))
+
+
+def _dec_columns(t: dict[str, Any], block: np.ndarray, arrays: _Arrays, d: int,
+                 keep: np.ndarray | None) -> dict[int, Any]:
+    """{position: value} of the columnar items (those where `keep`, when given)."""
+    n = int(t["n"])
+    for item in t["sh"]:  # the registered objects the items refer to, decoded once
+        _dec(item, arrays, d + 1)
     values: dict[int, Any] = {}
     for shape, pos_desc, col_descs in t["g"]:
         pos = np.arange(n) if pos_desc is None else _column(block, pos_desc, (None,))
         if len(pos) and (pos.min() < 0 or pos.max() >= n):
-            raise ValueError("stored keyed value: a group's keys are out of range")
-        sel = np.flatnonzero(keep[pos])
+            raise ValueError("stored value: a group's items are out of range")
+        sel = np.arange(len(pos)) if keep is None else np.flatnonzero(keep[pos])
         if not len(sel):
             continue
         build = _builder(shape, arrays, [0])
         kinds = _leaf_kinds(shape, [])
         if len(col_descs) != len(kinds):
-            raise ValueError("stored keyed value: columns do not match the shape")
+            raise ValueError("stored value: columns do not match the shape")
         cols = [_leaf_values(block, desc, kind, len(pos), sel)
                 for kind, desc in zip(kinds, col_descs, strict=True)]
         rows = zip(*cols, strict=True) if cols else [()] * len(sel)
         for p, row in zip(pos[sel].tolist(), rows, strict=True):
             values[p] = build(row)
-    key_list = keys.tolist()
-    return Keyed({key_list[p]: values[p] for p in sorted(values)}, meta,
-                 {key_list[p]: hashes[p * width:(p + 1) * width] for p in values})
+    return values
 
 
 def _dec_block(t: dict[str, Any], arrays: _Arrays) -> np.ndarray:
