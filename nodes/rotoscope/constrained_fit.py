@@ -73,9 +73,6 @@ OUTLIER_REJECT_SIGMAS = 4.0  # then dropped: 3 in 10,000 inliers of Gaussian noi
 JOINT_PRIOR_SIGMAS = 3.0  # the clip prior is quadratic out to this Mahalanobis distance
 _EYE3 = np.eye(3)  # read only: the small per-call allocations add up over many LM steps
 _EYE3.flags.writeable = False
-# the contraction path of the normal equations' one einsum (two operands: contract them),
-# fixed so numpy does not search for it on every call
-_PAIR_PATH = ["einsum_path", (0, 1)]
 
 
 @dataclass(frozen=True)
@@ -200,7 +197,6 @@ class _Model:
     slot_point: np.ndarray  # (O,) point observed by each observation slot (2L + 1)
     col_joint: np.ndarray  # (ncol,) dof joint of each rotation unknown
     col_axis: np.ndarray  # (ncol,) which of its (up to) three axes
-    col_carries: np.ndarray  # (P, ncol) float32: the point moves with that unknown
     col_onehot: np.ndarray  # (nd, ncol) float
     col_pairs: tuple[np.ndarray, np.ndarray]  # (c, d) column pairs of the same dof joint
     col_first: np.ndarray  # (nd,) each dof joint's first column (a joint's are adjacent)
@@ -253,7 +249,7 @@ def _model(skeleton: Skeleton) -> _Model:
     return _Model(skeleton, pm, order, np.array(dof, np.int64), np.array(rigid, bool),
                   np.array(three, bool), np.array(axis).reshape(-1, 3), carries,
                   slot.astype(np.int64), col_joint, col_axis,
-                  carries[:, col_joint].astype(np.float32), onehot,
+                  onehot,
                   np.nonzero(col_joint[:, None] == col_joint[None, :]),
                   np.searchsorted(col_joint, np.arange(len(dof))),
                   np.flatnonzero(np.bincount(col_joint, minlength=len(dof)) == 3),
@@ -485,6 +481,81 @@ def _bases(model: _Model, W: np.ndarray, Wp: np.ndarray, twist: np.ndarray,
 def _gram(Dw: np.ndarray) -> np.ndarray:
     """(K, V, P, 2, 3) -> (K, P, 3, 3): sum over views and rows of Dw^T Dw."""
     return sum((Dw[..., a, :, None] * Dw[..., a, None, :]).sum(axis=1) for a in range(2))
+
+
+@dataclass(frozen=True, eq=False)
+class _MomentPlan:
+    """`_moment_normal`'s constants for a model. Its 'joints' are the root translation
+    (0) and the dof joints (1 + d), three slots each; every unknown is one slot."""
+
+    sets: np.ndarray  # (P, nd + 1) float: the point moves with that joint
+    slot: np.ndarray  # (n,) each unknown's slot (3 joint + axis)
+    own: np.ndarray  # (n, n) float: 1 where the column's joint is the row's or below it
+    below: np.ndarray  # (n, n) float: 1 where the column's joint is strictly below
+
+
+@lru_cache(maxsize=32)
+def _moment_plan(model: _Model) -> _MomentPlan:
+    C = np.concatenate([np.ones((model.carries.shape[0], 1), bool), model.carries], axis=1)
+    cj = np.concatenate([[0, 0, 0], 1 + model.col_joint])
+    ca = np.concatenate([[0, 1, 2], model.col_axis])
+    # two joints move a point together only along one chain, so the points both move
+    # are the deeper one's: its set (a tree's chains nest; asserted)
+    both = C[:, cj].T.astype(np.int64) @ C[:, cj].astype(np.int64)  # (n, n) points shared
+    count = C.sum(axis=0)[cj]
+    own = (both > 0) & (both == count[None, :])  # the column's set is the shared one
+    if not np.all((both == 0) | own | own.T):  # pragma: no cover
+        raise AssertionError("carried point sets that do not nest")
+    below = own & ~own.T
+    return _MomentPlan(C.astype(float), cj * 3 + ca, own.astype(float), below.astype(float))
+
+
+def _moment_normal(model: _Model, M: np.ndarray, b: np.ndarray, P: np.ndarray,
+                   x: np.ndarray, root: np.ndarray, B: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Newton H (K, n, n) and g (K, n) from each point's information M (K, P, 3, 3)
+    and weighted residual b (K, P, 3), without the Jacobian. A rotation unknown c of joint
+    a moves point p by J_pc = axis_c x (P_p - x_a) = E_p ξ_c, with E_p = [-[P_p]x | I]
+    and the unknown's twist ξ_c = (axis_c, x_a x axis_c) (a translation's: (0, e_i)), so
+        H_cd = ξ_c . (sum_p E_p^T M_p E_p) ξ_d,   g_c = ξ_c . sum_p E_p^T b_p
+    over the points both unknowns move: the deeper joint's (a point moves with its
+    chain's joints only). One 6x6 sum per joint, then every pair of unknowns at once as
+    one product per key: the work is per point and per joint, not per point and pair
+    of unknowns (the dense Jacobian is mostly zeros). Double precision; positions
+    relative to the root, so the sums lose little to cancellation."""
+    plan = _moment_plan(model)
+    K, Np = P.shape[:2]
+    m = plan.sets.shape[1]
+    Pc = P - root[:, None]
+    Pr = Pc[:, :, None, :]
+    MPx = _cross(M, Pr)  # M [P]x, row by row: m_i [P]x = m_i x P
+    F = np.empty((K, Np, 33))
+    F[..., :9] = M.reshape(K, Np, 9)
+    F[..., 9:18] = MPx.reshape(K, Np, 9)
+    # [P]x^T M [P]x = -[P]x (M [P]x), symmetric: its rows are -(P x its columns)
+    F[..., 18:27] = _cross(MPx.transpose(0, 1, 3, 2), Pr).reshape(K, Np, 9)
+    F[..., 27:30] = b
+    F[..., 30:] = _cross(Pc, b)
+    S = (F.transpose(0, 2, 1) @ plan.sets).transpose(0, 2, 1)  # (K, m, 33) per joint's set
+    A1 = S[..., 9:18].reshape(K, m, 3, 3)
+    E = np.empty((K, m, 6, 6))  # sum E^T M E = [[A2, -A1^T], [-A1, A0]]
+    E[..., :3, :3] = S[..., 18:27].reshape(K, m, 3, 3)
+    E[..., :3, 3:] = -A1.transpose(0, 1, 3, 2)
+    E[..., 3:, :3] = -A1
+    E[..., 3:, 3:] = S[..., :9].reshape(K, m, 3, 3)
+    Z = np.zeros((K, m, 3, 6))  # each joint's three twists (rows)
+    Z[:, 0, :, 3:] = _EYE3
+    Bt = B.transpose(0, 1, 3, 2)
+    Z[:, 1:, :, :3] = Bt
+    Z[:, 1:, :, 3:] = _cross((x[:, model.dof] - root[:, None])[..., None, :], Bt)
+    Zs = Z.reshape(K, 3 * m, 6)[:, plan.slot]  # (K, n, 6) every unknown's twist
+    N = (Z @ E).reshape(K, 3 * m, 6)[:, plan.slot]  # ... times its joint's sum
+    R = Zs @ N.transpose(0, 2, 1)  # R_cd = ξ_c . E_(d's joint) ξ_d: right where d's is deeper
+    H = R * plan.own
+    H += (R * plan.below).transpose(0, 2, 1)
+    beta = np.concatenate([S[..., 30:], S[..., 27:30]], axis=-1)  # (K, m, 6)
+    g = (Z @ beta[..., None]).reshape(K, 3 * m)[:, plan.slot]
+    return H, g
 
 
 def _robust(e2: np.ndarray, loss: str, delta: float | np.ndarray
@@ -735,9 +806,9 @@ class _Problem:
         """Gauss-Newton H (K, n, n), gradient g (K, n) and the column axes (K, ncol, 3).
 
         Observations of one point in one view are first summed (weighted mean), so the
-        rows are 3 per point (its 3x3 information M_p), not 2 per endpoint and view."""
+        rows are 3 per point (its 3x3 information M_p), not 2 per endpoint and view; H
+        and g are then sums over the points each joint moves (`_moment_normal`)."""
         model = self.model
-        K, Np = st.root.shape[0], model.pm.n_points
         w, e = ev["w"], ev["e"]
         D = _pixel_jacobian(self.views, ev["u"], ev["depth"])
         wsum = w @ self.scatter  # (K, V, P)
@@ -750,22 +821,7 @@ class _Problem:
         B = _bases(model, ev["W"], ev["Wpar"], self.obs.twist, self.obs.frozen,
                    self._masks)  # (K, nd, 3, 3)
         axes = B.transpose(0, 1, 3, 2)[:, model.col_joint, model.col_axis]  # (K, ncol, 3)
-        # dP/dc = axis_c x (P - x_a) for the points joint a carries (module doc), written
-        # as skew(axis_c) @ P - axis_c x x_a so the big product is one batched matmul.
-        ncol, n = axes.shape[1], 3 + axes.shape[1]
-        # Jacobian transposed, (K, n, 3, P): the layout the matmul below produces, so no
-        # copy reorders it. Single precision for the big products: a step needs ~6 digits
-        # (the LM acceptance test runs in double) and it halves the time of the batch.
-        rot = (_skew(axes.astype(np.float32)).reshape(K, 3 * ncol, 3)
-               @ ev["P"].astype(np.float32).transpose(0, 2, 1)).reshape(K, ncol, 3, Np)
-        pivot = _cross(axes, ev["x"][:, model.dof[model.col_joint]]).astype(np.float32)
-        Jt = np.empty((K, n, 3, Np), np.float32)
-        Jt[:, :3] = _EYE3[:, :, None]
-        Jt[:, 3:] = (rot - pivot[..., None]) * model.col_carries.T[None, :, None, :]
-        T = np.einsum("kcip,kpij->kcjp", Jt, M.astype(np.float32), optimize=_PAIR_PATH)
-        Jf = Jt.reshape(K, n, 3 * Np)
-        H = (Jf @ T.reshape(K, n, 3 * Np).transpose(0, 2, 1)).astype(np.float64)
-        g = (Jf.astype(np.float64) @ b.transpose(0, 2, 1).reshape(K, 3 * Np, 1))[..., 0]
+        H, g = _moment_normal(model, M, b, ev["P"], ev["x"], st.root, B)
         if "Wp" in ev:  # evaluated with priors
             self._add_prior(ev, axes, H, g)
         return H, g, axes
