@@ -934,7 +934,7 @@ class _Problem:
             st.take(better, trial)
             # with priors some terms are not per key (the acceleration's centre keys):
             # evaluate the mix afresh (block-Jacobi steps, neighbours as they are)
-            ev = self.evaluate(st, prior) if prior is not None else \
+            ev = self.evaluate(st, prior) if prior is not None else tev if better.all() else \
                 {name: np.where(better.reshape((-1,) + (1,) * (arr.ndim - 1)), arr, ev[name])
                  for name, arr in tev.items()}
             lam = np.where(better, np.maximum(lam / 3, 1e-7), lam * 10)
@@ -987,7 +987,7 @@ def _clip_step(A: np.ndarray, couple: Callable[[np.ndarray], np.ndarray], g: np.
 
     b = -g
     x = pre(b)
-    r = b - (A @ x[..., None])[..., 0] - couple(x)
+    r = -couple(x)  # b - A x - couple(x), with A x = b to rounding
     z = pre(r)
     p = z
     rz = float((r * z).sum())
