@@ -39,17 +39,78 @@ def compose(p: Rotation, q: Rotation) -> Rotation:
     return Rotation.from_quat(out)
 
 
+# Quaternion arithmetic on whole arrays in a few matrix products: the analytic solve walks
+# the tree level by level (8-10 levels of ~5 joints x K keys), where each scipy `Rotation`
+# call is ~25-60 us of array-API dispatch and validation for ~100 rotations (measured:
+# from_quat + apply ~85 us, a product ~150 us; these ~20-40 us). The same maths to rounding
+# (scipy converts to a matrix for `apply` too). Constant tensors, scalar-last (x, y, z, w):
+# (a * b)_i = sum_kj a_k _HAMILTON[k, i, j] b_j; R(q)_ij = sum_kl q_k q_l _MATRIX[k, l, i, j].
+def _hamilton_tensor() -> np.ndarray:
+    g = np.zeros((4, 4, 4))
+    e = np.eye(4)
+    for k in range(4):
+        for j in range(4):
+            (a0, a1, a2, a3), (b0, b1, b2, b3) = e[k], e[j]
+            g[k, :, j] = (a3 * b0 + b3 * a0 + a1 * b2 - a2 * b1,
+                          a3 * b1 + b3 * a1 + a2 * b0 - a0 * b2,
+                          a3 * b2 + b3 * a2 + a0 * b1 - a1 * b0,
+                          a3 * b3 - a0 * b0 - a1 * b1 - a2 * b2)
+    return g.reshape(4, 16)
+
+
+def _matrix_tensor() -> np.ndarray:
+    def mat(q: np.ndarray) -> np.ndarray:  # (w^2 - |u|^2) I + 2 u u^T + 2 w [u]x
+        x, y, z, w = q
+        u = np.array([x, y, z])
+        skew = np.array([[0, -z, y], [z, 0, -x], [-y, x, 0]])
+        return (w * w - u @ u) * np.eye(3) + 2 * np.outer(u, u) + 2 * w * skew
+
+    e = np.eye(4)
+    h = np.zeros((4, 4, 3, 3))
+    for k in range(4):
+        for m in range(4):  # the symmetric bilinear form, by polarisation
+            h[k, m] = mat(e[k]) if k == m else (mat(e[k] + e[m]) - mat(e[k]) - mat(e[m])) / 2
+    return h.reshape(16, 9)
+
+
+_HAMILTON = _hamilton_tensor()
+_MATRIX = _matrix_tensor()
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(..., 4) unit quaternions a, b -> the normalised products a * b (as `compose`, to
+    rounding), by one matrix product with a constant tensor."""
+    # one (1, 4) x (4, 16) product per rotation, not one (N, 4) x (4, 16): BLAS kernels
+    # round a row differently with N, and a key must come out the same in any batch
+    left = (a[..., None, :] @ _HAMILTON).reshape(a.shape[:-1] + (4, 4))
+    out = (left @ b[..., None])[..., 0]
+    return out / np.sqrt(np.einsum("...i,...i->...", out, out))[..., None]
+
+
+def quat_matrices(q: np.ndarray) -> np.ndarray:
+    """(..., 4) unit quaternions -> (..., 3, 3) rotation matrices (as scipy's
+    `as_matrix`, to rounding)."""
+    qq = (q[..., :, None] * q[..., None, :]).reshape(q.shape[:-1] + (1, 16))
+    return (qq @ _MATRIX).reshape(q.shape[:-1] + (3, 3))  # per rotation, as above
+
+
 def shortest_arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(N, 3) unit vectors a, b -> (N, 4) quaternions of the minimal rotation taking a to b."""
     w = 1.0 + np.einsum("ni,ni->n", a, b)
-    xyz = np.cross(a, b)
+    # a x b by components, the products and differences np.cross makes (the same bits;
+    # its axis handling cost ~4x the arithmetic on the analytic solve's ~100 vectors)
+    a0, a1, a2, b0, b1, b2 = a[:, 0], a[:, 1], a[:, 2], b[:, 0], b[:, 1], b[:, 2]
+    q = np.empty((len(w), 4))
+    q[:, 0] = a1 * b2 - a2 * b1
+    q[:, 1] = a2 * b0 - a0 * b2
+    q[:, 2] = a0 * b1 - a1 * b0
+    q[:, 3] = w
     flip = w < 1e-12  # antiparallel: half turn about any axis perpendicular to a
     if flip.any():
         other = np.where(np.abs(a[flip, 0:1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])
         axis = np.cross(a[flip], other)
-        xyz[flip] = axis / np.linalg.norm(axis, axis=1, keepdims=True)
-        w[flip] = 0.0
-    q = np.concatenate([xyz, w[:, None]], axis=1)
+        q[flip, :3] = axis / np.linalg.norm(axis, axis=1, keepdims=True)
+        q[flip, 3] = 0.0
     return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
@@ -92,7 +153,9 @@ def wahba(local: np.ndarray, world: np.ndarray, weight: np.ndarray
     align_vectors solves one problem per call. local (n, 3) or (N, n, 3), world (N, n, 3),
     weight (N, n) -> quats (N, 4), ok (N,) where the vectors are not all parallel."""
     local = np.broadcast_to(local, world.shape)
-    H = np.einsum("kn,kni,knj->kij", weight, local, world)
+    # sum_n w_n local_n world_n^T as one batched matrix product (a three-operand einsum
+    # was ~5x slower on the analytic solve's few points per key)
+    H = (weight[..., None] * local).transpose(0, 2, 1) @ world
     U, s, Vt = np.linalg.svd(H)
     d = np.sign(np.linalg.det(Vt.transpose(0, 2, 1) @ U.transpose(0, 2, 1)))
     D = np.tile(np.eye(3), (len(H), 1, 1))
@@ -100,4 +163,5 @@ def wahba(local: np.ndarray, world: np.ndarray, weight: np.ndarray
     R = Vt.transpose(0, 2, 1) @ D @ U.transpose(0, 2, 1)
     ok = s[:, 1] > 1e-9 * np.maximum(s[:, 0], 1e-300)
     R[~ok] = np.eye(3)
-    return Rotation.from_matrix(R).as_quat(), ok
+    # orthonormal with det +1 by construction: scipy's validity check (~0.1 ms) skipped
+    return Rotation.from_matrix(R, assume_valid=True).as_quat(), ok

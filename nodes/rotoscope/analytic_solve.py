@@ -51,7 +51,15 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from nodes.anim.motion import CARRIED, HAND_SET, REST, SOLVED, Pose
-from nodes.anim.rotations import IDENTITY, compose, kabsch, shortest_arc, twist_angles, wahba
+from nodes.anim.rotations import (
+    IDENTITY,
+    kabsch,
+    quat_matrices,
+    quat_multiply,
+    shortest_arc,
+    twist_angles,
+    wahba,
+)
 from nodes.anim.segments import Segments3D
 from nodes.anim.skeleton import Skeleton
 
@@ -223,6 +231,8 @@ def solve_observations(plan: SolvePlan, obs: Observations,
     K, J = len(obs.frames), len(sk)
     quats = np.tile(IDENTITY, (K, J, 1))
     world = np.tile(IDENTITY, (K, J, 1))
+    # the world rotations as matrices too: each level rotates by its parents' (twice)
+    wmat = np.tile(np.eye(3), (K, J, 1, 1))
     prov = np.full((K, J), REST, dtype=object)
     offs = _override_rotations(sk, obs.frames, overrides or {})
     tip_mode = aim == "tip" and obs.metric
@@ -240,14 +250,14 @@ def solve_observations(plan: SolvePlan, obs: Observations,
         batch = [i for i in level if simple[i]]
         if batch:  # most joints: one vectorised step for the whole level
             _solve_level(sk, plan, batch, obs, targets, tvalid, tip_mode, carry_start,
-                         quats, world, prov, pos if tip_mode else None)
+                         quats, world, wmat, prov, pos if tip_mode else None)
         still = [i for i in level if rest[i]]
         if still:
-            _rest_level(sk, still, quats, world, prov, pos if tip_mode else None)
+            _rest_level(sk, still, quats, world, wmat, prov, pos if tip_mode else None)
         for i in level:
             if not simple[i] and not rest[i]:
                 _solve_joint(sk, plan, i, obs, targets, tvalid, tip_mode, carry_start, offs,
-                             rest_root, quats, world, prov, pos if tip_mode else None)
+                             rest_root, quats, world, wmat, prov, pos if tip_mode else None)
     root = pos[:, 0] if tip_mode else _roots(plan, obs, world[:, 0])
     return Solution(quats, world, root, prov)
 
@@ -277,34 +287,46 @@ def _simple_links(plan: SolvePlan, obs: Observations, offs: dict, tip_mode: bool
     return out
 
 
+@lru_cache(maxsize=256)
+def _level_plan(plan: SolvePlan, idx: tuple[int, ...]
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A level's joints, their parents, link columns, rest offsets (n, 3, 1), unit rest
+    link axes (n, 3) and default twists: the same on every call."""
+    sk = plan.skeleton
+    ix = np.array(idx, dtype=np.int64)
+    cols = np.array([plan.joints[i].link for i in idx], dtype=np.int64)
+    r = sk.tip_offsets[ix] / np.linalg.norm(sk.tip_offsets[ix], axis=1, keepdims=True)
+    default = np.array([sk.joints[i].default_twist for i in idx], float)
+    return ix, sk.parents[ix], cols, sk.offsets[ix][:, :, None], r, default
+
+
 def _solve_level(sk: Skeleton, plan: SolvePlan, idx: list[int], obs: Observations,
                  targets: np.ndarray, tvalid: np.ndarray, tip_mode: bool,
                  carry_start: np.ndarray | None, quats: np.ndarray, world: np.ndarray,
-                 prov: np.ndarray, pos: np.ndarray | None) -> None:
-    """`_solve_link` and `_carry` for many joints of one depth at once (in place)."""
+                 wmat: np.ndarray, prov: np.ndarray, pos: np.ndarray | None) -> None:
+    """`_solve_link` and `_carry` for many joints of one depth at once (in place). The
+    rotations by hand (`quat_multiply`, the parents' matrices `wmat`): a level is ~5
+    joints x K keys, where scipy's per-call cost was most of the solve (docs/solve.md)."""
     K, n = len(obs.frames), len(idx)
-    ix = np.array(idx)
-    par = sk.parents[ix]
-    cols = np.array([plan.joints[i].link for i in idx])
-    parent = Rotation.from_quat(world[:, par].reshape(-1, 4))
+    ix, par, cols, offsets, r, default = _level_plan(plan, tuple(idx))
+    parent = wmat[:, par]  # (K, n, 3, 3)
     if pos is not None:
-        pos[:, ix] = pos[:, par] + parent.apply(np.tile(sk.offsets[ix], (K, 1))).reshape(K, n, 3)
+        pos[:, ix] = pos[:, par] + (parent @ offsets)[..., 0]
         d = targets[:, cols] - pos[:, ix]
     else:
         d = targets[:, cols]
-    r = sk.tip_offsets[ix] / np.linalg.norm(sk.tip_offsets[ix], axis=1, keepdims=True)
-    local = parent.inv().apply(d.reshape(-1, 3)).reshape(K, n, 3)
-    norm = np.linalg.norm(local, axis=-1)
+    local = (d[..., None, :] @ parent)[..., 0, :]  # parent^T d: in the parent's frame
+    norm = np.sqrt(np.einsum("...i,...i->...", local, local))
     ok = tvalid[:, cols] & (norm > 1e-12)
-    rr = np.broadcast_to(r, local.shape)
+    rr = np.empty_like(local)
+    rr[...] = r
     local = np.where(ok[..., None], local / np.where(norm > 1e-12, norm, 1.0)[..., None], rr)
     q = shortest_arc(rr.reshape(-1, 3), local.reshape(-1, 3)).reshape(K, n, 4)
-    default = np.array([sk.joints[i].default_twist for i in idx])
     twist = obs.twist[:, cols]
     theta = np.deg2rad(np.where(np.isnan(twist), default, twist))
-    if np.any(theta):
-        t = Rotation.from_rotvec((theta[..., None] * rr).reshape(-1, 3))
-        q = compose(Rotation.from_quat(q.reshape(-1, 4)), t).as_quat().reshape(K, n, 4)
+    if theta.any():
+        t = Rotation.from_rotvec((theta[..., None] * rr).reshape(-1, 3)).as_quat()
+        q = quat_multiply(q, t.reshape(K, n, 4))
     # carrying, every column at once (as `_carry`)
     p = np.where(ok, SOLVED, REST).astype(object)
     if not ok.all():
@@ -319,38 +341,38 @@ def _solve_level(sk: Skeleton, plan: SolvePlan, idx: list[int], obs: Observation
         p[carried] = CARRIED
     prov[:, ix] = p
     quats[:, ix] = q
-    world[:, ix] = compose(parent, Rotation.from_quat(q.reshape(-1, 4))).as_quat().reshape(
-        K, n, 4)
+    w = quat_multiply(world[:, par], q)
+    world[:, ix] = w
+    wmat[:, ix] = quat_matrices(w)
 
 
 def _rest_level(sk: Skeleton, idx: list[int], quats: np.ndarray, world: np.ndarray,
-                prov: np.ndarray, pos: np.ndarray | None) -> None:
+                wmat: np.ndarray, prov: np.ndarray, pos: np.ndarray | None) -> None:
     """Fixed joints of one depth below their parents (in place), as `_solve_joint` makes
-    each: at rest, carried by the parent's world rotation (the same products, batched)."""
-    K, n = quats.shape[0], len(idx)
+    each: at rest, carried by the parent's world rotation."""
     ix = np.array(idx)
     par = sk.parents[ix]
-    parent = Rotation.from_quat(world[:, par].reshape(-1, 4))
     if pos is not None:
-        pos[:, ix] = pos[:, par] + parent.apply(np.tile(sk.offsets[ix], (K, 1))).reshape(K, n, 3)
+        pos[:, ix] = pos[:, par] + (wmat[:, par] @ sk.offsets[ix][:, :, None])[..., 0]
     quats[:, ix] = IDENTITY
     prov[:, ix] = REST
-    world[:, ix] = compose(parent, Rotation.from_quat(np.tile(IDENTITY, (K * n, 1)))) \
-        .as_quat().reshape(K, n, 4)
+    world[:, ix] = world[:, par]
+    wmat[:, ix] = wmat[:, par]
 
 
 def _solve_joint(sk: Skeleton, plan: SolvePlan, i: int, obs: Observations,
                  targets: np.ndarray, tvalid: np.ndarray, tip_mode: bool,
                  carry_start: np.ndarray | None, offs: dict, rest_root: np.ndarray,
-                 quats: np.ndarray, world: np.ndarray, prov: np.ndarray,
+                 quats: np.ndarray, world: np.ndarray, wmat: np.ndarray, prov: np.ndarray,
                  pos: np.ndarray | None) -> None:
-    """One joint of any kind (in place): link, rigid, fixed, root, fitted, overridden."""
+    """One joint of any kind (in place): link, rigid, fixed, root, fitted, overridden.
+    The parent's rotation as its matrix (`wmat`), as `_solve_level` uses it."""
     K = len(obs.frames)
     jp = plan.joints[i]
     p = sk.parents[i]
-    parent = Rotation.from_quat(world[:, p]) if p >= 0 else Rotation.identity(K)
+    parent = wmat[:, p] if p >= 0 else None  # (K, 3, 3); None: the world frame
     if tip_mode and p >= 0:
-        pos[:, i] = pos[:, p] + parent.apply(sk.offsets[i])
+        pos[:, i] = pos[:, p] + parent @ sk.offsets[i]
     elif tip_mode and jp.kind == LINK:  # a root link aims from the traced root
         pos[:, i] = root_positions(plan, obs, None, rest_root)
     if jp.kind == LINK:
@@ -362,12 +384,13 @@ def _solve_joint(sk: Skeleton, plan: SolvePlan, i: int, obs: Observations,
         elif tip_mode and jp.extra:
             q = _fit_attached(sk, i, jp, parent, d, obs, pos[:, i], q, ok)
         if obs.heading is not None:
-            q = _apply_heading(sk, i, parent, q, ok, obs.heading[:, c])
+            q = _apply_heading(sk, i, world[:, p] if p >= 0 else None, q, ok,
+                               obs.heading[:, c])
     elif jp.kind == RIGID:
         cols = list(jp.attached)
-        inv = Rotation.from_quat(np.repeat(world[:, p] if p >= 0 else quats[:, 0],
-                                           len(cols), axis=0)).inv()
-        pts = inv.apply(obs.starts[:, cols].reshape(-1, 3)).reshape(K, len(cols), 3)
+        # the parent's inverse on each start (x @ M is M^T x); the root's is the identity
+        starts = obs.starts[:, cols]
+        pts = starts @ parent if parent is not None else starts
         q, ok = kabsch(jp.local, pts, obs.valid[:, cols].astype(float))
     else:
         q, ok = np.tile(IDENTITY, (K, 1)), np.zeros(K, bool)
@@ -377,41 +400,44 @@ def _solve_joint(sk: Skeleton, plan: SolvePlan, i: int, obs: Observations,
         q[has] = (rot[has] * Rotation.from_quat(q[has])).as_quat()
         prov[has, i] = HAND_SET
     quats[:, i] = q
-    world[:, i] = q if p < 0 else compose(parent, Rotation.from_quat(q)).as_quat()
+    world[:, i] = q if p < 0 else quat_multiply(world[:, p], q)
+    wmat[:, i] = quat_matrices(world[:, i] / np.linalg.norm(world[:, i], axis=1,
+                                                             keepdims=True))
     if tip_mode and i == 0 and jp.kind != LINK:
-        pos[:, 0] = root_positions(plan, obs, world[:, 0], rest_root)
+        pos[:, 0] = root_positions(plan, obs, world[:, 0], rest_root, wmat[:, 0])
 
 
-def _apply_heading(sk: Skeleton, i: int, parent: Rotation, q: np.ndarray, ok: np.ndarray,
-                   heading: np.ndarray) -> np.ndarray:
+def _apply_heading(sk: Skeleton, i: int, parent: np.ndarray | None, q: np.ndarray,
+                   ok: np.ndarray, heading: np.ndarray) -> np.ndarray:
     """Turn link i about its own axis where a world heading was entered, so its front
-    faces that way (`nodes.anim.heading`); the link's direction is unchanged."""
+    faces that way (`nodes.anim.heading`); the link's direction is unchanged. `parent`:
+    its parent's world rotations (K, 4), None for the root."""
     rows = np.flatnonzero(ok & ~np.isnan(heading))
     if not len(rows):
         return q
     from nodes.anim.heading import twist_for_heading
 
     r = sk.tip_offsets[i] / np.linalg.norm(sk.tip_offsets[i])
-    delta, _ = twist_for_heading(parent[rows], q[rows], r, heading[rows])
+    par = Rotation.from_quat(parent[rows]) if parent is not None else \
+        Rotation.identity(len(rows))
+    delta, _ = twist_for_heading(par, q[rows], r, heading[rows])
     q = q.copy()
     q[rows] = (Rotation.from_quat(q[rows]) * Rotation.from_rotvec(
         np.deg2rad(delta)[:, None] * r)).as_quat()
     return q
 
 
-def _fit_attached(sk: Skeleton, i: int, jp: JointPlan, parent: Rotation, d: np.ndarray,
+def _fit_attached(sk: Skeleton, i: int, jp: JointPlan, parent: np.ndarray, d: np.ndarray,
                   obs: Observations, here: np.ndarray, q: np.ndarray, ok: np.ndarray
                   ) -> np.ndarray:
     """Aim mode "tip" on a joint with traced off-axis points (a chest with its shoulders,
     a pelvis with its hips): the rotation that best fits the tip and those points from the
     solved joint (Wahba). A hand-entered twist still wins: the fit's twist about the link
-    axis is replaced by it, so the value is honoured exactly."""
-    K = len(q)
+    axis is replaced by it, so the value is honoured exactly. `parent`: (K, 3, 3)."""
     cols = list(jp.extra)
     local = np.vstack([sk.tip_offsets[i][None], jp.extra_local])
     world = np.concatenate([d[:, None], obs.starts[:, cols] - here[:, None]], axis=1)
-    par = Rotation.from_quat(np.repeat(parent.as_quat().reshape(-1, 4), len(cols) + 1, axis=0))
-    world = par.inv().apply(world.reshape(-1, 3)).reshape(K, -1, 3)
+    world = world @ parent  # in the parent's frame (x @ M is M^T x)
     weight = np.concatenate([ok[:, None], obs.valid[:, cols]], axis=1).astype(float)
     fit, good = wahba(local, world, weight)
     good &= ok
@@ -474,19 +500,22 @@ def _tip_targets(plan: SolvePlan, obs: Observations) -> tuple[np.ndarray, np.nda
     return tot / np.maximum(n, 1)[..., None], obs.valid
 
 
-def _solve_link(sk: Skeleton, i: int, parent: Rotation, d: np.ndarray, valid: np.ndarray,
-                twist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _solve_link(sk: Skeleton, i: int, parent: np.ndarray | None, d: np.ndarray,
+                valid: np.ndarray, twist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Swing + twist of link i onto directions d (K, 3), seen from its parent's world
+    rotations (K, 3, 3; None: the world frame)."""
     r = sk.tip_offsets[i] / np.linalg.norm(sk.tip_offsets[i])
-    local = parent.inv().apply(d) if len(d) else d.reshape(0, 3)
+    local = (d[:, None, :] @ parent)[:, 0] if parent is not None and len(d) else d
+    local = local.reshape(-1, 3)
     n = np.linalg.norm(local, axis=1)
     ok = valid & (n > 1e-12)
     local = np.where(ok[:, None], local / np.where(n > 1e-12, n, 1.0)[:, None], r)
     swing = shortest_arc(np.broadcast_to(r, local.shape), local)
     theta = np.deg2rad(np.where(np.isnan(twist), sk.joints[i].default_twist, twist))
-    if not np.any(theta):
+    if not theta.any():
         return swing, ok
-    t = Rotation.from_rotvec(theta[:, None] * r)
-    return compose(Rotation.from_quat(swing), t).as_quat(), ok
+    t = Rotation.from_rotvec(theta[:, None] * r).as_quat()
+    return quat_multiply(swing, t), ok
 
 
 def _carry(q: np.ndarray, ok: np.ndarray, kind: str, start: np.ndarray | None = None
@@ -539,11 +568,11 @@ def _roots(plan: SolvePlan, obs: Observations, root_world: np.ndarray) -> np.nda
 
 
 def root_positions(plan: SolvePlan, obs: Observations, root_world: np.ndarray | None,
-                   fallback: np.ndarray) -> np.ndarray:
+                   fallback: np.ndarray, root_matrix: np.ndarray | None = None) -> np.ndarray:
     """(K, 3) root in the units of the observations: the mean of the traced root mark and
     the start points of the links rigid in the root frame, mapped back by the solved root
-    rotation (without `root_world`, only those starting at the root itself)."""
-    K = len(obs.frames)
+    rotation (without `root_world`, only those starting at the root itself;
+    `root_matrix`: the same rotations as matrices, when the caller has them)."""
     has = ~np.isnan(obs.root).any(axis=1)
     tot = np.where(has[:, None], obs.root, 0.0)
     n = has.astype(float)
@@ -557,8 +586,9 @@ def root_positions(plan: SolvePlan, obs: Observations, root_world: np.ndarray | 
             w = obs.valid[:, cols].astype(float)
             est = obs.starts[:, cols]
             if root_world is not None:
-                rot = Rotation.from_quat(np.repeat(root_world, len(cols), axis=0))
-                est = est - rot.apply(np.tile(local, (K, 1))).reshape(K, -1, 3)
+                m = root_matrix if root_matrix is not None else quat_matrices(
+                    root_world / np.linalg.norm(root_world, axis=1, keepdims=True))
+                est = est - local @ m.transpose(0, 2, 1)  # each row x @ M^T is M x
             tot = tot + (w[..., None] * est).sum(axis=1)
             n = n + w.sum(axis=1)
     return np.where((n > 0)[:, None], tot / np.maximum(n, 1)[:, None], fallback)
