@@ -94,9 +94,12 @@ def _segment(value: Any, where: str) -> np.ndarray:
     return a
 
 
-def _segments(links: Mapping[str, Any], where: str) -> dict[str, np.ndarray]:
+def _segments(links: Mapping[str, Any], where: str,
+              stacks: dict[str, tuple[tuple[str, ...], np.ndarray]] | None = None,
+              view: str = "") -> dict[str, np.ndarray]:
     """All of a view's segments parsed as one (n, 2, 2) array (read-only rows of it); the
-    one-by-one path only when something is wrong, to name the bad segment."""
+    one-by-one path only when something is wrong, to name the bad segment. `stacks`:
+    given, the view's (names, array) is put there (`TraceKey.segment_array` reads it)."""
     vals = list(links.values())
     if not vals:
         return {}
@@ -116,7 +119,10 @@ def _segments(links: Mapping[str, Any], where: str) -> dict[str, np.ndarray]:
     if a is None or not np.isfinite(a).all():
         return {str(k): _segment(s, f"{where} link {k!r}") for k, s in links.items()}
     a.setflags(write=False)
-    return dict(zip(map(str, links), a, strict=True))
+    names = tuple(map(str, links))
+    if stacks is not None:
+        stacks[view] = (names, a)
+    return dict(zip(names, a, strict=True))
 
 
 def _point(value: Any, where: str) -> np.ndarray:
@@ -163,8 +169,10 @@ class TraceKey:
     def __post_init__(self) -> None:
         # Normalise to plain dicts of read-only float arrays so equality/hashing are stable.
         f = frame_number(self.frame)
-        segs = {str(v): _segments(links, f"frame {f} view {v!r}")
+        stacks: dict[str, tuple[tuple[str, ...], np.ndarray]] = {}
+        segs = {str(v): _segments(links, f"frame {f} view {v!r}", stacks, str(v))
                 for v, links in self.segments.items()}
+        self.__dict__["_stacks"] = stacks  # each view's segments as parsed, one array
         prov = {str(v): {str(k): str(p) for k, p in links.items() if p != TRACED}
                 for v, links in self.provenance.items()}
         for v, links in prov.items():
@@ -199,12 +207,36 @@ class TraceKey:
         new = copy.copy(self)  # no __init__: the fields are set as given
         new.__dict__.pop("_digest_cache", None)  # the content changed: hash it anew
         new.__dict__.pop("_json_cache", None)  # and write it anew
+        new.__dict__.pop("_stacks", None)  # and gather it anew
+        new.__dict__.pop("_arrays", None)
         object.__setattr__(new, "segments", segments)
         object.__setattr__(new, "root", root)
         return new
 
     def segment(self, view: str, link: str) -> np.ndarray | None:
         return self.segments.get(view, {}).get(link)
+
+    def segment_array(self, views: tuple[str, ...], links: tuple[str, ...]) -> np.ndarray:
+        """(V, L, 2, 2) read-only: the segment of each link in each view, NaN where not
+        traced. Made once per key and (views, links) (keys are immutable): the
+        triangulation, the fit and the link uncertainty each gathered every segment of
+        every key again, ~0.5 ms a node at 18 keys."""
+        arrays = self.__dict__.setdefault("_arrays", {})
+        got = arrays.get((views, links))
+        if got is None:
+            got = np.full((len(views), len(links), 2, 2), np.nan)
+            stacks = self.__dict__.get("_stacks") or {}
+            for v, view in enumerate(views):
+                segs = self.segments.get(view)
+                if not segs:
+                    continue
+                names, a = stacks.get(view) or (tuple(segs), np.array(list(segs.values()),
+                                                                      float).reshape(-1, 2, 2))
+                at, rows = _columns(names, links)
+                got[v, at] = a if rows is None else a[rows]
+            got.setflags(write=False)
+            arrays[(views, links)] = got
+        return got
 
     def json_line(self) -> str:
         """The key as one line of JSON, made once per key (keys are immutable): saving a
@@ -289,6 +321,26 @@ class TraceKey:
 
     def __hash__(self) -> int:
         return hash(self.content_key())
+
+
+_COLUMNS: dict[tuple[tuple[str, ...], tuple[str, ...]], tuple[np.ndarray, np.ndarray | None]] = {}
+
+
+def _columns(names: tuple[str, ...], links: tuple[str, ...]
+             ) -> tuple[np.ndarray, np.ndarray | None]:
+    """Where a view's traced `names` go among `links` (columns), and which of its rows
+    (None: all of them, in order) are among them. Kept per pair: a trace's keys share a
+    few link orders."""
+    got = _COLUMNS.get((names, links))
+    if got is None:
+        col = {n: c for c, n in enumerate(links)}
+        pairs = [(col[n], i) for i, n in enumerate(names) if n in col]
+        at = np.array([c for c, _ in pairs], dtype=np.int64)
+        rows = None if len(pairs) == len(names) else np.array([i for _, i in pairs], np.int64)
+        if len(_COLUMNS) > 256:  # link orders are few; a stream of odd ones must not grow it
+            _COLUMNS.clear()
+        got = _COLUMNS[(names, links)] = (at, rows)
+    return got
 
 
 def _put(h: Any, text: str) -> None:

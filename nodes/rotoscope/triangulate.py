@@ -53,14 +53,16 @@ def triangulate_points(rig: CameraRig, pixels: np.ndarray, seen: np.ndarray,
     if weights is not None:
         weights = np.nan_to_num(np.asarray(weights, float), nan=0.0)
         seen &= weights > 0
+    rays = None
     if rig.method == "orthogonal":
         pts, ok = _orthogonal(rig, pixels, seen)
     elif rig.method == "perspective":
-        pts, ok = _rays(rig.cameras, pixels, seen)
+        pts, ok, rays = _rays(rig.cameras, pixels, seen)
     else:
         pts, ok = dlt(rig.cameras, undistort_pixels(rig.cameras, pixels, seen), seen, weights)
     err_px = _reprojection_px(rig, pts, pixels, seen & ok[None])
-    err_mm = _ray_distance_mm(rig.cameras, pts, pixels, seen & ok[None]) if rig.metric else None
+    err_mm = _ray_distance_mm(rig.cameras, pts, pixels, seen & ok[None], rays) \
+        if rig.metric else None
     return pts, err_px, err_mm, ok
 
 
@@ -85,21 +87,24 @@ def _window_frame(rig: CameraRig, cam: Camera, px: np.ndarray) -> np.ndarray:
 
 
 def _rays(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray
-          ) -> tuple[np.ndarray, np.ndarray]:
+          ) -> tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
     """Least-squares intersection of back-projected rays (closed form, by hand: OpenCV has
-    no ray-intersection solver; this is the 3x3 normal equations sum (I - d d^T) X = ...)."""
+    no ray-intersection solver; this is the 3x3 normal equations sum (I - d d^T) X = ...).
+    Also each camera's rays (origin, directions), for `_ray_distance_mm`."""
     N = pixels.shape[1]
     A = np.zeros((N, 3, 3))
     b = np.zeros((N, 3))
+    rays = []
     for v, cam in enumerate(cameras):
         origin, d = cam.ray(np.where(seen[v][:, None], pixels[v], 0.0))
+        rays.append((origin, d))
         M = np.eye(3) - d[:, :, None] * d[:, None, :]
         M *= seen[v][:, None, None]
         A += M
         b += M @ origin
     ok = seen.sum(axis=0) >= 2
     A[~ok] = np.eye(3)
-    return np.linalg.solve(A, b[..., None])[..., 0], ok
+    return np.linalg.solve(A, b[..., None])[..., 0], ok, rays
 
 
 def undistort_pixels(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray) -> np.ndarray:
@@ -170,10 +175,14 @@ def _reprojection_px(rig: CameraRig, pts: np.ndarray, pixels: np.ndarray,
 
 
 def _ray_distance_mm(cameras: Sequence[Camera], pts: np.ndarray, pixels: np.ndarray,
-                     seen: np.ndarray) -> np.ndarray:
+                     seen: np.ndarray,
+                     rays: list[tuple[np.ndarray, np.ndarray]] | None = None) -> np.ndarray:
+    """RMS distance of each point from its rays, mm. `rays`: each camera's, as `_rays`
+    made them (from the pixels of every seen point: the same rays where `seen` holds)."""
     sq = np.zeros(pts.shape[0])
     for v, cam in enumerate(cameras):
-        origin, d = cam.ray(np.where(seen[v][:, None], pixels[v], 0.0))
+        origin, d = rays[v] if rays is not None else \
+            cam.ray(np.where(seen[v][:, None], pixels[v], 0.0))
         w = pts - origin
         perp = w - np.einsum("ni,ni->n", w, d)[:, None] * d
         sq += np.where(seen[v], np.einsum("ni,ni->n", perp, perp), 0.0)
@@ -222,16 +231,23 @@ def triangulate_keys(rig: CameraRig, keys: Sequence[TraceKeyLike], links: Sequen
     units = "m" if rig.metric else "px"
     origin = np.asarray(rig.focal_point, float)
     out = []
+    # per key, Python lists from one conversion each (an index or flatnonzero per key
+    # and view was most of this loop)
+    ok_rows = seg_ok[:, :L].tolist()
+    unseen = (~seg_seen[:, :, :L]).tolist()  # (V, K, L)
+    root_ok = ok[:, L, 0].tolist()
     for k, key in enumerate(keys):
-        have = np.flatnonzero(seg_ok[k, :L]).tolist()
-        missing = {view: [links[li] for li in np.flatnonzero(~seg_seen[v, k, :L]).tolist()]
+        have = [li for li, y in enumerate(ok_rows[k]) if y]
+        missing = {view: [links[li] for li, x in enumerate(unseen[v][k]) if x]
                    for v, view in enumerate(views)}
+        rows = list(pts[k])  # (L+1) views of (2, 3), made in C
+        rpk = rp[k]
         out.append(Segments3D(
             frame=int(key.frame), units=units,
-            segments={links[li]: pts[k, li] for li in have},
-            reproj_px={links[li]: rp[k][li] for li in have},
+            segments={links[li]: rows[li] for li in have},
+            reproj_px={links[li]: rpk[li] for li in have},
             reproj_mm=None if rm is None else {links[li]: rm[k][li] for li in have},
-            missing=missing, root=pts[k, L, 0].copy() if ok[k, L, 0] else None,
+            missing=missing, root=pts[k, L, 0].copy() if root_ok[k] else None,
             twist={n: float(t) for n, t in (key.twist or {}).items()}, origin=origin.copy(),
             heading={n: float(t) for n, t in (getattr(key, "heading", None) or {}).items()}))
     return out
@@ -244,6 +260,15 @@ def _trace_pixels(keys: Sequence[TraceKeyLike], views: Sequence[str], links: lis
     indexed write per kind (a write per view and link cost more than the copying)."""
     K, L = len(keys), len(links)
     px = np.full((len(views), K, L + 1, 2, 2), np.nan)
+    if K and all(hasattr(k, "segment_array") for k in keys):  # each key's, made once
+        vt, lt = tuple(views), tuple(links)
+        px[:, :, :L] = np.stack([k.segment_array(vt, lt) for k in keys], axis=1)
+        for v, view in enumerate(views):
+            for k, key in enumerate(keys):
+                r = (key.root or {}).get(view)
+                if r is not None:  # the root mark at both ends
+                    px[v, k, L] = r
+        return px
     flat = px.reshape(-1, 2, 2)  # row (v * K + k) * (L + 1) + link
     col = {name: c for c, name in enumerate(links)}
     at: list[int] = []

@@ -86,6 +86,10 @@ def _observed(rig: CameraRig, keys: Sequence[TraceKey], links: Sequence[str]
               ) -> tuple[np.ndarray, np.ndarray]:
     """pixels (K, V, L, 2, 2), seen (K, V, L)."""
     K, V, L = len(keys), len(rig.cameras), len(links)
+    if K and all(hasattr(k, "segment_array") for k in keys):  # each key's, made once
+        views, names = tuple(rig.names), tuple(links)
+        px = np.stack([k.segment_array(views, names) for k in keys])
+        return px, np.isfinite(px).all(axis=(-1, -2))
     px = np.full((K, V, L, 2, 2), np.nan)
     flat = px.reshape(-1, 2, 2)  # row (k * V + v) * L + link
     col = {name: c for c, name in enumerate(links)}
