@@ -45,6 +45,14 @@ class Skeleton:
                 raise ValueError(f"joint {j.name!r} must come after its parent")
         object.__setattr__(self, "_index", index)
 
+    def __hash__(self) -> int:
+        # the dataclass's field hash, made once: lru_caches keyed on the skeleton (the
+        # solve plans) hashed all its joints on every call (~30 us on a 31-joint rig)
+        h = self.__dict__.get("_field_hash")
+        if h is None:
+            h = self.__dict__["_field_hash"] = hash((self.name, self.joints, self.unit_scale))
+        return h
+
     # --- lookup -----------------------------------------------------------
     def __len__(self) -> int:
         return len(self.joints)

@@ -27,6 +27,7 @@ from nodegraph import LOCAL, Input, Keyed, KeyParts, NodeError, NodeType, Output
 from nodes.anim.camera import Camera
 from nodes.anim.rig import CameraRig, orthographic_project
 from nodes.anim.segments import Segments3D
+from nodes.anim.small_linalg import solve_sym3
 
 
 class TraceKeyLike(Protocol):
@@ -104,7 +105,7 @@ def _rays(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray
         b += M @ origin
     ok = seen.sum(axis=0) >= 2
     A[~ok] = np.eye(3)
-    return np.linalg.solve(A, b[..., None])[..., 0], ok, rays
+    return solve_sym3(A, b), ok, rays  # A is symmetric: its closed form (~5x LAPACK's)
 
 
 def undistort_pixels(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray) -> np.ndarray:

@@ -29,6 +29,7 @@ import numpy as np
 from nodes.anim.motion import Pose, forward_kinematics
 from nodes.anim.rig import CameraRig, orthographic_project
 from nodes.anim.skeleton import Skeleton
+from nodes.anim.small_linalg import inverse_sym3
 from nodes.anim.trace import TraceKey
 
 PRIOR_SIGMA_PX = 1.0  # a careful tracer's click error
@@ -175,7 +176,7 @@ def link_uncertainty(rig: CameraRig, skeleton: Skeleton, keys: Sequence[TraceKey
     sigma2 = (PRIOR_DOF * prior_sigma_px ** 2 + sq) / (PRIOR_DOF + redundancy)
     ok = n_views >= 2
     safe = np.where(ok[..., None, None, None], info, np.eye(3))
-    cov = np.linalg.inv(safe).sum(axis=2) * sigma2[..., None, None]  # Cov(X) + Cov(T)
+    cov = inverse_sym3(safe).sum(axis=2) * sigma2[..., None, None]  # Cov(X) + Cov(T)
     vec = ends[:, :, 1] - ends[:, :, 0]
     ell = np.linalg.norm(vec, axis=-1)
     u = vec / np.maximum(ell, 1e-12)[..., None]
@@ -198,7 +199,10 @@ def _widest_angle(rays: np.ndarray, seen: np.ndarray) -> np.ndarray:
     best = np.zeros((K, L))
     for a in range(V):
         for b in range(a + 1, V):
-            cross = np.linalg.norm(np.cross(rays[:, a], rays[:, b]), axis=-1)
+            p, q = rays[:, a], rays[:, b]  # |p x q| by components (np.cross: ~4x)
+            cross = np.sqrt((p[..., 1] * q[..., 2] - p[..., 2] * q[..., 1]) ** 2
+                            + (p[..., 2] * q[..., 0] - p[..., 0] * q[..., 2]) ** 2
+                            + (p[..., 0] * q[..., 1] - p[..., 1] * q[..., 0]) ** 2)
             ang = np.rad2deg(np.arctan2(cross, np.einsum("kli,kli->kl", rays[:, a], rays[:, b])))
             best = np.where(seen[:, a] & seen[:, b], np.maximum(best, ang), best)
     return best
