@@ -200,7 +200,6 @@ class _Model:
     slot_point: np.ndarray  # (O,) point observed by each observation slot (2L + 1)
     col_joint: np.ndarray  # (ncol,) dof joint of each rotation unknown
     col_axis: np.ndarray  # (ncol,) which of its (up to) three axes
-    col_onehot: np.ndarray  # (nd, ncol) float
     col_pairs: tuple[np.ndarray, np.ndarray]  # (c, d) column pairs of the same dof joint
     col_first: np.ndarray  # (nd,) each dof joint's first column (a joint's are adjacent)
     col_three: np.ndarray  # dof joints with a third column (indices into dof)
@@ -247,12 +246,9 @@ def _model(skeleton: Skeleton) -> _Model:
                          np.int64)
     col_axis = np.array([c for t in three for c in range(3 if t else 2)], np.int64)
     carries = carries_all[:, dof]
-    onehot = np.zeros((len(dof), len(col_joint)))
-    onehot[col_joint, np.arange(len(col_joint))] = 1.0
     return _Model(skeleton, pm, order, np.array(dof, np.int64), np.array(rigid, bool),
                   np.array(three, bool), np.array(axis).reshape(-1, 3), carries,
                   slot.astype(np.int64), col_joint, col_axis,
-                  onehot,
                   np.nonzero(col_joint[:, None] == col_joint[None, :]),
                   np.searchsorted(col_joint, np.arange(len(dof))),
                   np.flatnonzero(np.bincount(col_joint, minlength=len(dof)) == 3),
@@ -1198,16 +1194,20 @@ def _twist_sd(model: _Model, full: tuple[np.ndarray, np.ndarray, np.ndarray], no
     from the fit's full covariance σ² H⁻¹; inf where the traces do not show it."""
     sk = model.skeleton
     C, axes, W = full
-    out = {}
-    for d, j, cols in _twist_columns(model):
-        u = W[:, j] @ model.axis[d]  # world link direction
-        g = np.einsum("kci,ki->kc", axes, u) * cols
-        var = noise ** 2 * np.einsum("kc,kcd,kd->k", g, C, g)
-        sd = np.rad2deg(np.sqrt(np.abs(var)))
-        # a joint without its own twist unknown keeps a twist by convention, not data
-        shown = model.dof_three[d] & (var > 0) & (sd < TWIST_HIDDEN_DEG)
-        out[sk.names[j]] = np.where(shown, sd, np.inf)
-    return out
+    links = _twist_columns(model)
+    if not links:
+        return {}
+    d = np.array([t[0] for t in links])
+    j = np.array([t[1] for t in links])
+    cols = np.array([t[2] for t in links])  # (T, ncol)
+    u = np.einsum("ktab,tb->kta", W[:, j], model.axis[d])  # world link directions
+    g = np.einsum("kci,kti->ktc", axes, u) * cols  # (K, T, ncol): every link at once
+    var = noise ** 2 * ((g @ C) * g).sum(axis=2)
+    sd = np.rad2deg(np.sqrt(np.abs(var)))
+    # a joint without its own twist unknown keeps a twist by convention, not data
+    shown = model.dof_three[d] & (var > 0) & (sd < TWIST_HIDDEN_DEG)
+    sd = np.where(shown, sd, np.inf)
+    return {sk.names[jt]: sd[:, t].copy() for t, jt in enumerate(j)}
 
 
 @lru_cache(maxsize=32)
@@ -1246,14 +1246,31 @@ def _fit_covariance(prob: _Problem, st: _State
             axis=1, keepdims=True) + 1e-12
     diag = np.einsum("kii->ki", H)
     C = np.linalg.inv(H)[:, 3:, 3:]
-    cj = model.col_joint
-    same = (cj[:, None] == cj[None, :])
-    Ca = np.einsum("kcd,kdj->kcj", np.where(same, C, 0.0), axes)
-    Cw = np.einsum("nc,kci,kcj->knij", model.col_onehot, axes, Ca)
-    Wp = _parent_frames(model, W)
-    local = Wp.transpose(0, 1, 3, 2) @ Cw @ Wp
-    seen = np.einsum("kc,nc->kn", (diag[:, 3:] > 0).astype(float), model.col_onehot) > 0
-    return local, seen, (C, axes, W)
+    K, nd = len(C), len(model.dof)
+    slot, src, dst = _joint_blocks(model)
+    # each joint's block of C and its unknowns' axes, three slots per joint (zero where
+    # it has fewer unknowns): the world covariance of its rotation is Bᵀ C_jj B, and the
+    # parent frame's (B Wp)ᵀ C_jj (B Wp)
+    Cb = np.zeros((K, nd * 9))
+    Cb[:, dst] = C.reshape(K, -1)[:, src]
+    Bp = np.zeros((K, nd * 3, 3))
+    Bp[:, slot] = axes
+    G = Bp.reshape(K, nd, 3, 3) @ _parent_frames(model, W)
+    local = G.transpose(0, 1, 3, 2) @ Cb.reshape(K, nd, 3, 3) @ G
+    observed = np.zeros((K, nd * 3), bool)
+    observed[:, slot] = diag[:, 3:] > 0
+    return local, observed.reshape(K, nd, 3).any(axis=2), (C, axes, W)
+
+
+@lru_cache(maxsize=32)
+def _joint_blocks(model: _Model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each rotation unknown's slot (3 per dof joint + axis), and the flat (ncol, ncol)
+    entries of each joint's own block with their flat (nd, 3, 3) places."""
+    slot = model.col_joint * 3 + model.col_axis
+    ncol = len(slot)
+    c, d = model.col_pairs  # column pairs of one joint
+    return slot, c * ncol + d, model.col_joint[c] * 9 + model.col_axis[c] * 3 \
+        + model.col_axis[d]
 
 
 def _keep_sign(q: np.ndarray, ref: np.ndarray) -> np.ndarray:

@@ -216,12 +216,24 @@ def apply_hinges(sk: Skeleton, quats: np.ndarray, times: np.ndarray, held: np.nd
     new_p = Qp_new.as_quat().reshape(K, H, 4)
     new_c = Qc_new.as_quat().reshape(K, H, 4)
     twist, bent, bend = {}, {}, {}
+    moved = [c for ks in kids for c in ks]
+    alone = len(set(moved)) == len(moved) and not set(moved) & {*par, *chi}
+    rows: list[tuple[np.ndarray, int, int]] = []
     for i, h in enumerate(hs):
         k = np.flatnonzero(change[:, i])
         q[k, h.parent], q[k, h.child] = new_p[k, i], new_c[k, i]
         for g in kids[i]:
-            q[k, g] = (Rotation.from_quat(turn[k, i]) * Rotation.from_quat(q[k, g])).as_quat()
+            if alone:  # no hinge moves another's joints: all children turned at once
+                rows.append((k, i, g))
+            else:
+                q[k, g] = (Rotation.from_quat(turn[k, i]) * Rotation.from_quat(q[k, g])
+                           ).as_quat()
         twist[h.name] = np.where(free[:, i], twist_angles(q[:, h.parent], h.r_parent), np.nan)
         bent[h.name] = ok[:, i]
         bend[h.name] = np.rad2deg(phi[:, i])
+    if rows and sum(len(r[0]) for r in rows):
+        k = np.concatenate([r[0] for r in rows])
+        i = np.concatenate([np.full(len(r[0]), r[1]) for r in rows])
+        g = np.concatenate([np.full(len(r[0]), r[2]) for r in rows])
+        q[k, g] = (Rotation.from_quat(turn[k, i]) * Rotation.from_quat(q[k, g])).as_quat()
     return HingeTwist(q, twist, bent, bend)
