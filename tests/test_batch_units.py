@@ -327,6 +327,8 @@ def test_store_entries_of_another_format_version_are_misses_and_evicted_first(tm
 
 
 def test_codec_writes_a_shared_object_once_and_decodes_parts(tmp_path):
+    from nodegraph.hashing import value_hash
+
     pack.register(Registry())
     shared = pack.Series("s", np.zeros((2, 3)))
     keyed = Keyed({k: pack.Series(f"k{k}", np.full((1, 3), k)) for k in range(6)}, {"n": 6})
@@ -341,6 +343,15 @@ def test_codec_writes_a_shared_object_once_and_decodes_parts(tmp_path):
     assert part[3].name == "k3" and part.meta == {"n": 6}
     # `refs` refers to `shared`, written in a part left out: the whole value is decoded.
     assert list(codec.decode_part(tree, arrays, "refs", [1])) == [0, 1]
+    # A chunk's per-key outputs ({key: {port: value}}): each key's own object in the
+    # columns, one every key shares written once (and one object again when decoded).
+    outs = {k: {"s": pack.Series(f"k{k}", np.full((1, 3), k)), "all": shared}
+            for k in range(40)}
+    tree, arrays = codec.encode(outs)
+    assert tree["$"] == "dictc" and json.dumps(tree).count('"bt.Series"') == 2
+    back = codec.decode(json.loads(json.dumps(tree)), arrays)
+    assert len({id(v["all"]) for v in back.values()}) == 1 and back[7]["s"].name == "k7"
+    assert value_hash(back) == value_hash(outs)
 
 
 def test_second_batch_into_one_out_is_refused_and_the_lock_dies_with_its_holder(tmp_path):

@@ -311,10 +311,11 @@ def _dec(t: Any, arrays: _Arrays, depth: int) -> Any:
 # column (numbers and arrays stacked into one array, text a JSON list). Every numeric
 # column of the value lies in one block of raw bytes (dtype, shape, offset in the JSON).
 # Decoding rebuilds each key from its group's columns with a builder made once per shape.
-# A registered object inside a key's value (a pose's skeleton) is written once in the
-# value's shared list and referred to by number (one skeleton every key shares is one
-# object again). What this form cannot take (a set, bytes, a Keyed in a key, a dict key
-# that is not text or an int, too many shapes) is written per key, as before.
+# A registered object is written in its key's columns, unless one is met twice in the
+# value (a skeleton every pose shares): then it is written once in the value's shared
+# list and referred to by number (one skeleton again when decoded).
+# What this form cannot take (a set, bytes, a Keyed in a key, a dict key that is not text
+# or an int, too many shapes) is written per key, as before.
 
 class _NotColumnar(Exception):
     """A key's value the columnar form does not take: the Keyed is written per key."""
@@ -326,6 +327,7 @@ _KIND_DTYPE = {"b": np.dtype(np.bool_).str, "i": np.dtype(np.int64).str,
                "f": np.dtype(np.float64).str}
 BLOCK_ALIGN = 16  # each column starts on a 16-byte boundary of the block
 MAX_SHAPES = 16  # more shapes than this (and than a quarter of the keys): per key
+MAX_SHARED = 8  # more objects the keys share than this: per key
 
 
 def _enc_keyed_columns(v: Keyed, arrays: _Arrays, d: int) -> dict[str, Any] | None:
@@ -363,39 +365,68 @@ def _enc_dict_columns(v: dict[Any, Any], arrays: _Arrays, d: int) -> dict[str, A
     return _enc_columns(list(v.values()), arrays, d, head)
 
 
+class _Shared(Exception):
+    """A registered object met twice in one columnar value: it is written once in the
+    shared list (the columns are made again, knowing it)."""
+
+    def __init__(self, obj: Any):
+        super().__init__(type(obj).__qualname__)
+        self.obj = obj
+
+
+@dataclasses.dataclass
+class _Walk:
+    """One columnar encoding's state: the shared list and which objects go there."""
+
+    arrays: _Arrays
+    shared_objects: dict[int, Any]  # id -> object (kept: an id is unique while it lives)
+    shared: list[Any] = dataclasses.field(default_factory=list)
+    inlined: dict[int, Any] = dataclasses.field(default_factory=dict)  # id -> object
+
+
 def _enc_columns(values: list[Any], arrays: _Arrays, d: int,
                  head: Callable[[_Block], dict[str, Any]]) -> dict[str, Any] | None:
     """`values` grouped by shape, a column per leaf; None (nothing written) when the
-    columnar form does not take one of them."""
+    columnar form does not take one of them. A registered object is written in its key's
+    columns unless it is met twice (a skeleton every pose shares): then it is written
+    once in the shared list and the columns refer to it."""
     n_arrays, seen = len(arrays), dict(arrays.seen)
-    shared: list[Any] = []
+    shared: dict[int, Any] = {}
+    while True:
+        walk = _Walk(arrays, shared)
+        try:
+            return _enc_columns_once(values, walk, d, head)
+        except (_NotColumnar, OverflowError, _Shared) as exc:
+            del arrays[n_arrays:]  # as if never tried: objects are numbered anew
+            arrays.seen.clear()
+            arrays.seen.update(seen)
+            if not isinstance(exc, _Shared) or len(shared) >= MAX_SHARED:
+                return None
+            shared[id(exc.obj)] = exc.obj
+
+
+def _enc_columns_once(values: list[Any], walk: _Walk, d: int,
+                      head: Callable[[_Block], dict[str, Any]]) -> dict[str, Any]:
     groups: dict[Any, tuple[list[int], list[list[Any]]]] = {}
-    try:
-        for i, x in enumerate(values):
-            leaves: list[Any] = []
-            shape = _shape(x, leaves, arrays, shared, d, True)
-            group = groups.get(shape)
-            if group is None:
-                if len(groups) >= MAX_SHAPES and 4 * len(groups) >= len(values):
-                    raise _NotColumnar
-                group = groups[shape] = ([], [])
-            group[0].append(i)
-            group[1].append(leaves)
-        block = _Block()
-        out = {**head(block), "n": len(values), "sh": shared}
-        out["g"] = [[shape, None if len(groups) == 1 else block.add(np.array(pos, np.int64)),
-                     _columns(shape, rows, block)] for shape, (pos, rows) in groups.items()]
-    except (_NotColumnar, OverflowError):
-        del arrays[n_arrays:]  # as if never tried: the per-item form numbers objects anew
-        arrays.seen.clear()
-        arrays.seen.update(seen)
-        return None
-    out["b"] = block.encoded(arrays)
+    for i, x in enumerate(values):
+        leaves: list[Any] = []
+        shape = _shape(x, leaves, walk, d)
+        group = groups.get(shape)
+        if group is None:
+            if len(groups) >= MAX_SHAPES and 4 * len(groups) >= len(values):
+                raise _NotColumnar
+            group = groups[shape] = ([], [])
+        group[0].append(i)
+        group[1].append(leaves)
+    block = _Block()
+    out = {**head(block), "n": len(values), "sh": walk.shared}
+    out["g"] = [[shape, None if len(groups) == 1 else block.add(np.array(pos, np.int64)),
+                 _columns(shape, rows, block)] for shape, (pos, rows) in groups.items()]
+    out["b"] = block.encoded(walk.arrays)
     return out
 
 
-def _shape(x: Any, leaves: list[Any], arrays: _Arrays, shared: list[Any], d: int,
-           top: bool = False) -> Any:
+def _shape(x: Any, leaves: list[Any], walk: _Walk, d: int) -> Any:
     """`x`'s shape (a leaf kind, or a tuple naming its structure); its leaves appended."""
     if d > 200:
         raise Uncodable("nested too deeply")
@@ -414,15 +445,13 @@ def _shape(x: Any, leaves: list[Any], arrays: _Arrays, shared: list[Any], d: int
         if run is not None:  # one leaf for all its values (a key's segments per link)
             leaves.append(values)
             return ("D", tuple(x), run)
-        return ("d", tuple(x), tuple([_shape(c, leaves, arrays, shared, d + 1)
-                                      for c in values]))
+        return ("d", tuple(x), tuple([_shape(c, leaves, walk, d + 1) for c in values]))
     if t is list or t is tuple:
         run = _uniform(x, arrays_too=False)
         if run is not None:  # numbers or text of one type (a confidence pair)
             leaves.append(x)
             return ("L" if t is list else "T", len(x), run)
-        return ("l" if t is list else "t",
-                tuple([_shape(c, leaves, arrays, shared, d + 1) for c in x]))
+        return ("l" if t is list else "t", tuple([_shape(c, leaves, walk, d + 1) for c in x]))
     if t is np.ndarray or (isinstance(x, np.generic) and t not in _BY_CLASS):
         if x.dtype.kind not in _NUMERIC:
             raise _NotColumnar  # text, dates, objects: per key
@@ -431,12 +460,16 @@ def _shape(x: Any, leaves: list[Any], arrays: _Arrays, shared: list[Any], d: int
     entry = _BY_CLASS.get(t)
     if entry is None or t in _SHADOWED:
         raise _NotColumnar
+    arrays = walk.arrays
     got = arrays.seen.get(id(x))
     if got is not None:  # written before in this value: referred to, one object again
         return ("r", got[1])
-    if not top:  # inside a key's value: written once (a skeleton every pose shares)
-        shared.append(_enc_object(x, entry, arrays, d + 1))
+    if id(x) in walk.shared_objects:  # written once (a skeleton every pose shares)
+        walk.shared.append(_enc_object(x, entry, arrays, d + 1))
         return ("r", arrays.seen[id(x)][1])
+    if id(x) in walk.inlined:  # met before in this value: to the shared list
+        raise _Shared(x)
+    walk.inlined[id(x)] = x  # kept: an id is unique only while its object lives
     tag, fn = entry
     try:
         plain = fn(x)
@@ -444,7 +477,7 @@ def _shape(x: Any, leaves: list[Any], arrays: _Arrays, shared: list[Any], d: int
         raise
     except Exception as exc:  # a codec that cannot take this value: do not store it
         raise Uncodable(f"{tag}: {type(exc).__name__}: {exc}") from None
-    return ("o", tag, _shape(plain, leaves, arrays, shared, d + 1))
+    return ("o", tag, _shape(plain, leaves, walk, d + 1))
 
 
 _KEY_TYPES = frozenset((str, int))
