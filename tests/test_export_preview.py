@@ -193,3 +193,53 @@ def test_burned_label_is_one_clean_pass():
     assert box.min() >= dark  # nothing drawn darker than the box: no dark ghost strokes
     assert (box.max(axis=2) > 200).sum() > 200 and box.max() <= max(LABEL)  # the text itself
     assert not np.any(changed[ys.max() + 2:]) and xs.max() < 640 // 2  # only the label box
+
+
+def test_a_fixed_camera_draws_the_path_once_and_it_looks_as_drawn_per_frame(monkeypatch):
+    """The clip's whole path drawn on every frame made a long preview grow with clip length
+    x frames: a fixed camera draws it once (onto the backdrop, the same pixels; over
+    footage, a coverage layer within rounding of drawing it there), a moving one per frame."""
+    from nodes.output import render
+
+    calls = []
+    draw = render.draw_polyline
+    monkeypatch.setattr(render, "draw_polyline", lambda *a, **k: calls.append(1) or draw(*a, **k))
+    scene = PreviewScene(_walk(48))
+    for view, follow, drawn in (("front", False, 1), ("top", False, 1), ("orbit", False, 6),
+                                ("side", True, 6)):  # orbit and follow move: per frame
+        calls.clear()
+        opts = PreviewOptions(view=view, size=(160, 120), follow=follow)
+        for f in range(0, 48, 8):
+            assert scene.render(opts, f).shape == (120, 160, 3)
+        assert len(calls) == drawn, view
+    # the backdrop drawn once gives the very pixels drawing it on this frame gives
+    cam = scene.camera(PreviewOptions(view="front", size=(160, 120)), 40)
+    ref = np.full((120, 160, 3), render.BACKGROUND, np.uint8)
+    lo, hi = scene.extent()
+    render.draw_floor_grid(ref, cam, lo - 0.5, hi + 0.5, 0.5)
+    draw(ref, cam, scene.ground_path(), render.PATH, 2)
+    front = scene.render(PreviewOptions(view="front", size=(160, 120), show_path=False), 40)
+    untouched = np.all(front == render.BACKGROUND, axis=2)  # no figure, label or grid there
+    with_path = PreviewScene(_walk(48)).render(PreviewOptions(view="front", size=(160, 120)), 40)
+    assert np.array_equal(with_path[untouched], ref[untouched])
+    assert (ref[untouched] != render.BACKGROUND).any()  # the path is in that region
+    # over footage: the layer composited per frame, within rounding of drawing it there
+    clip = _walk(48)
+    src = front_camera(distance=4.0, fov_deg=50.0, size=(320, 240))
+    footage = np.full((240, 320, 3), (90, 20, 20), np.uint8)
+    video = SimpleNamespace(n_frames=48, size=(320, 240), frame=lambda n: footage)
+    scene = PreviewScene(clip, video=video, rig=SimpleNamespace(camera=lambda name: src))
+    opts = PreviewOptions(view="source", size=(320, 240), grid=0)
+    calls.clear()
+    imgs = [scene.render(opts, f) for f in (10, 20, 30)]
+    assert len(calls) == 1
+    bare = scene.render(PreviewOptions(view="source", size=(320, 240), grid=0,
+                                       show_path=False), 30)
+    free = np.all(bare == footage, axis=2)
+    ref = footage.copy()
+    draw(ref, src, scene.ground_path(), render.PATH, 2)
+    diff = np.abs(imgs[2][free].astype(int) - ref[free]).max(axis=1)
+    path_px = (ref[free] != footage[free]).any(axis=1).sum()
+    # OpenCV rounds its 8-bit blend per piece, so overlapping pieces leave a fringe pixel
+    # a few levels off the coverage's blend (13 of 255 at most here, 2 pixels past 8)
+    assert path_px > 20 and diff.max() <= 16 and (diff > 4).sum() <= path_px // 4

@@ -288,6 +288,19 @@ def burn_label(img: np.ndarray, text: str, corner: str = "top") -> None:
     cv2.putText(img, text, (x, y), font, scale, LABEL, thick, cv2.LINE_AA)
 
 
+def composite(img: np.ndarray, layer: tuple[np.ndarray, np.ndarray], color) -> None:
+    """Blend `color` into `img` by a coverage layer (pixel indices, alpha per pixel), in
+    place: a path drawn once, laid over each frame's footage."""
+    idx, alpha = layer
+    if not len(idx):
+        return
+    flat = img.reshape(-1, 3)
+    px = flat[idx].astype(np.float32)
+    flat[idx] = np.rint(px + (np.asarray(color, np.float32) - px) * alpha).astype(np.uint8)
+    if not np.shares_memory(flat, img):  # a picture that is not one block: reshape copied
+        img[...] = flat.reshape(img.shape)
+
+
 # --- the scene -----------------------------------------------------------------------
 
 @dataclass
@@ -318,6 +331,8 @@ class PreviewScene:
     # (footprints count, lo, hi): the whole clip's box, asked twice per rendered frame
     _extent: tuple[int, np.ndarray, np.ndarray] | None = field(default=None, init=False,
                                                                repr=False)
+    # (what it was drawn for, layer): the path drawn once for a fixed camera, see `render`
+    _layer: tuple[tuple[Any, ...], Any] | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         from nodes.anim.motion import forward_kinematics
@@ -368,22 +383,66 @@ class PreviewScene:
                 return img
         return np.full((h, w, 3), BACKGROUND, np.uint8)
 
+    def _draw_backdrop(self, img: np.ndarray, opts: PreviewOptions, cam: Camera,
+                       path: bool) -> None:
+        """The floor grid and the path under the figure (views other than source)."""
+        lo, hi = self.extent()
+        draw_floor_grid(img, cam, lo - 0.5, hi + 0.5, opts.grid)
+        if path:
+            draw_polyline(img, cam, self.ground_path(), PATH, 2)
+
+    def ground_path(self) -> np.ndarray:
+        ground = self.clip.root.copy()
+        ground[:, 1] = 0.0
+        return ground
+
+    def _layer_for(self, opts: PreviewOptions, cam: Camera, path: bool, kind: str) -> Any:
+        """The `kind` layer for this camera, drawn once: 'backdrop' (background, grid and
+        path: a frame's picture before the footprints and figure) or 'coverage' (the
+        path's anti-aliased coverage, a (pixel indices, alpha) pair)."""
+        key = (kind, opts.view, tuple(opts.size), opts.grid, path, len(self.footprints),
+               *(np.asarray(a, float).tobytes() for a in (cam.K, cam.R, cam.t, cam.dist)),
+               tuple(cam.size))
+        if self._layer is None or self._layer[0] != key:
+            w, h = cam.size if opts.view == "source" else opts.size
+            if kind == "backdrop":
+                layer = np.full((h, w, 3), BACKGROUND, np.uint8)
+                self._draw_backdrop(layer, opts, cam, path)
+            else:
+                mask = np.zeros((h, w), np.uint8)
+                draw_polyline(mask, cam, self.ground_path(), 255, 2)
+                idx = np.flatnonzero(mask)
+                layer = (idx, mask.ravel()[idx].astype(np.float32)[:, None] / 255.0)
+            self._layer = (key, layer)
+        return self._layer[1]
+
     def render(self, opts: PreviewOptions, frame: int,
                exposure: list[int] | None = None) -> np.ndarray:
         """One BGR picture: the figure at `frame`, or at every frame of `exposure`."""
         import cv2
 
         cam = self.camera(opts, frame)
-        img = self.background(opts, frame)
-        if opts.view == "source":
-            img = cv2.resize(img, tuple(cam.size)) if img.shape[1::-1] != tuple(cam.size) else img
+        path = opts.show_path and self.clip.n_frames > 1
+        # The path is the whole clip's: drawn on every rendered frame it made the preview
+        # grow with clip length x rendered frames. A fixed camera sees the same path on
+        # every frame, so it is drawn once: with the floor grid onto the constant backdrop
+        # (the same pixels as drawing it per frame), or over footage as a coverage layer
+        # composited per frame (OpenCV's anti-aliased pieces blend their colour by
+        # coverage, so the path's pixels differ from drawing it per frame by rounding
+        # only). A camera that moves per frame (orbit, follow) draws it per frame.
+        fixed = opts.view == "source" or (opts.view in ("front", "side", "top")
+                                          and not opts.follow)
+        if opts.view != "source" and fixed:
+            img = self._layer_for(opts, cam, path, "backdrop").copy()
         else:
-            lo, hi = self.extent()
-            draw_floor_grid(img, cam, lo - 0.5, hi + 0.5, opts.grid)
-        if opts.show_path and self.clip.n_frames > 1:
-            ground = self.clip.root.copy()
-            ground[:, 1] = 0.0
-            draw_polyline(img, cam, ground, PATH, 2)
+            img = self.background(opts, frame)
+            if opts.view == "source":
+                if img.shape[1::-1] != tuple(cam.size):
+                    img = cv2.resize(img, tuple(cam.size))
+                if path:
+                    composite(img, self._layer_for(opts, cam, path, "coverage"), PATH)
+            else:
+                self._draw_backdrop(img, opts, cam, path)
         last = max(exposure) if exposure else frame
         for fp in self.footprints:
             if fp.frame is None or fp.frame <= last:
