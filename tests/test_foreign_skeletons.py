@@ -226,3 +226,105 @@ def test_a_file_under_the_other_source_is_named_for_what_it_is(tmp_path) -> None
     g.set_param(s, "file", str(_character(tmp_path)))
     with pytest.raises(EvaluationError, match="the file is glTF: set source to gltf"):
         g.evaluate()
+
+
+def _exported(skel, clip, seed: int = 0, zero_offsets: bool = False, eol: str = "\r\n",
+              end_site: str = "End Site", frames_line: str = "Frames: {n}") -> str:
+    """The clip as an exporter that keys every joint writes it (Rokoko, Xsens, MotionBuilder
+    with translation on all joints): six channels per joint, positions first, each joint's
+    rotation channels in its own random order; tab indents, odd spaces and blank lines,
+    CRLF. `zero_offsets`: OFFSET 0 0 0 below the root, the bone lengths only in the
+    (constant) position channels."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    orders = ["".join(rng.permutation(list("XYZ"))) for _ in skel.joints]
+    children: dict[int, list[int]] = {}
+    for j, jt in enumerate(skel.joints):
+        children.setdefault(jt.parent, []).append(j)
+    lines = ["HIERARCHY"]
+
+    def emit(j: int, depth: int) -> None:
+        jt, pad = skel.joints[j], "\t" * depth
+        off = np.zeros(3) if zero_offsets and j else np.array(jt.offset) * 100
+        lines.append(f"{pad}{'ROOT' if j == 0 else 'JOINT'}  {jt.name}   ")
+        lines.append(pad + "{")
+        lines.append(f"{pad}\tOFFSET\t{off[0]:.6f}  {off[1]:.6f}\t{off[2]:.6f}")
+        rot = " ".join(f"{a}rotation" for a in orders[j])
+        lines.append(f"{pad}\tCHANNELS 6 Xposition Yposition Zposition {rot}")
+        for c in children.get(j, []):
+            emit(c, depth + 1)
+        if not children.get(j):
+            end = np.array(jt.end_site if jt.end_site is not None else (0, 0.05, 0)) * 100
+            lines.extend([f"{pad}\t{end_site}", f"{pad}\t{{", f"{pad}\t\tOFFSET "
+                          f"{end[0]:.6f} {end[1]:.6f} {end[2]:.6f}", f"{pad}\t}}", ""])
+        lines.append(pad + "}")
+
+    emit(0, 0)
+    lines += ["MOTION", frames_line.format(n=clip.n_frames), f"Frame Time:\t{1 / clip.fps:.7f}"]
+    for f in range(clip.n_frames):
+        row = []
+        for j, jt in enumerate(skel.joints):
+            pos = clip.root[f] * 100 if j == 0 else np.array(jt.offset) * 100 \
+                + rng.normal(0, 1e-5, 3)  # printed digits: constant within 10 µm
+            q = Rotation.from_euler(jt.order, clip.channels[f, j], degrees=True)
+            row += list(pos) + list(q.as_euler(orders[j], degrees=True))
+        lines.append("  ".join(f"{v:.6f}" for v in row) + " ")
+    return eol.join(lines) + eol
+
+
+@needs_walk
+@pytest.mark.parametrize("zero_offsets", [False, True])
+def test_six_channel_joints_in_any_order_read_as_the_same_motion(tmp_path, zero_offsets) -> None:
+    from nodes.anim.bvh import read_bvh
+
+    skel, clip = read_bvh(WALK, scale=0.01, up="Y")
+    clip = clip.__class__(skel, clip.fps, clip.root[:40], clip.channels[:40])
+    p = tmp_path / "rokoko.bvh"
+    p.write_bytes(_exported(skel, clip, zero_offsets=zero_offsets).encode())
+    with open(p, newline="") as f:  # the CRLFs as written
+        text = f.read()
+    assert "\r\n" in text
+    auto = parse_bvh(text, scale="auto", up="auto")  # read off the rest pose the channels give
+    assert auto.unit == "cmu" and auto.up == "Y"
+    data = parse_bvh(text, scale=0.01)
+    assert data.skeleton.names == skel.names
+    assert np.abs(data.clip.positions() - clip.positions()).max() < 1e-4
+    assert not data.translations  # constant position channels are the bones
+    sk, report = load_skeleton("bvh", str(p))
+    want, _ = load_skeleton("bvh", str(WALK))
+    assert sk.links == want.links and report["motion"].startswith("carries motion")
+    assert np.isclose(sk.height(), want.height(), rtol=1e-4)
+    bvhio = pytest.importorskip("bvhio")
+    h = bvhio.readAsHierarchy(str(p))
+    layout = h.layout()
+    h.loadPose(17)
+    theirs = np.array([list(j.PositionWorld) for j, _, _ in layout]) * 0.01
+    assert np.abs(theirs - data.clip.positions()[17]).max() < 1e-4
+
+
+@needs_walk
+@pytest.mark.parametrize("end_site, frames_line", [
+    ("End\tSite", "Frames:\t{n}"), ("End Site HeadTop_End", "Frames : {n}"),
+    ("end site", "FRAMES: {n}"), ("End Site", "Frames:{n}")])
+def test_end_sites_and_headers_as_exporters_spell_them(tmp_path, end_site, frames_line) -> None:
+    from nodes.anim.bvh import read_bvh
+
+    skel, clip = read_bvh(WALK, scale=0.01, up="Y")
+    clip = clip.__class__(skel, clip.fps, clip.root[:5], clip.channels[:5])
+    text = _exported(skel, clip, eol="\n", end_site=end_site, frames_line=frames_line)
+    data = parse_bvh(text, scale=0.01)
+    assert data.clip.n_frames == 5 and np.abs(data.clip.positions()
+                                              - clip.positions()).max() < 1e-4
+
+
+@needs_walk
+def test_a_huge_declared_frame_count_keeps_what_is_there(tmp_path) -> None:
+    from nodes.anim.bvh import read_bvh
+
+    skel, clip = read_bvh(WALK, scale=0.01, up="Y")
+    clip = clip.__class__(skel, clip.fps, clip.root[:3], clip.channels[:3])
+    text = _exported(skel, clip, frames_line="Frames: 999999999999")
+    data = parse_bvh(text, scale="auto")
+    assert data.clip.n_frames == 3
+    assert any("'Frames: 999999999999' but only 3 complete frames" in n for n in data.warnings)

@@ -246,6 +246,9 @@ def _parse_hierarchy(cur: _Cursor) -> list[_Node]:
             en, site = cur.next("'Site'")
             if site.upper() != "SITE":
                 raise cur.error(f"expected 'End Site', found 'End {site}'", en)
+            # some exporters name the end site on its line ("End Site HeadTop_End")
+            while cur.peek() not in (None, "{") and cur.toks[cur.pos][0] == en:
+                cur.pos += 1
             cur.expect("{")
             cur.expect("OFFSET")
             end = np.array([cur.number("End Site x"), cur.number("End Site y"),
@@ -280,7 +283,7 @@ def _parse_motion(lines: list[tuple[int, list[str]]], start: int, n_channels: in
         if i >= len(lines):
             raise BvhError(f"missing '{label}' line", lines[-1][0], path)
         n, toks = lines[i]
-        text = " ".join(toks)
+        text = _header_text(toks)
         if not text.upper().startswith(label.upper()):
             raise BvhError(f"expected '{label}', found {_shown(text)}", n, path)
         i += 1
@@ -293,7 +296,7 @@ def _parse_motion(lines: list[tuple[int, list[str]]], start: int, n_channels: in
         raise BvhError(f"bad frame count {v!r}", n, path) from None
     if declared < 0:
         raise BvhError(f"negative frame count {declared}", n, path)
-    if not need_motion and (i >= len(lines) or not " ".join(lines[i][1]).upper()
+    if not need_motion and (i >= len(lines) or not _header_text(lines[i][1]).upper()
                             .startswith("FRAME TIME:")):
         frame_time, v = 0.0, None  # no Frame Time line: the frames follow at once
         notes.append("no 'Frame Time:' line; the rate is not known (skeleton only)")
@@ -347,6 +350,12 @@ def _parse_motion(lines: list[tuple[int, list[str]]], start: int, n_channels: in
     return values, declared, frame_time, notes
 
 
+def _header_text(toks: list[str]) -> str:
+    """A MOTION header line with its colon spaced one way: "Frames : 10", "Frames:10" and
+    "FRAME TIME:\t0.03" are written by exporters as well as "Frames: 10"."""
+    return re.sub(r"\s*:\s*", ": ", " ".join(toks), count=1)
+
+
 def _is_float(t: str) -> bool:
     try:
         float(t)
@@ -379,6 +388,21 @@ def read_bvh_data(path: str | Path, scale: float | str | None = None,
         raise BvhError(f"cannot read: {e.strerror or e}", 0, str(path)) from None
     return parse_bvh(text, scale=scale, name=path.stem, path=str(path), up=up,
                      need_motion=need_motion)
+
+
+def _position_channels(nodes: list[_Node], values: np.ndarray) -> dict[int, np.ndarray]:
+    """Per joint with position channels: its (F, 3) translation in file units (an axis
+    without a channel keeps the OFFSET's value)."""
+    out: dict[int, np.ndarray] = {}
+    col = 0
+    for j, nd in enumerate(nodes):
+        for ch in nd.channels:
+            if ch.endswith("position"):
+                if j not in out:
+                    out[j] = np.tile(nd.offset, (len(values), 1)).astype(float)
+                out[j][:, _AXES.index(ch[0])] = values[:, col]
+            col += 1
+    return out
 
 
 def _rest_points(nodes: list[_Node], offsets: np.ndarray) -> np.ndarray:
@@ -429,7 +453,14 @@ def parse_bvh(text: str, scale: float | str | None = None, name: str = "bvh",
     F = values.shape[0]
 
     file_offsets = np.array([nd.offset for nd in nodes])
-    points = _rest_points(nodes, file_offsets)
+    positions = _position_channels(nodes, values)
+    # the rest pose the frame and unit are read off: a joint keyed with position channels
+    # stands where they put it (some exporters write OFFSET 0 0 0 under six channels)
+    rest = file_offsets.copy()
+    for j, trans in positions.items():
+        if j:
+            rest[j] = np.median(trans, axis=0)
+    points = _rest_points(nodes, rest)
     up_name = skeleton_frame.detect_up(points) if up.lower() == "auto" else up.upper()
     M = skeleton_frame.up_matrix(up_name)
     unit_name = None
@@ -443,25 +474,21 @@ def parse_bvh(text: str, scale: float | str | None = None, name: str = "bvh",
     col = 0
     for j, nd in enumerate(nodes):
         order = _rotation_order(nd.channels)
-        trans = np.tile(nd.offset, (F, 1)).astype(float)
-        has_pos = False
         for ch in nd.channels:
-            axis = _AXES.index(ch[0])
             if ch.endswith("rotation"):
                 channels[:, j, order.index(ch[0])] = values[:, col]
-            else:
-                trans[:, axis] = values[:, col]
-                has_pos = True
             col += 1
-        if not has_pos:
+        if j not in positions:
             continue
-        trans *= scale
+        trans = positions[j] * scale
         if j == 0:
             root = trans
         elif np.allclose(trans, trans[0], atol=CONSTANT_M, rtol=0):
             # a constant translation channel is the joint's offset (Blender writes one on
-            # every joint, varying in the last printed digit)
-            offsets[j] = trans.mean(axis=0)
+            # every joint, varying in the last printed digit: the OFFSET it agrees with is
+            # kept exact, so a zero-length bone stays zero)
+            if not np.allclose(trans, offsets[j], atol=CONSTANT_M, rtol=0):
+                offsets[j] = trans.mean(axis=0)
         else:
             translations[nd.name] = trans @ M.T
             notes.append(f"joint {nd.name!r}: translation channels vary over the clip; the "
