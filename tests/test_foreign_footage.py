@@ -63,3 +63,77 @@ def test_the_preview_says_when_its_footage_is_not_the_detected_file(tmp_path) ->
     check_footage_is_traced(ctx, trace, SimpleNamespace(path=str(shot), size=(1080, 1920)),
                             "cam01")
     assert len(ctx.warnings) == 1 and "traced on 8x8 px pictures" in ctx.warnings[0]
+
+
+def _avi(path: Path, frames: int, fourcc: str = "MJPG") -> Path:
+    import cv2
+    import numpy as np
+
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), 24, (64, 48))
+    if not vw.isOpened():
+        pytest.skip(f"this OpenCV writes no {fourcc} AVI")
+    for i in range(frames):
+        vw.write(np.full((48, 64, 3), 4 * i, np.uint8))
+    vw.release()
+    return path
+
+
+@pytest.mark.parametrize("fourcc", ["MJPG", "XVID"])
+def test_a_truncated_video_is_cut_to_what_decodes_with_a_warning(tmp_path, fourcc) -> None:
+    import cv2
+
+    from nodes.rotoscope.video_source import open_source
+
+    whole = _avi(tmp_path / "whole.avi", 50, fourcc)
+    cut = tmp_path / "cam02.avi"
+    cut.write_bytes(whole.read_bytes()[: int(whole.stat().st_size * 0.6)])
+    cap = cv2.VideoCapture(str(cut))
+    assert cap.get(cv2.CAP_PROP_FRAME_COUNT) == 50  # the header still claims them all
+    decoded = 0
+    while cap.grab():
+        decoded += 1
+    src = open_source(str(cut))
+    assert 10 < src.n_frames == decoded < 50
+    assert f"claims 50 frames but only frames 0..{decoded - 1} decode" in src.cut
+    assert src.info()["cut"] == src.cut
+    for n in range(src.n_frames):  # every frame it offers decodes, in order and by seeking
+        src.frame(n)
+    src.frame(decoded // 2)
+    assert open_source(str(whole)).cut == "" and open_source(str(whole)).n_frames == 50
+
+
+def test_the_detector_warns_naming_the_view_and_frame_and_runs_on(tmp_path) -> None:
+    import nodes
+    from nodegraph import Graph, Registry
+
+    whole = _avi(tmp_path / "whole.avi", 40)
+    (tmp_path / "views").mkdir()
+    good = tmp_path / "views" / "cam01.avi"
+    good.write_bytes(whole.read_bytes())
+    cut = tmp_path / "views" / "cam02.avi"
+    cut.write_bytes(whole.read_bytes()[: int(whole.stat().st_size * 0.5)])
+    reg = Registry()
+    nodes.register(reg)
+    g = Graph(reg)
+    v = g.add_node("rotoscope.video_source", params={"file": str(cut)})
+    g.evaluate()
+    (warning,) = g.warnings(v)
+    assert str(cut) in warning and "claims 40 frames" in warning
+    from nodes.rotoscope.sync import open_views
+
+    ctx = Ctx()
+    views = open_views(str(tmp_path / "views" / "*.avi"), ctx)
+    assert views["cam02"].n_frames < 40 == views["cam01"].n_frames
+    assert len(ctx.warnings) == 1 and ctx.warnings[0].startswith("view 'cam02': ")
+
+
+def test_an_mp4_cut_before_its_index_says_so(tmp_path) -> None:
+    from nodes.rotoscope.video_source import FootageError, open_source
+
+    demo = Path(__file__).resolve().parents[1] / "graphs" / "data" / "real" / "cam01.mp4"
+    cut = tmp_path / "cam01.mp4"
+    cut.write_bytes(demo.read_bytes()[: demo.stat().st_size * 6 // 10])
+    with pytest.raises(FootageError, match=r"cam01\.mp4: an MP4/MOV file without its index "
+                                           r"\(no 'moov' box\).*Copy the file again"):
+        open_source(str(cut))
+    assert open_source(str(demo)).cut == ""

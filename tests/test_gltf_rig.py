@@ -157,3 +157,48 @@ def test_a_character_made_in_blender_round_trips(tmp_path) -> None:
     assert np.abs(heads - truth.positions()).max() < 1e-4
     verts = np.array(got["verts"])
     assert np.abs(verts[1] - verts[0]).max() > 0.05 and "Skin" in got["materials"]
+
+
+def _centimetre_armature(src, out) -> None:
+    """The same character as Blender exports a rig imported from FBX: the `Armature` node
+    scaled by 0.01, every joint's translation in centimetres, the inverse bind matrices
+    and the mesh's vertices unchanged in the world."""
+    import pygltflib
+
+    g = pygltflib.GLTF2().load(str(src))
+    arm = next(i for i, n in enumerate(g.nodes) if n.name == "Armature")
+    g.nodes[arm].scale = [0.01, 0.01, 0.01]
+    joints = set(g.skins[0].joints)
+    for j in joints:
+        n = g.nodes[j]
+        if n.translation is not None:
+            n.translation = [100.0 * v for v in n.translation]
+    # the bind matrices are the joints' world inverses: the world gained the 0.01
+    gltf, blob = load(src)
+    acc = gltf.accessors[g.skins[0].inverseBindMatrices]
+    view = gltf.bufferViews[acc.bufferView]
+    start = (view.byteOffset or 0) + (acc.byteOffset or 0)
+    ibm = np.frombuffer(blob, np.float32, 16 * acc.count, start).reshape(-1, 4, 4).copy()
+    ibm[:, :, :3] *= 100.0  # column-major: inv(W S) = inv(S) inv(W), S the 0.01 of the joint
+    data = bytearray(g.binary_blob())
+    data[start:start + ibm.nbytes] = ibm.astype(np.float32).tobytes()
+    g.set_binary_blob(bytes(data))
+    g.save(str(out))
+
+
+def test_an_armature_in_centimetres_reads_and_animates_in_metres(rig, tmp_path) -> None:
+    cm = tmp_path / "cm.glb"
+    _centimetre_armature(rig, cm)
+    sk, report = load_skeleton("gltf", str(cm))
+    want, _ = load_skeleton("gltf", str(rig))
+    assert sk.names == want.names and set(sk.links) == set(want.links)
+    assert np.abs(sk.rest_positions - want.rest_positions).max() < 1e-5
+    assert np.abs(sk.rest_tips - want.rest_tips).max() < 1e-5
+    clip = _motion(sk)
+    out = _write(cm, clip, tmp_path / "animated.glb")
+    gltf, blob = load(out)
+    _, world = node_matrices(gltf, blob)
+    joints = list(read_gltf_rig(cm).joint_nodes)
+    assert np.abs(world[:, joints][..., :3, 3] - clip.positions()).max() < 1e-5
+    report = _validate(out)
+    assert report["issues"]["numErrors"] == 0

@@ -337,7 +337,7 @@ def _clips(ctx: Any, inputs: dict, params: dict) -> dict[str, Any]:
     clips = {n: inputs[n] for n in ("front", "side") if inputs.get(n) is not None}
     if params.get("videos"):
         from .detect_pose import video_paths
-        from .video_source import open_source
+        from .video_source import open_source, warn_cut
 
         spec = str(params["videos"])
         if not Path(spec).expanduser().is_absolute():
@@ -346,6 +346,7 @@ def _clips(ctx: Any, inputs: dict, params: dict) -> dict[str, Any]:
             if name in clips:
                 raise NodeError(f"videos: camera {name!r} is also a linked input")
             clips[name] = open_source(str(path))
+            warn_cut(ctx, clips[name], name)
     return clips
 
 

@@ -38,7 +38,7 @@ from .pose_detector import (
     load_detector,
 )
 from .sync import Sync
-from .video_source import FootageError, open_source
+from .video_source import FootageError, open_source, warn_cut
 from .view_files import video_paths
 
 JUMP_BODY = 1.0  # a hips jump of this many body sizes between detections is flagged
@@ -141,6 +141,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
             src = open_source(str(p))
         except FootageError as exc:
             raise NodeError(f"view {n!r}: {exc}: {UNREADABLE_HINT}") from None
+        warn_cut(ctx, src, n)
         sizes[n] = src.n_frames
         rates[n] = float(src.fps)
         src.close()

@@ -176,9 +176,10 @@ class Views(Mapping[str, SyncedVideo]):
         return b"|".join(n.encode() + b"=" + v.content_key() for n, v in self._views.items())
 
 
-def open_views(spec: str) -> dict[str, Any]:
-    """View name (file stem) -> opened footage, for a `videos` param."""
-    from .video_source import FootageError, open_source
+def open_views(spec: str, ctx: Any = None) -> dict[str, Any]:
+    """View name (file stem) -> opened footage, for a `videos` param (`ctx`: warns of
+    footage cut to the frames that decode)."""
+    from .video_source import FootageError, open_source, warn_cut
 
     out = {}
     for name, path in video_paths(spec).items():
@@ -186,6 +187,8 @@ def open_views(spec: str) -> dict[str, Any]:
             out[name] = open_source(str(path))
         except FootageError as exc:
             raise NodeError(f"view {name!r}: {exc}") from None
+        if ctx is not None:
+            warn_cut(ctx, out[name], name)
     return out
 
 
@@ -204,10 +207,10 @@ def videos_fingerprint(params: dict) -> Any:
         return str(exc)
 
 
-def _views(inputs: dict, params: dict) -> dict[str, Any]:
+def _views(inputs: dict, params: dict, ctx: Any = None) -> dict[str, Any]:
     views = {n: inputs[n] for n in ("front", "side") if inputs.get(n) is not None}
     if params.get("videos"):
-        for n, v in open_views(params["videos"]).items():
+        for n, v in open_views(params["videos"], ctx).items():
             if n in views:
                 raise NodeError(f"videos: a view named {n!r} is also linked as an input")
             views[n] = v
@@ -218,7 +221,7 @@ def _views(inputs: dict, params: dict) -> dict[str, Any]:
 
 
 def _compute(ctx, inputs: dict, params: dict) -> dict:
-    views = _views(inputs, params)
+    views = _views(inputs, params, ctx)
     ref = params.get("reference") or ("front" if "front" in views else next(iter(views)))
     if ref not in views:
         raise NodeError(f"reference: no view {ref!r} (views: {', '.join(views)})")

@@ -4,7 +4,11 @@
 LRU cache. Frames are BGR uint8 arrays handed out by reference (read-only); the source's
 `content_key()` is the file identity (path, size, mtime), never a hash of pixels.
 A video whose header gives no usable frame count (a raw MJPEG or H.264 stream says none,
-or nonsense) is counted by grabbing its frames once, not taken as one frame.
+or nonsense) is counted by grabbing its frames once, not taken as one frame. A video
+whose header claims more frames than decode (a recording or a copy cut short: the AVI or
+front-indexed MP4 says N, the data stops earlier) is cut to the frames that decode, found
+by seeking (a binary search, once per file version), and says so in `cut` so the node that
+reads it warns naming the view and the frame, instead of failing mid-run at that frame.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import os
 import re
 from collections import OrderedDict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -88,6 +93,13 @@ class VideoFileSource(FrameSource):
 
         self._cap = cv2.VideoCapture(path)
         if not self._cap.isOpened():
+            if mp4_without_index(path):
+                raise FootageError(
+                    f"{path}: an MP4/MOV file without its index (no 'moov' box): a recording "
+                    "or a copy cut short before the end, where the index is written; no frame "
+                    "can be found without it. Copy the file again from the camera, or rebuild "
+                    "the index with a repair tool (e.g. untrunc, given a good file from the "
+                    "same camera)")
             raise FootageError(f"{path}: OpenCV cannot decode this file as video")
         ok, first = self._cap.read()
         if not ok or first is None:
@@ -96,10 +108,17 @@ class VideoFileSource(FrameSource):
         fps = float(self._cap.get(cv2.CAP_PROP_FPS)) or 24.0
         h, w = first.shape[:2]
         self.counted = not (np.isfinite(count) and 0 < count <= MAX_FRAMES)
+        self.cut = ""  # what was cut off a file that decodes fewer frames than it claims
         if self.counted:  # a raw stream says no count (or nonsense): count by decoding
             n = _count_frames(path)
         else:
             n = int(count)
+            end = decodable_frames(path, n)
+            if end < n:
+                self.cut = (f"{path} claims {n} frames but only frames 0..{end - 1} decode "
+                            f"(frame {end} on is missing: the file was cut short or is "
+                            f"damaged); using the {end} frames that decode")
+                n = end
         super().__init__(path, max(n, 1), fps, (w, h), cache_frames)
         self._next = 1  # position of the decoder
         first.setflags(write=False)
@@ -109,6 +128,8 @@ class VideoFileSource(FrameSource):
         out = super().info()
         if self.counted:
             out["frames_counted"] = "the file gives no frame count: counted by decoding"
+        if self.cut:
+            out["cut"] = self.cut
         return out
 
     def _read(self, n: int) -> np.ndarray:
@@ -131,6 +152,84 @@ class VideoFileSource(FrameSource):
 
 
 MAX_FRAMES = 10_000_000  # a frame count above this (days at 60 fps) is not a count
+
+
+def mp4_without_index(path: str) -> bool:
+    """Whether the file is an ISO media file (MP4/MOV: an 'ftyp' box first) whose top-level
+    boxes hold no 'moov' (the index, written last by most cameras and encoders)."""
+    import struct
+
+    try:
+        with open(path, "rb") as f:
+            size_all = os.fstat(f.fileno()).st_size
+            pos, kinds = 0, []
+            while pos + 8 <= size_all and len(kinds) < 10_000:
+                f.seek(pos)
+                size, kind = struct.unpack(">I4s", f.read(8))
+                if size == 1:  # a 64-bit size follows
+                    size = struct.unpack(">Q", f.read(8))[0]
+                elif size == 0:  # to the end of the file
+                    size = size_all - pos
+                kinds.append(kind)
+                if size < 8:
+                    break
+                pos += size
+    except OSError:
+        return False
+    return bool(kinds) and kinds[0] == b"ftyp" and b"moov" not in kinds
+
+
+_DECODABLE: dict[tuple, int] = {}  # file identity -> frames that decode (probed once)
+
+
+def decodable_frames(path: str, claimed: int) -> int:
+    """How many of the `claimed` frames decode. The file's packets are counted first
+    without decoding (FFmpeg's raw mode: a few ms where decoding the last frame of a phone
+    video with one key frame costs a second); only when fewer are there than claimed is
+    decoding asked: `claimed` if the last frame decodes (packed frames), else the end found
+    by a binary search on seeks (frame 0 decoded when opened; past a cut nothing decodes)."""
+    import cv2
+
+    key = (file_identity(path), claimed)
+    if key in _DECODABLE:
+        return _DECODABLE[key]
+    end = claimed
+    if claimed > 1 and _packets(path, claimed) < claimed:
+        cap = cv2.VideoCapture(path)
+
+        def decodes(k: int) -> bool:
+            cap.set(cv2.CAP_PROP_POS_FRAMES, k)
+            ok, img = cap.read()
+            return bool(ok) and img is not None
+
+        try:
+            if not decodes(claimed - 1):
+                lo, hi = 0, claimed - 1  # lo decodes, hi does not
+                while hi - lo > 1:
+                    mid = (lo + hi) // 2
+                    lo, hi = (mid, hi) if decodes(mid) else (lo, mid)
+                end = lo + 1
+        finally:
+            cap.release()
+    _DECODABLE[key] = end
+    return end
+
+
+def _packets(path: str, most: int) -> int:
+    """The video packets in the file, up to `most`, read without decoding (`most` itself
+    when this OpenCV cannot read raw packets: nothing is then assumed missing)."""
+    import cv2
+
+    cap = cv2.VideoCapture(path, cv2.CAP_FFMPEG)
+    try:
+        if not cap.isOpened() or not cap.set(cv2.CAP_PROP_FORMAT, -1):
+            return most
+        n = 0
+        while n < most and cap.grab():
+            n += 1
+        return n
+    finally:
+        cap.release()
 
 
 def _count_frames(path: str) -> int:
@@ -235,10 +334,19 @@ def open_source(path: str, fps: float = 24.0, cache_frames: int = DEFAULT_CACHE)
     return VideoFileSource(path, cache_frames)
 
 
+def warn_cut(ctx: Any, source: Any, view: str | None = None) -> None:
+    """The node's warning for footage cut to the frames that decode (`VideoFileSource.cut`),
+    naming the view when the footage is one."""
+    cut = getattr(source, "cut", "")
+    if cut:
+        ctx.warn(f"view {view!r}: {cut}" if view else cut)
+
+
 # --- node ---------------------------------------------------------------------
 
 def _compute(ctx, inputs: dict, params: dict) -> dict:
     src = open_source(params["file"], float(params["fps"]), int(params["cache_frames"]))
+    warn_cut(ctx, src)
     return {"video": src, "info": src.info()}
 
 
