@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from .document import loaded_problems
-from .errors import NodeGraphError
+from .errors import GraphFormatError, NodeGraphError
 from .graph import Graph
 from .outputs import check_out_dir
 from .progress import CliProgress
@@ -126,7 +126,11 @@ def apply_sets(g: Graph, sets: list[str]) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    g = Graph.load(args.graph)
+    try:
+        g = Graph.load(args.graph)
+    except GraphFormatError as exc:
+        raise GraphFormatError(f"{exc} (`rotograph check {args.graph}` lists every problem; "
+                               "`rotograph edit` opens the graph to fix them)") from None
     for line in loaded_problems(g):
         print(f"warning: {line}", file=sys.stderr)
     apply_sets(g, args.sets)
@@ -165,7 +169,9 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    g = Graph.load(args.graph)
+    from .document import load_graph
+
+    g = load_graph(args.graph, repair=True)  # every bad link and value, not the first
     problems = loaded_problems(g)
     for nid, node in g.nodes.items():
         if node.type is None:

@@ -95,6 +95,27 @@ class SetParam(Command):
         g._set_param(self.node_id, self.name, self._old)
 
 
+@dataclass
+class DropUnknownParam(Command):
+    """Remove a param a graph file names that the node's type lacks (kept as read until
+    then, and written back)."""
+
+    node_id: str
+    name: str
+    _value: Any = None
+    label = "remove unknown parameter"
+
+    def do(self, g: Graph) -> None:
+        node = g.node(self.node_id)
+        unknown = node.extra["unknown_params"]
+        self._value = unknown.pop(self.name)
+        if not unknown:
+            del node.extra["unknown_params"]
+
+    def undo(self, g: Graph) -> None:
+        g.node(self.node_id).extra.setdefault("unknown_params", {})[self.name] = self._value
+
+
 class ParamEdit(Protocol):
     """A change to one param's value described by what it does, not by the values it
     leaves behind: a pack's typed edit (e.g. one segment of one keyframe). `apply` returns

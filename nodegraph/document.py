@@ -2,7 +2,15 @@
 
 A document is data: loading never imports, unpickles or evaluates anything it names;
 node types come only from the registry. Unknown node types load as placeholders that
-keep their params and links and are written back unchanged."""
+keep their params and links and are written back unchanged.
+
+`repair=True` (the editor, `rotograph check`) opens a document that a strict load refuses
+for one link or one value: each bad link is dropped and named in its node's notes (on the
+node it led into, else the one it left; `g.load_notes` when it names no node of the
+graph); each bad param value leaves the default in the node's params, the value as read
+kept (`extra["bad_params"]`, written back until the param is set) and said on the node,
+whose evaluation fails saying it. What makes no graph at all (not JSON, `nodes` not an
+object, a bad node id) is refused still."""
 
 from __future__ import annotations
 
@@ -16,13 +24,15 @@ from typing import Any
 from .errors import ConnectionRefused, GraphFormatError, NodeGraphError, ParamError
 from .fileio import UnreadableFile, atomic_write, clean_orphan_temps, read_bounded
 from .graph import NODE_ID, Graph, NodeInstance, split_ref
-from .params import coerce
+from .params import bad_value_notes, coerce
 from .registry import Registry
 
 FORMAT = "rotograph.graph"
 VERSION = 1
 MAX_BYTES = 64 * 1024 * 1024
 _NODE_KEYS = {"type", "params", "pos", "bypass", "mute"}
+# a node's extras that loading makes and saving handles itself (not written as read)
+_LOAD_KEYS = ("unknown_params", "bad_params", "dropped_links")
 
 
 def _v0_to_v1(doc: dict[str, Any]) -> dict[str, Any]:
@@ -185,8 +195,23 @@ def node_problems(g: Graph, nid: str) -> list[str]:
     """
     node = g.nodes[nid]
     if node.type is None:
-        return [f"{nid}: unknown node type {node.type_name!r} (kept as placeholder)"]
-    return [f"{nid}: {line}" for line in unknown_param_notes(g, nid)]
+        return [f"{nid}: unknown node type {node.type_name!r} (kept as placeholder)"] \
+            + [f"{nid}: {line}" for line in dropped_link_notes(g, nid)]
+    return [f"{nid}: {line}" for line in load_notes(g, nid)]
+
+
+def load_notes(g: Graph, nid: str) -> list[str]:
+    """Everything loading kept of one node but cannot use, without the node id (the editor
+    shows them on the node): unknown params, bad values, links dropped on opening."""
+    node = g.nodes[nid]
+    bad = bad_value_notes(node.type, node.extra.get("bad_params", {})) if node.type else []
+    return unknown_param_notes(g, nid) + bad + dropped_link_notes(g, nid)
+
+
+def dropped_link_notes(g: Graph, nid: str) -> list[str]:
+    return [f"link {src} -> {dst} dropped on opening ({why}); link it again or leave it "
+            "out: the graph is saved without it"
+            for src, dst, why in g.nodes[nid].extra.get("dropped_links", [])]
 
 
 def unknown_param_notes(g: Graph, nid: str) -> list[str]:
@@ -206,12 +231,14 @@ def unknown_param_notes(g: Graph, nid: str) -> list[str]:
 
 
 def loaded_problems(g: Graph) -> list[str]:
-    """What loading kept but cannot use, node by node (see node_problems)."""
-    return [line for nid in g.nodes for line in node_problems(g, nid)]
+    """What loading kept but cannot use, node by node (see node_problems), then the links
+    dropped that name no node of the graph."""
+    return [line for nid in g.nodes for line in node_problems(g, nid)] \
+        + list(g.load_notes)
 
 
 def graph_from_document(doc: Any, base_dir: str | Path | None = None,
-                        registry: Registry | None = None) -> Graph:
+                        registry: Registry | None = None, repair: bool = False) -> Graph:
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise GraphFormatError(f"not a {FORMAT} document")
     check_values(doc)
@@ -222,13 +249,29 @@ def graph_from_document(doc: Any, base_dir: str | Path | None = None,
     if not isinstance(nodes, dict):
         raise GraphFormatError("nodes: expected an object of node id -> node")
     for nid, spec in nodes.items():
-        g._insert_node(_node_from_spec(g, nid, spec))
+        g._insert_node(_node_from_spec(g, nid, spec, repair))
     links = doc.get("links", [])
     if not isinstance(links, list):
-        raise GraphFormatError("links: expected a list of [source, destination] pairs")
+        if not repair:
+            raise GraphFormatError("links: expected a list of [source, destination] pairs")
+        _drop_link(g, ["?", "?"], f"links: expected a list of pairs, got {type(links).__name__}")
+        links = []
     for i, lk in enumerate(links):
-        _load_link(g, i, lk)
-    _check_acyclic(g, links)
+        try:
+            _load_link(g, i, lk)
+        except GraphFormatError as exc:
+            if not repair:
+                raise
+            _drop_link(g, lk, str(exc))
+    while True:
+        try:
+            _check_acyclic(g, links)
+            break
+        except _OnLoop as loop:
+            if not repair:
+                raise GraphFormatError(str(loop)) from None
+            g._unlink(loop.dst)  # the first listed link on the loop, until none is left
+            _drop_link(g, [loop.src, loop.dst], str(loop))
     meta = doc.get("meta", {})
     if not isinstance(meta, dict):
         raise GraphFormatError("meta: expected an object")
@@ -238,7 +281,24 @@ def graph_from_document(doc: Any, base_dir: str | Path | None = None,
     return g
 
 
-def _node_from_spec(g: Graph, nid: Any, spec: Any) -> NodeInstance:
+def _drop_link(g: Graph, lk: Any, why: str) -> None:
+    """Note a link left out by a repairing load on the node it led into (else the node it
+    left, else the graph): nothing the file held is dropped unsaid."""
+    why = why.split(": ", 1)[1] if why.startswith("links[") and ": " in why else why
+    if not (isinstance(lk, list) and len(lk) == 2):
+        shown = repr(lk) if len(repr(lk)) <= 60 else repr(lk)[:60] + "…"
+        g.load_notes.append(f"links entry {shown} dropped on opening ({why})")
+        return
+    pair = [str(p) for p in lk]
+    for ref in (pair[1], pair[0]):
+        nid = ref.partition(".")[0]
+        if nid in g.nodes:
+            g.nodes[nid].extra.setdefault("dropped_links", []).append([*pair, why])
+            return
+    g.load_notes.append(f"link {pair[0]} -> {pair[1]} dropped on opening ({why})")
+
+
+def _node_from_spec(g: Graph, nid: Any, spec: Any, repair: bool = False) -> NodeInstance:
     where = f"nodes.{nid}"
     if not isinstance(nid, str) or not NODE_ID.match(nid):
         raise GraphFormatError(f"{where}: node ids use letters, digits, '_' or '-'")
@@ -274,7 +334,9 @@ def _node_from_spec(g: Graph, nid: Any, spec: Any) -> NodeInstance:
         try:
             values[name] = coerce(p, value)
         except ParamError as exc:
-            raise GraphFormatError(f"{where}.params.{exc}") from None
+            if not repair:
+                raise GraphFormatError(f"{where}.params.{exc}") from None
+            extra.setdefault("bad_params", {})[name] = value  # the default stays in force
     return NodeInstance(nid, type_name, nt, values, (float(pos[0]), float(pos[1])),
                         extra=extra, **flags)
 
@@ -311,11 +373,22 @@ def _check_acyclic(g: Graph, links: list[Any]) -> None:
     cycle = nx.find_cycle(g.dag)
     on_loop = {(a, b) for a, b, *_ in cycle}
     path = " -> ".join([cycle[0][0]] + [b for _, b, *_ in cycle])
-    for i, (src, dst) in enumerate(links):
+    for i, lk in enumerate(links):
+        if not (isinstance(lk, list) and len(lk) == 2 and g._links.get(lk[1]) == lk[0]):
+            continue  # not loaded (a repairing load dropped it)
+        src, dst = lk
         if (split_ref(src)[0], split_ref(dst)[0]) in on_loop:
-            raise GraphFormatError(f"links[{i}] ({src} -> {dst}): it would make a cycle "
-                                   f"({path})")
+            raise _OnLoop(f"links[{i}] ({src} -> {dst}): it would make a cycle ({path})",
+                          src, dst)
     raise GraphFormatError(f"the links make a cycle ({path})")
+
+
+class _OnLoop(GraphFormatError):
+    """A loaded link on a loop (`src`, `dst`): refused, or dropped by a repairing load."""
+
+    def __init__(self, message: str, src: str, dst: str):
+        super().__init__(message)
+        self.src, self.dst = src, dst
 
 
 def _finite_number(v: Any) -> bool:
@@ -327,6 +400,7 @@ def graph_to_document(g: Graph) -> dict[str, Any]:
     for nid, node in g.nodes.items():
         spec: dict[str, Any] = {"type": node.type_name}
         params = dict(node.params)
+        params.update(node.extra.get("bad_params", {}))  # as read, until the param is set
         params.update(node.extra.get("unknown_params", {}))
         spec["params"] = params
         spec["pos"] = [_num(node.pos[0]), _num(node.pos[1])]
@@ -335,7 +409,7 @@ def graph_to_document(g: Graph) -> dict[str, Any]:
         if node.mute:
             spec["mute"] = True
         for k, v in node.extra.items():
-            if k != "unknown_params":
+            if k not in _LOAD_KEYS:
                 spec[k] = v
         nodes[nid] = spec
     doc: dict[str, Any] = {"format": FORMAT, "version": VERSION, "nodes": nodes,
@@ -368,7 +442,7 @@ def save_graph(g: Graph, path: Path | None) -> Path:
     return path
 
 
-def load_graph(path: Path, registry: Registry | None = None) -> Graph:
+def load_graph(path: Path, registry: Registry | None = None, repair: bool = False) -> Graph:
     try:
         data = read_bounded(path, MAX_BYTES, "graph document")
     except FileNotFoundError:
@@ -379,7 +453,7 @@ def load_graph(path: Path, registry: Registry | None = None) -> Graph:
         raise GraphFormatError(f"{path}: cannot read ({exc.strerror})") from None
     doc = parse_document(data, str(path))
     try:
-        g = graph_from_document(doc, path.parent.resolve(), registry)
+        g = graph_from_document(doc, path.parent.resolve(), registry, repair)
     except GraphFormatError as exc:
         raise GraphFormatError(f"{path}: {exc}") from None
     g.path = path

@@ -23,6 +23,7 @@ from .fileio import file_identity
 from .hashing import keyed_hash, safe_hash, value_hash
 from .keyed import Keyed
 from .outputs import run_lock
+from .params import bad_value_notes
 
 if TYPE_CHECKING:
     from .graph import Graph, NodeInstance
@@ -253,6 +254,9 @@ class Evaluator:
         if nt is None:
             self._fail(st, nid, f"unknown node type {node.type_name!r}: this install has no such "
                                 "node (kept as a placeholder; saved back unchanged)")
+            return
+        if node.extra.get("bad_params"):  # kept by a repairing load: never run on the default
+            self._fail(st, nid, "; ".join(bad_value_notes(nt, node.extra["bad_params"])))
             return
         params = self._resolved_params(node, nt)
         if nt.fingerprint is not None:

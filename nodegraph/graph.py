@@ -78,6 +78,7 @@ class Graph:
         self._dag = nx.DiGraph()
         self._topo: list[str] | None = None
         self.history = cmd.History()
+        self.load_notes: list[str] = []  # what a repairing load dropped naming no node
         self.version = 0  # bumped by every edit; the editor and autosave watch it
         self.saved_version = 0
         # Optional shared result cache (batch/farm): get(node, type, key) -> (outputs, hashes)
@@ -311,8 +312,20 @@ class Graph:
         self._eval.mark_dirty(d_node)
 
     def _set_param(self, node_id: str, name: str, value: Any) -> None:
-        self.nodes[node_id].params[name] = value
+        node = self.nodes[node_id]
+        node.params[name] = value
+        bad = node.extra.get("bad_params")
+        if bad and name in bad:  # the file's refused value is replaced: no longer kept
+            del bad[name]
+            if not bad:
+                del node.extra["bad_params"]
         self._eval.mark_dirty(node_id)
+
+    def drop_unknown_param(self, node_id: str, name: str) -> None:
+        """Remove a param the file names but the node's type lacks (a typo), undoably."""
+        if name not in self.node(node_id).extra.get("unknown_params", {}):
+            raise NodeGraphError(f"{node_id} has no unknown parameter {name!r}")
+        self.execute(cmd.DropUnknownParam(node_id, name))
 
     def _set_flag(self, node_id: str, flag: str, value: bool) -> None:
         setattr(self.nodes[node_id], flag, value)

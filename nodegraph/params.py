@@ -7,10 +7,13 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .declare import Param
 from .errors import ParamError
+
+if TYPE_CHECKING:
+    from .declare import NodeType
 
 _TRUE = {"1", "true", "yes", "on"}
 _FALSE = {"0", "false", "no", "off"}
@@ -167,3 +170,21 @@ def _check_range(p: Param, v: Any) -> None:
 def _kind(v: Any) -> str:
     return {bool: "true/false", int: "an integer", float: "a number", str: "text",
             list: "a list", dict: "an object", type(None): "null"}.get(type(v), type(v).__name__)
+
+
+def bad_value_notes(node_type: NodeType | None, bad: dict[str, Any]) -> list[str]:
+    """A node's param values a graph file gives that its type refuses (kept by a repairing
+    load: the default is in force, the node does not run until the param is set)."""
+    out = []
+    for name, raw in bad.items():
+        p = node_type.param(name) if node_type is not None else None
+        try:
+            if p is not None:
+                coerce(p, raw)
+            why = "not a value of this parameter"
+        except ParamError as exc:
+            why = str(exc).removeprefix(f"{name}: ")
+        shown = repr(raw)
+        shown = shown if len(shown) <= 60 else shown[:60] + "…"
+        out.append(f"bad value for {name!r} in the file: {shown} ({why}); set it to run the node")
+    return out

@@ -133,3 +133,13 @@ def test_viewers_meet_odd_values_and_failures(xvfb, tmp_path):
     a failed node is said by its viewer; an unknown type's node keeps its links drawn."""
     r = _run(xvfb, tmp_path, str(GUI / "odd_values.py"), str(tmp_path))
     assert "odd values ok" in r.stdout
+
+
+@pytest.mark.gui
+def test_a_graph_with_bad_links_and_values_opens_to_be_fixed(xvfb, tmp_path):
+    """Bad links dropped and named, a bad value marked and not run on the default; the
+    inspector's buttons (clicked with the pointer) remove a typo'd param and put the
+    default in place of the refused value; saved, it loads strictly."""
+    r = _run(xvfb, tmp_path, str(GUI / "broken_graph.py"), str(tmp_path))
+    assert "broken graph ok" in r.stdout
+    assert (tmp_path / "broken_graph.png").stat().st_size > 10_000

@@ -641,7 +641,11 @@ class Editor:
 
 
 def open_graph(path: Path) -> EditorState:
-    try:
-        return EditorState(Graph.load(path))
+    from ..document import load_graph
+
+    try:  # a bad link or value is dropped / marked on its node, to be fixed in the editor
+        st = EditorState(load_graph(Path(path), repair=True))
     except NodeGraphError as exc:
         raise SystemExit(f"error: {exc}") from None
+    st.say_load_problems(path)
+    return st

@@ -24,6 +24,7 @@ class InspectorPanel:
         self._file_param: tuple[str, str] | None = None
         self.curves: dict[str, CurveHandles] = {}  # curve param -> its plot widget
         self.tables: dict[str, TableEdit] = {}  # list/object param -> its table
+        self.fix_buttons: dict[str, int] = {}  # param -> its remove / use-default button
         self._curve_drag: CurveHandles | None = None  # written when the mouse is released
         self.curve_selected: dict[tuple[str, str], int] = {}  # last touched point (rebuilds)
         self._deact = dpg.add_item_handler_registry()
@@ -72,6 +73,17 @@ class InspectorPanel:
                      color=theme.STATUS.get(v.status, (200, 200, 200)))
         if v.error:
             dpg.add_text(f"error: {v.error}", parent=p, wrap=380, color=theme.STATUS["error"])
+        # what the file holds that the node cannot use, each with the control that clears it
+        # (first: the warnings below can run past the panel's height)
+        self.fix_buttons = {}
+        for name in node.extra.get("unknown_params", {}):
+            self.fix_buttons[name] = dpg.add_button(
+                label=f"remove unknown parameter {name!r}", parent=p, user_data=(nid, name),
+                callback=lambda s, a, u: self.state.drop_unknown_param(*u))
+        for name in node.extra.get("bad_params", {}):
+            self.fix_buttons[name] = dpg.add_button(
+                label=f"use the default for {name!r} (the file's value is refused)", parent=p,
+                user_data=(nid, name), callback=lambda s, a, u: self.state.use_default(*u))
         for w in v.warnings:
             dpg.add_text(f"warning: {w}", parent=p, wrap=380, color=theme.LEVEL["warning"])
         with dpg.group(horizontal=True, parent=p):

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import commands as cmd
-from ..document import loaded_problems, unknown_param_notes
+from ..document import load_graph, load_notes, loaded_problems
 from ..errors import NodeGraphError
 from ..graph import Graph
 from ..params import coerce
@@ -252,8 +252,9 @@ class EditorState:
         err = st.failure.message if st.failure is not None else ""
         if status == "dirty" and not self.auto_export and nid in self.writers():
             status = "idle"  # an output node waiting for Export
-        # a param the file names but the type lacks (a typo): said on the node and inspector
-        extra = unknown_param_notes(g, nid)
+        # what the file holds that the node cannot use (a typo'd param, a bad value, a link
+        # dropped on opening): said on the node and in the inspector
+        extra = [n for n in load_notes(g, nid) if n not in err]  # (a bad value is the error)
         return NodeView(status, prog, st.last_seconds, err, tuple(st.warnings) + tuple(extra))
 
     def viewers_for(self, nid: str, following: bool = True) -> list[str]:
@@ -331,9 +332,22 @@ class EditorState:
 
     def set_param(self, nid: str, name: str, value: Any, from_text: bool = False) -> None:
         node = self.graph.nodes.get(nid)
-        if node is not None and not from_text and node.params.get(name) == value:
+        if node is not None and not from_text and node.params.get(name) == value \
+                and name not in node.extra.get("bad_params", {}):  # (setting one fixes it)
             return  # no command for an unchanged value (keeps the undo history clean)
         self.submit(f"{nid}.{name}", lambda g: g.set_param(nid, name, value, from_text=from_text))
+
+    def drop_unknown_param(self, nid: str, name: str) -> None:
+        """Remove a param the file names but the node's type lacks (a typo), undoably."""
+        if self.submit("remove unknown parameter", lambda g: g.drop_unknown_param(nid, name)):
+            self.say(f"removed the unknown parameter {name!r} from {nid}")
+
+    def use_default(self, nid: str, name: str) -> None:
+        """Replace a value the file gave that the param refuses by the param's default."""
+        node = self.graph.nodes.get(nid)
+        p = node.type.param(name) if node is not None and node.type is not None else None
+        if p is not None:
+            self.set_param(nid, name, p.default)
 
     def edit_param(self, nid: str, name: str, edit: cmd.ParamEdit, label: str = "edit") -> bool:
         """A pack's typed edit of one param (e.g. one segment of one key) as one undo step that
@@ -467,7 +481,8 @@ class EditorState:
 
     def open(self, path: Path) -> bool:
         try:
-            g = Graph.load(path, self.graph.registry)
+            # a bad link or value is dropped / marked on its node, so it can be fixed here
+            g = load_graph(Path(path), self.graph.registry, repair=True)
         except NodeGraphError as exc:
             self.say(str(exc), "error")
             return False
@@ -477,11 +492,16 @@ class EditorState:
         self.recovery_offer = autosave.recovery_for(path)
         self.say(f"opened {path}" + (" (an autosave is newer: recover?)"
                                      if self.recovery_offer else ""))
-        problems = loaded_problems(g)  # a typo'd param leaves its default in force: say so
+        self.say_load_problems(path)
+        return True
+
+    def say_load_problems(self, path: Path) -> None:
+        """On opening: the first thing the file holds that the graph cannot use (a typo'd
+        param's default in force, a bad value, a link dropped), and how many more."""
+        problems = loaded_problems(self.graph)
         if problems:
             more = f" (+{len(problems) - 1} more, see the nodes)" if len(problems) > 1 else ""
             self.say(f"opened {path}; {problems[0]}{more}", "warning")
-        return True
 
     def recover(self) -> bool:
         """Load the newer autosave in place of the graph; it stays unsaved until Ctrl+S."""
