@@ -335,3 +335,42 @@ def test_words_where_numbers_belong_name_the_camera_and_key(tmp_path) -> None:
     tables["cam02"]["distortions"] = ["a", "b", "c", "d"]
     with pytest.raises(RigImportError, match=r"\[cam02\] distortions: expected finite numbers"):
         read_rig(_write_toml(tmp_path / "c.toml", tables))
+
+
+def freemocap_toml(path: Path, ref: CameraRig, anchor: int = 0) -> Path:
+    """The demo's cameras as FreeMoCap (aniposelib's calibration, no ground plane) writes
+    them: the world is camera `anchor`'s frame (its translation 0, its rotation what the
+    bundle adjustment left: a few degrees), millimetres (the board's square in mm in
+    [metadata]), the videos' names as the cameras', five distortions."""
+    from scipy.spatial.transform import Rotation
+
+    a = ref.cameras[anchor]
+    tilt = Rotation.from_rotvec([0.04, 0.018, 0.07]).as_matrix()  # FreeMoCap's test data
+    to_file = tilt.T @ a.R  # rotograph world -> the file's world (origin at the anchor)
+    tables = {}
+    for i, c in enumerate(ref.cameras):
+        R = c.R @ to_file.T
+        t = c.t - R @ (tilt.T @ a.t) if i != anchor else np.zeros(3)
+        tables[f"cam_{i}"] = {"name": f"sesh_synced_Cam{i + 1}", "size": list(c.size),
+                              "matrix": c.K.tolist(), "distortions": c.dist.tolist(),
+                              "rotation": cv2.Rodrigues(R)[0].ravel().tolist(),
+                              "translation": (t * 1000).tolist()}
+    tables["metadata"] = {"charuco_square_size": 58.0,
+                          "date_time_calibrated": "2025-03-11T14:19:33"}
+    return _write_toml(path, tables)
+
+
+def test_a_freemocap_calibration_is_upright_in_its_first_cameras_world(tmp_path) -> None:
+    ref = read_rig(TOML)
+    fm = read_rig(freemocap_toml(tmp_path / "calibration.toml", ref))
+    assert fm.imported["units"] == "mm -> m" and "'sesh_synced_Cam1'" in fm.imported["world"]
+    assert np.allclose(fm.cameras[0].center, 0)
+    # the same pictures of the same scene, moved to the first camera and turned level
+    R0 = fm.cameras[0].R
+    assert np.allclose(R0, np.diag([1.0, -1.0, -1.0]))  # the anchor looks along -Z, level
+    a = ref.cameras[0]
+    M = np.diag([1.0, -1.0, -1.0])
+    assert _same_pictures(fm, ref, lambda X: (X @ a.R.T + a.t) @ M.T) < 1e-6
+    # read as Z-up (what auto took before) the figure would stand on its side
+    z = read_rig(tmp_path / "calibration.toml", up="z")
+    assert not np.allclose(z.cameras[0].R, R0)

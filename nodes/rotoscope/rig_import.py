@@ -256,7 +256,6 @@ def _opencv_toml(p: Path, text: str, up: str, lens: str = "auto") -> CameraRig:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise RigImportError(f"{p}: not valid TOML: {exc}") from None
-    z_up = up in ("auto", "z")
     cams = []
     tables, skipped = _toml_cameras(doc)
     for section, default_name, c in tables:
@@ -268,7 +267,6 @@ def _opencv_toml(p: Path, text: str, up: str, lens: str = "auto") -> CameraRig:
         if "size" not in c:
             raise RigImportError(f"{where}: no image size")
         w, h = _matrix(c["size"], (2,), f"{where} size")
-        R, t = _world(R, t, z_up)
         flag = c.get("fisheye")
         if flag is not None and not isinstance(flag, bool):
             raise RigImportError(f"{where}: fisheye = {flag!r}: expected true or false")
@@ -282,7 +280,20 @@ def _opencv_toml(p: Path, text: str, up: str, lens: str = "auto") -> CameraRig:
                              + (f" (left out, ignored or not calibrated: {skipped})"
                                 if skipped else ""))
     extra = {"skipped_cameras": skipped} if skipped else {}
-    return _rig(cams, p, _meta(p, "opencv-toml", z_up, **extra))
+    anchor = next((c for c in cams if not np.any(c.t)), None) if up == "auto" else None
+    if anchor is None:
+        z_up = up in ("auto", "z")
+        cams = [replace(c, R=_world(c.R, c.t, z_up)[0]) for c in cams]
+        return _rig(cams, p, _meta(p, "opencv-toml", z_up, **extra))
+    # A camera at the origin (translation 0): the world is that camera's, as aniposelib's
+    # calibration and FreeMoCap's (without a ground plane) leave it — not a Z-up floor.
+    # Its picture's up is taken as +Y (a level camera gives an upright world).
+    M = CAMERA_TO_Y_UP @ anchor.R
+    cams = [replace(c, R=c.R @ M.T) for c in cams]
+    meta = _meta(p, "opencv-toml", False, **extra)
+    meta.update(world=f"that of camera {anchor.name!r} (at the origin), its picture up as +Y",
+                world_rotation=M.tolist())
+    return _rig(cams, p, meta)
 
 
 def _lens_model(flag: bool | None, lens: str, dist: np.ndarray, where: str,
