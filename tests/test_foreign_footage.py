@@ -137,3 +137,41 @@ def test_an_mp4_cut_before_its_index_says_so(tmp_path) -> None:
                                            r"\(no 'moov' box\).*Copy the file again"):
         open_source(str(cut))
     assert open_source(str(demo)).cut == ""
+
+
+def test_a_damaged_frame_inside_a_video_is_no_detection_and_said(tmp_path) -> None:
+    """One frame whose data is damaged (the rest decode): the detector takes it as a frame
+    without a person and the node warns naming the view and the frame, every run."""
+    import numpy as np
+
+    from nodes.rotoscope.detect_pose import _detect_view
+    from nodes.rotoscope.pose_detector import FrameDetection
+
+    whole = _avi(tmp_path / "whole.avi", 30)
+    data = bytearray(whole.read_bytes())
+    starts = [i for i in range(len(data) - 1) if data[i] == 0xFF and data[i + 1] == 0xD8]
+    # frame 12's JPEG headers zeroed after its start marker (the packet stays a packet)
+    data[starts[12] + 20:starts[12] + 220] = bytes(200)
+    p = tmp_path / "cam03.avi"
+    p.write_bytes(bytes(data))
+    seen: list[tuple] = []
+
+    def detector():
+        def model(img):
+            seen.append(img.shape)
+            return FrameDetection(np.zeros((33, 2)), np.ones(33))
+        return model
+
+    class Reporting(Ctx):
+        def report(self, *args) -> None:
+            pass
+
+    for _ in range(2):  # the second run reads the cache: the damage is said again
+        ctx = Reporting()
+        view, _ = _detect_view(ctx, "cam03", p, list(range(30)), tmp_path / "cache",
+                               detector, [0], 30)
+        assert not view.found[12] and view.found[11] and view.found[13]
+        (warning,) = ctx.warnings
+        assert warning.startswith("view 'cam03': 1 frame(s)") and "frame 12 taken as no " \
+            "detection" in warning
+    assert len(seen) == 29  # every decodable frame once (the second run from the cache)

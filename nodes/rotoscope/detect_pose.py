@@ -32,6 +32,7 @@ from .pose_detector import (
     MODEL_ID,
     N_LANDMARKS,
     DetectionCache,
+    FrameDetection,
     default_cache_dir,
     detect_frames,
     file_digest,
@@ -68,7 +69,25 @@ def _detect_view(ctx: Any, name: str, path: Path, frames: list[int], cache_dir: 
     def progress(i: int, n: int) -> None:
         ctx.report(done[0] + i, total, f"detecting {name}: frame {i}/{n}")
 
-    dets, run = detect_frames(src.frame, frames, cache, detector, progress)
+    damaged: list[int] = []
+
+    def frame_of(f: int) -> np.ndarray | None:
+        try:
+            return src.frame(f)
+        except FootageError:  # one damaged frame inside the file: no detection there
+            damaged.append(f)
+            return None
+
+    def model() -> Any:
+        run_model = detector()
+        return lambda img: FrameDetection(None, None) if img is None else run_model(img)
+
+    dets, run = detect_frames(frame_of, frames, _Uncached(cache, damaged), model, progress)
+    if damaged:
+        shown = ", ".join(map(str, damaged[:8])) + (" …" if len(damaged) > 8 else "")
+        ctx.warn(f"view {name!r}: {len(damaged)} frame(s) of {path} do not decode (the file "
+                 f"is damaged there): frame {shown} taken as no detection; re-export the "
+                 "video to use them")
     done[0] += len(frames)
     fr = np.array(sorted(dets), int)
     pts = np.full((len(fr), N_LANDMARKS, 2), np.nan)
@@ -79,6 +98,24 @@ def _detect_view(ctx: Any, name: str, path: Path, frames: list[int], cache_dir: 
             pts[i], conf[i] = d.points, d.confidence
     src.close()
     return ViewDetections(name, str(path), tuple(src.size), float(src.fps), fr, pts, conf), run
+
+
+class _Uncached:
+    """A detection cache that keeps nothing for the damaged frames (`skip`), so the next
+    run sees, and says, the damage again."""
+
+    def __init__(self, cache: DetectionCache, skip: list[int]):
+        self.cache, self.skip = cache, skip
+
+    def get(self, frame: int) -> Any:
+        return self.cache.get(frame)
+
+    def put(self, frame: int, det: Any) -> None:
+        if frame not in self.skip:
+            self.cache.put(frame, det)
+
+    def save(self) -> None:
+        self.cache.save()
 
 
 def detection_jumps(v: ViewDetections, offset: int = 0) -> list[int]:

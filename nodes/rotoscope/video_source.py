@@ -6,9 +6,9 @@ LRU cache. Frames are BGR uint8 arrays handed out by reference (read-only); the 
 A video whose header gives no usable frame count (a raw MJPEG or H.264 stream says none,
 or nonsense) is counted by grabbing its frames once, not taken as one frame. A video
 whose header claims more frames than decode (a recording or a copy cut short: the AVI or
-front-indexed MP4 says N, the data stops earlier) is cut to the frames that decode, found
-by seeking (a binary search, once per file version), and says so in `cut` so the node that
-reads it warns naming the view and the frame, instead of failing mid-run at that frame.
+front-indexed MP4 says N, the data stops earlier) is cut to the frames that decode (see
+`decodable_frames`, once per file version), and says so in `cut` so the node that reads it
+warns naming the view and the frame, instead of failing mid-run at that frame.
 """
 
 from __future__ import annotations
@@ -139,6 +139,9 @@ class VideoFileSource(FrameSource):
             self._cap.set(cv2.CAP_PROP_POS_FRAMES, n)
         ok, img = self._cap.read()
         if not ok or img is None:
+            # the failed read used the frame up: the next one reads on (a seek past a
+            # damaged frame can land one frame off)
+            self._next = n + 1
             raise FootageError(f"{self.path}: frame {n} could not be decoded "
                                f"(the header claims {self.n_frames} frames): the file is "
                                "probably truncated or damaged; re-export it, or cut the "
@@ -185,9 +188,10 @@ _DECODABLE: dict[tuple, int] = {}  # file identity -> frames that decode (probed
 def decodable_frames(path: str, claimed: int) -> int:
     """How many of the `claimed` frames decode. The file's packets are counted first
     without decoding (FFmpeg's raw mode: a few ms where decoding the last frame of a phone
-    video with one key frame costs a second); only when fewer are there than claimed is
-    decoding asked: `claimed` if the last frame decodes (packed frames), else the end found
-    by a binary search on seeks (frame 0 decoded when opened; past a cut nothing decodes)."""
+    video with one key frame costs a second); only when fewer are there than claimed are the
+    frames decoded in order, once, to find the last that decodes (seeking is no help there:
+    past a damaged frame it can land one frame off). A damaged frame inside the file does
+    not end it: reading goes on to the end or to `GIVE_UP` failures in a row."""
     import cv2
 
     key = (file_identity(path), claimed)
@@ -196,23 +200,22 @@ def decodable_frames(path: str, claimed: int) -> int:
     end = claimed
     if claimed > 1 and _packets(path, claimed) < claimed:
         cap = cv2.VideoCapture(path)
-
-        def decodes(k: int) -> bool:
-            cap.set(cv2.CAP_PROP_POS_FRAMES, k)
-            ok, img = cap.read()
-            return bool(ok) and img is not None
-
         try:
-            if not decodes(claimed - 1):
-                lo, hi = 0, claimed - 1  # lo decodes, hi does not
-                while hi - lo > 1:
-                    mid = (lo + hi) // 2
-                    lo, hi = (mid, hi) if decodes(mid) else (lo, mid)
-                end = lo + 1
+            last, misses, n = 0, 0, 0
+            while n < claimed and misses < GIVE_UP:
+                if cap.grab():
+                    last, misses = n, 0
+                else:
+                    misses += 1
+                n += 1
+            end = last + 1
         finally:
             cap.release()
     _DECODABLE[key] = end
     return end
+
+
+GIVE_UP = 8  # frames in a row that do not decode: the file ends there
 
 
 def _packets(path: str, most: int) -> int:
