@@ -144,7 +144,7 @@ def test_a_damaged_frame_inside_a_video_is_no_detection_and_said(tmp_path) -> No
     without a person and the node warns naming the view and the frame, every run."""
     import numpy as np
 
-    from nodes.rotoscope.detect_pose import _detect_view
+    from nodes.rotoscope.detect_pose import detect_view
     from nodes.rotoscope.pose_detector import FrameDetection
 
     whole = _avi(tmp_path / "whole.avi", 30)
@@ -168,7 +168,7 @@ def test_a_damaged_frame_inside_a_video_is_no_detection_and_said(tmp_path) -> No
 
     for _ in range(2):  # the second run reads the cache: the damage is said again
         ctx = Reporting()
-        view, _ = _detect_view(ctx, "cam03", p, list(range(30)), tmp_path / "cache",
+        view, _ = detect_view(ctx, "cam03", p, list(range(30)), tmp_path / "cache",
                                detector, [0], 30)
         assert not view.found[12] and view.found[11] and view.found[13]
         (warning,) = ctx.warnings

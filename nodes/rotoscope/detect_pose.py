@@ -57,8 +57,10 @@ def _fingerprint(params: dict) -> Any:
         return str(exc)
 
 
-def _detect_view(ctx: Any, name: str, path: Path, frames: list[int], cache_dir: Path,
-                 detector, done: list[int], total: int) -> tuple[ViewDetections, int]:
+def detect_view(ctx: Any, name: str, path: Path, frames: list[int], cache_dir: Path,
+                detector, done: list[int], total: int) -> tuple[ViewDetections, int]:
+    """One view's detections at `frames` (cached per video), and how many frames the
+    detector ran on; a frame that does not decode is no detection, warned."""
     try:
         src = open_source(str(path))
     except FootageError as exc:
@@ -203,7 +205,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
 
     views, ran = {}, {}
     for n, p in paths.items():
-        views[n], ran[n] = _detect_view(ctx, n, p, plan[n], cache_dir, detector, done, total)
+        views[n], ran[n] = detect_view(ctx, n, p, plan[n], cache_dir, detector, done, total)
     dets = Detections(views)
     sync_report: dict[str, Any] = {"mode": mode}
     offsets = {n: 0 for n in paths}
@@ -258,9 +260,9 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     total += sum(len(s) for s in shifted.values())
     for n, p in paths.items():
         if shifted[n]:
-            extra, r = _detect_view(ctx, n, p, sorted(set(shifted[n]) |
-                                                      set(views[n].frames.tolist())),
-                                    cache_dir, detector, done, total)
+            extra, r = detect_view(ctx, n, p, sorted(set(shifted[n]) |
+                                                     set(views[n].frames.tolist())),
+                                   cache_dir, detector, done, total)
             views[n], ran[n] = extra, ran[n] + r
     sync_report["offsets"] = offsets
     dets = Detections(views, offsets)
