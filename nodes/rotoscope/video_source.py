@@ -157,9 +157,15 @@ class VideoFileSource(FrameSource):
 MAX_FRAMES = 10_000_000  # a frame count above this (days at 60 fps) is not a count
 
 
+# the top-level boxes of an ISO media file (anything else: not such a file, or garbage)
+TOP_BOXES = {b"ftyp", b"moov", b"mdat", b"free", b"skip", b"wide", b"uuid", b"moof",
+             b"mfra", b"meta", b"pdin", b"styp", b"sidx", b"prft"}
+
+
 def mp4_without_index(path: str) -> bool:
-    """Whether the file is an ISO media file (MP4/MOV: an 'ftyp' box first) whose top-level
-    boxes hold no 'moov' (the index, written last by most cameras and encoders)."""
+    """Whether the file is an ISO media file (MP4/MOV: an 'ftyp' box first, then boxes of
+    the known top-level kinds) whose top-level boxes hold no 'moov' (the index, written last
+    by most cameras and encoders)."""
     import struct
 
     try:
@@ -173,6 +179,8 @@ def mp4_without_index(path: str) -> bool:
                     size = struct.unpack(">Q", f.read(8))[0]
                 elif size == 0:  # to the end of the file
                     size = size_all - pos
+                if kind not in TOP_BOXES:
+                    return False  # not an MP4's structure: a damaged file of another kind
                 kinds.append(kind)
                 if size < 8:
                     break
