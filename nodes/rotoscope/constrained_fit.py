@@ -67,8 +67,8 @@ REFERENCE_NOISE_PX = 3.0  # tracing noise at which `temporal` is the pull's full
 # more in angle than long ones: measured better on both walks than each link's length)
 ANGLE_LEVER_M = 0.2
 # the whole-clip step: an inexact Newton step is enough. CG stops when its preconditioned
-# residual is CG_RTOL of the block solution's (a constant forcing term: 0.05 moved no
-# figure of the 16 bench cases by more than 0.3% against 0.01; 0.1 by up to 0.7%)
+# residual is CG_RTOL of the block solution's (a constant forcing term: against 0.01,
+# 0.05 moved the means over the 16 bench cases by at most 0.3%, 0.1 by up to 0.7%)
 CG_RTOL, CG_MAXITER = 5e-2, 8
 OUTLIER_ITERATIONS = 2  # of the redescending refit
 OUTLIER_FLOOR_PX = 1.0  # its scale on clean traces (σ ~ 0): sub-pixel errors all count
