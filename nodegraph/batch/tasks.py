@@ -29,10 +29,11 @@ from .store import UMASK, ResultStore
 
 # The shot's own chunk gets this many times a chunk task's keys before this worker has
 # measured the region: a chunk task's keys also pay for their inputs read from the store
-# and their results stored and read back (two-view template, 476 and 2,016 keys: a chunk
-# task's key ~1.8-2.0 ms of CPU plus ~0.1 s per task, a key computed in place ~0.85 ms).
+# and their results stored and read back (two-view template, 2,016 keys, store format 2:
+# a chunk task's key ~1.5 ms of CPU plus ~0.1 s per task, a key computed in place
+# ~1.2-1.3 ms; with format 1's per-key JSON it was ~2.4 ms against ~1.3).
 # Once the region's rate is known, `_own_weight` balances the two from the rates.
-OWN_CHUNK_WEIGHT = 2.5  # until this worker has split the region (then `_own_weight`)
+OWN_CHUNK_WEIGHT = 1.6  # until this worker has split the region (then `_own_weight`)
 MAX_OWN_WEIGHT = 8.0
 # A shot is split only when the split is estimated to shorten it by more than this many
 # CPU seconds (the plan's `min_gain`; 0 or less: split whenever workers are idle). The
@@ -47,9 +48,9 @@ MAX_OWN_WEIGHT = 8.0
 # (measured on the two-view template at 476 and 2,016 keys). With no rate at all the shot
 # is split (and so measured).
 MIN_SPLIT_GAIN_S = 0.2
-CHUNK_KEY_EXTRA_S = 1.0e-3  # a chunk task's key's store round trip on top of its work
+CHUNK_KEY_EXTRA_S = 0.4e-3  # a chunk task's key's store round trip on top of its work
 CHUNK_TASK_S = 0.12  # a chunk task's fixed CPU: its graphs, reading its inputs' entries
-PRIME_KEY_COST = 0.12  # reading a moved key's results back, against computing it here
+PRIME_KEY_COST = 0.05  # reading a moved key's results back, against computing it here
 SPLIT_FIXED_S = 0.05  # the probe of the store, the chunk graphs, submitting
 _REGION_RATE: dict[str, float] = {}
 _SPLIT_COST: dict[str, dict[str, float]] = {}  # region -> chunk_key, prime_key (CPU s/key)
