@@ -214,13 +214,17 @@ def _enc_object(v: Any, entry: tuple[str, Encode], arrays: _Arrays, d: int) -> A
     n = len(arrays.seen)
     arrays.seen[id(v)] = (v, n)
     tag, fn = entry
+    return {"$": "obj", "t": tag, "n": n, "v": _enc(_plain(tag, fn, v), arrays, d)}
+
+
+def _plain(tag: str, fn: Encode, v: Any) -> Any:
+    """A registered type's value in plain data, by its codec."""
     try:
-        plain = fn(v)
+        return fn(v)
     except Uncodable:
         raise
     except Exception as exc:  # a codec that cannot take this value: do not store it
         raise Uncodable(f"{tag}: {type(exc).__name__}: {exc}") from None
-    return {"$": "obj", "t": tag, "n": n, "v": _enc(plain, arrays, d)}
 
 
 _JSON_SCALARS = frozenset((bool, int, float, str, type(None)))
@@ -471,13 +475,7 @@ def _shape(x: Any, leaves: list[Any], walk: _Walk, d: int) -> Any:
         raise _Shared(x)
     walk.inlined[id(x)] = x  # kept: an id is unique only while its object lives
     tag, fn = entry
-    try:
-        plain = fn(x)
-    except Uncodable:
-        raise
-    except Exception as exc:  # a codec that cannot take this value: do not store it
-        raise Uncodable(f"{tag}: {type(exc).__name__}: {exc}") from None
-    return ("o", tag, _shape(plain, leaves, walk, d + 1))
+    return ("o", tag, _shape(_plain(tag, fn, x), leaves, walk, d + 1))
 
 
 _KEY_TYPES = frozenset((str, int))
