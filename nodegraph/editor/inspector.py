@@ -67,12 +67,13 @@ class InspectorPanel:
         v = self.state.node_view(nid)
         p = self.group
         dpg.add_text(f"{nid}  ({node.type_name})", parent=p, color=(230, 230, 120))
+        # wrap=0: at the panel's edge, whatever its width (a fixed width ran past it)
         if node.type is not None and node.type.doc:
-            dpg.add_text(node.type.doc, parent=p, wrap=380, color=(170, 170, 170))
+            dpg.add_text(node.type.doc, parent=p, wrap=0, color=(170, 170, 170))
         dpg.add_text(f"status: {v.status}   last run {v.seconds * 1000:.1f} ms", parent=p,
                      color=theme.STATUS.get(v.status, (200, 200, 200)))
         if v.error:
-            dpg.add_text(f"error: {v.error}", parent=p, wrap=380, color=theme.STATUS["error"])
+            dpg.add_text(f"error: {v.error}", parent=p, wrap=0, color=theme.STATUS["error"])
         # what the file holds that the node cannot use, each with the control that clears it
         # (first: the warnings below can run past the panel's height)
         self.fix_buttons = {}
@@ -82,10 +83,12 @@ class InspectorPanel:
                 callback=lambda s, a, u: self.state.drop_unknown_param(*u))
         for name in node.extra.get("bad_params", {}):
             self.fix_buttons[name] = dpg.add_button(
-                label=f"use the default for {name!r} (the file's value is refused)", parent=p,
+                label=f"use the default for {name!r}", parent=p,
                 user_data=(nid, name), callback=lambda s, a, u: self.state.use_default(*u))
+            with dpg.tooltip(self.fix_buttons[name]):
+                dpg.add_text("the file's value is refused (the error above says why)")
         for w in v.warnings:
-            dpg.add_text(f"warning: {w}", parent=p, wrap=380, color=theme.LEVEL["warning"])
+            dpg.add_text(f"warning: {w}", parent=p, wrap=0, color=theme.LEVEL["warning"])
         with dpg.group(horizontal=True, parent=p):
             dpg.add_checkbox(label="bypass", default_value=node.bypass,
                              callback=lambda s, a: self.state.set_flag(nid, "bypass", a))
