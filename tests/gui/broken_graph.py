@@ -13,11 +13,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from common import check, frames, screen_xy, wait, xdo
+from common import check, frames, open_document, screen_xy, wait, xdo
 
 from nodegraph import NodeType, Output, Param
 from nodegraph.editor import app
-from nodegraph.editor.state import EditorState
 from nodegraph.errors import GraphFormatError
 from nodegraph.graph import Graph
 
@@ -124,17 +123,15 @@ def script(ed):
 def main() -> int:
     global OPENED
     path = OUT / "broken.graph.json"
-    path.write_text(json.dumps(document()))
+    st = open_document(path, document(), registry())
+    if st is None:
+        return 1
     try:
         Graph.load(path, registry())
         print("the strict load took the broken graph", file=sys.stderr)
         return 1
     except GraphFormatError:
         pass
-    st = EditorState(Graph(registry()))
-    if not st.open(path):
-        print(st.status.text, file=sys.stderr)
-        return 1
     OPENED = st.status.text
     return app.run(st, size=(1280, 780), screenshot=OUT / "broken.png", frames=3, script=script)
 

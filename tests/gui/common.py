@@ -73,6 +73,22 @@ def check(cond: bool, what: str) -> None:
         raise AssertionError(what)
 
 
+def open_document(path: Path, doc: dict, registry):
+    """`doc` written to `path` and opened as a user opens a file, in a fresh editor state on
+    `registry`; None (the status said on stderr) when the editor refuses it."""
+    import json
+
+    from nodegraph.editor.state import EditorState
+    from nodegraph.graph import Graph
+
+    path.write_text(json.dumps(doc))
+    st = EditorState(Graph(registry))
+    if not st.open(path):
+        print(st.status.text, file=sys.stderr)
+        return None
+    return st
+
+
 def add_retime(g, pos: tuple[float, float] = (240, 470)) -> str:
     """A real editing.timing_curve (knots, slopes) on a moving toy clip: node 'retime'."""
     from nodegraph import NodeType, Output

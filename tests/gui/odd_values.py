@@ -9,16 +9,14 @@ usage: python odd_values.py OUT_DIR"""
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
-from common import check, frames
+from common import check, frames, open_document
 
 from nodegraph import NodeType, Output, Param
 from nodegraph.editor import app
-from nodegraph.editor.state import EditorState
 from nodegraph.graph import Graph
 from nodes.anim import Clip
 from nodes.anim.skeleton import Joint, Skeleton
@@ -137,11 +135,8 @@ def script(ed):
 
 def main() -> int:
     global OPENED
-    path = OUT / "odd.graph.json"
-    path.write_text(json.dumps(document()))
-    st = EditorState(Graph(registry()))
-    if not st.open(path):
-        print(st.status.text, file=sys.stderr)
+    st = open_document(OUT / "odd.graph.json", document(), registry())
+    if st is None:
         return 1
     OPENED = st.status.text
     return app.run(st, size=(1280, 780), screenshot=OUT / "odd.png", frames=3, script=script)
