@@ -327,8 +327,8 @@ class _NotColumnar(Exception):
 
 _LEAF_KIND = {bool: "b", int: "i", float: "f", str: "s"}  # exact types (bool before int)
 _NUMERIC = frozenset("biufc")
-_KIND_DTYPE = {"b": np.dtype(np.bool_).str, "i": np.dtype(np.int64).str,
-               "f": np.dtype(np.float64).str}
+_KIND_NP = {"b": np.bool_, "i": np.int64, "f": np.float64}  # a numeric leaf's column type
+_KIND_DTYPE = {k: np.dtype(t).str for k, t in _KIND_NP.items()}
 BLOCK_ALIGN = 16  # each column starts on a 16-byte boundary of the block
 MAX_SHAPES = 16  # more shapes than this (and than a quarter of the keys): per key
 MAX_SHARED = 8  # more objects the keys share than this: per key
@@ -550,13 +550,11 @@ def _columns(shape: Any, rows: list[list[Any]], block: _Block) -> list[Any]:
     for kind, col in zip(kinds, cols, strict=True):
         if kind == "s":
             out.append(["j", list(col)])
-        elif kind == "i":
+        elif kind in _KIND_NP:
             try:
-                out.append(block.add(np.array(col, np.int64)))
+                out.append(block.add(np.array(col, _KIND_NP[kind])))
             except OverflowError:  # an int past 64 bits: as JSON
                 out.append(["j", list(col)])
-        elif kind in ("f", "b"):
-            out.append(block.add(np.array(col, np.float64 if kind == "f" else np.bool_)))
         elif kind[0] == "a":
             out.append(block.add(np.stack(col)))
         elif kind[0] in ("D", "L", "T"):  # runs: one row of n values per key
@@ -571,8 +569,7 @@ def _run_column(inner: Any, col: tuple[Any, ...], block: _Block) -> list[Any]:
         return ["j", [list(v) for v in col]]
     if type(inner) is str:
         try:
-            return block.add(np.array(col, {"i": np.int64, "f": np.float64,
-                                             "b": np.bool_}[inner]))
+            return block.add(np.array(col, _KIND_NP[inner]))
         except OverflowError:  # an int past 64 bits: as JSON
             return ["j", [list(v) for v in col]]
     return block.add(np.stack([np.stack(v) for v in col]))
