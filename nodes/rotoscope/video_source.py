@@ -232,15 +232,10 @@ def _packets(path: str, most: int) -> int:
     import cv2
 
     cap = cv2.VideoCapture(path, cv2.CAP_FFMPEG)
-    try:
-        if not cap.isOpened() or not cap.set(cv2.CAP_PROP_FORMAT, -1):
-            return most
-        n = 0
-        while n < most and cap.grab():
-            n += 1
-        return n
-    finally:
+    if not cap.isOpened() or not cap.set(cv2.CAP_PROP_FORMAT, -1):
         cap.release()
+        return most
+    return _grabbed(cap, most)
 
 
 def _count_frames(path: str) -> int:
@@ -248,10 +243,14 @@ def _count_frames(path: str) -> int:
     pixels) every one."""
     import cv2
 
-    cap = cv2.VideoCapture(path)
+    return _grabbed(cv2.VideoCapture(path), MAX_FRAMES)
+
+
+def _grabbed(cap: Any, most: int) -> int:
+    """How many frames (or raw packets) `cap` grabs, up to `most`; `cap` released."""
     n = 0
     try:
-        while n < MAX_FRAMES and cap.grab():
+        while n < most and cap.grab():
             n += 1
     finally:
         cap.release()
