@@ -24,7 +24,7 @@ from typing import Any
 from .errors import ConnectionRefused, GraphFormatError, NodeGraphError, ParamError
 from .fileio import UnreadableFile, atomic_write, clean_orphan_temps, read_bounded
 from .graph import NODE_ID, Graph, NodeInstance, split_ref
-from .params import bad_value_notes, coerce
+from .params import bad_value_notes, coerce, short_repr
 from .registry import Registry
 
 FORMAT = "rotograph.graph"
@@ -286,8 +286,7 @@ def _drop_link(g: Graph, lk: Any, why: str) -> None:
     left, else the graph): nothing the file held is dropped unsaid."""
     why = why.split(": ", 1)[1] if why.startswith("links[") and ": " in why else why
     if not (isinstance(lk, list) and len(lk) == 2):
-        shown = repr(lk) if len(repr(lk)) <= 60 else repr(lk)[:60] + "…"
-        g.load_notes.append(f"links entry {shown} dropped on opening ({why})")
+        g.load_notes.append(f"links entry {short_repr(lk)} dropped on opening ({why})")
         return
     pair = [str(p) for p in lk]
     for ref in (pair[1], pair[0]):

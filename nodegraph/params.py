@@ -184,7 +184,12 @@ def bad_value_notes(node_type: NodeType | None, bad: dict[str, Any]) -> list[str
             why = "not a value of this parameter"
         except ParamError as exc:
             why = str(exc).removeprefix(f"{name}: ")
-        shown = repr(raw)
-        shown = shown if len(shown) <= 60 else shown[:60] + "…"
-        out.append(f"bad value for {name!r} in the file: {shown} ({why}); set it to run the node")
+        out.append(f"bad value for {name!r} in the file: {short_repr(raw)} ({why}); "
+                   "set it to run the node")
     return out
+
+
+def short_repr(value: Any, most: int = 60) -> str:
+    """`repr(value)`, cut at `most` characters (a message quoting what a file holds)."""
+    shown = repr(value)
+    return shown if len(shown) <= most else shown[:most] + "…"

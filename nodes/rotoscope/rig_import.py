@@ -54,6 +54,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from nodegraph.fileio import UnreadableFile, read_bounded
+from nodegraph.params import short_repr
 from nodes.anim.camera import (
     SIZE_FITS,  # noqa: F401 (re-exported: the node's choices)
     Camera,
@@ -194,9 +195,8 @@ def _matrix(value: Any, shape: tuple[int, ...], where: str) -> np.ndarray:
         return a.reshape(shape)
     except (TypeError, ValueError):
         want = "" if -1 in shape else f"{'x'.join(map(str, shape))} "
-        shown = repr(value)
-        shown = shown if len(shown) <= 80 else shown[:80] + "…"
-        raise RigImportError(f"{where}: expected {want}finite numbers, got {shown}") from None
+        raise RigImportError(f"{where}: expected {want}finite numbers, got "
+                             f"{short_repr(value, 80)}") from None
 
 
 def _rotation(R: np.ndarray, where: str) -> np.ndarray:
