@@ -17,10 +17,14 @@ def frames(ed, n: int = 3):
         yield
 
 
-def wait(ed, seconds: float):
-    """Render frames for a while (input events need a few frames to arrive)."""
+def wait(ed, seconds: float, min_frames: int = 4):
+    """Render frames for a while and at least `min_frames` of them: an X event reaches
+    Dear PyGui at a frame's start, so on a loaded machine (a frame of 100 ms or more) a
+    wait by the clock alone could end before the event was seen."""
     end = time.monotonic() + seconds
-    while time.monotonic() < end:
+    n = 0
+    while n < min_frames or time.monotonic() < end:
+        n += 1
         yield
 
 
