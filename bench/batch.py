@@ -82,13 +82,14 @@ def task_cpu(report: BatchReport) -> float:
     """CPU seconds the batch's tasks spent (shots and their chunk tasks; the chunk a shot's
     task computes itself is within its own cpu_seconds)."""
     return sum(o.result.get("cpu_seconds", 0.0) + o.result.get("chunk_task_cpu_seconds", 0.0)
-               for o in report.outcomes)
+               + o.result.get("sink_task_cpu_seconds", 0.0) for o in report.outcomes)
 
 
 def store_cpu(report: BatchReport) -> float:
     """CPU seconds the tasks spent in the result store (encode, write, read, decode, check)."""
     return sum(sum(o.result.get("store_cpu_seconds", {}).values())
-               + sum(o.result.get("chunk_store_cpu_seconds", [])[1:]) for o in report.outcomes)
+               + sum(o.result.get("chunk_store_cpu_seconds", [])[1:])
+               + o.result.get("sink_store_cpu_seconds", 0.0) for o in report.outcomes)
 
 
 def busiest_worker_cpu(report: BatchReport) -> float:
@@ -338,7 +339,8 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
     task_whole = med(r["res"]["seconds"] for r in whole)
     phases = {name: med(r["res"]["split_seconds"][name] for r in split)
               for name in ("upstream", "store_inputs", "own_chunk", "wait_chunks", "prime")}
-    phases["after"] = med(r["res"]["evaluate_seconds"] for r in split)
+    phases["after"] = med(r["res"]["evaluate_seconds"] + _sinks(r["res"], "sinks_seconds")
+                          for r in split)
     task_split = med(r["res"]["seconds"] for r in split)
     serial = task_split - phases["own_chunk"] - phases["wait_chunks"]
     # The same in CPU seconds, which the neighbours' load hardly moves: a model of the
@@ -347,11 +349,18 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
     cpu_whole = med(r["res"]["cpu_seconds"] for r in whole)
     cpu_phases = {name: med(r["res"]["split_cpu_seconds"][name] for r in split)
                   for name in ("upstream", "own_chunk", "prime")}
-    cpu_phases["after"] = med(r["res"]["evaluate_cpu_seconds"] for r in split)
+    cpu_phases["after"] = med(r["res"]["evaluate_cpu_seconds"]
+                              + _sinks(r["res"], "sinks_cpu_seconds") for r in split)
     cpu_task = med(r["res"]["cpu_seconds"] for r in split)
     cpu_own = med(r["res"]["chunk_cpu_seconds"][0] for r in split)
     cpu_other = med(r["res"]["chunk_task_cpu_seconds"] for r in split)
-    cpu_model = (cpu_task - cpu_own) + max(cpu_own, cpu_other)
+    # the writers sent to the idle worker run beside the ones this task evaluates: only
+    # what they take longer than those is on the shot's path
+    cpu_sinks = med(r["res"].get("sink_task_cpu_seconds", 0.0) for r in split)
+    cpu_sinks_over = med(max(0.0, r["res"].get("sink_task_cpu_seconds", 0.0)
+                             - r["res"].get("sinks_cpu_seconds", {}).get("local", 0.0))
+                         for r in split)
+    cpu_model = (cpu_task - cpu_own) + max(cpu_own, cpu_other) + cpu_sinks_over
     # What a key costs where: in the task's own chunk (computed in place) and in a chunk
     # task (its inputs read from the store, its results stored, checked and read back; its
     # fixed cost spread over its keys). With those costs the best a 2-way split can do is
@@ -399,6 +408,13 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
         "long_clip_split_serial_cpu_seconds": round(cpu_task - cpu_own, 3),
         **{f"long_clip_split_{k}_cpu_seconds": round(v, 3) for k, v in cpu_phases.items()},
         "chunk_speedup_cpu_model": round(cpu_whole / cpu_model, 2),
+        # the writers evaluated on the idle worker meanwhile (their CPU; the writers this
+        # task evaluated beside them; what the remote ones took longer)
+        "long_clip_sinks_remote": split[0]["res"].get("sinks_remote", []),
+        "long_clip_sink_task_cpu_seconds": round(cpu_sinks, 3),
+        "long_clip_sinks_local_cpu_seconds": round(med(
+            r["res"].get("sinks_cpu_seconds", {}).get("local", 0.0) for r in split), 3),
+        "long_clip_sinks_over_cpu_seconds": round(cpu_sinks_over, 3),
         "long_clip_own_chunk_key_ms": round(1e3 * own_key, 3),
         "long_clip_chunk_task_key_ms": round(1e3 * task_key, 3),
         # the CPU model again with the split's measured serial part and key costs, the
@@ -422,6 +438,11 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
     return fig
 
 
+def _sinks(res: dict[str, Any], name: str) -> float:
+    """The shot's time in sharing its writers (`tasks._fork_sinks`), 0 when it did not."""
+    return sum(res.get(name, {}).values())
+
+
 # The figures `long_clips` gives for every clip length.
 LONG_CLIP_SUMMARY = (
     "long_clip_keys", "chunk_load", "long_clip_unchunked_seconds", "long_clip_chunked_seconds",
@@ -433,6 +454,8 @@ LONG_CLIP_SUMMARY = (
     "long_clip_split_serial_cpu_seconds", "long_clip_own_chunk_cpu_seconds",
     "long_clip_chunk_task_cpu_seconds", "long_clip_split_upstream_cpu_seconds",
     "long_clip_split_prime_cpu_seconds", "long_clip_split_after_cpu_seconds",
+    "long_clip_sinks_remote", "long_clip_sink_task_cpu_seconds",
+    "long_clip_sinks_local_cpu_seconds", "long_clip_sinks_over_cpu_seconds",
     "long_clip_default_chunks", "long_clip_default_split", "long_clip_node_cpu_seconds")
 
 

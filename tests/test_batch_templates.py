@@ -194,6 +194,10 @@ def test_two_view_solve_split_in_chunks_gives_the_same_files(tmp_path):
     assert res["primed_keys"] == {"triangulate": 56, "solve": 56, "scale": 56}
     assert res["stats"]["solve"]["keys"] == 0  # every key came from the chunks
     assert res["stats"]["sync"]["evals"] == 1  # the upstream ran once, not once per chunk
+    # The chunk's worker is idle after its chunk: the exporters go there, from the stored
+    # clip, while the preview (it reads the footage, which the store cannot hold) runs here.
+    assert res["sinks_remote"] == ["bvh", "gltf"] and res["sinks_local"] == ["preview"]
+    assert not res["sink_errors"] and res["stats"]["bvh"]["evals"] == 0
     args = ["run", str(two_view), "--out", str(tmp_path / "ref"), "--quiet"]
     assert rotograph(args + [a for k, v in small.items() for a in ("--set", f"{k}={v}")]) == 0
     assert files_of(tmp_path / "tv") == files_of(tmp_path / "ref")

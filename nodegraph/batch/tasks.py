@@ -23,7 +23,7 @@ from ..errors import NodeGraphError
 from ..graph import Graph
 from ..keyed import Keyed
 from ..registry import Registry
-from . import chunking
+from . import chunking, sinks
 from .packs import worker_registry
 from .store import UMASK, ResultStore
 
@@ -75,6 +75,14 @@ class _RecordingStore:
     def put(self, node: str, type_name: str, key: bytes, *rest: Any) -> None:
         self.keys[node] = key
         self.inner.put(node, type_name, key, *rest)
+
+    # Writers are stored as usual but not recorded: their entries hold files, not values
+    # a loader reads.
+    def get_written(self, *args: Any) -> Any:
+        return self.inner.get_written(*args)
+
+    def put_written(self, *args: Any) -> None:
+        self.inner.put_written(*args)
 
 
 class _ProbeStore:
@@ -212,6 +220,8 @@ def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
             g.result_store = store
             plan = payload.get("chunking")
             extra = _split(payload, g, store, plan) if plan and store is not None else {}
+            if extra.get("chunks"):  # the chunks' workers are idle now: share the writers
+                extra.update(_fork_sinks(payload, g, store))
             t_eval, c_eval = time.perf_counter(), time.process_time()
             g.evaluate(raise_errors=False)
             t_eval, c_eval = time.perf_counter() - t_eval, time.process_time() - c_eval
@@ -301,6 +311,86 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
                          {"upstream": c_split - c_start, "store_inputs": c_submit - c_split,
                           "own_chunk": c_wait - c_submit, "wait_chunks": c_prime - c_wait,
                           "prime": c_end - c_prime})
+
+
+def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore) -> dict[str, Any]:
+    """Evaluate up to the last writers; send those whose inputs the store holds to an idle
+    worker (`run_sinks`) and evaluate the others here meanwhile (see `sinks`). The shot's
+    evaluation then finds the sent writers' files in the store. Returns what to add to the
+    shot's result ({} when nothing was sent)."""
+    client = _worker_client()
+    if client is not None and _idle_threads(client) < 1:
+        return {}
+    writers = sinks.sink_writers(g)
+    if len(writers) < 2:
+        return {}
+    t0, c0 = time.perf_counter(), time.process_time()
+    recorder = _RecordingStore(store)
+    g.result_store = recorder
+    try:
+        g.evaluate(*sinks.sources_of(g, writers), raise_errors=False)
+    finally:
+        g.result_store = store
+    stored = {n for n, key in recorder.keys.items() if n not in g.errors and store.has(key)}
+    remote, local = sinks.plan_remote(g, writers, stored)
+    if not remote:
+        return {}
+    specs = {}
+    for src in sinks.sources_of(g, remote):
+        s_node, _, s_port = src.partition(".")
+        specs[src] = {"node_key": recorder.keys[s_node].hex(), "port": s_port, "keys": None}
+    doc, ports = sinks.sink_document(g, remote, str(store.root), specs)
+    task = {**payload, "sinks": {"document": doc, "ports": ports, "nodes": remote}}
+    task.pop("chunking", None)
+    t_local, c_local = time.perf_counter(), time.process_time()
+    key = f"rotograph-sinks-{payload.get('shot')}-{uuid.uuid4().hex}"
+    future = None if client is None else client.submit(run_sinks, task, pure=False, key=key)
+    g.evaluate(*local, raise_errors=False)
+    t_wait, c_wait = time.perf_counter(), time.process_time()
+    result = _gather_chunks(client, None if future is None else [future], [task],
+                            run=run_sinks)[0]
+    t_end, c_end = time.perf_counter(), time.process_time()
+    return {"sinks_remote": remote, "sinks_local": local,
+            "sink_task_cpu_seconds": round(result.get("cpu_seconds", 0.0), 4),
+            "sink_task_seconds": round(result.get("seconds", 0.0), 4),
+            "sink_store_cpu_seconds": round(sum(result.get("store_cpu_seconds", {}).values()), 4),
+            "sink_errors": result.get("errors", []),
+            "sinks_seconds": {"evaluate": round(t_local - t0, 4),
+                              "local": round(t_wait - t_local, 4),
+                              "wait": round(t_end - t_wait, 4)},
+            "sinks_cpu_seconds": {"evaluate": round(c_local - c0, 4),
+                                  "local": round(c_wait - c_local, 4),
+                                  "wait": round(c_end - c_wait, 4)}}
+
+
+def run_sinks(payload: dict[str, Any]) -> dict[str, Any]:
+    """Evaluate a shot's writers alone from their stored inputs (`payload['sinks']`), into
+    a folder of their own; the store keeps their files for the shot's task."""
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    try:
+        spec = payload["sinks"]
+        cfg = payload.get("config", {})
+        reg = chunking.chunk_registry(
+            worker_registry(cfg.get("packs", ()), cfg.get("sys_path", ())), set(),
+            set(spec["ports"]))
+        g = graph_from_document(spec["document"], payload["base_dir"], reg)
+        store = make_store(payload, g)
+        if store is None:
+            raise NodeGraphError("a shot's writers elsewhere need the shared result store")
+        folder = Path(tempfile.mkdtemp(prefix=".sinks-"))
+        try:
+            g.out_dir, g.result_store = folder, store
+            g.evaluate(raise_errors=False)
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
+        return {"shot": payload.get("shot"), "status": "done", "nodes": spec["nodes"],
+                "seconds": time.perf_counter() - t0,
+                "cpu_seconds": time.process_time() - cpu0, "worker": os.getpid(),
+                "store_cpu_seconds": _store_cpu(store),
+                "errors": [{"node": f.node, "message": f.message} for f in g.errors.values()
+                           if f.upstream is None]}
+    except Exception as exc:  # the shot's task computes whatever did not come back
+        return _error_result(payload, exc, t0)
 
 
 def _region_id(g: Graph, region: chunking.Region) -> str:
@@ -572,12 +662,13 @@ def _submit_chunks(client: Any, payloads: list[dict[str, Any]]) -> list[Any] | N
             for i, p in enumerate(payloads)]
 
 
-def _gather_chunks(client: Any, futures: list[Any] | None, payloads: list[dict[str, Any]]
-                   ) -> list[dict[str, Any]]:
-    """Chunk results; on a worker this task secedes while it waits (a chunk the scheduler
-    gave its own worker then runs on its thread); outside one they run here in turn."""
+def _gather_chunks(client: Any, futures: list[Any] | None, payloads: list[dict[str, Any]],
+                   run: Any = None) -> list[dict[str, Any]]:
+    """Chunk results (or `run`'s); on a worker this task secedes while it waits (a chunk
+    the scheduler gave its own worker then runs on its thread); outside one they run here
+    in turn."""
     if futures is None:
-        return [run_chunk(p) for p in payloads]
+        return [(run or run_chunk)(p) for p in payloads]
     from distributed import rejoin, secede
 
     secede()
