@@ -113,3 +113,28 @@ def test_cache_keys_equal_across_processes(client, tmp_path, monkeypatch):
     keys = ResultStore(tmp_path / "sa").keys()
     # src, solve, smooth, collect and the writer's file: the same keys in both processes
     assert len(keys) == 5 and keys == ResultStore(tmp_path / "sb").keys()
+
+
+def test_a_split_shots_writers_share_the_idle_worker(client, tmp_path, monkeypatch):
+    """A long shot split on two workers: then of its two last writers one is evaluated on
+    the idle worker from the stored series, the other here; the files are a plain run's."""
+    monkeypatch.syspath_prepend(TESTS)
+    doc = pack.template_document(work=2)
+    doc["nodes"]["copy"] = {"type": "bt.write", "params": {"filename": "copy.txt"}}
+    doc["links"].append(["collect.series", "copy.series"])
+    template = tmp_path / "two.graph.json"
+    template.write_text(json.dumps(doc))
+    shots = tmp_path / "shots"
+    shots.mkdir()
+    (shots / "long.json").write_text(json.dumps(
+        {"format": "rotograph.shot", "version": 1, "set": {"src.frames": 64}}))
+    report = run_batch(_opts(tmp_path, template, shots), client=client)
+    res = report.outcome("long").result
+    assert res["status"] == "done" and res["chunks"] == 2 and not res["sink_errors"]
+    assert sorted(res["sinks_remote"] + res["sinks_local"]) == ["copy", "write"]
+    assert len(res["sinks_remote"]) == 1
+    assert res["stats"][res["sinks_remote"][0]]["evals"] == 0  # its files came from the store
+    ref = tmp_path / "ref"
+    assert (tmp_path / "out/long/series.txt").read_bytes() == _sequential_run(
+        template, ["src.frames=64"], ref)
+    assert (tmp_path / "out/long/copy.txt").read_bytes() == (ref / "copy.txt").read_bytes()
