@@ -50,6 +50,7 @@ from .joint_prior import estimate as estimate_prior
 from .joint_prior import information, local_offsets
 from .limb_swaps import fix_swaps, relabel
 from .outlier_refit import REFIT_ITERATIONS, second_hypothesis
+from .spd_batch import apply_inverse, inverse_cholesky
 from .spine_twist import split_spine_twist
 from .temporal import (
     movement,
@@ -597,8 +598,18 @@ def _observations(model: _Model, rig: CameraRig, keys: Sequence[TraceKey],
     dof_col = {names[j]: d for d, j in enumerate(model.dof)}
     twist = np.full((K, len(model.dof)), np.nan)
     frozen = np.zeros((K, len(model.dof)), bool)
-    # the start slot (flat: (k * V + v) * (2L + 1) + 2 link) of every traced segment and
-    # its two ends, gathered in Python and placed with one indexed assignment (a slice
+    # each key's (V, L, 2, 2) segments as the parse stacked them (`segment_array`, made
+    # once per key and shared with the triangulation and the link uncertainty): slots
+    # 2l / 2l + 1 are link l's start and tip, NaN where untraced
+    arrays = all(hasattr(k, "segment_array") for k in keys)
+    if arrays and K:
+        views, names = tuple(rig.names), tuple(links)
+        seg = np.stack([k.segment_array(views, names) for k in keys]).reshape(K, V, 2 * L, 2)
+        traced = np.isfinite(seg).all(axis=-1)
+        px[:, :, :2 * L] = np.where(traced[..., None], seg, 0.0)
+        seen[:, :, :2 * L] = traced
+    # else the start slot (flat: (k * V + v) * (2L + 1) + 2 link) of every traced segment
+    # and its two ends, gathered in Python and placed with one indexed assignment (a slice
     # assignment per segment costs more), the ends joined in C
     at: list[int] = []
     ends: list[Any] = []
@@ -606,12 +617,13 @@ def _observations(model: _Model, rig: CameraRig, keys: Sequence[TraceKey],
         confidence = getattr(key, "confidence", None) or {}
         for v, view in enumerate(rig.names):
             segs = key.segments.get(view, {})
-            row = (k * V + v) * (2 * L + 1)
-            for link, s in segs.items():
-                li = col.get(link)
-                if li is not None and s is not None:
-                    at.append(row + 2 * li)
-                    ends.append(s)
+            if not arrays:
+                row = (k * V + v) * (2 * L + 1)
+                for link, s in segs.items():
+                    li = col.get(link)
+                    if li is not None and s is not None:
+                        at.append(row + 2 * li)
+                        ends.append(s)
             for link, c in confidence.get(view, {}).items():
                 li = col.get(link)
                 if li is not None and c is not None and segs.get(link) is not None:
@@ -978,11 +990,12 @@ def _clip_step(A: np.ndarray, couple: Callable[[np.ndarray], np.ndarray], g: np.
     """Solve (blockdiag(A) + coupling) delta = -g for the whole clip, (K, n): conjugate
     gradients preconditioned by the inverted per-key blocks, a few iterations from the
     block solution (an inexact Newton step is enough). By hand: scipy's `cg` costs more
-    per iteration in its own bookkeeping than this matrix-vector product."""
-    inv = np.linalg.inv(A)
+    per iteration in its own bookkeeping than this matrix-vector product. The blocks'
+    inverses as L⁻ᵀ L⁻¹ from their Cholesky factors (spd_batch: half the cost of `inv`)."""
+    factors = inverse_cholesky(A)
 
     def pre(v: np.ndarray) -> np.ndarray:
-        return (inv @ v[..., None])[..., 0]
+        return apply_inverse(factors, v)
 
     b = -g
     x = pre(b)
@@ -1245,7 +1258,8 @@ def _fit_covariance(prob: _Problem, st: _State
         H[:, np.arange(n), np.arange(n)] += 1e-9 * np.einsum("kii->ki", H).mean(
             axis=1, keepdims=True) + 1e-12
     diag = np.einsum("kii->ki", H)
-    C = np.linalg.inv(H)[:, 3:, 3:]
+    Lt, Li = inverse_cholesky(H)  # H⁻¹ = L⁻ᵀ L⁻¹: its rotation block from L⁻¹'s columns
+    C = Lt[:, 3:] @ Li[:, :, 3:]
     K, nd = len(C), len(model.dof)
     slot, src, dst = _joint_blocks(model)
     # each joint's block of C and its unknowns' axes, three slots per joint (zero where
