@@ -388,17 +388,26 @@ def _perpendicular_basis(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _fk(model: _Model, Q: np.ndarray, root: np.ndarray, scale: float
         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """World joint rotations (K, J, 3, 3), joint positions (K, J, 3) and points (K, P, 3)."""
+    """World joint rotations (K, J, 3, 3), joint positions (K, J, 3) and points (K, P, 3)
+    (the first two views of one (K, J, 3, 4) array; zero for joints no point needs)."""
     pm = model.pm
-    levels, jp, joint_of, tip, end_of, tip_off = _fk_plan(model, scale)
-    W = np.zeros_like(Q)
-    x = np.zeros(Q.shape[:2] + (3,))
-    W[:, model.roots], x[:, model.roots] = Q[:, model.roots], root[:, None]
-    for js, ps, off in levels:  # one product per tree depth, not per joint
-        Wp = W[:, ps]
-        W[:, js] = Wp @ Q[:, js]
-        x[:, js] = x[:, ps] + (Wp @ off)[..., 0]
-    P = np.zeros((Q.shape[0], pm.n_points, 3))
+    levels, offs, jp, joint_of, tip, end_of, tip_off = _fk_plan(model, scale)
+    K, J = Q.shape[:2]
+    # each joint's [W | x] = its parent's [W | x] [[Q, offset], [0, 1]]: one product per
+    # tree depth for both, not per joint (and not one for each)
+    local = np.empty((K, J, 4, 4))
+    local[..., :3, :3] = Q
+    local[..., :3, 3] = offs
+    local[..., 3, :3] = 0.0
+    local[..., 3, 3] = 1.0
+    T = np.zeros((K, J, 3, 4))
+    r = model.roots
+    T[:, r, :, :3] = Q[:, r]
+    T[:, r, :, 3:] = root[:, None, :, None]
+    for js, ps in levels:
+        T[:, js] = T[:, ps] @ local[:, js]
+    W, x = T[..., :3], T[..., 3]
+    P = np.zeros((K, pm.n_points, 3))
     P[:, jp] = x[:, joint_of]
     if len(end_of):
         P[:, tip] = x[:, end_of] + np.einsum("kjab,jb->kja", W[:, end_of], tip_off)
@@ -407,15 +416,14 @@ def _fk(model: _Model, Q: np.ndarray, root: np.ndarray, scale: float
 
 @lru_cache(maxsize=64)
 def _fk_plan(model: _Model, scale: float) -> tuple:
-    """`_fk`'s constants: per tree depth (joints, parents, offsets (n, 3, 1) at this
-    scale), the points at joints and their joints, the points at tips, their links and
+    """`_fk`'s constants: per tree depth (joints, parents), every joint's offset at this
+    scale, the points at joints and their joints, the points at tips, their links and
     the tip offsets at this scale."""
     sk, pm = model.skeleton, model.pm
-    offs = sk.offsets * scale
-    levels = tuple((js, ps, offs[js][..., None]) for js, ps in model.levels)
     jp = pm.end_of < 0
     e = pm.end_of[~jp]
-    return levels, jp, pm.joint[jp], ~jp, e, sk.tip_offsets[e] * scale
+    return model.levels, sk.offsets * scale, jp, pm.joint[jp], ~jp, e, \
+        sk.tip_offsets[e] * scale
 
 
 def _impose_twist(model: _Model, Q: np.ndarray, twist: np.ndarray) -> None:
@@ -478,11 +486,6 @@ def _bases(model: _Model, W: np.ndarray, Wp: np.ndarray, twist: np.ndarray,
     return B
 
 
-def _gram(Dw: np.ndarray) -> np.ndarray:
-    """(K, V, P, 2, 3) -> (K, P, 3, 3): sum over views and rows of Dw^T Dw."""
-    return sum((Dw[..., a, :, None] * Dw[..., a, None, :]).sum(axis=1) for a in range(2))
-
-
 @dataclass(frozen=True, eq=False)
 class _MomentPlan:
     """`_moment_normal`'s constants for a model. Its 'joints' are the root translation
@@ -490,8 +493,10 @@ class _MomentPlan:
 
     sets: np.ndarray  # (P, nd + 1) float: the point moves with that joint
     slot: np.ndarray  # (n,) each unknown's slot (3 joint + axis)
-    own: np.ndarray  # (n, n) float: 1 where the column's joint is the row's or below it
-    below: np.ndarray  # (n, n) float: 1 where the column's joint is strictly below
+    # (n * n,) H's entries as flat places in R (`_moment_normal`) with a zero appended:
+    # R_cd where d's joint is c's or below it, R_dc where it is strictly above, the zero
+    # where neither joint moves the other's points
+    pick: np.ndarray
 
 
 @lru_cache(maxsize=32)
@@ -506,43 +511,42 @@ def _moment_plan(model: _Model) -> _MomentPlan:
     own = (both > 0) & (both == count[None, :])  # the column's set is the shared one
     if not np.all((both == 0) | own | own.T):  # pragma: no cover
         raise AssertionError("carried point sets that do not nest")
-    below = own & ~own.T
-    return _MomentPlan(C.astype(float), cj * 3 + ca, own.astype(float), below.astype(float))
+    n = len(cj)
+    flat = np.arange(n * n).reshape(n, n)
+    pick = np.where(own, flat, np.where(own.T, flat.T, n * n))
+    return _MomentPlan(C.astype(float), cj * 3 + ca, pick.ravel())
 
 
-def _moment_normal(model: _Model, M: np.ndarray, b: np.ndarray, P: np.ndarray,
+def _moment_normal(model: _Model, Dw: np.ndarray, b: np.ndarray, P: np.ndarray,
                    x: np.ndarray, root: np.ndarray, B: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray]:
-    """Gauss-Newton H (K, n, n) and g (K, n) from each point's information M (K, P, 3, 3)
-    and weighted residual b (K, P, 3), without the Jacobian. A rotation unknown c of joint
-    a moves point p by J_pc = axis_c x (P_p - x_a) = E_p ξ_c, with E_p = [-[P_p]x | I]
-    and the unknown's twist ξ_c = (axis_c, x_a x axis_c) (a translation's: (0, e_i)), so
-        H_cd = ξ_c . (sum_p E_p^T M_p E_p) ξ_d,   g_c = ξ_c . sum_p E_p^T b_p
-    over the points both unknowns move: the deeper joint's (a point moves with its
-    chain's joints only). One 6x6 sum per joint, then every pair of unknowns at once as
-    one product per key: the work is per point and per joint, not per point and pair
-    of unknowns (the dense Jacobian is mostly zeros). Double precision; positions
+    """Gauss-Newton H (K, n, n) and g (K, n) from the weighted pixel Jacobians of the
+    points Dw (K, V, P, 2, 3) (each row d: a pixel coordinate's gradient by the point,
+    times the square root of its weight) and each point's weighted residual b (K, P, 3),
+    without the Jacobian of the unknowns. A rotation unknown c of joint a moves point p by
+    J_pc = axis_c x (P_p - x_a) = E_p ξ_c, with E_p = [-[P_p]x | I] and the unknown's twist
+    ξ_c = (axis_c, x_a x axis_c) (a translation's: (0, e_i)); a row d of p sees the twist
+    through r = E_pᵀ d = (P_p x d, d), so
+        H_cd = ξ_c . (sum r rᵀ) ξ_d,   g_c = ξ_c . sum_p E_pᵀ b_p
+    over the rows of the points both unknowns move: the deeper joint's (a point moves
+    with its chain's joints only). One 6x6 sum per joint, then every pair of unknowns at
+    once as one product per key: the work is per point and per joint, not per point and
+    pair of unknowns (the dense Jacobian is mostly zeros). Double precision; positions
     relative to the root, so the sums lose little to cancellation."""
     plan = _moment_plan(model)
-    K, Np = P.shape[:2]
+    K, V, Np = Dw.shape[:3]
     m = plan.sets.shape[1]
     Pc = P - root[:, None]
-    Pr = Pc[:, :, None, :]
-    MPx = _cross(M, Pr)  # M [P]x, row by row: m_i [P]x = m_i x P
-    F = np.empty((K, Np, 33))
-    F[..., :9] = M.reshape(K, Np, 9)
-    F[..., 9:18] = MPx.reshape(K, Np, 9)
-    # [P]x^T M [P]x = -[P]x (M [P]x), symmetric: its rows are -(P x its columns)
-    F[..., 18:27] = _cross(MPx.transpose(0, 1, 3, 2), Pr).reshape(K, Np, 9)
-    F[..., 27:30] = b
-    F[..., 30:] = _cross(Pc, b)
-    S = (F.transpose(0, 2, 1) @ plan.sets).transpose(0, 2, 1)  # (K, m, 33) per joint's set
-    A1 = S[..., 9:18].reshape(K, m, 3, 3)
-    E = np.empty((K, m, 6, 6))  # sum E^T M E = [[A2, -A1^T], [-A1, A0]]
-    E[..., :3, :3] = S[..., 18:27].reshape(K, m, 3, 3)
-    E[..., :3, 3:] = -A1.transpose(0, 1, 3, 2)
-    E[..., 3:, :3] = -A1
-    E[..., 3:, 3:] = S[..., :9].reshape(K, m, 3, 3)
+    r = np.empty((K, Np, V, 2, 6))  # each point's rows, point-major
+    r[..., 3:] = Dw.transpose(0, 2, 1, 3, 4)
+    r[..., :3] = _cross(Pc[:, :, None, None, :], r[..., 3:])
+    rows = r.reshape(K, Np, 2 * V, 6)
+    F = np.empty((K, Np, 42))
+    F[..., :36] = (rows.transpose(0, 1, 3, 2) @ rows).reshape(K, Np, 36)  # sum r rᵀ
+    F[..., 36:39] = _cross(Pc, b)  # E_pᵀ b_p = (P_p x b_p, b_p)
+    F[..., 39:] = b
+    S = (F.transpose(0, 2, 1) @ plan.sets).transpose(0, 2, 1)  # (K, m, 42) per joint's set
+    E = S[..., :36].reshape(K, m, 6, 6)
     Z = np.zeros((K, m, 3, 6))  # each joint's three twists (rows)
     Z[:, 0, :, 3:] = _EYE3
     Bt = B.transpose(0, 1, 3, 2)
@@ -550,11 +554,13 @@ def _moment_normal(model: _Model, M: np.ndarray, b: np.ndarray, P: np.ndarray,
     Z[:, 1:, :, 3:] = _cross((x[:, model.dof] - root[:, None])[..., None, :], Bt)
     Zs = Z.reshape(K, 3 * m, 6)[:, plan.slot]  # (K, n, 6) every unknown's twist
     N = (Z @ E).reshape(K, 3 * m, 6)[:, plan.slot]  # ... times its joint's sum
-    R = Zs @ N.transpose(0, 2, 1)  # R_cd = ξ_c . E_(d's joint) ξ_d: right where d's is deeper
-    H = R * plan.own
-    H += (R * plan.below).transpose(0, 2, 1)
-    beta = np.concatenate([S[..., 30:], S[..., 27:30]], axis=-1)  # (K, m, 6)
-    g = (Z @ beta[..., None]).reshape(K, 3 * m)[:, plan.slot]
+    n = Zs.shape[1]
+    R = np.empty((K, n * n + 1))
+    R[:, n * n] = 0.0
+    # R_cd = ξ_c . E_(d's joint) ξ_d: right where d's is deeper; H picks it (symmetric)
+    np.matmul(Zs, N.transpose(0, 2, 1), out=R[:, :n * n].reshape(K, n, n))
+    H = np.take(R, plan.pick, axis=1).reshape(K, n, n)
+    g = (Z @ S[..., 36:, None]).reshape(K, 3 * m)[:, plan.slot]
     return H, g
 
 
@@ -817,22 +823,22 @@ class _Problem:
         """Gauss-Newton H (K, n, n), gradient g (K, n) and the column axes (K, ncol, 3).
 
         Observations of one point in one view are first summed (weighted mean), so the
-        rows are 3 per point (its 3x3 information M_p), not 2 per endpoint and view; H
-        and g are then sums over the points each joint moves (`_moment_normal`)."""
+        rows are 2 per point and view (its pixel Jacobian times the root of the summed
+        weight), not 2 per endpoint and view; H and g are then sums over the points each
+        joint moves (`_moment_normal`)."""
         model = self.model
         w, e = ev["w"], ev["e"]
         D = _pixel_jacobian(self.views, ev["u"], ev["depth"])
         wsum = w @ self.scatter  # (K, V, P)
         we = ((w[..., None] * e).transpose(0, 1, 3, 2) @ self.scatter).transpose(0, 1, 3, 2)
         Dw = D * np.sqrt(wsum)[..., None, None]
-        M = _gram(Dw)
         b = (D * we[..., None]).sum(axis=(1, 3))  # (K, P, 3)
         if self._masks is None:
             self._masks = _basis_masks(model, self.obs.twist)
         B = _bases(model, ev["W"], ev["Wpar"], self.obs.twist, self.obs.frozen,
                    self._masks)  # (K, nd, 3, 3)
         axes = B.transpose(0, 1, 3, 2)[:, model.col_joint, model.col_axis]  # (K, ncol, 3)
-        H, g = _moment_normal(model, M, b, ev["P"], ev["x"], st.root, B)
+        H, g = _moment_normal(model, Dw, b, ev["P"], ev["x"], st.root, B)
         if "Wp" in ev:  # evaluated with priors
             self._add_prior(ev, axes, H, g)
         return H, g, axes
