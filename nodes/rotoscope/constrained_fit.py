@@ -337,27 +337,7 @@ def _pixel_jacobian(views: _Views, u: np.ndarray, depth: np.ndarray) -> np.ndarr
         / depth[..., None, None]
 
 
-# --- small batched rotation maths (matrices: Rodrigues is cheaper than scipy per step) ----
-
-def _rodrigues(w: np.ndarray) -> np.ndarray:
-    """(..., 3) rotation vectors -> (..., 3, 3)."""
-    th = np.linalg.norm(w, axis=-1)[..., None, None]
-    k = _skew(w)
-    small = th < 1e-8
-    ths = np.where(small, 1.0, th)
-    a = np.where(small, 1.0 - th ** 2 / 6, np.sin(ths) / ths)
-    b = np.where(small, 0.5 - th ** 2 / 24, (1 - np.cos(ths)) / ths ** 2)
-    return _EYE3 + a * k + b * (k @ k)
-
-
-def _skew(w: np.ndarray) -> np.ndarray:
-    out = np.zeros(w.shape + (3,), w.dtype)
-    x, y, c = w[..., 0], w[..., 1], w[..., 2]
-    out[..., 0, 1], out[..., 0, 2] = -c, y
-    out[..., 1, 0], out[..., 1, 2] = c, -x
-    out[..., 2, 0], out[..., 2, 1] = -y, x
-    return out
-
+# --- small batched rotation maths ---------------------------------------------
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """np.cross of (..., 3) arrays, the same arithmetic without its axis handling (which
@@ -568,7 +548,7 @@ def _robust(e2: np.ndarray, loss: str, delta: float | np.ndarray
             ) -> tuple[np.ndarray, np.ndarray]:
     """Squared residual lengths -> (cost, IRLS weight); `delta` a scale or an array that
     broadcasts against e2."""
-    if loss == "l2" or np.all(np.asarray(delta) <= 0):
+    if loss == "l2" or (np.all(delta <= 0) if isinstance(delta, np.ndarray) else delta <= 0):
         return e2, np.ones_like(e2)
     s = np.sqrt(e2)
     if loss == "huber":
@@ -790,7 +770,8 @@ class _Problem:
         cost = np.zeros(K)
         out: dict[str, np.ndarray] = {"Wp": Wp}
         # the state's rotations are orthonormal by construction (scipy's matrices turned
-        # by Rodrigues steps): scipy's check and re-orthogonalisation would change nothing
+        # by scipy's rotation steps): scipy's check and re-orthogonalisation would change
+        # nothing
         q = Rotation.from_matrix(st.Q[:, model.dof].reshape(-1, 3, 3), assume_valid=True) \
             .as_quat() \
             .reshape(K, len(model.dof), 4)
@@ -811,10 +792,10 @@ class _Problem:
             c2 = np.einsum("kni,nij,knj->kn", cv, prior.clip_info, cv)
             crho, cw = _robust(c2, "huber", prior.clip_delta)
             cost = cost + crho.sum(axis=1)
-            # world-frame information Wp Λ Wpᵀ, robust weight folded in
-            out["clip_info_w"] = cw[..., None, None] * (Wp @ prior.clip_info[None]
-                                                        @ Wp.transpose(0, 1, 3, 2))
-            out["clip_rv"] = np.einsum("knab,knb->kna", Wp, cv)
+            # the information with its robust weight and the offset, both in the parent
+            # frame (`_add_prior` takes the unknowns' axes there)
+            out["clip_info_w"] = cw[..., None, None] * prior.clip_info[None]
+            out["clip_cv"] = cv
         out["prior_cost"] = cost
         return out
 
@@ -840,33 +821,39 @@ class _Problem:
         axes = B.transpose(0, 1, 3, 2)[:, model.col_joint, model.col_axis]  # (K, ncol, 3)
         H, g = _moment_normal(model, Dw, b, ev["P"], ev["x"], st.root, B)
         if "Wp" in ev:  # evaluated with priors
-            self._add_prior(ev, axes, H, g)
+            self._add_prior(ev, B, H, g)
         return H, g, axes
 
-    def _add_prior(self, ev: dict[str, np.ndarray], axes: np.ndarray, H: np.ndarray,
+    def _add_prior(self, ev: dict[str, np.ndarray], B: np.ndarray, H: np.ndarray,
                    g: np.ndarray) -> None:
         """Per key: the priors' gradient, the clip prior's Hessian and the acceleration
         term's diagonal blocks (its coupling between keys is `_coupling`). A rotation prior
         on joint a touches only a's own columns (a world-frame unknown turns only a's local
-        rotation), the root's only the translation."""
-        cj = self.model.col_joint
-        pc, pd = self.model.col_pairs  # column pairs of one joint: the only ones touched
-        Wp = ev["Wp"]
+        rotation), the root's only the translation. Per joint, in its parent's frame (the
+        priors' own), as a vector y and a matrix X on the unknowns' axes there, G = Wpᵀ B
+        (B: `_bases`, columns, zero where not free): g_c += G_c . y, H_cd += G_c . X G_d,
+        one 3x3 block per joint placed at its columns."""
+        K = len(g)
+        G = ev["Wp"].transpose(0, 1, 3, 2) @ B
+        y = np.zeros(B.shape[:3])
+        X = np.zeros(B.shape)
         if "acc_w" in ev:
             a, w = ev["acc_a"], ev["acc_w"]
-            gl = second_difference_t(w[..., None] * ev["acc_r"], a)  # local, (K, nd, 3)
-            g[:, 3:] += np.einsum("kci,kci->kc", axes,
-                                  np.einsum("knab,knb->kna", Wp, gl)[:, cj])
-            dg = second_difference_diag(w, a)[:, cj]  # (K, ncol)
-            H[:, 3 + pc, 3 + pd] += np.einsum("kpi,kpi->kp", axes[:, pc], axes[:, pd]) \
-                * dg[:, pc]
+            y += second_difference_t(w[..., None] * ev["acc_r"], a)  # (K, nd, 3)
+            dg = second_difference_diag(w, a)  # (K, nd)
+            for i in range(3):
+                X[..., i, i] = dg
             rw = ev["acc_root_w"]
             g[:, :3] += second_difference_t(rw[:, None] * ev["acc_root_r"], a)
-            H[:, :3, :3] += second_difference_diag(rw, a)[:, None, None] * np.eye(3)
-        if "clip_info_w" in ev:  # H_cd = axis_c · Λ axis_d within a joint
-            t = np.einsum("kcij,kcj->kci", ev["clip_info_w"][:, cj], axes)
-            H[:, 3 + pc, 3 + pd] += np.einsum("kpi,kpi->kp", axes[:, pc], t[:, pd])
-            g[:, 3:] += np.einsum("kci,kci->kc", t, ev["clip_rv"][:, cj])
+            H[:, :3, :3] += second_difference_diag(rw, a)[:, None, None] * _EYE3
+        if "clip_info_w" in ev:  # the weighted information and its pull on the offset
+            X += ev["clip_info_w"]
+            y += (ev["clip_info_w"] @ ev["clip_cv"][..., None])[..., 0]
+        slot, src, dst = _prior_blocks(self.model)
+        Gt = G.transpose(0, 1, 3, 2)
+        g[:, 3:] += (Gt @ y[..., None]).reshape(K, -1)[:, slot]
+        Hf = H.reshape(K, -1)  # a view: H is made contiguous
+        Hf[:, dst] += (Gt @ X @ G).reshape(K, -1)[:, src]
 
     def _coupling(self, ev: dict[str, np.ndarray], axes: np.ndarray
                   ) -> Callable[[np.ndarray], np.ndarray]:
@@ -928,7 +915,10 @@ class _Problem:
         if len(three):
             omega[:, three] += x[:, first[three] + 2]
         local = np.einsum("knba,knb->kna", ev["Wpar"], omega)  # parent-frame rotation vector
-        new.Q[:, model.dof] = _rodrigues(local) @ st.Q[:, model.dof]
+        # the step's rotations by scipy (from_rotvec in C: ~4x cheaper than Rodrigues'
+        # formula in numpy on these ~500 small vectors)
+        turn = Rotation.from_rotvec(local.reshape(-1, 3)).as_matrix().reshape(local.shape + (3,))
+        new.Q[:, model.dof] = turn @ st.Q[:, model.dof]
         _impose_twist(model, new.Q, self.obs.twist)
         return new
 
@@ -1291,6 +1281,17 @@ def _joint_blocks(model: _Model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     c, d = model.col_pairs  # column pairs of one joint
     return slot, c * ncol + d, model.col_joint[c] * 9 + model.col_axis[c] * 3 \
         + model.col_axis[d]
+
+
+@lru_cache(maxsize=32)
+def _prior_blocks(model: _Model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`_add_prior`'s places: each rotation unknown's slot (3 per dof joint + axis), and
+    the flat (nd, 3, 3) entries of each joint's block with their flat places in H (the
+    rotation unknowns after the root's three)."""
+    slot, _, blk = _joint_blocks(model)
+    c, d = model.col_pairs
+    n = 3 + len(slot)
+    return slot, blk, (3 + c) * n + 3 + d
 
 
 def _keep_sign(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
