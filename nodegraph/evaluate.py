@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import gc
 import hashlib
+import os
 import threading
 import time
 import traceback
@@ -20,7 +21,7 @@ from .context import CancelToken, Context, ProgressFn, resolve_path
 from .declare import Keying, NodeType
 from .errors import Cancelled, EvaluationError, NodeError, NodeFailure
 from .fileio import file_identity
-from .hashing import keyed_hash, safe_hash, value_hash
+from .hashing import Unhashable, keyed_hash, safe_hash, value_hash
 from .keyed import Keyed
 from .outputs import run_lock
 from .params import bad_value_notes
@@ -414,7 +415,7 @@ class Evaluator:
         keyed_names = [i.name for i in nt.inputs if i.keyed]
         keyed = {n: _as_keyed(n, inputs[n]) for n in keyed_names if inputs.get(n) is not None}
         others = [n for n in in_hashes if n not in keyed_names]
-        metas = [safe_hash(k.meta) for k in keyed.values()]
+        metas = [_meta_hash(k) for k in keyed.values()]
         gkey = _combine(params_hash, *(in_hashes[n] for n in others), *metas)
         kvs = list(keyed.values())
         keys = _union_keys(kvs)
@@ -471,8 +472,9 @@ class Evaluator:
         default_meta = kvs[0].meta if kvs else None
         metas_out = dict(_call(nt.meta, ctx, inputs, params)) if nt.meta else {}
         outs: dict[str, Any] = {}
-        for n in keyed_outs:
-            outs[n] = Keyed._sorted(items[n], metas_out.get(n, default_meta), key_hashes[n])
+        for n in keyed_outs:  # an input's meta passed on keeps its hash
+            outs[n] = Keyed._sorted(items[n], metas_out.get(n, default_meta), key_hashes[n],
+                                    kvs[0] if kvs else None)
         hashes = {n: _keyed_output_hash(st, n, outs[n], keys, todo if same_global else None)
                   for n in keyed_outs}
         rest = [o.name for o in nt.outputs if not o.keyed]
@@ -637,7 +639,15 @@ def _keyed_output_hash(st: NodeState, name: str, kv: Keyed, keys: list[int],
         for k in todo:
             parts[k] = b"%d=" % k + kv.key_hash(k)
     st.hash_parts[name] = (keys, parts)
-    return keyed_hash(kv.meta, b"".join(parts.values()))
+    return keyed_hash(_meta_hash(kv), b"".join(parts.values()))
+
+
+def _meta_hash(kv: Keyed) -> bytes:
+    """A Keyed's meta hash, or (as safe_hash) a fresh digest when its meta is unhashable."""
+    try:
+        return kv.meta_hash()
+    except Unhashable:
+        return os.urandom(16)
 
 
 def _sig_item(k: int, tables: tuple[dict[int, bytes], ...]) -> bytes:

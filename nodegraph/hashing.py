@@ -40,17 +40,25 @@ def value_hash(value: Any) -> bytes:
     return h.digest()
 
 
-def keyed_hash(meta: Any, parts: bytes) -> bytes:
-    """`value_hash` of a Keyed from its meta and its joined per-key parts (b"<key>=<hash>"
-    in key order): lets the engine keep the parts between evaluations."""
-    h = hashlib.blake2b(digest_size=16)
-    h.update(b"K")
-    _feed(h, meta)
-    h.update(parts)
-    return h.digest()
+def keyed_hash(meta_hash: bytes, parts: bytes) -> bytes:
+    """`value_hash` of a Keyed from its meta's hash (`Keyed.meta_hash`) and its joined
+    per-key parts (b"<key>=<hash>" in key order): lets the engine keep the parts between
+    evaluations."""
+    return hashlib.blake2b(b"K" + meta_hash + parts, digest_size=16).digest()
+
+
+# Types whose values were hashed by their content_key (the last resort of `_feed`, after
+# a dozen isinstance tests): their prefix, so the next value of the type goes straight
+# there (a keyed node's per-key outputs are such objects, one per key)
+_BY_CONTENT_KEY: dict[type, bytes] = {}
 
 
 def _feed(h: Any, v: Any) -> None:
+    prefix = _BY_CONTENT_KEY.get(type(v))
+    if prefix is not None:
+        h.update(prefix)
+        _feed(h, v.content_key())
+        return
     if v is None:
         h.update(b"N")
     elif v is True or v is False:
@@ -74,10 +82,8 @@ def _feed(h: Any, v: Any) -> None:
     elif isinstance(v, np.generic):
         _feed(h, v.item())
     elif isinstance(v, Keyed):
-        h.update(b"K")
-        _feed(h, v.meta)
         kh = v.key_hash
-        h.update(b"".join([b"%d=" % k + kh(k) for k in v]))
+        h.update(b"K" + v.meta_hash() + b"".join([b"%d=" % k + kh(k) for k in v]))
     elif isinstance(v, (list, tuple)):
         h.update(b"l" if isinstance(v, list) else b"t")
         h.update(str(len(v)).encode() + b"[")
@@ -129,9 +135,10 @@ _KEY_TEXT = {True: "true", False: "false", None: "null"}
 
 def _plain(v: Any) -> Any:
     """`v` as a structure that JSON text tells apart exactly when this does: every
-    sequence a list, every dict a tuple of (key as JSON spells it, value) pairs in
-    sorted key order (no sequence becomes a tuple, so a dict is told from a list);
-    _NotPlain for anything else (then the JSON text path)."""
+    sequence a list, every dict one with its keys as JSON spells them, in sorted key
+    order (marshal writes a dict's items in order: equal dicts, equal bytes); _NotPlain
+    for anything else (then the JSON text path). A dict already so (text keys in order,
+    values plain as they are: a view's segments) is taken as it is, not copied."""
     t = type(v)
     if t is list or t is tuple:
         types = set(map(type, v))
@@ -141,13 +148,17 @@ def _plain(v: Any) -> Any:
             return v  # lists of leaf lists (a segment's two points) as they are
         return [_plain(x) for x in v]
     if t is dict:
+        keys = list(v)
+        if set(map(type, keys)) <= _STR:
+            order = sorted(keys)
+            if _leafy(v.values()):
+                return v if order == keys else {k: v[k] for k in order}
+            return {k: _plain(v[k]) for k in order}
         try:
             items = sorted(v.items())  # as the JSON encoder's sort_keys (mixed: TypeError)
         except TypeError:
             raise _NotPlain from None
-        if set(map(type, v)) <= _STR and _leafy(v.values()):
-            return tuple(items)  # text keys, values already plain (a view's segments)
-        return tuple((k if type(k) is str else _json_key(k), _plain(x)) for k, x in items)
+        return {_json_key(k): _plain(x) for k, x in items}
     if t in _LEAF:
         return v
     raise _NotPlain(t.__qualname__)
@@ -184,7 +195,10 @@ def _feed_object(h: Any, v: Any) -> None:
     key_fn = getattr(v, "content_key", None)
     if callable(key_fn):
         k = key_fn()
-        h.update(b"c" + type(v).__qualname__.encode())
+        prefix = b"c" + type(v).__qualname__.encode()
+        if not isinstance(v, type) and callable(getattr(type(v), "content_key", None)):
+            _BY_CONTENT_KEY[type(v)] = prefix  # a method of the type, not of this value
+        h.update(prefix)
         _feed(h, k)
         return
     for cls in type(v).__mro__:

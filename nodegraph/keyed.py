@@ -12,25 +12,34 @@ import numpy as np
 class Keyed(Mapping[int, Any]):
     """An immutable mapping of keyframe -> value, sorted by key, with optional shared `meta`."""
 
-    __slots__ = ("_items", "meta", "_key_hashes", "_hash")
+    __slots__ = ("_items", "_meta", "_key_hashes", "_meta_hash")
 
     def __init__(self, items: Mapping[int, Any] | None = None, meta: Any = None,
                  key_hashes: Mapping[int, bytes] | None = None):
         items = items or {}
         self._items: dict[int, Any] = {int(k): items[k] for k in sorted(items)}
-        self.meta = meta
+        self._meta = meta
         # Per-key hashes the engine already knows (reused keys); the rest are computed lazily.
         # Only this value's keys: a complete table is then one of the same length.
         self._key_hashes: dict[int, bytes] = {k: h for k, h in (key_hashes or {}).items()
                                               if k in self._items}
-        self._hash: bytes | None = None
+        self._meta_hash: bytes | None = None
 
     @classmethod
-    def _sorted(cls, items: dict[int, Any], meta: Any, key_hashes: dict[int, bytes]) -> Keyed:
-        """The engine's constructor: int keys already in order, hashes known (no copies)."""
+    def _sorted(cls, items: dict[int, Any], meta: Any, key_hashes: dict[int, bytes],
+                like: Keyed | None = None) -> Keyed:
+        """The engine's constructor: int keys already in order, hashes known (no copies);
+        `like`: a value with the same meta object, whose meta hash this one shares."""
         self = cls.__new__(cls)
-        self._items, self.meta, self._key_hashes, self._hash = items, meta, key_hashes, None
+        self._items, self._meta, self._key_hashes = items, meta, key_hashes
+        self._meta_hash = like._meta_hash if like is not None and like._meta is meta else None
         return self
+
+    @property
+    def meta(self) -> Any:
+        """What every key shares (a trace's header, a pose set's skeleton); read-only, as
+        its hash is kept (`meta_hash`)."""
+        return self._meta
 
     def __getitem__(self, key: int) -> Any:
         return self._items[key]
@@ -57,6 +66,17 @@ class Keyed(Mapping[int, Any]):
 
             h = value_hash(self._items[key])
             self._key_hashes[key] = h
+        return h
+
+    def meta_hash(self) -> bytes:
+        """`value_hash` of `meta`, made once per value (a Keyed is immutable, its meta with
+        it: the engine hashes a node's output meta and every reader's input meta, a trace
+        header ~40-90 us each). Raises `Unhashable` as value_hash does (nothing kept)."""
+        h = self._meta_hash
+        if h is None:
+            from .hashing import value_hash
+
+            h = self._meta_hash = value_hash(self.meta)
         return h
 
     def hash_table(self) -> dict[int, bytes]:

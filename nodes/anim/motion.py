@@ -33,6 +33,23 @@ def _digest(*arrays: np.ndarray, extra: bytes = b"") -> bytes:
     return h.digest()
 
 
+_PROVENANCE_TEXT: dict[tuple[tuple[str, str], ...], bytes] = {}
+
+
+def _provenance_text(prov: Mapping[str, str]) -> bytes:
+    """A pose's provenance as sorted joint=kind text, kept per (items in order): a clip's
+    poses share a few (every joint solved, a hand-set one), and sorting ~30 joints'
+    items was half of a pose's content key."""
+    items = tuple(prov.items())
+    got = _PROVENANCE_TEXT.get(items)
+    if got is None:
+        got = "\0".join(map("=".join, sorted(items))).encode()
+        if len(_PROVENANCE_TEXT) > 1024:  # edits make new mixes: never grow without bound
+            _PROVENANCE_TEXT.clear()
+        _PROVENANCE_TEXT[items] = got
+    return got
+
+
 @dataclass(frozen=True, eq=False)
 class Pose:
     skeleton: Skeleton
@@ -50,9 +67,9 @@ class Pose:
         return quats_to_euler(self.skeleton, self.quats[None])[0]
 
     def content_key(self) -> bytes:
-        prov = "\0".join(map("=".join, sorted(self.provenance.items()))).encode()
         return _digest(self.root, self.quats,
-                       extra=self.skeleton.content_key() + str(self.frame).encode() + prov)
+                       extra=self.skeleton.content_key() + str(self.frame).encode()
+                       + _provenance_text(self.provenance))
 
     @staticmethod
     def rest(skeleton: Skeleton, frame: int = 0, root: np.ndarray | None = None) -> Pose:

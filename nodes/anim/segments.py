@@ -7,6 +7,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+_HEADERS: dict[tuple[str, ...], tuple[list[str], bytes]] = {}
+
+
+def _names_header(links: tuple[str, ...]) -> tuple[list[str], bytes]:
+    """The links sorted and their NUL-joined text, kept per link order (a clip's keys
+    share a few)."""
+    got = _HEADERS.get(links)
+    if got is None:
+        names = sorted(links)
+        got = (names, "\0".join(names).encode() + b"\1")
+        if len(_HEADERS) > 256:  # a stream of odd orders must not grow it
+            _HEADERS.clear()
+        _HEADERS[links] = got
+    return got
+
 
 @dataclass(frozen=True, eq=False)
 class Segments3D:
@@ -31,8 +46,8 @@ class Segments3D:
             "\1".join([v + "\2" + "\3".join(ls) for v, ls in sorted(self.missing.items())]),
         ]).encode())
         segs = self.segments
-        names = sorted(segs)
-        h.update("\0".join(names).encode() + b"\1")
+        names, header = _names_header(tuple(segs))
+        h.update(header)
         # tobytes() gives C-order bytes of any layout: no contiguous copy needed (the
         # engine hashes every key's segments; this is most of its per-key cost)
         h.update(b"".join([segs[n].tobytes() for n in names]))

@@ -298,8 +298,18 @@ class TraceKey:
             # the arrays by their bytes (a walk over Python floats cost ~1 ms a key)
             h = hashlib.blake2b(digest_size=16)
             _put(h, f"{self.frame}|{int(self.connected)}")
+            stacks = self.__dict__.get("_stacks") or {}
             for v in sorted(self.segments):
                 links = self.segments[v]
+                stack = stacks.get(v)
+                if stack is not None and stack[0] == tuple(links):
+                    # the view's segments as parsed, one array: its rows in name order
+                    # are the same bytes as each segment's in turn (one copy, not ~30)
+                    names, perm = _name_order(stack[0])
+                    _put(h, "\0".join([v, *names]))
+                    h.update((stack[1] if perm is None else stack[1].take(perm, axis=0)
+                              ).tobytes())
+                    continue
                 names = sorted(links)
                 _put(h, "\0".join([v, *names]))
                 h.update(b"".join([links[n].tobytes() for n in names]))
@@ -309,7 +319,8 @@ class TraceKey:
             for v in sorted(self.root):
                 _put(h, v)
                 h.update(np.ascontiguousarray(self.root[v]).tobytes())
-            _put(h, json.dumps(self.provenance, sort_keys=True))
+            # (json.dumps makes an encoder per call, ~4 us: most keys have no provenance)
+            _put(h, json.dumps(self.provenance, sort_keys=True) if self.provenance else "{}")
             cached = h.digest()
             object.__setattr__(self, "_digest_cache", cached)
         return cached
@@ -340,6 +351,23 @@ def _columns(names: tuple[str, ...], links: tuple[str, ...]
         if len(_COLUMNS) > 256:  # link orders are few; a stream of odd ones must not grow it
             _COLUMNS.clear()
         got = _COLUMNS[(names, links)] = (at, rows)
+    return got
+
+
+_ORDERS: dict[tuple[str, ...], tuple[tuple[str, ...], np.ndarray | None]] = {}
+
+
+def _name_order(names: tuple[str, ...]) -> tuple[tuple[str, ...], np.ndarray | None]:
+    """`names` sorted, and the rows that put them in that order (None: already are). Kept
+    per tuple: a trace's keys share a few link orders."""
+    got = _ORDERS.get(names)
+    if got is None:
+        perm = sorted(range(len(names)), key=names.__getitem__)
+        got = (tuple(names[i] for i in perm),
+               None if perm == list(range(len(names))) else np.array(perm, np.int64))
+        if len(_ORDERS) > 256:  # a stream of odd orders must not grow it
+            _ORDERS.clear()
+        _ORDERS[names] = got
     return got
 
 
