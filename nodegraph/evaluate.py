@@ -13,6 +13,7 @@ import os
 import threading
 import time
 import traceback
+import weakref
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -88,9 +89,19 @@ class _Failed(Exception):
 
 class Evaluator:
     def __init__(self, graph: Graph):
-        self.g = graph
+        # held weakly: the graph owns its evaluator, and a cycle between them left every
+        # closed graph (its nodes' params, its values) for the cyclic collector, which
+        # then ran inside the next evaluation (~2-3 ms at 18 keys, per closed graph)
+        self._graph = weakref.ref(graph)
         self._state: dict[str, NodeState] = {}
         self._never_writes: set[str] = set()  # node types that cannot write files
+
+    @property
+    def g(self) -> Graph:
+        g = self._graph()
+        if g is None:
+            raise RuntimeError("the graph of this evaluator is gone")
+        return g
 
     # --- bookkeeping ---------------------------------------------------------
     def state(self, node_id: str) -> NodeState:

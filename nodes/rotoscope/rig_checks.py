@@ -98,11 +98,16 @@ def _points(results: Sequence[Any]) -> np.ndarray:
     segs = [s for r in results for s in r.segments.values()]
     if not segs:
         return np.zeros((0, 3))
-    try:  # (2, 3) arrays each: joined in C (the same rows: each one's values in order)
-        p = np.concatenate(segs, axis=0).astype(float, copy=False).reshape(-1, 3)
-    except ValueError:
-        p = np.concatenate([np.asarray(s, float).reshape(-1, 3) for s in segs])
+    p = _joined(segs)
     return p[np.isfinite(p).all(axis=1)]
+
+
+def _joined(segs: list[Any]) -> np.ndarray:
+    """(2n, 3) the segments' points in order."""
+    try:  # (2, 3) arrays each: joined in C (the same rows: each one's values in order)
+        return np.concatenate(segs, axis=0).astype(float, copy=False).reshape(-1, 3)
+    except ValueError:
+        return np.concatenate([np.asarray(s, float).reshape(-1, 3) for s in segs])
 
 
 def scene_problems(rig: Any, results: Sequence[Any]) -> list[str]:
@@ -145,26 +150,27 @@ def scale_problems(rig: Any, results: Sequence[Any], skeleton: Any
     centimetre file read as millimetres) a warning."""
     if skeleton is None or not getattr(rig, "metric", True):
         return None, None
-    rest = dict(zip(skeleton.names, np.linalg.norm(skeleton.tip_offsets, axis=1),
+    rest = dict(zip(skeleton.names, np.linalg.norm(skeleton.tip_offsets, axis=1).tolist(),
                     strict=True))
-    # every segment at once (one norm over all of them, not one call per segment)
-    segs, refs = [], []
-    for r in results:
-        if getattr(r, "units", "m") != "m":
-            continue
-        for link, seg in r.segments.items():
-            if rest.get(link, 0.0) > 1e-6:
-                segs.append(seg)
-                refs.append(rest[link])
-    if not segs:
+    # every segment at once (one norm over all of them, not one call per segment), the
+    # links' rest lengths looked up in one pass over the names
+    metric = [r for r in results if getattr(r, "units", "m") == "m" and r.segments]
+    if not metric:
         return None, None
-    pts = np.asarray(segs, float).reshape(-1, 2, 3)
+    names = [n for r in metric for n in r.segments]
+    pts = _joined([s for r in metric for s in r.segments.values()]).reshape(-1, 2, 3)
+    refs = np.array([rest.get(n, 0.0) for n in names])
+    pts, refs = pts[refs > 1e-6], refs[refs > 1e-6]
+    if not len(refs):
+        return None, None
     length = np.linalg.norm(pts[:, 1] - pts[:, 0], axis=1)
     good = np.isfinite(length) & (length > 0)
-    ratios = length[good] / np.asarray(refs)[good]
+    ratios = length[good] / refs[good]
     if len(ratios) < 3:
         return None, None
     k = float(np.median(ratios))
+    if 1.0 / SCALE_WARN_RATIO < k < SCALE_WARN_RATIO:
+        return None, None  # the usual case: no message to make (the height is an FK)
     said = (f"the triangulated links are {k:.3g} times the skeleton's ({skeleton.name!r}, "
             f"{skeleton.height():.3g} m tall; median over {len(ratios)} segments)")
     if k > SCALE_ERROR_RATIO:

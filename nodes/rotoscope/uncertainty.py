@@ -180,9 +180,11 @@ def link_uncertainty(rig: CameraRig, skeleton: Skeleton, keys: Sequence[TraceKey
     vec = ends[:, :, 1] - ends[:, :, 0]
     ell = np.linalg.norm(vec, axis=-1)
     u = vec / np.maximum(ell, 1e-12)[..., None]
-    proj = np.eye(3) - u[..., :, None] * u[..., None, :]
-    cov_u = proj @ cov @ proj / np.maximum(ell, 1e-12)[..., None, None] ** 2
-    deg = np.rad2deg(np.sqrt(np.einsum("klii->kl", cov_u)))
+    # trace(Π C Π) = trace(C Π) = trace C − uᵀ C u (Π symmetric, idempotent): no batched
+    # 3x3 matrix products (~560 tiny ones at 18 keys, most of this function)
+    tr = cov[..., 0, 0] + cov[..., 1, 1] + cov[..., 2, 2]
+    ucu = np.einsum("kli,klij,klj->kl", u, cov, u)
+    deg = np.rad2deg(np.sqrt(np.maximum(tr - ucu, 0.0)) / np.maximum(ell, 1e-12))
     angle = _widest_angle(rays, seen)
     with np.errstate(invalid="ignore"):
         residual = np.sqrt(sq / np.maximum(ncoord / 2, 1))  # per endpoint and view
