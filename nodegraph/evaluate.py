@@ -334,6 +334,7 @@ class Evaluator:
                                                    params_hash)
             else:
                 outs = self._compute_global(ctx, nt, inputs, params)
+                _reuse_key_hashes(outs, st.outputs)
                 hashes = {name: safe_hash(v) for name, v in outs.items()}
                 st.changed_keys = None
         except Cancelled:
@@ -651,6 +652,17 @@ def _keyed_output_hash(st: NodeState, name: str, kv: Keyed, keys: list[int],
             parts[k] = b"%d=" % k + kv.key_hash(k)
     st.hash_parts[name] = (keys, parts)
     return keyed_hash(_meta_hash(kv), b"".join(parts.values()))
+
+
+def _reuse_key_hashes(outs: dict[str, Any], last: dict[str, Any] | None) -> None:
+    """A whole-clip node's keyed outputs take last time's per-key hashes of the values
+    it handed on again (the same objects): a one-key edit of a trace hashes one key."""
+    if not last:
+        return
+    for name, v in outs.items():
+        old = last.get(name)
+        if isinstance(v, Keyed) and isinstance(old, Keyed) and old is not v:
+            v.reuse_hashes(old)
 
 
 def _meta_hash(kv: Keyed) -> bytes:

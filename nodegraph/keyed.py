@@ -8,6 +8,18 @@ from typing import Any
 
 import numpy as np
 
+_HASH: list[Callable[[Any], bytes]] = []
+
+
+def _value_hash() -> Callable[[Any], bytes]:
+    """hashing.value_hash (hashing imports this module: looked up once, not per key; an
+    import statement per call cost ~1 us a key)."""
+    if not _HASH:
+        from .hashing import value_hash
+
+        _HASH.append(value_hash)
+    return _HASH[0]
+
 
 class Keyed(Mapping[int, Any]):
     """An immutable mapping of keyframe -> value, sorted by key, with optional shared `meta`."""
@@ -62,10 +74,7 @@ class Keyed(Mapping[int, Any]):
     def key_hash(self, key: int) -> bytes:
         h = self._key_hashes.get(key)
         if h is None:
-            from .hashing import value_hash
-
-            h = value_hash(self._items[key])
-            self._key_hashes[key] = h
+            h = self._key_hashes[key] = _value_hash()(self._items[key])
         return h
 
     def meta_hash(self) -> bytes:
@@ -74,10 +83,23 @@ class Keyed(Mapping[int, Any]):
         header ~40-90 us each). Raises `Unhashable` as value_hash does (nothing kept)."""
         h = self._meta_hash
         if h is None:
-            from .hashing import value_hash
-
-            h = self._meta_hash = value_hash(self.meta)
+            h = self._meta_hash = _value_hash()(self._meta)
         return h
+
+    def reuse_hashes(self, other: Keyed) -> int:
+        """Take `other`'s known hashes of the keys whose value is the very same object
+        here (values are immutable: the same object, the same hash); returns how many.
+        A whole-document node that re-makes only an edit's keys (a trace) hands on the
+        others' objects, whose hashes would otherwise be made again per key."""
+        theirs, mine, hashes = other._items, self._key_hashes, other._key_hashes
+        n = 0
+        for k, v in self._items.items():
+            if k not in mine and theirs.get(k, mine) is v:
+                h = hashes.get(k)
+                if h is not None:
+                    mine[k] = h
+                    n += 1
+        return n
 
     def hash_table(self) -> dict[int, bytes]:
         """Every key's hash as {key: hash} (filled once; do not modify it). The engine

@@ -102,3 +102,44 @@ def test_plain_dicts_hash_as_json_sees_them():
                   [["a", {"x": [1.5, 2], "y": 1}], ["b", [[1.0, 2.0], [3.0, 4.0]]],
                    ["c", {}]]):
         assert value_hash(other) != value_hash(doc)
+
+
+def test_reused_key_hashes_only_for_the_very_same_objects():
+    a, b, c = (np.array([float(i)]) for i in range(3))
+    old = Keyed({1: a, 2: b, 3: c})
+    table = dict(old.hash_table())
+    changed = np.array([9.0])
+    new = Keyed({1: a, 2: changed, 3: c, 4: b})
+    assert new.reuse_hashes(old) == 2  # keys 1 and 3: the same objects
+    assert new.hash_table() == {1: table[1], 2: value_hash(changed), 3: table[3],
+                                4: value_hash(b)}
+
+
+def test_a_whole_document_node_re_hashes_only_the_keys_it_re_made():
+    """A trace edit through the engine: the kept keys' hashes carried over, the edited
+    key's value (and so its hash and everything downstream of it) new."""
+    import nodes
+    from nodegraph import Graph, Registry
+    from nodes.anim.trace import Trace, ViewInfo, trace_to_dict
+
+    links = list(_skeleton().links)
+    keys = {f: TraceKey(frame=f, segments={"front": _segments(links, f),
+                                           "side": _segments(links, 100 + f)})
+            for f in range(4)}
+    views = {v: ViewInfo(v, f"{v}.mp4", (1280, 720)) for v in ("front", "side")}
+    doc = trace_to_dict(Trace("humanoid17", views, keys))
+    reg = Registry()
+    nodes.register(reg)
+    g = Graph(reg)
+    tr = g.add_node("rotoscope.stick_trace", params={"trace": doc})
+    first = g.evaluate(f"{tr}.trace")
+    before = dict(first.hash_table())
+    edited = json.loads(json.dumps(doc))
+    edited["keyframes"][2]["segments"]["front"][links[0]][0][0] += 1.0
+    g.set_param(tr, "trace", edited)
+    second = g.evaluate(f"{tr}.trace")
+    after = second.hash_table()
+    assert second[0] is first[0] and second[2] is not first[2]  # kept keys handed on
+    assert [k for k in after if after[k] != before[k]] == [2]
+    for k in after:
+        assert after[k] == value_hash(second[k])

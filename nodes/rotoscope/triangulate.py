@@ -477,13 +477,16 @@ def _check_result(ctx: Any, rig: CameraRig, segs: Mapping[int, Segments3D],
     changed = _changed(ctx)
     if kept is not None and changed is not None and kept[0] == sample and not (
             set(changed) & set(sample)):
-        problems = kept[1]  # an edit away from the sampled keys: the same answer
+        # an edit away from the sampled keys (the rig and skeleton as before: else
+        # `changed` is None): the same answers
+        problems, (error, warning) = kept[1], kept[2]
     else:
-        problems = scene_problems(rig, [segs[f] for f in sample])
-        ctx.memo["scene"] = (sample, problems)
+        sampled = [segs[f] for f in sample]
+        problems = scene_problems(rig, sampled)
+        error, warning = scale_problems(rig, sampled, skeleton)
+        ctx.memo["scene"] = (sample, problems, (error, warning))
     if problems:
         raise NodeError("impossible camera rig for this trace: " + "; ".join(problems))
-    error, warning = scale_problems(rig, [segs[f] for f in sample], skeleton)
     if error:
         raise NodeError(error)
     if warning:
