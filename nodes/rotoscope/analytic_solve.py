@@ -658,18 +658,40 @@ def check_report(skeleton: Skeleton, segs: Sequence[Segments3D], poses: Sequence
     counts: dict[str, int] = {}
     ang_rows = ang.tolist()  # Python floats in one call, not one numpy scalar per link
     for k, s in enumerate(segs):
-        prov = dict(by_frame[s.frame].provenance)
-        for v in prov.values():
-            counts[v] = counts.get(v, 0) + 1
+        mix, carried, hand_set = provenance_mix(by_frame[s.frame].provenance)
+        for v, c in mix:
+            counts[v] = counts.get(v, 0) + c
         per_key[s.frame] = {
             "check_deg": {n: x for n, x in zip(plan.links, ang_rows[k], strict=True)
                           if x == x},  # x == x: not NaN
-            "carried": [n for n, v in prov.items() if v == CARRIED],
-            "hand_set": [n for n, v in prov.items() if v == HAND_SET]}
+            "carried": list(carried), "hand_set": list(hand_set)}
     fin = ang[np.isfinite(ang)]
     return {"keyframes": len(segs), "provenance": counts,
             "check_deg_mean": float(fin.mean()) if fin.size else None,
             "check_deg_max": float(fin.max()) if fin.size else None, "per_key": per_key}
+
+
+_MIXES: dict[tuple[tuple[str, str], ...], tuple[tuple[tuple[str, int], ...], tuple[str, ...],
+                                                tuple[str, ...]]] = {}
+
+
+def provenance_mix(prov: Mapping[str, str]) -> tuple[tuple[tuple[str, int], ...],
+                                                     tuple[str, ...], tuple[str, ...]]:
+    """A pose's provenance as (kind, joints) counts in first-seen order, its carried and
+    its hand-set joints; kept per (joint, kind) items: a clip's keys share a few mixes,
+    and counting ~30 joints per key was most of the check report's Python."""
+    items = tuple(prov.items())
+    got = _MIXES.get(items)
+    if got is None:
+        counts: dict[str, int] = {}
+        for _, v in items:
+            counts[v] = counts.get(v, 0) + 1
+        got = (tuple(counts.items()), tuple(n for n, v in items if v == CARRIED),
+               tuple(n for n, v in items if v == HAND_SET))
+        if len(_MIXES) > 1024:  # edits make new mixes: never grow without bound
+            _MIXES.clear()
+        _MIXES[items] = got
+    return got
 
 
 CARRY_WINDOW = 3  # keyframes back a missing link's rotation is carried from

@@ -223,17 +223,27 @@ def _report_parts(sk: Skeleton, rig: Any, p: Any, frames: list[int], trace: Any,
                      ends[len(have):].reshape(len(have), -1, 3)) * 1000.0
     unc = link_uncertainty(rig, sk, keys, poses, ends=ends[len(have):]) if rig.metric else None
     unc_keys = unc.per_key() if unc is not None else {}
+    # each key's uncertainty sum, count and max over its finite links, for every key at
+    # once (a row's sum with zeros in the untraced links' places: the same to rounding)
+    if unc is not None:
+        deg = unc.deg
+        finite = np.isfinite(deg)
+        sums = np.where(finite, deg, 0.0).sum(axis=1).tolist()
+        counts = finite.sum(axis=1).tolist()
+        tops = np.where(finite, deg, -np.inf).max(axis=1, initial=-np.inf).tolist()
+    else:
+        sums, counts, tops = [0.0] * len(have), [0] * len(have), [-np.inf] * len(have)
+    nums = np.column_stack([start, end, moved[:, 1], noise]).tolist()
+    per = [(m[0], m[1]) for m in moved.tolist()]
     for i, f in enumerate(have):
-        entry = {"rms_px_start": float(start[i]), "rms_px": float(end[i]),
-                 "moved_mm_mean": float(moved[i, 0]), "moved_mm_max": float(moved[i, 1])}
+        entry = {"rms_px_start": nums[i][0], "rms_px": nums[i][1],
+                 "moved_mm_mean": per[i][0], "moved_mm_max": per[i][1]}
         if f in flags and flags[f][0] is solved[f]:  # this evaluation's fit made the pose
             entry.update(outliers=flags[f][1], swaps_fixed=flags[f][2])
-        row = unc.deg[i] if unc is not None else np.zeros(0)
-        fin = row[np.isfinite(row)]
+        n = counts[i]
         out[f] = ((entry, unc_keys.get(f)),
-                  (float(start[i]), float(end[i]), float(moved[i, 1]), float(noise[i]),
-                   float(fin.sum()), float(len(fin)), float(fin.max()) if len(fin) else np.nan),
-                  None, row if len(fin) else None)
+                  (*nums[i], float(sums[i]), float(n), float(tops[i]) if n else np.nan),
+                  None, unc.deg[i] if n else None)  # type: ignore[union-attr]
     return [out[f] for f in frames]
 
 

@@ -11,7 +11,14 @@ from typing import Any
 from nodegraph import Input, Keyed, KeyParts, NodeError, NodeType, Output, Param, window
 from nodes.anim.skeleton import Skeleton
 
-from .analytic_solve import AIMS, CARRY_WINDOW, check_report, solve_keys, solve_windowed
+from .analytic_solve import (
+    AIMS,
+    CARRY_WINDOW,
+    check_report,
+    provenance_mix,
+    solve_keys,
+    solve_windowed,
+)
 from .solve_warnings import all_rest_message, pose_gaps
 
 
@@ -97,7 +104,7 @@ def _check_part(ctx: Any, sk: Skeleton, segs: Mapping[int, Any], poses: Mapping[
                 continue
             vals = list(e["check_deg"].values())
             out.append((e, (math.fsum(vals), len(vals), max(vals, default=math.nan)),
-                        tuple(Counter(poses[f].provenance.values()).items()), None))
+                        provenance_mix(poses[f].provenance)[0], None))
         return out
 
     frames = poses.keys_sorted if isinstance(poses, Keyed) else sorted(poses)

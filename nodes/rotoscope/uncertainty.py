@@ -64,13 +64,10 @@ class LinkUncertainty:
         cols = [_finite_or_none(a) for a in (self.deg, self.length_px, self.ray_angle_deg,
                                              self.residual_px)]
         traced = np.isfinite(self.length_px).tolist()
-        out = {}
-        for k, f in enumerate(self.frames.tolist()):
-            deg, length, ray, res = (c[k] for c in cols)
-            out[int(f)] = {name: {"deg": deg[c], "length_px": length[c],
-                                  "ray_angle_deg": ray[c], "residual_px": res[c]}
-                           for c, name in enumerate(self.links) if traced[k][c]}
-        return out
+        links = self.links
+        return {int(f): {name: {"deg": d, "length_px": n, "ray_angle_deg": a, "residual_px": r}
+                         for name, d, n, a, r, t in zip(links, *rows, tr, strict=True) if t}
+                for f, *rows, tr in zip(self.frames.tolist(), *cols, traced, strict=True)}
 
 
 def _f(x: float) -> float | None:
