@@ -126,6 +126,11 @@ def _segments(links: Mapping[str, Any], where: str,
 
 
 def _point(value: Any, where: str) -> np.ndarray:
+    if type(value) is list and len(value) == 2 and type(value[0]) is float and \
+            type(value[1]) is float and math.isfinite(value[0]) and math.isfinite(value[1]):
+        a = np.array(value)  # the usual [u, v] of finite floats: no numpy checks
+        a.setflags(write=False)
+        return a
     try:
         a = np.array(value, dtype=np.float64)
     except (TypeError, ValueError):
