@@ -175,3 +175,149 @@ def test_a_damaged_frame_inside_a_video_is_no_detection_and_said(tmp_path) -> No
         assert warning.startswith("view 'cam03': 1 frame(s)") and "frame 12 taken as no " \
             "detection" in warning
     assert len(seen) == 29  # every decodable frame once (the second run from the cache)
+
+
+REAL = Path(__file__).resolve().parents[1] / "graphs" / "data" / "real"
+
+
+def _ffmpeg(*args: str) -> None:
+    """Make a test input with ffmpeg, the tool a user's footage comes from (skip without)."""
+    import shutil
+    import subprocess
+
+    if not shutil.which("ffmpeg"):
+        pytest.skip("ffmpeg is not installed")
+    subprocess.run(["ffmpeg", "-v", "error", "-y", *args], check=True, timeout=120)
+
+
+def _grey(img) -> float:
+    return float(img.mean())
+
+
+def test_a_variable_rate_video_is_read_at_its_constant_rate_and_said(tmp_path) -> None:
+    """A phone drops frames in low light and keeps their times (variable frame rate): read
+    frame by frame, every view after the gap would run early against the others. The file
+    is read at its usual rate, each frame the one nearest its time, and warned."""
+    from nodes.rotoscope.video_source import open_source
+
+    _avi(tmp_path / "cfr.avi", 50)  # grey level 4 * frame
+    vfr = tmp_path / "phone.mp4"
+    _ffmpeg("-i", str(tmp_path / "cfr.avi"), "-vf", "select='not(between(n,20,27))'",
+            "-fps_mode", "passthrough", "-c:v", "libx264", "-preset", "ultrafast",
+            "-qp", "0", str(vfr))
+    src = open_source(str(vfr))
+    assert (src.n_frames, src.fps) == (50, 24.0)
+    (note,) = src.notes()
+    assert str(vfr) in note and "variable frame rate" in note and "after frame 19" in note \
+        and "fps=24" in note and src.info()["retimed"] == note
+    for n, shown in ((19, 19), (22, 19), (25, 28), (28, 28), (49, 49)):
+        assert abs(_grey(src.frame(n)) - 4 * shown) < 1.5, n
+    assert open_source(str(tmp_path / "cfr.avi")).notes() == []
+
+
+def test_even_frame_times_are_not_a_variable_rate() -> None:
+    import numpy as np
+
+    from nodes.rotoscope.video_source import constant_rate
+
+    mkv = np.round(np.arange(100) * 1000 / 60)  # Matroska keeps whole milliseconds
+    assert constant_rate(mkv, 100) is None
+    assert constant_rate(np.zeros(0), 0) is None and constant_rate(mkv[:50], 100) is None
+    rate, nearest, said = constant_rate(np.delete(mkv, [10, 11, 12]), 97)
+    assert rate == pytest.approx(60, abs=0.5) and len(nearest) == 100 and "after frame 9" in said
+
+
+def test_matroska_and_other_containers_read_the_real_footage_whole(tmp_path) -> None:
+    """The demo's phone video re-encoded as a user's tools do: H.265 in Matroska (whose
+    header holds no frame count: OpenCV's estimate is 5 frames over), VP9 WebM, MJPEG AVI,
+    a MOV. Each reads its 100 frames, none 'cut short or damaged'."""
+    from nodes.rotoscope.video_source import open_source
+
+    for name, codec in (("cam02.mkv", ["-c:v", "libx265", "-x265-params", "log-level=error"]),
+                        ("cam02.webm", ["-c:v", "libvpx-vp9", "-deadline", "realtime",
+                                        "-cpu-used", "8"]),
+                        ("cam01.avi", ["-c:v", "mjpeg"]), ("cam02.mov", ["-c:v", "libx264"])):
+        out = tmp_path / name
+        _ffmpeg("-i", str(REAL / f"{out.stem}.mp4"), "-frames:v", "100", *codec, "-preset",
+                "ultrafast", str(out))
+        src = open_source(str(out))
+        assert (src.n_frames, src.fps, src.notes()) == (100, 60.0, []), name
+        src.frame(99)
+
+
+def test_a_phone_video_stored_turned_reads_upright(tmp_path) -> None:
+    """Phones store a portrait take as landscape pixels with a rotation in the header: the
+    frames come upright, as every player shows them (and as the calibration was made)."""
+    import numpy as np
+
+    from nodes.rotoscope.video_source import open_source
+
+    demo = REAL / "cam01.mp4"
+    stored = tmp_path / "stored.mp4"
+    _ffmpeg("-i", str(demo), "-frames:v", "10", "-vf", "transpose=1", "-c:v", "libx264",
+            "-preset", "ultrafast", "-qp", "0", str(stored))
+    phone = tmp_path / "cam01.mov"
+    _ffmpeg("-i", str(stored), "-c", "copy", "-metadata:s:v:0", "rotate=90", str(phone))
+    src, ref = open_source(str(phone)), open_source(str(demo))
+    assert src.size == ref.size == (1080, 1920)
+    assert np.abs(src.frame(5).astype(int) - ref.frame(5)).mean() < 3
+
+
+def _pictures(folder: Path, numbers, name: str = "frame.{:04d}.png") -> None:
+    import cv2
+    import numpy as np
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for i in numbers:
+        cv2.imwrite(str(folder / name.format(i)), np.full((24, 32, 3), 2 * (i % 100), np.uint8))
+
+
+def test_image_sequences_numbered_as_render_farms_write_them(tmp_path) -> None:
+    """Renders and scans start at 1001, name their padding #### (Nuke, Houdini, Blender)
+    and lose a frame now and then: each reads from its first number, and a missing number
+    shows the picture before it (frames keep their times) with a warning naming it."""
+    from nodes.rotoscope.video_source import open_source
+
+    _pictures(tmp_path / "plate", [n for n in range(1001, 1021) if n not in (1007, 1008)])
+    (tmp_path / "plate" / "notes.txt").write_text("take 3")
+    for spec in ("frame.%04d.png", "frame.####.png", "frame.*.png", ""):
+        src = open_source(str(tmp_path / "plate" / spec).rstrip("/"), 25.0)
+        assert (src.n_frames, src.fps) == (20, 25.0), spec
+        assert [_grey(src.frame(n)) for n in (5, 6, 7, 8)] == [12, 12, 12, 18], spec
+        (note,) = src.notes()
+        assert "2 numbered picture(s) missing (1007-1008)" in note, spec
+    _pictures(tmp_path / "whole", range(0, 5), "f_{}.jpg")
+    assert open_source(str(tmp_path / "whole" / "f_%d.jpg"), 25.0).n_frames == 5
+    with pytest.raises(NodeError, match=r"no image files match"):
+        open_source(str(tmp_path / "plate" / "other.####.png"))
+
+
+def test_a_file_named_like_a_pattern_is_that_file(tmp_path) -> None:
+    from nodes.rotoscope.video_source import VIDEO_SOURCE, open_source
+    from nodes.rotoscope.view_files import video_paths
+
+    take = tmp_path / "shoot [take #2]" / "cam01 [A].avi"
+    take.parent.mkdir()
+    _avi(take, 5)
+    assert open_source(str(take)).n_frames == 5
+    assert video_paths(str(take)) == {"cam01 [A]": take}
+    assert VIDEO_SOURCE.fingerprint({"file": str(take)})[1] == take.stat().st_size
+
+
+def test_views_as_folders_of_pictures_and_a_glob_over_a_shoot_folder(tmp_path) -> None:
+    from nodes.rotoscope.sync import open_views
+    from nodes.rotoscope.view_files import video_paths
+
+    shoot = tmp_path / "shoot"
+    for cam in ("cam01", "cam02"):
+        _pictures(shoot / cam, range(1001, 1011))
+    (shoot / "notes.txt").write_text("cam02 ran at 50 fps")
+    (shoot / "calib.toml").write_text("")
+    assert video_paths(str(shoot)) == {"cam01": shoot / "cam01", "cam02": shoot / "cam02"}
+    assert video_paths(str(shoot / "*")) == video_paths(str(shoot))
+    with pytest.raises(NodeError, match=r"no video matches .*\*\.toml \(1 files match, none"):
+        video_paths(str(shoot / "*.toml"))
+    ctx = Ctx()
+    views = open_views(str(shoot), ctx)
+    assert views["cam02"].n_frames == 10
+    assert len(ctx.warnings) == 2 and "pictures carry no frame rate" in ctx.warnings[0]

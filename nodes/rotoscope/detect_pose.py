@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from nodegraph import Input, Keyed, NodeError, NodeType, Output, Param, file_identity
+from nodegraph import Input, Keyed, NodeError, NodeType, Output, Param
 from nodes.anim.skeleton import humanoid17
 from nodes.anim.timing import same_rate
 from nodes.anim.trace import Trace, ViewInfo
@@ -40,7 +40,7 @@ from .pose_detector import (
 )
 from .sync import Sync
 from .video_source import FootageError, open_source, warn_cut
-from .view_files import video_paths
+from .view_files import video_paths, view_identity
 
 JUMP_BODY = 1.0  # a hips jump of this many body sizes between detections is flagged
 
@@ -52,7 +52,7 @@ UNREADABLE_HINT = ("re-encode it (an H.264 .mp4 or an image sequence) or leave i
 
 def _fingerprint(params: dict) -> Any:
     try:
-        return repr([file_identity(p) for p in video_paths(params.get("videos", "")).values()])
+        return repr([view_identity(p) for p in video_paths(params.get("videos", "")).values()])
     except NodeError as exc:
         return str(exc)
 

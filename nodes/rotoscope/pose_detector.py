@@ -130,14 +130,20 @@ def load_detector() -> Callable[[np.ndarray], FrameDetection]:
 # --- on-disk cache -------------------------------------------------------------
 
 def file_digest(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
-    """Content hash of a file (not its name or date: a copied or touched video still hits)."""
+    """Content hash of a file (not its name or date: a copied or touched video still hits),
+    or of a folder's image sequence (its pictures' contents in frame order)."""
     from nodegraph.fileio import check_regular
 
-    check_regular(path, "video")  # a device or pipe (/dev/zero) would be hashed forever
+    from .video_source import sequence_paths
+
+    files = sequence_paths(str(path)) if os.path.isdir(path) else [path]
     h = hashlib.blake2b(digest_size=16)
-    with open(path, "rb") as fh:
-        while block := fh.read(chunk):
-            h.update(block)
+    for f in files:
+        check_regular(f, "video")  # a device or pipe (/dev/zero) would be hashed forever
+        with open(f, "rb") as fh:
+            while block := fh.read(chunk):
+                h.update(block)
+        h.update(b"\0" if len(files) > 1 else b"")  # where one picture ends
     return h.hexdigest()
 
 

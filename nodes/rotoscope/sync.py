@@ -19,9 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from nodegraph import Input, NodeError, NodeType, Output, Param, file_identity
+from nodegraph import Input, NodeError, NodeType, Output, Param
 
-from .view_files import video_paths
+from .view_files import video_paths, view_identity
 
 TILES = (4, 4)  # a partial flash lights some tiles strongly
 MIN_SCORE = 6.0  # robust z-score a flash must reach
@@ -202,7 +202,7 @@ def videos_fingerprint(params: dict) -> Any:
     if not params.get("videos"):
         return None
     try:
-        return repr([file_identity(p) for p in video_paths(params["videos"]).values()])
+        return repr([view_identity(p) for p in video_paths(params["videos"]).values()])
     except NodeError as exc:
         return str(exc)
 

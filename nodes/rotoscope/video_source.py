@@ -8,7 +8,12 @@ or nonsense) is counted by grabbing its frames once, not taken as one frame. A v
 whose header claims more frames than decode (a recording or a copy cut short: the AVI or
 front-indexed MP4 says N, the data stops earlier) is cut to the frames that decode (see
 `decodable_frames`, once per file version), and says so in `cut` so the node that reads it
-warns naming the view and the frame, instead of failing mid-run at that frame.
+warns naming the view and the frame, instead of failing mid-run at that frame. A video of
+variable frame rate (a phone drops frames and keeps their times) is read at its usual
+constant rate, each frame the decoded one nearest its time (`constant_rate`), so views stay
+in step; an image sequence's frame n is the picture numbered first + n, a missing number
+holding the picture before it. What a source reads otherwise than it says is in `notes()`,
+which the node reading it warns (`warn_cut`).
 """
 
 from __future__ import annotations
@@ -73,6 +78,10 @@ class FrameSource:
     def files(self) -> list[str]:
         return [self.path]
 
+    def notes(self) -> list[str]:
+        """What the node reading this footage should warn (read otherwise than it says)."""
+        return []
+
     def content_key(self) -> bytes:
         ids = [file_identity(f) for f in self.files()]
         return repr((self.kind, ids)).encode()
@@ -109,18 +118,34 @@ class VideoFileSource(FrameSource):
         h, w = first.shape[:2]
         self.counted = not (np.isfinite(count) and 0 < count <= MAX_FRAMES)
         self.cut = ""  # what was cut off a file that decodes fewer frames than it claims
+        self.retimed = ""  # what was done to a video of variable frame rate
+        self._map: np.ndarray | None = None  # frame n -> decoded frame, when retimed
         if self.counted:  # a raw stream says no count (or nonsense): count by decoding
-            n = _count_frames(path)
+            n = claimed = _count_frames(path)
         else:
-            n = int(count)
+            n = claimed = int(count)
             end = decodable_frames(path, n)
-            if end < n:
+            if end < n and _estimated_count(path) and end >= n - ESTIMATE_SLACK * n - 2:
+                # Matroska/WebM and MPEG-TS store no frame count: OpenCV's is duration x
+                # fps, which can be a few frames over (an encoder's delay); not damage
+                self.counted = True
+            elif end < n:
                 self.cut = (f"{path} claims {n} frames but only frames 0..{end - 1} decode "
                             f"(frame {end} on is missing: the file was cut short or is "
                             f"damaged); using the {end} frames that decode")
-                n = end
+            n = min(n, end)
+        timing = constant_rate(packet_times(path, claimed)[:n], n)
+        if timing is not None:  # a phone's variable rate: frames are not evenly spaced
+            rate, self._map, self.retimed = timing
+            self.retimed = (f"{path}: {self.retimed}; its {n} frames are read at a constant "
+                            f"{rate:g} fps, {len(self._map)} frames, each the one nearest "
+                            "its time (repeated where the file has none). To choose "
+                            f"otherwise, re-encode at a constant rate first (ffmpeg -i IN "
+                            f"-vf fps={rate:g} OUT.mp4)")
+            fps, n = rate, len(self._map)
         super().__init__(path, max(n, 1), fps, (w, h), cache_frames)
         self._next = 1  # position of the decoder
+        self._last: tuple[int, np.ndarray] | None = None  # the decoded frame last read
         first.setflags(write=False)
         self._cache[0] = first
 
@@ -130,9 +155,22 @@ class VideoFileSource(FrameSource):
             out["frames_counted"] = "the file gives no frame count: counted by decoding"
         if self.cut:
             out["cut"] = self.cut
+        if self.retimed:
+            out["retimed"] = self.retimed
         return out
 
+    def notes(self) -> list[str]:
+        return [m for m in (self.cut, self.retimed) if m]
+
     def _read(self, n: int) -> np.ndarray:
+        if self._map is None:
+            return self._decode(n)
+        j = int(self._map[n])  # a retimed frame repeats a decoded one: decode it once
+        if self._last is None or self._last[0] != j:
+            self._last = (j, self._decode(j))
+        return self._last[1].copy()
+
+    def _decode(self, n: int) -> np.ndarray:
         import cv2
 
         if n != self._next:  # seek only when not reading on; sequential reads stay cheap
@@ -190,6 +228,67 @@ def mp4_without_index(path: str) -> bool:
     return bool(kinds) and kinds[0] == b"ftyp" and b"moov" not in kinds
 
 
+ESTIMATE_SLACK = 0.05  # of an estimated count, what may be missing without damage
+
+
+def _estimated_count(path: str) -> bool:
+    """Whether the container stores no frame count, so OpenCV's is an estimate from the
+    duration: Matroska/WebM (EBML header) or an MPEG transport stream (sync bytes 0x47)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(377)
+    except OSError:
+        return False
+    return head[:4] == b"\x1a\x45\xdf\xa3" or (len(head) == 377 and head[0] == head[188]
+                                                  == head[376] == 0x47)
+
+
+def packet_times(path: str, most: int) -> np.ndarray:
+    """The presentation times (ms, sorted) of the video's packets, up to `most`, read
+    without decoding (FFmpeg's raw mode gives them in decode order); empty when this
+    OpenCV cannot read raw packets. Probed once per file version."""
+    import cv2
+
+    key = (file_identity(path), most)
+    if key not in _TIMES:
+        times: list[float] = []
+        cap = cv2.VideoCapture(path, cv2.CAP_FFMPEG)
+        try:
+            if cap.isOpened() and cap.set(cv2.CAP_PROP_FORMAT, -1):
+                while len(times) < most and cap.grab():
+                    times.append(float(cap.get(cv2.CAP_PROP_POS_MSEC)))
+        finally:
+            cap.release()
+        _TIMES[key] = np.sort(np.asarray(times, float))
+    return _TIMES[key]
+
+
+_TIMES: dict[tuple, np.ndarray] = {}
+GAP = 1.5  # an interval this many times the usual one: frames are missing there
+
+
+def constant_rate(times: np.ndarray, n: int) -> tuple[float, np.ndarray, str] | None:
+    """For frames shown at `times` (ms) with gaps between them (a phone's variable frame
+    rate drops frames in low light or under load), the usual rate (the mean of the usual
+    intervals), the decoded frame nearest each tick of that rate, and what was irregular;
+    None when the frames are evenly spaced (or their times are unknown or unusable)."""
+    if len(times) != n or n < 3 or not np.all(np.isfinite(times)):
+        return None
+    steps = np.diff(times)
+    usual = float(np.median(steps))
+    if usual <= 0 or steps.max() <= GAP * usual:
+        return None
+    step = float(steps[steps <= GAP * usual].mean())  # times kept in whole ms: 16, 17, 17
+    ticks = times[0] + step * np.arange(int(round((times[-1] - times[0]) / step)) + 1)
+    right = np.clip(np.searchsorted(times, ticks), 1, n - 1)
+    nearest = np.where(ticks - times[right - 1] <= times[right] - ticks, right - 1, right)
+    gaps = np.flatnonzero(steps > GAP * step)
+    where = ", ".join(f"after frame {g} ({steps[g]:.0f} ms)" for g in gaps[:4])
+    more = f" and {len(gaps) - 4} more" if len(gaps) > 4 else ""
+    said = (f"variable frame rate: frames {step:.1f} ms apart but gaps {where}{more}")
+    return round(1000.0 / step, 3), nearest, said
+
+
 _DECODABLE: dict[tuple, int] = {}  # file identity -> frames that decode (probed once)
 
 
@@ -229,13 +328,7 @@ GIVE_UP = 8  # frames in a row that do not decode: the file ends there
 def _packets(path: str, most: int) -> int:
     """The video packets in the file, up to `most`, read without decoding (`most` itself
     when this OpenCV cannot read raw packets: nothing is then assumed missing)."""
-    import cv2
-
-    cap = cv2.VideoCapture(path, cv2.CAP_FFMPEG)
-    if not cap.isOpened() or not cap.set(cv2.CAP_PROP_FORMAT, -1):
-        cap.release()
-        return most
-    return _grabbed(cap, most)
+    return len(packet_times(path, most)) or most
 
 
 def _count_frames(path: str) -> int:
@@ -273,25 +366,75 @@ def _imread(path: str) -> np.ndarray:
 
 
 class ImageSequenceSource(FrameSource):
+    """Numbered pictures: frame n is the picture numbered first + n, whatever the first
+    number (0, 1, 1001); a number missing from the run shows the picture before it (so the
+    frames keep their times beside other views) and is said in `notes`."""
+
     kind = "sequence"
 
     def __init__(self, label: str, paths: list[str], fps: float, cache_frames: int = DEFAULT_CACHE):
         if not paths:
             raise FootageError(f"{label}: no image files match")
         self._paths = paths
+        self._order, self.gaps = _held_order(paths)
+        self.rate_guessed = False  # fps not given: pictures carry no rate
         first = _imread(paths[0])
         h, w = first.shape[:2]
-        super().__init__(label, len(paths), fps, (w, h), cache_frames)
+        super().__init__(label, len(self._order), fps, (w, h), cache_frames)
 
     def _read(self, n: int) -> np.ndarray:
-        img = _imread(self._paths[n])
+        path = self._paths[self._order[n]]
+        img = _imread(path)
         if (img.shape[1], img.shape[0]) != self.size:
-            raise FootageError(f"{self._paths[n]}: size {img.shape[1]}x{img.shape[0]} differs "
+            raise FootageError(f"{path}: size {img.shape[1]}x{img.shape[0]} differs "
                                f"from the sequence's {self.size[0]}x{self.size[1]}")
         return img
 
     def files(self) -> list[str]:
         return list(self._paths)
+
+    def notes(self) -> list[str]:
+        out = [f"{self.path}: pictures carry no frame rate: read at {self.fps:g} fps; if the "
+               "shoot ran at another, set it as the interpolate node's source_fps"] \
+            if self.rate_guessed else []
+        if not self.gaps:
+            return out
+        runs = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in self.gaps[:6])
+        more = f" and {len(self.gaps) - 6} more runs" if len(self.gaps) > 6 else ""
+        missing = sum(b - a + 1 for a, b in self.gaps)
+        return out + [f"{self.path}: {missing} numbered picture(s) missing ({runs}{more}): "
+                      "each shows the picture before it, so the later frames keep their "
+                      "numbers; render or copy the missing pictures to trace them"]
+
+
+def frame_number(path: str) -> tuple[str, int] | None:
+    """A numbered picture's name with its (last) number taken out, and that number."""
+    name = os.path.basename(path)
+    digits = list(re.finditer(r"\d+", name))
+    if not digits:
+        return None
+    d = digits[-1]
+    return name[:d.start()] + "#" + name[d.end():], int(d.group())
+
+
+def _held_order(paths: list[str]) -> tuple[list[int], list[tuple[int, int]]]:
+    """For pictures in number order, which picture each frame shows and the runs of
+    numbers missing. Pictures not numbered alike (other names mixed in, a number twice)
+    are taken in their order, one frame each."""
+    keys = [frame_number(p) for p in paths]
+    plain = list(range(len(paths)))
+    if any(k is None for k in keys) or len({k[0] for k in keys}) != 1:  # type: ignore[index]
+        return plain, []
+    numbers = [k[1] for k in keys]  # type: ignore[index]
+    if len(set(numbers)) != len(numbers) or numbers != sorted(numbers) \
+            or numbers[-1] - numbers[0] >= MAX_FRAMES:
+        return plain, []
+    order, gaps = [], []
+    for i, (a, b) in enumerate(zip(numbers, numbers[1:] + [numbers[-1] + 1], strict=True)):
+        order.extend([i] * (b - a))
+        if b - a > 1:
+            gaps.append((a + 1, b - 1))
+    return order, gaps
 
 
 class StillImageSource(ImageSequenceSource):
@@ -307,49 +450,73 @@ def _natural_key(s: str) -> list:
     return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", s)]
 
 
+PRINTF = re.compile(r"%0?(\d*)d")  # frame_%04d.png
+HASHES = re.compile(r"#+")  # Nuke/Houdini/Blender padding: frame.####.png
+
+
 def sequence_paths(pattern: str) -> list[str]:
-    """Files of an image sequence: a folder, a printf pattern (frame_%04d.png) or a glob."""
+    """Files of an image sequence: a folder, a numbered pattern (frame_%04d.png, or
+    frame.####.png as Nuke, Houdini and Blender write it; any first number) or a glob."""
     if os.path.isdir(pattern):
         return sorted((str(p) for p in Path(pattern).iterdir()
                        if p.suffix.lower() in IMAGE_EXTS), key=_natural_key)
-    if re.search(r"%0?\d*d", pattern):
-        out, i, misses = [], 0, 0
-        while misses < 2:  # allow the sequence to start at 0 or 1
-            p = pattern % i
-            if os.path.exists(p):
-                out.append(p)
-                misses = 0 if out else misses
-            elif out:
-                break
-            else:
-                misses += 1
-            i += 1
-        return out
+    folder, name = os.path.split(pattern)
+    numbered = PRINTF.search(name) or HASHES.search(name)
+    if numbered and not any(c in name for c in "*?["):
+        width = int(numbered.group(1) or 1) if numbered.re is PRINTF else len(numbered.group())
+        rx = re.compile(re.escape(name[:numbered.start()]) + rf"(\d{{{width},}})"
+                        + re.escape(name[numbered.end():]) + "$")
+        try:
+            names = os.listdir(folder or ".")
+        except OSError:
+            return []
+        hits = sorted((int(m.group(1)), n) for n in names if (m := rx.match(n)))
+        return [os.path.join(folder, n) for _, n in hits]
     return sorted(glob.glob(pattern), key=_natural_key)
 
 
-def open_source(path: str, fps: float = 24.0, cache_frames: int = DEFAULT_CACHE) -> FrameSource:
-    """Pick the source kind from the path; raise FootageError with a clear reason."""
+def is_sequence(path: str) -> bool:
+    """Whether `path` names an image sequence (a folder or a pattern), not one file: a
+    file of that name is the file, even with [, # or % in its name."""
+    if os.path.isdir(path):
+        return True
+    if os.path.exists(path):
+        return False
+    name = os.path.basename(path)
+    return any(c in path for c in "*?[") or bool(PRINTF.search(name) or HASHES.search(name))
+
+
+PICTURE_FPS = 24.0  # the rate of pictures when none is given: they carry none
+
+
+def open_source(path: str, fps: float | None = None,
+                cache_frames: int = DEFAULT_CACHE) -> FrameSource:
+    """Pick the source kind from the path; raise FootageError with a clear reason. `fps`
+    is the rate of an image sequence or a still (a video has its own); None: 24, and a
+    sequence then says so in its notes (a view of a shoot given as pictures)."""
     if not path:
         raise FootageError("no footage file given")
-    is_pattern = any(c in path for c in "*?[") or re.search(r"%0?\d*d", path)
-    if os.path.isdir(path) or is_pattern:
-        return ImageSequenceSource(path, sequence_paths(path), fps, cache_frames)
+    if is_sequence(path):
+        seq = ImageSequenceSource(path, sequence_paths(path), fps or PICTURE_FPS,
+                                  cache_frames)
+        seq.rate_guessed = fps is None
+        return seq
     if not os.path.exists(path):
         raise FootageError(f"{path}: file not found")
     if os.path.getsize(path) == 0:
         raise FootageError(f"{path}: the file is empty (zero frames)")
     if Path(path).suffix.lower() in IMAGE_EXTS:
-        return StillImageSource(path, fps)
+        return StillImageSource(path, fps or PICTURE_FPS)
     return VideoFileSource(path, cache_frames)
 
 
 def warn_cut(ctx: Any, source: Any, view: str | None = None) -> None:
-    """The node's warning for footage cut to the frames that decode (`VideoFileSource.cut`),
-    naming the view when the footage is one."""
-    cut = getattr(source, "cut", "")
-    if cut:
-        ctx.warn(f"view {view!r}: {cut}" if view else cut)
+    """The node's warnings for footage read otherwise than it says (`FrameSource.notes`: a
+    video cut to the frames that decode, a variable rate read at a constant one, an image
+    sequence with numbers missing), naming the view when the footage is one."""
+    notes = source.notes() if hasattr(source, "notes") else []
+    for note in notes:
+        ctx.warn(f"view {view!r}: {note}" if view else note)
 
 
 # --- node ---------------------------------------------------------------------
@@ -362,7 +529,7 @@ def _compute(ctx, inputs: dict, params: dict) -> dict:
 
 def _fingerprint(params: dict):
     path = params.get("file", "")
-    if path and (os.path.isdir(path) or any(c in path for c in "*?[%")):
+    if path and is_sequence(path):
         return repr([file_identity(p) for p in sequence_paths(path)])
     return file_identity(path)
 
@@ -370,8 +537,10 @@ def _fingerprint(params: dict):
 VIDEO_SOURCE = NodeType(
     name="rotoscope.video_source",
     category="rotoscope",
-    doc="Footage: a video file, an image-sequence folder/pattern (frame_%04d.png or a glob), "
-        "or one still image (a page of drawings). Random access to any frame, LRU cached.",
+    doc="Footage: a video file, an image-sequence folder/pattern (frame_%04d.png, "
+        "frame.####.png or a glob; any first number, a missing number holds the picture "
+        "before it), or one still image (a page of drawings). A variable-rate video is read "
+        "at its usual constant rate. Random access to any frame, LRU cached.",
     inputs=(),
     outputs=(Output("video", "video", doc="frame source: frame(n), n_frames, fps, size"),
              Output("info", "report", doc="kind, frames, fps, size")),

@@ -1,37 +1,68 @@
 """Named views' footage from one param: a glob, a folder of videos or one file, each view
-named by its file stem (cam01.mp4 -> cam01), as detect_pose, sync and inbetween take it."""
+named by its file stem (cam01.mp4 -> cam01), as detect_pose, sync and inbetween take it.
+A view may be an image sequence instead: a folder of numbered pictures, named by the
+folder (shoot/cam01/frame.1001.png ... -> cam01)."""
 
 from __future__ import annotations
 
 import glob
 from pathlib import Path
 
-from nodegraph import NodeError
+from nodegraph import NodeError, file_identity
+
+from .video_source import IMAGE_EXTS, sequence_paths
 
 VIDEO_EXTS = (".mp4", ".mov", ".avi", ".mkv", ".m4v", ".webm")
 
 
+def _is_sequence_folder(p: Path) -> bool:
+    try:
+        return p.is_dir() and any(q.suffix.lower() in IMAGE_EXTS for q in p.iterdir())
+    except OSError:
+        return False
+
+
+def _view_name(q: Path) -> str:
+    return q.name if q.is_dir() else q.stem
+
+
 def video_paths(spec: str) -> dict[str, Path]:
-    """View name (file stem) -> path, from a glob, a folder of videos or one file."""
+    """View name -> path, from a glob, a folder of videos (or of image-sequence folders)
+    or one file. A file named like a glob ("take [2].mp4") is that file."""
     if not spec:
         raise NodeError("no videos: give `videos` as a glob (videos/*.mp4) or a folder")
     p = Path(spec)
-    if p.is_dir():
-        paths = sorted(q for q in p.iterdir() if q.suffix.lower() in VIDEO_EXTS)
+    if p.is_dir():  # its videos, else its folders of pictures, else its own pictures
+        paths = sorted(q for q in p.iterdir() if q.suffix.lower() in VIDEO_EXTS) \
+            or sorted(q for q in p.iterdir() if _is_sequence_folder(q)) \
+            or ([p] if _is_sequence_folder(p) else [])
         if not paths:
-            raise NodeError(f"videos: no video files ({', '.join(VIDEO_EXTS)}) in {p}")
-    elif any(c in spec for c in "*?["):
-        paths = sorted(Path(h) for h in glob.glob(spec))
-        if not paths:
-            raise NodeError(f"videos: no file matches {spec}")
-    elif not p.exists():
-        raise NodeError(f"videos: file not found: {spec}")
-    else:
+            raise NodeError(f"videos: no video files ({', '.join(VIDEO_EXTS)}) and no "
+                            f"folders of pictures in {p}")
+    elif p.exists():
         paths = [p]
+    elif any(c in spec for c in "*?["):
+        hits = sorted(Path(h) for h in glob.glob(spec))
+        # a glob over a shoot folder also meets its notes, thumbnails and calibration
+        paths = [q for q in hits if q.suffix.lower() in VIDEO_EXTS or _is_sequence_folder(q)]
+        if not paths:
+            others = f" ({len(hits)} files match, none a video)" if hits else ""
+            raise NodeError(f"videos: no video matches {spec}{others}")
+    else:
+        raise NodeError(f"videos: file not found: {spec}")
     names: dict[str, Path] = {}
     for q in paths:
-        if q.stem in names:
-            raise NodeError(f"videos: two views named {q.stem!r} ({names[q.stem]}, {q}); "
+        name = _view_name(q)
+        if name in names:
+            raise NodeError(f"videos: two views named {name!r} ({names[name]}, {q}); "
                             "view names are file stems and must differ")
-        names[q.stem] = q
+        names[name] = q
     return names
+
+
+def view_identity(path: Path) -> object:
+    """What a view's footage is keyed by: the file's identity, or every picture's of a
+    sequence folder (a picture re-rendered in place changes the folder's own not at all)."""
+    if path.is_dir():
+        return [file_identity(q) for q in sequence_paths(str(path))]
+    return file_identity(path)
