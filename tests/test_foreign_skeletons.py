@@ -328,3 +328,32 @@ def test_a_huge_declared_frame_count_keeps_what_is_there(tmp_path) -> None:
     data = parse_bvh(text, scale="auto")
     assert data.clip.n_frames == 3
     assert any("'Frames: 999999999999' but only 3 complete frames" in n for n in data.warnings)
+
+
+def test_a_rigify_metarig_traces_its_neck_and_head_named_as_spine(tmp_path) -> None:
+    """Rigify's human metarig, made and exported by Blender (BVH and glTF): no joint is
+    named head (the neck and head are spine.004 .. spine.006), yet the spine, neck and the
+    head's base are placed on the torso and ears like any rig's, the limbs by name, the
+    clavicles (shoulder.L) and face bones left untraced."""
+    import subprocess
+
+    from test_blender_import import _blender, _blender_env
+
+    from nodes.rotoscope.landmark_map import link_map
+
+    exe = _blender()
+    stem = tmp_path / "metarig"
+    run = subprocess.run([exe, "-b", "--factory-startup", "-noaudio", "--python-exit-code",
+                          "6", "--python", str(Path(__file__).with_name("blender_rigify.py")),
+                          "--", str(stem)], capture_output=True, text=True, timeout=200,
+                         env=_blender_env())
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    for source, suffix in (("bvh", ".bvh"), ("gltf", ".glb")):
+        sk, _ = load_skeleton(source, str(stem.with_suffix(suffix)))
+        links, why = link_map(sk)
+        assert len(sk) == 159, source
+        assert {f"spine.00{i}" for i in range(1, 6)} | {"spine"} <= set(links), source
+        assert links["spine.005"][1] == ["left_ear", "right_ear"], source
+        assert [links[n][0] for n in ("upper_arm.L", "forearm.R", "thigh.L", "shin.R")] == \
+            ["left_shoulder", "right_elbow", "left_hip", "right_knee"], source
+        assert "shoulder.L" in why and "face" not in links, source

@@ -158,6 +158,8 @@ def torso_map(skeleton: Skeleton, limbs: Mapping[str, tuple[Any, Any]]
     heads = [j for j in range(len(skeleton)) if re.search(r"head", skeleton.names[j].lower())
              and _side_and_base(skeleton.names[j])[0] is None
              and top in skeleton.path_to_root(j)[1:]]
+    if not heads:  # no joint named head (Rigify's is spine.006): the top of the spine
+        heads = _spine_top(skeleton, top, axis)
     neck: list[int] = []
     if heads:
         head = min(heads, key=lambda j: len(skeleton.path_to_root(j)))
@@ -187,6 +189,20 @@ def torso_map(skeleton: Skeleton, limbs: Mapping[str, tuple[Any, Any]]
         if span >= MIN_TORSO_LINK:
             out[link] = (spec[i], spec[tip])
     return out
+
+
+def _spine_top(skeleton: Skeleton, top: int, axis: np.ndarray) -> list[int]:
+    """The last joint of the chain going on up from the shoulders' parent through
+    joints of no side (each a link's tip, each higher than the last by 1% of the torso): the head of a rig
+    that names its neck and head as more spine (Rigify's spine.004 .. spine.006). Empty
+    when nothing goes on up."""
+    rest, chain, j = skeleton.rest_positions, [], top
+    while (t := skeleton.tip_index(j)) is not None and t not in chain \
+            and _side_and_base(skeleton.names[t])[0] is None \
+            and float((rest[t] - rest[j]) @ axis) > 0.01 * float(axis @ axis):
+        chain.append(t)
+        j = t
+    return chain[-1:]
 
 
 def link_map(skeleton: Skeleton, override: Mapping[str, Any] | None = None
