@@ -4,6 +4,7 @@ millimetres, OpenCV FileStorage XML, FileStorage files of another layout, bad va
 from __future__ import annotations
 
 import json
+import re
 import tomllib
 from pathlib import Path
 
@@ -374,3 +375,36 @@ def test_a_freemocap_calibration_is_upright_in_its_first_cameras_world(tmp_path)
     # read as Z-up (what auto took before) the figure would stand on its side
     z = read_rig(tmp_path / "calibration.toml", up="z")
     assert not np.allclose(z.cameras[0].R, R0)
+
+
+def test_a_distortion_that_folds_inside_the_picture_is_warned_naming_the_camera(tmp_path):
+    """Coefficients no lens has (typed in, pasted from another model, a fit to boards
+    seen only mid-picture) can turn back on themselves inside the picture: the camera
+    rig warns naming the camera and the radius, where the wrong results would otherwise
+    show only as reprojection errors far downstream. Real lenses are not warned."""
+    import nodes
+    from nodegraph import Graph, Registry
+    from nodes.anim.camera import Camera
+    from nodes.rotoscope.rig_checks import lens_fold
+
+    tables = tomllib.loads(TOML.read_text())
+    tables["cam01"]["distortions"] = [50.0, -300.0, 0.0, 0.0]
+    bad = _write_toml(tmp_path / "Calib.toml", tables)
+    reg = Registry()
+    nodes.register(reg)
+    g = Graph(reg)
+    for path, warned in ((bad, 1), (TOML, 0), (TOML.with_name("Calib.qca.txt"), 0)):
+        r = g.add_node("rotoscope.camera_rig", params={"method": "calibrated",
+                                                       "file": str(path)})
+        g.evaluate()
+        folds = [w for w in g.warnings(r) if "folds back" in w]
+        assert len(folds) == warned, path
+        if warned:
+            # d/dr r (1 + 50 r^2 - 300 r^4) = 0 at r = 0.3257: 548 px at fx 1681
+            assert "camera 'cam01'" in folds[0] and re.search(r"folds back 54\d px", folds[0])
+    gopro = Camera("wide", np.array([[900.0, 0, 960], [0, 900, 540], [0, 0, 1]]), np.eye(3),
+                   np.zeros(3), (1920, 1080), dist=np.array([-0.3, 0.1, 0, 0, -0.02]))
+    assert lens_fold(gopro) is None
+    folding = Camera("wide", gopro.K, np.eye(3), np.zeros(3), (1920, 1080),
+                     dist=np.array([-0.6, 0.0, 0, 0, 0.0]))
+    assert 660 < lens_fold(folding) < 680  # d/dr r(1 - 0.6 r^2) = 0 at r = 0.745 (670 px)

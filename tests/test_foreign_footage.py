@@ -321,3 +321,41 @@ def test_views_as_folders_of_pictures_and_a_glob_over_a_shoot_folder(tmp_path) -
     views = open_views(str(shoot), ctx)
     assert views["cam02"].n_frames == 10
     assert len(ctx.warnings) == 2 and "pictures carry no frame rate" in ctx.warnings[0]
+
+
+def test_a_damaged_frame_under_the_preview_is_drawn_without_footage_and_said(tmp_path):
+    """The preview over footage meets the damaged frame the detector already skips: that
+    frame is drawn on the plain background (the figure still there), the rest over the
+    footage, and the node warns naming the file and the frame instead of failing."""
+    from test_export_nodes import export_registry
+
+    from nodegraph import Graph
+
+    whole = _avi(tmp_path / "whole.avi", 30)
+    data = bytearray(whole.read_bytes())
+    starts = [i for i in range(len(data) - 1) if data[i] == 0xFF and data[i + 1] == 0xD8]
+    data[starts[12] + 20:starts[12] + 220] = bytes(200)  # as in the detector's test above
+    damaged = tmp_path / "front.avi"
+    damaged.write_bytes(bytes(data))
+    from nodes.rotoscope.camera_rig import NODE_TYPES as RIG
+    from nodes.rotoscope.video_source import NODE_TYPES as FOOTAGE
+
+    reg = export_registry()
+    for nt in RIG + FOOTAGE:
+        reg.add(nt)
+    g = Graph(registry=reg, base_dir=tmp_path)
+    g.out_dir = tmp_path / "out"
+    g.add_node("test.clip", id="src", params={"frames": 24})
+    g.add_node("rotoscope.video_source", id="footage", params={"file": str(damaged)})
+    g.add_node("rotoscope.camera_rig", id="cams", params={"width": 64, "height": 48})
+    g.add_node("output.preview", id="preview", params={
+        "view": "source", "source_view": "front", "format": "png", "frames": "11-13",
+        "width": 64, "height": 48})
+    g.connect("src.clip", "preview.clip")
+    g.connect("footage.video", "preview.video")
+    g.connect("cams.rig", "preview.camera_rig")
+    out = g.evaluate()
+    files = out["preview"]["files"]
+    assert len(files) == 3
+    (warning,) = [w for w in g.warnings("preview") if "decode" in w]
+    assert str(damaged) in warning and "frame 12 drawn without the footage" in warning

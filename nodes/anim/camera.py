@@ -117,18 +117,23 @@ class Camera:
     def _fisheye_k(self) -> np.ndarray:
         return np.asarray(self.dist, float).reshape(4, 1)
 
-    def _corner_radius(self) -> float:
-        """Normalised radius up to which the lens model is used as it is: 1.25x the
-        picture's corners, but never past the radius where the radial polynomial stops
-        growing (a fold)."""
+    def radial_curve(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """The pinhole lens's radial map sampled: normalised true radii r (0..10], their
+        distorted radii g(r), and the radius where g stops growing (a fold; inf if none)."""
         k = np.concatenate([np.asarray(self.dist, float).reshape(-1), np.zeros(8)])
         r = np.linspace(0.0, 10.0, 4001)[1:]
         r2 = r * r
         radial = (1 + k[0] * r2 + k[1] * r2 ** 2 + k[4] * r2 ** 3) \
             / (1 + k[5] * r2 + k[6] * r2 ** 2 + k[7] * r2 ** 3)
         g = r * radial
-        turns = np.flatnonzero((np.diff(g) <= 0) | (radial[1:] <= 0))
-        fold = float(r[turns[0]]) if len(turns) else np.inf
+        turns = np.flatnonzero((np.diff(g) <= 0) | (radial[1:] <= 0) | ~np.isfinite(g[1:]))
+        return r, g, float(r[turns[0]]) if len(turns) else np.inf
+
+    def _corner_radius(self) -> float:
+        """Normalised radius up to which the lens model is used as it is: 1.25x the
+        picture's corners, but never past the radius where the radial polynomial stops
+        growing (a fold)."""
+        r, g, fold = self.radial_curve()
         w, h = self.size
         corners = (np.array([[0, 0], [w, 0], [0, h], [w, h]], float) - self.K[:2, 2]) \
             / np.diag(self.K)[:2]

@@ -138,6 +138,12 @@ def _compute(ctx, inputs: dict, params: dict) -> dict:
         raise NodeError(f"frames: {exc}") from exc
     with ctx.outputs(params["overwrite"]) as out:
         img = _render_files(ctx, out, scene, opts, params, chosen, fps_of(clip, params))
+    if scene.undecoded:
+        lost = sorted(set(scene.undecoded))
+        shown = ", ".join(map(str, lost[:8])) + (" …" if len(lost) > 8 else "")
+        ctx.warn(f"{len(lost)} frame(s) of the footage {getattr(scene.video, 'path', '')} do "
+                 f"not decode (the file is damaged there): frame {shown} drawn without the "
+                 "footage; re-export the video to see it there")
     ctx.report(1, 1, "done")
     return {"files": out.files, "image": img[:, :, ::-1].copy()}
 

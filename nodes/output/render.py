@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from nodegraph import NodeError
 from nodes.anim import Clip
 from nodes.anim.camera import Camera, intrinsics, look_at
 
@@ -333,6 +334,7 @@ class PreviewScene:
                                                                repr=False)
     # (what it was drawn for, layer): the path drawn once for a fixed camera, see `render`
     _layer: tuple[tuple[Any, ...], Any] | None = field(default=None, init=False, repr=False)
+    undecoded: list[int] = field(default_factory=list, init=False)  # footage frames lost
 
     def __post_init__(self) -> None:
         from nodes.anim.motion import forward_kinematics
@@ -377,7 +379,11 @@ class PreviewScene:
         if opts.view == "source" and self.video is not None:
             n = frame + opts.source_offset
             if 0 <= n < int(getattr(self.video, "n_frames", 0)):
-                img = np.array(self.video.frame(n), dtype=np.uint8, copy=True)
+                try:
+                    img = np.array(self.video.frame(n), dtype=np.uint8, copy=True)
+                except NodeError:  # a damaged frame: the figure drawn without it, said
+                    self.undecoded.append(n)
+                    return np.full((h, w, 3), BACKGROUND, np.uint8)
                 if img.ndim == 2:
                     img = np.repeat(img[:, :, None], 3, axis=2)
                 return img

@@ -10,7 +10,7 @@ from nodegraph import NodeError, NodeType, Output, Param, file_identity
 from nodes.anim.camera import Camera
 from nodes.anim.rig import METHODS, CameraRig, two_view_rig
 
-from .rig_checks import check_rig
+from .rig_checks import check_rig, lens_fold
 from .rig_import import LENSES, SIZE_FITS, UNITS, UPS, read_rig
 
 
@@ -28,6 +28,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         except (OSError, ValueError, KeyError, TypeError, IndexError, ArithmeticError,
                 RecursionError) as exc:
             raise NodeError(f"cannot use calibration {params['file']}: {exc}") from None
+        warn_lens_folds(ctx, params["file"], rig.cameras)
         if rig.imported.get("unit_read", "").startswith("auto: "):
             ctx.warn(f"{params['file']}: lengths read as millimetres ("
                      f"{rig.imported['unit_read'].removeprefix('auto: ')}); set unit if not")
@@ -42,6 +43,21 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     rig = two_view_rig(method, float(params["distance"]), float(params["fov"]), size,
                        focal_point=tuple(params["focal_point"]))
     return {"rig": rig, "report": rig_report(rig)}
+
+
+def warn_lens_folds(ctx: Any, file: str, cams: tuple[Camera, ...]) -> None:
+    """A warning per camera whose distortion folds inside the picture: points past that
+    radius triangulate wrongly, so a wrong model (another system's coefficients, in
+    another order, read as OpenCV's) shows as bad results only far downstream."""
+    for cam in cams:
+        fold = lens_fold(cam)
+        if fold is not None:
+            coeffs = ", ".join(f"{v:g}" for v in cam.dist)
+            ctx.warn(f"{file}: camera {cam.name!r}: its {cam.model} distortion ({coeffs}) "
+                     f"folds back {fold:.0f} px from the principal point, inside the "
+                     f"{cam.size[0]}x{cam.size[1]} picture: detections past it undistort "
+                     "to wrong places. Check the coefficients (OpenCV's order is k1, k2, "
+                     "p1, p2, k3) and the lens model (`lens`), or calibrate again")
 
 
 def _renamed(cams: tuple[Camera, ...], rename: Any) -> tuple[Camera, ...]:

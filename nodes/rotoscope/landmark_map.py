@@ -193,9 +193,9 @@ def torso_map(skeleton: Skeleton, limbs: Mapping[str, tuple[Any, Any]]
 
 def _spine_top(skeleton: Skeleton, top: int, axis: np.ndarray) -> list[int]:
     """The last joint of the chain going on up from the shoulders' parent through
-    joints of no side (each a link's tip, each higher than the last by 1% of the torso): the head of a rig
-    that names its neck and head as more spine (Rigify's spine.004 .. spine.006). Empty
-    when nothing goes on up."""
+    joints of no side (each a link's tip, each higher than the last by 1% of the torso):
+    the head of a rig that names its neck and head as more spine (Rigify's spine.004 ..
+    spine.006). Empty when nothing goes on up."""
     rest, chain, j = skeleton.rest_positions, [], top
     while (t := skeleton.tip_index(j)) is not None and t not in chain \
             and _side_and_base(skeleton.names[t])[0] is None \

@@ -62,6 +62,30 @@ def camera_problems(cam: Any) -> list[str]:
     return out
 
 
+def lens_fold(cam: Any) -> float | None:
+    """The radius (px from the principal point, in true rays) at which the camera's
+    radial distortion turns back on itself (the distorted radius stops growing: two rays
+    meet at one pixel and undistortion there is garbage), when that is inside the field
+    the picture's corners span; None when the lens model keeps growing that far."""
+    K = np.asarray(cam.K, float)
+    w, h = (float(v) for v in tuple(getattr(cam, "size", (0, 0))))
+    dist = np.asarray(getattr(cam, "dist", np.zeros(5)), float).ravel()
+    if not (np.isfinite(K).all() and np.isfinite(dist).all() and w > 0 and h > 0
+            and K[0, 0] > 0 and K[1, 1] > 0) or not dist.any():
+        return None
+    f = float(min(K[0, 0], K[1, 1]))
+    corners = np.array([[0, 0], [w, 0], [0, h], [w, h]]) - K[:2, 2]
+    reach = float(np.linalg.norm(corners, axis=1).max()) / f  # normalised corner radius
+    if getattr(cam, "model", "pinhole") == "fisheye":  # theta_d = theta (1 + k1 theta^2 ..)
+        th = np.linspace(0, np.arctan(reach), 512)[1:]
+        k = np.pad(dist, (0, max(0, 4 - dist.size)))[:4]
+        rd = th * (1 + k[0] * th**2 + k[1] * th**4 + k[2] * th**6 + k[3] * th**8)
+        back = np.flatnonzero(np.diff(rd) <= 0)
+        return float(np.tan(th[back[0]]) * f) if back.size else None
+    fold = cam.radial_curve()[2]
+    return fold * f if fold < reach else None
+
+
 def rig_problems(rig: Any) -> list[str]:
     """Every camera's problems, then (for metric rigs) cameras in one place."""
     out = [p for cam in rig.cameras for p in camera_problems(cam)]
