@@ -21,6 +21,21 @@ _VEC_LEN = {"vec2": 2, "vec3": 3, "color": 4}
 INT_LIMIT = 2**63  # int params end up in numpy int64 arrays
 
 
+def _check_utf8(p: Param, v: str) -> None:
+    """Refuse text that is not Unicode: a file name in another encoding (Latin-1 bytes
+    given on the command line arrive as lone surrogates) or a JSON "\\udce9" escape, which
+    no file, hash or OpenCV call can take."""
+    try:
+        v.encode("utf-8")
+    except UnicodeEncodeError as exc:
+        raw = v[exc.start:exc.end].encode("utf-8", "surrogateescape")
+        raise ParamError(
+            f"{p.name}: {_shown(v)} is not "
+            f"UTF-8 text (byte(s) {raw.hex(' ') if raw else '?'} at position {exc.start}: "
+            "a name written in another encoding); rename the file to a UTF-8 name (e.g. "
+            "`convmv -f latin1 -t utf8 --notest FILE`) or give a link with one") from None
+
+
 def coerce(param: Param, value: Any, *, from_text: bool = False) -> Any:
     """The value `param` holds for `value`, or ParamError naming what is wrong."""
     try:
@@ -89,6 +104,7 @@ def _coerce(p: Param, v: Any, from_text: bool) -> Any:
     if t in ("str", "path"):
         if not isinstance(v, str):
             raise ParamError(f"{p.name}: expected text, got {_kind(v)}")
+        _check_utf8(p, v)
         return v
     if t == "choice":
         if v not in p.choices:  # type: ignore[operator]

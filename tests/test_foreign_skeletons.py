@@ -357,3 +357,58 @@ def test_a_rigify_metarig_traces_its_neck_and_head_named_as_spine(tmp_path) -> N
         assert [links[n][0] for n in ("upper_arm.L", "forearm.R", "thigh.L", "shin.R")] == \
             ["left_shoulder", "right_elbow", "left_hip", "right_knee"], source
         assert "shoulder.L" in why and "face" not in links, source
+
+
+@needs_walk
+def test_a_bvh_in_a_windows_code_page_keeps_its_accented_names(tmp_path) -> None:
+    """A Windows tool writes joint names in its code page (Windows-1252), not UTF-8: the
+    names keep their letters (they were replacement characters) and the file is noted."""
+    text = WALK.read_text().replace("LeftShoulder", "ÉpauleGauche")
+    cp = tmp_path / "walk_fr.bvh"
+    cp.write_bytes(text.encode("cp1252"))
+    data = read_bvh_data(cp, scale="auto", need_motion=False)
+    assert "ÉpauleGauche" in data.skeleton.names
+    assert data.warnings[0].startswith("not UTF-8") and "Windows-1252" in data.warnings[0]
+    assert not read_bvh_data(WALK, scale="auto").warnings or \
+        not read_bvh_data(WALK, scale="auto").warnings[0].startswith("not UTF-8")
+
+
+def test_a_file_name_in_another_encoding_is_refused_by_name_not_a_crash(tmp_path) -> None:
+    """A shoot copied from a Latin-1 machine: its file names are not UTF-8. On the command
+    line such a name is refused naming the param; met in a views folder it is refused
+    naming the file (OpenCV crashed the process on it, so this runs in a subprocess)."""
+    import os
+    import subprocess
+    import sys
+
+    import cv2
+
+    views = tmp_path / "views"
+    views.mkdir()
+    name = os.fsdecode(b"cam\xe901.avi")  # the bytes as the disk holds them
+    vw = cv2.VideoWriter(str(tmp_path / "cam01.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 24,
+                         (32, 24))
+    for _ in range(3):
+        vw.write(np.zeros((24, 32, 3), np.uint8))
+    vw.release()
+    os.rename(tmp_path / "cam01.avi", os.path.join(os.fsencode(views), os.fsencode(name)))
+    code = ("import sys\nfrom nodes.rotoscope.view_files import video_paths\n"
+            "from nodes.rotoscope.video_source import open_source\n"
+            "for p in (sys.argv[1], sys.argv[2]):\n"
+            "    try:\n        open_source(p) if p.endswith('.avi') else video_paths(p)\n"
+            "    except Exception as exc:\n        print(type(exc).__name__, exc)\n")
+    root = Path(__file__).resolve().parents[1]
+    run = subprocess.run([sys.executable, "-c", code, str(views),
+                          os.path.join(str(views), name)], capture_output=True, text=True,
+                         timeout=60, cwd=root, env={**os.environ, "PYTHONPATH": str(root)})
+    assert run.returncode == 0, run.stderr[-2000:]
+    lines = run.stdout.splitlines()
+    assert len(lines) == 2 and all("file name is not UTF-8 (byte(s) e9 at position" in ln
+                                   and "convmv" in ln for ln in lines)
+    assert lines[0].startswith("NodeError videos: ")
+    from nodegraph import Param, ParamError
+    from nodegraph.params import coerce
+
+    with pytest.raises(ParamError, match=r"file: .* is not UTF-8 text \(byte\(s\) e9 at "
+                                         r"position 3.*rename the file"):
+        coerce(Param("file", "path", ""), os.fsdecode(b"caf\xe9.bvh"), from_text=True)

@@ -377,17 +377,26 @@ MAX_BVH_BYTES = 1024 * 2**20  # hours of dense mocap; /dev/zero and the like are
 def read_bvh_data(path: str | Path, scale: float | str | None = None,
                   up: str = "Y", need_motion: bool = True) -> BvhData:
     """Read a BVH file with everything it holds; see the module doc for the rules."""
-    from nodegraph.fileio import UnreadableFile, read_bounded_text
+    from nodegraph.fileio import UnreadableFile, read_bounded
 
     path = Path(path)
     try:
-        text = read_bounded_text(path, MAX_BVH_BYTES, "BVH file", errors="replace")
+        raw = read_bounded(path, MAX_BVH_BYTES, "BVH file")
     except UnreadableFile as e:
         raise BvhError(str(e).removeprefix(f"{path}: "), 0, str(path)) from None
     except OSError as e:
         raise BvhError(f"cannot read: {e.strerror or e}", 0, str(path)) from None
-    return parse_bvh(text, scale=scale, name=path.stem, path=str(path), up=up,
+    try:
+        text, legacy = raw.decode("utf-8"), ""
+    except UnicodeDecodeError as exc:  # Windows tools write joint names in their code page
+        text = raw.decode("cp1252", errors="replace")
+        legacy = (f"not UTF-8 (byte {exc.start}): read as Windows-1252/Latin-1 text, so "
+                  "accented joint names keep their letters")
+    data = parse_bvh(text, scale=scale, name=path.stem, path=str(path), up=up,
                      need_motion=need_motion)
+    if legacy:
+        data.warnings.insert(0, legacy)
+    return data
 
 
 def _position_channels(nodes: list[_Node], values: np.ndarray) -> dict[int, np.ndarray]:

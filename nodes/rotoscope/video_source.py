@@ -37,6 +37,20 @@ class FootageError(NodeError):
     """Footage that cannot be opened or a frame that does not exist."""
 
 
+def check_name(path: str) -> None:
+    """Refuse a file name that is not UTF-8 (bytes of another encoding, which Python
+    holds as lone surrogates): OpenCV crashes the whole process on such a name, and no
+    view, cache or hash can carry it."""
+    try:
+        path.encode("utf-8")
+    except UnicodeEncodeError as exc:
+        raw = path[exc.start:exc.end].encode("utf-8", "surrogateescape").hex(" ")
+        raise FootageError(f"{path!r}: the file name is not UTF-8 (byte(s) {raw} at "
+                           f"position {exc.start}: written in another encoding); rename "
+                           "it to a UTF-8 name (e.g. `convmv -f latin1 -t utf8 --notest "
+                           "FILE`)") from None
+
+
 class FrameSource:
     """Random-access frames with an LRU cache; subclasses implement `_read(n)`."""
 
@@ -496,9 +510,12 @@ def open_source(path: str, fps: float | None = None,
     sequence then says so in its notes (a view of a shoot given as pictures)."""
     if not path:
         raise FootageError("no footage file given")
+    check_name(path)
     if is_sequence(path):
-        seq = ImageSequenceSource(path, sequence_paths(path), fps or PICTURE_FPS,
-                                  cache_frames)
+        files = sequence_paths(path)
+        for f in files:
+            check_name(f)
+        seq = ImageSequenceSource(path, files, fps or PICTURE_FPS, cache_frames)
         seq.rate_guessed = fps is None
         return seq
     if not os.path.exists(path):

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from nodegraph import NodeError, file_identity
 
-from .video_source import IMAGE_EXTS, sequence_paths
+from .video_source import IMAGE_EXTS, FootageError, check_name, sequence_paths
 
 VIDEO_EXTS = (".mp4", ".mov", ".avi", ".mkv", ".m4v", ".webm")
 
@@ -52,6 +52,10 @@ def video_paths(spec: str) -> dict[str, Path]:
         raise NodeError(f"videos: file not found: {spec}")
     names: dict[str, Path] = {}
     for q in paths:
+        try:
+            check_name(str(q))
+        except FootageError as exc:
+            raise NodeError(f"videos: {exc}") from None
         name = _view_name(q)
         if name in names:
             raise NodeError(f"videos: two views named {name!r} ({names[name]}, {q}); "
