@@ -412,3 +412,50 @@ def test_a_file_name_in_another_encoding_is_refused_by_name_not_a_crash(tmp_path
     with pytest.raises(ParamError, match=r"file: .* is not UTF-8 text \(byte\(s\) e9 at "
                                          r"position 3.*rename the file"):
         coerce(Param("file", "path", ""), os.fsdecode(b"caf\xe9.bvh"), from_text=True)
+
+
+def test_a_gltf_hierarchy_merged_wrong_is_named_node_by_node(tmp_path) -> None:
+    """A character Blender exported, then edited as a merge tool or a hand edit leaves it:
+    a node with two parents, a node its own child, a child the file lacks, a loop through
+    the scene's root. Each is refused naming the file and the nodes (were 'node 21 has two
+    parents or is out of range' without the file, whatever the fault)."""
+    import subprocess
+
+    from pygltflib import GLTF2
+    from test_blender_import import _blender, _blender_env
+
+    from nodes.anim.gltf_rig import GltfRigError, read_gltf_rig
+
+    char = tmp_path / "character.glb"
+    run = subprocess.run([_blender(), "-b", "--factory-startup", "-noaudio",
+                          "--python-exit-code", "6", "--python",
+                          str(Path(__file__).with_name("blender_make_character.py")), "--",
+                          str(char)], capture_output=True, text=True, timeout=200,
+                         env=_blender_env())
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    read_gltf_rig(char)
+
+    def broken(name: str, edit) -> Path:
+        g = GLTF2().load(str(char))
+        edit(g, g.skins[0].joints)
+        g.save(str(tmp_path / name))
+        return tmp_path / name
+
+    def add_child(g, parent: int, child: int) -> None:
+        g.nodes[parent].children = list(g.nodes[parent].children or []) + [child]
+
+    top = GLTF2().load(str(char)).scenes[0].nodes[0]
+    cases = {
+        "two_parents.glb": (lambda g, j: add_child(g, j[1], j[-1]),
+                            r"lists node \d+ \('[\w.]+'\) as a child, which is already "
+                            r"node \d+ \('[\w.]+'\)'s: a node has one parent"),
+        "own_child.glb": (lambda g, j: add_child(g, j[3], j[3]), r"lists itself as a child"),
+        "missing.glb": (lambda g, j: add_child(g, j[1], 999), r"lists child 999, which the "
+                                                              r"file does not have"),
+        "loop.glb": (lambda g, j: add_child(g, j[-1], top), r"the node hierarchy has a loop: "
+                                                            r"node \d+ \('[\w.]+'\) -> node"),
+    }
+    for name, (edit, said) in cases.items():
+        path = broken(name, edit)
+        with pytest.raises(GltfRigError, match=re.escape(str(path)) + ": .*" + said):
+            read_gltf_rig(path)

@@ -126,12 +126,26 @@ def _local_matrix(node, index: int = -1) -> np.ndarray:
     return M
 
 
+def _node_name(gltf, i: int) -> str:
+    return f"node {i} ({gltf.nodes[i].name!r})" if gltf.nodes[i].name else f"node {i}"
+
+
 def _parents(gltf) -> dict[int, int]:
+    """Each node's parent; a child the file lacks or a node with two parents (the spec's
+    hierarchy is a forest) is named with what is wrong."""
     out: dict[int, int] = {}
     for i, n in enumerate(gltf.nodes):
         for c in n.children or []:
-            if c in out or not 0 <= c < len(gltf.nodes):
-                raise GltfRigError(f"node {c} has two parents or is out of range")
+            if not (isinstance(c, int) and 0 <= c < len(gltf.nodes)):
+                raise GltfRigError(f"{_node_name(gltf, i)} lists child {c!r}, which the "
+                                   f"file does not have (it has {len(gltf.nodes)} nodes)")
+            if c == i:
+                raise GltfRigError(f"{_node_name(gltf, i)} lists itself as a child")
+            if c in out:
+                raise GltfRigError(f"{_node_name(gltf, i)} lists {_node_name(gltf, c)} as "
+                                   f"a child, which is already {_node_name(gltf, out[c])}'s:"
+                                   " a node has one parent in glTF (is the file hand-edited "
+                                   "or merged?)")
             out[c] = i
     return out
 
@@ -152,7 +166,9 @@ def _world(gltf, parents: dict[int, int], bad: dict[int, str] | None = None) -> 
                 break
             j = parents[j]
             if len(chain) > N:
-                raise GltfRigError("the node hierarchy has a cycle")
+                loop = chain[chain.index(j):] if j in chain else chain
+                raise GltfRigError("the node hierarchy has a loop: " + " -> ".join(
+                    _node_name(gltf, k) for k in loop[:6]) + (" …" if len(loop) > 6 else ""))
         for k in reversed(chain):
             try:
                 local = _local_matrix(gltf.nodes[k], k)
@@ -192,9 +208,12 @@ def read_gltf_rig(path: str | Path, skin: str = "") -> GltfRig:
         sk_def = named[0]
     else:
         sk_def = gltf.skins[0]
-    parents = _parents(gltf)
-    bad: dict[int, str] = {}
-    world = _world(gltf, parents, bad)
+    try:
+        parents = _parents(gltf)
+        bad: dict[int, str] = {}
+        world = _world(gltf, parents, bad)
+    except GltfRigError as exc:
+        raise GltfRigError(f"{path}: {exc}") from None
     joints = list(sk_def.joints)
     if not joints or not all(isinstance(n, int) and 0 <= n < len(gltf.nodes)
                              for n in joints):
