@@ -48,7 +48,7 @@ import tomllib
 import xml.etree.ElementTree as ET
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -69,6 +69,18 @@ MM_SPREAD = 100.0  # cameras further apart than this (file units) are read in mi
 # a stereo pair's baseline: over 20 m is no stereo rig filming one actor, and two cameras
 # under 20 mm apart see no depth at a few metres
 STEREO_MM_SPREAD = 20.0
+
+
+class UnitRule(NamedTuple):
+    """How `unit` auto reads a file whose lengths are in no stated unit: millimetres when
+    its cameras are more than `spread` file units apart, which no `what` is in metres."""
+
+    spread: float
+    what: str
+
+
+STAGE = UnitRule(MM_SPREAD, "stage")
+STEREO = UnitRule(STEREO_MM_SPREAD, "stereo rig")
 # the lens model where the file does not say it (a 4-coefficient FileStorage distortion is
 # cv2.fisheye's k1..k4 or the pinhole's k1 k2 p1 p2: only the user knows)
 LENSES = ("auto", "pinhole", "fisheye")
@@ -93,9 +105,9 @@ def read_rig(path: str | Path, up: str = "auto", unit: str = "auto",
         raise RigImportError(f"unit must be one of {tuple(UNITS)}, got {unit!r}")
     if lens not in LENSES:
         raise RigImportError(f"lens must be one of {LENSES}, got {lens!r}")
-    rig, mm_spread = _read_any(Path(path), up, lens)
-    if mm_spread:
-        return _in_metres(rig, unit, mm_spread)
+    rig, rule = _read_any(Path(path), up, lens)
+    if rule is not None:
+        return _in_metres(rig, unit, rule)
     if unit != "auto":
         raise RigImportError(f"{path}: unit {unit!r} is for TOML and EasyMocap calibrations, "
                              f"whose files do not say; a {rig.imported.get('format')} file's "
@@ -110,14 +122,14 @@ def camera_spread(cams: tuple[Camera, ...] | list[Camera]) -> float:
     return float(np.max(np.linalg.norm(c[:, None] - c[None], axis=-1))) if len(c) else 0.0
 
 
-def _in_metres(rig: CameraRig, unit: str, mm_spread: float = MM_SPREAD) -> CameraRig:
+def _in_metres(rig: CameraRig, unit: str, rule: UnitRule = STAGE) -> CameraRig:
     """A TOML / EasyMocap rig with its translations turned from the file's unit into
-    metres (`unit` auto: millimetres when the cameras are more than `mm_spread` apart)."""
+    metres (`unit` auto: millimetres when the cameras are more than `rule.spread` apart)."""
     spread = camera_spread(rig.cameras)
     if unit == "auto":
-        what = "stereo rig" if mm_spread == STEREO_MM_SPREAD else "stage"
         unit, how = ("mm", f"auto: cameras up to {spread:.4g} units apart, more than "
-                     f"{mm_spread:g} m is no {what}") if spread > mm_spread else ("m", "auto")
+                     f"{rule.spread:g} m is no {rule.what}") if spread > rule.spread \
+            else ("m", "auto")
     else:
         how = "given"
     k = UNITS[unit]
@@ -129,10 +141,9 @@ def _in_metres(rig: CameraRig, unit: str, mm_spread: float = MM_SPREAD) -> Camer
     return CameraRig(rig.method, cams, rig.focal_point * k, rig.image_fit, meta)
 
 
-def _read_any(p: Path, up: str, lens: str = "auto") -> tuple[CameraRig, float]:
+def _read_any(p: Path, up: str, lens: str = "auto") -> tuple[CameraRig, UnitRule | None]:
     """The rig as the file has it, and for a file whose lengths are in no stated unit
-    (TOML, FileStorage) the camera spread beyond which auto takes millimetres (0: the
-    format states its unit)."""
+    (TOML, FileStorage) how auto tells millimetres (None: the format states its unit)."""
     try:
         raw = read_bounded(p, MAX_CALIBRATION_BYTES, "calibration")
     except UnreadableFile as exc:
@@ -144,18 +155,18 @@ def _read_any(p: Path, up: str, lens: str = "auto") -> tuple[CameraRig, float]:
     text = raw.decode("utf-16" if utf16 else "utf-8", errors="replace").lstrip("\ufeff")
     head = text.lstrip()[:4096]
     if head.startswith("<") and ("<calibrationProfile" in head or "OrientMatrix0" in text):
-        return _optitrack_mcal(p, text), 0.0
+        return _optitrack_mcal(p, text), None
     if head.startswith("{"):
-        return _rotograph_json(p, text), 0.0
+        return _rotograph_json(p, text), None
     if head.startswith("<") and "<calibration" in head:
-        return _qualisys(p, text), 0.0
+        return _qualisys(p, text), None
     if head.startswith("<") and ("<Cameras" in head or "<Camera " in head):
-        return read_xcp(p, text), 0.0
+        return read_xcp(p, text), None
     if head.startswith("%YAML") or "<opencv_storage" in head[:512] or "K_" in head \
             or "R_" in head or "names" in head[:200]:
         return _filestorage(p, up, lens)
     if head.startswith("[") or "matrix" in text:
-        return _opencv_toml(p, text, up, lens), MM_SPREAD
+        return _opencv_toml(p, text, up, lens), STAGE
     raise RigImportError(f"{p}: not a calibration rotograph reads (rotograph.rig JSON, "
                          "OpenCV/Pose2Sim TOML, Qualisys .qca.txt, EasyMocap intri/extri.yml, "
                          "Vicon .xcp, OptiTrack .mcal)")
@@ -288,8 +299,7 @@ def _opencv_toml(p: Path, text: str, up: str, lens: str = "auto") -> CameraRig:
     # A camera at the origin (translation 0): the world is that camera's, as aniposelib's
     # calibration and FreeMoCap's (without a ground plane) leave it — not a Z-up floor.
     # Its picture's up is taken as +Y (a level camera gives an upright world).
-    M = CAMERA_TO_Y_UP @ anchor.R
-    cams = [replace(c, R=c.R @ M.T) for c in cams]
+    cams, M = anchored_world(cams, anchor)
     meta = _meta(p, "opencv-toml", False, **extra)
     meta.update(world=f"that of camera {anchor.name!r} (at the origin), its picture up as +Y",
                 world_rotation=M.tolist())
@@ -392,7 +402,7 @@ def _qualisys(p: Path, text: str) -> CameraRig:
 
 # --- EasyMocap intri.yml / extri.yml ----------------------------------------------------
 
-def _filestorage(p: Path, up: str, lens: str) -> tuple[CameraRig, float]:
+def _filestorage(p: Path, up: str, lens: str) -> tuple[CameraRig, UnitRule]:
     """An OpenCV FileStorage calibration: OpenCV's stereo layout or EasyMocap's."""
     import cv2
 
@@ -402,8 +412,8 @@ def _filestorage(p: Path, up: str, lens: str) -> tuple[CameraRig, float]:
     finally:
         fs.release()
     if "names" not in keys and keys & STEREO_KEYS:
-        return _opencv_stereo(p, up, lens), STEREO_MM_SPREAD
-    return _easymocap(p, up, lens), MM_SPREAD
+        return _opencv_stereo(p, up, lens), STEREO
+    return _easymocap(p, up, lens), STAGE
 
 
 def _easymocap(p: Path, up: str, lens: str = "auto") -> CameraRig:
@@ -473,6 +483,15 @@ CAMERA_TO_Y_UP = np.diag([1.0, -1.0, -1.0])
 _STEREO_FILES = {"intrinsics": "extrinsics", "extrinsics": "intrinsics"}
 
 
+def anchored_world(cams: list[Camera], anchor: Camera) -> tuple[list[Camera], np.ndarray]:
+    """The cameras in the world of `anchor` (a camera at the origin: a stereo pair's first,
+    aniposelib's and FreeMoCap's reference), turned so that camera's picture up is +Y
+    ((x, y, z) -> (x, -y, -z) in its frame: a level camera gives an upright world), and
+    that turn (world -> rotograph's world)."""
+    M = CAMERA_TO_Y_UP @ anchor.R
+    return [replace(c, R=c.R @ M.T) for c in cams], M
+
+
 def _opencv_stereo(p: Path, up: str, lens: str) -> CameraRig:
     import cv2
 
@@ -521,8 +540,7 @@ def _opencv_stereo(p: Path, up: str, lens: str) -> CameraRig:
     finally:
         for fs in stores:
             fs.release()
-    turn = CAMERA_TO_Y_UP if up == "auto" else np.eye(3)
-    poses = [(np.eye(3) @ turn.T, np.zeros(3)), (R12 @ turn.T, T12)]
+    poses = [(np.eye(3), np.zeros(3)), (R12, T12)]
     cams = []
     for i, (K, dist, size, (R, t)) in enumerate(zip(Ks, dists, sizes, poses, strict=True)):
         where = f"{p} camera {STEREO_NAMES[i]!r} (M{i + 1}/K{i + 1}, D{i + 1})"
@@ -530,6 +548,9 @@ def _opencv_stereo(p: Path, up: str, lens: str) -> CameraRig:
         model = _lens_model(flag, lens, dist, where, default=None)
         cams.append(Camera(STEREO_NAMES[i], K, R, t, size, _lens_dist(dist, model, where),
                            model))
+    turn = np.eye(3)
+    if up == "auto":
+        cams, turn = anchored_world(cams, cams[0])
     meta = _meta(p, "opencv-stereo", False, files=[str(f) for f in files])
     meta.update(world="the first camera's, its picture up as +Y" if up == "auto"
                 else "the first camera's axes (+Y down)", world_rotation=turn.tolist())
