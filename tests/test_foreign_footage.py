@@ -359,3 +359,27 @@ def test_a_damaged_frame_under_the_preview_is_drawn_without_footage_and_said(tmp
     assert len(files) == 3
     (warning,) = [w for w in g.warnings("preview") if "decode" in w]
     assert str(damaged) in warning and "frame 12 drawn without the footage" in warning
+
+
+@pytest.mark.parametrize("name, mode", [("cam01.mts", "1"), ("cam01.ts", "0")])
+def test_a_camcorder_transport_stream_reads_every_frame_in_any_order(tmp_path, name,
+                                                                      mode) -> None:
+    """AVCHD camcorders write MPEG transport streams (.mts, 192-byte packets), broadcast
+    tools .ts (188): they seek by byte, not frame, so every seek failed as 'frame N could
+    not be decoded ... truncated or damaged'. They are read in order instead (on from
+    where the decoder is), and a views folder takes them."""
+    import numpy as np
+
+    from nodes.rotoscope.video_source import open_source
+    from nodes.rotoscope.view_files import video_paths
+
+    _avi(tmp_path / "grey.avi", 30)  # grey level 4 * frame
+    out = tmp_path / "views" / name
+    out.parent.mkdir()
+    _ffmpeg("-i", str(tmp_path / "grey.avi"), "-c:v", "libx264", "-preset", "ultrafast",
+            "-qp", "0", "-f", "mpegts", "-mpegts_m2ts_mode", mode, str(out))
+    src = open_source(str(out))
+    assert src.n_frames == 30
+    for n in (3, 10, 25, 5, 29, 0, 1, 2, 12, 14):
+        assert abs(float(np.mean(src.frame(n))) - 4 * n) < 1.5, n
+    assert video_paths(str(out.parent)) == {"cam01": out}

@@ -158,7 +158,9 @@ class VideoFileSource(FrameSource):
                             f"-vf fps={rate:g} OUT.mp4)")
             fps, n = rate, len(self._map)
         super().__init__(path, max(n, 1), fps, (w, h), cache_frames)
-        self._next = 1  # position of the decoder
+        self._next = 1  # position of the decoder (-1: unknown, after a failed seek)
+        # a transport stream seeks by byte, not frame: its frames are read in order
+        self._seekable = not _transport_stream(path)
         self._last: tuple[int, np.ndarray] | None = None  # the decoded frame last read
         first.setflags(write=False)
         self._cache[0] = first
@@ -187,9 +189,17 @@ class VideoFileSource(FrameSource):
     def _decode(self, n: int) -> np.ndarray:
         import cv2
 
-        if n != self._next:  # seek only when not reading on; sequential reads stay cheap
+        if n == self._next:  # reading on: sequential reads stay cheap
+            ok, img = self._cap.read()
+        elif self._seekable:
             self._cap.set(cv2.CAP_PROP_POS_FRAMES, n)
-        ok, img = self._cap.read()
+            ok, img = self._cap.read()
+            if not ok or img is None:  # a container whose seeks fail: read on up to n
+                self._next = -1  # where the failed seek left the decoder is not known
+                ok, img = self._read_on_to(n)
+                self._seekable = not ok  # reading on worked where the seek failed
+        else:
+            ok, img = self._read_on_to(n)
         if not ok or img is None:
             # the failed read used the frame up: the next one reads on (a seek past a
             # damaged frame can land one frame off)
@@ -200,6 +210,24 @@ class VideoFileSource(FrameSource):
                                "shot to the frames before this one")
         self._next = n + 1
         return img
+
+    def _read_on_to(self, n: int) -> tuple[bool, Any]:
+        """Frame n read by decoding the frames in order up to it (on from the decoder's
+        place, or from the start when n is behind it or the place is not known), as
+        `read()` gives it: for containers that cannot seek by frame (MPEG transport
+        streams, as AVCHD camcorders write .mts) or a seek that failed. Not read when a
+        frame before n does not grab (a damaged frame: frame n's number would be off)."""
+        import cv2
+
+        if not 0 <= self._next <= n:
+            self._cap.release()
+            self._cap = cv2.VideoCapture(self.path)
+            self._next = 0
+        for i in range(self._next, n):
+            if not self._cap.grab():
+                self._next = i + 1
+                return False, None
+        return self._cap.read()
 
     def close(self) -> None:
         super().close()
@@ -253,8 +281,19 @@ def _estimated_count(path: str) -> bool:
             head = f.read(377)
     except OSError:
         return False
-    return head[:4] == b"\x1a\x45\xdf\xa3" or (len(head) == 377 and head[0] == head[188]
-                                                  == head[376] == 0x47)
+    return head[:4] == b"\x1a\x45\xdf\xa3" or _transport_stream(path)
+
+
+def _transport_stream(path: str) -> bool:
+    """Whether the file is an MPEG transport stream (.ts, .mts, .m2ts): sync byte 0x47
+    every 188 bytes (or every 192, after Blu-ray/AVCHD's 4-byte time codes)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(3 * 192)
+    except OSError:
+        return False
+    return any(len(head) >= 2 * step + 1 + skip and head[skip] == head[skip + step]
+               == head[skip + 2 * step] == 0x47 for step, skip in ((188, 0), (192, 4)))
 
 
 def packet_times(path: str, most: int) -> np.ndarray:

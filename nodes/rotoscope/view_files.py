@@ -12,7 +12,7 @@ from nodegraph import NodeError, file_identity
 
 from .video_source import IMAGE_EXTS, FootageError, check_name, sequence_paths
 
-VIDEO_EXTS = (".mp4", ".mov", ".avi", ".mkv", ".m4v", ".webm")
+VIDEO_EXTS = (".mp4", ".mov", ".avi", ".mkv", ".m4v", ".webm", ".mts", ".m2ts", ".ts", ".mxf")
 
 
 def _is_sequence_folder(p: Path) -> bool:
