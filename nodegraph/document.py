@@ -84,7 +84,12 @@ def parse_document(text: str | bytes, source: str = "graph") -> dict[str, Any]:
 
 
 def _reject_constant(name: str) -> Any:
-    raise GraphFormatError(f"{name} is not allowed in a graph document")
+    """NaN / Infinity, which Python's json writes and JSON has not: a marker, so that
+    `check_values` names the node and param where it is (was: the document only)."""
+    bad = _Bad(name)
+    bad.why = ("is not a finite number (JSON has no NaN or Infinity, though Python's json "
+               "writes them): give a number")
+    return bad
 
 
 # --- values that cannot round-trip -----------------------------------------------------

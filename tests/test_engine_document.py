@@ -97,7 +97,7 @@ def test_not_json_and_missing_file(tmp_path, engine_registry):
         Graph.load(write(tmp_path, "{nope"), engine_registry)
     with pytest.raises(GraphFormatError, match="no such file"):
         Graph.load(tmp_path / "missing.graph.json", engine_registry)
-    with pytest.raises(GraphFormatError, match="NaN is not allowed"):
+    with pytest.raises(GraphFormatError, match=r"version: 'NaN' is not a finite number"):
         Graph.load(write(tmp_path, '{"format": "rotograph.graph", "version": NaN}'),
                    engine_registry)
 

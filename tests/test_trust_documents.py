@@ -25,7 +25,10 @@ BAD = [  # (document text, words the error must hold)
      ["nodes.a.params.bogus", "finite"]),
     (HEAD + '"nodes": {"a": {"type": "vendor.none", "params": {"x": [1, 2e400]}}}}',
      ["nodes.a.params.x[1]", "finite"]),
-    (HEAD + '"nodes": {"a": {"type": "vendor.none", "params": {"x": NaN}}}}', ["NaN"]),
+    (HEAD + '"nodes": {"a": {"type": "vendor.none", "params": {"x": NaN}}}}',
+     ["nodes.a.params.x", "'NaN'", "finite"]),  # the place named (was the document only)
+    (HEAD + '"nodes": {"a": {"type": "vendor.none", "params": {"o": {"cam01": -Infinity}}}}}',
+     ["nodes.a.params.o.cam01", "'-Infinity'", "finite"]),
     (HEAD + '"nodes": {"a": {"type": "vendor.none"}, \n"a": {"type": "vendor.two"}}}',
      ["node id 'a'", "more than once", "line 2"]),
     (HEAD + '"nodes": {}, "meta": {"k": 1, "k": 2}}', ["meta", "key 'k'"]),
