@@ -383,3 +383,31 @@ def test_a_camcorder_transport_stream_reads_every_frame_in_any_order(tmp_path, n
     for n in (3, 10, 25, 5, 29, 0, 1, 2, 12, 14):
         assert abs(float(np.mean(src.frame(n))) - 4 * n) < 1.5, n
     assert video_paths(str(out.parent)) == {"cam01": out}
+
+
+def test_a_variable_rate_views_detections_are_cached_apart_and_offsets_are_checked(
+        tmp_path) -> None:
+    """Detections cached per frame of a variable-rate video before it was retimed are of
+    other frames: the retimed file keys its cache apart. Manual offsets that are not
+    {view: whole frames} are named (were 'no view a, b, c' for the text 'abc')."""
+    import numpy as np
+
+    from nodes.rotoscope.detect_pose import detect_view
+    from nodes.rotoscope.pose_detector import FrameDetection, file_digest
+
+    _avi(tmp_path / "cfr.avi", 30)
+    vfr = tmp_path / "cam01.mp4"
+    _ffmpeg("-i", str(tmp_path / "cfr.avi"), "-vf", "select='not(between(n,10,14))'",
+            "-fps_mode", "passthrough", "-c:v", "libx264", "-preset", "ultrafast", str(vfr))
+
+    class Reporting(Ctx):
+        def report(self, *args) -> None:
+            pass
+
+    def detector():
+        return lambda img: FrameDetection(np.zeros((33, 2)), np.ones(33))
+
+    cache = tmp_path / "cache"
+    detect_view(Reporting(), "cam01", vfr, list(range(30)), cache, detector, [0], 30)
+    (made,) = cache.iterdir()
+    assert made.name.startswith(file_digest(vfr) + "-constant-rate.")

@@ -373,3 +373,22 @@ def test_a_qualisys_file_with_nan_names_the_camera(tmp_path, attr, value, said):
     f.write_text(re.sub(rf' {attr}="[^"]+"', f' {attr}="{value}"', text, count=1))
     with pytest.raises(RigImportError, match=rf"Calib\.qca\.txt.*camera 'cam01'.*{said}"):
         read_rig(f)
+
+
+@pytest.mark.parametrize("offsets, said", [
+    ("abc", r"offsets: expected \{view: frames\} such as \{\"cam02\": -3\}, got 'abc'"),
+    ({"cam03": "late"}, r"offsets: a view's offset is a whole number of frames, got "
+                        r"cam03: 'late'"),
+    ({"cam03": 2.5}, r"whole number of frames, got cam03: 2\.5")])
+def test_manual_offsets_that_are_not_whole_frames_per_view_are_named(tmp_path, offsets,
+                                                                      said):
+    from nodegraph import EvaluationError
+    from nodegraph.document import graph_from_document
+
+    doc = {"format": "rotograph.graph", "version": 1, "links": [], "nodes": {"detect": {
+        "type": "rotoscope.detect_pose", "params": {
+            "videos": str(DEMO / "cam0[13].mp4"), "sync": "manual", "offsets": offsets,
+            "cache_dir": str(tmp_path / "cache")}}}}
+    g = graph_from_document(doc, ROOT)
+    with pytest.raises(EvaluationError, match=said):
+        g.evaluate("detect.trace")

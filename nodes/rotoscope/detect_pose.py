@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from nodegraph import Input, Keyed, NodeError, NodeType, Output, Param
+from nodegraph.params import short_repr
 from nodes.anim.skeleton import humanoid17
 from nodes.anim.timing import same_rate
 from nodes.anim.trace import Trace, ViewInfo
@@ -66,7 +67,10 @@ def detect_view(ctx: Any, name: str, path: Path, frames: list[int], cache_dir: P
     except FootageError as exc:
         raise NodeError(f"view {name!r}: {exc}: {UNREADABLE_HINT}") from None
     frames = [f for f in frames if 0 <= f < src.n_frames]
-    cache = DetectionCache(cache_dir, file_digest(path))
+    # a variable-rate video's frame n is now its retimed frame n: its detections made
+    # before (frame n the n-th decoded) are not this file's frames, so they key apart
+    retimed = "-constant-rate" if getattr(src, "retimed", "") else ""
+    cache = DetectionCache(cache_dir, file_digest(path) + retimed)
 
     def progress(i: int, n: int) -> None:
         ctx.report(done[0] + i, total, f"detecting {name}: frame {i}/{n}")
@@ -236,9 +240,18 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         sync_report["offsets_subframe"] = {n: round(o, 2) for n, o in sub.items()}
     elif mode == "manual":
         given = params["offsets"] or {}
+        if not isinstance(given, dict):
+            raise NodeError(f"offsets: expected {{view: frames}} such as {{\"cam02\": -3}}, "
+                            f"got {short_repr(given, 60)}")
         bad = [k for k in given if k not in paths]
         if bad:
             raise NodeError(f"offsets: no view {', '.join(bad)} (views: {', '.join(paths)})")
+        words = {k: v for k, v in given.items()
+                 if isinstance(v, bool) or not isinstance(v, int | float)
+                 or (isinstance(v, float) and not v.is_integer())}
+        if words:
+            raise NodeError("offsets: a view's offset is a whole number of frames, got "
+                            + ", ".join(f"{k}: {short_repr(v, 30)}" for k, v in words.items()))
         offsets = {n: int(given.get(n, 0)) for n in paths}
     if params["frames"] != "keyframes" and int(params["last"]) < 0:
         # to the last sync frame two views still film once shifted: a camera started late
