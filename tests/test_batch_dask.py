@@ -80,14 +80,19 @@ def test_six_shots_match_sequential_runs_fail_alone_and_resume(client, tmp_path,
         assert st["solve"]["evals"] == 0 and st["collect"]["evals"] == 1
 
 
-def test_long_clip_is_chunked_across_workers(client, tmp_path, monkeypatch):
-    monkeypatch.syspath_prepend(TESTS)
-    template = _template(tmp_path, work=2)
+def _long_shot(tmp_path: Path) -> Path:
+    """A shots folder of one shot, "long", of 64 frames: long enough to be split."""
     shots = tmp_path / "shots"
     shots.mkdir()
     (shots / "long.json").write_text(json.dumps(
         {"format": "rotograph.shot", "version": 1, "set": {"src.frames": 64}}))
-    report = run_batch(_opts(tmp_path, template, shots), client=client)
+    return shots
+
+
+def test_long_clip_is_chunked_across_workers(client, tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(TESTS)
+    template = _template(tmp_path, work=2)
+    report = run_batch(_opts(tmp_path, template, _long_shot(tmp_path)), client=client)
     res = report.outcome("long").result
     assert res["status"] == "done" and res["chunks"] == 2  # one per idle thread
     assert res["chunk_errors"] == [] and res["chunk_workers"]  # (which ones: the scheduler's)
@@ -124,11 +129,7 @@ def test_a_split_shots_writers_share_the_idle_worker(client, tmp_path, monkeypat
     doc["links"].append(["collect.series", "copy.series"])
     template = tmp_path / "two.graph.json"
     template.write_text(json.dumps(doc))
-    shots = tmp_path / "shots"
-    shots.mkdir()
-    (shots / "long.json").write_text(json.dumps(
-        {"format": "rotograph.shot", "version": 1, "set": {"src.frames": 64}}))
-    report = run_batch(_opts(tmp_path, template, shots), client=client)
+    report = run_batch(_opts(tmp_path, template, _long_shot(tmp_path)), client=client)
     res = report.outcome("long").result
     assert res["status"] == "done" and res["chunks"] == 2 and not res["sink_errors"]
     assert sorted(res["sinks_remote"] + res["sinks_local"]) == ["copy", "write"]
