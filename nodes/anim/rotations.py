@@ -10,6 +10,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .skeleton import Skeleton
+from .small_linalg import cross3
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -97,13 +98,8 @@ def quat_matrices(q: np.ndarray) -> np.ndarray:
 def shortest_arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(N, 3) unit vectors a, b -> (N, 4) quaternions of the minimal rotation taking a to b."""
     w = 1.0 + np.einsum("ni,ni->n", a, b)
-    # a x b by components, the products and differences np.cross makes (the same bits;
-    # its axis handling cost ~4x the arithmetic on the analytic solve's ~100 vectors)
-    a0, a1, a2, b0, b1, b2 = a[:, 0], a[:, 1], a[:, 2], b[:, 0], b[:, 1], b[:, 2]
     q = np.empty((len(w), 4))
-    q[:, 0] = a1 * b2 - a2 * b1
-    q[:, 1] = a2 * b0 - a0 * b2
-    q[:, 2] = a0 * b1 - a1 * b0
+    q[:, :3] = cross3(a, b)  # np.cross's bits; its axis handling cost ~4x the arithmetic
     q[:, 3] = w
     flip = w < 1e-12  # antiparallel: half turn about any axis perpendicular to a
     if flip.any():

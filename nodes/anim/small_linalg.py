@@ -10,6 +10,18 @@ from __future__ import annotations
 import numpy as np
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """np.cross of (..., 3) arrays (broadcast), the same products and differences without
+    its axis handling, which costs several times the arithmetic on small arrays."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape), np.result_type(a, b))
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
+
+
 def inverse_sym3(a: np.ndarray) -> np.ndarray:
     """(..., 3, 3) symmetric, invertible -> their inverses: the adjugate over the
     determinant (only the upper triangle of `a` is read)."""

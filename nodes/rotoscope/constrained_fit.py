@@ -41,6 +41,7 @@ from scipy.spatial.transform import Rotation
 from nodes.anim.motion import HAND_SET, Pose
 from nodes.anim.rig import CameraRig, focal_pixel
 from nodes.anim.skeleton import Skeleton
+from nodes.anim.small_linalg import cross3
 from nodes.anim.trace import TraceKey
 
 from .analytic_solve import FIXED, plan_for
@@ -339,18 +340,6 @@ def _pixel_jacobian(views: _Views, u: np.ndarray, depth: np.ndarray) -> np.ndarr
 
 # --- small batched rotation maths ---------------------------------------------
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """np.cross of (..., 3) arrays, the same arithmetic without its axis handling (which
-    costs more than the products on the solve's small arrays)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape), np.result_type(a, b))
-    out[..., 0] = a1 * b2 - a2 * b1
-    out[..., 1] = a2 * b0 - a0 * b2
-    out[..., 2] = a0 * b1 - a1 * b0
-    return out
-
-
 _UNIT_X, _UNIT_Y, _UNIT_Z = (np.eye(3)[i] for i in range(3))
 for _a in (_UNIT_X, _UNIT_Y, _UNIT_Z):
     _a.flags.writeable = False
@@ -359,9 +348,9 @@ for _a in (_UNIT_X, _UNIT_Y, _UNIT_Z):
 def _perpendicular_basis(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(..., 3) unit vectors -> two unit vectors completing an orthonormal frame."""
     other = np.where(np.abs(u[..., :1]) < 0.9, _UNIT_X, _UNIT_Y)
-    b1 = _cross(u, other)
+    b1 = cross3(u, other)
     b1 /= np.linalg.norm(b1, axis=-1, keepdims=True)
-    return b1, _cross(u, b1)
+    return b1, cross3(u, b1)
 
 
 # --- state: local rotations (K, J, 3, 3) and root (K, 3) --------------------
@@ -519,11 +508,11 @@ def _moment_normal(model: _Model, Dw: np.ndarray, b: np.ndarray, P: np.ndarray,
     Pc = P - root[:, None]
     r = np.empty((K, Np, V, 2, 6))  # each point's rows, point-major
     r[..., 3:] = Dw.transpose(0, 2, 1, 3, 4)
-    r[..., :3] = _cross(Pc[:, :, None, None, :], r[..., 3:])
+    r[..., :3] = cross3(Pc[:, :, None, None, :], r[..., 3:])
     rows = r.reshape(K, Np, 2 * V, 6)
     F = np.empty((K, Np, 42))
     F[..., :36] = (rows.transpose(0, 1, 3, 2) @ rows).reshape(K, Np, 36)  # sum r rᵀ
-    F[..., 36:39] = _cross(Pc, b)  # E_pᵀ b_p = (P_p x b_p, b_p)
+    F[..., 36:39] = cross3(Pc, b)  # E_pᵀ b_p = (P_p x b_p, b_p)
     F[..., 39:] = b
     S = (F.transpose(0, 2, 1) @ plan.sets).transpose(0, 2, 1)  # (K, m, 42) per joint's set
     E = S[..., :36].reshape(K, m, 6, 6)
@@ -531,7 +520,7 @@ def _moment_normal(model: _Model, Dw: np.ndarray, b: np.ndarray, P: np.ndarray,
     Z[:, 0, :, 3:] = _EYE3
     Bt = B.transpose(0, 1, 3, 2)
     Z[:, 1:, :, :3] = Bt
-    Z[:, 1:, :, 3:] = _cross((x[:, model.dof] - root[:, None])[..., None, :], Bt)
+    Z[:, 1:, :, 3:] = cross3((x[:, model.dof] - root[:, None])[..., None, :], Bt)
     Zs = Z.reshape(K, 3 * m, 6)[:, plan.slot]  # (K, n, 6) every unknown's twist
     N = (Z @ E).reshape(K, 3 * m, 6)[:, plan.slot]  # ... times its joint's sum
     n = Zs.shape[1]

@@ -29,7 +29,7 @@ import numpy as np
 from nodes.anim.motion import Pose, forward_kinematics
 from nodes.anim.rig import CameraRig, orthographic_project
 from nodes.anim.skeleton import Skeleton
-from nodes.anim.small_linalg import inverse_sym3
+from nodes.anim.small_linalg import cross3, inverse_sym3
 from nodes.anim.trace import TraceKey
 
 PRIOR_SIGMA_PX = 1.0  # a careful tracer's click error
@@ -198,10 +198,8 @@ def _widest_angle(rays: np.ndarray, seen: np.ndarray) -> np.ndarray:
     best = np.zeros((K, L))
     for a in range(V):
         for b in range(a + 1, V):
-            p, q = rays[:, a], rays[:, b]  # |p x q| by components (np.cross: ~4x)
-            cross = np.sqrt((p[..., 1] * q[..., 2] - p[..., 2] * q[..., 1]) ** 2
-                            + (p[..., 2] * q[..., 0] - p[..., 0] * q[..., 2]) ** 2
-                            + (p[..., 0] * q[..., 1] - p[..., 1] * q[..., 0]) ** 2)
+            c = cross3(rays[:, a], rays[:, b])
+            cross = np.sqrt(c[..., 0] ** 2 + c[..., 1] ** 2 + c[..., 2] ** 2)
             ang = np.rad2deg(np.arctan2(cross, np.einsum("kli,kli->kl", rays[:, a], rays[:, b])))
             best = np.where(seen[:, a] & seen[:, b], np.maximum(best, ang), best)
     return best
