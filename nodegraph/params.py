@@ -21,19 +21,27 @@ _VEC_LEN = {"vec2": 2, "vec3": 3, "color": 4}
 INT_LIMIT = 2**63  # int params end up in numpy int64 arrays
 
 
-def _check_utf8(p: Param, v: str) -> None:
-    """Refuse text that is not Unicode: a file name in another encoding (Latin-1 bytes
-    given on the command line arrive as lone surrogates) or a JSON "\\udce9" escape, which
-    no file, hash or OpenCV call can take."""
+def utf8_fault(text: str) -> tuple[str, int] | None:
+    """Where `text` is not UTF-8, (its raw bytes there in hex, '?' if none, the position);
+    None for UTF-8 text. Bytes of another encoding (a Latin-1 file name from the command
+    line or the disk) arrive as lone surrogates, which no file, hash or OpenCV call takes."""
     try:
-        v.encode("utf-8")
+        text.encode("utf-8")
     except UnicodeEncodeError as exc:
-        raw = v[exc.start:exc.end].encode("utf-8", "surrogateescape")
+        raw = text[exc.start:exc.end].encode("utf-8", "surrogateescape")
+        return raw.hex(" ") if raw else "?", exc.start
+    return None
+
+
+def _check_utf8(p: Param, v: str) -> None:
+    """Refuse text that is not Unicode: a file name in another encoding or a JSON
+    "\\udce9" escape."""
+    fault = utf8_fault(v)
+    if fault is not None:
         raise ParamError(
-            f"{p.name}: {_shown(v)} is not "
-            f"UTF-8 text (byte(s) {raw.hex(' ') if raw else '?'} at position {exc.start}: "
-            "a name written in another encoding); rename the file to a UTF-8 name (e.g. "
-            "`convmv -f latin1 -t utf8 --notest FILE`) or give a link with one") from None
+            f"{p.name}: {_shown(v)} is not UTF-8 text (byte(s) {fault[0]} at position "
+            f"{fault[1]}: a name written in another encoding); rename the file to a UTF-8 "
+            "name (e.g. `convmv -f latin1 -t utf8 --notest FILE`) or give a link with one")
 
 
 def coerce(param: Param, value: Any, *, from_text: bool = False) -> Any:

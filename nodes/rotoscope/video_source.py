@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from nodegraph import NodeError, NodeType, Output, Param, file_identity
+from nodegraph.params import utf8_fault
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 DEFAULT_CACHE = 64  # frames
@@ -41,14 +42,12 @@ def check_name(path: str) -> None:
     """Refuse a file name that is not UTF-8 (bytes of another encoding, which Python
     holds as lone surrogates): OpenCV crashes the whole process on such a name, and no
     view, cache or hash can carry it."""
-    try:
-        path.encode("utf-8")
-    except UnicodeEncodeError as exc:
-        raw = path[exc.start:exc.end].encode("utf-8", "surrogateescape").hex(" ")
-        raise FootageError(f"{path!r}: the file name is not UTF-8 (byte(s) {raw} at "
-                           f"position {exc.start}: written in another encoding); rename "
+    fault = utf8_fault(path)
+    if fault is not None:
+        raise FootageError(f"{path!r}: the file name is not UTF-8 (byte(s) {fault[0]} at "
+                           f"position {fault[1]}: written in another encoding); rename "
                            "it to a UTF-8 name (e.g. `convmv -f latin1 -t utf8 --notest "
-                           "FILE`)") from None
+                           "FILE`)")
 
 
 class FrameSource:
