@@ -47,7 +47,7 @@ def plan_remote(g: Graph, sinks: list[str], stored: set[str]) -> tuple[list[str]
     if len(able) == len(sinks) and able:
         able.remove(max(able, key=lambda s: len(g.inputs_of(s))))
     local = [s for s in sinks if s not in able]
-    return (able, local) if able else ([], sinks)
+    return able, local
 
 
 def sink_document(g: Graph, nodes: list[str], store: str, specs: dict[str, Any]
