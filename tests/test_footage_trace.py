@@ -15,6 +15,7 @@ from nodes.anim.trace import (
     TraceKey,
     ViewInfo,
     read_trace,
+    segment_stack,
     trace_from_dict,
     trace_to_dict,
     validate_trace,
@@ -181,3 +182,20 @@ def test_a_trace_file_changed_by_another_program_is_read_anew(tmp_path):
     g.evaluate("trace.trace")
     assert g.value("trace.trace")[0].twist == {"Chest": -33.0}
     assert known_trace(p) is not None and known_trace(p).keyframes[0].twist == {"Chest": -33.0}
+
+
+def test_segment_stack_of_other_keys_equals_the_trace_keys_arrays():
+    """Keys of another kind (segments by view and link) stack as TraceKeys do: NaN where a
+    view or link is not traced, a link the key lacks, a view it lacks, a None segment."""
+    from types import SimpleNamespace
+
+    keys = [_full_key(0), TraceKey(3, {"front": {SK.links[2]: [[1.0, 2.0], [3.0, 4.0]]}})]
+    views, links = ("side", "front", "top"), (SK.links[2], "NoSuchLink", SK.links[0])
+    got = segment_stack(keys, views, links)
+    assert got.shape == (2, 3, 3, 2, 2)
+    assert np.array_equal(got[1, 1, 0], [[1.0, 2.0], [3.0, 4.0]])
+    assert np.isnan(got[1, 0]).all() and np.isnan(got[:, 2]).all() and np.isnan(got[:, :, 1]).all()
+    plain = [SimpleNamespace(segments={v: dict(s) for v, s in k.segments.items()}) for k in keys]
+    plain[1].segments["front"][SK.links[0]] = None
+    assert np.array_equal(segment_stack(plain, views, links), got, equal_nan=True)
+    assert segment_stack([], views, links).shape == (0, 3, 3, 2, 2)

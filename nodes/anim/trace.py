@@ -15,7 +15,7 @@ import marshal
 import math
 import os
 from collections import OrderedDict
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from itertools import chain
 from typing import Any
@@ -340,6 +340,33 @@ class TraceKey:
 
 
 _COLUMNS: dict[tuple[tuple[str, ...], tuple[str, ...]], tuple[np.ndarray, np.ndarray | None]] = {}
+
+
+def segment_stack(keys: Sequence[Any], views: Sequence[str], links: Sequence[str]
+                  ) -> np.ndarray:
+    """(K, V, L, 2, 2) the keys' traced segments, NaN where not traced: each TraceKey's
+    `segment_array` (made once per key); keys of another kind (anything with `segments`
+    by view and link) gathered in Python and placed with one indexed write (one per
+    segment cost more), the segments joined in C."""
+    vt, lt = tuple(views), tuple(links)
+    K, V, L = len(keys), len(vt), len(lt)
+    if K and all(hasattr(k, "segment_array") for k in keys):
+        return np.stack([k.segment_array(vt, lt) for k in keys])
+    px = np.full((K, V, L, 2, 2), np.nan)
+    col = {name: c for c, name in enumerate(lt)}
+    at: list[int] = []  # flat row (k * V + v) * L + link
+    vals: list[Any] = []
+    for k, key in enumerate(keys):
+        for v, view in enumerate(vt):
+            row = (k * V + v) * L
+            for name, seg in key.segments.get(view, {}).items():
+                c = col.get(name)
+                if c is not None and seg is not None:
+                    at.append(row + c)
+                    vals.append(seg)
+    if at:
+        px.reshape(-1, 2, 2)[at] = np.concatenate(vals, axis=0).reshape(-1, 2, 2)
+    return px
 
 
 def _columns(names: tuple[str, ...], links: tuple[str, ...]

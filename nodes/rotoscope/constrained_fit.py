@@ -42,7 +42,7 @@ from nodes.anim.motion import HAND_SET, Pose
 from nodes.anim.rig import CameraRig, focal_pixel
 from nodes.anim.skeleton import Skeleton
 from nodes.anim.small_linalg import cross3
-from nodes.anim.trace import TraceKey
+from nodes.anim.trace import TraceKey, segment_stack
 
 from .analytic_solve import FIXED, plan_for
 from .hinge_twist import apply_hinges
@@ -576,29 +576,14 @@ def _observations(model: _Model, rig: CameraRig, keys: Sequence[TraceKey],
     # each key's (V, L, 2, 2) segments as the parse stacked them (`segment_array`, made
     # once per key and shared with the triangulation and the link uncertainty): slots
     # 2l / 2l + 1 are link l's start and tip, NaN where untraced
-    arrays = all(hasattr(k, "segment_array") for k in keys)
-    if arrays and K:
-        views, names = tuple(rig.names), tuple(links)
-        seg = np.stack([k.segment_array(views, names) for k in keys]).reshape(K, V, 2 * L, 2)
-        traced = np.isfinite(seg).all(axis=-1)
-        px[:, :, :2 * L] = np.where(traced[..., None], seg, 0.0)
-        seen[:, :, :2 * L] = traced
-    # else the start slot (flat: (k * V + v) * (2L + 1) + 2 link) of every traced segment
-    # and its two ends, gathered in Python and placed with one indexed assignment (a slice
-    # assignment per segment costs more), the ends joined in C
-    at: list[int] = []
-    ends: list[Any] = []
+    seg = segment_stack(keys, rig.names, links).reshape(K, V, 2 * L, 2)
+    traced = np.isfinite(seg).all(axis=-1)
+    px[:, :, :2 * L] = np.where(traced[..., None], seg, 0.0)
+    seen[:, :, :2 * L] = traced
     for k, (key, pose) in enumerate(zip(keys, poses, strict=True)):
         confidence = getattr(key, "confidence", None) or {}
         for v, view in enumerate(rig.names):
             segs = key.segments.get(view, {})
-            if not arrays:
-                row = (k * V + v) * (2 * L + 1)
-                for link, s in segs.items():
-                    li = col.get(link)
-                    if li is not None and s is not None:
-                        at.append(row + 2 * li)
-                        ends.append(s)
             for link, c in confidence.get(view, {}).items():
                 li = col.get(link)
                 if li is not None and c is not None and segs.get(link) is not None:
@@ -614,10 +599,6 @@ def _observations(model: _Model, rig: CameraRig, keys: Sequence[TraceKey],
             d = dof_col.get(name)
             if d is not None and how == HAND_SET:
                 frozen[k, d] = True
-    if at:
-        slots = (np.array(at)[:, None] + (0, 1)).ravel()  # each segment's start and tip
-        px.reshape(-1, 2)[slots] = np.concatenate(ends, axis=0).reshape(-1, 2)
-        seen.reshape(-1)[slots] = True
     px = _undistort(rig, px, seen)
     return _Obs(px, seen, np.where(frozen, np.nan, twist), frozen,
                 None if (conf == 1).all() else conf)

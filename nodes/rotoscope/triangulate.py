@@ -28,6 +28,7 @@ from nodes.anim.camera import Camera
 from nodes.anim.rig import CameraRig, orthographic_project
 from nodes.anim.segments import Segments3D
 from nodes.anim.small_linalg import solve_sym3
+from nodes.anim.trace import segment_stack
 
 
 class TraceKeyLike(Protocol):
@@ -261,37 +262,12 @@ def _trace_pixels(keys: Sequence[TraceKeyLike], views: Sequence[str], links: lis
     indexed write per kind (a write per view and link cost more than the copying)."""
     K, L = len(keys), len(links)
     px = np.full((len(views), K, L + 1, 2, 2), np.nan)
-    if K and all(hasattr(k, "segment_array") for k in keys):  # each key's, made once
-        vt, lt = tuple(views), tuple(links)
-        px[:, :, :L] = np.stack([k.segment_array(vt, lt) for k in keys], axis=1)
-        for v, view in enumerate(views):
-            for k, key in enumerate(keys):
-                r = (key.root or {}).get(view)
-                if r is not None:  # the root mark at both ends
-                    px[v, k, L] = r
-        return px
-    flat = px.reshape(-1, 2, 2)  # row (v * K + k) * (L + 1) + link
-    col = {name: c for c, name in enumerate(links)}
-    at: list[int] = []
-    vals: list[Any] = []
-    roots: list[int] = []
-    marks: list[Any] = []
+    px[:, :, :L] = segment_stack(keys, views, links).swapaxes(0, 1)
     for v, view in enumerate(views):
         for k, key in enumerate(keys):
-            row = (v * K + k) * (L + 1)
-            for name, seg in key.segments.get(view, {}).items():
-                c = col.get(name)
-                if c is not None:
-                    at.append(row + c)
-                    vals.append(seg)
             r = (key.root or {}).get(view)
-            if r is not None:
-                roots.append(row + L)
-                marks.append(r)
-    if at:
-        flat[at] = np.concatenate(vals, axis=0).reshape(-1, 2, 2)
-    if roots:  # the root mark at both ends
-        flat[roots] = np.asarray(marks, float).reshape(-1, 1, 2)
+            if r is not None:  # the root mark at both ends
+                px[v, k, L] = r
     return px
 
 

@@ -30,7 +30,7 @@ from nodes.anim.motion import Pose, forward_kinematics
 from nodes.anim.rig import CameraRig, orthographic_project
 from nodes.anim.skeleton import Skeleton
 from nodes.anim.small_linalg import cross3, inverse_sym3
-from nodes.anim.trace import TraceKey
+from nodes.anim.trace import TraceKey, segment_stack
 
 PRIOR_SIGMA_PX = 1.0  # a careful tracer's click error
 PRIOR_DOF = 2.0  # how many residual coordinates that guess is worth
@@ -83,27 +83,7 @@ def _finite_or_none(a: np.ndarray) -> list[list[float | None]]:
 def _observed(rig: CameraRig, keys: Sequence[TraceKey], links: Sequence[str]
               ) -> tuple[np.ndarray, np.ndarray]:
     """pixels (K, V, L, 2, 2), seen (K, V, L)."""
-    K, V, L = len(keys), len(rig.cameras), len(links)
-    if K and all(hasattr(k, "segment_array") for k in keys):  # each key's, made once
-        views, names = tuple(rig.names), tuple(links)
-        px = np.stack([k.segment_array(views, names) for k in keys])
-        return px, np.isfinite(px).all(axis=(-1, -2))
-    px = np.full((K, V, L, 2, 2), np.nan)
-    flat = px.reshape(-1, 2, 2)  # row (k * V + v) * L + link
-    col = {name: c for c, name in enumerate(links)}
-    # gathered in Python, placed with one indexed write (one per segment cost more), by
-    # flat row: a list of ints, not of index tuples, and the segments joined in C
-    at, vals = [], []
-    for k, key in enumerate(keys):
-        for v, view in enumerate(rig.names):
-            row = (k * V + v) * L
-            for name, seg in key.segments.get(view, {}).items():
-                c = col.get(name)
-                if c is not None:
-                    at.append(row + c)
-                    vals.append(seg)
-    if at:
-        flat[at] = np.concatenate(vals, axis=0).reshape(-1, 2, 2)
+    px = segment_stack(keys, rig.names, links)
     return px, np.isfinite(px).all(axis=(-1, -2))
 
 
