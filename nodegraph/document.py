@@ -264,10 +264,10 @@ def graph_from_document(doc: Any, base_dir: str | Path | None = None,
     for i, lk in enumerate(links):
         try:
             _load_link(g, i, lk)
-        except GraphFormatError as exc:
+        except _LinkFault as exc:
             if not repair:
                 raise
-            _drop_link(g, lk, str(exc))
+            _drop_link(g, lk, exc.reason)
     while True:
         try:
             _check_acyclic(g, links)
@@ -289,7 +289,6 @@ def graph_from_document(doc: Any, base_dir: str | Path | None = None,
 def _drop_link(g: Graph, lk: Any, why: str) -> None:
     """Note a link left out by a repairing load on the node it led into (else the node it
     left, else the graph): nothing the file held is dropped unsaid."""
-    why = why.split(": ", 1)[1] if why.startswith("links[") and ": " in why else why
     if not (isinstance(lk, list) and len(lk) == 2):
         g.load_notes.append(f"links entry {short_repr(lk)} dropped on opening ({why})")
         return
@@ -345,9 +344,18 @@ def _node_from_spec(g: Graph, nid: Any, spec: Any, repair: bool = False) -> Node
                         extra=extra, **flags)
 
 
+class _LinkFault(GraphFormatError):
+    """A links entry that cannot be loaded; `reason` is the message without its place,
+    for the note a repairing load leaves on the node."""
+
+    def __init__(self, where: str, reason: str) -> None:
+        super().__init__(f"{where}: {reason}")
+        self.reason = reason
+
+
 def _load_link(g: Graph, i: int, lk: Any) -> None:
     if (not isinstance(lk, list) or len(lk) != 2 or not all(isinstance(p, str) for p in lk)):
-        raise GraphFormatError(f"links[{i}]: expected [\"node.output\", \"node.input\"]")
+        raise _LinkFault(f"links[{i}]", "expected [\"node.output\", \"node.input\"]")
     src, dst = lk
     try:
         s_node, d_node = split_ref(src)[0], split_ref(dst)[0]
@@ -363,7 +371,7 @@ def _load_link(g: Graph, i: int, lk: Any) -> None:
         else:
             g._check_connect(src, dst, cycles=False)  # loops: once for the whole graph
     except ConnectionRefused as exc:
-        raise GraphFormatError(f"links[{i}] ({src} -> {dst}): {exc}") from None
+        raise _LinkFault(f"links[{i}] ({src} -> {dst})", str(exc)) from None
     g._link(src, dst, mark=False)
 
 

@@ -64,6 +64,10 @@ def test_the_editors_load_keeps_the_graph_and_says_what_it_dropped(tmp_path) -> 
     assert set(g.nodes) == set(good.nodes) and g.links() == good.links()
     problems = loaded_problems(g)
     assert sum("dropped on opening" in x for x in problems) == 6
+    # each note gives the reason alone: its place in the file's list means nothing once dropped
+    assert not any("links[" in x for x in problems)
+    ghost = next(x for x in problems if "ghost.clip" in x)
+    assert "dropped on opening (no node 'ghost');" in ghost, ghost
     num = next((n, k) for n, s in doc["nodes"].items() for k, v in s["params"].items()
                if v == "fast")
     assert g.nodes[num[0]].params[num[1]] == good.nodes[num[0]].params[num[1]]  # the default
