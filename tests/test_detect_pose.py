@@ -128,6 +128,19 @@ def test_rerun_is_served_from_the_cache(demo):
     assert rep["detected_now"] == {v: 0 for v in rep["views"]}
 
 
+def test_one_view_is_detected_without_a_sync(demo):
+    """One camera has nothing to line up with: the default keypoint sync steps aside (noted
+    in the report) rather than failing the shot, and no sync window is detected."""
+    _, cache = demo
+    g = _graph(str(DEMO / "cam01.mp4"), frames="stride", stride=10, cache_dir=str(cache))
+    g.evaluate("detect.report")
+    out = g.outputs("detect")
+    assert out["report"]["sync"] == {"mode": "none", "note": "one view: nothing to sync",
+                                     "offsets": {"cam01": 0}}
+    assert sorted(out["trace"]) == list(range(0, 100, 10))
+    assert out["report"]["views"] == ["cam01"]
+
+
 def test_keypoint_sync_recovers_frames_dropped_from_one_view(demo):
     g, _ = demo
     dets: Detections = g.outputs("detect")["detections"]

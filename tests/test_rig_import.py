@@ -131,8 +131,8 @@ def test_rig_for_trace_fits_sizes_and_refuses_unknown_views() -> None:
     with pytest.raises(ValueError, match=r"no camera for \['front'\]"):
         rig_for_trace(rig, {"views": {"front": ViewInfo("front", "", (1088, 1920)),
                                       "cam01": ViewInfo("cam01", "", (1088, 1920))}})
-    with pytest.raises(ValueError, match="two views"):
-        check_views(rig, ["cam01"])
+    with pytest.raises(ValueError, match="two views.*rotoscope.single_view"):
+        check_views(rig, ["cam01"])  # one camera's footage: say what to do with one view
 
 
 def test_triangulate_node_names_itself_on_a_mismatch(tmp_path) -> None:

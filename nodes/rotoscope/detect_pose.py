@@ -192,6 +192,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     n_ref = min(sizes.values())
     want = _wanted_frames(params, trace_frames, n_ref)
     mode = params["sync"]
+    if mode == "keypoints" and len(paths) == 1:
+        mode = "none"  # one camera has no other clock to line up with: not an error
     dense = int(params["sync_frames"]) if mode == "keypoints" else 0
     dense_frames = list(range(0, dense))
     lag = int(params["max_lag"])
@@ -212,6 +214,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         views[n], ran[n] = detect_view(ctx, n, p, plan[n], cache_dir, detector, done, total)
     dets = Detections(views)
     sync_report: dict[str, Any] = {"mode": mode}
+    if mode != params["sync"]:
+        sync_report["note"] = "one view: nothing to sync"
     offsets = {n: 0 for n in paths}
     subframe: dict[str, float] | None = None
     rig_notes: list[str] = []
