@@ -408,3 +408,60 @@ def test_a_distortion_that_folds_inside_the_picture_is_warned_naming_the_camera(
     folding = Camera("wide", gopro.K, np.eye(3), np.zeros(3), (1920, 1080),
                      dist=np.array([-0.6, 0.0, 0, 0, 0.0]))
     assert 660 < lens_fold(folding) < 680  # d/dr r(1 - 0.6 r^2) = 0 at r = 0.745 (670 px)
+
+
+def _toml_dump_list(v) -> str:
+    """A list as the `toml` package (0.10, what aniposelib's `CameraGroup.dump` calls)
+    writes it: `[ 1920, 1080,]`, nested lists the same."""
+    return "[ " + " ".join(f"{_toml_dump_list(x) if isinstance(x, list) else repr(x)},"
+                           for x in v) + "]"
+
+
+def aniposelib_drifted_toml(path: Path, ref: CameraRig, drift_deg: float, drift_mm) -> Path:
+    """The demo's cameras as aniposelib 0.4/0.5 writes a calibration without a ground plane,
+    in the layout of real Anipose output (public Anipose projects' calibration.toml: tables
+    cam_0 … with `name`, integer `size`, `matrix`, five `distortions`, Rodrigues `rotation`,
+    `translation` in the board's mm, then `[metadata]` `adjusted`, `error`). Its bundle
+    adjustment starts camera 0 at R = I, t = 0 and moves it with the others: in the real
+    files camera 0 is left turned 0.3–1.2° and 30–80 mm off the origin, not at it."""
+    from scipy.spatial.transform import Rotation
+
+    a = ref.cameras[0]
+    D = Rotation.from_rotvec(np.radians(drift_deg) * np.array([0.35, 0.1, 0.93])).as_matrix()
+    d = np.asarray(drift_mm) / 1000
+    lines = []
+    for i, c in enumerate(ref.cameras):
+        R = c.R @ a.R.T @ D
+        t = c.t + c.R @ a.R.T @ (d - a.t)
+        lines += [f"[cam_{i}]", f'name = "{i + 1}"', f"size = {_toml_dump_list(list(c.size))}",
+                  f"matrix = {_toml_dump_list(c.K.tolist())}",
+                  f"distortions = {_toml_dump_list(c.dist.tolist() + [0.0] * (5 - len(c.dist)))}",
+                  f"rotation = {_toml_dump_list(cv2.Rodrigues(R)[0].ravel().tolist())}",
+                  f"translation = {_toml_dump_list((t * 1000).tolist())}", ""]
+    lines += ["[metadata]", "adjusted = false", "error = 0.35952704189937545", ""]
+    path.write_text("\n".join(lines))
+    return path
+
+
+@pytest.mark.parametrize("drift_deg, drift_mm", [(1.2, [-0.3, -5.1, 32.0]),
+                                                 (0.5, [2.1, -21.2, 81.0])])
+def test_an_anipose_calibration_whose_first_camera_drifted_is_its_world(
+        tmp_path, drift_deg, drift_mm) -> None:
+    ref = read_rig(TOML)
+    got = read_rig(aniposelib_drifted_toml(tmp_path / "calibration.toml", ref, drift_deg,
+                                           drift_mm))
+    assert "camera '1' (near the origin" in got.imported["world"]
+    assert got.imported["units"] == "mm -> m"
+    # camera 1 looks along -Z, level; read as Z-up (what auto took) it filmed the ceiling
+    assert np.allclose(got.cameras[0].R, np.diag([1.0, -1.0, -1.0]))
+    a, M = ref.cameras[0], np.diag([1.0, -1.0, -1.0])
+    d = np.asarray(drift_mm) / 1000
+    assert _same_pictures(got, ref, lambda X: (X @ a.R.T + a.t - d) @ M.T) < 1e-6
+    z = read_rig(tmp_path / "calibration.toml", up="z")
+    assert z.cameras[0].R[2] @ [0.0, 1.0, 0.0] > 0.99  # its axis straight up
+
+
+def test_a_z_up_rig_is_not_taken_for_a_camera_world() -> None:
+    """The demo (Z-up, its origin on the floor between the cameras) stays Z-up: no camera
+    of a real stage stands at its origin looking along the world's axes."""
+    assert read_rig(TOML).imported["world"] == "Z-up -> Y-up"

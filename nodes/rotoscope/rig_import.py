@@ -291,19 +291,42 @@ def _opencv_toml(p: Path, text: str, up: str, lens: str = "auto") -> CameraRig:
                              + (f" (left out, ignored or not calibrated: {skipped})"
                                 if skipped else ""))
     extra = {"skipped_cameras": skipped} if skipped else {}
-    anchor = next((c for c in cams if not np.any(c.t)), None) if up == "auto" else None
+    anchor = world_anchor(cams) if up == "auto" else None
     if anchor is None:
         z_up = up in ("auto", "z")
         cams = [replace(c, R=_world(c.R, c.t, z_up)[0]) for c in cams]
         return _rig(cams, p, _meta(p, "opencv-toml", z_up, **extra))
-    # A camera at the origin (translation 0): the world is that camera's, as aniposelib's
-    # calibration and FreeMoCap's (without a ground plane) leave it — not a Z-up floor.
+    # A camera at the origin: the world is that camera's, as aniposelib's calibration and
+    # FreeMoCap's (without a ground plane) leave it — not a Z-up floor.
     # Its picture's up is taken as +Y (a level camera gives an upright world).
     cams, M = anchored_world(cams, anchor)
     meta = _meta(p, "opencv-toml", False, **extra)
-    meta.update(world=f"that of camera {anchor.name!r} (at the origin), its picture up as +Y",
+    where = "at the origin" if not np.any(anchor.t) else "near the origin, nearly unturned"
+    meta.update(world=f"that of camera {anchor.name!r} ({where}), its picture up as +Y",
                 world_rotation=M.tolist())
     return _rig(cams, p, meta)
+
+
+ANCHOR_TURN_DEG = 10.0  # a Z-up camera this close to R = I would film the ceiling
+ANCHOR_NEAR = 0.1  # of the cameras' spread
+
+
+def world_anchor(cams: list[Camera]) -> Camera | None:
+    """The camera whose frame is the file's world, if one is: translation 0 (FreeMoCap),
+    or — as aniposelib's bundle adjustment leaves its first camera, which it starts at
+    R = I, t = 0 and then moves with the others (real Anipose files: 0.3–1.2°, 30–80 mm
+    off in a rig metres wide) — a camera turned under 10° from the world's axes and
+    standing within a tenth of the rig's spread of the origin. Read as Z-up, such a camera
+    would look straight up: no stage films its ceiling."""
+    exact = next((c for c in cams if not np.any(c.t)), None)
+    if exact is not None or len(cams) < 2:
+        return exact
+    spread = camera_spread(cams)
+    for c in cams:
+        turn = np.degrees(np.arccos(np.clip((np.trace(c.R) - 1) / 2, -1.0, 1.0)))
+        if turn < ANCHOR_TURN_DEG and np.linalg.norm(c.center) < ANCHOR_NEAR * spread:
+            return c
+    return None
 
 
 def _lens_model(flag: bool | None, lens: str, dist: np.ndarray, where: str,
