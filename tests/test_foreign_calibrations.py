@@ -131,6 +131,36 @@ def test_easymocap_in_filestorage_xml_reads_like_yml(tmp_path) -> None:
         assert np.linalg.norm(a.center - b.center) < 1e-9 and a.size == b.size
 
 
+def test_easymocap_intrinsics_of_more_cameras_than_were_posed_read_the_posed(tmp_path):
+    """A real EasyMocap shoot's intri.yml listed 32 cameras and its extri.yml 11 (the
+    intrinsics of every camera, the extrinsics of those posed together; no H_/W_ sizes):
+    it was refused ("camera '1': no R_1"). The posed ones are the rig, the rest listed."""
+    from dataclasses import replace
+
+    from nodes.anim.rig import fit_rig
+
+    ref = read_rig(TOML, up="y")
+    spare = [replace(c, name=f"spare{i}") for i, c in enumerate(ref.cameras[:2])]
+    write_easymocap(tmp_path, ref.cameras, sizes=False, unposed=spare)
+    got = read_rig(tmp_path / "intri.yml", up="y")
+    assert got.names == ref.names
+    assert got.imported["skipped_cameras"] == ["spare0", "spare1"]
+    # no size in the file: twice the principal point stands in, then the footage's wins
+    assert got.imported["size_guessed"] == ref.names
+    fitted, notes = fit_rig(got, {"cam01": (1080, 1920)})
+    assert fitted.cameras[0].size == (1080, 1920) and np.allclose(fitted.cameras[0].K,
+                                                                  ref.cameras[0].K)
+    assert "gives no image size" in notes[0] and len(notes) == 1
+    # two files of different shoots: nothing to pair, said with both lists
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    write_easymocap(tmp_path / "a", spare)
+    write_easymocap(tmp_path / "b", ref.cameras)
+    (tmp_path / "b" / "extri.yml").replace(tmp_path / "a" / "extri.yml")
+    with pytest.raises(RigImportError, match=r"share no camera: intrinsics for \['spare0'"):
+        read_rig(tmp_path / "a" / "intri.yml", up="y")
+
+
 def _write_fs(p: Path, items: dict) -> Path:
     fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_WRITE)
     for k, v in items.items():

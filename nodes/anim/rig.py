@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -208,10 +208,19 @@ def fit_rig(rig: CameraRig, sizes: Mapping[str, tuple[int, int]]) -> tuple[Camer
     if rig.method != "calibrated" or not sizes:
         return rig, []
     cams, notes = [], []
+    guessed = set(rig.imported.get("size_guessed") or ())
     for cam in rig.cameras:
         size = sizes.get(cam.name)
         if size is None:
             cams.append(cam)
+            continue
+        if cam.name in guessed and tuple(size) != cam.size:
+            # the file gave no image size (twice the principal point stood in for it):
+            # the footage's is the best word on it, K kept — no crop or scale to undo
+            cams.append(replace(cam, size=(int(size[0]), int(size[1]))))
+            notes.append(f"camera {cam.name!r}: its calibration gives no image size "
+                         f"(guessed {cam.size[0]}x{cam.size[1]} from the principal point); "
+                         f"the footage's {size[0]}x{size[1]} px taken, K kept")
             continue
         c, note = fit_camera(cam, tuple(size), rig.image_fit)
         cams.append(c)

@@ -33,9 +33,13 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
             ctx.warn(f"{params['file']}: lengths read as millimetres ("
                      f"{rig.imported['unit_read'].removeprefix('auto: ')}); set unit if not")
         cams = _renamed(rig.cameras, params.get("rename") or {})
+        imported = dict(rig.imported)
+        if imported.get("size_guessed"):  # by the names the views know them by
+            new = {a.name: b.name for a, b in zip(rig.cameras, cams, strict=True)}
+            imported["size_guessed"] = [new.get(n, n) for n in imported["size_guessed"]]
         try:
             rig = CameraRig("calibrated", cams, rig.focal_point,
-                            params.get("image_fit", "origin"), rig.imported)
+                            params.get("image_fit", "origin"), imported)
         except ValueError as exc:
             raise NodeError(f"{params['file']}: {exc}") from None
         return {"rig": rig, "report": rig_report(rig)}

@@ -454,7 +454,8 @@ def _easymocap(p: Path, up: str, lens: str = "auto") -> CameraRig:
     fi = cv2.FileStorage(str(intri), cv2.FILE_STORAGE_READ)
     fe = cv2.FileStorage(str(extri), cv2.FILE_STORAGE_READ) if extri != intri else fi
     try:
-        names = _fs_names(fi) or _fs_names(fe)
+        names, skipped = _easymocap_names(_fs_names(fi), _fs_names(fe) if fe is not fi
+                                          else None, intri, extri)
         if not names:
             keys = fi.root().keys() if fi.isOpened() else []
             shown = ", ".join(keys[:12]) + (" …" if len(keys) > 12 else "")
@@ -489,7 +490,24 @@ def _easymocap(p: Path, up: str, lens: str = "auto") -> CameraRig:
         if fe is not fi:
             fe.release()
     extra = {"size_guessed": guessed} if guessed else {}
+    if skipped:
+        extra["skipped_cameras"] = skipped
     return _rig(cams, p, _meta(p, "easymocap-yml", z_up, **extra))
+
+
+def _easymocap_names(intri: list[str], extri: list[str] | None, fi: Path, fe: Path
+                     ) -> tuple[list[str], list[str]]:
+    """The cameras both files hold (intri.yml's order) and why the others are left out.
+    EasyMocap calibrates the intrinsics of every camera it has boards for and the
+    extrinsics of the ones posed together: a real shoot's intri.yml listed 32 cameras, its
+    extri.yml 11 of them (both sorted as strings, "1", "10", …)."""
+    if extri is None or not intri or not extri:
+        return intri or (extri or []), []
+    both = [n for n in intri if n in set(extri)]
+    if not both:
+        raise RigImportError(f"{fi} and {fe} share no camera: intrinsics for {intri}, "
+                             f"extrinsics for {extri}")
+    return both, [n for n in intri + extri if n not in both]
 
 
 # --- OpenCV stereo (cv2.stereoCalibrate's results in FileStorage) ----------------------
