@@ -13,7 +13,7 @@ from typing import Any
 from .document import loaded_problems
 from .errors import GraphFormatError, NodeGraphError
 from .graph import Graph
-from .outputs import check_out_dir
+from .outputs import check_out_dir, is_output_name, output_name_problem
 from .progress import CliProgress
 from .registry import default_registry
 
@@ -57,6 +57,8 @@ def _parser(extra: list[str]) -> argparse.ArgumentParser:
 
     check = sub.add_parser("check", help="load and validate a graph without evaluating it")
     check.add_argument("graph", type=Path)
+    check.add_argument("--allow-outside", action="store_true",
+                       help="output names outside --out are no problem (as `run --allow-outside`)")
     check.set_defaults(func=cmd_check)
 
     nodes = sub.add_parser("nodes", help="list node types with ports and params")
@@ -180,11 +182,28 @@ def cmd_check(args: argparse.Namespace) -> int:
         for inp in node.type.inputs:
             if not inp.optional and inp.name not in linked:
                 problems.append(f"{nid}.{inp.name}: required input is not connected")
+        problems += _outside_names(nid, node, args.allow_outside)
     for line in problems:
         print(line)
     print(f"{args.graph}: {len(g.nodes)} nodes, {len(g.links())} links, "
           f"{len(problems)} problem(s)")
     return 1 if problems else 0
+
+
+def _outside_names(nid: str, node: Any, allowed: bool) -> list[str]:
+    """The node's output names that `run` would refuse (outside --out, or a Windows path):
+    said before anything is evaluated, not after an hour of solving."""
+    out = []
+    for p in node.type.params:
+        value = node.params.get(p.name)
+        if not is_output_name(p) or not isinstance(value, str):
+            continue
+        bad = output_name_problem(value)
+        if bad is not None and not (allowed and bad[0]):
+            out.append(f"{nid}.{p.name}: {bad[1]}" + (" (`rotograph run` refuses it unless "
+                                                      "run with --allow-outside)" if bad[0]
+                                                      else ""))
+    return out
 
 
 def cmd_nodes(args: argparse.Namespace) -> int:

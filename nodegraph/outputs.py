@@ -49,6 +49,38 @@ Report = Callable[[int, int, str], None]
 # --- where ---------------------------------------------------------------------------
 
 _BAD_NAME = re.compile(r"[\x00-\x1f\x7f]")
+_WINDOWS_ROOT = re.compile(r"^(?:[A-Za-z]:|\\\\[^\\])")  # C:, C:\x, \\server\share
+
+
+def output_name(filename: str) -> str:
+    """An output name as this system reads it: a graph saved on Windows writes
+    `renders\\walk.bvh`, which here is `renders/walk.bvh` (a backslash in a file name is
+    no one's intent on POSIX)."""
+    name = (filename or "").strip()
+    return name.replace("\\", "/") if os.sep == "/" else name
+
+
+def is_output_name(param: Any) -> bool:
+    """Whether a declared param is a file name the node writes under --out: a `str` param
+    with the `file` widget (the files a node reads are `path` params)."""
+    return getattr(param, "type", None) == "str" and getattr(param, "widget", None) == "file"
+
+
+def output_name_problem(filename: str) -> tuple[bool, str] | None:
+    """Why an output name is not a plain name under the output folder, as (outside, why):
+    `outside` names one that `--allow-outside` allows; None when the name is plain. What
+    `output_path` refuses, said by `rotograph check` before anything runs."""
+    name = output_name(filename)
+    if _BAD_NAME.search(name):
+        return False, f"output file name {name!r} holds control characters"
+    if _WINDOWS_ROOT.match((filename or "").strip()) and os.name != "nt":
+        return False, (f"output {filename!r} is a Windows path (a drive or a network "
+                       "share): give a name under the output folder (--out)")
+    if name.startswith("~") or Path(name).is_absolute():
+        return True, f"output {filename!r} is outside the output folder"
+    if os.path.normpath(name).split(os.sep)[0] == "..":
+        return True, f"output {filename!r} leaves the output folder"
+    return None
 
 
 def check_out_dir(out_dir: str | os.PathLike) -> Path:
@@ -67,9 +99,11 @@ def output_path(out_dir: str | os.PathLike, node_id: str, filename: str, ext: st
     A name without a suffix gets `ext`; `suffixes` (lower case, with the dot) are the ones
     this writer produces, anything else is refused rather than written under a misleading
     name (PNG bytes in a `.mp4`)."""
-    name = (filename or "").strip() or f"{node_id}{ext}"
-    if _BAD_NAME.search(name):
-        raise NodeError(f"output file name {name!r} holds control characters")
+    raw = (filename or "").strip()
+    name = output_name(raw) or f"{node_id}{ext}"
+    bad = output_name_problem(raw)
+    if bad is not None and not bad[0]:  # no meaning here, --allow-outside or not
+        raise NodeError(bad[1])
     p = Path(name)
     if not p.suffix:
         p = p.with_name(p.name + ext)

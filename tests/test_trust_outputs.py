@@ -97,6 +97,40 @@ def test_allow_outside_is_the_users_choice(shot, tmp_path):
     assert target.read_text().startswith("HIERARCHY")
 
 
+def test_check_names_the_outputs_run_would_refuse(shot, capsys):
+    """`check` said nothing of an output outside --out: the run refused it only after the
+    solve. Now it says each one, naming the param and the switch that allows it."""
+    doc = json.loads((shot / WALK.name).read_text())
+    doc["nodes"]["bvh"]["params"]["filename"] = "../walk.bvh"
+    doc["nodes"]["footprints"]["params"]["png"] = "/tmp/fp.png"
+    doc["nodes"]["gltf"]["params"]["filename"] = "~/walk.glb"
+    doc["nodes"]["preview"]["params"]["filename"] = "C:\\shots\\walk.mp4"
+    (shot / "hostile.graph.json").write_text(json.dumps(doc))
+    assert main(["check", str(shot / "hostile.graph.json")]) == 1
+    lines = capsys.readouterr().out.splitlines()
+    said = {line.split(":")[0]: line for line in lines[:-1]}
+    assert set(said) == {"bvh.filename", "footprints.png", "gltf.filename", "preview.filename"}
+    assert "leaves the output folder" in said["bvh.filename"]
+    assert "--allow-outside" in said["footprints.png"] and "outside" in said["gltf.filename"]
+    assert "Windows path" in said["preview.filename"] and "4 problem(s)" in lines[-1]
+    # what the user allows is no problem; a Windows drive means nothing here either way
+    assert main(["check", "--allow-outside", str(shot / "hostile.graph.json")]) == 1
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split(":")[0] for line in lines[:-1]] == ["preview.filename"]
+    assert main(["check", str(shot / WALK.name)]) == 0
+
+
+def test_a_graph_saved_on_windows_writes_its_subfolders_not_backslashed_names(shot, tmp_path,
+                                                                              capsys):
+    out = tmp_path / "out"
+    assert _run(shot, out, "--set", "bvh.filename=renders\\walk.bvh") == 0
+    assert (out / "renders" / "walk.bvh").read_text().startswith("HIERARCHY")
+    assert not any("\\" in p.name for p in out.rglob("*"))
+    assert _run(shot, out, "--set", "bvh.filename=D:\\shots\\walk.bvh",
+                "--allow-outside") != 0
+    assert "Windows path" in capsys.readouterr().err
+
+
 USER_FILES = ["footprints.png", "walk_cycle.bvh", "walk_cycle.glb", "walk_cycle.mp4"]
 
 
