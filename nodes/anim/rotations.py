@@ -95,6 +95,30 @@ def quat_matrices(q: np.ndarray) -> np.ndarray:
     return (qq @ _MATRIX).reshape(q.shape[:-1] + (3, 3))  # per rotation, as above
 
 
+def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(..., 4) unit quaternions, (..., 3) vectors (broadcast) -> the vectors rotated (as
+    scipy's `Rotation.apply`, to rounding: by the rotation matrix, one small product per
+    rotation), without a `Rotation` object's per-call validation."""
+    return (quat_matrices(q) @ v[..., None])[..., 0]
+
+
+def quat_inverse(q: np.ndarray) -> np.ndarray:
+    """(..., 4) unit quaternions -> their inverse rotations (the conjugates)."""
+    out = -q
+    out[..., 3] = q[..., 3]
+    return out
+
+
+def axis_angle_quats(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """(..., 3) unit axes, (...) angles in radians -> (..., 4) quaternions of those turns
+    (w = cos(θ/2) >= 0 for |θ| <= π, as scipy's `from_rotvec(axes * angles)`)."""
+    half = 0.5 * np.asarray(angles, float)
+    out = np.empty(np.broadcast_shapes(axes.shape[:-1], half.shape) + (4,))
+    out[..., :3] = axes * np.sin(half)[..., None]
+    out[..., 3] = np.cos(half)
+    return out
+
+
 def shortest_arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(N, 3) unit vectors a, b -> (N, 4) quaternions of the minimal rotation taking a to b."""
     w = 1.0 + np.einsum("ni,ni->n", a, b)

@@ -32,10 +32,17 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from nodes.anim.rotations import compose, shortest_arc, twist_angles
+from nodes.anim.rotations import (
+    axis_angle_quats,
+    quat_inverse,
+    quat_multiply,
+    quat_rotate,
+    shortest_arc,
+    twist_angles,
+)
 from nodes.anim.skeleton import Skeleton
+from nodes.anim.small_linalg import cross3
 
 from .landmark_map import landmark_for_joint
 
@@ -126,11 +133,6 @@ class HingeTwist:
     bend_deg: dict[str, np.ndarray] | None = None
 
 
-def _axis_angle(axes: np.ndarray, ang: np.ndarray) -> Rotation:
-    """Rotations by ang (N,) radians about unit axes (N, 3)."""
-    return Rotation.from_rotvec(axes * ang[:, None])
-
-
 def _cone_twist(a: np.ndarray, r_p: np.ndarray, r_c: np.ndarray, d_s: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray]:
     """Per row (N): hinge axis a, parent and child rest directions r_p, r_c, child
@@ -139,7 +141,7 @@ def _cone_twist(a: np.ndarray, r_p: np.ndarray, r_c: np.ndarray, d_s: np.ndarray
     flexing the positive way, and that flexion φ (radians; NaN where no twist reaches the
     cone: a nearly straight limb whose rest pose is bent off the hinge plane)."""
     dot = lambda u, v: np.einsum("ni,ni->n", u, v)  # noqa: E731
-    b = np.cross(r_p, a)  # T(ψ) a = a cos ψ + b sin ψ
+    b = cross3(r_p, a)  # T(ψ) a = a cos ψ + b sin ψ
     A, B, C = dot(d_s, a), dot(d_s, b), dot(a, r_c)
     R = np.hypot(A, B)
     beta = np.arctan2(B, A)
@@ -148,9 +150,9 @@ def _cone_twist(a: np.ndarray, r_p: np.ndarray, r_c: np.ndarray, d_s: np.ndarray
     best_psi, best_phi = np.zeros(len(d_s)), np.full(len(d_s), -np.inf)
     for sign in (1.0, -1.0):
         psi = beta + sign * gap
-        x = _axis_angle(r_p, -psi).apply(d_s)  # the child direction in the parent's frame
+        x = quat_rotate(axis_angle_quats(r_p, -psi), d_s)  # the child in the parent's frame
         x_perp = x - dot(x, a)[:, None] * a
-        phi = np.arctan2(dot(np.cross(rc_perp, x_perp), a), dot(x_perp, rc_perp))
+        phi = np.arctan2(dot(cross3(rc_perp, x_perp), a), dot(x_perp, rc_perp))
         take = phi > best_phi
         best_psi[take], best_phi[take] = psi[take], phi[take]
     best_phi[R < np.abs(C)] = np.nan
@@ -190,12 +192,14 @@ def apply_hinges(sk: Skeleton, quats: np.ndarray, times: np.ndarray, held: np.nd
     kids = [list(sk.child_lists[c]) for c in chi]
     free = np.stack([~held[:, [h.parent, h.child] + g].any(axis=1)
                      for h, g in zip(hs, kids, strict=True)], axis=1)  # (K, H)
-    Qp = Rotation.from_quat(q[:, par].reshape(-1, 4))
-    Qc = Rotation.from_quat(q[:, chi].reshape(-1, 4))
-    M_old = compose(Qp, Qc)
-    u, d = Qp.apply(r_p), M_old.apply(r_c)  # the two links in the grandparent's frame
-    S = Rotation.from_quat(shortest_arc(r_p, u))
-    d_s = S.inv().apply(d)
+    # the rotations as arrays (rotations.py): scipy's per-call validation on these ~70
+    # rotations was most of the step (docs/solve.md, fifth pass)
+    Qp = q[:, par].reshape(-1, 4)
+    Qp = Qp / np.linalg.norm(Qp, axis=1, keepdims=True)
+    M_old = quat_multiply(Qp, q[:, chi].reshape(-1, 4))
+    u, d = quat_rotate(Qp, r_p), quat_rotate(M_old, r_c)  # both links, grandparent's frame
+    S = shortest_arc(r_p, u)
+    d_s = quat_rotate(quat_inverse(S), d)
     psi, phi = _cone_twist(a, r_p, r_c, d_s)
     psi, phi = psi.reshape(K, H), phi.reshape(K, H)
     ok = free & np.isfinite(phi) & (phi >= np.deg2rad(BENT_DEG))
@@ -205,16 +209,16 @@ def apply_hinges(sk: Skeleton, quats: np.ndarray, times: np.ndarray, held: np.nd
             psi[:, i] = _carry(np.asarray(times, float), psi[:, i], ok[:, i])
             change[:, i] = free[:, i]
     psi = psi.reshape(-1)
-    Qp_new = compose(S, _axis_angle(r_p, psi))
-    x = _axis_angle(r_p, -psi).apply(d_s)
+    Qp_new = quat_multiply(S, axis_angle_quats(r_p, psi))
+    x = quat_rotate(axis_angle_quats(r_p, -psi), d_s)
     # on the cone (bent keys): the hinge itself; else the shortest swing to the child
-    hinge = _axis_angle(a, np.nan_to_num(phi.reshape(-1))).as_quat()
+    hinge = axis_angle_quats(a, np.nan_to_num(phi.reshape(-1)))
     swing = shortest_arc(r_c, x)
-    Qc_new = Rotation.from_quat(np.where(ok.reshape(-1, 1), hinge, swing))
+    Qc_new = np.where(ok.reshape(-1, 1), hinge, swing)
     # the child's children keep their world rotations: M_new⁻¹ M_old Q_g
-    turn = compose(compose(Qp_new, Qc_new).inv(), M_old).as_quat().reshape(K, H, 4)
-    new_p = Qp_new.as_quat().reshape(K, H, 4)
-    new_c = Qc_new.as_quat().reshape(K, H, 4)
+    turn = quat_multiply(quat_inverse(quat_multiply(Qp_new, Qc_new)), M_old).reshape(K, H, 4)
+    new_p = Qp_new.reshape(K, H, 4)
+    new_c = Qc_new.reshape(K, H, 4)
     twist, bent, bend = {}, {}, {}
     moved = [c for ks in kids for c in ks]
     alone = len(set(moved)) == len(moved) and not set(moved) & {*par, *chi}
@@ -226,8 +230,7 @@ def apply_hinges(sk: Skeleton, quats: np.ndarray, times: np.ndarray, held: np.nd
             if alone:  # no hinge moves another's joints: all children turned at once
                 rows.append((k, i, g))
             else:
-                q[k, g] = (Rotation.from_quat(turn[k, i]) * Rotation.from_quat(q[k, g])
-                           ).as_quat()
+                q[k, g] = quat_multiply(turn[k, i], q[k, g])
         twist[h.name] = np.where(free[:, i], twist_angles(q[:, h.parent], h.r_parent), np.nan)
         bent[h.name] = ok[:, i]
         bend[h.name] = np.rad2deg(phi[:, i])
@@ -235,5 +238,5 @@ def apply_hinges(sk: Skeleton, quats: np.ndarray, times: np.ndarray, held: np.nd
         k = np.concatenate([r[0] for r in rows])
         i = np.concatenate([np.full(len(r[0]), r[1]) for r in rows])
         g = np.concatenate([np.full(len(r[0]), r[2]) for r in rows])
-        q[k, g] = (Rotation.from_quat(turn[k, i]) * Rotation.from_quat(q[k, g])).as_quat()
+        q[k, g] = quat_multiply(turn[k, i], q[k, g])
     return HingeTwist(q, twist, bent, bend)

@@ -22,10 +22,15 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from nodes.anim.motion import world_rotations
-from nodes.anim.rotations import shortest_arc, twist_angles
+from nodes.anim.rotations import (
+    axis_angle_quats,
+    quat_inverse,
+    quat_multiply,
+    quat_rotate,
+    shortest_arc,
+    twist_angles,
+)
 from nodes.anim.skeleton import Skeleton
 
 
@@ -69,6 +74,40 @@ def chains(sk: Skeleton) -> tuple[Chain, ...]:
     return tuple(out)
 
 
+@lru_cache(maxsize=32)
+def _read_levels(sk: Skeleton) -> tuple[np.ndarray, tuple[tuple[np.ndarray, np.ndarray], ...]]:
+    """What `split_spine_twist` reads of the world rotations: the chains' joints, their
+    other children and their ancestors, as (roots, per tree depth (joints, parents))."""
+    need: set[int] = set()
+    for j in (j for ch in chains(sk) for i in ch.links for j in (i, *sk.child_lists[i])):
+        while j >= 0 and j not in need:
+            need.add(int(j))
+            j = int(sk.parents[j])
+    depth: dict[int, int] = {}
+    for j in sorted(need):  # parents come before their children
+        p = int(sk.parents[j])
+        depth[j] = 0 if p < 0 else depth[p] + 1
+    levels = tuple((np.array(js, np.int64), sk.parents[js].astype(np.int64))
+                   for d in range(1, max(depth.values(), default=0) + 1)
+                   if (js := [j for j in sorted(need) if depth[j] == d]))
+    return np.array([j for j in sorted(need) if depth[j] == 0], np.int64), levels
+
+
+def _world(sk: Skeleton, q: np.ndarray) -> np.ndarray:
+    """(K, J, 4) local -> world rotations of the joints `_read_levels` names (NaN for the
+    others), one product per tree depth (as `motion.world_rotations`, to rounding)."""
+    roots, levels = _read_levels(sk)
+    W = np.full(q.shape, np.nan)
+    W[:, roots] = q[:, roots]
+    for js, ps in levels:
+        W[:, js] = quat_multiply(W[:, ps], q[:, js])
+    return W
+
+
+def _unit(q: np.ndarray) -> np.ndarray:
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
 def split_spine_twist(sk: Skeleton, quats: np.ndarray, held: np.ndarray) -> np.ndarray:
     """Local rotations (K, J, 4) -> the same world pose with each chain's twist shared
     evenly by its segments (see the module doc). `held` (K, J): hand-set or hand-twisted
@@ -77,9 +116,7 @@ def split_spine_twist(sk: Skeleton, quats: np.ndarray, held: np.ndarray) -> np.n
     cs = chains(sk)
     if not cs or not len(q):
         return q
-    # only the chains' joints, their other children and their ancestors are read
-    W = world_rotations(sk, q, only=[j for ch in cs for i in ch.links
-                                     for j in (i, *sk.child_lists[i])])
+    W = _world(sk, q)
     for ch in cs:
         others = [c for i in ch.links[:-1] for c in sk.child_lists[i]
                   if c not in ch.links]
@@ -90,16 +127,19 @@ def split_spine_twist(sk: Skeleton, quats: np.ndarray, held: np.ndarray) -> np.n
         rest = [sk.tip_offsets[i] / np.linalg.norm(sk.tip_offsets[i]) for i in ch.links]
         total = sum(twist_angles(q[k, i], r) for i, r in zip(ch.links, rest, strict=True))
         share = np.deg2rad(total / len(ch.links))
-        base = Rotation.from_quat(W[k, sk.parents[ch.links[0]]])
+        # the rotations as arrays (rotations.py), not scipy `Rotation` objects: their
+        # per-call validation was most of this step (docs/solve.md, fifth pass)
+        base = _unit(W[k, sk.parents[ch.links[0]]])
+        new_world = {}
         for i, r in zip(ch.links[:-1], rest[:-1], strict=True):
-            d = base.inv().apply(Rotation.from_quat(W[k, i]).apply(r))  # parent frame
-            S = Rotation.from_quat(shortest_arc(np.tile(r, (len(k), 1)), d))
-            Q = S * Rotation.from_rotvec(share[:, None] * r)
-            q[k, i] = Q.as_quat()
-            base = base * Q  # this segment's new world frame
+            d = quat_rotate(quat_inverse(base), quat_rotate(_unit(W[k, i]), r))  # parent frame
+            S = shortest_arc(np.tile(r, (len(k), 1)), d)
+            Q = quat_multiply(S, axis_angle_quats(r, share))
+            q[k, i] = Q
+            base = new_world[i] = quat_multiply(base, Q)  # this segment's new world frame
         top = ch.links[-1]
-        q[k, top] = (base.inv() * Rotation.from_quat(W[k, top])).as_quat()
+        q[k, top] = quat_multiply(quat_inverse(base), _unit(W[k, top]))
         for c in others:  # other children of a middle segment keep their world rotation
-            wp = world_rotations(sk, q[k])[:, sk.parents[c]]
-            q[k, c] = (Rotation.from_quat(wp).inv() * Rotation.from_quat(W[k, c])).as_quat()
+            wp = new_world[sk.parents[c]]
+            q[k, c] = quat_multiply(quat_inverse(wp), _unit(W[k, c]))
     return q
