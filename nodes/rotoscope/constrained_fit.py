@@ -360,39 +360,64 @@ def _fk(model: _Model, Q: np.ndarray, root: np.ndarray, scale: float
     """World joint rotations (K, J, 3, 3), joint positions (K, J, 3) and points (K, P, 3)
     (the first two views of one (K, J, 3, 4) array; zero for joints no point needs)."""
     pm = model.pm
-    levels, offs, jp, joint_of, tip, end_of, tip_off = _fk_plan(model, scale)
+    plan = _fk_plan(model, scale)
     K, J = Q.shape[:2]
     # each joint's [W | x] = its parent's [W | x] [[Q, offset], [0, 1]]: one product per
-    # tree depth for both, not per joint (and not one for each)
-    local = np.empty((K, J, 4, 4))
-    local[..., :3, :3] = Q
-    local[..., :3, 3] = offs
+    # tree depth for both, not per joint (and not one for each). The joints in depth
+    # order (`plan.order`), so a depth's own rows are one slice: only its parents are
+    # gathered, and the product is written in place (the same products, the same bits)
+    n = len(plan.order)
+    local = np.empty((K, n, 4, 4))
+    local[..., :3, :3] = Q[:, plan.order]
+    local[..., :3, 3] = plan.offsets
     local[..., 3, :3] = 0.0
     local[..., 3, 3] = 1.0
+    Td = np.empty((K, n, 3, 4))
+    r = plan.n_roots
+    Td[:, :r, :, :3] = local[:, :r, :3, :3]
+    Td[:, :r, :, 3:] = root[:, None, :, None]
+    for lo, hi, ps in plan.levels:
+        np.matmul(Td[:, ps], local[:, lo:hi], out=Td[:, lo:hi])
     T = np.zeros((K, J, 3, 4))
-    r = model.roots
-    T[:, r, :, :3] = Q[:, r]
-    T[:, r, :, 3:] = root[:, None, :, None]
-    for js, ps in levels:
-        T[:, js] = T[:, ps] @ local[:, js]
+    T[:, plan.order] = Td
     W, x = T[..., :3], T[..., 3]
     P = np.zeros((K, pm.n_points, 3))
-    P[:, jp] = x[:, joint_of]
-    if len(end_of):
-        P[:, tip] = x[:, end_of] + np.einsum("kjab,jb->kja", W[:, end_of], tip_off)
+    P[:, plan.jp] = x[:, plan.joint_of]
+    if len(plan.end_of):
+        P[:, plan.tip] = x[:, plan.end_of] + np.einsum("kjab,jb->kja", W[:, plan.end_of],
+                                                      plan.tip_off)
     return W, x, P
 
 
+@dataclass(frozen=True, eq=False)
+class _FKPlan:
+    """`_fk`'s constants for a model and figure scale."""
+
+    order: np.ndarray  # the joints FK visits, roots first, then by tree depth
+    n_roots: int
+    # per depth: its slice of `order` (lo, hi) and its joints' parents' places in `order`
+    levels: tuple[tuple[int, int, np.ndarray], ...]
+    offsets: np.ndarray  # (len(order), 3) each one's offset at this scale
+    jp: np.ndarray  # (P,) True: the point is at a joint
+    joint_of: np.ndarray  # those points' joints
+    tip: np.ndarray  # (P,) True: the point is a link's tip
+    end_of: np.ndarray  # those points' links
+    tip_off: np.ndarray  # their tip offsets at this scale
+
+
 @lru_cache(maxsize=64)
-def _fk_plan(model: _Model, scale: float) -> tuple:
-    """`_fk`'s constants: per tree depth (joints, parents), every joint's offset at this
-    scale, the points at joints and their joints, the points at tips, their links and
-    the tip offsets at this scale."""
+def _fk_plan(model: _Model, scale: float) -> _FKPlan:
     sk, pm = model.skeleton, model.pm
     jp = pm.end_of < 0
     e = pm.end_of[~jp]
-    return model.levels, sk.offsets * scale, jp, pm.joint[jp], ~jp, e, \
-        sk.tip_offsets[e] * scale
+    order = np.concatenate([model.roots, *(js for js, _ in model.levels)]).astype(np.int64)
+    place = {int(j): i for i, j in enumerate(order)}
+    levels, lo = [], len(model.roots)
+    for js, ps in model.levels:
+        levels.append((lo, lo + len(js), np.array([place[int(p)] for p in ps], np.int64)))
+        lo += len(js)
+    return _FKPlan(order, len(model.roots), tuple(levels), sk.offsets[order] * scale, jp,
+                   pm.joint[jp], ~jp, e, sk.tip_offsets[e] * scale)
 
 
 def _impose_twist(model: _Model, Q: np.ndarray, twist: np.ndarray) -> None:
@@ -531,6 +556,18 @@ def _moment_normal(model: _Model, Dw: np.ndarray, b: np.ndarray, P: np.ndarray,
     H = np.take(R, plan.pick, axis=1).reshape(K, n, n)
     g = (Z @ S[..., 36:, None]).reshape(K, 3 * m)[:, plan.slot]
     return H, g
+
+
+def _view_row_sum(t: np.ndarray) -> np.ndarray:
+    """(K, V, P, 2, 3) -> (K, P, 3): the sum over views and a pixel's two rows, added in
+    `sum(axis=(1, 3))`'s order (views outer, rows inner: the same bits), by whole-array
+    adds: numpy's reduction over two strided axes cost ~3x them."""
+    out = t[:, 0, :, 0] + t[:, 0, :, 1]
+    for v in range(t.shape[1]):
+        for a in range(t.shape[3]):
+            if v or a > 1:
+                out += t[:, v, :, a]
+    return out
 
 
 def _robust(e2: np.ndarray, loss: str, delta: float | np.ndarray
@@ -783,7 +820,7 @@ class _Problem:
         wsum = w @ self.scatter  # (K, V, P)
         we = ((w[..., None] * e).transpose(0, 1, 3, 2) @ self.scatter).transpose(0, 1, 3, 2)
         Dw = D * np.sqrt(wsum)[..., None, None]
-        b = (D * we[..., None]).sum(axis=(1, 3))  # (K, P, 3)
+        b = _view_row_sum(D * we[..., None])  # (K, P, 3)
         if self._masks is None:
             self._masks = _basis_masks(model, self.obs.twist)
         B = _bases(model, ev["W"], ev["Wpar"], self.obs.twist, self.obs.frozen,

@@ -146,18 +146,30 @@ def quat_conj(q: np.ndarray) -> np.ndarray:
 
 def quat_log(q: np.ndarray) -> np.ndarray:
     """(..., 4) unit quaternions -> (..., 3) rotation vectors, angle in [0, π]."""
-    q = np.where(q[..., 3:] < 0, -q, q)  # the shorter way round
+    # the shorter way round: q and -q are one rotation, so the sign of w goes into the
+    # scale (the same bits as negating q first, in fewer whole-array operations: these
+    # run on every joint and key at every trial of the temporal stage)
     v, w = q[..., :3], q[..., 3]
-    n = np.linalg.norm(v, axis=-1)
+    aw = np.abs(w)
+    n = np.sqrt(np.add.reduce(v * v, axis=-1))  # np.linalg.norm's arithmetic
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = 2.0 * np.arctan2(n, aw) / n
     small = n < 1e-9
-    scale = np.where(small, 2.0 / np.maximum(w, 1e-300), 2.0 * np.arctan2(n, w)
-                     / np.where(small, 1.0, n))
-    return v * scale[..., None]
+    if small.any():
+        scale = np.where(small, 2.0 / np.maximum(aw, 1e-300), scale)
+    return v * np.where(w < 0, -scale, scale)[..., None]
 
 
 def quat_exp(r: np.ndarray) -> np.ndarray:
     """(..., 3) rotation vectors -> (..., 4) unit quaternions."""
-    th = np.linalg.norm(r, axis=-1)
+    th = np.sqrt(np.add.reduce(r * r, axis=-1))  # np.linalg.norm's arithmetic
+    half = th / 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.sin(half) / th
     small = th < 1e-9
-    s = np.where(small, 0.5 - th ** 2 / 48, np.sin(th / 2) / np.where(small, 1.0, th))
-    return np.concatenate([r * s[..., None], np.cos(th / 2)[..., None]], axis=-1)
+    if small.any():
+        s = np.where(small, 0.5 - th ** 2 / 48, s)
+    out = np.empty(r.shape[:-1] + (4,), np.result_type(r, 1.0))
+    np.multiply(r, s[..., None], out=out[..., :3])
+    np.cos(half, out=out[..., 3])
+    return out
