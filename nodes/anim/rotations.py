@@ -10,7 +10,6 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .skeleton import Skeleton
-from .small_linalg import cross3
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -123,7 +122,12 @@ def shortest_arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(N, 3) unit vectors a, b -> (N, 4) quaternions of the minimal rotation taking a to b."""
     w = 1.0 + np.einsum("ni,ni->n", a, b)
     q = np.empty((len(w), 4))
-    q[:, :3] = cross3(a, b)  # np.cross's bits; its axis handling cost ~4x the arithmetic
+    # a x b, np.cross's bits, by components written in place (np.cross's axis handling
+    # cost ~4x the arithmetic; the solves make a dozen of these per clip)
+    a0, a1, a2, b0, b1, b2 = a[:, 0], a[:, 1], a[:, 2], b[:, 0], b[:, 1], b[:, 2]
+    np.subtract(a1 * b2, a2 * b1, out=q[:, 0])
+    np.subtract(a2 * b0, a0 * b2, out=q[:, 1])
+    np.subtract(a0 * b1, a1 * b0, out=q[:, 2])
     q[:, 3] = w
     flip = w < 1e-12  # antiparallel: half turn about any axis perpendicular to a
     if flip.any():
@@ -131,7 +135,7 @@ def shortest_arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         axis = np.cross(a[flip], other)
         q[flip, :3] = axis / np.linalg.norm(axis, axis=1, keepdims=True)
         q[flip, 3] = 0.0
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
+    return q / np.sqrt(np.add.reduce(q * q, axis=1, keepdims=True))  # np.linalg.norm's
 
 
 def twist_angles(quats: np.ndarray, axis: np.ndarray) -> np.ndarray:

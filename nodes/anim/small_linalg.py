@@ -15,10 +15,12 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     its axis handling, which costs several times the arithmetic on small arrays."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape), np.result_type(a, b))
-    out[..., 0] = a1 * b2 - a2 * b1
-    out[..., 1] = a2 * b0 - a0 * b2
-    out[..., 2] = a0 * b1 - a1 * b0
+    first = a1 * b2  # its broadcast shape and type are the result's (np.broadcast_shapes
+    # is Python, a few us a call: the fit makes ~60 of these products a solve)
+    out = np.empty(first.shape + (3,), first.dtype)
+    np.subtract(first, a2 * b1, out=out[..., 0])
+    np.subtract(a2 * b0, a0 * b2, out=out[..., 1])
+    np.subtract(a0 * b1, a1 * b0, out=out[..., 2])
     return out
 
 

@@ -207,6 +207,9 @@ class Solution:
 
 
 AIMS = ("segment", "tip")
+# the provenance kinds as 0-d object arrays: np.where picks them into an object array
+# without making a string array and a Python str per element first (`astype(object)`)
+_SOLVED, _REST = np.array(SOLVED, dtype=object), np.array(REST, dtype=object)
 
 
 def solve_observations(plan: SolvePlan, obs: Observations,
@@ -328,7 +331,7 @@ def _solve_level(sk: Skeleton, plan: SolvePlan, idx: list[int], obs: Observation
         t = Rotation.from_rotvec((theta[..., None] * rr).reshape(-1, 3)).as_quat()
         q = quat_multiply(q, t.reshape(K, n, 4))
     # carrying, every column at once (as `_carry`)
-    p = np.where(ok, SOLVED, REST).astype(object)
+    p = np.where(ok, _SOLVED, _REST)
     if not ok.all():
         rows = np.arange(K)[:, None]
         last = np.maximum.accumulate(np.where(ok, rows, -1), axis=0)
@@ -523,7 +526,7 @@ def _carry(q: np.ndarray, ok: np.ndarray, kind: str, start: np.ndarray | None = 
     """Fill keyframes where the joint could not be solved from the last one where it was
     (not before row `start[k]`, when given)."""
     K = len(q)
-    prov = np.where(ok, SOLVED, REST).astype(object)
+    prov = np.where(ok, _SOLVED, _REST)
     if kind == FIXED or ok.all():
         return q, prov
     last = np.maximum.accumulate(np.where(ok, np.arange(K), -1)) if K else np.zeros(0, int)

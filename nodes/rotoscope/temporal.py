@@ -131,8 +131,9 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product of (..., 4) scalar-last quaternions: the rotation a·b."""
     ax, ay, az, aw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
     bx, by, bz, bw = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape), np.result_type(a, b))
-    out[..., 0] = aw * bx + ax * bw + ay * bz - az * by
+    x = aw * bx + ax * bw + ay * bz - az * by  # its shape and type are the result's
+    out = np.empty(x.shape + (4,), x.dtype)  # (np.broadcast_shapes is Python: slow)
+    out[..., 0] = x
     out[..., 1] = aw * by - ax * bz + ay * bw + az * bx
     out[..., 2] = aw * bz + ax * by - ay * bx + az * bw
     out[..., 3] = aw * bw - ax * bx - ay * by - az * bz
@@ -141,7 +142,11 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def quat_conj(q: np.ndarray) -> np.ndarray:
     """The inverse rotation of a unit quaternion."""
-    return q * np.array([-1.0, -1.0, -1.0, 1.0])
+    return q * _CONJ
+
+
+_CONJ = np.array([-1.0, -1.0, -1.0, 1.0])
+_CONJ.flags.writeable = False
 
 
 def quat_log(q: np.ndarray) -> np.ndarray:
