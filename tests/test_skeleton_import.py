@@ -93,7 +93,8 @@ def test_blender_z_up_metres_is_detected_and_turned_upright(tmp_path) -> None:
     sk0, clip = walk("walk_02_01")
     path = write(tmp_path, "from_blender.bvh", z_up(rest_bvh(sk0)))
     sk, report = load_skeleton("bvh", str(path))
-    assert report["up"] == {"file_axis": "Z", "detected": True, "converted_to": "Y-up, facing +Z"}
+    assert report["up"] == {"file_axis": "Z", "detected": True, "file_facing": "-Y",
+                            "converted_to": "Y-up, facing +Z"}
     assert report["unit"]["name"] == "m" and report["unit"]["detected"]
     assert np.abs(sk.offsets - sk0.offsets).max() < 1e-8  # upright, same figure
     assert abs(sk.height() - sk0.height()) < 1e-8 and 1.5 < sk.height() < 1.6
@@ -105,17 +106,45 @@ def test_blender_z_up_metres_is_detected_and_turned_upright(tmp_path) -> None:
     assert lying.height() < 0.5
 
 
-def test_z_up_motion_converts_exactly() -> None:
+def test_a_z_up_figure_facing_plus_y_is_turned_to_face_plus_z(tmp_path) -> None:
+    """pybvh's bundled Z-up example skeletons (LeftUpLeg … LeftToeBase, inches, root
+    channels `Xrotation Zrotation Yrotation`) face +Y, their left leg on file -X, not
+    -Y as Blender's do: read as Blender's the figure stood backwards (facing -Z, its left
+    leg on -X), so a heading or a face heading turned it the wrong way round."""
+    sk0, _ = walk("walk_02_01")
+    text = []
+    for line in rest_bvh(sk0).splitlines():
+        s = line.strip()
+        if s.startswith("OFFSET"):  # rotograph's (x, y, z) -> the file's (-x, z, y), inches
+            x, y, z = (float(v) / 2.54 for v in s.split()[1:])
+            line = f"{line[: len(line) - len(line.lstrip())]}OFFSET {-x:.9f} {z:.9f} {y:.9f}"
+        text.append(line)
+    path = write(tmp_path, "z_up_facing_y.bvh", "\n".join(text) + "\n")
+    sk, report = load_skeleton("bvh", str(path))
+    assert report["up"]["file_axis"] == "Z" and report["up"]["file_facing"] == "+Y"
+    assert report["unit"]["name"] == "in"
+    assert np.abs(sk.offsets - sk0.offsets).max() < 1e-8  # facing +Z, the same figure
+    assert any("faces +Y in the file" in n for n in report["file_notes"])
+    # the figure as given (up = Z): Blender's frame, exact, the figure backwards
+    sk_z, report_z = load_skeleton("bvh", str(path), up="Z")
+    left = sk_z.index("lThigh")
+    assert sk_z.rest_positions[left][0] < 0 and report_z["up"]["file_facing"] == "-Y"
+
+
+@pytest.mark.parametrize("facing", ["-Y", "+Y"])
+def test_z_up_motion_converts_exactly(facing) -> None:
     """A moving file written Z-up in metres (as Blender would): read back upright, its FK
     is the original clip's to float precision."""
     import dataclasses
 
     from nodes.anim import Clip, Skeleton
     from nodes.anim.bvh import bvh_text
-    from nodes.anim.skeleton_frame import UP_MATRICES, convert_order
+    from nodes.anim.skeleton_frame import HALF_TURN, UP_MATRICES, convert_order
 
     sk0, clip = walk("walk_05_01")
-    M = UP_MATRICES["Z"].T  # rotograph -> Blender axes
+    M = UP_MATRICES["Z"].T  # rotograph -> Blender axes (facing -Y)
+    if facing == "+Y":  # a Z-up file facing +Y (pybvh's examples)
+        M = (HALF_TURN @ UP_MATRICES["Z"]).T
     joints, signs = [], []
     for j in sk0.joints:
         order, s = convert_order(j.order, M)
@@ -126,7 +155,7 @@ def test_z_up_motion_converts_exactly() -> None:
     blender = Clip(Skeleton("b", tuple(joints)), clip.fps, clip.root[::50] @ M.T,
                    clip.channels[::50] * np.array(signs))
     d = parse_bvh(bvh_text(blender, "m"), scale="auto", up="auto")
-    assert d.up == "Z" and d.unit == "m"
+    assert d.up == "Z" and d.unit == "m" and d.facing == facing
     assert np.abs(d.clip.positions() - clip.positions()[::50]).max() < 1e-6
 
 

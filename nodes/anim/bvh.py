@@ -95,6 +95,7 @@ class BvhData:
     warnings: list[str] = field(default_factory=list)
     up: str = "Y"  # the file's up axis (the figure was rotated from it to Y-up)
     unit: str | None = None  # the unit read off the rest pose (scale "auto"), else None
+    facing: str = "+Z"  # the figure's facing in the file (turned to +Z; "" = not known)
 
 
 @dataclass
@@ -472,6 +473,13 @@ def parse_bvh(text: str, scale: float | str | None = None, name: str = "bvh",
     points = _rest_points(nodes, rest)
     up_name = skeleton_frame.detect_up(points) if up.lower() == "auto" else up.upper()
     M = skeleton_frame.up_matrix(up_name)
+    facing = "+Z" if up_name == "Y" else {"Z": "-Y"}.get(up_name, "")
+    if up.lower() == "auto" and skeleton_frame.faces_back(points[:len(nodes)] @ M.T,
+                                                           [nd.name for nd in nodes]):
+        M = skeleton_frame.HALF_TURN @ M  # still a proper rotation onto signed axes
+        facing = {"Y": "-Z", "Z": "+Y"}[up_name]
+        notes.append(f"the figure faces {facing} in the file (read off its left and right "
+                     "joints): turned a half turn more, to face +Z")
     unit_name = None
     if auto_scale:
         height = float(np.ptp(points @ M.T, axis=0)[1]) if len(points) else 0.0
@@ -504,7 +512,7 @@ def parse_bvh(text: str, scale: float | str | None = None, name: str = "bvh",
                          "Clip keeps its rotations only (values in BvhData.translations)")
 
     orders = [_rotation_order(nd.channels) for nd in nodes]
-    if up_name != "Y":  # rotate the whole figure: exact on offsets and Euler channels
+    if not np.array_equal(M, np.eye(3)):  # rotate the figure: exact on offsets, Euler
         offsets, root = offsets @ M.T, root @ M.T
         for j in range(len(nodes)):
             orders[j], signs = skeleton_frame.convert_order(orders[j], M)
@@ -521,7 +529,7 @@ def parse_bvh(text: str, scale: float | str | None = None, name: str = "bvh",
     skeleton = Skeleton(name=name, joints=joints, unit_scale=scale)
     clip = Clip(skeleton, 1.0 / frame_time, root, channels)
     return BvhData(skeleton, clip, frame_time, declared, scale, translations, notes,
-                   up=up_name, unit=unit_name)
+                   up=up_name, unit=unit_name, facing=facing)
 
 
 def read_bvh(path: str | Path, scale: float | str | None = None, up: str = "Y"

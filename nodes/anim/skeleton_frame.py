@@ -8,6 +8,12 @@ off the rest pose:
 - up: "Z" when the rest pose's extent along file Z is more than `Z_UP_RATIO` times its
   extent along Y (a standing figure is far taller than deep), else "Y" (BVH's own
   convention). Other frames ("-Y", "-Z", "X", "-X") are never guessed; give them.
+- facing (with up "auto"): the figure is turned to face +Z, its left (joints named
+  Left…, …_L, l…) on +X. Blender's Z-up BVH faces -Y, but Z-up files facing +Y are
+  written too (the left leg on file -X): those are turned a half turn more about the up
+  axis, so the figure does not stand backwards (its front — +Z — is what a heading, a
+  face heading and a link's twist are measured from). A figure without paired left and
+  right joints is not turned.
 - unit: of metres, centimetres, millimetres, inches and CMU units, the one that makes the rest
   figure's height closest (by ratio) to `TYPICAL_HEIGHT_M`.
 
@@ -48,6 +54,25 @@ def detect_up(points: np.ndarray) -> str:
         return "Y"
     ext = np.ptp(points, axis=0)
     return "Z" if ext[2] > Z_UP_RATIO * ext[1] else "Y"
+
+
+HALF_TURN = np.diag([-1.0, 1.0, -1.0])  # about +Y: facing -Z -> +Z
+
+
+def faces_back(points: np.ndarray, names: list[str]) -> bool:
+    """Whether rest points (N, 3) in rotograph's axes (Y up) show a figure facing -Z: its
+    left joints' mean lies on -X of its right joints' (forward = left x up), clearly (the
+    forward within 45° of -Z)."""
+    from .joint_names import side_and_base
+
+    sides = [side_and_base(n)[0] for n in names]
+    left = [p for p, s in zip(points, sides, strict=True) if s == "left"]
+    right = [p for p, s in zip(points, sides, strict=True) if s == "right"]
+    if not left or not right:
+        return False
+    forward = np.cross(np.mean(left, axis=0) - np.mean(right, axis=0), [0.0, 1.0, 0.0])
+    norm = float(np.hypot(forward[0], forward[2]))
+    return norm > 1e-9 and forward[2] < -np.cos(np.pi / 4) * norm
 
 
 def detect_unit(height: float) -> tuple[str, float]:

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from nodes.anim.joint_names import side_and_base
 from nodes.anim.skeleton import Skeleton
 
 from .pose_detector import INDEX
@@ -64,39 +65,9 @@ _NAME_PATTERNS: list[tuple[str, str]] = [
     (r"toe", "{s}_foot_index"),
 ]
 _END_OF = {"{s}_wrist": ["{s}_index", "{s}_pinky"], "{s}_ankle": "{s}_foot_index"}
-_SIDES = {"left": "left", "l": "left", "right": "right", "r": "right"}
-
-
-def name_tokens(name: str) -> list[str]:
-    """A joint name's words: split at separators (`_ . - : |` and spaces, so namespaces
-    such as Mixamo's `mixamorig:` fall away) and camel-case humps (LeftUpLeg, lShldr,
-    LHipJoint)."""
-    parts = re.split(r"[_.\-:| ]+", name)
-    words = []
-    for part in parts:
-        words += re.findall(r"[A-Z]+(?=[A-Z][a-z])|[A-Z]?[a-z]+|[A-Z]+|\d+", part)
-    return [w for w in words if w]
-
-
-def _side_and_base(name: str) -> tuple[str | None, str]:
-    """("left" / "right" / None, the name's other words lower-cased and joined): the words
-    after the side word (LeftUpLeg, Bip01 L UpperArm, J_Bip_L_UpperArm, mixamorig:LeftArm),
-    or, when it ends the name, the words before it (upper_arm.L, thigh_r)."""
-    words = name_tokens(name)
-    for i, w in enumerate(words):
-        side = _SIDES.get(w.lower())
-        if side is None:
-            continue
-        after, before = words[i + 1:], words[:i]
-        rest = after if after else before
-        if rest:
-            return side, "".join(rest).lower()
-    return None, name.lower()
-
-
 def landmark_for_joint(name: str) -> str | None:
     """The landmark at a joint named `name`, or None (spine, neck, fingers, ...)."""
-    side, base = _side_and_base(name)
+    side, base = side_and_base(name)
     if side is None:
         return None
     for pat, lm in _NAME_PATTERNS:
@@ -156,7 +127,7 @@ def torso_map(skeleton: Skeleton, limbs: Mapping[str, tuple[Any, Any]]
     top = next(j for j in up_l if j in up_r)  # the shoulders' common parent
     spine = skeleton.path_to_root(top)
     heads = [j for j in range(len(skeleton)) if re.search(r"head", skeleton.names[j].lower())
-             and _side_and_base(skeleton.names[j])[0] is None
+             and side_and_base(skeleton.names[j])[0] is None
              and top in skeleton.path_to_root(j)[1:]]
     if not heads:  # no joint named head (Rigify's is spine.006): the top of the spine
         heads = _spine_top(skeleton, top, axis)
@@ -198,7 +169,7 @@ def _spine_top(skeleton: Skeleton, top: int, axis: np.ndarray) -> list[int]:
     spine.006). Empty when nothing goes on up."""
     rest, chain, j = skeleton.rest_positions, [], top
     while (t := skeleton.tip_index(j)) is not None and t not in chain \
-            and _side_and_base(skeleton.names[t])[0] is None \
+            and side_and_base(skeleton.names[t])[0] is None \
             and float((rest[t] - rest[j]) @ axis) > 0.01 * float(axis @ axis):
         chain.append(t)
         j = t

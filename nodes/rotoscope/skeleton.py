@@ -185,7 +185,7 @@ def load_skeleton(source: str, file: str = "", scale: float = 0.0, up: str = "au
     sk = with_tips(data.skeleton, tips or {})
     mapped, _, report = traceable_mapping(sk, data.clip.replace(skeleton=sk), exclude)
     report["up"] = {"file_axis": data.up, "detected": up.lower() == "auto",
-                    "converted_to": "Y-up, facing +Z"}
+                    "file_facing": data.facing, "converted_to": "Y-up, facing +Z"}
     report["unit"] = {"metres_per_unit": data.scale,
                       "name": data.unit or "given by the 'scale' param",
                       "detected": not scale, "height_m": round(mapped.height(), 4)}
