@@ -320,7 +320,9 @@ def test_views_as_folders_of_pictures_and_a_glob_over_a_shoot_folder(tmp_path) -
     ctx = Ctx()
     views = open_views(str(shoot), ctx)
     assert views["cam02"].n_frames == 10
-    assert len(ctx.warnings) == 2 and "pictures carry no frame rate" in ctx.warnings[0]
+    # said once for the shoot, naming its views (it was once per view)
+    (said,) = ctx.warnings
+    assert said.startswith("views 'cam01', 'cam02' are pictures, which carry no frame rate")
 
 
 def test_a_damaged_frame_under_the_preview_is_drawn_without_footage_and_said(tmp_path):
@@ -411,3 +413,98 @@ def test_a_variable_rate_views_detections_are_cached_apart_and_offsets_are_check
     detect_view(Reporting(), "cam01", vfr, list(range(30)), cache, detector, [0], 30)
     (made,) = cache.iterdir()
     assert made.name.startswith(file_digest(vfr) + "-constant-rate.")
+
+
+def test_a_transport_streams_header_is_read_once_per_file_version(tmp_path, monkeypatch):
+    """Every open of a view asked twice whether it is a transport stream or Matroska, each
+    time reading its first bytes; now once per file version (a file rewritten in place is
+    asked again)."""
+    import builtins
+
+    from nodes.rotoscope.video_source import open_source
+
+    _avi(tmp_path / "grey.avi", 10)
+    ts = tmp_path / "cam01.ts"
+    _ffmpeg("-i", str(tmp_path / "grey.avi"), "-c:v", "libx264", "-preset", "ultrafast",
+            "-f", "mpegts", str(ts))
+    opened: list[str] = []
+    real_open = builtins.open
+
+    def counting(file, *args, **kwargs):
+        if str(file) == str(ts):
+            opened.append(str(file))
+        return real_open(file, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "open", counting)
+    for _ in range(3):
+        assert open_source(str(ts)).n_frames == 10
+    assert len(opened) == 1
+    ts.write_bytes(ts.read_bytes() + bytes(188 * 2))  # another version of the file
+    opened.clear()
+    open_source(str(ts))
+    assert len(opened) == 1  # read again: the file changed
+
+
+def test_the_files_of_a_footage_are_one_answer_for_its_key_and_its_content_hash(tmp_path):
+    """Which files make up a footage was decided three times (a view's key, the footage
+    node's key, the detections' content hash), each its own way: a pattern's pictures
+    were the folder's for one and no file at all for the hash."""
+    from nodes.rotoscope.pose_detector import file_digest
+    from nodes.rotoscope.video_source import VIDEO_SOURCE, footage_files, footage_identity
+
+    _pictures(tmp_path / "cam01", range(1001, 1005))
+    (tmp_path / "cam01" / "notes.txt").write_text("not a picture")
+    folder, pattern = tmp_path / "cam01", tmp_path / "cam01" / "frame.####.png"
+    files = footage_files(folder)
+    assert [Path(f).name for f in files] == [f"frame.{n}.png" for n in range(1001, 1005)]
+    assert footage_files(pattern) == footage_files(str(folder / "frame.*.png")) == files
+    assert file_digest(pattern) == file_digest(folder)
+    assert footage_identity(pattern) == footage_identity(folder)
+    assert VIDEO_SOURCE.fingerprint({"file": str(pattern)}) == repr(footage_identity(folder))
+    video = _avi(tmp_path / "one.avi", 3)
+    assert footage_files(video) == [str(video)]
+
+
+def test_damaged_frames_of_several_views_are_said_once_naming_each(tmp_path) -> None:
+    """Each view warned of its own damaged frames, and again when the frames the sync
+    shifted were detected: one warning now, naming every view, file and frame."""
+    import numpy as np
+
+    from nodes.rotoscope.detect_pose import detect_view, warn_damaged
+    from nodes.rotoscope.pose_detector import DetectionCache, FrameDetection, detect_frames
+    from nodes.rotoscope.video_source import open_source
+
+    def damage(path: Path, frame: int) -> Path:
+        data = bytearray(_avi(tmp_path / "whole.avi", 20).read_bytes())
+        starts = [i for i in range(len(data) - 1) if data[i] == 0xFF and data[i + 1] == 0xD8]
+        data[starts[frame] + 20:starts[frame] + 220] = bytes(200)
+        path.write_bytes(bytes(data))
+        return path
+
+    paths = {"cam01": damage(tmp_path / "cam01.avi", 4),
+             "cam02": damage(tmp_path / "cam02.avi", 7)}
+
+    def detector():
+        return lambda img: FrameDetection(np.zeros((33, 2)), np.ones(33))
+
+    class Reporting(Ctx):
+        def report(self, *args) -> None:
+            pass
+
+    ctx, damaged = Reporting(), {}
+    for name, p in paths.items():
+        for frames in (range(10), range(20)):  # the sync's second pass meets frame 4 again
+            detect_view(ctx, name, p, list(frames), tmp_path / "cache", detector, [0], 40,
+                        damaged)
+    assert ctx.warnings == [] and damaged == {"cam01": {4}, "cam02": {7}}
+    warn_damaged(ctx, damaged, paths)
+    (said,) = ctx.warnings
+    assert said.startswith("2 frame(s) of 2 views do not decode")
+    assert f"view 'cam01' ({paths['cam01']}): frame 4" in said and "'cam02'" in said
+    # detect_frames itself takes such a frame as no person, uncached, and says which
+    bad: list[int] = []
+    cache = DetectionCache(tmp_path / "c2", "cam01")
+    got, ran = detect_frames(open_source(str(paths["cam01"])).frame, [3, 4, 5], cache,
+                             detector, damaged=bad)
+    assert bad == [4] and not got[4].found and got[3].found and ran == 2
+    assert cache.get(4) is None and cache.get(3) is not None

@@ -337,16 +337,18 @@ def _clips(ctx: Any, inputs: dict, params: dict) -> dict[str, Any]:
     clips = {n: inputs[n] for n in ("front", "side") if inputs.get(n) is not None}
     if params.get("videos"):
         from .detect_pose import video_paths
-        from .video_source import open_source, warn_cut
+        from .video_source import open_source, warn_views
 
         spec = str(params["videos"])
         if not Path(spec).expanduser().is_absolute():
             spec = str(ctx.base_dir / spec)
+        opened = {}
         for name, path in video_paths(spec).items():
             if name in clips:
                 raise NodeError(f"videos: camera {name!r} is also a linked input")
-            clips[name] = open_source(str(path))
-            warn_cut(ctx, clips[name], name)
+            opened[name] = open_source(str(path))
+        warn_views(ctx, opened)
+        clips.update(opened)
     return clips
 
 

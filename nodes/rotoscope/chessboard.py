@@ -44,9 +44,9 @@ import numpy as np
 
 from nodes.anim.camera import Camera
 from nodes.rotoscope.calibrate import CalibrationError, calibration_flags
+from nodes.rotoscope.video_source import IMAGE_EXTS  # the footage's own lists: a camera's
+from nodes.rotoscope.view_files import VIDEO_EXTS  # clips are whatever the footage reads
 
-IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff")
-VIDEO_EXTS = (".mp4", ".mov", ".avi", ".mkv", ".m4v")
 SEARCH_SCALES = (0.5, 0.75)  # detection image sizes tried in turn (see module doc)
 MAX_GRID_PX = 3.0
 OUTLIER_FACTOR = 3.0

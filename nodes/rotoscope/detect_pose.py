@@ -33,15 +33,14 @@ from .pose_detector import (
     MODEL_ID,
     N_LANDMARKS,
     DetectionCache,
-    FrameDetection,
     default_cache_dir,
     detect_frames,
     file_digest,
     load_detector,
 )
 from .sync import Sync
-from .video_source import FootageError, open_source, warn_cut
-from .view_files import video_paths, view_identity
+from .video_source import FootageError, footage_identity, open_source, warn_views
+from .view_files import video_paths
 
 JUMP_BODY = 1.0  # a hips jump of this many body sizes between detections is flagged
 
@@ -53,15 +52,17 @@ UNREADABLE_HINT = ("re-encode it (an H.264 .mp4 or an image sequence) or leave i
 
 def _fingerprint(params: dict) -> Any:
     try:
-        return repr([view_identity(p) for p in video_paths(params.get("videos", "")).values()])
+        return repr([footage_identity(p) for p in video_paths(params.get("videos", "")).values()])
     except NodeError as exc:
         return str(exc)
 
 
 def detect_view(ctx: Any, name: str, path: Path, frames: list[int], cache_dir: Path,
-                detector, done: list[int], total: int) -> tuple[ViewDetections, int]:
+                detector, done: list[int], total: int,
+                damaged: dict[str, set[int]] | None = None) -> tuple[ViewDetections, int]:
     """One view's detections at `frames` (cached per video), and how many frames the
-    detector ran on; a frame that does not decode is no detection, warned."""
+    detector ran on; a frame that does not decode is no detection, added to `damaged`
+    (view -> frames) for the node to warn of once, else warned here."""
     try:
         src = open_source(str(path))
     except FootageError as exc:
@@ -75,25 +76,12 @@ def detect_view(ctx: Any, name: str, path: Path, frames: list[int], cache_dir: P
     def progress(i: int, n: int) -> None:
         ctx.report(done[0] + i, total, f"detecting {name}: frame {i}/{n}")
 
-    damaged: list[int] = []
-
-    def frame_of(f: int) -> np.ndarray | None:
-        try:
-            return src.frame(f)
-        except FootageError:  # one damaged frame inside the file: no detection there
-            damaged.append(f)
-            return None
-
-    def model() -> Any:
-        run_model = detector()
-        return lambda img: FrameDetection(None, None) if img is None else run_model(img)
-
-    dets, run = detect_frames(frame_of, frames, _Uncached(cache, damaged), model, progress)
-    if damaged:
-        shown = ", ".join(map(str, damaged[:8])) + (" …" if len(damaged) > 8 else "")
-        ctx.warn(f"view {name!r}: {len(damaged)} frame(s) of {path} do not decode (the file "
-                 f"is damaged there): frame {shown} taken as no detection; re-export the "
-                 "video to use them")
+    bad: list[int] = []
+    dets, run = detect_frames(src.frame, frames, cache, detector, progress, damaged=bad)
+    if damaged is not None:
+        damaged.setdefault(name, set()).update(bad)
+    elif bad:
+        warn_damaged(ctx, {name: set(bad)}, {name: path})
     done[0] += len(frames)
     fr = np.array(sorted(dets), int)
     pts = np.full((len(fr), N_LANDMARKS, 2), np.nan)
@@ -106,22 +94,26 @@ def detect_view(ctx: Any, name: str, path: Path, frames: list[int], cache_dir: P
     return ViewDetections(name, str(path), tuple(src.size), float(src.fps), fr, pts, conf), run
 
 
-class _Uncached:
-    """A detection cache that keeps nothing for the damaged frames (`skip`), so the next
-    run sees, and says, the damage again."""
+def _first_frames(fs: list[int]) -> str:
+    return ", ".join(map(str, fs[:8])) + (" …" if len(fs) > 8 else "")
 
-    def __init__(self, cache: DetectionCache, skip: list[int]):
-        self.cache, self.skip = cache, skip
 
-    def get(self, frame: int) -> Any:
-        return self.cache.get(frame)
-
-    def put(self, frame: int, det: Any) -> None:
-        if frame not in self.skip:
-            self.cache.put(frame, det)
-
-    def save(self) -> None:
-        self.cache.save()
+def warn_damaged(ctx: Any, damaged: dict[str, set[int]], paths: dict[str, Path]) -> None:
+    """One warning for the frames that do not decode, naming each view, file and frame."""
+    views = {n: sorted(f) for n, f in damaged.items() if f}
+    if not views:
+        return
+    frames = _first_frames
+    if len(views) == 1:
+        ((n, fs),) = views.items()
+        ctx.warn(f"view {n!r}: {len(fs)} frame(s) of {paths[n]} do not decode (the file is "
+                 f"damaged there): frame {frames(fs)} taken as no detection; re-export the "
+                 "video to use them")
+        return
+    each = "; ".join(f"view {n!r} ({paths[n]}): frame {frames(fs)}" for n, fs in views.items())
+    ctx.warn(f"{sum(map(len, views.values()))} frame(s) of {len(views)} views do not decode "
+             f"(the files are damaged there), taken as no detection: {each}; re-export the "
+             "videos to use them")
 
 
 def detection_jumps(v: ViewDetections, offset: int = 0) -> list[int]:
@@ -178,16 +170,16 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
                             "file stems: rename the videos, or map the calibration's names "
                             "onto them with the camera_rig's `rename`, "
                             + rename_hint(list(paths), rig.names))
-    sizes, rates = {}, {}
+    sizes, rates, opened = {}, {}, {}
     for n, p in paths.items():
         try:
-            src = open_source(str(p))
+            opened[n] = src = open_source(str(p))
         except FootageError as exc:
             raise NodeError(f"view {n!r}: {exc}: {UNREADABLE_HINT}") from None
-        warn_cut(ctx, src, n)
         sizes[n] = src.n_frames
         rates[n] = float(src.fps)
         src.close()
+    warn_views(ctx, opened)
     check_rates(ctx, rates)
     n_ref = min(sizes.values())
     want = _wanted_frames(params, trace_frames, n_ref)
@@ -209,9 +201,10 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
             model_box.append(load_detector())
         return model_box[0]
 
-    views, ran = {}, {}
+    views, ran, damaged = {}, {}, {}
     for n, p in paths.items():
-        views[n], ran[n] = detect_view(ctx, n, p, plan[n], cache_dir, detector, done, total)
+        views[n], ran[n] = detect_view(ctx, n, p, plan[n], cache_dir, detector, done, total,
+                                       damaged)
     dets = Detections(views)
     sync_report: dict[str, Any] = {"mode": mode}
     if mode != params["sync"]:
@@ -279,8 +272,9 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         if shifted[n]:
             extra, r = detect_view(ctx, n, p, sorted(set(shifted[n]) |
                                                      set(views[n].frames.tolist())),
-                                   cache_dir, detector, done, total)
+                                   cache_dir, detector, done, total, damaged)
             views[n], ran[n] = extra, ran[n] + r
+    warn_damaged(ctx, damaged, paths)
     sync_report["offsets"] = offsets
     dets = Detections(views, offsets)
     swap_mode = params["swaps"]

@@ -134,9 +134,9 @@ def file_digest(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
     or of a folder's image sequence (its pictures' contents in frame order)."""
     from nodegraph.fileio import check_regular
 
-    from .video_source import sequence_paths
+    from .video_source import footage_files
 
-    files = sequence_paths(str(path)) if os.path.isdir(path) else [path]
+    files = footage_files(path)
     h = hashlib.blake2b(digest_size=16)
     for f in files:
         check_regular(f, "video")  # a device or pipe (/dev/zero) would be hashed forever
@@ -215,9 +215,16 @@ def detect_frames(frame_of: Callable[[int], np.ndarray], frames: Iterable[int],
                   cache: DetectionCache | None,
                   detector: Callable[[], Callable[[np.ndarray], FrameDetection]] = load_detector,
                   progress: Callable[[int, int], None] | None = None,
-                  save_every: int = 25) -> tuple[dict[int, FrameDetection], int]:
+                  save_every: int = 25, damaged: list[int] | None = None
+                  ) -> tuple[dict[int, FrameDetection], int]:
     """Detections at `frames` (cached ones are not run again); returns them and how many
-    frames were actually run through the detector. The model loads only when needed."""
+    frames were actually run through the detector. The model loads only when needed.
+
+    A frame that does not decode (`FootageError`: one damaged frame inside the file, the
+    rest fine) is a frame without a person, appended to `damaged` and not cached, so the
+    next run sees, and says, the damage again."""
+    from .video_source import FootageError
+
     frames = sorted({int(f) for f in frames})
     out: dict[int, FrameDetection] = {}
     run = 0
@@ -225,14 +232,23 @@ def detect_frames(frame_of: Callable[[int], np.ndarray], frames: Iterable[int],
     for n, f in enumerate(frames):
         hit = cache.get(f) if cache is not None else None
         if hit is None:
-            if model is None:
-                model = detector()
-            hit = _from_json(_to_json(model(frame_of(f))))  # as the cache gives it back
-            run += 1
-            if cache is not None:
-                cache.put(f, hit)
-                if run % save_every == 0:
-                    cache.save()  # an interrupted run keeps what it detected
+            try:
+                img = frame_of(f)
+            except FootageError:
+                if damaged is not None:
+                    damaged.append(f)
+                img = None
+            if img is None:
+                hit = FrameDetection(None, None)
+            else:
+                if model is None:
+                    model = detector()
+                hit = _from_json(_to_json(model(img)))  # as the cache gives it back
+                run += 1
+                if cache is not None:
+                    cache.put(f, hit)
+                    if run % save_every == 0:
+                        cache.save()  # an interrupted run keeps what it detected
         out[f] = hit
         if progress is not None:
             progress(n + 1, len(frames))

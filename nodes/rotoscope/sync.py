@@ -21,7 +21,8 @@ import numpy as np
 
 from nodegraph import Input, NodeError, NodeType, Output, Param
 
-from .view_files import video_paths, view_identity
+from .video_source import footage_identity
+from .view_files import video_paths
 
 TILES = (4, 4)  # a partial flash lights some tiles strongly
 MIN_SCORE = 6.0  # robust z-score a flash must reach
@@ -179,7 +180,7 @@ class Views(Mapping[str, SyncedVideo]):
 def open_views(spec: str, ctx: Any = None) -> dict[str, Any]:
     """View name (file stem) -> opened footage, for a `videos` param (`ctx`: warns of
     footage cut to the frames that decode)."""
-    from .video_source import FootageError, open_source, warn_cut
+    from .video_source import FootageError, open_source, warn_views
 
     out = {}
     for name, path in video_paths(spec).items():
@@ -187,8 +188,8 @@ def open_views(spec: str, ctx: Any = None) -> dict[str, Any]:
             out[name] = open_source(str(path))
         except FootageError as exc:
             raise NodeError(f"view {name!r}: {exc}") from None
-        if ctx is not None:
-            warn_cut(ctx, out[name], name)
+    if ctx is not None:
+        warn_views(ctx, out)
     return out
 
 
@@ -202,7 +203,7 @@ def videos_fingerprint(params: dict) -> Any:
     if not params.get("videos"):
         return None
     try:
-        return repr([view_identity(p) for p in video_paths(params["videos"]).values()])
+        return repr([footage_identity(p) for p in video_paths(params["videos"]).values()])
     except NodeError as exc:
         return str(exc)
 

@@ -22,6 +22,7 @@ import glob
 import os
 import re
 from collections import OrderedDict
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -275,24 +276,37 @@ ESTIMATE_SLACK = 0.05  # of an estimated count, what may be missing without dama
 def _estimated_count(path: str) -> bool:
     """Whether the container stores no frame count, so OpenCV's is an estimate from the
     duration: Matroska/WebM (EBML header) or an MPEG transport stream (sync bytes 0x47)."""
-    try:
-        with open(path, "rb") as f:
-            head = f.read(377)
-    except OSError:
-        return False
-    return head[:4] == b"\x1a\x45\xdf\xa3" or _transport_stream(path)
+    return _container(path) in ("matroska", "transport-stream")
 
 
 def _transport_stream(path: str) -> bool:
-    """Whether the file is an MPEG transport stream (.ts, .mts, .m2ts): sync byte 0x47
-    every 188 bytes (or every 192, after Blu-ray/AVCHD's 4-byte time codes)."""
-    try:
-        with open(path, "rb") as f:
-            head = f.read(3 * 192)
-    except OSError:
-        return False
-    return any(len(head) >= 2 * step + 1 + skip and head[skip] == head[skip + step]
-               == head[skip + 2 * step] == 0x47 for step, skip in ((188, 0), (192, 4)))
+    """Whether the file is an MPEG transport stream (.ts, .mts, .m2ts)."""
+    return _container(path) == "transport-stream"
+
+
+def _container(path: str) -> str:
+    """"matroska", "transport-stream" or "" (another, or unreadable), from the file's
+    first bytes, read once per file version (every open of the footage asks): an EBML
+    header, or a transport stream's sync byte 0x47 every 188 bytes (every 192, after
+    Blu-ray/AVCHD's 4-byte time codes)."""
+    key = file_identity(path)
+    if key not in _CONTAINERS:
+        try:
+            with open(path, "rb") as f:
+                head = f.read(3 * 192)
+        except OSError:
+            return ""
+        kind = ""
+        if head[:4] == b"\x1a\x45\xdf\xa3":
+            kind = "matroska"
+        elif any(len(head) >= 2 * step + 1 + skip and head[skip] == head[skip + step]
+                 == head[skip + 2 * step] == 0x47 for step, skip in ((188, 0), (192, 4))):
+            kind = "transport-stream"
+        _CONTAINERS[key] = kind
+    return _CONTAINERS[key]
+
+
+_CONTAINERS: dict[object, str] = {}
 
 
 def packet_times(path: str, most: int) -> np.ndarray:
@@ -445,10 +459,14 @@ class ImageSequenceSource(FrameSource):
     def files(self) -> list[str]:
         return list(self._paths)
 
+    def rate_note(self) -> str:
+        """The note that the pictures' rate was taken, not read ('' when it was given)."""
+        return (f"{self.path}: pictures carry no frame rate: read at {self.fps:g} fps; if the "
+                "shoot ran at another, set it as the interpolate node's source_fps"
+                if self.rate_guessed else "")
+
     def notes(self) -> list[str]:
-        out = [f"{self.path}: pictures carry no frame rate: read at {self.fps:g} fps; if the "
-               "shoot ran at another, set it as the interpolate node's source_fps"] \
-            if self.rate_guessed else []
+        out = [self.rate_note()] if self.rate_guessed else []
         if not self.gaps:
             return out
         runs = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in self.gaps[:6])
@@ -538,6 +556,23 @@ def is_sequence(path: str) -> bool:
     return any(c in path for c in "*?[") or bool(PRINTF.search(name) or HASHES.search(name))
 
 
+def footage_files(path: str | os.PathLike) -> list[str]:
+    """The files that make up the footage at `path`: the pictures of an image sequence (a
+    folder or a pattern) in frame order, else the one file. What the footage is keyed by
+    (a picture re-rendered in place changes its folder's own identity not at all) and
+    what its detections' content hash reads."""
+    path = os.fspath(path)
+    return sequence_paths(path) if is_sequence(path) else [path]
+
+
+def footage_identity(path: str | os.PathLike) -> object:
+    """The engine's identity of the footage at `path`: its file's, or every picture's."""
+    path = os.fspath(path)
+    if is_sequence(path):
+        return [file_identity(p) for p in footage_files(path)]
+    return file_identity(path)
+
+
 PICTURE_FPS = 24.0  # the rate of pictures when none is given: they carry none
 
 
@@ -569,9 +604,24 @@ def warn_cut(ctx: Any, source: Any, view: str | None = None) -> None:
     """The node's warnings for footage read otherwise than it says (`FrameSource.notes`: a
     video cut to the frames that decode, a variable rate read at a constant one, an image
     sequence with numbers missing), naming the view when the footage is one."""
-    notes = source.notes() if hasattr(source, "notes") else []
-    for note in notes:
-        ctx.warn(f"view {view!r}: {note}" if view else note)
+    warn_views(ctx, {view: source})
+
+
+def warn_views(ctx: Any, sources: Mapping[str | None, Any]) -> None:
+    """`warn_cut` for every view of a node at once: what several views share (picture
+    folders, which carry no frame rate) is said once, naming the views; the rest per view."""
+    guessed = {v: s for v, s in sources.items()
+               if v and getattr(s, "rate_guessed", False) and hasattr(s, "rate_note")}
+    if len(guessed) > 1:
+        rates = sorted({f"{s.fps:g}" for s in guessed.values()})
+        ctx.warn(f"views {', '.join(map(repr, guessed))} are pictures, which carry no frame "
+                 f"rate: read at {' / '.join(rates)} fps; if the shoot ran at another, set "
+                 "it as the interpolate node's source_fps")
+    for view, source in sources.items():
+        shared = source.rate_note() if view in guessed and len(guessed) > 1 else None
+        for note in source.notes() if hasattr(source, "notes") else []:
+            if note != shared:
+                ctx.warn(f"view {view!r}: {note}" if view else note)
 
 
 # --- node ---------------------------------------------------------------------
@@ -584,9 +634,8 @@ def _compute(ctx, inputs: dict, params: dict) -> dict:
 
 def _fingerprint(params: dict):
     path = params.get("file", "")
-    if path and is_sequence(path):
-        return repr([file_identity(p) for p in sequence_paths(path)])
-    return file_identity(path)
+    ident = footage_identity(path) if path else file_identity(path)
+    return repr(ident) if isinstance(ident, list) else ident
 
 
 VIDEO_SOURCE = NodeType(

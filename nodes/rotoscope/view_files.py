@@ -8,9 +8,9 @@ from __future__ import annotations
 import glob
 from pathlib import Path
 
-from nodegraph import NodeError, file_identity
+from nodegraph import NodeError
 
-from .video_source import IMAGE_EXTS, FootageError, check_name, sequence_paths
+from .video_source import IMAGE_EXTS, FootageError, check_name
 
 VIDEO_EXTS = (".mp4", ".mov", ".avi", ".mkv", ".m4v", ".webm", ".mts", ".m2ts", ".ts", ".mxf")
 
@@ -62,11 +62,3 @@ def video_paths(spec: str) -> dict[str, Path]:
                             "view names are file stems and must differ")
         names[name] = q
     return names
-
-
-def view_identity(path: Path) -> object:
-    """What a view's footage is keyed by: the file's identity, or every picture's of a
-    sequence folder (a picture re-rendered in place changes the folder's own not at all)."""
-    if path.is_dir():
-        return [file_identity(q) for q in sequence_paths(str(path))]
-    return file_identity(path)
