@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import glob
 import json
 import sys
 import time
@@ -12,6 +13,7 @@ from typing import Any
 
 from .document import loaded_problems
 from .errors import GraphFormatError, NodeGraphError
+from .fileio import windows_root
 from .graph import Graph
 from .outputs import check_out_dir, is_output_name, output_name_problem
 from .progress import CliProgress
@@ -127,6 +129,25 @@ def apply_sets(g: Graph, sets: list[str]) -> None:
         g.set_param(node, param, value, from_text=True)
 
 
+def typed_from_here(g: Graph, item: str) -> str:
+    """A `--set` of a file the node reads, as typed in the shell: a relative path the
+    working folder holds (tab completion gives those) is that file, made absolute; else it
+    is the graph's folder's, as paths in the graph file are."""
+    ref, eq, value = item.partition("=")
+    node, _, param = ref.partition(".")
+    nt = g.nodes[node].type if node in g.nodes else None
+    decl = next((p for p in nt.params if p.name == param), None) if nt is not None else None
+    if not eq or decl is None or decl.type != "path" or not value.strip():
+        return item
+    typed = Path(value).expanduser()
+    if typed.is_absolute() or g.base_dir.resolve() == Path.cwd().resolve():
+        return item
+    here = Path.cwd() / typed
+    if here.exists() or glob.glob(str(here)):
+        return f"{ref}={here}"
+    return item
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     try:
         g = Graph.load(args.graph)
@@ -135,7 +156,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                                "`rotograph edit` opens the graph to fix them)") from None
     for line in loaded_problems(g):
         print(f"warning: {line}", file=sys.stderr)
-    apply_sets(g, args.sets)
+    apply_sets(g, [typed_from_here(g, item) for item in args.sets])
     g.out_dir = check_out_dir(args.out if args.out is not None else Path.cwd() / "out")
     g.allow_outside = bool(args.allow_outside)
     bar = CliProgress(enabled=False if args.quiet else None)
@@ -182,7 +203,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         for inp in node.type.inputs:
             if not inp.optional and inp.name not in linked:
                 problems.append(f"{nid}.{inp.name}: required input is not connected")
-        problems += _outside_names(nid, node, args.allow_outside)
+        problems += _path_problems(nid, node, args.allow_outside)
     for line in problems:
         print(line)
     print(f"{args.graph}: {len(g.nodes)} nodes, {len(g.links())} links, "
@@ -190,15 +211,20 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 1 if problems else 0
 
 
-def _outside_names(nid: str, node: Any, allowed: bool) -> list[str]:
-    """The node's output names that `run` would refuse (outside --out, or a Windows path):
-    said before anything is evaluated, not after an hour of solving."""
+def _path_problems(nid: str, node: Any, allowed: bool) -> list[str]:
+    """The node's output names that `run` would refuse (outside --out, or a Windows path),
+    and the files it reads named by a Windows drive or share (nothing here has one): said
+    before anything is evaluated, not after an hour of solving."""
     out = []
     for p in node.type.params:
         value = node.params.get(p.name)
-        if not is_output_name(p) or not isinstance(value, str):
+        if not isinstance(value, str):
             continue
-        bad = output_name_problem(value)
+        if p.type == "path" and windows_root(value):
+            out.append(f"{nid}.{p.name}: {value!r} is a Windows path (a drive or a network "
+                       "share): give the path on this system (relative paths are taken "
+                       "from the graph's folder)")
+        bad = output_name_problem(value) if is_output_name(p) else None
         if bad is not None and not (allowed and bad[0]):
             out.append(f"{nid}.{p.name}: {bad[1]}" + (" (`rotograph run` refuses it unless "
                                                       "run with --allow-outside)" if bad[0]

@@ -7,15 +7,22 @@ from collections.abc import Callable
 from pathlib import Path
 
 from .errors import Cancelled
+from .fileio import posix_separators
 from .outputs import Outputs, Recognise, output_path
 
 ProgressFn = Callable[[str, int, int, str], None]  # (node id, done, total, message)
 
 
 def resolve_path(base_dir: Path, path: str | Path) -> Path:
-    """`~` expanded; a relative path taken from `base_dir` (the graph file's folder)."""
+    """`~` expanded; a relative path taken from `base_dir` (the graph file's folder). A
+    graph saved on Windows names `data\\cam01.mp4`: where no file has that name, it is
+    `data/cam01.mp4` (a glob too)."""
     p = Path(path).expanduser()
-    return p if p.is_absolute() else (base_dir / p).resolve()
+    full = p if p.is_absolute() else (base_dir / p).resolve()
+    text = str(path)
+    if "\\" in text and posix_separators(text) != text and not full.exists():
+        return resolve_path(base_dir, posix_separators(text))
+    return full
 
 
 class CancelToken:

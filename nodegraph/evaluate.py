@@ -736,6 +736,10 @@ def _call(fn: Any, *args: Any) -> Any:
         raise
     except NodeError as exc:
         raise _Failed(str(exc)) from None
+    except OSError as exc:  # a full disk, a read-only folder: the file and the reason
+        where = f" {exc.filename}" if exc.filename else " its files"
+        raise _Failed(f"cannot read or write{where}: {exc.strerror or exc}",
+                      traceback.format_exc()) from None
     except Exception as exc:
         raise _Failed(f"{type(exc).__name__}: {exc}", traceback.format_exc()) from None
 

@@ -22,6 +22,22 @@ _TEMP = re.compile(r"^\..+\.rg(\d+)-([0-9a-f]{8})-[A-Za-z0-9_]+(\.[A-Za-z0-9]+)?
 STALE_SECONDS = 24 * 3600  # another host's temp file this old is an orphan too
 
 
+# --- paths a graph saved on Windows holds ---------------------------------------------
+
+_WINDOWS_ROOT = re.compile(r"^(?:[A-Za-z]:|\\\\[^\\])")  # C:, C:\x, \\server\share
+
+
+def windows_root(text: str) -> bool:
+    """Whether a path names a Windows drive or share, which means nothing on POSIX."""
+    return os.name != "nt" and bool(_WINDOWS_ROOT.match((text or "").strip()))
+
+
+def posix_separators(text: str) -> str:
+    """A path as this system reads it: `data\\cam01.mp4` from a graph saved on Windows
+    is `data/cam01.mp4` here (a backslash in a file name is no one's intent on POSIX)."""
+    return text.replace("\\", "/") if os.sep == "/" else text
+
+
 def _temp_prefix(path: Path) -> str:
     return f".{path.name}.rg{os.getpid()}-{HOST}-"
 

@@ -35,7 +35,14 @@ from pathlib import Path
 from typing import Any
 
 from .errors import NodeError, NodeGraphError
-from .fileio import atomic_write, clean_orphan_temps, fsync_file, temp_beside
+from .fileio import (
+    atomic_write,
+    clean_orphan_temps,
+    fsync_file,
+    posix_separators,
+    temp_beside,
+    windows_root,
+)
 
 MANIFEST = ".rotograph-outputs.json"
 MANIFEST_FORMAT, MANIFEST_VERSION = "rotograph.outputs", 1
@@ -49,15 +56,12 @@ Report = Callable[[int, int, str], None]
 # --- where ---------------------------------------------------------------------------
 
 _BAD_NAME = re.compile(r"[\x00-\x1f\x7f]")
-_WINDOWS_ROOT = re.compile(r"^(?:[A-Za-z]:|\\\\[^\\])")  # C:, C:\x, \\server\share
 
 
 def output_name(filename: str) -> str:
     """An output name as this system reads it: a graph saved on Windows writes
-    `renders\\walk.bvh`, which here is `renders/walk.bvh` (a backslash in a file name is
-    no one's intent on POSIX)."""
-    name = (filename or "").strip()
-    return name.replace("\\", "/") if os.sep == "/" else name
+    `renders\\walk.bvh`, which here is `renders/walk.bvh`."""
+    return posix_separators((filename or "").strip())
 
 
 def is_output_name(param: Any) -> bool:
@@ -73,7 +77,7 @@ def output_name_problem(filename: str) -> tuple[bool, str] | None:
     name = output_name(filename)
     if _BAD_NAME.search(name):
         return False, f"output file name {name!r} holds control characters"
-    if _WINDOWS_ROOT.match((filename or "").strip()) and os.name != "nt":
+    if windows_root(filename):
         return False, (f"output {filename!r} is a Windows path (a drive or a network "
                        "share): give a name under the output folder (--out)")
     if name.startswith("~") or Path(name).is_absolute():

@@ -131,6 +131,67 @@ def test_a_graph_saved_on_windows_writes_its_subfolders_not_backslashed_names(sh
     assert "Windows path" in capsys.readouterr().err
 
 
+def test_a_graph_saved_on_windows_reads_its_backslashed_inputs(shot, tmp_path, capsys):
+    """Notepad's BOM, CRLF lines and `data\\walk_drawings.png`: the inputs were "file not
+    found" (a name with backslashes); a drive path is named by `check`."""
+    doc = json.loads((shot / WALK.name).read_text())
+    doc["nodes"]["drawings"]["params"]["file"] = "data\\walk_drawings.png"
+    doc["nodes"]["trace"]["params"]["file"] = "data\\walk_drawings.trace.json"
+    text = json.dumps(doc, indent=2).replace("\n", "\r\n")
+    (shot / "win.graph.json").write_bytes(text.encode("utf-8-sig"))
+    out = tmp_path / "out"
+    assert main(["run", str(shot / "win.graph.json"), "--out", str(out), *QUICK]) == 0
+    assert _run(shot, tmp_path / "plain") == 0
+    assert (out / "walk_cycle.bvh").read_bytes() == (tmp_path / "plain" / "walk_cycle.bvh"
+                                                      ).read_bytes()
+    doc["nodes"]["trace"]["params"]["file"] = "D:\\shoot\\walk.trace.json"
+    (shot / "drive.graph.json").write_text(json.dumps(doc))
+    capsys.readouterr()
+    assert main(["check", str(shot / "drive.graph.json")]) == 1
+    assert "trace.file: 'D:\\\\shoot\\\\walk.trace.json' is a Windows path" in capsys.readouterr().out
+
+
+def test_a_set_file_typed_in_the_shell_is_the_working_folders(shot, tmp_path, monkeypatch,
+                                                              capsys):
+    """`--set trace.file=mytrace.json` from the folder holding it looked beside the graph
+    instead ("trace file not found: <graph folder>/mytrace.json"); a name only the graph's
+    folder holds is still that one."""
+    here = tmp_path / "work"
+    here.mkdir()
+    shutil.copy(shot / "data" / "walk_drawings.trace.json", here / "mytrace.json")
+    monkeypatch.chdir(here)
+    assert _run(shot, tmp_path / "out", "--set", "trace.file=mytrace.json") == 0
+    assert _run(shot, tmp_path / "out2", "--set",
+                "trace.file=data/walk_drawings.trace.json") == 0  # the graph's folder's
+    assert _run(shot, tmp_path / "out3", "--set", "trace.file=nothere.json") != 0
+    assert f"{shot / 'nothere.json'}" in capsys.readouterr().err
+
+
+def test_a_full_disk_keeps_the_previous_files_and_says_so(shot, tmp_path, monkeypatch, capsys):
+    import builtins
+    import errno
+
+    out = tmp_path / "out"
+    assert _run(shot, out) == 0
+    before = _tree(out)
+    real_open = builtins.open
+
+    def full(file, mode="r", *args, **kwargs):
+        if "w" in mode and Path(str(file)).parent == out and ".rg" in Path(str(file)).name:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_open(file, mode, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "open", full)
+    capsys.readouterr()
+    assert _run(shot, out, "--set", "bvh.unit=m") != 0
+    err = capsys.readouterr().err
+    assert "error: bvh: cannot read or write its files: No space left on device" in err
+    monkeypatch.setattr(builtins, "open", real_open)
+    assert {k: v for k, v in _tree(out).items() if not k.startswith(".")} == \
+        {k: v for k, v in before.items() if not k.startswith(".")}
+    assert not [p for p in out.iterdir() if ".rg" in p.name]  # no temp file left
+
+
 USER_FILES = ["footprints.png", "walk_cycle.bvh", "walk_cycle.glb", "walk_cycle.mp4"]
 
 
