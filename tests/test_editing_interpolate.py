@@ -157,3 +157,17 @@ def test_source_fps_0_without_footage_says_what_to_link():
     g.connect(f"{src}.poses", f"{it}.poses")
     with pytest.raises(EvaluationError, match="link the footage or set source_fps"):
         g.evaluate(f"{it}.clip")
+
+
+def test_a_source_rate_typed_as_almost_nothing_is_refused_naming_both_rates():
+    """`--set interpolate.source_fps=1e-300` failed as numpy's "Maximum allowed size
+    exceeded" (it asked for 1e302 output frames): now the node says which rates."""
+    from nodegraph import EvaluationError
+
+    DATASETS["walk_keyed"] = walk(n_frames=61, step=4, keyed=True)
+    g = Graph(editing_registry())
+    src = g.add_node("test.poses", params={"name": "walk_keyed"})
+    it = g.add_node("editing.interpolate", params={"source_fps": 1e-300, "fps": 30.0})
+    g.connect(f"{src}.poses", f"{it}.poses")
+    with pytest.raises(EvaluationError, match=r"fps 30 over source_fps 1e-300.*check the two"):
+        g.evaluate(f"{it}.clip")

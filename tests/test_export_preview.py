@@ -144,6 +144,12 @@ def test_parse_frames():
     assert parse_frames("0-8:4", 10) == [0, 4, 8]
     with pytest.raises(ValueError, match="outside"):
         parse_frames("12", 10)
+    # a range past the clip names itself (it listed every one of its 10^8 numbers)
+    with pytest.raises(ValueError, match=r"^frames 0-99999999, -3 are outside the clip "
+                                         r"\(0\.\.9\)$"):
+        parse_frames("0-99999999, -3, 4", 10)
+    with pytest.raises(ValueError, match="runs backwards"):  # was no frame at all, silently
+        parse_frames("5-2", 10)
 
 
 def test_preview_node_mp4_png_and_exposure(tmp_path):

@@ -148,7 +148,8 @@ def test_a_graph_saved_on_windows_reads_its_backslashed_inputs(shot, tmp_path, c
     (shot / "drive.graph.json").write_text(json.dumps(doc))
     capsys.readouterr()
     assert main(["check", str(shot / "drive.graph.json")]) == 1
-    assert "trace.file: 'D:\\\\shoot\\\\walk.trace.json' is a Windows path" in capsys.readouterr().out
+    said = capsys.readouterr().out
+    assert "trace.file: 'D:\\\\shoot\\\\walk.trace.json' is a Windows path" in said
 
 
 def test_a_set_file_typed_in_the_shell_is_the_working_folders(shot, tmp_path, monkeypatch,

@@ -291,14 +291,22 @@ def rate_mismatch(source_fps: float, footage_fps: float) -> str | None:
             "source_fps to 0 to take the footage's rate)")
 
 
+MAX_RATE_RATIO = 10_000.0  # output frames per key frame: more is a typo, not a retime
+
+
 def _rates(inputs: Mapping, params: Mapping) -> tuple[float, float]:
     if params["source_fps"] < 0 or params["fps"] < 0:
         raise NodeError("frame rates must be positive (or 0: from the footage)")
     try:
-        return resolve_rates(params["source_fps"], params["fps"],
-                             footage_rate(inputs.get("video")))
+        src, out = resolve_rates(params["source_fps"], params["fps"],
+                                 footage_rate(inputs.get("video")))
     except ValueError as exc:
         raise NodeError(str(exc)) from None
+    if out / src > MAX_RATE_RATIO:  # source_fps 1e-300 asked numpy for 1e302 frames
+        raise NodeError(f"fps {out:g} over source_fps {src:g}: every frame of the keys "
+                        f"would become {out / src:.3g} output frames (at most "
+                        f"{MAX_RATE_RATIO:g}); check the two rates")
+    return src, out
 
 
 def _compute_key(ctx: Context, key: int, inputs: dict, params: dict) -> dict:

@@ -507,8 +507,10 @@ def write_mp4(path, frames: Iterable[np.ndarray], fps: float, size: tuple[int, i
 
 
 def parse_frames(text: str, n_frames: int) -> list[int]:
-    """'0, 12, 24' or '0-48:12' (start-end:step) -> frame indices inside the clip."""
+    """'0, 12, 24' or '0-48:12' (start-end:step) -> frame indices inside the clip. A range
+    is checked by its ends, not listed ('0-99999999' named itself, not 10^8 numbers)."""
     out: list[int] = []
+    bad: list[str] = []
     for part in str(text).replace(";", ",").split(","):
         part = part.strip()
         if not part:
@@ -518,11 +520,18 @@ def parse_frames(text: str, n_frames: int) -> list[int]:
             part, s = part.split(":", 1)
             step = max(1, int(s))
         if "-" in part.lstrip("-"):
-            a, b = part.split("-", 1)
-            out += list(range(int(a), int(b) + 1, step))
+            a, b = (int(v) for v in part.split("-", 1))
+            if b < a:
+                raise ValueError(f"frames {part}: the range runs backwards (write {b}-{a})")
+            if not (0 <= a and b < n_frames):
+                bad.append(part)
+            else:
+                out += range(a, b + 1, step)
+        elif not 0 <= int(part) < n_frames:
+            bad.append(part)
         else:
             out.append(int(part))
-    bad = [f for f in out if not 0 <= f < n_frames]
     if bad:
-        raise ValueError(f"frames {bad} are outside the clip (0..{n_frames - 1})")
+        shown = ", ".join(bad[:8]) + (" …" if len(bad) > 8 else "")
+        raise ValueError(f"frames {shown} are outside the clip (0..{n_frames - 1})")
     return sorted(set(out))
