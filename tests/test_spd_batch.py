@@ -1,6 +1,7 @@
-"""Batched SPD inverses from Cholesky factors (nodes/rotoscope/spd_batch.py): the same
-inverse as LU on random matrices, on matrices with the skeleton's tree pattern and on the
-constrained fit's own damped normal equations."""
+"""Batched SPD inverses from Cholesky factors and the per-matrix Cholesky solve
+(nodes/rotoscope/spd_batch.py): the same inverse and solution as LU on random matrices,
+on matrices with the skeleton's tree pattern and on the constrained fit's own damped
+normal equations."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from test_constrained_solve import analytic, load, noisy
 from nodes.anim.rig import two_view_rig
 from nodes.rotoscope import constrained_fit
 from nodes.rotoscope.constrained_fit import ConstrainedParams, constrained_solve
-from nodes.rotoscope.spd_batch import apply_inverse, inverse_cholesky
+from nodes.rotoscope.spd_batch import apply_inverse, inverse_cholesky, solve_spd
 
 
 def _relative(a: np.ndarray, b: np.ndarray) -> float:
@@ -27,6 +28,7 @@ def _check(A: np.ndarray, tol: float = 1e-10) -> None:
     v = np.random.default_rng(1).normal(size=A.shape[:2])
     assert _relative(apply_inverse((Lt, Li), v), np.linalg.solve(A, v[..., None])[..., 0]) \
         < tol
+    assert _relative(solve_spd(A, v), np.linalg.solve(A, v[..., None])[..., 0]) < tol
 
 
 def test_random_spd_batches() -> None:
@@ -68,6 +70,22 @@ def test_not_positive_definite_falls_back_to_lu() -> None:
     A = np.stack([np.eye(4), np.diag([1.0, -2.0, 3.0, 4.0])])
     Lt, Li = inverse_cholesky(A)
     assert np.allclose(Lt @ Li, np.linalg.inv(A))
+    b = np.arange(8.0).reshape(2, 4) + 1
+    assert np.allclose(solve_spd(A, b), np.linalg.solve(A, b[..., None])[..., 0])
+
+
+def test_solve_spd_reads_the_lower_triangle_and_keeps_its_inputs() -> None:
+    rng = np.random.default_rng(4)
+    X = rng.normal(size=(5, 6, 12))
+    A = X @ X.transpose(0, 2, 1) + np.eye(6)
+    b = rng.normal(size=(5, 6))
+    want = np.linalg.solve(A, b[..., None])[..., 0]
+    A0, b0 = A.copy(), b.copy()
+    lower = np.tril(A) + np.triu(np.full_like(A, 7.0), 1)  # junk above the diagonal
+    assert _relative(solve_spd(lower, b), want) < 1e-12
+    assert _relative(solve_spd(A, b), want) < 1e-12
+    assert np.array_equal(A, A0) and np.array_equal(b, b0)
+    assert solve_spd(A[:0], b[:0]).shape == (0, 6)
 
 
 def test_the_fits_own_matrices(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -51,7 +51,7 @@ from .joint_prior import estimate as estimate_prior
 from .joint_prior import information, local_offsets
 from .limb_swaps import fix_swaps, relabel
 from .outlier_refit import REFIT_ITERATIONS, second_hypothesis
-from .spd_batch import apply_inverse, inverse_cholesky
+from .spd_batch import apply_inverse, inverse_cholesky, solve_spd
 from .spine_twist import split_spine_twist
 from .temporal import (
     movement,
@@ -536,7 +536,9 @@ def _moment_normal(model: _Model, Dw: np.ndarray, b: np.ndarray, P: np.ndarray,
     r[..., :3] = cross3(Pc[:, :, None, None, :], r[..., 3:])
     rows = r.reshape(K, Np, 2 * V, 6)
     F = np.empty((K, Np, 42))
-    F[..., :36] = (rows.transpose(0, 1, 3, 2) @ rows).reshape(K, Np, 36)  # sum r rᵀ
+    # sum r rᵀ; the left factor made contiguous first: matmul on the transposed view
+    # took ~2x the copy and the product together (the same bits)
+    F[..., :36] = (np.ascontiguousarray(rows.transpose(0, 1, 3, 2)) @ rows).reshape(K, Np, 36)
     F[..., 36:39] = cross3(Pc, b)  # E_pᵀ b_p = (P_p x b_p, b_p)
     F[..., 39:] = b
     S = (F.transpose(0, 2, 1) @ plan.sets).transpose(0, 2, 1)  # (K, m, 42) per joint's set
@@ -900,7 +902,7 @@ class _Problem:
         floor = 1e-9 * diag.mean(axis=1, keepdims=True) + 1e-12  # unobserved unknowns stay
         A = H  # built afresh every iteration: damp it in place
         A[:, np.arange(n), np.arange(n)] += lam[:, None] * diag + floor
-        delta = -np.linalg.solve(A, g[..., None])[..., 0]
+        delta = -solve_spd(A, g)  # A: H (positive semidefinite) damped
         # kept for `_fit_covariance`: the last normal equations, lightly damped
         self.last_normal = (A, axes, ev["W"])
         return self.apply_step(st, ev, axes, delta)

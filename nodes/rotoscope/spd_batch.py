@@ -41,3 +41,20 @@ def apply_inverse(factors: tuple[np.ndarray, np.ndarray], v: np.ndarray) -> np.n
     """A⁻¹ v for (K, n) vectors, from `inverse_cholesky`'s factors."""
     Lt, Li = factors
     return (Lt @ (Li @ v[..., None]))[..., 0]
+
+
+def solve_spd(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(K, n, n) symmetric positive definite (only the lower triangle is read), (K, n) ->
+    x (K, n) with A x = b per matrix: LAPACK's Cholesky solve (posv) per matrix, ~0.6x
+    numpy's batched LU `solve` at 18 keys of 59 unknowns (n³/3 flops, not 2n³/3, for a
+    few us of call overhead per key). Where a matrix is not positive definite to
+    rounding, the whole batch is solved by LU (so a key's answer does not depend on
+    which others are in its batch more than the factorisation's rounding)."""
+    posv = lapack.dposv
+    out = np.empty(b.shape)
+    for k in range(len(A)):
+        _, x, info = posv(A[k], b[k], lower=1)
+        if info != 0:
+            return np.linalg.solve(A, b[..., None])[..., 0]
+        out[k] = x
+    return out
