@@ -42,7 +42,7 @@ from .outlier_refit import (
     refit,
     rotation_angles,
     slice_state,
-    slot_owner,
+    slot_owner_of,
     subset_problem,
     weak_joints,
     with_observations,
@@ -107,14 +107,20 @@ def _limb_joints(prob: Problem, pairs: tuple[tuple[int, int], ...]
                  ) -> tuple[np.ndarray, np.ndarray]:
     """(nd,) the dof joints of a limb's links, both sides; and (nd,) those and the joint
     carrying the limb's roots (a chest, a pelvis: a swap twists it towards the other
-    side's shoulder or hip)."""
-    model = prob.model
+    side's shoulder or hip). Read only, made once per model and limb."""
+    return _limb_joints_of(prob.model, pairs)
+
+
+@lru_cache(maxsize=64)
+def _limb_joints_of(model, pairs: tuple[tuple[int, int], ...]
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    owner = slot_owner_of(model)
     names = {model.skeleton.links[i] for p in pairs for i in p}
     own = np.array([model.skeleton.names[j] in names for j in model.dof])
-    owner = slot_owner(prob)
     slots = np.array([2 * i + e for p in pairs for i in p for e in (0, 1)])
     carried = own.copy()
     carried[owner[slots][owner[slots] >= 0]] = True
+    own.flags.writeable = carried.flags.writeable = False
     return own, carried
 
 

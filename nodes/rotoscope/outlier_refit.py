@@ -32,6 +32,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import replace
+from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -67,12 +68,20 @@ def far_views(prob: Problem, far: np.ndarray) -> np.ndarray:
 
 
 def slot_owner(prob: Problem) -> np.ndarray:
-    """(O,) for each observation slot the deepest dof joint carrying its point (-1: none)."""
-    model = prob.model
+    """(O,) for each observation slot the deepest dof joint carrying its point (-1: none);
+    read only, made once per model (the swap and refit stages ask it several times)."""
+    return slot_owner_of(prob.model)
+
+
+@lru_cache(maxsize=32)
+def slot_owner_of(model) -> np.ndarray:
+    """`slot_owner` of a fit's model."""
     carries = model.carries[model.slot_point]  # (O, nd)
     size = model.carries.sum(axis=0)  # points each joint carries: the deepest carries fewest
     cost = np.where(carries, size[None], np.iinfo(np.int64).max)
-    return np.where(carries.any(axis=1), np.argmin(cost, axis=1), -1)
+    out = np.where(carries.any(axis=1), np.argmin(cost, axis=1), -1)
+    out.flags.writeable = False
+    return out
 
 
 def predict(Q: np.ndarray, times: np.ndarray, clean: np.ndarray, which: np.ndarray
