@@ -17,6 +17,7 @@ import os
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 from itertools import chain
 from typing import Any
 
@@ -339,9 +340,6 @@ class TraceKey:
         return hash(self.content_key())
 
 
-_COLUMNS: dict[tuple[tuple[str, ...], tuple[str, ...]], tuple[np.ndarray, np.ndarray | None]] = {}
-
-
 def segment_stack(keys: Sequence[Any], views: Sequence[str], links: Sequence[str]
                   ) -> np.ndarray:
     """(K, V, L, 2, 2) the keys' traced segments, NaN where not traced: each TraceKey's
@@ -369,38 +367,32 @@ def segment_stack(keys: Sequence[Any], views: Sequence[str], links: Sequence[str
     return px
 
 
+@lru_cache(maxsize=256)  # link orders are few; a stream of odd ones must not grow it
 def _columns(names: tuple[str, ...], links: tuple[str, ...]
              ) -> tuple[np.ndarray, np.ndarray | None]:
     """Where a view's traced `names` go among `links` (columns), and which of its rows
-    (None: all of them, in order) are among them. Kept per pair: a trace's keys share a
-    few link orders."""
-    got = _COLUMNS.get((names, links))
-    if got is None:
-        col = {n: c for c, n in enumerate(links)}
-        pairs = [(col[n], i) for i, n in enumerate(names) if n in col]
-        at = np.array([c for c, _ in pairs], dtype=np.int64)
-        rows = None if len(pairs) == len(names) else np.array([i for _, i in pairs], np.int64)
-        if len(_COLUMNS) > 256:  # link orders are few; a stream of odd ones must not grow it
-            _COLUMNS.clear()
-        got = _COLUMNS[(names, links)] = (at, rows)
-    return got
+    (None: all of them, in order) are among them (read only). Kept per pair: a trace's
+    keys share a few link orders."""
+    col = {n: c for c, n in enumerate(links)}
+    pairs = [(col[n], i) for i, n in enumerate(names) if n in col]
+    at = np.array([c for c, _ in pairs], dtype=np.int64)
+    rows = None if len(pairs) == len(names) else np.array([i for _, i in pairs], np.int64)
+    for a in (at, rows):
+        if a is not None:
+            a.flags.writeable = False
+    return at, rows
 
 
-_ORDERS: dict[tuple[str, ...], tuple[tuple[str, ...], np.ndarray | None]] = {}
-
-
+@lru_cache(maxsize=256)  # a stream of odd orders must not grow it
 def _name_order(names: tuple[str, ...]) -> tuple[tuple[str, ...], np.ndarray | None]:
-    """`names` sorted, and the rows that put them in that order (None: already are). Kept
-    per tuple: a trace's keys share a few link orders."""
-    got = _ORDERS.get(names)
-    if got is None:
-        perm = sorted(range(len(names)), key=names.__getitem__)
-        got = (tuple(names[i] for i in perm),
-               None if perm == list(range(len(names))) else np.array(perm, np.int64))
-        if len(_ORDERS) > 256:  # a stream of odd orders must not grow it
-            _ORDERS.clear()
-        _ORDERS[names] = got
-    return got
+    """`names` sorted, and the rows that put them in that order (None: already are; read
+    only). Kept per tuple: a trace's keys share a few link orders."""
+    perm = sorted(range(len(names)), key=names.__getitem__)
+    if perm == list(range(len(names))):
+        return names, None
+    rows = np.array(perm, np.int64)
+    rows.flags.writeable = False
+    return tuple(names[i] for i in perm), rows
 
 
 def _put(h: Any, text: str) -> None:

@@ -674,27 +674,22 @@ def check_report(skeleton: Skeleton, segs: Sequence[Segments3D], poses: Sequence
             "check_deg_max": float(fin.max()) if fin.size else None, "per_key": per_key}
 
 
-_MIXES: dict[tuple[tuple[str, str], ...], tuple[tuple[tuple[str, int], ...], tuple[str, ...],
-                                                tuple[str, ...]]] = {}
-
-
 def provenance_mix(prov: Mapping[str, str]) -> tuple[tuple[tuple[str, int], ...],
                                                      tuple[str, ...], tuple[str, ...]]:
     """A pose's provenance as (kind, joints) counts in first-seen order, its carried and
     its hand-set joints; kept per (joint, kind) items: a clip's keys share a few mixes,
     and counting ~30 joints per key was most of the check report's Python."""
-    items = tuple(prov.items())
-    got = _MIXES.get(items)
-    if got is None:
-        counts: dict[str, int] = {}
-        for _, v in items:
-            counts[v] = counts.get(v, 0) + 1
-        got = (tuple(counts.items()), tuple(n for n, v in items if v == CARRIED),
-               tuple(n for n, v in items if v == HAND_SET))
-        if len(_MIXES) > 1024:  # edits make new mixes: never grow without bound
-            _MIXES.clear()
-        _MIXES[items] = got
-    return got
+    return _mix(tuple(prov.items()))
+
+
+@lru_cache(maxsize=1024)  # edits make new mixes: never grow without bound
+def _mix(items: tuple[tuple[str, str], ...]) -> tuple[tuple[tuple[str, int], ...],
+                                                      tuple[str, ...], tuple[str, ...]]:
+    counts: dict[str, int] = {}
+    for _, v in items:
+        counts[v] = counts.get(v, 0) + 1
+    return (tuple(counts.items()), tuple(n for n, v in items if v == CARRIED),
+            tuple(n for n, v in items if v == HAND_SET))
 
 
 CARRY_WINDOW = 3  # keyframes back a missing link's rotation is carried from
