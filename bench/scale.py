@@ -3,7 +3,8 @@
     python bench/scale.py [--json] [--nodes 1000,5000,20000] [--keys 1000,10000,100000]
 
 Graph: a chain of N `editing.exaggerate` nodes as a graph file: `check_s` (the `rotograph
-check` command in this process, registry already loaded), `load_s`, `save_s`; and
+check` command in this process, registry already loaded; `check_cpu_s` its CPU seconds,
+`check_gc_s` the cyclic collector's seconds within it), `load_s`, `save_s`; and
 `evaluate_s`, a chain of N engine test nodes (tests/engine_nodes.py `test.add`) evaluated
 from scratch (the engine's own cost per node: the pack nodes need real inputs).
 
@@ -61,10 +62,12 @@ def graph_costs(n: int, folder: Path) -> dict[str, float]:
 
     path = folder / f"chain{n}.graph.json"
     path.write_text(json.dumps(chain_document(n)))
-    t0 = time.perf_counter()
+    gc_time = _gc_timer()
+    t0, c0 = time.perf_counter(), time.process_time()
     with contextlib.redirect_stdout(io.StringIO()):
         cli(["check", str(path)])
-    check = time.perf_counter() - t0
+    check, check_cpu = time.perf_counter() - t0, time.process_time() - c0
+    _gc_timer_stop(gc_time)
     t0 = time.perf_counter()
     g = Graph.load(path)
     load = time.perf_counter() - t0
@@ -79,7 +82,10 @@ def graph_costs(n: int, folder: Path) -> dict[str, float]:
     t0 = time.perf_counter()
     e.evaluate()
     evaluate = time.perf_counter() - t0
-    return {"check_s": check, "load_s": load, "save_s": save, "evaluate_s": evaluate}
+    # check's CPU seconds (the neighbours hardly move them) and the cyclic collector's
+    # seconds within it (nodegraph.collector pauses it over load and check)
+    return {"check_s": check, "check_cpu_s": check_cpu, "check_gc_s": gc_time["seconds"],
+            "load_s": load, "save_s": save, "evaluate_s": evaluate}
 
 
 def clip_child(k: int, folder: Path, memory: bool) -> dict[str, float]:
@@ -144,7 +150,14 @@ def _gc_timer() -> dict[str, float]:
             acc["full"] += info["generation"] == 2
 
     gc.callbacks.append(cb)
+    acc["cb"] = cb
     return acc
+
+
+def _gc_timer_stop(acc: dict) -> None:
+    import gc
+
+    gc.callbacks.remove(acc.pop("cb"))
 
 
 def _rss_mb() -> float:
@@ -176,12 +189,15 @@ def main(argv: list[str] | None = None) -> int:
             for n, c in per.items():
                 for name, v in c.items():
                     res[f"{name}_{n}"] = v
-                print(f"{n:6d} nodes: check {c['check_s']:.2f} s, load {c['load_s']:.2f} s, "
+                print(f"{n:6d} nodes: check {c['check_s']:.2f} s ({c['check_cpu_s']:.2f} CPU, "
+                      f"GC {c['check_gc_s']:.2f}), load {c['load_s']:.2f} s, "
                       f"save {c['save_s']:.2f} s, evaluate {c['evaluate_s']:.2f} s", flush=True)
-            for name in ("check_s", "load_s", "save_s", "evaluate_s"):
+            for name in ("check_s", "check_cpu_s", "load_s", "save_s", "evaluate_s"):
                 costs = [per[n][name] for n in nodes]
                 res[name.replace("_s", "_exponent")] = exponent(nodes, costs)
             res["check_s"] = per[max(nodes)]["check_s"]
+            res["check_cpu_s"] = per[max(nodes)]["check_cpu_s"]
+            res["check_gc_s"] = per[max(nodes)]["check_gc_s"]
             res["evaluate_s"] = per[max(nodes)]["evaluate_s"]
         clip: dict[int, dict] = {}
         for k in keys:
@@ -228,7 +244,8 @@ def main(argv: list[str] | None = None) -> int:
     res["loadavg_end"] = os.getloadavg()[0]
     print("targets: check <= 3 s at 20,000 nodes; every exponent <= 1.1; load "
           f"{res['loadavg_start']:.2f} -> {res['loadavg_end']:.2f}")
-    for name in ("check_exponent", "load_exponent", "save_exponent", "evaluate_exponent",
+    for name in ("check_exponent", "check_cpu_exponent", "load_exponent", "save_exponent",
+                 "evaluate_exponent",
                  "solve_chain_exponent", "solve_chain_cpu_exponent", "memory_exponent",
                  "rss_exponent"):
         if name in res:

@@ -11,6 +11,7 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
+from .collector import collector_paused
 from .document import loaded_problems
 from .errors import GraphFormatError, NodeGraphError
 from .fileio import windows_root
@@ -192,6 +193,11 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
+    with collector_paused():  # a big graph's check only builds live objects: see collector
+        return _check(args)
+
+
+def _check(args: argparse.Namespace) -> int:
     from .document import load_graph
 
     g = load_graph(args.graph, repair=True)  # every bad link and value, not the first

@@ -21,6 +21,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from .collector import collector_paused
 from .errors import ConnectionRefused, GraphFormatError, NodeGraphError, ParamError
 from .fileio import UnreadableFile, atomic_write, clean_orphan_temps, read_bounded
 from .graph import NODE_ID, Graph, NodeInstance, split_ref
@@ -463,10 +464,11 @@ def load_graph(path: Path, registry: Registry | None = None, repair: bool = Fals
         raise GraphFormatError(str(exc)) from None
     except OSError as exc:
         raise GraphFormatError(f"{path}: cannot read ({exc.strerror})") from None
-    doc = parse_document(data, str(path))
-    try:
-        g = graph_from_document(doc, path.parent.resolve(), registry, repair)
-    except GraphFormatError as exc:
-        raise GraphFormatError(f"{path}: {exc}") from None
+    with collector_paused():  # every object made here stays alive: see collector
+        doc = parse_document(data, str(path))
+        try:
+            g = graph_from_document(doc, path.parent.resolve(), registry, repair)
+        except GraphFormatError as exc:
+            raise GraphFormatError(f"{path}: {exc}") from None
     g.path = path
     return g
