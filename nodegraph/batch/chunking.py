@@ -63,7 +63,7 @@ def _region_roots(g: Graph, nid: str, region: list[str], tainted: set[str]
     if nt is None or not nt.is_keyed or node.bypass or node.mute:
         return None
     if nt.keying_for is not None and \
-            nt.keying_for({**nt.defaults(), **node.params}).kind == "global":
+            nt.keying_for(node.params).kind == "global":  # params hold every default
         return None  # a whole-clip solve: a chunk of keys would solve another problem
     linked = g.inputs_of(nid)
     roots, keyed_links = [], 0

@@ -27,7 +27,7 @@ def sink_writers(g: Graph) -> list[str]:
         nt = node.type
         if nt is None or node.mute or node.bypass or g.dag.out_degree(nid):
             continue
-        if nt.writes({**nt.defaults(), **node.params}):
+        if nt.writes(node.params):  # as the engine asks it: params hold every default
             out.append(nid)
     return out
 

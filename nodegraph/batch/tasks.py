@@ -325,20 +325,12 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore) -> dict[s
     if len(writers) < 2:
         return {}
     t0, c0 = time.perf_counter(), time.process_time()
-    recorder = _RecordingStore(store)
-    g.result_store = recorder
-    try:
-        g.evaluate(*sinks.sources_of(g, writers), raise_errors=False)
-    finally:
-        g.result_store = store
-    stored = {n for n, key in recorder.keys.items() if n not in g.errors and store.has(key)}
+    recorder = _recorded_evaluate(g, store, sinks.sources_of(g, writers))
+    stored = {n for n in recorder.keys if n not in g.errors and _stored_spec(recorder, n)}
     remote, local = sinks.plan_remote(g, writers, stored)
     if not remote:
         return {}
-    specs = {}
-    for src in sinks.sources_of(g, remote):
-        s_node, _, s_port = src.partition(".")
-        specs[src] = {"node_key": recorder.keys[s_node].hex(), "port": s_port, "keys": None}
+    specs = {src: _stored_spec(recorder, src) for src in sinks.sources_of(g, remote)}
     doc, ports = sinks.sink_document(g, remote, str(store.root), specs)
     task = {**payload, "sinks": {"document": doc, "ports": ports, "nodes": remote}}
     task.pop("chunking", None)
@@ -532,15 +524,32 @@ def _evaluate_upstream(g: Graph, store: ResultStore, links: list[tuple[str, str]
                        ) -> _RecordingStore | None:
     """Evaluate what enters the region, recording each node's store key; None when one of
     those sources failed (the shot then runs whole and reports it)."""
-    recorder = _RecordingStore(store)
-    g.result_store = recorder
-    try:
-        g.evaluate(*sorted({src for src, _ in links}), raise_errors=False)
-    finally:
-        g.result_store = store
+    recorder = _recorded_evaluate(g, store, sorted({src for src, _ in links}))
     if any(src.partition(".")[0] in g.errors for src, _ in links):
         return None
     return recorder
+
+
+def _recorded_evaluate(g: Graph, store: ResultStore, targets: list[str]) -> _RecordingStore:
+    """Evaluate `targets` ("node.port") recording each node's store key."""
+    recorder = _RecordingStore(store)
+    g.result_store = recorder
+    try:
+        g.evaluate(*targets, raise_errors=False)
+    finally:
+        g.result_store = store
+    return recorder
+
+
+def _stored_spec(recorder: _RecordingStore, src: str, keys: list[int] | None = None
+                 ) -> dict[str, Any] | None:
+    """A loader's spec reading `src` ("node.port", or a node) from its node's own entry
+    in the store (cut to `keys` when given); None when the store does not hold it."""
+    s_node, _, s_port = src.partition(".")
+    key = recorder.keys.get(s_node)
+    if key is None or not recorder.inner.has(key):
+        return None
+    return {"node_key": key.hex(), "port": s_port, "keys": keys}
 
 
 def _chunk_count(client: Any, plan: dict[str, Any], n_keys: int) -> int:
@@ -565,11 +574,10 @@ def _chunk_payloads(payload: dict[str, Any], g: Graph, store: ResultStore,
         name = f"{entry}-{i}"
         specs, own = {}, {}
         for src in sources:
-            s_node, _, s_port = src.partition(".")
             cut = ch["slice"] if src in roots else None
-            key = recorder.keys.get(s_node)
-            if key is not None and store.has(key):
-                specs[src] = {"node_key": key.hex(), "port": s_port, "keys": cut}
+            spec = _stored_spec(recorder, src, cut)
+            if spec is not None:
+                specs[src] = spec
                 continue
             value = g.value(src)
             cuttable = cut is not None and isinstance(value, Keyed)
