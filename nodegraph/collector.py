@@ -1,16 +1,17 @@
-"""Pausing Python's cyclic garbage collector over work that only builds objects.
+"""Python's cyclic garbage collector over work that builds many live objects: paused
+over a load or a check, run less often over an evaluation.
 
 Loading or checking a big graph allocates hundreds of thousands of objects that all stay
 alive (nodes, params, the networkx graph's dicts). Each allocation run past the
 collector's thresholds starts a collection, and every so often a full one walks every live
 object: on a 20,000-node chain that was about 2 s of a 3 s `rotograph check`, growing
 faster than the graph. Nothing cyclic is freed by pausing it there, so the work is left
-to the next collection after it (bench/scale.py measures it; docs/farm.md gives the
-figures)."""
+to the next collection after it (bench/scale.py: `check_gc_s`)."""
 
 from __future__ import annotations
 
 import gc
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -28,3 +29,31 @@ def collector_paused() -> Iterator[None]:
     finally:
         if was:
             gc.enable()
+
+
+_GC_LOCK = threading.Lock()
+_GC_STATE = {"depth": 0, "saved": (700, 10, 10)}
+GC_YOUNG_THRESHOLD = 50_000  # allocations between young collections while evaluating
+
+
+@contextmanager
+def fewer_collections() -> Iterator[None]:
+    """Evaluations allocate many objects that live on (every keyframe's values). CPython's
+    cyclic collector, run every 700 allocations by default, then keeps re-scanning the
+    growing heap: ~40% of reading a 10,000-key trace. While evaluating, collect young
+    objects far less often (reference counting still frees everything acyclic at once;
+    cycles wait a little longer). Nested and threaded evaluations share one setting."""
+    with _GC_LOCK:
+        if _GC_STATE["depth"] == 0:
+            _GC_STATE["saved"] = gc.get_threshold()
+            t0, *rest = _GC_STATE["saved"]
+            if t0:  # 0: the collector is off; leave it so
+                gc.set_threshold(max(t0, GC_YOUNG_THRESHOLD), *rest)
+        _GC_STATE["depth"] += 1
+    try:
+        yield
+    finally:
+        with _GC_LOCK:
+            _GC_STATE["depth"] -= 1
+            if _GC_STATE["depth"] == 0:
+                gc.set_threshold(*_GC_STATE["saved"])

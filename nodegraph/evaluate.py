@@ -7,17 +7,16 @@ recompute there. Keyed nodes (LOCAL / window) keep one cache entry per key."""
 from __future__ import annotations
 
 import contextlib
-import gc
 import hashlib
 import os
-import threading
 import time
 import traceback
 import weakref
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from .collector import fewer_collections
 from .context import CancelToken, Context, ProgressFn, resolve_path
 from .declare import Keying, NodeType
 from .errors import Cancelled, EvaluationError, NodeError, NodeFailure
@@ -694,34 +693,6 @@ def _key_signatures(keys: list[int], tables: tuple[dict[int, bytes], ...], befor
     if not (before or after):
         return dict(zip(keys, items, strict=True))
     return {k: b"".join(items[max(0, i - before): i + after + 1]) for i, k in enumerate(keys)}
-
-
-_GC_LOCK = threading.Lock()
-_GC_STATE = {"depth": 0, "saved": (700, 10, 10)}
-GC_YOUNG_THRESHOLD = 50_000  # allocations between young collections while evaluating
-
-
-@contextlib.contextmanager
-def fewer_collections() -> Iterator[None]:
-    """Evaluations allocate many objects that live on (every keyframe's values). CPython's
-    cyclic collector, run every 700 allocations by default, then keeps re-scanning the
-    growing heap: ~40% of reading a 10,000-key trace. While evaluating, collect young
-    objects far less often (reference counting still frees everything acyclic at once;
-    cycles wait a little longer). Nested and threaded evaluations share one setting."""
-    with _GC_LOCK:
-        if _GC_STATE["depth"] == 0:
-            _GC_STATE["saved"] = gc.get_threshold()
-            t0, *rest = _GC_STATE["saved"]
-            if t0:  # 0: the collector is off; leave it so
-                gc.set_threshold(max(t0, GC_YOUNG_THRESHOLD), *rest)
-        _GC_STATE["depth"] += 1
-    try:
-        yield
-    finally:
-        with _GC_LOCK:
-            _GC_STATE["depth"] -= 1
-            if _GC_STATE["depth"] == 0:
-                gc.set_threshold(*_GC_STATE["saved"])
 
 
 class _Upstream(Exception):

@@ -436,7 +436,7 @@ def test_writes_files_declared_by_params(engine_registry, tmp_path):
 def test_collector_quieter_while_evaluating(engine_registry):
     import gc
 
-    from nodegraph.evaluate import GC_YOUNG_THRESHOLD
+    from nodegraph.collector import GC_YOUNG_THRESHOLD
 
     before = gc.get_threshold()
     seen = []
