@@ -13,10 +13,12 @@ load-sensitive: parallel efficiency = summed task CPU seconds / (wall seconds x 
 — 1.0 when every worker computed all the time, lower when workers waited (for a core, the
 scheduler, serial work); `speedup_2_over_1_cpu_model` (one worker's CPU seconds over the
 busiest of two workers'); `chunk_speedup_cpu_model` (the whole shot's CPU over the split
-shot's serial CPU plus its longer chunk's). Where the time goes: task CPU per shot, the
-store's share of it (encode, write, read, decode, check), this process's CPU (client and
-LocalCluster scheduler: on 2 cores it is taken from the workers), and for the split shot
-its serial phases (upstream, prime, after) against the parallel ones (own chunk, wait).
+shot's serial CPU plus its longer chunk's), and `chunk_speedup_cpu_model_sequential`, the
+same model from the shot whole and split in this one process, its chunk and writers' tasks
+run in turn (no part slowed by another running beside it). Where the time goes: task CPU
+per shot, the store's share of it (encode, write, read, decode, check), this process's CPU
+(client and LocalCluster scheduler: on 2 cores it is taken from the workers), and for the
+split shot its serial phases (upstream, prime, after) against the parallel ones (own chunk, wait).
 
 Every walk shot gets the same small preview (`--set preview.width=96 ...`, as in
 tests/test_batch_templates.py) so the MP4 encoder does not dominate; shots differ in
@@ -331,6 +333,7 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
     finally:
         client.close()
         c.close()
+    fig_seq = sequential_figures(root, trace, template, repeats)
     med = statistics.median
     whole, split = rounds[False], rounds[True]
     region = med(sum(r["res"]["stats"][n]["seconds"] for n in region_nodes) for r in whole)
@@ -360,7 +363,14 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
     cpu_sinks_over = med(max(0.0, r["res"].get("sink_task_cpu_seconds", 0.0)
                              - r["res"].get("sinks_cpu_seconds", {}).get("local", 0.0))
                          for r in split)
-    cpu_model = (cpu_task - cpu_own) + max(cpu_own, cpu_other) + cpu_sinks_over
+    # While the task waits for its chunk task or its writers' task, its worker's other
+    # threads (Dask's event loop, heartbeats, its profiler) keep a little CPU going: that
+    # runs beside the other worker's work, not on the shot's path, so it is left out of
+    # the serial part (and reported)
+    cpu_wait = med(r["res"]["split_cpu_seconds"]["wait_chunks"]
+                   + r["res"].get("sinks_cpu_seconds", {}).get("wait", 0.0) for r in split)
+    cpu_serial = cpu_task - cpu_own - cpu_wait
+    cpu_model = cpu_serial + max(cpu_own, cpu_other) + cpu_sinks_over
     # What a key costs where: in the task's own chunk (computed in place) and in a chunk
     # task (its inputs read from the store, its results stored, checked and read back; its
     # fixed cost spread over its keys). With those costs the best a 2-way split can do is
@@ -405,7 +415,8 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
         "long_clip_region_keyed_cpu_seconds": round(region_cpu - region_left, 3),
         "long_clip_split_bound_keyed_cpu": round(
             cpu_whole / (cpu_whole - (region_cpu - region_left) / 2), 2),
-        "long_clip_split_serial_cpu_seconds": round(cpu_task - cpu_own, 3),
+        "long_clip_split_serial_cpu_seconds": round(cpu_serial, 3),
+        "long_clip_split_wait_cpu_seconds": round(cpu_wait, 3),
         **{f"long_clip_split_{k}_cpu_seconds": round(v, 3) for k, v in cpu_phases.items()},
         "chunk_speedup_cpu_model": round(cpu_whole / cpu_model, 2),
         # the writers evaluated on the idle worker meanwhile (their CPU; the writers this
@@ -420,7 +431,7 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
         # the CPU model again with the split's measured serial part and key costs, the
         # keys shared so both chunks end together (what the best balance would give)
         "long_clip_split_bound_balanced_cpu": round(
-            cpu_whole / (cpu_task - cpu_own + balanced), 2),
+            cpu_whole / (cpu_serial + balanced + cpu_sinks_over), 2),
         "long_clip_repeats": repeats,
         # the whole shot's CPU by node: which serial parts a longer clip makes grow
         "long_clip_node_cpu_seconds": {n: round(med(r["res"]["stats"][n].get("cpu_seconds", 0.0)
@@ -435,7 +446,65 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
     # summed CPU of the shot's task and its chunk task / (wall x 2 workers)
     fig["chunk_parallel_efficiency"] = round(med(r["cpu"] / (r["wall"] * 2) for r in split), 2)
     fig["chunk_load"] = round(med(r["load"] for r in whole + split), 2)
+    fig.update(fig_seq)
     return fig
+
+
+def sequential_figures(root: Path, trace: Path, template: Path, repeats: int
+                       ) -> dict[str, Any]:
+    """The same shot whole and split in this one process, alternately (`tasks.run_shot`
+    without a cluster: the chunk task and the writers' task run in turn inside the shot's
+    task and are counted apart). No two of its parts ever run at once, so none is slowed
+    by the other worker's (on this shared 2-core machine a key computed while the other
+    worker computes too measured dearer than one computed alone: docs/farm.md); the model
+    is the same as `chunk_speedup_cpu_model`'s: the whole shot's CPU over the split shot's
+    serial CPU plus its longer chunk plus what its sent writers took longer than the ones
+    it kept. The region's rates are learnt in the first round, as a worker would."""
+    from nodegraph.batch import tasks
+
+    base = {"shot": "long", "template": str(template), "document": template.read_text(),
+            "base_dir": str(template.parent.resolve()),
+            "overrides": {**dict(s.split("=", 1) for s in LONG_SETS),
+                          "trace.file": str(trace)}}
+    rounds: dict[bool, list[dict[str, Any]]] = {False: [], True: []}
+    for i in range(repeats + 1):  # the first round warms this process and learns the rates
+        for chunked in (False, True):
+            d = root / f"seq{i}{int(chunked)}"
+            payload = {**base, "out_dir": str(d / "long"),
+                       "config": {"packs": [], "sys_path": [], "store": str(d / "cache"),
+                                  "store_max_bytes": None}}
+            if chunked:
+                payload["chunking"] = {"chunks": 2, "min_keys": 1, "min_gain": 0.0}
+            before = load()
+            res = tasks.run_shot(payload)
+            if res["status"] != "done" or (chunked and res.get("chunks") != 2):
+                raise SystemExit(f"in-process long clip: {res.get('errors') or res.get('split')}")
+            if i:
+                rounds[chunked].append({**res, "load": before})
+            shutil.rmtree(d, ignore_errors=True)
+    med = statistics.median
+    whole = med(r["cpu_seconds"] for r in rounds[False])
+    paths, balanced, serials = [], [], []
+    for r in rounds[True]:
+        cpu, sinks = r["split_cpu_seconds"], r.get("sinks_cpu_seconds", {})
+        own, other = r["chunk_cpu_seconds"][0], r["chunk_task_cpu_seconds"]
+        serial = r["cpu_seconds"] - cpu["own_chunk"] - cpu["wait_chunks"] - sinks.get("wait", 0.0)
+        over = max(0.0, r.get("sink_task_cpu_seconds", 0.0) - sinks.get("local", 0.0))
+        keys = r["chunk_owned_keys"]
+        both = sum(keys) / (keys[0] / own + keys[1] / other)  # both chunks ending together
+        serials.append(serial)
+        paths.append(serial + max(own, other) + over)
+        balanced.append(serial + both + over)
+    return {"long_clip_seq_whole_cpu_seconds": round(whole, 3),
+            "long_clip_seq_split_serial_cpu_seconds": round(med(serials), 3),
+            "long_clip_seq_own_chunk_key_ms": round(1e3 * med(
+                r["chunk_cpu_seconds"][0] / r["chunk_owned_keys"][0] for r in rounds[True]), 3),
+            "long_clip_seq_chunk_task_key_ms": round(1e3 * med(
+                r["chunk_task_cpu_seconds"] / r["chunk_owned_keys"][1] for r in rounds[True]), 3),
+            "long_clip_seq_owned_keys": rounds[True][-1]["chunk_owned_keys"],
+            "long_clip_seq_load": round(med(r["load"] for r in rounds[False] + rounds[True]), 2),
+            "chunk_speedup_cpu_model_sequential": round(whole / med(paths), 2),
+            "long_clip_seq_split_bound_balanced_cpu": round(whole / med(balanced), 2)}
 
 
 def _sinks(res: dict[str, Any], name: str) -> float:
@@ -451,12 +520,17 @@ LONG_CLIP_SUMMARY = (
     "long_clip_split_bound_keyed_cpu", "chunk_speedup_cpu_model", "chunk_parallel_efficiency",
     "long_clip_own_chunk_key_ms", "long_clip_chunk_task_key_ms",
     "long_clip_split_bound_balanced_cpu",
-    "long_clip_split_serial_cpu_seconds", "long_clip_own_chunk_cpu_seconds",
+    "long_clip_split_serial_cpu_seconds", "long_clip_split_wait_cpu_seconds",
+    "long_clip_own_chunk_cpu_seconds",
     "long_clip_chunk_task_cpu_seconds", "long_clip_split_upstream_cpu_seconds",
     "long_clip_split_prime_cpu_seconds", "long_clip_split_after_cpu_seconds",
     "long_clip_sinks_remote", "long_clip_sink_task_cpu_seconds",
     "long_clip_sinks_local_cpu_seconds", "long_clip_sinks_over_cpu_seconds",
-    "long_clip_default_chunks", "long_clip_default_split", "long_clip_node_cpu_seconds")
+    "long_clip_default_chunks", "long_clip_default_split", "long_clip_seq_whole_cpu_seconds",
+    "long_clip_seq_split_serial_cpu_seconds", "long_clip_seq_own_chunk_key_ms",
+    "long_clip_seq_chunk_task_key_ms", "long_clip_seq_owned_keys", "long_clip_seq_load",
+    "chunk_speedup_cpu_model_sequential", "long_clip_seq_split_bound_balanced_cpu",
+    "long_clip_node_cpu_seconds")
 
 
 def main() -> None:
