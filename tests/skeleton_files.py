@@ -89,6 +89,25 @@ def daz_hand() -> Skeleton:
     return _build("daz_hand", spec, ends)
 
 
+def mixamo_hand() -> Skeleton:
+    """A Mixamo rig's arm and hand as Blender's glTF I/O exports X Bot: `mixamorig:` names,
+    four joints per finger named after the hand (LeftHandIndex1 … LeftHandIndex4, the
+    thumb first), the last an end joint."""
+    p = "mixamorig:"
+    spec = [(p + "LeftForeArm", None, (0, 1.4, 0)), (p + "LeftHand", p + "LeftForeArm",
+                                                      (0.26, 0, 0))]
+    fingers = {"Thumb": (0.03, -0.01, 0.03), "Index": (0.09, 0.0, 0.025),
+               "Middle": (0.095, 0.0, 0.004), "Ring": (0.09, 0.0, -0.015),
+               "Pinky": (0.08, 0.0, -0.032)}
+    for f, off in fingers.items():
+        parent = p + "LeftHand"
+        for k in range(1, 5):
+            spec.append((f"{p}LeftHand{f}{k}", parent, tuple((0.4 if k > 1 else 1.0)
+                                                             * np.array(off))))
+            parent = f"{p}LeftHand{f}{k}"
+    return _build("mixamo_hand", spec, {})
+
+
 def _build(name: str, spec, ends) -> Skeleton:
     from nodes.anim import Joint
     from nodes.anim.skeleton import limb_tips

@@ -233,9 +233,25 @@ def test_landmark_map_by_joint_names():
     ("mixamorig:LeftForeArm", "left_elbow"), ("Bip01 L UpperArm", "left_shoulder"),
     ("Bip01 R Calf", "right_knee"), ("J_Bip_R_LowerLeg", "right_knee"),
     ("L_Elbow", "left_elbow"), ("DEF-upper_arm.L", "left_shoulder"), ("lShin", "left_knee"),
-    ("LHipJoint", None), ("Spine1", None), ("rCollar", None), ("RootNode", None)])
+    ("LHipJoint", None), ("Spine1", None), ("rCollar", None), ("RootNode", None),
+    # Mixamo's fingers name their hand (X Bot, exported by Blender's glTF I/O 5.0): no wrist
+    ("mixamorig:LeftHand", "left_wrist"), ("mixamorig:LeftHandIndex1", None),
+    ("mixamorig:RightHandThumb2", None), ("LeftHandPinky4", None), ("RightHandRing1", None)])
 def test_joint_names_of_other_rigs_find_their_landmark(name, landmark):
     assert landmark_for_joint(name) == landmark
+
+
+def test_a_mixamo_hands_fingers_are_not_traced_as_more_hands():
+    """Three Mixamo characters exported by Blender's glTF I/O 4.5 / 5.0 (X Bot and two
+    others, 65-67 joints) mapped 57 links: each of the 40 finger joints (LeftHandIndex1
+    …, named after the hand) took the hand's wrist-to-knuckles segment, so the solve aimed
+    every finger, the thumb too, along the hand. Now the hand is traced, its fingers not."""
+    from skeleton_files import mixamo_hand
+
+    links, why = link_map(mixamo_hand())
+    assert set(links) == {"mixamorig:LeftForeArm", "mixamorig:LeftHand"}
+    assert links["mixamorig:LeftHand"] == ("left_wrist", ["left_index", "left_pinky"])
+    assert "no landmark matches" in why["mixamorig:LeftHandThumb1"]
 
 
 def test_a_namespaced_rig_maps_as_its_plain_names_do():

@@ -65,10 +65,15 @@ _NAME_PATTERNS: list[tuple[str, str]] = [
     (r"toe", "{s}_foot_index"),
 ]
 _END_OF = {"{s}_wrist": ["{s}_index", "{s}_pinky"], "{s}_ankle": "{s}_foot_index"}
+# A finger joint names its hand in Mixamo's rigs (LeftHandIndex1, LeftHandThumb2, CMU's
+# LeftHandIndex1 too): it is no wrist. No landmark marks a finger's joints.
+_FINGER = re.compile(r"index|middle|ring|pinky|little|thumb|finger|digit|carpal")
+
+
 def landmark_for_joint(name: str) -> str | None:
     """The landmark at a joint named `name`, or None (spine, neck, fingers, ...)."""
     side, base = side_and_base(name)
-    if side is None:
+    if side is None or _FINGER.search(base):
         return None
     for pat, lm in _NAME_PATTERNS:
         if re.search(pat, base):
