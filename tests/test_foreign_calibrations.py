@@ -234,6 +234,33 @@ def test_opencv_stereo_files_read_as_a_two_camera_rig(tmp_path, suffix) -> None:
         read_rig(tmp_path / f"stereo{suffix}", up="z")
 
 
+def test_the_stereo_samples_extrinsics_chosen_reads_the_pair_with_its_intrinsics(tmp_path):
+    """Public stereo rigs calibrated with OpenCV's stereo_calib sample: `cameras.file` set
+    to extrinsics.yml (R T R1 R2 P1 P2 Q, the intrinsics.yml beside it) was refused as
+    "a FileStorage file without the `names` list of EasyMocap's layout". One of those rigs
+    used CALIB_RATIONAL_MODEL + thin prism + tilt: 14 coefficients, read and projected as
+    cv2.projectPoints does."""
+    ref = read_rig(TOML)
+    a, b = ref.cameras[0], ref.cameras[2]
+    d14 = np.array([-0.128, -0.090, 0.0, 0.0, 0.175, 0.126, 0.099, -0.243] + [0.0] * 6)
+    a = type(a)(a.name, a.K, a.R, a.t, a.size, d14)
+    _stereo_files(tmp_path, a, b, 0.001, R2=np.eye(3), P2=np.eye(3, 4), Q=np.eye(4))
+    got = read_rig(tmp_path / "extrinsics.yml")
+    pair = read_rig(tmp_path / "intrinsics.yml")
+    assert got.names == ["left", "right"] and got.imported["units"] == "mm -> m"
+    for x, y in zip(got.cameras, pair.cameras, strict=True):
+        assert np.allclose(x.K, y.K) and np.allclose(x.R, y.R) and np.allclose(x.t, y.t)
+    left = got.cameras[0]
+    assert len(left.dist) == 14
+    X = np.array([[0.1, -0.2, -3.0], [-0.5, 0.3, -2.0]])
+    want = cv2.projectPoints(X.reshape(-1, 1, 3), cv2.Rodrigues(left.R)[0], left.t, left.K,
+                             left.dist)[0].reshape(-1, 2)
+    assert np.abs(left.project(X) - want).max() < 1e-9
+    (tmp_path / "intrinsics.yml").unlink()  # alone, it is still named for what it lacks
+    with pytest.raises(RigImportError, match="holds: .*R"):
+        read_rig(tmp_path / "extrinsics.yml")
+
+
 FISHEYE_K = np.array([0.08, -0.02, 0.004, -0.0005])
 
 

@@ -436,6 +436,12 @@ def _filestorage(p: Path, up: str, lens: str) -> tuple[CameraRig, UnitRule]:
         fs.release()
     if "names" not in keys and keys & STEREO_KEYS:
         return _opencv_stereo(p, up, lens), STEREO
+    # OpenCV's stereo_calib sample's extrinsics.yml (R T R1 R2 P1 P2 Q) chosen, its
+    # intrinsics.yml (M1 D1 M2 D2) beside it: the pair, as when that one is chosen
+    partner = p.parent / f"{_STEREO_FILES.get(p.stem, '')}{p.suffix}"
+    if "names" not in keys and {"R", "T"} <= keys and p.stem in _STEREO_FILES \
+            and partner.is_file():
+        return _opencv_stereo(p, up, lens), STEREO
     return _easymocap(p, up, lens), STAGE
 
 
