@@ -29,6 +29,7 @@ from nodes.anim.trace import Trace, ViewInfo
 from .detections import Detections, ViewDetections, merge_suggestions, suggest_keys
 from .landmark_map import link_map
 from .lr_swaps import body_size, resolve_swaps
+from .person_select import point_param, select_person
 from .pose_detector import (
     MODEL_ID,
     N_LANDMARKS,
@@ -38,6 +39,7 @@ from .pose_detector import (
     file_digest,
     load_detector,
 )
+from .region_detect import RegionDetector
 from .sync import Sync
 from .video_source import FootageError, footage_identity, open_source, warn_views
 from .view_files import video_paths
@@ -219,10 +221,18 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
             rig, rig_notes = fit_rig(rig, {n: v.size for n, v in views.items()})
         except ValueError as exc:
             raise NodeError(str(exc)) from None
+    reference = params["reference"] or next(iter(paths))
+    try:
+        point = point_param(params["person"], views[reference].size)
+    except ValueError as exc:
+        raise NodeError(f"person: {exc} in view {reference!r}") from None
+    crops = RegionDetector(paths, cache_dir, detector)
+    one = None  # the actor in every view before the sync (unsynced: it is redone after)
     if mode == "keypoints":
         from .keypoint_sync import epipolar_offsets, keypoint_offsets
 
-        window = Detections({n: _window(v, dense) for n, v in views.items()})
+        one = select_person(Detections(views), rig, reference, crops, want[0], point)
+        window = Detections({n: _window(v, dense) for n, v in one[0].views.items()})
         try:
             sub, rep = keypoint_offsets(window, params["reference"] or None, lag)
         except ValueError as exc:
@@ -277,6 +287,12 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     warn_damaged(ctx, damaged, paths)
     sync_report["offsets"] = offsets
     dets = Detections(views, offsets)
+    if one is None or any(offsets.values()) or any(shifted.values()):
+        one = select_person(dets, rig, reference, crops, want[0], point)
+    dets, people = Detections(one[0].views, offsets), one[1]
+    crops.close()
+    people.update(detected_in_crops=crops.run, crops_from_cache=crops.asked - crops.run)
+    warn_people(ctx, people)
     swap_mode = params["swaps"]
     if swap_mode == "views_and_time" and rig is None:
         ctx.warn("swaps: no rig linked, so left/right swaps are resolved over time only")
@@ -318,6 +334,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         "fps": {n: round(v.fps, 3) for n, v in views.items()},
         "detected_now": ran, "from_cache": {n: len(views[n].frames) - ran[n] for n in paths},
         "cache": str(cache_dir), "sync": sync_report, "swaps": swaps, "rig_fit": rig_notes,
+        "people": people,
         "no_person": {n: fs for n, fs in no_person.items() if fs},
         "jumps": {n: fs for n, fs in jumps.items() if fs},
         "per_frame": {str(f): v for f, v in sorted(notes.items())},
@@ -337,6 +354,25 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
                      "suggestions there (report.no_person)")
     return {"trace": Keyed(dict(trace.keyframes), meta=meta), "detections": dets,
             "sync": sync, "report": report}
+
+
+def warn_people(ctx: Any, people: dict[str, Any]) -> None:
+    """One warning for every view-frame where another person was detected."""
+    if not people["views"]:
+        return
+    said = []
+    for n, what in people["views"].items():
+        parts = [f"{len(fs)} found in a crop ({frame_ranges(fs, 3)})" if k == "found_in_crop"
+                 else f"{len(fs)} left out ({frame_ranges(fs, 3)})"
+                 for k, fs in what.items()]
+        said.append(f"{n}: {', '.join(parts)}")
+    a = people["actor"]
+    how = (f"the person nearest ({a['point'][0]:g}, {a['point'][1]:g})" if "point" in a
+           else "the person")
+    ctx.warn(f"more than one person: the actor is {how} in view {a['view']!r} at frame "
+             f"{a['frame']}; another person was detected at sync frames of " + "; ".join(said)
+             + (" (no rig: checked over time only)" if people["method"].startswith("time")
+                else "") + " (report.people)")
 
 
 def _face_report(keys: dict[int, Any], links: dict[str, tuple[Any, Any]], dets: Detections,
@@ -545,6 +581,11 @@ DETECT_POSE = NodeType(
               doc="override the landmark map: {link: [joint end, tip end]}; an end is a "
                   "BlazePose landmark name, a list of them (mean), {\"torso\": t} or "
                   "{\"neck\": t}; null drops a link"),
+        Param("person", "json", [],
+              doc="which person is the actor when the footage shows more than one: [] the "
+                  "one the reference view detects at the first frame, or [x, y] a pixel of "
+                  "the reference view's first frame on the actor (the figure nearest it); "
+                  "other people detected in any view are looked past (docs/detection.md)"),
         Param("cache_dir", "path", "", widget="file",
               doc="detection cache folder (default $ROTOGRAPH_DETECTIONS, else "
                   "~/.cache/rotograph/detections)"),

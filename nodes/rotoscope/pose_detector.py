@@ -255,3 +255,71 @@ def detect_frames(frame_of: Callable[[int], np.ndarray], frames: Iterable[int],
     if cache is not None:
         cache.save()
     return out, run
+
+
+# --- detection inside a region (another person looked for) -------------------------
+
+Box = tuple[int, int, int, int]  # x0, y0, x1, y1 pixels, x1/y1 exclusive
+Polygon = tuple[tuple[int, int], ...]  # whole-pixel vertices in the frame
+
+
+def detect_in_box(detect: Callable[[np.ndarray], FrameDetection], bgr: np.ndarray,
+                  box: Box, mask: Polygon | None = None) -> FrameDetection:
+    """The person the model finds inside `box` of the frame (with the `mask` polygon
+    painted grey: a person to look past), in the frame's pixels. The crop alone goes to
+    the model, so the answer depends only on those pixels and the mask."""
+    x0, y0, x1, y1 = box
+    crop = np.array(bgr[y0:y1, x0:x1])
+    if mask:
+        import cv2
+
+        cv2.fillPoly(crop, [np.array(mask, np.int32) - (x0, y0)], (128, 128, 128))
+    d = detect(np.ascontiguousarray(crop))
+    if not d.found:
+        return d
+    return _from_json(_to_json(FrameDetection(d.points + (x0, y0), d.confidence)))
+
+
+class RegionCache:
+    """Detections inside regions of one video's frames by one model, keyed by (frame,
+    box): a JSON file beside the video's DetectionCache, written atomically. A damaged
+    file is detected again, never trusted."""
+
+    def __init__(self, cache_dir: str | os.PathLike, video_digest: str, model: str = MODEL_ID):
+        self.path = Path(cache_dir) / f"{video_digest}.{model}.regions.json"
+        self.model = model
+        self._found: dict[str, FrameDetection] = {}
+        self.dirty = False
+        if self.path.exists():
+            try:
+                from nodegraph.fileio import read_bounded_text
+
+                data = json.loads(read_bounded_text(self.path, 256 * 2**20, "detection cache"))
+                if data.get("model") == model:
+                    self._found = {str(k): _from_json(v) for k, v in data["regions"].items()}
+            except (OSError, ValueError, KeyError, TypeError):
+                self._found = {}
+
+    @staticmethod
+    def key(frame: int, box: Box, mask: Polygon | None = None) -> str:
+        key = f"{int(frame)}@{','.join(str(int(b)) for b in box)}"
+        return key + ("-" + ",".join(f"{int(x)}:{int(y)}" for x, y in mask) if mask else "")
+
+    def get(self, frame: int, box: Box, mask: Polygon | None = None) -> FrameDetection | None:
+        return self._found.get(self.key(frame, box, mask))
+
+    def put(self, frame: int, box: Box, det: FrameDetection,
+            mask: Polygon | None = None) -> None:
+        self._found[self.key(frame, box, mask)] = det
+        self.dirty = True
+
+    def save(self) -> None:
+        if not self.dirty:
+            return
+        from nodegraph.fileio import atomic_write
+
+        data = {"model": self.model, "regions": {k: _to_json(d) for k, d in
+                                                 sorted(self._found.items())}}
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(self.path, json.dumps(data, separators=(",", ":")))
+        self.dirty = False
