@@ -15,6 +15,7 @@ from nodes.rotoscope.person_select import (
     AGREE,
     agreeing_views,
     choose_actor,
+    drop_strays,
     hips,
     leapt,
     mask_polygon,
@@ -206,6 +207,29 @@ def test_pieces(scene):
     assert len(poly) >= 3 and all(isinstance(v, int) for p in poly for v in p)
 
 
+def test_a_limb_of_someone_else_is_dropped(scene):
+    rig, actor, other = scene
+    dets = detections(rig, 2, lambda n, f: actor)
+    clean, dropped = drop_strays(dets, rig)
+    assert dropped == {}
+    assert all(np.array_equal(clean.views[n].conf, dets.views[n].conf) for n in rig.names)
+    # cam03's left knee and ankle at frame 1 are the other person's
+    v = dets.views["cam03"]
+    pts = v.points.copy()
+    theirs = project(rig, "cam03", other)[0]
+    for lm in ("left_knee", "left_ankle"):
+        pts[1, INDEX[lm]] = theirs[INDEX[lm]]
+    from dataclasses import replace
+
+    mixed = dets.with_views({**dets.views, "cam03": replace(v, points=pts)})
+    clean, dropped = drop_strays(mixed, rig)
+    assert dropped == {"cam03": 2}
+    c = clean.views["cam03"].conf
+    assert c[1, INDEX["left_knee"]] == 0 and c[1, INDEX["left_ankle"]] == 0
+    assert c[1, INDEX["right_knee"]] > 0 and c[0, INDEX["left_knee"]] > 0
+    assert np.array_equal(clean.views["cam01"].conf, dets.views["cam01"].conf)
+
+
 def test_region_cache_keys_by_frame_box_and_mask(tmp_path):
     c = RegionCache(tmp_path, "abc")
     d = FrameDetection(np.ones((N_LANDMARKS, 2)), np.full(N_LANDMARKS, 0.5))
@@ -279,7 +303,8 @@ def test_the_woman_cam01_sees_first_is_the_actor_in_every_view(multi):
     assert rep["people"]["actor"]["view"] == "cam01"
     err = _reprojection(g)
     # mixed (one person in some views, the other in others) the median was ~190 px
-    assert np.median(err) < 30.0 and np.percentile(err, 90) < 50.0
+    assert np.median(err) < 30.0 and np.percentile(err, 90) < 45.0
+    assert sum(rep["people"]["landmarks_dropped"].values()) > 0
     assert any("more than one person" in w for w in g.warnings("detect"))
 
 
@@ -290,7 +315,7 @@ def test_a_pixel_point_on_the_man_makes_him_the_actor(multi):
     assert _on_side(g.evaluate("detect.detections"), woman=False) == {}
     assert rep["people"]["actor"]["point"] == [420.0, 760.0]
     err = _reprojection(g)
-    assert np.median(err) < 30.0 and np.percentile(err, 90) < 50.0
+    assert np.median(err) < 20.0 and np.percentile(err, 90) < 30.0
 
 
 def test_a_rerun_reads_every_crop_from_the_cache(multi):

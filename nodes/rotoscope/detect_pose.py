@@ -29,7 +29,7 @@ from nodes.anim.trace import Trace, ViewInfo
 from .detections import Detections, ViewDetections, merge_suggestions, suggest_keys
 from .landmark_map import link_map
 from .lr_swaps import body_size, resolve_swaps
-from .person_select import point_param, select_person
+from .person_select import drop_strays, point_param, select_person
 from .pose_detector import (
     MODEL_ID,
     N_LANDMARKS,
@@ -299,6 +299,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     swaps = {"swaps_fixed": 0, "method": "off"}
     if swap_mode != "off":
         dets, swaps = resolve_swaps(dets, rig if swap_mode == "views_and_time" else None)
+    if rig is not None and people["views"]:  # limbs of the other person: not the actor's
+        dets, people["landmarks_dropped"] = drop_strays(dets, rig)
     if rig is not None:
         swaps["actor_up"] = check_actor_up(ctx, dets, rig)
     if subframe is not None:  # after the swaps: interpolating across a relabelling mixes sides

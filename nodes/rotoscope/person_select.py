@@ -38,7 +38,7 @@ import numpy as np
 from nodes.anim.rig import CameraRig, orthographic_project
 
 from .detections import Detections
-from .pose_detector import INDEX, Box, FrameDetection, Polygon
+from .pose_detector import INDEX, N_LANDMARKS, Box, FrameDetection, Polygon
 
 # Points a left/right swap does not move: the midpoints of the sided pairs, and the nose.
 CENTRE_PAIRS = tuple((INDEX[f"left_{n}"], INDEX[f"right_{n}"]) for n in (
@@ -532,3 +532,74 @@ class _Track:
         cands.clear()
         cands.update({n: options[n][i] for n, i in pick.items()})
         return {n for n, i in pick.items() if i > 0}
+
+
+# --- limbs of someone else --------------------------------------------------------
+
+STRAY = 0.4  # body sizes: a landmark this far from where the other views put it
+
+
+def drop_strays(dets: Detections, rig: CameraRig, tol: float = STRAY
+                ) -> tuple[Detections, dict[str, int]]:
+    """Where people overlap, a view's figure of the actor can carry a limb of the person
+    in front (BlazePose finds one figure in what it sees). Per sync frame and landmark
+    seen by three views or more, the view furthest from the others' triangulation, if
+    beyond `tol` of its body size, has that landmark's confidence set to 0 (so no
+    suggestion ends there), then the next, while three remain. Run after the left/right
+    swaps are resolved (the labels agree across views). Returns the detections and the
+    landmarks dropped per view."""
+    from .triangulate import triangulate_points
+
+    names = [n for n in rig.names if n in dets.views]
+    conf = {n: dets.views[n].conf.copy() for n in names}
+    dropped = dict.fromkeys(names, 0)
+    for f in dets.sync_frames():
+        at = {n: dets.views[n].index_of(f + dets.offset(n)) for n in names}
+        px = np.full((len(rig.names), N_LANDMARKS, 2), np.nan)
+        seen = np.zeros((len(rig.names), N_LANDMARKS), bool)
+        size = np.full(len(rig.names), np.nan)
+        for n, i in at.items():
+            if i is None or not dets.views[n].found[i]:
+                continue
+            v = rig.names.index(n)
+            px[v], seen[v] = dets.views[n].points[i], conf[n][i] >= MIN_CONF
+            size[v] = body_px(px[v])
+        while True:
+            counts = seen.sum(axis=0)
+            todo = np.flatnonzero(counts >= 3)
+            if not len(todo):
+                break
+            err = _left_out_errors(rig, px[:, todo], seen[:, todo], triangulate_points)
+            err = err / size[:, None]
+            err[~seen[:, todo] | ~np.isfinite(err)] = -1.0
+            worst = np.argmax(err, axis=0)
+            bad = err[worst, np.arange(len(todo))] > tol
+            if not bad.any():
+                break
+            for k in np.flatnonzero(bad):
+                v, lm = int(worst[k]), int(todo[k])
+                n = rig.names[v]
+                seen[v, lm] = False
+                conf[n][at[n], lm] = 0.0
+                dropped[n] += 1
+    views = {n: replace(v, conf=conf[n]) if n in conf else v for n, v in dets.views.items()}
+    return dets.with_views(views), {n: c for n, c in dropped.items() if c}
+
+
+def _left_out_errors(rig: CameraRig, px: np.ndarray, seen: np.ndarray, triangulate
+                     ) -> np.ndarray:
+    """(V, N) pixels each view is from the points triangulated by the other views."""
+    V, N = seen.shape
+    pix = np.repeat(px[:, None], V, axis=1).reshape(len(rig.names), V * N, 2)
+    s = np.repeat(seen[:, None], V, axis=1)
+    for v in range(V):
+        s[v, v] = False  # the view left out of its own row
+    X, _, _, ok = triangulate(rig, pix, s.reshape(len(rig.names), V * N))
+    X = X.reshape(V, N, 3)
+    ok = ok.reshape(V, N)
+    err = np.full((V, N), np.nan)
+    for v, n in enumerate(rig.names):
+        use = ok[v] & seen[v]
+        if use.any():
+            err[v, use] = np.linalg.norm(_project(rig, n, X[v, use]) - px[v, use], axis=1)
+    return err
