@@ -196,7 +196,9 @@ def test_pieces(scene):
     a, b = project(rig, "cam01", actor), project(rig, "cam01", other)
     assert leapt(a[0], b[0]) and not leapt(a[0], a[0] + 3.0)
     assert choose_actor([a, b], b[0][INDEX["right_knee"]]) == 1
-    views, errs = agreeing_views(rig, {n: project(rig, n, actor) for n in rig.names}, "cam01")
+    views, errs, X, ok = agreeing_views(rig, {n: project(rig, n, actor) for n in rig.names},
+                                        "cam01")
+    assert X.shape == (7, 3) and ok.all()
     assert views == rig.names and max(errs.values()) < AGREE
     mixed = {**{n: project(rig, n, actor) for n in rig.names}, "cam03": project(rig, "cam03",
                                                                                other)}

@@ -201,7 +201,7 @@ def triangulate_centres(rig: CameraRig, poses: Mapping[str, Pose],
                         subsets: Sequence[Sequence[str]]) -> tuple[np.ndarray, np.ndarray]:
     """Per subset of views, its (P, 3) centre points triangulated from those views' poses
     and which are ok: (S, P, 3), (S, P); one batched triangulation for all subsets."""
-    from .triangulate import triangulate_points
+    from .triangulate import dlt, triangulate_points, undistort_pixels
 
     names = [n for n in rig.names if n in poses]
     P = len(CENTRE_PAIRS) + 1
@@ -213,60 +213,92 @@ def triangulate_centres(rig: CameraRig, poses: Mapping[str, Pose],
             v = rig.names.index(n)
             px[v, s * P:(s + 1) * P] = centres[n]
             seen[v, s * P:(s + 1) * P] = np.isfinite(centres[n][:, 0])
-    X, _, _, ok = triangulate_points(rig, px, seen)
+    seen &= np.isfinite(px).all(axis=-1)
+    if rig.method == "calibrated":  # the points alone: triangulate_points's reprojection
+        # and ray distances are not needed here and cost more than the points
+        X, ok = dlt(rig.cameras, undistort_pixels(rig.cameras, px, seen), seen)
+    else:
+        X, _, _, ok = triangulate_points(rig, px, seen)
     return X.reshape(len(subsets), P, 3), ok.reshape(len(subsets), P)
 
 
+def view_errors(rig: CameraRig, poses: Mapping[str, Pose], X: np.ndarray, ok: np.ndarray,
+                views: Sequence[str]) -> np.ndarray:
+    """(S, len(views)): how far each view's figure is from each of S sets of 3-D centre
+    points (X (S, P, 3), ok (S, P)), in its body sizes: the median over the centre points
+    both have (inf when fewer than MIN_POINTS). One projection per view for all sets (a
+    distorted camera's projection has a fixed cost per call)."""
+    S, P = ok.shape
+    out = np.full((S, len(views)), np.inf)
+    for j, n in enumerate(views):
+        c, _ = centre_points(*poses[n])
+        size = body_px(poses[n][0])
+        use = ok & np.isfinite(c[:, 0])[None]
+        rows = use.sum(axis=1) >= MIN_POINTS
+        if not rows.any() or not np.isfinite(size) or size <= 0:
+            continue
+        d = np.full((S, P), np.inf)
+        d[use] = np.linalg.norm(_project(rig, n, X[use]) - np.broadcast_to(c, (S, P, 2))[use],
+                                axis=1)
+        out[rows, j] = _row_medians(d[rows], use[rows].sum(axis=1)) / size
+    return out
+
+
+def _row_medians(d: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """Each row's median over its first k values once sorted (the rest are inf): what
+    np.median of those k gives, without nanmedian's cost per row."""
+    d = np.sort(d, axis=1)
+    lo = np.take_along_axis(d, ((k - 1) // 2)[:, None], axis=1)[:, 0]
+    hi = np.take_along_axis(d, (k // 2)[:, None], axis=1)[:, 0]
+    return (lo + hi) / 2
+
+
 def view_error(rig: CameraRig, view: str, X: np.ndarray, ok: np.ndarray, pose: Pose) -> float:
-    """How far a view's figure is from 3-D centre points, in its body sizes: the median
-    over the centre points both have (inf when fewer than MIN_POINTS)."""
-    c, _ = centre_points(*pose)
-    use = ok & np.isfinite(c[:, 0])
-    size = body_px(pose[0])
-    if use.sum() < MIN_POINTS or not np.isfinite(size) or size <= 0:
-        return float("inf")
-    d = np.linalg.norm(_project(rig, view, X[use]) - c[use], axis=1)
-    return float(np.median(d) / size)
+    """`view_errors` of one figure against one set of centre points."""
+    return float(view_errors(rig, {view: pose}, X[None], ok[None], [view])[0, 0])
 
 
 def agreeing_views(rig: CameraRig, poses: Mapping[str, Pose], anchor: str,
-                   tol: float = AGREE) -> tuple[list[str], dict[str, float]]:
+                   tol: float = AGREE) -> tuple[list[str], dict[str, float],
+                                                np.ndarray | None, np.ndarray | None]:
     """The largest set of views (with `anchor`) whose figures are one person: every one
     within `tol` body sizes of the centre points triangulated from them all (least mean
-    error among sets as large). Returns it and each view's error against it (the
-    views outside: against it too; inf where they cannot be judged)."""
+    error among sets as large). Returns it, each view's error against it (the views
+    outside: against it too; inf where they cannot be judged) and its centre points
+    (P, 3) and which are ok (None when the anchor is alone)."""
     others = [n for n in rig.names if n in poses and n != anchor]
     if len(others) <= MAX_SUBSETS:
         subsets = [(anchor, *c) for k in range(len(others), 0, -1)
                    for c in combinations(others, k)]
     else:  # too many to try them all: the anchor with each other view, then grown
         subsets = [(anchor, n) for n in others]
-    best: tuple[list[str], dict[str, float]] = ([anchor], {})
     if not subsets:
-        return best
+        return [anchor], {anchor: 0.0}, None, None
+    names = [anchor, *others]
     X, ok = triangulate_centres(rig, poses, subsets)
-    size_done, best_mean = 0, float("inf")
+    E = view_errors(rig, poses, X, ok, names)
+    col = {n: j for j, n in enumerate(names)}
+    best, size_done, best_mean = -1, 0, float("inf")
     for s, sub in enumerate(subsets):
         if len(sub) < size_done:
             break  # a larger set agreed
-        errs = {n: view_error(rig, n, X[s], ok[s], poses[n]) for n in sub}
-        worst, mean = max(errs.values()), float(np.mean(list(errs.values())))
+        errs = E[s, [col[n] for n in sub]]
+        worst, mean = float(errs.max()), float(np.mean(errs))
         if worst < tol and mean < best_mean:
-            size_done, best_mean = len(sub), mean
-            best = (list(sub), errs)
-    if len(others) > MAX_SUBSETS and len(best[0]) == 2:
-        best = _grow(rig, poses, best[0], others, tol)
-    chosen = best[0]
-    if len(chosen) >= 2:
+            size_done, best_mean, best = len(sub), mean, s
+    chosen = list(subsets[best]) if best >= 0 else [anchor]
+    if len(others) > MAX_SUBSETS and len(chosen) == 2:
+        chosen = _grow(rig, poses, chosen, others, tol)
         X, ok = triangulate_centres(rig, poses, [chosen])
-        errs = {n: view_error(rig, n, X[0], ok[0], poses[n]) for n in poses}
-    else:
-        errs = {anchor: 0.0}
-    return [n for n in rig.names if n in chosen], errs
+        E, best = view_errors(rig, poses, X, ok, names), 0
+    if len(chosen) < 2:
+        return [anchor], {anchor: 0.0}, None, None
+    errs = {n: float(E[best, col[n]]) for n in names}
+    return [n for n in rig.names if n in chosen], errs, X[best], ok[best]
 
 
 def _grow(rig: CameraRig, poses: Mapping[str, Pose], chosen: list[str], others: list[str],
-          tol: float) -> tuple[list[str], dict[str, float]]:
+          tol: float) -> list[str]:
     """Views added one at a time while they agree with the ones chosen (many cameras)."""
     chosen = list(chosen)
     for n in others:
@@ -275,7 +307,7 @@ def _grow(rig: CameraRig, poses: Mapping[str, Pose], chosen: list[str], others: 
         X, ok = triangulate_centres(rig, poses, [chosen])
         if view_error(rig, n, X[0], ok[0], poses[n]) < tol:
             chosen.append(n)
-    return chosen, {}
+    return chosen
 
 
 def best_combination(rig: CameraRig, anchor: str, options: Mapping[str, Sequence[Pose]],
@@ -475,11 +507,13 @@ class _Track:
         else:
             X0, ok0, f0 = prior
             move = min(1.0, MOVE + 0.1 * (abs(f - f0) - 1))
-            near = {n: view_error(rig, n, X0, ok0, p) for n, p in poses.items()}
+            near = dict(zip(poses, view_errors(rig, poses, X0[None], ok0[None],
+                                               list(poses))[0], strict=True))
             cands = {n: poses[n] for n in poses if near[n] < move}
             anchor = (self.ref if self.ref in cands else
                       min(cands, key=near.__getitem__) if cands else None)
-        chosen = agreeing_views(rig, cands, anchor, self.tol)[0] if anchor else []
+        chosen, _, X, ok = agreeing_views(rig, cands, anchor, self.tol) if anchor else \
+            ([], {}, None, None)
         if prior is not None and len(chosen) < 2:
             # one view or none on the actor: look again in the others, around where the
             # actor was
@@ -493,24 +527,24 @@ class _Track:
                     cropped.add(n)
             if anchor is None and cands:
                 anchor = min(cands, key=lambda n: view_error(rig, n, X0, ok0, cands[n]))
-            chosen = agreeing_views(rig, cands, anchor, self.tol)[0] if anchor else []
+            chosen, _, X, ok = agreeing_views(rig, cands, anchor, self.tol) if anchor else \
+                ([], {}, None, None)
         if len(chosen) < 2:  # the actor is nowhere to be triangulated at this frame
             for n in names:
                 if n not in chosen and n in poses:
                     self.set(n, f, None, "left_out")
             return
-        X, ok = triangulate_centres(rig, cands, [chosen])
         for n in names:
             if n in chosen:
                 self.set(n, f, cands[n], "found_in_crop" if n in cropped else None)
                 continue
-            found = self.find(n, f, projected_box(rig, n, X[0], ok[0], self.size(n)),
-                              lambda p, n=n: view_error(rig, n, X[0], ok[0], p) < self.tol)
+            found = self.find(n, f, projected_box(rig, n, X, ok, self.size(n)),
+                              lambda p, n=n: view_error(rig, n, X, ok, p) < self.tol)
             if found is not None:
                 self.set(n, f, found, "found_in_crop")
             elif n in poses:
                 self.set(n, f, None, "left_out")
-        self.last_3d = X[0], ok[0], f
+        self.last_3d = X, ok, f
 
     def first_agreement(self, f: int, poses: dict[str, Pose], anchor: str,
                         cands: dict[str, Pose]) -> set[str]:
@@ -518,7 +552,7 @@ class _Track:
         others looked for again over each picture with its figure painted over, and the
         combination making one person with the anchor's kept in `cands` (those not in
         it taken out). Returns the views whose figure came from that second look."""
-        chosen, _ = agreeing_views(self.rig, poses, anchor, self.tol)
+        chosen = agreeing_views(self.rig, poses, anchor, self.tol)[0]
         if len(chosen) == len(poses):
             return set()
         options = {n: [p] for n, p in poses.items()}
