@@ -224,3 +224,26 @@ def test_aim_at_tip_keeps_noise_from_piling_up_down_chains() -> None:
                                  np.array([p.quats for p in poses]))
         err[aim] = np.linalg.norm(pos - truth, axis=-1).mean()
     assert err["tip"] < 0.7 * err["segment"]
+
+
+def test_a_key_without_its_root_fits_the_others_without_numpy_warnings() -> None:
+    """Aim "tip" fits a root link with off-axis points (humanoid17's pelvis and hips) to
+    them all at once; a key where none of them is traced must leave the fitted keys exact
+    and print nothing (it divided 0 by 0 for that key: a numpy warning on the real
+    multi-person demo)."""
+    sk = humanoid17()
+    roots, quats = random_pose(sk, 3, seed=5)
+    rig = two_view_rig("perspective")
+    keys = [ideal_trace_key(rig, sk, k, roots[k], quats[k], PX_PER_M) for k in range(3)]
+    arm = ("LeftArm", "LeftForeArm")  # the middle key keeps one arm: nothing near the root
+    bare = {v: {n: s for n, s in d.items() if n in arm} for v, d in keys[1].segments.items()}
+    keys[1] = type(keys[1])(frame=1, segments=bare, twist=keys[1].twist, root={})
+    segs = triangulate_keys(rig, keys, sk.links)
+    assert plan_for(sk).joints[0].extra  # the case under test: a root fitted to more points
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        poses = solve_keys(sk, segs, aim="tip")
+    for k in (0, 2):
+        assert direction_errors(sk, poses[k].quats[None], quats[k][None]).max() < 1e-6
+        assert np.allclose(poses[k].root, roots[k], atol=1e-9)
+    assert np.isfinite(poses[1].quats).all() and np.isfinite(poses[1].root).all()

@@ -470,12 +470,13 @@ def _fit_root(sk: Skeleton, jp: JointPlan, obs: Observations, target: np.ndarray
     if not good.any():
         return q, pos
     fit = _hand_twist(sk, 0, fit, obs.twist[:, jp.link], good)
-    wsum = weight.sum(axis=1, keepdims=True)
-    cw = (weight[..., None] * world).sum(axis=1) / wsum
-    cl = (weight[..., None] * local[None]).sum(axis=1) / wsum
-    here = cw - Rotation.from_quat(fit).apply(cl)
+    # the fitted keys only: a key with nothing traced has no weight to divide by
+    w = weight[good]
+    wsum = w.sum(axis=1, keepdims=True)
+    cw = (w[..., None] * world[good]).sum(axis=1) / wsum
+    cl = (w[..., None] * local[None]).sum(axis=1) / wsum
     q, pos = q.copy(), pos.copy()
-    q[good], pos[good] = fit[good], here[good]
+    q[good], pos[good] = fit[good], cw - Rotation.from_quat(fit[good]).apply(cl)
     return q, pos
 
 
