@@ -435,3 +435,22 @@ def test_bad_optitrack_file_names_the_camera(tmp_path) -> None:
     skew = _mcal_camera("C1", np.diag([1.0, 1.0, 2.0]), np.zeros(3))
     with pytest.raises(RigImportError, match="not a rotation"):
         read_rig(_write_mcal(tmp_path / "c.mcal", [skew, skew.replace("C1", "C2")]))
+
+
+def test_a_camera_keeps_its_lens_limit_without_changing_what_it_is() -> None:
+    """A distorted camera works out where its lens model stops holding once and keeps it:
+    its pixels are those of a fresh copy (which works it out again), and its content hash,
+    which the engine's caches key on, is the same before and after."""
+    from dataclasses import replace
+
+    from nodegraph.hashing import value_hash
+
+    cam = read_rig(QCA).cameras[0]
+    assert cam.distorted
+    before = value_hash(cam)
+    pts = np.random.default_rng(3).normal(size=(50, 3)) * [2.0, 1.0, 2.0] + [0, 1, 0]
+    pts[0] = cam.center + 50 * cam.R[2] + 40 * cam.R[0]  # far outside the picture
+    first = cam.project(pts)
+    assert np.array_equal(cam.project(pts), first)
+    assert np.array_equal(replace(cam).project(pts), first)
+    assert value_hash(cam) == before

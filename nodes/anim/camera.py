@@ -17,6 +17,7 @@ by default).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -91,7 +92,7 @@ class Camera:
         # can fold back and put an off-screen point on screen. Past `_corner_radius` the
         # image continues radially (linear in the radius) from that circle.
         r = np.linalg.norm(xy, axis=1)
-        r_lim = self._corner_radius()
+        r_lim = self._corner_radius
         far = r > r_lim
         xy_used = np.where(far[:, None], xy * (r_lim / np.maximum(r, 1e-300))[:, None], xy)
         obj = np.concatenate([xy_used, np.ones((len(xy), 1))], axis=1)
@@ -129,10 +130,12 @@ class Camera:
         turns = np.flatnonzero((np.diff(g) <= 0) | (radial[1:] <= 0) | ~np.isfinite(g[1:]))
         return r, g, float(r[turns[0]]) if len(turns) else np.inf
 
+    @cached_property
     def _corner_radius(self) -> float:
         """Normalised radius up to which the lens model is used as it is: 1.25x the
         picture's corners, but never past the radius where the radial polynomial stops
-        growing (a fold)."""
+        growing (a fold). Kept per camera (a camera is never changed in place): sampling
+        the lens curve was most of a projection's cost."""
         r, g, fold = self.radial_curve()
         w, h = self.size
         corners = (np.array([[0, 0], [w, 0], [0, h], [w, h]], float) - self.K[:2, 2]) \
