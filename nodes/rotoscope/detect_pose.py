@@ -36,7 +36,7 @@ from .pose_detector import (
     DetectionCache,
     default_cache_dir,
     detect_frames,
-    file_digest,
+    detections_key,
     load_detector,
 )
 from .region_detect import RegionDetector
@@ -70,10 +70,7 @@ def detect_view(ctx: Any, name: str, path: Path, frames: list[int], cache_dir: P
     except FootageError as exc:
         raise NodeError(f"view {name!r}: {exc}: {UNREADABLE_HINT}") from None
     frames = [f for f in frames if 0 <= f < src.n_frames]
-    # a variable-rate video's frame n is now its retimed frame n: its detections made
-    # before (frame n the n-th decoded) are not this file's frames, so they key apart
-    retimed = "-constant-rate" if getattr(src, "retimed", "") else ""
-    cache = DetectionCache(cache_dir, file_digest(path) + retimed)
+    cache = DetectionCache(cache_dir, detections_key(path, src))
 
     def progress(i: int, n: int) -> None:
         ctx.report(done[0] + i, total, f"detecting {name}: frame {i}/{n}")

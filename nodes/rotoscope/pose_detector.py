@@ -131,11 +131,16 @@ def load_detector() -> Callable[[np.ndarray], FrameDetection]:
 
 def file_digest(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
     """Content hash of a file (not its name or date: a copied or touched video still hits),
-    or of a folder's image sequence (its pictures' contents in frame order)."""
+    or of a folder's image sequence (its pictures' contents in frame order). Read once per
+    file version: the whole-frame and the crop caches of a view both key on it."""
     from nodegraph.fileio import check_regular
 
-    from .video_source import footage_files
+    from .video_source import footage_files, footage_identity
 
+    ident = footage_identity(path)
+    key = tuple(ident) if isinstance(ident, list) else ident
+    if key in _DIGESTS:
+        return _DIGESTS[key]
     files = footage_files(path)
     h = hashlib.blake2b(digest_size=16)
     for f in files:
@@ -144,7 +149,18 @@ def file_digest(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
             while block := fh.read(chunk):
                 h.update(block)
         h.update(b"\0" if len(files) > 1 else b"")  # where one picture ends
-    return h.hexdigest()
+    _DIGESTS[key] = h.hexdigest()
+    return _DIGESTS[key]
+
+
+_DIGESTS: dict[object, str] = {}
+
+
+def detections_key(path: str | os.PathLike, source: object) -> str:
+    """The name a view's detections are cached under: its content, and apart when it is
+    read retimed (a variable-rate video's frame n is then its retimed frame n, not the
+    n-th decoded one its detections made before were of)."""
+    return file_digest(path) + ("-constant-rate" if getattr(source, "retimed", "") else "")
 
 
 def default_cache_dir() -> Path:

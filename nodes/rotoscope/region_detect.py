@@ -9,7 +9,14 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from .pose_detector import Box, FrameDetection, Polygon, RegionCache, detect_in_box, file_digest
+from .pose_detector import (
+    Box,
+    FrameDetection,
+    Polygon,
+    RegionCache,
+    detect_in_box,
+    detections_key,
+)
 from .video_source import FootageError, open_source
 
 
@@ -27,10 +34,8 @@ class RegionDetector:
     def _view(self, view: str) -> tuple[Any, RegionCache]:
         if view not in self._open:
             src = open_source(str(self.paths[view]))
-            # keyed apart when read retimed, as detect_pose keys the whole frames
-            retimed = "-constant-rate" if getattr(src, "retimed", "") else ""
-            self._open[view] = (src, RegionCache(self.cache_dir,
-                                                 file_digest(self.paths[view]) + retimed))
+            key = detections_key(self.paths[view], src)  # as the whole frames are keyed
+            self._open[view] = (src, RegionCache(self.cache_dir, key))
         return self._open[view]
 
     def __call__(self, view: str, frame: int, box: Box,
