@@ -60,3 +60,22 @@ def test_cmu_02_mapping_keeps_per_joint_orders_and_the_clip_shape() -> None:
 def test_bvh_source_needs_a_readable_file(tmp_path) -> None:
     with pytest.raises((OSError, ValueError)):
         load_skeleton("bvh", str(tmp_path / "missing.bvh"))
+
+
+def test_a_file_under_the_built_in_source_is_named_not_silently_ignored(tmp_path) -> None:
+    """A rig file given while source stays humanoid17 (the default) is not read: the node
+    says so and which source reads it, rather than handing on the built-in figure unsaid."""
+    from nodegraph.document import graph_from_document
+
+    bvh = tmp_path / "mine.bvh"
+    bvh.write_text("HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition "
+                   "Zposition Zrotation Xrotation Yrotation\n End Site\n {\n  OFFSET 0 10 0\n"
+                   " }\n}\nMOTION\nFrames: 1\nFrame Time: 0.04\n0 0 0 0 0 0\n")
+    doc = {"format": "rotograph.graph", "version": 1,
+           "nodes": {"figure": {"type": "rotoscope.skeleton",
+                                "params": {"file": str(bvh)}}}, "links": []}
+    g = graph_from_document(doc, tmp_path)
+    g.evaluate("figure.skeleton")
+    (said,) = [w for w in g.warnings("figure") if "not read" in w]
+    assert "source is humanoid17" in said and "set source to bvh" in said
+    assert g.value("figure.skeleton").name == "humanoid17"

@@ -200,6 +200,11 @@ def load_skeleton(source: str, file: str = "", scale: float = 0.0, up: str = "au
 def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     if params["source"] != "humanoid17" and not params["file"]:
         raise NodeError(f"source {params['source']!r} needs a file")
+    if params["source"] == "humanoid17" and params["file"]:
+        # the user's own rig named but not chosen: say so, not a silent built-in figure
+        kind = sniff_kind(params["file"])
+        ctx.warn(f"file {params['file']!r} is not read: source is humanoid17, the built-in "
+                 f"figure; set source to {kind or 'bvh or gltf'} to use the file")
     tips = params["tips"] or {}
     if not isinstance(tips, Mapping) or not all(isinstance(v, str) for v in tips.values()):
         raise NodeError("tips must be {joint: child joint}")
