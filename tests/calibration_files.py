@@ -35,3 +35,40 @@ def write_easymocap(folder: Path, cams: Sequence[Camera], sizes: bool = True,
         fe.write(f"T_{c.name}", c.t.reshape(3, 1))
     fi.release()
     fe.release()
+
+
+def write_kalibr(path: Path, cams: Sequence[Camera], imu: bool = False) -> None:
+    """Kalibr's camchain.yaml for these cameras as kalibr_calibrate_cameras writes it
+    (plain YAML, `cam0` … with `T_cn_cnm1` = camera n-1 -> camera n, metres; flow lists as
+    PyYAML dumps them); `imu` writes camchain-imucam.yaml's T_cam_imu instead of the
+    chain (the IMU at the world's origin). Pinhole cameras are radtan (their first four
+    coefficients), fisheye ones equidistant."""
+    import numpy as np
+
+    def row(a) -> str:
+        return "[" + ", ".join(repr(float(x)) for x in np.ravel(a)) + "]"
+
+    def transform(R, t) -> list[str]:
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, np.ravel(t)
+        return [f"  - {row(r)}" for r in T]
+
+    lines = []
+    for i, c in enumerate(cams):
+        lines.append(f"cam{i}:")
+        if imu:
+            lines += ["  T_cam_imu:", *transform(c.R, c.t)]
+        elif i:
+            prev = cams[i - 1]
+            R = c.R @ prev.R.T
+            lines += ["  T_cn_cnm1:", *transform(R, np.ravel(c.t) - R @ np.ravel(prev.t))]
+        fisheye = c.model == "fisheye"
+        overlaps = ", ".join(str(j) for j in range(len(cams)) if j != i)
+        lines += [f"  cam_overlaps: [{overlaps}]",
+                  "  camera_model: pinhole",
+                  f"  distortion_coeffs: {row(np.ravel(c.dist)[:4])}",
+                  f"  distortion_model: {'equidistant' if fisheye else 'radtan'}",
+                  f"  intrinsics: {row([c.K[0, 0], c.K[1, 1], c.K[0, 2], c.K[1, 2]])}",
+                  f"  resolution: [{c.size[0]}, {c.size[1]}]",
+                  f"  rostopic: /{c.name}/image_raw"]
+    path.write_text("\n".join(lines) + "\n")

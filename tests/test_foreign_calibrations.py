@@ -11,7 +11,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from calibration_files import write_easymocap
+from calibration_files import write_easymocap, write_kalibr
 
 from nodes.anim.rig import CameraRig, ideal_trace_key
 from nodes.anim.skeleton import humanoid17
@@ -522,3 +522,61 @@ def test_a_z_up_rig_is_not_taken_for_a_camera_world() -> None:
     """The demo (Z-up, its origin on the floor between the cameras) stays Z-up: no camera
     of a real stage stands at its origin looking along the world's axes."""
     assert read_rig(TOML).imported["world"] == "Z-up -> Y-up"
+
+
+QCA = TOML.with_name("Calib.qca.txt")
+
+
+@pytest.mark.parametrize("imu", [False, True])
+def test_a_kalibr_camchain_reads_the_rig_in_its_first_cameras_world(tmp_path, imu) -> None:
+    """Kalibr's camchain.yaml (kalibr_calibrate_cameras: cam0 … with intrinsics [fu fv pu
+    pv], resolution, radtan distortion, T_cn_cnm1 = camera n-1 -> n in metres) and its
+    camchain-imucam.yaml posed by T_cam_imu: the demo's four phones in that layout read as
+    the same pictures, in cam0's world turned level (was: not a calibration rotograph
+    reads)."""
+    ref = read_rig(QCA)
+    f = tmp_path / ("camchain-imucam.yaml" if imu else "camchain.yaml")
+    write_kalibr(f, ref.cameras, imu=imu)
+    got = read_rig(f)
+    assert got.names == ["cam0", "cam1", "cam2", "cam3"]
+    assert got.imported["format"] == "kalibr-camchain" and got.imported["units"] == "m"
+    assert np.allclose(got.cameras[0].R, np.diag([1.0, -1.0, -1.0]))  # cam0 level, at 0
+    assert np.allclose(got.cameras[0].center, 0)
+    a, M = ref.cameras[0], np.diag([1.0, -1.0, -1.0])
+    assert _same_pictures(got, ref, lambda X: (X @ a.R.T + a.t) @ M.T) < 1e-6
+    for g, r in zip(got.cameras, ref.cameras, strict=True):
+        assert np.allclose(g.K, r.K) and g.size == r.size and np.allclose(g.dist, r.dist)
+    assert np.allclose(read_rig(f, up="y").cameras[0].R, np.eye(3))
+    with pytest.raises(RigImportError, match="first camera's, not a Z-up floor"):
+        read_rig(f, up="z")
+    with pytest.raises(RigImportError, match="TOML and EasyMocap"):
+        read_rig(f, unit="mm")  # Kalibr's lengths are metres by its format
+
+
+def test_kalibr_lens_models_read_or_are_refused_naming_the_model(tmp_path) -> None:
+    ref = read_rig(QCA)
+    f = tmp_path / "camchain.yaml"
+    write_kalibr(f, ref.cameras[:2])
+    text = f.read_text()
+    # pinhole-equi (Kannala-Brandt) is cv2.fisheye's k1..k4
+    f.write_text(text.replace("radtan", "equidistant"))
+    fish = read_rig(f)
+    assert [c.model for c in fish.cameras] == ["fisheye", "fisheye"]
+    with pytest.raises(RigImportError, match="cam0: the file says the lens is fisheye"):
+        read_rig(f, lens="pinhole")
+    f.write_text(text.replace("distortion_model: radtan", "distortion_model: none"))
+    assert not np.any(read_rig(f).cameras[1].dist)
+    refused = {"camera_model: pinhole": ("camera_model: omni", "'omni'.*pinhole-radtan"),
+               "distortion_model: radtan": ("distortion_model: fov",
+                                            "'fov'.*no OpenCV equivalent")}
+    for old, (new, said) in refused.items():
+        f.write_text(text.replace(old, new, 1))
+        with pytest.raises(RigImportError, match=rf"camchain.yaml cam0: .*{said}"):
+            read_rig(f)
+    # one camera's intrinsics (kalibr's single-camera run) pose no rig
+    f.write_text(text[:text.index("cam1:")])
+    with pytest.raises(RigImportError, match="at least two cameras"):
+        read_rig(f)
+    f.write_text(text.replace("T_cn_cnm1", "T_other"))
+    with pytest.raises(RigImportError, match=r"\['cam1'\] have no T_cn_cnm1"):
+        read_rig(f)

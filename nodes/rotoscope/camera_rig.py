@@ -20,7 +20,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         if not params["file"]:
             raise NodeError("a calibrated rig needs a rig file or calibration (rotograph.rig "
                             "JSON, Pose2Sim/OpenCV TOML, Qualisys .qca.txt, EasyMocap "
-                            "intri.yml, Vicon .xcp or OptiTrack .mcal)")
+                            "intri.yml, OpenCV stereo .yml, Kalibr camchain.yaml, Vicon .xcp or "
+                            "OptiTrack .mcal)")
         try:
             rig = read_rig(params["file"], params.get("up", "auto"),
                            params.get("unit", "auto"), params.get("lens", "auto"))
@@ -113,8 +114,8 @@ CAMERA_RIG = NodeType(
               doc="the point both cameras aim at (the taped cross), world metres"),
         Param("file", "path", "", widget="file",
               doc="calibrated: rotograph.rig JSON, Pose2Sim/Sports2D/Anipose TOML, "
-                  "Qualisys .qca.txt, EasyMocap intri.yml, OpenCV stereo .yml, Vicon .xcp or "
-                  "OptiTrack .mcal (read by content)"),
+                  "Qualisys .qca.txt, EasyMocap intri.yml, OpenCV stereo .yml, Kalibr "
+                  "camchain.yaml, Vicon .xcp or OptiTrack .mcal (read by content)"),
         Param("up", "choice", "auto", choices=UPS,
               doc="calibrated: the file's up axis; auto: Z for TOML/EasyMocap/Qualisys/Vicon "
                   "(turned to rotograph's +Y by (x, y, z) -> (x, z, -y)), Y for rig JSON"),

@@ -20,6 +20,10 @@
 - OptiTrack Motive `.mcal` (UTF-16 XML, below): per `<Camera>` the
   `IntrinsicStandardCameraModel` (OpenCV's model) and `Extrinsic` (centre in metres,
   `OrientMatrix0..8`);
+- Kalibr's `camchain.yaml` / `camchain-imucam.yaml` (below): per `camN` `intrinsics`
+  [fu fv pu pv], `resolution`, `distortion_coeffs` (radtan = OpenCV's k1 k2 p1 p2,
+  equidistant = cv2.fisheye's k1..k4), `T_cn_cnm1` (camera n-1 -> camera n, metres);
+  the world is cam0's, as for a stereo pair;
 - Vicon `.xcp` (XML, below): per `<Camera>` its first `<KeyFrame>`: `POSITION`
   (camera centre, mm), `ORIENTATION` (quaternion x y z w), `FOCAL_LENGTH`,
   `PRINCIPAL_POINT` (sensor pixels), `VICON_RADIAL2` (Vicon's own radial model, turned
@@ -162,6 +166,8 @@ def _read_any(p: Path, up: str, lens: str = "auto") -> tuple[CameraRig, UnitRule
         return _qualisys(p, text), None
     if head.startswith("<") and ("<Cameras" in head or "<Camera " in head):
         return read_xcp(p, text), None
+    if is_kalibr(text):
+        return _kalibr(p, text, up, lens), None
     if head.startswith("%YAML") or "<opencv_storage" in head[:512] or "K_" in head \
             or "R_" in head or "names" in head[:200]:
         return _filestorage(p, up, lens)
@@ -169,7 +175,8 @@ def _read_any(p: Path, up: str, lens: str = "auto") -> tuple[CameraRig, UnitRule
         return _opencv_toml(p, text, up, lens), STAGE
     raise RigImportError(f"{p}: not a calibration rotograph reads (rotograph.rig JSON, "
                          "OpenCV/Pose2Sim TOML, Qualisys .qca.txt, EasyMocap intri/extri.yml, "
-                         "Vicon .xcp, OptiTrack .mcal)")
+                         "OpenCV stereo .yml, Kalibr camchain.yaml, Vicon .xcp, OptiTrack "
+                         ".mcal)")
 
 
 def _world(R: np.ndarray, t: np.ndarray, z_up: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -643,6 +650,102 @@ def _fs_mat(fs: Any, key: str, where: str, optional: bool = False) -> np.ndarray
             return None
         raise RigImportError(f"{where}: no {key}")
     return np.asarray(m, float)
+
+
+# --- Kalibr camchain.yaml ---------------------------------------------------------------
+# What `kalibr_calibrate_cameras` writes (and `kalibr_calibrate_imu_camera`'s
+# camchain-imucam.yaml, the same with T_cam_imu added): plain YAML, one mapping per camera
+# `cam0`, `cam1`, … with `camera_model` (pinhole | omni | ds | eucm), `intrinsics` (pinhole:
+# [fu, fv, pu, pv]), `resolution` [w, h], `distortion_model` (radtan: k1 k2 r1 r2, OpenCV's
+# k1 k2 p1 p2; equidistant: k1..k4, cv2.fisheye's Kannala-Brandt; none; fov: one w),
+# `distortion_coeffs`, and for every camera but the first `T_cn_cnm1`: the 4x4 transform
+# taking a point from camera n-1's frame to camera n's, in metres (Kalibr's targets are
+# sized in metres). The world is cam0's, turned so its picture's up is +Y, as a stereo
+# pair's; a camchain-imucam.yaml without the chain is posed through its T_cam_imu.
+
+KALIBR_LENSES = {"radtan": "pinhole", "equidistant": "fisheye", "none": "pinhole"}
+
+
+def is_kalibr(text: str) -> bool:
+    return bool(re.search(r"^cam\d+\s*:", text, re.M)) and "intrinsics" in text \
+        and "camera_model" in text
+
+
+def _kalibr_transform(value: Any, where: str) -> tuple[np.ndarray, np.ndarray]:
+    T = _matrix(value, (4, 4), where)
+    return _rotation(T[:3, :3], where), T[:3, 3]
+
+
+def _kalibr_camera(name: str, c: dict, lens: str, where: str) -> Camera:
+    model, dmodel = c.get("camera_model", "pinhole"), c.get("distortion_model", "none")
+    if model != "pinhole":
+        raise RigImportError(
+            f"{where}: camera_model {model!r} (Kalibr's omnidirectional / double-sphere / "
+            "extended unified models) is not a lens rotograph projects; calibrate again with "
+            "--models pinhole-radtan, or pinhole-equi for a fisheye")
+    if dmodel not in KALIBR_LENSES:
+        raise RigImportError(
+            f"{where}: distortion_model {dmodel!r} is not one rotograph reads (radtan, "
+            "equidistant, none); Kalibr's fov model has no OpenCV equivalent: calibrate "
+            "again with --models pinhole-radtan, or pinhole-equi for a fisheye")
+    said = KALIBR_LENSES[dmodel]
+    if lens != "auto" and lens != said:
+        raise RigImportError(f"{where}: the file says the lens is {said} ({dmodel}), the "
+                             f"camera_rig's lens says {lens}; set lens to auto")
+    fu, fv, pu, pv = _matrix(c.get("intrinsics"), (4,), f"{where} intrinsics")
+    w, h = _matrix(c.get("resolution"), (2,), f"{where} resolution")
+    dist = _matrix(c.get("distortion_coeffs") or [0.0] * 4, (-1,),
+                   f"{where} distortion_coeffs")
+    if dmodel == "none":
+        dist = np.zeros(4)
+    K = np.array([[fu, 0.0, pu], [0.0, fv, pv], [0.0, 0.0, 1.0]])
+    return Camera(name, K, np.eye(3), np.zeros(3), (int(round(w)), int(round(h))),
+                  _lens_dist(dist, said, where), said)
+
+
+def _kalibr(p: Path, text: str, up: str, lens: str) -> CameraRig:
+    import yaml
+
+    if up == "z":
+        raise RigImportError(f"{p}: a Kalibr camera chain's world is its first camera's, not "
+                             "a Z-up floor; leave up at auto (cam0's picture up is +Y) or y "
+                             "(cam0's axes as they are)")
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise RigImportError(f"{p}: not valid YAML: {exc}") from None
+    keys = sorted((k for k in (doc or {}) if re.fullmatch(r"cam\d+", str(k))),
+                  key=lambda k: int(k[3:]))
+    if not keys or not all(isinstance(doc[k], dict) for k in keys):
+        raise RigImportError(f"{p}: no cam0, cam1, … camera mappings (Kalibr's camchain)")
+    chained = all("T_cn_cnm1" in doc[k] for k in keys[1:])
+    via_imu = not chained and all("T_cam_imu" in doc[k] for k in keys)
+    if not chained and not via_imu:
+        lacking = [k for k in keys[1:] if "T_cn_cnm1" not in doc[k]]
+        raise RigImportError(f"{p}: {lacking} have no T_cn_cnm1 (their pose from the camera "
+                             "before): a camchain.yaml of one camera's intrinsics poses no "
+                             "rig; calibrate the cameras together")
+    cams, R, t = [], np.eye(3), np.zeros(3)
+    R_imu0, t_imu0 = (_kalibr_transform(doc[keys[0]]["T_cam_imu"], f"{p} cam0 T_cam_imu")
+                      if via_imu else (np.eye(3), np.zeros(3)))
+    for i, k in enumerate(keys):
+        where = f"{p} {k}"
+        cam = _kalibr_camera(k, doc[k], lens, where)
+        if via_imu:  # x_n = T_n_imu T_0_imu^-1 x_0
+            Rn, tn = _kalibr_transform(doc[k]["T_cam_imu"], f"{where} T_cam_imu")
+            R, t = Rn @ R_imu0.T, tn - Rn @ R_imu0.T @ t_imu0
+        elif i:  # x_n = T_cn_cnm1 x_(n-1)
+            Rc, tc = _kalibr_transform(doc[k]["T_cn_cnm1"], f"{where} T_cn_cnm1")
+            R, t = Rc @ R, Rc @ t + tc
+        cams.append(replace(cam, R=R, t=t))
+    turn = np.eye(3)
+    if up == "auto":
+        cams, turn = anchored_world(cams, cams[0])
+    meta = _meta(p, "kalibr-camchain", False, units="m",
+                 posed="T_cam_imu (no T_cn_cnm1 chain)" if via_imu else "T_cn_cnm1 chain")
+    meta.update(world="cam0's, its picture up as +Y" if up == "auto"
+                else "cam0's axes (+Y down)", world_rotation=turn.tolist())
+    return _rig(cams, p, meta)
 
 
 # --- Vicon .xcp -----------------------------------------------------------------------
