@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 from nodes.anim.motion import forward_kinematics, world_rotations
 from nodes.anim.rotations import shortest_arc
 from nodes.anim.skeleton import Skeleton
-from nodes.rotoscope.hinge_twist import BENT_DEG, apply_hinges, hinges
+from nodes.rotoscope.hinge_twist import BENT_DEG, apply_hinges, fit_axis, hinges
 
 
 @pytest.fixture(scope="module")
@@ -155,3 +155,84 @@ def test_the_solve_reports_each_hinges_twist_and_bend(cases):
         assert set(entry["hinge_twist_deg"]) == names == set(entry["hinge_bend_deg"])
     bends = [e["hinge_bend_deg"]["LeftForeArm"] for e in rep["per_key"].values()]
     assert max(bends) > 60  # the guard's elbows are well bent
+
+
+# --- the axis from keys whose parent's twist was entered ----------------------------------
+
+def _tilted_arm(turn_deg: float, bends_deg, twists_deg):
+    """humanoid17's left arm: the upper arm twisted, the elbow flexing about the rest axis
+    turned `turn_deg` about the upper arm (a rig's convention, as CMU's 30°). Returns the
+    skeleton, its elbow hinge, the true local rotations and the true axis."""
+    from nodes.anim.skeleton import humanoid17
+    sk = humanoid17()
+    h = next(h for h in hinges(sk) if h.name == "LeftForeArm")
+    axis = Rotation.from_rotvec(np.deg2rad(turn_deg) * h.r_parent).apply(h.axis)
+    K = len(bends_deg)
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (K, len(sk), 1))
+    q[:, h.parent] = Rotation.from_rotvec(np.deg2rad(twists_deg)[:, None] * h.r_parent).as_quat()
+    q[:, h.child] = Rotation.from_rotvec(np.deg2rad(bends_deg)[:, None] * axis).as_quat()
+    return sk, h, q, axis
+
+
+def _in_parent(h, q):
+    return Rotation.from_quat(q[:, h.child]).apply(h.r_child)
+
+
+def test_a_tilted_hinge_axis_comes_back_from_the_known_parent_frames():
+    sk, h, q, axis = _tilted_arm(30.0, [20.0, 45.0, 70.0, 35.0], [0.0, -10.0, 15.0, 5.0])
+    a, fitted = fit_axis(h, _in_parent(h, q))
+    assert fitted and np.degrees(np.arccos(min(a @ axis, 1.0))) < 1e-6
+    one, fitted = fit_axis(h, _in_parent(h, q)[:1])  # one bent key fixes the turn
+    assert fitted and np.degrees(np.arccos(min(one @ axis, 1.0))) < 1e-6
+
+
+def test_entered_parent_twist_at_a_few_keys_gives_the_hinge_its_axis_everywhere():
+    """The upper arm's twist entered at keys 0 and 3 (held): their frames show the elbow's
+    axis; every other key then hinges about it, so its upper arm twist and elbow come back
+    exactly (about the rest axis they are off by the 30° turn), the world pose unmoved."""
+    twists = [5.0, -10.0, 15.0, 0.0, 20.0, -5.0]
+    sk, h, q, axis = _tilted_arm(30.0, [30.0, 45.0, 60.0, 25.0, 50.0, 40.0], twists)
+    flat = swing_only(sk, q)
+    held = np.zeros(flat.shape[:2], bool)
+    held[[0, 3], h.parent] = True
+    flat[[0, 3]] = q[[0, 3]]  # what the solve gives there: the entered twist
+    t = np.arange(6, dtype=float)
+    got = apply_hinges(sk, flat, t, held)
+    assert got.axis_turn_deg == {"LeftForeArm": pytest.approx(30.0, abs=1e-6)}
+    free = [1, 2, 4, 5]
+    for j in (h.parent, h.child):
+        err = (Rotation.from_quat(got.quats[free, j]).inv()
+               * Rotation.from_quat(q[free, j])).magnitude()
+        assert np.rad2deg(err).max() < 1e-6, sk.names[j]
+    a = forward_kinematics(sk, np.zeros((6, 3)), flat, with_tips=True)
+    b = forward_kinematics(sk, np.zeros((6, 3)), got.quats, with_tips=True)
+    assert np.abs(a[1] - b[1]).max() < 1e-12
+    rest = apply_hinges(sk, flat, t, np.zeros_like(held))  # nothing entered: rest axis
+    assert not rest.axis_turn_deg
+    assert rest.twist_deg["LeftForeArm"][free] == pytest.approx(
+        np.array(twists)[free] + 30.0, abs=1e-6)  # the turn no trace shows
+
+
+def test_a_barely_bent_elbow_keeps_the_rest_axis():
+    sk, h, q, _ = _tilted_arm(30.0, [3.0, 8.0, BENT_DEG - 1.0], [0.0, 10.0, -5.0])
+    a, fitted = fit_axis(h, _in_parent(h, q))
+    assert not fitted and np.array_equal(a, h.axis)
+    held = np.zeros(q.shape[:2], bool)
+    held[:, h.parent] = True
+    held[2, h.parent] = False
+    assert not apply_hinges(sk, q, np.arange(3.0), held).axis_turn_deg
+
+
+@pytest.mark.parametrize("turn", [-30.0, 0.0, 30.0])
+def test_noise_moves_the_fitted_axis_a_little_and_never_flips_it(turn):
+    """2° of direction noise on the forearm at 8 keys (15-40° bends, some near the guard):
+    the axis stays within a few degrees of the truth, flexing the same way."""
+    rng = np.random.default_rng(5)
+    bends = rng.uniform(BENT_DEG, 40.0, 8)
+    sk, h, q, axis = _tilted_arm(turn, bends, rng.uniform(-20, 20, 8))
+    for _ in range(20):
+        x = _in_parent(h, q)
+        x = Rotation.from_rotvec(rng.normal(0, np.deg2rad(2.0), (8, 3))).apply(x)
+        a, fitted = fit_axis(h, x)
+        assert fitted
+        assert np.degrees(np.arccos(np.clip(a @ axis, -1, 1))) < 8.0

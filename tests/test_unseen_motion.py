@@ -22,7 +22,9 @@ from motion_cases import (
 from scipy.spatial.transform import Rotation
 
 from nodes.anim.motion import forward_kinematics
+from nodes.anim.rotations import link_twists
 from nodes.rotoscope.constrained_fit import ConstrainedParams, constrained_solve
+from nodes.rotoscope.hinge_twist import hinges
 from nodes.rotoscope.limb_swaps import limbs
 
 KEYS = 8  # keyframes per case in the noiseless tests: enough for the clip prior (8)
@@ -139,10 +141,17 @@ def test_noiseless_without_twist_every_twist_link_within_1deg(cases, name):
 
 
 _ELBOW_AXIS_XFAIL = pytest.mark.xfail(strict=True, reason=(
-    "issue 19 §2: the knees hinge (hinge_twist.py), but CMU's mocap (and the Daz walk "
-    "retargeted from it) flexes the elbow about an axis tilted ~30° from the one the rest "
-    "pose implies (humanoid17's), a convention no trace shows (only the upper arm's twist "
-    "plus that offset is seen): elbows 1-6° past the true range + 5°"))
+    "issue 19 §2: unobservable, not unbuilt. CMU's mocap elbows (and the Daz walk "
+    "retargeted from it) flex about the rest pose's axis turned 30° about the upper arm's "
+    "own axis (measured: 30.0°, 0.0° out of that plane; Daz 30.1°, 3.4° out), the one "
+    "turn no trace shows: with the upper arm's twist free, a hinge about either axis gives "
+    "the same world pose, the upper arm's twist 30° apart. The forearm's directions in the "
+    "upper arm's swing-only frame sweep no plane (its true twist varies 6-11° and averages "
+    "-19..+17°: their best plane is 17-87° off the true axis), so fitting it from the traces "
+    "would also break the kick-punch, whose rest axis is exact. Given the upper arms' "
+    "twist at a few keys the axis is fitted (hinge_twist.fit_axis; the test below). "
+    "Elbows 1-6° past the true range + 5°; walk_05_01's thumbs too (to 1.6°: the hands' "
+    "twist is hidden)"))
 
 
 @pytest.mark.parametrize("name", [pytest.param("walk_05_01", marks=_ELBOW_AXIS_XFAIL),
@@ -154,6 +163,55 @@ def test_noiseless_result_keeps_the_true_joint_limits(cases, name):
     # 5° of slack: a hinge prior may straighten the few degrees of side-play real knees have
     breaks = sr.limit_breaks(case, run.poses, margin_deg=5.0)
     assert not breaks, breaks[:5]
+
+
+def _with_hinge_parents_twist(case: MotionCase, keys: list, every: int) -> list:
+    """The keys with the true twist of every knee's and elbow's parent (thighs, upper
+    arms) entered at every `every`-th key, as an animator would type it at a few."""
+    sk = case.skeleton
+    names = [sk.names[h.parent] for h in hinges(sk)]
+    out = []
+    for k, key in enumerate(keys):
+        if k % every == 0:
+            tw = link_twists(sk, case.quats[k:k + 1])[0]
+            key = replace(key, twist={**key.twist, **{n: float(tw[sk.index(n)]) for n in names}})
+        out.append(key)
+    return out
+
+
+@pytest.mark.parametrize("name", ["walk_05_01", "walk_02_01", "kick_punch",
+                                  "walk_05_01_kick_left_cmu31_asf", "walk_02_01_jump"])
+def test_noiseless_hinges_keep_the_true_limits_given_their_parents_twist_at_a_few_keys(
+        cases, name):
+    """The twist of the thighs and upper arms entered at every third key: their frames
+    show each hinge's axis (hinge_twist.fit_axis), so CMU's and Daz's elbows, which flex
+    about an axis 30° off the rest pose's, hinge about theirs at the other keys too and
+    the thighs, shins, upper arms and forearms keep the true clip's range (+5°): what
+    _ELBOW_AXIS_XFAIL cannot have without an entry."""
+    case = cases[name].head(KEYS)
+    sk = case.skeleton
+    keys = _with_hinge_parents_twist(case, sr.trace_keys(case, CAMS, 0.0, twist=True), 3)
+    run = sr.run_methods(sk, CAMS, keys, ("constrained+temporal",))["constrained+temporal"]
+    limbs = {sk.names[j] for h in hinges(sk) for j in (h.parent, h.child)}
+    breaks = [b for b in sr.limit_breaks(case, run.poses, margin_deg=5.0) if b[1] in limbs]
+    assert not breaks, breaks[:5]
+
+
+def test_the_report_names_the_fitted_hinge_axes(cases):
+    """CMU's elbows flex about the rest axis turned 30° about the upper arm (outwards on
+    both sides, so -30° / +30° about the left / right upper arm's own axis), its knees
+    about the rest axis (0.2°): what the keys with their parents' twist entered show."""
+    case = cases["walk_05_01"].head(KEYS)
+    keys = _with_hinge_parents_twist(case, sr.trace_keys(case, CAMS, 0.0, twist=True), 3)
+    res = constrained_solve(case.skeleton, CAMS, keys, sr.analytic(case.skeleton, CAMS, keys),
+                            ConstrainedParams(temporal=sr.TEMPORAL))
+    turn = res.report()["hinge_axis_turn_deg"]
+    assert turn == pytest.approx({"LeftForeArm": -30.0, "RightForeArm": 30.0,
+                                  "LeftLeg": 0.2, "RightLeg": 0.2}, abs=0.05)
+    assert "hinge_axis_turn_deg" not in constrained_solve(
+        case.skeleton, CAMS, sr.trace_keys(case, CAMS, 0.0, twist=True),
+        sr.analytic(case.skeleton, CAMS, keys), ConstrainedParams(temporal=sr.TEMPORAL)
+    ).report()
 
 
 LEG_CASES = ["walk_05_01", "walk_02_01", "kick_punch", "walk_05_01_kick_left_cmu31_asf"]

@@ -129,6 +129,9 @@ class ConstrainedResult:
     hinge_twist_deg: dict[str, np.ndarray] | None = None
     hinge_bent: dict[str, np.ndarray] | None = None
     hinge_bend_deg: dict[str, np.ndarray] | None = None
+    # per hinge whose axis keys with its parent's twist entered showed (hinge_twist.fit_axis):
+    # that axis's turn about the parent link from the rest pose's, degrees
+    hinge_axis_turn_deg: dict[str, float] | None = None
     # one view's left/right limb swaps undone (limb_swaps): (frame, view, limb)
     swaps: tuple[tuple[int, str, str], ...] = ()
     # (K, L, 2, 3) each traced link's joint and tip, metres, in the initial and the
@@ -170,6 +173,8 @@ class ConstrainedResult:
                     out["per_key"][p.frame]["hinge_bend_deg"] = {
                         n: _finite(b[k]) for n, b in self.hinge_bend_deg.items()}
             out["hinge_straight"] = {n: int((~b).sum()) for n, b in self.hinge_bent.items()}
+            if self.hinge_axis_turn_deg:
+                out["hinge_axis_turn_deg"] = dict(self.hinge_axis_turn_deg)
         if self.moved_mm is not None:
             for k, p in enumerate(self.poses):
                 out["per_key"][p.frame].update(moved_mm_mean=float(self.moved_mm[k, 0]),
@@ -1125,7 +1130,8 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
                              float(scale), moved, _noise_px(end, unknowns),
                              _noise_per_key(end, unknowns), rejected, twist_sd,
                              hinge_twist_deg=hinged.twist_deg, hinge_bent=hinged.bent,
-                             hinge_bend_deg=hinged.bend_deg, swaps=swaps,
+                             hinge_bend_deg=hinged.bend_deg,
+                             hinge_axis_turn_deg=hinged.axis_turn_deg, swaps=swaps,
                              link_ends_start=ends(start["P"]), link_ends=ends(end["P"]))
 
 

@@ -18,6 +18,12 @@ its left/right joints and +Y up). A twist offset the rig's own convention puts o
 flexion axis (a mocap fit's elbow axis tilted 30° off that, say) cannot be seen from
 traces, whatever the method: only the sum of the parent's twist and such an offset is.
 
+Where the user enters the parent's own twist at some keys (`TraceKey.twist` on an upper
+arm or a thigh), the parent's frame is known there, and so is the plane the child sweeps
+in it: the axis's turn about the parent link (the one part no trace shows) is then fitted
+from those keys (`fit_axis`, least squares over every bent one) and the hinge uses it at
+the others. A few entered keys carry a rig's convention (CMU's elbows) over the clip.
+
 Where the limb is nearly straight the plane is undefined (its error grows as 1/sin of
 the bend), so keys bent less than BENT_DEG carry the twist from the nearest bent
 keyframes of the clip (interpolated in time between them, held beyond the ends), or,
@@ -123,6 +129,25 @@ def _forward(sk: Skeleton, sided: list[tuple[str, int]]) -> np.ndarray:
     return np.array([0.0, 0.0, 1.0])
 
 
+def fit_axis(h: Hinge, x: np.ndarray) -> tuple[np.ndarray, bool]:
+    """The hinge's axis from the child's directions x (N, 3) in the parent's *known* frame
+    (keys where the parent's twist was entered): the rest axis turned about the parent
+    link by the angle that best puts every x on its cone (least squares on a·(x - r_c),
+    zero for every direction a hinge about a reaches from r_c). Only keys bent BENT_DEG or
+    more count (a nearly straight one shows no plane); with none, (rest axis, False).
+    Its sign is the one the data flex positively about, so noise cannot flip it."""
+    x = np.asarray(x, float).reshape(-1, 3)
+    bent = np.degrees(np.arccos(np.clip(x @ h.r_child, -1.0, 1.0))) >= BENT_DEG
+    if not bent.any():
+        return h.axis, False
+    e = np.stack([h.axis, np.cross(h.r_parent, h.axis)])  # (2, 3): the axes ⊥ r_p
+    c = (x[bent] - h.r_child) @ e.T  # (n, 2) each chord in that plane's basis
+    _, vecs = np.linalg.eigh(c.T @ c)
+    a = vecs[:, 0] @ e  # the direction least along any chord
+    flex = np.cross(h.r_child, x[bent]) @ a
+    return (a if flex.sum() >= 0 else -a), True
+
+
 @dataclass(frozen=True, eq=False)
 class HingeTwist:
     quats: np.ndarray  # (K, J, 4) local rotations with the hinges' twist applied
@@ -131,6 +156,9 @@ class HingeTwist:
     # per hinge: (K,) the flexion, degrees (NaN: no twist puts the child on the hinge's
     # cone). The twist is known to about σ / sin(bend), σ the child's direction error
     bend_deg: dict[str, np.ndarray] | None = None
+    # per hinge whose axis was fitted from keys with the parent's twist entered: its turn
+    # about the parent link from the rest-pose axis, degrees (`fit_axis`)
+    axis_turn_deg: dict[str, float] | None = None
 
 
 def _cone_twist(a: np.ndarray, r_p: np.ndarray, r_c: np.ndarray, d_s: np.ndarray
@@ -170,7 +198,8 @@ def apply_hinges(sk: Skeleton, quats: np.ndarray, times: np.ndarray, held: np.nd
                  carry: bool = True) -> HingeTwist:
     """Re-express local rotations (K, J, 4) so every knee and elbow hinges: the parent
     link twisted about its own axis to put the child on its hinge, the child hinging
-    about the rest-pose flexion axis, the child's children keeping their world
+    about the rest-pose flexion axis (or the one `fit_axis` finds from keys whose parent
+    is held: its twist entered, its frame known), the child's children keeping their world
     rotations. The world pose is the same (to rounding).
 
     Keys bent less than BENT_DEG: with `carry`, the twist is interpolated in time
@@ -186,7 +215,8 @@ def apply_hinges(sk: Skeleton, quats: np.ndarray, times: np.ndarray, held: np.nd
         return HingeTwist(q, {}, {}, {})
     par = np.array([h.parent for h in hs])
     chi = np.array([h.child for h in hs])
-    a = np.tile(np.array([h.axis for h in hs]), (K, 1))  # (K*H, 3), key-major
+    axes, axis_turn = _axes(hs, q, held)
+    a = np.tile(axes, (K, 1))  # (K*H, 3), key-major
     r_p = np.tile(np.array([h.r_parent for h in hs]), (K, 1))
     r_c = np.tile(np.array([h.r_child for h in hs]), (K, 1))
     kids = [list(sk.child_lists[c]) for c in chi]
@@ -239,4 +269,24 @@ def apply_hinges(sk: Skeleton, quats: np.ndarray, times: np.ndarray, held: np.nd
         i = np.concatenate([np.full(len(r[0]), r[1]) for r in rows])
         g = np.concatenate([np.full(len(r[0]), r[2]) for r in rows])
         q[k, g] = quat_multiply(turn[k, i], q[k, g])
-    return HingeTwist(q, twist, bent, bend)
+    return HingeTwist(q, twist, bent, bend, axis_turn)
+
+
+def _axes(hs: tuple[Hinge, ...], q: np.ndarray, held: np.ndarray
+          ) -> tuple[np.ndarray, dict[str, float]]:
+    """(H, 3) each hinge's axis: fitted (`fit_axis`) from the keys whose parent is held
+    and child free (the parent's frame is the user's there), else its rest axis; and the
+    fitted ones' turn about the parent link, degrees."""
+    axes = np.array([h.axis for h in hs])
+    turn: dict[str, float] = {}
+    for i, h in enumerate(hs):
+        k = np.flatnonzero(held[:, h.parent] & ~held[:, h.child])
+        if not len(k):
+            continue
+        x = quat_rotate(q[k, h.child], np.broadcast_to(h.r_child, (len(k), 3)))
+        a, fitted = fit_axis(h, x / np.linalg.norm(x, axis=1, keepdims=True))
+        if fitted:
+            axes[i] = a
+            turn[h.name] = float(np.degrees(np.arctan2(np.cross(h.axis, a) @ h.r_parent,
+                                                       h.axis @ a)))
+    return axes, turn
