@@ -279,10 +279,9 @@ def _axes(hs: tuple[Hinge, ...], q: np.ndarray, held: np.ndarray
     fitted ones' turn about the parent link, degrees."""
     axes = np.array([h.axis for h in hs])
     turn: dict[str, float] = {}
-    for i, h in enumerate(hs):
-        k = np.flatnonzero(held[:, h.parent] & ~held[:, h.child])
-        if not len(k):
-            continue
+    known = held[:, [h.parent for h in hs]] & ~held[:, [h.child for h in hs]]  # (K, H)
+    for i in np.flatnonzero(known.any(axis=0)):  # none, unless a parent's twist is entered
+        h, k = hs[i], np.flatnonzero(known[:, i])
         x = quat_rotate(q[k, h.child], np.broadcast_to(h.r_child, (len(k), 3)))
         a, fitted = fit_axis(h, x / np.linalg.norm(x, axis=1, keepdims=True))
         if fitted:
