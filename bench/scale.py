@@ -6,7 +6,11 @@ Graph: a chain of N `editing.exaggerate` nodes as a graph file: `check_s` (the `
 check` command in this process, registry already loaded; `check_cpu_s` its CPU seconds,
 `check_gc_s` the cyclic collector's seconds within it), `load_s`, `save_s`; and
 `evaluate_s`, a chain of N engine test nodes (tests/engine_nodes.py `test.add`) evaluated
-from scratch (the engine's own cost per node: the pack nodes need real inputs).
+from scratch (the engine's own cost per node: the pack nodes need real inputs), in CPU
+seconds, the best of `evaluate_repeats` fresh chains (at least 5, and >= 20,000 nodes
+evaluated per size: the 1,000-node point is ~0.03 s); `evaluate_median_s` the median of
+them, `evaluate_wall_s` and `evaluate_gc_s` the best run's wall clock and collector time.
+`evaluate_exponent` fits the best, `evaluate_median_exponent` the medians.
 
 Clip: the sample two-view walk trace repeated to K keyframes (a trace file), then
 stick_trace -> triangulate -> solve -> interpolate (one output frame per keyframe) ->
@@ -74,18 +78,38 @@ def graph_costs(n: int, folder: Path) -> dict[str, float]:
     t0 = time.perf_counter()
     g.save(folder / f"chain{n}.saved.graph.json")
     save = time.perf_counter() - t0
-    e = Graph(registry())
-    e.add_node("test.const", "n0", {"value": 1.0})
-    for i in range(1, n):
-        e.add_node("test.add", f"n{i}", {"offset": 1.0})
-        e.connect(f"n{i - 1}.out", f"n{i}.a")
-    t0 = time.perf_counter()
-    e.evaluate()
-    evaluate = time.perf_counter() - t0
+    # evaluation: a fresh chain each repeat (a second evaluate would be all cache hits),
+    # built while `g` is still alive, as check's and load's objects are in a real session
+    runs = []
+    for _ in range(evaluate_repeats(n)):
+        e = Graph(registry())
+        e.add_node("test.const", "n0", {"value": 1.0})
+        for i in range(1, n):
+            e.add_node("test.add", f"n{i}", {"offset": 1.0})
+            e.connect(f"n{i - 1}.out", f"n{i}.a")
+        gc_time = _gc_timer()
+        t0, c0 = time.perf_counter(), time.process_time()
+        e.evaluate()
+        runs.append((time.process_time() - c0, time.perf_counter() - t0, gc_time["seconds"],
+                     gc_time["full"]))
+        _gc_timer_stop(gc_time)
+        del e
+    best = min(runs)
+    cpus = sorted(r[0] for r in runs)
     # check's CPU seconds (the neighbours hardly move them) and the cyclic collector's
     # seconds within it (nodegraph.collector pauses it over load and check)
     return {"check_s": check, "check_cpu_s": check_cpu, "check_gc_s": gc_time["seconds"],
-            "load_s": load, "save_s": save, "evaluate_s": evaluate}
+            "load_s": load, "save_s": save,
+            "evaluate_s": best[0], "evaluate_wall_s": best[1], "evaluate_gc_s": best[2],
+            "evaluate_median_s": cpus[len(cpus) // 2], "evaluate_repeats": len(runs),
+            "evaluate_full_collections": max(r[3] for r in runs)}
+
+
+def evaluate_repeats(n: int) -> int:
+    """Repeats of the evaluation at n nodes: at least 5, and enough that every size
+    evaluates >= 20,000 nodes in all (a 1,000-node chain takes ~0.03 s, where one
+    scheduler tick or a neighbour's burst is a tenth of the figure)."""
+    return max(5, -(-20_000 // n))
 
 
 def clip_child(k: int, folder: Path, memory: bool) -> dict[str, float]:
@@ -191,8 +215,12 @@ def main(argv: list[str] | None = None) -> int:
                     res[f"{name}_{n}"] = v
                 print(f"{n:6d} nodes: check {c['check_s']:.2f} s ({c['check_cpu_s']:.2f} CPU, "
                       f"GC {c['check_gc_s']:.2f}), load {c['load_s']:.2f} s, "
-                      f"save {c['save_s']:.2f} s, evaluate {c['evaluate_s']:.2f} s", flush=True)
-            for name in ("check_s", "check_cpu_s", "load_s", "save_s", "evaluate_s"):
+                      f"save {c['save_s']:.2f} s, evaluate {c['evaluate_s']:.3f} CPU s "
+                      f"(best of {c['evaluate_repeats']:.0f}; median {c['evaluate_median_s']:.3f}, "
+                      f"GC {c['evaluate_gc_s']:.3f}, wall {c['evaluate_wall_s']:.3f})",
+                      flush=True)
+            for name in ("check_s", "check_cpu_s", "load_s", "save_s", "evaluate_s",
+                         "evaluate_median_s"):
                 costs = [per[n][name] for n in nodes]
                 res[name.replace("_s", "_exponent")] = exponent(nodes, costs)
             res["check_s"] = per[max(nodes)]["check_s"]
@@ -245,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
     print("targets: check <= 3 s at 20,000 nodes; every exponent <= 1.1; load "
           f"{res['loadavg_start']:.2f} -> {res['loadavg_end']:.2f}")
     for name in ("check_exponent", "check_cpu_exponent", "load_exponent", "save_exponent",
-                 "evaluate_exponent",
+                 "evaluate_exponent", "evaluate_median_exponent",
                  "solve_chain_exponent", "solve_chain_cpu_exponent", "memory_exponent",
                  "rss_exponent"):
         if name in res:

@@ -433,6 +433,38 @@ def test_writes_files_declared_by_params(engine_registry, tmp_path):
     assert CALLS["m"] == 3
 
 
+def test_what_was_alive_is_frozen_while_evaluating(engine_registry):
+    """A full collection inside an evaluation walks only what it made: the objects alive
+    before it are frozen over it and unfrozen after (nodegraph.collector)."""
+    import gc
+
+    assert gc.get_freeze_count() == 0
+    seen = []
+    g = keyed_graph(engine_registry, 5)
+    g.evaluate("k1.out", progress=lambda n, d, t, m: n and seen.append(gc.get_freeze_count()))
+    assert seen and min(seen) > 0
+    assert gc.get_freeze_count() == 0
+    g.set_param("k1", "factor", -1.0)
+    with pytest.raises(Cancelled):
+        token = CancelToken()
+        token.cancel()
+        g.evaluate("k1.out", cancel=token)
+    assert gc.get_freeze_count() == 0  # unfrozen when an evaluation stops early too
+
+
+def test_a_process_that_froze_objects_keeps_them_frozen(engine_registry):
+    import gc
+
+    gc.freeze()
+    try:
+        assert gc.get_freeze_count() > 0
+        keyed_graph(engine_registry, 3).evaluate("k1.out")
+        # not unfrozen by the evaluation (a frozen object freed by its refcount leaves it)
+        assert gc.get_freeze_count() > 0
+    finally:
+        gc.unfreeze()
+
+
 def test_collector_quieter_while_evaluating(engine_registry):
     import gc
 
