@@ -21,6 +21,7 @@ from nodes.rotoscope.pose_detector import (
     DetectionCache,
     DetectorMissing,
     FrameDetection,
+    RegionCache,
     detect_frames,
     file_digest,
     load_detector,
@@ -91,6 +92,27 @@ def test_cache_by_content_a_rerun_detects_nothing(tmp_path):
                                DetectionCache(tmp_path, file_digest(copy)), fake)
     assert ran == 1 and len(calls) == 4
     assert np.array_equal(again[5].points, got[5].points)
+
+
+@pytest.mark.parametrize("text", ["[1, 2]", "{\"model\": 3}", "{\"frames\": []}", "not json",
+                                  "{\"model\": \"M\", \"frames\": {\"0\": [[1, 2]]}}",
+                                  "{\"model\": \"M\", \"regions\": {\"x\": 5}}"])
+def test_a_damaged_cache_file_is_detected_again_and_rewritten(tmp_path, text):
+    """Whatever a crash or a hand edit left in a cache file, it is ignored, not trusted
+    and not fatal, and the next save replaces it (frame and region caches alike)."""
+    det = FrameDetection(np.full((33, 2), 7.0), np.ones(33))
+    for cache_of, put, get in (
+            (DetectionCache, lambda c: c.put(3, det), lambda c: c.get(3)),
+            (RegionCache, lambda c: c.put(3, (0, 0, 9, 9), det),
+             lambda c: c.get(3, (0, 0, 9, 9)))):
+        first = cache_of(tmp_path, "abc", model="M")
+        first.path.write_text(text)
+        damaged = cache_of(tmp_path, "abc", model="M")
+        assert get(damaged) is None and not damaged.dirty
+        put(damaged)
+        damaged.save()
+        again = cache_of(tmp_path, "abc", model="M")
+        assert np.array_equal(get(again).points, det.points)
 
 
 def test_node_suggests_detected_segments_with_confidence(demo):

@@ -16,7 +16,7 @@ import hashlib
 import json
 import os
 import sys
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Hashable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -171,45 +171,61 @@ def default_cache_dir() -> Path:
     return Path(base) / "rotograph" / "detections"
 
 
-class DetectionCache:
-    """Detections of one video by one model: a JSON file of frame -> landmarks (or null for
-    "no person"), named by the video's content hash and the model. Written atomically."""
+class _DetectionFile:
+    """Detections of one video by one model: a JSON file whose `table` maps a key to
+    landmarks (or null for "no person"), named by the video's content hash and the model.
+    Written atomically; a damaged file is detected again, never trusted."""
+
+    table = "frames"
+    suffix = ""
+    parse_key: Callable[[str], Hashable] = staticmethod(int)
 
     def __init__(self, cache_dir: str | os.PathLike, video_digest: str, model: str = MODEL_ID):
-        self.path = Path(cache_dir) / f"{video_digest}.{model}.json"
+        self.path = Path(cache_dir) / f"{video_digest}.{model}{self.suffix}.json"
         self.model = model
-        self._frames: dict[int, FrameDetection] = {}
+        self._found: dict[Hashable, FrameDetection] = self._read()
         self.dirty = False
-        if self.path.exists():
-            try:
-                from nodegraph.fileio import read_bounded_text
 
-                data = json.loads(read_bounded_text(self.path, 256 * 2**20, "detection cache"))
-                if data.get("model") == model:
-                    self._frames = {int(f): _from_json(v) for f, v in data["frames"].items()}
-            except (OSError, ValueError, KeyError, TypeError):
-                self._frames = {}  # a damaged cache is re-detected, never trusted
+    def _read(self) -> dict[Hashable, FrameDetection]:
+        if not self.path.exists():
+            return {}
+        try:
+            from nodegraph.fileio import read_bounded_text
 
-    def get(self, frame: int) -> FrameDetection | None:
-        return self._frames.get(int(frame))
+            data = json.loads(read_bounded_text(self.path, 256 * 2**20, "detection cache"))
+            if data.get("model") != self.model:
+                return {}
+            return {self.parse_key(k): _from_json(v) for k, v in data[self.table].items()}
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            return {}
 
-    def put(self, frame: int, det: FrameDetection) -> None:
-        self._frames[int(frame)] = det
+    def _put(self, key: Hashable, det: FrameDetection) -> None:
+        self._found[key] = det
         self.dirty = True
-
-    def __contains__(self, frame: int) -> bool:
-        return int(frame) in self._frames
 
     def save(self) -> None:
         if not self.dirty:
             return
         from nodegraph.fileio import atomic_write
 
-        data = {"model": self.model, "frames": {str(f): _to_json(d)
-                                                for f, d in sorted(self._frames.items())}}
+        data = {"model": self.model, self.table: {str(k): _to_json(d) for k, d in
+                                                  sorted(self._found.items())}}
         self.path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write(self.path, json.dumps(data, separators=(",", ":")))
         self.dirty = False
+
+
+class DetectionCache(_DetectionFile):
+    """Detections of one video's frames by one model, keyed by frame number."""
+
+    def get(self, frame: int) -> FrameDetection | None:
+        return self._found.get(int(frame))
+
+    def put(self, frame: int, det: FrameDetection) -> None:
+        self._put(int(frame), det)
+
+    def __contains__(self, frame: int) -> bool:
+        return int(frame) in self._found
 
 
 def _to_json(d: FrameDetection) -> list | None:
@@ -296,25 +312,13 @@ def detect_in_box(detect: Callable[[np.ndarray], FrameDetection], bgr: np.ndarra
     return _from_json(_to_json(FrameDetection(d.points + (x0, y0), d.confidence)))
 
 
-class RegionCache:
+class RegionCache(_DetectionFile):
     """Detections inside regions of one video's frames by one model, keyed by (frame,
-    box): a JSON file beside the video's DetectionCache, written atomically. A damaged
-    file is detected again, never trusted."""
+    box, mask): a file beside the video's DetectionCache."""
 
-    def __init__(self, cache_dir: str | os.PathLike, video_digest: str, model: str = MODEL_ID):
-        self.path = Path(cache_dir) / f"{video_digest}.{model}.regions.json"
-        self.model = model
-        self._found: dict[str, FrameDetection] = {}
-        self.dirty = False
-        if self.path.exists():
-            try:
-                from nodegraph.fileio import read_bounded_text
-
-                data = json.loads(read_bounded_text(self.path, 256 * 2**20, "detection cache"))
-                if data.get("model") == model:
-                    self._found = {str(k): _from_json(v) for k, v in data["regions"].items()}
-            except (OSError, ValueError, KeyError, TypeError):
-                self._found = {}
+    table = "regions"
+    suffix = ".regions"
+    parse_key = staticmethod(str)
 
     @staticmethod
     def key(frame: int, box: Box, mask: Polygon | None = None) -> str:
@@ -326,16 +330,4 @@ class RegionCache:
 
     def put(self, frame: int, box: Box, det: FrameDetection,
             mask: Polygon | None = None) -> None:
-        self._found[self.key(frame, box, mask)] = det
-        self.dirty = True
-
-    def save(self) -> None:
-        if not self.dirty:
-            return
-        from nodegraph.fileio import atomic_write
-
-        data = {"model": self.model, "regions": {k: _to_json(d) for k, d in
-                                                 sorted(self._found.items())}}
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write(self.path, json.dumps(data, separators=(",", ":")))
-        self.dirty = False
+        self._put(self.key(frame, box, mask), det)
