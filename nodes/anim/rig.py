@@ -140,8 +140,7 @@ def project_segments(rig: CameraRig, joints: np.ndarray, tips: np.ndarray,
     out: dict[str, dict[str, np.ndarray]] = {}
     ends = np.stack([joints[links], tips[links]], axis=1)  # (L, 2, 3)
     for cam in rig.cameras:
-        px = orthographic_project(rig, cam, ends) if rig.method == "orthogonal" \
-            else cam.project(ends)
+        px = project_view(rig, cam, ends)
         out[cam.name] = {names[j]: px[k] for k, j in enumerate(links)}
     return out
 
@@ -156,6 +155,14 @@ def orthographic_project(rig: CameraRig, cam: Camera, points: np.ndarray) -> np.
     the thesis's right-angle views (no perspective): image axes follow the camera's own x
     (right) and y (down) axes, centred on the focal point's pixel."""
     return focal_pixel(rig, cam) + np.asarray(points, float) @ cam.R[:2].T
+
+
+def project_view(rig: CameraRig, cam: Camera, points: np.ndarray) -> np.ndarray:
+    """Points -> this camera's pixels as the rig reads them: an orthogonal rig's points
+    are view-frame points (`orthographic_project`), every other rig's are world points
+    through the camera's lens."""
+    return orthographic_project(rig, cam, points) if rig.method == "orthogonal" \
+        else cam.project(points)
 
 
 def ideal_trace_key(rig: CameraRig, skeleton: Any, frame: int, root: np.ndarray,

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from nodes.anim.rig import CameraRig, orthographic_project
+from nodes.anim.rig import CameraRig, project_view
 
 from .detections import Detections
 from .pose_detector import INDEX, N_LANDMARKS, Box, FrameDetection, Polygon
@@ -192,11 +192,6 @@ def choose_actor(candidates: Sequence[Pose], point: Sequence[float]) -> int:
 
 # --- agreement across views -------------------------------------------------------
 
-def _project(rig: CameraRig, view: str, X: np.ndarray) -> np.ndarray:
-    cam = rig.camera(view)
-    return orthographic_project(rig, cam, X) if rig.method == "orthogonal" else cam.project(X)
-
-
 def triangulate_centres(rig: CameraRig, poses: Mapping[str, Pose],
                         subsets: Sequence[Sequence[str]]) -> tuple[np.ndarray, np.ndarray]:
     """Per subset of views, its (P, 3) centre points triangulated from those views' poses
@@ -238,8 +233,8 @@ def view_errors(rig: CameraRig, poses: Mapping[str, Pose], X: np.ndarray, ok: np
         if not rows.any() or not np.isfinite(size) or size <= 0:
             continue
         d = np.full((S, P), np.inf)
-        d[use] = np.linalg.norm(_project(rig, n, X[use]) - np.broadcast_to(c, (S, P, 2))[use],
-                                axis=1)
+        seen_px = project_view(rig, rig.camera(n), X[use])
+        d[use] = np.linalg.norm(seen_px - np.broadcast_to(c, (S, P, 2))[use], axis=1)
         out[rows, j] = _row_medians(d[rows], use[rows].sum(axis=1)) / size
     return out
 
@@ -337,7 +332,7 @@ def projected_box(rig: CameraRig, view: str, X: np.ndarray, ok: np.ndarray,
     points, widened by a body size for the limbs, with a margin; None if off the picture."""
     if ok.sum() < MIN_POINTS:
         return None
-    p = _project(rig, view, X[ok])
+    p = project_view(rig, rig.camera(view), X[ok])
     full = np.full((len(CENTRE_PAIRS) + 1, 2), np.nan)
     full[np.flatnonzero(ok)] = p
     shoulders, hip = full[1], full[3]  # CENTRE_PAIRS order: ear, shoulder, elbow, hip...
@@ -635,5 +630,6 @@ def _left_out_errors(rig: CameraRig, px: np.ndarray, seen: np.ndarray, triangula
     for v, n in enumerate(rig.names):
         use = ok[v] & seen[v]
         if use.any():
-            err[v, use] = np.linalg.norm(_project(rig, n, X[v, use]) - px[v, use], axis=1)
+            seen_px = project_view(rig, rig.camera(n), X[v, use])
+            err[v, use] = np.linalg.norm(seen_px - px[v, use], axis=1)
     return err

@@ -25,7 +25,7 @@ import numpy as np
 
 from nodegraph import LOCAL, Input, Keyed, KeyParts, NodeError, NodeType, Output
 from nodes.anim.camera import Camera
-from nodes.anim.rig import CameraRig, orthographic_project
+from nodes.anim.rig import CameraRig, project_view
 from nodes.anim.segments import Segments3D
 from nodes.anim.small_linalg import solve_sym3
 from nodes.anim.trace import segment_stack
@@ -162,15 +162,11 @@ def _dlt_many(Ps: list[np.ndarray], px: np.ndarray, w: np.ndarray | None = None
     return X[:, :3] / X[:, 3:4]
 
 
-def _project(rig: CameraRig, cam: Camera, pts: np.ndarray) -> np.ndarray:
-    return orthographic_project(rig, cam, pts) if rig.method == "orthogonal" else cam.project(pts)
-
-
 def _reprojection_px(rig: CameraRig, pts: np.ndarray, pixels: np.ndarray,
                      seen: np.ndarray) -> np.ndarray:
     sq = np.zeros(pts.shape[0])
     for v, cam in enumerate(rig.cameras):
-        d = _project(rig, cam, pts) - pixels[v]
+        d = project_view(rig, cam, pts) - pixels[v]
         sq += np.where(seen[v], np.einsum("ni,ni->n", d, d), 0.0)
     n = seen.sum(axis=0)
     return np.sqrt(sq / np.maximum(n, 1))

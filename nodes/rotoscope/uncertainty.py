@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from nodes.anim.motion import Pose, forward_kinematics
-from nodes.anim.rig import CameraRig, orthographic_project
+from nodes.anim.rig import CameraRig, project_view
 from nodes.anim.skeleton import Skeleton
 from nodes.anim.small_linalg import cross3, inverse_sym3
 from nodes.anim.trace import TraceKey, segment_stack
@@ -109,11 +109,6 @@ def _endpoints(rig: CameraRig, skeleton: Skeleton, keys: Sequence[TraceKey],
     return pts.reshape(K, L, 2, 3)
 
 
-def _project(rig: CameraRig, v: int, pts: np.ndarray) -> np.ndarray:
-    cam = rig.cameras[v]
-    return orthographic_project(rig, cam, pts) if rig.method == "orthogonal" else cam.project(pts)
-
-
 def link_uncertainty(rig: CameraRig, skeleton: Skeleton, keys: Sequence[TraceKey],
                      poses: Sequence[Pose] | None = None, prior_sigma_px: float = PRIOR_SIGMA_PX,
                      ends: np.ndarray | None = None) -> LinkUncertainty:
@@ -142,7 +137,7 @@ def link_uncertainty(rig: CameraRig, skeleton: Skeleton, keys: Sequence[TraceKey
         w = seen[:, v, :, None] * stiff
         info += w[..., None, None] * (np.eye(3) - r[..., :, None] * r[..., None, :])
         rays[:, v] = r.mean(axis=2)
-        pred = _project(rig, v, ends)
+        pred = project_view(rig, rig.cameras[v], ends)
         e = np.where(seen[:, v, :, None, None], pred - np.nan_to_num(px[:, v]), 0.0)
         sq += (e ** 2).sum(axis=(-1, -2))
         seg = np.nan_to_num(px[:, v, :, 1] - px[:, v, :, 0])
