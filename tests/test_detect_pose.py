@@ -433,3 +433,43 @@ def test_subframe_sync_in_the_node_samples_between_frames(demo):
         f = 40
         p0, p1 = off.at(view, f)[0], off.at(view, f + step)[0]
         assert np.allclose(on.at(view, f)[0], (1 - abs(a)) * p0 + abs(a) * p1, atol=0.05)
+
+
+def test_one_real_view_with_its_calibrated_camera_solves_where_the_actor_is(detection_cache):
+    """cam01 alone, its camera from the real calibration linked into single_view: the
+    figure lies in that phone's picture plane and stands on its ray, 2.5-4.5 m off (the
+    four-view solve has the actor 3.1-3.6 m from it), so it reprojects onto the
+    detections; read in the front plane, as before a rig could give it, it is far off."""
+    from nodegraph.document import graph_from_document
+    from nodes.anim import forward_kinematics
+
+    def run(sv: dict, rig_link: bool) -> tuple[Graph, float]:
+        doc = {"format": "rotograph.graph", "version": 1, "nodes": {
+            "cameras": {"type": "rotoscope.camera_rig",
+                        "params": {"method": "calibrated",
+                                   "file": "graphs/data/real/Calib.qca.txt"}},
+            "detect": {"type": "rotoscope.detect_pose",
+                       "params": {"videos": str(DEMO / "cam01.mp4"), "stride": 4}},
+            "sv": {"type": "rotoscope.single_view", "params": sv}},
+            "links": [["cameras.rig", "detect.rig"], ["detect.trace", "sv.trace"]]
+            + ([["cameras.rig", "sv.rig"]] if rig_link else [])}
+        g = graph_from_document(doc, ROOT)
+        g.evaluate()
+        cam = g.outputs("cameras")["rig"].camera("cam01")
+        trace, poses = g.outputs("detect")["trace"], g.outputs("sv")["poses"]
+        err = []
+        for k in poses.keys():
+            p = poses[k]
+            pos = forward_kinematics(p.skeleton, p.root[None], p.quats[None])[0]
+            for link, seg in trace[k].segments["cam01"].items():
+                err.append(np.linalg.norm(cam.project(pos[p.skeleton.index(link)][None])[0]
+                                          - seg[0]))
+        return g, float(np.median(err))
+
+    g, px = run({}, rig_link=True)
+    cam = g.outputs("cameras")["rig"].camera("cam01")
+    depth = [cam.to_camera(p.root[None])[0, 2] for p in g.outputs("sv")["poses"].values()]
+    assert 2.5 < min(depth) and max(depth) < 4.5
+    assert px < 50.0
+    _, named = run({"plane": "front"}, rig_link=False)
+    assert named > 200.0

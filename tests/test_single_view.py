@@ -8,12 +8,17 @@ from scipy.spatial.transform import Rotation
 from test_path_walk import pose_points, side_trace_key, walk_poses
 
 from nodes.anim import HAND_SET, REST, SOLVED, Pose, humanoid17
+from nodes.anim.camera import Camera
+from nodes.anim.rig import CameraRig
 from nodes.anim.trace import TraceKey
 from nodes.rotoscope.single_view import (
     PLANES,
+    ViewPlane,
     base_rotation,
+    camera_plane,
     pixel_scale,
     solve_single_view,
+    solve_single_view_poses,
 )
 
 
@@ -85,13 +90,14 @@ def test_missing_link_stays_at_rest_and_twist_is_hand_set():
 
 
 def planar_pose(axis: np.ndarray, rng: np.random.Generator, second: np.ndarray | None = None,
-                plane: str = "front") -> Pose:
+                plane: str | ViewPlane = "front") -> Pose:
     """A pose whose every link is R_second(Γ) R_axis(Θ) B in world terms."""
     skel = humanoid17()
     world = []
     quats = np.empty((len(skel), 4))
+    vp = PLANES[plane] if isinstance(plane, str) else plane
     for i, j in enumerate(skel.joints):
-        base = base_rotation(skel.tip_offsets[i], PLANES[plane])
+        base = base_rotation(skel.tip_offsets[i], vp)
         r = Rotation.from_rotvec(rng.uniform(-1.0, 1.0) * axis)
         if second is not None:
             r = Rotation.from_rotvec(rng.uniform(-0.6, 0.6) * second) * r
@@ -145,3 +151,70 @@ def test_pixel_scale_and_errors():
         solve_single_view(bad, pose.skeleton, "cam3")
     with pytest.raises(ValueError, match="right angles"):
         solve_single_view(key, pose.skeleton, "side", second_view="side2")
+
+
+def _camera(name: str, turn: Rotation) -> Camera:
+    """A camera 4 m from the origin, looking at it, its axes turned by `turn` from the
+    side camera's (looking +X, image u = +Z, v = -Y)."""
+    R = (turn * Rotation.from_matrix(np.array([[0.0, 0, 1], [0, -1, 0], [1, 0, 0]]).T)
+         ).as_matrix().T
+    K = np.array([[1400.0, 0, 960], [0, 1400, 540], [0, 0, 1]])
+    return Camera(name, K, R, np.array([0.0, 0.0, 4.0]), (1920, 1080))
+
+
+def _plane_trace(pose: Pose, view: str, plane: ViewPlane, px_per_m: float = 200.0
+                 ) -> TraceKey:
+    pos, tips = pose_points(pose)
+    skel = pose.skeleton
+
+    def px(p: np.ndarray) -> np.ndarray:
+        return np.array([640.0, 360.0]) + px_per_m * plane.to_pixels(p)
+
+    segs = {n: np.array([px(pos[skel.index(n)]), px(tips[skel.index(n)])]) for n in skel.links}
+    return TraceKey(frame=pose.frame, segments={view: segs}, root={view: px(pose.root)})
+
+
+def test_a_calibrated_camera_at_any_angle_gives_the_picture_plane():
+    """One phone of a calibrated rig, turned 35° about the vertical and tilted 12° down:
+    a figure moving in its picture plane is solved exactly with the rig linked; read as
+    the front or side plane, as before the rig could give it, it is tens of degrees off."""
+    turn = Rotation.from_euler("YX", [35.0, 12.0], degrees=True)
+    cam = _camera("cam02", turn)
+    rig = CameraRig("calibrated", (_camera("cam01", Rotation.identity()), cam))
+    plane = camera_plane(cam)
+    assert np.allclose(plane.normal, cam.R[2])  # the plane faces the way the camera looks
+    rng = np.random.default_rng(5)
+    poses = [planar_pose(plane.normal, rng, plane=plane) for _ in range(4)]
+    keys = [_plane_trace(p, "cam02", plane) for p in poses]
+    for pose, key in zip(poses, keys, strict=True):
+        solved = solve_single_view(key, pose.skeleton, "cam02", rig=rig)
+        assert rot_angle(solved.pose.quats, pose.quats).max() < 1e-9
+        assert max(solved.residual_deg.values()) < 1e-9
+        named = solve_single_view(key, pose.skeleton, "cam02", plane="side")
+        assert np.degrees(rot_angle(named.pose.quats, pose.quats).max()) > 10.0
+    batch = solve_single_view_poses(keys, poses[0].skeleton, ["cam02"] * 4, rig=rig)
+    for pose, got in zip(poses, batch, strict=True):
+        assert rot_angle(got.quats, pose.quats).max() < 1e-9
+
+
+def test_the_side_camera_of_a_rig_solves_as_the_side_plane():
+    cam = _camera("cam01", Rotation.identity())
+    np.testing.assert_allclose(camera_plane(cam).e_u, PLANES["side"].e_u, atol=1e-15)
+    np.testing.assert_allclose(camera_plane(cam).e_v, PLANES["side"].e_v, atol=1e-15)
+    pose = walk_poses(np.array([9]))[9]
+    key = TraceKey(frame=9, segments={"cam01": side_trace_key(pose).segments["side"]})
+    rig = CameraRig("calibrated", (cam, _camera("cam02", Rotation.from_euler("Y", 90, True))))
+    got = solve_single_view(key, pose.skeleton, "cam01", rig=rig)
+    assert rot_angle(got.pose.quats, pose.quats).max() < 1e-9
+
+
+def test_a_view_the_rig_has_no_camera_for_is_named_with_the_rig_cameras():
+    pose = walk_poses(np.array([0]))[0]
+    rig = CameraRig("calibrated", (_camera("cam01", Rotation.identity()),
+                                   _camera("cam02", Rotation.from_euler("Y", 90, True))))
+    key = side_trace_key(pose, view="side")
+    with pytest.raises(ValueError, match=r"'side' is not one of the rig's cameras \(cam01, "
+                                         r"cam02\).*plane parameter"):
+        solve_single_view(key, pose.skeleton, "side", rig=rig)
+    # a named plane still wins over the rig
+    assert solve_single_view(key, pose.skeleton, "side", plane="side", rig=rig).missing == []

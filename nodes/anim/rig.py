@@ -199,7 +199,8 @@ def check_views(rig: CameraRig, views: Sequence[str], what: str = "the trace") -
     if views and not unknown and len(set(views)) == 1:
         raise ValueError(f"{what} has one view, {views[0]!r}; triangulation needs two views "
                          "of the rig's cameras (" + ", ".join(rig.names) + "): add a second "
-                         "camera's video, or solve the one view with rotoscope.single_view")
+                         "camera's video, or solve the one view with rotoscope.single_view (its "
+                         "rig input takes this rig: the camera gives the picture plane)")
     if unknown or len(set(views) & set(rig.names)) < 2 and views:
         common = sorted(set(views) & set(rig.names))
         raise ValueError(f"the rig's cameras {rig.names} do not match {what}'s views {views}"

@@ -25,6 +25,8 @@ from scipy.spatial.transform import Rotation
 
 from nodegraph import LOCAL, Input, NodeError, NodeType, Output, Param
 from nodes.anim import HAND_SET, REST, SKELETONS, SOLVED, Pose, Skeleton, world_rotations
+from nodes.anim.camera import Camera
+from nodes.anim.rig import CameraRig
 from nodes.anim.trace import TraceKey
 
 _Y = np.array([0.0, 1.0, 0.0])
@@ -59,8 +61,73 @@ PLANES = {
 }
 
 
-def view_plane(view: str, plane: str = "auto") -> ViewPlane:
-    """The picture plane of a view: named by `plane`, or by the view's own name."""
+def camera_plane(cam: Camera) -> ViewPlane:
+    """A calibrated camera's picture plane: its image axes in the world (the first two
+    rows of its world-to-camera rotation), the figure read without perspective."""
+    R = np.asarray(cam.R, float)
+    return ViewPlane(f"camera {cam.name}", R[0].copy(), R[1].copy())
+
+
+def camera_root(cam: Camera, mark: np.ndarray, scale: float) -> np.ndarray:
+    """The root on the camera's ray through its mark, at the depth where one pixel is
+    `scale` metres (the figure's traced size against its true size): weak perspective,
+    so the solved figure stands where the actor is and projects onto the trace."""
+    centre, d = cam.ray(np.asarray(mark, float)[None])
+    focal = float(np.sqrt(cam.K[0, 0] * cam.K[1, 1]))
+    depth = focal * scale  # along the viewing axis
+    return centre + d[0] * depth / float(d[0] @ np.asarray(cam.R, float)[2])
+
+
+def implied_root_mark(segments: dict[str, np.ndarray], skeleton: Skeleton, local: np.ndarray,
+                      plane: ViewPlane, scale: float) -> np.ndarray | None:
+    """Where the root would be marked, from the traced links (a detector marks joints, not
+    the root): each traced end less the solved figure's offset of that end from the root,
+    in pixels; the median, so one missed landmark does not move the figure."""
+    from nodes.anim import forward_kinematics
+
+    pos, tips = forward_kinematics(skeleton, np.zeros((1, 3)), np.asarray(local)[None],
+                                   with_tips=True)
+    guesses = []
+    for link, seg in segments.items():
+        if link in skeleton:
+            i = skeleton.index(link)
+            ends = np.stack([pos[0, i], tips[0, i]])
+            guesses.append(np.asarray(seg, float) - plane.to_pixels(ends) / scale)
+    if not guesses:
+        return None
+    return np.median(np.concatenate(guesses), axis=0)
+
+
+def depth_scale(segments: dict[str, np.ndarray], skeleton: Skeleton, scale: float,
+                min_length: float = 0.1) -> float:
+    """Metres per pixel at the figure, for its distance from the camera. Foreshortening
+    only ever shortens a link's picture, so the summed scale (`pixel_scale`) puts the
+    figure too far off (0.5-1.2 m on the real footage); the links least shortened tell
+    the distance: the lower quartile of the links >= `min_length`, not the least, so
+    one detector miss does not set it."""
+    ratios = [float(np.linalg.norm(skeleton.tip_offsets[skeleton.index(n)])) /
+              float(np.linalg.norm(np.asarray(s[1], float) - s[0]))
+              for n, s in segments.items() if n in skeleton
+              and np.linalg.norm(skeleton.tip_offsets[skeleton.index(n)]) >= min_length
+              and np.linalg.norm(np.asarray(s[1], float) - s[0]) > 1e-9]
+    return float(np.percentile(ratios, 25)) if ratios else scale
+
+
+def rig_camera(view: str, plane: str, rig: CameraRig | None) -> Camera | None:
+    """The camera that gives `view`'s picture plane (`view_plane`), or None."""
+    return rig.camera(view) if rig is not None and plane == "auto" and view in rig.names \
+        else None
+
+
+def view_plane(view: str, plane: str = "auto", rig: CameraRig | None = None) -> ViewPlane:
+    """The picture plane of a view: named by `plane`; with plane auto, the camera of that
+    name in `rig` when one is given, else the view's own name (front..., side...)."""
+    if rig is not None and plane == "auto":
+        if view not in rig.names:
+            raise ValueError(f"view {view!r} is not one of the rig's cameras "
+                             f"({', '.join(rig.names)}): name the traced view as its camera, "
+                             "or set the plane parameter to front or side")
+        return camera_plane(rig.camera(view))
     name = view if plane == "auto" else plane
     for key, vp in PLANES.items():
         if name == key or name.startswith(key):
@@ -136,12 +203,13 @@ def solve_single_view(key: TraceKey, skeleton: Skeleton, view: str, *,
                       plane: str = "auto", second_view: str = "",
                       metres_per_pixel: float = 0.0, floor_v: float = -1.0,
                       image_size: tuple[int, int] | None = None,
-                      place_root: bool = True) -> SolvedKey:
-    """Solve one keyframe of a single-view trace; see the module docstring."""
+                      place_root: bool = True, rig: CameraRig | None = None) -> SolvedKey:
+    """Solve one keyframe of a single-view trace; see the module docstring. `rig`: the
+    calibrated cameras, whose view gives the picture plane (`view_plane`)."""
     if view not in key.segments:
         raise ValueError(f"frame {key.frame}: no segments in view {view!r} "
                          f"(views: {', '.join(key.segments) or 'none'})")
-    p1 = view_plane(view, plane)
+    p1 = view_plane(view, plane, rig)
     p2 = view_plane(second_view) if second_view else None
     if p2 is not None and abs(p1.normal @ p2.normal) > 1e-9:
         raise ValueError(f"the second window {second_view!r} must be at right angles to "
@@ -185,7 +253,8 @@ def solve_single_view(key: TraceKey, skeleton: Skeleton, view: str, *,
         parent_theta = theta_world[joint.parent] if joint.parent >= 0 else 0.0
         angles[joint.name] = float(np.degrees(theta_world[i] - parent_theta))
     scale = metres_per_pixel if metres_per_pixel > 0 else pixel_scale(key, view, skeleton)
-    root = _root_position(key, skeleton, view, p1, scale, floor_v, image_size, place_root)
+    root = _root_position(key, skeleton, view, p1, scale, floor_v, image_size, place_root,
+                          rig_camera(view, plane, rig), local, metres_per_pixel > 0)
     residual = _residuals(key, skeleton, world, [(view, p1)] +
                           ([(second_view, p2)] if p2 is not None else []))
     pose = Pose(skeleton, key.frame, root, local, prov)
@@ -196,7 +265,8 @@ def solve_single_view_poses(keys: Sequence[TraceKey], skeleton: Skeleton,
                             views: Sequence[str], *, plane: str = "auto",
                             second_view: str = "", metres_per_pixel: float = 0.0,
                             floor_v: float = -1.0, image_size: tuple[int, int] | None = None,
-                            place_root: bool = True) -> list[Pose]:
+                            place_root: bool = True, rig: CameraRig | None = None
+                            ) -> list[Pose]:
     """`solve_single_view(...).pose` of every key (traced in views[k]) at once: the same
     steps down the tree, each joint's for all keys in one vectorised pass."""
     K, J = len(keys), len(skeleton)
@@ -206,7 +276,7 @@ def solve_single_view_poses(keys: Sequence[TraceKey], skeleton: Skeleton,
         if view not in key.segments:
             raise ValueError(f"frame {key.frame}: no segments in view {view!r} "
                              f"(views: {', '.join(key.segments) or 'none'})")
-    planes = {v: view_plane(v, plane) for v in dict.fromkeys(views)}
+    planes = {v: view_plane(v, plane, rig) for v in dict.fromkeys(views)}
     p2 = view_plane(second_view) if second_view else None
     for p1 in planes.values():
         if p2 is not None and abs(p1.normal @ p2.normal) > 1e-9:
@@ -290,7 +360,9 @@ def solve_single_view_poses(keys: Sequence[TraceKey], skeleton: Skeleton,
         else:
             scale = rest_px[k] / traced_px[k]
         root = _root_position(key, skeleton, view, planes[view], scale, floor_v, image_size,
-                              place_root) if place_root else rest0.copy()
+                              place_root, rig_camera(view, plane, rig), local[k],
+                              metres_per_pixel > 0) if place_root \
+            else rest0.copy()
         out.append(Pose(skeleton, key.frame, root, local[k], prov[k]))
     return out
 
@@ -305,11 +377,17 @@ def _combine(w1: np.ndarray, w2: np.ndarray, p1: ViewPlane, p2: ViewPlane) -> np
 
 def _root_position(key: TraceKey, skeleton: Skeleton, view: str, plane: ViewPlane,
                    scale: float, floor_v: float, image_size: tuple[int, int] | None,
-                   place_root: bool) -> np.ndarray:
+                   place_root: bool, cam: Camera | None = None,
+                   local: np.ndarray | None = None, scale_given: bool = False) -> np.ndarray:
     rest = skeleton.rest_positions[0].copy()
     mark = key.root.get(view)
+    if mark is None and cam is not None and local is not None:
+        mark = implied_root_mark(key.segments.get(view, {}), skeleton, local, plane, scale)
     if not place_root or mark is None:
         return rest
+    if cam is not None:
+        return camera_root(cam, mark, scale if scale_given else
+                           depth_scale(key.segments.get(view, {}), skeleton, scale))
     cx, cy = (image_size[0] / 2.0, image_size[1] / 2.0) if image_size else (0.0, 0.0)
     origin_v = floor_v if floor_v >= 0 else cy  # the floor line is height zero
     return plane.to_world((mark - np.array([cx, origin_v])) * scale)
@@ -355,8 +433,9 @@ def _image_size(params: dict) -> tuple[int, int] | None:
     return (int(w), int(h)) if w > 0 and h > 0 else None
 
 
-def _solve_params(params: dict) -> dict:
+def _solve_params(inputs: dict, params: dict) -> dict:
     return dict(plane=params["plane"], second_view=params["second_view"],
+                rig=inputs.get("rig"),
                 metres_per_pixel=float(params["metres_per_pixel"]),
                 floor_v=float(params["floor_v"]), image_size=_image_size(params),
                 place_root=bool(params["place_root"]))
@@ -374,7 +453,8 @@ def _solve_key(ctx: Any, key: int, inputs: dict, params: dict) -> dict:
     tkey: TraceKey = inputs["trace"]
     skel = node_skeleton(inputs, params)
     try:
-        solved = solve_single_view(tkey, skel, _view_of(tkey, params), **_solve_params(params))
+        solved = solve_single_view(tkey, skel, _view_of(tkey, params),
+                                   **_solve_params(inputs, params))
     except ValueError as e:
         raise NodeError(str(e)) from None
     return {"poses": solved.pose}
@@ -391,7 +471,7 @@ def _solve_keys(ctx: Any, keys: list[int], inputs: dict, params: dict) -> dict:
     tkeys = [trace[k] for k in keys]
     try:
         poses = solve_single_view_poses(tkeys, skel, [_view_of(t, params) for t in tkeys],
-                                        **_solve_params(params))
+                                        **_solve_params(inputs, params))
     except ValueError as e:
         raise NodeError(str(e)) from None
     return {k: {"poses": p} for k, p in zip(keys, poses, strict=True)}
@@ -405,9 +485,10 @@ def _finish(ctx: Any, outs: dict, inputs: dict, params: dict) -> dict:
     poses, trace = outs["poses"], inputs["trace"]
     skel = node_skeleton(inputs, params)
     links = skel.links
+    rig = inputs.get("rig")
     parts = KeyParts.kept(ctx, "check").update(
         poses.keys_sorted if hasattr(poses, "keys_sorted") else sorted(poses),
-        getattr(ctx, "changed", None), lambda ks: _check_parts(ks, poses, trace, params))
+        getattr(ctx, "changed", None), lambda ks: _check_parts(ks, poses, trace, params, rig))
     if len(parts) and links and parts.tallies()[True] == len(parts):
         from .solve_warnings import all_rest_message
 
@@ -421,7 +502,8 @@ def _finish(ctx: Any, outs: dict, inputs: dict, params: dict) -> dict:
                        "missing": missing}}
 
 
-def _check_parts(keys: list[int], poses: Any, trace: Any, params: dict) -> list[Any]:
+def _check_parts(keys: list[int], poses: Any, trace: Any, params: dict,
+                 rig: CameraRig | None = None) -> list[Any]:
     """Each key's (worst residual, (), every link missing, links missing or None): the
     solved segments of all `keys` rotated and compared with the traced ones at once."""
     if not keys:
@@ -433,7 +515,7 @@ def _check_parts(keys: list[int], poses: Any, trace: Any, params: dict) -> list[
         np.tile(sk.tip_offsets, (len(keys), 1))).reshape(len(keys), len(sk), 3)
     worst = np.zeros(len(keys))
     views = [_view_of(trace[k], params) for k in keys]
-    windows = [[(v, view_plane(v, params["plane"]))] for v in views]
+    windows = [[(v, view_plane(v, params["plane"], rig))] for v in views]
     if params["second_view"]:
         extra = (params["second_view"], view_plane(params["second_view"]))
         windows = [w + [extra] for w in windows]
@@ -472,14 +554,18 @@ SINGLE_VIEW = NodeType(
         "other in-plane axis.",
     inputs=(Input("trace", "trace", keyed=True, doc="single-view stick trace"),
             Input("skeleton", "skeleton", optional=True,
-                  doc="the figure; default: the skeleton parameter")),
+                  doc="the figure; default: the skeleton parameter"),
+            Input("rig", "camera_rig", optional=True,
+                  doc="calibrated cameras: with plane auto, the traced view's camera gives "
+                      "the picture plane (a camera at any angle, read without perspective)")),
     outputs=(Output("poses", "poseset"),
              Output("report", "report", keyed=False)),
     params=(
         Param("skeleton", "str", "humanoid17", doc="built-in figure when none is linked"),
         Param("view", "str", "", doc="the traced view; empty = the key's first view"),
         Param("plane", "choice", "auto", choices=("auto", "side", "front"),
-              doc="picture plane of the view (auto: from the view's name)"),
+              doc="picture plane of the view (auto: its camera in a linked rig, else from "
+                  "the view's name)"),
         Param("second_view", "str", "", doc="optional second window at right angles"),
         Param("metres_per_pixel", "float", 0.0, min=0.0,
               doc="image scale; 0 = from the traced link lengths per keyframe"),
