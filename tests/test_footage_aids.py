@@ -236,3 +236,55 @@ def test_refine_mode_confirms_inbetweens_with_checked_tracks(tmp_path):
                 else:
                     assert out[f].provenance_of(v, ln) == INTERPOLATED and f"{v}/{ln}" in left
     assert n_tracked > 0.4 * 17 * len(rep["added"])
+
+
+def _parsed(k):
+    """The same key made through the parse and checks of TraceKey(...)."""
+    from nodes.anim.trace import TraceKey
+
+    return TraceKey(k.frame, k.segments, k.twist, k.root, k.provenance, k.connected,
+                    k.confidence, k.heading)
+
+
+def _same_key(k, p):
+    assert k.content_key() == p.content_key() and k.json_line() == p.json_line()
+    assert k.to_dict() == p.to_dict()
+    for v in k.segments:
+        assert list(k.segments[v]) == list(p.segments[v])
+        for ln, s in k.segments[v].items():
+            assert s.dtype == np.float64 and s.shape == (2, 2) and not s.flags.writeable
+            np.testing.assert_array_equal(s, p.segments[v][ln])
+    for r in k.root.values():
+        assert not r.flags.writeable and r.shape == (2,)
+    views, links = tuple(p.segments), tuple(sorted({ln for d in p.segments.values() for ln in d}))
+    np.testing.assert_array_equal(k.segment_array(views, links), p.segment_array(views, links))
+
+
+def test_inbetween_keys_are_the_keys_the_parse_makes():
+    """In-betweens are built from the splines' arrays without the parse's checks: each is
+    the same key, byte for byte, as TraceKey(...) makes of the same fields."""
+    trace = read_trace(DATA / "walk.trace.json")
+    for method in ("spline", "linear"):
+        keys = inbetween_keys(trace, list(range(trace.frames[0], trace.frames[-1] + 1)), method)
+        assert keys
+        for k in keys.values():
+            _same_key(k, _parsed(k))
+
+
+def test_inbetween_keys_where_some_links_are_traced_over_a_shorter_span():
+    trace = read_trace(DATA / "walk.trace.json")
+    frames = trace.frames
+    cut = {}
+    for f, k in trace.keyframes.items():  # LeftHand untraced in the first and last keys
+        if f in (frames[0], frames[-1]):
+            segs = {v: {ln: s for ln, s in d.items() if ln != "LeftHand"}
+                    for v, d in k.segments.items()}
+            k = _parsed(k).with_points(segs, dict(k.root))
+        cut[f] = k
+    keys = inbetween_keys(Trace(trace.skeleton, trace.views, cut),
+                          list(range(frames[0], frames[-1] + 1)), "spline")
+    first = keys[frames[0] + 1]
+    assert all("LeftHand" not in d for d in first.segments.values())
+    assert any("LeftHand" in d for d in keys[frames[2] + 1].segments.values())
+    for k in keys.values():
+        _same_key(k, _parsed(k))

@@ -200,6 +200,31 @@ class TraceKey:
                      for k, c in links.items()} for v, links in self.confidence.items()
             if links})
 
+    @classmethod
+    def computed(cls, frame: int, stacks: Mapping[str, tuple[tuple[str, ...], np.ndarray]],
+                 twist: Mapping[str, float], root: Mapping[str, np.ndarray],
+                 provenance: Mapping[str, Mapping[str, str]], connected: bool) -> TraceKey:
+        """A key a node computed from checked keys (in-betweens: splines through traced
+        segments), taken as it is: each view's segments as (link names, read-only
+        (n, 2, 2) float array of finite values), twists as floats, root marks as finite
+        (2,) arrays, provenance of known values. The same key, field for field and byte
+        for byte, as `TraceKey(frame, segments, ...)` makes from them, without the parse
+        and checks of each segment, point and angle (most of making an in-between key)."""
+        key = object.__new__(cls)
+        roots = {}
+        for v, p in root.items():
+            r = np.array(p, dtype=np.float64)  # its own copy, as the parse makes
+            r.setflags(write=False)
+            roots[str(v)] = r
+        key.__dict__.update(
+            frame=int(frame),
+            segments={v: dict(zip(names, a, strict=True)) for v, (names, a) in stacks.items()},
+            twist={str(k): float(t) for k, t in twist.items()}, root=roots,
+            provenance={v: {k: p for k, p in d.items() if p != TRACED}
+                        for v, d in provenance.items() if any(p != TRACED for p in d.values())},
+            connected=bool(connected), confidence={}, heading={}, _stacks=dict(stacks))
+        return key
+
     def provenance_of(self, view: str, link: str) -> str:
         return self.provenance.get(view, {}).get(link, TRACED)
 

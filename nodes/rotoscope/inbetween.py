@@ -50,8 +50,10 @@ def inbetween_keys(trace: Trace, frames: list[int], method: str = "linear") -> d
     want = np.array(sorted({int(f) for f in frames if lo < f < hi and f not in trace.keyframes}))
     if want.size == 0:
         return {}
-    segs: dict[int, dict[str, dict[str, np.ndarray]]] = {int(f): {} for f in want}
     pairs = {(v, ln) for k in ctrl.values() for v, ls in k.segments.items() for ln in ls}
+    # per view: every wanted frame's segment of each of its links, NaN outside the link's
+    # traced span, and which are inside (one array per view; a key's segments are rows of it)
+    views: dict[str, tuple[list[str], np.ndarray, np.ndarray]] = {}
     for view, link in sorted(pairs):
         have = [(f, k.segments[view][link]) for f, k in ctrl.items()
                 if link in k.segments.get(view, {}) and k.provenance_of(view, link) == TRACED]
@@ -59,24 +61,42 @@ def inbetween_keys(trace: Trace, frames: list[int], method: str = "linear") -> d
             continue
         xs = np.array([f for f, _ in have], float)
         ys = np.array([s for _, s in have]).reshape(len(have), 4)
-        inside = want[(want > xs[0]) & (want < xs[-1])]
-        if inside.size == 0:
+        inside = (want > xs[0]) & (want < xs[-1])
+        if not inside.any():
             continue
-        vals = _interp(xs, ys, inside.astype(float), method).reshape(-1, 2, 2)
-        for f, s in zip(inside, vals, strict=True):
-            segs[int(f)].setdefault(view, {})[link] = s
+        vals = _interp(xs, ys, want[inside].astype(float), method).reshape(-1, 2, 2)
+        names, cols, there = views.setdefault(view, ([], [], []))
+        col = np.full((want.size, 2, 2), np.nan)
+        col[inside] = vals
+        names.append(link)
+        cols.append(col)
+        there.append(inside)
+    stacked = {}
+    for v, (names, cols, there) in views.items():
+        a, inside = np.stack(cols, axis=1), np.stack(there, axis=1)
+        a.setflags(write=False)
+        stacked[v] = (tuple(names), a, inside, inside.all(axis=1).tolist(),
+                      inside.any(axis=1).tolist())
     # twists and root marks: one spline each over the control keys, evaluated at every
     # wanted frame at once (was one spline fit per in-between frame: quadratic in the clip)
     twists = _interp_at({g: k.twist for g, k in ctrl.items()}, want, method)
     roots = _interp_at({g: k.root for g, k in ctrl.items()}, want, method)
     connected = all(k.connected for k in ctrl.values())
     out = {}
-    for f in want:
-        f = int(f)
-        if not segs[f]:
+    for i, f in enumerate(want.tolist()):
+        stacks = {}
+        for v, (names, a, there, full, some) in stacked.items():
+            if full[i]:
+                stacks[v] = (names, a[i])  # a read-only view: its rows are the segments
+            elif some[i]:
+                row = there[i]
+                part = a[i][row]
+                part.setflags(write=False)
+                stacks[v] = (tuple(n for n, t in zip(names, row, strict=True) if t), part)
+        if not stacks:
             continue
-        prov = {v: {ln: INTERPOLATED for ln in ls} for v, ls in segs[f].items()}
-        out[f] = TraceKey(f, segs[f], twists[f], roots[f], prov, connected)
+        prov = {v: dict.fromkeys(names, INTERPOLATED) for v, (names, _) in stacks.items()}
+        out[f] = TraceKey.computed(f, stacks, twists[f], roots[f], prov, connected)
     return out
 
 
