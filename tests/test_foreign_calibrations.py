@@ -211,6 +211,28 @@ def _same_pictures(got: CameraRig, ref: CameraRig, to_ref=None) -> float:
                for g, r in zip(got.cameras, ref.cameras, strict=True))
 
 
+def _world_map(got: CameraRig, ref: CameraRig):
+    """got's world as a turn and shift of ref's, from the first camera (X -> W X + b), and
+    how far ref's up (+Y: the demo's floor normal) stands from got's +Y, degrees."""
+    W = got.cameras[0].R.T @ ref.cameras[0].R
+    b = got.cameras[0].center - W @ ref.cameras[0].center
+    return (lambda X: X @ W.T + b), float(np.degrees(np.arccos(np.clip(W[1, 1], -1, 1))))
+
+
+def _levelled(got: CameraRig, ref: CameraRig) -> float:
+    """got holds ref's pictures in a camera-anchored world: the anchor at the origin,
+    looking along -Z (no x in its heading), the cameras' mean picture up +Y. Returns how
+    far the floor's true normal stands from +Y (degrees)."""
+    from nodes.rotoscope.detect_pose import cameras_up
+
+    a = got.cameras[0]
+    assert np.allclose(a.center, 0) and abs(a.R[2, 0]) < 1e-9 and a.R[2, 2] < 0
+    assert np.allclose(cameras_up(got), [0.0, 1.0, 0.0])
+    to_got, tilt = _world_map(got, ref)
+    assert _same_pictures(got, ref, to_got) < 1e-6
+    return tilt
+
+
 @pytest.mark.parametrize("suffix", [".yml", ".xml"])
 def test_opencv_stereo_files_read_as_a_two_camera_rig(tmp_path, suffix) -> None:
     ref = read_rig(TOML)
@@ -422,16 +444,14 @@ def test_a_freemocap_calibration_is_upright_in_its_first_cameras_world(tmp_path)
     ref = read_rig(TOML)
     fm = read_rig(freemocap_toml(tmp_path / "calibration.toml", ref))
     assert fm.imported["units"] == "mm -> m" and "'sesh_synced_Cam1'" in fm.imported["world"]
-    assert np.allclose(fm.cameras[0].center, 0)
-    # the same pictures of the same scene, moved to the first camera and turned level
-    R0 = fm.cameras[0].R
-    assert np.allclose(R0, np.diag([1.0, -1.0, -1.0]))  # the anchor looks along -Z, level
-    a = ref.cameras[0]
-    M = np.diag([1.0, -1.0, -1.0])
-    assert _same_pictures(fm, ref, lambda X: (X @ a.R.T + a.t) @ M.T) < 1e-6
+    assert "levelled: the 4 cameras' mean picture up" in fm.imported["world"]
+    # the same pictures of the same scene, moved to the first camera and levelled by the
+    # four phones' mean picture up: the floor 8.6 deg off level, where cam01's own picture
+    # up (the world before) is 29 deg off it
+    assert 8.0 < _levelled(fm, ref) < 9.0
     # read as Z-up (what auto took before) the figure would stand on its side
     z = read_rig(tmp_path / "calibration.toml", up="z")
-    assert not np.allclose(z.cameras[0].R, R0)
+    assert _world_map(z, ref)[1] > 60
 
 
 def test_a_distortion_that_folds_inside_the_picture_is_warned_naming_the_camera(tmp_path):
@@ -509,11 +529,12 @@ def test_an_anipose_calibration_whose_first_camera_drifted_is_its_world(
                                            drift_mm))
     assert "camera '1' (near the origin" in got.imported["world"]
     assert got.imported["units"] == "mm -> m"
-    # camera 1 looks along -Z, level; read as Z-up (what auto took) it filmed the ceiling
-    assert np.allclose(got.cameras[0].R, np.diag([1.0, -1.0, -1.0]))
-    a, M = ref.cameras[0], np.diag([1.0, -1.0, -1.0])
-    d = np.asarray(drift_mm) / 1000
-    assert _same_pictures(got, ref, lambda X: (X @ a.R.T + a.t - d) @ M.T) < 1e-6
+    # camera 1 near the origin, the world levelled by the cameras; read as Z-up (what auto
+    # took) it filmed the ceiling
+    a = got.cameras[0]
+    assert np.linalg.norm(a.center) < 0.1 and abs(a.R[2, 0]) < 1e-9 and a.R[2, 2] < 0
+    to_got, tilt = _world_map(got, ref)
+    assert _same_pictures(got, ref, to_got) < 1e-6 and 8.0 < tilt < 9.0
     z = read_rig(tmp_path / "calibration.toml", up="z")
     assert z.cameras[0].R[2] @ [0.0, 1.0, 0.0] > 0.99  # its axis straight up
 
@@ -540,13 +561,16 @@ def test_a_kalibr_camchain_reads_the_rig_in_its_first_cameras_world(tmp_path, im
     got = read_rig(f)
     assert got.names == ["cam0", "cam1", "cam2", "cam3"]
     assert got.imported["format"] == "kalibr-camchain" and got.imported["units"] == "m"
-    assert np.allclose(got.cameras[0].R, np.diag([1.0, -1.0, -1.0]))  # cam0 level, at 0
-    assert np.allclose(got.cameras[0].center, 0)
-    a, M = ref.cameras[0], np.diag([1.0, -1.0, -1.0])
-    assert _same_pictures(got, ref, lambda X: (X @ a.R.T + a.t) @ M.T) < 1e-6
+    assert got.imported["world"] == "cam0's, levelled: the 4 cameras' mean picture up as +Y"
+    assert 8.0 < _levelled(got, ref) < 9.0  # cam0's own up (the world before): 29 deg off
     for g, r in zip(got.cameras, ref.cameras, strict=True):
         assert np.allclose(g.K, r.K) and g.size == r.size and np.allclose(g.dist, r.dist)
     assert np.allclose(read_rig(f, up="y").cameras[0].R, np.eye(3))
+    # a stereo pair's two cameras share their tilt: the first's picture up is the world's
+    write_kalibr(f, ref.cameras[:2], imu=imu)
+    pair = read_rig(f)
+    assert np.allclose(pair.cameras[0].R, np.diag([1.0, -1.0, -1.0]))
+    assert pair.imported["world"] == "cam0's, its picture up as +Y"
     with pytest.raises(RigImportError, match="first camera's, not a Z-up floor"):
         read_rig(f, up="z")
     with pytest.raises(RigImportError, match="TOML and EasyMocap"):

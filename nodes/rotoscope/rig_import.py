@@ -23,7 +23,7 @@
 - Kalibr's `camchain.yaml` / `camchain-imucam.yaml` (below): per `camN` `intrinsics`
   [fu fv pu pv], `resolution`, `distortion_coeffs` (radtan = OpenCV's k1 k2 p1 p2,
   equidistant = cv2.fisheye's k1..k4), `T_cn_cnm1` (camera n-1 -> camera n, metres);
-  the world is cam0's, as for a stereo pair;
+  the world is cam0's, levelled as `anchored_world` levels it;
 - Vicon `.xcp` (XML, below): per `<Camera>` its first `<KeyFrame>`: `POSITION`
   (camera centre, mm), `ORIENTATION` (quaternion x y z w), `FOCAL_LENGTH`,
   `PRINCIPAL_POINT` (sensor pixels), `VICON_RADIAL2` (Vicon's own radial model, turned
@@ -306,10 +306,10 @@ def _opencv_toml(p: Path, text: str, up: str, lens: str = "auto") -> CameraRig:
     # A camera at the origin: the world is that camera's, as aniposelib's calibration and
     # FreeMoCap's (without a ground plane) leave it — not a Z-up floor.
     # Its picture's up is taken as +Y (a level camera gives an upright world).
-    cams, M = anchored_world(cams, anchor)
+    cams, M, how = anchored_world(cams, anchor)
     meta = _meta(p, "opencv-toml", False, **extra)
     where = "at the origin" if not np.any(anchor.t) else "near the origin, nearly unturned"
-    meta.update(world=f"that of camera {anchor.name!r} ({where}), its picture up as +Y",
+    meta.update(world=f"that of camera {anchor.name!r} ({where}), {how}",
                 world_rotation=M.tolist())
     return _rig(cams, p, meta)
 
@@ -537,13 +537,31 @@ CAMERA_TO_Y_UP = np.diag([1.0, -1.0, -1.0])
 _STEREO_FILES = {"intrinsics": "extrinsics", "extrinsics": "intrinsics"}
 
 
-def anchored_world(cams: list[Camera], anchor: Camera) -> tuple[list[Camera], np.ndarray]:
+LEVEL_MIN_CAMERAS = 3  # a stereo pair shares its tilt: its mean is no better than one
+
+
+def anchored_world(cams: list[Camera], anchor: Camera
+                   ) -> tuple[list[Camera], np.ndarray, str]:
     """The cameras in the world of `anchor` (a camera at the origin: a stereo pair's first,
-    aniposelib's and FreeMoCap's reference), turned so that camera's picture up is +Y
-    ((x, y, z) -> (x, -y, -z) in its frame: a level camera gives an upright world), and
-    that turn (world -> rotograph's world)."""
-    M = CAMERA_TO_Y_UP @ anchor.R
-    return [replace(c, R=c.R @ M.T) for c in cams], M
+    aniposelib's, FreeMoCap's and Kalibr's reference), turned upright, and that turn
+    (world -> rotograph's world). Up (+Y) is the cameras' mean picture up when three or
+    more agree on one — cameras round an actor each tilt down toward it and roll a little,
+    which their mean levels out (the Pose2Sim demo's phones: 8.6 deg from the floor's
+    normal, where cam01's own picture up is 29 deg off) — else the anchor's picture up
+    ((x, y, z) -> (x, -y, -z) in its frame); the anchor looks along -Z. The third value
+    says which up was taken."""
+    up, how = -anchor.R[1], "its picture up as +Y"
+    if len(cams) >= LEVEL_MIN_CAMERAS:
+        mean = np.mean([-c.R[1] for c in cams], axis=0)
+        back = -anchor.R[2] - (-anchor.R[2] @ mean) * mean / (mean @ mean)
+        # agreeing ups (as detect_pose.cameras_up asks), the anchor not looking along them
+        if np.linalg.norm(mean) > 0.5 and np.linalg.norm(back) > 0.1:
+            up = mean / np.linalg.norm(mean)
+            how = f"levelled: the {len(cams)} cameras' mean picture up as +Y"
+    back = -anchor.R[2] - (-anchor.R[2] @ up) * up
+    back /= np.linalg.norm(back)
+    M = np.stack([np.cross(up, back), up, back])
+    return [replace(c, R=c.R @ M.T) for c in cams], M, how
 
 
 def _opencv_stereo(p: Path, up: str, lens: str) -> CameraRig:
@@ -604,7 +622,7 @@ def _opencv_stereo(p: Path, up: str, lens: str) -> CameraRig:
                            model))
     turn = np.eye(3)
     if up == "auto":
-        cams, turn = anchored_world(cams, cams[0])
+        cams, turn, _ = anchored_world(cams, cams[0])  # two cameras: the first's up
     meta = _meta(p, "opencv-stereo", False, files=[str(f) for f in files])
     meta.update(world="the first camera's, its picture up as +Y" if up == "auto"
                 else "the first camera's axes (+Y down)", world_rotation=turn.tolist())
@@ -660,8 +678,8 @@ def _fs_mat(fs: Any, key: str, where: str, optional: bool = False) -> np.ndarray
 # k1 k2 p1 p2; equidistant: k1..k4, cv2.fisheye's Kannala-Brandt; none; fov: one w),
 # `distortion_coeffs`, and for every camera but the first `T_cn_cnm1`: the 4x4 transform
 # taking a point from camera n-1's frame to camera n's, in metres (Kalibr's targets are
-# sized in metres). The world is cam0's, turned so its picture's up is +Y, as a stereo
-# pair's; a camchain-imucam.yaml without the chain is posed through its T_cam_imu.
+# sized in metres). The world is cam0's, turned upright as `anchored_world` turns it;
+# a camchain-imucam.yaml without the chain is posed through its T_cam_imu.
 
 KALIBR_LENSES = {"radtan": "pinhole", "equidistant": "fisheye", "none": "pinhole"}
 
@@ -738,13 +756,12 @@ def _kalibr(p: Path, text: str, up: str, lens: str) -> CameraRig:
             Rc, tc = _kalibr_transform(doc[k]["T_cn_cnm1"], f"{where} T_cn_cnm1")
             R, t = Rc @ R, Rc @ t + tc
         cams.append(replace(cam, R=R, t=t))
-    turn = np.eye(3)
+    turn, how = np.eye(3), "its axes (+Y down)"
     if up == "auto":
-        cams, turn = anchored_world(cams, cams[0])
+        cams, turn, how = anchored_world(cams, cams[0])
     meta = _meta(p, "kalibr-camchain", False, units="m",
                  posed="T_cam_imu (no T_cn_cnm1 chain)" if via_imu else "T_cn_cnm1 chain")
-    meta.update(world="cam0's, its picture up as +Y" if up == "auto"
-                else "cam0's axes (+Y down)", world_rotation=turn.tolist())
+    meta.update(world=f"cam0's, {how}", world_rotation=turn.tolist())
     return _rig(cams, p, meta)
 
 
