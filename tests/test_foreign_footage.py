@@ -315,6 +315,25 @@ def test_views_as_folders_of_pictures_and_a_glob_over_a_shoot_folder(tmp_path) -
     (shoot / "calib.toml").write_text("")
     assert video_paths(str(shoot)) == {"cam01": shoot / "cam01", "cam02": shoot / "cam02"}
     assert video_paths(str(shoot / "*")) == video_paths(str(shoot))
+    # one view an image sequence beside the others' videos: the folder holds all three (it
+    # took the videos alone, cam02 dropping out of the solve with only "rig camera 'cam02'
+    # has no view" said), in the glob's order
+    mixed = tmp_path / "mixed"
+    _pictures(mixed / "cam02", range(1, 11))
+    for cam in ("cam01", "cam03"):
+        _avi(mixed / f"{cam}.avi", 5)
+    assert video_paths(str(mixed)) == video_paths(str(mixed / "*")) == {
+        "cam01": mixed / "cam01.avi", "cam02": mixed / "cam02", "cam03": mixed / "cam03.avi"}
+    # the pictures' rate is a guess (warned as such), not a rate mismatch with the videos
+    from nodes.rotoscope.detect_pose import footage_rates
+    from nodes.rotoscope.video_source import open_source
+
+    opened = {n: open_source(str(q)) for n, q in video_paths(str(mixed)).items()}
+    assert opened["cam02"].rate_guessed
+    assert footage_rates(opened) == {"cam01": 24.0, "cam03": 24.0}
+    _pictures(mixed / "cam01", range(1, 4))  # frames pulled from cam01.avi beside it
+    with pytest.raises(NodeError, match="two views named 'cam01'"):
+        video_paths(str(mixed))
     with pytest.raises(NodeError, match=r"no video matches .*\*\.toml \(1 files match, none"):
         video_paths(str(shoot / "*.toml"))
     ctx = Ctx()

@@ -169,17 +169,16 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
                             "file stems: rename the videos, or map the calibration's names "
                             "onto them with the camera_rig's `rename`, "
                             + rename_hint(list(paths), rig.names))
-    sizes, rates, opened = {}, {}, {}
+    sizes, opened = {}, {}
     for n, p in paths.items():
         try:
             opened[n] = src = open_source(str(p))
         except FootageError as exc:
             raise NodeError(f"view {n!r}: {exc}: {UNREADABLE_HINT}") from None
         sizes[n] = src.n_frames
-        rates[n] = float(src.fps)
         src.close()
     warn_views(ctx, opened)
-    check_rates(ctx, rates)
+    check_rates(ctx, footage_rates(opened))
     n_ref = min(sizes.values())
     want = _wanted_frames(params, trace_frames, n_ref)
     mode = params["sync"]
@@ -226,7 +225,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     crops = RegionDetector(paths, cache_dir, detector)
     one = None  # the actor in every view before the sync (unsynced: it is redone after)
     if mode == "keypoints":
-        from .keypoint_sync import epipolar_offsets, keypoint_offsets
+        from .keypoint_sync import epipolar_offsets, keypoint_offsets, unsynced_notes
 
         one = select_person(Detections(views), rig, reference, crops, want[0], point)
         window = Detections({n: _window(v, dense) for n, v in one[0].views.items()})
@@ -240,6 +239,9 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
             sub, rep = epipolar_offsets(window, rig, sub, ref)
             sync_report["epipolar"] = rep
         offsets = {n: int(round(o)) for n, o in sub.items()}
+        for note in unsynced_notes(sync_report["motion"], sync_report.get("epipolar"),
+                                   offsets, lag, views[reference].fps):
+            ctx.warn(note)
         subframe = sub if params["subframe"] else None
         sync_report["offsets_subframe"] = {n: round(o, 2) for n, o in sub.items()}
     elif mode == "manual":
@@ -415,6 +417,13 @@ def rename_hint(views: list[str], cameras: list[str]) -> str:
     return "{\"name in the calibration\": \"video stem\"}"
 
 
+def footage_rates(sources: dict[str, Any]) -> dict[str, float]:
+    """Each view's frame rate, where its footage carries one: a folder of pictures has
+    none (its guessed 24 fps is warned by warn_views), so one view filmed as an image
+    sequence beside 60 fps videos is no rate mismatch."""
+    return {n: float(s.fps) for n, s in sources.items() if not getattr(s, "rate_guessed", False)}
+
+
 def check_rates(ctx: Any, rates: dict[str, float]) -> None:
     """Views are paired frame by frame: at different rates (a 60 and a 30 fps phone) every
     pair is two instants, a wrong solve that looks fine. 2 % allows 59.94 vs 60. A
@@ -542,8 +551,9 @@ DETECT_POSE = NodeType(
              Output("report", "report", doc="per-frame problems, sync, swaps, cache")),
     params=(
         Param("videos", "path", "", widget="file",
-              doc="the views' footage: a glob (videos/*.mp4), a folder of videos or one "
-                  "file; each view is named by its file stem (cam01.mp4 -> cam01)"),
+              doc="the views' footage: a glob (videos/*.mp4), a folder of videos (and of "
+                  "picture folders, one view each) or one file; each view is named by its "
+                  "file stem (cam01.mp4 -> cam01)"),
         Param("frames", "choice", "stride", choices=("stride", "all", "keyframes"),
               doc="which sync frames get suggestions: every `stride`-th, all, or the "
                   "linked trace's keyframes"),

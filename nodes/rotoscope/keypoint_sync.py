@@ -132,7 +132,8 @@ def keypoint_offsets(dets: Detections, reference: str | None = None, max_lag: in
     # a view no pair places keeps offset 0 and is reported (never a silent guess)
     offsets, resid, lost = _offsets_from_lags(names, ref, lags, 10.0, lambda n: 0.0)
     resid = {f"{a}-{b}": round(r, 3) for (a, b, _, _), r in zip(lags, resid, strict=True)}
-    return offsets, {"reference": ref, "pairs": pairs, "pair_residual": resid,
+    return offsets, {"reference": ref, "max_lag": max_lag, "pairs": pairs,
+                     "pair_residual": resid,
                      "unsynced": {n: "no clear motion-correlation peak with any view (below "
                                      f"{MIN_PEAK}, or at the search's edge); offset left "
                                      "at 0: set it by hand"
@@ -276,6 +277,37 @@ def epipolar_offsets(dets: Detections, rig, start: dict[str, float], reference: 
     out = dict(start)
     out.update(refined)
     return out, {"pairs": pairs, "search": search}
+
+
+def unsynced_notes(motion: dict, epipolar: dict | None, offsets: dict[str, int],
+                   asked_lag: int, fps: float) -> list[str]:
+    """One warning per view the motion sync could not place (no clear peak within
+    max_lag), saying what placed it instead. Phones started by hand differ by more than a
+    short search: such a view is otherwise lined up wrong without a word (a late view
+    then looks like another person to the person selection)."""
+    unsynced = motion.get("unsynced") or {}
+    lag = int(motion.get("max_lag", asked_lag))
+    pairs = (epipolar or {}).get("pairs", {})
+    out = []
+    for n in unsynced:
+        mine = [v["epipolar_px"] for k, v in pairs.items()
+                if n in k.split("-") and v.get("epipolar_px") is not None]
+        others = [v["epipolar_px"] for k, v in pairs.items() if not set(unsynced) &
+                  set(k.split("-")) and v.get("epipolar_px") is not None]
+        if mine:
+            span = (f"{min(others):.1f}–{max(others):.1f} px between the views the motion "
+                    "synced" if others else "no synced pair to compare")
+            how = (f"its offset {offsets.get(n, 0)} is the epipolar check's alone (median "
+                   f"{min(mine):.1f}–{max(mine):.1f} px against the other views; {span})")
+        else:
+            how = f"its offset is left at {offsets.get(n, 0)}"
+        limit = (" (all a clip this short allows: most of it must overlap)"
+                 if lag < asked_lag else "")
+        out.append(f"keypoint sync: view {n!r} matches no other view's motion within "
+                   f"±{lag} frames{limit} ({lag / fps:.2f} s at {fps:g} fps): {how}; if the "
+                   "cameras started further apart than that, raise max_lag or give the "
+                   f"offsets by hand (sync manual, offsets {{\"{n}\": frames}})")
+    return out
 
 
 # --- applying a sub-frame offset ------------------------------------------------------

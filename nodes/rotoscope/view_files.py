@@ -32,9 +32,11 @@ def video_paths(spec: str) -> dict[str, Path]:
     if not spec:
         raise NodeError("no videos: give `videos` as a glob (videos/*.mp4) or a folder")
     p = Path(spec)
-    if p.is_dir():  # its videos, else its folders of pictures, else its own pictures
-        paths = sorted(q for q in p.iterdir() if q.suffix.lower() in VIDEO_EXTS) \
-            or sorted(q for q in p.iterdir() if _is_sequence_folder(q)) \
+    if p.is_dir():  # its videos and folders of pictures (as the glob folder/* takes
+        # them: one view filmed as an image sequence beside the others' videos), else its
+        # own pictures
+        paths = sorted(q for q in p.iterdir()
+                       if q.suffix.lower() in VIDEO_EXTS or _is_sequence_folder(q)) \
             or ([p] if _is_sequence_folder(p) else [])
         if not paths:
             raise NodeError(f"videos: no video files ({', '.join(VIDEO_EXTS)}) and no "
