@@ -15,6 +15,8 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
+from .heap import keep_freed_memory
+
 
 @contextmanager
 def collector_paused() -> Iterator[None]:
@@ -52,7 +54,9 @@ def fewer_collections() -> Iterator[None]:
     everything alive, not with the evaluation's work (bench/scale.py `evaluate_gc_s`).
     Unfrozen afterwards (back into the oldest generation), so a cycle among those objects
     that the evaluation made garbage is freed by the next full collection after it. A
-    process that froze objects itself (a pre-fork server) is left frozen as it was."""
+    process that froze objects itself (a pre-fork server) is left frozen as it was.
+    The C heap keeps what it frees from then on (`heap.keep_freed_memory`)."""
+    keep_freed_memory()
     with _GC_LOCK:
         if _GC_STATE["depth"] == 0:
             _GC_STATE["saved"] = gc.get_threshold()

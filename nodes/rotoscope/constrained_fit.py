@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from nodegraph.heap import keep_freed_memory
 from nodes.anim.motion import HAND_SET, Pose
 from nodes.anim.rig import CameraRig, focal_pixel
 from nodes.anim.skeleton import Skeleton
@@ -1051,6 +1052,7 @@ def constrained_solve(skeleton: Skeleton, rig: CameraRig, keys: Sequence[TraceKe
                       ) -> ConstrainedResult:
     """Fit every keyframe (sorted by frame) starting from `init` (the analytic solve,
     one pose per key, same frames). Returns the poses and per-key residuals."""
+    keep_freed_memory()  # its temporaries' pages reused, not faulted in afresh (heap.py)
     if params.loss not in LOSSES:
         raise ValueError(f"unknown loss {params.loss!r}; use one of {LOSSES}")
     by_frame = {p.frame: p for p in init}
