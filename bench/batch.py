@@ -340,18 +340,19 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
     region_cpu = med(sum(r["res"]["stats"][n].get("cpu_seconds", 0.0) for n in region_nodes)
                      for r in whole)
     task_whole = med(r["res"]["seconds"] for r in whole)
-    phases = {name: med(r["res"]["split_seconds"][name] for r in split)
-              for name in ("upstream", "store_inputs", "own_chunk", "wait_chunks", "prime")}
+    phases = {name: med(r["res"]["split_seconds"].get(name, 0.0) for r in split)
+              for name in ("upstream", "store_inputs", "side", "own_chunk", "wait_chunks",
+                           "prime")}
     phases["after"] = med(r["res"]["evaluate_seconds"] + _sinks(r["res"], "sinks_seconds")
                           for r in split)
     task_split = med(r["res"]["seconds"] for r in split)
-    serial = task_split - phases["own_chunk"] - phases["wait_chunks"]
+    serial = task_split - phases["side"] - phases["own_chunk"] - phases["wait_chunks"]
     # The same in CPU seconds, which the neighbours' load hardly moves: a model of the
     # split's wall time on an idle machine is its serial CPU plus the longer of the two
     # chunks' (the task's own, the chunk task's), against the whole shot's CPU.
     cpu_whole = med(r["res"]["cpu_seconds"] for r in whole)
-    cpu_phases = {name: med(r["res"]["split_cpu_seconds"][name] for r in split)
-                  for name in ("upstream", "own_chunk", "prime")}
+    cpu_phases = {name: med(r["res"]["split_cpu_seconds"].get(name, 0.0) for r in split)
+                  for name in ("upstream", "side", "own_chunk", "prime")}
     cpu_phases["after"] = med(r["res"]["evaluate_cpu_seconds"]
                               + _sinks(r["res"], "sinks_cpu_seconds") for r in split)
     cpu_task = med(r["res"]["cpu_seconds"] for r in split)
@@ -369,8 +370,11 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
     # the serial part (and reported)
     cpu_wait = med(r["res"]["split_cpu_seconds"]["wait_chunks"]
                    + r["res"].get("sinks_cpu_seconds", {}).get("wait", 0.0) for r in split)
-    cpu_serial = cpu_task - cpu_own - cpu_wait
-    cpu_model = cpu_serial + max(cpu_own, cpu_other) + cpu_sinks_over
+    # the nodes the task evaluates beside the chunk task (chunking.side_nodes: the sync)
+    # are on its own chunk's side of the parallel phase
+    cpu_side = cpu_phases["side"]
+    cpu_serial = cpu_task - cpu_own - cpu_wait - cpu_side
+    cpu_model = cpu_serial + max(cpu_own + cpu_side, cpu_other) + cpu_sinks_over
     # What a key costs where: in the task's own chunk (computed in place) and in a chunk
     # task (its inputs read from the store, its results stored, checked and read back; its
     # fixed cost spread over its keys). With those costs the best a 2-way split can do is
@@ -380,7 +384,8 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
                   for r in split)
     task_key = med(r["res"]["chunk_task_cpu_seconds"] / r["res"]["chunk_owned_keys"][1]
                    for r in split)
-    balanced = n_keys / (1 / own_key + 1 / task_key)
+    # (with the side nodes on the task's side: own_key * n1 + side == task_key * n2)
+    balanced = task_key * (own_key * n_keys + cpu_side) / (own_key + task_key)
     # What a split can move: the region's keyed work, not its reports (the nodes' finish,
     # which the split shot's task still computes over every key: its region node seconds)
     region_left = med(sum(r["res"]["stats"][n].get("cpu_seconds", 0.0) for n in region_nodes)
@@ -488,12 +493,17 @@ def sequential_figures(root: Path, trace: Path, template: Path, repeats: int
     for r in rounds[True]:
         cpu, sinks = r["split_cpu_seconds"], r.get("sinks_cpu_seconds", {})
         own, other = r["chunk_cpu_seconds"][0], r["chunk_task_cpu_seconds"]
-        serial = r["cpu_seconds"] - cpu["own_chunk"] - cpu["wait_chunks"] - sinks.get("wait", 0.0)
+        side = cpu.get("side", 0.0)  # beside the chunk task, on the own chunk's side
+        serial = r["cpu_seconds"] - cpu["own_chunk"] - cpu["wait_chunks"] - side \
+            - sinks.get("wait", 0.0)
         over = max(0.0, r.get("sink_task_cpu_seconds", 0.0) - sinks.get("local", 0.0))
         keys = r["chunk_owned_keys"]
-        both = sum(keys) / (keys[0] / own + keys[1] / other)  # both chunks ending together
+        # both chunks ending together, the side nodes on the task's own side:
+        # own_key * n1 + side == other_key * n2
+        own_key, other_key = own / keys[0], other / keys[1]
+        both = other_key * (own_key * sum(keys) + side) / (own_key + other_key)
         serials.append(serial)
-        paths.append(serial + max(own, other) + over)
+        paths.append(serial + max(own + side, other) + over)
         balanced.append(serial + both + over)
     return {"long_clip_seq_whole_cpu_seconds": round(whole, 3),
             "long_clip_seq_split_serial_cpu_seconds": round(med(serials), 3),

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -116,6 +116,11 @@ class NodeType:
     # Whether these params make the node write files (default: it has a `files` output).
     # Writers key on the output folder and skip the shared result store.
     writes_files: Callable[[Mapping[str, Any]], bool] | None = None
+    # The inputs these params make the node read (default: every input). A linked input it
+    # does not read is neither evaluated for it nor part of its cache key, and reaches its
+    # compute as None: e.g. in-betweening that interpolates reads the trace, not the footage
+    # its tracking modes need, so the footage's sync need not run before it.
+    reads: Callable[[Mapping[str, Any]], Iterable[str]] | None = None
 
     def __post_init__(self) -> None:
         if "." not in self.name:
@@ -143,6 +148,12 @@ class NodeType:
         if self.writes_files is not None:
             return bool(self.writes_files(params))
         return any(o.type == "files" for o in self.outputs)
+
+    def unread(self, params: Mapping[str, Any]) -> frozenset[str]:
+        """The inputs these params make the node not read (see `reads`)."""
+        if self.reads is None:
+            return frozenset()
+        return frozenset(i.name for i in self.inputs) - frozenset(self.reads(params))
 
     @property
     def is_keyed(self) -> bool:

@@ -199,6 +199,8 @@ class Evaluator:
             needed: set[str] = set(target_nodes)
             for nid in target_nodes:
                 needed |= self.g.ancestors(nid)
+            if any(self._unread(n) for n in needed):
+                needed = self.read_ancestors(target_nodes)
             order = self.g.topological(needed)
         else:
             order = self.g.topological()
@@ -383,12 +385,35 @@ class Evaluator:
                 params[p.name] = str(resolve_path(self.g.base_dir, params[p.name]))
         return params
 
+    def _unread(self, nid: str) -> frozenset[str]:
+        """The linked inputs of `nid` its params make it not read (NodeType.reads); a muted
+        or bypassed node passes its inputs on, so it reads them all."""
+        node = self.g.nodes[nid]
+        nt = node.type
+        if nt is None or nt.reads is None or node.mute or node.bypass:
+            return frozenset()
+        return nt.unread(self._resolved_params(node, nt))
+
+    def read_ancestors(self, targets: list[str]) -> set[str]:
+        """`targets` and what they need, following only the links into inputs read."""
+        seen, todo = set(targets), list(targets)
+        while todo:
+            nid = todo.pop()
+            unread = self._unread(nid)
+            for inp, src in self.g.inputs_of(nid).items():
+                s_id = src.partition(".")[0]
+                if inp not in unread and s_id not in seen:
+                    seen.add(s_id)
+                    todo.append(s_id)
+        return seen
+
     def _gather(self, node: NodeInstance, nt: NodeType) -> tuple[dict[str, Any], dict[str, bytes]]:
         inputs: dict[str, Any] = {}
         hashes: dict[str, bytes] = {}
+        unread = self._unread(node.id) if nt.reads is not None else frozenset()
         for inp in nt.inputs:
             src = self.g.source_of(f"{node.id}.{inp.name}")
-            if src is None:
+            if src is None or inp.name in unread:
                 inputs[inp.name], hashes[inp.name] = None, _NONE
                 continue
             s_id, _, s_port = src.partition(".")

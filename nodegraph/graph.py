@@ -340,6 +340,11 @@ class Graph:
         `g.evaluate()` every node's outputs as {node: {port: value}}."""
         return self._eval.evaluate(list(targets), progress, cancel, raise_errors)
 
+    def needs(self, *nodes: str) -> set[str]:
+        """`nodes` and every node evaluating them runs: their ancestors through the inputs
+        each one reads with its params (NodeType.reads)."""
+        return self._eval.read_ancestors(list(nodes))
+
     def value(self, ref: str) -> Any:
         """An output's cached value (None when not evaluated)."""
         node_id, port = split_ref(ref)

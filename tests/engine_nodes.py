@@ -92,6 +92,13 @@ def _sum_keys(ctx, keyed_outputs, inputs, params):
 STOP = threading.Event()
 
 
+def _pick(ctx, inputs, params):
+    CALLS[ctx.node_id] += 1
+    if not params["use_b"]:
+        assert inputs["b"] is None  # an input it does not read reaches it as None
+    return {"out": inputs["a"] + (inputs["b"] or 0.0)}
+
+
 def _slow(ctx, inputs, params):
     CALLS[ctx.node_id] += 1
     for i in range(params["steps"]):
@@ -136,6 +143,11 @@ TYPES = [
              outputs=(Output("out", "str"),), compute=lambda c, i, p: {"out": i["s"]}),
     NodeType("test.view", "test", "Viewer of anything.", inputs=(Input("x", "any"),),
              outputs=(), compute=lambda c, i, p: {}),
+    NodeType("test.pick", "test", "a, plus b when use_b (b is read only then).",
+             inputs=(Input("a", "float"), Input("b", "float", optional=True)),
+             outputs=(Output("out", "float"),), params=(Param("use_b", "bool", False),),
+             compute=_pick, reads=lambda p: ("a", "b") if p["use_b"] else ("a",),
+             bypass={"out": "b"}),
 ]
 
 

@@ -194,6 +194,9 @@ def test_two_view_solve_split_in_chunks_gives_the_same_files(tmp_path):
     assert res["primed_keys"] == {"triangulate": 56, "solve": 56, "scale": 56}
     assert res["stats"]["solve"]["keys"] == 0  # every key came from the chunks
     assert res["stats"]["sync"]["evals"] == 1  # the upstream ran once, not once per chunk
+    # in-betweening interpolates, so it does not read the footage: the sync (only the
+    # preview and interpolation after the region read it) ran beside the chunk tasks
+    assert res["split_cpu_seconds"]["side"] >= res["stats"]["sync"]["cpu_seconds"] > 0
     # The chunk's worker is idle after its chunk: the exporters go there, from the stored
     # clip, while the preview (it reads the footage, which the store cannot hold) runs here.
     assert res["sinks_remote"] == ["bvh", "gltf"] and res["sinks_local"] == ["preview"]

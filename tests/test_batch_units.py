@@ -432,6 +432,36 @@ def test_split_estimate_counts_the_splits_own_costs_and_balances_the_chunks(monk
     assert 1.0 <= tasks._own_weight("heavy", 476, 2) < 1.2
 
 
+def test_the_nodes_beside_the_chunks_take_keys_off_the_tasks_own_chunk(monkeypatch):
+    """What the task evaluates beside its chunk tasks (the sync) is on its own side of the
+    parallel phase: its own chunk takes fewer keys, both sides still ending together, and
+    the saving counts that work as taken off the serial path."""
+    monkeypatch.setitem(tasks._REGION_RATE, "r", 1e-3)
+    monkeypatch.setitem(tasks._SPLIT_COST, "r", {"chunk_key": 1.5e-3, "prime_key": 1e-4})
+    monkeypatch.setitem(tasks._SIDE_COST, "r", 0.3)
+    w = tasks._own_weight("r", 476, 2)
+    task_keys = 476 / (w + 1)
+    assert w < 1.0  # fewer keys than the chunk task
+    assert 1e-3 * w * task_keys + 0.3 == pytest.approx(1.5e-3 * task_keys + tasks.CHUNK_TASK_S)
+    with_side = tasks._split_saving("r", 476, 2)
+    monkeypatch.setitem(tasks._SIDE_COST, "r", 0.0)
+    assert with_side > tasks._split_saving("r", 476, 2)
+    monkeypatch.setitem(tasks._SIDE_COST, "r", 50.0)  # never less than a floor of keys
+    assert tasks._own_weight("r", 476, 2) == tasks.MIN_OWN_WEIGHT
+
+
+def test_the_side_nodes_of_the_two_view_template():
+    """In-betweening that interpolates does not read the footage, so the sync is needed
+    only after the region: a split evaluates it beside the chunks. Tracking reads it."""
+    g = Graph.load(Path(__file__).resolve().parents[1] / "graphs" / "two_view_capture.graph.json")
+    region = chunking.find_region(g)
+    assert set(chunking.side_nodes(g, region)) == {"front", "side", "sync"}
+    assert "sync" not in g.needs("inbetween")
+    g.set_param("inbetween", "mode", "track")
+    assert {"sync", "front", "side"} <= g.needs("inbetween")
+    assert chunking.side_nodes(g, region) == []
+
+
 def test_a_regions_rates_are_kept_with_the_store_for_other_workers(tmp_path, monkeypatch):
     """A worker that measured a region leaves its rates in the store; another process
     (empty tables) takes them instead of splitting blind; a damaged file is ignored."""
@@ -440,12 +470,15 @@ def test_a_regions_rates_are_kept_with_the_store_for_other_workers(tmp_path, mon
     store = ResultStore(tmp_path / "store")
     monkeypatch.setattr(tasks, "_REGION_RATE", {"r": 2e-3})
     monkeypatch.setattr(tasks, "_SPLIT_COST", {"r": {"chunk_key": 3e-3, "prime_key": 2e-4}})
+    monkeypatch.setattr(tasks, "_SIDE_COST", {"r": 0.25})
     tasks.save_rates(store, "r")
     monkeypatch.setattr(tasks, "_REGION_RATE", {})
     monkeypatch.setattr(tasks, "_SPLIT_COST", {})
+    monkeypatch.setattr(tasks, "_SIDE_COST", {})
     tasks.load_rates(store, "r")
     assert tasks._REGION_RATE == {"r": 2e-3}
     assert tasks._SPLIT_COST == {"r": {"chunk_key": 3e-3, "prime_key": 2e-4}}
+    assert tasks._SIDE_COST == {"r": 0.25}
     (tmp_path / "store/rates/bad.json").write_text('{"rate": "NaN"}')
     tasks.load_rates(store, "bad")
     (tmp_path / "store/rates/worse.json").write_text("[1, 2")

@@ -109,6 +109,19 @@ def plan_chunks(keys: list[int], n_chunks: int, halo: int, first_weight: float =
     return out
 
 
+def side_nodes(g: Graph, region: Region) -> list[str]:
+    """The nodes a split shot evaluates beside its chunks: neither in the region nor after
+    it, nor needed for what enters it (the two-view template's sync, which only the
+    preview and interpolation after the region read: in-betweening that interpolates does
+    not read the footage, NodeType.reads)."""
+    inside = set(region.nodes)
+    after = set(inside)
+    for nid in region.nodes:
+        after |= g.descendants(nid)
+    before = g.needs(*region.nodes)
+    return [n for n in g.topological() if n not in after and n not in before]
+
+
 # --- the chunk graph -----------------------------------------------------------------
 
 def external_links(g: Graph, region: Region) -> list[tuple[str, str]]:

@@ -54,6 +54,10 @@ PRIME_KEY_COST = 0.05  # reading a moved key's results back, against computing i
 SPLIT_FIXED_S = 0.05  # the probe of the store, the chunk graphs, submitting
 _REGION_RATE: dict[str, float] = {}
 _SPLIT_COST: dict[str, dict[str, float]] = {}  # region -> chunk_key, prime_key (CPU s/key)
+# region -> CPU s of the nodes a split evaluates beside its chunks (chunking.side_nodes):
+# this task's own chunk takes that many seconds' fewer keys
+_SIDE_COST: dict[str, float] = {}
+MIN_OWN_WEIGHT = 0.25  # the task's own chunk keeps at least this share of a chunk task's
 
 
 class _NeedCompute(Exception):
@@ -291,6 +295,13 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
         return {}  # an input the store cannot hold faithfully: evaluate the shot whole
     t_submit, c_submit = time.perf_counter(), time.process_time()
     futures = _submit_chunks(client, payloads)
+    # what the rest of the shot needs that neither enters the region nor follows it (a
+    # sync of the footage the writers read) is evaluated here while the chunk tasks run
+    side = chunking.side_nodes(g, region)
+    if side:
+        g.evaluate(*side, raise_errors=False)
+    t_own, c_own = time.perf_counter(), time.process_time()
+    _SIDE_COST[rid] = c_own - c_submit
     own = _own_chunk(g, region, links, plans[0])
     t_wait, c_wait = time.perf_counter(), time.process_time()
     results = [own["result"], *_gather_chunks(client, futures, payloads)]
@@ -305,12 +316,13 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
         res["owned_keys"] = len(ch["keys"])
     return _split_report(results, primed, {"upstream": t_split - t_start,
                                            "store_inputs": t_submit - t_split,
-                                           "own_chunk": t_wait - t_submit,
+                                           "side": t_own - t_submit,
+                                           "own_chunk": t_wait - t_own,
                                            "wait_chunks": t_prime - t_wait,
                                            "prime": t_end - t_prime},
                          {"upstream": c_split - c_start, "store_inputs": c_submit - c_split,
-                          "own_chunk": c_wait - c_submit, "wait_chunks": c_prime - c_wait,
-                          "prime": c_end - c_prime})
+                          "side": c_own - c_submit, "own_chunk": c_wait - c_own,
+                          "wait_chunks": c_prime - c_wait, "prime": c_end - c_prime})
 
 
 def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore) -> dict[str, Any]:
@@ -399,11 +411,14 @@ def _own_weight(rid: str, n_keys: int, n_chunks: int) -> float:
     if rate is None or rate <= 0:
         return OWN_CHUNK_WEIGHT
     chunk_key = _SPLIT_COST.get(rid, {}).get("chunk_key", rate + CHUNK_KEY_EXTRA_S)
-    # rate * own_keys == chunk_key * task_keys + CHUNK_TASK_S, own + (n - 1) tasks = keys
-    task_keys = (rate * n_keys - CHUNK_TASK_S) / (chunk_key + rate * (n_chunks - 1))
+    side = _SIDE_COST.get(rid, 0.0)  # evaluated here beside the chunk tasks
+    # rate * own_keys + side == chunk_key * task_keys + CHUNK_TASK_S,
+    # own + (n - 1) tasks = keys
+    task_keys = (rate * n_keys + side - CHUNK_TASK_S) / (chunk_key + rate * (n_chunks - 1))
     if task_keys <= 0:
         return MAX_OWN_WEIGHT
-    return min(MAX_OWN_WEIGHT, max(1.0, (n_keys - (n_chunks - 1) * task_keys) / task_keys))
+    floor = MIN_OWN_WEIGHT if side > 0 else 1.0
+    return min(MAX_OWN_WEIGHT, max(floor, (n_keys - (n_chunks - 1) * task_keys) / task_keys))
 
 
 def _split_saving(rid: str, n_keys: int, n_chunks: int) -> float | None:
@@ -417,9 +432,10 @@ def _split_saving(rid: str, n_keys: int, n_chunks: int) -> float | None:
     prime_key = cost.get("prime_key", PRIME_KEY_COST * rate)
     weight = _own_weight(rid, n_keys, n_chunks)
     share = n_keys / (weight + n_chunks - 1)  # a chunk task's keys
-    own = rate * weight * share
+    side = _SIDE_COST.get(rid, 0.0)  # serial in a whole shot, beside the chunks in a split
+    own = rate * weight * share + side
     task = chunk_key * share + CHUNK_TASK_S
-    return rate * n_keys - max(own, task) - prime_key * share * (n_chunks - 1) \
+    return rate * n_keys + side - max(own, task) - prime_key * share * (n_chunks - 1) \
         - SPLIT_FIXED_S
 
 
@@ -434,12 +450,15 @@ def load_rates(store: ResultStore | None, rid: str) -> None:
         return
     try:
         got = json.loads(_rates_file(store, rid).read_text(encoding="utf-8"))
-        rates = {k: float(got[k]) for k in ("rate", "chunk_key", "prime_key") if k in got}
+        rates = {k: float(got[k]) for k in ("rate", "chunk_key", "prime_key", "side")
+                 if k in got}
     except (OSError, ValueError, TypeError, AttributeError):
         return
     if not all(0.0 <= v < 1e3 for v in rates.values()) or "rate" not in rates:
         return  # not finite or not sensible: measure again
     _REGION_RATE[rid] = rates.pop("rate")
+    if "side" in rates:
+        _SIDE_COST.setdefault(rid, rates.pop("side"))
     if len(rates) == 2:
         _SPLIT_COST.setdefault(rid, rates)
 
@@ -452,8 +471,9 @@ def save_rates(store: ResultStore | None, rid: str) -> None:
     with contextlib.suppress(OSError):
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}")
-        tmp.write_text(json.dumps({"rate": _REGION_RATE[rid], **_SPLIT_COST.get(rid, {})}),
-                       encoding="utf-8")
+        side = {"side": _SIDE_COST[rid]} if rid in _SIDE_COST else {}
+        tmp.write_text(json.dumps({"rate": _REGION_RATE[rid], **_SPLIT_COST.get(rid, {}),
+                                   **side}), encoding="utf-8")
         os.replace(tmp, path)
 
 
@@ -476,6 +496,10 @@ def record_region_rate(g: Graph, region: chunking.Region, rid: str | None = None
     also hold the region's reports, which a split does not move, so a chunk's rate is
     kept when there is one)."""
     rid = rid or _region_id(g, region)
+    if whole and rid not in _SIDE_COST:  # what a split would evaluate beside its chunks
+        stats = g.stats
+        _SIDE_COST[rid] = sum(stats.get(n, {}).get("cpu_seconds", 0.0)
+                              for n in chunking.side_nodes(g, region))
     if whole and rid in _REGION_RATE:
         return
     stats = g.stats

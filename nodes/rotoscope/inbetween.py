@@ -367,6 +367,15 @@ def _compute(ctx, inputs: dict, params: dict) -> dict:
     return {"trace": Keyed(dict(out.keyframes), meta=meta), "report": report}
 
 
+def _reads(params: Mapping[str, Any]) -> tuple[str, ...]:
+    """Interpolating reads the trace alone: the footage inputs (and the sync a template
+    links to them for tracking) are not evaluated for it, so a batch can run that sync
+    beside the shot's chunks (docs/farm.md)."""
+    if params.get("mode", "interpolate") == "interpolate":
+        return ("trace",)
+    return ("trace", "front", "side", "views", "sync")
+
+
 def footage(inputs: dict, params: dict) -> dict[str, Any]:
     """View name -> footage in the trace's (synchronised) clock: the front/side inputs,
     a sync node's `views`, and the `videos` param's files addressed by the linked sync."""
@@ -474,7 +483,7 @@ INBETWEEN = NodeType(
                   doc="track/refine: footage of any number of views, a glob (videos/*.mp4) "
                       "or folder; each view named by its file stem, put in the trace's "
                       "clock by the linked sync")),
-    compute=_compute, fingerprint=videos_fingerprint,
+    compute=_compute, fingerprint=videos_fingerprint, reads=_reads,
 )
 
 NODE_TYPES = [INBETWEEN]
