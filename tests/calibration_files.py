@@ -72,3 +72,30 @@ def write_kalibr(path: Path, cams: Sequence[Camera], imu: bool = False) -> None:
                   f"  resolution: [{c.size[0]}, {c.size[1]}]",
                   f"  rostopic: /{c.name}/image_raw"]
     path.write_text("\n".join(lines) + "\n")
+
+
+def write_multical(path: Path, cams: Sequence[Camera], master: int | None = 0,
+                   nested_dist: bool = True) -> None:
+    """multical's calibration.json (io/export_calib.py, json.dump indent 2): `cameras`
+    {name: model, image_size, K, dist (cv2's 1xN row when `nested_dist`)} and
+    `camera_poses` in the master camera's frame, keyed `<name>_to_<master>` and the master
+    by its name (export_relative); `master=None`: every camera keyed by its name with its
+    pose in the cameras' own world (export_camera_poses)."""
+    import json
+
+    import numpy as np
+
+    models = {5: "standard", 8: "rational", 12: "thin_prism", 14: "tilted"}
+    out: dict = {"cameras": {}, "camera_poses": {}, "image_sets": {"rgb": []}}
+    m = cams[master] if master is not None else None
+    for c in cams:
+        dist = np.ravel(c.dist).tolist()
+        out["cameras"][c.name] = {"model": models.get(len(dist), "standard"),
+                                  "image_size": list(c.size), "K": np.asarray(c.K).tolist(),
+                                  "dist": [dist] if nested_dist else dist}
+        R, T = np.asarray(c.R), np.ravel(c.t)
+        if m is not None:  # x_c = R x_w + T, x_m = Rm x_w + Tm: x_c = R Rm^T (x_m - Tm) + T
+            R, T = R @ m.R.T, T - R @ m.R.T @ np.ravel(m.t)
+        key = c.name if m is None or c is m else f"{c.name}_to_{m.name}"
+        out["camera_poses"][key] = {"R": R.tolist(), "T": T.tolist()}
+    path.write_text(json.dumps(out, indent=2))

@@ -11,7 +11,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from calibration_files import write_easymocap, write_kalibr
+from calibration_files import write_easymocap, write_kalibr, write_multical
 
 from nodes.anim.rig import CameraRig, ideal_trace_key
 from nodes.anim.skeleton import humanoid17
@@ -603,4 +603,54 @@ def test_kalibr_lens_models_read_or_are_refused_naming_the_model(tmp_path) -> No
         read_rig(f)
     f.write_text(text.replace("T_cn_cnm1", "T_other"))
     with pytest.raises(RigImportError, match=r"\['cam1'\] have no T_cn_cnm1"):
+        read_rig(f)
+
+
+
+def test_a_multical_calibration_json_reads_in_its_master_cameras_world(tmp_path) -> None:
+    """multical's calibration.json (cameras K / dist / image_size; camera_poses relative to
+    the master as `cam2_to_cam1`, the layout of its FORMAT.md and export_calib.py): the
+    demo's phones read as the same pictures, in the master's world levelled by the four
+    cameras (was refused as a rotograph rig JSON without its format)."""
+    ref = read_rig(QCA)
+    f = tmp_path / "calibration.json"
+    write_multical(f, ref.cameras)
+    got = read_rig(f)
+    assert got.names == ref.names and got.imported["format"] == "multical-json"
+    assert got.imported["world"] == ("that of its master camera 'cam01', levelled: the 4 "
+                                     "cameras' mean picture up as +Y")
+    assert 8.0 < _levelled(got, ref) < 9.0
+    for g, r in zip(got.cameras, ref.cameras, strict=True):
+        assert np.allclose(g.K, r.K) and g.size == r.size and np.allclose(g.dist, r.dist)
+    assert got.imported["units"] == "m"  # the board's metres: cameras 6.7 m apart
+    assert read_rig(f, unit="mm").imported["units"] == "mm -> m"
+    # another camera as master, a flat dist list: the same rig up to the world
+    write_multical(f, ref.cameras, master=2, nested_dist=False)
+    assert _same_pictures(read_rig(f), ref, _world_map(read_rig(f), ref)[0]) < 1e-6
+    # absolute poses (no master): the file's own world, kept
+    write_multical(f, ref.cameras, master=None)
+    assert _same_pictures(read_rig(f), ref) < 1e-6
+    # a camera multical could not pose is left out and listed
+    write_multical(f, ref.cameras)
+    d = json.loads(f.read_text())
+    del d["camera_poses"]["cam04_to_cam01"]
+    f.write_text(json.dumps(d))
+    part = read_rig(f)
+    assert part.names == ["cam01", "cam02", "cam03"]
+    assert part.imported["skipped_cameras"] == ["cam04"]
+    with pytest.raises(RigImportError, match="master camera's, not a Z-up floor"):
+        read_rig(f, up="z")
+    # some other tool's JSON is named for what it holds
+    f.write_text(json.dumps({"intrinsics": {}, "extrinsics": {}}))
+    with pytest.raises(RigImportError, match=r"holds: intrinsics, extrinsics\); rotograph "
+                       r"reads its own rig JSON and multical"):
+        read_rig(f)
+
+
+
+def test_a_pickled_calibration_is_refused_unread_naming_what_to_write(tmp_path) -> None:
+    """OpenCap and DeepLabCut 3D keep their cameras in pickles; one is never loaded."""
+    f = tmp_path / "cameraIntrinsicsExtrinsics.pickle"
+    f.write_bytes(b"\x80\x04}\x94.")  # an empty dict as pickle's protocol 4 writes it
+    with pytest.raises(RigImportError, match="a Python pickle .* never loads pickles"):
         read_rig(f)

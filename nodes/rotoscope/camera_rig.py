@@ -20,8 +20,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         if not params["file"]:
             raise NodeError("a calibrated rig needs a rig file or calibration (rotograph.rig "
                             "JSON, Pose2Sim/OpenCV TOML, Qualisys .qca.txt, EasyMocap "
-                            "intri.yml, OpenCV stereo .yml, Kalibr camchain.yaml, Vicon .xcp or "
-                            "OptiTrack .mcal)")
+                            "intri.yml, OpenCV stereo .yml, Kalibr camchain.yaml, multical "
+                            "calibration.json, Vicon .xcp or OptiTrack .mcal)")
         try:
             rig = read_rig(params["file"], params.get("up", "auto"),
                            params.get("unit", "auto"), params.get("lens", "auto"))
@@ -115,14 +115,15 @@ CAMERA_RIG = NodeType(
         Param("file", "path", "", widget="file",
               doc="calibrated: rotograph.rig JSON, Pose2Sim/Sports2D/Anipose TOML, "
                   "Qualisys .qca.txt, EasyMocap intri.yml, OpenCV stereo .yml, Kalibr "
-                  "camchain.yaml, Vicon .xcp or OptiTrack .mcal (read by content)"),
+                  "camchain.yaml, multical calibration.json, Vicon .xcp or OptiTrack .mcal "
+                  "(read by content)"),
         Param("up", "choice", "auto", choices=UPS,
               doc="calibrated: the file's up axis; auto: Z for TOML/EasyMocap/Qualisys/Vicon "
                   "(turned to rotograph's +Y by (x, y, z) -> (x, z, -y)), Y for rig JSON"),
         Param("unit", "choice", "auto", choices=tuple(UNITS),
-              doc="calibrated TOML / EasyMocap: the file's length unit (Pose2Sim writes m, "
-                  "Anipose its board's unit, usually mm); auto: m, or mm when the cameras "
-                  "are over 100 units apart. Other formats say their own"),
+              doc="calibrated TOML / EasyMocap / multical: the file's length unit (Pose2Sim "
+                  "writes m, Anipose its board's unit, usually mm); auto: m, or mm when the "
+                  "cameras are over 100 units apart. Other formats say their own"),
         Param("lens", "choice", "auto", choices=LENSES,
               doc="calibrated: the lens model of cameras whose file does not say it (an "
                   "OpenCV FileStorage file with 4 distortion coefficients: cv2.fisheye's "

@@ -2,6 +2,8 @@
 
 `read_rig(path)` reads, by the file's content (not its name):
 - rotograph's own rig JSON (`{"format": "rotograph.rig", ...}`, see `rig.py`);
+- multical's calibration.json (below): `cameras` (K, dist, image_size) and `camera_poses`
+  (world -> camera R, T, or `<camera>_to_<master>`), the master camera's world;
 - the OpenCV TOML that Pose2Sim, Sports2D and Anipose write: one table per camera with
   `name`, `size` [w, h], `matrix` K, `distortions` (k1 k2 p1 p2 [k3]), `rotation`
   (Rodrigues vector) and `translation` (metres), world -> camera; `fisheye = true` is a
@@ -154,6 +156,13 @@ def _read_any(p: Path, up: str, lens: str = "auto") -> tuple[CameraRig, UnitRule
         raise RigImportError(str(exc)) from None
     except OSError as exc:
         raise RigImportError(f"cannot read calibration {p}: {exc.strerror or exc}") from None
+    if raw[:1] == b"\x80" and raw[1:2] in (b"\x02", b"\x03", b"\x04", b"\x05"):
+        raise RigImportError(
+            f"{p}: a Python pickle (as OpenCap's cameraIntrinsicsExtrinsics.pickle and "
+            "DeepLabCut 3D's stereo_params.pickle are): rotograph never loads pickles (they "
+            "run code when read); write the cameras out in a format it reads, such as "
+            "Pose2Sim / Anipose TOML (name, size, matrix, distortions, rotation, "
+            "translation per camera)")
     # Motive writes its .mcal XML as UTF-16 (with a byte-order mark)
     utf16 = raw[:2] in (b"\xff\xfe", b"\xfe\xff")
     text = raw.decode("utf-16" if utf16 else "utf-8", errors="replace").lstrip("\ufeff")
@@ -161,7 +170,7 @@ def _read_any(p: Path, up: str, lens: str = "auto") -> tuple[CameraRig, UnitRule
     if head.startswith("<") and ("<calibrationProfile" in head or "OrientMatrix0" in text):
         return _optitrack_mcal(p, text), None
     if head.startswith("{"):
-        return _rotograph_json(p, text), None
+        return _json_rig(p, text, up)
     if head.startswith("<") and "<calibration" in head:
         return _qualisys(p, text), None
     if head.startswith("<") and ("<Cameras" in head or "<Camera " in head):
@@ -175,8 +184,8 @@ def _read_any(p: Path, up: str, lens: str = "auto") -> tuple[CameraRig, UnitRule
         return _opencv_toml(p, text, up, lens), STAGE
     raise RigImportError(f"{p}: not a calibration rotograph reads (rotograph.rig JSON, "
                          "OpenCV/Pose2Sim TOML, Qualisys .qca.txt, EasyMocap intri/extri.yml, "
-                         "OpenCV stereo .yml, Kalibr camchain.yaml, Vicon .xcp, OptiTrack "
-                         ".mcal)")
+                         "OpenCV stereo .yml, Kalibr camchain.yaml, multical calibration.json, "
+                         "Vicon .xcp, OptiTrack .mcal)")
 
 
 def _world(R: np.ndarray, t: np.ndarray, z_up: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -238,14 +247,98 @@ def _rodrigues(v: Any, where: str) -> np.ndarray:
 
 # --- rotograph JSON ------------------------------------------------------------------
 
-def _rotograph_json(p: Path, text: str) -> CameraRig:
+def _json_rig(p: Path, text: str, up: str) -> tuple[CameraRig, UnitRule | None]:
+    """rotograph's rig JSON, or multical's calibration.json (`cameras` + `camera_poses`)."""
     try:
         d = json.loads(text)
-        if d.get("format") != RIG_FORMAT:
-            raise ValueError(f"format is {d.get('format')!r}, expected {RIG_FORMAT!r}")
-        return rig_from_dict(d)
+    except ValueError as exc:
+        raise RigImportError(f"{p}: not valid JSON: {exc}") from None
+    if not isinstance(d, dict):
+        raise RigImportError(f"{p}: a JSON calibration is an object, got {type(d).__name__}")
+    if d.get("format") is None and isinstance(d.get("cameras"), dict) \
+            and isinstance(d.get("camera_poses"), dict):
+        return _multical(p, d, up), STAGE
+    if d.get("format") != RIG_FORMAT:
+        keys = ", ".join(list(d)[:12])
+        raise RigImportError(
+            f"{p}: format is {d.get('format')!r}, expected {RIG_FORMAT!r} (the JSON holds: "
+            f"{keys or 'nothing'}); rotograph reads its own rig JSON and multical's "
+            "calibration.json (cameras + camera_poses)")
+    try:
+        return rig_from_dict(d), None
     except (ValueError, KeyError, TypeError, AttributeError) as exc:
         raise RigImportError(f"{p}: {exc}") from None
+
+
+# --- multical calibration.json ----------------------------------------------------------
+# What multical (github.com/oliver-batchelor/multical, io/export_calib.py) writes:
+# `cameras` {name: {model (standard | rational | thin_prism | tilted: OpenCV's 5, 8, 12,
+# 14 coefficients), image_size [w, h], K, dist}} and `camera_poses`: per camera its
+# world -> camera pose {R, T} (what its Calibration.projected applies to board points
+# before projecting), keyed by the camera's name, or `<camera>_to_<master>` for the
+# master camera's frame as world (export_relative; the master itself keyed by its name,
+# R = I). multical's own import composes the graph the same way. Lengths are the board's
+# unit (its boards.yaml: metres as a rule): `unit` decides as for TOML. The world is the
+# master's (a camera at the origin), turned upright as `anchored_world` turns it.
+
+def _multical(p: Path, d: dict, up: str) -> CameraRig:
+    if up == "z":
+        raise RigImportError(f"{p}: a multical calibration's world is its master camera's, "
+                             "not a Z-up floor; leave up at auto (levelled by the cameras) "
+                             "or y (the master's axes)")
+    cams_in, poses_in = d["cameras"], d["camera_poses"]
+    absolute: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    relative: list[tuple[str, str, np.ndarray, np.ndarray]] = []
+    for key, pose in poses_in.items():
+        where = f"{p} camera_poses {key!r}"
+        if not isinstance(pose, dict):
+            raise RigImportError(f"{where}: expected {{R, T}}, got {short_repr(pose, 60)}")
+        R = _rotation(_matrix(pose.get("R"), (3, 3), f"{where} R"), where)
+        T = _matrix(pose.get("T"), (3,), f"{where} T")
+        if key in cams_in:
+            absolute[key] = (R, T)
+        elif "_to_" in key:
+            src, dst = key.rsplit("_to_", 1)
+            relative.append((src, dst, R, T))
+        else:
+            raise RigImportError(f"{where}: names no camera of `cameras` "
+                                 f"({', '.join(cams_in)}) and is no '<camera>_to_<camera>'")
+    # x_src = R x_dst + T: a camera posed in a posed camera's frame (the master's: R = I)
+    changed = True
+    while changed:
+        changed = False
+        for src, dst, R, T in relative:
+            if src not in absolute and dst in absolute:
+                Rd, Td = absolute[dst]
+                absolute[src] = (R @ Rd, R @ Td + T)
+                changed = True
+    cams, skipped = [], []
+    for name, c in cams_in.items():
+        where = f"{p} cameras {name!r}"
+        if name not in absolute:
+            skipped.append(name)  # multical leaves out the poses it could not fit
+            continue
+        if not isinstance(c, dict):
+            raise RigImportError(f"{where}: expected {{K, dist, image_size}}")
+        K = _matrix(c.get("K"), (3, 3), f"{where} K")
+        dist = _matrix(c.get("dist", [0.0] * 5), (-1,), f"{where} dist")
+        w, h = _matrix(c.get("image_size"), (2,), f"{where} image_size")
+        R, T = absolute[name]
+        cams.append(Camera(str(name), K, R, T, (int(round(w)), int(round(h))),
+                           _dist5(dist, where)))
+    if not cams:
+        raise RigImportError(f"{p}: no camera of `cameras` has a pose in `camera_poses`")
+    extra = {"skipped_cameras": skipped} if skipped else {}
+    # the master: R = I, T = 0 (to print precision: multical divides it by itself)
+    master = next((c for c in cams if np.allclose(c.R, np.eye(3), atol=1e-9)
+                   and np.allclose(c.t, 0.0, atol=1e-9)), None)
+    if master is None or up == "y":
+        return _rig(cams, p, _meta(p, "multical-json", False, **extra))
+    cams, M, how = anchored_world(cams, master)
+    meta = _meta(p, "multical-json", False, **extra)
+    meta.update(world=f"that of its master camera {master.name!r}, {how}",
+                world_rotation=M.tolist())
+    return _rig(cams, p, meta)
 
 
 # --- OpenCV / Pose2Sim / Sports2D / Anipose TOML -------------------------------------
