@@ -394,22 +394,24 @@ def test_manual_offsets_that_are_not_whole_frames_per_view_are_named(tmp_path, o
         g.evaluate("detect.trace")
 
 
-def test_a_view_the_motion_sync_cannot_place_is_said_with_what_placed_it(detection_cache):
+def test_a_view_the_motion_sync_cannot_place_but_the_epipolar_check_fits_is_noted(
+        detection_cache):
     """The demo's cam02 matches no view's motion (peaks 0.07-0.11): its offset is the
-    epipolar check's alone, said with that check's distances, which a user compares with
-    the synced pairs' (it had been a report entry only)."""
+    epipolar check's alone, whose distances to the other views (6.2-12.0 px) are within
+    the synced pairs' (9.5-16.1 px): placed as well as they are, so the report says so and
+    the sample graph raises no warning on every run."""
     from nodegraph import Graph
 
     g = Graph.load(ROOT / "graphs" / "real_capture.graph.json")
     g.set_param("detect", "cache_dir", str(detection_cache))
     g.evaluate("detect.report")
-    notes = [w for w in g.warnings("detect") if w.startswith("keypoint sync:")]
-    assert len(notes) == 1 and notes[0].startswith(
-        "keypoint sync: view 'cam02' matches no other view's motion within ±15 frames "
-        "(0.25 s at 60 fps): its offset 1 is the epipolar check's alone (median 6.2–12.0 px "
-        "against the other views; 9.5–16.1 px between the views the motion synced)")
-    assert 'offsets {"cam02": frames}' in notes[0]
-    assert g.outputs("detect")["report"]["sync"]["offsets"]["cam02"] == 1
+    assert not [w for w in g.warnings("detect") if w.startswith("keypoint sync:")]
+    sync = g.outputs("detect")["report"]["sync"]
+    assert sync["notes"] == [
+        "keypoint sync: view 'cam02' matches no other view's motion within ±15 frames; the "
+        "epipolar check placed it at offset 1 (median 6.2–12.0 px against the other views, "
+        "within the 9.5–16.1 px of the views the motion synced)"]
+    assert sync["offsets"]["cam02"] == 1
 
 
 def test_a_view_started_later_than_the_search_is_not_synced_silently():
@@ -424,13 +426,19 @@ def test_a_view_started_later_than_the_search_is_not_synced_silently():
              "cam02-cam03": 26.55, "cam02-cam04": 26.76, "cam03-cam04": 15.15}
     epi = {"pairs": {k: {"lag": 0.0, "epipolar_px": v} for k, v in pairs.items()}}
     offsets = {"cam01": 0, "cam02": -4, "cam03": 4, "cam04": 0}
-    (note,) = unsynced_notes(motion, epi, offsets, 15, 60.0)
+    (note,), noted = unsynced_notes(motion, epi, offsets, 15, 60.0)
+    assert noted == []
     assert "its offset -4 is the epipolar check's alone (median 18.7–26.8 px against the " \
         "other views; 9.5–16.1 px between the views the motion synced)" in note
     assert "raise max_lag or give the offsets by hand (sync manual" in note
     # no rig to check it: left at 0, said; a search the clip's length cut short, said
-    (note,) = unsynced_notes({"max_lag": 12, "unsynced": {"cam02": "-"}}, None,
-                             {"cam01": 0, "cam02": 0}, 60, 30.0)
+    (note,), _ = unsynced_notes({"max_lag": 12, "unsynced": {"cam02": "-"}}, None,
+                                {"cam01": 0, "cam02": 0}, 60, 30.0)
     assert "within ±12 frames (all a clip this short allows" in note
     assert "(0.40 s at 30 fps): its offset is left at 0" in note
-    assert unsynced_notes({"max_lag": 15, "unsynced": {}}, epi, offsets, 15, 60.0) == []
+    assert unsynced_notes({"max_lag": 15, "unsynced": {}}, epi, offsets, 15, 60.0) == ([], [])
+    # every pair of the view within the synced pairs' distances: placed, noted not warned
+    fits = {"pairs": {k: {"lag": 0.0, "epipolar_px": min(v, 12.0) if "cam02" in k else v}
+                      for k, v in pairs.items()}}
+    warned, (noted,) = unsynced_notes(motion, fits, offsets, 15, 60.0)
+    assert warned == [] and "placed it at offset -4 (median 12.0–12.0 px" in noted

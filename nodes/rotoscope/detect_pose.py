@@ -239,9 +239,12 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
             sub, rep = epipolar_offsets(window, rig, sub, ref)
             sync_report["epipolar"] = rep
         offsets = {n: int(round(o)) for n, o in sub.items()}
-        for note in unsynced_notes(sync_report["motion"], sync_report.get("epipolar"),
-                                   offsets, lag, views[reference].fps):
+        warned, noted = unsynced_notes(sync_report["motion"], sync_report.get("epipolar"),
+                                       offsets, lag, views[reference].fps)
+        for note in warned:
             ctx.warn(note)
+        if noted:
+            sync_report["notes"] = noted
         subframe = sub if params["subframe"] else None
         sync_report["offsets_subframe"] = {n: round(o, 2) for n, o in sub.items()}
     elif mode == "manual":

@@ -280,20 +280,30 @@ def epipolar_offsets(dets: Detections, rig, start: dict[str, float], reference: 
 
 
 def unsynced_notes(motion: dict, epipolar: dict | None, offsets: dict[str, int],
-                   asked_lag: int, fps: float) -> list[str]:
-    """One warning per view the motion sync could not place (no clear peak within
-    max_lag), saying what placed it instead. Phones started by hand differ by more than a
+                   asked_lag: int, fps: float) -> tuple[list[str], list[str]]:
+    """Per view the motion sync could not place (no clear peak within max_lag), what
+    placed it instead: (warnings, notes). Phones started by hand differ by more than a
     short search: such a view is otherwise lined up wrong without a word (a late view
-    then looks like another person to the person selection)."""
+    then looks like another person to the person selection). A view whose every pair the
+    epipolar check fits within the distances of the pairs the motion synced is placed as
+    well as they are: a note for the report, not a warning on every run of the demo."""
     unsynced = motion.get("unsynced") or {}
     lag = int(motion.get("max_lag", asked_lag))
     pairs = (epipolar or {}).get("pairs", {})
-    out = []
+    warnings, notes = [], []
     for n in unsynced:
         mine = [v["epipolar_px"] for k, v in pairs.items()
                 if n in k.split("-") and v.get("epipolar_px") is not None]
         others = [v["epipolar_px"] for k, v in pairs.items() if not set(unsynced) &
                   set(k.split("-")) and v.get("epipolar_px") is not None]
+        search = f"matches no other view's motion within ±{lag} frames"
+        if mine and others and max(mine) <= max(others):
+            notes.append(f"keypoint sync: view {n!r} {search}; the epipolar check placed it "
+                         f"at offset {offsets.get(n, 0)} (median {min(mine):.1f}–"
+                         f"{max(mine):.1f} px against the other views, within the "
+                         f"{min(others):.1f}–{max(others):.1f} px of the views the motion "
+                         "synced)")
+            continue
         if mine:
             span = (f"{min(others):.1f}–{max(others):.1f} px between the views the motion "
                     "synced" if others else "no synced pair to compare")
@@ -303,11 +313,11 @@ def unsynced_notes(motion: dict, epipolar: dict | None, offsets: dict[str, int],
             how = f"its offset is left at {offsets.get(n, 0)}"
         limit = (" (all a clip this short allows: most of it must overlap)"
                  if lag < asked_lag else "")
-        out.append(f"keypoint sync: view {n!r} matches no other view's motion within "
-                   f"±{lag} frames{limit} ({lag / fps:.2f} s at {fps:g} fps): {how}; if the "
-                   "cameras started further apart than that, raise max_lag or give the "
-                   f"offsets by hand (sync manual, offsets {{\"{n}\": frames}})")
-    return out
+        warnings.append(f"keypoint sync: view {n!r} {search}{limit} ({lag / fps:.2f} s at "
+                        f"{fps:g} fps): {how}; if the cameras started further apart than "
+                        "that, raise max_lag or give the offsets by hand (sync manual, "
+                        f"offsets {{\"{n}\": frames}})")
+    return warnings, notes
 
 
 # --- applying a sub-frame offset ------------------------------------------------------
