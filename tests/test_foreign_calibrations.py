@@ -454,6 +454,34 @@ def test_a_freemocap_calibration_is_upright_in_its_first_cameras_world(tmp_path)
     assert _world_map(z, ref)[1] > 60
 
 
+def test_a_calibration_without_a_floor_is_said_so_by_the_camera_rig(tmp_path):
+    """A FreeMoCap / Kalibr / multical world is a camera's frame: y = 0 is that camera's
+    height, and the floor node lifts the figure by ~2 m onto it, warning "check the
+    solve". The rig says once why, and what gives a floor; floored worlds say nothing."""
+    import nodes
+    from nodegraph import Graph, Registry
+
+    ref = read_rig(TOML)
+    reg = Registry()
+    nodes.register(reg)
+    g = Graph(reg)
+    files = {"freemocap": freemocap_toml(tmp_path / "calibration.toml", ref),
+             "kalibr": tmp_path / "camchain.yaml", "pose2sim": TOML,
+             "qualisys": TOML.with_name("Calib.qca.txt")}
+    write_kalibr(files["kalibr"], ref.cameras)
+    for what, path in files.items():
+        r = g.add_node("rotoscope.camera_rig", params={"method": "calibrated",
+                                                       "file": str(path)})
+        g.evaluate()
+        said = [w for w in g.warnings(r) if "has no floor" in w]
+        if what in ("pose2sim", "qualisys"):
+            assert not said, what
+            continue
+        (note,) = said
+        assert "y = 0 is that camera's height" in note and "board laid on the floor" in note
+        assert g.outputs(r)["rig"].imported["no_floor"] is True
+
+
 def test_a_distortion_that_folds_inside_the_picture_is_warned_naming_the_camera(tmp_path):
     """Coefficients no lens has (typed in, pasted from another model, a fit to boards
     seen only mid-picture) can turn back on themselves inside the picture: the camera

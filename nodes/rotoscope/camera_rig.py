@@ -33,6 +33,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         if rig.imported.get("unit_read", "").startswith("auto: "):
             ctx.warn(f"{params['file']}: lengths read as millimetres ("
                      f"{rig.imported['unit_read'].removeprefix('auto: ')}); set unit if not")
+        if rig.imported.get("no_floor"):
+            ctx.warn(no_floor_note(params["file"], rig))
         cams = _renamed(rig.cameras, params.get("rename") or {})
         imported = dict(rig.imported)
         if imported.get("size_guessed"):  # by the names the views know them by
@@ -48,6 +50,16 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     rig = two_view_rig(method, float(params["distance"]), float(params["fov"]), size,
                        focal_point=tuple(params["focal_point"]))
     return {"rig": rig, "report": rig_report(rig)}
+
+
+def no_floor_note(file: str, rig: CameraRig) -> str:
+    """What a calibration whose world is one camera's frame means downstream: its y = 0
+    is that camera's height, not the floor, so editing.floor_contact would lift the figure
+    by about that height and call it a bad solve."""
+    return (f"{file}: this calibration has no floor (its world is {rig.imported['world']}): "
+            "y = 0 is that camera's height, so editing.floor_contact will lift the figure "
+            "by about that height onto it (expected here, not a bad solve); calibrate with "
+            "a board laid on the floor for a world with a floor")
 
 
 def warn_lens_folds(ctx: Any, file: str, cams: tuple[Camera, ...]) -> None:

@@ -337,7 +337,7 @@ def _multical(p: Path, d: dict, up: str) -> CameraRig:
     cams, M, how = anchored_world(cams, master)
     meta = _meta(p, "multical-json", False, **extra)
     meta.update(world=f"that of its master camera {master.name!r}, {how}",
-                world_rotation=M.tolist())
+                world_rotation=M.tolist(), no_floor=True)
     return _rig(cams, p, meta)
 
 
@@ -403,7 +403,7 @@ def _opencv_toml(p: Path, text: str, up: str, lens: str = "auto") -> CameraRig:
     meta = _meta(p, "opencv-toml", False, **extra)
     where = "at the origin" if not np.any(anchor.t) else "near the origin, nearly unturned"
     meta.update(world=f"that of camera {anchor.name!r} ({where}), {how}",
-                world_rotation=M.tolist())
+                world_rotation=M.tolist(), no_floor=True)
     return _rig(cams, p, meta)
 
 
@@ -718,7 +718,8 @@ def _opencv_stereo(p: Path, up: str, lens: str) -> CameraRig:
         cams, turn, _ = anchored_world(cams, cams[0])  # two cameras: the first's up
     meta = _meta(p, "opencv-stereo", False, files=[str(f) for f in files])
     meta.update(world="the first camera's, its picture up as +Y" if up == "auto"
-                else "the first camera's axes (+Y down)", world_rotation=turn.tolist())
+                else "the first camera's axes (+Y down)", world_rotation=turn.tolist(),
+                no_floor=True)
     if guessed:
         meta["size_guessed"] = guessed
     return _rig(cams, p, meta)
@@ -854,7 +855,7 @@ def _kalibr(p: Path, text: str, up: str, lens: str) -> CameraRig:
         cams, turn, how = anchored_world(cams, cams[0])
     meta = _meta(p, "kalibr-camchain", False, units="m",
                  posed="T_cam_imu (no T_cn_cnm1 chain)" if via_imu else "T_cn_cnm1 chain")
-    meta.update(world=f"cam0's, {how}", world_rotation=turn.tolist())
+    meta.update(world=f"cam0's, {how}", world_rotation=turn.tolist(), no_floor=True)
     return _rig(cams, p, meta)
 
 
