@@ -326,11 +326,18 @@ def test_views_as_folders_of_pictures_and_a_glob_over_a_shoot_folder(tmp_path) -
         "cam01": mixed / "cam01.avi", "cam02": mixed / "cam02", "cam03": mixed / "cam03.avi"}
     # the pictures' rate is a guess (warned as such), not a rate mismatch with the videos
     from nodes.rotoscope.detect_pose import footage_rates
-    from nodes.rotoscope.video_source import open_source
+    from nodes.rotoscope.video_source import open_source, warn_views
 
     opened = {n: open_source(str(q)) for n, q in video_paths(str(mixed)).items()}
     assert opened["cam02"].rate_guessed
     assert footage_rates(opened) == {"cam01": 24.0, "cam03": 24.0}
+    # and what is said of it is the pairing with the videos, not a source_fps to set
+    said_mixed = Ctx()
+    warn_views(said_mixed, opened)
+    (note,) = said_mixed.warnings
+    assert note.startswith("view 'cam02' is a picture sequence, which carries no frame rate: "
+                           "paired frame by frame with the videos (24 fps)")
+    assert "source_fps" not in note
     _pictures(mixed / "cam01", range(1, 4))  # frames pulled from cam01.avi beside it
     with pytest.raises(NodeError, match="two views named 'cam01'"):
         video_paths(str(mixed))

@@ -609,18 +609,29 @@ def warn_cut(ctx: Any, source: Any, view: str | None = None) -> None:
 
 def warn_views(ctx: Any, sources: Mapping[str | None, Any]) -> None:
     """`warn_cut` for every view of a node at once: what several views share (picture
-    folders, which carry no frame rate) is said once, naming the views; the rest per view."""
+    folders, which carry no frame rate) is said once, naming the views; the rest per view.
+    Pictures beside videos are paired with the videos frame by frame (detect_pose), so
+    their guessed rate is not what to set: the videos' rate is the clip's."""
     guessed = {v: s for v, s in sources.items()
                if v and getattr(s, "rate_guessed", False) and hasattr(s, "rate_note")}
-    if len(guessed) > 1:
+    filmed = sorted({f"{s.fps:g}" for v, s in sources.items() if v and v not in guessed})
+    names = ", ".join(map(repr, guessed))
+    are = f"views {names} are pictures, which carry" if len(guessed) > 1 \
+        else f"view {names} is a picture sequence, which carries"
+    if guessed and filmed:
+        ctx.warn(f"{are} no frame rate: paired frame by frame with the "
+                 f"videos ({' / '.join(filmed)} fps), picture n taken as their frame n; if "
+                 "the pictures were not filmed at that rate, convert them to it first")
+    elif len(guessed) > 1:
         rates = sorted({f"{s.fps:g}" for s in guessed.values()})
-        ctx.warn(f"views {', '.join(map(repr, guessed))} are pictures, which carry no frame "
-                 f"rate: read at {' / '.join(rates)} fps; if the shoot ran at another, set "
-                 "it as the interpolate node's source_fps")
+        ctx.warn(f"{are} no frame rate: read at {' / '.join(rates)} "
+                 "fps; if the shoot ran at another, set it as the interpolate node's "
+                 "source_fps")
+    said = {v: s.rate_note() for v, s in guessed.items()} if filmed or len(guessed) > 1 \
+        else {}
     for view, source in sources.items():
-        shared = source.rate_note() if view in guessed and len(guessed) > 1 else None
         for note in source.notes() if hasattr(source, "notes") else []:
-            if note != shared:
+            if note != said.get(view):
                 ctx.warn(f"view {view!r}: {note}" if view else note)
 
 
