@@ -78,24 +78,38 @@ def camera_root(cam: Camera, mark: np.ndarray, scale: float) -> np.ndarray:
     return centre + d[0] * depth / float(d[0] @ np.asarray(cam.R, float)[2])
 
 
-def implied_root_mark(segments: dict[str, np.ndarray], skeleton: Skeleton, local: np.ndarray,
-                      plane: ViewPlane, scale: float) -> np.ndarray | None:
+def implied_root_mark(segments: dict[str, np.ndarray], skeleton: Skeleton,
+                      ends: tuple[np.ndarray, np.ndarray], plane: ViewPlane,
+                      scale: float) -> np.ndarray | None:
     """Where the root would be marked, from the traced links (a detector marks joints, not
-    the root): each traced end less the solved figure's offset of that end from the root,
-    in pixels; the median, so one missed landmark does not move the figure."""
-    from nodes.anim import forward_kinematics
-
-    pos, tips = forward_kinematics(skeleton, np.zeros((1, 3)), np.asarray(local)[None],
-                                   with_tips=True)
+    the root): each traced end less the solved figure's offset of that end from the root
+    (`ends`: its (J, 3) joints and tips with the root at the origin), in pixels; the
+    median, so one missed landmark does not move the figure."""
+    pos, tips = ends
     guesses = []
     for link, seg in segments.items():
         if link in skeleton:
             i = skeleton.index(link)
-            ends = np.stack([pos[0, i], tips[0, i]])
-            guesses.append(np.asarray(seg, float) - plane.to_pixels(ends) / scale)
+            guesses.append(np.asarray(seg, float)
+                           - plane.to_pixels(np.stack([pos[i], tips[i]])) / scale)
     if not guesses:
         return None
     return np.median(np.concatenate(guesses), axis=0)
+
+
+def root_relative_ends(skeleton: Skeleton, local: np.ndarray, keys: Sequence[TraceKey],
+                       views: Sequence[str], plane: str, rig: CameraRig | None
+                       ) -> tuple[np.ndarray, np.ndarray] | None:
+    """The (K, J, 3) joints and tips of the solved keys with the root at the origin, in
+    one pass for all keys, when a key needs its root mark implied (a rig camera gives
+    its plane and it has no mark); else None."""
+    if not any(rig_camera(v, plane, rig) is not None and v not in key.root
+               for key, v in zip(keys, views, strict=True)):
+        return None
+    from nodes.anim import forward_kinematics
+
+    return forward_kinematics(skeleton, np.zeros((len(keys), 3)), np.asarray(local),
+                              with_tips=True)
 
 
 def depth_scale(segments: dict[str, np.ndarray], skeleton: Skeleton, scale: float,
@@ -253,8 +267,12 @@ def solve_single_view(key: TraceKey, skeleton: Skeleton, view: str, *,
         parent_theta = theta_world[joint.parent] if joint.parent >= 0 else 0.0
         angles[joint.name] = float(np.degrees(theta_world[i] - parent_theta))
     scale = metres_per_pixel if metres_per_pixel > 0 else pixel_scale(key, view, skeleton)
+    ends = root_relative_ends(skeleton, local[None], [key], [view], plane, rig) \
+        if place_root else None
     root = _root_position(key, skeleton, view, p1, scale, floor_v, image_size, place_root,
-                          rig_camera(view, plane, rig), local, metres_per_pixel > 0)
+                          rig_camera(view, plane, rig),
+                          None if ends is None else (ends[0][0], ends[1][0]),
+                          metres_per_pixel > 0)
     residual = _residuals(key, skeleton, world, [(view, p1)] +
                           ([(second_view, p2)] if p2 is not None else []))
     pose = Pose(skeleton, key.frame, root, local, prov)
@@ -352,6 +370,7 @@ def solve_single_view_poses(keys: Sequence[TraceKey], skeleton: Skeleton,
             prov[k][joint.name] = HAND_SET if joint.name in keys[k].twist else SOLVED
     out = []
     rest0 = skeleton.rest_positions[0]
+    ends = root_relative_ends(skeleton, local, keys, views, plane, rig) if place_root else None
     for k, (key, view) in enumerate(zip(keys, views, strict=True)):
         if metres_per_pixel > 0:
             scale = metres_per_pixel
@@ -360,7 +379,8 @@ def solve_single_view_poses(keys: Sequence[TraceKey], skeleton: Skeleton,
         else:
             scale = rest_px[k] / traced_px[k]
         root = _root_position(key, skeleton, view, planes[view], scale, floor_v, image_size,
-                              place_root, rig_camera(view, plane, rig), local[k],
+                              place_root, rig_camera(view, plane, rig),
+                              None if ends is None else (ends[0][k], ends[1][k]),
                               metres_per_pixel > 0) if place_root \
             else rest0.copy()
         out.append(Pose(skeleton, key.frame, root, local[k], prov[k]))
@@ -378,11 +398,12 @@ def _combine(w1: np.ndarray, w2: np.ndarray, p1: ViewPlane, p2: ViewPlane) -> np
 def _root_position(key: TraceKey, skeleton: Skeleton, view: str, plane: ViewPlane,
                    scale: float, floor_v: float, image_size: tuple[int, int] | None,
                    place_root: bool, cam: Camera | None = None,
-                   local: np.ndarray | None = None, scale_given: bool = False) -> np.ndarray:
+                   ends: tuple[np.ndarray, np.ndarray] | None = None,
+                   scale_given: bool = False) -> np.ndarray:
     rest = skeleton.rest_positions[0].copy()
     mark = key.root.get(view)
-    if mark is None and cam is not None and local is not None:
-        mark = implied_root_mark(key.segments.get(view, {}), skeleton, local, plane, scale)
+    if mark is None and cam is not None and ends is not None:
+        mark = implied_root_mark(key.segments.get(view, {}), skeleton, ends, plane, scale)
     if not place_root or mark is None:
         return rest
     if cam is not None:
