@@ -55,6 +55,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from shots_csv import write_shots  # noqa: E402
 
 from nodegraph import Graph  # noqa: E402
+from nodegraph.batch import dask_config  # noqa: E402
 from nodegraph.batch.runner import BatchOptions, BatchReport, run_batch  # noqa: E402
 from nodegraph.cli import apply_sets  # noqa: E402
 
@@ -142,8 +143,9 @@ def timed(client: Any, **kw: Any) -> tuple[float, BatchReport]:
 def cluster(n: int) -> tuple[Any, Any]:
     from distributed import Client, LocalCluster
 
-    c = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                     dashboard_address=None, silence_logs=logging.ERROR)
+    with dask_config.lean():  # as `rotograph batch` starts its cluster (runner.start_client)
+        c = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                         dashboard_address=None, silence_logs=logging.ERROR)
     return c, Client(c)
 
 
@@ -270,6 +272,82 @@ def refine_template(out: Path) -> Path:
     return out
 
 
+def process_cpu() -> dict[int, float]:
+    """CPU seconds so far of this process (the client and the LocalCluster's scheduler)
+    and of each of its children (the workers), by pid."""
+    import psutil
+
+    me = psutil.Process()
+    out = {}
+    for p in [me, *me.children(recursive=True)]:
+        try:
+            t = p.cpu_times()
+            out[p.pid] = t.user + t.system
+        except psutil.Error:
+            continue
+    return out
+
+
+def timeline(r: dict[str, Any]) -> dict[str, Any]:
+    """One batch of the long clip on the wall clock: every phase of the shot's task, its
+    chunk task and its writers' task as [task, phase, start, end, thread CPU, process CPU]
+    (seconds from the batch's start; the two CPU figures differ by what the worker's other
+    threads took meanwhile), the delays between one task submitting another and that one
+    starting or its result arriving, and each process's CPU over the batch: where the wall
+    clock passes with a core idle, or with both busy on work the CPU model does not count
+    (the scheduler, the client, the workers' own threads)."""
+    res, t0, wall = r["res"], r["t0"], r["wall"]
+    rows = [["shot", *e] for e in res.get("timeline", [])]
+    rows += [[f"chunk{i + 1}", *e] for i, tl in enumerate(res.get("chunk_timelines", []))
+             for e in tl]
+    rows += [["sinks", *e] for e in res.get("sink_timeline", [])]
+    rows.sort(key=lambda e: e[2])
+    events = [[who, name, round(a - t0, 3), round(b - t0, 3), round(th, 3), round(pr, 3)]
+              for who, name, a, b, th, pr in rows]
+    shot = [e for e in events if e[0] == "shot"]
+
+    def first(who: str) -> list[Any] | None:
+        return next((e for e in events if e[0] == who), None)
+
+    def last(who: str) -> list[Any] | None:
+        return next((e for e in reversed(events) if e[0] == who), None)
+
+    def phase(name: str) -> list[Any] | None:
+        return next((e for e in shot if e[1] == name), None)
+
+    gaps: dict[str, float] = {}
+    if shot:  # the client's prepare, submitting, the scheduler, the task's transport
+        gaps["batch_start_to_shot_start"] = shot[0][2]
+        gaps["shot_end_to_batch_end"] = round(wall - shot[-1][3], 3)
+    for i, _ in enumerate(res.get("chunk_timelines", [])):
+        c0, c1, wait = first(f"chunk{i + 1}"), last(f"chunk{i + 1}"), phase("wait_chunks")
+        if c0 and "chunk_submitted" in res:
+            gaps[f"chunk{i + 1}_submit_to_start"] = round(c0[2] - (res["chunk_submitted"] - t0), 3)
+        if c1 and wait:  # how long after the chunk task ended its result was back here
+            gaps[f"chunk{i + 1}_end_to_result"] = round(max(0.0, wait[3] - c1[3]), 3)
+    k0, k1, kwait = first("sinks"), last("sinks"), phase("sinks_wait")
+    if k0 and "sink_submitted" in res:
+        gaps["sinks_submit_to_start"] = round(k0[2] - (res["sink_submitted"] - t0), 3)
+    if k1 and kwait:
+        gaps["sinks_end_to_result"] = round(max(0.0, kwait[3] - k1[3]), 3)
+    cpu = r.get("procs", {})
+    shot_pid = res.get("worker")
+    others = [p for p in cpu if p not in (shot_pid, os.getpid())]
+    task_thread = sum(e[4] for e in events)
+    workers_cpu = sum(v for p, v in cpu.items() if p != os.getpid())
+    return {"events": events, "gaps": gaps, "wall": round(wall, 3),
+            "sinks_on_shot_worker": res.get("sink_worker") == shot_pid if k0 else None,
+            "cpu": {"client_scheduler": round(cpu.get(os.getpid(), 0.0), 3),
+                    "shot_worker": round(cpu.get(shot_pid, 0.0), 3),
+                    "other_workers": round(sum(cpu[p] for p in others), 3),
+                    # the workers' CPU less their tasks' threads: Dask's own threads,
+                    # a decoder's or encoder's threads
+                    "workers_beside_tasks": round(workers_cpu - task_thread, 3),
+                    # 2 cores over the batch's wall time less every process's CPU: a core
+                    # idle (or taken by another user of the machine)
+                    "idle_core_seconds": round(2 * wall - sum(cpu.values()), 3)}}
+
+
 def _keep_rates(root: Path, store: Path) -> None:
     """Keep the region rates a round's store holds (CACHE/rates: see tasks.save_rates)."""
     if (store / "rates").is_dir():
@@ -309,10 +387,12 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
                 # keeps them: whichever worker gets the next split shares the keys by them.
                 _carry_rates(root, d / "out/.rotograph-cache")
                 before = load()
+                cpu0, t0 = process_cpu(), time.time()
                 # chunk_min_gain=0: split even where the runner would judge it not worth it
                 # (it learns the region's cost per key in the first round), to measure it
                 t, report = timed(client, template=template, shots=d / "shots", out=d / "out",
                                   sets=LONG_SETS, chunking=chunked, chunk_min_gain=0.0)
+                cpu1 = process_cpu()
                 _keep_rates(root, d / "out/.rotograph-cache")
                 res = report.outcomes[0].result
                 if chunked and res.get("chunks") != 2:
@@ -320,7 +400,9 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
                 if i:
                     rounds[chunked].append({"wall": t, "res": res, "load": before,
                                             "cpu": task_cpu(report),
-                                            "store_cpu": store_cpu(report)})
+                                            "store_cpu": store_cpu(report), "t0": t0,
+                                            "procs": {p: cpu1[p] - cpu0.get(p, 0.0)
+                                                      for p in cpu1}})
         # What the runner decides by itself, now that its workers measured the region.
         d = root / "long-default"
         (d / "shots").mkdir(parents=True)
@@ -451,6 +533,13 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
     # summed CPU of the shot's task and its chunk task / (wall x 2 workers)
     fig["chunk_parallel_efficiency"] = round(med(r["cpu"] / (r["wall"] * 2) for r in split), 2)
     fig["chunk_load"] = round(med(r["load"] for r in whole + split), 2)
+    # the fastest round of each on the wall clock, phase by phase (see `timeline`)
+    fig["long_clip_timeline_split"] = timeline(min(split, key=lambda r: r["wall"]))
+    fig["long_clip_timeline_whole"] = timeline(min(whole, key=lambda r: r["wall"]))
+    fig["long_clip_chunked_seconds_best"] = round(min(r["wall"] for r in split), 3)
+    fig["long_clip_unchunked_seconds_best"] = round(min(r["wall"] for r in whole), 3)
+    fig["chunk_speedup_best"] = round(fig["long_clip_unchunked_seconds_best"]
+                                      / fig["long_clip_chunked_seconds_best"], 2)
     fig.update(fig_seq)
     return fig
 
@@ -525,7 +614,9 @@ def _sinks(res: dict[str, Any], name: str) -> float:
 # The figures `long_clips` gives for every clip length.
 LONG_CLIP_SUMMARY = (
     "long_clip_keys", "chunk_load", "long_clip_unchunked_seconds", "long_clip_chunked_seconds",
-    "chunk_speedup", "long_clip_unchunked_cpu_seconds", "long_clip_region_cpu_seconds_unchunked",
+    "chunk_speedup", "long_clip_unchunked_seconds_best", "long_clip_chunked_seconds_best",
+    "chunk_speedup_best", "long_clip_unchunked_cpu_seconds",
+    "long_clip_region_cpu_seconds_unchunked",
     "long_clip_split_bound_cpu", "long_clip_region_keyed_cpu_seconds",
     "long_clip_split_bound_keyed_cpu", "chunk_speedup_cpu_model", "chunk_parallel_efficiency",
     "long_clip_own_chunk_key_ms", "long_clip_chunk_task_key_ms",

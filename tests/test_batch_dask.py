@@ -95,12 +95,35 @@ def test_long_clip_is_chunked_across_workers(client, tmp_path, monkeypatch):
     report = run_batch(_opts(tmp_path, template, _long_shot(tmp_path)), client=client)
     res = report.outcome("long").result
     assert res["status"] == "done" and res["chunks"] == 2  # one per idle thread
-    assert res["chunk_errors"] == [] and res["chunk_workers"]  # (which ones: the scheduler's)
+    assert res["chunk_errors"] == []
+    # the chunk task went to the idle worker, not behind this task on its own
+    assert len(res["chunk_workers"]) == 2 and res["worker"] in res["chunk_workers"]
     assert res["primed_keys"] == {"solve": 64, "smooth": 64}
     assert res["stats"]["solve"]["keys"] == 0  # the final task solved no key itself
     assert sum(res["chunk_keys_computed"].values()) >= 128
     assert (tmp_path / "out/long/series.txt").read_bytes() == _sequential_run(
         template, ["src.frames=64"], tmp_path / "ref")
+    _check_timelines(res)
+
+
+def _check_timelines(res: dict) -> None:
+    """A split shot's phases follow each other on the wall clock, its chunk task's run
+    between its submission and the shot's wait for it, and each phase's task-thread CPU is
+    within its process's."""
+    shot = res["timeline"]
+    names = [e[0] for e in shot]
+    wanted = ["build", "upstream", "side", "own_chunk", "wait_chunks", "prime", "evaluate",
+              "publish"]
+    assert [n for n in names if n in wanted] == wanted
+    for a, b in zip(shot, shot[1:], strict=False):
+        assert a[1] <= a[2] <= b[1]
+    for _, start, end, thread, proc in [e for tl in (shot, *res["chunk_timelines"])
+                                        for e in tl]:
+        assert start <= end and 0 <= thread <= proc + 1e-3
+    wait = shot[names.index("wait_chunks")]
+    for chunk in res["chunk_timelines"]:
+        assert [e[0] for e in chunk] == ["build", "evaluate", "put"]
+        assert res["chunk_submitted"] <= chunk[0][1] and chunk[-1][2] <= wait[2]
 
 
 def test_cache_keys_equal_across_processes(client, tmp_path, monkeypatch):
@@ -134,8 +157,35 @@ def test_a_split_shots_writers_share_the_idle_worker(client, tmp_path, monkeypat
     assert res["status"] == "done" and res["chunks"] == 2 and not res["sink_errors"]
     assert sorted(res["sinks_remote"] + res["sinks_local"]) == ["copy", "write"]
     assert len(res["sinks_remote"]) == 1
+    # on the idle worker: beside the writer left here, not queued behind this task
+    assert res["sink_worker"] not in (None, res["worker"])
+    assert res["sink_submitted"] <= res["sink_timeline"][0][1]
     assert res["stats"][res["sinks_remote"][0]]["evals"] == 0  # its files came from the store
     ref = tmp_path / "ref"
     assert (tmp_path / "out/long/series.txt").read_bytes() == _sequential_run(
         template, ["src.frames=64"], ref)
     assert (tmp_path / "out/long/copy.txt").read_bytes() == (ref / "copy.txt").read_bytes()
+
+
+def test_the_batch_cluster_runs_without_the_dashboards_diagnostics(tmp_path):
+    """`rotograph batch`'s own cluster: its workers sample no task profiles, measure their
+    event loop once a second, not every 20 ms (dask_config: CPU a split shot's chunks
+    would otherwise lose); the same settings as environment variables for a farm."""
+    import dask
+
+    from nodegraph.batch import dask_config
+    from nodegraph.batch.runner import start_client
+
+    client, cluster = start_client(1, None)
+    try:
+        got = client.run(lambda: {k: dask.config.get(k) for k in dask_config.LEAN})
+        assert list(got.values()) == [dask_config.LEAN]
+    finally:
+        client.close()
+        cluster.close()
+    from_env = dask.config.collect_env(dask_config.environment())
+    for key, value in dask_config.LEAN.items():
+        node = from_env
+        for part in key.split("."):
+            node = node[part] if part in node else node[part.replace("-", "_")]
+        assert node == value

@@ -21,6 +21,7 @@ from ..errors import NodeGraphError
 from ..outputs import run_lock
 from . import manifest as mf
 from . import tasks
+from .dask_config import lean
 from .eviction import DEFAULT_LIMIT
 from .packs import worker_registry
 from .shots import Shot, parse_sets, read_shots, resolve_overrides
@@ -81,9 +82,11 @@ def start_client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
     if scheduler:
         return Client(scheduler), None
     # Processes, one thread each: node code holds the GIL, threads would take turns.
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR,
-                           preload=[PRELOAD])
+    # No dashboard, so none of its diagnostics either (dask_config: they cost CPU).
+    with lean():
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR,
+                               preload=[PRELOAD])
     return Client(cluster), cluster
 
 

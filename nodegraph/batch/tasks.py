@@ -26,6 +26,7 @@ from ..registry import Registry
 from . import chunking, sinks
 from .packs import worker_registry
 from .store import UMASK, ResultStore
+from .timeline import Timeline
 
 # The shot's own chunk gets this many times a chunk task's keys before this worker has
 # measured the region: a chunk task's keys also pay for their inputs read from the store
@@ -214,6 +215,7 @@ def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
     With `payload['chunking']` and a shared store, a keyed region that misses the store and
     has enough keys is first split into chunk tasks (see `_split`)."""
     t0, cpu0 = time.perf_counter(), time.process_time()
+    tl = Timeline("build")
     try:
         g = build_graph(payload)
         store = make_store(payload, g)
@@ -223,9 +225,10 @@ def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
             g.out_dir = staging  # before anything runs: upstream writers write here too
             g.result_store = store
             plan = payload.get("chunking")
-            extra = _split(payload, g, store, plan) if plan and store is not None else {}
+            extra = _split(payload, g, store, plan, tl) if plan and store is not None else {}
             if extra.get("chunks"):  # the chunks' workers are idle now: share the writers
-                extra.update(_fork_sinks(payload, g, store))
+                extra.update(_fork_sinks(payload, g, store, tl))
+            tl.mark("evaluate")
             t_eval, c_eval = time.perf_counter(), time.process_time()
             g.evaluate(raise_errors=False)
             t_eval, c_eval = time.perf_counter() - t_eval, time.process_time() - c_eval
@@ -236,6 +239,7 @@ def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
                     save_rates(store, _region_id(g, region))
             errors = _failures(g)
             files = _written(g)
+            tl.mark("publish")
             if not errors:
                 publish(staging, final)
                 files = _relocate(files, staging, final)
@@ -247,7 +251,8 @@ def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
                 "files": [] if errors else files, "stats": _stats(g, store),
                 # after a split, what follows the chunks
                 "evaluate_seconds": t_eval, "evaluate_cpu_seconds": c_eval,
-                "store_cpu_seconds": _store_cpu(store), "worker": os.getpid(), **extra}
+                "store_cpu_seconds": _store_cpu(store), "worker": os.getpid(),
+                "timeline": tl.done(), **extra}
     except Exception as exc:  # a broken shot is reported, never raised into the batch
         return _error_result(payload, exc, t0)
 
@@ -256,12 +261,14 @@ def _store_cpu(store: ResultStore | None) -> dict[str, float]:
     return {k: round(v, 4) for k, v in sorted(store.cpu.items())} if store else {}
 
 
-def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str, Any]
-           ) -> dict[str, Any]:
+def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str, Any],
+           tl: Timeline | None = None) -> dict[str, Any]:
     """Evaluate the region's upstream here (once); when the region misses the store, run it
     as chunk tasks on idle workers and prime this graph's per-key caches with their results.
 
     Returns what to add to the shot's result ({} when the shot is not split)."""
+    tl = tl or Timeline()
+    tl.mark("upstream")
     t_start, c_start = time.perf_counter(), time.process_time()
     region = chunking.find_region(g)
     if not region.nodes:
@@ -270,9 +277,11 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     recorder = _evaluate_upstream(g, store, links)
     if recorder is None:
         return {}
+    tl.mark("idle_threads")
     client = _worker_client()
+    idle = _idle_workers(client) if client is not None else None
     n_keys = len(chunking.region_keys(g, region))
-    n_chunks = _chunk_count(client, plan, n_keys)
+    n_chunks = _chunk_count(idle, plan, n_keys)
     if n_chunks < 2:
         return {}
     rid = _region_id(g, region)
@@ -282,8 +291,10 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     if saving is not None and min_gain > 0 and saving < min_gain:
         return {"split": f"not worth it: a split would save ~{saving:.2f} CPU s "
                          f"(less than {min_gain:g})"}
+    tl.mark("probe")
     if not _misses(g, store, region):
         return {}
+    tl.mark("store_inputs")
     t_split, c_split = time.perf_counter(), time.process_time()
     entry = f"{payload.get('shot')}-{uuid.uuid4().hex}"
     plans = chunking.plan_chunks(chunking.region_keys(g, region), n_chunks, region.halo,
@@ -293,8 +304,11 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     payloads = _chunk_payloads(payload, g, store, recorder, region, links, plans[1:], entry)
     if payloads is None:
         return {}  # an input the store cannot hold faithfully: evaluate the shot whole
+    tl.mark("submit")
     t_submit, c_submit = time.perf_counter(), time.process_time()
-    futures = _submit_chunks(client, payloads)
+    t_submit_epoch = time.time()
+    futures = _submit_chunks(client, payloads, idle or {})
+    tl.mark("side")
     # what the rest of the shot needs that neither enters the region nor follows it (a
     # sync of the footage the writers read) is evaluated here while the chunk tasks run
     side = chunking.side_nodes(g, region)
@@ -302,9 +316,12 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
         g.evaluate(*side, raise_errors=False)
     t_own, c_own = time.perf_counter(), time.process_time()
     _SIDE_COST[rid] = c_own - c_submit
+    tl.mark("own_chunk")
     own = _own_chunk(g, region, links, plans[0])
+    tl.mark("wait_chunks")
     t_wait, c_wait = time.perf_counter(), time.process_time()
     results = [own["result"], *_gather_chunks(client, futures, payloads)]
+    tl.mark("prime")
     t_prime, c_prime = time.perf_counter(), time.process_time()
     primed = _prime(g, store, results[1:], own["primed"])
     for p in payloads:  # chunk inputs and results served their one shot: keep the store lean
@@ -314,28 +331,36 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     save_rates(store, rid)
     for res, ch in zip(results, plans, strict=True):  # each chunk's own keys
         res["owned_keys"] = len(ch["keys"])
-    return _split_report(results, primed, {"upstream": t_split - t_start,
-                                           "store_inputs": t_submit - t_split,
-                                           "side": t_own - t_submit,
-                                           "own_chunk": t_wait - t_own,
-                                           "wait_chunks": t_prime - t_wait,
-                                           "prime": t_end - t_prime},
-                         {"upstream": c_split - c_start, "store_inputs": c_submit - c_split,
-                          "side": c_own - c_submit, "own_chunk": c_wait - c_own,
-                          "wait_chunks": c_prime - c_wait, "prime": c_end - c_prime})
+    report = _split_report(results, primed, {"upstream": t_split - t_start,
+                                             "store_inputs": t_submit - t_split,
+                                             "side": t_own - t_submit,
+                                             "own_chunk": t_wait - t_own,
+                                             "wait_chunks": t_prime - t_wait,
+                                             "prime": t_end - t_prime},
+                           {"upstream": c_split - c_start, "store_inputs": c_submit - c_split,
+                            "side": c_own - c_submit, "own_chunk": c_wait - c_own,
+                            "wait_chunks": c_prime - c_wait, "prime": c_end - c_prime})
+    # the chunk tasks' phases on the wall clock, and when this task submitted them
+    return {**report, "chunk_timelines": [r.get("timeline", []) for r in results[1:]],
+            "chunk_submitted": t_submit_epoch}
 
 
-def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore) -> dict[str, Any]:
+def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
+                tl: Timeline | None = None) -> dict[str, Any]:
     """Evaluate up to the last writers; send those whose inputs the store holds to an idle
     worker (`run_sinks`) and evaluate the others here meanwhile (see `sinks`). The shot's
     evaluation then finds the sent writers' files in the store. Returns what to add to the
     shot's result ({} when nothing was sent)."""
+    tl = tl or Timeline()
+    tl.mark("sinks_idle_threads")
     client = _worker_client()
-    if client is not None and _idle_threads(client) < 1:
+    idle = _idle_workers(client) if client is not None else {}
+    if client is not None and not idle:
         return {}
     writers = sinks.sink_writers(g)
     if len(writers) < 2:
         return {}
+    tl.mark("sinks_inputs")
     t0, c0 = time.perf_counter(), time.process_time()
     recorder = _recorded_evaluate(g, store, sinks.sources_of(g, writers))
     stored = {n for n in recorder.keys if n not in g.errors and _stored_spec(recorder, n)}
@@ -346,15 +371,22 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore) -> dict[s
     doc, ports = sinks.sink_document(g, remote, str(store.root), specs)
     task = {**payload, "sinks": {"document": doc, "ports": ports, "nodes": remote}}
     task.pop("chunking", None)
+    tl.mark("sinks_submit")
     t_local, c_local = time.perf_counter(), time.process_time()
     key = f"rotograph-sinks-{payload.get('shot')}-{uuid.uuid4().hex}"
-    future = None if client is None else client.submit(run_sinks, task, pure=False, key=key)
+    submitted = time.time()
+    future = None if client is None else client.submit(run_sinks, task, pure=False, key=key,
+                                                       **_placed(idle))
+    tl.mark("sinks_local")
     g.evaluate(*local, raise_errors=False)
+    tl.mark("sinks_wait")
     t_wait, c_wait = time.perf_counter(), time.process_time()
     result = _gather_chunks(client, None if future is None else [future], [task],
                             run=run_sinks)[0]
     t_end, c_end = time.perf_counter(), time.process_time()
     return {"sinks_remote": remote, "sinks_local": local,
+            "sink_timeline": result.get("timeline", []), "sink_submitted": submitted,
+            "sink_worker": result.get("worker"),
             "sink_task_cpu_seconds": round(result.get("cpu_seconds", 0.0), 4),
             "sink_task_seconds": round(result.get("seconds", 0.0), 4),
             "sink_store_cpu_seconds": round(sum(result.get("store_cpu_seconds", {}).values()), 4),
@@ -371,6 +403,7 @@ def run_sinks(payload: dict[str, Any]) -> dict[str, Any]:
     """Evaluate a shot's writers alone from their stored inputs (`payload['sinks']`), into
     a folder of their own; the store keeps their files for the shot's task."""
     t0, cpu0 = time.perf_counter(), time.process_time()
+    tl = Timeline("build")
     try:
         spec = payload["sinks"]
         cfg = payload.get("config", {})
@@ -384,13 +417,14 @@ def run_sinks(payload: dict[str, Any]) -> dict[str, Any]:
         folder = Path(tempfile.mkdtemp(prefix=".sinks-"))
         try:
             g.out_dir, g.result_store = folder, store
+            tl.mark("evaluate")
             g.evaluate(raise_errors=False)
         finally:
             shutil.rmtree(folder, ignore_errors=True)
         return {"shot": payload.get("shot"), "status": "done", "nodes": spec["nodes"],
                 "seconds": time.perf_counter() - t0,
                 "cpu_seconds": time.process_time() - cpu0, "worker": os.getpid(),
-                "store_cpu_seconds": _store_cpu(store),
+                "store_cpu_seconds": _store_cpu(store), "timeline": tl.done(),
                 "errors": [{"node": f.node, "message": f.message} for f in g.errors.values()
                            if f.upstream is None]}
     except Exception as exc:  # the shot's task computes whatever did not come back
@@ -576,11 +610,12 @@ def _stored_spec(recorder: _RecordingStore, src: str, keys: list[int] | None = N
     return {"node_key": key.hex(), "port": s_port, "keys": keys}
 
 
-def _chunk_count(client: Any, plan: dict[str, Any], n_keys: int) -> int:
-    """How many chunks: at most the plan's, one per idle thread (plus this task's own),
-    and never fewer than `min_keys` keys per chunk."""
-    idle = _idle_threads(client) if client is not None else int(plan.get("chunks", 2)) - 1
-    return min(int(plan.get("chunks", 2)), 1 + idle,
+def _chunk_count(idle: dict[str, int] | None, plan: dict[str, Any], n_keys: int) -> int:
+    """How many chunks: at most the plan's, one per idle thread (`idle`, None outside a
+    worker: the plan's) plus this task's own, and never fewer than `min_keys` keys per
+    chunk."""
+    n_idle = sum(idle.values()) if idle is not None else int(plan.get("chunks", 2)) - 1
+    return min(int(plan.get("chunks", 2)), 1 + n_idle,
                n_keys // max(1, int(plan.get("min_keys", 1))))
 
 
@@ -676,22 +711,46 @@ def _worker_client() -> Any:
         return None
 
 
-def _idle_threads(client: Any) -> int:
-    """Worker threads with nothing to do now: only those make a split worth it (on a busy
-    cluster the other shots already use every core)."""
+def _idle_workers(client: Any) -> dict[str, int]:
+    """Worker address -> its threads with nothing to do now: only those make a split worth
+    it (on a busy cluster the other shots already use every core). This task's thread is
+    counted busy even where the scheduler no longer counts it: once a task has seceded
+    to wait (for its chunks), the scheduler takes it for a long-running task that leaves
+    its thread free, and would place the next task there, behind this one."""
     try:
-        busy = sum(len(keys) for keys in client.processing().values())
-        return max(0, sum(client.nthreads().values()) - busy)
+        from distributed import get_worker
+
+        worker = get_worker()
+        own, this = worker.address, worker.get_current_task()
+        processing = client.processing()
+        idle = {}
+        for addr, n in client.nthreads().items():
+            busy = set(processing.get(addr, ()))
+            if addr == own:
+                busy.add(this)
+            if n > len(busy):
+                idle[addr] = n - len(busy)
+        return idle
     except Exception:
-        return 0
+        return {}
 
 
-def _submit_chunks(client: Any, payloads: list[dict[str, Any]]) -> list[Any] | None:
-    """The chunks as Dask tasks (None outside a worker: `_gather_chunks` runs them)."""
+def _submit_chunks(client: Any, payloads: list[dict[str, Any]], idle: dict[str, int]
+                   ) -> list[Any] | None:
+    """The chunks as Dask tasks on the idle workers (None outside a worker:
+    `_gather_chunks` runs them)."""
     if client is None:
         return None
-    return [client.submit(run_chunk, p, pure=False, key=f"rotograph-chunk{i}-{p['name']}")
-            for i, p in enumerate(payloads)]
+    return [client.submit(run_chunk, p, pure=False, key=f"rotograph-chunk{i}-{p['name']}",
+                          **_placed(idle)) for i, p in enumerate(payloads)]
+
+
+def _placed(idle: dict[str, int]) -> dict[str, Any]:
+    """Submit options that send a task to the idle workers: left to itself the scheduler
+    may queue it behind the submitting task on that task's own worker (see
+    `_idle_workers`), where it runs only once that task waits: in turn, not beside it.
+    Loose, so a task whose worker is lost still runs elsewhere."""
+    return {"workers": sorted(idle), "allow_other_workers": True} if idle else {}
 
 
 def _gather_chunks(client: Any, futures: list[Any] | None, payloads: list[dict[str, Any]],
@@ -714,6 +773,7 @@ def run_chunk(payload: dict[str, Any]) -> dict[str, Any]:
     """Evaluate the region alone on one slice of keys, from its stored inputs; store the
     owned keys' per-key results. Returns a small plain dict (the chunk's store name)."""
     t0, cpu0 = time.perf_counter(), time.process_time()
+    tl = Timeline("build")
     try:
         full = build_graph(payload)
         region = chunking.find_region(full)
@@ -724,7 +784,9 @@ def run_chunk(payload: dict[str, Any]) -> dict[str, Any]:
                                                     payload["inputs"])
         reg = chunking.chunk_registry(full.registry, strip, ports)
         g = graph_from_document(doc, payload["base_dir"], reg)
+        tl.mark("evaluate")
         g.evaluate(*region.nodes, raise_errors=False)
+        tl.mark("put")
         parts, values, keys = {}, {}, {}
         for nid in region.nodes:
             if nid in g.errors:
@@ -736,7 +798,7 @@ def run_chunk(payload: dict[str, Any]) -> dict[str, Any]:
         name = f"{payload['name']}.out-{chunking.chunk_name(parts)[:16]}"
         ok = _put_chunk(store, name, parts, values)
         return {"shot": payload.get("shot"), "status": "done", "chunk": name, "nodes": ok,
-                "store_cpu_seconds": _store_cpu(store),
+                "store_cpu_seconds": _store_cpu(store), "timeline": tl.done(),
                 "keys_computed": keys, "seconds": time.perf_counter() - t0,
                 "cpu_seconds": time.process_time() - cpu0,  # < seconds: it waited for a core
                 "worker": os.getpid(),
