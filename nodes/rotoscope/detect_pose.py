@@ -225,7 +225,12 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     crops = RegionDetector(paths, cache_dir, detector)
     one = None  # the actor in every view before the sync (unsynced: it is redone after)
     if mode == "keypoints":
-        from .keypoint_sync import epipolar_offsets, keypoint_offsets, unsynced_notes
+        from .keypoint_sync import (
+            epipolar_offsets,
+            keypoint_offsets,
+            unsynced_notes,
+            wide_epipolar_offsets,
+        )
 
         one = select_person(Detections(views), rig, reference, crops, want[0], point)
         window = Detections({n: _window(v, dense) for n, v in one[0].views.items()})
@@ -237,10 +242,17 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         if rig is not None and params["sync_refine"]:
             ref = params["reference"] or next(iter(paths))
             sub, rep = epipolar_offsets(window, rig, sub, ref)
+            # a camera started further apart than max_lag: found by the geometry over
+            # every lag the clips allow, then refined as the others are
+            wide, wide_rep = wide_epipolar_offsets(window, rig, sub, ref)
+            if wide_rep["moved"]:
+                sub, rep = epipolar_offsets(window, rig, wide, ref)
             sync_report["epipolar"] = rep
+            sync_report["wide"] = wide_rep
         offsets = {n: int(round(o)) for n, o in sub.items()}
         warned, noted = unsynced_notes(sync_report["motion"], sync_report.get("epipolar"),
-                                       offsets, lag, views[reference].fps)
+                                       offsets, lag, views[reference].fps,
+                                       sync_report.get("wide"))
         for note in warned:
             ctx.warn(note)
         if noted:

@@ -207,11 +207,11 @@ def _epipolar_px(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
     return 0.5 * (num / np.hypot(la[..., 0], la[..., 1]) + num / np.hypot(lb[..., 0], lb[..., 1]))
 
 
-def epipolar_lag(dets: Detections, rig, a: str, b: str, centre: float, search: int
-                 ) -> tuple[float, float, np.ndarray]:
-    """Lag of view b against a (as `correlate`) minimising the median epipolar distance of
-    their limb joints (each frame under the better left/right labelling of b), searched
-    within `search` frames of `centre`; the minimum (px) and the curve."""
+def epipolar_curve(dets: Detections, rig, a: str, b: str, lags: np.ndarray,
+                   min_frames: int = 10) -> np.ndarray:
+    """Per lag (b's source frame = a's + lag) the median epipolar distance, px, of the two
+    views' limb joints (each frame under the better left/right labelling of b); NaN where
+    fewer than `min_frames` frames pair up or fewer than 20 joints are seen by both."""
     from .detections import LIMB_INDEX as LIMBS
     from .pose_detector import MIRROR
 
@@ -223,13 +223,12 @@ def epipolar_lag(dets: Detections, rig, a: str, b: str, centre: float, search: i
     ubm = _undistorted(cb, vb.points[:, MIRROR[LIMBS]])
     oka, okb = va.conf[:, LIMBS] >= 0.5, vb.conf[:, LIMBS] >= 0.5
     okbm = vb.conf[:, MIRROR[LIMBS]] >= 0.5
-    lags = np.arange(int(np.floor(centre)) - search, int(np.ceil(centre)) + search + 1)
     curve = np.full(len(lags), np.nan)
     for k, d in enumerate(lags):
         ib = np.searchsorted(vb.frames, va.frames + d)
         ib = np.minimum(ib, len(vb.frames) - 1)
         hit = vb.frames[ib] == va.frames + d
-        if hit.sum() < 10:
+        if hit.sum() < max(10, min_frames):
             continue
         ia, ib = np.flatnonzero(hit), ib[hit]
         e = _epipolar_px(F, ua[ia], ub[ib])
@@ -246,6 +245,16 @@ def epipolar_lag(dets: Detections, rig, a: str, b: str, centre: float, search: i
         per = np.where(better[:, None] == 1, s2, s1)
         if np.isfinite(per).sum() >= 20:
             curve[k] = float(np.nanmedian(per))
+    return curve
+
+
+def epipolar_lag(dets: Detections, rig, a: str, b: str, centre: float, search: int
+                 ) -> tuple[float, float, np.ndarray]:
+    """Lag of view b against a (as `correlate`) minimising the median epipolar distance of
+    their limb joints (`epipolar_curve`), searched within `search` frames of `centre`; the
+    minimum (px) and the curve."""
+    lags = np.arange(int(np.floor(centre)) - search, int(np.ceil(centre)) + search + 1)
+    curve = epipolar_curve(dets, rig, a, b, lags)
     if not np.isfinite(curve).any():
         return np.nan, np.nan, curve
     k = int(np.nanargmin(curve))
@@ -279,44 +288,167 @@ def epipolar_offsets(dets: Detections, rig, start: dict[str, float], reference: 
     return out, {"pairs": pairs, "search": search}
 
 
+WIDE_GAIN = 0.5  # a view moves beyond the refinement's reach only to where its epipolar
+# distance to the other views is under half what it is where it stands: a periodic motion's
+# second basin or a still actor's flat curve never halves it
+
+
+def _pair_curves(dets: Detections, rig, names: list[str]) -> dict[tuple[str, str], tuple]:
+    """Per pair (a, b) of views, (first lag, `epipolar_curve`) over every lag at which at
+    least half the shorter view's frames (and 20) pair up: the whole search a clip allows."""
+    curves = {}
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            fa, fb = dets.views[a].frames, dets.views[b].frames
+            if not len(fa) or not len(fb):
+                continue
+            need = max(20, min(len(fa), len(fb)) // 2)
+            lo, hi = int(fb[0] - fa[-1]) + need - 1, int(fb[-1] - fa[0]) - need + 1
+            if hi >= lo:
+                lags = np.arange(lo, hi + 1)
+                curves[(a, b)] = (lo, epipolar_curve(dets, rig, a, b, lags, need))
+    return curves
+
+
+def _view_costs(n: str, off: dict[str, float], names: list[str], curves: dict
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """View n's candidate offsets (whole frames) and, at each, the median over the other
+    views (at their offsets `off`) of the pair's epipolar distance; NaN where fewer than
+    half of the pairs overlap."""
+    parts = []
+    for w in names:
+        if w == n:
+            continue
+        if (w, n) in curves:
+            lo, c = curves[(w, n)]
+            parts.append((off[w] + lo, c))  # lag = off_n - off_w
+        elif (n, w) in curves:
+            lo, c = curves[(n, w)]
+            parts.append((off[w] - lo - len(c) + 1, c[::-1]))  # lag = off_w - off_n
+    if not parts:
+        return np.zeros(0), np.zeros(0)
+    base = [int(round(s)) for s, _ in parts]
+    first = min(base)
+    grid = np.arange(first, max(b + len(c) for b, (_, c) in zip(base, parts, strict=True)))
+    table = np.full((len(parts), len(grid)), np.nan)
+    for row, (b, (_, c)) in enumerate(zip(base, parts, strict=True)):
+        table[row, b - first:b - first + len(c)] = c
+    enough = np.isfinite(table).sum(axis=0) >= (len(parts) + 1) // 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN column: no cost
+        cost = np.nanmedian(table, axis=0)
+    return grid, np.where(enough, cost, np.nan)
+
+
+def wide_epipolar_offsets(dets: Detections, rig, start: dict[str, float], reference: str,
+                          search: int = 6) -> tuple[dict[str, float], dict]:
+    """Offsets from `start` with every view checked against every lag the clips allow
+    (`_pair_curves`), not only the refinement's ±`search` frames: a view whose epipolar
+    distance to the others (the median over its pairs) is under `WIDE_GAIN` of its present
+    one at an offset further than `search` away is moved there, the most improved view
+    first, each view at most once (the reference too: the others are then shifted so it
+    stays 0). The motion sync can place a late view at a wrong peak within its `max_lag`,
+    or find none: the geometry of a calibrated rig tells either apart. Returns the offsets
+    (whole frames for a moved view: refine them with `epipolar_offsets`) and a report."""
+    names = [n for n in dets.names if n in rig.names]
+    curves = _pair_curves(dets, rig, names)
+    off = {n: float(start[n]) for n in names}
+    moved: dict[str, dict] = {}
+    for _ in range(len(names)):
+        best = None
+        for n in names:
+            if n in moved:
+                continue
+            grid, cost = _view_costs(n, off, names, curves)
+            if not np.isfinite(cost).any():
+                continue
+            at = np.flatnonzero(grid == int(round(off[n])))
+            here = float(cost[at[0]]) if len(at) and np.isfinite(cost[at[0]]) else np.inf
+            far = np.abs(grid - off[n]) > search if np.isfinite(here) else np.ones(len(grid),
+                                                                                   bool)
+            if not np.isfinite(cost[far]).any():
+                continue
+            k = int(np.flatnonzero(far)[np.nanargmin(cost[far])])
+            gain = cost[k] / here
+            if gain < WIDE_GAIN and (best is None or gain < best[0]):
+                best = (gain, n, int(grid[k]), here, float(cost[k]))
+        if best is None:
+            break
+        _, n, to, here, px = best
+        moved[n] = {"from": round(off[n], 2), "to": to,
+                    "epipolar_px_from": None if not np.isfinite(here) else round(here, 2),
+                    "epipolar_px_to": round(px, 2)}
+        off[n] = float(to)
+    shift = off[reference] if reference in off else 0.0
+    out = dict(start)
+    out.update({n: o - shift for n, o in off.items()})
+    return out, {"moved": moved, "lags": {f"{a}-{b}": [lo, lo + len(c) - 1]
+                                          for (a, b), (lo, c) in curves.items()}}
+
+
 def unsynced_notes(motion: dict, epipolar: dict | None, offsets: dict[str, int],
-                   asked_lag: int, fps: float) -> tuple[list[str], list[str]]:
-    """Per view the motion sync could not place (no clear peak within max_lag), what
+                   asked_lag: int, fps: float, wide: dict | None = None
+                   ) -> tuple[list[str], list[str]]:
+    """Per view the motion sync could not place (no clear peak within max_lag), or placed
+    where the wide epipolar search (`wide_epipolar_offsets`'s report) found it far off, what
     placed it instead: (warnings, notes). Phones started by hand differ by more than a
     short search: such a view is otherwise lined up wrong without a word (a late view
     then looks like another person to the person selection). A view whose every pair the
     epipolar check fits within the distances of the pairs the motion synced is placed as
     well as they are: a note for the report, not a warning on every run of the demo."""
     unsynced = motion.get("unsynced") or {}
+    moved = (wide or {}).get("moved") or {}
     lag = int(motion.get("max_lag", asked_lag))
     pairs = (epipolar or {}).get("pairs", {})
+    odd = set(unsynced) | set(moved)
     warnings, notes = [], []
-    for n in unsynced:
+    for n in [*unsynced, *(m for m in moved if m not in unsynced)]:
         mine = [v["epipolar_px"] for k, v in pairs.items()
                 if n in k.split("-") and v.get("epipolar_px") is not None]
-        others = [v["epipolar_px"] for k, v in pairs.items() if not set(unsynced) &
+        others = [v["epipolar_px"] for k, v in pairs.items() if not odd &
                   set(k.split("-")) and v.get("epipolar_px") is not None]
-        search = f"matches no other view's motion within ±{lag} frames"
+        if n in unsynced:
+            search = f"matches no other view's motion within ±{lag} frames"
+        else:
+            search = (f"was placed at offset {round(moved[n]['from'])} by its motion, where "
+                      f"its median epipolar distance to the other views is "
+                      f"{moved[n]['epipolar_px_from']} px")
+        where = f"at offset {offsets.get(n, 0)}"
+        if n in moved and n == motion.get("reference"):  # the others shifted to it
+            where = (f"{moved[n]['to'] - round(moved[n]['from']):+d} frames from there (the "
+                     "reference: the other views' offsets shifted to match)")
+        who = ("the epipolar search over every lag the clips allow" if n in moved
+               else "the epipolar check")
         if mine and others and max(mine) <= max(others):
-            notes.append(f"keypoint sync: view {n!r} {search}; the epipolar check placed it "
-                         f"at offset {offsets.get(n, 0)} (median {min(mine):.1f}–"
-                         f"{max(mine):.1f} px against the other views, within the "
-                         f"{min(others):.1f}–{max(others):.1f} px of the views the motion "
-                         "synced)")
+            notes.append(f"keypoint sync: view {n!r} {search}; {who} placed it {where} "
+                         f"(median {min(mine):.1f}–{max(mine):.1f} px against the other "
+                         f"views, within the {min(others):.1f}–{max(others):.1f} px of the "
+                         "views the motion synced)")
             continue
         if mine:
             span = (f"{min(others):.1f}–{max(others):.1f} px between the views the motion "
                     "synced" if others else "no synced pair to compare")
-            how = (f"its offset {offsets.get(n, 0)} is the epipolar check's alone (median "
+            alone = "the wide epipolar search" if n in moved else "the epipolar check"
+            how = (f"its offset {offsets.get(n, 0)} is {alone}'s alone (median "
                    f"{min(mine):.1f}–{max(mine):.1f} px against the other views; {span})")
         else:
             how = f"its offset is left at {offsets.get(n, 0)}"
         limit = (" (all a clip this short allows: most of it must overlap)"
                  if lag < asked_lag else "")
+        manual = f"give the offsets by hand (sync manual, offsets {{\"{n}\": frames}})"
+        reach = [abs(e) for k, span_ in (wide or {}).get("lags", {}).items()
+                 if n in k.split("-") for e in span_]
+        if wide is None or not reach:
+            tail = f"if the cameras started further apart than that, raise max_lag or {manual}"
+        else:
+            tail = (f"the epipolar search reached ±{max(reach)} frames (what the sync window "
+                    "allows); if the cameras started further apart, detect a longer window "
+                    f"(sync_frames) or {manual}")
+        if n not in unsynced:
+            warnings.append(f"keypoint sync: view {n!r} {search}: {how}; {tail}")
+            continue
         warnings.append(f"keypoint sync: view {n!r} {search}{limit} ({lag / fps:.2f} s at "
-                        f"{fps:g} fps): {how}; if the cameras started further apart than "
-                        "that, raise max_lag or give the offsets by hand (sync manual, "
-                        f"offsets {{\"{n}\": frames}})")
+                        f"{fps:g} fps): {how}; {tail}")
     return warnings, notes
 
 
