@@ -27,6 +27,11 @@
   reprojection when all four views are triangulated together (DLT); `epipolar_px`, each
   pair's median epipolar distance at the synced lag, and `pair_lags` (their lags: a
   consistent sync would make lag(a,c) = lag(a,b) + lag(b,c)).
+- `late_start`: cam02, then cam03, cut to start 30 frames later (a phone started half a
+  second late, beyond MAX_LAG): the four views' worst sync error in frames against the
+  uncut demo's offsets less the cut, and the leave-one-out medians (evaluation shifts from
+  those true offsets), without (`_near`) and with (`_wide`) the epipolar search over every
+  lag the clips allow (`keypoint_sync.wide_epipolar_offsets`, as detect_pose runs it).
 - from the template's own run (four views): `swaps_fixed`, `sync_offsets` (sub-frame,
   source frame of cam01's frame 0), `bone_spread_pct` (median over links of the robust
   spread of each link's triangulated length over the clip, before the fit) and
@@ -61,6 +66,7 @@ from nodes.rotoscope.keypoint_sync import (  # noqa: E402
     epipolar_offsets,
     keypoint_offsets,
     subframe_views,
+    wide_epipolar_offsets,
 )
 from nodes.rotoscope.landmark_map import link_map  # noqa: E402
 from nodes.rotoscope.lr_swaps import resolve_swaps  # noqa: E402
@@ -145,15 +151,26 @@ def _residuals(pred: np.ndarray, pts: np.ndarray, conf: np.ndarray) -> np.ndarra
     return d_same[ok]
 
 
-def _in_solve(raw: Detections, rig, views: list[str], subframe: bool
+def synced(dets: Detections, rig, reference: str, wide: bool = True) -> dict[str, float]:
+    """detect_pose's keypoint sync: motion, epipolar refinement, and (`wide`) the epipolar
+    search over every lag the clips allow, refined again if it moved a view."""
+    off, _ = keypoint_offsets(dets, reference, MAX_LAG)
+    off, _ = epipolar_offsets(dets, rig, off, reference)
+    if wide:
+        far, rep = wide_epipolar_offsets(dets, rig, off, reference)
+        if rep["moved"]:
+            off, _ = epipolar_offsets(dets, rig, far, reference)
+    return off
+
+
+def _in_solve(raw: Detections, rig, views: list[str], subframe: bool, wide: bool = True
               ) -> tuple[Detections, dict, dict]:
     """The solving views' detections: synced from their own keypoints (motion, then
     epipolar refinement with their cameras), their swaps resolved with their cameras,
     optionally sampled at the sub-frame offsets. Nothing of any other view enters."""
     sub = raw.subset(views)
     rig_n = dataclasses.replace(rig, cameras=tuple(rig.camera(n) for n in views))
-    off, _ = keypoint_offsets(sub, views[0], MAX_LAG)
-    off, _ = epipolar_offsets(sub, rig_n, off, views[0])
+    off = synced(sub, rig_n, views[0], wide)
     offsets = {n: int(round(o)) for n, o in off.items()}
     dets, swaps = resolve_swaps(Detections(sub.views, offsets), rig_n)
     if subframe:
@@ -176,9 +193,9 @@ def limb_pixels(dets: Detections, views: list[str], frames: list[int]
 
 
 def fold(raw: Detections, rig, left: str, full_offsets: dict[str, float],
-         subframe: bool = False) -> dict:
+         subframe: bool = False, wide: bool = True) -> dict:
     views = [n for n in raw.names if n != left]
-    dets, swaps, info = _in_solve(raw, rig, views, subframe)
+    dets, swaps, info = _in_solve(raw, rig, views, subframe, wide)
     rig3, offsets = info["rig"], info["offsets"]
     frames = [f for f in dets.sync_frames()  # trace frames are >= 0 (the reference's clock)
               if f >= 0 and sum(dets.at(v, f) is not None for v in views) >= 2]
@@ -225,6 +242,30 @@ def fold(raw: Detections, rig, left: str, full_offsets: dict[str, float],
             "rms_px_fit": float(np.mean(res.rms_px))}
 
 
+def late_start(raw: Detections, rig, full: dict[str, float], view: str, frames: int
+               ) -> dict:
+    """`view` cut to start `frames` later (a phone started late): the four views' sync
+    error against the uncut demo's offsets less the cut, and the leave-one-out medians with
+    the views' evaluation shifts taken from those true offsets, without and with the wide
+    epipolar search."""
+    v = raw.views[view]
+    keep = v.frames >= frames
+    cut = Detections({**raw.views, view: dataclasses.replace(
+        v, frames=v.frames[keep] - frames, points=v.points[keep], conf=v.conf[keep],
+        swapped=None if v.swapped is None else v.swapped[keep])})
+    truth = {n: o - (frames if n == view else 0) for n, o in full.items()}
+    out: dict = {"view": view, "late_frames": frames}
+    for wide in (False, True):
+        off = synced(cut, rig, cut.names[0], wide)
+        key = "wide" if wide else "near"
+        out[f"sync_error_frames_{key}"] = round(max(
+            abs(off[n] - off[cut.names[0]] - (truth[n] - truth[cut.names[0]])) for n in off), 2)
+        loo = [fold(cut, rig, left, truth, wide=wide)["fit_px"] for left in cut.names]
+        out[f"loo_px_{key}"] = [round(x, 2) for x in loo]
+        out[f"loo_mean_px_{key}"] = round(float(np.mean(loo)), 2)
+    return out
+
+
 def in_sample(raw: Detections, rig, offsets: dict[str, float]) -> dict[str, float]:
     """Each camera's median reprojection of the four views triangulated together."""
     names = raw.names
@@ -262,6 +303,7 @@ def main() -> int:
     rig, _ = fit_rig(rig, {n: v.size for n, v in raw.views.items()})
     full, _ = keypoint_offsets(raw, raw.names[0], MAX_LAG)
     full, epi = epipolar_offsets(raw, rig, full, raw.names[0])
+    assert synced(raw, rig, raw.names[0]) == full  # the wide search moves nothing here
     folds, sub_folds = [], []
     for left in raw.names:
         r = fold(raw, rig, left, full)
@@ -275,6 +317,12 @@ def main() -> int:
     plain = [round(r["plain_px"], 2) for r in folds]
     loo_sub = [round(r["fit_px"], 2) for r in sub_folds]
     inside = in_sample(raw, rig, full)
+    late = [late_start(raw, rig, full, view, 30) for view in ("cam02", "cam03")]
+    for r in late:
+        print(f"{r['view']} started {r['late_frames']} frames late: sync error "
+              f"{r['sync_error_frames_near']} -> {r['sync_error_frames_wide']} frames, "
+              f"leave-one-out {r['loo_mean_px_near']} -> {r['loo_mean_px_wide']} px "
+              "(without -> with the wide epipolar search)")
     result = {
         "detect_ms_per_frame": round(ms, 1), "detect_load_s": round(load, 2),
         "template_s": round(t_tpl, 1),
@@ -283,7 +331,7 @@ def main() -> int:
         "loo_subframe_px": loo_sub, "loo_subframe_mean_px": round(float(np.mean(loo_sub)), 2),
         "loo_offset_px": [r["offset_px"] for r in folds],
         "loo_after_offset_px": [round(r["after_offset_px"], 2) for r in folds],
-        "in_sample_px": inside,
+        "in_sample_px": inside, "late_start": late,
         "epipolar_px": {k: v["epipolar_px"] for k, v in epi["pairs"].items()},
         "pair_lags": {k: v["lag"] for k, v in epi["pairs"].items()},
         "bone_spread_pct": tpl["bone_spread_pct"], "fitted_lengths_m": tpl["fitted_lengths_m"],

@@ -46,7 +46,8 @@ def raw(detection_cache):
 def _late(v: ViewDetections, frames: int) -> ViewDetections:
     keep = v.frames >= frames  # the clip starts `frames` later: renumbered from 0
     return ViewDetections(v.name, v.source, v.size, v.fps, v.frames[keep] - frames,
-                          v.points[keep], v.conf[keep], v.swapped)
+                          v.points[keep], v.conf[keep],
+                          None if v.swapped is None else v.swapped[keep])
 
 
 def _sync(dets: Detections, rig, max_lag: int = 15):

@@ -585,7 +585,8 @@ DETECT_POSE = NodeType(
         Param("sync_frames", "int", 300, min=20, max=100_000,
               doc="keypoints: frames of each view detected densely for the sync"),
         Param("max_lag", "int", 60, min=1, max=10_000,
-              doc="keypoints: largest offset searched, frames"),
+              doc="keypoints: largest offset the motion sync searches, frames (with a rig "
+                  "the epipolar check then searches every lag the sync window allows)"),
         Param("subframe", "bool", False,
               doc="keypoints: sample each view at its sub-frame offset (landmarks "
                   "interpolated between its two nearest frames) instead of the nearest "
@@ -593,7 +594,8 @@ DETECT_POSE = NodeType(
                   "the Pose2Sim demo it changes the leave-one-out error by < 0.05 px"),
         Param("sync_refine", "bool", True,
               doc="keypoints, with a rig: refine the motion sync to the offsets under which "
-                  "the views' joints agree best with the epipolar geometry"),
+                  "the views' joints agree best with the epipolar geometry, and move a view "
+                  "whose epipolar distance halves at a lag beyond that refinement's reach"),
         Param("swaps", "choice", "views_and_time", choices=("views_and_time", "time", "off"),
               doc="left/right swap resolution: across views (needs the rig) and time, "
                   "time only, or off"),
