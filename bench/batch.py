@@ -41,7 +41,6 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import logging  # noqa: E402
 import shutil  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
@@ -55,8 +54,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from shots_csv import write_shots  # noqa: E402
 
 from nodegraph import Graph  # noqa: E402
-from nodegraph.batch import dask_config  # noqa: E402
-from nodegraph.batch.runner import BatchOptions, BatchReport, run_batch  # noqa: E402
+from nodegraph.batch.runner import BatchOptions, BatchReport, run_batch, start_client  # noqa: E402
 from nodegraph.cli import apply_sets  # noqa: E402
 
 GRAPHS = Path(__file__).resolve().parents[1] / "graphs"
@@ -141,12 +139,10 @@ def timed(client: Any, **kw: Any) -> tuple[float, BatchReport]:
 
 
 def cluster(n: int) -> tuple[Any, Any]:
-    from distributed import Client, LocalCluster
-
-    with dask_config.lean():  # as `rotograph batch` starts its cluster (runner.start_client)
-        c = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                         dashboard_address=None, silence_logs=logging.ERROR)
-    return c, Client(c)
+    """(cluster, client): the local cluster `rotograph batch --workers n` starts (its
+    workers' preload included: the registry and the C heap they run with)."""
+    client, c = start_client(n, None)
+    return c, client
 
 
 def long_trace(seconds: float, out: Path) -> Path:

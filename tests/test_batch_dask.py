@@ -189,3 +189,25 @@ def test_the_batch_cluster_runs_without_the_dashboards_diagnostics(tmp_path):
         for part in key.split("."):
             node = node[part] if part in node else node[part.replace("-", "_")]
         assert node == value
+
+
+def _worker_heap() -> dict:
+    import os
+
+    from nodegraph.batch.preload import TRIM_VAR
+
+    return {"trim": os.environ.get(TRIM_VAR)}
+
+
+def test_the_batchs_local_workers_keep_their_heap():
+    """`rotograph batch --workers N` starts workers without Dask's trim threshold (the
+    preload drops it: the engine keeps the C heap, docs/farm.md)."""
+    from nodegraph.batch.runner import start_client
+
+    client, cluster = start_client(1, None)
+    try:
+        got = list(client.run(_worker_heap).values())
+    finally:
+        client.close()
+        cluster.close()
+    assert got == [{"trim": None}]

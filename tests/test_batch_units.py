@@ -411,6 +411,53 @@ def test_store_places_a_writers_files_only_where_the_write_path_allows(tmp_path)
     assert store.counts["write"]["unplaceable"] == 2 and len(store.keys()) == 1
 
 
+def test_worker_preload_keeps_the_heap_dasks_nanny_would_trim(monkeypatch):
+    """Dask's nanny starts workers with MALLOC_TRIM_THRESHOLD_=65536, which would switch
+    the engine's heap setting off in every worker: the preload drops exactly that value
+    and keeps the heap; a value the user chose stands."""
+    import platform
+
+    from nodegraph.batch import preload
+    from nodegraph.heap import keep_freed_memory
+
+    dask_value = preload.dask_trim_default()
+    assert dask_value == "65536"  # distributed's own default (pre-spawn-environ)
+    monkeypatch.setenv(preload.TRIM_VAR, dask_value)
+    keep_freed_memory.cache_clear()
+    try:
+        assert preload.keep_worker_heap() is (platform.libc_ver()[0] == "glibc")
+        assert preload.TRIM_VAR not in os.environ
+        monkeypatch.setenv(preload.TRIM_VAR, "131072")
+        keep_freed_memory.cache_clear()
+        assert preload.keep_worker_heap() is False
+        assert os.environ[preload.TRIM_VAR] == "131072"
+    finally:
+        monkeypatch.delenv(preload.TRIM_VAR, raising=False)
+        keep_freed_memory.cache_clear()
+
+
+def test_store_entries_are_not_fsynced_and_a_torn_written_file_is_a_miss(tmp_path, monkeypatch):
+    """Entries skip the fsyncs (wall time every shot waited for): what a crash can leave
+    torn is caught on reading, the values by their hashes and a writer's files by their
+    digests, and is a miss that recomputes, never a wrong file."""
+    synced = []
+    monkeypatch.setattr(os, "fsync", lambda fd: synced.append(fd))
+    store = ResultStore(tmp_path / "store", files_ports={"bt.write": ["files"]})
+    a = tmp_path / "a"
+    a.mkdir()
+    (a / "series.txt").write_text("x 1\n")
+    key = bytes(range(16))
+    store.put_written("write", "bt.write", key, {"files": [str(a / "series.txt")]}, {}, a)
+    assert not synced and len(store.keys()) == 1
+    doc = next((tmp_path / "store/objects").glob("*/*/entry.json"))
+    text = doc.read_text()  # a small file's bytes are inline: base64 of "x 1\n"
+    assert "eCAxCg==" in text
+    doc.write_text(text.replace("eCAxCg==", "eCAyCg=="))  # "x 2\n": same size, other bytes
+    assert store.get_written("write", "bt.write", key, tmp_path / "b") is None
+    assert not (tmp_path / "b/series.txt").exists()
+    assert store.counts["write"]["unfaithful"] == 1
+
+
 def test_split_estimate_counts_the_splits_own_costs_and_balances_the_chunks(monkeypatch):
     """The saving is the keyed work less the longer chunk, reading the moved keys back and
     a fixed cost: a short region's split costs more than it saves; the task's own share

@@ -43,10 +43,12 @@ os.umask(UMASK)
 
 def write_entry(final: Path, tmp_root: Path, body: dict[str, Any], value: Any,
                 encoded: tuple[Any, list[np.ndarray]] | None = None,
-                durable: bool = True) -> bool:
+                durable: bool = False) -> bool:
     """Encode `value` (unless `encoded` is given) and publish `body` + it at `final` atomically.
-    `durable=False` skips the fsyncs, for a split's chunk entries: they live for one shot,
-    which reads them back (and checks what it reads) a moment later.
+    Not fsynced unless `durable`: every entry is checked when it is read (its values
+    against the engine's hashes, a written file's bytes against its digest), so one a crash
+    left torn or empty is a miss, recomputed, never a wrong value; and an fsync per file
+    (~17 a walk-cycle shot, 1.5-4.5 ms each here) was wall time every shot waited for.
 
     False (nothing written) when another writer got there first; codec.Uncodable when the
     value is not codable (raised before touching the disk)."""
@@ -133,6 +135,23 @@ def _part_faithful(value: Any, stored: bytes, whole: bool) -> bool:
             return False
         return not whole or value_hash(value) == stored
     except (Unhashable, ValueError, KeyError, TypeError):
+        return False
+
+
+def _digest(blob: np.ndarray) -> str:
+    return hashlib.blake2b(np.ascontiguousarray(blob, np.uint8).data, digest_size=16).hexdigest()
+
+
+def _files_match(blobs: Any, digests: Any) -> bool:
+    """Whether a writer entry's stored files are the bytes it was given (entries are not
+    fsynced: a crash may leave one short). An entry without digests was written, fsynced,
+    by an earlier rotograph of this format version: it stands."""
+    if digests is None:
+        return True
+    try:
+        return len(blobs) == len(digests) and all(
+            _digest(b) == d for b, d in zip(blobs, digests, strict=True))
+    except (TypeError, ValueError):
         return False
 
 
@@ -266,7 +285,8 @@ class ResultStore:
             self._count(node, "uncodable")
             return
         body = {"type": type_name, "node": node, "key": key.hex(), "written": rels,
-                "hashes": {n: h.hex() for n, h in kept.items()}}
+                "hashes": {n: h.hex() for n, h in kept.items()},
+                "file_digests": [_digest(b) for b in blobs]}
         if write_entry(self._entry_dir(key), self.root / "tmp", body, None, encoded):
             self._count(node, "puts")
             self._grew(sum(b.nbytes for b in blobs) + 1024)
@@ -286,7 +306,8 @@ class ResultStore:
             return None
         doc, value = got
         hashes = {n: bytes.fromhex(h) for n, h in doc["hashes"].items()}
-        if self.verify and not _hashes_match(value["outputs"], hashes):
+        if self.verify and not (_hashes_match(value["outputs"], hashes)
+                                and _files_match(value["files"], doc.get("file_digests"))):
             self._unfaithful(node, folder)
             return None
         outs = written.place(node, value["outputs"], ports, doc["written"], value["files"],
@@ -336,7 +357,7 @@ class ResultStore:
                   encoded: tuple[Any, list[np.ndarray]] | None = None) -> bool:
         with contextlib.suppress(FileExistsError):
             return write_entry(self.root / "chunks" / name, self.root / "tmp", body, value,
-                               encoded, durable=False)
+                               encoded)
         return False
 
     @_timed
@@ -370,8 +391,7 @@ class ResultStore:
                 return False
             folder = self._input_dir(entry, source)
             if not folder.exists():
-                write_entry(folder, self.root / "tmp", {"source": source}, None, encoded,
-                            durable=False)
+                write_entry(folder, self.root / "tmp", {"source": source}, None, encoded)
         return True
 
     @_timed
