@@ -17,8 +17,12 @@ shot's serial CPU plus its longer chunk's), and `chunk_speedup_cpu_model_sequent
 same model from the shot whole and split in this one process, its chunk and writers' tasks
 run in turn (no part slowed by another running beside it). Where the time goes: task CPU
 per shot, the store's share of it (encode, write, read, decode, check), this process's CPU
-(client and LocalCluster scheduler: on 2 cores it is taken from the workers), and for the
-split shot its serial phases (upstream, prime, after) against the parallel ones (own chunk, wait).
+(client and LocalCluster scheduler: on 2 cores it is taken from the workers), the 12-shot
+batch's timeline from Dask's task stream (`timeline_N_workers`: before the first task,
+after the last, gaps between tasks, the idle tail, the workers' CPU outside tasks), and for
+the split shot its serial phases (upstream, prime, after) against the parallel ones (own
+chunk, wait). The 12-shot batch runs `--walk-rounds` times alternating 1 and 2 workers on
+fresh worker processes; its flat figures are each worker count's median round.
 
 Every walk shot gets the same small preview (`--set preview.width=96 ...`, as in
 tests/test_batch_templates.py) so the MP4 encoder does not dominate; shots differ in
@@ -172,59 +176,147 @@ def long_trace(seconds: float, out: Path) -> Path:
     return out
 
 
-def walk_figures(root: Path, n_shots: int) -> dict[str, float]:
+def _own_cpu() -> float:
+    """This process's CPU seconds (all its threads: run on a worker by `client.run`)."""
+    return time.process_time()
+
+
+def timeline(stream: list[dict[str, Any]], t0: float, t1: float,
+             report: BatchReport, cpu0: dict[str, float], cpu1: dict[str, float]
+             ) -> dict[str, Any]:
+    """Where a batch's wall time went, from Dask's task stream (wall-clock stamps of each
+    task's compute on its worker) and the worker processes' CPU: `before_first_task` (this
+    process reading the shots and building their payloads, submitting, the scheduler's
+    first assignment), `after_last_task` (the last result back, the manifest, the store's
+    size check), `gaps` (summed time a worker sat between two of its tasks: the scheduler's
+    round trip), `tail` (summed time a worker sat idle at the end while another still
+    ran: the shots' unequal costs), `worker_overhead_cpu` (the workers' CPU outside their
+    tasks' own: Dask's event loop, heartbeats, monitors, results going back)."""
+    per: dict[str, list[tuple[float, float]]] = {}
+    for t in stream:
+        if not str(t.get("key", "")).startswith("rotograph-"):
+            continue
+        for ss in t.get("startstops", ()):
+            if ss.get("action") == "compute":
+                per.setdefault(t["worker"], []).append((ss["start"], ss["stop"]))
+    if not per:
+        return {}
+    first = min(s for v in per.values() for s, _ in v)
+    last = max(e for v in per.values() for _, e in v)
+    gaps = tail = 0.0
+    for v in per.values():
+        v.sort()
+        gaps += sum(max(0.0, b[0] - a[1]) for a, b in zip(v, v[1:], strict=False))
+        tail += last - v[-1][1]
+    if len(per) < len(cpu0):  # a worker that never ran a task idled the whole span
+        tail += (len(cpu0) - len(per)) * (last - first)
+    worker_cpu = sum(cpu1[w] - cpu0[w] for w in cpu0)
+    return {"before_first_task_seconds": round(first - t0, 3),
+            "after_last_task_seconds": round(t1 - last, 3),
+            "task_span_seconds": round(last - first, 3),
+            "gaps_seconds": round(gaps, 3), "tail_seconds": round(tail, 3),
+            "worker_process_cpu_seconds": round(worker_cpu, 3),
+            "worker_overhead_cpu_seconds": round(worker_cpu - task_cpu(report), 3)}
+
+
+def walk_round(client: Any, root: Path, csv_path: Path, warm_csv: Path, n: int, tag: str
+               ) -> tuple[float, BatchReport, dict[str, Any]]:
+    """One fresh 12-shot batch on a warm cluster of `n` workers: (wall, report, figures)."""
+    from distributed import get_task_stream
+
+    # Warm the workers (imports, registries), as a running farm is.
+    timed(client, template=WALK, shots=warm_csv, out=root / f"warm{tag}", sets=COMMON)
+    fig: dict[str, Any] = {"load": load()}
+    cpu0 = client.run(_own_cpu)
+    t0 = time.time()
+    with get_task_stream(client) as ts:
+        t, report = timed(client, template=WALK, shots=csv_path, out=root / f"w{tag}",
+                          sets=COMMON)
+    t1 = time.time()
+    cpu1 = client.run(_own_cpu)
+    n_shots = len(report.outcomes)
+    busy, busiest = worker_busy(report, t, n)
+    fig.update({
+        "shots_per_minute": round(60 * n_shots / t, 1),
+        "parallel_efficiency": round(task_cpu(report) / (t * n), 2),
+        "task_cpu_seconds": round(task_cpu(report), 2),
+        "store_cpu_share": round(store_cpu(report) / task_cpu(report), 2),
+        "client_scheduler_cpu_seconds": round(report.client_cpu, 2),
+        "task_cpu_seconds_per_shot": round(task_cpu(report) / n_shots, 3),
+        "task_wall_share": round(busy, 2), "busiest_worker_share": round(busiest, 2),
+        "busiest_worker_cpu_seconds": round(busiest_worker_cpu(report), 2),
+        "timeline": timeline(ts.data, t0, t1, report, cpu0, cpu1),
+        "load_end": load()})
+    return t, report, fig
+
+
+# the figures of a round that keep their flat `*_{n}_workers` names (from the median round)
+ROUND_KEYS = ("shots_per_minute", "parallel_efficiency", "task_cpu_seconds", "store_cpu_share",
+              "client_scheduler_cpu_seconds", "task_cpu_seconds_per_shot", "task_wall_share",
+              "busiest_worker_share", "busiest_worker_cpu_seconds")
+
+
+def walk_figures(root: Path, n_shots: int, rounds: int = 3) -> dict[str, Any]:
+    """The 12-shot batch on 1 and 2 workers, `rounds` times, alternating (each round on
+    fresh worker processes: this machine's process-to-process noise is up to 1.7x). The
+    flat figures are each worker count's median round; `walk_rounds` lists every round."""
     shots = walk_shots(n_shots)
     csv_path = write_shots(root / "shots.csv", shots)
     warm_csv = write_shots(root / "warm.csv", {"warm0": {}, "warm1": {"hip_sway.factor": "3"}})
-    fig: dict[str, float] = {"shots": n_shots, "in_process_load": load()}
+    fig: dict[str, Any] = {"shots": n_shots, "in_process_load": load()}
     t_loop = in_process_loop(shots, root / "loop")
     fig.update(in_process_seconds=round(t_loop, 3),
                in_process_shots_per_minute=round(60 * n_shots / t_loop, 1))
-    for n in (1, 2):
-        c, client = cluster(n)
-        try:
-            # Warm the workers (imports, registries), as a running farm is.
-            timed(client, template=WALK, shots=warm_csv, out=root / f"warm{n}", sets=COMMON)
-            fig[f"load_{n}_workers"] = load()
-            t, report = timed(client, template=WALK, shots=csv_path, out=root / f"w{n}",
-                              sets=COMMON)
-            fig[f"shots_per_minute_{n}_workers"] = round(60 * n_shots / t, 1)
-            fig[f"parallel_efficiency_{n}_workers"] = round(task_cpu(report) / (t * n), 2)
-            fig[f"task_cpu_seconds_{n}_workers"] = round(task_cpu(report), 2)
-            fig[f"store_cpu_share_{n}_workers"] = round(store_cpu(report) / task_cpu(report), 2)
-            fig[f"client_scheduler_cpu_seconds_{n}_workers"] = round(report.client_cpu, 2)
-            fig[f"task_cpu_seconds_per_shot_{n}_workers"] = round(task_cpu(report) / n_shots, 3)
-            busy, busiest = worker_busy(report, t, n)
-            fig[f"task_wall_share_{n}_workers"] = round(busy, 2)
-            fig[f"busiest_worker_share_{n}_workers"] = round(busiest, 2)
-            fig[f"load_{n}_workers_end"] = load()
-            fig[f"busiest_worker_cpu_seconds_{n}_workers"] = round(busiest_worker_cpu(report), 2)
-            if n == 1:
-                fig["overhead_per_task_seconds"] = round((t - t_loop) / n_shots, 4)
-                continue
-            fig["fresh_seconds_2_workers"] = round(t, 3)
-            fig.update(rerun_figures(client, root, csv_path, t))
-        finally:
-            client.close()
-            c.close()
+    runs: dict[int, list[dict[str, Any]]] = {1: [], 2: []}
+    for r in range(rounds):
+        for n in (1, 2):
+            c, client = cluster(n)
+            try:
+                t, _, f = walk_round(client, root, csv_path, warm_csv, n, f"{n}r{r}")
+                runs[n].append({**f, "seconds": round(t, 3)})
+                if n == 2 and r == 0:  # the store-served re-runs, from this round's store
+                    fig.update(rerun_figures(client, root, csv_path, t, root / "w2r0"))
+            finally:
+                client.close()
+                c.close()
+    med = {}
+    for n, rs in runs.items():
+        by_speed = sorted(rs, key=lambda f: f["shots_per_minute"])
+        med[n] = m = by_speed[len(by_speed) // 2]
+        fig[f"load_{n}_workers"], fig[f"load_{n}_workers_end"] = m["load"], m["load_end"]
+        fig.update({f"{k}_{n}_workers": m[k] for k in ROUND_KEYS})
+        fig[f"timeline_{n}_workers"] = m["timeline"]
+    fig["fresh_seconds_2_workers"] = med[2]["seconds"]
+    fig["overhead_per_task_seconds"] = round((med[1]["seconds"] - t_loop) / n_shots, 4)
     fig["speedup_2_over_1_workers"] = round(
         fig["shots_per_minute_2_workers"] / fig["shots_per_minute_1_workers"], 2)
+    # each round's own 2-over-1 (the two runs minutes apart, on fresh processes)
+    fig["speedup_2_over_1_rounds"] = [round(b["shots_per_minute"] / a["shots_per_minute"], 2)
+                                      for a, b in zip(runs[1], runs[2], strict=True)]
     # The same from CPU seconds (load-insensitive): one worker's CPU against the busiest of
     # two workers' (what the 2-worker wall time would be with a core each and no waiting).
     fig["speedup_2_over_1_cpu_model"] = round(fig["busiest_worker_cpu_seconds_1_workers"]
                                               / fig["busiest_worker_cpu_seconds_2_workers"], 2)
+    # what the same shots cost on two workers at once against one (memory, caches, the
+    # second core's neighbours): >1 is CPU the 2-worker run pays that the 1-worker one does not
+    fig["task_cpu_2_over_1"] = round(statistics.median(f["task_cpu_seconds"] for f in runs[2])
+                                     / statistics.median(f["task_cpu_seconds"]
+                                                         for f in runs[1]), 3)
     # Wall-time efficiency of 2 workers against 1 (speed-up / 2), beside the CPU-time one.
     fig["wall_efficiency_2_workers"] = round(fig["speedup_2_over_1_workers"] / 2, 2)
+    fig["walk_rounds"] = [{"workers": n, **f} for r in range(rounds) for n in (1, 2)
+                          for f in [runs[n][r]]]
     return fig
 
 
-def rerun_figures(client: Any, root: Path, csv_path: Path, t_fresh: float
+def rerun_figures(client: Any, root: Path, csv_path: Path, t_fresh: float, fresh: Path
                   ) -> dict[str, float]:
-    """Re-runs served by the store of the fresh 2-worker batch, against its time."""
+    """Re-runs served by the store of the fresh 2-worker batch (into `fresh`), against its
+    time."""
     fig: dict[str, float] = {}
-    store = root / "w2/.rotograph-cache"
+    store = fresh / ".rotograph-cache"
     reruns = {  # name: (sets, out, force)
-        "cache_hit": (COMMON, root / "w2", True),  # the same shots again, --force
+        "cache_hit": (COMMON, fresh, True),  # the same shots again, --force
         # a changed exporter param for every shot, into a new folder (the issue's
         # "changed-downstream re-run"): everything up to the exporters is served
         "changed_downstream": ([*COMMON, "bvh.unit=m"], root / "w2m", False),
@@ -242,7 +334,7 @@ def rerun_figures(client: Any, root: Path, csv_path: Path, t_fresh: float
             sum(1 for s in o.result["stats"].values() if s.get("evals"))
             for o in report.outcomes), 1)
     fig["cache_served_rerun_speedup"] = fig["changed_downstream_rerun_speedup"]
-    t_skip, _ = timed(client, template=WALK, shots=csv_path, out=root / "w2", sets=COMMON)
+    t_skip, _ = timed(client, template=WALK, shots=csv_path, out=fresh, sets=COMMON)
     fig["resume_all_skipped_seconds"] = round(t_skip, 3)
     return fig
 
@@ -638,6 +730,8 @@ def main() -> None:
     # share of the shot grows with the keys, so the split is measured (and reported) at both
     ap.add_argument("--long-seconds", type=float, nargs="+", default=[20.0, 84.0])
     ap.add_argument("--repeats", type=int, default=3)
+    # the 12-shot batch's 1- and 2-worker runs, alternated on fresh worker processes
+    ap.add_argument("--walk-rounds", type=int, default=3)
     # the same clip with a constrained refine per keyframe window in the region (heavy:
     # ~35 ms of CPU a key), once: where a split pays
     ap.add_argument("--refine-seconds", type=float, nargs="*", default=[20.0])
@@ -649,7 +743,7 @@ def main() -> None:
     fig: dict[str, Any] = {"load_average_1min": load(), "cpus": os.cpu_count()}
     try:
         if not args.no_walk:
-            fig.update(walk_figures(root, args.shots))
+            fig.update(walk_figures(root, args.shots, args.walk_rounds))
         if not args.no_long:
             # the first length under the issue's names, every length in `long_clips`
             clips = [chunk_figures(root / f"len{i}", s, args.repeats)
