@@ -436,10 +436,14 @@ def test_worker_preload_keeps_the_heap_dasks_nanny_would_trim(monkeypatch):
         keep_freed_memory.cache_clear()
 
 
-def test_store_entries_are_not_fsynced_and_a_torn_written_file_is_a_miss(tmp_path, monkeypatch):
+def test_store_entries_are_not_fsynced_and_a_torn_entry_is_a_miss_written_again(tmp_path,
+                                                                              monkeypatch):
     """Entries skip the fsyncs (wall time every shot waited for): what a crash can leave
     torn is caught on reading, the values by their hashes and a writer's files by their
-    digests, and is a miss that recomputes, never a wrong file."""
+    digests; it is a miss that recomputes, never a wrong file, and is taken out so the
+    recomputed value is stored again."""
+    from nodegraph.hashing import value_hash
+
     synced = []
     monkeypatch.setattr(os, "fsync", lambda fd: synced.append(fd))
     store = ResultStore(tmp_path / "store", files_ports={"bt.write": ["files"]})
@@ -455,7 +459,18 @@ def test_store_entries_are_not_fsynced_and_a_torn_written_file_is_a_miss(tmp_pat
     doc.write_text(text.replace("eCAxCg==", "eCAyCg=="))  # "x 2\n": same size, other bytes
     assert store.get_written("write", "bt.write", key, tmp_path / "b") is None
     assert not (tmp_path / "b/series.txt").exists()
-    assert store.counts["write"]["unfaithful"] == 1
+    assert store.counts["write"]["damaged"] == 1 and not store.keys()  # taken out
+    store.put_written("write", "bt.write", key, {"files": [str(a / "series.txt")]}, {}, a)
+    assert store.get_written("write", "bt.write", key, tmp_path / "b") is not None
+    assert (tmp_path / "b/series.txt").read_text() == "x 1\n"
+    # a value entry left unreadable (an empty entry.json) is a miss and is written again
+    vkey = bytes(range(1, 17))
+    store.put("n", "bt.value", vkey, {"v": 1.5}, {"v": value_hash(1.5)})
+    doc = store._entry_dir(vkey) / "entry.json"
+    doc.write_text("")
+    assert store.get("n", "bt.value", vkey) is None and not doc.exists()
+    store.put("n", "bt.value", vkey, {"v": 1.5}, {"v": value_hash(1.5)})
+    assert store.get("n", "bt.value", vkey)[0] == {"v": 1.5}
 
 
 def test_split_estimate_counts_the_splits_own_costs_and_balances_the_chunks(monkeypatch):

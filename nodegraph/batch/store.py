@@ -215,7 +215,7 @@ class ResultStore:
         if self._skipped(node, type_name):
             return None
         folder = self._entry_dir(key)
-        got = None if (folder / UNFAITHFUL).exists() else read_entry(folder)
+        got = None if (folder / UNFAITHFUL).exists() else self._read(folder)
         if got is None or got[0].get("type") != type_name:
             self._count(node, "misses")
             return None
@@ -227,6 +227,22 @@ class ResultStore:
         eviction.touch(folder)
         self._count(node, "hits")
         return outputs, hashes
+
+    def _read(self, folder: Path) -> tuple[dict[str, Any], Any] | None:
+        """An entry, or None; an entry that is there but cannot be read (what a crash can
+        leave of one that was not fsynced) is removed, so the next put writes it again."""
+        got = read_entry(folder)
+        if got is None and (folder / "entry.json").is_file():
+            self._drop(folder)
+        return got
+
+    def _drop(self, folder: Path) -> None:
+        """Take a damaged entry out in one rename (a reader sees it whole or not at all)."""
+        with contextlib.suppress(OSError):
+            (self.root / "tmp").mkdir(parents=True, exist_ok=True)
+            dead = Path(tempfile.mkdtemp(prefix="damaged-", dir=self.root / "tmp"))
+            os.rename(folder, dead / "entry")
+            shutil.rmtree(dead, ignore_errors=True)
 
     def _unfaithful(self, node: str, folder: Path) -> None:
         self._count(node, "unfaithful")
@@ -300,14 +316,19 @@ class ResultStore:
         if not ports or node in self.skip_nodes:
             return None
         folder = self._entry_dir(key)
-        got = None if (folder / UNFAITHFUL).exists() else read_entry(folder)
+        got = None if (folder / UNFAITHFUL).exists() else self._read(folder)
         if got is None or got[0].get("type") != type_name or "written" not in got[0]:
             self._count(node, "misses")
             return None
         doc, value = got
         hashes = {n: bytes.fromhex(h) for n, h in doc["hashes"].items()}
-        if self.verify and not (_hashes_match(value["outputs"], hashes)
-                                and _files_match(value["files"], doc.get("file_digests"))):
+        if self.verify and not _files_match(value["files"], doc.get("file_digests")):
+            # raw bytes that are not what was stored: damage, not a codec's loss
+            self._count(node, "damaged")
+            self._count(node, "misses")
+            self._drop(folder)
+            return None
+        if self.verify and not _hashes_match(value["outputs"], hashes):
             self._unfaithful(node, folder)
             return None
         outs = written.place(node, value["outputs"], ports, doc["written"], value["files"],
