@@ -181,7 +181,7 @@ def _own_cpu() -> float:
     return time.process_time()
 
 
-def timeline(stream: list[dict[str, Any]], t0: float, t1: float,
+def batch_timeline(stream: list[dict[str, Any]], t0: float, t1: float,
              report: BatchReport, cpu0: dict[str, float], cpu1: dict[str, float]
              ) -> dict[str, Any]:
     """Where a batch's wall time went, from Dask's task stream (wall-clock stamps of each
@@ -245,7 +245,7 @@ def walk_round(client: Any, root: Path, csv_path: Path, warm_csv: Path, n: int, 
         "task_cpu_seconds_per_shot": round(task_cpu(report) / n_shots, 3),
         "task_wall_share": round(busy, 2), "busiest_worker_share": round(busiest, 2),
         "busiest_worker_cpu_seconds": round(busiest_worker_cpu(report), 2),
-        "timeline": timeline(ts.data, t0, t1, report, cpu0, cpu1),
+        "timeline": batch_timeline(ts.data, t0, t1, report, cpu0, cpu1),
         "load_end": load()})
     return t, report, fig
 
