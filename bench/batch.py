@@ -182,8 +182,8 @@ def _own_cpu() -> float:
 
 
 def batch_timeline(stream: list[dict[str, Any]], t0: float, t1: float,
-             report: BatchReport, cpu0: dict[str, float], cpu1: dict[str, float]
-             ) -> dict[str, Any]:
+                   report: BatchReport, cpu0: dict[str, float], cpu1: dict[str, float]
+                   ) -> dict[str, Any]:
     """Where a batch's wall time went, from Dask's task stream (wall-clock stamps of each
     task's compute on its worker) and the worker processes' CPU: `before_first_task` (this
     process reading the shots and building their payloads, submitting, the scheduler's
