@@ -176,6 +176,14 @@ def long_trace(seconds: float, out: Path) -> Path:
     return out
 
 
+def loop_10m() -> float:
+    """The session notes' machine-speed probe: a 10M-step list loop's CPU seconds (the
+    same form every session quotes beside its figures)."""
+    t = time.process_time()
+    [0 for _ in range(10**7)]
+    return round(time.process_time() - t, 3)
+
+
 def _own_cpu() -> float:
     """This process's CPU seconds (all its threads: run on a worker by `client.run`)."""
     return time.process_time()
@@ -263,7 +271,8 @@ def walk_figures(root: Path, n_shots: int, rounds: int = 3) -> dict[str, Any]:
     shots = walk_shots(n_shots)
     csv_path = write_shots(root / "shots.csv", shots)
     warm_csv = write_shots(root / "warm.csv", {"warm0": {}, "warm1": {"hip_sway.factor": "3"}})
-    fig: dict[str, Any] = {"shots": n_shots, "in_process_load": load()}
+    fig: dict[str, Any] = {"shots": n_shots, "in_process_load": load(),
+                           "loop_10m_cpu_seconds": loop_10m()}
     t_loop = in_process_loop(shots, root / "loop")
     fig.update(in_process_seconds=round(t_loop, 3),
                in_process_shots_per_minute=round(60 * n_shots / t_loop, 1))
@@ -306,6 +315,7 @@ def walk_figures(root: Path, n_shots: int, rounds: int = 3) -> dict[str, Any]:
     fig["wall_efficiency_2_workers"] = round(fig["speedup_2_over_1_workers"] / 2, 2)
     fig["walk_rounds"] = [{"workers": n, **f} for r in range(rounds) for n in (1, 2)
                           for f in [runs[n][r]]]
+    fig["loop_10m_cpu_seconds_end"] = loop_10m()
     return fig
 
 
