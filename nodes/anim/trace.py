@@ -95,6 +95,9 @@ def _segment(value: Any, where: str) -> np.ndarray:
     return a
 
 
+_PAIR = {2}  # a segment: two points; a point: two coordinates
+
+
 def _segments(links: Mapping[str, Any], where: str,
               stacks: dict[str, tuple[tuple[str, ...], np.ndarray]] | None = None,
               view: str = "") -> dict[str, np.ndarray]:
@@ -111,7 +114,10 @@ def _segments(links: Mapping[str, Any], where: str,
             a = np.array(vals, dtype=np.float64)
         else:  # [[u0, v0], [u1, v1]] each: flattened by itertools (np.array on nested
             # lists is slow)
-            if not all(len(a) == 2 and len(b) == 2 for a, b in vals):
+            # every value a pair of pairs, checked in C (a generator over the values
+            # was a third of parsing a view); anything without a length: TypeError
+            if set(map(len, vals)) != _PAIR or \
+                    set(map(len, chain.from_iterable(vals))) != _PAIR:
                 raise ValueError
             a = np.fromiter(chain.from_iterable(chain.from_iterable(vals)), np.float64,
                             4 * len(vals)).reshape(-1, 2, 2)

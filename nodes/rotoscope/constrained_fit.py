@@ -640,6 +640,10 @@ def _observations(model: _Model, rig: CameraRig, keys: Sequence[TraceKey],
             d = dof_col.get(name)
             if d is not None and not model.dof_rigid[d]:
                 twist[k, d] = value
+        # hand-set joints: the usual key has none, found by one scan in C, not a Python
+        # step per joint
+        if HAND_SET not in pose.provenance.values():
+            continue
         for name, how in pose.provenance.items():
             d = dof_col.get(name)
             if d is not None and how == HAND_SET:
@@ -735,7 +739,9 @@ class _Problem:
             return last[2]
         other = self._shared[0]
         geo = None
-        if other is not None and other[1] is not self and _same_state(other[0], st):
+        # (this problem's own too: the clip stage evaluates, with its priors, the state
+        # the outlier stage's problem just evaluated without them)
+        if other is not None and _same_state(other[0], st):
             o = other[1]
             if o.model is self.model and o.views is self.views and o.scale == self.scale \
                     and (o.obs.px is self.obs.px or np.array_equal(o.obs.px, self.obs.px)):
@@ -1141,8 +1147,11 @@ def _held(skeleton: Skeleton, keys: Sequence[TraceKey], poses: Sequence[Pose]) -
     """(K, J) joints the hinge and spine twists must not change: hand-set or hand-twisted."""
     held = np.zeros((len(keys), len(skeleton)), bool)
     for k, (key, p) in enumerate(zip(keys, poses, strict=True)):
+        hand = HAND_SET in p.provenance.values()  # the usual key: none (a C scan)
+        if not (hand or key.twist or key.heading):
+            continue
         for n in {*key.twist, *key.heading,
-                  *(n for n, v in p.provenance.items() if v == HAND_SET)}:
+                  *(n for n, v in p.provenance.items() if hand and v == HAND_SET)}:
             if n in skeleton.names:
                 held[k, skeleton.index(n)] = True
     return held

@@ -76,8 +76,11 @@ def _f(x: float) -> float | None:
 
 def _finite_or_none(a: np.ndarray) -> list[list[float | None]]:
     """(K, L) -> nested lists of floats, None where not finite."""
+    a = np.asarray(a, float)
+    whole = np.isfinite(a).all(axis=1).tolist()  # rows kept as they are: no step per value
     # x - x is 0 for a finite float, NaN for NaN and ±inf
-    return [[x if x - x == 0 else None for x in row] for row in np.asarray(a, float).tolist()]
+    return [row if ok else [x if x - x == 0 else None for x in row]
+            for row, ok in zip(a.tolist(), whole, strict=True)]
 
 
 def _observed(rig: CameraRig, keys: Sequence[TraceKey], links: Sequence[str]
