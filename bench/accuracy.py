@@ -33,11 +33,12 @@ Figures per case, method and trace kind:
                                 true clip's range by more than 5° (solve_runs.limit_breaks)
   keys_per_s / keys_per_cpu_s   keyframes per wall / CPU second of the method's own step
                                 (the constrained fit alone: its analytic start not counted;
-                                the graph: every node), the best of the repeats (3; 1 with
-                                --quick; the graph, ~0.1 s a run, GRAPH_REPEATS: on a shared
-                                machine 3 runs often catch none quiet); the graph's best of
-                                its first 3 runs is kept too (keys_per_s_best3 /
-                                keys_per_cpu_s_best3, the figure before GRAPH_REPEATS)
+                                the graph: every node), the best of the repeats (9, 1 with
+                                --quick: GRAPH_REPEATS for the graph, ~0.1 s a run, and
+                                LIBRARY_REPEATS for the library's methods: on a shared
+                                machine 3 runs often catch none quiet); the best of the
+                                first 3 is kept too (keys_per_s_best3 /
+                                keys_per_cpu_s_best3, the figure before those repeats)
   peak_drop_mean_pct            the mean signed drop over all those peaks (a bias: noise
                                 averages out, a pull that flattens peaks does not)
   outlier_extra_long_deg        long_mean_deg with outliers minus without (same noise);
@@ -64,6 +65,7 @@ import argparse
 import json
 import sys
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -81,6 +83,10 @@ LIMIT_MARGIN_DEG = 5.0
 TARGETS = {"long_mean_deg": 2.5, "all_mean_deg": 4.0, "mpjpe_mm": 15.0}
 TARGET_KEYS_PER_S = 300.0
 GRAPH_REPEATS = 9  # runs of the graph per case (each a fresh graph), the best counts
+# repeats of each library method per case, the best counts: as many as the graph's (a
+# short clip's fit is ~0.05 s; the best of 3 missed 300 on a different short case in each
+# of three quiet runs, where the best of 9 graph runs of the same clips did not)
+LIBRARY_REPEATS = GRAPH_REPEATS
 # outlier variants: (fraction of endpoints moved, by px, fraction of keys with a L/R swap)
 OUTLIERS = {"misses15": (0.05, 15.0, 0.0), "misses30": (0.05, 30.0, 0.0),
             "swaps": (0.0, 0.0, 0.10), "misses30+swaps": (0.05, 30.0, 0.10)}
@@ -106,10 +112,21 @@ def run_case(case, seed: int, repeats: int) -> dict:
     out: dict = {"family": case.family, "kind": case.kind, "keyframes": len(case.frames),
                  "links": len(sk.links)}
     clean_runs = {}
+    K = len(case.frames)
     for mode, twist in (("no_twist", False), ("true_twist", True)):
         keys = sr.trace_keys(case, cams, SIGMA_PX, seed, twist=twist)
-        runs = sr.run_methods(sk, cams, keys, repeats=repeats)
+        first = sr.run_methods(sk, cams, keys, repeats=repeats)
+        runs = first
+        if repeats > 1 and LIBRARY_REPEATS > repeats:  # then as many repeats as the graph's
+            more = sr.run_methods(sk, cams, keys, repeats=LIBRARY_REPEATS - repeats)
+            runs = {m: replace(r, seconds=min(r.seconds, more[m].seconds),
+                               cpu_seconds=min(r.cpu_seconds, more[m].cpu_seconds))
+                    for m, r in first.items()}
         out[mode] = {m: _figures(case, r) for m, r in runs.items()}
+        if runs is not first:  # the figure as it was measured before LIBRARY_REPEATS
+            for m, r in first.items():
+                out[mode][m].update(keys_per_s_best3=K / max(r.seconds, 1e-9),
+                                    keys_per_cpu_s_best3=K / max(r.cpu_seconds, 1e-9))
         clean_runs[mode] = runs
     keys = sr.trace_keys(case, cams, SIGMA_PX, seed, twist=False)
     with tempfile.TemporaryDirectory() as tmp:  # renamed skeletons go through a BVH file
@@ -122,7 +139,6 @@ def run_case(case, seed: int, repeats: int) -> dict:
     wall, cpu = min(r[1] for r in runs), min(r[2] for r in runs)
     out["no_twist"][sr.NODE_METHOD] = _figures(case, sr.Run(poses, wall, cpu))
     first = runs[:repeats]  # the figure as it was measured before GRAPH_REPEATS
-    K = len(case.frames)
     out["no_twist"][sr.NODE_METHOD].update(
         keys_per_s_best3=K / max(min(r[1] for r in first), 1e-9),
         keys_per_cpu_s_best3=K / max(min(r[2] for r in first), 1e-9))
