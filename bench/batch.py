@@ -421,13 +421,16 @@ def timeline(r: dict[str, Any]) -> dict[str, Any]:
         c0, c1, wait = first(f"chunk{i + 1}"), last(f"chunk{i + 1}"), phase("wait_chunks")
         if c0 and "chunk_submitted" in res:
             gaps[f"chunk{i + 1}_submit_to_start"] = round(c0[2] - (res["chunk_submitted"] - t0), 3)
-        if c1 and wait:  # how long after the chunk task ended its result was back here
-            gaps[f"chunk{i + 1}_end_to_result"] = round(max(0.0, wait[3] - c1[3]), 3)
+        if c1 and wait:  # how long after the chunk task ended (and this task waited)
+            gaps[f"chunk{i + 1}_end_to_result"] = round(wait[3] - max(c1[3], wait[2]), 3)
     k0, k1, kwait = first("sinks"), last("sinks"), phase("sinks_wait")
     if k0 and "sink_submitted" in res:
         gaps["sinks_submit_to_start"] = round(k0[2] - (res["sink_submitted"] - t0), 3)
     if k1 and kwait:
-        gaps["sinks_end_to_result"] = round(max(0.0, kwait[3] - k1[3]), 3)
+        gaps["sinks_end_to_result"] = round(kwait[3] - max(k1[3], kwait[2]), 3)
+    for name in ("wait_chunks", "sinks_wait"):  # this task idle, its core too
+        if phase(name):
+            gaps[name] = round(phase(name)[3] - phase(name)[2], 3)  # type: ignore[index]
     cpu = r.get("procs", {})
     shot_pid = res.get("worker")
     others = [p for p in cpu if p not in (shot_pid, os.getpid())]

@@ -512,6 +512,32 @@ def test_the_nodes_beside_the_chunks_take_keys_off_the_tasks_own_chunk(monkeypat
     assert tasks._own_weight("r", 476, 2) == tasks.MIN_OWN_WEIGHT
 
 
+def test_a_chunk_tasks_time_on_the_way_gives_the_tasks_own_chunk_more_keys(monkeypatch):
+    """The wall seconds a chunk task spends between its submission and its start, and
+    between its end and its result being back (measured from its timeline), are on its
+    side of the parallel phase: the task's own chunk takes that many seconds' more keys,
+    and the saving counts them."""
+    monkeypatch.setitem(tasks._REGION_RATE, "r", 1e-3)
+    monkeypatch.setitem(tasks._SPLIT_COST, "r", {"chunk_key": 1.5e-3, "prime_key": 1e-4})
+    monkeypatch.setitem(tasks._SIDE_COST, "r", 0.3)
+    before = tasks._own_weight("r", 476, 2), tasks._split_saving("r", 476, 2)
+    monkeypatch.setitem(tasks._SPLIT_COST, "r", {"chunk_key": 1.5e-3, "prime_key": 1e-4,
+                                                 "delay": 0.05})
+    w = tasks._own_weight("r", 476, 2)
+    task_keys = 476 / (w + 1)
+    assert w > before[0]
+    assert 1e-3 * w * task_keys + 0.3 == pytest.approx(
+        1.5e-3 * task_keys + tasks.CHUNK_TASK_S + 0.05)
+    assert tasks._split_saving("r", 476, 2) < before[1]
+    # submitted at 10.0, started at 10.02, ended at 10.5; this task waited from 10.4 and
+    # had the result at 10.53: 0.02 + 0.03 on the way
+    timeline = [["build", 10.02, 10.03, 0, 0], ["put", 10.4, 10.5, 0, 0]]
+    assert tasks._transit(timeline, 10.0, 10.4, 10.53) == pytest.approx(0.05)
+    # this task was still busy when the chunk ended: only its wait counts
+    assert tasks._transit(timeline, 10.0, 10.6, 10.61) == pytest.approx(0.03)
+    assert tasks._transit(None, 10.0, 10.6, 10.61) == 0.0
+
+
 def test_the_side_nodes_of_the_two_view_template():
     """In-betweening that interpolates does not read the footage, so the sync is needed
     only after the region: a split evaluates it beside the chunks. Tracking reads it."""
@@ -531,7 +557,8 @@ def test_a_regions_rates_are_kept_with_the_store_for_other_workers(tmp_path, mon
 
     store = ResultStore(tmp_path / "store")
     monkeypatch.setattr(tasks, "_REGION_RATE", {"r": 2e-3})
-    monkeypatch.setattr(tasks, "_SPLIT_COST", {"r": {"chunk_key": 3e-3, "prime_key": 2e-4}})
+    monkeypatch.setattr(tasks, "_SPLIT_COST", {"r": {"chunk_key": 3e-3, "prime_key": 2e-4,
+                                                     "delay": 0.04}})
     monkeypatch.setattr(tasks, "_SIDE_COST", {"r": 0.25})
     tasks.save_rates(store, "r")
     monkeypatch.setattr(tasks, "_REGION_RATE", {})
@@ -539,7 +566,7 @@ def test_a_regions_rates_are_kept_with_the_store_for_other_workers(tmp_path, mon
     monkeypatch.setattr(tasks, "_SIDE_COST", {})
     tasks.load_rates(store, "r")
     assert tasks._REGION_RATE == {"r": 2e-3}
-    assert tasks._SPLIT_COST == {"r": {"chunk_key": 3e-3, "prime_key": 2e-4}}
+    assert tasks._SPLIT_COST == {"r": {"chunk_key": 3e-3, "prime_key": 2e-4, "delay": 0.04}}
     assert tasks._SIDE_COST == {"r": 0.25}
     (tmp_path / "store/rates/bad.json").write_text('{"rate": "NaN"}')
     tasks.load_rates(store, "bad")

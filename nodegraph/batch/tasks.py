@@ -54,7 +54,10 @@ CHUNK_TASK_S = 0.12  # a chunk task's fixed CPU: its graphs, reading its inputs'
 PRIME_KEY_COST = 0.05  # reading a moved key's results back, against computing it here
 SPLIT_FIXED_S = 0.05  # the probe of the store, the chunk graphs, submitting
 _REGION_RATE: dict[str, float] = {}
-_SPLIT_COST: dict[str, dict[str, float]] = {}  # region -> chunk_key, prime_key (CPU s/key)
+# region -> chunk_key, prime_key (CPU s a key) and delay: the wall seconds a chunk task
+# spends on the way, from its submission to its start and from its end to its result
+# back here (the scheduler's round trips), which its worker's CPU does not show
+_SPLIT_COST: dict[str, dict[str, float]] = {}
 # region -> CPU s of the nodes a split evaluates beside its chunks (chunking.side_nodes):
 # this task's own chunk takes that many seconds' fewer keys
 _SIDE_COST: dict[str, float] = {}
@@ -319,15 +322,18 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     tl.mark("own_chunk")
     own = _own_chunk(g, region, links, plans[0])
     tl.mark("wait_chunks")
-    t_wait, c_wait = time.perf_counter(), time.process_time()
+    t_wait, c_wait, waited = time.perf_counter(), time.process_time(), time.time()
     results = [own["result"], *_gather_chunks(client, futures, payloads)]
+    back = time.time()
     tl.mark("prime")
     t_prime, c_prime = time.perf_counter(), time.process_time()
     primed = _prime(g, store, results[1:], own["primed"])
     for p in payloads:  # chunk inputs and results served their one shot: keep the store lean
         store.drop_chunks(p["name"])
     t_end, c_end = time.perf_counter(), time.process_time()
-    record_split_cost(rid, results[1:], c_end - c_prime)
+    delay = None if futures is None else max(
+        _transit(r.get("timeline"), t_submit_epoch, waited, back) for r in results[1:])
+    record_split_cost(rid, results[1:], c_end - c_prime, delay)
     save_rates(store, rid)
     for res, ch in zip(results, plans, strict=True):  # each chunk's own keys
         res["owned_keys"] = len(ch["keys"])
@@ -444,11 +450,14 @@ def _own_weight(rid: str, n_keys: int, n_chunks: int) -> float:
     rate = _REGION_RATE.get(rid)
     if rate is None or rate <= 0:
         return OWN_CHUNK_WEIGHT
-    chunk_key = _SPLIT_COST.get(rid, {}).get("chunk_key", rate + CHUNK_KEY_EXTRA_S)
+    cost = _SPLIT_COST.get(rid, {})
+    chunk_key = cost.get("chunk_key", rate + CHUNK_KEY_EXTRA_S)
+    delay = cost.get("delay", 0.0)  # the chunk task's wall seconds on the way
     side = _SIDE_COST.get(rid, 0.0)  # evaluated here beside the chunk tasks
-    # rate * own_keys + side == chunk_key * task_keys + CHUNK_TASK_S,
+    # rate * own_keys + side == chunk_key * task_keys + CHUNK_TASK_S + delay,
     # own + (n - 1) tasks = keys
-    task_keys = (rate * n_keys + side - CHUNK_TASK_S) / (chunk_key + rate * (n_chunks - 1))
+    task_keys = (rate * n_keys + side - CHUNK_TASK_S - delay) / \
+        (chunk_key + rate * (n_chunks - 1))
     if task_keys <= 0:
         return MAX_OWN_WEIGHT
     floor = MIN_OWN_WEIGHT if side > 0 else 1.0
@@ -468,7 +477,7 @@ def _split_saving(rid: str, n_keys: int, n_chunks: int) -> float | None:
     share = n_keys / (weight + n_chunks - 1)  # a chunk task's keys
     side = _SIDE_COST.get(rid, 0.0)  # serial in a whole shot, beside the chunks in a split
     own = rate * weight * share + side
-    task = chunk_key * share + CHUNK_TASK_S
+    task = chunk_key * share + CHUNK_TASK_S + cost.get("delay", 0.0)
     return rate * n_keys + side - max(own, task) - prime_key * share * (n_chunks - 1) \
         - SPLIT_FIXED_S
 
@@ -484,7 +493,7 @@ def load_rates(store: ResultStore | None, rid: str) -> None:
         return
     try:
         got = json.loads(_rates_file(store, rid).read_text(encoding="utf-8"))
-        rates = {k: float(got[k]) for k in ("rate", "chunk_key", "prime_key", "side")
+        rates = {k: float(got[k]) for k in ("rate", "chunk_key", "prime_key", "delay", "side")
                  if k in got}
     except (OSError, ValueError, TypeError, AttributeError):
         return
@@ -493,7 +502,7 @@ def load_rates(store: ResultStore | None, rid: str) -> None:
     _REGION_RATE[rid] = rates.pop("rate")
     if "side" in rates:
         _SIDE_COST.setdefault(rid, rates.pop("side"))
-    if len(rates) == 2:
+    if "chunk_key" in rates and "prime_key" in rates:
         _SPLIT_COST.setdefault(rid, rates)
 
 
@@ -511,16 +520,28 @@ def save_rates(store: ResultStore | None, rid: str) -> None:
         os.replace(tmp, path)
 
 
-def record_split_cost(rid: str, chunk_results: list[dict[str, Any]], prime_cpu: float
-                      ) -> None:
+def record_split_cost(rid: str, chunk_results: list[dict[str, Any]], prime_cpu: float,
+                      delay: float | None = None) -> None:
     """Remember what the moved keys cost: a chunk task's CPU per key (less its fixed
-    cost) and reading the results back, per moved key."""
+    cost) and reading the results back, per moved key; and a chunk task's `delay` on the
+    way (`_transit`; None: not measured, the chunks ran here in turn)."""
     done = [r for r in chunk_results if r.get("status") == "done" and r.get("keys_computed")]
     keys = sum(max(r["keys_computed"].values()) for r in done)
     if not keys:
         return
     cpu = sum(r.get("cpu_seconds", 0.0) - CHUNK_TASK_S for r in done)
-    _SPLIT_COST[rid] = {"chunk_key": max(cpu / keys, 0.0), "prime_key": prime_cpu / keys}
+    _SPLIT_COST[rid] = {"chunk_key": max(cpu / keys, 0.0), "prime_key": prime_cpu / keys,
+                        **({} if delay is None else {"delay": delay})}
+
+
+def _transit(timeline: list[list[Any]] | None, submitted: float, waited: float,
+             back: float) -> float:
+    """Wall seconds a chunk task spent on the way (epoch times): from its submission to its
+    first phase, and from the later of its last phase's end and this task's start of
+    waiting to its result being back here. 0 without its timeline."""
+    if not timeline:
+        return 0.0
+    return max(0.0, timeline[0][1] - submitted) + max(0.0, back - max(timeline[-1][2], waited))
 
 
 def record_region_rate(g: Graph, region: chunking.Region, rid: str | None = None,
