@@ -213,10 +213,28 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     if rig is not None:  # cameras calibrated at another image size than the footage's
         from nodes.anim.rig import fit_rig
 
+        calibrated = rig
         try:
             rig, rig_notes = fit_rig(rig, {n: v.size for n, v in views.items()})
         except ValueError as exc:
             raise NodeError(str(exc)) from None
+        from .view_checks import (
+            camera_naming,
+            camera_naming_message,
+            image_fit_check,
+            image_fit_message,
+        )
+
+        # footage cropped otherwise than image_fit takes it (ffmpeg's crop is centred)
+        unfit = image_fit_check(Detections(views), calibrated, rig)
+        if unfit is not None:
+            raise NodeError(image_fit_message(unfit))
+
+        # videos named for the wrong cameras: every later step would drop the actor as
+        # "another person" or solve garbage; said here, with the rename that fits
+        misnamed = camera_naming(Detections(views), rig)
+        if misnamed is not None:
+            raise NodeError(camera_naming_message(misnamed))
     reference = params["reference"] or next(iter(paths))
     try:
         point = point_param(params["person"], views[reference].size)

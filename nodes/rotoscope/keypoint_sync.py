@@ -18,6 +18,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .detections import GROUPS, LIMB_INDEX, Detections, ViewDetections, mirror_group
+from .epipolar import epipolar_px, fundamental, undistorted
 from .lr_swaps import body_size, temporal_flips
 
 SMOOTH = 2.0  # Gaussian sigma of the landmark tracks, frames (measured best of 0, 1, 2)
@@ -174,39 +175,6 @@ def _offsets_from_lags(names: list[str], reference: str,
 
 # --- refinement with a calibrated rig: epipolar consistency -------------------------
 
-def _fundamental(a, b) -> np.ndarray:
-    """F with x_b^T F x_a = 0 for undistorted pixels of cameras a, b."""
-    R = b.R @ a.R.T
-    t = b.t - R @ a.t
-    tx = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])
-    return np.linalg.inv(b.K).T @ tx @ R @ np.linalg.inv(a.K)
-
-
-def _undistorted(cam, pts: np.ndarray) -> np.ndarray:
-    if cam.fisheye:
-        return cam.undistort(pts)
-    if not np.any(cam.dist):
-        return pts
-    import cv2
-
-    flat = pts.reshape(-1, 1, 2).astype(np.float64)
-    ok = np.isfinite(flat).all(axis=-1).ravel()
-    out = np.full_like(flat, np.nan)
-    if ok.any():
-        out[ok] = cv2.undistortPoints(flat[ok], cam.K, cam.dist, P=cam.K)
-    return out.reshape(pts.shape)
-
-
-def _epipolar_px(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
-    """Symmetric epipolar distance, pixels, of matched points (..., 2)."""
-    ha = np.concatenate([pa, np.ones(pa.shape[:-1] + (1,))], axis=-1)
-    hb = np.concatenate([pb, np.ones(pb.shape[:-1] + (1,))], axis=-1)
-    la = ha @ F.T  # lines in b
-    lb = hb @ F  # lines in a
-    num = np.abs(np.einsum("...i,...i->...", hb, la))
-    return 0.5 * (num / np.hypot(la[..., 0], la[..., 1]) + num / np.hypot(lb[..., 0], lb[..., 1]))
-
-
 def epipolar_curve(dets: Detections, rig, a: str, b: str, lags: np.ndarray,
                    min_frames: int = 10) -> np.ndarray:
     """Per lag (b's source frame = a's + lag) the median epipolar distance, px, of the two
@@ -216,11 +184,11 @@ def epipolar_curve(dets: Detections, rig, a: str, b: str, lags: np.ndarray,
     from .pose_detector import MIRROR
 
     ca, cb = rig.camera(a), rig.camera(b)
-    F = _fundamental(ca, cb)
+    F = fundamental(ca, cb)
     va, vb = dets.views[a], dets.views[b]
-    ua = _undistorted(ca, va.points[:, LIMBS])
-    ub = _undistorted(cb, vb.points[:, LIMBS])
-    ubm = _undistorted(cb, vb.points[:, MIRROR[LIMBS]])
+    ua = undistorted(ca, va.points[:, LIMBS])
+    ub = undistorted(cb, vb.points[:, LIMBS])
+    ubm = undistorted(cb, vb.points[:, MIRROR[LIMBS]])
     oka, okb = va.conf[:, LIMBS] >= 0.5, vb.conf[:, LIMBS] >= 0.5
     okbm = vb.conf[:, MIRROR[LIMBS]] >= 0.5
     curve = np.full(len(lags), np.nan)
@@ -231,8 +199,8 @@ def epipolar_curve(dets: Detections, rig, a: str, b: str, lags: np.ndarray,
         if hit.sum() < max(10, min_frames):
             continue
         ia, ib = np.flatnonzero(hit), ib[hit]
-        e = _epipolar_px(F, ua[ia], ub[ib])
-        em = _epipolar_px(F, ua[ia], ubm[ib])
+        e = epipolar_px(F, ua[ia], ub[ib])
+        em = epipolar_px(F, ua[ia], ubm[ib])
         m1 = oka[ia] & okb[ib]
         m2 = oka[ia] & okbm[ib]
         s1 = np.where(m1, e, np.nan)

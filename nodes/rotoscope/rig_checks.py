@@ -254,3 +254,4 @@ def reprojection_warning(limit: float, far: Mapping[int, tuple[list[str], float]
             f"{', '.join(map(str, keys[:MAX_NAMED]))}{more_k}, links "
             f"{', '.join(links[:MAX_NAMED])}{more_l}: check the rig against the footage and "
             "the traced segments there")
+
