@@ -34,8 +34,8 @@ def keep_worker_heap() -> bool:
     wherever a MALLOC_ variable is set. A shot's nodes free and make the same
     few-hundred-kB numpy temporaries over and over; with a 64 kB trim threshold each comes
     back as fresh pages, faulted in again: ~4,000 page faults a walk-cycle shot, against
-    ~10 with the heap kept, and 17-19% more CPU per shot (docs/farm.md "Where a shot's
-    time goes"). So when the variable holds exactly the
+    ~10 with the heap kept, and 17-19% more CPU per shot in a plain process, 2-13% in a
+    worker (docs/farm.md "Where a shot's time goes"). So when the variable holds exactly the
     value Dask's config gave the nanny it is Dask's default, not the user's choice: it is
     dropped and the engine's setting applied. Any other value stands."""
     from ..heap import keep_freed_memory
