@@ -180,3 +180,27 @@ def test_a_centred_crop_stops_the_node_saying_which_image_fit(tmp_path, detectio
         g.evaluate("detect.report")
     g.set_param("cameras", "image_fit", "centre")
     g.evaluate("detect.report")
+
+
+def test_check_views_off_lets_a_misjudged_rig_through(tmp_path, detection_cache):
+    """The check is the user's to turn off (a rig it misjudges): the same swapped files
+    are refused with it on, saying how to turn it off, and run through with it off."""
+    pytest.importorskip("mediapipe")
+    shoot = tmp_path / "shoot"
+    shoot.mkdir()
+    for name, src in (("cam01", "cam01"), ("cam02", "cam03"), ("cam03", "cam02")):
+        (shoot / f"{name}.mp4").symlink_to(DEMO / f"{src}.mp4")
+    doc = {"format": "rotograph.graph", "version": 1, "nodes": {
+        "cameras": {"type": "rotoscope.camera_rig",
+                    "params": {"method": "calibrated", "file": str(DEMO / "Calib.qca.txt")}},
+        "detect": {"type": "rotoscope.detect_pose",
+                   "params": {"videos": str(shoot / "cam*.mp4"), "stride": 2, "last": 19,
+                              "sync": "none", "cache_dir": str(detection_cache)}}},
+        "links": [["cameras.rig", "detect.rig"]]}
+    g = graph_from_document(doc, ROOT)
+    with pytest.raises(EvaluationError, match="'cam02' like camera 'cam03'.*set "
+                       "detect_pose's check_views off"):
+        g.evaluate("detect.report")
+    g.set_param("detect", "check_views", False)
+    g.evaluate("detect.report")
+    assert sorted(g.outputs("detect")["detections"].names) == ["cam01", "cam02", "cam03"]

@@ -45,8 +45,9 @@ from .video_source import FootageError, footage_identity, open_source, warn_view
 from .view_files import video_paths
 
 JUMP_BODY = 1.0  # a hips jump of this many body sizes between detections is flagged
-
-
+# the view checks' way out when they are misled (a rig they cannot judge): the user's call
+CHECK_OFF = (". If the names and the crop are known right, set detect_pose's check_views "
+             "off to go on without this check")
 
 UNREADABLE_HINT = ("re-encode it (an H.264 .mp4 or an image sequence) or leave it out of "
                    "`videos`")
@@ -214,6 +215,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         from nodes.anim.rig import fit_rig
 
         calibrated = rig
+        checked = params["check_views"]
         try:
             rig, rig_notes = fit_rig(rig, {n: v.size for n, v in views.items()})
         except ValueError as exc:
@@ -226,15 +228,15 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         )
 
         # footage cropped otherwise than image_fit takes it (ffmpeg's crop is centred)
-        unfit = image_fit_check(Detections(views), calibrated, rig)
+        unfit = image_fit_check(Detections(views), calibrated, rig) if checked else None
         if unfit is not None:
-            raise NodeError(image_fit_message(unfit))
+            raise NodeError(image_fit_message(unfit) + CHECK_OFF)
 
         # videos named for the wrong cameras: every later step would drop the actor as
         # "another person" or solve garbage; said here, with the rename that fits
-        misnamed = camera_naming(Detections(views), rig)
+        misnamed = camera_naming(Detections(views), rig) if checked else None
         if misnamed is not None:
-            raise NodeError(camera_naming_message(misnamed))
+            raise NodeError(camera_naming_message(misnamed) + CHECK_OFF)
     reference = params["reference"] or next(iter(paths))
     try:
         point = point_param(params["person"], views[reference].size)
@@ -614,6 +616,12 @@ DETECT_POSE = NodeType(
               doc="keypoints, with a rig: refine the motion sync to the offsets under which "
                   "the views' joints agree best with the epipolar geometry, and move a view "
                   "whose epipolar distance halves at a lag beyond that refinement's reach"),
+        Param("check_views", "bool", True,
+              doc="with a rig: before anything is solved, refuse footage whose views do "
+                  "not look like the rig's cameras of their names, or not cropped as "
+                  "camera_rig's image_fit says (their detected joints' epipolar distances; "
+                  "the error names the fix). Off only when the names and crops are known "
+                  "right and the check is misled (docs/detection.md)"),
         Param("swaps", "choice", "views_and_time", choices=("views_and_time", "time", "off"),
               doc="left/right swap resolution: across views (needs the rig) and time, "
                   "time only, or off"),
