@@ -161,6 +161,15 @@ def gm_cost(ev: dict[str, np.ndarray], scale: np.ndarray) -> np.ndarray:
     return np.where(ev["seen"], q / (1 + q), 0.0).sum(axis=(1, 2))
 
 
+def near_keys(moved: np.ndarray, reach: int) -> np.ndarray:
+    """(K,) the keyframes within `reach` of a moved one. Not np.convolve(mode="same")
+    alone: that is max(K, kernel) long, so a clip or window of fewer than 2 * reach + 1
+    keyframes (a 3-key window at a clip's end) got a longer mask and the next pass failed
+    ("operands could not be broadcast")."""
+    hits = np.convolve(moved, np.ones(2 * reach + 1), mode="full")
+    return hits[reach:reach + len(moved)] > 0
+
+
 def second_hypothesis(gm: Problem, st: FitState, scale: np.ndarray, cut: np.ndarray,
                       times: np.ndarray, px_per_m: np.ndarray, iterations: int
                       ) -> tuple[FitState, np.ndarray]:
@@ -210,7 +219,7 @@ def second_hypothesis(gm: Problem, st: FitState, scale: np.ndarray, cut: np.ndar
         # or its own state moved); the rest would be asked the same question
         moved = np.zeros(K, bool)
         moved[ks[won]] = True
-        near = np.convolve(moved, np.ones(2 * NEAR_KEYS + 1), mode="same") > 0
+        near = near_keys(moved, NEAR_KEYS)
     return st, taken
 
 
