@@ -153,6 +153,19 @@ def test_the_demo_footage_of_its_own_size_is_not_questioned(raw):
     assert image_fit_check(dets, calibrated, fitted) is None
 
 
+def _rigged_detection(shoot: Path, cache: Path) -> Graph:
+    """detect_pose over `shoot`'s videos (every other of the first 20 frames, no sync)
+    with the demo's calibration linked."""
+    doc = {"format": "rotograph.graph", "version": 1, "nodes": {
+        "cameras": {"type": "rotoscope.camera_rig",
+                    "params": {"method": "calibrated", "file": str(DEMO / "Calib.qca.txt")}},
+        "detect": {"type": "rotoscope.detect_pose",
+                   "params": {"videos": str(shoot / "cam*.mp4"), "stride": 2, "last": 19,
+                              "sync": "none", "cache_dir": str(cache)}}},
+        "links": [["cameras.rig", "detect.rig"]]}
+    return graph_from_document(doc, ROOT)
+
+
 def test_a_centred_crop_stops_the_node_saying_which_image_fit(tmp_path, detection_cache):
     """A phone's video cropped with ffmpeg (centred, its default) beside an uncropped one:
     refused naming image_fit = centre, where before the person selection dropped the
@@ -166,14 +179,7 @@ def test_a_centred_crop_stops_the_node_saying_which_image_fit(tmp_path, detectio
     subprocess.run(["ffmpeg", "-v", "error", "-i", str(DEMO / "cam02.mp4"), "-frames:v", "20",
                     "-vf", "crop=900:1500", "-c:v", "libx264", "-preset", "ultrafast",
                     str(shoot / "cam02.mp4")], check=True)
-    doc = {"format": "rotograph.graph", "version": 1, "nodes": {
-        "cameras": {"type": "rotoscope.camera_rig",
-                    "params": {"method": "calibrated", "file": str(DEMO / "Calib.qca.txt")}},
-        "detect": {"type": "rotoscope.detect_pose",
-                   "params": {"videos": str(shoot / "cam*.mp4"), "stride": 2, "last": 19,
-                              "sync": "none", "cache_dir": str(detection_cache)}}},
-        "links": [["cameras.rig", "detect.rig"]]}
-    g = graph_from_document(doc, ROOT)
+    g = _rigged_detection(shoot, detection_cache)
     with pytest.raises(EvaluationError, match=r"view 'cam02' \(900x1500 px, calibrated at "
                        r"1088x1920\): taken as cropped at the right/bottom \(image_fit = "
                        r"origin\).*set camera_rig's image_fit to centre"):
@@ -190,14 +196,7 @@ def test_check_views_off_lets_a_misjudged_rig_through(tmp_path, detection_cache)
     shoot.mkdir()
     for name, src in (("cam01", "cam01"), ("cam02", "cam03"), ("cam03", "cam02")):
         (shoot / f"{name}.mp4").symlink_to(DEMO / f"{src}.mp4")
-    doc = {"format": "rotograph.graph", "version": 1, "nodes": {
-        "cameras": {"type": "rotoscope.camera_rig",
-                    "params": {"method": "calibrated", "file": str(DEMO / "Calib.qca.txt")}},
-        "detect": {"type": "rotoscope.detect_pose",
-                   "params": {"videos": str(shoot / "cam*.mp4"), "stride": 2, "last": 19,
-                              "sync": "none", "cache_dir": str(detection_cache)}}},
-        "links": [["cameras.rig", "detect.rig"]]}
-    g = graph_from_document(doc, ROOT)
+    g = _rigged_detection(shoot, detection_cache)
     with pytest.raises(EvaluationError, match="'cam02' like camera 'cam03'.*set "
                        "detect_pose's check_views off"):
         g.evaluate("detect.report")
