@@ -573,3 +573,17 @@ def test_a_regions_rates_are_kept_with_the_store_for_other_workers(tmp_path, mon
     (tmp_path / "store/rates/worse.json").write_text("[1, 2")
     tasks.load_rates(store, "worse")
     assert "bad" not in tasks._REGION_RATE and "worse" not in tasks._REGION_RATE
+
+
+def test_a_failed_chunk_teaches_no_split_cost(monkeypatch) -> None:
+    """A chunk task whose region node failed (the shot then recomputes its keys) returns
+    early and cheap: its CPU is not taken as what a moved key costs, which would hand the
+    next split's chunk task ever more keys. A clean chunk task's is."""
+    monkeypatch.setattr(tasks, "_SPLIT_COST", {})
+    failed = {"status": "done", "keys_computed": {"solve": 250, "refine": 5},
+              "cpu_seconds": 0.3, "errors": [{"node": "refine", "message": "broadcast"}]}
+    tasks.record_split_cost("r", [failed], 0.01)
+    assert "r" not in tasks._SPLIT_COST
+    clean = {**failed, "cpu_seconds": 4.12, "errors": []}
+    tasks.record_split_cost("r", [clean], 0.01)
+    assert tasks._SPLIT_COST["r"]["chunk_key"] == pytest.approx((4.12 - tasks.CHUNK_TASK_S) / 250)

@@ -525,7 +525,10 @@ def record_split_cost(rid: str, chunk_results: list[dict[str, Any]], prime_cpu: 
     """Remember what the moved keys cost: a chunk task's CPU per key (less its fixed
     cost) and reading the results back, per moved key; and a chunk task's `delay` on the
     way (`_transit`; None: not measured, the chunks ran here in turn)."""
-    done = [r for r in chunk_results if r.get("status") == "done" and r.get("keys_computed")]
+    # a chunk whose nodes failed stopped early: its CPU says nothing of what its keys
+    # cost, and taken as their cost it made the next split hand it ever more keys
+    done = [r for r in chunk_results if r.get("status") == "done" and r.get("keys_computed")
+            and not r.get("errors")]
     keys = sum(max(r["keys_computed"].values()) for r in done)
     if not keys:
         return
