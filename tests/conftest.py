@@ -46,9 +46,29 @@ def detection_cache(tmp_path_factory):
 
     cache = tmp_path_factory.mktemp("detections")
     os.environ["ROTOGRAPH_DETECTIONS"] = str(cache)
-    doc = {"format": "rotograph.graph", "version": 1, "links": [], "nodes": {"d": {
+    graph_from_document(_demo_detect_doc(cache), ROOT).evaluate("d.report")
+    return cache
+
+
+def _demo_detect_doc(cache: Path) -> dict:
+    """detect_pose over every frame of the four demo views, unsynced, no swap fixing."""
+    return {"format": "rotograph.graph", "version": 1, "links": [], "nodes": {"d": {
         "type": "rotoscope.detect_pose", "params": {
             "videos": str(ROOT / "graphs" / "data" / "real" / "cam*.mp4"), "frames": "all",
             "sync": "none", "swaps": "off", "cache_dir": str(cache)}}}}
-    graph_from_document(doc, ROOT).evaluate("d.report")
-    return cache
+
+
+@pytest.fixture(scope="session")
+def demo_detections(detection_cache):
+    """(Detections, rig): every frame of the four demo views, unsynced, and the demo's
+    calibration fitted to their sizes (read-only: tests derive copies)."""
+    from nodegraph.document import graph_from_document
+    from nodes.anim.rig import fit_rig
+    from nodes.rotoscope.rig_import import read_rig
+
+    g = graph_from_document(_demo_detect_doc(detection_cache), ROOT)
+    g.evaluate("d.report")
+    dets = g.outputs("d")["detections"]
+    calib = ROOT / "graphs" / "data" / "real" / "Calib.qca.txt"
+    rig, _ = fit_rig(read_rig(str(calib)), {n: v.size for n, v in dets.views.items()})
+    return dets, rig

@@ -28,20 +28,6 @@ ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "graphs" / "data" / "real"
 
 
-@pytest.fixture(scope="module")
-def raw(detection_cache):
-    doc = {"format": "rotograph.graph", "version": 1, "links": [], "nodes": {"d": {
-        "type": "rotoscope.detect_pose", "params": {
-            "videos": str(DEMO / "cam*.mp4"), "frames": "all", "sync": "none",
-            "swaps": "off", "cache_dir": str(detection_cache)}}}}
-    g = graph_from_document(doc, ROOT)
-    g.evaluate("d.report")
-    dets = g.outputs("d")["detections"]
-    rig, _ = fit_rig(read_rig(str(DEMO / "Calib.qca.txt")),
-                     {n: v.size for n, v in dets.views.items()})
-    return dets, rig
-
-
 def _named(dets: Detections, names: dict[str, str]) -> Detections:
     """Each view name given the detections of the demo's view it maps to."""
     return Detections({n: dataclasses.replace(dets.views[src], name=n)
@@ -56,8 +42,8 @@ def _named(dets: Detections, names: dict[str, str]) -> Detections:
     ({"cam01": "cam01", "cam02": "cam04", "cam03": "cam03"}, {"cam02": "cam04"}),
     ({"cam01": "cam02", "cam02": "cam01"}, {"cam01": "cam02", "cam02": "cam01"}),
 ])
-def test_videos_named_for_other_cameras_are_found(raw, names, said):
-    dets, rig = raw
+def test_videos_named_for_other_cameras_are_found(demo_detections, names, said):
+    dets, rig = demo_detections
     found = camera_naming(_named(dets, names), rig)
     assert found is not None and found["views"] == said
     assert found["epipolar_px_best"] < 0.5 * found["epipolar_px_named"]
@@ -73,8 +59,8 @@ def test_videos_named_for_other_cameras_are_found(raw, names, said):
     assert camera_naming(_named(dets, names), renamed) is None
 
 
-def test_videos_named_right_are_not_questioned(raw):
-    dets, rig = raw
+def test_videos_named_right_are_not_questioned(demo_detections):
+    dets, rig = demo_detections
     assert camera_naming(dets, rig) is None
     assert camera_naming(_named(dets, {"cam01": "cam01", "cam02": "cam02"}), rig) is None
     assert camera_naming(_named(dets, {"cam03": "cam03"}), rig) is None  # one view
@@ -128,8 +114,8 @@ def _cropped(dets: Detections, view: str, size: tuple[int, int], at: tuple[float
     ("origin", (94.0, 210.0), "centre"),  # ffmpeg's crop is centred; the default origin
     ("centre", (0.0, 0.0), "origin"),  # cropped at the right/bottom, taken as centred
 ])
-def test_footage_cropped_otherwise_than_image_fit_says_is_named(raw, how, at, said):
-    dets, rig = raw
+def test_footage_cropped_otherwise_than_image_fit_says_is_named(demo_detections, how, at, said):
+    dets, rig = demo_detections
     calibrated = dataclasses.replace(read_rig(str(DEMO / "Calib.qca.txt")), image_fit=how)
     cut = _cropped(dets, "cam02", (900, 1500), at)
     fitted, _ = fit_rig(calibrated, {n: v.size for n, v in cut.views.items()})
@@ -145,9 +131,9 @@ def test_footage_cropped_otherwise_than_image_fit_says_is_named(raw, how, at, sa
                                                        cut.views.items()})[0]) is None
 
 
-def test_the_demo_footage_of_its_own_size_is_not_questioned(raw):
+def test_the_demo_footage_of_its_own_size_is_not_questioned(demo_detections):
     """cam01 is 1080 px wide, calibrated at 1088: origin or centre, 4 px apart, fit alike."""
-    dets, _ = raw
+    dets, _ = demo_detections
     calibrated = read_rig(str(DEMO / "Calib.qca.txt"))
     fitted, _ = fit_rig(calibrated, {n: v.size for n, v in dets.views.items()})
     assert image_fit_check(dets, calibrated, fitted) is None

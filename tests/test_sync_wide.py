@@ -13,8 +13,6 @@ import numpy as np
 import pytest
 
 from nodegraph import Graph
-from nodegraph.document import graph_from_document
-from nodes.anim.rig import fit_rig
 from nodes.rotoscope.detections import Detections, ViewDetections
 from nodes.rotoscope.keypoint_sync import (
     epipolar_offsets,
@@ -22,25 +20,9 @@ from nodes.rotoscope.keypoint_sync import (
     unsynced_notes,
     wide_epipolar_offsets,
 )
-from nodes.rotoscope.rig_import import read_rig
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "graphs" / "data" / "real"
-
-
-@pytest.fixture(scope="module")
-def raw(detection_cache):
-    """Every frame of the four demo views, unsynced, and their rig."""
-    doc = {"format": "rotograph.graph", "version": 1, "links": [], "nodes": {"d": {
-        "type": "rotoscope.detect_pose", "params": {
-            "videos": str(DEMO / "cam*.mp4"), "frames": "all", "sync": "none",
-            "swaps": "off", "cache_dir": str(detection_cache)}}}}
-    g = graph_from_document(doc, ROOT)
-    g.evaluate("d.report")
-    dets = g.outputs("d")["detections"]
-    rig, _ = fit_rig(read_rig(str(DEMO / "Calib.qca.txt")),
-                     {n: v.size for n, v in dets.views.items()})
-    return dets, rig
 
 
 def _late(v: ViewDetections, frames: int) -> ViewDetections:
@@ -60,8 +42,8 @@ def _sync(dets: Detections, rig, max_lag: int = 15):
     return near, final, rep, wide_rep
 
 
-def test_the_demo_as_shot_is_not_moved(raw):
-    dets, rig = raw
+def test_the_demo_as_shot_is_not_moved(demo_detections):
+    dets, rig = demo_detections
     near, final, _, wide = _sync(dets, rig)
     assert wide["moved"] == {} and final == near
     assert all(lo < -40 and hi > 40 for lo, hi in wide["lags"].values())  # searched wide
@@ -69,13 +51,13 @@ def test_the_demo_as_shot_is_not_moved(raw):
 
 @pytest.mark.parametrize("view, late", [("cam02", 30), ("cam03", 30), ("cam04", 20),
                                         ("cam02", 40), ("cam01", 30), ("cam03", 10)])
-def test_a_view_started_beyond_the_search_is_found(raw, view, late):
+def test_a_view_started_beyond_the_search_is_found(demo_detections, view, late):
     """Whether the motion finds no peak within ±15 frames (cam02 30 late), or a wrong one
     (cam03 30 late: +4.9 where the truth is -26.7; cam02 40 late: +6.1), or the late view is
     the reference (every other view then 30 frames off): each view ends within a frame of
     where the uncut demo puts it, less the cut. A cut the refinement reaches (10) moves
     nothing far."""
-    dets, rig = raw
+    dets, rig = demo_detections
     _, base, _, _ = _sync(dets, rig)
     cut = Detections({**dets.views, view: _late(dets.views[view], late)})
     near, final, motion, wide = _sync(cut, rig)
