@@ -150,29 +150,12 @@ def cluster(n: int) -> tuple[Any, Any]:
 
 
 def long_trace(seconds: float, out: Path) -> Path:
-    import numpy as np
-
-    from nodes.anim.motion import Clip
-    from nodes.anim.skeleton import humanoid17
     from nodes.anim.trace import write_trace
-    from nodes.rotoscope.sample_footage import (
-        FPS,
-        KEY_STEP,
-        SECONDS,
-        clip_for,
-        make_trace,
-        sample_cameras,
-    )
+    from nodes.rotoscope.sample_footage import repeated_walk_trace
 
-    n = int(round(seconds * 24))
-    # The sample walk over and over (it would walk through the front camera in ~3 s and
-    # triangulate rightly refuses a scene behind a camera): a long clip of real-size work.
-    base = clip_for("walk", 0, int(SECONDS * FPS), humanoid17())
-    idx = np.arange(n) % len(base.root)
-    clip = Clip(base.skeleton, base.fps, base.root[idx], base.channels[idx])
     data = GRAPHS / "data"
     sources = {"front": str(data / "walk_front.mp4"), "side": str(data / "walk_side.mp4")}
-    write_trace(make_trace(clip, sample_cameras(), sources, list(range(0, n, KEY_STEP)), 7), out)
+    write_trace(repeated_walk_trace(seconds, sources), out)
     return out
 
 

@@ -13,20 +13,11 @@ import numpy as np
 import pytest
 
 from nodegraph import Graph
-from nodes.anim.motion import Clip
-from nodes.anim.skeleton import humanoid17
 from nodes.anim.trace import write_trace
 from nodes.rotoscope.constrained_fit import constrained_solve
 from nodes.rotoscope.constrained_solve import params_from
 from nodes.rotoscope.outlier_refit import NEAR_KEYS, near_keys
-from nodes.rotoscope.sample_footage import (
-    FPS,
-    KEY_STEP,
-    SECONDS,
-    clip_for,
-    make_trace,
-    sample_cameras,
-)
+from nodes.rotoscope.sample_footage import repeated_walk_trace
 
 ROOT = Path(__file__).resolve().parents[1]
 GRAPHS = ROOT / "graphs"
@@ -49,15 +40,10 @@ def test_near_keys_is_one_flag_per_keyframe(k: int) -> None:
 def test_a_three_key_window_where_a_hypothesis_wins_solves(tmp_path: Path) -> None:
     """The two-view template's sample walk repeated for 20 s (bench/batch.py's long clip):
     the window of its keyframes 220-222 takes a second hypothesis; it failed before."""
-    n = 20 * 24
-    base = clip_for("walk", 0, int(SECONDS * FPS), humanoid17())
-    idx = np.arange(n) % len(base.root)
-    clip = Clip(base.skeleton, base.fps, base.root[idx], base.channels[idx])
     sources = {"front": str(GRAPHS / "data" / "walk_front.mp4"),
                "side": str(GRAPHS / "data" / "walk_side.mp4")}
     trace_file = tmp_path / "long.trace.json"
-    write_trace(make_trace(clip, sample_cameras(), sources, list(range(0, n, KEY_STEP)), 7),
-                trace_file)
+    write_trace(repeated_walk_trace(20.0, sources), trace_file)
     g = Graph.load(GRAPHS / "two_view_capture.graph.json")
     g.set_param("trace", "file", str(trace_file))
     g.evaluate("solve.poses")

@@ -150,6 +150,17 @@ def make_trace(clip: Clip, cameras: list[Camera], sources: dict[str, str], keyfr
     return Trace(clip.skeleton.name, views, keys)
 
 
+def repeated_walk_trace(seconds: float, sources: dict[str, str], seed: int = 7) -> Trace:
+    """The sample walk over and over for `seconds`, traced every KEY_STEP frames through
+    the sample cameras (a long clip of real-size work: walked on, it would leave the front
+    camera's view in ~3 s, and triangulate rightly refuses a scene behind a camera)."""
+    n = int(round(seconds * FPS))
+    base = clip_for("walk", 0, int(SECONDS * FPS), humanoid17())
+    idx = np.arange(n) % len(base.root)
+    clip = Clip(base.skeleton, base.fps, base.root[idx], base.channels[idx])
+    return make_trace(clip, sample_cameras(), sources, list(range(0, n, KEY_STEP)), seed)
+
+
 # --- calibration clip ----------------------------------------------------------
 
 def _rot(axis: str, deg: float) -> np.ndarray:
