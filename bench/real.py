@@ -32,6 +32,10 @@
   uncut demo's offsets less the cut, and the leave-one-out medians (evaluation shifts from
   those true offsets), without (`_near`) and with (`_wide`) the epipolar search over every
   lag the clips allow (`keypoint_sync.wide_epipolar_offsets`, as detect_pose runs it).
+- `mixed_rate`: cam04 re-encoded at 30 fps (ffmpeg `fps=30`) beside the three 60 fps
+  views: the leave-one-out medians and mean with the views paired by time on
+  detect_pose's clock (`_by_time`) and, for comparison, paired by frame number as before
+  the clock (`_by_frame`), each with its own sync (`offsets_*`).
 - from the template's own run (four views): `swaps_fixed`, `sync_offsets` (sub-frame,
   source frame of cam01's frame 0), `bone_spread_pct` (median over links of the robust
   spread of each link's triangulated length over the clip, before the fit) and
@@ -266,6 +270,52 @@ def late_start(raw: Detections, rig, full: dict[str, float], view: str, frames: 
     return out
 
 
+def detections_of(folder: Path, cache: Path) -> Detections:
+    """Every frame of the videos in `folder`, unsynced and unswapped, on detect_pose's
+    clock (a view at another frame rate read at the reference's instants)."""
+    doc = {"format": "rotograph.graph", "version": 1, "links": [], "nodes": {"d": {
+        "type": "rotoscope.detect_pose", "params": {
+            "videos": str(folder / "cam*.mp4"), "frames": "all", "sync": "none",
+            "swaps": "off", "cache_dir": str(cache)}}}}
+    g = graph_from_document(doc, ROOT)
+    g.evaluate("d.report")
+    return g.outputs("d")["detections"]
+
+
+def mixed_rate(cache: Path, tmp: Path, rig, view: str = "cam04", fps: int = 30) -> dict:
+    """`view` re-encoded at `fps` (ffmpeg's fps filter, as a user converts a phone's
+    clip) beside the other views at 60: leave-one-out as the folds above, the views paired
+    by time on detect_pose's clock (`loo_px_by_time`), and, for comparison, the same
+    detections paired frame by frame as before the clock (`loo_px_by_frame`: the view's
+    own frame numbers taken as the others'). Each arm's own sync lines the left-out camera
+    up for its evaluation."""
+    import shutil
+
+    if shutil.which("ffmpeg") is None:
+        return {"skipped": "no ffmpeg"}
+    both, alone = tmp / "mixed", tmp / "mixed_alone"
+    both.mkdir()
+    alone.mkdir()
+    for src in sorted(DATA.glob("cam*.mp4")):
+        if src.stem != view:
+            (both / src.name).symlink_to(src)
+    subprocess.run(["ffmpeg", "-y", "-loglevel", "error", "-i", str(DATA / f"{view}.mp4"),
+                    "-vf", f"fps={fps}", "-c:v", "libx264", "-pix_fmt", "yuv420p",
+                    str(both / f"{view}.mp4")], check=True)
+    (alone / f"{view}.mp4").symlink_to(both / f"{view}.mp4")
+    by_time = detections_of(both, cache)
+    own = detections_of(alone, cache).views[view]  # its own frames (its own clock)
+    by_frame = Detections({**by_time.views, view: own})
+    out: dict = {"view": view, "fps": fps}
+    for key, raw in (("by_time", by_time), ("by_frame", by_frame)):
+        full = synced(raw, rig, raw.names[0])
+        loo = [fold(raw, rig, left, full)["fit_px"] for left in raw.names]
+        out[f"loo_px_{key}"] = [round(x, 2) for x in loo]
+        out[f"loo_mean_px_{key}"] = round(float(np.mean(loo)), 2)
+        out[f"offsets_{key}"] = {n: round(o, 2) for n, o in full.items()}
+    return out
+
+
 def in_sample(raw: Detections, rig, offsets: dict[str, float]) -> dict[str, float]:
     """Each camera's median reprojection of the four views triangulated together."""
     names = raw.names
@@ -299,8 +349,9 @@ def main() -> int:
                                          else "from an empty detection cache"))
         tpl = template_reports(cache, out)
         raw = raw_detections(cache)
-    rig = read_rig(DATA / "Calib.qca.txt")
-    rig, _ = fit_rig(rig, {n: v.size for n, v in raw.views.items()})
+        rig = read_rig(DATA / "Calib.qca.txt")
+        rig, _ = fit_rig(rig, {n: v.size for n, v in raw.views.items()})
+        mixed = mixed_rate(cache, Path(tmp), rig)
     full, _ = keypoint_offsets(raw, raw.names[0], MAX_LAG)
     full, epi = epipolar_offsets(raw, rig, full, raw.names[0])
     assert synced(raw, rig, raw.names[0]) == full  # the wide search moves nothing here
@@ -331,7 +382,7 @@ def main() -> int:
         "loo_subframe_px": loo_sub, "loo_subframe_mean_px": round(float(np.mean(loo_sub)), 2),
         "loo_offset_px": [r["offset_px"] for r in folds],
         "loo_after_offset_px": [round(r["after_offset_px"], 2) for r in folds],
-        "in_sample_px": inside, "late_start": late,
+        "in_sample_px": inside, "late_start": late, "mixed_rate": mixed,
         "epipolar_px": {k: v["epipolar_px"] for k, v in epi["pairs"].items()},
         "pair_lags": {k: v["lag"] for k, v in epi["pairs"].items()},
         "bone_spread_pct": tpl["bone_spread_pct"], "fitted_lengths_m": tpl["fitted_lengths_m"],
@@ -340,6 +391,10 @@ def main() -> int:
         "folds": [{k: r[k] for k in ("left_out", "offsets", "eval_shift", "swaps_fixed",
                                      "bone_spread_pct")} for r in folds],
     }
+    if "skipped" not in mixed:
+        print(f"{mixed['view']} at {mixed['fps']} fps beside 60: leave-one-out "
+              f"{mixed['loo_mean_px_by_time']} px paired by time, "
+              f"{mixed['loo_mean_px_by_frame']} px paired by frame number")
     print(f"in-sample (all four views): {inside}; sub-frame solve {result['loo_subframe_mean_px']}"
           f" px; epipolar px per pair {result['epipolar_px']}; pair lags {result['pair_lags']}")
     gain = 100.0 * (1 - result["loo_mean_px"] / result["loo_plain_mean_px"])

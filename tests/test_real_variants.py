@@ -129,14 +129,17 @@ def test_frame_ranges_reads_as_runs():
     assert frame_ranges(list(range(0, 40, 2)), most=3) == "0, 2, 4 and 17 more runs"
 
 
-def test_videos_at_different_frame_rates_are_warned(tmp_path):
-    from nodes.rotoscope.detect_pose import check_rates
+def test_videos_at_different_frame_rates_are_said_once():
+    from nodes.rotoscope.detect_pose import note_rates
+    from nodes.rotoscope.view_clock import view_clock
 
     ctx = _Ctx()
-    check_rates(ctx, {"cam01": 59.94, "cam02": 60.0})
+    note_rates(ctx, view_clock({"cam01": 59.94, "cam02": 60.0}, "cam01"))
     assert not ctx.warnings
-    check_rates(ctx, {"cam01": 60.0, "cam02": 30.0})
-    assert len(ctx.warnings) == 1 and "different frame rates (cam01 60, cam02 30" in ctx.warnings[0]
+    note_rates(ctx, view_clock({"cam01": 60.0, "cam02": 30.0}, "cam01"))
+    assert len(ctx.warnings) == 1 and "different frame rates (cam02 30 fps beside the " \
+        "clock's 60): views are paired by time" in ctx.warnings[0]
+    # (tests/test_mixed_rates.py: a 30 fps view of the demo synced and paired by time)
 
 
 # --- the demo's calibration written by other systems' layouts ---------------------------

@@ -3,6 +3,7 @@
 Runs BlazePose (pose_detector) on each view's frames — a stride (default), every frame, or
 the linked trace's keyframes — with every frame's detection cached on disk by video
 content, frame and model, so a re-run costs only the reading. Then, in order:
+0. views at other frame rates are paired by time on the reference's clock (view_clock);
 1. sync: the views' offsets from the keypoints' motion (keypoint_sync; `sync_frames`
    frames of each view are detected densely for it), or given by hand, or none;
 2. left/right swaps resolved across views (with a rig) and over time (lr_swaps);
@@ -23,7 +24,6 @@ import numpy as np
 from nodegraph import Input, Keyed, NodeError, NodeType, Output, Param
 from nodegraph.params import short_repr
 from nodes.anim.skeleton import humanoid17
-from nodes.anim.timing import same_rate
 from nodes.anim.trace import Trace, ViewInfo
 
 from .detections import Detections, ViewDetections, merge_suggestions, suggest_keys
@@ -42,6 +42,7 @@ from .pose_detector import (
 from .region_detect import RegionDetector
 from .sync import Sync
 from .video_source import FootageError, footage_identity, open_source, warn_views
+from .view_clock import ViewClock, view_clock
 from .view_files import video_paths
 
 JUMP_BODY = 1.0  # a hips jump of this many body sizes between detections is flagged
@@ -62,36 +63,44 @@ def _fingerprint(params: dict) -> Any:
 
 def detect_view(ctx: Any, name: str, path: Path, frames: list[int], cache_dir: Path,
                 detector, done: list[int], total: int,
-                damaged: dict[str, set[int]] | None = None) -> tuple[ViewDetections, int]:
+                damaged: dict[str, set[int]] | None = None,
+                clock: ViewClock | None = None) -> tuple[ViewDetections, int]:
     """One view's detections at `frames` (cached per video), and how many frames the
     detector ran on; a frame that does not decode is no detection, added to `damaged`
-    (view -> frames) for the node to warn of once, else warned here."""
+    (view -> frames) for the node to warn of once, else warned here. With a `clock`,
+    `frames` are clock frames of the view's own timeline (view_clock: each takes the
+    view's frame nearest its time), and so are the detections' frames."""
     try:
         src = open_source(str(path))
     except FootageError as exc:
         raise NodeError(f"view {name!r}: {exc}: {UNREADABLE_HINT}") from None
-    frames = [f for f in frames if 0 <= f < src.n_frames]
+    clock = clock or ViewClock(float(src.fps))
+    want = np.array(sorted(f for f in frames if f >= 0), int)
+    own = clock.source(name, want)
+    inside = own < src.n_frames
+    want, own = want[inside], own[inside]
     cache = DetectionCache(cache_dir, detections_key(path, src))
 
     def progress(i: int, n: int) -> None:
         ctx.report(done[0] + i, total, f"detecting {name}: frame {i}/{n}")
 
     bad: list[int] = []
-    dets, run = detect_frames(src.frame, frames, cache, detector, progress, damaged=bad)
+    dets, run = detect_frames(src.frame, sorted(set(own.tolist())), cache, detector,
+                              progress, damaged=bad)
     if damaged is not None:
         damaged.setdefault(name, set()).update(bad)
     elif bad:
         warn_damaged(ctx, {name: set(bad)}, {name: path})
     done[0] += len(frames)
-    fr = np.array(sorted(dets), int)
-    pts = np.full((len(fr), N_LANDMARKS, 2), np.nan)
-    conf = np.zeros((len(fr), N_LANDMARKS))
-    for i, f in enumerate(fr):
-        d = dets[int(f)]
-        if d.found:
+    pts = np.full((len(want), N_LANDMARKS, 2), np.nan)
+    conf = np.zeros((len(want), N_LANDMARKS))
+    for i, f in enumerate(own):
+        d = dets.get(int(f))
+        if d is not None and d.found:
             pts[i], conf[i] = d.points, d.confidence
+    fps = clock.fps if clock.factor(name) != 1.0 else float(src.fps)
     src.close()
-    return ViewDetections(name, str(path), tuple(src.size), float(src.fps), fr, pts, conf), run
+    return ViewDetections(name, str(path), tuple(src.size), fps, want, pts, conf), run
 
 
 def _first_frames(fs: list[int]) -> str:
@@ -179,7 +188,10 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         sizes[n] = src.n_frames
         src.close()
     warn_views(ctx, opened)
-    check_rates(ctx, footage_rates(opened))
+    # views at other frame rates are paired by time on the reference's clock (view_clock)
+    clock = view_clock(footage_rates(opened), params["reference"] or next(iter(paths)))
+    sizes = {n: clock.length(n, k) for n, k in sizes.items()}
+    note_rates(ctx, clock)
     n_ref = min(sizes.values())
     want = _wanted_frames(params, trace_frames, n_ref)
     mode = params["sync"]
@@ -203,7 +215,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     views, ran, damaged = {}, {}, {}
     for n, p in paths.items():
         views[n], ran[n] = detect_view(ctx, n, p, plan[n], cache_dir, detector, done, total,
-                                       damaged)
+                                       damaged, clock)
     dets = Detections(views)
     sync_report: dict[str, Any] = {"mode": mode}
     if mode != params["sync"]:
@@ -293,7 +305,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         if words:
             raise NodeError("offsets: a view's offset is a whole number of frames, got "
                             + ", ".join(f"{k}: {short_repr(v, 30)}" for k, v in words.items()))
-        offsets = {n: int(given.get(n, 0)) for n in paths}
+        # typed as each view's own source frame of sync frame 0: in clock frames here
+        offsets = {n: clock.to_clock(n, given.get(n, 0)) for n in paths}
     if params["frames"] != "keyframes" and int(params["last"]) < 0:
         # to the last sync frame two views still film once shifted: a camera started late
         # (its clip shorter) must not cut the others' end
@@ -316,7 +329,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         if shifted[n]:
             extra, r = detect_view(ctx, n, p, sorted(set(shifted[n]) |
                                                      set(views[n].frames.tolist())),
-                                   cache_dir, detector, done, total, damaged)
+                                   cache_dir, detector, done, total, damaged, clock)
             views[n], ran[n] = extra, ran[n] + r
     warn_damaged(ctx, damaged, paths)
     sync_report["offsets"] = offsets
@@ -364,10 +377,12 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
                  for n, v in dets.views.items()}
     meta = {"skeleton": skeleton.name, "views": view_info}
     trace = Trace(skeleton.name, view_info, merged)
-    sync = Sync(params["reference"] or next(iter(paths)), offsets, {}, mode != "keypoints")
+    # the Sync's offsets are each view's own source frame of sync frame 0
+    sync = Sync(params["reference"] or next(iter(paths)),
+                {n: clock.to_own(n, o) for n, o in offsets.items()}, {}, mode != "keypoints")
     report = {
         "views": list(paths), "frames": len(want), "model": MODEL_ID,
-        "fps": {n: round(v.fps, 3) for n, v in views.items()},
+        "fps": {n: round(float(opened[n].fps), 3) for n in paths}, "clock": clock.report(),
         "detected_now": ran, "from_cache": {n: len(views[n].frames) - ran[n] for n in paths},
         "cache": str(cache_dir), "sync": sync_report, "swaps": swaps, "rig_fit": rig_notes,
         "people": people,
@@ -459,16 +474,22 @@ def footage_rates(sources: dict[str, Any]) -> dict[str, float]:
     return {n: float(s.fps) for n, s in sources.items() if not getattr(s, "rate_guessed", False)}
 
 
-def check_rates(ctx: Any, rates: dict[str, float]) -> None:
-    """Views are paired frame by frame: at different rates (a 60 and a 30 fps phone) every
-    pair is two instants, a wrong solve that looks fine. 2 % allows 59.94 vs 60. A
-    warning, not a refusal: a still or a board clip beside the actor is fine."""
-    rates = {n: r for n, r in rates.items() if r > 0}
-    if rates and not same_rate(max(rates.values()), min(rates.values())):
-        said = ", ".join(f"{n} {r:g}" for n, r in rates.items())
-        ctx.warn(f"the videos run at different frame rates ({said} fps): views are paired "
-                 "frame by frame, so their keys are different instants; convert them to "
-                 "one rate first (or leave the odd one out of `videos`)")
+def note_rates(ctx: Any, clock: ViewClock) -> None:
+    """Views at different rates (a 60 and a 30 fps phone; 2 % allows 59.94 vs 60) are
+    paired by time on the clock; said once, since a view slower than the clock holds each
+    of its frames over several keys (its instants are not the others')."""
+    if not clock.scale:
+        return
+    said = ", ".join(f"{n} {clock.rates[n]:g}" for n in clock.scale)
+    slow = [n for n, s in clock.scale.items() if s < 1.0]
+    ctx.warn(f"the videos run at different frame rates ({said} fps beside the clock's "
+             f"{clock.fps:g}): views are paired by time, each clock frame taking a view's "
+             "frame nearest its instant"
+             + (f"; {', '.join(slow)} hold each frame over "
+                f"{1 / min(clock.scale[n] for n in slow):.3g} clock frames, up to half a "
+                "frame of theirs off the others' instants" if slow else "")
+             + " (report.clock; offsets are in the clock's frames, `offsets` typed by hand "
+             "in each view's own)")
 
 
 def frame_ranges(frames: list[int], most: int = 6) -> str:
@@ -599,7 +620,8 @@ DETECT_POSE = NodeType(
               doc="endpoints less confident than this are not suggested (reported)"),
         Param("sync", "choice", "keypoints", choices=("keypoints", "manual", "none"),
               doc="keypoints: offsets from the detected motion; manual: `offsets`; none"),
-        Param("offsets", "json", {}, doc="manual: {view: source frame of sync frame 0}"),
+        Param("offsets", "json", {}, doc="manual: {view: source frame of sync frame 0} "
+                                          "(in the view's own frames, whatever its rate)"),
         Param("reference", "str", "", doc="the view whose frames are the sync clock "
                                           "(default: the first)"),
         Param("sync_frames", "int", 300, min=20, max=100_000,
