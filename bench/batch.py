@@ -382,6 +382,7 @@ def timeline(r: dict[str, Any]) -> dict[str, Any]:
     rows += [[f"chunk{i + 1}", *e] for i, tl in enumerate(res.get("chunk_timelines", []))
              for e in tl]
     rows += [["sinks", *e] for e in res.get("sink_timeline", [])]
+    rows += [["side", *e] for e in res.get("side_timeline", [])]
     rows.sort(key=lambda e: e[2])
     events = [[who, name, round(a - t0, 3), round(b - t0, 3), round(th, 3), round(pr, 3)]
               for who, name, a, b, th, pr in rows]
@@ -406,12 +407,15 @@ def timeline(r: dict[str, Any]) -> dict[str, Any]:
             gaps[f"chunk{i + 1}_submit_to_start"] = round(c0[2] - (res["chunk_submitted"] - t0), 3)
         if c1 and wait:  # how long after the chunk task ended (and this task waited)
             gaps[f"chunk{i + 1}_end_to_result"] = round(wait[3] - max(c1[3], wait[2]), 3)
+    s0 = first("side")
+    if s0 and "side_submitted" in res:
+        gaps["side_submit_to_start"] = round(s0[2] - (res["side_submitted"] - t0), 3)
     k0, k1, kwait = first("sinks"), last("sinks"), phase("sinks_wait")
     if k0 and "sink_submitted" in res:
         gaps["sinks_submit_to_start"] = round(k0[2] - (res["sink_submitted"] - t0), 3)
     if k1 and kwait:
         gaps["sinks_end_to_result"] = round(kwait[3] - max(k1[3], kwait[2]), 3)
-    for name in ("wait_chunks", "sinks_wait"):  # this task idle, its core too
+    for name in ("wait_chunks", "sinks_wait", "side_wait"):  # this task idle, its core too
         if phase(name):
             gaps[name] = round(phase(name)[3] - phase(name)[2], 3)  # type: ignore[index]
     cpu = r.get("procs", {})
@@ -421,6 +425,7 @@ def timeline(r: dict[str, Any]) -> dict[str, Any]:
     workers_cpu = sum(v for p, v in cpu.items() if p != os.getpid())
     return {"events": events, "gaps": gaps, "wall": round(wall, 3),
             "sinks_on_shot_worker": res.get("sink_worker") == shot_pid if k0 else None,
+            "side_on_shot_worker": res.get("side_worker") == shot_pid if s0 else None,
             "cpu": {"client_scheduler": round(cpu.get(os.getpid(), 0.0), 3),
                     "shot_worker": round(cpu.get(shot_pid, 0.0), 3),
                     "other_workers": round(sum(cpu[p] for p in others), 3),
@@ -540,7 +545,11 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
     # are on its own chunk's side of the parallel phase
     cpu_side = cpu_phases["side"]
     cpu_serial = cpu_task - cpu_own - cpu_wait - cpu_side
-    cpu_model = cpu_serial + max(cpu_own + cpu_side, cpu_other) + cpu_sinks_over
+    # or they ran as a task of their own on the other worker from the shot's start, beside
+    # the upstream, its chunk task queued behind them (`tasks._fork_side`)
+    cpu_side_task = med(r["res"].get("side_task_cpu_seconds", 0.0) for r in split)
+    cpu_model = critical_path(cpu_serial, cpu_phases["upstream"], cpu_own, cpu_side,
+                              cpu_other, cpu_side_task) + cpu_sinks_over
     # What a key costs where: in the task's own chunk (computed in place) and in a chunk
     # task (its inputs read from the store, its results stored, checked and read back; its
     # fixed cost spread over its keys). With those costs the best a 2-way split can do is
@@ -550,8 +559,8 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
                   for r in split)
     task_key = med(r["res"]["chunk_task_cpu_seconds"] / r["res"]["chunk_owned_keys"][1]
                    for r in split)
-    # (with the side nodes on the task's side: own_key * n1 + side == task_key * n2)
-    balanced = task_key * (own_key * n_keys + cpu_side) / (own_key + task_key)
+    balanced = balanced_path(cpu_serial, cpu_phases["upstream"], own_key, cpu_side, task_key,
+                             cpu_side_task, n_keys)
     # What a split can move: the region's keyed work, not its reports (the nodes' finish,
     # which the split shot's task still computes over every key: its region node seconds)
     region_left = med(sum(r["res"]["stats"][n].get("cpu_seconds", 0.0) for n in region_nodes)
@@ -601,8 +610,9 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
         "long_clip_chunk_task_key_ms": round(1e3 * task_key, 3),
         # the CPU model again with the split's measured serial part and key costs, the
         # keys shared so both chunks end together (what the best balance would give)
-        "long_clip_split_bound_balanced_cpu": round(
-            cpu_whole / (cpu_serial + balanced + cpu_sinks_over), 2),
+        "long_clip_split_bound_balanced_cpu": round(cpu_whole / (balanced + cpu_sinks_over), 2),
+        "long_clip_side_remote": split[0]["res"].get("side_remote", []),
+        "long_clip_side_task_cpu_seconds": round(cpu_side_task, 3),
         "long_clip_repeats": repeats,
         # the whole shot's CPU by node: which serial parts a longer clip makes grow
         "long_clip_node_cpu_seconds": {n: round(med(r["res"]["stats"][n].get("cpu_seconds", 0.0)
@@ -667,17 +677,16 @@ def sequential_figures(root: Path, trace: Path, template: Path, repeats: int
         cpu, sinks = r["split_cpu_seconds"], r.get("sinks_cpu_seconds", {})
         own, other = r["chunk_cpu_seconds"][0], r["chunk_task_cpu_seconds"]
         side = cpu.get("side", 0.0)  # beside the chunk task, on the own chunk's side
+        side_task = r.get("side_task_cpu_seconds", 0.0)  # or ahead of it (run in turn here)
         serial = r["cpu_seconds"] - cpu["own_chunk"] - cpu["wait_chunks"] - side \
-            - sinks.get("wait", 0.0)
+            - sinks.get("wait", 0.0) - side_task
         over = max(0.0, r.get("sink_task_cpu_seconds", 0.0) - sinks.get("local", 0.0))
         keys = r["chunk_owned_keys"]
-        # both chunks ending together, the side nodes on the task's own side:
-        # own_key * n1 + side == other_key * n2
         own_key, other_key = own / keys[0], other / keys[1]
-        both = other_key * (own_key * sum(keys) + side) / (own_key + other_key)
         serials.append(serial)
-        paths.append(serial + max(own + side, other) + over)
-        balanced.append(serial + both + over)
+        paths.append(critical_path(serial, cpu["upstream"], own, side, other, side_task) + over)
+        balanced.append(balanced_path(serial, cpu["upstream"], own_key, side, other_key,
+                                      side_task, sum(keys)) + over)
     return {"long_clip_seq_whole_cpu_seconds": round(whole, 3),
             "long_clip_seq_split_serial_cpu_seconds": round(med(serials), 3),
             "long_clip_seq_own_chunk_key_ms": round(1e3 * med(
@@ -688,6 +697,24 @@ def sequential_figures(root: Path, trace: Path, template: Path, repeats: int
             "long_clip_seq_load": round(med(r["load"] for r in rounds[False] + rounds[True]), 2),
             "chunk_speedup_cpu_model_sequential": round(whole / med(paths), 2),
             "long_clip_seq_split_bound_balanced_cpu": round(whole / med(balanced), 2)}
+
+
+def critical_path(serial: float, upstream: float, own: float, side: float, other: float,
+                  side_task: float) -> float:
+    """A split shot's CPU model: its serial CPU, of it the upstream before the chunk task
+    can start, then the longer of the task's own chunk with the side nodes evaluated there
+    and the chunk task, which starts once submitted and (when the side nodes ran as a task
+    of their own on its worker from the shot's start) once they are done."""
+    return serial - upstream + max(upstream + own + side, max(upstream, side_task) + other)
+
+
+def balanced_path(serial: float, upstream: float, own_key: float, side: float,
+                  other_key: float, side_task: float, n_keys: int) -> float:
+    """`critical_path` with the keys shared at the measured key costs so that both chunks
+    end together (the best balance the split's own costs allow)."""
+    a0, b0 = upstream + side, max(upstream, side_task)  # when each side starts its keys
+    end = (n_keys + a0 / own_key + b0 / other_key) / (1 / own_key + 1 / other_key)
+    return serial - upstream + end
 
 
 def _sinks(res: dict[str, Any], name: str) -> float:
@@ -709,7 +736,8 @@ LONG_CLIP_SUMMARY = (
     "long_clip_own_chunk_cpu_seconds",
     "long_clip_chunk_task_cpu_seconds", "long_clip_split_upstream_cpu_seconds",
     "long_clip_split_prime_cpu_seconds", "long_clip_split_after_cpu_seconds",
-    "long_clip_sinks_remote", "long_clip_sink_task_cpu_seconds",
+    "long_clip_sinks_remote", "long_clip_sink_task_cpu_seconds", "long_clip_side_remote",
+    "long_clip_side_task_cpu_seconds",
     "long_clip_sinks_local_cpu_seconds", "long_clip_sinks_over_cpu_seconds",
     "long_clip_default_chunks", "long_clip_default_split", "long_clip_seq_whole_cpu_seconds",
     "long_clip_seq_split_serial_cpu_seconds", "long_clip_seq_own_chunk_key_ms",

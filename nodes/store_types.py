@@ -3,9 +3,12 @@
 Registered from `nodes.register`, so every process that loads the pack (a Dask worker,
 the CLI) can write and read them; the engine itself never imports this package.
 Dataclasses are stored field by field and rebuilt through their constructor (their
-`__post_init__` re-derives caches such as a timing curve's spline). Values holding live
-resources -- a video source with its open decoder, a synchronised view of one -- have no
-codec on purpose: the store counts them as uncodable and their nodes simply re-run.
+`__post_init__` re-derives caches such as a timing curve's spline). Footage (a video
+source with its open decoder, a synchronised view of one, the named views) is stored as a
+reference, never as a live decoder or its frames: the path, the params it was opened with
+and the files' identity; reading the entry opens the footage again and refuses (a miss)
+when the files changed or went (`video_source.reopen_footage`). Footage read otherwise than
+it says (cut, retimed, pictures missing) is not stored, so its node warns in every run.
 Tags are fixed names (not import paths) so a refactor that moves a class keeps old stores."""
 
 from __future__ import annotations
@@ -76,6 +79,25 @@ def _rotation_codec() -> tuple[type, Any, Any]:
     return Rotation, enc, lambda d: Rotation.from_quat(d["quat"])
 
 
+def _footage_codecs() -> list[tuple[tuple[type, Any, Any], str]]:
+    """Footage as references (empty when the rotoscope stage does not import)."""
+    try:
+        from .rotoscope import sync
+        from .rotoscope import video_source as vs
+    except Exception:
+        return []
+
+    def views(d: dict[str, Any]) -> Any:
+        return sync.Views(d["views"])
+
+    sources = [((cls, vs.footage_reference, vs.reopen_footage), f"rotograph.footage.{cls.kind}")
+               for cls in (vs.VideoFileSource, vs.ImageSequenceSource, vs.StillImageSource)]
+    return [*sources,
+            ((sync.SyncedVideo, sync.SyncedVideo.reference,
+              lambda d: sync.SyncedVideo(d["source"], d["offset"])), "rotograph.SyncedVideo"),
+            ((sync.Views, sync.Views.reference, views), "rotograph.Views")]
+
+
 def install() -> None:
     """Register the codecs once per process (idempotent: every registry load calls it)."""
     global _DONE
@@ -88,6 +110,6 @@ def install() -> None:
         if cls is not None:
             register_dataclass(cls, tag=tag)
     for (cls, enc, dec), tag in ((_poseset_codec(), "rotograph.PoseSet"),
-                                 (_rotation_codec(), "scipy.Rotation")):
+                                 (_rotation_codec(), "scipy.Rotation"), *_footage_codecs()):
         register_codec(cls, enc, dec, tag=tag)
     _DONE = True

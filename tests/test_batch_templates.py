@@ -117,8 +117,9 @@ def test_template_change_recomputes_only_what_changed(client, first, tmp_path):
         for nid in WRITERS:
             want = (1, 0) if nid == "bvh" else (0, 1)
             assert (st[nid]["evals"], st[nid].get("store_hits", 0)) == want, (o.name, nid)
-        # The still-image source holds an open decoder: never stored, simply re-run.
-        assert st["drawings"]["evals"] == 1 and st["drawings"]["store_uncodable"] == 1
+        # The still-image source is stored as a reference to the picture (path and file
+        # identity), opened again on reading: served like the rest.
+        assert st["drawings"]["evals"] == 0 and st["drawings"]["store_hits"] == 1
     # Values decoded from the store give exactly the files a fresh run gives.
     ref = files_of(sequential_run(tmp_path / "w4", SHOTS["w4"], ("bvh.unit=m",)))
     got = files_of(root / "out_m" / "w4")
@@ -151,8 +152,8 @@ def test_cache_keys_and_values_equal_across_processes(client, tmp_path):
         return {d["node"]: d["key"] for d in docs}
 
     keys = entries("here")
-    # Every node but the image source (an open decoder): writers store their files too.
-    assert set(keys) == set(Graph.load(TEMPLATE).nodes) - {"drawings"}
+    # Every node (the image source as a reference): writers store their files too.
+    assert set(keys) == set(Graph.load(TEMPLATE).nodes)
     assert keys == entries("there")
     assert ResultStore(tmp_path / "here" / "s").keys() == ResultStore(tmp_path / "there" /
                                                                       "s").keys()
@@ -166,23 +167,20 @@ def test_every_walk_cycle_value_round_trips_through_the_codec(tmp_path):
     stored = 0
     for nid in g.topological():
         outs = {o.name: g.value(f"{nid}.{o.name}") for o in g.nodes[nid].type.outputs}
-        try:
-            tree, arrays = codec.encode(outs)
-        except codec.Uncodable:
-            assert nid == "drawings"  # the still-image source only
-            continue
+        tree, arrays = codec.encode(outs)  # the still-image source as a reference
         back = codec.decode(json.loads(json.dumps(tree)), arrays)
         for port, v in outs.items():
             assert value_hash(back[port]) == value_hash(v), f"{nid}.{port}"
         stored += 1
-    assert stored == len(g.nodes) - 1
+    assert stored == len(g.nodes)
     poses = codec.decode(*codec.encode(g.value("solve2d.poses")))
     assert len({id(poses[k].skeleton) for k in poses}) == 1  # one skeleton, written once
 
 
-def test_two_view_solve_split_in_chunks_gives_the_same_files(tmp_path):
+def test_two_view_solve_split_in_chunks_gives_the_same_files(tmp_path, monkeypatch):
     """The two-view template's keyed solve (triangulate -> solve -> scale, 56 keys) in two
     chunks (run in turn here: same code as on workers) equals `rotograph run`."""
+    monkeypatch.setattr(tasks, "_SIDE_COST", {})  # unmeasured: the sync is evaluated here
     two_view = TEMPLATE.parent / "two_view_capture.graph.json"
     small = {"preview.width": "96", "preview.height": "54", "preview.every": "12"}
     payload = {"shot": "tv", "document": two_view.read_text(encoding="utf-8"),
@@ -198,7 +196,7 @@ def test_two_view_solve_split_in_chunks_gives_the_same_files(tmp_path):
     # preview and interpolation after the region read it) ran beside the chunk tasks
     assert res["split_cpu_seconds"]["side"] >= res["stats"]["sync"]["cpu_seconds"] > 0
     # The chunk's worker is idle after its chunk: the exporters go there, from the stored
-    # clip, while the preview (it reads the footage, which the store cannot hold) runs here.
+    # clip, while the preview (one writer stays: the one with the most inputs) runs here.
     assert res["sinks_remote"] == ["bvh", "gltf"] and res["sinks_local"] == ["preview"]
     assert not res["sink_errors"] and res["stats"]["bvh"]["evals"] == 0
     args = ["run", str(two_view), "--out", str(tmp_path / "ref"), "--quiet"]

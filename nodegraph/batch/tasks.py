@@ -62,6 +62,11 @@ _SPLIT_COST: dict[str, dict[str, float]] = {}
 # this task's own chunk takes that many seconds' fewer keys
 _SIDE_COST: dict[str, float] = {}
 MIN_OWN_WEIGHT = 0.25  # the task's own chunk keeps at least this share of a chunk task's
+# The side nodes go to an idle worker as a task of their own (`run_side`) from the shot's
+# start, beside its upstream, once they are known to cost at least this many CPU seconds
+# (a task's round trip and graph cost ~0.01-0.02 s; a still picture's source is cheaper
+# here). Until measured they are evaluated here, beside the chunk tasks.
+SIDE_TASK_MIN_S = 0.05
 
 
 class _NeedCompute(Exception):
@@ -228,7 +233,12 @@ def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
             g.out_dir = staging  # before anything runs: upstream writers write here too
             g.result_store = store
             plan = payload.get("chunking")
-            extra = _split(payload, g, store, plan, tl) if plan and store is not None else {}
+            side = _fork_side(payload, g, store, tl) if plan and store is not None else None
+            extra = _split(payload, g, store, plan, tl, side) if plan and store is not None \
+                else {}
+            if side is not None:  # its values are in the store before anything reads them
+                extra.update(side.finish(tl))
+                save_rates(store, side.rid)
             if extra.get("chunks"):  # the chunks' workers are idle now: share the writers
                 extra.update(_fork_sinks(payload, g, store, tl))
             tl.mark("evaluate")
@@ -265,9 +275,11 @@ def _store_cpu(store: ResultStore | None) -> dict[str, float]:
 
 
 def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str, Any],
-           tl: Timeline | None = None) -> dict[str, Any]:
+           tl: Timeline | None = None, side: _SideJob | None = None) -> dict[str, Any]:
     """Evaluate the region's upstream here (once); when the region misses the store, run it
     as chunk tasks on idle workers and prime this graph's per-key caches with their results.
+    With `side` (the side nodes sent ahead to an idle worker, `_fork_side`), that worker
+    counts as idle once it is done with them, and its chunk task takes fewer keys.
 
     Returns what to add to the shot's result ({} when the shot is not split)."""
     tl = tl or Timeline()
@@ -283,13 +295,16 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     tl.mark("idle_threads")
     client = _worker_client()
     idle = _idle_workers(client) if client is not None else None
+    if idle is not None and side is not None:
+        idle = side.freed(idle)  # its worker takes a chunk task once done with the side
     n_keys = len(chunking.region_keys(g, region))
     n_chunks = _chunk_count(idle, plan, n_keys)
     if n_chunks < 2:
         return {}
     rid = _region_id(g, region)
     load_rates(store, rid)
-    saving = _split_saving(rid, n_keys, n_chunks)
+    away = side.remaining() if side is not None else None
+    saving = _split_saving(rid, n_keys, n_chunks, away)
     min_gain = float(plan.get("min_gain", 0.0))
     if saving is not None and min_gain > 0 and saving < min_gain:
         return {"split": f"not worth it: a split would save ~{saving:.2f} CPU s "
@@ -301,7 +316,7 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     t_split, c_split = time.perf_counter(), time.process_time()
     entry = f"{payload.get('shot')}-{uuid.uuid4().hex}"
     plans = chunking.plan_chunks(chunking.region_keys(g, region), n_chunks, region.halo,
-                                 _own_weight(rid, n_keys, n_chunks))
+                                 _own_weight(rid, n_keys, n_chunks, away))
     # This task computes the first chunk itself, from the values it holds, while the
     # others run as tasks: its share needs no store round trip and its thread no wait.
     payloads = _chunk_payloads(payload, g, store, recorder, region, links, plans[1:], entry)
@@ -314,11 +329,12 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     tl.mark("side")
     # what the rest of the shot needs that neither enters the region nor follows it (a
     # sync of the footage the writers read) is evaluated here while the chunk tasks run
-    side = chunking.side_nodes(g, region)
-    if side:
-        g.evaluate(*side, raise_errors=False)
+    beside = chunking.side_nodes(g, region) if side is None else []
+    if beside:
+        g.evaluate(*beside, raise_errors=False)
     t_own, c_own = time.perf_counter(), time.process_time()
-    _SIDE_COST[rid] = c_own - c_submit
+    if side is None:
+        _SIDE_COST[rid] = c_own - c_submit
     tl.mark("own_chunk")
     own = _own_chunk(g, region, links, plans[0])
     tl.mark("wait_chunks")
@@ -437,23 +453,136 @@ def run_sinks(payload: dict[str, Any]) -> dict[str, Any]:
         return _error_result(payload, exc, t0)
 
 
+class _SideJob:
+    """The side nodes (`chunking.side_nodes`: the footage's sync on the two-view template)
+    sent to an idle worker at the shot's start (`run_side`), beside the upstream and the
+    task's own chunk; the store then holds their values (footage as references) and
+    files, which this task's evaluation reads. Outside a worker the task ran them in
+    turn, before anything else (counted apart, as chunk tasks are)."""
+
+    def __init__(self, rid: str, nodes: list[str], client: Any, future: Any,
+                 worker: str | None, result: dict[str, Any] | None):
+        self.rid, self.nodes, self.client, self.future = rid, nodes, client, future
+        self.worker, self.result = worker, result
+        self.submitted = time.time()
+
+    def remaining(self) -> float:
+        """Seconds its worker is still estimated busy with it (from the region's measured
+        side cost; 0 once done or when not measured)."""
+        if self.future is not None and self.future.done():
+            return 0.0
+        # (run in turn here: from when it ended, as if it had run beside this task)
+        return max(0.0, _SIDE_COST.get(self.rid, 0.0) - (time.time() - self.submitted))
+
+    def freed(self, idle: dict[str, int]) -> dict[str, int]:
+        """`idle` with this job's worker counted idle: its thread is free for a chunk task
+        once it is done with the side nodes (queued there behind them)."""
+        if self.worker is None or self.worker in idle:
+            return idle
+        return {**idle, self.worker: 1}
+
+    def finish(self, tl: Timeline) -> dict[str, Any]:
+        """Wait for it (seceding, as for chunks) and learn its cost; what the shot's result
+        says of it."""
+        tl.mark("side_wait")
+        t_wait = time.perf_counter()
+        if self.result is None:
+            self.result = _gather_chunks(self.client, [self.future], [])[0]
+        res = self.result
+        if res.get("status") == "done" and not res.get("errors"):
+            _SIDE_COST[self.rid] = float(res.get("cpu_seconds", 0.0))
+        return {"side_remote": self.nodes, "side_worker": res.get("worker"),
+                "side_stored": res.get("stored", []),
+                "side_task_cpu_seconds": round(res.get("cpu_seconds", 0.0), 4),
+                "side_task_seconds": round(res.get("seconds", 0.0), 4),
+                "side_wait_seconds": round(time.perf_counter() - t_wait, 4),
+                "side_timeline": res.get("timeline", []), "side_submitted": self.submitted,
+                "side_errors": res.get("errors", [])}
+
+
+def _fork_side(payload: dict[str, Any], g: Graph, store: ResultStore, tl: Timeline
+               ) -> _SideJob | None:
+    """Send the side nodes to an idle worker as a task of their own, from the shot's start,
+    when they need nothing the region's upstream computes (so nothing is computed twice)
+    and are known to cost enough (`SIDE_TASK_MIN_S`, from this region's rates); None
+    otherwise (a split then evaluates them here, beside its chunk tasks)."""
+    region = chunking.find_region(g)
+    if not region.nodes:
+        return None
+    side = chunking.side_nodes(g, region)
+    if not side or not g.needs(*side) <= set(side):
+        return None
+    rid = _region_id(g, region)
+    load_rates(store, rid)
+    if _SIDE_COST.get(rid, 0.0) < SIDE_TASK_MIN_S:
+        return None  # not measured (a split measures it here) or cheaper than a task
+    client = _worker_client()
+    idle = _idle_workers(client) if client is not None else {}
+    if client is not None and not idle:
+        return None
+    tl.mark("side_submit")
+    task = {**payload, "side": side}
+    task.pop("chunking", None)
+    if client is None:  # outside a worker: in turn, here
+        return _SideJob(rid, side, None, None, None, run_side(task))
+    worker = max(sorted(idle), key=lambda a: idle[a])  # one worker: the chunk queues there
+    future = client.submit(run_side, task, pure=False,
+                           key=f"rotograph-side-{payload.get('shot')}-{uuid.uuid4().hex}",
+                           **_placed({worker: idle[worker]}))
+    return _SideJob(rid, side, client, future, worker, None)
+
+
+def run_side(payload: dict[str, Any]) -> dict[str, Any]:
+    """Evaluate a shot's side nodes (`payload['side']`) into a folder of their own; the
+    store keeps their values and files for the shot's task (a node whose values the store
+    cannot hold is simply evaluated there again)."""
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    tl = Timeline("build")
+    try:
+        g = build_graph(payload)
+        store = make_store(payload, g)
+        if store is None:
+            raise NodeGraphError("a shot's side nodes elsewhere need the shared result store")
+        folder = Path(tempfile.mkdtemp(prefix=".side-"))
+        try:
+            g.out_dir, g.result_store = folder, store
+            tl.mark("evaluate")
+            g.evaluate(*payload["side"], raise_errors=False)
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
+        counts = store.counts
+        stored = [n for n in payload["side"]
+                  if counts.get(n, {}).get("puts") or counts.get(n, {}).get("hits")]
+        return {"shot": payload.get("shot"), "status": "done", "nodes": payload["side"],
+                "stored": stored, "seconds": time.perf_counter() - t0,
+                "cpu_seconds": time.process_time() - cpu0, "worker": os.getpid(),
+                "store_cpu_seconds": _store_cpu(store), "timeline": tl.done(),
+                "errors": [{"node": f.node, "message": f.message} for f in g.errors.values()
+                           if f.upstream is None]}
+    except Exception as exc:  # the shot's task computes whatever did not come back
+        return _error_result(payload, exc, t0)
+
+
 def _region_id(g: Graph, region: chunking.Region) -> str:
     spec = [[g.nodes[n].type_name, g.nodes[n].params] for n in region.nodes]
     return hashlib.blake2b(json.dumps(spec, sort_keys=True, default=str).encode(),
                            digest_size=16).hexdigest()
 
 
-def _own_weight(rid: str, n_keys: int, n_chunks: int) -> float:
+def _own_weight(rid: str, n_keys: int, n_chunks: int, away: float | None = None) -> float:
     """How many times a chunk task's keys this task computes itself: so that its chunk
     and each chunk task take about as long, from this worker's measured rates (the
-    default weight until it has measured this region)."""
+    default weight until it has measured this region). `away`: the side nodes run as a
+    task of their own on a chunk task's worker, which starts its chunk that many seconds
+    later (None: they are evaluated here, beside the chunk tasks)."""
     rate = _REGION_RATE.get(rid)
     if rate is None or rate <= 0:
         return OWN_CHUNK_WEIGHT
     cost = _SPLIT_COST.get(rid, {})
     chunk_key = cost.get("chunk_key", rate + CHUNK_KEY_EXTRA_S)
     delay = cost.get("delay", 0.0)  # the chunk task's wall seconds on the way
-    side = _SIDE_COST.get(rid, 0.0)  # evaluated here beside the chunk tasks
+    # evaluated here beside the chunk tasks, or (negative) ahead of one chunk task there
+    side = _SIDE_COST.get(rid, 0.0) if away is None else -away
     # rate * own_keys + side == chunk_key * task_keys + CHUNK_TASK_S + delay,
     # own + (n - 1) tasks = keys
     task_keys = (rate * n_keys + side - CHUNK_TASK_S - delay) / \
@@ -464,20 +593,25 @@ def _own_weight(rid: str, n_keys: int, n_chunks: int) -> float:
     return min(MAX_OWN_WEIGHT, max(floor, (n_keys - (n_chunks - 1) * task_keys) / task_keys))
 
 
-def _split_saving(rid: str, n_keys: int, n_chunks: int) -> float | None:
+def _split_saving(rid: str, n_keys: int, n_chunks: int, away: float | None = None
+                  ) -> float | None:
     """CPU seconds a split into `n_chunks` would take off this shot's critical path
-    (negative: it would lengthen it); None when the region was not measured here yet."""
+    (negative: it would lengthen it); None when the region was not measured here yet.
+    `away` as for `_own_weight`: the side nodes then run beside this task split or not,
+    and delay one chunk task by that much."""
     rate = _REGION_RATE.get(rid)
     if rate is None:
         return None
     cost = _SPLIT_COST.get(rid, {})
     chunk_key = cost.get("chunk_key", rate + CHUNK_KEY_EXTRA_S)
     prime_key = cost.get("prime_key", PRIME_KEY_COST * rate)
-    weight = _own_weight(rid, n_keys, n_chunks)
+    weight = _own_weight(rid, n_keys, n_chunks, away)
     share = n_keys / (weight + n_chunks - 1)  # a chunk task's keys
-    side = _SIDE_COST.get(rid, 0.0)  # serial in a whole shot, beside the chunks in a split
+    # the side nodes: serial in a whole shot, beside the chunks in a split; or a task of
+    # their own either way, ahead of one chunk task
+    side = _SIDE_COST.get(rid, 0.0) if away is None else 0.0
     own = rate * weight * share + side
-    task = chunk_key * share + CHUNK_TASK_S + cost.get("delay", 0.0)
+    task = chunk_key * share + CHUNK_TASK_S + cost.get("delay", 0.0) + (away or 0.0)
     return rate * n_keys + side - max(own, task) - prime_key * share * (n_chunks - 1) \
         - SPLIT_FIXED_S
 

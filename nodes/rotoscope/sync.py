@@ -157,6 +157,10 @@ class SyncedVideo:
     def content_key(self) -> bytes:
         return self.source.content_key() + repr(self.offset).encode()
 
+    def reference(self) -> dict[str, Any]:
+        """The footage and offset (the store keeps the footage as a reference)."""
+        return {"source": self.source, "offset": self.offset}
+
 
 class Views(Mapping[str, SyncedVideo]):
     """Named views, each addressed in the synchronised clock (the `views` port)."""
@@ -175,6 +179,10 @@ class Views(Mapping[str, SyncedVideo]):
 
     def content_key(self) -> bytes:
         return b"|".join(n.encode() + b"=" + v.content_key() for n, v in self._views.items())
+
+    def reference(self) -> dict[str, Any]:
+        """The named views, in order (the store keeps their footage as references)."""
+        return {"views": dict(self._views)}
 
 
 def open_views(spec: str, ctx: Any = None) -> dict[str, Any]:

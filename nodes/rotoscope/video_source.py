@@ -576,6 +576,37 @@ def footage_identity(path: str | os.PathLike) -> object:
 PICTURE_FPS = 24.0  # the rate of pictures when none is given: they carry none
 
 
+# --- footage as a reference (what the batch result store keeps: nodes/store_types.py) ---
+
+class StaleFootage(ValueError):
+    """A stored reference to footage that is not there as it was: the store's miss."""
+
+
+def footage_reference(src: FrameSource) -> dict[str, Any]:
+    """What reopens `src` (`reopen_footage`): its path, the params that define how it is
+    read and the footage's identity (files' size and mtime), never its pixels. Footage
+    read otherwise than it says (`notes`: cut, retimed, pictures missing or without a
+    rate) has none, so the node reading it runs, and warns, in every run."""
+    if src.notes():
+        raise ValueError("footage with notes is read afresh each run, so its node warns")
+    fps = None if getattr(src, "rate_guessed", False) else float(src.fps)
+    return {"kind": src.kind, "path": src.path, "fps": fps,
+            "cache_frames": int(src.cache_frames), "identity": repr(footage_identity(src.path))}
+
+
+def reopen_footage(ref: dict[str, Any]) -> FrameSource:
+    """The footage `footage_reference` describes, opened again; StaleFootage when its
+    files changed or went since (a reference never serves other frames than it named)."""
+    try:
+        src = open_source(str(ref["path"]), ref["fps"], int(ref["cache_frames"]))
+    except FootageError as exc:
+        raise StaleFootage(str(exc)) from None
+    if src.kind != ref["kind"] or repr(footage_identity(src.path)) != ref["identity"]:
+        src.close()
+        raise StaleFootage(f"{ref['path']}: the footage changed since it was stored")
+    return src
+
+
 def open_source(path: str, fps: float | None = None,
                 cache_frames: int = DEFAULT_CACHE) -> FrameSource:
     """Pick the source kind from the path; raise FootageError with a clear reason. `fps`

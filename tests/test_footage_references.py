@@ -1,0 +1,170 @@
+"""Footage in the batch result store: a reference (path, params, the files' identity),
+never a live decoder or its frames. Reading it opens the footage again; footage that
+changed or went since is a miss, never stale frames; footage read otherwise than it says
+(notes the node warns) is not stored. With that, the two-view template's sync runs as a
+task of its own on the idle worker from a split shot's start, and the files stay the same."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+import nodes.store_types as store_types
+from nodegraph import Graph
+from nodegraph.batch import chunking, tasks
+from nodegraph.batch import value_codec as codec
+from nodegraph.batch.store import ResultStore
+from nodegraph.cli import main as rotograph
+from nodegraph.hashing import value_hash
+from nodes.rotoscope import sync
+from nodes.rotoscope.video_source import StaleFootage, open_source
+
+GRAPHS = Path(__file__).resolve().parents[1] / "graphs"
+DATA = GRAPHS / "data"
+TWO_VIEW = GRAPHS / "two_view_capture.graph.json"
+
+
+@pytest.fixture(autouse=True)
+def _codecs():
+    store_types.install()
+
+
+def _views(front: str, side: str) -> sync.Views:
+    return sync.views_in_sync({"front": open_source(front), "side": open_source(side)},
+                              sync.Sync("front", {"front": 0, "side": 3}))
+
+
+def test_views_round_trip_as_references_to_the_same_frames(tmp_path):
+    front, side = shutil.copy(DATA / "walk_front.mp4", tmp_path), \
+        shutil.copy(DATA / "walk_side.mp4", tmp_path)
+    views = _views(front, side)
+    value = {"views": views, "front": views["front"], "video": views["front"].source}
+    tree, arrays = codec.encode(value)
+    assert not arrays and "walk_front.mp4" in str(tree)  # a path and identity, no pixels
+    back = codec.decode(tree, arrays)
+    # one object met twice stays one (the sync's front output is its views' front)
+    assert back["front"] is back["views"]["front"] and back["video"] is back["front"].source
+    assert value_hash(back["views"]) == value_hash(views)
+    assert back["views"]["side"].offset == 3 and list(back["views"]) == ["front", "side"]
+    for n in (0, 17, 40):
+        assert np.array_equal(back["views"]["side"].frame(n), views["side"].frame(n))
+
+
+def test_a_reference_to_changed_or_missing_footage_is_a_miss(tmp_path):
+    front, side = shutil.copy(DATA / "walk_front.mp4", tmp_path), \
+        shutil.copy(DATA / "walk_side.mp4", tmp_path)
+    encoded = codec.encode({"views": _views(front, side)})
+    st = os.stat(side)
+    os.utime(side, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))  # the same bytes, touched
+    with pytest.raises(StaleFootage, match="changed"):
+        codec.decode(*encoded)
+    os.remove(side)
+    with pytest.raises(StaleFootage, match="not found"):
+        codec.decode(*encoded)
+    # through the store: a miss (the entry goes), never a failed evaluation or old frames
+    store = ResultStore(tmp_path / "store")
+    shutil.copy(DATA / "walk_side.mp4", side)
+    views = _views(front, side)
+    key = bytes(16)
+    store.put("sync", "rotoscope.sync", key, {"views": views}, {"views": value_hash(views)})
+    got = store.get("sync", "rotoscope.sync", key)
+    assert got is not None and value_hash(got[0]["views"]) == value_hash(views)
+    Path(side).write_bytes(Path(front).read_bytes())  # another video under the same name
+    assert store.get("sync", "rotoscope.sync", key) is None
+    assert store.counts["sync"]["misses"] == 1
+
+
+def test_pictures_keep_their_rate_and_footage_with_notes_is_not_stored(tmp_path):
+    for i in (1, 2, 3, 5):  # picture 4 missing: the sequence holds picture 3 there
+        cv2.imwrite(str(tmp_path / f"f_{i:04d}.png"), np.full((8, 8, 3), 40 * i, np.uint8))
+    seq = open_source(str(tmp_path / "f_%04d.png"), fps=12.0)
+    assert seq.notes()  # it warns of the missing picture in every run
+    with pytest.raises(codec.Uncodable):
+        codec.encode(seq)
+    (tmp_path / "f_0005.png").unlink()
+    seq = open_source(str(tmp_path / "f_%04d.png"), fps=12.0)
+    back = codec.decode(*codec.encode(seq))
+    assert (back.kind, back.fps, back.n_frames) == ("sequence", 12.0, 3)
+    assert np.array_equal(back.frame(2), seq.frame(2))
+    guessed = open_source(str(tmp_path / "f_%04d.png"))  # no rate given: says it guessed
+    assert guessed.notes()
+    with pytest.raises(codec.Uncodable):
+        codec.encode(guessed)
+    still = open_source(str(DATA / "walk_drawings.png"))
+    assert codec.decode(*codec.encode(still)).content_key() == still.content_key()
+
+
+def _rid() -> str:
+    g = Graph.load(TWO_VIEW)
+    return tasks._region_id(g, chunking.find_region(g))
+
+
+def test_the_sync_as_a_task_of_its_own_gives_the_same_files(tmp_path, monkeypatch):
+    """Once the side nodes are known to cost enough, a split shot sends them ahead as a
+    task of their own (run in turn here: the same code as on a worker); the shot's task
+    reads their values (footage reopened) and the sync's plot from the store, and the
+    files equal `rotograph run`'s."""
+    monkeypatch.setattr(tasks, "_SIDE_COST", {_rid(): 0.2})
+    monkeypatch.setattr(tasks, "_REGION_RATE", {})
+    monkeypatch.setattr(tasks, "_SPLIT_COST", {})
+    small = {"preview.width": "96", "preview.height": "54", "preview.every": "12"}
+    payload = {"shot": "tv", "document": TWO_VIEW.read_text(encoding="utf-8"),
+               "base_dir": str(TWO_VIEW.parent), "overrides": small,
+               "out_dir": str(tmp_path / "tv"), "chunking": {"chunks": 2, "min_keys": 8},
+               "config": {"packs": [], "sys_path": [], "store": str(tmp_path / "store")}}
+    res = tasks.run_shot(payload)
+    assert res["status"] == "done" and res["chunks"] == 2 and not res["chunk_errors"]
+    assert res["side_remote"] == res["side_stored"] == ["front", "side", "sync"]
+    assert not res["side_errors"]
+    # the shot's task did not evaluate the sync: it read it (and its plot) from the store
+    assert res["stats"]["sync"]["evals"] == 0 and res["stats"]["sync"]["store_hits"] == 1
+    assert res["split_cpu_seconds"]["side"] < 0.01
+    assert res["sinks_remote"] == ["bvh", "gltf"] and res["sinks_local"] == ["preview"]
+    assert tasks._SIDE_COST[_rid()] == pytest.approx(res["side_task_cpu_seconds"], abs=1e-3)
+    args = ["run", str(TWO_VIEW), "--out", str(tmp_path / "ref"), "--quiet"]
+    assert rotograph(args + [a for k, v in small.items() for a in ("--set", f"{k}={v}")]) == 0
+
+    def files(folder: Path) -> dict[str, bytes]:
+        return {p.name: p.read_bytes() for p in sorted(folder.iterdir())
+                if p.is_file() and p.name != ".rotograph-outputs.json"}
+
+    assert "sync_sync.png" in files(tmp_path / "tv")
+    assert files(tmp_path / "tv") == files(tmp_path / "ref")
+
+
+def test_side_nodes_go_ahead_only_once_known_to_cost_enough(tmp_path, monkeypatch):
+    """Unmeasured, or cheaper than a task's round trip: evaluated here beside the chunks."""
+    g = Graph.load(TWO_VIEW)
+    store = ResultStore(tmp_path / "store")
+    payload = {"shot": "s", "config": {}}
+    tl = tasks.Timeline()
+    monkeypatch.setattr(tasks, "_SIDE_COST", {})
+    monkeypatch.setattr(tasks, "_REGION_RATE", {"x": 1e-3})  # loads no rates from the store
+    assert tasks._fork_side(payload, g, store, tl) is None
+    monkeypatch.setitem(tasks._SIDE_COST, _rid(), tasks.SIDE_TASK_MIN_S / 2)
+    assert tasks._fork_side(payload, g, store, tl) is None
+    g.set_param("inbetween", "mode", "track")  # in-betweening then reads the sync
+    monkeypatch.setitem(tasks._SIDE_COST, _rid(), 1.0)
+    assert tasks._fork_side(payload, g, store, tl) is None
+
+
+def test_a_chunk_task_behind_the_side_task_takes_fewer_keys(monkeypatch):
+    """The side nodes ahead on the chunk task's worker delay its chunk by what is left of
+    them: the task's own chunk takes that many seconds' more keys, both still ending
+    together; the saving no longer counts the side as serial (it runs beside either way)."""
+    monkeypatch.setitem(tasks._REGION_RATE, "r", 1e-3)
+    monkeypatch.setitem(tasks._SPLIT_COST, "r", {"chunk_key": 1.5e-3, "prime_key": 1e-4})
+    monkeypatch.setitem(tasks._SIDE_COST, "r", 0.2)
+    here = tasks._own_weight("r", 476, 2)
+    w = tasks._own_weight("r", 476, 2, away=0.1)
+    task_keys = 476 / (w + 1)
+    assert w > here
+    assert 1e-3 * w * task_keys == pytest.approx(1.5e-3 * task_keys + tasks.CHUNK_TASK_S + 0.1)
+    saving = tasks._split_saving("r", 476, 2, away=0.1)
+    assert saving == pytest.approx(0.476 - 1e-3 * w * task_keys - 1e-4 * task_keys
+                                   - tasks.SPLIT_FIXED_S)
