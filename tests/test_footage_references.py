@@ -168,3 +168,36 @@ def test_a_chunk_task_behind_the_side_task_takes_fewer_keys(monkeypatch):
     saving = tasks._split_saving("r", 476, 2, away=0.1)
     assert saving == pytest.approx(0.476 - 1e-3 * w * task_keys - 1e-4 * task_keys
                                    - tasks.SPLIT_FIXED_S)
+
+
+def test_on_a_cluster_the_sync_goes_ahead_to_the_other_worker(client, tmp_path):
+    """Two worker processes: with the region's side cost kept in the store (as an earlier
+    shot measured it), the shot's worker sends the sync to the other worker at once, then
+    queues its chunk task there behind it; the files equal `rotograph run`'s."""
+    import json
+
+    from shots_csv import write_shots
+
+    from nodegraph.batch.runner import BatchOptions, run_batch
+
+    store = tmp_path / "out" / ".rotograph-cache"
+    (store / "rates").mkdir(parents=True)
+    (store / "rates" / f"{_rid()}.json").write_text(json.dumps({"rate": 1e-3, "side": 0.2}))
+    small = {"preview.width": "96", "preview.height": "54", "preview.every": "12"}
+    shots = write_shots(tmp_path / "shots.csv", {"tv": {}})
+    report = run_batch(BatchOptions(template=TWO_VIEW, shots=shots, out=tmp_path / "out",
+                                    sets=[f"{k}={v}" for k, v in small.items()],
+                                    chunk_min_gain=0.0, progress=False), client=client)
+    res = report.outcomes[0].result
+    assert res["status"] == "done" and res["chunks"] == 2 and not res["chunk_errors"]
+    assert res["side_remote"] == res["side_stored"] == ["front", "side", "sync"]
+    assert res["side_worker"] != res["worker"]  # (the chunk task is queued there, loose:
+    # on this short clip the shot's worker, free first, may take it over)
+    assert res["stats"]["sync"]["evals"] == 0 and res["stats"]["sync"]["store_hits"] == 1
+    args = ["run", str(TWO_VIEW), "--out", str(tmp_path / "ref"), "--quiet"]
+    assert rotograph(args + [a for k, v in small.items() for a in ("--set", f"{k}={v}")]) == 0
+    got = {p.name: p.read_bytes() for p in sorted((tmp_path / "out" / "tv").iterdir())
+           if p.is_file() and p.name != ".rotograph-outputs.json"}
+    ref = {p.name: p.read_bytes() for p in sorted((tmp_path / "ref").iterdir())
+           if p.is_file() and p.name != ".rotograph-outputs.json"}
+    assert got == ref

@@ -347,8 +347,11 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     for p in payloads:  # chunk inputs and results served their one shot: keep the store lean
         store.drop_chunks(p["name"])
     t_end, c_end = time.perf_counter(), time.process_time()
+    # (a chunk task queued behind the side task on its worker waited for that, not for
+    # the scheduler: its way counts from the later of the two)
+    since = max(t_submit_epoch, (side.ended() if side is not None else None) or 0.0)
     delay = None if futures is None else max(
-        _transit(r.get("timeline"), t_submit_epoch, waited, back) for r in results[1:])
+        _transit(r.get("timeline"), since, waited, back) for r in results[1:])
     record_split_cost(rid, results[1:], c_end - c_prime, delay)
     save_rates(store, rid)
     for res, ch in zip(results, plans, strict=True):  # each chunk's own keys
@@ -464,15 +467,23 @@ class _SideJob:
                  worker: str | None, result: dict[str, Any] | None):
         self.rid, self.nodes, self.client, self.future = rid, nodes, client, future
         self.worker, self.result = worker, result
-        self.submitted = time.time()
+        self.submitted, self._cpu0 = time.time(), time.thread_time()
 
     def remaining(self) -> float:
-        """Seconds its worker is still estimated busy with it (from the region's measured
-        side cost; 0 once done or when not measured)."""
+        """CPU seconds its worker is still estimated busy with it: the region's measured
+        side cost less the CPU this task's thread spent since (on a busy machine both slow
+        alike, where the wall clock would say it is done); 0 once done or not measured.
+        Run in turn here, it counts from its end, as if it had run beside this task."""
         if self.future is not None and self.future.done():
             return 0.0
-        # (run in turn here: from when it ended, as if it had run beside this task)
-        return max(0.0, _SIDE_COST.get(self.rid, 0.0) - (time.time() - self.submitted))
+        return max(0.0, _SIDE_COST.get(self.rid, 0.0) - (time.thread_time() - self._cpu0))
+
+    def ended(self) -> float | None:
+        """When (epoch seconds) its task ended, once it has; None before, or unknown."""
+        if self.result is None and self.future is not None and self.future.done():
+            self._gather()
+        timeline = (self.result or {}).get("timeline")
+        return timeline[-1][2] if timeline else None
 
     def freed(self, idle: dict[str, int]) -> dict[str, int]:
         """`idle` with this job's worker counted idle: its thread is free for a chunk task
@@ -481,14 +492,21 @@ class _SideJob:
             return idle
         return {**idle, self.worker: 1}
 
+    def _gather(self) -> None:
+        try:
+            self.result = _gather_chunks(self.client, [self.future], [])[0]
+        except Exception as exc:  # its worker lost: this task evaluates the side nodes
+            self.result = {"status": "failed", "errors": [
+                {"node": "", "message": f"{type(exc).__name__}: {exc}"}]}
+
     def finish(self, tl: Timeline) -> dict[str, Any]:
         """Wait for it (seceding, as for chunks) and learn its cost; what the shot's result
         says of it."""
         tl.mark("side_wait")
         t_wait = time.perf_counter()
         if self.result is None:
-            self.result = _gather_chunks(self.client, [self.future], [])[0]
-        res = self.result
+            self._gather()
+        res = self.result or {}
         if res.get("status") == "done" and not res.get("errors"):
             _SIDE_COST[self.rid] = float(res.get("cpu_seconds", 0.0))
         return {"side_remote": self.nodes, "side_worker": res.get("worker"),
