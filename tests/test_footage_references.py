@@ -201,3 +201,16 @@ def test_on_a_cluster_the_sync_goes_ahead_to_the_other_worker(client, tmp_path):
     ref = {p.name: p.read_bytes() for p in sorted((tmp_path / "ref").iterdir())
            if p.is_file() and p.name != ".rotograph-outputs.json"}
     assert got == ref
+
+
+def test_one_thread_reading_a_reference_twice_gets_one_source(tmp_path):
+    """A source's entry and the sync's views of it, read in one shot, share one decoder (as
+    computed); a file changed in between is opened again, or refused."""
+    front = shutil.copy(DATA / "walk_front.mp4", tmp_path)
+    encoded = codec.encode(open_source(front))
+    a, b = codec.decode(*encoded), codec.decode(*encoded)
+    assert a is b
+    st = os.stat(front)
+    os.utime(front, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    with pytest.raises(StaleFootage):
+        codec.decode(*encoded)

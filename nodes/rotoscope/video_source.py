@@ -21,6 +21,8 @@ from __future__ import annotations
 import glob
 import os
 import re
+import threading
+import weakref
 from collections import OrderedDict
 from collections.abc import Mapping
 from pathlib import Path
@@ -596,7 +598,17 @@ def footage_reference(src: FrameSource) -> dict[str, Any]:
 
 def reopen_footage(ref: dict[str, Any]) -> FrameSource:
     """The footage `footage_reference` describes, opened again; StaleFootage when its
-    files changed or went since (a reference never serves other frames than it named)."""
+    files changed or went since (a reference never serves other frames than it named).
+    A thread that reads the same reference twice while the first is in use (a source's
+    entry and the sync's views of it) gets the one source, as the graph that computed
+    them had: one decoder and one frame cache, not two."""
+    key = (ref["kind"], ref["path"], ref["fps"], int(ref["cache_frames"]), ref["identity"])
+    memo = getattr(_REOPENED, "sources", None)
+    if memo is None:
+        memo = _REOPENED.sources = weakref.WeakValueDictionary()
+    src = memo.get(key)
+    if src is not None and repr(footage_identity(src.path)) == ref["identity"]:
+        return src
     try:
         src = open_source(str(ref["path"]), ref["fps"], int(ref["cache_frames"]))
     except FootageError as exc:
@@ -604,7 +616,12 @@ def reopen_footage(ref: dict[str, Any]) -> FrameSource:
     if src.kind != ref["kind"] or repr(footage_identity(src.path)) != ref["identity"]:
         src.close()
         raise StaleFootage(f"{ref['path']}: the footage changed since it was stored")
+    memo[key] = src
     return src
+
+
+# per thread (a decoder is not shared across threads): reference -> the source reopened
+_REOPENED = threading.local()
 
 
 def open_source(path: str, fps: float | None = None,
