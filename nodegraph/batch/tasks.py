@@ -31,7 +31,7 @@ from .timeline import Timeline
 # The shot's own chunk gets this many times a chunk task's keys before this worker has
 # measured the region: a chunk task's keys also pay for their inputs read from the store
 # and their results stored and read back (two-view template, 2,016 keys, store format 2:
-# a chunk task's key ~1.5 ms of CPU plus ~0.1 s per task, a key computed in place
+# a chunk task's key ~1.3-1.5 ms of CPU plus ~0.015 s per task, a key computed in place
 # ~1.2-1.3 ms; with format 1's per-key JSON it was ~2.4 ms against ~1.3).
 # Once the region's rate is known, `_own_weight` balances the two from the rates.
 OWN_CHUNK_WEIGHT = 1.6  # until this worker has split the region (then `_own_weight`)
@@ -50,7 +50,11 @@ MAX_OWN_WEIGHT = 8.0
 # is split (and so measured).
 MIN_SPLIT_GAIN_S = 0.2
 CHUNK_KEY_EXTRA_S = 0.4e-3  # a chunk task's key's store round trip on top of its work
-CHUNK_TASK_S = 0.12  # a chunk task's fixed CPU: its graphs, reading its inputs' entries
+# a chunk task's fixed CPU: its graphs, reading its inputs' entries (476-key two-view
+# clip, store format 2, in one process: 53-183 keys took 0.014 s + 1.29 ms a key; it was
+# ~0.1 s with format 1, and a fixed cost above the real one made a short chunk's keys
+# look free: ever fewer of them, then ever more)
+CHUNK_TASK_S = 0.015
 PRIME_KEY_COST = 0.05  # reading a moved key's results back, against computing it here
 SPLIT_FIXED_S = 0.05  # the probe of the store, the chunk graphs, submitting
 _REGION_RATE: dict[str, float] = {}
