@@ -13,7 +13,8 @@ load-sensitive: parallel efficiency = summed task CPU seconds / (wall seconds x 
 — 1.0 when every worker computed all the time, lower when workers waited (for a core, the
 scheduler, serial work); `speedup_2_over_1_cpu_model` (one worker's CPU seconds over the
 busiest of two workers'); `chunk_speedup_cpu_model` (the whole shot's CPU over the split
-shot's serial CPU plus its longer chunk's), and `chunk_speedup_cpu_model_sequential`, the
+shot's serial CPU plus its longer chunk's, the chunk task's after the side nodes when they
+ran ahead on its worker: `critical_path`), and `chunk_speedup_cpu_model_sequential`, the
 same model from the shot whole and split in this one process, its chunk and writers' tasks
 run in turn (no part slowed by another running beside it). Where the time goes: task CPU
 per shot, the store's share of it (encode, write, read, decode, check), this process's CPU
