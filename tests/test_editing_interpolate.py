@@ -169,5 +169,9 @@ def test_a_source_rate_typed_as_almost_nothing_is_refused_naming_both_rates():
     src = g.add_node("test.poses", params={"name": "walk_keyed"})
     it = g.add_node("editing.interpolate", params={"source_fps": 1e-300, "fps": 30.0})
     g.connect(f"{src}.poses", f"{it}.poses")
-    with pytest.raises(EvaluationError, match=r"fps 30 over source_fps 1e-300.*check the two"):
+    with pytest.raises(EvaluationError, match=r"source_fps 1e-300 is not a frame rate"):
+        g.evaluate(f"{it}.clip")
+    g.set_param(it, "source_fps", 0.01)  # a rate, but 20,000 output frames per key frame
+    g.set_param(it, "fps", 200.0)
+    with pytest.raises(EvaluationError, match=r"fps 200 over source_fps 0.01.*check the two"):
         g.evaluate(f"{it}.clip")

@@ -268,6 +268,9 @@ def keys_timing(frames: np.ndarray, source_fps: float, fps: float, n_frames: int
 
 # --- node -----------------------------------------------------------------------------------
 
+MIN_RATE = 0.01  # frames per second: a time-lapse's; slower is a typo
+
+
 def resolve_rates(source_fps: float, fps: float, footage_fps: float) -> tuple[float, float]:
     """(keys' rate, output rate): 0 means the footage's rate for the keys and the keys'
     rate for the output. ValueError when a rate is left to footage that gives none."""
@@ -277,6 +280,9 @@ def resolve_rates(source_fps: float, fps: float, footage_fps: float) -> tuple[fl
                          "rate is linked to the video input: link the footage or set "
                          "source_fps")
     out = float(fps) or src
+    for name, rate in (("source_fps", src), ("fps", out)):
+        if rate < MIN_RATE:  # 1e-300 fps puts the keys ~1e300 s apart: times overflow
+            raise ValueError(f"{name} {rate:g} is not a frame rate (at least {MIN_RATE:g})")
     return src, out
 
 

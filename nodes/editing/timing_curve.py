@@ -3,6 +3,7 @@ presets and per-keyframe controls (the curve itself: nodes.anim.timing)."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -47,8 +48,21 @@ def preset_controls(preset: str, amount: float, n_keys: int,
     raise ValueError(f"unknown timing preset {preset!r} (one of {', '.join(PRESETS)})")
 
 
+def _number(v: object, where: str) -> float:
+    """One control value; a list or text where a number belongs is named, not a TypeError."""
+    try:
+        if isinstance(v, bool) or not isinstance(v, (int, float, str)):
+            raise ValueError
+        x = float(v)  # "1.5" typed as text is a number too
+    except ValueError:
+        raise ValueError(f"{where}: expected a number, got {v!r:.40}") from None
+    if not math.isfinite(x):
+        raise ValueError(f"{where}: {v!r:.40} is not a finite number")
+    return x
+
+
 def per_key_values(spec: object, labels: Sequence[int | None], neutral: float,
-                   per_interval: bool = False) -> list[float]:
+                   per_interval: bool = False, name: str = "") -> list[float]:
     """A JSON control as a list: a list is taken as is; a dict maps keyframe labels (source
     frames, as strings or ints) to values (for slopes: the interval starting at that key)."""
     n = len(labels) - (1 if per_interval else 0)
@@ -59,14 +73,17 @@ def per_key_values(spec: object, labels: Sequence[int | None], neutral: float,
         index = {str(lb): i for i, lb in enumerate(labels) if lb is not None}
         for k, v in spec.items():
             if str(k) not in index:
-                raise ValueError(f"no keyframe {k} (keyframes: "
-                                 f"{', '.join(str(lb) for lb in labels if lb is not None)})")
+                named = ", ".join(str(lb) for lb in labels if lb is not None)
+                raise ValueError(f"{name} names no keyframe {k} (keyframes: {named})" if named
+                                 else f"{name} names keyframe {k}, but this clip's keyframes "
+                                 "carry no source frames to name them by: give a list")
             i = index[str(k)]
             if i < n:
-                out[i] = float(v)
+                out[i] = _number(v, f"{name} keyframe {k}".lstrip())
         return out
     if isinstance(spec, (list, tuple)):
-        return [float(v) for v in spec][:n] + [neutral] * max(0, n - len(spec))
+        vals = [_number(v, f"{name} entry {i}".lstrip()) for i, v in enumerate(spec)]
+        return vals[:n] + [neutral] * max(0, n - len(spec))
     raise ValueError(f"expected a list or a {{keyframe: value}} object, got {spec!r}")
 
 
@@ -123,10 +140,10 @@ def _controls_from_params(clip: Clip, upstream: TimingCurve | None, params: Mapp
     base = preset_controls(params["preset"], params["amount"], len(pts), accent)
     return merge_controls(
         base,
-        per_key_values(params["slopes"], lab, 1.0, per_interval=True),
-        per_key_values(params["knots"], lab, 0.0),
-        per_key_values(params["eases"], lab, 0.0),
-        [int(h) for h in per_key_values(params["holds"], lab, 0.0)])
+        per_key_values(params["slopes"], lab, 1.0, per_interval=True, name="slopes"),
+        per_key_values(params["knots"], lab, 0.0, name="knots"),
+        per_key_values(params["eases"], lab, 0.0, name="eases"),
+        [int(h) for h in per_key_values(params["holds"], lab, 0.0, name="holds")])
 
 
 def _compute(ctx: Context, inputs: dict, params: dict) -> dict:

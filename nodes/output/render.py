@@ -188,6 +188,9 @@ def _draw_thin_runs(img: np.ndarray, px: np.ndarray, drawn: np.ndarray, color) -
                       color, 1, cv2.LINE_AA)
 
 
+MAX_GRID_LINES = 2000  # a finer grid is a solid floor at any preview size
+
+
 def draw_floor_grid(img: np.ndarray, cam: Camera, lo: np.ndarray, hi: np.ndarray,
                     step: float = 0.5, samples: int = 16) -> None:
     """Grid lines on y = 0 covering [lo, hi] in x and z (rounded out to the step), each
@@ -195,6 +198,12 @@ def draw_floor_grid(img: np.ndarray, cam: Camera, lo: np.ndarray, hi: np.ndarray
     per grid line was most of a small preview's time)."""
     if step <= 0:
         return
+    lines = (hi[0] - lo[0] + hi[2] - lo[2]) / step
+    if not lines < MAX_GRID_LINES:  # a step of 1e-300 m asked numpy for 1e300 lines
+        raise NodeError(f"a floor grid step of {step:g} m draws ~{lines:.3g} lines over "
+                         f"this floor (at most {MAX_GRID_LINES}); use a step of at least "
+                         f"{(hi[0] - lo[0] + hi[2] - lo[2]) / MAX_GRID_LINES:.2g} m, or 0 "
+                         "for none")
     x0, x1 = np.floor(lo[0] / step) * step, np.ceil(hi[0] / step) * step
     z0, z1 = np.floor(lo[2] / step) * step, np.ceil(hi[2] / step) * step
     xs, zs = np.arange(x0, x1 + step / 2, step), np.arange(z0, z1 + step / 2, step)

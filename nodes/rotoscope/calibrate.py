@@ -28,6 +28,14 @@ class CalibrationError(ValueError):
     """Too little board seen, or a solve that cannot be trusted; the message says where."""
 
 
+# OpenCV's predefined marker dictionaries: a board names one of these, never any other
+# attribute of cv2.aruco (a graph file is data; its text is not looked up as code).
+DICTIONARIES: tuple[str, ...] = tuple(
+    [f"DICT_{n}X{n}_{k}" for n in (4, 5, 6, 7) for k in (50, 100, 250, 1000)]
+    + ["DICT_ARUCO_ORIGINAL", "DICT_APRILTAG_16h5", "DICT_APRILTAG_25h9",
+       "DICT_APRILTAG_36h10", "DICT_APRILTAG_36h11", "DICT_ARUCO_MIP_36h12"])
+
+
 @dataclass(frozen=True)
 class BoardSpec:
     squares_x: int = 7
@@ -35,6 +43,11 @@ class BoardSpec:
     square: float = 0.16  # metres
     marker: float = 0.12  # metres
     dictionary: str = "DICT_4X4_50"
+
+    def __post_init__(self) -> None:
+        if self.dictionary not in DICTIONARIES:
+            raise CalibrationError(f"marker dictionary {self.dictionary!r:.60} is not one of "
+                                   f"OpenCV's: {', '.join(DICTIONARIES)}")
 
     @property
     def width(self) -> float:
@@ -291,7 +304,7 @@ def board_main(argv: list[str]) -> int:
     ap.add_argument("--squares-y", type=int, default=d.squares_y)
     ap.add_argument("--square", type=float, default=d.square, help="square side, metres")
     ap.add_argument("--marker", type=float, default=d.marker, help="marker side, metres")
-    ap.add_argument("--dictionary", default=d.dictionary)
+    ap.add_argument("--dictionary", default=d.dictionary, choices=DICTIONARIES)
     ap.add_argument("--px-per-square", type=int, default=200)
     args = ap.parse_args(argv)
     if not 0 < args.marker < args.square:
@@ -416,7 +429,7 @@ CALIBRATE = NodeType(
             Param("squares_y", "int", BOARD.squares_y, min=3, max=40),
             Param("square", "float", BOARD.square, min=0.001, max=2.0, doc="metres"),
             Param("marker", "float", BOARD.marker, min=0.001, max=2.0, doc="metres"),
-            Param("dictionary", "str", BOARD.dictionary),
+            Param("dictionary", "choice", BOARD.dictionary, choices=DICTIONARIES),
             Param("placement", "choice", PLACEMENT.kind, choices=("upright", "floor")),
             Param("facing_deg", "float", PLACEMENT.facing_deg, min=-180.0, max=180.0),
             Param("lift", "float", PLACEMENT.lift, min=0.0, max=3.0, doc="metres above the floor"),

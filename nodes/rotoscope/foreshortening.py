@@ -37,7 +37,8 @@ def stack_rotation(stack: Sequence[Sequence[Any]]) -> Rotation:
     """M from cube turns [(axis 'u'|'v'|'n', degrees), ...] in the order entered."""
     m = Rotation.identity()
     for entry in stack:
-        if len(entry) != 2 or str(entry[0]) not in AXIS:
+        if not isinstance(entry, (list, tuple)) or len(entry) != 2 \
+                or str(entry[0]) not in AXIS or isinstance(entry[1], (bool, str, list, dict)):
             raise ValueError(f"a cube turn is [axis, degrees] with axis u, v or n; got {entry!r}")
         turn = Rotation.from_rotvec(np.radians(float(entry[1])) * AXIS[str(entry[0])])
         m = turn * m  # about the camera's fixed axes: the later turn acts last

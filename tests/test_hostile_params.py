@@ -1,0 +1,69 @@
+"""Params a hostile or careless user gives (found by setting odd values on every param of
+the shipped templates): each is refused naming the param and the value, never a bare
+TypeError from deep inside a node, an overflow written into a file, or a text looked up
+as an attribute of a library."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nodegraph import NodeError
+from nodegraph.params import ParamError, coerce
+from nodegraph.registry import default_registry
+from nodes.anim.camera import intrinsics, look_at
+from nodes.editing.interpolate import resolve_rates
+from nodes.editing.timing_curve import per_key_values
+from nodes.output.render import draw_floor_grid
+from nodes.rotoscope.calibrate import DICTIONARIES, BoardSpec, CalibrationError
+from nodes.rotoscope.foreshortening import stack_rotation
+
+
+@pytest.mark.parametrize("spec", [[[0, 0], [0, 0]], [None], {"12": [1]}, ["fast"]])
+def test_a_timing_control_that_is_not_numbers_names_its_param(spec: object) -> None:
+    with pytest.raises(ValueError, match=r"^slopes (entry|keyframe) \S+: expected a number"):
+        per_key_values(spec, [0, 12, 24], 1.0, per_interval=True, name="slopes")
+
+
+def test_a_timing_control_typed_as_text_is_still_a_number() -> None:
+    assert per_key_values(["1.5", 2], [0, 12, 24], 1.0, per_interval=True) == [1.5, 2.0]
+    assert per_key_values({"12": "0.25"}, [0, 12, 24], 0.0, name="knots") == [0.0, 0.25, 0.0]
+
+
+def test_a_keyframe_named_in_a_clip_without_labels_says_so() -> None:
+    with pytest.raises(ValueError, match="carry no source frames.*give a list"):
+        per_key_values({"0": 1.0}, [None, None], 0.0, name="eases")
+
+
+@pytest.mark.parametrize("stack", [[1e12], [["u"]], [["u", "ten"]], [["x", 10]], [5, 6]])
+def test_a_cube_turn_that_is_not_axis_and_degrees_is_refused(stack: list) -> None:
+    with pytest.raises(ValueError, match=r"a cube turn is \[axis, degrees\]"):
+        stack_rotation(stack)
+
+
+def test_a_floor_grid_too_fine_to_draw_is_refused_with_the_step_that_works() -> None:
+    img = np.zeros((72, 96, 3), np.uint8)
+    cam = look_at("c", np.array([3.0, 2.0, 3.0]), np.zeros(3), intrinsics(40.0, (96, 72)),
+                  (96, 72))
+    lo, hi = np.array([-1.0, 0.0, -1.0]), np.array([1.0, 0.0, 1.0])
+    with pytest.raises(NodeError, match=r"grid step of 1e-300 m draws .* at least 0\.002 m"):
+        draw_floor_grid(img, cam, lo, hi, 1e-300)
+
+
+@pytest.mark.parametrize("src, out", [(1e-300, 0.0), (24.0, 1e-9)])
+def test_a_frame_rate_too_slow_to_be_one_is_refused(src: float, out: float) -> None:
+    with pytest.raises(ValueError, match="is not a frame rate"):
+        resolve_rates(src, out, 0.0)
+    assert resolve_rates(0.5, 0.0, 0.0) == (0.5, 0.5)  # a time-lapse is fine
+
+
+def test_a_marker_dictionary_is_one_of_opencvs_never_any_attribute() -> None:
+    with pytest.raises(CalibrationError, match="not one of OpenCV's"):
+        BoardSpec(dictionary="drawDetectedMarkers")
+    param = {p.name: p for p in default_registry().get("rotoscope.calibrate").params}["dictionary"]
+    with pytest.raises(ParamError, match="is not one of DICT_4X4_50"):
+        coerce(param, "getPredefinedDictionary")
+    import cv2
+
+    for name in DICTIONARIES:  # every name offered is one this OpenCV has
+        assert isinstance(getattr(cv2.aruco, name), int)
