@@ -67,3 +67,25 @@ def test_a_marker_dictionary_is_one_of_opencvs_never_any_attribute() -> None:
 
     for name in DICTIONARIES:  # every name offered is one this OpenCV has
         assert isinstance(getattr(cv2.aruco, name), int)
+
+
+def test_a_trace_of_one_keyframe_is_refused_as_a_still_not_misnamed_as_a_timing_mismatch(
+        tmp_path) -> None:
+    """It failed two nodes later, at the timing curve: "the timing input (2 frames at 24
+    fps) does not belong to this clip (1 at 24)"."""
+    import json
+    from pathlib import Path
+
+    from nodegraph import Graph
+
+    graphs = Path(__file__).resolve().parents[1] / "graphs"
+    doc = json.loads((graphs / "data" / "walk.trace.json").read_text())
+    doc["keyframes"] = doc["keyframes"][:1]
+    trace = tmp_path / "one.trace.json"
+    trace.write_text(json.dumps(doc))
+    g = Graph.load(graphs / "two_view_capture.graph.json")
+    g.out_dir = tmp_path / "out"
+    g.set_param("trace", "file", str(trace))
+    g.evaluate("timing", raise_errors=False)
+    assert "is a still, not motion" in g.errors["interpolate"].message
+    assert g.errors["timing"].upstream == "interpolate"

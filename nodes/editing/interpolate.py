@@ -338,6 +338,9 @@ def _finish(ctx: Context, keyed: dict, inputs: dict, params: dict) -> dict:
     poses = inputs["poses"]
     if len(poses) == 0:
         raise NodeError("no keyframes to interpolate")
+    if len(poses) == 1:  # the timing and fine-tune nodes after it then disagreed on length
+        raise NodeError(f"one keyframe (frame {next(iter(poses))}) is a still, not motion: "
+                        "in-betweening needs at least two keyframes; trace another")
     src, out = _rates(inputs, params)
     said = rate_mismatch(params["source_fps"], footage_rate(inputs.get("video")))
     if said:
