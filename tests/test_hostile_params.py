@@ -89,3 +89,17 @@ def test_a_trace_of_one_keyframe_is_refused_as_a_still_not_misnamed_as_a_timing_
     g.evaluate("timing", raise_errors=False)
     assert "is a still, not motion" in g.errors["interpolate"].message
     assert g.errors["timing"].upstream == "interpolate"
+
+
+@pytest.mark.parametrize("name, says", [("", "a camera has no name"),
+                                        ("x" * 5000, "5000 characters long")])
+def test_a_calibrated_camera_without_a_usable_name_is_refused(name: str, says: str) -> None:
+    from nodes.anim.camera import Camera
+    from nodes.rotoscope.rig_checks import camera_problems
+
+    cam = Camera(name, intrinsics(50.0, (640, 360)), np.eye(3), np.array([0.0, 0.0, 4.0]),
+                 (640, 360))
+    problems = camera_problems(cam)
+    assert len(problems) == 1 and says in problems[0]
+    assert all(len(p) < 300 for p in camera_problems(
+        Camera(name, np.zeros((3, 3)), np.eye(3), np.zeros(3), (640, 360))))

@@ -24,15 +24,23 @@ MIN_SEPARATION_M = 1e-3  # camera centres closer than this are one place
 REPROJ_WARN_FRACTION = 0.015  # of the image diagonal ...
 REPROJ_WARN_MIN_PX = 10.0  # ... but never below this
 MAX_NAMED = 8  # keyframes / links listed in one warning
+MAX_NAME = 200  # characters in a camera's name: a longer one is a pasted file
 SCALE_ERROR_RATIO = 20.0  # triangulated links this many times the skeleton's: wrong unit
 SCALE_WARN_RATIO = 4.0  # ... this many times larger or smaller: warned
 
 
 def camera_problems(cam: Any) -> list[str]:
-    """What makes one camera unusable: non-finite or singular K, focal lengths <= 0, an R
-    that is not a rotation, non-finite t or distortion, an empty image size."""
+    """What makes one camera unusable: no name (or a pasted file for one), non-finite or
+    singular K, focal lengths <= 0, an R that is not a rotation, non-finite t or
+    distortion, an empty image size."""
     name = getattr(cam, "name", "?")
     out: list[str] = []
+    if not str(name).strip():  # a view is matched to its camera by name
+        out.append("a camera has no name: each camera's name must match its view's")
+    elif len(str(name)) > MAX_NAME:
+        out.append(f"camera name {str(name)[:40]!r}… is {len(str(name))} characters long "
+                   f"(at most {MAX_NAME})")
+        name = f"{str(name)[:40]}…"
     K, R, t = (np.asarray(getattr(cam, a), float) for a in ("K", "R", "t"))
     dist = np.asarray(getattr(cam, "dist", np.zeros(5)), float)
     if K.shape != (3, 3) or not np.isfinite(K).all():
