@@ -12,6 +12,7 @@ correlates poorly with one view is still placed by the others.
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Callable
 
@@ -23,6 +24,8 @@ from .lr_swaps import body_size, temporal_flips
 
 SMOOTH = 2.0  # Gaussian sigma of the landmark tracks, frames (measured best of 0, 1, 2)
 MIN_PEAK = 0.3  # a pair correlating less than this does not place its views
+PEAK_APART = 3  # frames: a second peak this far from the first is another alignment
+AMBIGUOUS = 0.8  # a second peak this close to the first (its fraction) is as likely
 
 
 def motion_signal(v: ViewDetections) -> tuple[int, np.ndarray]:
@@ -121,24 +124,116 @@ def keypoint_offsets(dets: Detections, reference: str | None = None, max_lag: in
     shortest = min(len(sg[1]) for sg in sigs.values())
     overlap = max(20, int(0.6 * shortest))
     max_lag = max(1, min(max_lag, shortest - overlap))
-    pairs, lags = {}, []
+    pairs, lags, curves = {}, [], {}
     for i, a in enumerate(names):
         for b in names[i + 1:]:
-            lag, peak, _ = correlate(sigs[a][1], sigs[a][0], sigs[b][1], sigs[b][0], max_lag,
-                                     overlap)
+            lag, peak, curve = correlate(sigs[a][1], sigs[a][0], sigs[b][1], sigs[b][0],
+                                         max_lag, overlap)
+            curves[(a, b)] = curve
             pairs[f"{a}-{b}"] = {"lag": None if np.isnan(lag) else round(lag, 3),
-                                 "peak": None if np.isnan(peak) else round(peak, 3)}
+                                 "peak": None if np.isnan(peak) else round(peak, 3),
+                                 **second_peak(curve, max_lag)}
             if np.isfinite(lag) and peak >= MIN_PEAK:
                 lags.append((a, b, lag, peak ** 2))
-    # a view no pair places keeps offset 0 and is reported (never a silent guess)
-    offsets, resid, lost = _offsets_from_lags(names, ref, lags, 10.0, lambda n: 0.0)
-    resid = {f"{a}-{b}": round(r, 3) for (a, b, _, _), r in zip(lags, resid, strict=True)}
+    # a view no pair places keeps offset 0 and is reported (never a silent guess); so do
+    # views placed only among themselves, by pairs that never reach the reference (least
+    # squares would put such a group anywhere)
+    apart = _apart_from(names, ref, lags)
+    kept = [t for t in lags if t[0] not in apart and t[1] not in apart]
+    offsets, resid, lost = _offsets_from_lags(names, ref, kept, 10.0, lambda n: 0.0)
+    resid = {f"{a}-{b}": round(r, 3) for (a, b, _, _), r in zip(kept, resid, strict=True)}
+    unsynced = {n: ("placed only against " + ", ".join(
+        sorted({x for a, b, _, _ in lags if n in (a, b) for x in (a, b)} - {n}))
+        + ", whose motions match no view lined up with the reference")
+        if n in apart else
+        (f"no clear motion-correlation peak with any view (below {MIN_PEAK}, or at "
+         "the search's edge)") for n in lost}
+    unsynced = {n: f"{why}; offset left at 0: set it by hand" for n, why in unsynced.items()}
+    doubt = placement_doubts(names, offsets, lost, lags, curves, max_lag)
     return offsets, {"reference": ref, "max_lag": max_lag, "pairs": pairs,
-                     "pair_residual": resid,
-                     "unsynced": {n: "no clear motion-correlation peak with any view (below "
-                                     f"{MIN_PEAK}, or at the search's edge); offset left "
-                                     "at 0: set it by hand"
-                                  for n in lost}}
+                     "pair_residual": resid, "unsynced": unsynced, "doubtful": doubt}
+
+
+def second_peak(curve: np.ndarray, max_lag: int) -> dict:
+    """The correlation's next-best alignment: the highest local maximum at least
+    PEAK_APART frames from the best lag, and the best's margin over it (a periodic motion,
+    a walk, correlates again a step or a stride away)."""
+    ok = np.isfinite(curve)
+    if not ok.any():
+        return {"second_lag": None, "second_peak": None, "margin": None}
+    c = np.where(ok, curve, -np.inf)
+    k = int(np.argmax(c))
+    left = np.concatenate([[-np.inf], c[:-1]])
+    right = np.concatenate([c[1:], [-np.inf]])
+    local = ok & (c >= left) & (c >= right)
+    local[max(0, k - PEAK_APART + 1):k + PEAK_APART] = False
+    if not local.any():
+        return {"second_lag": None, "second_peak": None, "margin": None}
+    j = int(np.argmax(np.where(local, c, -np.inf)))
+    return {"second_lag": int(j - max_lag), "second_peak": round(float(c[j]), 3),
+            "margin": round(float(c[k] - c[j]), 3)}
+
+
+def _apart_from(names: list[str], reference: str, lags: list[tuple]) -> set[str]:
+    """Views that some pair places but no chain of pairs joins to the reference."""
+    linked = {n: set() for n in names}
+    for a, b, _, _ in lags:
+        linked[a].add(b)
+        linked[b].add(a)
+    seen, todo = {reference}, [reference]
+    while todo:
+        for m in linked[todo.pop()] - seen:
+            seen.add(m)
+            todo.append(m)
+    return {n for n in names if linked[n] and n not in seen}
+
+
+def _curve_at(curve: np.ndarray, max_lag: int, lag: float) -> float:
+    """The correlation at a (sub-frame) lag, linearly between its frames; NaN outside."""
+    x = lag + max_lag
+    if not 0 <= x <= len(curve) - 1:
+        return math.nan
+    i = min(int(np.floor(x)), len(curve) - 2)
+    f = x - i
+    return float((1 - f) * curve[i] + f * curve[i + 1])
+
+
+def placement_doubts(names: list[str], offsets: dict[str, float], lost: list[str],
+                     lags: list[tuple], curves: dict, max_lag: int) -> dict[str, dict]:
+    """Placed views whose placement the motion does not bear out, per view: `unconfirmed`,
+    placed through one pair while its pairs with two or more other placed views do not
+    correlate (>= MIN_PEAK) at the offsets placed (a wrong peak of one pair, carried over
+    unchecked); `ambiguous`, every pair that places it has a second peak within
+    AMBIGUOUS of its best (the best could be either). Both are silent wrong offsets
+    where no rig checks them (docs/detection.md)."""
+    placed = [n for n in names if n not in lost]
+    out: dict[str, dict] = {}
+    for n in placed:
+        mine = [(a, b) for a, b, _, _ in lags if n in (a, b)]
+        if not mine:
+            continue  # the reference with no pair: nothing placed it
+        confirm, checked = [], 0
+        for m in placed:
+            if m == n:
+                continue
+            a, b = (n, m) if (n, m) in curves else (m, n)
+            value = _curve_at(curves[(a, b)], max_lag, offsets[b] - offsets[a])
+            checked += 1
+            if np.isfinite(value) and value >= MIN_PEAK:
+                confirm.append(m)
+        why = {}
+        if checked >= 2 and len(confirm) <= 1:
+            why["unconfirmed"] = {"by": [x for p in mine for x in p if x != n],
+                                  "confirmed_by": confirm, "views_checked": checked}
+        seconds = [second_peak(curves[p], max_lag) for p in mine]
+        peaks = [float(np.nanmax(curves[p])) for p in mine]
+        if all(s["second_peak"] is not None and s["second_peak"] >= AMBIGUOUS * pk
+               for s, pk in zip(seconds, peaks, strict=True)):
+            why["ambiguous"] = {f"{a}-{b}": s for (a, b), s in zip(mine, seconds,
+                                                                    strict=True)}
+        if why:
+            out[n] = {"offset": round(offsets[n], 2), **why}
+    return out
 
 
 def _offsets_from_lags(names: list[str], reference: str,
@@ -417,7 +512,34 @@ def unsynced_notes(motion: dict, epipolar: dict | None, offsets: dict[str, int],
             continue
         warnings.append(f"keypoint sync: view {n!r} {search}{limit} ({lag / fps:.2f} s at "
                         f"{fps:g} fps): {how}; {tail}")
+    for n, d in (motion.get("doubtful") or {}).items():
+        what = doubt_text(n, d, motion.get("pairs", {}))
+        if epipolar is None:  # nothing else checks it: a wrong peak would pass in silence
+            warnings.append(f"keypoint sync: {what}; link the calibrated rig (its epipolar "
+                            "check settles the offsets) or give the offsets by hand (sync "
+                            f"manual, offsets {{\"{n}\": frames}})")
+        else:
+            notes.append(f"keypoint sync: {what}; the epipolar check placed it at offset "
+                         f"{offsets.get(n, 0)}")
     return warnings, notes
+
+
+def doubt_text(n: str, d: dict, pairs: dict) -> str:
+    """What `placement_doubts` found for view n, in words."""
+    parts = []
+    if "unconfirmed" in d:
+        u = d["unconfirmed"]
+        by = ", ".join(sorted(set(u["by"])))
+        ok = (f"only {', '.join(u['confirmed_by'])}" if u["confirmed_by"] else "none")
+        parts.append(f"its motion matches {by} there, but of the {u['views_checked']} other "
+                     f"placed views {ok} correlates at that offset")
+    if "ambiguous" in d:
+        said = "; ".join(f"{k} peaks {pairs.get(k, {}).get('peak')} at lag "
+                         f"{pairs.get(k, {}).get('lag')} and {s['second_peak']} at lag "
+                         f"{s['second_lag']}" for k, s in d["ambiguous"].items())
+        parts.append(f"its correlation peaks are ambiguous ({said})")
+    return (f"view {n!r} was placed at offset {d['offset']:g} by the motion alone, which is "
+            "doubtful: " + "; ".join(parts) + " (report.sync.motion.doubtful)")
 
 
 # --- applying a sub-frame offset ------------------------------------------------------
