@@ -99,3 +99,25 @@ def write_multical(path: Path, cams: Sequence[Camera], master: int | None = 0,
         key = c.name if m is None or c is m else f"{c.name}_to_{m.name}"
         out["camera_poses"][key] = {"R": R.tolist(), "T": T.tolist()}
     path.write_text(json.dumps(out, indent=2))
+
+
+def write_jarvis(folder: Path, cams: Sequence[Camera], opencv_layout: bool = False) -> None:
+    """JARVIS-MoCap's calibration: one OpenCV FileStorage YAML per camera, <name>.yaml,
+    in its primary (first) camera's frame, millimetres, MATLAB's row-vector convention as
+    JARVIS-HybridNet's reprojection reads it (`intrinsicMatrix` = K transposed,
+    `R` = OpenCV's R transposed, `T`, `distortionCoefficients` 1x5); `opencv_layout`
+    writes K and R as OpenCV has them instead."""
+    import cv2
+    import numpy as np
+
+    R0, t0 = cams[0].R, np.ravel(cams[0].t)
+    folder.mkdir(parents=True, exist_ok=True)
+    for c in cams:
+        R = c.R @ R0.T  # the primary camera's frame is the world
+        t = (np.ravel(c.t) - R @ t0) * 1000.0
+        fs = cv2.FileStorage(str(folder / f"{c.name}.yaml"), cv2.FILE_STORAGE_WRITE)
+        fs.write("intrinsicMatrix", np.asarray(c.K if opencv_layout else c.K.T, float))
+        fs.write("distortionCoefficients", np.asarray(c.dist, float).reshape(1, -1)[:, :5])
+        fs.write("R", np.asarray(R if opencv_layout else R.T, float))
+        fs.write("T", t.reshape(3, 1))
+        fs.release()

@@ -41,6 +41,12 @@ def _named(dets: Detections, names: dict[str, str]) -> Detections:
      {"cam01": "cam02", "cam02": "cam03", "cam03": "cam01"}),
     ({"cam01": "cam01", "cam02": "cam04", "cam03": "cam03"}, {"cam02": "cam04"}),
     ({"cam01": "cam02", "cam02": "cam01"}, {"cam01": "cam02", "cam02": "cam01"}),
+    # cam03/cam04 swapped: said with three or four views (their pairs with the others
+    # show it: 46.5 against 11.8 px); with those two views alone it is not (docs)
+    ({"cam01": "cam01", "cam02": "cam02", "cam03": "cam04", "cam04": "cam03"},
+     {"cam03": "cam04", "cam04": "cam03"}),
+    ({"cam02": "cam02", "cam03": "cam04", "cam04": "cam03"},
+     {"cam03": "cam04", "cam04": "cam03"}),
 ])
 def test_videos_named_for_other_cameras_are_found(demo_detections, names, said):
     dets, rig = demo_detections

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import re
 import tomllib
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -682,3 +683,62 @@ def test_a_pickled_calibration_is_refused_unread_naming_what_to_write(tmp_path) 
     f.write_bytes(b"\x80\x04}\x94.")  # an empty dict as pickle's protocol 4 writes it
     with pytest.raises(RigImportError, match="a Python pickle .* never loads pickles"):
         read_rig(f)
+
+
+def _jarvis_pixel(folder: Path, name: str, X_mm: np.ndarray) -> np.ndarray:
+    """JARVIS-HybridNet's own reprojection (jarvis/utils/reprojection.py): the point row
+    [X 1] times cameraMatrix = [R; T] @ intrinsicMatrix, then its radial k1 k2 about the
+    principal point, read straight from the file."""
+    fs = cv2.FileStorage(str(folder / f"{name}.yaml"), cv2.FILE_STORAGE_READ)
+    Km, d = fs.getNode("intrinsicMatrix").mat(), fs.getNode("distortionCoefficients").mat()
+    R, T = fs.getNode("R").mat(), fs.getNode("T").mat()
+    fs.release()
+    P = np.vstack([R, T.reshape(1, 3)]) @ Km
+    p = np.hstack([X_mm, np.ones((len(X_mm), 1))]) @ P
+    x, y = p[:, 0] / p[:, 2] - Km[2, 0], p[:, 1] / p[:, 2] - Km[2, 1]
+    r2 = (x / Km[0, 0]) ** 2 + (y / Km[1, 1]) ** 2
+    k = 1 + (d[0, 0] + d[0, 1] * r2) * r2
+    return np.stack([x * k + Km[2, 0], y * k + Km[2, 1]], axis=1)
+
+
+@pytest.mark.parametrize("opencv_layout", [False, True])
+def test_jarvis_per_camera_yamls_read_as_the_rig(tmp_path, opencv_layout) -> None:
+    """JARVIS-MoCap's calibration (one FileStorage YAML per camera: intrinsicMatrix,
+    distortionCoefficients, R, T in MATLAB's row-vector convention, millimetres, the
+    primary camera's frame): the demo's four phones so written read as the same pictures
+    in the primary camera's world turned level (was: refused, "without the `names` list
+    of EasyMocap's layout")."""
+    from calibration_files import write_jarvis
+
+    ref = read_rig(QCA)
+    folder = tmp_path / "CalibrationParameters"
+    write_jarvis(folder, ref.cameras, opencv_layout)
+    (folder / "notes.yaml").write_text("%YAML:1.0\n---\nwho: not a camera\n")
+    got = read_rig(folder / "cam03.yaml")  # any one of them: the folder's cameras
+    assert got.names == ["cam01", "cam02", "cam03", "cam04"]
+    assert got.imported["format"] == "jarvis-yaml"
+    assert got.imported["units"].startswith("mm")
+    assert got.imported["other_files"] == ["notes.yaml"]
+    assert got.imported["size_guessed"] == got.names
+    assert got.imported["world"].startswith("that of camera 'cam01' (the primary camera)")
+    assert 8.0 < _levelled(got, ref) < 9.0  # as Kalibr's: cam01's own up is 29 deg off
+    for g, r in zip(got.cameras, ref.cameras, strict=True):
+        assert np.allclose(g.K, r.K) and np.allclose(g.dist, r.dist)
+    if not opencv_layout:
+        # the pixels JARVIS' own formula gives (radial k1 k2 only: p1 p2 k3 written 0)
+        radial = [replace(c, dist=np.concatenate([c.dist[:2], np.zeros(3)]))
+                  for c in ref.cameras]
+        write_jarvis(folder, radial)
+        got = read_rig(folder / "cam01.yaml")
+        rng = np.random.default_rng(5)
+        X_mm = rng.uniform([-800, -800, 3000], [800, 800, 5000], (40, 3))  # before cam01
+        X = (X_mm / 1000.0) @ np.asarray(got.imported["world_rotation"]).T
+        for c in got.cameras:
+            assert np.abs(c.project(X) - _jarvis_pixel(folder, c.name, X_mm)).max() < 1e-6
+    # no image size in the files: the footage's is taken, K kept
+    from nodes.anim.rig import fit_rig
+
+    fitted, notes = fit_rig(got, {n: (1088, 1920) for n in got.names})
+    assert all(c.size == (1088, 1920) for c in fitted.cameras) and len(notes) == 4
+    assert all(np.allclose(a.K, b.K) for a, b in zip(fitted.cameras, got.cameras,
+                                                     strict=True))

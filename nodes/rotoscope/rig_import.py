@@ -26,6 +26,9 @@
   [fu fv pu pv], `resolution`, `distortion_coeffs` (radtan = OpenCV's k1 k2 p1 p2,
   equidistant = cv2.fisheye's k1..k4), `T_cn_cnm1` (camera n-1 -> camera n, metres);
   the world is cam0's, levelled as `anchored_world` levels it;
+- JARVIS-MoCap's per-camera FileStorage YAMLs (below): `intrinsicMatrix` (K transposed),
+  `distortionCoefficients`, `R`, `T` in MATLAB's row-vector convention, millimetres; the
+  world is the primary camera's, levelled as `anchored_world` levels it;
 - Vicon `.xcp` (XML, below): per `<Camera>` its first `<KeyFrame>`: `POSITION`
   (camera centre, mm), `ORIENTATION` (quaternion x y z w), `FOCAL_LENGTH`,
   `PRINCIPAL_POINT` (sensor pixels), `VICON_RADIAL2` (Vicon's own radial model, turned
@@ -185,6 +188,7 @@ def _read_any(p: Path, up: str, lens: str = "auto") -> tuple[CameraRig, UnitRule
     raise RigImportError(f"{p}: not a calibration rotograph reads (rotograph.rig JSON, "
                          "OpenCV/Pose2Sim TOML, Qualisys .qca.txt, EasyMocap intri/extri.yml, "
                          "OpenCV stereo .yml, Kalibr camchain.yaml, multical calibration.json, "
+                         "JARVIS per-camera .yaml, "
                          "Vicon .xcp, OptiTrack .mcal)")
 
 
@@ -536,6 +540,8 @@ def _filestorage(p: Path, up: str, lens: str) -> tuple[CameraRig, UnitRule]:
         fs.release()
     if "names" not in keys and keys & STEREO_KEYS:
         return _opencv_stereo(p, up, lens), STEREO
+    if JARVIS_KEYS <= keys:
+        return _jarvis(p, up, lens), STAGE
     # OpenCV's stereo_calib sample's extrinsics.yml (R T R1 R2 P1 P2 Q) chosen, its
     # intrinsics.yml (M1 D1 M2 D2) beside it: the pair, as when that one is chosen
     partner = p.parent / f"{_STEREO_FILES.get(p.stem, '')}{p.suffix}"
@@ -614,6 +620,80 @@ def _easymocap_names(intri: list[str], extri: list[str] | None, fi: Path, fe: Pa
         raise RigImportError(f"{fi} and {fe} share no camera: intrinsics for {intri}, "
                              f"extrinsics for {extri}")
     return both, [n for n in intri + extri if n not in both]
+
+
+# --- JARVIS (one OpenCV FileStorage YAML per camera) -----------------------------------
+# JARVIS-MoCap's AcquisitionTool writes each camera's calibration as <camera>.yaml:
+# `intrinsicMatrix`, `distortionCoefficients` (k1 k2 p1 p2 k3), `R`, `T` (millimetres, the
+# board's unit). They are in MATLAB's row-vector convention, as JARVIS-HybridNet's own
+# reprojection reads them (jarvis/utils/reprojection.py: a point row [X 1] times
+# [R; T] times intrinsicMatrix): intrinsicMatrix is K transposed (cx, cy in its last row)
+# and x_cam = R^T X + T, so OpenCV's R is the file's transposed. A file whose
+# intrinsicMatrix is laid out as OpenCV's K (cx, cy in the last column) is read as
+# OpenCV's (R, T as written). No image size is stored: twice the principal point is
+# taken, listed in `import.size_guessed` (`camera_rig`'s image_fit and the footage's size
+# then decide, as for an OpenCV stereo file). The world is the primary camera's (R = I,
+# T = 0), turned upright as a camera-anchored TOML's; the cameras are the folder's files
+# of this layout, named by file stem.
+
+JARVIS_KEYS = {"intrinsicMatrix", "R", "T"}
+
+
+def _jarvis(p: Path, up: str, lens: str) -> CameraRig:
+    import cv2
+
+    files = sorted(f for f in p.parent.iterdir()
+                   if f.suffix.lower() == p.suffix.lower() and f.is_file())
+    cams, guessed, layouts, others = [], [], set(), []
+    for f in files:
+        fs = cv2.FileStorage(str(f), cv2.FILE_STORAGE_READ)
+        try:
+            if not fs.isOpened() or not JARVIS_KEYS <= set(fs.root().keys()):
+                others.append(f.name)
+                continue
+            where = f"{f} (JARVIS camera {f.stem!r})"
+            Km = _matrix(_fs_mat(fs, "intrinsicMatrix", where), (3, 3),
+                         f"{where} intrinsicMatrix")
+            dist = _fs_mat(fs, "distortionCoefficients", where, optional=True)
+            dist = np.zeros(5) if dist is None else dist.reshape(-1)
+            Rm = _matrix(_fs_mat(fs, "R", where), (3, 3), f"{where} R")
+            T = _matrix(_fs_mat(fs, "T", where), (3,), f"{where} T")
+        finally:
+            fs.release()
+        matlab = np.allclose(Km[:2, 2], 0.0) and np.any(Km[2, :2])
+        opencv = np.allclose(Km[2, :2], 0.0) and np.isclose(Km[2, 2], 1.0)
+        if not (matlab or opencv):
+            raise RigImportError(f"{where}: intrinsicMatrix is neither K transposed "
+                                 "(MATLAB's, JARVIS') nor K (OpenCV's): "
+                                 f"{np.array2string(Km, precision=3)}")
+        layouts.add("matlab" if matlab else "opencv")
+        K, R = (Km.T, _rotation(Rm.T, f"{where} R")) if matlab \
+            else (Km, _rotation(Rm, f"{where} R"))
+        size = (int(round(2 * K[0, 2])), int(round(2 * K[1, 2])))
+        guessed.append(f.stem)
+        model = _lens_model(None, lens, dist, where, default=None)
+        cams.append(Camera(f.stem, K, R, T, size, _lens_dist(dist, model, where), model))
+    if len(layouts) > 1:
+        raise RigImportError(f"{p.parent}: the JARVIS files mix K and K-transposed "
+                             "intrinsicMatrix layouts: write them all by one tool")
+    extra: dict[str, Any] = {"size_guessed": guessed, "files": [f"{c.name}{p.suffix}"
+                                                                for c in cams]}
+    if others:
+        extra["other_files"] = others
+    anchor = world_anchor(cams) if up == "auto" else None
+    if anchor is None:
+        z_up = up == "z"
+        cams = [replace(c, R=_world(c.R, c.t, z_up)[0]) for c in cams]
+        meta = _meta(p, "jarvis-yaml", z_up, **extra)
+        if up == "auto":
+            meta.update(world="as in file (no camera at its origin: set up to z for a Z-up "
+                              "floor)", no_floor=True)
+        return _rig(cams, p, meta)
+    cams, M, how = anchored_world(cams, anchor)
+    meta = _meta(p, "jarvis-yaml", False, **extra)
+    meta.update(world=f"that of camera {anchor.name!r} (the primary camera), {how}",
+                world_rotation=M.tolist(), no_floor=True)
+    return _rig(cams, p, meta)
 
 
 # --- OpenCV stereo (cv2.stereoCalibrate's results in FileStorage) ----------------------
