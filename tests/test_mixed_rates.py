@@ -73,6 +73,8 @@ def test_a_30_fps_view_beside_60_fps_views_is_synced_as_at_60(mixed, detection_c
     assert rep["fps"] == {"cam01": 60.0, "cam02": 60.0, "cam03": 60.0, "cam04": 30.0}
     assert rep["clock"]["resampled"] == {"cam04": {"fps": 30.0,
                                                   "frames_per_clock_frame": 0.5}}
+    # cam04's 50 frames each detected once (the clock repeats them, the cache does not)
+    assert rep["detected_now"]["cam04"] + rep["from_cache"]["cam04"] == 50
     warned = [w for w in g.warnings("d") if "frame rates" in w]
     assert len(warned) == 1 and "paired by time" in warned[0]
     # the demo at 60 fps throughout puts the views at cam02 +1, cam03 +3, cam04 0 (the

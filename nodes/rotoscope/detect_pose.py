@@ -383,7 +383,9 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     report = {
         "views": list(paths), "frames": len(want), "model": MODEL_ID,
         "fps": {n: round(float(opened[n].fps), 3) for n in paths}, "clock": clock.report(),
-        "detected_now": ran, "from_cache": {n: len(views[n].frames) - ran[n] for n in paths},
+        # frames of each file (a view read at another rate repeats or skips some)
+        "detected_now": ran, "from_cache": {
+            n: len(np.unique(clock.source(n, views[n].frames))) - ran[n] for n in paths},
         "cache": str(cache_dir), "sync": sync_report, "swaps": swaps, "rig_fit": rig_notes,
         "people": people,
         "no_person": {n: fs for n, fs in no_person.items() if fs},
