@@ -45,6 +45,7 @@ from .video_source import FootageError, footage_identity, open_source, warn_view
 from .view_clock import ViewClock, view_clock
 from .view_files import video_paths
 
+MAX_OFFSET = 10_000_000  # frames: `last`'s limit too (46 hours at 60 fps)
 JUMP_BODY = 1.0  # a hips jump of this many body sizes between detections is flagged
 # the view checks' way out when they are misled (a rig they cannot judge): the user's call
 CHECK_OFF = (". If the names and the crop are known right, set detect_pose's check_views "
@@ -155,9 +156,15 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     skeleton = inputs.get("skeleton") or humanoid17()
     try:
         override = params["map"]
-        override = json.loads(override) if isinstance(override, str) and override else override
+        try:
+            override = json.loads(override) if isinstance(override, str) and override \
+                else override
+        except json.JSONDecodeError as exc:  # the bare decoder message names no param
+            raise ValueError(f"map: not JSON ({exc}); expected {{link: [joint end, tip "
+                             "end]}, e.g. {\"LeftArm\": [\"left_shoulder\", "
+                             "\"left_elbow\"]}") from None
         links, untraced = link_map(skeleton, override or {})
-    except (ValueError, json.JSONDecodeError) as exc:
+    except ValueError as exc:
         raise NodeError(str(exc)) from None
     if not links:  # say it before the detector runs, not as an empty fit downstream
         names = [j.name for j in skeleton.joints]
@@ -179,6 +186,9 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
                             "file stems: rename the videos, or map the calibration's names "
                             "onto them with the camera_rig's `rename`, "
                             + rename_hint(list(paths), rig.names))
+    if params["reference"] and params["reference"] not in paths:
+        raise NodeError(f"reference: no view {params['reference']!r} (views, named by the "
+                        f"video file stems: {', '.join(paths)}); leave it empty for the first")
     sizes, opened = {}, {}
     for n, p in paths.items():
         try:
@@ -305,6 +315,11 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         if words:
             raise NodeError("offsets: a view's offset is a whole number of frames, got "
                             + ", ".join(f"{k}: {short_repr(v, 30)}" for k, v in words.items()))
+        far = {k: v for k, v in given.items() if abs(v) > MAX_OFFSET}
+        if far:  # beyond any footage; said before a 300-digit frame number is printed
+            raise NodeError("offsets: beyond any footage (more than "
+                            f"{MAX_OFFSET:,} frames): "
+                            + ", ".join(f"{k}: {short_repr(v, 30)}" for k, v in far.items()))
         # typed as each view's own source frame of sync frame 0: in clock frames here
         offsets = {n: clock.to_clock(n, given.get(n, 0)) for n in paths}
     if params["frames"] != "keyframes" and int(params["last"]) < 0:
