@@ -26,6 +26,27 @@ def _view_name(q: Path) -> str:
     return q.name if q.is_dir() else q.stem
 
 
+def _other_case(spec: str) -> str:
+    """What a glob matching nothing would match in another letter case (a phone's or a
+    GoPro's `.MP4` under `*.mp4`: globs are case-sensitive here), as advice; else ""."""
+    import fnmatch
+
+    p = Path(spec)
+    if any(c in str(p.parent) for c in "*?[") or not p.parent.is_dir():
+        return ""
+    try:
+        near = sorted(q.name for q in p.parent.iterdir()
+                      if fnmatch.fnmatchcase(q.name.lower(), p.name.lower())
+                      and (q.suffix.lower() in VIDEO_EXTS or _is_sequence_folder(q)))
+    except OSError:
+        return ""
+    if not near:
+        return ""
+    shown = ", ".join(near[:4]) + (" …" if len(near) > 4 else "")
+    return (f" (the pattern is case-sensitive; {p.parent} has {shown}: match their case, "
+            "or give the folder itself)")
+
+
 def video_paths(spec: str) -> dict[str, Path]:
     """View name -> path, from a glob, a folder of videos (or of image-sequence folders)
     or one file. A file named like a glob ("take [2].mp4") is that file."""
@@ -48,7 +69,8 @@ def video_paths(spec: str) -> dict[str, Path]:
         # a glob over a shoot folder also meets its notes, thumbnails and calibration
         paths = [q for q in hits if q.suffix.lower() in VIDEO_EXTS or _is_sequence_folder(q)]
         if not paths:
-            others = f" ({len(hits)} files match, none a video)" if hits else ""
+            others = f" ({len(hits)} files match, none a video)" if hits else \
+                _other_case(spec)
             raise NodeError(f"videos: no video matches {spec}{others}")
     else:
         raise NodeError(f"videos: file not found: {spec}")
