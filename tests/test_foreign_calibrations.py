@@ -742,3 +742,25 @@ def test_jarvis_per_camera_yamls_read_as_the_rig(tmp_path, opencv_layout) -> Non
     assert all(c.size == (1088, 1920) for c in fitted.cameras) and len(notes) == 4
     assert all(np.allclose(a.K, b.K) for a, b in zip(fitted.cameras, got.cameras,
                                                      strict=True))
+
+
+def test_aniposelibs_own_writer_reads_with_its_pictures(tmp_path) -> None:
+    """A calibration written by aniposelib itself (`CameraGroup.dump`, lengths in the
+    board's millimetres): read in metres, every camera projects as aniposelib's own
+    `CameraGroup.project` does (to 1e-9 px), the world turned as the file's axes say."""
+    anipose = pytest.importorskip("aniposelib.cameras")
+    ref = read_rig(TOML, up="y")  # the demo's cameras in the file's own (Z-up) axes
+    group = anipose.CameraGroup([
+        anipose.Camera(name=c.name, size=list(c.size), matrix=np.asarray(c.K),
+                       dist=np.asarray(c.dist)[:5],
+                       rvec=cv2.Rodrigues(np.asarray(c.R))[0].ravel(),
+                       tvec=np.ravel(c.t) * 1000.0) for c in ref.cameras])
+    f = tmp_path / "calibration.toml"
+    group.dump(str(f))
+    got = read_rig(f)
+    assert got.names == ref.names and got.imported["units"] == "mm -> m"
+    X = np.random.default_rng(1).uniform([-1, -1, 0.0], [1, 1, 1.8], (20, 3))
+    theirs = group.project(X * 1000.0)
+    to_got, _ = _world_map(got, ref)
+    for c, px in zip(got.cameras, theirs, strict=True):
+        assert np.abs(c.project(to_got(X)) - px.reshape(-1, 2)).max() < 1e-9
