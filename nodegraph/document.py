@@ -447,7 +447,12 @@ def document_text(g: Graph) -> str:
 def save_graph(g: Graph, path: Path | None) -> Path:
     if path is None:
         raise NodeGraphError("no file to save to: give a path")
-    text = document_text(g)  # serialise first: a failure here leaves the old file alone
+    # Serialising builds the whole document as live objects (a dict per node, its params,
+    # its pos): nothing cyclic is made, so a collection inside it only walks the heap. At
+    # 20,000 nodes a full collection fell inside every save, ~7 us a node on top of 28 at
+    # 1,000-5,000 nodes, where the allocations stayed under its threshold (see collector).
+    with collector_paused():
+        text = document_text(g)  # serialise first: a failure here leaves the old file alone
     atomic_write(path, text)
     clean_orphan_temps(Path(path).parent, recursive=False)  # a killed save's temp files
     g.path = path

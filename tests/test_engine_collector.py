@@ -1,4 +1,4 @@
-"""The cyclic collector is paused over a graph's load and check, and left as it was."""
+"""The cyclic collector is paused over a graph's load, check and save, and left as it was."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from nodegraph import Graph
+from nodegraph import Graph, GraphFormatError
 from nodegraph.cli import main as cli
 from nodegraph.collector import collector_paused
 
@@ -50,3 +50,43 @@ def test_load_and_check_leave_the_collector_on(collector_on, capsys):
     assert cli(["check", str(TEMPLATE)]) == 0
     assert g.nodes and gc.isenabled()
     assert "0 problem(s)" in capsys.readouterr().out
+
+
+def test_no_collection_runs_while_a_save_serialises(collector_on, tmp_path, monkeypatch):
+    # serialising only builds live objects (the document); at 20,000 nodes a full
+    # collection inside it walked the whole heap, ~7 us a node (bench/scale.py save_exponent)
+    from nodegraph import document
+
+    g = Graph.load(TEMPLATE)
+    inside: list[bool] = []
+    during: list[int] = []
+    text = document.document_text
+
+    def serialise(graph):
+        inside.append(True)
+        try:
+            return text(graph)
+        finally:
+            inside.pop()
+
+    def cb(phase: str, info: dict) -> None:
+        if phase == "start" and inside:
+            during.append(info["generation"])
+
+    monkeypatch.setattr(document, "document_text", serialise)
+    gc.callbacks.append(cb)
+    try:
+        for _ in range(20):  # many more allocations than the youngest threshold (700)
+            g.save(tmp_path / "g.graph.json")
+    finally:
+        gc.callbacks.remove(cb)
+    assert during == [] and gc.isenabled()
+    assert Graph.load(tmp_path / "g.graph.json").to_document() == g.to_document()
+
+
+def test_a_save_that_fails_leaves_the_collector_on(collector_on, tmp_path):
+    g = Graph.load(TEMPLATE)
+    g.nodes[next(iter(g.nodes))].pos = (float("nan"), 0.0)
+    with pytest.raises(GraphFormatError):
+        g.save(tmp_path / "g.graph.json")
+    assert gc.isenabled() and not (tmp_path / "g.graph.json").exists()
