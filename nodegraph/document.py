@@ -248,7 +248,13 @@ def graph_from_document(doc: Any, base_dir: str | Path | None = None,
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise GraphFormatError(f"not a {FORMAT} document")
     check_values(doc)
-    doc = migrate(dict(doc))
+    return _graph_from_checked(migrate(dict(doc)), base_dir, registry, repair)
+
+
+def _graph_from_checked(doc: dict[str, Any], base_dir: str | Path | None,
+                        registry: Registry | None, repair: bool) -> Graph:
+    """The graph of a document whose values are checked and whose version is migrated
+    (`parse_document` does both: a load walked every value of the file twice)."""
     g = Graph(registry, base_dir)
     doc = g.registry.upgrade(doc)  # the packs' own renames and splits of node types
     nodes = doc.get("nodes", {})
@@ -472,7 +478,7 @@ def load_graph(path: Path, registry: Registry | None = None, repair: bool = Fals
     with collector_paused():  # every object made here stays alive: see collector
         doc = parse_document(data, str(path))
         try:
-            g = graph_from_document(doc, path.parent.resolve(), registry, repair)
+            g = _graph_from_checked(doc, path.parent.resolve(), registry, repair)
         except GraphFormatError as exc:
             raise GraphFormatError(f"{path}: {exc}") from None
     g.path = path
