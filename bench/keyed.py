@@ -30,6 +30,10 @@ and constrained, temporal off). Per N:
   points (JAX compiles per batch shape); wall and CPU seconds, medians, each process's
   ratio and each back-to-back pair's ratio (`*_paired_median`, `*_paired_range`), the
   spread one process or one pair would show. `--dlt-only` runs only this.
+  Read the CPU ratio beside the wall one: aniposelib's triangulation (JAX/XLA) runs ~40% of
+  its CPU on a second thread, ours on one, so its wall clock depends on whether the other
+  core is free (quiet runs: 304k-464k points/s) while both sides' CPU rates hold within
+  ~1% (at load 8-10: ours 403k-405k, aniposelib 241k-242k points per CPU s, 1.67x).
 
 Timings are the best of --repeats runs (the machine is shared: read the ratios); the
 machine's load average is printed with the figures; `--quiet-load 0.5` first waits
