@@ -214,3 +214,19 @@ def test_one_thread_reading_a_reference_twice_gets_one_source(tmp_path):
     os.utime(front, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
     with pytest.raises(StaleFootage):
         codec.decode(*encoded)
+
+
+def test_side_nodes_the_store_could_not_hold_are_not_sent_ahead_again(tmp_path, monkeypatch):
+    """Footage with notes is not stored, so a sync of it that ran ahead would run again in
+    the shot's task: once seen, this process evaluates that region's side nodes here."""
+    g = Graph.load(TWO_VIEW)
+    rid = _rid()
+    monkeypatch.setattr(tasks, "_SIDE_COST", {rid: 0.2})
+    monkeypatch.setattr(tasks, "_REGION_RATE", {rid: 1e-3})
+    monkeypatch.setattr(tasks, "_SIDE_UNSTORED", set())
+    job = tasks._SideJob(rid, ["front", "side", "sync"], None, None, None,
+                         {"status": "done", "stored": ["front", "side"], "cpu_seconds": 0.3,
+                          "errors": []})
+    job.finish(tasks.Timeline())
+    store = ResultStore(tmp_path / "store")
+    assert tasks._fork_side({"shot": "s", "config": {}}, g, store, tasks.Timeline()) is None

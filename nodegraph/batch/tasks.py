@@ -71,6 +71,10 @@ MIN_OWN_WEIGHT = 0.25  # the task's own chunk keeps at least this share of a chu
 # (a task's round trip and graph cost ~0.01-0.02 s; a still picture's source is cheaper
 # here). Until measured they are evaluated here, beside the chunk tasks.
 SIDE_TASK_MIN_S = 0.05
+# regions whose side nodes a side task could not leave in the store (footage read otherwise
+# than it says is not stored: its node warns in every run): this process no longer sends
+# them ahead, where the work would only be done twice
+_SIDE_UNSTORED: set[str] = set()
 
 
 class _NeedCompute(Exception):
@@ -513,6 +517,8 @@ class _SideJob:
         res = self.result or {}
         if res.get("status") == "done" and not res.get("errors"):
             _SIDE_COST[self.rid] = float(res.get("cpu_seconds", 0.0))
+            if set(res.get("stored", [])) != set(self.nodes):
+                _SIDE_UNSTORED.add(self.rid)
         return {"side_remote": self.nodes, "side_worker": res.get("worker"),
                 "side_stored": res.get("stored", []),
                 "side_task_cpu_seconds": round(res.get("cpu_seconds", 0.0), 4),
@@ -536,7 +542,7 @@ def _fork_side(payload: dict[str, Any], g: Graph, store: ResultStore, tl: Timeli
         return None
     rid = _region_id(g, region)
     load_rates(store, rid)
-    if _SIDE_COST.get(rid, 0.0) < SIDE_TASK_MIN_S:
+    if _SIDE_COST.get(rid, 0.0) < SIDE_TASK_MIN_S or rid in _SIDE_UNSTORED:
         return None  # not measured (a split measures it here) or cheaper than a task
     client = _worker_client()
     idle = _idle_workers(client) if client is not None else {}
