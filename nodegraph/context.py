@@ -6,7 +6,7 @@ import threading
 from collections.abc import Callable
 from pathlib import Path
 
-from .errors import Cancelled
+from .errors import Cancelled, NodeError
 from .fileio import posix_separators
 from .outputs import Outputs, Recognise, output_path
 
@@ -86,6 +86,19 @@ class Context:
     def resolve(self, path: str | Path) -> Path:
         """A path from a param, relative to the graph file's folder."""
         return resolve_path(self.base_dir, path)
+
+    def write_folder(self, param: str, path: str | Path, also: Path | None = None) -> Path:
+        """A folder a param names for this node to write into (a cache), relative to the
+        graph file's folder: it must lie under the output folder (or `also`, the node's
+        own default place) unless the run allows writing outside it, so a shared graph
+        file cannot make a node write anywhere."""
+        full = self.resolve(path)
+        base = Path(self.out_dir).expanduser().resolve()
+        roots = [base] + ([Path(also).expanduser().resolve()] if also is not None else [])
+        if self.allow_outside or any(full == r or r in full.parents for r in roots):
+            return full
+        raise NodeError(f"{param} {str(path)!r:.80} is outside the output folder {base}: "
+                        "give a folder under it, or run with --allow-outside to allow this")
 
     def outputs(self, overwrite: bool = False, recognise: Recognise | None = None) -> Outputs:
         """This node's files for this evaluation (the one write path: see `outputs.py`)."""

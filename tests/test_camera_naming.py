@@ -155,7 +155,9 @@ def _rigged_detection(shoot: Path, cache: Path) -> Graph:
                    "params": {"videos": str(shoot / "cam*.mp4"), "stride": 2, "last": 19,
                               "sync": "none", "cache_dir": str(cache)}}},
         "links": [["cameras.rig", "detect.rig"]]}
-    return graph_from_document(doc, ROOT)
+    g = graph_from_document(doc, ROOT)
+    g.allow_outside = True  # a test's own cache folder, outside any output folder
+    return g
 
 
 def test_a_centred_crop_stops_the_node_saying_which_image_fit(tmp_path, detection_cache):

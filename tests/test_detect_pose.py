@@ -59,7 +59,9 @@ def _graph(videos: str, **params) -> Graph:
     doc = {"format": "rotograph.graph", "version": 1,
            "nodes": {"detect": {"type": "rotoscope.detect_pose",
                                 "params": {"videos": videos, **params}}}, "links": []}
-    return graph_from_document(doc, ROOT)
+    g = graph_from_document(doc, ROOT)
+    g.allow_outside = True  # a test's own cache folder, outside any output folder
+    return g
 
 
 def test_detects_every_limb_joint_on_a_real_frame():
@@ -382,6 +384,7 @@ def test_a_rig_without_the_views_cameras_is_an_error_naming_them(tmp_path):
                                 "params": {"videos": str(folder), "cache_dir": str(tmp_path)}}},
            "links": [["rig.rig", "detect.rig"]]}
     g = graph_from_document(doc, ROOT)
+    g.allow_outside = True  # a test's own cache folder, outside any output folder
     with pytest.raises(EvaluationError, match=r"no camera for view\(s\) front .*cam01"):
         g.evaluate("detect.report")
 

@@ -103,3 +103,38 @@ def test_a_calibrated_camera_without_a_usable_name_is_refused(name: str, says: s
     assert len(problems) == 1 and says in problems[0]
     assert all(len(p) < 300 for p in camera_problems(
         Camera(name, np.zeros((3, 3)), np.eye(3), np.zeros(3), (640, 360))))
+
+
+def test_a_folder_a_graph_names_to_write_into_must_be_under_the_output_folder(tmp_path
+                                                                              ) -> None:
+    """detect_pose's cache_dir: a shared graph file naming '../..' made a node create
+    folders and write its cache files wherever the file said."""
+    from nodegraph.context import Context
+
+    graph_dir, out, cache = tmp_path / "graphs", tmp_path / "out", tmp_path / "cache"
+    ctx = Context("detect", graph_dir, out)
+    with pytest.raises(NodeError, match=r"cache_dir '\.\./elsewhere' is outside the output "
+                       r"folder .*--allow-outside"):
+        ctx.write_folder("cache_dir", "../elsewhere")
+    assert ctx.write_folder("cache_dir", str(out / "cache")) == out / "cache"
+    assert ctx.write_folder("cache_dir", str(cache / "a"), also=cache) == cache / "a"
+    ctx.allow_outside = True
+    assert ctx.write_folder("cache_dir", "../elsewhere") == tmp_path / "elsewhere"
+
+
+def test_detect_pose_refuses_a_cache_folder_outside_the_output_folder(tmp_path) -> None:
+    pytest.importorskip("mediapipe")
+    from pathlib import Path
+
+    from nodegraph.document import graph_from_document
+
+    root = Path(__file__).resolve().parents[1]
+    doc = {"format": "rotograph.graph", "version": 1, "links": [], "nodes": {"detect": {
+        "type": "rotoscope.detect_pose", "params": {
+            "videos": str(root / "graphs" / "data" / "real" / "cam01.mp4"), "stride": 50,
+            "sync": "none", "cache_dir": str(tmp_path / "elsewhere")}}}}
+    g = graph_from_document(doc, root)
+    g.out_dir = tmp_path / "out"
+    g.evaluate(raise_errors=False)
+    assert "is outside the output folder" in g.errors["detect"].message
+    assert not (tmp_path / "elsewhere").exists()

@@ -48,6 +48,7 @@ def _detect(folder: Path, cache: Path, rig: bool, sync: str = "keypoints",
         links = [["cameras.rig", "d.rig"]]
     g = graph_from_document({"format": "rotograph.graph", "version": 1, "links": links,
                              "nodes": nodes}, ROOT)
+    g.allow_outside = True  # a test's own cache folder, outside any output folder
     g.evaluate("d.report")
     return g
 

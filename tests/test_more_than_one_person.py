@@ -258,7 +258,9 @@ def _graph(cache: Path, **detect):
         "triangulate": {"type": "rotoscope.triangulate", "params": {}}},
         "links": [["cameras.rig", "detect.rig"], ["detect.trace", "triangulate.trace"],
                   ["cameras.rig", "triangulate.rig"]]}
-    return graph_from_document(doc, ROOT)
+    g = graph_from_document(doc, ROOT)
+    g.allow_outside = True  # a test's own cache folder, outside any output folder
+    return g
 
 
 # Each actor's side of the platform in each view (hips x, pixels): the woman stands

@@ -118,6 +118,7 @@ def test_frames_without_a_person_are_warned_with_their_ranges(tmp_path):
             "videos": str(folder / "*.mp4"), "frames": "all", "sync": "none",
             "swaps": "time", "cache_dir": str(tmp_path / "cache")}}}}
     g = graph_from_document(doc, ROOT)
+    g.allow_outside = True  # a test's own cache folder, outside any output folder
     g.evaluate("detect.report")
     assert g.outputs("detect")["report"]["no_person"]["cam01"] == [3, 4, 5, 8]
     said = [w for w in g.warnings("detect") if "no person" in w]
@@ -262,6 +263,7 @@ def test_manual_offsets_detect_each_view_at_its_own_shifted_frames(tmp_path):
             "last": 6, "sync": "manual", "offsets": {"cam03": 3}, "swaps": "time",
             "cache_dir": str(tmp_path / "cache")}}}}
     g = graph_from_document(doc, ROOT)
+    g.allow_outside = True  # a test's own cache folder, outside any output folder
     g.evaluate("detect.trace")
     out = g.outputs("detect")
     assert {3, 5, 7, 9} <= set(out["detections"].views["cam03"].frames.tolist())
@@ -286,6 +288,7 @@ def test_a_video_that_cannot_be_decoded_is_named_with_what_to_do(tmp_path):
         "type": "rotoscope.detect_pose", "params": {
             "videos": str(folder / "*.mp4"), "cache_dir": str(tmp_path / "cache")}}}}
     g = graph_from_document(doc, ROOT)
+    g.allow_outside = True  # a test's own cache folder, outside any output folder
     with pytest.raises(EvaluationError, match=r"detect: view 'cam02': .*cam02\.mp4: OpenCV "
                        r"cannot decode this file as video: re-encode it"):
         g.evaluate("detect.report")
@@ -393,6 +396,7 @@ def test_manual_offsets_that_are_not_whole_frames_per_view_are_named(tmp_path, o
             "videos": str(DEMO / "cam0[13].mp4"), "sync": "manual", "offsets": offsets,
             "cache_dir": str(tmp_path / "cache")}}}}
     g = graph_from_document(doc, ROOT)
+    g.allow_outside = True  # a test's own cache folder, outside any output folder
     with pytest.raises(EvaluationError, match=said):
         g.evaluate("detect.trace")
 

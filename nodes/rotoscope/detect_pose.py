@@ -176,7 +176,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
             + "\": [\"left_shoulder\", \"left_elbow\"]}")
     existing = inputs.get("trace")
     trace_frames = sorted(existing) if existing is not None else []
-    cache_dir = ctx.resolve(params["cache_dir"]) if params["cache_dir"] else default_cache_dir()
+    cache_dir = ctx.write_folder("cache_dir", params["cache_dir"], default_cache_dir()) \
+        if params["cache_dir"] else default_cache_dir()
     rig = inputs.get("rig")
     if rig is not None:
         missing = [n for n in paths if n not in rig.names]
@@ -678,7 +679,8 @@ DETECT_POSE = NodeType(
                   "the reference view's first frame on the actor (the figure nearest it); "
                   "other people detected in any view are looked past (docs/detection.md)"),
         Param("cache_dir", "path", "", widget="file",
-              doc="detection cache folder (default $ROTOGRAPH_DETECTIONS, else "
+              doc="detection cache folder, under the output folder or the default one "
+                  "unless run with --allow-outside (default $ROTOGRAPH_DETECTIONS, else "
                   "~/.cache/rotograph/detections)"),
     ),
     compute=_compute,
