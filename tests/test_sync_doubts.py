@@ -110,21 +110,15 @@ def test_a_periodic_motion_is_ambiguous():
 def test_detect_pose_without_a_rig_warns_of_the_doubtful_view(tmp_path, detection_cache):
     """The node as a user runs it: cam03's file re-cut to start 10 frames late, no rig
     linked. Before, cam02 was put 39 frames off with no word."""
-    import subprocess
     from pathlib import Path
+
+    from demo_footage import demo_with_a_late_view
 
     from nodegraph.document import graph_from_document
 
     pytest.importorskip("mediapipe")
     root = Path(__file__).resolve().parents[1]
-    demo = root / "graphs" / "data" / "real"
-    shoot = tmp_path / "shoot"
-    shoot.mkdir()
-    for n in ("cam01", "cam02", "cam04"):
-        (shoot / f"{n}.mp4").symlink_to(demo / f"{n}.mp4")
-    subprocess.run(["ffmpeg", "-v", "error", "-i", str(demo / "cam03.mp4"), "-vf",
-                    "trim=start_frame=10,setpts=PTS-STARTPTS", "-c:v", "libx264", "-preset",
-                    "ultrafast", str(shoot / "cam03.mp4")], check=True)
+    shoot = demo_with_a_late_view(tmp_path / "shoot", "cam03", 10)
     g = graph_from_document({"format": "rotograph.graph", "version": 1, "links": [],
                              "nodes": {"d": {"type": "rotoscope.detect_pose", "params": {
                                  "videos": str(shoot / "cam*.mp4"), "frames": "all",

@@ -6,11 +6,11 @@ start would cut it."""
 
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+from demo_footage import demo_with_a_late_view
 
 from nodegraph import Graph
 from nodes.rotoscope.detections import Detections, ViewDetections
@@ -110,13 +110,7 @@ def test_a_phone_started_half_a_second_late_syncs_in_the_template(tmp_path, dete
     frames late: cam02 is placed 30 frames earlier than in the uncut demo, the report says
     how, no warning (before: offset -4, 19-27 px, warned, half its keys dropped)."""
     pytest.importorskip("mediapipe")
-    shoot = tmp_path / "shoot"
-    shoot.mkdir()
-    for n in ("cam01", "cam03", "cam04"):
-        (shoot / f"{n}.mp4").symlink_to(DEMO / f"{n}.mp4")
-    subprocess.run(["ffmpeg", "-v", "error", "-i", str(DEMO / "cam02.mp4"), "-vf",
-                    "trim=start_frame=30,setpts=PTS-STARTPTS", "-c:v", "libx264", "-preset",
-                    "ultrafast", str(shoot / "cam02.mp4")], check=True)
+    shoot = demo_with_a_late_view(tmp_path / "shoot", "cam02", 30)
     g = Graph.load(ROOT / "graphs" / "real_capture.graph.json")
     g.set_param("detect", "videos", str(shoot / "cam*.mp4"))
     g.set_param("detect", "cache_dir", str(detection_cache))
