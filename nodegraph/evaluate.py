@@ -314,9 +314,9 @@ class Evaluator:
             hit = (store.get_written(nid, nt.name, store_key, self.g.out_dir) if writes
                    else store.get(nid, nt.name, key))
             if hit is not None:
-                outs, hashes = hit
+                outs, hashes, warned = hit
                 st.hits += 1
-                self._accept(st, nid, key, dict(outs), dict(hashes), [])
+                self._accept(st, nid, key, dict(outs), dict(hashes), list(warned))
                 if writes:
                     st.written = _identities(_written_paths(nt, outs))
                 return
@@ -352,9 +352,10 @@ class Evaluator:
         st.evals += 1
         if store is not None and not (node.mute or node.bypass):
             if writes:
-                store.put_written(nid, nt.name, store_key, outs, hashes, self.g.out_dir)
+                store.put_written(nid, nt.name, store_key, outs, hashes, self.g.out_dir,
+                                  list(ctx.warnings))
             else:
-                store.put(nid, nt.name, key, outs, hashes)
+                store.put(nid, nt.name, key, outs, hashes, list(ctx.warnings))
         self._accept(st, nid, key, outs, hashes, ctx.warnings)
         if writes:
             st.written = _identities(_written_paths(nt, outs))

@@ -22,14 +22,16 @@ if TYPE_CHECKING:
 
 
 class ResultStore(Protocol):
+    # A hit is (outputs, hashes, warnings): the warnings the node gave when it computed
+    # them, so a result served from the store says what a computed one says.
     def get(self, node: str, type_name: str, key: bytes
-            ) -> tuple[dict[str, Any], dict[str, bytes]] | None: ...
+            ) -> tuple[dict[str, Any], dict[str, bytes], list[str]] | None: ...
 
     def put(self, node: str, type_name: str, key: bytes, outputs: dict[str, Any],
-            hashes: dict[str, bytes]) -> None: ...
+            hashes: dict[str, bytes], warnings: list[str]) -> None: ...
 
     # Optional: a store with `get_written(node, type_name, key, out_dir)` and
-    # `put_written(node, type_name, key, outputs, hashes, out_dir)` also serves nodes that
+    # `put_written(node, type_name, key, outputs, hashes, out_dir, warnings)` also serves nodes that
     # write files, by writing the stored files into `out_dir` (nodegraph/batch/written.py).
 
 

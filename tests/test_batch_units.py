@@ -123,8 +123,9 @@ def test_store_put_get_is_keyed_by_content_and_skips_uncodable(tmp_path):
     first, second = np.arange(5), np.arange(9)
     store.put("n", "bt.collect", key, {"x": first}, {"x": value_hash(first)})
     store.put("other", "bt.collect", key, {"x": second}, {"x": value_hash(second)})  # first wins
-    outs, hashes = store.get("m", "bt.collect", key)
+    outs, hashes, warned = store.get("m", "bt.collect", key)
     assert list(outs["x"]) == [0, 1, 2, 3, 4] and hashes == {"x": value_hash(first)}
+    assert warned == []
     assert store.get("m", "bt.solve", key) is None  # same key, other type: not served
     store.put("w", "bt.write", key[::-1], {"files": []}, {})
     store.put("u", "bt.collect", key[::-1], {"x": object()}, {"x": b"0" * 16})
@@ -394,7 +395,7 @@ def test_store_places_a_writers_files_only_where_the_write_path_allows(tmp_path)
     key = bytes(range(16))
     store.put_written("write", "bt.write", key, {"files": [str(a / "series.txt")]},
                       {"files": b"h" * 16}, a)
-    outs, hashes = store.get_written("write", "bt.write", key, tmp_path / "b")
+    outs, hashes, _ = store.get_written("write", "bt.write", key, tmp_path / "b")
     assert outs == {"files": [str((tmp_path / "b/series.txt").resolve())]}
     assert (tmp_path / "b/series.txt").read_text() == "x 1\n"
     assert read_manifest(tmp_path / "b")["series.txt"]["node"] == "write"
@@ -587,3 +588,35 @@ def test_a_failed_chunk_teaches_no_split_cost(monkeypatch) -> None:
     clean = {**failed, "cpu_seconds": 4.12, "errors": []}
     tasks.record_split_cost("r", [clean], 0.01)
     assert tasks._SPLIT_COST["r"]["chunk_key"] == pytest.approx((4.12 - tasks.CHUNK_TASK_S) / 250)
+
+
+def test_a_result_served_from_the_store_keeps_its_warnings(tmp_path):
+    """A stored hit used to come back with no warnings: a re-run from the shared store,
+    or a shot whose sync ran on another worker, said less than the same shot computed."""
+    from nodegraph import NodeType, Output, Param
+
+    calls = []
+
+    def warn(ctx, inputs, params):
+        calls.append(1)
+        ctx.warn(f"odd value {params['v']}")
+        return {"out": params["v"]}
+
+    reg = Registry()
+    reg.add(NodeType("bt.warn", "test", "warns", outputs=(Output("out", "float"),),
+                     params=(Param("v", "float", 1.0),), compute=warn))
+    store = ResultStore(tmp_path)
+    for _ in range(2):  # computed, then served from the store by a fresh graph
+        g = Graph(reg)
+        g.add_node("bt.warn", "w", {"v": 2.0})
+        g.result_store = store
+        assert g.evaluate("w.out") == 2.0
+        assert g.warnings("w") == ["odd value 2.0"]
+    assert len(calls) == 1 and store.counts["w"]["hits"] == 1
+    # an entry written before warnings were kept is a miss, so none is ever dropped
+    key = bytes.fromhex(store.keys()[0])
+    entry = next((tmp_path / "objects").rglob("entry.json"))
+    doc = json.loads(entry.read_text())
+    del doc["warnings"]
+    entry.write_text(json.dumps(doc))
+    assert store.get("w", "bt.warn", key) is None

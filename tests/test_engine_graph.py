@@ -369,9 +369,9 @@ class DictStore:
         self.gets += 1
         return self.data.get((type_name, key))
 
-    def put(self, node, type_name, key, outputs, hashes):
+    def put(self, node, type_name, key, outputs, hashes, warnings):
         self.puts += 1
-        self.data[(type_name, key)] = (outputs, hashes)
+        self.data[(type_name, key)] = (outputs, hashes, warnings)
 
 
 def test_result_store_shares_work_between_graphs(engine_registry):

@@ -271,6 +271,7 @@ def _record(manifest: dict[str, Any], o: ShotOutcome, digest: str | None, out: P
         "status": o.status, "digest": digest, "files": o.files, "seconds": round(o.seconds, 4),
         "errors": [{"node": e.get("node", ""), "message": e.get("message", "")}
                    for e in o.errors],
+        "warnings": o.result.get("warnings", {}),
         "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
 
@@ -292,6 +293,11 @@ def summary_table(report: BatchReport) -> str:
     n = {s: sum(o.status == s for o in report.outcomes) for s in ("done", "failed", "skipped")}
     lines.append(f"{len(report.outcomes)} shots: {n['done']} done, {n['failed']} failed, "
                  f"{n['skipped']} skipped in {report.seconds:.1f} s; manifest {report.manifest}")
+    warned = [(o.name, sum(map(len, o.result.get("warnings", {}).values())))
+              for o in report.outcomes]
+    if any(k for _, k in warned):  # each shot's warnings are in the manifest, by node
+        lines.append("warnings: " + ", ".join(f"{s} {k}" for s, k in warned if k)
+                     + " (listed by node in the manifest)")
     if report.store:
         st = report.store
         lines.append(f"result store: {st['entries']} entries, {st['bytes'] / 1e6:.1f} MB"

@@ -25,7 +25,7 @@ import tempfile
 import threading
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -81,6 +81,13 @@ def write_entry(final: Path, tmp_root: Path, body: dict[str, Any], value: Any,
         return True
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _warned(body: dict[str, Any]) -> bool:
+    """Whether an entry keeps its node's warnings (a list of texts): one written before
+    they were kept is a miss, recomputed once, so no hit ever drops a warning."""
+    w = body.get("warnings")
+    return isinstance(w, list) and all(isinstance(x, str) for x in w)
 
 
 def read_entry(folder: Path) -> tuple[dict[str, Any], Any] | None:
@@ -211,12 +218,12 @@ class ResultStore:
 
     @_timed
     def get(self, node: str, type_name: str, key: bytes
-            ) -> tuple[dict[str, Any], dict[str, bytes]] | None:
+            ) -> tuple[dict[str, Any], dict[str, bytes], list[str]] | None:
         if self._skipped(node, type_name):
             return None
         folder = self._entry_dir(key)
         got = None if (folder / UNFAITHFUL).exists() else self._read(folder)
-        if got is None or got[0].get("type") != type_name:
+        if got is None or got[0].get("type") != type_name or not _warned(got[0]):
             self._count(node, "misses")
             return None
         doc, outputs = got
@@ -226,7 +233,7 @@ class ResultStore:
             return None
         eviction.touch(folder)
         self._count(node, "hits")
-        return outputs, hashes
+        return outputs, hashes, list(doc["warnings"])
 
     def _read(self, folder: Path) -> tuple[dict[str, Any], Any] | None:
         """An entry, or None; an entry that is there but cannot be read (what a crash can
@@ -252,11 +259,12 @@ class ResultStore:
 
     @_timed
     def put(self, node: str, type_name: str, key: bytes, outputs: dict[str, Any],
-            hashes: dict[str, bytes]) -> None:
+            hashes: dict[str, bytes], warnings: Sequence[str] = ()) -> None:
         if self._skipped(node, type_name) or self.has(key):
             return
         body = {"type": type_name, "node": node, "key": key.hex(),
-                "hashes": {n: h.hex() for n, h in hashes.items()}}
+                "hashes": {n: h.hex() for n, h in hashes.items()},
+                "warnings": [str(w) for w in warnings]}
         try:
             encoded = codec.encode(dict(outputs))
         except codec.Uncodable:
@@ -285,7 +293,8 @@ class ResultStore:
     # --- writers: their files kept with their outputs, written again into a new folder ---
     @_timed
     def put_written(self, node: str, type_name: str, key: bytes, outputs: dict[str, Any],
-                    hashes: dict[str, bytes], out_dir: str | Path) -> None:
+                    hashes: dict[str, bytes], out_dir: str | Path,
+                    warnings: Sequence[str] = ()) -> None:
         ports = self.files_ports.get(type_name)
         if not ports or node in self.skip_nodes or self.has(key):
             return
@@ -302,6 +311,7 @@ class ResultStore:
             return
         body = {"type": type_name, "node": node, "key": key.hex(), "written": rels,
                 "hashes": {n: h.hex() for n, h in kept.items()},
+                "warnings": [str(w) for w in warnings],
                 "file_digests": [_digest(b) for b in blobs]}
         if write_entry(self._entry_dir(key), self.root / "tmp", body, None, encoded):
             self._count(node, "puts")
@@ -317,7 +327,8 @@ class ResultStore:
             return None
         folder = self._entry_dir(key)
         got = None if (folder / UNFAITHFUL).exists() else self._read(folder)
-        if got is None or got[0].get("type") != type_name or "written" not in got[0]:
+        if got is None or got[0].get("type") != type_name or "written" not in got[0] \
+                or not _warned(got[0]):
             self._count(node, "misses")
             return None
         doc, value = got
@@ -338,7 +349,7 @@ class ResultStore:
             return None
         eviction.touch(folder)
         self._count(node, "hits")
-        return outs, {**hashes, **{p: safe_hash(outs[p]) for p in ports}}
+        return outs, {**hashes, **{p: safe_hash(outs[p]) for p in ports}}, list(doc["warnings"])
 
     def has(self, key: bytes) -> bool:
         return (self._entry_dir(key) / "entry.json").is_file()

@@ -168,6 +168,11 @@ def _failures(g: Graph) -> list[dict[str, str]]:
             for f in g.errors.values() if f.upstream is None]
 
 
+def _warnings(g: Graph) -> dict[str, list[str]]:
+    """Each node's warnings (computed here or kept with its stored result)."""
+    return {n: w for n in g.nodes if (w := g.warnings(n))}
+
+
 def _stats(g: Graph, store: ResultStore | None) -> dict[str, dict[str, Any]]:
     stats = g.stats
     for nid, counts in (store.counts if store else {}).items():
@@ -270,6 +275,7 @@ def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
                 "seconds": time.perf_counter() - t0, "errors": errors,
                 "cpu_seconds": time.process_time() - cpu0,
                 "files": [] if errors else files, "stats": _stats(g, store),
+                "warnings": _warnings(g),
                 # after a split, what follows the chunks
                 "evaluate_seconds": t_eval, "evaluate_cpu_seconds": c_eval,
                 "store_cpu_seconds": _store_cpu(store), "worker": os.getpid(),
