@@ -151,3 +151,17 @@ def test_rig_file_accepts_projection_matrices() -> None:
     for cam, back in zip(cams, rig.cameras, strict=True):
         assert np.allclose(back.project(pts), cam.project(pts), atol=1e-8)
         assert np.allclose(back.center, cam.center, atol=1e-9)
+
+
+def test_points_are_grouped_by_the_views_that_see_them_as_numpy_orders_rows():
+    """The DLT's grouping packs each point's seen-by pattern into an integer (np.unique on
+    the bool rows was a third of its time); the groups and their order must be the rows'."""
+    from nodes.rotoscope.triangulate import seen_patterns
+
+    rng = np.random.default_rng(3)
+    for views in (2, 3, 4, 9, 62, 63):
+        for n in (0, 1, 40, 3000):
+            seen = rng.random((views, n)) < 0.6
+            want, at = np.unique(seen.T, axis=0, return_inverse=True)
+            got, got_at = seen_patterns(seen)
+            assert np.array_equal(got, want) and np.array_equal(got_at, at.reshape(-1))

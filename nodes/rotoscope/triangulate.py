@@ -118,6 +118,21 @@ def undistort_pixels(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.nda
     return out
 
 
+def seen_patterns(seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct columns of (V, N) `seen` in np.unique's row order, and each point's
+    pattern index. Each column is packed into one integer (first view the highest bit),
+    whose order is the rows' lexicographic order: np.unique(axis=0) on the bool rows was
+    a third of a long clip's DLT."""
+    V = seen.shape[0]
+    if V > 62:  # more views than an int64 holds bits: the general path
+        patterns, inverse = np.unique(seen.T, axis=0, return_inverse=True)
+        return patterns, inverse.reshape(-1)
+    weights = np.left_shift(np.int64(1), np.arange(V - 1, -1, -1, dtype=np.int64))
+    codes, inverse = np.unique((seen.T != 0).astype(np.int64) @ weights, return_inverse=True)
+    patterns = (codes[:, None] & weights[None, :]) != 0
+    return patterns, inverse.reshape(-1)
+
+
 def dlt(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray,
          weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Linear triangulation of any number of views, grouped by which views see each
@@ -125,8 +140,7 @@ def dlt(cameras: Sequence[Camera], pixels: np.ndarray, seen: np.ndarray,
     N = pixels.shape[1]
     pts = np.zeros((N, 3))
     ok = seen.sum(axis=0) >= 2
-    patterns, inverse = np.unique(seen.T, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    patterns, inverse = seen_patterns(seen)
     for g, pattern in enumerate(patterns):
         views = np.flatnonzero(pattern)
         idx = np.flatnonzero((inverse == g) & ok)
