@@ -4,7 +4,8 @@ overhead against a plain in-process `rotograph run` loop; and splitting the two-
 template's keyed region (triangulate -> solve -> bounding-volume scale) of one long clip
 across 2 workers.
 
-    nice -n 10 python bench/batch.py --json        # ~3-4 min; --no-walk / --no-long
+    nice -n 10 python bench/batch.py --json        # ~3-4 min; --no-walk / --no-long;
+    #   --quiet-load 0.5 waits for a quiet machine before the 12 shots and before the split
 
 Every figure comes with the machine's load (`/proc/loadavg`, 1-minute) read just before
 it (and `*_end` after): on a shared machine wall-time speed-ups say more about the
@@ -57,6 +58,9 @@ from typing import Any  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from shots_csv import write_shots  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import quiet  # noqa: E402
 
 from nodegraph import Graph  # noqa: E402
 from nodegraph.batch.runner import BatchOptions, BatchReport, run_batch, start_client  # noqa: E402
@@ -763,13 +767,18 @@ def main() -> None:
     ap.add_argument("--no-long", action="store_true", help="skip the chunked long clip")
     ap.add_argument("--no-walk", action="store_true", help="skip the walk shots")
     ap.add_argument("--keep", action="store_true", help="keep the shots' folders and store")
+    quiet.add_arguments(ap)  # --quiet-load 0.5: each part waits for a quiet machine first
     args = ap.parse_args()
     root = Path(tempfile.mkdtemp(prefix="bench-batch-"))
-    fig: dict[str, Any] = {"load_average_1min": load(), "cpus": os.cpu_count()}
+    fig: dict[str, Any] = {"cpus": os.cpu_count()}
+    fig.update({f"walk_{k}": v for k, v in quiet.settle(args).items()})
+    fig["load_average_1min"] = load()
     try:
         if not args.no_walk:
             fig.update(walk_figures(root, args.shots, args.walk_rounds))
         if not args.no_long:
+            # the walk rounds leave the load at ~2: the split's figures wait again
+            fig.update({f"long_clip_{k}": v for k, v in quiet.settle(args).items()})
             # the first length under the issue's names, every length in `long_clips`
             clips = [chunk_figures(root / f"len{i}", s, args.repeats)
                      for i, s in enumerate(args.long_seconds)]
