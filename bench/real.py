@@ -102,15 +102,17 @@ def detect_speed() -> tuple[float, float]:
 
 def run_template(cache: Path, out: Path) -> float:
     t = time.perf_counter()
+    # the bench's own empty cache, outside --out: allowed explicitly (ctx.write_folder)
     subprocess.run([sys.executable, "-m", "nodegraph.cli", "run", str(TEMPLATE), "--out",
-                    str(out), "--quiet", "--set", f"detect.cache_dir={cache}"], check=True,
+                    str(out), "--quiet", "--allow-outside", "--set",
+                    f"detect.cache_dir={cache}"], check=True,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return time.perf_counter() - t
 
 
 def template_reports(cache: Path, out: Path) -> dict:
     g = Graph.load(TEMPLATE)
-    g.out_dir = out
+    g.out_dir, g.allow_outside = out, True  # the bench's own cache folder
     g.set_param("detect", "cache_dir", str(cache))
     g.evaluate("detect.report", "fit.report")
     det, fit = g.outputs("detect")["report"], g.outputs("fit")["report"]
@@ -127,6 +129,7 @@ def raw_detections(cache: Path) -> Detections:
             "videos": str(DATA / "cam*.mp4"), "frames": "all", "sync": "none", "swaps": "off",
             "cache_dir": str(cache)}}}}
     g = graph_from_document(doc, ROOT)
+    g.allow_outside = True  # the bench's own cache folder
     g.evaluate("d.report")
     return g.outputs("d")["detections"]
 
@@ -278,6 +281,7 @@ def detections_of(folder: Path, cache: Path) -> Detections:
             "videos": str(folder / "cam*.mp4"), "frames": "all", "sync": "none",
             "swaps": "off", "cache_dir": str(cache)}}}}
     g = graph_from_document(doc, ROOT)
+    g.allow_outside = True  # the bench's own cache folder
     g.evaluate("d.report")
     return g.outputs("d")["detections"]
 

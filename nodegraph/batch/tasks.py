@@ -450,22 +450,9 @@ def run_sinks(payload: dict[str, Any]) -> dict[str, Any]:
             worker_registry(cfg.get("packs", ()), cfg.get("sys_path", ())), set(),
             set(spec["ports"]))
         g = graph_from_document(spec["document"], payload["base_dir"], reg)
-        store = make_store(payload, g)
-        if store is None:
-            raise NodeGraphError("a shot's writers elsewhere need the shared result store")
-        folder = Path(tempfile.mkdtemp(prefix=".sinks-"))
-        try:
-            g.out_dir, g.result_store = folder, store
-            tl.mark("evaluate")
-            g.evaluate(raise_errors=False)
-        finally:
-            shutil.rmtree(folder, ignore_errors=True)
+        store = _evaluate_beside(payload, g, "writers", tl)
         return {"shot": payload.get("shot"), "status": "done", "nodes": spec["nodes"],
-                "seconds": time.perf_counter() - t0,
-                "cpu_seconds": time.process_time() - cpu0, "worker": os.getpid(),
-                "store_cpu_seconds": _store_cpu(store), "timeline": tl.done(),
-                "errors": [{"node": f.node, "message": f.message} for f in g.errors.values()
-                           if f.upstream is None]}
+                **_beside_result(g, store, t0, cpu0, tl)}
     except Exception as exc:  # the shot's task computes whatever did not come back
         return _error_result(payload, exc, t0)
 
@@ -574,27 +561,41 @@ def run_side(payload: dict[str, Any]) -> dict[str, Any]:
     tl = Timeline("build")
     try:
         g = build_graph(payload)
-        store = make_store(payload, g)
-        if store is None:
-            raise NodeGraphError("a shot's side nodes elsewhere need the shared result store")
-        folder = Path(tempfile.mkdtemp(prefix=".side-"))
-        try:
-            g.out_dir, g.result_store = folder, store
-            tl.mark("evaluate")
-            g.evaluate(*payload["side"], raise_errors=False)
-        finally:
-            shutil.rmtree(folder, ignore_errors=True)
+        store = _evaluate_beside(payload, g, "side nodes", tl, payload["side"])
         counts = store.counts
         stored = [n for n in payload["side"]
                   if counts.get(n, {}).get("puts") or counts.get(n, {}).get("hits")]
         return {"shot": payload.get("shot"), "status": "done", "nodes": payload["side"],
-                "stored": stored, "seconds": time.perf_counter() - t0,
-                "cpu_seconds": time.process_time() - cpu0, "worker": os.getpid(),
-                "store_cpu_seconds": _store_cpu(store), "timeline": tl.done(),
-                "errors": [{"node": f.node, "message": f.message} for f in g.errors.values()
-                           if f.upstream is None]}
+                "stored": stored, **_beside_result(g, store, t0, cpu0, tl)}
     except Exception as exc:  # the shot's task computes whatever did not come back
         return _error_result(payload, exc, t0)
+
+
+def _evaluate_beside(payload: dict[str, Any], g: Graph, what: str, tl: Timeline,
+                     targets: list[str] | None = None) -> ResultStore:
+    """Evaluate part of a shot on another worker (its writers, its side nodes) into a
+    scratch folder: the shared store keeps the values and files for the shot's task."""
+    store = make_store(payload, g)
+    if store is None:
+        raise NodeGraphError(f"a shot's {what} elsewhere need the shared result store")
+    folder = Path(tempfile.mkdtemp(prefix=".beside-"))
+    try:
+        g.out_dir, g.result_store = folder, store
+        tl.mark("evaluate")
+        g.evaluate(*(targets or ()), raise_errors=False)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    return store
+
+
+def _beside_result(g: Graph, store: ResultStore, t0: float, cpu0: float, tl: Timeline
+                   ) -> dict[str, Any]:
+    """What a task beside the shot's reports: its times, store CPU, timeline, errors."""
+    return {"seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - cpu0,
+            "worker": os.getpid(), "store_cpu_seconds": _store_cpu(store),
+            "timeline": tl.done(),
+            "errors": [{"node": f.node, "message": f.message} for f in g.errors.values()
+                       if f.upstream is None]}
 
 
 def _region_id(g: Graph, region: chunking.Region) -> str:
