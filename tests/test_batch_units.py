@@ -16,7 +16,7 @@ from nodegraph.batch import chunking, tasks
 from nodegraph.batch import value_codec as codec
 from nodegraph.batch.manifest import shot_digest
 from nodegraph.batch.shots import ShotsError, read_shots, resolve_overrides
-from nodegraph.batch.store import ResultStore
+from nodegraph.batch.store import ENTRY_SUFFIX, ResultStore
 
 TESTS = str(Path(__file__).parent)
 
@@ -139,7 +139,7 @@ def test_store_put_get_is_keyed_by_content_and_skips_uncodable(tmp_path):
     assert store.get_output(bytes(16), "x") is None  # nor handed to a chunk
     assert list(store.get_output(key, "x")[0]) == [0, 1, 2, 3, 4]
     assert not list((tmp_path / "tmp").iterdir())  # no half-written entries left behind
-    entry = tmp_path / "objects" / key.hex()[:2] / f"{key.hex()}-v2" / "entry.json"
+    entry = tmp_path / "objects" / key.hex()[:2] / f"{key.hex()}{ENTRY_SUFFIX}" / "entry.json"
     entry.write_text(entry.read_text()[:-5])  # a damaged entry is a miss, not a failure
     assert store.get("m", "bt.collect", key) is None and store.counts["m"]["misses"] == 2
 
@@ -321,7 +321,8 @@ def test_store_entries_of_another_format_version_are_misses_and_evicted_first(tm
     assert list(store.get("n", "bt.collect", key)[0]["x"]) == [0, 1, 2, 3, 4]
     assert store.keys() == [key.hex()]
     os.utime(old / "entry.json", (1.0, 1.0))  # never used since the upgrade
-    new_size = sum(f.stat().st_size for f in (old.parent / f"{key.hex()}-v2").iterdir())
+    new_size = sum(f.stat().st_size
+                   for f in (old.parent / f"{key.hex()}{store_mod.ENTRY_SUFFIX}").iterdir())
     assert new_size < 10000
     assert store_mod.eviction.evict(tmp_path, 2 * new_size)["evicted"] == 1
     assert not old.exists() and store.keys() == [key.hex()]
@@ -613,10 +614,9 @@ def test_a_result_served_from_the_store_keeps_its_warnings(tmp_path):
         assert g.evaluate("w.out") == 2.0
         assert g.warnings("w") == ["odd value 2.0"]
     assert len(calls) == 1 and store.counts["w"]["hits"] == 1
-    # an entry written before warnings were kept is a miss, so none is ever dropped
+    # entries that keep warnings are format version 3: a version-2 entry (none kept) is
+    # never read, so a hit can never drop a warning
     key = bytes.fromhex(store.keys()[0])
     entry = next((tmp_path / "objects").rglob("entry.json"))
-    doc = json.loads(entry.read_text())
-    del doc["warnings"]
-    entry.write_text(json.dumps(doc))
-    assert store.get("w", "bt.warn", key) is None
+    assert entry.parent.name.endswith("-v3") and json.loads(entry.read_text())["version"] == 3
+    assert store.get("w", "bt.warn", key)[2] == ["odd value 2.0"]

@@ -11,7 +11,8 @@ The format version is in the folder's name, so an entry of another version (an o
 rotograph's, a newer one's during a farm's upgrade) is never read, nor in the way of this
 version's entry for the same key: it is a miss, never used for a use (so its last use
 stays old) and the size cap's eviction deletes it first. Version 1 wrote keyed values a
-JSON node per key; version 2 writes them by column (value_codec)."""
+JSON node per key; version 2 writes them by column (value_codec); version 3 keeps each
+entry's warnings."""
 
 from __future__ import annotations
 
@@ -35,7 +36,7 @@ from ..keyed import Keyed
 from . import eviction, written
 from . import value_codec as codec
 
-FORMAT, VERSION = "rotograph.batch-result", 2
+FORMAT, VERSION = "rotograph.batch-result", 3  # 3: entries keep their warnings
 ENTRY_SUFFIX = f"-v{VERSION}"  # an entry folder's name: its key's hex, then this
 UMASK = os.umask(0)
 os.umask(UMASK)
@@ -84,8 +85,8 @@ def write_entry(final: Path, tmp_root: Path, body: dict[str, Any], value: Any,
 
 
 def _warned(body: dict[str, Any]) -> bool:
-    """Whether an entry keeps its node's warnings (a list of texts): one written before
-    they were kept is a miss, recomputed once, so no hit ever drops a warning."""
+    """Whether an entry keeps its node's warnings as a list of texts (version 3's entries
+    all do; one that does not is damaged, a miss like any other)."""
     w = body.get("warnings")
     return isinstance(w, list) and all(isinstance(x, str) for x in w)
 
