@@ -198,12 +198,11 @@ def draw_floor_grid(img: np.ndarray, cam: Camera, lo: np.ndarray, hi: np.ndarray
     per grid line was most of a small preview's time)."""
     if step <= 0:
         return
-    lines = (hi[0] - lo[0] + hi[2] - lo[2]) / step
-    if not lines < MAX_GRID_LINES:  # a step of 1e-300 m asked numpy for 1e300 lines
-        raise NodeError(f"a floor grid step of {step:g} m draws ~{lines:.3g} lines over "
-                         f"this floor (at most {MAX_GRID_LINES}); use a step of at least "
-                         f"{(hi[0] - lo[0] + hi[2] - lo[2]) / MAX_GRID_LINES:.2g} m, or 0 "
-                         "for none")
+    extent = hi[0] - lo[0] + hi[2] - lo[2]  # metres of floor the lines cross, both ways
+    if not extent / step < MAX_GRID_LINES:  # a step of 1e-300 m asked numpy for 1e300 lines
+        raise NodeError(f"a floor grid step of {step:g} m draws ~{extent / step:.3g} lines "
+                        f"over this floor (at most {MAX_GRID_LINES}); use a step of at least "
+                        f"{extent / MAX_GRID_LINES:.2g} m, or 0 for none")
     x0, x1 = np.floor(lo[0] / step) * step, np.ceil(hi[0] / step) * step
     z0, z1 = np.floor(lo[2] / step) * step, np.ceil(hi[2] / step) * step
     xs, zs = np.arange(x0, x1 + step / 2, step), np.arange(z0, z1 + step / 2, step)
