@@ -35,7 +35,8 @@ def test_a_keyframe_named_in_a_clip_without_labels_says_so() -> None:
         per_key_values({"0": 1.0}, [None, None], 0.0, name="eases")
 
 
-@pytest.mark.parametrize("stack", [[1e12], [["u"]], [["u", "ten"]], [["x", 10]], [5, 6]])
+@pytest.mark.parametrize("stack", [[1e12], [["u"]], [["u", "ten"]], [["x", 10]], [5, 6],
+                                   [["u", None]], [["v", [10]]], [["n", True]]])
 def test_a_cube_turn_that_is_not_axis_and_degrees_is_refused(stack: list) -> None:
     with pytest.raises(ValueError, match=r"a cube turn is \[axis, degrees\]"):
         stack_rotation(stack)

@@ -37,12 +37,22 @@ def stack_rotation(stack: Sequence[Sequence[Any]]) -> Rotation:
     """M from cube turns [(axis 'u'|'v'|'n', degrees), ...] in the order entered."""
     m = Rotation.identity()
     for entry in stack:
-        if not isinstance(entry, (list, tuple)) or len(entry) != 2 \
-                or str(entry[0]) not in AXIS or isinstance(entry[1], (bool, str, list, dict)):
-            raise ValueError(f"a cube turn is [axis, degrees] with axis u, v or n; got {entry!r}")
-        turn = Rotation.from_rotvec(np.radians(float(entry[1])) * AXIS[str(entry[0])])
+        axis, degrees = _cube_turn(entry)
+        turn = Rotation.from_rotvec(np.radians(degrees) * AXIS[axis])
         m = turn * m  # about the camera's fixed axes: the later turn acts last
     return m
+
+
+def _cube_turn(entry: Any) -> tuple[str, float]:
+    """(axis, degrees) of one [axis, degrees] turn; anything else is named, never a bare
+    TypeError from float()."""
+    if isinstance(entry, (list, tuple)) and len(entry) == 2 and str(entry[0]) in AXIS \
+            and not isinstance(entry[1], (bool, str)):
+        try:
+            return str(entry[0]), float(entry[1])
+        except (TypeError, ValueError):
+            pass
+    raise ValueError(f"a cube turn is [axis, degrees] with axis u, v or n; got {entry!r}")
 
 
 def cube_rotation(lam: float, beta: float, alpha: float) -> Rotation:
