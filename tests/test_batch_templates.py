@@ -49,6 +49,27 @@ def files_of(folder: Path) -> dict[str, bytes]:
             if p.is_file() and p.name != ".rotograph-outputs.json"}
 
 
+TWO_VIEW = TEMPLATE.parent / "two_view_capture.graph.json"
+# the two-view template's preview small and sparse: its split tests stay near a second
+SMALL_PREVIEW = {"preview.width": "96", "preview.height": "54", "preview.every": "12"}
+
+
+def two_view_split_payload(tmp_path: Path) -> dict:
+    """`tasks.run_shot`'s payload for the two-view template split in two chunks (run in
+    turn outside a worker), into tmp_path/tv with its store in tmp_path/store."""
+    return {"shot": "tv", "document": TWO_VIEW.read_text(encoding="utf-8"),
+            "base_dir": str(TWO_VIEW.parent), "overrides": SMALL_PREVIEW,
+            "out_dir": str(tmp_path / "tv"), "chunking": {"chunks": 2, "min_keys": 8},
+            "config": {"packs": [], "sys_path": [], "store": str(tmp_path / "store")}}
+
+
+def two_view_reference(out: Path) -> dict[str, bytes]:
+    """The files `rotograph run` writes for the two-view template with SMALL_PREVIEW."""
+    sets = [a for k, v in SMALL_PREVIEW.items() for a in ("--set", f"{k}={v}")]
+    assert rotograph(["run", str(TWO_VIEW), "--out", str(out), "--quiet", *sets]) == 0
+    return files_of(out)
+
+
 @pytest.fixture(scope="module")
 def first(client, tmp_path_factory):
     """The first batch: six shots and a broken one into a fresh output folder."""
@@ -181,13 +202,7 @@ def test_two_view_solve_split_in_chunks_gives_the_same_files(tmp_path, monkeypat
     """The two-view template's keyed solve (triangulate -> solve -> scale, 56 keys) in two
     chunks (run in turn here: same code as on workers) equals `rotograph run`."""
     monkeypatch.setattr(tasks, "_SIDE_COST", {})  # unmeasured: the sync is evaluated here
-    two_view = TEMPLATE.parent / "two_view_capture.graph.json"
-    small = {"preview.width": "96", "preview.height": "54", "preview.every": "12"}
-    payload = {"shot": "tv", "document": two_view.read_text(encoding="utf-8"),
-               "base_dir": str(two_view.parent), "overrides": small,
-               "out_dir": str(tmp_path / "tv"), "chunking": {"chunks": 2, "min_keys": 8},
-               "config": {"packs": [], "sys_path": [], "store": str(tmp_path / "store")}}
-    res = tasks.run_shot(payload)
+    res = tasks.run_shot(two_view_split_payload(tmp_path))
     assert res["status"] == "done" and res["chunks"] == 2 and not res["chunk_errors"]
     assert res["primed_keys"] == {"triangulate": 56, "solve": 56, "scale": 56}
     assert res["stats"]["solve"]["keys"] == 0  # every key came from the chunks
@@ -199,6 +214,4 @@ def test_two_view_solve_split_in_chunks_gives_the_same_files(tmp_path, monkeypat
     # clip, while the preview (one writer stays: the one with the most inputs) runs here.
     assert res["sinks_remote"] == ["bvh", "gltf"] and res["sinks_local"] == ["preview"]
     assert not res["sink_errors"] and res["stats"]["bvh"]["evals"] == 0
-    args = ["run", str(two_view), "--out", str(tmp_path / "ref"), "--quiet"]
-    assert rotograph(args + [a for k, v in small.items() for a in ("--set", f"{k}={v}")]) == 0
-    assert files_of(tmp_path / "tv") == files_of(tmp_path / "ref")
+    assert files_of(tmp_path / "tv") == two_view_reference(tmp_path / "ref")

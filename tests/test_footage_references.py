@@ -13,20 +13,25 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from test_batch_templates import (
+    SMALL_PREVIEW,
+    TWO_VIEW,
+    files_of,
+    two_view_reference,
+    two_view_split_payload,
+)
 
 import nodes.store_types as store_types
 from nodegraph import Graph
 from nodegraph.batch import chunking, tasks
 from nodegraph.batch import value_codec as codec
 from nodegraph.batch.store import ResultStore
-from nodegraph.cli import main as rotograph
 from nodegraph.hashing import value_hash
 from nodes.rotoscope import sync
 from nodes.rotoscope.video_source import StaleFootage, open_source
 
 GRAPHS = Path(__file__).resolve().parents[1] / "graphs"
 DATA = GRAPHS / "data"
-TWO_VIEW = GRAPHS / "two_view_capture.graph.json"
 
 
 @pytest.fixture(autouse=True)
@@ -112,12 +117,7 @@ def test_the_sync_as_a_task_of_its_own_gives_the_same_files(tmp_path, monkeypatc
     monkeypatch.setattr(tasks, "_SIDE_COST", {_rid(): 0.2})
     monkeypatch.setattr(tasks, "_REGION_RATE", {})
     monkeypatch.setattr(tasks, "_SPLIT_COST", {})
-    small = {"preview.width": "96", "preview.height": "54", "preview.every": "12"}
-    payload = {"shot": "tv", "document": TWO_VIEW.read_text(encoding="utf-8"),
-               "base_dir": str(TWO_VIEW.parent), "overrides": small,
-               "out_dir": str(tmp_path / "tv"), "chunking": {"chunks": 2, "min_keys": 8},
-               "config": {"packs": [], "sys_path": [], "store": str(tmp_path / "store")}}
-    res = tasks.run_shot(payload)
+    res = tasks.run_shot(two_view_split_payload(tmp_path))
     assert res["status"] == "done" and res["chunks"] == 2 and not res["chunk_errors"]
     assert res["side_remote"] == res["side_stored"] == ["front", "side", "sync"]
     assert not res["side_errors"]
@@ -126,15 +126,8 @@ def test_the_sync_as_a_task_of_its_own_gives_the_same_files(tmp_path, monkeypatc
     assert res["split_cpu_seconds"]["side"] < 0.01
     assert res["sinks_remote"] == ["bvh", "gltf"] and res["sinks_local"] == ["preview"]
     assert tasks._SIDE_COST[_rid()] == pytest.approx(res["side_task_cpu_seconds"], abs=1e-3)
-    args = ["run", str(TWO_VIEW), "--out", str(tmp_path / "ref"), "--quiet"]
-    assert rotograph(args + [a for k, v in small.items() for a in ("--set", f"{k}={v}")]) == 0
-
-    def files(folder: Path) -> dict[str, bytes]:
-        return {p.name: p.read_bytes() for p in sorted(folder.iterdir())
-                if p.is_file() and p.name != ".rotograph-outputs.json"}
-
-    assert "sync_sync.png" in files(tmp_path / "tv")
-    assert files(tmp_path / "tv") == files(tmp_path / "ref")
+    assert "sync_sync.png" in files_of(tmp_path / "tv")
+    assert files_of(tmp_path / "tv") == two_view_reference(tmp_path / "ref")
 
 
 def test_side_nodes_go_ahead_only_once_known_to_cost_enough(tmp_path, monkeypatch):
@@ -183,10 +176,9 @@ def test_on_a_cluster_the_sync_goes_ahead_to_the_other_worker(client, tmp_path):
     store = tmp_path / "out" / ".rotograph-cache"
     (store / "rates").mkdir(parents=True)
     (store / "rates" / f"{_rid()}.json").write_text(json.dumps({"rate": 1e-3, "side": 0.2}))
-    small = {"preview.width": "96", "preview.height": "54", "preview.every": "12"}
     shots = write_shots(tmp_path / "shots.csv", {"tv": {}})
     report = run_batch(BatchOptions(template=TWO_VIEW, shots=shots, out=tmp_path / "out",
-                                    sets=[f"{k}={v}" for k, v in small.items()],
+                                    sets=[f"{k}={v}" for k, v in SMALL_PREVIEW.items()],
                                     chunk_min_gain=0.0, progress=False), client=client)
     res = report.outcomes[0].result
     assert res["status"] == "done" and res["chunks"] == 2 and not res["chunk_errors"]
@@ -194,13 +186,7 @@ def test_on_a_cluster_the_sync_goes_ahead_to_the_other_worker(client, tmp_path):
     assert res["side_worker"] != res["worker"]  # (the chunk task is queued there, loose:
     # on this short clip the shot's worker, free first, may take it over)
     assert res["stats"]["sync"]["evals"] == 0 and res["stats"]["sync"]["store_hits"] == 1
-    args = ["run", str(TWO_VIEW), "--out", str(tmp_path / "ref"), "--quiet"]
-    assert rotograph(args + [a for k, v in small.items() for a in ("--set", f"{k}={v}")]) == 0
-    got = {p.name: p.read_bytes() for p in sorted((tmp_path / "out" / "tv").iterdir())
-           if p.is_file() and p.name != ".rotograph-outputs.json"}
-    ref = {p.name: p.read_bytes() for p in sorted((tmp_path / "ref").iterdir())
-           if p.is_file() and p.name != ".rotograph-outputs.json"}
-    assert got == ref
+    assert files_of(tmp_path / "out" / "tv") == two_view_reference(tmp_path / "ref")
 
 
 def test_one_thread_reading_a_reference_twice_gets_one_source(tmp_path):
