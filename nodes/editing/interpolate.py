@@ -31,6 +31,8 @@ from nodegraph import Context, Input, NodeError, NodeType, Output, Param, window
 from nodes.anim import Clip, Pose, PoseSet, Skeleton, quats_to_euler, unwrap_degrees
 from nodes.anim.timing import TimingCurve, footage_rate, identity_timing, same_rate
 
+from . import window_splines
+
 METHODS = ("bspline", "catmull_rom", "linear")
 ROTATIONS = ("euler", "quaternion")
 _EPS = 1e-9
@@ -229,14 +231,35 @@ def window_samples(skeleton: Skeleton, poses: Mapping[int, Pose], order: Sequenc
     roots = np.array([poses[order[j]].root for j in need]).reshape(-1, 3)
     quats = np.array([poses[order[j]].quats for j in need]).reshape(-1, len(skeleton), 4)
     euler = quats_to_euler(skeleton, quats)
-    out = {}
+    out = _interior_batch(spans, row, frames, roots, euler, radius, method, rotation,
+                          source_fps, fps, len(order))
     for k in keys:
+        if k in out:
+            continue
         lo, hi = spans[k]
         a, b = row[lo], row[hi - 1] + 1  # a window is a run of consecutive keys
         at = interval_grid(frames[a:b], position(k) - lo, source_fps, fps)
         out[k] = sample_arrays(skeleton, frames[a:b], roots[a:b], quats[a:b], euler[a:b], at,
                                method, rotation, source_fps)
     return out
+
+
+def _interior_batch(spans: Mapping[int, tuple[int, int]], row: Mapping[int, int],
+                    frames: np.ndarray, roots: np.ndarray, euler: np.ndarray, radius: int,
+                    method: str, rotation: str, source_fps: float, fps: float, n_keys: int
+                    ) -> dict[int, np.ndarray]:
+    """The keys whose window is whole (three keys each side), sampled all at once by
+    `window_splines` (the B-spline of Euler channels only: the others stay per key)."""
+    if method != "bspline" or rotation != "euler" or radius != window_splines.RADIUS:
+        return {}
+    inner = {k: row[lo + radius] for k, (lo, hi) in spans.items()
+             if hi - lo == 2 * radius + 1}
+    if not inner:
+        return {}
+    by_row = {r: k for k, r in inner.items()}
+    got = window_splines.interior_samples(frames / source_fps, roots, euler,
+                                          np.array(sorted(by_row)), fps)
+    return {by_row[r]: v for r, v in got.items()}
 
 
 def assemble_clip(chunks: Sequence[np.ndarray], skeleton: Skeleton, fps: float) -> Clip:
