@@ -224,14 +224,21 @@ def _depth_levels(parents: tuple[int, ...]) -> tuple[tuple[np.ndarray, np.ndarra
 
 
 @lru_cache(maxsize=64)
-def _levels_of(parents: tuple[int, ...], only: tuple[int, ...]
-               ) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
-    """`_depth_levels` kept to `only` and their ancestors (levels left empty dropped)."""
+def _ancestry(parents: tuple[int, ...], only: tuple[int, ...]) -> frozenset[int]:
+    """`only` and every ancestor of theirs."""
     need: set[int] = set()
     for j in only:
         while j >= 0 and j not in need:
             need.add(j)
             j = parents[j]
+    return frozenset(need)
+
+
+@lru_cache(maxsize=64)
+def _levels_of(parents: tuple[int, ...], only: tuple[int, ...]
+               ) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """`_depth_levels` kept to `only` and their ancestors (levels left empty dropped)."""
+    need = _ancestry(parents, only)
     out = []
     for joints, pars in _depth_levels(parents):
         keep = np.array([int(j) in need for j in joints], bool)
@@ -266,27 +273,40 @@ def world_rotations(skeleton: Skeleton, quats: np.ndarray,
 
 
 def forward_kinematics(skeleton: Skeleton, root: np.ndarray, quats: np.ndarray,
-                       with_tips: bool = False, world: np.ndarray | None = None
+                       with_tips: bool = False, world: np.ndarray | None = None,
+                       only: Sequence[int] | None = None
                        ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """World joint positions for every frame: root (F, 3), quats (F, J, 4) -> (F, J, 3).
 
     With `with_tips`, also the (F, J, 3) tip of every joint's link (equal to the
     joint for joints that are not links). `world`: `world_rotations(skeleton, quats)` when
-    already made (they are the same, bit for bit, made for one frame or many)."""
+    already made (they are the same, bit for bit, made for one frame or many). `only`:
+    just these joints and their ancestors are placed (the others NaN; tips only of
+    `only`), the same bits for them: a foot check reads a few joints of a whole clip."""
     root = np.asarray(root, float).reshape(-1, 3)
     quats = np.asarray(quats, float).reshape(root.shape[0], len(skeleton), 4)
     if world is None:
-        world = world_rotations(skeleton, quats)
-    pos = np.empty(quats.shape[:-1] + (3,))
+        world = world_rotations(skeleton, quats, only)
+    need = _ancestry(tuple(skeleton.parents), tuple(sorted(set(only)))) \
+        if only is not None else None
+    pos = np.empty(quats.shape[:-1] + (3,)) if need is None else \
+        np.full(quats.shape[:-1] + (3,), np.nan)
     offsets = skeleton.offsets
     for i, p in enumerate(skeleton.parents):
+        if need is not None and i not in need:
+            continue
         if p < 0:
             pos[:, i] = root
         else:
             pos[:, i] = pos[:, p] + Rotation.from_quat(world[:, p]).apply(offsets[i])
     if not with_tips:
         return pos
-    tips = pos + np.einsum("fjab,jb->fja", _matrices(world), skeleton.tip_offsets)
+    if only is None:
+        return pos, pos + np.einsum("fjab,jb->fja", _matrices(world), skeleton.tip_offsets)
+    sel = sorted(set(only))
+    tips = np.full_like(pos, np.nan)
+    tips[:, sel] = pos[:, sel] + np.einsum("fjab,jb->fja", _matrices(world[:, sel]),
+                                           skeleton.tip_offsets[sel])
     return pos, tips
 
 

@@ -32,11 +32,14 @@ def sole_heights(clip: Clip, feet: Sequence[str], sole: float = 0.0) -> np.ndarr
     """(F, n_feet) lowest point of each foot's mannequin capsules (and the leg's at the
     ankle) per frame, metres, less `sole`."""
     sk = clip.skeleton
-    pos = forward_kinematics(sk, clip.root, clip.quats)
-    world = world_rotations(sk, clip.quats)
+    caps = [ankle_capsules(sk, [name]) for name in feet]
+    # only the capsules' joints (and their ancestors) are placed: the same bits for them
+    used = sorted({c.joint for cs in caps for c in cs})
+    world = world_rotations(sk, clip.quats, used)
+    pos = forward_kinematics(sk, clip.root, clip.quats, world=world, only=used)
     out = np.empty((clip.n_frames, len(feet)))
-    for n, name in enumerate(feet):
-        out[:, n] = lowest_point(ankle_capsules(sk, [name]), pos, world) - sole
+    for n, cs in enumerate(caps):
+        out[:, n] = lowest_point(cs, pos, world) - sole
     return out
 
 

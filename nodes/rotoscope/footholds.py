@@ -42,8 +42,8 @@ def default_feet(skeleton: Skeleton) -> list[str]:
 def foot_points(skeleton: Skeleton, roots: np.ndarray, quats: np.ndarray,
                 feet: Sequence[str]) -> np.ndarray:
     """(K, F, 2, 3) per keyframe and foot: the foot link's joint (heel/ankle) and tip (toe)."""
-    joints, tips = forward_kinematics(skeleton, roots, quats, with_tips=True)
     idx = [skeleton.index(f) for f in feet]
+    joints, tips = forward_kinematics(skeleton, roots, quats, with_tips=True, only=idx)
     return np.stack([joints[:, idx], tips[:, idx]], axis=2)
 
 

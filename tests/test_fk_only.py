@@ -1,0 +1,54 @@
+"""forward_kinematics(only=...): the joints asked for (and their ancestors) bit for bit."""
+
+import numpy as np
+import pytest
+
+from nodes.anim import Clip, forward_kinematics, humanoid17, world_rotations
+from nodes.anim.mannequin import ankle_capsules, guess_feet, lowest_point
+from nodes.editing.floor_contact import sole_heights
+from nodes.rotoscope.footholds import default_feet, foot_points
+
+
+def _motion(F, seed=0):
+    sk = humanoid17()
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=(F, len(sk), 4))
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return sk, rng.normal(size=(F, 3)), q
+
+
+@pytest.mark.parametrize("F", [1, 2, 57])
+@pytest.mark.parametrize("only", [[0], [13, 16], [16], [4, 7, 10], list(range(17))])
+def test_only_places_the_joints_and_ancestors_as_the_whole_skeleton_does(F, only):
+    sk, root, q = _motion(F, F)
+    pos, tips = forward_kinematics(sk, root, q, with_tips=True)
+    got_pos, got_tips = forward_kinematics(sk, root, q, with_tips=True, only=only)
+    need = set()
+    for j in only:
+        while j >= 0:
+            need.add(j)
+            j = int(sk.parents[j])
+    need = sorted(need)
+    assert got_pos[:, need].tobytes() == pos[:, need].tobytes()
+    assert got_tips[:, only].tobytes() == tips[:, only].tobytes()
+    rest = [j for j in range(len(sk)) if j not in need]
+    assert np.isnan(got_pos[:, rest]).all()
+    world = world_rotations(sk, q, only)
+    assert forward_kinematics(sk, root, q, world=world, only=only)[:, need].tobytes() \
+        == pos[:, need].tobytes()
+
+
+def test_sole_heights_and_foot_points_are_the_whole_skeletons():
+    sk, root, q = _motion(40, 3)
+    rng = np.random.default_rng(4)
+    clip = Clip(sk, 30.0, root, rng.uniform(-170, 170, size=(40, len(sk), 3)))
+    feet = guess_feet(sk)
+    pos = forward_kinematics(sk, clip.root, clip.quats)
+    world = world_rotations(sk, clip.quats)
+    want = np.stack([lowest_point(ankle_capsules(sk, [f]), pos, world) for f in feet], 1)
+    assert sole_heights(clip, feet).tobytes() == want.tobytes()
+    ft = default_feet(sk)
+    joints, tips = forward_kinematics(sk, root, q, with_tips=True)
+    idx = [sk.index(f) for f in ft]
+    want = np.stack([joints[:, idx], tips[:, idx]], axis=2)
+    assert foot_points(sk, root, q, ft).tobytes() == want.tobytes()
