@@ -198,8 +198,10 @@ def _cell_pieces(lo: float, hi: float, key: float, knot: float, s_in: float, s_o
         if not merged or p - merged[-1] > tol:
             merged.append(p)
 
-    def snap(x: float) -> float:
-        return min(merged, key=lambda m: abs(m - x))
+    present = set(merged)
+
+    def snap(x: float) -> float:  # a point kept is its own nearest (and first) one
+        return x if x in present else min(merged, key=lambda m: abs(m - x))
 
     knot, key = snap(knot), snap(key)
     cushions = [(snap(a), snap(b), e) for a, b, e in cushions]
@@ -218,8 +220,10 @@ def _cell_pieces(lo: float, hi: float, key: float, knot: float, s_in: float, s_o
 def _build_cells(keys: np.ndarray, scale: float, ctl: TimingControls,
                  labels: Sequence[object]) -> list[_Cell]:
     n = len(keys) - 1
-    s, off = np.asarray(ctl.slopes), np.asarray(ctl.offsets)
-    ease, holds = np.asarray(ctl.eases), np.asarray(ctl.holds)
+    # Python floats, not numpy scalars: the same IEEE sums, a tenth of the time per cell
+    s, off, ease, holds = ctl.slopes, ctl.offsets, ctl.eases, ctl.holds
+    mids = (0.5 * (keys[:-1] + keys[1:])).tolist()
+    keys = keys.tolist()
     if holds[0] or holds[n]:
         raise ValueError("a hold needs a keyframe with motion on both sides; "
                          "the first and last keyframes cannot be held")
@@ -230,7 +234,6 @@ def _build_cells(keys: np.ndarray, scale: float, ctl: TimingControls,
         cush = [c for c in (first, last) if c[2] > 0]
         bounds, raw, _, _ = _cell_pieces(keys[0], keys[1], keys[0], keys[0], s[0], s[0], cush)
         return [_Cell(keys[0] * scale, keys[1] * scale, bounds, raw, 0, 0, 0)]
-    mids = 0.5 * (keys[:-1] + keys[1:])
     cells = []
     for j in range(1, n):  # the end half-intervals join their neighbour's cell
         lo = keys[0] if j == 1 else mids[j - 1]
@@ -245,6 +248,29 @@ def _build_cells(keys: np.ndarray, scale: float, ctl: TimingControls,
         cells.append(_Cell(lo * scale, hi * scale, bounds, raw, j, kp, keyp, int(holds[j]),
                            labels[j]))
     return cells
+
+
+def _polylines(cells: Sequence[_Cell], fps: float
+               ) -> list[tuple[list[float], list[float], tuple | None]]:
+    """`_cell_polyline` of every cell; the cells without a hold in one numpy pass per
+    number of pieces (row sums and cumulative sums are each row's own, bit for bit)."""
+    out: list = [None] * len(cells)
+    groups: dict[int, list[int]] = {}
+    for i, c in enumerate(cells):
+        if c.hold_frames > 0:
+            out[i] = _cell_polyline(c, fps)
+        else:
+            groups.setdefault(len(c.raw), []).append(i)
+    for idx in groups.values():
+        raw = np.array([cells[i].raw for i in idx])
+        t0 = np.array([cells[i].t0 for i in idx])
+        t1 = np.array([cells[i].t1 for i in idx])
+        width = np.array([cells[i].t1 - cells[i].t0 for i in idx])
+        t = t0[:, None] + np.cumsum(raw * (width / raw.sum(axis=1))[:, None], axis=1)
+        t[:, -1] = t1
+        for i, row in zip(idx, t.tolist(), strict=True):
+            out[i] = (row, list(cells[i].motion[1:]), None)
+    return out
 
 
 def _cell_polyline(c: _Cell, fps: float) -> tuple[list[float], list[float], tuple | None]:
@@ -328,8 +354,7 @@ def build_timing_curve(motion_keys: Sequence[float], motion_duration: float, fps
     cells = _build_cells(keys, scale, ctl, lab)
     tb, ub, holds = [0.0], [float(keys[0])], []
     knot_times, knot_motion = keys * scale, keys.copy()  # end keys stay at their place
-    for c in cells:
-        t, m, hold = _cell_polyline(c, fps)
+    for c, (t, m, hold) in zip(cells, _polylines(cells, fps), strict=True):
         base = len(tb) - 1  # tb[base] is the cell's start
         tb.extend(t)
         ub.extend(m)
@@ -381,17 +406,12 @@ def keyframe_breakpoints(motion_keys: Sequence[float], duration: float,
 
 def _key_times(tb: np.ndarray, ub: np.ndarray, keys: np.ndarray) -> np.ndarray:
     """Output time at which the polyline first reaches each keyframe."""
-    out = np.empty(len(keys))
-    for i, k in enumerate(keys):
-        j = int(np.searchsorted(ub, k, side="left"))
-        j = min(max(j, 1), len(ub) - 1)
-        if ub[j - 1] == k:
-            out[i] = tb[j - 1]
-        elif ub[j] == ub[j - 1]:
-            out[i] = tb[j - 1]
-        else:
-            out[i] = tb[j - 1] + (k - ub[j - 1]) * (tb[j] - tb[j - 1]) / (ub[j] - ub[j - 1])
-    return out
+    keys = np.asarray(keys, float)
+    j = np.clip(np.searchsorted(ub, keys, side="left"), 1, len(ub) - 1)
+    u0, u1, t0, t1 = ub[j - 1], ub[j], tb[j - 1], tb[j]
+    flat = (u0 == keys) | (u1 == u0)  # on a breakpoint, or a hold: its start
+    du = np.where(flat, 1.0, u1 - u0)
+    return np.where(flat, t0, t0 + (keys - u0) * (t1 - t0) / du)
 
 
 def identity_timing(motion_keys: Sequence[float], n_frames: int, fps: float,
