@@ -50,13 +50,12 @@ def inbetween_keys(trace: Trace, frames: list[int], method: str = "linear") -> d
     want = np.array(sorted({int(f) for f in frames if lo < f < hi and f not in trace.keyframes}))
     if want.size == 0:
         return {}
-    pairs = {(v, ln) for k in ctrl.values() for v, ls in k.segments.items() for ln in ls}
     # per view: every wanted frame's segment of each of its links, NaN outside the link's
     # traced span, and which are inside (one array per view; a key's segments are rows of it)
     views: dict[str, tuple[list[str], np.ndarray, np.ndarray]] = {}
-    for view, link in sorted(pairs):
-        have = [(f, k.segments[view][link]) for f, k in ctrl.items()
-                if link in k.segments.get(view, {}) and k.provenance_of(view, link) == TRACED]
+    traced = _traced_segments(ctrl)
+    for view, link in sorted(traced):
+        have = traced[(view, link)]
         if len(have) < 2:
             continue
         xs = np.array([f for f, _ in have], float)
@@ -97,6 +96,22 @@ def inbetween_keys(trace: Trace, frames: list[int], method: str = "linear") -> d
             continue
         prov = {v: dict.fromkeys(names, INTERPOLATED) for v, (names, _) in stacks.items()}
         out[f] = TraceKey.computed(f, stacks, twists[f], roots[f], prov, connected)
+    return out
+
+
+def _traced_segments(ctrl: Mapping[int, TraceKey]
+                     ) -> dict[tuple[str, str], list[tuple[int, np.ndarray]]]:
+    """(view, link) -> [(frame, segment)] of the keys where it is hand-traced, in the keys'
+    order; a pair some key has only as a computed segment maps to []. One pass over the
+    keys (a pass per link was a fifth of a long clip's in-betweening)."""
+    out: dict[tuple[str, str], list[tuple[int, np.ndarray]]] = {}
+    for f, k in ctrl.items():
+        for v, ls in k.segments.items():
+            prov = k.provenance.get(v, {})
+            for ln, seg in ls.items():
+                have = out.setdefault((v, ln), [])
+                if prov.get(ln, TRACED) == TRACED:  # TraceKey.provenance_of
+                    have.append((f, seg))
     return out
 
 
