@@ -107,7 +107,3 @@ def test_interval_instants_are_the_grid_of_each_interval():
     assert counts.tolist() == [len(p) for p in parts]
     assert at.tobytes() == np.concatenate(parts).tobytes()
 
-
-def test_interior_positions_need_three_keys_each_side():
-    got = window_splines.interior_positions(np.arange(8), 8)
-    assert got.tolist() == [False, False, False, True, True, False, False, False]

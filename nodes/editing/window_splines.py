@@ -20,12 +20,6 @@ RADIUS = 3  # keys each side of a window: a cubic segment's reach
 _EPS = 1e-9  # interpolate.grid's
 
 
-def interior_positions(positions: np.ndarray, n_keys: int) -> np.ndarray:
-    """Which positions (into the K keys) have a whole window: three keys each side."""
-    p = np.asarray(positions, np.int64)
-    return (p >= RADIUS) & (p <= n_keys - 1 - RADIUS)
-
-
 def window_values(roots: np.ndarray, euler: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """(n, 7, 3 + 3J): each window's root then Euler channels, unwrapped from its own
     first key as the per-key path does (np.unwrap along the window axis: same bits)."""
