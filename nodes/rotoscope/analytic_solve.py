@@ -644,20 +644,31 @@ def check_report(skeleton: Skeleton, segs: Sequence[Segments3D], poses: Sequence
                  made: Mapping[int, CheckRows] | None = None) -> dict[str, Any]:
     """Per keyframe and link, the thesis's check angle; plus provenance counts. `made`:
     by frame, the solve's own rows for these poses (`solve_windowed`'s `kept`: the same
-    world rotations and traced segments, not made again)."""
+    world rotations and traced segments, not made again); the keys it lacks (a split
+    shot's keys solved by another worker) are made here. A key's angles are its own row's
+    alone, so they do not depend on which other keys came with rows."""
     plan = plan_for(skeleton)
     by_frame = {p.frame: p for p in poses}
     segs = [s for s in sorted(segs, key=lambda s: s.frame) if s.frame in by_frame]
-    if made is not None and segs and all(s.frame in made for s in segs):
-        rows = [made[s.frame] for s in segs]
-        world, valid, vec = (np.stack([r[i] for r in rows]) for i in range(3))
-        ang = _check(plan, valid, vec, world)
-    else:
-        obs = observations(plan, segs)
+    made = made or {}
+    rows = [made.get(s.frame) for s in segs]
+    lack = [k for k, r in enumerate(rows) if r is None]
+    if lack:
+        obs = observations(plan, [segs[k] for k in lack])
         from nodes.anim.motion import world_rotations
 
-        quats = np.array([by_frame[s.frame].quats for s in segs]).reshape(-1, len(skeleton), 4)
-        ang = check_angles(plan, obs, world_rotations(skeleton, quats))
+        quats = np.array([by_frame[segs[k].frame].quats for k in lack]
+                         ).reshape(-1, len(skeleton), 4)
+        world = world_rotations(skeleton, quats)
+        vec = obs.ends - obs.starts
+        for i, k in enumerate(lack):
+            rows[k] = (world[i], obs.valid[i], vec[i])
+    if len(lack) == len(segs):  # none kept: the arrays as made, not split and stacked again
+        ang = _check(plan, obs.valid, vec, world) if segs else \
+            np.zeros((0, len(plan.links)))
+    else:
+        world, valid, vec = (np.stack([r[i] for r in rows]) for i in range(3))
+        ang = _check(plan, valid, vec, world)
     per_key: dict[int, Any] = {}
     counts: dict[str, int] = {}
     ang_rows = ang.tolist()  # Python floats in one call, not one numpy scalar per link

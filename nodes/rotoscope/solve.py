@@ -94,8 +94,7 @@ def _check_part(ctx: Any, sk: Skeleton, segs: Mapping[int, Any], poses: Mapping[
         have = [f for f in frames if segs.get(f) is not None]
         rows = {f: made[f][1:] for f in have if f in made and made[f][0] is poses[f]}
         per_key = check_report(sk, [segs[f] for f in have], [poses[f] for f in have],
-                               rows if len(rows) == len(have) else None)["per_key"] \
-            if have else {}
+                               rows)["per_key"] if have else {}
         out = []
         for f in frames:
             e = per_key.get(f)
