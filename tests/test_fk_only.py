@@ -52,3 +52,23 @@ def test_sole_heights_and_foot_points_are_the_whole_skeletons():
     idx = [sk.index(f) for f in ft]
     want = np.stack([joints[:, idx], tips[:, idx]], axis=2)
     assert foot_points(sk, root, q, ft).tobytes() == want.tobytes()
+
+
+@pytest.mark.parametrize("only", [[13, 16], [0], [9]])
+def test_quats_of_a_few_joints_are_the_whole_clips(only):
+    sk, root, _ = _motion(30, 8)
+    rng = np.random.default_rng(8)
+    ch = rng.uniform(-200, 200, size=(30, len(sk), 3))
+    part = Clip(sk, 30.0, root, ch).quats_of(only)
+    whole = Clip(sk, 30.0, root, ch).quats
+    need = set()
+    for j in only:
+        while j >= 0:
+            need.add(j)
+            j = int(sk.parents[j])
+    need = sorted(need)
+    assert part[:, need].tobytes() == whole[:, need].tobytes()
+    assert np.isnan(part[:, [j for j in range(len(sk)) if j not in need]]).all()
+    made = Clip(sk, 30.0, root, ch)
+    q = made.quats  # made already: those are given
+    assert made.quats_of(only) is q

@@ -112,6 +112,13 @@ class PoseSet(Mapping[int, Pose]):
         """(K, J, 3) degrees per keyframe, unwrapped along the keyframes."""
         return unwrap_degrees(quats_to_euler(self.skeleton, self.quats()))
 
+    def quats_of(self, only: Sequence[int]) -> np.ndarray:
+        """`quats` for `only` and their ancestors (NaN elsewhere; all of them when already
+        made): the same bits, for a caller that reads a few joints of a long clip."""
+        if "quats" in self.__dict__:
+            return self.quats
+        return euler_to_quats(self.skeleton, self.channels, only)
+
     def positions(self) -> np.ndarray:
         """(K, J, 3) world joint positions at every keyframe."""
         return forward_kinematics(self.skeleton, self.roots(), self.quats())
@@ -157,6 +164,13 @@ class Clip:
         """(F, J, 4) local joint rotations, scipy (x, y, z, w)."""
         return euler_to_quats(self.skeleton, self.channels)
 
+    def quats_of(self, only: Sequence[int]) -> np.ndarray:
+        """`quats` for `only` and their ancestors (NaN elsewhere; all of them when already
+        made): the same bits, for a caller that reads a few joints of a long clip."""
+        if "quats" in self.__dict__:
+            return self.quats
+        return euler_to_quats(self.skeleton, self.channels, only)
+
     def positions(self) -> np.ndarray:
         """(F, J, 3) world joint positions."""
         return forward_kinematics(self.skeleton, self.root, self.quats)
@@ -183,11 +197,20 @@ def _order_groups(skeleton: Skeleton) -> dict[str, np.ndarray]:
     return {o: np.array(ix) for o, ix in groups.items()}
 
 
-def euler_to_quats(skeleton: Skeleton, channels: np.ndarray) -> np.ndarray:
-    """(..., J, 3) degrees in each joint's order -> (..., J, 4) quaternions."""
+def euler_to_quats(skeleton: Skeleton, channels: np.ndarray,
+                   only: Sequence[int] | None = None) -> np.ndarray:
+    """(..., J, 3) degrees in each joint's order -> (..., J, 4) quaternions. `only`: just
+    these joints and their ancestors (the others NaN), the same bits for them."""
     channels = np.asarray(channels, float)
     out = np.empty(channels.shape[:-1] + (4,))
-    for order, ix in _order_groups(skeleton).items():
+    groups = _order_groups(skeleton)
+    if only is not None:
+        out[:] = np.nan
+        need = _ancestry(tuple(skeleton.parents), tuple(sorted(set(only))))
+        groups = {o: ix[np.isin(ix, list(need))] for o, ix in groups.items()}
+    for order, ix in groups.items():
+        if not len(ix):
+            continue
         sub = channels[..., ix, :]
         out[..., ix, :] = Rotation.from_euler(order, sub.reshape(-1, 3), degrees=True) \
             .as_quat().reshape(sub.shape[:-1] + (4,))

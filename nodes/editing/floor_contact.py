@@ -35,8 +35,9 @@ def sole_heights(clip: Clip, feet: Sequence[str], sole: float = 0.0) -> np.ndarr
     caps = [ankle_capsules(sk, [name]) for name in feet]
     # only the capsules' joints (and their ancestors) are placed: the same bits for them
     used = sorted({c.joint for cs in caps for c in cs})
-    world = world_rotations(sk, clip.quats, used)
-    pos = forward_kinematics(sk, clip.root, clip.quats, world=world, only=used)
+    quats = clip.quats_of(used)
+    world = world_rotations(sk, quats, used)
+    pos = forward_kinematics(sk, clip.root, quats, world=world, only=used)
     out = np.empty((clip.n_frames, len(feet)))
     for n, cs in enumerate(caps):
         out[:, n] = lowest_point(cs, pos, world) - sole
