@@ -72,3 +72,30 @@ def test_quats_of_a_few_joints_are_the_whole_clips(only):
     made = Clip(sk, 30.0, root, ch)
     q = made.quats  # made already: those are given
     assert made.quats_of(only) is q
+
+
+def _plant_offsets_loop(points, support):
+    """footholds.plant_offsets as a loop over the keys."""
+    from nodes.rotoscope import footholds
+    K = points.shape[0]
+    pivot, _ = footholds._pivots(points, support)
+    offset = np.zeros((K, 3))
+    acc = np.zeros(3)
+    for k in range(1, K):
+        f, p = support[k], pivot[k]
+        if support[k - 1] == f:
+            acc = acc - (points[k, f, p] - points[k - 1, f, p]) * footholds.HORIZONTAL
+        offset[k] = acc
+    return offset
+
+
+@pytest.mark.parametrize("K", [0, 1, 2, 3, 50])
+def test_plant_offsets_are_the_running_loops(K):
+    from nodes.rotoscope.footholds import plant_offsets, support_feet
+    rng = np.random.default_rng(K)
+    pts = rng.normal(size=(K, 2, 2, 3)) * 0.1
+    pts[::4] = 0.0  # zeros: signs of zero kept as the loop's
+    support = support_feet(pts, 0.02) if K else np.zeros(0, int)
+    got = plant_offsets(pts, support)
+    assert got.shape == (K, 3)
+    assert got.tobytes() == _plant_offsets_loop(pts, support).tobytes()

@@ -84,15 +84,15 @@ def slides(points: np.ndarray, support: np.ndarray) -> np.ndarray:
 def plant_offsets(points: np.ndarray, support: np.ndarray) -> np.ndarray:
     """(K, 3) horizontal root corrections that keep each support foot's pivot where it was."""
     K = points.shape[0]
-    pivot, slide = _pivots(points, support)
-    offset = np.zeros((K, 3))
-    acc = np.zeros(3)
-    for k in range(1, K):
-        f, p = support[k], pivot[k]
-        if support[k - 1] == f:  # same support: undo its pivot's horizontal motion
-            acc = acc - (points[k, f, p] - points[k - 1, f, p]) * HORIZONTAL
-        offset[k] = acc
-    return offset
+    pivot, _ = _pivots(points, support)
+    if K < 2:
+        return np.zeros((K, 3))
+    k, f, p = np.arange(1, K), support[1:], pivot[1:]
+    step = (points[k, f, p] - points[k - 1, f, p]) * HORIZONTAL
+    same = (support[:-1] == f)[:, None]  # same support: undo its pivot's horizontal motion
+    # the running sum from a zero row, as a loop of acc = acc - step would make it (0 - x
+    # is 0 + -x; a transfer adds +0, which leaves a sum that is never -0 unchanged)
+    return np.cumsum(np.concatenate([np.zeros((1, 3)), np.where(same, -step, 0.0)]), axis=0)
 
 
 def fix_footholds(poses: Mapping[int, Pose], feet: Sequence[str] | None = None,
