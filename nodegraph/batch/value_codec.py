@@ -11,7 +11,9 @@ from __future__ import annotations
 import base64
 import dataclasses
 import math
+import operator
 from collections.abc import Callable
+from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -413,6 +415,11 @@ def _enc_columns_once(values: list[Any], walk: _Walk, d: int,
                       head: Callable[[_Block], dict[str, Any]]) -> dict[str, Any]:
     groups: dict[Any, tuple[list[int], list[list[Any]]]] = {}
     for i, x in enumerate(values):
+        if i == 1 and FAST_COLUMNS:  # the rest by column, against the first one's shape
+            ((first, (_, (leaves0,))),) = groups.items()
+            by_column = _by_column(values[1:], first, leaves0, walk, d)
+            if by_column is not None:
+                return _columns_out(walk, head, len(values), by_column)
         leaves: list[Any] = []
         shape = _shape(x, leaves, walk, d)
         group = groups.get(shape)
@@ -422,10 +429,18 @@ def _enc_columns_once(values: list[Any], walk: _Walk, d: int,
             group = groups[shape] = ([], [])
         group[0].append(i)
         group[1].append(leaves)
+    return _columns_out(walk, head, len(values), [
+        [shape, None if len(groups) == 1 else np.array(pos, np.int64),
+         list(zip(*rows, strict=True))] for shape, (pos, rows) in groups.items()])
+
+
+def _columns_out(walk: _Walk, head: Callable[[_Block], dict[str, Any]], n: int,
+                 groups: list[list[Any]]) -> dict[str, Any]:
+    """The columnar form of `n` values: groups of [shape, positions or None, columns]."""
     block = _Block()
-    out = {**head(block), "n": len(values), "sh": walk.shared}
-    out["g"] = [[shape, None if len(groups) == 1 else block.add(np.array(pos, np.int64)),
-                 _columns(shape, rows, block)] for shape, (pos, rows) in groups.items()]
+    out = {**head(block), "n": n, "sh": walk.shared}
+    out["g"] = [[shape, None if pos is None else block.add(pos), _columns(shape, cols, block)]
+                for shape, pos, cols in groups]
     out["b"] = block.encoded(walk.arrays)
     return out
 
@@ -479,6 +494,240 @@ def _shape(x: Any, leaves: list[Any], walk: _Walk, d: int) -> Any:
 
 
 _KEY_TYPES = frozenset((str, int))
+
+
+# --- many values of one shape, by column --------------------------------------------------
+# A long clip's keys nearly all have the first key's shape. Walking each with `_shape` (a
+# call and a type dispatch per node) was most of a put's CPU; asked of a whole column at
+# once (every key's field `frame`, every key's segments), the same questions are C loops
+# (set(map(type, ...)) and the like). `_by_column` checks the values after the first
+# against the first one's shape, node by node over all of them, and gives the leaves by
+# column. A node where they differ and that holds no registered object (a provenance dict
+# with other keys) is shaped value by value there (`_Variant`); the values are then
+# grouped by those shapes, as the walk per value groups them. Anything else it cannot
+# answer exactly as that walk would (a registered object met twice or already written,
+# which go to the shared list) gives None having changed nothing, and the walk goes on
+# per value. FAST_COLUMNS False: per value only (tests compare the two).
+FAST_COLUMNS = True
+_KIND_TYPE = {k: t for t, k in _LEAF_KIND.items()}
+_EARLY = frozenset((bool, int, float, str, type(None), dict, list, tuple, np.ndarray))
+_DTYPE_SHAPE = operator.attrgetter("dtype", "shape")
+
+
+def _arrays_of(spec: Any, items: list[Any]) -> bool:
+    """Whether every item is a numeric array of this ("a", dtype, shape): as `_uniform`
+    asks, dtype by equality (a dtype's .str is made anew on each read: slow)."""
+    want = (np.dtype(spec[1]), spec[2]).__eq__
+    return _types(items) == {np.ndarray} and all(map(want, map(_DTYPE_SHAPE, items)))
+
+
+class _Differs(Exception):
+    """Values the columns cannot take exactly as the walk per value would."""
+
+
+@dataclasses.dataclass
+class _Variant:
+    """A node where the values' shapes differ: its path in the shape and, per value,
+    its shape and leaves there."""
+
+    path: tuple[int, ...]
+    shapes: list[Any]
+    leaves: list[list[Any]]
+
+
+def _by_column(values: list[Any], first: Any, leaves0: list[Any], walk: _Walk, d: int
+               ) -> list[list[Any]] | None:
+    """The groups [shape, positions or None, columns] of the first value (its shape and
+    leaves given) and `values` after it, as the walk per value makes them; or None."""
+    out: list[Any] = []
+    objects: dict[int, Any] = {}  # the registered objects inlined, by id
+    try:
+        _column_of(first, values, out, walk, objects, d, ())
+    except Exception:  # _Differs, or a codec failing: the walk per value says how
+        return None
+    variants = [e for e in out if type(e) is _Variant]
+    rows: dict[Any, list[int]] = {}  # shape -> rows of `values`, in order of first sight
+    for r, key in enumerate(zip(*[v.shapes for v in variants], strict=True) if variants
+                            else [()] * len(values)):
+        rows.setdefault(key, []).append(r)
+    shapes = {key: _substituted(first, variants, key) for key in rows}
+    groups: dict[Any, list[Any]] = {first: [[0], [[leaf] for leaf in leaves0]]}
+    for key, rs in rows.items():
+        cols = []
+        for e in out:
+            if type(e) is _Variant:
+                cols.extend(map(list, zip(*[e.leaves[r] for r in rs], strict=True)))
+            else:
+                cols.append([e[r] for r in rs])
+        got = groups.get(shapes[key])
+        if got is None:
+            groups[shapes[key]] = [[r + 1 for r in rs], cols]
+        else:  # the first value's shape: after it
+            got[0].extend(r + 1 for r in rs)
+            got[1] = [[*a, *b] for a, b in zip(got[1], cols, strict=True)]
+    if len(groups) - 1 >= MAX_SHAPES and 4 * (len(groups) - 1) >= len(values) + 1:
+        raise _NotColumnar  # where the walk per value would have stopped
+    walk.inlined.update(objects)
+    if len(groups) == 1:
+        return [[first, None, groups[first][1]]]
+    return [[shape, np.array(pos, np.int64), cols] for shape, (pos, cols) in groups.items()]
+
+
+def _substituted(shape: Any, variants: list[_Variant], key: tuple[Any, ...]) -> Any:
+    """`shape` with each variant node's path replaced by that value's shape there."""
+    for v, sub in zip(variants, key, strict=True):
+        shape = _replace_at(shape, v.path, sub)
+    return shape
+
+
+def _replace_at(shape: Any, path: tuple[int, ...], sub: Any) -> Any:
+    if not path:
+        return sub
+    tag, i = shape[0], path[0]
+    if tag == "o":
+        return ("o", shape[1], _replace_at(shape[2], path[1:], sub))
+    at = 2 if tag == "d" else 1
+    kids = list(shape[at])
+    kids[i] = _replace_at(kids[i], path[1:], sub)
+    return (*shape[:at], tuple(kids))
+
+
+def _types(col: list[Any]) -> set[type]:
+    return set(map(type, col))
+
+
+def _vary(col: list[Any], out: list[Any], d: int, path: tuple[int, ...], vary: bool) -> None:
+    """Shape this node value by value, when none holds a registered object: the values of
+    one outline (type, dict keys, length) by column against the first one's shape (and
+    where those differ, value by value). `vary` False: _Differs."""
+    if not vary:
+        raise _Differs
+    walk, objects = _Walk(_Arrays(), {}), {}  # a walk of its own: it must stay empty
+    shapes: list[Any] = [None] * len(col)
+    leaves: list[Any] = [None] * len(col)
+    parts: dict[Any, list[int]] = {}
+    for r, outline in enumerate(map(_outline, col)):
+        parts.setdefault(outline, []).append(r)
+    for rs in parts.values():
+        got: list[Any] = []
+        shapes[rs[0]] = proto = _shape(col[rs[0]], got, walk, d)
+        leaves[rs[0]] = got
+        cols: list[Any] | None = []
+        try:
+            if len(rs) > 1:
+                _column_of(proto, [col[r] for r in rs[1:]], cols, walk, objects, d, (), False)
+        except _Differs:  # outlines alike, shapes not: per value
+            cols = None
+        if cols is None:
+            for r in rs[1:]:
+                got = []
+                shapes[r] = _shape(col[r], got, walk, d)
+                leaves[r] = got
+        elif len(rs) > 1:
+            for r, row in zip(rs[1:], zip(*cols, strict=True) if cols else [()] * (len(rs) - 1),
+                              strict=True):
+                shapes[r], leaves[r] = proto, row
+    if walk.inlined or walk.arrays.seen or walk.shared or objects:
+        raise _Differs
+    out.append(_Variant(path, shapes, leaves))
+
+
+def _runs(shape: Any) -> bool:
+    """Whether an item of this shape may be part of a run (`_uniform`): a leaf, an array."""
+    return (type(shape) is str and shape != "n") or shape[0] == "a"
+
+
+def _outline(x: Any) -> Any:
+    t = type(x)
+    return (t, tuple(x)) if t is dict else (t, len(x)) if t is list or t is tuple else t
+
+
+def _column_of(shape: Any, col: list[Any], out: list[Any], walk: _Walk,
+               objects: dict[int, Any], d: int, path: tuple[int, ...], vary: bool = True
+               ) -> None:
+    """Check `col` (one node of every value) against `shape`; its leaves onto `out`.
+    Where they differ: a `_Variant` (`vary`) or _Differs."""
+    if type(shape) is str:
+        if _types(col) != {_KIND_TYPE.get(shape, type(None))}:
+            return _vary(col, out, d, path, vary)
+        if shape != "n":
+            out.append(col)
+        return None
+    tag = shape[0]
+    given = col
+    if tag in ("d", "D"):
+        if not _dicts_of(shape[1], col):
+            return _vary(col, out, d, path, vary)
+        col = _dict_values(shape[1], col)
+    elif tag in ("l", "t", "L", "T"):
+        n = shape[1] if tag in ("L", "T") else len(shape[1])
+        if _types(col) != {list if tag in ("l", "L") else tuple} or set(map(len, col)) != {n}:
+            return _vary(col, out, d, path, vary)
+    if tag in ("D", "L", "T"):  # runs: one leaf per value
+        run = shape[2]
+        items = list(chain.from_iterable(col))
+        if not (_types(items) == {_KIND_TYPE[run]} if type(run) is str
+                else _arrays_of(run, items)):
+            return _vary(given, out, d, path, vary)
+        out.append(col)
+    elif tag in ("d", "l", "t"):  # `_shape` made no run of these: nor of the same types
+        subs = shape[2] if tag == "d" else shape[1]
+        start = len(out)
+        for i, (sub, sub_col) in enumerate(zip(subs, zip(*col, strict=True) if subs else (),
+                                               strict=True)):
+            _column_of(sub, list(sub_col), out, walk, objects, d + 1, (*path, i), vary)
+        kids = {e.path[-1]: e.shapes for e in out[start:]
+                if type(e) is _Variant and len(e.path) == len(path) + 1}
+        if kids and not any(not any(map(_runs, kids.get(i, (sub,)))) for i, sub in
+                            enumerate(subs)):
+            del out[start:]  # items of other types: `_shape` may make a run of them
+            return _vary(given, out, d, path, vary)
+    elif tag == "a":
+        if not _arrays_of(shape, col):
+            return _vary(col, out, d, path, vary)
+        out.append(col)
+    elif tag == "o":
+        plain = _objects_of(shape[1], col, walk, objects)
+        _column_of(shape[2], plain, out, walk, objects, d + 1, (*path, 0), vary)
+    elif tag == "r":
+        obj = next((o for o, n in walk.arrays.seen.values() if n == shape[1]), None)
+        if obj is None or set(map(id, col)) != {id(obj)}:
+            raise _Differs
+    else:  # "g": numpy scalars
+        return _vary(col, out, d, path, vary)
+    return None
+
+
+def _dict_values(names: tuple[Any, ...], col: list[Any]) -> list[Any]:
+    """Each dict's values (all of these keys) as a tuple."""
+    if len(names) == 1:
+        return [(x[names[0]],) for x in col]
+    return list(map(operator.itemgetter(*names), col)) if names else [()] * len(col)
+
+
+def _dicts_of(names: tuple[Any, ...], col: list[Any]) -> bool:
+    """Whether every item is a dict of exactly these keys in this order, of exact types."""
+    return _types(col) == {dict} and set(map(tuple, col)) == {names} and \
+        _types(list(chain.from_iterable(col))) <= _KEY_TYPES
+
+
+def _objects_of(tag: str, col: list[Any], walk: _Walk, objects: dict[int, Any]) -> list[Any]:
+    """The plain values of a column of registered objects, each met once (else the walk
+    per value, which writes such an object in the shared list or refers to it)."""
+    types = _types(col)
+    t = next(iter(types))
+    entry = _BY_CLASS.get(t)
+    if len(types) != 1 or entry is None or entry[0] != tag or t in _SHADOWED or \
+            t in _EARLY or issubclass(t, np.generic):
+        raise _Differs
+    ids = dict(zip(map(id, col), col, strict=True))
+    if len(ids) != len(col) or not ids.keys().isdisjoint(objects) or \
+            not ids.keys().isdisjoint(walk.inlined) or \
+            not ids.keys().isdisjoint(walk.arrays.seen) or \
+            not ids.keys().isdisjoint(walk.shared_objects):
+        raise _Differs
+    objects.update(ids)
+    return [_plain(tag, entry[1], x) for x in col]
 
 
 def _uniform(values: Any, arrays_too: bool = True) -> Any:
@@ -542,10 +791,9 @@ class _Block:
         return {"i": len(arrays) - 1}
 
 
-def _columns(shape: Any, rows: list[list[Any]], block: _Block) -> list[Any]:
-    """One column per leaf of `shape` over `rows` (each key's leaves in order)."""
+def _columns(shape: Any, cols: list[Any], block: _Block) -> list[Any]:
+    """One column per leaf of `shape` (`cols`: each leaf's values, key by key)."""
     kinds = _leaf_kinds(shape, [])
-    cols = list(zip(*rows, strict=True)) if kinds else []
     out: list[Any] = []
     for kind, col in zip(kinds, cols, strict=True):
         if kind == "s":
@@ -556,7 +804,7 @@ def _columns(shape: Any, rows: list[list[Any]], block: _Block) -> list[Any]:
             except OverflowError:  # an int past 64 bits: as JSON
                 out.append(["j", list(col)])
         elif kind[0] == "a":
-            out.append(block.add(np.stack(col)))
+            out.append(block.add(_stacked(col, (len(col),))))
         elif kind[0] in ("D", "L", "T"):  # runs: one row of n values per key
             out.append(_run_column(kind[2], col, block))
         else:  # "g": numpy scalars of one dtype
@@ -572,7 +820,15 @@ def _run_column(inner: Any, col: tuple[Any, ...], block: _Block) -> list[Any]:
             return block.add(np.array(col, _KIND_NP[inner]))
         except OverflowError:  # an int past 64 bits: as JSON
             return ["j", [list(v) for v in col]]
-    return block.add(np.stack([np.stack(v) for v in col]))
+    return block.add(_stacked(list(chain.from_iterable(col)), (len(col), len(col[0]))))
+
+
+def _stacked(arrays: Any, lead: tuple[int, ...]) -> np.ndarray:
+    """np.stack of arrays of one dtype and shape, as `lead` + their shape: one concatenate
+    (np.stack itself is Python per array, and was called once per key for a run)."""
+    first = arrays[0]
+    flat = np.concatenate(arrays) if first.ndim else np.stack(arrays)
+    return flat.reshape(*lead, *first.shape)
 
 
 def _dec_keyed_columns(t: dict[str, Any], arrays: _Arrays, d: int,
