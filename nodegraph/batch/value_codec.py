@@ -30,6 +30,7 @@ _BUILTIN_ROUTES = (np.ndarray, np.generic, bytes, Keyed)
 _SHADOWED: set[type] = set()
 _BY_CLASS: dict[type, tuple[str, Encode]] = {}
 _BY_TAG: dict[str, Decode] = {}
+_FIELDS: dict[type, tuple[str, ...]] = {}  # register_dataclass's: its codec's dict keys
 
 
 class Uncodable(TypeError):
@@ -46,6 +47,7 @@ def register_codec(cls: type, encode: Encode, decode: Decode, tag: str | None = 
         raise ValueError(f"codec tag {tag!r} is already registered for another type")
     _BY_CLASS[cls] = (tag, encode)
     _BY_TAG[tag] = decode
+    _FIELDS.pop(cls, None)
     if issubclass(cls, _BUILTIN_ROUTES):  # encoded as that base type, as it always was
         _SHADOWED.add(cls)
 
@@ -60,6 +62,7 @@ def register_dataclass(cls: type, tag: str | None = None) -> None:
     names = [f.name for f in dataclasses.fields(cls) if f.init and not f.name.startswith("_")]
     register_codec(cls, lambda v: {n: getattr(v, n) for n in names},
                    lambda d: cls(**d), tag)
+    _FIELDS[cls] = tuple(names)
 
 
 class _Arrays(list):  # type: ignore[type-arg]
@@ -511,14 +514,15 @@ _KEY_TYPES = frozenset((str, int))
 FAST_COLUMNS = True
 _KIND_TYPE = {k: t for t, k in _LEAF_KIND.items()}
 _EARLY = frozenset((bool, int, float, str, type(None), dict, list, tuple, np.ndarray))
-_DTYPE_SHAPE = operator.attrgetter("dtype", "shape")
+_DTYPE = operator.attrgetter("dtype")
+_SHAPE = operator.attrgetter("shape")
 
 
 def _arrays_of(spec: Any, items: list[Any]) -> bool:
     """Whether every item is a numeric array of this ("a", dtype, shape): as `_uniform`
     asks, dtype by equality (a dtype's .str is made anew on each read: slow)."""
-    want = (np.dtype(spec[1]), spec[2]).__eq__
-    return _types(items) == {np.ndarray} and all(map(want, map(_DTYPE_SHAPE, items)))
+    return _types(items) == {np.ndarray} and set(map(_DTYPE, items)) == {np.dtype(spec[1])} \
+        and set(map(_SHAPE, items)) == {spec[2]}
 
 
 class _Differs(Exception):
@@ -527,12 +531,23 @@ class _Differs(Exception):
 
 @dataclasses.dataclass
 class _Variant:
-    """A node where the values' shapes differ: its path in the shape and, per value,
-    its shape and leaves there."""
+    """A node where the values' shapes differ: its path in the shape, each value's shape
+    there (one object per distinct shape) and its leaves there, by parts of one shape
+    (rows of the column, then each leaf's column over those rows)."""
 
     path: tuple[int, ...]
     shapes: list[Any]
-    leaves: list[list[Any]]
+    parts: list[tuple[list[int], list[list[Any]]]]
+
+    def columns(self, rows: list[int]) -> list[list[Any]]:
+        """The leaves' columns over `rows` (values of one shape here)."""
+        for part_rows, cols in self.parts:
+            if part_rows == rows:
+                return cols
+        where = {r: (cols, i) for part_rows, cols in self.parts
+                 for i, r in enumerate(part_rows)}
+        n = len(where[rows[0]][0])
+        return [[where[r][0][j][where[r][1]] for r in rows] for j in range(n)]
 
 
 def _by_column(values: list[Any], first: Any, leaves0: list[Any], walk: _Walk, d: int
@@ -546,22 +561,24 @@ def _by_column(values: list[Any], first: Any, leaves0: list[Any], walk: _Walk, d
     except Exception:  # _Differs, or a codec failing: the walk per value says how
         return None
     variants = [e for e in out if type(e) is _Variant]
-    rows: dict[Any, list[int]] = {}  # shape -> rows of `values`, in order of first sight
-    for r, key in enumerate(zip(*[v.shapes for v in variants], strict=True) if variants
-                            else [()] * len(values)):
+    if not variants:
+        walk.inlined.update(objects)
+        return [[first, None, [[leaf, *col] for leaf, col in zip(leaves0, out, strict=True)]]]
+    rows: dict[Any, list[int]] = {}  # shapes by id -> rows of `values`, by first sight
+    for r, key in enumerate(zip(*[list(map(id, v.shapes)) for v in variants], strict=True)):
         rows.setdefault(key, []).append(r)
-    shapes = {key: _substituted(first, variants, key) for key in rows}
     groups: dict[Any, list[Any]] = {first: [[0], [[leaf] for leaf in leaves0]]}
-    for key, rs in rows.items():
+    for rs in rows.values():
+        shape = _substituted(first, variants, [v.shapes[rs[0]] for v in variants])
         cols = []
         for e in out:
             if type(e) is _Variant:
-                cols.extend(map(list, zip(*[e.leaves[r] for r in rs], strict=True)))
+                cols.extend(e.columns(rs))
             else:
                 cols.append([e[r] for r in rs])
-        got = groups.get(shapes[key])
+        got = groups.get(shape)
         if got is None:
-            groups[shapes[key]] = [[r + 1 for r in rs], cols]
+            groups[shape] = [[r + 1 for r in rs], cols]
         else:  # the first value's shape: after it
             got[0].extend(r + 1 for r in rs)
             got[1] = [[*a, *b] for a, b in zip(got[1], cols, strict=True)]
@@ -573,7 +590,7 @@ def _by_column(values: list[Any], first: Any, leaves0: list[Any], walk: _Walk, d
     return [[shape, np.array(pos, np.int64), cols] for shape, (pos, cols) in groups.items()]
 
 
-def _substituted(shape: Any, variants: list[_Variant], key: tuple[Any, ...]) -> Any:
+def _substituted(shape: Any, variants: list[_Variant], key: list[Any]) -> Any:
     """`shape` with each variant node's path replaced by that value's shape there."""
     for v, sub in zip(variants, key, strict=True):
         shape = _replace_at(shape, v.path, sub)
@@ -604,32 +621,36 @@ def _vary(col: list[Any], out: list[Any], d: int, path: tuple[int, ...], vary: b
         raise _Differs
     walk, objects = _Walk(_Arrays(), {}), {}  # a walk of its own: it must stay empty
     shapes: list[Any] = [None] * len(col)
-    leaves: list[Any] = [None] * len(col)
-    parts: dict[Any, list[int]] = {}
+    canon: dict[Any, Any] = {}  # one object per distinct shape (rows are grouped by id)
+    parts: list[tuple[list[int], list[list[Any]]]] = []
+    outlines: dict[Any, list[int]] = {}
     for r, outline in enumerate(map(_outline, col)):
-        parts.setdefault(outline, []).append(r)
-    for rs in parts.values():
+        outlines.setdefault(outline, []).append(r)
+    for rs in outlines.values():
         got: list[Any] = []
-        shapes[rs[0]] = proto = _shape(col[rs[0]], got, walk, d)
-        leaves[rs[0]] = got
+        shape = _shape(col[rs[0]], got, walk, d)
+        proto = canon.setdefault(shape, shape)
         cols: list[Any] | None = []
         try:
             if len(rs) > 1:
                 _column_of(proto, [col[r] for r in rs[1:]], cols, walk, objects, d, (), False)
         except _Differs:  # outlines alike, shapes not: per value
             cols = None
-        if cols is None:
-            for r in rs[1:]:
-                got = []
-                shapes[r] = _shape(col[r], got, walk, d)
-                leaves[r] = got
-        elif len(rs) > 1:
-            for r, row in zip(rs[1:], zip(*cols, strict=True) if cols else [()] * (len(rs) - 1),
-                              strict=True):
-                shapes[r], leaves[r] = proto, row
+        if cols is not None:
+            for r in rs:
+                shapes[r] = proto
+            parts.append((rs, [[leaf, *c] for leaf, c in zip(got, cols, strict=True)]))
+            continue
+        shapes[rs[0]] = proto
+        parts.append(([rs[0]], [[leaf] for leaf in got]))
+        for r in rs[1:]:
+            got = []
+            shape = _shape(col[r], got, walk, d)
+            shapes[r] = canon.setdefault(shape, shape)
+            parts.append(([r], [[leaf] for leaf in got]))
     if walk.inlined or walk.arrays.seen or walk.shared or objects:
         raise _Differs
-    out.append(_Variant(path, shapes, leaves))
+    out.append(_Variant(path, shapes, parts))
 
 
 def _runs(shape: Any) -> bool:
@@ -647,6 +668,9 @@ def _column_of(shape: Any, col: list[Any], out: list[Any], walk: _Walk,
                ) -> None:
     """Check `col` (one node of every value) against `shape`; its leaves onto `out`.
     Where they differ: a `_Variant` (`vary`) or _Differs."""
+    if type(col) is _Fields and not (type(shape) is tuple and shape[0] in ("d", "D") and
+                                     shape[1] == col.names):
+        col = col.plain()
     if type(shape) is str:
         if _types(col) != {_KIND_TYPE.get(shape, type(None))}:
             return _vary(col, out, d, path, vary)
@@ -655,7 +679,9 @@ def _column_of(shape: Any, col: list[Any], out: list[Any], walk: _Walk,
         return None
     tag = shape[0]
     given = col
-    if tag in ("d", "D"):
+    if type(col) is _Fields:  # dataclasses' fields: the dicts their codec makes, unmade
+        col = list(col)
+    elif tag in ("d", "D"):
         if not _dicts_of(shape[1], col):
             return _vary(col, out, d, path, vary)
         col = _dict_values(shape[1], col)
@@ -668,7 +694,7 @@ def _column_of(shape: Any, col: list[Any], out: list[Any], walk: _Walk,
         items = list(chain.from_iterable(col))
         if not (_types(items) == {_KIND_TYPE[run]} if type(run) is str
                 else _arrays_of(run, items)):
-            return _vary(given, out, d, path, vary)
+            return _vary(_given(given), out, d, path, vary)
         out.append(col)
     elif tag in ("d", "l", "t"):  # `_shape` made no run of these: nor of the same types
         subs = shape[2] if tag == "d" else shape[1]
@@ -681,7 +707,7 @@ def _column_of(shape: Any, col: list[Any], out: list[Any], walk: _Walk,
         if kids and not any(not any(map(_runs, kids.get(i, (sub,)))) for i, sub in
                             enumerate(subs)):
             del out[start:]  # items of other types: `_shape` may make a run of them
-            return _vary(given, out, d, path, vary)
+            return _vary(_given(given), out, d, path, vary)
     elif tag == "a":
         if not _arrays_of(shape, col):
             return _vary(col, out, d, path, vary)
@@ -727,7 +753,30 @@ def _objects_of(tag: str, col: list[Any], walk: _Walk, objects: dict[int, Any]) 
             not ids.keys().isdisjoint(walk.shared_objects):
         raise _Differs
     objects.update(ids)
+    names = _FIELDS.get(t)
+    if names is not None:
+        return _Fields(col, names, entry)
     return [_plain(tag, entry[1], x) for x in col]
+
+
+class _Fields(list):  # type: ignore[type-arg]
+    """A column of dataclass objects as their fields' values (a tuple each), which is
+    what their codec's dicts give by column; the dicts themselves made only if asked."""
+
+    def __init__(self, col: list[Any], names: tuple[str, ...], entry: tuple[str, Encode]):
+        if len(names) == 1:
+            items: Any = [(getattr(x, names[0]),) for x in col]
+        else:
+            items = map(operator.attrgetter(*names), col) if names else [()] * len(col)
+        super().__init__(items)
+        self.objects, self.names, self.entry = col, names, entry
+
+    def plain(self) -> list[Any]:
+        return [_plain(self.entry[0], self.entry[1], x) for x in self.objects]
+
+
+def _given(col: list[Any]) -> list[Any]:
+    return col.plain() if type(col) is _Fields else col
 
 
 def _uniform(values: Any, arrays_too: bool = True) -> Any:
