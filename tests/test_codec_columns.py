@@ -151,3 +151,28 @@ def test_keys_that_only_look_alike(monkeypatch):
         _both(_keyed(values), monkeypatch)
     values[5] = {True: 1.0, "b": 2.0}
     _both(_keyed(values), monkeypatch)
+
+
+@pytest.mark.parametrize("layout", ["halves", "interleaved", "three"])
+def test_two_shared_objects_as_from_two_chunks(layout, monkeypatch):
+    """A keyed value put together from two chunks: each half's keys share their own
+    (equal, not identical) rig, so the value writes two in its shared list."""
+    rng = np.random.default_rng(3)
+
+    def rig():
+        return Rig("r", (Bone("a", (0.0, 1.0, 2.0)), Bone("b", (1.0, 1.5, -2.0))))
+
+    rigs = [rig(), rig(), rig()]
+    n = 50
+
+    def which(i):
+        if layout == "halves":
+            return 0 if i < 30 else 1
+        if layout == "interleaved":
+            return (i // 5) % 2
+        return i % 3
+
+    v = _keyed([Key(i, rigs[which(i)], _segments(rng, NAMES), None) for i in range(n)])
+    back = _both(v, monkeypatch)
+    for i in (1, n - 1):
+        assert (back[0].rig is back[i].rig) == (which(0) == which(i))

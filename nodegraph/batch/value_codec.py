@@ -391,6 +391,10 @@ class _Walk:
     shared_objects: dict[int, Any]  # id -> object (kept: an id is unique while it lives)
     shared: list[Any] = dataclasses.field(default_factory=list)
     inlined: dict[int, Any] = dataclasses.field(default_factory=dict)  # id -> object
+    # By column (`_by_column`): the objects written before it, and the one column that
+    # may write more (shared objects met first there, in the order the walk would).
+    known: frozenset[int] = frozenset()
+    writer: tuple[int, ...] | None = None
 
 
 def _enc_columns(values: list[Any], arrays: _Arrays, d: int,
@@ -556,9 +560,18 @@ def _by_column(values: list[Any], first: Any, leaves0: list[Any], walk: _Walk, d
     leaves given) and `values` after it, as the walk per value makes them; or None."""
     out: list[Any] = []
     objects: dict[int, Any] = {}  # the registered objects inlined, by id
+    arrays = walk.arrays
+    before = (len(arrays), dict(arrays.seen), len(walk.shared))
+    walk.known, walk.writer = frozenset(arrays.seen), None
     try:
         _column_of(first, values, out, walk, objects, d, ())
+        if not objects.keys().isdisjoint(arrays.seen):
+            raise _Differs  # an object written by the column that writes: per value
     except Exception:  # _Differs, or a codec failing: the walk per value says how
+        del arrays[before[0]:]  # as if never tried
+        arrays.seen.clear()
+        arrays.seen.update(before[1])
+        del walk.shared[before[2]:]
         return None
     variants = [e for e in out if type(e) is _Variant]
     if not variants:
@@ -716,12 +729,42 @@ def _column_of(shape: Any, col: list[Any], out: list[Any], walk: _Walk,
         plain = _objects_of(shape[1], col, walk, objects)
         _column_of(shape[2], plain, out, walk, objects, d + 1, (*path, 0), vary)
     elif tag == "r":
-        obj = next((o for o, n in walk.arrays.seen.values() if n == shape[1]), None)
-        if obj is None or set(map(id, col)) != {id(obj)}:
-            raise _Differs
+        _refs(shape, col, out, walk, d, path, vary)
     else:  # "g": numpy scalars
         return _vary(col, out, d, path, vary)
     return None
+
+
+def _refs(shape: Any, col: list[Any], out: list[Any], walk: _Walk, d: int,
+          path: tuple[int, ...], vary: bool) -> None:
+    """A column of references to written (shared) objects: the first value's object, or
+    (a keyed value from two chunks: two skeletons) others, written in the shared list
+    where the walk would first meet them."""
+    seen = walk.arrays.seen
+    objs = dict(zip(map(id, col), col, strict=True))  # in order of first sight
+    if len(objs) == 1 and seen.get(next(iter(objs)), (None, None))[1] == shape[1]:
+        return
+    if not vary or walk.writer not in (None, path):
+        raise _Differs
+    for i, x in objs.items():
+        entry = _BY_CLASS.get(type(x))
+        if entry is None or type(x) in _SHADOWED or type(x) in _EARLY or \
+                isinstance(x, np.generic):
+            raise _Differs
+        if i in seen:
+            if i not in walk.known:
+                raise _Differs  # written by another column meanwhile
+        elif i in walk.shared_objects:
+            walk.writer = path
+            walk.shared.append(_enc_object(x, entry, walk.arrays, d + 1))
+        else:
+            raise _Differs  # inlined where first met: per value
+    refs = {n: shape if n == shape[1] else ("r", n) for n in {seen[i][1] for i in objs}}
+    shapes = [refs[seen[id(x)][1]] for x in col]
+    rows: dict[int, list[int]] = {}
+    for r, ref in enumerate(shapes):
+        rows.setdefault(id(ref), []).append(r)
+    out.append(_Variant(path, shapes, [(rs, []) for rs in rows.values()]))
 
 
 def _dict_values(names: tuple[Any, ...], col: list[Any]) -> list[Any]:
