@@ -10,6 +10,7 @@ import dataclasses
 import hashlib
 import json
 import marshal
+import operator
 import os
 import struct
 from collections.abc import Callable
@@ -153,7 +154,11 @@ def _plain(v: Any) -> Any:
             order = sorted(keys)
             if _leafy(v.values()):
                 return v if order == keys else {k: v[k] for k in order}
-            return {k: _plain(v[k]) for k in order}
+            return dict(zip(order, _plain_all([v[k] for k in order]), strict=True))
+        if set(map(type, keys)) == _INT:  # a report's entry per key: by column
+            order = sorted(keys)
+            return dict(zip(map(int.__repr__, order), _plain_all([v[k] for k in order]),
+                            strict=True))
         try:
             items = sorted(v.items())  # as the JSON encoder's sort_keys (mixed: TypeError)
         except TypeError:
@@ -162,6 +167,34 @@ def _plain(v: Any) -> Any:
     if t in _LEAF:
         return v
     raise _NotPlain(t.__qualname__)
+
+
+_INT = {int}
+
+
+def _plain_all(values: list[Any]) -> list[Any]:
+    """[_plain(x) for x in values], by column where they are dicts of the same text keys
+    (a report's entry per key, a joint's numbers): a sort and a type check per column,
+    not per dict. The list itself when every value is plain as it is."""
+    types = set(map(type, values))
+    if types <= _LEAF:
+        return values
+    if types == _LIST and set(map(type, chain.from_iterable(values))) <= _LEAF:
+        return values
+    if types == {dict} and len(values) > 1:
+        outlines = set(map(tuple, values))
+        if len(outlines) == 1:
+            keys = next(iter(outlines))
+            if not keys:
+                return values
+            if set(map(type, keys)) <= _STR:
+                order = sorted(keys)
+                cols = [list(map(operator.itemgetter(k), values)) for k in order]
+                done = [_plain_all(c) for c in cols]
+                if list(keys) == order and all(map(operator.is_, done, cols)):
+                    return values  # each as `_plain` leaves it (sorted, plain): as it is
+                return [dict(zip(order, row, strict=True)) for row in zip(*done, strict=True)]
+    return [_plain(x) for x in values]
 
 
 def _leafy(values: Any) -> bool:
