@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from nodegraph.batch import value_codec as codec
+from nodegraph.hashing import value_hash
 from nodegraph.keyed import Keyed
 
 
@@ -47,7 +48,12 @@ def _both(value, monkeypatch):
         out.append((json.dumps(tree, allow_nan=False),
                     [(a.dtype.str, a.shape, a.tobytes()) for a in arrays]))
     assert out[0] == out[1]
-    return codec.decode(*codec.encode(value))
+    back = codec.decode(*codec.encode(value))
+    assert value_hash(back) == value_hash(value)  # decoded faithfully, as the store checks
+    if isinstance(value, Keyed):  # and each key's value by content, not by its kept hash
+        assert list(back) == list(value)
+        assert value_hash({k: back[k] for k in back}) == value_hash({k: value[k] for k in value})
+    return back
 
 
 def _segments(rng, names, shape=(2, 2), dtype=np.float64):

@@ -12,7 +12,7 @@ import base64
 import dataclasses
 import math
 import operator
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from itertools import chain
 from typing import Any
 
@@ -968,16 +968,59 @@ def _dec_columns(t: dict[str, Any], block: np.ndarray, arrays: _Arrays, d: int,
         sel = np.arange(len(pos)) if keep is None else np.flatnonzero(keep[pos])
         if not len(sel):
             continue
-        build = _builder(shape, arrays, [0])
         kinds = _leaf_kinds(shape, [])
         if len(col_descs) != len(kinds):
             raise ValueError("stored value: columns do not match the shape")
         cols = [_leaf_values(block, desc, kind, len(pos), sel)
                 for kind, desc in zip(kinds, col_descs, strict=True)]
-        rows = zip(*cols, strict=True) if cols else [()] * len(sel)
-        for p, row in zip(pos[sel].tolist(), rows, strict=True):
-            values[p] = build(row)
+        values.update(zip(pos[sel].tolist(), _built(shape, iter(cols), len(sel), arrays),
+                          strict=True))
     return values
+
+
+def _built(shape: Any, cols: Iterator[list[Any]], n: int, arrays: _Arrays) -> list[Any]:
+    """The `n` items of one group, by column: each node of the shape made for every item
+    at once (a dict per item from its fields' columns) rather than an item at a time by
+    a function per node. The same values as made one item at a time."""
+    if type(shape) is str:
+        if shape == "n":
+            return [None] * n
+        if shape not in ("b", "i", "f", "s"):
+            raise ValueError(f"unknown stored leaf kind {shape!r}")
+        return next(cols)
+    tag = shape[0]
+    if tag in ("a", "g"):
+        return next(cols)
+    if tag in ("D", "L", "T"):  # a run: one leaf holding every value
+        col = next(cols)
+        if shape[2][0] == "a" and not shape[2][2]:  # 0-d arrays: a row's items are scalars
+            col = [list(map(np.array, v)) for v in col]
+        if tag == "D":
+            names = list(shape[1])
+            return [dict(zip(names, v, strict=True)) for v in col]
+        return [list(v) for v in col] if tag == "L" else [tuple(v) for v in col]
+    if tag in ("d", "l", "t"):
+        subs = shape[2] if tag == "d" else shape[1]
+        if tag == "d" and len(shape[1]) != len(subs):
+            raise ValueError("stored keyed value: a dict's keys do not match its values")
+        kids = [_built(c, cols, n, arrays) for c in subs]
+        rows = zip(*kids, strict=True) if kids else [()] * n
+        if tag == "d":
+            names = list(shape[1])
+            return [dict(zip(names, r, strict=True)) for r in rows]
+        return [list(r) for r in rows] if tag == "l" else list(rows)
+    if tag == "o":
+        fn = _BY_TAG.get(shape[1])
+        if fn is None:
+            raise ValueError(f"no codec registered for stored type {shape[1]!r}")
+        return list(map(fn, _built(shape[2], cols, n, arrays)))
+    if tag == "r":
+        try:
+            obj = arrays.made[int(shape[1])]
+        except KeyError:
+            raise ValueError(f"stored value refers to object {shape[1]!r} before it") from None
+        return [obj] * n
+    raise ValueError(f"unknown stored shape {tag!r}")
 
 
 def _dec_block(t: dict[str, Any], arrays: _Arrays) -> np.ndarray:
@@ -1049,60 +1092,3 @@ def _row_shape(kind: Any) -> list[int]:
     n = len(kind[1]) if kind[0] == "D" else int(kind[1])
     return [n, *_row_shape(kind[2])]
 
-
-def _builder(shape: Any, arrays: _Arrays, at: list[int]) -> Callable[[tuple[Any, ...]], Any]:
-    """A function of one key's leaves (a row) rebuilding its value; `at` counts leaves."""
-    if type(shape) is str:
-        if shape == "n":
-            return lambda r: None
-        if shape not in ("b", "i", "f", "s"):
-            raise ValueError(f"unknown stored leaf kind {shape!r}")
-        return _leaf(at)
-    tag = shape[0]
-    if tag in ("a", "g"):
-        return _leaf(at)
-    if tag in ("D", "L", "T"):  # a run: one leaf holding every value
-        j = at[0]
-        at[0] += 1
-        if tag == "D":
-            names = list(shape[1])
-            return lambda r: dict(zip(names, r[j], strict=True))
-        return (lambda r: list(r[j])) if tag == "L" else (lambda r: tuple(r[j]))
-    if tag == "d":
-        names = list(shape[1])
-        if len(names) != len(shape[2]):
-            raise ValueError("stored keyed value: a dict's keys do not match its values")
-        if all(_is_leaf(c) for c in shape[2]):  # a dict of leaves: a slice of the row
-            a = at[0]
-            at[0] += len(names)
-            return lambda r: dict(zip(names, r[a:a + len(names)], strict=True))
-        fs = [_builder(c, arrays, at) for c in shape[2]]
-        return lambda r: dict(zip(names, [f(r) for f in fs], strict=True))
-    if tag in ("l", "t"):
-        fs = [_builder(c, arrays, at) for c in shape[1]]
-        if tag == "l":
-            return lambda r: [f(r) for f in fs]
-        return lambda r: tuple([f(r) for f in fs])
-    if tag == "o":
-        fn = _BY_TAG.get(shape[1])
-        if fn is None:
-            raise ValueError(f"no codec registered for stored type {shape[1]!r}")
-        inner = _builder(shape[2], arrays, at)
-        return lambda r: fn(inner(r))
-    if tag == "r":
-        try:
-            obj = arrays.made[int(shape[1])]
-        except KeyError:
-            raise ValueError(f"stored value refers to object {shape[1]!r} before it") from None
-        return lambda r: obj
-    raise ValueError(f"unknown stored shape {tag!r}")
-
-
-def _is_leaf(shape: Any) -> bool:
-    return (type(shape) is str and shape != "n") or shape[0] in ("a", "g")
-
-
-def _leaf(at: list[int]) -> Callable[[tuple[Any, ...]], Any]:
-    j = at[0]
-    at[0] += 1
-    return lambda r: r[j]
