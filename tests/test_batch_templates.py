@@ -10,7 +10,7 @@ import pytest
 from shots_csv import write_shots
 
 from nodegraph import Graph
-from nodegraph.batch import tasks
+from nodegraph.batch import sinks, tasks
 from nodegraph.batch import value_codec as codec
 from nodegraph.batch.runner import BatchOptions, run_batch, summary_table
 from nodegraph.batch.store import ResultStore
@@ -202,6 +202,7 @@ def test_two_view_solve_split_in_chunks_gives_the_same_files(tmp_path, monkeypat
     """The two-view template's keyed solve (triangulate -> solve -> scale, 56 keys) in two
     chunks (run in turn here: same code as on workers) equals `rotograph run`."""
     monkeypatch.setattr(tasks, "_SIDE_COST", {})  # unmeasured: the sync is evaluated here
+    monkeypatch.setattr(sinks, "_COSTS", {})  # the writers unmeasured: shared by inputs
     res = tasks.run_shot(two_view_split_payload(tmp_path))
     assert res["status"] == "done" and res["chunks"] == 2 and not res["chunk_errors"]
     assert res["primed_keys"] == {"triangulate": 56, "solve": 56, "scale": 56}

@@ -23,7 +23,7 @@ from test_batch_templates import (
 
 import nodes.store_types as store_types
 from nodegraph import Graph
-from nodegraph.batch import chunking, tasks
+from nodegraph.batch import chunking, sinks, tasks
 from nodegraph.batch import value_codec as codec
 from nodegraph.batch.store import ResultStore
 from nodegraph.hashing import value_hash
@@ -117,6 +117,7 @@ def test_the_sync_as_a_task_of_its_own_gives_the_same_files(tmp_path, monkeypatc
     monkeypatch.setattr(tasks, "_SIDE_COST", {_rid(): 0.2})
     monkeypatch.setattr(tasks, "_REGION_RATE", {})
     monkeypatch.setattr(tasks, "_SPLIT_COST", {})
+    monkeypatch.setattr(sinks, "_COSTS", {})  # the writers unmeasured: shared by inputs
     res = tasks.run_shot(two_view_split_payload(tmp_path))
     assert res["status"] == "done" and res["chunks"] == 2 and not res["chunk_errors"]
     assert res["side_remote"] == res["side_stored"] == ["front", "side", "sync"]

@@ -13,10 +13,22 @@ same bytes: the same node code on the same values."""
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import itertools
+import json
+import os
+import uuid
+from pathlib import Path
 from typing import Any
 
 from ..graph import Graph
 from . import chunking
+
+# A writers' task's own CPU beside its writers and loaders (its graph, the round trip)
+# until one was measured (two-view template: ~0.01-0.02 s)
+TASK_FIXED_S = 0.015
+MAX_PLANNED = 10  # writers shared by trying every subset up to this many (else by inputs)
 
 
 def sink_writers(g: Graph) -> list[str]:
@@ -42,8 +54,7 @@ def plan_remote(g: Graph, sinks: list[str], stored: set[str]) -> tuple[list[str]
     when every node it reads from is in `stored` (its output entry is in the store).
     One always stays here, so this task computes while it waits: the one with the most
     inputs (the preview reads footage, trace and rig besides the clip)."""
-    able = [s for s in sinks
-            if all(src.partition(".")[0] in stored for src in g.inputs_of(s).values())]
+    able = _able(g, sinks, stored)
     if len(able) == len(sinks) and able:
         able.remove(max(able, key=lambda s: len(g.inputs_of(s))))
     local = [s for s in sinks if s not in able]
@@ -57,3 +68,103 @@ def sink_document(g: Graph, nodes: list[str], store: str, specs: dict[str, Any]
     region = chunking.Region(tuple(nodes), (), 0)
     doc, _, ports = chunking.chunk_document(g, region, store, specs)
     return doc, sorted(ports)
+
+
+def _able(g: Graph, sinks: list[str], stored: set[str]) -> list[str]:
+    return [s for s in sinks
+            if all(src.partition(".")[0] in stored for src in g.inputs_of(s).values())]
+
+
+def plan_by_cost(g: Graph, sinks: list[str], stored: set[str], costs: dict[str, Any] | None,
+                 n_keys: int, here_s: float = 0.0) -> tuple[list[str], list[str]]:
+    """(remote, local) as `plan_remote`, but shared by the writers' measured costs
+    (`costs`, from `writer_costs`: CPU s per key of each writer and of each loader a
+    remote one needs, and the writers' task's fixed CPU) so that the two sides end
+    together: the fewest seconds for the longer of this task's writers plus `here_s`
+    (other work it does meanwhile: the deferred store puts) and the writers' task. One
+    writer always stays here. Without a cost for every writer: `plan_remote`."""
+    per = (costs or {}).get("writers", {})
+    able = _able(g, sinks, stored)
+    if not able or any(s not in per for s in sinks) or len(sinks) > MAX_PLANNED:
+        return plan_remote(g, sinks, stored)
+    loaders = costs.get("loaders", {})  # type: ignore[union-attr]
+    fixed = float(costs.get("fixed", TASK_FIXED_S))  # type: ignore[union-attr]
+    best: tuple[float, int, list[str]] | None = None
+    for n in range(1, len(able) + 1):
+        for remote in itertools.combinations(able, n):
+            if len(remote) == len(sinks):
+                continue
+            there = fixed + n_keys * (sum(per[s] for s in remote) + sum(
+                loaders.get(src, 0.0) for src in sources_of(g, list(remote))))
+            here = here_s + n_keys * sum(per[s] for s in sinks if s not in remote)
+            cand = (max(here, there), n, list(remote))
+            if best is None or cand[:2] < best[:2]:
+                best = cand
+    if best is None:
+        return [], list(sinks)
+    return best[2], [s for s in sinks if s not in best[2]]
+
+
+# --- the writers' measured costs, kept with the store beside the region's rates -------
+
+_COSTS: dict[str, dict[str, Any]] = {}  # writers_id -> costs (this process's latest)
+
+
+def writers_id(g: Graph, sinks: list[str]) -> str:
+    """The writers' identity for their costs: their ids, types and params (not the
+    clip: costs are kept per key)."""
+    spec = [[n, g.nodes[n].type_name, g.nodes[n].params] for n in sinks]
+    return hashlib.blake2b(json.dumps(spec, sort_keys=True, default=str).encode(),
+                           digest_size=16).hexdigest()
+
+
+def _costs_file(root: Path, wid: str) -> Path:
+    return root / "rates" / f"writers-{wid}.json"
+
+
+def writer_costs(root: Path, wid: str) -> dict[str, Any] | None:
+    """This process's costs of these writers, else those the store keeps (another
+    worker's, an earlier batch's); None when none were measured or they are not sane."""
+    if wid in _COSTS:
+        return _COSTS[wid]
+    try:
+        got = json.loads(_costs_file(root, wid).read_text(encoding="utf-8"))
+        costs = {"writers": {str(k): float(v) for k, v in got["writers"].items()},
+                 "loaders": {str(k): float(v) for k, v in got.get("loaders", {}).items()},
+                 "fixed": float(got.get("fixed", TASK_FIXED_S)),
+                 "puts": float(got.get("puts", 0.0))}
+    except (OSError, ValueError, TypeError, AttributeError, KeyError):
+        return None
+    values = [*costs["writers"].values(), *costs["loaders"].values(), costs["fixed"],
+              costs["puts"]]
+    if not all(0.0 <= v < 1e3 for v in values):
+        return None
+    _COSTS[wid] = costs
+    return costs
+
+
+def record_costs(root: Path | None, wid: str, n_keys: int, writers: dict[str, float],
+                 loaders: dict[str, float] | None = None, fixed: float | None = None,
+                 puts: float | None = None) -> None:
+    """Keep what these writers (and a writers' task's loaders, its fixed CPU, the store
+    puts a split defers beside them) cost in this shot, per key of its clip; the parts
+    not measured here keep their last figures. Saved with the store (atomic, best
+    effort)."""
+    if n_keys <= 0:
+        return
+    old = _COSTS.get(wid, {})
+    costs = {"writers": {**old.get("writers", {}),
+                         **{n: s / n_keys for n, s in writers.items()}},
+             "loaders": {**old.get("loaders", {}),
+                         **{n: s / n_keys for n, s in (loaders or {}).items()}},
+             "fixed": old.get("fixed", TASK_FIXED_S) if fixed is None else max(0.0, fixed),
+             "puts": old.get("puts", 0.0) if puts is None else puts / n_keys}
+    _COSTS[wid] = costs
+    if root is None:
+        return
+    path = _costs_file(root, wid)
+    with contextlib.suppress(OSError):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}")
+        tmp.write_text(json.dumps(costs), encoding="utf-8")
+        os.replace(tmp, path)

@@ -106,6 +106,27 @@ class _RecordingStore:
         self.inner.put_written(*args)
 
 
+class _DeferringStore(_RecordingStore):
+    """A `_RecordingStore` that keeps the puts back until `flush`: a split shot's task
+    stores the values after its region (the region's whole outputs, the chain after it)
+    while its writers' task runs, not before it is sent; only what that task reads must
+    be in the store first. The values are the engine's own, handed on unchanged."""
+
+    def __init__(self, inner: ResultStore):
+        super().__init__(inner)
+        self.pending: dict[str, list[tuple[Any, ...]]] = {}
+
+    def put(self, node: str, type_name: str, key: bytes, *rest: Any) -> None:
+        self.keys[node] = key
+        self.pending.setdefault(node, []).append((node, type_name, key, *rest))
+
+    def flush(self, nodes: set[str] | None = None) -> None:
+        """Store the kept puts (of `nodes` only, when given)."""
+        for node in [n for n in self.pending if nodes is None or n in nodes]:
+            for args in self.pending.pop(node):
+                self.inner.put(*args)
+
+
 class _ProbeStore:
     """Delegates to the shared store, but stops evaluation at a region node's first miss."""
 
@@ -249,11 +270,13 @@ def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
             side = _fork_side(payload, g, store, tl) if plan and store is not None else None
             extra = _split(payload, g, store, plan, tl, side) if plan and store is not None \
                 else {}
+            known = extra.pop("_keys", {})  # the upstream's store keys (of a split)
             if side is not None:  # its values are in the store before anything reads them
                 extra.update(side.finish(tl))
                 save_rates(store, side.rid)
             if extra.get("chunks"):  # the chunks' workers are idle now: share the writers
-                extra.update(_fork_sinks(payload, g, store, tl))
+                extra.update(_fork_sinks(payload, g, store, tl,
+                                         sum(extra.get("chunk_owned_keys", ())), known))
             tl.mark("evaluate")
             t_eval, c_eval = time.perf_counter(), time.process_time()
             g.evaluate(raise_errors=False)
@@ -263,6 +286,7 @@ def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
                 if region.nodes:
                     record_region_rate(g, region, whole=True)
                     save_rates(store, _region_id(g, region))
+                    _record_writers(g, store, len(chunking.region_keys(g, region)))
             errors = _failures(g)
             files = _written(g)
             tl.mark("publish")
@@ -381,15 +405,20 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
                             "wait_chunks": c_prime - c_wait, "prime": c_end - c_prime})
     # the chunk tasks' phases on the wall clock, and when this task submitted them
     return {**report, "chunk_timelines": [r.get("timeline", []) for r in results[1:]],
-            "chunk_submitted": t_submit_epoch}
+            "chunk_submitted": t_submit_epoch, "_keys": dict(recorder.keys)}
 
 
 def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
-                tl: Timeline | None = None) -> dict[str, Any]:
-    """Evaluate up to the last writers; send those whose inputs the store holds to an idle
-    worker (`run_sinks`) and evaluate the others here meanwhile (see `sinks`). The shot's
-    evaluation then finds the sent writers' files in the store. Returns what to add to the
-    shot's result ({} when nothing was sent)."""
+                tl: Timeline | None = None, n_keys: int = 0,
+                known: dict[str, bytes] | None = None) -> dict[str, Any]:
+    """Evaluate up to the last writers; send those whose inputs the store can hold to an
+    idle worker (`run_sinks`) and evaluate the others here meanwhile (see `sinks`), shared
+    by their measured costs (`sinks.plan_by_cost`; `n_keys`: the clip's keys). An input
+    read from a node's own entry (`known`: the store keys the upstream's evaluation used)
+    or else stored for the task (footage, a writer's value); the store puts of what the
+    sent writers do not read are made here after sending them, beside the writers that
+    stay. The shot's evaluation then finds the sent writers' files in the store. Returns
+    what to add to the shot's result ({} when nothing was sent)."""
     tl = tl or Timeline()
     tl.mark("sinks_idle_threads")
     client = _worker_client()
@@ -401,28 +430,59 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
         return {}
     tl.mark("sinks_inputs")
     t0, c0 = time.perf_counter(), time.process_time()
-    recorder = _recorded_evaluate(g, store, sinks.sources_of(g, writers))
-    stored = {n for n in recorder.keys if n not in g.errors and _stored_spec(recorder, n)}
-    remote, local = sinks.plan_remote(g, writers, stored)
-    if not remote:
-        return {}
-    specs = {src: _stored_spec(recorder, src) for src in sinks.sources_of(g, remote)}
-    doc, ports = sinks.sink_document(g, remote, str(store.root), specs)
-    task = {**payload, "sinks": {"document": doc, "ports": ports, "nodes": remote}}
-    task.pop("chunking", None)
-    tl.mark("sinks_submit")
-    t_local, c_local = time.perf_counter(), time.process_time()
-    key = f"rotograph-sinks-{payload.get('shot')}-{uuid.uuid4().hex}"
-    submitted = time.time()
-    future = None if client is None else client.submit(run_sinks, task, pure=False, key=key,
-                                                       **_placed(idle))
-    tl.mark("sinks_local")
-    g.evaluate(*local, raise_errors=False)
+    recorder = _DeferringStore(store)
+    recorder.keys.update(known or {})
+    entry = f"{payload.get('shot')}-{uuid.uuid4().hex}-writers"
+    try:
+        g.result_store = recorder
+        g.evaluate(*sinks.sources_of(g, writers), raise_errors=False)
+    finally:
+        g.result_store = store
+    try:
+        recorder.flush({src.partition(".")[0] for src in sinks.sources_of(g, writers)})
+        stored = {n for n in recorder.keys if n not in g.errors and _stored_spec(recorder, n)}
+        # the other inputs are stored for the task if it takes their writer (footage as
+        # references; a value the store cannot hold keeps its writer here)
+        others = {src.partition(".")[0] for src in sinks.sources_of(g, writers)} - stored
+        others -= set(g.errors)
+        wid = sinks.writers_id(g, writers)
+        costs = sinks.writer_costs(store.root, wid)
+        deferred = (costs or {}).get("puts", 0.0) * n_keys if recorder.pending else 0.0
+        remote, local = sinks.plan_by_cost(g, writers, stored | others, costs, n_keys,
+                                           deferred)
+        specs = _sink_specs(g, store, recorder, remote, entry)
+        if specs is None:  # an input the store cannot hold: only the stored ones go
+            remote, local = sinks.plan_by_cost(g, writers, stored, costs, n_keys, deferred)
+            specs = _sink_specs(g, store, recorder, remote, entry)
+        if not remote or specs is None:
+            return {}
+        doc, ports = sinks.sink_document(g, remote, str(store.root), specs)
+        task = {**payload, "sinks": {"document": doc, "ports": ports, "nodes": remote}}
+        task.pop("chunking", None)
+        tl.mark("sinks_submit")
+        t_local, c_local = time.perf_counter(), time.process_time()
+        key = f"rotograph-sinks-{payload.get('shot')}-{uuid.uuid4().hex}"
+        submitted = time.time()
+        future = None if client is None else client.submit(run_sinks, task, pure=False,
+                                                           key=key, **_placed(idle))
+        tl.mark("sinks_local")
+        g.evaluate(*local, raise_errors=False)
+        tl.mark("sinks_puts")
+        c_puts = time.process_time()
+        had_puts = bool(recorder.pending)
+        recorder.flush()
+        c_puts = time.process_time() - c_puts
+    finally:
+        recorder.flush()  # whatever happens, the values are stored as in any shot
     tl.mark("sinks_wait")
     t_wait, c_wait = time.perf_counter(), time.process_time()
-    result = _gather_chunks(client, None if future is None else [future], [task],
-                            run=run_sinks)[0]
+    try:
+        result = _gather_chunks(client, None if future is None else [future], [task],
+                                run=run_sinks)[0]
+    finally:
+        store.drop_chunks(entry)
     t_end, c_end = time.perf_counter(), time.process_time()
+    _record_sink_costs(g, store.root, wid, n_keys, local, result, c_puts if had_puts else None)
     return {"sinks_remote": remote, "sinks_local": local,
             "sink_timeline": result.get("timeline", []), "sink_submitted": submitted,
             "sink_worker": result.get("worker"),
@@ -435,7 +495,53 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
                               "wait": round(t_end - t_wait, 4)},
             "sinks_cpu_seconds": {"evaluate": round(c_local - c0, 4),
                                   "local": round(c_wait - c_local, 4),
-                                  "wait": round(c_end - c_wait, 4)}}
+                                  "wait": round(c_end - c_wait, 4)},
+            "sinks_deferred_puts_cpu_seconds": round(c_puts, 4)}
+
+
+def _sink_specs(g: Graph, store: ResultStore, recorder: _RecordingStore, remote: list[str],
+                entry: str) -> dict[str, Any] | None:
+    """The loaders' specs of the sent writers' inputs: a node's own entry where the store
+    holds it, else the value stored for the task under `entry`; None (nothing left behind)
+    when one cannot be stored faithfully."""
+    specs: dict[str, Any] = {}
+    own: dict[str, Any] = {}
+    for src in sinks.sources_of(g, remote):
+        spec = _stored_spec(recorder, src)
+        if spec is None:
+            own[src] = g.value(src)
+            spec = {"entry": entry}
+        specs[src] = spec
+    if own and not store.put_inputs(entry, own):
+        store.drop_chunks(entry)
+        return None
+    return specs
+
+
+def _record_sink_costs(g: Graph, root: Path, wid: str, n_keys: int, local: list[str],
+                       result: dict[str, Any], puts: float | None) -> None:
+    """Learn the writers' costs from a split shot: the ones evaluated here from this
+    graph, the sent ones and their loaders from their task's report (not from a task
+    that failed), and the puts made beside them."""
+    here = {n: g.stats[n]["cpu_seconds"] for n in local
+            if g.stats.get(n, {}).get("evals") and n not in g.errors}
+    there, loaders, fixed = {}, {}, None
+    if result.get("status") == "done" and not result.get("errors"):
+        there = dict(result.get("writer_cpu_seconds", {}))
+        loaders = dict(result.get("loader_cpu_seconds", {}))
+        fixed = result.get("cpu_seconds", 0.0) - sum(there.values()) - sum(loaders.values())
+    sinks.record_costs(root, wid, n_keys, {**there, **here}, loaders,
+                       fixed if there else None, puts)
+
+
+def _record_writers(g: Graph, store: ResultStore | None, n_keys: int) -> None:
+    """Learn the writers' costs from a shot that ran whole (what the next split shares)."""
+    writers = sinks.sink_writers(g)
+    if store is None or len(writers) < 2:
+        return
+    cpu = {n: g.stats[n]["cpu_seconds"] for n in writers
+           if g.stats.get(n, {}).get("evals") and n not in g.errors}
+    sinks.record_costs(store.root, sinks.writers_id(g, writers), n_keys, cpu)
 
 
 def run_sinks(payload: dict[str, Any]) -> dict[str, Any]:
@@ -451,8 +557,14 @@ def run_sinks(payload: dict[str, Any]) -> dict[str, Any]:
             set(spec["ports"]))
         g = graph_from_document(spec["document"], payload["base_dir"], reg)
         store = _evaluate_beside(payload, g, "writers", tl)
+        stats = g.stats
+        loaders = {g.nodes[n].params["source"]: stats.get(n, {}).get("cpu_seconds", 0.0)
+                   for n in g.nodes if g.nodes[n].type_name.startswith(chunking.LOADER_PREFIX)}
         return {"shot": payload.get("shot"), "status": "done", "nodes": spec["nodes"],
-                **_beside_result(g, store, t0, cpu0, tl)}
+                # what each part cost here: the shot's task shares the next writers by it
+                "writer_cpu_seconds": {n: stats.get(n, {}).get("cpu_seconds", 0.0)
+                                       for n in spec["nodes"]},
+                "loader_cpu_seconds": loaders, **_beside_result(g, store, t0, cpu0, tl)}
     except Exception as exc:  # the shot's task computes whatever did not come back
         return _error_result(payload, exc, t0)
 
