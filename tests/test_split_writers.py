@@ -143,6 +143,20 @@ def test_the_preview_sent_away_gives_the_same_files(tmp_path, reference):
     assert (tmp_path / "store" / "rates" / f"writers-{_wid()}.json").is_file()
 
 
+def test_an_input_dearer_to_load_than_to_compute_is_computed_there(tmp_path, reference):
+    """Decoding the in-betweened trace measured dearer than reading the trace file and
+    in-betweening again: the writers' task evaluates those two itself (never from the
+    store), and the files are the same bytes."""
+    sinks._COSTS[_wid()] = _costs(3e-4, trace=1.0, puts=3e-4)
+    res = tasks.run_shot(two_view_split_payload(tmp_path))
+    assert res["status"] == "done" and not res["sink_errors"]
+    assert "preview" in res["sinks_remote"] and res["sinks_computed"] == ["trace", "inbetween"]
+    assert res["stats"]["inbetween"]["evals"] == 1  # here once, for the region
+    assert files_of(tmp_path / "tv") == reference
+    # what the task computed is not taken for its fixed cost
+    assert sinks.writer_costs(tmp_path / "store", _wid())["fixed"] < 0.5
+
+
 def test_a_lost_writers_task_is_computed_in_the_shot(tmp_path, reference, monkeypatch):
     sinks._COSTS[_wid()] = PREVIEW_AWAY
 

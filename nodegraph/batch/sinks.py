@@ -76,26 +76,29 @@ def _able(g: Graph, sinks: list[str], stored: set[str]) -> list[str]:
 
 
 def plan_by_cost(g: Graph, sinks: list[str], stored: set[str], costs: dict[str, Any] | None,
-                 n_keys: int, here_s: float = 0.0) -> tuple[list[str], list[str]]:
+                 n_keys: int, here_s: float = 0.0, inputs_s: dict[str, float] | None = None
+                 ) -> tuple[list[str], list[str]]:
     """(remote, local) as `plan_remote`, but shared by the writers' measured costs
     (`costs`, from `writer_costs`: CPU s per key of each writer and of each loader a
     remote one needs, and the writers' task's fixed CPU) so that the two sides end
     together: the fewest seconds for the longer of this task's writers plus `here_s`
-    (other work it does meanwhile: the deferred store puts) and the writers' task. One
-    writer always stays here. Without a cost for every writer: `plan_remote`."""
+    (other work it does meanwhile: the deferred store puts) and the writers' task.
+    `inputs_s`: CPU s of an input the task would compute rather than load (`computed`).
+    One writer always stays here. Without a cost for every writer: `plan_remote`."""
     per = (costs or {}).get("writers", {})
     able = _able(g, sinks, stored)
     if not able or any(s not in per for s in sinks) or len(sinks) > MAX_PLANNED:
         return plan_remote(g, sinks, stored)
-    loaders = costs.get("loaders", {})  # type: ignore[union-attr]
+    loaders = {src: n_keys * v for src, v in costs.get("loaders", {}).items()}  # type: ignore[union-attr]
+    loaders.update(inputs_s or {})
     fixed = float(costs.get("fixed", TASK_FIXED_S))  # type: ignore[union-attr]
     best: tuple[float, int, list[str]] | None = None
     for n in range(1, len(able) + 1):
         for remote in itertools.combinations(able, n):
             if len(remote) == len(sinks):
                 continue
-            there = fixed + n_keys * (sum(per[s] for s in remote) + sum(
-                loaders.get(src, 0.0) for src in sources_of(g, list(remote))))
+            there = fixed + n_keys * sum(per[s] for s in remote) + sum(
+                loaders.get(src, 0.0) for src in sources_of(g, list(remote)))
             here = here_s + n_keys * sum(per[s] for s in sinks if s not in remote)
             cand = (max(here, there), n, list(remote))
             if best is None or cand[:2] < best[:2]:
@@ -103,6 +106,30 @@ def plan_by_cost(g: Graph, sinks: list[str], stored: set[str], costs: dict[str, 
     if best is None:
         return [], list(sinks)
     return best[2], [s for s in sinks if s not in best[2]]
+
+
+def computed(g: Graph, sources: list[str], costs: dict[str, Any] | None, n_keys: int,
+             after: set[str]) -> dict[str, tuple[set[str], float]]:
+    """src -> (the nodes a writers' task evaluates itself rather than load `src`, their CPU
+    s): the nodes src's node needs (`Graph.needs`), when none follows the region (`after`)
+    or writes files, this shot computed every one (so their CPU is known) and together
+    they cost less than loading `src` did (its loader's measured CPU; decoding a long
+    in-betweened trace costs more than reading the trace file and in-betweening again)."""
+    loaders = (costs or {}).get("loaders", {})
+    stats = g.stats
+    out = {}
+    for src in sources:
+        if src not in loaders:
+            continue  # not measured: loaded (and so measured)
+        need = g.needs(src.partition(".")[0])
+        nodes = [g.nodes[n] for n in need]
+        if need & after or any(n.type is None or n.type.writes(n.params) for n in nodes) \
+                or not all(stats.get(n, {}).get("evals") for n in need):
+            continue
+        cpu = sum(stats[n].get("cpu_seconds", 0.0) for n in need)
+        if cpu < loaders[src] * n_keys:
+            out[src] = (need, cpu)
+    return out
 
 
 # --- the writers' measured costs, kept with the store beside the region's rates -------

@@ -448,16 +448,27 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
         wid = sinks.writers_id(g, writers)
         costs = sinks.writer_costs(store.root, wid)
         deferred = (costs or {}).get("puts", 0.0) * n_keys if recorder.pending else 0.0
+        # inputs cheaper to compute there than to load (the preview's in-betweened trace)
+        region = chunking.find_region(g)
+        after = set(region.nodes).union(*(g.descendants(n) for n in region.nodes))
+        comp = sinks.computed(g, sinks.sources_of(g, writers), costs, n_keys, after)
+        # (a loader not measured yet counts as free: sent once, it is measured; its
+        # node's own CPU is no guide: the sync's scan gives a light reference)
+        inputs_s = {src: cpu for src, (_, cpu) in comp.items()}
         remote, local = sinks.plan_by_cost(g, writers, stored | others, costs, n_keys,
-                                           deferred)
-        specs = _sink_specs(g, store, recorder, remote, entry)
+                                           deferred, inputs_s)
+        nodes = _sink_nodes(g, remote, comp)
+        specs = _sink_specs(g, store, recorder, nodes, entry)
         if specs is None:  # an input the store cannot hold: only the stored ones go
-            remote, local = sinks.plan_by_cost(g, writers, stored, costs, n_keys, deferred)
-            specs = _sink_specs(g, store, recorder, remote, entry)
+            remote, local = sinks.plan_by_cost(g, writers, stored, costs, n_keys, deferred,
+                                               inputs_s)
+            nodes = _sink_nodes(g, remote, comp)
+            specs = _sink_specs(g, store, recorder, nodes, entry)
         if not remote or specs is None:
             return {}
-        doc, ports = sinks.sink_document(g, remote, str(store.root), specs)
-        task = {**payload, "sinks": {"document": doc, "ports": ports, "nodes": remote}}
+        doc, ports = sinks.sink_document(g, nodes, str(store.root), specs)
+        task = {**payload, "sinks": {"document": doc, "ports": ports, "nodes": remote,
+                                     "computed": [n for n in nodes if n not in remote]}}
         task.pop("chunking", None)
         tl.mark("sinks_submit")
         t_local, c_local = time.perf_counter(), time.process_time()
@@ -484,6 +495,7 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
     t_end, c_end = time.perf_counter(), time.process_time()
     _record_sink_costs(g, store.root, wid, n_keys, local, result, c_puts if had_puts else None)
     return {"sinks_remote": remote, "sinks_local": local,
+            "sinks_computed": task["sinks"]["computed"],
             "sink_timeline": result.get("timeline", []), "sink_submitted": submitted,
             "sink_worker": result.get("worker"),
             "sink_task_cpu_seconds": round(result.get("cpu_seconds", 0.0), 4),
@@ -499,14 +511,26 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
             "sinks_deferred_puts_cpu_seconds": round(c_puts, 4)}
 
 
-def _sink_specs(g: Graph, store: ResultStore, recorder: _RecordingStore, remote: list[str],
+def _sink_nodes(g: Graph, remote: list[str],
+               comp: dict[str, tuple[set[str], float]]) -> list[str]:
+    """The writers' task's nodes: the sent writers and the inputs it computes itself."""
+    nodes = set(remote)
+    for src in sinks.sources_of(g, remote):
+        nodes |= comp.get(src, (set(), 0.0))[0]
+    return g.topological(nodes)
+
+
+def _sink_specs(g: Graph, store: ResultStore, recorder: _RecordingStore, nodes: list[str],
                 entry: str) -> dict[str, Any] | None:
-    """The loaders' specs of the sent writers' inputs: a node's own entry where the store
-    holds it, else the value stored for the task under `entry`; None (nothing left behind)
-    when one cannot be stored faithfully."""
+    """The loaders' specs of what the writers' task's `nodes` read from outside them: a
+    node's own entry where the store holds it, else the value stored for the task under
+    `entry`; None (nothing left behind) when one cannot be stored faithfully."""
     specs: dict[str, Any] = {}
     own: dict[str, Any] = {}
-    for src in sinks.sources_of(g, remote):
+    inside = set(nodes)
+    for src in sinks.sources_of(g, nodes):
+        if src.partition(".")[0] in inside:
+            continue
         spec = _stored_spec(recorder, src)
         if spec is None:
             own[src] = g.value(src)
@@ -529,7 +553,8 @@ def _record_sink_costs(g: Graph, root: Path, wid: str, n_keys: int, local: list[
     if result.get("status") == "done" and not result.get("errors"):
         there = dict(result.get("writer_cpu_seconds", {}))
         loaders = dict(result.get("loader_cpu_seconds", {}))
-        fixed = result.get("cpu_seconds", 0.0) - sum(there.values()) - sum(loaders.values())
+        fixed = result.get("cpu_seconds", 0.0) - sum(there.values()) - sum(loaders.values()) \
+            - sum(result.get("computed_cpu_seconds", {}).values())
     sinks.record_costs(root, wid, n_keys, {**there, **here}, loaders,
                        fixed if there else None, puts)
 
@@ -556,15 +581,21 @@ def run_sinks(payload: dict[str, Any]) -> dict[str, Any]:
             worker_registry(cfg.get("packs", ()), cfg.get("sys_path", ())), set(),
             set(spec["ports"]))
         g = graph_from_document(spec["document"], payload["base_dir"], reg)
-        store = _evaluate_beside(payload, g, "writers", tl)
+        computed = spec.get("computed", [])  # evaluated here, never read from the store
+        store = _evaluate_beside(payload, g, "writers", tl, skip=set(computed))
         stats = g.stats
-        loaders = {g.nodes[n].params["source"]: stats.get(n, {}).get("cpu_seconds", 0.0)
-                   for n in g.nodes if g.nodes[n].type_name.startswith(chunking.LOADER_PREFIX)}
+
+        def cpu(n: str) -> float:
+            return stats.get(n, {}).get("cpu_seconds", 0.0)
+
+        loaders = {g.nodes[n].params["source"]: cpu(n) for n in g.nodes
+                   if g.nodes[n].type_name.startswith(chunking.LOADER_PREFIX)}
         return {"shot": payload.get("shot"), "status": "done", "nodes": spec["nodes"],
                 # what each part cost here: the shot's task shares the next writers by it
-                "writer_cpu_seconds": {n: stats.get(n, {}).get("cpu_seconds", 0.0)
-                                       for n in spec["nodes"]},
-                "loader_cpu_seconds": loaders, **_beside_result(g, store, t0, cpu0, tl)}
+                "writer_cpu_seconds": {n: cpu(n) for n in spec["nodes"]},
+                "loader_cpu_seconds": loaders,
+                "computed_cpu_seconds": {n: cpu(n) for n in computed},
+                **_beside_result(g, store, t0, cpu0, tl)}
     except Exception as exc:  # the shot's task computes whatever did not come back
         return _error_result(payload, exc, t0)
 
@@ -684,10 +715,12 @@ def run_side(payload: dict[str, Any]) -> dict[str, Any]:
 
 
 def _evaluate_beside(payload: dict[str, Any], g: Graph, what: str, tl: Timeline,
-                     targets: list[str] | None = None) -> ResultStore:
+                     targets: list[str] | None = None, skip: set[str] = frozenset()
+                     ) -> ResultStore:
     """Evaluate part of a shot on another worker (its writers, its side nodes) into a
-    scratch folder: the shared store keeps the values and files for the shot's task."""
-    store = make_store(payload, g)
+    scratch folder: the shared store keeps the values and files for the shot's task
+    (`skip`: nodes neither read from it nor stored)."""
+    store = make_store(payload, g, skip_nodes=skip)
     if store is None:
         raise NodeGraphError(f"a shot's {what} elsewhere need the shared result store")
     folder = Path(tempfile.mkdtemp(prefix=".beside-"))
