@@ -611,6 +611,14 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
         "long_clip_sinks_local_cpu_seconds": round(med(
             r["res"].get("sinks_cpu_seconds", {}).get("local", 0.0) for r in split), 3),
         "long_clip_sinks_over_cpu_seconds": round(cpu_sinks_over, 3),
+        # the store puts after the region, made beside the writers that stay
+        "long_clip_sinks_deferred_puts_cpu_seconds": round(med(
+            r["res"].get("sinks_deferred_puts_cpu_seconds", 0.0) for r in split), 3),
+        # each round's share of the writers (it is learnt from the rounds before) and the
+        # inputs the writers' task computed rather than read
+        "long_clip_sinks_remote_rounds": [r["res"].get("sinks_remote", []) for r in split],
+        "long_clip_sinks_computed_rounds": [r["res"].get("sinks_computed", [])
+                                            for r in split],
         "long_clip_own_chunk_key_ms": round(1e3 * own_key, 3),
         "long_clip_chunk_task_key_ms": round(1e3 * task_key, 3),
         # the CPU model again with the split's measured serial part and key costs, the
@@ -744,6 +752,8 @@ LONG_CLIP_SUMMARY = (
     "long_clip_sinks_remote", "long_clip_sink_task_cpu_seconds", "long_clip_side_remote",
     "long_clip_side_task_cpu_seconds",
     "long_clip_sinks_local_cpu_seconds", "long_clip_sinks_over_cpu_seconds",
+    "long_clip_sinks_deferred_puts_cpu_seconds", "long_clip_sinks_remote_rounds",
+    "long_clip_sinks_computed_rounds", "long_clip_timeline_split",
     "long_clip_default_chunks", "long_clip_default_split", "long_clip_seq_whole_cpu_seconds",
     "long_clip_seq_split_serial_cpu_seconds", "long_clip_seq_own_chunk_key_ms",
     "long_clip_seq_chunk_task_key_ms", "long_clip_seq_owned_keys", "long_clip_seq_load",

@@ -187,3 +187,28 @@ def test_costs_file_is_written_atomically(tmp_path):
     sinks.record_costs(tmp_path, "a" * 32, 10, {"bvh": 0.001})
     names = [p.name for p in Path(tmp_path / "rates").iterdir()]
     assert names == [f"writers-{'a' * 32}.json"]  # no temporary left behind
+
+
+def test_on_a_cluster_the_preview_goes_to_the_other_worker(client, tmp_path, reference):
+    """Two worker processes: with the writers' costs kept in the store (as an earlier shot
+    measured them), the shot's worker sends the preview to the idle worker with its
+    footage; the files equal `rotograph run`'s, and the task's way there is learnt."""
+    from shots_csv import write_shots
+    from test_batch_templates import SMALL_PREVIEW
+
+    from nodegraph.batch.runner import BatchOptions, run_batch
+
+    store = tmp_path / "out" / ".rotograph-cache"
+    (store / "rates").mkdir(parents=True)
+    (store / "rates" / f"writers-{_wid()}.json").write_text(json.dumps(PREVIEW_AWAY))
+    shots = write_shots(tmp_path / "shots.csv", {"tv": {}})
+    report = run_batch(BatchOptions(template=TWO_VIEW, shots=shots, out=tmp_path / "out",
+                                    sets=[f"{k}={v}" for k, v in SMALL_PREVIEW.items()],
+                                    chunk_min_gain=0.0, progress=False), client=client)
+    res = report.outcomes[0].result
+    assert res["status"] == "done" and res["chunks"] == 2 and not res["sink_errors"]
+    assert "preview" in res["sinks_remote"] and res["sink_worker"] != res["worker"]
+    assert res["stats"]["preview"]["evals"] == 0
+    assert files_of(tmp_path / "out" / "tv") == reference
+    kept = json.loads((store / "rates" / f"writers-{_wid()}.json").read_text())
+    assert kept["delay"] >= 0 and set(kept["writers"]) == set(WRITERS)

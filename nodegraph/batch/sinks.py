@@ -91,7 +91,8 @@ def plan_by_cost(g: Graph, sinks: list[str], stored: set[str], costs: dict[str, 
         return plan_remote(g, sinks, stored)
     loaders = {src: n_keys * v for src, v in costs.get("loaders", {}).items()}  # type: ignore[union-attr]
     loaders.update(inputs_s or {})
-    fixed = float(costs.get("fixed", TASK_FIXED_S))  # type: ignore[union-attr]
+    # its fixed CPU and its wall seconds on the way (the scheduler's round trips)
+    fixed = float(costs.get("fixed", TASK_FIXED_S)) + float(costs.get("delay", 0.0))  # type: ignore[union-attr]
     best: tuple[float, int, list[str]] | None = None
     for n in range(1, len(able) + 1):
         for remote in itertools.combinations(able, n):
@@ -159,11 +160,11 @@ def writer_costs(root: Path, wid: str) -> dict[str, Any] | None:
         costs = {"writers": {str(k): float(v) for k, v in got["writers"].items()},
                  "loaders": {str(k): float(v) for k, v in got.get("loaders", {}).items()},
                  "fixed": float(got.get("fixed", TASK_FIXED_S)),
-                 "puts": float(got.get("puts", 0.0))}
+                 "delay": float(got.get("delay", 0.0)), "puts": float(got.get("puts", 0.0))}
     except (OSError, ValueError, TypeError, AttributeError, KeyError):
         return None
     values = [*costs["writers"].values(), *costs["loaders"].values(), costs["fixed"],
-              costs["puts"]]
+              costs["delay"], costs["puts"]]
     if not all(0.0 <= v < 1e3 for v in values):
         return None
     _COSTS[wid] = costs
@@ -172,11 +173,11 @@ def writer_costs(root: Path, wid: str) -> dict[str, Any] | None:
 
 def record_costs(root: Path | None, wid: str, n_keys: int, writers: dict[str, float],
                  loaders: dict[str, float] | None = None, fixed: float | None = None,
-                 puts: float | None = None) -> None:
-    """Keep what these writers (and a writers' task's loaders, its fixed CPU, the store
-    puts a split defers beside them) cost in this shot, per key of its clip; the parts
-    not measured here keep their last figures. Saved with the store (atomic, best
-    effort)."""
+                 puts: float | None = None, delay: float | None = None) -> None:
+    """Keep what these writers (and a writers' task's loaders, its fixed CPU and wall
+    seconds on the way, the store puts a split defers beside them) cost in this shot,
+    per key of its clip (the fixed parts as they are); the parts not measured here keep
+    their last figures. Saved with the store (atomic, best effort)."""
     if n_keys <= 0:
         return
     old = _COSTS.get(wid, {})
@@ -185,6 +186,7 @@ def record_costs(root: Path | None, wid: str, n_keys: int, writers: dict[str, fl
              "loaders": {**old.get("loaders", {}),
                          **{n: s / n_keys for n, s in (loaders or {}).items()}},
              "fixed": old.get("fixed", TASK_FIXED_S) if fixed is None else max(0.0, fixed),
+             "delay": old.get("delay", 0.0) if delay is None else max(0.0, delay),
              "puts": old.get("puts", 0.0) if puts is None else puts / n_keys}
     _COSTS[wid] = costs
     if root is None:

@@ -487,13 +487,18 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
         recorder.flush()  # whatever happens, the values are stored as in any shot
     tl.mark("sinks_wait")
     t_wait, c_wait = time.perf_counter(), time.process_time()
+    waited = time.time()
     try:
         result = _gather_chunks(client, None if future is None else [future], [task],
                                 run=run_sinks)[0]
     finally:
         store.drop_chunks(entry)
     t_end, c_end = time.perf_counter(), time.process_time()
-    _record_sink_costs(g, store.root, wid, n_keys, local, result, c_puts if had_puts else None)
+    # the task's wall seconds on the way (the scheduler's round trips; None: run here)
+    delay = None if future is None else _transit(result.get("timeline"), submitted, waited,
+                                                 time.time())
+    _record_sink_costs(g, store.root, wid, n_keys, local, result, c_puts if had_puts else None,
+                       delay)
     return {"sinks_remote": remote, "sinks_local": local,
             "sinks_computed": task["sinks"]["computed"],
             "sink_timeline": result.get("timeline", []), "sink_submitted": submitted,
@@ -543,7 +548,8 @@ def _sink_specs(g: Graph, store: ResultStore, recorder: _RecordingStore, nodes: 
 
 
 def _record_sink_costs(g: Graph, root: Path, wid: str, n_keys: int, local: list[str],
-                       result: dict[str, Any], puts: float | None) -> None:
+                       result: dict[str, Any], puts: float | None,
+                       delay: float | None = None) -> None:
     """Learn the writers' costs from a split shot: the ones evaluated here from this
     graph, the sent ones and their loaders from their task's report (not from a task
     that failed), and the puts made beside them."""
@@ -556,7 +562,7 @@ def _record_sink_costs(g: Graph, root: Path, wid: str, n_keys: int, local: list[
         fixed = result.get("cpu_seconds", 0.0) - sum(there.values()) - sum(loaders.values()) \
             - sum(result.get("computed_cpu_seconds", {}).values())
     sinks.record_costs(root, wid, n_keys, {**there, **here}, loaders,
-                       fixed if there else None, puts)
+                       fixed if there else None, puts, delay if there else None)
 
 
 def _record_writers(g: Graph, store: ResultStore | None, n_keys: int) -> None:
