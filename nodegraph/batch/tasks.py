@@ -434,11 +434,11 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
     recorder.keys.update(known or {})
     entry = f"{payload.get('shot')}-{uuid.uuid4().hex}-writers"
     try:
-        g.result_store = recorder
-        g.evaluate(*sinks.sources_of(g, writers), raise_errors=False)
-    finally:
-        g.result_store = store
-    try:
+        try:
+            g.result_store = recorder
+            g.evaluate(*sinks.sources_of(g, writers), raise_errors=False)
+        finally:
+            g.result_store = store
         recorder.flush({src.partition(".")[0] for src in sinks.sources_of(g, writers)})
         stored = {n for n in recorder.keys if n not in g.errors and _stored_spec(recorder, n)}
         # the other inputs are stored for the task if it takes their writer (footage as
