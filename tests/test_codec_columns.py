@@ -182,3 +182,22 @@ def test_two_shared_objects_as_from_two_chunks(layout, monkeypatch):
     back = _both(v, monkeypatch)
     for i in (1, n - 1):
         assert (back[0].rig is back[i].rig) == (which(0) == which(i))
+
+
+@pytest.mark.parametrize("elsewhere", ["extra", "both_rigs", "first_key"])
+def test_shared_objects_whose_insides_are_met_elsewhere(elsewhere, monkeypatch):
+    """Two rigs the keys share, one holding a bone also met elsewhere in the value: which
+    objects end up shared depends on the order the walk meets them, so the columns must
+    give way to the walk per key there."""
+    bone = Bone("a", (0.0, 1.0, 2.0))
+    rigs = [Rig("r", (Bone("b", (1.0, 2.0, 3.0)),)), Rig("r", (bone,))]
+    if elsewhere == "both_rigs":
+        rigs[0] = Rig("r", (bone,))
+
+    def extra(i):
+        if elsewhere == "first_key":
+            return bone if i == 0 else None
+        return bone if i == 37 else None
+
+    v = _keyed([Key(i, rigs[0 if i < 20 else 1], {}, extra(i)) for i in range(40)])
+    _both(v, monkeypatch)

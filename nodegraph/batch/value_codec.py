@@ -378,9 +378,9 @@ class _Shared(Exception):
     """A registered object met twice in one columnar value: it is written once in the
     shared list (the columns are made again, knowing it)."""
 
-    def __init__(self, obj: Any):
+    def __init__(self, obj: Any, *more: Any):
         super().__init__(type(obj).__qualname__)
-        self.obj = obj
+        self.objs = [obj, *more]
 
 
 @dataclasses.dataclass
@@ -395,6 +395,8 @@ class _Walk:
     # may write more (shared objects met first there, in the order the walk would).
     known: frozenset[int] = frozenset()
     writer: tuple[int, ...] | None = None
+    pending: dict[int, tuple[Any, int]] = dataclasses.field(default_factory=dict)  # id ->
+    # (object, its depth): met twice in a column of references, not yet shared
 
 
 def _enc_columns(values: list[Any], arrays: _Arrays, d: int,
@@ -413,9 +415,9 @@ def _enc_columns(values: list[Any], arrays: _Arrays, d: int,
             del arrays[n_arrays:]  # as if never tried: objects are numbered anew
             arrays.seen.clear()
             arrays.seen.update(seen)
-            if not isinstance(exc, _Shared) or len(shared) >= MAX_SHARED:
+            if not isinstance(exc, _Shared) or len(shared) + len(exc.objs) > MAX_SHARED:
                 return None
-            shared[id(exc.obj)] = exc.obj
+            shared.update((id(x), x) for x in exc.objs)
 
 
 def _enc_columns_once(values: list[Any], walk: _Walk, d: int,
@@ -567,11 +569,17 @@ def _by_column(values: list[Any], first: Any, leaves0: list[Any], walk: _Walk, d
         _column_of(first, values, out, walk, objects, d, ())
         if not objects.keys().isdisjoint(arrays.seen):
             raise _Differs  # an object written by the column that writes: per value
+        shared = _to_share(walk, objects)
     except Exception:  # _Differs, or a codec failing: the walk per value says how
+        shared = []
+    if shared is not None:
         del arrays[before[0]:]  # as if never tried
         arrays.seen.clear()
         arrays.seen.update(before[1])
         del walk.shared[before[2]:]
+        walk.pending.clear()
+        if shared:  # the walk per value would come to share these (one try each)
+            raise _Shared(*shared)
         return None
     variants = [e for e in out if type(e) is _Variant]
     if not variants:
@@ -601,6 +609,32 @@ def _by_column(values: list[Any], first: Any, leaves0: list[Any], walk: _Walk, d
     if len(groups) == 1:
         return [[first, None, groups[first][1]]]
     return [[shape, np.array(pos, np.int64), cols] for shape, (pos, cols) in groups.items()]
+
+
+def _to_share(walk: _Walk, objects: dict[int, Any]) -> list[Any] | None:
+    """The objects a column of references meets twice (`walk.pending`: a keyed value from
+    two chunks, each half's keys sharing its own skeleton), when the walk per value would
+    come to share them whatever the order: nothing inside them is met anywhere else and
+    the walk takes their insides as they are. None when there are none (the columns
+    stand); _Differs when that is not sure."""
+    if not walk.pending:
+        return None
+    if not walk.pending.keys().isdisjoint(objects):
+        raise _Differs
+    inside: set[int] = set()
+    for x, d in walk.pending.values():
+        tag, fn = _BY_CLASS[type(x)]
+        own = _Walk(_Arrays(), {})
+        _shape(_plain(tag, fn, x), [], own, d + 1)  # raises as the walk would there
+        met = own.inlined.keys()
+        if own.arrays.seen or not (met.isdisjoint(objects) and met.isdisjoint(inside) and
+                                   met.isdisjoint(walk.pending) and
+                                   met.isdisjoint(walk.inlined) and
+                                   met.isdisjoint(walk.arrays.seen) and
+                                   met.isdisjoint(walk.shared_objects)):
+            raise _Differs
+        inside.update(met)
+    return [x for x, _ in walk.pending.values()]
 
 
 def _substituted(shape: Any, variants: list[_Variant], key: list[Any]) -> Any:
@@ -741,7 +775,8 @@ def _refs(shape: Any, col: list[Any], out: list[Any], walk: _Walk, d: int,
     (a keyed value from two chunks: two skeletons) others, written in the shared list
     where the walk would first meet them."""
     seen = walk.arrays.seen
-    objs = dict(zip(map(id, col), col, strict=True))  # in order of first sight
+    ids = list(map(id, col))
+    objs = dict(zip(ids, col, strict=True))  # in order of first sight
     if len(objs) == 1 and seen.get(next(iter(objs)), (None, None))[1] == shape[1]:
         return
     if not vary or walk.writer not in (None, path):
@@ -757,8 +792,12 @@ def _refs(shape: Any, col: list[Any], out: list[Any], walk: _Walk, d: int,
         elif i in walk.shared_objects:
             walk.writer = path
             walk.shared.append(_enc_object(x, entry, walk.arrays, d + 1))
+        elif i not in walk.inlined and ids.count(i) > 1:
+            walk.pending[i] = (x, d)  # to be shared: the walk would meet it twice
         else:
             raise _Differs  # inlined where first met: per value
+    if walk.pending:
+        return
     refs = {n: shape if n == shape[1] else ("r", n) for n in {seen[i][1] for i in objs}}
     shapes = [refs[seen[id(x)][1]] for x in col]
     rows: dict[int, list[int]] = {}
