@@ -212,3 +212,18 @@ def test_on_a_cluster_the_preview_goes_to_the_other_worker(client, tmp_path, ref
     assert files_of(tmp_path / "out" / "tv") == reference
     kept = json.loads((store / "rates" / f"writers-{_wid()}.json").read_text())
     assert kept["delay"] >= 0 and set(kept["writers"]) == set(WRITERS)
+
+
+def test_a_worker_shares_by_the_costs_another_worker_kept_since(tmp_path):
+    """Each worker keeps its own figures, but the store's are read each time: a worker
+    does not go on sharing by an old measurement another worker has bettered."""
+    wid = "b" * 32
+    sinks.record_costs(tmp_path, wid, 10, {"preview": 0.01})
+    mine = dict(sinks._COSTS)
+    sinks._COSTS.clear()  # the other worker, its own process
+    sinks.record_costs(tmp_path, wid, 10, {"preview": 0.03}, {"inbetween.trace": 0.02})
+    sinks._COSTS.clear()
+    sinks._COSTS.update(mine)  # back in the first one
+    got = sinks.writer_costs(tmp_path, wid)
+    assert got["writers"]["preview"] == pytest.approx(3e-3)
+    assert got["loaders"] == pytest.approx({"inbetween.trace": 2e-3})

@@ -151,10 +151,10 @@ def _costs_file(root: Path, wid: str) -> Path:
 
 
 def writer_costs(root: Path, wid: str) -> dict[str, Any] | None:
-    """This process's costs of these writers, else those the store keeps (another
-    worker's, an earlier batch's); None when none were measured or they are not sane."""
-    if wid in _COSTS:
-        return _COSTS[wid]
+    """The costs of these writers the store keeps (the latest any worker measured, or an
+    earlier batch: a small file, read each time, so a worker does not share by its own
+    old figures after another one learnt better), else this process's; None when none
+    were measured or they are not sane."""
     try:
         got = json.loads(_costs_file(root, wid).read_text(encoding="utf-8"))
         costs = {"writers": {str(k): float(v) for k, v in got["writers"].items()},
@@ -162,11 +162,11 @@ def writer_costs(root: Path, wid: str) -> dict[str, Any] | None:
                  "fixed": float(got.get("fixed", TASK_FIXED_S)),
                  "delay": float(got.get("delay", 0.0)), "puts": float(got.get("puts", 0.0))}
     except (OSError, ValueError, TypeError, AttributeError, KeyError):
-        return None
+        return _COSTS.get(wid)
     values = [*costs["writers"].values(), *costs["loaders"].values(), costs["fixed"],
               costs["delay"], costs["puts"]]
     if not all(0.0 <= v < 1e3 for v in values):
-        return None
+        return _COSTS.get(wid)
     _COSTS[wid] = costs
     return costs
 
@@ -180,7 +180,7 @@ def record_costs(root: Path | None, wid: str, n_keys: int, writers: dict[str, fl
     their last figures. Saved with the store (atomic, best effort)."""
     if n_keys <= 0:
         return
-    old = _COSTS.get(wid, {})
+    old = (writer_costs(root, wid) if root is not None else _COSTS.get(wid)) or {}
     costs = {"writers": {**old.get("writers", {}),
                          **{n: s / n_keys for n, s in writers.items()}},
              "loaders": {**old.get("loaders", {}),
