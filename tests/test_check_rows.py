@@ -39,3 +39,17 @@ def test_some_rows_kept_give_each_key_its_own_paths_angles():
     assert mixed["keyframes"] == len(frames)
     angles = [a for e in mixed["per_key"].values() for a in e["check_deg"].values()]
     assert mixed["check_deg_max"] == max(angles)
+
+
+def test_traced_vectors_are_the_observations_own():
+    from nodes.rotoscope.analytic_solve import observations, traced_vectors
+
+    sk, frames, segs, _, _ = _scene(n=5, seed=6)
+    rows = [segs[f] for f in frames]
+    plan = plan_for(sk)
+    obs = observations(plan, rows)
+    valid, vec = traced_vectors(plan, rows)
+    assert valid.tobytes() == obs.valid.tobytes()
+    assert vec.tobytes() == (obs.ends - obs.starts).tobytes()
+    v0, e0 = traced_vectors(plan, [])
+    assert v0.shape == (0, len(plan.links)) and e0.shape == (0, len(plan.links), 3)

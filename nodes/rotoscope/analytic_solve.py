@@ -161,18 +161,8 @@ def observations(plan: SolvePlan, segs: Sequence[Segments3D]) -> Observations:
     twist = np.full((K, L), np.nan)
     root = np.full((K, 3), np.nan)
     col = {n: c for c, n in enumerate(plan.links)}
-    # every traced segment gathered first, then written with one fancy-indexed assignment
-    # (an element write per link and key dominated the batched solve)
-    rows, cols, arrays = [], [], []
-    for k, s in enumerate(segs):
-        for name, seg in s.segments.items():
-            c = col.get(name)
-            if c is not None:
-                rows.append(k)
-                cols.append(c)
-                arrays.append(seg)
-    if arrays:
-        both = np.concatenate(arrays, axis=0).reshape(-1, 2, 3)
+    rows, cols, both = _traced(col, segs)
+    if len(rows):
         starts[rows, cols], ends[rows, cols] = both[:, 0], both[:, 1]
         valid[rows, cols] = True
     for k, s in enumerate(segs):
@@ -193,6 +183,38 @@ def observations(plan: SolvePlan, segs: Sequence[Segments3D]) -> Observations:
             if c is not None:
                 heading[k, c] = h
     return Observations(frames, starts, ends, valid, twist, root, units != {"px"}, heading)
+
+
+def _traced(col: Mapping[str, int], segs: Sequence[Segments3D]
+            ) -> tuple[list[int], list[int], np.ndarray]:
+    """Every traced segment of the plan's links: key rows, link columns, (n, 2, 3) ends.
+    Gathered first, then written with one fancy-indexed assignment (an element write per
+    link and key dominated the batched solve)."""
+    rows, cols, arrays = [], [], []
+    for k, s in enumerate(segs):
+        for name, seg in s.segments.items():
+            c = col.get(name)
+            if c is not None:
+                rows.append(k)
+                cols.append(c)
+                arrays.append(seg)
+    both = np.concatenate(arrays, axis=0).reshape(-1, 2, 3) if arrays else \
+        np.zeros((0, 2, 3))
+    return rows, cols, both
+
+
+def traced_vectors(plan: SolvePlan, segs: Sequence[Segments3D]
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """`observations`' valid (K, L) and ends - starts (K, L, 3), the same bits, alone:
+    all the check reads (not twists, root marks and headings)."""
+    K, L = len(segs), len(plan.links)
+    valid = np.zeros((K, L), bool)
+    vec = np.zeros((K, L, 3))
+    rows, cols, both = _traced({n: c for c, n in enumerate(plan.links)}, segs)
+    if len(rows):
+        vec[rows, cols] = both[:, 1] - both[:, 0]
+        valid[rows, cols] = True
+    return valid, vec
 
 
 Overrides = Mapping[int, Mapping[str, Sequence[float]]]
@@ -654,18 +676,16 @@ def check_report(skeleton: Skeleton, segs: Sequence[Segments3D], poses: Sequence
     rows = [made.get(s.frame) for s in segs]
     lack = [k for k, r in enumerate(rows) if r is None]
     if lack:
-        obs = observations(plan, [segs[k] for k in lack])
+        valid, vec = traced_vectors(plan, [segs[k] for k in lack])
         from nodes.anim.motion import world_rotations
 
         quats = np.array([by_frame[segs[k].frame].quats for k in lack]
                          ).reshape(-1, len(skeleton), 4)
         world = world_rotations(skeleton, quats)
-        vec = obs.ends - obs.starts
         for i, k in enumerate(lack):
-            rows[k] = (world[i], obs.valid[i], vec[i])
+            rows[k] = (world[i], valid[i], vec[i])
     if len(lack) == len(segs):  # none kept: the arrays as made, not split and stacked again
-        ang = _check(plan, obs.valid, vec, world) if segs else \
-            np.zeros((0, len(plan.links)))
+        ang = _check(plan, valid, vec, world) if segs else np.zeros((0, len(plan.links)))
     else:
         world, valid, vec = (np.stack([r[i] for r in rows]) for i in range(3))
         ang = _check(plan, valid, vec, world)
