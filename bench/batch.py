@@ -553,8 +553,9 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
     # or they ran as a task of their own on the other worker from the shot's start, beside
     # the upstream, its chunk task queued behind them (`tasks._fork_side`)
     cpu_side_task = med(r["res"].get("side_task_cpu_seconds", 0.0) for r in split)
+    late = side_late(split[0]["res"])  # or after its chunk task, queued behind it there
     cpu_model = critical_path(cpu_serial, cpu_phases["upstream"], cpu_own, cpu_side,
-                              cpu_other, cpu_side_task) + cpu_sinks_over
+                              cpu_other, cpu_side_task, late) + cpu_sinks_over
     # What a key costs where: in the task's own chunk (computed in place) and in a chunk
     # task (its inputs read from the store, its results stored, checked and read back; its
     # fixed cost spread over its keys). With those costs the best a 2-way split can do is
@@ -565,7 +566,7 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
     task_key = med(r["res"]["chunk_task_cpu_seconds"] / r["res"]["chunk_owned_keys"][1]
                    for r in split)
     balanced = balanced_path(cpu_serial, cpu_phases["upstream"], own_key, cpu_side, task_key,
-                             cpu_side_task, n_keys)
+                             cpu_side_task, n_keys, late)
     # What a split can move: the region's keyed work, not its reports (the nodes' finish,
     # which the split shot's task still computes over every key: its region node seconds)
     region_left = med(sum(r["res"]["stats"][n].get("cpu_seconds", 0.0) for n in region_nodes)
@@ -625,6 +626,7 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
         # keys shared so both chunks end together (what the best balance would give)
         "long_clip_split_bound_balanced_cpu": round(cpu_whole / (balanced + cpu_sinks_over), 2),
         "long_clip_side_remote": split[0]["res"].get("side_remote", []),
+        "long_clip_side_late": late,
         "long_clip_side_task_cpu_seconds": round(cpu_side_task, 3),
         "long_clip_repeats": repeats,
         # the whole shot's CPU by node: which serial parts a longer clip makes grow
@@ -697,9 +699,11 @@ def sequential_figures(root: Path, trace: Path, template: Path, repeats: int
         keys = r["chunk_owned_keys"]
         own_key, other_key = own / keys[0], other / keys[1]
         serials.append(serial)
-        paths.append(critical_path(serial, cpu["upstream"], own, side, other, side_task) + over)
+        late = side_late(r)
+        paths.append(critical_path(serial, cpu["upstream"], own, side, other, side_task, late)
+                     + over)
         balanced.append(balanced_path(serial, cpu["upstream"], own_key, side, other_key,
-                                      side_task, sum(keys)) + over)
+                                      side_task, sum(keys), late) + over)
     return {"long_clip_seq_whole_cpu_seconds": round(whole, 3),
             "long_clip_seq_split_serial_cpu_seconds": round(med(serials), 3),
             "long_clip_seq_own_chunk_key_ms": round(1e3 * med(
@@ -713,21 +717,38 @@ def sequential_figures(root: Path, trace: Path, template: Path, repeats: int
 
 
 def critical_path(serial: float, upstream: float, own: float, side: float, other: float,
-                  side_task: float) -> float:
+                  side_task: float, late: bool = False) -> float:
     """A split shot's CPU model: its serial CPU, of it the upstream before the chunk task
     can start, then the longer of the task's own chunk with the side nodes evaluated there
     and the chunk task, which starts once submitted and (when the side nodes ran as a task
-    of their own on its worker from the shot's start) once they are done."""
+    of their own on its worker from the shot's start) once they are done. `late`: the side
+    task was sent after the chunk task and queued behind it (`tasks._writers_side`): the
+    other worker's path is then its chunk and the side task, beside this task's serial
+    part after the region."""
+    if late:
+        return max(serial - upstream + max(upstream + own + side, upstream + other),
+                   upstream + other + side_task)
     return serial - upstream + max(upstream + own + side, max(upstream, side_task) + other)
 
 
 def balanced_path(serial: float, upstream: float, own_key: float, side: float,
-                  other_key: float, side_task: float, n_keys: int) -> float:
+                  other_key: float, side_task: float, n_keys: int, late: bool = False
+                  ) -> float:
     """`critical_path` with the keys shared at the measured key costs so that both chunks
     end together (the best balance the split's own costs allow)."""
-    a0, b0 = upstream + side, max(upstream, side_task)  # when each side starts its keys
+    a0 = upstream + side  # when each side starts its keys
+    b0 = upstream if late else max(upstream, side_task)
     end = (n_keys + a0 / own_key + b0 / other_key) / (1 / own_key + 1 / other_key)
+    if late:
+        return max(serial - upstream + end, end + side_task)
     return serial - upstream + end
+
+
+def side_late(res: dict[str, Any]) -> bool:
+    """Whether the shot sent its side task after its chunk tasks (`tasks._writers_side`)."""
+    marks = [e[0] for e in res.get("timeline", [])]
+    return "side_submit" in marks and "submit" in marks and \
+        marks.index("submit") < marks.index("side_submit")
 
 
 def _sinks(res: dict[str, Any], name: str) -> float:

@@ -6,6 +6,7 @@ task of its own on the idle worker from a split shot's start, and the files stay
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 from pathlib import Path
@@ -109,18 +110,35 @@ def _rid() -> str:
     return tasks._region_id(g, chunking.find_region(g))
 
 
+def _sync_read_after_the_region(payload: dict) -> dict:
+    """The payload with interpolation's rate read from the synced view (as the template
+    had it before 2026-12-18, and a user's graph may): the sync is then needed before the
+    writers, so it goes ahead at the shot's start."""
+    doc = json.loads(payload["document"])
+    doc["links"] = [["sync.front", dst] if dst == "interpolate.video" else [src, dst]
+                    for src, dst in doc["links"]]
+    return {**payload, "document": json.dumps(doc)}
+
+
+def _marks(res: dict) -> list[str]:
+    return [e[0] for e in res["timeline"]]
+
+
 def test_the_sync_as_a_task_of_its_own_gives_the_same_files(tmp_path, monkeypatch):
-    """Once the side nodes are known to cost enough, a split shot sends them ahead as a
-    task of their own (run in turn here: the same code as on a worker); the shot's task
-    reads their values (footage reopened) and the sync's plot from the store, and the
-    files equal `rotograph run`'s."""
+    """Once the side nodes are known to cost enough, a split shot sends them as a task of
+    their own (run in turn here: the same code as on a worker); on the template only the
+    preview reads the sync, so it goes after the chunk tasks (the video source the
+    interpolation reads its rate from is opened here). The shot's task reads the sync's
+    values (footage reopened) and plot from the store, and the files equal
+    `rotograph run`'s."""
     monkeypatch.setattr(tasks, "_SIDE_COST", {_rid(): 0.2})
     monkeypatch.setattr(tasks, "_REGION_RATE", {})
     monkeypatch.setattr(tasks, "_SPLIT_COST", {})
     monkeypatch.setattr(sinks, "_COSTS", {})  # the writers unmeasured: shared by inputs
     res = tasks.run_shot(two_view_split_payload(tmp_path))
     assert res["status"] == "done" and res["chunks"] == 2 and not res["chunk_errors"]
-    assert res["side_remote"] == res["side_stored"] == ["front", "side", "sync"]
+    assert res["side_remote"] == res["side_stored"] == ["side", "sync"]
+    assert _marks(res).index("submit") < _marks(res).index("side_submit")
     assert not res["side_errors"]
     # the shot's task did not evaluate the sync: it read it (and its plot) from the store
     assert res["stats"]["sync"]["evals"] == 0 and res["stats"]["sync"]["store_hits"] == 1
@@ -129,6 +147,36 @@ def test_the_sync_as_a_task_of_its_own_gives_the_same_files(tmp_path, monkeypatc
     assert tasks._SIDE_COST[_rid()] == pytest.approx(res["side_task_cpu_seconds"], abs=1e-3)
     assert "sync_sync.png" in files_of(tmp_path / "tv")
     assert files_of(tmp_path / "tv") == two_view_reference(tmp_path / "ref")
+
+
+def test_a_sync_read_before_the_writers_goes_ahead_at_the_start(tmp_path, monkeypatch):
+    """Where a node after the region reads the sync, the side task is sent at the shot's
+    start, before the upstream and the chunk tasks, with every side node; the files are
+    those of the same graph run whole."""
+    monkeypatch.setattr(tasks, "_SIDE_COST", {_rid(): 0.2})
+    monkeypatch.setattr(tasks, "_REGION_RATE", {})
+    monkeypatch.setattr(tasks, "_SPLIT_COST", {})
+    monkeypatch.setattr(sinks, "_COSTS", {})
+    payload = _sync_read_after_the_region(two_view_split_payload(tmp_path))
+    res = tasks.run_shot(payload)
+    assert res["status"] == "done" and res["chunks"] == 2 and not res["chunk_errors"]
+    assert res["side_remote"] == res["side_stored"] == ["front", "side", "sync"]
+    assert _marks(res).index("side_submit") < _marks(res).index("upstream")
+    whole = tasks.run_shot({**payload, "out_dir": str(tmp_path / "whole"),
+                            "config": {**payload["config"], "store": str(tmp_path / "s2")},
+                            "chunking": None})
+    assert whole["status"] == "done"
+    assert files_of(tmp_path / "tv") == files_of(tmp_path / "whole")
+
+
+def test_only_side_nodes_no_node_but_a_writer_reads_go_late():
+    """The template: the preview alone reads the sync (and its side view); interpolation
+    reads the front video's rate, so that source stays with the shot."""
+    g = Graph.load(TWO_VIEW)
+    assert tasks._writers_side(g) == ["side", "sync"]
+    g.disconnect("interpolate.video")
+    g.connect("sync.front", "interpolate.video")
+    assert tasks._writers_side(g) == []
 
 
 def test_side_nodes_go_ahead_only_once_known_to_cost_enough(tmp_path, monkeypatch):
@@ -166,8 +214,9 @@ def test_a_chunk_task_behind_the_side_task_takes_fewer_keys(monkeypatch):
 
 def test_on_a_cluster_the_sync_goes_ahead_to_the_other_worker(client, tmp_path):
     """Two worker processes: with the region's side cost kept in the store (as an earlier
-    shot measured it), the shot's worker sends the sync to the other worker at once, then
-    queues its chunk task there behind it; the files equal `rotograph run`'s."""
+    shot measured it), the shot's worker sends its chunk task to the other worker, then
+    the sync, which only the preview reads, to queue there behind it; the files equal
+    `rotograph run`'s."""
     import json
 
     from shots_csv import write_shots
@@ -183,8 +232,8 @@ def test_on_a_cluster_the_sync_goes_ahead_to_the_other_worker(client, tmp_path):
                                     chunk_min_gain=0.0, progress=False), client=client)
     res = report.outcomes[0].result
     assert res["status"] == "done" and res["chunks"] == 2 and not res["chunk_errors"]
-    assert res["side_remote"] == res["side_stored"] == ["front", "side", "sync"]
-    assert res["side_worker"] != res["worker"]  # (the chunk task is queued there, loose:
+    assert res["side_remote"] == res["side_stored"] == ["side", "sync"]
+    assert res["side_worker"] != res["worker"]  # (queued there behind the chunk, loose:
     # on this short clip the shot's worker, free first, may take it over)
     assert res["stats"]["sync"]["evals"] == 0 and res["stats"]["sync"]["store_hits"] == 1
     assert files_of(tmp_path / "out" / "tv") == two_view_reference(tmp_path / "ref")

@@ -23,6 +23,7 @@ EVERY_SOURCE = {"floor", "inbetween", "sync", "cameras"}
 @pytest.fixture(autouse=True)
 def _fresh_costs(monkeypatch):
     monkeypatch.setattr(sinks, "_COSTS", {})  # no costs another test's shots taught
+    monkeypatch.setattr(tasks, "_SIDE_COST", {})  # nor a side cost: the sync runs here
 
 
 @pytest.fixture(scope="module")

@@ -267,16 +267,24 @@ def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
             g.out_dir = staging  # before anything runs: upstream writers write here too
             g.result_store = store
             plan = payload.get("chunking")
-            side = _fork_side(payload, g, store, tl) if plan and store is not None else None
-            extra = _split(payload, g, store, plan, tl, side) if plan and store is not None \
-                else {}
+            late = bool(plan) and store is not None and bool(_writers_side(g))
+            side = _fork_side(payload, g, store, tl) if plan and store is not None \
+                and not late else None
+            extra = _split(payload, g, store, plan, tl, side, late) \
+                if plan and store is not None else {}
             known = extra.pop("_keys", {})  # the upstream's store keys (of a split)
+            late_side = extra.pop("_late_side", None)
             if side is not None:  # its values are in the store before anything reads them
                 extra.update(side.finish(tl))
                 save_rates(store, side.rid)
             if extra.get("chunks"):  # the chunks' workers are idle now: share the writers
                 extra.update(_fork_sinks(payload, g, store, tl,
-                                         sum(extra.get("chunk_owned_keys", ())), known))
+                                         sum(extra.get("chunk_owned_keys", ())), known,
+                                         late_side))
+            if late_side is not None:
+                if not late_side.finished:
+                    extra.update(late_side.finish(tl))
+                save_rates(store, late_side.rid)
             tl.mark("evaluate")
             t_eval, c_eval = time.perf_counter(), time.process_time()
             g.evaluate(raise_errors=False)
@@ -313,11 +321,16 @@ def _store_cpu(store: ResultStore | None) -> dict[str, float]:
 
 
 def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str, Any],
-           tl: Timeline | None = None, side: _SideJob | None = None) -> dict[str, Any]:
+           tl: Timeline | None = None, side: _SideJob | None = None, late: bool = False
+           ) -> dict[str, Any]:
     """Evaluate the region's upstream here (once); when the region misses the store, run it
     as chunk tasks on idle workers and prime this graph's per-key caches with their results.
     With `side` (the side nodes sent ahead to an idle worker, `_fork_side`), that worker
-    counts as idle once it is done with them, and its chunk task takes fewer keys.
+    counts as idle once it is done with them, and its chunk task takes fewer keys. With
+    `late` (only writers read the side nodes, `_writers_side`), they are sent
+    after the chunk tasks, to queue behind one on its worker: the chunks then start at
+    once and split the keys evenly, and the side task runs while this task evaluates
+    what follows the region (its job is in the result as `_late_side`).
 
     Returns what to add to the shot's result ({} when the shot is not split)."""
     tl = tl or Timeline()
@@ -341,7 +354,8 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
         return {}
     rid = _region_id(g, region)
     load_rates(store, rid)
-    away = side.remaining() if side is not None else None
+    late = late and _side_task_due(rid)
+    away = side.remaining() if side is not None else (0.0 if late else None)
     saving = _split_saving(rid, n_keys, n_chunks, away)
     min_gain = float(plan.get("min_gain", 0.0))
     if saving is not None and min_gain > 0 and saving < min_gain:
@@ -364,14 +378,15 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     t_submit, c_submit = time.perf_counter(), time.process_time()
     t_submit_epoch = time.time()
     futures = _submit_chunks(client, payloads, idle or {})
+    late_side = _fork_side(payload, g, store, tl, idle or {}, late=True) if late else None
     tl.mark("side")
     # what the rest of the shot needs that neither enters the region nor follows it (a
     # sync of the footage the writers read) is evaluated here while the chunk tasks run
-    beside = chunking.side_nodes(g, region) if side is None else []
+    beside = chunking.side_nodes(g, region) if side is None and late_side is None else []
     if beside:
         g.evaluate(*beside, raise_errors=False)
     t_own, c_own = time.perf_counter(), time.process_time()
-    if side is None:
+    if side is None and late_side is None:
         _SIDE_COST[rid] = c_own - c_submit
     tl.mark("own_chunk")
     own = _own_chunk(g, region, links, plans[0])
@@ -405,40 +420,51 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
                             "wait_chunks": c_prime - c_wait, "prime": c_end - c_prime})
     # the chunk tasks' phases on the wall clock, and when this task submitted them
     return {**report, "chunk_timelines": [r.get("timeline", []) for r in results[1:]],
-            "chunk_submitted": t_submit_epoch, "_keys": dict(recorder.keys)}
+            "chunk_submitted": t_submit_epoch, "_keys": dict(recorder.keys),
+            "_late_side": late_side}
 
 
 def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
                 tl: Timeline | None = None, n_keys: int = 0,
-                known: dict[str, bytes] | None = None) -> dict[str, Any]:
+                known: dict[str, bytes] | None = None, side: _SideJob | None = None
+                ) -> dict[str, Any]:
     """Evaluate up to the last writers; send those whose inputs the store can hold to an
     idle worker (`run_sinks`) and evaluate the others here meanwhile (see `sinks`), shared
     by their measured costs (`sinks.plan_by_cost`; `n_keys`: the clip's keys). An input
     read from a node's own entry (`known`: the store keys the upstream's evaluation used)
     or else stored for the task (footage, a writer's value); the store puts of what the
     sent writers do not read are made here after sending them, beside the writers that
-    stay. The shot's evaluation then finds the sent writers' files in the store. Returns
-    what to add to the shot's result ({} when nothing was sent)."""
+    stay. The shot's evaluation then finds the sent writers' files in the store. `side`:
+    the side task sent after the chunks (`_split`'s `late`), which only writers read: what
+    else the writers read is evaluated first and stored while it ends. Returns what to
+    add to the shot's result ({} when nothing was sent, or only the side task's)."""
     tl = tl or Timeline()
-    tl.mark("sinks_idle_threads")
-    client = _worker_client()
-    idle = _idle_workers(client) if client is not None else {}
-    if client is not None and not idle:
-        return {}
     writers = sinks.sink_writers(g)
-    if len(writers) < 2:
+    if len(writers) < 2 and side is None:
         return {}
     tl.mark("sinks_inputs")
     t0, c0 = time.perf_counter(), time.process_time()
     recorder = _DeferringStore(store)
     recorder.keys.update(known or {})
     entry = f"{payload.get('shot')}-{uuid.uuid4().hex}-writers"
+    late: dict[str, Any] = {}
     try:
         try:
             g.result_store = recorder
+            if side is not None:
+                g.evaluate(*[s for s in sinks.sources_of(g, writers)
+                             if s.partition(".")[0] not in side.nodes], raise_errors=False)
+                recorder.flush()  # beside the side task's end, not after it
+                late = side.finish(tl)
+                tl.mark("sinks_side_inputs")
             g.evaluate(*sinks.sources_of(g, writers), raise_errors=False)
         finally:
             g.result_store = store
+        tl.mark("sinks_idle_threads")
+        client = _worker_client()
+        idle = _idle_workers(client) if client is not None else {}
+        if (client is not None and not idle) or len(writers) < 2:
+            return late
         recorder.flush({src.partition(".")[0] for src in sinks.sources_of(g, writers)})
         stored = {n for n in recorder.keys if n not in g.errors and _stored_spec(recorder, n)}
         # the other inputs are stored for the task if it takes their writer (footage as
@@ -465,7 +491,7 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
             nodes = _sink_nodes(g, remote, comp)
             specs = _sink_specs(g, store, recorder, nodes, entry)
         if not remote or specs is None:
-            return {}
+            return late
         doc, ports = sinks.sink_document(g, nodes, str(store.root), specs)
         task = {**payload, "sinks": {"document": doc, "ports": ports, "nodes": remote,
                                      "computed": [n for n in nodes if n not in remote]}}
@@ -499,7 +525,7 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
                                                  time.time())
     _record_sink_costs(g, store.root, wid, n_keys, local, result, c_puts if had_puts else None,
                        delay)
-    return {"sinks_remote": remote, "sinks_local": local,
+    return {**late, "sinks_remote": remote, "sinks_local": local,
             "sinks_computed": task["sinks"]["computed"],
             "sink_timeline": result.get("timeline", []), "sink_submitted": submitted,
             "sink_worker": result.get("worker"),
@@ -614,10 +640,13 @@ class _SideJob:
     turn, before anything else (counted apart, as chunk tasks are)."""
 
     def __init__(self, rid: str, nodes: list[str], client: Any, future: Any,
-                 worker: str | None, result: dict[str, Any] | None):
+                 worker: str | None, result: dict[str, Any] | None,
+                 task: dict[str, Any] | None = None):
         self.rid, self.nodes, self.client, self.future = rid, nodes, client, future
         self.worker, self.result = worker, result
+        self._task = task  # outside a worker, sent late: run in turn when awaited
         self.submitted, self._cpu0 = time.time(), time.thread_time()
+        self._finished = False
 
     def remaining(self) -> float:
         """CPU seconds its worker is still estimated busy with it: the region's measured
@@ -643,15 +672,24 @@ class _SideJob:
         return {**idle, self.worker: 1}
 
     def _gather(self) -> None:
+        if self.future is None and self._task is not None:
+            self.result = run_side(self._task)
+            return
         try:
             self.result = _gather_chunks(self.client, [self.future], [])[0]
         except Exception as exc:  # its worker lost: this task evaluates the side nodes
             self.result = {"status": "failed", "errors": [
                 {"node": "", "message": f"{type(exc).__name__}: {exc}"}]}
 
+    @property
+    def finished(self) -> bool:
+        """Whether `finish` was called (its values are then in the store)."""
+        return self._finished
+
     def finish(self, tl: Timeline) -> dict[str, Any]:
         """Wait for it (seceding, as for chunks) and learn its cost; what the shot's result
         says of it."""
+        self._finished = True
         tl.mark("side_wait")
         t_wait = time.perf_counter()
         if self.result is None:
@@ -670,31 +708,60 @@ class _SideJob:
                 "side_errors": res.get("errors", [])}
 
 
-def _fork_side(payload: dict[str, Any], g: Graph, store: ResultStore, tl: Timeline
-               ) -> _SideJob | None:
+def _writers_side(g: Graph) -> list[str]:
+    """The side nodes (`chunking.side_nodes`) that only writers read (the two-view sync,
+    which only the preview reads): nothing between the region and the writers waits for
+    them, so a split sends them after its chunks. [] when there are none."""
+    region = chunking.find_region(g)
+    if not region.nodes:
+        return []
+    side = chunking.side_nodes(g, region)
+    if not side:
+        return []
+    inside, writers = set(side), set(sinks.sink_writers(g))
+    readers = [n for n in g.nodes if n not in inside and n not in writers]
+    early = g.needs(*readers) & inside if readers else set()
+    return [n for n in side if n not in early]
+
+
+def _side_task_due(rid: str) -> bool:
+    """Whether `_fork_side` sends this region's side nodes as a task of their own (the
+    region's rates measured them, dear enough, their values storable)."""
+    return _SIDE_COST.get(rid, 0.0) >= SIDE_TASK_MIN_S and rid not in _SIDE_UNSTORED
+
+
+def _fork_side(payload: dict[str, Any], g: Graph, store: ResultStore, tl: Timeline,
+               idle: dict[str, int] | None = None, late: bool = False) -> _SideJob | None:
     """Send the side nodes to an idle worker as a task of their own, from the shot's start,
     when they need nothing the region's upstream computes (so nothing is computed twice)
     and are known to cost enough (`SIDE_TASK_MIN_S`, from this region's rates); None
-    otherwise (a split then evaluates them here, beside its chunk tasks)."""
+    otherwise (a split then evaluates them here, beside its chunk tasks). `idle`: the
+    workers to send it to (a split's chunk workers: it queues behind a chunk there);
+    `late`: only the side nodes no node but a writer reads go (`_writers_side`; this task
+    evaluates the others, a video source the chain after the region reads its rate from)."""
     region = chunking.find_region(g)
     if not region.nodes:
         return None
     side = chunking.side_nodes(g, region)
     if not side or not g.needs(*side) <= set(side):
         return None
+    if late:
+        side = _writers_side(g)
     rid = _region_id(g, region)
     load_rates(store, rid)
-    if _SIDE_COST.get(rid, 0.0) < SIDE_TASK_MIN_S or rid in _SIDE_UNSTORED:
+    if not _side_task_due(rid):
         return None  # not measured (a split measures it here) or cheaper than a task
     client = _worker_client()
-    idle = _idle_workers(client) if client is not None else {}
+    if idle is None:
+        idle = _idle_workers(client) if client is not None else {}
     if client is not None and not idle:
         return None
     tl.mark("side_submit")
     task = {**payload, "side": side}
     task.pop("chunking", None)
-    if client is None:  # outside a worker: in turn, here
-        return _SideJob(rid, side, None, None, None, run_side(task))
+    if client is None:  # outside a worker: in turn, here (sent late: when awaited)
+        return _SideJob(rid, side, None, None, None, None if late else run_side(task),
+                        task if late else None)
     worker = max(sorted(idle), key=lambda a: idle[a])  # one worker: the chunk queues there
     future = client.submit(run_side, task, pure=False,
                            key=f"rotograph-side-{payload.get('shot')}-{uuid.uuid4().hex}",
