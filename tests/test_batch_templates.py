@@ -63,6 +63,21 @@ def two_view_split_payload(tmp_path: Path) -> dict:
             "config": {"packs": [], "sys_path": [], "store": str(tmp_path / "store")}}
 
 
+def two_view_cluster_shot(client, tmp_path: Path, rates: dict[str, dict]) -> dict:
+    """The two-view template as one shot of a batch on `client` into tmp_path/out, split
+    in two, its store holding `rates` (file name -> what an earlier shot kept in
+    `rates/`); the shot's result."""
+    store = tmp_path / "out" / ".rotograph-cache"
+    (store / "rates").mkdir(parents=True)
+    for name, kept in rates.items():
+        (store / "rates" / name).write_text(json.dumps(kept))
+    shots = write_shots(tmp_path / "shots.csv", {"tv": {}})
+    report = run_batch(BatchOptions(template=TWO_VIEW, shots=shots, out=tmp_path / "out",
+                                    sets=[f"{k}={v}" for k, v in SMALL_PREVIEW.items()],
+                                    chunk_min_gain=0.0, progress=False), client=client)
+    return report.outcomes[0].result
+
+
 def two_view_reference(out: Path) -> dict[str, bytes]:
     """The files `rotograph run` writes for the two-view template with SMALL_PREVIEW."""
     sets = [a for k, v in SMALL_PREVIEW.items() for a in ("--set", f"{k}={v}")]

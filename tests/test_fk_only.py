@@ -17,18 +17,23 @@ def _motion(F, seed=0):
     return sk, rng.normal(size=(F, 3)), q
 
 
+def _with_ancestors(sk, only: list[int]) -> list[int]:
+    """The joints in `only` and every ancestor of theirs, in index order."""
+    need: set[int] = set()
+    for j in only:
+        while j >= 0:
+            need.add(j)
+            j = int(sk.parents[j])
+    return sorted(need)
+
+
 @pytest.mark.parametrize("F", [1, 2, 57])
 @pytest.mark.parametrize("only", [[0], [13, 16], [16], [4, 7, 10], list(range(17))])
 def test_only_places_the_joints_and_ancestors_as_the_whole_skeleton_does(F, only):
     sk, root, q = _motion(F, F)
     pos, tips = forward_kinematics(sk, root, q, with_tips=True)
     got_pos, got_tips = forward_kinematics(sk, root, q, with_tips=True, only=only)
-    need = set()
-    for j in only:
-        while j >= 0:
-            need.add(j)
-            j = int(sk.parents[j])
-    need = sorted(need)
+    need = _with_ancestors(sk, only)
     assert got_pos[:, need].tobytes() == pos[:, need].tobytes()
     assert got_tips[:, only].tobytes() == tips[:, only].tobytes()
     rest = [j for j in range(len(sk)) if j not in need]
@@ -61,12 +66,7 @@ def test_quats_of_a_few_joints_are_the_whole_clips(only):
     ch = rng.uniform(-200, 200, size=(30, len(sk), 3))
     part = Clip(sk, 30.0, root, ch).quats_of(only)
     whole = Clip(sk, 30.0, root, ch).quats
-    need = set()
-    for j in only:
-        while j >= 0:
-            need.add(j)
-            j = int(sk.parents[j])
-    need = sorted(need)
+    need = _with_ancestors(sk, only)
     assert part[:, need].tobytes() == whole[:, need].tobytes()
     assert np.isnan(part[:, [j for j in range(len(sk)) if j not in need]]).all()
     made = Clip(sk, 30.0, root, ch)

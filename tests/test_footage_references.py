@@ -15,9 +15,9 @@ import cv2
 import numpy as np
 import pytest
 from test_batch_templates import (
-    SMALL_PREVIEW,
     TWO_VIEW,
     files_of,
+    two_view_cluster_shot,
     two_view_reference,
     two_view_split_payload,
 )
@@ -217,20 +217,8 @@ def test_on_a_cluster_the_sync_goes_ahead_to_the_other_worker(client, tmp_path):
     shot measured it), the shot's worker sends its chunk task to the other worker, then
     the sync, which only the preview reads, to queue there behind it; the files equal
     `rotograph run`'s."""
-    import json
-
-    from shots_csv import write_shots
-
-    from nodegraph.batch.runner import BatchOptions, run_batch
-
-    store = tmp_path / "out" / ".rotograph-cache"
-    (store / "rates").mkdir(parents=True)
-    (store / "rates" / f"{_rid()}.json").write_text(json.dumps({"rate": 1e-3, "side": 0.2}))
-    shots = write_shots(tmp_path / "shots.csv", {"tv": {}})
-    report = run_batch(BatchOptions(template=TWO_VIEW, shots=shots, out=tmp_path / "out",
-                                    sets=[f"{k}={v}" for k, v in SMALL_PREVIEW.items()],
-                                    chunk_min_gain=0.0, progress=False), client=client)
-    res = report.outcomes[0].result
+    res = two_view_cluster_shot(client, tmp_path, {f"{_rid()}.json": {"rate": 1e-3,
+                                                                       "side": 0.2}})
     assert res["status"] == "done" and res["chunks"] == 2 and not res["chunk_errors"]
     assert res["side_remote"] == res["side_stored"] == ["side", "sync"]
     assert res["side_worker"] != res["worker"]  # (queued there behind the chunk, loose:

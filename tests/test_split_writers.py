@@ -194,19 +194,10 @@ def test_on_a_cluster_the_preview_goes_to_the_other_worker(client, tmp_path, ref
     """Two worker processes: with the writers' costs kept in the store (as an earlier shot
     measured them), the shot's worker sends the preview to the idle worker with its
     footage; the files equal `rotograph run`'s, and the task's way there is learnt."""
-    from shots_csv import write_shots
-    from test_batch_templates import SMALL_PREVIEW
+    from test_batch_templates import two_view_cluster_shot
 
-    from nodegraph.batch.runner import BatchOptions, run_batch
-
+    res = two_view_cluster_shot(client, tmp_path, {f"writers-{_wid()}.json": PREVIEW_AWAY})
     store = tmp_path / "out" / ".rotograph-cache"
-    (store / "rates").mkdir(parents=True)
-    (store / "rates" / f"writers-{_wid()}.json").write_text(json.dumps(PREVIEW_AWAY))
-    shots = write_shots(tmp_path / "shots.csv", {"tv": {}})
-    report = run_batch(BatchOptions(template=TWO_VIEW, shots=shots, out=tmp_path / "out",
-                                    sets=[f"{k}={v}" for k, v in SMALL_PREVIEW.items()],
-                                    chunk_min_gain=0.0, progress=False), client=client)
-    res = report.outcomes[0].result
     assert res["status"] == "done" and res["chunks"] == 2 and not res["sink_errors"]
     assert "preview" in res["sinks_remote"] and res["sink_worker"] != res["worker"]
     assert res["stats"]["preview"]["evals"] == 0
