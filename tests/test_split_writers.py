@@ -40,7 +40,7 @@ def _costs(preview: float, bvh: float = 1e-4, gltf: float = 1e-4, trace: float =
 
 # the preview dearer than either exporter, and puts to make beside the writers that stay:
 # the preview goes (with an exporter or not), one writer stays
-PREVIEW_AWAY = _costs(3e-4, puts=3e-4)
+PREVIEW_AWAY = _costs(3e-3, puts=6e-3)  # by margins no measured CPU beside them moves
 
 
 def test_without_costs_the_writer_with_most_inputs_stays():
@@ -148,7 +148,7 @@ def test_an_input_dearer_to_load_than_to_compute_is_computed_there(tmp_path, ref
     """Decoding the in-betweened trace measured dearer than reading the trace file and
     in-betweening again: the writers' task evaluates those two itself (never from the
     store), and the files are the same bytes."""
-    sinks._COSTS[_wid()] = _costs(3e-4, trace=1.0, puts=3e-4)
+    sinks._COSTS[_wid()] = _costs(3e-3, trace=1.0, puts=6e-3)
     res = tasks.run_shot(two_view_split_payload(tmp_path))
     assert res["status"] == "done" and not res["sink_errors"]
     assert "preview" in res["sinks_remote"] and res["sinks_computed"] == ["trace", "inbetween"]
@@ -171,7 +171,8 @@ def test_a_lost_writers_task_is_computed_in_the_shot(tmp_path, reference, monkey
     assert res["stats"]["scale"]["store_puts"] == 1
     assert files_of(tmp_path / "tv") == reference
     # a failed task teaches no cost of the writers it did not run
-    assert sinks.writer_costs(tmp_path / "store", _wid())["writers"]["preview"] == 3e-4
+    assert sinks.writer_costs(tmp_path / "store", _wid())["writers"]["preview"] == \
+        PREVIEW_AWAY["writers"]["preview"]
 
 
 def test_a_whole_shot_teaches_the_writers_costs(tmp_path):
