@@ -59,6 +59,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
+import figures  # noqa: E402
 import quiet  # noqa: E402
 
 from nodegraph import Graph, Registry  # noqa: E402
@@ -419,12 +420,6 @@ def dlt_line(dl: dict[str, object]) -> str:
             f"{dl['dlt_max_diff_mm']:.2g} mm")
 
 
-def _rounded(v: object) -> object:
-    if isinstance(v, float):
-        return round(v, 6)
-    return [_rounded(x) for x in v] if isinstance(v, list) else v
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--json", action="store_true")
@@ -460,7 +455,7 @@ def main(argv: list[str] | None = None) -> int:
           f"us/key, one-key edit <= 10 ms, DLT >= aniposelib; load "
           f"{res['loadavg_start']:.2f} -> {res['loadavg_end']:.2f}")
     if args.json:
-        print(json.dumps({k: _rounded(v) for k, v in res.items()}))
+        print(figures.json_line(res))
     return 0
 
 

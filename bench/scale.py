@@ -56,6 +56,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "bench"))
 
+import figures  # noqa: E402
 import quiet  # noqa: E402
 
 
@@ -315,12 +316,6 @@ def graph_figures(nodes: list[int], rounds: int, folder: Path) -> dict[str, obje
     return res
 
 
-def _rounded(v: object) -> object:
-    if isinstance(v, float):
-        return round(v, 6)
-    return [_rounded(x) for x in v] if isinstance(v, list) else v
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--json", action="store_true")
@@ -406,7 +401,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name:24s} {res[name]:.2f}" + (
                 f"  (rounds {min(spread):.2f}-{max(spread):.2f})" if spread else ""))
     if args.json:
-        print(json.dumps({k: _rounded(v) for k, v in res.items()}))
+        print(figures.json_line(res))
     return 0
 
 
