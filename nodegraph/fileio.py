@@ -88,6 +88,21 @@ def atomic_write(path: str | os.PathLike, data: str | bytes) -> Path:
     return Path(path)
 
 
+def replace_best_effort(path: Path, text: str) -> None:
+    """Write `text` beside `path`, then rename over it, without fsync; any OSError is
+    ignored. For files a crash may lose but a reader must never see half-written (the
+    batch's measured rates: relearnt by the next shot)."""
+    with contextlib.suppress(OSError):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}-{time.monotonic_ns()}")
+        try:
+            tmp.write_text(text, encoding="utf-8")
+            os.replace(tmp, path)
+        finally:
+            with contextlib.suppress(FileNotFoundError):
+                tmp.unlink()
+
+
 def temp_beside(path: Path) -> Path:
     """An empty temp file beside `path` with the same suffix (OpenCV and matplotlib pick
     the format from it), mode from the umask. The caller renames or removes it."""

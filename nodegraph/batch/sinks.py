@@ -13,15 +13,13 @@ same bytes: the same node code on the same values."""
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import itertools
 import json
-import os
-import uuid
 from pathlib import Path
 from typing import Any
 
+from ..fileio import replace_best_effort
 from ..graph import Graph
 from . import chunking
 
@@ -191,9 +189,4 @@ def record_costs(root: Path | None, wid: str, n_keys: int, writers: dict[str, fl
     _COSTS[wid] = costs
     if root is None:
         return
-    path = _costs_file(root, wid)
-    with contextlib.suppress(OSError):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}")
-        tmp.write_text(json.dumps(costs), encoding="utf-8")
-        os.replace(tmp, path)
+    replace_best_effort(_costs_file(root, wid), json.dumps(costs))

@@ -20,6 +20,7 @@ from typing import Any
 
 from ..document import graph_from_document, parse_document
 from ..errors import NodeGraphError
+from ..fileio import replace_best_effort
 from ..graph import Graph
 from ..keyed import Keyed
 from ..registry import Registry
@@ -897,14 +898,9 @@ def save_rates(store: ResultStore | None, rid: str) -> None:
     """Keep this process's rates of a region with the store (atomic; best effort)."""
     if store is None or rid not in _REGION_RATE:
         return
-    path = _rates_file(store, rid)
-    with contextlib.suppress(OSError):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}")
-        side = {"side": _SIDE_COST[rid]} if rid in _SIDE_COST else {}
-        tmp.write_text(json.dumps({"rate": _REGION_RATE[rid], **_SPLIT_COST.get(rid, {}),
-                                   **side}), encoding="utf-8")
-        os.replace(tmp, path)
+    side = {"side": _SIDE_COST[rid]} if rid in _SIDE_COST else {}
+    replace_best_effort(_rates_file(store, rid), json.dumps(
+        {"rate": _REGION_RATE[rid], **_SPLIT_COST.get(rid, {}), **side}))
 
 
 def record_split_cost(rid: str, chunk_results: list[dict[str, Any]], prime_cpu: float,
