@@ -625,6 +625,9 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
         # the CPU model again with the split's measured serial part and key costs, the
         # keys shared so both chunks end together (what the best balance would give)
         "long_clip_split_bound_balanced_cpu": round(cpu_whole / (balanced + cpu_sinks_over), 2),
+        # the pool's pieces (keys) and who took each, round by round (0: the shot's task)
+        "long_clip_pool_keys": split[0]["res"].get("pool_keys", []),
+        "long_clip_pool_taken_rounds": [r["res"].get("pool_taken", []) for r in split],
         "long_clip_side_remote": split[0]["res"].get("side_remote", []),
         "long_clip_side_late": late,
         "long_clip_side_task_cpu_seconds": round(cpu_side_task, 3),
@@ -764,7 +767,7 @@ LONG_CLIP_SUMMARY = (
     "long_clip_region_cpu_seconds_unchunked",
     "long_clip_split_bound_cpu", "long_clip_region_keyed_cpu_seconds",
     "long_clip_split_bound_keyed_cpu", "chunk_speedup_cpu_model", "chunk_parallel_efficiency",
-    "long_clip_own_chunk_key_ms", "long_clip_chunk_task_key_ms",
+    "long_clip_own_chunk_key_ms", "long_clip_chunk_task_key_ms", "long_clip_pool_taken_rounds",
     "long_clip_split_bound_balanced_cpu",
     "long_clip_split_serial_cpu_seconds", "long_clip_split_wait_cpu_seconds",
     "long_clip_own_chunk_cpu_seconds",

@@ -185,7 +185,9 @@ def test_chunked_shot_equals_direct_evaluation(tmp_path):
     final = tasks.run_shot(p)
     assert final["status"] == "done" and final["chunks"] == 3 and not final["chunk_errors"]
     assert final["primed_keys"] == {"solve": 30, "smooth": 30}
-    assert final["chunk_keys_computed"] == {"solve": 34, "smooth": 34}  # 30 + halos
+    # 30 + a halo key each side of the 3 inner edges: 3 chunks, then the pool's one piece
+    assert final["pool_keys"] == [9] and final["pool_taken"] == [0]  # (in turn: this task)
+    assert final["chunk_keys_computed"] == {"solve": 36, "smooth": 36}
     assert final["stats"]["solve"]["keys"] == 0 and final["stats"]["smooth"]["keys"] == 0
     assert final["stats"]["src"]["evals"] == 1  # the upstream ran once, in the shot's task
     assert not list((tmp_path / "store" / "chunks").iterdir())  # the split's files are gone

@@ -94,18 +94,40 @@ def region_keys(g: Graph, region: Region) -> list[int]:
     return sorted(keys)
 
 
-def plan_chunks(keys: list[int], n_chunks: int, halo: int, first_weight: float = 1.0
-                ) -> list[dict[str, list[int]]]:
-    """Contiguous runs of keys: each chunk owns `keys` and evaluates `slice` (with halo).
-    The first chunk gets `first_weight` times the others' share of the keys."""
-    n_chunks = max(1, min(n_chunks, len(keys)))
+def plan_chunks(keys: list[int], n_chunks: int, halo: int, first_weight: float = 1.0,
+                stop: int | None = None) -> list[dict[str, list[int]]]:
+    """Contiguous runs of `keys[:stop]` (all of them by default): each chunk owns `keys`
+    and evaluates `slice` (with halo, from every key). The first chunk gets
+    `first_weight` times the others' share of the keys."""
+    n = len(keys) if stop is None else stop
+    n_chunks = max(1, min(n_chunks, n))
     total = first_weight + n_chunks - 1
-    bounds = [0] + [round((first_weight + i) / total * len(keys)) for i in range(n_chunks)]
+    bounds = [0] + [round((first_weight + i) / total * n) for i in range(n_chunks)]
     out = []
     for a, b in zip(bounds, bounds[1:], strict=False):
         if a == b:
             continue
         out.append({"keys": keys[a:b], "slice": keys[max(0, a - halo): b + halo]})
+    return out
+
+
+def plan_pool(keys: list[int], start: int, halo: int, pieces: int
+              ) -> list[dict[str, list[int]]]:
+    """`keys[start:]` as up to `pieces` contiguous pieces of decreasing size (4:3:2:1 for
+    four), each with its halo as `plan_chunks` gives it: a split's pool, whose pieces
+    whichever chunk is done first takes next (so a chunk whose keys cost more than
+    planned takes fewer of them), the large pieces first and the last ones small, so the
+    chunks end within a small piece of each other."""
+    rest = len(keys) - start
+    pieces = max(0, min(pieces, rest))
+    total = pieces * (pieces + 1) // 2
+    out, a, acc = [], start, 0
+    for i in range(pieces):
+        acc += pieces - i
+        b = start + round(acc / total * rest)
+        if b > a:
+            out.append({"keys": keys[a:b], "slice": keys[max(0, a - halo): b + halo]})
+        a = b
     return out
 
 
@@ -143,20 +165,26 @@ def slice_keyed(value: Keyed, keys: list[int]) -> Keyed:
                  {k: value.key_hash(k) for k in value if k in wanted})
 
 
-def _loader_compute(ctx: Any, inputs: dict[str, Any], params: dict[str, Any]) -> dict[str, Any]:
-    from .store import ResultStore
-
-    store, spec = ResultStore(params["store"]), params["spec"]
+def read_input(store: Any, source: str, spec: dict[str, Any]) -> Any:
+    """One input of a chunk (`source`, "node.port") from the store (`store`: a
+    ResultStore), as its loader's `spec` names it; RuntimeError when it is not there."""
     if "node_key" in spec:  # the source node's own entry in the store
         got = store.get_output(bytes.fromhex(spec["node_key"]), spec["port"], spec.get("keys"))
     else:  # a value the shot's task stored for its chunks
-        got = store.get_input(spec["entry"], params["source"])
+        got = store.get_input(spec["entry"], source)
     if got is None:
-        raise RuntimeError(f"chunk input {params['source']} is not in the store")
+        raise RuntimeError(f"chunk input {source} is not in the store")
     value = got[0]
     if spec.get("keys") is not None and isinstance(value, Keyed):
         value = slice_keyed(value, spec["keys"])
-    return {"value": value}
+    return value
+
+
+def _loader_compute(ctx: Any, inputs: dict[str, Any], params: dict[str, Any]) -> dict[str, Any]:
+    from .store import ResultStore
+
+    return {"value": read_input(ResultStore(params["store"]), params["source"],
+                                params["spec"])}
 
 
 def loader_type(port_type: str) -> NodeType:

@@ -398,10 +398,33 @@ class ResultStore:
         return read_entry(self.root / "chunks" / name)
 
     def drop_chunks(self, prefix: str) -> None:
-        """Delete the chunk inputs and results named `prefix...` (one shot's split)."""
+        """Delete the chunk inputs, results and claims named `prefix...` (one shot's split)."""
         folder = self.root / "chunks"
         for p in folder.glob(f"{prefix}.*") if folder.is_dir() else ():
-            shutil.rmtree(p, ignore_errors=True)
+            if p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p, ignore_errors=True)
+            else:
+                with contextlib.suppress(OSError):
+                    p.unlink()
+
+    def claim(self, name: str, who: str) -> bool:
+        """Take the piece of work `name` for `who`: True when it is `who`'s, newly taken or
+        taken by `who` before (a task run again after its worker was lost). The file is
+        made with O_EXCL, which a shared file system makes atomic across machines too."""
+        path = self.root / "chunks" / f"{name}.claim"
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
+        except FileExistsError:
+            try:
+                return path.read_text(encoding="utf-8") == who
+            except OSError:
+                return False
+        except OSError:  # a folder it cannot write: nobody takes it, the shot computes it
+            return False
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(who)
+        return True
 
     # --- a chunk's inputs (what the region needs from outside it, one entry per source) -----
     def _input_dir(self, entry: str, source: str) -> Path:

@@ -15,6 +15,7 @@ import tempfile
 import time
 import traceback
 import uuid
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -66,6 +67,23 @@ _SPLIT_COST: dict[str, dict[str, float]] = {}
 # region -> CPU s of the nodes a split evaluates beside its chunks (chunking.side_nodes):
 # this task's own chunk takes that many seconds' fewer keys
 _SIDE_COST: dict[str, float] = {}
+# The split's pool: this share of the keys, cut into up to POOL_PIECES pieces of
+# decreasing size, which whichever chunk is done first takes next (`ResultStore.claim`).
+# On a 2-core machine a key costs ~1.2-2x more while the other worker computes too, by
+# how busy the machine is, so shares fixed ahead from measured rates ended up to 0.14 s
+# apart on the 476-key two-view clip (its chunks take ~0.25 s); the pool's last piece
+# (a thirtieth of the keys here) bounds how far apart they end.
+POOL_SHARE = 0.3
+MAX_POOL_SHARE = 0.9
+POOL_PIECES = 4
+POOL_SHOT = "shot"  # the shot's own task, as a claimant of the pool's pieces
+# A task waiting for its chunks (its writers', its side task) holds its thread this long
+# before it secedes. A thread freed by seceding is one the scheduler fills at once: with
+# the side task queued behind the chunk on the other worker, it moved that task here
+# (0.3 s of sync), and this task, its chunks done, then waited for the thread back
+# (`rejoin`) while the other core sat idle. Chunks that end together are back well
+# within it; a chunk re-run here after its worker was lost still runs, that much later.
+HOLD_S = 1.0
 MIN_OWN_WEIGHT = 0.25  # the task's own chunk keeps at least this share of a chunk task's
 # The side nodes go to an idle worker as a task of their own (`run_side`) from the shot's
 # start, beside its upstream, once they are known to cost at least this many CPU seconds
@@ -368,11 +386,14 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     tl.mark("store_inputs")
     t_split, c_split = time.perf_counter(), time.process_time()
     entry = f"{payload.get('shot')}-{uuid.uuid4().hex}"
-    plans = chunking.plan_chunks(chunking.region_keys(g, region), n_chunks, region.halo,
-                                 _own_weight(rid, n_keys, n_chunks, away))
+    keys = chunking.region_keys(g, region)
+    n_fixed, pool = _pool(keys, region.halo, n_chunks, plan, entry)
+    plans = chunking.plan_chunks(keys, n_chunks, region.halo,
+                                 _own_weight(rid, n_fixed, n_chunks, away), stop=n_fixed)
     # This task computes the first chunk itself, from the values it holds, while the
     # others run as tasks: its share needs no store round trip and its thread no wait.
-    payloads = _chunk_payloads(payload, g, store, recorder, region, links, plans[1:], entry)
+    payloads = _chunk_payloads(payload, g, store, recorder, region, links, plans[1:], entry,
+                               pool)
     if payloads is None:
         return {}  # an input the store cannot hold faithfully: evaluate the shot whole
     tl.mark("submit")
@@ -391,6 +412,7 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
         _SIDE_COST[rid] = c_own - c_submit
     tl.mark("own_chunk")
     own = _own_chunk(g, region, links, plans[0])
+    own_taken = _take_pool(g, store, region, links, pool, own)
     tl.mark("wait_chunks")
     t_wait, c_wait, waited = time.perf_counter(), time.process_time(), time.time()
     results = [own["result"], *_gather_chunks(client, futures, payloads)]
@@ -398,8 +420,8 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     tl.mark("prime")
     t_prime, c_prime = time.perf_counter(), time.process_time()
     primed = _prime(g, store, results[1:], own["primed"])
-    for p in payloads:  # chunk inputs and results served their one shot: keep the store lean
-        store.drop_chunks(p["name"])
+    for name in [p["name"] for p in payloads] + [piece["claim"] for piece in pool]:
+        store.drop_chunks(name)  # they served their one shot: keep the store lean
     t_end, c_end = time.perf_counter(), time.process_time()
     # (a chunk task queued behind the side task on its worker waited for that, not for
     # the scheduler: its way counts from the later of the two)
@@ -408,8 +430,8 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
         _transit(r.get("timeline"), since, waited, back) for r in results[1:])
     record_split_cost(rid, results[1:], c_end - c_prime, delay)
     save_rates(store, rid)
-    for res, ch in zip(results, plans, strict=True):  # each chunk's own keys
-        res["owned_keys"] = len(ch["keys"])
+    for res, ch in zip(results, plans, strict=True):  # a failed chunk task's: as planned
+        res.setdefault("owned_keys", len(ch["keys"]))
     report = _split_report(results, primed, {"upstream": t_split - t_start,
                                              "store_inputs": t_submit - t_split,
                                              "side": t_own - t_submit,
@@ -420,7 +442,8 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
                             "side": c_own - c_submit, "own_chunk": c_wait - c_own,
                             "wait_chunks": c_prime - c_wait, "prime": c_end - c_prime})
     # the chunk tasks' phases on the wall clock, and when this task submitted them
-    return {**report, "chunk_timelines": [r.get("timeline", []) for r in results[1:]],
+    return {**report, **_pool_report(pool, results, own_taken),
+            "chunk_timelines": [r.get("timeline", []) for r in results[1:]],
             "chunk_submitted": t_submit_epoch, "_keys": dict(recorder.keys),
             "_late_side": late_side}
 
@@ -950,24 +973,31 @@ def record_region_rate(g: Graph, region: chunking.Region, rid: str | None = None
         _REGION_RATE[rid] = sum(s.get("cpu_seconds", 0.0) for s in per) / keys
 
 
+def _region_on(full: Graph, region: chunking.Region, values: dict[str, Any],
+               plan: dict[str, list[int]]) -> Graph:
+    """The region alone, evaluated on `plan`'s slice in this process: its outside inputs
+    are `values` (source "node.port" -> value; the keyed roots are cut to the slice here)."""
+    roots = {src for src, _ in region.roots}
+    cut = {src: chunking.slice_keyed(v, plan["slice"]) if src in roots and isinstance(v, Keyed)
+           else v for src, v in values.items()}
+    doc, strip, ports = chunking.chunk_document(full, region, "", {src: {} for src in cut})
+    cg = graph_from_document(doc, str(full.base_dir),
+                             chunking.chunk_registry(full.registry, strip, ports, cut))
+    cg.evaluate(*region.nodes, raise_errors=False)
+    return cg
+
+
 def _own_chunk(g: Graph, region: chunking.Region, links: list[tuple[str, str]],
-               plan: dict[str, list[int]]) -> dict[str, Any]:
+               plan: dict[str, list[int]], record: bool = True) -> dict[str, Any]:
     """Evaluate the region on `plan`'s slice in this process, its inputs this graph's own
-    values (no store), and prime this graph with the owned keys' results."""
+    values (no store), and prime this graph with the owned keys' results (`record`: learn
+    the region's rate per key from it)."""
     from ..evaluate import KeyCache
 
     t0, cpu0 = time.perf_counter(), time.process_time()
-    roots = {src for src, _ in region.roots}
-    values = {}
-    for src in {src for src, _ in links}:
-        v = g.value(src)
-        values[src] = chunking.slice_keyed(v, plan["slice"]) if src in roots and \
-            isinstance(v, Keyed) else v
-    doc, strip, ports = chunking.chunk_document(g, region, "", {src: {} for src in values})
-    cg = graph_from_document(doc, str(g.base_dir),
-                             chunking.chunk_registry(g.registry, strip, ports, values))
-    cg.evaluate(*region.nodes, raise_errors=False)
-    record_region_rate(cg, region, _region_id(g, region))
+    cg = _region_on(g, region, {src: g.value(src) for src in {src for src, _ in links}}, plan)
+    if record:
+        record_region_rate(cg, region, _region_id(g, region))
     primed, computed = {}, {}
     for nid in region.nodes:
         if nid in cg.errors:
@@ -980,9 +1010,41 @@ def _own_chunk(g: Graph, region: chunking.Region, links: list[tuple[str, str]],
         computed[nid] = cg.stats[nid]["keys"]
     result = {"status": "done", "keys_computed": computed, "worker": os.getpid(),
               "seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - cpu0,
-              "errors": [{"node": f.node, "message": f.message} for f in cg.errors.values()
-                         if f.upstream is None]}
+              "owned_keys": len(plan["keys"]), "errors": _own_errors(cg)}
     return {"result": result, "primed": primed}
+
+
+def _own_errors(g: Graph) -> list[dict[str, str]]:
+    """The failures of `g`'s nodes that are their own (not a failed upstream's)."""
+    return [{"node": f.node, "message": f.message} for f in g.errors.values()
+            if f.upstream is None]
+
+
+def _take_pool(g: Graph, store: ResultStore, region: chunking.Region,
+               links: list[tuple[str, str]], pool: list[dict[str, Any]],
+               own: dict[str, Any]) -> list[int]:
+    """Compute here, after this task's own chunk, each piece of the pool no chunk task took
+    first (`ResultStore.claim`), folding it into `own`; the pieces' indices taken."""
+    taken = []
+    res = own["result"]
+    for j, piece in enumerate(pool):
+        if not store.claim(piece["claim"], POOL_SHOT):
+            continue
+        more = _own_chunk(g, region, links, piece, record=False)
+        taken.append(j)
+        _fold(res, more["result"])
+        for nid, n in more["primed"].items():
+            own["primed"][nid] = own["primed"].get(nid, 0) + n
+    return taken
+
+
+def _fold(res: dict[str, Any], more: dict[str, Any]) -> None:
+    """Add the piece `more` computed in the same task to its result `res`."""
+    for nid, n in more["keys_computed"].items():
+        res["keys_computed"][nid] = res["keys_computed"].get(nid, 0) + n
+    for k in ("seconds", "cpu_seconds", "owned_keys"):
+        res[k] += more[k]
+    res["errors"] += more["errors"]
 
 
 def _evaluate_upstream(g: Graph, store: ResultStore, links: list[tuple[str, str]]
@@ -1026,25 +1088,57 @@ def _chunk_count(idle: dict[str, int] | None, plan: dict[str, Any], n_keys: int)
                n_keys // max(1, int(plan.get("min_keys", 1))))
 
 
+def _pool(keys: list[int], halo: int, n_chunks: int, plan: dict[str, Any], entry: str
+          ) -> tuple[int, list[dict[str, Any]]]:
+    """(how many keys the chunks own from the start, the pool's pieces: the rest of the
+    keys, each piece with the name it is claimed by). The plan's `pool` (share of the
+    keys, POOL_SHARE by default; 0: none) and `min_keys` (the smallest piece) size it."""
+    share = min(MAX_POOL_SHARE, max(0.0, float(plan.get("pool", POOL_SHARE))))
+    min_keys = max(1, int(plan.get("min_keys", 1)))
+    n_pool = int(len(keys) * share)
+    pieces = min(POOL_PIECES, n_pool // min_keys)
+    if pieces < 1 or len(keys) - n_pool < n_chunks * min_keys:
+        return len(keys), []
+    start = len(keys) - n_pool
+    return start, [{**p, "claim": f"{entry}-pool{j}"}
+                   for j, p in enumerate(chunking.plan_pool(keys, start, halo, pieces))]
+
+
+def _pool_report(pool: list[dict[str, Any]], results: list[dict[str, Any]],
+                 own_taken: list[int]) -> dict[str, Any]:
+    """The pool's pieces (their keys) and which chunk took each (0: this task's own; None:
+    no one, the shot's evaluation computed them)."""
+    who: list[int | None] = [None] * len(pool)
+    for j in own_taken:
+        who[j] = 0
+    for i, res in enumerate(results[1:], start=1):
+        for j in res.get("pool_taken", ()):
+            if 0 <= j < len(pool):
+                who[j] = i
+    return {"pool_keys": [len(p["keys"]) for p in pool], "pool_taken": who}
+
+
 def _chunk_payloads(payload: dict[str, Any], g: Graph, store: ResultStore,
                     recorder: _RecordingStore, region: chunking.Region,
                     links: list[tuple[str, str]], plans: list[dict[str, list[int]]],
-                    entry: str) -> list[dict[str, Any]] | None:
+                    entry: str, pool: list[dict[str, Any]]) -> list[dict[str, Any]] | None:
     """One payload per chunk plan, its inputs named in the store: a source already stored is
     read from its own entry, any other value is stored for the chunk (keyed ones cut to
-    its slice). None (and nothing left behind) when a value cannot be stored faithfully."""
+    its slice and the `pool`'s, whose pieces it may take). None (and nothing left behind)
+    when a value cannot be stored faithfully."""
     roots = {src for src, _ in region.roots}
     sources = sorted({src for src, _ in links})
+    pooled = {k for piece in pool for k in piece["slice"]}
     payloads: list[dict[str, Any]] = []
     for i, ch in enumerate(plans, start=1):
         name = f"{entry}-{i}"
         specs, own = {}, {}
         for src in sources:
-            cut = ch["slice"] if src in roots else None
-            spec = _stored_spec(recorder, src, cut)
+            spec = _stored_spec(recorder, src, ch["slice"] if src in roots else None)
             if spec is not None:
-                specs[src] = spec
+                specs[src] = spec  # a piece the chunk takes reads its own keys from it
                 continue
+            cut = sorted(pooled.union(ch["slice"])) if src in roots else None
             value = g.value(src)
             cuttable = cut is not None and isinstance(value, Keyed)
             own[src] = chunking.slice_keyed(value, cut) if cuttable else value
@@ -1054,7 +1148,7 @@ def _chunk_payloads(payload: dict[str, Any], g: Graph, store: ResultStore,
                 store.drop_chunks(p["name"])
             return None
         payloads.append({**payload, "keys": ch["keys"], "slice": ch["slice"], "inputs": specs,
-                         "name": name})
+                         "name": name, "pool": list(pool)})
     return payloads
 
 
@@ -1162,13 +1256,18 @@ def _placed(idle: dict[str, int]) -> dict[str, Any]:
 
 def _gather_chunks(client: Any, futures: list[Any] | None, payloads: list[dict[str, Any]],
                    run: Any = None) -> list[dict[str, Any]]:
-    """Chunk results (or `run`'s); on a worker this task secedes while it waits (a chunk
-    the scheduler gave its own worker then runs on its thread); outside one they run here
-    in turn."""
+    """Chunk results (or `run`'s); outside a worker they run here in turn. On a worker
+    this task first waits holding its thread, up to HOLD_S; then it secedes (a task the
+    scheduler gave its own worker, or re-ran there after losing its worker, then runs on
+    its thread)."""
     if futures is None:
         return [(run or run_chunk)(p) for p in payloads]
-    from distributed import rejoin, secede
+    from distributed import rejoin, secede, wait
 
+    with contextlib.suppress(TimeoutError):
+        wait(futures, timeout=HOLD_S)
+    if all(f.done() for f in futures):
+        return client.gather(futures)
     secede()
     try:
         return client.gather(futures)
@@ -1177,8 +1276,10 @@ def _gather_chunks(client: Any, futures: list[Any] | None, payloads: list[dict[s
 
 
 def run_chunk(payload: dict[str, Any]) -> dict[str, Any]:
-    """Evaluate the region alone on one slice of keys, from its stored inputs; store the
-    owned keys' per-key results. Returns a small plain dict (the chunk's store name)."""
+    """Evaluate the region alone on one slice of keys, from its stored inputs, then each
+    piece of the split's pool (`payload['pool']`) that the shot's task or another chunk
+    task has not taken first; store the owned keys' per-key results. Returns a small plain
+    dict (the chunk's store name)."""
     t0, cpu0 = time.perf_counter(), time.process_time()
     tl = Timeline("build")
     try:
@@ -1187,32 +1288,70 @@ def run_chunk(payload: dict[str, Any]) -> dict[str, Any]:
         store = make_store(payload, full, skip_nodes=set(region.nodes))
         if store is None:
             raise NodeGraphError("chunks need the shared result store")
-        doc, strip, ports = chunking.chunk_document(full, region, str(store.root),
-                                                    payload["inputs"])
-        reg = chunking.chunk_registry(full.registry, strip, ports)
-        g = graph_from_document(doc, payload["base_dir"], reg)
         tl.mark("evaluate")
-        g.evaluate(*region.nodes, raise_errors=False)
+        work = _chunk_work(payload, store, full, region)
         tl.mark("put")
-        parts, values, keys = {}, {}, {}
+        # Per run (not by content): the shot's task deletes it once primed.
+        name = f"{payload['name']}.out-{chunking.chunk_name(work.parts)[:16]}"
+        ok = _put_chunk(store, name, work.parts, work.outs)
+        return {"shot": payload.get("shot"), "status": "done", "chunk": name, "nodes": ok,
+                "store_cpu_seconds": _store_cpu(store), "timeline": tl.done(),
+                "keys_computed": work.keys, "seconds": time.perf_counter() - t0,
+                "cpu_seconds": time.process_time() - cpu0,  # < seconds: it waited for a core
+                "worker": os.getpid(), "owned_keys": work.owned, "pool_taken": work.taken,
+                "errors": work.errors}
+    except Exception as exc:  # the shot's task recomputes whatever a chunk could not give
+        return _error_result(payload, exc, t0)
+
+
+@dataclass
+class _ChunkWork:
+    """What a chunk task computed: per node its keys' signatures and hashes (`parts`),
+    values (`outs`) and keys evaluated (`keys`, halos included); its nodes' own failures;
+    the keys it owns and the pool's pieces it took."""
+    parts: dict[str, Any] = field(default_factory=dict)
+    outs: dict[str, dict[int, Any]] = field(default_factory=dict)
+    keys: dict[str, int] = field(default_factory=dict)
+    errors: list[dict[str, str]] = field(default_factory=list)
+    owned: int = 0
+    taken: list[int] = field(default_factory=list)
+
+    def add(self, g: Graph, region: chunking.Region, owned: list[int]) -> None:
+        """Collect the `owned` keys the region graph `g` evaluated."""
+        self.owned += len(owned)
+        self.errors += _own_errors(g)
         for nid in region.nodes:
             if nid in g.errors:
                 continue
-            info, outs = chunking.extract_keys(g, nid, payload["keys"])
-            parts[nid], values[nid] = info, outs
-            keys[nid] = g.stats[nid]["keys"]
-        # Per run (not by content): the shot's task deletes it once primed.
-        name = f"{payload['name']}.out-{chunking.chunk_name(parts)[:16]}"
-        ok = _put_chunk(store, name, parts, values)
-        return {"shot": payload.get("shot"), "status": "done", "chunk": name, "nodes": ok,
-                "store_cpu_seconds": _store_cpu(store), "timeline": tl.done(),
-                "keys_computed": keys, "seconds": time.perf_counter() - t0,
-                "cpu_seconds": time.process_time() - cpu0,  # < seconds: it waited for a core
-                "worker": os.getpid(),
-                "errors": [{"node": f.node, "message": f.message} for f in g.errors.values()
-                           if f.upstream is None]}
-    except Exception as exc:  # the shot's task recomputes whatever a chunk could not give
-        return _error_result(payload, exc, t0)
+            info, got = chunking.extract_keys(g, nid, owned)
+            self.keys[nid] = self.keys.get(nid, 0) + g.stats[nid]["keys"]
+            if nid not in self.parts:
+                self.parts[nid], self.outs[nid] = info, got
+            elif self.parts[nid]["gkey"] == info["gkey"]:  # else the shot's task recomputes
+                self.parts[nid]["sigs"].update(info["sigs"])
+                self.parts[nid]["hashes"].update(info["hashes"])
+                self.outs[nid].update(got)
+
+
+def _chunk_work(payload: dict[str, Any], store: ResultStore, full: Graph,
+                region: chunking.Region) -> _ChunkWork:
+    """A chunk task's own keys, then each piece of the pool it takes, in turn; a piece's
+    inputs are read when it is taken (a source's own entry: its keys only)."""
+    pool = payload.get("pool", [])
+    plan: dict[str, Any] | None = {"keys": payload["keys"], "slice": payload["slice"]}
+    work, j = _ChunkWork(), 0
+    while plan is not None:
+        values = {src: chunking.read_input(store, src, {**spec, "keys": plan["slice"]}
+                                           if spec.get("keys") is not None else spec)
+                  for src, spec in payload["inputs"].items()}
+        work.add(_region_on(full, region, values, plan), region, plan["keys"])
+        plan = None
+        while j < len(pool) and plan is None:
+            if store.claim(pool[j]["claim"], payload["name"]):
+                plan = pool[j]
+                work.taken.append(j)
+            j += 1
+    return work
 
 
 def _put_chunk(store: ResultStore, name: str, parts: dict[str, Any],

@@ -1,0 +1,114 @@
+"""The split's pool: the last keys, in pieces whichever chunk is done first takes next."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from test_batch_templates import files_of, two_view_reference, two_view_split_payload
+from test_batch_units import _payload
+
+from nodegraph.batch import chunking, tasks
+from nodegraph.batch.store import ResultStore
+
+
+def test_the_pool_is_the_last_keys_in_pieces_of_decreasing_size_with_their_halos():
+    keys = list(range(100, 200))
+    pool = chunking.plan_pool(keys, 70, 2, 4)
+    assert [p["keys"] for p in pool] == [keys[70:82], keys[82:91], keys[91:97], keys[97:]]
+    assert pool[1]["slice"] == keys[80:93] and pool[-1]["slice"] == keys[95:]
+    assert chunking.plan_pool(keys, 98, 0, 4) == [{"keys": [198], "slice": [198]},
+                                                  {"keys": [199], "slice": [199]}]
+    assert chunking.plan_pool(keys, 100, 1, 4) == []
+    # the chunks before it own the rest, their halos reaching into it
+    chunks = chunking.plan_chunks(keys, 2, 2, stop=70)
+    assert [c["keys"] for c in chunks] == [keys[:35], keys[35:70]]
+    assert chunks[1]["slice"] == keys[33:72]
+
+
+def test_a_piece_is_claimed_once_and_again_only_by_the_same_claimant(tmp_path):
+    store = ResultStore(tmp_path / "store")
+    assert store.claim("shot-1-pool0", "shot-1-1")
+    assert store.claim("shot-1-pool0", "shot-1-1")  # its task run again after a lost worker
+    assert not store.claim("shot-1-pool0", "shot")
+    assert store.claim("shot-1-pool1", "shot") and not store.claim("shot-1-pool1", "shot-1-1")
+    store.drop_chunks("shot-1-pool0")
+    assert [p.name for p in (tmp_path / "store" / "chunks").iterdir()] == ["shot-1-pool1.claim"]
+
+
+def test_a_claim_the_store_cannot_make_is_no_ones(tmp_path):
+    (tmp_path / "store").mkdir()
+    (tmp_path / "store" / "chunks").write_text("not a folder")
+    assert not ResultStore(tmp_path / "store").claim("x-pool0", "shot")
+
+
+def _reference(tmp_path: Path, p: dict) -> bytes:
+    g = tasks.build_graph(p)
+    g.out_dir = tmp_path / "ref"
+    g.evaluate()
+    return (tmp_path / "ref/series.txt").read_bytes()
+
+
+def test_the_chunk_task_takes_the_pieces_the_shots_task_leaves(tmp_path, monkeypatch):
+    """Run in turn here, the shot's task takes every piece first; with it taking none, the
+    chunk task computes them after its own keys, and the shot is the same."""
+    monkeypatch.setattr(tasks, "_take_pool", lambda *a: [])
+    p = _payload(tmp_path, {"src.frames": "40"}, chunking={"chunks": 2, "min_keys": 3})
+    final = tasks.run_shot(p)
+    assert final["status"] == "done" and not final["chunk_errors"]
+    assert final["pool_keys"] == [5, 3, 3, 1] and final["pool_taken"] == [1, 1, 1, 1]
+    assert final["primed_keys"] == {"solve": 40, "smooth": 40}
+    assert final["stats"]["solve"]["keys"] == 0  # nothing was left for the shot to compute
+    assert final["chunk_owned_keys"][1] == 40 - final["chunk_owned_keys"][0]
+    assert Path(final["files"][0]).read_bytes() == _reference(tmp_path, p)
+    assert not list((tmp_path / "store" / "chunks").iterdir())  # claims dropped too
+
+
+def test_a_chunk_task_run_again_takes_its_own_pieces_and_no_others(tmp_path, monkeypatch):
+    monkeypatch.setattr(tasks, "_take_pool", lambda *a: [])
+    runs: list[dict] = []
+    run_chunk = tasks.run_chunk
+
+    def twice(payload: dict) -> dict:
+        runs.append(run_chunk(payload))
+        runs.append(run_chunk({**payload, "name": payload["name"] + "-other"}))
+        runs.append(run_chunk(payload))  # as Dask runs it again after losing its worker
+        return runs[-1]
+
+    monkeypatch.setattr(tasks, "run_chunk", twice)
+    p = _payload(tmp_path, {"src.frames": "40"}, chunking={"chunks": 2, "min_keys": 3})
+    final = tasks.run_shot(p)
+    assert [r["pool_taken"] for r in runs] == [[0, 1, 2, 3], [], [0, 1, 2, 3]]
+    assert runs[1]["owned_keys"] == 40 - 12 - final["chunk_owned_keys"][0]
+    assert Path(final["files"][0]).read_bytes() == _reference(tmp_path, p)
+
+
+def test_a_piece_nobody_took_is_computed_by_the_shot(tmp_path, monkeypatch):
+    """A claim nobody gets (a store folder it cannot write): the shot's own evaluation
+    computes those keys, and the files are the same."""
+    monkeypatch.setattr(ResultStore, "claim", lambda self, name, who: False)
+    p = _payload(tmp_path, {"src.frames": "40"}, chunking={"chunks": 2, "min_keys": 3})
+    final = tasks.run_shot(p)
+    assert final["pool_taken"] == [None] * 4
+    assert final["stats"]["solve"]["keys"] == 12  # the pool's keys
+    assert Path(final["files"][0]).read_bytes() == _reference(tmp_path, p)
+
+
+@pytest.mark.parametrize("share", [0.0, 2.0, -1.0])
+def test_the_plans_pool_share_is_kept_within_bounds(tmp_path, share):
+    p = _payload(tmp_path, {"src.frames": "40"},
+                 chunking={"chunks": 2, "min_keys": 2, "pool": share})
+    final = tasks.run_shot(p)
+    assert final["status"] == "done" and final["primed_keys"] == {"solve": 40, "smooth": 40}
+    assert sum(final["pool_keys"]) == {0.0: 0, 2.0: 36, -1.0: 0}[share]
+    assert Path(final["files"][0]).read_bytes() == _reference(tmp_path, p)
+
+
+def test_the_two_view_templates_pool_taken_by_its_chunk_task_gives_the_same_files(
+        tmp_path, monkeypatch):
+    monkeypatch.setattr(tasks, "_take_pool", lambda *a: [])
+    final = tasks.run_shot(two_view_split_payload(tmp_path))
+    assert final["status"] == "done" and final["chunks"] == 2 and not final["chunk_errors"]
+    assert final["pool_taken"] and set(final["pool_taken"]) == {1}
+    assert final["stats"]["solve"]["keys"] == 0
+    assert files_of(tmp_path / "tv") == two_view_reference(tmp_path / "ref")
