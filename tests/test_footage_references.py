@@ -169,6 +169,27 @@ def test_a_sync_read_before_the_writers_goes_ahead_at_the_start(tmp_path, monkey
     assert files_of(tmp_path / "tv") == files_of(tmp_path / "whole")
 
 
+def test_a_shot_not_worth_splitting_still_sends_the_sync_to_an_idle_worker(tmp_path,
+                                                                           monkeypatch):
+    """Judged not worth splitting, the shot still sends the side nodes only writers read
+    as a task of their own (run in turn here, when awaited) and evaluates the region and
+    what follows it meanwhile; it reads the sync from the store, and the files equal
+    `rotograph run`'s."""
+    monkeypatch.setattr(tasks, "_SIDE_COST", {_rid(): 0.2})
+    monkeypatch.setattr(tasks, "_REGION_RATE", {_rid(): 1e-3})
+    monkeypatch.setattr(tasks, "_SPLIT_COST", {})
+    payload = two_view_split_payload(tmp_path)
+    payload["chunking"] = {**payload["chunking"], "min_gain": 100.0}
+    res = tasks.run_shot(payload)
+    assert res["status"] == "done" and res["split"].startswith("not worth it")
+    assert "chunks" not in res and res["side_remote"] == res["side_stored"] == ["side", "sync"]
+    marks = _marks(res)
+    assert marks.index("side_submit") < marks.index("beside_side") < marks.index("side_wait")
+    assert res["stats"]["sync"]["evals"] == 0 and res["stats"]["sync"]["store_hits"] == 1
+    assert res["stats"]["solve"]["keys"] > 0  # the region was computed here, whole
+    assert files_of(tmp_path / "tv") == two_view_reference(tmp_path / "ref")
+
+
 def test_only_side_nodes_no_node_but_a_writer_reads_go_late():
     """The template: the preview alone reads the sync (and its side view); interpolation
     reads the front video's rate, so that source stays with the shot."""

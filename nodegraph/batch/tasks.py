@@ -300,6 +300,12 @@ def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
                 extra.update(_fork_sinks(payload, g, store, tl,
                                          sum(extra.get("chunk_owned_keys", ())), known,
                                          late_side))
+            elif late:  # not split: the side nodes only writers read still go to an idle
+                late_side = _fork_side(payload, g, store, tl, late=True)  # worker, and
+                if late_side is not None:  # run while this task evaluates the rest
+                    tl.mark("beside_side")
+                    g.evaluate(*_writers_inputs_besides(g, late_side.nodes),
+                               raise_errors=False)
             if late_side is not None:
                 if not late_side.finished:
                     extra.update(late_side.finish(tl))
@@ -476,8 +482,7 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
         try:
             g.result_store = recorder
             if side is not None:
-                g.evaluate(*[s for s in sinks.sources_of(g, writers)
-                             if s.partition(".")[0] not in side.nodes], raise_errors=False)
+                g.evaluate(*_writers_inputs_besides(g, side.nodes), raise_errors=False)
                 recorder.flush()  # beside the side task's end, not after it
                 late = side.finish(tl)
                 tl.mark("sinks_side_inputs")
@@ -564,6 +569,13 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
                                   "local": round(c_wait - c_local, 4),
                                   "wait": round(c_end - c_wait, 4)},
             "sinks_deferred_puts_cpu_seconds": round(c_puts, 4)}
+
+
+def _writers_inputs_besides(g: Graph, side: list[str]) -> list[str]:
+    """What the last writers read ("node.port"), less the `side` nodes' outputs: what a
+    shot evaluates while its side task runs."""
+    return [s for s in sinks.sources_of(g, sinks.sink_writers(g))
+            if s.partition(".")[0] not in side]
 
 
 def _sink_nodes(g: Graph, remote: list[str],
