@@ -58,6 +58,8 @@ class NodeState:
     in_names: tuple[str, ...] = ()
     in_tables: tuple[dict[int, bytes], ...] = ()
     changed_keys: list[int] | None = None
+    # warnings of keys computed elsewhere (`prime_key_cache`): the next evaluation gives them
+    primed_warnings: list[str] = field(default_factory=list)
     memo: dict[str, Any] = field(default_factory=dict)  # the node's own scratch (ctx.memo)
     # per keyed output: the keys hashed last time and each key's part of the output's hash,
     # so an edit re-makes only the changed keys' parts (cleared with the per-key cache)
@@ -79,6 +81,8 @@ class KeyCache:
     global_key: bytes | None  # params + non-keyed inputs + metas
     sigs: dict[int, bytes]  # per key: hash of the keyed inputs in its window
     entries: dict[int, tuple[dict[str, Any], dict[str, bytes]]]  # key -> (outputs, hashes)
+    # what the node warned while computing these keys (its compute_key, not its finish)
+    warnings: tuple[str, ...] = ()
 
 
 class _Failed(Exception):
@@ -152,7 +156,8 @@ class Evaluator:
         items, hashes = st.out_items, st.out_key_hashes
         return KeyCache(st.global_key, dict(st.key_sigs),
                         {k: ({n: d[k] for n, d in items.items()},
-                             {n: d[k] for n, d in hashes.items()}) for k in st.key_sigs})
+                             {n: d[k] for n, d in hashes.items()}) for k in st.key_sigs},
+                        tuple(st.warnings))
 
     def prime_key_cache(self, node_id: str, cache: KeyCache) -> int:
         """Adopt per-key results computed elsewhere (same global key only); the engine's own
@@ -174,6 +179,7 @@ class Evaluator:
                     key_hashes.setdefault(name, {})[k] = hashes[name]
                 n += 1
         st.out_items, st.out_key_hashes = items, key_hashes
+        st.primed_warnings += [w for w in cache.warnings if w not in st.primed_warnings]
         return n
 
     def stats(self) -> dict[str, dict[str, Any]]:
@@ -316,6 +322,7 @@ class Evaluator:
             if hit is not None:
                 outs, hashes, warned = hit
                 st.hits += 1
+                st.primed_warnings = []  # the entry keeps the warnings of all its keys
                 self._accept(st, nid, key, dict(outs), dict(hashes), list(warned))
                 if writes:
                     st.written = _identities(_written_paths(nt, outs))
@@ -323,6 +330,9 @@ class Evaluator:
         ctx = Context(nid, self.g.base_dir, self.g.out_dir, progress, cancel,
                       self.g.allow_outside)
         ctx.memo = st.memo  # every node's own scratch between evaluations
+        # the keys computed elsewhere warn here, as if computed here (a farm's chunks)
+        ctx.warnings += st.primed_warnings
+        st.primed_warnings = []
         t0, c0 = time.perf_counter(), time.process_time()
         try:
             if node.mute:

@@ -47,6 +47,8 @@ def _source(ctx, inputs, params):
 
 def _solve_key(ctx, key, inputs, params):
     x = inputs["k"]
+    if 0 < params["warn_every"] and key % params["warn_every"] == 0:
+        ctx.warn(f"key {key} warned")
     if params["work"]:
         a = np.random.default_rng(key).random((150, 150))
         for _ in range(params["work"]):
@@ -90,7 +92,8 @@ TYPES = [
              compute=_source, fingerprint=lambda p: file_identity(p["file"])),
     NodeType("bt.solve", "test", "Per-key work.", inputs=(Input("k", "bt_keys", keyed=True),),
              outputs=(Output("out", "bt_keys"), Output("report", "report", keyed=False)),
-             params=(Param("work", "int", 0), Param("gain", "float", 1.0)),
+             params=(Param("work", "int", 0), Param("gain", "float", 1.0),
+                     Param("warn_every", "int", 0)),
              keying=LOCAL, compute_key=_solve_key, finish=_solve_finish),
     NodeType("bt.smooth", "test", "Window mean.", inputs=(Input("k", "bt_keys", keyed=True),),
              outputs=(Output("out", "bt_keys"),), keying=window(1), compute_key=_smooth_key),

@@ -112,3 +112,20 @@ def test_the_two_view_templates_pool_taken_by_its_chunk_task_gives_the_same_file
     assert final["pool_taken"] and set(final["pool_taken"]) == {1}
     assert final["stats"]["solve"]["keys"] == 0
     assert files_of(tmp_path / "tv") == two_view_reference(tmp_path / "ref")
+
+
+def test_warnings_given_for_keys_a_chunk_computed_are_the_shots(tmp_path, monkeypatch):
+    """A keyed node's per-key warnings (in compute_key) reach the shot's result, and the
+    store's entry, whichever chunk or pool piece computed the key: as when run whole."""
+    monkeypatch.setattr(tasks, "_take_pool", lambda *a: [])  # the chunk task takes them
+    over = {"src.frames": "40", "solve.warn_every": "7"}
+    whole = tasks.run_shot(_payload(tmp_path / "w", over))
+    want = [f"key {k} warned" for k in range(0, 40, 7)]
+    assert whole["warnings"]["solve"] == want
+    p = _payload(tmp_path, over, chunking={"chunks": 2, "min_keys": 3})
+    split = tasks.run_shot(p)
+    assert split["chunks"] == 2 and split["stats"]["solve"]["keys"] == 0
+    assert sorted(split["warnings"]["solve"]) == sorted(want)
+    again = tasks.run_shot(p)  # served by the store: its entry kept them
+    assert again["stats"]["solve"]["store_hits"] == 1
+    assert sorted(again["warnings"]["solve"]) == sorted(want)

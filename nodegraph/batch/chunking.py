@@ -264,13 +264,15 @@ def chunk_name(parts: dict[str, Any]) -> str:
 # --- engine per-key state, through the engine's public key-cache API ----------------
 
 def extract_keys(g: Graph, nid: str, owned: list[int]) -> tuple[dict[str, Any], dict[int, Any]]:
-    """(signatures and hashes as JSON, {key: outputs}) of the owned keys a node computed."""
+    """(signatures, hashes and the node's warnings as JSON, {key: outputs}) of the owned
+    keys a node computed."""
     cache = g.key_cache(nid)
     keys = [k for k in owned if k in cache.entries and k in cache.sigs]
     info = {"gkey": (cache.global_key or b"").hex(),
             "sigs": {str(k): cache.sigs[k].hex() for k in keys},
             "hashes": {str(k): {p: h.hex() for p, h in cache.entries[k][1].items()}
-                       for k in keys}}
+                       for k in keys},
+            "warnings": list(cache.warnings)}
     return info, {k: cache.entries[k][0] for k in keys}
 
 
@@ -281,4 +283,6 @@ def prime_keys(g: Graph, nid: str, info: dict[str, Any], outs: dict[int, Any]) -
     sigs = {int(k): bytes.fromhex(v) for k, v in info["sigs"].items()}
     entries = {int(k): (outs[int(k)], {p: bytes.fromhex(h) for p, h in hashes.items()})
                for k, hashes in info["hashes"].items()}
-    return g.prime_key_cache(nid, KeyCache(bytes.fromhex(info["gkey"]), sigs, entries))
+    warned = info.get("warnings", [])
+    return g.prime_key_cache(nid, KeyCache(bytes.fromhex(info["gkey"]), sigs, entries,
+                                           tuple(w for w in warned if isinstance(w, str))))

@@ -1018,7 +1018,7 @@ def _own_chunk(g: Graph, region: chunking.Region, links: list[tuple[str, str]],
         owned = [k for k in plan["keys"] if k in cache.entries and k in cache.sigs]
         primed[nid] = g.prime_key_cache(nid, KeyCache(
             cache.global_key, {k: cache.sigs[k] for k in owned},
-            {k: cache.entries[k] for k in owned}))
+            {k: cache.entries[k] for k in owned}, cache.warnings))
         computed[nid] = cg.stats[nid]["keys"]
     result = {"status": "done", "keys_computed": computed, "worker": os.getpid(),
               "seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - cpu0,
@@ -1340,8 +1340,10 @@ class _ChunkWork:
             if nid not in self.parts:
                 self.parts[nid], self.outs[nid] = info, got
             elif self.parts[nid]["gkey"] == info["gkey"]:  # else the shot's task recomputes
-                self.parts[nid]["sigs"].update(info["sigs"])
-                self.parts[nid]["hashes"].update(info["hashes"])
+                part = self.parts[nid]
+                part["sigs"].update(info["sigs"])
+                part["hashes"].update(info["hashes"])
+                part["warnings"] += [w for w in info["warnings"] if w not in part["warnings"]]
                 self.outs[nid].update(got)
 
 
