@@ -15,6 +15,7 @@ import tempfile
 import time
 import traceback
 import uuid
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -94,6 +95,8 @@ SIDE_TASK_MIN_S = 0.05
 # than it says is not stored: its node warns in every run): this process no longer sends
 # them ahead, where the work would only be done twice
 _SIDE_UNSTORED: set[str] = set()
+_REGIONS: weakref.WeakKeyDictionary[Graph, tuple[int, chunking.Region]] = \
+    weakref.WeakKeyDictionary()
 
 
 class _NeedCompute(Exception):
@@ -315,7 +318,7 @@ def run_shot(payload: dict[str, Any]) -> dict[str, Any]:
             g.evaluate(raise_errors=False)
             t_eval, c_eval = time.perf_counter() - t_eval, time.process_time() - c_eval
             if plan and not extra.get("chunks"):  # the shot computed its region itself
-                region = chunking.find_region(g)
+                region = _region_of(g)
                 if region.nodes:
                     record_region_rate(g, region, whole=True)
                     save_rates(store, _region_id(g, region))
@@ -361,7 +364,7 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     tl = tl or Timeline()
     tl.mark("upstream")
     t_start, c_start = time.perf_counter(), time.process_time()
-    region = chunking.find_region(g)
+    region = _region_of(g)
     if not region.nodes:
         return {}
     links = chunking.external_links(g, region)
@@ -504,7 +507,7 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
         costs = sinks.writer_costs(store.root, wid)
         deferred = (costs or {}).get("puts", 0.0) * n_keys if recorder.pending else 0.0
         # inputs cheaper to compute there than to load (the preview's in-betweened trace)
-        region = chunking.find_region(g)
+        region = _region_of(g)
         after = set(region.nodes).union(*(g.descendants(n) for n in region.nodes))
         comp = sinks.computed(g, sinks.sources_of(g, writers), costs, n_keys, after)
         # (a loader not measured yet counts as free: sent once, it is measured; its
@@ -744,11 +747,20 @@ class _SideJob:
                 "side_errors": res.get("errors", [])}
 
 
+def _region_of(g: Graph) -> chunking.Region:
+    """`chunking.find_region(g)`, found once per version of the graph (a split shot asks
+    for it five times: one pass over the graph each)."""
+    got = _REGIONS.get(g)
+    if got is None or got[0] != g.version:
+        got = _REGIONS[g] = (g.version, chunking.find_region(g))
+    return got[1]
+
+
 def _writers_side(g: Graph) -> list[str]:
     """The side nodes (`chunking.side_nodes`) that only writers read (the two-view sync,
     which only the preview reads): nothing between the region and the writers waits for
     them, so a split sends them after its chunks. [] when there are none."""
-    region = chunking.find_region(g)
+    region = _region_of(g)
     if not region.nodes:
         return []
     side = chunking.side_nodes(g, region)
@@ -775,7 +787,7 @@ def _fork_side(payload: dict[str, Any], g: Graph, store: ResultStore, tl: Timeli
     workers to send it to (a split's chunk workers: it queues behind a chunk there);
     `late`: only the side nodes no node but a writer reads go (`_writers_side`; this task
     evaluates the others, a video source the chain after the region reads its rate from)."""
-    region = chunking.find_region(g)
+    region = _region_of(g)
     if not region.nodes:
         return None
     side = chunking.side_nodes(g, region)
