@@ -107,3 +107,36 @@ def test_interval_instants_are_the_grid_of_each_interval():
     assert counts.tolist() == [len(p) for p in parts]
     assert at.tobytes() == np.concatenate(parts).tobytes()
 
+
+
+@pytest.mark.parametrize("block", [1, 2, 3, 5, 8, 17])
+def test_a_block_edge_changes_no_value(block):
+    """Keys are sampled in blocks (memory bounded by the block, not the clip): any block
+    size, edges falling anywhere, even inside a run of whole windows or next to a NaN
+    window, gives every key the bits of one batch and of its own window."""
+    rng = np.random.default_rng(block)
+    order = _frames(rng, 40, uneven=True)
+    skel, poses = _poses(order, rng, spread=2.0, zeros=(0, 5), nan_key=19)
+    dirty = [order[i] for i in (0, 1, 2, 3, 4, 9, 10, 11, 12, 13, 14, 15, 18, 19, 20, 30, 39)]
+    for keys in (order, dirty[::-1]):  # every key; a few, handed over out of order
+        whole = window_samples(skel, poses, order, keys, order.index, 3, "bspline", "euler",
+                               24.0, 60.0, block=10**6)
+        got = window_samples(skel, poses, order, keys, order.index, 3, "bspline", "euler",
+                             24.0, 60.0, block=block)
+        ref = _per_key(skel, poses, order, keys, "bspline", "euler", 24.0, 60.0)
+        assert got.keys() == whole.keys() == ref.keys()
+        for k in keys:
+            assert got[k].tobytes() == whole[k].tobytes() == ref[k].tobytes(), k
+
+
+def test_every_whole_window_with_a_nan_takes_the_per_key_path():
+    """Ten keys, a NaN in key 5: every whole window (keys 3-6) holds it, so none is
+    batched (the batch once failed on the empty run)."""
+    rng = np.random.default_rng(1)
+    order = list(range(0, 40, 4))
+    skel, poses = _poses(order, rng, nan_key=5)
+    got = window_samples(skel, poses, order, order, order.index, 3, "bspline", "euler",
+                         30.0, 30.0)
+    ref = _per_key(skel, poses, order, order, "bspline", "euler", 30.0, 30.0)
+    for k in order:
+        np.testing.assert_array_equal(got[k], ref[k])

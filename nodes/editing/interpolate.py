@@ -216,13 +216,31 @@ def interval_samples(window_poses: Mapping[int, Pose], key: int, method: str, ro
                         source_fps)
 
 
+BLOCK_KEYS = 2048  # keys sampled together: a batch's arrays are bounded by this, not the clip
+
+
 def window_samples(skeleton: Skeleton, poses: Mapping[int, Pose], order: Sequence[int],
+                   keys: Sequence[int], position: Callable[[int], int], radius: int,
+                   method: str, rotation: str, source_fps: float, fps: float,
+                   block: int = BLOCK_KEYS) -> dict[int, np.ndarray]:
+    """`interval_samples` of each of `keys` from its window (`radius` keys each side in
+    `order`), every needed key's Euler angles converted once per block of `block` keys;
+    each window's spline is the per-key one, on the same numbers. Blocks bound the batch's
+    arrays (windows, Euler angles, basis: ~7x the samples) by the block, not the clip
+    (100,000 keys in one batch held ~2 GB at once); every value is still its own window's."""
+    keys = sorted(keys, key=position)
+    out: dict[int, np.ndarray] = {}
+    for i in range(0, len(keys), max(1, block)):
+        out.update(_block_samples(skeleton, poses, order, keys[i:i + block], position,
+                                  radius, method, rotation, source_fps, fps))
+    return out
+
+
+def _block_samples(skeleton: Skeleton, poses: Mapping[int, Pose], order: Sequence[int],
                    keys: Sequence[int], position: Callable[[int], int], radius: int,
                    method: str, rotation: str, source_fps: float, fps: float
                    ) -> dict[int, np.ndarray]:
-    """`interval_samples` of each of `keys` from its window (`radius` keys each side in
-    `order`), every needed key's Euler angles converted once for the whole batch; each
-    window's spline is the per-key one, on the same numbers."""
+    """`window_samples` of one block of keys."""
     spans = {k: (max(0, position(k) - radius), min(len(order), position(k) + radius + 1))
              for k in keys}
     need = sorted({j for lo, hi in spans.values() for j in range(lo, hi)})

@@ -82,6 +82,8 @@ def interior_samples(times: np.ndarray, roots: np.ndarray, euler: np.ndarray,
     finite = np.isfinite(values).all(axis=(1, 2))
     rows, values = rows[finite], values[finite]
     out: dict[int, np.ndarray] = {}
+    if len(rows) == 0:  # every window has a NaN (a short clip, or one block): all per key
+        return out
     for lo, hi in _runs(rows):
         got = run_samples(times, values[lo:hi], rows[lo:hi], fps)
         out.update(zip(rows[lo:hi].tolist(), got, strict=True))
