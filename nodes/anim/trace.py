@@ -14,8 +14,10 @@ import json
 import marshal
 import math
 import os
+import re
+import sys
 from collections import OrderedDict
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from itertools import chain
@@ -78,7 +80,7 @@ def _finite_angles(values: Mapping[str, Any], where: str) -> dict[str, float]:
             raise TraceFormatError(f"{where} {k!r}: {t!r} is not a number") from None
         if not np.isfinite(x):
             raise TraceFormatError(f"{where} {k!r}: {t!r} is not a finite angle")
-        out[str(k)] = x
+        out[sys.intern(str(k))] = x
     return out
 
 
@@ -126,7 +128,7 @@ def _segments(links: Mapping[str, Any], where: str,
     if a is None or not np.isfinite(a).all():
         return {str(k): _segment(s, f"{where} link {k!r}") for k, s in links.items()}
     a.setflags(write=False)
-    names = tuple(map(str, links))
+    names = tuple(map(sys.intern, map(str, links)))  # one string a name (see _streamed)
     if stacks is not None:
         stacks[view] = (names, a)
     return dict(zip(names, a, strict=True))
@@ -182,7 +184,8 @@ class TraceKey:
         # Normalise to plain dicts of read-only float arrays so equality/hashing are stable.
         f = frame_number(self.frame)
         stacks: dict[str, tuple[tuple[str, ...], np.ndarray]] = {}
-        segs = {str(v): _segments(links, f"frame {f} view {v!r}", stacks, str(v))
+        segs = {sys.intern(str(v)): _segments(links, f"frame {f} view {v!r}", stacks,
+                                              sys.intern(str(v)))
                 for v, links in self.segments.items()}
         self.__dict__["_stacks"] = stacks  # each view's segments as parsed, one array
         prov = {str(v): {str(k): str(p) for k, p in links.items() if p != TRACED}
@@ -197,7 +200,7 @@ class TraceKey:
         object.__setattr__(self, "segments", segs)
         object.__setattr__(self, "twist", _finite_angles(self.twist, f"frame {f} twist"))
         object.__setattr__(self, "heading", _finite_angles(self.heading, f"frame {f} heading"))
-        object.__setattr__(self, "root", {str(v): _point(p, f"frame {f} root {v!r}")
+        object.__setattr__(self, "root", {sys.intern(str(v)): _point(p, f"frame {f} root {v!r}")
                                           for v, p in self.root.items()})
         object.__setattr__(self, "provenance", {v: d for v, d in prov.items() if d})
         object.__setattr__(self, "connected", bool(self.connected))
@@ -499,12 +502,22 @@ def trace_from_dict(d: Mapping[str, Any], kept: Mapping[bytes, TraceKey] | None 
     a digest of its object as given; with `kept` (last time's `made`), a keyframe whose
     digest is there is that key again (the same object, its hash already known), not parsed anew:
     a one-key edit of a long trace then parses one key."""
+    return _trace_of(d, None, kept, made)
+
+
+def _trace_of(d: Mapping[str, Any], keyframes: Iterable[Any] | None,
+              kept: Mapping[bytes, TraceKey] | None, made: dict[bytes, TraceKey] | None
+              ) -> Trace:
+    """`trace_from_dict` of the header `d` and `keyframes` (None: d's own list), checked
+    in the same order."""
     d = _migrate(d)
     views = {}
     if not isinstance(d.get("views", {}), Mapping):
         raise TraceFormatError("views: expected an object of view name -> {source, size}")
-    if not isinstance(d.get("keyframes", []), list):
-        raise TraceFormatError("keyframes: expected a list of keyframe objects")
+    if keyframes is None:
+        if not isinstance(d.get("keyframes", []), list):
+            raise TraceFormatError("keyframes: expected a list of keyframe objects")
+        keyframes = d.get("keyframes", [])
     for name, v in d.get("views", {}).items():
         size = v.get("size") if isinstance(v, Mapping) else None
         if not (isinstance(size, list | tuple) and len(size) == 2 and all(
@@ -515,7 +528,7 @@ def trace_from_dict(d: Mapping[str, Any], kept: Mapping[bytes, TraceKey] | None 
         views[str(name)] = ViewInfo(str(name), str(v.get("source", "")),
                                     (int(size[0]), int(size[1])))
     keys: dict[int, TraceKey] = {}
-    for i, kd in enumerate(d.get("keyframes", [])):
+    for i, kd in enumerate(keyframes):
         if not isinstance(kd, Mapping):
             raise TraceFormatError(f"keyframes[{i}]: expected an object, got {type(kd).__name__}")
         text = _key_text(kd) if made is not None else None
@@ -588,9 +601,16 @@ def read_trace(path: str | os.PathLike, kept: Mapping[bytes, TraceKey] | None = 
 def _parse_trace_file(path: str | os.PathLike, kept: Mapping[bytes, TraceKey] | None,
                       made: dict[bytes, TraceKey] | None) -> Trace:
     try:
-        d = json.loads(read_bounded_text(path, MAX_TRACE_BYTES, "stick trace"))
+        text = read_bounded_text(path, MAX_TRACE_BYTES, "stick trace")
     except UnreadableFile as e:
         raise TraceFormatError(str(e)) from None
+    try:
+        return _streamed(text, kept, made)
+    except Exception:  # noqa: BLE001 - the whole document's parse below decides
+        if made is not None:
+            made.clear()
+    try:
+        d = json.loads(text)
     except json.JSONDecodeError as e:
         raise TraceFormatError(f"{path}: not valid JSON ({e})") from None
     except RecursionError:
@@ -599,6 +619,66 @@ def _parse_trace_file(path: str | os.PathLike, kept: Mapping[bytes, TraceKey] | 
         return trace_from_dict(d, kept, made)
     except TraceFormatError as e:
         raise TraceFormatError(f"{path}: {e}") from None
+
+
+_WS = re.compile(r"[ \t\n\r]*").match  # json's whitespace
+_DECODE = json.JSONDecoder().raw_decode  # json.loads' own decoder, one value at a time
+
+
+class _NotStreamed(Exception):
+    """The text is not a header, then "keyframes": [...] last: parse it whole."""
+
+
+def _streamed(text: str, kept: Mapping[bytes, TraceKey] | None,
+              made: dict[bytes, TraceKey] | None) -> Trace:
+    """The trace of a file whose keyframes come last (as `trace_text` writes them), each
+    keyframe decoded and parsed in turn, so only one keyframe's JSON objects are alive at
+    once: the whole document's (~1.5x the parsed keys; 1.3 GB at 100,000 keys) never is.
+    Raises on anything else (other layouts, bad JSON, a bad key): the caller then parses
+    the whole document, whose result or error is the one given (the same trace)."""
+    i = _WS(text, 0).end()
+    if text[i:i + 1] != "{":
+        raise _NotStreamed
+    i = _WS(text, i + 1).end()
+    head: dict[str, Any] = {}
+    while True:  # the header's members, up to "keyframes"
+        if text[i:i + 1] != '"':
+            raise _NotStreamed
+        name, i = _DECODE(text, i)
+        i = _WS(text, i).end()
+        if text[i:i + 1] != ":":
+            raise _NotStreamed
+        i = _WS(text, i + 1).end()
+        if name == "keyframes":
+            break
+        head[name], i = _DECODE(text, i)
+        i = _WS(text, i).end()
+        if text[i:i + 1] != ",":
+            raise _NotStreamed
+        i = _WS(text, i + 1).end()
+    if text[i:i + 1] != "[" or "keyframes" in head:
+        raise _NotStreamed
+    return _trace_of(head, _elements(text, i + 1), kept, made)
+
+
+def _elements(text: str, i: int) -> Iterator[Any]:
+    """The values of the array opening before `i`, decoded one by one; then checks that
+    the array closes the document (else json.loads would read another "keyframes")."""
+    i = _WS(text, i).end()
+    if text[i:i + 1] != "]":
+        while True:
+            value, i = _DECODE(text, i)
+            yield value
+            del value  # not held while the next keyframe is parsed
+            i = _WS(text, i).end()
+            if text[i:i + 1] == "]":
+                break
+            if text[i:i + 1] != ",":
+                raise _NotStreamed
+            i = _WS(text, i + 1).end()
+    i = _WS(text, i + 1).end()
+    if text[i:i + 1] != "}" or _WS(text, i + 1).end() != len(text):
+        raise _NotStreamed
 
 
 def trace_text(trace: Trace) -> str:
