@@ -148,3 +148,80 @@ def test_a_written_trace_is_never_decoded_whole(tmp_path, monkeypatch):
     made: dict = {}
     got = read_trace(path, None, made)
     assert got == trace_from_dict(_doc(KEYS)) and len(made) == len(KEYS)
+
+
+def _problems_as_before(key, views, skeleton):
+    """validate_key's per-view part as it was: every segment link by link."""
+    import numpy as np
+
+    problems = []
+    links = set(skeleton.links)
+    for view, segs in key.segments.items():
+        info = views.get(view)
+        arr = np.array(list(segs.values()), float).reshape(-1, 2, 2)
+        short = (np.linalg.norm(arr[:, 1] - arr[:, 0], axis=1) < 1e-6).tolist()
+        for li, (link, s) in enumerate(segs.items()):
+            if link not in links:
+                problems.append(f"view {view!r}: unknown link {link!r} "
+                                f"(skeleton {skeleton.name!r} has no such traceable link)")
+                continue
+            if short[li]:
+                problems.append(f"view {view!r}: link {link!r} has a zero-length segment")
+            if info is not None:
+                w, h = info.size
+                for end, p in zip(("joint", "tip"), s, strict=True):
+                    if not (0 <= p[0] <= w and 0 <= p[1] <= h):
+                        problems.append(f"view {view!r}: link {link!r} {end} ({p[0]:.1f}, "
+                                        f"{p[1]:.1f}) is outside the {w}x{h} image")
+        if info is not None:
+            missing = [n for n in skeleton.links if n not in segs]
+            if missing and segs:
+                problems.append(f"view {view!r}: missing links {', '.join(missing)}")
+    return problems
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_a_keys_problems_are_those_of_every_segment_checked(seed, monkeypatch):
+    """validate_key checks a view's segments as one array and reports link by link only
+    a view with something to say: the same problems, in the same order."""
+    import numpy as np
+
+    from nodes.anim import trace as trace_module
+    from nodes.anim.skeleton import humanoid17
+    from nodes.anim.trace import Trace, TraceKey, ViewInfo, validate_key, validate_trace
+
+    rng = np.random.default_rng(seed)
+    skel = humanoid17()
+    views = {"front": ViewInfo("front", "", (640, 480)), "side": ViewInfo("side", "", (320, 240))}
+    names = list(skel.links)
+    clean, keys, wants = 0, [], {}
+    for _ in range(40):
+        segs = {}
+        odd = rng.choice([0.0, 0.0, 0.03, 0.1])  # how often a link is wrong: often never
+        for v in ("front", "side", "top")[:rng.integers(1, 4)]:
+            chosen = [n for n in names if rng.random() >= odd]
+            if rng.random() < odd:
+                chosen.append("Tail")
+            pts = {n: rng.uniform(-20, 660, size=(2, 2)) if rng.random() < odd
+                   else rng.uniform(0, 239, size=(2, 2)) for n in chosen}
+            for n in chosen:
+                if rng.random() < odd / 2:
+                    pts[n][1] = pts[n][0]  # zero length
+            segs[v] = {n: p.tolist() for n, p in pts.items()}
+        key = TraceKey(frame=len(keys), segments=segs, root={})
+        keys.append(key)
+        got = validate_key(key, views, skel)
+        want = [f"view {v!r} is not one of the trace's views" for v in key.segments
+                if v not in views]
+        want += [f"view {v!r} has no segments" for v in views if v not in key.segments]
+        want += _problems_as_before(key, views, skel)
+        assert got == want
+        clean += not got
+        wants[key.frame] = want
+        moved = key.with_points(key.segments, {})  # no parsed arrays: gathered anew
+        assert validate_key(moved, views, skel) == want
+    assert 0 < clean < 40  # keys with nothing to say, and keys with problems
+    # the whole trace: its clean views found for all keys at once, in blocks of 3
+    trace = Trace("humanoid17", views, {k.frame: k for k in keys})
+    monkeypatch.setattr(trace_module, "CLEAN_BLOCK", 3)
+    assert validate_trace(trace, skel) == {f: w for f, w in wants.items() if w}

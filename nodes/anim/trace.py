@@ -699,8 +699,51 @@ def _outside(p: np.ndarray, size: tuple[int, int]) -> bool:
     return not (0.0 <= p[0] <= w and 0.0 <= p[1] <= h)
 
 
-def validate_key(key: TraceKey, views: Mapping[str, ViewInfo], skeleton: Skeleton) -> list[str]:
-    """Human-readable problems of one keyframe (empty when it is complete and sane)."""
+def _link_problems(problems: list[str], view: str, segs: Mapping[str, np.ndarray],
+                   links: set[str], skeleton: Skeleton, info: ViewInfo | None,
+                   short: list[bool], outside: list[list[bool]] | None) -> None:
+    """A view's problems link by link (unknown, zero-length, outside the image)."""
+    for li, (link, s) in enumerate(segs.items()):
+        if link not in links:
+            problems.append(f"view {view!r}: unknown link {link!r} "
+                            f"(skeleton {skeleton.name!r} has no such traceable link)")
+            continue
+        if short[li]:
+            problems.append(f"view {view!r}: link {link!r} has a zero-length segment")
+        if info is not None and outside is not None and (outside[li][0] or outside[li][1]):
+            for end, p, off in zip(("joint", "tip"), s, outside[li], strict=True):
+                if off:
+                    problems.append(f"view {view!r}: link {link!r} {end} ({p[0]:.1f}, "
+                                    f"{p[1]:.1f}) is outside the {info.size[0]}x"
+                                    f"{info.size[1]} image")
+
+
+def _view_problems(problems: list[str], key: TraceKey, view: str,
+                   segs: Mapping[str, np.ndarray], links: set[str], skeleton: Skeleton,
+                   info: ViewInfo | None) -> None:
+    """A view's segment problems (unknown link, zero length, outside the image)."""
+    # lengths and image bounds of every segment of the view at once: the view's
+    # segments as parsed are one array already (its rows are the dict's values)
+    stack = (key.__dict__.get("_stacks") or {}).get(view)
+    arr = stack[1] if stack is not None and stack[0] == tuple(segs) else \
+        np.array(list(segs.values()), float).reshape(-1, 2, 2)
+    short = np.linalg.norm(arr[:, 1] - arr[:, 0], axis=1) < ZERO_LENGTH_PX
+    out = None
+    if info is not None:
+        w, h = info.size
+        out = ~((arr[..., 0] >= 0) & (arr[..., 0] <= w) & (arr[..., 1] >= 0)
+                & (arr[..., 1] <= h))
+    if links.issuperset(segs) and not short.any() and (out is None or not out.any()):
+        return  # the usual view: no link of it to report
+    _link_problems(problems, view, segs, links, skeleton, info, short.tolist(),
+                   None if out is None else out.tolist())
+
+
+def validate_key(key: TraceKey, views: Mapping[str, ViewInfo], skeleton: Skeleton,
+                 clean: frozenset[str] | set[str] = frozenset()) -> list[str]:
+    """Human-readable problems of one keyframe (empty when it is complete and sane).
+    `clean`: views whose segments `clean_views` found all long enough and inside the
+    image (their arrays are not looked at again)."""
     # a view the trace lacks first: a summary that keeps only the first few problems must
     # not hide it behind the views with no segments (a renamed camera)
     problems = [f"view {view!r} is not one of the trace's views" for view in key.segments
@@ -711,28 +754,9 @@ def validate_key(key: TraceKey, views: Mapping[str, ViewInfo], skeleton: Skeleto
             problems.append(f"view {view!r} has no segments")
     for view, segs in key.segments.items():
         info = views.get(view)
-        # lengths and image bounds of every segment of the view at once
-        arr = np.array(list(segs.values()), float).reshape(-1, 2, 2)
-        short = (np.linalg.norm(arr[:, 1] - arr[:, 0], axis=1) < ZERO_LENGTH_PX).tolist()
-        if info is not None:
-            w, h = info.size
-            out = ~((arr[..., 0] >= 0) & (arr[..., 0] <= w) & (arr[..., 1] >= 0)
-                    & (arr[..., 1] <= h))
-            outside = out.tolist()
-        for li, (link, s) in enumerate(segs.items()):
-            if link not in links:
-                problems.append(f"view {view!r}: unknown link {link!r} "
-                                f"(skeleton {skeleton.name!r} has no such traceable link)")
-                continue
-            if short[li]:
-                problems.append(f"view {view!r}: link {link!r} has a zero-length segment")
-            if info is not None and (outside[li][0] or outside[li][1]):
-                for end, p, off in zip(("joint", "tip"), s, outside[li], strict=True):
-                    if off:
-                        problems.append(f"view {view!r}: link {link!r} {end} ({p[0]:.1f}, "
-                                        f"{p[1]:.1f}) is outside the {info.size[0]}x"
-                                        f"{info.size[1]} image")
-        if info is not None:
+        if not (view in clean and links.issuperset(segs)):
+            _view_problems(problems, key, view, segs, links, skeleton, info)
+        if info is not None and not links.issubset(segs):
             missing = [n for n in skeleton.links if n not in segs]
             if missing and segs:
                 problems.append(f"view {view!r}: missing links {', '.join(missing)}")
@@ -758,6 +782,37 @@ def validate_key(key: TraceKey, views: Mapping[str, ViewInfo], skeleton: Skeleto
     return problems
 
 
+CLEAN_BLOCK = 4096  # keys whose arrays are stacked at once by clean_views
+
+
+def clean_views(keys: Sequence[TraceKey], views: Mapping[str, ViewInfo]
+                ) -> dict[int, set[str]]:
+    """{frame: views whose every segment is long enough and inside the image}, for many
+    keys at once: each view's parsed (n, 2, 2) arrays stacked by block (a few numpy
+    passes per block, not ~8 per key and view); `validate_key` then skips those views'
+    arrays. The same tests, element for element, as `_view_problems`."""
+    groups: dict[tuple[str, int], list[tuple[int, np.ndarray]]] = {}
+    for key in keys:
+        stacks = key.__dict__.get("_stacks") or {}
+        for view, (names, arr) in stacks.items():
+            segs = key.segments.get(view)
+            if view in views and segs is not None and names == tuple(segs):
+                groups.setdefault((view, len(names)), []).append((key.frame, arr))
+    out: dict[int, set[str]] = {}
+    for (view, _), items in groups.items():
+        w, h = views[view].size
+        for i in range(0, len(items), CLEAN_BLOCK):
+            part = items[i:i + CLEAN_BLOCK]
+            a = np.stack([arr for _, arr in part])  # (n keys, links, 2, 2)
+            short = np.linalg.norm(a[:, :, 1] - a[:, :, 0], axis=-1) < ZERO_LENGTH_PX
+            off = ~((a[..., 0] >= 0) & (a[..., 0] <= w) & (a[..., 1] >= 0) & (a[..., 1] <= h))
+            bad = short.any(axis=1) | off.any(axis=(1, 2))
+            for (frame, _), b in zip(part, bad.tolist(), strict=True):
+                if not b:
+                    out.setdefault(frame, set()).add(view)
+    return out
+
+
 def validate_trace(trace: Trace, skeleton: Skeleton, memo: dict | None = None
                    ) -> dict[int, list[str]]:
     """Problems per keyframe (only keyframes that have any); never raises on bad content.
@@ -769,10 +824,13 @@ def validate_trace(trace: Trace, skeleton: Skeleton, memo: dict | None = None
               tuple((v.name, tuple(v.size)) for v in trace.views.values()))
     old = memo.get("keys", {}) if memo is not None and memo.get("header") == header else {}
     checked: dict[int, tuple[TraceKey, list[str]]] = {}
+    todo = [key for frame, key in trace.keyframes.items()
+            if (e := old.get(frame)) is None or e[0] is not key]
+    clean = clean_views(todo, trace.views)
     for frame, key in trace.keyframes.items():
         e = old.get(frame)
         if e is None or e[0] is not key:
-            e = (key, validate_key(key, trace.views, skeleton))
+            e = (key, validate_key(key, trace.views, skeleton, clean.get(frame, frozenset())))
         checked[frame] = e
         problems = list(e[1])
         if trace.skeleton and trace.skeleton != skeleton.name:
