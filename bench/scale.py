@@ -25,7 +25,9 @@ stick_trace -> triangulate -> solve -> interpolate (one output frame per keyfram
 export_bvh, each size in two fresh processes: the seconds of the whole evaluation, and
 (second run, under tracemalloc) the peak of memory allocated during it; the process's
 peak resident memory (`resource` ru_maxrss) is printed too, and the evaluation's CPU
-seconds and the cyclic collector's seconds (gc callbacks). `*_exponent`: the slope of
+seconds and the cyclic collector's seconds (gc callbacks), and the resident peak while
+each node ran (`solve_chain_<node>_rss_peak_mb_<K>`: a thread samples it every 5 ms, so the
+node that sets the process's peak is named). `*_exponent`: the slope of
 log(cost) against log(size) (1 = linear); `solve_chain_cpu_exponent` is that of the CPU
 seconds, which the machine's other users move far less than the wall clock.
 The machine is shared: its load average (1, 5, 15 min) is printed with the figures, at
@@ -206,8 +208,10 @@ def clip_child(k: int, folder: Path, memory: bool) -> dict[str, float]:
                  ("interp.clip", "bvh.clip")]:
         g.connect(a, b)
     gc_time = _gc_timer()
+    resident = ResidentByNode()
     t0, c0 = time.perf_counter(), time.process_time()
-    g.evaluate()
+    with resident:
+        g.evaluate(progress=resident.progress)
     seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     traced = tracemalloc.get_traced_memory()[1] / 2**20 if memory else 0.0
     out = {"seconds": seconds, "cpu_seconds": cpu, "gc_seconds": gc_time["seconds"],
@@ -215,11 +219,51 @@ def clip_child(k: int, folder: Path, memory: bool) -> dict[str, float]:
            "peak_mb": traced, "rss_peak_mb": _rss_mb(), "base_mb": base_rss,
            "trace_mb": trace.stat().st_size / 2**20,
            "bvh_mb": (g.out_dir / "clip.bvh").stat().st_size / 2**20}
+    out.update({f"{n}_rss_mb": mb for n, mb in resident.peaks.items()})
     out.update({f"{n}_s": s["seconds"] for n, s in g.stats.items()})
     out.update({f"{n}_cpu_s": s.get("cpu_seconds", 0.0) for n, s in g.stats.items()})
     if g.errors:
         out["errors"] = {n: f.message for n, f in g.errors.items()}
     return out
+
+
+class ResidentByNode:
+    """The process's resident memory, sampled every 5 ms by a thread while an evaluation
+    runs: the peak while each node ran (`peaks`, MB, by node id; the engine's progress
+    callback says which node runs). Where a long clip's peak RSS is made."""
+
+    def __init__(self) -> None:
+        import threading
+
+        self.peaks: dict[str, float] = {}
+        self.node = ""
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._sample, daemon=True)
+        self._page = os.sysconf("SC_PAGE_SIZE") / 2**20
+
+    def progress(self, node: str, done: int, total: int, message: str) -> None:
+        if not node:  # the engine's own call before each node names it in `message`
+            self._note()
+            self.node = message
+
+    def _note(self) -> None:
+        with open("/proc/self/statm") as f:
+            mb = int(f.read().split()[1]) * self._page
+        if self.node and mb > self.peaks.get(self.node, 0.0):
+            self.peaks[self.node] = mb
+
+    def _sample(self) -> None:
+        while not self._stop.wait(0.005):
+            self._note()
+
+    def __enter__(self) -> ResidentByNode:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+        self._note()
 
 
 def _gc_timer() -> dict[str, float]:
@@ -366,13 +410,17 @@ def main(argv: list[str] | None = None) -> int:
                                 for n in ("trace", "tri", "solve", "interp", "bvh"))
             for n in ("trace", "tri", "solve", "interp", "bvh"):
                 res[f"solve_chain_{n}_cpu_seconds_{k}"] = c.get(f"{n}_cpu_s", 0.0)
+                res[f"solve_chain_{n}_rss_peak_mb_{k}"] = c.get(f"{n}_rss_mb", 0.0)
+            rss_s = ", ".join(f"{n} {c.get(f'{n}_rss_mb', 0.0):.0f}"
+                              for n in ("trace", "tri", "solve", "interp", "bvh"))
             print(f"{k:7d} keyframes: {c['seconds']:.1f} s, {c['cpu_seconds']:.1f} CPU s, GC "
                   f"{c['gc_seconds']:.2f} s ({c['gc_full_collections']} full), load "
                   f"{res[f'solve_chain_load_{k}']:.2f}; per node s: {nodes_s}; peak allocated "
                   + (f"{c['peak_mb']:.0f} MB" if c["peak_mb"] is not None else "(not run)")
                   + " (tracemalloc), process peak RSS "
                   f"{c['rss_peak_mb']:.0f} MB of which {c['base_mb']:.0f} MB imports (trace "
-                  f"file {c['trace_mb']:.0f} MB, BVH {c['bvh_mb']:.0f} MB)"
+                  f"file {c['trace_mb']:.0f} MB, BVH {c['bvh_mb']:.0f} MB); resident peak "
+                  f"while each node ran, MB: {rss_s}"
                   + (f" errors {c['errors']}" if c.get("errors") else ""), flush=True)
         if len(clip) >= 2:
             ks = sorted(clip)
