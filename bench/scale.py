@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import hashlib
 import io
 import json
 import os
@@ -218,7 +219,9 @@ def clip_child(k: int, folder: Path, memory: bool) -> dict[str, float]:
            "gc_full_collections": gc_time["full"],
            "peak_mb": traced, "rss_peak_mb": _rss_mb(), "base_mb": base_rss,
            "trace_mb": trace.stat().st_size / 2**20,
-           "bvh_mb": (g.out_dir / "clip.bvh").stat().st_size / 2**20}
+           "bvh_mb": (g.out_dir / "clip.bvh").stat().st_size / 2**20,
+           # the written file's digest: two versions of the code compared on the same clip
+           "bvh_sha256": hashlib.sha256((g.out_dir / "clip.bvh").read_bytes()).hexdigest()}
     out.update({f"{n}_rss_mb": mb for n, mb in resident.peaks.items()})
     out.update({f"{n}_s": s["seconds"] for n, s in g.stats.items()})
     out.update({f"{n}_cpu_s": s.get("cpu_seconds", 0.0) for n, s in g.stats.items()})
@@ -403,7 +406,8 @@ def main(argv: list[str] | None = None) -> int:
                 break
             c = clip[k] = dict(runs[0], peak_mb=runs[-1]["peak_mb"] if k <= args.memory_max
                                else None)
-            for name in ("seconds", "cpu_seconds", "gc_seconds", "peak_mb", "rss_peak_mb"):
+            for name in ("seconds", "cpu_seconds", "gc_seconds", "peak_mb", "rss_peak_mb",
+                         "bvh_sha256"):
                 res[f"solve_chain_{name}_{k}"] = c[name]
             res[f"solve_chain_load_{k}"] = os.getloadavg()[0]
             nodes_s = ", ".join(f"{n} {c[f'{n}_s']:.2f} ({c.get(f'{n}_cpu_s', 0.0):.2f} CPU)"
