@@ -12,6 +12,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from ..errors import NodeGraphError
 from ..fileio import atomic_write, file_identity
 from ..graph import Graph
 
@@ -20,13 +21,23 @@ NAME = "batch-manifest.json"
 
 
 def load_manifest(out_dir: Path) -> dict[str, Any]:
+    """The folder's manifest; a fresh one when there is none or it is unreadable (its
+    shots then run again). One a newer rotograph wrote is refused, not written over with
+    what this version knows of it."""
     try:
         doc = json.loads((out_dir / NAME).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return {"format": FORMAT, "version": VERSION, "shots": {}}
-    if doc.get("format") != FORMAT or doc.get("version") != VERSION:
+    version = doc.get("version") if isinstance(doc, dict) else None
+    if isinstance(doc, dict) and doc.get("format") == FORMAT and isinstance(version, int) \
+            and not isinstance(version, bool) and version > VERSION:
+        raise NodeGraphError(f"{out_dir / NAME}: a batch manifest of version {version}, "
+                             f"newer than this rotograph writes ({VERSION}): run the batch "
+                             "with that rotograph, or give another --out")
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT or version != VERSION:
         return {"format": FORMAT, "version": VERSION, "shots": {}}
-    doc.setdefault("shots", {})
+    if not isinstance(doc.get("shots"), dict):  # a hand-edited one: its shots run again
+        doc["shots"] = {}
     return doc
 
 
@@ -54,9 +65,12 @@ def shot_digest(g: Graph, packs: list[str]) -> str:
 
 
 def is_finished(entry: dict[str, Any] | None, digest: str, out_dir: Path) -> bool:
-    if not entry or entry.get("status") != "done" or entry.get("digest") != digest:
+    if not isinstance(entry, dict) or entry.get("status") != "done" \
+            or entry.get("digest") != digest:
         return False
-    return all((out_dir / f).exists() for f in entry.get("files", []))
+    files = entry.get("files", [])
+    return isinstance(files, list) and all(isinstance(f, str) and (out_dir / f).exists()
+                                           for f in files)
 
 
 def relative_files(files: list[str], out_dir: Path) -> list[str]:

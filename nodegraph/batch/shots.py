@@ -18,6 +18,7 @@ from typing import Any
 
 from ..errors import NodeGraphError
 from ..graph import Graph
+from .manifest import NAME as MANIFEST_NAME
 
 SHOT_FORMAT, SHOT_VERSION = "rotograph.shot", 1
 RESERVED = ("shot",)
@@ -40,7 +41,7 @@ def read_shots(source: str | Path) -> list[Shot]:
     if source.is_dir():
         # The folder may also be the batch's output folder: its manifest is not a shot.
         shots = [_read_shot_file(p) for p in sorted(source.glob("*.json"))
-                 if p.name != "batch-manifest.json"]
+                 if p.name != MANIFEST_NAME]
     elif source.is_file():
         shots = _read_csv(source)
     else:
@@ -48,16 +49,28 @@ def read_shots(source: str | Path) -> list[Shot]:
     if not shots:
         raise ShotsError(f"{source}: no shots")
     seen: set[str] = set()
+    folded: dict[str, str] = {}
     for s in shots:
         if s.name in seen:
             raise ShotsError(f"{source}: shot {s.name!r} appears twice")
+        # one folder on a case-insensitive file system (SMB, macOS, Windows): the second
+        # shot would be published over the first's files
+        other = folded.get(s.name.casefold())
+        if other is not None:
+            raise ShotsError(f"{source}: shots {other!r} and {s.name!r} differ only in letter "
+                             "case, which a case-insensitive file system (SMB, macOS, "
+                             "Windows) takes for one folder: rename one")
         seen.add(s.name)
+        folded[s.name.casefold()] = s.name
     return shots
 
 
 def _check_name(name: str, where: str) -> str:
     if not _NAME.match(name) or name in (".", ".."):
         raise ShotsError(f"{where}: shot name {name!r} must be letters, digits, '_', '-', '.'")
+    if name.casefold() == MANIFEST_NAME:  # its folder would stand where the manifest goes
+        raise ShotsError(f"{where}: shot name {name!r} is the batch's own manifest file "
+                         "in the output folder: rename the shot")
     return name
 
 
@@ -71,6 +84,10 @@ def _read_csv(path: Path) -> list[Shot]:
     for col in header:
         if col not in RESERVED and not _is_ref(col):
             raise ShotsError(f"{path}: column {col!r} is neither 'shot' nor NODE.PARAM")
+    twice = sorted({c for c in header if header.count(c) > 1})
+    if twice:  # a row's cells are read by column name: one of the two would be lost
+        raise ShotsError(f"{path}: column(s) {', '.join(map(repr, twice))} appear more than "
+                         "once: keep one per NODE.PARAM")
     shots = []
     for i, row in enumerate(rows[1:], start=2):
         if len(row) > len(header):

@@ -1,0 +1,85 @@
+"""Shots files and output folders a user hands `rotograph batch` that it must refuse
+before running anything, or read without losing a shot: a shot named like the batch's
+own manifest, two shots one case-insensitive folder, a column given twice, a manifest a
+newer rotograph wrote or someone edited by hand."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from nodegraph.batch import manifest as mf
+from nodegraph.batch.shots import ShotsError, read_shots
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _csv(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "shots.csv"
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def test_a_shot_named_like_the_manifest_is_refused(tmp_path):
+    # its folder stood where the manifest goes: every shot ran, then the manifest's write
+    # failed ("Is a directory") and the batch exited 2 with no record of them
+    for name in ("batch-manifest.json", "Batch-Manifest.JSON"):
+        with pytest.raises(ShotsError, match="the batch's own manifest"):
+            read_shots(_csv(tmp_path, f"shot,a.b\n{name},1\n"))
+    shots = tmp_path / "shots"
+    shots.mkdir()
+    (shots / "x.json").write_text(json.dumps({"format": "rotograph.shot", "version": 1,
+                                              "shot": "batch-manifest.json", "set": {}}))
+    with pytest.raises(ShotsError, match="the batch's own manifest"):
+        read_shots(shots)
+
+
+def test_shots_one_case_insensitive_folder_holds_are_refused(tmp_path):
+    with pytest.raises(ShotsError, match="'Walk' and 'walk' differ only in letter case"):
+        read_shots(_csv(tmp_path, "shot,a.b\nWalk,1\nrun,2\nwalk,3\n"))
+    with pytest.raises(ShotsError, match="'walk' appears twice"):
+        read_shots(_csv(tmp_path, "shot,a.b\nwalk,1\nwalk,3\n"))
+    assert [s.name for s in read_shots(_csv(tmp_path, "shot,a.b\nwalk1,1\nwalk2,2\n"))] \
+        == ["walk1", "walk2"]
+
+
+def test_a_column_given_twice_is_refused_not_half_read(tmp_path):
+    # a row's cells are read by column name: one of the two values was silently dropped
+    with pytest.raises(ShotsError, match="'hip_sway.factor' appear more than once"):
+        read_shots(_csv(tmp_path, "shot,hip_sway.factor,bvh.unit,hip_sway.factor\na,1,m,2\n"))
+
+
+def test_a_manifest_a_newer_rotograph_wrote_is_refused_and_kept(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    newer = json.dumps({"format": mf.FORMAT, "version": mf.VERSION + 1,
+                        "shots": {"a": {"status": "done", "files": ["a/x.bvh"]}}})
+    (out / mf.NAME).write_text(newer)
+    with pytest.raises(mf.NodeGraphError, match="newer than this rotograph writes"):
+        mf.load_manifest(out)
+    (tmp_path / "shots.csv").write_text("shot,hip_sway.factor\na,1\n")
+    r = subprocess.run([sys.executable, "-m", "nodegraph.cli", "batch",
+                        str(ROOT / "graphs" / "walk_cycle.graph.json"), "--shots",
+                        str(tmp_path / "shots.csv"), "--out", str(out), "--workers", "1"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2, r.stderr
+    assert "newer than this rotograph writes" in r.stderr and "Traceback" not in r.stderr
+    assert (out / mf.NAME).read_text() == newer  # not written over with what we know
+    assert not (out / "a").exists()
+
+
+@pytest.mark.parametrize("doc", [
+    [1, 2], {"format": mf.FORMAT, "version": mf.VERSION, "shots": []},
+    {"format": mf.FORMAT, "version": mf.VERSION, "shots": {"a": [1]}},
+    {"format": mf.FORMAT, "version": mf.VERSION,
+     "shots": {"a": {"status": "done", "digest": "d", "files": [3, None]}}},
+    {"format": mf.FORMAT, "version": "1", "shots": {}}])
+def test_a_hand_edited_manifest_runs_its_shots_again(tmp_path, doc):
+    (tmp_path / mf.NAME).write_text(json.dumps(doc))
+    m = mf.load_manifest(tmp_path)
+    assert isinstance(m["shots"], dict)
+    assert not mf.is_finished(m["shots"].get("a"), "d", tmp_path)
