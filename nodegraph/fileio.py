@@ -42,6 +42,16 @@ def _temp_prefix(path: Path) -> str:
     return f".{path.name}.rg{os.getpid()}-{HOST}-"
 
 
+NAME_MAX = 255  # bytes of one file or folder name (ext4, XFS, APFS; NTFS 255 UTF-16 units)
+
+
+def longest_file_name() -> int:
+    """Bytes of the longest file name an atomic write can place here: the temp file
+    beside it holds the name inside its own prefix (pid, host) and mkstemp's 8 random
+    characters and a suffix (up to 16 bytes allowed for)."""
+    return NAME_MAX - len(os.fsencode(_temp_prefix(Path("")))) - 8 - 16
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)

@@ -36,13 +36,16 @@ from typing import Any
 
 from .errors import NodeError, NodeGraphError
 from .fileio import (
+    NAME_MAX,
     atomic_write,
     clean_orphan_temps,
     fsync_file,
+    longest_file_name,
     posix_separators,
     temp_beside,
     windows_root,
 )
+from .params import short_repr
 
 MANIFEST = ".rotograph-outputs.json"
 MANIFEST_FORMAT, MANIFEST_VERSION = "rotograph.outputs", 1
@@ -80,6 +83,18 @@ def output_name_problem(filename: str) -> tuple[bool, str] | None:
     if windows_root(filename):
         return False, (f"output {filename!r} is a Windows path (a drive or a network "
                        "share): give a name under the output folder (--out)")
+    parts = name.split("/")
+    if name and parts[-1] in ("", ".", ".."):  # was "PosixPath('.') has an empty name"
+        return False, (f"output {filename!r} names a folder, not a file: give a file name "
+                       "(renders/walk.bvh), or leave it empty for the node's own")
+    most = [NAME_MAX] * (len(parts) - 1) + [longest_file_name()]
+    long = [(c, m) for c, m in zip(parts, most, strict=True) if len(os.fsencode(c)) > m]
+    if long:  # said before the node runs, not as the OS's "File name too long" after it
+        (part, m), = long[:1]
+        return False, (f"output file name {short_repr(part, 40)} is "
+                       f"{len(os.fsencode(part))} bytes long; at most {m} fit (a name is at "
+                       f"most {NAME_MAX} bytes, and the temp file a write makes beside it "
+                       "holds the name too)")
     if name.startswith("~") or Path(name).is_absolute():
         return True, f"output {filename!r} is outside the output folder"
     if os.path.normpath(name).split(os.sep)[0] == "..":
