@@ -16,6 +16,7 @@ view and frame; no suggestion is made there.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -323,13 +324,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
                             + ", ".join(f"{k}: {short_repr(v, 30)}" for k, v in far.items()))
         # typed as each view's own source frame of sync frame 0: in clock frames here
         offsets = {n: clock.to_clock(n, given.get(n, 0)) for n in paths}
-    if params["frames"] != "keyframes" and int(params["last"]) < 0:
-        # to the last sync frame two views still film once shifted: a camera started late
-        # (its clip shorter) must not cut the others' end
-        ends = sorted((sizes[n] - offsets[n] for n in paths), reverse=True)
-        cover = ends[1] if len(ends) > 1 else ends[0]
-        if cover > n_ref:
-            want = _wanted_frames(params, trace_frames, cover)
+    if params["frames"] != "keyframes":
+        want = two_view_span(params, trace_frames, want, offsets, sizes, n_ref)
     check_coverage(ctx, params, want, offsets, sizes)
     # detect the wanted frames in each view's own clock, whatever set the offsets (manual
     # ones too: an odd offset at stride 2 would otherwise miss every key), and, to
@@ -387,6 +383,9 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
                                    confidence={v: c for v, c in k.confidence.items()
                                                if v != n}) if rest else None
     keys = {f: k for f, k in keys.items() if k is not None}
+    lone: dict[str, list[int]] = {}
+    if rig is not None and len(paths) > 1:
+        keys, lone = drop_lone_keys(ctx, keys, existing or {})
     face = _face_report(keys, links, dets, rig, params)
     merged, held = merge_suggestions(dict(existing or {}), keys)
     view_info = {n: ViewInfo(n, params_source(params, n, paths), v.size)
@@ -409,6 +408,7 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         "per_frame": {str(f): v for f, v in sorted(notes.items())},
         "links": {k: [_spec_text(a), _spec_text(b)] for k, (a, b) in links.items()},
         "untraced_links": untraced, "suggested_keys": len(keys), "face_heading": face,
+        "one_view_keys": lone,
         "kept_traced_segments": held,
     }
     if not any(v.found.any() for v in dets.views.values()):
@@ -423,6 +423,47 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
                      "suggestions there (report.no_person)")
     return {"trace": Keyed(dict(trace.keyframes), meta=meta), "detections": dets,
             "sync": sync, "report": report}
+
+
+def two_view_span(params: dict, trace_frames: list[int], want: list[int],
+                  offsets: dict[str, int], sizes: dict[str, int], n_ref: int) -> list[int]:
+    """The wanted sync frames, with `first` / `last` at their defaults, cut to the frames
+    at least two views film once shifted (all of them with one view): a camera started
+    late or stopped early must not cut the others' clip, nor leave keys only one view
+    films, which nothing can triangulate. Explicit `first` / `last` are kept as given."""
+    if len(offsets) < 2:
+        return want
+    if int(params["last"]) < 0:
+        ends = sorted((sizes[n] - offsets[n] for n in offsets), reverse=True)
+        if ends[1] != n_ref:
+            want = _wanted_frames(params, trace_frames, ends[1])
+    if int(params["first"]) == 0:
+        start = sorted(max(0, -offsets[n]) for n in offsets)[1]
+        want = [f for f in want if f >= start]
+    return want
+
+
+def drop_lone_keys(ctx: Any, keys: dict[int, Any], existing: Mapping[int, Any]
+                   ) -> tuple[dict[int, Any], dict[str, list[int]]]:
+    """Suggested keys only one view offers (the others found no person, or not with the
+    confidence asked, or their footage does not reach) are left out, warned by view: the
+    rig's triangulation refuses a keyframe in one view, which failed the whole shot. A
+    key the linked trace has at that frame is merged as it is, the traced views counting."""
+    lone: dict[str, list[int]] = {}
+    kept = {}
+    for f, k in keys.items():
+        if len(k.segments) < 2 and f not in existing:
+            lone.setdefault(next(iter(k.segments)), []).append(f)
+        else:
+            kept[f] = k
+    if lone:
+        ctx.warn(f"{sum(map(len, lone.values()))} of {len(keys)} suggested keyframes left "
+                 "out: only one view offers segments there, and the rig triangulates "
+                 "from two ("
+                 + "; ".join(f"{v} alone at sync frames {frame_ranges(fs)}"
+                             for v, fs in lone.items())
+                 + "; why the others offer none: report.per_frame)")
+    return kept, lone
 
 
 def warn_people(ctx: Any, people: dict[str, Any]) -> None:
