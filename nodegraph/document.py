@@ -31,6 +31,7 @@ from .registry import Registry
 FORMAT = "rotograph.graph"
 VERSION = 1
 MAX_BYTES = 64 * 1024 * 1024
+MAX_NODES, MAX_LINKS = 100_000, 400_000
 _NODE_KEYS = {"type", "params", "pos", "bypass", "mute"}
 # a node's extras that loading makes and saving handles itself (not written as read)
 _LOAD_KEYS = ("unknown_params", "bad_params", "dropped_links")
@@ -73,6 +74,7 @@ def parse_document(text: str | bytes, source: str = "graph") -> dict[str, Any]:
         raise GraphFormatError(f"{source}: not valid JSON ({exc})") from None
     except RecursionError:
         raise GraphFormatError(f"{source}: nested too deeply") from None
+    check_size(doc, source)
     try:
         check_values(doc)
     except GraphFormatError as exc:
@@ -81,7 +83,24 @@ def parse_document(text: str | bytes, source: str = "graph") -> dict[str, Any]:
         raise GraphFormatError(f"{source}: a graph document is a JSON object")
     if doc.get("format") != FORMAT:
         raise GraphFormatError(f"{source}: format is {doc.get('format')!r}, expected {FORMAT!r}")
-    return migrate(doc)
+    try:
+        return migrate(doc)
+    except GraphFormatError as exc:  # "version 2, newer than …" named no file
+        raise GraphFormatError(f"{source}: {exc}") from None
+
+
+def check_size(doc: Any, source: str) -> None:
+    """A document of more nodes or links than any graph is refused at once: walked,
+    checked and placed (or drawn by the editor) they took minutes and printed a line each
+    (1,000,000 nodes: `check` 42 s, `run` 83 s). Five times the 20,000-node chain the
+    scale bench measures."""
+    if not isinstance(doc, dict):
+        return
+    for what, most in (("nodes", MAX_NODES), ("links", MAX_LINKS)):
+        items = doc.get(what)
+        if isinstance(items, dict | list) and len(items) > most:
+            raise GraphFormatError(f"{source}: {len(items):,} {what}, more than a graph "
+                                   f"document may hold ({most:,})")
 
 
 def _reject_constant(name: str) -> Any:

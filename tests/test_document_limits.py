@@ -1,0 +1,46 @@
+"""Graph documents a hostile user hands over that are no graph anyone edits: refused at
+once with the count, before every value is walked and every node placed (a 1,000,000-
+node file took `check` 42 s and `run` 83 s, printing a line per node); and a newer
+version's refusal names the file."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from nodegraph import GraphFormatError
+from nodegraph.document import MAX_LINKS, MAX_NODES, parse_document
+
+
+def _doc(nodes: int, links: int = 0) -> str:
+    return json.dumps({"format": "rotograph.graph", "version": 1,
+                       "nodes": {f"n{i}": {"type": "x.y"} for i in range(nodes)},
+                       "links": [["a.b", "c.d"]] * links})
+
+
+def test_more_nodes_or_links_than_a_graph_holds_are_refused_with_the_count():
+    with pytest.raises(GraphFormatError, match=f"{MAX_NODES + 1:,} nodes, more than"):
+        parse_document(_doc(MAX_NODES + 1), "g.graph.json")
+    with pytest.raises(GraphFormatError, match=f"{MAX_LINKS + 1:,} links, more than"):
+        parse_document(_doc(1, MAX_LINKS + 1), "g.graph.json")
+    assert len(parse_document(_doc(1000, 1000))["nodes"]) == 1000
+
+
+def test_check_refuses_a_huge_graph_clearly(tmp_path):
+    p = tmp_path / "huge.graph.json"
+    p.write_text(_doc(MAX_NODES + 1))
+    r = subprocess.run([sys.executable, "-m", "nodegraph.cli", "check", str(p)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "huge.graph.json" in r.stderr and "nodes, more than" in r.stderr
+    assert r.stdout.count("\n") <= 1  # no line per node
+
+
+def test_a_newer_version_is_refused_naming_the_file(tmp_path):
+    with pytest.raises(GraphFormatError, match="^shot.graph.json: this graph is format "
+                                               "version 2, newer than"):
+        parse_document(json.dumps({"format": "rotograph.graph", "version": 2, "nodes": {},
+                                   "links": []}), "shot.graph.json")
