@@ -83,3 +83,39 @@ def test_a_hand_edited_manifest_runs_its_shots_again(tmp_path, doc):
     m = mf.load_manifest(tmp_path)
     assert isinstance(m["shots"], dict)
     assert not mf.is_finished(m["shots"].get("a"), "d", tmp_path)
+
+
+def test_a_failed_shot_keeps_its_last_good_files_and_says_whose_they_are(client, tmp_path):
+    """A shot that fails publishes nothing, so the files of its last good run stay in its
+    folder: the manifest said `failed` with `files: []` beside them, and nobody could
+    tell the stale BVH from a result. Now `kept` names them with that run's digest and
+    time, carried over further failures, and the summary says it."""
+    from shots_csv import write_shots
+
+    from nodegraph.batch.runner import BatchOptions, run_batch, summary_table
+
+    template = ROOT / "graphs" / "walk_cycle.graph.json"
+    small = ["preview.width=32", "preview.height=24", "preview.frames=0-4"]
+    out = tmp_path / "out"
+
+    def batch(overrides: dict[str, str]):
+        shots = write_shots(tmp_path / "shots.csv", {"a": overrides})
+        return run_batch(BatchOptions(template=template, shots=shots, out=out, sets=small,
+                                      progress=False), client=client)
+
+    assert batch({}).outcomes[0].status == "done"
+    good = json.loads((out / mf.NAME).read_text())["shots"]["a"]
+    before = {f: (out / f).read_bytes() for f in good["files"]}
+    for _ in range(2):
+        report = batch({"trace.file": "missing.trace.json"})
+        assert report.outcomes[0].status == "failed"
+        entry = json.loads((out / mf.NAME).read_text())["shots"]["a"]
+        assert entry["status"] == "failed" and entry["files"] == []
+        assert entry["kept"] == {"status": "done", "files": good["files"],
+                                 "digest": good["digest"], "finished": good["finished"]}
+        assert {f: (out / f).read_bytes() for f in good["files"]} == before
+        assert (f"a: failed; its folder still holds the {len(before)} files of its run "
+                f"finished {good['finished']}") in summary_table(report)
+    # run good again: done, and nothing kept is said any more
+    assert batch({}).outcomes[0].status == "done"
+    assert "kept" not in json.loads((out / mf.NAME).read_text())["shots"]["a"]

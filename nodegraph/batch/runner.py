@@ -58,6 +58,8 @@ class ShotOutcome:
     files: list[str] = field(default_factory=list)
     errors: list[dict[str, str]] = field(default_factory=list)
     result: dict[str, Any] = field(default_factory=dict)
+    # a failed shot's folder still holding an earlier run's files (`_kept_files`)
+    kept: dict[str, Any] | None = None
 
 
 @dataclass
@@ -267,13 +269,33 @@ class _Progress:
 
 
 def _record(manifest: dict[str, Any], o: ShotOutcome, digest: str | None, out: Path) -> None:
-    manifest["shots"][o.name] = {
+    entry = {
         "status": o.status, "digest": digest, "files": o.files, "seconds": round(o.seconds, 4),
         "errors": [{"node": e.get("node", ""), "message": e.get("message", "")}
                    for e in o.errors],
         "warnings": o.result.get("warnings", {}),
         "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
+    if o.status == "failed":
+        o.kept = _kept_files(manifest["shots"].get(o.name), out)
+        if o.kept is not None:
+            entry["kept"] = o.kept
+    manifest["shots"][o.name] = entry
+
+
+def _kept_files(before: Any, out: Path) -> dict[str, Any] | None:
+    """The files of the shot's last finished run that its folder still holds: a failed
+    shot publishes nothing, so they stay, and are named as that run's (its digest and
+    time), so that nobody takes them for this run's result."""
+    if not isinstance(before, dict):
+        return None
+    prior = before.get("kept") if before.get("status") == "failed" else before
+    if not isinstance(prior, dict) or prior.get("status", "done") != "done" \
+            or not isinstance(prior.get("files"), list):
+        return None
+    files = [f for f in prior["files"] if isinstance(f, str) and (out / f).exists()]
+    return {"status": "done", "files": files, "digest": prior.get("digest"),
+            "finished": prior.get("finished")} if files else None
 
 
 def summary_table(report: BatchReport) -> str:
@@ -293,6 +315,10 @@ def summary_table(report: BatchReport) -> str:
     n = {s: sum(o.status == s for o in report.outcomes) for s in ("done", "failed", "skipped")}
     lines.append(f"{len(report.outcomes)} shots: {n['done']} done, {n['failed']} failed, "
                  f"{n['skipped']} skipped in {report.seconds:.1f} s; manifest {report.manifest}")
+    for o in report.outcomes:
+        if o.kept is not None:
+            lines.append(f"{o.name}: failed; its folder still holds the {len(o.kept['files'])} "
+                         f"files of its run finished {o.kept['finished']} (manifest: kept)")
     warned = [(o.name, sum(map(len, o.result.get("warnings", {}).values())))
               for o in report.outcomes]
     if any(k for _, k in warned):  # each shot's warnings are in the manifest, by node
