@@ -155,7 +155,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     except GraphFormatError as exc:
         raise GraphFormatError(f"{exc} (`rotograph check {args.graph}` lists every problem; "
                                "`rotograph edit` opens the graph to fix them)") from None
-    for line in loaded_problems(g):
+    for line in fold_repeats(loaded_problems(g)):
         print(f"warning: {line}", file=sys.stderr)
     apply_sets(g, [typed_from_here(g, item) for item in args.sets])
     g.out_dir = check_out_dir(args.out if args.out is not None else Path.cwd() / "out")
@@ -210,11 +210,31 @@ def _check(args: argparse.Namespace) -> int:
             if not inp.optional and inp.name not in linked:
                 problems.append(f"{nid}.{inp.name}: required input is not connected")
         problems += _path_problems(nid, node, args.allow_outside)
-    for line in problems:
+    for line in fold_repeats(problems):
         print(line)
     print(f"{args.graph}: {len(g.nodes)} nodes, {len(g.links())} links, "
           f"{len(problems)} problem(s)")
     return 1 if problems else 0
+
+
+def fold_repeats(lines: list[str], most: int = 20) -> list[str]:
+    """`NODE: message` lines, a message said of more than `most` nodes folded after its
+    first `most` into one line counting the rest: a file of 100,000 placeholder nodes
+    printed 100,000 lines."""
+    said: dict[str, list[str]] = {}
+    for line in lines:
+        said.setdefault(line.partition(": ")[2] or line, []).append(line)
+    out = []
+    for line in lines:
+        same = said[line.partition(": ")[2] or line]
+        if len(same) <= most:
+            out.append(line)
+        elif line is same[0]:
+            out += same[:most]
+            rest = [x.partition(": ")[0] for x in same[most:]]
+            out.append(f"{rest[0]} and {len(rest) - 1:,} more: {line.partition(': ')[2]}"
+                       if len(rest) > 1 else same[most])
+    return out
 
 
 def _path_problems(nid: str, node: Any, allowed: bool) -> list[str]:

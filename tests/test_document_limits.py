@@ -44,3 +44,16 @@ def test_a_newer_version_is_refused_naming_the_file(tmp_path):
                                                "version 2, newer than"):
         parse_document(json.dumps({"format": "rotograph.graph", "version": 2, "nodes": {},
                                    "links": []}), "shot.graph.json")
+
+
+def test_one_problem_of_many_nodes_is_said_once_with_the_count(tmp_path, capsys):
+    from nodegraph.cli import main
+
+    p = tmp_path / "many.graph.json"
+    p.write_text(_doc(50))
+    assert main(["check", str(p)]) == 1
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[:20] == [f"n{i}: unknown node type 'x.y' (kept as placeholder)"
+                          for i in range(20)]
+    assert lines[20] == "n20 and 29 more: unknown node type 'x.y' (kept as placeholder)"
+    assert lines[21].endswith("50 nodes, 0 links, 50 problem(s)") and len(lines) == 22
