@@ -135,15 +135,18 @@ def _in_metres(rig: CameraRig, unit: str, rule: UnitRule = STAGE) -> CameraRig:
     """A TOML / EasyMocap rig with its translations turned from the file's unit into
     metres (`unit` auto: millimetres when the cameras are more than `rule.spread` apart)."""
     spread = camera_spread(rig.cameras)
-    if unit == "auto":
+    said = rig.imported.get("unit_in_file")
+    if unit == "auto" and said is not None:  # a compact rig's spread would say metres
+        unit, how = said
+    elif unit == "auto":
         unit, how = ("mm", f"auto: cameras up to {spread:.4g} units apart, more than "
                      f"{rule.spread:g} m is no {rule.what}") if spread > rule.spread \
             else ("m", "auto")
     else:
         how = "given"
     k = UNITS[unit]
-    meta = {**rig.imported, "units": f"{unit} -> m" if unit != "m" else "m",
-            "unit_read": how}
+    meta = {**{k: v for k, v in rig.imported.items() if k != "unit_in_file"},
+            "units": f"{unit} -> m" if unit != "m" else "m", "unit_read": how}
     if k == 1.0:
         return CameraRig(rig.method, rig.cameras, rig.focal_point, rig.image_fit, meta)
     cams = tuple(replace(c, t=c.t * k) for c in rig.cameras)
@@ -394,7 +397,10 @@ def _opencv_toml(p: Path, text: str, up: str, lens: str = "auto") -> CameraRig:
         raise RigImportError(f"{p}: no camera tables (with `matrix`) in this TOML"
                              + (f" (left out, ignored or not calibrated: {skipped})"
                                 if skipped else ""))
-    extra = {"skipped_cameras": skipped} if skipped else {}
+    extra: dict[str, Any] = {"skipped_cameras": skipped} if skipped else {}
+    said = toml_unit(doc)
+    if said is not None:
+        extra["unit_in_file"] = said
     anchor = world_anchor(cams) if up == "auto" else None
     if anchor is None:
         z_up = up in ("auto", "z")
@@ -409,6 +415,20 @@ def _opencv_toml(p: Path, text: str, up: str, lens: str = "auto") -> CameraRig:
     meta.update(world=f"that of camera {anchor.name!r} ({where}), {how}",
                 world_rotation=M.tolist(), no_floor=True)
     return _rig(cams, p, meta)
+
+
+def toml_unit(doc: dict[str, Any]) -> tuple[str, str] | None:
+    """(unit, how) when a TOML calibration's metadata says its length unit: FreeMoCap
+    gives its charuco board's square in mm (`[metadata] charuco_square_size`, or
+    `[metadata.board] square_length_mm` since 2.0), the unit of its translations. Its
+    webcams can stand closer than the 100 units that `auto` takes for millimetres."""
+    meta = doc.get("metadata")
+    board = meta.get("board") if isinstance(meta, dict) else None
+    if isinstance(board, dict) and "square_length_mm" in board:
+        return "mm", "the file's [metadata.board] square_length_mm (FreeMoCap)"
+    if isinstance(meta, dict) and "charuco_square_size" in meta:
+        return "mm", "the file's [metadata] charuco_square_size, in mm (FreeMoCap)"
+    return None
 
 
 ANCHOR_TURN_DEG = 10.0  # a Z-up camera this close to R = I would film the ceiling
