@@ -53,6 +53,32 @@ def test_a_column_given_twice_is_refused_not_half_read(tmp_path):
         read_shots(_csv(tmp_path, "shot,hip_sway.factor,bvh.unit,hip_sway.factor\na,1,m,2\n"))
 
 
+def test_shots_files_that_are_no_text_are_refused_by_name(tmp_path):
+    # each was a traceback (UnicodeDecodeError, RecursionError) or "no such shots file"
+    (tmp_path / "bin.csv").write_bytes(bytes(range(128, 256)) * 8)
+    with pytest.raises(ShotsError, match="bin.csv: not UTF-8 text"):
+        read_shots(tmp_path / "bin.csv")
+    with pytest.raises(ShotsError, match="not a regular file"):
+        read_shots("/dev/zero")
+    deep = tmp_path / "deep"
+    deep.mkdir()
+    (deep / "s.json").write_text('{"format": "rotograph.shot", "version": 1, "set": '
+                                 + "[" * 100_000 + "]" * 100_000 + "}")
+    with pytest.raises(ShotsError, match="s.json: nested too deeply"):
+        read_shots(deep)
+    # a BOM (Excel's "CSV UTF-8") is no part of the first column's name
+    (tmp_path / "bom.csv").write_bytes("\ufeffshot,a.b\nx,1\n".encode())
+    assert [(s.name, s.overrides) for s in read_shots(tmp_path / "bom.csv")] == \
+        [("x", {"a.b": "1"})]
+
+
+def test_a_shots_csv_of_many_columns_is_read_whole(tmp_path):
+    cols = [f"n{i}.p" for i in range(50_000)]  # the column check once took n² steps
+    p = _csv(tmp_path, "shot," + ",".join(cols) + "\na," + ",".join("1" * len(cols)) + "\n")
+    (shot,) = read_shots(p)
+    assert len(shot.overrides) == 50_000
+
+
 def test_a_manifest_a_newer_rotograph_wrote_is_refused_and_kept(tmp_path):
     out = tmp_path / "out"
     out.mkdir()

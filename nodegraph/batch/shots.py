@@ -10,17 +10,21 @@ the CSV's or the shot file's folder, since that is where whoever wrote them was 
 from __future__ import annotations
 
 import csv
+import io
 import json
 import re
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ..errors import NodeGraphError
+from ..fileio import MiB, UnreadableFile, read_bounded_text
 from ..graph import Graph
 from .manifest import NAME as MANIFEST_NAME
 
 SHOT_FORMAT, SHOT_VERSION = "rotograph.shot", 1
+MAX_SHOTS_BYTES = 64 * MiB  # a shots CSV or shot file: far past any show's
 RESERVED = ("shot",)
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")
 
@@ -42,7 +46,7 @@ def read_shots(source: str | Path) -> list[Shot]:
         # The folder may also be the batch's output folder: its manifest is not a shot.
         shots = [_read_shot_file(p) for p in sorted(source.glob("*.json"))
                  if p.name != MANIFEST_NAME]
-    elif source.is_file():
+    elif source.exists():  # a device or pipe is refused by the bounded read, by name
         shots = _read_csv(source)
     else:
         raise ShotsError(f"{source}: no such shots file or folder")
@@ -74,9 +78,21 @@ def _check_name(name: str, where: str) -> str:
     return name
 
 
+def _read_text(path: Path, what: str) -> str:
+    try:
+        return read_bounded_text(path, MAX_SHOTS_BYTES, what).removeprefix("\ufeff")
+    except UnreadableFile as exc:  # not UTF-8, a device, too large
+        raise ShotsError(str(exc)) from None
+    except OSError as exc:
+        raise ShotsError(f"{path}: cannot read ({exc.strerror or exc})") from None
+
+
 def _read_csv(path: Path) -> list[Shot]:
-    with open(path, newline="", encoding="utf-8-sig") as fh:
-        rows = list(csv.reader(fh))
+    reader = csv.reader(io.StringIO(_read_text(path, "shots CSV (UTF-8)"), newline=""))
+    try:
+        rows = list(reader)
+    except csv.Error as exc:
+        raise ShotsError(f"{path}:{reader.line_num}: not a CSV row ({exc})") from None
     rows = [r for r in rows if any(c.strip() for c in r)]
     if not rows:
         raise ShotsError(f"{path}: empty")
@@ -84,7 +100,7 @@ def _read_csv(path: Path) -> list[Shot]:
     for col in header:
         if col not in RESERVED and not _is_ref(col):
             raise ShotsError(f"{path}: column {col!r} is neither 'shot' nor NODE.PARAM")
-    twice = sorted({c for c in header if header.count(c) > 1})
+    twice = sorted(c for c, n in Counter(header).items() if n > 1)
     if twice:  # a row's cells are read by column name: one of the two would be lost
         raise ShotsError(f"{path}: column(s) {', '.join(map(repr, twice))} appear more than "
                          "once: keep one per NODE.PARAM")
@@ -100,10 +116,13 @@ def _read_csv(path: Path) -> list[Shot]:
 
 
 def _read_shot_file(path: Path) -> Shot:
+    text = _read_text(path, "shot file (UTF-8 JSON)")
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
+        doc = json.loads(text)
+    except ValueError as exc:
         raise ShotsError(f"{path}: cannot read ({exc})") from None
+    except RecursionError:
+        raise ShotsError(f"{path}: nested too deeply") from None
     if not isinstance(doc, dict) or doc.get("format") != SHOT_FORMAT:
         raise ShotsError(f"{path}: format is not {SHOT_FORMAT!r}")
     if doc.get("version") != SHOT_VERSION:
