@@ -628,6 +628,11 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
         # the pool's pieces (keys) and who took each, round by round (0: the shot's task)
         "long_clip_pool_keys": split[0]["res"].get("pool_keys", []),
         "long_clip_pool_taken_rounds": [r["res"].get("pool_taken", []) for r in split],
+        # how far apart the two chunks ended (the chunk task's end less the shot's own
+        # chunk's, wall seconds: > 0 the shot's task waited for it, < 0 it was back first)
+        "long_clip_chunk_end_gap_rounds": [chunk_end_gap(r["res"]) for r in split],
+        "long_clip_chunk_end_gap_seconds": round(med(abs(chunk_end_gap(r["res"]))
+                                                     for r in split), 3),
         "long_clip_side_remote": split[0]["res"].get("side_remote", []),
         "long_clip_side_late": late,
         "long_clip_side_task_cpu_seconds": round(cpu_side_task, 3),
@@ -747,6 +752,16 @@ def balanced_path(serial: float, upstream: float, own_key: float, side: float,
     return serial - upstream + end
 
 
+def chunk_end_gap(res: dict[str, Any]) -> float:
+    """The chunk task's end less the end of the shot's own chunk (with the pool's pieces it
+    took), wall seconds; 0 without both timelines."""
+    own = next((e for e in res.get("timeline", []) if e[0] == "own_chunk"), None)
+    chunks = res.get("chunk_timelines") or [[]]
+    if own is None or not chunks[0]:
+        return 0.0
+    return round(chunks[0][-1][2] - own[2], 3)
+
+
 def side_late(res: dict[str, Any]) -> bool:
     """Whether the shot sent its side task after its chunk tasks (`tasks._writers_side`)."""
     marks = [e[0] for e in res.get("timeline", [])]
@@ -768,6 +783,7 @@ LONG_CLIP_SUMMARY = (
     "long_clip_split_bound_cpu", "long_clip_region_keyed_cpu_seconds",
     "long_clip_split_bound_keyed_cpu", "chunk_speedup_cpu_model", "chunk_parallel_efficiency",
     "long_clip_own_chunk_key_ms", "long_clip_chunk_task_key_ms", "long_clip_pool_taken_rounds",
+    "long_clip_chunk_end_gap_seconds",
     "long_clip_split_bound_balanced_cpu",
     "long_clip_split_serial_cpu_seconds", "long_clip_split_wait_cpu_seconds",
     "long_clip_own_chunk_cpu_seconds",
