@@ -40,7 +40,10 @@ _LOAD_KEYS = ("unknown_params", "bad_params", "dropped_links")
 def _v0_to_v1(doc: dict[str, Any]) -> dict[str, Any]:
     """Draft documents (version 0) held links as {"from": …, "to": …} objects."""
     links = []
-    for i, lk in enumerate(doc.get("links", [])):
+    old = doc.get("links", [])
+    if not isinstance(old, list):
+        raise GraphFormatError(f"links: a list of links, not {type(old).__name__}")
+    for i, lk in enumerate(old):
         if not isinstance(lk, dict) or "from" not in lk or "to" not in lk:
             raise GraphFormatError(f"links[{i}]: a version 0 link is {{'from': …, 'to': …}}")
         links.append([lk["from"], lk["to"]])

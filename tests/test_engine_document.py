@@ -135,6 +135,13 @@ def test_version_0_is_migrated(tmp_path, engine_registry):
     assert g.to_document()["version"] == 1
 
 
+@pytest.mark.parametrize("links", [None, "a.out", {"from": "a.out", "to": "b.a"}, 3])
+def test_version_0_links_that_are_no_list_are_refused(links):
+    doc = {**sample_doc(), "version": 0, "links": links}
+    with pytest.raises(GraphFormatError, match="links"):
+        parse_document(json.dumps(doc))
+
+
 def test_failed_save_keeps_previous_file(tmp_path, engine_registry, monkeypatch):
     p = write(tmp_path, sample_doc())
     g = Graph.load(p, engine_registry)
