@@ -78,7 +78,7 @@ def _finite_angles(values: Mapping[str, Any], where: str) -> dict[str, float]:
             x = float(t)
         except (TypeError, ValueError):
             raise TraceFormatError(f"{where} {k!r}: {t!r} is not a number") from None
-        if not np.isfinite(x):
+        if not math.isfinite(x):  # a Python float: numpy's ufunc cost ~1 us an angle
             raise TraceFormatError(f"{where} {k!r}: {t!r} is not a finite angle")
         out[sys.intern(str(k))] = x
     return out
