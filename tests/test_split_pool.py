@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -129,3 +130,16 @@ def test_warnings_given_for_keys_a_chunk_computed_are_the_shots(tmp_path, monkey
     again = tasks.run_shot(p)  # served by the store: its entry kept them
     assert again["stats"]["solve"]["store_hits"] == 1
     assert sorted(again["warnings"]["solve"]) == sorted(want)
+
+
+def test_a_claim_a_crashed_shot_left_is_removed_with_the_stale_chunks(tmp_path):
+    from nodegraph.batch import eviction
+
+    store = ResultStore(tmp_path / "store")
+    assert store.claim("old-pool0", "shot") and store.claim("new-pool0", "shot")
+    chunks = tmp_path / "store" / "chunks"
+    (chunks / "old.in").mkdir()
+    for name in ("old-pool0.claim", "old.in"):
+        os.utime(chunks / name, (1.0, 1.0))
+    eviction.evict(tmp_path / "store", None)
+    assert [p.name for p in chunks.iterdir()] == ["new-pool0.claim"]

@@ -111,8 +111,12 @@ def _remove_stale(root: Path, now: float) -> None:
     for parent in (root / "tmp", root / "chunks"):
         for p in parent.iterdir() if parent.is_dir() else ():
             with contextlib.suppress(OSError):
-                if now - p.stat().st_mtime > STALE_SECONDS:
+                if now - p.lstat().st_mtime <= STALE_SECONDS:
+                    continue
+                if p.is_dir() and not p.is_symlink():
                     shutil.rmtree(p, ignore_errors=True)
+                else:  # a split's claim on a piece of its pool, a temp file
+                    p.unlink()
 
 
 def evict(root: Path, max_bytes: int | None) -> dict[str, int]:
