@@ -205,6 +205,7 @@ class ResultStore:
         self.counts: dict[str, Counter[str]] = {}  # node -> hits/misses/puts/uncodable/unfaithful
         self.cpu: Counter[str] = Counter()  # method -> CPU seconds spent in it
         self._lock = threading.Lock()
+        self._last_raw: tuple[Path | None, Any] = (None, None)  # get_output's last entry
 
     def _entry_dir(self, key: bytes) -> Path:
         h = key.hex()
@@ -362,9 +363,14 @@ class ResultStore:
         only), without counting a hit."""
         folder = self._entry_dir(key)
         try:
-            raw = _read_raw_entry(folder)
+            # a chunk task reads one entry once for its keys, then again for each piece of
+            # its split's pool it takes: entries never change once written
+            raw = self._last_raw[1] if self._last_raw[0] == folder else None
             if raw is None:
-                return None
+                raw = _read_raw_entry(folder)
+                if raw is None:
+                    return None
+                self._last_raw = (folder, raw)
             value = codec.decode_part(raw[0]["value"], raw[1], port, keys)
             if self.verify and not _part_faithful(value, bytes.fromhex(raw[0]["hashes"][port]),
                                                   whole=keys is None):
