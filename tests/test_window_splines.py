@@ -76,15 +76,21 @@ def test_a_few_dirty_keys_and_held_poses():
     _same_bits(got, _per_key(skel, poses, order, keys, "bspline", "euler", 30.0, 30.0))
 
 
-def test_a_nan_in_a_window_takes_the_per_key_path():
-    rng = np.random.default_rng(5)
-    order = list(range(0, 60, 4))
-    skel, poses = _poses(order, rng, nan_key=7)
+def _equal_to_per_key_with_a_nan(order: list[int], nan_key: int, seed: int) -> dict:
+    """window_samples with a NaN in key `nan_key`, checked key by key against the per-key
+    path (NaN where it has it); the samples."""
+    skel, poses = _poses(order, np.random.default_rng(seed), nan_key=nan_key)
     got = window_samples(skel, poses, order, order, order.index, 3, "bspline", "euler",
                          30.0, 30.0)
     ref = _per_key(skel, poses, order, order, "bspline", "euler", 30.0, 30.0)
     for k in order:
-        np.testing.assert_array_equal(got[k], ref[k])  # NaN where the per-key path has it
+        np.testing.assert_array_equal(got[k], ref[k])
+    return got
+
+
+def test_a_nan_in_a_window_takes_the_per_key_path():
+    order = list(range(0, 60, 4))
+    got = _equal_to_per_key_with_a_nan(order, 7, seed=5)
     assert np.isnan(got[order[7]]).any() and not np.isnan(got[order[0]]).any()
 
 
@@ -132,11 +138,4 @@ def test_a_block_edge_changes_no_value(block):
 def test_every_whole_window_with_a_nan_takes_the_per_key_path():
     """Ten keys, a NaN in key 5: every whole window (keys 3-6) holds it, so none is
     batched (the batch once failed on the empty run)."""
-    rng = np.random.default_rng(1)
-    order = list(range(0, 40, 4))
-    skel, poses = _poses(order, rng, nan_key=5)
-    got = window_samples(skel, poses, order, order, order.index, 3, "bspline", "euler",
-                         30.0, 30.0)
-    ref = _per_key(skel, poses, order, order, "bspline", "euler", 30.0, 30.0)
-    for k in order:
-        np.testing.assert_array_equal(got[k], ref[k])
+    _equal_to_per_key_with_a_nan(list(range(0, 40, 4)), 5, seed=1)
