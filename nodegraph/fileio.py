@@ -85,6 +85,7 @@ def atomic_open(path: str | os.PathLike, mode: str = "w",
             os.fsync(fh.fileno())
             _usual_mode(fh.fileno())
         os.replace(tmp, path)
+        fsync_dir(path.parent)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
@@ -131,6 +132,22 @@ def fsync_file(path: Path) -> None:
         os.fsync(fh.fileno())
 
 
+def fsync_dir(folder: Path) -> None:
+    """Make a rename into `folder` durable (a crash after `os.replace` could otherwise
+    lose it: the file then reads as the previous one). Best effort: a file system or OS
+    that cannot open or sync a folder (Windows) keeps the rename without it."""
+    try:
+        fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
 @contextlib.contextmanager
 def atomic_target(path: str | os.PathLike) -> Iterator[Path]:
     """A temp path beside `path` for writers that want a file name; renamed over `path`
@@ -141,6 +158,7 @@ def atomic_target(path: str | os.PathLike) -> Iterator[Path]:
         yield tmp
         fsync_file(tmp)
         os.replace(tmp, path)
+        fsync_dir(path.parent)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)

@@ -39,6 +39,7 @@ from .fileio import (
     NAME_MAX,
     atomic_write,
     clean_orphan_temps,
+    fsync_dir,
     fsync_file,
     longest_file_name,
     posix_separators,
@@ -333,6 +334,8 @@ class Outputs:
             _update_manifest(folder, pending)
         for t, tmp in self._temps.items():
             os.replace(tmp, t)
+        for folder in _by_folder(targets):
+            fsync_dir(folder)
         self._temps.clear()
         for folder, ts in _by_folder(targets).items():
             def final(files: dict[str, Any], ts: list[Path] = ts) -> None:

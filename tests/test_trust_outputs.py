@@ -417,3 +417,27 @@ def test_two_nodes_writing_one_file_in_a_run_is_an_error_not_a_silent_replace(tm
     g.evaluate(raise_errors=False)
     failed = [n for n in ("bvh", "bvh_m") if n in g.errors]
     assert len(failed) == 1 and "also written by node" in g.errors[failed[0]].message
+
+
+def test_a_rename_is_made_durable_by_syncing_its_folder(tmp_path, monkeypatch):
+    """atomic_write and a node's outputs fsync the folder after the rename (a crash could
+    otherwise lose the rename, the file reading as the previous one)."""
+    from nodegraph import fileio
+
+    synced: list[str] = []
+    real = os.fsync
+
+    def record(fd: int) -> None:
+        if stat.S_ISDIR(os.fstat(fd).st_mode):
+            synced.append(os.readlink(f"/proc/self/fd/{fd}"))
+        real(fd)
+
+    monkeypatch.setattr(os, "fsync", record)
+    fileio.atomic_write(tmp_path / "a" / "x.json", "{}")
+    assert synced == [str(tmp_path / "a")]
+    synced.clear()
+    with Outputs(tmp_path / "b", "n", overwrite=False) as out:
+        out.put(tmp_path / "b" / "one.txt", "1")
+        out.put(tmp_path / "b" / "two.txt", "2")
+    assert str(tmp_path / "b") in synced
+    assert (tmp_path / "b" / "two.txt").read_text() == "2"
