@@ -488,15 +488,21 @@ def save_graph(g: Graph, path: Path | None) -> Path:
     return path
 
 
-def load_graph(path: Path, registry: Registry | None = None, repair: bool = False) -> Graph:
+def read_document_file(path: Path) -> bytes:
+    """A graph file's bytes, bounded: a device, pipe or folder, or a file over MAX_BYTES,
+    is a GraphFormatError naming it (`/dev/zero` as a template read forever)."""
     try:
-        data = read_bounded(path, MAX_BYTES, "graph document")
+        return read_bounded(path, MAX_BYTES, "graph document")
     except FileNotFoundError:
         raise GraphFormatError(f"{path}: no such file") from None
     except UnreadableFile as exc:
         raise GraphFormatError(str(exc)) from None
     except OSError as exc:
         raise GraphFormatError(f"{path}: cannot read ({exc.strerror})") from None
+
+
+def load_graph(path: Path, registry: Registry | None = None, repair: bool = False) -> Graph:
+    data = read_document_file(path)
     with collector_paused():  # every object made here stays alive: see collector
         doc = parse_document(data, str(path))
         try:

@@ -145,3 +145,19 @@ def test_a_failed_shot_keeps_its_last_good_files_and_says_whose_they_are(client,
     # run good again: done, and nothing kept is said any more
     assert batch({}).outcomes[0].status == "done"
     assert "kept" not in json.loads((out / mf.NAME).read_text())["shots"]["a"]
+
+
+def test_a_template_or_manifest_that_is_no_file_is_never_read_forever(tmp_path):
+    import os
+
+    (tmp_path / "shots.csv").write_text("shot,a.b\nx,1\n")
+    for template, said in (("/dev/zero", "not a regular file"), (str(tmp_path), "a folder")):
+        r = subprocess.run([sys.executable, "-m", "nodegraph.cli", "batch", template,
+                            "--shots", str(tmp_path / "shots.csv"), "--out",
+                            str(tmp_path / "out"), "--workers", "1"],
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 2 and said in r.stderr and "Traceback" not in r.stderr
+    out = tmp_path / "fifo"
+    out.mkdir()
+    os.mkfifo(out / mf.NAME)  # read_text blocked on it for a writer that never came
+    assert mf.load_manifest(out)["shots"] == {}

@@ -13,20 +13,21 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import NodeGraphError
-from ..fileio import atomic_write, file_identity
+from ..fileio import atomic_write, file_identity, read_bounded
 from ..graph import Graph
 
 FORMAT, VERSION = "rotograph.batch-manifest", 1
 NAME = "batch-manifest.json"
+MAX_BYTES = 256 * 2**20  # a manifest of 100,000 shots is ~100 MB
 
 
 def load_manifest(out_dir: Path) -> dict[str, Any]:
     """The folder's manifest; a fresh one when there is none or it is unreadable (its
     shots then run again). One a newer rotograph wrote is refused, not written over with
     what this version knows of it."""
-    try:
-        doc = json.loads((out_dir / NAME).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+    try:  # bounded: a pipe or device put there is never read forever
+        doc = json.loads(read_bounded(out_dir / NAME, MAX_BYTES, "batch manifest"))
+    except (OSError, ValueError, RecursionError):
         return {"format": FORMAT, "version": VERSION, "shots": {}}
     version = doc.get("version") if isinstance(doc, dict) else None
     if isinstance(doc, dict) and doc.get("format") == FORMAT and isinstance(version, int) \

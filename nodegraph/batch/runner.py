@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..document import graph_from_document, parse_document
-from ..errors import NodeGraphError
+from ..document import graph_from_document, parse_document, read_document_file
+from ..errors import GraphFormatError, NodeGraphError
 from ..outputs import run_lock
 from . import manifest as mf
 from . import tasks
@@ -105,8 +105,12 @@ def prepare(opts: BatchOptions, out: Path, manifest: dict[str, Any], shots: list
     """(payloads to run, outcomes already known: skipped or bad overrides, digests)."""
     cfg = _config(opts, out)
     reg = worker_registry(cfg["packs"], cfg["sys_path"])
-    text = opts.template.read_text(encoding="utf-8")
-    doc = parse_document(text, str(opts.template))
+    data = read_document_file(opts.template)
+    doc = parse_document(data, str(opts.template))
+    try:
+        text = data.decode("utf-8")  # what the shots' tasks parse again
+    except UnicodeDecodeError:
+        raise GraphFormatError(f"{opts.template}: not UTF-8 (save it as UTF-8)") from None
     base = opts.template.parent.resolve()
     template = graph_from_document(doc, base, reg)
     common = parse_sets(opts.sets)
