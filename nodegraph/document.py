@@ -25,7 +25,7 @@ from .collector import collector_paused
 from .errors import ConnectionRefused, GraphFormatError, NodeGraphError, ParamError
 from .fileio import UnreadableFile, atomic_write, clean_orphan_temps, read_bounded
 from .graph import NODE_ID, Graph, NodeInstance, split_ref
-from .params import bad_value_notes, coerce, short_repr
+from .params import bad_value_notes, coerce, json_kind, short_repr
 from .registry import Registry
 
 FORMAT = "rotograph.graph"
@@ -288,7 +288,7 @@ def _graph_from_checked(doc: dict[str, Any], base_dir: str | Path | None,
     if not isinstance(links, list):
         if not repair:
             raise GraphFormatError("links: expected a list of [source, destination] pairs")
-        _drop_link(g, ["?", "?"], f"links: expected a list of pairs, got {type(links).__name__}")
+        _drop_link(g, ["?", "?"], f"links: expected a list of pairs, got {json_kind(links)}")
         links = []
     for i, lk in enumerate(links):
         try:

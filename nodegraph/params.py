@@ -67,7 +67,7 @@ def _coerce(p: Param, v: Any, from_text: bool) -> Any:
     t = p.type
     if t == "float":
         if isinstance(v, bool) or not isinstance(v, (int, float, str)):
-            raise ParamError(f"{p.name}: expected a number, got {_kind(v)}")
+            raise ParamError(f"{p.name}: expected a number, got {json_kind(v)}")
         if isinstance(v, str) and not from_text:
             raise ParamError(f"{p.name}: expected a number, got text {_shown(v)}")
         try:
@@ -79,7 +79,7 @@ def _coerce(p: Param, v: Any, from_text: bool) -> Any:
         return x
     if t == "int":
         if isinstance(v, bool):
-            raise ParamError(f"{p.name}: expected an integer, got {_kind(v)}")
+            raise ParamError(f"{p.name}: expected an integer, got {json_kind(v)}")
         if isinstance(v, float) and v.is_integer():
             return int(v)
         if isinstance(v, str) and from_text:
@@ -99,7 +99,7 @@ def _coerce(p: Param, v: Any, from_text: bool) -> Any:
                                      f"{_shown(v)}") from None
                 v = int(x)
         if not isinstance(v, int):
-            raise ParamError(f"{p.name}: expected an integer, got {_kind(v)}")
+            raise ParamError(f"{p.name}: expected an integer, got {json_kind(v)}")
         if not -INT_LIMIT <= v < INT_LIMIT:
             raise ParamError(f"{p.name}: {str(v)[:20]}… is out of range (a 64-bit integer)")
         return v
@@ -108,10 +108,10 @@ def _coerce(p: Param, v: Any, from_text: bool) -> Any:
             return v
         if isinstance(v, str) and from_text and v.strip().lower() in _TRUE | _FALSE:
             return v.strip().lower() in _TRUE
-        raise ParamError(f"{p.name}: expected true or false, got {_kind(v)}")
+        raise ParamError(f"{p.name}: expected true or false, got {json_kind(v)}")
     if t in ("str", "path"):
         if not isinstance(v, str):
-            raise ParamError(f"{p.name}: expected text, got {_kind(v)}")
+            raise ParamError(f"{p.name}: expected text, got {json_kind(v)}")
         _check_utf8(p, v)
         return v
     if t == "choice":
@@ -138,14 +138,14 @@ def _vector(p: Param, v: Any, from_text: bool) -> list[float]:
     if isinstance(v, str) and from_text:
         v = json.loads(v) if v.strip().startswith("[") else [s for s in v.split(",") if s.strip()]
     if not isinstance(v, (list, tuple)):
-        raise ParamError(f"{p.name}: expected a list of numbers, got {_kind(v)}")
+        raise ParamError(f"{p.name}: expected a list of numbers, got {json_kind(v)}")
     n = _VEC_LEN[p.type]
     if len(v) != n and not (p.type == "color" and len(v) == 3):
         raise ParamError(f"{p.name}: expected {n} numbers, got {len(v)}")
     out = []
     for x in v:
         if isinstance(x, bool) or not isinstance(x, (int, float, str)):
-            raise ParamError(f"{p.name}: expected numbers, got {_kind(x)}")
+            raise ParamError(f"{p.name}: expected numbers, got {json_kind(x)}")
         f = float(x)
         if not math.isfinite(f):
             raise ParamError(f"{p.name}: {x!r} is not a finite number")
@@ -176,10 +176,10 @@ def _check_json(p: Param, v: Any, depth: int = 0) -> None:
     if isinstance(v, dict):
         for k, x in v.items():
             if not isinstance(k, str):
-                raise ParamError(f"{p.name}: object keys must be text, got {_kind(k)}")
+                raise ParamError(f"{p.name}: object keys must be text, got {json_kind(k)}")
             _check_json(p, x, depth + 1)
         return
-    raise ParamError(f"{p.name}: {_kind(v)} is not a JSON value")
+    raise ParamError(f"{p.name}: {json_kind(v)} is not a JSON value")
 
 
 def _check_range(p: Param, v: Any) -> None:
@@ -191,9 +191,14 @@ def _check_range(p: Param, v: Any) -> None:
         raise ParamError(f"{p.name}: {v} is above the maximum {p.max}")
 
 
-def _kind(v: Any) -> str:
-    return {bool: "true/false", int: "an integer", float: "a number", str: "text",
-            list: "a list", dict: "an object", type(None): "null"}.get(type(v), type(v).__name__)
+def json_kind(v: Any) -> str:
+    """What a JSON value is, in words (a loaded document's objects are a dict subclass,
+    whose class name `_Object` meant nothing to a user)."""
+    for t, word in ((bool, "true/false"), (int, "an integer"), (float, "a number"),
+                    (str, "text"), (list, "a list"), (dict, "an object")):
+        if isinstance(v, t):
+            return word
+    return "null" if v is None else type(v).__name__
 
 
 def bad_value_notes(node_type: NodeType | None, bad: dict[str, Any]) -> list[str]:

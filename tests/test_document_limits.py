@@ -8,11 +8,14 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from nodegraph import GraphFormatError
 from nodegraph.document import MAX_LINKS, MAX_NODES, parse_document
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _doc(nodes: int, links: int = 0) -> str:
@@ -57,3 +60,19 @@ def test_one_problem_of_many_nodes_is_said_once_with_the_count(tmp_path, capsys)
                           for i in range(20)]
     assert lines[20] == "n20 and 29 more: unknown node type 'x.y' (kept as placeholder)"
     assert lines[21].endswith("50 nodes, 0 links, 50 problem(s)") and len(lines) == 22
+
+
+def test_a_value_of_the_wrong_kind_is_named_in_words_not_by_a_class(tmp_path, capsys):
+    """A loaded document's objects are a dict subclass: messages said "got _Object"."""
+    from nodegraph.cli import main
+
+    doc = json.loads((ROOT / "graphs" / "walk_cycle.graph.json").read_text())
+    doc["nodes"]["hip_sway"]["params"]["factor"] = {"x": 1}
+    doc["links"] = {"a": 1}
+    (tmp_path / "data").symlink_to(ROOT / "graphs" / "data")
+    (tmp_path / "g.graph.json").write_text(json.dumps(doc))
+    assert main(["check", str(tmp_path / "g.graph.json")]) == 1
+    out = capsys.readouterr().out
+    assert "links: expected a list of pairs, got an object" in out
+    assert "factor" in out and "expected a number, got an object" in out
+    assert "_Object" not in out
