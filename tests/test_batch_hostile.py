@@ -161,3 +161,30 @@ def test_a_template_or_manifest_that_is_no_file_is_never_read_forever(tmp_path):
     out.mkdir()
     os.mkfifo(out / mf.NAME)  # read_text blocked on it for a writer that never came
     assert mf.load_manifest(out)["shots"] == {}
+
+
+def test_a_shot_whose_outputs_would_be_refused_fails_before_it_runs(tmp_path):
+    """A shot naming an output outside its folder (another shot's, or anywhere) ran its
+    whole solve, then its writer refused the name, suggesting a --allow-outside the batch
+    does not have. It fails at once now, naming the node; no shot is started (nor a
+    cluster: every shot failed before)."""
+    from shots_csv import write_shots
+
+    from nodegraph.batch.runner import BatchOptions, run_batch
+
+    shots = write_shots(tmp_path / "shots.csv", {
+        "A": {"bvh.filename": "../B/walk_cycle.bvh"},
+        "C": {"gltf.filename": str(tmp_path / "elsewhere.glb")},
+        "D": {"preview.filename": "renders/"}})
+    out = tmp_path / "out"
+    report = run_batch(BatchOptions(template=ROOT / "graphs" / "walk_cycle.graph.json",
+                                    shots=shots, out=out, progress=False))
+    said = {o.name: (o.status, o.seconds, o.errors) for o in report.outcomes}
+    assert said["A"] == ("failed", 0.0, [{"node": "bvh", "message": (
+        "output '../B/walk_cycle.bvh' leaves the output folder (a batch writes each shot "
+        "into its own folder)")}])
+    assert said["C"][2][0]["node"] == "gltf" and "outside the output folder" in \
+        said["C"][2][0]["message"]
+    assert said["D"][2][0]["node"] == "preview" and "names a folder" in said["D"][2][0]["message"]
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == [mf.NAME]
+    assert not (tmp_path / "elsewhere.glb").exists()

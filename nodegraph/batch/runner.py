@@ -18,7 +18,7 @@ from typing import Any
 
 from ..document import graph_from_document, parse_document, read_document_file
 from ..errors import GraphFormatError, NodeGraphError
-from ..outputs import run_lock
+from ..outputs import is_output_name, output_name_problem, run_lock
 from . import manifest as mf
 from . import tasks
 from .dask_config import lean
@@ -124,6 +124,12 @@ def prepare(opts: BatchOptions, out: Path, manifest: dict[str, Any], shots: list
             known.append(ShotOutcome(shot.name, "failed",
                                      errors=[{"node": "", "message": str(exc)}]))
             continue
+        refused = output_problems(g)
+        if refused:  # said now, not after the shot's solve
+            known.append(ShotOutcome(shot.name, "failed", errors=[
+                {"node": nid, "message": f"{why} (a batch writes each shot into its own "
+                                         "folder)"} for nid, why in refused]))
+            continue
         digest = digests[shot.name] = mf.shot_digest(g, cfg["packs"])
         entry = manifest["shots"].get(shot.name)
         if not opts.force and mf.is_finished(entry, digest, out):
@@ -131,6 +137,23 @@ def prepare(opts: BatchOptions, out: Path, manifest: dict[str, Any], shots: list
             continue
         payloads.append(_payload(opts, shot, text, base, overrides, out, cfg))
     return payloads, known, digests
+
+
+def output_problems(g: Any) -> list[tuple[str, str]]:
+    """(node, why) for each output name of a shot that its writer would refuse once it
+    ran (outside the shot's folder, a folder, too long: `outputs.output_name_problem`;
+    a batch has no --allow-outside), muted writers aside."""
+    out = []
+    for nid, node in g.nodes.items():
+        if node.type is None or node.mute:
+            continue
+        for p in node.type.params:
+            value = node.params.get(p.name)
+            bad = output_name_problem(value) if is_output_name(p) and isinstance(value, str) \
+                else None
+            if bad is not None:
+                out.append((nid, bad[1]))
+    return out
 
 
 def _payload(opts: BatchOptions, shot: Shot, text: str, base: Path, overrides: dict[str, Any],
