@@ -641,6 +641,8 @@ def open_source(path: str, fps: float | None = None,
         return seq
     if not os.path.exists(path):
         raise FootageError(f"{path}: file not found")
+    if not os.path.isfile(path):  # /dev/zero or a pipe: "empty", or read forever
+        raise FootageError(f"{path}: not a regular file (a device, a pipe or a folder)")
     if os.path.getsize(path) == 0:
         raise FootageError(f"{path}: the file is empty (zero frames)")
     if Path(path).suffix.lower() in IMAGE_EXTS:
