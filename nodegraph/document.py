@@ -42,7 +42,7 @@ def _v0_to_v1(doc: dict[str, Any]) -> dict[str, Any]:
     links = []
     old = doc.get("links", [])
     if not isinstance(old, list):
-        raise GraphFormatError(f"links: a list of links, not {type(old).__name__}")
+        raise GraphFormatError(f"links: a list of links, not {json_kind(old)}")
     for i, lk in enumerate(old):
         if not isinstance(lk, dict) or "from" not in lk or "to" not in lk:
             raise GraphFormatError(f"links[{i}]: a version 0 link is {{'from': …, 'to': …}}")
