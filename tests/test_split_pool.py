@@ -52,15 +52,16 @@ def _reference(tmp_path: Path, p: dict) -> bytes:
 
 def test_the_chunk_task_takes_the_pieces_the_shots_task_leaves(tmp_path, monkeypatch):
     """Run in turn here, the shot's task takes every piece first; with it taking none, the
-    chunk task computes them after its own keys, and the shot is the same."""
+    chunk task computes them after its own keys, all but the last (the shot's: a chunk
+    task's keys must still be stored and sent back), and the shot is the same."""
     monkeypatch.setattr(tasks, "_take_pool", lambda *a: [])
     p = _payload(tmp_path, {"src.frames": "40"}, chunking={"chunks": 2, "min_keys": 3})
     final = tasks.run_shot(p)
     assert final["status"] == "done" and not final["chunk_errors"]
-    assert final["pool_keys"] == [5, 3, 3, 1] and final["pool_taken"] == [1, 1, 1, 1]
-    assert final["primed_keys"] == {"solve": 40, "smooth": 40}
-    assert final["stats"]["solve"]["keys"] == 0  # nothing was left for the shot to compute
-    assert final["chunk_owned_keys"][1] == 40 - final["chunk_owned_keys"][0]
+    assert final["pool_keys"] == [5, 3, 3, 1] and final["pool_taken"] == [1, 1, 1, None]
+    assert final["primed_keys"] == {"solve": 39, "smooth": 39}
+    assert final["stats"]["solve"]["keys"] == 1  # the last piece, left to the shot: here
+    assert final["chunk_owned_keys"][1] == 39 - final["chunk_owned_keys"][0]
     assert Path(final["files"][0]).read_bytes() == _reference(tmp_path, p)
     assert not list((tmp_path / "store" / "chunks").iterdir())  # claims dropped too
 
@@ -79,7 +80,7 @@ def test_a_chunk_task_run_again_takes_its_own_pieces_and_no_others(tmp_path, mon
     monkeypatch.setattr(tasks, "run_chunk", twice)
     p = _payload(tmp_path, {"src.frames": "40"}, chunking={"chunks": 2, "min_keys": 3})
     final = tasks.run_shot(p)
-    assert [r["pool_taken"] for r in runs] == [[0, 1, 2, 3], [], [0, 1, 2, 3]]
+    assert [r["pool_taken"] for r in runs] == [[0, 1, 2], [], [0, 1, 2]]
     assert runs[1]["owned_keys"] == 40 - 12 - final["chunk_owned_keys"][0]
     assert Path(final["files"][0]).read_bytes() == _reference(tmp_path, p)
 
@@ -110,8 +111,8 @@ def test_the_two_view_templates_pool_taken_by_its_chunk_task_gives_the_same_file
     monkeypatch.setattr(tasks, "_take_pool", lambda *a: [])
     final = tasks.run_shot(two_view_split_payload(tmp_path))
     assert final["status"] == "done" and final["chunks"] == 2 and not final["chunk_errors"]
-    assert final["pool_taken"] and set(final["pool_taken"]) == {1}
-    assert final["stats"]["solve"]["keys"] == 0
+    assert final["pool_taken"][:-1] == [1] * (len(final["pool_taken"]) - 1)
+    assert final["stats"]["solve"]["keys"] == final["pool_keys"][-1]  # the shot's piece
     assert files_of(tmp_path / "tv") == two_view_reference(tmp_path / "ref")
 
 
@@ -125,7 +126,7 @@ def test_warnings_given_for_keys_a_chunk_computed_are_the_shots(tmp_path, monkey
     assert whole["warnings"]["solve"] == want
     p = _payload(tmp_path, over, chunking={"chunks": 2, "min_keys": 3})
     split = tasks.run_shot(p)
-    assert split["chunks"] == 2 and split["stats"]["solve"]["keys"] == 0
+    assert split["chunks"] == 2 and split["stats"]["solve"]["keys"] == 1  # the last piece
     assert sorted(split["warnings"]["solve"]) == sorted(want)
     again = tasks.run_shot(p)  # served by the store: its entry kept them
     assert again["stats"]["solve"]["store_hits"] == 1

@@ -1361,9 +1361,11 @@ class _ChunkWork:
 
 def _chunk_work(payload: dict[str, Any], store: ResultStore, full: Graph,
                 region: chunking.Region) -> _ChunkWork:
-    """A chunk task's own keys, then each piece of the pool it takes, in turn; a piece's
-    inputs are read when it is taken (a source's own entry: its keys only)."""
-    pool = payload.get("pool", [])
+    """A chunk task's own keys, then each piece of the pool it takes, in turn, but never
+    the last: a chunk task's keys still have to be stored and sent back, which the shot's
+    task can spend computing that (small) piece. A piece's inputs are read when it is
+    taken (a source's own entry: its keys only)."""
+    pool = payload.get("pool", [])[:-1]
     plan: dict[str, Any] | None = {"keys": payload["keys"], "slice": payload["slice"]}
     work, j = _ChunkWork(), 0
     while plan is not None:
