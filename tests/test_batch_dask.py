@@ -194,14 +194,17 @@ def test_the_batch_cluster_runs_without_the_dashboards_diagnostics(tmp_path):
 def _worker_heap() -> dict:
     import os
 
+    import cv2
+
     from nodegraph.batch.preload import TRIM_VAR
 
-    return {"trim": os.environ.get(TRIM_VAR)}
+    return {"trim": os.environ.get(TRIM_VAR), "opencv_threads": cv2.getNumThreads()}
 
 
 def test_the_batchs_local_workers_keep_their_heap():
     """`rotograph batch --workers N` starts workers without Dask's trim threshold (the
-    preload drops it: the engine keeps the C heap, docs/farm.md)."""
+    preload drops it: the engine keeps the C heap, docs/farm.md), and with OpenCV on the
+    task's one thread (its pool of a thread per core spun beside the other workers)."""
     from nodegraph.batch.runner import start_client
 
     client, cluster = start_client(1, None)
@@ -210,4 +213,4 @@ def test_the_batchs_local_workers_keep_their_heap():
     finally:
         client.close()
         cluster.close()
-    assert got == [{"trim": None}]
+    assert got == [{"trim": None, "opencv_threads": 1}]

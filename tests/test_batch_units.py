@@ -415,6 +415,21 @@ def test_store_places_a_writers_files_only_where_the_write_path_allows(tmp_path)
     assert store.counts["write"]["unplaceable"] == 2 and len(store.keys()) == 1
 
 
+def test_worker_preload_runs_opencv_on_one_thread_unless_the_user_chose(monkeypatch):
+    import cv2
+
+    from nodegraph.batch import preload
+
+    before = cv2.getNumThreads()
+    try:
+        monkeypatch.setenv("OPENCV_FOR_THREADS_NUM", "2")
+        assert not preload.one_opencv_thread() and cv2.getNumThreads() == before
+        monkeypatch.delenv("OPENCV_FOR_THREADS_NUM")
+        assert preload.one_opencv_thread() and cv2.getNumThreads() == 1
+    finally:
+        cv2.setNumThreads(before)
+
+
 def test_worker_preload_keeps_the_heap_dasks_nanny_would_trim(monkeypatch):
     """Dask's nanny starts workers with MALLOC_TRIM_THRESHOLD_=65536, which would switch
     the engine's heap setting off in every worker: the preload drops exactly that value

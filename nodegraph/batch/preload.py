@@ -47,9 +47,29 @@ def keep_worker_heap() -> bool:
     return keep_freed_memory()
 
 
+def one_opencv_thread() -> bool:
+    """Run OpenCV single-threaded in this worker; whether it was set.
+
+    A worker runs one task per thread, one thread per core, and Dask starts it with one
+    BLAS thread (OMP_NUM_THREADS=1) for the same reason. OpenCV's own pool (a thread per
+    core) was left: two workers on 2 cores then ran 6 threads, and a split shot's chunks,
+    running at once, paid for each other's pool. The two-view shot's bounding-volume scale
+    took 0.39-0.63 CPU s beside another shot in half the runs against 0.29-0.31 with one
+    OpenCV thread (docs/farm.md). `OPENCV_FOR_THREADS_NUM` set by the user stands."""
+    if os.environ.get("OPENCV_FOR_THREADS_NUM"):
+        return False
+    try:
+        import cv2
+    except ImportError:
+        return False
+    cv2.setNumThreads(1)
+    return True
+
+
 def dask_setup(worker: Any = None) -> None:
     from . import tasks  # noqa: F401 (the task code itself)
     from .packs import worker_registry
 
     keep_worker_heap()
+    one_opencv_thread()
     worker_registry()  # the registry a batch without --pack uses, cached per process
