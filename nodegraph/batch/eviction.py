@@ -107,16 +107,22 @@ def _remove(path: Path, tmp: Path) -> None:
     shutil.rmtree(gone, ignore_errors=True)
 
 
+def discard(path: Path) -> None:
+    """Remove a folder with what it holds, or a file or link (a split's claim on a piece
+    of its pool, a temp file): `shutil.rmtree` alone leaves files. Errors are ignored."""
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        with contextlib.suppress(OSError):
+            path.unlink()
+
+
 def _remove_stale(root: Path, now: float) -> None:
     for parent in (root / "tmp", root / "chunks"):
         for p in parent.iterdir() if parent.is_dir() else ():
             with contextlib.suppress(OSError):
-                if now - p.lstat().st_mtime <= STALE_SECONDS:
-                    continue
-                if p.is_dir() and not p.is_symlink():
-                    shutil.rmtree(p, ignore_errors=True)
-                else:  # a split's claim on a piece of its pool, a temp file
-                    p.unlink()
+                if now - p.lstat().st_mtime > STALE_SECONDS:
+                    discard(p)
 
 
 def evict(root: Path, max_bytes: int | None) -> dict[str, int]:

@@ -407,11 +407,7 @@ class ResultStore:
         """Delete the chunk inputs, results and claims named `prefix...` (one shot's split)."""
         folder = self.root / "chunks"
         for p in folder.glob(f"{prefix}.*") if folder.is_dir() else ():
-            if p.is_dir() and not p.is_symlink():
-                shutil.rmtree(p, ignore_errors=True)
-            else:
-                with contextlib.suppress(OSError):
-                    p.unlink()
+            eviction.discard(p)
 
     def claim(self, name: str, who: str) -> bool:
         """Take the piece of work `name` for `who`: True when it is `who`'s, newly taken or
