@@ -16,7 +16,7 @@ from .document import loaded_problems
 from .errors import GraphFormatError, NodeGraphError
 from .fileio import windows_root
 from .graph import Graph
-from .outputs import check_out_dir, is_output_name, output_name_problem
+from .outputs import check_out_dir, output_name_problems
 from .progress import CliProgress
 from .registry import default_registry
 
@@ -160,6 +160,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     apply_sets(g, [typed_from_here(g, item) for item in args.sets])
     g.out_dir = check_out_dir(args.out if args.out is not None else Path.cwd() / "out")
     g.allow_outside = bool(args.allow_outside)
+    refused = refused_outputs(g, g.allow_outside)
+    if refused:  # said now, not after the solve (as `rotograph batch` does)
+        for line in fold_repeats(refused):
+            print(f"error: {line}", file=sys.stderr)
+        print(f"nothing evaluated: {len(refused)} output name(s) its writers would refuse "
+              "(fix them in the graph or the --set)", file=sys.stderr)
+        return 1
     bar = CliProgress(enabled=False if args.quiet else None)
     t0 = time.perf_counter()
     try:
@@ -238,24 +245,26 @@ def fold_repeats(lines: list[str], most: int = 20) -> list[str]:
 
 
 def _path_problems(nid: str, node: Any, allowed: bool) -> list[str]:
-    """The node's output names that `run` would refuse (outside --out, or a Windows path),
-    and the files it reads named by a Windows drive or share (nothing here has one): said
-    before anything is evaluated, not after an hour of solving."""
-    out = []
-    for p in node.type.params:
-        value = node.params.get(p.name)
-        if not isinstance(value, str):
-            continue
-        if p.type == "path" and windows_root(value):
-            out.append(f"{nid}.{p.name}: {value!r} is a Windows path (a drive or a network "
-                       "share): give the path on this system (relative paths are taken "
-                       "from the graph's folder)")
-        bad = output_name_problem(value) if is_output_name(p) else None
-        if bad is not None and not (allowed and bad[0]):
-            out.append(f"{nid}.{p.name}: {bad[1]}" + (" (`rotograph run` refuses it unless "
-                                                      "run with --allow-outside)" if bad[0]
-                                                      else ""))
-    return out
+    """The files the node reads named by a Windows drive or share (nothing here has one),
+    and its output names that `run` would refuse (outside --out, a folder, too long, a
+    Windows path): said before anything is evaluated, not after an hour of solving."""
+    out = [f"{nid}.{p.name}: {node.params[p.name]!r} is a Windows path (a drive or a "
+           "network share): give the path on this system (relative paths are taken from "
+           "the graph's folder)" for p in node.type.params
+           if p.type == "path" and isinstance(node.params.get(p.name), str)
+           and windows_root(node.params[p.name])]
+    return out + [f"{nid}.{name}: {why}" + (" (`rotograph run` refuses it unless run with "
+                                           "--allow-outside)" if outside else "")
+                  for name, outside, why in output_name_problems(node, allowed)]
+
+
+def refused_outputs(g: Graph, allowed: bool) -> list[str]:
+    """`NODE.PARAM: why` for each output name of a node that will run (muted writers
+    aside) that its writer would refuse: `run` stops on them before evaluating."""
+    return [f"{nid}.{name}: {why}" + (" (run with --allow-outside to allow this)"
+                                      if outside else "")
+            for nid, node in g.nodes.items() if node.type is not None and not node.mute
+            for name, outside, why in output_name_problems(node, allowed)]
 
 
 def cmd_nodes(args: argparse.Namespace) -> int:

@@ -74,6 +74,15 @@ def is_output_name(param: Any) -> bool:
     return getattr(param, "type", None) == "str" and getattr(param, "widget", None) == "file"
 
 
+_DEVICES = re.compile(r"(CON|PRN|AUX|NUL|COM[0-9]|LPT[0-9]|CONIN\$|CONOUT\$)", re.I)
+
+
+def windows_device(part: str) -> bool:
+    """Whether a path component is a Windows device name (`NUL`, `con.bvh`, `Aux .glb`):
+    Windows takes the name before the first dot, trailing spaces dropped, as the device."""
+    return bool(_DEVICES.fullmatch(part.split(".", 1)[0].rstrip(" ")))
+
+
 def output_name_problem(filename: str) -> tuple[bool, str] | None:
     """Why an output name is not a plain name under the output folder, as (outside, why):
     `outside` names one that `--allow-outside` allows; None when the name is plain. What
@@ -85,6 +94,13 @@ def output_name_problem(filename: str) -> tuple[bool, str] | None:
         return False, (f"output {filename!r} is a Windows path (a drive or a network "
                        "share): give a name under the output folder (--out)")
     parts = name.split("/")
+    mine = not (name.startswith("~") or Path(name).is_absolute())  # not the user's place
+    reserved = [c for c in parts if windows_device(c)] if mine else []
+    if reserved:  # a file (or folder) a studio's Windows machines cannot open or delete
+        return False, (f"output {filename!r}: {reserved[0]!r} is a name Windows reserves "
+                       "for a device (CON, PRN, AUX, NUL, COM0-9, LPT0-9, whatever the "
+                       "extension), which Windows machines sharing the output folder "
+                       "cannot open: give another name")
     if name and parts[-1] in ("", ".", ".."):  # was "PosixPath('.') has an empty name"
         return False, (f"output {filename!r} names a folder, not a file: give a file name "
                        "(renders/walk.bvh), or leave it empty for the node's own")
@@ -101,6 +117,22 @@ def output_name_problem(filename: str) -> tuple[bool, str] | None:
     if os.path.normpath(name).split(os.sep)[0] == "..":
         return True, f"output {filename!r} leaves the output folder"
     return None
+
+
+def output_name_problems(node: Any, allow_outside: bool = False
+                         ) -> list[tuple[str, bool, str]]:
+    """(param, outside, why) for each output name among a node's params (`is_output_name`) that
+    its writer would refuse once it ran (`output_name_problem`); names outside the output
+    folder only unless `allow_outside`. What `rotograph check` lists and what `run` and
+    `batch` refuse before anything is evaluated, not after the solve."""
+    out = []
+    for p in node.type.params:
+        value = node.params.get(p.name)
+        bad = output_name_problem(value) if is_output_name(p) and isinstance(value, str) \
+            else None
+        if bad is not None and not (allow_outside and bad[0]):
+            out.append((p.name, *bad))
+    return out
 
 
 def check_out_dir(out_dir: str | os.PathLike) -> Path:

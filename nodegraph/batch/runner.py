@@ -18,7 +18,7 @@ from typing import Any
 
 from ..document import graph_from_document, parse_document, read_document_file
 from ..errors import GraphFormatError, NodeGraphError
-from ..outputs import is_output_name, output_name_problem, run_lock
+from ..outputs import output_name_problems, run_lock
 from . import manifest as mf
 from . import tasks
 from .dask_config import lean
@@ -141,19 +141,11 @@ def prepare(opts: BatchOptions, out: Path, manifest: dict[str, Any], shots: list
 
 def output_problems(g: Any) -> list[tuple[str, str]]:
     """(node, why) for each output name of a shot that its writer would refuse once it
-    ran (outside the shot's folder, a folder, too long: `outputs.output_name_problem`;
-    a batch has no --allow-outside), muted writers aside."""
-    out = []
-    for nid, node in g.nodes.items():
-        if node.type is None or node.mute:
-            continue
-        for p in node.type.params:
-            value = node.params.get(p.name)
-            bad = output_name_problem(value) if is_output_name(p) and isinstance(value, str) \
-                else None
-            if bad is not None:
-                out.append((nid, bad[1]))
-    return out
+    ran (`outputs.output_name_problems`; a batch has no --allow-outside), muted writers
+    aside."""
+    return [(nid, why) for nid, node in g.nodes.items()
+            if node.type is not None and not node.mute
+            for _, _, why in output_name_problems(node)]
 
 
 def _payload(opts: BatchOptions, shot: Shot, text: str, base: Path, overrides: dict[str, Any],

@@ -1,0 +1,89 @@
+"""`rotograph run` refused a bad output name only when its writer ran: after the whole
+solve, and after the other writers had written their files. `rotograph batch` said it
+before a shot ran; `run` now does too (one helper, `outputs.output_name_problems`, serves
+`check`, `run` and `batch`), and a name Windows reserves for a device is refused by all."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from nodegraph import Graph
+from nodegraph.cli import main
+from nodegraph.outputs import output_name_problem, output_name_problems, output_path
+
+ROOT = Path(__file__).resolve().parents[1]
+WALK = ROOT / "graphs" / "walk_cycle.graph.json"
+BAD = ["../x.bvh", ".", "renders/", "x" * 5000 + ".bvh", "a\x00b.bvh", "CON", "aux.bvh",
+       "renders/nul/walk.bvh", "Com1 .bvh", "/tmp/elsewhere.bvh"]
+
+
+@pytest.mark.parametrize("name", BAD)
+def test_run_refuses_a_bad_output_name_before_it_evaluates_anything(tmp_path, capsys, name,
+                                                                    monkeypatch):
+    ran = []
+    monkeypatch.setattr(Graph, "evaluate", lambda *a, **k: ran.append(1))
+    doc = json.loads(WALK.read_text())
+    doc["nodes"]["bvh"]["params"]["filename"] = name  # NUL: only a graph file can hold it
+    graph = tmp_path / "g.graph.json"
+    graph.write_text(json.dumps(doc))
+    out = tmp_path / "out"
+    assert main(["run", str(graph), "--out", str(out), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert not ran and not out.exists()
+    assert err.startswith("error: bvh.filename: ") and "nothing evaluated" in err
+    assert "Traceback" not in err and "File name too long" not in err
+
+
+def test_run_with_allow_outside_refuses_only_what_it_cannot_allow(tmp_path, capsys,
+                                                                   monkeypatch):
+    ran = []
+    monkeypatch.setattr(Graph, "evaluate", lambda *a, **k: ran.append(1))
+    args = ["run", str(WALK), "--out", str(tmp_path / "out"), "--quiet", "--allow-outside"]
+    assert main([*args, "--set", "bvh.filename=renders/"]) == 1
+    assert "names a folder" in capsys.readouterr().err and not ran
+    assert main([*args, "--set", f"bvh.filename={tmp_path / 'aux' / 'w.bvh'}"]) == 0
+    assert ran == [1]  # the user's own folder named aux is theirs to name
+
+
+def test_a_muted_writer_is_not_refused(tmp_path, monkeypatch):
+    ran = []
+    monkeypatch.setattr(Graph, "evaluate", lambda *a, **k: ran.append(1))
+    doc = json.loads(WALK.read_text())
+    doc["nodes"]["bvh"]["params"]["filename"] = "."
+    doc["nodes"]["bvh"]["mute"] = True
+    graph = tmp_path / "g.graph.json"
+    graph.write_text(json.dumps(doc))
+    assert main(["run", str(graph), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    assert ran == [1]
+
+
+@pytest.mark.parametrize("name", ["CON", "prn.bvh", "Aux.tar.gz", "NUL .glb", "com7.mp4",
+                                  "LPT0.png", "renders/con/walk.bvh", "CONOUT$.csv"])
+def test_a_windows_device_name_is_refused_as_an_output(tmp_path, name):
+    outside, why = output_name_problem(name)
+    assert not outside and "Windows reserves" in why and "give another name" in why
+    with pytest.raises(Exception, match="Windows reserves"):
+        output_path(tmp_path, "bvh", name, ".bvh", allow_outside=True)
+
+
+@pytest.mark.parametrize("name", ["console.bvh", "auxiliary.glb", "walk.con.bvh", "com10.bvh",
+                                  "nul_walk.bvh", "renders/lpt/walk.bvh"])
+def test_names_that_only_begin_like_a_device_are_plain(name):
+    assert output_name_problem(name) is None
+
+
+def test_check_run_and_batch_share_one_list_of_refused_names():
+    g = Graph.load(WALK)
+    g.set_param("bvh", "filename", "../x.bvh")
+    g.set_param("gltf", "filename", "renders/")
+    assert output_name_problems(g.nodes["bvh"]) == [
+        ("filename", True, "output '../x.bvh' leaves the output folder")]
+    assert output_name_problems(g.nodes["bvh"], allow_outside=True) == []
+    (name, outside, why), = output_name_problems(g.nodes["gltf"], allow_outside=True)
+    assert name == "filename" and not outside and "names a folder" in why
+    from nodegraph.batch.runner import output_problems
+
+    assert [nid for nid, _ in output_problems(g)] == ["bvh", "gltf"]
