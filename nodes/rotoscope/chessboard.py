@@ -44,8 +44,7 @@ import numpy as np
 
 from nodes.anim.camera import Camera
 from nodes.rotoscope.calibrate import CalibrationError, calibration_flags
-from nodes.rotoscope.video_source import IMAGE_EXTS  # the footage's own lists: a camera's
-from nodes.rotoscope.view_files import VIDEO_EXTS  # clips are whatever the footage reads
+from nodes.rotoscope.video_source import IMAGE_EXTS, VIDEO_EXTS  # what the footage reads
 
 SEARCH_SCALES = (0.5, 0.75)  # detection image sizes tried in turn (see module doc)
 MAX_GRID_PX = 3.0
@@ -164,7 +163,8 @@ def read_views(path: str | Path, board: Chessboard, step: int = 10,
     import cv2
 
     p = Path(path)
-    files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_EXTS + VIDEO_EXTS) \
+    files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_EXTS + VIDEO_EXTS
+                   and f.is_file()) \
         if p.is_dir() else [p]
     frames: list[tuple[str, np.ndarray]] = []
     for f in files:

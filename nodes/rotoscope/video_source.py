@@ -34,6 +34,7 @@ from nodegraph import NodeError, NodeType, Output, Param, file_identity
 from nodegraph.params import utf8_fault
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
+VIDEO_EXTS = (".mp4", ".mov", ".avi", ".mkv", ".m4v", ".webm", ".mts", ".m2ts", ".ts", ".mxf")
 DEFAULT_CACHE = 64  # frames
 
 
@@ -624,6 +625,29 @@ def reopen_footage(ref: dict[str, Any]) -> FrameSource:
 _REOPENED = threading.local()
 
 
+def folder_problem(path: str) -> str | None:
+    """Why a folder cannot be read as an image sequence, or None when it holds pictures.
+    A folder named like a video (`cam04.mp4/`: an archive of the video unpacked, a
+    browser's download folder) is no video; what it holds is said, so the user can give
+    the video inside it."""
+    try:
+        inside = sorted(Path(path).iterdir(), key=lambda q: _natural_key(q.name))
+    except OSError as exc:
+        return f"{path}: cannot list the folder ({exc.strerror or exc})"
+    if any(q.suffix.lower() in IMAGE_EXTS for q in inside):
+        return None
+    videos = [q.name for q in inside if q.suffix.lower() in VIDEO_EXTS and q.is_file()]
+    if Path(path).suffix.lower() in VIDEO_EXTS:
+        what = f"{path}: a folder named like a video, not a video file"
+    else:
+        what = f"{path}: a folder with no pictures ({', '.join(IMAGE_EXTS)}) in it"
+    if videos:
+        shown = ", ".join(videos[:3]) + (" …" if len(videos) > 3 else "")
+        return f"{what}; it holds {shown}: give that file instead"
+    return (f"{what} (it holds {len(inside)} other file(s) and no pictures to read as an "
+            "image sequence): give the video file or a folder of numbered pictures")
+
+
 def open_source(path: str, fps: float | None = None,
                 cache_frames: int = DEFAULT_CACHE) -> FrameSource:
     """Pick the source kind from the path; raise FootageError with a clear reason. `fps`
@@ -632,6 +656,8 @@ def open_source(path: str, fps: float | None = None,
     if not path:
         raise FootageError("no footage file given")
     check_name(path)
+    if os.path.isdir(path) and (bad := folder_problem(path)):
+        raise FootageError(bad)
     if is_sequence(path):
         files = sequence_paths(path)
         for f in files:

@@ -10,9 +10,7 @@ from pathlib import Path
 
 from nodegraph import NodeError
 
-from .video_source import IMAGE_EXTS, FootageError, check_name
-
-VIDEO_EXTS = (".mp4", ".mov", ".avi", ".mkv", ".m4v", ".webm", ".mts", ".m2ts", ".ts", ".mxf")
+from .video_source import IMAGE_EXTS, VIDEO_EXTS, FootageError, check_name, folder_problem
 
 
 def _is_sequence_folder(p: Path) -> bool:
@@ -23,7 +21,18 @@ def _is_sequence_folder(p: Path) -> bool:
 
 
 def _view_name(q: Path) -> str:
-    return q.name if q.is_dir() else q.stem
+    """A view's name: a file's stem, a folder of pictures' name (`cam01.mp4/` of
+    pictures, named like the video it was made from, is view cam01)."""
+    return q.stem if not q.is_dir() or q.suffix.lower() in VIDEO_EXTS else q.name
+
+
+def _video_named_folders(paths: list[Path]) -> None:
+    """Refuse a folder named like a video that holds no pictures (`cam04.mp4/` holding
+    the video unpacked from an archive): it was taken as a view, then failed to open."""
+    for q in paths:
+        bad = folder_problem(str(q)) if q.is_dir() else None
+        if bad is not None:
+            raise NodeError(f"videos: {bad}")
 
 
 def _other_case(spec: str) -> str:
@@ -74,6 +83,7 @@ def video_paths(spec: str) -> dict[str, Path]:
             raise NodeError(f"videos: no video matches {spec}{others}")
     else:
         raise NodeError(f"videos: file not found: {spec}")
+    _video_named_folders(paths)
     names: dict[str, Path] = {}
     for q in paths:
         try:
