@@ -90,7 +90,8 @@ def test_a_calibration_read_in_the_wrong_unit_is_refused_naming_the_param(tmp_pa
 
 def test_a_centimetre_calibration_read_as_millimetres_names_the_unit(tmp_path) -> None:
     sk = humanoid17()
-    cm_as_mm = read_rig(anipose_toml(tmp_path / "cm.toml", 0.01))  # auto: 669 units apart
+    # auto reads it in cm (tests/test_calibration_units.py); a unit given wrong is named
+    cm_as_mm = read_rig(anipose_toml(tmp_path / "cm.toml", 0.01), unit="mm")
     assert cm_as_mm.imported["units"] == "mm -> m"
     seen = [triangulate_key(cm_as_mm, ideal_trace_key(
         cm_as_mm, _scaled(sk, 0.1), 0, np.array([0.0, 0.095, 0]),
@@ -118,7 +119,8 @@ def test_the_camera_rig_node_says_it_read_millimetres(tmp_path) -> None:
     r = g.add_node("rotoscope.camera_rig", params={
         "method": "calibrated", "file": str(anipose_toml(tmp_path / "calibration.toml", 1e-3))})
     g.evaluate()
-    assert any("read as millimetres" in w and "set unit" in w for w in g.warnings(r))
+    assert any("read as millimetres" in w and "set the camera_rig's `unit`" in w
+               for w in g.warnings(r))
     assert g.value(f"{r}.report")["import"]["units"] == "mm -> m"
 
 

@@ -46,4 +46,4 @@ def test_a_toml_without_a_unit_in_its_metadata_is_read_as_before(tmp_path):
     tables = {k: v for k, v in tomllib.loads(TOML.read_text()).items() if k != "metadata"}
     tables["metadata"] = {"adjusted": False, "error": 0.0}  # Pose2Sim's / Anipose's
     rig = read_rig(_write_toml(tmp_path / "calib.toml", tables))
-    assert rig.imported["units"] == "m" and rig.imported["unit_read"] == "auto"
+    assert rig.imported["units"] == "m" and rig.imported["unit_read"].startswith("auto: ")

@@ -12,6 +12,7 @@ from nodes.anim.rig import METHODS, CameraRig, two_view_rig
 
 from .rig_checks import check_rig, lens_fold
 from .rig_import import LENSES, SIZE_FITS, UNITS, UPS, read_rig
+from .rig_units import unit_warning
 
 
 def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
@@ -30,9 +31,9 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
                 RecursionError) as exc:
             raise NodeError(f"cannot use calibration {params['file']}: {exc}") from None
         warn_lens_folds(ctx, params["file"], rig.cameras)
-        if rig.imported.get("unit_read", "").startswith("auto: "):
-            ctx.warn(f"{params['file']}: lengths read as millimetres ("
-                     f"{rig.imported['unit_read'].removeprefix('auto: ')}); set unit if not")
+        said = unit_warning(params["file"], rig.imported)
+        if said:
+            ctx.warn(said)
         if rig.imported.get("no_floor"):
             ctx.warn(no_floor_note(params["file"], rig))
         cams = _renamed(rig.cameras, params.get("rename") or {})
@@ -134,8 +135,9 @@ CAMERA_RIG = NodeType(
                   "(turned to rotograph's +Y by (x, y, z) -> (x, z, -y)), Y for rig JSON"),
         Param("unit", "choice", "auto", choices=tuple(UNITS),
               doc="calibrated TOML / EasyMocap / multical: the file's length unit (Pose2Sim "
-                  "writes m, Anipose its board's unit, usually mm); auto: m, or mm when the "
-                  "cameras are over 100 units apart. Other formats say their own"),
+                  "writes m, Anipose its board's unit, usually mm); auto: the unit in which "
+                  "an actor where the views meet fills a capture's share of the picture "
+                  "(warned unless m). Other formats say their own"),
         Param("lens", "choice", "auto", choices=LENSES,
               doc="calibrated: the lens model of cameras whose file does not say it (an "
                   "OpenCV FileStorage file with 4 distortion coefficients: cv2.fisheye's "

@@ -57,7 +57,7 @@ import tomllib
 import xml.etree.ElementTree as ET
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -71,25 +71,17 @@ from nodes.anim.camera import (
 from nodes.anim.rig import RIG_FORMAT, CameraRig, rig_from_dict
 from nodes.anim.units import METRIC
 
+from .rig_units import (
+    STAGE,
+    STEREO,
+    UnitRule,
+    camera_spread,
+    guess_unit,
+)
+
 Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 UPS = ("auto", "z", "y")
 UNITS = {"auto": 0.0, **METRIC}  # metres per file unit; auto: decided from the file
-MM_SPREAD = 100.0  # cameras further apart than this (file units) are read in millimetres
-# a stereo pair's baseline: over 20 m is no stereo rig filming one actor, and two cameras
-# under 20 mm apart see no depth at a few metres
-STEREO_MM_SPREAD = 20.0
-
-
-class UnitRule(NamedTuple):
-    """How `unit` auto reads a file whose lengths are in no stated unit: millimetres when
-    its cameras are more than `spread` file units apart, which no `what` is in metres."""
-
-    spread: float
-    what: str
-
-
-STAGE = UnitRule(MM_SPREAD, "stage")
-STEREO = UnitRule(STEREO_MM_SPREAD, "stereo rig")
 # the lens model where the file does not say it (a 4-coefficient FileStorage distortion is
 # cv2.fisheye's k1..k4 or the pinhole's k1 k2 p1 p2: only the user knows)
 LENSES = ("auto", "pinhole", "fisheye")
@@ -125,28 +117,22 @@ def read_rig(path: str | Path, up: str = "auto", unit: str = "auto",
     return rig
 
 
-def camera_spread(cams: tuple[Camera, ...] | list[Camera]) -> float:
-    """The largest distance between two cameras' centres (file units)."""
-    c = np.array([cam.center for cam in cams])
-    return float(np.max(np.linalg.norm(c[:, None] - c[None], axis=-1))) if len(c) else 0.0
-
-
 def _in_metres(rig: CameraRig, unit: str, rule: UnitRule = STAGE) -> CameraRig:
     """A TOML / EasyMocap rig with its translations turned from the file's unit into
-    metres (`unit` auto: millimetres when the cameras are more than `rule.spread` apart)."""
-    spread = camera_spread(rig.cameras)
+    metres (`unit` auto: the file's word, else `rig_units.guess_unit`)."""
     said = rig.imported.get("unit_in_file")
+    doubt = None
     if unit == "auto" and said is not None:  # a compact rig's spread would say metres
         unit, how = said
     elif unit == "auto":
-        unit, how = ("mm", f"auto: cameras up to {spread:.4g} units apart, more than "
-                     f"{rule.spread:g} m is no {rule.what}") if spread > rule.spread \
-            else ("m", "auto")
+        unit, how, doubt = guess_unit(rig.cameras, rule)
     else:
         how = "given"
     k = UNITS[unit]
     meta = {**{k: v for k, v in rig.imported.items() if k != "unit_in_file"},
             "units": f"{unit} -> m" if unit != "m" else "m", "unit_read": how}
+    if doubt is not None:
+        meta["unit_doubt"] = doubt
     if k == 1.0:
         return CameraRig(rig.method, rig.cameras, rig.focal_point, rig.image_fit, meta)
     cams = tuple(replace(c, t=c.t * k) for c in rig.cameras)
@@ -421,7 +407,7 @@ def toml_unit(doc: dict[str, Any]) -> tuple[str, str] | None:
     """(unit, how) when a TOML calibration's metadata says its length unit: FreeMoCap
     gives its charuco board's square in mm (`[metadata] charuco_square_size`, or
     `[metadata.board] square_length_mm` since 2.0), the unit of its translations. Its
-    webcams can stand closer than the 100 units that `auto` takes for millimetres."""
+    webcams on a desk are framed unlike an actor on a stage, which `auto` judges by."""
     meta = doc.get("metadata")
     board = meta.get("board") if isinstance(meta, dict) else None
     if isinstance(board, dict) and "square_length_mm" in board:

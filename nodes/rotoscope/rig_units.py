@@ -1,0 +1,152 @@
+"""How `unit = auto` reads a calibration whose file does not say its length unit (TOML,
+EasyMocap, multical, JARVIS, OpenCV stereo: the board's unit, metres, centimetres or
+millimetres as whoever calibrated chose).
+
+Every length in such a file scales with its unit, so no distance alone tells a rig of
+cameras 6.7 m apart in centimetres (669 units) from one 0.67 m apart in millimetres: the
+old rule (millimetres past 100 units apart) read every centimetre rig as millimetres.
+What does not scale is the picture: the cameras' focal lengths are in pixels. Where the
+cameras' optical axes meet (where the actor stands, for a rig round the actor), a person
+of PERSON_M fills f * PERSON_M / (depth * height) of each picture; read in the right unit
+that share is a capture's (the Pose2Sim demo's phones: 0.41-0.46), read 10 or 100 times
+too small or large it is 4 % or 4 times the picture. So the unit is the one whose share
+lies nearest FRAMING (a factor of 10 either way covers a person from a wide shot to one
+filling the frame). A rig whose axes meet nowhere in its pictures (a stereo pair looking
+in parallel) falls back to its spread: the unit that makes it nearest a typical rig's
+(`UnitRule.typical`: for a stage 0.5-50 units apart is metres, 50-1581 centimetres,
+past that millimetres). The reason is said in `import.unit_read`, and
+`rotoscope.camera_rig` warns whenever auto read another unit than metres, or could not
+tell two apart.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from nodes.anim.camera import Camera
+from nodes.anim.units import METRIC
+
+PERSON_M = 1.7  # the actor the framing is judged by
+FRAMING = 0.35  # share of the picture's height such an actor fills in a capture
+MEET_ANGLE_DEG = 5.0  # optical axes this far apart (at least two) meet at one place
+DOUBT = 0.25  # log10: two units whose readings fit within this of each other are a doubt
+NAMES = {"m": "metres", "cm": "centimetres", "mm": "millimetres"}
+
+
+class UnitRule(NamedTuple):
+    """What `unit` auto takes a rig for where its views meet nowhere: `what` spread about
+    `typical` metres apart, in one of `units`."""
+
+    typical: float
+    what: str
+    units: tuple[str, ...] = tuple(METRIC)
+
+
+# a stage round an actor: 0.5-50 units apart is metres, 50-1581 centimetres, past that
+# millimetres; a stereo pair's baseline: metres up to 20 units, past that millimetres (a
+# pair 20 m apart films no one actor, one 20 mm apart sees no depth at a few metres; a
+# parallel pair in centimetres cannot be told from one in millimetres: said)
+STAGE = UnitRule(5.0, "stage")
+STEREO = UnitRule(20.0 / np.sqrt(1000.0), "stereo pair", ("m", "mm"))
+
+
+class UnitGuess(NamedTuple):
+    unit: str  # a key of METRIC
+    how: str  # why, as `import.unit_read` says it ("auto: ...")
+    doubt: str | None  # the unit that fits nearly as well, if any
+
+
+def camera_spread(cams: Sequence[Camera]) -> float:
+    """The largest distance between two cameras' centres (file units)."""
+    c = np.array([cam.center for cam in cams])
+    return float(np.max(np.linalg.norm(c[:, None] - c[None], axis=-1))) if len(c) else 0.0
+
+
+def where_views_meet(cams: Sequence[Camera]) -> np.ndarray | None:
+    """The point nearest every camera's optical axis (least squares), when the axes do
+    meet there: at least two of them MEET_ANGLE_DEG apart, and the point in front of
+    every camera and inside its picture (half a picture's margin); else None."""
+    axes = np.array([c.R[2] for c in cams])
+    if len(cams) < 2 or np.min(axes @ axes.T) > np.cos(np.radians(MEET_ANGLE_DEG)):
+        return None
+    A = np.zeros((3, 3))
+    b = np.zeros(3)
+    for c, d in zip(cams, axes, strict=True):
+        P = np.eye(3) - np.outer(d, d)
+        A += P
+        b += P @ c.center
+    try:
+        point = np.linalg.solve(A, b)
+    except np.linalg.LinAlgError:
+        return None
+    for c in cams:
+        x = c.R @ point + c.t
+        if not np.isfinite(x).all() or x[2] <= 0:
+            return None
+        u, v = (c.K @ (x / x[2]))[:2]
+        w, h = c.size
+        if not (-0.5 * w <= u <= 1.5 * w and -0.5 * h <= v <= 1.5 * h):
+            return None
+    return point
+
+
+def framing_per_unit(cams: Sequence[Camera], point: np.ndarray) -> float:
+    """The share of the picture's height a person PERSON_M file units tall fills at
+    `point` (median over the cameras): divided by metres per unit, that person's share."""
+    shares = [c.K[1, 1] * PERSON_M / (float((c.R @ point + c.t)[2]) * c.size[1])
+              for c in cams]
+    return float(np.median(shares))
+
+
+def _best(fits: dict[str, float], doubt: float = DOUBT) -> tuple[str, str | None]:
+    """The unit whose reading fits best (log10 distance), and the next one when it fits
+    within `doubt` of it."""
+    order = sorted(fits, key=fits.__getitem__)
+    close = fits[order[1]] - fits[order[0]] < doubt
+    return order[0], order[1] if close else None
+
+
+def _percent(share: float) -> str:
+    return f"{100 * share:.2g} %" if share < 10 else f"{share:.3g} times"
+
+
+def unit_warning(file: str, imported: Mapping[str, Any]) -> str | None:
+    """What `rotoscope.camera_rig` says of the unit an imported rig's `unit` auto read
+    (`import.units`, `unit_read`, `unit_doubt`): a unit other than metres, or one another
+    fits nearly as well; None for metres, a unit given, or one the file states."""
+    how = str(imported.get("unit_read", ""))
+    if not how.startswith("auto: "):
+        return None
+    unit, doubt = str(imported.get("units", "m")).split()[0], imported.get("unit_doubt")
+    if unit == "m" and doubt is None:
+        return None
+    why = how.removeprefix("auto: ")
+    if doubt is not None:
+        return (f"{file}: lengths read as {NAMES[unit]}, but they may be {NAMES[doubt]} "
+                f"({why}): set the camera_rig's `unit` to the calibration's")
+    return f"{file}: lengths read as {NAMES[unit]} ({why}); set the camera_rig's `unit` if not"
+
+
+def guess_unit(cams: Sequence[Camera], rule: UnitRule) -> UnitGuess:
+    """The length unit of a file that does not say it (see the module doc)."""
+    point = where_views_meet(cams)
+    if point is not None:
+        share = framing_per_unit(cams, point)
+        fits = {u: abs(np.log10(share / k / FRAMING)) for u, k in METRIC.items()}
+        unit, doubt = _best(fits)
+        others = ", ".join(f"in {u} {_percent(share / k)}" for u, k in METRIC.items()
+                           if u != unit)
+        how = (f"auto: read in {unit}, a {PERSON_M:g} m actor where the cameras' views meet "
+               f"fills {_percent(share / METRIC[unit])} of the picture's height, as in a "
+               f"capture ({others})")
+        return UnitGuess(unit, how, doubt)
+    spread = camera_spread(cams)
+    fits = {u: abs(np.log10(spread * METRIC[u] / rule.typical)) for u in rule.units}
+    unit, doubt = _best(fits, np.inf)  # rigs of every size: a spread alone never tells
+    how = (f"auto: the cameras' views meet nowhere in their pictures, and they stand up to "
+           f"{spread:.4g} units apart: {spread * METRIC[unit]:.3g} m as {unit}, where a "
+           f"{rule.what} is about {rule.typical:.2g} m across")
+    return UnitGuess(unit, how, doubt)
