@@ -232,10 +232,23 @@ def _rotation(R: np.ndarray, where: str) -> np.ndarray:
 def _rodrigues(v: Any, where: str) -> np.ndarray:
     import cv2
 
-    a = np.asarray(v, float)
+    if v is None:
+        raise RigImportError(f"{where}: missing (a Rodrigues vector or a 3x3 matrix, "
+                             "world -> camera)")
+    a = np.asarray(_matrix(v, (-1,), where), float)
     if a.size == 9:
         return _rotation(a.reshape(3, 3), where)
-    return cv2.Rodrigues(_matrix(a, (3,), where))[0]
+    a = _matrix(a, (3,), where)
+    turn = float(np.linalg.norm(a))
+    if turn > 2 * np.pi:  # no calibration writes a turn past a whole one
+        raise RigImportError(
+            f"{where}: {short_repr(a.tolist(), 60)} turns by {turn:.4g} rad "
+            f"({np.degrees(turn):.4g} deg) as a Rodrigues vector (axis x angle in radians, "
+            "at most pi as calibrations write it): these look like Euler angles in "
+            "degrees. Give the rotation as a Rodrigues vector or a 3x3 world -> camera "
+            "matrix (e.g. scipy's Rotation.from_euler(order, angles, degrees=True)"
+            ".as_rotvec())")
+    return cv2.Rodrigues(a)[0]
 
 
 # --- rotograph JSON ------------------------------------------------------------------
@@ -365,7 +378,8 @@ def _opencv_toml(p: Path, text: str, up: str, lens: str = "auto") -> CameraRig:
     for section, default_name, c in tables:
         where = f"{p} [{section}]"
         K = _matrix(c["matrix"], (3, 3), f"{where} matrix")
-        dist = _matrix(c.get("distortions", [0.0] * 4), (-1,), f"{where} distortions")
+        # none, or an empty list (an ideal camera): no distortion
+        dist = _matrix(c.get("distortions") or [0.0] * 4, (-1,), f"{where} distortions")
         R = _rodrigues(c.get("rotation"), f"{where} rotation")
         t = _matrix(c.get("translation"), (3,), f"{where} translation")
         if "size" not in c:
@@ -469,10 +483,21 @@ def _lens_dist(dist: np.ndarray, model: str, where: str) -> np.ndarray:
 
 
 def _dist5(dist: np.ndarray, where: str) -> np.ndarray:
-    if dist.size not in (4, 5, 8, 12, 14) or not np.isfinite(dist).all():
-        raise RigImportError(f"{where}: distortion needs 4, 5, 8, 12 or 14 OpenCV "
-                             f"coefficients, got {dist.size}")
-    return np.concatenate([dist, np.zeros(5 - dist.size)]) if dist.size == 4 else dist
+    """OpenCV's coefficients, at least 5. One or two are radial only (k1, k1 k2: COLMAP's
+    and others' radial models), first in every convention; three could be k1 k2 k3 or
+    k1 k2 p1, so they are refused naming both."""
+    if not np.isfinite(dist).all():
+        raise RigImportError(f"{where}: distortion coefficients that are not finite numbers "
+                             f"({short_repr(dist.tolist(), 80)})")
+    if dist.size == 3:
+        raise RigImportError(f"{where}: 3 distortion coefficients are k1 k2 k3 (radial only) "
+                             "or k1 k2 p1: write them as OpenCV's 5, k1 k2 p1 p2 k3 (e.g. "
+                             "[k1, k2, 0, 0, k3] for a radial-only model)")
+    if dist.size not in (1, 2, 4, 5, 8, 12, 14):
+        raise RigImportError(f"{where}: distortion needs OpenCV's 4, 5, 8, 12 or 14 "
+                             f"coefficients (k1 k2 p1 p2 [k3 [k4 k5 k6 [s1..s4 [tx ty]]]]), "
+                             f"or radial k1 [k2]; got {dist.size}")
+    return np.concatenate([dist, np.zeros(5 - dist.size)]) if dist.size < 5 else dist
 
 
 # --- Qualisys .qca.txt ----------------------------------------------------------------

@@ -1,0 +1,74 @@
+"""Camera fields other tools write differently, in a Pose2Sim / Anipose TOML: rotations
+typed as Euler angles in degrees (read as a Rodrigues vector turning by 101 rad, the
+cameras pointing anywhere, nothing said), a missing rotation ("got array(nan)"), an
+empty distortion list (an ideal camera: refused as "expected finite numbers, got []"),
+radial-only distortions (k1, or k1 k2: refused as not OpenCV's 4, 5, 8, 12 or 14)."""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from test_foreign_calibrations import TOML, _write_toml
+
+from nodes.rotoscope.rig_import import RigImportError, read_rig
+
+BASE = {k: v for k, v in tomllib.loads(TOML.read_text()).items() if k != "metadata"}
+
+
+def _toml(tmp_path, change) -> str:
+    tables = copy.deepcopy(BASE)
+    for t in tables.values():
+        change(t)
+    return str(_write_toml(tmp_path / "calib.toml", tables))
+
+
+def test_euler_angles_in_degrees_are_refused_naming_what_to_give(tmp_path) -> None:
+    def euler(t):
+        t["rotation"] = Rotation.from_rotvec(t["rotation"]).as_euler("xyz", degrees=True
+                                                                    ).tolist()
+    with pytest.raises(RigImportError, match=r"\[cam01\] rotation: .* turns by .* rad .* as "
+                       r"a Rodrigues vector .*look like Euler angles in degrees.*3x3"):
+        read_rig(_toml(tmp_path, euler))
+
+
+def test_a_rodrigues_vector_past_half_a_turn_is_still_a_rotation(tmp_path) -> None:
+    ref = read_rig(TOML)
+
+    def long_way(t):  # the same rotation the other way round: angle 2 pi - a
+        v = np.array(t["rotation"])
+        a = np.linalg.norm(v)
+        t["rotation"] = (-v / a * (2 * np.pi - a)).tolist()
+    got = read_rig(_toml(tmp_path, long_way))
+    for a, b in zip(got.cameras, ref.cameras, strict=True):
+        assert np.allclose(a.R, b.R, atol=1e-9)
+
+
+def test_a_missing_rotation_is_named(tmp_path) -> None:
+    with pytest.raises(RigImportError, match=r"\[cam01\] rotation: missing \(a Rodrigues "
+                       r"vector or a 3x3 matrix"):
+        read_rig(_toml(tmp_path, lambda t: t.pop("rotation")))
+
+
+def test_an_empty_distortion_list_is_an_ideal_lens(tmp_path) -> None:
+    got = read_rig(_toml(tmp_path, lambda t: t.__setitem__("distortions", [])))
+    assert all(not np.any(c.dist) for c in got.cameras)
+
+
+@pytest.mark.parametrize("n", [1, 2])
+def test_radial_only_distortions_are_k1_k2(tmp_path, n) -> None:
+    got = read_rig(_toml(tmp_path, lambda t: t.__setitem__("distortions",
+                                                           [-0.05, 0.02][:n])))
+    assert got.cameras[0].dist.tolist() == [-0.05, 0.02, 0.0, 0.0, 0.0][:n] + [0.0] * (5 - n)
+
+
+def test_three_or_fifteen_coefficients_are_refused_saying_how_to_write_them(tmp_path) -> None:
+    with pytest.raises(RigImportError, match=r"3 distortion coefficients are k1 k2 k3 .*or "
+                       r"k1 k2 p1: write them as OpenCV's 5"):
+        read_rig(_toml(tmp_path, lambda t: t.__setitem__("distortions", [0.1, 0.0, 0.01])))
+    with pytest.raises(RigImportError, match=r"OpenCV's 4, 5, 8, 12 or 14 coefficients .*got "
+                       "15"):
+        read_rig(_toml(tmp_path, lambda t: t.__setitem__("distortions", [0.0] * 15)))
