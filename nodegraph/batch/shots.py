@@ -19,14 +19,18 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import NodeGraphError
-from ..fileio import MiB, UnreadableFile, read_bounded_text
+from ..fileio import NAME_MAX, MiB, UnreadableFile, read_bounded_text
 from ..graph import Graph
+from ..outputs import windows_device
+from ..params import short_repr
 from .manifest import NAME as MANIFEST_NAME
 
 SHOT_FORMAT, SHOT_VERSION = "rotograph.shot", 1
 MAX_SHOTS_BYTES = 64 * MiB  # a shots CSV or shot file: far past any show's
 RESERVED = ("shot",)
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")
+# the staging folder a shot is evaluated in, `.<name>.partial-XXXXXXXX`, beside its folder
+MAX_SHOT_NAME = NAME_MAX - len("..partial-") - 8
 
 
 @dataclass
@@ -70,8 +74,25 @@ def read_shots(source: str | Path) -> list[Shot]:
 
 
 def _check_name(name: str, where: str) -> str:
+    """The shot's name, which names its output folder: refused now, naming the row or
+    file, where the folder could not be made or shared (the OS's "File name too long"
+    when the shot ran, a name Windows cannot open, two names Windows takes for one)."""
     if not _NAME.match(name) or name in (".", ".."):
         raise ShotsError(f"{where}: shot name {name!r} must be letters, digits, '_', '-', '.'")
+    if len(name.encode()) > MAX_SHOT_NAME:
+        raise ShotsError(f"{where}: shot name {short_repr(name, 40)} is {len(name.encode())} "
+                         f"bytes long; at most {MAX_SHOT_NAME} fit (a folder name is at most "
+                         f"{NAME_MAX} bytes, and the shot's staging folder beside it holds "
+                         "the name too)")
+    if windows_device(name):
+        raise ShotsError(f"{where}: shot name {name!r} is a name Windows reserves for a device "
+                         "(CON, PRN, AUX, NUL, COM0-9, LPT0-9, whatever the extension): "
+                         "Windows machines sharing the output folder cannot open its folder; "
+                         "rename the shot")
+    if name.endswith("."):
+        raise ShotsError(f"{where}: shot name {name!r} ends in '.', which Windows drops "
+                         f"(its folder is {name.rstrip('.')!r} there, another shot's name): "
+                         "rename the shot")
     if name.casefold() == MANIFEST_NAME:  # its folder would stand where the manifest goes
         raise ShotsError(f"{where}: shot name {name!r} is the batch's own manifest file "
                          "in the output folder: rename the shot")
