@@ -261,7 +261,9 @@ def _parse_hierarchy(cur: _Cursor) -> list[_Node]:
         else:
             raise cur.error(f"unexpected {_shown(tok)} in joint {name!r}", n)
     if cur.peek() is not None and cur.peek().upper() == "ROOT":
-        raise cur.error("more than one ROOT is not supported")
+        raise cur.error("a second ROOT: the file holds more than one skeleton (a prop or "
+                        "another figure beside the first); rotograph reads one: export the "
+                        "figure alone")
     return nodes
 
 
@@ -387,12 +389,15 @@ def read_bvh_data(path: str | Path, scale: float | str | None = None,
         raise BvhError(str(e).removeprefix(f"{path}: "), 0, str(path)) from None
     except OSError as e:
         raise BvhError(f"cannot read: {e.strerror or e}", 0, str(path)) from None
-    try:
-        text, legacy = raw.decode("utf-8"), ""
-    except UnicodeDecodeError as exc:  # Windows tools write joint names in their code page
-        text = raw.decode("cp1252", errors="replace")
-        legacy = (f"not UTF-8 (byte {exc.start}): read as Windows-1252/Latin-1 text, so "
-                  "accented joint names keep their letters")
+    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):  # UTF-16 (PowerShell's `>`, .NET tools)
+        text, legacy = raw.decode("utf-16", errors="replace"), ""
+    else:
+        try:
+            text, legacy = raw.decode("utf-8"), ""
+        except UnicodeDecodeError as exc:  # Windows tools write names in their code page
+            text = raw.decode("cp1252", errors="replace")
+            legacy = (f"not UTF-8 (byte {exc.start}): read as Windows-1252/Latin-1 text, "
+                      "so accented joint names keep their letters")
     data = parse_bvh(text, scale=scale, name=path.stem, path=str(path), up=up,
                      need_motion=need_motion)
     if legacy:
@@ -426,6 +431,21 @@ def _rest_points(nodes: list[_Node], offsets: np.ndarray) -> np.ndarray:
     return np.vstack([pos, np.array(ends).reshape(-1, 3)])
 
 
+_COMMA_NUMBER = re.compile(r"(?<=\d),(?=\d)")
+_POINT_NUMBER = re.compile(r"\d\.\d")
+
+
+def _decimal_points(text: str) -> tuple[str, str]:
+    """The text with decimal commas as points, and a note, for a file written under a
+    locale that writes them (0,0333333): BVH separates numbers by white space, so a comma
+    between digits in a file with no decimal point anywhere is one."""
+    if _POINT_NUMBER.search(text) or not _COMMA_NUMBER.search(text):
+        return text, ""
+    return (_COMMA_NUMBER.sub(".", text),
+            "numbers written with decimal commas (0,5: a locale that writes them): read as "
+            "decimal points")
+
+
 def parse_bvh(text: str, scale: float | str | None = None, name: str = "bvh",
               path: str | None = None, up: str = "Y", need_motion: bool = True) -> BvhData:
     """Read BVH text into Y-up metres.
@@ -438,7 +458,8 @@ def parse_bvh(text: str, scale: float | str | None = None, name: str = "bvh",
         scale = DEFAULT_SCALE if scale is None else float(scale)
         if not scale > 0:
             raise ValueError(f"scale must be positive, got {scale}")
-    lines = _lines(text.removeprefix("\ufeff"))  # a UTF-8 byte-order mark
+    text, commas = _decimal_points(text.removeprefix("\ufeff"))  # a UTF-8 byte-order mark
+    lines = _lines(text)
     motion_at = next((k for k, (_, ts) in enumerate(lines) if ts[0].upper() == "MOTION"),
                      len(lines))
     cur = _Cursor(lines[:motion_at], path)
@@ -448,6 +469,8 @@ def parse_bvh(text: str, scale: float | str | None = None, name: str = "bvh",
     n_channels = sum(len(nd.channels) for nd in nodes)
     values, declared, frame_time, notes = _parse_motion(lines, motion_at, n_channels, path,
                                                         need_motion)
+    if commas:
+        notes.insert(0, commas)
     if values.shape[0] == 0:
         if need_motion:
             raise BvhError("the file has no complete frame of motion", 0, path)

@@ -237,9 +237,12 @@ def sniff_kind(path: str) -> str | None:
     try:
         check_regular(path, "skeleton file")
         with open(path, "rb") as fh:
-            head = fh.read(256).lstrip(b"\xef\xbb\xbf \t\r\n")
+            head = fh.read(256)
     except (OSError, UnreadableFile):
         return None
+    if head[:2] in (b"\xff\xfe", b"\xfe\xff"):  # UTF-16 text (PowerShell's `>`)
+        head = head.decode("utf-16", errors="replace").encode("utf-8", errors="replace")
+    head = head.lstrip(b"\xef\xbb\xbf \t\r\n")
     if head[:9].upper() == b"HIERARCHY":
         return "bvh"
     if head[:4] == b"glTF" or (head[:1] == b"{" and b'"asset"' in head):
