@@ -187,6 +187,18 @@ def test_a_stage_that_meets_nowhere_reads_by_its_spread():
         assert got == unit and doubt is not None
 
 
+def test_a_camera_aimed_elsewhere_does_not_decide(tmp_path):
+    """A rig of four round the actor and one aimed at the ceiling (or at another stage):
+    the four decide."""
+    cams = stage(4, 6.0, 0.4)
+    K = cams[0].K
+    odd = look_at("top", np.array([0.0, 2.5, 3.5]), np.array([0.0, 9.0, 3.6]), K, SIZE)
+    point, seeing = where_views_meet([*cams, odd])
+    assert odd not in seeing and len(seeing) == 4
+    for unit, k in UNITS.items():
+        assert guess_unit(_scaled([*cams, odd], k), STAGE).unit == unit
+
+
 def test_the_camera_rig_node_names_the_unit_it_took_for_a_centimetre_file(tmp_path):
     import nodes
     from nodegraph import Graph, Registry

@@ -65,10 +65,22 @@ def camera_spread(cams: Sequence[Camera]) -> float:
     return float(np.max(np.linalg.norm(c[:, None] - c[None], axis=-1))) if len(c) else 0.0
 
 
-def where_views_meet(cams: Sequence[Camera]) -> np.ndarray | None:
-    """The point nearest every camera's optical axis (least squares), when the axes do
-    meet there: at least two of them MEET_ANGLE_DEG apart, and the point in front of
-    every camera and inside its picture (half a picture's margin); else None."""
+def _sees(c: Camera, point: np.ndarray) -> bool:
+    """Whether `point` is in front of the camera and inside its picture (with half a
+    picture's margin)."""
+    x = c.R @ point + c.t
+    if not np.isfinite(x).all() or x[2] <= 0:
+        return False
+    u, v = (c.K @ (x / x[2]))[:2]
+    w, h = c.size
+    return bool(-0.5 * w <= u <= 1.5 * w and -0.5 * h <= v <= 1.5 * h)
+
+
+def where_views_meet(cams: Sequence[Camera]) -> tuple[np.ndarray, list[Camera]] | None:
+    """The point nearest every camera's optical axis (least squares) and the cameras that
+    see it, when the axes do meet there: at least two of them MEET_ANGLE_DEG apart, and
+    the point in front of and inside the picture of at least two cameras and half of them
+    (a camera of the rig aimed elsewhere does not decide); else None."""
     axes = np.array([c.R[2] for c in cams])
     if len(cams) < 2 or np.min(axes @ axes.T) > np.cos(np.radians(MEET_ANGLE_DEG)):
         return None
@@ -82,15 +94,8 @@ def where_views_meet(cams: Sequence[Camera]) -> np.ndarray | None:
         point = np.linalg.solve(A, b)
     except np.linalg.LinAlgError:
         return None
-    for c in cams:
-        x = c.R @ point + c.t
-        if not np.isfinite(x).all() or x[2] <= 0:
-            return None
-        u, v = (c.K @ (x / x[2]))[:2]
-        w, h = c.size
-        if not (-0.5 * w <= u <= 1.5 * w and -0.5 * h <= v <= 1.5 * h):
-            return None
-    return point
+    seeing = [c for c in cams if _sees(c, point)]
+    return (point, seeing) if len(seeing) >= max(2, (len(cams) + 1) // 2) else None
 
 
 def framing_per_unit(cams: Sequence[Camera], point: np.ndarray) -> float:
@@ -132,9 +137,9 @@ def unit_warning(file: str, imported: Mapping[str, Any]) -> str | None:
 
 def guess_unit(cams: Sequence[Camera], rule: UnitRule) -> UnitGuess:
     """The length unit of a file that does not say it (see the module doc)."""
-    point = where_views_meet(cams)
-    if point is not None:
-        share = framing_per_unit(cams, point)
+    met = where_views_meet(cams)
+    if met is not None:
+        share = framing_per_unit(met[1], met[0])
         fits = {u: abs(np.log10(share / k / FRAMING)) for u, k in METRIC.items()}
         unit, doubt = _best(fits)
         others = ", ".join(f"in {u} {_percent(share / k)}" for u, k in METRIC.items()
