@@ -16,7 +16,7 @@ from .document import loaded_problems
 from .errors import GraphFormatError, NodeGraphError
 from .fileio import windows_root
 from .graph import Graph
-from .outputs import check_out_dir, output_name_problems
+from .outputs import check_out_dir, output_name_problems, refused_output_names
 from .progress import CliProgress
 from .registry import default_registry
 
@@ -259,12 +259,11 @@ def _path_problems(nid: str, node: Any, allowed: bool) -> list[str]:
 
 
 def refused_outputs(g: Graph, allowed: bool) -> list[str]:
-    """`NODE.PARAM: why` for each output name of a node that will run (muted writers
-    aside) that its writer would refuse: `run` stops on them before evaluating."""
+    """`NODE.PARAM: why` for each output name of a node that will run that its writer
+    would refuse: `run` stops on them before evaluating."""
     return [f"{nid}.{name}: {why}" + (" (run with --allow-outside to allow this)"
                                       if outside else "")
-            for nid, node in g.nodes.items() if node.type is not None and not node.mute
-            for name, outside, why in output_name_problems(node, allowed)]
+            for nid, name, outside, why in refused_output_names(g.nodes, allowed)]
 
 
 def cmd_nodes(args: argparse.Namespace) -> int:

@@ -135,6 +135,16 @@ def output_name_problems(node: Any, allow_outside: bool = False
     return out
 
 
+def refused_output_names(nodes: Mapping[str, Any], allow_outside: bool = False
+                         ) -> list[tuple[str, str, bool, str]]:
+    """(node, param, outside, why) of `output_name_problems` for every node of a graph
+    that will run: muted and bypassed nodes write nothing, placeholders run not at all.
+    What `rotograph run` and `batch` stop on before evaluating."""
+    return [(nid, *bad) for nid, node in nodes.items()
+            if node.type is not None and not (node.mute or node.bypass)
+            for bad in output_name_problems(node, allow_outside)]
+
+
 def check_out_dir(out_dir: str | os.PathLike) -> Path:
     """The output folder, resolved; a clear error when it names a file."""
     root = Path(out_dir).expanduser().resolve()

@@ -87,3 +87,14 @@ def test_check_run_and_batch_share_one_list_of_refused_names():
     from nodegraph.batch.runner import output_problems
 
     assert [nid for nid, _ in output_problems(g)] == ["bvh", "gltf"]
+
+
+@pytest.mark.parametrize("how", ["mute", "bypass"])
+def test_a_writer_that_will_not_run_is_not_refused_by_run_or_batch(tmp_path, how):
+    from nodegraph.batch.runner import output_problems
+
+    g = Graph.load(WALK)
+    g.set_param("bvh", "filename", ".")
+    assert [nid for nid, _ in output_problems(g)] == ["bvh"]
+    setattr(g.nodes["bvh"], how, True)
+    assert output_problems(g) == []

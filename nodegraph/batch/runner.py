@@ -18,7 +18,7 @@ from typing import Any
 
 from ..document import graph_from_document, parse_document, read_document_file
 from ..errors import GraphFormatError, NodeGraphError
-from ..outputs import output_name_problems, run_lock
+from ..outputs import refused_output_names, run_lock
 from . import manifest as mf
 from . import tasks
 from .dask_config import lean
@@ -141,11 +141,8 @@ def prepare(opts: BatchOptions, out: Path, manifest: dict[str, Any], shots: list
 
 def output_problems(g: Any) -> list[tuple[str, str]]:
     """(node, why) for each output name of a shot that its writer would refuse once it
-    ran (`outputs.output_name_problems`; a batch has no --allow-outside), muted writers
-    aside."""
-    return [(nid, why) for nid, node in g.nodes.items()
-            if node.type is not None and not node.mute
-            for _, _, why in output_name_problems(node)]
+    ran (`outputs.refused_output_names`; a batch has no --allow-outside)."""
+    return [(nid, why) for nid, _, _, why in refused_output_names(g.nodes)]
 
 
 def _payload(opts: BatchOptions, shot: Shot, text: str, base: Path, overrides: dict[str, Any],
