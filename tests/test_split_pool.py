@@ -13,6 +13,14 @@ from nodegraph.batch import chunking, tasks
 from nodegraph.batch.store import ResultStore
 
 
+@pytest.fixture(autouse=True)
+def _no_rates(monkeypatch):
+    """Each test starts with no region measured in this process (a split learns rates
+    that would decide the next test's pool otherwise)."""
+    for name in ("_REGION_RATE", "_SPLIT_COST", "_SIDE_COST"):
+        monkeypatch.setattr(tasks, name, {})
+
+
 def test_the_pool_is_the_last_keys_in_pieces_of_decreasing_size_with_their_halos():
     keys = list(range(100, 200))
     pool = chunking.plan_pool(keys, 70, 2, 4)
@@ -144,3 +152,92 @@ def test_a_claim_a_crashed_shot_left_is_removed_with_the_stale_chunks(tmp_path):
         os.utime(chunks / name, (1.0, 1.0))
     eviction.evict(tmp_path / "store", None)
     assert [p.name for p in chunks.iterdir()] == ["new-pool0.claim"]
+
+
+RULE = {"own_key": 1e-3, "own_start": 100.0, "own_cpu": 0.0, "put_key": 1e-4, "delay": 0.01,
+        "away": 0.0}
+PIECES = [{"keys": list(range(n))} for n in (40, 30, 20, 10)]
+
+
+def test_a_piece_is_worth_taking_while_the_rest_would_keep_the_shot_busier():
+    """Left to the shot, the 100 keys take it 0.1 s; taken, the 40 keys delay the chunk's
+    way back by 40 of its keys' work, the puts of its 140 and the way: 0.064 s here."""
+    assert tasks._worth_taking(RULE, PIECES, 100, 1e-3, 1.0, 100.0)
+    # dearer keys in the chunk task (0.002 s): its way back is longer than 0.1 s
+    assert not tasks._worth_taking(RULE, PIECES, 100, 2e-3, 1.0, 100.0)
+    # the last piece alone: 10 keys here, 10 keys' way back there plus the puts and delay
+    assert not tasks._worth_taking(RULE, PIECES[3:], 100, 1e-3, 1.0, 100.0)
+    # a late side task's excess on the chunk's worker counts against taking
+    assert not tasks._worth_taking({**RULE, "away": 0.05}, PIECES, 100, 1e-3, 1.0, 100.0)
+
+
+def test_the_shots_own_chunk_still_running_counts_as_its_work():
+    rule = {**RULE, "own_cpu": 0.05}  # its own chunk ends at 100.05 (on an idle machine)
+    assert tasks._worth_taking(rule, PIECES[3:], 100, 1e-3, 1.0, 100.0)
+    assert not tasks._worth_taking(rule, PIECES[3:], 100, 1e-3, 1.0, 100.05)
+    # a machine twice as slow stretches the shot's chunk as much: still busy at 100.05
+    assert tasks._worth_taking(rule, PIECES[3:], 100, 1e-3, 2.0, 100.05)
+
+
+def test_the_late_side_tasks_excess_is_what_it_takes_beyond_the_chain_after_the_region():
+    rid = "r"
+    tasks._SIDE_COST[rid] = 0.2
+    tasks._SPLIT_COST[rid] = {"chunk_key": 1e-3, "prime_key": 1e-4, "delay": 0.01}
+    assert tasks._late_away(rid, 400, 2) == 0.0  # the chain after it not measured yet
+    tasks.record_after(rid, 0.12)
+    # 0.2 s of side task against 0.12 s of chain, 0.02 s of priming 200 keys, 0.01 s way
+    assert tasks._late_away(rid, 400, 2) == pytest.approx(0.05)
+    tasks.record_after(rid, 0.3)
+    assert tasks._late_away(rid, 400, 2) == 0.0
+    # the shot's own chunk takes more keys when the chunk task's worker has that to do
+    tasks._REGION_RATE[rid] = 1e-3
+    tasks.record_after(rid, 0.12)
+    assert tasks._own_weight(rid, 400, 2, tasks._late_away(rid, 400, 2)) > \
+        tasks._own_weight(rid, 400, 2, 0.0)
+
+
+def test_a_split_learns_what_a_chunk_tasks_keys_cost_to_store_and_keeps_it(tmp_path):
+    rid = "r"
+    tasks.record_after(rid, 0.1)
+    done = {"status": "done", "keys_computed": {"solve": 120}, "owned_keys": 100,
+            "cpu_seconds": 0.2, "timeline": [["evaluate", 0, 1, 0.15, 0.15],
+                                             ["put", 1, 2, 0.02, 0.02]]}
+    tasks.record_split_cost(rid, [done], 0.005, 0.01)
+    cost = tasks._SPLIT_COST[rid]
+    assert cost["put_key"] == pytest.approx(2e-4) and cost["after"] == 0.1
+    assert cost["delay"] == 0.01
+    tasks._REGION_RATE[rid] = 1e-3
+    store = ResultStore(tmp_path / "store")
+    tasks.save_rates(store, rid)
+    tasks._REGION_RATE.clear()
+    tasks._SPLIT_COST.clear()
+    tasks.load_rates(store, rid)
+    assert tasks._SPLIT_COST[rid]["put_key"] == pytest.approx(2e-4)
+    assert tasks._SPLIT_COST[rid]["after"] == 0.1
+    rule = tasks._pool_rule(rid, True, 400, 2, 150)
+    assert rule["own_key"] == 1e-3 and rule["own_cpu"] == pytest.approx(0.15)
+    assert rule["put_key"] == pytest.approx(2e-4) and rule["delay"] == 0.01
+
+
+def test_a_chunk_task_leaves_the_pool_to_the_shot_when_its_way_back_is_longer(
+        tmp_path, monkeypatch):
+    """With the region's rates known, a chunk task takes a piece only where that ends the
+    split sooner; here its way back is long, so the shot's evaluation computes every
+    piece (its task taking none), and the files are the same."""
+    monkeypatch.setattr(tasks, "_take_pool", lambda *a: [])
+    monkeypatch.setattr(tasks, "_pool_rule", lambda *a: {**RULE, "delay": 10.0})
+    p = _payload(tmp_path, {"src.frames": "40"}, chunking={"chunks": 2, "min_keys": 3})
+    final = tasks.run_shot(p)
+    assert final["status"] == "done" and final["pool_taken"] == [None] * 4
+    assert final["stats"]["solve"]["keys"] == sum(final["pool_keys"])
+    assert Path(final["files"][0]).read_bytes() == _reference(tmp_path, p)
+
+
+def test_a_chunk_task_whose_way_back_is_short_takes_the_last_piece_too(tmp_path, monkeypatch):
+    monkeypatch.setattr(tasks, "_take_pool", lambda *a: [])
+    monkeypatch.setattr(tasks, "_pool_rule", lambda *a: {**RULE, "own_key": 10.0})
+    p = _payload(tmp_path, {"src.frames": "40"}, chunking={"chunks": 2, "min_keys": 3})
+    final = tasks.run_shot(p)
+    assert final["status"] == "done" and final["pool_taken"] == [1] * 4
+    assert final["stats"]["solve"]["keys"] == 0
+    assert Path(final["files"][0]).read_bytes() == _reference(tmp_path, p)

@@ -383,7 +383,8 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     rid = _region_id(g, region)
     load_rates(store, rid)
     late = late and _side_task_due(rid)
-    away = side.remaining() if side is not None else (0.0 if late else None)
+    away = side.remaining() if side is not None else \
+        (_late_away(rid, n_keys, n_chunks) if late else None)
     saving = _split_saving(rid, n_keys, n_chunks, away)
     min_gain = float(plan.get("min_gain", 0.0))
     if saving is not None and min_gain > 0 and saving < min_gain:
@@ -405,6 +406,9 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
                                pool)
     if payloads is None:
         return {}  # an input the store cannot hold faithfully: evaluate the shot whole
+    rule = _pool_rule(rid, late, n_keys, n_chunks, len(plans[0]["keys"]))
+    for p in payloads:
+        p["pool_rule"] = rule
     tl.mark("submit")
     t_submit, c_submit = time.perf_counter(), time.process_time()
     t_submit_epoch = time.time()
@@ -487,6 +491,8 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
             if side is not None:
                 g.evaluate(*_writers_inputs_besides(g, side.nodes), raise_errors=False)
                 recorder.flush()  # beside the side task's end, not after it
+                if n_keys:  # a split shot: how long its side task may take unnoticed
+                    record_after(side.rid, time.process_time() - c0)
                 late = side.finish(tl)
                 tl.mark("sinks_side_inputs")
             g.evaluate(*sinks.sources_of(g, writers), raise_errors=False)
@@ -928,8 +934,8 @@ def load_rates(store: ResultStore | None, rid: str) -> None:
         return
     try:
         got = json.loads(_rates_file(store, rid).read_text(encoding="utf-8"))
-        rates = {k: float(got[k]) for k in ("rate", "chunk_key", "prime_key", "delay", "side")
-                 if k in got}
+        rates = {k: float(got[k]) for k in ("rate", "chunk_key", "prime_key", "delay", "side",
+                                            "put_key", "after") if k in got}
     except (OSError, ValueError, TypeError, AttributeError):
         return
     if not all(0.0 <= v < 1e3 for v in rates.values()) or "rate" not in rates:
@@ -963,8 +969,68 @@ def record_split_cost(rid: str, chunk_results: list[dict[str, Any]], prime_cpu: 
     if not keys:
         return
     cpu = sum(r.get("cpu_seconds", 0.0) - CHUNK_TASK_S for r in done)
-    _SPLIT_COST[rid] = {"chunk_key": max(cpu / keys, 0.0), "prime_key": prime_cpu / keys,
-                        **({} if delay is None else {"delay": delay})}
+    kept = {k: v for k, v in _SPLIT_COST.get(rid, {}).items() if k == "after"}
+    puts = [(e[3], r.get("owned_keys", 0)) for r in done for e in r.get("timeline") or ()
+            if e[0] == "put"]
+    stored = sum(n for _, n in puts)
+    _SPLIT_COST[rid] = {**kept, "chunk_key": max(cpu / keys, 0.0), "prime_key": prime_cpu / keys,
+                        **({} if delay is None else {"delay": delay}),
+                        **({"put_key": sum(c for c, _ in puts) / stored} if stored else {})}
+
+
+def record_after(rid: str, cpu: float) -> None:
+    """Remember the CPU seconds a split shot's task spent, its chunks primed, before it
+    needed the side task sent after them (the chain after the region): what that side
+    task may take on its worker without delaying the shot (`_late_away`)."""
+    _SPLIT_COST.setdefault(rid, {})["after"] = max(0.0, cpu)
+
+
+def _late_away(rid: str, n_keys: int, n_chunks: int) -> float:
+    """Seconds a side task sent after the chunks (`_split`'s `late`) keeps its chunk
+    task's worker busy beyond this task's own work once the chunks are back (priming them,
+    the chain after the region): that worker's chunk task should end that much before
+    this task's chunk. 0 until a split measured the chain after the region."""
+    cost = _SPLIT_COST.get(rid, {})
+    if "after" not in cost:
+        return 0.0
+    prime = cost.get("prime_key", 0.0) * n_keys / max(1, n_chunks)
+    return max(0.0, _SIDE_COST.get(rid, 0.0) - cost["after"] - prime - cost.get("delay", 0.0))
+
+
+def _pool_rule(rid: str, late: bool, n_keys: int, n_chunks: int, own_keys: int
+               ) -> dict[str, float] | None:
+    """What a chunk task weighs before it takes a piece of the pool (`_worth_taking`), from
+    this worker's rates: this task's CPU seconds a key (`own_key`) and when it starts its
+    own chunk of `own_keys` keys (`own_start`, epoch seconds; `own_cpu`, its CPU seconds);
+    a chunk task's CPU seconds to store a key (`put_key`); the way back (`delay`, wall
+    seconds) and what a late side task keeps its worker busy beyond this task's work
+    after the chunks (`away`, `_late_away`). None until the region was split once (a
+    chunk task then takes every piece but the last)."""
+    rate, cost = _REGION_RATE.get(rid), _SPLIT_COST.get(rid, {})
+    if not rate or "put_key" not in cost:
+        return None
+    return {"own_key": rate, "own_start": time.time(), "own_cpu": rate * own_keys,
+            "put_key": cost["put_key"], "delay": cost.get("delay", 0.0),
+            "away": _late_away(rid, n_keys, n_chunks) if late else 0.0}
+
+
+def _worth_taking(rule: dict[str, float], rest: list[dict[str, Any]], owned: int,
+                  key_cpu: float, stretch: float, now: float) -> bool:
+    """Whether a chunk task taking the first of the pool's pieces not yet taken (`rest`:
+    that one and those after it) gets the shot done sooner than leaving them all to the
+    shot's task. It owns `owned` keys so far, at `key_cpu` CPU seconds a key, and its wall
+    clock runs `stretch` times its CPU (the machine's other load, which slows both
+    tasks alike). Taken, the piece delays the chunk's way back (its keys' work and puts,
+    the way, a late side task's excess); left, the shot's task computes it with the rest
+    after its own chunk: worth it while that would keep the shot's task busier than the
+    chunk's way back. A piece the shot's task may be computing now is not counted, so a
+    chunk task rather leaves a piece than keeps the shot waiting."""
+    k = len(rest[0]["keys"])
+    shot_busy = max(0.0, rule["own_start"] + rule["own_cpu"] * stretch - now)
+    left = shot_busy + sum(len(p["keys"]) for p in rest) * rule["own_key"] * stretch
+    back = (k * key_cpu + rule["put_key"] * (owned + k) + rule["away"]) * stretch \
+        + rule["delay"]
+    return back < left
 
 
 def _transit(timeline: list[list[Any]] | None, submitted: float, waited: float,
@@ -1361,20 +1427,28 @@ class _ChunkWork:
 
 def _chunk_work(payload: dict[str, Any], store: ResultStore, full: Graph,
                 region: chunking.Region) -> _ChunkWork:
-    """A chunk task's own keys, then each piece of the pool it takes, in turn, but never
-    the last: a chunk task's keys still have to be stored and sent back, which the shot's
-    task can spend computing that (small) piece. A piece's inputs are read when it is
-    taken (a source's own entry: its keys only)."""
-    pool = payload.get("pool", [])[:-1]
+    """A chunk task's own keys, then each piece of the pool it takes, in turn, while
+    `_worth_taking` says so (`payload['pool_rule']`; without it, every piece but the
+    last): a chunk task's keys still have to be stored and sent back, which the shot's
+    task can spend computing the pieces left. A piece's inputs are read when it is taken
+    (a source's own entry: its keys only)."""
+    rule = payload.get("pool_rule")
+    pool = payload.get("pool", [])
+    pool = pool if rule else pool[:-1]
     plan: dict[str, Any] | None = {"keys": payload["keys"], "slice": payload["slice"]}
-    work, j = _ChunkWork(), 0
+    work, j, cpu0, t0 = _ChunkWork(), 0, time.process_time(), time.time()
     while plan is not None:
         values = {src: chunking.read_input(store, src, {**spec, "keys": plan["slice"]}
                                            if spec.get("keys") is not None else spec)
                   for src, spec in payload["inputs"].items()}
         work.add(_region_on(full, region, values, plan), region, plan["keys"])
         plan = None
+        cpu, now = time.process_time() - cpu0, time.time()
+        stretch = min(4.0, max(1.0, (now - t0) / cpu)) if cpu > 0 else 1.0
         while j < len(pool) and plan is None:
+            if rule and not _worth_taking(rule, pool[j:], work.owned,
+                                          cpu / max(1, work.owned), stretch, now):
+                break
             if store.claim(pool[j]["claim"], payload["name"]):
                 plan = pool[j]
                 work.taken.append(j)
