@@ -1,5 +1,6 @@
 """Video source: every source kind, cache hits, each bad-input error, node errors."""
 
+import os
 from pathlib import Path
 
 import cv2
@@ -7,7 +8,7 @@ import numpy as np
 import pytest
 
 from nodegraph import Graph
-from nodes.rotoscope.video_source import FootageError, open_source
+from nodes.rotoscope.video_source import FootageError, open_capture, open_source
 
 DATA = Path(__file__).resolve().parents[1] / "graphs" / "data"
 
@@ -79,3 +80,29 @@ def test_node_reports_error_on_the_node(tmp_path):
         g.evaluate(f"{n}.video")
     g.set_param(n, "file", str(DATA / "walk_side.mp4"))
     assert g.evaluate(f"{n}.info")["frames"] == 63
+
+
+def test_where_opencv_runs_on_one_thread_ffmpeg_decodes_on_one_too():
+    """A farm's workers run OpenCV on one thread (nodegraph.batch.preload); FFmpeg's own
+    decode threads then follow: the same frames, decoded on the caller's thread."""
+    path = str(DATA / "walk_front.mp4")
+    before = cv2.getNumThreads()
+
+    def frames() -> list[bytes]:
+        cap = open_capture(path)
+        out = []
+        while (got := cap.read())[0]:
+            out.append(got[1].tobytes())
+        return out
+
+    try:
+        cv2.setNumThreads(1)
+        assert open_capture(path).get(cv2.CAP_PROP_N_THREADS) == 1
+        one = frames()
+        assert not open_capture(str(DATA / "no such.mp4")).isOpened()
+        cv2.setNumThreads(max(2, before))
+        if (os.cpu_count() or 1) > 1:  # FFmpeg's own choice: a thread per core
+            assert open_capture(path).get(cv2.CAP_PROP_N_THREADS) != 1
+        assert frames() == one and len(one) > 10
+    finally:
+        cv2.setNumThreads(before)

@@ -38,6 +38,26 @@ VIDEO_EXTS = (".mp4", ".mov", ".avi", ".mkv", ".m4v", ".webm", ".mts", ".m2ts", 
 DEFAULT_CACHE = 64  # frames
 
 
+def open_capture(path: str, api: int | None = None) -> Any:
+    """`cv2.VideoCapture(path)` (through backend `api` when given). Where OpenCV runs on one
+    thread (`cv2.setNumThreads(1)`, as a farm's workers do) FFmpeg decodes on the caller's
+    thread too: its own decode threads, one per core, ran beside the other worker's task
+    (on the two-view template's sync, ~0.03 CPU s a shot beside its thread's 0.13) and
+    bought nothing where every core runs a task. The frames are the same either way."""
+    import cv2
+
+    if cv2.getNumThreads() == 1 and api in (None, cv2.CAP_FFMPEG) and os.path.isfile(path):
+        try:
+            cap = cv2.VideoCapture(path, cv2.CAP_FFMPEG, [cv2.CAP_PROP_N_THREADS, 1])
+        except cv2.error:
+            cap = None
+        if cap is not None and cap.isOpened():
+            return cap
+        if cap is not None:  # not FFmpeg's to read (another backend, not a video): as asked
+            cap.release()
+    return cv2.VideoCapture(path) if api is None else cv2.VideoCapture(path, api)
+
+
 class FootageError(NodeError):
     """Footage that cannot be opened or a frame that does not exist."""
 
@@ -117,7 +137,7 @@ class VideoFileSource(FrameSource):
     def __init__(self, path: str, cache_frames: int = DEFAULT_CACHE):
         import cv2
 
-        self._cap = cv2.VideoCapture(path)
+        self._cap = open_capture(path)
         if not self._cap.isOpened():
             if mp4_without_index(path):
                 raise FootageError(
@@ -221,11 +241,10 @@ class VideoFileSource(FrameSource):
         `read()` gives it: for containers that cannot seek by frame (MPEG transport
         streams, as AVCHD camcorders write .mts) or a seek that failed. Not read when a
         frame before n does not grab (a damaged frame: frame n's number would be off)."""
-        import cv2
 
         if not 0 <= self._next <= n:
             self._cap.release()
-            self._cap = cv2.VideoCapture(self.path)
+            self._cap = open_capture(self.path)
             self._next = 0
         for i in range(self._next, n):
             if not self._cap.grab():
@@ -391,7 +410,7 @@ def packet_times(path: str, most: int) -> np.ndarray:
     key = (file_identity(path), most)
     if key not in _TIMES:
         times: list[float] = []
-        cap = cv2.VideoCapture(path, cv2.CAP_FFMPEG)
+        cap = open_capture(path, cv2.CAP_FFMPEG)
         try:
             if cap.isOpened() and cap.set(cv2.CAP_PROP_FORMAT, -1):
                 while len(times) < most and cap.grab():
@@ -438,14 +457,13 @@ def decodable_frames(path: str, claimed: int) -> int:
     frames decoded in order, once, to find the last that decodes (seeking is no help there:
     past a damaged frame it can land one frame off). A damaged frame inside the file does
     not end it: reading goes on to the end or to `GIVE_UP` failures in a row."""
-    import cv2
 
     key = (file_identity(path), claimed)
     if key in _DECODABLE:
         return _DECODABLE[key]
     end = claimed
     if claimed > 1 and _packets(path, claimed) < claimed:
-        cap = cv2.VideoCapture(path)
+        cap = open_capture(path)
         try:
             last, misses, n = 0, 0, 0
             while n < claimed and misses < GIVE_UP:
@@ -473,9 +491,8 @@ def _packets(path: str, most: int) -> int:
 def _count_frames(path: str) -> int:
     """Frames of a video whose header gives no usable count, by grabbing (no decode to
     pixels) every one."""
-    import cv2
 
-    return _grabbed(cv2.VideoCapture(path), MAX_FRAMES)
+    return _grabbed(open_capture(path), MAX_FRAMES)
 
 
 def _grabbed(cap: Any, most: int) -> int:
