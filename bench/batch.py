@@ -554,8 +554,9 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
     # the upstream, its chunk task queued behind them (`tasks._fork_side`)
     cpu_side_task = med(r["res"].get("side_task_cpu_seconds", 0.0) for r in split)
     late = side_late(split[0]["res"])  # or after its chunk task, queued behind it there
+    after_side = med(after_side_cpu(r["res"]) for r in split) if late else 0.0
     cpu_model = critical_path(cpu_serial, cpu_phases["upstream"], cpu_own, cpu_side,
-                              cpu_other, cpu_side_task, late) + cpu_sinks_over
+                              cpu_other, cpu_side_task, late, after_side) + cpu_sinks_over
     # What a key costs where: in the task's own chunk (computed in place) and in a chunk
     # task (its inputs read from the store, its results stored, checked and read back; its
     # fixed cost spread over its keys). With those costs the best a 2-way split can do is
@@ -566,7 +567,7 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
     task_key = med(r["res"]["chunk_task_cpu_seconds"] / r["res"]["chunk_owned_keys"][1]
                    for r in split)
     balanced = balanced_path(cpu_serial, cpu_phases["upstream"], own_key, cpu_side, task_key,
-                             cpu_side_task, n_keys, late)
+                             cpu_side_task, n_keys, late, after_side)
     # What a split can move: the region's keyed work, not its reports (the nodes' finish,
     # which the split shot's task still computes over every key: its region node seconds)
     region_left = med(sum(r["res"]["stats"][n].get("cpu_seconds", 0.0) for n in region_nodes)
@@ -708,10 +709,11 @@ def sequential_figures(root: Path, trace: Path, template: Path, repeats: int
         own_key, other_key = own / keys[0], other / keys[1]
         serials.append(serial)
         late = side_late(r)
-        paths.append(critical_path(serial, cpu["upstream"], own, side, other, side_task, late)
-                     + over)
+        after = after_side_cpu(r) if late else 0.0
+        paths.append(critical_path(serial, cpu["upstream"], own, side, other, side_task, late,
+                                   after) + over)
         balanced.append(balanced_path(serial, cpu["upstream"], own_key, side, other_key,
-                                      side_task, sum(keys), late) + over)
+                                      side_task, sum(keys), late, after) + over)
     return {"long_clip_seq_whole_cpu_seconds": round(whole, 3),
             "long_clip_seq_split_serial_cpu_seconds": round(med(serials), 3),
             "long_clip_seq_own_chunk_key_ms": round(1e3 * med(
@@ -725,30 +727,42 @@ def sequential_figures(root: Path, trace: Path, template: Path, repeats: int
 
 
 def critical_path(serial: float, upstream: float, own: float, side: float, other: float,
-                  side_task: float, late: bool = False) -> float:
+                  side_task: float, late: bool = False, after_side: float = 0.0) -> float:
     """A split shot's CPU model: its serial CPU, of it the upstream before the chunk task
     can start, then the longer of the task's own chunk with the side nodes evaluated there
     and the chunk task, which starts once submitted and (when the side nodes ran as a task
     of their own on its worker from the shot's start) once they are done. `late`: the side
     task was sent after the chunk task and queued behind it (`tasks._writers_side`): the
     other worker's path is then its chunk and the side task, beside this task's serial
-    part after the region."""
+    part after the region up to where it needs the side task's values; what it does after
+    that (`after_side`: the writers that read them, the shot's end) follows both."""
     if late:
-        return max(serial - upstream + max(upstream + own + side, upstream + other),
-                   upstream + other + side_task)
+        before = serial - after_side
+        return max(before - upstream + max(upstream + own + side, upstream + other),
+                   upstream + other + side_task) + after_side
     return serial - upstream + max(upstream + own + side, max(upstream, side_task) + other)
 
 
+def after_side_cpu(res: dict[str, Any]) -> float:
+    """CPU seconds of the shot's task after it waited for its late side task (its phases
+    after `side_wait`, the waits for other tasks left out); 0 without one."""
+    marks = [e[0] for e in res.get("timeline", [])]
+    if "side_wait" not in marks:
+        return 0.0
+    rest = res["timeline"][marks.index("side_wait") + 1:]
+    return sum(e[3] for e in rest if not e[0].endswith("_wait"))
+
+
 def balanced_path(serial: float, upstream: float, own_key: float, side: float,
-                  other_key: float, side_task: float, n_keys: int, late: bool = False
-                  ) -> float:
+                  other_key: float, side_task: float, n_keys: int, late: bool = False,
+                  after_side: float = 0.0) -> float:
     """`critical_path` with the keys shared at the measured key costs so that both chunks
     end together (the best balance the split's own costs allow)."""
     a0 = upstream + side  # when each side starts its keys
     b0 = upstream if late else max(upstream, side_task)
     end = (n_keys + a0 / own_key + b0 / other_key) / (1 / own_key + 1 / other_key)
     if late:
-        return max(serial - upstream + end, end + side_task)
+        return max(serial - after_side - upstream + end, end + side_task) + after_side
     return serial - upstream + end
 
 
