@@ -202,9 +202,7 @@ class Evaluator:
         for nid in target_nodes:
             self.g.node(nid)
         if target_nodes:
-            needed: set[str] = set(target_nodes)
-            for nid in target_nodes:
-                needed |= self.g.ancestors(nid)
+            needed = self._with_ancestors(target_nodes)
             if any(self._unread(n) for n in needed):
                 needed = self.read_ancestors(target_nodes)
             order = self.g.topological(needed)
@@ -229,6 +227,20 @@ class Evaluator:
             return {n: self.outputs(n) for n in order}
         values = [self._lookup(t) for t in targets]
         return values[0] if len(values) == 1 else dict(zip(targets, values, strict=True))
+
+    def _with_ancestors(self, nodes: list[str]) -> set[str]:
+        """These nodes and all their ancestors, in one walk up the graph (the editor asks
+        for every node of the graph at once: one ancestors() call a target was quadratic,
+        4.2 s for a 2,000-node chain)."""
+        pred = self.g.dag.pred
+        needed = set(nodes)
+        stack = list(needed)
+        while stack:
+            for p in pred[stack.pop()]:
+                if p not in needed:
+                    needed.add(p)
+                    stack.append(p)
+        return needed
 
     def _writers(self, order: list[str]) -> bool:
         """Whether any of these nodes writes files (then the run holds the output folder).

@@ -525,6 +525,7 @@ class Editor:
                           f"({self.state.recovery_offer}). Recover its unsaved edits?")
             dpg.show_item(self.recover_win)
         dpg.render_dearpygui_frame()
+        self.nodes.after_render()
         dpg.run_callbacks(dpg.get_callback_queue())
         if self._framed_graph is not self.state.graph and self.nodes.frame():
             self._framed_graph = self.state.graph  # a graph opens seen whole (a view change)
@@ -568,8 +569,10 @@ class Editor:
         folder = s.output_folder()
         outs = "exports: save the graph first" if folder is None else (
             f"exports -> {folder}" + (" (auto)" if s.auto_export else ""))
+        drawn = self.nodes.drawing_note()
         self.dpg.set_value(self.status, f"{name}{' (modified)' if s.graph.modified else ''}  |  "
-                                        f"frame {s.frame}  |  {outs}  |  {text}")
+                                        f"frame {s.frame}  |  {outs}  |  "
+                                        + (f"{drawn}  |  " if drawn else "") + text)
         self.dpg.configure_item(self.status, color=theme.LEVEL.get(s.status.level))
 
     def settle(self, frames: int = 2, timeout: float = 60.0) -> None:

@@ -1,21 +1,31 @@
-"""The node editor panel: nodes and links mirrored from the Graph, edits sent to the state."""
+"""The node editor panel: nodes and links mirrored from the Graph, edits sent to the state.
+
+On a big graph (more than culling.CULL_ABOVE nodes) only the nodes in or near the view
+are built and shown, a few each frame (nearest the centre first), and only the links
+between shown nodes exist: Dear PyGui draws every shown node every frame. The document
+is never touched by this: a node not drawn keeps its position, params and links."""
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import dearpygui.dearpygui as dpg
 import numpy as np
 
-from . import theme
+from . import culling, theme
 from .state import EditorState
 from .viewers.base import Same
 
 ZOOM_MIN, ZOOM_MAX, ZOOM_STEP = 0.25, 2.0, 1.15
 BASE_FONT = 14  # the editor's font size at zoom 1
 FRAME_MARGIN = 30.0
-DEFAULT_NODE_SIZE = (200.0, 130.0)  # a node not drawn yet
+DEFAULT_NODE_SIZE = culling.DEFAULT_SIZE  # a node not drawn yet
 MOVE_PX = 1.5  # a node this far (grid px) from where the view put it was dragged
+BUILD_BUDGET_S = 0.025  # node items built per frame at most this long (the rest next frame)
+MAX_BUILT = 2500  # hidden node items kept for panning back; beyond, the farthest are deleted
+VIEW_MARGIN_PX = 48.0  # nodes this far (screen px) beyond the canvas's edges are drawn too
+CANVAS_INSET = 8.0  # grid (0, 0) sits this far inside the canvas before any pan (measured)
 
 
 class NodeEditorPanel:
@@ -36,35 +46,213 @@ class NodeEditorPanel:
         self._frames = 0
         with dpg.handler_registry():
             dpg.add_mouse_wheel_handler(callback=self._wheel)
-        self._signature: Any = None
-        self._dpg_selection: list[str] = []
-        self._shown_views: dict[str, Any] = {}
+        self._graph_seen: Any = None
+        self._version_seen = -1
         self._pos_version = -1
-        self.node_items: dict[str, int] = {}  # node id -> dpg node
+        self._dpg_selection: list[str] = []
+        self._undrawn: set[str] = set()  # stopped being drawn since the last poll
+        self._shown_views: dict[str, Any] = {}
+        self._origin: np.ndarray | None = None  # screen point of grid (0, 0), last render
+        self.node_items: dict[str, int] = {}  # node id -> dpg node (built: shown or hidden)
+        self._item_node: dict[int, str] = {}
+        self.shown: set[str] = set()  # built nodes drawn (show=True)
+        self._built_as: dict[str, Any] = {}  # node id -> (type name, ports) it was built with
+        self._styled: dict[str, float] = {}  # node id -> zoom its font and theme are for
         self.attr_ref: dict[int, str] = {}  # dpg attribute -> "node.port"
         self.ref_attr: dict[str, int] = {}
+        self._attrs_of: dict[str, list[int]] = {}  # node id -> its dpg attributes
         self.link_items: dict[int, str] = {}  # dpg link -> destination "node.port"
+        self._link_at: dict[str, tuple[str, int]] = {}  # destination -> (source, dpg link)
         self.status_items: dict[str, tuple[int, int, int]] = {}  # node -> text, bar, tooltip
         self._node_themes: dict[tuple[str, float], int] = {}  # (category, zoom) -> theme
+        self._measured: dict[str, tuple[float, float]] = {}  # node -> drawn size (doc units)
+        self._by_type: dict[str, tuple[float, float]] = {}  # type -> a drawn node's size
+        self.index = culling.build_index(state.graph, {}, {})
+        self.culling = False  # only part of the graph is built (a big graph)
+        self.waiting = 0  # nodes wanted in the view not built yet (built over the next frames)
+        self._culled_for: Any = None  # the view and index the drawn set was chosen for
+        self._states_for: Any = None  # what the node badges were last updated from
+        self._fresh: set[str] = set()  # shown this frame: their badges are due
+        self._pressed = False  # the left button went down since moves were last looked for
 
     # --- mirror the graph ------------------------------------------------------------
-    def _structure(self) -> Any:
-        g = self.state.graph
-        return (Same(g), tuple((n, x.type_name) for n, x in g.nodes.items()), tuple(g.links()))
-
     def refresh(self) -> None:
-        sig = self._structure()
-        if sig != self._signature:
-            self._rebuild()
-            self._signature = sig
         g = self.state.graph
+        if Same(g) != self._graph_seen:
+            self._clear()
+            self._graph_seen, self._version_seen, self._pos_version = Same(g), -1, -1
+        if g.version != self._version_seen:
+            self._sync_structure()
+            self._version_seen = g.version
         if g.version != self._pos_version and not dpg.is_mouse_button_down(dpg.mvMouseButton_Left):
             self._place_all()  # undo of a move, or a paste
             self._pos_version = g.version
+        self._cull()
         self._update_states()
         self._frames += 1
         if self._frames % 15 == 1:  # the node sizes settle a frame after a change
+            self._measure()
             self._update_minimap()
+
+    def after_render(self) -> None:
+        """Read where grid (0, 0) is on screen (DPG's own pan moves it) from a node drawn in
+        the frame just rendered: nothing has moved since, so its rect and position agree."""
+        for nid in self.shown:
+            item = self.node_items[nid]
+            w, h = dpg.get_item_rect_size(item)
+            if w > 0 and h > 0:
+                self._origin = np.asarray(dpg.get_item_rect_min(item), float) - \
+                    dpg.get_item_pos(item)
+                return
+
+    def _clear(self) -> None:
+        """A new graph: every item goes (links first: DPG crashes deleting a linked node)."""
+        for link in list(self.link_items):
+            dpg.delete_item(link)
+        dpg.delete_item(self.editor, children_only=True)
+        for d in (self.node_items, self._item_node, self._built_as, self._styled, self.attr_ref,
+                  self.ref_attr, self._attrs_of, self.link_items, self._link_at,
+                  self.status_items, self._shown_views, self._measured):
+            d.clear()
+        self.shown.clear()
+        self._dpg_selection = []
+        self._origin = None
+        self._culled_for = self._states_for = None
+
+    def _sync_structure(self) -> None:
+        """After an edit: nodes deleted or changed lose their items, links are brought in
+        line with the graph, and the index is made again."""
+        g = self.state.graph
+        self.index = culling.build_index(g, self._measured, self._by_type)
+        for dst, (src, _) in list(self._link_at.items()):  # first: a linked node must not go
+            if g.source_of(dst) != src:
+                self._drop_link(dst)
+        for nid in [n for n in self.node_items if n not in g.nodes or
+                    self._built_as[n] != self._shape(n)]:
+            self._destroy(nid)
+        for nid in self.shown:
+            self._add_links(nid)
+
+    def _shape(self, nid: str) -> Any:
+        """What a node's items are built from: its type and (for a type this install lacks)
+        the ports its links name."""
+        node = self.state.graph.nodes[nid]
+        return (node.type_name, node.type is None and tuple(self._kept_ports(nid)))
+
+    # --- which nodes are drawn -------------------------------------------------------
+    def _cull(self) -> None:
+        idx = self.index
+        lo, hi = self.view_rect()
+        key = (Same(idx), self.zoom, tuple(np.round(lo)), tuple(np.round(hi)))
+        if key == self._culled_for and not self.waiting:
+            return  # the view has not moved: the drawn set stands
+        self._culled_for = key
+        if len(idx.ids) <= culling.CULL_ABOVE:
+            want = idx.ids
+            self.culling = False
+        else:
+            self.culling = True
+            want = culling.wanted(idx, lo, hi, VIEW_MARGIN_PX / self.zoom, self.shown)
+            if not want:  # keep one node drawn: the pan is read from it
+                want = list(self.shown)[:1] or [idx.ids[int(np.argmin(
+                    np.abs(idx.pos - (lo + hi) / 2).max(axis=1)))]]
+        wanted = set(want)
+        for nid in [n for n in self.shown if n not in wanted]:
+            self._hide(nid)
+        t0, waiting = time.perf_counter(), 0
+        for nid in want:
+            if nid in self.shown:
+                continue
+            if nid in self.node_items:
+                self._show(nid)
+            elif time.perf_counter() - t0 < BUILD_BUDGET_S:
+                self._build(nid)
+            else:
+                waiting += 1
+        self.waiting = waiting
+        if len(self.node_items) > MAX_BUILT:
+            self._forget_far()
+
+    def view_rect(self) -> tuple[np.ndarray, np.ndarray]:
+        """The canvas in document units (before any render: as DPG opens, unpanned)."""
+        c0, c1 = self.canvas_rect()
+        if np.any(c1 - c0 < 50):
+            c1 = c0 + np.array([1200.0, 500.0])  # not laid out yet
+        origin = self._origin if self._origin is not None else c0 + CANVAS_INSET
+        return self.to_doc(c0 - origin), self.to_doc(c1 - origin)
+
+    def _forget_far(self) -> None:
+        """Delete the hidden node items farthest from the view (panning back rebuilds them)."""
+        lo, hi = self.view_rect()
+        centre = (lo + hi) / 2
+        hidden = [n for n in self.node_items if n not in self.shown]
+        hidden.sort(key=lambda n: -float(np.abs(self.index.pos[self.index.row[n]] - centre).max())
+                    if n in self.index.row else 0.0)
+        for nid in hidden[:len(self.node_items) - int(MAX_BUILT * 0.8)]:
+            self._destroy(nid)
+
+    def _show(self, nid: str) -> None:
+        item = self.node_items[nid]
+        grid = self.to_grid(self.state.graph.nodes[nid].pos)
+        dpg.set_item_pos(item, [float(grid[0]), float(grid[1])])  # DPG forgets it when hidden
+        if self._styled.get(nid) != self.zoom:
+            self._style(nid)
+        dpg.configure_item(item, show=True)
+        self.shown.add(nid)
+        self._fresh.add(nid)
+        self._add_links(nid)
+
+    def _hide(self, nid: str) -> None:
+        for dst in [d for d, _ in self._links_of_node(nid)]:
+            self._drop_link(dst)
+        dpg.configure_item(self.node_items[nid], show=False)
+        self.shown.discard(nid)
+        self._undrawn.add(nid)
+
+    def _destroy(self, nid: str) -> None:
+        if nid in self.shown:
+            self._hide(nid)
+        item = self.node_items.pop(nid)
+        dpg.delete_item(item)
+        del self._item_node[item]
+        for attr in self._attrs_of.pop(nid, ()):
+            self.ref_attr.pop(self.attr_ref.pop(attr), None)
+        for d in (self._built_as, self._styled, self.status_items, self._shown_views):
+            d.pop(nid, None)
+        self._undrawn.add(nid)
+
+    def _links_of_node(self, nid: str) -> list[tuple[str, str]]:
+        """(destination, source) of the drawn links touching a node."""
+        return [(dst, src) for src, dst in self.index.links_of.get(nid, ())
+                if dst in self._link_at]
+
+    def _add_links(self, nid: str) -> None:
+        """The node's links to other shown nodes (each drawn once, whichever end shows last)."""
+        for src, dst in self.index.links_of.get(nid, ()):
+            if dst in self._link_at:
+                continue
+            a, b = self.ref_attr.get(src), self.ref_attr.get(dst)
+            if a is None or b is None or src.partition(".")[0] not in self.shown or \
+                    dst.partition(".")[0] not in self.shown:
+                continue
+            link = dpg.add_node_link(a, b, parent=self.editor)
+            self.link_items[link] = dst
+            self._link_at[dst] = (src, link)
+
+    def _drop_link(self, dst: str) -> None:
+        _, link = self._link_at.pop(dst)
+        self.link_items.pop(link, None)
+        dpg.delete_item(link)
+
+    def _measure(self) -> None:
+        """Drawn sizes (document units) into the index: the culling and framing use them."""
+        for nid in self.shown:
+            w, h = dpg.get_item_rect_size(self.node_items[nid])
+            if w > 0 and h > 0 and nid in self.index.row:
+                size = (w / self.zoom, h / self.zoom)
+                self._measured[nid] = size
+                self._by_type[self.state.graph.nodes[nid].type_name] = size
+                self.index.size[self.index.row[nid]] = size
 
     # --- the view: zoom and offset over the document's positions ----------------------
     def to_grid(self, pos: Any) -> np.ndarray:
@@ -75,19 +263,17 @@ class NodeEditorPanel:
 
     def _place_all(self) -> None:
         g = self.state.graph
-        for nid, item in self.node_items.items():
+        for nid in self.shown:
+            item = self.node_items[nid]
             want = self.to_grid(g.nodes[nid].pos)
             x, y = dpg.get_item_pos(item)
             if max(abs(x - want[0]), abs(y - want[1])) > 0.5:
                 dpg.set_item_pos(item, [float(want[0]), float(want[1])])
 
     def grid_origin(self) -> np.ndarray | None:
-        """The screen point of grid (0, 0) (it moves with DPG's own pan), from any drawn node."""
-        for item in self.node_items.values():
-            w, h = dpg.get_item_rect_size(item)
-            if w > 0 and h > 0:
-                return np.asarray(dpg.get_item_rect_min(item), float) - dpg.get_item_pos(item)
-        return None
+        """The screen point of grid (0, 0) in the last rendered frame (it moves with DPG's
+        own pan); None before a node has been drawn."""
+        return None if self._origin is None else self._origin.copy()
 
     def canvas_rect(self) -> tuple[np.ndarray, np.ndarray]:
         """The canvas on screen: the node editor reports no position, so its child window's
@@ -113,32 +299,26 @@ class NodeEditorPanel:
         self.set_view(z, g_c - doc_c * z)
 
     def node_rects(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """Each node's rectangle in document units (size measured on screen / zoom)."""
-        out = {}
-        g = self.state.graph
-        for nid, item in self.node_items.items():
-            size = np.asarray(dpg.get_item_rect_size(item), float) / self.zoom
-            if not size.any():
-                size = np.array(DEFAULT_NODE_SIZE)
-            p = np.asarray(g.nodes[nid].pos, float)
-            out[nid] = (p, p + size)
-        return out
+        """Each node's rectangle in document units (drawn size, else its type's, else a
+        default), drawn or not."""
+        idx = self.index
+        return {nid: (idx.pos[i], idx.pos[i] + idx.size[i]) for i, nid in enumerate(idx.ids)
+                if nid in self.state.graph.nodes}
 
     def frame(self, ids: list[str] | None = None) -> bool:
         """Fit these nodes (default: all) in the canvas: a view change, never an edit."""
-        rects = self.node_rects()
-        ids = [n for n in (ids or list(rects)) if n in rects]
+        box = culling.bounds(self.index, ids)
         origin = self.grid_origin()
-        if not ids or origin is None:
+        if box is None or origin is None:
             return False
-        lo = np.min([rects[n][0] for n in ids], axis=0)
-        hi = np.max([rects[n][1] for n in ids], axis=0)
+        lo, hi = box
         c0, c1 = self.canvas_rect()
         if np.any(c1 - c0 < 50):
             return False  # not laid out yet
         span = np.maximum(hi - lo, 1.0)
         room = np.maximum(c1 - c0 - 2 * FRAME_MARGIN, 50.0)
-        z = float(np.clip(min(room / span), ZOOM_MIN, 1.0 if len(ids) > 1 else ZOOM_MAX))
+        several = ids is None and len(self.index.ids) > 1 or ids is not None and len(ids) > 1
+        z = float(np.clip(min(room / span), ZOOM_MIN, 1.0 if several else ZOOM_MAX))
         centre_screen = (c0 + c1) / 2
         g_c = centre_screen - origin
         self.set_view(z, g_c - (lo + hi) / 2 * z)
@@ -155,11 +335,9 @@ class NodeEditorPanel:
 
     def _apply_zoom_style(self) -> None:
         """Fonts and node styles follow the zoom (bound per node: a node's own theme and
-        font win over its editor's, measured)."""
-        g = self.state.graph
-        for nid, item in self.node_items.items():
-            nt = g.nodes[nid].type
-            self._style_node(item, nt.category if nt is not None else "")
+        font win over its editor's, measured); a hidden node is restyled when shown."""
+        for nid in self.shown:
+            self._style(nid)
         key = round(self.zoom, 2)
         style = self._zoom_themes.get(key)
         if style is None:
@@ -172,8 +350,11 @@ class NodeEditorPanel:
             self._zoom_themes[key] = style
         dpg.bind_item_theme(self.editor, style)
 
-    def _style_node(self, item: int, category: str) -> None:
+    def _style(self, nid: str) -> None:
         """A node's title colour (its category's) and its zoomed font and spacing."""
+        nt = self.state.graph.nodes[nid].type
+        category = nt.category if nt is not None else ""
+        item = self.node_items[nid]
         key = (category, round(self.zoom, 2))
         style = self._node_themes.get(key)
         if style is None:
@@ -184,42 +365,30 @@ class NodeEditorPanel:
         if self.fonts:
             want = BASE_FONT * self.zoom
             dpg.bind_item_font(item, self.fonts[min(self.fonts, key=lambda s: abs(s - want))])
+        self._styled[nid] = self.zoom
 
     def _update_minimap(self) -> None:
-        """The built-in minimap, only while the graph is larger than the canvas."""
-        rects = self.node_rects()
-        if not rects:
+        """The built-in minimap, only while the graph is larger than the canvas, and not
+        on a graph drawn in part (it would show only the drawn nodes)."""
+        box = culling.bounds(self.index)
+        if box is None or self.culling:
             want = False
         else:
-            lo = np.min([r[0] for r in rects.values()], axis=0) * self.zoom
-            hi = np.max([r[1] for r in rects.values()], axis=0) * self.zoom
             c0, c1 = self.canvas_rect()
-            want = bool(np.any(hi - lo > (c1 - c0)))
+            want = bool(np.any((box[1] - box[0]) * self.zoom > (c1 - c0)))
         if want != self._minimap:
             self._minimap = want
             dpg.configure_item(self.editor, minimap=want)
 
-    def _rebuild(self) -> None:
-        dpg.delete_item(self.editor, children_only=True)
-        self.node_items.clear(), self.attr_ref.clear(), self.ref_attr.clear()
-        self.link_items.clear(), self.status_items.clear(), self._shown_views.clear()
-        g = self.state.graph
-        for nid, node in g.nodes.items():
-            self._add_node(nid, node)
-        for src, dst in g.links():
-            a, b = self.ref_attr.get(src), self.ref_attr.get(dst)
-            if a is not None and b is not None:
-                link = dpg.add_node_link(a, b, parent=self.editor)
-                self.link_items[link] = dst
-        self._pos_version = g.version
-
-    def _add_node(self, nid: str, node: Any) -> None:
+    def _build(self, nid: str) -> None:
+        node = self.state.graph.nodes[nid]
         nt = node.type
         grid = self.to_grid(node.pos)
         with dpg.node(label=nid, parent=self.editor, pos=[float(grid[0]), float(grid[1])]) as item:
             self.node_items[nid] = item
-            category = nt.category if nt is not None else ""
-            self._style_node(item, category)
+            self._item_node[item] = nid
+            self._built_as[nid] = self._shape(nid)
+            self._style(nid)
             with dpg.node_attribute(attribute_type=dpg.mvNode_Attr_Static):
                 kind = node.type_name.rsplit(".", 1)[-1] if nid != node.type_name else ""
                 dpg.add_text(kind, color=(170, 170, 180))
@@ -238,12 +407,16 @@ class NodeEditorPanel:
                     dpg.add_text(label, indent=0 if is_input else 20)
                 ref = f"{nid}.{name}"
                 self.attr_ref[attr], self.ref_attr[ref] = ref, attr
+                self._attrs_of.setdefault(nid, []).append(attr)
+        self.shown.add(nid)
+        self._fresh.add(nid)
+        self._add_links(nid)
 
     def _kept_ports(self, nid: str) -> list[tuple[str, str, bool]]:
         """A node of a type this install lacks: pins for the ports its kept links name, so
         those links are drawn (and can be cut) like any other; their types are unknown."""
         ports: dict[tuple[str, bool], None] = {}
-        for src, dst in self.state.graph.links():
+        for src, dst in self.index.links_of.get(nid, ()):
             for ref, is_input in ((dst, True), (src, False)):
                 node, _, port = ref.partition(".")
                 if node == nid:
@@ -251,9 +424,18 @@ class NodeEditorPanel:
         return [(name, "?", is_input) for name, is_input in sorted(ports, key=lambda k: not k[1])]
 
     def _update_states(self) -> None:
-        for nid, (text, bar, tip) in self.status_items.items():
+        """The badges of the drawn nodes, when the graph or an evaluation changed them (and
+        of the nodes just drawn): no per-frame work that grows with the graph."""
+        s = self.state
+        w = s.worker
+        key = (Same(s.graph), s.graph.version, w.results, w.busy, w.busy and w.progress.running,
+               w.busy and repr(w.progress.node.get(w.progress.running)), s.auto_export)
+        todo = self.shown if key != self._states_for else self._fresh & self.shown
+        self._states_for, self._fresh = key, set()
+        for nid in todo:
             if nid not in self.state.graph.nodes:
                 continue
+            text, bar, tip = self.status_items[nid]
             v = self.state.node_view(nid)
             if self._shown_views.get(nid) == v:
                 continue  # unchanged: no widget calls this frame
@@ -272,6 +454,14 @@ class NodeEditorPanel:
             detail = v.error or "\n".join(v.warnings) or f"{v.status}; last run {v.seconds:.3f} s"
             dpg.set_value(tip, detail)
 
+    def drawing_note(self) -> str:
+        """For the status bar: how much of a big graph is drawn."""
+        if not self.culling:
+            return ""
+        n = len(self.index.ids)
+        more = f", {self.waiting} more coming" if self.waiting else ""
+        return f"{len(self.shown):,} of {n:,} nodes drawn (the ones in view{more})"
+
     # --- user edits ------------------------------------------------------------------------
     def _on_link(self, sender: Any, app_data: tuple[int, int]) -> None:
         a, b = (self.attr_ref.get(x) for x in app_data)
@@ -289,19 +479,27 @@ class NodeEditorPanel:
 
     def poll(self) -> None:
         """Selection and moved nodes, read from the editor each frame."""
-        ids = {v: k for k, v in self.node_items.items()}
+        ids = self._item_node
         sel = [ids[i] for i in dpg.get_selected_nodes(self.editor) if i in ids]
         if sel != self._dpg_selection:  # the user clicked: a selection made by code stays
+            merged = culling.merge_selection(self.state.selection, self._dpg_selection, sel,
+                                             self._undrawn)
             self._dpg_selection = sel
-            self.state.selection = sel
-            self.state.follow_selection()
-        if not dpg.is_mouse_button_down(dpg.mvMouseButton_Left):
+            if merged is not None:
+                self.state.selection = merged
+                self.state.follow_selection()
+        self._undrawn = set()
+        down = dpg.is_mouse_button_down(dpg.mvMouseButton_Left)
+        self._pressed |= down
+        # a node moves only by a drag: on a big graph look after a press only
+        if not down and (self._pressed or not self.culling):
+            self._pressed = False
             moved = {}
-            for nid, item in self.node_items.items():
+            for nid in self.shown:
                 node = self.state.graph.nodes.get(nid)
                 if node is None:
                     continue
-                grid = np.asarray(dpg.get_item_pos(item), float)
+                grid = np.asarray(dpg.get_item_pos(self.node_items[nid]), float)
                 # dragged by the user (DPG keeps whole pixels: a re-placed node is <1 px off)
                 if np.abs(grid - self.to_grid(node.pos)).max() > MOVE_PX:
                     doc = np.round(self.to_doc(grid), 1)

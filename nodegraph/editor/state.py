@@ -79,6 +79,7 @@ class EditorState:
         self.results_seen = 0
         self.last_eval_result: Any = None
         self.recent: list[Path] = recent.load_recent()
+        self._writers: tuple[Any, int, dict[str, None]] = (None, -1, {})  # per version
 
     # --- status ------------------------------------------------------------
     def say(self, text: str, level: str = "info") -> None:
@@ -123,8 +124,15 @@ class EditorState:
     # --- evaluation: viewers live, output nodes on export ---------------------------
     def writers(self) -> list[str]:
         """Nodes that write files with their current params (exports, previews, plots)."""
-        return [n for n, x in self.graph.nodes.items()
-                if x.type is not None and x.type.writes(x.params)]
+        return list(self._writer_set())
+
+    def _writer_set(self) -> dict[str, None]:
+        """The writers, found once per graph version (node_view asks for every drawn node)."""
+        g = self.graph
+        if self._writers[0] is not g or self._writers[1] != g.version:
+            self._writers = (g, g.version, dict.fromkeys(
+                n for n, x in g.nodes.items() if x.type is not None and x.type.writes(x.params)))
+        return self._writers[2]
 
     def output_folder(self) -> Path | None:
         """Where exports go: the folder chosen, else out/<graph name>/ beside the graph file
@@ -250,7 +258,7 @@ class EditorState:
             prog = done / total if total else None
         st = g.node_state(nid)
         err = st.failure.message if st.failure is not None else ""
-        if status == "dirty" and not self.auto_export and nid in self.writers():
+        if status == "dirty" and not self.auto_export and nid in self._writer_set():
             status = "idle"  # an output node waiting for Export
         # what the file holds that the node cannot use (a typo'd param, a bad value, a link
         # dropped on opening): said on the node and in the inspector

@@ -1,0 +1,184 @@
+"""The editor on big graphs: one graph opened in `rotograph edit` in this process (run by
+bench/editor.py --scale, one process per graph: one viewport a process).
+
+    python bench/editor_scale.py SHAPE N FOLDER   (under a display; prints one JSON line)
+
+Figures, all wall clock unless said: `open_s` from opening the file (load included) to
+the first frame on screen; `ready_s` to the view's nodes all drawn (a big graph builds
+them over a few frames); `frame_ms` the median frame idle after the evaluation (the
+whole graph framed, as it opens), `frame_cpu_ms` the process's CPU time a frame then (all
+threads, llvmpipe's too: the figure a busy machine moves least); `work_frame_ms` at
+zoom 1 (the scale a TD edits at); `pan_frame_ms` (median) and `pan_frame_max_ms` while
+the canvas is middle-dragged with xdotool (absent without it); `drawn` nodes drawn of
+`nodes`; `eval_s` the first evaluation in the editor's worker; `save_s` and `saved_same`,
+the graph saved through the editor and read back as the same document."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import editor_graphs  # noqa: E402
+
+IDLE_S = 2.0
+
+
+def _median(xs: list[float]) -> float:
+    xs = sorted(xs)
+    return xs[len(xs) // 2] if xs else float("nan")
+
+
+def _xdo(*args: object) -> None:
+    subprocess.run(["xdotool", *map(str, args)], check=True)
+
+
+def main() -> int:
+    shape, n, folder = sys.argv[1], int(sys.argv[2]), Path(sys.argv[3])
+    from nodegraph.editor import app
+    from nodegraph.editor.state import EditorState
+    from nodegraph.graph import Graph
+
+    doc = editor_graphs.SHAPES[shape](n)
+    path = folder / f"{shape}{n}.graph.json"
+    path.write_text(json.dumps(doc))
+    Graph()  # the registry loaded (entry points, packs) before the clock starts
+    res: dict[str, object] = {"shape": shape, "nodes": n}
+    t0 = time.perf_counter()
+    state = EditorState(Graph())
+    if not state.open(path):
+        print(json.dumps({"error": state.status.text}))
+        return 1
+
+    import dearpygui.dearpygui as dpg
+
+    dpg.create_context()
+    try:
+        ed = app.Editor(state, (1600, 900))
+        ed.frame()
+        res["open_s"] = time.perf_counter() - t0
+        measure(ed, state, doc, folder, t0, res)
+        state.close()
+    finally:
+        dpg.destroy_context()
+    print(json.dumps(res))
+    return 0
+
+
+def frames_until(ed, done, limit_s: float = 600.0) -> None:
+    end = time.perf_counter() + limit_s
+    while not done() and time.perf_counter() < end:
+        ed.frame()
+
+
+def timed_frames(ed, seconds: float, min_frames: int = 5) -> list[tuple[float, float]]:
+    """(wall ms, cpu ms) of each frame while rendering for `seconds`."""
+    out: list[tuple[float, float]] = []
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end or len(out) < min_frames:
+        t, c = time.perf_counter(), time.process_time()
+        ed.frame()
+        out.append((1000 * (time.perf_counter() - t), 1000 * (time.process_time() - c)))
+    return out
+
+
+def empty_point(ed) -> tuple[float, float]:
+    """A screen point right of the canvas's centre with no drawn node under it."""
+    import numpy as np
+
+    dpg, ne = ed.dpg, ed.nodes
+    c0, c1 = ne.canvas_rect()
+    rects = [(np.asarray(dpg.get_item_rect_min(i)), np.asarray(dpg.get_item_rect_max(i)))
+             for i in ne.node_items.values() if dpg.is_item_shown(i)]
+    for fx in np.linspace(0.5, 0.95, 91):
+        for fy in np.linspace(0.5, 0.95, 91):
+            p = c0 + np.array([fx, fy]) * (c1 - c0)
+            if not any(np.all(p >= lo - 14) and np.all(p <= hi + 14) for lo, hi in rects):
+                return float(p[0]), float(p[1])
+    return float(c1[0] - 10), float(c1[1] - 10)
+
+
+def pan(ed) -> dict[str, object]:
+    """A real middle-drag of the canvas (xdotool, one step a frame, 450 x 150 px in all),
+    from empty canvas (imnodes pans only from there): frame times, and how far the view
+    moved."""
+    ne = ed.nodes
+    a = empty_point(ed)
+    _xdo("mousemove", int(a[0]), int(a[1]))
+    ed.frame()
+    _xdo("mousedown", 2)
+    ed.frame()
+    ed.frame()
+    before = ne.grid_origin()
+    times = []
+    for k in range(1, 31):
+        _xdo("mousemove", int(a[0] - 15 * k), int(a[1] - 5 * k))
+        t = time.perf_counter()
+        ed.frame()
+        times.append(1000 * (time.perf_counter() - t))
+    _xdo("mouseup", 2)
+    ed.frame()
+    after = ne.grid_origin()
+    frames_until(ed, lambda: not getattr(ne, "waiting", 0))
+    moved = None if before is None or after is None else [float(x) for x in after - before]
+    return {"pan_px": moved, "pan_frame_ms": _median(times), "pan_frame_max_ms": max(times),
+            "pan_drawn": drawn(ne)}
+
+
+def drawn(ne) -> int:
+    return len(getattr(ne, "shown", ne.node_items))
+
+
+def measure(ed, state, doc: dict, folder: Path, t0: float, res: dict) -> None:
+    from nodegraph.document import graph_from_document
+
+    ne = ed.nodes
+    frames_until(ed, lambda: ed._framed_graph is state.graph)
+    ed.frame()  # the drawn set chosen for the framed view
+    frames_until(ed, lambda: not getattr(ne, "waiting", 0))
+    res["ready_s"] = time.perf_counter() - t0
+    te = time.perf_counter()
+    frames_until(ed, lambda: not (state.worker.busy or state.eval_wanted or state.pending))
+    res["eval_s"] = time.perf_counter() - te
+    for _ in range(3):
+        ed.frame()
+    idle = timed_frames(ed, IDLE_S)
+    res["frame_ms"] = _median([w for w, _ in idle])
+    res["frame_cpu_ms"] = _median([c for _, c in idle])
+    res["zoom"] = ne.zoom
+    res["drawn"] = drawn(ne)
+    # the working scale: zoom 1 about the canvas's centre
+    c0, c1 = ne.canvas_rect()
+    ne.zoom_at((c0 + c1) / 2, 1.0 / ne.zoom)
+    frames_until(ed, lambda: not getattr(ne, "waiting", 0))
+    work = timed_frames(ed, IDLE_S)
+    res["work_frame_ms"] = _median([w for w, _ in work])
+    res["work_frame_cpu_ms"] = _median([c for _, c in work])
+    res["work_drawn"] = drawn(ne)
+    if shutil.which("xdotool"):
+        res.update(pan(ed))
+    # a jump to the far end of the graph (Frame selected on its last node)
+    far = list(state.graph.nodes)[-1]
+    tj = time.perf_counter()
+    ne.frame([far])
+    ed.frame()
+    frames_until(ed, lambda: not getattr(ne, "waiting", 0))
+    res["jump_s"] = time.perf_counter() - tj
+    res["jump_shows_node"] = far in getattr(ne, "shown", ne.node_items)
+    out = folder / f"{res['shape']}{res['nodes']}.saved.graph.json"
+    ts = time.perf_counter()
+    ok = state.save(out)
+    res["save_s"] = time.perf_counter() - ts
+    saved = json.loads(out.read_text()) if ok else None
+    same = graph_from_document(doc, folder).to_document()
+    res["saved_same"] = bool(ok and saved["nodes"] == same["nodes"]
+                             and saved["links"] == same["links"])
+
+
+if __name__ == "__main__":
+    sys.exit(main())
