@@ -11,7 +11,18 @@ time per frame, all threads) for both: the load-free figures on a shared machine
 Uses graphs/two_view*.graph.json when a template exists, else the toy two-view graph of
 the editor tests.
 
+With `--scale`, the editor on big graphs instead (bench/editor_scale.py, one process a
+graph): chains and wide fans (bench/editor_graphs.py) of `--sizes` nodes, each figure a
+dict shape -> node count -> value: `editor_open_s` (file opened to the first frame on
+screen), `editor_ready_s` (to every node of the view drawn), `editor_frame_ms` and
+`editor_frame_cpu_ms` (idle, the graph framed as it opens: zoom 0.25 on a big graph),
+`editor_work_frame_ms` (at zoom 1), `editor_pan_frame_ms` / `_max_ms` (a real middle-drag
+at zoom 1), `editor_drawn` (nodes drawn when framed), `editor_jump_s` (Frame selected on
+the far end's node until it is drawn), `editor_save_s` and `editor_saved_same` (saved
+through the editor and read back as the same document), with the machine's load.
+
     python bench/editor.py [--json] [--graph G] [--seconds S]
+    python bench/editor.py --scale [--sizes 100,500,2000,5000,20000] [--json]
 """
 
 from __future__ import annotations
@@ -114,15 +125,63 @@ def _shows_new(ed, nid: str, before: tuple) -> bool:
     return curves._shown[0].obj is s.graph.value(f"{nid}.{out}")
 
 
+SCALE_FIGURES = ("open_s", "ready_s", "frame_ms", "frame_cpu_ms", "work_frame_ms",
+                 "work_frame_cpu_ms", "pan_frame_ms", "pan_frame_max_ms", "drawn", "work_drawn",
+                 "jump_s", "jump_shows_node", "eval_s", "save_s", "saved_same", "timed_out_s")
+
+
+def scale_figures(sizes: list[int], shapes: list[str], timeout: float) -> dict[str, object]:
+    """Each (shape, size) opened in its own process (one viewport a process)."""
+    import tempfile
+
+    out: dict[str, object] = {"load_before": list(os.getloadavg())}
+    figs: dict[str, dict[str, dict[str, object]]] = {f"editor_{k}": {} for k in SCALE_FIGURES}
+    with tempfile.TemporaryDirectory() as tmp:
+        for shape in shapes:
+            for n in sizes:
+                cmd = [sys.executable, str(ROOT / "bench" / "editor_scale.py"), shape, str(n),
+                       tmp]
+                try:
+                    text = subprocess.run(cmd, capture_output=True, text=True,
+                                          timeout=timeout).stdout
+                    late = False
+                except subprocess.TimeoutExpired as exc:  # the stages it reached
+                    text, late = exc.stdout or "", True
+                    text = text.decode() if isinstance(text, bytes) else text
+                lines = text.strip().splitlines()
+                got = json.loads(lines[-1]) if lines else {}
+                if late:
+                    got["timed_out_s"] = timeout
+                print(f"{shape} {n}: {got}", file=sys.stderr)
+                for k in SCALE_FIGURES:
+                    figs[f"editor_{k}"].setdefault(shape, {})[str(n)] = got.get(k)
+    out.update(figs)
+    out["load_after"] = list(os.getloadavg())
+    out["fps_empty_viewport"], out["cpu_ms_per_frame_empty"] = baseline_fps()
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--graph")
     ap.add_argument("--seconds", type=float, default=4.0)
+    ap.add_argument("--scale", action="store_true", help="the editor on big graphs")
+    ap.add_argument("--sizes", default="100,500,2000,5000,20000")
+    ap.add_argument("--shapes", default="chain,wide")
+    ap.add_argument("--timeout", type=float, default=900.0, help="seconds a graph (--scale)")
     args = ap.parse_args()
     rc = _with_display(sys.argv[1:])
     if rc is not None:
         return rc
+    if args.scale:
+        res = scale_figures([int(x) for x in args.sizes.split(",")], args.shapes.split(","),
+                            args.timeout)
+        for k, v in res.items():
+            print(f"{k}: {v}")
+        if args.json:
+            print(json.dumps(res))
+        return 0
     from nodegraph.editor import app
     from nodegraph.editor.state import EditorState
 

@@ -23,8 +23,10 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "gui"))
 
 import editor_graphs  # noqa: E402
+from common import find_empty  # noqa: E402
 
 IDLE_S = 2.0
 
@@ -62,12 +64,19 @@ def main() -> int:
         ed = app.Editor(state, (1600, 900))
         ed.frame()
         res["open_s"] = time.perf_counter() - t0
+        say(res)
         measure(ed, state, doc, folder, t0, res)
         state.close()
     finally:
         dpg.destroy_context()
     print(json.dumps(res))
     return 0
+
+
+def say(res: dict) -> None:
+    """The figures so far (the bench reads the last line: a graph that times out still
+    gives what it reached)."""
+    print(json.dumps(res), flush=True)
 
 
 def frames_until(ed, done, limit_s: float = 600.0) -> None:
@@ -87,30 +96,15 @@ def timed_frames(ed, seconds: float, min_frames: int = 5) -> list[tuple[float, f
     return out
 
 
-def empty_point(ed) -> tuple[float, float]:
-    """A screen point right of the canvas's centre with no drawn node under it."""
-    import numpy as np
-
-    dpg, ne = ed.dpg, ed.nodes
-    c0, c1 = ne.canvas_rect()
-    rects = [(np.asarray(dpg.get_item_rect_min(i)), np.asarray(dpg.get_item_rect_max(i)))
-             for i in ne.node_items.values() if dpg.is_item_shown(i)]
-    for fx in np.linspace(0.5, 0.95, 91):
-        for fy in np.linspace(0.5, 0.95, 91):
-            p = c0 + np.array([fx, fy]) * (c1 - c0)
-            if not any(np.all(p >= lo - 14) and np.all(p <= hi + 14) for lo, hi in rects):
-                return float(p[0]), float(p[1])
-    return float(c1[0] - 10), float(c1[1] - 10)
-
-
 def pan(ed) -> dict[str, object]:
     """A real middle-drag of the canvas (xdotool, one step a frame, 450 x 150 px in all),
     from empty canvas (imnodes pans only from there): frame times, and how far the view
     moved."""
     ne = ed.nodes
-    a = empty_point(ed)
-    _xdo("mousemove", int(a[0]), int(a[1]))
-    ed.frame()
+    found: list = []
+    for _ in find_empty(ed, found):
+        ed.frame()
+    a = found[0]
     _xdo("mousedown", 2)
     ed.frame()
     ed.frame()
@@ -145,6 +139,7 @@ def measure(ed, state, doc: dict, folder: Path, t0: float, res: dict) -> None:
     te = time.perf_counter()
     frames_until(ed, lambda: not (state.worker.busy or state.eval_wanted or state.pending))
     res["eval_s"] = time.perf_counter() - te
+    say(res)
     for _ in range(3):
         ed.frame()
     idle = timed_frames(ed, IDLE_S)
@@ -152,6 +147,7 @@ def measure(ed, state, doc: dict, folder: Path, t0: float, res: dict) -> None:
     res["frame_cpu_ms"] = _median([c for _, c in idle])
     res["zoom"] = ne.zoom
     res["drawn"] = drawn(ne)
+    say(res)
     # the working scale: zoom 1 about the canvas's centre
     c0, c1 = ne.canvas_rect()
     ne.zoom_at((c0 + c1) / 2, 1.0 / ne.zoom)
@@ -160,6 +156,7 @@ def measure(ed, state, doc: dict, folder: Path, t0: float, res: dict) -> None:
     res["work_frame_ms"] = _median([w for w, _ in work])
     res["work_frame_cpu_ms"] = _median([c for _, c in work])
     res["work_drawn"] = drawn(ne)
+    say(res)
     if shutil.which("xdotool"):
         res.update(pan(ed))
     # a jump to the far end of the graph (Frame selected on its last node)

@@ -143,3 +143,16 @@ def test_a_graph_with_bad_links_and_values_opens_to_be_fixed(xvfb, tmp_path):
     r = _run(xvfb, tmp_path, str(GUI / "broken_graph.py"), str(tmp_path))
     assert "broken graph ok" in r.stdout
     assert (tmp_path / "broken_graph.png").stat().st_size > 10_000
+
+
+@pytest.mark.gui
+def test_big_graphs_draw_the_view_and_lose_nothing(xvfb, tmp_path):
+    """2,000 then 20,000 nodes: only the nodes in view are drawn (consistently: positions,
+    links between drawn nodes), a real middle-drag draws the nodes it brings in, and hidden
+    nodes evaluate and come through select, copy/paste, select all + delete + undo, frame
+    selected, autosave and save unchanged."""
+    if shutil.which("xdotool") is None:
+        _missing("xdotool is not installed (apt-get install xdotool)")
+    r = _run(xvfb, tmp_path, str(GUI / "big_graph.py"), str(tmp_path), timeout=900)
+    assert "big graph ok" in r.stdout
+    assert (tmp_path / "big_graph.png").stat().st_size > 10_000

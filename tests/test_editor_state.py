@@ -510,3 +510,53 @@ def test_layout_is_remembered_in_the_users_config_folder(tmp_path):
     assert layout.Layout(top=0.3, maximised=True).sizes(1600, 900)["nodes"][1] == 0
     layout.layout_file().write_text("{nope")
     assert layout.load_layout() == layout.Layout()  # a broken file: the default, no error
+
+
+def test_big_graphs_draw_the_view_its_neighbours_and_keep_the_selection():
+    """Culling (display-free): the nodes in the view and its margin, nearest the centre
+    first; drawn nodes stay until twice the margin; a node in view pulls in the node it
+    links to; a node leaving the view stays selected unless the user's click replaced the
+    selection."""
+    import numpy as np
+
+    from nodegraph.editor import culling
+
+    g = Graph(editor_nodes.registry())
+    for k in range(400):  # a 20 x 20 grid, 300 apart; one link from far away into view
+        g.add_node("test.add", f"n{k}", pos=(300.0 * (k % 20), 300.0 * (k // 20)))
+    g.connect("n399.x", "n0.a")
+    idx = culling.build_index(g, {}, {"test.add": (200.0, 100.0)})
+    lo, hi = np.array([0.0, 0.0]), np.array([650.0, 650.0])
+    want = culling.wanted(idx, lo, hi, 50.0, set())
+    assert set(want[:9]) == {f"n{r * 20 + c}" for r in range(3) for c in range(3)}
+    assert want[0] == "n21"  # the centre's
+    assert "n399" in want and "n3" not in want  # linked from view; beyond the margin
+    # n2 (x 600..800) is beyond the margin of a view ending at 520, within twice it
+    assert "n2" not in culling.wanted(idx, lo, hi - 130, 50.0, set())
+    assert "n2" in culling.wanted(idx, lo, hi - 130, 50.0, {"n2"})  # drawn: no flicker
+    # the selection: hidden nodes stay selected; a click replaces; a Ctrl+click adds
+    sel = ["n1", "n2"]
+    assert culling.merge_selection(sel, ["n1", "n2"], ["n2"], {"n1"}) is None
+    assert culling.merge_selection(sel, ["n2"], ["n2", "n1"], set()) is None  # drawn again
+    assert culling.merge_selection(sel, ["n2"], ["n5"], set()) == ["n5"]
+    assert culling.merge_selection(sel, ["n2"], ["n2", "n5"], set()) == ["n1", "n2", "n5"]
+    assert culling.merge_selection(sel, ["n2"], [], set()) == []
+
+
+def test_evaluating_every_node_walks_the_ancestors_once():
+    """The editor evaluates the whole graph as a list of targets: the needed set is every
+    target's ancestors, found in one walk (one networkx call a target was quadratic)."""
+    import networkx as nx
+
+    g = Graph(editor_nodes.registry())
+    g.add_node("test.value", "v")
+    for k in range(1, 60):
+        g.add_node("test.add", f"a{k}", params={"offset": 1.0})
+        g.connect("v.x" if k == 1 else f"a{k - 1}.x", f"a{k}.a")
+        if k > 3 and k % 4 == 0:
+            g.connect(f"a{k - 3}.x", f"a{k}.b")
+    targets = [f"a{k}" for k in range(5, 60, 7)]
+    want = set(targets).union(*(nx.ancestors(g.dag, t) for t in targets))
+    assert g._eval._with_ancestors(targets) == want
+    g.evaluate(*[f"{t}.x" for t in targets])
+    assert {n for n in g.nodes if g.status(n) == "cached"} == want  # and nothing more

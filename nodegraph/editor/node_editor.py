@@ -208,6 +208,15 @@ class NodeEditorPanel:
         dpg.configure_item(self.node_items[nid], show=False)
         self.shown.discard(nid)
         self._undrawn.add(nid)
+        self._unselect(nid)
+
+    def _unselect(self, nid: str) -> None:
+        """imnodes keeps its selection by pool slot, and a node shown later takes a hidden
+        one's slot (selected, measured): a selected node that stops being drawn clears the
+        node editor's selection. The editor's own selection keeps it."""
+        if nid in self._dpg_selection:
+            dpg.clear_selected_nodes(self.editor)
+            self._dpg_selection = []
 
     def _destroy(self, nid: str) -> None:
         if nid in self.shown:
@@ -220,6 +229,7 @@ class NodeEditorPanel:
         for d in (self._built_as, self._styled, self.status_items, self._shown_views):
             d.pop(nid, None)
         self._undrawn.add(nid)
+        self._unselect(nid)
 
     def _links_of_node(self, nid: str) -> list[tuple[str, str]]:
         """(destination, source) of the drawn links touching a node."""

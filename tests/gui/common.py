@@ -133,3 +133,34 @@ def add_exaggerate(g, pos: tuple[float, float] = (440, 560)) -> str:
     g.add_node("editing.exaggerate", "exag", pos=pos)
     g.connect("walk.clip", "exag.clip")
     return "exag"
+
+
+
+def empty_points(ed) -> list[tuple[float, float]]:
+    """Screen points right of and below the canvas's centre with no drawn node within
+    14 px (imnodes pans only from empty canvas; a pin is hovered 10 px around it)."""
+    dpg, ne = ed.dpg, ed.nodes
+    c0, c1 = ne.canvas_rect()
+    rects = [(np.asarray(dpg.get_item_rect_min(i)), np.asarray(dpg.get_item_rect_max(i)))
+             for i in ne.node_items.values() if dpg.is_item_shown(i)]
+    out = []
+    for fy in np.linspace(0.5, 0.95, 31):
+        for fx in np.linspace(0.5, 0.95, 31):
+            p = c0 + np.array([fx, fy]) * (c1 - c0)
+            if not any(np.all(p >= lo - 14) and np.all(p <= hi + 14) for lo, hi in rects):
+                out.append((float(p[0]), float(p[1])))
+    return out
+
+
+def find_empty(ed, found: list):
+    """Frames until the pointer rests on empty canvas (no node, pin or link hovered: a
+    link's curve is hovered near it too), its screen point appended to `found`."""
+    dpg, ne = ed.dpg, ed.nodes
+    for p in empty_points(ed)[::3]:
+        xdo("mousemove", int(p[0]), int(p[1]))
+        yield from frames(ed, 2)
+        if not any(dpg.is_item_hovered(i) for i in [*ne.link_items, *ne.node_items.values()]):
+            found.append(p)
+            return
+    c0, c1 = ed.nodes.canvas_rect()
+    found.append((float(c1[0] - 10), float(c1[1] - 10)))
