@@ -17,7 +17,8 @@ dict shape -> node count -> value: `editor_open_s` (file opened to the first fra
 screen), `editor_ready_s` (to every node of the view drawn), `editor_frame_ms` and
 `editor_frame_cpu_ms` (idle, the graph framed as it opens: zoom 0.25 on a big graph),
 `editor_work_frame_ms` (at zoom 1), `editor_pan_frame_ms` / `_max_ms` (a real middle-drag
-at zoom 1), `editor_drawn` (nodes drawn when framed), `editor_jump_s` (Frame selected on
+at zoom 1), `editor_drawn` (nodes drawn when framed), `editor_eval_s` (opening to the
+whole graph evaluated in the editor's worker), `editor_jump_s` (Frame selected on
 the far end's node until it is drawn), `editor_save_s` and `editor_saved_same` (saved
 through the editor and read back as the same document), with the machine's load.
 

@@ -10,7 +10,8 @@ whole graph framed, as it opens), `frame_cpu_ms` the process's CPU time a frame 
 threads, llvmpipe's too: the figure a busy machine moves least); `work_frame_ms` at
 zoom 1 (the scale a TD edits at); `pan_frame_ms` (median) and `pan_frame_max_ms` while
 the canvas is middle-dragged with xdotool (absent without it); `drawn` nodes drawn of
-`nodes`; `eval_s` the first evaluation in the editor's worker; `save_s` and `saved_same`,
+`nodes`; `eval_s` from opening to the first evaluation done (the editor's worker,
+all nodes); `save_s` and `saved_same`,
 the graph saved through the editor and read back as the same document."""
 
 from __future__ import annotations
@@ -132,13 +133,22 @@ def measure(ed, state, doc: dict, folder: Path, t0: float, res: dict) -> None:
     from nodegraph.document import graph_from_document
 
     ne = ed.nodes
-    frames_until(ed, lambda: ed._framed_graph is state.graph)
-    ed.frame()  # the drawn set chosen for the framed view
-    frames_until(ed, lambda: not getattr(ne, "waiting", 0))
-    res["ready_s"] = time.perf_counter() - t0
-    te = time.perf_counter()
-    frames_until(ed, lambda: not (state.worker.busy or state.eval_wanted or state.pending))
-    res["eval_s"] = time.perf_counter() - te
+    framed = [0]
+
+    def ready() -> bool:  # framed, then a frame to choose the drawn set, then all built
+        framed[0] += ed._framed_graph is state.graph
+        return framed[0] > 1 and not getattr(ne, "waiting", 0)
+
+    def evaluated() -> bool:
+        return not (state.worker.busy or state.eval_wanted or state.pending)
+
+    while not (ready() and evaluated()):
+        ed.frame()
+        now = time.perf_counter() - t0
+        if "ready_s" not in res and ready():
+            res["ready_s"] = now
+        if "eval_s" not in res and evaluated():
+            res["eval_s"] = now
     say(res)
     for _ in range(3):
         ed.frame()

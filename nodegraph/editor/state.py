@@ -443,12 +443,15 @@ class EditorState:
         """The first spot from `near` (scanning right, then down) where a node of `size`
         overlaps no node's rectangle (`rects`: id -> (min, max) corners in document units,
         as drawn; a node without one counts as DEFAULT_NODE_SIZE at its position)."""
+        w, h = size
+        reach = (near[0] + (w + gap) * 12, near[1] + (h + gap) * 60)  # the spots scanned
         boxes = []
         for nid, node in self.graph.nodes.items():
             lo, hi = (rects or {}).get(nid) or (node.pos, (node.pos[0] + DEFAULT_NODE_SIZE[0],
                                                            node.pos[1] + DEFAULT_NODE_SIZE[1]))
-            boxes.append((lo[0] - gap, lo[1] - gap, hi[0] + gap, hi[1] + gap))
-        w, h = size
+            box = (lo[0] - gap, lo[1] - gap, hi[0] + gap, hi[1] + gap)
+            if box[2] > near[0] and box[3] > near[1] and box[0] < reach[0] and box[1] < reach[1]:
+                boxes.append(box)  # (on a big graph most nodes are nowhere near)
         for row in range(60):
             for col in range(12):
                 x, y = near[0] + (w + gap) * col, near[1] + (h + gap) * row
