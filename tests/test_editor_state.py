@@ -560,3 +560,14 @@ def test_evaluating_every_node_walks_the_ancestors_once():
     assert g._eval._with_ancestors(targets) == want
     g.evaluate(*[f"{t}.x" for t in targets])
     assert {n for n in g.nodes if g.status(n) == "cached"} == want  # and nothing more
+
+
+def test_palette_finds_the_graphs_nodes_by_name(st):
+    """"go to": ids holding every word (or whose type does), the id's own matches first."""
+    st.graph.add_node("test.add", "a199")
+    st.graph.add_node("test.add", "a1999")
+    st.graph.add_node("test.value", "v1999")
+    assert st.find_nodes("a1999") == ["a1999"]
+    assert st.find_nodes("1999")[:2] == ["a1999", "v1999"]
+    assert st.find_nodes("value 1999") == ["v1999"]
+    assert st.find_nodes("") == [] and st.find_nodes("nothing") == []

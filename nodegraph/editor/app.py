@@ -19,6 +19,7 @@ from .state import EditorState
 Script = Callable[["Editor"], Generator[None, None, None]]
 QUICK_EVAL_S = 0.06  # a frame waits this long for an evaluation to finish (then moves on)
 ZOOM_FONTS = (5, 6, 7, 8, 9, 10, 11, 12, 14, 16, 18, 21, 24, 28)
+GO_TO = "go to "  # the palette's entries for the graph's own nodes
 
 
 def main(args: argparse.Namespace) -> int:
@@ -382,11 +383,13 @@ class Editor:
         dpg = self.dpg
         with dpg.window(label="Add node", show=False, width=340, height=300, no_collapse=True,
                         pos=(200, 120)) as self.palette:
-            self.palette_input = dpg.add_input_text(hint="search node types", width=-1,
-                                                    callback=self._palette_search)
+            self.palette_input = dpg.add_input_text(
+                hint="search node types, or a node's name to go to it", width=-1,
+                callback=self._palette_search)
             self.palette_list = dpg.add_listbox([], width=-1, num_items=10,
                                                 callback=self._palette_pick)
-        self._palette_hits: list[str] = []
+        self._palette_hits: list[str] = []  # type names
+        self._palette_nodes: list[str] = []  # node ids ("go to")
 
     def open_palette(self) -> None:
         dpg = self.dpg
@@ -399,16 +402,34 @@ class Editor:
     def _palette_search(self, sender: Any, query: str) -> None:
         hits = self.state.palette(query)
         self._palette_hits = [e.name for e in hits]
-        self.dpg.configure_item(self.palette_list, items=[f"{e.name}   [{e.category}]"
-                                                          for e in hits])
+        self._palette_nodes = self.state.find_nodes(query)
+        g = self.state.graph
+        self.dpg.configure_item(self.palette_list, items=[
+            *(f"{e.name}   [{e.category}]" for e in hits),
+            *(f"{GO_TO}{n}   ({g.nodes[n].type_name})" for n in self._palette_nodes)])
 
     def _palette_pick(self, sender: Any, label: str) -> None:
-        self.add(label.split()[0])
+        if label.startswith(GO_TO):
+            self.go_to(label.removeprefix(GO_TO).split()[0])
+        else:
+            self.add(label.split()[0])
 
     def palette_accept(self) -> None:
-        """Enter in the palette adds the best match."""
+        """Enter in the palette adds the best match (goes to the best node if no type
+        matches)."""
         if self._palette_hits:
             self.add(self._palette_hits[0])
+        elif self._palette_nodes:
+            self.go_to(self._palette_nodes[0])
+
+    def go_to(self, nid: str) -> None:
+        """Select a node and frame it (drawn even if it was far out of view): a view change
+        and a selection, no edit."""
+        self.dpg.hide_item(self.palette)
+        if nid in self.state.graph.nodes:
+            self.nodes.select([nid])
+            self.nodes.frame([nid])
+            self.state.say(f"went to {nid}")
 
     def add(self, type_name: str) -> None:
         """A new node in free space: right of the selection, else under the pointer, else

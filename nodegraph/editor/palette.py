@@ -67,3 +67,21 @@ def by_category(types: list[NodeType], order: tuple[str, ...] = ()) -> dict[str,
     for nt in sorted(types, key=lambda t: (_cat_rank(t.category, order), t.category, t.name)):
         out.setdefault(nt.category, []).append(nt.name)
     return out
+
+
+def find_nodes(nodes: dict[str, str], query: str, limit: int = 10) -> list[str]:
+    """The graph's nodes (id -> type name) whose id holds every query word (or whose type
+    does, for the words the id lacks), the id's own matches first, then shorter ids: the
+    palette's "go to" list, for a graph too big to look through."""
+    words = query.lower().split()
+    if not words:
+        return []
+    hits = []
+    for nid, type_name in nodes.items():
+        low, tlow = nid.lower(), type_name.lower()
+        if not all(w in low or w in tlow for w in words):
+            continue
+        own = sum(w in low for w in words)
+        hits.append((-own, not low.startswith(words[0]), len(nid), nid))
+    hits.sort()
+    return [h[-1] for h in hits[:limit]]

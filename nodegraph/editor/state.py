@@ -299,6 +299,11 @@ class EditorState:
         reg = self.graph.registry
         return palette.search(reg.types(), query, order=tuple(reg.categories()))
 
+    def find_nodes(self, query: str, limit: int = 10) -> list[str]:
+        """Nodes of the graph by id (the palette's "go to")."""
+        return palette.find_nodes({n: x.type_name for n, x in self.graph.nodes.items()},
+                                  query, limit)
+
     def categories(self) -> dict[str, list[str]]:
         reg = self.graph.registry
         return palette.by_category(reg.types(), tuple(reg.categories()))

@@ -1,7 +1,8 @@
 """A 2,000-node graph, then a 20,000-node one, opened as files: only the nodes in view are
 drawn, real panning draws the ones it brings in, and nothing is lost: hidden nodes
 evaluate and keep their positions, links and params; select, copy/paste, select all +
-delete + undo, frame-selected on a far node, autosave and save all reach them.
+delete + undo, frame-selected on a far node, the palette's go-to, autosave and save all
+reach them.
 
 usage: python big_graph.py OUT_DIR"""
 
@@ -183,12 +184,24 @@ def script(ed):
     ed.settle(timeout=300)
     last = f"a{BIG - 1}"
     check(far_value_ok(s, last, BIG - 1), f"{last} = {s.graph.value(f'{last}.x')}")
-    s.selection = [last]
-    xdo("key", "f")
-    yield from wait(ed, 0.2)
+    # the palette finds a node by name and goes to it: Tab, type, Enter
+    c0, c1 = ne.canvas_rect()
+    xdo("mousemove", int(c0[0] + 100), int(c0[1] + 100))
+    yield from wait(ed, 0.15)
+    xdo("key", "Tab")
+    yield from wait(ed, 0.3)
+    check(dpg.is_item_shown(ed.palette), "Tab did not open the palette")
+    xdo("type", "--delay", "60", last)
+    for _ in range(100):  # a key reaches DPG at a frame's start: wait for all of them
+        if dpg.get_value(ed.palette_input) == last and ed._palette_nodes[:1] == [last]:
+            break
+        yield from wait(ed, 0.05, min_frames=1)
+    check(ed._palette_nodes[:1] == [last], f"palette nodes for {last}: {ed._palette_nodes}")
+    xdo("key", "Return")
+    yield from wait(ed, 0.3)
     yield from settled_view(ed)
-    check(last in ne.shown, f"frame selected did not draw {last}")
-    consistent(ed, "20,000 frame selected")
+    check(s.selection == [last] and last in ne.shown, f"go to {last}: {s.selection}")
+    consistent(ed, "20,000 go to")
     out = OUT / "big.saved.graph.json"
     check(s.save(out) and same_document(out, document(BIG)), "the 20,000-node save lost something")
     check(not ed.errors, f"viewer errors: {ed.errors}")
