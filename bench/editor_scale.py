@@ -58,20 +58,50 @@ def main() -> int:
         print(json.dumps({"error": state.status.text}))
         return 1
 
-    import dearpygui.dearpygui as dpg
+    marks = Marks(state, t0)
+    orig = app.Editor.frame
 
-    dpg.create_context()
-    try:
-        ed = app.Editor(state, (1600, 900))
-        ed.frame()
-        res["open_s"] = time.perf_counter() - t0
+    def frame(self) -> None:  # the times of the first frame, the view drawn, evaluated
+        orig(self)
+        marks.after_frame(self)
+
+    def script(ed):
+        while not marks.done():
+            ed.frame()
+        res.update(marks.res)
         say(res)
-        measure(ed, state, doc, folder, t0, res)
-        state.close()
-    finally:
-        dpg.destroy_context()
+        measure(ed, state, doc, folder, res)
+        return
+        yield  # (a script is a generator)
+
+    app.Editor.frame = frame
+    app.run(state, size=(1600, 900), script=script)
     print(json.dumps(res))
     return 0
+
+
+class Marks:
+    """Seconds from opening the file to the first frame shown, to every node of the framed
+    view drawn (the graph is framed on its first frame; the drawn set is chosen on the
+    next), and to the first evaluation done."""
+
+    def __init__(self, state, t0: float):
+        self.state, self.t0, self.res = state, t0, {}
+        self._framed = 0
+
+    def after_frame(self, ed) -> None:
+        now = time.perf_counter() - self.t0
+        self.res.setdefault("open_s", now)
+        self._framed += ed._framed_graph is self.state.graph
+        if "ready_s" not in self.res and self._framed > 1 and \
+                not getattr(ed.nodes, "waiting", 0):
+            self.res["ready_s"] = now
+        s = self.state
+        if "eval_s" not in self.res and not (s.worker.busy or s.eval_wanted or s.pending):
+            self.res["eval_s"] = now
+
+    def done(self) -> bool:
+        return "ready_s" in self.res and "eval_s" in self.res
 
 
 def say(res: dict) -> None:
@@ -129,27 +159,10 @@ def drawn(ne) -> int:
     return len(getattr(ne, "shown", ne.node_items))
 
 
-def measure(ed, state, doc: dict, folder: Path, t0: float, res: dict) -> None:
+def measure(ed, state, doc: dict, folder: Path, res: dict) -> None:
     from nodegraph.document import graph_from_document
 
     ne = ed.nodes
-    framed = [0]
-
-    def ready() -> bool:  # framed, then a frame to choose the drawn set, then all built
-        framed[0] += ed._framed_graph is state.graph
-        return framed[0] > 1 and not getattr(ne, "waiting", 0)
-
-    def evaluated() -> bool:
-        return not (state.worker.busy or state.eval_wanted or state.pending)
-
-    while not (ready() and evaluated()):
-        ed.frame()
-        now = time.perf_counter() - t0
-        if "ready_s" not in res and ready():
-            res["ready_s"] = now
-        if "eval_s" not in res and evaluated():
-            res["eval_s"] = now
-    say(res)
     for _ in range(3):
         ed.frame()
     idle = timed_frames(ed, IDLE_S)

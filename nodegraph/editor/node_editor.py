@@ -73,6 +73,7 @@ class NodeEditorPanel:
         self._culled_for: Any = None  # the view and index the drawn set was chosen for
         self._states_for: Any = None  # what the node badges were last updated from
         self._fresh: set[str] = set()  # shown this frame: their badges are due
+        self._unmeasured: set[str] = set()  # shown, size not read yet (after their render)
         self._pressed = False  # the left button went down since moves were last looked for
 
     # --- mirror the graph ------------------------------------------------------------
@@ -96,7 +97,11 @@ class NodeEditorPanel:
 
     def after_render(self) -> None:
         """Read where grid (0, 0) is on screen (DPG's own pan moves it) from a node drawn in
-        the frame just rendered: nothing has moved since, so its rect and position agree."""
+        the frame just rendered: nothing has moved since, so its rect and position agree.
+        The nodes drawn for the first time are measured (framing uses their sizes)."""
+        if self._unmeasured:
+            self._measure(self._unmeasured & self.shown)
+            self._unmeasured = set()
         for nid in self.shown:
             item = self.node_items[nid]
             w, h = dpg.get_item_rect_size(item)
@@ -110,6 +115,7 @@ class NodeEditorPanel:
         for link in list(self.link_items):
             dpg.delete_item(link)
         dpg.delete_item(self.editor, children_only=True)
+        dpg.clear_selected_nodes(self.editor)  # (by pool slot: new nodes would inherit it)
         for d in (self.node_items, self._item_node, self._built_as, self._styled, self.attr_ref,
                   self.ref_attr, self._attrs_of, self.link_items, self._link_at,
                   self.status_items, self._shown_views, self._measured):
@@ -200,6 +206,7 @@ class NodeEditorPanel:
         dpg.configure_item(item, show=True)
         self.shown.add(nid)
         self._fresh.add(nid)
+        self._unmeasured.add(nid)
         self._add_links(nid)
 
     def _hide(self, nid: str) -> None:
@@ -254,9 +261,9 @@ class NodeEditorPanel:
         self.link_items.pop(link, None)
         dpg.delete_item(link)
 
-    def _measure(self) -> None:
+    def _measure(self, ids: set[str] | None = None) -> None:
         """Drawn sizes (document units) into the index: the culling and framing use them."""
-        for nid in self.shown:
+        for nid in self.shown if ids is None else ids:
             w, h = dpg.get_item_rect_size(self.node_items[nid])
             if w > 0 and h > 0 and nid in self.index.row:
                 size = (w / self.zoom, h / self.zoom)
@@ -420,6 +427,7 @@ class NodeEditorPanel:
                 self._attrs_of.setdefault(nid, []).append(attr)
         self.shown.add(nid)
         self._fresh.add(nid)
+        self._unmeasured.add(nid)
         self._add_links(nid)
 
     def _kept_ports(self, nid: str) -> list[tuple[str, str, bool]]:
