@@ -118,6 +118,30 @@ def test_all_rest_output_is_an_error() -> None:
     assert issubclass(NodeError, Exception)
 
 
+def test_keyframes_missing_the_same_links_are_one_line() -> None:
+    """A hand out of view for a while (real footage) is one warning naming the run of
+    keyframes, not one line per keyframe cut off after twelve."""
+    from dataclasses import replace
+
+    from nodes.anim.motion import REST, SOLVED, Pose
+    from nodes.rotoscope.solve_warnings import pose_gaps
+
+    sk = humanoid17()
+    solved = {n: SOLVED for n in sk.names}
+    hand = {**solved, "LeftHand": REST}
+    legs = {**solved, "RightLeg": REST, "RightFoot": REST}
+    prov = {f: hand if f in (4, 8, 12, 16, 40) else legs if f == 24 else solved
+            for f in range(0, 48, 4)}
+    poses = {f: replace(Pose.rest(sk, f), provenance=p) for f, p in prov.items()}
+    _, lines, all_rest = pose_gaps(sk, poses, 3)
+    assert not all_rest
+    assert lines == [
+        "keyframes 4-16 (4), 40: left at rest (no segment here or in the 3 keyframes "
+        "before): LeftHand",
+        "keyframe 24: left at rest (no segment here or in the 3 keyframes before): "
+        "RightLeg, RightFoot"]
+
+
 def test_single_view_trace_sharing_no_link_is_an_error() -> None:
     """The walk cycle's single-view solve fed a trace whose links the figure lacks."""
     from pathlib import Path

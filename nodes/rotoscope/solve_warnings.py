@@ -77,14 +77,46 @@ def pose_gaps(skeleton: Skeleton, poses: Mapping[int, Any], window: int,
     lines = [f"left at rest at every keyframe (never traced): {_names(everywhere)}"] \
         if everywhere else []
     per_key = {f: [x for x in n if x not in everywhere] for f, n in at_rest.items()}
-    lines += _cap([f"keyframe {f}: left at rest (no segment here or in the {window} "
-                   f"keyframes before): {_names(n)}" for f, n in per_key.items() if n],
+    order = _sorted_keys(poses)
+    lines += _cap([f"{_frames(fs, order)}: left at rest (no segment here or in the {window} "
+                   f"keyframes before): {_names(n)}"
+                   for fs, n in _by_links({f: n for f, n in per_key.items() if n})],
                   "with links at rest")
-    more = [f"keyframe {f}: carried from an earlier keyframe (no segment here): {_names(n)}"
-            for f, n in carried.items()]
+    more = [f"{_frames(fs, order)}: carried from an earlier keyframe (no segment here): "
+            f"{_names(n)}" for fs, n in _by_links(carried)]
     lines += _cap(more, "with carried links")
     part = {"left_at_rest": at_rest, "carried_links": carried}
     return part, lines, bool(poses) and not parts.tallies()[True]
+
+
+def _by_links(per_key: Mapping[int, list[str]]) -> list[tuple[list[int], list[str]]]:
+    """The keyframes grouped by the links they name, in order of each group's first
+    keyframe: on real footage a hand out of view for a second is one line, not 30."""
+    groups: dict[tuple[str, ...], list[int]] = {}
+    for f in sorted(per_key):
+        groups.setdefault(tuple(per_key[f]), []).append(f)
+    return [(fs, list(names)) for names, fs in groups.items()]
+
+
+MAX_RUNS = 6  # runs of keyframes named in one line
+
+
+def _frames(frames: list[int], order: Sequence[int]) -> str:
+    """'keyframe 4', or 'keyframes 4, 10-40 (16), 52': runs of keyframes that follow one
+    another in the clip's keyframes (`order`) as first-last (how many)."""
+    if len(frames) == 1:
+        return f"keyframe {frames[0]}"
+    at = {f: i for i, f in enumerate(order)}
+    runs: list[list[int]] = []
+    for f in frames:
+        if runs and at.get(f, -2) == at.get(runs[-1][-1], -9) + 1:
+            runs[-1].append(f)
+        else:
+            runs.append([f])
+    text = [f"{r[0]}" if len(r) == 1 else f"{r[0]}-{r[-1]} ({len(r)})" for r in runs]
+    rest = sum(len(r) for r in runs[MAX_RUNS:])
+    tail = f" and {rest} more" if rest else ""
+    return "keyframes " + ", ".join(text[:MAX_RUNS]) + tail
 
 
 def _at_rest_everywhere(at_rest: Mapping[int, list[str]], n_keys: int) -> list[str]:
