@@ -142,6 +142,16 @@ def test_keyframes_missing_the_same_links_are_one_line() -> None:
         "RightLeg, RightFoot"]
 
 
+def test_keyframes_with_the_same_untriangulable_links_are_one_line(tmp_path, cli_ok) -> None:
+    t = _trace()
+    for k in (1, 2, 4):  # keyframes 8, 16 and 32: LeftArm in the front view only
+        t["keyframes"][k]["segments"]["side"].pop("LeftArm")
+    r = run(tmp_path, t)
+    assert r.returncode == 0, r.stderr
+    assert "warning: triangulate: keyframes 8-16 (2), 32: traced but not in enough views " \
+        "to triangulate: LeftArm" in r.stderr
+
+
 def test_single_view_trace_sharing_no_link_is_an_error() -> None:
     """The walk cycle's single-view solve fed a trace whose links the figure lacks."""
     from pathlib import Path

@@ -204,6 +204,7 @@ def trace_gaps(skeleton: Skeleton | None, trace: Mapping[int, Any], segments: Ma
         error = (f"{len(few_views)} keyframe(s) traced in fewer than {min_views} views, "
                  f"which this rig needs to triangulate: keyframe {f} has segments in "
                  f"{_names(vs) or 'no view'} (rig views: {_names(list(views))})")
-    lines = _cap([f"keyframe {f}: traced but not in enough views to triangulate: {_names(n)}"
-                  for f, n in lost.items()], "with untriangulable links")
+    order = _sorted_keys(trace)
+    lines = _cap([f"{_frames(fs, order)}: traced but not in enough views to triangulate: "
+                  f"{_names(n)}" for fs, n in _by_links(lost)], "with untriangulable links")
     return part, lines, error
