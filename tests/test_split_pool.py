@@ -177,6 +177,8 @@ def test_the_shots_own_chunk_still_running_counts_as_its_work():
     assert not tasks._worth_taking(rule, PIECES[3:], 100, 1e-3, 1.0, 100.05)
     # a machine twice as slow stretches the shot's chunk as much: still busy at 100.05
     assert tasks._worth_taking(rule, PIECES[3:], 100, 1e-3, 2.0, 100.05)
+    # a clock far behind the shot's (another machine's) counts its chunk once at most
+    assert not tasks._worth_taking(rule, PIECES[3:], 100, 5e-3, 1.0, 90.0)
 
 
 def test_the_late_side_tasks_excess_is_what_it_takes_beyond_the_chain_after_the_region():

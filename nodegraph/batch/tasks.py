@@ -1026,7 +1026,9 @@ def _worth_taking(rule: dict[str, float], rest: list[dict[str, Any]], owned: int
     chunk's way back. A piece the shot's task may be computing now is not counted, so a
     chunk task rather leaves a piece than keeps the shot waiting."""
     k = len(rest[0]["keys"])
-    shot_busy = max(0.0, rule["own_start"] + rule["own_cpu"] * stretch - now)
+    # the shot's clock is another machine's on a farm: never more than its whole chunk
+    own = rule["own_cpu"] * stretch
+    shot_busy = min(own, max(0.0, rule["own_start"] + own - now))
     left = shot_busy + sum(len(p["keys"]) for p in rest) * rule["own_key"] * stretch
     back = (k * key_cpu + rule["put_key"] * (owned + k) + rule["away"]) * stretch \
         + rule["delay"]
