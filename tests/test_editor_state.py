@@ -571,3 +571,32 @@ def test_palette_finds_the_graphs_nodes_by_name(st):
     assert st.find_nodes("1999")[:2] == ["a1999", "v1999"]
     assert st.find_nodes("value 1999") == ["v1999"]
     assert st.find_nodes("") == [] and st.find_nodes("nothing") == []
+
+
+def test_autosave_after_evaluation_waits_its_turn_on_a_big_graph(tmp_path):
+    """Autosave on evaluation writes at once while saving is quick; a save that took long
+    (a big graph) makes the next wait ten times that, then tick writes the edits owed."""
+    now = [0.0]
+    timer = iter(())  # a save's start and end on the timer: how long it "took"
+
+    def timing() -> float:
+        return next(timer)
+
+    saver = autosave.Autosaver(interval=60, clock=lambda: now[0], timer=timing)
+    g = Graph(editor_nodes.registry())
+    g.path = tmp_path / "g.graph.json"
+    g.add_node("test.value", "a")
+    timer = iter((0.0, 0.001))
+    assert saver.after_evaluation(g) is not None  # quick: written now
+    g.set_param("a", "value", 2.0)
+    now[0] = 0.5
+    timer = iter((0.0, 2.0))  # this one takes 2 s
+    assert saver.after_evaluation(g) is not None
+    g.set_param("a", "value", 3.0)
+    now[0] = 5.0
+    assert saver.after_evaluation(g) is None and not saver.due(g)  # owed, waits 20 s
+    now[0] = 21.0
+    timer = iter((0.0, 2.0))
+    assert saver.due(g) and saver.tick(g) is not None
+    assert json.loads(autosave.side_file(g.path).read_text())["nodes"]["a"]["params"][
+        "value"] == 3.0

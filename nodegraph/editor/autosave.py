@@ -42,30 +42,52 @@ def discard(graph_path: Path | None) -> None:
         side_file(graph_path).unlink()
 
 
-class Autosaver:
-    """Writes the side file every INTERVAL_S while there are unsaved edits, and on demand."""
+SHARE = 0.1  # an autosave after an evaluation waits so saving takes at most this share
 
-    def __init__(self, interval: float = INTERVAL_S, clock=time.monotonic):
+
+class Autosaver:
+    """Writes the side file every INTERVAL_S while there are unsaved edits, after each
+    evaluation (unless saving would take more than SHARE of the time: a 20,000-node
+    graph's document takes ~0.5 s to write, on the editor's thread, then it waits ten
+    times that), and on demand."""
+
+    def __init__(self, interval: float = INTERVAL_S, clock=time.monotonic,
+                 timer=time.perf_counter):
         self.interval = interval
         self._clock = clock
+        self._timer = timer  # measures a save's cost
         self._last = clock()
+        self._cost = 0.0  # seconds the last save took
+        self._owed = False  # an evaluation's autosave waits for its turn
         self._saved_version = -1
         self.last_path: Path | None = None
 
     def due(self, g: Graph) -> bool:
-        return (g.modified and g.version != self._saved_version
-                and self._clock() - self._last >= self.interval)
+        if not g.modified or g.version == self._saved_version:
+            return False
+        waited = self._clock() - self._last
+        return waited >= self.interval or (self._owed and waited >= self._cost / SHARE)
+
+    def after_evaluation(self, g: Graph) -> Path | None:
+        """Autosave on evaluation, too: now, or (a big graph) once its turn comes (tick)."""
+        if self._clock() - self._last >= self._cost / SHARE:
+            return self.save(g)
+        self._owed = True
+        return None
 
     def save(self, g: Graph) -> Path | None:
         """Write the side file now (after an evaluation, or when due); None if nothing new."""
         if not g.modified or g.version == self._saved_version:
             return None
         path = side_file(g.path)
+        t0 = self._timer()
         try:
             atomic_write(path, document_text(g))
         except OSError:
             return None  # a failed autosave must never disturb editing
+        self._cost = self._timer() - t0
         self._saved_version, self._last, self.last_path = g.version, self._clock(), path
+        self._owed = False
         return path
 
     def tick(self, g: Graph) -> Path | None:

@@ -245,7 +245,7 @@ class EditorState:
             self.say(msg + f"; {len(failed)} failed: {failed[0]}", "error")
         else:
             self.say(msg)
-        self.autosaver.save(self.graph)  # autosave on evaluation, too
+        self.autosaver.after_evaluation(self.graph)  # autosave on evaluation, too
 
     # --- what the node editor shows ----------------------------------------------
     def node_view(self, nid: str) -> NodeView:
