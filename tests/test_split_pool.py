@@ -186,27 +186,29 @@ def test_the_late_side_tasks_excess_is_what_it_takes_beyond_the_chain_after_the_
     tasks._SIDE_COST[rid] = 0.2
     tasks._SPLIT_COST[rid] = {"chunk_key": 1e-3, "prime_key": 1e-4, "delay": 0.01}
     assert tasks._late_away(rid, 400, 2) == 0.0  # the chain after it not measured yet
-    tasks.record_after(rid, 0.12)
+    tasks.record_after(rid, 0.12, 400)
     # 0.2 s of side task against 0.12 s of chain, 0.02 s of priming 200 keys, 0.01 s way
     assert tasks._late_away(rid, 400, 2) == pytest.approx(0.05)
-    tasks.record_after(rid, 0.3)
+    # the chain grows with the clip, the side task (a sync's scan) does not
+    assert tasks._late_away(rid, 800, 2) == 0.0
+    tasks.record_after(rid, 0.3, 400)
     assert tasks._late_away(rid, 400, 2) == 0.0
     # the shot's own chunk takes more keys when the chunk task's worker has that to do
     tasks._REGION_RATE[rid] = 1e-3
-    tasks.record_after(rid, 0.12)
+    tasks.record_after(rid, 0.12, 400)
     assert tasks._own_weight(rid, 400, 2, tasks._late_away(rid, 400, 2)) > \
         tasks._own_weight(rid, 400, 2, 0.0)
 
 
 def test_a_split_learns_what_a_chunk_tasks_keys_cost_to_store_and_keeps_it(tmp_path):
     rid = "r"
-    tasks.record_after(rid, 0.1)
+    tasks.record_after(rid, 0.1, 1000)
     done = {"status": "done", "keys_computed": {"solve": 120}, "owned_keys": 100,
             "cpu_seconds": 0.2, "timeline": [["evaluate", 0, 1, 0.15, 0.15],
                                              ["put", 1, 2, 0.02, 0.02]]}
     tasks.record_split_cost(rid, [done], 0.005, 0.01)
     cost = tasks._SPLIT_COST[rid]
-    assert cost["put_key"] == pytest.approx(2e-4) and cost["after"] == 0.1
+    assert cost["put_key"] == pytest.approx(2e-4) and cost["after_key"] == pytest.approx(1e-4)
     assert cost["delay"] == 0.01
     tasks._REGION_RATE[rid] = 1e-3
     store = ResultStore(tmp_path / "store")
@@ -215,7 +217,7 @@ def test_a_split_learns_what_a_chunk_tasks_keys_cost_to_store_and_keeps_it(tmp_p
     tasks._SPLIT_COST.clear()
     tasks.load_rates(store, rid)
     assert tasks._SPLIT_COST[rid]["put_key"] == pytest.approx(2e-4)
-    assert tasks._SPLIT_COST[rid]["after"] == 0.1
+    assert tasks._SPLIT_COST[rid]["after_key"] == pytest.approx(1e-4)
     rule = tasks._pool_rule(rid, True, 400, 2, 150)
     assert rule["own_key"] == 1e-3 and rule["own_cpu"] == pytest.approx(0.15)
     assert rule["put_key"] == pytest.approx(2e-4) and rule["delay"] == 0.01

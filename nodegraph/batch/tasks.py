@@ -492,7 +492,7 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
                 g.evaluate(*_writers_inputs_besides(g, side.nodes), raise_errors=False)
                 recorder.flush()  # beside the side task's end, not after it
                 if n_keys:  # a split shot: how long its side task may take unnoticed
-                    record_after(side.rid, time.process_time() - c0)
+                    record_after(side.rid, time.process_time() - c0, n_keys)
                 late = side.finish(tl)
                 tl.mark("sinks_side_inputs")
             g.evaluate(*sinks.sources_of(g, writers), raise_errors=False)
@@ -935,7 +935,7 @@ def load_rates(store: ResultStore | None, rid: str) -> None:
     try:
         got = json.loads(_rates_file(store, rid).read_text(encoding="utf-8"))
         rates = {k: float(got[k]) for k in ("rate", "chunk_key", "prime_key", "delay", "side",
-                                            "put_key", "after") if k in got}
+                                            "put_key", "after_key") if k in got}
     except (OSError, ValueError, TypeError, AttributeError):
         return
     if not all(0.0 <= v < 1e3 for v in rates.values()) or "rate" not in rates:
@@ -969,7 +969,7 @@ def record_split_cost(rid: str, chunk_results: list[dict[str, Any]], prime_cpu: 
     if not keys:
         return
     cpu = sum(r.get("cpu_seconds", 0.0) - CHUNK_TASK_S for r in done)
-    kept = {k: v for k, v in _SPLIT_COST.get(rid, {}).items() if k == "after"}
+    kept = {k: v for k, v in _SPLIT_COST.get(rid, {}).items() if k == "after_key"}
     puts = [(e[3], r.get("owned_keys", 0)) for r in done for e in r.get("timeline") or ()
             if e[0] == "put"]
     stored = sum(n for _, n in puts)
@@ -978,11 +978,12 @@ def record_split_cost(rid: str, chunk_results: list[dict[str, Any]], prime_cpu: 
                         **({"put_key": sum(c for c, _ in puts) / stored} if stored else {})}
 
 
-def record_after(rid: str, cpu: float) -> None:
-    """Remember the CPU seconds a split shot's task spent, its chunks primed, before it
-    needed the side task sent after them (the chain after the region): what that side
-    task may take on its worker without delaying the shot (`_late_away`)."""
-    _SPLIT_COST.setdefault(rid, {})["after"] = max(0.0, cpu)
+def record_after(rid: str, cpu: float, n_keys: int) -> None:
+    """Remember the CPU seconds a split shot's task of `n_keys` keys spent, its chunks
+    primed, before it needed the side task sent after them (the chain after the region),
+    a key (it grows with the clip; the side task, a sync's scan, does not): what that
+    side task may take on its worker without delaying the shot (`_late_away`)."""
+    _SPLIT_COST.setdefault(rid, {})["after_key"] = max(0.0, cpu) / max(1, n_keys)
 
 
 def _late_away(rid: str, n_keys: int, n_chunks: int) -> float:
@@ -991,10 +992,11 @@ def _late_away(rid: str, n_keys: int, n_chunks: int) -> float:
     the chain after the region): that worker's chunk task should end that much before
     this task's chunk. 0 until a split measured the chain after the region."""
     cost = _SPLIT_COST.get(rid, {})
-    if "after" not in cost:
+    if "after_key" not in cost:
         return 0.0
+    after = cost["after_key"] * n_keys
     prime = cost.get("prime_key", 0.0) * n_keys / max(1, n_chunks)
-    return max(0.0, _SIDE_COST.get(rid, 0.0) - cost["after"] - prime - cost.get("delay", 0.0))
+    return max(0.0, _SIDE_COST.get(rid, 0.0) - after - prime - cost.get("delay", 0.0))
 
 
 def _pool_rule(rid: str, late: bool, n_keys: int, n_chunks: int, own_keys: int
