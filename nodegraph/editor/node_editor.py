@@ -75,6 +75,8 @@ class NodeEditorPanel:
         self._fresh: set[str] = set()  # shown this frame: their badges are due
         self._unmeasured: set[str] = set()  # shown, size not read yet (after their render)
         self._pressed = False  # the left button went down since moves were last looked for
+        self._mouse: np.ndarray | None = None  # the pointer at the last render
+        self._panning: bool | None = None  # a middle-drag: begun over the canvas (None: up)
 
     # --- mirror the graph ------------------------------------------------------------
     def refresh(self) -> None:
@@ -102,13 +104,35 @@ class NodeEditorPanel:
         if self._unmeasured:
             self._measure(self._unmeasured & self.shown)
             self._unmeasured = set()
+        before = self._origin
         for nid in self.shown:
             item = self.node_items[nid]
             w, h = dpg.get_item_rect_size(item)
             if w > 0 and h > 0:
                 self._origin = np.asarray(dpg.get_item_rect_min(item), float) - \
                     dpg.get_item_pos(item)
-                return
+                break
+        self._pan_anywhere(before)
+
+    def _pan_anywhere(self, before: np.ndarray | None) -> None:
+        """imnodes pans only on a middle-drag begun with the canvas hovered, and a node's
+        tooltip open under the pointer is another window (measured: no pan): a middle-drag
+        begun over the canvas pans the view whenever imnodes did not (by the nodes' grid
+        offset, as the zoom moves them)."""
+        mouse = np.asarray(dpg.get_mouse_pos(local=False), float)
+        last, self._mouse = self._mouse, mouse
+        if not dpg.is_mouse_button_down(dpg.mvMouseButton_Middle):
+            self._panning = None
+            return
+        if self._panning is None:  # pressed: a drag begun over the canvas only
+            self._panning = self.hovered()
+            return
+        if not self._panning or last is None or before is None or self._origin is None:
+            return
+        moved = mouse - last
+        if moved.any() and np.abs(self._origin - before).max() < 0.5:  # imnodes did not pan
+            self.offset = self.offset + moved
+            self._place_all()
 
     def _clear(self) -> None:
         """A new graph: every item goes (links first: DPG crashes deleting a linked node)."""

@@ -1,8 +1,8 @@
 """A 2,000-node graph, then a 20,000-node one, opened as files: only the nodes in view are
-drawn, real panning draws the ones it brings in, and nothing is lost: hidden nodes
-evaluate and keep their positions, links and params; select, copy/paste, select all +
-delete + undo, frame-selected on a far node, the palette's go-to, autosave and save all
-reach them.
+drawn, real panning (from empty canvas, or begun on a node) draws the ones it brings in,
+and nothing is lost: hidden nodes evaluate and keep their positions, links and params;
+select, copy/paste, select all + delete + undo, frame-selected on a far node, the
+palette's go-to, autosave and save all reach them.
 
 usage: python big_graph.py OUT_DIR"""
 
@@ -75,6 +75,13 @@ def consistent(ed, what: str) -> None:
                                f"{len(want_links)}: {sorted(drawn ^ want_links)[:4]}")
 
 
+def pin(ed, ref: str, output: bool) -> tuple[int, int]:
+    """A pin's circle: at its node's right edge (outputs) or left edge (inputs)."""
+    text = ed.dpg.get_item_children(ed.nodes.ref_attr[ref], 1)[0]
+    node = ed.nodes.node_items[ref.split(".")[0]]
+    return screen_xy(ed, node, 1.0 if output else 0.0)[0], screen_xy(ed, text)[1]
+
+
 def far_value_ok(s, nid: str, k: int) -> bool:
     return s.graph.value(f"{nid}.x") == float(k + 1)
 
@@ -93,6 +100,29 @@ def script(ed):
     far = f"a{N - 1}"
     check(far not in ne.shown, f"{far} drawn at the opening view")
     check(far_value_ok(s, far, N - 1), f"hidden {far} = {s.graph.value(f'{far}.x')}")
+    # a middle-drag begun on a node's status with its tooltip open (at a low zoom a node is
+    # under the pointer most of the time) pans the view, and edits nothing
+    c0, c1 = ne.canvas_rect()
+    inside = [n for n in sorted(ne.shown) if np.all(np.asarray(
+        dpg.get_item_rect_min(ne.status_items[n][0])) > c0 + 60) and np.all(np.asarray(
+            dpg.get_item_rect_max(ne.status_items[n][0])) < c1 - 60)]
+    check(bool(inside), "no node's status inside the canvas")
+    mid = (c0 + c1) / 2
+    on = min(inside, key=lambda n: float(np.abs(np.asarray(
+        screen_xy(ed, ne.status_items[n][0])) - mid).max()))  # nearest the canvas's centre
+    r0 = np.asarray(dpg.get_item_rect_min(ne.node_items[on]), float)
+    steps, places = len(s.graph.history.done), {n: x.pos for n, x in s.graph.nodes.items()}
+    p = screen_xy(ed, ne.status_items[on][0])
+    xdo("mousemove", int(p[0]), int(p[1]))
+    yield from wait(ed, 1.5)  # its tooltip opens under the pointer
+    yield from drag(ed, p, (p[0] - 150, p[1] - 60), steps=6, button=2)
+    yield from settled_view(ed)
+    r1 = np.asarray(dpg.get_item_rect_min(ne.node_items[on]), float)
+    check(np.abs(r1 - r0 - (-150, -60)).max() < 12, f"a middle-drag on {on}'s status moved it "
+                                                     f"{r1 - r0}")
+    check(len(s.graph.history.done) == steps and places == {
+        n: x.pos for n, x in s.graph.nodes.items()}, "panning edited the document")
+    consistent(ed, "panned from a node's status")
     # the working scale: zoom 1 about the canvas's centre
     c0, c1 = ne.canvas_rect()
     ne.zoom_at((c0 + c1) / 2, 1.0 / ne.zoom)
