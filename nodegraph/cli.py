@@ -16,7 +16,12 @@ from .document import loaded_problems
 from .errors import GraphFormatError, NodeGraphError
 from .fileio import windows_root
 from .graph import Graph
-from .outputs import check_out_dir, output_name_problems, refused_output_names
+from .outputs import (
+    check_out_dir,
+    output_name_clashes,
+    output_name_problems,
+    refused_output_names,
+)
 from .progress import CliProgress
 from .registry import default_registry
 
@@ -217,6 +222,7 @@ def _check(args: argparse.Namespace) -> int:
             if not inp.optional and inp.name not in linked:
                 problems.append(f"{nid}.{inp.name}: required input is not connected")
         problems += _path_problems(nid, node, args.allow_outside)
+    problems += [f"{nid}.{name}: {why}" for nid, name, why in output_name_clashes(g.nodes)]
     for line in fold_repeats(problems):
         print(line)
     print(f"{args.graph}: {len(g.nodes)} nodes, {len(g.links())} links, "

@@ -135,14 +135,46 @@ def output_name_problems(node: Any, allow_outside: bool = False
     return out
 
 
+def _writing(nodes: Mapping[str, Any]) -> Iterator[tuple[str, Any]]:
+    """The nodes that will run: muted and bypassed nodes write nothing, placeholders run
+    not at all."""
+    return ((nid, node) for nid, node in nodes.items()
+            if node.type is not None and not (node.mute or node.bypass))
+
+
+def output_name_clashes(nodes: Mapping[str, Any]) -> list[tuple[str, str, str]]:
+    """(node, param, why) for each output name that another node of the graph gives too,
+    or one differing from it only in letter case (one file on SMB, macOS, Windows): the
+    second writer's refusal (`Outputs._claim`) said before anything runs. Names without
+    a suffix get their writer's own and are left to it."""
+    first: dict[str, tuple[str, str, str]] = {}
+    out = []
+    for nid, node in _writing(nodes):
+        for p in node.type.params:
+            value = node.params.get(p.name)
+            name = output_name(value) if is_output_name(p) and isinstance(value, str) else ""
+            if not Path(name).suffix or output_name_problem(value) is not None:
+                continue
+            key = os.path.normpath(name).casefold()
+            other = first.setdefault(key, (nid, p.name, name))
+            if other[0] != nid:
+                case = "" if other[2] == name else (
+                    f" as {other[2]!r}, which differs only in letter case (one file on a "
+                    "case-insensitive file system: SMB, macOS, Windows)")
+                out.append((nid, p.name, f"output {name!r} is also written by "
+                            f"{other[0]}.{other[1]}{case}: give each writer its own file "
+                            "name (one would silently replace the other)"))
+    return out
+
+
 def refused_output_names(nodes: Mapping[str, Any], allow_outside: bool = False
                          ) -> list[tuple[str, str, bool, str]]:
     """(node, param, outside, why) of `output_name_problems` for every node of a graph
-    that will run: muted and bypassed nodes write nothing, placeholders run not at all.
-    What `rotograph run` and `batch` stop on before evaluating."""
-    return [(nid, *bad) for nid, node in nodes.items()
-            if node.type is not None and not (node.mute or node.bypass)
-            for bad in output_name_problems(node, allow_outside)]
+    that will run, and the names two writers give (`output_name_clashes`). What
+    `rotograph run` and `batch` stop on before evaluating."""
+    return [(nid, *bad) for nid, node in _writing(nodes)
+            for bad in output_name_problems(node, allow_outside)] + \
+        [(nid, name, False, why) for nid, name, why in output_name_clashes(nodes)]
 
 
 def check_out_dir(out_dir: str | os.PathLike) -> Path:
@@ -328,9 +360,13 @@ class Outputs:
             raise NodeError(f"{self.node_id} writes {path} twice")
         other = _claim_in_run(path, self.node_id)
         if other is not None:
-            raise NodeError(f"{path.name} is also written by node {other!r} in this run: give "
-                            "each writer its own file name (one would silently replace the "
-                            "other)")
+            owner, theirs = other
+            same = "" if theirs == path else (
+                f" as {theirs.name!r}, which differs only in letter case: one file on a "
+                "case-insensitive file system (SMB, macOS, Windows)")
+            raise NodeError(f"{path.name} is also written by node {owner!r} in this run{same}: "
+                            "give each writer its own file name (one would silently replace "
+                            "the other)")
         guard_overwrite([path], self.overwrite, self.recognise)
         tmp = temp_beside(path)
         self._temps[path] = tmp
@@ -424,17 +460,19 @@ def write_files(files: Mapping[Path, bytes | str], node_id: str, overwrite: bool
 _held: dict[Path, int] = {}
 _held_guard = threading.Lock()
 _cleaned: set[Path] = set()
-_claims: dict[Path, dict[Path, str]] = {}  # per held folder: file -> the node writing it
+# per held folder: the file's name case-folded -> (the node writing it, the file)
+_claims: dict[Path, dict[str, tuple[str, Path]]] = {}
 
 
-def _claim_in_run(path: Path, node_id: str) -> str | None:
-    """The other node that already wrote `path` during this run (None: free, or no run
-    holds a folder above it)."""
+def _claim_in_run(path: Path, node_id: str) -> tuple[str, Path] | None:
+    """(the other node, the file it claimed) when another node already wrote `path`
+    during this run, or a name differing from it only in letter case (None: free, or no
+    run holds a folder above it)."""
     with _held_guard:
         for root, claims in _claims.items():
             if root == path.parent or root in path.parents:
-                owner = claims.setdefault(path, node_id)
-                return None if owner == node_id else owner
+                owner = claims.setdefault(str(path).casefold(), (node_id, path))
+                return None if owner[0] == node_id else owner
     return None
 
 

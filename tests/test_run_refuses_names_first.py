@@ -98,3 +98,38 @@ def test_a_writer_that_will_not_run_is_not_refused_by_run_or_batch(tmp_path, how
     assert [nid for nid, _ in output_problems(g)] == ["bvh"]
     setattr(g.nodes["bvh"], how, True)
     assert output_problems(g) == []
+
+
+@pytest.mark.parametrize("second", ["walk_cycle.bvh", "Walk_Cycle.BVH", "./walk_cycle.bvh"])
+def test_two_writers_naming_one_file_are_refused_before_the_solve(tmp_path, capsys,
+                                                                   monkeypatch, second):
+    """Two export nodes given one name (or names differing only in letter case: one file
+    on SMB, macOS, Windows): the second writer failed after the solve; the one whose
+    file landed first was silently the one kept on a case-insensitive share."""
+    doc = json.loads(WALK.read_text())
+    doc["nodes"]["bvh_m"] = {"type": "output.export_bvh",
+                             "params": {"filename": second, "unit": "m"}}
+    doc["links"].append(["hip_sway.clip", "bvh_m.clip"])
+    graph = tmp_path / "g.graph.json"
+    graph.write_text(json.dumps(doc))
+    assert main(["check", str(graph)]) == 1
+    said = capsys.readouterr().out
+    assert "bvh_m.filename: output " in said and "is also written by bvh.filename" in said
+    ran = []
+    monkeypatch.setattr(Graph, "evaluate", lambda *a, **k: ran.append(1))
+    assert main(["run", str(graph), "--out", str(tmp_path / "out"), "--quiet"]) == 1
+    assert "give each writer its own file name" in capsys.readouterr().err and not ran
+    if second.startswith("./"):
+        return
+    monkeypatch.undo()
+    g = Graph.load(WALK)  # from a script, the second writer still refuses, after the solve
+    g.out_dir = tmp_path / "lib"
+    for nid in ("gltf", "preview"):
+        g.remove_node(nid)
+    g.add_node("output.export_bvh", id="bvh_m", params={"filename": second, "unit": "m"})
+    g.connect("hip_sway.clip", "bvh_m.clip")
+    g.evaluate(raise_errors=False)
+    failed = [n for n in ("bvh", "bvh_m") if n in g.errors]
+    assert len(failed) == 1 and "also written by node" in g.errors[failed[0]].message
+    if second != "walk_cycle.bvh":
+        assert "differs only in letter case" in g.errors[failed[0]].message
