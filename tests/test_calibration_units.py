@@ -187,6 +187,16 @@ def test_a_stage_that_meets_nowhere_reads_by_its_spread():
         assert got == unit and doubt is not None
 
 
+def test_a_close_up_in_millimetres_is_where_the_framing_errs_and_says_so():
+    """The rule's limit: a millimetre rig filming an upper body at twice the picture reads
+    as centimetres (the same pictures as a full body ten times as far); the warning
+    gives both framings, for the user (and triangulate's scale check) to tell."""
+    unit, how, _ = guess_unit(_scaled(stage(3, 1.0, 2.0, arc=60.0), 0.001), STAGE)
+    assert unit == "cm"
+    said = unit_warning("c.toml", {"units": "cm -> m", "unit_read": how})
+    assert "fills 20 % of the picture's height" in said and "in mm 200 %" in said
+
+
 def test_a_camera_aimed_elsewhere_does_not_decide(tmp_path):
     """A rig of four round the actor and one aimed at the ceiling (or at another stage):
     the four decide."""

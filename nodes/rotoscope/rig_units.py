@@ -32,7 +32,9 @@ from nodes.anim.units import METRIC
 PERSON_M = 1.7  # the actor the framing is judged by
 FRAMING = 0.35  # share of the picture's height such an actor fills in a capture
 MEET_ANGLE_DEG = 5.0  # optical axes this far apart (at least two) meet at one place
-DOUBT = 0.25  # log10: two units whose readings fit within this of each other are a doubt
+# log10 distances from the typical: a reading further than SURE from it (outside 0.18-0.7
+# of the picture) leaves a doubt, named when the next unit's lies within PLAUSIBLE (10x)
+SURE, PLAUSIBLE = 0.3, 1.0
 NAMES = {"m": "metres", "cm": "centimetres", "mm": "millimetres"}
 
 
@@ -106,16 +108,17 @@ def framing_per_unit(cams: Sequence[Camera], point: np.ndarray) -> float:
     return float(np.median(shares))
 
 
-def _best(fits: dict[str, float], doubt: float = DOUBT) -> tuple[str, str | None]:
-    """The unit whose reading fits best (log10 distance), and the next one when it fits
-    within `doubt` of it."""
+def _best(fits: dict[str, float], sure: float = SURE, plausible: float = PLAUSIBLE
+          ) -> tuple[str, str | None]:
+    """The unit whose reading fits best (log10 distance from the typical), and the next
+    one when the best is no sure fit and the next a plausible one."""
     order = sorted(fits, key=fits.__getitem__)
-    close = fits[order[1]] - fits[order[0]] < doubt
-    return order[0], order[1] if close else None
+    doubt = fits[order[0]] > sure and fits[order[1]] < plausible
+    return order[0], order[1] if doubt else None
 
 
 def _percent(share: float) -> str:
-    return f"{100 * share:.2g} %" if share < 10 else f"{share:.3g} times"
+    return f"{float(f'{100 * share:.2g}'):g} %" if share < 10 else f"{share:.3g} times"
 
 
 def unit_warning(file: str, imported: Mapping[str, Any]) -> str | None:
@@ -150,7 +153,7 @@ def guess_unit(cams: Sequence[Camera], rule: UnitRule) -> UnitGuess:
         return UnitGuess(unit, how, doubt)
     spread = camera_spread(cams)
     fits = {u: abs(np.log10(spread * METRIC[u] / rule.typical)) for u in rule.units}
-    unit, doubt = _best(fits, np.inf)  # rigs of every size: a spread alone never tells
+    unit, doubt = _best(fits, -np.inf, np.inf)  # rigs of every size: a spread never tells
     how = (f"auto: the cameras' views meet nowhere in their pictures, and they stand up to "
            f"{spread:.4g} units apart: {spread * METRIC[unit]:.3g} m as {unit}, where a "
            f"{rule.what} is about {rule.typical:.2g} m across")
