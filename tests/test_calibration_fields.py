@@ -72,3 +72,31 @@ def test_three_or_fifteen_coefficients_are_refused_saying_how_to_write_them(tmp_
     with pytest.raises(RigImportError, match=r"OpenCV's 4, 5, 8, 12 or 14 coefficients .*got "
                        "15"):
         read_rig(_toml(tmp_path, lambda t: t.__setitem__("distortions", [0.0] * 15)))
+
+
+def test_a_size_written_height_first_is_read_width_first_and_warned(tmp_path) -> None:
+    """`size = image.shape[:2]` in a script writing the TOML: [1920, 1088] for the
+    portrait phones. The footage check then called every view "the calibrated picture
+    turned by 90 degrees" (turn the footage back), which it was not."""
+    import nodes
+    from nodegraph import Graph, Registry
+
+    ref = read_rig(TOML)
+    f = _toml(tmp_path, lambda t: t.__setitem__("size", t["size"][::-1]))
+    got = read_rig(f)
+    assert [c.size for c in got.cameras] == [c.size for c in ref.cameras]
+    assert got.imported["size_swapped"]["cam01"] == [1920, 1088]
+    reg = Registry()
+    nodes.register(reg)
+    g = Graph(reg)
+    r = g.add_node("rotoscope.camera_rig", params={"method": "calibrated", "file": f})
+    g.evaluate()
+    (said,) = [w for w in g.warnings(r) if "height x width" in w]
+    assert "'cam01' 1920x1088 -> 1088x1920" in said and "principal point" in said
+
+
+def test_a_principal_point_off_centre_either_way_keeps_its_size(tmp_path) -> None:
+    def shifted(t):  # a shift lens: 30 % off in x, and no better swapped
+        t["matrix"][0][2] = 0.8 * t["size"][0]
+    got = read_rig(_toml(tmp_path, shifted))
+    assert "size_swapped" not in got.imported and "size_swapped" not in read_rig(TOML).imported

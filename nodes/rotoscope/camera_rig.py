@@ -11,7 +11,7 @@ from nodes.anim.camera import Camera
 from nodes.anim.rig import METHODS, CameraRig, two_view_rig
 
 from .rig_checks import check_rig, lens_fold
-from .rig_import import LENSES, SIZE_FITS, UNITS, UPS, read_rig
+from .rig_import import LENSES, SIZE_FITS, UNITS, UPS, read_rig, size_swapped_note
 from .rig_units import unit_warning
 
 
@@ -36,6 +36,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
             ctx.warn(said)
         if rig.imported.get("no_floor"):
             ctx.warn(no_floor_note(params["file"], rig))
+        if rig.imported.get("size_swapped"):
+            ctx.warn(size_swapped_note(params["file"], rig))
         cams = _renamed(rig.cameras, params.get("rename") or {})
         imported = dict(rig.imported)
         if imported.get("size_guessed"):  # by the names the views know them by

@@ -192,6 +192,46 @@ def _meta(p: Path, fmt: str, z_up: bool, **extra: Any) -> dict[str, Any]:
             "world_rotation": (Z_UP_TO_Y_UP if z_up else np.eye(3)).tolist(), **extra}
 
 
+def _off_centre(K: np.ndarray, w: float, h: float) -> float:
+    """How far the principal point lies from the picture's middle, as a share of its side
+    (the larger of the two axes')."""
+    return max(abs(K[0, 2] / w - 0.5), abs(K[1, 2] / h - 0.5))
+
+
+SWAPPED_OFF, CENTRED = 0.25, 0.1  # principal point off-centre shares: see `_unswapped`
+
+
+def _unswapped(cams: list[Camera], meta: dict[str, Any]) -> list[Camera]:
+    """The cameras with an image size written as (height, width) turned back: one whose
+    principal point lies more than SWAPPED_OFF of the picture off its middle as written and
+    within CENTRED of it swapped (a script writing numpy's `image.shape[:2]`, which is
+    height first, for OpenCV's width-first size). Listed in `import.size_swapped`, with the
+    size as written, for camera_rig to warn."""
+    guessed = set(meta.get("size_guessed") or ())
+    out, swapped = [], {}
+    for c in cams:
+        w, h = c.size
+        if c.name not in guessed and w != h and _off_centre(c.K, w, h) > SWAPPED_OFF \
+                and _off_centre(c.K, h, w) < CENTRED:
+            swapped[c.name] = [w, h]
+            c = replace(c, size=(h, w))
+        out.append(c)
+    if swapped:
+        meta["size_swapped"] = swapped
+    return out
+
+
+def size_swapped_note(file: str, rig: CameraRig) -> str:
+    """What camera_rig says of the sizes `_unswapped` turned back."""
+    said = rig.imported.get("size_swapped") or {}
+    shown = ", ".join(f"{n!r} {w}x{h} -> {h}x{w}" for n, (w, h) in list(said.items())[:4])
+    more = f" and {len(said) - 4} more" if len(said) > 4 else ""
+    return (f"{file}: image size read as height x width for {shown}{more}: as written, the "
+            "principal point lies at the picture's edge, swapped at its middle (a size "
+            "written as an image's shape, height first); read width first (fix the file "
+            "if the footage is of the size as written)")
+
+
 def _rig(cams: list[Camera], p: Path, meta: dict[str, Any]) -> CameraRig:
     if len(cams) < 2:
         raise RigImportError(f"{p}: a rig needs at least two cameras, the file has {len(cams)}")
@@ -200,6 +240,7 @@ def _rig(cams: list[Camera], p: Path, meta: dict[str, Any]) -> CameraRig:
     problems = [msg for c in cams for msg in camera_problems(c)]
     if problems:
         raise RigImportError(f"{p}: " + "; ".join(problems))
+    cams = _unswapped(cams, meta)
     try:
         return CameraRig("calibrated", tuple(cams), imported=meta)
     except ValueError as exc:
