@@ -197,6 +197,16 @@ def test_a_close_up_in_millimetres_is_where_the_framing_errs_and_says_so():
     assert "fills 20 % of the picture's height" in said and "in mm 200 %" in said
 
 
+def test_cameras_in_one_place_read_no_unit_without_a_numpy_warning():
+    import warnings
+
+    K = np.array([[1400.0, 0, 960], [0, 1400.0, 540], [0, 0, 1]])
+    one = [look_at(f"c{i}", np.array([0.0, 1.5, 4.0]), ACTOR, K, SIZE) for i in range(2)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert guess_unit(one, STAGE).unit == "m"
+
+
 def test_a_camera_aimed_elsewhere_does_not_decide(tmp_path):
     """A rig of four round the actor and one aimed at the ceiling (or at another stage):
     the four decide."""

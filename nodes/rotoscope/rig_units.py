@@ -152,6 +152,8 @@ def guess_unit(cams: Sequence[Camera], rule: UnitRule) -> UnitGuess:
                f"capture ({others})")
         return UnitGuess(unit, how, doubt)
     spread = camera_spread(cams)
+    if not spread > 0:  # cameras in one place: no length to read (check_rig refuses them)
+        return UnitGuess("m", "auto: the cameras stand in one place", None)
     fits = {u: abs(np.log10(spread * METRIC[u] / rule.typical)) for u in rule.units}
     unit, doubt = _best(fits, -np.inf, np.inf)  # rigs of every size: a spread never tells
     how = (f"auto: the cameras' views meet nowhere in their pictures, and they stand up to "
