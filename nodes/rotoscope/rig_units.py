@@ -13,10 +13,12 @@ too small or large it is 4 % or 4 times the picture. So the unit is the one whos
 lies nearest FRAMING (a factor of 10 either way covers a person from a wide shot to one
 filling the frame). A rig whose axes meet nowhere in its pictures (a stereo pair looking
 in parallel) falls back to its spread: the unit that makes it nearest a typical rig's
-(`UnitRule.typical`: for a stage 0.5-50 units apart is metres, 50-1581 centimetres,
+(`UnitRule.typical`: for a stage up to 50 units apart is metres, 50-1581 centimetres,
 past that millimetres). The reason is said in `import.unit_read`, and
 `rotoscope.camera_rig` warns whenever auto read another unit than metres, or could not
-tell two apart.
+tell two apart. Its limit: a millimetre rig filming much closer than a capture does (an
+upper body at twice the picture, a hand) makes the pictures of a centimetre rig filming a
+whole actor from ten times as far, and is read so (warned, with both framings).
 """
 
 from __future__ import annotations
@@ -47,7 +49,7 @@ class UnitRule(NamedTuple):
     units: tuple[str, ...] = tuple(METRIC)
 
 
-# a stage round an actor: 0.5-50 units apart is metres, 50-1581 centimetres, past that
+# a stage round an actor: up to 50 units apart is metres, 50-1581 centimetres, past that
 # millimetres; a stereo pair's baseline: metres up to 20 units, past that millimetres (a
 # pair 20 m apart films no one actor, one 20 mm apart sees no depth at a few metres; a
 # parallel pair in centimetres cannot be told from one in millimetres: said)
