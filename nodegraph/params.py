@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from typing import TYPE_CHECKING, Any
 
 from .declare import Param
@@ -73,7 +74,9 @@ def _coerce(p: Param, v: Any, from_text: bool) -> Any:
         try:
             x = float(v)
         except ValueError:
-            raise ParamError(f"{p.name}: expected a number, got {_shown(v)}") from None
+            comma = re.fullmatch(r"\s*[-+]?\d*,\d+\s*", v)  # a locale's decimal comma
+            hint = f" (a decimal comma: write {v.strip().replace(',', '.')})" if comma else ""
+            raise ParamError(f"{p.name}: expected a number, got {_shown(v)}{hint}") from None
         if not math.isfinite(x):
             raise ParamError(f"{p.name}: {_shown(v)} is not a finite number")
         return x

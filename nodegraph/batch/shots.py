@@ -108,8 +108,21 @@ def _read_text(path: Path, what: str) -> str:
         raise ShotsError(f"{path}: cannot read ({exc.strerror or exc})") from None
 
 
+def _delimiter(text: str) -> str:
+    """The CSV's separator, from its header: ',' or, where that line is one cell the
+    others split into columns, ';' (Excel's CSV where the decimal mark is a comma: de,
+    fr, ...) or a tab (a table pasted from a spreadsheet)."""
+    head = next((line for line in text.splitlines() if line.strip()), "")
+    for sep in (",", ";", "\t"):
+        cells = [c.strip().strip('"') for c in head.split(sep)]
+        if len(cells) > 1 and all(c in RESERVED or _REF.match(c) for c in cells):
+            return sep
+    return ","
+
+
 def _read_csv(path: Path) -> list[Shot]:
-    reader = csv.reader(io.StringIO(_read_text(path, "shots CSV (UTF-8)"), newline=""))
+    text = _read_text(path, "shots CSV (UTF-8)")
+    reader = csv.reader(io.StringIO(text, newline=""), delimiter=_delimiter(text))
     try:
         rows = list(reader)
     except csv.Error as exc:
@@ -158,6 +171,9 @@ def _read_shot_file(path: Path) -> Shot:
 def _is_ref(text: str) -> bool:
     node, dot, param = text.partition(".")
     return bool(dot and node and param)
+
+
+_REF = re.compile(r"^[A-Za-z0-9_\-]+\.[A-Za-z_][A-Za-z0-9_]*$")  # a node id . a param
 
 
 def parse_sets(sets: list[str]) -> dict[str, str]:
