@@ -71,6 +71,9 @@ class Param:
     choices: tuple[str, ...] | None = None
     widget: str | None = None
     doc: str = ""
+    # an output name's suffixes its writer writes (lower case, with the dot): a name with
+    # another is refused before anything runs (`outputs.output_name_problems`)
+    suffixes: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.type not in PARAM_TYPES:
@@ -81,10 +84,10 @@ class Param:
 
     def describe(self) -> dict[str, Any]:
         d: dict[str, Any] = {"name": self.name, "type": self.type, "default": self.default}
-        for key in ("min", "max", "choices", "widget"):
+        for key in ("min", "max", "choices", "widget", "suffixes"):
             val = getattr(self, key)
             if val is not None:
-                d[key] = list(val) if key == "choices" else val
+                d[key] = list(val) if key in ("choices", "suffixes") else val
         d["doc"] = self.doc
         return d
 

@@ -130,9 +130,22 @@ def output_name_problems(node: Any, allow_outside: bool = False
         value = node.params.get(p.name)
         bad = output_name_problem(value) if is_output_name(p) and isinstance(value, str) \
             else None
+        if bad is None and is_output_name(p) and isinstance(value, str):
+            bad = _suffix_problem(value, getattr(p, "suffixes", None))
         if bad is not None and not (allow_outside and bad[0]):
             out.append((p.name, *bad))
     return out
+
+
+def _suffix_problem(filename: str, suffixes: tuple[str, ...] | None) -> tuple[bool, str] | None:
+    """A name whose suffix the writer does not write (as `output_path` refuses it); a name
+    without one gets the writer's own."""
+    suffix = Path(output_name(filename)).suffix.lower()
+    if not suffixes or not suffix or suffix in suffixes:
+        return None
+    return False, (f"output file name {Path(output_name(filename)).name!r}: this writes "
+                   f"{' or '.join(suffixes)} files, so the name must end in "
+                   f"{' or '.join(suffixes)} (or leave it empty for the node's own)")
 
 
 def _writing(nodes: Mapping[str, Any]) -> Iterator[tuple[str, Any]]:

@@ -133,3 +133,24 @@ def test_two_writers_naming_one_file_are_refused_before_the_solve(tmp_path, caps
     assert len(failed) == 1 and "also written by node" in g.errors[failed[0]].message
     if second != "walk_cycle.bvh":
         assert "differs only in letter case" in g.errors[failed[0]].message
+
+
+@pytest.mark.parametrize("param, name, said", [
+    ("bvh.filename", "walk.glb", "this writes .bvh files"),
+    ("preview.filename", "walk.mov", "this writes .mp4 or .png files"),
+    ("gltf.filename", "walk.fbx", "this writes .glb or .gltf files"),
+    ("footprints.png", "plot.jpg", "this writes .png files")])
+def test_a_name_with_a_suffix_its_writer_does_not_write_is_refused_first(tmp_path, capsys,
+                                                                        monkeypatch, param,
+                                                                        name, said):
+    ran = []
+    monkeypatch.setattr(Graph, "evaluate", lambda *a, **k: ran.append(1))
+    assert main(["run", str(WALK), "--out", str(tmp_path / "out"), "--quiet",
+                 "--set", f"{param}={name}"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {param}: output file name {name!r}: {said}") and not ran
+    g = Graph.load(WALK)
+    nid, p = param.split(".")
+    for ok in (name.rsplit(".", 1)[0], name.rsplit(".", 1)[0] + said.split()[2].upper()):
+        g.set_param(nid, p, ok)  # no suffix: the writer's own; its own in any case
+        assert output_name_problems(g.nodes[nid]) == [], ok

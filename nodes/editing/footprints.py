@@ -389,7 +389,7 @@ FOOTPRINTS = NodeType(
         Param("contact", "choice", "height", choices=CONTACTS,
               doc="height: a foot near the floor is down (animation); motion: heel strike "
                   "to toe-off from the foot's speed (captured motion)"),
-        Param("png", "str", "", widget="file",
+        Param("png", "str", "", widget="file", suffixes=(".png",),
               doc="file name of a top-down plot in the output folder"),
         Param("overwrite", "bool", False,
               doc="replace a PNG that rotograph did not write (or that was edited)"),

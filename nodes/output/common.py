@@ -26,8 +26,11 @@ OVERWRITE_PARAM = Param("overwrite", "bool", False,
                         doc="replace files that rotograph did not write (or that were edited)")
 
 
-def filename_param(default: str = "", doc: str = "") -> Param:
-    return Param("filename", "str", default, widget="file",
+def filename_param(default: str = "", doc: str = "",
+                   suffixes: tuple[str, ...] | None = None) -> Param:
+    """The output file name param; `suffixes`: those the writer writes, so a name with
+    another is refused before the graph runs."""
+    return Param("filename", "str", default, widget="file", suffixes=suffixes,
                  doc=doc or "file name under the output folder (--out); empty = <node id>; "
                             "a name outside it needs `rotograph run --allow-outside`")
 
@@ -99,4 +102,5 @@ def export_node(name: str, doc: str, render: Render, ext: str | Callable[[Mappin
         name=name, category="output", doc=doc,
         inputs=(Input("clip", "clip", doc="motion to write"),),
         outputs=(Output("files", "files", doc=files_doc),),
-        params=(filename_param(), *params, OVERWRITE_PARAM), compute=compute)
+        params=(filename_param(suffixes=suffixes), *params, OVERWRITE_PARAM),
+        compute=compute)

@@ -206,7 +206,7 @@ PREVIEW = NodeType(
     outputs=(Output("files", "files", doc="written PNG/MP4 paths"),
              Output("image", "image", doc="the last picture rendered, RGB uint8")),
     params=(
-        filename_param(),
+        filename_param(suffixes=(".mp4", ".png")),  # which, by mode and format: compute
         Param("mode", "choice", "animation", choices=MODES,
               doc="still: one frame; animation: every frame; exposure: keyframes in one"),
         Param("format", "choice", "mp4", choices=("mp4", "png"),
