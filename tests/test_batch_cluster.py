@@ -138,10 +138,11 @@ def test_batch_on_a_real_scheduler_survives_a_killed_worker(farm, tmp_path):
         start_new_session=True)
     try:
         with distributed.Client(farm.address, timeout=60) as watcher:
-            first = batch.stderr.readline()  # "[1/8] s0 done ...": the batch is under way
-            assert first.startswith(f"[1/{N_SHOTS}]"), first + batch.stderr.read()
+            # the first worker seen running a shot is killed: waiting for the first shot's
+            # line first, a loaded machine's batch could be done with every shot before
+            # the watcher looked (seen once at load 7: "no worker was busy")
             victim = farm.kill_busy_worker(watcher)
-            lines = [first, *batch.stderr]  # the rest, up to the batch's end
+            lines = list(batch.stderr)  # up to the batch's end
         stdout, _ = batch.communicate(timeout=300)
     finally:
         if batch.poll() is None:
