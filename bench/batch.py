@@ -629,6 +629,9 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
         # the pool's pieces (keys) and who took each, round by round (0: the shot's task)
         "long_clip_pool_keys": split[0]["res"].get("pool_keys", []),
         "long_clip_pool_taken_rounds": [r["res"].get("pool_taken", []) for r in split],
+        # what each chunk task weighed before each piece: [piece, way back, left] (s)
+        "long_clip_pool_weighed_rounds": [r["res"].get("pool_weighed", []) for r in split],
+        "long_clip_pool_rule_rounds": [r["res"].get("pool_rule") for r in split],
         # how far apart the two chunks ended (the chunk task's end less the shot's own
         # chunk's, wall seconds: > 0 the shot's task waited for it, < 0 it was back first)
         "long_clip_chunk_end_gap_rounds": [chunk_end_gap(r["res"]) for r in split],

@@ -245,3 +245,17 @@ def test_a_chunk_task_whose_way_back_is_short_takes_the_last_piece_too(tmp_path,
     assert final["status"] == "done" and final["pool_taken"] == [1] * 4
     assert final["stats"]["solve"]["keys"] == 0
     assert Path(final["files"][0]).read_bytes() == _reference(tmp_path, p)
+
+
+def test_a_piece_the_shot_took_keeps_it_busy_until_it_is_computed():
+    """A claim's time and the piece's keys at the shot's rate: how long the shot's task is
+    still busy with it (never more than the piece's length, whatever the clocks say)."""
+    piece = {"keys": list(range(40))}  # 0.04 s at RULE's 1 ms a key
+    assert tasks._busy_until(RULE, piece, 100.0, 1.0, 100.01) == pytest.approx(100.04)
+    assert tasks._busy_until(RULE, piece, 100.0, 2.0, 100.01) == pytest.approx(100.08)
+    assert tasks._busy_until(RULE, piece, 100.0, 1.0, 100.5) == pytest.approx(100.5)
+    assert tasks._busy_until(RULE, piece, 150.0, 1.0, 100.0) == pytest.approx(100.04)
+    # the last piece alone is not worth taking, but with the shot busy for 0.05 s it is
+    last = PIECES[3:]
+    assert not tasks._worth_taking(RULE, last, 100, 1e-3, 1.0, 100.0)
+    assert tasks._worth_taking(RULE, last, 100, 1e-3, 1.0, 100.0, 100.05)

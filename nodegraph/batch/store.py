@@ -428,6 +428,15 @@ class ResultStore:
             f.write(who)
         return True
 
+    def claim_of(self, name: str) -> tuple[str, float] | None:
+        """(who took the piece of work `name`, when: the claim file's time, epoch seconds);
+        None while nobody has (or when the claim cannot be read)."""
+        path = self.root / "chunks" / f"{name}.claim"
+        try:
+            return path.read_text(encoding="utf-8"), path.stat().st_mtime
+        except OSError:
+            return None
+
     # --- a chunk's inputs (what the region needs from outside it, one entry per source) -----
     def _input_dir(self, entry: str, source: str) -> Path:
         h = hashlib.blake2b(source.encode(), digest_size=8).hexdigest()

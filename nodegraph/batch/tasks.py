@@ -442,6 +442,8 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     delay = None if futures is None else max(
         _transit(r.get("timeline"), since, waited, back) for r in results[1:])
     record_split_cost(rid, results[1:], c_end - c_prime, delay)
+    if own["result"]["owned_keys"]:  # what a key cost this task here, all told (the rule's)
+        _SPLIT_COST.setdefault(rid, {})["own_key"] = (c_wait - c_own) / own["result"]["owned_keys"]
     save_rates(store, rid)
     for res, ch in zip(results, plans, strict=True):  # a failed chunk task's: as planned
         res.setdefault("owned_keys", len(ch["keys"]))
@@ -457,6 +459,8 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
     # the chunk tasks' phases on the wall clock, and when this task submitted them
     return {**report, **_pool_report(pool, results, own_taken),
             "chunk_timelines": [r.get("timeline", []) for r in results[1:]],
+            "pool_weighed": [r.get("pool_weighed", []) for r in results[1:]],
+            "pool_rule": rule,
             "chunk_submitted": t_submit_epoch, "_keys": dict(recorder.keys),
             "_late_side": late_side}
 
@@ -935,7 +939,7 @@ def load_rates(store: ResultStore | None, rid: str) -> None:
     try:
         got = json.loads(_rates_file(store, rid).read_text(encoding="utf-8"))
         rates = {k: float(got[k]) for k in ("rate", "chunk_key", "prime_key", "delay", "side",
-                                            "put_key", "after_key") if k in got}
+                                            "put_key", "after_key", "own_key") if k in got}
     except (OSError, ValueError, TypeError, AttributeError):
         return
     if not all(0.0 <= v < 1e3 for v in rates.values()) or "rate" not in rates:
@@ -969,7 +973,7 @@ def record_split_cost(rid: str, chunk_results: list[dict[str, Any]], prime_cpu: 
     if not keys:
         return
     cpu = sum(r.get("cpu_seconds", 0.0) - CHUNK_TASK_S for r in done)
-    kept = {k: v for k, v in _SPLIT_COST.get(rid, {}).items() if k == "after_key"}
+    kept = {k: v for k, v in _SPLIT_COST.get(rid, {}).items() if k in ("after_key", "own_key")}
     puts = [(e[3], r.get("owned_keys", 0)) for r in done for e in r.get("timeline") or ()
             if e[0] == "put"]
     stored = sum(n for _, n in puts)
@@ -1002,7 +1006,8 @@ def _late_away(rid: str, n_keys: int, n_chunks: int) -> float:
 def _pool_rule(rid: str, late: bool, n_keys: int, n_chunks: int, own_keys: int
                ) -> dict[str, float] | None:
     """What a chunk task weighs before it takes a piece of the pool (`_worth_taking`), from
-    this worker's rates: this task's CPU seconds a key (`own_key`) and when it starts its
+    this worker's rates: this task's CPU seconds a key in its own chunk (`own_key`, as the last
+    split measured it, all told) and when it starts its
     own chunk of `own_keys` keys (`own_start`, epoch seconds; `own_cpu`, its CPU seconds);
     a chunk task's CPU seconds to store a key (`put_key`); the way back (`delay`, wall
     seconds) and what a late side task keeps its worker busy beyond this task's work
@@ -1011,13 +1016,15 @@ def _pool_rule(rid: str, late: bool, n_keys: int, n_chunks: int, own_keys: int
     rate, cost = _REGION_RATE.get(rid), _SPLIT_COST.get(rid, {})
     if not rate or "put_key" not in cost:
         return None
-    return {"own_key": rate, "own_start": time.time(), "own_cpu": rate * own_keys,
+    own_key = cost.get("own_key", rate)  # its own chunk's CPU a key in the last split
+    return {"own_key": own_key, "own_start": time.time(), "own_cpu": own_key * own_keys,
             "put_key": cost["put_key"], "delay": cost.get("delay", 0.0),
             "away": _late_away(rid, n_keys, n_chunks) if late else 0.0}
 
 
 def _worth_taking(rule: dict[str, float], rest: list[dict[str, Any]], owned: int,
-                  key_cpu: float, stretch: float, now: float) -> bool:
+                  key_cpu: float, stretch: float, now: float, shot_until: float = 0.0
+                  ) -> bool:
     """Whether a chunk task taking the first of the pool's pieces not yet taken (`rest`:
     that one and those after it) gets the shot done sooner than leaving them all to the
     shot's task. It owns `owned` keys so far, at `key_cpu` CPU seconds a key, and its wall
@@ -1025,16 +1032,25 @@ def _worth_taking(rule: dict[str, float], rest: list[dict[str, Any]], owned: int
     tasks alike). Taken, the piece delays the chunk's way back (its keys' work and puts,
     the way, a late side task's excess); left, the shot's task computes it with the rest
     after its own chunk: worth it while that would keep the shot's task busier than the
-    chunk's way back. A piece the shot's task may be computing now is not counted, so a
-    chunk task rather leaves a piece than keeps the shot waiting."""
+    chunk's way back. The shot's task is busy until the later of its own chunk's end and
+    `shot_until` (the pieces it took, `_busy_until`)."""
+    back, left = _pool_weighing(rule, rest, owned, key_cpu, stretch, now, shot_until)
+    return back < left
+
+
+def _pool_weighing(rule: dict[str, float], rest: list[dict[str, Any]], owned: int,
+                   key_cpu: float, stretch: float, now: float, shot_until: float = 0.0
+                   ) -> tuple[float, float]:
+    """(the chunk's way back with the first piece of `rest`, what the pieces left would
+    keep the shot's task busy), wall seconds: see `_worth_taking`."""
     k = len(rest[0]["keys"])
     # the shot's clock is another machine's on a farm: never more than its whole chunk
     own = rule["own_cpu"] * stretch
-    shot_busy = min(own, max(0.0, rule["own_start"] + own - now))
+    shot_busy = max(min(own, max(0.0, rule["own_start"] + own - now)), shot_until - now)
     left = shot_busy + sum(len(p["keys"]) for p in rest) * rule["own_key"] * stretch
     back = (k * key_cpu + rule["put_key"] * (owned + k) + rule["away"]) * stretch \
         + rule["delay"]
-    return back < left
+    return back, left
 
 
 def _transit(timeline: list[list[Any]] | None, submitted: float, waited: float,
@@ -1393,6 +1409,7 @@ def run_chunk(payload: dict[str, Any]) -> dict[str, Any]:
                 "keys_computed": work.keys, "seconds": time.perf_counter() - t0,
                 "cpu_seconds": time.process_time() - cpu0,  # < seconds: it waited for a core
                 "worker": os.getpid(), "owned_keys": work.owned, "pool_taken": work.taken,
+                "pool_weighed": work.weighed,
                 "errors": work.errors}
     except Exception as exc:  # the shot's task recomputes whatever a chunk could not give
         return _error_result(payload, exc, t0)
@@ -1409,6 +1426,7 @@ class _ChunkWork:
     errors: list[dict[str, str]] = field(default_factory=list)
     owned: int = 0
     taken: list[int] = field(default_factory=list)
+    weighed: list[list[float]] = field(default_factory=list)  # [piece, way back, left]
 
     def add(self, g: Graph, region: chunking.Region, owned: list[int]) -> None:
         """Collect the `owned` keys the region graph `g` evaluated."""
@@ -1441,6 +1459,7 @@ def _chunk_work(payload: dict[str, Any], store: ResultStore, full: Graph,
     pool = pool if rule else pool[:-1]
     plan: dict[str, Any] | None = {"keys": payload["keys"], "slice": payload["slice"]}
     work, j, cpu0, t0 = _ChunkWork(), 0, time.process_time(), time.time()
+    shot_until = 0.0  # when the shot's task is done with the pieces it took (epoch)
     while plan is not None:
         values = {src: chunking.read_input(store, src, {**spec, "keys": plan["slice"]}
                                            if spec.get("keys") is not None else spec)
@@ -1450,14 +1469,32 @@ def _chunk_work(payload: dict[str, Any], store: ResultStore, full: Graph,
         cpu, now = time.process_time() - cpu0, time.time()
         stretch = min(4.0, max(1.0, (now - t0) / cpu)) if cpu > 0 else 1.0
         while j < len(pool) and plan is None:
-            if rule and not _worth_taking(rule, pool[j:], work.owned,
-                                          cpu / max(1, work.owned), stretch, now):
-                break
+            other = store.claim_of(pool[j]["claim"]) if rule else None
+            if other is not None and other[0] != payload["name"]:
+                # taken: the shot's task (or another chunk) computes it from then on
+                shot_until = max(shot_until, _busy_until(rule, pool[j], other[1], stretch, now))
+                j += 1
+                continue
+            if rule and other is None:  # (its own claim of a run before: taken again)
+                back, left = _pool_weighing(rule, pool[j:], work.owned,
+                                            cpu / max(1, work.owned), stretch, now, shot_until)
+                work.weighed.append([j, round(back, 4), round(left, 4)])
+                if back >= left:
+                    break
             if store.claim(pool[j]["claim"], payload["name"]):
                 plan = pool[j]
                 work.taken.append(j)
             j += 1
     return work
+
+
+def _busy_until(rule: dict[str, float], piece: dict[str, Any], since: float, stretch: float,
+                now: float) -> float:
+    """When (epoch seconds) whoever took `piece` at `since` is estimated done with it, at
+    the shot's rate a key (a claim's time is its file's: clamped to the piece's length, as
+    another machine's clock may be off)."""
+    length = len(piece["keys"]) * rule["own_key"] * stretch
+    return now + min(length, max(0.0, since + length - now))
 
 
 def _put_chunk(store: ResultStore, name: str, parts: dict[str, Any],
