@@ -154,6 +154,12 @@ def test_a_claim_a_crashed_shot_left_is_removed_with_the_stale_chunks(tmp_path):
     assert [p.name for p in chunks.iterdir()] == ["new-pool0.claim"]
 
 
+def _worth_taking(*args: object) -> bool:
+    """Whether a chunk task takes the piece (`tasks._pool_weighing`: way back < left)."""
+    back, left = tasks._pool_weighing(*args)
+    return back < left
+
+
 RULE = {"own_key": 1e-3, "own_start": 100.0, "own_cpu": 0.0, "put_key": 1e-4, "delay": 0.01,
         "away": 0.0}
 PIECES = [{"keys": list(range(n))} for n in (40, 30, 20, 10)]
@@ -162,23 +168,23 @@ PIECES = [{"keys": list(range(n))} for n in (40, 30, 20, 10)]
 def test_a_piece_is_worth_taking_while_the_rest_would_keep_the_shot_busier():
     """Left to the shot, the 100 keys take it 0.1 s; taken, the 40 keys delay the chunk's
     way back by 40 of its keys' work, the puts of its 140 and the way: 0.064 s here."""
-    assert tasks._worth_taking(RULE, PIECES, 100, 1e-3, 1.0, 100.0)
+    assert _worth_taking(RULE, PIECES, 100, 1e-3, 1.0, 100.0)
     # dearer keys in the chunk task (0.002 s): its way back is longer than 0.1 s
-    assert not tasks._worth_taking(RULE, PIECES, 100, 2e-3, 1.0, 100.0)
+    assert not _worth_taking(RULE, PIECES, 100, 2e-3, 1.0, 100.0)
     # the last piece alone: 10 keys here, 10 keys' way back there plus the puts and delay
-    assert not tasks._worth_taking(RULE, PIECES[3:], 100, 1e-3, 1.0, 100.0)
+    assert not _worth_taking(RULE, PIECES[3:], 100, 1e-3, 1.0, 100.0)
     # a late side task's excess on the chunk's worker counts against taking
-    assert not tasks._worth_taking({**RULE, "away": 0.05}, PIECES, 100, 1e-3, 1.0, 100.0)
+    assert not _worth_taking({**RULE, "away": 0.05}, PIECES, 100, 1e-3, 1.0, 100.0)
 
 
 def test_the_shots_own_chunk_still_running_counts_as_its_work():
     rule = {**RULE, "own_cpu": 0.05}  # its own chunk ends at 100.05 (on an idle machine)
-    assert tasks._worth_taking(rule, PIECES[3:], 100, 1e-3, 1.0, 100.0)
-    assert not tasks._worth_taking(rule, PIECES[3:], 100, 1e-3, 1.0, 100.05)
+    assert _worth_taking(rule, PIECES[3:], 100, 1e-3, 1.0, 100.0)
+    assert not _worth_taking(rule, PIECES[3:], 100, 1e-3, 1.0, 100.05)
     # a machine twice as slow stretches the shot's chunk as much: still busy at 100.05
-    assert tasks._worth_taking(rule, PIECES[3:], 100, 1e-3, 2.0, 100.05)
+    assert _worth_taking(rule, PIECES[3:], 100, 1e-3, 2.0, 100.05)
     # a clock far behind the shot's (another machine's) counts its chunk once at most
-    assert not tasks._worth_taking(rule, PIECES[3:], 100, 5e-3, 1.0, 90.0)
+    assert not _worth_taking(rule, PIECES[3:], 100, 5e-3, 1.0, 90.0)
 
 
 def test_the_late_side_tasks_excess_is_what_it_takes_beyond_the_chain_after_the_region():
@@ -257,5 +263,5 @@ def test_a_piece_the_shot_took_keeps_it_busy_until_it_is_computed():
     assert tasks._busy_until(RULE, piece, 150.0, 1.0, 100.0) == pytest.approx(100.04)
     # the last piece alone is not worth taking, but with the shot busy for 0.05 s it is
     last = PIECES[3:]
-    assert not tasks._worth_taking(RULE, last, 100, 1e-3, 1.0, 100.0)
-    assert tasks._worth_taking(RULE, last, 100, 1e-3, 1.0, 100.0, 100.05)
+    assert not _worth_taking(RULE, last, 100, 1e-3, 1.0, 100.0)
+    assert _worth_taking(RULE, last, 100, 1e-3, 1.0, 100.0, 100.05)

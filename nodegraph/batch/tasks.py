@@ -1005,7 +1005,7 @@ def _late_away(rid: str, n_keys: int, n_chunks: int) -> float:
 
 def _pool_rule(rid: str, late: bool, n_keys: int, n_chunks: int, own_keys: int
                ) -> dict[str, float] | None:
-    """What a chunk task weighs before it takes a piece of the pool (`_worth_taking`), from
+    """What a chunk task weighs before it takes a piece of the pool (`_pool_weighing`), from
     this worker's rates: this task's CPU seconds a key in its own chunk (`own_key`, as the last
     split measured it, all told) and when it starts its
     own chunk of `own_keys` keys (`own_start`, epoch seconds; `own_cpu`, its CPU seconds);
@@ -1022,27 +1022,19 @@ def _pool_rule(rid: str, late: bool, n_keys: int, n_chunks: int, own_keys: int
             "away": _late_away(rid, n_keys, n_chunks) if late else 0.0}
 
 
-def _worth_taking(rule: dict[str, float], rest: list[dict[str, Any]], owned: int,
-                  key_cpu: float, stretch: float, now: float, shot_until: float = 0.0
-                  ) -> bool:
-    """Whether a chunk task taking the first of the pool's pieces not yet taken (`rest`:
-    that one and those after it) gets the shot done sooner than leaving them all to the
-    shot's task. It owns `owned` keys so far, at `key_cpu` CPU seconds a key, and its wall
-    clock runs `stretch` times its CPU (the machine's other load, which slows both
-    tasks alike). Taken, the piece delays the chunk's way back (its keys' work and puts,
-    the way, a late side task's excess); left, the shot's task computes it with the rest
-    after its own chunk: worth it while that would keep the shot's task busier than the
-    chunk's way back. The shot's task is busy until the later of its own chunk's end and
-    `shot_until` (the pieces it took, `_busy_until`)."""
-    back, left = _pool_weighing(rule, rest, owned, key_cpu, stretch, now, shot_until)
-    return back < left
-
-
 def _pool_weighing(rule: dict[str, float], rest: list[dict[str, Any]], owned: int,
                    key_cpu: float, stretch: float, now: float, shot_until: float = 0.0
                    ) -> tuple[float, float]:
-    """(the chunk's way back with the first piece of `rest`, what the pieces left would
-    keep the shot's task busy), wall seconds: see `_worth_taking`."""
+    """(the chunk's way back with the first of the pool's pieces not yet taken, the work the
+    pieces left would keep the shot's task busy), wall seconds (`rest`: that piece and those
+    after it): taking it gets the shot done sooner than leaving them all to the shot's task
+    while the first is less. It owns `owned` keys so far, at `key_cpu` CPU seconds a key,
+    and its wall clock runs `stretch` times its CPU (the machine's other load, which slows
+    both tasks alike). Taken, the piece delays the chunk's way back (its keys' work and
+    puts, the way, a late side task's excess); left, the shot's task computes it with the
+    rest after its own chunk: worth it while that would keep the shot's task busier than the
+    chunk's way back. The shot's task is busy until the later of its own chunk's end and
+    `shot_until` (the pieces it took, `_busy_until`)."""
     k = len(rest[0]["keys"])
     # the shot's clock is another machine's on a farm: never more than its whole chunk
     own = rule["own_cpu"] * stretch
@@ -1450,7 +1442,7 @@ class _ChunkWork:
 def _chunk_work(payload: dict[str, Any], store: ResultStore, full: Graph,
                 region: chunking.Region) -> _ChunkWork:
     """A chunk task's own keys, then each piece of the pool it takes, in turn, while
-    `_worth_taking` says so (`payload['pool_rule']`; without it, every piece but the
+    `_pool_weighing` says so (`payload['pool_rule']`; without it, every piece but the
     last): a chunk task's keys still have to be stored and sent back, which the shot's
     task can spend computing the pieces left. A piece's inputs are read when it is taken
     (a source's own entry: its keys only)."""
