@@ -24,7 +24,7 @@ import re
 import threading
 import weakref
 from collections import OrderedDict
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +32,8 @@ import numpy as np
 
 from nodegraph import NodeError, NodeType, Output, Param, file_identity
 from nodegraph.params import utf8_fault
+
+from .media_tracks import mp4_without_index, no_video_track
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 VIDEO_EXTS = (".mp4", ".mov", ".avi", ".mkv", ".m4v", ".webm", ".mts", ".m2ts", ".ts", ".mxf")
@@ -147,7 +149,7 @@ class VideoFileSource(FrameSource):
                     "the index with a repair tool (e.g. untrunc, given a good file from the "
                     "same camera)")
             raise FootageError(f"{path}: OpenCV cannot decode this file as video"
-                               + _no_video_track(path))
+                               + no_video_track(path))
         ok, first = self._cap.read()
         if not ok or first is None:
             raise FootageError(f"{path}: the video has no decodable frames")
@@ -258,108 +260,6 @@ class VideoFileSource(FrameSource):
 
 
 MAX_FRAMES = 10_000_000  # a frame count above this (days at 60 fps) is not a count
-
-
-# the top-level boxes of an ISO media file (anything else: not such a file, or garbage)
-TOP_BOXES = {b"ftyp", b"moov", b"mdat", b"free", b"skip", b"wide", b"uuid", b"moof",
-             b"mfra", b"meta", b"pdin", b"styp", b"sidx", b"prft"}
-
-
-TRACKS = {"soun": "audio", "text": "text", "sbtl": "subtitles", "tmcd": "a time code",
-          "meta": "metadata", "hint": "hint"}
-
-
-def _no_video_track(path: str) -> str:
-    """What to add to "cannot decode" for an MP4/MOV whose index lists no video track (a
-    phone's audio recording or an audio export named .mp4), else ""."""
-    tracks = mp4_tracks(path)
-    if tracks is None or "vide" in tracks:
-        return ""
-    held = ", ".join(TRACKS.get(t, repr(t)) for t in tracks) or "nothing"
-    return (f": it holds no video track (its tracks: {held}); give the camera's video "
-            "file")
-
-
-def _top_boxes(path: str) -> list[tuple[bytes, int, int]] | None:
-    """(kind, offset, size) of an ISO media file's top-level boxes (up to 10,000); None
-    when one is of no top-level kind (not an MP4's structure: a damaged file of another
-    kind) or the file cannot be read."""
-    import struct
-
-    out: list[tuple[bytes, int, int]] = []
-    try:
-        with open(path, "rb") as f:
-            size_all = os.fstat(f.fileno()).st_size
-            pos = 0
-            while pos + 8 <= size_all and len(out) < 10_000:
-                f.seek(pos)
-                size, kind = struct.unpack(">I4s", f.read(8))
-                if size == 1:  # a 64-bit size follows
-                    size = struct.unpack(">Q", f.read(8))[0]
-                elif size == 0:  # to the end of the file
-                    size = size_all - pos
-                if kind not in TOP_BOXES:
-                    return None
-                out.append((kind, pos, size))
-                if size < 8:
-                    break
-                pos += size
-    except OSError:
-        return None
-    return out
-
-
-def mp4_without_index(path: str) -> bool:
-    """Whether the file is an ISO media file (MP4/MOV: an 'ftyp' box first, then boxes of
-    the known top-level kinds) whose top-level boxes hold no 'moov' (the index, written last
-    by most cameras and encoders)."""
-    boxes = _top_boxes(path) or []
-    kinds = [k for k, _, _ in boxes]
-    return bool(kinds) and kinds[0] == b"ftyp" and b"moov" not in kinds
-
-
-def _children(data: bytes, start: int, end: int) -> Iterator[tuple[bytes, int, int]]:
-    """(kind, body start, body end) of the ISO media boxes laid one after another in
-    `data[start:end]`."""
-    import struct
-
-    pos = start
-    while pos + 8 <= end:
-        size, kind = struct.unpack(">I4s", data[pos:pos + 8])
-        head = 8
-        if size == 1 and pos + 16 <= end:
-            size, head = struct.unpack(">Q", data[pos + 8:pos + 16])[0], 16
-        elif size == 0:
-            size = end - pos
-        if size < head:
-            return
-        yield kind, pos + head, min(pos + size, end)
-        pos += size
-
-
-MAX_INDEX_BYTES = 64 * 2**20  # a moov box read whole to list its tracks
-
-
-def mp4_tracks(path: str) -> list[str] | None:
-    """The handler types of an MP4/MOV file's tracks ('vide', 'soun', 'text', ...), from
-    its index (moov/trak/mdia/hdlr); None when the file is no ISO media file with an
-    index of a readable size."""
-    moov = next(((pos, size) for k, pos, size in _top_boxes(path) or [] if k == b"moov"), None)
-    if moov is None or moov[1] > MAX_INDEX_BYTES:
-        return None
-    try:
-        with open(path, "rb") as f:
-            f.seek(moov[0])
-            data = f.read(moov[1])
-    except OSError:
-        return None
-    tracks = []
-    for trak in (c for c in _children(data, 8, len(data)) if c[0] == b"trak"):
-        for mdia in (c for c in _children(data, trak[1], trak[2]) if c[0] == b"mdia"):
-            for kind, a, b in _children(data, mdia[1], mdia[2]):
-                if kind == b"hdlr" and b - a >= 12:  # version/flags, pre_defined, handler
-                    tracks.append(data[a + 8:a + 12].decode("latin-1"))
-    return tracks
 
 
 ESTIMATE_SLACK = 0.05  # of an estimated count, what may be missing without damage
