@@ -459,3 +459,27 @@ def test_a_gltf_hierarchy_merged_wrong_is_named_node_by_node(tmp_path) -> None:
         path = broken(name, edit)
         with pytest.raises(GltfRigError, match=re.escape(str(path)) + ": .*" + said):
             read_gltf_rig(path)
+
+
+@needs_walk
+@pytest.mark.parametrize("empty", ["End Site { }", "End Site\n{\n}", "End Site {}"])
+def test_an_end_site_without_an_offset_reads_as_a_zero_one_with_a_note(tmp_path, empty) -> None:
+    # some exporters write "End Site { }": the tip is placed as for a joint without one
+    from nodes.anim.bvh import read_bvh
+
+    skel, clip = read_bvh(WALK, scale=0.01, up="Y")
+    clip = clip.__class__(skel, clip.fps, clip.root[:5], clip.channels[:5])
+    text = _exported(skel, clip, eol="\n")
+    bare = re.sub(r"End Site\n\s*\{\n\s*OFFSET [^\n]*\n\s*\}", empty, text)
+    ends = text.count("End Site")
+    assert bare.count("OFFSET") == text.count("OFFSET") - ends
+    data = parse_bvh(bare, scale=0.01)
+    assert data.skeleton.names == skel.names
+    assert np.abs(data.clip.positions() - clip.positions()).max() < 1e-4
+    assert all(j.end_site is None for j in data.skeleton.joints)
+    said = [n for n in data.warnings if "End Site has no OFFSET" in n]
+    assert len(said) == ends and "read as a zero offset" in said[0]
+    p = tmp_path / "bare_ends.bvh"
+    p.write_text(bare)
+    sk, _ = load_skeleton("bvh", str(p))
+    assert sk.names == load_skeleton("bvh", str(WALK))[0].names

@@ -17,7 +17,8 @@ Reading (`read_bvh`, `read_bvh_data`):
   Blender's, which writes position channels on every joint); when it varies the file's
   OFFSET is kept, a warning
   is given, and the per-frame values are kept in `BvhData.translations` (metres).
-- `End Site` -> `Joint.end_site` (a zero-length end site reads as None). A link's tip is
+- `End Site` -> `Joint.end_site` (a zero-length end site reads as None; so does an
+  `End Site { }` without an OFFSET, as some exporters write it, with a note). A link's tip is
   the child continuing the limb (`skeleton.limb_tips`: hand -> middle finger, chest ->
   neck, hips -> spine), else its end site; a joint whose children are all leaves off its
   line (a head with only eyes) gets an end site straight on (`straight_on_ends`).
@@ -134,6 +135,7 @@ class _Cursor:
         self.toks = [(n, t) for n, ts in lines for t in ts]
         self.pos = 0
         self.path = path
+        self.notes: list[str] = []  # what was read otherwise than written
 
     def error(self, message: str, line: int | None = None) -> BvhError:
         if line is None:
@@ -251,9 +253,15 @@ def _parse_hierarchy(cur: _Cursor) -> list[_Node]:
             while cur.peek() not in (None, "{") and cur.toks[cur.pos][0] == en:
                 cur.pos += 1
             cur.expect("{")
-            cur.expect("OFFSET")
-            end = np.array([cur.number("End Site x"), cur.number("End Site y"),
-                            cur.number("End Site z")])
+            if cur.peek() == "}":  # "End Site { }" (some exporters): no tip to place
+                end = np.zeros(3)
+                cur.notes.append(f"line {en}: joint {name!r}'s End Site has no OFFSET: read "
+                                 "as a zero offset (its tip is placed as for a joint "
+                                 "without an end site)")
+            else:
+                cur.expect("OFFSET")
+                end = np.array([cur.number("End Site x"), cur.number("End Site y"),
+                                cur.number("End Site z")])
             cur.expect("}")
             if node.end_site is not None:
                 raise cur.error(f"joint {name!r} has two End Sites", en)
@@ -469,8 +477,7 @@ def parse_bvh(text: str, scale: float | str | None = None, name: str = "bvh",
     n_channels = sum(len(nd.channels) for nd in nodes)
     values, declared, frame_time, notes = _parse_motion(lines, motion_at, n_channels, path,
                                                         need_motion)
-    if commas:
-        notes.insert(0, commas)
+    notes[:0] = ([commas] if commas else []) + cur.notes
     if values.shape[0] == 0:
         if need_motion:
             raise BvhError("the file has no complete frame of motion", 0, path)
