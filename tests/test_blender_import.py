@@ -9,6 +9,7 @@ import json
 import os
 import shutil
 import subprocess
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -30,15 +31,36 @@ def _blender() -> str:
     return exe
 
 
-def _blender_env() -> dict[str, str]:
-    """Our environment without pyenv/venv on PATH: Debian's Blender finds its Python home
-    from the first `python3` on PATH, and a different Python's stdlib breaks it."""
-    env = {k: v for k, v in os.environ.items()
+def _blender_env(environ: Mapping[str, str] | None = None) -> dict[str, str]:
+    """Our environment (or `environ`) without pyenv or any venv on PATH and without the
+    variables that point a Python elsewhere: Debian's Blender finds its Python home from
+    the first `python3` on PATH, and a different Python's stdlib or numpy breaks it. A venv
+    is any PATH entry with a `pyvenv.cfg` one level up (the running one, or another a
+    developer activated)."""
+    environ = os.environ if environ is None else environ
+    env = {k: v for k, v in environ.items()
            if not k.startswith(("PYENV", "VIRTUAL_ENV", "PYTHONHOME", "PYTHONPATH"))}
-    drop = (".pyenv", os.environ.get("VIRTUAL_ENV") or "\0")
-    env["PATH"] = os.pathsep.join(p for p in env.get("PATH", "").split(os.pathsep)
-                                  if not any(d in p for d in drop))
+
+    def kept(entry: str) -> bool:
+        if not entry or ".pyenv" in entry or entry == environ.get("VIRTUAL_ENV"):
+            return False
+        return not (Path(entry).parent / "pyvenv.cfg").is_file()
+
+    env["PATH"] = os.pathsep.join(p for p in env.get("PATH", "").split(os.pathsep) if kept(p))
     return env
+
+
+def test_blender_runs_without_any_venv_on_its_path(tmp_path) -> None:
+    # a developer with another venv activated: Blender imported that venv's numpy
+    other, ours = tmp_path / "other", tmp_path / "ours"
+    for venv in (other, ours):
+        (venv / "bin").mkdir(parents=True)
+        (venv / "pyvenv.cfg").write_text("home = /usr/bin\n")
+    env = _blender_env({"PATH": os.pathsep.join([str(other / "bin"), "/usr/local/bin",
+                                                 str(ours / "bin"), "/usr/bin", ""]),
+                        "VIRTUAL_ENV": str(other), "PYTHONPATH": "/x", "PYTHONHOME": "/y",
+                        "HOME": "/root"})
+    assert env == {"PATH": os.pathsep.join(["/usr/local/bin", "/usr/bin"]), "HOME": "/root"}
 
 
 def _clip() -> Clip:
