@@ -119,6 +119,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
                         chunking=not args.no_chunks, progress=False if args.quiet else None)
     report = run_batch(opts)
     if args.json:
+        for note in report.notes:  # stdout holds the JSON alone
+            print(note, file=sys.stderr)
         print(json.dumps([{"shot": o.name, "status": o.status, "seconds": round(o.seconds, 4),
                            "files": o.files, "errors": o.errors} for o in report.outcomes]))
     else:

@@ -2,17 +2,21 @@
 ...) separates cells with ';', and a table pasted from a spreadsheet with tabs. Such a
 header was taken as one column (`shot;timing.amount` passed for NODE.PARAM), the shots
 named shot001 ... with one nonsense override, or refused as "2 cells for 1 columns". The
-separator is read off the header now; a decimal comma in a number says how to write it."""
+separator is read off the header now. A ';' file's decimal comma in a number param is read
+as a decimal point, with a note; elsewhere a decimal comma says how to write it."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
 
-from nodegraph.batch.shots import ShotsError, read_shots
+from nodegraph import Graph
+from nodegraph.batch.shots import ShotsError, read_shots, resolve_overrides
 
 ROOT = Path(__file__).resolve().parents[1]
+WALK = ROOT / "graphs" / "walk_cycle.graph.json"
 
 
 @pytest.mark.parametrize("sep", [";", "\t", ","])
@@ -25,16 +29,44 @@ def test_the_separator_is_read_off_the_header(tmp_path, sep) -> None:
         ("A", {"timing.amount": "0.5", "bvh.unit": "m"}), ("B", {"bvh.unit": "cm"})]
 
 
-def test_a_semicolon_csv_keeps_its_decimal_commas_and_says_how_to_write_them(tmp_path):
-    from nodegraph.batch.runner import BatchOptions, run_batch
+def test_a_semicolon_csvs_decimal_commas_are_read_in_number_params_with_a_note(tmp_path):
+    # Excel writes ';' only where the decimal mark is a comma: 0,5 there is 0.5. Not in a
+    # list param ('1,5': keyframes 1 and 5) nor an int one, which refuses it as before.
+    from nodegraph.batch.runner import BatchOptions, run_batch, summary_table
 
     p = tmp_path / "shots.csv"
-    p.write_text('shot;timing.amount;bvh.filename\nA;0,5;"walk, take 1.bvh"\n')
-    (shot,) = read_shots(p)
-    assert shot.overrides == {"timing.amount": "0,5", "bvh.filename": "walk, take 1.bvh"}
-    report = run_batch(BatchOptions(template=ROOT / "graphs" / "walk_cycle.graph.json",
-                                    shots=p, out=tmp_path / "out", progress=False))
+    p.write_text('shot;timing.amount;bvh.filename;footprints.keyframes;hip_sway.factor\n'
+                 'A;0,5;"walk, take 1.bvh";1,5;1.25\nB;-0,25;;;\n')
+    a, b = read_shots(p)
+    assert a.overrides["timing.amount"] == "0,5"  # as written: the param's type decides
+    g = Graph.from_document(json.loads(WALK.read_text()), WALK.parent)
+    notes: list[str] = []
+    assert resolve_overrides(g, a, {}, notes) == {
+        "timing.amount": "0.5", "bvh.filename": "walk, take 1.bvh",
+        "footprints.keyframes": "1,5", "hip_sway.factor": "1.25"}
+    assert resolve_overrides(g, b, {"hip_sway.factor": "1,5"}, notes) == {
+        "timing.amount": "-0.25", "hip_sway.factor": "1,5"}  # --set: not the CSV's
+    assert notes == [f"{p}: column timing.amount: decimal commas read as decimal points (0,5 "
+                     "as 0.5: a ';'-separated CSV, as Excel writes it where the decimal mark "
+                     "is a comma)"]
+    p.write_text("shot;timing.amount\nA;0,5\n")
+    report = run_batch(BatchOptions(template=WALK, shots=p, out=tmp_path / "out",
+                                    progress=False))
     (outcome,) = report.outcomes
+    assert outcome.status == "done", outcome.errors
+    assert notes[0] in summary_table(report)
+
+
+@pytest.mark.parametrize("sep", ["\t", ","])
+def test_a_decimal_comma_elsewhere_says_how_to_write_it(tmp_path, sep) -> None:
+    # a tab table pasted from an English sheet may hold 1,500 (thousands): not guessed
+    from nodegraph.batch.runner import BatchOptions, prepare
+
+    p = tmp_path / "shots.csv"
+    p.write_text(f'shot{sep}timing.amount\nA{sep}"0,5"\n')
+    (shot,) = read_shots(p)
+    _, (outcome,), _ = prepare(BatchOptions(template=WALK, shots=p, out=tmp_path / "out"),
+                               tmp_path / "out", {"shots": {}}, [shot])
     assert outcome.status == "failed" and outcome.seconds == 0.0
     assert "expected a number, got '0,5' (a decimal comma: write 0.5)" in \
         outcome.errors[0]["message"]

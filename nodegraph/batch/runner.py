@@ -68,6 +68,7 @@ class BatchReport:
     seconds: float
     manifest: Path
     store: dict[str, int] = field(default_factory=dict)  # entries, bytes, evicted after it
+    notes: list[str] = field(default_factory=list)  # how the shots were read (decimal commas)
 
     @property
     def failed(self) -> list[ShotOutcome]:
@@ -100,7 +101,8 @@ def _config(opts: BatchOptions, out: Path) -> dict[str, Any]:
             "store": str(store) if store else None, "store_max_bytes": opts.store_limit}
 
 
-def prepare(opts: BatchOptions, out: Path, manifest: dict[str, Any], shots: list[Shot]
+def prepare(opts: BatchOptions, out: Path, manifest: dict[str, Any], shots: list[Shot],
+            notes: list[str] | None = None
             ) -> tuple[list[dict[str, Any]], list[ShotOutcome], dict[str, str]]:
     """(payloads to run, outcomes already known: skipped or bad overrides, digests)."""
     cfg = _config(opts, out)
@@ -117,7 +119,7 @@ def prepare(opts: BatchOptions, out: Path, manifest: dict[str, Any], shots: list
     payloads, known, digests = [], [], {}
     for shot in shots:
         try:
-            overrides = resolve_overrides(template, shot, common)
+            overrides = resolve_overrides(template, shot, common, notes)
             g = graph_from_document(doc, base, reg)
             tasks.apply_overrides(g, overrides)
         except NodeGraphError as exc:
@@ -165,7 +167,8 @@ def _run_batch(opts: BatchOptions, out: Path, client: Any) -> BatchReport:
     manifest = mf.load_manifest(out)
     manifest["template"] = str(opts.template.resolve())
     shots = read_shots(opts.shots)
-    payloads, outcomes, digests = prepare(opts, out, manifest, shots)
+    notes: list[str] = []
+    payloads, outcomes, digests = prepare(opts, out, manifest, shots, notes)
     for o in outcomes:
         if o.status == "failed":
             _record(manifest, o, digests.get(o.name), out)
@@ -185,7 +188,7 @@ def _run_batch(opts: BatchOptions, out: Path, client: Any) -> BatchReport:
     outcomes.sort(key=lambda o: order.get(o.name, len(order)))
     store = _config(opts, out)["store"]
     usage = ResultStore(store, max_bytes=opts.store_limit).evict() if store else {}
-    return BatchReport(outcomes, time.perf_counter() - t0, out / mf.NAME, usage)
+    return BatchReport(outcomes, time.perf_counter() - t0, out / mf.NAME, usage, notes)
 
 
 def _run(client: Any, opts: BatchOptions, payloads: list[dict[str, Any]],
@@ -335,6 +338,7 @@ def summary_table(report: BatchReport) -> str:
         if o.kept is not None:
             lines.append(f"{o.name}: failed; its folder still holds the {len(o.kept['files'])} "
                          f"files of its run finished {o.kept['finished']} (manifest: kept)")
+    lines += report.notes
     warned = [(o.name, sum(map(len, o.result.get("warnings", {}).values())))
               for o in report.outcomes]
     if any(k for _, k in warned):  # each shot's warnings are in the manifest, by node

@@ -2,7 +2,10 @@
 
 A shots CSV has a `shot` column (the shot's name and output folder; default `shot<row>`)
 and one column per overridden parameter, named `node.param`; an empty cell keeps the
-template's value. A shots folder holds one `*.json` file per shot:
+template's value. Cells are separated by ',', or by ';' or a tab when the header says so
+(Excel's CSV where the decimal mark is a comma; a table pasted from a spreadsheet); in a
+';' file a number param's decimal comma (0,5) is read as a decimal point, with a note in
+the batch's summary. A shots folder holds one `*.json` file per shot:
 `{"format": "rotograph.shot", "version": 1, "shot": "name", "set": {"node.param": value}}`
 (`shot` defaults to the file name's stem). Relative `path` values are resolved against
 the CSV's or the shot file's folder, since that is where whoever wrote them was looking."""
@@ -38,6 +41,9 @@ class Shot:
     name: str
     overrides: dict[str, Any] = field(default_factory=dict)  # 'node.param' -> text or JSON
     base_dir: Path = Path(".")  # folder relative path values were written against
+    # the ';'-separated CSV the shot is a row of, whose decimal commas are decimal marks
+    # (Excel writes ';' where the decimal mark is a comma), else ""
+    comma_csv: str = ""
 
 
 class ShotsError(NodeGraphError):
@@ -122,7 +128,8 @@ def _delimiter(text: str) -> str:
 
 def _read_csv(path: Path) -> list[Shot]:
     text = _read_text(path, "shots CSV (UTF-8)")
-    reader = csv.reader(io.StringIO(text, newline=""), delimiter=_delimiter(text))
+    sep = _delimiter(text)
+    reader = csv.reader(io.StringIO(text, newline=""), delimiter=sep)
     try:
         rows = list(reader)
     except csv.Error as exc:
@@ -145,7 +152,8 @@ def _read_csv(path: Path) -> list[Shot]:
         cells = dict(zip(header, [c.strip() for c in row], strict=False))
         name = _check_name(cells.get("shot") or f"shot{i - 1:03d}", f"{path}:{i}")
         overrides = {c: v for c, v in cells.items() if c not in RESERVED and v != ""}
-        shots.append(Shot(name, overrides, path.parent.resolve()))
+        shots.append(Shot(name, overrides, path.parent.resolve(),
+                          str(path) if sep == ";" else ""))
     return shots
 
 
@@ -187,16 +195,33 @@ def parse_sets(sets: list[str]) -> dict[str, str]:
     return out
 
 
-def resolve_overrides(g: Graph, shot: Shot, common: dict[str, Any]) -> dict[str, Any]:
-    """The shot's overrides over the batch-wide ones, relative `path` values made absolute."""
+_COMMA_NUMBER = re.compile(r"[-+]?\d*,\d+")  # 0,5: a number with a decimal comma
+
+
+def resolve_overrides(g: Graph, shot: Shot, common: dict[str, Any],
+                      notes: list[str] | None = None) -> dict[str, Any]:
+    """The shot's overrides over the batch-wide ones, relative `path` values made absolute,
+    and a number param's decimal comma from a ';'-separated CSV read as a decimal point
+    (said once per column in `notes`; only a number param: '1,5' may be a list elsewhere,
+    and a ',' or tab table may hold thousands separators, so those are refused by the
+    param, saying how to write the number)."""
     merged = {**common, **shot.overrides}
     out = {}
     for ref, value in merged.items():
         node, _, param = ref.partition(".")
         inst = g.nodes.get(node)
         p = inst.type.param(param) if inst is not None and inst.type is not None else None
-        if (p is not None and p.type == "path" and isinstance(value, str) and value
-                and not Path(value).expanduser().is_absolute() and ref in shot.overrides):
+        own = ref in shot.overrides and isinstance(value, str)
+        if (p is not None and p.type == "path" and own and value
+                and not Path(value).expanduser().is_absolute()):
             value = str((shot.base_dir / value).resolve())
+        elif (p is not None and p.type == "float" and own and shot.comma_csv
+              and _COMMA_NUMBER.fullmatch(value.strip())):
+            note = (f"{shot.comma_csv}: column {ref}: decimal commas read as decimal points "
+                    "(0,5 as 0.5: a ';'-separated CSV, as Excel writes it where the decimal "
+                    "mark is a comma)")
+            if notes is not None and note not in notes:
+                notes.append(note)
+            value = value.strip().replace(",", ".")
         out[ref] = value
     return out
