@@ -197,3 +197,76 @@ def test_check_views_off_lets_a_misjudged_rig_through(tmp_path, detection_cache)
     g.set_param("detect", "check_views", False)
     g.evaluate("detect.report")
     assert sorted(g.outputs("detect")["detections"].names) == ["cam01", "cam02", "cam03"]
+
+
+def _squeezed(dets: Detections, view: str, sx: float) -> Detections:
+    """`view`'s detections as in its footage resampled by `sx` across only (an anamorphic
+    camera's squeezed picture), pixel centres kept at integers."""
+    v = dets.views[view]
+    pts = v.points.copy()
+    pts[..., 0] = (pts[..., 0] + 0.5) * sx - 0.5
+    size = (round(v.size[0] * sx), v.size[1])
+    return Detections({**dets.views, view: dataclasses.replace(v, points=pts, size=size)})
+
+
+def test_views_made_differently_are_each_fitted_by_view_fits(demo_detections):
+    """cam02 cropped centred, cam03 an anamorphic camera's squeezed picture (half as
+    wide), one image_fit for the rig: no single value fits both. The check names each
+    view's fit and the view_fits that gives them; set, each view is fitted its own way."""
+    dets, _ = demo_detections
+    calibrated = read_rig(str(DEMO / "Calib.qca.txt"))
+    cut = _squeezed(_cropped(dets, "cam02", (900, 1500), (94.0, 210.0)), "cam03", 0.5)
+    sizes = {n: v.size for n, v in cut.views.items()}
+    found = image_fit_check(cut, calibrated, fit_rig(calibrated, sizes)[0])
+    assert found is not None and {v: r["best"] for v, r in found["views"].items()} == {
+        "cam02": "centre", "cam03": "scale"}
+    assert image_fit_message(found).endswith(
+        "the views were made differently: set camera_rig's image_fit to centre and "
+        "view_fits to {\"cam03\": \"scale\"} (or use a calibration made at the footage's size)")
+    right = dataclasses.replace(calibrated, image_fit="centre", view_fits={"cam03": "scale"})
+    fitted, notes = fit_rig(right, sizes)
+    assert image_fit_check(cut, right, fitted) is None
+    k2, k3 = fitted.camera("cam02").K, fitted.camera("cam03").K
+    c2, c3 = calibrated.camera("cam02").K, calibrated.camera("cam03").K
+    assert np.allclose(k2[:2, 2] - c2[:2, 2], [(900 - 1088) / 2, (1500 - 1920) / 2])
+    assert np.isclose(k3[0, 0], c3[0, 0] * 0.5) and np.isclose(k3[1, 1], c3[1, 1])
+    assert any("cam03" in n and "rescaled by (0.5000, 1.0000)" in n for n in notes)
+    # only a view that needs a fit counts: a rig whose other views are of their size
+    one = image_fit_check(_squeezed(dets, "cam03", 0.5), calibrated, fit_rig(
+        calibrated, {n: v.size for n, v in _squeezed(dets, "cam03", 0.5).views.items()})[0])
+    assert image_fit_message(one).endswith("set camera_rig's image_fit to scale (or use a "
+                                           "calibration made at the footage's size)")
+
+
+def test_view_fits_in_the_node_are_checked_and_an_old_graph_keys_as_before(tmp_path):
+    from nodes.anim.rig import read_rig as read_rig_file
+    from nodes.anim.rig import write_rig
+
+    def rig_node(**params) -> Graph:
+        doc = {"format": "rotograph.graph", "version": 1, "nodes": {"cameras": {
+            "type": "rotoscope.camera_rig", "params": {
+                "method": "calibrated", "file": str(DEMO / "Calib.qca.txt"), **params}}},
+            "links": []}
+        return graph_from_document(doc, ROOT)
+
+    old = rig_node(image_fit="centre")  # saved before view_fits: every view centred
+    old.evaluate("cameras.rig")
+    rig = old.outputs("cameras")["rig"]
+    assert rig.view_fits == {} and rig.fit_of("cam03") == "centre"
+    assert rig.content_key() == repr((rig.method, [c.to_dict() for c in rig.cameras],
+                                      rig.focal_point.tolist(), "centre")).encode()
+    g = rig_node(view_fits={"cam03": "scale"})
+    g.evaluate("cameras.rig", "cameras.report")
+    rig = g.outputs("cameras")["rig"]
+    assert (rig.fit_of("cam03"), rig.fit_of("cam01")) == ("scale", "origin")
+    assert g.outputs("cameras")["report"]["view_fits"] == {"cam03": "scale"}
+    assert rig.content_key() != dataclasses.replace(rig, view_fits={}).content_key()
+    back = read_rig_file(write_rig(rig, tmp_path / "r.rig.json"))
+    assert back.view_fits == {"cam03": "scale"} and back.content_key() == rig.content_key()
+    for fits, said in [({"cam9": "scale"}, r"view_fits names views the rig has no camera "
+                        r"for: \['cam9'\] \(its cameras: \['cam01', "),
+                       ({"cam03": "squeeze"}, r"view_fits: view 'cam03': 'squeeze' is no "
+                        r"image fit; use one of centre, origin, scale, error"),
+                       ("[1]", r"view_fits: expected \{view name: fit\}")]:
+        with pytest.raises(EvaluationError, match=said):
+            rig_node(view_fits=fits).evaluate("cameras.rig")

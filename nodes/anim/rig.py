@@ -11,8 +11,9 @@ A rig names the triangulation method and holds one `Camera` per view:
   system's calibration (`rig_import.read_rig`: Pose2Sim/OpenCV TOML, Qualisys, EasyMocap,
   Vicon, OptiTrack).
   `image_fit` says how a camera calibrated at one image size is used on footage of another
-  (`camera.SIZE_FITS`); `imported` records where an imported rig came from and the
-  world rotation applied to it.
+  (`camera.SIZE_FITS`), for every view but those `view_fits` names ({view: fit}: a rig of
+  one anamorphic camera, resampled, beside cropped ones); `imported` records where an
+  imported rig came from and the world rotation applied to it.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ class CameraRig:
     focal_point: np.ndarray = field(default_factory=lambda: np.zeros(3))
     image_fit: str = "origin"
     imported: dict[str, Any] = field(default_factory=dict)
+    view_fits: Mapping[str, str] = field(default_factory=dict)  # a view's own image_fit
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -52,6 +54,10 @@ class CameraRig:
     def names(self) -> list[str]:
         return [c.name for c in self.cameras]
 
+    def fit_of(self, view: str) -> str:
+        """How the camera of `view` is fitted to footage of another size (`SIZE_FITS`)."""
+        return self.view_fits.get(view, self.image_fit)
+
     def camera(self, name: str) -> Camera:
         for c in self.cameras:
             if c.name == name:
@@ -65,8 +71,10 @@ class CameraRig:
 
     def content_key(self) -> bytes:
         # image_fit changes what the cameras see of other-sized footage: part of the key
+        # (view_fits only when given: a rig without them keys as before)
+        fits = (dict(sorted(self.view_fits.items())),) if self.view_fits else ()
         return repr((self.method, [c.to_dict() for c in self.cameras],
-                     self.focal_point.tolist(), self.image_fit)).encode()
+                     self.focal_point.tolist(), self.image_fit, *fits)).encode()
 
 
 def two_view_rig(method: str = "perspective", distance: float = 4.0, fov_deg: float = 50.0,
@@ -82,6 +90,8 @@ def rig_to_dict(rig: CameraRig) -> dict[str, Any]:
     out = {"format": RIG_FORMAT, "version": RIG_VERSION, "method": rig.method,
            "focal_point": rig.focal_point.tolist(), "image_fit": rig.image_fit,
            "cameras": [c.to_dict() for c in rig.cameras]}
+    if rig.view_fits:
+        out["view_fits"] = dict(rig.view_fits)
     if rig.imported:
         out["import"] = rig.imported
     return out
@@ -98,7 +108,8 @@ def rig_from_dict(d: dict[str, Any]) -> CameraRig:
         raise ValueError(f"a rig needs at least two cameras, the file has {len(cams)}")
     return CameraRig(d.get("method", "calibrated"), cams,
                      np.asarray(d.get("focal_point", [0.0, 0.0, 0.0]), float),
-                     str(d.get("image_fit", "origin")), dict(d.get("import") or {}))
+                     str(d.get("image_fit", "origin")), dict(d.get("import") or {}),
+                     {str(k): str(v) for k, v in dict(d.get("view_fits") or {}).items()})
 
 
 def _camera_from_dict(c: dict[str, Any]) -> Camera:
@@ -211,8 +222,8 @@ def check_views(rig: CameraRig, views: Sequence[str], what: str = "the trace") -
 
 
 def fit_rig(rig: CameraRig, sizes: Mapping[str, tuple[int, int]]) -> tuple[CameraRig, list[str]]:
-    """The rig's cameras fitted to the footage sizes of the views (by name), by the rig's
-    `image_fit`; returns the rig and one line per camera changed."""
+    """The rig's cameras fitted to the footage sizes of the views (by name), each by its
+    view's fit (`fit_of`); returns the rig and one line per camera changed."""
     if rig.method != "calibrated" or not sizes:
         return rig, []
     cams, notes = [], []
@@ -230,13 +241,13 @@ def fit_rig(rig: CameraRig, sizes: Mapping[str, tuple[int, int]]) -> tuple[Camer
                          f"(guessed {cam.size[0]}x{cam.size[1]} from the principal point); "
                          f"the footage's {size[0]}x{size[1]} px taken, K kept")
             continue
-        c, note = fit_camera(cam, tuple(size), rig.image_fit)
+        c, note = fit_camera(cam, tuple(size), rig.fit_of(cam.name))
         cams.append(c)
         if note:
             notes.append(note)
     if not notes:
         return rig, []
-    return CameraRig(rig.method, tuple(cams), rig.focal_point, rig.image_fit, rig.imported), notes
+    return replace(rig, cameras=tuple(cams)), notes
 
 
 def view_sizes(trace_meta: Any) -> dict[str, tuple[int, int]]:

@@ -43,9 +43,10 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         if imported.get("size_guessed"):  # by the names the views know them by
             new = {a.name: b.name for a, b in zip(rig.cameras, cams, strict=True)}
             imported["size_guessed"] = [new.get(n, n) for n in imported["size_guessed"]]
+        fits = view_fits(params.get("view_fits") or {}, [c.name for c in cams])
         try:
             rig = CameraRig("calibrated", cams, rig.focal_point,
-                            params.get("image_fit", "origin"), imported)
+                            params.get("image_fit", "origin"), imported, fits)
         except ValueError as exc:
             raise NodeError(f"{params['file']}: {exc}") from None
         return {"rig": rig, "report": rig_report(rig)}
@@ -97,6 +98,28 @@ def _renamed(cams: tuple[Camera, ...], rename: Any) -> tuple[Camera, ...]:
     return tuple(replace(c, name=str(rename.get(c.name, c.name))) for c in cams)
 
 
+def view_fits(given: Any, names: list[str]) -> dict[str, str]:
+    """The `view_fits` param ({view name: centre|origin|scale|error}) checked against the
+    rig's camera names (after `rename`) and the fits there are."""
+    if isinstance(given, str):
+        try:
+            given = json.loads(given) if given.strip() else {}
+        except json.JSONDecodeError as exc:
+            raise NodeError(f"view_fits: not JSON ({exc})") from None
+    if not isinstance(given, dict):
+        raise NodeError('view_fits: expected {view name: fit}, e.g. {"cam02": "scale"}')
+    unknown = sorted(set(given) - set(names))
+    if unknown:
+        raise NodeError(f"view_fits names views the rig has no camera for: {unknown} (its "
+                        f"cameras: {names}); name them as the rig does (after rename)")
+    bad = {v: f for v, f in given.items() if f not in SIZE_FITS}
+    if bad:
+        v, f = next(iter(bad.items()))
+        raise NodeError(f"view_fits: view {v!r}: {f!r} is no image fit; use one of "
+                        f"{', '.join(SIZE_FITS)}")
+    return {str(v): str(f) for v, f in given.items()}
+
+
 def rig_report(rig: CameraRig) -> dict[str, Any]:
     """Per camera: size, focal lengths, principal point, distortion, centre (world m)."""
     cams = [{"camera": c.name, "size": list(c.size), "fx": float(c.K[0, 0]),
@@ -104,7 +127,8 @@ def rig_report(rig: CameraRig) -> dict[str, Any]:
              "dist": c.dist.tolist(), "center": c.center.tolist(),
              "fov_deg": c.fov_deg, **({"lens": c.model} if c.fisheye else {})}
             for c in rig.cameras]
-    return {"method": rig.method, "image_fit": rig.image_fit, "cameras": cams,
+    fits = {"view_fits": dict(rig.view_fits)} if rig.view_fits else {}
+    return {"method": rig.method, "image_fit": rig.image_fit, **fits, "cameras": cams,
             "import": rig.imported}
 
 
@@ -151,7 +175,12 @@ CAMERA_RIG = NodeType(
         Param("image_fit", "choice", "origin", choices=SIZE_FITS,
               doc="calibrated: footage of another size than the calibration: centre = "
                   "cropped equally each side (principal point shifts), origin = cropped "
-                  "right/bottom, scale = resampled, error = refuse"),
+                  "right/bottom, scale = resampled, error = refuse; every view but those "
+                  "view_fits names"),
+        Param("view_fits", "json", {}, widget="multiline",
+              doc="calibrated: views fitted otherwise than image_fit says, {view name: "
+                  "fit} (e.g. {\"cam02\": \"scale\"}: an anamorphic camera's squeezed "
+                  "footage beside cropped ones)"),
     ),
     compute=_compute,
     fingerprint=lambda params: file_identity(params["file"]),

@@ -17,6 +17,7 @@ in about a quarter of view-frames), the arms and the legs separately. Before tri
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from itertools import product
 
 import numpy as np
@@ -99,8 +100,7 @@ def filmed(rig: CameraRig, dets: Detections) -> tuple[CameraRig, list[str]]:
     triangulation takes one pixel row per rig camera: a rig that lists more cameras than
     there are videos (2 of a 4-phone rig filmed) keeps only the filmed ones."""
     views = [v for v in rig.names if v in dets.views]
-    return CameraRig(rig.method, tuple(rig.camera(v) for v in views), rig.focal_point,
-                     rig.image_fit, rig.imported), views
+    return replace(rig, cameras=tuple(rig.camera(v) for v in views)), views
 
 
 def actor_up(dets: Detections, rig: CameraRig) -> np.ndarray | None:

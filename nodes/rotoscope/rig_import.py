@@ -134,9 +134,9 @@ def _in_metres(rig: CameraRig, unit: str, rule: UnitRule = STAGE) -> CameraRig:
     if doubt is not None:
         meta["unit_doubt"] = doubt
     if k == 1.0:
-        return CameraRig(rig.method, rig.cameras, rig.focal_point, rig.image_fit, meta)
+        return replace(rig, imported=meta)
     cams = tuple(replace(c, t=c.t * k) for c in rig.cameras)
-    return CameraRig(rig.method, cams, rig.focal_point * k, rig.image_fit, meta)
+    return replace(rig, cameras=cams, focal_point=rig.focal_point * k, imported=meta)
 
 
 def _read_any(p: Path, up: str, lens: str = "auto") -> tuple[CameraRig, UnitRule | None]:

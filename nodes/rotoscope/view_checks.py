@@ -81,14 +81,19 @@ def image_fit_check(dets: Any, calibrated: Any, fitted: Any) -> dict[str, Any] |
     """Whether the rig's `image_fit` is how the footage of another size than its
     calibration was made: for each such view, its epipolar distance to the other views
     (`_view_px`) with the camera fitted each way `fit_camera` allows (`calibrated`: the
-    rig before `fit_rig`, `fitted` after). None if the rig's own fit is within half of
-    the best everywhere; else per view the distances and the fit that halves them."""
-    how = fitted.image_fit
+    rig before `fit_rig`, `fitted` after). None if each view's own fit (`fit_of`) is
+    within half of the best everywhere; else per view the distances, its fit and the fit
+    that halves them."""
     views = [n for n in dets.names if n in fitted.names]
     out = {}
+    ok = {}  # per view of another size: the fits that do (within MATCH_GAIN of its best)
     for v in views:
+        how = fitted.fit_of(v)
         cam, size = calibrated.camera(v), tuple(dets.views[v].size)
-        if tuple(cam.size) == size or len(views) < 2:
+        if tuple(cam.size) == size:
+            continue
+        ok[v] = [how]  # not measured: its own fit stands
+        if len(views) < 2:
             continue
         others = {w: fitted.camera(w) for w in views if w != v}
         px = {}
@@ -102,10 +107,14 @@ def image_fit_check(dets: Any, calibrated: Any, fitted: Any) -> dict[str, Any] |
             continue
         best = min(px, key=px.__getitem__)
         mine = px.get(how, math.inf)
+        ok[v] = sorted((f for f in px if not px[best] < MATCH_GAIN * px[f]),
+                       key=lambda f: f != how) or [how]  # its own first
         if best != how and px[best] < MATCH_GAIN * mine:
             out[v] = {"best": best, "epipolar_px": {f: round(d, 1) for f, d in px.items()},
-                      "size": list(size), "calibrated": list(cam.size)}
-    return {"image_fit": how, "views": out} if out else None
+                      "size": list(size), "calibrated": list(cam.size), "fit": how}
+            ok[v] = [best]  # refused: what is said to set is what halved the distance
+    return ({"image_fit": fitted.image_fit, "view_fits": dict(fitted.view_fits),
+             "ok": ok, "views": out} if out else None)
 
 
 FIT_WORDS = {"origin": "cropped at the right/bottom", "centre": "cropped equally each side",
@@ -113,10 +122,11 @@ FIT_WORDS = {"origin": "cropped at the right/bottom", "centre": "cropped equally
 
 
 def image_fit_message(found: Mapping[str, Any]) -> str:
-    """The error for `image_fit_check`'s finding, with the image_fit to set."""
-    how = found["image_fit"]
+    """The error for `image_fit_check`'s finding, with the image_fit (or, where the views
+    were made differently, the view_fits) to set."""
     parts = []
     for v, r in found["views"].items():
+        how = r["fit"]
         px = r["epipolar_px"]
         mine = f"{px[how]:g} px" if how in px else "impossible"
         w, h = r["size"]
@@ -125,11 +135,26 @@ def image_fit_message(found: Mapping[str, Any]) -> str:
                      f"{FIT_WORDS.get(how, how)} (image_fit = {how}) its detected joints lie "
                      f"{mine} from the other views' epipolar lines, {px[r['best']]:g} px "
                      f"{FIT_WORDS[r['best']]} (image_fit = {r['best']})")
-    fits = {r["best"] for r in found["views"].values()}
-    fix = (f"set camera_rig's image_fit to {fits.pop()}" if len(fits) == 1 else
-           "the views were made differently: calibrate each at its footage's size")
     return ("the footage is not the calibrated picture as image_fit takes it: "
-            + "; ".join(parts) + f". {fix} (or use a calibration made at the footage's size)")
+            + "; ".join(parts) + f". {fit_fix(found)} (or use a calibration made at the "
+            "footage's size)")
+
+
+def fit_fix(found: Mapping[str, Any]) -> str:
+    """The camera_rig params that fit every view of `image_fit_check`'s finding: as
+    image_fit the fit that does for the most views (the rig's own on a tie), in view_fits
+    each view it does not do for, with its best (a rig of one anamorphic camera, its
+    footage resampled, beside cropped ones)."""
+    ok = found["ok"]
+    fits = [found["image_fit"]] + [f for f in FIT_WORDS if f != found["image_fit"]]
+    top = max(fits, key=lambda f: sum(f in o for o in ok.values()))  # first of a tie
+    rest = {v: o[0] for v, o in ok.items() if top not in o}
+    if not rest:
+        return f"set camera_rig's image_fit to {top}" + (
+            " and view_fits to {}" if found["view_fits"] else "")
+    return ("the views were made differently: set camera_rig's "
+            + (f"image_fit to {top} and " if top != found["image_fit"] else "")
+            + f"view_fits to {json.dumps(rest)}")
 
 
 def _naming_cost(costs: np.ndarray, match: Sequence[int]) -> float:
