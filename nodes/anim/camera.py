@@ -16,6 +16,7 @@ by default).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 
@@ -245,6 +246,17 @@ def fit_camera(cam: Camera, size: tuple[int, int], how: str = "origin") -> tuple
         K[1, 2] += (sy - 1) * 0.5
         did = f"{said}: image rescaled by ({sx:.4f}, {sy:.4f})"
     return replace(cam, K=K, size=(w, h)), did
+
+
+def picture_turns(cam: Camera) -> int:
+    """How many quarter turns (clockwise, 0-3) the camera's picture is turned from upright:
+    where the world's up (+Y) points in it, to the nearest quarter (2: upside down, as a
+    camera hung from a ceiling; 1 or 3: a phone on its side). 0 when the camera looks
+    nearly straight up or down (no up in its picture)."""
+    up = np.asarray(cam.R, float)[:2, 1]  # world +Y in the camera's x (right), y (down)
+    if np.linalg.norm(up) < 0.3:
+        return 0
+    return int(round(math.atan2(up[0], -up[1]) / (math.pi / 2))) % 4
 
 
 def intrinsics(fov_deg: float, size: tuple[int, int]) -> np.ndarray:

@@ -24,6 +24,7 @@ import numpy as np
 
 from nodegraph import Input, Keyed, NodeError, NodeType, Output, Param
 from nodegraph.params import short_repr
+from nodes.anim.camera import picture_turns
 from nodes.anim.skeleton import humanoid17
 from nodes.anim.trace import Trace, ViewInfo
 
@@ -183,11 +184,16 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     if rig is not None:
         missing = [n for n in paths if n not in rig.names]
         if missing:
-            raise NodeError(f"the rig has no camera for view(s) {', '.join(missing)} (rig "
-                            f"cameras: {', '.join(rig.names)}); view names are the video "
+            calib = rig.imported.get("source")
+            raise NodeError(f"the rig has no camera for view(s) "
+                            f"{', '.join(f'{n} ({paths[n]})' for n in missing)} (rig "
+                            f"cameras{f' in {calib}' if calib else ''}: "
+                            f"{', '.join(rig.names)}); view names are the video "
                             "file stems: rename the videos, or map the calibration's names "
                             "onto them with the camera_rig's `rename`, "
-                            + rename_hint(list(paths), rig.names))
+                            + rename_hint(list(paths), rig.names)
+                            + "; a camera the calibration lacks: leave its video out of "
+                            "`videos`")
     if params["reference"] and params["reference"] not in paths:
         raise NodeError(f"reference: no view {params['reference']!r} (views, named by the "
                         f"video file stems: {', '.join(paths)}); leave it empty for the first")
@@ -279,7 +285,10 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         one = select_person(Detections(views), rig, reference, crops, want[0], point)
         window = Detections({n: _window(v, dense) for n, v in one[0].views.items()})
         try:
-            sub, rep = keypoint_offsets(window, params["reference"] or None, lag)
+            # a camera hung upside down (or on its side) moves the other way in its picture
+            turns = {n: picture_turns(rig.camera(n)) for n in window.names
+                     if rig is not None and n in rig.names}
+            sub, rep = keypoint_offsets(window, params["reference"] or None, lag, turns)
         except ValueError as exc:
             raise NodeError(f"keypoint sync: {exc}") from None
         sync_report.update(motion=rep, offsets_motion={n: round(o, 2) for n, o in sub.items()})

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
@@ -28,13 +28,18 @@ PEAK_APART = 3  # frames: a second peak this far from the first is another align
 AMBIGUOUS = 0.8  # a second peak this close to the first (its fraction) is as likely
 
 
-def motion_signal(v: ViewDetections) -> tuple[int, np.ndarray]:
+def motion_signal(v: ViewDetections, turns: int = 0) -> tuple[int, np.ndarray]:
     """(first source frame, (F, C) motion channels) over the view's detected frame range:
     per limb joint (and the nose) its speed and its vertical velocity, in body sizes per
     frame, after smoothing; NaN where a frame or its predecessor has no detection. The
-    view's swaps over time are resolved first, so a relabelling is no motion."""
+    view's swaps over time are resolved first, so a relabelling is no motion. `turns`:
+    the quarter turns its picture is turned from upright (`camera.picture_turns`), undone
+    so "vertical" is the world's in every view (a camera hung upside down moves the other
+    way in its picture, and correlated against its others' motion as unlike)."""
     first, last = int(v.frames[0]), int(v.frames[-1])
     pts, conf = v.dense(first, last)
+    for _ in range(turns % 4):  # a quarter turn back: (x, y) -> (y, -x)
+        pts = np.stack([pts[..., 1], -pts[..., 0]], axis=-1)
     flips = temporal_flips(pts, conf)
     for g, group in enumerate(GROUPS):
         pts[flips[:, g]] = mirror_group(pts[flips[:, g]], group)
@@ -98,10 +103,12 @@ def correlate(a: np.ndarray, a0: int, b: np.ndarray, b0: int, max_lag: int,
     return float(lags[k] + frac), peak, curve
 
 
-def keypoint_offsets(dets: Detections, reference: str | None = None, max_lag: int = 60
-                     ) -> tuple[dict[str, float], dict]:
+def keypoint_offsets(dets: Detections, reference: str | None = None, max_lag: int = 60,
+                     turns: Mapping[str, int] | None = None) -> tuple[dict[str, float], dict]:
     """Sub-frame offsets (view's source frame of the reference's frame 0) of every view,
-    and a report with each pair's lag and peak correlation."""
+    and a report with each pair's lag and peak correlation. `turns`: per view, the quarter
+    turns its camera's picture is turned (`motion_signal`; none given: upright)."""
+    turns = {n: k % 4 for n, k in (turns or {}).items() if k % 4}
     names = dets.names
     if len(names) < 2:
         raise ValueError("keypoint sync needs at least two views")
@@ -118,7 +125,7 @@ def keypoint_offsets(dets: Detections, reference: str | None = None, max_lag: in
         if len(v.frames) > 1 and np.any(np.diff(v.frames) != 1):
             raise ValueError(f"view {n!r}: keypoint sync needs every frame detected over its "
                              "window (detect with stride 1 there)")
-        sigs[n] = motion_signal(v)
+        sigs[n] = motion_signal(v, turns.get(n, 0))
     # lags are searched only while most of the shorter clip still overlaps: at the far
     # ends a few frames correlate by chance
     shortest = min(len(sg[1]) for sg in sigs.values())
@@ -150,8 +157,14 @@ def keypoint_offsets(dets: Detections, reference: str | None = None, max_lag: in
          "the search's edge)") for n in lost}
     unsynced = {n: f"{why}; offset left at 0: set it by hand" for n, why in unsynced.items()}
     doubt = placement_doubts(names, offsets, lost, lags, curves, max_lag)
+    turned = {"turned": {n: TURN_WORDS[k] for n, k in turns.items()}} if turns else {}
     return offsets, {"reference": ref, "max_lag": max_lag, "pairs": pairs,
-                     "pair_residual": resid, "unsynced": unsynced, "doubtful": doubt}
+                     "pair_residual": resid, "unsynced": unsynced, "doubtful": doubt,
+                     **turned}
+
+
+TURN_WORDS = {1: "a quarter turn clockwise", 2: "upside down", 3: "a quarter turn "
+              "counter-clockwise"}  # a camera's picture from upright, as the report says
 
 
 def second_peak(curve: np.ndarray, max_lag: int) -> dict:
