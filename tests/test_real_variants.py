@@ -449,3 +449,21 @@ def test_a_view_started_later_than_the_search_is_not_synced_silently():
                       for k, v in pairs.items()}}
     warned, (noted,) = unsynced_notes(motion, fits, offsets, 15, 60.0)
     assert warned == [] and "placed it at offset -4 (median 12.0–12.0 px" in noted
+
+
+def test_a_video_of_a_camera_the_calibration_lacks_names_its_file_and_the_way_out(tmp_path):
+    """Four videos, a calibration of three (cam04 left out of it): said before anything is
+    detected, naming the video, the calibration and how to go on without the camera."""
+    from nodegraph import EvaluationError, Graph
+
+    toml = (DEMO / "Calib_pose2sim.toml").read_text()
+    three = tmp_path / "three.toml"
+    three.write_text(toml[:toml.index("[cam04]")] + toml[toml.index("[metadata]"):])
+    g = Graph.load(ROOT / "graphs" / "real_capture.graph.json")
+    g.set_param("cameras", "file", str(three))
+    with pytest.raises(EvaluationError) as err:
+        g.evaluate("detect.report")
+    msg = str(err.value)
+    assert (f"the rig has no camera for view(s) cam04 ({DEMO / 'cam04.mp4'}) (rig cameras in "
+            f"{three}: cam01, cam02, cam03)") in msg
+    assert msg.endswith("a camera the calibration lacks: leave its video out of `videos`")
