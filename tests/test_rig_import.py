@@ -3,6 +3,7 @@ size fits, rig/trace name checks."""
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -260,7 +261,7 @@ def test_changing_image_fit_changes_the_rig_hash() -> None:
 
 def _xcp_camera(device: str, R_z: np.ndarray, centre_mm: np.ndarray, f: float,
                 pp: tuple[float, float], size: tuple[int, int], radial: str = "",
-                system: str = "DV", keyframes: int = 1) -> str:
+                system: str = "DV", keyframes: int = 1, skew: float = 0.0) -> str:
     """One <Camera> as Vicon documents the layout (quaternion x y z w, centre in mm)."""
     from scipy.spatial.transform import Rotation
 
@@ -273,7 +274,8 @@ def _xcp_camera(device: str, R_z: np.ndarray, centre_mm: np.ndarray, f: float,
     kind = "VideoInputDevice:Test" if system == "DV" else "Vantage V5"
     return (f'<Camera DEVICEID="{device}" USERID="{device[-1]}" SYSTEM="{system}" '
             f'DISPLAY_TYPE="{kind}" SENSOR_SIZE="{size[0]} {size[1]}" '
-            f'PIXEL_ASPECT_RATIO="1" SKEW="0"><KeyFrames>{kf * keyframes}</KeyFrames></Camera>')
+            f'PIXEL_ASPECT_RATIO="1" SKEW="{skew:g}"><KeyFrames>{kf * keyframes}'
+            '</KeyFrames></Camera>')
 
 
 def _write_xcp(path: Path, cams: list[str]) -> Path:
@@ -335,6 +337,41 @@ def test_vicon_radial_model_is_fitted_in_its_own_direction(tmp_path) -> None:
     # Vicon's correction pulls points in, so the lens pushed them out: OpenCV's k1 (which
     # distorts) is positive; copying w0 as k1 would get the sign (and the units) wrong
     assert a.dist[0] > 0
+
+
+def test_a_skewed_camera_with_a_lens_keeps_its_skew(tmp_path) -> None:
+    """Vicon's SKEW (Qualisys', Bouguet's alpha_c, MATLAB's) beside a lens model: OpenCV's
+    lens functions leave K's skew out, so a distorted camera's pixels were up to 20 px off
+    the file's model (its fit's residual said 10.7 px) while the same camera without a
+    lens kept it. Now both are the file's K, and a pixel's ray goes through the point it images."""
+    from nodes.rotoscope.rig_import import vicon_undistort
+
+    cam = orbit_camera("x", 30.0, distance=4.0, size=(1920, 1080))
+    R_z, centre_mm = cam.R @ Z_UP_TO_Y_UP, Z_UP_TO_Y_UP.T @ cam.center * 1000
+    w = np.array([-4e-8, 1.5e-14, 0.0])
+    radial = "ViconRadial2 960 540 " + " ".join(str(float(x)) for x in w)
+    p = _write_xcp(tmp_path / "cal.xcp", [
+        _xcp_camera(n, R_z, centre_mm + k * 300, cam.K[0, 0], (960, 540), (1920, 1080),
+                    radial if n == "a" else "", skew=40.0) for k, n in enumerate("ab")])
+    rig = read_rig(p)
+    a, b = rig.camera("a"), rig.camera("b")
+    assert a.K[0, 1] == 40.0 and a.skewed and not b.distorted
+    # Vicon's correction is radial in pixels, OpenCV's in skewed normalised coordinates:
+    # the fit is as near as the two models come (0.18 px), where it said 10.7 px
+    assert rig.imported["cameras"]["a"]["distortion_fit_px"] < 0.25
+    rng = np.random.default_rng(5)
+    pix = rng.uniform([0, 0], [1919, 1079], (200, 2))
+    assert np.abs(a.undistort(pix) - vicon_undistort(pix, np.array([960.0, 540.0]), w,
+                                                      1.0)).max() < 0.25
+    X = rng.uniform([-1, 0, -1], [1, 2, 1], (50, 3))
+    assert np.abs(a.undistort(a.project(X)) - a.project(X, distort=False)).max() < 1e-6
+    origin, dirs = a.ray(a.project(X))
+    assert np.abs(np.cross(dirs, X - origin)).max() < 1e-9
+    # a lens that barely bends images as the same camera without one (it was 20 px off)
+    barely = dataclasses.replace(b, dist=np.array([1e-9, 0, 0, 0, 0]))
+    assert np.abs(barely.project(X) - b.project(X)).max() < 1e-6
+    fish = dataclasses.replace(b, dist=np.zeros(4), model="fisheye")
+    assert np.abs(fish.undistort(fish.project(X)) - fish.project(X, distort=False)).max() < 1e-6
 
 
 @pytest.mark.parametrize(("body", "match"), [

@@ -97,9 +97,9 @@ class Camera:
         far = r > r_lim
         xy_used = np.where(far[:, None], xy * (r_lim / np.maximum(r, 1e-300))[:, None], xy)
         obj = np.concatenate([xy_used, np.ones((len(xy), 1))], axis=1)
-        px, _ = cv2.projectPoints(obj.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), self.K,
-                                  self.dist)
-        px = px.reshape(-1, 2)
+        px, _ = cv2.projectPoints(obj.reshape(-1, 1, 3), np.zeros(3), np.zeros(3),
+                                  self._lens_K, self.dist)
+        px = self._skewed(px.reshape(-1, 2))
         if far.any():
             c = self.K[:2, 2]
             px[far] = c + (px[far] - c) * (r[far] / r_lim)[:, None]
@@ -112,9 +112,28 @@ class Camera:
         import cv2
 
         obj = np.concatenate([xy, np.ones((len(xy), 1))], axis=1).reshape(-1, 1, 3)
-        px, _ = cv2.fisheye.projectPoints(obj, np.zeros(3), np.zeros(3), self.K,
+        px, _ = cv2.fisheye.projectPoints(obj, np.zeros(3), np.zeros(3), self._lens_K,
                                           self._fisheye_k())
-        return px.reshape(-1, 2)
+        return self._skewed(px.reshape(-1, 2))
+
+    @property
+    def skewed(self) -> bool:
+        """Whether K has a skew term (Bouguet's alpha_c, MATLAB's, Qualisys', Vicon's
+        SKEW), which OpenCV's lens functions leave out of their camera matrix."""
+        return bool(self.K[0, 1])
+
+    @property
+    def _lens_K(self) -> np.ndarray:
+        """The camera matrix OpenCV's lens functions are given: K itself, or with a skew
+        the identity (they would drop it: the pixels are made from K here instead)."""
+        return np.eye(3) if self.skewed else self.K
+
+    def _skewed(self, xy: np.ndarray) -> np.ndarray:
+        """Pixels from OpenCV's lens functions given `_lens_K`: as they are, or, with a
+        skew, the distorted normalised points they gave taken through the whole K."""
+        if not self.skewed:
+            return xy
+        return xy @ self.K[:2, :2].T + self.K[:2, 2]
 
     def _fisheye_k(self) -> np.ndarray:
         return np.asarray(self.dist, float).reshape(4, 1)
@@ -160,12 +179,15 @@ class Camera:
             import cv2
 
             crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
+            src = flat[ok]
+            if self.skewed:  # OpenCV would read the pixels without the skew: normalise here
+                src = np.linalg.solve(self.K[:2, :2], (src - self.K[:2, 2]).T).T
             if self.fisheye:
                 out[ok] = cv2.fisheye.undistortPoints(
-                    flat[ok].reshape(-1, 1, 2), self.K, self._fisheye_k(), P=self.K,
+                    src.reshape(-1, 1, 2), self._lens_K, self._fisheye_k(), P=self.K,
                     criteria=crit).reshape(-1, 2)
                 return out.reshape(px.shape)
-            out[ok] = cv2.undistortPoints(flat[ok].reshape(-1, 1, 2), self.K, self.dist,
+            out[ok] = cv2.undistortPoints(src.reshape(-1, 1, 2), self._lens_K, self.dist,
                                           P=self.K, criteria=crit).reshape(-1, 2)
         return out.reshape(px.shape)
 

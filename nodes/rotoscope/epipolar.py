@@ -17,7 +17,7 @@ def fundamental(a, b) -> np.ndarray:
 
 def undistorted(cam, pts: np.ndarray) -> np.ndarray:
     """Pixels (..., 2) with the camera's lens distortion taken out (NaN stays NaN)."""
-    if cam.fisheye:
+    if cam.fisheye or cam.skewed:
         return cam.undistort(pts)
     if not np.any(cam.dist):
         return pts

@@ -1090,8 +1090,13 @@ def fit_opencv_distortion(K: np.ndarray, size: tuple[int, int], centre: np.ndarr
     k1, k2, k3, p1, p2 = np.linalg.lstsq(A, b, rcond=None)[0]
     dist = np.array([k1, k2, p1, p2, k3])
     obj = np.c_[xu, np.ones(len(xu))].reshape(-1, 1, 3)
-    back, _ = cv2.projectPoints(obj, np.zeros(3), np.zeros(3), K, dist)
-    return dist, float(np.abs(back.reshape(-1, 2) - pd).max())
+    skewed = bool(K[0, 1])  # OpenCV's lens functions leave a skew out of K: applied here
+    back, _ = cv2.projectPoints(obj, np.zeros(3), np.zeros(3), np.eye(3) if skewed else K,
+                                dist)
+    back = back.reshape(-1, 2)
+    if skewed:
+        back = back @ K[:2, :2].T + K[:2, 2]
+    return dist, float(np.abs(back - pd).max())
 
 
 def _is_video(cam: ET.Element) -> bool:
