@@ -290,3 +290,56 @@ def rig_glb(path, scale: float = 1.0) -> None:
     gltf.buffers.append(g.Buffer(byteLength=len(blob)))
     gltf.set_binary_blob(bytes(blob))
     gltf.save_binary(str(path))
+
+
+def biped_bvh(twist_first: bool = False) -> str:
+    """A 3ds Max Biped rest export: Z-up inches facing -Y, `Bip01 L UpperArm`-style names,
+    a twist bone on each upper arm and forearm (a childless child placed on the bone,
+    listed before the limb's next joint when `twist_first`), two-bone fingers ending in
+    nubs, a prop on the right hand."""
+    joints: list[tuple[str, str | None, tuple[float, float, float]]] = [
+        ("Bip01", None, (0, 0, 38.0)), ("Bip01 Pelvis", "Bip01", (0, 0, 0)),
+        ("Bip01 Spine", "Bip01 Pelvis", (0, 0, 3.0)), ("Bip01 Spine1", "Bip01 Spine", (0, 0, 5.0)),
+        ("Bip01 Spine2", "Bip01 Spine1", (0, 0, 5.0)), ("Bip01 Neck", "Bip01 Spine2", (0, 0, 6.5)),
+        ("Bip01 Head", "Bip01 Neck", (0, 0, 3.0))]
+    for s, x in (("L", 1.0), ("R", -1.0)):
+        arm = [(f"Bip01 {s} Forearm", f"Bip01 {s} UpperArm", (x * 11.0, 0, 0)),
+               (f"Bip01 {s} UpArmTwist", f"Bip01 {s} UpperArm", (x * 5.5, 0, 0))]
+        fore = [(f"Bip01 {s} Hand", f"Bip01 {s} Forearm", (x * 10.0, 0, 0)),
+                (f"Bip01 {s} ForeTwist", f"Bip01 {s} Forearm", (x * 5.0, 0, 0))]
+        joints += [(f"Bip01 {s} Clavicle", "Bip01 Neck", (x * 1.0, 0, -1.5)),
+                   (f"Bip01 {s} UpperArm", f"Bip01 {s} Clavicle", (x * 5.5, 0, 0))]
+        joints += (arm[::-1] if twist_first else arm) + (fore[::-1] if twist_first else fore)
+        for f in range(5):
+            joints += [(f"Bip01 {s} Finger{f}", f"Bip01 {s} Hand", (x * 3.0, -1.0 + 0.5 * f, 0)),
+                       (f"Bip01 {s} Finger{f}1", f"Bip01 {s} Finger{f}", (x * 1.2, 0, 0))]
+        joints += [(f"Bip01 {s} Thigh", "Bip01 Pelvis", (x * 3.5, 0, 0)),
+                   (f"Bip01 {s} Calf", f"Bip01 {s} Thigh", (0, 0, -17.0)),
+                   (f"Bip01 {s} Foot", f"Bip01 {s} Calf", (0, 0, -17.0)),
+                   (f"Bip01 {s} Toe0", f"Bip01 {s} Foot", (0, -4.5, -3.0))]
+    joints.append(("Bip01 Prop1", "Bip01 R Hand", (-2.0, -3.0, 0)))
+    kids: dict[str | None, list[str]] = {}
+    for name, parent, _ in joints:
+        kids.setdefault(parent, []).append(name)
+    offset = {name: o for name, _, o in joints}
+    ends = {"Bip01 Head": (0, 0, 7.0), "Bip01 L Toe0": (0, -2.0, 0), "Bip01 R Toe0": (0, -2.0, 0)}
+    lines = ["HIERARCHY"]
+
+    def emit(name: str, depth: int) -> None:
+        pad, o = "\t" * depth, offset[name]
+        moves = "6 Xposition Yposition Zposition" if depth == 0 else "3"
+        lines.extend([f"{pad}{'ROOT' if depth == 0 else 'JOINT'} {name}", pad + "{",
+                      f"{pad}\tOFFSET {o[0]:.4f} {o[1]:.4f} {o[2]:.4f}",
+                      f"{pad}\tCHANNELS {moves} Zrotation Xrotation Yrotation"])
+        for child in kids.get(name, []):
+            emit(child, depth + 1)
+        if name not in kids:
+            e = ends.get(name, (0, 0, 0))
+            lines.extend([f"{pad}\tEnd Site", pad + "\t{",
+                          f"{pad}\t\tOFFSET {e[0]:.4f} {e[1]:.4f} {e[2]:.4f}", pad + "\t}"])
+        lines.append(pad + "}")
+
+    emit("Bip01", 0)
+    values = ["0", "0", "38"] + ["0"] * (3 * len(joints))
+    return "\n".join(lines + ["MOTION", "Frames: 1", "Frame Time: 0.0333333",
+                              " ".join(values)]) + "\n"

@@ -483,3 +483,27 @@ def test_an_end_site_without_an_offset_reads_as_a_zero_one_with_a_note(tmp_path,
     p.write_text(bare)
     sk, _ = load_skeleton("bvh", str(p))
     assert sk.names == load_skeleton("bvh", str(WALK))[0].names
+
+
+@pytest.mark.parametrize("twist_first", [False, True])
+def test_twist_bones_on_the_arm_are_never_its_tip(tmp_path, twist_first) -> None:
+    """A 3ds Max Biped's UpArmTwist and ForeTwist sit on the bone, straight on like the
+    next joint: which of the two became the upper arm's tip was rounding (the right arm's
+    twist, here), halving the bone, and the torso lost its landmarks with it (pelvis to
+    neck untraced). The limb's next joint is the tip on both sides, in either order."""
+    from skeleton_files import biped_bvh
+
+    from nodes.rotoscope.landmark_map import link_map
+
+    p = tmp_path / "biped.bvh"
+    p.write_text(biped_bvh(twist_first))
+    sk, report = load_skeleton("bvh", str(p))
+    tips = report["link_map"]
+    for s in "LR":
+        assert tips[f"Bip01 {s} UpperArm"] == f"Bip01 {s} Forearm"
+        assert tips[f"Bip01 {s} Forearm"] == f"Bip01 {s} Hand"
+        assert tips[f"Bip01 {s} Hand"] == f"Bip01 {s} Finger2"  # the middle finger
+    assert report["up"]["file_axis"] == "Z" and report["unit"]["name"] == "in", report
+    links, _ = link_map(sk, {})
+    assert {"Bip01 Pelvis", "Bip01 Spine", "Bip01 Neck", "Bip01 R UpperArm",
+            "Bip01 R Forearm", "Bip01 L UpperArm"} <= set(links)

@@ -160,7 +160,10 @@ def limb_tips(parents: np.ndarray, offsets: np.ndarray, up=(0.0, 1.0, 0.0)) -> l
     several, the one whose subtree (the child and everything below it, by mean rest
     position) lies most nearly straight on from the bone entering the joint: hand ->
     middle finger, chest -> neck. The bone entering the root (or a joint reached only
-    through zero-length bones) is taken as straight up, so hips -> spine. None: no child
+    through zero-length bones) is taken as straight up, so hips -> spine. A childless
+    child on the bone to another child (a twist or helper bone: 3ds Max's UpArmTwist,
+    Maya's and UE's upperarm_twist_01, placed along the arm) is never the tip: straight
+    on as well, it would halve the bone, and which of the two won was rounding. None: no child
     at a non-zero offset (the link's tip is then its end site, if any). Linear in joints;
     parents must come before their children."""
     parents = np.asarray(parents, dtype=np.int64)
@@ -192,6 +195,8 @@ def limb_tips(parents: np.ndarray, offsets: np.ndarray, up=(0.0, 1.0, 0.0)) -> l
     tips: list[int | None] = []
     for i in range(J):
         c = candidates[i]
+        if len(c) > 1:
+            c = [k for k in c if not _helper_bone(k, c, offsets, count)]
         if len(c) <= 1:
             tips.append(c[0] if c else None)
             continue
@@ -200,6 +205,26 @@ def limb_tips(parents: np.ndarray, offsets: np.ndarray, up=(0.0, 1.0, 0.0)) -> l
         cos = d @ entering[i] / np.where(n > 0, n, 1.0)
         tips.append(c[int(np.argmax(cos))])
     return tips
+
+
+HELPER_OFF_LINE = 0.05  # of the bone's length: a twist bone this near its line is on it
+
+
+def _helper_bone(k: int, siblings: list[int], offsets: np.ndarray, count: np.ndarray) -> bool:
+    """Whether child k is a twist or helper bone of its parent: childless, and on the
+    bone from the parent to a sibling that has children of its own, short of its end."""
+    if count[k] > 1:
+        return False
+    o = offsets[k]
+    for s in siblings:
+        if s == k or count[s] <= 1:
+            continue
+        bone = offsets[s]
+        along = float(o @ bone) / float(bone @ bone)
+        if 0.0 < along < 1.0 and \
+                np.linalg.norm(o - along * bone) <= HELPER_OFF_LINE * np.linalg.norm(bone):
+            return True
+    return False
 
 
 def straight_on_ends(parents: np.ndarray, offsets: np.ndarray, tips: list[int | None],
