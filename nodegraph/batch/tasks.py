@@ -465,6 +465,18 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
             "_late_side": late_side}
 
 
+@dataclass
+class _SentWriters:
+    """A writers' task sent to a worker (`_send_writers`), and what it needs back."""
+
+    future: Any
+    task: dict[str, Any]
+    remote: list[str]
+    local: list[str]
+    wid: str
+    submitted: float
+
+
 def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
                 tl: Timeline | None = None, n_keys: int = 0,
                 known: dict[str, bytes] | None = None, side: _SideJob | None = None
@@ -477,7 +489,9 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
     sent writers do not read are made here after sending them, beside the writers that
     stay. The shot's evaluation then finds the sent writers' files in the store. `side`:
     the side task sent after the chunks (`_split`'s `late`), which only writers read: what
-    else the writers read is evaluated first and stored while it ends. Returns what to
+    else the writers read is evaluated first and stored while it ends, and the writers
+    that do not read it are sent before it is awaited, to queue behind it on its worker
+    (they start the moment it ends, not once this task has its values). Returns what to
     add to the shot's result ({} when nothing was sent, or only the side task's)."""
     tl = tl or Timeline()
     writers = sinks.sink_writers(g)
@@ -489,6 +503,7 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
     recorder.keys.update(known or {})
     entry = f"{payload.get('shot')}-{uuid.uuid4().hex}-writers"
     late: dict[str, Any] = {}
+    sent: _SentWriters | None = None
     try:
         try:
             g.result_store = recorder
@@ -497,55 +512,28 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
                 recorder.flush()  # beside the side task's end, not after it
                 if n_keys:  # a split shot: how long its side task may take unnoticed
                     record_after(side.rid, time.process_time() - c0, n_keys)
+                if side.worker is not None and len(writers) >= 2:
+                    tl.mark("sinks_submit")
+                    sent = _send_writers(payload, g, store, recorder, writers, n_keys,
+                                         entry, {side.worker: 1}, side.nodes)
                 late = side.finish(tl)
                 tl.mark("sinks_side_inputs")
             g.evaluate(*sinks.sources_of(g, writers), raise_errors=False)
         finally:
             g.result_store = store
-        tl.mark("sinks_idle_threads")
-        client = _worker_client()
-        idle = _idle_workers(client) if client is not None else {}
-        if (client is not None and not idle) or len(writers) < 2:
+        if sent is None and (side is None or side.worker is None):
+            tl.mark("sinks_idle_threads")
+            client = _worker_client()
+            idle = _idle_workers(client) if client is not None else {}
+            if (client is None or idle) and len(writers) >= 2:
+                tl.mark("sinks_submit")
+                sent = _send_writers(payload, g, store, recorder, writers, n_keys, entry,
+                                     idle)
+        if sent is None:
             return late
-        recorder.flush({src.partition(".")[0] for src in sinks.sources_of(g, writers)})
-        stored = {n for n in recorder.keys if n not in g.errors and _stored_spec(recorder, n)}
-        # the other inputs are stored for the task if it takes their writer (footage as
-        # references; a value the store cannot hold keeps its writer here)
-        others = {src.partition(".")[0] for src in sinks.sources_of(g, writers)} - stored
-        others -= set(g.errors)
-        wid = sinks.writers_id(g, writers)
-        costs = sinks.writer_costs(store.root, wid)
-        deferred = (costs or {}).get("puts", 0.0) * n_keys if recorder.pending else 0.0
-        # inputs cheaper to compute there than to load (the preview's in-betweened trace)
-        region = _region_of(g)
-        after = set(region.nodes).union(*(g.descendants(n) for n in region.nodes))
-        comp = sinks.computed(g, sinks.sources_of(g, writers), costs, n_keys, after)
-        # (a loader not measured yet counts as free: sent once, it is measured; its
-        # node's own CPU is no guide: the sync's scan gives a light reference)
-        inputs_s = {src: cpu for src, (_, cpu) in comp.items()}
-        remote, local = sinks.plan_by_cost(g, writers, stored | others, costs, n_keys,
-                                           deferred, inputs_s)
-        nodes = _sink_nodes(g, remote, comp)
-        specs = _sink_specs(g, store, recorder, nodes, entry)
-        if specs is None:  # an input the store cannot hold: only the stored ones go
-            remote, local = sinks.plan_by_cost(g, writers, stored, costs, n_keys, deferred,
-                                               inputs_s)
-            nodes = _sink_nodes(g, remote, comp)
-            specs = _sink_specs(g, store, recorder, nodes, entry)
-        if not remote or specs is None:
-            return late
-        doc, ports = sinks.sink_document(g, nodes, str(store.root), specs)
-        task = {**payload, "sinks": {"document": doc, "ports": ports, "nodes": remote,
-                                     "computed": [n for n in nodes if n not in remote]}}
-        task.pop("chunking", None)
-        tl.mark("sinks_submit")
-        t_local, c_local = time.perf_counter(), time.process_time()
-        key = f"rotograph-sinks-{payload.get('shot')}-{uuid.uuid4().hex}"
-        submitted = time.time()
-        future = None if client is None else client.submit(run_sinks, task, pure=False,
-                                                           key=key, **_placed(idle))
         tl.mark("sinks_local")
-        g.evaluate(*local, raise_errors=False)
+        t_local, c_local = time.perf_counter(), time.process_time()
+        g.evaluate(*sent.local, raise_errors=False)
         tl.mark("sinks_puts")
         c_puts = time.process_time()
         had_puts = bool(recorder.pending)
@@ -557,19 +545,20 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
     t_wait, c_wait = time.perf_counter(), time.process_time()
     waited = time.time()
     try:
-        result = _gather_chunks(client, None if future is None else [future], [task],
+        result = _gather_chunks(_worker_client() if sent.future is not None else None,
+                                None if sent.future is None else [sent.future], [sent.task],
                                 run=run_sinks)[0]
     finally:
         store.drop_chunks(entry)
     t_end, c_end = time.perf_counter(), time.process_time()
     # the task's wall seconds on the way (the scheduler's round trips; None: run here)
-    delay = None if future is None else _transit(result.get("timeline"), submitted, waited,
-                                                 time.time())
-    _record_sink_costs(g, store.root, wid, n_keys, local, result, c_puts if had_puts else None,
-                       delay)
-    return {**late, "sinks_remote": remote, "sinks_local": local,
-            "sinks_computed": task["sinks"]["computed"],
-            "sink_timeline": result.get("timeline", []), "sink_submitted": submitted,
+    delay = None if sent.future is None else _transit(result.get("timeline"), sent.submitted,
+                                                      waited, time.time())
+    _record_sink_costs(g, store.root, sent.wid, n_keys, sent.local, result,
+                       c_puts if had_puts else None, delay)
+    return {**late, "sinks_remote": sent.remote, "sinks_local": sent.local,
+            "sinks_computed": sent.task["sinks"]["computed"],
+            "sink_timeline": result.get("timeline", []), "sink_submitted": sent.submitted,
             "sink_worker": result.get("worker"),
             "sink_task_cpu_seconds": round(result.get("cpu_seconds", 0.0), 4),
             "sink_task_seconds": round(result.get("seconds", 0.0), 4),
@@ -582,6 +571,54 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
                                   "local": round(c_wait - c_local, 4),
                                   "wait": round(c_end - c_wait, 4)},
             "sinks_deferred_puts_cpu_seconds": round(c_puts, 4)}
+
+
+def _send_writers(payload: dict[str, Any], g: Graph, store: ResultStore,
+                  recorder: _DeferringStore, writers: list[str], n_keys: int, entry: str,
+                  idle: dict[str, int], side: list[str] = ()) -> _SentWriters | None:
+    """Submit the writers that can go (`sinks.plan_by_cost`) as a writers' task to `idle`
+    (run here in turn outside a worker); None when none can. `side`: nodes not evaluated
+    yet (the late side task's), so no writer that reads them, however far up, goes."""
+    blocked = set(side).union(*(g.descendants(n) for n in side)) if side else set()
+    sources = sinks.sources_of(g, writers)
+    recorder.flush({src.partition(".")[0] for src in sources})
+    stored = {n for n in recorder.keys
+              if n not in g.errors and n not in blocked and _stored_spec(recorder, n)}
+    # the other inputs are stored for the task if it takes their writer (footage as
+    # references; a value the store cannot hold keeps its writer here)
+    others = {src.partition(".")[0] for src in sources} - stored - set(g.errors) - blocked
+    wid = sinks.writers_id(g, writers)
+    costs = sinks.writer_costs(store.root, wid)
+    deferred = (costs or {}).get("puts", 0.0) * n_keys if recorder.pending else 0.0
+    # inputs cheaper to compute there than to load (the preview's in-betweened trace)
+    region = _region_of(g)
+    after = set(region.nodes).union(*(g.descendants(n) for n in region.nodes))
+    comp = {src: got for src, got in sinks.computed(g, sources, costs, n_keys, after).items()
+            if not got[0] & blocked}
+    # (a loader not measured yet counts as free: sent once, it is measured; its
+    # node's own CPU is no guide: the sync's scan gives a light reference)
+    inputs_s = {src: cpu for src, (_, cpu) in comp.items()}
+    remote, local = sinks.plan_by_cost(g, writers, stored | others, costs, n_keys, deferred,
+                                       inputs_s)
+    nodes = _sink_nodes(g, remote, comp)
+    specs = _sink_specs(g, store, recorder, nodes, entry)
+    if specs is None:  # an input the store cannot hold: only the stored ones go
+        remote, local = sinks.plan_by_cost(g, writers, stored, costs, n_keys, deferred,
+                                           inputs_s)
+        nodes = _sink_nodes(g, remote, comp)
+        specs = _sink_specs(g, store, recorder, nodes, entry)
+    if not remote or specs is None:
+        return None
+    doc, ports = sinks.sink_document(g, nodes, str(store.root), specs)
+    task = {**payload, "sinks": {"document": doc, "ports": ports, "nodes": remote,
+                                 "computed": [n for n in nodes if n not in remote]}}
+    task.pop("chunking", None)
+    client = _worker_client()
+    key = f"rotograph-sinks-{payload.get('shot')}-{uuid.uuid4().hex}"
+    submitted = time.time()
+    future = None if client is None else client.submit(run_sinks, task, pure=False,
+                                                       key=key, **_placed(idle))
+    return _SentWriters(future, task, remote, local, wid, submitted)
 
 
 def _writers_inputs_besides(g: Graph, side: list[str]) -> list[str]:
