@@ -555,8 +555,15 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
     cpu_side_task = med(r["res"].get("side_task_cpu_seconds", 0.0) for r in split)
     late = side_late(split[0]["res"])  # or after its chunk task, queued behind it there
     after_side = med(after_side_cpu(r["res"]) for r in split) if late else 0.0
+    # the writers' task queued behind the late side task: on that task's path
+    behinds = [sinks_behind_cpu(r["res"]) for r in split] if late else []
+    behind = (med(b[0] for b in behinds), med(b[1] for b in behinds)) \
+        if behinds and all(b is not None for b in behinds) else None
+    if behind is not None:
+        cpu_sinks_over = 0.0
     cpu_model = critical_path(cpu_serial, cpu_phases["upstream"], cpu_own, cpu_side,
-                              cpu_other, cpu_side_task, late, after_side) + cpu_sinks_over
+                              cpu_other, cpu_side_task, late, after_side, behind) \
+        + cpu_sinks_over
     # What a key costs where: in the task's own chunk (computed in place) and in a chunk
     # task (its inputs read from the store, its results stored, checked and read back; its
     # fixed cost spread over its keys). With those costs the best a 2-way split can do is
@@ -567,7 +574,7 @@ def chunk_figures(root: Path, seconds: float, repeats: int, template: Path = TWO
     task_key = med(r["res"]["chunk_task_cpu_seconds"] / r["res"]["chunk_owned_keys"][1]
                    for r in split)
     balanced = balanced_path(cpu_serial, cpu_phases["upstream"], own_key, cpu_side, task_key,
-                             cpu_side_task, n_keys, late, after_side)
+                             cpu_side_task, n_keys, late, after_side, behind)
     # What a split can move: the region's keyed work, not its reports (the nodes' finish,
     # which the split shot's task still computes over every key: its region node seconds)
     region_left = med(sum(r["res"]["stats"][n].get("cpu_seconds", 0.0) for n in region_nodes)
@@ -713,10 +720,12 @@ def sequential_figures(root: Path, trace: Path, template: Path, repeats: int
         serials.append(serial)
         late = side_late(r)
         after = after_side_cpu(r) if late else 0.0
+        behind = sinks_behind_cpu(r) if late else None
+        over = 0.0 if behind is not None else over  # on the side task's path instead
         paths.append(critical_path(serial, cpu["upstream"], own, side, other, side_task, late,
-                                   after) + over)
+                                   after, behind) + over)
         balanced.append(balanced_path(serial, cpu["upstream"], own_key, side, other_key,
-                                      side_task, sum(keys), late, after) + over)
+                                      side_task, sum(keys), late, after, behind) + over)
     return {"long_clip_seq_whole_cpu_seconds": round(whole, 3),
             "long_clip_seq_split_serial_cpu_seconds": round(med(serials), 3),
             "long_clip_seq_own_chunk_key_ms": round(1e3 * med(
@@ -730,7 +739,8 @@ def sequential_figures(root: Path, trace: Path, template: Path, repeats: int
 
 
 def critical_path(serial: float, upstream: float, own: float, side: float, other: float,
-                  side_task: float, late: bool = False, after_side: float = 0.0) -> float:
+                  side_task: float, late: bool = False, after_side: float = 0.0,
+                  behind: tuple[float, float] | None = None) -> float:
     """A split shot's CPU model: its serial CPU, of it the upstream before the chunk task
     can start, then the longer of the task's own chunk with the side nodes evaluated there
     and the chunk task, which starts once submitted and (when the side nodes ran as a task
@@ -738,12 +748,24 @@ def critical_path(serial: float, upstream: float, own: float, side: float, other
     task was sent after the chunk task and queued behind it (`tasks._writers_side`): the
     other worker's path is then its chunk and the side task, beside this task's serial
     part after the region up to where it needs the side task's values; what it does after
-    that (`after_side`: the writers that read them, the shot's end) follows both."""
+    that (`after_side`: the writers that read them, the shot's end) follows both, and
+    the writers' task queued behind the side task (`behind`: its CPU, and the shot's CPU
+    after it: `sinks_behind_cpu`) follows the side task."""
     if late:
-        before = serial - after_side
-        return max(before - upstream + max(upstream + own + side, upstream + other),
-                   upstream + other + side_task) + after_side
+        ready = serial - after_side - upstream + max(upstream + own + side, upstream + other)
+        return _late_end(ready, upstream + other + side_task, after_side, behind)
     return serial - upstream + max(upstream + own + side, max(upstream, side_task) + other)
+
+
+def _late_end(ready: float, side_end: float, after_side: float,
+              behind: tuple[float, float] | None) -> float:
+    """Where a late-side split ends: the shot's part after the side task starts once both
+    its part before and the side task are done; a writers' task queued behind the side
+    task ends before the shot's last part (`behind`: its CPU, that part's)."""
+    end = max(ready, side_end) + after_side
+    if behind is None:
+        return end
+    return max(end, side_end + behind[0] + behind[1])
 
 
 def after_side_cpu(res: dict[str, Any]) -> float:
@@ -756,16 +778,29 @@ def after_side_cpu(res: dict[str, Any]) -> float:
     return sum(e[3] for e in rest if not e[0].endswith("_wait"))
 
 
+def sinks_behind_cpu(res: dict[str, Any]) -> tuple[float, float] | None:
+    """(the writers' task's CPU, the shot's CPU after waiting for it) when the shot sent
+    its writers before awaiting its late side task, to queue behind it; else None."""
+    marks = [e[0] for e in res.get("timeline", [])]
+    if not {"sinks_submit", "side_wait", "sinks_wait"} <= set(marks) or \
+            marks.index("sinks_submit") > marks.index("side_wait"):
+        return None
+    rest = res["timeline"][marks.index("sinks_wait") + 1:]
+    return res.get("sink_task_cpu_seconds", 0.0), sum(e[3] for e in rest)
+
+
 def balanced_path(serial: float, upstream: float, own_key: float, side: float,
                   other_key: float, side_task: float, n_keys: int, late: bool = False,
-                  after_side: float = 0.0) -> float:
+                  after_side: float = 0.0, behind: tuple[float, float] | None = None
+                  ) -> float:
     """`critical_path` with the keys shared at the measured key costs so that both chunks
     end together (the best balance the split's own costs allow)."""
     a0 = upstream + side  # when each side starts its keys
     b0 = upstream if late else max(upstream, side_task)
     end = (n_keys + a0 / own_key + b0 / other_key) / (1 / own_key + 1 / other_key)
     if late:
-        return max(serial - after_side - upstream + end, end + side_task) + after_side
+        return _late_end(serial - after_side - upstream + end, end + side_task, after_side,
+                         behind)
     return serial - upstream + end
 
 

@@ -236,8 +236,9 @@ def test_a_chunk_task_behind_the_side_task_takes_fewer_keys(monkeypatch):
 def test_on_a_cluster_the_sync_goes_ahead_to_the_other_worker(client, tmp_path):
     """Two worker processes: with the region's side cost kept in the store (as an earlier
     shot measured it), the shot's worker sends its chunk task to the other worker, then
-    the sync, which only the preview reads, to queue there behind it; the files equal
-    `rotograph run`'s."""
+    the sync, which only the preview reads, to queue there behind it, and then, before it
+    waits for the sync, the writers that do not read it (the exporters), to queue behind
+    the sync; the files equal `rotograph run`'s."""
     res = two_view_cluster_shot(client, tmp_path, {f"{_rid()}.json": {"rate": 1e-3,
                                                                        "side": 0.2}})
     assert res["status"] == "done" and res["chunks"] == 2 and not res["chunk_errors"]
@@ -245,7 +246,10 @@ def test_on_a_cluster_the_sync_goes_ahead_to_the_other_worker(client, tmp_path):
     # sent after the chunk task, to queue behind it (loose: on this short clip the shot's
     # worker, waiting for the chunk, may take it over, so where it ran is not asserted)
     assert _marks(res).index("submit") < _marks(res).index("side_submit")
+    assert _marks(res).index("sinks_submit") < _marks(res).index("side_wait")
+    assert res["sinks_remote"] == ["bvh", "gltf"] and res["sinks_local"] == ["preview"]
     assert res["stats"]["sync"]["evals"] == 0 and res["stats"]["sync"]["store_hits"] == 1
+    assert res["stats"]["bvh"]["evals"] == res["stats"]["gltf"]["evals"] == 0
     assert files_of(tmp_path / "out" / "tv") == two_view_reference(tmp_path / "ref")
 
 

@@ -76,6 +76,20 @@ def test_work_this_task_does_meanwhile_sends_more_but_one_writer_stays():
     assert sinks.plan_by_cost(g, WRITERS, EVERY_SOURCE, costs, 1000, here_s=100.0)[1]
 
 
+def test_a_writer_told_to_stay_stays_and_the_others_may_all_go():
+    """`stay`: the writers that need what is not evaluated yet (the late side task's sync
+    and its view): they stay, and every other writer may go, since one stays anyway."""
+    g = Graph.load(TWO_VIEW)
+    assert sinks.plan_remote(g, WRITERS, EVERY_SOURCE, {"preview"}) == \
+        (["bvh", "gltf"], ["preview"])
+    # the preview dear enough to go, but kept: the exporters go, by cost or without one
+    for costs in (_costs(3e-3, puts=6e-3), None):
+        assert sinks.plan_by_cost(g, WRITERS, EVERY_SOURCE, costs, 2016, 0.3,
+                                  stay={"preview"}) == (["bvh", "gltf"], ["preview"])
+    assert sinks.plan_by_cost(g, WRITERS, EVERY_SOURCE, None, 476, stay=set(WRITERS)) == \
+        ([], WRITERS)
+
+
 def test_a_writer_whose_input_the_store_cannot_hold_stays():
     g = Graph.load(TWO_VIEW)
     remote, local = sinks.plan_by_cost(g, WRITERS, EVERY_SOURCE - {"sync"}, _costs(1e-3), 2016)

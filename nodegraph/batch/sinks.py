@@ -47,12 +47,14 @@ def sources_of(g: Graph, nodes: list[str]) -> list[str]:
     return sorted({src for nid in nodes for src in g.inputs_of(nid).values()})
 
 
-def plan_remote(g: Graph, sinks: list[str], stored: set[str]) -> tuple[list[str], list[str]]:
+def plan_remote(g: Graph, sinks: list[str], stored: set[str],
+                stay: set[str] = frozenset()) -> tuple[list[str], list[str]]:
     """(writers to evaluate on an idle worker, writers to evaluate here): a writer can go
-    when every node it reads from is in `stored` (its output entry is in the store).
-    One always stays here, so this task computes while it waits: the one with the most
-    inputs (the preview reads footage, trace and rig besides the clip)."""
-    able = _able(g, sinks, stored)
+    when every node it reads from is in `stored` (its output entry is in the store) and
+    it is not in `stay`. One always stays here, so this task computes while it waits:
+    the one with the most inputs (the preview reads footage, trace and rig besides the
+    clip)."""
+    able = _able(g, sinks, stored, stay)
     if len(able) == len(sinks) and able:
         able.remove(max(able, key=lambda s: len(g.inputs_of(s))))
     local = [s for s in sinks if s not in able]
@@ -68,25 +70,27 @@ def sink_document(g: Graph, nodes: list[str], store: str, specs: dict[str, Any]
     return doc, sorted(ports)
 
 
-def _able(g: Graph, sinks: list[str], stored: set[str]) -> list[str]:
-    return [s for s in sinks
-            if all(src.partition(".")[0] in stored for src in g.inputs_of(s).values())]
+def _able(g: Graph, sinks: list[str], stored: set[str], stay: set[str] = frozenset()
+          ) -> list[str]:
+    return [s for s in sinks if s not in stay
+            and all(src.partition(".")[0] in stored for src in g.inputs_of(s).values())]
 
 
 def plan_by_cost(g: Graph, sinks: list[str], stored: set[str], costs: dict[str, Any] | None,
-                 n_keys: int, here_s: float = 0.0, inputs_s: dict[str, float] | None = None
-                 ) -> tuple[list[str], list[str]]:
+                 n_keys: int, here_s: float = 0.0, inputs_s: dict[str, float] | None = None,
+                 stay: set[str] = frozenset()) -> tuple[list[str], list[str]]:
     """(remote, local) as `plan_remote`, but shared by the writers' measured costs
     (`costs`, from `writer_costs`: CPU s per key of each writer and of each loader a
     remote one needs, and the writers' task's fixed CPU) so that the two sides end
     together: the fewest seconds for the longer of this task's writers plus `here_s`
     (other work it does meanwhile: the deferred store puts) and the writers' task.
     `inputs_s`: CPU s of an input the task would compute rather than load (`computed`).
-    One writer always stays here. Without a cost for every writer: `plan_remote`."""
+    One writer always stays here, and those in `stay`. Without a cost for every writer:
+    `plan_remote`."""
     per = (costs or {}).get("writers", {})
-    able = _able(g, sinks, stored)
+    able = _able(g, sinks, stored, stay)
     if not able or any(s not in per for s in sinks) or len(sinks) > MAX_PLANNED:
-        return plan_remote(g, sinks, stored)
+        return plan_remote(g, sinks, stored, stay)
     loaders = {src: n_keys * v for src, v in costs.get("loaders", {}).items()}  # type: ignore[union-attr]
     loaders.update(inputs_s or {})
     # its fixed CPU and its wall seconds on the way (the scheduler's round trips)

@@ -578,8 +578,8 @@ def _send_writers(payload: dict[str, Any], g: Graph, store: ResultStore,
                   idle: dict[str, int], side: list[str] = ()) -> _SentWriters | None:
     """Submit the writers that can go (`sinks.plan_by_cost`) as a writers' task to `idle`
     (run here in turn outside a worker); None when none can. `side`: nodes not evaluated
-    yet (the late side task's), so no writer that reads them, however far up, goes."""
-    blocked = set(side).union(*(g.descendants(n) for n in side)) if side else set()
+    yet (the late side task's): no writer that needs them, however far up, goes."""
+    blocked = set(side)
     sources = sinks.sources_of(g, writers)
     recorder.flush({src.partition(".")[0] for src in sources})
     stored = {n for n in recorder.keys
@@ -587,6 +587,8 @@ def _send_writers(payload: dict[str, Any], g: Graph, store: ResultStore,
     # the other inputs are stored for the task if it takes their writer (footage as
     # references; a value the store cannot hold keeps its writer here)
     others = {src.partition(".")[0] for src in sources} - stored - set(g.errors) - blocked
+    # a writer that needs the side nodes, through whatever it reads, stays here
+    stay = {w for w in writers if g.needs(w) & blocked} if blocked else set()
     wid = sinks.writers_id(g, writers)
     costs = sinks.writer_costs(store.root, wid)
     deferred = (costs or {}).get("puts", 0.0) * n_keys if recorder.pending else 0.0
@@ -599,12 +601,12 @@ def _send_writers(payload: dict[str, Any], g: Graph, store: ResultStore,
     # node's own CPU is no guide: the sync's scan gives a light reference)
     inputs_s = {src: cpu for src, (_, cpu) in comp.items()}
     remote, local = sinks.plan_by_cost(g, writers, stored | others, costs, n_keys, deferred,
-                                       inputs_s)
+                                       inputs_s, stay)
     nodes = _sink_nodes(g, remote, comp)
     specs = _sink_specs(g, store, recorder, nodes, entry)
     if specs is None:  # an input the store cannot hold: only the stored ones go
         remote, local = sinks.plan_by_cost(g, writers, stored, costs, n_keys, deferred,
-                                           inputs_s)
+                                           inputs_s, stay)
         nodes = _sink_nodes(g, remote, comp)
         specs = _sink_specs(g, store, recorder, nodes, entry)
     if not remote or specs is None:
