@@ -12,11 +12,11 @@ import os
 import time
 import traceback
 import weakref
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from .collector import fewer_collections
+from .collector import collector_paused, fewer_collections
 from .context import CancelToken, Context, ProgressFn, resolve_path
 from .declare import Keying, NodeType
 from .errors import Cancelled, EvaluationError, NodeError, NodeFailure
@@ -40,7 +40,9 @@ class NodeState:
     outputs: dict[str, Any] | None = None
     out_hashes: dict[str, bytes] = field(default_factory=dict)
     failure: NodeFailure | None = None
-    warnings: list[str] = field(default_factory=list)
+    # a tuple: a node without warnings shares the empty one (a list a node, all alive, cost
+    # a 20,000-node evaluation one collection of 40,000 objects, 25-40 ms, as it ended)
+    warnings: tuple[str, ...] = ()
     fingerprint: Any = None
     written: tuple = ()  # identities of the files a writer's `files` outputs list
     # keyed nodes
@@ -59,7 +61,7 @@ class NodeState:
     in_tables: tuple[dict[int, bytes], ...] = ()
     changed_keys: list[int] | None = None
     # warnings of keys computed elsewhere (`prime_key_cache`): the next evaluation gives them
-    primed_warnings: list[str] = field(default_factory=list)
+    primed_warnings: tuple[str, ...] = ()
     memo: dict[str, Any] = field(default_factory=dict)  # the node's own scratch (ctx.memo)
     # per keyed output: the keys hashed last time and each key's part of the output's hash,
     # so an edit re-makes only the changed keys' parts (cleared with the per-key cache)
@@ -179,7 +181,7 @@ class Evaluator:
                     key_hashes.setdefault(name, {})[k] = hashes[name]
                 n += 1
         st.out_items, st.out_key_hashes = items, key_hashes
-        st.primed_warnings += [w for w in cache.warnings if w not in st.primed_warnings]
+        st.primed_warnings += tuple(w for w in cache.warnings if w not in st.primed_warnings)
         return n
 
     def stats(self) -> dict[str, dict[str, Any]]:
@@ -209,22 +211,32 @@ class Evaluator:
         else:
             order = self.g.topological()
         total = len(order)
+        nodes = self.g.nodes
         lock = run_lock(self.g.out_dir) if self._writers(order) else contextlib.nullcontext()
+        # each node's state looked up once, here, and kept for the answer: on a big graph a
+        # lookup in a per-node dict is a cache miss (~50 ns more at 20,000 nodes than 1,000)
+        states: list[NodeState] = []
         with lock, fewer_collections():
             for i, nid in enumerate(order):
                 if cancel is not None and cancel.cancelled:
                     raise Cancelled(f"cancelled before {nid}")
                 if progress is not None:
                     progress("", i, total, nid)
-                self._run(nid, progress, cancel)
+                st = self.state(nid)
+                states.append(st)
+                self._run(nodes[nid], st, progress, cancel)
         if progress is not None:
             progress("", total, total, "")
         if raise_errors:
-            failed = self._root_failures(target_nodes or order)
+            failed = (self._root_failures(target_nodes) if target_nodes
+                      else _root_failures(self._state, zip(order, states, strict=True)))
             if failed:
                 raise EvaluationError(failed)
         if not targets:
-            return {n: self.outputs(n) for n in order}
+            # one fresh dict a node, all kept: with the collector's default threshold back,
+            # a 20,000-node graph's answer cost ~30 collections, each walking it again
+            with collector_paused():
+                return {n: dict(st.outputs or {}) for n, st in zip(order, states, strict=True)}
         values = [self._lookup(t) for t in targets]
         return values[0] if len(values) == 1 else dict(zip(targets, values, strict=True))
 
@@ -259,15 +271,7 @@ class Evaluator:
 
     def _root_failures(self, nodes: list[str]) -> list[NodeFailure]:
         """The failures behind `nodes`: the failing ancestor first, then who it stopped."""
-        out: dict[str, NodeFailure] = {}
-        for n in nodes:
-            f = self._state[n].failure
-            if f is None:
-                continue
-            if f.upstream is not None and self._state[f.upstream].failure is not None:
-                out.setdefault(f.upstream, self._state[f.upstream].failure)  # type: ignore
-            out.setdefault(n, f)
-        return list(out.values())
+        return _root_failures(self._state, ((n, self._state[n]) for n in nodes))
 
     def _lookup(self, target: str) -> Any:
         nid, _, port = target.partition(".")
@@ -279,9 +283,9 @@ class Evaluator:
             raise NodeError(f"{nid} has no output {port!r}")
         return outs.get(port)
 
-    def _run(self, nid: str, progress: ProgressFn | None, cancel: CancelToken | None) -> None:
-        node, st = self.g.nodes[nid], self.state(nid)
-        nt = node.type
+    def _run(self, node: NodeInstance, st: NodeState, progress: ProgressFn | None,
+             cancel: CancelToken | None) -> None:
+        nid, nt = node.id, node.type
         if nt is None:
             self._fail(st, nid, f"unknown node type {node.type_name!r}: this install has no such "
                                 "node (kept as a placeholder; saved back unchanged)")
@@ -305,7 +309,7 @@ class Evaluator:
             st.hits += 1
             return
         try:
-            inputs, in_hashes = self._gather(node, nt)
+            inputs, in_hashes = self._gather(node, nt, self.g.links_into(nid))
         except _Upstream as up:
             self._fail(st, nid, f"upstream failed: {up.node}", upstream=up.node)
             return
@@ -334,7 +338,7 @@ class Evaluator:
             if hit is not None:
                 outs, hashes, warned = hit
                 st.hits += 1
-                st.primed_warnings = []  # the entry keeps the warnings of all its keys
+                st.primed_warnings = ()  # the entry keeps the warnings of all its keys
                 self._accept(st, nid, key, dict(outs), dict(hashes), list(warned))
                 if writes:
                     st.written = _identities(_written_paths(nt, outs))
@@ -343,8 +347,9 @@ class Evaluator:
                       self.g.allow_outside)
         ctx.memo = st.memo  # every node's own scratch between evaluations
         # the keys computed elsewhere warn here, as if computed here (a farm's chunks)
-        ctx.warnings += st.primed_warnings
-        st.primed_warnings = []
+        if st.primed_warnings:
+            ctx.warnings += st.primed_warnings
+            st.primed_warnings = ()
         t0, c0 = time.perf_counter(), time.process_time()
         try:
             if node.mute:
@@ -386,7 +391,7 @@ class Evaluator:
                 hashes: dict[str, bytes], warnings: list[str]) -> None:
         changed = hashes != st.out_hashes
         st.outputs, st.out_hashes, st.key = outs, hashes, key
-        st.failure, st.dirty, st.warnings = None, False, warnings
+        st.failure, st.dirty, st.warnings = None, False, tuple(warnings)
         if changed:
             for succ in self.g.dag.successors(nid):
                 self.state(succ).dirty = True
@@ -430,12 +435,14 @@ class Evaluator:
                     todo.append(s_id)
         return seen
 
-    def _gather(self, node: NodeInstance, nt: NodeType) -> tuple[dict[str, Any], dict[str, bytes]]:
+    def _gather(self, node: NodeInstance, nt: NodeType, links: Mapping[str, str]
+                ) -> tuple[dict[str, Any], dict[str, bytes]]:
+        """The values and hashes of a node's inputs; `links`: its {input: 'src.port'}."""
         inputs: dict[str, Any] = {}
         hashes: dict[str, bytes] = {}
         unread = self._unread(node.id) if nt.reads is not None else frozenset()
         for inp in nt.inputs:
-            src = self.g.source_of(f"{node.id}.{inp.name}")
+            src = links.get(inp.name)
             if src is None or inp.name in unread:
                 inputs[inp.name], hashes[inp.name] = None, _NONE
                 continue
@@ -610,6 +617,21 @@ class Evaluator:
                 raise _Failed(f"key {k}: {f.message}", f.tb) from None
             out.append((k, res))
         return out
+
+
+def _root_failures(states: dict[str, NodeState], nodes: Iterable[tuple[str, NodeState]]
+                   ) -> list[NodeFailure]:
+    """The failures of these (node, state) pairs: the failing ancestor first, then who it
+    stopped."""
+    out: dict[str, NodeFailure] = {}
+    for n, st in nodes:
+        f = st.failure
+        if f is None:
+            continue
+        if f.upstream is not None and states[f.upstream].failure is not None:
+            out.setdefault(f.upstream, states[f.upstream].failure)  # type: ignore
+        out.setdefault(n, f)
+    return list(out.values())
 
 
 def _keying(nt: NodeType, params: dict[str, Any]) -> Keying:

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Protocol
 
 import networkx as nx
@@ -34,6 +35,8 @@ class ResultStore(Protocol):
     # `put_written(node, type_name, key, outputs, hashes, out_dir, warnings)` also serves nodes that
     # write files, by writing the stored files into `out_dir` (nodegraph/batch/written.py).
 
+
+_NO_LINKS: Mapping[str, str] = MappingProxyType({})
 
 # \Z, not $: "$" also matches before a trailing newline, and ids become file names.
 NODE_ID = re.compile(r"[A-Za-z_][A-Za-z0-9_\-]{0,127}\Z")
@@ -121,6 +124,11 @@ class Graph:
     def inputs_of(self, node_id: str) -> dict[str, str]:
         """{input port: 'src.port'} of one node."""
         return dict(self._inputs.get(node_id, {}))
+
+    def links_into(self, node_id: str) -> Mapping[str, str]:
+        """{input port: 'src.port'} of one node, the graph's own (read only, no copy: the
+        evaluator reads it for every node it runs)."""
+        return self._inputs.get(node_id, _NO_LINKS)
 
     def descendants(self, node_id: str) -> set[str]:
         return nx.descendants(self._dag, node_id)
