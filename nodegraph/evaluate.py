@@ -100,6 +100,9 @@ class Evaluator:
         self._graph = weakref.ref(graph)
         self._state: dict[str, NodeState] = {}
         self._never_writes: set[str] = set()  # node types that cannot write files
+        # the nodes the last evaluation computed (not served from a cache), in its order:
+        # the editor's "evaluated ..." without comparing every node's stats before and after
+        self.last_run: list[str] = []
 
     @property
     def g(self) -> Graph:
@@ -199,15 +202,17 @@ class Evaluator:
 
     # --- evaluation ------------------------------------------------------------
     def evaluate(self, targets: list[str], progress: ProgressFn | None,
-                 cancel: CancelToken | None, raise_errors: bool) -> Any:
+                 cancel: CancelToken | None, raise_errors: bool, values: bool = True) -> Any:
         target_nodes = [t.partition(".")[0] for t in targets]
         for nid in target_nodes:
             self.g.node(nid)
+        self.last_run = []
         if target_nodes:
             needed = self._with_ancestors(target_nodes)
             if any(self._unread(n) for n in needed):
                 needed = self.read_ancestors(target_nodes)
-            order = self.g.topological(needed)
+            # every node (the editor's whole graph): the order as it is, not filtered
+            order = self.g.topological(None if len(needed) == len(self.g.nodes) else needed)
         else:
             order = self.g.topological()
         total = len(order)
@@ -232,6 +237,8 @@ class Evaluator:
                       else _root_failures(self._state, zip(order, states, strict=True)))
             if failed:
                 raise EvaluationError(failed)
+        if not values:
+            return None
         if not targets:
             # one fresh dict a node, all kept: with the collector's default threshold back,
             # a 20,000-node graph's answer cost ~30 collections, each walking it again
@@ -244,7 +251,7 @@ class Evaluator:
         """These nodes and all their ancestors, in one walk up the graph (the editor asks
         for every node of the graph at once: one ancestors() call a target was quadratic,
         4.2 s for a 2,000-node chain)."""
-        pred = self.g.dag.pred
+        pred = self.g.upstream()
         needed = set(nodes)
         stack = list(needed)
         while stack:
@@ -292,6 +299,12 @@ class Evaluator:
             return
         if node.extra.get("bad_params"):  # kept by a repairing load: never run on the default
             self._fail(st, nid, "; ".join(bad_value_notes(nt, node.extra["bad_params"])))
+            return
+        if not st.dirty and nt.fingerprint is None and not st.written and (
+                st.outputs is not None if st.failure is None else st.failure.upstream is not None):
+            # up to date, with no file to look at: a hit, without resolving its params (the
+            # editor's evaluation after an edit passes over every node of the graph)
+            st.hits += 1
             return
         params = self._resolved_params(node, nt)
         if nt.fingerprint is not None:
@@ -377,6 +390,7 @@ class Evaluator:
             st.cpu_seconds += dc
             st.last_cpu_seconds = dc
         st.evals += 1
+        self.last_run.append(nid)
         if store is not None and not (node.mute or node.bypass):
             if writes:
                 store.put_written(nid, nt.name, store_key, outs, hashes, self.g.out_dir,

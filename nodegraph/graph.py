@@ -140,6 +140,12 @@ class Graph:
     def dag(self) -> nx.DiGraph:
         return self._dag
 
+    def upstream(self) -> Mapping[str, Mapping[str, Any]]:
+        """{node: {node linked into it: link data}} for walks up the graph: networkx's own
+        predecessor dicts, read only (`dag.pred[n]` makes a view object a call: a third of
+        a walk over 20,000 nodes)."""
+        return self._dag._pred
+
     @property
     def modified(self) -> bool:
         return self.version != self.saved_version
@@ -343,12 +349,20 @@ class Graph:
 
     # --- evaluation ----------------------------------------------------------
     def evaluate(self, *targets: str, progress: ProgressFn | None = None,
-                 cancel: CancelToken | None = None, raise_errors: bool = True) -> Any:
+                 cancel: CancelToken | None = None, raise_errors: bool = True,
+                 values: bool = True) -> Any:
         """Bring the requested outputs up to date and return them.
 
         `g.evaluate("node.port")` returns that value; `g.evaluate("node")` that node's outputs;
-        `g.evaluate()` every node's outputs as {node: {port: value}}."""
-        return self._eval.evaluate(list(targets), progress, cancel, raise_errors)
+        `g.evaluate()` every node's outputs as {node: {port: value}}. With `values=False`
+        nothing is returned (the editor, which reads the values it shows from the cache,
+        is spared a copy of every node's outputs)."""
+        return self._eval.evaluate(list(targets), progress, cancel, raise_errors, values)
+
+    @property
+    def last_evaluated(self) -> list[str]:
+        """The nodes the last evaluation computed (not served from a cache), in order."""
+        return list(self._eval.last_run)
 
     def needs(self, *nodes: str) -> set[str]:
         """`nodes` and every node evaluating them runs: their ancestors through the inputs

@@ -76,19 +76,18 @@ class EvalWorker:
     def run(self, cancel: CancelToken | None, targets: tuple[str, ...] = ()) -> None:
         """One evaluation on the calling thread (start() runs it on the worker thread)."""
         g = self.graph
-        before = {n: s["evals"] for n, s in g.stats.items()}
         t0 = time.perf_counter()
         result = EvalResult(0.0, [])
         try:
-            g.evaluate(*targets, progress=self._on_progress, cancel=cancel, raise_errors=False)
+            g.evaluate(*targets, progress=self._on_progress, cancel=cancel, raise_errors=False,
+                       values=False)
         except Cancelled:
             result.cancelled = True
         except Exception as exc:  # an engine bug must not kill the editor's thread silently
             result.error = f"{type(exc).__name__}: {exc}"
         result.seconds = time.perf_counter() - t0
-        after = g.stats
-        result.evaluated = [n for n in g.topological() if n in after
-                            and after[n]["evals"] > before.get(n, 0)]
+        # (not every node's stats compared before and after: 2 x 0.1 s at 20,000 nodes)
+        result.evaluated = g.last_evaluated
         self.progress = Progress()
         self.last = result
         self.results += 1

@@ -1,0 +1,119 @@
+"""What an evaluation after an edit does and reports on a graph mostly up to date: the nodes
+it computed (`last_evaluated`), hits that skip the params of clean nodes but still look at
+a node's files, and no copy of every output when none is asked for (`values=False`)."""
+
+from __future__ import annotations
+
+import gc
+
+import engine_nodes
+from engine_nodes import CALLS
+
+from nodegraph import Graph, NodeType, Output, Param
+from nodegraph.document import document_text
+from nodegraph.evaluate import Evaluator
+from nodegraph.fileio import file_identity
+
+
+def chain(n: int, reg=None) -> Graph:
+    g = Graph(reg or engine_nodes.registry())
+    g.add_node("test.const", "n0", {"value": 1.0})
+    for i in range(1, n):
+        g.add_node("test.add", f"n{i}", {"offset": 1.0})
+        g.connect(f"n{i - 1}.out", f"n{i}.a")
+    return g
+
+
+def test_last_evaluated_names_the_nodes_an_edit_recomputed():
+    g = chain(5)
+    g.evaluate()
+    assert g.last_evaluated == ["n0", "n1", "n2", "n3", "n4"]
+    g.set_param("n2", "offset", 5.0)
+    assert g.evaluate("n4", values=False) is None
+    assert g.last_evaluated == ["n2", "n3", "n4"]
+    assert g.value("n4.out") == 9.0  # 1 + 1 + 5 + 1 + 1: the values are in the cache
+    g.evaluate()
+    assert g.last_evaluated == []  # all cached
+    g.set_param("n2", "offset", 5.0)  # the same value again: its key is the same
+    g.evaluate()
+    assert g.last_evaluated == []
+
+
+def test_clean_nodes_are_hits_without_their_params_resolved(monkeypatch):
+    g = chain(6)
+    g.evaluate()
+    resolved: list[str] = []
+    real = Evaluator._resolved_params
+
+    def spy(self, node, nt):
+        resolved.append(node.id)
+        return real(self, node, nt)
+
+    monkeypatch.setattr(Evaluator, "_resolved_params", spy)
+    g.set_param("n4", "offset", 2.0)
+    g.evaluate()
+    assert resolved == ["n4", "n5"]  # what the edit touched, not the 4 clean nodes before it
+    assert g.stats["n0"]["cache_hits"] == 1 and g.last_evaluated == ["n4", "n5"]
+
+
+def test_a_clean_node_with_a_fingerprint_still_looks_at_its_file(tmp_path):
+    src = tmp_path / "value.txt"
+    src.write_text("3")
+    reader = NodeType(
+        "test.read_number", "test", "A number read from a file.",
+        outputs=(Output("out", "float"),), params=(Param("file", "path", ""),),
+        compute=lambda ctx, i, p: {"out": float(open(p["file"]).read())},
+        fingerprint=lambda p: file_identity(p["file"]))
+    reg = engine_nodes.registry()
+    reg.add(reader)
+    g = Graph(reg, base_dir=tmp_path)
+    g.add_node("test.read_number", "r", {"file": "value.txt"})
+    g.add_node("test.add", "a", {"offset": 1.0})
+    g.connect("r.out", "a.a")
+    assert g.evaluate("a.out") == 4.0
+    g.evaluate()
+    assert g.last_evaluated == []
+    src.write_text("10.5")  # another size: another identity
+    assert g.evaluate("a.out") == 11.5
+    assert g.last_evaluated == ["r", "a"]
+
+
+def test_an_upstream_failure_stays_a_failure_as_a_hit():
+    g = Graph(engine_nodes.registry())
+    g.add_node("test.const", "c")
+    g.add_node("test.fail", "f", {"fail": True})
+    g.add_node("test.add", "a")
+    g.connect("c.out", "f.x")
+    g.connect("f.out", "a.a")
+    g.evaluate(raise_errors=False)
+    CALLS.clear()
+    g.evaluate(raise_errors=False)
+    assert CALLS == {} and g.status("a") == "error" and g.errors["a"].upstream == "f"
+    g.set_param("f", "fail", False)
+    assert g.evaluate("a.out") == 1.0
+
+
+def test_a_node_without_warnings_keeps_no_list_of_its_own():
+    # 20,000 empty lists alive a graph were one collection of them all as evaluation ended
+    g = chain(3)
+    g.evaluate()
+    assert g.node_state("n1").warnings == () and g.warnings("n1") == []
+
+
+def test_serialising_a_big_document_runs_no_collection():
+    # the editor's autosave serialises on the render thread: 140 collections at 20,000 nodes
+    g = chain(3000)
+    starts: list[int] = []
+
+    def cb(phase: str, info: dict) -> None:
+        if phase == "start":
+            starts.append(info["generation"])
+
+    gc.collect()
+    gc.callbacks.append(cb)
+    try:
+        text = document_text(g)
+    finally:
+        gc.callbacks.remove(cb)
+    # at most the one young collection owed, as the pause ends (unpaused: dozens)
+    assert len(starts) <= 1 and '"n2999"' in text and gc.isenabled()
