@@ -85,6 +85,9 @@ class Graph:
         self.history = cmd.History()
         self.load_notes: list[str] = []  # what a repairing load dropped naming no node
         self.version = 0  # bumped by every edit; the editor and autosave watch it
+        # bumped when a node or a link is added or removed (not by params, flags or moves):
+        # the editor rebuilds its index of the graph only then
+        self.structure_version = 0
         self.saved_version = 0
         # Optional shared result cache (batch/farm): get(node, type, key) -> (outputs, hashes)
         # or None; put(node, type, key, outputs, hashes). Keys are the in-memory cache keys.
@@ -293,12 +296,14 @@ class Graph:
     # --- primitives the commands call (no checks, no history) ---------------
     def _insert_node(self, node: NodeInstance) -> None:
         self._topo = None
+        self.structure_version += 1
         self.nodes[node.id] = node
         self._dag.add_node(node.id)
         self._eval.forget(node.id)
 
     def _delete_node(self, node_id: str) -> None:
         self._topo = None
+        self.structure_version += 1
         del self.nodes[node_id]
         self._inputs.pop(node_id, None)
         self._dag.remove_node(node_id)
@@ -307,6 +312,7 @@ class Graph:
     def _link(self, src: str, dst: str, mark: bool = True) -> None:
         """`mark=False`: a loader's link into nodes never evaluated (nothing to mark)."""
         self._topo = None
+        self.structure_version += 1
         s_node, d_node = split_ref(src)[0], split_ref(dst)[0]
         self._links[dst] = src
         self._inputs.setdefault(d_node, {})[split_ref(dst)[1]] = src
@@ -317,6 +323,7 @@ class Graph:
 
     def _unlink(self, dst: str) -> None:
         self._topo = None
+        self.structure_version += 1
         src = self._links.pop(dst)
         s_node, d_node = split_ref(src)[0], split_ref(dst)[0]
         self._inputs[d_node].pop(split_ref(dst)[1], None)

@@ -8,9 +8,10 @@ is in document units; the panel turns the view into them."""
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from itertools import islice
+from itertools import chain, islice
 
 import numpy as np
 
@@ -30,6 +31,7 @@ class NodeIndex:
     pos: np.ndarray  # (N, 2) document positions
     size: np.ndarray  # (N, 2) drawn sizes in document units (measured, else estimated)
     links_of: dict[str, list[tuple[str, str]]] = field(default_factory=dict)
+    made_for: tuple[Graph | None, int] = (None, -1)  # the graph and its structure_version
 
 
 def build_index(g: Graph, measured: dict[str, tuple[float, float]],
@@ -46,7 +48,20 @@ def build_index(g: Graph, measured: dict[str, tuple[float, float]],
         links_of.setdefault(a, []).append((src, dst))
         if b != a:
             links_of.setdefault(b, []).append((src, dst))
-    return NodeIndex(ids, {n: i for i, n in enumerate(ids)}, pos, size, links_of)
+    return NodeIndex(ids, {n: i for i, n in enumerate(ids)}, pos, size, links_of,
+                     (g, g.structure_version))
+
+
+def current_index(index: NodeIndex, g: Graph, measured: dict[str, tuple[float, float]],
+                  by_type: dict[str, tuple[float, float]]) -> NodeIndex:
+    """The index for the graph as it is now: `index` with the positions read again when
+    no node or link was added or removed since it was built (a param, a flag, a move:
+    ~2 ms at 20,000 nodes), else built again (~60 ms)."""
+    if index.made_for[0] is not g or index.made_for[1] != g.structure_version:
+        return build_index(g, measured, by_type)
+    pos = np.fromiter(chain.from_iterable(n.pos for n in g.nodes.values()), float,
+                      2 * len(index.ids)).reshape(-1, 2)
+    return dataclasses.replace(index, pos=pos)  # a new object: the drawn set is chosen again
 
 
 def bounds(index: NodeIndex,

@@ -151,9 +151,10 @@ class NodeEditorPanel:
 
     def _sync_structure(self) -> None:
         """After an edit: nodes deleted or changed lose their items, links are brought in
-        line with the graph, and the index is made again."""
+        line with the graph, and the index is brought up to date (made again only when
+        nodes or links were added or removed)."""
         g = self.state.graph
-        self.index = culling.build_index(g, self._measured, self._by_type)
+        self.index = culling.current_index(self.index, g, self._measured, self._by_type)
         for dst, (src, _) in list(self._link_at.items()):  # first: a linked node must not go
             if g.source_of(dst) != src:
                 self._drop_link(dst)
