@@ -19,8 +19,11 @@ screen), `editor_ready_s` (to every node of the view drawn), `editor_frame_ms` a
 `editor_work_frame_ms` (at zoom 1), `editor_pan_frame_ms` / `_max_ms` (a real middle-drag
 at zoom 1), `editor_drawn` (nodes drawn when framed), `editor_eval_s` (opening to the
 whole graph evaluated in the editor's worker), `editor_jump_s` (Frame selected on
-the far end's node until it is drawn), `editor_save_s` and `editor_saved_same` (saved
-through the editor and read back as the same document), with the machine's load.
+the far end's node until it is drawn), `editor_edit_param_ms`, `editor_edit_move_ms`,
+`editor_edit_link_ms` (an edit of a drawn node to the frame after its evaluation) and
+`editor_edit_frame_max_ms` (the longest frame over those edits), `editor_save_s` and
+`editor_saved_same` (saved through the editor and read back as the same document), with
+the machine's load.
 
     python bench/editor.py [--json] [--graph G] [--seconds S]
     python bench/editor.py --scale [--sizes 100,500,2000,5000,20000] [--json]
@@ -128,7 +131,8 @@ def _shows_new(ed, nid: str, before: tuple) -> bool:
 
 SCALE_FIGURES = ("open_s", "ready_s", "frame_ms", "frame_cpu_ms", "work_frame_ms",
                  "work_frame_cpu_ms", "pan_frame_ms", "pan_frame_max_ms", "drawn", "work_drawn",
-                 "jump_s", "jump_shows_node", "eval_s", "save_s", "saved_same", "timed_out_s")
+                 "jump_s", "jump_shows_node", "eval_s", "edit_param_ms", "edit_move_ms",
+                 "edit_link_ms", "edit_frame_max_ms", "save_s", "saved_same", "timed_out_s")
 
 
 def scale_figures(sizes: list[int], shapes: list[str], timeout: float) -> dict[str, object]:

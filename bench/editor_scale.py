@@ -12,7 +12,12 @@ zoom 1 (the scale a TD edits at); `pan_frame_ms` (median) and `pan_frame_max_ms`
 the canvas is middle-dragged with xdotool (absent without it); `drawn` nodes drawn of
 `nodes`; `eval_s` from opening to the first evaluation done (the editor's worker,
 all nodes); `save_s` and `saved_same`,
-the graph saved through the editor and read back as the same document."""
+the graph saved through the editor and read back as the same document. Edits, each
+the median of 3, from the edit made through the editor's state to the frame after its
+evaluation ended (ms): `edit_param_ms` (a param of a drawn node), `edit_move_ms` (the
+node moved), `edit_link_ms` (its input unlinked and linked again: two edits), and
+`edit_frame_max_ms`, the longest single frame over all of them (the stall a user sees;
+an autosave falling due lands in it too)."""
 
 from __future__ import annotations
 
@@ -159,6 +164,51 @@ def drawn(ne) -> int:
     return len(getattr(ne, "shown", ne.node_items))
 
 
+def _edit(ed, state, fn, frames: list[float], limit_s: float = 120.0) -> float:
+    """ms from `fn()` (an edit through the state) to the frame after its evaluation; each
+    frame's ms into `frames`."""
+    t0 = time.perf_counter()
+    fn()
+    end = t0 + limit_s
+    while time.perf_counter() < end:
+        t = time.perf_counter()
+        ed.frame()
+        frames.append(1000 * (time.perf_counter() - t))
+        if not (state.worker.busy or state.pending or state.eval_wanted):
+            break
+    t = time.perf_counter()
+    ed.frame()  # the badges of the evaluation just collected
+    frames.append(1000 * (time.perf_counter() - t))
+    return 1000 * (time.perf_counter() - t0)
+
+
+def edits(ed, state) -> dict[str, float]:
+    """A param change, a move and an unlink + link of one drawn node (one with an input
+    linked), three times each."""
+    ne, g = ed.nodes, state.graph
+    nid = next((n for n in sorted(getattr(ne, "shown", ne.node_items)) if g.inputs_of(n)),
+               None)
+    if nid is None:
+        return {}
+    ((port, src),) = g.inputs_of(nid).items()
+    param = next(p for p in g.nodes[nid].type.params if p.type == "float")
+    dst = f"{nid}.{port}"
+    frames_until(ed, lambda: not (state.worker.busy or state.pending or state.eval_wanted))
+    frames: list[float] = []
+    times: dict[str, list[float]] = {"param": [], "move": [], "link": []}
+    for k in range(3):
+        value = float(param.default) + 0.25 * (k + 1)
+        times["param"].append(_edit(ed, state, lambda v=value: state.set_param(
+            nid, param.name, v), frames))
+        to = (g.nodes[nid].pos[0] + 20.0, g.nodes[nid].pos[1])
+        times["move"].append(_edit(ed, state, lambda to=to: state.move_node(nid, to), frames))
+        times["link"].append(_edit(ed, state, lambda: (state.unlink(dst),
+                                                       state.request_link(src, dst)), frames))
+    out = {f"edit_{k}_ms": _median(v) for k, v in times.items()}
+    out["edit_frame_max_ms"] = max(frames)
+    return out
+
+
 def measure(ed, state, doc: dict, folder: Path, res: dict) -> None:
     from nodegraph.document import graph_from_document
 
@@ -190,6 +240,8 @@ def measure(ed, state, doc: dict, folder: Path, res: dict) -> None:
     frames_until(ed, lambda: not getattr(ne, "waiting", 0))
     res["jump_s"] = time.perf_counter() - tj
     res["jump_shows_node"] = far in getattr(ne, "shown", ne.node_items)
+    res.update(edits(ed, state))
+    say(res)
     out = folder / f"{res['shape']}{res['nodes']}.saved.graph.json"
     ts = time.perf_counter()
     ok = state.save(out)
