@@ -90,3 +90,30 @@ def test_a_save_that_fails_leaves_the_collector_on(collector_on, tmp_path):
     with pytest.raises(GraphFormatError):
         g.save(tmp_path / "g.graph.json")
     assert gc.isenabled() and not (tmp_path / "g.graph.json").exists()
+
+
+def test_serialising_a_big_document_runs_no_collection(collector_on):
+    # the editor's autosave serialises on the render thread: 140 collections at 20,000 nodes
+    from engine_nodes import registry
+
+    from nodegraph.document import document_text
+
+    g = Graph(registry())
+    g.add_node("test.const", "n0")
+    for i in range(1, 3000):
+        g.add_node("test.add", f"n{i}")
+        g.connect(f"n{i - 1}.out", f"n{i}.a")
+    starts: list[int] = []
+
+    def cb(phase: str, info: dict) -> None:
+        if phase == "start":
+            starts.append(info["generation"])
+
+    gc.collect()
+    gc.callbacks.append(cb)
+    try:
+        text = document_text(g)
+    finally:
+        gc.callbacks.remove(cb)
+    # at most the one young collection owed, as the pause ends (unpaused: dozens)
+    assert len(starts) <= 1 and '"n2999"' in text and gc.isenabled()

@@ -4,13 +4,10 @@ a node's files, and no copy of every output when none is asked for (`values=Fals
 
 from __future__ import annotations
 
-import gc
-
 import engine_nodes
 from engine_nodes import CALLS
 
 from nodegraph import Graph, NodeType, Output, Param
-from nodegraph.document import document_text
 from nodegraph.evaluate import Evaluator
 from nodegraph.fileio import file_identity
 
@@ -98,22 +95,3 @@ def test_a_node_without_warnings_keeps_no_list_of_its_own():
     g = chain(3)
     g.evaluate()
     assert g.node_state("n1").warnings == () and g.warnings("n1") == []
-
-
-def test_serialising_a_big_document_runs_no_collection():
-    # the editor's autosave serialises on the render thread: 140 collections at 20,000 nodes
-    g = chain(3000)
-    starts: list[int] = []
-
-    def cb(phase: str, info: dict) -> None:
-        if phase == "start":
-            starts.append(info["generation"])
-
-    gc.collect()
-    gc.callbacks.append(cb)
-    try:
-        text = document_text(g)
-    finally:
-        gc.callbacks.remove(cb)
-    # at most the one young collection owed, as the pause ends (unpaused: dozens)
-    assert len(starts) <= 1 and '"n2999"' in text and gc.isenabled()
