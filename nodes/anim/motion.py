@@ -315,22 +315,49 @@ def forward_kinematics(skeleton: Skeleton, root: np.ndarray, quats: np.ndarray,
     pos = np.empty(quats.shape[:-1] + (3,)) if need is None else \
         np.full(quats.shape[:-1] + (3,), np.nan)
     offsets = skeleton.offsets
+    turns = _parent_matrices(skeleton, world, need)
     for i, p in enumerate(skeleton.parents):
         if need is not None and i not in need:
             continue
         if p < 0:
             pos[:, i] = root
         else:
-            pos[:, i] = pos[:, p] + Rotation.from_quat(world[:, p]).apply(offsets[i])
+            pos[:, i] = pos[:, p] + _turned(turns[:, p], offsets[i])
     if not with_tips:
         return pos
     if only is None:
-        return pos, pos + np.einsum("fjab,jb->fja", _matrices(world), skeleton.tip_offsets)
+        return pos, pos + np.einsum("fjab,jb->fja", turns, skeleton.tip_offsets)
     sel = sorted(set(only))
     tips = np.full_like(pos, np.nan)
     tips[:, sel] = pos[:, sel] + np.einsum("fjab,jb->fja", _matrices(world[:, sel]),
                                            skeleton.tip_offsets[sel])
     return pos, tips
+
+
+def _parent_matrices(skeleton: Skeleton, world: np.ndarray, need: set[int] | None
+                     ) -> np.ndarray:
+    """(F, J, 3, 3) world rotation matrices of every joint, or (`need` given) of the
+    parents of the joints in `need` (the others NaN), made in one call for every frame."""
+    if need is None:
+        return _matrices(world)
+    parents = sorted({p for i, p in enumerate(skeleton.parents)
+                      if p >= 0 and i in need})
+    turns = np.full(world.shape[:-1] + (3, 3), np.nan)
+    if parents:
+        turns[:, parents] = _matrices(world[:, parents])
+    return turns
+
+
+def _turned(matrices: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """(F, 3) `offset` turned by each of the (F, 3, 3) `matrices`. Written out term by
+    term, not with `Rotation.apply` or a matrix product: a frame's result is then the
+    same bits however many frames are turned together (scipy rounds differently for one
+    rotation and for many, and BLAS sums in an order that depends on the shape), so a
+    pose placed alone equals the same pose placed with its whole clip, as chunks of a
+    split shot need, and a clip is placed in one pass instead of a rotation per joint
+    and frame."""
+    return matrices[..., 0] * offset[0] + matrices[..., 1] * offset[1] \
+        + matrices[..., 2] * offset[2]
 
 
 def _matrices(quats: np.ndarray) -> np.ndarray:

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from nodegraph import LOCAL, Input, NodeType, Output, Param
-from nodes.anim.motion import Pose, forward_kinematics, world_rotations
+from nodes.anim.motion import Pose, forward_kinematics
 from nodes.anim.segments import Segments3D
 
 from .analytic_solve import Observations, observations, plan_for, root_positions
@@ -44,21 +44,19 @@ def pose_figure(pose: Pose) -> Figure:
 
 
 def pose_figures(poses: Sequence[Pose]) -> list[Figure]:
-    """`pose_figure` of each pose, bit for bit: the world rotations of all poses of one
-    skeleton in one vectorised pass (they were two thirds of the node's time), the
-    positions pose by pose as before (scipy's `apply` rounds differently for one rotation
-    and for many)."""
+    """`pose_figure` of each pose, bit for bit (`forward_kinematics` places a frame the
+    same whatever frames it places with it): all poses of one skeleton in one pass."""
     out: list[Figure | None] = [None] * len(poses)
     groups: dict[int, list[int]] = {}
     for i, pose in enumerate(poses):
         groups.setdefault(id(pose.skeleton), []).append(i)
     for idx in groups.values():
         sk = poses[idx[0]].skeleton
-        world = world_rotations(sk, np.array([poses[i].quats for i in idx]))
+        joints, tips = forward_kinematics(sk, np.array([poses[i].root for i in idx]),
+                                          np.array([poses[i].quats for i in idx]),
+                                          with_tips=True)
         for n, i in enumerate(idx):
-            joints, tips = forward_kinematics(sk, poses[i].root, poses[i].quats,
-                                              with_tips=True, world=world[n:n + 1])
-            out[i] = (joints[0], tips[0])
+            out[i] = (joints[n], tips[n])
     return out  # type: ignore[return-value]
 
 
