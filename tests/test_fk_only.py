@@ -99,3 +99,27 @@ def test_plant_offsets_are_the_running_loops(K):
     got = plant_offsets(pts, support)
     assert got.shape == (K, 3)
     assert got.tobytes() == _plant_offsets_loop(pts, support).tobytes()
+
+
+@pytest.mark.parametrize("F", [2, 7, 476])
+def test_a_frame_placed_alone_is_the_same_frame_placed_with_its_clip(F):
+    """A chunk of a split shot places its poses with other poses than the whole shot
+    does: each frame's joints and tips must not depend on what is placed beside it."""
+    sk, root, q = _motion(F, 11)
+    pos, tips = forward_kinematics(sk, root, q, with_tips=True)
+    for f in (0, F // 2, F - 1):
+        one_pos, one_tips = forward_kinematics(sk, root[f], q[f], with_tips=True)
+        assert one_pos[0].tobytes() == pos[f].tobytes()
+        assert one_tips[0].tobytes() == tips[f].tobytes()
+    half = forward_kinematics(sk, root[F // 2:], q[F // 2:])
+    assert half.tobytes() == pos[F // 2:].tobytes()
+
+
+def test_bounding_volume_scale_places_its_poses_as_one_at_a_time():
+    from nodes.anim.motion import Pose
+    from nodes.rotoscope.bounding_volume_scale import pose_figure, pose_figures
+    sk, root, q = _motion(30, 5)
+    poses = [Pose(sk, f, root[f], q[f]) for f in range(30)]
+    for got, pose in zip(pose_figures(poses), poses, strict=True):
+        want = pose_figure(pose)
+        assert got[0].tobytes() == want[0].tobytes() and got[1].tobytes() == want[1].tobytes()
