@@ -100,3 +100,21 @@ def test_a_principal_point_off_centre_either_way_keeps_its_size(tmp_path) -> Non
         t["matrix"][0][2] = 0.8 * t["size"][0]
     got = read_rig(_toml(tmp_path, shifted))
     assert "size_swapped" not in got.imported and "size_swapped" not in read_rig(TOML).imported
+
+
+def test_a_focal_length_in_millimetres_is_refused_naming_the_camera(tmp_path) -> None:
+    """A K written in millimetres (a phone's 4.25 mm for cam02's fx, fy): read, it gave a
+    179° view and the person selection later left every cam02 frame out as "another
+    person" ("the person is detected in only 0 frames"). Refused by the rig's checks."""
+    src = TOML.read_text()
+    k = "[ [ 1673.729614265625, 0.0, 534.494567875], [ 0.0, 1673.79724121875,"
+    assert k in src
+    p = tmp_path / "mm.toml"
+    p.write_text(src.replace(k, "[ [ 4.25, 0.0, 534.494567875], [ 0.0, 4.25,"))
+    with pytest.raises(RigImportError, match=r"camera 'cam02': focal lengths fx=4\.25, "
+                       r"fy=4\.25 px give a 179° field of view across its 1088x1920 picture, "
+                       r"wider than any lens: they are probably in millimetres"):
+        read_rig(p)
+    wide = tmp_path / "wide.toml"  # a 150° view (an action camera's, rectilinear): kept
+    wide.write_text(src.replace(k, "[ [ 257.2, 0.0, 534.494567875], [ 0.0, 257.2,"))
+    assert read_rig(wide).camera("cam02").K[0, 0] == 257.2

@@ -467,3 +467,50 @@ def test_a_video_of_a_camera_the_calibration_lacks_names_its_file_and_the_way_ou
     assert (f"the rig has no camera for view(s) cam04 ({DEMO / 'cam04.mp4'}) (rig cameras in "
             f"{three}: cam01, cam02, cam03)") in msg
     assert msg.endswith("a camera the calibration lacks: leave its video out of `videos`")
+
+
+class _Warned:
+    def __init__(self) -> None:
+        self.said: list[str] = []
+
+    def warn(self, msg: str) -> None:
+        self.said.append(msg)
+
+
+def test_a_view_whose_person_is_left_out_in_most_frames_names_its_camera(tmp_path,
+                                                                          detection_cache):
+    """cam02's rotation off by 23° in the calibration: its person was left out in 78 of
+    its 100 frames as "another person" and "no person detected" there; the camera that
+    does not fit is named now. In every frame (a K, pose or unit far off), refused."""
+    pytest.importorskip("mediapipe")
+    from nodegraph import Graph
+    from nodegraph.errors import NodeError
+    from nodes.rotoscope.detect_pose import check_actor_kept
+
+    src = (DEMO / "Calib_pose2sim.toml").read_text()
+    old = "rotation = [ 1.34975875, 1.5963809099999993,"
+    assert old in src
+    bad = tmp_path / "turned.toml"
+    bad.write_text(src.replace(old, "rotation = [ 1.34975875, 1.9963809099999993,"))
+    g = Graph.load(ROOT / "graphs" / "real_capture.graph.json")
+    g.set_param("cameras", "file", str(bad))
+    g.set_param("detect", "cache_dir", str(detection_cache))
+    g.evaluate("detect.report")
+    said = [w for w in g.warnings("detect") if "away from where the other views put" in w]
+    assert len(said) == 1 and said[0].startswith("view 'cam02': the person detected in 78 "
+                                                 "of its 100 frames")
+    assert f"camera 'cam02' of {bad} may not fit {DEMO / 'cam02.mp4'}" in said[0]
+    # every frame left out: nothing of the view is kept, so it is an error
+    dets = g.outputs("detect")["detections"]
+    v = dets.views["cam02"]
+    gone = Detections({**dets.views, "cam02": v.__class__(
+        v.name, v.source, v.size, v.fps, v.frames, v.points * np.nan, v.conf * 0, v.swapped)})
+    report = {"views": {"cam02": {"left_out": v.frames.tolist()}}}
+    rig = g.outputs("cameras")["rig"]
+    with pytest.raises(NodeError, match=rf"view 'cam02': the person detected in its "
+                       rf"{int(v.found.sum())} frames is, in every one, away from where the "
+                       "other views put the actor"):
+        check_actor_kept(None, dets, (gone, report), rig, {"cam02": DEMO / "cam02.mp4"})
+    ok = _Warned()
+    check_actor_kept(ok, dets, (dets, {"views": {}}), rig, {})  # the demo: nothing said
+    assert ok.said == []

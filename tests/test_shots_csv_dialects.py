@@ -77,3 +77,27 @@ def test_a_header_that_is_no_column_list_in_any_separator_is_still_refused(tmp_p
     p.write_text("shot;timing amount\nA;0.5\n")
     with pytest.raises(ShotsError, match="neither 'shot' nor NODE.PARAM"):
         read_shots(p)
+
+
+@pytest.mark.parametrize("text", [
+    "shot;timing.amount;;\r\nA;0,5;;\r\nB;0,7;;\r\n",  # Excel: a column that once held text
+    'sep=;\r\nshot;timing.amount\r\nA;0,5\r\nB;0,7\r\n',  # Excel's own separator line
+    '"sep=;"\nshot;;timing.amount\nA;;0,5\nB;;0,7\n',  # an empty column between
+])
+def test_excels_separator_line_and_empty_columns_are_read(tmp_path, text) -> None:
+    # were "2 cells for 1 columns" or "column 'sep=;' is neither 'shot' nor NODE.PARAM"
+    p = tmp_path / "shots.csv"
+    p.write_bytes(text.encode())
+    got = read_shots(p)
+    assert [(s.name, s.overrides) for s in got] == [("A", {"timing.amount": "0,5"}),
+                                                    ("B", {"timing.amount": "0,7"})]
+    assert all(s.comma_csv == str(p) for s in got)  # ';': its decimal commas are marks
+
+
+def test_a_column_without_a_name_that_holds_something_is_refused_naming_the_cell(tmp_path):
+    p = tmp_path / "shots.csv"
+    p.write_text("shot;timing.amount;\nA;0,5;\nB;0,7;take 2 was better\n")
+    with pytest.raises(ShotsError, match=r"shots\.csv:3: column 3 has no name \(NODE\.PARAM\) "
+                       r"in the header but holds 'take 2 was better': name the column, or "
+                       "clear it"):
+        read_shots(p)

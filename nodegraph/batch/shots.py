@@ -3,7 +3,9 @@
 A shots CSV has a `shot` column (the shot's name and output folder; default `shot<row>`)
 and one column per overridden parameter, named `node.param`; an empty cell keeps the
 template's value. Cells are separated by ',', or by ';' or a tab when the header says so
-(Excel's CSV where the decimal mark is a comma; a table pasted from a spreadsheet); in a
+(Excel's CSV where the decimal mark is a comma; a table pasted from a spreadsheet), or as
+Excel's `sep=;` first line says; empty columns (Excel's trailing separators) are dropped,
+one without a name that holds something is refused. In a
 ';' file a number param's decimal comma (0,5) is read as a decimal point, with a note in
 the batch's summary. A shots folder holds one `*.json` file per shot:
 `{"format": "rotograph.shot", "version": 1, "shot": "name", "set": {"node.param": value}}`
@@ -114,21 +116,35 @@ def _read_text(path: Path, what: str) -> str:
         raise ShotsError(f"{path}: cannot read ({exc.strerror or exc})") from None
 
 
-def _delimiter(text: str) -> str:
-    """The CSV's separator, from its header: ',' or, where that line is one cell the
-    others split into columns, ';' (Excel's CSV where the decimal mark is a comma: de,
-    fr, ...) or a tab (a table pasted from a spreadsheet)."""
-    head = next((line for line in text.splitlines() if line.strip()), "")
+_SEP_LINE = re.compile(r'\s*"?sep=(.)"?[,;\t]*\s*', re.IGNORECASE)  # Excel's "sep=;" line
+
+
+def _delimiter(text: str) -> tuple[str, str]:
+    """The CSV's separator and its text from the header on: Excel's `sep=;` first line
+    (written so Excel opens the file right) says it; else it is read off the header:
+    ',' or, where that line is one cell the others split into columns, ';' (Excel's CSV
+    where the decimal mark is a comma: de, fr, ...) or a tab (a table pasted from a
+    spreadsheet). Empty cells ending the header (Excel writes them for a column that
+    once held something) do not count."""
+    lines = text.splitlines(keepends=True)
+    first = next((i for i, line in enumerate(lines) if line.strip()), None)
+    if first is None:
+        return ",", text
+    said = _SEP_LINE.fullmatch(lines[first].rstrip("\r\n"))
+    if said:
+        return said.group(1), "".join(lines[first + 1:])
+    head = lines[first].rstrip("\r\n")
     for sep in (",", ";", "\t"):
         cells = [c.strip().strip('"') for c in head.split(sep)]
+        while len(cells) > 1 and not cells[-1]:
+            cells.pop()
         if len(cells) > 1 and all(c in RESERVED or _REF.match(c) for c in cells):
-            return sep
-    return ","
+            return sep, text
+    return ",", text
 
 
 def _read_csv(path: Path) -> list[Shot]:
-    text = _read_text(path, "shots CSV (UTF-8)")
-    sep = _delimiter(text)
+    sep, text = _delimiter(_read_text(path, "shots CSV (UTF-8)"))
     reader = csv.reader(io.StringIO(text, newline=""), delimiter=sep)
     try:
         rows = list(reader)
@@ -137,6 +153,7 @@ def _read_csv(path: Path) -> list[Shot]:
     rows = [r for r in rows if any(c.strip() for c in r)]
     if not rows:
         raise ShotsError(f"{path}: empty")
+    rows = _unnamed_columns_dropped(path, rows)
     header = [h.strip() for h in rows[0]]
     for col in header:
         if col not in RESERVED and not _is_ref(col):
@@ -155,6 +172,22 @@ def _read_csv(path: Path) -> list[Shot]:
         shots.append(Shot(name, overrides, path.parent.resolve(),
                           str(path) if sep == ";" else ""))
     return shots
+
+
+def _unnamed_columns_dropped(path: Path, rows: list[list[str]]) -> list[list[str]]:
+    """The rows without the columns whose header cell is empty and that hold nothing
+    (Excel's trailing separators); such a column holding something is refused, naming
+    its cell: a value without a NODE.PARAM would be lost unsaid."""
+    named = [bool(h.strip()) for h in rows[0]]
+    if all(named):
+        return rows
+    for i, row in enumerate(rows[1:], start=2):
+        for col, cell in enumerate(row[:len(named)]):
+            if not named[col] and cell.strip():
+                raise ShotsError(f"{path}:{i}: column {col + 1} has no name (NODE.PARAM) in "
+                                 f"the header but holds {short_repr(cell.strip(), 40)}: name "
+                                 "the column, or clear it")
+    return [[c for col, c in enumerate(row) if col >= len(named) or named[col]] for row in rows]
 
 
 def _read_shot_file(path: Path) -> Shot:

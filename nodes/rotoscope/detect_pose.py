@@ -283,6 +283,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         )
 
         one = select_person(Detections(views), rig, reference, crops, want[0], point)
+        if rig is not None and params["check_views"]:  # said before the sync fails
+            check_actor_kept(None, Detections(views), one, rig, paths)
         window = Detections({n: _window(v, dense) for n, v in one[0].views.items()})
         try:
             # a camera hung upside down (or on its side) moves the other way in its picture
@@ -357,6 +359,8 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
     dets = Detections(views, offsets)
     if one is None or any(offsets.values()) or any(shifted.values()):
         one = select_person(dets, rig, reference, crops, want[0], point)
+    if rig is not None:
+        check_actor_kept(ctx, dets, one, rig, paths, params["check_views"])
     dets, people = Detections(one[0].views, offsets), one[1]
     crops.close()
     people.update(detected_in_crops=crops.run, crops_from_cache=crops.asked - crops.run)
@@ -473,6 +477,44 @@ def drop_lone_keys(ctx: Any, keys: dict[int, Any], existing: Mapping[int, Any]
                              for v, fs in lone.items())
                  + "; why the others offer none: report.per_frame)")
     return kept, lone
+
+
+MIN_LEFT_OUT = 5  # frames with a person, every one left out: the camera, not a bystander
+
+
+def check_actor_kept(ctx: Any | None, before: Detections,
+                     selected: tuple[Detections, dict[str, Any]], rig: Any,
+                     paths: Mapping[str, Path], refuse: bool = True) -> None:
+    """A view whose detected person was left out as "another person" in every frame (an
+    error) or in most (a warning) is, as likely, not filmed as the rig says: the person
+    is nowhere near where the other views put the actor (a wrong K, pose or unit of that
+    camera, or another camera's video). Said so, naming the camera, the calibration and
+    the video, where it was "the person is detected in only 0 frames" (keypoint sync) or
+    "no person detected" later. No `ctx`: the error only; `refuse` False (check_views
+    off): a warning. (A bystander nearer one camera is found again in a crop around the
+    actor, so is not left out.)"""
+    after, report = selected
+    for n, what in report["views"].items():
+        found, out = int(before.views[n].found.sum()), len(what.get("left_out", ()))
+        if found < MIN_LEFT_OUT or 2 * out <= found:
+            continue
+        calib = (rig.imported.get("source") if rig is not None and rig.imported
+                 else None) or "the rig"
+        fix = (f"camera {n!r} of {calib} may not fit {paths.get(n, n)}: check its K (in "
+               "pixels), pose, unit and `image_fit`, and that the video is that camera's")
+        if not after.views[n].found.any():
+            said = (f"view {n!r}: the person detected in its {found} frames is, in every "
+                    "one, away from where the other views put the actor through the rig, so "
+                    f"each was left out as another person: {fix}")
+            if refuse:
+                raise NodeError(said + CHECK_OFF)
+            if ctx is not None:
+                ctx.warn(said)
+            continue
+        if ctx is not None:
+            ctx.warn(f"view {n!r}: the person detected in {out} of its {found} frames is away "
+                     "from where the other views put the actor through the rig (left out "
+                     f"as another person); if one person was filmed, {fix}")
 
 
 def warn_people(ctx: Any, people: dict[str, Any]) -> None:

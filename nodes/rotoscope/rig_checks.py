@@ -27,6 +27,7 @@ MAX_NAMED = 8  # keyframes / links listed in one warning
 MAX_NAME = 200  # characters in a camera's name: a longer one is a pasted file
 SCALE_ERROR_RATIO = 20.0  # triangulated links this many times the skeleton's: wrong unit
 SCALE_WARN_RATIO = 4.0  # ... this many times larger or smaller: warned
+MAX_PINHOLE_FOV_DEG = 175.0  # wider across the picture through a pinhole: not a lens
 
 
 def camera_problems(cam: Any) -> list[str]:
@@ -49,6 +50,9 @@ def camera_problems(cam: Any) -> list[str]:
         if not (K[0, 0] > 0 and K[1, 1] > 0):
             out.append(f"camera {name!r}: focal lengths fx={K[0, 0]:g}, fy={K[1, 1]:g} "
                        "must be positive")
+        else:
+            out += _focal_in_mm(name, K, tuple(getattr(cam, "size", (0, 0))),
+                                getattr(cam, "model", "pinhole"))
         if not np.allclose(K[2], [0.0, 0.0, 1.0], atol=1e-6):
             out.append(f"camera {name!r}: K's last row is {K[2].tolist()}, not [0, 0, 1]")
     if R.shape != (3, 3) or not np.isfinite(R).all():
@@ -68,6 +72,25 @@ def camera_problems(cam: Any) -> list[str]:
     if len(size) != 2 or min(size) <= 0:
         out.append(f"camera {name!r}: image size {size} is empty")
     return out
+
+
+def _focal_in_mm(name: str, K: np.ndarray, size: tuple, model: str) -> list[str]:
+    """A focal length no lens has across its picture: a pinhole's field of view past
+    MAX_PINHOLE_FOV_DEG, a fisheye's (image radius = f x angle) past a full turn. Such a K
+    is in millimetres (a phone's 4.25 mm written for pixels), where the views then seemed
+    to film another person (cam02 of the demo: "detected in only 0 frames")."""
+    if len(size) != 2 or min(size) <= 0:
+        return []
+    half = max(size[0] / K[0, 0], size[1] / K[1, 1]) / 2  # the picture's edge, in f units
+    wide = (2 * half > 2 * math.pi if model == "fisheye"
+            else 2 * math.degrees(math.atan(half)) > MAX_PINHOLE_FOV_DEG)
+    if not wide:
+        return []
+    fov = math.degrees(2 * half) if model == "fisheye" else 2 * math.degrees(math.atan(half))
+    return [f"camera {name!r}: focal lengths fx={K[0, 0]:g}, fy={K[1, 1]:g} px give a "
+            f"{fov:.0f}° field of view across its {size[0]}x{size[1]} picture, wider than "
+            "any lens: they are probably in millimetres (a phone's lens is 4-6 mm); give K "
+            "in pixels (f px = f mm x image width px / sensor width mm)"]
 
 
 def lens_fold(cam: Any) -> float | None:
