@@ -5,9 +5,9 @@ and one column per overridden parameter, named `node.param`; an empty cell keeps
 template's value. Cells are separated by ',', or by ';' or a tab when the header says so
 (Excel's CSV where the decimal mark is a comma; a table pasted from a spreadsheet), or as
 Excel's `sep=;` first line says; empty columns (Excel's trailing separators) are dropped,
-one without a name that holds something is refused. In a
-';' file a number param's decimal comma (0,5) is read as a decimal point, with a note in
-the batch's summary. A shots folder holds one `*.json` file per shot:
+one without a name that holds something is refused. In a ';' file a number param's
+decimal comma (0,5) is read as a decimal point, with a note in the batch's summary. A
+shots folder holds one `*.json` file per shot:
 `{"format": "rotograph.shot", "version": 1, "shot": "name", "set": {"node.param": value}}`
 (`shot` defaults to the file name's stem). Relative `path` values are resolved against
 the CSV's or the shot file's folder, since that is where whoever wrote them was looking."""
