@@ -183,11 +183,12 @@ def _edit(ed, state, fn, frames: list[float], limit_s: float = 120.0) -> float:
 
 
 def edits(ed, state) -> dict[str, float]:
-    """A param change, a move and an unlink + link of one drawn node (one with an input
-    linked), three times each."""
+    """A param change, a move and an unlink + link of one drawn node, three times each: the
+    drawn node with an input linked that comes last in the graph's order (the edit's own
+    work is then small: what an edit costs beyond it is what grows with the graph)."""
     ne, g = ed.nodes, state.graph
-    nid = next((n for n in sorted(getattr(ne, "shown", ne.node_items)) if g.inputs_of(n)),
-               None)
+    drawn_ = set(getattr(ne, "shown", ne.node_items))
+    nid = next((n for n in reversed(g.topological()) if n in drawn_ and g.inputs_of(n)), None)
     if nid is None:
         return {}
     ((port, src),) = g.inputs_of(nid).items()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 PARAM_TYPES = ("float", "int", "bool", "str", "path", "choice", "vec2", "vec3", "color",
@@ -150,7 +151,13 @@ class NodeType:
     def writes(self, params: Mapping[str, Any]) -> bool:
         if self.writes_files is not None:
             return bool(self.writes_files(params))
-        return any(o.type == "files" for o in self.outputs)
+        return self.can_write
+
+    @cached_property
+    def can_write(self) -> bool:
+        """Whether some params make this type write files (False: `writes` never holds, so
+        a pass over a big graph's writers skips its nodes without asking)."""
+        return self.writes_files is not None or any(o.type == "files" for o in self.outputs)
 
     def unread(self, params: Mapping[str, Any]) -> frozenset[str]:
         """The inputs these params make the node not read (see `reads`)."""

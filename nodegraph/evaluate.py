@@ -99,10 +99,12 @@ class Evaluator:
         # then ran inside the next evaluation (~2-3 ms at 18 keys, per closed graph)
         self._graph = weakref.ref(graph)
         self._state: dict[str, NodeState] = {}
-        self._never_writes: set[str] = set()  # node types that cannot write files
         # the nodes the last evaluation computed (not served from a cache), in its order:
         # the editor's "evaluated ..." without comparing every node's stats before and after
         self.last_run: list[str] = []
+        # the nodes failing on their own (not for an upstream failure), in the order they
+        # failed: the editor's status after each evaluation, without a pass over every node
+        self._own_failures: dict[str, NodeFailure] = {}
 
     @property
     def g(self) -> Graph:
@@ -120,6 +122,7 @@ class Evaluator:
 
     def forget(self, node_id: str) -> None:
         self._state.pop(node_id, None)
+        self._own_failures.pop(node_id, None)
         if node_id in self.g.dag:
             self.mark_dirty(node_id)
 
@@ -134,6 +137,11 @@ class Evaluator:
 
     def errors(self) -> dict[str, NodeFailure]:
         return {n: s.failure for n, s in self._state.items() if s.failure and n in self.g.nodes}
+
+    def own_failures(self) -> list[NodeFailure]:
+        """The failures that are not an upstream node's, in the order they first failed."""
+        nodes = self.g.nodes
+        return [f for n, f in self._own_failures.items() if n in nodes]
 
     def warnings(self, node_id: str) -> list[str]:
         return list(self.state(node_id).warnings)
@@ -263,16 +271,13 @@ class Evaluator:
 
     def _writers(self, order: list[str]) -> bool:
         """Whether any of these nodes writes files (then the run holds the output folder).
-        Per type, 'never' is remembered: the scan costs well under a microsecond a node."""
-        nodes, never = self.g.nodes, self._never_writes
+        A type that can never write is skipped without asking: well under a microsecond a
+        node."""
+        nodes = self.g.nodes
         for nid in order:
             node = nodes[nid]
             nt = node.type
-            if nt is None or node.mute or nt.name in never:
-                continue
-            if nt.writes_files is None and not any(o.type == "files" for o in nt.outputs):
-                never.add(nt.name)
-            elif nt.writes(node.params):
+            if nt is not None and not node.mute and nt.can_write and nt.writes(node.params):
                 return True
         return False
 
@@ -406,6 +411,8 @@ class Evaluator:
         changed = hashes != st.out_hashes
         st.outputs, st.out_hashes, st.key = outs, hashes, key
         st.failure, st.dirty, st.warnings = None, False, tuple(warnings)
+        if self._own_failures:
+            self._own_failures.pop(nid, None)
         if changed:
             for succ in self.g.dag.successors(nid):
                 self.state(succ).dirty = True
@@ -413,6 +420,10 @@ class Evaluator:
     def _fail(self, st: NodeState, nid: str, message: str, tb: str = "",
               upstream: str | None = None) -> None:
         st.failure = NodeFailure(nid, message, tb, upstream)
+        if upstream is None:
+            self._own_failures[nid] = st.failure
+        else:
+            self._own_failures.pop(nid, None)
         st.written = ()
         st.outputs, st.out_hashes, st.key, st.dirty = None, {}, None, False
         st.global_key, st.key_sigs, st.out_items, st.out_key_hashes = None, {}, {}, {}

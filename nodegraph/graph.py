@@ -392,6 +392,12 @@ class Graph:
     def errors(self) -> dict[str, NodeFailure]:
         return self._eval.errors()
 
+    @property
+    def own_failures(self) -> list[NodeFailure]:
+        """The failures of nodes failing on their own, not for an upstream node, in the
+        order they first failed (kept as they happen: no pass over the graph's nodes)."""
+        return self._eval.own_failures()
+
     def warnings(self, node_id: str) -> list[str]:
         return self._eval.warnings(node_id)
 

@@ -95,3 +95,22 @@ def test_a_node_without_warnings_keeps_no_list_of_its_own():
     g = chain(3)
     g.evaluate()
     assert g.node_state("n1").warnings == () and g.warnings("n1") == []
+
+
+def test_own_failures_are_kept_as_they_happen():
+    g = Graph(engine_nodes.registry())
+    g.add_node("test.const", "c")
+    for name in ("f1", "f2"):
+        g.add_node("test.fail", name, {"fail": True})
+        g.connect("c.out", f"{name}.x")
+    g.add_node("test.add", "a")
+    g.connect("f2.out", "a.a")
+    g.evaluate(raise_errors=False)
+    own = g.own_failures
+    assert [f.node for f in own] == [f.node for f in g.errors.values() if f.upstream is None]
+    assert sorted(f.node for f in own) == ["f1", "f2"] and g.errors["a"].upstream == "f2"
+    g.set_param("f2", "fail", False)
+    g.evaluate(raise_errors=False)
+    assert [f.node for f in g.own_failures] == ["f1"] and "a" not in g.errors
+    g.remove_node("f1")
+    assert g.own_failures == [] and g.errors == {}

@@ -131,7 +131,8 @@ class EditorState:
         g = self.graph
         if self._writers[0] is not g or self._writers[1] != g.version:
             self._writers = (g, g.version, dict.fromkeys(
-                n for n, x in g.nodes.items() if x.type is not None and x.type.writes(x.params)))
+                n for n, x in g.nodes.items()
+                if x.type is not None and x.type.can_write and x.type.writes(x.params)))
         return self._writers[2]
 
     def output_folder(self) -> Path | None:
@@ -235,7 +236,7 @@ class EditorState:
         if r.error:
             self.say(f"evaluation failed: {r.error}", "error")
             return
-        failed = [f for f in self.graph.errors.values() if f.upstream is None]
+        failed = self.graph.own_failures
         ran = ", ".join(r.evaluated) if r.evaluated else "nothing (all cached)"
         msg = f"evaluated {ran} in {r.seconds:.2f} s"
         if self.exporting:
