@@ -464,9 +464,11 @@ def _num(x: float) -> float | int:
     return int(x) if float(x).is_integer() and abs(x) < 2**53 else x
 
 
-def document_text(g: Graph) -> str:
+def document_text(g: Graph, compact: bool = False) -> str:
     """The document as JSON text; GraphFormatError naming the place of a value JSON
-    cannot hold (NaN, infinity…), before anything is written.
+    cannot hold (NaN, infinity…), before anything is written. `compact`: no indentation
+    and no spaces, written by json's C encoder (~4x faster than the indented text, which
+    only its Python encoder writes): for the autosave's side file, which no one reads.
 
     Serialising builds the whole document as live objects (a dict per node, its params,
     its pos): nothing cyclic is made, so a collection inside it only walks the heap. At
@@ -477,6 +479,9 @@ def document_text(g: Graph) -> str:
     with collector_paused():
         doc = graph_to_document(g)
         check_values(doc)
+        if compact:
+            return json.dumps(doc, ensure_ascii=False, allow_nan=False,
+                              separators=(",", ":")) + "\n"
         return json.dumps(doc, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 

@@ -25,6 +25,16 @@ def sample_doc():
     }
 
 
+def test_compact_text_is_the_same_document(tmp_path, engine_registry):
+    # the autosave's side file: json's C encoder, no indentation; it loads as the save does
+    g = Graph.load(write(tmp_path, sample_doc()), engine_registry)
+    compact, indented = document_text(g, compact=True), document_text(g)
+    assert json.loads(compact) == json.loads(indented) and "\n " not in compact
+    side = tmp_path / "side.graph.json"
+    side.write_text(compact)
+    assert Graph.load(side, engine_registry).to_document() == g.to_document()
+
+
 def write(tmp_path, doc, name="g.graph.json"):
     p = tmp_path / name
     p.write_text(json.dumps(doc) if not isinstance(doc, str) else doc)

@@ -1,6 +1,6 @@
 """Autosave to a side file and crash recovery.
 
-The side file is a full graph document written atomically beside the graph
+The side file is a full graph document (compact JSON) written atomically beside the graph
 (`name.graph.json` -> `.name.graph.json.autosave`), or in the config folder for an
 untitled graph. It is removed on a clean save or close; one left behind that is newer
 than the graph means the editor did not close cleanly, and recovery is offered."""
@@ -48,8 +48,8 @@ SHARE = 0.1  # an autosave after an evaluation waits so saving takes at most thi
 class Autosaver:
     """Writes the side file every INTERVAL_S while there are unsaved edits, after each
     evaluation (unless saving would take more than SHARE of the time: a 20,000-node
-    graph's document takes ~0.5 s to write, on the editor's thread, then it waits ten
-    times that), and on demand."""
+    graph's compact document takes ~0.25 s to write, on the editor's thread, then it
+    waits ten times that), and on demand."""
 
     def __init__(self, interval: float = INTERVAL_S, clock=time.monotonic,
                  timer=time.perf_counter):
@@ -82,7 +82,7 @@ class Autosaver:
         path = side_file(g.path)
         t0 = self._timer()
         try:
-            atomic_write(path, document_text(g))
+            atomic_write(path, document_text(g, compact=True))  # (on the editor's thread)
         except OSError:
             return None  # a failed autosave must never disturb editing
         self._cost = self._timer() - t0
