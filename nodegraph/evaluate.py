@@ -105,6 +105,8 @@ class Evaluator:
         # the nodes failing on their own (not for an upstream failure), in the order they
         # failed: the editor's status after each evaluation, without a pass over every node
         self._own_failures: dict[str, NodeFailure] = {}
+        # the last evaluation order found for targets: (structure_version, targets, order)
+        self._plan: tuple[int, list[str], list[str]] | None = None
 
     @property
     def g(self) -> Graph:
@@ -212,17 +214,8 @@ class Evaluator:
     def evaluate(self, targets: list[str], progress: ProgressFn | None,
                  cancel: CancelToken | None, raise_errors: bool, values: bool = True) -> Any:
         target_nodes = [t.partition(".")[0] for t in targets]
-        for nid in target_nodes:
-            self.g.node(nid)
         self.last_run = []
-        if target_nodes:
-            needed = self._with_ancestors(target_nodes)
-            if any(self._unread(n) for n in needed):
-                needed = self.read_ancestors(target_nodes)
-            # every node (the editor's whole graph): the order as it is, not filtered
-            order = self.g.topological(None if len(needed) == len(self.g.nodes) else needed)
-        else:
-            order = self.g.topological()
+        order = self._order(target_nodes) if target_nodes else self.g.topological()
         total = len(order)
         nodes = self.g.nodes
         lock = run_lock(self.g.out_dir) if self._writers(order) else contextlib.nullcontext()
@@ -254,6 +247,28 @@ class Evaluator:
                 return {n: dict(st.outputs or {}) for n, st in zip(order, states, strict=True)}
         values = [self._lookup(t) for t in targets]
         return values[0] if len(values) == 1 else dict(zip(targets, values, strict=True))
+
+    def _order(self, target_nodes: list[str]) -> list[str]:
+        """What evaluating these nodes runs, in dependency order. Kept for the next
+        evaluation of the same targets while no node or link is added or removed, unless a
+        node among them reads inputs by its params (NodeType.reads; then a param edit may
+        change it): the editor evaluates every node after each edit, and finding the order
+        again was half of a 20,000-node graph's pass after a one-node edit (~50 ms)."""
+        g = self.g
+        plan = self._plan
+        if plan is not None and plan[0] == g.structure_version and plan[1] == target_nodes:
+            return plan[2]
+        for nid in target_nodes:
+            g.node(nid)
+        needed = self._with_ancestors(target_nodes)
+        nodes = g.nodes
+        readers = [n for n in needed if nodes[n].type is not None and nodes[n].type.reads]
+        if any(self._unread(n) for n in readers):
+            needed = self.read_ancestors(target_nodes)
+        # every node (the editor's whole graph): the order as it is, not filtered
+        order = g.topological(None if len(needed) == len(nodes) else needed)
+        self._plan = None if readers else (g.structure_version, target_nodes, order)
+        return order
 
     def _with_ancestors(self, nodes: list[str]) -> set[str]:
         """These nodes and all their ancestors, in one walk up the graph (the editor asks

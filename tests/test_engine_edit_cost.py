@@ -5,9 +5,10 @@ a node's files, and no copy of every output when none is asked for (`values=Fals
 from __future__ import annotations
 
 import engine_nodes
+import pytest
 from engine_nodes import CALLS
 
-from nodegraph import Graph, NodeType, Output, Param
+from nodegraph import Graph, NodeGraphError, NodeType, Output, Param
 from nodegraph.evaluate import Evaluator
 from nodegraph.fileio import file_identity
 
@@ -114,3 +115,43 @@ def test_own_failures_are_kept_as_they_happen():
     assert [f.node for f in g.own_failures] == ["f1"] and "a" not in g.errors
     g.remove_node("f1")
     assert g.own_failures == [] and g.errors == {}
+
+
+def test_the_order_of_the_same_targets_is_found_once_until_the_graph_changes(monkeypatch):
+    g = chain(5)
+    walks: list[int] = []
+    real = Evaluator._with_ancestors
+
+    def spy(self, nodes):
+        walks.append(len(nodes))
+        return real(self, nodes)
+
+    monkeypatch.setattr(Evaluator, "_with_ancestors", spy)
+    every = [f"n{i}" for i in range(5)]
+    g.evaluate(*every, values=False)
+    g.set_param("n3", "offset", 3.0)  # a param: the same order
+    g.move_node("n1", (5.0, 5.0))
+    g.evaluate(*every, values=False)
+    assert walks == [5] and g.last_evaluated == ["n3", "n4"] and g.value("n4.out") == 7.0
+    g.evaluate("n2", values=False)  # other targets: found for them
+    assert walks == [5, 1]
+    g.add_node("test.const", "c", {"value": 10.0})
+    g.disconnect("n3.a")
+    g.connect("c.out", "n3.a")  # nodes and links changed: found again, with the new node
+    assert g.evaluate(*every, "c", values=False) is None and walks == [5, 1, 6]
+    assert g.value("n4.out") == 10.0 + 3.0 + 1.0
+    g.remove_node("c")
+    with pytest.raises(NodeGraphError, match="no node 'c'"):
+        g.evaluate(*every, "c")
+
+
+def test_a_node_that_reads_by_its_params_has_its_order_found_every_time():
+    g = Graph(engine_nodes.registry())
+    g.add_node("test.const", "a", {"value": 1.0})
+    g.add_node("test.const", "b", {"value": 2.0})
+    g.add_node("test.pick", "p")
+    g.connect("a.out", "p.a")
+    g.connect("b.out", "p.b")
+    assert g.evaluate("p.out") == 1.0 and g.last_evaluated == ["a", "p"]  # b is not read
+    g.set_param("p", "use_b", True)
+    assert g.evaluate("p.out") == 3.0 and g.last_evaluated == ["b", "p"]
