@@ -132,7 +132,8 @@ def _shows_new(ed, nid: str, before: tuple) -> bool:
 SCALE_FIGURES = ("open_s", "ready_s", "frame_ms", "frame_cpu_ms", "work_frame_ms",
                  "work_frame_cpu_ms", "pan_frame_ms", "pan_frame_max_ms", "drawn", "work_drawn",
                  "jump_s", "jump_shows_node", "eval_s", "edit_param_ms", "edit_move_ms",
-                 "edit_link_ms", "edit_frame_max_ms", "save_s", "saved_same", "timed_out_s")
+                 "edit_link_ms", "edit_frame_max_ms", "edit_frame_median_ms",
+                 "edit_frames", "save_s", "saved_same", "timed_out_s")
 
 
 def scale_figures(sizes: list[int], shapes: list[str], timeout: float) -> dict[str, object]:

@@ -17,7 +17,8 @@ the median of 3, from the edit made through the editor's state to the frame afte
 evaluation ended (ms): `edit_param_ms` (a param of a drawn node), `edit_move_ms` (the
 node moved), `edit_link_ms` (its input unlinked and linked again: two edits), and
 `edit_frame_max_ms`, the longest single frame over all of them (the stall a user sees;
-an autosave falling due lands in it too)."""
+an autosave falling due lands in it too), `edit_frame_median_ms` (beside `frame_ms`, the
+idle one) and `edit_frames`, the frames an edit took."""
 
 from __future__ import annotations
 
@@ -207,6 +208,8 @@ def edits(ed, state) -> dict[str, float]:
                                                        state.request_link(src, dst)), frames))
     out = {f"edit_{k}_ms": _median(v) for k, v in times.items()}
     out["edit_frame_max_ms"] = max(frames)
+    out["edit_frame_median_ms"] = _median(frames)
+    out["edit_frames"] = len(frames) / 9.0  # frames an edit took, on average
     return out
 
 
