@@ -294,9 +294,9 @@ def rig_glb(path, scale: float = 1.0) -> None:
 
 def biped_bvh(twist_first: bool = False) -> str:
     """A 3ds Max Biped rest export: Z-up inches facing -Y, `Bip01 L UpperArm`-style names,
-    a twist bone on each upper arm and forearm (a childless child placed on the bone,
-    listed before the limb's next joint when `twist_first`), two-bone fingers ending in
-    nubs, a prop on the right hand."""
+    a twist bone on each upper arm and forearm (a child placed on the bone, listed before
+    the limb's next joint when `twist_first`; the right upper arm's with a corrective
+    child further along), two-bone fingers ending in nubs, a prop on the right hand."""
     joints: list[tuple[str, str | None, tuple[float, float, float]]] = [
         ("Bip01", None, (0, 0, 38.0)), ("Bip01 Pelvis", "Bip01", (0, 0, 0)),
         ("Bip01 Spine", "Bip01 Pelvis", (0, 0, 3.0)), ("Bip01 Spine1", "Bip01 Spine", (0, 0, 5.0)),
@@ -310,6 +310,8 @@ def biped_bvh(twist_first: bool = False) -> str:
         joints += [(f"Bip01 {s} Clavicle", "Bip01 Neck", (x * 1.0, 0, -1.5)),
                    (f"Bip01 {s} UpperArm", f"Bip01 {s} Clavicle", (x * 5.5, 0, 0))]
         joints += (arm[::-1] if twist_first else arm) + (fore[::-1] if twist_first else fore)
+        if s == "R":
+            joints.append(("Bip01 R UpArmTwist1", "Bip01 R UpArmTwist", (-2.0, 0, 0)))
         for f in range(5):
             joints += [(f"Bip01 {s} Finger{f}", f"Bip01 {s} Hand", (x * 3.0, -1.0 + 0.5 * f, 0)),
                        (f"Bip01 {s} Finger{f}1", f"Bip01 {s} Finger{f}", (x * 1.2, 0, 0))]

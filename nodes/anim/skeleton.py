@@ -160,10 +160,11 @@ def limb_tips(parents: np.ndarray, offsets: np.ndarray, up=(0.0, 1.0, 0.0)) -> l
     several, the one whose subtree (the child and everything below it, by mean rest
     position) lies most nearly straight on from the bone entering the joint: hand ->
     middle finger, chest -> neck. The bone entering the root (or a joint reached only
-    through zero-length bones) is taken as straight up, so hips -> spine. A childless
-    child on the bone to another child (a twist or helper bone: 3ds Max's UpArmTwist,
-    Maya's and UE's upperarm_twist_01, placed along the arm) is never the tip: straight
-    on as well, it would halve the bone, and which of the two won was rounding. None: no child
+    through zero-length bones) is taken as straight up, so hips -> spine. A child whose
+    few joints all lie on the bone to a larger sibling (a twist or helper bone: 3ds Max's
+    UpArmTwist, Maya's and UE's upperarm_twist_01, placed along the arm, corrective
+    children and all) is never the tip: straight on as well, it would halve the bone,
+    and which of the two won was rounding. None: no child
     at a non-zero offset (the link's tip is then its end site, if any). Linear in joints;
     parents must come before their children."""
     parents = np.asarray(parents, dtype=np.int64)
@@ -189,14 +190,17 @@ def limb_tips(parents: np.ndarray, offsets: np.ndarray, up=(0.0, 1.0, 0.0)) -> l
         else:
             entering[i] = entering[p] if p >= 0 else up
     candidates: list[list[int]] = [[] for _ in range(J)]
+    kids: list[list[int]] = [[] for _ in range(J)]
     for k in range(J):
-        if parents[k] >= 0 and nonzero[k]:
-            candidates[parents[k]].append(k)
+        if parents[k] >= 0:
+            kids[parents[k]].append(k)
+            if nonzero[k]:
+                candidates[parents[k]].append(k)
     tips: list[int | None] = []
     for i in range(J):
         c = candidates[i]
         if len(c) > 1:
-            c = [k for k in c if not _helper_bone(k, c, offsets, count)]
+            c = [k for k in c if not _helper_bone(k, c, pos, i, count, kids)]
         if len(c) <= 1:
             tips.append(c[0] if c else None)
             continue
@@ -208,21 +212,30 @@ def limb_tips(parents: np.ndarray, offsets: np.ndarray, up=(0.0, 1.0, 0.0)) -> l
 
 
 HELPER_OFF_LINE = 0.05  # of the bone's length: a twist bone this near its line is on it
+HELPER_MAX = 4  # joints in a helper's subtree (a twist bone and its corrective children)
 
 
-def _helper_bone(k: int, siblings: list[int], offsets: np.ndarray, count: np.ndarray) -> bool:
-    """Whether child k is a twist or helper bone of its parent: childless, and on the
-    bone from the parent to a sibling that has children of its own, short of its end."""
-    if count[k] > 1:
+def _helper_bone(k: int, siblings: list[int], pos: np.ndarray, parent: int,
+                 count: np.ndarray, kids: list[list[int]]) -> bool:
+    """Whether child k is a twist or helper bone of `parent`: a few joints (itself and
+    any corrective children) all on the bone from the parent to a larger sibling, short of
+    its end."""
+    if count[k] > HELPER_MAX:
         return False
-    o = offsets[k]
+    members, todo = [], [k]
+    while todo:
+        m = todo.pop()
+        members.append(m)
+        todo.extend(kids[m])
+    rel = pos[members] - pos[parent]
     for s in siblings:
-        if s == k or count[s] <= 1:
+        if s == k or count[s] <= count[k]:
             continue
-        bone = offsets[s]
-        along = float(o @ bone) / float(bone @ bone)
-        if 0.0 < along < 1.0 and \
-                np.linalg.norm(o - along * bone) <= HELPER_OFF_LINE * np.linalg.norm(bone):
+        bone = pos[s] - pos[parent]
+        along = rel @ bone / float(bone @ bone)
+        off = np.linalg.norm(rel - along[:, None] * bone, axis=1)
+        if np.all((along > 0.0) & (along < 1.0)) and \
+                np.all(off <= HELPER_OFF_LINE * np.linalg.norm(bone)):
             return True
     return False
 
