@@ -101,3 +101,17 @@ def test_a_column_without_a_name_that_holds_something_is_refused_naming_the_cell
                        r"in the header but holds 'take 2 was better': name the column, or "
                        "clear it"):
         read_shots(p)
+
+
+def test_excels_unicode_text_reads_and_its_code_page_csv_says_how_to_save(tmp_path) -> None:
+    # Excel's "Unicode Text" is UTF-16 with tabs; its plain "CSV" the Windows code page
+    p = tmp_path / "shots.csv"
+    p.write_bytes("shot\ttiming.amount\tbvh.filename\r\nA\t0.5\tÜberlauf.bvh\r\n"
+                  .encode("utf-16"))
+    (shot,) = read_shots(p)
+    assert shot.overrides == {"timing.amount": "0.5", "bvh.filename": "Überlauf.bvh"}
+    p.write_bytes("shot;timing.amount;bvh.filename\r\nA;0,5;Überlauf.bvh\r\n".encode("cp1252"))
+    with pytest.raises(ShotsError, match=r"shots\.csv: not UTF-8 text \(byte 39, line 2\); is "
+                       r"it a shots CSV \(UTF-8\)\? A spreadsheet's plain CSV is in the Windows "
+                       r"code page: save it as UTF-8 \(Excel: \"CSV UTF-8\"\)"):
+        read_shots(p)

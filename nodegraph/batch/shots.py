@@ -5,7 +5,9 @@ and one column per overridden parameter, named `node.param`; an empty cell keeps
 template's value. Cells are separated by ',', or by ';' or a tab when the header says so
 (Excel's CSV where the decimal mark is a comma; a table pasted from a spreadsheet), or as
 Excel's `sep=;` first line says; empty columns (Excel's trailing separators) are dropped,
-one without a name that holds something is refused. In a ';' file a number param's
+one without a name that holds something is refused. UTF-8, or UTF-16 with its mark
+(Excel's "Unicode Text"); the Windows code page of a plain Excel CSV is refused saying
+how to save it. In a ';' file a number param's
 decimal comma (0,5) is read as a decimal point, with a note in the batch's summary. A
 shots folder holds one `*.json` file per shot:
 `{"format": "rotograph.shot", "version": 1, "shot": "name", "set": {"node.param": value}}`
@@ -24,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import NodeGraphError
-from ..fileio import NAME_MAX, MiB, UnreadableFile, read_bounded_text
+from ..fileio import NAME_MAX, MiB, UnreadableFile, read_bounded
 from ..graph import Graph
 from ..outputs import windows_device
 from ..params import short_repr
@@ -108,12 +110,24 @@ def _check_name(name: str, where: str) -> str:
 
 
 def _read_text(path: Path, what: str) -> str:
+    """The file's text: UTF-8, or UTF-16 with its byte-order mark (Excel's "Unicode
+    Text", PowerShell's `>`). Other bytes are refused saying how to save the file: Excel's
+    plain "CSV" writes the Windows code page, which only "CSV UTF-8" does not."""
     try:
-        return read_bounded_text(path, MAX_SHOTS_BYTES, what).removeprefix("\ufeff")
-    except UnreadableFile as exc:  # not UTF-8, a device, too large
+        raw = read_bounded(path, MAX_SHOTS_BYTES, what)
+    except UnreadableFile as exc:  # a device, too large
         raise ShotsError(str(exc)) from None
     except OSError as exc:
         raise ShotsError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        return raw.decode("utf-16", errors="replace")
+    try:
+        return raw.decode("utf-8").removeprefix("\ufeff")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise ShotsError(f"{path}: not UTF-8 text (byte {exc.start}, line {line}); is it a "
+                         f"{what}? A spreadsheet's plain CSV is in the Windows code page: "
+                         "save it as UTF-8 (Excel: \"CSV UTF-8\")") from None
 
 
 _SEP_LINE = re.compile(r'\s*"?sep=(.)"?[,;\t]*\s*', re.IGNORECASE)  # Excel's "sep=;" line
