@@ -81,15 +81,21 @@ def warn_lens_folds(ctx: Any, file: str, cams: tuple[Camera, ...]) -> None:
                      "p1, p2, k3) and the lens model (`lens`), or calibrate again")
 
 
+def _json_object(given: Any, param: str, shape: str) -> dict:
+    """A JSON-object param as a dict (text is parsed: a graph edited by hand, --set)."""
+    if isinstance(given, str):
+        try:
+            given = json.loads(given) if given.strip() else {}
+        except json.JSONDecodeError as exc:
+            raise NodeError(f"{param}: not JSON ({exc})") from None
+    if not isinstance(given, dict):
+        raise NodeError(f"{param}: expected {shape}")
+    return given
+
+
 def _renamed(cams: tuple[Camera, ...], rename: Any) -> tuple[Camera, ...]:
     """The cameras with the `rename` param's names ({name in the file: view name})."""
-    if isinstance(rename, str):
-        try:
-            rename = json.loads(rename) if rename.strip() else {}
-        except json.JSONDecodeError as exc:
-            raise NodeError(f"rename: not JSON ({exc})") from None
-    if not isinstance(rename, dict):
-        raise NodeError("rename: expected {name in the file: view name}")
+    rename = _json_object(rename, "rename", "{name in the file: view name}")
     names = [c.name for c in cams]
     unknown = sorted(set(rename) - set(names))
     if unknown:
@@ -101,13 +107,7 @@ def _renamed(cams: tuple[Camera, ...], rename: Any) -> tuple[Camera, ...]:
 def view_fits(given: Any, names: list[str]) -> dict[str, str]:
     """The `view_fits` param ({view name: centre|origin|scale|error}) checked against the
     rig's camera names (after `rename`) and the fits there are."""
-    if isinstance(given, str):
-        try:
-            given = json.loads(given) if given.strip() else {}
-        except json.JSONDecodeError as exc:
-            raise NodeError(f"view_fits: not JSON ({exc})") from None
-    if not isinstance(given, dict):
-        raise NodeError('view_fits: expected {view name: fit}, e.g. {"cam02": "scale"}')
+    given = _json_object(given, "view_fits", '{view name: fit}, e.g. {"cam02": "scale"}')
     unknown = sorted(set(given) - set(names))
     if unknown:
         raise NodeError(f"view_fits names views the rig has no camera for: {unknown} (its "
