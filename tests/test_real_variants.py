@@ -481,7 +481,8 @@ def test_a_view_whose_person_is_left_out_in_most_frames_names_its_camera(tmp_pat
                                                                           detection_cache):
     """cam02's rotation off by 23° in the calibration: its person was left out in 78 of
     its 100 frames as "another person" and "no person detected" there; the camera that
-    does not fit is named now. In every frame (a K, pose or unit far off), refused."""
+    does not fit is named now, and the frames are said to be left out. In every frame (a
+    K, pose or unit far off), refused."""
     pytest.importorskip("mediapipe")
     from nodegraph import Graph
     from nodegraph.errors import NodeError
@@ -500,6 +501,10 @@ def test_a_view_whose_person_is_left_out_in_most_frames_names_its_camera(tmp_pat
     assert len(said) == 1 and said[0].startswith("view 'cam02': the person detected in 78 "
                                                  "of its 100 frames")
     assert f"camera 'cam02' of {bad} may not fit {DEMO / 'cam02.mp4'}" in said[0]
+    # and its frames without a person are those left out, not "no person detected"
+    assert any(w.startswith("view 'cam02': no person kept in 78 (78 left out as another "
+                            "person, report.people; 0 with none detected)")
+               for w in g.warnings("detect"))
     # every frame left out: nothing of the view is kept, so it is an error
     dets = g.outputs("detect")["detections"]
     v = dets.views["cam02"]

@@ -431,9 +431,13 @@ def _compute(ctx: Any, inputs: dict, params: dict) -> dict:
         if not v.found.any():
             ctx.warn(f"view {n!r}: no person detected in any of its {len(v.frames)} frames")
         elif no_person[n]:  # headless, the report alone would leave the gaps unseen
-            ctx.warn(f"view {n!r}: no person detected in {len(no_person[n])} of its "
-                     f"{len(v.frames)} frames (sync frames {frame_ranges(no_person[n])}): no "
-                     "suggestions there (report.no_person)")
+            out = set(people["views"].get(n, {}).get("left_out", ())) & set(no_person[n])
+            why = (f"no person detected in {len(no_person[n])}" if not out else
+                   f"no person kept in {len(no_person[n])} ({len(out)} left out as another "
+                   f"person, report.people; {len(no_person[n]) - len(out)} with none "
+                   "detected)")
+            ctx.warn(f"view {n!r}: {why} of its {len(v.frames)} frames (sync frames "
+                     f"{frame_ranges(no_person[n])}): no suggestions there (report.no_person)")
     return {"trace": Keyed(dict(trace.keyframes), meta=meta), "detections": dets,
             "sync": sync, "report": report}
 
