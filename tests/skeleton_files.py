@@ -345,3 +345,18 @@ def biped_bvh(twist_first: bool = False) -> str:
     values = ["0", "0", "38"] + ["0"] * (3 * len(joints))
     return "\n".join(lines + ["MOTION", "Frames: 1", "Frame Time: 0.0333333",
                               " ".join(values)]) + "\n"
+
+
+def reference_rooted(text: str, name: str = "reference") -> str:
+    """A BVH with its figure under a zero-offset root of six channels, as MotionBuilder
+    writes its `Reference` (UE and Blender rigs a `root` at the floor): every frame gets
+    six zeros in front for it."""
+    lines = text.split("\n")
+    at = lines.index("MOTION")
+    hier = [line.replace("ROOT ", "JOINT ", 1) if line.lstrip().startswith("ROOT") else line
+            for line in lines[1:at]]
+    head = ["HIERARCHY", f"ROOT {name}", "{", "\tOFFSET 0 0 0",
+            "\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"]
+    motion = lines[at:at + 3] + [" ".join(["0"] * 6 + [m]) if m.strip() else m
+                                 for m in lines[at + 3:]]
+    return "\n".join(head + ["\t" + h for h in hier] + ["}"] + motion)

@@ -114,3 +114,24 @@ def test_the_template_on_the_users_cmu_rig_traces_the_spine(tmp_path, detection_
     bend = [np.rad2deg(Rotation.from_quat(p.quats[spine]).magnitude()).max()
             for p in poses.values()]
     assert max(bend) > 5.0  # the actor leans over: the spine is not left at rest
+
+
+def test_the_template_on_a_rig_under_a_reference_root_solves(tmp_path, detection_cache):
+    """A MotionBuilder export's Reference root (zero offset, under the hips): the refine
+    handed on zero quaternions for it and the hips, and interpolate failed ("Found zero
+    norm quaternions"); the clip is made now."""
+    from skeleton_files import reference_rooted, rest_bvh
+
+    from nodes.anim import humanoid17
+
+    p = tmp_path / "mobu.bvh"
+    p.write_text(reference_rooted(rest_bvh(humanoid17())))
+    g = Graph.load(TEMPLATE)
+    g.set_param("detect", "cache_dir", str(detection_cache))
+    g.set_param("figure", "source", "bvh")
+    g.set_param("figure", "file", str(p))
+    g.evaluate("interpolate.clip")
+    poses = g.outputs("refine")["poses"]
+    q = np.array([pose.quats for pose in poses.values()])
+    assert np.isfinite(q).all() and np.allclose(np.linalg.norm(q, axis=-1), 1.0)
+    assert np.isfinite(g.outputs("interpolate")["clip"].positions()).all()

@@ -95,3 +95,27 @@ def test_noiseless_solve_shares_the_hidden_spine_twist(cases, name, tol):
                          ("constrained+temporal",))["constrained+temporal"]
     middle = [i for ch in chains(case.skeleton) for i in ch.links[:-1]]
     assert sr.orientation_errors(case, run.poses, middle).mean(axis=0).max() <= tol
+
+
+def test_a_chain_from_a_reference_root_keeps_the_pose(tmp_path):
+    """MotionBuilder's Reference (a zero-offset root under the hips): the hidden twist run
+    began at the root, whose parent (-1) was read as the last joint's frame (NaN), and the
+    constrained solve handed on zero quaternions for the root and the hips ("interpolate:
+    Found zero norm quaternions"). The root's chain stands on the world's frame."""
+    from skeleton_files import reference_rooted, rest_bvh
+
+    from nodes.anim import humanoid17
+    from nodes.rotoscope.skeleton import load_skeleton
+
+    p = tmp_path / "mobu.bvh"
+    p.write_text(reference_rooted(rest_bvh(humanoid17())))
+    sk, _ = load_skeleton("bvh", str(p))
+    assert sk.names[:2] == ["reference", "Hips"] and chains(sk)[0].links[0] == 0
+    rng = np.random.default_rng(2)
+    q = Rotation.from_rotvec(rng.normal(0, 0.4, (6 * len(sk), 3))).as_quat().reshape(6, -1, 4)
+    got = split_spine_twist(sk, q, np.zeros(q.shape[:2], bool))
+    assert np.isfinite(got).all() and np.allclose(np.linalg.norm(got, axis=-1), 1.0)
+    roots = rng.normal(0, 1, (6, 3))
+    a = forward_kinematics(sk, roots, q, with_tips=True)
+    b = forward_kinematics(sk, roots, got, with_tips=True)
+    assert np.abs(a[0] - b[0]).max() < 1e-9 and np.abs(a[1] - b[1]).max() < 1e-9

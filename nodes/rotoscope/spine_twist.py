@@ -129,7 +129,10 @@ def split_spine_twist(sk: Skeleton, quats: np.ndarray, held: np.ndarray) -> np.n
         share = np.deg2rad(total / len(ch.links))
         # the rotations as arrays (rotations.py), not scipy `Rotation` objects: their
         # per-call validation was most of this step (docs/solve.md, fifth pass)
-        base = _unit(W[k, sk.parents[ch.links[0]]])
+        below = int(sk.parents[ch.links[0]])
+        # a chain from the root (a floor or reference bone under the hips: MotionBuilder's
+        # Reference) stands on the world's frame: parents[root] is -1, not a joint
+        base = _unit(W[k, below]) if below >= 0 else np.tile([0.0, 0.0, 0.0, 1.0], (len(k), 1))
         new_world = {}
         for i, r in zip(ch.links[:-1], rest[:-1], strict=True):
             d = quat_rotate(quat_inverse(base), quat_rotate(_unit(W[k, i]), r))  # parent frame
