@@ -188,3 +188,20 @@ def test_a_shot_whose_outputs_would_be_refused_fails_before_it_runs(tmp_path):
     assert said["D"][2][0]["node"] == "preview" and "names a folder" in said["D"][2][0]["message"]
     assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == [mf.NAME]
     assert not (tmp_path / "elsewhere.glb").exists()
+
+
+def test_an_error_too_long_for_the_summary_table_is_given_whole_below_it(tmp_path):
+    """A failed shot's error past the table's width was cut mid-path ("file not found:
+    .../data/real/cam01" for cam01.mp4,cam02.mp4): the cell now ends in an ellipsis and
+    the whole error follows the table; a short one stays in the cell alone."""
+    from nodegraph.batch.runner import NOTE_WIDTH, BatchReport, ShotOutcome, summary_table
+    long_msg = "videos: file not found: " + "/shoot/day1/" * 8 + "cam01.mp4,cam02.mp4"
+    report = BatchReport([
+        ShotOutcome("front2", "failed", errors=[{"node": "detect", "message": long_msg}]),
+        ShotOutcome("short", "failed", errors=[{"node": "src", "message": "cannot read x"}])],
+        1.0, tmp_path / "batch-manifest.json")
+    text = summary_table(report)
+    row = next(line for line in text.splitlines() if line.startswith("front2 "))
+    assert row.endswith("  " + f"detect: {long_msg}"[:NOTE_WIDTH - 1] + "…")
+    assert f"front2: detect: {long_msg}" in text.splitlines()
+    assert "src: cannot read x" in text and "short: src" not in text

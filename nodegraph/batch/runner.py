@@ -317,23 +317,31 @@ def _kept_files(before: Any, out: Path) -> dict[str, Any] | None:
             "finished": prior.get("finished")} if files else None
 
 
+NOTE_WIDTH = 70  # the table's last column; a longer error is given whole below it
+
+
 def summary_table(report: BatchReport) -> str:
     rows = [("shot", "status", "seconds", "computed", "cached", "chunks", "files / error")]
+    cut: list[str] = []  # errors too long for the table, whole (a path cut short misleads)
     for o in report.outcomes:
         stats = o.result.get("stats", {})
         computed = sum(1 for s in stats.values() if s.get("evals"))
         cached = sum(1 for s in stats.values() if s.get("store_hits"))
         note = (f"{o.errors[0].get('node') or '-'}: {o.errors[0].get('message', '')}"
                 if o.errors else ", ".join(Path(f).name for f in o.files))
+        if len(note) > NOTE_WIDTH:
+            if o.errors:
+                cut.append(f"{o.name}: {note}")
+            note = note[:NOTE_WIDTH - 1] + "…"
         rows.append((o.name, o.status, f"{o.seconds:.2f}", str(computed) if stats else "",
-                     str(cached) if stats else "", str(o.result.get("chunks", "")),
-                     note[:70]))
+                     str(cached) if stats else "", str(o.result.get("chunks", "")), note))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=False)) + "  " + r[-1]
              for r in rows]
     n = {s: sum(o.status == s for o in report.outcomes) for s in ("done", "failed", "skipped")}
     lines.append(f"{len(report.outcomes)} shots: {n['done']} done, {n['failed']} failed, "
                  f"{n['skipped']} skipped in {report.seconds:.1f} s; manifest {report.manifest}")
+    lines += cut
     for o in report.outcomes:
         if o.kept is not None:
             lines.append(f"{o.name}: failed; its folder still holds the {len(o.kept['files'])} "
