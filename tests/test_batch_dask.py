@@ -171,15 +171,32 @@ def test_the_batch_cluster_runs_without_the_dashboards_diagnostics(tmp_path):
     """`rotograph batch`'s own cluster: its workers sample no task profiles, measure their
     event loop once a second, not every 20 ms (dask_config: CPU a split shot's chunks
     would otherwise lose); the same settings as environment variables for a farm."""
+    import socket
+    import warnings
+
     import dask
 
     from nodegraph.batch import dask_config
     from nodegraph.batch.runner import start_client
 
-    client, cluster = start_client(1, None)
+    taken = socket.socket()  # the port another cluster's HTTP server holds on the machine
+    taken.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        taken.bind(("", 8787))
+        taken.listen()
+    except OSError:
+        pass  # held already, by a cluster of another run
+    try:
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            client, cluster = start_client(1, None)
+    finally:
+        taken.close()
     try:
         got = client.run(lambda: {k: dask.config.get(k) for k in dask_config.LEAN})
         assert list(got.values()) == [dask_config.LEAN]
+        # its health-check server took a free port: no "Port 8787 is already in use"
+        assert not [w for w in seen if "already in use" in str(w.message)]
     finally:
         client.close()
         cluster.close()

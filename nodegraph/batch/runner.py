@@ -85,11 +85,13 @@ def start_client(workers: int, scheduler: str | None) -> tuple[Any, Any]:
     if scheduler:
         return Client(scheduler), None
     # Processes, one thread each: node code holds the GIL, threads would take turns.
-    # No dashboard, so none of its diagnostics either (dask_config: they cost CPU).
+    # No dashboard, so none of its diagnostics either (dask_config: they cost CPU). The
+    # scheduler's small HTTP server (health checks) still starts: on a free port, not on
+    # 8787, where a second batch on the machine warned the user that it was taken.
     with lean():
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=logging.ERROR,
-                               preload=[PRELOAD])
+                               preload=[PRELOAD], scheduler_kwargs={"dashboard_address": ":0"})
     return Client(cluster), cluster
 
 
