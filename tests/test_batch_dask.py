@@ -170,7 +170,9 @@ def test_a_split_shots_writers_share_the_idle_worker(client, tmp_path, monkeypat
 def test_the_batch_cluster_runs_without_the_dashboards_diagnostics(tmp_path):
     """`rotograph batch`'s own cluster: its workers sample no task profiles, measure their
     event loop once a second, not every 20 ms (dask_config: CPU a split shot's chunks
-    would otherwise lose); the same settings as environment variables for a farm."""
+    would otherwise lose); the same settings as environment variables for a farm. Its
+    scheduler's health-check server takes a free port, so no warning says 8787 is taken
+    when another cluster on the machine holds it."""
     import socket
     import warnings
 
