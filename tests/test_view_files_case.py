@@ -28,3 +28,19 @@ def test_a_glob_in_the_other_letter_case_says_what_it_missed(tmp_path):
     # nothing in any case: the plain message
     with pytest.raises(NodeError, match=r"no video matches .*\*\.avi$"):
         video_paths(str(shoot / "*.avi"))
+
+
+def test_a_list_of_videos_says_to_pick_the_views_by_a_glob(tmp_path):
+    """A TD picking two of four cameras writes them as a list (in a shots CSV cell, in a
+    --set): `videos` reads one glob, folder or file, so that is not found; the message
+    says how to pick them, and the glob it suggests takes just those views."""
+    for n in ("cam01.mp4", "cam02.mp4", "cam03.mp4"):
+        (tmp_path / n).write_bytes(b"")
+    listed = f"{tmp_path / 'cam01.mp4'},{tmp_path / 'cam02.mp4'}"
+    with pytest.raises(NodeError, match=r"not a list: .* cam0\[12\]\.mp4") as err:
+        video_paths(listed)
+    assert str(err.value).startswith(f"videos: file not found: {listed} (")
+    assert list(video_paths(str(tmp_path / "cam0[12].mp4"))) == ["cam01", "cam02"]
+    # one missing file is not a list: the plain message
+    with pytest.raises(NodeError, match=r"file not found: .*cam09\.mp4$"):
+        video_paths(str(tmp_path / "cam09.mp4"))

@@ -56,6 +56,17 @@ def _other_case(spec: str) -> str:
             "or give the folder itself)")
 
 
+def _list_advice(spec: str) -> str:
+    """Advice for a list of files given where one glob is read ("cam01.mp4,cam02.mp4"):
+    the views to take are picked by a glob; else ""."""
+    pieces = [q.strip() for q in spec.replace(";", ",").split(",") if q.strip()]
+    if len(pieces) < 2 or not all(Path(q).suffix.lower() in VIDEO_EXTS for q in pieces):
+        return ""
+    return (" (`videos` is one glob, folder or file, not a list: to take some of a "
+            "folder's views, give a glob that matches just them, e.g. cam0[12].mp4 for "
+            "cam01 and cam02)")
+
+
 def video_paths(spec: str) -> dict[str, Path]:
     """View name -> path, from a glob, a folder of videos (or of image-sequence folders)
     or one file. A file named like a glob ("take [2].mp4") is that file."""
@@ -82,7 +93,7 @@ def video_paths(spec: str) -> dict[str, Path]:
                 _other_case(spec)
             raise NodeError(f"videos: no video matches {spec}{others}")
     else:
-        raise NodeError(f"videos: file not found: {spec}")
+        raise NodeError(f"videos: file not found: {spec}{_list_advice(spec)}")
     _video_named_folders(paths)
     names: dict[str, Path] = {}
     for q in paths:
