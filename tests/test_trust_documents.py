@@ -186,8 +186,12 @@ def test_a_rig_that_passes_the_checks_saves_and_loads_back_equal(tmp_path_factor
                                                                  w, h, k):
     from nodes.anim.camera import Camera
     from nodes.anim.rig import CameraRig, read_rig, two_view_rig, write_rig
-    from nodes.rotoscope.rig_checks import rig_problems
+    from nodes.rotoscope.rig_checks import MAX_PINHOLE_FOV_DEG, rig_problems
 
+    # a lens that sees past a pinhole's widest along the picture's longer side (a 150°
+    # width across a picture nine times as tall) is refused as a K in millimetres
+    tall = math.degrees(2 * math.atan(h / w * math.tan(math.radians(fov) / 2)))
+    assume(tall <= MAX_PINHOLE_FOV_DEG)
     base = two_view_rig("perspective", dist, fov, (w, h))
     cams = tuple(Camera(c.name, c.K, c.R, c.t, c.size, np.asarray(k)) for c in base.cameras)
     rig = CameraRig("calibrated", cams, base.focal_point)
