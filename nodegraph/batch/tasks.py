@@ -521,7 +521,7 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
             g.evaluate(*sinks.sources_of(g, writers), raise_errors=False)
         finally:
             g.result_store = store
-        if sent is None and (side is None or side.worker is None):
+        if sent is None:  # (sent ahead, none could go: those that need the side may now)
             tl.mark("sinks_idle_threads")
             client = _worker_client()
             idle = _idle_workers(client) if client is not None else {}
