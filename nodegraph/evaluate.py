@@ -30,6 +30,7 @@ if TYPE_CHECKING:
     from .graph import Graph, NodeInstance
 
 _NONE = b"\0none"
+PLANS_KEPT = 4  # evaluation orders kept, for as many sets of targets
 _NONE16 = _NONE.ljust(16, b"\0")  # a missing key in a fixed-width signature item
 
 
@@ -105,8 +106,11 @@ class Evaluator:
         # the nodes failing on their own (not for an upstream failure), in the order they
         # failed: the editor's status after each evaluation, without a pass over every node
         self._own_failures: dict[str, NodeFailure] = {}
-        # the last evaluation order found for targets: (structure_version, targets, order)
-        self._plan: tuple[int, list[str], list[str]] | None = None
+        # evaluation orders found for sets of targets ({targets: order}, a few), good for
+        # the graph's structure_version `_plans_for`: the editor alternates two sets
+        # (what its viewers show, then the rest)
+        self._plans: dict[tuple[str, ...], list[str]] = {}
+        self._plans_for = -1
 
     @property
     def g(self) -> Graph:
@@ -255,9 +259,12 @@ class Evaluator:
         change it): the editor evaluates every node after each edit, and finding the order
         again was half of a 20,000-node graph's pass after a one-node edit (~50 ms)."""
         g = self.g
-        plan = self._plan
-        if plan is not None and plan[0] == g.structure_version and plan[1] == target_nodes:
-            return plan[2]
+        if self._plans_for != g.structure_version:
+            self._plans, self._plans_for = {}, g.structure_version
+        key = tuple(target_nodes)
+        order = self._plans.get(key)
+        if order is not None:
+            return order
         for nid in target_nodes:
             g.node(nid)
         needed = self._with_ancestors(target_nodes)
@@ -267,7 +274,10 @@ class Evaluator:
             needed = self.read_ancestors(target_nodes)
         # every node (the editor's whole graph): the order as it is, not filtered
         order = g.topological(None if len(needed) == len(nodes) else needed)
-        self._plan = None if readers else (g.structure_version, target_nodes, order)
+        if not readers:
+            if len(self._plans) >= PLANS_KEPT:
+                del self._plans[next(iter(self._plans))]  # the oldest
+            self._plans[key] = order
         return order
 
     def _with_ancestors(self, nodes: list[str]) -> set[str]:

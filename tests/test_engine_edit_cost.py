@@ -134,6 +134,8 @@ def test_the_order_of_the_same_targets_is_found_once_until_the_graph_changes(mon
     g.evaluate(*every, values=False)
     assert walks == [5] and g.last_evaluated == ["n3", "n4"] and g.value("n4.out") == 7.0
     g.evaluate("n2", values=False)  # other targets: found for them
+    g.evaluate(*every, values=False)  # and back (the editor alternates two sets): kept
+    g.evaluate("n2", values=False)
     assert walks == [5, 1]
     g.add_node("test.const", "c", {"value": 10.0})
     g.disconnect("n3.a")
