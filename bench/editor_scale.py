@@ -244,8 +244,6 @@ def measure(ed, state, doc: dict, folder: Path, res: dict) -> None:
     frames_until(ed, lambda: not getattr(ne, "waiting", 0))
     res["jump_s"] = time.perf_counter() - tj
     res["jump_shows_node"] = far in getattr(ne, "shown", ne.node_items)
-    res.update(edits(ed, state))
-    say(res)
     out = folder / f"{res['shape']}{res['nodes']}.saved.graph.json"
     ts = time.perf_counter()
     ok = state.save(out)
@@ -254,6 +252,8 @@ def measure(ed, state, doc: dict, folder: Path, res: dict) -> None:
     same = graph_from_document(doc, folder).to_document()
     res["saved_same"] = bool(ok and saved["nodes"] == same["nodes"]
                              and saved["links"] == same["links"])
+    say(res)
+    res.update(edits(ed, state))  # last: they change the graph that was saved above
 
 
 if __name__ == "__main__":
