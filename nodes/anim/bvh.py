@@ -606,8 +606,11 @@ def bvh_names(skeleton: Skeleton) -> list[str]:
 
 
 def _fmt(values: np.ndarray) -> str:
-    # 7 decimals: angles kept to 5e-8 degrees, centimetres to 5e-10 m
-    return " ".join(f"{v:.7f}" for v in values)
+    # 7 decimals: angles kept to 5e-8 degrees, centimetres to 5e-10 m. One %-format of
+    # the row's Python floats: the same text as a format per value, a third of the time
+    # (a long clip's motion table was most of the BVH writer's)
+    row = np.asarray(values, float).ravel().tolist()
+    return ("%.7f " * len(row))[:-1] % tuple(row)
 
 
 def _hierarchy(skeleton: Skeleton, units: float) -> list[str]:
