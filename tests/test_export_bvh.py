@@ -386,10 +386,10 @@ def _depth(skel, i: int) -> int:
 def test_a_row_is_written_as_a_format_per_value_would():
     """The motion table's rows are one %-format: the same text as a format per value,
     for signed zeros, tiny and huge values, whole numbers, NaN and the infinities."""
-    from nodes.anim.bvh import _fmt
+    from nodes.anim.bvh import bvh_numbers
 
     rng = np.random.default_rng(3)
     special = np.array([-0.0, 0.0, 1e-300, -4e-8, 5e-8, 123456789.123456789, 7, np.inf,
                         -np.inf, np.nan])
     for row in (special, rng.normal(size=57) * 180, np.zeros(0), np.arange(3)):
-        assert _fmt(row) == " ".join(f"{float(v):.7f}" for v in row)
+        assert bvh_numbers(row) == " ".join(f"{float(v):.7f}" for v in row)

@@ -605,7 +605,8 @@ def bvh_names(skeleton: Skeleton) -> list[str]:
     return names
 
 
-def _fmt(values: np.ndarray) -> str:
+def bvh_numbers(values: np.ndarray) -> str:
+    """Numbers as a BVH line writes them: 7 decimals, space-separated."""
     # 7 decimals: angles kept to 5e-8 degrees, centimetres to 5e-10 m. One %-format of
     # the row's Python floats: the same text as a format per value, a third of the time
     # (a long clip's motion table was most of the BVH writer's)
@@ -626,7 +627,7 @@ def _hierarchy(skeleton: Skeleton, units: float) -> list[str]:
         rot = " ".join(f"{a}rotation" for a in j.order)
         out.append(f"{pad}{'ROOT' if j.parent < 0 else 'JOINT'} {names[i]}")
         out.append(f"{pad}{{")
-        out.append(f"{pad}\tOFFSET {_fmt(np.asarray(j.offset) / units)}")
+        out.append(f"{pad}\tOFFSET {bvh_numbers(np.asarray(j.offset) / units)}")
         if j.parent < 0:
             out.append(f"{pad}\tCHANNELS 6 Xposition Yposition Zposition {rot}")
         else:
@@ -635,7 +636,7 @@ def _hierarchy(skeleton: Skeleton, units: float) -> list[str]:
             emit(k, depth + 1)
         if not children[i]:  # BVH allows an End Site only in a leaf
             end = np.zeros(3) if j.end_site is None else np.asarray(j.end_site) / units
-            out.extend([f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET {_fmt(end)}",
+            out.extend([f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET {bvh_numbers(end)}",
                     f"{pad}\t}}"])
         out.append(f"{pad}}}")
 
@@ -667,7 +668,7 @@ def bvh_text(clip: Clip, unit: str | float = "cm") -> str:
     table = np.concatenate([clip.root / units,
                             clip.channels[:, order, :].reshape(clip.n_frames, -1)], axis=1)
     lines += ["MOTION", f"Frames: {clip.n_frames}", f"Frame Time: {1.0 / clip.fps!r}"]
-    lines += [_fmt(row) for row in table]
+    lines += [bvh_numbers(row) for row in table]
     return "\n".join(lines) + "\n"
 
 
