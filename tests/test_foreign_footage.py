@@ -39,6 +39,14 @@ def test_an_offset_outside_a_views_footage_is_refused_not_dropped() -> None:
     ctx = Ctx()
     check_coverage(ctx, manual, want, {"cam01": 0, "cam02": 3}, sizes)
     assert ctx.warnings == []
+    # a phone's clip half as long as the others': half the keys from the other views,
+    # said (a view filming half was not)
+    ctx = Ctx()
+    check_coverage(ctx, manual, want, {"cam01": 0, "cam02": 0}, {"cam01": 100, "cam02": 50})
+    assert ctx.warnings == ["at offset 0 (its source frame for sync frame 0), view 'cam02' "
+                            "films 25 of the 50 wanted sync frames 0..98 (its footage has "
+                            "frames 0..49): the frames it misses are solved from the other "
+                            "views"]
     with pytest.raises(NodeError, match=r"no frame to detect: first 500"):
         check_coverage(Ctx(), {**manual, "first": 500}, [], {"cam01": 0, "cam02": 0}, sizes)
 

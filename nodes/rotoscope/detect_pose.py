@@ -662,11 +662,15 @@ def check_actor_up(ctx: Any, dets: Detections, rig: Any) -> dict[str, Any] | Non
             "actor_lying": bool(tilt > UPRIGHT_DEG and upright_cameras)}
 
 
+COVERED = 0.9  # of the wanted frames: a view filming fewer is said (a few at the ends are not)
+
+
 def check_coverage(ctx: Any, params: dict, want: list[int], offsets: dict[str, int],
                     sizes: dict[str, int]) -> None:
     """No frame wanted, or a view whose offset puts every wanted frame outside its footage,
     is an error (else the view silently drops out of the solve); a view that films fewer
-    than half of them is warned."""
+    than COVERED of them (started late, stopped early: a phone's clip half as long) is
+    warned, the frames it misses solved from the others."""
     if not want:
         raise NodeError(f"no frame to detect: first {params['first']}, last {params['last']} "
                         f"and the footage's frames 0..{min(sizes.values()) - 1} leave none "
@@ -679,8 +683,8 @@ def check_coverage(ctx: Any, params: dict, want: list[int], offsets: dict[str, i
         if inside == 0:
             raise NodeError(f"{where}: check the offsets"
                             if params["sync"] == "manual" else where)
-        if inside < len(want) / 2:
-            ctx.warn(where)
+        if inside < COVERED * len(want):
+            ctx.warn(f"{where}: the frames it misses are solved from the other views")
 
 
 def params_source(params: dict, name: str, paths: dict[str, Path]) -> str:
