@@ -118,3 +118,13 @@ def test_a_focal_length_in_millimetres_is_refused_naming_the_camera(tmp_path) ->
     wide = tmp_path / "wide.toml"  # a 150° view (an action camera's, rectilinear): kept
     wide.write_text(src.replace(k, "[ [ 257.2, 0.0, 534.494567875], [ 0.0, 257.2,"))
     assert read_rig(wide).camera("cam02").K[0, 0] == 257.2
+
+
+def test_a_tall_picture_of_a_wide_lens_is_no_focal_in_millimetres() -> None:
+    # 150° across a 16-px width sees 175° across its 99-px height: a strange pinhole, not
+    # a K in mm (the check reads the picture's narrower way; hypothesis found it)
+    from nodes.anim.rig import two_view_rig
+    from nodes.rotoscope.rig_checks import camera_problems
+
+    for cam in two_view_rig("perspective", 1.0, 150.0, (16, 99)).cameras:
+        assert camera_problems(cam) == []

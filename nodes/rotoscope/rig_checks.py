@@ -75,13 +75,16 @@ def camera_problems(cam: Any) -> list[str]:
 
 
 def _focal_in_mm(name: str, K: np.ndarray, size: tuple, model: str) -> list[str]:
-    """A focal length no lens has across its picture: a pinhole's field of view past
-    MAX_PINHOLE_FOV_DEG, a fisheye's (image radius = f x angle) past a full turn. Such a K
+    """A focal length no lens has across its picture (its narrower way): a pinhole's field
+    of view past MAX_PINHOLE_FOV_DEG, a fisheye's (image radius = f x angle) past a full
+    turn. Such a K
     is in millimetres (a phone's 4.25 mm written for pixels), where the views then seemed
     to film another person (cam02 of the demo: "detected in only 0 frames")."""
     if len(size) != 2 or min(size) <= 0:
         return []
-    half = max(size[0] / K[0, 0], size[1] / K[1, 1]) / 2  # the picture's edge, in f units
+    # across the picture's narrower way (a tall picture's height may see wider than any
+    # lens while its width does not: a real pinhole, if a strange one)
+    half = min(size[0] / K[0, 0], size[1] / K[1, 1]) / 2  # the picture's edge, in f units
     wide = (2 * half > 2 * math.pi if model == "fisheye"
             else 2 * math.degrees(math.atan(half)) > MAX_PINHOLE_FOV_DEG)
     if not wide:
