@@ -469,6 +469,7 @@ def _split(payload: dict[str, Any], g: Graph, store: ResultStore, plan: dict[str
 class _SentWriters:
     """A writers' task sent to a worker (`_send_writers`), and what it needs back."""
 
+    client: Any  # the worker's Dask client (None outside a worker: the task runs in turn)
     future: Any
     task: dict[str, Any]
     remote: list[str]
@@ -545,9 +546,8 @@ def _fork_sinks(payload: dict[str, Any], g: Graph, store: ResultStore,
     t_wait, c_wait = time.perf_counter(), time.process_time()
     waited = time.time()
     try:
-        result = _gather_chunks(_worker_client() if sent.future is not None else None,
-                                None if sent.future is None else [sent.future], [sent.task],
-                                run=run_sinks)[0]
+        result = _gather_chunks(sent.client, None if sent.future is None else [sent.future],
+                                [sent.task], run=run_sinks)[0]
     finally:
         store.drop_chunks(entry)
     t_end, c_end = time.perf_counter(), time.process_time()
@@ -620,7 +620,7 @@ def _send_writers(payload: dict[str, Any], g: Graph, store: ResultStore,
     submitted = time.time()
     future = None if client is None else client.submit(run_sinks, task, pure=False,
                                                        key=key, **_placed(idle))
-    return _SentWriters(future, task, remote, local, wid, submitted)
+    return _SentWriters(client, future, task, remote, local, wid, submitted)
 
 
 def _writers_inputs_besides(g: Graph, side: list[str]) -> list[str]:
